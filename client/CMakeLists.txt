@@ -1,0 +1,12 @@
+# client/: frame sources (rigs, datasets, simulation), the client pipeline and paintbrush-client.
+file(GLOB CLIENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+list(FILTER CLIENT_SOURCES EXCLUDE REGEX ".*_main\\.cc$")
+add_library(paintbrush_client STATIC ${CLIENT_SOURCES})
+target_link_libraries(paintbrush_client PUBLIC paintbrush::common
+  PRIVATE paintbrush_warnings paintbrush_optimise)
+add_library(paintbrush::client ALIAS paintbrush_client)
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/client_main.cc)
+  add_executable(paintbrush-client client_main.cc)
+  target_link_libraries(paintbrush-client PRIVATE paintbrush::client paintbrush_warnings)
+endif()

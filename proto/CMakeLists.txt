@@ -1,0 +1,9 @@
+# Every wire and options message of Paintbrush, compiled into one library.
+file(GLOB PAINTBRUSH_PROTOS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.proto)
+add_library(paintbrush_proto STATIC ${PAINTBRUSH_PROTOS})
+protobuf_generate(TARGET paintbrush_proto LANGUAGE cpp
+  IMPORT_DIRS ${CMAKE_SOURCE_DIR} APPEND_PATH
+  PROTOC_OUT_DIR ${CMAKE_BINARY_DIR})
+target_include_directories(paintbrush_proto PUBLIC ${CMAKE_BINARY_DIR})
+target_link_libraries(paintbrush_proto PUBLIC protobuf::libprotobuf)
+add_library(paintbrush::proto ALIAS paintbrush_proto)

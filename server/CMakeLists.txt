@@ -1,0 +1,21 @@
+# server/: the map (OpenVDB, confined to server/map/), fusion, raycasting, the service, paintbrush-server.
+file(GLOB MAP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/map/*.cc)
+add_library(paintbrush_map STATIC ${MAP_SOURCES})
+target_link_libraries(paintbrush_map
+  PUBLIC paintbrush::common
+  PRIVATE OpenVDB::openvdb TBB::tbb paintbrush_warnings paintbrush_optimise)
+add_library(paintbrush::map ALIAS paintbrush_map)
+
+file(GLOB SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
+list(FILTER SERVER_SOURCES EXCLUDE REGEX ".*_main\\.cc$")
+if(SERVER_SOURCES)
+  add_library(paintbrush_server STATIC ${SERVER_SOURCES})
+  target_link_libraries(paintbrush_server PUBLIC paintbrush::map
+    PRIVATE paintbrush_warnings paintbrush_optimise)
+  add_library(paintbrush::server ALIAS paintbrush_server)
+endif()
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server_main.cc)
+  add_executable(paintbrush-server server_main.cc)
+  target_link_libraries(paintbrush-server PRIVATE paintbrush::server paintbrush_warnings)
+endif()

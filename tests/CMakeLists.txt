@@ -1,0 +1,38 @@
+# Tests (one gtest binary per module folder), benchmarks and evaluation programs.
+if(PAINTBRUSH_BUILD_TESTS)
+  enable_testing()
+  find_package(GTest REQUIRED)
+  include(GoogleTest)
+
+  # paintbrush_test_folder(NAME folder LIBS ...): every *_test.cc in tests/<folder> is one binary.
+  function(paintbrush_test_folder name folder)
+    file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
+    if(NOT sources)
+      return()
+    endif()
+    add_executable(${name} ${sources})
+    target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main paintbrush_warnings)
+    target_compile_definitions(${name} PRIVATE
+      PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}" PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+  endfunction()
+
+  paintbrush_test_folder(common_tests common paintbrush::common)
+  paintbrush_test_folder(client_tests client paintbrush::client)
+  paintbrush_test_folder(map_tests server/map paintbrush::map paintbrush::client)
+  if(TARGET paintbrush::server)
+    paintbrush_test_folder(server_tests server paintbrush::server paintbrush::client)
+    paintbrush_test_folder(integration_tests integration paintbrush::server paintbrush::client)
+  endif()
+endif()
+
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_main.cc AND TARGET paintbrush::server)
+  file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cc)
+  add_executable(paintbrush-bench ${BENCH_SOURCES})
+  target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
+endif()
+if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/eval/eval_main.cc AND TARGET paintbrush::server)
+  file(GLOB EVAL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/eval/*.cc)
+  add_executable(paintbrush-eval ${EVAL_SOURCES})
+  target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
+endif()
