@@ -1,0 +1,276 @@
+// TsdfMap construction, fusion and point queries. Raycasting is in tsdf_raycast.cc.
+#include "server/map/tsdf_map.h"
+
+#include <algorithm>
+#include <cmath>
+#include <mutex>
+#include <string>
+#include <thread>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "common/stage_timer.h"
+#include "server/map/vdb_grids.h"
+
+namespace paintbrush::map {
+namespace {
+
+std::once_flag vdb_init_once;
+
+Status RangeError(const char* field, double value, const char* range) {
+  return {StatusCode::kInvalidArgument,
+          std::string("map option ") + field + " = " + std::to_string(value) + " must be " + range};
+}
+
+}  // namespace
+
+Status TsdfMapOptions::Validate() const {
+  if (!(voxel_size_m >= 0.001 && voxel_size_m <= 1.0))
+    return RangeError("voxel_size_m", voxel_size_m, "in [0.001, 1]");
+  if (!(truncation_voxels >= 1.0 && truncation_voxels <= 16.0))
+    return RangeError("truncation_voxels", truncation_voxels, "in [1, 16]");
+  if (!(min_depth_m >= 0.0 && min_depth_m < max_depth_m))
+    return RangeError("min_depth_m", min_depth_m, "non-negative and below max_depth_m");
+  if (!(max_depth_m > 0.0 && max_depth_m <= 200.0))
+    return RangeError("max_depth_m", max_depth_m, "in (0, 200]");
+  if (!(max_weight >= 1.0 && max_weight <= 1e6))
+    return RangeError("max_weight", max_weight, "in [1, 1e6]");
+  if (num_threads < 0 || num_threads > 256)
+    return RangeError("num_threads", num_threads, "in [0, 256]");
+  return Status::Ok();
+}
+
+TsdfMap::TsdfMap(const TsdfMapOptions& options) : options_(options), grids_(new Grids) {
+  std::call_once(vdb_init_once, [] { openvdb::initialize(); });
+  const auto transform = openvdb::math::Transform::createLinearTransform(options_.voxel_size_m);
+  grids_->tsdf = TsdfGrid::create(static_cast<float>(options_.truncation_m()));
+  grids_->tsdf->setName("tsdf");
+  grids_->tsdf->setGridClass(openvdb::GRID_LEVEL_SET);
+  grids_->weight = WeightGrid::create(0.0f);
+  grids_->weight->setName("weight");
+  grids_->colour = ColourGrid::create(0);
+  grids_->colour->setName("colour_rgb");
+  for (openvdb::GridBase* grid : std::initializer_list<openvdb::GridBase*>{
+           grids_->tsdf.get(), grids_->weight.get(), grids_->colour.get()}) {
+    grid->setTransform(transform);
+  }
+  const int threads = options_.num_threads > 0
+                          ? options_.num_threads
+                          : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  grids_->arena = std::make_unique<tbb::task_arena>(threads);
+}
+
+TsdfMap::~TsdfMap() = default;
+
+FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
+  FusionSummary summary;
+  Stopwatch watch;
+  const float voxel = static_cast<float>(options_.voxel_size_m);
+  const float inv_voxel = 1.0f / voxel;
+  const float trunc = static_cast<float>(options_.truncation_m());
+  const float min_depth = static_cast<float>(options_.min_depth_m);
+  const float max_depth = static_cast<float>(options_.max_depth_m);
+  const float max_weight = static_cast<float>(options_.max_weight);
+  const PinholeCamera& cam = frame.camera;
+  const float fx = static_cast<float>(cam.fx), fy = static_cast<float>(cam.fy);
+  const float cx = static_cast<float>(cam.cx), cy = static_cast<float>(cam.cy);
+  const Eigen::Isometry3f T_W_C = frame.T_W_C.cast<float>();
+  const Eigen::Isometry3f T_C_W = T_W_C.inverse();
+  const cv::Mat& depth = frame.depth_m;
+  const bool has_colour = !frame.colour_bgr.empty();
+
+  // 1. The leaves that the truncation band crosses. Sample the band of every `stride`-th pixel at
+  // steps of half a leaf; a pixel's footprint at 20 m with stride 4 is still under half a leaf.
+  constexpr int kStride = 4;
+  const float leaf_m = voxel * kLeafDim;
+  const int band_samples = static_cast<int>(std::ceil(2.0f * trunc / (0.5f * leaf_m))) + 1;
+  const float band_step = 2.0f * trunc / static_cast<float>(band_samples - 1);
+  std::vector<std::vector<uint64_t>> row_keys((cam.height + kStride - 1) / kStride);
+  grids_->arena->execute([&] {
+    tbb::parallel_for(tbb::blocked_range<int>(0, static_cast<int>(row_keys.size())),
+                      [&](const tbb::blocked_range<int>& rows) {
+      for (int r = rows.begin(); r != rows.end(); ++r) {
+        const int v = r * kStride;
+        const float* depth_row = depth.ptr<float>(v);
+        std::vector<uint64_t>& keys = row_keys[r];
+        uint64_t last_key = ~0ull;
+        for (int u = 0; u < cam.width; u += kStride) {
+          const float d = depth_row[u];
+          if (!(d >= min_depth && d <= max_depth)) continue;
+          const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
+          for (int s = 0; s < band_samples; ++s) {
+            const float z = std::max(min_depth, d - trunc + s * band_step);
+            const Eigen::Vector3f p = (T_W_C * (ray_C * z)) * inv_voxel;
+            const openvdb::Coord origin(static_cast<int>(std::floor(p.x() + 0.5f)) & ~7,
+                                        static_cast<int>(std::floor(p.y() + 0.5f)) & ~7,
+                                        static_cast<int>(std::floor(p.z() + 0.5f)) & ~7);
+            const uint64_t key = LeafKey(origin);
+            if (key != last_key) keys.push_back(key);
+            last_key = key;
+          }
+        }
+        std::sort(keys.begin(), keys.end());
+        keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+      }
+    });
+  });
+  std::vector<uint64_t> keys;
+  for (const auto& row : row_keys) keys.insert(keys.end(), row.begin(), row.end());
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+
+  // 2. Topology changes happen here, on one thread, in all three grids alike.
+  struct LeafSet {
+    TsdfLeaf* tsdf;
+    WeightLeaf* weight;
+    ColourLeaf* colour;
+  };
+  std::vector<LeafSet> leaves;
+  leaves.reserve(keys.size());
+  {
+    TsdfGrid::Accessor tsdf_acc = grids_->tsdf->getAccessor();
+    WeightGrid::Accessor weight_acc = grids_->weight->getAccessor();
+    ColourGrid::Accessor colour_acc = grids_->colour->getAccessor();
+    for (uint64_t key : keys) {
+      const openvdb::Coord origin = LeafOriginFromKey(key);
+      TsdfLeaf* tsdf_leaf = tsdf_acc.probeLeaf(origin);
+      if (tsdf_leaf == nullptr) {
+        tsdf_leaf = tsdf_acc.touchLeaf(origin);
+        ++summary.leaves_allocated;
+      }
+      leaves.push_back({tsdf_leaf, weight_acc.touchLeaf(origin), colour_acc.touchLeaf(origin)});
+    }
+  }
+  summary.leaves_touched = leaves.size();
+  summary.allocate_ms = watch.ElapsedMs();
+  watch.Restart();
+
+  // 3. Projective update of every voxel in those leaves; leaves are disjoint, so no races.
+  std::vector<uint32_t> updated(leaves.size(), 0);
+  const Eigen::Matrix3f R_C_W = T_C_W.linear();
+  const Eigen::Vector3f step_z = R_C_W.col(2) * voxel;
+  const int width = cam.width, height = cam.height;
+  grids_->arena->execute([&] {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 8),
+                      [&](const tbb::blocked_range<size_t>& range) {
+      for (size_t i = range.begin(); i != range.end(); ++i) {
+        TsdfLeaf& tsdf_leaf = *leaves[i].tsdf;
+        WeightLeaf& weight_leaf = *leaves[i].weight;
+        ColourLeaf& colour_leaf = *leaves[i].colour;
+        float* tsdf_data = tsdf_leaf.buffer().data();
+        float* weight_data = weight_leaf.buffer().data();
+        int32_t* colour_data = colour_leaf.buffer().data();
+        const openvdb::Coord origin = tsdf_leaf.origin();
+        uint32_t count = 0;
+        for (int x = 0; x < kLeafDim; ++x) {
+          for (int y = 0; y < kLeafDim; ++y) {
+            const Eigen::Vector3f p_W((origin.x() + x) * voxel, (origin.y() + y) * voxel,
+                                      origin.z() * voxel);
+            Eigen::Vector3f p_C = T_C_W * p_W;
+            for (int z = 0; z < kLeafDim; ++z, p_C += step_z) {
+              if (p_C.z() < min_depth) continue;
+              const float inv_z = 1.0f / p_C.z();
+              const int u = static_cast<int>(fx * p_C.x() * inv_z + cx + 0.5f);
+              const int v = static_cast<int>(fy * p_C.y() * inv_z + cy + 0.5f);
+              if (u < 0 || v < 0 || u >= width || v >= height) continue;
+              const float d = depth.ptr<float>(v)[u];
+              if (!(d >= min_depth && d <= max_depth)) continue;
+              const float sdf = d - p_C.z();
+              if (sdf < -trunc) continue;
+              const float tsdf = std::min(sdf, trunc);
+              const int offset = (x << 6) | (y << 3) | z;
+              const float w = weight_data[offset];
+              const float w_new = w + 1.0f;
+              tsdf_leaf.setValueOn(offset, (tsdf_data[offset] * w + tsdf) / w_new);
+              weight_leaf.setValueOn(offset, std::min(w_new, max_weight));
+              if (has_colour && sdf < trunc) {
+                const cv::Vec3b bgr = frame.colour_bgr.ptr<cv::Vec3b>(v)[u];
+                const int32_t old = colour_data[offset];
+                const auto blend = [&](int before, int seen) {
+                  return static_cast<int>((before * w + seen) / w_new + 0.5f);
+                };
+                colour_leaf.setValueOn(offset, PackBgr(blend(UnpackB(old), bgr[0]),
+                                                       blend(UnpackG(old), bgr[1]),
+                                                       blend(UnpackR(old), bgr[2])));
+              }
+              ++count;
+            }
+          }
+        }
+        updated[i] = count;
+      }
+    });
+  });
+  for (size_t i = 0; i < leaves.size(); ++i) {
+    if (updated[i] == 0) continue;
+    summary.voxels_updated += updated[i];
+    grids_->dirty_leaves.insert(LeafKey(leaves[i].tsdf->origin()));
+  }
+  ++grids_->frames_fused;
+  summary.integrate_ms = watch.ElapsedMs();
+  return summary;
+}
+
+std::optional<float> TsdfMap::InterpolateSdf(const Eigen::Vector3d& p_W) const {
+  const Eigen::Vector3d p = p_W / options_.voxel_size_m;
+  const Eigen::Vector3d base = p.array().floor();
+  const Eigen::Vector3d f = p - base;
+  const openvdb::Coord b(static_cast<int>(base.x()), static_cast<int>(base.y()),
+                         static_cast<int>(base.z()));
+  TsdfGrid::ConstAccessor acc = grids_->tsdf->getConstAccessor();
+  double value = 0;
+  for (int corner = 0; corner < 8; ++corner) {
+    const int dx = corner & 1, dy = (corner >> 1) & 1, dz = (corner >> 2) & 1;
+    float sdf;
+    if (!acc.probeValue(b.offsetBy(dx, dy, dz), sdf)) return std::nullopt;
+    value += sdf * (dx ? f.x() : 1 - f.x()) * (dy ? f.y() : 1 - f.y()) * (dz ? f.z() : 1 - f.z());
+  }
+  return static_cast<float>(value);
+}
+
+namespace {
+openvdb::Coord NearestVoxel(const Eigen::Vector3d& p_W, double voxel) {
+  return openvdb::Coord(static_cast<int>(std::floor(p_W.x() / voxel + 0.5)),
+                        static_cast<int>(std::floor(p_W.y() / voxel + 0.5)),
+                        static_cast<int>(std::floor(p_W.z() / voxel + 0.5)));
+}
+}  // namespace
+
+float TsdfMap::WeightAt(const Eigen::Vector3d& p_W) const {
+  return grids_->weight->getConstAccessor().getValue(NearestVoxel(p_W, options_.voxel_size_m));
+}
+
+std::optional<Eigen::Vector3i> TsdfMap::ColourAt(const Eigen::Vector3d& p_W) const {
+  int32_t packed;
+  if (!grids_->colour->getConstAccessor().probeValue(NearestVoxel(p_W, options_.voxel_size_m),
+                                                     packed)) {
+    return std::nullopt;
+  }
+  return Eigen::Vector3i(UnpackB(packed), UnpackG(packed), UnpackR(packed));
+}
+
+std::vector<Eigen::Vector3i> TsdfMap::TakeDirtyLeaves() {
+  std::vector<Eigen::Vector3i> origins;
+  origins.reserve(grids_->dirty_leaves.size());
+  for (uint64_t key : grids_->dirty_leaves) {
+    const openvdb::Coord o = LeafOriginFromKey(key);
+    origins.emplace_back(o.x(), o.y(), o.z());
+  }
+  grids_->dirty_leaves.clear();
+  return origins;
+}
+
+size_t TsdfMap::DirtyLeafCount() const { return grids_->dirty_leaves.size(); }
+
+MapStats TsdfMap::Stats() const {
+  MapStats stats;
+  stats.frames_fused = grids_->frames_fused;
+  stats.active_voxels = grids_->tsdf->tree().activeVoxelCount();
+  stats.leaf_nodes = grids_->tsdf->tree().leafCount();
+  stats.memory_bytes =
+      grids_->tsdf->memUsage() + grids_->weight->memUsage() + grids_->colour->memUsage();
+  return stats;
+}
+
+}  // namespace paintbrush::map

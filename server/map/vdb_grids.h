@@ -1,0 +1,53 @@
+// Internal to server/map: the OpenVDB grids behind TsdfMap. Included only by server/map/*.cc.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <unordered_set>
+
+#include <openvdb/openvdb.h>
+#include <tbb/task_arena.h>
+
+#include "server/map/tsdf_map.h"
+
+namespace paintbrush::map {
+
+using TsdfGrid = openvdb::FloatGrid;      // signed distance in metres, clamped to ±truncation
+using WeightGrid = openvdb::FloatGrid;    // accumulated observation weight
+using ColourGrid = openvdb::Int32Grid;    // packed 0x00RRGGBB running average
+using TsdfLeaf = TsdfGrid::TreeType::LeafNodeType;
+using WeightLeaf = WeightGrid::TreeType::LeafNodeType;
+using ColourLeaf = ColourGrid::TreeType::LeafNodeType;
+constexpr int kLeafDim = TsdfLeaf::DIM;  // 8
+
+inline int32_t PackBgr(int b, int g, int r) { return (r << 16) | (g << 8) | b; }
+inline int UnpackB(int32_t c) { return c & 0xff; }
+inline int UnpackG(int32_t c) { return (c >> 8) & 0xff; }
+inline int UnpackR(int32_t c) { return (c >> 16) & 0xff; }
+
+// Key of a leaf origin for hash sets: 21 bits per axis (±1M leaves' worth of voxels).
+inline uint64_t LeafKey(const openvdb::Coord& origin) {
+  constexpr int64_t kBias = 1 << 20;
+  return (static_cast<uint64_t>((origin.x() >> 3) + kBias) << 42) |
+         (static_cast<uint64_t>((origin.y() >> 3) + kBias) << 21) |
+         static_cast<uint64_t>((origin.z() >> 3) + kBias);
+}
+inline openvdb::Coord LeafOriginFromKey(uint64_t key) {
+  constexpr int64_t kBias = 1 << 20;
+  constexpr uint64_t kMask = (1u << 21) - 1;
+  return openvdb::Coord(static_cast<int>(static_cast<int64_t>((key >> 42) & kMask) - kBias) * 8,
+                        static_cast<int>(static_cast<int64_t>((key >> 21) & kMask) - kBias) * 8,
+                        static_cast<int>(static_cast<int64_t>(key & kMask) - kBias) * 8);
+}
+
+struct TsdfMap::Grids {
+  // The three grids always share one topology: a leaf exists in all or none.
+  TsdfGrid::Ptr tsdf;
+  WeightGrid::Ptr weight;
+  ColourGrid::Ptr colour;
+  std::unordered_set<uint64_t> dirty_leaves;  // LeafKey of leaves changed since TakeDirtyLeaves
+  uint64_t frames_fused = 0;
+  std::unique_ptr<tbb::task_arena> arena;     // bounds the worker threads to num_threads
+};
+
+}  // namespace paintbrush::map

@@ -1,0 +1,179 @@
+// TsdfMap: fusion and raycasting against exact synthetic geometry.
+#include "server/map/tsdf_map.h"
+
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+namespace paintbrush::map {
+namespace {
+
+PinholeCamera Camera640() { return {640, 480, 525.0, 525.0, 319.5, 239.5}; }
+
+// Depth image of the plane n·p_W = offset seen from T_W_C (0 where the plane is behind).
+cv::Mat PlaneDepth(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
+                   const Eigen::Vector3d& n_W, double offset) {
+  cv::Mat depth(cam.height, cam.width, CV_32FC1, cv::Scalar(0));
+  const Eigen::Vector3d o = T_W_C.translation();
+  for (int v = 0; v < cam.height; ++v) {
+    for (int u = 0; u < cam.width; ++u) {
+      const Eigen::Vector3d dir_W = T_W_C.linear() * cam.Unproject(u, v, 1.0);
+      const double denom = n_W.dot(dir_W);
+      if (std::abs(denom) < 1e-9) continue;
+      const double t = (offset - n_W.dot(o)) / denom;  // depth along the optical axis
+      if (t > 0) depth.at<float>(v, u) = static_cast<float>(t);
+    }
+  }
+  return depth;
+}
+
+Eigen::Isometry3d LookAlongZ(const Eigen::Vector3d& position, double yaw_rad) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
+  T.translation() = position;
+  return T;
+}
+
+RgbdFrame MakeFrame(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C, cv::Mat depth) {
+  RgbdFrame frame;
+  frame.camera = cam;
+  frame.T_W_C = T_W_C;
+  frame.depth_m = std::move(depth);
+  frame.colour_bgr = cv::Mat(cam.height, cam.width, CV_8UC3, cv::Scalar(40, 120, 200));
+  return frame;
+}
+
+// Finds the zero crossing of the fused TSDF along `dir` through `p` by bisection.
+double ZeroCrossingAlong(const TsdfMap& map, const Eigen::Vector3d& p, const Eigen::Vector3d& dir) {
+  double lo = -0.1, hi = 0.1;  // lo in front (positive), hi behind (negative)
+  for (int i = 0; i < 60; ++i) {
+    const double mid = 0.5 * (lo + hi);
+    const auto sdf = map.InterpolateSdf(p + mid * dir);
+    if (!sdf) return std::nan("");
+    (*sdf > 0 ? lo : hi) = mid;
+  }
+  return 0.5 * (lo + hi);
+}
+
+TEST(TsdfMapTest, PlaneZeroCrossingWithinTwoMillimetres) {
+  TsdfMap map(TsdfMapOptions{});
+  const PinholeCamera cam = Camera640();
+  // A slanted plane (not aligned with the voxel grid), seen from three poses.
+  const Eigen::Vector3d n = Eigen::Vector3d(0.2, -0.1, -1.0).normalized();
+  const double offset = n.dot(Eigen::Vector3d(0.013, 0.007, 2.5));
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.05 * i, 0.0, 0.0), 0.03 * i);
+    const FusionSummary summary = map.Fuse(MakeFrame(cam, T_W_C, PlaneDepth(cam, T_W_C, n, offset)));
+    EXPECT_GT(summary.voxels_updated, 10000u);
+  }
+  int checked = 0;
+  for (double x = -0.6; x <= 0.6; x += 0.1) {
+    for (double y = -0.4; y <= 0.4; y += 0.1) {
+      // A point on the plane near (x, y), then search along the normal (which points at the camera).
+      Eigen::Vector3d p(x, y, 0.0);
+      p.z() = (offset - n.x() * x - n.y() * y) / n.z();
+      const double crossing = ZeroCrossingAlong(map, p, -n);
+      ASSERT_FALSE(std::isnan(crossing)) << "unobserved at " << p.transpose();
+      EXPECT_LE(std::abs(crossing), 0.002) << "at " << p.transpose();
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 100);
+}
+
+TEST(TsdfMapTest, RaycastOfPlaneMatchesItsDepth) {
+  TsdfMap map(TsdfMapOptions{});
+  const PinholeCamera cam = Camera640();
+  const Eigen::Vector3d n = Eigen::Vector3d(0.0, 0.3, -1.0).normalized();
+  const double offset = n.dot(Eigen::Vector3d(0, 0, 3.0));
+  map.Fuse(MakeFrame(cam, Eigen::Isometry3d::Identity(),
+                     PlaneDepth(cam, Eigen::Isometry3d::Identity(), n, offset)));
+  const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.1, 0.05, 0.2), 0.05);
+  const RenderedView view = map.Raycast(cam, T_W_C, RaycastOptions{});
+  const cv::Mat truth = PlaneDepth(cam, T_W_C, n, offset);
+  int hits = 0, close = 0, within_voxel = 0;
+  for (int v = 0; v < cam.height; ++v) {
+    for (int u = 0; u < cam.width; ++u) {
+      const float d = view.depth_m.at<float>(v, u);
+      if (d <= 0) continue;
+      ++hits;
+      const float error = std::abs(d - truth.at<float>(v, u));
+      close += error < 0.005f;
+      within_voxel += error < 0.04f;
+    }
+  }
+  EXPECT_GT(hits, 0.8 * cam.width * cam.height);
+  // Rays that graze the edge of the observed patch land less precisely.
+  EXPECT_GE(close, 0.99 * hits);
+  EXPECT_GE(within_voxel, 0.999 * hits);
+  EXPECT_NEAR(view.hit_fraction, static_cast<double>(hits) / (cam.width * cam.height), 1e-9);
+  // Colour was fused: the view shows the frame's colour, shaded.
+  const cv::Vec3b centre = view.shaded_bgr.at<cv::Vec3b>(cam.height / 2, cam.width / 2);
+  EXPECT_GT(centre[2], centre[0]);
+  EXPECT_GT(centre[1], centre[0]);
+}
+
+TEST(TsdfMapTest, EmptyMapRendersNothing) {
+  TsdfMap map(TsdfMapOptions{});
+  const RenderedView view = map.Raycast(Camera640(), Eigen::Isometry3d::Identity(), {});
+  EXPECT_EQ(cv::countNonZero(view.depth_m), 0);
+  EXPECT_EQ(view.hit_fraction, 0.0);
+  EXPECT_EQ(map.Stats().active_voxels, 0u);
+}
+
+TEST(TsdfMapTest, DirtyLeavesAreTheFusedBand) {
+  TsdfMap map(TsdfMapOptions{});
+  const PinholeCamera cam = Camera640();
+  const Eigen::Vector3d n(0, 0, -1);
+  map.Fuse(MakeFrame(cam, Eigen::Isometry3d::Identity(),
+                     PlaneDepth(cam, Eigen::Isometry3d::Identity(), n, -2.0)));
+  const std::vector<Eigen::Vector3i> dirty = map.TakeDirtyLeaves();
+  ASSERT_FALSE(dirty.empty());
+  const double voxel = map.options().voxel_size_m;
+  for (const Eigen::Vector3i& origin : dirty) {
+    // Every dirty leaf's z-range overlaps the band 2 m ± truncation.
+    const double z0 = (origin.z() - 0.5) * voxel, z1 = (origin.z() + 7.5) * voxel;
+    EXPECT_LE(z0, 2.0 + map.options().truncation_m());
+    EXPECT_GE(z1, 2.0 - map.options().truncation_m());
+    EXPECT_EQ(origin.x() % 8, 0);
+  }
+  EXPECT_EQ(map.DirtyLeafCount(), 0u);
+  EXPECT_TRUE(map.TakeDirtyLeaves().empty());
+  // Leaves are allocated from a sampled band, so a few may hold no updated voxel.
+  EXPECT_LE(dirty.size(), map.Stats().leaf_nodes);
+  EXPECT_GE(dirty.size(), 0.9 * map.Stats().leaf_nodes);
+}
+
+TEST(TsdfMapTest, ParallelFusionEqualsSerialFusion) {
+  TsdfMapOptions serial_options, parallel_options;
+  serial_options.num_threads = 1;
+  parallel_options.num_threads = 2;
+  TsdfMap serial(serial_options), parallel(parallel_options);
+  const PinholeCamera cam = Camera640();
+  const Eigen::Vector3d n = Eigen::Vector3d(0.3, 0.1, -1.0).normalized();
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.1 * i, 0, 0), -0.05 * i);
+    const RgbdFrame frame = MakeFrame(cam, T_W_C, PlaneDepth(cam, T_W_C, n, -2.0));
+    serial.Fuse(frame);
+    parallel.Fuse(frame);
+  }
+  EXPECT_EQ(serial.Stats().active_voxels, parallel.Stats().active_voxels);
+  const Eigen::Isometry3d T = LookAlongZ({0.05, 0, 0}, 0.02);
+  const RenderedView a = serial.Raycast(cam, T, {}), b = parallel.Raycast(cam, T, {});
+  EXPECT_EQ(cv::norm(a.depth_m, b.depth_m, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.shaded_bgr, b.shaded_bgr, cv::NORM_INF), 0.0);
+}
+
+TEST(TsdfMapTest, OptionsOutOfRangeAreNamed) {
+  TsdfMapOptions options;
+  options.voxel_size_m = 0;
+  EXPECT_NE(options.Validate().message().find("voxel_size_m"), std::string::npos);
+  options = {};
+  options.truncation_voxels = 0.5;
+  EXPECT_NE(options.Validate().message().find("truncation_voxels"), std::string::npos);
+  options = {};
+  EXPECT_TRUE(options.Validate().ok());
+}
+
+}  // namespace
+}  // namespace paintbrush::map
