@@ -148,6 +148,8 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
 
   // 3. Projective update of every voxel in those leaves; leaves are disjoint, so no races.
   std::vector<uint32_t> updated(leaves.size(), 0);
+  std::vector<uint8_t> bricks(leaves.size(), 0);
+  const float surface_band = 0.5f * trunc;
   const Eigen::Matrix3f R_C_W = T_C_W.linear();
   const Eigen::Vector3f step_z = R_C_W.col(2) * voxel;
   const int width = cam.width, height = cam.height;
@@ -199,13 +201,25 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
           }
         }
         updated[i] = count;
+        if (count == 0) continue;
+        uint8_t mask = 0;
+        for (auto it = tsdf_leaf.cbeginValueOn(); it; ++it) {
+          if (std::abs(*it) < surface_band) mask |= 1 << BrickBit(static_cast<int>(it.pos()));
+        }
+        bricks[i] = mask;
       }
     });
   });
   for (size_t i = 0; i < leaves.size(); ++i) {
     if (updated[i] == 0) continue;
     summary.voxels_updated += updated[i];
-    grids_->dirty_leaves.insert(LeafKey(leaves[i].tsdf->origin()));
+    const uint64_t key = LeafKey(leaves[i].tsdf->origin());
+    grids_->dirty_leaves.insert(key);
+    if (bricks[i] != 0) {
+      grids_->surface_bricks[key] = bricks[i];
+    } else {
+      grids_->surface_bricks.erase(key);
+    }
   }
   ++grids_->frames_fused;
   summary.integrate_ms = watch.ElapsedMs();

@@ -101,7 +101,9 @@ class TileBoundsBuilder {
   TileBounds bounds_;
 };
 
-TileBounds ComputeTileBounds(const TsdfGrid& grid, const PinholeCamera& cam,
+TileBounds ComputeTileBounds(const TsdfGrid& grid,
+                             const std::unordered_map<uint64_t, uint8_t>& surface_bricks,
+                             const PinholeCamera& cam,
                              const Eigen::Isometry3f& T_C_W, float voxel, float near_clip,
                              float far_clip) {
   TileBoundsBuilder builder(cam, T_C_W, voxel, near_clip, far_clip);
@@ -114,7 +116,14 @@ TileBounds ComputeTileBounds(const TsdfGrid& grid, const PinholeCamera& cam,
       builder.AddIndexBox(it1->getNodeBoundingBox(), false, &visible);
       if (!visible) continue;
       for (auto leaf = it1->cbeginChildOn(); leaf; ++leaf) {
-        builder.AddIndexBox(leaf->getNodeBoundingBox(), true, &visible);
+        const auto found = surface_bricks.find(LeafKey(leaf->origin()));
+        if (found == surface_bricks.end()) continue;
+        for (int bit = 0; bit < 8; ++bit) {
+          if (!(found->second & (1 << bit))) continue;
+          const openvdb::Coord lo = leaf->origin().offsetBy(
+              (bit >> 2 & 1) * kBrickDim, (bit >> 1 & 1) * kBrickDim, (bit & 1) * kBrickDim);
+          builder.AddIndexBox(openvdb::CoordBBox(lo, lo.offsetBy(kBrickDim - 1)), true, &visible);
+        }
       }
     }
   }
@@ -133,12 +142,18 @@ inline bool Trilinear(const TsdfGrid::ConstAccessor& acc, const Eigen::Vector3f&
     // All eight corners in one leaf: read its buffer directly.
     const TsdfLeaf* leaf = acc.probeConstLeaf(openvdb::Coord(x, y, z));
     if (leaf == nullptr) return false;
-    const float* data = leaf->buffer().data();
-    for (int c = 0; c < 8; ++c) {
-      const int o = Offset(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1));
-      if (!leaf->isValueOn(o)) return false;
-      v[c] = data[o];
+    // The value mask holds 64 bits per x-slab (bit y*8 + z): test the 2x2 corners of both slabs.
+    const auto& mask = leaf->getValueMask();
+    const int shift = ((y & 7) << 3) | (z & 7);
+    constexpr uint64_t kCorners = 0x303;  // (y, z), (y, z+1), (y+1, z), (y+1, z+1)
+    if (((mask.getWord<uint64_t>(x & 7) >> shift) & kCorners) != kCorners ||
+        ((mask.getWord<uint64_t>((x & 7) + 1) >> shift) & kCorners) != kCorners) {
+      return false;
     }
+    const float* data = leaf->buffer().data();
+    const int o = Offset(x, y, z);
+    v[0] = data[o], v[1] = data[o + 64], v[2] = data[o + 8], v[3] = data[o + 72];
+    v[4] = data[o + 1], v[5] = data[o + 65], v[6] = data[o + 9], v[7] = data[o + 73];
   } else {
     for (int c = 0; c < 8; ++c) {
       if (!acc.probeValue(openvdb::Coord(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1)),
@@ -169,7 +184,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   const float min_weight = static_cast<float>(options.min_weight);
   const Eigen::Isometry3f T_W_C = T_W_C_d.cast<float>();
   const TileBounds tiles =
-      ComputeTileBounds(*grids_->tsdf, cam, T_W_C.inverse(), voxel, near_clip, far_clip);
+      ComputeTileBounds(*grids_->tsdf, grids_->surface_bricks, cam, T_W_C.inverse(), voxel, near_clip, far_clip);
 
   const float fx = static_cast<float>(cam.fx), fy = static_cast<float>(cam.fy);
   const float cx = static_cast<float>(cam.cx), cy = static_cast<float>(cam.cy);
@@ -189,18 +204,27 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
           const Eigen::Vector3f dir_C((u - cx) / fx, (v - cy) / fy, 1.0f);
           const float metres_per_t = dir_C.norm();
           const Eigen::Vector3f dir_i = R_W_C * dir_C * inv_voxel;  // index units per unit t
-          const float t_per_voxel = voxel / metres_per_t;
+          const float t_per_metre = 1.0f / metres_per_t;
+          const float t_per_voxel = voxel * t_per_metre;
           float t = std::max(near_clip, tiles.near[tile] - t_per_voxel);
           const float t_end = std::min(far_clip, tiles.far[tile] + t_per_voxel);
           float prev_t = -1.0f;  // last sample in front of the surface (observed, sdf > 0)
           float prev_sdf = 0.0f;
           float hit_t = 0.0f;
+          openvdb::Coord cached_origin(std::numeric_limits<int>::max());
+          const TsdfLeaf* leaf = nullptr;
+          const float* leaf_data = nullptr;
           while (t < t_end) {
             const Eigen::Vector3f p = origin_i + t * dir_i;
             const openvdb::Coord ijk(static_cast<int>(std::floor(p.x() + 0.5f)),
                                      static_cast<int>(std::floor(p.y() + 0.5f)),
                                      static_cast<int>(std::floor(p.z() + 0.5f)));
-            const TsdfLeaf* leaf = acc.probeConstLeaf(ijk);
+            const openvdb::Coord origin(ijk.x() & ~7, ijk.y() & ~7, ijk.z() & ~7);
+            if (origin != cached_origin) {
+              cached_origin = origin;
+              leaf = acc.probeConstLeaf(ijk);
+              leaf_data = leaf != nullptr ? leaf->buffer().data() : nullptr;
+            }
             if (leaf == nullptr) {
               // No leaf: jump to where the ray leaves this leaf-sized cell.
               float t_exit = std::numeric_limits<float>::max();
@@ -220,11 +244,11 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
               prev_t = -1.0f;
               continue;
             }
-            const float sdf = leaf->buffer().data()[offset];
+            const float sdf = leaf_data[offset];
             if (sdf > 0.0f) {
               prev_t = t;
               prev_sdf = sdf;
-              t += std::max(0.9f * std::min(sdf, trunc), 0.5f * voxel) / metres_per_t;
+              t += std::max(0.9f * std::min(sdf, trunc), 0.5f * voxel) * t_per_metre;
               continue;
             }
             if (prev_t < 0.0f) {  // entered the inside without seeing the front: a back face
@@ -250,7 +274,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
             for (int iter = 0; iter < 5 && f0 > 0.0f && f1 < 0.0f; ++iter) {
               tm = t0 + (t1 - t0) * f0 / (f0 - f1);
               const float fm = sample(tm, 0.0f);
-              if (fm == 0.0f) break;
+              if (std::abs(fm) < 1e-4f) break;  // within 0.1 mm
               if (fm > 0.0f) {
                 t0 = tm, f0 = fm;
                 if (side == 1) f1 *= 0.5f;

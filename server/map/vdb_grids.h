@@ -3,6 +3,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <unordered_map>
 #include <unordered_set>
 
 #include <openvdb/openvdb.h>
@@ -19,6 +20,12 @@ using TsdfLeaf = TsdfGrid::TreeType::LeafNodeType;
 using WeightLeaf = WeightGrid::TreeType::LeafNodeType;
 using ColourLeaf = ColourGrid::TreeType::LeafNodeType;
 constexpr int kLeafDim = TsdfLeaf::DIM;  // 8
+constexpr int kBrickDim = 4;              // surface bricks: 2x2x2 per leaf
+
+// Brick bit of a voxel offset within a leaf (offset = x << 6 | y << 3 | z).
+inline int BrickBit(int offset) {
+  return (((offset >> 8) & 1) << 2) | (((offset >> 5) & 1) << 1) | ((offset >> 2) & 1);
+}
 
 inline int32_t PackBgr(int b, int g, int r) { return (r << 16) | (g << 8) | b; }
 inline int UnpackB(int32_t c) { return c & 0xff; }
@@ -46,6 +53,10 @@ struct TsdfMap::Grids {
   WeightGrid::Ptr weight;
   ColourGrid::Ptr colour;
   std::unordered_set<uint64_t> dirty_leaves;  // LeafKey of leaves changed since TakeDirtyLeaves
+  // Per leaf, a bit per 4x4x4 brick (bit = (x>>2)<<2 | (y>>2)<<1 | (z>>2)) that holds the surface:
+  // an observed voxel within half the truncation of the zero crossing. The raycaster starts its
+  // rays at these bricks. Leaves without surface have no entry.
+  std::unordered_map<uint64_t, uint8_t> surface_bricks;
   uint64_t frames_fused = 0;
   std::unique_ptr<tbb::task_arena> arena;     // bounds the worker threads to num_threads
 };
