@@ -43,7 +43,7 @@ find_package(OpenVDB REQUIRED)
 
 include_directories(${CMAKE_SOURCE_DIR})
 
-add_subdirectory(proto)
+include(proto/protos.cmake)
 add_subdirectory(common)
 add_subdirectory(client)
 add_subdirectory(server)
