@@ -1,0 +1,459 @@
+#include "common/transport/dds_transport.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+#include <mutex>
+#include <type_traits>
+
+#include <dds/dds.h>
+
+#include "common/options.h"
+#include "envelope.h"  // idlc output for common/transport/envelope.idl
+
+namespace paintbrush::transport {
+namespace {
+
+static_assert(std::is_same_v<dds_entity_t, int32_t>, "the header stores handles as int32_t");
+
+constexpr int kMaxDomainId = 232;  // port numbers of higher domain ids overflow 16 bits
+
+// QoS of one stream, applied alike to its topic, writers and readers so that they always match.
+struct StreamQos {
+  const char* topic;
+  bool keep_all;
+  int32_t depth;                // keep-last depth per instance
+  bool transient_local;         // late readers get the writer's history
+  dds_duration_t lease;         // automatic liveliness lease, DDS_INFINITY for none
+  dds_duration_t max_blocking;  // how long Write may wait for readers to acknowledge
+};
+
+const StreamQos& QosOf(Stream stream) {
+  static const StreamQos kQos[] = {
+      {"pb_frames", false, 2, false, DDS_INFINITY, DDS_SECS(1)},
+      {"pb_commands", true, 0, false, DDS_INFINITY, DDS_SECS(2)},
+      {"pb_view_requests", false, 4, false, DDS_INFINITY, DDS_SECS(1)},
+      {"pb_views", false, 1, false, DDS_INFINITY, DDS_SECS(1)},
+      {"pb_status", false, 64, false, DDS_INFINITY, DDS_SECS(1)},
+      {"pb_server_stats", false, 1, true, static_cast<dds_duration_t>(kServerStatsLeaseS * 1e9),
+       DDS_SECS(1)},
+  };
+  return kQos[static_cast<int>(stream)];
+}
+
+// Owns a dds_qos_t.
+struct QosDeleter {
+  void operator()(dds_qos_t* qos) const { dds_delete_qos(qos); }
+};
+using QosPtr = std::unique_ptr<dds_qos_t, QosDeleter>;
+
+QosPtr MakeQos(Stream stream) {
+  const StreamQos& spec = QosOf(stream);
+  QosPtr qos(dds_create_qos());
+  dds_qset_reliability(qos.get(), DDS_RELIABILITY_RELIABLE, spec.max_blocking);
+  dds_qset_durability(
+      qos.get(), spec.transient_local ? DDS_DURABILITY_TRANSIENT_LOCAL : DDS_DURABILITY_VOLATILE);
+  if (spec.keep_all) {
+    // Resource limits stay unlimited: a reader that rejected a command would lose it. Memory is
+    // bounded by the writer instead, which blocks once too much is unacknowledged.
+    dds_qset_history(qos.get(), DDS_HISTORY_KEEP_ALL, 0);
+  } else {
+    dds_qset_history(qos.get(), DDS_HISTORY_KEEP_LAST, spec.depth);
+  }
+  dds_qset_liveliness(qos.get(), DDS_LIVELINESS_AUTOMATIC, spec.lease);
+  return qos;
+}
+
+QosPtr MakePartitionQos(const std::string& partition) {
+  QosPtr qos(dds_create_qos());
+  dds_qset_partition1(qos.get(), partition.c_str());
+  return qos;
+}
+
+dds_duration_t ToDuration(double seconds) {
+  if (!(seconds > 0)) return 0;            // also NaN
+  if (seconds > 1e9) return DDS_INFINITY;  // "forever"
+  return static_cast<dds_duration_t>(seconds * 1e9);
+}
+
+std::string DdsError(const char* call, dds_return_t rc) {
+  return std::string(call) + ": " + dds_strretcode(rc);
+}
+
+bool HasNul(const std::string& s) { return s.find('\0') != std::string::npos; }
+
+// Waits until `count_now()` >= `count`, waking on status changes of `entity` (whose status mask
+// selects the changes that matter). Waits in short slices so that another thread reading the same
+// status (which resets its trigger) delays this one by at most a slice.
+template <typename CountNow>
+bool WaitForCount(dds_entity_t entity, int count, double timeout_s, CountNow count_now) {
+  using Clock = std::chrono::steady_clock;
+  const auto deadline =
+      Clock::now() + std::chrono::nanoseconds(ToDuration(std::min(timeout_s, 1e6)));
+  const dds_entity_t waitset = dds_create_waitset(dds_get_participant(entity));
+  if (waitset < 0) return count_now() >= count;
+  dds_waitset_attach(waitset, entity, 0);
+  bool reached = false;
+  while (true) {
+    if (count_now() >= count) {
+      reached = true;
+      break;
+    }
+    const auto remaining = deadline - Clock::now();
+    if (remaining <= Clock::duration::zero()) break;
+    const dds_duration_t slice = std::min<dds_duration_t>(
+        DDS_MSECS(50), std::chrono::duration_cast<std::chrono::nanoseconds>(remaining).count());
+    dds_waitset_wait(waitset, nullptr, 0, slice);
+  }
+  dds_delete(waitset);
+  return reached;
+}
+
+// One Cyclone domain per domain id and process, shared by the Participants on it. Cyclone refuses
+// to create a domain twice, and deleting a domain deletes every participant in it, so the first
+// Participant creates it and the last one deletes it.
+struct SharedDomain {
+  dds_entity_t domain = 0;
+  int users = 0;
+  std::string config;  // what it was created from
+};
+
+std::mutex& DomainsMutex() {
+  static std::mutex mutex;
+  return mutex;
+}
+// Guarded by DomainsMutex(): the domains Participants hold, by domain id.
+std::map<int, SharedDomain>& Domains() {
+  static auto* domains = new std::map<int, SharedDomain>();  // never destroyed: used at exit
+  return *domains;
+}
+
+Status AcquireDomain(int domain_id, const std::string& config, const std::string& origin) {
+  const std::string name = "DDS domain " + std::to_string(domain_id);
+  std::lock_guard<std::mutex> lock(DomainsMutex());
+  auto it = Domains().find(domain_id);
+  if (it != Domains().end()) {
+    if (it->second.config != config) {
+      return Status(StatusCode::kInvalidArgument, name + " is already open in this process with " +
+                                                      it->second.config + ", not " + origin);
+    }
+    ++it->second.users;
+    return Status::Ok();
+  }
+  const dds_entity_t domain =
+      dds_create_domain(static_cast<dds_domainid_t>(domain_id), config.c_str());
+  if (domain == DDS_RETCODE_PRECONDITION_NOT_MET) {
+    return Status(StatusCode::kInvalidArgument,
+                  name + " was created in this process outside paintbrush::transport");
+  }
+  if (domain < 0) {
+    return Status(StatusCode::kInvalidArgument,
+                  name + ": Cyclone DDS rejected the config from " + origin + " (" +
+                      DdsError("dds_create_domain", domain) + "); it printed why on stderr");
+  }
+  Domains()[domain_id] = SharedDomain{domain, 1, config};
+  return Status::Ok();
+}
+
+void ReleaseDomain(int domain_id) {
+  std::lock_guard<std::mutex> lock(DomainsMutex());
+  auto it = Domains().find(domain_id);
+  if (it == Domains().end()) return;
+  if (--it->second.users == 0) {
+    dds_delete(it->second.domain);
+    Domains().erase(it);
+  }
+}
+
+// The config string for dds_create_domain and a name for it in messages.
+Status ResolveConfig(const std::string& config_path, std::string* config, std::string* origin) {
+  std::string path = config_path;
+  if (path.empty()) {
+    if (const char* uri = std::getenv("CYCLONEDDS_URI"); uri != nullptr && *uri != '\0') {
+      *config = uri;
+      *origin = "$CYCLONEDDS_URI";
+      return Status::Ok();
+    }
+    path = ProjectRoot() + "/deploy/cyclonedds-loopback.xml";
+  }
+  std::error_code error;
+  const std::filesystem::path absolute = std::filesystem::absolute(path, error);
+  if (error || !std::ifstream(absolute).good() || std::filesystem::is_directory(absolute, error)) {
+    return Status(StatusCode::kNotFound, "cannot read Cyclone DDS config file '" + path + "'");
+  }
+  // Cyclone reads a comma-separated list of URIs and XML fragments.
+  if (absolute.string().find(',') != std::string::npos) {
+    return Status(StatusCode::kInvalidArgument,
+                  "Cyclone DDS config path must not contain ',': '" + path + "'");
+  }
+  *config = "file://" + absolute.string();
+  *origin = absolute.string();
+  return Status::Ok();
+}
+
+}  // namespace
+
+bool IsKnownKind(int32_t kind) {
+  return kind >= static_cast<int32_t>(MessageKind::kDepthFrame) &&
+         kind <= static_cast<int32_t>(MessageKind::kCommand);
+}
+
+const char* KindName(MessageKind kind) {
+  switch (kind) {
+    case MessageKind::kDepthFrame: return "DEPTH_FRAME";
+    case MessageKind::kViewRequest: return "VIEW_REQUEST";
+    case MessageKind::kRaycastView: return "RAYCAST_VIEW";
+    case MessageKind::kStatus: return "STATUS";
+    case MessageKind::kServerStats: return "SERVER_STATS";
+    case MessageKind::kCommand: return "COMMAND";
+  }
+  return "UNKNOWN";
+}
+
+const char* StreamTopicName(Stream stream) { return QosOf(stream).topic; }
+
+Stream StreamOfKind(MessageKind kind) {
+  switch (kind) {
+    case MessageKind::kDepthFrame: return Stream::kFrames;
+    case MessageKind::kViewRequest: return Stream::kViewRequests;
+    case MessageKind::kRaycastView: return Stream::kViews;
+    case MessageKind::kStatus: return Stream::kStatus;
+    case MessageKind::kServerStats: return Stream::kServerStats;
+    case MessageKind::kCommand: return Stream::kCommands;
+  }
+  return Stream::kCommands;
+}
+
+// ---------------------------------------------------------------------------------------------
+// Participant
+
+Result<std::unique_ptr<Participant>> Participant::Create(int domain_id,
+                                                         const std::string& config_path) {
+  if (domain_id < 0 || domain_id > kMaxDomainId) {
+    return Result<std::unique_ptr<Participant>>(
+        StatusCode::kInvalidArgument, "DDS domain id " + std::to_string(domain_id) +
+                                          " is outside 0.." + std::to_string(kMaxDomainId));
+  }
+  std::string config, origin;
+  if (Status status = ResolveConfig(config_path, &config, &origin); !status.ok()) return status;
+  if (Status status = AcquireDomain(domain_id, config, origin); !status.ok()) return status;
+
+  // From here the destructor releases whatever was acquired.
+  std::unique_ptr<Participant> participant(new Participant(domain_id, origin));
+  participant->shares_domain_ = true;
+  participant->participant_ =
+      dds_create_participant(static_cast<dds_domainid_t>(domain_id), nullptr, nullptr);
+  if (participant->participant_ < 0) {
+    const dds_return_t rc = participant->participant_;
+    participant->participant_ = 0;
+    return Status(StatusCode::kUnavailable, DdsError("dds_create_participant", rc));
+  }
+  for (int i = 0; i < kStreamCount; ++i) {
+    const Stream stream = static_cast<Stream>(i);
+    QosPtr qos = MakeQos(stream);
+    const dds_entity_t topic =
+        dds_create_topic(participant->participant_, &paintbrush_wire_Envelope_desc,
+                         StreamTopicName(stream), qos.get(), nullptr);
+    if (topic < 0) {
+      return Status(StatusCode::kInternal, std::string("topic ") + StreamTopicName(stream) + ": " +
+                                               DdsError("dds_create_topic", topic));
+    }
+    participant->topics_[i] = topic;
+  }
+  return participant;
+}
+
+Participant::~Participant() {
+  if (participant_ > 0) dds_delete(participant_);  // and with it topics, writers and readers
+  if (shares_domain_) ReleaseDomain(domain_id_);
+}
+
+int32_t Participant::TopicOf(Stream stream) const { return topics_[static_cast<int>(stream)]; }
+
+// ---------------------------------------------------------------------------------------------
+// EnvelopeWriter
+
+Result<std::unique_ptr<EnvelopeWriter>> EnvelopeWriter::Create(const Participant& participant,
+                                                               Stream stream,
+                                                               const std::string& partition) {
+  if (HasNul(partition)) {
+    return Result<std::unique_ptr<EnvelopeWriter>>(StatusCode::kInvalidArgument,
+                                                   "DDS partition contains a NUL byte");
+  }
+  QosPtr publisher_qos = MakePartitionQos(partition);
+  const dds_entity_t publisher =
+      dds_create_publisher(participant.participant_, publisher_qos.get(), nullptr);
+  if (publisher < 0) {
+    return Status(StatusCode::kUnavailable, DdsError("dds_create_publisher", publisher));
+  }
+  QosPtr qos = MakeQos(stream);
+  const dds_entity_t writer =
+      dds_create_writer(publisher, participant.TopicOf(stream), qos.get(), nullptr);
+  if (writer < 0) {
+    dds_delete(publisher);
+    return Status(StatusCode::kInternal, DdsError("dds_create_writer", writer));
+  }
+  // Waitsets that the writer is attached to wake on matching changes only.
+  dds_set_status_mask(writer, DDS_PUBLICATION_MATCHED_STATUS);
+  return std::unique_ptr<EnvelopeWriter>(new EnvelopeWriter(stream, publisher, writer));
+}
+
+EnvelopeWriter::~EnvelopeWriter() { dds_delete(publisher_); }
+
+Status EnvelopeWriter::Write(const Envelope& envelope) {
+  if (HasNul(envelope.session_id) || HasNul(envelope.client_id)) {
+    return Status(StatusCode::kInvalidArgument, "envelope ids must not contain NUL bytes");
+  }
+  if (envelope.payload.size() >= std::numeric_limits<uint32_t>::max()) {
+    return Status(StatusCode::kInvalidArgument,
+                  "payload of " + std::to_string(envelope.payload.size()) + " bytes is too large");
+  }
+  // The sample borrows the strings' memory: Cyclone serializes straight from it and frees nothing
+  // (_release = false), so the payload is copied once, into the serialized message.
+  paintbrush_wire_Envelope sample{};
+  sample.session_id = const_cast<char*>(envelope.session_id.c_str());
+  sample.client_id = const_cast<char*>(envelope.client_id.c_str());
+  sample.seq = envelope.seq;
+  sample.stamp_ns = envelope.stamp_ns;
+  sample.kind = envelope.kind;
+  sample.payload._length = static_cast<uint32_t>(envelope.payload.size());
+  sample.payload._maximum = sample.payload._length;
+  sample.payload._buffer = reinterpret_cast<uint8_t*>(const_cast<char*>(envelope.payload.data()));
+  sample.payload._release = false;
+  const dds_return_t rc = dds_write(writer_, &sample);
+  if (rc == DDS_RETCODE_OK) return Status::Ok();
+  if (rc == DDS_RETCODE_TIMEOUT) {
+    return Status(StatusCode::kTimeout, std::string("write to ") + StreamTopicName(stream_) +
+                                            " blocked too long: readers are not acknowledging");
+  }
+  // A bad handle, or no DDS at all (precondition): the participant was deleted before the writer.
+  if (rc == DDS_RETCODE_BAD_PARAMETER || rc == DDS_RETCODE_ALREADY_DELETED ||
+      rc == DDS_RETCODE_PRECONDITION_NOT_MET) {
+    return Status(StatusCode::kUnavailable, DdsError("dds_write", rc) + " (participant deleted?)");
+  }
+  return Status(StatusCode::kInternal, DdsError("dds_write", rc));
+}
+
+int EnvelopeWriter::MatchedReaders() const {
+  dds_publication_matched_status_t status{};
+  if (dds_get_publication_matched_status(writer_, &status) < 0) return 0;
+  return static_cast<int>(status.current_count);
+}
+
+bool EnvelopeWriter::WaitForReaders(int count, double timeout_s) {
+  return WaitForCount(writer_, count, timeout_s, [this] { return MatchedReaders(); });
+}
+
+Status EnvelopeWriter::Flush(double timeout_s) {
+  const dds_return_t rc = dds_wait_for_acks(writer_, ToDuration(timeout_s));
+  if (rc == DDS_RETCODE_OK) return Status::Ok();
+  if (rc == DDS_RETCODE_TIMEOUT) {
+    return Status(StatusCode::kTimeout, std::string("readers of ") + StreamTopicName(stream_) +
+                                            " did not acknowledge everything in time");
+  }
+  return Status(StatusCode::kUnavailable, DdsError("dds_wait_for_acks", rc));
+}
+
+// ---------------------------------------------------------------------------------------------
+// EnvelopeReader
+
+Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant& participant,
+                                                               Stream stream,
+                                                               const std::string& partition,
+                                                               const std::string& only_client_id) {
+  if (HasNul(partition) || HasNul(only_client_id)) {
+    return Result<std::unique_ptr<EnvelopeReader>>(
+        StatusCode::kInvalidArgument, "DDS partition or client id filter contains a NUL byte");
+  }
+  QosPtr subscriber_qos = MakePartitionQos(partition);
+  const dds_entity_t subscriber =
+      dds_create_subscriber(participant.participant_, subscriber_qos.get(), nullptr);
+  if (subscriber < 0) {
+    return Status(StatusCode::kUnavailable, DdsError("dds_create_subscriber", subscriber));
+  }
+  QosPtr qos = MakeQos(stream);
+  const dds_entity_t reader =
+      dds_create_reader(subscriber, participant.TopicOf(stream), qos.get(), nullptr);
+  if (reader < 0) {
+    dds_delete(subscriber);
+    return Status(StatusCode::kInternal, DdsError("dds_create_reader", reader));
+  }
+  // Attached to a waitset, the reader itself wakes on matching changes only; data is waited for
+  // with a read condition.
+  dds_set_status_mask(reader, DDS_SUBSCRIPTION_MATCHED_STATUS);
+  const dds_entity_t condition = dds_create_readcondition(reader, DDS_ANY_STATE);
+  if (condition < 0) {
+    dds_delete(subscriber);
+    return Status(StatusCode::kInternal, DdsError("dds_create_readcondition", condition));
+  }
+  return std::unique_ptr<EnvelopeReader>(
+      new EnvelopeReader(stream, subscriber, reader, condition, only_client_id));
+}
+
+EnvelopeReader::~EnvelopeReader() { dds_delete(subscriber_); }
+
+std::vector<Envelope> EnvelopeReader::Take(size_t max) {
+  constexpr size_t kBatch = 64;
+  std::vector<Envelope> taken;
+  while (taken.size() < max) {
+    const size_t want = std::min(kBatch, max - taken.size());
+    void* samples[kBatch] = {};  // samples[0] == nullptr: Cyclone lends the sample memory
+    dds_sample_info_t infos[kBatch];
+    const dds_return_t n = dds_take(reader_, samples, infos, want, static_cast<uint32_t>(want));
+    if (n <= 0) break;
+    for (dds_return_t i = 0; i < n; ++i) {
+      if (!infos[i].valid_data) continue;  // instance state change (writer gone), no envelope
+      const auto* sample = static_cast<const paintbrush_wire_Envelope*>(samples[i]);
+      const char* client_id = sample->client_id != nullptr ? sample->client_id : "";
+      if (!only_client_id_.empty() && only_client_id_ != client_id) {
+        discarded_.fetch_add(1, std::memory_order_relaxed);
+        continue;
+      }
+      Envelope& envelope = taken.emplace_back();
+      envelope.session_id = sample->session_id != nullptr ? sample->session_id : "";
+      envelope.client_id = client_id;
+      envelope.seq = sample->seq;
+      envelope.stamp_ns = sample->stamp_ns;
+      envelope.kind = sample->kind;
+      if (sample->payload._buffer != nullptr) {
+        envelope.payload.assign(reinterpret_cast<const char*>(sample->payload._buffer),
+                                sample->payload._length);
+      }
+    }
+    dds_return_loan(reader_, samples, n);
+    if (static_cast<size_t>(n) < want) break;  // the cache is empty
+  }
+  return taken;
+}
+
+bool EnvelopeReader::WaitForData(double timeout_s) {
+  // A waitset per call keeps concurrent waits independent; the read condition is shared.
+  const dds_entity_t waitset = dds_create_waitset(dds_get_participant(reader_));
+  if (waitset < 0) return false;
+  dds_waitset_attach(waitset, read_condition_, 0);
+  const dds_return_t triggered = dds_waitset_wait(waitset, nullptr, 0, ToDuration(timeout_s));
+  dds_delete(waitset);
+  return triggered > 0;
+}
+
+int EnvelopeReader::MatchedWriters() const {
+  dds_subscription_matched_status_t status{};
+  if (dds_get_subscription_matched_status(reader_, &status) < 0) return 0;
+  return static_cast<int>(status.current_count);
+}
+
+bool EnvelopeReader::WaitForWriters(int count, double timeout_s) {
+  return WaitForCount(reader_, count, timeout_s, [this] { return MatchedWriters(); });
+}
+
+int EnvelopeReader::AliveWriters() const {
+  dds_liveliness_changed_status_t status{};
+  if (dds_get_liveliness_changed_status(reader_, &status) < 0) return 0;
+  return static_cast<int>(status.alive_count);
+}
+
+}  // namespace paintbrush::transport

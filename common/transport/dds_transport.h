@@ -1,0 +1,191 @@
+// The DDS transport: envelopes (ids, sequence number, stamp, kind, protobuf payload) carried over
+// Cyclone DDS, one topic per stream, with QoS chosen for what each stream carries. Plain C++ over
+// the Cyclone C API; no DDS type appears here, so only dds_transport.cc includes dds/dds.h.
+//
+// Thread safety, once and precisely: Cyclone's C API may be called from any thread on any entity
+// concurrently, and the classes below keep no mutable state of their own besides an atomic
+// counter, so every method of every class is thread safe. Destruction is not: destroy an object
+// only when no other thread uses it. Destroy writers and readers before their Participant; if the
+// participant goes first (it deletes its DDS children), their calls fail cleanly (UNAVAILABLE,
+// false, empty) instead of crashing.
+#pragma once
+
+#include <atomic>
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "common/status.h"
+
+namespace paintbrush::transport {
+
+// What an envelope's payload is. The wire value is the int32 `kind` of the envelope.
+enum class MessageKind : int32_t {
+  kDepthFrame = 1,   // proto DepthFrame, client -> server
+  kViewRequest = 2,  // proto ViewRequest, client -> server
+  kRaycastView = 3,  // proto RaycastView, server -> client
+  kStatus = 4,       // proto Status (errors, acknowledgements), server -> client
+  kServerStats = 5,  // proto ServerStats, server -> everyone
+  kCommand = 6,      // labels, strokes, train, ... (proto to come), client -> server
+};
+
+// True for the values of MessageKind; the network can send any int32.
+bool IsKnownKind(int32_t kind);
+// "DEPTH_FRAME", "VIEW_REQUEST", ...; "UNKNOWN" for a value outside the enum.
+const char* KindName(MessageKind kind);
+
+// One message on the wire. Value type. The instance key is (session_id, client_id): keep-last
+// histories are per client of a session. Ids may not contain NUL bytes (DDS strings are C strings).
+struct Envelope {
+  std::string session_id, client_id;
+  uint64_t seq = 0;      // per writer and stream, increasing
+  int64_t stamp_ns = 0;  // sender's clock when the payload was made
+  int32_t kind = 0;      // a MessageKind, unchecked (the receiver validates)
+  std::string payload;   // serialized protobuf message, bytes
+};
+
+// The DDS topics. QoS per stream (writer and reader agree, all reliable):
+//   kFrames        keep-last 2 per instance, volatile: a slow server fuses the latest frames.
+//   kCommands      keep-all, volatile: commands and strokes are never dropped; a reader keeps
+//                  every one until taken, and a writer whose readers do not acknowledge blocks in
+//                  Write, then times out.
+//   kViewRequests  keep-last 4 per instance, volatile.
+//   kViews         keep-last 1 per instance, volatile: a client only wants its newest view.
+//   kStatus        keep-last 64 per instance, volatile: error replies survive short bursts.
+//   kServerStats   keep-last 1, transient-local (a late reader gets the last one), automatic
+//                  liveliness with a 3 s lease: AliveWriters() drops when the server is gone.
+// Volatile readers miss what was written before they matched: wait for matching first.
+enum class Stream { kFrames, kCommands, kViewRequests, kViews, kStatus, kServerStats };
+
+// The DDS topic name of a stream, e.g. "pb_frames".
+const char* StreamTopicName(Stream stream);
+// The stream that carries a kind (kDepthFrame -> kFrames, ...).
+Stream StreamOfKind(MessageKind kind);
+
+// DDS partition of the one map tile served today; tiles of a larger map will be "tile-<id>".
+inline constexpr char kDefaultPartition[] = "tile-0";
+// Lease of the server stats writer: a reader sees AliveWriters() fall this long after a crash.
+inline constexpr double kServerStatsLeaseS = 3.0;
+
+// A DDS domain participant with the Paintbrush topics created on it. Thread safe (immutable after
+// creation). Several participants on one domain id in one process share one Cyclone domain (and
+// its config), which is created with the first and deleted with the last.
+class Participant {
+ public:
+  // `domain_id` in 0..232. `config_path`: a Cyclone DDS XML file; empty means $CYCLONEDDS_URI if
+  // set (passed to Cyclone as is), else ProjectRoot() + "/deploy/cyclonedds-loopback.xml".
+  // NOT_FOUND when the file cannot be read, INVALID_ARGUMENT for a bad domain id, a config Cyclone
+  // rejects (its reasons go to stderr), or a config other than the one this process already uses
+  // for that domain.
+  static Result<std::unique_ptr<Participant>> Create(int domain_id,
+                                                     const std::string& config_path = "");
+  ~Participant();
+  Participant(const Participant&) = delete;
+  Participant& operator=(const Participant&) = delete;
+
+  int domain_id() const { return domain_id_; }
+  // Where the config came from ("/.../deploy/cyclonedds-loopback.xml" or "$CYCLONEDDS_URI").
+  const std::string& config_origin() const { return config_origin_; }
+
+ private:
+  friend class EnvelopeWriter;
+  friend class EnvelopeReader;
+  Participant(int domain_id, std::string config_origin)
+      : domain_id_(domain_id), config_origin_(std::move(config_origin)) {}
+  int32_t TopicOf(Stream stream) const;
+
+  const int domain_id_;
+  const std::string config_origin_;
+  bool shares_domain_ = false;  // holds a reference on the process-wide domain of domain_id_
+  int32_t participant_ = 0;     // dds_entity_t
+  static constexpr int kStreamCount = 6;
+  int32_t topics_[kStreamCount] = {};  // dds_entity_t per Stream, children of participant_
+};
+
+// Writes envelopes to one stream in one partition. Thread safe (concurrent Writes are serialized
+// by Cyclone; each is delivered whole).
+class EnvelopeWriter {
+ public:
+  // Destroy the writer before `participant`.
+  static Result<std::unique_ptr<EnvelopeWriter>> Create(
+      const Participant& participant, Stream stream,
+      const std::string& partition = kDefaultPartition);
+  ~EnvelopeWriter();
+  EnvelopeWriter(const EnvelopeWriter&) = delete;
+  EnvelopeWriter& operator=(const EnvelopeWriter&) = delete;
+
+  // Serializes and sends `envelope` (the payload is not copied before serialization). Blocks while
+  // reliable readers have not acknowledged enough earlier data, up to the stream's blocking time
+  // (1 s, 2 s for commands), then gives TIMEOUT. INVALID_ARGUMENT for ids with NUL bytes or a
+  // payload of 4 GiB or more. Writing with no reader matched succeeds and reaches nobody.
+  Status Write(const Envelope& envelope);
+  // Waits until at least `count` readers match (publication matched); false on timeout.
+  bool WaitForReaders(int count, double timeout_s);
+  int MatchedReaders() const;
+  // Waits until every matched reader has acknowledged everything written so far: it has reached
+  // the readers' processes and enters their caches moments later at most. TIMEOUT otherwise. Use
+  // before exiting so that commands are not lost with the process.
+  Status Flush(double timeout_s);
+  Stream stream() const { return stream_; }
+
+ private:
+  EnvelopeWriter(Stream stream, int32_t publisher, int32_t writer)
+      : stream_(stream), publisher_(publisher), writer_(writer) {}
+
+  const Stream stream_;
+  const int32_t publisher_;  // dds_entity_t, owns writer_
+  const int32_t writer_;     // dds_entity_t
+};
+
+// Takes envelopes from one stream in one partition (DDS partition names; wildcards such as
+// "tile-*" match several). Thread safe; concurrent Takes split the samples between them.
+class EnvelopeReader {
+ public:
+  // Destroy the reader before `participant`. A non-empty `only_client_id` keeps only envelopes of
+  // that client: the others are taken from DDS and discarded (counted in DiscardedByFilter()).
+  static Result<std::unique_ptr<EnvelopeReader>> Create(
+      const Participant& participant, Stream stream,
+      const std::string& partition = kDefaultPartition, const std::string& only_client_id = "");
+  ~EnvelopeReader();
+  EnvelopeReader(const EnvelopeReader&) = delete;
+  EnvelopeReader& operator=(const EnvelopeReader&) = delete;
+
+  // Removes up to `max` envelopes from the reader's cache and returns them. Within one
+  // (session_id, client_id) they come in the order written; across instances in no set order.
+  // Empty when nothing is there; never blocks.
+  std::vector<Envelope> Take(size_t max = 64);
+  // Blocks until the reader's cache holds something or `timeout_s` passes (false then). Wakes for
+  // anything Take removes, so with a client filter, or when a writer goes away (an instance state
+  // change carries no envelope), the next Take can be empty: take, then wait again.
+  bool WaitForData(double timeout_s);
+  // Waits until at least `count` writers match (subscription matched); false on timeout.
+  bool WaitForWriters(int count, double timeout_s);
+  int MatchedWriters() const;
+  // Matched writers whose liveliness lease has not run out. Only kServerStats has a finite lease;
+  // for other streams this equals the writers that are discovered and not deleted.
+  int AliveWriters() const;
+  // Envelopes of other clients dropped by the `only_client_id` filter so far.
+  uint64_t DiscardedByFilter() const { return discarded_.load(std::memory_order_relaxed); }
+  Stream stream() const { return stream_; }
+
+ private:
+  EnvelopeReader(Stream stream, int32_t subscriber, int32_t reader, int32_t read_condition,
+                 std::string only_client_id)
+      : stream_(stream),
+        subscriber_(subscriber),
+        reader_(reader),
+        read_condition_(read_condition),
+        only_client_id_(std::move(only_client_id)) {}
+
+  const Stream stream_;
+  const int32_t subscriber_;      // dds_entity_t, owns reader_
+  const int32_t reader_;          // dds_entity_t, owns read_condition_
+  const int32_t read_condition_;  // dds_entity_t: any sample in the reader's cache
+  const std::string only_client_id_;
+  std::atomic<uint64_t> discarded_{0};
+};
+
+}  // namespace paintbrush::transport
