@@ -1,0 +1,44 @@
+#include "client/frame_source.h"
+
+#include "client/room_source.h"
+#include "client/seven_scenes_source.h"
+#include "common/options.h"
+
+namespace paintbrush::client {
+
+Result<std::unique_ptr<FrameSource>> CreateFrameSource(const proto::SourceOptions& options) {
+  if (options.max_frames() < 0) {
+    return Status(StatusCode::kInvalidArgument, "source max_frames must be ≥ 0 (0: all), got " +
+                                                    std::to_string(options.max_frames()));
+  }
+  const auto max_frames = static_cast<uint64_t>(options.max_frames());
+  const std::string kind = options.kind().empty() ? "room" : options.kind();
+
+  if (kind == "room") {
+    if (options.width() < 0 || options.height() < 0 || options.focal_px() < 0) {
+      return Status(StatusCode::kInvalidArgument,
+                    "room source: width, height and focal_px must be positive (0: default)");
+    }
+    const PinholeCamera camera = RoomCamera(options.width() == 0 ? 640 : options.width(),
+                                            options.height() == 0 ? 480 : options.height(),
+                                            options.focal_px() == 0 ? 525.0 : options.focal_px());
+    if (Status s = ValidateCamera(camera); !s.ok()) {
+      return Status(StatusCode::kInvalidArgument, "room source: " + s.message());
+    }
+    const uint32_t seed = options.seed() == 0 ? 1 : options.seed();
+    return std::unique_ptr<FrameSource>(std::make_unique<RoomSource>(camera, seed, max_frames));
+  }
+
+  if (kind == "7scenes") {
+    const std::string dir =
+        DataPath(options.dataset_dir().empty() ? "rgbd/7scenes-chess-50" : options.dataset_dir());
+    Result<std::unique_ptr<SevenScenesSource>> source = SevenScenesSource::Open(dir, max_frames);
+    if (!source.ok()) return source.status();
+    return std::unique_ptr<FrameSource>(std::move(source).value());
+  }
+
+  return Status(StatusCode::kInvalidArgument,
+                "unknown source kind \"" + kind + "\" (expected \"room\" or \"7scenes\")");
+}
+
+}  // namespace paintbrush::client
