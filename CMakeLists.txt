@@ -27,9 +27,11 @@ option(PAINTBRUSH_BUILD_TESTS "Build unit, integration and scenario tests" ON)
 # Warnings are applied per target (private), so third-party headers are not affected.
 add_library(paintbrush_warnings INTERFACE)
 target_compile_options(paintbrush_warnings INTERFACE -Wall -Wextra)
-add_library(paintbrush_optimise INTERFACE)
 # The machine the service runs on is the machine it is built on (backpack, CI): use its ISA.
-target_compile_options(paintbrush_optimise INTERFACE $<$<CONFIG:Release>:-O3 -march=native>)
+# Applied to every target alike: Eigen's alignment (and so the layout of structs holding Eigen
+# types) depends on the ISA, so mixing flags across translation units breaks the ABI.
+add_compile_options($<$<CONFIG:Release>:-O3> $<$<CONFIG:Release>:-march=native>)
+add_library(paintbrush_optimise INTERFACE)  # kept as a seam for per-target tuning
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -42,6 +44,9 @@ list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
 find_package(OpenVDB REQUIRED)
 
 include_directories(${CMAKE_SOURCE_DIR})
+if(PAINTBRUSH_BUILD_TESTS)
+  enable_testing()
+endif()
 
 include(proto/protos.cmake)
 add_subdirectory(common)
