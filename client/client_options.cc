@@ -1,0 +1,57 @@
+#include "client/client_options.h"
+
+#include <cstdlib>
+
+#include "common/options.h"
+
+namespace paintbrush::client {
+namespace {
+constexpr char kDefaultClientOptionsText[] = R"pb(
+  transport { domain_id: 0 partition: "tile-0" max_payload_bytes: 33554432 }
+  source {
+    kind: "room"
+    dataset_dir: "rgbd/7scenes-chess-50"
+    max_frames: 0
+    width: 640
+    height: 480
+    focal_px: 525
+    seed: 1
+  }
+  client_id: "glasses-1"
+  session_id: "session-1"
+  rate_hz: 15
+  run_for_s: 0
+  view_every: 1
+  view_encoding: IMAGE_PNG
+  view_out_dir: ""
+  depth_png: true
+  colour_jpeg: true
+  connect_timeout_s: 10
+)pb";
+}  // namespace
+
+proto::ClientOptions DefaultClientOptions() {
+  proto::ClientOptions options;
+  if (!MergeOptionsText(kDefaultClientOptionsText, "built-in client defaults", &options).ok()) {
+    std::abort();  // a bug in the constant above, caught by every test
+  }
+  return options;
+}
+
+Status ValidateClientOptions(const proto::ClientOptions& o) {
+  const auto bad = [](const std::string& field, const std::string& why) {
+    return Status(StatusCode::kInvalidArgument, "client option " + field + " " + why);
+  };
+  if (o.transport().domain_id() < 0 || o.transport().domain_id() > 232)
+    return bad("transport.domain_id", "must be in 0..232");
+  if (o.client_id().empty()) return bad("client_id", "must not be empty");
+  if (o.session_id().empty()) return bad("session_id", "must not be empty");
+  if (!(o.rate_hz() >= 0 && o.rate_hz() <= 1000)) return bad("rate_hz", "must be in [0, 1000]");
+  if (!(o.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
+  if (o.view_every() < 0) return bad("view_every", "must be >= 0");
+  if (!(o.connect_timeout_s() > 0)) return bad("connect_timeout_s", "must be > 0");
+  if (o.source().max_frames() < 0) return bad("source.max_frames", "must be >= 0");
+  return Status::Ok();
+}
+
+}  // namespace paintbrush::client

@@ -1,0 +1,13 @@
+// paintbrush-client options: built-in defaults (the values in deploy/client.pbtxt) and checks.
+#pragma once
+
+#include "common/status.h"
+#include "proto/client_options.pb.h"
+
+namespace paintbrush::client {
+
+proto::ClientOptions DefaultClientOptions();
+// INVALID_ARGUMENT naming the field when a value is out of range.
+Status ValidateClientOptions(const proto::ClientOptions& options);
+
+}  // namespace paintbrush::client

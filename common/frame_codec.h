@@ -1,0 +1,47 @@
+// Conversions at the network edge between wire messages (proto/) and in-memory types, with the
+// validation that keeps bad client data out of the map. Thread safe (pure functions).
+#pragma once
+
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include "common/geometry.h"
+#include "common/rgbd_frame.h"
+#include "common/status.h"
+#include "proto/frame.pb.h"
+#include "proto/geometry.pb.h"
+#include "proto/view.pb.h"
+
+namespace paintbrush {
+
+Result<PinholeCamera> CameraFromProto(const proto::CameraIntrinsics& intrinsics);
+proto::CameraIntrinsics CameraToProto(const PinholeCamera& camera);
+Result<Eigen::Isometry3d> PoseFromProto(const proto::RigidTransform& pose);
+proto::RigidTransform PoseToProto(const Eigen::Isometry3d& T);
+
+// How a frame is put on the wire.
+struct FrameEncoding {
+  bool depth_png = true;    // 16-bit PNG in depth_scale_m units; false: raw uint16
+  bool colour_jpeg = true;  // JPEG; false: raw BGR
+  int jpeg_quality = 90;
+  double depth_scale_m = 0.001;
+};
+
+// Encodes a frame (depth quantised to depth_scale_m, values beyond uint16 become invalid).
+proto::DepthFrame FrameToProto(const RgbdFrame& frame, const FrameEncoding& encoding);
+
+// Decodes and validates a frame: UNKNOWN_ENCODING for an unspecified or unknown encoding,
+// UNPARSABLE_PAYLOAD for image bytes that do not decode, INVALID_FRAME_SIZE when sizes disagree
+// with the intrinsics, INVALID_POSE for a pose that is not a finite rigid transform.
+Result<RgbdFrame> FrameFromProto(const proto::DepthFrame& message);
+
+// View images on the wire (colour BGR8, depth in metres with 0 = no surface).
+Status EncodeViewImages(const cv::Mat& shaded_bgr, const cv::Mat& depth_m,
+                        proto::ImageEncoding encoding, proto::RaycastView* view);
+struct ViewImages {
+  cv::Mat shaded_bgr;  // CV_8UC3
+  cv::Mat depth_m;     // CV_32FC1, 0 = no surface
+};
+Result<ViewImages> DecodeViewImages(const proto::RaycastView& view);
+
+}  // namespace paintbrush

@@ -1,0 +1,253 @@
+#include "server/map_server.h"
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+
+#include "common/frame_codec.h"
+#include "common/options.h"
+
+namespace paintbrush::server {
+namespace {
+
+constexpr size_t kMaxIdLength = 128;
+
+Status CheckId(const std::string& id, const char* what) {
+  if (id.empty()) return {StatusCode::kMalformedEnvelope, std::string(what) + " is empty"};
+  if (id.size() > kMaxIdLength) {
+    return {StatusCode::kMalformedEnvelope,
+            std::string(what) + " is longer than " + std::to_string(kMaxIdLength) + " characters"};
+  }
+  for (unsigned char c : id) {
+    if (!std::isprint(c)) {
+      return {StatusCode::kMalformedEnvelope,
+              std::string(what) + " has a non-printable character"};
+    }
+  }
+  return Status::Ok();
+}
+
+constexpr char kDefaultServerOptionsText[] = R"pb(
+  transport { domain_id: 0 partition: "tile-0" max_payload_bytes: 33554432 }
+  map {
+    voxel_size_m: 0.04
+    truncation_voxels: 3.5
+    max_depth_m: 20
+    min_depth_m: 0.1
+    max_weight: 64
+    num_threads: 0
+  }
+  raycast { max_range_m: 20 min_weight: 1 }
+  stats_period_ms: 1000
+  max_frames_per_s_per_client: 60
+)pb";
+
+}  // namespace
+
+proto::ServerOptions DefaultServerOptions() {
+  proto::ServerOptions options;
+  const Status s = MergeOptionsText(kDefaultServerOptionsText, "built-in server defaults", &options);
+  if (!s.ok()) std::abort();  // a bug in the constant above, caught by every test
+  return options;
+}
+
+Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& in) {
+  map::TsdfMapOptions out;
+  out.voxel_size_m = in.voxel_size_m();
+  out.truncation_voxels = in.truncation_voxels();
+  out.max_depth_m = in.max_depth_m();
+  out.min_depth_m = in.min_depth_m();
+  out.max_weight = in.max_weight();
+  out.num_threads = in.num_threads();
+  if (Status s = out.Validate(); !s.ok()) return s;
+  return out;
+}
+
+Status ValidateServerOptions(const proto::ServerOptions& options) {
+  if (Result<map::TsdfMapOptions> m = MapOptionsFromProto(options.map()); !m.ok()) {
+    return m.status();
+  }
+  const auto bad = [](const std::string& field, const std::string& why) {
+    return Status(StatusCode::kInvalidArgument, "server option " + field + " " + why);
+  };
+  if (options.transport().domain_id() < 0 || options.transport().domain_id() > 232)
+    return bad("transport.domain_id", "must be in 0..232");
+  if (options.transport().max_payload_bytes() < 1024)
+    return bad("transport.max_payload_bytes", "must be at least 1024");
+  if (!(options.raycast().max_range_m() > 0 && options.raycast().max_range_m() <= 200))
+    return bad("raycast.max_range_m", "must be in (0, 200]");
+  if (!(options.raycast().min_weight() >= 0)) return bad("raycast.min_weight", "must be >= 0");
+  if (options.stats_period_ms() < 10) return bad("stats_period_ms", "must be at least 10");
+  if (!(options.max_frames_per_s_per_client() >= 0))
+    return bad("max_frames_per_s_per_client", "must be >= 0");
+  if (!(options.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
+  return Status::Ok();
+}
+
+MapServer::MapServer(const proto::ServerOptions& options)
+    : options_(options),
+      raycast_options_{options.raycast().max_range_m(), options.raycast().min_weight()},
+      started_(std::chrono::steady_clock::now()),
+      map_(std::make_unique<map::TsdfMap>(MapOptionsFromProto(options.map()).value())) {}
+
+Status MapServer::CheckClient(const ClientKey& who) {
+  if (Status s = CheckId(who.session_id, "session id"); !s.ok()) return Refuse(s);
+  if (Status s = CheckId(who.client_id, "client id"); !s.ok()) return Refuse(s);
+  std::lock_guard lock(clients_mutex_);
+  auto [it, inserted] = session_owner_.emplace(who.session_id, who.client_id);
+  if (!inserted && it->second != who.client_id) {
+    ++errors_[StatusCode::kClientIdMismatch];
+    return {StatusCode::kClientIdMismatch, "session '" + who.session_id + "' belongs to client '" +
+                                               it->second + "', not '" + who.client_id + "'"};
+  }
+  return Status::Ok();
+}
+
+void MapServer::CountError(StatusCode code) {
+  std::lock_guard lock(clients_mutex_);
+  ++errors_[code];
+}
+
+Status MapServer::Refuse(Status status) {
+  if (!status.ok()) CountError(status.code());
+  return status;
+}
+
+bool MapServer::AdmitFrame(const ClientKey& who) {
+  const double rate = options_.max_frames_per_s_per_client();
+  if (rate <= 0) return true;
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard lock(clients_mutex_);
+  auto [it, inserted] = buckets_.try_emplace(who.client_id);
+  Bucket& bucket = it->second;
+  const double burst = std::max(1.0, rate);  // one second's worth of frames
+  if (inserted) {
+    bucket.tokens = burst;
+  } else {
+    const double elapsed = std::chrono::duration<double>(now - bucket.refilled).count();
+    bucket.tokens = std::min(burst, bucket.tokens + elapsed * rate);
+  }
+  bucket.refilled = now;
+  if (bucket.tokens < 1.0) return false;
+  bucket.tokens -= 1.0;
+  return true;
+}
+
+FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame& message) {
+  FrameReply reply;
+  if (Status s = CheckClient(who); !s.ok()) {
+    reply.status = s;
+    return reply;
+  }
+  if (!AdmitFrame(who)) {
+    reply.status = Refuse({StatusCode::kRateLimited,
+                           "more than " + std::to_string(options_.max_frames_per_s_per_client()) +
+                               " frames per second; frame " +
+                               std::to_string(message.frame_index()) + " dropped"});
+    return reply;
+  }
+  Stopwatch decode_watch;
+  Result<RgbdFrame> frame = FrameFromProto(message);
+  if (!frame.ok()) {
+    reply.status = Refuse(frame.status());
+    return reply;
+  }
+  timings_.Add("decode", decode_watch.ElapsedMs());
+  {
+    std::unique_lock lock(map_mutex_);
+    Stopwatch fuse_watch;
+    const map::FusionSummary summary = map_->Fuse(*frame);
+    timings_.Add("fuse", fuse_watch.ElapsedMs());
+    timings_.Add("fuse_allocate", summary.allocate_ms);
+    timings_.Add("fuse_integrate", summary.integrate_ms);
+  }
+  if (message.want_view()) {
+    Result<proto::RaycastView> view =
+        Render(frame->camera, frame->T_W_C, proto::IMAGE_PNG, message.frame_index());
+    if (!view.ok()) {
+      reply.status = Refuse(view.status());
+      return reply;
+    }
+    view->set_after_frame(true);
+    reply.view = std::move(view).value();
+  }
+  return reply;
+}
+
+Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
+                                                 const proto::ViewRequest& request) {
+  if (Status s = CheckClient(who); !s.ok()) return s;
+  Result<PinholeCamera> camera = CameraFromProto(request.intrinsics());
+  if (!camera.ok()) return Refuse(camera.status());
+  Result<Eigen::Isometry3d> pose = PoseFromProto(request.t_w_c());
+  if (!pose.ok()) return Refuse(pose.status());
+  if (!proto::ImageEncoding_IsValid(request.encoding())) {
+    return Refuse({StatusCode::kUnknownEncoding,
+                   "view encoding " + std::to_string(request.encoding()) + " is unknown"});
+  }
+  return Render(*camera, *pose, request.encoding(), request.request_id());
+}
+
+Result<proto::RaycastView> MapServer::Render(const PinholeCamera& camera,
+                                             const Eigen::Isometry3d& T_W_C,
+                                             proto::ImageEncoding encoding, uint64_t request_id) {
+  map::RenderedView rendered;
+  uint64_t revision = 0;
+  Stopwatch watch;
+  {
+    std::shared_lock lock(map_mutex_);
+    rendered = map_->Raycast(camera, T_W_C, raycast_options_);
+    revision = map_->Stats().frames_fused;
+  }
+  const double raycast_ms = watch.ElapsedMs();
+  timings_.Add("raycast", raycast_ms);
+  proto::RaycastView view;
+  view.set_request_id(request_id);
+  *view.mutable_intrinsics() = CameraToProto(camera);
+  *view.mutable_t_w_c() = PoseToProto(T_W_C);
+  view.set_hit_fraction(static_cast<float>(rendered.hit_fraction));
+  view.set_raycast_ms(raycast_ms);
+  view.set_map_revision(revision);
+  Stopwatch encode_watch;
+  if (Status s = EncodeViewImages(rendered.shaded_bgr, rendered.depth_m, encoding, &view);
+      !s.ok()) {
+    return s;
+  }
+  timings_.Add("encode_view", encode_watch.ElapsedMs());
+  std::lock_guard lock(clients_mutex_);
+  ++views_rendered_;
+  return view;
+}
+
+proto::ServerStats MapServer::Stats() const {
+  proto::ServerStats stats;
+  {
+    std::shared_lock lock(map_mutex_);
+    const map::MapStats m = map_->Stats();
+    stats.set_frames_fused(m.frames_fused);
+    stats.set_active_voxels(m.active_voxels);
+    stats.set_leaf_nodes(m.leaf_nodes);
+    stats.set_memory_bytes(m.memory_bytes);
+  }
+  {
+    std::lock_guard lock(clients_mutex_);
+    stats.set_views_rendered(views_rendered_);
+    stats.set_clients_seen(session_owner_.size());
+    for (const auto& [code, count] : errors_) (*stats.mutable_errors())[StatusCodeName(code)] = count;
+  }
+  for (const auto& [stage, s] : timings_.Summaries()) {
+    proto::StageTiming* t = stats.add_timings();
+    t->set_stage(stage);
+    t->set_count(s.count);
+    t->set_mean_ms(s.mean_ms);
+    t->set_median_ms(s.median_ms);
+    t->set_p95_ms(s.p95_ms);
+    t->set_max_ms(s.max_ms);
+  }
+  stats.set_uptime_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
+                          std::chrono::steady_clock::now() - started_)
+                          .count());
+  return stats;
+}
+
+}  // namespace paintbrush::server

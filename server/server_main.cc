@@ -1,0 +1,103 @@
+// paintbrush-server: keeps the shared map, fuses frames from any number of clients over DDS and
+// answers each client with its own raycast view.
+#include <atomic>
+#include <chrono>
+#include <csignal>
+#include <cstdio>
+#include <fstream>
+#include <thread>
+
+#include "common/cli.h"
+#include "common/options.h"
+#include "server/dds_frontend.h"
+#include "server/map_server.h"
+
+namespace {
+std::atomic<bool> g_stop{false};
+void OnSignal(int) { g_stop = true; }
+}  // namespace
+
+int main(int argc, char** argv) {
+  using namespace paintbrush;
+  CommandLine cli("paintbrush-server",
+                  "Keeps the shared semantic map: fuses depth frames from clients over DDS and "
+                  "answers each client with its own rendered view.");
+  cli.AddOption("config", "options file (proto text, paintbrush.proto.ServerOptions)",
+                ProjectRoot() + "/deploy/server.pbtxt");
+  cli.AddOption("domain", "DDS domain id, overrides transport.domain_id");
+  cli.AddOption("run-for", "seconds to run, overrides run_for_s (0 = until SIGINT/SIGTERM)");
+  cli.AddOption("stats-out", "write the final ServerStats (proto text) here, overrides stats_out");
+  cli.AddFlag("print-options", "print the effective options and exit");
+  cli.AddFlag("help", "show this help");
+  if (Status s = cli.Parse(argc, argv); !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: %s\n", s.message().c_str());
+    return 2;
+  }
+  if (cli.Has("help")) {
+    std::printf("%s", cli.Usage().c_str());
+    return 0;
+  }
+  proto::ServerOptions options = server::DefaultServerOptions();
+  if (Status s = MergeOptionsFile(cli.Get("config"), &options); !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: %s\n", s.message().c_str());
+    return 2;
+  }
+  if (cli.Has("domain")) {
+    Result<int> domain = cli.GetInt("domain");
+    if (!domain.ok()) {
+      std::fprintf(stderr, "paintbrush-server: %s\n", domain.status().message().c_str());
+      return 2;
+    }
+    options.mutable_transport()->set_domain_id(*domain);
+  }
+  if (cli.Has("run-for")) {
+    Result<double> seconds = cli.GetDouble("run-for");
+    if (!seconds.ok()) {
+      std::fprintf(stderr, "paintbrush-server: %s\n", seconds.status().message().c_str());
+      return 2;
+    }
+    options.set_run_for_s(*seconds);
+  }
+  if (cli.Has("stats-out")) options.set_stats_out(cli.Get("stats-out"));
+  if (Status s = server::ValidateServerOptions(options); !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: %s (in %s)\n", s.message().c_str(),
+                 cli.Get("config").c_str());
+    return 2;
+  }
+  if (cli.Has("print-options")) {
+    std::printf("%s", OptionsToText(options).c_str());
+    return 0;
+  }
+
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  server::MapServer map_server(options);
+  auto frontend = server::DdsFrontend::Create(&map_server, options.transport(),
+                                              options.stats_period_ms());
+  if (!frontend.ok()) {
+    std::fprintf(stderr, "paintbrush-server: cannot start DDS: %s\n",
+                 frontend.status().ToString().c_str());
+    return 1;
+  }
+  std::printf("paintbrush-server: serving on DDS domain %d, partition %s, voxel %.3f m\n",
+              options.transport().domain_id(), options.transport().partition().c_str(),
+              options.map().voxel_size_m());
+  std::fflush(stdout);
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::milliseconds(static_cast<int64_t>(options.run_for_s() * 1000));
+  while (!g_stop && (options.run_for_s() <= 0 || std::chrono::steady_clock::now() < deadline)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  frontend->reset();  // stop taking messages before the final figures
+  const proto::ServerStats stats = map_server.Stats();
+  if (!options.stats_out().empty()) {
+    std::ofstream out(options.stats_out());
+    out << OptionsToText(stats);
+  }
+  std::printf("paintbrush-server: stopped after %lld ms: %llu frames fused, %llu views, %llu active voxels\n",
+              static_cast<long long>(stats.uptime_ms()),
+              static_cast<unsigned long long>(stats.frames_fused()),
+              static_cast<unsigned long long>(stats.views_rendered()),
+              static_cast<unsigned long long>(stats.active_voxels()));
+  return 0;
+}
