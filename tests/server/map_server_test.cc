@@ -1,0 +1,186 @@
+// MapServer: frames from clients are fused and answered; every kind of bad input is refused
+// with its code, counted, and leaves the map untouched while other clients are still served.
+#include "server/map_server.h"
+
+#include <limits>
+
+#include <gtest/gtest.h>
+
+#include "client/room_source.h"
+#include "common/frame_codec.h"
+#include "server/local_map_service.h"
+
+namespace paintbrush::server {
+namespace {
+
+proto::ServerOptions TestOptions() {
+  proto::ServerOptions options = DefaultServerOptions();
+  options.set_max_frames_per_s_per_client(0);  // rate limiting has its own test
+  return options;
+}
+
+class MapServerTest : public ::testing::Test {
+ protected:
+  MapServerTest() : server_(TestOptions()), source_(client::RoomCamera(160, 120, 130), 3, 0) {}
+
+  proto::DepthFrame NextFrame(bool want_view = false) {
+    Result<RgbdFrame> frame = source_.Next();
+    EXPECT_TRUE(frame.ok());
+    proto::DepthFrame message = FrameToProto(*frame, FrameEncoding{});
+    message.set_want_view(want_view);
+    return message;
+  }
+
+  uint64_t ErrorCount(const char* code) const {
+    const proto::ServerStats stats = server_.Stats();
+    const auto it = stats.errors().find(code);
+    return it == stats.errors().end() ? 0 : it->second;
+  }
+
+  // Refuses `message` from client `who` with `code`; the map and the frame count stay as they were.
+  void ExpectRefused(const ClientKey& who, const proto::DepthFrame& message, StatusCode code) {
+    const proto::ServerStats before = server_.Stats();
+    const uint64_t errors_before = ErrorCount(StatusCodeName(code));
+    const FrameReply reply = server_.SubmitFrame(who, message);
+    EXPECT_EQ(reply.status.code(), code) << reply.status.ToString();
+    EXPECT_FALSE(reply.status.message().empty());
+    EXPECT_FALSE(reply.view.has_value());
+    const proto::ServerStats after = server_.Stats();
+    EXPECT_EQ(after.frames_fused(), before.frames_fused());
+    EXPECT_EQ(after.active_voxels(), before.active_voxels());
+    EXPECT_EQ(ErrorCount(StatusCodeName(code)), errors_before + 1);
+  }
+
+  MapServer server_;
+  client::RoomSource source_;
+  const ClientKey alice_{"session-a", "alice"};
+  const ClientKey bob_{"session-b", "bob"};
+};
+
+TEST_F(MapServerTest, FusesFramesAndAnswersWithTheViewFromTheirPose) {
+  LocalMapService alice(&server_, alice_);
+  for (int i = 0; i < 5; ++i) {
+    const FrameReply reply = alice.SubmitFrame(NextFrame(i == 4));
+    ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
+    EXPECT_EQ(reply.view.has_value(), i == 4);
+  }
+  const FrameReply last_reply = alice.SubmitFrame(NextFrame(true));
+  ASSERT_TRUE(last_reply.view.has_value());
+  const proto::RaycastView& view = *last_reply.view;
+  EXPECT_TRUE(view.after_frame());
+  EXPECT_EQ(view.request_id(), 5u);
+  EXPECT_EQ(view.map_revision(), 6u);
+  EXPECT_GT(view.hit_fraction(), 0.9f);
+  Result<ViewImages> images = DecodeViewImages(view);
+  ASSERT_TRUE(images.ok()) << images.status().ToString();
+  EXPECT_EQ(images->depth_m.cols, 160);
+  const proto::ServerStats stats = *alice.GetStats();
+  EXPECT_EQ(stats.frames_fused(), 6u);
+  EXPECT_EQ(stats.views_rendered(), 2u);
+  EXPECT_GT(stats.active_voxels(), 10000u);
+  EXPECT_TRUE(stats.errors().empty());
+}
+
+TEST_F(MapServerTest, ViewRequestsRenderFromTheRequestedPose) {
+  LocalMapService alice(&server_, alice_), bob(&server_, bob_);
+  for (int i = 0; i < 4; ++i) ASSERT_TRUE(alice.SubmitFrame(NextFrame()).status.ok());
+  proto::ViewRequest request;
+  request.set_request_id(41);
+  *request.mutable_intrinsics() = CameraToProto(source_.camera());
+  *request.mutable_t_w_c() = PoseToProto(source_.trajectory().PoseAt(0.1));
+  Result<proto::RaycastView> view = bob.RequestView(request);
+  ASSERT_TRUE(view.ok()) << view.status().ToString();
+  EXPECT_EQ(view->request_id(), 41u);
+  EXPECT_FALSE(view->after_frame());
+  EXPECT_GT(view->hit_fraction(), 0.9f);
+
+  request.mutable_t_w_c()->set_matrix_row_major(0, std::numeric_limits<double>::infinity());
+  EXPECT_EQ(bob.RequestView(request).status().code(), StatusCode::kInvalidPose);
+  request = proto::ViewRequest();
+  EXPECT_EQ(bob.RequestView(request).status().code(), StatusCode::kInvalidFrameSize);
+}
+
+TEST_F(MapServerTest, EveryBadFrameIsRefusedCountedAndHarmless) {
+  ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+  const proto::DepthFrame good = NextFrame();
+
+  proto::DepthFrame m = good;
+  m.mutable_intrinsics()->set_height(121);
+  ExpectRefused(alice_, m, StatusCode::kInvalidFrameSize);
+
+  m = good;
+  m.mutable_t_w_c()->set_matrix_row_major(7, std::numeric_limits<double>::quiet_NaN());
+  ExpectRefused(alice_, m, StatusCode::kInvalidPose);
+
+  m = good;
+  m.mutable_t_w_c()->set_matrix_row_major(5, 1.7);  // shear: not a rotation
+  ExpectRefused(alice_, m, StatusCode::kInvalidPose);
+
+  m = good;
+  m.set_depth_encoding(static_cast<proto::DepthEncoding>(17));
+  ExpectRefused(alice_, m, StatusCode::kUnknownEncoding);
+
+  m = good;
+  m.set_depth(m.depth().substr(0, m.depth().size() / 2));
+  ExpectRefused(alice_, m, StatusCode::kUnparsablePayload);
+
+  // Another client id in alice's session.
+  ExpectRefused({"session-a", "mallory"}, good, StatusCode::kClientIdMismatch);
+  ExpectRefused({"", "nobody"}, good, StatusCode::kMalformedEnvelope);
+  ExpectRefused({"session-z", std::string("bad\x01id")}, good, StatusCode::kMalformedEnvelope);
+
+  // The others are still served, alice included.
+  EXPECT_TRUE(server_.SubmitFrame(bob_, good).status.ok());
+  EXPECT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+  EXPECT_EQ(server_.Stats().frames_fused(), 3u);
+}
+
+TEST_F(MapServerTest, RefusedFramesLeaveTheMapBitForBitUnchanged) {
+  for (int i = 0; i < 3; ++i) ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+  proto::ViewRequest request;
+  request.set_encoding(proto::IMAGE_RAW);
+  *request.mutable_intrinsics() = CameraToProto(source_.camera());
+  *request.mutable_t_w_c() = PoseToProto(source_.trajectory().PoseAt(0.05));
+  const proto::RaycastView before = *server_.RenderView(alice_, request);
+  proto::DepthFrame bad = NextFrame();
+  bad.mutable_t_w_c()->set_matrix_row_major(0, 0.5);
+  EXPECT_FALSE(server_.SubmitFrame(alice_, bad).status.ok());
+  bad = NextFrame();
+  bad.mutable_intrinsics()->set_fx(-1);
+  EXPECT_FALSE(server_.SubmitFrame(alice_, bad).status.ok());
+  const proto::RaycastView after = *server_.RenderView(alice_, request);
+  EXPECT_EQ(before.depth(), after.depth());
+  EXPECT_EQ(before.colour(), after.colour());
+}
+
+TEST_F(MapServerTest, FloodsAreRateLimitedPerClient) {
+  proto::ServerOptions options = TestOptions();
+  options.set_max_frames_per_s_per_client(5);
+  MapServer server(options);
+  const proto::DepthFrame frame = NextFrame();
+  int accepted = 0, limited = 0;
+  for (int i = 0; i < 20; ++i) {
+    const StatusCode code = server.SubmitFrame(alice_, frame).status.code();
+    accepted += code == StatusCode::kOk;
+    limited += code == StatusCode::kRateLimited;
+  }
+  EXPECT_GE(accepted, 5);
+  EXPECT_LE(accepted, 7);  // a burst of one second's worth, plus what refills meanwhile
+  EXPECT_EQ(accepted + limited, 20);
+  EXPECT_TRUE(server.SubmitFrame(bob_, frame).status.ok());  // bob has his own budget
+  EXPECT_EQ(server.Stats().errors().at("RATE_LIMITED"), static_cast<uint64_t>(limited));
+}
+
+TEST(ServerOptionsTest, DefaultsMatchDeployFileAndValidate) {
+  const proto::ServerOptions defaults = DefaultServerOptions();
+  EXPECT_TRUE(ValidateServerOptions(defaults).ok());
+  proto::ServerOptions bad = defaults;
+  bad.mutable_map()->set_voxel_size_m(-1);
+  EXPECT_NE(ValidateServerOptions(bad).message().find("voxel_size_m"), std::string::npos);
+  bad = defaults;
+  bad.mutable_transport()->set_domain_id(300);
+  EXPECT_NE(ValidateServerOptions(bad).message().find("domain_id"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace paintbrush::server
