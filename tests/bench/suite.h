@@ -1,0 +1,191 @@
+// Suites of paintbrush-bench and paintbrush-eval: a registry entry per suite (name, one line of
+// help, the options it reads, the function that measures) and the one main() both programs share.
+// Every run prints one JSON object on the last line of stdout:
+//   {"suite": "fusion", "metrics": {"fusion_ms_median": 12.5, ...}}
+// Header only, because the two programs are built from separate folders (tests/bench, tests/eval).
+#pragma once
+
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "common/cli.h"
+#include "common/options.h"
+#include "common/status.h"
+
+namespace paintbrush::bench {
+
+// Named figures in the order the suite reports them.
+using Metrics = std::vector<std::pair<std::string, double>>;
+
+// The command-line settings a suite may read (Suite::options says which ones it does).
+struct SuiteOptions {
+  std::string dataset_dir;  // --dataset, resolved through DataPath()
+  int threads = 0;          // --threads: map worker threads, 0 = all cores
+  int repeat = 0;           // --repeat: passes over the data, 0 = the suite's default
+};
+
+// One suite. Thread safety: `run` is called once, from main().
+struct Suite {
+  std::string name;
+  std::string help;                  // one line for --help
+  std::vector<std::string> options;  // of "dataset", "threads", "repeat": what `run` reads
+  // The figures, or why there are none: NOT_FOUND for missing data (exit code 1), INVALID_ARGUMENT
+  // for bad settings (exit code 2), anything else for data that cannot be used (exit code 1).
+  std::function<Result<Metrics>(const SuiteOptions&)> run;
+};
+
+// Progress for humans, on stderr so that stdout stays machine-readable.
+template <typename... Args>
+void Progress(const char* format, Args... args) {
+  std::fprintf(stderr, format, args...);
+  std::fflush(stderr);
+}
+
+// A number as JSON: integers without a fraction, others with 6 significant digits; null for
+// NaN and infinities (which JSON cannot hold).
+inline std::string JsonNumber(double value) {
+  if (!std::isfinite(value)) return "null";
+  char text[64];
+  if (value == std::floor(value) && std::abs(value) < 1e15) {
+    std::snprintf(text, sizeof(text), "%.0f", value);
+  } else {
+    std::snprintf(text, sizeof(text), "%.6g", value);
+  }
+  return text;
+}
+
+inline std::string JsonString(const std::string& value) {
+  std::string out = "\"";
+  for (const char c : value) {
+    if (c == '"' || c == '\\') {
+      out += '\\';
+      out += c;
+    } else if (static_cast<unsigned char>(c) < 0x20) {
+      char escaped[8];
+      std::snprintf(escaped, sizeof(escaped), "\\u%04x", c);
+      out += escaped;
+    } else {
+      out += c;
+    }
+  }
+  return out + "\"";
+}
+
+// {"suite": NAME, "metrics": {name: number, ...}} on one line.
+inline std::string SuiteResultJson(const std::string& suite, const Metrics& metrics) {
+  std::string out = "{\"suite\": " + JsonString(suite) + ", \"metrics\": {";
+  for (size_t i = 0; i < metrics.size(); ++i) {
+    if (i > 0) out += ", ";
+    out += JsonString(metrics[i].first) + ": " + JsonNumber(metrics[i].second);
+  }
+  return out + "}}";
+}
+
+namespace internal {
+
+inline bool Contains(const std::vector<std::string>& names, const std::string& name) {
+  for (const std::string& n : names) {
+    if (n == name) return true;
+  }
+  return false;
+}
+
+// One line per suite: name and help; without the last newline when `trim`.
+inline std::string SuiteList(const std::vector<Suite>& suites, bool trim = false) {
+  std::string out;
+  for (const Suite& suite : suites) {
+    std::string left = "  " + suite.name;
+    if (left.size() < 28) left.resize(28, ' ');
+    out += left + " " + suite.help + "\n";
+  }
+  if (trim && !out.empty()) out.pop_back();
+  return out;
+}
+
+}  // namespace internal
+
+// main() of a suite program: parses the options, runs the suite named by --suite and prints its
+// metrics (a table unless --json) and then the JSON line. Exit codes: 0 measured, 1 the suite
+// failed (missing or unusable data), 2 usage error (unknown suite or option, bad value).
+inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
+                           const std::string& summary, const std::vector<Suite>& suites) {
+  // Options only some programs have (--repeat in paintbrush-bench) are declared only there, so
+  // that elsewhere they are unknown options.
+  bool any_dataset = false, any_repeat = false;
+  for (const Suite& suite : suites) {
+    any_dataset |= internal::Contains(suite.options, "dataset");
+    any_repeat |= internal::Contains(suite.options, "repeat");
+  }
+  CommandLine cli(program, summary);
+  cli.AddOption("suite", "which suite to run (see Suites below)");
+  if (any_dataset) {
+    cli.AddOption("dataset",
+                  "folder in the 7-Scenes layout; a relative path is under the data root " +
+                      DataRoot() + " ($PAINTBRUSH_DATA)",
+                  "rgbd/7scenes-chess-50");
+  }
+  cli.AddOption("threads", "map worker threads, 0 = all cores", "0");
+  if (any_repeat) cli.AddOption("repeat", "passes over the data, 0 = the suite's default", "0");
+  cli.AddFlag("json", "print only the JSON line on stdout (progress stays on stderr)");
+  cli.AddFlag("help", "show this help");
+  const auto usage_error = [&](const std::string& message) {
+    std::fprintf(stderr, "%s: %s\n", program.c_str(), message.c_str());
+    return 2;
+  };
+  if (Status s = cli.Parse(argc, argv); !s.ok()) return usage_error(s.message());
+  if (cli.Has("help")) {
+    std::printf("%s\nSuites:\n%s", cli.Usage().c_str(), internal::SuiteList(suites).c_str());
+    return 0;
+  }
+  if (!cli.Has("suite")) {
+    return usage_error("--suite is required; one of:\n" + internal::SuiteList(suites, true));
+  }
+  const Suite* suite = nullptr;
+  for (const Suite& s : suites) {
+    if (s.name == cli.Get("suite")) suite = &s;
+  }
+  if (suite == nullptr) {
+    return usage_error("unknown suite '" + cli.Get("suite") + "'; one of:\n" +
+                       internal::SuiteList(suites, true));
+  }
+  for (const char* name : {"dataset", "threads", "repeat"}) {
+    if (cli.Has(name) && !internal::Contains(suite->options, name)) {
+      return usage_error("suite " + suite->name + " does not use --" + name);
+    }
+  }
+
+  SuiteOptions options;
+  if (any_dataset) options.dataset_dir = DataPath(cli.Get("dataset"));
+  const auto count = [&](const std::string& name, int* out) -> Status {
+    Result<int> value = cli.GetInt(name);
+    if (!value.ok()) return value.status();
+    if (*value < 0) return {StatusCode::kInvalidArgument, "--" + name + " must be ≥ 0"};
+    *out = *value;
+    return Status::Ok();
+  };
+  if (Status s = count("threads", &options.threads); !s.ok()) return usage_error(s.message());
+  if (any_repeat) {
+    if (Status s = count("repeat", &options.repeat); !s.ok()) return usage_error(s.message());
+  }
+
+  Result<Metrics> metrics = suite->run(options);
+  if (!metrics.ok()) {
+    std::fprintf(stderr, "%s: suite %s: %s\n", program.c_str(), suite->name.c_str(),
+                 metrics.status().ToString().c_str());
+    return metrics.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
+  }
+  if (!cli.Has("json")) {
+    std::printf("%s --suite %s\n", program.c_str(), suite->name.c_str());
+    for (const auto& [name, value] : *metrics) {
+      std::printf("  %-32s %s\n", name.c_str(), JsonNumber(value).c_str());
+    }
+  }
+  std::printf("%s\n", SuiteResultJson(suite->name, *metrics).c_str());
+  return 0;
+}
+
+}  // namespace paintbrush::bench
