@@ -1,0 +1,13 @@
+// The suites of paintbrush-bench (timing). Each lives in its own file; bench_main.cc lists them.
+#pragma once
+
+#include "tests/bench/suite.h"
+
+namespace paintbrush::bench {
+
+// Fusion of a 7-Scenes folder into a fresh map per pass, every Fuse() timed.
+Suite FusionBenchSuite();
+// Raycasts at 640×480 from every frame's pose of a 7-Scenes folder fused once.
+Suite RaycastBenchSuite();
+
+}  // namespace paintbrush::bench
