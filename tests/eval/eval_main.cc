@@ -1,0 +1,13 @@
+// paintbrush-eval: accuracy of the map against real measurements and exact ground truth. One
+// suite per run; the last line of stdout is {"suite": NAME, "metrics": {...}} (see
+// tests/bench/suite.h).
+#include "tests/eval/eval_suites.h"
+
+int main(int argc, char** argv) {
+  using namespace paintbrush::bench;
+  return RunSuiteProgram(argc, argv, "paintbrush-eval",
+                         "Measures the map's accuracy against measured or exact depth and prints "
+                         "the figures; the last line of stdout is one JSON object "
+                         "{\"suite\", \"metrics\"}.",
+                         {FusionEvalSuite(), RoomEvalSuite()});
+}
