@@ -127,6 +127,7 @@ int main(int argc, char** argv) {
     next_send += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
     proto::DepthFrame message = FrameToProto(*frame, encoding);
     message.set_want_view(options.view_every() > 0 && sent % options.view_every() == 0);
+    message.set_view_encoding(options.view_encoding());
     Stopwatch watch;
     FrameReply reply = (*service)->SubmitFrame(message);
     round_trip_ms.push_back(watch.ElapsedMs());

@@ -22,7 +22,7 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   rate_hz: 15
   run_for_s: 0
   view_every: 1
-  view_encoding: IMAGE_PNG
+  view_encoding: IMAGE_JPEG
   view_out_dir: ""
   depth_png: true
   colour_jpeg: true

@@ -146,6 +146,11 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
                                std::to_string(message.frame_index()) + " dropped"});
     return reply;
   }
+  if (!proto::ImageEncoding_IsValid(message.view_encoding())) {
+    reply.status = Refuse({StatusCode::kUnknownEncoding,
+                           "view encoding " + std::to_string(message.view_encoding()) + " is unknown"});
+    return reply;
+  }
   Stopwatch decode_watch;
   Result<RgbdFrame> frame = FrameFromProto(message);
   if (!frame.ok()) {
@@ -163,7 +168,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
   }
   if (message.want_view()) {
     Result<proto::RaycastView> view =
-        Render(frame->camera, frame->T_W_C, proto::IMAGE_PNG, message.frame_index());
+        Render(frame->camera, frame->T_W_C, message.view_encoding(), message.frame_index());
     if (!view.ok()) {
       reply.status = Refuse(view.status());
       return reply;

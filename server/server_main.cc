@@ -99,5 +99,18 @@ int main(int argc, char** argv) {
               static_cast<unsigned long long>(stats.frames_fused()),
               static_cast<unsigned long long>(stats.views_rendered()),
               static_cast<unsigned long long>(stats.active_voxels()));
+  std::printf("paintbrush-server: map %llu leaf nodes, %.1f MiB (%.1f bytes per active voxel), "
+              "%llu clients\n",
+              static_cast<unsigned long long>(stats.leaf_nodes()), stats.memory_bytes() / 1048576.0,
+              stats.active_voxels() ? static_cast<double>(stats.memory_bytes()) / stats.active_voxels() : 0.0,
+              static_cast<unsigned long long>(stats.clients_seen()));
+  std::printf("  %-16s %8s %10s %10s %10s\n", "stage", "count", "median ms", "p95 ms", "max ms");
+  for (const proto::StageTiming& t : stats.timings()) {
+    std::printf("  %-16s %8llu %10.2f %10.2f %10.2f\n", t.stage().c_str(),
+                static_cast<unsigned long long>(t.count()), t.median_ms(), t.p95_ms(), t.max_ms());
+  }
+  for (const auto& [code, count] : stats.errors()) {
+    std::printf("  refused %-20s %llu\n", code.c_str(), static_cast<unsigned long long>(count));
+  }
   return 0;
 }

@@ -43,11 +43,21 @@ struct FusionSummary {
   double integrate_ms = 0;      // updating their voxels
 };
 
+// How much work one Raycast() did (for benchmarks and tests of the bounds).
+struct RaycastWork {
+  uint64_t rays_marched = 0;       // pixels whose ray meets the box of a surface brick
+  uint64_t march_steps = 0;        // nearest-voxel samples along those rays
+  uint64_t trilinear_samples = 0;  // trilinear evaluations placing the crossings
+  uint64_t cell_fetches = 0;       // of those, the ones that had to read their 8 voxels
+  double bounds_ms = 0;            // CPU time spent on per-pixel depth bounds, all threads
+};
+
 // A rendered view of the surface from one pose.
 struct RenderedView {
   cv::Mat shaded_bgr;  // CV_8UC3: fused colour (or grey) times Lambertian shading; black = no hit
   cv::Mat depth_m;     // CV_32FC1: depth along the optical axis; 0 = no surface
   double hit_fraction = 0;
+  RaycastWork work;
 };
 
 struct MapStats {

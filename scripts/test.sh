@@ -1,0 +1,18 @@
+#!/usr/bin/env bash
+# Builds Paintbrush and runs every test: unit tests per module, loopback integration tests with
+# real paintbrush-server and paintbrush-client processes over DDS, and scenario tests.
+# Usage: scripts/test.sh [extra ctest arguments, e.g. -R Loopback]
+set -euo pipefail
+root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+cd "$root"
+
+scripts/setup.sh
+jobs="${PAINTBRUSH_JOBS:-$(nproc)}"
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
+cmake --build build -j "$jobs"
+
+# Real recordings are read from $PAINTBRUSH_DATA (default ../shared/data); tests that need them
+# skip with the path they looked at when it is missing.
+export PAINTBRUSH_DATA="${PAINTBRUSH_DATA:-$root/../shared/data}"
+cd build
+ctest --output-on-failure -j "$jobs" --timeout 600 "$@"
