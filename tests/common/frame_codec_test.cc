@@ -44,7 +44,10 @@ TEST(FrameCodecTest, LosslessRoundTripKeepsEveryField) {
     EXPECT_EQ(back->frame_index, 7u);
     EXPECT_EQ(back->stamp_ns, 123456789);
     EXPECT_EQ(back->camera, frame.camera);
-    EXPECT_TRUE(back->T_W_C.isApprox(frame.T_W_C, 1e-15));
+    double values[12], expected[12];
+    RigidToRowMajor(back->T_W_C, values);
+    RigidToRowMajor(frame.T_W_C, expected);
+    for (int i = 0; i < 12; ++i) EXPECT_EQ(values[i], expected[i]) << "pose element " << i;
     // Depth quantised to millimetres, exactly.
     EXPECT_LE(cv::norm(back->depth_m, frame.depth_m, cv::NORM_INF), 0.0005 + 1e-6);
     EXPECT_EQ(cv::countNonZero(back->depth_m), cv::countNonZero(frame.depth_m));
