@@ -148,7 +148,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
 
   // 3. Projective update of every voxel in those leaves; leaves are disjoint, so no races.
   std::vector<uint32_t> updated(leaves.size(), 0);
-  std::vector<uint8_t> bricks(leaves.size(), 0);
+  std::vector<SurfaceBricks> bricks(leaves.size());
   const float surface_band = 0.5f * trunc;
   const Eigen::Matrix3f R_C_W = T_C_W.linear();
   const Eigen::Vector3f step_z = R_C_W.col(2) * voxel;
@@ -202,11 +202,26 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
         }
         updated[i] = count;
         if (count == 0) continue;
-        uint8_t mask = 0;
+        int lo[8][3], hi[8][3];
+        for (int b = 0; b < 8; ++b) lo[b][0] = lo[b][1] = lo[b][2] = 3, hi[b][0] = hi[b][1] = hi[b][2] = 0;
+        SurfaceBricks& surface = bricks[i];
         for (auto it = tsdf_leaf.cbeginValueOn(); it; ++it) {
-          if (std::abs(*it) < surface_band) mask |= 1 << BrickBit(static_cast<int>(it.pos()));
+          if (!(std::abs(*it) < surface_band)) continue;
+          const int pos = static_cast<int>(it.pos());
+          const int b = BrickBit(pos);
+          const int local[3] = {(pos >> 6) & 3, (pos >> 3) & 3, pos & 3};
+          surface.mask |= 1 << b;
+          for (int a = 0; a < 3; ++a) {
+            lo[b][a] = std::min(lo[b][a], local[a]);
+            hi[b][a] = std::max(hi[b][a], local[a]);
+          }
         }
-        bricks[i] = mask;
+        for (int b = 0; b < 8; ++b) {
+          for (int a = 0; a < 3; ++a) {
+            surface.box[b] = static_cast<uint16_t>(surface.box[b] | (lo[b][a] << (2 * a)) |
+                                                   (hi[b][a] << (2 * a + 6)));
+          }
+        }
       }
     });
   });
@@ -215,7 +230,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
     summary.voxels_updated += updated[i];
     const uint64_t key = LeafKey(leaves[i].tsdf->origin());
     grids_->dirty_leaves.insert(key);
-    if (bricks[i] != 0) {
+    if (bricks[i].mask != 0) {
       grids_->surface_bricks[key] = bricks[i];
     } else {
       grids_->surface_bricks.erase(key);

@@ -1,13 +1,15 @@
 // TsdfMap::Raycast: renders the zero crossing of the TSDF from a camera pose.
 //
-// Two passes. (1) The map's nodes are culled against the view frustum and each leaf's box is
-// projected into a grid of 8x8-pixel tiles, giving every tile the depth interval in which it can
-// meet a leaf; rays start at their tile's nearest leaf, so empty space in front costs nothing.
-// (2) Each ray marches in index space: through space without a leaf it jumps to the leaf's exit,
-// in the band it steps by the stored distance, and the positive-to-negative crossing is placed by
-// trilinear interpolation (two secant steps). Normals come from the depth image, colour from the
-// nearest voxel.
+// Two passes, both parallel over bands of rows. (1) Per band: the surface bricks in view (4^3
+// voxels that hold the surface, kept per leaf by Fuse) are intersected exactly with the band's
+// rays (a slab test per pixel over the brick's projected rectangle), giving every ray the depth
+// interval from its first to its last surface brick; then each ray marches that interval in index
+// space: through space without a leaf it jumps to the leaf's exit, in the band it steps by the
+// stored distance, and the positive-to-negative crossing is placed on the trilinear field by the
+// Illinois method (corner values of a cell are read once and reused). (2) Normals come from the
+// depth image, colour from the nearest voxel.
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 
@@ -20,31 +22,28 @@
 namespace paintbrush::map {
 namespace {
 
-constexpr int kTile = 8;
-using Node1 = TsdfGrid::TreeType::RootNodeType::ChildNodeType::ChildNodeType;
+constexpr int kBandRows = 8;  // rows per unit of parallel work
+constexpr float kFar = std::numeric_limits<float>::max();
 
-struct TileBounds {
-  int tiles_x = 0, tiles_y = 0;
-  std::vector<float> near, far;  // depth interval per tile; near > far means no leaf
+// A surface brick in view: its voxel box in index space and the pixels it can cover.
+struct BrickInView {
+  Eigen::Vector3f lo, hi;  // box [min - 0.5, max + 0.5] in voxel index units
+  int u0, v0, u1, v1;      // inclusive pixel rectangle, clipped to the image
 };
 
-// Depth interval per tile from the boxes of the leaves in view.
-class TileBoundsBuilder {
+// Projects world boxes into the image; conservative (a box partly behind the camera covers all).
+class BoxProjector {
  public:
-  TileBoundsBuilder(const PinholeCamera& cam, const Eigen::Isometry3f& T_C_W, float voxel,
-                    float near_clip, float far_clip)
-      : cam_(cam), T_C_W_(T_C_W), voxel_(voxel), near_clip_(near_clip), far_clip_(far_clip) {
-    bounds_.tiles_x = (cam.width + kTile - 1) / kTile;
-    bounds_.tiles_y = (cam.height + kTile - 1) / kTile;
-    const size_t n = static_cast<size_t>(bounds_.tiles_x) * bounds_.tiles_y;
-    bounds_.near.assign(n, std::numeric_limits<float>::max());
-    bounds_.far.assign(n, 0.0f);
-  }
+  BoxProjector(const PinholeCamera& cam, const Eigen::Isometry3f& T_C_W, float voxel,
+               float near_clip, float far_clip)
+      : cam_(cam), T_C_W_(T_C_W), voxel_(voxel), near_clip_(near_clip), far_clip_(far_clip) {}
 
-  // The box [lo, hi] in world metres projects where? False when it is certainly out of view.
-  bool AddBox(const Eigen::Vector3f& lo, const Eigen::Vector3f& hi, bool record) {
-    float zmin = std::numeric_limits<float>::max(), zmax = -zmin;
-    float umin = zmin, umax = -zmin, vmin = zmin, vmax = -zmin;
+  // Pixel rectangle of the index box [lo, hi]; false when the box is certainly out of view.
+  bool Project(const Eigen::Vector3f& lo_i, const Eigen::Vector3f& hi_i, int* u0, int* v0,
+               int* u1, int* v1) const {
+    const Eigen::Vector3f lo = lo_i * voxel_, hi = hi_i * voxel_;
+    float zmin = kFar, zmax = -kFar;
+    float umin = kFar, umax = -kFar, vmin = kFar, vmax = -kFar;
     bool behind = false;
     for (int c = 0; c < 8; ++c) {
       const Eigen::Vector3f p_W(c & 1 ? hi.x() : lo.x(), c & 2 ? hi.y() : lo.y(),
@@ -56,118 +55,371 @@ class TileBoundsBuilder {
         behind = true;
         continue;
       }
-      const float u = cam_.fx * p.x() / p.z() + cam_.cx, v = cam_.fy * p.y() / p.z() + cam_.cy;
+      const float inv_z = 1.0f / p.z();
+      const float u = cam_.fx * p.x() * inv_z + cam_.cx, v = cam_.fy * p.y() * inv_z + cam_.cy;
       umin = std::min(umin, u), umax = std::max(umax, u);
       vmin = std::min(vmin, v), vmax = std::max(vmax, v);
     }
     if (zmax < near_clip_ || zmin > far_clip_) return false;
     if (behind) {
-      // Part of the box is behind the camera: its image is unbounded, take the whole image.
       umin = vmin = 0;
       umax = cam_.width, vmax = cam_.height;
     }
     if (umax < 0 || vmax < 0 || umin >= cam_.width || vmin >= cam_.height) return false;
-    if (!record) return true;
-    const int tx0 = std::max(0, static_cast<int>(umin) / kTile);
-    const int ty0 = std::max(0, static_cast<int>(vmin) / kTile);
-    const int tx1 = std::min(bounds_.tiles_x - 1, static_cast<int>(umax) / kTile);
-    const int ty1 = std::min(bounds_.tiles_y - 1, static_cast<int>(vmax) / kTile);
-    const float znear = std::max(zmin, near_clip_), zfar = std::min(zmax, far_clip_);
-    for (int ty = ty0; ty <= ty1; ++ty) {
-      for (int tx = tx0; tx <= tx1; ++tx) {
-        const size_t i = static_cast<size_t>(ty) * bounds_.tiles_x + tx;
-        bounds_.near[i] = std::min(bounds_.near[i], znear);
-        bounds_.far[i] = std::max(bounds_.far[i], zfar);
-      }
-    }
+    // Pixel centres are at integer (u, v); widen by one so rounding never loses a covered ray.
+    *u0 = std::max(0, static_cast<int>(std::floor(umin)) - 1);
+    *v0 = std::max(0, static_cast<int>(std::floor(vmin)) - 1);
+    *u1 = std::min(cam_.width - 1, static_cast<int>(std::ceil(umax)) + 1);
+    *v1 = std::min(cam_.height - 1, static_cast<int>(std::ceil(vmax)) + 1);
     return true;
   }
 
-  // Voxel index box [min - 0.5, max + 0.5] in metres.
-  void AddIndexBox(const openvdb::CoordBBox& box, bool record, bool* visible) {
-    const Eigen::Vector3f lo =
-        (Eigen::Vector3f(box.min().x(), box.min().y(), box.min().z()).array() - 0.5f) * voxel_;
-    const Eigen::Vector3f hi =
-        (Eigen::Vector3f(box.max().x(), box.max().y(), box.max().z()).array() + 0.5f) * voxel_;
-    *visible = AddBox(lo, hi, record);
+  bool Visible(const openvdb::CoordBBox& box) const {
+    int u0, v0, u1, v1;
+    return Project(Eigen::Vector3f(box.min().x(), box.min().y(), box.min().z()).array() - 0.5f,
+                   Eigen::Vector3f(box.max().x(), box.max().y(), box.max().z()).array() + 0.5f,
+                   &u0, &v0, &u1, &v1);
   }
-
-  TileBounds Take() { return std::move(bounds_); }
 
  private:
   const PinholeCamera& cam_;
   const Eigen::Isometry3f T_C_W_;
   const float voxel_, near_clip_, far_clip_;
-  TileBounds bounds_;
 };
 
-TileBounds ComputeTileBounds(const TsdfGrid& grid,
-                             const std::unordered_map<uint64_t, uint8_t>& surface_bricks,
-                             const PinholeCamera& cam,
-                             const Eigen::Isometry3f& T_C_W, float voxel, float near_clip,
-                             float far_clip) {
-  TileBoundsBuilder builder(cam, T_C_W, voxel, near_clip, far_clip);
+inline int Offset(int x, int y, int z) { return ((x & 7) << 6) | ((y & 7) << 3) | (z & 7); }
+std::vector<BrickInView> SurfaceBricksInView(
+    const TsdfGrid& grid, const std::unordered_map<uint64_t, SurfaceBricks>& surface_bricks,
+    const BoxProjector& projector) {
+  std::vector<BrickInView> bricks;
   const auto& root = grid.tree().root();
   for (auto it2 = root.cbeginChildOn(); it2; ++it2) {
-    bool visible = false;
-    builder.AddIndexBox(it2->getNodeBoundingBox(), false, &visible);
-    if (!visible) continue;
+    if (!projector.Visible(it2->getNodeBoundingBox())) continue;
     for (auto it1 = it2->cbeginChildOn(); it1; ++it1) {
-      builder.AddIndexBox(it1->getNodeBoundingBox(), false, &visible);
-      if (!visible) continue;
+      if (!projector.Visible(it1->getNodeBoundingBox())) continue;
       for (auto leaf = it1->cbeginChildOn(); leaf; ++leaf) {
         const auto found = surface_bricks.find(LeafKey(leaf->origin()));
         if (found == surface_bricks.end()) continue;
+        const SurfaceBricks& surface = found->second;
         for (int bit = 0; bit < 8; ++bit) {
-          if (!(found->second & (1 << bit))) continue;
+          if (!(surface.mask & (1 << bit))) continue;
           const openvdb::Coord lo = leaf->origin().offsetBy(
               (bit >> 2 & 1) * kBrickDim, (bit >> 1 & 1) * kBrickDim, (bit & 1) * kBrickDim);
-          builder.AddIndexBox(openvdb::CoordBBox(lo, lo.offsetBy(kBrickDim - 1)), true, &visible);
+          BrickInView brick;
+          for (int a = 0; a < 3; ++a) {
+            brick.lo[a] = static_cast<float>(lo[a] + surface.Lo(bit, a)) - 0.5f;
+            brick.hi[a] = static_cast<float>(lo[a] + surface.Hi(bit, a)) + 0.5f;
+          }
+          if (projector.Project(brick.lo, brick.hi, &brick.u0, &brick.v0, &brick.u1, &brick.v1)) {
+            bricks.push_back(brick);
+          }
         }
       }
     }
   }
-  return builder.Take();
+  return bricks;
 }
 
-inline int Offset(int x, int y, int z) { return ((x & 7) << 6) | ((y & 7) << 3) | (z & 7); }
-
-// Trilinear TSDF at an index-space point; false when a corner is unobserved.
-inline bool Trilinear(const TsdfGrid::ConstAccessor& acc, const Eigen::Vector3f& p, float* out) {
-  const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
-  const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
-  const int x = static_cast<int>(bx), y = static_cast<int>(by), z = static_cast<int>(bz);
-  float v[8];
-  if ((x & 7) != 7 && (y & 7) != 7 && (z & 7) != 7) {
-    // All eight corners in one leaf: read its buffer directly.
-    const TsdfLeaf* leaf = acc.probeConstLeaf(openvdb::Coord(x, y, z));
-    if (leaf == nullptr) return false;
-    // The value mask holds 64 bits per x-slab (bit y*8 + z): test the 2x2 corners of both slabs.
-    const auto& mask = leaf->getValueMask();
-    const int shift = ((y & 7) << 3) | (z & 7);
-    constexpr uint64_t kCorners = 0x303;  // (y, z), (y, z+1), (y+1, z), (y+1, z+1)
-    if (((mask.getWord<uint64_t>(x & 7) >> shift) & kCorners) != kCorners ||
-        ((mask.getWord<uint64_t>((x & 7) + 1) >> shift) & kCorners) != kCorners) {
-      return false;
+// Leaves by voxel coordinate through a small direct-mapped cache in front of the accessor: rays of
+// a band revisit the same few hundred leaves, and a hit costs a hash and a compare. Absent leaves
+// are cached too. NOT thread safe (one per thread).
+class LeafCache {
+ public:
+  struct Entry {
+    uint64_t key = ~0ull;
+    const TsdfLeaf* leaf = nullptr;
+    const float* data = nullptr;
+    // Whether voxel `offset` of this (present) leaf is observed.
+    bool IsOn(int offset) const {
+      return (leaf->getValueMask().getWord<uint64_t>(offset >> 6) >> (offset & 63)) & 1;
     }
-    const float* data = leaf->buffer().data();
-    const int o = Offset(x, y, z);
-    v[0] = data[o], v[1] = data[o + 64], v[2] = data[o + 8], v[3] = data[o + 72];
-    v[4] = data[o + 1], v[5] = data[o + 65], v[6] = data[o + 9], v[7] = data[o + 73];
-  } else {
-    for (int c = 0; c < 8; ++c) {
-      if (!acc.probeValue(openvdb::Coord(x + (c & 1), y + ((c >> 1) & 1), z + ((c >> 2) & 1)),
-                          v[c])) {
+  };
+
+  explicit LeafCache(const TsdfGrid::ConstAccessor& acc) : acc_(acc) {}
+
+  [[gnu::always_inline]] Entry Get(int x, int y, int z) {
+    const uint32_t lx = static_cast<uint32_t>(x >> 3), ly = static_cast<uint32_t>(y >> 3),
+                   lz = static_cast<uint32_t>(z >> 3);
+    const uint64_t key = (static_cast<uint64_t>(lx & 0x1fffff) << 42) |
+                         (static_cast<uint64_t>(ly & 0x1fffff) << 21) | (lz & 0x1fffff);
+    Entry& e = entries_[(lx * 0x9E3779B1u ^ ly * 0x85EBCA77u ^ lz * 0xC2B2AE3Du) >> (32 - kLog2Size)];
+    if (e.key != key) {
+      e.key = key;
+      e.leaf = acc_.probeConstLeaf(openvdb::Coord(x, y, z));
+      e.data = e.leaf != nullptr ? e.leaf->buffer().data() : nullptr;
+    }
+    return e;
+  }
+
+ private:
+  static constexpr int kLog2Size = 9;
+  const TsdfGrid::ConstAccessor& acc_;
+  Entry entries_[1 << kLog2Size];
+};
+
+// The eight TSDF values of the two trilinear cells sampled last, read once and reused by every
+// sample in them (the refinement of a crossing alternates between the cells of its bracket ends).
+// NOT thread safe (one per thread).
+class TrilinearCells {
+ public:
+  explicit TrilinearCells(LeafCache& leaves) : leaves_(leaves) {}
+
+  // Trilinear TSDF at index-space point p; false when a corner is unobserved.
+  bool Sample(const Eigen::Vector3f& p, float* out) {
+    const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
+    const int x = static_cast<int>(bx), y = static_cast<int>(by), z = static_cast<int>(bz);
+    ++samples_;
+    Cell* cell = &cells_[last_];
+    if (!cell->Is(x, y, z)) {
+      last_ ^= 1;
+      cell = &cells_[last_];
+      if (!cell->Is(x, y, z)) {
+        cell->x = x, cell->y = y, cell->z = z;
+        cell->ok = Fetch(x, y, z, cell->v);
+      }
+    }
+    if (!cell->ok) return false;
+    const float* v = cell->v;
+    const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
+    const float x00 = v[0] + fx * (v[1] - v[0]), x10 = v[2] + fx * (v[3] - v[2]);
+    const float x01 = v[4] + fx * (v[5] - v[4]), x11 = v[6] + fx * (v[7] - v[6]);
+    const float y0 = x00 + fy * (x10 - x00), y1 = x01 + fy * (x11 - x01);
+    *out = y0 + fz * (y1 - y0);
+    return true;
+  }
+
+  uint64_t samples() const { return samples_; }
+  uint64_t fetches() const { return fetches_; }
+
+ private:
+  struct Cell {
+    int x = std::numeric_limits<int>::max(), y = 0, z = 0;
+    bool ok = false;
+    float v[8];  // corner (x + (c & 1), y + (c >> 1 & 1), z + (c >> 2 & 1)) at c
+    bool Is(int cx, int cy, int cz) const { return cx == x && cy == y && cz == z; }
+  };
+
+  bool Fetch(int x, int y, int z, float* v) {
+    ++fetches_;
+    const bool cross_x = (x & 7) == 7, cross_y = (y & 7) == 7, cross_z = (z & 7) == 7;
+    if (!(cross_x | cross_y | cross_z)) {
+      // All eight corners in one leaf: read its buffer directly.
+      const LeafCache::Entry e = leaves_.Get(x, y, z);
+      if (e.leaf == nullptr) return false;
+      // The value mask holds 64 bits per x-slab (bit y*8 + z): test the 2x2 corners of both slabs.
+      const auto& mask = e.leaf->getValueMask();
+      const int shift = ((y & 7) << 3) | (z & 7);
+      constexpr uint64_t kCorners = 0x303;  // (y, z), (y, z+1), (y+1, z), (y+1, z+1)
+      if (((mask.getWord<uint64_t>(x & 7) >> shift) & kCorners) != kCorners ||
+          ((mask.getWord<uint64_t>((x & 7) + 1) >> shift) & kCorners) != kCorners) {
         return false;
+      }
+      const float* data = e.data;
+      const int o = Offset(x, y, z);
+      v[0] = data[o], v[1] = data[o + 64], v[2] = data[o + 8], v[3] = data[o + 72];
+      v[4] = data[o + 1], v[5] = data[o + 65], v[6] = data[o + 9], v[7] = data[o + 73];
+      return true;
+    }
+    // The cell straddles leaves: look each distinct leaf up once. Corner c lies in the leaf of
+    // corner k, where k keeps the bits of c whose axis crosses a leaf face (k <= c).
+    LeafCache::Entry leaf_of[8];
+    const int crossing = (cross_x ? 1 : 0) | (cross_y ? 2 : 0) | (cross_z ? 4 : 0);
+    for (int c = 0; c < 8; ++c) {
+      const int cx = x + (c & 1), cy = y + ((c >> 1) & 1), cz = z + ((c >> 2) & 1);
+      const int k = c & crossing;
+      leaf_of[c] = k == c ? leaves_.Get(cx, cy, cz) : leaf_of[k];
+      const int o = Offset(cx, cy, cz);
+      if (leaf_of[c].leaf == nullptr || !leaf_of[c].IsOn(o)) return false;
+      v[c] = leaf_of[c].data[o];
+    }
+    return true;
+  }
+
+  LeafCache& leaves_;
+  Cell cells_[2];
+  int last_ = 0;
+  uint64_t samples_ = 0, fetches_ = 0;
+};
+
+// Per-pixel depth interval [near, far] from the surface bricks whose boxes the pixel's ray meets
+// (near > far: none), for rows [v0, v1). `inv_dir` holds scratch for one row.
+void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int width,
+                const Eigen::Vector3f& origin_i, const Eigen::Vector3f& ray_a,
+                const Eigen::Vector3f& ray_du, const Eigen::Vector3f& ray_dv, float* near,
+                float* far, std::vector<float>* inv_dir) {
+  std::fill(near, near + (v1 - v0) * width, kFar);
+  std::fill(far, far + (v1 - v0) * width, 0.0f);
+  inv_dir->resize(3 * width);
+  float* ix = inv_dir->data();
+  float* iy = ix + width;
+  float* iz = iy + width;
+  // A component that is exactly zero would give 0 * inf; a huge finite inverse gives the same
+  // slab result without NaNs.
+  const auto inverse = [](float d) {
+    return std::abs(d) > 1e-20f ? 1.0f / d : std::copysign(1e20f, d);
+  };
+  for (int v = v0; v < v1; ++v) {
+    bool row_inverted = false;
+    float* row_near = near + (v - v0) * width;
+    float* row_far = far + (v - v0) * width;
+    for (const BrickInView& b : bricks) {
+      if (v < b.v0 || v > b.v1) continue;
+      if (!row_inverted) {
+        // Index-space ray direction per unit depth at (u, v): ray_a + u ray_du + v ray_dv.
+        for (int u = 0; u < width; ++u) {
+          const Eigen::Vector3f d = ray_a + static_cast<float>(u) * ray_du +
+                                    static_cast<float>(v) * ray_dv;
+          ix[u] = inverse(d.x()), iy[u] = inverse(d.y()), iz[u] = inverse(d.z());
+        }
+        row_inverted = true;
+      }
+      const float lx = b.lo.x() - origin_i.x(), hx = b.hi.x() - origin_i.x();
+      const float ly = b.lo.y() - origin_i.y(), hy = b.hi.y() - origin_i.y();
+      const float lz = b.lo.z() - origin_i.z(), hz = b.hi.z() - origin_i.z();
+      for (int u = b.u0; u <= b.u1; ++u) {
+        const float ax = lx * ix[u], bx = hx * ix[u];
+        const float ay = ly * iy[u], by = hy * iy[u];
+        const float az = lz * iz[u], bz = hz * iz[u];
+        const float entry = std::max(std::max(std::min(ax, bx), std::min(ay, by)), std::min(az, bz));
+        const float exit = std::min(std::min(std::max(ax, bx), std::max(ay, by)), std::max(az, bz));
+        const bool hit = entry <= exit && exit > 0.0f;
+        row_near[u] = std::min(row_near[u], hit ? entry : kFar);
+        row_far[u] = std::max(row_far[u], hit ? exit : 0.0f);
       }
     }
   }
-  const float x00 = v[0] + fx * (v[1] - v[0]), x10 = v[2] + fx * (v[3] - v[2]);
-  const float x01 = v[4] + fx * (v[5] - v[4]), x11 = v[6] + fx * (v[7] - v[6]);
-  const float y0 = x00 + fy * (x10 - x00), y1 = x01 + fy * (x11 - x01);
-  *out = y0 + fz * (y1 - y0);
-  return true;
 }
+
+// Constants of one Raycast() call shared by all rays.
+struct RayFrame {
+  float fx, fy, cx, cy;
+  float voxel, trunc, near_clip, far_clip, min_weight;
+  float max_step_m;          // largest step a sample in the band takes
+  Eigen::Matrix3f R_W_C;
+  Eigen::Vector3f origin_i;  // camera centre in voxel index units
+};
+
+// Marches rays through the grid. NOT thread safe (one per thread).
+class RayCaster {
+ public:
+  RayCaster(const RayFrame& frame, const TsdfGrid::ConstAccessor& acc,
+            const WeightGrid::ConstAccessor& weight_acc)
+      : f_(frame), weight_acc_(weight_acc), leaves_(acc), cells_(leaves_) {}
+
+  // Depth of the first front-facing zero crossing on the ray of pixel (u, v) within the depth
+  // interval [near, far] of its surface bricks; 0 when there is none.
+  float Cast(int u, int v, float near, float far, RaycastWork* work) {
+    const Eigen::Vector3f dir_C((u - f_.cx) / f_.fx, (v - f_.cy) / f_.fy, 1.0f);
+    const float t_per_metre = 1.0f / dir_C.norm();
+    const Eigen::Vector3f dir_i = f_.R_W_C * dir_C * (1.0f / f_.voxel);  // index units per t
+    const float t_per_voxel = f_.voxel * t_per_metre;
+    float t = std::max(f_.near_clip, near - t_per_voxel);
+    // A sample in the last brick may step beyond it before it sees the far side of a crossing.
+    const float t_end = std::min(f_.far_clip, far + t_per_voxel + f_.max_step_m * t_per_metre);
+    const float half_voxel = 0.5f * f_.voxel;
+    const float trunc = f_.trunc;
+    float prev_t = -1.0f;  // last sample in front of the surface (observed, sdf > 0)
+    float prev_sdf = 0.0f;
+    int leaf_x = std::numeric_limits<int>::max(), leaf_y = 0, leaf_z = 0;
+    LeafCache::Entry leaf;
+    uint64_t steps = 0;
+    float hit_t = 0.0f;
+    while (t < t_end) {
+      ++steps;
+      const Eigen::Vector3f p = f_.origin_i + t * dir_i;
+      const int ix = static_cast<int>(std::floor(p.x() + 0.5f));
+      const int iy = static_cast<int>(std::floor(p.y() + 0.5f));
+      const int iz = static_cast<int>(std::floor(p.z() + 0.5f));
+      if ((ix & ~7) != leaf_x || (iy & ~7) != leaf_y || (iz & ~7) != leaf_z) {
+        leaf_x = ix & ~7, leaf_y = iy & ~7, leaf_z = iz & ~7;
+        leaf = leaves_.Get(ix, iy, iz);
+      }
+      if (leaf.leaf == nullptr) {
+        // No leaf: jump to where the ray leaves this leaf-sized cell.
+        float t_exit = kFar;
+        const int ijk[3] = {ix, iy, iz};
+        for (int a = 0; a < 3; ++a) {
+          if (std::abs(dir_i[a]) < 1e-9f) continue;
+          const float lo = static_cast<float>(ijk[a] & ~7) - 0.5f;
+          const float bound = dir_i[a] > 0 ? lo + kLeafDim : lo;
+          t_exit = std::min(t_exit, (bound - p[a]) / dir_i[a]);
+        }
+        t += std::max(t_exit, 0.0f) + 0.01f * t_per_voxel;
+        prev_t = -1.0f;
+        continue;
+      }
+      const int offset = Offset(ix, iy, iz);
+      if (!leaf.IsOn(offset)) {
+        t += t_per_voxel;
+        prev_t = -1.0f;
+        continue;
+      }
+      const float sdf = leaf.data[offset];
+      if (sdf > 0.0f) {
+        prev_t = t;
+        prev_sdf = sdf;
+        t += std::max(0.9f * std::min(sdf, trunc), half_voxel) * t_per_metre;
+        continue;
+      }
+      if (prev_t < 0.0f) {  // entered the inside without seeing the front: a back face
+        t += t_per_voxel;
+        continue;
+      }
+      const float crossing = Refine(dir_i, t_per_voxel, prev_t, prev_sdf, t, sdf);
+      if (f_.min_weight <= 1.0f ||
+          weight_acc_.getValue(openvdb::Coord(ix, iy, iz)) >= f_.min_weight) {
+        hit_t = crossing;
+      }
+      break;
+    }
+    work->march_steps += steps;
+    return hit_t;
+  }
+
+  uint64_t samples() const { return cells_.samples(); }
+  uint64_t fetches() const { return cells_.fetches(); }
+
+ private:
+  // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed by false
+  // position on trilinear values (the nearest voxel's value where a trilinear neighbourhood is
+  // incomplete). Out of line so that the march loop keeps its registers.
+  [[gnu::noinline]] float Refine(const Eigen::Vector3f& dir_i, float t_per_voxel, float t0,
+                                 float sdf0, float t1, float sdf1) {
+    const auto sample = [&](float at, float fallback) {
+      float f;
+      return cells_.Sample(f_.origin_i + at * dir_i, &f) ? f : fallback;
+    };
+    float f0 = sample(t0, sdf0), f1 = sample(t1, sdf1);
+    // Nearest-voxel signs can disagree with the interpolated field by up to half a voxel: widen
+    // the bracket until its interpolated ends straddle zero.
+    for (int k = 0; k < 4 && f0 <= 0.0f; ++k) t0 -= 0.5f * t_per_voxel, f0 = sample(t0, 1.0f);
+    for (int k = 0; k < 4 && f1 >= 0.0f; ++k) t1 += 0.5f * t_per_voxel, f1 = sample(t1, -1.0f);
+    // Illinois variant: the TSDF is clamped at the truncation, so plain false position would
+    // creep toward the crossing from one side.
+    float tm = t1;
+    int side = 0;
+    for (int iter = 0; iter < 5 && f0 > 0.0f && f1 < 0.0f; ++iter) {
+      tm = t0 + (t1 - t0) * f0 / (f0 - f1);
+      const float fm = sample(tm, 0.0f);
+      if (std::abs(fm) < 1e-4f) break;  // within 0.1 mm
+      if (fm > 0.0f) {
+        t0 = tm, f0 = fm;
+        if (side == 1) f1 *= 0.5f;
+        side = 1;
+      } else {
+        t1 = tm, f1 = fm;
+        if (side == -1) f0 *= 0.5f;
+        side = -1;
+      }
+    }
+    return tm;
+  }
+
+  const RayFrame& f_;
+  const WeightGrid::ConstAccessor& weight_acc_;
+  LeafCache leaves_;
+  TrilinearCells cells_;
+};
 
 }  // namespace
 
@@ -183,117 +435,64 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   const float far_clip = static_cast<float>(options.max_range_m);
   const float min_weight = static_cast<float>(options.min_weight);
   const Eigen::Isometry3f T_W_C = T_W_C_d.cast<float>();
-  const TileBounds tiles =
-      ComputeTileBounds(*grids_->tsdf, grids_->surface_bricks, cam, T_W_C.inverse(), voxel, near_clip, far_clip);
+  const BoxProjector projector(cam, T_W_C.inverse(), voxel, near_clip, far_clip);
+  const std::vector<BrickInView> bricks =
+      SurfaceBricksInView(*grids_->tsdf, grids_->surface_bricks, projector);
 
   const float fx = static_cast<float>(cam.fx), fy = static_cast<float>(cam.fy);
   const float cx = static_cast<float>(cam.cx), cy = static_cast<float>(cam.cy);
   const Eigen::Matrix3f R_W_C = T_W_C.linear();
   const Eigen::Vector3f origin_i = T_W_C.translation() * inv_voxel;
+  // Index-space direction per unit depth of pixel (u, v) is ray_a + u ray_du + v ray_dv.
+  const Eigen::Vector3f ray_a = R_W_C * Eigen::Vector3f(-cx / fx, -cy / fy, 1.0f) * inv_voxel;
+  const Eigen::Vector3f ray_du = R_W_C.col(0) * (inv_voxel / fx);
+  const Eigen::Vector3f ray_dv = R_W_C.col(1) * (inv_voxel / fy);
+  // Largest step a sample in the band can take, in metres: a ray may leave its last brick by that
+  // much before it sees the far side of a crossing.
+  const float max_step_m = std::max(0.9f * trunc, 0.5f * voxel);
+  const RayFrame ray_frame{fx, fy, cx, cy, voxel, trunc, near_clip, far_clip, min_weight,
+                           max_step_m, R_W_C, origin_i};
+  const int bands = (cam.height + kBandRows - 1) / kBandRows;
+  std::vector<RaycastWork> band_work(bands);
   // Rays are parametrised by depth t along the optical axis: point = origin + t * dir.
   grids_->arena->execute([&] {
-    tbb::parallel_for(tbb::blocked_range<int>(0, cam.height, 4),
-                      [&](const tbb::blocked_range<int>& rows) {
+    tbb::parallel_for(tbb::blocked_range<int>(0, bands, 1), [&](const tbb::blocked_range<int>& r) {
       TsdfGrid::ConstAccessor acc = grids_->tsdf->getConstAccessor();
       WeightGrid::ConstAccessor weight_acc = grids_->weight->getConstAccessor();
-      for (int v = rows.begin(); v != rows.end(); ++v) {
-        float* depth_row = view.depth_m.ptr<float>(v);
-        for (int u = 0; u < cam.width; ++u) {
-          const size_t tile = static_cast<size_t>(v / kTile) * tiles.tiles_x + u / kTile;
-          if (tiles.near[tile] > tiles.far[tile]) continue;
-          const Eigen::Vector3f dir_C((u - cx) / fx, (v - cy) / fy, 1.0f);
-          const float metres_per_t = dir_C.norm();
-          const Eigen::Vector3f dir_i = R_W_C * dir_C * inv_voxel;  // index units per unit t
-          const float t_per_metre = 1.0f / metres_per_t;
-          const float t_per_voxel = voxel * t_per_metre;
-          float t = std::max(near_clip, tiles.near[tile] - t_per_voxel);
-          const float t_end = std::min(far_clip, tiles.far[tile] + t_per_voxel);
-          float prev_t = -1.0f;  // last sample in front of the surface (observed, sdf > 0)
-          float prev_sdf = 0.0f;
-          float hit_t = 0.0f;
-          openvdb::Coord cached_origin(std::numeric_limits<int>::max());
-          const TsdfLeaf* leaf = nullptr;
-          const float* leaf_data = nullptr;
-          while (t < t_end) {
-            const Eigen::Vector3f p = origin_i + t * dir_i;
-            const openvdb::Coord ijk(static_cast<int>(std::floor(p.x() + 0.5f)),
-                                     static_cast<int>(std::floor(p.y() + 0.5f)),
-                                     static_cast<int>(std::floor(p.z() + 0.5f)));
-            const openvdb::Coord origin(ijk.x() & ~7, ijk.y() & ~7, ijk.z() & ~7);
-            if (origin != cached_origin) {
-              cached_origin = origin;
-              leaf = acc.probeConstLeaf(ijk);
-              leaf_data = leaf != nullptr ? leaf->buffer().data() : nullptr;
-            }
-            if (leaf == nullptr) {
-              // No leaf: jump to where the ray leaves this leaf-sized cell.
-              float t_exit = std::numeric_limits<float>::max();
-              for (int a = 0; a < 3; ++a) {
-                if (std::abs(dir_i[a]) < 1e-9f) continue;
-                const float lo = static_cast<float>(ijk[a] & ~7) - 0.5f;
-                const float bound = dir_i[a] > 0 ? lo + kLeafDim : lo;
-                t_exit = std::min(t_exit, (bound - p[a]) / dir_i[a]);
-              }
-              t += std::max(t_exit, 0.0f) + 0.01f * t_per_voxel;
-              prev_t = -1.0f;
-              continue;
-            }
-            const int offset = Offset(ijk.x(), ijk.y(), ijk.z());
-            if (!leaf->isValueOn(offset)) {
-              t += t_per_voxel;
-              prev_t = -1.0f;
-              continue;
-            }
-            const float sdf = leaf_data[offset];
-            if (sdf > 0.0f) {
-              prev_t = t;
-              prev_sdf = sdf;
-              t += std::max(0.9f * std::min(sdf, trunc), 0.5f * voxel) * t_per_metre;
-              continue;
-            }
-            if (prev_t < 0.0f) {  // entered the inside without seeing the front: a back face
-              t += t_per_voxel;
-              continue;
-            }
-            // Bracketed: refine by false position inside [prev_t, t] on trilinear values
-            // (the nearest voxel's value where a trilinear neighbourhood is incomplete).
-            const auto sample = [&](float at, float fallback) {
-              float f;
-              return Trilinear(acc, origin_i + at * dir_i, &f) ? f : fallback;
-            };
-            float t0 = prev_t, t1 = t;
-            float f0 = sample(t0, prev_sdf), f1 = sample(t1, sdf);
-            // Nearest-voxel signs can disagree with the interpolated field by up to half a voxel:
-            // widen the bracket until its interpolated ends straddle zero.
-            for (int k = 0; k < 4 && f0 <= 0.0f; ++k) t0 -= 0.5f * t_per_voxel, f0 = sample(t0, 1.0f);
-            for (int k = 0; k < 4 && f1 >= 0.0f; ++k) t1 += 0.5f * t_per_voxel, f1 = sample(t1, -1.0f);
-            // Illinois variant: the TSDF is clamped at the truncation, so plain false position
-            // would creep toward the crossing from one side.
-            float tm = t1;
-            int side = 0;
-            for (int iter = 0; iter < 5 && f0 > 0.0f && f1 < 0.0f; ++iter) {
-              tm = t0 + (t1 - t0) * f0 / (f0 - f1);
-              const float fm = sample(tm, 0.0f);
-              if (std::abs(fm) < 1e-4f) break;  // within 0.1 mm
-              if (fm > 0.0f) {
-                t0 = tm, f0 = fm;
-                if (side == 1) f1 *= 0.5f;
-                side = 1;
-              } else {
-                t1 = tm, f1 = fm;
-                if (side == -1) f0 *= 0.5f;
-                side = -1;
-              }
-            }
-            if (min_weight > 1.0f && weight_acc.getValue(ijk) < min_weight) break;
-            hit_t = tm;
-            break;
+      RayCaster caster(ray_frame, acc, weight_acc);
+      std::vector<float> near(kBandRows * cam.width), far(kBandRows * cam.width), scratch;
+      for (int band = r.begin(); band != r.end(); ++band) {
+        RaycastWork& work = band_work[band];
+        const uint64_t samples_before = caster.samples(), fetches_before = caster.fetches();
+        const int v0 = band * kBandRows, v1 = std::min(cam.height, v0 + kBandRows);
+        const auto start = std::chrono::steady_clock::now();
+        BandBounds(bricks, v0, v1, cam.width, origin_i, ray_a, ray_du, ray_dv, near.data(),
+                   far.data(), &scratch);
+        work.bounds_ms +=
+            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+                .count();
+        for (int v = v0; v < v1; ++v) {
+          float* depth_row = view.depth_m.ptr<float>(v);
+          const float* near_row = near.data() + (v - v0) * cam.width;
+          const float* far_row = far.data() + (v - v0) * cam.width;
+          for (int u = 0; u < cam.width; ++u) {
+            if (near_row[u] > far_row[u]) continue;
+            ++work.rays_marched;
+            depth_row[u] = caster.Cast(u, v, near_row[u], far_row[u], &work);
           }
-          depth_row[u] = hit_t;
         }
+        work.trilinear_samples += caster.samples() - samples_before;
+        work.cell_fetches += caster.fetches() - fetches_before;
       }
     });
   });
+  for (const RaycastWork& w : band_work) {
+    view.work.rays_marched += w.rays_marched;
+    view.work.march_steps += w.march_steps;
+    view.work.trilinear_samples += w.trilinear_samples;
+    view.work.cell_fetches += w.cell_fetches;
+    view.work.bounds_ms += w.bounds_ms;
+  }
 
   // Shading: normals from the depth image, colour from the nearest voxel.
   size_t hits = 0;

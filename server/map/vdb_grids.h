@@ -47,16 +47,27 @@ inline openvdb::Coord LeafOriginFromKey(uint64_t key) {
                         static_cast<int>(static_cast<int64_t>(key & kMask) - kBias) * 8);
 }
 
+// The surface bricks of one leaf.
+struct SurfaceBricks {
+  uint8_t mask = 0;  // bit BrickBit() per brick that holds a surface voxel
+  // Per brick, the inclusive box of its surface voxels relative to the brick's first voxel:
+  // 2 bits per bound, in the order lo x, y, z, hi x, y, z from bit 0.
+  uint16_t box[8] = {};
+
+  int Lo(int brick, int axis) const { return (box[brick] >> (2 * axis)) & 3; }
+  int Hi(int brick, int axis) const { return (box[brick] >> (2 * axis + 6)) & 3; }
+};
+
 struct TsdfMap::Grids {
   // The three grids always share one topology: a leaf exists in all or none.
   TsdfGrid::Ptr tsdf;
   WeightGrid::Ptr weight;
   ColourGrid::Ptr colour;
   std::unordered_set<uint64_t> dirty_leaves;  // LeafKey of leaves changed since TakeDirtyLeaves
-  // Per leaf, a bit per 4x4x4 brick (bit = (x>>2)<<2 | (y>>2)<<1 | (z>>2)) that holds the surface:
-  // an observed voxel within half the truncation of the zero crossing. The raycaster starts its
-  // rays at these bricks. Leaves without surface have no entry.
-  std::unordered_map<uint64_t, uint8_t> surface_bricks;
+  // Per leaf, the 4x4x4 bricks that hold the surface (observed voxels within half the truncation
+  // of the zero crossing) and the box of those voxels in each. The raycaster marches each ray
+  // only from the first such box it meets to the last. Leaves without surface have no entry.
+  std::unordered_map<uint64_t, SurfaceBricks> surface_bricks;
   uint64_t frames_fused = 0;
   std::unique_ptr<tbb::task_arena> arena;     // bounds the worker threads to num_threads
 };

@@ -1,7 +1,10 @@
 // TsdfMap: fusion and raycasting against exact synthetic geometry.
 #include "server/map/tsdf_map.h"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
+#include <optional>
 
 #include <gtest/gtest.h>
 
@@ -162,6 +165,147 @@ TEST(TsdfMapTest, ParallelFusionEqualsSerialFusion) {
   const RenderedView a = serial.Raycast(cam, T, {}), b = parallel.Raycast(cam, T, {});
   EXPECT_EQ(cv::norm(a.depth_m, b.depth_m, cv::NORM_INF), 0.0);
   EXPECT_EQ(cv::norm(a.shaded_bgr, b.shaded_bgr, cv::NORM_INF), 0.0);
+}
+
+// A wall at z = 2.5 m and, in front of it, a square plate (half-size 0.2 m) at z = 1.5 m, both
+// facing the camera's -z; depth along the optical axis, 0 where neither is met.
+cv::Mat PlateAndWallDepth(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
+                          bool with_wall) {
+  cv::Mat depth(cam.height, cam.width, CV_32FC1, cv::Scalar(0));
+  const Eigen::Vector3d o = T_W_C.translation();
+  for (int v = 0; v < cam.height; ++v) {
+    for (int u = 0; u < cam.width; ++u) {
+      const Eigen::Vector3d dir_W = T_W_C.linear() * cam.Unproject(u, v, 1.0);
+      if (dir_W.z() <= 1e-9) continue;
+      const double t_plate = (1.5 - o.z()) / dir_W.z();
+      const Eigen::Vector3d q = o + t_plate * dir_W;
+      if (t_plate > 0 && std::abs(q.x() - 0.1) <= 0.2 && std::abs(q.y() + 0.05) <= 0.2) {
+        depth.at<float>(v, u) = static_cast<float>(t_plate);
+      } else if (with_wall) {
+        depth.at<float>(v, u) = static_cast<float>((2.5 - o.z()) / dir_W.z());
+      }
+    }
+  }
+  return depth;
+}
+
+// First positive-to-negative crossing of the trilinear TSDF along the ray of pixel (u, v), by
+// steps of a tenth of a voxel from the camera and bisection; 0 when there is none.
+double ReferenceMarch(const TsdfMap& map, const PinholeCamera& cam,
+                      const Eigen::Isometry3d& T_W_C, int u, int v, double max_depth) {
+  const Eigen::Vector3d dir_W = T_W_C.linear() * cam.Unproject(u, v, 1.0);
+  const double step = 0.1 * map.options().voxel_size_m / dir_W.norm();
+  std::optional<float> prev;
+  for (double t = 0.05; t < max_depth; t += step) {
+    const std::optional<float> sdf = map.InterpolateSdf(T_W_C.translation() + t * dir_W);
+    if (prev && sdf && *prev > 0 && *sdf < 0) {
+      double lo = t - step, hi = t;
+      for (int i = 0; i < 40; ++i) {
+        const double mid = 0.5 * (lo + hi);
+        const std::optional<float> f = map.InterpolateSdf(T_W_C.translation() + mid * dir_W);
+        if (!f) break;
+        (*f > 0 ? lo : hi) = mid;
+      }
+      return 0.5 * (lo + hi);
+    }
+    prev = sdf;
+  }
+  return 0;
+}
+
+std::unique_ptr<TsdfMap> FusePlateAndWall(bool with_wall) {
+  auto map = std::make_unique<TsdfMap>(TsdfMapOptions{});
+  const PinholeCamera cam = Camera640();
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Isometry3d T_W_C =
+        LookAlongZ(Eigen::Vector3d(0.06 * i - 0.06, 0.02 * i, 0), 0.04 * i - 0.04);
+    map->Fuse(MakeFrame(cam, T_W_C, PlateAndWallDepth(cam, T_W_C, with_wall)));
+  }
+  return map;
+}
+
+// Within 12 pixels of a depth discontinuity (the plate's outline), where the plate and the wall
+// share voxel neighbourhoods and the nearest-voxel fallback decides.
+bool NearDepthEdge(const cv::Mat& truth, int u, int v) {
+  const float z = truth.at<float>(v, u);
+  for (int dv = -12; dv <= 12; dv += 4) {
+    for (int du = -12; du <= 12; du += 4) {
+      const int uu = std::clamp(u + du, 0, truth.cols - 1);
+      const int vv = std::clamp(v + dv, 0, truth.rows - 1);
+      if (std::abs(truth.at<float>(vv, uu) - z) > 0.5f) return true;
+    }
+  }
+  return false;
+}
+
+TEST(TsdfMapTest, ThinPlateInFrontOfWallIsRendered) {
+  const std::unique_ptr<TsdfMap> map_ptr = FusePlateAndWall(true);
+  const TsdfMap& map = *map_ptr;
+  const PinholeCamera cam = Camera640();
+  const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.03, -0.01, 0.1), 0.02);
+  const RenderedView view = map.Raycast(cam, T_W_C, RaycastOptions{});
+  const cv::Mat truth = PlateAndWallDepth(cam, T_W_C, true);
+  int plate = 0, plate_close = 0, wall = 0, wall_close = 0;
+  for (int v = 0; v < cam.height; ++v) {
+    for (int u = 0; u < cam.width; ++u) {
+      const float z = truth.at<float>(v, u), d = view.depth_m.at<float>(v, u);
+      if (NearDepthEdge(truth, u, v) || z <= 0) continue;
+      if (z < 2.0f) {
+        ++plate;
+        plate_close += std::abs(d - z) < 0.01f;
+      } else if (d > 0) {
+        ++wall;
+        wall_close += std::abs(d - z) < 0.01f;
+      }
+    }
+  }
+  ASSERT_GT(plate, 10000);
+  EXPECT_GE(plate_close, 0.999 * plate);  // the plate is never marched through
+  ASSERT_GT(wall, 50000);
+  EXPECT_GE(wall_close, 0.99 * wall);
+}
+
+TEST(TsdfMapTest, RaycastEqualsReferenceMarch) {
+  const std::unique_ptr<TsdfMap> map_ptr = FusePlateAndWall(true);
+  const TsdfMap& map = *map_ptr;
+  const PinholeCamera cam = Camera640();
+  const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(-0.05, 0.03, 0.2), -0.03);
+  const RenderedView view = map.Raycast(cam, T_W_C, RaycastOptions{});
+  const cv::Mat truth = PlateAndWallDepth(cam, T_W_C, true);
+  int reference_hits = 0, both = 0, within_mm = 0, behind = 0;
+  for (int v = 3; v < cam.height; v += 9) {
+    for (int u = 3; u < cam.width; u += 9) {
+      if (NearDepthEdge(truth, u, v)) continue;
+      const double ref = ReferenceMarch(map, cam, T_W_C, u, v, 4.0);
+      if (ref <= 0) continue;
+      ++reference_hits;
+      const float d = view.depth_m.at<float>(v, u);
+      if (d <= 0) continue;
+      ++both;
+      within_mm += std::abs(d - ref) <= 0.001;
+      behind += d > ref + 0.01;  // a surface in front was missed
+    }
+  }
+  ASSERT_GT(reference_hits, 2000);
+  EXPECT_GE(both, 0.995 * reference_hits);
+  EXPECT_GE(within_mm, 0.99 * both);
+  EXPECT_LE(behind, 0.002 * both);
+}
+
+TEST(TsdfMapTest, RaysMarchOnlyWhereSurfaceBricksAre) {
+  const std::unique_ptr<TsdfMap> map_ptr = FusePlateAndWall(false);  // the plate alone
+  const TsdfMap& map = *map_ptr;
+  const PinholeCamera cam = Camera640();
+  const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.02, 0.0, 0.1), 0.01);
+  const RenderedView view = map.Raycast(cam, T_W_C, RaycastOptions{});
+  const int plate_pixels = cv::countNonZero(PlateAndWallDepth(cam, T_W_C, false));
+  ASSERT_GT(plate_pixels, 20000);
+  EXPECT_GE(view.hit_fraction * cam.width * cam.height, 0.97 * plate_pixels);
+  // Rays that miss every brick box cost nothing; the boxes hug the plate to about a voxel.
+  EXPECT_LE(view.work.rays_marched, 1.3 * plate_pixels);
+  EXPECT_GE(static_cast<double>(view.work.rays_marched),
+            view.hit_fraction * cam.width * cam.height);
+  EXPECT_GT(view.work.trilinear_samples, 0u);
 }
 
 TEST(TsdfMapTest, OptionsOutOfRangeAreNamed) {
