@@ -100,7 +100,10 @@ void RemoteMapService::Drain() {
   }
   for (const Envelope& e : stats_->Take(16)) {
     proto::ServerStats s;
-    if (s.ParseFromString(e.payload)) latest_stats_ = std::move(s);
+    if (s.ParseFromString(e.payload) && e.stamp_ns >= latest_stats_stamp_ns_) {
+      latest_stats_ = std::move(s);
+      latest_stats_stamp_ns_ = e.stamp_ns;
+    }
   }
 }
 
@@ -177,11 +180,15 @@ Result<proto::RaycastView> RemoteMapService::RequestView(const proto::ViewReques
 }
 
 Result<proto::ServerStats> RemoteMapService::GetStats() {
+  // Stats are published periodically and kept (transient-local) for late joiners: wait for one
+  // published after this call, so the figures include everything this client was answered for.
+  // Should the clocks disagree, the newest one seen is returned after the wait.
+  const int64_t asked_ns = NowNs();
   const auto deadline = Clock::now() + std::chrono::seconds(3);
-  latest_stats_.reset();
-  while (!latest_stats_ && SecondsLeft(deadline) > 0) {
-    stats_->WaitForData(std::min(SecondsLeft(deadline), 0.1));
+  while (SecondsLeft(deadline) > 0) {
     Drain();
+    if (latest_stats_ && latest_stats_stamp_ns_ >= asked_ns) return *latest_stats_;
+    stats_->WaitForData(std::min(SecondsLeft(deadline), 0.1));
   }
   if (!latest_stats_) return Status(StatusCode::kTimeout, "no ServerStats published within 3 s");
   return *latest_stats_;

@@ -26,7 +26,7 @@ class RemoteMapService : public MapServiceInterface {
 
   FrameReply SubmitFrame(const proto::DepthFrame& frame) override;
   Result<proto::RaycastView> RequestView(const proto::ViewRequest& request) override;
-  // The latest ServerStats the server published (waits up to 3 s for one).
+  // ServerStats published after this call (waits up to 3 s; then the newest one seen).
   Result<proto::ServerStats> GetStats() override;
 
   // How long to wait for an answer to one message.
@@ -54,6 +54,7 @@ class RemoteMapService : public MapServiceInterface {
   std::map<uint64_t, proto::Status> statuses_;  // by the seq they answer
   std::map<std::pair<bool, uint64_t>, proto::RaycastView> views_pending_;  // (after_frame, id)
   std::optional<proto::ServerStats> latest_stats_;
+  int64_t latest_stats_stamp_ns_ = 0;  // when the server published latest_stats_
 };
 
 }  // namespace paintbrush

@@ -228,6 +228,33 @@ TEST(LoopbackTest, TwoClientProcessesShareOneMap) {
   EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 
+// The loopback profile must carry 30+ processes on one domain (participant indices, ports).
+TEST(LoopbackTest, ThirtyClientProcessesAreServedOnOneDomain) {
+  constexpr int kDomain = 105;
+  constexpr int kClients = 32;
+  auto server = StartServer(kDomain, "many");
+  const std::string config = TempPath("many_client.pbtxt");
+  std::ofstream(config) << "source { width: 64 height: 48 focal_px: 52 }\nrate_hz: 0\n"
+                           "connect_timeout_s: 60\n";
+  std::vector<std::unique_ptr<ChildProcess>> clients;
+  for (int i = 0; i < kClients; ++i) {
+    const std::string id = "glasses-" + std::to_string(i);
+    clients.push_back(std::make_unique<ChildProcess>(
+        std::vector<std::string>{BinaryPath("paintbrush-client"), "--config", config, "--domain",
+                                 std::to_string(kDomain), "--frames", "3", "--client-id", id,
+                                 "--session-id", "session-" + id},
+        TempPath("many." + id + ".log")));
+  }
+  for (auto& client : clients) EXPECT_EQ(client->Wait(180), 0) << client->Log();
+  auto viewer = Connect(kDomain, "session-viewer", "viewer");
+  ASSERT_TRUE(viewer);
+  Result<proto::ServerStats> stats = viewer->GetStats();
+  ASSERT_TRUE(stats.ok()) << stats.status().ToString();
+  EXPECT_EQ(stats->frames_fused(), 3u * kClients);
+  EXPECT_EQ(stats->clients_seen(), static_cast<uint64_t>(kClients));
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
+}
+
 TEST(LoopbackTest, ClientWithoutServerFailsClearly) {
   ChildProcess client({BinaryPath("paintbrush-client"), "--domain", "104", "--frames", "1",
                        "--config", std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/client.pbtxt"},
