@@ -12,6 +12,7 @@ using transport::Stream;
 
 namespace {
 using Clock = std::chrono::steady_clock;
+constexpr size_t kMaxPendingViews = 8;
 
 int64_t NowNs() {
   return std::chrono::duration_cast<std::chrono::nanoseconds>(
@@ -90,12 +91,15 @@ void RemoteMapService::Drain() {
     proto::Status s;
     if (e.kind == static_cast<int32_t>(MessageKind::kStatus) && s.ParseFromString(e.payload)) {
       statuses_[s.seq()] = s;
+      while (statuses_.size() > 1024) statuses_.erase(statuses_.begin());
     }
   }
   for (const Envelope& e : views_->Take(16)) {
     proto::RaycastView v;
     if (e.session_id == session_id_ && v.ParseFromString(e.payload)) {
       views_pending_[{v.after_frame(), v.request_id()}] = std::move(v);
+      // Views nobody waits for any more (answers after a timeout) must not pile up.
+      while (views_pending_.size() > kMaxPendingViews) views_pending_.erase(views_pending_.begin());
     }
   }
   for (const Envelope& e : stats_->Take(16)) {
