@@ -258,11 +258,16 @@ void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int widt
   const auto inverse = [](float d) {
     return std::abs(d) > 1e-20f ? 1.0f / d : std::copysign(1e20f, d);
   };
+  std::vector<const BrickInView*> in_band;
+  for (const BrickInView& b : bricks) {
+    if (b.v0 < v1 && b.v1 >= v0) in_band.push_back(&b);
+  }
   for (int v = v0; v < v1; ++v) {
     bool row_inverted = false;
     float* row_near = near + (v - v0) * width;
     float* row_far = far + (v - v0) * width;
-    for (const BrickInView& b : bricks) {
+    for (const BrickInView* brick : in_band) {
+      const BrickInView& b = *brick;
       if (v < b.v0 || v > b.v1) continue;
       if (!row_inverted) {
         // Index-space ray direction per unit depth at (u, v): ray_a + u ray_du + v ray_dv.
