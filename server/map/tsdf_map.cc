@@ -72,6 +72,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const float min_depth = static_cast<float>(options_.min_depth_m);
   const float max_depth = static_cast<float>(options_.max_depth_m);
   const float max_weight = static_cast<float>(options_.max_weight);
+  const float inv_dropoff = 1.0f / std::max(trunc - voxel, 1e-6f);
   const PinholeCamera& cam = frame.camera;
   const float fx = static_cast<float>(cam.fx), fy = static_cast<float>(cam.fy);
   const float cx = static_cast<float>(cam.cx), cy = static_cast<float>(cam.cy);
@@ -180,17 +181,22 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
               if (!(d >= min_depth && d <= max_depth)) continue;
               const float sdf = d - p_C.z();
               if (sdf < -trunc) continue;
+              // Observations behind the surface count less the deeper they are (as voxblox's
+              // weight drop-off): a voxel behind an edge from one view is often free space seen
+              // from another, and full weight there grows ghost surfaces beside silhouettes.
+              const float w_obs = sdf >= -voxel ? 1.0f : (trunc + sdf) * inv_dropoff;
+              if (w_obs <= 0.0f) continue;
               const float tsdf = std::min(sdf, trunc);
               const int offset = (x << 6) | (y << 3) | z;
               const float w = weight_data[offset];
-              const float w_new = w + 1.0f;
-              tsdf_leaf.setValueOn(offset, (tsdf_data[offset] * w + tsdf) / w_new);
+              const float w_new = w + w_obs;
+              tsdf_leaf.setValueOn(offset, (tsdf_data[offset] * w + tsdf * w_obs) / w_new);
               weight_leaf.setValueOn(offset, std::min(w_new, max_weight));
               if (has_colour && sdf < trunc) {
                 const cv::Vec3b bgr = frame.colour_bgr.ptr<cv::Vec3b>(v)[u];
                 const int32_t old = colour_data[offset];
                 const auto blend = [&](int before, int seen) {
-                  return static_cast<int>((before * w + seen) / w_new + 0.5f);
+                  return static_cast<int>((before * w + seen * w_obs) / w_new + 0.5f);
                 };
                 colour_leaf.setValueOn(offset, PackBgr(blend(UnpackB(old), bgr[0]),
                                                        blend(UnpackG(old), bgr[1]),

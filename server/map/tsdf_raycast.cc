@@ -164,7 +164,7 @@ class TrilinearCells {
  public:
   explicit TrilinearCells(LeafCache& leaves) : leaves_(leaves) {}
 
-  // Trilinear TSDF at index-space point p; false when a corner is unobserved.
+  // Trilinear TSDF at index-space point p; false when less than half of it is observed.
   bool Sample(const Eigen::Vector3f& p, float* out) {
     const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
     const int x = static_cast<int>(bx), y = static_cast<int>(by), z = static_cast<int>(bz);
@@ -175,12 +175,26 @@ class TrilinearCells {
       cell = &cells_[last_];
       if (!cell->Is(x, y, z)) {
         cell->x = x, cell->y = y, cell->z = z;
-        cell->ok = Fetch(x, y, z, cell->v);
+        cell->ok = Fetch(x, y, z, cell->v, &cell->on);
       }
     }
     if (!cell->ok) return false;
     const float* v = cell->v;
     const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
+    if (cell->on != 0xff) {
+      // Some corners unobserved: interpolate over the observed ones, renormalised, when they
+      // carry at least half of the trilinear weight.
+      float sum = 0.0f, weight = 0.0f;
+      for (int c = 0; c < 8; ++c) {
+        if (!(cell->on & (1 << c))) continue;
+        const float w = ((c & 1) ? fx : 1 - fx) * ((c & 2) ? fy : 1 - fy) * ((c & 4) ? fz : 1 - fz);
+        sum += w * v[c];
+        weight += w;
+      }
+      if (weight < 0.5f) return false;
+      *out = sum / weight;
+      return true;
+    }
     const float x00 = v[0] + fx * (v[1] - v[0]), x10 = v[2] + fx * (v[3] - v[2]);
     const float x01 = v[4] + fx * (v[5] - v[4]), x11 = v[6] + fx * (v[7] - v[6]);
     const float y0 = x00 + fy * (x10 - x00), y1 = x01 + fy * (x11 - x01);
@@ -195,44 +209,49 @@ class TrilinearCells {
   struct Cell {
     int x = std::numeric_limits<int>::max(), y = 0, z = 0;
     bool ok = false;
+    uint8_t on = 0;  // bit c: corner c observed
     float v[8];  // corner (x + (c & 1), y + (c >> 1 & 1), z + (c >> 2 & 1)) at c
     bool Is(int cx, int cy, int cz) const { return cx == x && cy == y && cz == z; }
   };
 
-  bool Fetch(int x, int y, int z, float* v) {
+  // The cell's corner values and which are observed; false when none is.
+  bool Fetch(int x, int y, int z, float* v, uint8_t* on) {
     ++fetches_;
     const bool cross_x = (x & 7) == 7, cross_y = (y & 7) == 7, cross_z = (z & 7) == 7;
     if (!(cross_x | cross_y | cross_z)) {
       // All eight corners in one leaf: read its buffer directly.
       const LeafCache::Entry e = leaves_.Get(x, y, z);
       if (e.leaf == nullptr) return false;
-      // The value mask holds 64 bits per x-slab (bit y*8 + z): test the 2x2 corners of both slabs.
+      // The value mask holds 64 bits per x-slab (bit y*8 + z): the 2x2 corners of both slabs.
       const auto& mask = e.leaf->getValueMask();
       const int shift = ((y & 7) << 3) | (z & 7);
-      constexpr uint64_t kCorners = 0x303;  // (y, z), (y, z+1), (y+1, z), (y+1, z+1)
-      if (((mask.getWord<uint64_t>(x & 7) >> shift) & kCorners) != kCorners ||
-          ((mask.getWord<uint64_t>((x & 7) + 1) >> shift) & kCorners) != kCorners) {
-        return false;
-      }
+      const uint64_t lo = mask.getWord<uint64_t>(x & 7) >> shift;
+      const uint64_t hi = mask.getWord<uint64_t>((x & 7) + 1) >> shift;
+      // Corner bits: c = dx | dy << 1 | dz << 2; slab bits 0: (y, z), 1: (y, z+1), 8: (y+1, z), 9.
+      *on = static_cast<uint8_t>((lo & 1) | (hi & 1) << 1 | (lo >> 8 & 1) << 2 | (hi >> 8 & 1) << 3 |
+                                 (lo >> 1 & 1) << 4 | (hi >> 1 & 1) << 5 | (lo >> 9 & 1) << 6 |
+                                 (hi >> 9 & 1) << 7);
       const float* data = e.data;
       const int o = Offset(x, y, z);
       v[0] = data[o], v[1] = data[o + 64], v[2] = data[o + 8], v[3] = data[o + 72];
       v[4] = data[o + 1], v[5] = data[o + 65], v[6] = data[o + 9], v[7] = data[o + 73];
-      return true;
+      return *on != 0;
     }
     // The cell straddles leaves: look each distinct leaf up once. Corner c lies in the leaf of
     // corner k, where k keeps the bits of c whose axis crosses a leaf face (k <= c).
     LeafCache::Entry leaf_of[8];
     const int crossing = (cross_x ? 1 : 0) | (cross_y ? 2 : 0) | (cross_z ? 4 : 0);
+    *on = 0;
     for (int c = 0; c < 8; ++c) {
       const int cx = x + (c & 1), cy = y + ((c >> 1) & 1), cz = z + ((c >> 2) & 1);
       const int k = c & crossing;
       leaf_of[c] = k == c ? leaves_.Get(cx, cy, cz) : leaf_of[k];
       const int o = Offset(cx, cy, cz);
-      if (leaf_of[c].leaf == nullptr || !leaf_of[c].IsOn(o)) return false;
+      if (leaf_of[c].leaf == nullptr || !leaf_of[c].IsOn(o)) continue;
       v[c] = leaf_of[c].data[o];
+      *on |= 1 << c;
     }
-    return true;
+    return *on != 0;
   }
 
   LeafCache& leaves_;
@@ -359,7 +378,13 @@ class RayCaster {
         prev_t = -1.0f;
         continue;
       }
-      const float sdf = leaf.data[offset];
+      float sdf = leaf.data[offset];
+      if (sdf > 0.0f && sdf < f_.voxel && prev_t >= 0.0f) {
+        // Within a voxel of the surface the nearest voxel's sign can be wrong where the surface
+        // ends (edges, silhouettes): ask the interpolated field.
+        float interpolated;
+        if (cells_.Sample(p, &interpolated) && interpolated <= 0.0f) sdf = interpolated;
+      }
       if (sdf > 0.0f) {
         prev_t = t;
         prev_sdf = sdf;
