@@ -2,6 +2,8 @@
 
 #include <chrono>
 
+#include "common/stage_timer.h"
+
 namespace paintbrush {
 
 using transport::Envelope;
@@ -14,11 +16,6 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr size_t kMaxPendingViews = 8;
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 
 Clock::time_point After(double seconds) {
   return Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
@@ -80,7 +77,7 @@ Envelope RemoteMapService::MakeEnvelope(MessageKind kind, std::string payload) {
   e.session_id = session_id_;
   e.client_id = client_id_;
   e.seq = next_seq_++;
-  e.stamp_ns = NowNs();
+  e.stamp_ns = WallClockNs();
   e.kind = static_cast<int32_t>(kind);
   e.payload = std::move(payload);
   return e;
@@ -187,7 +184,7 @@ Result<proto::ServerStats> RemoteMapService::GetStats() {
   // Stats are published periodically and kept (transient-local) for late joiners: wait for one
   // published after this call, so the figures include everything this client was answered for.
   // Should the clocks disagree, the newest one seen is returned after the wait.
-  const int64_t asked_ns = NowNs();
+  const int64_t asked_ns = WallClockNs();
   const auto deadline = Clock::now() + std::chrono::seconds(3);
   while (SecondsLeft(deadline) > 0) {
     Drain();

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 
+#include "common/stage_timer.h"
 #include "proto/frame.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
@@ -18,11 +19,6 @@ using transport::Stream;
 namespace {
 constexpr double kPollS = 0.1;  // how often loops look at stop_
 
-int64_t NowNs() {
-  return std::chrono::duration_cast<std::chrono::nanoseconds>(
-             std::chrono::system_clock::now().time_since_epoch())
-      .count();
-}
 }  // namespace
 
 Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
@@ -92,7 +88,7 @@ Envelope DdsFrontend::ReplyTo(const Envelope& about, MessageKind kind, std::stri
   reply.session_id = about.session_id;
   reply.client_id = about.client_id;
   reply.seq = next_seq_.fetch_add(1);
-  reply.stamp_ns = NowNs();
+  reply.stamp_ns = WallClockNs();
   reply.kind = static_cast<int32_t>(kind);
   reply.payload = std::move(payload);
   return reply;
@@ -119,52 +115,48 @@ void DdsFrontend::SendView(const Envelope& about, const proto::RaycastView& view
   }
 }
 
-void DdsFrontend::FrameLoop() {
+template <typename Message, typename Handler>
+void DdsFrontend::Serve(EnvelopeReader& reader, MessageKind kind, Handler handle) {
   while (!stop_) {
-    if (!frames_->WaitForData(kPollS)) continue;
-    for (const Envelope& envelope : frames_->Take(16)) {
-      if (Status s = CheckEnvelope(envelope, MessageKind::kDepthFrame); !s.ok()) {
+    if (!reader.WaitForData(kPollS)) continue;
+    for (const Envelope& envelope : reader.Take(16)) {
+      if (Status s = CheckEnvelope(envelope, kind); !s.ok()) {
         Answer(envelope, s);
         continue;
       }
-      proto::DepthFrame frame;
-      if (!frame.ParseFromString(envelope.payload)) {
+      Message message;
+      if (!message.ParseFromString(envelope.payload)) {
         Answer(envelope, server_->Refuse({StatusCode::kUnparsablePayload,
-                                          "payload is not a DepthFrame (" +
+                                          "payload is not a " + message.GetTypeName() + " (" +
                                               std::to_string(envelope.payload.size()) + " bytes)"}));
         continue;
       }
-      FrameReply reply = server_->SubmitFrame({envelope.session_id, envelope.client_id}, frame);
-      if (reply.view) SendView(envelope, *reply.view);
-      Answer(envelope, reply.status);  // OK acknowledges the frame as fused
+      handle(envelope, ClientKey{envelope.session_id, envelope.client_id}, message);
     }
   }
 }
 
+void DdsFrontend::FrameLoop() {
+  Serve<proto::DepthFrame>(*frames_, MessageKind::kDepthFrame,
+                           [this](const Envelope& envelope, const ClientKey& who,
+                                  const proto::DepthFrame& frame) {
+                             FrameReply reply = server_->SubmitFrame(who, frame);
+                             if (reply.view) SendView(envelope, *reply.view);
+                             Answer(envelope, reply.status);  // OK acknowledges the frame as fused
+                           });
+}
+
 void DdsFrontend::ViewRequestLoop() {
-  while (!stop_) {
-    if (!view_requests_->WaitForData(kPollS)) continue;
-    for (const Envelope& envelope : view_requests_->Take(16)) {
-      if (Status s = CheckEnvelope(envelope, MessageKind::kViewRequest); !s.ok()) {
-        Answer(envelope, s);
-        continue;
-      }
-      proto::ViewRequest request;
-      if (!request.ParseFromString(envelope.payload)) {
-        Answer(envelope, server_->Refuse({StatusCode::kUnparsablePayload,
-                                          "payload is not a ViewRequest (" +
-                                              std::to_string(envelope.payload.size()) + " bytes)"}));
-        continue;
-      }
-      Result<proto::RaycastView> view =
-          server_->RenderView({envelope.session_id, envelope.client_id}, request);
-      if (view.ok()) {
-        SendView(envelope, *view);
-      } else {
-        Answer(envelope, view.status());
-      }
-    }
-  }
+  Serve<proto::ViewRequest>(*view_requests_, MessageKind::kViewRequest,
+                            [this](const Envelope& envelope, const ClientKey& who,
+                                   const proto::ViewRequest& request) {
+                              Result<proto::RaycastView> view = server_->RenderView(who, request);
+                              if (view.ok()) {
+                                SendView(envelope, *view);
+                              } else {
+                                Answer(envelope, view.status());
+                              }
+                            });
 }
 
 void DdsFrontend::StatsLoop() {

@@ -28,6 +28,10 @@ class DdsFrontend {
   DdsFrontend(MapServer* server, uint64_t max_payload_bytes, int stats_period_ms)
       : server_(server), max_payload_bytes_(max_payload_bytes), stats_period_ms_(stats_period_ms) {}
 
+  // Takes envelopes of `kind` from `reader` until stopped; refuses bad envelopes and payloads
+  // and hands each parsed message to handle(envelope, who, message).
+  template <typename Message, typename Handler>
+  void Serve(transport::EnvelopeReader& reader, transport::MessageKind kind, Handler handle);
   void FrameLoop();
   void ViewRequestLoop();
   void StatsLoop();

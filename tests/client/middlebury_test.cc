@@ -4,6 +4,8 @@
 #include "client/middlebury.h"
 
 #include <gtest/gtest.h>
+
+#include "tests/temp_dir.h"
 #include <unistd.h>
 
 #include <cmath>
@@ -26,21 +28,9 @@ namespace fs = std::filesystem;
     GTEST_SKIP() << "no Middlebury pairs at " << dir << " (set PAINTBRUSH_DATA)"; \
   }
 
-class TempDir {
+class TempDir : public paintbrush::testing::TempDir {
  public:
-  TempDir() {
-    path_ = (fs::temp_directory_path() /
-             ("middlebury_test_" + std::to_string(::getpid()) + "_" + std::to_string(counter_++)))
-                .string();
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  static inline int counter_ = 0;
-  std::string path_;
+  TempDir() : paintbrush::testing::TempDir("middlebury_test") {}
 };
 
 struct Range {

@@ -4,6 +4,8 @@
 #include "client/stereo_calibration.h"
 
 #include <gtest/gtest.h>
+
+#include "tests/temp_dir.h"
 #include <unistd.h>
 
 #include <chrono>
@@ -22,21 +24,9 @@ namespace fs = std::filesystem;
 
 const cv::Size kBoard(9, 6);
 
-class TempDir {
+class TempDir : public paintbrush::testing::TempDir {
  public:
-  TempDir() {
-    path_ = (fs::temp_directory_path() / ("stereo_calibration_test_" + std::to_string(::getpid()) +
-                                          "_" + std::to_string(counter_++)))
-                .string();
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  static inline int counter_ = 0;
-  std::string path_;
+  TempDir() : paintbrush::testing::TempDir("stereo_calibration_test") {}
 };
 
 std::string SampleDir() { return DataPath("calib/stereo_calib"); }

@@ -4,6 +4,8 @@
 #include "client/velodyne_pcap.h"
 
 #include <gtest/gtest.h>
+
+#include "tests/temp_dir.h"
 #include <unistd.h>
 
 #include <algorithm>
@@ -31,21 +33,9 @@ namespace fs = std::filesystem;
 constexpr float kElevations[16] = {-15, 1, -13, 3, -11, 5, -9, 7, -7, 9, -5, 11, -3, 13, -1, 15};
 
 // A fresh folder per test, removed at the end.
-class TempDir {
+class TempDir : public paintbrush::testing::TempDir {
  public:
-  TempDir() {
-    path_ = (fs::temp_directory_path() / ("velodyne_pcap_test_" + std::to_string(::getpid()) + "_" +
-                                          std::to_string(counter_++)))
-                .string();
-    fs::remove_all(path_);
-    fs::create_directories(path_);
-  }
-  ~TempDir() { fs::remove_all(path_); }
-  std::string File(const std::string& name) const { return path_ + "/" + name; }
-
- private:
-  static inline int counter_ = 0;
-  std::string path_;
+  TempDir() : paintbrush::testing::TempDir("velodyne_pcap_test") {}
 };
 
 std::vector<uint8_t> ReadAll(const std::string& path) {
