@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <cstring>
+#include <optional>
+#include <utility>
 #include <string>
 #include <vector>
 
@@ -12,9 +14,48 @@ namespace {
 
 std::string SizeText(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-// Decodes an image and checks its size and type; never throws.
+// Width and height stated in a PNG or JPEG header, without decoding; nullopt when the bytes are
+// neither or the header is cut short.
+std::optional<std::pair<int, int>> ImageHeaderSize(const std::string& b) {
+  const auto byte = [&](size_t i) { return static_cast<unsigned>(static_cast<uint8_t>(b[i])); };
+  if (b.size() >= 24 && b.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0) {
+    const auto be32 = [&](size_t i) {
+      return (byte(i) << 24) | (byte(i + 1) << 16) | (byte(i + 2) << 8) | byte(i + 3);
+    };
+    return std::make_pair(static_cast<int>(be32(16) & 0x7fffffff), static_cast<int>(be32(20) & 0x7fffffff));
+  }
+  if (b.size() >= 4 && byte(0) == 0xff && byte(1) == 0xd8) {
+    size_t i = 2;
+    while (i + 9 < b.size()) {
+      if (byte(i) != 0xff) return std::nullopt;
+      const unsigned marker = byte(i + 1);
+      const size_t length = (byte(i + 2) << 8) | byte(i + 3);
+      // Start of frame (baseline, extended, progressive, lossless ...), not DHT/JPG/DAC.
+      if (marker >= 0xc0 && marker <= 0xcf && marker != 0xc4 && marker != 0xc8 && marker != 0xcc) {
+        return std::make_pair(static_cast<int>((byte(i + 7) << 8) | byte(i + 8)),
+                              static_cast<int>((byte(i + 5) << 8) | byte(i + 6)));
+      }
+      i += 2 + length;
+    }
+  }
+  return std::nullopt;
+}
+
+// Decodes an image and checks its size and type; never throws. The header's size is checked
+// first, so that a small payload cannot make the server allocate a huge image.
 Result<cv::Mat> DecodeImage(const std::string& bytes, int flags, int expected_type,
                             const PinholeCamera& cam, const char* what) {
+  const auto stated = ImageHeaderSize(bytes);
+  if (!stated) {
+    return Status(StatusCode::kUnparsablePayload,
+                  std::string(what) + " bytes (" + std::to_string(bytes.size()) +
+                      ") have no PNG or JPEG header");
+  }
+  if (stated->first != cam.width || stated->second != cam.height) {
+    return Status(StatusCode::kInvalidFrameSize,
+                  std::string(what) + " is " + SizeText(stated->first, stated->second) +
+                      " but the intrinsics say " + SizeText(cam.width, cam.height));
+  }
   cv::Mat decoded;
   try {
     decoded = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8UC1,

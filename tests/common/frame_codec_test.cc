@@ -143,6 +143,26 @@ TEST(FrameCodecTest, CorruptImageBytesAreUnparsable) {
   EXPECT_EQ(CodeOf(m), StatusCode::kUnknownEncoding);
 }
 
+TEST(FrameCodecTest, ImageHeadersAreCheckedBeforeDecoding) {
+  // A PNG that claims 60000x60000 pixels: refused from its header, nothing is decoded.
+  proto::DepthFrame m = GoodMessage();
+  std::string png = m.depth();
+  png[16] = 0, png[17] = 0, png[18] = '\xea', png[19] = '\x60';
+  png[20] = 0, png[21] = 0, png[22] = '\xea', png[23] = '\x60';
+  m.set_depth(png);
+  Status s = FrameFromProto(m).status();
+  EXPECT_EQ(s.code(), StatusCode::kInvalidFrameSize);
+  EXPECT_NE(s.message().find("60000x60000"), std::string::npos) << s.message();
+  // A JPEG of another size than the intrinsics.
+  m = GoodMessage();
+  std::vector<uint8_t> jpeg;
+  cv::imencode(".jpg", cv::Mat(30, 40, CV_8UC3, cv::Scalar(1, 2, 3)), jpeg);
+  m.set_colour(std::string(jpeg.begin(), jpeg.end()));
+  s = FrameFromProto(m).status();
+  EXPECT_EQ(s.code(), StatusCode::kInvalidFrameSize);
+  EXPECT_NE(s.message().find("40x30"), std::string::npos) << s.message();
+}
+
 TEST(FrameCodecTest, NanAndNonRigidPosesAreRefused) {
   proto::DepthFrame m = GoodMessage();
   m.mutable_t_w_c()->set_matrix_row_major(3, std::numeric_limits<double>::quiet_NaN());
