@@ -2,6 +2,8 @@
 
 #include "client/room_source.h"
 #include "client/seven_scenes_source.h"
+#include "client/sim/sim_dataset.h"
+#include "client/sim/street_source.h"
 #include "common/options.h"
 
 namespace paintbrush::client {
@@ -37,8 +39,36 @@ Result<std::unique_ptr<FrameSource>> CreateFrameSource(const proto::SourceOption
     return std::unique_ptr<FrameSource>(std::move(source).value());
   }
 
+  if (kind == "street") {
+    if (options.width() < 0 || options.height() < 0 || options.focal_px() < 0) {
+      return Status(StatusCode::kInvalidArgument,
+                    "street source: width, height and focal_px must be positive (0: default)");
+    }
+    sim::StreetSimOptions street;
+    if (options.width() != 0) street.rig.width = options.width();
+    if (options.height() != 0) street.rig.height = options.height();
+    if (options.focal_px() != 0) street.rig.focal_px = options.focal_px();
+    street.seed = options.seed() == 0 ? 1 : options.seed();
+    Result<std::unique_ptr<sim::StreetSource>> source =
+        sim::StreetSource::Create(street, max_frames);
+    if (!source.ok()) return source.status();
+    return std::unique_ptr<FrameSource>(std::move(source).value());
+  }
+
+  if (kind == "sim_dataset") {
+    if (options.dataset_dir().empty()) {
+      return Status(StatusCode::kInvalidArgument,
+                    "sim_dataset source: dataset_dir must name a paintbrush-sim folder");
+    }
+    Result<std::unique_ptr<sim::SimDatasetSource>> source =
+        sim::SimDatasetSource::Open(options.dataset_dir(), max_frames);
+    if (!source.ok()) return source.status();
+    return std::unique_ptr<FrameSource>(std::move(source).value());
+  }
+
   return Status(StatusCode::kInvalidArgument,
-                "unknown source kind \"" + kind + "\" (expected \"room\" or \"7scenes\")");
+                "unknown source kind \"" + kind +
+                    "\" (expected \"room\", \"7scenes\", \"street\" or \"sim_dataset\")");
 }
 
 }  // namespace paintbrush::client

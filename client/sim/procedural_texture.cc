@@ -1,0 +1,174 @@
+#include "client/sim/procedural_texture.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace paintbrush::client::sim {
+namespace {
+
+// Fine grain: three octaves, 1.2 cm to 15 cm, ±14 % of the albedo. At 640 px and f ≈ 500 px a
+// pixel covers 1 cm at 5 m, so the finest octave gives stereo texture nearby and the coarser ones
+// far away.
+constexpr float kGrainAmplitude = 0.28f;
+
+uint32_t Mix(uint32_t h) {
+  h ^= h >> 16;
+  h *= 0x7FEB352Du;
+  h ^= h >> 15;
+  h *= 0x846CA68Bu;
+  h ^= h >> 16;
+  return h;
+}
+
+float Smooth(float f) { return f * f * (3.0f - 2.0f * f); }
+float Lerp(float a, float b, float f) { return a + (b - a) * f; }
+float Clamp01(float x) { return std::clamp(x, 0.0f, 1.0f); }
+
+Eigen::Vector3f ToVector(const cv::Vec3b& c) { return {float(c[0]), float(c[1]), float(c[2])}; }
+
+Eigen::Vector3f Mixed(const Material& m, float f) {
+  return ToVector(m.base_bgr) + (ToVector(m.accent_bgr) - ToVector(m.base_bgr)) * f;
+}
+
+float Blotches(float n1, float n2) { return Clamp01((0.65f * n1 + 0.35f * n2 - 0.35f) / 0.3f); }
+
+float Grain(const TexturePoint& x) {
+  const uint32_t salt = x.salt * 3u + 101u;
+  const float g = 0.45f * ValueNoise2(x.s * 83.0f, x.t * 83.0f, salt) +
+                  0.35f * ValueNoise2(x.s * 22.0f, x.t * 22.0f, salt + 1) +
+                  0.20f * ValueNoise2(x.s * 6.5f, x.t * 6.5f, salt + 2);
+  return 1.0f + kGrainAmplitude * (g - 0.5f);
+}
+
+float Frac(float x) { return x - std::floor(x); }
+
+// Windows of a facade: returns true and sets *out when (s, t) is on a window (frame or glass).
+bool Window(const Material& m, const TexturePoint& x, Eigen::Vector3f* out) {
+  if (!x.vertical || m.window_bay_m <= 0 || m.storey_m <= 0) return false;
+  const float bays = std::floor(x.face_width / m.window_bay_m);
+  if (bays < 1) return false;
+  const float margin = 0.5f * (x.face_width - bays * m.window_bay_m);
+  const float sb = x.s - margin;
+  const float bay = std::floor(sb / m.window_bay_m);
+  if (bay < 0 || bay >= bays) return false;
+  const float storey = std::floor(x.t / m.storey_m);
+  if (storey < 1 || (storey + 1) * m.storey_m > x.face_height - 0.4f) return false;
+  const float lx = sb - (bay + 0.5f) * m.window_bay_m;
+  const float ly = x.t - storey * m.storey_m;
+  const float half_w = 0.28f * m.window_bay_m, y0 = 0.3f * m.storey_m, y1 = 0.82f * m.storey_m;
+  if (std::abs(lx) > half_w || ly < y0 || ly > y1) return false;
+  constexpr float kFrame = 0.07f;
+  const bool frame = std::abs(lx) > half_w - kFrame || ly < y0 + kFrame || ly > y1 - kFrame ||
+                     std::abs(lx) < 0.5f * kFrame || std::abs(ly - 0.62f * m.storey_m) < 0.5f * kFrame;
+  if (frame) {
+    *out = Eigen::Vector3f(222, 226, 228);
+    return true;
+  }
+  // Glass: dark, a gradient of reflected sky, and a per-window tone (curtains, lit rooms).
+  const float tone = LatticeHash(int32_t(bay), int32_t(storey), x.salt + 7u);
+  const float sky = Clamp01((ly - y0) / (y1 - y0));
+  const Eigen::Vector3f dark(70, 58, 48), light(150, 128, 110), warm(90, 150, 190);
+  *out = dark + (light - dark) * (0.6f * sky) + (warm - dark) * (tone > 0.8f ? 0.5f : 0.0f);
+  *out *= 0.85f + 0.3f * ValueNoise2(x.s * 12.0f, x.t * 12.0f, x.salt + 9u);
+  return true;
+}
+
+}  // namespace
+
+float LatticeHash(int32_t x, int32_t y, uint32_t salt) {
+  const uint32_t h = Mix(static_cast<uint32_t>(x) * 0x9E3779B1u ^
+                         Mix(static_cast<uint32_t>(y) * 0x85EBCA77u ^ salt * 0xC2B2AE3Du));
+  return static_cast<float>(h >> 8) * (1.0f / 16777216.0f);
+}
+
+float ValueNoise2(float x, float y, uint32_t salt) {
+  const float fx = std::floor(x), fy = std::floor(y);
+  const auto ix = static_cast<int32_t>(fx), iy = static_cast<int32_t>(fy);
+  const float sx = Smooth(x - fx), sy = Smooth(y - fy);
+  return Lerp(Lerp(LatticeHash(ix, iy, salt), LatticeHash(ix + 1, iy, salt), sx),
+              Lerp(LatticeHash(ix, iy + 1, salt), LatticeHash(ix + 1, iy + 1, salt), sx), sy);
+}
+
+float ValueNoise3(float x, float y, float z, uint32_t salt) {
+  const float fz = std::floor(z);
+  const auto iz = static_cast<uint32_t>(static_cast<int32_t>(fz));
+  const float sz = Smooth(z - fz);
+  return Lerp(ValueNoise2(x, y, salt ^ Mix(iz + 0x51u)), ValueNoise2(x, y, salt ^ Mix(iz + 0x52u)),
+              sz);
+}
+
+Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
+  Eigen::Vector3f albedo;
+  if (Window(m, x, &albedo)) return albedo * Grain(x);
+  const float inv = 1.0f / std::max(m.scale_m, 1e-3f);
+  switch (m.pattern) {
+    case Pattern::kPlain: albedo = ToVector(m.base_bgr); break;
+    case Pattern::kNoise:
+      albedo = Mixed(m, Blotches(ValueNoise2(x.s * inv, x.t * inv, x.salt),
+                                 ValueNoise2(2 * x.s * inv, 2 * x.t * inv, x.salt + 1)));
+      break;
+    case Pattern::kRoad: {
+      albedo = Mixed(m, Clamp01(1.6f * ValueNoise2(x.s * 30.0f, x.t * 30.0f, x.salt) - 0.3f));
+      albedo *= 0.85f + 0.3f * ValueNoise2(x.s * 0.8f, x.t * 0.8f, x.salt + 1);  // patches
+      const float across = x.t - 0.5f * x.face_height;                         // 0 at centre
+      const bool centre_dash = std::abs(across) < 0.06f && Frac(x.s / 6.0f) < 0.5f;
+      const bool edge = std::abs(std::abs(across) - (0.5f * x.face_height - 0.35f)) < 0.07f;
+      if (centre_dash || edge) albedo = Eigen::Vector3f(218, 222, 224);
+      break;
+    }
+    case Pattern::kZebra: {
+      const bool margin = x.s < 0.3f || x.s > x.face_width - 0.3f || x.t < 0.3f ||
+                          x.t > x.face_height - 0.3f;
+      const bool stripe = !margin && Frac(x.t * inv * 0.5f) < 0.5f;
+      albedo = stripe ? Eigen::Vector3f(225, 228, 230)
+                      : Mixed(m, Clamp01(1.6f * ValueNoise2(x.s * 30.0f, x.t * 30.0f, x.salt) - 0.3f));
+      break;
+    }
+    case Pattern::kPavingSlabs: {
+      const float u = x.s * inv, v = x.t * inv;
+      const float joint = 0.012f * inv;
+      if (Frac(u) < joint || Frac(v) < joint) {
+        albedo = ToVector(m.base_bgr) * 0.55f;
+      } else {
+        const float tone = LatticeHash(int32_t(std::floor(u)), int32_t(std::floor(v)), x.salt);
+        albedo = Mixed(m, tone) * (0.9f + 0.2f * ValueNoise2(u * 4, v * 4, x.salt + 1));
+      }
+      break;
+    }
+    case Pattern::kBrick: {
+      const float row = std::floor(x.t / 0.075f);
+      const float offset = (int32_t(row) & 1) ? 0.125f : 0.0f;
+      const float col = std::floor((x.s + offset) / 0.25f);
+      const float fu = Frac((x.s + offset) / 0.25f), fv = Frac(x.t / 0.075f);
+      if (fu < 0.04f || fv < 0.13f) {
+        albedo = ToVector(m.accent_bgr);
+      } else {
+        albedo = ToVector(m.base_bgr) *
+                 (0.78f + 0.44f * LatticeHash(int32_t(col), int32_t(row), x.salt));
+      }
+      break;
+    }
+    case Pattern::kBark:
+      albedo = Mixed(m, ValueNoise2(x.s * 30.0f, x.t * 2.5f, x.salt) * 0.7f +
+                            ValueNoise2(x.s * 90.0f, x.t * 8.0f, x.salt + 1) * 0.3f);
+      break;
+    case Pattern::kLeaves: {
+      const Eigen::Vector3f q = x.p_P * inv;
+      albedo = Mixed(m, Blotches(ValueNoise3(q.x(), q.y(), q.z(), x.salt),
+                                 ValueNoise3(3 * q.x(), 3 * q.y(), 3 * q.z(), x.salt + 1)));
+      break;
+    }
+    case Pattern::kGlass: {
+      const float sky = x.face_height > 0 ? Clamp01(x.t / x.face_height) : 0.5f;
+      albedo = Mixed(m, sky) * (0.92f + 0.16f * ValueNoise2(x.s * 4, x.t * 4, x.salt));
+      break;
+    }
+    case Pattern::kGrass:
+      albedo = Mixed(m, 0.6f * ValueNoise2(x.s * inv, x.t * inv, x.salt) +
+                            0.4f * ValueNoise2(x.s * 50.0f, x.t * 50.0f, x.salt + 1));
+      break;
+  }
+  return m.grain ? Eigen::Vector3f(albedo * Grain(x)) : albedo;
+}
+
+}  // namespace paintbrush::client::sim

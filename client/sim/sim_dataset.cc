@@ -1,0 +1,297 @@
+#include "client/sim/sim_dataset.h"
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <opencv2/imgcodecs.hpp>
+
+#include "common/frame_codec.h"
+#include "common/options.h"
+
+namespace paintbrush::client::sim {
+namespace {
+
+namespace fs = std::filesystem;
+constexpr double kDepthScaleM = 0.001;
+
+void PutVector(const Eigen::Ref<const Eigen::VectorXd>& v,
+               google::protobuf::RepeatedField<double>* out) {
+  for (Eigen::Index i = 0; i < v.size(); ++i) out->Add(v[i]);
+}
+
+template <int N>
+Result<Eigen::Matrix<double, N, 1>> GetVector(const google::protobuf::RepeatedField<double>& in,
+                                              const std::string& what) {
+  if (in.size() != N) {
+    return Status(StatusCode::kInvalidArgument,
+                  what + ": expected " + std::to_string(N) + " values, got " +
+                      std::to_string(in.size()));
+  }
+  Eigen::Matrix<double, N, 1> v;
+  for (int i = 0; i < N; ++i) v[i] = in.Get(i);
+  return v;
+}
+
+std::string FrameFile(const char* kind, uint64_t index) {
+  char name[64];
+  std::snprintf(name, sizeof(name), "%s/%06llu.png", kind, static_cast<unsigned long long>(index));
+  return name;
+}
+
+Result<cv::Mat> ReadImage(const std::string& dir, const std::string& file, int flags, int type,
+                          const PinholeCamera& camera) {
+  if (file.empty()) return Status(StatusCode::kInvalidArgument, "manifest names no file");
+  const std::string path = dir + "/" + file;
+  if (!fs::exists(path)) return Status(StatusCode::kNotFound, "missing image " + path);
+  cv::Mat image = cv::imread(path, flags);
+  if (image.empty()) return Status(StatusCode::kInvalidArgument, "cannot decode " + path);
+  if (image.type() != type || image.cols != camera.width || image.rows != camera.height) {
+    return Status(StatusCode::kInvalidArgument,
+                  path + ": unexpected size or type for a " + std::to_string(camera.width) + "x" +
+                      std::to_string(camera.height) + " dataset");
+  }
+  return image;
+}
+
+}  // namespace
+
+cv::Mat QuantiseDepthMm(const cv::Mat& depth_m) {
+  CV_Assert(depth_m.type() == CV_32FC1);
+  cv::Mat out(depth_m.size(), CV_32FC1);
+  for (int v = 0; v < depth_m.rows; ++v) {
+    const float* in = depth_m.ptr<float>(v);
+    float* o = out.ptr<float>(v);
+    for (int u = 0; u < depth_m.cols; ++u) {
+      const double mm = std::isfinite(in[u]) && in[u] > 0 ? std::round(in[u] / kDepthScaleM) : 0.0;
+      o[u] = mm > 0 && mm <= 65535 ? static_cast<float>(mm) * 0.001f : 0.0f;
+    }
+  }
+  return out;
+}
+
+Result<std::unique_ptr<SimDatasetWriter>> SimDatasetWriter::Open(
+    const std::string& dir, const std::string& world_name, uint32_t seed, const World& world,
+    const PinholeCamera& camera, double baseline_m, double rate_hz) {
+  std::error_code ec;
+  fs::create_directories(dir, ec);
+  if (ec) return Status(StatusCode::kInvalidArgument, "cannot create " + dir + ": " + ec.message());
+  if (!fs::is_empty(dir, ec)) {
+    return Status(StatusCode::kInvalidArgument, dir + " is not empty: refusing to mix datasets");
+  }
+  for (const char* sub : {"left", "right", "ir_left", "ir_right", "depth", "class", "mask"}) {
+    fs::create_directories(dir + "/" + sub, ec);
+    if (ec) return Status(StatusCode::kInvalidArgument, "cannot create " + dir + "/" + sub);
+  }
+  auto writer = std::unique_ptr<SimDatasetWriter>(new SimDatasetWriter());
+  writer->dir_ = dir;
+  proto::SimDatasetManifest& m = writer->manifest_;
+  m.set_world(world_name);
+  m.set_seed(seed);
+  *m.mutable_camera() = CameraToProto(camera);
+  m.set_baseline_m(baseline_m);
+  m.set_rate_hz(rate_hz);
+  m.set_depth_scale_m(kDepthScaleM);
+  for (const ClassInfo& c : world.classes()) {
+    proto::SimClass* out = m.add_classes();
+    out->set_id(c.id);
+    out->set_name(c.name);
+    for (int k = 0; k < 3; ++k) out->add_colour_bgr(c.colour_bgr[k]);
+  }
+  for (const WorldObject& o : world.objects()) {
+    proto::SimObject* out = m.add_objects();
+    out->set_id(o.id);
+    out->set_class_id(o.class_id);
+    PutVector(o.centre_W, out->mutable_centre_w());
+    PutVector(o.half_extents, out->mutable_half_extents());
+    out->set_yaw(o.yaw);
+  }
+  return writer;
+}
+
+Status SimDatasetWriter::Add(const SimFrame& frame) {
+  proto::SimFrameRecord* r = manifest_.add_frames();
+  r->set_index(frame.index);
+  r->set_stamp_ns(frame.stamp_ns);
+  *r->mutable_t_w_c() = PoseToProto(frame.T_W_C);
+  cv::Mat depth_mm(frame.depth_m.size(), CV_16UC1);
+  const cv::Mat quantised = QuantiseDepthMm(frame.depth_m);
+  for (int v = 0; v < quantised.rows; ++v) {
+    for (int u = 0; u < quantised.cols; ++u) {
+      depth_mm.at<uint16_t>(v, u) =
+          static_cast<uint16_t>(std::lround(quantised.at<float>(v, u) / kDepthScaleM));
+    }
+  }
+  const struct {
+    const char* kind;
+    const cv::Mat* image;
+    std::string* name;
+  } files[] = {
+      {"left", &frame.left_bgr, r->mutable_left()},
+      {"right", &frame.right_bgr, r->mutable_right()},
+      {"ir_left", &frame.ir_left, r->mutable_ir_left()},
+      {"ir_right", &frame.ir_right, r->mutable_ir_right()},
+      {"depth", &depth_mm, r->mutable_depth()},
+      {"class", &frame.class_id, r->mutable_class_id()},
+      {"mask", &frame.hard_mask, r->mutable_hard_mask()},
+  };
+  for (const auto& f : files) {
+    *f.name = FrameFile(f.kind, frame.index);
+    if (!cv::imwrite(dir_ + "/" + *f.name, *f.image)) {
+      return Status(StatusCode::kInternal, "cannot write " + dir_ + "/" + *f.name);
+    }
+  }
+  const LaserTruth& l = frame.laser;
+  proto::SimLaser* out = r->mutable_laser();
+  out->set_on(l.on);
+  out->set_hit(l.hit);
+  out->set_stroke(l.stroke);
+  out->set_target_object(l.target_object);
+  PutVector(l.origin_W, out->mutable_origin_w());
+  PutVector(l.point_W, out->mutable_point_w());
+  out->set_class_id(l.class_id);
+  out->set_object_id(l.object_id);
+  PutVector(l.pixel[0], out->mutable_pixel_left());
+  PutVector(l.pixel[1], out->mutable_pixel_right());
+  out->set_visible_left(l.visible[0]);
+  out->set_visible_right(l.visible[1]);
+  return Status::Ok();
+}
+
+Status SimDatasetWriter::Finish() {
+  const std::string path = dir_ + "/manifest.pbtxt", temp = path + ".tmp";
+  {
+    std::ofstream file(temp, std::ios::binary | std::ios::trunc);
+    file << "# paintbrush.proto.SimDatasetManifest (proto/sim_dataset.proto)\n"
+         << OptionsToText(manifest_);
+    if (!file.good()) return Status(StatusCode::kInternal, "cannot write " + temp);
+  }
+  std::error_code ec;
+  fs::rename(temp, path, ec);
+  if (ec) return Status(StatusCode::kInternal, "cannot rename " + temp + ": " + ec.message());
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<SimDatasetReader>> SimDatasetReader::Open(const std::string& dir) {
+  if (!fs::is_directory(dir)) return Status(StatusCode::kNotFound, "no dataset folder " + dir);
+  auto reader = std::unique_ptr<SimDatasetReader>(new SimDatasetReader());
+  reader->dir_ = dir;
+  const std::string path = dir + "/manifest.pbtxt";
+  if (Status s = MergeOptionsFile(path, &reader->manifest_); !s.ok()) {
+    if (s.code() == StatusCode::kNotFound) return s;
+    return Status(StatusCode::kInvalidArgument, s.message());
+  }
+  Result<PinholeCamera> camera = CameraFromProto(reader->manifest_.camera());
+  if (!camera.ok()) return Status(StatusCode::kInvalidArgument, path + ": " + camera.status().message());
+  reader->camera_ = *camera;
+  if (!(reader->manifest_.baseline_m() > 0)) {
+    return Status(StatusCode::kInvalidArgument, path + ": baseline_m must be positive");
+  }
+  if (std::abs(reader->manifest_.depth_scale_m() - kDepthScaleM) > 1e-12) {
+    return Status(StatusCode::kInvalidArgument, path + ": only depth_scale_m 0.001 is supported");
+  }
+  for (const proto::SimFrameRecord& r : reader->manifest_.frames()) {
+    if (Result<Eigen::Isometry3d> pose = PoseFromProto(r.t_w_c()); !pose.ok()) {
+      return Status(StatusCode::kInvalidArgument,
+                    path + ": frame " + std::to_string(r.index()) + ": " + pose.status().message());
+    }
+  }
+  return reader;
+}
+
+Result<SimFrame> SimDatasetReader::Frame(size_t i) const {
+  if (i >= size()) {
+    return Status(StatusCode::kNotFound, dir_ + ": no frame " + std::to_string(i) + " (of " +
+                                             std::to_string(size()) + ")");
+  }
+  const proto::SimFrameRecord& r = manifest_.frames(static_cast<int>(i));
+  SimFrame frame;
+  frame.index = r.index();
+  frame.stamp_ns = r.stamp_ns();
+  frame.camera = camera_;
+  frame.baseline_m = manifest_.baseline_m();
+  frame.T_W_C = *PoseFromProto(r.t_w_c());
+  struct Load {
+    const std::string& file;
+    int flags, type;
+    cv::Mat* out;
+  };
+  cv::Mat depth_mm;
+  const Load loads[] = {
+      {r.left(), cv::IMREAD_COLOR, CV_8UC3, &frame.left_bgr},
+      {r.right(), cv::IMREAD_COLOR, CV_8UC3, &frame.right_bgr},
+      {r.ir_left(), cv::IMREAD_GRAYSCALE, CV_8UC1, &frame.ir_left},
+      {r.ir_right(), cv::IMREAD_GRAYSCALE, CV_8UC1, &frame.ir_right},
+      {r.depth(), cv::IMREAD_ANYDEPTH, CV_16UC1, &depth_mm},
+      {r.class_id(), cv::IMREAD_GRAYSCALE, CV_8UC1, &frame.class_id},
+      {r.hard_mask(), cv::IMREAD_GRAYSCALE, CV_8UC1, &frame.hard_mask},
+  };
+  for (const Load& load : loads) {
+    Result<cv::Mat> image = ReadImage(dir_, load.file, load.flags, load.type, camera_);
+    if (!image.ok()) return image.status();
+    *load.out = *image;
+  }
+  frame.depth_m.create(depth_mm.size(), CV_32FC1);
+  for (int v = 0; v < depth_mm.rows; ++v) {
+    for (int u = 0; u < depth_mm.cols; ++u) {
+      frame.depth_m.at<float>(v, u) = static_cast<float>(depth_mm.at<uint16_t>(v, u)) * 0.001f;
+    }
+  }
+  const proto::SimLaser& l = r.laser();
+  LaserTruth& laser = frame.laser;
+  laser.on = l.on();
+  laser.hit = l.hit();
+  laser.stroke = l.stroke();
+  laser.target_object = static_cast<uint16_t>(l.target_object());
+  laser.class_id = static_cast<uint8_t>(l.class_id());
+  laser.object_id = static_cast<uint16_t>(l.object_id());
+  laser.visible[0] = l.visible_left();
+  laser.visible[1] = l.visible_right();
+  const std::string what = dir_ + ": frame " + std::to_string(frame.index) + " laser ";
+  auto origin = GetVector<3>(l.origin_w(), what + "origin_w");
+  auto point = GetVector<3>(l.point_w(), what + "point_w");
+  auto left = GetVector<2>(l.pixel_left(), what + "pixel_left");
+  auto right = GetVector<2>(l.pixel_right(), what + "pixel_right");
+  for (const Status* s : {&origin.status(), &point.status(), &left.status(), &right.status()}) {
+    if (!s->ok()) return *s;
+  }
+  laser.origin_W = *origin;
+  laser.point_W = *point;
+  laser.pixel[0] = *left;
+  laser.pixel[1] = *right;
+  return frame;
+}
+
+Result<std::unique_ptr<SimDatasetSource>> SimDatasetSource::Open(const std::string& dir,
+                                                                 uint64_t max_frames) {
+  Result<std::unique_ptr<SimDatasetReader>> reader = SimDatasetReader::Open(dir);
+  if (!reader.ok()) return reader.status();
+  auto source = std::unique_ptr<SimDatasetSource>(new SimDatasetSource());
+  source->dir_ = dir;
+  source->reader_ = std::move(reader).value();
+  source->limit_ = source->reader_->size();
+  if (max_frames > 0) source->limit_ = std::min<uint64_t>(source->limit_, max_frames);
+  return source;
+}
+
+std::string SimDatasetSource::Describe() const {
+  return "sim_dataset " + dir_ + " (" + reader_->manifest().world() + " seed=" +
+         std::to_string(reader_->manifest().seed()) + ", " + std::to_string(limit_) + " frames)";
+}
+
+Result<RgbdFrame> SimDatasetSource::Next() {
+  if (!HasNext()) return Status(StatusCode::kNotFound, Describe() + ": no frames left");
+  Result<SimFrame> sim = reader_->Frame(next_);
+  if (!sim.ok()) return sim.status();
+  ++next_;
+  RgbdFrame frame;
+  frame.frame_index = sim->index;
+  frame.stamp_ns = sim->stamp_ns;
+  frame.camera = sim->camera;
+  frame.T_W_C = sim->T_W_C;
+  frame.depth_m = sim->depth_m;
+  frame.colour_bgr = sim->left_bgr;
+  return frame;
+}
+
+}  // namespace paintbrush::client::sim
