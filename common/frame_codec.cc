@@ -192,6 +192,17 @@ proto::RigidTransform PoseToProto(const Eigen::Isometry3d& T) {
   return out;
 }
 
+cv::Mat QuantiseDepth(const cv::Mat& depth_m, double scale_m) {
+  CV_Assert(depth_m.type() == CV_32FC1 && scale_m > 0);
+  cv::Mat depth = depth_m.clone();
+  cv::patchNaNs(depth, 0.0);
+  // Negative values saturate to 0; values that would round beyond the uint16 range become 0 too.
+  depth.setTo(0.0f, depth >= 65535.5 * scale_m);
+  cv::Mat raw16;
+  depth.convertTo(raw16, CV_16UC1, 1.0 / scale_m);
+  return raw16;
+}
+
 proto::DepthFrame FrameToProto(const RgbdFrame& frame, const FrameEncoding& encoding) {
   proto::DepthFrame out;
   out.set_frame_index(frame.frame_index);
@@ -199,11 +210,7 @@ proto::DepthFrame FrameToProto(const RgbdFrame& frame, const FrameEncoding& enco
   *out.mutable_intrinsics() = CameraToProto(frame.camera);
   *out.mutable_t_w_c() = PoseToProto(frame.T_W_C);
   out.set_depth_scale_m(encoding.depth_scale_m);
-  cv::Mat depth = frame.depth_m.clone();
-  cv::patchNaNs(depth, 0.0);
-  depth.setTo(0.0f, depth > 65535.0 * encoding.depth_scale_m);
-  cv::Mat raw16;
-  depth.convertTo(raw16, CV_16UC1, 1.0 / encoding.depth_scale_m);
+  const cv::Mat raw16 = QuantiseDepth(frame.depth_m, encoding.depth_scale_m);
   if (encoding.depth_png) {
     std::vector<uint8_t> png;
     cv::imencode(".png", raw16, png, {cv::IMWRITE_PNG_COMPRESSION, 1});

@@ -27,7 +27,12 @@ struct FrameEncoding {
   double depth_scale_m = 0.001;
 };
 
-// Encodes a frame (depth quantised to depth_scale_m, values beyond uint16 become invalid).
+// Depth in metres (CV_32FC1, 0/NaN/negative = invalid) as CV_16UC1 units of scale_m, rounded to
+// the nearest unit; values beyond the uint16 range become 0 (invalid). The one quantisation of
+// depth on the wire and on disk, so that a recorded frame replays to the same bytes.
+cv::Mat QuantiseDepth(const cv::Mat& depth_m, double scale_m);
+
+// Encodes a frame (depth quantised by QuantiseDepth).
 proto::DepthFrame FrameToProto(const RgbdFrame& frame, const FrameEncoding& encoding);
 
 // Decodes and validates a frame: UNKNOWN_ENCODING for an unspecified or unknown encoding,

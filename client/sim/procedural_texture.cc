@@ -11,12 +11,12 @@ namespace {
 // far away.
 constexpr float kGrainAmplitude = 0.28f;
 
+// One multiply-xorshift round (cheap: the renderer hashes ~20 lattice points per pixel); the
+// inputs are already spread by odd multipliers, so this is enough for value noise.
 uint32_t Mix(uint32_t h) {
   h ^= h >> 16;
   h *= 0x7FEB352Du;
   h ^= h >> 15;
-  h *= 0x846CA68Bu;
-  h ^= h >> 16;
   return h;
 }
 
@@ -75,18 +75,31 @@ bool Window(const Material& m, const TexturePoint& x, Eigen::Vector3f* out) {
 
 }  // namespace
 
-float LatticeHash(int32_t x, int32_t y, uint32_t salt) {
-  const uint32_t h = Mix(static_cast<uint32_t>(x) * 0x9E3779B1u ^
-                         Mix(static_cast<uint32_t>(y) * 0x85EBCA77u ^ salt * 0xC2B2AE3Du));
-  return static_cast<float>(h >> 8) * (1.0f / 16777216.0f);
+namespace {
+// LatticeHash in two halves: the row's hash (shared by the lattice points of one row) and the
+// point's.
+uint32_t RowHash(int32_t y, uint32_t salt) {
+  return Mix(static_cast<uint32_t>(y) * 0x85EBCA77u ^ salt * 0xC2B2AE3Du);
 }
+uint32_t PointBits(int32_t x, uint32_t row_hash) {
+  return Mix(static_cast<uint32_t>(x) * 0x9E3779B1u ^ row_hash);
+}
+float PointHash(int32_t x, uint32_t row_hash) {
+  return static_cast<float>(PointBits(x, row_hash) >> 8) * (1.0f / 16777216.0f);
+}
+}  // namespace
+
+uint32_t LatticeBits(int32_t x, int32_t y, uint32_t salt) { return PointBits(x, RowHash(y, salt)); }
+
+float LatticeHash(int32_t x, int32_t y, uint32_t salt) { return PointHash(x, RowHash(y, salt)); }
 
 float ValueNoise2(float x, float y, uint32_t salt) {
   const float fx = std::floor(x), fy = std::floor(y);
   const auto ix = static_cast<int32_t>(fx), iy = static_cast<int32_t>(fy);
   const float sx = Smooth(x - fx), sy = Smooth(y - fy);
-  return Lerp(Lerp(LatticeHash(ix, iy, salt), LatticeHash(ix + 1, iy, salt), sx),
-              Lerp(LatticeHash(ix, iy + 1, salt), LatticeHash(ix + 1, iy + 1, salt), sx), sy);
+  const uint32_t row0 = RowHash(iy, salt), row1 = RowHash(iy + 1, salt);
+  return Lerp(Lerp(PointHash(ix, row0), PointHash(ix + 1, row0), sx),
+              Lerp(PointHash(ix, row1), PointHash(ix + 1, row1), sx), sy);
 }
 
 float ValueNoise3(float x, float y, float z, uint32_t salt) {

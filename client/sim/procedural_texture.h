@@ -23,8 +23,9 @@ struct TexturePoint {
 // Value noise in [0, 1] on a unit lattice. Thread safe (pure functions).
 float ValueNoise2(float x, float y, uint32_t salt);
 float ValueNoise3(float x, float y, float z, uint32_t salt);
-// Hash of a lattice point to [0, 1).
+// Hash of a lattice point to [0, 1), and its 32 raw bits.
 float LatticeHash(int32_t x, int32_t y, uint32_t salt);
+uint32_t LatticeBits(int32_t x, int32_t y, uint32_t salt);
 
 // Albedo (B, G, R in 0–255) of material `m` at `x`, grain included. Thread safe.
 Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x);

@@ -57,16 +57,8 @@ Result<cv::Mat> ReadImage(const std::string& dir, const std::string& file, int f
 }  // namespace
 
 cv::Mat QuantiseDepthMm(const cv::Mat& depth_m) {
-  CV_Assert(depth_m.type() == CV_32FC1);
-  cv::Mat out(depth_m.size(), CV_32FC1);
-  for (int v = 0; v < depth_m.rows; ++v) {
-    const float* in = depth_m.ptr<float>(v);
-    float* o = out.ptr<float>(v);
-    for (int u = 0; u < depth_m.cols; ++u) {
-      const double mm = std::isfinite(in[u]) && in[u] > 0 ? std::round(in[u] / kDepthScaleM) : 0.0;
-      o[u] = mm > 0 && mm <= 65535 ? static_cast<float>(mm) * 0.001f : 0.0f;
-    }
-  }
+  cv::Mat out;
+  QuantiseDepth(depth_m, kDepthScaleM).convertTo(out, CV_32FC1, kDepthScaleM);
   return out;
 }
 
@@ -114,14 +106,7 @@ Status SimDatasetWriter::Add(const SimFrame& frame) {
   r->set_index(frame.index);
   r->set_stamp_ns(frame.stamp_ns);
   *r->mutable_t_w_c() = PoseToProto(frame.T_W_C);
-  cv::Mat depth_mm(frame.depth_m.size(), CV_16UC1);
-  const cv::Mat quantised = QuantiseDepthMm(frame.depth_m);
-  for (int v = 0; v < quantised.rows; ++v) {
-    for (int u = 0; u < quantised.cols; ++u) {
-      depth_mm.at<uint16_t>(v, u) =
-          static_cast<uint16_t>(std::lround(quantised.at<float>(v, u) / kDepthScaleM));
-    }
-  }
+  const cv::Mat depth_mm = QuantiseDepth(frame.depth_m, kDepthScaleM);
   const struct {
     const char* kind;
     const cv::Mat* image;
@@ -231,12 +216,7 @@ Result<SimFrame> SimDatasetReader::Frame(size_t i) const {
     if (!image.ok()) return image.status();
     *load.out = *image;
   }
-  frame.depth_m.create(depth_mm.size(), CV_32FC1);
-  for (int v = 0; v < depth_mm.rows; ++v) {
-    for (int u = 0; u < depth_mm.cols; ++u) {
-      frame.depth_m.at<float>(v, u) = static_cast<float>(depth_mm.at<uint16_t>(v, u)) * 0.001f;
-    }
-  }
+  depth_mm.convertTo(frame.depth_m, CV_32FC1, kDepthScaleM);
   const proto::SimLaser& l = r.laser();
   LaserTruth& laser = frame.laser;
   laser.on = l.on();

@@ -16,8 +16,9 @@
 
 namespace paintbrush::client::sim {
 
-// Depth as stored: round to whole millimetres (values beyond 65.535 m and the sky become 0),
-// back in metres as float(mm) · 0.001f.
+// Depth as stored: QuantiseDepth (common/frame_codec.h) to whole millimetres (values beyond
+// 65.535 m and the sky become 0), back in metres by cv::Mat::convertTo with scale 0.001, as the
+// reader does.
 cv::Mat QuantiseDepthMm(const cv::Mat& depth_m);
 
 // Writes frames into `dir` one at a time, then the manifest. NOT thread safe.

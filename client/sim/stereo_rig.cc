@@ -9,11 +9,15 @@
 namespace paintbrush::client::sim {
 namespace {
 
-// Roughly Gaussian noise of unit standard deviation from three hashes (Irwin–Hall), so that the
-// value of one pixel depends on nothing but its coordinates and the salt.
+// Roughly Gaussian noise of unit standard deviation: the sum of the four bytes of one hash
+// (Irwin–Hall with four terms), so that the value of one pixel depends on nothing but its
+// coordinates and the salt.
 float PixelNoise(int u, int v, uint32_t salt) {
-  const float sum = LatticeHash(u, v, salt) + LatticeHash(u, v, salt + 1) + LatticeHash(u, v, salt + 2);
-  return 2.0f * (sum - 1.5f);
+  const uint32_t h = LatticeBits(u, v, salt);
+  const float sum = static_cast<float>((h & 0xFF) + ((h >> 8) & 0xFF) + ((h >> 16) & 0xFF) + (h >> 24));
+  // Four uniform bytes: mean 4 · 127.5, variance 4 · (256² − 1) / 12.
+  constexpr float kMean = 510.0f, kInvStd = 0.0067658f;  // 1 / sqrt(4 · 65535 / 12)
+  return (sum - kMean) * kInvStd;
 }
 
 uint32_t FrameSalt(uint32_t seed, uint64_t index, int cam) {

@@ -13,7 +13,7 @@ namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr int kMaxPrimitives = 65534;  // surface ids are 16-bit, 0 is the sky
-constexpr double kWideCells = 60;      // primitives covering more cells are tested once per ray
+constexpr double kWideFootprintM2 = 240;  // primitives covering more are tested once per ray
 
 bool IsRotation(const Eigen::Matrix3d& R) {
   return (R.transpose() * R - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() < 1e-6 &&
@@ -91,7 +91,10 @@ Result<World> World::Create(std::vector<ClassInfo> classes, uint8_t background_c
   world.lighting_ = std::move(lighting);
   world.lighting_.to_sun_W.normalize();
   world.R_P_W_.reserve(world.primitives_.size());
-  for (const Primitive& p : world.primitives_) world.R_P_W_.push_back(p.R_W_P.transpose());
+  for (const Primitive& p : world.primitives_) {
+    world.R_P_W_.push_back(p.R_W_P.transpose());
+    world.axis_aligned_.push_back(p.R_W_P == Eigen::Matrix3d::Identity() ? 1 : 0);
+  }
   world.BuildGrid();
   return world;
 }
@@ -108,6 +111,13 @@ void World::BuildGrid() {
     const Eigen::Vector3d h = WorldHalfExtents(primitives_[i]);
     lo = lo.cwiseMin(primitives_[i].centre_W - h);
     hi = hi.cwiseMax(primitives_[i].centre_W + h);
+  }
+  bounds_lo_.assign(primitives_.size(), Eigen::Vector3d::Constant(kInf));
+  bounds_hi_.assign(primitives_.size(), Eigen::Vector3d::Constant(-kInf));
+  for (int i : bounded) {
+    const Eigen::Vector3d h = WorldHalfExtents(primitives_[i]).array() + 1e-6;
+    bounds_lo_[i] = primitives_[i].centre_W - h;
+    bounds_hi_[i] = primitives_[i].centre_W + h;
   }
   if (bounded.empty()) return;
   // Pad so that faces on the boundary are inside a cell.
@@ -126,7 +136,7 @@ void World::BuildGrid() {
     const Eigen::Vector3d a = primitives_[i].centre_W - h, b = primitives_[i].centre_W + h;
     // Long thin primitives (the road, kerbs, pavements) would be tested again in every cell a
     // ray crosses: test them once per ray instead.
-    if ((b.x() - a.x()) * (b.y() - a.y()) > kWideCells * grid_cell_m_ * grid_cell_m_) {
+    if ((b.x() - a.x()) * (b.y() - a.y()) > kWideFootprintM2) {
       unbounded_.push_back(i);
       continue;
     }
@@ -151,7 +161,7 @@ void World::BuildGrid() {
 }
 
 bool World::IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W,
-                               double t_min, RayHit* best) const {
+                               const Eigen::Vector3d& inv_d_W, double t_min, RayHit* best) const {
   const Primitive& prim = primitives_[index];
   const Eigen::Matrix3d& R_P_W = R_P_W_[index];
   switch (prim.shape) {
@@ -173,7 +183,11 @@ bool World::IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eige
       return true;
     }
     case Shape::kBox: {
-      const Eigen::Vector3d o = R_P_W * (o_W - prim.centre_W), d = R_P_W * d_W;
+      // Without rotation the frame change is exact, so both paths give the same bits.
+      const bool aligned = axis_aligned_[index] != 0;
+      const Eigen::Vector3d o = aligned ? Eigen::Vector3d(o_W - prim.centre_W)
+                                        : Eigen::Vector3d(R_P_W * (o_W - prim.centre_W));
+      const Eigen::Vector3d d = aligned ? d_W : Eigen::Vector3d(R_P_W * d_W);
       const Eigen::Vector3d& h = prim.half_extents;
       double t_near = -kInf, t_far = kInf;
       int axis = -1;
@@ -182,7 +196,7 @@ bool World::IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eige
           if (std::abs(o[k]) > h[k]) return false;
           continue;
         }
-        const double inv = 1.0 / d[k];
+        const double inv = aligned ? inv_d_W[k] : 1.0 / d[k];
         double t0 = (-h[k] - o[k]) * inv, t1 = (h[k] - o[k]) * inv;
         if (t0 > t1) std::swap(t0, t1);
         if (t0 > t_near) {
@@ -264,10 +278,15 @@ bool World::IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eige
 }
 
 RayHit World::Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min,
-                   double t_max) const {
+                   double t_max, int hint) const {
   RayHit best;
   best.t = t_max;
-  for (int i : unbounded_) IntersectPrimitive(i, o_W, d_W, t_min, &best);
+  Eigen::Vector3d inv_d;
+  for (int k = 0; k < 3; ++k) inv_d[k] = d_W[k] == 0 ? kInf : 1.0 / d_W[k];
+  if (hint >= 0 && hint < static_cast<int>(primitives_.size())) {
+    IntersectPrimitive(hint, o_W, d_W, inv_d, t_min, &best);
+  }
+  for (int i : unbounded_) IntersectPrimitive(i, o_W, d_W, inv_d, t_min, &best);
   if (grid_nx_ == 0) return best;
 
   // Clip the ray to the grid's box (xy) and the z range of all bounded primitives.
@@ -280,7 +299,7 @@ RayHit World::Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, doubl
       if (o_W[k] < lo[k] || o_W[k] > hi[k]) return best;
       continue;
     }
-    double a = (lo[k] - o_W[k]) / d_W[k], b = (hi[k] - o_W[k]) / d_W[k];
+    double a = (lo[k] - o_W[k]) * inv_d[k], b = (hi[k] - o_W[k]) * inv_d[k];
     if (a > b) std::swap(a, b);
     t0 = std::max(t0, a);
     t1 = std::min(t1, b);
@@ -289,17 +308,33 @@ RayHit World::Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, doubl
 
   // 2D digital differential analyser over the cells the ray's xy projection crosses.
   const Eigen::Vector3d start = o_W + t0 * d_W;
-  int ix = std::clamp(static_cast<int>((start.x() - grid_min_.x()) / grid_cell_m_), 0, grid_nx_ - 1);
-  int iy = std::clamp(static_cast<int>((start.y() - grid_min_.y()) / grid_cell_m_), 0, grid_ny_ - 1);
+  const double inv_cell = 1.0 / grid_cell_m_;
+  int ix = std::clamp(static_cast<int>((start.x() - grid_min_.x()) * inv_cell), 0, grid_nx_ - 1);
+  int iy = std::clamp(static_cast<int>((start.y() - grid_min_.y()) * inv_cell), 0, grid_ny_ - 1);
   const int step_x = d_W.x() > 0 ? 1 : -1, step_y = d_W.y() > 0 ? 1 : -1;
-  auto next_boundary = [&](int i, int step, double origin, double dir, double g0) {
+  auto next_boundary = [&](int i, int step, double origin, double dir, double inv, double g0) {
     if (dir == 0) return kInf;
-    return (g0 + (i + (step > 0 ? 1 : 0)) * grid_cell_m_ - origin) / dir;
+    return (g0 + (i + (step > 0 ? 1 : 0)) * grid_cell_m_ - origin) * inv;
   };
-  double next_x = next_boundary(ix, step_x, o_W.x(), d_W.x(), grid_min_.x());
-  double next_y = next_boundary(iy, step_y, o_W.y(), d_W.y(), grid_min_.y());
-  const double delta_x = d_W.x() == 0 ? kInf : grid_cell_m_ / std::abs(d_W.x());
-  const double delta_y = d_W.y() == 0 ? kInf : grid_cell_m_ / std::abs(d_W.y());
+  double next_x = next_boundary(ix, step_x, o_W.x(), d_W.x(), inv_d.x(), grid_min_.x());
+  double next_y = next_boundary(iy, step_y, o_W.y(), d_W.y(), inv_d.y(), grid_min_.y());
+  const double delta_x = d_W.x() == 0 ? kInf : grid_cell_m_ * std::abs(inv_d.x());
+  const double delta_y = d_W.y() == 0 ? kInf : grid_cell_m_ * std::abs(inv_d.y());
+  // Slab test of a primitive's bounds against the ray's current interval (t_min, best.t).
+  const auto may_hit = [&](uint32_t i) {
+    double near = t_min, far = best.t;
+    for (int k = 0; k < 3; ++k) {
+      if (d_W[k] == 0) {
+        if (o_W[k] < bounds_lo_[i][k] || o_W[k] > bounds_hi_[i][k]) return false;
+        continue;
+      }
+      double a = (bounds_lo_[i][k] - o_W[k]) * inv_d[k], b = (bounds_hi_[i][k] - o_W[k]) * inv_d[k];
+      if (a > b) std::swap(a, b);
+      near = std::max(near, a);
+      far = std::min(far, b);
+    }
+    return near <= far;
+  };
   double t_enter = t0;
   while (true) {
     const double t_exit = std::min({next_x, next_y, t1});
@@ -307,7 +342,8 @@ RayHit World::Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, doubl
     const double z_low = std::min(o_W.z() + t_enter * d_W.z(), o_W.z() + t_exit * d_W.z());
     if (z_low <= cell_z_max_[cell]) {
       for (uint32_t k = cell_begin_[cell]; k < cell_begin_[cell + 1]; ++k) {
-        IntersectPrimitive(static_cast<int>(cell_items_[k]), o_W, d_W, t_min, &best);
+        const auto i = static_cast<int>(cell_items_[k]);
+        if (i != hint && may_hit(i)) IntersectPrimitive(i, o_W, d_W, inv_d, t_min, &best);
       }
     }
     if (best.t <= t_exit || t_exit >= t1) break;
@@ -449,10 +485,12 @@ ViewRender World::Render(const PinholeCamera& camera, const Eigen::Isometry3d& T
       uchar* mask_row = out.hard_mask.ptr<uchar>(v);
       cv::Vec3b* colour_row = parts.colour ? out.colour_bgr.ptr<cv::Vec3b>(v) : nullptr;
       float* ir_row = parts.ir ? out.ir.ptr<float>(v) : nullptr;
+      int hint = -1;
       for (int u = 0; u < width; ++u) {
         // d_C = ((u − cx)/fx, (v − cy)/fy, 1): the ray parameter at a hit is the depth.
         const Eigen::Vector3d d_W = R_W_C * Eigen::Vector3d(x_of_column[u], y, 1.0);
-        const RayHit hit = Cast(o_W, d_W);
+        const RayHit hit = Cast(o_W, d_W, 1e-9, kInf, hint);
+        hint = hit.primitive;
         if (hit.hit()) {
           const Primitive& prim = primitives_[hit.primitive];
           depth_row[u] = static_cast<float>(hit.t);

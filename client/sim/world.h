@@ -152,8 +152,10 @@ class World {
                               std::vector<WorldObject> objects, Lighting lighting);
 
   // Nearest hit with t in (t_min, t_max) of the ray o_W + t d_W (d_W need not be unit).
+  // `hint`: a primitive the ray probably hits (the neighbouring pixel's), tested first so that
+  // cells are searched with a tight bound; the result does not depend on it.
   RayHit Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min = 1e-9,
-              double t_max = std::numeric_limits<double>::infinity()) const;
+              double t_max = std::numeric_limits<double>::infinity(), int hint = -1) const;
   // Colour, IR radiance and mask of a hit seen along d_W (the IR glint depends on it).
   SurfaceSample Shade(const RayHit& hit, const Eigen::Vector3d& d_W) const;
   // Colour and IR of the sky in direction d_W.
@@ -178,8 +180,9 @@ class World {
  private:
   World() = default;
   void BuildGrid();
+  // `inv_d_W`: 1 / d_W per axis (infinite for 0).
   bool IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W,
-                          double t_min, RayHit* best) const;
+                          const Eigen::Vector3d& inv_d_W, double t_min, RayHit* best) const;
 
   std::vector<ClassInfo> classes_;
   std::vector<int16_t> class_index_;  // class id → index in classes_, −1 if absent
@@ -187,19 +190,23 @@ class World {
   std::vector<Material> materials_;
   std::vector<Primitive> primitives_;
   std::vector<Eigen::Matrix3d> R_P_W_;  // transposes, cached
+  std::vector<uint8_t> axis_aligned_;   // R_W_P is exactly the identity: no rotation needed
   std::vector<WorldObject> objects_;
   Lighting lighting_;
 
   // Uniform grid over the xy footprint of the bounded primitives; planes and very wide
   // primitives are tested once per ray.
   std::vector<int> unbounded_;
-  double grid_cell_m_ = 2.0;
+  double grid_cell_m_ = 4.0;
   Eigen::Vector2d grid_min_ = Eigen::Vector2d::Zero();
   int grid_nx_ = 0, grid_ny_ = 0;
   double z_min_ = 0, z_max_ = 0;          // of all bounded primitives
   std::vector<uint32_t> cell_begin_;      // grid_nx_ * grid_ny_ + 1 offsets into cell_items_
   std::vector<uint32_t> cell_items_;      // primitive indices
   std::vector<float> cell_z_max_;         // top of the highest primitive in the cell
+  // World-axis-aligned bounds of every primitive (empty for planes): a cheap slab test before
+  // the exact intersection, which most primitives of a cell fail.
+  std::vector<Eigen::Vector3d> bounds_lo_, bounds_hi_;
 };
 
 }  // namespace paintbrush::client::sim

@@ -9,5 +9,7 @@ namespace paintbrush::bench {
 Suite FusionBenchSuite();
 // Raycasts at 640×480 from every frame's pose of a 7-Scenes folder fused once.
 Suite RaycastBenchSuite();
+// Simulator speed: street stereo frame sets on one and all cores, VLP-16 scans per second.
+Suite SimBenchSuite();
 
 }  // namespace paintbrush::bench
