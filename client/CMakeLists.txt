@@ -1,6 +1,7 @@
 # client/: frame sources (rigs, datasets, simulation), the client pipeline and paintbrush-client.
+# Sources in client/ and its subfolders (sim/, stereo/, vo/, laser/, ...).
 file(GLOB CLIENT_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc
-  ${CMAKE_CURRENT_SOURCE_DIR}/sim/*.cc)
+  ${CMAKE_CURRENT_SOURCE_DIR}/*/*.cc)
 list(FILTER CLIENT_SOURCES EXCLUDE REGEX ".*_main\\.cc$")
 add_library(paintbrush_client STATIC ${CLIENT_SOURCES})
 target_link_libraries(paintbrush_client PUBLIC paintbrush::common
