@@ -1,4 +1,4 @@
-// paintbrush-client: streams frames from a source (built-in room, 7-Scenes folder) to a
+// paintbrush-client: streams frames from a source (simulated street, built-in room, datasets) to a
 // paintbrush-server over DDS and saves the views it gets back.
 #include <chrono>
 #include <cstdio>
@@ -53,7 +53,7 @@ int main(int argc, char** argv) {
   cli.AddOption("config", "options file (proto text, paintbrush.proto.ClientOptions)",
                 ProjectRoot() + "/deploy/client.pbtxt");
   cli.AddOption("domain", "DDS domain id, overrides transport.domain_id");
-  cli.AddOption("source", "source kind (room, 7scenes), overrides source.kind");
+  cli.AddOption("source", "source kind (street, room, 7scenes, sim_dataset), overrides source.kind");
   cli.AddOption("dataset", "dataset folder, overrides source.dataset_dir");
   cli.AddOption("frames", "frames to send, overrides source.max_frames");
   cli.AddOption("run-for", "seconds to run, overrides run_for_s");

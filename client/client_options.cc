@@ -9,7 +9,7 @@ namespace {
 constexpr char kDefaultClientOptionsText[] = R"pb(
   transport { domain_id: 0 partition: "tile-0" max_payload_bytes: 33554432 }
   source {
-    kind: "room"
+    kind: "street"
     dataset_dir: "rgbd/7scenes-chess-50"
     max_frames: 0
     width: 640

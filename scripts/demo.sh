@@ -21,7 +21,7 @@ build/bin/paintbrush-server --domain "$domain" --stats-out "$out/server_stats.tx
 server_pid=$!
 trap 'kill "$server_pid" 2>/dev/null || true' EXIT
 
-echo "demo: server started (pid $server_pid, DDS domain $domain); client streams the built-in room for ${seconds} s"
+echo "demo: server started (pid $server_pid, DDS domain $domain); client (simulated glasses) walks the street world for ${seconds} s"
 build/bin/paintbrush-client --domain "$domain" --run-for "$seconds" --views-out "$out/views" \
   | tee "$out/client.log"
 kill -TERM "$server_pid"

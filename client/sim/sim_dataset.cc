@@ -6,6 +6,7 @@
 #include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
+#include "client/sim/sim_proto.h"
 #include "common/frame_codec.h"
 #include "common/options.h"
 
@@ -14,24 +15,6 @@ namespace {
 
 namespace fs = std::filesystem;
 constexpr double kDepthScaleM = 0.001;
-
-void PutVector(const Eigen::Ref<const Eigen::VectorXd>& v,
-               google::protobuf::RepeatedField<double>* out) {
-  for (Eigen::Index i = 0; i < v.size(); ++i) out->Add(v[i]);
-}
-
-template <int N>
-Result<Eigen::Matrix<double, N, 1>> GetVector(const google::protobuf::RepeatedField<double>& in,
-                                              const std::string& what) {
-  if (in.size() != N) {
-    return Status(StatusCode::kInvalidArgument,
-                  what + ": expected " + std::to_string(N) + " values, got " +
-                      std::to_string(in.size()));
-  }
-  Eigen::Matrix<double, N, 1> v;
-  for (int i = 0; i < N; ++i) v[i] = in.Get(i);
-  return v;
-}
 
 std::string FrameFile(const char* kind, uint64_t index) {
   char name[64];
@@ -65,15 +48,10 @@ cv::Mat QuantiseDepthMm(const cv::Mat& depth_m) {
 Result<std::unique_ptr<SimDatasetWriter>> SimDatasetWriter::Open(
     const std::string& dir, const std::string& world_name, uint32_t seed, const World& world,
     const PinholeCamera& camera, double baseline_m, double rate_hz) {
-  std::error_code ec;
-  fs::create_directories(dir, ec);
-  if (ec) return Status(StatusCode::kInvalidArgument, "cannot create " + dir + ": " + ec.message());
-  if (!fs::is_empty(dir, ec)) {
-    return Status(StatusCode::kInvalidArgument, dir + " is not empty: refusing to mix datasets");
-  }
-  for (const char* sub : {"left", "right", "ir_left", "ir_right", "depth", "class", "mask"}) {
-    fs::create_directories(dir + "/" + sub, ec);
-    if (ec) return Status(StatusCode::kInvalidArgument, "cannot create " + dir + "/" + sub);
+  if (Status s = CreateDatasetFolder(
+          dir, {"left", "right", "ir_left", "ir_right", "depth", "class", "mask"});
+      !s.ok()) {
+    return s;
   }
   auto writer = std::unique_ptr<SimDatasetWriter>(new SimDatasetWriter());
   writer->dir_ = dir;
@@ -84,20 +62,8 @@ Result<std::unique_ptr<SimDatasetWriter>> SimDatasetWriter::Open(
   m.set_baseline_m(baseline_m);
   m.set_rate_hz(rate_hz);
   m.set_depth_scale_m(kDepthScaleM);
-  for (const ClassInfo& c : world.classes()) {
-    proto::SimClass* out = m.add_classes();
-    out->set_id(c.id);
-    out->set_name(c.name);
-    for (int k = 0; k < 3; ++k) out->add_colour_bgr(c.colour_bgr[k]);
-  }
-  for (const WorldObject& o : world.objects()) {
-    proto::SimObject* out = m.add_objects();
-    out->set_id(o.id);
-    out->set_class_id(o.class_id);
-    PutVector(o.centre_W, out->mutable_centre_w());
-    PutVector(o.half_extents, out->mutable_half_extents());
-    out->set_yaw(o.yaw);
-  }
+  ExportClasses(world, m.mutable_classes());
+  ExportObjects(world, m.mutable_objects());
   return writer;
 }
 
@@ -144,17 +110,7 @@ Status SimDatasetWriter::Add(const SimFrame& frame) {
 }
 
 Status SimDatasetWriter::Finish() {
-  const std::string path = dir_ + "/manifest.pbtxt", temp = path + ".tmp";
-  {
-    std::ofstream file(temp, std::ios::binary | std::ios::trunc);
-    file << "# paintbrush.proto.SimDatasetManifest (proto/sim_dataset.proto)\n"
-         << OptionsToText(manifest_);
-    if (!file.good()) return Status(StatusCode::kInternal, "cannot write " + temp);
-  }
-  std::error_code ec;
-  fs::rename(temp, path, ec);
-  if (ec) return Status(StatusCode::kInternal, "cannot rename " + temp + ": " + ec.message());
-  return Status::Ok();
+  return WriteTextAtomically(dir_ + "/manifest.pbtxt", manifest_);
 }
 
 Result<std::unique_ptr<SimDatasetReader>> SimDatasetReader::Open(const std::string& dir) {

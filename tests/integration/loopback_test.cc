@@ -10,6 +10,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "client/room_source.h"
+#include "client/sim/street_simulator.h"
 #include "common/frame_codec.h"
 #include "common/remote_map_service.h"
 #include "proto/status.pb.h"
@@ -51,7 +52,8 @@ TEST(LoopbackTest, ServerAndClientProcessesExchangeFramesAndViews) {
   auto server = StartServer(kDomain, "exchange");
   const std::string views = TempPath("exchange_views");
   ChildProcess client({BinaryPath("paintbrush-client"), "--domain", std::to_string(kDomain),
-                       "--frames", std::to_string(kFrames), "--rate", "0", "--views-out", views},
+                       "--source", "room", "--frames", std::to_string(kFrames), "--rate", "0",
+                       "--views-out", views},
                       TempPath("exchange.client.log"));
   const std::optional<int> client_exit = client.Wait(120);
   ASSERT_TRUE(client_exit.has_value()) << client.Log();
@@ -103,6 +105,49 @@ TEST(LoopbackTest, ServerAndClientProcessesExchangeFramesAndViews) {
   EXPECT_EQ(stats.views_rendered(), static_cast<uint64_t>(kFrames));
   EXPECT_GT(stats.active_voxels(), 100000u);
   EXPECT_TRUE(stats.errors().empty());
+}
+
+// The simulated street streamed by a real client process: the server's view from the last
+// frame's pose is the street (the simulator's exact depth), so sky, facades and road all arrive.
+TEST(LoopbackTest, StreetSimulationStreamsIntoTheSharedMap) {
+  constexpr int kDomain = 106;
+  constexpr int kFrames = 20;
+  auto server = StartServer(kDomain, "street");
+  const std::string config = TempPath("street_client.pbtxt");
+  std::ofstream(config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 250 "
+                           "seed: 3 }\nrate_hz: 0\nview_encoding: IMAGE_PNG\n";
+  const std::string views = TempPath("street_views");
+  ChildProcess client({BinaryPath("paintbrush-client"), "--config", config, "--domain",
+                       std::to_string(kDomain), "--frames", std::to_string(kFrames),
+                       "--views-out", views},
+                      TempPath("street.client.log"));
+  const std::optional<int> client_exit = client.Wait(120);
+  ASSERT_TRUE(client_exit.has_value()) << client.Log();
+  ASSERT_EQ(*client_exit, 0) << client.Log() << server->Log();
+
+  client::sim::StreetSimOptions options;
+  options.seed = 3;
+  options.rig.width = 320;
+  options.rig.height = 240;
+  options.rig.focal_px = 250;
+  auto sim = client::sim::StreetSimulator::Create(options);
+  ASSERT_TRUE(sim.ok());
+  const RgbdFrame truth = (*sim)->LeftRgbd(kFrames - 1);
+  const cv::Mat depth_mm = cv::imread(views + "/view_depth.png", cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(depth_mm.size(), truth.depth_m.size());
+  int near = 0, within = 0;
+  for (int v = 0; v < depth_mm.rows; ++v) {
+    for (int u = 0; u < depth_mm.cols; ++u) {
+      const float z = truth.depth_m.at<float>(v, u);
+      if (!(z > 0.3f && z < 15.0f)) continue;  // well inside the fusion range
+      ++near;
+      const int mm = depth_mm.at<uint16_t>(v, u);
+      within += mm > 0 && std::abs(mm * 0.001 - z) <= 0.08;
+    }
+  }
+  ASSERT_GT(near, depth_mm.rows * depth_mm.cols / 4);
+  EXPECT_GE(within, 0.9 * near) << within << " of " << near;
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 
 // Sends bad input of every kind over DDS to a real server process; each gets its error back, is
@@ -198,9 +243,12 @@ TEST(LoopbackTest, BadInputIsRefusedCountedAndHarmless) {
 TEST(LoopbackTest, TwoClientProcessesShareOneMap) {
   constexpr int kDomain = 103;
   auto server = StartServer(kDomain, "two_clients");
+  // Quarter-size frames: the test is about sharing, and stays quick on a busy machine.
+  const std::string config = TempPath("two_clients.pbtxt");
+  std::ofstream(config) << "source { kind: \"room\" width: 320 height: 240 focal_px: 262.5 }\n";
   const auto start_client = [&](const std::string& id, const std::string& seed_dir) {
     return std::make_unique<ChildProcess>(
-        std::vector<std::string>{BinaryPath("paintbrush-client"), "--domain",
+        std::vector<std::string>{BinaryPath("paintbrush-client"), "--config", config, "--domain",
                                  std::to_string(kDomain), "--frames", "12", "--rate", "0",
                                  "--client-id", id, "--session-id", "session-" + id,
                                  "--views-out", TempPath(seed_dir)},
@@ -234,7 +282,8 @@ TEST(LoopbackTest, ThirtyClientProcessesAreServedOnOneDomain) {
   constexpr int kClients = 32;
   auto server = StartServer(kDomain, "many");
   const std::string config = TempPath("many_client.pbtxt");
-  std::ofstream(config) << "source { width: 64 height: 48 focal_px: 52 }\nrate_hz: 0\n"
+  std::ofstream(config) << "source { kind: \"room\" width: 64 height: 48 focal_px: 52 }\n"
+                           "rate_hz: 0\n"
                            "connect_timeout_s: 60\n";
   std::vector<std::unique_ptr<ChildProcess>> clients;
   for (int i = 0; i < kClients; ++i) {
