@@ -5,13 +5,7 @@
 namespace paintbrush::client {
 
 PinholeCamera RoomCamera(int width, int height, double focal_px) {
-  PinholeCamera camera;
-  camera.width = width;
-  camera.height = height;
-  camera.fx = camera.fy = focal_px;
-  camera.cx = 0.5 * (width - 1);
-  camera.cy = 0.5 * (height - 1);
-  return camera;
+  return PinholeCamera::Centred(width, height, focal_px);
 }
 
 RoomSource::RoomSource(const PinholeCamera& camera, uint32_t seed, uint64_t max_frames)

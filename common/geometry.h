@@ -23,6 +23,11 @@ struct PinholeCamera {
     return {(u - cx) / fx * z, (v - cy) / fy * z, z};
   }
   bool operator==(const PinholeCamera&) const = default;
+
+  // Square pixels (fx = fy = focal_px) with the principal point at the image centre.
+  static PinholeCamera Centred(int width, int height, double focal_px) {
+    return {width, height, focal_px, focal_px, 0.5 * (width - 1), 0.5 * (height - 1)};
+  }
 };
 
 // Sizes positive and bounded (≤ 8192), focal lengths positive and finite, principal point finite.

@@ -16,6 +16,7 @@ SUITES=(
   "paintbrush-bench raycast"
   "paintbrush-eval fusion"
   "paintbrush-eval room"
+  "paintbrush-bench sim"
 )
 
 # Build logs go to stderr, so that stdout is the table alone (scripts/bench.sh > figures.md).

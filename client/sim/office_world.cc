@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "client/seeded_random.h"
+#include "client/sim/world_building.h"
 
 namespace paintbrush::client::sim {
 namespace {
@@ -23,17 +24,7 @@ constexpr double kStrideM = 1.5;    // distance of one full leg swing cycle
 constexpr double kSwingRad = 0.35;  // amplitude of the legs' swing while walking
 constexpr int kMinChairs = 44;
 
-Eigen::Matrix3d RotationZ(double yaw) {
-  return Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-}
-Eigen::Matrix3d RotationY(double angle) {
-  return Eigen::AngleAxisd(angle, Eigen::Vector3d::UnitY()).toRotationMatrix();
-}
 
-cv::Vec3b Scaled(const cv::Vec3b& c, double f) {
-  return {cv::saturate_cast<uchar>(c[0] * f), cv::saturate_cast<uchar>(c[1] * f),
-          cv::saturate_cast<uchar>(c[2] * f)};
-}
 
 // Axis-aligned rectangle of the floor plan.
 struct Box2 {
@@ -328,11 +319,7 @@ class OfficeBuilder {
           {0.5 * (r.x1 - r.x0), 0.5 * (y1 - y0), 0}, I, kOfficeFloor, 0, AddMaterial(carpet));
       floor_area_m2_ += (r.x1 - r.x0) * (y1 - y0);
     }
-    Material tiles;
-    tiles.pattern = Pattern::kPavingSlabs;
-    tiles.base_bgr = {165, 178, 185};
-    tiles.accent_bgr = {195, 205, 210};
-    tiles.scale_m = 0.5f;
+    Material tiles = MakeMaterial(Pattern::kPavingSlabs, {165, 178, 185}, {195, 205, 210}, 0.5f);
     const double w = L::kCorridorNorthY - L::kCorridorSouthY;
     Add(Shape::kQuad, {0.5 * L::kLengthM, 0.5 * (L::kCorridorSouthY + L::kCorridorNorthY), 0.0},
         {0.5 * L::kLengthM, 0.5 * w, 0}, I, kOfficeFloor, 0, AddMaterial(tiles));

@@ -45,15 +45,7 @@ Status RigOptions::Validate() const {
   return Status::Ok();
 }
 
-PinholeCamera RigOptions::Camera() const {
-  PinholeCamera camera;
-  camera.width = width;
-  camera.height = height;
-  camera.fx = camera.fy = focal_px;
-  camera.cx = 0.5 * (width - 1);
-  camera.cy = 0.5 * (height - 1);
-  return camera;
-}
+PinholeCamera RigOptions::Camera() const { return PinholeCamera::Centred(width, height, focal_px); }
 
 Eigen::Isometry3d SimFrame::T_W_R() const {
   return T_W_C * Eigen::Translation3d(baseline_m, 0, 0);

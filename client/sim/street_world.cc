@@ -5,6 +5,7 @@
 #include <numbers>
 
 #include "client/seeded_random.h"
+#include "client/sim/world_building.h"
 
 namespace paintbrush::client::sim {
 namespace {
@@ -16,14 +17,7 @@ constexpr double kBuildingsHalfLengthM = 70.0;
 constexpr double kBuildingDepthM = 10.0;
 constexpr double kFurnitureY = 4.35;  // trees, lamps and bins line the kerb side of the pavement
 
-Eigen::Matrix3d RotationZ(double yaw) {
-  return Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-}
 
-cv::Vec3b Scaled(const cv::Vec3b& c, double f) {
-  return {cv::saturate_cast<uchar>(c[0] * f), cv::saturate_cast<uchar>(c[1] * f),
-          cv::saturate_cast<uchar>(c[2] * f)};
-}
 
 class StreetBuilder {
  public:
@@ -89,11 +83,7 @@ class StreetBuilder {
 
   void BuildGround() {
     const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
-    Material grass;
-    grass.pattern = Pattern::kGrass;
-    grass.base_bgr = {50, 105, 80};
-    grass.accent_bgr = {70, 140, 120};
-    grass.scale_m = 0.4f;
+    Material grass = MakeMaterial(Pattern::kGrass, {50, 105, 80}, {70, 140, 120}, 0.4f);
     Add(Shape::kPlane, {0, 0, -0.02}, {1, 1, 1}, I, kBackground, 0, AddMaterial(grass));
 
     Material road;
@@ -113,16 +103,8 @@ class StreetBuilder {
           zebra_material);
     }
 
-    Material kerb;
-    kerb.pattern = Pattern::kNoise;
-    kerb.base_bgr = {150, 152, 150};
-    kerb.accent_bgr = {190, 192, 195};
-    kerb.scale_m = 0.05f;
-    Material slabs;
-    slabs.pattern = Pattern::kPavingSlabs;
-    slabs.base_bgr = {135, 140, 148};
-    slabs.accent_bgr = {170, 176, 182};
-    slabs.scale_m = 0.6f;
+    Material kerb = MakeMaterial(Pattern::kNoise, {150, 152, 150}, {190, 192, 195}, 0.05f);
+    Material slabs = MakeMaterial(Pattern::kPavingSlabs, {135, 140, 148}, {170, 176, 182}, 0.6f);
     const uint16_t kerb_material = AddMaterial(kerb), slab_material = AddMaterial(slabs);
     const double top = L::kPavementHeightM, bottom = -0.1;
     const double zc = 0.5 * (top + bottom), hz = 0.5 * (top - bottom);
@@ -224,11 +206,7 @@ class StreetBuilder {
     const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
     const uint16_t id = NewObject(kBusStop, {x, y_mid, base + 1.3}, {2.1, 0.7, 1.3}, 0.0,
                                   {x, y_back, base + 1.3}, 0.6);
-    Material frame;
-    frame.pattern = Pattern::kNoise;
-    frame.base_bgr = {70, 75, 80};
-    frame.accent_bgr = {110, 115, 120};
-    frame.scale_m = 0.1f;
+    Material frame = MakeMaterial(Pattern::kNoise, {70, 75, 80}, {110, 115, 120}, 0.1f);
     frame.gloss = 1.5f;
     Material glass;
     glass.pattern = Pattern::kGlass;
@@ -255,11 +233,7 @@ class StreetBuilder {
   }
 
   void BuildLamps(int side) {
-    Material pole;
-    pole.pattern = Pattern::kNoise;
-    pole.base_bgr = {60, 65, 60};
-    pole.accent_bgr = {85, 90, 85};
-    pole.scale_m = 0.08f;
+    Material pole = MakeMaterial(Pattern::kNoise, {60, 65, 60}, {85, 90, 85}, 0.08f);
     pole.gloss = 1.5f;
     Material head = pole;
     head.base_bgr = {200, 215, 220};
@@ -358,11 +332,7 @@ class StreetBuilder {
     glass.base_bgr = {45, 40, 35};
     glass.accent_bgr = {120, 105, 95};
     glass.gloss = 3.0f;
-    Material tyre;
-    tyre.pattern = Pattern::kNoise;
-    tyre.base_bgr = {25, 25, 25};
-    tyre.accent_bgr = {70, 70, 70};
-    tyre.scale_m = 0.04f;
+    Material tyre = MakeMaterial(Pattern::kNoise, {25, 25, 25}, {70, 70, 70}, 0.04f);
     const uint16_t gm = AddMaterial(glass), tm = AddMaterial(tyre);
     std::vector<double> placed;
     const int count = random_.UniformInt(3, 5);
