@@ -16,6 +16,7 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
     height: 480
     focal_px: 525
     seed: 1
+    depth: "truth"
   }
   client_id: "glasses-1"
   session_id: "session-1"

@@ -49,8 +49,16 @@ Result<std::unique_ptr<FrameSource>> CreateFrameSource(const proto::SourceOption
     if (options.height() != 0) street.rig.height = options.height();
     if (options.focal_px() != 0) street.rig.focal_px = options.focal_px();
     street.seed = options.seed() == 0 ? 1 : options.seed();
+    sim::StreetSource::Depth depth = sim::StreetSource::Depth::kTruth;
+    if (options.depth() == "stereo") {
+      depth = sim::StreetSource::Depth::kStereo;
+    } else if (!options.depth().empty() && options.depth() != "truth") {
+      return Status(StatusCode::kInvalidArgument, "street source: unknown depth \"" +
+                                                      options.depth() +
+                                                      "\" (expected \"truth\" or \"stereo\")");
+    }
     Result<std::unique_ptr<sim::StreetSource>> source =
-        sim::StreetSource::Create(street, max_frames);
+        sim::StreetSource::Create(street, max_frames, depth);
     if (!source.ok()) return source.status();
     return std::unique_ptr<FrameSource>(std::move(source).value());
   }

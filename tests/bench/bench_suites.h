@@ -9,7 +9,12 @@ namespace paintbrush::bench {
 Suite FusionBenchSuite();
 // Raycasts at 640×480 from every frame's pose of a 7-Scenes folder fused once.
 Suite RaycastBenchSuite();
+Suite StreetRaycastBenchSuite();  // raycasts on a fused simulated street (big map)
 // Simulator speed: street stereo frame sets on one and all cores, VLP-16 scans per second.
 Suite SimBenchSuite();
+// Client pipeline stages per 640×480 frame: visual odometry and the laser tracker.
+Suite ClientBenchSuite();
+// Semantic learning on a synthetic street: forest predict/update, mean-field, VOP features.
+Suite SemanticsBenchSuite();
 
 }  // namespace paintbrush::bench

@@ -26,13 +26,17 @@ struct SuiteOptions {
   std::string dataset_dir;  // --dataset, resolved through DataPath()
   int threads = 0;          // --threads: map worker threads, 0 = all cores
   int repeat = 0;           // --repeat: passes over the data, 0 = the suite's default
+  // --left, --right, --gt, --gt-scale: one stereo pair in the Middlebury layout (empty: none).
+  std::string left, right, gt;
+  double gt_scale = 1;
 };
 
 // One suite. Thread safety: `run` is called once, from main().
 struct Suite {
   std::string name;
   std::string help;                  // one line for --help
-  std::vector<std::string> options;  // of "dataset", "threads", "repeat": what `run` reads
+  std::vector<std::string> options;  // of "dataset", "threads", "repeat", "left", "right", "gt",
+                                     // "gt-scale": what `run` reads
   // The figures, or why there are none: NOT_FOUND for missing data (exit code 1), INVALID_ARGUMENT
   // for bad settings (exit code 2), anything else for data that cannot be used (exit code 1).
   std::function<Result<Metrics>(const SuiteOptions&)> run;
@@ -115,10 +119,11 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
                            const std::string& summary, const std::vector<Suite>& suites) {
   // Options only some programs have (--repeat in paintbrush-bench) are declared only there, so
   // that elsewhere they are unknown options.
-  bool any_dataset = false, any_repeat = false;
+  bool any_dataset = false, any_repeat = false, any_pair = false;
   for (const Suite& suite : suites) {
     any_dataset |= internal::Contains(suite.options, "dataset");
     any_repeat |= internal::Contains(suite.options, "repeat");
+    any_pair |= internal::Contains(suite.options, "left");
   }
   CommandLine cli(program, summary);
   cli.AddOption("suite", "which suite to run (see Suites below)");
@@ -130,6 +135,12 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
   }
   cli.AddOption("threads", "map worker threads, 0 = all cores", "0");
   if (any_repeat) cli.AddOption("repeat", "passes over the data, 0 = the suite's default", "0");
+  if (any_pair) {
+    cli.AddOption("left", "left image of a stereo pair (Middlebury layout)");
+    cli.AddOption("right", "right image of the pair");
+    cli.AddOption("gt", "ground-truth disparity of the left image (0 = unknown)");
+    cli.AddOption("gt-scale", "disparity = ground-truth value / gt-scale", "1");
+  }
   cli.AddFlag("json", "print only the JSON line on stdout (progress stays on stderr)");
   cli.AddFlag("help", "show this help");
   const auto usage_error = [&](const std::string& message) {
@@ -152,7 +163,7 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
     return usage_error("unknown suite '" + cli.Get("suite") + "'; one of:\n" +
                        internal::SuiteList(suites, true));
   }
-  for (const char* name : {"dataset", "threads", "repeat"}) {
+  for (const char* name : {"dataset", "threads", "repeat", "left", "right", "gt", "gt-scale"}) {
     if (cli.Has(name) && !internal::Contains(suite->options, name)) {
       return usage_error("suite " + suite->name + " does not use --" + name);
     }
@@ -170,6 +181,15 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
   if (Status s = count("threads", &options.threads); !s.ok()) return usage_error(s.message());
   if (any_repeat) {
     if (Status s = count("repeat", &options.repeat); !s.ok()) return usage_error(s.message());
+  }
+
+  if (any_pair) {
+    options.left = cli.Get("left");
+    options.right = cli.Get("right");
+    options.gt = cli.Get("gt");
+    Result<double> scale = cli.GetDouble("gt-scale");
+    if (!scale.ok()) return usage_error(scale.status().message());
+    options.gt_scale = *scale;
   }
 
   Result<Metrics> metrics = suite->run(options);

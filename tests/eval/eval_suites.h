@@ -10,5 +10,11 @@ namespace paintbrush::bench {
 Suite FusionEvalSuite();
 // Raycast depth of the fused built-in room at held-out poses against the scene's exact depth.
 Suite RoomEvalSuite();
+// Visual odometry: drift on a simulated street walk and per-frame RPE on 7-Scenes.
+Suite VoEvalSuite();
+// Laser dot tracking, false detections and triangulation on simulated fast-pointer sequences.
+Suite LaserEvalSuite();
+// Support-point stereo (with and without the laser prior) against ground truth and StereoSGBM.
+Suite StereoEvalSuite();
 
 }  // namespace paintbrush::bench

@@ -1,0 +1,441 @@
+#include "client/laser/dot_tracker.h"
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include <opencv2/imgproc.hpp>
+
+namespace paintbrush::client::laser {
+namespace {
+
+cv::Rect Clip(const cv::Rect& roi, const cv::Mat& image) {
+  return roi & cv::Rect(0, 0, image.cols, image.rows);
+}
+
+cv::Rect Around(const Eigen::Vector2d& centre, int radius) {
+  const int u = static_cast<int>(std::lround(centre.x()));
+  const int v = static_cast<int>(std::lround(centre.y()));
+  return {u - radius, v - radius, 2 * radius + 1, 2 * radius + 1};
+}
+
+// Median grey level of an 8-bit region, from its histogram.
+double Median(const cv::Mat& region) {
+  int histogram[256] = {};
+  for (int v = 0; v < region.rows; ++v) {
+    const uchar* row = region.ptr<uchar>(v);
+    for (int u = 0; u < region.cols; ++u) ++histogram[row[u]];
+  }
+  const int half = (region.rows * region.cols + 1) / 2;
+  int count = 0;
+  for (int g = 0; g < 256; ++g) {
+    count += histogram[g];
+    if (count >= half) return g;
+  }
+  return 255;
+}
+
+}  // namespace
+
+Status DotTrackerOptions::Validate() const {
+  const auto bad = [](const std::string& what) {
+    return Status(StatusCode::kInvalidArgument, "DotTrackerOptions: " + what);
+  };
+  if (!(init_rect_fraction > 0 && init_rect_fraction <= 1)) {
+    return bad("init_rect_fraction must be in (0, 1]");
+  }
+  if (window_radius_px < 2 || max_window_radius_px < window_radius_px) {
+    return bad("need 2 ≤ window_radius_px ≤ max_window_radius_px");
+  }
+  if (redetect_radius_px < 2 || redetect_growth_px < 0 ||
+      max_redetect_radius_px < redetect_radius_px) {
+    return bad("need 2 ≤ redetect_radius_px ≤ max_redetect_radius_px, redetect_growth_px ≥ 0");
+  }
+  if (max_redetect_frames < 0) return bad("max_redetect_frames must be ≥ 0");
+  if (!(min_contrast_grey > 0 && alpha > 0 && alpha < 1 && threshold_fraction > 0 &&
+        threshold_fraction < 1)) {
+    return bad("need min_contrast_grey > 0 and alpha, threshold_fraction in (0, 1)");
+  }
+  if (!(dot_sigma_1m_px > 0 && dot_sigma_min_px > 0 && max_blob_factor > 0)) {
+    return bad("dot_sigma_1m_px, dot_sigma_min_px and max_blob_factor must be positive");
+  }
+  if (!(accel_noise_px_s2 > 0 && measurement_noise_px > 0)) {
+    return bad("accel_noise_px_s2 and measurement_noise_px must be positive");
+  }
+  return Status::Ok();
+}
+
+DotTracker::DotTracker(const DotTrackerOptions& options) : options_(options) {}
+
+void DotTracker::Reset() {
+  state_ = DotState::kIdle;
+  has_stamp_ = false;
+  missed_ = 0;
+  expected_depth_m_ = 3.0;
+}
+
+void DotTracker::ForceRedetect() {
+  if (state_ == DotState::kTracking) state_ = DotState::kRedetecting;
+}
+
+double DotTracker::ExpectedSigma() const {
+  // Before any triangulation assume a near dot (the largest): size tests stay permissive.
+  const double z = std::max(expected_depth_m_, 0.3);
+  return std::max(options_.dot_sigma_min_px, options_.dot_sigma_1m_px / z);
+}
+
+int DotTracker::MaxBlobArea() const {
+  const double sigma = ExpectedSigma();
+  return static_cast<int>(options_.max_blob_factor * 2 * M_PI * sigma * sigma) + 6;
+}
+
+void DotTracker::Initialise(const Eigen::Vector2d& z) {
+  x_ << z.x(), z.y(), 0, 0;
+  const double r2 = options_.measurement_noise_px * options_.measurement_noise_px;
+  const double v0 = 600.0;  // px/s: the pointer may already be moving fast
+  P_ = Eigen::Vector4d(r2, r2, v0 * v0, v0 * v0).asDiagonal();
+}
+
+void DotTracker::Predict(double dt) {
+  Eigen::Matrix4d F = Eigen::Matrix4d::Identity();
+  F(0, 2) = F(1, 3) = dt;
+  const double q = options_.accel_noise_px_s2 * options_.accel_noise_px_s2;
+  Eigen::Matrix4d Q = Eigen::Matrix4d::Zero();
+  for (int a = 0; a < 2; ++a) {
+    Q(a, a) = q * dt * dt * dt * dt / 4;
+    Q(a, a + 2) = Q(a + 2, a) = q * dt * dt * dt / 2;
+    Q(a + 2, a + 2) = q * dt * dt;
+  }
+  x_ = F * x_;
+  P_ = F * P_ * F.transpose() + Q;
+}
+
+void DotTracker::Correct(const Eigen::Vector2d& z) {
+  Eigen::Matrix<double, 2, 4> H = Eigen::Matrix<double, 2, 4>::Zero();
+  H(0, 0) = H(1, 1) = 1;
+  const Eigen::Matrix2d S = H * P_ * H.transpose() +
+                            options_.measurement_noise_px * options_.measurement_noise_px *
+                                Eigen::Matrix2d::Identity();
+  const Eigen::Matrix<double, 4, 2> K = P_ * H.transpose() * S.inverse();
+  x_ += K * (z - H * x_);
+  P_ = (Eigen::Matrix4d::Identity() - K * H) * P_;
+}
+
+std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect roi) const {
+  std::vector<Blob> dots;
+  roi = Clip(roi, ir);
+  if (roi.width < 3 || roi.height < 3) return dots;
+  const cv::Mat region = ir(roi);
+  const double background = Median(region);
+  cv::Mat mask;
+  cv::threshold(region, mask, background + options_.min_contrast_grey, 255, cv::THRESH_BINARY);
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+  const int max_area = MaxBlobArea();
+  for (int i = 1; i < n; ++i) {
+    const int area = stats.at<int>(i, cv::CC_STAT_AREA);
+    if (area > max_area) continue;
+    const cv::Rect box(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
+                       stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
+    // A dot is round-ish: its box is not a long streak.
+    if (std::max(box.width, box.height) > 3 * std::min(box.width, box.height) + 2) continue;
+    double peak = 0;
+    cv::Point peak_at;
+    for (int v = box.y; v < box.y + box.height; ++v) {
+      const int* lrow = labels.ptr<int>(v);
+      const uchar* row = region.ptr<uchar>(v);
+      for (int u = box.x; u < box.x + box.width; ++u) {
+        if (lrow[u] == i && row[u] > peak) {
+          peak = row[u];
+          peak_at = {u, v};
+        }
+      }
+    }
+    // Local background: the mean of a ring around the box; a dot stands out of it (alpha test).
+    const cv::Rect outer = Clip(cv::Rect(box.x + roi.x - 3, box.y + roi.y - 3, box.width + 6,
+                                         box.height + 6),
+                                ir);
+    const cv::Rect inner = cv::Rect(box.x + roi.x, box.y + roi.y, box.width, box.height);
+    const double outer_sum = cv::sum(ir(outer))[0], inner_sum = cv::sum(ir(inner))[0];
+    const double ring_pixels = static_cast<double>(outer.area() - inner.area());
+    const double ring_mean = ring_pixels > 0 ? (outer_sum - inner_sum) / ring_pixels : background;
+    if (ring_mean > options_.alpha * peak) continue;
+    if (peak - ring_mean < options_.min_contrast_grey) continue;
+    Blob blob;
+    blob.pixel = Eigen::Vector2d(peak_at.x + roi.x, peak_at.y + roi.y);
+    blob.peak = peak;
+    blob.contrast = peak - ring_mean;
+    blob.area = area;
+    dots.push_back(blob);
+  }
+  std::sort(dots.begin(), dots.end(),
+            [](const Blob& a, const Blob& b) { return a.contrast > b.contrast; });
+  for (Blob& blob : dots) blob.pixel = RefineCentre(ir, blob.pixel, blob.peak - blob.contrast);
+  return dots;
+}
+
+Eigen::Vector2d DotTracker::RefineCentre(const cv::Mat& ir, const Eigen::Vector2d& start,
+                                         double bg) const {
+  // Brightest pixel near the start.
+  int pu = static_cast<int>(std::lround(start.x())), pv = static_cast<int>(std::lround(start.y()));
+  {
+    const cv::Rect near = Clip(Around(start, 2), ir);
+    double best = -1;
+    for (int v = near.y; v < near.y + near.height; ++v) {
+      for (int u = near.x; u < near.x + near.width; ++u) {
+        if (ir.at<uchar>(v, u) > best) {
+          best = ir.at<uchar>(v, u);
+          pu = u;
+          pv = v;
+        }
+      }
+    }
+  }
+  const double sigma0 = ExpectedSigma();
+  const int r = std::clamp(static_cast<int>(std::ceil(2.5 * sigma0)), 2, 8);
+  const cv::Rect window = Clip(Around(Eigen::Vector2d(pu, pv), r), ir);
+  // Centroid of the excess over the background: the fallback and the fit's start.
+  double sw = 0, su = 0, sv = 0, peak = 0;
+  for (int v = window.y; v < window.y + window.height; ++v) {
+    for (int u = window.x; u < window.x + window.width; ++u) {
+      const double w = std::max(0.0, ir.at<uchar>(v, u) - bg);
+      sw += w;
+      su += w * u;
+      sv += w * v;
+      peak = std::max(peak, w);
+    }
+  }
+  if (sw <= 0) return Eigen::Vector2d(pu, pv);
+  const Eigen::Vector2d centroid(su / sw, sv / sw);
+
+  // Least-squares Gaussian (u, v, amplitude, σ, background) on the unsaturated pixels.
+  Eigen::Matrix<double, 5, 1> p;
+  p << centroid.x(), centroid.y(), peak, sigma0, bg;
+  const auto cost = [&](const Eigen::Matrix<double, 5, 1>& q, Eigen::Matrix<double, 5, 5>* H,
+                        Eigen::Matrix<double, 5, 1>* g, int* used) {
+    double sum = 0;
+    if (H != nullptr) {
+      H->setZero();
+      g->setZero();
+    }
+    *used = 0;
+    const double s2 = q(3) * q(3);
+    for (int v = window.y; v < window.y + window.height; ++v) {
+      for (int u = window.x; u < window.x + window.width; ++u) {
+        const double value = ir.at<uchar>(v, u);
+        if (value >= 255) continue;
+        const double du = u - q(0), dv = v - q(1);
+        const double d2 = du * du + dv * dv;
+        const double e = std::exp(-0.5 * d2 / s2);
+        const double residual = q(4) + q(2) * e - value;
+        sum += residual * residual;
+        ++*used;
+        if (H == nullptr) continue;
+        Eigen::Matrix<double, 5, 1> J;
+        J << q(2) * e * du / s2, q(2) * e * dv / s2, e, q(2) * e * d2 / (s2 * q(3)), 1.0;
+        *H += J * J.transpose();
+        *g += J * residual;
+      }
+    }
+    return sum;
+  };
+  int used = 0;
+  Eigen::Matrix<double, 5, 5> H;
+  Eigen::Matrix<double, 5, 1> g;
+  double current = cost(p, &H, &g, &used);
+  if (used < 8) return centroid;
+  double lambda = 1e-3;
+  for (int it = 0; it < 15; ++it) {
+    Eigen::Matrix<double, 5, 5> A = H;
+    A.diagonal() *= 1 + lambda;
+    const Eigen::Matrix<double, 5, 1> step = -A.ldlt().solve(g);
+    if (!step.allFinite()) break;
+    const Eigen::Matrix<double, 5, 1> trial = p + step;
+    int trial_used = 0;
+    if (trial(3) <= 0.2) {
+      lambda *= 10;
+      continue;
+    }
+    const double trial_cost = cost(trial, nullptr, nullptr, &trial_used);
+    if (trial_cost < current) {
+      p = trial;
+      lambda = std::max(1e-6, lambda * 0.3);
+      current = cost(p, &H, &g, &used);
+      if (step.head<2>().norm() < 1e-4) break;
+    } else {
+      lambda *= 10;
+      if (lambda > 1e6) break;
+    }
+  }
+  const Eigen::Vector2d fitted(p(0), p(1));
+  if (!fitted.allFinite() || (fitted - centroid).norm() > 1.5 || p(2) <= 0 ||
+      p(3) > 3 * sigma0 + 2) {
+    return centroid;
+  }
+  return fitted;
+}
+
+cv::Rect DotTracker::SearchRegion(const cv::Mat& ir) const {
+  if (state_ == DotState::kIdle) {
+    const double f = options_.init_rect_fraction;
+    return {static_cast<int>(ir.cols * (1 - f) / 2), static_cast<int>(ir.rows * (1 - f) / 2),
+            static_cast<int>(ir.cols * f), static_cast<int>(ir.rows * f)};
+  }
+  const int radius = std::min(options_.max_redetect_radius_px,
+                              options_.redetect_radius_px + options_.redetect_growth_px * missed_);
+  return Around(last_pixel_, radius) | Around(x_.head<2>(), options_.redetect_radius_px);
+}
+
+std::vector<DotTracker::Candidate> DotTracker::Candidates(const cv::Mat& ir) const {
+  return FindDots(ir, SearchRegion(ir));
+}
+
+std::vector<DotTracker::Candidate> DotTracker::CandidatesIn(const cv::Mat& ir,
+                                                            const cv::Rect& roi) const {
+  return FindDots(ir, roi);
+}
+
+void DotTracker::Accept(const Eigen::Vector2d& pixel) {
+  if (track_found_ && (pixel - track_pixel_).norm() < 0.5) return;  // Track() already has it
+  if (state_ == DotState::kIdle || missed_ > 2 ||
+      (pixel - x_.head<2>()).norm() > options_.max_window_radius_px) {
+    Initialise(pixel);
+  } else {
+    Correct(pixel);
+  }
+  state_ = DotState::kTracking;
+  missed_ = 0;
+  last_pixel_ = track_pixel_ = pixel;
+  track_found_ = true;
+}
+
+void DotTracker::Reject() {
+  track_found_ = false;
+  if (state_ == DotState::kIdle) return;
+  state_ = DotState::kRedetecting;
+  ++missed_;
+  if (missed_ > options_.max_redetect_frames) state_ = DotState::kIdle;
+}
+
+DotObservation DotTracker::Track(const cv::Mat& ir, int64_t stamp_ns) {
+  DotObservation obs = TrackImpl(ir, stamp_ns);
+  track_found_ = obs.found;
+  track_pixel_ = obs.pixel;
+  return obs;
+}
+
+DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
+  DotObservation obs;
+  const double dt = has_stamp_ ? std::max(1e-4, (stamp_ns - last_stamp_ns_) * 1e-9) : 1.0 / 15;
+  has_stamp_ = true;
+  last_stamp_ns_ = stamp_ns;
+
+  if (state_ == DotState::kIdle) {
+    const double f = options_.init_rect_fraction;
+    const cv::Rect centre(static_cast<int>(ir.cols * (1 - f) / 2),
+                          static_cast<int>(ir.rows * (1 - f) / 2), static_cast<int>(ir.cols * f),
+                          static_cast<int>(ir.rows * f));
+    const std::vector<Blob> dots = FindDots(ir, centre);
+    obs.state = state_;
+    if (dots.empty()) return obs;
+    Initialise(dots.front().pixel);
+    state_ = DotState::kTracking;
+    missed_ = 0;
+    last_pixel_ = dots.front().pixel;
+    obs.found = obs.redetected = true;
+    obs.state = state_;
+    obs.pixel = dots.front().pixel;
+    obs.peak_grey = dots.front().peak;
+    obs.area_px = dots.front().area;
+    obs.predicted = obs.pixel;
+    return obs;
+  }
+
+  Predict(dt);
+  const Eigen::Vector2d predicted = x_.head<2>();
+  obs.predicted = predicted;
+
+  if (state_ == DotState::kTracking) {
+    const double spread = std::sqrt(std::max(P_(0, 0), P_(1, 1)));
+    const int radius = std::clamp(static_cast<int>(options_.window_radius_px + 2.5 * spread),
+                                  options_.window_radius_px, options_.max_window_radius_px);
+    const cv::Rect window = Clip(Around(predicted, radius), ir);
+    bool ok = window.width >= 3 && window.height >= 3;
+    cv::Point peak_at;
+    double max_value = 0, mean = 0;
+    int area = 0;
+    if (ok) {
+      const cv::Mat patch = ir(window);
+      cv::minMaxLoc(patch, nullptr, &max_value, nullptr, &peak_at);
+      mean = cv::mean(patch)[0];
+      // The switches to re-detection: no dot, a bright area, several blobs, too big a blob.
+      ok = max_value - mean >= options_.min_contrast_grey && mean <= options_.alpha * max_value;
+      if (ok) {
+        const double threshold =
+            std::min(mean + options_.threshold_fraction * (max_value - mean),
+                     mean + options_.min_contrast_grey);
+        cv::Mat mask, labels, stats, centroids;
+        cv::threshold(patch, mask, threshold, 255, cv::THRESH_BINARY);
+        const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+        ok = n == 2;
+        if (ok) area = stats.at<int>(1, cv::CC_STAT_AREA);
+        ok = ok && area <= MaxBlobArea();
+      }
+    }
+    if (ok) {
+      const Eigen::Vector2d pixel = RefineCentre(
+          ir, Eigen::Vector2d(peak_at.x + window.x, peak_at.y + window.y), mean);
+      Correct(pixel);
+      missed_ = 0;
+      last_pixel_ = pixel;
+      obs.found = true;
+      obs.state = state_;
+      obs.pixel = pixel;
+      obs.peak_grey = max_value;
+      obs.area_px = area;
+      return obs;
+    }
+    state_ = DotState::kRedetecting;
+  }
+
+  // Re-detection near the last position (and the prediction), in the same frame.
+  const int radius = std::min(options_.max_redetect_radius_px,
+                              options_.redetect_radius_px + options_.redetect_growth_px * missed_);
+  const cv::Rect around_last = Around(last_pixel_, radius);
+  const cv::Rect around_prediction = Around(predicted, options_.redetect_radius_px);
+  const std::vector<Blob> dots = FindDots(ir, around_last | around_prediction);
+  const Blob* best = nullptr;
+  double best_distance = 1e300;
+  for (const Blob& blob : dots) {
+    const double d = (blob.pixel - predicted).norm();
+    if (d < best_distance) {
+      best_distance = d;
+      best = &blob;
+    }
+  }
+  if (best != nullptr) {
+    if (best_distance < options_.max_window_radius_px && missed_ <= 2) {
+      Correct(best->pixel);
+    } else {
+      Initialise(best->pixel);
+    }
+    state_ = DotState::kTracking;
+    missed_ = 0;
+    last_pixel_ = best->pixel;
+    obs.found = obs.redetected = true;
+    obs.state = state_;
+    obs.pixel = best->pixel;
+    obs.peak_grey = best->peak;
+    obs.area_px = best->area;
+    return obs;
+  }
+  ++missed_;
+  x_.tail<2>() *= 0.5;  // a lost dot is not assumed to keep flying off
+  if (missed_ > options_.max_redetect_frames) state_ = DotState::kIdle;
+  obs.state = state_;
+  return obs;
+}
+
+}  // namespace paintbrush::client::laser

@@ -1,0 +1,133 @@
+// The laser dot tracker of one IR camera (Semantic Paintbrush, "The laser paintbrush"): the
+// helper initialises it by pointing into a central rectangle; from then on a constant-velocity
+// Kalman filter predicts a local window in the next frame, the window is thresholded, and the
+// tracker switches to re-detection when the window's mean intensity exceeds a fraction alpha of
+// its maximum (a bright area, not a dot), the thresholded pixels are not one connected blob (a
+// distractor shares the window), or the blob is much larger than a dot at the expected distance.
+// Re-detection looks for a dot-like blob in a region around the last position that grows while
+// the dot stays missing; after `max_redetect_frames` it gives up and waits for the central
+// rectangle again. Dot centres are refined by a least-squares Gaussian fit (saturated pixels
+// left out), which is what makes triangulation at 5 m good to ~1 cm.
+#pragma once
+
+#include <Eigen/Core>
+#include <cstdint>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "common/status.h"
+
+namespace paintbrush::client::laser {
+
+struct DotTrackerOptions {
+  // Central initialisation rectangle: this fraction of the image width and height.
+  double init_rect_fraction = 0.3;
+  // Half size (px) of the tracking window, grown by 2.5 σ of the predicted position, at most
+  // max_window_radius_px.
+  int window_radius_px = 10;
+  int max_window_radius_px = 48;
+  // Re-detection region: half size around the last position, growing per missed frame.
+  int redetect_radius_px = 40;
+  int redetect_growth_px = 20;
+  int max_redetect_radius_px = 100;
+  // Frames of re-detection without a dot before the tracker waits for the central rectangle.
+  int max_redetect_frames = 4;
+  // A dot's peak must be this many grey levels above the window's mean.
+  double min_contrast_grey = 35.0;
+  // Re-detection when the window's mean exceeds alpha × its maximum.
+  double alpha = 0.75;
+  // Pixels above mean + threshold_fraction · (max − mean) form the blob.
+  double threshold_fraction = 0.5;
+  // Expected dot: σ = max(dot_sigma_min_px, dot_sigma_1m_px / z) at distance z (the rig's optics);
+  // a blob with more than max_blob_factor × the expected area (+ 6 px) is not a dot.
+  double dot_sigma_1m_px = 4.0;
+  double dot_sigma_min_px = 0.8;
+  double max_blob_factor = 4.0;
+  // Kalman filter: acceleration noise (px/s²) and measurement noise (px).
+  double accel_noise_px_s2 = 4000.0;
+  double measurement_noise_px = 0.5;
+
+  Status Validate() const;  // INVALID_ARGUMENT naming the first bad field
+};
+
+enum class DotState {
+  kIdle,         // not initialised: waiting for the dot in the central rectangle
+  kTracking,     // the dot was found in the predicted window (or just re-detected)
+  kRedetecting,  // the dot was not found; searching near the last position
+};
+
+struct DotObservation {
+  bool found = false;      // a dot is reported in this frame
+  bool redetected = false;  // found by (re-)detection rather than in the tracking window
+  DotState state = DotState::kIdle;  // state after this frame
+  Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  // sub-pixel centre, pixel-centre convention
+  double peak_grey = 0;
+  int area_px = 0;
+  Eigen::Vector2d predicted = Eigen::Vector2d::Zero();  // Kalman prediction for this frame
+};
+
+// NOT thread safe; one per camera.
+class DotTracker {
+ public:
+  // `options` must be valid (Validate()).
+  explicit DotTracker(const DotTrackerOptions& options = {});
+
+  // One IR frame (CV_8UC1) at a stamp after the previous one.
+  DotObservation Track(const cv::Mat& ir, int64_t stamp_ns);
+  // The stereo check failed: drop this frame's dot and re-detect from the next frame on.
+  void ForceRedetect();
+
+  // A dot-like blob (for the stereo layer's joint re-detection).
+  struct Candidate {
+    Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
+    double peak = 0, contrast = 0;
+    int area = 0;
+  };
+  // Dot-like blobs of this frame where the tracker would look for the dot: the central rectangle
+  // when idle, else around the last position (growing while missed) and the prediction. Call
+  // after Track() on the same image.
+  std::vector<Candidate> Candidates(const cv::Mat& ir) const;
+  // Dot-like blobs in `roi` (clipped to the image), strongest first.
+  std::vector<Candidate> CandidatesIn(const cv::Mat& ir, const cv::Rect& roi) const;
+  // The stereo layer chose `pixel` as this frame's dot (replaces what Track() found).
+  void Accept(const Eigen::Vector2d& pixel);
+  // The stereo layer found no consistent dot in this frame: re-detection, growing region.
+  void Reject();
+  // The current prediction (after Track()) or the last position.
+  Eigen::Vector2d Prediction() const { return x_.head<2>(); }
+  // Distance of the dot (m) from triangulation, for the expected dot size.
+  void SetExpectedDepth(double depth_m) { expected_depth_m_ = depth_m; }
+  void Reset();
+
+  DotState state() const { return state_; }
+  const DotTrackerOptions& options() const { return options_; }
+
+ private:
+  using Blob = Candidate;
+  DotObservation TrackImpl(const cv::Mat& ir, int64_t stamp_ns);
+  cv::Rect SearchRegion(const cv::Mat& ir) const;
+  double ExpectedSigma() const;
+  int MaxBlobArea() const;
+  // Dot-like blobs in `roi` (clipped), strongest contrast first.
+  std::vector<Blob> FindDots(const cv::Mat& ir, cv::Rect roi) const;
+  // Sub-pixel centre: Gaussian fit around the brightest pixel near `start`.
+  Eigen::Vector2d RefineCentre(const cv::Mat& ir, const Eigen::Vector2d& start, double bg) const;
+  void Predict(double dt_s);
+  void Correct(const Eigen::Vector2d& z);
+  void Initialise(const Eigen::Vector2d& z);
+
+  const DotTrackerOptions options_;
+  DotState state_ = DotState::kIdle;
+  Eigen::Vector4d x_ = Eigen::Vector4d::Zero();  // u, v, du/dt, dv/dt
+  Eigen::Matrix4d P_ = Eigen::Matrix4d::Identity();
+  Eigen::Vector2d last_pixel_ = Eigen::Vector2d::Zero();
+  Eigen::Vector2d track_pixel_ = Eigen::Vector2d::Zero();  // what Track() reported, if found
+  bool track_found_ = false;
+  int64_t last_stamp_ns_ = 0;
+  bool has_stamp_ = false;
+  int missed_ = 0;
+  double expected_depth_m_ = 3.0;
+};
+
+}  // namespace paintbrush::client::laser

@@ -1,0 +1,200 @@
+// Semantic labels of surface voxels in plain C++: voxel keys, the class table (user classes created
+// on the fly by name, renamed, merged when misnamed, coloured), a label's provenance and the rule
+// that decides which label wins, strokes and the stroke-to-voxels selection, the label command,
+// and the modes of the semantic pipeline. The map's OpenVDB label grid sits on top of this later;
+// nothing here knows OpenVDB.
+#pragma once
+
+#include <compare>
+#include <cstddef>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <string_view>
+#include <unordered_map>
+#include <unordered_set>
+#include <vector>
+
+#include <Eigen/Core>
+
+#include "common/status.h"
+
+namespace paintbrush::semantics {
+
+// Integer coordinates of a voxel: floor(p_W / voxel_size) per axis.
+struct VoxelKey {
+  int32_t x = 0, y = 0, z = 0;
+  friend auto operator<=>(const VoxelKey&, const VoxelKey&) = default;
+};
+
+struct VoxelKeyHash {
+  size_t operator()(const VoxelKey& k) const {
+    // Large odd multipliers (as in Teschner et al.'s spatial hash), mixed into 64 bits.
+    const uint64_t h = static_cast<uint64_t>(static_cast<uint32_t>(k.x)) * 73856093ULL ^
+                       static_cast<uint64_t>(static_cast<uint32_t>(k.y)) * 19349669ULL ^
+                       static_cast<uint64_t>(static_cast<uint32_t>(k.z)) * 83492791ULL;
+    return static_cast<size_t>(h * 0x9E3779B97F4A7C15ULL >> 16);
+  }
+};
+
+using SurfaceVoxelSet = std::unordered_set<VoxelKey, VoxelKeyHash>;
+
+// The voxel holding p_W.
+VoxelKey VoxelKeyAt(const Eigen::Vector3f& p_W, float voxel_size_m);
+// The centre of a voxel, in the world frame.
+Eigen::Vector3f VoxelCentre(const VoxelKey& key, float voxel_size_m);
+
+// Class ids are dense from 1 in creation order and never reused; 0 means "no class".
+using ClassId = uint16_t;
+inline constexpr ClassId kNoClass = 0;
+
+struct Rgb8 {
+  uint8_t r = 0, g = 0, b = 0;
+  friend bool operator==(const Rgb8&, const Rgb8&) = default;
+};
+
+struct SemanticClass {
+  ClassId id = kNoClass;
+  std::string name;
+  Rgb8 colour;
+};
+
+// A distinct colour per class id (golden-angle hues), the default until a user sets one.
+Rgb8 DefaultClassColour(ClassId id);
+
+// The classes users have named. NOT thread safe (the service owns one and serialises commands).
+class ClassTable {
+ public:
+  // The class called `name`, created (with its default colour) if there is none. Names are
+  // compared exactly; an empty name, one over 64 bytes, or the table being full is an error.
+  Result<ClassId> FindOrCreate(std::string_view name);
+  // The class called `name`, or NOT_FOUND.
+  Result<ClassId> Find(std::string_view name) const;
+  // The class with this id, or nullptr (never created, or merged away).
+  const SemanticClass* Get(ClassId id) const;
+  // Renames a class; an error if the id is unknown or another class has the name.
+  Status Rename(ClassId id, std::string_view new_name);
+  Status SetColour(ClassId id, Rgb8 colour);
+  // Correction of a misnamed class ("three" heard for "tree"): `from` disappears and its voxels
+  // and examples belong to `into` (callers relabel them: VoxelLabels::ReplaceClass and
+  // ExampleStore::ReplaceClass).
+  Status Merge(ClassId from, ClassId into);
+  // The live classes in id order.
+  std::vector<SemanticClass> Classes() const;
+  // One past the highest id ever created: the length of a posterior indexed by class id.
+  int id_bound() const { return static_cast<int>(classes_.size()) + 1; }
+
+ private:
+  static Status ValidName(std::string_view name);
+  // Index = id - 1; nullopt where a class was merged away.
+  std::vector<std::optional<SemanticClass>> classes_;
+};
+
+// Where a voxel's label came from.
+enum class Provenance : uint8_t {
+  kNone = 0,        // unlabelled
+  kUser = 1,        // painted by a user (a stroke, or a correction)
+  kPropagated = 2,  // spread from user labels by the CRF
+  kPredicted = 3,   // the forest (and CRF) on a voxel no user touched
+};
+const char* ProvenanceName(Provenance provenance);
+
+struct VoxelLabel {
+  ClassId class_id = kNoClass;
+  Provenance provenance = Provenance::kNone;
+  friend bool operator==(const VoxelLabel&, const VoxelLabel&) = default;
+};
+
+// The rule that keeps always-on learning from drifting: a user label is replaced only by another
+// user label (a correction); propagated and predicted labels replace each other freely but never a
+// user label. A kNone label never replaces anything.
+bool IncomingLabelWins(const VoxelLabel& current, const VoxelLabel& incoming);
+
+// Labels of surface voxels by key. NOT thread safe.
+class VoxelLabels {
+ public:
+  // Applies `label` unless IncomingLabelWins says no; true if it was applied.
+  bool Set(const VoxelKey& key, VoxelLabel label);
+  // kNone/kNoClass for a voxel never labelled.
+  VoxelLabel Get(const VoxelKey& key) const;
+  // Every label of class `from` becomes `into` (provenance kept); returns how many changed.
+  size_t ReplaceClass(ClassId from, ClassId into);
+  // Removes every label of this provenance (e.g. stale predictions after the forest changed).
+  size_t ClearProvenance(Provenance provenance);
+  size_t size() const { return labels_.size(); }
+  const std::unordered_map<VoxelKey, VoxelLabel, VoxelKeyHash>& all() const { return labels_; }
+
+ private:
+  std::unordered_map<VoxelKey, VoxelLabel, VoxelKeyHash> labels_;
+};
+
+// A laser stroke as the server receives it: 3D points on the surface and the brush radius.
+struct Stroke {
+  uint64_t id = 0;
+  std::vector<Eigen::Vector3f> points_W;
+  float brush_radius_m = 0.05f;
+};
+
+// Strokes received from clients, by id, until a label command names them. NOT thread safe.
+class StrokeBook {
+ public:
+  // Rejects (INVALID_ARGUMENT) a stroke without points, with a non-finite point, a radius not in
+  // (0, 2 m], more than 100 000 points, or an id already present.
+  Status Add(Stroke stroke);
+  // The stroke with this id, or NOT_FOUND naming the id.
+  Result<const Stroke*> Find(uint64_t id) const;
+  Status Remove(uint64_t id);
+  size_t size() const { return strokes_.size(); }
+
+ private:
+  std::unordered_map<uint64_t, Stroke> strokes_;
+};
+
+// The surface voxels whose centres lie within the brush radius (distance ≤ radius) of at least one
+// stroke point, sorted and unique. Visits only the voxels in each point's radius, not the set.
+std::vector<VoxelKey> StrokeToVoxels(const Stroke& stroke, const SurfaceVoxelSet& surface,
+                                     float voxel_size_m);
+
+// "Label stroke S as NAME", from a client's command.
+struct LabelCommand {
+  uint64_t stroke_id = 0;
+  std::string class_name;
+};
+
+struct LabelCommandResult {
+  ClassId class_id = kNoClass;
+  bool class_created = false;
+  std::vector<VoxelKey> voxels;  // the stroke's surface voxels, now user-labelled
+};
+
+// Applies a label command: the stroke's surface voxels get a user label of the named class (created
+// if new). An unknown stroke id is NOT_FOUND and changes nothing (no class is created); a bad class
+// name is INVALID_ARGUMENT. The stroke stays in the book (a second command may correct it).
+Result<LabelCommandResult> ApplyLabelCommand(const LabelCommand& command,
+                                             const StrokeBook& strokes,
+                                             const SurfaceVoxelSet& surface, float voxel_size_m,
+                                             ClassTable* classes, VoxelLabels* labels);
+
+// The modes of the paper (annotate, train, test) and the always-on mode of issue 6.
+enum class SemanticMode {
+  kAnnotate,  // strokes label voxels (and the CRF propagates them); no learning, no prediction
+  kTrain,     // as annotate, and the forest learns in the background
+  kTest,      // the forest (frozen) predicts and the CRF smooths; strokes still label
+  kAlwaysOn,  // learning and prediction together; only user labels become training data
+};
+Result<SemanticMode> ParseSemanticMode(std::string_view name);  // "annotate", "train", ...
+const char* SemanticModeName(SemanticMode mode);
+inline bool LearnsIn(SemanticMode mode) {
+  return mode == SemanticMode::kTrain || mode == SemanticMode::kAlwaysOn;
+}
+inline bool PredictsIn(SemanticMode mode) {
+  return mode == SemanticMode::kTest || mode == SemanticMode::kAlwaysOn;
+}
+// Which labels may become training examples: user labels only, in every mode. Predicted and
+// propagated labels would feed the forest its own mistakes (drift) unless a user confirms them,
+// which turns them into user labels.
+inline bool IsTrainingLabel(const VoxelLabel& label) {
+  return label.provenance == Provenance::kUser && label.class_id != kNoClass;
+}
+
+}  // namespace paintbrush::semantics

@@ -1,0 +1,319 @@
+#include "server/semantics/mean_field.h"
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <type_traits>
+#include <unordered_map>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace paintbrush::semantics {
+namespace {
+
+// Classes one update handles on the stack.
+constexpr int kMaxClasses = 1024;
+// Kernel values below this are dropped from the graph (they cannot move a marginal).
+constexpr float kMinKernel = 1e-4f;
+// Log-unary of the padding entries of a row: exp() of it is 0.
+constexpr float kPadding = -1e4f;
+
+// exp(x) to ~2e-5 relative, branch-free so that loops over a row vectorise: 2^(x log2 e) as
+// 2^integer (the exponent bits) times a degree-6 polynomial for 2^fraction.
+inline float FastExp(float x) {
+  x = std::min(std::max(x, -87.0f), 88.0f);
+  const float t = x * 1.442695041f;
+  const float integer = std::floor(t);
+  const float f = t - integer;
+  float p = 1.540353e-4f;
+  p = p * f + 1.333355e-3f;
+  p = p * f + 9.618129e-3f;
+  p = p * f + 5.550411e-2f;
+  p = p * f + 2.402265e-1f;
+  p = p * f + 6.931472e-1f;
+  p = p * f + 1.0f;
+  return std::bit_cast<float>(std::bit_cast<int32_t>(p) + (static_cast<int32_t>(integer) << 23));
+}
+
+// One mean-field update of rows [begin, end) with rows of S floats (S = 0: `stride` at run time).
+// With S fixed the accumulators are small local arrays the compiler keeps in vector registers;
+// two of them (even and odd edges) halve the chain of dependent multiply-adds.
+template <int S>
+void UpdateRows(size_t begin, size_t end, size_t stride, int k, const ClassId* fixed,
+                const uint32_t* offsets, const uint32_t* neighbours, const float* weights,
+                const float* log_unaries, const float* q, float* next_q) {
+  constexpr size_t kWidth = S > 0 ? static_cast<size_t>(S) : kMaxClasses;
+  const size_t width = S > 0 ? static_cast<size_t>(S) : stride;
+  alignas(64) float a0[kWidth];
+  alignas(64) float a1[kWidth];
+  for (size_t i = begin; i != end; ++i) {
+    float* out = next_q + i * width;
+    if (fixed[i] != kNoClass) {
+      std::copy_n(q + i * width, width, out);
+      continue;
+    }
+    for (size_t c = 0; c < width; ++c) {
+      a0[c] = log_unaries[i * width + c];
+      a1[c] = 0;
+    }
+    uint32_t e = offsets[i];
+    const uint32_t e_end = offsets[i + 1];
+    for (; e + 1 < e_end; e += 2) {
+      const float w0 = weights[e], w1 = weights[e + 1];
+      const float* q0 = q + static_cast<size_t>(neighbours[e]) * width;
+      const float* q1 = q + static_cast<size_t>(neighbours[e + 1]) * width;
+      for (size_t c = 0; c < width; ++c) {
+        a0[c] += w0 * q0[c];
+        a1[c] += w1 * q1[c];
+      }
+    }
+    if (e < e_end) {
+      const float w0 = weights[e];
+      const float* q0 = q + static_cast<size_t>(neighbours[e]) * width;
+      for (size_t c = 0; c < width; ++c) a0[c] += w0 * q0[c];
+    }
+    for (size_t c = 0; c < width; ++c) a0[c] += a1[c];
+    float top = a0[0];
+    for (int c = 1; c < k; ++c) top = std::max(top, a0[c]);
+    float sum = 0;
+    for (size_t c = 0; c < width; ++c) {
+      a0[c] = FastExp(a0[c] - top);
+      sum += a0[c];
+    }
+    const float scale = 1.0f / sum;
+    for (size_t c = 0; c < width; ++c) out[c] = static_cast<int>(c) < k ? a0[c] * scale : 0.0f;
+  }
+}
+
+uint64_t CellCode(int64_t x, int64_t y, int64_t z) {
+  constexpr int64_t kOffset = 1 << 20;  // cells of ≥ 1 cm: ±10 km
+  return (static_cast<uint64_t>(x + kOffset) & 0x1FFFFF) |
+         (static_cast<uint64_t>(y + kOffset) & 0x1FFFFF) << 21 |
+         (static_cast<uint64_t>(z + kOffset) & 0x1FFFFF) << 42;
+}
+
+}  // namespace
+
+Status Validate(const MeanFieldOptions& o) {
+  const auto bad = [](const char* field) {
+    return Status(StatusCode::kInvalidArgument,
+                  std::string("MeanFieldOptions.") + field + " must be > 0");
+  };
+  if (!(o.radius_m >= 0.01f)) return bad("radius_m (≥ 0.01)");
+  if (!(o.appearance_weight >= 0)) return bad("appearance_weight");
+  if (!(o.position_sigma_m > 0)) return bad("position_sigma_m");
+  if (!(o.colour_sigma > 0)) return bad("colour_sigma");
+  if (!(o.normal_sigma > 0)) return bad("normal_sigma");
+  if (!(o.smoothness_weight >= 0)) return bad("smoothness_weight");
+  if (!(o.smoothness_sigma_m > 0)) return bad("smoothness_sigma_m");
+  if (!(o.min_probability > 0 && o.min_probability < 1)) return bad("min_probability (< 1)");
+  return Status::Ok();
+}
+
+MeanFieldCrf::MeanFieldCrf(const MeanFieldOptions& options) : options_(options) {}
+
+Status MeanFieldCrf::SetProblem(MeanFieldProblem problem) {
+  const size_t n = problem.keys.size();
+  const int k = problem.num_classes;
+  if (k < 1 || k > kMaxClasses) {
+    return {StatusCode::kInvalidArgument, "mean-field: num_classes must be in [1, 1024]"};
+  }
+  if (problem.positions_W.size() != n || problem.colours.size() != n ||
+      problem.normals_W.size() != n || problem.fixed_labels.size() != n ||
+      problem.unaries.size() != n * static_cast<size_t>(k)) {
+    return {StatusCode::kInvalidArgument, "mean-field: problem arrays differ in length"};
+  }
+  for (const ClassId label : problem.fixed_labels) {
+    if (label >= k) {
+      return {StatusCode::kInvalidArgument,
+              "mean-field: fixed label " + std::to_string(label) + " ≥ num_classes"};
+    }
+  }
+  // Warm start: the last marginals of the voxels this problem shares with the previous one.
+  std::vector<float> previous_q = std::move(q_);
+  std::unordered_map<VoxelKey, uint32_t, VoxelKeyHash> previous_index;
+  if (problem_.num_classes == k) {
+    previous_index.reserve(problem_.keys.size());
+    for (size_t i = 0; i < problem_.keys.size(); ++i) {
+      previous_index.emplace(problem_.keys[i], static_cast<uint32_t>(i));
+    }
+  }
+  const size_t previous_stride = stride_;
+  problem_ = std::move(problem);
+  stride_ = (static_cast<size_t>(k) + 7) / 8 * 8;
+  log_unaries_.assign(n * stride_, kPadding);
+  q_.assign(n * stride_, 0.0f);
+  next_q_.assign(n * stride_, 0.0f);
+  warm_started_ = 0;
+  for (size_t i = 0; i < n; ++i) {
+    SetUnary(i, &problem_.unaries[i * k]);
+    float* q = &q_[i * stride_];
+    if (const auto it = previous_index.find(problem_.keys[i]); it != previous_index.end()) {
+      std::copy_n(&previous_q[static_cast<size_t>(it->second) * previous_stride], k, q);
+      ++warm_started_;
+    } else {
+      float sum = 0;
+      for (int c = 0; c < k; ++c) sum += q[c] = std::exp(log_unaries_[i * stride_ + c]);
+      for (int c = 0; c < k; ++c) q[c] /= sum;
+    }
+    ResetFixed(i);
+  }
+  BuildNeighbours();
+  return Status::Ok();
+}
+
+void MeanFieldCrf::SetUnary(size_t voxel, const float* posterior) {
+  if (voxel >= size()) return;
+  const int k = problem_.num_classes;
+  float* unary = &problem_.unaries[voxel * k];
+  float* log_unary = &log_unaries_[voxel * stride_];
+  for (int c = 0; c < k; ++c) {
+    unary[c] = posterior[c];
+    log_unary[c] = std::log(std::max(posterior[c], options_.min_probability));
+  }
+}
+
+void MeanFieldCrf::ResetFixed(size_t voxel) {
+  const ClassId label = problem_.fixed_labels[voxel];
+  if (label == kNoClass) return;
+  std::fill_n(&q_[voxel * stride_], stride_, 0.0f);
+  q_[voxel * stride_ + label] = 1.0f;
+}
+
+void MeanFieldCrf::SetFixedLabel(size_t voxel, ClassId label) {
+  if (voxel >= size() || label >= problem_.num_classes) return;
+  problem_.fixed_labels[voxel] = label;
+  ResetFixed(voxel);
+}
+
+void MeanFieldCrf::BuildNeighbours() {
+  const size_t n = size();
+  const std::vector<Eigen::Vector3f>& p = problem_.positions_W;
+  const float cell = options_.radius_m;
+  // Voxels sorted by cell, and each cell's range in that order.
+  std::vector<std::pair<uint64_t, uint32_t>> sorted(n);
+  const auto cell_of = [&](const Eigen::Vector3f& x) {
+    return Eigen::Vector3i(static_cast<int>(std::floor(x.x() / cell)),
+                           static_cast<int>(std::floor(x.y() / cell)),
+                           static_cast<int>(std::floor(x.z() / cell)));
+  };
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3i c = cell_of(p[i]);
+    sorted[i] = {CellCode(c.x(), c.y(), c.z()), static_cast<uint32_t>(i)};
+  }
+  std::sort(sorted.begin(), sorted.end());
+  std::unordered_map<uint64_t, std::pair<uint32_t, uint32_t>> cells;
+  cells.reserve(n / 8 + 1);
+  for (size_t b = 0; b < n;) {
+    size_t e = b + 1;
+    while (e < n && sorted[e].first == sorted[b].first) ++e;
+    cells.emplace(sorted[b].first, std::make_pair(static_cast<uint32_t>(b), static_cast<uint32_t>(e)));
+    b = e;
+  }
+
+  const float r2 = options_.radius_m * options_.radius_m;
+  const float inv_p = 1.0f / (2 * options_.position_sigma_m * options_.position_sigma_m);
+  const float inv_c = 1.0f / (2 * options_.colour_sigma * options_.colour_sigma);
+  const float inv_n = 1.0f / (2 * options_.normal_sigma * options_.normal_sigma);
+  const float inv_s = 1.0f / (2 * options_.smoothness_sigma_m * options_.smoothness_sigma_m);
+  // Chunks build their part of the graph in parallel, then are joined in order.
+  const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, n / 256));
+  struct Part {
+    std::vector<uint32_t> counts, neighbours;
+    std::vector<float> weights;
+  };
+  std::vector<Part> parts(chunks);
+  tbb::parallel_for(size_t{0}, chunks, [&](size_t chunk) {
+    Part& part = parts[chunk];
+    const size_t begin = n * chunk / chunks, end = n * (chunk + 1) / chunks;
+    part.counts.reserve(end - begin);
+    for (size_t i = begin; i < end; ++i) {
+      const Eigen::Vector3i c = cell_of(p[i]);
+      uint32_t count = 0;
+      for (int dz = -1; dz <= 1; ++dz) {
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dx = -1; dx <= 1; ++dx) {
+            const auto it = cells.find(CellCode(c.x() + dx, c.y() + dy, c.z() + dz));
+            if (it == cells.end()) continue;
+            for (uint32_t s = it->second.first; s < it->second.second; ++s) {
+              const uint32_t j = sorted[s].second;
+              if (j == i) continue;
+              const float d2 = (p[i] - p[j]).squaredNorm();
+              if (d2 > r2) continue;
+              const float dc2 = (problem_.colours[i] - problem_.colours[j]).squaredNorm();
+              const float dn2 = (problem_.normals_W[i] - problem_.normals_W[j]).squaredNorm();
+              const float w =
+                  options_.appearance_weight * std::exp(-d2 * inv_p - dc2 * inv_c - dn2 * inv_n) +
+                  options_.smoothness_weight * std::exp(-d2 * inv_s);
+              if (w < kMinKernel) continue;
+              part.neighbours.push_back(j);
+              part.weights.push_back(w);
+              ++count;
+            }
+          }
+        }
+      }
+      part.counts.push_back(count);
+    }
+  });
+  offsets_.assign(n + 1, 0);
+  size_t edges = 0, i = 0;
+  for (const Part& part : parts) {
+    for (const uint32_t count : part.counts) {
+      offsets_[i++] = static_cast<uint32_t>(edges);
+      edges += count;
+    }
+  }
+  offsets_[n] = static_cast<uint32_t>(edges);
+  neighbours_.clear();
+  weights_.clear();
+  neighbours_.reserve(edges);
+  weights_.reserve(edges);
+  for (Part& part : parts) {
+    neighbours_.insert(neighbours_.end(), part.neighbours.begin(), part.neighbours.end());
+    weights_.insert(weights_.end(), part.weights.begin(), part.weights.end());
+  }
+}
+
+void MeanFieldCrf::Iterate(int iterations) {
+  const size_t n = size();
+  const int k = problem_.num_classes;
+  for (int iteration = 0; iteration < iterations; ++iteration) {
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const auto& range) {
+      const auto run = [&](auto width) {
+        UpdateRows<decltype(width)::value>(range.begin(), range.end(), stride_, k,
+                                           problem_.fixed_labels.data(), offsets_.data(),
+                                           neighbours_.data(), weights_.data(),
+                                           log_unaries_.data(), q_.data(), next_q_.data());
+      };
+      if (stride_ == 8) {
+        run(std::integral_constant<int, 8>{});
+      } else if (stride_ == 16) {
+        run(std::integral_constant<int, 16>{});
+      } else {
+        run(std::integral_constant<int, 0>{});
+      }
+    });
+    q_.swap(next_q_);
+  }
+}
+
+std::vector<float> MeanFieldCrf::Marginals() const {
+  const int k = problem_.num_classes;
+  std::vector<float> out(size() * k);
+  for (size_t i = 0; i < size(); ++i) std::copy_n(&q_[i * stride_], k, &out[i * k]);
+  return out;
+}
+
+std::vector<ClassId> MeanFieldCrf::Labels() const {
+  const int k = problem_.num_classes;
+  std::vector<ClassId> labels(size());
+  for (size_t i = 0; i < labels.size(); ++i) {
+    const float* q = &q_[i * stride_];
+    labels[i] = static_cast<ClassId>(std::max_element(q, q + k) - q);
+  }
+  return labels;
+}
+
+}  // namespace paintbrush::semantics

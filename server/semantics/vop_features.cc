@@ -1,0 +1,197 @@
+#include "server/semantics/vop_features.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <numbers>
+#include <vector>
+
+#include <Eigen/Geometry>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace paintbrush::semantics {
+namespace {
+
+float SrgbToLinear(float c) {
+  c = std::clamp(c, 0.0f, 1.0f);
+  return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
+}
+
+float LabF(float t) {
+  constexpr float kDelta = 6.0f / 29.0f;
+  return t > kDelta * kDelta * kDelta ? std::cbrt(t) : t / (3 * kDelta * kDelta) + 4.0f / 29.0f;
+}
+
+// A tangent basis of the plane with normal n, from the world axis least aligned with n.
+void TangentBasis(const Eigen::Vector3f& n, Eigen::Vector3f* t1, Eigen::Vector3f* t2) {
+  Eigen::Vector3f axis = Eigen::Vector3f::UnitX();
+  if (std::abs(n.y()) < std::abs(n.x()) && std::abs(n.y()) <= std::abs(n.z())) {
+    axis = Eigen::Vector3f::UnitY();
+  } else if (std::abs(n.z()) < std::abs(n.x()) && std::abs(n.z()) < std::abs(n.y())) {
+    axis = Eigen::Vector3f::UnitZ();
+  }
+  *t1 = (axis - axis.dot(n) * n).normalized();
+  *t2 = n.cross(*t1);
+}
+
+// Lab colours of the patch in the frame (t1, t2) into `lab` (size² samples).
+void SamplePatch(const SurfaceColourSource& source, const Eigen::Vector3f& centre,
+                 const Eigen::Vector3f& t1, const Eigen::Vector3f& t2, const VopOptions& options,
+                 Eigen::Vector3f* lab) {
+  const int size = options.patch_size, half = size / 2;
+  std::vector<bool> found(static_cast<size_t>(size) * size);
+  Eigen::Vector3f rgb;
+  Eigen::Vector3f centre_lab = Eigen::Vector3f::Zero();
+  if (source.ColourAt(centre, &rgb)) centre_lab = RgbToLab(rgb);
+  for (int v = 0; v < size; ++v) {
+    for (int u = 0; u < size; ++u) {
+      const Eigen::Vector3f p = centre + options.sample_spacing_m *
+                                             (static_cast<float>(u - half) * t1 +
+                                              static_cast<float>(v - half) * t2);
+      const size_t i = static_cast<size_t>(v) * size + u;
+      lab[i] = source.ColourAt(p, &rgb) ? RgbToLab(rgb) : centre_lab;
+    }
+  }
+}
+
+// Angle (radians, in the (t1, t2) frame) of the dominant gradient of L over the patch: the peak
+// bin of a magnitude- and Gaussian-weighted histogram of gradient directions, refined to the
+// weighted mean direction of the gradients in that bin and its two neighbours (a histogram alone
+// is only as precise as its bins). 0 for a patch without gradient.
+float DominantDirection(const Eigen::Vector3f* lab, const VopOptions& options) {
+  const int size = options.patch_size, bins = options.orientation_bins;
+  const float sigma = 0.5f * static_cast<float>(size / 2);
+  constexpr float kTwoPi = 2 * std::numbers::pi_v<float>;
+  struct Gradient {
+    float gx, gy, weight;
+    int bin;
+  };
+  std::vector<Gradient> gradients;
+  gradients.reserve(static_cast<size_t>(size) * size);
+  std::vector<double> histogram(bins, 0.0);
+  const auto L = [&](int u, int v) { return lab[static_cast<size_t>(v) * size + u].x(); };
+  for (int v = 1; v + 1 < size; ++v) {
+    for (int u = 1; u + 1 < size; ++u) {
+      const float gx = L(u + 1, v) - L(u - 1, v), gy = L(u, v + 1) - L(u, v - 1);
+      const float magnitude = std::hypot(gx, gy);
+      if (magnitude < 1e-3f) continue;
+      const float du = static_cast<float>(u - size / 2), dv = static_cast<float>(v - size / 2);
+      const float weight = std::exp(-(du * du + dv * dv) / (2 * sigma * sigma));
+      float angle = std::atan2(gy, gx);
+      if (angle < 0) angle += kTwoPi;
+      const int bin = std::min(bins - 1, static_cast<int>(angle / kTwoPi * static_cast<float>(bins)));
+      histogram[bin] += weight * magnitude;
+      gradients.push_back({gx, gy, weight, bin});
+    }
+  }
+  const int peak = static_cast<int>(std::max_element(histogram.begin(), histogram.end()) -
+                                    histogram.begin());
+  if (histogram[peak] <= 0) return 0;
+  double sx = 0, sy = 0;
+  for (const Gradient& g : gradients) {
+    const int distance = std::abs(g.bin - peak);
+    if (std::min(distance, bins - distance) > 1) continue;
+    sx += g.weight * g.gx;
+    sy += g.weight * g.gy;
+  }
+  return static_cast<float>(std::atan2(sy, sx));
+}
+
+}  // namespace
+
+Eigen::Vector3f RgbToLab(const Eigen::Vector3f& rgb) {
+  const float r = SrgbToLinear(rgb.x()), g = SrgbToLinear(rgb.y()), b = SrgbToLinear(rgb.z());
+  // sRGB (D65) to XYZ, normalised by the D65 white point.
+  const float x = (0.4124564f * r + 0.3575761f * g + 0.1804375f * b) / 0.95047f;
+  const float y = 0.2126729f * r + 0.7151522f * g + 0.0721750f * b;
+  const float z = (0.0193339f * r + 0.1191920f * g + 0.9503041f * b) / 1.08883f;
+  const float fx = LabF(x), fy = LabF(y), fz = LabF(z);
+  return {116.0f * fy - 16.0f, 500.0f * (fx - fy), 200.0f * (fy - fz)};
+}
+
+bool VoxelColourSource::ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rgb) const {
+  const VoxelKey key = VoxelKeyAt(p_W, voxel_size_m_);
+  if (const auto it = colours_.find(key); it != colours_.end()) {
+    *rgb = it->second;
+    return true;
+  }
+  // Nearest voxel centre among the 26 neighbours (first in x, y, z order on ties).
+  float best = std::numeric_limits<float>::infinity();
+  for (int dz = -1; dz <= 1; ++dz) {
+    for (int dy = -1; dy <= 1; ++dy) {
+      for (int dx = -1; dx <= 1; ++dx) {
+        const VoxelKey n{key.x + dx, key.y + dy, key.z + dz};
+        const auto it = colours_.find(n);
+        if (it == colours_.end()) continue;
+        const float d = (VoxelCentre(n, voxel_size_m_) - p_W).squaredNorm();
+        if (d < best) {
+          best = d;
+          *rgb = it->second;
+        }
+      }
+    }
+  }
+  return std::isfinite(best);
+}
+
+Status Validate(const VopOptions& o) {
+  if (o.patch_size < 3 || o.patch_size > 63 || o.patch_size % 2 == 0) {
+    return {StatusCode::kInvalidArgument, "VopOptions.patch_size must be odd and in [3, 63]"};
+  }
+  if (!(o.sample_spacing_m > 0)) {
+    return {StatusCode::kInvalidArgument, "VopOptions.sample_spacing_m must be > 0"};
+  }
+  if (!(o.up_W.norm() > 0.5f)) {
+    return {StatusCode::kInvalidArgument, "VopOptions.up_W must be a unit vector"};
+  }
+  if (o.orientation_bins < 4 || o.orientation_bins > 360) {
+    return {StatusCode::kInvalidArgument, "VopOptions.orientation_bins must be in [4, 360]"};
+  }
+  return Status::Ok();
+}
+
+int VopFeatureSize(const VopOptions& options) {
+  return options.patch_size * options.patch_size * 3 + 4;
+}
+
+void ComputeVop(const SurfaceColourSource& source, const SurfacePoint& point,
+                const VopOptions& options, float* out) {
+  const int samples = options.patch_size * options.patch_size;
+  Eigen::Vector3f n = point.normal_W;
+  n = n.squaredNorm() > 0 ? n.normalized() : Eigen::Vector3f(options.up_W.normalized());
+  Eigen::Vector3f t1, t2;
+  TangentBasis(n, &t1, &t2);
+  std::vector<Eigen::Vector3f> lab(samples);
+  SamplePatch(source, point.position_W, t1, t2, options, lab.data());
+  // Rotate the frame to the dominant direction and sample again (rather than resampling the first
+  // patch, which would blur it).
+  const float angle = DominantDirection(lab.data(), options);
+  if (angle != 0) {
+    const float c = std::cos(angle), s = std::sin(angle);
+    const Eigen::Vector3f r1 = (c * t1 + s * t2).normalized();
+    const Eigen::Vector3f r2 = n.cross(r1);
+    SamplePatch(source, point.position_W, r1, r2, options, lab.data());
+  }
+  for (int i = 0; i < samples; ++i) {
+    out[3 * i + 0] = lab[i].x();
+    out[3 * i + 1] = lab[i].y();
+    out[3 * i + 2] = lab[i].z();
+  }
+  out[3 * samples + 0] = n.x();
+  out[3 * samples + 1] = n.y();
+  out[3 * samples + 2] = n.z();
+  out[3 * samples + 3] = point.position_W.dot(options.up_W.normalized()) - options.ground_height_m;
+}
+
+void ComputeVops(const SurfaceColourSource& source, std::span<const SurfacePoint> points,
+                 const VopOptions& options, float* out) {
+  const size_t dim = static_cast<size_t>(VopFeatureSize(options));
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, points.size(), 16), [&](const auto& range) {
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      ComputeVop(source, points[i], options, out + i * dim);
+    }
+  });
+}
+
+}  // namespace paintbrush::semantics

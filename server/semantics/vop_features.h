@@ -1,0 +1,81 @@
+// Voxel-oriented patch (VOP) features, in the manner of SemanticPaint: for a surface point, a
+// square patch of CIELab colours sampled in the tangent plane, in a frame oriented by the surface
+// normal and the patch's dominant colour-gradient direction (so a texture looks the same whichever
+// way the camera saw it), followed by the normal and the height above the ground. The colours come
+// through SurfaceColourSource, so the same code runs on the map, on a synthetic scene in tests, or
+// on any other coloured surface. Deterministic: the same surface gives the same bits.
+#pragma once
+
+#include <cstddef>
+#include <span>
+#include <unordered_map>
+
+#include <Eigen/Core>
+
+#include "common/status.h"
+#include "server/semantics/label_store.h"
+
+namespace paintbrush::semantics {
+
+// Colour of a surface near a 3D point. Implementations used with ComputeVops must allow
+// concurrent calls from several threads (const and free of shared mutable state).
+class SurfaceColourSource {
+ public:
+  virtual ~SurfaceColourSource() = default;
+  // sRGB colour in [0, 1]³ of the surface nearest p_W, or false where there is no surface nearby.
+  virtual bool ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rgb) const = 0;
+};
+
+// Surface colours stored per voxel (e.g. copied out of the map's colour grid); a point takes the
+// colour of its voxel, or of the nearest coloured voxel in the 3×3×3 around it. Thread safe for
+// concurrent ColourAt once filled.
+class VoxelColourSource : public SurfaceColourSource {
+ public:
+  explicit VoxelColourSource(float voxel_size_m) : voxel_size_m_(voxel_size_m) {}
+  void Set(const VoxelKey& key, const Eigen::Vector3f& rgb) { colours_[key] = rgb; }
+  bool ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rgb) const override;
+  size_t size() const { return colours_.size(); }
+
+ private:
+  const float voxel_size_m_;
+  std::unordered_map<VoxelKey, Eigen::Vector3f, VoxelKeyHash> colours_;
+};
+
+struct VopOptions {
+  // Samples per side of the patch (odd, so that the voxel is the centre sample).
+  int patch_size = 13;
+  // Distance between neighbouring samples in the tangent plane, metres (one 4 cm voxel).
+  float sample_spacing_m = 0.04f;
+  // "Up" in the world frame; height is measured along it.
+  Eigen::Vector3f up_W = Eigen::Vector3f::UnitZ();
+  // Height of the ground along up_W, metres.
+  float ground_height_m = 0;
+  // Bins of the histogram of gradient directions that picks the dominant direction.
+  int orientation_bins = 36;
+};
+// INVALID_ARGUMENT naming the first field out of range.
+Status Validate(const VopOptions& options);
+
+// Floats per descriptor: patch_size² × 3 (L, a, b per sample, row by row) + 3 (normal) + 1
+// (height). 511 for the defaults.
+int VopFeatureSize(const VopOptions& options);
+
+struct SurfacePoint {
+  Eigen::Vector3f position_W;
+  Eigen::Vector3f normal_W;  // unit length (normalised again here)
+};
+
+// One descriptor into `out` (VopFeatureSize floats). Samples with no surface take the centre's
+// colour (or Lab 0 if the centre has none either).
+void ComputeVop(const SurfaceColourSource& source, const SurfacePoint& point,
+                const VopOptions& options, float* out);
+
+// Descriptors of many points, row-major into `out` (points.size() × VopFeatureSize), parallel
+// over points on all cores.
+void ComputeVops(const SurfaceColourSource& source, std::span<const SurfacePoint> points,
+                 const VopOptions& options, float* out);
+
+// sRGB in [0, 1] to CIELab (D65): L in [0, 100], a and b roughly in [-128, 128].
+Eigen::Vector3f RgbToLab(const Eigen::Vector3f& rgb);
+
+}  // namespace paintbrush::semantics

@@ -1,0 +1,204 @@
+// The laser dot tracker on synthetic IR images (exact dot positions), the stereo pair check and
+// linear triangulation, and stroke segmentation of the simulator's scripted pointer path.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "client/laser/dot_tracker.h"
+#include "client/laser/stereo_laser_tracker.h"
+#include "client/laser/stroke_segmenter.h"
+#include "client/sim/street_simulator.h"
+
+namespace paintbrush::client::laser {
+namespace {
+
+constexpr int kWidth = 640, kHeight = 480;
+constexpr int64_t kFrameNs = 66'666'667;  // 15 Hz
+
+// A dark IR image with sensor noise, a Gaussian dot (pixel-centre convention) and optionally a
+// distractor: a saturated disc brighter than the dot.
+cv::Mat IrImage(const Eigen::Vector2d* dot, double dot_peak, double sigma, uint32_t seed,
+                const Eigen::Vector2d* distractor = nullptr, double distractor_radius = 3) {
+  cv::Mat image(kHeight, kWidth, CV_32F, cv::Scalar(30));
+  std::mt19937 random(seed);
+  std::normal_distribution<float> noise(0.0f, 2.0f);
+  for (int v = 0; v < kHeight; ++v) {
+    float* row = image.ptr<float>(v);
+    for (int u = 0; u < kWidth; ++u) {
+      row[u] += noise(random);
+      if (dot != nullptr) {
+        const double r2 = (u - dot->x()) * (u - dot->x()) + (v - dot->y()) * (v - dot->y());
+        if (r2 < 100 * sigma * sigma) row[u] += dot_peak * std::exp(-0.5 * r2 / (sigma * sigma));
+      }
+      if (distractor != nullptr) {
+        const double r = std::hypot(u - distractor->x(), v - distractor->y());
+        if (r <= distractor_radius) row[u] = 255;
+      }
+    }
+  }
+  cv::Mat out;
+  image.convertTo(out, CV_8U);
+  return out;
+}
+
+TEST(LaserDotTracker, InitialisesOnlyInTheCentralRectangle) {
+  DotTracker tracker;
+  const Eigen::Vector2d corner(40, 40), centre(330.3, 250.6);
+  DotObservation outside = tracker.Track(IrImage(&corner, 150, 1.2, 1), 0);
+  EXPECT_FALSE(outside.found);
+  EXPECT_EQ(tracker.state(), DotState::kIdle);
+  DotObservation inside = tracker.Track(IrImage(&centre, 150, 1.2, 2), kFrameNs);
+  ASSERT_TRUE(inside.found);
+  EXPECT_EQ(tracker.state(), DotState::kTracking);
+  EXPECT_LT((inside.pixel - centre).norm(), 0.1);
+}
+
+TEST(LaserDotTracker, FollowsFastMotionAndSurvivesABrighterDistractor) {
+  DotTracker tracker;
+  // Initialised in the centre, the dot sweeps right at 15 px/frame and then turns down; a
+  // saturated glint, brighter than the dot, sits 14 px beside its path, inside the tracking
+  // window for several frames.
+  const Eigen::Vector2d glint(440, 236);
+  int tracked = 0, frames = 0;
+  for (int i = 0; i < 30; ++i) {
+    const double t = i;
+    Eigen::Vector2d dot(320 + 15 * t, 250);
+    if (i > 12) dot = Eigen::Vector2d(320 + 15 * 12 + 5 * (t - 12), 250 + 12 * (t - 12));
+    const cv::Mat image = IrImage(&dot, 110, 1.1, 100 + i, &glint, 3.0);
+    const DotObservation obs = tracker.Track(image, i * kFrameNs);
+    ++frames;
+    ASSERT_TRUE(obs.found) << "frame " << i;
+    EXPECT_GT((obs.pixel - glint).norm(), 5.0) << "frame " << i << " locked onto the glint";
+    EXPECT_LT((obs.pixel - dot).norm(), 0.3) << "frame " << i;
+    tracked += (obs.pixel - dot).norm() < 0.3;
+  }
+  EXPECT_EQ(tracked, frames);
+}
+
+TEST(LaserDotTracker, RedetectsNearTheLastPositionAfterTheDotFades) {
+  DotTracker tracker;
+  const Eigen::Vector2d a(320, 240), b(345, 232);
+  ASSERT_TRUE(tracker.Track(IrImage(&a, 150, 1.2, 7), 0).found);
+  // Two frames without a dot (diffraction): re-detection, nothing reported.
+  EXPECT_FALSE(tracker.Track(IrImage(nullptr, 0, 1, 8), kFrameNs).found);
+  EXPECT_EQ(tracker.state(), DotState::kRedetecting);
+  EXPECT_FALSE(tracker.Track(IrImage(nullptr, 0, 1, 9), 2 * kFrameNs).found);
+  const DotObservation back = tracker.Track(IrImage(&b, 150, 1.2, 10), 3 * kFrameNs);
+  ASSERT_TRUE(back.found);
+  EXPECT_TRUE(back.redetected);
+  EXPECT_LT((back.pixel - b).norm(), 0.1);
+}
+
+TEST(LaserDotTracker, BrightAreaIsNotADot) {
+  DotTracker tracker;
+  const Eigen::Vector2d centre(320, 240);
+  // A large saturated patch (the sun on a window) in the centre is never taken for the dot.
+  const cv::Mat sun = IrImage(nullptr, 0, 1, 3, &centre, 25);
+  EXPECT_FALSE(tracker.Track(sun, 0).found);
+  EXPECT_EQ(tracker.state(), DotState::kIdle);
+}
+
+TEST(LaserStereo, TriangulatesLinearlyAndRejectsEpipolarViolations) {
+  PinholeCamera camera{kWidth, kHeight, 500, 500, 319.5, 239.5};
+  const StereoGeometry geometry = StereoGeometry::Rectified(camera, 0.22);
+  // Exact projections of a point 5 m away.
+  const Eigen::Vector3d point_L(0.4, -0.2, 5.0);
+  const Eigen::Vector2d left = camera.Project(point_L);
+  const Eigen::Vector2d right = camera.Project(point_L - Eigen::Vector3d(0.22, 0, 0));
+  EXPECT_LT(EpipolarDistancePx(geometry, left, right), 1e-9);
+  EXPECT_LT((TriangulateLinear(geometry, left, right) - point_L).norm(), 1e-9);
+
+  Result<StereoLaserTracker> tracker = StereoLaserTracker::Create(geometry);
+  ASSERT_TRUE(tracker.ok()) << tracker.status().ToString();
+  Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+  T_W_C.translation() = Eigen::Vector3d(1, 2, 3);
+  // A pair 12 px off the epipolar line (the right tracker is on something else): rejected.
+  const Eigen::Vector2d wrong_right = right + Eigen::Vector2d(0, 12);
+  LaserMeasurement bad = tracker->Track(IrImage(&left, 150, 1.0, 1),
+                                        IrImage(&wrong_right, 150, 1.0, 2), T_W_C, 0);
+  EXPECT_TRUE(bad.left.found);
+  EXPECT_TRUE(bad.right.found);
+  EXPECT_TRUE(bad.epipolar_rejected);
+  EXPECT_FALSE(bad.has_point);
+  EXPECT_GT(bad.epipolar_px, 10);
+  // The consistent pair next: triangulated and mapped to the world with the VO pose.
+  LaserMeasurement good = tracker->Track(IrImage(&left, 150, 1.0, 3),
+                                         IrImage(&right, 150, 1.0, 4), T_W_C, kFrameNs);
+  ASSERT_TRUE(good.has_point);
+  EXPECT_FALSE(good.epipolar_rejected);
+  EXPECT_LT((good.point_C - point_L).norm(), 0.02);  // 2 cm at 5 m from 8-bit noisy images
+  EXPECT_LT((good.point_W - T_W_C * point_L).norm(), 0.02);
+}
+
+TEST(LaserStrokes, ScriptedPointerPathGivesTheScriptsStrokes) {
+  sim::StreetSimOptions options;
+  options.seed = 2;
+  auto sim = std::move(sim::StreetSimulator::Create(options)).value();
+  std::mt19937 random(5);
+  std::normal_distribution<double> noise(0.0, 0.005);
+  StrokeSegmenter segmenter;
+  // 6 periods of the script: the segmenter sees the triangulated dot (5 mm noise) when it hits.
+  const double rate = options.rate_hz;
+  const uint64_t frames = static_cast<uint64_t>(6 * sim::LaserScript::kPeriodS * rate);
+  // What the script's segments look like to the cameras: the first and last frame of each
+  // stroke in which the beam hits a surface (it may sweep over the sky in between).
+  std::vector<int64_t> first_hit(6, -1), last_hit(6, -1);
+  for (uint64_t i = 0; i < frames; ++i) {
+    const sim::LaserTruth truth = sim->Laser(i);
+    if (truth.on && truth.hit) {
+      ASSERT_GE(truth.stroke, 0);
+      ASSERT_LT(truth.stroke, 6);
+      if (first_hit[truth.stroke] < 0) first_hit[truth.stroke] = sim->FrameStampNs(i);
+      last_hit[truth.stroke] = sim->FrameStampNs(i);
+      segmenter.AddPoint(sim->FrameStampNs(i),
+                         truth.point_W + Eigen::Vector3d(noise(random), noise(random), noise(random)));
+    } else {
+      segmenter.AddMiss(sim->FrameStampNs(i));
+    }
+  }
+  segmenter.Flush();
+  const std::vector<PointerStroke> strokes = segmenter.TakeFinished();
+  ASSERT_EQ(strokes.size(), 6u);
+  for (int k = 0; k < 6; ++k) {
+    const sim::LaserStroke script = sim->laser_script().Stroke(k);
+    EXPECT_EQ(strokes[k].start_ns, first_hit[k]) << "stroke " << k;
+    EXPECT_EQ(strokes[k].end_ns, last_hit[k]) << "stroke " << k;
+    EXPECT_GE(strokes[k].start_ns * 1e-9, script.start_s - 1e-6) << "stroke " << k;
+    EXPECT_LE(strokes[k].end_ns * 1e-9, script.end_s + 1e-6) << "stroke " << k;
+    EXPECT_EQ(strokes[k].gesture, Gesture::kStroke) << "stroke " << k;
+    EXPECT_GT(strokes[k].length_m, 0.3);
+  }
+}
+
+TEST(LaserStrokes, TapAndCircleGestures) {
+  StrokeSegmenter segmenter;
+  int64_t t = 0;
+  // A tap: 0.3 s nearly still on a wall 4 m ahead.
+  for (int i = 0; i < 5; ++i, t += kFrameNs) {
+    segmenter.AddPoint(t, Eigen::Vector3d(4, 0.002 * i, 1.5));
+  }
+  for (int i = 0; i < 20; ++i, t += kFrameNs) segmenter.AddMiss(t);
+  // A circle of radius 0.25 m on the same wall in 2 s.
+  for (int i = 0; i <= 30; ++i, t += kFrameNs) {
+    const double a = 2 * M_PI * i / 30.0;
+    segmenter.AddPoint(t, Eigen::Vector3d(4, 0.25 * std::cos(a), 1.5 + 0.25 * std::sin(a)));
+  }
+  for (int i = 0; i < 20; ++i, t += kFrameNs) segmenter.AddMiss(t);
+  // A straight swipe of 1 m.
+  for (int i = 0; i <= 20; ++i, t += kFrameNs) {
+    segmenter.AddPoint(t, Eigen::Vector3d(4, -0.5 + 0.05 * i, 1.2));
+  }
+  segmenter.Flush();
+  const std::vector<PointerStroke> strokes = segmenter.TakeFinished();
+  ASSERT_EQ(strokes.size(), 3u);
+  EXPECT_EQ(strokes[0].gesture, Gesture::kTap);
+  EXPECT_EQ(strokes[1].gesture, Gesture::kCircle);
+  EXPECT_EQ(strokes[2].gesture, Gesture::kStroke);
+  EXPECT_NEAR(strokes[1].length_m, 2 * M_PI * 0.25, 0.02);
+  EXPECT_EQ(strokes[1].points.size(), 31u);
+}
+
+}  // namespace
+}  // namespace paintbrush::client::laser
+
