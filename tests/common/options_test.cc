@@ -8,6 +8,7 @@
 
 #include "proto/client_options.pb.h"
 #include "proto/server_options.pb.h"
+#include "proto/sim_options.pb.h"
 
 namespace paintbrush {
 namespace {
@@ -55,7 +56,12 @@ TEST(OptionsTest, DeployFilesParse) {
   EXPECT_DOUBLE_EQ(server.map().voxel_size_m(), 0.04);
   proto::ClientOptions client;
   EXPECT_TRUE(MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/client.pbtxt", &client).ok());
-  EXPECT_EQ(client.source().kind(), "room");
+  EXPECT_EQ(client.source().kind(), "street");
+  EXPECT_EQ(client.source().depth(), "truth");
+  proto::SimOptions sim;
+  EXPECT_TRUE(MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/sim.pbtxt", &sim).ok());
+  EXPECT_EQ(sim.world(), "street");
+  EXPECT_DOUBLE_EQ(sim.lidar().azimuth_step_deg(), 0.2);
 }
 
 }  // namespace
