@@ -17,6 +17,12 @@ SUITES=(
   "paintbrush-eval fusion"
   "paintbrush-eval room"
   "paintbrush-bench sim"
+  "paintbrush-bench raycast_street"
+  "paintbrush-bench client"
+  "paintbrush-bench semantics"
+  "paintbrush-eval stereo"
+  "paintbrush-eval vo"
+  "paintbrush-eval laser"
 )
 
 # Build logs go to stderr, so that stdout is the table alone (scripts/bench.sh > figures.md).
