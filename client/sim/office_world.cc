@@ -197,24 +197,11 @@ class OfficeBuilder {
     return static_cast<uint16_t>(materials_.size() - 1);
   }
   static Material Noise(const cv::Vec3b& base, double accent_factor, float scale) {
-    Material m;
-    m.pattern = Pattern::kNoise;
-    m.base_bgr = base;
-    m.accent_bgr = Scaled(base, accent_factor);
-    m.scale_m = scale;
-    return m;
+    return MakeMaterial(Pattern::kNoise, base, Scaled(base, accent_factor), scale);
   }
   void Add(Shape shape, const Eigen::Vector3d& centre, const Eigen::Vector3d& half,
            const Eigen::Matrix3d& R, uint8_t class_id, uint16_t object, uint16_t material) {
-    Primitive p;
-    p.shape = shape;
-    p.centre_W = centre;
-    p.half_extents = half;
-    p.R_W_P = R;
-    p.class_id = class_id;
-    p.object_id = object;
-    p.material = material;
-    primitives_.push_back(p);
+    primitives_.push_back(MakePrimitive(shape, centre, half, R, class_id, object, material));
   }
   // Adds a primitive given in an object's frame (origin on the floor at xy, rotated by yaw).
   void AddLocal(Shape shape, const Eigen::Vector2d& xy, double yaw, const Eigen::Vector3d& centre_O,

@@ -46,15 +46,7 @@ class StreetBuilder {
   }
   void Add(Shape shape, const Eigen::Vector3d& centre, const Eigen::Vector3d& half,
            const Eigen::Matrix3d& R, uint8_t class_id, uint16_t object, uint16_t material) {
-    Primitive p;
-    p.shape = shape;
-    p.centre_W = centre;
-    p.half_extents = half;
-    p.R_W_P = R;
-    p.class_id = class_id;
-    p.object_id = object;
-    p.material = material;
-    primitives_.push_back(p);
+    primitives_.push_back(MakePrimitive(shape, centre, half, R, class_id, object, material));
   }
   uint16_t NewObject(uint8_t class_id, const Eigen::Vector3d& centre, const Eigen::Vector3d& half,
                      double yaw, const Eigen::Vector3d& aim, double aim_radius) {

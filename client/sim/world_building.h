@@ -31,4 +31,19 @@ inline Material MakeMaterial(Pattern pattern, cv::Vec3b base, cv::Vec3b accent, 
   return m;
 }
 
+// A primitive of `shape` at `centre` (world frame) with `half` extents and rotation `R`.
+inline Primitive MakePrimitive(Shape shape, const Eigen::Vector3d& centre,
+                               const Eigen::Vector3d& half, const Eigen::Matrix3d& R,
+                               uint8_t class_id, uint16_t object, uint16_t material) {
+  Primitive p;
+  p.shape = shape;
+  p.centre_W = centre;
+  p.half_extents = half;
+  p.R_W_P = R;
+  p.class_id = class_id;
+  p.object_id = object;
+  p.material = material;
+  return p;
+}
+
 }  // namespace paintbrush::client::sim

@@ -3,6 +3,7 @@
 // layout (rings, azimuths, stamps) against the decoder's conventions; a few scans in the street
 // world check that the beams see what is there.
 #include "client/sim/lidar_sim.h"
+#include "client/sim/world_building.h"
 
 #include <gtest/gtest.h>
 
@@ -40,14 +41,8 @@ World BuildRoom() {
   std::vector<Primitive> primitives;
   const auto add = [&](Shape shape, Eigen::Vector3d centre, Eigen::Vector3d half, uint8_t class_id,
                        uint16_t object, uint16_t material) {
-    Primitive p;
-    p.shape = shape;
-    p.centre_W = centre;
-    p.half_extents = half;
-    p.class_id = class_id;
-    p.object_id = object;
-    p.material = material;
-    primitives.push_back(p);
+    primitives.push_back(MakePrimitive(shape, centre, half, Eigen::Matrix3d::Identity(), class_id,
+                                       object, material));
   };
   add(Shape::kPlane, {0, 0, 0}, {1, 1, 1}, kFloor, 0, 1);
   for (int s : {-1, 1}) {
