@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <optional>
+#include <span>
 #include <vector>
 
 #include <Eigen/Core>
@@ -13,6 +14,8 @@
 
 #include "common/rgbd_frame.h"
 #include "common/status.h"
+#include "server/semantics/label_store.h"
+#include "server/semantics/vop_features.h"
 
 namespace paintbrush::map {
 
@@ -67,6 +70,35 @@ struct MapStats {
   uint64_t memory_bytes = 0;   // of the three grids
 };
 
+// A voxel on the fused surface: observed (weight ≥ 1), |TSDF| below half a voxel, and with a
+// TSDF gradient. Its key is the map's voxel index, whose centre is key × voxel_size_m (note: not
+// semantics::VoxelCentre, which adds half a voxel; the map's voxels are cell-centred).
+struct SurfaceVoxel {
+  semantics::VoxelKey key;
+  Eigen::Vector3f centre_W;
+  Eigen::Vector3f normal_W;  // unit; the TSDF gradient, pointing out of the surface (free space)
+  Eigen::Vector3f rgb;       // fused colour in [0, 1]³ (0 where no colour was fused)
+};
+
+// Which surface voxels a view sees: centres that project into the image between min and max depth
+// and, when `depth_m` (e.g. RenderedView::depth_m) is given, lie within depth_tolerance_m of it
+// along the optical axis or fall on a pixel without depth (so voxels hidden behind nearer
+// surfaces are left out).
+struct ViewFrustum {
+  PinholeCamera camera;
+  Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+  double min_depth_m = 0.1;
+  double max_depth_m = 20.0;
+  cv::Mat depth_m;  // CV_32FC1 of the camera's size, or empty
+  double depth_tolerance_m = 0.08;
+};
+
+// Counts of labelled voxels by provenance (index = Provenance value).
+struct LabelCounts {
+  uint64_t by_provenance[4] = {0, 0, 0, 0};
+  uint64_t labelled() const { return by_provenance[1] + by_provenance[2] + by_provenance[3]; }
+};
+
 // Thread safety: Fuse(), TakeDirtyLeaves() and destruction need exclusive access; Raycast(),
 // Stats(), InterpolateSdf() and the other const methods may run concurrently with each other but
 // not with Fuse(). The owner (the map service) enforces this with a reader/writer lock. Fuse() and
@@ -103,10 +135,43 @@ class TsdfMap {
   MapStats Stats() const;
   const TsdfMapOptions& options() const { return options_; }
 
+  // --- Semantic labels (label_grid.cc): an Int32 grid on the TSDF's transform holding class id
+  // (low 16 bits) and provenance (bits 16–17) per labelled voxel. WriteLabels() needs exclusive
+  // access (like Fuse()); the other label methods are const and may run concurrently.
+
+  // Surface voxels (in leaf order), all of them or only those `frustum` sees. When there are more
+  // than max_count, an evenly spaced subset of max_count of them (so the sample covers the view).
+  std::vector<SurfaceVoxel> SurfaceVoxels(size_t max_count,
+                                          const std::optional<ViewFrustum>& frustum = {}) const;
+  // Surface voxels whose centres lie within radius_m of at least one of points_W, sorted by key
+  // and unique. Visits only the voxels in each point's radius.
+  std::vector<SurfaceVoxel> SurfaceVoxelsNear(std::span<const Eigen::Vector3f> points_W,
+                                              float radius_m) const;
+  // Applies each label unless semantics::IncomingLabelWins says no against the voxel's current
+  // label; returns how many were applied. Keys are map voxel indices (SurfaceVoxel::key).
+  size_t WriteLabels(
+      std::span<const std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
+  // The label of each key (kNone/kNoClass where unlabelled).
+  std::vector<semantics::VoxelLabel> ReadLabels(std::span<const semantics::VoxelKey> keys) const;
+  // The label at each world point: the nearest labelled voxel among the 3×3×3 around the point's
+  // nearest voxel (a raycast hit lies between voxels, not always nearest to a surface voxel).
+  std::vector<semantics::VoxelLabel> LabelsAtPoints(
+      std::span<const Eigen::Vector3f> points_W) const;
+  // Removes every label of one provenance (e.g. stale predictions); returns how many.
+  size_t ClearLabels(semantics::Provenance provenance);
+  LabelCounts CountLabels() const;
+  // Fused colours for VOP features: ColourAt gives the trilinear blend of the coloured voxels
+  // around p_W (or the nearest voxel's colour when `trilinear` is false), false where none of
+  // them has colour. Thread safe for concurrent ColourAt; valid while the map lives and is not
+  // being fused into.
+  std::unique_ptr<semantics::SurfaceColourSource> ColourSource(bool trilinear = true) const;
+
  private:
-  struct Grids;  // OpenVDB grids, defined in vdb_grids.h
+  struct Grids;       // OpenVDB grids, defined in vdb_grids.h
+  struct LabelLayer;  // the label grid, defined in label_grid.cc; created by the first write
   const TsdfMapOptions options_;
   std::unique_ptr<Grids> grids_;
+  std::shared_ptr<LabelLayer> labels_;  // shared_ptr: destructible where LabelLayer is incomplete
 };
 
 }  // namespace paintbrush::map

@@ -1,0 +1,35 @@
+// Label views: a rendered view of the map with each surface pixel's class colour blended over the
+// shaded image, from the raycast's depth (TsdfMap::Raycast) and the label grid. Plain types only:
+// no OpenVDB here (labels come through TsdfMap::LabelsAtPoints).
+#pragma once
+
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include "server/map/tsdf_map.h"
+#include "server/semantics/label_store.h"
+
+namespace paintbrush::map {
+
+struct LabelViewOptions {
+  // Share of the class colour in a labelled pixel (1: the class colour alone, 0: the shading).
+  float alpha = 0.6f;
+  // Unlabelled surface pixels are drawn in grey (their shading's luminance) instead of colour.
+  bool grey_unlabelled = false;
+};
+
+struct LabelView {
+  cv::Mat bgr;       // CV_8UC3: the blended image; black where the raycast saw no surface
+  cv::Mat class_id;  // CV_16UC1: class id per pixel, 0 where unlabelled or no surface
+  cv::Mat provenance;  // CV_8UC1: semantics::Provenance per pixel
+  double labelled_fraction = 0;  // of the surface pixels
+};
+
+// `view` is TsdfMap::Raycast(camera, T_W_C, ...) of `map`; class colours come from `classes`
+// (DefaultClassColour for an id it does not hold). Thread safety: as TsdfMap's const methods.
+LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view,
+                          const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
+                          const semantics::ClassTable& classes,
+                          const LabelViewOptions& options = {});
+
+}  // namespace paintbrush::map

@@ -1,0 +1,238 @@
+// SemanticMapper: strokes → user labels + examples; views → features, forest, CRF, labels.
+#include "server/semantic_mapper.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+#include <utility>
+
+#include "common/stage_timer.h"
+
+namespace paintbrush {
+
+using semantics::ClassId;
+using semantics::Provenance;
+using semantics::SemanticMode;
+using semantics::VoxelKey;
+using semantics::VoxelLabel;
+
+Status SemanticMapperOptions::Validate() const {
+  if (Status s = semantics::Validate(vop); !s.ok()) return s;
+  if (Status s = semantics::Validate(forest); !s.ok()) return s;
+  if (Status s = semantics::Validate(crf); !s.ok()) return s;
+  const auto bad = [](const char* field, const char* range) {
+    return Status(StatusCode::kInvalidArgument,
+                  std::string("semantic mapper option ") + field + " must be " + range);
+  };
+  if (examples_per_class < 1 || examples_per_class > 1000000)
+    return bad("examples_per_class", "in [1, 1e6]");
+  if (crf_voxels < 1 || crf_voxels > 10000000) return bad("crf_voxels", "in [1, 1e7]");
+  if (predict_budget > crf_voxels) return bad("predict_budget", "at most crf_voxels");
+  if (crf_iterations < 0 || crf_iterations > 100) return bad("crf_iterations", "in [0, 100]");
+  if (!(propagate_min_marginal > 0 && propagate_min_marginal <= 1))
+    return bad("propagate_min_marginal", "in (0, 1]");
+  return Status::Ok();
+}
+
+Result<std::unique_ptr<SemanticMapper>> SemanticMapper::Create(
+    map::TsdfMap* map, const SemanticMapperOptions& options) {
+  if (map == nullptr) return Status(StatusCode::kInvalidArgument, "semantic mapper needs a map");
+  if (Status s = options.Validate(); !s.ok()) return s;
+  return std::unique_ptr<SemanticMapper>(new SemanticMapper(map, options));
+}
+
+SemanticMapper::SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& options)
+    : options_(options),
+      feature_dim_(semantics::VopFeatureSize(options.vop)),
+      map_(map),
+      store_(std::make_unique<semantics::ExampleStore>(feature_dim_, options.examples_per_class)),
+      trainer_(std::make_unique<semantics::BackgroundTrainer>(options.forest, store_.get(),
+                                                              options.trainer)),
+      crf_(options.crf) {
+  trainer_->SetTraining(semantics::LearnsIn(mode_));
+}
+
+SemanticMapper::~SemanticMapper() = default;  // trainer_ (declared after store_) stops first
+
+void SemanticMapper::SetMode(SemanticMode mode) {
+  mode_ = mode;
+  trainer_->SetTraining(semantics::LearnsIn(mode));
+}
+
+std::vector<float> SemanticMapper::Features(const std::vector<map::SurfaceVoxel>& voxels,
+                                            const std::vector<size_t>& which) const {
+  std::vector<semantics::SurfacePoint> points;
+  points.reserve(which.size());
+  for (size_t i : which) points.push_back({voxels[i].centre_W, voxels[i].normal_W});
+  std::vector<float> features(points.size() * static_cast<size_t>(feature_dim_));
+  const std::unique_ptr<semantics::SurfaceColourSource> colours =
+      map_->ColourSource(options_.trilinear_colour);
+  semantics::ComputeVops(*colours, points, options_.vop, features.data());
+  return features;
+}
+
+Result<semantics::LabelCommandResult> SemanticMapper::ApplyStroke(
+    const semantics::Stroke& stroke, std::string_view class_name) {
+  if (stroke.points_W.empty() || stroke.points_W.size() > 100000) {
+    return Status(StatusCode::kInvalidArgument, "stroke " + std::to_string(stroke.id) +
+                                                    " must have 1 to 100000 points");
+  }
+  for (const Eigen::Vector3f& p : stroke.points_W) {
+    if (!p.allFinite()) {
+      return Status(StatusCode::kInvalidArgument,
+                    "stroke " + std::to_string(stroke.id) + " has a non-finite point");
+    }
+  }
+  if (!(stroke.brush_radius_m > 0 && stroke.brush_radius_m <= 2.0f)) {
+    return Status(StatusCode::kInvalidArgument,
+                  "stroke " + std::to_string(stroke.id) + ": brush radius must be in (0, 2] m");
+  }
+  const bool existed = classes_.Find(class_name).ok();
+  Result<ClassId> class_id = classes_.FindOrCreate(class_name);
+  if (!class_id.ok()) return class_id.status();
+
+  const std::vector<map::SurfaceVoxel> voxels =
+      map_->SurfaceVoxelsNear(stroke.points_W, stroke.brush_radius_m);
+  semantics::LabelCommandResult result;
+  result.class_id = *class_id;
+  result.class_created = !existed;
+  std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
+  std::vector<size_t> all(voxels.size());
+  for (size_t i = 0; i < voxels.size(); ++i) {
+    labels.push_back({voxels[i].key, {*class_id, Provenance::kUser}});
+    result.voxels.push_back(voxels[i].key);
+    all[i] = i;
+    posteriors_.erase(voxels[i].key);
+  }
+  map_->WriteLabels(labels);
+  const std::vector<float> features = Features(voxels, all);
+  for (size_t i = 0; i < voxels.size(); ++i) {
+    store_->Add(voxels[i].key, &features[i * static_cast<size_t>(feature_dim_)], *class_id);
+  }
+  return result;
+}
+
+SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
+  SemanticUpdateSummary summary;
+  if (!semantics::PredictsIn(mode_)) return summary;
+  const std::shared_ptr<const semantics::ForestModel> model = trainer_->Model();
+  if (model->num_classes() == 0 || model->feature_dim() != feature_dim_) return summary;
+  if (model != last_model_) {
+    last_model_ = model;
+    ++model_generation_;
+  }
+  Stopwatch watch;
+  // The CRF problem: every visible voxel, or an evenly spaced subset whose phase moves with each
+  // update, so that over a few views every visible voxel is in a problem.
+  std::vector<map::SurfaceVoxel> voxels =
+      map_->SurfaceVoxels(std::numeric_limits<size_t>::max(), view);
+  if (voxels.size() > options_.crf_voxels) {
+    const size_t stride = (voxels.size() + options_.crf_voxels - 1) / options_.crf_voxels;
+    const size_t phase = updates_ % stride;
+    std::vector<map::SurfaceVoxel> subset;
+    subset.reserve(options_.crf_voxels);
+    for (size_t i = phase; i < voxels.size() && subset.size() < options_.crf_voxels; i += stride) {
+      subset.push_back(voxels[i]);
+    }
+    voxels = std::move(subset);
+  }
+  ++updates_;
+  summary.visible = voxels.size();
+  if (voxels.empty()) return summary;
+  std::vector<VoxelKey> keys(voxels.size());
+  for (size_t i = 0; i < voxels.size(); ++i) keys[i] = voxels[i].key;
+  const std::vector<VoxelLabel> current = map_->ReadLabels(keys);
+
+  // 1. Which voxels the forest classifies now: never predicted, then stale, then in turn.
+  std::vector<size_t> fresh_order, stale, unseen;
+  for (size_t i = 0; i < voxels.size(); ++i) {
+    if (current[i].provenance == Provenance::kUser) continue;
+    const auto it = posteriors_.find(keys[i]);
+    if (it == posteriors_.end()) {
+      unseen.push_back(i);
+    } else if (it->second.model_generation != model_generation_) {
+      stale.push_back(i);
+    } else {
+      fresh_order.push_back(i);
+    }
+  }
+  std::vector<size_t> predict;
+  predict.reserve(options_.predict_budget);
+  for (const std::vector<size_t>* group : {&unseen, &stale}) {
+    for (size_t i : *group) {
+      if (predict.size() >= options_.predict_budget) break;
+      predict.push_back(i);
+    }
+  }
+  for (size_t n = 0; n < fresh_order.size() && predict.size() < options_.predict_budget; ++n) {
+    predict.push_back(fresh_order[(rotation_ + n) % fresh_order.size()]);
+  }
+  rotation_ += options_.predict_budget;
+  summary.predicted = predict.size();
+  const int model_classes = model->num_classes();
+  if (!predict.empty()) {
+    const std::vector<float> features = Features(voxels, predict);
+    summary.features_ms = watch.ElapsedMs();
+    watch.Restart();
+    const std::vector<float> posteriors = model->Predict(features.data(), predict.size());
+    for (size_t n = 0; n < predict.size(); ++n) {
+      CachedPosterior& cached = posteriors_[keys[predict[n]]];
+      cached.model_generation = model_generation_;
+      cached.posterior.assign(posteriors.begin() + n * model_classes,
+                              posteriors.begin() + (n + 1) * model_classes);
+    }
+    summary.predict_ms = watch.ElapsedMs();
+    watch.Restart();
+  }
+
+  // 2. The CRF over every visible voxel: forest posteriors (or "no idea"), user labels fixed.
+  const int num_classes = std::max(model_classes, classes_.id_bound());
+  semantics::MeanFieldProblem problem;
+  problem.num_classes = num_classes;
+  problem.keys = keys;
+  problem.positions_W.reserve(voxels.size());
+  problem.colours.reserve(voxels.size());
+  problem.normals_W.reserve(voxels.size());
+  problem.unaries.assign(voxels.size() * num_classes, 1.0f / static_cast<float>(num_classes));
+  problem.fixed_labels.assign(voxels.size(), semantics::kNoClass);
+  std::vector<bool> has_posterior(voxels.size(), false);
+  for (size_t i = 0; i < voxels.size(); ++i) {
+    problem.positions_W.push_back(voxels[i].centre_W);
+    problem.colours.push_back(semantics::RgbToLab(voxels[i].rgb));
+    problem.normals_W.push_back(voxels[i].normal_W);
+    if (current[i].provenance == Provenance::kUser && current[i].class_id < num_classes) {
+      problem.fixed_labels[i] = current[i].class_id;
+      ++summary.fixed;
+      continue;
+    }
+    const auto it = posteriors_.find(keys[i]);
+    if (it == posteriors_.end()) continue;
+    has_posterior[i] = true;
+    float* row = &problem.unaries[i * num_classes];
+    std::fill(row, row + num_classes, 0.0f);
+    std::copy(it->second.posterior.begin(), it->second.posterior.end(), row);
+  }
+  if (!crf_.SetProblem(std::move(problem)).ok()) return summary;
+  crf_.Iterate(options_.crf_iterations);
+  summary.crf_ms = watch.ElapsedMs();
+
+  // 3. Labels: predicted where the forest spoke, propagated where only the neighbours did.
+  std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
+  labels.reserve(voxels.size());
+  for (size_t i = 0; i < voxels.size(); ++i) {
+    if (current[i].provenance == Provenance::kUser) continue;
+    const float* q = crf_.marginal(i);
+    const int best = static_cast<int>(std::max_element(q, q + num_classes) - q);
+    if (best == semantics::kNoClass) continue;
+    if (has_posterior[i]) {
+      labels.push_back({keys[i], {static_cast<ClassId>(best), Provenance::kPredicted}});
+    } else if (q[best] >= options_.propagate_min_marginal) {
+      labels.push_back({keys[i], {static_cast<ClassId>(best), Provenance::kPropagated}});
+    }
+  }
+  summary.written = map_->WriteLabels(labels);
+  return summary;
+}
+
+}  // namespace paintbrush

@@ -1,0 +1,118 @@
+// The semantic pipeline on the map (issue 6): strokes become user labels and training examples;
+// each view's visible surface voxels are described (VOP), classified by the streaming forest that
+// trains in the background, smoothed by the mean-field CRF (warm-started from the last view) and
+// written to the map's label grid. The modes of the paper decide what runs: annotate (labels
+// only), train (labels + learning), test (frozen forest predicts), always-on (both).
+// Predictions never become training data and never overwrite a user label (IncomingLabelWins in
+// TsdfMap::WriteLabels).
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <memory>
+#include <string_view>
+#include <unordered_map>
+#include <vector>
+
+#include "common/status.h"
+#include "server/map/tsdf_map.h"
+#include "server/semantics/label_store.h"
+#include "server/semantics/mean_field.h"
+#include "server/semantics/streaming_forest.h"
+#include "server/semantics/vop_features.h"
+
+namespace paintbrush {
+
+struct SemanticMapperOptions {
+  semantics::VopOptions vop;
+  semantics::StreamingForestOptions forest;
+  semantics::BackgroundTrainerOptions trainer;
+  semantics::MeanFieldOptions crf;
+  // Trilinear colour lookups for VOP patches (false: the nearest voxel's colour, ~4× cheaper).
+  bool trilinear_colour = false;
+  // Training examples kept per class (a new one replaces a random one when full).
+  size_t examples_per_class = 4096;
+  // Visible surface voxels in one CRF problem (when the view sees more, an evenly spaced subset
+  // whose phase changes with every update).
+  size_t crf_voxels = 40000;
+  // Of those, voxels whose features are computed and classified per Update: first voxels never
+  // predicted, then those predicted by an older forest, then the rest in turn.
+  size_t predict_budget = 8000;
+  // Mean-field updates per Update (the marginals persist between views).
+  int crf_iterations = 3;
+  // A voxel without a forest posterior gets a propagated label when its marginal reaches this.
+  float propagate_min_marginal = 0.6f;
+
+  // INVALID_ARGUMENT naming the first field out of range (sub-options included).
+  Status Validate() const;
+};
+
+// What one Update() did.
+struct SemanticUpdateSummary {
+  size_t visible = 0;     // surface voxels in the CRF problem
+  size_t predicted = 0;   // of those, classified by the forest in this update
+  size_t fixed = 0;       // user-labelled (hard labels in the CRF)
+  size_t written = 0;     // predicted/propagated labels written to the map
+  double features_ms = 0, predict_ms = 0, crf_ms = 0;
+};
+
+// NOT thread safe: one owner (the map service) serialises calls, and ApplyStroke()/Update() write
+// the map's label grid, so they need the same exclusive access as TsdfMap::Fuse(). Owns the
+// example store, the background trainer (its thread), the CRF and the class table.
+class SemanticMapper {
+ public:
+  // `map` is not owned and must outlive the mapper. INVALID_ARGUMENT for invalid options.
+  static Result<std::unique_ptr<SemanticMapper>> Create(map::TsdfMap* map,
+                                                        const SemanticMapperOptions& options);
+  ~SemanticMapper();
+  SemanticMapper(const SemanticMapper&) = delete;
+  SemanticMapper& operator=(const SemanticMapper&) = delete;
+
+  // Starts in kAnnotate (training paused).
+  void SetMode(semantics::SemanticMode mode);
+  semantics::SemanticMode mode() const { return mode_; }
+
+  // The stroke's surface voxels (centres within the brush radius of a point) get a user label of
+  // the named class (created if new) and become training examples of it. INVALID_ARGUMENT for a
+  // stroke without points, with a non-finite point or a radius outside (0, 2 m], or a bad name.
+  Result<semantics::LabelCommandResult> ApplyStroke(const semantics::Stroke& stroke,
+                                                    std::string_view class_name);
+
+  // One view (camera, pose and, best, the raycast depth so that hidden voxels are skipped): in
+  // test and always-on modes predicts, smooths and writes labels; in the other modes does nothing.
+  SemanticUpdateSummary Update(const map::ViewFrustum& view);
+
+  const semantics::ClassTable& classes() const { return classes_; }
+  semantics::ClassTable& mutable_classes() { return classes_; }
+  const semantics::ExampleStore& examples() const { return *store_; }
+  semantics::BackgroundTrainer& trainer() { return *trainer_; }
+  const SemanticMapperOptions& options() const { return options_; }
+
+ private:
+  SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& options);
+  std::vector<float> Features(const std::vector<map::SurfaceVoxel>& voxels,
+                              const std::vector<size_t>& which) const;
+
+  struct CachedPosterior {
+    uint64_t model_generation = 0;
+    std::vector<float> posterior;  // the model's num_classes() floats
+  };
+
+  const SemanticMapperOptions options_;
+  const int feature_dim_;
+  map::TsdfMap* const map_;
+  semantics::SemanticMode mode_ = semantics::SemanticMode::kAnnotate;
+  semantics::ClassTable classes_;
+  std::unique_ptr<semantics::ExampleStore> store_;         // before trainer_: it reads the store
+  std::unique_ptr<semantics::BackgroundTrainer> trainer_;  // owns the training thread
+  semantics::MeanFieldCrf crf_;
+  // The forest's latest posterior per voxel, so that a voxel keeps its unary between the updates
+  // that re-predict it.
+  std::unordered_map<semantics::VoxelKey, CachedPosterior, semantics::VoxelKeyHash> posteriors_;
+  std::shared_ptr<const semantics::ForestModel> last_model_;
+  uint64_t model_generation_ = 0;
+  size_t rotation_ = 0;  // where the round of re-predicting fresh voxels continues
+  uint64_t updates_ = 0;  // Update() calls that predicted (the phase of the CRF subset)
+};
+
+}  // namespace paintbrush
