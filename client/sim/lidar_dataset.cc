@@ -3,19 +3,16 @@
 #include <bit>
 #include <cstdio>
 #include <cstring>
-#include <filesystem>
 #include <fstream>
 #include <sstream>
 
 #include "client/sim/sim_proto.h"
 #include "common/frame_codec.h"
-#include "common/options.h"
 
 namespace paintbrush::client::sim {
 namespace {
 
 static_assert(std::endian::native == std::endian::little, "PLY files are written little-endian");
-namespace fs = std::filesystem;
 
 constexpr char kPlyHeaderHead[] = "ply\nformat binary_little_endian 1.0\n"
                                   "comment paintbrush simulated VLP-16 scan, sensor frame S\n";
@@ -115,14 +112,10 @@ Status LidarDatasetWriter::Finish() {
 }
 
 Result<std::unique_ptr<LidarDatasetReader>> LidarDatasetReader::Open(const std::string& dir) {
-  if (!fs::is_directory(dir)) return Status(StatusCode::kNotFound, "no dataset folder " + dir);
   auto reader = std::unique_ptr<LidarDatasetReader>(new LidarDatasetReader());
   reader->dir_ = dir;
   const std::string path = dir + "/manifest.pbtxt";
-  if (Status s = MergeOptionsFile(path, &reader->manifest_); !s.ok()) {
-    if (s.code() == StatusCode::kNotFound) return s;
-    return Status(StatusCode::kInvalidArgument, s.message());
-  }
+  if (Status s = ReadManifest(dir, &reader->manifest_); !s.ok()) return s;
   for (const proto::SimLidarScanRecord& r : reader->manifest_.scans()) {
     if (Result<Eigen::Isometry3d> pose = PoseFromProto(r.t_w_s()); !pose.ok()) {
       return Status(StatusCode::kInvalidArgument,

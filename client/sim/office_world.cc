@@ -7,6 +7,7 @@
 #include <utility>
 
 #include "client/seeded_random.h"
+#include "client/sim/sim_proto.h"
 #include "client/sim/world_building.h"
 
 namespace paintbrush::client::sim {
@@ -730,15 +731,12 @@ World BuildOfficeWorld(uint32_t seed, double time_s) {
 void ExportOfficeObjects(const OfficeScene& scene,
                          google::protobuf::RepeatedPtrField<proto::SimObject>* out) {
   const std::vector<WorldObject>& objects = scene.world.objects();
+  const int first = out->size();
+  ExportObjects(scene.world, out);  // class, box and yaw; the office's extras below
   for (size_t i = 0; i < objects.size(); ++i) {
     const WorldObject& o = objects[i];
     const OfficeObjectInfo& info = scene.info[i];
-    proto::SimObject* p = out->Add();
-    p->set_id(o.id);
-    p->set_class_id(o.class_id);
-    for (int k = 0; k < 3; ++k) p->add_centre_w(o.centre_W[k]);
-    for (int k = 0; k < 3; ++k) p->add_half_extents(o.half_extents[k]);
-    p->set_yaw(o.yaw);
+    proto::SimObject* p = out->Mutable(first + static_cast<int>(i));
     if (o.class_id == kOfficePerson) {
       p->set_person_state(static_cast<proto::SimObject::PersonState>(info.person_state));
       for (int k = 0; k < 3; ++k) p->add_velocity_w(info.velocity_W[k]);

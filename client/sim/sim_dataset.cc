@@ -3,12 +3,10 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <fstream>
 #include <opencv2/imgcodecs.hpp>
 
 #include "client/sim/sim_proto.h"
 #include "common/frame_codec.h"
-#include "common/options.h"
 
 namespace paintbrush::client::sim {
 namespace {
@@ -114,14 +112,10 @@ Status SimDatasetWriter::Finish() {
 }
 
 Result<std::unique_ptr<SimDatasetReader>> SimDatasetReader::Open(const std::string& dir) {
-  if (!fs::is_directory(dir)) return Status(StatusCode::kNotFound, "no dataset folder " + dir);
   auto reader = std::unique_ptr<SimDatasetReader>(new SimDatasetReader());
   reader->dir_ = dir;
   const std::string path = dir + "/manifest.pbtxt";
-  if (Status s = MergeOptionsFile(path, &reader->manifest_); !s.ok()) {
-    if (s.code() == StatusCode::kNotFound) return s;
-    return Status(StatusCode::kInvalidArgument, s.message());
-  }
+  if (Status s = ReadManifest(dir, &reader->manifest_); !s.ok()) return s;
   Result<PinholeCamera> camera = CameraFromProto(reader->manifest_.camera());
   if (!camera.ok()) return Status(StatusCode::kInvalidArgument, path + ": " + camera.status().message());
   reader->camera_ = *camera;

@@ -48,6 +48,15 @@ Status CreateDatasetFolder(const std::string& dir, std::initializer_list<const c
   return Status::Ok();
 }
 
+Status ReadManifest(const std::string& dir, google::protobuf::Message* manifest) {
+  if (!fs::is_directory(dir)) return Status(StatusCode::kNotFound, "no dataset folder " + dir);
+  if (Status s = MergeOptionsFile(dir + "/manifest.pbtxt", manifest); !s.ok()) {
+    if (s.code() == StatusCode::kNotFound) return s;
+    return Status(StatusCode::kInvalidArgument, s.message());
+  }
+  return Status::Ok();
+}
+
 Status WriteTextAtomically(const std::string& path, const google::protobuf::Message& message) {
   const std::string temp = path + ".tmp";
   {

@@ -39,6 +39,10 @@ void ExportObjects(const World& world, google::protobuf::RepeatedPtrField<proto:
 // is not empty (datasets are never mixed).
 Status CreateDatasetFolder(const std::string& dir, std::initializer_list<const char*> subdirs);
 
+// Reads `dir`/manifest.pbtxt into `manifest`: NOT_FOUND when the folder or the file is missing,
+// INVALID_ARGUMENT (naming the file and field) when it does not parse.
+Status ReadManifest(const std::string& dir, google::protobuf::Message* manifest);
+
 // Writes `message` in proto text format to `path` via a temporary file and a rename, so that a
 // reader never sees half a manifest. INTERNAL on failure.
 Status WriteTextAtomically(const std::string& path, const google::protobuf::Message& message);

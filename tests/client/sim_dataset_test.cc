@@ -9,6 +9,7 @@
 
 #include "client/sim/sim_dataset.h"
 #include "client/sim/street_simulator.h"
+#include "tests/mat_bytes.h"
 #include "client/sim/street_source.h"
 #include "common/frame_codec.h"
 #include "tests/temp_dir.h"
@@ -18,10 +19,7 @@ namespace {
 
 using paintbrush::testing::TempDir;
 
-bool SameBytes(const cv::Mat& a, const cv::Mat& b) {
-  return a.size() == b.size() && a.type() == b.type() &&
-         (a.empty() || std::equal(a.datastart, a.dataend, b.datastart));
-}
+using paintbrush::testing::SameBytes;
 
 struct Written {
   std::unique_ptr<StreetSimulator> sim;

@@ -10,16 +10,12 @@
 #include <vector>
 
 #include "client/sim/street_simulator.h"
+#include "tests/mat_bytes.h"
 
 namespace paintbrush::client::sim {
 namespace {
 
-bool SameBytes(const cv::Mat& a, const cv::Mat& b) {
-  if (a.size() != b.size() || a.type() != b.type()) return false;
-  if (a.empty()) return true;
-  return cv::norm(a, b, cv::NORM_INF) == 0 &&
-         std::equal(a.datastart, a.dataend, b.datastart);  // bit patterns, not just values
-}
+using paintbrush::testing::SameBytes;
 
 bool SameFrame(const SimFrame& a, const SimFrame& b) {
   return a.stamp_ns == b.stamp_ns && a.T_W_C.matrix() == b.T_W_C.matrix() &&
