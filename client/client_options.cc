@@ -28,6 +28,10 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   depth_png: true
   colour_jpeg: true
   connect_timeout_s: 10
+  pipeline: "glasses"
+  commands_only: false
+  label_strokes_from_truth: false
+  brush_radius_m: 0.08
 )pb";
 }  // namespace
 
@@ -52,6 +56,10 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
   if (o.view_every() < 0) return bad("view_every", "must be >= 0");
   if (!(o.connect_timeout_s() > 0)) return bad("connect_timeout_s", "must be > 0");
   if (o.source().max_frames() < 0) return bad("source.max_frames", "must be >= 0");
+  if (o.pipeline() != "glasses" && o.pipeline() != "direct")
+    return bad("pipeline", "must be \"glasses\" or \"direct\", not \"" + o.pipeline() + "\"");
+  if (!(o.brush_radius_m() > 0 && o.brush_radius_m() <= 2))
+    return bad("brush_radius_m", "must be in (0, 2]");
   return Status::Ok();
 }
 

@@ -8,6 +8,19 @@
 
 namespace paintbrush::client {
 
+Result<sim::StreetSimOptions> StreetSimOptionsFrom(const proto::SourceOptions& options) {
+  if (options.width() < 0 || options.height() < 0 || options.focal_px() < 0) {
+    return Status(StatusCode::kInvalidArgument,
+                  "street source: width, height and focal_px must be positive (0: default)");
+  }
+  sim::StreetSimOptions street;
+  if (options.width() != 0) street.rig.width = options.width();
+  if (options.height() != 0) street.rig.height = options.height();
+  if (options.focal_px() != 0) street.rig.focal_px = options.focal_px();
+  street.seed = options.seed() == 0 ? 1 : options.seed();
+  return street;
+}
+
 Result<std::unique_ptr<FrameSource>> CreateFrameSource(const proto::SourceOptions& options) {
   if (options.max_frames() < 0) {
     return Status(StatusCode::kInvalidArgument, "source max_frames must be ≥ 0 (0: all), got " +
@@ -40,15 +53,8 @@ Result<std::unique_ptr<FrameSource>> CreateFrameSource(const proto::SourceOption
   }
 
   if (kind == "street") {
-    if (options.width() < 0 || options.height() < 0 || options.focal_px() < 0) {
-      return Status(StatusCode::kInvalidArgument,
-                    "street source: width, height and focal_px must be positive (0: default)");
-    }
-    sim::StreetSimOptions street;
-    if (options.width() != 0) street.rig.width = options.width();
-    if (options.height() != 0) street.rig.height = options.height();
-    if (options.focal_px() != 0) street.rig.focal_px = options.focal_px();
-    street.seed = options.seed() == 0 ? 1 : options.seed();
+    Result<sim::StreetSimOptions> street = StreetSimOptionsFrom(options);
+    if (!street.ok()) return street.status();
     sim::StreetSource::Depth depth = sim::StreetSource::Depth::kTruth;
     if (options.depth() == "stereo") {
       depth = sim::StreetSource::Depth::kStereo;
@@ -58,7 +64,7 @@ Result<std::unique_ptr<FrameSource>> CreateFrameSource(const proto::SourceOption
                                                       "\" (expected \"truth\" or \"stereo\")");
     }
     Result<std::unique_ptr<sim::StreetSource>> source =
-        sim::StreetSource::Create(street, max_frames, depth);
+        sim::StreetSource::Create(*street, max_frames, depth);
     if (!source.ok()) return source.status();
     return std::unique_ptr<FrameSource>(std::move(source).value());
   }

@@ -5,6 +5,7 @@
 #include <memory>
 #include <string>
 
+#include "client/sim/street_simulator.h"
 #include "common/rgbd_frame.h"
 #include "common/status.h"
 #include "proto/client_options.pb.h"
@@ -28,5 +29,8 @@ class FrameSource {
 // The source named by options.kind ("room", "7scenes"); INVALID_ARGUMENT for an unknown kind,
 // NOT_FOUND for a dataset folder that is missing.
 Result<std::unique_ptr<FrameSource>> CreateFrameSource(const proto::SourceOptions& options);
+
+// The street simulation's options from a source's (size, focal length, seed; 0 keeps defaults).
+Result<sim::StreetSimOptions> StreetSimOptionsFrom(const proto::SourceOptions& options);
 
 }  // namespace paintbrush::client

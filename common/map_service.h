@@ -5,6 +5,7 @@
 #include <optional>
 
 #include "common/status.h"
+#include "proto/command.pb.h"
 #include "proto/frame.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
@@ -30,6 +31,9 @@ class MapServiceInterface {
   virtual Result<proto::RaycastView> RequestView(const proto::ViewRequest& request) = 0;
   // The server's counters and timings.
   virtual Result<proto::ServerStats> GetStats() = 0;
+  // Sends a command (stroke, label, mode, view, rename) and returns the server's answer: OK with
+  // a message saying what was done, or the error (nothing was applied).
+  virtual Status SendCommand(const proto::Command& command) = 0;
 };
 
 }  // namespace paintbrush

@@ -52,6 +52,7 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
   };
   for (const Status& s : {writer(Stream::kFrames, &service->frames_),
                           writer(Stream::kViewRequests, &service->view_requests_),
+                          writer(Stream::kCommands, &service->commands_),
                           reader(Stream::kViews, &service->views_, client_id),
                           reader(Stream::kStatus, &service->status_, client_id),
                           reader(Stream::kServerStats, &service->stats_, "")}) {
@@ -61,6 +62,7 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
   const auto deadline = After(connect_timeout_s);
   const bool matched = service->frames_->WaitForReaders(1, SecondsLeft(deadline)) &&
                        service->view_requests_->WaitForReaders(1, SecondsLeft(deadline)) &&
+                       service->commands_->WaitForReaders(1, SecondsLeft(deadline)) &&
                        service->status_->WaitForWriters(1, SecondsLeft(deadline)) &&
                        service->views_->WaitForWriters(1, SecondsLeft(deadline));
   if (!matched) {
@@ -195,8 +197,18 @@ Result<proto::ServerStats> RemoteMapService::GetStats() {
   return *latest_stats_;
 }
 
+Status RemoteMapService::SendCommand(const proto::Command& command) {
+  const Envelope envelope = MakeEnvelope(MessageKind::kCommand, command.SerializeAsString());
+  if (Status s = commands_->Write(envelope); !s.ok()) return s;
+  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  if (!answer.ok()) return answer.status();
+  return FromProtoStatus(*answer);
+}
+
 Result<proto::Status> RemoteMapService::SendRawAndWait(Stream stream, const Envelope& envelope) {
-  EnvelopeWriter* writer = stream == Stream::kViewRequests ? view_requests_.get() : frames_.get();
+  EnvelopeWriter* writer = stream == Stream::kViewRequests ? view_requests_.get()
+                           : stream == Stream::kCommands   ? commands_.get()
+                                                           : frames_.get();
   if (Status s = writer->Write(envelope); !s.ok()) return s;
   return WaitStatus(envelope.seq);
 }

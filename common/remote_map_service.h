@@ -28,6 +28,10 @@ class RemoteMapService : public MapServiceInterface {
   Result<proto::RaycastView> RequestView(const proto::ViewRequest& request) override;
   // ServerStats published after this call (waits up to 3 s; then the newest one seen).
   Result<proto::ServerStats> GetStats() override;
+  // On the commands stream (reliable, keep-all); waits for the answer.
+  Status SendCommand(const proto::Command& command) override;
+  // Waits until the server has acknowledged every command written (before exiting).
+  Status FlushCommands(double timeout_s) { return commands_->Flush(timeout_s); }
 
   // How long to wait for an answer to one message.
   void set_reply_timeout_s(double seconds) { reply_timeout_s_ = seconds; }
@@ -49,7 +53,7 @@ class RemoteMapService : public MapServiceInterface {
   double reply_timeout_s_ = 10.0;
   uint64_t next_seq_ = 1;
   std::unique_ptr<transport::Participant> participant_;
-  std::unique_ptr<transport::EnvelopeWriter> frames_, view_requests_;
+  std::unique_ptr<transport::EnvelopeWriter> frames_, view_requests_, commands_;
   std::unique_ptr<transport::EnvelopeReader> views_, status_, stats_;
   std::map<uint64_t, proto::Status> statuses_;  // by the seq they answer
   std::map<std::pair<bool, uint64_t>, proto::RaycastView> views_pending_;  // (after_frame, id)

@@ -19,7 +19,7 @@ enum class StatusCode {
   kClientIdMismatch = 6,
   kRateLimited = 7,
   kInternal = 8,
-  kInvalidArgument = 9,  // local API misuse or bad options (never sent on the wire as such)
+  kInvalidArgument = 9,  // bad options, local API misuse, or a command that cannot apply as given
   kNotFound = 10,
   kTimeout = 11,
   kUnavailable = 12,

@@ -4,6 +4,7 @@
 #include <cstdio>
 
 #include "common/stage_timer.h"
+#include "proto/command.pb.h"
 #include "proto/frame.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
@@ -42,6 +43,7 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
     return w.status();
   };
   for (const Status& s : {reader(Stream::kFrames, &frontend->frames_),
+                          reader(Stream::kCommands, &frontend->commands_),
                           reader(Stream::kViewRequests, &frontend->view_requests_),
                           writer(Stream::kViews, &frontend->views_),
                           writer(Stream::kStatus, &frontend->status_),
@@ -51,13 +53,14 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
   DdsFrontend* f = frontend.get();
   f->frame_thread_ = std::thread([f] { f->FrameLoop(); });
   f->view_thread_ = std::thread([f] { f->ViewRequestLoop(); });
+  f->command_thread_ = std::thread([f] { f->CommandLoop(); });
   f->stats_thread_ = std::thread([f] { f->StatsLoop(); });
   return frontend;
 }
 
 DdsFrontend::~DdsFrontend() {
   stop_ = true;
-  for (std::thread* t : {&frame_thread_, &view_thread_, &stats_thread_}) {
+  for (std::thread* t : {&frame_thread_, &view_thread_, &command_thread_, &stats_thread_}) {
     if (t->joinable()) t->join();
   }
 }
@@ -157,6 +160,14 @@ void DdsFrontend::ViewRequestLoop() {
                                 Answer(envelope, view.status());
                               }
                             });
+}
+
+void DdsFrontend::CommandLoop() {
+  Serve<proto::Command>(*commands_, MessageKind::kCommand,
+                        [this](const Envelope& envelope, const ClientKey& who,
+                               const proto::Command& command) {
+                          Answer(envelope, server_->ApplyCommand(who, command));
+                        });
 }
 
 void DdsFrontend::StatsLoop() {

@@ -13,7 +13,7 @@
 
 namespace paintbrush::server {
 
-// Owns three threads (frames, view requests, stats); the destructor stops and joins them.
+// Owns four threads (frames, view requests, commands, stats); the destructor stops and joins them.
 // Thread safe: nothing is called on it after construction but the destructor.
 class DdsFrontend {
  public:
@@ -34,6 +34,7 @@ class DdsFrontend {
   void Serve(transport::EnvelopeReader& reader, transport::MessageKind kind, Handler handle);
   void FrameLoop();
   void ViewRequestLoop();
+  void CommandLoop();
   void StatsLoop();
   // Envelope-level checks (kind for the stream, payload size, ids and session binding).
   Status CheckEnvelope(const transport::Envelope& envelope, transport::MessageKind expected);
@@ -46,11 +47,11 @@ class DdsFrontend {
   const uint64_t max_payload_bytes_;
   const int stats_period_ms_;
   std::unique_ptr<transport::Participant> participant_;
-  std::unique_ptr<transport::EnvelopeReader> frames_, view_requests_;
+  std::unique_ptr<transport::EnvelopeReader> frames_, view_requests_, commands_;
   std::unique_ptr<transport::EnvelopeWriter> views_, status_, stats_;
   std::atomic<uint64_t> next_seq_{1};
   std::atomic<bool> stop_{false};
-  std::thread frame_thread_, view_thread_, stats_thread_;
+  std::thread frame_thread_, view_thread_, command_thread_, stats_thread_;
 };
 
 }  // namespace paintbrush::server

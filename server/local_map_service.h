@@ -20,6 +20,9 @@ class LocalMapService : public MapServiceInterface {
     return server_->RenderView(who_, request);
   }
   Result<proto::ServerStats> GetStats() override { return server_->Stats(); }
+  Status SendCommand(const proto::Command& command) override {
+    return server_->ApplyCommand(who_, command);
+  }
 
  private:
   MapServer* const server_;

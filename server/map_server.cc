@@ -40,7 +40,23 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
   raycast { max_range_m: 20 min_weight: 1 }
   stats_period_ms: 1000
   max_frames_per_s_per_client: 60
+  semantics {
+    mode: "annotate"
+    update_period_ms: 100
+    predict_budget: 8000
+    crf_voxels: 40000
+    crf_iterations: 3
+    max_strokes_per_client: 64
+  }
 )pb";
+
+SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in) {
+  SemanticMapperOptions out;
+  out.predict_budget = static_cast<size_t>(std::max(0, in.predict_budget()));
+  out.crf_voxels = static_cast<size_t>(std::max(0, in.crf_voxels()));
+  out.crf_iterations = in.crf_iterations();
+  return out;
+}
 
 }  // namespace
 
@@ -81,6 +97,17 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   if (!(options.max_frames_per_s_per_client() >= 0))
     return bad("max_frames_per_s_per_client", "must be >= 0");
   if (!(options.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
+  const proto::SemanticOptions& sem = options.semantics();
+  if (!semantics::ParseSemanticMode(sem.mode()).ok())
+    return bad("semantics.mode", "must be annotate, train, test or always-on, not '" + sem.mode() + "'");
+  if (sem.update_period_ms() < 0) return bad("semantics.update_period_ms", "must be >= 0");
+  if (sem.predict_budget() < 1) return bad("semantics.predict_budget", "must be at least 1");
+  if (sem.crf_voxels() < 1) return bad("semantics.crf_voxels", "must be at least 1");
+  if (sem.crf_iterations() < 0) return bad("semantics.crf_iterations", "must be >= 0");
+  if (sem.max_strokes_per_client() < 1) return bad("semantics.max_strokes_per_client", "must be at least 1");
+  if (Status s = SemanticOptionsFromProto(sem).Validate(); !s.ok()) {
+    return bad("semantics", s.message());
+  }
   return Status::Ok();
 }
 
@@ -88,7 +115,21 @@ MapServer::MapServer(const proto::ServerOptions& options)
     : options_(options),
       raycast_options_{options.raycast().max_range_m(), options.raycast().min_weight()},
       started_(std::chrono::steady_clock::now()),
-      map_(std::make_unique<map::TsdfMap>(MapOptionsFromProto(options.map()).value())) {}
+      map_(std::make_unique<map::TsdfMap>(MapOptionsFromProto(options.map()).value())) {
+  // Options passed ValidateServerOptions(), so neither can fail.
+  semantics_ = SemanticMapper::Create(map_.get(), SemanticOptionsFromProto(options.semantics())).value();
+  semantics_->SetMode(semantics::ParseSemanticMode(options.semantics().mode()).value());
+  semantic_thread_ = std::thread([this] { SemanticLoop(); });
+}
+
+MapServer::~MapServer() {
+  {
+    std::lock_guard lock(semantic_mutex_);
+    stop_ = true;
+  }
+  semantic_cv_.notify_all();
+  if (semantic_thread_.joinable()) semantic_thread_.join();
+}
 
 Status MapServer::CheckClient(const ClientKey& who) {
   if (Status s = CheckId(who.session_id, "session id"); !s.ok()) return Refuse(s);
@@ -113,12 +154,12 @@ Status MapServer::Refuse(Status status) {
   return status;
 }
 
-bool MapServer::AdmitFrame(const ClientKey& who) {
-  const double rate = options_.max_frames_per_s_per_client();
+bool MapServer::Admit(std::map<std::string, Bucket>& buckets, const std::string& client_id,
+                      double rate) {
   if (rate <= 0) return true;
   const auto now = std::chrono::steady_clock::now();
   std::lock_guard lock(clients_mutex_);
-  auto [it, inserted] = buckets_.try_emplace(who.client_id);
+  auto [it, inserted] = buckets.try_emplace(client_id);
   Bucket& bucket = it->second;
   const double burst = std::max(1.0, rate);  // one second's worth of frames
   if (inserted) {
@@ -139,7 +180,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     reply.status = s;
     return reply;
   }
-  if (!AdmitFrame(who)) {
+  if (!Admit(buckets_, who.client_id, options_.max_frames_per_s_per_client())) {
     reply.status = Refuse({StatusCode::kRateLimited,
                            "more than " + std::to_string(options_.max_frames_per_s_per_client()) +
                                " frames per second; frame " +
@@ -157,6 +198,10 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     reply.status = Refuse(frame.status());
     return reply;
   }
+  if (Status s = TakeLaserPoints(who, message); !s.ok()) {
+    reply.status = Refuse(s);
+    return reply;
+  }
   timings_.Add("decode", decode_watch.ElapsedMs());
   {
     std::unique_lock lock(map_mutex_);
@@ -166,9 +211,10 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     timings_.Add("fuse_allocate", summary.allocate_ms);
     timings_.Add("fuse_integrate", summary.integrate_ms);
   }
+  OfferSemanticView(frame->camera, frame->T_W_C);
   if (message.want_view()) {
     Result<proto::RaycastView> view =
-        Render(frame->camera, frame->T_W_C, message.view_encoding(), message.frame_index());
+        Render(who, frame->camera, frame->T_W_C, message.view_encoding(), message.frame_index());
     if (!view.ok()) {
       reply.status = Refuse(view.status());
       return reply;
@@ -190,23 +236,48 @@ Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
     return Refuse({StatusCode::kUnknownEncoding,
                    "view encoding " + std::to_string(request.encoding()) + " is unknown"});
   }
-  return Render(*camera, *pose, request.encoding(), request.request_id());
+  return Render(who, *camera, *pose, request.encoding(), request.request_id());
 }
 
-Result<proto::RaycastView> MapServer::Render(const PinholeCamera& camera,
+Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const PinholeCamera& camera,
                                              const Eigen::Isometry3d& T_W_C,
                                              proto::ImageEncoding encoding, uint64_t request_id) {
+  ViewSettings settings;
+  {
+    std::lock_guard lock(clients_mutex_);
+    if (auto it = client_semantics_.find(who.client_id); it != client_semantics_.end()) {
+      settings.content = it->second.content;
+      settings.highlight = it->second.highlight;
+      settings.laser_points_W.assign(it->second.laser_points_W.begin(),
+                                     it->second.laser_points_W.end());
+    }
+  }
   map::RenderedView rendered;
+  std::optional<map::LabelView> labels;
+  std::vector<proto::ClassInfo> classes;
   uint64_t revision = 0;
   Stopwatch watch;
   {
     std::shared_lock lock(map_mutex_);
     rendered = map_->Raycast(camera, T_W_C, raycast_options_);
     revision = map_->Stats().frames_fused;
+    if (settings.content != proto::VIEW_CONTENT_COLOUR) {
+      labels = LabelViewFor(*map_, rendered, camera, T_W_C, semantics_->classes(), settings);
+    }
+    classes = ClassInfos(semantics_->classes());
   }
   const double raycast_ms = watch.ElapsedMs();
   timings_.Add("raycast", raycast_ms);
+  if (labels) rendered.shaded_bgr = labels->bgr;
+  DrawLaserCursor(camera, T_W_C, settings.laser_points_W, rendered.depth_m, &rendered.shaded_bgr);
   proto::RaycastView view;
+  view.set_content(settings.content);
+  for (proto::ClassInfo& c : classes) *view.add_classes() = std::move(c);
+  if (labels) {
+    Result<std::string> png = EncodeClassIds(labels->class_id);
+    if (!png.ok()) return png.status();
+    view.set_class_ids(std::move(png).value());
+  }
   view.set_request_id(request_id);
   *view.mutable_intrinsics() = CameraToProto(camera);
   *view.mutable_t_w_c() = PoseToProto(T_W_C);
@@ -249,6 +320,7 @@ proto::ServerStats MapServer::Stats() const {
     t->set_p95_ms(s.p95_ms);
     t->set_max_ms(s.max_ms);
   }
+  FillSemanticStats(&stats);
   stats.set_uptime_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
                           std::chrono::steady_clock::now() - started_)
                           .count());

@@ -3,19 +3,27 @@
 // (server/dds_frontend.h) and the in-process service (server/local_map_service.h) call it.
 #pragma once
 
+#include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <set>
 #include <shared_mutex>
 #include <string>
+#include <thread>
 
 #include "common/map_service.h"
 #include "common/stage_timer.h"
 #include "common/status.h"
+#include "proto/command.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/status.pb.h"
 #include "server/map/tsdf_map.h"
+#include "server/semantic_mapper.h"
+#include "server/view_render.h"
 
 namespace paintbrush::server {
 
@@ -25,11 +33,17 @@ struct ClientKey {
   std::string client_id;
 };
 
-// Thread safe. Fusion takes the map exclusively; views share it.
+// Thread safe. Fusion, strokes and semantic updates take the map exclusively; views share it.
+// Owns the semantic pipeline (SemanticMapper, with its training thread) and the semantic worker
+// thread, which runs one update on the newest frame's view at most every update_period_ms in the
+// modes that predict; both stop in the destructor.
 class MapServer {
  public:
   // Options must have passed ValidateServerOptions().
   explicit MapServer(const proto::ServerOptions& options);
+  ~MapServer();
+  MapServer(const MapServer&) = delete;
+  MapServer& operator=(const MapServer&) = delete;
 
   // Checks the ids (non-empty, at most 128 printable characters) and the session binding: the
   // first client id seen in a session owns it; another one gets CLIENT_ID_MISMATCH.
@@ -38,6 +52,11 @@ class MapServer {
   // Validates, fuses and (if asked) renders. Errors leave the map untouched and are counted.
   FrameReply SubmitFrame(const ClientKey& who, const proto::DepthFrame& frame);
   Result<proto::RaycastView> RenderView(const ClientKey& who, const proto::ViewRequest& request);
+  // Applies one command (stroke, label, mode, view, rename). OK's message says what was done;
+  // errors (INVALID_ARGUMENT, NOT_FOUND, RATE_LIMITED) change nothing and are counted.
+  Status ApplyCommand(const ClientKey& who, const proto::Command& command);
+  // Blocks until `count` semantic updates have run in all (or timeout_s passed); true if so.
+  bool WaitForSemanticUpdates(uint64_t count, double timeout_s) const;
 
   // Counts a refusal decided outside (malformed envelope, unparsable payload at the edge).
   void CountError(StatusCode code);
@@ -47,9 +66,36 @@ class MapServer {
   proto::ServerStats Stats() const;
 
  private:
-  Result<proto::RaycastView> Render(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
-                                    proto::ImageEncoding encoding, uint64_t request_id);
-  bool AdmitFrame(const ClientKey& who);
+  // Per-client state of the semantic side: strokes kept until labelled, what views show, the
+  // latest laser dots (the brush cursor drawn into views).
+  struct ClientSemantics {
+    std::map<uint64_t, semantics::Stroke> strokes;  // by stroke id
+    uint64_t latest_stroke = 0;
+    proto::ViewContent content = proto::VIEW_CONTENT_COLOUR;
+    std::set<semantics::ClassId> highlight;
+    std::deque<Eigen::Vector3f> laser_points_W;  // newest last
+  };
+  struct Bucket {
+    double tokens = 0;
+    std::chrono::steady_clock::time_point refilled;
+  };
+
+  Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& camera,
+                                    const Eigen::Isometry3d& T_W_C, proto::ImageEncoding encoding,
+                                    uint64_t request_id);
+  // Token bucket of `rate` per second with a one-second burst; false when it is empty.
+  bool Admit(std::map<std::string, Bucket>& buckets, const std::string& client_id, double rate);
+  Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);
+  Status ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label);
+  Status ApplyViewCommand(const ClientKey& who, const proto::SetView& view);
+  Status ApplyModeCommand(const proto::SetSemanticMode& mode);
+  Status ApplyRenameCommand(const proto::RenameClass& rename);
+  // Keeps the frame's laser dots as the client's cursor; INVALID_ARGUMENT for a malformed list.
+  Status TakeLaserPoints(const ClientKey& who, const proto::DepthFrame& frame);
+  // Hands the newest view to the semantic worker (latest wins).
+  void OfferSemanticView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C);
+  void SemanticLoop();
+  void FillSemanticStats(proto::ServerStats* stats) const;
 
   const proto::ServerOptions options_;
   const map::RaycastOptions raycast_options_;
@@ -63,13 +109,23 @@ class MapServer {
   // Guarded by clients_mutex_: session -> owning client id; per client, the admission bucket
   // (tokens, last refill) for the frame rate limit.
   std::map<std::string, std::string> session_owner_;
-  struct Bucket {
-    double tokens = 0;
-    std::chrono::steady_clock::time_point refilled;
-  };
-  std::map<std::string, Bucket> buckets_;
+  std::map<std::string, Bucket> buckets_, command_buckets_;
   std::map<StatusCode, uint64_t> errors_;
   uint64_t views_rendered_ = 0;
+  std::map<std::string, ClientSemantics> client_semantics_;  // by client id
+  uint64_t strokes_received_ = 0, commands_applied_ = 0;
+
+  // Guarded by map_mutex_ (exclusive for strokes, modes, renames and updates; shared to read the
+  // class table while rendering).
+  std::unique_ptr<SemanticMapper> semantics_;
+
+  // The semantic worker. semantic_mutex_ guards pending_view_, stop_ and semantic_updates_.
+  mutable std::mutex semantic_mutex_;
+  mutable std::condition_variable semantic_cv_;
+  std::optional<map::ViewFrustum> pending_view_;
+  bool stop_ = false;
+  uint64_t semantic_updates_ = 0;
+  std::thread semantic_thread_;  // last member: started after everything it uses exists
 };
 
 // Converts options to the map's and checks every range; INVALID_ARGUMENT naming the field.

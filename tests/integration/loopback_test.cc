@@ -12,6 +12,7 @@
 #include "client/room_source.h"
 #include "client/sim/street_simulator.h"
 #include "common/frame_codec.h"
+#include "common/transport/dds_transport.h"
 #include "common/remote_map_service.h"
 #include "proto/status.pb.h"
 #include "tests/integration/child_process.h"
@@ -52,8 +53,8 @@ TEST(LoopbackTest, ServerAndClientProcessesExchangeFramesAndViews) {
   auto server = StartServer(kDomain, "exchange");
   const std::string views = TempPath("exchange_views");
   ChildProcess client({BinaryPath("paintbrush-client"), "--domain", std::to_string(kDomain),
-                       "--source", "room", "--frames", std::to_string(kFrames), "--rate", "0",
-                       "--views-out", views},
+                       "--source", "room", "--pipeline", "direct", "--frames",
+                       std::to_string(kFrames), "--rate", "0", "--views-out", views},
                       TempPath("exchange.client.log"));
   const std::optional<int> client_exit = client.Wait(120);
   ASSERT_TRUE(client_exit.has_value()) << client.Log();
@@ -115,7 +116,7 @@ TEST(LoopbackTest, StreetSimulationStreamsIntoTheSharedMap) {
   auto server = StartServer(kDomain, "street");
   const std::string config = TempPath("street_client.pbtxt");
   std::ofstream(config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 250 "
-                           "seed: 3 }\nrate_hz: 0\nview_encoding: IMAGE_PNG\n";
+                           "seed: 3 }\nrate_hz: 0\nview_encoding: IMAGE_PNG\npipeline: \"direct\"\n";
   const std::string views = TempPath("street_views");
   ChildProcess client({BinaryPath("paintbrush-client"), "--config", config, "--domain",
                        std::to_string(kDomain), "--frames", std::to_string(kFrames),
@@ -245,7 +246,8 @@ TEST(LoopbackTest, TwoClientProcessesShareOneMap) {
   auto server = StartServer(kDomain, "two_clients");
   // Quarter-size frames: the test is about sharing, and stays quick on a busy machine.
   const std::string config = TempPath("two_clients.pbtxt");
-  std::ofstream(config) << "source { kind: \"room\" width: 320 height: 240 focal_px: 262.5 }\n";
+  std::ofstream(config) << "source { kind: \"room\" width: 320 height: 240 focal_px: 262.5 }\n"
+                           "pipeline: \"direct\"\n";
   const auto start_client = [&](const std::string& id, const std::string& seed_dir) {
     return std::make_unique<ChildProcess>(
         std::vector<std::string>{BinaryPath("paintbrush-client"), "--config", config, "--domain",
@@ -276,6 +278,153 @@ TEST(LoopbackTest, TwoClientProcessesShareOneMap) {
   EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 
+// The glasses pipeline in a real client process paints the street: its strokes and the labels
+// it names reach the server. Then this test, as a further client, sends strokes on the street's
+// exact road surface, labels, mode, view and rename commands, good and bad, over DDS: every one is
+// answered, errors change nothing and are counted, and the highlight view shows the road.
+TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
+  constexpr int kDomain = 107;
+  auto server = StartServer(kDomain, "semantics");
+  const std::string config = TempPath("semantics_client.pbtxt");
+  std::ofstream(config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 262.5 }\n"
+                           "rate_hz: 0\nview_every: 0\npipeline: \"glasses\"\n"
+                           "label_strokes_from_truth: true\ncommands: \"train\"\n";
+  ChildProcess glasses({BinaryPath("paintbrush-client"), "--config", config, "--domain",
+                        std::to_string(kDomain), "--frames", "125"},
+                       TempPath("semantics.glasses.log"));
+  ASSERT_EQ(glasses.Wait(300), 0) << glasses.Log() << server->Log();
+  EXPECT_NE(glasses.Log().find("mode train -> mode train"), std::string::npos) << glasses.Log();
+  EXPECT_NE(glasses.Log().find("stroke 1 kept"), std::string::npos) << glasses.Log();
+  EXPECT_NE(glasses.Log().find("voxels labelled"), std::string::npos) << glasses.Log();
+
+  auto tester = Connect(kDomain, "session-tester", "tester");
+  ASSERT_TRUE(tester);
+  Result<proto::ServerStats> before = tester->GetStats();
+  ASSERT_TRUE(before.ok());
+  EXPECT_GE(before->strokes_received(), 1u);
+  EXPECT_GT(before->voxels_user_labelled(), 0u);
+  EXPECT_EQ(before->semantic_mode(), "train");
+  ASSERT_GE(before->classes_size(), 1);
+
+  // Exact frames of the street, then a stroke along the road seen in the last one.
+  client::sim::StreetSimOptions options;
+  options.rig.width = 320;
+  options.rig.height = 240;
+  options.rig.focal_px = 262.5;
+  auto sim = client::sim::StreetSimulator::Create(options);
+  ASSERT_TRUE(sim.ok());
+  for (uint64_t i = 140; i <= 150; i += 2) {
+    FrameReply reply = tester->SubmitFrame(FrameToProto((*sim)->LeftRgbd(i), FrameEncoding{}));
+    ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
+  }
+  const client::sim::SimFrame frame = (*sim)->Frame(150);
+  uint8_t road = 0;
+  for (const auto& c : (*sim)->world().classes()) road = c.name == "road" ? c.id : road;
+  ASSERT_NE(road, 0);
+  proto::Command stroke;
+  stroke.mutable_stroke()->set_stroke_id(1);
+  stroke.mutable_stroke()->set_brush_radius_m(0.1f);
+  // Over the road's near pixels, every 4th pixel each way.
+  for (int v = frame.depth_m.rows / 2; v < frame.depth_m.rows; v += 4) {
+    for (int u = 0; u < frame.depth_m.cols; u += 4) {
+      const float z = frame.depth_m.at<float>(v, u);
+      if (frame.class_id.at<uint8_t>(v, u) != road || !(z > 0 && z < 12)) continue;
+      const Eigen::Vector3d p = frame.T_W_C * frame.camera.Unproject(u, v, z);
+      for (int k = 0; k < 3; ++k) stroke.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
+    }
+  }
+  ASSERT_GE(stroke.stroke().points_w_size(), 30);
+  const auto send = [&](const std::string& text) {
+    proto::Command c;
+    EXPECT_TRUE(google::protobuf::TextFormat::ParseFromString(text, &c)) << text;
+    return tester->SendCommand(c);
+  };
+  EXPECT_TRUE(tester->SendCommand(stroke).ok());
+  const Status labelled = send("label { class_name: \"road\" }");  // the latest stroke
+  ASSERT_TRUE(labelled.ok()) << labelled.ToString();
+  EXPECT_NE(labelled.message().find("voxels labelled 'road'"), std::string::npos) << labelled.message();
+
+  // Bad commands: answered with the reason, counted, nothing applied.
+  EXPECT_EQ(send("label { stroke_id: 99 class_name: \"tree\" }").code(), StatusCode::kNotFound);
+  EXPECT_EQ(tester->SendCommand(stroke).code(), StatusCode::kInvalidArgument);  // id repeats
+  EXPECT_EQ(send("stroke { stroke_id: 2 brush_radius_m: 0.1 points_w: [1, 2] }").code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(send("stroke { stroke_id: 3 brush_radius_m: 0.1 points_w: [1, nan, 2] }").code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(send("stroke { stroke_id: 4 brush_radius_m: 9 points_w: [1, 1, 2] }").code(),
+            StatusCode::kInvalidArgument);
+  EXPECT_EQ(send("").code(), StatusCode::kMalformedEnvelope);  // an empty command has no bytes
+  EXPECT_EQ(send("mode { mode: \"flying\" }").code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(send("view { content: VIEW_CONTENT_HIGHLIGHT highlight_classes: \"unicorn\" }").code(),
+            StatusCode::kNotFound);
+  EXPECT_EQ(send("rename { from: \"unicorn\" to: \"horse\" }").code(), StatusCode::kNotFound);
+  // A payload that is no Command at all.
+  transport::Envelope junk{"session-tester", "tester", 9999, 0,
+                           static_cast<int32_t>(transport::MessageKind::kCommand), "\xff\xff\xff"};
+  Result<proto::Status> junk_answer = tester->SendRawAndWait(transport::Stream::kCommands, junk);
+  ASSERT_TRUE(junk_answer.ok());
+  EXPECT_EQ(junk_answer->code(), proto::UNPARSABLE_PAYLOAD);
+
+  // The highlight view: road pixels in colour, everything else grey.
+  ASSERT_TRUE(send("view { content: VIEW_CONTENT_HIGHLIGHT highlight_classes: \"road\" }").ok());
+  proto::ViewRequest request;
+  request.set_request_id(7);
+  request.set_encoding(proto::IMAGE_PNG);
+  *request.mutable_intrinsics() = CameraToProto(frame.camera);
+  *request.mutable_t_w_c() = PoseToProto(frame.T_W_C);
+  Result<proto::RaycastView> view = tester->RequestView(request);
+  ASSERT_TRUE(view.ok()) << view.status().ToString();
+  EXPECT_EQ(view->content(), proto::VIEW_CONTENT_HIGHLIGHT);
+  const cv::Mat ids = cv::imdecode(
+      std::vector<uint8_t>(view->class_ids().begin(), view->class_ids().end()), cv::IMREAD_UNCHANGED);
+  const cv::Mat colour = cv::imdecode(
+      std::vector<uint8_t>(view->colour().begin(), view->colour().end()), cv::IMREAD_COLOR);
+  ASSERT_EQ(ids.type(), CV_16UC1);
+  ASSERT_EQ(colour.size(), ids.size());
+  uint32_t road_id = 0;
+  for (const proto::ClassInfo& c : view->classes()) road_id = c.name() == "road" ? c.id() : road_id;
+  ASSERT_NE(road_id, 0u);
+  int road_pixels = 0, grey_elsewhere = 0, elsewhere = 0;
+  for (int v = 0; v < ids.rows; ++v) {
+    for (int u = 0; u < ids.cols; ++u) {
+      const cv::Vec3b px = colour.at<cv::Vec3b>(v, u);
+      const bool grey = px[0] == px[1] && px[1] == px[2];
+      if (ids.at<uint16_t>(v, u) == road_id) {
+        ++road_pixels;
+        EXPECT_FALSE(grey) << "road pixel " << u << "," << v;
+      } else if (ids.at<uint16_t>(v, u) != 0) {
+        ++elsewhere;
+        grey_elsewhere += grey;
+      }
+    }
+  }
+  EXPECT_GT(road_pixels, 300) << labelled.message();
+  EXPECT_EQ(grey_elsewhere, elsewhere);
+
+  ASSERT_TRUE(send("rename { from: \"road\" to: \"carriageway\" }").ok());
+  ASSERT_TRUE(send("mode { mode: \"test\" }").ok());
+  Result<proto::ServerStats> after = tester->GetStats();
+  ASSERT_TRUE(after.ok());
+  EXPECT_EQ(after->semantic_mode(), "test");
+  EXPECT_GT(after->voxels_user_labelled(), before->voxels_user_labelled());
+  bool renamed = false;
+  for (const proto::ClassInfo& c : after->classes()) renamed |= c.name() == "carriageway";
+  EXPECT_TRUE(renamed);
+  EXPECT_GE(after->errors().at("NOT_FOUND"), 3u);
+  EXPECT_GE(after->errors().at("INVALID_ARGUMENT"), 5u);
+  EXPECT_EQ(after->errors().at("UNPARSABLE_PAYLOAD"), 1u);
+
+  // The text command line: an unknown stroke is an error the client reports (exit 4).
+  ChildProcess voice({BinaryPath("paintbrush-client"), "--domain", std::to_string(kDomain),
+                      "--client-id", "voice", "--session-id", "session-voice", "--no-stream",
+                      "--command", "label stroke 42 as tree; show labels"},
+                     TempPath("semantics.voice.log"));
+  EXPECT_EQ(voice.Wait(60), 4) << voice.Log();
+  EXPECT_NE(voice.Log().find("NOT_FOUND: no stroke 42"), std::string::npos) << voice.Log();
+  EXPECT_NE(voice.Log().find("views show VIEW_CONTENT_LABELS"), std::string::npos) << voice.Log();
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
+}
+
 // The loopback profile must carry 30+ processes on one domain (participant indices, ports).
 TEST(LoopbackTest, ThirtyClientProcessesAreServedOnOneDomain) {
   constexpr int kDomain = 105;
@@ -284,7 +433,8 @@ TEST(LoopbackTest, ThirtyClientProcessesAreServedOnOneDomain) {
   const std::string config = TempPath("many_client.pbtxt");
   std::ofstream(config) << "source { kind: \"room\" width: 64 height: 48 focal_px: 52 }\n"
                            "rate_hz: 0\n"
-                           "connect_timeout_s: 60\n";
+                           "connect_timeout_s: 60\n"
+                           "pipeline: \"direct\"\n";
   std::vector<std::unique_ptr<ChildProcess>> clients;
   for (int i = 0; i < kClients; ++i) {
     const std::string id = "glasses-" + std::to_string(i);

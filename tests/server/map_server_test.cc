@@ -2,7 +2,10 @@
 // with its code, counted, and leaves the map untouched while other clients are still served.
 #include "server/map_server.h"
 
+#include <functional>
 #include <limits>
+
+#include <opencv2/imgcodecs.hpp>
 
 #include <gtest/gtest.h>
 
@@ -124,6 +127,14 @@ TEST_F(MapServerTest, EveryBadFrameIsRefusedCountedAndHarmless) {
   m.set_depth(m.depth().substr(0, m.depth().size() / 2));
   ExpectRefused(alice_, m, StatusCode::kUnparsablePayload);
 
+  m = good;
+  for (float v : {1.0f, 2.0f, 3.0f, 4.0f}) m.add_laser_points_w(v);  // not x y z triples
+  ExpectRefused(alice_, m, StatusCode::kInvalidArgument);
+  m.set_laser_points_w(3, std::numeric_limits<float>::infinity());
+  m.add_laser_points_w(1.0f);
+  m.add_laser_points_w(1.0f);
+  ExpectRefused(alice_, m, StatusCode::kInvalidArgument);
+
   // Another client id in alice's session.
   ExpectRefused({"session-a", "mallory"}, good, StatusCode::kClientIdMismatch);
   ExpectRefused({"", "nobody"}, good, StatusCode::kMalformedEnvelope);
@@ -169,6 +180,105 @@ TEST_F(MapServerTest, FloodsAreRateLimitedPerClient) {
   EXPECT_EQ(accepted + limited, 20);
   EXPECT_TRUE(server.SubmitFrame(bob_, frame).status.ok());  // bob has his own budget
   EXPECT_EQ(server.Stats().errors().at("RATE_LIMITED"), static_cast<uint64_t>(limited));
+}
+
+// Strokes on the room's floor and wall (from its exact depth), labelled by name; in always-on
+// mode the semantic worker learns from them and labels the rest of the view: the label view's
+// floor rows show the floor class, its wall rows the wall class.
+TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
+  for (int i = 0; i < 10; ++i) ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+  const Eigen::Isometry3d T_W_C = source_.trajectory().PoseAt(client::RoomSource::FrameTimeS(9));
+  const client::RoomRender truth = source_.scene().Render(source_.camera(), T_W_C);
+  const auto is_floor = [](uint8_t id) { return id == client::kFloor; };
+  const auto is_wall = [](uint8_t id) { return id >= client::kWallMinusX && id <= client::kWallPlusY; };
+  // A short stroke: 12 points on pixels of one surface kind, spread over the image.
+  const auto stroke_on = [&](uint64_t id, const std::function<bool(uint8_t)>& kind) {
+    std::vector<cv::Point> pixels;
+    for (int v = 0; v < truth.surface_id.rows; v += 3) {
+      for (int u = 0; u < truth.surface_id.cols; u += 3) {
+        if (kind(truth.surface_id.at<uint8_t>(v, u))) pixels.emplace_back(u, v);
+      }
+    }
+    proto::Command c;
+    c.mutable_stroke()->set_stroke_id(id);
+    c.mutable_stroke()->set_brush_radius_m(0.1f);
+    for (size_t i = 0; i < 12 && !pixels.empty(); ++i) {
+      const cv::Point px = pixels[i * pixels.size() / 12];
+      const Eigen::Vector3d p =
+          T_W_C * source_.camera().Unproject(px.x, px.y, truth.depth_m.at<float>(px.y, px.x));
+      for (int k = 0; k < 3; ++k) c.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
+    }
+    return c;
+  };
+  const auto label = [](uint64_t id, const std::string& name) {
+    proto::Command c;
+    c.mutable_label()->set_stroke_id(id);
+    c.mutable_label()->set_class_name(name);
+    return c;
+  };
+  ASSERT_TRUE(server_.ApplyCommand(alice_, stroke_on(1, is_floor)).ok());
+  ASSERT_TRUE(server_.ApplyCommand(alice_, stroke_on(2, is_wall)).ok());
+  const Status floor = server_.ApplyCommand(alice_, label(1, "floor"));
+  ASSERT_TRUE(floor.ok()) << floor.ToString();
+  ASSERT_TRUE(server_.ApplyCommand(alice_, label(2, "wall")).ok());
+  EXPECT_EQ(server_.ApplyCommand(alice_, label(3, "wall")).code(), StatusCode::kNotFound);
+  EXPECT_EQ(server_.ApplyCommand(bob_, label(1, "wall")).code(), StatusCode::kNotFound);  // alice's
+  proto::Command mode;
+  mode.mutable_mode()->set_mode("always-on");
+  ASSERT_TRUE(server_.ApplyCommand(alice_, mode).ok());
+  proto::Command view;
+  view.mutable_view()->set_content(proto::VIEW_CONTENT_LABELS);
+  ASSERT_TRUE(server_.ApplyCommand(alice_, view).ok());
+
+  // Frames keep coming while the forest trains; the worker updates on the newest view.
+  uint64_t predicted = 0;
+  for (int i = 0; i < 60 && predicted == 0; ++i) {
+    const uint64_t updates = server_.Stats().semantic_updates();
+    ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+    server_.WaitForSemanticUpdates(updates + 1, 10.0);
+    const proto::ServerStats stats = server_.Stats();
+    predicted = stats.voxels_predicted() + stats.voxels_propagated();
+  }
+  ASSERT_GT(predicted, 0u);
+  // A few more updates: the forest keeps learning and the CRF converges.
+  for (int i = 0; i < 15; ++i) {
+    const uint64_t updates = server_.Stats().semantic_updates();
+    ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+    EXPECT_TRUE(server_.WaitForSemanticUpdates(updates + 1, 20.0));
+  }
+  const proto::ServerStats stats = server_.Stats();
+  EXPECT_EQ(stats.semantic_mode(), "always-on");
+  EXPECT_GT(stats.voxels_user_labelled(), 20u);
+  EXPECT_GE(stats.semantic_updates(), 1u);
+  ASSERT_EQ(stats.classes_size(), 2);
+
+  proto::ViewRequest request;
+  request.set_request_id(1);
+  *request.mutable_intrinsics() = CameraToProto(source_.camera());
+  *request.mutable_t_w_c() = PoseToProto(T_W_C);
+  Result<proto::RaycastView> rendered = server_.RenderView(alice_, request);
+  ASSERT_TRUE(rendered.ok()) << rendered.status().ToString();
+  EXPECT_EQ(rendered->content(), proto::VIEW_CONTENT_LABELS);
+  const cv::Mat ids = cv::imdecode(std::vector<uint8_t>(rendered->class_ids().begin(),
+                                                        rendered->class_ids().end()),
+                                   cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(ids.type(), CV_16UC1);
+  // Per truth surface kind, the share of its pixels labelled with each class.
+  const auto share = [&](const std::function<bool(uint8_t)>& kind, uint16_t id) {
+    int total = 0, hits = 0;
+    for (int v = 0; v < ids.rows; ++v) {
+      for (int u = 0; u < ids.cols; ++u) {
+        if (!kind(truth.surface_id.at<uint8_t>(v, u))) continue;
+        ++total;
+        hits += ids.at<uint16_t>(v, u) == id;
+      }
+    }
+    return total > 0 ? static_cast<double>(hits) / total : 0.0;
+  };
+  EXPECT_GT(share(is_floor, 1), 0.6);
+  EXPECT_GT(share(is_wall, 2), 0.6);
+  EXPECT_LT(share(is_floor, 2), 0.1);
+  EXPECT_LT(share(is_wall, 1), 0.1);
 }
 
 TEST(ServerOptionsTest, DefaultsMatchDeployFileAndValidate) {

@@ -1,0 +1,152 @@
+#include "client/commands.h"
+
+#include <cctype>
+#include <sstream>
+#include <vector>
+
+namespace paintbrush::client {
+namespace {
+
+std::vector<std::string> Words(std::string_view text) {
+  std::vector<std::string> words;
+  std::string word;
+  for (char c : text) {
+    if (std::isspace(static_cast<unsigned char>(c)) || c == ',') {
+      if (!word.empty()) words.push_back(std::move(word));
+      word.clear();
+      if (c == ',') words.emplace_back(",");
+    } else {
+      word += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+    }
+  }
+  if (!word.empty()) words.push_back(std::move(word));
+  return words;
+}
+
+std::string Join(const std::vector<std::string>& words, size_t from, size_t to) {
+  std::string out;
+  for (size_t i = from; i < to; ++i) out += (out.empty() ? "" : " ") + words[i];
+  return out;
+}
+
+Status NotUnderstood(std::string_view text, const std::string& why) {
+  return {StatusCode::kInvalidArgument, "command \"" + std::string(text) + "\": " + why};
+}
+
+proto::Command Mode(const std::string& mode) {
+  proto::Command c;
+  c.mutable_mode()->set_mode(mode);
+  return c;
+}
+
+}  // namespace
+
+Result<proto::Command> ParseTextCommand(std::string_view text) {
+  const std::vector<std::string> w = Words(text);
+  if (w.empty()) return NotUnderstood(text, "nothing was said");
+  proto::Command command;
+  const std::string& verb = w[0];
+  if (verb == "label" || (verb == "this" && w.size() > 1 && w[1] == "is")) {
+    size_t i = verb == "label" ? 1 : 2;
+    uint64_t stroke_id = 0;
+    if (verb == "label" && i + 1 < w.size() && w[i] == "stroke") {
+      try {
+        size_t used = 0;
+        stroke_id = std::stoull(w[i + 1], &used);
+        if (used != w[i + 1].size() || stroke_id == 0) throw std::invalid_argument("id");
+      } catch (const std::exception&) {
+        return NotUnderstood(text, "\"" + w[i + 1] + "\" is not a stroke number");
+      }
+      i += 2;
+    }
+    if (i < w.size() && (w[i] == "as" || w[i] == "a" || w[i] == "an")) ++i;
+    if (i < w.size() && (w[i] == "a" || w[i] == "an")) ++i;
+    if (i >= w.size()) return NotUnderstood(text, "which class? (label NAME)");
+    command.mutable_label()->set_stroke_id(stroke_id);
+    command.mutable_label()->set_class_name(Join(w, i, w.size()));
+    return command;
+  }
+  if (w.size() == 1 && (verb == "annotate" || verb == "train" || verb == "test")) return Mode(verb);
+  if (w.size() == 2 && verb == "always" && w[1] == "on") return Mode("always-on");
+  if (w.size() == 1 && verb == "always-on") return Mode("always-on");
+  if (verb == "mode") {
+    if (w.size() != 2) return NotUnderstood(text, "mode takes one word");
+    return Mode(w[1]);
+  }
+  if (verb == "highlight") {
+    proto::SetView* view = command.mutable_view();
+    view->set_content(proto::VIEW_CONTENT_HIGHLIGHT);
+    size_t start = 1;
+    for (size_t i = 1; i <= w.size(); ++i) {
+      if (i == w.size() || w[i] == "," || w[i] == "and") {
+        if (i > start) view->add_highlight_classes(Join(w, start, i));
+        start = i + 1;
+      }
+    }
+    if (view->highlight_classes().empty()) return NotUnderstood(text, "highlight which class?");
+    return command;
+  }
+  if (verb == "show" && w.size() == 2) {
+    if (w[1] == "labels" || w[1] == "classes") {
+      command.mutable_view()->set_content(proto::VIEW_CONTENT_LABELS);
+      return command;
+    }
+    if (w[1] == "colour" || w[1] == "color" || w[1] == "colours" || w[1] == "colors") {
+      command.mutable_view()->set_content(proto::VIEW_CONTENT_COLOUR);
+      return command;
+    }
+    return NotUnderstood(text, "show labels or show colour");
+  }
+  if (verb == "rename") {
+    size_t to = 0;
+    for (size_t i = 2; i + 1 < w.size(); ++i) {
+      if (w[i] == "to") to = i;
+    }
+    if (to == 0) return NotUnderstood(text, "rename OLD to NEW");
+    command.mutable_rename()->set_from(Join(w, 1, to));
+    command.mutable_rename()->set_to(Join(w, to + 1, w.size()));
+    return command;
+  }
+  return NotUnderstood(text, "unknown command \"" + verb +
+                                 "\" (label, this is, annotate, train, test, always on, "
+                                 "highlight, show, rename)");
+}
+
+std::string DescribeCommand(const proto::Command& c) {
+  std::ostringstream out;
+  switch (c.command_case()) {
+    case proto::Command::kStroke:
+      out << "stroke " << c.stroke().stroke_id() << " (" << c.stroke().points_w_size() / 3
+          << " points, " << c.stroke().gesture() << ")";
+      break;
+    case proto::Command::kLabel:
+      out << "label " << (c.label().stroke_id() == 0 ? std::string("latest stroke")
+                                                      : "stroke " + std::to_string(c.label().stroke_id()))
+          << " as " << c.label().class_name();
+      break;
+    case proto::Command::kMode: out << "mode " << c.mode().mode(); break;
+    case proto::Command::kView:
+      out << "view " << proto::ViewContent_Name(c.view().content());
+      for (const std::string& name : c.view().highlight_classes()) out << " " << name;
+      break;
+    case proto::Command::kRename: out << "rename " << c.rename().from() << " to " << c.rename().to(); break;
+    case proto::Command::COMMAND_NOT_SET: out << "empty command"; break;
+  }
+  return out.str();
+}
+
+proto::Command StrokeCommand(const laser::PointerStroke& stroke, uint64_t stroke_id,
+                             double brush_radius_m) {
+  proto::Command command;
+  proto::LaserStroke* out = command.mutable_stroke();
+  out->set_stroke_id(stroke_id);
+  out->set_brush_radius_m(static_cast<float>(brush_radius_m));
+  out->set_gesture(laser::GestureName(stroke.gesture));
+  for (const laser::TrackPoint& p : stroke.points) {
+    for (int k = 0; k < 3; ++k) out->add_points_w(static_cast<float>(p.point_W[k]));
+    out->add_stamps_ns(p.stamp_ns);
+  }
+  return command;
+}
+
+}  // namespace paintbrush::client

@@ -1,0 +1,33 @@
+// The commands a client sends (proto/command.proto): spoken-style text ("label tree", "train",
+// "highlight door and crossing") parsed into Command messages (stands in for voice: a speech
+// recogniser's text goes through the same parser later), and finished laser strokes as messages.
+#pragma once
+
+#include <string>
+#include <string_view>
+
+#include "client/laser/stroke_segmenter.h"
+#include "common/status.h"
+#include "proto/command.pb.h"
+
+namespace paintbrush::client {
+
+// Words are separated by spaces and compared without case; class names keep their words joined
+// by single spaces, lower-cased. Understood:
+//   label [stroke N] [as] NAME      the latest stroke (or stroke N) is NAME
+//   this is [a|an] NAME             the same as "label NAME"
+//   annotate | train | test | always on | mode MODE
+//   highlight NAME[, NAME | and NAME ...]   views show these classes, the rest grey
+//   show labels | show colour       views show class colours / fused colour
+//   rename OLD to NEW
+// INVALID_ARGUMENT saying what was not understood.
+Result<proto::Command> ParseTextCommand(std::string_view text);
+
+// A command back as text, for logs ("label stroke 3 as tree").
+std::string DescribeCommand(const proto::Command& command);
+
+// A finished stroke as the command that sends it (points and stamps, gesture, brush radius).
+proto::Command StrokeCommand(const laser::PointerStroke& stroke, uint64_t stroke_id,
+                             double brush_radius_m);
+
+}  // namespace paintbrush::client

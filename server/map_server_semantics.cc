@@ -1,0 +1,252 @@
+// MapServer's semantic side: client commands (strokes, labels, modes, views, renames), the brush
+// cursor, the semantic worker thread and the semantic part of the stats.
+#include <algorithm>
+#include <cmath>
+
+#include "common/stage_timer.h"
+#include "server/map_server.h"
+
+namespace paintbrush::server {
+namespace {
+
+// Commands a client may send per second (a one-second burst) before RATE_LIMITED.
+constexpr double kMaxCommandsPerS = 200;
+// Laser dots kept per client for the cursor, and the most one frame may carry.
+constexpr size_t kCursorPoints = 45;
+constexpr int kMaxLaserPointsPerFrame = 16;
+constexpr int kMaxStrokePoints = 100000;
+
+Status Invalid(std::string message) { return {StatusCode::kInvalidArgument, std::move(message)}; }
+
+bool AllFinite(const google::protobuf::RepeatedField<float>& values) {
+  return std::all_of(values.begin(), values.end(), [](float v) { return std::isfinite(v); });
+}
+
+}  // namespace
+
+Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& command) {
+  if (Status s = CheckClient(who); !s.ok()) return s;
+  if (!Admit(command_buckets_, who.client_id, kMaxCommandsPerS)) {
+    return Refuse({StatusCode::kRateLimited, "more than " + std::to_string(kMaxCommandsPerS) +
+                                                 " commands per second; command dropped"});
+  }
+  Status result;
+  switch (command.command_case()) {
+    case proto::Command::kStroke: result = ApplyStrokeCommand(who, command.stroke()); break;
+    case proto::Command::kLabel: result = ApplyLabelCommand(who, command.label()); break;
+    case proto::Command::kMode: result = ApplyModeCommand(command.mode()); break;
+    case proto::Command::kView: result = ApplyViewCommand(who, command.view()); break;
+    case proto::Command::kRename: result = ApplyRenameCommand(command.rename()); break;
+    case proto::Command::COMMAND_NOT_SET: result = Invalid("the command is empty"); break;
+  }
+  if (!result.ok()) return Refuse(result);
+  std::lock_guard lock(clients_mutex_);
+  ++commands_applied_;
+  return result;
+}
+
+Status MapServer::ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& in) {
+  const std::string name = "stroke " + std::to_string(in.stroke_id());
+  if (in.stroke_id() == 0) return Invalid("stroke id 0 is reserved (it names the latest stroke)");
+  if (in.points_w_size() == 0 || in.points_w_size() % 3 != 0) {
+    return Invalid(name + " has " + std::to_string(in.points_w_size()) +
+                   " coordinates; expected x y z triples");
+  }
+  if (in.points_w_size() / 3 > kMaxStrokePoints) {
+    return Invalid(name + " has more than " + std::to_string(kMaxStrokePoints) + " points");
+  }
+  if (!AllFinite(in.points_w())) return Invalid(name + " has a non-finite coordinate");
+  if (in.stamps_ns_size() != 0 && in.stamps_ns_size() != in.points_w_size() / 3) {
+    return Invalid(name + " has " + std::to_string(in.stamps_ns_size()) + " stamps for " +
+                   std::to_string(in.points_w_size() / 3) + " points");
+  }
+  if (!(in.brush_radius_m() > 0 && in.brush_radius_m() <= 2)) {
+    return Invalid(name + ": brush radius " + std::to_string(in.brush_radius_m()) +
+                   " m is outside (0, 2]");
+  }
+  semantics::Stroke stroke;
+  stroke.id = in.stroke_id();
+  stroke.brush_radius_m = in.brush_radius_m();
+  stroke.points_W.reserve(in.points_w_size() / 3);
+  for (int i = 0; i + 2 < in.points_w_size(); i += 3) {
+    stroke.points_W.emplace_back(in.points_w(i), in.points_w(i + 1), in.points_w(i + 2));
+  }
+  const size_t points = stroke.points_W.size();
+  std::lock_guard lock(clients_mutex_);
+  ClientSemantics& client = client_semantics_[who.client_id];
+  if (client.strokes.count(stroke.id) > 0) {
+    return Invalid(name + " was received before; stroke ids must not repeat");
+  }
+  client.strokes.emplace(stroke.id, std::move(stroke));
+  client.latest_stroke = std::max(client.latest_stroke, in.stroke_id());
+  while (client.strokes.size() > static_cast<size_t>(options_.semantics().max_strokes_per_client())) {
+    client.strokes.erase(client.strokes.begin());  // the oldest id
+  }
+  ++strokes_received_;
+  return {StatusCode::kOk, name + " kept (" + std::to_string(points) + " points, " +
+                               (in.gesture().empty() ? std::string("stroke") : in.gesture()) + ")"};
+}
+
+Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label) {
+  semantics::Stroke stroke;
+  {
+    std::lock_guard lock(clients_mutex_);
+    auto client = client_semantics_.find(who.client_id);
+    const uint64_t id = label.stroke_id() != 0 ? label.stroke_id()
+                        : client != client_semantics_.end() ? client->second.latest_stroke
+                                                            : 0;
+    if (id == 0) return {StatusCode::kNotFound, "no stroke from client '" + who.client_id + "' yet"};
+    if (client == client_semantics_.end() || client->second.strokes.count(id) == 0) {
+      return {StatusCode::kNotFound, "no stroke " + std::to_string(id) + " from client '" +
+                                         who.client_id + "' (unknown, or dropped as too old)"};
+    }
+    stroke = client->second.strokes.at(id);
+  }
+  std::unique_lock lock(map_mutex_);
+  Result<semantics::LabelCommandResult> result = semantics_->ApplyStroke(stroke, label.class_name());
+  if (!result.ok()) return result.status();
+  return {StatusCode::kOk, "stroke " + std::to_string(stroke.id) + ": " +
+                               std::to_string(result->voxels.size()) + " voxels labelled '" +
+                               label.class_name() + "'" +
+                               (result->class_created ? " (new class " : " (class ") +
+                               std::to_string(result->class_id) + ")"};
+}
+
+Status MapServer::ApplyModeCommand(const proto::SetSemanticMode& command) {
+  Result<semantics::SemanticMode> mode = semantics::ParseSemanticMode(command.mode());
+  if (!mode.ok()) return mode.status();
+  std::unique_lock lock(map_mutex_);
+  semantics_->SetMode(*mode);
+  return {StatusCode::kOk, std::string("mode ") + semantics::SemanticModeName(*mode)};
+}
+
+Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& view) {
+  if (!proto::ViewContent_IsValid(view.content())) {
+    return Invalid("view content " + std::to_string(view.content()) + " is unknown");
+  }
+  std::set<semantics::ClassId> highlight;
+  if (view.content() == proto::VIEW_CONTENT_HIGHLIGHT) {
+    if (view.highlight_classes().empty()) return Invalid("highlight names no class");
+    std::shared_lock lock(map_mutex_);
+    for (const std::string& name : view.highlight_classes()) {
+      Result<semantics::ClassId> id = semantics_->classes().Find(name);
+      if (!id.ok()) return {StatusCode::kNotFound, "no class '" + name + "' to highlight"};
+      highlight.insert(*id);
+    }
+  }
+  std::lock_guard lock(clients_mutex_);
+  ClientSemantics& client = client_semantics_[who.client_id];
+  client.content = view.content();
+  client.highlight = std::move(highlight);
+  std::string what = "views show " + proto::ViewContent_Name(view.content());
+  for (const std::string& name : view.highlight_classes()) what += " " + name;
+  return {StatusCode::kOk, what};
+}
+
+Status MapServer::ApplyRenameCommand(const proto::RenameClass& rename) {
+  std::unique_lock lock(map_mutex_);
+  Result<semantics::ClassId> id = semantics_->classes().Find(rename.from());
+  if (!id.ok()) return {StatusCode::kNotFound, "no class '" + rename.from() + "' to rename"};
+  if (Status s = semantics_->mutable_classes().Rename(*id, rename.to()); !s.ok()) return s;
+  return {StatusCode::kOk, "class '" + rename.from() + "' is now '" + rename.to() + "'"};
+}
+
+Status MapServer::TakeLaserPoints(const ClientKey& who, const proto::DepthFrame& frame) {
+  const int n = frame.laser_points_w_size();
+  if (n == 0) return Status::Ok();
+  if (n % 3 != 0 || n / 3 > kMaxLaserPointsPerFrame) {
+    return Invalid("laser_points_w has " + std::to_string(n) + " values; expected up to " +
+                   std::to_string(kMaxLaserPointsPerFrame) + " x y z triples");
+  }
+  if (!AllFinite(frame.laser_points_w())) return Invalid("laser_points_w has a non-finite value");
+  std::lock_guard lock(clients_mutex_);
+  std::deque<Eigen::Vector3f>& cursor = client_semantics_[who.client_id].laser_points_W;
+  for (int i = 0; i < n; i += 3) {
+    cursor.emplace_back(frame.laser_points_w(i), frame.laser_points_w(i + 1),
+                        frame.laser_points_w(i + 2));
+  }
+  while (cursor.size() > kCursorPoints) cursor.pop_front();
+  return Status::Ok();
+}
+
+void MapServer::OfferSemanticView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C) {
+  map::ViewFrustum view;
+  // Half resolution is plenty to decide which voxels the view sees, at a quarter of the raycast.
+  view.camera = {camera.width / 2, camera.height / 2, camera.fx / 2, camera.fy / 2,
+                 (camera.cx + 0.5) / 2 - 0.5, (camera.cy + 0.5) / 2 - 0.5};
+  view.T_W_C = T_W_C;
+  view.max_depth_m = options_.map().max_depth_m();
+  {
+    std::lock_guard lock(semantic_mutex_);
+    pending_view_ = std::move(view);
+  }
+  semantic_cv_.notify_all();  // the cv also wakes WaitForSemanticUpdates()
+}
+
+void MapServer::SemanticLoop() {
+  const auto period = std::chrono::milliseconds(options_.semantics().update_period_ms());
+  auto next = std::chrono::steady_clock::now();
+  while (true) {
+    map::ViewFrustum view;
+    {
+      std::unique_lock lock(semantic_mutex_);
+      semantic_cv_.wait(lock, [&] { return stop_ || pending_view_.has_value(); });
+      if (stop_) return;
+      // At most one update per period; the newest view offered meanwhile wins.
+      if (semantic_cv_.wait_until(lock, next, [&] { return stop_; })) return;
+      view = std::move(*pending_view_);
+      pending_view_.reset();
+    }
+    next = std::chrono::steady_clock::now() + period;
+    bool predicts = false;
+    {
+      std::shared_lock lock(map_mutex_);
+      predicts = semantics::PredictsIn(semantics_->mode());
+      if (predicts) view.depth_m = map_->Raycast(view.camera, view.T_W_C, raycast_options_).depth_m;
+    }
+    if (!predicts) continue;
+    Stopwatch watch;
+    SemanticUpdateSummary summary;
+    {
+      std::unique_lock lock(map_mutex_);
+      summary = semantics_->Update(view);
+    }
+    timings_.Add("semantic_update", watch.ElapsedMs());
+    timings_.Add("semantic_features", summary.features_ms);
+    timings_.Add("semantic_predict", summary.predict_ms);
+    timings_.Add("semantic_crf", summary.crf_ms);
+    {
+      std::lock_guard lock(semantic_mutex_);
+      ++semantic_updates_;
+    }
+    semantic_cv_.notify_all();
+  }
+}
+
+bool MapServer::WaitForSemanticUpdates(uint64_t count, double timeout_s) const {
+  std::unique_lock lock(semantic_mutex_);
+  return semantic_cv_.wait_for(lock, std::chrono::duration<double>(timeout_s),
+                               [&] { return semantic_updates_ >= count; });
+}
+
+void MapServer::FillSemanticStats(proto::ServerStats* stats) const {
+  {
+    std::shared_lock lock(map_mutex_);
+    stats->set_semantic_mode(semantics::SemanticModeName(semantics_->mode()));
+    const map::LabelCounts counts = map_->CountLabels();
+    stats->set_voxels_user_labelled(counts.by_provenance[static_cast<int>(semantics::Provenance::kUser)]);
+    stats->set_voxels_propagated(counts.by_provenance[static_cast<int>(semantics::Provenance::kPropagated)]);
+    stats->set_voxels_predicted(counts.by_provenance[static_cast<int>(semantics::Provenance::kPredicted)]);
+    for (proto::ClassInfo& c : ClassInfos(semantics_->classes())) *stats->add_classes() = std::move(c);
+    stats->set_forest_updates(semantics_->trainer().stats().updates);
+  }
+  {
+    std::lock_guard lock(clients_mutex_);
+    stats->set_strokes_received(strokes_received_);
+    stats->set_commands_applied(commands_applied_);
+  }
+  std::lock_guard lock(semantic_mutex_);
+  stats->set_semantic_updates(semantic_updates_);
+}
+
+}  // namespace paintbrush::server

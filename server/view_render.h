@@ -1,0 +1,48 @@
+// What the server draws into a client's view beyond the raycast: class colours (label views), the
+// highlight view for the visually impaired user (chosen classes in colour, the rest grey) and the
+// brush cursor (the client's latest laser dots). Plain types; the map is read through TsdfMap.
+#pragma once
+
+#include <set>
+#include <string>
+#include <vector>
+
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include "common/geometry.h"
+#include "common/status.h"
+#include "proto/view.pb.h"
+#include "server/map/label_view.h"
+#include "server/map/tsdf_map.h"
+#include "server/semantics/label_store.h"
+
+namespace paintbrush::server {
+
+// One client's choice of view content, copied out of the server's client table per render.
+struct ViewSettings {
+  proto::ViewContent content = proto::VIEW_CONTENT_COLOUR;
+  std::set<semantics::ClassId> highlight;       // for VIEW_CONTENT_HIGHLIGHT
+  std::vector<Eigen::Vector3f> laser_points_W;  // the cursor, newest last
+};
+
+// The label view of `rendered` for VIEW_CONTENT_LABELS (every class coloured) or
+// VIEW_CONTENT_HIGHLIGHT (classes in settings.highlight coloured, every other surface pixel grey).
+// Thread safety: as TsdfMap's const methods.
+map::LabelView LabelViewFor(const map::TsdfMap& map, const map::RenderedView& rendered,
+                            const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
+                            const semantics::ClassTable& classes, const ViewSettings& settings);
+
+// The live classes for a view's or the stats' legend.
+std::vector<proto::ClassInfo> ClassInfos(const semantics::ClassTable& classes);
+
+// Draws each laser point that is in front of the camera and not hidden behind the surface (its
+// depth within 0.15 m of `depth_m`, or no surface there) as a red dot, the newest largest.
+void DrawLaserCursor(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
+                     const std::vector<Eigen::Vector3f>& points_W, const cv::Mat& depth_m,
+                     cv::Mat* bgr);
+
+// Class ids (CV_16UC1) as a 16-bit PNG.
+Result<std::string> EncodeClassIds(const cv::Mat& class_id);
+
+}  // namespace paintbrush::server

@@ -1,0 +1,120 @@
+// The glasses pipeline on the simulated street against the simulator's truth: the pose from VO on
+// stereo depth, the laser point in the world, the stroke the script drew; and bad frames refused.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "client/frame_source.h"
+#include "client/glasses_pipeline.h"
+#include "client/rig_source.h"
+#include "client/sim/street_simulator.h"
+
+namespace paintbrush::client {
+namespace {
+
+TEST(GlassesPipelineTest, TracksPoseAndLaserAndCutsTheScriptedStroke) {
+  proto::SourceOptions options;
+  options.set_kind("street");
+  options.set_width(320);
+  options.set_height(240);
+  options.set_focal_px(262.5);
+  Result<std::unique_ptr<RigSource>> source = CreateRigSource(options);
+  ASSERT_TRUE(source.ok()) << source.status().ToString();
+  Result<sim::StreetSimOptions> sim_options = StreetSimOptionsFrom(options);
+  ASSERT_TRUE(sim_options.ok());
+  auto sim = sim::StreetSimulator::Create(*sim_options);
+  ASSERT_TRUE(sim.ok());
+  // The first scripted stroke that starts after frame 20: the frames where the pointer is pressed.
+  uint64_t first = 0, last = 0;
+  bool was_on = true;
+  for (uint64_t i = 20; i < 400; ++i) {
+    const sim::LaserTruth t = (*sim)->Laser(i);
+    const bool on = t.on && t.stroke >= 0;
+    if (on && !was_on && first == 0) first = i;
+    if (first != 0 && on) last = i;
+    if (first != 0 && !on) break;
+    was_on = on;
+  }
+  ASSERT_GT(last, first + 20);
+  auto pipeline = GlassesPipeline::Create((*source)->camera(), (*source)->baseline_m());
+  ASSERT_TRUE(pipeline.ok()) << pipeline.status().ToString();
+  std::vector<double> laser_error_m, pose_error_m;
+  std::vector<laser::PointerStroke> strokes;
+  int dots_visible = 0, dots_placed = 0;
+  for (uint64_t i = 0; i <= last + 20; ++i) {
+    Result<RigFrame> rig = (*source)->Next();
+    ASSERT_TRUE(rig.ok());
+    if (i + 15 < first) continue;  // VO starts at the first frame it sees; skip the walk before
+    Result<GlassesOutput> out = (*pipeline)->Process(*rig);
+    ASSERT_TRUE(out.ok()) << out.status().ToString();
+    ASSERT_FALSE(out->vo.lost) << "frame " << i;
+    pose_error_m.push_back((out->frame.T_W_C.translation() - rig->T_W_C_truth->translation()).norm());
+    EXPECT_EQ(out->frame.depth_m.size(), cv::Size(320, 240));
+    const sim::LaserTruth truth = (*sim)->Laser(i);
+    if (truth.on && truth.hit && truth.visible[0] && truth.visible[1]) {
+      ++dots_visible;
+      if (out->laser.has_point) {
+        ++dots_placed;
+        laser_error_m.push_back((out->laser.point_W - truth.point_W).norm() /
+                                std::max(1.0, (truth.point_W - truth.origin_W).norm() / 5.0));
+      }
+    }
+    for (laser::PointerStroke& s : out->finished_strokes) strokes.push_back(std::move(s));
+  }
+  for (laser::PointerStroke& s : (*pipeline)->Flush()) strokes.push_back(std::move(s));
+  std::sort(laser_error_m.begin(), laser_error_m.end());
+  ASSERT_GT(dots_visible, 20);
+  EXPECT_GT(dots_placed, 0.8 * dots_visible);
+  ASSERT_FALSE(laser_error_m.empty());
+  // Median error of the world point, scaled to 5 m: triangulation plus the VO pose.
+  EXPECT_LT(laser_error_m[laser_error_m.size() / 2], 0.08);
+  EXPECT_LT(*std::max_element(pose_error_m.begin(), pose_error_m.end()), 0.10);
+  // One stroke for the one the script drew, spanning its frames.
+  ASSERT_EQ(strokes.size(), 1u);
+  EXPECT_GT(strokes[0].points.size(), 0.8 * dots_visible);
+  const int64_t frame_ns = (*sim)->FrameStampNs(1) - (*sim)->FrameStampNs(0);
+  EXPECT_NEAR(strokes[0].start_ns, (*sim)->FrameStampNs(first), 3 * frame_ns);
+  EXPECT_NEAR(strokes[0].end_ns, (*sim)->FrameStampNs(last), 3 * frame_ns);
+}
+
+TEST(GlassesPipelineTest, RefusesFramesThatDoNotFitTheRig) {
+  const PinholeCamera camera = PinholeCamera::Centred(160, 120, 130);
+  auto stereo = GlassesPipeline::Create(camera, 0.2);
+  ASSERT_TRUE(stereo.ok());
+  RigFrame frame;
+  frame.camera = camera;
+  frame.left_bgr = cv::Mat(120, 160, CV_8UC3, cv::Scalar(90, 90, 90));
+  Result<GlassesOutput> no_right = (*stereo)->Process(frame);
+  EXPECT_EQ(no_right.status().code(), StatusCode::kInvalidFrameSize);
+  frame.right_bgr = cv::Mat(100, 160, CV_8UC3, cv::Scalar(90, 90, 90));
+  EXPECT_EQ((*stereo)->Process(frame).status().code(), StatusCode::kInvalidFrameSize);
+
+  auto rgbd = GlassesPipeline::Create(camera, 0.0);
+  ASSERT_TRUE(rgbd.ok());
+  RigFrame no_depth;
+  no_depth.left_bgr = frame.left_bgr;
+  EXPECT_EQ((*rgbd)->Process(no_depth).status().code(), StatusCode::kInvalidFrameSize);
+  EXPECT_EQ(GlassesPipeline::Create(camera, -1.0).status().code(), StatusCode::kInvalidArgument);
+}
+
+TEST(GlassesPipelineTest, BlankFramesAreReportedLostNotGuessed) {
+  const PinholeCamera camera = PinholeCamera::Centred(160, 120, 130);
+  auto rgbd = GlassesPipeline::Create(camera, 0.0);
+  ASSERT_TRUE(rgbd.ok());
+  RigFrame frame;
+  frame.camera = camera;
+  frame.left_bgr = cv::Mat(120, 160, CV_8UC3, cv::Scalar(128, 128, 128));
+  frame.depth_m = cv::Mat(120, 160, CV_32FC1, cv::Scalar(2.0f));
+  for (int i = 0; i < 3; ++i) {
+    frame.index = i;
+    frame.stamp_ns = 1000000 + i * 66666666LL;
+    Result<GlassesOutput> out = (*rgbd)->Process(frame);
+    ASSERT_TRUE(out.ok()) << out.status().ToString();
+    if (i > 0) EXPECT_TRUE(out->vo.lost);
+  }
+}
+
+}  // namespace
+}  // namespace paintbrush::client
