@@ -93,6 +93,9 @@ struct VisualOdometry::Feature {
 
 struct VisualOdometry::Frame {
   std::vector<cv::Mat> levels;  // smoothed CV_8UC1 pyramid
+  cv::Mat depth;                // CV_32FC1, a copy of the input
+  cv::Mat fine;                 // levels[0] as CV_32FC1, for the photometric refinement
+  cv::Mat edges;                // DepthEdgeMask of the depth
   cv::Mat tiny;                 // CV_32FC1 zero-mean image for the initial rotation
   cv::Mat tiny_dx, tiny_dy;     // its gradients
   std::vector<Feature> features;
@@ -133,6 +136,22 @@ Status VoOptions::Validate() const {
     return bad("rotation_image_shift must be in 1–6");
   }
   if (reinit_after_lost_frames < 1) return bad("reinit_after_lost_frames must be ≥ 1");
+  if (photometric.patch_radius < 1 || photometric.patch_radius > 15) {
+    return bad("photometric.patch_radius must be in 1–15");
+  }
+  if (photometric.max_anchors < 1) return bad("photometric.max_anchors must be ≥ 1");
+  if (!(photometric.edge_inverse_depth_curvature > 0) || photometric.edge_margin_px < 0) {
+    return bad("photometric: need edge_inverse_depth_curvature > 0 and edge_margin_px ≥ 0");
+  }
+  if (photometric.scale_rounds < 1 || !(photometric.min_depth_sigma_relative > 0)) {
+    return bad("photometric: need scale_rounds ≥ 1 and min_depth_sigma_relative > 0");
+  }
+  if (photometric.max_iterations < 0 || photometric.min_pixels < 1 ||
+      !(photometric.huber_grey > 0) || !(photometric.max_relative_depth_step > 0) ||
+      !(photometric.converged_px >= 0)) {
+    return bad("photometric: need max_iterations ≥ 0, min_pixels ≥ 1, huber_grey > 0, "
+               "max_relative_depth_step > 0, converged_px ≥ 0");
+  }
   return Status::Ok();
 }
 
@@ -177,6 +196,12 @@ std::shared_ptr<VisualOdometry::Frame> VisualOdometry::BuildFrame(const cv::Mat&
     frame->levels[0] = grey.clone();
   }
   for (int l = 1; l < levels; ++l) cv::pyrDown(frame->levels[l - 1], frame->levels[l]);
+  if (options_.photometric_refinement) {
+    frame->depth = depth_m.clone();
+    frame->levels[0].convertTo(frame->fine, CV_32F);
+    frame->edges = DepthEdgeMask(depth_m, options_.photometric.edge_inverse_depth_curvature,
+                                 options_.photometric.edge_margin_px);
+  }
   cv::Mat tiny = frame->levels[levels - 1];
   for (int l = levels - 1; l < options_.rotation_image_shift; ++l) {
     cv::Mat down;
@@ -598,6 +623,32 @@ bool VisualOdometry::Register(const Frame& reference, const Frame& current,
   }
   count_inliers(T_C_R, &inliers);
   if (static_cast<int>(inliers.size()) < options_.min_inliers) return false;
+  if (options_.photometric_refinement) {
+    const Eigen::Isometry3d T_C_R_features = T_C_R;
+    std::vector<cv::Point> anchors;
+    anchors.reserve(inliers.size());
+    const size_t wanted = static_cast<size_t>(options_.photometric.max_anchors);
+    for (size_t k = 0; k < std::min(wanted, inliers.size()); ++k) {
+      const size_t m = wanted >= inliers.size() ? k : k * inliers.size() / wanted;
+      const Feature& f = reference.features[matches[inliers[m]].ref];
+      anchors.emplace_back(static_cast<int>(f.u0), static_cast<int>(f.v0));
+    }
+    const PhotometricRefinementSummary summary =
+        RefinePosePhotometric(camera_, reference.fine, reference.depth, reference.edges,
+                              current.fine, current.depth, current.edges, anchors,
+                              options_.photometric, &T_C_R);
+    if (summary.applied) {
+      // A pose that loses many of the matched features is not trusted (occlusions, a wrong
+      // depth): the reprojection estimate stands.
+      std::vector<int> refined;
+      count_inliers(T_C_R, &refined);
+      if (4 * refined.size() >= 3 * inliers.size()) {
+        inliers.swap(refined);
+      } else {
+        T_C_R = T_C_R_features;
+      }
+    }
+  }
   double sum2 = 0;
   for (const int m : inliers) {
     const Eigen::Vector3d p = T_C_R * reference.features[matches[m].ref].point_C;

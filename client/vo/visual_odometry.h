@@ -6,8 +6,11 @@
 // normalised patch descriptors matched by SAD within local windows with a mutual-consistency
 // check; sub-pixel refinement of the matches; RANSAC on 3D–3D correspondences (both depths) with
 // a 3D–2D reprojection inlier test; Gauss–Newton refinement of the reprojection error on the
-// inliers. Motion is estimated against a keyframe, which is replaced only when too few of its
-// features are still matched, so that drift does not grow while the view changes little.
+// inliers, then a full-resolution photometric + point-to-plane alignment of patches around the
+// inliers with per-pixel depth (photometric_refinement.h), which takes the estimate from the
+// ~0.5–1 px accuracy of matched corners to sub-millimetre motion on exact depth. Motion is
+// estimated against a keyframe, which is replaced only when too few of its features are still
+// matched, so that drift does not grow while the view changes little.
 //
 // Lost state: when a frame cannot be registered (too few features or inliers) the estimate says
 // `lost`, T_W_C stays at the last registered pose (no guess), and the next frames are matched
@@ -22,6 +25,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "client/vo/photometric_refinement.h"
 #include "common/geometry.h"
 #include "common/status.h"
 
@@ -36,7 +40,7 @@ struct VoOptions {
   // most max_features_per_bucket >> level strongest corners (at least 2) are kept per cell.
   int bucket_cols = 10;
   int bucket_rows = 8;
-  int max_features_per_bucket = 8;
+  int max_features_per_bucket = 12;
   // Adaptive FAST threshold: per level it moves towards giving target_raw_features >> (2·level)
   // raw corners per frame, within [fast_threshold_min, fast_threshold_max].
   int fast_threshold_initial = 20;
@@ -61,8 +65,13 @@ struct VoOptions {
   // pyramid level of the feature).
   int ransac_iterations = 300;
   double inlier_reprojection_px = 1.5;
-  // Gauss–Newton iterations of the final refinement on the inliers.
+  // Gauss–Newton iterations of the reprojection refinement on the inliers.
   int refine_iterations = 8;
+  // Then a direct alignment (grey levels and point-to-plane depth) of full-resolution patches
+  // around the inliers, with the per-pixel depth of both frames (photometric_refinement.h):
+  // accurate where the matched corners are not (aliased texture, patches across depth edges).
+  bool photometric_refinement = true;
+  PhotometricRefinementOptions photometric;
   // Fewer inliers than this: the frame is not registered (lost).
   int min_inliers = 20;
   // Registered with fewer inliers than this: the frame becomes the new keyframe.

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <string>
 #include <opencv2/imgproc.hpp>
 
 #include "client/sim/street_simulator.h"
@@ -46,10 +47,10 @@ class VoTest : public ::testing::Test {
 
 sim::StreetSimulator* VoTest::sim_ = nullptr;
 
-// Not met yet: the estimate is 3.4 mm / 0.02° off here (about 2 mm on average over 20 views of
-// the walk, 0.2–7 mm), the sub-pixel match accuracy (~0.3–0.5 px rms on these renders) limits it.
-// Disabled so that client_tests stays green; run with --gtest_also_run_disabled_tests.
-TEST_F(VoTest, DISABLED_RecoversKnownSyntheticMotion) {
+// Exact depth gives near-exact motion: the matched corners alone are 3.4 mm off here (aliased
+// texture, patches across depth edges); the full-resolution photometric + depth refinement on the
+// inliers brings it within 1 mm.
+TEST_F(VoTest, RecoversKnownSyntheticMotion) {
   auto vo = std::move(VisualOdometry::Create(sim_->rig().camera())).value();
   const Eigen::Isometry3d T_W_A = StartPose();
   vo->Reset(T_W_A);
@@ -71,10 +72,37 @@ TEST_F(VoTest, DISABLED_RecoversKnownSyntheticMotion) {
   EXPECT_GT(second->inliers, 100);
   EXPECT_GT(second->quality, 0.5);
   const Eigen::Isometry3d error = T_A_B.inverse() * second->T_prev_C;
+  RecordProperty("translation_error_um", std::to_string(1e6 * error.translation().norm()));
+  RecordProperty("rotation_error_mdeg", std::to_string(1e3 * AngleDeg(error.linear())));
   EXPECT_LT(error.translation().norm(), 0.001) << error.translation().transpose();
   EXPECT_LT(AngleDeg(error.linear()), 0.05);
   const Eigen::Isometry3d world_error = (T_W_A * T_A_B).inverse() * second->T_W_C;
   EXPECT_LT(world_error.translation().norm(), 0.001);
+}
+
+// The same step from views spread along the walk (other streets, trees, parked cars, façades).
+TEST_F(VoTest, RecoversKnownSyntheticMotionAlongTheWalk) {
+  Eigen::Isometry3d T_A_B = Eigen::Isometry3d::Identity();
+  T_A_B.linear() =
+      Eigen::AngleAxisd(1.0 * M_PI / 180, Eigen::Vector3d(-0.1, 1.0, 0.2).normalized())
+          .toRotationMatrix();
+  T_A_B.translation() = Eigen::Vector3d(-0.015, 0.005, 0.08);
+  for (const uint64_t index : {150u, 400u, 700u, 1000u, 1300u, 1600u}) {
+    SCOPED_TRACE("view at walk frame " + std::to_string(index));
+    auto vo = std::move(VisualOdometry::Create(sim_->rig().camera())).value();
+    const Eigen::Isometry3d T_W_A = sim_->rig().LeftPose(sim_->RigPose(index));
+    vo->Reset(T_W_A);
+    const View a = Render(T_W_A), b = Render(T_W_A * T_A_B);
+    ASSERT_FALSE(vo->Track(a.grey, a.depth_m, 1000)->lost);
+    Result<VoEstimate> second = vo->Track(b.grey, b.depth_m, 2000);
+    ASSERT_TRUE(second.ok()) << second.status().ToString();
+    ASSERT_FALSE(second->lost);
+    const Eigen::Isometry3d error = T_A_B.inverse() * second->T_prev_C;
+    RecordProperty("translation_error_um_at_" + std::to_string(index),
+                   std::to_string(1e6 * error.translation().norm()));
+    EXPECT_LT(error.translation().norm(), 0.001) << error.translation().transpose();
+    EXPECT_LT(AngleDeg(error.linear()), 0.05);
+  }
 }
 
 TEST_F(VoTest, BlankImageIsReportedLostAndTrackingRecovers) {
