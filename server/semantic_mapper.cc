@@ -29,6 +29,10 @@ Status SemanticMapperOptions::Validate() const {
     return bad("examples_per_class", "in [1, 1e6]");
   if (crf_voxels < 1 || crf_voxels > 10000000) return bad("crf_voxels", "in [1, 1e7]");
   if (predict_budget > crf_voxels) return bad("predict_budget", "at most crf_voxels");
+  if (refresh_budget > predict_budget) return bad("refresh_budget", "at most predict_budget");
+  if (!(colour_change >= 0 && colour_change <= 1)) return bad("colour_change", "in [0, 1]");
+  if (!(normal_change_deg >= 0 && normal_change_deg <= 180))
+    return bad("normal_change_deg", "in [0, 180]");
   if (crf_iterations < 0 || crf_iterations > 100) return bad("crf_iterations", "in [0, 100]");
   if (!(propagate_min_marginal > 0 && propagate_min_marginal <= 1))
     return bad("propagate_min_marginal", "in (0, 1]");
@@ -122,7 +126,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
     last_model_ = model;
     ++model_generation_;
   }
-  Stopwatch watch;
+  Stopwatch total, watch;
   // The CRF problem: every visible voxel, or an evenly spaced subset whose phase moves with each
   // update, so that over a few views every visible voxel is in a problem.
   std::vector<map::SurfaceVoxel> voxels =
@@ -143,32 +147,46 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
   std::vector<VoxelKey> keys(voxels.size());
   for (size_t i = 0; i < voxels.size(); ++i) keys[i] = voxels[i].key;
   const std::vector<VoxelLabel> current = map_->ReadLabels(keys);
+  summary.select_ms = watch.ElapsedMs();
+  watch.Restart();
 
-  // 1. Which voxels the forest classifies now: never predicted, then stale, then in turn.
-  std::vector<size_t> fresh_order, stale, unseen;
+  // 1. Which voxels the forest classifies now: never predicted, then changed (colour or normal),
+  // then predicted by an older forest, then a few of the rest in turn.
+  const float min_normal_cos =
+      std::cos(options_.normal_change_deg * static_cast<float>(M_PI) / 180.0f);
+  std::vector<size_t> unseen, changed, stale, fresh;
+  // Each voxel's cache entry, looked up once (references into an unordered_map stay valid).
+  std::vector<CachedPosterior*> cached(voxels.size(), nullptr);
   for (size_t i = 0; i < voxels.size(); ++i) {
     if (current[i].provenance == Provenance::kUser) continue;
     const auto it = posteriors_.find(keys[i]);
+    if (it != posteriors_.end()) cached[i] = &it->second;
     if (it == posteriors_.end()) {
       unseen.push_back(i);
+    } else if ((it->second.rgb - voxels[i].rgb).cwiseAbs().maxCoeff() > options_.colour_change ||
+               it->second.normal_W.dot(voxels[i].normal_W) < min_normal_cos) {
+      changed.push_back(i);
     } else if (it->second.model_generation != model_generation_) {
       stale.push_back(i);
     } else {
-      fresh_order.push_back(i);
+      fresh.push_back(i);
     }
   }
   std::vector<size_t> predict;
   predict.reserve(options_.predict_budget);
-  for (const std::vector<size_t>* group : {&unseen, &stale}) {
+  for (const std::vector<size_t>* group : {&unseen, &changed, &stale}) {
     for (size_t i : *group) {
       if (predict.size() >= options_.predict_budget) break;
       predict.push_back(i);
     }
   }
-  for (size_t n = 0; n < fresh_order.size() && predict.size() < options_.predict_budget; ++n) {
-    predict.push_back(fresh_order[(rotation_ + n) % fresh_order.size()]);
+  summary.changed = std::min(changed.size(), predict.size() - std::min(predict.size(), unseen.size()));
+  const size_t refresh = std::min({options_.refresh_budget, fresh.size(),
+                                   options_.predict_budget - predict.size()});
+  for (size_t n = 0; n < refresh; ++n) {
+    predict.push_back(fresh[(rotation_ + n) % fresh.size()]);
   }
-  rotation_ += options_.predict_budget;
+  rotation_ += refresh;
   summary.predicted = predict.size();
   const int model_classes = model->num_classes();
   if (!predict.empty()) {
@@ -177,10 +195,14 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
     watch.Restart();
     const std::vector<float> posteriors = model->Predict(features.data(), predict.size());
     for (size_t n = 0; n < predict.size(); ++n) {
-      CachedPosterior& cached = posteriors_[keys[predict[n]]];
-      cached.model_generation = model_generation_;
-      cached.posterior.assign(posteriors.begin() + n * model_classes,
-                              posteriors.begin() + (n + 1) * model_classes);
+      const map::SurfaceVoxel& voxel = voxels[predict[n]];
+      CachedPosterior& entry = posteriors_[keys[predict[n]]];
+      entry.model_generation = model_generation_;
+      entry.rgb = voxel.rgb;
+      entry.normal_W = voxel.normal_W;
+      entry.posterior.assign(posteriors.begin() + n * model_classes,
+                             posteriors.begin() + (n + 1) * model_classes);
+      cached[predict[n]] = &entry;
     }
     summary.predict_ms = watch.ElapsedMs();
     watch.Restart();
@@ -206,16 +228,16 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
       ++summary.fixed;
       continue;
     }
-    const auto it = posteriors_.find(keys[i]);
-    if (it == posteriors_.end()) continue;
+    if (cached[i] == nullptr) continue;
     has_posterior[i] = true;
     float* row = &problem.unaries[i * num_classes];
     std::fill(row, row + num_classes, 0.0f);
-    std::copy(it->second.posterior.begin(), it->second.posterior.end(), row);
+    std::copy(cached[i]->posterior.begin(), cached[i]->posterior.end(), row);
   }
   if (!crf_.SetProblem(std::move(problem)).ok()) return summary;
   crf_.Iterate(options_.crf_iterations);
   summary.crf_ms = watch.ElapsedMs();
+  watch.Restart();
 
   // 3. Labels: predicted where the forest spoke, propagated where only the neighbours did.
   std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
@@ -231,7 +253,37 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
       labels.push_back({keys[i], {static_cast<ClassId>(best), Provenance::kPropagated}});
     }
   }
-  summary.written = map_->WriteLabels(labels);
+  if (options_.label_neighbours) {
+    // The 26 neighbours of each labelled voxel, where still unlabelled.
+    std::vector<VoxelKey> around;
+    std::vector<ClassId> around_class;
+    around.reserve(26 * labels.size());
+    around_class.reserve(26 * labels.size());
+    for (const auto& [key, label] : labels) {
+      for (int dz = -1; dz <= 1; ++dz) {
+        for (int dy = -1; dy <= 1; ++dy) {
+          for (int dx = -1; dx <= 1; ++dx) {
+            if (dx == 0 && dy == 0 && dz == 0) continue;
+            around.push_back({key.x + dx, key.y + dy, key.z + dz});
+            around_class.push_back(label.class_id);
+          }
+        }
+      }
+    }
+    const std::vector<VoxelLabel> around_labels = map_->ReadLabels(around);
+    const size_t own = labels.size();
+    for (size_t k = 0; k < around.size(); ++k) {
+      if (around_labels[k].provenance != Provenance::kNone) continue;
+      labels.push_back({around[k], {around_class[k], Provenance::kPropagated}});
+    }
+    // Neighbours first, so that a visible voxel predicted now keeps its own label.
+    map_->WriteLabels(std::span(labels).subspan(own));
+    summary.written = map_->WriteLabels(std::span(labels).first(own));
+  } else {
+    summary.written = map_->WriteLabels(labels);
+  }
+  summary.write_ms = watch.ElapsedMs();
+  summary.total_ms = total.ElapsedMs();
   return summary;
 }
 

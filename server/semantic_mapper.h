@@ -36,12 +36,26 @@ struct SemanticMapperOptions {
   // whose phase changes with every update).
   size_t crf_voxels = 40000;
   // Of those, voxels whose features are computed and classified per Update: first voxels never
-  // predicted, then those predicted by an older forest, then the rest in turn.
+  // predicted, then those whose colour or normal changed since (see below), then those predicted
+  // by an older forest, then (at most refresh_budget of them) the rest in turn.
   size_t predict_budget = 8000;
+  // Voxels re-predicted per Update although neither they nor the forest changed (their patch's
+  // neighbours may have: a surface seen first from afar fills in as the walk comes closer).
+  size_t refresh_budget = 1000;
+  // A voxel's cached posterior is stale when its fused colour moved by more than this (largest
+  // channel change, sRGB in [0, 1]) or its normal turned by more than normal_change_deg since its
+  // features were computed. Fusion nudges colours every frame; small drifts are not worth a VOP.
+  float colour_change = 0.05f;
+  float normal_change_deg = 15.0f;
   // Mean-field updates per Update (the marginals persist between views).
   int crf_iterations = 3;
   // A voxel without a forest posterior gets a propagated label when its marginal reaches this.
   float propagate_min_marginal = 0.6f;
+  // Labels written for visible voxels also go to their unlabelled 26 neighbours, as propagated
+  // labels: fusion moves the zero crossing by a voxel as views accumulate, and a surface voxel
+  // that no view's visibility test admitted (grazing, silhouettes) sits next to one that did;
+  // either then carries its neighbour's label until a view predicts it.
+  bool label_neighbours = true;
 
   // INVALID_ARGUMENT naming the first field out of range (sub-options included).
   Status Validate() const;
@@ -53,7 +67,10 @@ struct SemanticUpdateSummary {
   size_t predicted = 0;   // of those, classified by the forest in this update
   size_t fixed = 0;       // user-labelled (hard labels in the CRF)
   size_t written = 0;     // predicted/propagated labels written to the map
-  double features_ms = 0, predict_ms = 0, crf_ms = 0;
+  size_t changed = 0;     // of `predicted`, voxels whose colour or normal had changed
+  // Stage times: visible voxels and their labels, VOP features, forest, CRF (graph + updates),
+  // writing labels; total_ms is the whole call.
+  double select_ms = 0, features_ms = 0, predict_ms = 0, crf_ms = 0, write_ms = 0, total_ms = 0;
 };
 
 // NOT thread safe: one owner (the map service) serialises calls, and ApplyStroke()/Update() write
@@ -95,7 +112,8 @@ class SemanticMapper {
 
   struct CachedPosterior {
     uint64_t model_generation = 0;
-    std::vector<float> posterior;  // the model's num_classes() floats
+    Eigen::Vector3f rgb, normal_W;  // the voxel's when its features were computed
+    std::vector<float> posterior;   // the model's num_classes() floats
   };
 
   const SemanticMapperOptions options_;

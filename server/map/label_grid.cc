@@ -2,6 +2,7 @@
 // on the TSDF's transform), the surface voxels that features and the CRF work on (centre, normal
 // from the TSDF gradient, colour), and the colour grid as a SurfaceColourSource for VOP features.
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <unordered_set>
 
@@ -115,6 +116,32 @@ class FrustumTest {
     // A pixel where the depth image has no surface hides nothing.
     return !(d > 0) || std::abs(d - z) <= f_.depth_tolerance_m;
   }
+  // False when no voxel centre of the leaf at `origin` can pass Sees(): all eight corners of the
+  // box of its centres are nearer than min depth, or farther than max depth, or (all in front)
+  // project beyond one side of the image. The box's image is the hull of its corners' images.
+  bool MaySeeLeaf(const openvdb::Coord& origin, float voxel) const {
+    const PinholeCamera& cam = f_.camera;
+    int nearer = 0, farther = 0, left = 0, right = 0, above = 0, below = 0;
+    for (int corner = 0; corner < 8; ++corner) {
+      const Eigen::Vector3f p_W(
+          static_cast<float>(origin.x() + ((corner & 1) ? kLeafDim - 1 : 0)) * voxel,
+          static_cast<float>(origin.y() + ((corner & 2) ? kLeafDim - 1 : 0)) * voxel,
+          static_cast<float>(origin.z() + ((corner & 4) ? kLeafDim - 1 : 0)) * voxel);
+      const Eigen::Vector3f p_C = T_C_W_ * p_W;
+      const float z = p_C.z();
+      nearer += z < f_.min_depth_m;
+      farther += z > f_.max_depth_m;
+      if (z < f_.min_depth_m) continue;
+      const double u = cam.fx * p_C.x() / z + cam.cx, v = cam.fy * p_C.y() / z + cam.cy;
+      left += u < -0.5;
+      right += u >= cam.width - 0.5;
+      above += v < -0.5;
+      below += v >= cam.height - 0.5;
+    }
+    if (nearer == 8 || farther == 8) return false;
+    if (nearer > 0) return true;  // the box crosses the near plane: its image is unbounded
+    return left < 8 && right < 8 && above < 8 && below < 8;
+  }
 
  private:
   const ViewFrustum& f_;
@@ -129,6 +156,49 @@ class MapColourSource : public semantics::SurfaceColourSource {
   bool ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rgb) const override {
     // An unregistered accessor per call: no shared state between threads, no registration cost.
     ColourGrid::ConstUnsafeAccessor acc(grid_.tree());
+    return Lookup(acc, p_W, rgb);
+  }
+  // One accessor for the whole batch: the points of a VOP patch mostly share a leaf, whose path
+  // the accessor caches.
+  void ColoursAt(std::span<const Eigen::Vector3f> points_W, Eigen::Vector3f* rgb,
+                 bool* found) const override {
+    ColourGrid::ConstUnsafeAccessor acc(grid_.tree());
+    for (size_t i = 0; i < points_W.size(); ++i) found[i] = Lookup(acc, points_W[i], &rgb[i]);
+  }
+  // Nearest-voxel colours are 8 bits a channel, and a voxel's colour is sampled by the patches of
+  // all its neighbours: a per-thread memo of RgbToLab by packed colour (direct-mapped) saves most
+  // conversions and gives the same bits.
+  void LabsAt(std::span<const Eigen::Vector3f> points_W, Eigen::Vector3f* lab,
+              bool* found) const override {
+    if (trilinear_) {
+      SurfaceColourSource::LabsAt(points_W, lab, found);
+      return;
+    }
+    constexpr size_t kMemo = size_t{1} << 14;
+    struct Memo {
+      std::array<int32_t, kMemo> packed;
+      std::array<Eigen::Vector3f, kMemo> lab;
+      Memo() { packed.fill(-1); }
+    };
+    thread_local Memo memo;
+    ColourGrid::ConstUnsafeAccessor acc(grid_.tree());
+    for (size_t i = 0; i < points_W.size(); ++i) {
+      int32_t packed;
+      found[i] = acc.probeValue(NearestCoord(points_W[i], inv_voxel_), packed);
+      if (!found[i]) continue;
+      const size_t slot = (static_cast<uint32_t>(packed) * 2654435761u >> 18) & (kMemo - 1);
+      if (memo.packed[slot] != packed) {
+        memo.packed[slot] = packed;
+        memo.lab[slot] = semantics::RgbToLab(
+            Eigen::Vector3f(UnpackR(packed), UnpackG(packed), UnpackB(packed)) / 255.0f);
+      }
+      lab[i] = memo.lab[slot];
+    }
+  }
+
+ private:
+  bool Lookup(ColourGrid::ConstUnsafeAccessor& acc, const Eigen::Vector3f& p_W,
+              Eigen::Vector3f* rgb) const {
     int32_t packed;
     if (!trilinear_) {
       if (!acc.probeValue(NearestCoord(p_W, inv_voxel_), packed)) return false;
@@ -154,7 +224,6 @@ class MapColourSource : public semantics::SurfaceColourSource {
     return true;
   }
 
- private:
   const ColourGrid& grid_;
   const float inv_voxel_;
   const bool trilinear_;
@@ -172,7 +241,7 @@ std::vector<SurfaceVoxel> TsdfMap::SurfaceVoxels(size_t max_count,
   const float band = 0.5f * voxel;
   std::optional<FrustumTest> test;
   if (frustum) test.emplace(*frustum);
-  // Leaves whose bounding sphere is outside the frustum's depth range or image are skipped whole.
+  // Leaves whose box of voxel centres is outside the frustum's depth range or image are skipped whole.
   std::vector<std::vector<SurfaceVoxel>> per_leaf(leaf_keys.size());
   grids_->arena->execute([&] {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaf_keys.size(), 16),
@@ -182,6 +251,7 @@ std::vector<SurfaceVoxel> TsdfMap::SurfaceVoxels(size_t max_count,
       WeightGrid::ConstUnsafeAccessor weight_acc(grids_->weight->tree());
       for (size_t i = range.begin(); i != range.end(); ++i) {
         const openvdb::Coord origin = LeafOriginFromKey(leaf_keys[i]);
+        if (test && !test->MaySeeLeaf(origin, voxel)) continue;
         const TsdfLeaf* tsdf_leaf = tsdf_acc.probeConstLeaf(origin);
         const WeightLeaf* weight_leaf = weight_acc.probeConstLeaf(origin);
         if (tsdf_leaf == nullptr || weight_leaf == nullptr) continue;

@@ -1,6 +1,7 @@
 #include "server/semantics/mean_field.h"
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cmath>
 #include <type_traits>
@@ -203,77 +204,119 @@ void MeanFieldCrf::BuildNeighbours() {
     sorted[i] = {CellCode(c.x(), c.y(), c.z()), static_cast<uint32_t>(i)};
   }
   std::sort(sorted.begin(), sorted.end());
-  std::unordered_map<uint64_t, std::pair<uint32_t, uint32_t>> cells;
-  cells.reserve(n / 8 + 1);
+  struct Cell {
+    uint32_t begin, end;  // range in `sorted`
+  };
+  std::vector<Cell> cell_list;
+  std::unordered_map<uint64_t, uint32_t> cells;  // cell code → index in cell_list
+  cells.reserve(n / 4 + 1);
   for (size_t b = 0; b < n;) {
     size_t e = b + 1;
     while (e < n && sorted[e].first == sorted[b].first) ++e;
-    cells.emplace(sorted[b].first, std::make_pair(static_cast<uint32_t>(b), static_cast<uint32_t>(e)));
+    cells.emplace(sorted[b].first, static_cast<uint32_t>(cell_list.size()));
+    cell_list.push_back({static_cast<uint32_t>(b), static_cast<uint32_t>(e)});
     b = e;
   }
 
+  // The appearance kernel's exponent is the squared distance between scaled 9-vectors
+  // (position, colour, normal), so one pass over the candidates computes it.
   const float r2 = options_.radius_m * options_.radius_m;
-  const float inv_p = 1.0f / (2 * options_.position_sigma_m * options_.position_sigma_m);
-  const float inv_c = 1.0f / (2 * options_.colour_sigma * options_.colour_sigma);
-  const float inv_n = 1.0f / (2 * options_.normal_sigma * options_.normal_sigma);
+  const float sp = std::sqrt(1.0f / (2 * options_.position_sigma_m * options_.position_sigma_m));
+  const float sc = std::sqrt(1.0f / (2 * options_.colour_sigma * options_.colour_sigma));
+  const float sn = std::sqrt(1.0f / (2 * options_.normal_sigma * options_.normal_sigma));
   const float inv_s = 1.0f / (2 * options_.smoothness_sigma_m * options_.smoothness_sigma_m);
-  // Chunks build their part of the graph in parallel, then are joined in order.
-  const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, n / 256));
+  struct alignas(16) Point {
+    float x[3];   // position (m), for the radius and the smoothness kernel
+    float f[9];   // scaled position, colour, normal
+  };
+  std::vector<Point> points(n);  // in `sorted` order, so that a cell's voxels are contiguous
+  for (size_t s = 0; s < n; ++s) {
+    const uint32_t i = sorted[s].second;
+    Point& q = points[s];
+    for (int a = 0; a < 3; ++a) {
+      q.x[a] = p[i][a];
+      q.f[a] = sp * p[i][a];
+      q.f[3 + a] = sc * problem_.colours[i][a];
+      q.f[6 + a] = sn * problem_.normals_W[i][a];
+    }
+  }
+  const float appearance = options_.appearance_weight, smoothness = options_.smoothness_weight;
+  const bool smooth = smoothness > 0;
+
+  // Parallel over cells: each looks up its 27 neighbour cells once and pairs its voxels with
+  // theirs. Edges go to per-chunk lists in `sorted` order, then into CSR in voxel order.
+  std::vector<uint32_t> counts(n, 0);       // per voxel (original index)
+  std::vector<uint64_t> first_edge(n, 0);   // per voxel: where its edges start in its chunk
+  std::vector<uint32_t> chunk_of(n, 0);
+  const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, cell_list.size() / 64));
   struct Part {
-    std::vector<uint32_t> counts, neighbours;
+    std::vector<uint32_t> neighbours;
     std::vector<float> weights;
   };
   std::vector<Part> parts(chunks);
   tbb::parallel_for(size_t{0}, chunks, [&](size_t chunk) {
     Part& part = parts[chunk];
-    const size_t begin = n * chunk / chunks, end = n * (chunk + 1) / chunks;
-    part.counts.reserve(end - begin);
-    for (size_t i = begin; i < end; ++i) {
-      const Eigen::Vector3i c = cell_of(p[i]);
-      uint32_t count = 0;
+    const size_t begin = cell_list.size() * chunk / chunks;
+    const size_t end = cell_list.size() * (chunk + 1) / chunks;
+    std::array<Cell, 27> near;
+    for (size_t ci = begin; ci < end; ++ci) {
+      const Cell& own = cell_list[ci];
+      const Eigen::Vector3i c = cell_of(p[sorted[own.begin].second]);
+      int near_count = 0;
       for (int dz = -1; dz <= 1; ++dz) {
         for (int dy = -1; dy <= 1; ++dy) {
           for (int dx = -1; dx <= 1; ++dx) {
             const auto it = cells.find(CellCode(c.x() + dx, c.y() + dy, c.z() + dz));
-            if (it == cells.end()) continue;
-            for (uint32_t s = it->second.first; s < it->second.second; ++s) {
-              const uint32_t j = sorted[s].second;
-              if (j == i) continue;
-              const float d2 = (p[i] - p[j]).squaredNorm();
-              if (d2 > r2) continue;
-              const float dc2 = (problem_.colours[i] - problem_.colours[j]).squaredNorm();
-              const float dn2 = (problem_.normals_W[i] - problem_.normals_W[j]).squaredNorm();
-              const float w =
-                  options_.appearance_weight * std::exp(-d2 * inv_p - dc2 * inv_c - dn2 * inv_n) +
-                  options_.smoothness_weight * std::exp(-d2 * inv_s);
-              if (w < kMinKernel) continue;
-              part.neighbours.push_back(j);
-              part.weights.push_back(w);
-              ++count;
-            }
+            if (it != cells.end()) near[near_count++] = cell_list[it->second];
           }
         }
       }
-      part.counts.push_back(count);
+      for (uint32_t s = own.begin; s < own.end; ++s) {
+        const uint32_t i = sorted[s].second;
+        const Point& a = points[s];
+        first_edge[i] = part.neighbours.size();
+        chunk_of[i] = static_cast<uint32_t>(chunk);
+        uint32_t count = 0;
+        for (int k = 0; k < near_count; ++k) {
+          for (uint32_t t = near[k].begin; t < near[k].end; ++t) {
+            if (t == s) continue;
+            const Point& b = points[t];
+            const float ex = a.x[0] - b.x[0], ey = a.x[1] - b.x[1], ez = a.x[2] - b.x[2];
+            const float d2 = ex * ex + ey * ey + ez * ez;
+            if (d2 > r2) continue;
+            float e = 0;
+            for (int m = 0; m < 9; ++m) {
+              const float d = a.f[m] - b.f[m];
+              e += d * d;
+            }
+            float w = appearance * FastExp(-e);
+            if (smooth) w += smoothness * FastExp(-d2 * inv_s);
+            if (w < kMinKernel) continue;
+            part.neighbours.push_back(sorted[t].second);
+            part.weights.push_back(w);
+            ++count;
+          }
+        }
+        counts[i] = count;
+      }
     }
   });
   offsets_.assign(n + 1, 0);
-  size_t edges = 0, i = 0;
-  for (const Part& part : parts) {
-    for (const uint32_t count : part.counts) {
-      offsets_[i++] = static_cast<uint32_t>(edges);
-      edges += count;
-    }
+  size_t edges = 0;
+  for (size_t i = 0; i < n; ++i) {
+    offsets_[i] = static_cast<uint32_t>(edges);
+    edges += counts[i];
   }
   offsets_[n] = static_cast<uint32_t>(edges);
-  neighbours_.clear();
-  weights_.clear();
-  neighbours_.reserve(edges);
-  weights_.reserve(edges);
-  for (Part& part : parts) {
-    neighbours_.insert(neighbours_.end(), part.neighbours.begin(), part.neighbours.end());
-    weights_.insert(weights_.end(), part.weights.begin(), part.weights.end());
-  }
+  neighbours_.resize(edges);
+  weights_.resize(edges);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096), [&](const auto& range) {
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const Part& part = parts[chunk_of[i]];
+      std::copy_n(part.neighbours.data() + first_edge[i], counts[i], neighbours_.data() + offsets_[i]);
+      std::copy_n(part.weights.data() + first_edge[i], counts[i], weights_.data() + offsets_[i]);
+    }
+  });
 }
 
 void MeanFieldCrf::Iterate(int iterations) {

@@ -46,6 +46,8 @@ Status Validate(const StreamingForestOptions& o) {
   if (o.min_examples_to_split < 2) return OutOfRange("min_examples_to_split", "≥ 2");
   if (o.min_child_examples < 1) return OutOfRange("min_child_examples", "≥ 1");
   if (!(o.min_gain_bits >= 0)) return OutOfRange("min_gain_bits", "≥ 0");
+  if (o.tail_features < 0) return OutOfRange("tail_features", "≥ 0");
+  if (!(o.tail_share >= 0 && o.tail_share <= 1)) return OutOfRange("tail_share", "in [0, 1]");
   return Status::Ok();
 }
 
@@ -397,8 +399,14 @@ bool StreamingForest::TrySplit(int tree_index, int node_index, const std::vector
   int best_feature = -1;
   float best_threshold = 0;
   const size_t min_child = static_cast<size_t>(options_.min_child_examples);
+  const int tail = std::min(options_.tail_features, feature_dim_);
+  const int tail_candidates =
+      tail > 0 ? static_cast<int>(std::lround(options_.tail_share * options_.candidate_splits)) : 0;
   for (int s = 0; s < options_.candidate_splits; ++s) {
-    const int feature = static_cast<int>(tree.rng() % static_cast<uint64_t>(feature_dim_));
+    const bool from_tail = s < tail_candidates;
+    const int feature =
+        from_tail ? feature_dim_ - tail + static_cast<int>(tree.rng() % static_cast<uint64_t>(tail))
+                  : static_cast<int>(tree.rng() % static_cast<uint64_t>(feature_dim_));
     const float a = rows[tree.rng() % n][feature], b = rows[tree.rng() % n][feature];
     if (a == b) continue;
     const float threshold = 0.5f * (a + b);

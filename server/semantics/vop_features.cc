@@ -1,8 +1,12 @@
 #include "server/semantics/vop_features.h"
 
 #include <algorithm>
+#include <array>
+#include <bit>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <memory>
 #include <numbers>
 #include <vector>
 
@@ -13,14 +17,44 @@
 namespace paintbrush::semantics {
 namespace {
 
+// The sRGB transfer curve sampled at 1024 segments over [0, 1], interpolated linearly: within
+// 1e-6 of the exact curve and far cheaper than pow() (a VOP converts ~340 colours).
+constexpr int kSrgbSegments = 1024;
+float ExactSrgbToLinear(double c) {
+  return static_cast<float>(c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4));
+}
+const std::array<float, kSrgbSegments + 2>& SrgbTable() {
+  static const std::array<float, kSrgbSegments + 2> table = [] {
+    std::array<float, kSrgbSegments + 2> t{};
+    for (int i = 0; i <= kSrgbSegments; ++i) t[i] = ExactSrgbToLinear(double(i) / kSrgbSegments);
+    t[kSrgbSegments + 1] = t[kSrgbSegments];  // so that c = 1 may read one past its segment
+    return t;
+  }();
+  return table;
+}
 float SrgbToLinear(float c) {
   c = std::clamp(c, 0.0f, 1.0f);
-  return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f);
+  const float x = c * kSrgbSegments;
+  const int i = static_cast<int>(x);
+  const float f = x - static_cast<float>(i);
+  const std::array<float, kSrgbSegments + 2>& t = SrgbTable();
+  return t[i] + f * (t[i + 1] - t[i]);
+}
+
+// Cube root of t > 0: a bit-level first guess (within ~5 %) and two Halley steps (cubic
+// convergence: ~1e-4, then float precision).
+float CubeRoot(float t) {
+  float y = std::bit_cast<float>(std::bit_cast<uint32_t>(t) / 3 + 709921077u);
+  for (int step = 0; step < 2; ++step) {
+    const float y3 = y * y * y;
+    y *= (y3 + 2 * t) / (2 * y3 + t);
+  }
+  return y;
 }
 
 float LabF(float t) {
   constexpr float kDelta = 6.0f / 29.0f;
-  return t > kDelta * kDelta * kDelta ? std::cbrt(t) : t / (3 * kDelta * kDelta) + 4.0f / 29.0f;
+  return t > kDelta * kDelta * kDelta ? CubeRoot(t) : t / (3 * kDelta * kDelta) + 4.0f / 29.0f;
 }
 
 // A tangent basis of the plane with normal n, from the world axis least aligned with n.
@@ -35,24 +69,53 @@ void TangentBasis(const Eigen::Vector3f& n, Eigen::Vector3f* t1, Eigen::Vector3f
   *t2 = n.cross(*t1);
 }
 
-// Lab colours of the patch in the frame (t1, t2) into `lab` (size² samples).
+// Lab colours of the patch in the frame (t1, t2) into `lab` (size² samples), looked up in one
+// LabsAt call.
 void SamplePatch(const SurfaceColourSource& source, const Eigen::Vector3f& centre,
                  const Eigen::Vector3f& t1, const Eigen::Vector3f& t2, const VopOptions& options,
                  Eigen::Vector3f* lab) {
   const int size = options.patch_size, half = size / 2;
-  std::vector<bool> found(static_cast<size_t>(size) * size);
-  Eigen::Vector3f rgb;
-  Eigen::Vector3f centre_lab = Eigen::Vector3f::Zero();
-  if (source.ColourAt(centre, &rgb)) centre_lab = RgbToLab(rgb);
+  const size_t samples = static_cast<size_t>(size) * size;
+  // Per-thread buffers: ComputeVops runs this on the TBB workers, thousands of times.
+  thread_local std::vector<Eigen::Vector3f> points, rgb;
+  thread_local std::unique_ptr<bool[]> found;
+  thread_local size_t found_capacity = 0;
+  points.resize(samples + 1);
+  rgb.resize(samples + 1);
+  if (found_capacity < samples + 1) {
+    found = std::make_unique<bool[]>(samples + 1);
+    found_capacity = samples + 1;
+  }
+  points[0] = centre;
   for (int v = 0; v < size; ++v) {
     for (int u = 0; u < size; ++u) {
-      const Eigen::Vector3f p = centre + options.sample_spacing_m *
-                                             (static_cast<float>(u - half) * t1 +
-                                              static_cast<float>(v - half) * t2);
-      const size_t i = static_cast<size_t>(v) * size + u;
-      lab[i] = source.ColourAt(p, &rgb) ? RgbToLab(rgb) : centre_lab;
+      points[1 + static_cast<size_t>(v) * size + u] =
+          centre + options.sample_spacing_m * (static_cast<float>(u - half) * t1 +
+                                               static_cast<float>(v - half) * t2);
     }
   }
+  source.LabsAt(points, rgb.data(), found.get());
+  const Eigen::Vector3f centre_lab = found[0] ? rgb[0] : Eigen::Vector3f::Zero();
+  for (size_t i = 0; i < samples; ++i) lab[i] = found[1 + i] ? rgb[1 + i] : centre_lab;
+}
+
+// Gaussian weights of the gradient positions of a patch (row-major, size²), per patch size.
+const std::vector<float>& GradientWeights(int size) {
+  thread_local int cached_size = -1;
+  thread_local std::vector<float> weights;
+  if (cached_size != size) {
+    const float sigma = 0.5f * static_cast<float>(size / 2);
+    weights.resize(static_cast<size_t>(size) * size);
+    for (int v = 0; v < size; ++v) {
+      for (int u = 0; u < size; ++u) {
+        const float du = static_cast<float>(u - size / 2), dv = static_cast<float>(v - size / 2);
+        weights[static_cast<size_t>(v) * size + u] =
+            std::exp(-(du * du + dv * dv) / (2 * sigma * sigma));
+      }
+    }
+    cached_size = size;
+  }
+  return weights;
 }
 
 // Angle (radians, in the (t1, t2) frame) of the dominant gradient of L over the patch: the peak
@@ -61,23 +124,23 @@ void SamplePatch(const SurfaceColourSource& source, const Eigen::Vector3f& centr
 // is only as precise as its bins). 0 for a patch without gradient.
 float DominantDirection(const Eigen::Vector3f* lab, const VopOptions& options) {
   const int size = options.patch_size, bins = options.orientation_bins;
-  const float sigma = 0.5f * static_cast<float>(size / 2);
+  const std::vector<float>& weights = GradientWeights(size);
   constexpr float kTwoPi = 2 * std::numbers::pi_v<float>;
   struct Gradient {
     float gx, gy, weight;
     int bin;
   };
-  std::vector<Gradient> gradients;
-  gradients.reserve(static_cast<size_t>(size) * size);
-  std::vector<double> histogram(bins, 0.0);
+  thread_local std::vector<Gradient> gradients;
+  thread_local std::vector<double> histogram;
+  gradients.clear();
+  histogram.assign(bins, 0.0);
   const auto L = [&](int u, int v) { return lab[static_cast<size_t>(v) * size + u].x(); };
   for (int v = 1; v + 1 < size; ++v) {
     for (int u = 1; u + 1 < size; ++u) {
       const float gx = L(u + 1, v) - L(u - 1, v), gy = L(u, v + 1) - L(u, v - 1);
       const float magnitude = std::hypot(gx, gy);
       if (magnitude < 1e-3f) continue;
-      const float du = static_cast<float>(u - size / 2), dv = static_cast<float>(v - size / 2);
-      const float weight = std::exp(-(du * du + dv * dv) / (2 * sigma * sigma));
+      const float weight = weights[static_cast<size_t>(v) * size + u];
       float angle = std::atan2(gy, gx);
       if (angle < 0) angle += kTwoPi;
       const int bin = std::min(bins - 1, static_cast<int>(angle / kTwoPi * static_cast<float>(bins)));
@@ -110,10 +173,59 @@ Eigen::Vector3f RgbToLab(const Eigen::Vector3f& rgb) {
   return {116.0f * fy - 16.0f, 500.0f * (fx - fy), 200.0f * (fy - fz)};
 }
 
+void SurfaceColourSource::LabsAt(std::span<const Eigen::Vector3f> points_W, Eigen::Vector3f* lab,
+                                 bool* found) const {
+  ColoursAt(points_W, lab, found);
+  for (size_t i = 0; i < points_W.size(); ++i) {
+    if (found[i]) lab[i] = RgbToLab(lab[i]);
+  }
+}
+
+void SurfaceColourSource::ColoursAt(std::span<const Eigen::Vector3f> points_W,
+                                    Eigen::Vector3f* rgb, bool* found) const {
+  for (size_t i = 0; i < points_W.size(); ++i) found[i] = ColourAt(points_W[i], &rgb[i]);
+}
+
+const VoxelColourSource::Slot* VoxelColourSource::Find(const VoxelKey& key) const {
+  if (slots_.empty()) return nullptr;
+  const size_t mask = slots_.size() - 1;
+  for (size_t i = VoxelKeyHash{}(key) & mask;; i = (i + 1) & mask) {
+    const Slot& slot = slots_[i];
+    if (!slot.used) return nullptr;
+    if (slot.key == key) return &slot;
+  }
+}
+
+void VoxelColourSource::Grow() {
+  std::vector<Slot> old = std::move(slots_);
+  slots_.assign(std::max<size_t>(64, 2 * old.size()), Slot{});
+  size_ = 0;
+  for (const Slot& slot : old) {
+    if (slot.used) Set(slot.key, slot.rgb);
+  }
+}
+
+void VoxelColourSource::Set(const VoxelKey& key, const Eigen::Vector3f& rgb) {
+  if (2 * (size_ + 1) > slots_.size()) Grow();
+  const size_t mask = slots_.size() - 1;
+  for (size_t i = VoxelKeyHash{}(key) & mask;; i = (i + 1) & mask) {
+    Slot& slot = slots_[i];
+    if (!slot.used) {
+      slot = {key, rgb, true};
+      ++size_;
+      return;
+    }
+    if (slot.key == key) {
+      slot.rgb = rgb;
+      return;
+    }
+  }
+}
+
 bool VoxelColourSource::ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rgb) const {
   const VoxelKey key = VoxelKeyAt(p_W, voxel_size_m_);
-  if (const auto it = colours_.find(key); it != colours_.end()) {
-    *rgb = it->second;
+  if (const Slot* slot = Find(key)) {
+    *rgb = slot->rgb;
     return true;
   }
   // Nearest voxel centre among the 26 neighbours (first in x, y, z order on ties).
@@ -122,12 +234,12 @@ bool VoxelColourSource::ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rg
     for (int dy = -1; dy <= 1; ++dy) {
       for (int dx = -1; dx <= 1; ++dx) {
         const VoxelKey n{key.x + dx, key.y + dy, key.z + dz};
-        const auto it = colours_.find(n);
-        if (it == colours_.end()) continue;
+        const Slot* slot = Find(n);
+        if (slot == nullptr) continue;
         const float d = (VoxelCentre(n, voxel_size_m_) - p_W).squaredNorm();
         if (d < best) {
           best = d;
-          *rgb = it->second;
+          *rgb = slot->rgb;
         }
       }
     }
@@ -162,7 +274,8 @@ void ComputeVop(const SurfaceColourSource& source, const SurfacePoint& point,
   n = n.squaredNorm() > 0 ? n.normalized() : Eigen::Vector3f(options.up_W.normalized());
   Eigen::Vector3f t1, t2;
   TangentBasis(n, &t1, &t2);
-  std::vector<Eigen::Vector3f> lab(samples);
+  thread_local std::vector<Eigen::Vector3f> lab;
+  lab.resize(samples);
   SamplePatch(source, point.position_W, t1, t2, options, lab.data());
   // Rotate the frame to the dominant direction and sample again (rather than resampling the first
   // patch, which would blur it).

@@ -9,6 +9,7 @@
 #include <cstddef>
 #include <span>
 #include <unordered_map>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -24,21 +25,41 @@ class SurfaceColourSource {
   virtual ~SurfaceColourSource() = default;
   // sRGB colour in [0, 1]³ of the surface nearest p_W, or false where there is no surface nearby.
   virtual bool ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rgb) const = 0;
+  // ColourAt for each of `points_W` (rgb[i], found[i]): what ComputeVop calls, once per patch, so
+  // that a source can keep lookup state (e.g. a grid accessor's cached path) across the points of
+  // one call. Must give what ColourAt gives point by point; the default does exactly that.
+  virtual void ColoursAt(std::span<const Eigen::Vector3f> points_W, Eigen::Vector3f* rgb,
+                         bool* found) const;
+  // RgbToLab of what ColoursAt gives (lab[i] untouched where found[i] is false): what VOP
+  // patches sample. The default converts ColoursAt's colours; a source of few distinct colours
+  // (8 bits a channel) may memoise the conversion, as long as the bits are RgbToLab's.
+  virtual void LabsAt(std::span<const Eigen::Vector3f> points_W, Eigen::Vector3f* lab,
+                      bool* found) const;
 };
 
 // Surface colours stored per voxel (e.g. copied out of the map's colour grid); a point takes the
-// colour of its voxel, or of the nearest coloured voxel in the 3×3×3 around it. Thread safe for
-// concurrent ColourAt once filled.
+// colour of its voxel, or of the nearest coloured voxel in the 3×3×3 around it. An open-addressing
+// table (linear probing), since a VOP looks up hundreds of voxels. Set() is NOT thread safe;
+// concurrent ColourAt/ColoursAt are, once filled.
 class VoxelColourSource : public SurfaceColourSource {
  public:
   explicit VoxelColourSource(float voxel_size_m) : voxel_size_m_(voxel_size_m) {}
-  void Set(const VoxelKey& key, const Eigen::Vector3f& rgb) { colours_[key] = rgb; }
+  void Set(const VoxelKey& key, const Eigen::Vector3f& rgb);
   bool ColourAt(const Eigen::Vector3f& p_W, Eigen::Vector3f* rgb) const override;
-  size_t size() const { return colours_.size(); }
+  size_t size() const { return size_; }
 
  private:
+  struct Slot {
+    VoxelKey key;
+    Eigen::Vector3f rgb;
+    bool used = false;
+  };
+  const Slot* Find(const VoxelKey& key) const;
+  void Grow();
+
   const float voxel_size_m_;
-  std::unordered_map<VoxelKey, Eigen::Vector3f, VoxelKeyHash> colours_;
+  std::vector<Slot> slots_;  // capacity a power of two, at most half full
+  size_t size_ = 0;
 };
 
 struct VopOptions {

@@ -139,11 +139,13 @@ Result<Metrics> RunSemanticsBench(const SuiteOptions& options) {
     labels.push_back(v.label);
   }
   std::vector<float> features(points.size() * dim);
-  std::vector<double> vop_ms;
+  std::vector<double> vop_ms, vop_cpu_ms;
   for (int r = 0; r < 3; ++r) {
+    const double cpu = ProcessCpuMs();
     Stopwatch watch;
     semantics::ComputeVops(colours, std::span(points).first(kPredict), vop, features.data());
     vop_ms.push_back(watch.ElapsedMs());
+    vop_cpu_ms.push_back(ProcessCpuMs() - cpu);
   }
   semantics::ComputeVops(colours, std::span(points).subspan(kPredict), vop,
                          features.data() + kPredict * dim);
@@ -240,11 +242,13 @@ Result<Metrics> RunSemanticsBench(const SuiteOptions& options) {
     }
   }
   semantics::MeanFieldCrf crf;
-  std::vector<double> build_ms, meanfield_ms;
+  std::vector<double> build_ms, build_cpu_ms, meanfield_ms;
   for (int r = 0; r < 3; ++r) {
+    const double cpu = ProcessCpuMs();
     Stopwatch watch;
     if (Status s = crf.SetProblem(problem); !s.ok()) return s;
     build_ms.push_back(watch.ElapsedMs());
+    build_cpu_ms.push_back(ProcessCpuMs() - cpu);
   }
   std::vector<double> meanfield_cpu_ms;
   for (int r = 0; r < repeat; ++r) {
@@ -282,12 +286,14 @@ Result<Metrics> RunSemanticsBench(const SuiteOptions& options) {
       {"forest_nodes", static_cast<double>(nodes)},
       {"forest_heldout_accuracy", forest_accuracy},
       {"vop_ms_8192", Median(vop_ms)},
+      {"vop_cpu_ms_8192", Median(vop_cpu_ms)},
       {"feature_dim", static_cast<double>(dim)},
       {"meanfield_ms", Median(meanfield_ms)},
       {"meanfield_ms_min", Fastest(meanfield_ms)},
       {"meanfield_cpu_ms", Median(meanfield_cpu_ms)},
       {"meanfield_ms_p95", Summarise(meanfield_ms).p95_ms},
       {"meanfield_build_ms", Median(build_ms)},
+      {"meanfield_build_cpu_ms", Median(build_cpu_ms)},
       {"meanfield_voxels", static_cast<double>(street.size())},
       {"meanfield_edges", static_cast<double>(crf.num_edges())},
       {"meanfield_accuracy", static_cast<double>(crf_correct) / street.size()},

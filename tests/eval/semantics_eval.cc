@@ -1,8 +1,10 @@
-// Eval suite "semantics": the Semantic Paintbrush protocol on the simulated street. Walk the first
-// 40 s of the street fusing every 2nd frame (320×240), paint strokes on a few instances of each
-// class (simulated from ground truth: brush points on pixels whose whole brush disc is of one
-// class and one object), train the forest in the background, then continue the walk in test mode
-// (frozen forest + CRF label the map) for 20 s and compare with the exact ground truth:
+// Eval suite "semantics": the Semantic Paintbrush protocol on the simulated street. Walk the street
+// fusing every 2nd frame (320×240) and paint strokes on a few instances of each class as they come
+// into view (simulated from ground truth: brush points on pixels whose whole brush disc is of one
+// class and one object), training the forest in the background; once the walk is 40 s old and
+// every class has been painted on at least 3 instances (or after 90 s), switch to test mode
+// (frozen forest + CRF label the map) for the rest of the loop (the walk is ~2.2 min) and compare
+// with the exact ground truth:
 //  - acc3d_<class>: surface voxels seen in the test frames within the map's range (20 m), ground
 //    truth by majority vote of the frames' class images at the voxel's projection (where the
 //    voxel is the visible surface);
@@ -10,11 +12,14 @@
 //  - acc2d_<class>: label views (raycast + label grid) of the test frames against the class images;
 //    an unlabelled surface pixel counts as wrong;
 //  - stroke_voxel_percent: user-labelled voxels as a share of all labelled voxels.
+#include <time.h>
+
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <optional>
 #include <random>
 #include <string>
 #include <vector>
@@ -32,14 +37,25 @@ namespace {
 
 namespace sim = client::sim;
 
-constexpr int kFrameStep = 2;         // every 2nd frame of the 15 Hz walk
-constexpr uint64_t kTrainFrames = 600;  // 40 s of walk (~54 m) fused and painted
-constexpr uint64_t kTestFrames = 300;   // the next 20 s, in test mode
-constexpr int kPaintEvery = 10;        // a paint session every 10 frames of the training walk
+constexpr int kFrameStep = 2;             // every 2nd frame of the 15 Hz walk
+constexpr uint64_t kMinTrainFrames = 600;  // at least 40 s of walk (~54 m) fused and painted
+constexpr uint64_t kMaxTrainFrames = 1350; // at most 90 s, even if a class is still missing
+constexpr int kPaintEvery = 10;        // frames between two paint sessions of one class
 constexpr int kInstancesPerClass = 8;  // paint sessions per class (distinct objects where known)
+constexpr int kMinInstancesPerClass = 3;  // training goes on until every class has this many
 constexpr int kPointsPerInstance = 5;
 constexpr float kBrushRadiusM = 0.1f;  // a brush of 0.2 m
+// Where no 0.2 m disc fits on a fresh instance (a strip of grass seen down an alley, a bin from
+// afar), the helper paints with a finer brush.
+constexpr float kFineBrushRadiusM = 0.05f;
 constexpr int kGtEvery = 2;            // test frames kept for the 3D ground truth: every 2nd
+
+// CPU time of the whole process (every thread), ms.
+double ProcessCpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) * 1e-6;
+}
 
 struct EvalClass {
   uint8_t sim_id;
@@ -82,6 +98,53 @@ RenderedFrame Render(const sim::StreetSimulator& simulator, uint64_t i) {
   return out;
 }
 
+// Walk frame i seen from another pose: the helper turning, or stepping aside, to look at something.
+RenderedFrame RenderFrom(const sim::StreetSimulator& simulator, uint64_t i,
+                         const Eigen::Isometry3d& T_W_C) {
+  RenderedFrame out;
+  out.rgbd.frame_index = i;
+  out.rgbd.stamp_ns = simulator.FrameStampNs(i);
+  out.rgbd.camera = simulator.rig().camera();
+  out.rgbd.T_W_C = T_W_C;
+  out.truth = simulator.world().Render(out.rgbd.camera, T_W_C, {.colour = true, .ir = false});
+  out.rgbd.depth_m = out.truth.depth_m;
+  out.rgbd.colour_bgr = out.truth.colour_bgr;
+  return out;
+}
+
+// The camera at eye_W looking at target_W, level (camera x right, y down, z forward; world z up).
+Eigen::Isometry3d LookAt(const Eigen::Vector3d& eye_W, const Eigen::Vector3d& target_W) {
+  const Eigen::Vector3d z = (target_W - eye_W).normalized();
+  const Eigen::Vector3d x = z.cross(Eigen::Vector3d::UnitZ()).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+  T_W_C.linear().col(0) = x;
+  T_W_C.linear().col(1) = y;
+  T_W_C.linear().col(2) = z;
+  T_W_C.translation() = eye_W;
+  return T_W_C;
+}
+
+// Where the view glimpses a class: the mean of its surface points 1–16 m away, if it covers at
+// least 20 pixels.
+std::optional<Eigen::Vector3d> GlimpsedAt(const RenderedFrame& frame, uint8_t sim_class) {
+  const sim::ViewRender& t = frame.truth;
+  const PinholeCamera& cam = frame.rgbd.camera;
+  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+  int count = 0;
+  for (int v = 0; v < cam.height; ++v) {
+    for (int u = 0; u < cam.width; ++u) {
+      if (t.class_id.at<uint8_t>(v, u) != sim_class) continue;
+      const float d = t.depth_m.at<float>(v, u);
+      if (!(d >= 1.0f && d <= 16.0f)) continue;
+      sum += frame.rgbd.T_W_C * cam.Unproject(u, v, d);
+      ++count;
+    }
+  }
+  if (count < 20) return std::nullopt;
+  return sum / count;
+}
+
 // The object (or, for surfaces of no object, the primitive) seen at a pixel.
 int InstanceAt(const sim::World& world, const sim::ViewRender& truth, int u, int v) {
   const int surface = truth.surface_id.at<uint16_t>(v, u);
@@ -94,12 +157,14 @@ int InstanceAt(const sim::World& world, const sim::ViewRender& truth, int u, int
 // its whole brush disc on that class and instance, 1–16 m away. Empty if there is none.
 std::vector<Eigen::Vector3f> PickStroke(const sim::World& world, const RenderedFrame& frame,
                                         uint8_t sim_class, const std::vector<int>& painted,
-                                        std::mt19937* rng, int* instance_out) {
+                                        float brush_radius_m, std::mt19937* rng,
+                                        int* instance_out) {
   const sim::ViewRender& t = frame.truth;
   const PinholeCamera& cam = frame.rgbd.camera;
   std::vector<std::pair<int, int>> candidates;  // (pixel, instance)
-  for (int v = 4; v < cam.height - 4; v += 3) {
-    for (int u = 4; u < cam.width - 4; u += 3) {
+  const int step = brush_radius_m < kBrushRadiusM ? 2 : 3;
+  for (int v = 4; v < cam.height - 4; v += step) {
+    for (int u = 4; u < cam.width - 4; u += step) {
       if (t.class_id.at<uint8_t>(v, u) != sim_class) continue;
       const float d = t.depth_m.at<float>(v, u);
       if (!(d >= 1.0f && d <= 16.0f)) continue;
@@ -110,7 +175,7 @@ std::vector<Eigen::Vector3f> PickStroke(const sim::World& world, const RenderedF
         continue;
       }
       // The brush disc (radius + a margin) in pixels at this depth, checked on 16 points.
-      const double r_px = 1.5 * kBrushRadiusM * cam.fx / d;
+      const double r_px = 1.5 * brush_radius_m * cam.fx / d;
       bool uniform = true;
       for (int k = 0; k < 16 && uniform; ++k) {
         const double a = k * 2.0 * M_PI / 16.0;
@@ -167,23 +232,66 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   SemanticMapper& semantic = **mapper;
   semantic.SetMode(semantics::SemanticMode::kTrain);
 
-  // 1. The training walk: fuse, and paint a few instances of each class.
+  // 1. The training walk: fuse, and paint a few instances of each class as they come into view,
+  // as a helper would: a class whose last session was kPaintEvery frames ago is painted again
+  // when the view shows a fresh instance of it.
   Stopwatch watch;
   std::mt19937 rng(5);
   std::array<std::vector<int>, kClasses.size()> painted;  // instances painted per class
   std::array<int, kClasses.size()> sessions{};
+  std::array<int64_t, kClasses.size()> last_session;
+  last_session.fill(-kPaintEvery);
+  std::array<int64_t, kClasses.size()> last_detour;
+  last_detour.fill(-kPaintEvery);
   uint64_t stroke_id = 0;
-  for (uint64_t i = 0; i < kTrainFrames; i += kFrameStep) {
+  uint64_t train_frames = 0;
+  int detours = 0;  // the helper's detours to look at a glimpsed class
+  for (uint64_t i = 0; i < kMaxTrainFrames; i += kFrameStep) {
+    const bool every_class = std::all_of(sessions.begin(), sessions.end(),
+                                         [](int n) { return n >= kMinInstancesPerClass; });
+    if (i >= kMinTrainFrames && every_class) break;
+    train_frames = i + kFrameStep;
     const RenderedFrame frame = Render(**simulator, i);
     map.Fuse(frame.rgbd);
-    if (i % kPaintEvery != 0) continue;
     for (size_t c = 0; c < kClasses.size(); ++c) {
       if (sessions[c] >= kInstancesPerClass) continue;
+      if (static_cast<int64_t>(i) - last_session[c] < kPaintEvery) continue;
       int instance = -1;
       semantics::Stroke stroke;
       stroke.id = ++stroke_id;
-      stroke.brush_radius_m = kBrushRadiusM;
-      stroke.points_W = PickStroke(world, frame, kClasses[c].sim_id, painted[c], &rng, &instance);
+      const auto pick = [&](const RenderedFrame& view, bool fine) {
+        for (const float radius : {kBrushRadiusM, kFineBrushRadiusM}) {
+          if (radius < kBrushRadiusM && !fine) break;
+          stroke.brush_radius_m = radius;
+          stroke.points_W =
+              PickStroke(world, view, kClasses[c].sim_id, painted[c], radius, &rng, &instance);
+          if (!stroke.points_W.empty()) return;
+        }
+      };
+      pick(frame, /*fine=*/false);
+      // A class still short of a few instances that the walk only glimpses (the grass down an
+      // alley, seen edge-on between two facades): the helper walks towards it, looking at it,
+      // until 3 m away (the line of sight to it is free, and so is the level path above it), and
+      // paints from there. The views on the way are fused like walk frames.
+      // At most one detour per class every kPaintEvery frames.
+      if (stroke.points_W.empty() && sessions[c] < kMinInstancesPerClass &&
+          static_cast<int64_t>(i) - last_detour[c] >= kPaintEvery) {
+        if (const std::optional<Eigen::Vector3d> target = GlimpsedAt(frame, kClasses[c].sim_id)) {
+          last_detour[c] = static_cast<int64_t>(i);
+          const Eigen::Vector3d eye = frame.rgbd.T_W_C.translation();
+          Eigen::Vector3d flat = *target - eye;
+          flat.z() = 0;
+          const double walk_m = std::max(0.0, flat.norm() - 3.0);
+          for (const double share : {0.5, 1.0}) {
+            const Eigen::Vector3d at = eye + share * walk_m * flat.normalized();
+            const RenderedFrame look = RenderFrom(**simulator, i, LookAt(at, *target));
+            map.Fuse(look.rgbd);
+            if (share == 1.0) pick(look, /*fine=*/true);
+          }
+          ++detours;
+        }
+      }
+      if (stroke.points_W.empty()) pick(frame, /*fine=*/true);
       if (stroke.points_W.empty()) continue;
       Result<semantics::LabelCommandResult> applied =
           semantic.ApplyStroke(stroke, kClasses[c].name);
@@ -191,6 +299,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       if (applied->voxels.empty()) continue;
       painted[c].push_back(instance);
       ++sessions[c];
+      last_session[c] = static_cast<int64_t>(i);
     }
   }
   const double train_walk_s = watch.ElapsedMs() / 1000.0;
@@ -209,8 +318,13 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   }
   semantic.SetMode(semantics::SemanticMode::kTest);
   const semantics::BackgroundTrainer::Stats trainer_stats = semantic.trainer().stats();
-  Progress("semantics: training walk %.1f s, trainer %lu updates, %zu nodes\n", train_walk_s,
+  Progress("semantics: training walk of %lu frames (%.1f s of walk) in %.1f s, trainer %lu "
+           "updates, %zu nodes\n",
+           train_frames, (**simulator).FrameTimeS(train_frames), train_walk_s,
            trainer_stats.updates, trainer_stats.nodes);
+  // The test walk: the rest of one loop.
+  const uint64_t loop_frames = static_cast<uint64_t>(
+      (**simulator).walk().LoopLengthM() / sim::StreetWalk::kMeanSpeedMps * sim_options.rate_hz);
 
   // Semantic class id of each evaluated class (kNoClass if never painted).
   std::array<semantics::ClassId, kClasses.size()> class_ids{};
@@ -223,9 +337,9 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   watch.Restart();
   std::array<uint64_t, kClasses.size()> px_total{}, px_correct{};
   std::vector<GtFrame> gt_frames;
-  std::vector<double> update_ms;
+  std::vector<double> update_ms, update_cpu_ms, select_ms, features_ms, predict_ms, crf_ms, predicted;
   int test_frames = 0;
-  for (uint64_t i = kTrainFrames; i < kTrainFrames + kTestFrames; i += kFrameStep) {
+  for (uint64_t i = train_frames; i < std::max(loop_frames, train_frames + 300); i += kFrameStep) {
     const RenderedFrame frame = Render(**simulator, i);
     map.Fuse(frame.rgbd);
     const PinholeCamera& cam = frame.rgbd.camera;
@@ -238,13 +352,21 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     // little behind the raycast's first crossing are still the visible surface.
     frustum.depth_tolerance_m = 0.3;
     Stopwatch update_watch;
+    const double cpu_before = ProcessCpuMs();
     const SemanticUpdateSummary summary = semantic.Update(frustum);
     update_ms.push_back(update_watch.ElapsedMs());
+    update_cpu_ms.push_back(ProcessCpuMs() - cpu_before);
+    select_ms.push_back(summary.select_ms);
+    features_ms.push_back(summary.features_ms);
+    predict_ms.push_back(summary.predict_ms);
+    crf_ms.push_back(summary.crf_ms);
+    predicted.push_back(static_cast<double>(summary.predicted));
     if (test_frames % 25 == 0) {
-      Progress("semantics: test frame %lu: %zu visible, %zu predicted, %zu written; features %.0f "
-               "ms, forest %.0f ms, crf %.0f ms, update %.0f ms\n",
-               i, summary.visible, summary.predicted, summary.written, summary.features_ms,
-               summary.predict_ms, summary.crf_ms, update_ms.back());
+      Progress("semantics: test frame %lu: %zu visible, %zu predicted (%zu changed), %zu written; "
+               "select %.0f ms, features %.0f ms, forest %.0f ms, crf %.0f ms, update %.0f ms\n",
+               i, summary.visible, summary.predicted, summary.changed, summary.written,
+               summary.select_ms, summary.features_ms, summary.predict_ms, summary.crf_ms,
+               update_ms.back());
     }
     const map::LabelView labels =
         map::RenderLabelView(map, view, cam, frame.rgbd.T_W_C, semantic.classes());
@@ -315,6 +437,38 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     }
     Progress("semantics: 3D truth %s:%s\n", kClasses[c].name, row.c_str());
   }
+  // Unlabelled voxels next to a labelled one: surfaces that moved by a voxel after their last
+  // update (fusion shifts the zero crossing), rather than surfaces no update saw.
+  {
+    std::vector<semantics::VoxelKey> around;
+    std::vector<int> owner;
+    for (size_t k = 0; k < keys.size(); ++k) {
+      if (labels[k].provenance != semantics::Provenance::kNone) continue;
+      for (int dz = -1; dz <= 1; ++dz)
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            if (dx == 0 && dy == 0 && dz == 0) continue;
+            around.push_back({keys[k].x + dx, keys[k].y + dy, keys[k].z + dz});
+            owner.push_back(static_cast<int>(k));
+          }
+    }
+    const std::vector<semantics::VoxelLabel> near = map.ReadLabels(around);
+    std::vector<bool> has_near(keys.size(), false);
+    for (size_t n = 0; n < near.size(); ++n) {
+      if (near[n].provenance != semantics::Provenance::kNone) has_near[owner[n]] = true;
+    }
+    std::array<uint64_t, kClasses.size()> none{}, none_near{};
+    for (size_t k = 0; k < keys.size(); ++k) {
+      const int c = EvalIndex(static_cast<uint8_t>(gt_class[k]));
+      if (c < 0 || labels[k].provenance != semantics::Provenance::kNone) continue;
+      ++none[c];
+      none_near[c] += has_near[k];
+    }
+    for (size_t c = 0; c < kClasses.size(); ++c) {
+      Progress("semantics: %s: %lu unlabelled, %lu of them next to a labelled voxel\n",
+               kClasses[c].name, none[c], none_near[c]);
+    }
+  }
   Progress("semantics: unlabelled voxels by nearest GT view depth (4 m bins): %lu %lu %lu %lu %lu %lu\n",
            unlabelled_by_z[0], unlabelled_by_z[1], unlabelled_by_z[2], unlabelled_by_z[3],
            unlabelled_by_z[4], unlabelled_by_z[5]);
@@ -348,11 +502,48 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
                      all_total ? 100.0 * all_labelled / all_total : NAN});
   metrics.push_back({"stroke_voxel_percent",
                      counts.labelled() ? 100.0 * counts.by_provenance[1] / counts.labelled() : NAN});
+  // The same share among labelled surface voxels only (labels also sit on voxels next to the
+  // surface, see SemanticMapperOptions::label_normal_neighbours).
+  {
+    std::vector<semantics::VoxelKey> all_keys;
+    all_keys.reserve(voxels.size());
+    for (const map::SurfaceVoxel& voxel : voxels) all_keys.push_back(voxel.key);
+    uint64_t labelled_surface = 0, user_surface = 0;
+    for (const semantics::VoxelLabel& label : map.ReadLabels(all_keys)) {
+      labelled_surface += label.provenance != semantics::Provenance::kNone;
+      user_surface += label.provenance == semantics::Provenance::kUser;
+    }
+    metrics.push_back({"stroke_surface_voxel_percent",
+                       labelled_surface ? 100.0 * user_surface / labelled_surface : NAN});
+  }
   metrics.push_back({"user_voxels", static_cast<double>(counts.by_provenance[1])});
   metrics.push_back({"labelled_voxels", static_cast<double>(counts.labelled())});
   metrics.push_back({"trainer_updates", static_cast<double>(trainer_stats.updates)});
-  std::sort(update_ms.begin(), update_ms.end());
-  metrics.push_back({"update_ms_median", update_ms.empty() ? NAN : update_ms[update_ms.size() / 2]});
+  // SemanticMapper::Update per test frame (what the server runs per view): median, p95, and the
+  // median of each stage.
+  const auto quantile = [](std::vector<double> v, double q) {
+    if (v.empty()) return static_cast<double>(NAN);
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size())))];
+  };
+  metrics.push_back({"update_ms_median", quantile(update_ms, 0.5)});
+  metrics.push_back({"semantic_update_ms", quantile(update_ms, 0.5)});
+  metrics.push_back({"semantic_update_ms_p95", quantile(update_ms, 0.95)});
+  // CPU time of the process during Update (the trainer sleeps in test mode): on an idle machine
+  // the wall time is about this over the cores, whatever else shares them now.
+  metrics.push_back({"semantic_update_cpu_ms", quantile(update_cpu_ms, 0.5)});
+  metrics.push_back({"semantic_select_ms", quantile(select_ms, 0.5)});
+  metrics.push_back({"semantic_features_ms", quantile(features_ms, 0.5)});
+  metrics.push_back({"semantic_predict_ms", quantile(predict_ms, 0.5)});
+  metrics.push_back({"semantic_crf_ms", quantile(crf_ms, 0.5)});
+  metrics.push_back({"semantic_predicted_voxels", quantile(predicted, 0.5)});
+  metrics.push_back({"test_frames", static_cast<double>(test_frames)});
+  metrics.push_back({"train_walk_frames", static_cast<double>(train_frames)});
+  metrics.push_back({"helper_detours", static_cast<double>(detours)});
+  for (size_t c = 0; c < kClasses.size(); ++c) {
+    metrics.push_back({std::string("painted_instances_") + kClasses[c].name,
+                       static_cast<double>(sessions[c])});
+  }
   metrics.push_back({"train_walk_s", train_walk_s});
   metrics.push_back({"test_walk_s", test_walk_s});
   return metrics;

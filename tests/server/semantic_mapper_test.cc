@@ -16,7 +16,8 @@ using semantics::VoxelKey;
 using semantics::VoxelLabel;
 
 // The wall z = 2 m seen from T_W_C: red-brown with dark speckle where x < 0, blue-grey where x ≥ 0.
-RgbdFrame WallFrame(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C) {
+RgbdFrame WallFrame(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
+                    bool swapped = false) {
   RgbdFrame frame;
   frame.camera = cam;
   frame.T_W_C = T_W_C;
@@ -31,7 +32,7 @@ RgbdFrame WallFrame(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C) {
       const bool speckle = (static_cast<int>(std::floor(p.x() * 25)) +
                             static_cast<int>(std::floor(p.y() * 25))) % 3 == 0;
       frame.colour_bgr.at<cv::Vec3b>(v, u) =
-          p.x() < 0 ? (speckle ? cv::Vec3b(20, 30, 120) : cv::Vec3b(40, 60, 200))
+          (p.x() < 0) != swapped ? (speckle ? cv::Vec3b(20, 30, 120) : cv::Vec3b(40, 60, 200))
                     : (speckle ? cv::Vec3b(150, 110, 90) : cv::Vec3b(210, 160, 120));
     }
   }
@@ -125,6 +126,116 @@ TEST(SemanticMapperTest, StrokesTrainTheForestThatLabelsTheWall) {
   const map::LabelCounts counts = map.CountLabels();
   EXPECT_EQ(counts.by_provenance[static_cast<int>(Provenance::kUser)], examples);
   EXPECT_GT(counts.by_provenance[static_cast<int>(Provenance::kPredicted)], 1000u);
+}
+
+// The wall fused, a red stroke on the left half and a blue one on the right, the forest trained
+// until it stops growing, and the mapper in test mode.
+struct TrainedWall {
+  map::TsdfMap map{map::TsdfMapOptions{}};
+  PinholeCamera cam = PinholeCamera::Centred(320, 240, 260.0);
+  std::unique_ptr<SemanticMapper> mapper;
+  semantics::ClassId red = 0, blue = 0;
+  map::ViewFrustum view;
+
+  explicit TrainedWall(SemanticMapperOptions options) {
+    for (int i = 0; i < 3; ++i) {
+      Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+      T_W_C.translation() = Eigen::Vector3d(0.04 * i, 0.02 * i, 0.0);
+      map.Fuse(WallFrame(cam, T_W_C));
+    }
+    options.forest.num_trees = 4;
+    options.forest.max_depth = 8;
+    mapper = std::move(SemanticMapper::Create(&map, options)).value();
+    mapper->SetMode(semantics::SemanticMode::kTrain);
+    red = mapper->ApplyStroke({1, {Eigen::Vector3f(-0.6f, 0.0f, 2.0f)}, 0.15f}, "red")->class_id;
+    blue = mapper->ApplyStroke({2, {Eigen::Vector3f(0.6f, -0.1f, 2.0f)}, 0.15f}, "blue")->class_id;
+    EXPECT_TRUE(mapper->trainer().WaitForUpdates(1, 30000));
+    for (int i = 0; i < 200; ++i) {
+      if (!mapper->trainer().WaitForUpdates(mapper->trainer().stats().updates + 1, 500)) break;
+    }
+    mapper->SetMode(semantics::SemanticMode::kTest);
+    view.camera = cam;
+    view.depth_m = map.Raycast(cam, view.T_W_C, map::RaycastOptions{}).depth_m;
+  }
+
+  // Fraction of the predicted voxels with x < -0.3 m (x > 0.3 m when `right`) labelled `id`.
+  double Share(bool right, semantics::ClassId id) const {
+    const std::vector<map::SurfaceVoxel> voxels = map.SurfaceVoxels(1000000, view);
+    std::vector<VoxelKey> keys;
+    for (const map::SurfaceVoxel& sv : voxels) keys.push_back(sv.key);
+    const std::vector<VoxelLabel> labels = map.ReadLabels(keys);
+    size_t n = 0, hits = 0;
+    for (size_t i = 0; i < voxels.size(); ++i) {
+      const float x = voxels[i].centre_W.x();
+      if (labels[i].provenance != Provenance::kPredicted || (right ? x < 0.3f : x > -0.3f)) continue;
+      ++n;
+      hits += labels[i].class_id == id;
+    }
+    return n > 300 ? static_cast<double>(hits) / static_cast<double>(n) : 0.0;
+  }
+};
+
+TEST(SemanticMapperTest, UnchangedVoxelsAreNotPredictedAgainButRecolouredOnesAre) {
+  SemanticMapperOptions options;
+  options.predict_budget = options.crf_voxels = 200000;  // the whole view in one update
+  options.refresh_budget = 0;
+  TrainedWall wall(options);
+  SemanticMapper& mapper = *wall.mapper;
+  const SemanticUpdateSummary first = mapper.Update(wall.view);
+  EXPECT_GT(first.visible, 2000u);
+  EXPECT_EQ(first.predicted, first.visible - first.fixed);
+  EXPECT_GE(wall.Share(false, wall.red), 0.95);
+  EXPECT_GE(wall.Share(true, wall.blue), 0.95);
+  // The same view again: the frozen forest and the unchanged voxels give nothing to predict.
+  const SemanticUpdateSummary second = mapper.Update(wall.view);
+  EXPECT_EQ(second.visible, first.visible);
+  EXPECT_EQ(second.predicted, 0u);
+  // The wall is repainted (the halves swap colours) and fused until the averages follow: every
+  // voxel is predicted again, and the labels follow the colours.
+  for (int i = 0; i < 40; ++i) wall.map.Fuse(WallFrame(wall.cam, wall.view.T_W_C, /*swapped=*/true));
+  const SemanticUpdateSummary third = mapper.Update(wall.view);
+  EXPECT_GE(third.changed, 0.9 * static_cast<double>(first.predicted));
+  EXPECT_GE(third.predicted, third.changed);
+  EXPECT_GE(wall.Share(false, wall.blue), 0.95);
+  EXPECT_GE(wall.Share(true, wall.red), 0.95);
+}
+
+TEST(SemanticMapperTest, LabelsReachTheUnlabelledNeighbours) {
+  SemanticMapperOptions options;
+  options.predict_budget = options.crf_voxels = 200000;
+  TrainedWall wall(options);
+  wall.mapper->Update(wall.view);
+  // The wall z = 2 m is the voxel layer z = 50 (centres on multiples of 4 cm): the layers in front
+  // and behind are not surface voxels, and take their neighbour's label.
+  const std::vector<map::SurfaceVoxel> voxels = wall.map.SurfaceVoxels(1000000, wall.view);
+  std::vector<VoxelKey> keys, front, behind;
+  for (const map::SurfaceVoxel& sv : voxels) {
+    // Away from the colour edge, where a neighbour layer voxel may take either class.
+    if (sv.key.z != 50 || std::abs(sv.centre_W.x()) < 0.12f) continue;
+    keys.push_back(sv.key);
+    front.push_back({sv.key.x, sv.key.y, 49});
+    behind.push_back({sv.key.x, sv.key.y, 51});
+  }
+  ASSERT_GT(keys.size(), 2000u);
+  const std::vector<VoxelLabel> own = wall.map.ReadLabels(keys);
+  const std::vector<VoxelLabel> in_front = wall.map.ReadLabels(front);
+  const std::vector<VoxelLabel> in_behind = wall.map.ReadLabels(behind);
+  size_t predicted = 0, same = 0;
+  for (size_t i = 0; i < keys.size(); ++i) {
+    if (own[i].provenance != Provenance::kPredicted) continue;
+    ++predicted;
+    same += in_front[i] == VoxelLabel{own[i].class_id, Provenance::kPropagated} &&
+            in_behind[i] == VoxelLabel{own[i].class_id, Provenance::kPropagated};
+  }
+  ASSERT_GT(predicted, 2000u);
+  EXPECT_GE(same, 0.99 * static_cast<double>(predicted));
+  // Off, nothing but the surface is labelled.
+  options.label_neighbours = false;
+  TrainedWall plain(options);
+  plain.mapper->Update(plain.view);
+  for (const VoxelLabel& label : plain.map.ReadLabels(front)) {
+    EXPECT_EQ(label.provenance, Provenance::kNone);
+  }
 }
 
 }  // namespace

@@ -169,6 +169,35 @@ TEST(MeanFieldTest, WarmStartCarriesMarginalsOfSharedVoxels) {
   }
 }
 
+TEST(MeanFieldTest, NeighbourGraphHoldsExactlyThePairsWithinTheRadius) {
+  // Scattered points (not on a grid) with one colour and normal, so that every kernel within the
+  // radius is far above the cut-off: the graph's edges are the ordered pairs within radius_m.
+  MeanFieldOptions options;
+  options.colour_sigma = 1000.0f;
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<float> coordinate(0.0f, 0.6f);
+  MeanFieldProblem problem;
+  problem.num_classes = 3;
+  for (int i = 0; i < 1500; ++i) {
+    problem.keys.push_back({i, 0, 0});
+    problem.positions_W.emplace_back(coordinate(rng), coordinate(rng), 0.25f * coordinate(rng));
+    problem.colours.push_back(RgbToLab({0.5f, 0.5f, 0.5f}));
+    problem.normals_W.push_back(Eigen::Vector3f::UnitZ());
+    problem.fixed_labels.push_back(kNoClass);
+    for (int c = 0; c < 3; ++c) problem.unaries.push_back(1.0f / 3);
+  }
+  size_t pairs = 0;
+  for (size_t i = 0; i < problem.positions_W.size(); ++i) {
+    for (size_t j = 0; j < problem.positions_W.size(); ++j) {
+      pairs += i != j && (problem.positions_W[i] - problem.positions_W[j]).norm() <= options.radius_m;
+    }
+  }
+  MeanFieldCrf crf(options);
+  ASSERT_TRUE(crf.SetProblem(problem).ok());
+  ASSERT_GT(pairs, 10000u);
+  EXPECT_EQ(crf.num_edges(), pairs);
+}
+
 TEST(MeanFieldTest, RejectsInconsistentProblems) {
   MeanFieldProblem problem = Flat(Strip(false), 3);
   problem.fixed_labels[4] = 3;

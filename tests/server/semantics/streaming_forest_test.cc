@@ -74,6 +74,50 @@ TEST(StreamingForestTest, TwoSeparableClassesHeldOutAtLeast99Percent) {
   EXPECT_GE(accuracy, 0.99) << accuracy;
 }
 
+TEST(StreamingForestTest, TailFeaturesAreTestedByTheirShareOfCandidates) {
+  // 400 noise features, then the one that separates the classes. With every candidate drawn from
+  // the last 4 features, each split tests the informative one a quarter of the time, so a
+  // single-candidate forest learns the classes; drawing the feature from all 401 it cannot.
+  constexpr int kWide = 401;
+  std::mt19937_64 rng(6);
+  std::normal_distribution<float> noise(0.0f, 1.0f);
+  const auto make = [&](size_t count, std::vector<float>* features, std::vector<ClassId>* labels) {
+    for (size_t i = 0; i < count; ++i) {
+      const ClassId label = i % 2 ? 2 : 1;
+      for (int f = 0; f + 1 < kWide; ++f) features->push_back(noise(rng));
+      features->push_back(label == 1 ? -1.0f + 0.1f * noise(rng) : 1.0f + 0.1f * noise(rng));
+      labels->push_back(label);
+    }
+  };
+  std::vector<float> train, test;
+  std::vector<ClassId> train_labels, test_labels;
+  make(2000, &train, &train_labels);
+  make(2000, &test, &test_labels);
+  const auto accuracy = [&](const StreamingForestOptions& options) {
+    StreamingForest forest(options, kWide);
+    for (int u = 0; u < 10; ++u) {
+      forest.AddExamples(&train[u * 200 * kWide], &train_labels[u * 200], 200);
+      forest.Update();
+    }
+    const ForestModel model = forest.Snapshot();
+    size_t correct = 0;
+    for (size_t i = 0; i < test_labels.size(); ++i) {
+      correct += model.Classify(&test[i * kWide]) == test_labels[i];
+    }
+    return static_cast<double>(correct) / static_cast<double>(test_labels.size());
+  };
+  StreamingForestOptions options;
+  options.candidate_splits = 4;
+  options.max_depth = 4;
+  options.tail_features = 4;
+  options.tail_share = 1.0;
+  EXPECT_GE(accuracy(options), 0.99);
+  options.tail_features = 0;
+  EXPECT_LT(accuracy(options), 0.9);
+  options.tail_share = 1.5;
+  EXPECT_FALSE(Validate(options).ok());
+}
+
 TEST(StreamingForestTest, RareClassStillLearnedWithReweighting) {
   // Class 2 is 3 % of the stream (a class painted with a short stroke).
   const Examples train = TwoClasses(6000, 0.03, 3), test = TwoClasses(4000, 0.5, 4);

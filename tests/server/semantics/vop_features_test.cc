@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <memory>
 #include <numbers>
 #include <random>
 
@@ -50,6 +51,72 @@ TEST(RgbToLabTest, ReferenceColours) {
   EXPECT_NEAR(red.x(), 53.24f, 0.05f);
   EXPECT_NEAR(red.y(), 80.09f, 0.05f);
   EXPECT_NEAR(red.z(), 67.20f, 0.05f);
+}
+
+// CIELab straight from the definition, in double precision.
+Eigen::Vector3d ExactLab(const Eigen::Vector3d& rgb) {
+  const auto linear = [](double c) {
+    return c <= 0.04045 ? c / 12.92 : std::pow((c + 0.055) / 1.055, 2.4);
+  };
+  const double r = linear(rgb.x()), g = linear(rgb.y()), b = linear(rgb.z());
+  const double x = (0.4124564 * r + 0.3575761 * g + 0.1804375 * b) / 0.95047;
+  const double y = 0.2126729 * r + 0.7151522 * g + 0.0721750 * b;
+  const double z = (0.0193339 * r + 0.1191920 * g + 0.9503041 * b) / 1.08883;
+  const auto f = [](double t) {
+    constexpr double d = 6.0 / 29.0;
+    return t > d * d * d ? std::cbrt(t) : t / (3 * d * d) + 4.0 / 29.0;
+  };
+  return {116 * f(y) - 16, 500 * (f(x) - f(y)), 200 * (f(y) - f(z))};
+}
+
+TEST(RgbToLabTest, MatchesTheDefinitionOverRandomColours) {
+  std::mt19937 rng(9);
+  std::uniform_real_distribution<double> channel(0.0, 1.0);
+  double worst = 0;
+  for (int i = 0; i < 20000; ++i) {
+    const Eigen::Vector3d rgb(channel(rng), channel(rng), channel(rng));
+    const Eigen::Vector3d exact = ExactLab(rgb);
+    worst = std::max(worst, (RgbToLab(rgb.cast<float>()).cast<double>() - exact).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LT(worst, 0.01);  // Lab units; a just-noticeable difference is ~2
+}
+
+TEST(VoxelColourSourceTest, ColoursAtGivesWhatColourAtGivesPointByPoint) {
+  constexpr float kVoxel = 0.04f;
+  VoxelColourSource colours(kVoxel);
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<float> channel(0.0f, 1.0f);
+  for (int x = 0; x < 40; ++x) {
+    for (int y = 0; y < 40; ++y) {
+      if ((x * 7 + y * 3) % 5 == 0) continue;  // holes: these points take a neighbour's colour
+      colours.Set({x, y, 0}, {channel(rng), channel(rng), channel(rng)});
+    }
+  }
+  colours.Set({3, 4, 0}, {1, 0, 0});  // a replaced colour
+  EXPECT_EQ(colours.size(), 1280u);
+  std::vector<Eigen::Vector3f> points;
+  std::uniform_real_distribution<float> coordinate(-0.1f, 1.7f);
+  for (int i = 0; i < 3000; ++i) points.emplace_back(coordinate(rng), coordinate(rng), 0.02f);
+  std::vector<Eigen::Vector3f> batch(points.size());
+  std::unique_ptr<bool[]> found(new bool[points.size()]);
+  colours.ColoursAt(points, batch.data(), found.get());
+  size_t hits = 0, misses = 0;
+  for (size_t i = 0; i < points.size(); ++i) {
+    Eigen::Vector3f one;
+    const bool has = colours.ColourAt(points[i], &one);
+    ASSERT_EQ(found[i], has) << i;
+    if (has) {
+      EXPECT_EQ(batch[i], one);
+      ++hits;
+    } else {
+      ++misses;
+    }
+  }
+  EXPECT_GT(hits, 2000u);
+  EXPECT_GT(misses, 50u);  // points beyond the filled square
+  Eigen::Vector3f red;
+  ASSERT_TRUE(colours.ColourAt(VoxelCentre({3, 4, 0}, kVoxel), &red));
+  EXPECT_EQ(red, Eigen::Vector3f(1, 0, 0));
 }
 
 TEST(VopTest, LayoutIsPatchThenNormalThenHeight) {
