@@ -61,8 +61,10 @@ int main(int argc, char** argv) {
   cli.AddOption("source", "source kind (street, room, 7scenes, sim_dataset), overrides source.kind");
   cli.AddOption("dataset", "dataset folder, overrides source.dataset_dir");
   cli.AddOption("frames", "frames to send, overrides source.max_frames");
+  cli.AddOption("first-frame", "first frame of a street or sim_dataset rig, overrides source.first_frame");
   cli.AddOption("run-for", "seconds to run, overrides run_for_s");
   cli.AddOption("rate", "frames per second, overrides rate_hz");
+  cli.AddOption("view-every", "ask for a view after every Nth frame (0: never), overrides view_every");
   cli.AddOption("views-out", "folder for the last view PNGs, overrides view_out_dir");
   cli.AddOption("client-id", "client id, overrides client_id");
   cli.AddOption("session-id", "session id, overrides session_id");
@@ -91,8 +93,10 @@ int main(int argc, char** argv) {
   for (const Status& s : {
            number("domain", [&](double v) { options.mutable_transport()->set_domain_id(static_cast<int>(v)); }),
            number("frames", [&](double v) { options.mutable_source()->set_max_frames(static_cast<int>(v)); }),
+           number("first-frame", [&](double v) { options.mutable_source()->set_first_frame(static_cast<int>(v)); }),
            number("run-for", [&](double v) { options.set_run_for_s(v); }),
-           number("rate", [&](double v) { options.set_rate_hz(v); })}) {
+           number("rate", [&](double v) { options.set_rate_hz(v); }),
+           number("view-every", [&](double v) { options.set_view_every(static_cast<int>(v)); })}) {
     if (!s.ok()) return Fail(s.message());
   }
   if (cli.Has("source")) options.mutable_source()->set_kind(cli.Get("source"));

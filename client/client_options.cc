@@ -17,6 +17,7 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
     focal_px: 525
     seed: 1
     depth: "truth"
+    first_frame: 0
   }
   client_id: "glasses-1"
   session_id: "session-1"

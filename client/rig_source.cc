@@ -27,16 +27,18 @@ RigFrame FromSimFrame(const sim::SimFrame& frame, std::string laser_class) {
 // The simulated rig walking the street, rendered live.
 class StreetRigSource : public RigSource {
  public:
-  StreetRigSource(std::unique_ptr<sim::StreetSimulator> sim, uint64_t max_frames)
-      : sim_(std::move(sim)), max_frames_(max_frames) {}
+  StreetRigSource(std::unique_ptr<sim::StreetSimulator> sim, uint64_t first_frame,
+                  uint64_t max_frames)
+      : sim_(std::move(sim)), first_(first_frame), max_frames_(max_frames), next_(first_frame) {}
   std::string Describe() const override {
     return "street rig seed=" + std::to_string(sim_->options().seed) + " " +
            std::to_string(camera().width) + "x" + std::to_string(camera().height) +
+           " from frame " + std::to_string(first_) +
            (max_frames_ == 0 ? " endless" : " frames=" + std::to_string(max_frames_));
   }
   PinholeCamera camera() const override { return sim_->rig().camera(); }
   double baseline_m() const override { return sim_->options().rig.baseline_m; }
-  bool HasNext() const override { return max_frames_ == 0 || next_ < max_frames_; }
+  bool HasNext() const override { return max_frames_ == 0 || next_ < first_ + max_frames_; }
   Result<RigFrame> Next() override {
     if (!HasNext()) return Status(StatusCode::kNotFound, Describe() + ": no frames left");
     const sim::SimFrame frame = sim_->Frame(next_++);
@@ -45,17 +47,19 @@ class StreetRigSource : public RigSource {
 
  private:
   const std::unique_ptr<sim::StreetSimulator> sim_;
-  const uint64_t max_frames_;
-  uint64_t next_ = 0;
+  const uint64_t first_, max_frames_;
+  uint64_t next_;
 };
 
 // A rig recorded by paintbrush-sim, replayed bit-exactly.
 class DatasetRigSource : public RigSource {
  public:
   DatasetRigSource(std::unique_ptr<sim::SimDatasetReader> reader, std::string dir,
-                   uint64_t max_frames)
+                   uint64_t first_frame, uint64_t max_frames)
       : reader_(std::move(reader)), dir_(std::move(dir)) {
-    limit_ = max_frames == 0 ? reader_->size() : std::min<uint64_t>(max_frames, reader_->size());
+    next_ = std::min<uint64_t>(first_frame, reader_->size());
+    limit_ = max_frames == 0 ? reader_->size()
+                             : std::min<uint64_t>(next_ + max_frames, reader_->size());
     for (const proto::SimClass& c : reader_->manifest().classes()) names_[c.id()] = c.name();
   }
   std::string Describe() const override {
@@ -112,13 +116,18 @@ Result<std::unique_ptr<RigSource>> CreateRigSource(const proto::SourceOptions& o
                                                     std::to_string(options.max_frames()));
   }
   const auto max_frames = static_cast<uint64_t>(options.max_frames());
+  if (options.first_frame() < 0) {
+    return Status(StatusCode::kInvalidArgument, "source first_frame must be ≥ 0, got " +
+                                                    std::to_string(options.first_frame()));
+  }
+  const auto first_frame = static_cast<uint64_t>(options.first_frame());
   if (options.kind() == "street") {
     Result<sim::StreetSimOptions> street = StreetSimOptionsFrom(options);
     if (!street.ok()) return street.status();
     Result<std::unique_ptr<sim::StreetSimulator>> sim = sim::StreetSimulator::Create(*street);
     if (!sim.ok()) return sim.status();
     return std::unique_ptr<RigSource>(
-        std::make_unique<StreetRigSource>(std::move(sim).value(), max_frames));
+        std::make_unique<StreetRigSource>(std::move(sim).value(), first_frame, max_frames));
   }
   if (options.kind() == "sim_dataset") {
     if (options.dataset_dir().empty()) {
@@ -129,7 +138,11 @@ Result<std::unique_ptr<RigSource>> CreateRigSource(const proto::SourceOptions& o
         sim::SimDatasetReader::Open(options.dataset_dir());
     if (!reader.ok()) return reader.status();
     return std::unique_ptr<RigSource>(std::make_unique<DatasetRigSource>(
-        std::move(reader).value(), options.dataset_dir(), max_frames));
+        std::move(reader).value(), options.dataset_dir(), first_frame, max_frames));
+  }
+  if (first_frame != 0) {
+    return Status(StatusCode::kInvalidArgument,
+                  "source first_frame applies to the street and sim_dataset rigs only");
   }
   Result<std::unique_ptr<FrameSource>> source = CreateFrameSource(options);
   if (!source.ok()) return source.status();

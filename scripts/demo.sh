@@ -1,12 +1,16 @@
 #!/usr/bin/env bash
-# The main job on the built-in scene: a paintbrush-server and one paintbrush-client (glasses) talk
-# Cyclone DDS over loopback for ~10 s; the last views are written as PNG files and the server's
-# figures (frames fused, active voxels, memory, per-stage times) are printed.
-# Usage: scripts/demo.sh [seconds]   (PAINTBRUSH_DEMO_DOMAIN picks the DDS domain, default 42)
+# The main job on the built-in street: a paintbrush-server and two pairs of simulated glasses talk
+# Cyclone DDS over loopback. The helper's glasses run the full glasses pipeline (laser tracker,
+# stereo with the laser prior, visual odometry, strokes) in train mode and name each stroke's
+# class as the helper would ("label tree"); then a second user's glasses walk on, switch the map
+# to test mode and ask for label views. The last views of both are written as PNG files and the
+# server's figures (frames fused, labels, per-stage times) are printed.
+# Usage: scripts/demo.sh [helper_frames]   (default 240 = 16 s of walk; PAINTBRUSH_DEMO_DOMAIN
+# picks the DDS domain, default 42)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-seconds="${1:-10}"
+frames="${1:-240}"
 domain="${PAINTBRUSH_DEMO_DOMAIN:-42}"
 
 scripts/setup.sh
@@ -21,9 +25,15 @@ build/bin/paintbrush-server --domain "$domain" --stats-out "$out/server_stats.tx
 server_pid=$!
 trap 'kill "$server_pid" 2>/dev/null || true' EXIT
 
-echo "demo: server started (pid $server_pid, DDS domain $domain); client (simulated glasses) walks the street world for ${seconds} s"
-build/bin/paintbrush-client --domain "$domain" --run-for "$seconds" --views-out "$out/views" \
-  | tee "$out/client.log"
+echo "demo: server started (pid $server_pid, DDS domain $domain); the helper's glasses walk the street for $frames frames, painting"
+build/bin/paintbrush-client --domain "$domain" --client-id helper --session-id helper \
+  --frames "$frames" --rate 0 --view-every 5 --command "train" --label-strokes-from-truth \
+  --views-out "$out/views_helper" | tee "$out/helper.log"
+echo
+echo "demo: the second user's glasses walk on in test mode, seeing the learnt labels"
+build/bin/paintbrush-client --domain "$domain" --client-id user --session-id user \
+  --first-frame "$frames" --frames 60 --rate 0 --command "test; show labels" \
+  --views-out "$out/views_user" | tee "$out/user.log"
 kill -TERM "$server_pid"
 wait "$server_pid" || true
 trap - EXIT
@@ -32,6 +42,6 @@ echo
 echo "demo: what the server measured:"
 cat "$server_log"
 echo
-echo "demo: last views (shaded colour, depth in mm, depth false-colour):"
-ls -1 "$out"/views/*.png
+echo "demo: last views (helper: shaded colour with the brush cursor; user: class colours), depth in mm, depth false-colour:"
+ls -1 "$out"/views_*/*.png
 echo "demo: full server statistics in $out/server_stats.txt"
