@@ -198,19 +198,20 @@ void MapServer::SemanticLoop() {
       pending_view_.reset();
     }
     next = std::chrono::steady_clock::now() + period;
-    bool predicts = false;
-    {
-      std::shared_lock lock(map_mutex_);
-      predicts = semantics::PredictsIn(semantics_->mode());
-      if (predicts) view.depth_m = map_->Raycast(view.camera, view.T_W_C, raycast_options_).depth_m;
-    }
-    if (!predicts) continue;
+    // Reading (visibility, features, forest, CRF) shares the map with views; only writing the
+    // labels takes it exclusively. Between the two, fusion may change the map: labels decided on
+    // the slightly older state still go through the label rule (user labels always win).
+    std::shared_lock read(map_mutex_);
+    if (!semantics::PredictsIn(semantics_->mode())) continue;
+    view.depth_m = map_->Raycast(view.camera, view.T_W_C, raycast_options_).depth_m;
     Stopwatch watch;
-    SemanticUpdateSummary summary;
-    {
-      std::unique_lock lock(map_mutex_);
-      summary = semantics_->Update(view);
-    }
+    std::unique_lock write(map_mutex_, std::defer_lock);
+    const SemanticUpdateSummary summary = semantics_->Update(view, [&] {
+      read.unlock();
+      write.lock();
+    });
+    if (write.owns_lock()) write.unlock();
+    if (read.owns_lock()) read.unlock();
     timings_.Add("semantic_update", watch.ElapsedMs());
     timings_.Add("semantic_features", summary.features_ms);
     timings_.Add("semantic_predict", summary.predict_ms);

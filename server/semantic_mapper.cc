@@ -117,7 +117,8 @@ Result<semantics::LabelCommandResult> SemanticMapper::ApplyStroke(
   return result;
 }
 
-SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
+SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
+                                             const std::function<void()>& before_write) {
   SemanticUpdateSummary summary;
   if (!semantics::PredictsIn(mode_)) return summary;
   const std::shared_ptr<const semantics::ForestModel> model = trainer_->Model();
@@ -237,6 +238,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view) {
   if (!crf_.SetProblem(std::move(problem)).ok()) return summary;
   crf_.Iterate(options_.crf_iterations);
   summary.crf_ms = watch.ElapsedMs();
+  if (before_write) before_write();
   watch.Restart();
 
   // 3. Labels: predicted where the forest spoke, propagated where only the neighbours did.

@@ -9,6 +9,7 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string_view>
 #include <unordered_map>
@@ -97,7 +98,15 @@ class SemanticMapper {
 
   // One view (camera, pose and, best, the raycast depth so that hidden voxels are skipped): in
   // test and always-on modes predicts, smooths and writes labels; in the other modes does nothing.
-  SemanticUpdateSummary Update(const map::ViewFrustum& view);
+  // Selection, features, prediction and the CRF only read the map; then `before_write` (when
+  // given) is called and the labels are written. So a caller may hold shared access to the map
+  // until before_write and trade it there for exclusive access, letting fusion and views wait
+  // only for the write; without before_write it must hold exclusive access throughout. Either
+  // way no other mapper call may run during Update (the ones that change the mapper, like
+  // ApplyStroke and SetMode, need exclusive map access). before_write is not called when
+  // nothing is written.
+  SemanticUpdateSummary Update(const map::ViewFrustum& view,
+                               const std::function<void()>& before_write = {});
 
   const semantics::ClassTable& classes() const { return classes_; }
   semantics::ClassTable& mutable_classes() { return classes_; }
