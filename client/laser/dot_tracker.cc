@@ -21,14 +21,20 @@ cv::Rect Around(const Eigen::Vector2d& centre, int radius) {
   return {u - radius, v - radius, 2 * radius + 1, 2 * radius + 1};
 }
 
-// Median grey level of an 8-bit region, from its histogram.
+// Median grey level of an 8-bit region, from its histogram (of every other row and column in
+// large regions: the background level, not an exact statistic, is what is needed).
 double Median(const cv::Mat& region) {
   int histogram[256] = {};
-  for (int v = 0; v < region.rows; ++v) {
+  const int step = region.rows * region.cols > 4096 ? 2 : 1;
+  int n = 0;
+  for (int v = 0; v < region.rows; v += step) {
     const uchar* row = region.ptr<uchar>(v);
-    for (int u = 0; u < region.cols; ++u) ++histogram[row[u]];
+    for (int u = 0; u < region.cols; u += step) {
+      ++histogram[row[u]];
+      ++n;
+    }
   }
-  const int half = (region.rows * region.cols + 1) / 2;
+  const int half = (n + 1) / 2;
   int count = 0;
   for (int g = 0; g < 256; ++g) {
     count += histogram[g];
@@ -70,7 +76,8 @@ Status DotTrackerOptions::Validate() const {
 DotTracker::DotTracker(const DotTrackerOptions& options) : options_(options) {}
 
 void DotTracker::Reset() {
-  state_ = DotState::kIdle;
+  state_ = saved_state_ = DotState::kIdle;
+  track_found_ = false;
   has_stamp_ = false;
   missed_ = 0;
   expected_depth_m_ = 3.0;
@@ -89,6 +96,16 @@ double DotTracker::ExpectedSigma() const {
 int DotTracker::MaxBlobArea() const {
   const double sigma = ExpectedSigma();
   return static_cast<int>(options_.max_blob_factor * 2 * M_PI * sigma * sigma) + 6;
+}
+
+int DotTracker::MinDotArea(double depth_m, double contrast) const {
+  const double sigma = std::max(options_.dot_sigma_min_px,
+                                options_.dot_sigma_1m_px / std::max(depth_m, 1e-3));
+  if (contrast <= options_.min_contrast_grey) return 0;
+  // A Gaussian of σ and this peak is above the threshold within r² = 2σ² ln(peak / threshold);
+  // a third of that area, less 2 px for noise and sampling.
+  const double area = 2 * M_PI * sigma * sigma * std::log(contrast / options_.min_contrast_grey);
+  return std::max(0, static_cast<int>(area / 3) - 2);
 }
 
 void DotTracker::Initialise(const Eigen::Vector2d& z) {
@@ -123,7 +140,8 @@ void DotTracker::Correct(const Eigen::Vector2d& z) {
   P_ = (Eigen::Matrix4d::Identity() - K * H) * P_;
 }
 
-std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect roi) const {
+std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect roi,
+                                                   bool precise) const {
   std::vector<Blob> dots;
   roi = Clip(roi, ir);
   if (roi.width < 3 || roi.height < 3) return dots;
@@ -172,7 +190,24 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
   }
   std::sort(dots.begin(), dots.end(),
             [](const Blob& a, const Blob& b) { return a.contrast > b.contrast; });
-  for (Blob& blob : dots) blob.pixel = RefineCentre(ir, blob.pixel, blob.peak - blob.contrast);
+  for (Blob& blob : dots) {
+    if (precise) {
+      blob.pixel = RefineCentre(ir, blob.pixel, blob.peak - blob.contrast);
+      continue;
+    }
+    const int pu = static_cast<int>(blob.pixel.x()), pv = static_cast<int>(blob.pixel.y());
+    const double bg = blob.peak - blob.contrast;
+    double sw = 0, su = 0, sv = 0;
+    for (int v = std::max(0, pv - 1); v <= std::min(ir.rows - 1, pv + 1); ++v) {
+      for (int u = std::max(0, pu - 1); u <= std::min(ir.cols - 1, pu + 1); ++u) {
+        const double w = std::max(0.0, ir.at<uchar>(v, u) - bg);
+        sw += w;
+        su += w * u;
+        sv += w * v;
+      }
+    }
+    if (sw > 0) blob.pixel = Eigen::Vector2d(su / sw, sv / sw);
+  }
   return dots;
 }
 
@@ -288,21 +323,37 @@ cv::Rect DotTracker::SearchRegion(const cv::Mat& ir) const {
   return Around(last_pixel_, radius) | Around(x_.head<2>(), options_.redetect_radius_px);
 }
 
+cv::Rect DotTracker::CentralRect(const cv::Mat& ir) const {
+  const double f = options_.init_rect_fraction;
+  return {static_cast<int>(ir.cols * (1 - f) / 2), static_cast<int>(ir.rows * (1 - f) / 2),
+          static_cast<int>(ir.cols * f), static_cast<int>(ir.rows * f)};
+}
+
+cv::Rect DotTracker::WatchRegion(const cv::Mat& ir, int margin_px) const {
+  const cv::Rect r = SearchRegion(ir);
+  return Clip(cv::Rect(r.x - margin_px, r.y - margin_px, r.width + 2 * margin_px,
+                       r.height + 2 * margin_px),
+              ir);
+}
+
 std::vector<DotTracker::Candidate> DotTracker::Candidates(const cv::Mat& ir) const {
   return FindDots(ir, SearchRegion(ir));
 }
 
 std::vector<DotTracker::Candidate> DotTracker::CandidatesIn(const cv::Mat& ir,
-                                                            const cv::Rect& roi) const {
-  return FindDots(ir, roi);
+                                                            const cv::Rect& roi,
+                                                            bool precise) const {
+  return FindDots(ir, roi, precise);
 }
 
 void DotTracker::Accept(const Eigen::Vector2d& pixel) {
   if (track_found_ && (pixel - track_pixel_).norm() < 0.5) return;  // Track() already has it
-  if (state_ == DotState::kIdle || missed_ > 2 ||
-      (pixel - x_.head<2>()).norm() > options_.max_window_radius_px) {
+  if (saved_state_ == DotState::kIdle || saved_missed_ > 2 ||
+      (pixel - saved_x_.head<2>()).norm() > options_.max_window_radius_px) {
     Initialise(pixel);
   } else {
+    x_ = saved_x_;
+    P_ = saved_P_;
     Correct(pixel);
   }
   state_ = DotState::kTracking;
@@ -313,7 +364,13 @@ void DotTracker::Accept(const Eigen::Vector2d& pixel) {
 
 void DotTracker::Reject() {
   track_found_ = false;
+  state_ = saved_state_;
+  missed_ = saved_missed_;
+  last_pixel_ = saved_last_pixel_;
   if (state_ == DotState::kIdle) return;
+  x_ = saved_x_;
+  P_ = saved_P_;
+  x_.tail<2>() *= 0.5;  // as for a miss in Track()
   state_ = DotState::kRedetecting;
   ++missed_;
   if (missed_ > options_.max_redetect_frames) state_ = DotState::kIdle;
@@ -331,6 +388,9 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
   const double dt = has_stamp_ ? std::max(1e-4, (stamp_ns - last_stamp_ns_) * 1e-9) : 1.0 / 15;
   has_stamp_ = true;
   last_stamp_ns_ = stamp_ns;
+  saved_state_ = state_;
+  saved_missed_ = missed_;
+  saved_last_pixel_ = last_pixel_;
 
   if (state_ == DotState::kIdle) {
     const double f = options_.init_rect_fraction;
@@ -354,6 +414,8 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
   }
 
   Predict(dt);
+  saved_x_ = x_;
+  saved_P_ = P_;
   const Eigen::Vector2d predicted = x_.head<2>();
   obs.predicted = predicted;
 

@@ -11,6 +11,8 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
+#include <cmath>
 #include <cstdint>
 #include <vector>
 
@@ -27,14 +29,19 @@ struct DotTrackerOptions {
   // max_window_radius_px.
   int window_radius_px = 10;
   int max_window_radius_px = 48;
-  // Re-detection region: half size around the last position, growing per missed frame.
+  // Re-detection region: half size around the last position, growing per missed frame. The
+  // stereo layer accepts a re-detected dot within 3 σ of the prediction, at least
+  // max_window_radius_px and at most max_redetect_radius_px away.
   int redetect_radius_px = 40;
   int redetect_growth_px = 20;
-  int max_redetect_radius_px = 100;
-  // Frames of re-detection without a dot before the tracker waits for the central rectangle.
-  int max_redetect_frames = 4;
-  // A dot's peak must be this many grey levels above the window's mean.
-  double min_contrast_grey = 35.0;
+  int max_redetect_radius_px = 80;
+  // Frames of re-detection without a dot before the tracker waits for the central rectangle
+  // (longer searches mostly find distractors once the pointer is off).
+  int max_redetect_frames = 3;
+  // A dot's peak must be this many grey levels above the window's mean. A dot is ≥ ~90 grey
+  // levels above its surroundings at any range of the rig's optics; 50 keeps facade texture and
+  // noise (35–50) out of the candidates.
+  double min_contrast_grey = 50.0;
   // Re-detection when the window's mean exceeds alpha × its maximum.
   double alpha = 0.75;
   // Pixels above mean + threshold_fraction · (max − mean) form the blob.
@@ -44,8 +51,9 @@ struct DotTrackerOptions {
   double dot_sigma_1m_px = 4.0;
   double dot_sigma_min_px = 0.8;
   double max_blob_factor = 4.0;
-  // Kalman filter: acceleration noise (px/s²) and measurement noise (px).
-  double accel_noise_px_s2 = 4000.0;
+  // Kalman filter: acceleration noise (px/s²) and measurement noise (px). A held pointer that
+  // starts a sweep goes from 0 to ~400 px/s within one frame.
+  double accel_noise_px_s2 = 8000.0;
   double measurement_noise_px = 0.5;
 
   Status Validate() const;  // INVALID_ARGUMENT naming the first bad field
@@ -88,12 +96,34 @@ class DotTracker {
   // when idle, else around the last position (growing while missed) and the prediction. Call
   // after Track() on the same image.
   std::vector<Candidate> Candidates(const cv::Mat& ir) const;
-  // Dot-like blobs in `roi` (clipped to the image), strongest first.
-  std::vector<Candidate> CandidatesIn(const cv::Mat& ir, const cv::Rect& roi) const;
-  // The stereo layer chose `pixel` as this frame's dot (replaces what Track() found).
+  // Dot-like blobs in `roi` (clipped to the image), strongest first. Centres from the Gaussian
+  // fit when `precise`, else from a 3×3 centroid (~0.3 px; for many blobs at once, cheaply).
+  std::vector<Candidate> CandidatesIn(const cv::Mat& ir, const cv::Rect& roi,
+                                      bool precise = true) const;
+  // The Gaussian-fit centre of a candidate found with precise = false.
+  Eigen::Vector2d RefinedCentre(const cv::Mat& ir, const Candidate& candidate) const {
+    return RefineCentre(ir, candidate.pixel, candidate.peak - candidate.contrast);
+  }
+  // Where Candidates() looks, grown by `margin_px` on every side and clipped to the image (the
+  // stereo layer watches this region for world-fixed distractors before they come closer).
+  cv::Rect WatchRegion(const cv::Mat& ir, int margin_px) const;
+  // The central initialisation rectangle of an image of this size.
+  cv::Rect CentralRect(const cv::Mat& ir) const;
+  // The stereo layer chose `pixel` as this frame's dot (replaces what Track() found: the filter
+  // is corrected from this frame's prediction).
   void Accept(const Eigen::Vector2d& pixel);
-  // The stereo layer found no consistent dot in this frame: re-detection, growing region.
+  // The stereo layer found no consistent dot in this frame (replaces what Track() found): an
+  // idle tracker stays idle, else re-detection with a growing region, idle after
+  // max_redetect_frames missed frames.
   void Reject();
+  // Standard deviation (px) of this frame's prediction, before its measurement (after Track()).
+  double PredictionSigmaPx() const {
+    return std::sqrt(std::max(saved_P_(0, 0), saved_P_(1, 1)));
+  }
+  // The largest area (px above the detection threshold) of a dot at the expected depth, and the
+  // smallest a dot of `contrast` grey levels at depth_m can have (a far blob cannot be a near
+  // dot: pairs of two different blobs triangulate near).
+  int MinDotArea(double depth_m, double contrast) const;
   // The current prediction (after Track()) or the last position.
   Eigen::Vector2d Prediction() const { return x_.head<2>(); }
   // Distance of the dot (m) from triangulation, for the expected dot size.
@@ -110,7 +140,7 @@ class DotTracker {
   double ExpectedSigma() const;
   int MaxBlobArea() const;
   // Dot-like blobs in `roi` (clipped), strongest contrast first.
-  std::vector<Blob> FindDots(const cv::Mat& ir, cv::Rect roi) const;
+  std::vector<Blob> FindDots(const cv::Mat& ir, cv::Rect roi, bool precise = true) const;
   // Sub-pixel centre: Gaussian fit around the brightest pixel near `start`.
   Eigen::Vector2d RefineCentre(const cv::Mat& ir, const Eigen::Vector2d& start, double bg) const;
   void Predict(double dt_s);
@@ -128,6 +158,13 @@ class DotTracker {
   bool has_stamp_ = false;
   int missed_ = 0;
   double expected_depth_m_ = 3.0;
+  // The state before this frame's measurement (after the prediction), so that Accept() and
+  // Reject() replace what Track() did rather than add to it.
+  DotState saved_state_ = DotState::kIdle;
+  Eigen::Vector4d saved_x_ = Eigen::Vector4d::Zero();
+  Eigen::Matrix4d saved_P_ = Eigen::Matrix4d::Identity();
+  Eigen::Vector2d saved_last_pixel_ = Eigen::Vector2d::Zero();
+  int saved_missed_ = 0;
 };
 
 }  // namespace paintbrush::client::laser

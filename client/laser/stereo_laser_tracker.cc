@@ -42,6 +42,11 @@ Status StereoLaserOptions::Validate() const {
     return Status(StatusCode::kInvalidArgument,
                   "StereoLaserOptions: need max_epipolar_px > 0 and 0 < min_depth_m < max_depth_m");
   }
+  if (!(fixed_memory_s >= 0 && fixed_match_px > 0 && watch_margin_px >= 0)) {
+    return Status(StatusCode::kInvalidArgument,
+                  "StereoLaserOptions: need fixed_memory_s ≥ 0, fixed_match_px > 0 and "
+                  "watch_margin_px ≥ 0");
+  }
   return Status::Ok();
 }
 
@@ -107,6 +112,10 @@ StereoLaserTracker::StereoLaserTracker(const StereoGeometry& geometry,
 void StereoLaserTracker::Reset() {
   left_.Reset();
   right_.Reset();
+  fixed_.clear();
+  previous_[0].release();
+  previous_[1].release();
+  previous_has_dot_ = false;
 }
 
 bool StereoLaserTracker::Consistent(const Eigen::Vector2d& left_px,
@@ -137,24 +146,133 @@ cv::Rect StereoLaserTracker::EpipolarBand(bool into_right, const Eigen::Vector2d
           static_cast<int>(v1 - v0) + 1};
 }
 
+bool StereoLaserTracker::IsFixedDistractor(const Eigen::Vector2d& left_px,
+                                           const Eigen::Vector2d& right_px,
+                                           const Eigen::Isometry3d& T_C_W) const {
+  return OnFixedBlob(false, left_px, T_C_W) || OnFixedBlob(true, right_px, T_C_W);
+}
+
+namespace {
+
+// A bright spot's contrast at `px`: the maximum within 2 px less the mean of the ring 5 px out;
+// −1 near the border.
+double LocalContrast(const cv::Mat& image, const Eigen::Vector2d& px) {
+  const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+  constexpr int kInner = 2, kOuter = 5;
+  if (u < kOuter || v < kOuter || u >= image.cols - kOuter || v >= image.rows - kOuter) return -1;
+  int peak = 0;
+  for (int y = v - kInner; y <= v + kInner; ++y) {
+    const uchar* row = image.ptr<uchar>(y);
+    for (int x = u - kInner; x <= u + kInner; ++x) peak = std::max<int>(peak, row[x]);
+  }
+  int ring = 0, ring_n = 0;
+  for (int y = v - kOuter; y <= v + kOuter; ++y) {
+    const uchar* row = image.ptr<uchar>(y);
+    const bool edge_row = y == v - kOuter || y == v + kOuter;
+    for (int x = u - kOuter; x <= u + kOuter; x += (edge_row ? 1 : 2 * kOuter)) {
+      ring += row[x];
+      ++ring_n;
+    }
+  }
+  return peak - static_cast<double>(ring) / ring_n;
+}
+
+}  // namespace
+
+bool StereoLaserTracker::SeenBefore(const Eigen::Vector3d& point_W, const cv::Mat& ir_left,
+                                    const cv::Mat& ir_right, const Eigen::Vector2d& left_px,
+                                    const Eigen::Vector2d& right_px) const {
+  if (previous_[0].empty()) return false;
+  const Eigen::Isometry3d T_X_W[2] = {previous_T_C_W_,
+                                      geometry_.T_L_R.inverse() * previous_T_C_W_};
+  const PinholeCamera* cameras[2] = {&geometry_.left, &geometry_.right};
+  const cv::Mat* images[2] = {&ir_left, &ir_right};
+  const Eigen::Vector2d* now[2] = {&left_px, &right_px};
+  for (int cam = 0; cam < 2; ++cam) {
+    const Eigen::Vector3d p = T_X_W[cam] * point_W;
+    if (p.z() <= 0) return false;
+    const Eigen::Vector2d px = cameras[cam]->Project(p);
+    // The dot itself a frame ago (a dot still in the world: a tap) is not a distractor.
+    if (previous_has_dot_ && (px - previous_dot_[cam]).norm() < 4.0) return false;
+    // As bright a spot then as now (not an edge or texture the dot now lies on).
+    const double before = LocalContrast(previous_[cam], px);
+    const double contrast = LocalContrast(*images[cam], *now[cam]);
+    if (before < std::max(0.6 * options_.tracker.min_contrast_grey, 0.5 * contrast)) return false;
+  }
+  return true;
+}
+
+bool StereoLaserTracker::OnFixedBlob(bool right, const Eigen::Vector2d& px,
+                                     const Eigen::Isometry3d& T_C_W) const {
+  const Eigen::Isometry3d T_X_W = right ? geometry_.T_L_R.inverse() * T_C_W : T_C_W;
+  const PinholeCamera& camera = right ? geometry_.right : geometry_.left;
+  const double tol2 = options_.fixed_match_px * options_.fixed_match_px;
+  for (const FixedBlob& blob : fixed_) {
+    const Eigen::Vector3d p = T_X_W * blob.point_W;
+    if (p.z() > 0 && (camera.Project(p) - px).squaredNorm() <= tol2) return true;
+  }
+  return false;
+}
+
 LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat& ir_right,
                                            const Eigen::Isometry3d& T_W_C, int64_t stamp_ns) {
+  using Candidate = DotTracker::Candidate;
   LaserMeasurement m;
   m.stamp_ns = stamp_ns;
+  const bool memory = options_.fixed_memory_s > 0;
+  const bool left_idle = left_.state() == DotState::kIdle;
+  const bool right_idle = right_.state() == DotState::kIdle;
+  // Where distractors are watched: around where the trackers look now and, unless both track
+  // the dot, the central rectangle (so that they are known when the trackers fall back to it).
+  const bool both_tracking =
+      left_.state() == DotState::kTracking && right_.state() == DotState::kTracking;
+  const auto watch = [&](const DotTracker& tracker, const cv::Mat& image) {
+    const int g = options_.watch_margin_px;
+    cv::Rect region = tracker.WatchRegion(image, g);
+    if (!both_tracking) {
+      const cv::Rect c = tracker.CentralRect(image);
+      region |= cv::Rect(c.x - g, c.y - g, c.width + 2 * g, c.height + 2 * g) &
+                cv::Rect(0, 0, image.cols, image.rows);
+    }
+    return region;
+  };
+  const cv::Rect watch_left = watch(left_, ir_left), watch_right = watch(right_, ir_right);
+
   m.left = left_.Track(ir_left, stamp_ns);
   m.right = right_.Track(ir_right, stamp_ns);
+  const Eigen::Isometry3d T_C_W = T_W_C.inverse();
+  if (memory) {
+    const int64_t keep_ns = static_cast<int64_t>(options_.fixed_memory_s * 1e9);
+    std::erase_if(fixed_,
+                  [&](const FixedBlob& b) { return stamp_ns - b.last_seen_ns > keep_ns; });
+  }
+
   Eigen::Vector3d point_C;
   double epipolar = 0;
-  bool have_pair = m.left.found && m.right.found &&
-                   Consistent(m.left.pixel, m.right.pixel, &point_C, &epipolar);
-  if (m.left.found && m.right.found) m.epipolar_px = epipolar;
+  const bool both_found = m.left.found && m.right.found;
+  bool have_pair = both_found && Consistent(m.left.pixel, m.right.pixel, &point_C, &epipolar);
+  if (both_found) m.epipolar_px = epipolar;
+  if (have_pair && memory &&
+      (IsFixedDistractor(m.left.pixel, m.right.pixel, T_C_W) ||
+       SeenBefore(T_W_C * point_C, ir_left, ir_right, m.left.pixel, m.right.pixel))) {
+    have_pair = false;  // the windows landed on a known distractor
+  }
+
+  // Dot-like blobs of both cameras and their consistent pairs: the distractors to remember, and
+  // the dot's candidates when the trackers' own pair is not the dot.
+  std::vector<Candidate> left, right;
+  if (memory) {
+    left = left_.CandidatesIn(ir_left, watch_left, /*precise=*/false);
+    right = right_.CandidatesIn(ir_right, watch_right, /*precise=*/false);
+  } else if (!have_pair) {
+    left = left_.Candidates(ir_left);
+    right = right_.Candidates(ir_right);
+  }
   if (!have_pair) {
-    // Joint re-detection: dot-like blobs where each tracker would look and along the epipolar
-    // bands of the other camera's blobs; the consistent pair nearest the predictions wins.
-    using Candidate = DotTracker::Candidate;
-    std::vector<Candidate> left = left_.Candidates(ir_left), right = right_.Candidates(ir_right);
     if (m.left.found) left.push_back({m.left.pixel, m.left.peak_grey, 0, m.left.area_px});
     if (m.right.found) right.push_back({m.right.pixel, m.right.peak_grey, 0, m.right.area_px});
+    // Along the epipolar bands of the other camera's strongest blobs (the dot may have jumped
+    // in depth, far from one tracker's prediction).
     const size_t left_own = left.size(), right_own = right.size();
     for (size_t i = 0; i < std::min<size_t>(left_own, 4); ++i) {
       for (const Candidate& c : right_.CandidatesIn(ir_right, EpipolarBand(true, left[i].pixel))) {
@@ -166,57 +284,166 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
         left.push_back(c);
       }
     }
-    const bool left_idle = left_.state() == DotState::kIdle;
-    const bool right_idle = right_.state() == DotState::kIdle;
+  }
+  struct Pair {
+    Eigen::Vector2d left_px, right_px;
+    Eigen::Vector3d point_C;
+    double epipolar_px;
+    double contrast;
+    bool fixed;
+    double left_peak, left_contrast, right_peak, right_contrast;
+  };
+  std::vector<Pair> pairs;
+  for (const Candidate& l : left) {
+    for (const Candidate& r : right) {
+      Pair pair{l.pixel,      r.pixel,    Eigen::Vector3d::Zero(), 0, l.contrast + r.contrast,
+                false,        l.peak,     l.contrast,              r.peak, r.contrast};
+      if (!Consistent(l.pixel, r.pixel, &pair.point_C, &pair.epipolar_px)) continue;
+      // Blobs far smaller than a dot at the pair's depth: two different blobs paired.
+      const double right_depth = (geometry_.T_L_R.inverse() * pair.point_C).z();
+      if ((l.area > 0 && l.area < left_.MinDotArea(pair.point_C.z(), l.contrast)) ||
+          (r.area > 0 && r.area < right_.MinDotArea(right_depth, r.contrast))) {
+        continue;
+      }
+      bool duplicate = false;  // the same blobs found by two searches
+      for (const Pair& q : pairs) {
+        duplicate = duplicate || ((q.left_px - l.pixel).norm() < 0.5 &&
+                                  (q.right_px - r.pixel).norm() < 0.5);
+      }
+      if (duplicate) continue;
+      pair.fixed = memory &&
+                   (IsFixedDistractor(l.pixel, r.pixel, T_C_W) ||
+                    SeenBefore(T_W_C * pair.point_C, ir_left, ir_right, l.pixel, r.pixel));
+      pairs.push_back(pair);
+    }
+  }
+
+  const Pair* chosen = nullptr;
+  if (!have_pair) {
+    // Joint re-detection: the consistent pair that is no known distractor, nearest the
+    // trackers' predictions; with both trackers idle, one in the central rectangle, nearest its
+    // centre (where the helper starts a stroke).
+    const cv::Rect central = left_.CentralRect(ir_left);
+    const Eigen::Vector2d centre(central.x + 0.5 * central.width,
+                                 central.y + 0.5 * central.height);
+    // Gates: 3 σ of each tracker's prediction (its motion model), within the re-detection limits.
+    const auto gate_of = [&](const DotTracker& t) {
+      return std::clamp(3.0 * t.PredictionSigmaPx(), 1.0 * options_.tracker.max_window_radius_px,
+                        static_cast<double>(options_.tracker.max_redetect_radius_px));
+    };
+    const double left_gate = gate_of(left_), right_gate = gate_of(right_);
     double best_cost = std::numeric_limits<double>::infinity();
-    const Candidate* best_left = nullptr;
-    const Candidate* best_right = nullptr;
-    for (const Candidate& l : left) {
-      for (const Candidate& r : right) {
-        Eigen::Vector3d p;
-        double e = 0;
-        if (!Consistent(l.pixel, r.pixel, &p, &e)) continue;
-        double cost = -1e-3 * (l.contrast + r.contrast);  // ties: the brighter pair
-        // Gate: a tracking camera's dot stays near its prediction.
-        const double gate = options_.tracker.max_redetect_radius_px;
-        if (!left_idle) {
-          const double d = (l.pixel - left_.Prediction()).norm();
-          if (d > gate) continue;
-          cost += d;
+    for (const Pair& pair : pairs) {
+      if (pair.fixed) continue;
+      double cost = -1e-3 * pair.contrast;  // ties: the brighter pair
+      if (left_idle && right_idle) {
+        if (!central.contains(cv::Point(static_cast<int>(pair.left_px.x()),
+                                        static_cast<int>(pair.left_px.y())))) {
+          continue;
         }
-        if (!right_idle) {
-          const double d = (r.pixel - right_.Prediction()).norm();
-          if (d > gate) continue;
-          cost += d;
-        }
-        if (cost < best_cost) {
-          best_cost = cost;
-          best_left = &l;
-          best_right = &r;
-          point_C = p;
-          epipolar = e;
-        }
+        cost += (pair.left_px - centre).norm();
+      }
+      if (!left_idle) {
+        const double d = (pair.left_px - m.left.predicted).norm();
+        if (d > left_gate) continue;
+        cost += d;
+      }
+      if (!right_idle) {
+        const double d = (pair.right_px - m.right.predicted).norm();
+        if (d > right_gate) continue;
+        cost += d;
+      }
+      if (cost < best_cost) {
+        best_cost = cost;
+        chosen = &pair;
       }
     }
-    // With both trackers idle, only a pair that starts in the central rectangle initialises.
-    if (best_left != nullptr && left_idle && right_idle && left_own == 0) best_left = nullptr;
-    if (best_left == nullptr) {
-      m.epipolar_rejected = m.left.found && m.right.found;
+  }
+
+  // Remember the pairs that are not the dot as world-fixed distractors.
+  if (memory) {
+    const Eigen::Vector2d dot_left = chosen ? chosen->left_px : m.left.pixel;
+    const Eigen::Vector2d dot_right = chosen ? chosen->right_px : m.right.pixel;
+    const bool has_dot = chosen != nullptr || have_pair;
+    const Eigen::Isometry3d T_R_W = geometry_.T_L_R.inverse() * T_C_W;
+    const double tol2 = options_.fixed_match_px * options_.fixed_match_px;
+    for (const Pair& pair : pairs) {
+      if (has_dot && ((pair.left_px - dot_left).norm() < 3.0 ||
+                      (pair.right_px - dot_right).norm() < 3.0)) {
+        continue;  // the dot, or a pairing with it
+      }
+      const Eigen::Vector3d point_W = T_W_C * pair.point_C;
+      FixedBlob* same = nullptr;
+      for (FixedBlob& blob : fixed_) {
+        const Eigen::Vector3d p_L = T_C_W * blob.point_W, p_R = T_R_W * blob.point_W;
+        if (p_L.z() > 0 && p_R.z() > 0 &&
+            (geometry_.left.Project(p_L) - pair.left_px).squaredNorm() <= tol2 &&
+            (geometry_.right.Project(p_R) - pair.right_px).squaredNorm() <= tol2) {
+          same = &blob;
+          break;
+        }
+      }
+      if (same == nullptr) {
+        fixed_.push_back({});
+        same = &fixed_.back();
+      }
+      same->point_W = point_W;  // glints slide as the view changes: follow the latest sighting
+      same->last_seen_ns = stamp_ns;
+    }
+  }
+
+  // The frame, for SeenBefore() in the next one.
+  const auto remember_frame = [&](bool has_dot, const Eigen::Vector2d& l,
+                                  const Eigen::Vector2d& r) {
+    if (!memory) return;
+    ir_left.copyTo(previous_[0]);
+    ir_right.copyTo(previous_[1]);
+    previous_T_C_W_ = T_C_W;
+    previous_has_dot_ = has_dot;
+    previous_dot_[0] = l;
+    previous_dot_[1] = r;
+  };
+  if (!have_pair) {
+    if (chosen == nullptr) {
+      remember_frame(false, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero());
+      m.epipolar_rejected =
+          both_found && !Consistent(m.left.pixel, m.right.pixel, &point_C, &epipolar);
       left_.Reject();
       right_.Reject();
       m.left.state = left_.state();
       m.right.state = right_.state();
       return m;
     }
-    left_.Accept(best_left->pixel);
-    right_.Accept(best_right->pixel);
+    // The chosen pair's centres from the Gaussian fit (the search used quick centroids).
+    Pair refined = *chosen;
+    if (memory) {
+      // (contrast 0: a tracker's own dot, already fitted)
+      if (chosen->left_contrast > 0) {
+        refined.left_px = left_.RefinedCentre(
+            ir_left, {chosen->left_px, chosen->left_peak, chosen->left_contrast, 0});
+      }
+      if (chosen->right_contrast > 0) {
+        refined.right_px = right_.RefinedCentre(
+            ir_right, {chosen->right_px, chosen->right_peak, chosen->right_contrast, 0});
+      }
+      if (!Consistent(refined.left_px, refined.right_px, &refined.point_C,
+                      &refined.epipolar_px)) {
+        refined = *chosen;
+      }
+    }
+    chosen = &refined;
+    left_.Accept(chosen->left_px);
+    right_.Accept(chosen->right_px);
     m.left.found = m.right.found = true;
     m.left.redetected = m.right.redetected = true;
-    m.left.pixel = best_left->pixel;
-    m.right.pixel = best_right->pixel;
+    m.left.pixel = chosen->left_px;
+    m.right.pixel = chosen->right_px;
     m.left.state = m.right.state = DotState::kTracking;
+    point_C = chosen->point_C;
+    epipolar = chosen->epipolar_px;
     m.epipolar_px = epipolar;
   }
+  remember_frame(true, m.left.pixel, m.right.pixel);
   m.has_point = true;
   m.point_C = point_C;
   m.point_W = T_W_C * m.point_C;

@@ -3,12 +3,24 @@
 // dot is then re-detected jointly: dot-like blobs near each tracker's prediction and along the
 // epipolar bands of the other camera's blobs, the consistent pair nearest the predictions; none:
 // no point this frame and both trackers re-detect),
-// linear triangulation of the pair (Hartley & Zisserman §12.2, inhomogeneous form) and the point mapped to the
-// world with the visual-odometry pose of the left camera.
+// linear triangulation of the pair (Hartley & Zisserman §12.2, inhomogeneous form) and the point
+// mapped to the world with the visual-odometry pose of the left camera.
+//
+// World-fixed distractors. Lamps, glints and other IR sources are dot-like and stereo-consistent,
+// so neither the window tests nor the epipolar check tell them from the dot. What does is the
+// pose: they stay put in the world while the rig moves, and they were there before the pointer
+// was pressed. Every frame, the consistent pairs of dot-like blobs in a region around where the
+// trackers look (and the central rectangle) that are not the dot are remembered as world points
+// for `fixed_memory_s`; a pair that lands on a remembered point (re-projected with this frame's
+// pose, in both cameras) is that distractor and is never taken for the dot — neither when the
+// trackers' windows land on it, nor in re-detection, nor to initialise. Initialisation thus
+// needs a dot that appears in the central rectangle (the helper's protocol); the dot being
+// tracked is never remembered, so a dot held still on a surface (a tap) keeps being tracked.
 #pragma once
 
 #include <Eigen/Geometry>
 #include <cstdint>
+#include <vector>
 
 #include <opencv2/core.hpp>
 
@@ -25,6 +37,15 @@ struct StereoLaserOptions {
   // Triangulated depth range (m) in the left camera; outside it the pair is rejected too.
   double min_depth_m = 0.3;
   double max_depth_m = 80.0;
+  // World-fixed distractors: remembered for this long after they were last seen; a pair within
+  // fixed_match_px (in both cameras) of a remembered one's re-projection is that distractor.
+  // 0 s disables the memory (the tracker then takes whatever dot-like pair is nearest).
+  double fixed_memory_s = 0.7;
+  double fixed_match_px = 2.5;
+  // Distractors are watched this far (px) around the regions the trackers search (and around
+  // the central rectangle while a tracker is not tracking), so that they are known before the
+  // dot's window reaches them. Wider costs time and finds more texture blobs.
+  int watch_margin_px = 20;
 
   Status Validate() const;  // INVALID_ARGUMENT naming the first bad field
 };
@@ -76,10 +97,31 @@ class StereoLaserTracker {
                   Eigen::Vector3d* point_C, double* epipolar_px) const;
   // Where the dot of `px` (left when into_right, else right) can be in the other image.
   cv::Rect EpipolarBand(bool into_right, const Eigen::Vector2d& px) const;
+  // A blob of the pair lands on a remembered world-fixed distractor in its camera (T_C_W: this
+  // frame's inverse pose); a pair of two distractors, or of the dot and a distractor, is no dot.
+  bool OnFixedBlob(bool right, const Eigen::Vector2d& px, const Eigen::Isometry3d& T_C_W) const;
+  bool IsFixedDistractor(const Eigen::Vector2d& left_px, const Eigen::Vector2d& right_px,
+                         const Eigen::Isometry3d& T_C_W) const;
+  // Both cameras' previous images hold a spot where the world point `point_W` was then (not
+  // the dot reported then) about as bright as the pair's blobs now (at left_px, right_px): the
+  // blob was there before, fixed in the world.
+  bool SeenBefore(const Eigen::Vector3d& point_W, const cv::Mat& ir_left, const cv::Mat& ir_right,
+                  const Eigen::Vector2d& left_px, const Eigen::Vector2d& right_px) const;
+
+  struct FixedBlob {
+    Eigen::Vector3d point_W = Eigen::Vector3d::Zero();
+    int64_t last_seen_ns = 0;
+  };
 
   StereoGeometry geometry_;
   StereoLaserOptions options_;
   DotTracker left_, right_;
+  std::vector<FixedBlob> fixed_;  // world-fixed dot-like distractors seen recently
+  // The previous frame: images (copies), pose and the dot reported then.
+  cv::Mat previous_[2];
+  Eigen::Isometry3d previous_T_C_W_ = Eigen::Isometry3d::Identity();
+  bool previous_has_dot_ = false;
+  Eigen::Vector2d previous_dot_[2] = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};
 };
 
 }  // namespace paintbrush::client::laser

@@ -131,6 +131,67 @@ TEST(LaserStereo, TriangulatesLinearlyAndRejectsEpipolarViolations) {
   EXPECT_LT((good.point_W - T_W_C * point_L).norm(), 0.02);
 }
 
+// Left and right pixels of a point in the left camera frame (rectified pair, baseline along +x).
+void StereoPixels(const PinholeCamera& camera, double baseline_m, const Eigen::Vector3d& point_L,
+                  Eigen::Vector2d* left, Eigen::Vector2d* right) {
+  *left = camera.Project(point_L);
+  *right = camera.Project(point_L - Eigen::Vector3d(baseline_m, 0, 0));
+}
+
+// A lamp-like IR source fixed in the world, saturated and brighter than the dot, that both cameras
+// see (stereo-consistent), while the head turns: the dot sweeps past it and is then switched off.
+// Returns the frames whose report was wrong: a point off the dot, or any point while it is off.
+int FramesOnTheDistractor(const StereoLaserOptions& options, int* dot_frames_tracked) {
+  PinholeCamera camera{kWidth, kHeight, 500, 500, 319.5, 239.5};
+  const double baseline = 0.22;
+  Result<StereoLaserTracker> tracker =
+      StereoLaserTracker::Create(StereoGeometry::Rectified(camera, baseline), options);
+  EXPECT_TRUE(tracker.ok()) << tracker.status().ToString();
+  if (!tracker.ok()) return -1;
+  // The lamp: 20 m ahead, right of the centre, just outside the central rectangle at first.
+  const Eigen::Vector3d lamp_W(20.0 * (445 - 319.5) / 500, 20.0 * (228 - 239.5) / 500, 20.0);
+  int wrong = 0;
+  *dot_frames_tracked = 0;
+  for (int i = 0; i < 30; ++i) {
+    // The head turns left by 2 mrad a frame (the lamp drifts right by 1 px a frame).
+    Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+    T_W_C.linear() = Eigen::AngleAxisd(-0.002 * i, Eigen::Vector3d::UnitY()).toRotationMatrix();
+    Eigen::Vector2d lamp_left, lamp_right;
+    StereoPixels(camera, baseline, T_W_C.inverse() * lamp_W, &lamp_left, &lamp_right);
+    // The dot, on a wall 6 m away, starts in the centre and sweeps right at 12 px a frame,
+    // passing 12 px below the lamp; it is switched off from frame 20 on.
+    const bool on = i < 20;
+    const Eigen::Vector2d dot_px(320 + 12.0 * i, 240);
+    const Eigen::Vector3d dot_L(6.0 * (dot_px.x() - 319.5) / 500, 6.0 * (dot_px.y() - 239.5) / 500,
+                                6.0);
+    Eigen::Vector2d dot_left, dot_right;
+    StereoPixels(camera, baseline, dot_L, &dot_left, &dot_right);
+    const cv::Mat left = IrImage(on ? &dot_left : nullptr, 120, 1.0, 300 + 2 * i, &lamp_left, 2.0);
+    const cv::Mat right =
+        IrImage(on ? &dot_right : nullptr, 120, 1.0, 301 + 2 * i, &lamp_right, 2.0);
+    const LaserMeasurement m = tracker->Track(left, right, T_W_C, i * kFrameNs);
+    if (!m.has_point) continue;
+    const bool on_dot = on && (m.left.pixel - dot_left).norm() < 1.0 &&
+                        (m.right.pixel - dot_right).norm() < 1.0;
+    *dot_frames_tracked += on_dot;
+    wrong += !on_dot;
+  }
+  return wrong;
+}
+
+TEST(LaserStereo, IgnoresAWorldFixedDistractorBrighterThanTheDot) {
+  int tracked = 0;
+  // The tracker remembers the lamp as fixed in the world: it follows the dot past it and
+  // reports nothing once the pointer is off.
+  EXPECT_EQ(FramesOnTheDistractor(StereoLaserOptions{}, &tracked), 0);
+  EXPECT_EQ(tracked, 20);
+  // Without that memory the lamp, stereo-consistent and dot-sized, is taken for the dot once the
+  // dot is gone: what the memory is for.
+  StereoLaserOptions forgetful;
+  forgetful.fixed_memory_s = 0;
+  EXPECT_GT(FramesOnTheDistractor(forgetful, &tracked), 0);
+}
+
 TEST(LaserStrokes, ScriptedPointerPathGivesTheScriptsStrokes) {
   sim::StreetSimOptions options;
   options.seed = 2;

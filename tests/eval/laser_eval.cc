@@ -11,6 +11,11 @@
 //   laser_false_percent: of all frames, those with a triangulated point that is not the dot
 //     (no dot visible, or more than 2 px off in either camera); also given per reported frame.
 //   laser_triangulation_cm_at_5m: median 3D error of tracked frames whose dot is 4.5–5.5 m away.
+// Breakdown (frame counts): laser_missed_frames (dot visible in both cameras, no point),
+// laser_wrong_frames (visible, a point off the dot), laser_false_unseen_frames (a point while
+// the dot is off, on the sky, or hidden from a camera). Frames where the dot is hidden from
+// either camera count neither as tracked nor as misses (nothing can triangulate them), but any
+// point reported in them is false.
 #include <cmath>
 #include <memory>
 #include <random>
@@ -35,6 +40,7 @@ constexpr double kStrokePeriodS = 4.0, kStrokeOnS = 3.0, kHoldS = 0.4;
 
 Result<Metrics> RunLaserEval(const SuiteOptions&) {
   uint64_t frames = 0, visible = 0, tracked = 0, reported = 0, false_reports = 0, rejected = 0;
+  uint64_t missed = 0, wrong = 0, false_unseen = 0;
   std::vector<double> error_cm_5m, error_cm_all, laser_ms;
   for (const SequenceSpec& spec : kSequences) {
     client::sim::StreetSimOptions options;
@@ -97,6 +103,9 @@ Result<Metrics> RunLaserEval(const SuiteOptions&) {
       reported += m.has_point;
       false_reports += m.has_point && !on_dot;
       rejected += m.epipolar_rejected;
+      missed += is_visible && !m.has_point;
+      wrong += is_visible && m.has_point && !on_dot;
+      false_unseen += !is_visible && m.has_point;
       if (on_dot) {
         const Eigen::Vector3d truth_C = frame.T_W_C.inverse() * truth.point_W;
         const double error_cm = 100.0 * (m.point_C - truth_C).norm();
@@ -118,6 +127,9 @@ Result<Metrics> RunLaserEval(const SuiteOptions&) {
       {"laser_triangulation_samples_at_5m", n_5m},
       {"laser_triangulation_cm_median_all", Percentile(&error_cm_all, 0.5)},
       {"laser_epipolar_rejected_frames", static_cast<double>(rejected)},
+      {"laser_missed_frames", static_cast<double>(missed)},
+      {"laser_wrong_frames", static_cast<double>(wrong)},
+      {"laser_false_unseen_frames", static_cast<double>(false_unseen)},
       {"laser_visible_frames", static_cast<double>(visible)},
       {"frames", static_cast<double>(frames)},
       {"laser_ms_median", median_ms},
