@@ -1,6 +1,7 @@
 #include "common/remote_map_service.h"
 
 #include <chrono>
+#include <thread>
 
 #include "common/stage_timer.h"
 
@@ -65,6 +66,12 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
                        service->commands_->WaitForReaders(1, SecondsLeft(deadline)) &&
                        service->status_->WaitForWriters(1, SecondsLeft(deadline)) &&
                        service->views_->WaitForWriters(1, SecondsLeft(deadline));
+  if (matched) {
+    // Discovery is asymmetric: this side sees the server's writers before the server's writers
+    // see this reader, and an answer written in between would miss it (volatile). A command's
+    // answer can come within a millisecond, so give the server's side a moment to match.
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  }
   if (!matched) {
     return Status(StatusCode::kUnavailable,
                   "no paintbrush-server answered on DDS domain " +
