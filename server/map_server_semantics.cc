@@ -74,8 +74,16 @@ Status MapServer::ApplyStrokeCommand(const ClientKey& who, const proto::LaserStr
   const size_t points = stroke.points_W.size();
   std::lock_guard lock(clients_mutex_);
   ClientSemantics& client = client_semantics_[who.client_id];
-  if (client.strokes.count(stroke.id) > 0) {
-    return Invalid(name + " was received before; stroke ids must not repeat");
+  std::string note;
+  if (auto kept = client.strokes.find(stroke.id); kept != client.strokes.end()) {
+    // The same stroke again (a resend) changes nothing; another one under a used id comes from
+    // a restarted client whose earlier strokes are stale: the new one replaces it.
+    if (kept->second.points_W == stroke.points_W &&
+        kept->second.brush_radius_m == stroke.brush_radius_m) {
+      return {StatusCode::kOk, name + " already kept"};
+    }
+    client.strokes.erase(kept);
+    note = ", replacing an earlier stroke with this id";
   }
   client.strokes.emplace(stroke.id, std::move(stroke));
   client.latest_stroke = std::max(client.latest_stroke, in.stroke_id());
@@ -84,7 +92,8 @@ Status MapServer::ApplyStrokeCommand(const ClientKey& who, const proto::LaserStr
   }
   ++strokes_received_;
   return {StatusCode::kOk, name + " kept (" + std::to_string(points) + " points, " +
-                               (in.gesture().empty() ? std::string("stroke") : in.gesture()) + ")"};
+                               (in.gesture().empty() ? std::string("stroke") : in.gesture()) + ")" +
+                               note};
 }
 
 Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label) {

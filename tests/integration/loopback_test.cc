@@ -346,7 +346,10 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
 
   // Bad commands: answered with the reason, counted, nothing applied.
   EXPECT_EQ(send("label { stroke_id: 99 class_name: \"tree\" }").code(), StatusCode::kNotFound);
-  EXPECT_EQ(tester->SendCommand(stroke).code(), StatusCode::kInvalidArgument);  // id repeats
+  // A resent stroke is acknowledged again and changes nothing.
+  const Status resent = tester->SendCommand(stroke);
+  EXPECT_TRUE(resent.ok()) << resent.ToString();
+  EXPECT_NE(resent.message().find("already kept"), std::string::npos) << resent.message();
   EXPECT_EQ(send("stroke { stroke_id: 2 brush_radius_m: 0.1 points_w: [1, 2] }").code(),
             StatusCode::kInvalidArgument);
   EXPECT_EQ(send("stroke { stroke_id: 3 brush_radius_m: 0.1 points_w: [1, nan, 2] }").code(),
@@ -411,7 +414,7 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   for (const proto::ClassInfo& c : after->classes()) renamed |= c.name() == "carriageway";
   EXPECT_TRUE(renamed);
   EXPECT_GE(after->errors().at("NOT_FOUND"), 3u);
-  EXPECT_GE(after->errors().at("INVALID_ARGUMENT"), 5u);
+  EXPECT_GE(after->errors().at("INVALID_ARGUMENT"), 4u);
   EXPECT_EQ(after->errors().at("UNPARSABLE_PAYLOAD"), 1u);
 
   // The text command line: an unknown stroke is an error the client reports (exit 4).

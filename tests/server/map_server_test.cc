@@ -279,6 +279,14 @@ TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
   EXPECT_GT(share(is_wall, 2), 0.6);
   EXPECT_LT(share(is_floor, 2), 0.1);
   EXPECT_LT(share(is_wall, 1), 0.1);
+
+  // A resent stroke changes nothing; a new stroke under a used id (a restarted client) replaces it.
+  const Status resent = server_.ApplyCommand(alice_, stroke_on(1, is_floor));
+  EXPECT_TRUE(resent.ok());
+  EXPECT_NE(resent.message().find("already kept"), std::string::npos) << resent.message();
+  const Status replaced = server_.ApplyCommand(alice_, stroke_on(1, is_wall));
+  EXPECT_TRUE(replaced.ok());
+  EXPECT_NE(replaced.message().find("replacing"), std::string::npos) << replaced.message();
 }
 
 TEST(ServerOptionsTest, DefaultsMatchDeployFileAndValidate) {
