@@ -5,12 +5,12 @@
 # class as the helper would ("label tree"); then a second user's glasses walk on, switch the map
 # to test mode and ask for label views. The last views of both are written as PNG files and the
 # server's figures (frames fused, labels, per-stage times) are printed.
-# Usage: scripts/demo.sh [helper_frames]   (default 240 = 16 s of walk; PAINTBRUSH_DEMO_DOMAIN
+# Usage: scripts/demo.sh [helper_frames]   (default 600 = 40 s of walk, ~2.5 min here; PAINTBRUSH_DEMO_DOMAIN
 # picks the DDS domain, default 42)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-frames="${1:-240}"
+frames="${1:-600}"
 domain="${PAINTBRUSH_DEMO_DOMAIN:-42}"
 
 scripts/setup.sh
