@@ -273,13 +273,19 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
     if (m.right.found) right.push_back({m.right.pixel, m.right.peak_grey, 0, m.right.area_px});
     // Along the epipolar bands of the other camera's strongest blobs (the dot may have jumped
     // in depth, far from one tracker's prediction).
+    // Blobs on a remembered distractor are no dot whatever they pair with: their bands are not
+    // searched (static lamps and glints would otherwise cost a band search each, every frame).
     const size_t left_own = left.size(), right_own = right.size();
-    for (size_t i = 0; i < std::min<size_t>(left_own, 4); ++i) {
+    for (size_t i = 0, searched = 0; i < left_own && searched < 4; ++i) {
+      if (memory && OnFixedBlob(false, left[i].pixel, T_C_W)) continue;
+      ++searched;
       for (const Candidate& c : right_.CandidatesIn(ir_right, EpipolarBand(true, left[i].pixel))) {
         right.push_back(c);
       }
     }
-    for (size_t i = 0; i < std::min<size_t>(right_own, 4); ++i) {
+    for (size_t i = 0, searched = 0; i < right_own && searched < 4; ++i) {
+      if (memory && OnFixedBlob(true, right[i].pixel, T_C_W)) continue;
+      ++searched;
       for (const Candidate& c : left_.CandidatesIn(ir_left, EpipolarBand(false, right[i].pixel))) {
         left.push_back(c);
       }
