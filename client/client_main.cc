@@ -123,6 +123,13 @@ int main(int argc, char** argv) {
     return 0;
   }
 
+  // Commands are understood (or refused) before anything is sent.
+  std::vector<proto::Command> commands;
+  for (const std::string& text : options.commands()) {
+    Result<proto::Command> command = client::ParseTextCommand(text);
+    if (!command.ok()) return Fail(command.status().message());
+    commands.push_back(std::move(command).value());
+  }
   auto service = RemoteMapService::Connect(options.transport(), options.session_id(),
                                            options.client_id(), options.connect_timeout_s());
   if (!service.ok()) return Fail(service.status().ToString(), 1);
@@ -137,11 +144,7 @@ int main(int argc, char** argv) {
     std::fflush(stdout);
     if (!answer.ok()) ++command_errors[StatusCodeName(answer.code())];
   };
-  for (const std::string& text : options.commands()) {
-    Result<proto::Command> command = client::ParseTextCommand(text);
-    if (!command.ok()) return Fail(command.status().message());
-    send_command(*command);
-  }
+  for (const proto::Command& command : commands) send_command(command);
   if (options.commands_only()) {
     return command_errors.empty() ? 0 : 4;
   }

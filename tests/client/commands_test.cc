@@ -1,0 +1,77 @@
+// Text commands (the stand-in for voice) become the Command messages the server takes; strokes
+// become stroke commands with every point and stamp.
+#include "client/commands.h"
+
+#include <gtest/gtest.h>
+
+namespace paintbrush::client {
+namespace {
+
+proto::Command Parsed(const std::string& text) {
+  Result<proto::Command> c = ParseTextCommand(text);
+  EXPECT_TRUE(c.ok()) << text << ": " << c.status().ToString();
+  return c.ok() ? *c : proto::Command();
+}
+
+TEST(TextCommandTest, LabelsTheLatestOrANamedStroke) {
+  proto::Command c = Parsed("label tree");
+  ASSERT_TRUE(c.has_label());
+  EXPECT_EQ(c.label().stroke_id(), 0u);  // the latest stroke
+  EXPECT_EQ(c.label().class_name(), "tree");
+  c = Parsed("  Label stroke 12 as Traffic  Light ");
+  EXPECT_EQ(c.label().stroke_id(), 12u);
+  EXPECT_EQ(c.label().class_name(), "traffic light");
+  c = Parsed("this is a bin");
+  EXPECT_EQ(c.label().stroke_id(), 0u);
+  EXPECT_EQ(c.label().class_name(), "bin");
+  EXPECT_EQ(DescribeCommand(Parsed("label stroke 3 as tree")), "label stroke 3 as tree");
+}
+
+TEST(TextCommandTest, ModesViewsAndRenames) {
+  EXPECT_EQ(Parsed("train").mode().mode(), "train");
+  EXPECT_EQ(Parsed("TEST").mode().mode(), "test");
+  EXPECT_EQ(Parsed("always on").mode().mode(), "always-on");
+  EXPECT_EQ(Parsed("mode annotate").mode().mode(), "annotate");
+  proto::Command c = Parsed("highlight door, zebra crossing and footpath");
+  ASSERT_TRUE(c.has_view());
+  EXPECT_EQ(c.view().content(), proto::VIEW_CONTENT_HIGHLIGHT);
+  ASSERT_EQ(c.view().highlight_classes_size(), 3);
+  EXPECT_EQ(c.view().highlight_classes(0), "door");
+  EXPECT_EQ(c.view().highlight_classes(1), "zebra crossing");
+  EXPECT_EQ(c.view().highlight_classes(2), "footpath");
+  EXPECT_EQ(Parsed("show labels").view().content(), proto::VIEW_CONTENT_LABELS);
+  EXPECT_EQ(Parsed("show color").view().content(), proto::VIEW_CONTENT_COLOUR);
+  c = Parsed("rename three to tree");
+  EXPECT_EQ(c.rename().from(), "three");
+  EXPECT_EQ(c.rename().to(), "tree");
+}
+
+TEST(TextCommandTest, WhatIsNotUnderstoodIsAnErrorSayingWhy) {
+  for (const char* text : {"", "   ", "fly away", "label", "label stroke x as tree",
+                           "label stroke 0 as tree", "highlight", "highlight ,", "show maps",
+                           "rename tree", "mode"}) {
+    Result<proto::Command> c = ParseTextCommand(text);
+    ASSERT_FALSE(c.ok()) << text;
+    EXPECT_EQ(c.status().code(), StatusCode::kInvalidArgument) << text;
+    EXPECT_NE(c.status().message().find("command"), std::string::npos) << text;
+  }
+}
+
+TEST(StrokeCommandTest, CarriesEveryPointStampAndTheGesture) {
+  laser::PointerStroke stroke;
+  stroke.gesture = laser::Gesture::kCircle;
+  stroke.points = {{100, {1.0, 2.0, 3.0}}, {200, {1.5, 2.5, 3.5}}};
+  const proto::Command c = StrokeCommand(stroke, 7, 0.05);
+  ASSERT_TRUE(c.has_stroke());
+  EXPECT_EQ(c.stroke().stroke_id(), 7u);
+  EXPECT_FLOAT_EQ(c.stroke().brush_radius_m(), 0.05f);
+  EXPECT_EQ(c.stroke().gesture(), laser::GestureName(laser::Gesture::kCircle));
+  ASSERT_EQ(c.stroke().points_w_size(), 6);
+  EXPECT_FLOAT_EQ(c.stroke().points_w(3), 1.5f);
+  EXPECT_FLOAT_EQ(c.stroke().points_w(5), 3.5f);
+  ASSERT_EQ(c.stroke().stamps_ns_size(), 2);
+  EXPECT_EQ(c.stroke().stamps_ns(1), 200);
+}
+
+}  // namespace
+}  // namespace paintbrush::client
