@@ -246,10 +246,7 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const Pinhole
   {
     std::lock_guard lock(clients_mutex_);
     if (auto it = client_semantics_.find(who.client_id); it != client_semantics_.end()) {
-      settings.content = it->second.content;
-      settings.highlight = it->second.highlight;
-      settings.laser_points_W.assign(it->second.laser_points_W.begin(),
-                                     it->second.laser_points_W.end());
+      settings = it->second.view;
     }
   }
   map::RenderedView rendered;

@@ -5,7 +5,6 @@
 
 #include <condition_variable>
 #include <cstdint>
-#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -66,14 +65,12 @@ class MapServer {
   proto::ServerStats Stats() const;
 
  private:
-  // Per-client state of the semantic side: strokes kept until labelled, what views show, the
-  // latest laser dots (the brush cursor drawn into views).
+  // Per-client state of the semantic side: strokes kept until labelled, and what views show
+  // (content, highlighted classes, the latest laser dots as the brush cursor).
   struct ClientSemantics {
     std::map<uint64_t, semantics::Stroke> strokes;  // by stroke id
     uint64_t latest_stroke = 0;
-    proto::ViewContent content = proto::VIEW_CONTENT_COLOUR;
-    std::set<semantics::ClassId> highlight;
-    std::deque<Eigen::Vector3f> laser_points_W;  // newest last
+    ViewSettings view;
   };
   struct Bucket {
     double tokens = 0;

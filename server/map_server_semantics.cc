@@ -145,8 +145,8 @@ Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& v
   }
   std::lock_guard lock(clients_mutex_);
   ClientSemantics& client = client_semantics_[who.client_id];
-  client.content = view.content();
-  client.highlight = std::move(highlight);
+  client.view.content = view.content();
+  client.view.highlight = std::move(highlight);
   std::string what = "views show " + proto::ViewContent_Name(view.content());
   for (const std::string& name : view.highlight_classes()) what += " " + name;
   return {StatusCode::kOk, what};
@@ -169,12 +169,12 @@ Status MapServer::TakeLaserPoints(const ClientKey& who, const proto::DepthFrame&
   }
   if (!AllFinite(frame.laser_points_w())) return Invalid("laser_points_w has a non-finite value");
   std::lock_guard lock(clients_mutex_);
-  std::deque<Eigen::Vector3f>& cursor = client_semantics_[who.client_id].laser_points_W;
+  std::vector<Eigen::Vector3f>& cursor = client_semantics_[who.client_id].view.laser_points_W;
   for (int i = 0; i < n; i += 3) {
     cursor.emplace_back(frame.laser_points_w(i), frame.laser_points_w(i + 1),
                         frame.laser_points_w(i + 2));
   }
-  while (cursor.size() > kCursorPoints) cursor.pop_front();
+  if (cursor.size() > kCursorPoints) cursor.erase(cursor.begin(), cursor.end() - kCursorPoints);
   return Status::Ok();
 }
 

@@ -12,26 +12,14 @@ map::LabelView LabelViewFor(const map::TsdfMap& map, const map::RenderedView& re
                             const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
                             const semantics::ClassTable& classes, const ViewSettings& settings) {
   map::LabelViewOptions options;
-  const bool highlight = settings.content == proto::VIEW_CONTENT_HIGHLIGHT;
-  options.grey_unlabelled = highlight;
-  if (highlight) options.alpha = 0.85f;  // strong colours stand out for low vision
-  map::LabelView view = map::RenderLabelView(map, rendered, camera, T_W_C, classes, options);
-  if (!highlight || view.bgr.empty()) return view;
-  const bool has_shading = rendered.shaded_bgr.size() == view.bgr.size() &&
-                           rendered.shaded_bgr.type() == CV_8UC3;
-  for (int v = 0; v < view.bgr.rows; ++v) {
-    const uint16_t* id = view.class_id.ptr<uint16_t>(v);
-    cv::Vec3b* px = view.bgr.ptr<cv::Vec3b>(v);
-    for (int u = 0; u < view.bgr.cols; ++u) {
-      if (id[u] == semantics::kNoClass || settings.highlight.count(id[u]) > 0) continue;
-      const cv::Vec3b shade = has_shading ? rendered.shaded_bgr.at<cv::Vec3b>(v, u) : px[u];
-      // Dimmed grey: the highlighted classes are the brightest, most saturated things in view.
-      const uint8_t grey = cv::saturate_cast<uint8_t>(
-          0.6f * (0.114f * shade[0] + 0.587f * shade[1] + 0.299f * shade[2]));
-      px[u] = cv::Vec3b(grey, grey, grey);
-    }
+  if (settings.content == proto::VIEW_CONTENT_HIGHLIGHT) {
+    options.grey_unlabelled = true;
+    options.alpha = 0.85f;  // strong colours stand out for low vision
+    options.highlight = &settings.highlight;
+    // Dimmed grey: the highlighted classes are the brightest, most saturated things in view.
+    options.others_grey_scale = 0.6f;
   }
-  return view;
+  return map::RenderLabelView(map, rendered, camera, T_W_C, classes, options);
 }
 
 std::vector<proto::ClassInfo> ClassInfos(const semantics::ClassTable& classes) {

@@ -50,19 +50,22 @@ LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view,
     const cv::Vec3b shade = has_shading ? view.shaded_bgr.at<cv::Vec3b>(v, u) : cv::Vec3b(200, 200, 200);
     cv::Vec3b& px = out.bgr.at<cv::Vec3b>(v, u);
     const semantics::VoxelLabel& label = labels[i];
+    const auto grey = [&](float scale) {
+      const uint8_t g = cv::saturate_cast<uint8_t>(
+          scale * (0.114f * shade[0] + 0.587f * shade[1] + 0.299f * shade[2]));
+      return cv::Vec3b(g, g, g);
+    };
     if (label.class_id == semantics::kNoClass) {
-      if (options.grey_unlabelled) {
-        const uint8_t grey = cv::saturate_cast<uint8_t>(0.114f * shade[0] + 0.587f * shade[1] +
-                                                        0.299f * shade[2]);
-        px = cv::Vec3b(grey, grey, grey);
-      } else {
-        px = shade;
-      }
+      px = options.grey_unlabelled ? grey(1.0f) : shade;
       continue;
     }
     ++labelled;
     out.class_id.at<uint16_t>(v, u) = label.class_id;
     out.provenance.at<uint8_t>(v, u) = static_cast<uint8_t>(label.provenance);
+    if (options.highlight != nullptr && options.highlight->count(label.class_id) == 0) {
+      px = grey(options.others_grey_scale);
+      continue;
+    }
     const cv::Vec3b colour = colour_of(label.class_id);
     for (int c = 0; c < 3; ++c) {
       px[c] = cv::saturate_cast<uint8_t>(alpha * colour[c] + (1.0f - alpha) * shade[c]);

@@ -3,6 +3,8 @@
 // no OpenVDB here (labels come through TsdfMap::LabelsAtPoints).
 #pragma once
 
+#include <set>
+
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
@@ -16,6 +18,10 @@ struct LabelViewOptions {
   float alpha = 0.6f;
   // Unlabelled surface pixels are drawn in grey (their shading's luminance) instead of colour.
   bool grey_unlabelled = false;
+  // When set, only these classes are drawn in colour; pixels of every other class are drawn in
+  // grey at others_grey_scale of their shading's luminance (the highlight view).
+  const std::set<semantics::ClassId>* highlight = nullptr;
+  float others_grey_scale = 1.0f;
 };
 
 struct LabelView {
