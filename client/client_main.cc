@@ -83,20 +83,13 @@ int main(int argc, char** argv) {
   }
   proto::ClientOptions options = client::DefaultClientOptions();
   if (Status s = MergeOptionsFile(cli.Get("config"), &options); !s.ok()) return Fail(s.message());
-  const auto number = [&](const std::string& name, auto setter) -> Status {
-    if (!cli.Has(name)) return Status::Ok();
-    Result<double> v = cli.GetDouble(name);
-    if (!v.ok()) return v.status();
-    setter(*v);
-    return Status::Ok();
-  };
   for (const Status& s : {
-           number("domain", [&](double v) { options.mutable_transport()->set_domain_id(static_cast<int>(v)); }),
-           number("frames", [&](double v) { options.mutable_source()->set_max_frames(static_cast<int>(v)); }),
-           number("first-frame", [&](double v) { options.mutable_source()->set_first_frame(static_cast<int>(v)); }),
-           number("run-for", [&](double v) { options.set_run_for_s(v); }),
-           number("rate", [&](double v) { options.set_rate_hz(v); }),
-           number("view-every", [&](double v) { options.set_view_every(static_cast<int>(v)); })}) {
+           cli.OverrideNumber("domain", [&](double v) { options.mutable_transport()->set_domain_id(static_cast<int>(v)); }),
+           cli.OverrideNumber("frames", [&](double v) { options.mutable_source()->set_max_frames(static_cast<int>(v)); }),
+           cli.OverrideNumber("first-frame", [&](double v) { options.mutable_source()->set_first_frame(static_cast<int>(v)); }),
+           cli.OverrideNumber("run-for", [&](double v) { options.set_run_for_s(v); }),
+           cli.OverrideNumber("rate", [&](double v) { options.set_rate_hz(v); }),
+           cli.OverrideNumber("view-every", [&](double v) { options.set_view_every(static_cast<int>(v)); })}) {
     if (!s.ok()) return Fail(s.message());
   }
   if (cli.Has("source")) options.mutable_source()->set_kind(cli.Get("source"));

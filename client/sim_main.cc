@@ -392,11 +392,9 @@ int main(int argc, char** argv) {
       {"baseline", [&](double v) { o.mutable_rig()->set_baseline_m(v); }},
   };
   for (const auto& [name, set] : numbers) {
-    if (!cli.Has(name)) continue;
-    Result<double> v = cli.GetDouble(name);
-    if (!v.ok()) return Fail(v.status().message());
-    if (*v < 0) return Fail(std::string("--") + name + " must not be negative");
-    set(*v);
+    if (Status s = cli.OverrideNumber(name, set, /*non_negative=*/true); !s.ok()) {
+      return Fail(s.message());
+    }
   }
   Result<int> bench = cli.GetInt("bench");
   if (!bench.ok()) return Fail(bench.status().message());

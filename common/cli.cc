@@ -60,6 +60,19 @@ Result<double> CommandLine::GetDouble(const std::string& name) const {
   return value;
 }
 
+Status CommandLine::OverrideNumber(const std::string& name,
+                                   const std::function<void(double)>& set,
+                                   bool non_negative) const {
+  if (!Has(name)) return Status::Ok();
+  Result<double> value = GetDouble(name);
+  if (!value.ok()) return value.status();
+  if (non_negative && *value < 0) {
+    return Status(StatusCode::kInvalidArgument, "--" + name + " must not be negative");
+  }
+  set(*value);
+  return Status::Ok();
+}
+
 Result<int> CommandLine::GetInt(const std::string& name) const {
   const std::string text = Get(name);
   char* end = nullptr;

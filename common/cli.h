@@ -2,6 +2,7 @@
 // Unknown options are errors that name the option; --help prints the usage.
 #pragma once
 
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -27,6 +28,11 @@ class CommandLine {
   std::string Get(const std::string& name) const;
   Result<double> GetDouble(const std::string& name) const;
   Result<int> GetInt(const std::string& name) const;
+  // A numeric option overriding a field of the options file: when `name` was given, parses it
+  // (GetDouble) and calls `set` with the value; OK when it was not given. With non_negative, a
+  // negative value is INVALID_ARGUMENT ("--name must not be negative") and `set` is not called.
+  Status OverrideNumber(const std::string& name, const std::function<void(double)>& set,
+                        bool non_negative = false) const;
   std::string Usage() const;
 
  private:

@@ -50,13 +50,10 @@ int main(int argc, char** argv) {
     }
     options.mutable_transport()->set_domain_id(*domain);
   }
-  if (cli.Has("run-for")) {
-    Result<double> seconds = cli.GetDouble("run-for");
-    if (!seconds.ok()) {
-      std::fprintf(stderr, "paintbrush-server: %s\n", seconds.status().message().c_str());
-      return 2;
-    }
-    options.set_run_for_s(*seconds);
+  if (Status s = cli.OverrideNumber("run-for", [&](double v) { options.set_run_for_s(v); });
+      !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: %s\n", s.message().c_str());
+    return 2;
   }
   if (cli.Has("stats-out")) options.set_stats_out(cli.Get("stats-out"));
   if (Status s = server::ValidateServerOptions(options); !s.ok()) {
