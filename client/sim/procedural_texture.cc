@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#if defined(__SSE4_1__)
+#include <smmintrin.h>
+#endif
 
 namespace paintbrush::client::sim {
 namespace {
@@ -32,11 +35,87 @@ Eigen::Vector3f Mixed(const Material& m, float f) {
 
 float Blotches(float n1, float n2) { return Clamp01((0.65f * n1 + 0.35f * n2 - 0.35f) / 0.3f); }
 
+#if defined(__SSE4_1__)
+// ValueNoise2 of up to four points at once, one per lane (GCC vector extensions). The operations
+// are ValueNoise2's, lane by lane in the same order, so every lane gives the same bits as the
+// scalar function (the compiler contracts a + (b − a)·f to the same fused multiply-add).
+typedef float Float4 __attribute__((vector_size(16)));
+typedef int32_t Int4 __attribute__((vector_size(16)));
+typedef uint32_t Uint4 __attribute__((vector_size(16)));
+
+Uint4 Mix4(Uint4 h) {
+  h ^= h >> 16;
+  h *= 0x7FEB352Du;
+  h ^= h >> 15;
+  return h;
+}
+Float4 PointHash4(Int4 x, Uint4 row_hash) {
+  const Uint4 bits = Mix4(__builtin_convertvector(x, Uint4) * 0x9E3779B1u ^ row_hash);
+  const Int4 top = __builtin_convertvector(bits >> 8, Int4);  // < 2²⁴: exact as a float
+  return __builtin_convertvector(top, Float4) * (1.0f / 16777216.0f);
+}
+Float4 Smooth4(Float4 f) { return f * f * (3.0f - 2.0f * f); }
+Float4 Lerp4(Float4 a, Float4 b, Float4 f) { return a + (b - a) * f; }
+
+Float4 ValueNoise2x4(Float4 x, Float4 y, Uint4 salt) {
+  const auto fx = reinterpret_cast<Float4>(_mm_floor_ps(reinterpret_cast<__m128>(x)));
+  const auto fy = reinterpret_cast<Float4>(_mm_floor_ps(reinterpret_cast<__m128>(y)));
+  const Int4 ix = __builtin_convertvector(fx, Int4), iy = __builtin_convertvector(fy, Int4);
+  const Float4 sx = Smooth4(x - fx), sy = Smooth4(y - fy);
+  const Uint4 salt_bits = salt * 0xC2B2AE3Du;
+  const Uint4 row0 = Mix4(__builtin_convertvector(iy, Uint4) * 0x85EBCA77u ^ salt_bits);
+  const Uint4 row1 = Mix4(__builtin_convertvector(iy + 1, Uint4) * 0x85EBCA77u ^ salt_bits);
+  return Lerp4(Lerp4(PointHash4(ix, row0), PointHash4(ix + 1, row0), sx),
+               Lerp4(PointHash4(ix, row1), PointHash4(ix + 1, row1), sx), sy);
+}
+#endif
+
+// Two ValueNoise2 values (the patterns' octaves) in one go where SIMD is available.
+void ValueNoise2Pair(float x0, float y0, uint32_t salt0, float x1, float y1, uint32_t salt1,
+                     float* n0, float* n1) {
+#if defined(__SSE4_1__)
+  const Float4 n = ValueNoise2x4(Float4{x0, x1, 0.0f, 0.0f}, Float4{y0, y1, 0.0f, 0.0f},
+                                 Uint4{salt0, salt1, 0u, 0u});
+  *n0 = n[0];
+  *n1 = n[1];
+#else
+  *n0 = ValueNoise2(x0, y0, salt0);
+  *n1 = ValueNoise2(x1, y1, salt1);
+#endif
+}
+
+// ValueNoise3 at q (salt) and at 3q (salt + 1): the leaves' two octaves, four 2D lookups.
+void LeavesNoise(const Eigen::Vector3f& q, uint32_t salt, float* n0, float* n1) {
+  const Eigen::Vector3f q3 = 3 * q;
+#if defined(__SSE4_1__)
+  const float fz0 = std::floor(q.z()), fz1 = std::floor(q3.z());
+  const auto iz0 = static_cast<uint32_t>(static_cast<int32_t>(fz0));
+  const auto iz1 = static_cast<uint32_t>(static_cast<int32_t>(fz1));
+  const Float4 n = ValueNoise2x4(
+      Float4{q.x(), q.x(), q3.x(), q3.x()}, Float4{q.y(), q.y(), q3.y(), q3.y()},
+      Uint4{salt ^ Mix(iz0 + 0x51u), salt ^ Mix(iz0 + 0x52u), (salt + 1) ^ Mix(iz1 + 0x51u),
+            (salt + 1) ^ Mix(iz1 + 0x52u)});
+  *n0 = Lerp(n[0], n[1], Smooth(q.z() - fz0));
+  *n1 = Lerp(n[2], n[3], Smooth(q3.z() - fz1));
+#else
+  *n0 = ValueNoise3(q.x(), q.y(), q.z(), salt);
+  *n1 = ValueNoise3(q3.x(), q3.y(), q3.z(), salt + 1);
+#endif
+}
+
 float Grain(const TexturePoint& x) {
   const uint32_t salt = x.salt * 3u + 101u;
+#if defined(__SSE4_1__)
+  // The three octaves in three lanes (the fourth is unused): the renderer's hottest function.
+  const Float4 n = ValueNoise2x4(Float4{x.s * 83.0f, x.s * 22.0f, x.s * 6.5f, 0.0f},
+                                 Float4{x.t * 83.0f, x.t * 22.0f, x.t * 6.5f, 0.0f},
+                                 Uint4{salt, salt + 1, salt + 2, 0u});
+  const float g = 0.45f * n[0] + 0.35f * n[1] + 0.20f * n[2];
+#else
   const float g = 0.45f * ValueNoise2(x.s * 83.0f, x.t * 83.0f, salt) +
                   0.35f * ValueNoise2(x.s * 22.0f, x.t * 22.0f, salt + 1) +
                   0.20f * ValueNoise2(x.s * 6.5f, x.t * 6.5f, salt + 2);
+#endif
   return 1.0f + kGrainAmplitude * (g - 0.5f);
 }
 
@@ -116,13 +195,19 @@ Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
   const float inv = 1.0f / std::max(m.scale_m, 1e-3f);
   switch (m.pattern) {
     case Pattern::kPlain: albedo = ToVector(m.base_bgr); break;
-    case Pattern::kNoise:
-      albedo = Mixed(m, Blotches(ValueNoise2(x.s * inv, x.t * inv, x.salt),
-                                 ValueNoise2(2 * x.s * inv, 2 * x.t * inv, x.salt + 1)));
+    case Pattern::kNoise: {
+      float n0, n1;
+      ValueNoise2Pair(x.s * inv, x.t * inv, x.salt, 2 * x.s * inv, 2 * x.t * inv, x.salt + 1, &n0,
+                      &n1);
+      albedo = Mixed(m, Blotches(n0, n1));
       break;
+    }
     case Pattern::kRoad: {
-      albedo = Mixed(m, Clamp01(1.6f * ValueNoise2(x.s * 30.0f, x.t * 30.0f, x.salt) - 0.3f));
-      albedo *= 0.85f + 0.3f * ValueNoise2(x.s * 0.8f, x.t * 0.8f, x.salt + 1);  // patches
+      float speckle, patches;
+      ValueNoise2Pair(x.s * 30.0f, x.t * 30.0f, x.salt, x.s * 0.8f, x.t * 0.8f, x.salt + 1,
+                      &speckle, &patches);
+      albedo = Mixed(m, Clamp01(1.6f * speckle - 0.3f));
+      albedo *= 0.85f + 0.3f * patches;
       const float across = x.t - 0.5f * x.face_height;                         // 0 at centre
       const bool centre_dash = std::abs(across) < 0.06f && Frac(x.s / 6.0f) < 0.5f;
       const bool edge = std::abs(std::abs(across) - (0.5f * x.face_height - 0.35f)) < 0.07f;
@@ -161,14 +246,17 @@ Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
       }
       break;
     }
-    case Pattern::kBark:
-      albedo = Mixed(m, ValueNoise2(x.s * 30.0f, x.t * 2.5f, x.salt) * 0.7f +
-                            ValueNoise2(x.s * 90.0f, x.t * 8.0f, x.salt + 1) * 0.3f);
+    case Pattern::kBark: {
+      float n0, n1;
+      ValueNoise2Pair(x.s * 30.0f, x.t * 2.5f, x.salt, x.s * 90.0f, x.t * 8.0f, x.salt + 1, &n0,
+                      &n1);
+      albedo = Mixed(m, n0 * 0.7f + n1 * 0.3f);
       break;
+    }
     case Pattern::kLeaves: {
-      const Eigen::Vector3f q = x.p_P * inv;
-      albedo = Mixed(m, Blotches(ValueNoise3(q.x(), q.y(), q.z(), x.salt),
-                                 ValueNoise3(3 * q.x(), 3 * q.y(), 3 * q.z(), x.salt + 1)));
+      float n0, n1;
+      LeavesNoise(x.p_P * inv, x.salt, &n0, &n1);
+      albedo = Mixed(m, Blotches(n0, n1));
       break;
     }
     case Pattern::kGlass: {
@@ -176,10 +264,13 @@ Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
       albedo = Mixed(m, sky) * (0.92f + 0.16f * ValueNoise2(x.s * 4, x.t * 4, x.salt));
       break;
     }
-    case Pattern::kGrass:
-      albedo = Mixed(m, 0.6f * ValueNoise2(x.s * inv, x.t * inv, x.salt) +
-                            0.4f * ValueNoise2(x.s * 50.0f, x.t * 50.0f, x.salt + 1));
+    case Pattern::kGrass: {
+      float n0, n1;
+      ValueNoise2Pair(x.s * inv, x.t * inv, x.salt, x.s * 50.0f, x.t * 50.0f, x.salt + 1, &n0,
+                      &n1);
+      albedo = Mixed(m, 0.6f * n0 + 0.4f * n1);
       break;
+    }
   }
   return m.grain ? Eigen::Vector3f(albedo * Grain(x)) : albedo;
 }

@@ -95,8 +95,11 @@ void StereoRig::TraceLaser(const Eigen::Isometry3d& T_W_H, const Eigen::Vector3d
 
 cv::Mat StereoRig::IrImage(const cv::Mat& radiance, const LaserTruth& laser, int cam,
                            double dot_depth, uint64_t index) const {
-  cv::Mat total = radiance.clone();
   const uint32_t salt = FrameSalt(seed_, index, cam);
+  // The dot's radiance over its bounding window only (empty when the dot is not drawn), added to
+  // the scene's radiance while quantising, so that the scene's radiance needs no copy.
+  cv::Mat dot;
+  int u0 = 0, v0 = 0;
   if (laser.hit && laser.visible[cam]) {
     const double sigma = std::max(options_.dot_sigma_min_px, options_.dot_sigma_1m_px / dot_depth);
     const double falloff = std::clamp(options_.dot_range_m / dot_depth, options_.dot_min_falloff, 1.0);
@@ -104,25 +107,30 @@ cv::Mat StereoRig::IrImage(const cv::Mat& radiance, const LaserTruth& laser, int
                         (1.0 + options_.dot_peak_noise * PixelNoise(0, 0, salt ^ 0xD07u));
     const Eigen::Vector2d& c = laser.pixel[cam];
     const int reach = static_cast<int>(std::ceil(4 * sigma));
-    const int u0 = std::max(0, static_cast<int>(c.x()) - reach);
-    const int u1 = std::min(total.cols - 1, static_cast<int>(c.x()) + reach + 1);
-    const int v0 = std::max(0, static_cast<int>(c.y()) - reach);
-    const int v1 = std::min(total.rows - 1, static_cast<int>(c.y()) + reach + 1);
-    for (int v = v0; v <= v1; ++v) {
-      float* row = total.ptr<float>(v);
-      for (int u = u0; u <= u1; ++u) {
+    u0 = std::max(0, static_cast<int>(c.x()) - reach);
+    const int u1 = std::min(radiance.cols - 1, static_cast<int>(c.x()) + reach + 1);
+    v0 = std::max(0, static_cast<int>(c.y()) - reach);
+    const int v1 = std::min(radiance.rows - 1, static_cast<int>(c.y()) + reach + 1);
+    if (u1 >= u0 && v1 >= v0) dot.create(v1 - v0 + 1, u1 - u0 + 1, CV_32FC1);
+    for (int v = v0; v < v0 + dot.rows; ++v) {
+      float* row = dot.ptr<float>(v - v0);
+      for (int u = u0; u < u0 + dot.cols; ++u) {
         const double r2 = (u - c.x()) * (u - c.x()) + (v - c.y()) * (v - c.y());
-        row[u] += static_cast<float>(peak * std::exp(-0.5 * r2 / (sigma * sigma)));
+        row[u - u0] = static_cast<float>(peak * std::exp(-0.5 * r2 / (sigma * sigma)));
       }
     }
   }
-  cv::Mat out(total.size(), CV_8UC1);
+  cv::Mat out(radiance.size(), CV_8UC1);
   const float noise = static_cast<float>(options_.ir_noise_grey);
-  for (int v = 0; v < total.rows; ++v) {
-    const float* in = total.ptr<float>(v);
+  for (int v = 0; v < radiance.rows; ++v) {
+    const float* in = radiance.ptr<float>(v);
     uchar* o = out.ptr<uchar>(v);
-    for (int u = 0; u < total.cols; ++u) {
-      o[u] = cv::saturate_cast<uchar>(255.0f * in[u] + noise * PixelNoise(u, v, salt));
+    const bool dot_row = v >= v0 && v < v0 + dot.rows;
+    const float* dot_in = dot_row ? dot.ptr<float>(v - v0) : nullptr;
+    for (int u = 0; u < radiance.cols; ++u) {
+      float total = in[u];
+      if (dot_in && u >= u0 && u < u0 + dot.cols) total += dot_in[u - u0];
+      o[u] = cv::saturate_cast<uchar>(255.0f * total + noise * PixelNoise(u, v, salt));
     }
   }
   return out;

@@ -1,7 +1,9 @@
 #include "client/sim/world.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <mutex>
 #include <numbers>
 #include <opencv2/core/utility.hpp>
 #include <utility>
@@ -34,6 +36,77 @@ Eigen::Vector3d WorldHalfExtents(const Primitive& p) {
     }
     default: return p.R_W_P.cwiseAbs() * p.half_extents;
   }
+}
+
+// Mat allocator of the render images: keeps the pixel buffers of released images (up to
+// kMaxCachedBytes) and hands them to the next images of the same byte size. A frame's images are
+// ~10 MB that the caller typically drops before the next frame; from fresh memory every page
+// faults in again (~12 % of a frame's time). Every pixel of a render image is written, so
+// recycled contents never show. Thread safe.
+class RecyclingAllocator final : public cv::MatAllocator {
+ public:
+  cv::UMatData* allocate(int dims, const int* sizes, int type, void* data0, size_t* step,
+                         cv::AccessFlag flags, cv::UMatUsageFlags usage) const override {
+    if (data0 != nullptr) {
+      return cv::Mat::getStdAllocator()->allocate(dims, sizes, type, data0, step, flags, usage);
+    }
+    size_t total = CV_ELEM_SIZE(type);
+    for (int i = dims - 1; i >= 0; --i) {
+      if (step != nullptr) step[i] = total;
+      total *= sizes[i];
+    }
+    void* data = nullptr;
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      for (size_t k = 0; k < free_.size(); ++k) {
+        if (free_[k].first != total) continue;
+        data = free_[k].second;
+        cached_bytes_ -= total;
+        free_[k] = free_.back();
+        free_.pop_back();
+        break;
+      }
+    }
+    if (data == nullptr) data = cv::fastMalloc(total);
+    auto* u = new cv::UMatData(this);
+    u->data = u->origdata = static_cast<uchar*>(data);
+    u->size = total;
+    return u;
+  }
+  bool allocate(cv::UMatData* u, cv::AccessFlag, cv::UMatUsageFlags) const override {
+    return u != nullptr;
+  }
+  void deallocate(cv::UMatData* u) const override {
+    if (u == nullptr) return;
+    {
+      const std::lock_guard<std::mutex> lock(mutex_);
+      if (cached_bytes_ + u->size <= kMaxCachedBytes) {
+        free_.emplace_back(u->size, u->origdata);
+        cached_bytes_ += u->size;
+        u->origdata = nullptr;
+      }
+    }
+    if (u->origdata != nullptr) cv::fastFree(u->origdata);
+    delete u;
+  }
+
+ private:
+  static constexpr size_t kMaxCachedBytes = size_t{64} << 20;  // a few frames' worth
+  mutable std::mutex mutex_;
+  mutable std::vector<std::pair<size_t, void*>> free_;  // byte size, buffer
+  mutable size_t cached_bytes_ = 0;
+};
+
+// Never destroyed: images may outlive every World and be released during static destruction.
+cv::MatAllocator* RenderAllocator() {
+  static RecyclingAllocator* const allocator = new RecyclingAllocator;
+  return allocator;
+}
+
+// An image of the render's own allocator.
+void CreateImage(int rows, int cols, int type, cv::Mat* image) {
+  image->allocator = RenderAllocator();
+  image->create(rows, cols, type);
 }
 
 cv::Vec3b ToBgr(const Eigen::Vector3f& c) {
@@ -362,6 +435,186 @@ RayHit World::Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, doubl
   return best;
 }
 
+// Culling for the rays of one view: every ray starts at the camera centre and the ray parameter
+// of a hit is its depth, so a primitive's world box, projected into the image, bounds the pixels
+// whose rays may hit it, and its nearest corner bounds the depth of those hits. Per 16 × 16 tile
+// the candidates are sorted by that depth, so that a ray stops at the first candidate beyond its
+// nearest hit so far. This replaces the grid walk of Cast for primary rays; it only skips
+// primitives that cannot give a nearer hit, so hits are the same as Cast's.
+struct World::ViewCulling {
+  struct Candidate {
+    double z_near = 0;  // no hit on the primitive is nearer (padded box: margin ≥ 1 µm)
+    int index = 0;
+    int16_t u0 = 0, u1 = 0, v0 = 0, v1 = 0;  // pixels whose rays may hit it (inclusive)
+  };
+  static constexpr int kTile = 16;
+  int tiles_x = 0;
+  std::vector<int> always;           // planes: tested on every ray
+  std::vector<uint32_t> tile_begin;  // tiles + 1 offsets into items
+  std::vector<Candidate> items;      // per tile, by z_near
+};
+
+World::ViewCulling World::CullForView(const PinholeCamera& camera,
+                                      const Eigen::Isometry3d& T_W_C) const {
+  using Candidate = ViewCulling::Candidate;
+  constexpr int kTile = ViewCulling::kTile;
+  // Primary rays have t_min = 1e-9: only the part of a box at least that deep can be hit.
+  constexpr double kNearZ = 1e-9;
+  ViewCulling out;
+  out.tiles_x = (camera.width + kTile - 1) / kTile;
+  const int tiles_y = (camera.height + kTile - 1) / kTile;
+  const Eigen::Matrix3d R_C_W = T_W_C.linear().transpose();
+  const Eigen::Vector3d o_W = T_W_C.translation();
+  std::vector<Candidate> visible;
+  std::vector<std::vector<Eigen::Vector2d>> hulls;  // parallel to visible
+  for (size_t i = 0; i < primitives_.size(); ++i) {
+    if (primitives_[i].shape == Shape::kPlane) {
+      out.always.push_back(static_cast<int>(i));
+      continue;
+    }
+    // The padded box clipped to depth ≥ kNearZ is a convex polytope whose vertices are the
+    // corners at that depth and the crossings of the box's edges with the plane z = kNearZ;
+    // every hit point lies in it and projects onto its pixel, so the vertices' projections bound
+    // the pixels and their depths bound the hits' depths.
+    Eigen::Vector3d c[8];
+    for (int k = 0; k < 8; ++k) {
+      const Eigen::Vector3d p_W((k & 1) ? bounds_hi_[i].x() : bounds_lo_[i].x(),
+                                (k & 2) ? bounds_hi_[i].y() : bounds_lo_[i].y(),
+                                (k & 4) ? bounds_hi_[i].z() : bounds_lo_[i].z());
+      c[k] = R_C_W * (p_W - o_W);
+    }
+    // Vertices in pixel coordinates: pixel u looks along x = (u − cx) / fx, i.e. u = cx + fx·x.
+    std::array<Eigen::Vector2d, 20> points;  // 8 corners and 12 edge crossings at most
+    int count = 0;
+    double z_lo = kInf;
+    const auto add = [&](const Eigen::Vector3d& p) {
+      points[count++] = Eigen::Vector2d(camera.cx + camera.fx * (p.x() / p.z()),
+                                        camera.cy + camera.fy * (p.y() / p.z()));
+      z_lo = std::min(z_lo, p.z());
+    };
+    for (int k = 0; k < 8; ++k) {
+      if (c[k].z() >= kNearZ) add(c[k]);
+      for (const int bit : {1, 2, 4}) {
+        if (k & bit) continue;
+        const Eigen::Vector3d& a = c[k];
+        const Eigen::Vector3d& b = c[k | bit];
+        if ((a.z() >= kNearZ) == (b.z() >= kNearZ)) continue;
+        Eigen::Vector3d p = a + (kNearZ - a.z()) / (b.z() - a.z()) * (b - a);
+        p.z() = kNearZ;
+        add(p);
+      }
+    }
+    if (count == 0) continue;  // wholly behind the camera
+    double u_lo = kInf, u_hi = -kInf, v_lo = kInf, v_hi = -kInf;
+    for (int k = 0; k < count; ++k) {
+      u_lo = std::min(u_lo, points[k].x());
+      u_hi = std::max(u_hi, points[k].x());
+      v_lo = std::min(v_lo, points[k].y());
+      v_hi = std::max(v_hi, points[k].y());
+    }
+    // One pixel of margin covers rounding.
+    const double u0 = std::floor(u_lo) - 1, u1 = std::ceil(u_hi) + 1;
+    const double v0 = std::floor(v_lo) - 1, v1 = std::ceil(v_hi) + 1;
+    if (u1 < 0 || v1 < 0 || u0 > camera.width - 1 || v0 > camera.height - 1) continue;
+    Candidate candidate;
+    candidate.z_near = z_lo;
+    candidate.index = static_cast<int>(i);
+    candidate.u0 = static_cast<int16_t>(std::max(u0, 0.0));
+    candidate.u1 = static_cast<int16_t>(std::min(u1, camera.width - 1.0));
+    candidate.v0 = static_cast<int16_t>(std::max(v0, 0.0));
+    candidate.v1 = static_cast<int16_t>(std::min(v1, camera.height - 1.0));
+    visible.push_back(candidate);
+    // The projection itself is the convex hull of the points (monotone chain, counter-clockwise
+    // for x right, y up): long boxes (kerbs, pavements, facades) cover a thin slanted band of
+    // their bounding rectangle, and tiles off the band need not list them.
+    std::sort(points.begin(), points.begin() + count, [](const auto& a, const auto& b) {
+      return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+    });
+    const auto turn = [](const Eigen::Vector2d& a, const Eigen::Vector2d& b,
+                         const Eigen::Vector2d& p) {
+      return (b.x() - a.x()) * (p.y() - a.y()) - (b.y() - a.y()) * (p.x() - a.x());
+    };
+    std::array<Eigen::Vector2d, 41> hull;
+    int h = 0;
+    for (int k = 0; k < count; ++k) {
+      while (h >= 2 && turn(hull[h - 2], hull[h - 1], points[k]) <= 0) --h;
+      hull[h++] = points[k];
+    }
+    for (int k = count - 2, lower = h + 1; k >= 0; --k) {
+      while (h >= lower && turn(hull[h - 2], hull[h - 1], points[k]) <= 0) --h;
+      hull[h++] = points[k];
+    }
+    --h;  // the last point is the first
+    hulls.emplace_back(hull.begin(), hull.begin() + std::max(h, 0));
+  }
+  // Whether candidate k's projection may reach tile (tx, ty): no hull edge separates the tile's
+  // pixels, with a pixel of margin (degenerate hulls: the rectangle alone decides).
+  const auto reaches = [&](size_t k, int tx, int ty) {
+    const std::vector<Eigen::Vector2d>& hull = hulls[k];
+    if (hull.size() < 3) return true;
+    const double x0 = tx * kTile, x1 = std::min(tx * kTile + kTile - 1, camera.width - 1);
+    const double y0 = ty * kTile, y1 = std::min(ty * kTile + kTile - 1, camera.height - 1);
+    for (size_t e = 0; e < hull.size(); ++e) {
+      const Eigen::Vector2d& a = hull[e];
+      const Eigen::Vector2d& b = hull[(e + 1) % hull.size()];
+      const Eigen::Vector2d edge = b - a;
+      const double one_pixel = edge.norm();  // the cross product is distance × |edge|
+      const auto outside = [&](double x, double y) {
+        return edge.x() * (y - a.y()) - edge.y() * (x - a.x()) < -one_pixel;
+      };
+      if (outside(x0, y0) && outside(x1, y0) && outside(x0, y1) && outside(x1, y1)) return false;
+    }
+    return true;
+  };
+  // Counting sort into tiles, then each tile by depth (index for equal depths: deterministic).
+  out.tile_begin.assign(static_cast<size_t>(out.tiles_x) * tiles_y + 1, 0);
+  const auto for_tiles = [&](size_t k, const auto& f) {
+    const Candidate& c = visible[k];
+    for (int ty = c.v0 / kTile; ty <= c.v1 / kTile; ++ty) {
+      for (int tx = c.u0 / kTile; tx <= c.u1 / kTile; ++tx) {
+        if (reaches(k, tx, ty)) f(ty * out.tiles_x + tx);
+      }
+    }
+  };
+  for (size_t k = 0; k < visible.size(); ++k) {
+    for_tiles(k, [&](int t) { ++out.tile_begin[t + 1]; });
+  }
+  for (size_t t = 1; t < out.tile_begin.size(); ++t) out.tile_begin[t] += out.tile_begin[t - 1];
+  out.items.resize(out.tile_begin.back());
+  std::vector<uint32_t> fill(out.tile_begin.begin(), out.tile_begin.end() - 1);
+  for (size_t k = 0; k < visible.size(); ++k) {
+    for_tiles(k, [&](int t) { out.items[fill[t]++] = visible[k]; });
+  }
+  for (size_t t = 0; t + 1 < out.tile_begin.size(); ++t) {
+    std::sort(out.items.begin() + out.tile_begin[t], out.items.begin() + out.tile_begin[t + 1],
+              [](const Candidate& a, const Candidate& b) {
+                return a.z_near < b.z_near || (a.z_near == b.z_near && a.index < b.index);
+              });
+  }
+  return out;
+}
+
+RayHit World::CastPrimary(const ViewCulling& culling, int u, int v, const Eigen::Vector3d& o_W,
+                          const Eigen::Vector3d& d_W, double t_min, int hint) const {
+  RayHit best;
+  best.t = kInf;
+  Eigen::Vector3d inv_d;
+  for (int k = 0; k < 3; ++k) inv_d[k] = d_W[k] == 0 ? kInf : 1.0 / d_W[k];
+  if (hint >= 0 && hint < static_cast<int>(primitives_.size())) {
+    IntersectPrimitive(hint, o_W, d_W, inv_d, t_min, &best);
+  }
+  for (const int i : culling.always) IntersectPrimitive(i, o_W, d_W, inv_d, t_min, &best);
+  constexpr int kTile = ViewCulling::kTile;
+  const int tile = (v / kTile) * culling.tiles_x + u / kTile;
+  for (uint32_t k = culling.tile_begin[tile]; k < culling.tile_begin[tile + 1]; ++k) {
+    const ViewCulling::Candidate& c = culling.items[k];
+    if (c.z_near >= best.t) break;  // this and all later candidates lie beyond the hit
+    if (c.index == hint || u < c.u0 || u > c.u1 || v < c.v0 || v > c.v1) continue;
+    IntersectPrimitive(c.index, o_W, d_W, inv_d, t_min, &best);
+  }
+  return best;
+}
+
 SurfaceSample World::Sky(const Eigen::Vector3d& d_W) const {
   const Eigen::Vector3d d = d_W.normalized();
   const float elevation = static_cast<float>(std::max(0.0, d.z()));
@@ -465,16 +718,17 @@ ViewRender World::Render(const PinholeCamera& camera, const Eigen::Isometry3d& T
                          RenderParts parts) const {
   ViewRender out;
   const int width = camera.width, height = camera.height;
-  out.depth_m.create(height, width, CV_32FC1);
-  out.class_id.create(height, width, CV_8UC1);
-  out.surface_id.create(height, width, CV_16UC1);
-  out.hard_mask.create(height, width, CV_8UC1);
-  if (parts.colour) out.colour_bgr.create(height, width, CV_8UC3);
-  if (parts.ir) out.ir.create(height, width, CV_32FC1);
+  CreateImage(height, width, CV_32FC1, &out.depth_m);
+  CreateImage(height, width, CV_8UC1, &out.class_id);
+  CreateImage(height, width, CV_16UC1, &out.surface_id);
+  CreateImage(height, width, CV_8UC1, &out.hard_mask);
+  if (parts.colour) CreateImage(height, width, CV_8UC3, &out.colour_bgr);
+  if (parts.ir) CreateImage(height, width, CV_32FC1, &out.ir);
   const Eigen::Matrix3d R_W_C = T_W_C.linear();
   const Eigen::Vector3d o_W = T_W_C.translation();
   std::vector<double> x_of_column(width);
   for (int u = 0; u < width; ++u) x_of_column[u] = (u - camera.cx) / camera.fx;
+  const ViewCulling culling = CullForView(camera, T_W_C);
 
   auto render_rows = [&](const cv::Range& rows) {
     for (int v = rows.start; v < rows.end; ++v) {
@@ -489,7 +743,7 @@ ViewRender World::Render(const PinholeCamera& camera, const Eigen::Isometry3d& T
       for (int u = 0; u < width; ++u) {
         // d_C = ((u − cx)/fx, (v − cy)/fy, 1): the ray parameter at a hit is the depth.
         const Eigen::Vector3d d_W = R_W_C * Eigen::Vector3d(x_of_column[u], y, 1.0);
-        const RayHit hit = Cast(o_W, d_W, 1e-9, kInf, hint);
+        const RayHit hit = CastPrimary(culling, u, v, o_W, d_W, 1e-9, hint);
         hint = hit.primitive;
         if (hit.hit()) {
           const Primitive& prim = primitives_[hit.primitive];

@@ -161,6 +161,8 @@ class World {
   // Colour and IR of the sky in direction d_W.
   SurfaceSample Sky(const Eigen::Vector3d& d_W) const;
 
+  // Every pixel's ray gives the hit Cast would give; primary rays are culled per image tile
+  // instead of walking the grid. The images' buffers are recycled from released render images.
   ViewRender Render(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
                     RenderParts parts = {}) const;
 
@@ -180,6 +182,13 @@ class World {
  private:
   World() = default;
   void BuildGrid();
+  // Per-view culling of primary rays (World::Render): which primitives each image tile may see.
+  struct ViewCulling;
+  ViewCulling CullForView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C) const;
+  // Cast of the ray of pixel (u, v) from the camera origin o_W; the same hit as
+  // Cast(o_W, d_W, t_min, ∞, hint).
+  RayHit CastPrimary(const ViewCulling& culling, int u, int v, const Eigen::Vector3d& o_W,
+                     const Eigen::Vector3d& d_W, double t_min, int hint) const;
   // `inv_d_W`: 1 / d_W per axis (infinite for 0).
   bool IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W,
                           const Eigen::Vector3d& inv_d_W, double t_min, RayHit* best) const;
