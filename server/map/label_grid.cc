@@ -22,6 +22,9 @@ using LabelGrid = openvdb::Int32Grid;  // class id (bits 0–15) | provenance (b
 
 struct TsdfMap::LabelLayer {
   LabelGrid::Ptr grid;
+  // Active voxels by provenance, kept by every write so that CountLabels() (the server's stats,
+  // each period) need not walk the whole grid.
+  LabelCounts counts;
 };
 
 namespace {
@@ -317,9 +320,13 @@ size_t TsdfMap::WriteLabels(std::span<const std::pair<VoxelKey, VoxelLabel>> lab
   size_t applied = 0;
   for (const auto& [key, incoming] : labels) {
     const openvdb::Coord c = ToCoord(key);
-    const VoxelLabel current = UnpackLabel(acc.getValue(c));
+    int32_t packed = 0;
+    const bool active = acc.probeValue(c, packed);
+    const VoxelLabel current = UnpackLabel(packed);
     if (!semantics::IncomingLabelWins(current, incoming)) continue;
     acc.setValue(c, PackLabel(incoming));
+    if (active) --labels_->counts.by_provenance[static_cast<int>(current.provenance)];
+    ++labels_->counts.by_provenance[static_cast<int>(incoming.provenance)];
     ++applied;
   }
   return applied;
@@ -376,16 +383,12 @@ size_t TsdfMap::ClearLabels(Provenance provenance) {
     it.setValueOff();
     ++cleared;
   }
+  labels_->counts.by_provenance[static_cast<int>(provenance)] -= cleared;
   return cleared;
 }
 
 LabelCounts TsdfMap::CountLabels() const {
-  LabelCounts counts;
-  if (!labels_) return counts;
-  for (auto it = labels_->grid->cbeginValueOn(); it; ++it) {
-    ++counts.by_provenance[static_cast<int>(UnpackLabel(*it).provenance)];
-  }
-  return counts;
+  return labels_ ? labels_->counts : LabelCounts{};
 }
 
 std::unique_ptr<semantics::SurfaceColourSource> TsdfMap::ColourSource(bool trilinear) const {

@@ -51,7 +51,7 @@ class VoxelColourSource : public SurfaceColourSource {
  private:
   struct Slot {
     VoxelKey key;
-    Eigen::Vector3f rgb;
+    Eigen::Vector3f rgb = Eigen::Vector3f::Zero();  // initialised: Grow() copies empty slots too
     bool used = false;
   };
   const Slot* Find(const VoxelKey& key) const;

@@ -100,6 +100,22 @@ TEST(LabelGridTest, RoundTripAndIncomingLabelWins) {
   EXPECT_EQ(map.ClearLabels(Provenance::kPredicted), 1u);
   EXPECT_EQ(map.ReadLabels(keys)[2], VoxelLabel{});
   EXPECT_EQ(map.CountLabels().labelled(), 2u);
+  // The counts are kept by the writes (not recounted): a cleared voxel labelled again, and
+  // labels rewritten in place, count once each.
+  const std::vector<std::pair<VoxelKey, VoxelLabel>> again = {
+      {c, {6, Provenance::kPredicted}}, {c, {6, Provenance::kPredicted}},
+      {b, {8, Provenance::kPredicted}}};
+  EXPECT_EQ(map.WriteLabels(again), 3u);
+  counts = map.CountLabels();
+  EXPECT_EQ(counts.by_provenance[0], 0u);
+  EXPECT_EQ(counts.by_provenance[1], 1u);
+  EXPECT_EQ(counts.by_provenance[2], 0u);
+  EXPECT_EQ(counts.by_provenance[3], 2u);
+  EXPECT_EQ(map.ClearLabels(Provenance::kPredicted), 2u);
+  EXPECT_EQ(map.CountLabels().labelled(), 1u);
+  const std::vector<std::pair<VoxelKey, VoxelLabel>> restore = {
+      {b, {4, Provenance::kPropagated}}};
+  EXPECT_EQ(map.WriteLabels(restore), 1u);
 
   // A world point finds the label of its voxel (centre at key × voxel size) or of a neighbour.
   const float voxel = static_cast<float>(map.options().voxel_size_m);
