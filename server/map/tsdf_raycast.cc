@@ -344,6 +344,9 @@ class RayCaster {
     const float trunc = f_.trunc;
     float prev_t = -1.0f;  // last sample in front of the surface (observed, sdf > 0)
     float prev_sdf = 0.0f;
+    // The trilinear value Refine() would compute at prev_t, when the march already sampled it.
+    float prev_f = 0.0f;
+    bool prev_f_known = false;
     int leaf_x = std::numeric_limits<int>::max(), leaf_y = 0, leaf_z = 0;
     LeafCache::Entry leaf;
     uint64_t steps = 0;
@@ -369,25 +372,32 @@ class RayCaster {
           t_exit = std::min(t_exit, (bound - p[a]) / dir_i[a]);
         }
         t += std::max(t_exit, 0.0f) + 0.01f * t_per_voxel;
-        prev_t = -1.0f;
+        prev_t = -1.0f, prev_f_known = false;
         continue;
       }
       const int offset = Offset(ix, iy, iz);
       if (!leaf.IsOn(offset)) {
         t += t_per_voxel;
-        prev_t = -1.0f;
+        prev_t = -1.0f, prev_f_known = false;
         continue;
       }
       float sdf = leaf.data[offset];
+      // Refine()'s trilinear value at t (the nearest voxel's where the cell is incomplete), when
+      // the check below computed it: the bracket ends are not sampled twice.
+      float f = 0.0f;
+      bool f_known = false;
       if (sdf > 0.0f && sdf < f_.voxel && prev_t >= 0.0f) {
         // Within a voxel of the surface the nearest voxel's sign can be wrong where the surface
         // ends (edges, silhouettes): ask the interpolated field.
         float interpolated;
-        if (cells_.Sample(p, &interpolated) && interpolated <= 0.0f) sdf = interpolated;
+        f = cells_.Sample(p, &interpolated) ? interpolated : sdf;
+        f_known = true;
+        if (f <= 0.0f) sdf = f;
       }
       if (sdf > 0.0f) {
         prev_t = t;
         prev_sdf = sdf;
+        prev_f = f, prev_f_known = f_known;
         t += std::max(0.9f * std::min(sdf, trunc), half_voxel) * t_per_metre;
         continue;
       }
@@ -395,7 +405,9 @@ class RayCaster {
         t += t_per_voxel;
         continue;
       }
-      const float crossing = Refine(dir_i, t_per_voxel, prev_t, prev_sdf, t, sdf);
+      const float f0 = prev_f_known ? prev_f : SampleOr(dir_i, prev_t, prev_sdf);
+      const float f1 = f_known ? f : SampleOr(dir_i, t, sdf);
+      const float crossing = Refine(dir_i, t_per_voxel, prev_t, f0, t, f1);
       if (f_.min_weight <= 1.0f ||
           weight_acc_.getValue(openvdb::Coord(ix, iy, iz)) >= f_.min_weight) {
         hit_t = crossing;
@@ -410,16 +422,18 @@ class RayCaster {
   uint64_t fetches() const { return cells_.fetches(); }
 
  private:
+  // Trilinear TSDF at depth t on the ray, `fallback` where less than half of the cell is observed.
+  float SampleOr(const Eigen::Vector3f& dir_i, float t, float fallback) {
+    float f;
+    return cells_.Sample(f_.origin_i + t * dir_i, &f) ? f : fallback;
+  }
+
   // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed by false
-  // position on trilinear values (the nearest voxel's value where a trilinear neighbourhood is
-  // incomplete). Out of line so that the march loop keeps its registers.
+  // position on trilinear values; f0, f1 are those values at t0, t1 (SampleOr() with the
+  // nearest-voxel values as fallback). Out of line so that the march loop keeps its registers.
   [[gnu::noinline]] float Refine(const Eigen::Vector3f& dir_i, float t_per_voxel, float t0,
-                                 float sdf0, float t1, float sdf1) {
-    const auto sample = [&](float at, float fallback) {
-      float f;
-      return cells_.Sample(f_.origin_i + at * dir_i, &f) ? f : fallback;
-    };
-    float f0 = sample(t0, sdf0), f1 = sample(t1, sdf1);
+                                 float f0, float t1, float f1) {
+    const auto sample = [&](float at, float fallback) { return SampleOr(dir_i, at, fallback); };
     // Nearest-voxel signs can disagree with the interpolated field by up to half a voxel: widen
     // the bracket until its interpolated ends straddle zero.
     for (int k = 0; k < 4 && f0 <= 0.0f; ++k) t0 -= 0.5f * t_per_voxel, f0 = sample(t0, 1.0f);
@@ -527,39 +541,53 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // Shading: normals from the depth image, colour from the nearest voxel.
   size_t hits = 0;
   std::vector<size_t> row_hits(cam.height, 0);
+  // Camera-frame x / z of each column and y / z of each row: points without divisions.
+  std::vector<float> x_per_z(cam.width), y_per_z(cam.height);
+  for (int u = 0; u < cam.width; ++u) x_per_z[u] = (u - cx) / fx;
+  for (int v = 0; v < cam.height; ++v) y_per_z[v] = (v - cy) / fy;
   grids_->arena->execute([&] {
     tbb::parallel_for(tbb::blocked_range<int>(0, cam.height, 8),
                       [&](const tbb::blocked_range<int>& rows) {
       ColourGrid::ConstAccessor colour_acc = grids_->colour->getConstAccessor();
       for (int v = rows.begin(); v != rows.end(); ++v) {
         const float* d = view.depth_m.ptr<float>(v);
+        // Rows above and below, or nullptr at the image border.
+        const float* d_down = v + 1 < cam.height ? view.depth_m.ptr<float>(v + 1) : nullptr;
+        const float* d_up = v > 0 ? view.depth_m.ptr<float>(v - 1) : nullptr;
         cv::Vec3b* out = view.shaded_bgr.ptr<cv::Vec3b>(v);
         for (int u = 0; u < cam.width; ++u) {
-          if (d[u] <= 0.0f) continue;
+          const float z = d[u];
+          if (z <= 0.0f) continue;
           ++row_hits[v];
-          const Eigen::Vector3f p(((u - cx) / fx) * d[u], ((v - cy) / fy) * d[u], d[u]);
-          const auto point = [&](int uu, int vv) -> Eigen::Vector3f {
-            const float z = view.depth_m.ptr<float>(vv)[uu];
-            return {((uu - cx) / fx) * z, ((vv - cy) / fy) * z, z};
-          };
-          // Neighbours on the same surface (within a voxel or two of depth) give the tangents.
-          const auto neighbour = [&](int du, int dv, Eigen::Vector3f* q) {
-            for (int s : {1, -1}) {
-              const int uu = u + s * du, vv = v + s * dv;
-              if (uu < 0 || vv < 0 || uu >= cam.width || vv >= cam.height) continue;
-              const float z = view.depth_m.ptr<float>(vv)[uu];
-              if (z > 0.0f && std::abs(z - d[u]) < 2.0f * voxel + 0.02f * d[u]) {
-                *q = (point(uu, vv) - p) * static_cast<float>(s);
-                return true;
-              }
-            }
-            return false;
+          const Eigen::Vector3f p(x_per_z[u] * z, y_per_z[v] * z, z);
+          // Neighbours on the same surface (within a voxel or two of depth) give the tangents:
+          // the next pixel, else the previous one.
+          const float near_depth = 2.0f * voxel + 0.02f * z;
+          const auto same_surface = [&](float zz) {
+            return zz > 0.0f && std::abs(zz - z) < near_depth;
           };
           Eigen::Vector3f tu, tv;
+          bool has_tu = true, has_tv = true;
+          if (u + 1 < cam.width && same_surface(d[u + 1])) {
+            tu = Eigen::Vector3f(x_per_z[u + 1] * d[u + 1], y_per_z[v] * d[u + 1], d[u + 1]) - p;
+          } else if (u > 0 && same_surface(d[u - 1])) {
+            tu = p - Eigen::Vector3f(x_per_z[u - 1] * d[u - 1], y_per_z[v] * d[u - 1], d[u - 1]);
+          } else {
+            has_tu = false;
+          }
+          if (has_tu && d_down != nullptr && same_surface(d_down[u])) {
+            tv = Eigen::Vector3f(x_per_z[u] * d_down[u], y_per_z[v + 1] * d_down[u], d_down[u]) - p;
+          } else if (has_tu && d_up != nullptr && same_surface(d_up[u])) {
+            tv = p - Eigen::Vector3f(x_per_z[u] * d_up[u], y_per_z[v - 1] * d_up[u], d_up[u]);
+          } else {
+            has_tv = false;
+          }
           float shade = 0.6f;
-          if (neighbour(1, 0, &tu) && neighbour(0, 1, &tv)) {
-            const Eigen::Vector3f n = tu.cross(tv).normalized();
-            shade = 0.25f + 0.75f * std::abs(n.dot(p.normalized()));
+          if (has_tu && has_tv) {
+            // |cos| between the normal and the viewing ray, with one square root.
+            const Eigen::Vector3f n = tu.cross(tv);
+            const float norms = n.squaredNorm() * p.squaredNorm();
+            shade = norms > 0.0f ? 0.25f + 0.75f * std::abs(n.dot(p)) / std::sqrt(norms) : 0.25f;
           }
           const Eigen::Vector3f p_W = T_W_C * p * inv_voxel;
           int32_t packed;
