@@ -615,11 +615,13 @@ BackgroundTrainer::BackgroundTrainer(const StreamingForestOptions& forest_option
                                      const ExampleStore* store,
                                      const BackgroundTrainerOptions& options)
     : options_(options), store_(store), forest_(forest_options, store->feature_dim()),
-      model_(std::make_shared<const ForestModel>()), thread_([this] { Run(); }) {}
+      rng_(options.seed), model_(std::make_shared<const ForestModel>()) {
+  if (options_.run_thread) thread_ = std::thread([this] { Run(); });
+}
 
 BackgroundTrainer::~BackgroundTrainer() {
   stop_ = true;
-  thread_.join();
+  if (thread_.joinable()) thread_.join();
 }
 
 std::shared_ptr<const ForestModel> BackgroundTrainer::Model() const {
@@ -640,41 +642,45 @@ bool BackgroundTrainer::WaitForUpdates(uint64_t updates, int timeout_ms) const {
                              [&] { return stats_.updates >= updates; });
 }
 
+bool BackgroundTrainer::TrainRound() {
+  if (options_.run_thread) return false;  // the thread owns forest_
+  return Round();
+}
+
 void BackgroundTrainer::Run() {
-  std::mt19937_64 rng(options_.seed);
-  std::vector<float> features;
-  std::vector<ClassId> labels;
-  uint64_t last_version = ~0ULL;
-  bool last_split = true;
   while (!stop_) {
-    const uint64_t version = store_->version();
-    // Nothing to learn: paused, no examples, or the same examples and the last update found no
-    // split (more passes over them would only spin the core that fusion needs).
-    if (!training_ || store_->size() == 0 || (version == last_version && !last_split)) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(options_.idle_sleep_ms));
-      continue;
-    }
-    features.clear();
-    labels.clear();
-    const size_t n = store_->Sample(options_.examples_per_update, &rng, &features, &labels);
-    if (n == 0) continue;
-    Stopwatch watch;
-    forest_.AddExamples(features.data(), labels.data(), n);
-    const StreamingForest::UpdateSummary summary = forest_.Update();
-    auto model = std::make_shared<const ForestModel>(forest_.Snapshot());
-    const double ms = watch.ElapsedMs();
-    last_version = version;
-    last_split = summary.splits > 0;
-    {
-      std::lock_guard lock(mutex_);
-      model_ = std::move(model);
-      ++stats_.updates;
-      stats_.examples_added += n;
-      stats_.last_update_ms = ms;
-      stats_.nodes = summary.nodes;
-    }
-    published_.notify_all();
+    if (!Round()) std::this_thread::sleep_for(std::chrono::milliseconds(options_.idle_sleep_ms));
   }
+}
+
+bool BackgroundTrainer::Round() {
+  const uint64_t version = store_->version();
+  // Nothing to learn: paused, no examples, or the same examples and the last update found no
+  // split (more passes over them would only spin the core that fusion needs).
+  if (!training_ || store_->size() == 0 || (version == last_version_ && !last_split_)) {
+    return false;
+  }
+  features_.clear();
+  labels_.clear();
+  const size_t n = store_->Sample(options_.examples_per_update, &rng_, &features_, &labels_);
+  if (n == 0) return false;
+  Stopwatch watch;
+  forest_.AddExamples(features_.data(), labels_.data(), n);
+  const StreamingForest::UpdateSummary summary = forest_.Update();
+  auto model = std::make_shared<const ForestModel>(forest_.Snapshot());
+  const double ms = watch.ElapsedMs();
+  last_version_ = version;
+  last_split_ = summary.splits > 0;
+  {
+    std::lock_guard lock(mutex_);
+    model_ = std::move(model);
+    ++stats_.updates;
+    stats_.examples_added += n;
+    stats_.last_update_ms = ms;
+    stats_.nodes = summary.nodes;
+  }
+  published_.notify_all();
+  return true;
 }
 
 }  // namespace paintbrush::semantics

@@ -247,10 +247,15 @@ struct BackgroundTrainerOptions {
   // Sleep when the store is empty or training is paused.
   int idle_sleep_ms = 10;
   uint64_t seed = 3;
+  // false: no thread; the owner drives training with TrainRound() on its own thread. How many
+  // rounds the thread gets through depends on the machine's load, so an evaluation that must give
+  // the same numbers twice trains a fixed number of rounds per frame instead.
+  bool run_thread = true;
 };
 
 // Owns the training thread: repeatedly samples the store, adds to its StreamingForest, updates
-// it and publishes a snapshot. Stops and joins in its destructor. Thread safe.
+// it and publishes a snapshot. Stops and joins in its destructor. Thread safe (but TrainRound(),
+// for a trainer without a thread, must be called by one thread at a time).
 class BackgroundTrainer {
  public:
   // `store` is not owned and must outlive the trainer; `forest_options` must pass Validate().
@@ -277,12 +282,25 @@ class BackgroundTrainer {
   // they have.
   bool WaitForUpdates(uint64_t updates, int timeout_ms) const;
 
+  // One round on the calling thread, for a trainer made with run_thread = false (false at once
+  // for one with a thread, which owns the learner): what the thread does in one pass. Returns
+  // whether it updated; false when there is nothing to learn (paused, no examples, or the same
+  // examples as the last round and that round found no split).
+  bool TrainRound();
+
  private:
   void Run();
+  bool Round();  // one round (the thread's, or TrainRound's); false when idle
 
   const BackgroundTrainerOptions options_;
   const ExampleStore* const store_;
-  StreamingForest forest_;  // touched only by the thread
+  StreamingForest forest_;  // touched only by the thread (or TrainRound's caller)
+  // What one round carries to the next; touched only where forest_ is.
+  std::mt19937_64 rng_;
+  std::vector<float> features_;
+  std::vector<ClassId> labels_;
+  uint64_t last_version_ = ~0ULL;
+  bool last_split_ = true;
   std::atomic<bool> stop_{false};
   std::atomic<bool> training_{true};
   mutable std::mutex mutex_;
@@ -290,7 +308,7 @@ class BackgroundTrainer {
   // Guarded by mutex_: the latest model and the stats.
   std::shared_ptr<const ForestModel> model_;
   Stats stats_;
-  std::thread thread_;  // last: starts after everything above is built
+  std::thread thread_;  // last: started (when run_thread) after everything above is built
 };
 
 }  // namespace paintbrush::semantics

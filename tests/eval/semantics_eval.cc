@@ -1,10 +1,10 @@
 // Eval suite "semantics": the Semantic Paintbrush protocol on the simulated street. Walk the street
 // fusing every 2nd frame (320×240) and paint strokes on a few instances of each class as they come
 // into view (simulated from ground truth: brush points on pixels whose whole brush disc is of one
-// class and one object), training the forest in the background; once the walk is 40 s old and
-// every class has been painted on at least 3 instances (or after 90 s), switch to test mode
-// (frozen forest + CRF label the map) for the rest of the loop (the walk is ~2.2 min) and compare
-// with the exact ground truth:
+// class and one object), training the forest as it goes (kTrainRoundsPerFrame rounds per frame,
+// see below); once the walk is 40 s old and every class has been painted on at least 3 instances
+// (or after 90 s), switch to test mode (frozen forest + CRF label the map) for the rest of the
+// loop (the walk is ~2.2 min) and compare with the exact ground truth:
 //  - acc3d_<class>: surface voxels seen in the test frames within the map's range (20 m), ground
 //    truth by majority vote of the frames' class images at the voxel's projection (where the
 //    voxel is the visible surface);
@@ -49,6 +49,16 @@ constexpr float kBrushRadiusM = 0.1f;  // a brush of 0.2 m
 // afar), the helper paints with a finer brush.
 constexpr float kFineBrushRadiusM = 0.05f;
 constexpr int kGtEvery = 2;            // test frames kept for the 3D ground truth: every 2nd
+// The forest learns in rounds driven by the walk's frames rather than on the trainer's background
+// thread: how many rounds that thread gets through depends on the machine's load (the same code
+// gave acc3d 3-6 points apart), so the eval would not repeat itself. A measurement fix, not a
+// change of protocol: the helper still paints during the walk and the forest still learns from
+// those strokes only, then freezes for the test walk. A round idles (costs nothing) when the
+// examples have not changed and the last round found no split, as the thread does.
+constexpr int kTrainRoundsPerFrame = 1;
+// After the walk, rounds until the forest finds no more split (at most this many), standing for
+// the few seconds the thread got before the switch to test mode.
+constexpr int kMaxFinalRounds = 1000;
 
 // CPU time of the whole process (every thread), ms.
 double ProcessCpuMs() {
@@ -227,6 +237,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   map::TsdfMap map(*map_options);
   SemanticMapperOptions mapper_options;
   mapper_options.predict_budget = 16000;  // a walk's view brings ~5–10 k new voxels per frame
+  mapper_options.trainer.run_thread = false;  // rounds per frame (kTrainRoundsPerFrame)
   Result<std::unique_ptr<SemanticMapper>> mapper = SemanticMapper::Create(&map, mapper_options);
   if (!mapper.ok()) return mapper.status();
   SemanticMapper& semantic = **mapper;
@@ -301,6 +312,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       ++sessions[c];
       last_session[c] = static_cast<int64_t>(i);
     }
+    for (int round = 0; round < kTrainRoundsPerFrame; ++round) semantic.trainer().TrainRound();
   }
   const double train_walk_s = watch.ElapsedMs() / 1000.0;
   for (size_t c = 0; c < kClasses.size(); ++c) {
@@ -310,11 +322,10 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
                  ? semantic.examples().size_of_class(*semantic.classes().Find(kClasses[c].name))
                  : size_t{0});
   }
-  // Let the background trainer finish a few more rounds on the examples before freezing it.
-  // (The trainer idles once an update over unchanged examples finds no split: stop waiting when
-  // no update comes for a second, or after 30 s.)
-  for (Stopwatch wait; wait.ElapsedMs() < 30000;) {
-    if (!semantic.trainer().WaitForUpdates(semantic.trainer().stats().updates + 1, 1000)) break;
+  // A few more rounds on the examples before freezing the forest: until a round over unchanged
+  // examples finds no split (TrainRound then returns false).
+  for (int round = 0; round < kMaxFinalRounds; ++round) {
+    if (!semantic.trainer().TrainRound()) break;
   }
   semantic.SetMode(semantics::SemanticMode::kTest);
   const semantics::BackgroundTrainer::Stats trainer_stats = semantic.trainer().stats();

@@ -4,10 +4,13 @@
 #include "server/semantics/streaming_forest.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cstring>
 #include <fstream>
 #include <memory>
 #include <random>
+#include <thread>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -254,6 +257,46 @@ TEST(BackgroundTrainerTest, LearnsFromTheStoreOnItsThreadAndStopsInItsDestructor
   trainer.reset();  // joins
   // The published model outlives the trainer.
   EXPECT_EQ(model->num_classes(), 3);
+}
+
+// Without a thread the owner trains round by round, and two trainers fed the same store publish
+// the same forest after the same rounds (what the eval relies on to repeat its numbers).
+TEST(BackgroundTrainerTest, WithoutAThreadTrainsOnlyInTrainRoundAndRepeatsItself) {
+  ExampleStore store(kDim, 4096);
+  const Examples train = TwoClasses(3000, 0.5, 11), test = TwoClasses(2000, 0.5, 12);
+  BackgroundTrainerOptions options;
+  options.examples_per_update = 500;
+  options.run_thread = false;
+  BackgroundTrainer a(StreamingForestOptions{}, &store, options);
+  BackgroundTrainer b(StreamingForestOptions{}, &store, options);
+  EXPECT_FALSE(a.TrainRound());  // an empty store: nothing to learn
+  for (size_t i = 0; i < train.size(); ++i) {
+    store.Add({static_cast<int32_t>(i), 0, 0}, train.row(i), train.labels[i]);
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  EXPECT_EQ(a.stats().updates, 0u);  // no thread trained meanwhile
+  a.SetTraining(false);
+  EXPECT_FALSE(a.TrainRound());  // paused
+  a.SetTraining(true);
+  for (int round = 0; round < 10; ++round) {
+    EXPECT_TRUE(a.TrainRound());
+    EXPECT_TRUE(b.TrainRound());
+  }
+  EXPECT_EQ(a.stats().updates, 10u);
+  EXPECT_GE(Accuracy(*a.Model(), test), 0.99);
+  const std::vector<float> pa = a.Model()->Predict(test.features.data(), test.size());
+  const std::vector<float> pb = b.Model()->Predict(test.features.data(), test.size());
+  EXPECT_EQ(pa, pb);
+  // The same examples again: rounds go on while they split, then stop.
+  int rounds = 0;
+  while (a.TrainRound() && rounds < 1000) ++rounds;
+  EXPECT_LT(rounds, 1000);
+  EXPECT_FALSE(a.TrainRound());
+
+  // A trainer with its thread leaves the learner to it.
+  options.run_thread = true;
+  BackgroundTrainer threaded(StreamingForestOptions{}, &store, options);
+  EXPECT_FALSE(threaded.TrainRound());
 }
 
 }  // namespace
