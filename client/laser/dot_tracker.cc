@@ -48,93 +48,13 @@ bool RoundIsh(const cv::Rect& box) {
   return std::max(box.width, box.height) <= 3 * std::min(box.width, box.height) + 2;
 }
 
-// Sum of an 8-bit region's values.
-double RegionSum(const cv::Mat& ir, const cv::Rect& r) {
-  uint64_t sum = 0;
-  for (int v = r.y; v < r.y + r.height; ++v) {
-    const uchar* row = ir.ptr<uchar>(v);
-    for (int u = r.x; u < r.x + r.width; ++u) sum += row[u];
-  }
-  return static_cast<double>(sum);
-}
-
 // Mean of the 3 px wide ring around `box` (image coordinates), or `fallback` if there is none.
-// Plain loops: the boxes are a few pixels, where cv::sum's dispatch costs more than the sum.
 double RingMean(const cv::Mat& ir, const cv::Rect& box, double fallback) {
   const cv::Rect outer = Clip(cv::Rect(box.x - 3, box.y - 3, box.width + 6, box.height + 6), ir);
   const cv::Rect inner = box & outer;
-  const double outer_sum = RegionSum(ir, outer), inner_sum = RegionSum(ir, inner);
+  const double outer_sum = cv::sum(ir(outer))[0], inner_sum = cv::sum(ir(inner))[0];
   const double ring_pixels = static_cast<double>(outer.area() - inner.area());
   return ring_pixels > 0 ? (outer_sum - inner_sum) / ring_pixels : fallback;
-}
-
-// An 8-connected component of the pixels of a region above a threshold.
-struct Component {
-  int area = 0;
-  cv::Rect box;     // in region coordinates
-  cv::Point peak;   // its brightest pixel, the first in raster order among equals
-  int peak_value = -1;
-};
-
-// The 8-connected components of the pixels of `region` brighter than `threshold` (as
-// cv::threshold's THRESH_BINARY on 8-bit images: value > floor(threshold)), in raster order of
-// their first pixel; with `seed`, only the one containing it (none if it is not lit).
-// Sequential flood fill: the lit pixels are few (the laser dot, a few glints), where OpenCV's
-// labelling of the whole region, parallel through the thread pool, cost most of the tracker's time.
-std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
-                                     const cv::Point* seed = nullptr) {
-  std::vector<Component> components;
-  const int t = static_cast<int>(std::floor(threshold));
-  const int w = region.cols, h = region.rows;
-  const auto lit = [&](int u, int v) { return region.ptr<uchar>(v)[u] > t; };
-  std::vector<uint8_t> seen;
-  std::vector<cv::Point> stack;
-  const auto grow = [&](int u0, int v0) {
-    if (seen.empty()) seen.assign(static_cast<size_t>(w) * h, 0);
-    Component c;
-    int x0 = u0, y0 = v0, x1 = u0, y1 = v0;
-    seen[static_cast<size_t>(v0) * w + u0] = 1;
-    stack.assign(1, cv::Point(u0, v0));
-    while (!stack.empty()) {
-      const cv::Point p = stack.back();
-      stack.pop_back();
-      ++c.area;
-      x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y), y1 = std::max(y1, p.y);
-      const int value = region.ptr<uchar>(p.y)[p.x];
-      if (value > c.peak_value ||
-          (value == c.peak_value && (p.y < c.peak.y || (p.y == c.peak.y && p.x < c.peak.x)))) {
-        c.peak_value = value;
-        c.peak = p;
-      }
-      for (int v = std::max(0, p.y - 1); v <= std::min(h - 1, p.y + 1); ++v) {
-        for (int u = std::max(0, p.x - 1); u <= std::min(w - 1, p.x + 1); ++u) {
-          uint8_t& s = seen[static_cast<size_t>(v) * w + u];
-          if (!s && lit(u, v)) {
-            s = 1;
-            stack.emplace_back(u, v);
-          }
-        }
-      }
-    }
-    c.box = cv::Rect(x0, y0, x1 - x0 + 1, y1 - y0 + 1);
-    components.push_back(c);
-  };
-  if (seed != nullptr) {
-    if (seed->x >= 0 && seed->y >= 0 && seed->x < w && seed->y < h && lit(seed->x, seed->y)) {
-      grow(seed->x, seed->y);
-    }
-    return components;
-  }
-  for (int v = 0; v < h; ++v) {
-    const uchar* row = region.ptr<uchar>(v);
-    uchar brightest = 0;  // most rows have no lit pixel: one vectorised pass rules them out
-    for (int u = 0; u < w; ++u) brightest = std::max(brightest, row[u]);
-    if (brightest <= t) continue;
-    for (int u = 0; u < w; ++u) {
-      if (row[u] > t && (seen.empty() || !seen[static_cast<size_t>(v) * w + u])) grow(u, v);
-    }
-  }
-  return components;
 }
 
 }  // namespace
@@ -259,16 +179,37 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
   const cv::Mat region = ir(roi);
   const double background = Median(region);
   const double threshold = background + options_.min_contrast_grey;
+  cv::Mat mask;
+  cv::threshold(region, mask, threshold, 255, cv::THRESH_BINARY);
+  // The mask is nearly empty in most frames (the idle tracker scans the whole central rectangle):
+  // components are labelled only inside the box of its set pixels, which finds the same blobs.
+  const cv::Rect lit = cv::boundingRect(mask);
+  if (lit.empty()) return dots;
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(mask(lit), labels, stats, centroids, 8, CV_32S);
   // Edges of `roi` inside the image: blobs touching them may be cut off.
   const bool cut_left = roi.x > 0, cut_top = roi.y > 0, cut_right = roi.x + roi.width < ir.cols,
              cut_bottom = roi.y + roi.height < ir.rows;
-  for (const Component& component : LitComponents(region, threshold)) {
-    const int area = component.area;
+  for (int i = 1; i < n; ++i) {
+    const int area = stats.at<int>(i, cv::CC_STAT_AREA);
     if (area > max_area) continue;
-    const cv::Rect& box = component.box;  // in `region` coordinates
+    // In `region` coordinates.
+    const cv::Rect box(stats.at<int>(i, cv::CC_STAT_LEFT) + lit.x,
+                       stats.at<int>(i, cv::CC_STAT_TOP) + lit.y,
+                       stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
     if (!RoundIsh(box)) continue;
-    const double peak = component.peak_value;
-    const cv::Point peak_at = component.peak;
+    double peak = 0;
+    cv::Point peak_at;
+    for (int v = box.y; v < box.y + box.height; ++v) {
+      const int* lrow = labels.ptr<int>(v - lit.y) - lit.x;
+      const uchar* row = region.ptr<uchar>(v);
+      for (int u = box.x; u < box.x + box.width; ++u) {
+        if (lrow[u] == i && row[u] > peak) {
+          peak = row[u];
+          peak_at = {u, v};
+        }
+      }
+    }
     // A blob cut by the region's edge may be a piece of a larger one (a streak across a thin
     // epipolar band, a lamp at the edge of the watched region): the tests apply to all of it.
     if ((cut_left && box.x == 0) || (cut_top && box.y == 0) ||
@@ -278,9 +219,17 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
       const cv::Rect around = Clip(cv::Rect(box.x + roi.x - kMargin, box.y + roi.y - kMargin,
                                             box.width + 2 * kMargin, box.height + 2 * kMargin),
                                    ir);
-      const cv::Point seed(peak_at.x + roi.x - around.x, peak_at.y + roi.y - around.y);
-      const std::vector<Component> whole = LitComponents(ir(around), threshold, &seed);
-      if (whole.empty() || whole[0].area > max_area || !RoundIsh(whole[0].box)) continue;
+      cv::Mat whole_mask, whole_labels, whole_stats, whole_centroids;
+      cv::threshold(ir(around), whole_mask, threshold, 255, cv::THRESH_BINARY);
+      cv::connectedComponentsWithStats(whole_mask, whole_labels, whole_stats, whole_centroids, 8,
+                                       CV_32S);
+      const int j =
+          whole_labels.at<int>(peak_at.y + roi.y - around.y, peak_at.x + roi.x - around.x);
+      const cv::Rect whole(whole_stats.at<int>(j, cv::CC_STAT_LEFT),
+                           whole_stats.at<int>(j, cv::CC_STAT_TOP),
+                           whole_stats.at<int>(j, cv::CC_STAT_WIDTH),
+                           whole_stats.at<int>(j, cv::CC_STAT_HEIGHT));
+      if (whole_stats.at<int>(j, cv::CC_STAT_AREA) > max_area || !RoundIsh(whole)) continue;
     }
     // Local background: the mean of a ring around the box; a dot stands out of it (alpha test).
     const double ring_mean =
@@ -555,13 +504,18 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
         const double threshold =
             std::min(mean + options_.threshold_fraction * (max_value - mean),
                      mean + options_.min_contrast_grey);
-        const std::vector<Component> blobs = LitComponents(patch, threshold);
-        ok = blobs.size() == 1;
-        if (ok) area = blobs[0].area;
+        cv::Mat mask, labels, stats, centroids;
+        cv::threshold(patch, mask, threshold, 255, cv::THRESH_BINARY);
+        const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+        ok = n == 2;
+        if (ok) area = stats.at<int>(1, cv::CC_STAT_AREA);
         ok = ok && area <= MaxBlobArea();
         if (ok) {
           // Also where a window cuts through a streak (glints along a pole or a window frame).
-          const cv::Rect box = blobs[0].box + cv::Point(window.x, window.y);
+          const cv::Rect box(stats.at<int>(1, cv::CC_STAT_LEFT) + window.x,
+                             stats.at<int>(1, cv::CC_STAT_TOP) + window.y,
+                             stats.at<int>(1, cv::CC_STAT_WIDTH),
+                             stats.at<int>(1, cv::CC_STAT_HEIGHT));
           ok = RoundIsh(box) &&
                DotProfile(ir, cv::Point(peak_at.x + window.x, peak_at.y + window.y),
                           RingMean(ir, box, mean));
