@@ -181,27 +181,21 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
   const double threshold = background + options_.min_contrast_grey;
   cv::Mat mask;
   cv::threshold(region, mask, threshold, 255, cv::THRESH_BINARY);
-  // The mask is nearly empty in most frames (the idle tracker scans the whole central rectangle):
-  // components are labelled only inside the box of its set pixels, which finds the same blobs.
-  const cv::Rect lit = cv::boundingRect(mask);
-  if (lit.empty()) return dots;
   cv::Mat labels, stats, centroids;
-  const int n = cv::connectedComponentsWithStats(mask(lit), labels, stats, centroids, 8, CV_32S);
+  const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
   // Edges of `roi` inside the image: blobs touching them may be cut off.
   const bool cut_left = roi.x > 0, cut_top = roi.y > 0, cut_right = roi.x + roi.width < ir.cols,
              cut_bottom = roi.y + roi.height < ir.rows;
   for (int i = 1; i < n; ++i) {
     const int area = stats.at<int>(i, cv::CC_STAT_AREA);
     if (area > max_area) continue;
-    // In `region` coordinates.
-    const cv::Rect box(stats.at<int>(i, cv::CC_STAT_LEFT) + lit.x,
-                       stats.at<int>(i, cv::CC_STAT_TOP) + lit.y,
+    const cv::Rect box(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
                        stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
     if (!RoundIsh(box)) continue;
     double peak = 0;
     cv::Point peak_at;
     for (int v = box.y; v < box.y + box.height; ++v) {
-      const int* lrow = labels.ptr<int>(v - lit.y) - lit.x;
+      const int* lrow = labels.ptr<int>(v);
       const uchar* row = region.ptr<uchar>(v);
       for (int u = box.x; u < box.x + box.width; ++u) {
         if (lrow[u] == i && row[u] > peak) {
