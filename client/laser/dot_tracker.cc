@@ -43,20 +43,6 @@ double Median(const cv::Mat& region) {
   return 255;
 }
 
-// A dot is round-ish: its box is not a long streak.
-bool RoundIsh(const cv::Rect& box) {
-  return std::max(box.width, box.height) <= 3 * std::min(box.width, box.height) + 2;
-}
-
-// Mean of the 3 px wide ring around `box` (image coordinates), or `fallback` if there is none.
-double RingMean(const cv::Mat& ir, const cv::Rect& box, double fallback) {
-  const cv::Rect outer = Clip(cv::Rect(box.x - 3, box.y - 3, box.width + 6, box.height + 6), ir);
-  const cv::Rect inner = box & outer;
-  const double outer_sum = cv::sum(ir(outer))[0], inner_sum = cv::sum(ir(inner))[0];
-  const double ring_pixels = static_cast<double>(outer.area() - inner.area());
-  return ring_pixels > 0 ? (outer_sum - inner_sum) / ring_pixels : fallback;
-}
-
 }  // namespace
 
 Status DotTrackerOptions::Validate() const {
@@ -81,7 +67,6 @@ Status DotTrackerOptions::Validate() const {
   if (!(dot_sigma_1m_px > 0 && dot_sigma_min_px > 0 && max_blob_factor > 0)) {
     return bad("dot_sigma_1m_px, dot_sigma_min_px and max_blob_factor must be positive");
   }
-  if (!(min_profile_ratio >= 0)) return bad("min_profile_ratio must be ≥ 0");
   if (!(accel_noise_px_s2 > 0 && measurement_noise_px > 0)) {
     return bad("accel_noise_px_s2 and measurement_noise_px must be positive");
   }
@@ -108,25 +93,9 @@ double DotTracker::ExpectedSigma() const {
   return std::max(options_.dot_sigma_min_px, options_.dot_sigma_1m_px / z);
 }
 
-int DotTracker::MaxBlobArea() const { return MaxDotArea(std::max(expected_depth_m_, 0.3)); }
-
-int DotTracker::MaxDotArea(double depth_m) const {
-  const double sigma = std::max(options_.dot_sigma_min_px,
-                                options_.dot_sigma_1m_px / std::max(depth_m, 1e-3));
+int DotTracker::MaxBlobArea() const {
+  const double sigma = ExpectedSigma();
   return static_cast<int>(options_.max_blob_factor * 2 * M_PI * sigma * sigma) + 6;
-}
-
-bool DotTracker::DotProfile(const cv::Mat& ir, const cv::Point& peak, double background) const {
-  // At the border the profile is incomplete: no evidence against a dot.
-  if (peak.x < 1 || peak.y < 1 || peak.x >= ir.cols - 1 || peak.y >= ir.rows - 1) return true;
-  const auto excess = [&](int u, int v) {
-    return std::max(0.0, ir.at<uchar>(v, u) - background);
-  };
-  const double centre = excess(peak.x, peak.y);
-  if (centre <= 0) return false;
-  const double across = excess(peak.x - 1, peak.y) + excess(peak.x + 1, peak.y);
-  const double down = excess(peak.x, peak.y - 1) + excess(peak.x, peak.y + 1);
-  return std::min(across, down) >= options_.min_profile_ratio * centre;
 }
 
 int DotTracker::MinDotArea(double depth_m, double contrast) const {
@@ -172,26 +141,24 @@ void DotTracker::Correct(const Eigen::Vector2d& z) {
 }
 
 std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect roi,
-                                                   bool precise, int max_area) const {
+                                                   bool precise) const {
   std::vector<Blob> dots;
   roi = Clip(roi, ir);
   if (roi.width < 3 || roi.height < 3) return dots;
   const cv::Mat region = ir(roi);
   const double background = Median(region);
-  const double threshold = background + options_.min_contrast_grey;
   cv::Mat mask;
-  cv::threshold(region, mask, threshold, 255, cv::THRESH_BINARY);
+  cv::threshold(region, mask, background + options_.min_contrast_grey, 255, cv::THRESH_BINARY);
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
-  // Edges of `roi` inside the image: blobs touching them may be cut off.
-  const bool cut_left = roi.x > 0, cut_top = roi.y > 0, cut_right = roi.x + roi.width < ir.cols,
-             cut_bottom = roi.y + roi.height < ir.rows;
+  const int max_area = MaxBlobArea();
   for (int i = 1; i < n; ++i) {
     const int area = stats.at<int>(i, cv::CC_STAT_AREA);
     if (area > max_area) continue;
     const cv::Rect box(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
                        stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
-    if (!RoundIsh(box)) continue;
+    // A dot is round-ish: its box is not a long streak.
+    if (std::max(box.width, box.height) > 3 * std::min(box.width, box.height) + 2) continue;
     double peak = 0;
     cv::Point peak_at;
     for (int v = box.y; v < box.y + box.height; ++v) {
@@ -204,33 +171,16 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
         }
       }
     }
-    // A blob cut by the region's edge may be a piece of a larger one (a streak across a thin
-    // epipolar band, a lamp at the edge of the watched region): the tests apply to all of it.
-    if ((cut_left && box.x == 0) || (cut_top && box.y == 0) ||
-        (cut_right && box.x + box.width == roi.width) ||
-        (cut_bottom && box.y + box.height == roi.height)) {
-      constexpr int kMargin = 8;
-      const cv::Rect around = Clip(cv::Rect(box.x + roi.x - kMargin, box.y + roi.y - kMargin,
-                                            box.width + 2 * kMargin, box.height + 2 * kMargin),
-                                   ir);
-      cv::Mat whole_mask, whole_labels, whole_stats, whole_centroids;
-      cv::threshold(ir(around), whole_mask, threshold, 255, cv::THRESH_BINARY);
-      cv::connectedComponentsWithStats(whole_mask, whole_labels, whole_stats, whole_centroids, 8,
-                                       CV_32S);
-      const int j =
-          whole_labels.at<int>(peak_at.y + roi.y - around.y, peak_at.x + roi.x - around.x);
-      const cv::Rect whole(whole_stats.at<int>(j, cv::CC_STAT_LEFT),
-                           whole_stats.at<int>(j, cv::CC_STAT_TOP),
-                           whole_stats.at<int>(j, cv::CC_STAT_WIDTH),
-                           whole_stats.at<int>(j, cv::CC_STAT_HEIGHT));
-      if (whole_stats.at<int>(j, cv::CC_STAT_AREA) > max_area || !RoundIsh(whole)) continue;
-    }
     // Local background: the mean of a ring around the box; a dot stands out of it (alpha test).
-    const double ring_mean =
-        RingMean(ir, cv::Rect(box.x + roi.x, box.y + roi.y, box.width, box.height), background);
+    const cv::Rect outer = Clip(cv::Rect(box.x + roi.x - 3, box.y + roi.y - 3, box.width + 6,
+                                         box.height + 6),
+                                ir);
+    const cv::Rect inner = cv::Rect(box.x + roi.x, box.y + roi.y, box.width, box.height);
+    const double outer_sum = cv::sum(ir(outer))[0], inner_sum = cv::sum(ir(inner))[0];
+    const double ring_pixels = static_cast<double>(outer.area() - inner.area());
+    const double ring_mean = ring_pixels > 0 ? (outer_sum - inner_sum) / ring_pixels : background;
     if (ring_mean > options_.alpha * peak) continue;
     if (peak - ring_mean < options_.min_contrast_grey) continue;
-    if (!DotProfile(ir, cv::Point(peak_at.x + roi.x, peak_at.y + roi.y), ring_mean)) continue;
     Blob blob;
     blob.pixel = Eigen::Vector2d(peak_at.x + roi.x, peak_at.y + roi.y);
     blob.peak = peak;
@@ -363,7 +313,11 @@ Eigen::Vector2d DotTracker::RefineCentre(const cv::Mat& ir, const Eigen::Vector2
 }
 
 cv::Rect DotTracker::SearchRegion(const cv::Mat& ir) const {
-  if (state_ == DotState::kIdle) return CentralRect(ir);
+  if (state_ == DotState::kIdle) {
+    const double f = options_.init_rect_fraction;
+    return {static_cast<int>(ir.cols * (1 - f) / 2), static_cast<int>(ir.rows * (1 - f) / 2),
+            static_cast<int>(ir.cols * f), static_cast<int>(ir.rows * f)};
+  }
   const int radius = std::min(options_.max_redetect_radius_px,
                               options_.redetect_radius_px + options_.redetect_growth_px * missed_);
   return Around(last_pixel_, radius) | Around(x_.head<2>(), options_.redetect_radius_px);
@@ -383,14 +337,13 @@ cv::Rect DotTracker::WatchRegion(const cv::Mat& ir, int margin_px) const {
 }
 
 std::vector<DotTracker::Candidate> DotTracker::Candidates(const cv::Mat& ir) const {
-  return FindDots(ir, SearchRegion(ir), /*precise=*/true, MaxBlobArea());
+  return FindDots(ir, SearchRegion(ir));
 }
 
 std::vector<DotTracker::Candidate> DotTracker::CandidatesIn(const cv::Mat& ir,
-                                                            const cv::Rect& roi, bool precise,
-                                                            double nearest_depth_m) const {
-  return FindDots(ir, roi, precise,
-                  nearest_depth_m > 0 ? MaxDotArea(nearest_depth_m) : MaxBlobArea());
+                                                            const cv::Rect& roi,
+                                                            bool precise) const {
+  return FindDots(ir, roi, precise);
 }
 
 void DotTracker::Accept(const Eigen::Vector2d& pixel) {
@@ -423,16 +376,14 @@ void DotTracker::Reject() {
   if (missed_ > options_.max_redetect_frames) state_ = DotState::kIdle;
 }
 
-DotObservation DotTracker::Track(const cv::Mat& ir, int64_t stamp_ns,
-                                 const std::vector<Candidate>* idle_candidates) {
-  DotObservation obs = TrackImpl(ir, stamp_ns, idle_candidates);
+DotObservation DotTracker::Track(const cv::Mat& ir, int64_t stamp_ns) {
+  DotObservation obs = TrackImpl(ir, stamp_ns);
   track_found_ = obs.found;
   track_pixel_ = obs.pixel;
   return obs;
 }
 
-DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
-                                     const std::vector<Candidate>* idle_candidates) {
+DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
   DotObservation obs;
   const double dt = has_stamp_ ? std::max(1e-4, (stamp_ns - last_stamp_ns_) * 1e-9) : 1.0 / 15;
   has_stamp_ = true;
@@ -442,23 +393,12 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
   saved_last_pixel_ = last_pixel_;
 
   if (state_ == DotState::kIdle) {
-    const cv::Rect centre = CentralRect(ir);
+    const double f = options_.init_rect_fraction;
+    const cv::Rect centre(static_cast<int>(ir.cols * (1 - f) / 2),
+                          static_cast<int>(ir.rows * (1 - f) / 2), static_cast<int>(ir.cols * f),
+                          static_cast<int>(ir.rows * f));
+    const std::vector<Blob> dots = FindDots(ir, centre);
     obs.state = state_;
-    std::vector<Blob> dots;
-    if (idle_candidates == nullptr) {
-      dots = FindDots(ir, centre, /*precise=*/true, MaxBlobArea());
-    } else {
-      // The strongest given blob in the rectangle that passes this tracker's size test.
-      for (const Blob& blob : *idle_candidates) {
-        if (blob.area <= MaxBlobArea() &&
-            centre.contains(cv::Point(static_cast<int>(blob.pixel.x()),
-                                      static_cast<int>(blob.pixel.y())))) {
-          dots.push_back(blob);
-          dots.front().pixel = RefinedCentre(ir, blob);
-          break;
-        }
-      }
-    }
     if (dots.empty()) return obs;
     Initialise(dots.front().pixel);
     state_ = DotState::kTracking;
@@ -504,16 +444,6 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
         ok = n == 2;
         if (ok) area = stats.at<int>(1, cv::CC_STAT_AREA);
         ok = ok && area <= MaxBlobArea();
-        if (ok) {
-          // Also where a window cuts through a streak (glints along a pole or a window frame).
-          const cv::Rect box(stats.at<int>(1, cv::CC_STAT_LEFT) + window.x,
-                             stats.at<int>(1, cv::CC_STAT_TOP) + window.y,
-                             stats.at<int>(1, cv::CC_STAT_WIDTH),
-                             stats.at<int>(1, cv::CC_STAT_HEIGHT));
-          ok = RoundIsh(box) &&
-               DotProfile(ir, cv::Point(peak_at.x + window.x, peak_at.y + window.y),
-                          RingMean(ir, box, mean));
-        }
       }
     }
     if (ok) {
@@ -537,8 +467,7 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
                               options_.redetect_radius_px + options_.redetect_growth_px * missed_);
   const cv::Rect around_last = Around(last_pixel_, radius);
   const cv::Rect around_prediction = Around(predicted, options_.redetect_radius_px);
-  const std::vector<Blob> dots =
-      FindDots(ir, around_last | around_prediction, /*precise=*/true, MaxBlobArea());
+  const std::vector<Blob> dots = FindDots(ir, around_last | around_prediction);
   const Blob* best = nullptr;
   double best_distance = 1e300;
   for (const Blob& blob : dots) {
