@@ -125,7 +125,9 @@ TEST(GlassesPipelineTest, BlankFramesAreReportedLostNotGuessed) {
     frame.stamp_ns = 1000000 + i * 66666666LL;
     Result<GlassesOutput> out = (*rgbd)->Process(frame);
     ASSERT_TRUE(out.ok()) << out.status().ToString();
-    if (i > 0) EXPECT_TRUE(out->vo.lost);
+    if (i > 0) {
+      EXPECT_TRUE(out->vo.lost);
+    }
   }
 }
 
