@@ -559,7 +559,11 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
           const float z = d[u];
           if (z <= 0.0f) continue;
           ++row_hits[v];
-          const Eigen::Vector3f p(x_per_z[u] * z, y_per_z[v] * z, z);
+          // The camera-frame point of pixel (uu, vv) at depth zz.
+          const auto point = [&](int uu, int vv, float zz) {
+            return Eigen::Vector3f(x_per_z[uu] * zz, y_per_z[vv] * zz, zz);
+          };
+          const Eigen::Vector3f p = point(u, v, z);
           // Neighbours on the same surface (within a voxel or two of depth) give the tangents:
           // the next pixel, else the previous one.
           const float near_depth = 2.0f * voxel + 0.02f * z;
@@ -569,16 +573,16 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
           Eigen::Vector3f tu, tv;
           bool has_tu = true, has_tv = true;
           if (u + 1 < cam.width && same_surface(d[u + 1])) {
-            tu = Eigen::Vector3f(x_per_z[u + 1] * d[u + 1], y_per_z[v] * d[u + 1], d[u + 1]) - p;
+            tu = point(u + 1, v, d[u + 1]) - p;
           } else if (u > 0 && same_surface(d[u - 1])) {
-            tu = p - Eigen::Vector3f(x_per_z[u - 1] * d[u - 1], y_per_z[v] * d[u - 1], d[u - 1]);
+            tu = p - point(u - 1, v, d[u - 1]);
           } else {
             has_tu = false;
           }
           if (has_tu && d_down != nullptr && same_surface(d_down[u])) {
-            tv = Eigen::Vector3f(x_per_z[u] * d_down[u], y_per_z[v + 1] * d_down[u], d_down[u]) - p;
+            tv = point(u, v + 1, d_down[u]) - p;
           } else if (has_tu && d_up != nullptr && same_surface(d_up[u])) {
-            tv = p - Eigen::Vector3f(x_per_z[u] * d_up[u], y_per_z[v - 1] * d_up[u], d_up[u]);
+            tv = p - point(u, v - 1, d_up[u]);
           } else {
             has_tv = false;
           }
