@@ -43,6 +43,100 @@ double Median(const cv::Mat& region) {
   return 255;
 }
 
+// A dot is round-ish: its box is not a long streak.
+bool RoundIsh(const cv::Rect& box) {
+  return std::max(box.width, box.height) <= 3 * std::min(box.width, box.height) + 2;
+}
+
+// Sum of an 8-bit region's values.
+double RegionSum(const cv::Mat& ir, const cv::Rect& r) {
+  uint64_t sum = 0;
+  for (int v = r.y; v < r.y + r.height; ++v) {
+    const uchar* row = ir.ptr<uchar>(v);
+    for (int u = r.x; u < r.x + r.width; ++u) sum += row[u];
+  }
+  return static_cast<double>(sum);
+}
+
+// Mean of the 3 px wide ring around `box` (image coordinates), or `fallback` if there is none.
+// Plain loops: the boxes are a few pixels, where cv::sum's dispatch costs more than the sum.
+double RingMean(const cv::Mat& ir, const cv::Rect& box, double fallback) {
+  const cv::Rect outer = Clip(cv::Rect(box.x - 3, box.y - 3, box.width + 6, box.height + 6), ir);
+  const cv::Rect inner = box & outer;
+  const double outer_sum = RegionSum(ir, outer), inner_sum = RegionSum(ir, inner);
+  const double ring_pixels = static_cast<double>(outer.area() - inner.area());
+  return ring_pixels > 0 ? (outer_sum - inner_sum) / ring_pixels : fallback;
+}
+
+// An 8-connected component of the pixels of a region above a threshold.
+struct Component {
+  int area = 0;
+  cv::Rect box;     // in region coordinates
+  cv::Point peak;   // its brightest pixel, the first in raster order among equals
+  int peak_value = -1;
+};
+
+// The 8-connected components of the pixels of `region` brighter than `threshold` (as
+// cv::threshold's THRESH_BINARY on 8-bit images: value > floor(threshold)), in raster order of
+// their first pixel; with `seed`, only the one containing it (none if it is not lit).
+// Sequential flood fill: the lit pixels are few (the laser dot, a few glints), where OpenCV's
+// labelling of the whole region, parallel through the thread pool, cost most of the tracker's time.
+std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
+                                     const cv::Point* seed = nullptr) {
+  std::vector<Component> components;
+  const int t = static_cast<int>(std::floor(threshold));
+  const int w = region.cols, h = region.rows;
+  const auto lit = [&](int u, int v) { return region.ptr<uchar>(v)[u] > t; };
+  std::vector<uint8_t> seen;
+  std::vector<cv::Point> stack;
+  const auto grow = [&](int u0, int v0) {
+    if (seen.empty()) seen.assign(static_cast<size_t>(w) * h, 0);
+    Component c;
+    int x0 = u0, y0 = v0, x1 = u0, y1 = v0;
+    seen[static_cast<size_t>(v0) * w + u0] = 1;
+    stack.assign(1, cv::Point(u0, v0));
+    while (!stack.empty()) {
+      const cv::Point p = stack.back();
+      stack.pop_back();
+      ++c.area;
+      x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y), y1 = std::max(y1, p.y);
+      const int value = region.ptr<uchar>(p.y)[p.x];
+      if (value > c.peak_value ||
+          (value == c.peak_value && (p.y < c.peak.y || (p.y == c.peak.y && p.x < c.peak.x)))) {
+        c.peak_value = value;
+        c.peak = p;
+      }
+      for (int v = std::max(0, p.y - 1); v <= std::min(h - 1, p.y + 1); ++v) {
+        for (int u = std::max(0, p.x - 1); u <= std::min(w - 1, p.x + 1); ++u) {
+          uint8_t& s = seen[static_cast<size_t>(v) * w + u];
+          if (!s && lit(u, v)) {
+            s = 1;
+            stack.emplace_back(u, v);
+          }
+        }
+      }
+    }
+    c.box = cv::Rect(x0, y0, x1 - x0 + 1, y1 - y0 + 1);
+    components.push_back(c);
+  };
+  if (seed != nullptr) {
+    if (seed->x >= 0 && seed->y >= 0 && seed->x < w && seed->y < h && lit(seed->x, seed->y)) {
+      grow(seed->x, seed->y);
+    }
+    return components;
+  }
+  for (int v = 0; v < h; ++v) {
+    const uchar* row = region.ptr<uchar>(v);
+    uchar brightest = 0;  // most rows have no lit pixel: one vectorised pass rules them out
+    for (int u = 0; u < w; ++u) brightest = std::max(brightest, row[u]);
+    if (brightest <= t) continue;
+    for (int u = 0; u < w; ++u) {
+      if (row[u] > t && (seen.empty() || !seen[static_cast<size_t>(v) * w + u])) grow(u, v);
+    }
+  }
+  return components;
+}
+
 }  // namespace
 
 Status DotTrackerOptions::Validate() const {
@@ -67,6 +161,7 @@ Status DotTrackerOptions::Validate() const {
   if (!(dot_sigma_1m_px > 0 && dot_sigma_min_px > 0 && max_blob_factor > 0)) {
     return bad("dot_sigma_1m_px, dot_sigma_min_px and max_blob_factor must be positive");
   }
+  if (!(min_profile_ratio >= 0)) return bad("min_profile_ratio must be ≥ 0");
   if (!(accel_noise_px_s2 > 0 && measurement_noise_px > 0)) {
     return bad("accel_noise_px_s2 and measurement_noise_px must be positive");
   }
@@ -93,9 +188,25 @@ double DotTracker::ExpectedSigma() const {
   return std::max(options_.dot_sigma_min_px, options_.dot_sigma_1m_px / z);
 }
 
-int DotTracker::MaxBlobArea() const {
-  const double sigma = ExpectedSigma();
+int DotTracker::MaxBlobArea() const { return MaxDotArea(std::max(expected_depth_m_, 0.3)); }
+
+int DotTracker::MaxDotArea(double depth_m) const {
+  const double sigma = std::max(options_.dot_sigma_min_px,
+                                options_.dot_sigma_1m_px / std::max(depth_m, 1e-3));
   return static_cast<int>(options_.max_blob_factor * 2 * M_PI * sigma * sigma) + 6;
+}
+
+bool DotTracker::DotProfile(const cv::Mat& ir, const cv::Point& peak, double background) const {
+  // At the border the profile is incomplete: no evidence against a dot.
+  if (peak.x < 1 || peak.y < 1 || peak.x >= ir.cols - 1 || peak.y >= ir.rows - 1) return true;
+  const auto excess = [&](int u, int v) {
+    return std::max(0.0, ir.at<uchar>(v, u) - background);
+  };
+  const double centre = excess(peak.x, peak.y);
+  if (centre <= 0) return false;
+  const double across = excess(peak.x - 1, peak.y) + excess(peak.x + 1, peak.y);
+  const double down = excess(peak.x, peak.y - 1) + excess(peak.x, peak.y + 1);
+  return std::min(across, down) >= options_.min_profile_ratio * centre;
 }
 
 int DotTracker::MinDotArea(double depth_m, double contrast) const {
@@ -141,46 +252,42 @@ void DotTracker::Correct(const Eigen::Vector2d& z) {
 }
 
 std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect roi,
-                                                   bool precise) const {
+                                                   bool precise, int max_area) const {
   std::vector<Blob> dots;
   roi = Clip(roi, ir);
   if (roi.width < 3 || roi.height < 3) return dots;
   const cv::Mat region = ir(roi);
   const double background = Median(region);
-  cv::Mat mask;
-  cv::threshold(region, mask, background + options_.min_contrast_grey, 255, cv::THRESH_BINARY);
-  cv::Mat labels, stats, centroids;
-  const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
-  const int max_area = MaxBlobArea();
-  for (int i = 1; i < n; ++i) {
-    const int area = stats.at<int>(i, cv::CC_STAT_AREA);
+  const double threshold = background + options_.min_contrast_grey;
+  // Edges of `roi` inside the image: blobs touching them may be cut off.
+  const bool cut_left = roi.x > 0, cut_top = roi.y > 0, cut_right = roi.x + roi.width < ir.cols,
+             cut_bottom = roi.y + roi.height < ir.rows;
+  for (const Component& component : LitComponents(region, threshold)) {
+    const int area = component.area;
     if (area > max_area) continue;
-    const cv::Rect box(stats.at<int>(i, cv::CC_STAT_LEFT), stats.at<int>(i, cv::CC_STAT_TOP),
-                       stats.at<int>(i, cv::CC_STAT_WIDTH), stats.at<int>(i, cv::CC_STAT_HEIGHT));
-    // A dot is round-ish: its box is not a long streak.
-    if (std::max(box.width, box.height) > 3 * std::min(box.width, box.height) + 2) continue;
-    double peak = 0;
-    cv::Point peak_at;
-    for (int v = box.y; v < box.y + box.height; ++v) {
-      const int* lrow = labels.ptr<int>(v);
-      const uchar* row = region.ptr<uchar>(v);
-      for (int u = box.x; u < box.x + box.width; ++u) {
-        if (lrow[u] == i && row[u] > peak) {
-          peak = row[u];
-          peak_at = {u, v};
-        }
-      }
+    const cv::Rect& box = component.box;  // in `region` coordinates
+    if (!RoundIsh(box)) continue;
+    const double peak = component.peak_value;
+    const cv::Point peak_at = component.peak;
+    // A blob cut by the region's edge may be a piece of a larger one (a streak across a thin
+    // epipolar band, a lamp at the edge of the watched region): the tests apply to all of it.
+    if ((cut_left && box.x == 0) || (cut_top && box.y == 0) ||
+        (cut_right && box.x + box.width == roi.width) ||
+        (cut_bottom && box.y + box.height == roi.height)) {
+      constexpr int kMargin = 8;
+      const cv::Rect around = Clip(cv::Rect(box.x + roi.x - kMargin, box.y + roi.y - kMargin,
+                                            box.width + 2 * kMargin, box.height + 2 * kMargin),
+                                   ir);
+      const cv::Point seed(peak_at.x + roi.x - around.x, peak_at.y + roi.y - around.y);
+      const std::vector<Component> whole = LitComponents(ir(around), threshold, &seed);
+      if (whole.empty() || whole[0].area > max_area || !RoundIsh(whole[0].box)) continue;
     }
     // Local background: the mean of a ring around the box; a dot stands out of it (alpha test).
-    const cv::Rect outer = Clip(cv::Rect(box.x + roi.x - 3, box.y + roi.y - 3, box.width + 6,
-                                         box.height + 6),
-                                ir);
-    const cv::Rect inner = cv::Rect(box.x + roi.x, box.y + roi.y, box.width, box.height);
-    const double outer_sum = cv::sum(ir(outer))[0], inner_sum = cv::sum(ir(inner))[0];
-    const double ring_pixels = static_cast<double>(outer.area() - inner.area());
-    const double ring_mean = ring_pixels > 0 ? (outer_sum - inner_sum) / ring_pixels : background;
+    const double ring_mean =
+        RingMean(ir, cv::Rect(box.x + roi.x, box.y + roi.y, box.width, box.height), background);
     if (ring_mean > options_.alpha * peak) continue;
     if (peak - ring_mean < options_.min_contrast_grey) continue;
+    if (!DotProfile(ir, cv::Point(peak_at.x + roi.x, peak_at.y + roi.y), ring_mean)) continue;
     Blob blob;
     blob.pixel = Eigen::Vector2d(peak_at.x + roi.x, peak_at.y + roi.y);
     blob.peak = peak;
@@ -313,11 +420,7 @@ Eigen::Vector2d DotTracker::RefineCentre(const cv::Mat& ir, const Eigen::Vector2
 }
 
 cv::Rect DotTracker::SearchRegion(const cv::Mat& ir) const {
-  if (state_ == DotState::kIdle) {
-    const double f = options_.init_rect_fraction;
-    return {static_cast<int>(ir.cols * (1 - f) / 2), static_cast<int>(ir.rows * (1 - f) / 2),
-            static_cast<int>(ir.cols * f), static_cast<int>(ir.rows * f)};
-  }
+  if (state_ == DotState::kIdle) return CentralRect(ir);
   const int radius = std::min(options_.max_redetect_radius_px,
                               options_.redetect_radius_px + options_.redetect_growth_px * missed_);
   return Around(last_pixel_, radius) | Around(x_.head<2>(), options_.redetect_radius_px);
@@ -337,13 +440,14 @@ cv::Rect DotTracker::WatchRegion(const cv::Mat& ir, int margin_px) const {
 }
 
 std::vector<DotTracker::Candidate> DotTracker::Candidates(const cv::Mat& ir) const {
-  return FindDots(ir, SearchRegion(ir));
+  return FindDots(ir, SearchRegion(ir), /*precise=*/true, MaxBlobArea());
 }
 
 std::vector<DotTracker::Candidate> DotTracker::CandidatesIn(const cv::Mat& ir,
-                                                            const cv::Rect& roi,
-                                                            bool precise) const {
-  return FindDots(ir, roi, precise);
+                                                            const cv::Rect& roi, bool precise,
+                                                            double nearest_depth_m) const {
+  return FindDots(ir, roi, precise,
+                  nearest_depth_m > 0 ? MaxDotArea(nearest_depth_m) : MaxBlobArea());
 }
 
 void DotTracker::Accept(const Eigen::Vector2d& pixel) {
@@ -376,14 +480,16 @@ void DotTracker::Reject() {
   if (missed_ > options_.max_redetect_frames) state_ = DotState::kIdle;
 }
 
-DotObservation DotTracker::Track(const cv::Mat& ir, int64_t stamp_ns) {
-  DotObservation obs = TrackImpl(ir, stamp_ns);
+DotObservation DotTracker::Track(const cv::Mat& ir, int64_t stamp_ns,
+                                 const std::vector<Candidate>* idle_candidates) {
+  DotObservation obs = TrackImpl(ir, stamp_ns, idle_candidates);
   track_found_ = obs.found;
   track_pixel_ = obs.pixel;
   return obs;
 }
 
-DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
+DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
+                                     const std::vector<Candidate>* idle_candidates) {
   DotObservation obs;
   const double dt = has_stamp_ ? std::max(1e-4, (stamp_ns - last_stamp_ns_) * 1e-9) : 1.0 / 15;
   has_stamp_ = true;
@@ -393,12 +499,23 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
   saved_last_pixel_ = last_pixel_;
 
   if (state_ == DotState::kIdle) {
-    const double f = options_.init_rect_fraction;
-    const cv::Rect centre(static_cast<int>(ir.cols * (1 - f) / 2),
-                          static_cast<int>(ir.rows * (1 - f) / 2), static_cast<int>(ir.cols * f),
-                          static_cast<int>(ir.rows * f));
-    const std::vector<Blob> dots = FindDots(ir, centre);
+    const cv::Rect centre = CentralRect(ir);
     obs.state = state_;
+    std::vector<Blob> dots;
+    if (idle_candidates == nullptr) {
+      dots = FindDots(ir, centre, /*precise=*/true, MaxBlobArea());
+    } else {
+      // The strongest given blob in the rectangle that passes this tracker's size test.
+      for (const Blob& blob : *idle_candidates) {
+        if (blob.area <= MaxBlobArea() &&
+            centre.contains(cv::Point(static_cast<int>(blob.pixel.x()),
+                                      static_cast<int>(blob.pixel.y())))) {
+          dots.push_back(blob);
+          dots.front().pixel = RefinedCentre(ir, blob);
+          break;
+        }
+      }
+    }
     if (dots.empty()) return obs;
     Initialise(dots.front().pixel);
     state_ = DotState::kTracking;
@@ -438,12 +555,17 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
         const double threshold =
             std::min(mean + options_.threshold_fraction * (max_value - mean),
                      mean + options_.min_contrast_grey);
-        cv::Mat mask, labels, stats, centroids;
-        cv::threshold(patch, mask, threshold, 255, cv::THRESH_BINARY);
-        const int n = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
-        ok = n == 2;
-        if (ok) area = stats.at<int>(1, cv::CC_STAT_AREA);
+        const std::vector<Component> blobs = LitComponents(patch, threshold);
+        ok = blobs.size() == 1;
+        if (ok) area = blobs[0].area;
         ok = ok && area <= MaxBlobArea();
+        if (ok) {
+          // Also where a window cuts through a streak (glints along a pole or a window frame).
+          const cv::Rect box = blobs[0].box + cv::Point(window.x, window.y);
+          ok = RoundIsh(box) &&
+               DotProfile(ir, cv::Point(peak_at.x + window.x, peak_at.y + window.y),
+                          RingMean(ir, box, mean));
+        }
       }
     }
     if (ok) {
@@ -467,7 +589,8 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns) {
                               options_.redetect_radius_px + options_.redetect_growth_px * missed_);
   const cv::Rect around_last = Around(last_pixel_, radius);
   const cv::Rect around_prediction = Around(predicted, options_.redetect_radius_px);
-  const std::vector<Blob> dots = FindDots(ir, around_last | around_prediction);
+  const std::vector<Blob> dots =
+      FindDots(ir, around_last | around_prediction, /*precise=*/true, MaxBlobArea());
   const Blob* best = nullptr;
   double best_distance = 1e300;
   for (const Blob& blob : dots) {

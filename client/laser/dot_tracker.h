@@ -35,9 +35,10 @@ struct DotTrackerOptions {
   int redetect_radius_px = 40;
   int redetect_growth_px = 20;
   int max_redetect_radius_px = 80;
-  // Frames of re-detection without a dot before the tracker waits for the central rectangle
-  // (longer searches mostly find distractors once the pointer is off).
-  int max_redetect_frames = 3;
+  // Frames of re-detection without a dot before the tracker waits for the central rectangle:
+  // 0.4 s at 15 Hz, long enough for a sweep across the sky or a gap between facades; longer
+  // searches mostly find distractors once the pointer is off.
+  int max_redetect_frames = 6;
   // A dot's peak must be this many grey levels above the window's mean. A dot is ≥ ~90 grey
   // levels above its surroundings at any range of the rig's optics; 50 keeps facade texture and
   // noise (35–50) out of the candidates.
@@ -51,6 +52,12 @@ struct DotTrackerOptions {
   double dot_sigma_1m_px = 4.0;
   double dot_sigma_min_px = 0.8;
   double max_blob_factor = 4.0;
+  // Profile: the optics blur every dot to σ ≥ dot_sigma_min_px, so along each image axis the two
+  // neighbours of its brightest pixel hold together at least 2·exp(−1 / (2σ²)) ≈ 0.9 of that
+  // pixel's excess over the local background (more when the dot is off-centre or saturated).
+  // A blob below min_profile_ratio along either axis is sharper than the optics allow: a
+  // one-pixel glint, or a streak one pixel wide (edges of poles and window frames in the sun).
+  double min_profile_ratio = 0.45;
   // Kalman filter: acceleration noise (px/s²) and measurement noise (px). A held pointer that
   // starts a sweep goes from 0 to ~400 px/s within one frame.
   double accel_noise_px_s2 = 8000.0;
@@ -81,25 +88,33 @@ class DotTracker {
   // `options` must be valid (Validate()).
   explicit DotTracker(const DotTrackerOptions& options = {});
 
-  // One IR frame (CV_8UC1) at a stamp after the previous one.
-  DotObservation Track(const cv::Mat& ir, int64_t stamp_ns);
-  // The stereo check failed: drop this frame's dot and re-detect from the next frame on.
-  void ForceRedetect();
-
   // A dot-like blob (for the stereo layer's joint re-detection).
   struct Candidate {
     Eigen::Vector2d pixel = Eigen::Vector2d::Zero();
     double peak = 0, contrast = 0;
     int area = 0;
   };
+
+  // One IR frame (CV_8UC1) at a stamp after the previous one. An idle tracker looks for the dot
+  // in the central rectangle; `idle_candidates`, if given, are this frame's CandidatesIn() of a
+  // region that contains the rectangle (the stereo layer's distractor watch) and stand in for
+  // that search, so that the rectangle is scanned once per frame, not twice.
+  DotObservation Track(const cv::Mat& ir, int64_t stamp_ns,
+                       const std::vector<Candidate>* idle_candidates = nullptr);
+  // The stereo check failed: drop this frame's dot and re-detect from the next frame on.
+  void ForceRedetect();
+
   // Dot-like blobs of this frame where the tracker would look for the dot: the central rectangle
   // when idle, else around the last position (growing while missed) and the prediction. Call
   // after Track() on the same image.
   std::vector<Candidate> Candidates(const cv::Mat& ir) const;
   // Dot-like blobs in `roi` (clipped to the image), strongest first. Centres from the Gaussian
   // fit when `precise`, else from a 3×3 centroid (~0.3 px; for many blobs at once, cheaply).
-  std::vector<Candidate> CandidatesIn(const cv::Mat& ir, const cv::Rect& roi,
-                                      bool precise = true) const;
+  // Blobs up to the size of a dot at `nearest_depth_m` (> 0), else at the expected depth: the
+  // stereo layer, which checks each pair's blobs against its triangulated depth, passes its
+  // nearest depth, so that a dot that jumps nearer (onto a tree in front of a facade) is found.
+  std::vector<Candidate> CandidatesIn(const cv::Mat& ir, const cv::Rect& roi, bool precise = true,
+                                      double nearest_depth_m = 0) const;
   // The Gaussian-fit centre of a candidate found with precise = false.
   Eigen::Vector2d RefinedCentre(const cv::Mat& ir, const Candidate& candidate) const {
     return RefineCentre(ir, candidate.pixel, candidate.peak - candidate.contrast);
@@ -124,6 +139,9 @@ class DotTracker {
   // smallest a dot of `contrast` grey levels at depth_m can have (a far blob cannot be a near
   // dot: pairs of two different blobs triangulate near).
   int MinDotArea(double depth_m, double contrast) const;
+  // The largest area (px above the detection threshold) of a dot at depth_m (the tracker's own
+  // size test, at the expected depth).
+  int MaxDotArea(double depth_m) const;
   // The current prediction (after Track()) or the last position.
   Eigen::Vector2d Prediction() const { return x_.head<2>(); }
   // Distance of the dot (m) from triangulation, for the expected dot size.
@@ -135,12 +153,16 @@ class DotTracker {
 
  private:
   using Blob = Candidate;
-  DotObservation TrackImpl(const cv::Mat& ir, int64_t stamp_ns);
+  DotObservation TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
+                           const std::vector<Candidate>* idle_candidates);
   cv::Rect SearchRegion(const cv::Mat& ir) const;
   double ExpectedSigma() const;
   int MaxBlobArea() const;
+  // The profile test (min_profile_ratio) at the brightest pixel `peak` of a blob on background
+  // level `background`.
+  bool DotProfile(const cv::Mat& ir, const cv::Point& peak, double background) const;
   // Dot-like blobs in `roi` (clipped), strongest contrast first.
-  std::vector<Blob> FindDots(const cv::Mat& ir, cv::Rect roi, bool precise = true) const;
+  std::vector<Blob> FindDots(const cv::Mat& ir, cv::Rect roi, bool precise, int max_area) const;
   // Sub-pixel centre: Gaussian fit around the brightest pixel near `start`.
   Eigen::Vector2d RefineCentre(const cv::Mat& ir, const Eigen::Vector2d& start, double bg) const;
   void Predict(double dt_s);

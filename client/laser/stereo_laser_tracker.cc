@@ -154,6 +154,9 @@ bool StereoLaserTracker::IsFixedDistractor(const Eigen::Vector2d& left_px,
 
 namespace {
 
+// How far (px) the previous frame is kept around the regions watched in it.
+constexpr int kPreviousMarginPx = 40;
+
 // A bright spot's contrast at `px`: the maximum within 2 px less the mean of the ring 5 px out;
 // −1 near the border.
 double LocalContrast(const cv::Mat& image, const Eigen::Vector2d& px) {
@@ -195,7 +198,8 @@ bool StereoLaserTracker::SeenBefore(const Eigen::Vector3d& point_W, const cv::Ma
     // The dot itself a frame ago (a dot still in the world: a tap) is not a distractor.
     if (previous_has_dot_ && (px - previous_dot_[cam]).norm() < 4.0) return false;
     // As bright a spot then as now (not an edge or texture the dot now lies on).
-    const double before = LocalContrast(previous_[cam], px);
+    const Eigen::Vector2d offset(previous_region_[cam].x, previous_region_[cam].y);
+    const double before = LocalContrast(previous_[cam], px - offset);
     const double contrast = LocalContrast(*images[cam], *now[cam]);
     if (before < std::max(0.6 * options_.tracker.min_contrast_grey, 0.5 * contrast)) return false;
   }
@@ -238,8 +242,16 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
   };
   const cv::Rect watch_left = watch(left_, ir_left), watch_right = watch(right_, ir_right);
 
-  m.left = left_.Track(ir_left, stamp_ns);
-  m.right = right_.Track(ir_right, stamp_ns);
+  // Dot-like blobs of both cameras in the watched regions: the distractors to remember, the
+  // dot's candidates when the trackers' own pair is not the dot, and, for an idle tracker, its
+  // search of the central rectangle (inside the watched region).
+  std::vector<Candidate> left, right;
+  if (memory) {
+    left = left_.CandidatesIn(ir_left, watch_left, /*precise=*/false, options_.min_depth_m);
+    right = right_.CandidatesIn(ir_right, watch_right, /*precise=*/false, options_.min_depth_m);
+  }
+  m.left = left_.Track(ir_left, stamp_ns, memory && left_idle ? &left : nullptr);
+  m.right = right_.Track(ir_right, stamp_ns, memory && right_idle ? &right : nullptr);
   const Eigen::Isometry3d T_C_W = T_W_C.inverse();
   if (memory) {
     const int64_t keep_ns = static_cast<int64_t>(options_.fixed_memory_s * 1e9);
@@ -258,13 +270,8 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
     have_pair = false;  // the windows landed on a known distractor
   }
 
-  // Dot-like blobs of both cameras and their consistent pairs: the distractors to remember, and
-  // the dot's candidates when the trackers' own pair is not the dot.
-  std::vector<Candidate> left, right;
-  if (memory) {
-    left = left_.CandidatesIn(ir_left, watch_left, /*precise=*/false);
-    right = right_.CandidatesIn(ir_right, watch_right, /*precise=*/false);
-  } else if (!have_pair) {
+  // Without the memory, the candidates are looked for only when the trackers' pair is no dot.
+  if (!memory && !have_pair) {
     left = left_.Candidates(ir_left);
     right = right_.Candidates(ir_right);
   }
@@ -279,14 +286,16 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
     for (size_t i = 0, searched = 0; i < left_own && searched < 4; ++i) {
       if (memory && OnFixedBlob(false, left[i].pixel, T_C_W)) continue;
       ++searched;
-      for (const Candidate& c : right_.CandidatesIn(ir_right, EpipolarBand(true, left[i].pixel))) {
+      for (const Candidate& c : right_.CandidatesIn(ir_right, EpipolarBand(true, left[i].pixel),
+                                                          /*precise=*/true, options_.min_depth_m)) {
         right.push_back(c);
       }
     }
     for (size_t i = 0, searched = 0; i < right_own && searched < 4; ++i) {
       if (memory && OnFixedBlob(true, right[i].pixel, T_C_W)) continue;
       ++searched;
-      for (const Candidate& c : left_.CandidatesIn(ir_left, EpipolarBand(false, right[i].pixel))) {
+      for (const Candidate& c : left_.CandidatesIn(ir_left, EpipolarBand(false, right[i].pixel),
+                                                         /*precise=*/true, options_.min_depth_m)) {
         left.push_back(c);
       }
     }
@@ -305,10 +314,13 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
       Pair pair{l.pixel,      r.pixel,    Eigen::Vector3d::Zero(), 0, l.contrast + r.contrast,
                 false,        l.peak,     l.contrast,              r.peak, r.contrast};
       if (!Consistent(l.pixel, r.pixel, &pair.point_C, &pair.epipolar_px)) continue;
-      // Blobs far smaller than a dot at the pair's depth: two different blobs paired.
+      // Blobs far smaller than a dot at the pair's depth: two different blobs paired; far
+      // larger: a lamp or a sunlit patch, not the dot.
       const double right_depth = (geometry_.T_L_R.inverse() * pair.point_C).z();
       if ((l.area > 0 && l.area < left_.MinDotArea(pair.point_C.z(), l.contrast)) ||
-          (r.area > 0 && r.area < right_.MinDotArea(right_depth, r.contrast))) {
+          (r.area > 0 && r.area < right_.MinDotArea(right_depth, r.contrast)) ||
+          l.area > left_.MaxDotArea(pair.point_C.z()) ||
+          r.area > right_.MaxDotArea(right_depth)) {
         continue;
       }
       bool duplicate = false;  // the same blobs found by two searches
@@ -402,8 +414,21 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
   const auto remember_frame = [&](bool has_dot, const Eigen::Vector2d& l,
                                   const Eigen::Vector2d& r) {
     if (!memory) return;
-    ir_left.copyTo(previous_[0]);
-    ir_right.copyTo(previous_[1]);
+    // Only around where the next frame's candidates can come from (this frame's watched region
+    // and the central rectangle's, grown by the rig's motion in a frame): a spot projected
+    // outside that has no previous-frame evidence, as at the image border.
+    const cv::Rect* watched[2] = {&watch_left, &watch_right};
+    const cv::Mat* images[2] = {&ir_left, &ir_right};
+    const DotTracker* trackers[2] = {&left_, &right_};
+    for (int cam = 0; cam < 2; ++cam) {
+      const cv::Mat& image = *images[cam];
+      const int g = options_.watch_margin_px + kPreviousMarginPx;
+      const cv::Rect c = trackers[cam]->CentralRect(image);
+      const cv::Rect w = *watched[cam] | c;
+      previous_region_[cam] = cv::Rect(w.x - g, w.y - g, w.width + 2 * g, w.height + 2 * g) &
+                              cv::Rect(0, 0, image.cols, image.rows);
+      image(previous_region_[cam]).copyTo(previous_[cam]);
+    }
     previous_T_C_W_ = T_C_W;
     previous_has_dot_ = has_dot;
     previous_dot_[0] = l;

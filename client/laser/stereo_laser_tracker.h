@@ -117,8 +117,9 @@ class StereoLaserTracker {
   StereoLaserOptions options_;
   DotTracker left_, right_;
   std::vector<FixedBlob> fixed_;  // world-fixed dot-like distractors seen recently
-  // The previous frame: images (copies), pose and the dot reported then.
+  // The previous frame: images (copies of previous_region_), pose and the dot reported then.
   cv::Mat previous_[2];
+  cv::Rect previous_region_[2];
   Eigen::Isometry3d previous_T_C_W_ = Eigen::Isometry3d::Identity();
   bool previous_has_dot_ = false;
   Eigen::Vector2d previous_dot_[2] = {Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero()};

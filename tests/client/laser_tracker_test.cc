@@ -17,9 +17,11 @@ constexpr int kWidth = 640, kHeight = 480;
 constexpr int64_t kFrameNs = 66'666'667;  // 15 Hz
 
 // A dark IR image with sensor noise, a Gaussian dot (pixel-centre convention) and optionally a
-// distractor: a saturated disc brighter than the dot.
+// distractor brighter than the dot: a saturated disc, or with distractor_sigma > 0 a glow as
+// blurred by the optics as the dot (a Gaussian of that σ whose core saturates).
 cv::Mat IrImage(const Eigen::Vector2d* dot, double dot_peak, double sigma, uint32_t seed,
-                const Eigen::Vector2d* distractor = nullptr, double distractor_radius = 3) {
+                const Eigen::Vector2d* distractor = nullptr, double distractor_radius = 3,
+                double distractor_sigma = 0) {
   cv::Mat image(kHeight, kWidth, CV_32F, cv::Scalar(30));
   std::mt19937 random(seed);
   std::normal_distribution<float> noise(0.0f, 2.0f);
@@ -33,7 +35,11 @@ cv::Mat IrImage(const Eigen::Vector2d* dot, double dot_peak, double sigma, uint3
       }
       if (distractor != nullptr) {
         const double r = std::hypot(u - distractor->x(), v - distractor->y());
-        if (r <= distractor_radius) row[u] = 255;
+        if (distractor_sigma > 0) {
+          row[u] += 400 * std::exp(-0.5 * r * r / (distractor_sigma * distractor_sigma));
+        } else if (r <= distractor_radius) {
+          row[u] = 255;
+        }
       }
     }
   }
@@ -99,6 +105,26 @@ TEST(LaserDotTracker, BrightAreaIsNotADot) {
   EXPECT_EQ(tracker.state(), DotState::kIdle);
 }
 
+TEST(LaserDotTracker, GlintsSharperThanTheOpticsAreNotDots) {
+  // Sun glints on edges: a single saturated pixel and a saturated streak one pixel wide, both
+  // in the central rectangle and dot-sized. The optics blur a dot to σ ≥ 0.8 px, so neither
+  // can be the dot: the idle tracker stays idle.
+  cv::Mat image = IrImage(nullptr, 0, 1, 11);
+  image.at<uchar>(230, 300) = 255;
+  for (int v = 250; v < 253; ++v) image.at<uchar>(v, 340) = 255;
+  DotTracker tracker;
+  EXPECT_FALSE(tracker.Track(image, 0).found);
+  EXPECT_EQ(tracker.state(), DotState::kIdle);
+  // A dot of the same peak, as sharp as the optics allow, beside them: found, and only it.
+  const Eigen::Vector2d dot(320.4, 240.3);
+  cv::Mat with_dot = IrImage(&dot, 225, 0.8, 12);
+  with_dot.at<uchar>(230, 300) = 255;
+  for (int v = 250; v < 253; ++v) with_dot.at<uchar>(v, 340) = 255;
+  const DotObservation obs = tracker.Track(with_dot, kFrameNs);
+  ASSERT_TRUE(obs.found);
+  EXPECT_LT((obs.pixel - dot).norm(), 0.3);
+}
+
 TEST(LaserStereo, TriangulatesLinearlyAndRejectsEpipolarViolations) {
   PinholeCamera camera{kWidth, kHeight, 500, 500, 319.5, 239.5};
   const StereoGeometry geometry = StereoGeometry::Rectified(camera, 0.22);
@@ -138,8 +164,9 @@ void StereoPixels(const PinholeCamera& camera, double baseline_m, const Eigen::V
   *right = camera.Project(point_L - Eigen::Vector3d(baseline_m, 0, 0));
 }
 
-// A lamp-like IR source fixed in the world, saturated and brighter than the dot, that both cameras
-// see (stereo-consistent), while the head turns: the dot sweeps past it and is then switched off.
+// A lamp-like IR source fixed in the world, saturated and brighter than the dot and blurred like
+// it (so that only the pose tells it from the dot), that both cameras see (stereo-consistent),
+// while the head turns: the dot sweeps past it and is then switched off.
 // Returns the frames whose report was wrong: a point off the dot, or any point while it is off.
 int FramesOnTheDistractor(const StereoLaserOptions& options, int* dot_frames_tracked) {
   PinholeCamera camera{kWidth, kHeight, 500, 500, 319.5, 239.5};
@@ -166,9 +193,10 @@ int FramesOnTheDistractor(const StereoLaserOptions& options, int* dot_frames_tra
                                 6.0);
     Eigen::Vector2d dot_left, dot_right;
     StereoPixels(camera, baseline, dot_L, &dot_left, &dot_right);
-    const cv::Mat left = IrImage(on ? &dot_left : nullptr, 120, 1.0, 300 + 2 * i, &lamp_left, 2.0);
+    const cv::Mat left =
+        IrImage(on ? &dot_left : nullptr, 120, 1.0, 300 + 2 * i, &lamp_left, 0, 1.0);
     const cv::Mat right =
-        IrImage(on ? &dot_right : nullptr, 120, 1.0, 301 + 2 * i, &lamp_right, 2.0);
+        IrImage(on ? &dot_right : nullptr, 120, 1.0, 301 + 2 * i, &lamp_right, 0, 1.0);
     const LaserMeasurement m = tracker->Track(left, right, T_W_C, i * kFrameNs);
     if (!m.has_point) continue;
     const bool on_dot = on && (m.left.pixel - dot_left).norm() < 1.0 &&
