@@ -51,11 +51,18 @@ LaserStroke LaserScript::Stroke(int index) const {
       stroke.radius_m = object.aim_radius_m;
     }
   }
-  if (stroke.target_object == 0) {  // the ground 4 m ahead
+  if (stroke.target_object == 0) {
+    // The ground ahead, seen a little below the centre of the view (where the helper looks):
+    // along the optical axis lowered by kGroundDipRad, 2.5 to 12 m away.
     Eigen::Vector3d ahead = axis;
     ahead.z() = 0;
     if (ahead.norm() < 1e-6) ahead = Eigen::Vector3d::UnitX();
-    stroke.aim_W = T_W_H.translation() + 4.0 * ahead.normalized();
+    ahead.normalize();
+    const double depression = std::asin(std::clamp(-axis.z(), -1.0, 1.0)) + kGroundDipRad;
+    const double height = std::max(origin.z() - 0.1, 0.5);
+    const double distance =
+        depression > 0 ? std::clamp(height / std::tan(depression), 2.5, 12.0) : 12.0;
+    stroke.aim_W = origin + distance * ahead;
     stroke.aim_W.z() = 0.1;
     stroke.radius_m = 0.5;
   }
@@ -77,9 +84,12 @@ bool LaserScript::AimAt(double t_s, LaserTruth* laser, Eigen::Vector3d* aim_W) c
   if (!laser->on) return false;
   const LaserStroke stroke = Stroke(index);
   laser->target_object = stroke.target_object;
-  // Zigzag across at 0.8 Hz while sweeping from the bottom to the top, plus a hand tremor.
-  const double a = 0.8 * Triangle(0.8 * tau) + 0.02 * std::sin(2 * std::numbers::pi * 7.3 * tau);
-  const double b = 0.8 * (2 * tau / kStrokeS - 1) + 0.02 * std::sin(2 * std::numbers::pi * 5.1 * tau);
+  // The helper puts the dot on the middle of what they paint, then zigzags across it at 0.8 Hz
+  // while sweeping up, down and back to the middle, plus a hand tremor.
+  const double a =
+      0.8 * Triangle(0.8 * tau + 0.25) + 0.02 * std::sin(2 * std::numbers::pi * 7.3 * tau);
+  const double b = 0.8 * std::sin(2 * std::numbers::pi * tau / kStrokeS) +
+                   0.02 * std::sin(2 * std::numbers::pi * 5.1 * tau);
   *aim_W = stroke.aim_W + stroke.radius_m * (a * stroke.across_W + b * stroke.up_W);
   return true;
 }

@@ -1,7 +1,7 @@
 // The helper's laser pointer, scripted: every kPeriodS seconds a stroke of kStrokeS seconds paints
-// one object in front of the glasses (a tree, car, building, bin or bus stop, in turn when there is
-// a choice), sweeping a zigzag over it; when nothing paintable is in view it paints the ground a
-// few metres ahead. Between strokes the pointer is off.
+// one object the glasses look at (a tree, car, building, bin or bus stop, in turn when there is a
+// choice), starting in its middle and sweeping a zigzag over it; when nothing paintable is in the
+// middle of the view it paints the ground a few metres ahead. Between strokes the pointer is off.
 #pragma once
 
 #include <Eigen/Geometry>
@@ -30,7 +30,10 @@ class LaserScript {
   static constexpr double kPeriodS = 4.5;
   static constexpr double kStrokeS = 3.0;
   static constexpr double kMaxRangeM = 18.0;
-  static constexpr double kMaxAngleRad = 0.5;  // from the optical axis
+  // The helper paints what they look at: objects within kMaxAngleRad of the optical axis (the
+  // tracker starts on a dot in the central rectangle of the view, about ±0.18 × ±0.14 rad).
+  static constexpr double kMaxAngleRad = 0.12;
+  static constexpr double kGroundDipRad = 0.08;  // the ground: this far below the axis
 
   using PoseFunction = std::function<Eigen::Isometry3d(double t_s)>;
   // `world` and `rig` are not owned and must outlive the script; `rig_pose` gives T_W_H.
