@@ -3,7 +3,9 @@
 #include <Eigen/Cholesky>
 #include <Eigen/LU>
 #include <algorithm>
+#include <climits>
 #include <cmath>
+#include <optional>
 #include <string>
 
 #include <opencv2/imgproc.hpp>
@@ -74,15 +76,19 @@ struct Component {
   cv::Rect box;     // in region coordinates
   cv::Point peak;   // its brightest pixel, the first in raster order among equals
   int peak_value = -1;
+  // The unlit pixels around it (8-neighbours of its pixels, once per lit neighbour).
+  int64_t border_sum = 0;
+  int border_count = 0;
 };
 
 // The 8-connected components of the pixels of `region` brighter than `threshold` (as
 // cv::threshold's THRESH_BINARY on 8-bit images: value > floor(threshold)), in raster order of
-// their first pixel; with `seed`, only the one containing it (none if it is not lit).
+// their first pixel; with `seed`, only the one containing it (none if it is not lit), grown no
+// further once it has more than `max_area` pixels.
 // Sequential flood fill: the lit pixels are few (the laser dot, a few glints), where OpenCV's
 // labelling of the whole region, parallel through the thread pool, cost most of the tracker's time.
 std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
-                                     const cv::Point* seed = nullptr) {
+                                     const cv::Point* seed = nullptr, int max_area = INT_MAX) {
   std::vector<Component> components;
   const int t = static_cast<int>(std::floor(threshold));
   const int w = region.cols, h = region.rows;
@@ -95,7 +101,7 @@ std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
     int x0 = u0, y0 = v0, x1 = u0, y1 = v0;
     seen[static_cast<size_t>(v0) * w + u0] = 1;
     stack.assign(1, cv::Point(u0, v0));
-    while (!stack.empty()) {
+    while (!stack.empty() && c.area <= max_area) {
       const cv::Point p = stack.back();
       stack.pop_back();
       ++c.area;
@@ -109,9 +115,13 @@ std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
       for (int v = std::max(0, p.y - 1); v <= std::min(h - 1, p.y + 1); ++v) {
         for (int u = std::max(0, p.x - 1); u <= std::min(w - 1, p.x + 1); ++u) {
           uint8_t& s = seen[static_cast<size_t>(v) * w + u];
-          if (!s && lit(u, v)) {
+          if (s) continue;
+          if (lit(u, v)) {
             s = 1;
             stack.emplace_back(u, v);
+          } else {
+            c.border_sum += region.ptr<uchar>(v)[u];
+            ++c.border_count;
           }
         }
       }
@@ -135,6 +145,53 @@ std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
     }
   }
   return components;
+}
+
+// The edge test (DotTrackerOptions::min_edge_ratio) of a component lit above `threshold` on
+// `background`.
+bool SharpEdged(const Component& c, double threshold, double background,
+                const DotTrackerOptions& options) {
+  if (c.area < 12 || c.border_count == 0) return false;  // a few pixels say little
+  // A saturated blob hides its contrast: the least edge excess is that of the brightest dot
+  // (the sharpest Gaussian to light this area).
+  const double contrast = (c.peak_value >= 255 ? options.max_dot_grey : c.peak_value) - background;
+  const double above = std::floor(threshold) + 1 - background;  // the lit pixels' least excess
+  if (!(above > 0 && contrast > above)) return false;
+  // A Gaussian of this contrast lit over this area: r² = A / π = 2σ² ln(contrast / above).
+  const double r2 = c.area / M_PI;
+  const double two_sigma2 = r2 / std::log(contrast / above);
+  const double r = std::sqrt(r2) + 0.7;  // the border pixels' typical distance from the centre
+  const double expected = contrast * std::exp(-r * r / two_sigma2);
+  if (expected < options.min_edge_excess_grey) return false;  // indistinguishable from noise
+  const double observed = static_cast<double>(c.border_sum) / c.border_count - background;
+  return observed < options.min_edge_ratio * expected;
+}
+
+// The whole of component `c` of the region `roi` of `ir` (lit above `threshold`), its box and
+// peak in image coordinates: `c` itself, or, when it touches an edge of `roi` inside the image,
+// where it may be a piece of a larger blob (a streak across a thin epipolar band or a window, a
+// lit window pane), its extent up to kMargin px further, grown no further than `max_area`.
+std::optional<Component> Whole(const cv::Mat& ir, const cv::Rect& roi, const Component& c,
+                               double threshold, int max_area) {
+  const cv::Rect& box = c.box;
+  const bool cut = (roi.x > 0 && box.x == 0) || (roi.y > 0 && box.y == 0) ||
+                   (roi.x + roi.width < ir.cols && box.x + box.width == roi.width) ||
+                   (roi.y + roi.height < ir.rows && box.y + box.height == roi.height);
+  Component whole = c;
+  whole.box += roi.tl();
+  whole.peak += roi.tl();
+  if (!cut) return whole;
+  constexpr int kMargin = 48;
+  const cv::Rect around = Clip(cv::Rect(whole.box.x - kMargin, whole.box.y - kMargin,
+                                        box.width + 2 * kMargin, box.height + 2 * kMargin),
+                               ir);
+  const cv::Point seed = whole.peak - around.tl();
+  const std::vector<Component> grown = LitComponents(ir(around), threshold, &seed, max_area);
+  if (grown.empty()) return std::nullopt;
+  whole = grown[0];
+  whole.box += around.tl();
+  whole.peak += around.tl();
+  return whole;
 }
 
 }  // namespace
@@ -162,6 +219,9 @@ Status DotTrackerOptions::Validate() const {
     return bad("dot_sigma_1m_px, dot_sigma_min_px and max_blob_factor must be positive");
   }
   if (!(min_profile_ratio >= 0)) return bad("min_profile_ratio must be ≥ 0");
+  if (!(min_edge_ratio >= 0 && min_edge_ratio <= 1)) return bad("min_edge_ratio must be in [0, 1]");
+  if (!(min_edge_excess_grey > 0)) return bad("min_edge_excess_grey must be positive");
+  if (!(max_dot_grey >= 255)) return bad("max_dot_grey must be at least 255");
   if (!(accel_noise_px_s2 > 0 && measurement_noise_px > 0)) {
     return bad("accel_noise_px_s2 and measurement_noise_px must be positive");
   }
@@ -259,9 +319,6 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
   const cv::Mat region = ir(roi);
   const double background = Median(region);
   const double threshold = background + options_.min_contrast_grey;
-  // Edges of `roi` inside the image: blobs touching them may be cut off.
-  const bool cut_left = roi.x > 0, cut_top = roi.y > 0, cut_right = roi.x + roi.width < ir.cols,
-             cut_bottom = roi.y + roi.height < ir.rows;
   for (const Component& component : LitComponents(region, threshold)) {
     const int area = component.area;
     if (area > max_area) continue;
@@ -269,24 +326,15 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
     if (!RoundIsh(box)) continue;
     const double peak = component.peak_value;
     const cv::Point peak_at = component.peak;
-    // A blob cut by the region's edge may be a piece of a larger one (a streak across a thin
-    // epipolar band, a lamp at the edge of the watched region): the tests apply to all of it.
-    if ((cut_left && box.x == 0) || (cut_top && box.y == 0) ||
-        (cut_right && box.x + box.width == roi.width) ||
-        (cut_bottom && box.y + box.height == roi.height)) {
-      constexpr int kMargin = 8;
-      const cv::Rect around = Clip(cv::Rect(box.x + roi.x - kMargin, box.y + roi.y - kMargin,
-                                            box.width + 2 * kMargin, box.height + 2 * kMargin),
-                                   ir);
-      const cv::Point seed(peak_at.x + roi.x - around.x, peak_at.y + roi.y - around.y);
-      const std::vector<Component> whole = LitComponents(ir(around), threshold, &seed);
-      if (whole.empty() || whole[0].area > max_area || !RoundIsh(whole[0].box)) continue;
-    }
-    // Local background: the mean of a ring around the box; a dot stands out of it (alpha test).
-    const double ring_mean =
-        RingMean(ir, cv::Rect(box.x + roi.x, box.y + roi.y, box.width, box.height), background);
+    const std::optional<Component> whole = Whole(ir, roi, component, threshold, max_area);
+    if (!whole || whole->area > max_area || !RoundIsh(whole->box)) continue;
+    // Local background: the mean of a ring around the blob; a dot stands out of it (alpha test).
+    const double ring_mean = RingMean(ir, whole->box, background);
     if (ring_mean > options_.alpha * peak) continue;
     if (peak - ring_mean < options_.min_contrast_grey) continue;
+    // (Against the darker of the region's and the ring's level: lit panes of a window lift the
+    // ring around each other.)
+    if (SharpEdged(*whole, threshold, std::min(background, ring_mean), options_)) continue;
     if (!DotProfile(ir, cv::Point(peak_at.x + roi.x, peak_at.y + roi.y), ring_mean)) continue;
     Blob blob;
     blob.pixel = Eigen::Vector2d(peak_at.x + roi.x, peak_at.y + roi.y);
@@ -335,8 +383,24 @@ Eigen::Vector2d DotTracker::RefineCentre(const cv::Mat& ir, const Eigen::Vector2
       }
     }
   }
+  if (ir.at<uchar>(pv, pu) == 255) {
+    // A saturated core: its middle, not its first pixel in raster order (a near dot's core is
+    // several pixels across).
+    const cv::Rect core = Clip(Around(Eigen::Vector2d(pu, pv), 8), ir);
+    double n = 0, su = 0, sv = 0;
+    for (int v = core.y; v < core.y + core.height; ++v) {
+      for (int u = core.x; u < core.x + core.width; ++u) {
+        if (ir.at<uchar>(v, u) < 255) continue;
+        ++n;
+        su += u;
+        sv += v;
+      }
+    }
+    pu = static_cast<int>(std::lround(su / n));
+    pv = static_cast<int>(std::lround(sv / n));
+  }
   const double sigma0 = ExpectedSigma();
-  const int r = std::clamp(static_cast<int>(std::ceil(2.5 * sigma0)), 2, 8);
+  const int r = std::clamp(static_cast<int>(std::ceil(2.5 * sigma0)), 2, 12);
   const cv::Rect window = Clip(Around(Eigen::Vector2d(pu, pv), r), ir);
   // Centroid of the excess over the background: the fallback and the fit's start.
   double sw = 0, su = 0, sv = 0, peak = 0;
@@ -557,14 +621,18 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
                      mean + options_.min_contrast_grey);
         const std::vector<Component> blobs = LitComponents(patch, threshold);
         ok = blobs.size() == 1;
+        // The whole blob where the window cuts it (a streak along a pole, a lit window pane).
+        const std::optional<Component> whole =
+            ok ? Whole(ir, window, blobs[0], threshold, MaxBlobArea()) : std::nullopt;
+        ok = whole.has_value();
         if (ok) area = blobs[0].area;
-        ok = ok && area <= MaxBlobArea();
+        ok = ok && area <= MaxBlobArea() && whole->area <= MaxBlobArea();
         if (ok) {
-          // Also where a window cuts through a streak (glints along a pole or a window frame).
-          const cv::Rect box = blobs[0].box + cv::Point(window.x, window.y);
-          ok = RoundIsh(box) &&
+          const double ring_mean = RingMean(ir, whole->box, mean);
+          ok = RoundIsh(blobs[0].box) && RoundIsh(whole->box) &&
                DotProfile(ir, cv::Point(peak_at.x + window.x, peak_at.y + window.y),
-                          RingMean(ir, box, mean));
+                          ring_mean) &&
+               !SharpEdged(*whole, threshold, std::min(mean, ring_mean), options_);
         }
       }
     }

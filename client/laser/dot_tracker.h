@@ -58,6 +58,18 @@ struct DotTrackerOptions {
   // A blob below min_profile_ratio along either axis is sharper than the optics allow: a
   // one-pixel glint, or a streak one pixel wide (edges of poles and window frames in the sun).
   double min_profile_ratio = 0.45;
+  // Edges: a dot is a blurred spot whose brightness falls off gradually. From a blob's area
+  // above the threshold and its contrast follows the σ of the Gaussian it would be,
+  // and the excess that Gaussian keeps just outside the lit pixels. A blob of ≥ 12 px whose
+  // surrounding pixels hold less than min_edge_ratio of that expected excess (when it is at
+  // least min_edge_excess_grey, clear of noise) ends abruptly: a lit patch (a car's window, a
+  // sunlit wall), not the dot.
+  // A saturated blob's contrast is unknown: the test assumes the brightest the dot can be,
+  // max_dot_grey on the sensor's 8-bit scale (the pointer's power at its nearest range; the
+  // rig's dot peaks near 450), which expects the least edge.
+  double min_edge_ratio = 0.4;
+  double min_edge_excess_grey = 15.0;
+  double max_dot_grey = 1000.0;
   // Kalman filter: acceleration noise (px/s²) and measurement noise (px). A held pointer that
   // starts a sweep goes from 0 to ~400 px/s within one frame.
   double accel_noise_px_s2 = 8000.0;

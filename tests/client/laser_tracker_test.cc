@@ -125,6 +125,44 @@ TEST(LaserDotTracker, GlintsSharperThanTheOpticsAreNotDots) {
   EXPECT_LT((obs.pixel - dot).norm(), 0.3);
 }
 
+TEST(LaserDotTracker, LitPatchesWithSharpEdgesAreNotDots) {
+  // Lit window panes in the IR image, dot-sized and in the central rectangle: one a plateau
+  // (unsaturated), one saturated, both ending abruptly. A dot of the same size falls off as the
+  // optics blur it; these do not, so the idle tracker stays idle, also while they cross the
+  // tracking window of a dot it follows.
+  const auto panes = [](cv::Mat image, int dx) {
+    image(cv::Rect(290 + dx, 225, 14, 8)).setTo(150);
+    image(cv::Rect(345 + dx, 250, 15, 7)).setTo(255);
+    return image;
+  };
+  DotTracker idle;
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_FALSE(idle.Track(panes(IrImage(nullptr, 0, 1, 20 + k), 4 * k), k * kFrameNs).found);
+    EXPECT_EQ(idle.state(), DotState::kIdle);
+  }
+  // Dots as large: near (σ 5 px, saturated core) and mid-range (σ 2.5 px, unsaturated), each
+  // beside the panes: found where they are.
+  for (const double sigma : {5.0, 2.5}) {
+    const Eigen::Vector2d dot(318.6, 262.2);
+    DotTracker tracker;
+    tracker.SetExpectedDepth(DotTrackerOptions{}.dot_sigma_1m_px / sigma);  // as triangulated
+    const DotObservation obs =
+        tracker.Track(panes(IrImage(&dot, sigma > 3 ? 400 : 180, sigma, 30), 0), 0);
+    ASSERT_TRUE(obs.found) << "sigma " << sigma;
+    EXPECT_LT((obs.pixel - dot).norm(), 0.3) << "sigma " << sigma;
+    // The dot moves onto the plateau pane's place while the pane slides under the window: the
+    // tracker keeps the dot, not the pane.
+    for (int k = 1; k <= 4; ++k) {
+      const Eigen::Vector2d moved = dot + Eigen::Vector2d(-3.0 * k, -5.0 * k);
+      const DotObservation next =
+          tracker.Track(panes(IrImage(&moved, sigma > 3 ? 400 : 180, sigma, 30 + k), -6 * k),
+                        k * kFrameNs);
+      ASSERT_TRUE(next.found) << "sigma " << sigma << " frame " << k;
+      EXPECT_LT((next.pixel - moved).norm(), 0.5) << "sigma " << sigma << " frame " << k;
+    }
+  }
+}
+
 TEST(LaserStereo, TriangulatesLinearlyAndRejectsEpipolarViolations) {
   PinholeCamera camera{kWidth, kHeight, 500, 500, 319.5, 239.5};
   const StereoGeometry geometry = StereoGeometry::Rectified(camera, 0.22);
