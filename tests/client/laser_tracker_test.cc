@@ -150,8 +150,8 @@ TEST(LaserDotTracker, LitPatchesWithSharpEdgesAreNotDots) {
         tracker.Track(panes(IrImage(&dot, sigma > 3 ? 400 : 180, sigma, 30), 0), 0);
     ASSERT_TRUE(obs.found) << "sigma " << sigma;
     EXPECT_LT((obs.pixel - dot).norm(), 0.3) << "sigma " << sigma;
-    // The dot moves onto the plateau pane's place while the pane slides under the window: the
-    // tracker keeps the dot, not the pane.
+    // The dot moves up and left while the panes slide left, the saturated one through the
+    // dot's tracking window: the tracker keeps the dot, not the pane.
     for (int k = 1; k <= 4; ++k) {
       const Eigen::Vector2d moved = dot + Eigen::Vector2d(-3.0 * k, -5.0 * k);
       const DotObservation next =
