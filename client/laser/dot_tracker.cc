@@ -242,17 +242,19 @@ void DotTracker::ForceRedetect() {
   if (state_ == DotState::kTracking) state_ = DotState::kRedetecting;
 }
 
+double DotTracker::SigmaAt(double depth_m) const {
+  return std::max(options_.dot_sigma_min_px, options_.dot_sigma_1m_px / std::max(depth_m, 1e-3));
+}
+
 double DotTracker::ExpectedSigma() const {
   // Before any triangulation assume a near dot (the largest): size tests stay permissive.
-  const double z = std::max(expected_depth_m_, 0.3);
-  return std::max(options_.dot_sigma_min_px, options_.dot_sigma_1m_px / z);
+  return SigmaAt(std::max(expected_depth_m_, 0.3));
 }
 
 int DotTracker::MaxBlobArea() const { return MaxDotArea(std::max(expected_depth_m_, 0.3)); }
 
 int DotTracker::MaxDotArea(double depth_m) const {
-  const double sigma = std::max(options_.dot_sigma_min_px,
-                                options_.dot_sigma_1m_px / std::max(depth_m, 1e-3));
+  const double sigma = SigmaAt(depth_m);
   return static_cast<int>(options_.max_blob_factor * 2 * M_PI * sigma * sigma) + 6;
 }
 
@@ -270,8 +272,7 @@ bool DotTracker::DotProfile(const cv::Mat& ir, const cv::Point& peak, double bac
 }
 
 int DotTracker::MinDotArea(double depth_m, double contrast) const {
-  const double sigma = std::max(options_.dot_sigma_min_px,
-                                options_.dot_sigma_1m_px / std::max(depth_m, 1e-3));
+  const double sigma = SigmaAt(depth_m);
   if (contrast <= options_.min_contrast_grey) return 0;
   // A Gaussian of σ and this peak is above the threshold within r² = 2σ² ln(peak / threshold);
   // a third of that area, less 2 px for noise and sampling.

@@ -168,6 +168,8 @@ class DotTracker {
   DotObservation TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
                            const std::vector<Candidate>* idle_candidates);
   cv::Rect SearchRegion(const cv::Mat& ir) const;
+  // The optics' blur of a dot at depth_m: σ = max(dot_sigma_min_px, dot_sigma_1m_px / z).
+  double SigmaAt(double depth_m) const;
   double ExpectedSigma() const;
   int MaxBlobArea() const;
   // The profile test (min_profile_ratio) at the brightest pixel `peak` of a blob on background
