@@ -350,15 +350,20 @@ bool World::IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eige
   return false;
 }
 
+void World::BeginCast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min,
+                      int hint, Eigen::Vector3d* inv_d, RayHit* best) const {
+  for (int k = 0; k < 3; ++k) (*inv_d)[k] = d_W[k] == 0 ? kInf : 1.0 / d_W[k];
+  if (hint >= 0 && hint < static_cast<int>(primitives_.size())) {
+    IntersectPrimitive(hint, o_W, d_W, *inv_d, t_min, best);
+  }
+}
+
 RayHit World::Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min,
                    double t_max, int hint) const {
   RayHit best;
   best.t = t_max;
   Eigen::Vector3d inv_d;
-  for (int k = 0; k < 3; ++k) inv_d[k] = d_W[k] == 0 ? kInf : 1.0 / d_W[k];
-  if (hint >= 0 && hint < static_cast<int>(primitives_.size())) {
-    IntersectPrimitive(hint, o_W, d_W, inv_d, t_min, &best);
-  }
+  BeginCast(o_W, d_W, t_min, hint, &inv_d, &best);
   for (int i : unbounded_) IntersectPrimitive(i, o_W, d_W, inv_d, t_min, &best);
   if (grid_nx_ == 0) return best;
 
@@ -599,10 +604,7 @@ RayHit World::CastPrimary(const ViewCulling& culling, int u, int v, const Eigen:
   RayHit best;
   best.t = kInf;
   Eigen::Vector3d inv_d;
-  for (int k = 0; k < 3; ++k) inv_d[k] = d_W[k] == 0 ? kInf : 1.0 / d_W[k];
-  if (hint >= 0 && hint < static_cast<int>(primitives_.size())) {
-    IntersectPrimitive(hint, o_W, d_W, inv_d, t_min, &best);
-  }
+  BeginCast(o_W, d_W, t_min, hint, &inv_d, &best);
   for (const int i : culling.always) IntersectPrimitive(i, o_W, d_W, inv_d, t_min, &best);
   constexpr int kTile = ViewCulling::kTile;
   const int tile = (v / kTile) * culling.tiles_x + u / kTile;

@@ -189,6 +189,10 @@ class World {
   // Cast(o_W, d_W, t_min, ∞, hint).
   RayHit CastPrimary(const ViewCulling& culling, int u, int v, const Eigen::Vector3d& o_W,
                      const Eigen::Vector3d& d_W, double t_min, int hint) const;
+  // The start of Cast and CastPrimary: 1 / d_W per axis into *inv_d, and the primitive `hint`
+  // (the neighbouring ray's hit, likely this one's too) intersected into *best first.
+  void BeginCast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min, int hint,
+                 Eigen::Vector3d* inv_d, RayHit* best) const;
   // `inv_d_W`: 1 / d_W per axis (infinite for 0).
   bool IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W,
                           const Eigen::Vector3d& inv_d_W, double t_min, RayHit* best) const;
