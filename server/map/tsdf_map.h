@@ -35,6 +35,9 @@ struct TsdfMapOptions {
 struct RaycastOptions {
   double max_range_m = 20.0;  // farthest depth rendered
   double min_weight = 1.0;    // voxels with less accumulated weight count as unobserved
+  // Place a ray's crossing from its neighbours' where they lie on one smooth surface (then
+  // bracketed and refined on the field; the full march where that fails). False: march every ray.
+  bool predict_from_neighbours = true;
 };
 
 // What one Fuse() call did.
@@ -52,6 +55,7 @@ struct RaycastWork {
   uint64_t march_steps = 0;        // nearest-voxel samples along those rays
   uint64_t trilinear_samples = 0;  // trilinear evaluations placing the crossings
   uint64_t cell_fetches = 0;       // of those, the ones that had to read their 8 voxels
+  uint64_t rays_predicted = 0;     // rays placed from their neighbours' crossings, not marched
   double bounds_ms = 0;            // CPU time spent on per-pixel depth bounds, all threads
 };
 

@@ -1,13 +1,16 @@
 // TsdfMap::Raycast: renders the zero crossing of the TSDF from a camera pose.
 //
-// Two passes, both parallel over bands of rows. (1) Per band: the surface bricks in view (4^3
-// voxels that hold the surface, kept per leaf by Fuse) are intersected exactly with the band's
-// rays (a slab test per pixel over the brick's projected rectangle), giving every ray the depth
-// interval from its first to its last surface brick; then each ray marches that interval in index
-// space: through space without a leaf it jumps to the leaf's exit, in the band it steps by the
-// stored distance, and the positive-to-negative crossing is placed on the trilinear field by the
-// Illinois method (corner values of a cell are read once and reused). (2) Normals come from the
-// depth image, colour from the nearest voxel.
+// Passes parallel over bands of rows. (1) Per band: the surface bricks in view (4^3 voxels that
+// hold the surface, kept per leaf by Fuse) are intersected exactly with the band's rays (a slab
+// test per pixel over the brick's projected rectangle), giving every ray the depth interval from
+// its first to its last surface brick. The rays of a grid of tile corners (every 8th pixel) then
+// march that interval in index space: through space without a leaf they jump to the leaf's exit,
+// in the band they step by the stored distance, and the positive-to-negative crossing is placed
+// on the trilinear field (Newton steps inside a bracket, else the Illinois method; corner values
+// of a cell are read once and reused). (2) The other rays: a tile whose corners lie on one smooth
+// surface predicts its rays' crossings, each then found on the field from there (TileFiller);
+// other tiles are split down to marched rays. (3) Normals come from the depth image, colour from
+// the nearest voxel.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -167,17 +170,7 @@ class TrilinearCells {
   // Trilinear TSDF at index-space point p; false when less than half of it is observed.
   bool Sample(const Eigen::Vector3f& p, float* out) {
     const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
-    const int x = static_cast<int>(bx), y = static_cast<int>(by), z = static_cast<int>(bz);
-    ++samples_;
-    Cell* cell = &cells_[last_];
-    if (!cell->Is(x, y, z)) {
-      last_ ^= 1;
-      cell = &cells_[last_];
-      if (!cell->Is(x, y, z)) {
-        cell->x = x, cell->y = y, cell->z = z;
-        cell->ok = Fetch(x, y, z, cell->v, &cell->on);
-      }
-    }
+    const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
     if (!cell->ok) return false;
     const float* v = cell->v;
     const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
@@ -202,6 +195,26 @@ class TrilinearCells {
     return true;
   }
 
+  // Trilinear TSDF and its gradient (per index unit) at p, where all eight corners are observed;
+  // false elsewhere.
+  bool SampleWithGradient(const Eigen::Vector3f& p, float* out, Eigen::Vector3f* gradient) {
+    const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
+    const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
+    if (!cell->ok || cell->on != 0xff) return false;
+    const float* v = cell->v;
+    const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
+    const float dx00 = v[1] - v[0], dx10 = v[3] - v[2], dx01 = v[5] - v[4], dx11 = v[7] - v[6];
+    const float x00 = v[0] + fx * dx00, x10 = v[2] + fx * dx10;
+    const float x01 = v[4] + fx * dx01, x11 = v[6] + fx * dx11;
+    const float y0 = x00 + fy * (x10 - x00), y1 = x01 + fy * (x11 - x01);
+    *out = y0 + fz * (y1 - y0);
+    const float gx0 = dx00 + fy * (dx10 - dx00), gx1 = dx01 + fy * (dx11 - dx01);
+    (*gradient)[0] = gx0 + fz * (gx1 - gx0);
+    (*gradient)[1] = (x10 - x00) + fz * ((x11 - x01) - (x10 - x00));
+    (*gradient)[2] = y1 - y0;
+    return true;
+  }
+
   uint64_t samples() const { return samples_; }
   uint64_t fetches() const { return fetches_; }
 
@@ -213,6 +226,21 @@ class TrilinearCells {
     float v[8];  // corner (x + (c & 1), y + (c >> 1 & 1), z + (c >> 2 & 1)) at c
     bool Is(int cx, int cy, int cz) const { return cx == x && cy == y && cz == z; }
   };
+
+  // The cell with lowest corner (x, y, z), from the two kept or read now.
+  const Cell* CellAt(int x, int y, int z) {
+    ++samples_;
+    Cell* cell = &cells_[last_];
+    if (!cell->Is(x, y, z)) {
+      last_ ^= 1;
+      cell = &cells_[last_];
+      if (!cell->Is(x, y, z)) {
+        cell->x = x, cell->y = y, cell->z = z;
+        cell->ok = Fetch(x, y, z, cell->v, &cell->on);
+      }
+    }
+    return cell;
+  }
 
   // The cell's corner values and which are observed; false when none is.
   bool Fetch(int x, int y, int z, float* v, uint8_t* on) {
@@ -321,6 +349,8 @@ struct RayFrame {
   float max_step_m;          // largest step a sample in the band takes
   Eigen::Matrix3f R_W_C;
   Eigen::Vector3f origin_i;  // camera centre in voxel index units
+  // Index-space direction per unit depth of pixel (u, v): ray_a + u ray_du + v ray_dv.
+  Eigen::Vector3f ray_a, ray_du, ray_dv;
 };
 
 // Marches rays through the grid. NOT thread safe (one per thread).
@@ -418,19 +448,73 @@ class RayCaster {
     return hit_t;
   }
 
+  // Depth of the crossing of the ray of pixel (u, v) predicted at depth t_pred (within
+  // ±half_width of it), or a negative value when there is none there: the caller marches the ray.
+  // Newton steps on the trilinear field find it while the field is fully observed and the ray
+  // enters the surface from the front (the field falls along it); elsewhere the field must change
+  // sign from + to − across [t_pred − half_width, t_pred + half_width], which is then refined as
+  // by Cast().
+  float Predicted(int u, int v, float t_pred, float half_width) {
+    const Eigen::Vector3f dir_i = f_.ray_a + static_cast<float>(u) * f_.ray_du +
+                                  static_cast<float>(v) * f_.ray_dv;
+    // Steps are done below kNewtonDoneVoxels voxels: |dt| |dir_i| <= kNewtonDoneVoxels.
+    const float done_sq = kNewtonDoneVoxels * kNewtonDoneVoxels / dir_i.squaredNorm();
+    float t = t_pred;
+    for (int step = 0; step < kNewtonSteps; ++step) {
+      float f;
+      Eigen::Vector3f gradient;
+      if (!cells_.SampleWithGradient(f_.origin_i + t * dir_i, &f, &gradient)) break;
+      const float slope = gradient.dot(dir_i);  // metres of TSDF per unit of t
+      if (!(slope < 0.0f)) break;
+      const float dt = -f / slope;
+      t += dt;
+      if (!(std::abs(t - t_pred) <= half_width)) break;
+      // Newton converges quadratically: after a step this short the rest is far below 0.1 mm.
+      if (dt * dt <= done_sq) return WeightOk(dir_i, t) ? t : -1.0f;
+    }
+    float f_pred;
+    if (!cells_.Sample(f_.origin_i + t_pred * dir_i, &f_pred)) return -1.0f;
+    float t0 = t_pred, f0 = f_pred, t1 = t_pred, f1 = f_pred;
+    if (f_pred > 0.0f) {
+      t1 = t_pred + half_width;
+      if (!cells_.Sample(f_.origin_i + t1 * dir_i, &f1) || f1 >= 0.0f) return -1.0f;
+    } else {
+      t0 = t_pred - half_width;
+      if (!cells_.Sample(f_.origin_i + t0 * dir_i, &f0) || f0 <= 0.0f) return -1.0f;
+      if (f1 == 0.0f) return WeightOk(dir_i, t1) ? t1 : -1.0f;
+    }
+    const float crossing = Refine(dir_i, 1.0f / dir_i.norm(), t0, f0, t1, f1);
+    return WeightOk(dir_i, crossing) ? crossing : -1.0f;
+  }
+
   uint64_t samples() const { return cells_.samples(); }
   uint64_t fetches() const { return cells_.fetches(); }
 
  private:
+  static constexpr int kNewtonSteps = 3;
+  static constexpr float kNewtonDoneVoxels = 0.02f;
+
+  // Whether the voxel nearest depth t on the ray has enough weight to count (as Cast() asks of
+  // the voxel where it found the inside).
+  bool WeightOk(const Eigen::Vector3f& dir_i, float t) const {
+    if (f_.min_weight <= 1.0f) return true;
+    const Eigen::Vector3f p = f_.origin_i + t * dir_i;
+    const openvdb::Coord ijk(static_cast<int>(std::floor(p.x() + 0.5f)),
+                             static_cast<int>(std::floor(p.y() + 0.5f)),
+                             static_cast<int>(std::floor(p.z() + 0.5f)));
+    return weight_acc_.getValue(ijk) >= f_.min_weight;
+  }
+
   // Trilinear TSDF at depth t on the ray, `fallback` where less than half of the cell is observed.
   float SampleOr(const Eigen::Vector3f& dir_i, float t, float fallback) {
     float f;
     return cells_.Sample(f_.origin_i + t * dir_i, &f) ? f : fallback;
   }
 
-  // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed by false
-  // position on trilinear values; f0, f1 are those values at t0, t1 (SampleOr() with the
-  // nearest-voxel values as fallback). Out of line so that the march loop keeps its registers.
+  // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed on the
+  // trilinear field; f0, f1 are its values at t0, t1 (SampleOr() with the nearest-voxel values as
+  // fallback). Newton steps where the field is fully observed and a step stays in the bracket,
+  // else false position. Out of line so that the march loop keeps its registers.
   [[gnu::noinline]] float Refine(const Eigen::Vector3f& dir_i, float t_per_voxel, float t0,
                                  float f0, float t1, float f1) {
     const auto sample = [&](float at, float fallback) { return SampleOr(dir_i, at, fallback); };
@@ -438,13 +522,19 @@ class RayCaster {
     // the bracket until its interpolated ends straddle zero.
     for (int k = 0; k < 4 && f0 <= 0.0f; ++k) t0 -= 0.5f * t_per_voxel, f0 = sample(t0, 1.0f);
     for (int k = 0; k < 4 && f1 >= 0.0f; ++k) t1 += 0.5f * t_per_voxel, f1 = sample(t1, -1.0f);
-    // Illinois variant: the TSDF is clamped at the truncation, so plain false position would
-    // creep toward the crossing from one side.
+    // False position in the Illinois variant: the TSDF is clamped at the truncation, so plain
+    // false position would creep toward the crossing from one side.
     float tm = t1;
     int side = 0;
+    bool newton = false;
+    float t_newton = 0.0f;
     for (int iter = 0; iter < 5 && f0 > 0.0f && f1 < 0.0f; ++iter) {
-      tm = t0 + (t1 - t0) * f0 / (f0 - f1);
-      const float fm = sample(tm, 0.0f);
+      tm = newton ? t_newton : t0 + (t1 - t0) * f0 / (f0 - f1);
+      float fm;
+      Eigen::Vector3f gradient = Eigen::Vector3f::Zero();
+      const bool has_gradient =
+          cells_.SampleWithGradient(f_.origin_i + tm * dir_i, &fm, &gradient);
+      if (!has_gradient) fm = sample(tm, 0.0f);
       if (std::abs(fm) < 1e-4f) break;  // within 0.1 mm
       if (fm > 0.0f) {
         t0 = tm, f0 = fm;
@@ -455,6 +545,15 @@ class RayCaster {
         if (side == -1) f0 *= 0.5f;
         side = -1;
       }
+      newton = false;
+      const float slope = has_gradient ? gradient.dot(dir_i) : 0.0f;
+      if (slope < 0.0f) {
+        t_newton = tm - fm / slope;
+        if (t_newton > t0 && t_newton < t1) {
+          if (std::abs(t_newton - tm) <= kNewtonDoneVoxels * t_per_voxel) return t_newton;
+          newton = true;
+        }
+      }
     }
     return tm;
   }
@@ -463,6 +562,139 @@ class RayCaster {
   const WeightGrid::ConstAccessor& weight_acc_;
   LeafCache leaves_;
   TrilinearCells cells_;
+};
+
+// Rays of neighbouring pixels that meet one smooth surface cross it at nearly the same place: a
+// tile whose corner rays agree predicts its other rays' crossings from theirs (the inverse depth
+// of a plane is affine in the pixel, so bilinear interpolation of it is exact for planes), and
+// each prediction is only a start: the crossing is bracketed on the field and refined as a
+// marched ray's would be. Tiles whose corners disagree (a silhouette, a miss, a grazing surface)
+// are split in four, down to single pixels, which are marched.
+//
+// What a prediction can miss is a surface in front that no corner ray meets. A tile is predicted
+// only while its corner rays are at most kPredictSpacingVoxels apart where they meet the surface
+// (anything in front as big as a voxel meets one and makes the tile disagree), and a ray that
+// meets a surface brick well before the corners' is marched. What remains are thin layers of a
+// second crossing just in front of the surface, smaller than the tile: noise in real data, where
+// 0.4 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.04 % on the
+// exact room (tests/server/map/raycast_prediction_test.cc).
+//
+// Works on the whole image's depth, bounds and which pixels are known; tiles that share an edge
+// must not be filled at the same time. NOT thread safe.
+class TileFiller {
+ public:
+  TileFiller(RayCaster& caster, const RayFrame& frame, int width, const float* near,
+             const float* far, float* depth, uint8_t* known, RaycastWork* work)
+      : caster_(caster), f_(frame), width_(width), near_(near), far_(far), depth_(depth),
+        known_(known), work_(work) {}
+
+  // The ray of pixel (u, v), marched unless known.
+  void March(int u, int v) {
+    const size_t i = Index(u, v);
+    if (known_[i]) return;
+    known_[i] = 1;
+    if (near_[i] > far_[i]) return;
+    ++work_->rays_marched;
+    depth_[i] = caster_.Cast(u, v, near_[i], far_[i], work_);
+  }
+
+  // Fills the tile with corners (u0, v0), (u1, v1), all four already known.
+  void Fill(int u0, int v0, int u1, int v1) {
+    if (u1 - u0 <= 1 && v1 - v0 <= 1) return;
+    float half_width;
+    if (Agree(u0, v0, u1, v1, &half_width)) {
+      Predict(u0, v0, u1, v1, half_width);
+      return;
+    }
+    const int um = u1 - u0 > 1 ? (u0 + u1) / 2 : u0;
+    const int vm = v1 - v0 > 1 ? (v0 + v1) / 2 : v0;
+    if (um != u0) March(um, v0), March(um, v1);
+    if (vm != v0) March(u0, vm), March(u1, vm);
+    if (um != u0 && vm != v0) March(um, vm);
+    Fill(u0, v0, um, vm);
+    if (um != u0) Fill(um, v0, u1, vm);
+    if (vm != v0) Fill(u0, vm, um, v1);
+    if (um != u0 && vm != v0) Fill(um, vm, u1, v1);
+  }
+
+ private:
+  // Tiles are predicted while their corner rays are at most this many voxels apart on the surface.
+  static constexpr float kPredictSpacingVoxels = 0.5f;
+  // Steepest depth change along a tile edge, per metre across the view, still taken for one
+  // surface (about 76 degrees from facing the camera); steeper edges are split.
+  static constexpr float kMaxDepthSlope = 4.0f;
+
+  size_t Index(int u, int v) const { return static_cast<size_t>(v) * width_ + u; }
+
+  // Whether the four corners lie on one smooth surface, and the bracket half-width (depth) that
+  // holds the crossings inside the tile.
+  bool Agree(int u0, int v0, int u1, int v1, float* half_width) const {
+    const float d00 = depth_[Index(u0, v0)], d10 = depth_[Index(u1, v0)];
+    const float d01 = depth_[Index(u0, v1)], d11 = depth_[Index(u1, v1)];
+    if (!(d00 > 0.0f && d10 > 0.0f && d01 > 0.0f && d11 > 0.0f)) return false;
+    const float d_max = std::max(std::max(d00, d10), std::max(d01, d11));
+    // Corner rays' distance apart at the far corner's depth, along u and v.
+    const float across_u = (u1 - u0) * d_max / f_.fx, across_v = (v1 - v0) * d_max / f_.fy;
+    if (std::max(across_u, across_v) > kPredictSpacingVoxels * f_.voxel) return false;
+    const float slack = 0.5f * f_.voxel;
+    if (std::abs(d00 - d10) > kMaxDepthSlope * across_u + slack ||
+        std::abs(d01 - d11) > kMaxDepthSlope * across_u + slack ||
+        std::abs(d00 - d01) > kMaxDepthSlope * across_v + slack ||
+        std::abs(d10 - d11) > kMaxDepthSlope * across_v + slack) {
+      return false;
+    }
+    // A plane's inverse depth is affine: both diagonals then meet at the centre. How far apart
+    // they land measures the surface's bend over the tile.
+    const float bend = std::abs(2.0f / (1.0f / d00 + 1.0f / d11) - 2.0f / (1.0f / d10 + 1.0f / d01));
+    if (bend > slack) return false;
+    *half_width = slack + bend;
+    return true;
+  }
+
+  void Predict(int u0, int v0, int u1, int v1, float half_width) {
+    const float w00 = 1.0f / depth_[Index(u0, v0)], w10 = 1.0f / depth_[Index(u1, v0)];
+    const float w01 = 1.0f / depth_[Index(u0, v1)], w11 = 1.0f / depth_[Index(u1, v1)];
+    // A ray that meets a surface brick well before the corner rays meet theirs may see a sliver
+    // of a nearer surface between them (a convex edge seen at a grazing angle): it is marched.
+    const float earliest_near =
+        std::min(std::min(near_[Index(u0, v0)], near_[Index(u1, v0)]),
+                 std::min(near_[Index(u0, v1)], near_[Index(u1, v1)])) -
+        half_width - f_.voxel;
+    const float inv_du = 1.0f / static_cast<float>(std::max(1, u1 - u0));
+    const float inv_dv = 1.0f / static_cast<float>(std::max(1, v1 - v0));
+    for (int v = v0; v <= v1; ++v) {
+      const float b = (v - v0) * inv_dv;
+      const float w0 = w00 + b * (w01 - w00), w1 = w10 + b * (w11 - w10);
+      for (int u = u0; u <= u1; ++u) {
+        const size_t i = Index(u, v);
+        if (known_[i]) continue;
+        if (near_[i] > far_[i]) {  // meets no surface brick: nothing to find
+          known_[i] = 1;
+          continue;
+        }
+        const float t_pred = 1.0f / (w0 + (u - u0) * inv_du * (w1 - w0));
+        const float d =
+            near_[i] < earliest_near ? -1.0f : caster_.Predicted(u, v, t_pred, half_width);
+        if (d < 0.0f) {
+          March(u, v);
+          continue;
+        }
+        known_[i] = 1;
+        depth_[i] = d;
+        ++work_->rays_predicted;
+        ++work_->rays_marched;
+      }
+    }
+  }
+
+  RayCaster& caster_;
+  const RayFrame& f_;
+  const int width_;
+  const float* near_;
+  const float* far_;
+  float* depth_;
+  uint8_t* known_;  // depth_ holds the pixel's result
+  RaycastWork* work_;
 };
 
 }  // namespace
@@ -495,43 +727,91 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // much before it sees the far side of a crossing.
   const float max_step_m = std::max(0.9f * trunc, 0.5f * voxel);
   const RayFrame ray_frame{fx, fy, cx, cy, voxel, trunc, near_clip, far_clip, min_weight,
-                           max_step_m, R_W_C, origin_i};
-  const int bands = (cam.height + kBandRows - 1) / kBandRows;
+                           max_step_m, R_W_C, origin_i, ray_a, ray_du, ray_dv};
+  const int width = cam.width, height = cam.height;
+  const int bands = (height + kBandRows - 1) / kBandRows;
   std::vector<RaycastWork> band_work(bands);
-  // Rays are parametrised by depth t along the optical axis: point = origin + t * dir.
-  grids_->arena->execute([&] {
-    tbb::parallel_for(tbb::blocked_range<int>(0, bands, 1), [&](const tbb::blocked_range<int>& r) {
-      TsdfGrid::ConstAccessor acc = grids_->tsdf->getConstAccessor();
-      WeightGrid::ConstAccessor weight_acc = grids_->weight->getConstAccessor();
-      RayCaster caster(ray_frame, acc, weight_acc);
-      std::vector<float> near(kBandRows * cam.width), far(kBandRows * cam.width), scratch;
-      for (int band = r.begin(); band != r.end(); ++band) {
-        RaycastWork& work = band_work[band];
-        const uint64_t samples_before = caster.samples(), fetches_before = caster.fetches();
-        const int v0 = band * kBandRows, v1 = std::min(cam.height, v0 + kBandRows);
-        const auto start = std::chrono::steady_clock::now();
-        BandBounds(bricks, v0, v1, cam.width, origin_i, ray_a, ray_du, ray_dv, near.data(),
-                   far.data(), &scratch);
-        work.bounds_ms +=
-            std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-                .count();
-        for (int v = v0; v < v1; ++v) {
-          float* depth_row = view.depth_m.ptr<float>(v);
-          const float* near_row = near.data() + (v - v0) * cam.width;
-          const float* far_row = far.data() + (v - v0) * cam.width;
-          for (int u = 0; u < cam.width; ++u) {
-            if (near_row[u] > far_row[u]) continue;
-            ++work.rays_marched;
-            depth_row[u] = caster.Cast(u, v, near_row[u], far_row[u], &work);
-          }
+  // Per-pixel depth interval of the surface bricks the ray meets (near > far: none).
+  std::vector<float> near(static_cast<size_t>(width) * height), far(near.size());
+  const bool predict = options.predict_from_neighbours;
+  // Tile corners: every kBandRows-th column and row, and the last ones.
+  const auto corner = [](int i, int n) { return i % kBandRows == 0 || i == n - 1; };
+  // Runs body(caster, index, work) for indices [0, n) in parallel, one caster per chunk, and
+  // books the casters' trilinear samples and fetches to each index's work.
+  const auto parallel = [&](int n, const auto& body) {
+    grids_->arena->execute([&] {
+      tbb::parallel_for(tbb::blocked_range<int>(0, n, 1), [&](const tbb::blocked_range<int>& r) {
+        TsdfGrid::ConstAccessor acc = grids_->tsdf->getConstAccessor();
+        WeightGrid::ConstAccessor weight_acc = grids_->weight->getConstAccessor();
+        RayCaster caster(ray_frame, acc, weight_acc);
+        for (int i = r.begin(); i != r.end(); ++i) {
+          RaycastWork& work = band_work[i];
+          const uint64_t samples_before = caster.samples(), fetches_before = caster.fetches();
+          body(caster, i, work);
+          work.trilinear_samples += caster.samples() - samples_before;
+          work.cell_fetches += caster.fetches() - fetches_before;
         }
-        work.trilinear_samples += caster.samples() - samples_before;
-        work.cell_fetches += caster.fetches() - fetches_before;
-      }
+      });
     });
+  };
+  // Rays are parametrised by depth t along the optical axis: point = origin + t * dir.
+  // Pass 1, by bands of rows: the bounds, then the tile corners' rays (every ray without
+  // prediction).
+  parallel(bands, [&](RayCaster& caster, int band, RaycastWork& work) {
+    const int v0 = band * kBandRows, v1 = std::min(height, v0 + kBandRows);
+    std::vector<float> scratch;
+    const auto start = std::chrono::steady_clock::now();
+    const size_t row0 = static_cast<size_t>(v0) * width;
+    BandBounds(bricks, v0, v1, width, origin_i, ray_a, ray_du, ray_dv, near.data() + row0,
+               far.data() + row0, &scratch);
+    work.bounds_ms +=
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
+            .count();
+    for (int v = v0; v < v1; ++v) {
+      if (predict && !corner(v, height)) continue;
+      float* depth_row = view.depth_m.ptr<float>(v);
+      const float* near_row = near.data() + static_cast<size_t>(v) * width;
+      const float* far_row = far.data() + static_cast<size_t>(v) * width;
+      for (int u = 0; u < width; ++u) {
+        if (predict && !corner(u, width)) continue;
+        if (near_row[u] > far_row[u]) continue;
+        ++work.rays_marched;
+        depth_row[u] = caster.Cast(u, v, near_row[u], far_row[u], &work);
+      }
+    }
   });
+  if (predict) {
+    // Pass 2, by rows of tiles [v0, v0 + kBandRows]: the rays between the corners. Neighbouring
+    // tile rows share a row of pixels, so the even ones run first, then the odd ones, which reuse
+    // the rays the even ones cast on their shared rows.
+    float* depth = view.depth_m.ptr<float>(0);  // a fresh cv::Mat: rows are contiguous
+    std::vector<uint8_t> known(near.size(), 0);
+    std::vector<int> corner_columns;
+    for (int u = 0; u < width; ++u) {
+      if (corner(u, width)) corner_columns.push_back(u);
+    }
+    for (int v = 0; v < height; ++v) {
+      if (!corner(v, height)) continue;
+      for (int u : corner_columns) known[static_cast<size_t>(v) * width + u] = 1;
+    }
+    const int tile_rows = std::max(1, (height - 1 + kBandRows - 1) / kBandRows);
+    for (int parity : {0, 1}) {
+      parallel((tile_rows + 1 - parity) / 2, [&](RayCaster& caster, int i, RaycastWork& work) {
+        const int v0 = (2 * i + parity) * kBandRows;
+        const int v1 = std::min(height - 1, v0 + kBandRows);
+        TileFiller filler(caster, ray_frame, width, near.data(), far.data(), depth, known.data(),
+                          &work);
+        for (size_t c = 0; c + 1 < std::max<size_t>(2, corner_columns.size()); ++c) {
+          const int u0 = corner_columns[c];
+          const int u1 = corner_columns[std::min(c + 1, corner_columns.size() - 1)];
+          filler.Fill(u0, v0, u1, v1);
+        }
+      });
+    }
+  }
   for (const RaycastWork& w : band_work) {
     view.work.rays_marched += w.rays_marched;
+    view.work.rays_predicted += w.rays_predicted;
     view.work.march_steps += w.march_steps;
     view.work.trilinear_samples += w.trilinear_samples;
     view.work.cell_fetches += w.cell_fetches;
