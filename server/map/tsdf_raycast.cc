@@ -90,6 +90,11 @@ class BoxProjector {
   const float voxel_, near_clip_, far_clip_;
 };
 
+// Mixes three coordinates into 32 bits whose top bits index a small direct-mapped cache.
+inline uint32_t MixCoords(uint32_t x, uint32_t y, uint32_t z) {
+  return x * 0x9E3779B1u ^ y * 0x85EBCA77u ^ z * 0xC2B2AE3Du;
+}
+
 inline int Offset(int x, int y, int z) { return ((x & 7) << 6) | ((y & 7) << 3) | (z & 7); }
 std::vector<BrickInView> SurfaceBricksInView(
     const TsdfGrid& grid, const std::unordered_map<uint64_t, SurfaceBricks>& surface_bricks,
@@ -145,7 +150,7 @@ class LeafCache {
                    lz = static_cast<uint32_t>(z >> 3);
     const uint64_t key = (static_cast<uint64_t>(lx & 0x1fffff) << 42) |
                          (static_cast<uint64_t>(ly & 0x1fffff) << 21) | (lz & 0x1fffff);
-    Entry& e = entries_[(lx * 0x9E3779B1u ^ ly * 0x85EBCA77u ^ lz * 0xC2B2AE3Du) >> (32 - kLog2Size)];
+    Entry& e = entries_[MixCoords(lx, ly, lz) >> (32 - kLog2Size)];
     if (e.key != key) {
       e.key = key;
       e.leaf = acc_.probeConstLeaf(openvdb::Coord(x, y, z));
@@ -160,9 +165,9 @@ class LeafCache {
   Entry entries_[1 << kLog2Size];
 };
 
-// The eight TSDF values of the two trilinear cells sampled last, read once and reused by every
-// sample in them (the refinement of a crossing alternates between the cells of its bracket ends).
-// NOT thread safe (one per thread).
+// The eight TSDF values of recently sampled trilinear cells, read once and reused by every sample
+// in them (the refinement of a crossing alternates between the cells of its bracket ends, and
+// the crossings of neighbouring rays lie in the same few cells). NOT thread safe (one per thread).
 class TrilinearCells {
  public:
   explicit TrilinearCells(LeafCache& leaves) : leaves_(leaves) {}
@@ -227,17 +232,14 @@ class TrilinearCells {
     bool Is(int cx, int cy, int cz) const { return cx == x && cy == y && cz == z; }
   };
 
-  // The cell with lowest corner (x, y, z), from the two kept or read now.
+  // The cell with lowest corner (x, y, z), kept or read now.
   const Cell* CellAt(int x, int y, int z) {
     ++samples_;
-    Cell* cell = &cells_[last_];
+    // Direct-mapped by the cell's coordinates: neighbouring rays' crossings revisit a few cells.
+    Cell* cell = &cells_[MixCoords(x, y, z) >> (32 - kLog2Cells)];
     if (!cell->Is(x, y, z)) {
-      last_ ^= 1;
-      cell = &cells_[last_];
-      if (!cell->Is(x, y, z)) {
-        cell->x = x, cell->y = y, cell->z = z;
-        cell->ok = Fetch(x, y, z, cell->v, &cell->on);
-      }
+      cell->x = x, cell->y = y, cell->z = z;
+      cell->ok = Fetch(x, y, z, cell->v, &cell->on);
     }
     return cell;
   }
@@ -283,8 +285,8 @@ class TrilinearCells {
   }
 
   LeafCache& leaves_;
-  Cell cells_[2];
-  int last_ = 0;
+  static constexpr int kLog2Cells = 6;
+  Cell cells_[1 << kLog2Cells];
   uint64_t samples_ = 0, fetches_ = 0;
 };
 
@@ -645,7 +647,8 @@ class TileFiller {
     }
     // A plane's inverse depth is affine: both diagonals then meet at the centre. How far apart
     // they land measures the surface's bend over the tile.
-    const float bend = std::abs(2.0f / (1.0f / d00 + 1.0f / d11) - 2.0f / (1.0f / d10 + 1.0f / d01));
+    const float bend =
+        std::abs(2.0f / (1.0f / d00 + 1.0f / d11) - 2.0f / (1.0f / d10 + 1.0f / d01));
     if (bend > slack) return false;
     *half_width = slack + bend;
     return true;
