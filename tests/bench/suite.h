@@ -26,6 +26,7 @@ struct SuiteOptions {
   std::string dataset_dir;  // --dataset, resolved through DataPath()
   int threads = 0;          // --threads: map worker threads, 0 = all cores
   int repeat = 0;           // --repeat: passes over the data, 0 = the suite's default
+  int seed = 0;             // --seed: the simulated scene's seed, 0 = the suite's default
   // --left, --right, --gt, --gt-scale: one stereo pair in the Middlebury layout (empty: none).
   std::string left, right, gt;
   double gt_scale = 1;
@@ -35,8 +36,8 @@ struct SuiteOptions {
 struct Suite {
   std::string name;
   std::string help;                  // one line for --help
-  std::vector<std::string> options;  // of "dataset", "threads", "repeat", "left", "right", "gt",
-                                     // "gt-scale": what `run` reads
+  std::vector<std::string> options;  // of "dataset", "threads", "repeat", "seed", "left", "right",
+                                     // "gt", "gt-scale": what `run` reads
   // The figures, or why there are none: NOT_FOUND for missing data (exit code 1), INVALID_ARGUMENT
   // for bad settings (exit code 2), anything else for data that cannot be used (exit code 1).
   std::function<Result<Metrics>(const SuiteOptions&)> run;
@@ -119,10 +120,11 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
                            const std::string& summary, const std::vector<Suite>& suites) {
   // Options only some programs have (--repeat in paintbrush-bench) are declared only there, so
   // that elsewhere they are unknown options.
-  bool any_dataset = false, any_repeat = false, any_pair = false;
+  bool any_dataset = false, any_repeat = false, any_seed = false, any_pair = false;
   for (const Suite& suite : suites) {
     any_dataset |= internal::Contains(suite.options, "dataset");
     any_repeat |= internal::Contains(suite.options, "repeat");
+    any_seed |= internal::Contains(suite.options, "seed");
     any_pair |= internal::Contains(suite.options, "left");
   }
   CommandLine cli(program, summary);
@@ -135,6 +137,7 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
   }
   cli.AddOption("threads", "map worker threads, 0 = all cores", "0");
   if (any_repeat) cli.AddOption("repeat", "passes over the data, 0 = the suite's default", "0");
+  if (any_seed) cli.AddOption("seed", "the simulated scene's seed, 0 = the suite's default", "0");
   if (any_pair) {
     cli.AddOption("left", "left image of a stereo pair (Middlebury layout)");
     cli.AddOption("right", "right image of the pair");
@@ -163,7 +166,8 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
     return usage_error("unknown suite '" + cli.Get("suite") + "'; one of:\n" +
                        internal::SuiteList(suites, true));
   }
-  for (const char* name : {"dataset", "threads", "repeat", "left", "right", "gt", "gt-scale"}) {
+  for (const char* name :
+       {"dataset", "threads", "repeat", "seed", "left", "right", "gt", "gt-scale"}) {
     if (cli.Has(name) && !internal::Contains(suite->options, name)) {
       return usage_error("suite " + suite->name + " does not use --" + name);
     }
@@ -181,6 +185,9 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
   if (Status s = count("threads", &options.threads); !s.ok()) return usage_error(s.message());
   if (any_repeat) {
     if (Status s = count("repeat", &options.repeat); !s.ok()) return usage_error(s.message());
+  }
+  if (any_seed) {
+    if (Status s = count("seed", &options.seed); !s.ok()) return usage_error(s.message());
   }
 
   if (any_pair) {

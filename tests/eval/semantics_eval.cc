@@ -12,6 +12,8 @@
 //  - acc2d_<class>: label views (raycast + label grid) of the test frames against the class images;
 //    an unlabelled surface pixel counts as wrong;
 //  - stroke_voxel_percent: user-labelled voxels as a share of all labelled voxels.
+// The street is that of seed 1 unless --seed names another (a held-out street: whether a change
+// is fitted to seed 1's few painted instances).
 #include <time.h>
 
 #include <algorithm>
@@ -225,7 +227,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   Result<map::TsdfMapOptions> map_options = MapOptionsFor(options);
   if (!map_options.ok()) return map_options.status();
   sim::StreetSimOptions sim_options;
-  sim_options.seed = 1;
+  sim_options.seed = options.seed > 0 ? static_cast<uint32_t>(options.seed) : 1;
   sim_options.rig.width = 320;
   sim_options.rig.height = 240;
   sim_options.rig.focal_px = 250;
@@ -555,6 +557,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     metrics.push_back({std::string("painted_instances_") + kClasses[c].name,
                        static_cast<double>(sessions[c])});
   }
+  metrics.push_back({"street_seed", static_cast<double>(sim_options.seed)});
   metrics.push_back({"train_walk_s", train_walk_s});
   metrics.push_back({"test_walk_s", test_walk_s});
   return metrics;
@@ -566,7 +569,7 @@ Suite SemanticsEvalSuite() {
   return {"semantics",
           "street sim (320x240, every 2nd frame): paint strokes, train, test; per-class 3D/2D "
           "accuracy vs ground truth",
-          {"threads"}, RunSemanticsEval};
+          {"threads", "seed"}, RunSemanticsEval};
 }
 
 }  // namespace paintbrush::bench
