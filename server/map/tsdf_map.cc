@@ -3,9 +3,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <mutex>
 #include <string>
 #include <thread>
+#include <vector>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -21,6 +23,111 @@ std::once_flag vdb_init_once;
 Status RangeError(const char* field, double value, const char* range) {
   return {StatusCode::kInvalidArgument,
           std::string("map option ") + field + " = " + std::to_string(value) + " must be " + range};
+}
+
+// Near a depth discontinuity the projective distance (depth minus the voxel's depth) is far from
+// the distance to the surface, and the 4 cm grid then ends convex edges early or grows them late:
+// a voxel just beside a silhouette is a truncation away along its own ray (which sees the
+// background) although the foreground edge is millimetres away, and a voxel just behind an edge
+// (in its shadow) reads as inside although it may be free space seen from elsewhere. The rays of
+// neighbouring pixels bound both: a voxel in free space is no farther from the surface than a
+// surface point a neighbour observed, and a voxel behind the surface no farther than a free point
+// on a neighbour's ray. Neighbours are read on two rings, a quarter and half a voxel's footprint
+// away in 8 directions; only those across a jump of kJumpVoxels count, so that on smooth surfaces
+// the projective field (whose zero crossing is unbiased there) stays as it is.
+constexpr float kJumpVoxels = 2.0f;
+// Observations in the shadow of an edge are often wrong about the sign: they count this much.
+constexpr float kShadowWeight = 0.3f;
+
+// Most voxels lie on smooth surfaces: neighbours are read only where the depth range of the
+// kTilePx-square tile of the voxel's pixel and the eight tiles around it crosses a jump.
+constexpr int kTilePx = 16;
+
+struct DepthView {
+  const cv::Mat& depth;
+  float fx, fy, cx, cy, min_depth, max_depth;
+  int tiles_x;
+  // Per tile: the least and greatest valid depth over it and its eight neighbours.
+  std::vector<float> near, far;
+
+  // The valid depth range of every tile and its neighbours.
+  void ComputeTiles(tbb::task_arena& arena) {
+    tiles_x = (depth.cols + kTilePx - 1) / kTilePx;
+    const int tiles_y = (depth.rows + kTilePx - 1) / kTilePx;
+    std::vector<float> own_near(tiles_x * tiles_y), own_far(tiles_x * tiles_y);
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
+        for (int ty = r.begin(); ty != r.end(); ++ty) {
+          for (int tx = 0; tx < tiles_x; ++tx) {
+            float lo = std::numeric_limits<float>::max(), hi = 0.0f;
+            for (int v = ty * kTilePx; v < std::min(depth.rows, (ty + 1) * kTilePx); ++v) {
+              const float* row = depth.ptr<float>(v);
+              for (int u = tx * kTilePx; u < std::min(depth.cols, (tx + 1) * kTilePx); ++u) {
+                if (!(row[u] >= min_depth && row[u] <= max_depth)) continue;
+                lo = std::min(lo, row[u]);
+                hi = std::max(hi, row[u]);
+              }
+            }
+            own_near[ty * tiles_x + tx] = lo;
+            own_far[ty * tiles_x + tx] = hi;
+          }
+        }
+      });
+    });
+    near.assign(own_near.size(), std::numeric_limits<float>::max());
+    far.assign(own_far.size(), 0.0f);
+    for (int ty = 0; ty < tiles_y; ++ty) {
+      for (int tx = 0; tx < tiles_x; ++tx) {
+        const int i = ty * tiles_x + tx;
+        for (int ny = std::max(0, ty - 1); ny <= std::min(tiles_y - 1, ty + 1); ++ny) {
+          for (int nx = std::max(0, tx - 1); nx <= std::min(tiles_x - 1, tx + 1); ++nx) {
+            near[i] = std::min(near[i], own_near[ny * tiles_x + nx]);
+            far[i] = std::max(far[i], own_far[ny * tiles_x + nx]);
+          }
+        }
+      }
+    }
+  }
+};
+
+// The projective sdf of a voxel at p_C (camera frame) whose pixel (u, v) sees depth d, bounded by
+// the neighbouring rays as above; *shadow is set when a neighbour sees past a voxel behind the
+// surface.
+inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
+                               const Eigen::Vector3f& p_C, float sdf, float voxel, bool* shadow) {
+  static constexpr int kDu[8] = {1, -1, 0, 0, 1, 1, -1, -1};
+  static constexpr int kDv[8] = {0, 0, 1, -1, 1, -1, 1, -1};
+  const float jump = kJumpVoxels * voxel;
+  const bool inside = sdf < 0.0f;
+  // A neighbour counts when it sees nearer than this pixel (free voxel) or past the voxel (inside).
+  const float nearer_than = d - jump, farther_than = p_C.z() + jump;
+  float bound = std::abs(sdf);
+  const float quarter_px = 0.25f * view.fx * voxel / p_C.z();
+  if (2.0f * quarter_px + 0.5f < kTilePx) {
+    const int tile = (v / kTilePx) * view.tiles_x + u / kTilePx;
+    if (inside ? !(view.far[tile] > farther_than) : !(view.near[tile] < nearer_than)) return sdf;
+  }
+  const int width = view.depth.cols, height = view.depth.rows;
+  for (int ring = 1; ring <= 2; ++ring) {
+    const int r = std::max(1, static_cast<int>(quarter_px * ring + 0.5f));
+    for (int dir = 0; dir < 8; ++dir) {
+      const int un = u + kDu[dir] * r, vn = v + kDv[dir] * r;
+      if (un < 0 || vn < 0 || un >= width || vn >= height) continue;
+      const float dn = view.depth.ptr<float>(vn)[un];
+      if (!(dn >= view.min_depth && dn <= view.max_depth)) continue;
+      if (inside ? !(dn > farther_than) : !(dn < nearer_than)) continue;
+      const Eigen::Vector3f p_n((un - view.cx) / view.fx * dn, (vn - view.cy) / view.fy * dn, dn);
+      if (inside) {
+        // Nearest point of the free segment from the camera to p_n.
+        const float t = std::clamp(p_C.dot(p_n) / p_n.squaredNorm(), 0.0f, 1.0f);
+        bound = std::min(bound, (t * p_n - p_C).norm());
+        *shadow = true;
+      } else {
+        bound = std::min(bound, (p_n - p_C).norm());
+      }
+    }
+  }
+  return inside ? -bound : bound;
 }
 
 }  // namespace
@@ -154,6 +261,9 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const Eigen::Matrix3f R_C_W = T_C_W.linear();
   const Eigen::Vector3f step_z = R_C_W.col(2) * voxel;
   const int width = cam.width, height = cam.height;
+  const float half_voxel = 0.5f * voxel;
+  DepthView depth_view{depth, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}};
+  depth_view.ComputeTiles(*grids_->arena);
   grids_->arena->execute([&] {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 8),
                       [&](const tbb::blocked_range<size_t>& range) {
@@ -184,9 +294,15 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
               // Observations behind the surface count less the deeper they are (as voxblox's
               // weight drop-off): a voxel behind an edge from one view is often free space seen
               // from another, and full weight there grows ghost surfaces beside silhouettes.
-              const float w_obs = sdf >= -voxel ? 1.0f : (trunc + sdf) * inv_dropoff;
+              float w_obs = sdf >= -voxel ? 1.0f : (trunc + sdf) * inv_dropoff;
               if (w_obs <= 0.0f) continue;
-              const float tsdf = std::min(sdf, trunc);
+              float distance = sdf;
+              if (std::abs(sdf) > half_voxel) {
+                bool shadow = false;
+                distance = BoundByNeighbours(depth_view, u, v, d, p_C, sdf, voxel, &shadow);
+                if (shadow) w_obs *= kShadowWeight;
+              }
+              const float tsdf = std::min(distance, trunc);
               const int offset = (x << 6) | (y << 3) | z;
               const float w = weight_data[offset];
               const float w_new = w + w_obs;
