@@ -440,6 +440,13 @@ class RayCaster {
       const float f0 = prev_f_known ? prev_f : SampleOr(dir_i, prev_t, prev_sdf);
       const float f1 = f_known ? f : SampleOr(dir_i, t, sdf);
       const float crossing = Refine(dir_i, t_per_voxel, prev_t, f0, t, f1);
+      if (crossing < 0.0f) {
+        // The nearest voxels changed sign but the interpolated field does not: no crossing here
+        // (a corner of the field, or too little of it observed). March on as from the inside.
+        prev_t = -1.0f, prev_f_known = false;
+        t += t_per_voxel;
+        continue;
+      }
       if (f_.min_weight <= 1.0f ||
           weight_acc_.getValue(openvdb::Coord(ix, iy, iz)) >= f_.min_weight) {
         hit_t = crossing;
@@ -516,7 +523,8 @@ class RayCaster {
   // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed on the
   // trilinear field; f0, f1 are its values at t0, t1 (SampleOr() with the nearest-voxel values as
   // fallback). Newton steps where the field is fully observed and a step stays in the bracket,
-  // else false position. Out of line so that the march loop keeps its registers.
+  // else false position. -1 when the widened bracket still does not straddle zero. Out of line
+  // so that the march loop keeps its registers.
   [[gnu::noinline]] float Refine(const Eigen::Vector3f& dir_i, float t_per_voxel, float t0,
                                  float f0, float t1, float f1) {
     const auto sample = [&](float at, float fallback) { return SampleOr(dir_i, at, fallback); };
@@ -524,6 +532,7 @@ class RayCaster {
     // the bracket until its interpolated ends straddle zero.
     for (int k = 0; k < 4 && f0 <= 0.0f; ++k) t0 -= 0.5f * t_per_voxel, f0 = sample(t0, 1.0f);
     for (int k = 0; k < 4 && f1 >= 0.0f; ++k) t1 += 0.5f * t_per_voxel, f1 = sample(t1, -1.0f);
+    if (!(f0 > 0.0f && f1 < 0.0f)) return -1.0f;
     // False position in the Illinois variant: the TSDF is clamped at the truncation, so plain
     // false position would creep toward the crossing from one side.
     float tm = t1;
