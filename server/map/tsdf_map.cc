@@ -33,8 +33,9 @@ Status RangeError(const char* field, double value, const char* range) {
 // neighbouring pixels bound both: a voxel in free space is no farther from the surface than a
 // surface point a neighbour observed, and a voxel behind the surface no farther than a free point
 // on a neighbour's ray. Neighbours are read on two rings, a quarter and half a voxel's footprint
-// away in 8 directions; only those across a jump of kJumpVoxels count, so that on smooth surfaces
-// the projective field (whose zero crossing is unbiased there) stays as it is.
+// away in 8 directions; only those across a jump of kJumpVoxels count (not the steady ramp of a
+// surface seen at a grazing angle), so that on smooth surfaces the projective field (whose zero
+// crossing is unbiased there) stays as it is.
 constexpr float kJumpVoxels = 2.0f;
 // Observations in the shadow of an edge are often wrong about the sign: they count this much.
 constexpr float kShadowWeight = 0.3f;
@@ -108,14 +109,26 @@ inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
     if (inside ? !(view.far[tile] > farther_than) : !(view.near[tile] < nearer_than)) return sdf;
   }
   const int width = view.depth.cols, height = view.depth.rows;
+  const auto depth_at = [&](int uu, int vv) {
+    if (uu < 0 || vv < 0 || uu >= width || vv >= height) return 0.0f;
+    const float dd = view.depth.ptr<float>(vv)[uu];
+    return dd >= view.min_depth && dd <= view.max_depth ? dd : 0.0f;
+  };
   for (int ring = 1; ring <= 2; ++ring) {
     const int r = std::max(1, static_cast<int>(quarter_px * ring + 0.5f));
     for (int dir = 0; dir < 8; ++dir) {
       const int un = u + kDu[dir] * r, vn = v + kDv[dir] * r;
-      if (un < 0 || vn < 0 || un >= width || vn >= height) continue;
-      const float dn = view.depth.ptr<float>(vn)[un];
-      if (!(dn >= view.min_depth && dn <= view.max_depth)) continue;
+      const float dn = depth_at(un, vn);
+      if (dn == 0.0f) continue;
       if (inside ? !(dn > farther_than) : !(dn < nearer_than)) continue;
+      // A surface seen at a grazing angle changes depth fast but smoothly: its inverse depth is
+      // affine across the pixel, so the neighbour on the other side continues the ramp. That is
+      // no jump (the projective distance there is what fusion always stores).
+      const float d_opposite = depth_at(u - kDu[dir] * r, v - kDv[dir] * r);
+      if (d_opposite > 0.0f &&
+          std::abs(1.0f / dn - 2.0f / d + 1.0f / d_opposite) * d * d < jump) {
+        continue;
+      }
       const Eigen::Vector3f p_n((un - view.cx) / view.fx * dn, (vn - view.cy) / view.fy * dn, dn);
       if (inside) {
         // Nearest point of the free segment from the camera to p_n.
