@@ -587,8 +587,8 @@ class RayCaster {
 // (anything in front as big as a voxel meets one and makes the tile disagree), and a ray that
 // meets a surface brick well before the corners' is marched. What remains are thin layers of a
 // second crossing just in front of the surface, smaller than the tile: noise in real data, where
-// 0.4 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.04 % on the
-// exact room (tests/server/map/raycast_prediction_test.cc).
+// 0.05 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.003 % on
+// the exact room (tests/server/map/raycast_prediction_test.cc).
 //
 // Works on the whole image's depth, bounds and which pixels are known; tiles that share an edge
 // must not be filled at the same time. NOT thread safe.

@@ -66,9 +66,9 @@ TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.9 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);  // the shortcut is taken
-  EXPECT_GE(a.within_mm, 0.998 * a.both) << Describe(a);
-  EXPECT_LE(a.behind_cm, 0.001 * a.both) << Describe(a);
-  EXPECT_LE(a.hit_or_miss, 0.0005 * a.pixels) << Describe(a);
+  EXPECT_GE(a.within_mm, 0.999 * a.both) << Describe(a);
+  EXPECT_LE(a.behind_cm, 0.0002 * a.both) << Describe(a);
+  EXPECT_LE(a.hit_or_miss, 0.0002 * a.pixels) << Describe(a);
 }
 
 TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
@@ -87,8 +87,8 @@ TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.5 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);
-  EXPECT_GE(a.within_mm, 0.99 * a.both) << Describe(a);
-  EXPECT_LE(a.behind_cm, 0.005 * a.both) << Describe(a);
+  EXPECT_GE(a.within_mm, 0.995 * a.both) << Describe(a);
+  EXPECT_LE(a.behind_cm, 0.002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.002 * a.pixels) << Describe(a);
 }
 
