@@ -383,6 +383,9 @@ class RayCaster {
     LeafCache::Entry leaf;
     uint64_t steps = 0;
     float hit_t = 0.0f;
+    // A sign change of the nearest voxels whose interpolated field never straddles zero: taken
+    // only if the ray finds no real crossing behind it.
+    float doubtful_t = 0.0f;
     while (t < t_end) {
       ++steps;
       const Eigen::Vector3f p = f_.origin_i + t * dir_i;
@@ -439,22 +442,24 @@ class RayCaster {
       }
       const float f0 = prev_f_known ? prev_f : SampleOr(dir_i, prev_t, prev_sdf);
       const float f1 = f_known ? f : SampleOr(dir_i, t, sdf);
-      const float crossing = Refine(dir_i, t_per_voxel, prev_t, f0, t, f1);
-      if (crossing < 0.0f) {
-        // The nearest voxels changed sign but the interpolated field does not: no crossing here
-        // (a corner of the field, or too little of it observed). March on as from the inside.
+      bool straddled;
+      const float crossing = Refine(dir_i, t_per_voxel, prev_t, f0, t, f1, &straddled);
+      const bool weighty = f_.min_weight <= 1.0f ||
+                           weight_acc_.getValue(openvdb::Coord(ix, iy, iz)) >= f_.min_weight;
+      if (!straddled) {
+        // The nearest voxels changed sign but the interpolated field does not (a corner of the
+        // field, or too little of it observed): march on as from the inside, and keep this one
+        // in case nothing better follows (a surface seen at a grazing angle).
+        if (doubtful_t == 0.0f && weighty) doubtful_t = crossing;
         prev_t = -1.0f, prev_f_known = false;
         t += t_per_voxel;
         continue;
       }
-      if (f_.min_weight <= 1.0f ||
-          weight_acc_.getValue(openvdb::Coord(ix, iy, iz)) >= f_.min_weight) {
-        hit_t = crossing;
-      }
+      if (weighty) hit_t = crossing;
       break;
     }
     work->march_steps += steps;
-    return hit_t;
+    return hit_t > 0.0f ? hit_t : doubtful_t;
   }
 
   // Depth of the crossing of the ray of pixel (u, v) predicted at depth t_pred (within
@@ -492,7 +497,8 @@ class RayCaster {
       if (!cells_.Sample(f_.origin_i + t0 * dir_i, &f0) || f0 <= 0.0f) return -1.0f;
       if (f1 == 0.0f) return WeightOk(dir_i, t1) ? t1 : -1.0f;
     }
-    const float crossing = Refine(dir_i, 1.0f / dir_i.norm(), t0, f0, t1, f1);
+    bool straddled;  // it is: f0 > 0 > f1
+    const float crossing = Refine(dir_i, 1.0f / dir_i.norm(), t0, f0, t1, f1, &straddled);
     return WeightOk(dir_i, crossing) ? crossing : -1.0f;
   }
 
@@ -523,16 +529,18 @@ class RayCaster {
   // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed on the
   // trilinear field; f0, f1 are its values at t0, t1 (SampleOr() with the nearest-voxel values as
   // fallback). Newton steps where the field is fully observed and a step stays in the bracket,
-  // else false position. -1 when the widened bracket still does not straddle zero. Out of line
-  // so that the march loop keeps its registers.
+  // else false position. *straddled is false (and the result the bracket's widened far end) when
+  // the interpolated ends never straddle zero. Out of line so that the march loop keeps its
+  // registers.
   [[gnu::noinline]] float Refine(const Eigen::Vector3f& dir_i, float t_per_voxel, float t0,
-                                 float f0, float t1, float f1) {
+                                 float f0, float t1, float f1, bool* straddled) {
     const auto sample = [&](float at, float fallback) { return SampleOr(dir_i, at, fallback); };
     // Nearest-voxel signs can disagree with the interpolated field by up to half a voxel: widen
     // the bracket until its interpolated ends straddle zero.
     for (int k = 0; k < 4 && f0 <= 0.0f; ++k) t0 -= 0.5f * t_per_voxel, f0 = sample(t0, 1.0f);
     for (int k = 0; k < 4 && f1 >= 0.0f; ++k) t1 += 0.5f * t_per_voxel, f1 = sample(t1, -1.0f);
-    if (!(f0 > 0.0f && f1 < 0.0f)) return -1.0f;
+    *straddled = f0 > 0.0f && f1 < 0.0f;
+    if (!*straddled) return t1;
     // False position in the Illinois variant: the TSDF is clamped at the truncation, so plain
     // false position would creep toward the crossing from one side.
     float tm = t1;
@@ -587,7 +595,7 @@ class RayCaster {
 // (anything in front as big as a voxel meets one and makes the tile disagree), and a ray that
 // meets a surface brick well before the corners' is marched. What remains are thin layers of a
 // second crossing just in front of the surface, smaller than the tile: noise in real data, where
-// 0.05 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.003 % on
+// 0.08 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.003 % on
 // the exact room (tests/server/map/raycast_prediction_test.cc).
 //
 // Works on the whole image's depth, bounds and which pixels are known; tiles that share an edge
