@@ -37,7 +37,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     max_weight: 64
     num_threads: 0
   }
-  raycast { max_range_m: 20 min_weight: 1 }
+  raycast { max_range_m: 20 min_weight: 1 predict_from_neighbours: true }
   stats_period_ms: 1000
   max_frames_per_s_per_client: 60
   semantics {
@@ -113,7 +113,8 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
 
 MapServer::MapServer(const proto::ServerOptions& options)
     : options_(options),
-      raycast_options_{options.raycast().max_range_m(), options.raycast().min_weight()},
+      raycast_options_{options.raycast().max_range_m(), options.raycast().min_weight(),
+                       options.raycast().predict_from_neighbours()},
       started_(std::chrono::steady_clock::now()),
       map_(std::make_unique<map::TsdfMap>(MapOptionsFromProto(options.map()).value())) {
   // Options passed ValidateServerOptions(), so neither can fail.
