@@ -51,6 +51,8 @@ struct DepthView {
   // Per tile: the least and greatest valid depth over it and its eight neighbours.
   std::vector<float> near, far;
 
+  bool Valid(float d) const { return d >= min_depth && d <= max_depth; }
+
   // The valid depth range of every tile and its neighbours.
   void ComputeTiles(tbb::task_arena& arena) {
     tiles_x = (depth.cols + kTilePx - 1) / kTilePx;
@@ -64,7 +66,7 @@ struct DepthView {
             for (int v = ty * kTilePx; v < std::min(depth.rows, (ty + 1) * kTilePx); ++v) {
               const float* row = depth.ptr<float>(v);
               for (int u = tx * kTilePx; u < std::min(depth.cols, (tx + 1) * kTilePx); ++u) {
-                if (!(row[u] >= min_depth && row[u] <= max_depth)) continue;
+                if (!Valid(row[u])) continue;
                 lo = std::min(lo, row[u]);
                 hi = std::max(hi, row[u]);
               }
@@ -112,7 +114,7 @@ inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
   const auto depth_at = [&](int uu, int vv) {
     if (uu < 0 || vv < 0 || uu >= width || vv >= height) return 0.0f;
     const float dd = view.depth.ptr<float>(vv)[uu];
-    return dd >= view.min_depth && dd <= view.max_depth ? dd : 0.0f;
+    return view.Valid(dd) ? dd : 0.0f;
   };
   for (int ring = 1; ring <= 2; ++ring) {
     const int r = std::max(1, static_cast<int>(quarter_px * ring + 0.5f));
@@ -301,7 +303,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
               const int v = static_cast<int>(fy * p_C.y() * inv_z + cy + 0.5f);
               if (u < 0 || v < 0 || u >= width || v >= height) continue;
               const float d = depth.ptr<float>(v)[u];
-              if (!(d >= min_depth && d <= max_depth)) continue;
+              if (!depth_view.Valid(d)) continue;
               const float sdf = d - p_C.z();
               if (sdf < -trunc) continue;
               // Observations behind the surface count less the deeper they are (as voxblox's

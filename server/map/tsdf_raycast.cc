@@ -444,8 +444,7 @@ class RayCaster {
       const float f1 = f_known ? f : SampleOr(dir_i, t, sdf);
       bool straddled;
       const float crossing = Refine(dir_i, t_per_voxel, prev_t, f0, t, f1, &straddled);
-      const bool weighty = f_.min_weight <= 1.0f ||
-                           weight_acc_.getValue(openvdb::Coord(ix, iy, iz)) >= f_.min_weight;
+      const bool weighty = Weighty(openvdb::Coord(ix, iy, iz));
       if (!straddled) {
         // The nearest voxels changed sign but the interpolated field does not (a corner of the
         // field, or too little of it observed): march on as from the inside, and keep this one
@@ -509,15 +508,19 @@ class RayCaster {
   static constexpr int kNewtonSteps = 3;
   static constexpr float kNewtonDoneVoxels = 0.02f;
 
+  // Whether voxel ijk has enough weight for a crossing there to count.
+  bool Weighty(const openvdb::Coord& ijk) const {
+    return f_.min_weight <= 1.0f || weight_acc_.getValue(ijk) >= f_.min_weight;
+  }
+
   // Whether the voxel nearest depth t on the ray has enough weight to count (as Cast() asks of
   // the voxel where it found the inside).
   bool WeightOk(const Eigen::Vector3f& dir_i, float t) const {
     if (f_.min_weight <= 1.0f) return true;
     const Eigen::Vector3f p = f_.origin_i + t * dir_i;
-    const openvdb::Coord ijk(static_cast<int>(std::floor(p.x() + 0.5f)),
-                             static_cast<int>(std::floor(p.y() + 0.5f)),
-                             static_cast<int>(std::floor(p.z() + 0.5f)));
-    return weight_acc_.getValue(ijk) >= f_.min_weight;
+    return Weighty(openvdb::Coord(static_cast<int>(std::floor(p.x() + 0.5f)),
+                                  static_cast<int>(std::floor(p.y() + 0.5f)),
+                                  static_cast<int>(std::floor(p.z() + 0.5f))));
   }
 
   // Trilinear TSDF at depth t on the ray, `fallback` where less than half of the cell is observed.
@@ -688,13 +691,11 @@ class TileFiller {
       for (int u = u0; u <= u1; ++u) {
         const size_t i = Index(u, v);
         if (known_[i]) continue;
-        if (near_[i] > far_[i]) {  // meets no surface brick: nothing to find
-          known_[i] = 1;
-          continue;
-        }
+        // March() settles rays that meet no surface brick (nothing to find) without marching.
         const float t_pred = 1.0f / (w0 + (u - u0) * inv_du * (w1 - w0));
-        const float d =
-            near_[i] < earliest_near ? -1.0f : caster_.Predicted(u, v, t_pred, half_width);
+        const float d = near_[i] > far_[i] || near_[i] < earliest_near
+                            ? -1.0f
+                            : caster_.Predicted(u, v, t_pred, half_width);
         if (d < 0.0f) {
           March(u, v);
           continue;
