@@ -56,6 +56,7 @@ struct RaycastWork {
   uint64_t trilinear_samples = 0;  // trilinear evaluations placing the crossings
   uint64_t cell_fetches = 0;       // of those, the ones that had to read their 8 voxels
   uint64_t rays_predicted = 0;     // rays placed from their neighbours' crossings, not marched
+  uint64_t rays_interpolated = 0;  // of those, rays not refined on the field (flat tiles)
   double bounds_ms = 0;            // CPU time spent on per-pixel depth bounds, all threads
 };
 

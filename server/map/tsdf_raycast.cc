@@ -501,6 +501,13 @@ class RayCaster {
     return WeightOk(dir_i, crossing) ? crossing : -1.0f;
   }
 
+  // Whether the voxel at depth t on the ray of pixel (u, v) has enough weight to count.
+  bool WeightOk(int u, int v, float t) const {
+    if (f_.min_weight <= 1.0f) return true;
+    return WeightOk(f_.ray_a + static_cast<float>(u) * f_.ray_du + static_cast<float>(v) * f_.ray_dv,
+                    t);
+  }
+
   uint64_t samples() const { return cells_.samples(); }
   uint64_t fetches() const { return cells_.fetches(); }
 
@@ -623,6 +630,7 @@ class TileFiller {
   // Fills the tile with corners (u0, v0), (u1, v1), all four already known.
   void Fill(int u0, int v0, int u1, int v1) {
     if (u1 - u0 <= 1 && v1 - v0 <= 1) return;
+    if (AllMiss(u0, v0, u1, v1)) return;
     float half_width;
     if (Agree(u0, v0, u1, v1, &half_width)) {
       Predict(u0, v0, u1, v1, half_width);
@@ -645,8 +653,52 @@ class TileFiller {
   // Steepest depth change along a tile edge, per metre across the view, still taken for one
   // surface (about 76 degrees from facing the camera); steeper edges are split.
   static constexpr float kMaxDepthSlope = 4.0f;
+  // A predicted tile's rays are interpolated when its centre ray's crossing lies this close (in
+  // voxels of depth) to where the corners predict it.
+  static constexpr float kInterpolateVoxels = 0.02f;
 
   size_t Index(int u, int v) const { return static_cast<size_t>(v) * width_ + u; }
+
+  // Whether no ray of the tile meets a surface, settling them if so: all four corner rays miss and
+  // they are at most kPredictSpacingVoxels apart as deep as any ray of the tile could meet one
+  // (the far end of its surface bricks), so that a surface as big as a voxel there would have met
+  // a corner ray.
+  bool AllMiss(int u0, int v0, int u1, int v1) {
+    if (depth_[Index(u0, v0)] > 0.0f || depth_[Index(u1, v0)] > 0.0f ||
+        depth_[Index(u0, v1)] > 0.0f || depth_[Index(u1, v1)] > 0.0f) {
+      return false;
+    }
+    const float spacing = std::max((u1 - u0) / f_.fx, (v1 - v0) / f_.fy);
+    const float deepest = kPredictSpacingVoxels * f_.voxel / spacing;
+    for (int v = v0; v <= v1; ++v) {
+      for (int u = u0; u <= u1; ++u) {
+        const size_t i = Index(u, v);
+        if (!known_[i] && near_[i] <= far_[i] && far_[i] > deepest) return false;
+      }
+    }
+    for (int v = v0; v <= v1; ++v) {
+      for (int u = u0; u <= u1; ++u) known_[Index(u, v)] = 1;  // depth_ stays 0: no hit
+    }
+    return true;
+  }
+
+  // Settles the ray of pixel (u, v) with the crossing predicted at depth t_pred (within
+  // ±half_width of it), or marches it when it meets a surface brick before earliest_near (or none:
+  // March() settles those) or the prediction fails.
+  void Settle(int u, int v, float t_pred, float half_width, float earliest_near) {
+    const size_t i = Index(u, v);
+    const float d = near_[i] > far_[i] || near_[i] < earliest_near
+                        ? -1.0f
+                        : caster_.Predicted(u, v, t_pred, half_width);
+    if (d < 0.0f) {
+      March(u, v);
+      return;
+    }
+    known_[i] = 1;
+    depth_[i] = d;
+    ++work_->rays_predicted;
+    ++work_->rays_marched;
+  }
 
   // Whether the four corners lie on one smooth surface, and the bracket half-width (depth) that
   // holds the crossings inside the tile.
@@ -674,6 +726,12 @@ class TileFiller {
     return true;
   }
 
+  // Predicts the rays of a tile whose corners agree. The centre ray, refined on the field, tests
+  // the corners' prediction first: where it lands within kInterpolateVoxels of it, the tile is as
+  // flat as a plane at that scale, and its other rays take the corners' interpolation (corrected
+  // to pass through the centre's crossing) without sampling the field. Elsewhere the tile's edge
+  // midpoints are refined too and its quarters are filled in turn; a tile of 2 px refines its
+  // rays one by one.
   void Predict(int u0, int v0, int u1, int v1, float half_width) {
     const float w00 = 1.0f / depth_[Index(u0, v0)], w10 = 1.0f / depth_[Index(u1, v0)];
     const float w01 = 1.0f / depth_[Index(u0, v1)], w11 = 1.0f / depth_[Index(u1, v1)];
@@ -685,23 +743,55 @@ class TileFiller {
         half_width - f_.voxel;
     const float inv_du = 1.0f / static_cast<float>(std::max(1, u1 - u0));
     const float inv_dv = 1.0f / static_cast<float>(std::max(1, v1 - v0));
+    // The corners' bilinear inverse depth at pixel (u, v).
+    const auto corners_w = [&](int u, int v) {
+      const float a = (u - u0) * inv_du, b = (v - v0) * inv_dv;
+      const float w0 = w00 + b * (w01 - w00), w1 = w10 + b * (w11 - w10);
+      return w0 + a * (w1 - w0);
+    };
+    const auto settle = [&](int u, int v) {
+      if (!known_[Index(u, v)]) Settle(u, v, 1.0f / corners_w(u, v), half_width, earliest_near);
+    };
+    const int uc = (u0 + u1) / 2, vc = (v0 + v1) / 2;
+    // Inverse-depth correction at the centre, spread over the tile as 16 a (1 - a) b (1 - b):
+    // the interpolation then meets the centre's crossing and stays continuous with neighbours.
+    float bubble = 0.0f;
+    bool interpolate = false;
+    if (uc != u0 && vc != v0 && !known_[Index(uc, vc)]) {
+      settle(uc, vc);
+      const float w_pred = corners_w(uc, vc), d = depth_[Index(uc, vc)];
+      if (d > 0.0f && std::abs(d - 1.0f / w_pred) <= kInterpolateVoxels * f_.voxel) {
+        interpolate = true;
+        const float a = (uc - u0) * inv_du, b = (vc - v0) * inv_dv;
+        bubble = (1.0f / d - w_pred) / (16.0f * a * (1.0f - a) * b * (1.0f - b));
+      } else if (u1 - u0 > 2 || v1 - v0 > 2) {
+        settle(uc, v0), settle(uc, v1), settle(u0, vc), settle(u1, vc);
+        Fill(u0, v0, uc, vc);
+        Fill(uc, v0, u1, vc);
+        Fill(u0, vc, uc, v1);
+        Fill(uc, vc, u1, v1);
+        return;
+      }
+    }
     for (int v = v0; v <= v1; ++v) {
       const float b = (v - v0) * inv_dv;
-      const float w0 = w00 + b * (w01 - w00), w1 = w10 + b * (w11 - w10);
+      const float bubble_v = 16.0f * bubble * b * (1.0f - b);
       for (int u = u0; u <= u1; ++u) {
         const size_t i = Index(u, v);
         if (known_[i]) continue;
-        // March() settles rays that meet no surface brick (nothing to find) without marching.
-        const float t_pred = 1.0f / (w0 + (u - u0) * inv_du * (w1 - w0));
-        const float d = near_[i] > far_[i] || near_[i] < earliest_near
-                            ? -1.0f
-                            : caster_.Predicted(u, v, t_pred, half_width);
-        if (d < 0.0f) {
+        if (!interpolate || near_[i] > far_[i] || near_[i] < earliest_near) {
+          settle(u, v);
+          continue;
+        }
+        const float a = (u - u0) * inv_du;
+        const float d = 1.0f / (corners_w(u, v) + bubble_v * a * (1.0f - a));
+        if (!caster_.WeightOk(u, v, d)) {
           March(u, v);
           continue;
         }
         known_[i] = 1;
         depth_[i] = d;
+        ++work_->rays_interpolated;
         ++work_->rays_predicted;
         ++work_->rays_marched;
       }
@@ -833,6 +923,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   for (const RaycastWork& w : band_work) {
     view.work.rays_marched += w.rays_marched;
     view.work.rays_predicted += w.rays_predicted;
+    view.work.rays_interpolated += w.rays_interpolated;
     view.work.march_steps += w.march_steps;
     view.work.trilinear_samples += w.trilinear_samples;
     view.work.cell_fetches += w.cell_fetches;

@@ -28,6 +28,8 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
   std::vector<double> raycast_ms;
   raycast_ms.reserve(passes * frames->size());
   double hit_fraction_sum = 0;
+  // Rays by how their crossing was found, over the timed raycasts.
+  double rays_marched = 0, rays_refined = 0, rays_interpolated = 0;
   for (int pass = 0; pass < passes; ++pass) {
     for (const RgbdFrame& frame : *frames) {
       // The frame's own camera: 640×480 for 7-Scenes.
@@ -35,6 +37,10 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
       const map::RenderedView view = map.Raycast(frame.camera, frame.T_W_C, raycast_options);
       raycast_ms.push_back(watch.ElapsedMs());
       hit_fraction_sum += view.hit_fraction;
+      const map::RaycastWork& work = view.work;
+      rays_marched += static_cast<double>(work.rays_marched - work.rays_predicted);
+      rays_refined += static_cast<double>(work.rays_predicted - work.rays_interpolated);
+      rays_interpolated += static_cast<double>(work.rays_interpolated);
     }
     Progress("raycast: pass %d/%d, %zu poses, median so far %.2f ms\n", pass + 1, passes,
              frames->size(), Summarise(raycast_ms).median_ms);
@@ -42,6 +48,7 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
 
   const DurationSummary raycast = Summarise(raycast_ms);
   const PinholeCamera& camera = frames->front().camera;
+  const double pixels = static_cast<double>(raycast.count) * camera.width * camera.height;
   return Metrics{
       {"raycast_ms_median", raycast.median_ms},
       {"raycast_ms_p95", raycast.p95_ms},
@@ -49,6 +56,9 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
       {"active_voxels", static_cast<double>(stats.active_voxels)},
       {"bytes_per_voxel", BytesPerVoxel(stats)},
       {"hit_fraction_mean", hit_fraction_sum / static_cast<double>(raycast.count)},
+      {"marched_ray_fraction", rays_marched / pixels},
+      {"refined_ray_fraction", rays_refined / pixels},
+      {"interpolated_ray_fraction", rays_interpolated / pixels},
       {"frames", static_cast<double>(frames->size())},
       {"raycasts", static_cast<double>(raycast.count)},
       {"width", static_cast<double>(camera.width)},

@@ -1,6 +1,7 @@
 // Raycast with crossings predicted from neighbouring rays (RaycastOptions::predict_from_neighbours)
 // against the same raycast with every ray marched: the prediction is a shortcut to the same
 // crossings, so the two images must agree (on the exact analytic room and on real 7-Scenes data).
+// Flat tiles are interpolated rather than refined, to within a millimetre or two.
 #include <cmath>
 #include <string>
 #include <vector>
@@ -17,10 +18,11 @@ namespace {
 
 struct Agreement {
   int64_t both = 0;          // pixels with a hit in both images
-  int64_t within_mm = 0;     // of those, depths within 1 mm
+  int64_t within_mm = 0;     // of those, depths within 2 mm
   int64_t behind_cm = 0;     // of those, the predicted crossing more than 1 cm behind the marched
   int64_t hit_or_miss = 0;   // pixels with a hit in only one image
   int64_t predicted = 0;     // rays predicted, over all views
+  int64_t interpolated = 0;  // of those, rays interpolated without sampling the field
   int64_t pixels = 0;
 };
 
@@ -32,6 +34,7 @@ void Compare(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry
   const RenderedView marched = map.Raycast(cam, T_W_C, marched_options);
   EXPECT_EQ(marched.work.rays_predicted, 0u);
   a->predicted += static_cast<int64_t>(predicted.work.rays_predicted);
+  a->interpolated += static_cast<int64_t>(predicted.work.rays_interpolated);
   for (int v = 0; v < cam.height; ++v) {
     for (int u = 0; u < cam.width; ++u) {
       ++a->pixels;
@@ -42,16 +45,17 @@ void Compare(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry
       }
       if (p <= 0) continue;
       ++a->both;
-      a->within_mm += std::abs(p - m) <= 0.001f;
+      a->within_mm += std::abs(p - m) <= 0.002f;
       a->behind_cm += p > m + 0.01f;
     }
   }
 }
 
 std::string Describe(const Agreement& a) {
-  return std::to_string(a.within_mm) + " of " + std::to_string(a.both) + " within 1 mm, " +
+  return std::to_string(a.within_mm) + " of " + std::to_string(a.both) + " within 2 mm, " +
          std::to_string(a.behind_cm) + " behind by > 1 cm, " + std::to_string(a.hit_or_miss) +
-         " hit in one only, " + std::to_string(a.predicted) + " predicted of " +
+         " hit in one only, " + std::to_string(a.predicted) + " predicted (" +
+         std::to_string(a.interpolated) + " interpolated) of " +
          std::to_string(a.pixels) + " pixels";
 }
 
@@ -65,7 +69,8 @@ TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
   }
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.9 * a.pixels);
-  EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);  // the shortcut is taken
+  EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);  // the shortcuts are taken
+  EXPECT_GE(a.interpolated, 0.4 * a.pixels) << Describe(a);
   EXPECT_GE(a.within_mm, 0.999 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.0002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.0002 * a.pixels) << Describe(a);
@@ -87,6 +92,7 @@ TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.5 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);
+  EXPECT_GE(a.interpolated, 0.4 * a.pixels) << Describe(a);
   EXPECT_GE(a.within_mm, 0.995 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.002 * a.pixels) << Describe(a);
