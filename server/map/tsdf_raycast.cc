@@ -595,10 +595,11 @@ class RayCaster {
 
 // Rays of neighbouring pixels that meet one smooth surface cross it at nearly the same place: a
 // tile whose corner rays agree predicts its other rays' crossings from theirs (the inverse depth
-// of a plane is affine in the pixel, so bilinear interpolation of it is exact for planes), and
-// each prediction is only a start: the crossing is bracketed on the field and refined as a
-// marched ray's would be. Tiles whose corners disagree (a silhouette, a miss, a grazing surface)
-// are split in four, down to single pixels, which are marched.
+// of a plane is affine in the pixel, so bilinear interpolation of it is exact for planes). A
+// prediction is a start: the crossing is bracketed on the field and refined as a marched ray's
+// would be, except in tiles whose refined centre shows them flat, whose rays keep the
+// interpolation. Tiles whose corners disagree (a silhouette, a miss, a grazing surface) are split
+// in four, down to single pixels, which are marched.
 //
 // What a prediction can miss is a surface in front that no corner ray meets. A tile is predicted
 // only while its corner rays are at most kPredictSpacingVoxels apart where they meet the surface
@@ -694,8 +695,14 @@ class TileFiller {
       March(u, v);
       return;
     }
+    SetPredicted(i, d, false);
+  }
+
+  // Records crossing d of pixel i, predicted from neighbours (interpolated: without sampling).
+  void SetPredicted(size_t i, float d, bool interpolated) {
     known_[i] = 1;
     depth_[i] = d;
+    work_->rays_interpolated += interpolated ? 1 : 0;
     ++work_->rays_predicted;
     ++work_->rays_marched;
   }
@@ -785,15 +792,11 @@ class TileFiller {
         }
         const float a = (u - u0) * inv_du;
         const float d = 1.0f / (corners_w(u, v) + bubble_v * a * (1.0f - a));
-        if (!caster_.WeightOk(u, v, d)) {
+        if (caster_.WeightOk(u, v, d)) {
+          SetPredicted(i, d, true);
+        } else {
           March(u, v);
-          continue;
         }
-        known_[i] = 1;
-        depth_[i] = d;
-        ++work_->rays_interpolated;
-        ++work_->rays_predicted;
-        ++work_->rays_marched;
       }
     }
   }

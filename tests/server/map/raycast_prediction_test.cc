@@ -18,7 +18,7 @@ namespace {
 
 struct Agreement {
   int64_t both = 0;          // pixels with a hit in both images
-  int64_t within_mm = 0;     // of those, depths within 2 mm
+  int64_t within_2mm = 0;     // of those, depths within 2 mm
   int64_t behind_cm = 0;     // of those, the predicted crossing more than 1 cm behind the marched
   int64_t hit_or_miss = 0;   // pixels with a hit in only one image
   int64_t predicted = 0;     // rays predicted, over all views
@@ -45,14 +45,14 @@ void Compare(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry
       }
       if (p <= 0) continue;
       ++a->both;
-      a->within_mm += std::abs(p - m) <= 0.002f;
+      a->within_2mm += std::abs(p - m) <= 0.002f;
       a->behind_cm += p > m + 0.01f;
     }
   }
 }
 
 std::string Describe(const Agreement& a) {
-  return std::to_string(a.within_mm) + " of " + std::to_string(a.both) + " within 2 mm, " +
+  return std::to_string(a.within_2mm) + " of " + std::to_string(a.both) + " within 2 mm, " +
          std::to_string(a.behind_cm) + " behind by > 1 cm, " + std::to_string(a.hit_or_miss) +
          " hit in one only, " + std::to_string(a.predicted) + " predicted (" +
          std::to_string(a.interpolated) + " interpolated) of " +
@@ -71,7 +71,7 @@ TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
   ASSERT_GT(a.both, 0.9 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);  // the shortcuts are taken
   EXPECT_GE(a.interpolated, 0.4 * a.pixels) << Describe(a);
-  EXPECT_GE(a.within_mm, 0.999 * a.both) << Describe(a);
+  EXPECT_GE(a.within_2mm, 0.999 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.0002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.0002 * a.pixels) << Describe(a);
 }
@@ -93,7 +93,7 @@ TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
   ASSERT_GT(a.both, 0.5 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);
   EXPECT_GE(a.interpolated, 0.4 * a.pixels) << Describe(a);
-  EXPECT_GE(a.within_mm, 0.995 * a.both) << Describe(a);
+  EXPECT_GE(a.within_2mm, 0.995 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.002 * a.pixels) << Describe(a);
 }
