@@ -18,7 +18,7 @@ namespace {
 
 struct Agreement {
   int64_t both = 0;          // pixels with a hit in both images
-  int64_t within_2mm = 0;     // of those, depths within 2 mm
+  int64_t within_2mm = 0;    // of those, depths within 2 mm
   int64_t behind_cm = 0;     // of those, the predicted crossing more than 1 cm behind the marched
   int64_t hit_or_miss = 0;   // pixels with a hit in only one image
   int64_t predicted = 0;     // rays predicted, over all views
