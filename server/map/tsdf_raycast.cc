@@ -353,6 +353,10 @@ struct RayFrame {
   Eigen::Vector3f origin_i;  // camera centre in voxel index units
   // Index-space direction per unit depth of pixel (u, v): ray_a + u ray_du + v ray_dv.
   Eigen::Vector3f ray_a, ray_du, ray_dv;
+
+  Eigen::Vector3f Direction(int u, int v) const {
+    return ray_a + static_cast<float>(u) * ray_du + static_cast<float>(v) * ray_dv;
+  }
 };
 
 // Marches rays through the grid. NOT thread safe (one per thread).
@@ -468,8 +472,7 @@ class RayCaster {
   // sign from + to − across [t_pred − half_width, t_pred + half_width], which is then refined as
   // by Cast().
   float Predicted(int u, int v, float t_pred, float half_width) {
-    const Eigen::Vector3f dir_i = f_.ray_a + static_cast<float>(u) * f_.ray_du +
-                                  static_cast<float>(v) * f_.ray_dv;
+    const Eigen::Vector3f dir_i = f_.Direction(u, v);
     // Steps are done below kNewtonDoneVoxels voxels: |dt| |dir_i| <= kNewtonDoneVoxels.
     const float done_sq = kNewtonDoneVoxels * kNewtonDoneVoxels / dir_i.squaredNorm();
     float t = t_pred;
@@ -504,8 +507,7 @@ class RayCaster {
   // Whether the voxel at depth t on the ray of pixel (u, v) has enough weight to count.
   bool WeightOk(int u, int v, float t) const {
     if (f_.min_weight <= 1.0f) return true;
-    return WeightOk(f_.ray_a + static_cast<float>(u) * f_.ray_du + static_cast<float>(v) * f_.ray_dv,
-                    t);
+    return WeightOk(f_.Direction(u, v), t);
   }
 
   uint64_t samples() const { return cells_.samples(); }
@@ -606,7 +608,7 @@ class RayCaster {
 // (anything in front as big as a voxel meets one and makes the tile disagree), and a ray that
 // meets a surface brick well before the corners' is marched. What remains are thin layers of a
 // second crossing just in front of the surface, smaller than the tile: noise in real data, where
-// 0.08 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.003 % on
+// 0.07 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.002 % on
 // the exact room (tests/server/map/raycast_prediction_test.cc).
 //
 // Works on the whole image's depth, bounds and which pixels are known; tiles that share an edge
