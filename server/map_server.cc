@@ -47,6 +47,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     crf_voxels: 40000
     crf_iterations: 3
     max_strokes_per_client: 64
+    geometry_prior: true
   }
 )pb";
 
@@ -55,6 +56,7 @@ SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in)
   out.predict_budget = static_cast<size_t>(std::max(0, in.predict_budget()));
   out.crf_voxels = static_cast<size_t>(std::max(0, in.crf_voxels()));
   out.crf_iterations = in.crf_iterations();
+  out.geometry_prior = in.geometry_prior();
   return out;
 }
 

@@ -21,6 +21,7 @@ Status SemanticMapperOptions::Validate() const {
   if (Status s = semantics::Validate(vop); !s.ok()) return s;
   if (Status s = semantics::Validate(forest); !s.ok()) return s;
   if (Status s = semantics::Validate(crf); !s.ok()) return s;
+  if (Status s = semantics::Validate(geometry); !s.ok()) return s;
   const auto bad = [](const char* field, const char* range) {
     return Status(StatusCode::kInvalidArgument,
                   std::string("semantic mapper option ") + field + " must be " + range);
@@ -54,10 +55,31 @@ SemanticMapper::SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& o
       trainer_(std::make_unique<semantics::BackgroundTrainer>(options.forest, store_.get(),
                                                               options.trainer)),
       crf_(options.crf) {
+  const int colours = 3 * options.vop.patch_size * options.vop.patch_size;
+  geometry_dims_ = {colours, colours + 3};
   trainer_->SetTraining(semantics::LearnsIn(mode_));
 }
 
 SemanticMapper::~SemanticMapper() = default;  // trainer_ (declared after store_) stops first
+
+float SemanticMapper::Facing(const float* normal) const {
+  return options_.vop.up_W.normalized().dot(Eigen::Vector3f(normal[0], normal[1], normal[2]));
+}
+
+void SemanticMapper::FitGeometry(int num_classes) {
+  const int n = geometry_dims_[0];
+  const std::array<int, 4> dims = {n, n + 1, n + 2, geometry_dims_[1]};
+  std::vector<float> values;
+  std::vector<ClassId> labels;
+  store_->Columns(dims, &values, &labels);
+  std::vector<float> heights(labels.size()), facings(labels.size());
+  for (size_t i = 0; i < labels.size(); ++i) {
+    facings[i] = Facing(&values[4 * i]);
+    heights[i] = values[4 * i + 3];
+  }
+  geometry_ = semantics::GeometryPrior(options_.geometry);
+  geometry_.Fit(heights, facings, labels, num_classes);
+}
 
 void SemanticMapper::SetMode(SemanticMode mode) {
   mode_ = mode;
@@ -126,6 +148,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
   if (model != last_model_) {
     last_model_ = model;
     ++model_generation_;
+    if (options_.geometry_prior) FitGeometry(model->num_classes());
   }
   Stopwatch total, watch;
   // The CRF problem: every visible voxel, or an evenly spaced subset whose phase moves with each
@@ -194,7 +217,15 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
     const std::vector<float> features = Features(voxels, predict);
     summary.features_ms = watch.ElapsedMs();
     watch.Restart();
-    const std::vector<float> posteriors = model->Predict(features.data(), predict.size());
+    std::vector<float> posteriors = model->Predict(features.data(), predict.size());
+    if (options_.geometry_prior) {
+      const size_t dim = static_cast<size_t>(feature_dim_);
+      for (size_t n = 0; n < predict.size(); ++n) {
+        const float* f = &features[n * dim];
+        geometry_.Apply(f[geometry_dims_[1]], Facing(f + geometry_dims_[0]),
+                        std::span(posteriors).subspan(n * model_classes, model_classes));
+      }
+    }
     for (size_t n = 0; n < predict.size(); ++n) {
       const map::SurfaceVoxel& voxel = voxels[predict[n]];
       CachedPosterior& entry = posteriors_[keys[predict[n]]];

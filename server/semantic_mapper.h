@@ -1,12 +1,14 @@
 // The semantic pipeline on the map (issue 6): strokes become user labels and training examples;
 // each view's visible surface voxels are described (VOP), classified by the streaming forest that
-// trains in the background, smoothed by the mean-field CRF (warm-started from the last view) and
+// trains in the background, weighed by where each class's examples were (GeometryPrior: height
+// and facing), smoothed by the mean-field CRF (warm-started from the last view) and
 // written to the map's label grid. The modes of the paper decide what runs: annotate (labels
 // only), train (labels + learning), test (frozen forest predicts), always-on (both).
 // Predictions never become training data and never overwrite a user label (IncomingLabelWins in
 // TsdfMap::WriteLabels).
 #pragma once
 
+#include <array>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -17,6 +19,7 @@
 
 #include "common/status.h"
 #include "server/map/tsdf_map.h"
+#include "server/semantics/geometry_prior.h"
 #include "server/semantics/label_store.h"
 #include "server/semantics/mean_field.h"
 #include "server/semantics/streaming_forest.h"
@@ -29,6 +32,10 @@ struct SemanticMapperOptions {
   semantics::StreamingForestOptions forest;
   semantics::BackgroundTrainerOptions trainer;
   semantics::MeanFieldOptions crf;
+  // Multiply the forest's posteriors by each class's likelihood at the voxel's height and facing
+  // (up·normal), fitted to the class's examples whenever the forest changes (GeometryPrior).
+  bool geometry_prior = true;
+  semantics::GeometryPriorOptions geometry;
   // Trilinear colour lookups for VOP patches (false: the nearest voxel's colour, ~4× cheaper).
   bool trilinear_colour = false;
   // Training examples kept per class (a new one replaces a random one when full).
@@ -118,6 +125,10 @@ class SemanticMapper {
   SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& options);
   std::vector<float> Features(const std::vector<map::SurfaceVoxel>& voxels,
                               const std::vector<size_t>& which) const;
+  // up·normal of a VOP's normal (its 3 floats).
+  float Facing(const float* normal) const;
+  // geometry_ from the store's examples.
+  void FitGeometry(int num_classes);
 
   struct CachedPosterior {
     uint64_t model_generation = 0;
@@ -137,6 +148,8 @@ class SemanticMapper {
   // that re-predict it.
   std::unordered_map<semantics::VoxelKey, CachedPosterior, semantics::VoxelKeyHash> posteriors_;
   std::shared_ptr<const semantics::ForestModel> last_model_;
+  semantics::GeometryPrior geometry_;  // fitted to the examples when the model changes
+  std::array<int, 2> geometry_dims_;    // where a VOP's normal and its height are
   uint64_t model_generation_ = 0;
   size_t rotation_ = 0;  // where the round of re-predicting fresh voxels continues
   uint64_t updates_ = 0;  // Update() calls that predicted (the phase of the CRF subset)

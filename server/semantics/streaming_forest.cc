@@ -598,6 +598,17 @@ size_t ExampleStore::Sample(size_t count, std::mt19937_64* rng, std::vector<floa
   return count;
 }
 
+void ExampleStore::Columns(std::span<const int> dims, std::vector<float>* values,
+                           std::vector<ClassId>* labels) const {
+  std::lock_guard lock(mutex_);
+  for (size_t c = 0; c < classes_.size(); ++c) {
+    for (const Entry& e : classes_[c]) {
+      for (const int d : dims) values->push_back(e.features[d]);
+      labels->push_back(static_cast<ClassId>(c));
+    }
+  }
+}
+
 size_t ExampleStore::size() const {
   std::lock_guard lock(mutex_);
   return where_.size();

@@ -20,6 +20,7 @@
 #include <memory>
 #include <mutex>
 #include <random>
+#include <span>
 #include <string>
 #include <thread>
 #include <unordered_map>
@@ -214,6 +215,10 @@ class ExampleStore {
   // `features` (row-major) and `labels`; returns how many were drawn (0 when empty).
   size_t Sample(size_t count, std::mt19937_64* rng, std::vector<float>* features,
                 std::vector<ClassId>* labels) const;
+  // For every example, features[dims[0]], features[dims[1]], ... appended to `values` (row-major)
+  // and its class to `labels`.
+  void Columns(std::span<const int> dims, std::vector<float>* values,
+               std::vector<ClassId>* labels) const;
   size_t size() const;
   size_t size_of_class(ClassId label) const;
   int feature_dim() const { return feature_dim_; }

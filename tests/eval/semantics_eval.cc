@@ -90,6 +90,7 @@ struct GtFrame {
   PinholeCamera camera;
   Eigen::Isometry3d T_W_C;
   cv::Mat depth_m, class_id;
+  cv::Mat surface_id;  // 16-bit primitive index + 1 (0: none), for per-instance figures
 };
 
 // Frame i of the walk, rendered once: the RGB-D frame to fuse and the ground truth.
@@ -394,7 +395,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       }
     }
     if (test_frames % kGtEvery == 0) {
-      gt_frames.push_back({cam, frame.rgbd.T_W_C, frame.truth.depth_m, frame.truth.class_id});
+      gt_frames.push_back({cam, frame.rgbd.T_W_C, frame.truth.depth_m, frame.truth.class_id,
+                           frame.truth.surface_id});
     }
     ++test_frames;
   }
@@ -405,6 +407,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       map.SurfaceVoxels(std::numeric_limits<size_t>::max());
   std::vector<semantics::VoxelKey> keys;
   std::vector<int> gt_class;
+  std::vector<Eigen::Vector3f> gt_centres;
   std::vector<float> gt_min_z;
   for (const map::SurfaceVoxel& voxel : voxels) {
     std::array<int, 16> votes{};
@@ -424,6 +427,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     const int best = static_cast<int>(std::max_element(votes.begin(), votes.end()) - votes.begin());
     if (votes[best] == 0) continue;
     keys.push_back(voxel.key);
+    gt_centres.push_back(voxel.centre_W);
     gt_class.push_back(best);
     gt_min_z.push_back(min_z);
   }
@@ -449,6 +453,58 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       row.append("=").append(std::to_string(confusion[c][l]));
     }
     Progress("semantics: 3D truth %s:%s\n", kClasses[c].name, row.c_str());
+  }
+  // Bins by object: a bin's colour decides much of how the forest sees it, and the few painted
+  // bins are all it has seen. Each bin test voxel goes to the bin object most test frames show
+  // at its projection.
+  {
+    const int bin = EvalIndex(sim::kBin);
+    std::map<int, std::array<uint64_t, 16>> by_object;  // object id → voxels per label class id
+    for (size_t k = 0; k < keys.size(); ++k) {
+      if (EvalIndex(static_cast<uint8_t>(gt_class[k])) != bin ||
+          labels[k].provenance == semantics::Provenance::kUser) {
+        continue;
+      }
+      std::map<int, int> votes;
+      const Eigen::Vector3d centre_W = gt_centres[k].cast<double>();
+      for (const GtFrame& f : gt_frames) {
+        const Eigen::Vector3d p_C = f.T_W_C.inverse() * centre_W;
+        if (p_C.z() < 0.1 || p_C.z() > map.options().max_depth_m) continue;
+        const Eigen::Vector2d px = f.camera.Project(p_C);
+        const int u = static_cast<int>(std::lround(px.x()));
+        const int v = static_cast<int>(std::lround(px.y()));
+        if (u < 0 || v < 0 || u >= f.camera.width || v >= f.camera.height) continue;
+        if (std::abs(f.depth_m.at<float>(v, u) - p_C.z()) > 0.06) continue;
+        if (f.class_id.at<uint8_t>(v, u) != sim::kBin) continue;
+        const int surface = f.surface_id.at<uint16_t>(v, u);
+        if (surface > 0) ++votes[world.primitives()[surface - 1].object_id];
+      }
+      const auto most = std::max_element(votes.begin(), votes.end(), [](const auto& a, const auto& b) {
+        return a.second < b.second;
+      });
+      ++by_object[most == votes.end() ? -1 : most->first][std::min<int>(labels[k].class_id, 15)];
+    }
+    for (const auto& [object, row] : by_object) {
+      cv::Vec3b bgr(0, 0, 0);
+      for (const sim::Primitive& p : world.primitives()) {
+        if (object > 0 && p.object_id == object) {
+          bgr = world.materials()[p.material].base_bgr;
+          break;
+        }
+      }
+      const bool was_painted =
+          std::find(painted[bin].begin(), painted[bin].end(), object) != painted[bin].end();
+      char line[512];
+      int used = std::snprintf(line, sizeof(line), "semantics: bin object %d (BGR %d %d %d, %s):",
+                               object, bgr[0], bgr[1], bgr[2], was_painted ? "painted" : "unpainted");
+      for (size_t l = 0; l < row.size() && used > 0 && used < static_cast<int>(sizeof(line)); ++l) {
+        if (row[l] == 0) continue;
+        const auto* info = l == 0 ? nullptr : semantic.classes().Get(static_cast<semantics::ClassId>(l));
+        used += std::snprintf(line + used, sizeof(line) - used, " %s=%lu",
+                              l == 0 ? "none" : info ? info->name.c_str() : "?", row[l]);
+      }
+      Progress("%s\n", line);
+    }
   }
   // Unlabelled voxels next to a labelled one: surfaces that moved by a voxel after their last
   // update (fusion shifts the zero crossing), rather than surfaces no update saw.

@@ -1,0 +1,169 @@
+#include "server/semantics/geometry_prior.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace paintbrush::semantics {
+namespace {
+
+// A normalised 1D Gaussian kernel of radius ⌈3σ⌉ (σ in bins; σ ≤ 0: the identity).
+std::vector<float> Kernel(float sigma) {
+  if (!(sigma > 0)) return {1.0f};
+  const int radius = static_cast<int>(std::ceil(3 * sigma));
+  std::vector<float> k(2 * radius + 1);
+  float sum = 0;
+  for (int i = -radius; i <= radius; ++i) {
+    sum += k[i + radius] = std::exp(-0.5f * static_cast<float>(i * i) / (sigma * sigma));
+  }
+  for (float& v : k) v /= sum;
+  return k;
+}
+
+// Convolves rows × cols `grid` with `kernel` along one axis (clamped at the ends, so that no mass
+// leaves the grid).
+void Smooth(std::vector<float>* grid, int rows, int cols, const std::vector<float>& kernel,
+            bool along_rows) {
+  const int radius = static_cast<int>(kernel.size() / 2);
+  std::vector<float> out(grid->size(), 0.0f);
+  for (int r = 0; r < rows; ++r) {
+    for (int c = 0; c < cols; ++c) {
+      const float v = (*grid)[static_cast<size_t>(r) * cols + c];
+      if (v == 0) continue;
+      for (int i = -radius; i <= radius; ++i) {
+        const int rr = along_rows ? std::clamp(r + i, 0, rows - 1) : r;
+        const int cc = along_rows ? c : std::clamp(c + i, 0, cols - 1);
+        out[static_cast<size_t>(rr) * cols + cc] += v * kernel[i + radius];
+      }
+    }
+  }
+  *grid = std::move(out);
+}
+
+Status OutOfRange(const char* field, const char* range) {
+  return {StatusCode::kInvalidArgument,
+          std::string("GeometryPriorOptions.") + field + " must be " + range};
+}
+
+}  // namespace
+
+Status Validate(const GeometryPriorOptions& o) {
+  if (!(o.height_bin_m > 0)) return OutOfRange("height_bin_m", "> 0");
+  if (!(o.max_height_m > o.min_height_m)) return OutOfRange("max_height_m", "> min_height_m");
+  if ((o.max_height_m - o.min_height_m) / o.height_bin_m > 10000) {
+    return OutOfRange("height_bin_m", "at least 1/10000 of the height range");
+  }
+  if (o.facing_bins < 1 || o.facing_bins > 1000) return OutOfRange("facing_bins", "in [1, 1000]");
+  if (!(o.level_facing >= 0 && o.level_facing <= 1)) return OutOfRange("level_facing", "in [0, 1]");
+  if (!(o.height_sigma_m >= 0)) return OutOfRange("height_sigma_m", "≥ 0");
+  if (!(o.upright_height_sigma_m >= 0)) return OutOfRange("upright_height_sigma_m", "≥ 0");
+  if (!(o.facing_sigma_bins >= 0)) return OutOfRange("facing_sigma_bins", "≥ 0");
+  if (!(o.floor_share > 0 && o.floor_share <= 1)) return OutOfRange("floor_share", "in (0, 1]");
+  if (!(o.pool_share >= 0 && o.pool_share <= 1)) return OutOfRange("pool_share", "in [0, 1]");
+  if (!(o.exponent >= 0 && o.exponent <= 4)) return OutOfRange("exponent", "in [0, 4]");
+  if (o.min_examples < 1) return OutOfRange("min_examples", "≥ 1");
+  return Status::Ok();
+}
+
+int GeometryPrior::height_bins() const {
+  return std::max(1, static_cast<int>(std::ceil((options_.max_height_m - options_.min_height_m) /
+                                                options_.height_bin_m)));
+}
+
+int GeometryPrior::HeightBin(float height) const {
+  if (!std::isfinite(height)) return 0;
+  const int bin = static_cast<int>(std::floor((height - options_.min_height_m) / options_.height_bin_m));
+  return std::clamp(bin, 0, height_bins() - 1);
+}
+
+size_t GeometryPrior::Cell(float height, float facing) const {
+  return static_cast<size_t>(HeightBin(height)) * options_.facing_bins + FacingBin(facing);
+}
+
+int GeometryPrior::FacingBin(float facing) const {
+  if (!std::isfinite(facing)) return 0;
+  const int bin = static_cast<int>(std::floor(0.5f * (facing + 1.0f) * options_.facing_bins));
+  return std::clamp(bin, 0, options_.facing_bins - 1);
+}
+
+void GeometryPrior::Normalise(std::vector<float>* grid, int rows, int cols) const {
+  // Along height: the level kernel in level facing columns, the upright one elsewhere.
+  std::vector<float> upright = *grid;
+  Smooth(grid, rows, cols, Kernel(options_.height_sigma_m / options_.height_bin_m), true);
+  Smooth(&upright, rows, cols, Kernel(options_.upright_height_sigma_m / options_.height_bin_m), true);
+  for (int c = 0; c < cols; ++c) {
+    const float centre = (static_cast<float>(c) + 0.5f) / static_cast<float>(cols) * 2.0f - 1.0f;
+    if (std::abs(centre) >= options_.level_facing) continue;
+    for (int r = 0; r < rows; ++r) {
+      (*grid)[static_cast<size_t>(r) * cols + c] = upright[static_cast<size_t>(r) * cols + c];
+    }
+  }
+  Smooth(grid, rows, cols, Kernel(options_.facing_sigma_bins), /*along_rows=*/false);
+  float total = 0;
+  for (float v : *grid) total += v;
+  for (float& v : *grid) v /= total;
+}
+
+void GeometryPrior::Fit(std::span<const float> heights, std::span<const float> facings,
+                        std::span<const uint16_t> labels, int num_classes) {
+  num_classes_ = std::max(0, num_classes);
+  likelihood_.assign(num_classes_, {});
+  const int rows = height_bins(), cols = options_.facing_bins;
+  const size_t cells = static_cast<size_t>(rows) * cols;
+  std::vector<std::vector<float>> counts(num_classes_);
+  std::vector<int> examples(num_classes_, 0);
+  const size_t n = std::min({heights.size(), facings.size(), labels.size()});
+  for (size_t i = 0; i < n; ++i) {
+    const int c = labels[i];
+    if (c <= 0 || c >= num_classes_) continue;
+    if (counts[c].empty()) counts[c].assign(cells, 0.0f);
+    counts[c][Cell(heights[i], facings[i])] += 1;
+    ++examples[c];
+  }
+  // Each class's smoothed distribution over the cells, and their mean (classes weigh the same).
+  std::vector<float> pool(cells, 0.0f);
+  int fitted = 0;
+  for (int c = 1; c < num_classes_; ++c) {
+    if (examples[c] < options_.min_examples) continue;
+    Normalise(&counts[c], rows, cols);
+    for (size_t i = 0; i < cells; ++i) pool[i] += counts[c][i];
+    ++fitted;
+  }
+  if (fitted == 0) return;
+  for (float& v : pool) v /= static_cast<float>(fitted);
+  // Shrunk toward the pool (where a class was never painted but others were, its likelihood is
+  // the pool's share, not nothing), floored, relative to uniform (a class spread evenly over all
+  // cells has likelihood 1 everywhere), tempered.
+  const float floor = options_.floor_share / static_cast<float>(cells);
+  const float pool_share = options_.pool_share;
+  for (int c = 1; c < num_classes_; ++c) {
+    if (examples[c] < options_.min_examples) continue;
+    std::vector<float>& grid = counts[c];
+    for (size_t i = 0; i < cells; ++i) {
+      const float shrunk = (1 - pool_share) * grid[i] + pool_share * pool[i];
+      const float v = (1 - options_.floor_share) * shrunk + floor;
+      grid[i] = std::pow(v * static_cast<float>(cells), options_.exponent);
+    }
+    likelihood_[c] = std::move(grid);
+  }
+}
+
+float GeometryPrior::Likelihood(uint16_t label, float height, float facing) const {
+  if (label >= likelihood_.size() || likelihood_[label].empty()) return 1.0f;
+  return likelihood_[label][Cell(height, facing)];
+}
+
+void GeometryPrior::Apply(float height, float facing, std::span<float> posterior) const {
+  if (likelihood_.empty()) return;
+  const size_t cell = Cell(height, facing);
+  float sum = 0;
+  thread_local std::vector<float> product;
+  product.assign(posterior.begin(), posterior.end());
+  for (size_t c = 0; c < product.size(); ++c) {
+    if (c < likelihood_.size() && !likelihood_[c].empty()) product[c] *= likelihood_[c][cell];
+    sum += product[c];
+  }
+  if (!(sum > 0) || !std::isfinite(sum)) return;
+  for (size_t c = 0; c < product.size(); ++c) posterior[c] = product[c] / sum;
+}
+
+}  // namespace paintbrush::semantics
