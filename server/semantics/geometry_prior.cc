@@ -54,11 +54,17 @@ Status Validate(const GeometryPriorOptions& o) {
   }
   if (o.facing_bins < 1 || o.facing_bins > 1000) return OutOfRange("facing_bins", "in [1, 1000]");
   if (!(o.level_facing >= 0 && o.level_facing <= 1)) return OutOfRange("level_facing", "in [0, 1]");
-  if (!(o.height_sigma_m >= 0)) return OutOfRange("height_sigma_m", "≥ 0");
-  if (!(o.upright_height_sigma_m >= 0)) return OutOfRange("upright_height_sigma_m", "≥ 0");
-  if (!(o.facing_sigma_bins >= 0)) return OutOfRange("facing_sigma_bins", "≥ 0");
+  const float range = o.max_height_m - o.min_height_m;
+  if (!(o.height_sigma_m >= 0 && o.height_sigma_m <= range)) {
+    return OutOfRange("height_sigma_m", "in [0, max_height_m - min_height_m]");
+  }
+  if (!(o.upright_height_sigma_m >= 0 && o.upright_height_sigma_m <= range)) {
+    return OutOfRange("upright_height_sigma_m", "in [0, max_height_m - min_height_m]");
+  }
+  if (!(o.facing_sigma_bins >= 0 && o.facing_sigma_bins <= o.facing_bins)) {
+    return OutOfRange("facing_sigma_bins", "in [0, facing_bins]");
+  }
   if (!(o.floor_share > 0 && o.floor_share <= 1)) return OutOfRange("floor_share", "in (0, 1]");
-  if (!(o.pool_share >= 0 && o.pool_share <= 1)) return OutOfRange("pool_share", "in [0, 1]");
   if (!(o.exponent >= 0 && o.exponent <= 4)) return OutOfRange("exponent", "in [0, 4]");
   if (o.min_examples < 1) return OutOfRange("min_examples", "≥ 1");
   return Status::Ok();
@@ -119,29 +125,16 @@ void GeometryPrior::Fit(std::span<const float> heights, std::span<const float> f
     counts[c][Cell(heights[i], facings[i])] += 1;
     ++examples[c];
   }
-  // Each class's smoothed distribution over the cells, and their mean (classes weigh the same).
-  std::vector<float> pool(cells, 0.0f);
-  int fitted = 0;
-  for (int c = 1; c < num_classes_; ++c) {
-    if (examples[c] < options_.min_examples) continue;
-    Normalise(&counts[c], rows, cols);
-    for (size_t i = 0; i < cells; ++i) pool[i] += counts[c][i];
-    ++fitted;
-  }
-  if (fitted == 0) return;
-  for (float& v : pool) v /= static_cast<float>(fitted);
-  // Shrunk toward the pool (where a class was never painted but others were, its likelihood is
-  // the pool's share, not nothing), floored, relative to uniform (a class spread evenly over all
-  // cells has likelihood 1 everywhere), tempered.
+  // Each class's smoothed distribution over the cells, floored, relative to uniform (a class
+  // spread evenly over all cells has likelihood 1 everywhere), tempered.
   const float floor = options_.floor_share / static_cast<float>(cells);
-  const float pool_share = options_.pool_share;
   for (int c = 1; c < num_classes_; ++c) {
     if (examples[c] < options_.min_examples) continue;
     std::vector<float>& grid = counts[c];
-    for (size_t i = 0; i < cells; ++i) {
-      const float shrunk = (1 - pool_share) * grid[i] + pool_share * pool[i];
-      const float v = (1 - options_.floor_share) * shrunk + floor;
-      grid[i] = std::pow(v * static_cast<float>(cells), options_.exponent);
+    Normalise(&grid, rows, cols);
+    for (float& v : grid) {
+      v = std::pow(((1 - options_.floor_share) * v + floor) * static_cast<float>(cells),
+                   options_.exponent);
     }
     likelihood_[c] = std::move(grid);
   }

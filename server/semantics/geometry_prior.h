@@ -36,9 +36,6 @@ struct GeometryPriorOptions {
   float height_sigma_m = 0.1f;
   float upright_height_sigma_m = 1.0f;
   float facing_sigma_bins = 1.0f;
-  // Share of each class's likelihood taken from the mean of all classes' (shrinkage: where only
-  // other classes were painted, this class is unlikely but not impossible).
-  float pool_share = 0.0f;
   // Share of each class's likelihood spread uniformly over all cells (the floor).
   float floor_share = 0.2f;
   // The likelihood enters raised to this power (1: as fitted; smaller: gentler).
