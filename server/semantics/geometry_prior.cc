@@ -94,8 +94,10 @@ int GeometryPrior::FacingBin(float facing) const {
 void GeometryPrior::Normalise(std::vector<float>* grid, int rows, int cols) const {
   // Along height: the level kernel in level facing columns, the upright one elsewhere.
   std::vector<float> upright = *grid;
-  Smooth(grid, rows, cols, Kernel(options_.height_sigma_m / options_.height_bin_m), true);
-  Smooth(&upright, rows, cols, Kernel(options_.upright_height_sigma_m / options_.height_bin_m), true);
+  Smooth(grid, rows, cols, Kernel(options_.height_sigma_m / options_.height_bin_m),
+         /*along_rows=*/true);
+  Smooth(&upright, rows, cols, Kernel(options_.upright_height_sigma_m / options_.height_bin_m),
+         /*along_rows=*/true);
   for (int c = 0; c < cols; ++c) {
     const float centre = (static_cast<float>(c) + 0.5f) / static_cast<float>(cols) * 2.0f - 1.0f;
     if (std::abs(centre) >= options_.level_facing) continue;
