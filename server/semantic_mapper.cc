@@ -55,8 +55,6 @@ SemanticMapper::SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& o
       trainer_(std::make_unique<semantics::BackgroundTrainer>(options.forest, store_.get(),
                                                               options.trainer)),
       crf_(options.crf) {
-  const int colours = 3 * options.vop.patch_size * options.vop.patch_size;
-  geometry_dims_ = {colours, colours + 3};
   trainer_->SetTraining(semantics::LearnsIn(mode_));
 }
 
@@ -67,8 +65,12 @@ float SemanticMapper::Facing(const float* normal) const {
 }
 
 void SemanticMapper::FitGeometry(int num_classes) {
-  const int n = geometry_dims_[0];
-  const std::array<int, 4> dims = {n, n + 1, n + 2, geometry_dims_[1]};
+  // The examples are all it depends on: unchanged examples give the same fit.
+  const uint64_t version = store_->version();
+  if (version == geometry_version_ && num_classes == geometry_.num_classes()) return;
+  geometry_version_ = version;
+  const int n = NormalDim();
+  const std::array<int, 4> dims = {n, n + 1, n + 2, n + 3};  // normal, height
   std::vector<float> values;
   std::vector<ClassId> labels;
   store_->Columns(dims, &values, &labels);
@@ -222,7 +224,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
       const size_t dim = static_cast<size_t>(feature_dim_);
       for (size_t n = 0; n < predict.size(); ++n) {
         const float* f = &features[n * dim];
-        geometry_.Apply(f[geometry_dims_[1]], Facing(f + geometry_dims_[0]),
+        geometry_.Apply(f[NormalDim() + 3], Facing(f + NormalDim()),
                         std::span(posteriors).subspan(n * model_classes, model_classes));
       }
     }

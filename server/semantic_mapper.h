@@ -125,9 +125,11 @@ class SemanticMapper {
   SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& options);
   std::vector<float> Features(const std::vector<map::SurfaceVoxel>& voxels,
                               const std::vector<size_t>& which) const;
+  // Where a VOP's normal is: its last 4 floats are the normal and the height (VopFeatureSize).
+  int NormalDim() const { return feature_dim_ - 4; }
   // up·normal of a VOP's normal (its 3 floats).
   float Facing(const float* normal) const;
-  // geometry_ from the store's examples.
+  // geometry_ from the store's examples, unless it was fitted to these already.
   void FitGeometry(int num_classes);
 
   struct CachedPosterior {
@@ -149,7 +151,7 @@ class SemanticMapper {
   std::unordered_map<semantics::VoxelKey, CachedPosterior, semantics::VoxelKeyHash> posteriors_;
   std::shared_ptr<const semantics::ForestModel> last_model_;
   semantics::GeometryPrior geometry_;  // fitted to the examples when the model changes
-  std::array<int, 2> geometry_dims_;    // where a VOP's normal and its height are
+  uint64_t geometry_version_ = ~uint64_t{0};  // the store's version geometry_ was fitted to
   uint64_t model_generation_ = 0;
   size_t rotation_ = 0;  // where the round of re-predicting fresh voxels continues
   uint64_t updates_ = 0;  // Update() calls that predicted (the phase of the CRF subset)

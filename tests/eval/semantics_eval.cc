@@ -407,10 +407,12 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       map.SurfaceVoxels(std::numeric_limits<size_t>::max());
   std::vector<semantics::VoxelKey> keys;
   std::vector<int> gt_class;
-  std::vector<Eigen::Vector3f> gt_centres;
+  std::vector<int> gt_bin_object;  // the bin object most frames show there (bins only, else -1)
   std::vector<float> gt_min_z;
+  std::map<int, int> bin_object_votes;
   for (const map::SurfaceVoxel& voxel : voxels) {
     std::array<int, 16> votes{};
+    bin_object_votes.clear();
     float min_z = 1e9f;
     for (const GtFrame& f : gt_frames) {
       const Eigen::Vector3d p_C = f.T_W_C.inverse() * voxel.centre_W.cast<double>();
@@ -422,12 +424,19 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       if (std::abs(f.depth_m.at<float>(v, u) - p_C.z()) > 0.06) continue;
       const uint8_t id = f.class_id.at<uint8_t>(v, u);
       if (id < votes.size()) ++votes[id];
+      if (id == sim::kBin) {
+        const int surface = f.surface_id.at<uint16_t>(v, u);
+        if (surface > 0) ++bin_object_votes[world.primitives()[surface - 1].object_id];
+      }
       min_z = std::min(min_z, static_cast<float>(p_C.z()));
     }
     const int best = static_cast<int>(std::max_element(votes.begin(), votes.end()) - votes.begin());
     if (votes[best] == 0) continue;
     keys.push_back(voxel.key);
-    gt_centres.push_back(voxel.centre_W);
+    const auto most = std::max_element(
+        bin_object_votes.begin(), bin_object_votes.end(),
+        [](const auto& a, const auto& b) { return a.second < b.second; });
+    gt_bin_object.push_back(best == sim::kBin && most != bin_object_votes.end() ? most->first : -1);
     gt_class.push_back(best);
     gt_min_z.push_back(min_z);
   }
@@ -461,28 +470,10 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     const int bin = EvalIndex(sim::kBin);
     std::map<int, std::array<uint64_t, 16>> by_object;  // object id → voxels per label class id
     for (size_t k = 0; k < keys.size(); ++k) {
-      if (EvalIndex(static_cast<uint8_t>(gt_class[k])) != bin ||
-          labels[k].provenance == semantics::Provenance::kUser) {
+      if (gt_class[k] != sim::kBin || labels[k].provenance == semantics::Provenance::kUser) {
         continue;
       }
-      std::map<int, int> votes;
-      const Eigen::Vector3d centre_W = gt_centres[k].cast<double>();
-      for (const GtFrame& f : gt_frames) {
-        const Eigen::Vector3d p_C = f.T_W_C.inverse() * centre_W;
-        if (p_C.z() < 0.1 || p_C.z() > map.options().max_depth_m) continue;
-        const Eigen::Vector2d px = f.camera.Project(p_C);
-        const int u = static_cast<int>(std::lround(px.x()));
-        const int v = static_cast<int>(std::lround(px.y()));
-        if (u < 0 || v < 0 || u >= f.camera.width || v >= f.camera.height) continue;
-        if (std::abs(f.depth_m.at<float>(v, u) - p_C.z()) > 0.06) continue;
-        if (f.class_id.at<uint8_t>(v, u) != sim::kBin) continue;
-        const int surface = f.surface_id.at<uint16_t>(v, u);
-        if (surface > 0) ++votes[world.primitives()[surface - 1].object_id];
-      }
-      const auto most = std::max_element(votes.begin(), votes.end(), [](const auto& a, const auto& b) {
-        return a.second < b.second;
-      });
-      ++by_object[most == votes.end() ? -1 : most->first][std::min<int>(labels[k].class_id, 15)];
+      ++by_object[gt_bin_object[k]][std::min<int>(labels[k].class_id, 15)];
     }
     for (const auto& [object, row] : by_object) {
       cv::Vec3b bgr(0, 0, 0);
