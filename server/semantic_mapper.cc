@@ -70,17 +70,18 @@ void SemanticMapper::FitGeometry(int num_classes) {
   if (version == geometry_version_ && num_classes == geometry_.num_classes()) return;
   geometry_version_ = version;
   const int n = NormalDim();
-  const std::array<int, 4> dims = {n, n + 1, n + 2, n + 3};  // normal, height
+  const std::array<int, 5> dims = {n, n + 1, n + 2, n + 3, n + 4};  // normal, height, top
   std::vector<float> values;
   std::vector<ClassId> labels;
   store_->Columns(dims, &values, &labels);
-  std::vector<float> heights(labels.size()), facings(labels.size());
+  std::vector<float> heights(labels.size()), facings(labels.size()), tops(labels.size());
   for (size_t i = 0; i < labels.size(); ++i) {
-    facings[i] = Facing(&values[4 * i]);
-    heights[i] = values[4 * i + 3];
+    facings[i] = Facing(&values[dims.size() * i]);
+    heights[i] = values[dims.size() * i + 3];
+    tops[i] = values[dims.size() * i + 4];
   }
   geometry_ = semantics::GeometryPrior(options_.geometry);
-  geometry_.Fit(heights, facings, labels, num_classes);
+  geometry_.Fit(heights, facings, tops, labels, num_classes);
 }
 
 void SemanticMapper::SetMode(SemanticMode mode) {
@@ -224,7 +225,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
       const size_t dim = static_cast<size_t>(feature_dim_);
       for (size_t n = 0; n < predict.size(); ++n) {
         const float* f = &features[n * dim];
-        geometry_.Apply(f[NormalDim() + 3], Facing(f + NormalDim()),
+        geometry_.Apply(f[NormalDim() + 3], Facing(f + NormalDim()), f[NormalDim() + 4],
                         std::span(posteriors).subspan(n * model_classes, model_classes));
       }
     }

@@ -125,8 +125,9 @@ class SemanticMapper {
   SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& options);
   std::vector<float> Features(const std::vector<map::SurfaceVoxel>& voxels,
                               const std::vector<size_t>& which) const;
-  // Where a VOP's normal is: its last 4 floats are the normal and the height (VopFeatureSize).
-  int NormalDim() const { return feature_dim_ - 4; }
+  // Where a VOP's normal is: its last 5 floats are the normal, the height and the column top
+  // (VopFeatureSize).
+  int NormalDim() const { return feature_dim_ - 5; }
   // up·normal of a VOP's normal (its 3 floats).
   float Facing(const float* normal) const;
   // geometry_ from the store's examples, unless it was fitted to these already.

@@ -39,6 +39,13 @@ void Smooth(std::vector<float>* grid, int rows, int cols, const std::vector<floa
   *grid = std::move(out);
 }
 
+// A normalised distribution over `cells` cells to likelihoods relative to uniform (a class spread
+// evenly has likelihood 1 everywhere), floored and tempered.
+void ToLikelihood(std::vector<float>* grid, float floor_share, float exponent) {
+  const float cells = static_cast<float>(grid->size());
+  for (float& v : *grid) v = std::pow(((1 - floor_share) * v + floor_share / cells) * cells, exponent);
+}
+
 Status OutOfRange(const char* field, const char* range) {
   return {StatusCode::kInvalidArgument,
           std::string("GeometryPriorOptions.") + field + " must be " + range};
@@ -66,13 +73,36 @@ Status Validate(const GeometryPriorOptions& o) {
   }
   if (!(o.floor_share > 0 && o.floor_share <= 1)) return OutOfRange("floor_share", "in (0, 1]");
   if (!(o.exponent >= 0 && o.exponent <= 4)) return OutOfRange("exponent", "in [0, 4]");
+  if (!(o.posterior_floor_share >= 0 && o.posterior_floor_share <= 1)) {
+    return OutOfRange("posterior_floor_share", "in [0, 1]");
+  }
   if (o.min_examples < 1) return OutOfRange("min_examples", "≥ 1");
+  if (!(o.top_bin_m > 0)) return OutOfRange("top_bin_m", "> 0");
+  if (!std::isfinite(o.top_min_height_m)) return OutOfRange("top_min_height_m", "finite");
+  if (!(o.max_top_m > o.min_height_m)) return OutOfRange("max_top_m", "> min_height_m");
+  if ((o.max_top_m - o.min_height_m) / o.top_bin_m > 10000) {
+    return OutOfRange("top_bin_m", "at least 1/10000 of the top range");
+  }
+  if (!(o.top_sigma_m >= 0 && o.top_sigma_m <= o.max_top_m - o.min_height_m)) {
+    return OutOfRange("top_sigma_m", "in [0, max_top_m - min_height_m]");
+  }
   return Status::Ok();
 }
 
 int GeometryPrior::height_bins() const {
   return std::max(1, static_cast<int>(std::ceil((options_.max_height_m - options_.min_height_m) /
                                                 options_.height_bin_m)));
+}
+
+int GeometryPrior::top_bins() const {
+  return std::max(
+      1, static_cast<int>(std::ceil((options_.max_top_m - options_.min_height_m) / options_.top_bin_m)));
+}
+
+int GeometryPrior::TopBin(float top) const {
+  if (!std::isfinite(top)) return 0;
+  const int bin = static_cast<int>(std::floor((top - options_.min_height_m) / options_.top_bin_m));
+  return std::clamp(bin, 0, top_bins() - 1);
 }
 
 int GeometryPrior::HeightBin(float height) const {
@@ -112,13 +142,16 @@ void GeometryPrior::Normalise(std::vector<float>* grid, int rows, int cols) cons
 }
 
 void GeometryPrior::Fit(std::span<const float> heights, std::span<const float> facings,
-                        std::span<const uint16_t> labels, int num_classes) {
+                        std::span<const float> tops, std::span<const uint16_t> labels,
+                        int num_classes) {
   num_classes_ = std::max(0, num_classes);
   likelihood_.assign(num_classes_, {});
+  top_likelihood_.assign(num_classes_, {});
   const int rows = height_bins(), cols = options_.facing_bins;
   const size_t cells = static_cast<size_t>(rows) * cols;
-  std::vector<std::vector<float>> counts(num_classes_);
-  std::vector<int> examples(num_classes_, 0);
+  const bool with_tops = options_.use_top && !tops.empty();
+  std::vector<std::vector<float>> counts(num_classes_), top_counts(num_classes_);
+  std::vector<int> examples(num_classes_, 0), upright(num_classes_, 0);
   const size_t n = std::min({heights.size(), facings.size(), labels.size()});
   for (size_t i = 0; i < n; ++i) {
     const int c = labels[i];
@@ -126,19 +159,53 @@ void GeometryPrior::Fit(std::span<const float> heights, std::span<const float> f
     if (counts[c].empty()) counts[c].assign(cells, 0.0f);
     counts[c][Cell(heights[i], facings[i])] += 1;
     ++examples[c];
-  }
-  // Each class's smoothed distribution over the cells, floored, relative to uniform (a class
-  // spread evenly over all cells has likelihood 1 everywhere), tempered.
-  const float floor = options_.floor_share / static_cast<float>(cells);
-  for (int c = 1; c < num_classes_; ++c) {
-    if (examples[c] < options_.min_examples) continue;
-    std::vector<float>& grid = counts[c];
-    Normalise(&grid, rows, cols);
-    for (float& v : grid) {
-      v = std::pow(((1 - options_.floor_share) * v + floor) * static_cast<float>(cells),
-                   options_.exponent);
+    if (with_tops && i < tops.size() && Upright(facings[i]) &&
+        heights[i] >= options_.top_min_height_m) {
+      if (top_counts[c].empty()) top_counts[c].assign(top_bins(), 0.0f);
+      top_counts[c][TopBin(tops[i])] += 1;
+      ++upright[c];
     }
-    likelihood_[c] = std::move(grid);
+  }
+  // Each class's smoothed distribution over the cells, floored, relative to uniform, tempered.
+  for (int c = 1; c < num_classes_; ++c) {
+    if (examples[c] >= options_.min_examples) {
+      Normalise(&counts[c], rows, cols);
+      ToLikelihood(&counts[c], options_.floor_share, options_.exponent);
+      likelihood_[c] = std::move(counts[c]);
+    }
+    if (upright[c] >= options_.min_examples) {
+      std::vector<float>& grid = top_counts[c];
+      Smooth(&grid, top_bins(), 1, Kernel(options_.top_sigma_m / options_.top_bin_m),
+             /*along_rows=*/true);
+      float total = 0;
+      for (float v : grid) total += v;
+      for (float& v : grid) v /= total;
+      ToLikelihood(&grid, options_.floor_share, options_.exponent);
+      top_likelihood_[c] = std::move(grid);
+    }
+  }
+  // A class without a model is where the average class is: the mean of the modelled classes'
+  // likelihoods, not 1 (uniform), which would favour it wherever the modelled classes are
+  // concentrated (the grass at a facade's foot, unmodelled upright, would lose to the facade at
+  // every column top the facade's examples share).
+  FillUnmodelled(&likelihood_);
+  FillUnmodelled(&top_likelihood_);
+}
+
+void GeometryPrior::FillUnmodelled(std::vector<std::vector<float>>* likelihoods) {
+  std::vector<float> mean;
+  int modelled = 0;
+  for (int c = 1; c < num_classes_; ++c) {
+    const std::vector<float>& l = (*likelihoods)[c];
+    if (l.empty()) continue;
+    if (mean.empty()) mean.assign(l.size(), 0.0f);
+    for (size_t i = 0; i < l.size(); ++i) mean[i] += l[i];
+    ++modelled;
+  }
+  if (modelled == 0) return;
+  for (float& v : mean) v /= static_cast<float>(modelled);
+  for (int c = 1; c < num_classes_; ++c) {
+    if ((*likelihoods)[c].empty()) (*likelihoods)[c] = mean;
   }
 }
 
@@ -147,14 +214,31 @@ float GeometryPrior::Likelihood(uint16_t label, float height, float facing) cons
   return likelihood_[label][Cell(height, facing)];
 }
 
-void GeometryPrior::Apply(float height, float facing, std::span<float> posterior) const {
+float GeometryPrior::TopLikelihood(uint16_t label, float top) const {
+  if (label >= top_likelihood_.size() || top_likelihood_[label].empty()) return 1.0f;
+  return top_likelihood_[label][TopBin(top)];
+}
+
+void GeometryPrior::Apply(float height, float facing, float top, std::span<float> posterior) const {
   if (likelihood_.empty()) return;
   const size_t cell = Cell(height, facing);
+  const bool upright = Upright(facing) && height >= options_.top_min_height_m;
+  const int top_bin = TopBin(top);
   float sum = 0;
   thread_local std::vector<float> product;
   product.assign(posterior.begin(), posterior.end());
+  // The floor, over the classes proper (0, "none", is never a class to give mass to).
+  if (product.size() > 1) {
+    const float share = options_.posterior_floor_share;
+    const float even = share / static_cast<float>(product.size() - 1);
+    product[0] *= 1 - share;
+    for (size_t c = 1; c < product.size(); ++c) product[c] = (1 - share) * product[c] + even;
+  }
   for (size_t c = 0; c < product.size(); ++c) {
     if (c < likelihood_.size() && !likelihood_[c].empty()) product[c] *= likelihood_[c][cell];
+    if (upright && c < top_likelihood_.size() && !top_likelihood_[c].empty()) {
+      product[c] *= top_likelihood_[c][top_bin];
+    }
     sum += product[c];
   }
   if (!(sum > 0) || !std::isfinite(sum)) return;

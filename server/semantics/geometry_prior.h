@@ -1,13 +1,17 @@
 // A per-class model of where surfaces of a class are: a smoothed histogram over (height above the
-// ground, how much the surface faces up), fitted to the labelled examples. Colour patches dominate
-// the forest's splits (they are 507 of a VOP's 511 numbers, so a split tests the normal or the
-// height once in ~128 draws), and a forest taught a few instances by colour alone calls a dark bin's
-// side "road". This model is the other expert: the forest's posterior times the geometric
-// likelihood of each class (a product of experts; the two are treated as independent given the
-// class). Smoothed and floored, so that it only overrules the forest where a class's examples
-// never were (a vertical surface a metre up is not road), not where they were merely few.
+// ground, how much the surface faces up), and on upright surfaces a second one over the column top
+// (how high the surface stacked above a point reaches), fitted to the labelled examples. Colour
+// patches dominate the forest's splits (they are 507 of a VOP's 512 numbers, so a split tests a
+// geometric one about once in 100 draws), and a forest taught a few instances by colour alone
+// calls a dark bin's side "road" and an unpainted red bin "building". This model is the other
+// expert: the forest's posterior times the geometric likelihood of each class (a product of
+// experts; the factors are treated as independent given the class). Both experts are floored:
+// the likelihoods, so that geometry only overrules the forest where a class's examples never
+// were (a vertical surface a metre up is not road), not where they were merely few; the forest's
+// posterior, so that a class its pure leaves give 0 can still win where geometry says so.
 #pragma once
 
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <span>
@@ -40,8 +44,28 @@ struct GeometryPriorOptions {
   float floor_share = 0.2f;
   // The likelihood enters raised to this power (1: as fitted; smaller: gentler).
   float exponent = 1.0f;
-  // A class needs this many examples before its likelihood is used (otherwise 1 everywhere).
+  // Share of the forest's posterior spread evenly over the classes before the product. A forest of
+  // pure leaves grown on a few instances gives exactly 0 to every class its examples never reached
+  // there (an unpainted red bin is 7/8 building, 1/8 tree, 0 bin), and no geometric evidence
+  // overturns a 0.
+  float posterior_floor_share = 0.1f;
+  // A class needs this many examples before it has its own likelihood; until then it takes the
+  // mean of the other classes' (1 everywhere if no class has one).
   int min_examples = 8;
+  // A second, independent factor on upright surfaces: a 1D histogram of the column top (the
+  // height reached walking up the surface stacked above a point, VopOptions::column_*), in bins
+  // of top_bin_m over [min_height_m, max_top_m), smoothed by top_sigma_m, floored by floor_share
+  // and fitted to each class's upright examples (min_examples of them, or the mean). The height
+  // of an upright surface mostly records where the helper painted; the top of what it belongs to
+  // does not: a bin's side tops out at a metre whatever its colour, a facade's at the cap.
+  // Only above top_min_height_m: at the ground, where a road or a lawn meets what stands on it,
+  // the voxels of the seam are upright-ish yet ground, and every one would take the column top
+  // of the wall or the bin beside it.
+  bool use_top = true;
+  float top_min_height_m = 0.1f;
+  float top_bin_m = 0.1f;
+  float max_top_m = 4.0f;
+  float top_sigma_m = 0.15f;
 };
 // INVALID_ARGUMENT naming the first field out of range.
 Status Validate(const GeometryPriorOptions& options);
@@ -51,18 +75,23 @@ class GeometryPrior {
   GeometryPrior() = default;  // fitted to nothing: every likelihood is 1
   explicit GeometryPrior(const GeometryPriorOptions& options) : options_(options) {}
 
-  // Fits the model to examples: heights (m above the ground), facings (up·normal, in [-1, 1]) and
-  // class ids (0 = none, skipped), one per example. Replaces any earlier fit.
+  // Fits the model to examples: heights (m above the ground), facings (up·normal, in [-1, 1]),
+  // column tops (m above the ground; empty: no top factor) and class ids (0 = none, skipped), one
+  // per example. Replaces any earlier fit.
   void Fit(std::span<const float> heights, std::span<const float> facings,
-           std::span<const uint16_t> labels, int num_classes);
+           std::span<const float> tops, std::span<const uint16_t> labels, int num_classes);
 
   // Multiplies `posterior` (num_classes() values, or fewer) by each class's likelihood at this
-  // height and facing and renormalises it; unchanged if nothing is fitted or the product is 0.
-  void Apply(float height, float facing, std::span<float> posterior) const;
+  // height, facing and column top, and renormalises it; unchanged if nothing is fitted or the
+  // product is 0.
+  void Apply(float height, float facing, float top, std::span<float> posterior) const;
 
   int num_classes() const { return num_classes_; }
-  // The likelihood of `label` at one cell (1 for a class without a model), for tests.
+  // The likelihood of `label` at one cell (1 if no class has a model), for tests.
   float Likelihood(uint16_t label, float height, float facing) const;
+  // The top factor of `label` at this column top (1 if no class has one), for tests.
+  float TopLikelihood(uint16_t label, float top) const;
+  bool Upright(float facing) const { return std::abs(facing) < options_.level_facing; }
 
  private:
   int HeightBin(float height) const;
@@ -70,6 +99,10 @@ class GeometryPrior {
   // Index into a class's likelihoods: height bin × facing bins + facing bin.
   size_t Cell(float height, float facing) const;
   int height_bins() const;
+  int top_bins() const;
+  int TopBin(float top) const;
+  // Gives each class 1.. without a model the mean of the modelled classes' likelihoods.
+  void FillUnmodelled(std::vector<std::vector<float>>* likelihoods);
   // Counts (rows × cols) smoothed and normalised to sum to 1.
   void Normalise(std::vector<float>* grid, int rows, int cols) const;
 
@@ -77,6 +110,9 @@ class GeometryPrior {
   int num_classes_ = 0;
   // Per class: height_bins × facing_bins likelihoods (empty: no model).
   std::vector<std::vector<float>> likelihood_;
+  // Per class: top_bins top likelihoods on upright surfaces (empty: no factor).
+  // Both: class 0 (none) has none; a class without its own model has the mean of the others'.
+  std::vector<std::vector<float>> top_likelihood_;
 };
 
 }  // namespace paintbrush::semantics

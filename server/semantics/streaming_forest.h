@@ -57,8 +57,8 @@ struct StreamingForestOptions {
   // Weight examples by the inverse frequency of their class (balanced classes).
   bool reweight_classes = true;
   // Of the candidate splits, this share tests one of the last `tail_features` features rather
-  // than a feature drawn from all of them (e.g. the 4 geometric features that end a VOP, which a
-  // uniform draw picks for one candidate in 128, ~2 per split of 256). 0 tail features: every
+  // than a feature drawn from all of them (e.g. the 5 geometric features that end a VOP, which a
+  // uniform draw picks for one candidate in ~100, ~2.5 per split of 256). 0 tail features: every
   // feature equally likely. (On the street eval, 4 tail features at 0.25 made trees split on
   // height and normal early and cost 15 points of tree accuracy, so the mapper leaves this off.)
   int tail_features = 0;

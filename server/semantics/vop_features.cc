@@ -17,6 +17,8 @@
 namespace paintbrush::semantics {
 namespace {
 
+constexpr int kMaxColumnSteps = 1024;
+
 // The sRGB transfer curve sampled at 1024 segments over [0, 1], interpolated linearly: within
 // 1e-6 of the exact curve and far cheaper than pow() (a VOP converts ~340 colours).
 constexpr int kSrgbSegments = 1024;
@@ -260,11 +262,46 @@ Status Validate(const VopOptions& o) {
   if (o.orientation_bins < 4 || o.orientation_bins > 360) {
     return {StatusCode::kInvalidArgument, "VopOptions.orientation_bins must be in [4, 360]"};
   }
+  if (!(o.column_step_m > 0)) {
+    return {StatusCode::kInvalidArgument, "VopOptions.column_step_m must be > 0"};
+  }
+  if (!(o.column_max_gap_m >= 0)) {
+    return {StatusCode::kInvalidArgument, "VopOptions.column_max_gap_m must be >= 0"};
+  }
+  if (!(o.column_max_height_m >= 0 && o.column_max_height_m <= kMaxColumnSteps * o.column_step_m)) {
+    return {StatusCode::kInvalidArgument,
+            "VopOptions.column_max_height_m must be in [0, 1024 column_step_m]"};
+  }
   return Status::Ok();
 }
 
 int VopFeatureSize(const VopOptions& options) {
-  return options.patch_size * options.patch_size * 3 + 4;
+  return options.patch_size * options.patch_size * 3 + 5;
+}
+
+float ColumnTop(const SurfaceColourSource& source, const Eigen::Vector3f& p_W, float height,
+                const VopOptions& options) {
+  if (!(height < options.column_max_height_m)) return height;
+  const int steps = std::min(
+      kMaxColumnSteps,
+      static_cast<int>(std::ceil((options.column_max_height_m - height) / options.column_step_m)));
+  const Eigen::Vector3f step = options.column_step_m * options.up_W.normalized();
+  thread_local std::vector<Eigen::Vector3f> points, rgb;
+  thread_local std::unique_ptr<bool[]> found(new bool[kMaxColumnSteps]);
+  points.resize(steps);
+  rgb.resize(steps);
+  for (int k = 0; k < steps; ++k) points[k] = p_W + static_cast<float>(k + 1) * step;
+  source.ColoursAt(points, rgb.data(), found.get());
+  float top = height, gap = 0;
+  for (int k = 0; k < steps; ++k) {
+    if (found[k]) {
+      top = height + static_cast<float>(k + 1) * options.column_step_m;
+      gap = 0;
+    } else if ((gap += options.column_step_m) > options.column_max_gap_m + 1e-6f) {
+      break;
+    }
+  }
+  return std::min(top, options.column_max_height_m);
 }
 
 void ComputeVop(const SurfaceColourSource& source, const SurfacePoint& point,
@@ -294,7 +331,9 @@ void ComputeVop(const SurfaceColourSource& source, const SurfacePoint& point,
   out[3 * samples + 0] = n.x();
   out[3 * samples + 1] = n.y();
   out[3 * samples + 2] = n.z();
-  out[3 * samples + 3] = point.position_W.dot(options.up_W.normalized()) - options.ground_height_m;
+  const float height = point.position_W.dot(options.up_W.normalized()) - options.ground_height_m;
+  out[3 * samples + 3] = height;
+  out[3 * samples + 4] = ColumnTop(source, point.position_W, height, options);
 }
 
 void ComputeVops(const SurfaceColourSource& source, std::span<const SurfacePoint> points,

@@ -1,7 +1,8 @@
 // Voxel-oriented patch (VOP) features, in the manner of SemanticPaint: for a surface point, a
 // square patch of CIELab colours sampled in the tangent plane, in a frame oriented by the surface
 // normal and the patch's dominant colour-gradient direction (so a texture looks the same whichever
-// way the camera saw it), followed by the normal and the height above the ground. The colours come
+// way the camera saw it), followed by the normal, the height above the ground and the height of
+// the top of the surface stacked above the point (VopOptions::column_*). The colours come
 // through SurfaceColourSource, so the same code runs on the map, on a synthetic scene in tests, or
 // on any other coloured surface. Deterministic: the same surface gives the same bits.
 #pragma once
@@ -73,12 +74,20 @@ struct VopOptions {
   float ground_height_m = 0;
   // Bins of the histogram of gradient directions that picks the dominant direction.
   int orientation_bins = 36;
+  // The column top: walking up from the point along up_W in steps of column_step_m, the highest
+  // height (above the ground) at which there is still observed surface nearby, across gaps of at
+  // most column_max_gap_m, and at most column_max_height_m. What a patch cannot see: whether a
+  // surface is the foot of something tall (a facade, a trunk) or of something knee- or waist-high
+  // (a bin, a kerb), whatever its colour.
+  float column_step_m = 0.08f;
+  float column_max_gap_m = 0.2f;
+  float column_max_height_m = 3.0f;
 };
 // INVALID_ARGUMENT naming the first field out of range.
 Status Validate(const VopOptions& options);
 
 // Floats per descriptor: patch_size² × 3 (L, a, b per sample, row by row) + 3 (normal) + 1
-// (height). 511 for the defaults.
+// (height) + 1 (column top). 512 for the defaults.
 int VopFeatureSize(const VopOptions& options);
 
 struct SurfacePoint {
@@ -90,6 +99,11 @@ struct SurfacePoint {
 // colour (or Lab 0 if the centre has none either).
 void ComputeVop(const SurfaceColourSource& source, const SurfacePoint& point,
                 const VopOptions& options, float* out);
+
+// The column top of a point at `height` above the ground (VopOptions::column_*): its own height
+// if it is at or above column_max_height_m.
+float ColumnTop(const SurfaceColourSource& source, const Eigen::Vector3f& p_W, float height,
+                const VopOptions& options);
 
 // Descriptors of many points, row-major into `out` (points.size() × VopFeatureSize), parallel
 // over points on all cores.

@@ -119,12 +119,12 @@ TEST(VoxelColourSourceTest, ColoursAtGivesWhatColourAtGivesPointByPoint) {
   EXPECT_EQ(red, Eigen::Vector3f(1, 0, 0));
 }
 
-TEST(VopTest, LayoutIsPatchThenNormalThenHeight) {
+TEST(VopTest, LayoutIsPatchThenNormalThenHeightThenColumnTop) {
   VopOptions options;
   options.ground_height_m = 0.5f;
   ASSERT_TRUE(Validate(options).ok());
   const int dim = VopFeatureSize(options);
-  ASSERT_EQ(dim, 13 * 13 * 3 + 4);
+  ASSERT_EQ(dim, 13 * 13 * 3 + 5);
   const Eigen::Vector3f green(0.2f, 0.7f, 0.3f);
   std::vector<float> out(dim);
   const Eigen::Vector3f normal = Eigen::Vector3f(1, 0, 1).normalized();
@@ -139,8 +139,37 @@ TEST(VopTest, LayoutIsPatchThenNormalThenHeight) {
   EXPECT_NEAR(out[508], normal.y(), 1e-6f);
   EXPECT_NEAR(out[509], normal.z(), 1e-6f);
   EXPECT_NEAR(out[510], 2.5f, 1e-6f);
+  EXPECT_NEAR(out[511], 3.0f, 1e-6f);  // surface everywhere above: the column top is the cap
   options.patch_size = 12;
   EXPECT_FALSE(Validate(options).ok());
+  options = {};
+  options.column_step_m = 0;
+  EXPECT_NE(Validate(options).message().find("column_step_m"), std::string::npos);
+}
+
+// The column top walks up the surface above a point: a knee-high box's side tops out at its lid,
+// a wall's at the cap, and a gap wider than column_max_gap_m (a crown above a bin) ends the walk.
+TEST(VopTest, ColumnTopFollowsTheSurfaceAboveAcrossSmallGapsOnly) {
+  constexpr float kVoxel = 0.04f;
+  VoxelColourSource colours(kVoxel);
+  const Eigen::Vector3f grey(0.5f, 0.5f, 0.5f);
+  for (int z = 0; z < 28; ++z) colours.Set({0, 0, z}, grey);    // a bin's side, to 1.12 m
+  for (int z = 0; z < 125; ++z) colours.Set({10, 0, z}, grey);  // a wall, to 5 m
+  for (int z = 0; z < 20; ++z) colours.Set({20, 0, z}, grey);   // to 0.8 m, a 0.12 m hole,
+  for (int z = 23; z < 30; ++z) colours.Set({20, 0, z}, grey);  // on to 1.2 m; 0.6 m clear,
+  for (int z = 45; z < 60; ++z) colours.Set({20, 0, z}, grey);  // a crown from 1.8 m
+  const VopOptions options;
+  const auto top = [&](int x, int z) {
+    const Eigen::Vector3f p = VoxelCentre({x, 0, z}, kVoxel);
+    return ColumnTop(colours, p, p.z(), options);
+  };
+  EXPECT_NEAR(top(0, 2), 1.12f, 0.05f);
+  EXPECT_NEAR(top(0, 25), 1.12f, 0.05f);
+  EXPECT_FLOAT_EQ(top(10, 2), 3.0f);
+  EXPECT_NEAR(top(20, 2), 1.2f, 0.05f);   // across the hole, not across the clear 0.6 m
+  EXPECT_NEAR(top(20, 50), 2.4f, 0.05f);  // the crown's own top
+  EXPECT_NEAR(top(5, 2), VoxelCentre({5, 0, 2}, kVoxel).z(), 1e-6f);  // nothing above
+  EXPECT_FLOAT_EQ(ColumnTop(colours, {0, 0, 3.5f}, 3.5f, options), 3.5f);  // above the cap
 }
 
 TEST(VopTest, DeterministicAndTheBatchMatchesSingleDescriptors) {
