@@ -117,6 +117,7 @@ size_t GeometryPrior::Cell(float height, float facing) const {
 
 int GeometryPrior::FacingBin(float facing) const {
   if (!std::isfinite(facing)) return 0;
+  if (options_.unsigned_facing) facing = std::abs(facing);
   const int bin = static_cast<int>(std::floor(0.5f * (facing + 1.0f) * options_.facing_bins));
   return std::clamp(bin, 0, options_.facing_bins - 1);
 }

@@ -30,6 +30,10 @@ struct GeometryPriorOptions {
   float height_bin_m = 0.05f;
   // Bins of up·normal over [-1, 1].
   int facing_bins = 8;
+  // Bin |up·normal| instead (the bins below 0 stay empty): the sign of a TSDF-gradient normal is
+  // unreliable at the edge of the observed band (grass seen far down an alley comes out facing
+  // down, and the forest called it tree), and height tells a lawn from a crown's underside.
+  bool unsigned_facing = true;
   // Surfaces this level or more (|up·normal|) are level: there height tells ground classes apart
   // finely (road, a kerb-high pavement, a lid a metre up); on upright surfaces it is smoothed far
   // more, since there it mostly tells where the helper happened to paint (a facade painted at eye

@@ -165,6 +165,24 @@ TEST(GeometryPriorTest, HeightCountsFinelyOnLevelSurfacesOnly) {
   EXPECT_GT(prior.Likelihood(2, 2.8f, 0.0f), 0.3f * facade_peak);
 }
 
+// A level surface whose normal came out facing down (the gradient's sign at the edge of the
+// observed band) is binned as facing up, unless unsigned_facing is off.
+TEST(GeometryPriorTest, UnsignedFacingTakesDownFacingGroundForGround) {
+  const Examples e = Street(200);
+  GeometryPrior prior{GeometryPriorOptions{}};
+  prior.Fit(e.heights, e.facings, e.tops, e.labels, 4);
+  EXPECT_FLOAT_EQ(prior.Likelihood(1, 0.01f, -0.99f), prior.Likelihood(1, 0.01f, 0.99f));
+  std::vector<float> p = {0, 0.5f, 0.5f, 0};
+  prior.Apply(0.01f, -0.99f, 0.11f, p);
+  EXPECT_GT(p[1], 0.95f);
+  GeometryPriorOptions options;
+  options.unsigned_facing = false;
+  GeometryPrior signed_prior(options);
+  signed_prior.Fit(e.heights, e.facings, e.tops, e.labels, 4);
+  EXPECT_LT(signed_prior.Likelihood(1, 0.01f, -0.99f),
+            0.01f * signed_prior.Likelihood(1, 0.01f, 0.99f));
+}
+
 TEST(GeometryPriorTest, ValidateNamesTheField) {
   GeometryPriorOptions options;
   options.floor_share = 0;
