@@ -39,6 +39,13 @@ Examples Street(int per_class) {
   return e;
 }
 
+// `posterior` after the prior at (height, facing, top).
+std::vector<float> Applied(const GeometryPrior& prior, std::vector<float> posterior, float height,
+                           float facing, float top) {
+  prior.Apply(height, facing, top, posterior);
+  return posterior;
+}
+
 TEST(GeometryPriorTest, MovesUndecidedPosteriorsToWhereEachClassWas) {
   GeometryPriorOptions options;
   ASSERT_TRUE(Validate(options).ok());
@@ -46,29 +53,19 @@ TEST(GeometryPriorTest, MovesUndecidedPosteriorsToWhereEachClassWas) {
   const Examples e = Street(200);
   prior.Fit(e.heights, e.facings, e.tops, e.labels, 4);
   // Undecided between road and bin: level at the ground is road, upright at 0.6 m is bin or wall.
-  std::vector<float> p = {0, 0.5f, 0.5f, 0};
-  prior.Apply(0.01f, 1.0f, 0.11f, p);
-  EXPECT_GT(p[1], 0.95f);
-  p = {0, 0.5f, 0.5f, 0};
-  prior.Apply(0.6f, 0.0f, 1.1f, p);
-  EXPECT_GT(p[2], 0.95f);
+  EXPECT_GT(Applied(prior, {0, 0.5f, 0.5f, 0}, 0.01f, 1.0f, 0.11f)[1], 0.95f);
+  EXPECT_GT(Applied(prior, {0, 0.5f, 0.5f, 0}, 0.6f, 0.0f, 1.1f)[2], 0.95f);
   // Bin and wall were at the same heights and facings but not the same column tops: an even
   // posterior goes to the bin where the surface tops out at 1.1 m, to the wall where it reaches
   // the cap.
-  p = {0, 0, 0.5f, 0.5f};
-  prior.Apply(0.6f, 0.0f, 1.1f, p);
-  EXPECT_GT(p[2], 0.95f);
-  p = {0, 0, 0.5f, 0.5f};
-  prior.Apply(0.6f, 0.0f, 3.0f, p);
+  EXPECT_GT(Applied(prior, {0, 0, 0.5f, 0.5f}, 0.6f, 0.0f, 1.1f)[2], 0.95f);
+  const std::vector<float> p = Applied(prior, {0, 0, 0.5f, 0.5f}, 0.6f, 0.0f, 3.0f);
   EXPECT_GT(p[3], 0.95f);
-  // Probabilities stay normalised.
-  EXPECT_NEAR(p[0] + p[1] + p[2] + p[3], 1.0f, 1e-5f);
+  EXPECT_NEAR(p[0] + p[1] + p[2] + p[3], 1.0f, 1e-5f);  // still a distribution
   // Without column tops, bin and wall are alike: an even posterior stays about even.
   GeometryPrior no_tops(GeometryPriorOptions{});
   no_tops.Fit(e.heights, e.facings, {}, e.labels, 4);
-  p = {0, 0, 0.5f, 0.5f};
-  no_tops.Apply(0.6f, 0.0f, 1.1f, p);
-  EXPECT_NEAR(p[2], 0.5f, 0.15f);
+  EXPECT_NEAR(Applied(no_tops, {0, 0, 0.5f, 0.5f}, 0.6f, 0.0f, 1.1f)[2], 0.5f, 0.15f);
   EXPECT_FLOAT_EQ(no_tops.TopLikelihood(2, 1.1f), 1.0f);
 }
 
@@ -81,9 +78,7 @@ TEST(GeometryPriorTest, TopCountsOnUprightSurfacesOnly) {
   EXPECT_GT(prior.TopLikelihood(2, 1.1f), 10 * prior.TopLikelihood(2, 3.0f));
   EXPECT_GT(prior.TopLikelihood(3, 3.0f), 10 * prior.TopLikelihood(3, 1.1f));
   // A level surface at a bin's height: the top does not count, so bin and wall stay even.
-  std::vector<float> p = {0, 0, 0.5f, 0.5f};
-  prior.Apply(0.6f, 1.0f, 3.0f, p);
-  EXPECT_NEAR(p[2], 0.5f, 0.05f);
+  EXPECT_NEAR(Applied(prior, {0, 0, 0.5f, 0.5f}, 0.6f, 1.0f, 3.0f)[2], 0.5f, 0.05f);
 }
 
 // The floor on the geometric likelihoods bounds their ratio; the floor on the forest's posterior
@@ -96,27 +91,20 @@ TEST(GeometryPriorTest, FloorsBoundTheExpertsAgainstEachOther) {
   strict.Fit(e.heights, e.facings, e.tops, e.labels, 4);
   // Upright at 0.6 m is far from every road example, yet with no posterior floor a posterior of
   // road alone stays road.
-  std::vector<float> p = {0, 1, 0, 0};
-  strict.Apply(0.6f, 0.0f, 1.1f, p);
-  EXPECT_FLOAT_EQ(p[1], 1.0f);
+  EXPECT_FLOAT_EQ(Applied(strict, {0, 1, 0, 0}, 0.6f, 0.0f, 1.1f)[1], 1.0f);
   // The likelihood floor bounds the ratio: the bin is far likelier there than road, but a forest
   // all but sure of road (1 − 1e-7) keeps road.
   EXPECT_GT(strict.Likelihood(1, 0.6f, 0.0f), 0.0f);
   const float ratio = strict.Likelihood(2, 0.6f, 0.0f) / strict.Likelihood(1, 0.6f, 0.0f);
   EXPECT_GT(ratio, 10.0f);
   EXPECT_LT(ratio, 1e5f);
-  p = {0, 1 - 1e-7f, 1e-7f, 0};
-  strict.Apply(0.6f, 0.0f, 1.1f, p);
-  EXPECT_GT(p[1], 0.5f);
+  EXPECT_GT(Applied(strict, {0, 1 - 1e-7f, 1e-7f, 0}, 0.6f, 0.0f, 1.1f)[1], 0.5f);
   // With the default posterior floor, the same sure "road" on the side of a box that tops out at
   // 1.1 m is a bin; on the ground it stays road.
   GeometryPrior prior{GeometryPriorOptions{}};
   prior.Fit(e.heights, e.facings, e.tops, e.labels, 4);
-  p = {0, 1, 0, 0};
-  prior.Apply(0.6f, 0.0f, 1.1f, p);
-  EXPECT_GT(p[2], 0.5f);
-  p = {0, 1, 0, 0};
-  prior.Apply(0.01f, 1.0f, 0.11f, p);
+  EXPECT_GT(Applied(prior, {0, 1, 0, 0}, 0.6f, 0.0f, 1.1f)[2], 0.5f);
+  const std::vector<float> p = Applied(prior, {0, 1, 0, 0}, 0.01f, 1.0f, 0.11f);
   EXPECT_GT(p[1], 0.99f);
   EXPECT_NEAR(p[0] + p[1] + p[2] + p[3], 1.0f, 1e-5f);
 }
@@ -172,9 +160,7 @@ TEST(GeometryPriorTest, UnsignedFacingTakesDownFacingGroundForGround) {
   GeometryPrior prior{GeometryPriorOptions{}};
   prior.Fit(e.heights, e.facings, e.tops, e.labels, 4);
   EXPECT_FLOAT_EQ(prior.Likelihood(1, 0.01f, -0.99f), prior.Likelihood(1, 0.01f, 0.99f));
-  std::vector<float> p = {0, 0.5f, 0.5f, 0};
-  prior.Apply(0.01f, -0.99f, 0.11f, p);
-  EXPECT_GT(p[1], 0.95f);
+  EXPECT_GT(Applied(prior, {0, 0.5f, 0.5f, 0}, 0.01f, -0.99f, 0.11f)[1], 0.95f);
   GeometryPriorOptions options;
   options.unsigned_facing = false;
   GeometryPrior signed_prior(options);
