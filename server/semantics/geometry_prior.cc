@@ -39,6 +39,23 @@ void Smooth(std::vector<float>* grid, int rows, int cols, const std::vector<floa
   *grid = std::move(out);
 }
 
+// Scales `grid` to sum to 1.
+void NormaliseSum(std::vector<float>* grid) {
+  float total = 0;
+  for (float v : *grid) total += v;
+  for (float& v : *grid) v /= total;
+}
+
+// Bins of `width` over [lo, hi) (at least one), and the bin of `value` among them (values outside
+// go to the end bins, non-finite ones to bin 0).
+int BinCount(float lo, float hi, float width) {
+  return std::max(1, static_cast<int>(std::ceil((hi - lo) / width)));
+}
+int BinOf(float value, float lo, float width, int bins) {
+  if (!std::isfinite(value)) return 0;
+  return std::clamp(static_cast<int>(std::floor((value - lo) / width)), 0, bins - 1);
+}
+
 // A normalised distribution over `cells` cells to likelihoods relative to uniform (a class spread
 // evenly has likelihood 1 everywhere), floored and tempered.
 void ToLikelihood(std::vector<float>* grid, float floor_share, float exponent) {
@@ -90,25 +107,23 @@ Status Validate(const GeometryPriorOptions& o) {
 }
 
 int GeometryPrior::height_bins() const {
-  return std::max(1, static_cast<int>(std::ceil((options_.max_height_m - options_.min_height_m) /
-                                                options_.height_bin_m)));
+  return BinCount(options_.min_height_m, options_.max_height_m, options_.height_bin_m);
 }
 
 int GeometryPrior::top_bins() const {
-  return std::max(
-      1, static_cast<int>(std::ceil((options_.max_top_m - options_.min_height_m) / options_.top_bin_m)));
+  return BinCount(options_.min_height_m, options_.max_top_m, options_.top_bin_m);
 }
 
 int GeometryPrior::TopBin(float top) const {
-  if (!std::isfinite(top)) return 0;
-  const int bin = static_cast<int>(std::floor((top - options_.min_height_m) / options_.top_bin_m));
-  return std::clamp(bin, 0, top_bins() - 1);
+  return BinOf(top, options_.min_height_m, options_.top_bin_m, top_bins());
 }
 
 int GeometryPrior::HeightBin(float height) const {
-  if (!std::isfinite(height)) return 0;
-  const int bin = static_cast<int>(std::floor((height - options_.min_height_m) / options_.height_bin_m));
-  return std::clamp(bin, 0, height_bins() - 1);
+  return BinOf(height, options_.min_height_m, options_.height_bin_m, height_bins());
+}
+
+bool GeometryPrior::UsesTop(float height, float facing) const {
+  return Upright(facing) && height >= options_.top_min_height_m;
 }
 
 size_t GeometryPrior::Cell(float height, float facing) const {
@@ -137,9 +152,7 @@ void GeometryPrior::Normalise(std::vector<float>* grid, int rows, int cols) cons
     }
   }
   Smooth(grid, rows, cols, Kernel(options_.facing_sigma_bins), /*along_rows=*/false);
-  float total = 0;
-  for (float v : *grid) total += v;
-  for (float& v : *grid) v /= total;
+  NormaliseSum(grid);
 }
 
 void GeometryPrior::Fit(std::span<const float> heights, std::span<const float> facings,
@@ -160,8 +173,7 @@ void GeometryPrior::Fit(std::span<const float> heights, std::span<const float> f
     if (counts[c].empty()) counts[c].assign(cells, 0.0f);
     counts[c][Cell(heights[i], facings[i])] += 1;
     ++examples[c];
-    if (with_tops && i < tops.size() && Upright(facings[i]) &&
-        heights[i] >= options_.top_min_height_m) {
+    if (with_tops && i < tops.size() && UsesTop(heights[i], facings[i])) {
       if (top_counts[c].empty()) top_counts[c].assign(top_bins(), 0.0f);
       top_counts[c][TopBin(tops[i])] += 1;
       ++upright[c];
@@ -178,9 +190,7 @@ void GeometryPrior::Fit(std::span<const float> heights, std::span<const float> f
       std::vector<float>& grid = top_counts[c];
       Smooth(&grid, top_bins(), 1, Kernel(options_.top_sigma_m / options_.top_bin_m),
              /*along_rows=*/true);
-      float total = 0;
-      for (float v : grid) total += v;
-      for (float& v : grid) v /= total;
+      NormaliseSum(&grid);
       ToLikelihood(&grid, options_.floor_share, options_.exponent);
       top_likelihood_[c] = std::move(grid);
     }
@@ -223,7 +233,7 @@ float GeometryPrior::TopLikelihood(uint16_t label, float top) const {
 void GeometryPrior::Apply(float height, float facing, float top, std::span<float> posterior) const {
   if (likelihood_.empty()) return;
   const size_t cell = Cell(height, facing);
-  const bool upright = Upright(facing) && height >= options_.top_min_height_m;
+  const bool upright = UsesTop(height, facing);
   const int top_bin = TopBin(top);
   float sum = 0;
   thread_local std::vector<float> product;

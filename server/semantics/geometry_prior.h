@@ -105,6 +105,8 @@ class GeometryPrior {
   int height_bins() const;
   int top_bins() const;
   int TopBin(float top) const;
+  // Whether the top factor counts at this height and facing (and an example there fits it).
+  bool UsesTop(float height, float facing) const;
   // Gives each class 1.. without a model the mean of the modelled classes' likelihoods.
   void FillUnmodelled(std::vector<std::vector<float>>* likelihoods);
   // Counts (rows × cols) smoothed and normalised to sum to 1.

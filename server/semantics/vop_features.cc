@@ -286,19 +286,23 @@ float ColumnTop(const SurfaceColourSource& source, const Eigen::Vector3f& p_W, f
       kMaxColumnSteps,
       static_cast<int>(std::ceil((options.column_max_height_m - height) / options.column_step_m)));
   const Eigen::Vector3f step = options.column_step_m * options.up_W.normalized();
-  thread_local std::vector<Eigen::Vector3f> points, rgb;
-  thread_local std::unique_ptr<bool[]> found(new bool[kMaxColumnSteps]);
-  points.resize(steps);
-  rgb.resize(steps);
-  for (int k = 0; k < steps; ++k) points[k] = p_W + static_cast<float>(k + 1) * step;
-  source.ColoursAt(points, rgb.data(), found.get());
+  // Probed a few steps at a time: most surfaces (the ground) have nothing above them, and their
+  // walk ends within the first few steps.
+  constexpr int kChunk = 8;
+  std::array<Eigen::Vector3f, kChunk> points, rgb;
+  bool found[kChunk];
   float top = height, gap = 0;
-  for (int k = 0; k < steps; ++k) {
-    if (found[k]) {
-      top = height + static_cast<float>(k + 1) * options.column_step_m;
-      gap = 0;
-    } else if ((gap += options.column_step_m) > options.column_max_gap_m + 1e-6f) {
-      break;
+  for (int k0 = 0; k0 < steps; k0 += kChunk) {
+    const int n = std::min(kChunk, steps - k0);
+    for (int k = 0; k < n; ++k) points[k] = p_W + static_cast<float>(k0 + k + 1) * step;
+    source.ColoursAt(std::span(points.data(), n), rgb.data(), found);
+    for (int k = 0; k < n; ++k) {
+      if (found[k]) {
+        top = height + static_cast<float>(k0 + k + 1) * options.column_step_m;
+        gap = 0;
+      } else if ((gap += options.column_step_m) > options.column_max_gap_m + 1e-6f) {
+        return std::min(top, options.column_max_height_m);
+      }
     }
   }
   return std::min(top, options.column_max_height_m);

@@ -454,14 +454,20 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     vx_correct[c] += labels[k].class_id == class_ids[c] && class_ids[c] != semantics::kNoClass;
   }
 
-  for (size_t c = 0; c < kClasses.size(); ++c) {
+  // " name=count" for label class ids [0, n) of one row of counts (zeros left out if asked).
+  const auto label_counts = [&](const std::array<uint64_t, 16>& counts, size_t n, bool skip_zero) {
     std::string row;
-    for (size_t l = 0; l < kClasses.size() + 1; ++l) {
+    for (size_t l = 0; l < n; ++l) {
+      if (skip_zero && counts[l] == 0) continue;
       const auto* info = l == 0 ? nullptr : semantic.classes().Get(static_cast<semantics::ClassId>(l));
       row.append(" ").append(l == 0 ? "none" : info ? info->name : "?");
-      row.append("=").append(std::to_string(confusion[c][l]));
+      row.append("=").append(std::to_string(counts[l]));
     }
-    Progress("semantics: 3D truth %s:%s\n", kClasses[c].name, row.c_str());
+    return row;
+  };
+  for (size_t c = 0; c < kClasses.size(); ++c) {
+    Progress("semantics: 3D truth %s:%s\n", kClasses[c].name,
+             label_counts(confusion[c], kClasses.size() + 1, false).c_str());
   }
   // Bins by object: a bin's colour decides much of how the forest sees it, and the few painted
   // bins are all it has seen. Each bin test voxel goes to the bin object most test frames show
@@ -485,16 +491,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       }
       const bool was_painted =
           std::find(painted[bin].begin(), painted[bin].end(), object) != painted[bin].end();
-      char line[512];
-      int used = std::snprintf(line, sizeof(line), "semantics: bin object %d (BGR %d %d %d, %s):",
-                               object, bgr[0], bgr[1], bgr[2], was_painted ? "painted" : "unpainted");
-      for (size_t l = 0; l < row.size() && used > 0 && used < static_cast<int>(sizeof(line)); ++l) {
-        if (row[l] == 0) continue;
-        const auto* info = l == 0 ? nullptr : semantic.classes().Get(static_cast<semantics::ClassId>(l));
-        used += std::snprintf(line + used, sizeof(line) - used, " %s=%lu",
-                              l == 0 ? "none" : info ? info->name.c_str() : "?", row[l]);
-      }
-      Progress("%s\n", line);
+      Progress("semantics: bin object %d (BGR %d %d %d, %s):%s\n", object, bgr[0], bgr[1], bgr[2],
+               was_painted ? "painted" : "unpainted", label_counts(row, row.size(), true).c_str());
     }
   }
   // Unlabelled voxels next to a labelled one: surfaces that moved by a voxel after their last
