@@ -1,9 +1,9 @@
 // TsdfMap::Raycast: renders the zero crossing of the TSDF from a camera pose.
 //
 // Passes parallel over bands of rows. (1) Per band: the surface bricks in view (4^3 voxels that
-// hold the surface, kept per leaf by Fuse) are intersected exactly with the band's rays (a slab
-// test per pixel over the brick's projected rectangle), giving every ray the depth interval from
-// its first to its last surface brick. The rays of a grid of tile corners (every 8th pixel) then
+// hold the surface, kept per leaf by Fuse) are intersected with the band's rays (a slab test per
+// 2x2 pixel block over the brick's projected rectangle, the box widened to hold the block's four
+// rays), giving every ray a depth interval that holds its first to its last surface brick. The rays of a grid of tile corners (every 8th pixel) then
 // march that interval in index space: through space without a leaf they jump to the leaf's exit,
 // in the band they step by the stored distance, and the positive-to-negative crossing is placed
 // on the trilinear field (Newton steps inside a bracket, else the Illinois method; corner values
@@ -28,10 +28,19 @@ namespace {
 constexpr int kBandRows = 8;  // rows per unit of parallel work
 constexpr float kFar = std::numeric_limits<float>::max();
 
+// Per-pixel buffers of one Raycast() call (all of them written before they are read).
+struct RaycastScratch {
+  std::vector<float> near, far;  // depth interval of the surface bricks each ray meets
+  std::vector<uint8_t> known;    // whether the depth image holds the pixel's result
+};
+
 // A surface brick in view: its voxel box in index space and the pixels it can cover.
 struct BrickInView {
   Eigen::Vector3f lo, hi;  // box [min - 0.5, max + 0.5] in voxel index units
   int u0, v0, u1, v1;      // inclusive pixel rectangle, clipped to the image
+  // How far (index units) the ray of any point of a pixel strays from the ray of its 2x2 block's
+  // centre while inside the box.
+  float pad;
 };
 
 // Projects world boxes into the image; conservative (a box partly behind the camera covers all).
@@ -42,8 +51,9 @@ class BoxProjector {
       : cam_(cam), T_C_W_(T_C_W), voxel_(voxel), near_clip_(near_clip), far_clip_(far_clip) {}
 
   // Pixel rectangle of the index box [lo, hi]; false when the box is certainly out of view.
+  // `z_far`, when given, receives the box's greatest depth.
   bool Project(const Eigen::Vector3f& lo_i, const Eigen::Vector3f& hi_i, int* u0, int* v0,
-               int* u1, int* v1) const {
+               int* u1, int* v1, float* z_far = nullptr) const {
     const Eigen::Vector3f lo = lo_i * voxel_, hi = hi_i * voxel_;
     float zmin = kFar, zmax = -kFar;
     float umin = kFar, umax = -kFar, vmin = kFar, vmax = -kFar;
@@ -64,6 +74,7 @@ class BoxProjector {
       vmin = std::min(vmin, v), vmax = std::max(vmax, v);
     }
     if (zmax < near_clip_ || zmin > far_clip_) return false;
+    if (z_far != nullptr) *z_far = zmax;
     if (behind) {
       umin = vmin = 0;
       umax = cam_.width, vmax = cam_.height;
@@ -75,6 +86,13 @@ class BoxProjector {
     *u1 = std::min(cam_.width - 1, static_cast<int>(std::ceil(umax)) + 1);
     *v1 = std::min(cam_.height - 1, static_cast<int>(std::ceil(vmax)) + 1);
     return true;
+  }
+
+  // How far apart (index units) at depth z the rays of two points of one 2x2 pixel block can be
+  // at most from its centre's: half a pixel along each image axis.
+  float BlockPad(float z) const {
+    const double spread = std::sqrt(1.0 / (cam_.fx * cam_.fx) + 1.0 / (cam_.fy * cam_.fy));
+    return 0.5f * z * static_cast<float>(spread) / voxel_;
   }
 
   bool Visible(const openvdb::CoordBBox& box) const {
@@ -96,16 +114,24 @@ inline uint32_t MixCoords(uint32_t x, uint32_t y, uint32_t z) {
 }
 
 inline int Offset(int x, int y, int z) { return ((x & 7) << 6) | ((y & 7) << 3) | (z & 7); }
+// The surface bricks of the grid that the camera can see, gathered in parallel over the visible
+// internal nodes of 128^3 voxels (in tree order, whatever the threads).
 std::vector<BrickInView> SurfaceBricksInView(
     const TsdfGrid& grid, const std::unordered_map<uint64_t, SurfaceBricks>& surface_bricks,
-    const BoxProjector& projector) {
-  std::vector<BrickInView> bricks;
-  const auto& root = grid.tree().root();
-  for (auto it2 = root.cbeginChildOn(); it2; ++it2) {
+    const BoxProjector& projector, tbb::task_arena& arena) {
+  using Node1 = TsdfGrid::TreeType::RootNodeType::ChildNodeType::ChildNodeType;
+  std::vector<const Node1*> nodes;
+  for (auto it2 = grid.tree().root().cbeginChildOn(); it2; ++it2) {
     if (!projector.Visible(it2->getNodeBoundingBox())) continue;
     for (auto it1 = it2->cbeginChildOn(); it1; ++it1) {
-      if (!projector.Visible(it1->getNodeBoundingBox())) continue;
-      for (auto leaf = it1->cbeginChildOn(); leaf; ++leaf) {
+      if (projector.Visible(it1->getNodeBoundingBox())) nodes.push_back(&*it1);
+    }
+  }
+  std::vector<std::vector<BrickInView>> per_node(nodes.size());
+  arena.execute([&] {
+    tbb::parallel_for(size_t{0}, nodes.size(), [&](size_t n) {
+      std::vector<BrickInView>& bricks = per_node[n];
+      for (auto leaf = nodes[n]->cbeginChildOn(); leaf; ++leaf) {
         const auto found = surface_bricks.find(LeafKey(leaf->origin()));
         if (found == surface_bricks.end()) continue;
         const SurfaceBricks& surface = found->second;
@@ -118,12 +144,22 @@ std::vector<BrickInView> SurfaceBricksInView(
             brick.lo[a] = static_cast<float>(lo[a] + surface.Lo(bit, a)) - 0.5f;
             brick.hi[a] = static_cast<float>(lo[a] + surface.Hi(bit, a)) + 0.5f;
           }
-          if (projector.Project(brick.lo, brick.hi, &brick.u0, &brick.v0, &brick.u1, &brick.v1)) {
+          float z_far;
+          if (projector.Project(brick.lo, brick.hi, &brick.u0, &brick.v0, &brick.u1, &brick.v1,
+                                &z_far)) {
+            brick.pad = projector.BlockPad(z_far);
             bricks.push_back(brick);
           }
         }
       }
-    }
+    });
+  });
+  size_t total = 0;
+  for (const auto& bricks : per_node) total += bricks.size();
+  std::vector<BrickInView> bricks;
+  bricks.reserve(total);
+  for (const auto& node_bricks : per_node) {
+    bricks.insert(bricks.end(), node_bricks.begin(), node_bricks.end());
   }
   return bricks;
 }
@@ -291,17 +327,21 @@ class TrilinearCells {
 };
 
 // Per-pixel depth interval [near, far] from the surface bricks whose boxes the pixel's ray meets
-// (near > far: none), for rows [v0, v1). `inv_dir` holds scratch for one row.
+// (near > far: none), for rows [v0, v1) (v0 even). The slab tests run once per block of 2x2
+// pixels, on the block's centre ray against each box widened by how far the block's other rays
+// stray from it at the box's far depth (`pad`): the interval then holds those of all four rays,
+// at a quarter of the work. `inv_dir` holds scratch for one row of blocks.
 void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int width,
                 const Eigen::Vector3f& origin_i, const Eigen::Vector3f& ray_a,
                 const Eigen::Vector3f& ray_du, const Eigen::Vector3f& ray_dv, float* near,
                 float* far, std::vector<float>* inv_dir) {
-  std::fill(near, near + (v1 - v0) * width, kFar);
-  std::fill(far, far + (v1 - v0) * width, 0.0f);
-  inv_dir->resize(3 * width);
+  const int blocks = (width + 1) / 2;
+  inv_dir->resize(5 * blocks);
   float* ix = inv_dir->data();
-  float* iy = ix + width;
-  float* iz = iy + width;
+  float* iy = ix + blocks;
+  float* iz = iy + blocks;
+  float* block_near = iz + blocks;
+  float* block_far = block_near + blocks;
   // A component that is exactly zero would give 0 * inf; a huge finite inverse gives the same
   // slab result without NaNs.
   const auto inverse = [](float d) {
@@ -311,34 +351,41 @@ void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int widt
   for (const BrickInView& b : bricks) {
     if (b.v0 < v1 && b.v1 >= v0) in_band.push_back(&b);
   }
-  for (int v = v0; v < v1; ++v) {
+  for (int v = v0; v < v1; v += 2) {
+    std::fill(block_near, block_near + blocks, kFar);
+    std::fill(block_far, block_far + blocks, 0.0f);
     bool row_inverted = false;
-    float* row_near = near + (v - v0) * width;
-    float* row_far = far + (v - v0) * width;
     for (const BrickInView* brick : in_band) {
       const BrickInView& b = *brick;
-      if (v < b.v0 || v > b.v1) continue;
+      if (v + 1 < b.v0 || v > b.v1) continue;
       if (!row_inverted) {
-        // Index-space ray direction per unit depth at (u, v): ray_a + u ray_du + v ray_dv.
-        for (int u = 0; u < width; ++u) {
-          const Eigen::Vector3f d = ray_a + static_cast<float>(u) * ray_du +
-                                    static_cast<float>(v) * ray_dv;
-          ix[u] = inverse(d.x()), iy[u] = inverse(d.y()), iz[u] = inverse(d.z());
+        // Index-space ray direction per unit depth through the centre of block (k, v / 2).
+        for (int k = 0; k < blocks; ++k) {
+          const Eigen::Vector3f d = ray_a + (2.0f * k + 0.5f) * ray_du + (v + 0.5f) * ray_dv;
+          ix[k] = inverse(d.x()), iy[k] = inverse(d.y()), iz[k] = inverse(d.z());
         }
         row_inverted = true;
       }
-      const float lx = b.lo.x() - origin_i.x(), hx = b.hi.x() - origin_i.x();
-      const float ly = b.lo.y() - origin_i.y(), hy = b.hi.y() - origin_i.y();
-      const float lz = b.lo.z() - origin_i.z(), hz = b.hi.z() - origin_i.z();
-      for (int u = b.u0; u <= b.u1; ++u) {
-        const float ax = lx * ix[u], bx = hx * ix[u];
-        const float ay = ly * iy[u], by = hy * iy[u];
-        const float az = lz * iz[u], bz = hz * iz[u];
+      const float lx = b.lo.x() - b.pad - origin_i.x(), hx = b.hi.x() + b.pad - origin_i.x();
+      const float ly = b.lo.y() - b.pad - origin_i.y(), hy = b.hi.y() + b.pad - origin_i.y();
+      const float lz = b.lo.z() - b.pad - origin_i.z(), hz = b.hi.z() + b.pad - origin_i.z();
+      for (int k = b.u0 / 2; k <= b.u1 / 2; ++k) {
+        const float ax = lx * ix[k], bx = hx * ix[k];
+        const float ay = ly * iy[k], by = hy * iy[k];
+        const float az = lz * iz[k], bz = hz * iz[k];
         const float entry = std::max(std::max(std::min(ax, bx), std::min(ay, by)), std::min(az, bz));
         const float exit = std::min(std::min(std::max(ax, bx), std::max(ay, by)), std::max(az, bz));
         const bool hit = entry <= exit && exit > 0.0f;
-        row_near[u] = std::min(row_near[u], hit ? entry : kFar);
-        row_far[u] = std::max(row_far[u], hit ? exit : 0.0f);
+        block_near[k] = std::min(block_near[k], hit ? entry : kFar);
+        block_far[k] = std::max(block_far[k], hit ? exit : 0.0f);
+      }
+    }
+    for (int row = v; row < std::min(v + 2, v1); ++row) {
+      float* row_near = near + static_cast<size_t>(row - v0) * width;
+      float* row_far = far + static_cast<size_t>(row - v0) * width;
+      for (int u = 0; u < width; ++u) {
+        row_near[u] = block_near[u / 2];
+        row_far[u] = block_far[u / 2];
       }
     }
   }
@@ -603,13 +650,15 @@ class RayCaster {
 // interpolation. Tiles whose corners disagree (a silhouette, a miss, a grazing surface) are split
 // in four, down to single pixels, which are marched.
 //
-// What a prediction can miss is a surface in front that no corner ray meets. A tile is predicted
-// only while its corner rays are at most kPredictSpacingVoxels apart where they meet the surface
-// (anything in front as big as a voxel meets one and makes the tile disagree), and a ray that
-// meets a surface brick well before the corners' is marched. What remains are thin layers of a
-// second crossing just in front of the surface, smaller than the tile: noise in real data, where
-// 0.07 % of the 7-Scenes pixels land over 1 cm behind the marched crossing, against 0.002 % on
-// the exact room (tests/server/map/raycast_prediction_test.cc).
+// What a prediction can miss is a surface in front that no corner ray meets. A tile is
+// interpolated only while its corner rays are at most kPredictSpacingVoxels apart where they meet
+// the surface (anything in front as big as a voxel meets one and makes the tile disagree), and
+// refined ray by ray while they are at most kRefineSpacingVoxels apart (each refinement samples
+// the field at its own ray); a ray that meets a surface brick well before the corners' is marched.
+// What remains are thin layers of a second crossing just in front of the surface, smaller than
+// the tile: noise in real data, where 0.08 % of the 7-Scenes pixels land over 1 cm behind the
+// marched crossing, against 0.003 % on the exact room
+// (tests/server/map/raycast_prediction_test.cc).
 //
 // Works on the whole image's depth, bounds and which pixels are known; tiles that share an edge
 // must not be filled at the same time. NOT thread safe.
@@ -635,8 +684,9 @@ class TileFiller {
     if (u1 - u0 <= 1 && v1 - v0 <= 1) return;
     if (AllMiss(u0, v0, u1, v1)) return;
     float half_width;
-    if (Agree(u0, v0, u1, v1, &half_width)) {
-      Predict(u0, v0, u1, v1, half_width);
+    bool may_interpolate;
+    if (Agree(u0, v0, u1, v1, &half_width, &may_interpolate)) {
+      Predict(u0, v0, u1, v1, half_width, may_interpolate);
       return;
     }
     const int um = u1 - u0 > 1 ? (u0 + u1) / 2 : u0;
@@ -653,6 +703,9 @@ class TileFiller {
  private:
   // Tiles are predicted while their corner rays are at most this many voxels apart on the surface.
   static constexpr float kPredictSpacingVoxels = 0.5f;
+  // Wider tiles are predicted too while their corners are at most this many voxels apart, but
+  // each of their rays is refined on the field (which checks it locally) rather than interpolated.
+  static constexpr float kRefineSpacingVoxels = 2.0f;
   // Steepest depth change along a tile edge, per metre across the view, still taken for one
   // surface (about 76 degrees from facing the camera); steeper edges are split.
   static constexpr float kMaxDepthSlope = 4.0f;
@@ -697,28 +750,30 @@ class TileFiller {
       March(u, v);
       return;
     }
-    SetPredicted(i, d, false);
+    SetRefined(i, d);
   }
 
-  // Records crossing d of pixel i, predicted from neighbours (interpolated: without sampling).
-  void SetPredicted(size_t i, float d, bool interpolated) {
+  // Records crossing d of pixel i, predicted from neighbours and refined on the field.
+  void SetRefined(size_t i, float d) {
     known_[i] = 1;
     depth_[i] = d;
-    work_->rays_interpolated += interpolated ? 1 : 0;
     ++work_->rays_predicted;
     ++work_->rays_marched;
   }
 
-  // Whether the four corners lie on one smooth surface, and the bracket half-width (depth) that
-  // holds the crossings inside the tile.
-  bool Agree(int u0, int v0, int u1, int v1, float* half_width) const {
+  // Whether the four corners lie on one smooth surface, the bracket half-width (depth) that
+  // holds the crossings inside the tile, and whether the corners are close enough together for
+  // the tile's rays to be interpolated rather than refined.
+  bool Agree(int u0, int v0, int u1, int v1, float* half_width, bool* may_interpolate) const {
     const float d00 = depth_[Index(u0, v0)], d10 = depth_[Index(u1, v0)];
     const float d01 = depth_[Index(u0, v1)], d11 = depth_[Index(u1, v1)];
     if (!(d00 > 0.0f && d10 > 0.0f && d01 > 0.0f && d11 > 0.0f)) return false;
     const float d_max = std::max(std::max(d00, d10), std::max(d01, d11));
     // Corner rays' distance apart at the far corner's depth, along u and v.
     const float across_u = (u1 - u0) * d_max / f_.fx, across_v = (v1 - v0) * d_max / f_.fy;
-    if (std::max(across_u, across_v) > kPredictSpacingVoxels * f_.voxel) return false;
+    const float across = std::max(across_u, across_v);
+    if (across > kRefineSpacingVoxels * f_.voxel) return false;
+    *may_interpolate = across <= kPredictSpacingVoxels * f_.voxel;
     const float slack = 0.5f * f_.voxel;
     if (std::abs(d00 - d10) > kMaxDepthSlope * across_u + slack ||
         std::abs(d01 - d11) > kMaxDepthSlope * across_u + slack ||
@@ -736,12 +791,13 @@ class TileFiller {
   }
 
   // Predicts the rays of a tile whose corners agree. The centre ray, refined on the field, tests
-  // the corners' prediction first: where it lands within kInterpolateVoxels of it, the tile is as
-  // flat as a plane at that scale, and its other rays take the corners' interpolation (corrected
-  // to pass through the centre's crossing) without sampling the field. Elsewhere the tile's edge
+  // the corners' prediction first: where it lands within kInterpolateVoxels of it and the tile
+  // `may_interpolate` (its corners are close enough together), the tile is as flat as a plane at
+  // that scale, and its other rays take the corners' interpolation (corrected to pass through the
+  // centre's crossing) without sampling the field. Elsewhere the tile's edge
   // midpoints are refined too and its quarters are filled in turn; a tile of 2 px refines its
   // rays one by one.
-  void Predict(int u0, int v0, int u1, int v1, float half_width) {
+  void Predict(int u0, int v0, int u1, int v1, float half_width, bool may_interpolate) {
     const float w00 = 1.0f / depth_[Index(u0, v0)], w10 = 1.0f / depth_[Index(u1, v0)];
     const float w01 = 1.0f / depth_[Index(u0, v1)], w11 = 1.0f / depth_[Index(u1, v1)];
     // A ray that meets a surface brick well before the corner rays meet theirs may see a sliver
@@ -769,7 +825,8 @@ class TileFiller {
     if (uc != u0 && vc != v0 && !known_[Index(uc, vc)]) {
       settle(uc, vc);
       const float w_pred = corners_w(uc, vc), d = depth_[Index(uc, vc)];
-      if (d > 0.0f && std::abs(d - 1.0f / w_pred) <= kInterpolateVoxels * f_.voxel) {
+      if (may_interpolate && d > 0.0f &&
+          std::abs(d - 1.0f / w_pred) <= kInterpolateVoxels * f_.voxel) {
         interpolate = true;
         const float a = (uc - u0) * inv_du, b = (vc - v0) * inv_dv;
         bubble = (1.0f / d - w_pred) / (16.0f * a * (1.0f - a) * b * (1.0f - b));
@@ -782,6 +839,7 @@ class TileFiller {
         return;
       }
     }
+    uint64_t interpolated = 0;
     for (int v = v0; v <= v1; ++v) {
       const float b = (v - v0) * inv_dv;
       const float bubble_v = 16.0f * bubble * b * (1.0f - b);
@@ -795,12 +853,18 @@ class TileFiller {
         const float a = (u - u0) * inv_du;
         const float d = 1.0f / (corners_w(u, v) + bubble_v * a * (1.0f - a));
         if (caster_.WeightOk(u, v, d)) {
-          SetPredicted(i, d, true);
+          known_[i] = 1;
+          depth_[i] = d;
+          ++interpolated;
         } else {
           March(u, v);
         }
       }
     }
+    // Booked once: the counters would otherwise be reloaded around every pixel's stores.
+    work_->rays_interpolated += interpolated;
+    work_->rays_predicted += interpolated;
+    work_->rays_marched += interpolated;
   }
 
   RayCaster& caster_;
@@ -829,7 +893,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   const Eigen::Isometry3f T_W_C = T_W_C_d.cast<float>();
   const BoxProjector projector(cam, T_W_C.inverse(), voxel, near_clip, far_clip);
   const std::vector<BrickInView> bricks =
-      SurfaceBricksInView(*grids_->tsdf, grids_->surface_bricks, projector);
+      SurfaceBricksInView(*grids_->tsdf, grids_->surface_bricks, projector, *grids_->arena);
 
   const float fx = static_cast<float>(cam.fx), fy = static_cast<float>(cam.fy);
   const float cx = static_cast<float>(cam.cx), cy = static_cast<float>(cam.cy);
@@ -848,7 +912,13 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   const int bands = (height + kBandRows - 1) / kBandRows;
   std::vector<RaycastWork> band_work(bands);
   // Per-pixel depth interval of the surface bricks the ray meets (near > far: none).
-  std::vector<float> near(static_cast<size_t>(width) * height), far(near.size());
+  // Per-thread scratch kept across calls: fresh megabyte buffers cost a page fault per 4 KiB.
+  thread_local RaycastScratch buffers;
+  const size_t pixels = static_cast<size_t>(width) * height;
+  buffers.near.resize(pixels);
+  buffers.far.resize(pixels);
+  float* near = buffers.near.data();
+  float* far = buffers.far.data();
   const bool predict = options.predict_from_neighbours;
   // Tile corners: every kBandRows-th column and row, and the last ones.
   const auto corner = [](int i, int n) { return i % kBandRows == 0 || i == n - 1; };
@@ -878,16 +948,16 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     std::vector<float> scratch;
     const auto start = std::chrono::steady_clock::now();
     const size_t row0 = static_cast<size_t>(v0) * width;
-    BandBounds(bricks, v0, v1, width, origin_i, ray_a, ray_du, ray_dv, near.data() + row0,
-               far.data() + row0, &scratch);
+    BandBounds(bricks, v0, v1, width, origin_i, ray_a, ray_du, ray_dv, near + row0,
+               far + row0, &scratch);
     work.bounds_ms +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
             .count();
     for (int v = v0; v < v1; ++v) {
       if (predict && !corner(v, height)) continue;
       float* depth_row = view.depth_m.ptr<float>(v);
-      const float* near_row = near.data() + static_cast<size_t>(v) * width;
-      const float* far_row = far.data() + static_cast<size_t>(v) * width;
+      const float* near_row = near + static_cast<size_t>(v) * width;
+      const float* far_row = far + static_cast<size_t>(v) * width;
       for (int u = 0; u < width; ++u) {
         if (predict && !corner(u, width)) continue;
         if (near_row[u] > far_row[u]) continue;
@@ -901,7 +971,8 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     // tile rows share a row of pixels, so the even ones run first, then the odd ones, which reuse
     // the rays the even ones cast on their shared rows.
     float* depth = view.depth_m.ptr<float>(0);  // a fresh cv::Mat: rows are contiguous
-    std::vector<uint8_t> known(near.size(), 0);
+    buffers.known.assign(pixels, 0);
+    uint8_t* known = buffers.known.data();
     std::vector<int> corner_columns;
     for (int u = 0; u < width; ++u) {
       if (corner(u, width)) corner_columns.push_back(u);
@@ -915,7 +986,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
       parallel((tile_rows + 1 - parity) / 2, [&](RayCaster& caster, int i, RaycastWork& work) {
         const int v0 = (2 * i + parity) * kBandRows;
         const int v1 = std::min(height - 1, v0 + kBandRows);
-        TileFiller filler(caster, ray_frame, width, near.data(), far.data(), depth, known.data(),
+        TileFiller filler(caster, ray_frame, width, near, far, depth, known,
                           &work);
         for (size_t c = 0; c + 1 < std::max<size_t>(2, corner_columns.size()); ++c) {
           const int u0 = corner_columns[c];
