@@ -5,6 +5,10 @@ target_link_libraries(paintbrush_map
   PUBLIC paintbrush::common paintbrush::semantics
   PRIVATE OpenVDB::openvdb TBB::tbb paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::map ALIAS paintbrush_map)
+# The raycaster's per-pixel shading runs on vector lanes only where square roots need not set
+# errno and arithmetic may be computed on both sides of a select (nothing here reads either).
+set_source_files_properties(map/tsdf_raycast.cc PROPERTIES
+  COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 # Semantic learning in plain C++ (features, forest, CRF, labels): no OpenVDB, so cheap to compile.
 file(GLOB SEMANTICS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/semantics/*.cc)

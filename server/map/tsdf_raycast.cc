@@ -877,6 +877,40 @@ class TileFiller {
   RaycastWork* work_;
 };
 
+// Lambertian shade of each pixel of a row of the depth image: 0.25 + 0.75 |cos| between the
+// normal and the viewing ray, 0.6 where no normal is found, 0.25 where it degenerates. The
+// normal crosses the tangents to the next pixel along the row and down the column (else the
+// previous one) on the same surface (within a voxel or two of depth). `d`, `d_up` and `d_down`
+// are the row and its neighbours, readable at [-1, width] (0: no surface); `x_per_z` likewise;
+// y, y_up and y_down are the rows' y / z. Branch free, so that it runs on vector lanes.
+void ShadeRow(const float* d, const float* d_up, const float* d_down, int width,
+              const float* x_per_z, float y, float y_up, float y_down, float voxel,
+              float* shade) {
+  for (int u = 0; u < width; ++u) {
+    const float z = d[u], zr = d[u + 1], zl = d[u - 1], zd = d_down[u], zu = d_up[u];
+    const float near_depth = 2.0f * voxel + 0.02f * z;
+    const bool same_r = (zr > 0.0f) & (std::abs(zr - z) < near_depth);
+    const bool same_l = (zl > 0.0f) & (std::abs(zl - z) < near_depth);
+    const bool same_d = (zd > 0.0f) & (std::abs(zd - z) < near_depth);
+    const bool same_u = (zu > 0.0f) & (std::abs(zu - z) < near_depth);
+    const float x = x_per_z[u], x_r = x_per_z[u + 1], x_l = x_per_z[u - 1];
+    const float px = x * z, py = y * z;
+    const float tux = same_r ? x_r * zr - px : px - x_l * zl;
+    const float tuy = same_r ? y * zr - py : py - y * zl;
+    const float tuz = same_r ? zr - z : z - zl;
+    const float tvx = same_d ? x * zd - px : px - x * zu;
+    const float tvy = same_d ? y_down * zd - py : py - y_up * zu;
+    const float tvz = same_d ? zd - z : z - zu;
+    const float nx = tuy * tvz - tuz * tvy, ny = tuz * tvx - tux * tvz,
+                nz = tux * tvy - tuy * tvx;
+    // |cos| with one square root.
+    const float norms = (nx * nx + ny * ny + nz * nz) * (px * px + py * py + z * z);
+    const float cosine = std::abs(nx * px + ny * py + nz * z) / std::sqrt(norms);
+    const float lit = norms > 0.0f ? 0.25f + 0.75f * cosine : 0.25f;
+    shade[u] = ((same_r | same_l) & (same_d | same_u)) ? lit : 0.6f;
+  }
+}
+
 }  // namespace
 
 RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C_d,
@@ -1009,69 +1043,60 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // Shading: normals from the depth image, colour from the nearest voxel.
   size_t hits = 0;
   std::vector<size_t> row_hits(cam.height, 0);
-  // Camera-frame x / z of each column and y / z of each row: points without divisions.
-  std::vector<float> x_per_z(cam.width), y_per_z(cam.height);
-  for (int u = 0; u < cam.width; ++u) x_per_z[u] = (u - cx) / fx;
+  // Camera-frame x / z of each column (one more either side) and y / z of each row: points
+  // without divisions.
+  std::vector<float> x_per_z(cam.width + 2), y_per_z(cam.height);
+  const Eigen::Vector3f t_W_C = T_W_C.translation();
+  for (int u = -1; u <= cam.width; ++u) x_per_z[u + 1] = (u - cx) / fx;
   for (int v = 0; v < cam.height; ++v) y_per_z[v] = (v - cy) / fy;
   grids_->arena->execute([&] {
     tbb::parallel_for(tbb::blocked_range<int>(0, cam.height, 8),
                       [&](const tbb::blocked_range<int>& rows) {
       ColourGrid::ConstAccessor colour_acc = grids_->colour->getConstAccessor();
+      // Depths of the row and the rows above and below, with a miss either side of each row and
+      // in place of the rows beyond the image border; the row's shades.
+      std::vector<float> padded(3 * (cam.width + 2), 0.0f), shades(cam.width);
+      std::vector<int> voxels(3 * cam.width);
       for (int v = rows.begin(); v != rows.end(); ++v) {
-        const float* d = view.depth_m.ptr<float>(v);
-        // Rows above and below, or nullptr at the image border.
-        const float* d_down = v + 1 < cam.height ? view.depth_m.ptr<float>(v + 1) : nullptr;
-        const float* d_up = v > 0 ? view.depth_m.ptr<float>(v - 1) : nullptr;
+        float* d = padded.data() + 1;
+        float* d_up = d + cam.width + 2;
+        float* d_down = d_up + cam.width + 2;
+        std::copy_n(view.depth_m.ptr<float>(v), cam.width, d);
+        if (v > 0) {
+          std::copy_n(view.depth_m.ptr<float>(v - 1), cam.width, d_up);
+        } else {
+          std::fill_n(d_up, cam.width, 0.0f);
+        }
+        if (v + 1 < cam.height) {
+          std::copy_n(view.depth_m.ptr<float>(v + 1), cam.width, d_down);
+        } else {
+          std::fill_n(d_down, cam.width, 0.0f);
+        }
+        ShadeRow(d, d_up, d_down, cam.width, x_per_z.data() + 1, y_per_z[v],
+                 v > 0 ? y_per_z[v - 1] : 0.0f, v + 1 < cam.height ? y_per_z[v + 1] : 0.0f, voxel,
+                 shades.data());
+        // The voxel nearest each pixel's point, on vector lanes (a miss gets the camera's, unread).
+        const float y = y_per_z[v];
+        for (int u = 0; u < cam.width; ++u) {
+          const float z = d[u], px = x_per_z[u + 1] * z, py = y * z;
+          for (int a = 0; a < 3; ++a) {
+            const float p = (R_W_C(a, 0) * px + R_W_C(a, 1) * py + R_W_C(a, 2) * z + t_W_C[a]) *
+                            inv_voxel;
+            voxels[3 * u + a] = static_cast<int>(std::floor(p + 0.5f));
+          }
+        }
         cv::Vec3b* out = view.shaded_bgr.ptr<cv::Vec3b>(v);
         for (int u = 0; u < cam.width; ++u) {
-          const float z = d[u];
-          if (z <= 0.0f) continue;
+          if (d[u] <= 0.0f) continue;
           ++row_hits[v];
-          // The camera-frame point of pixel (uu, vv) at depth zz.
-          const auto point = [&](int uu, int vv, float zz) {
-            return Eigen::Vector3f(x_per_z[uu] * zz, y_per_z[vv] * zz, zz);
-          };
-          const Eigen::Vector3f p = point(u, v, z);
-          // Neighbours on the same surface (within a voxel or two of depth) give the tangents:
-          // the next pixel, else the previous one.
-          const float near_depth = 2.0f * voxel + 0.02f * z;
-          const auto same_surface = [&](float zz) {
-            return zz > 0.0f && std::abs(zz - z) < near_depth;
-          };
-          Eigen::Vector3f tu, tv;
-          bool has_tu = true, has_tv = true;
-          if (u + 1 < cam.width && same_surface(d[u + 1])) {
-            tu = point(u + 1, v, d[u + 1]) - p;
-          } else if (u > 0 && same_surface(d[u - 1])) {
-            tu = p - point(u - 1, v, d[u - 1]);
-          } else {
-            has_tu = false;
-          }
-          if (has_tu && d_down != nullptr && same_surface(d_down[u])) {
-            tv = point(u, v + 1, d_down[u]) - p;
-          } else if (has_tu && d_up != nullptr && same_surface(d_up[u])) {
-            tv = p - point(u, v - 1, d_up[u]);
-          } else {
-            has_tv = false;
-          }
-          float shade = 0.6f;
-          if (has_tu && has_tv) {
-            // |cos| between the normal and the viewing ray, with one square root.
-            const Eigen::Vector3f n = tu.cross(tv);
-            const float norms = n.squaredNorm() * p.squaredNorm();
-            shade = norms > 0.0f ? 0.25f + 0.75f * std::abs(n.dot(p)) / std::sqrt(norms) : 0.25f;
-          }
-          const Eigen::Vector3f p_W = T_W_C * p * inv_voxel;
           int32_t packed;
           Eigen::Vector3f bgr(170, 170, 170);
-          if (colour_acc.probeValue(openvdb::Coord(static_cast<int>(std::floor(p_W.x() + 0.5f)),
-                                                   static_cast<int>(std::floor(p_W.y() + 0.5f)),
-                                                   static_cast<int>(std::floor(p_W.z() + 0.5f))),
-                                    packed)) {
+          if (colour_acc.probeValue(
+                  openvdb::Coord(voxels[3 * u], voxels[3 * u + 1], voxels[3 * u + 2]), packed)) {
             bgr = Eigen::Vector3f(UnpackB(packed), UnpackG(packed), UnpackR(packed));
           }
           for (int c = 0; c < 3; ++c) {
-            out[u][c] = static_cast<uint8_t>(std::min(255.0f, bgr[c] * shade + 0.5f));
+            out[u][c] = static_cast<uint8_t>(std::min(255.0f, bgr[c] * shades[u] + 0.5f));
           }
         }
       }
