@@ -702,7 +702,8 @@ class TileFiller {
   }
 
  private:
-  // Tiles are predicted while their corner rays are at most this many voxels apart on the surface.
+  // Tiles are interpolated while their corner rays are at most this many voxels apart on the
+  // surface (and all-miss tiles settled as a whole).
   static constexpr float kPredictSpacingVoxels = 0.5f;
   // Wider tiles are predicted too while their corners are at most this many voxels apart, but
   // each of their rays is refined on the field (which checks it locally) rather than interpolated.
@@ -795,9 +796,8 @@ class TileFiller {
   // the corners' prediction first: where it lands within kInterpolateVoxels of it and the tile
   // `may_interpolate` (its corners are close enough together), the tile is as flat as a plane at
   // that scale, and its other rays take the corners' interpolation (corrected to pass through the
-  // centre's crossing) without sampling the field. Elsewhere the tile's edge
-  // midpoints are refined too and its quarters are filled in turn; a tile of 2 px refines its
-  // rays one by one.
+  // centre's crossing) without sampling the field. Elsewhere the tile's edge midpoints are
+  // refined too and its quarters are filled in turn; a tile of 2 px refines its rays one by one.
   void Predict(int u0, int v0, int u1, int v1, float half_width, bool may_interpolate) {
     const float w00 = 1.0f / depth_[Index(u0, v0)], w10 = 1.0f / depth_[Index(u1, v0)];
     const float w01 = 1.0f / depth_[Index(u0, v1)], w11 = 1.0f / depth_[Index(u1, v1)];
