@@ -39,6 +39,16 @@ Status RangeError(const char* field, double value, const char* range) {
 constexpr float kJumpVoxels = 2.0f;
 // Observations in the shadow of an edge are often wrong about the sign: they count this much.
 constexpr float kShadowWeight = 0.3f;
+// Near a surface seen at a grazing angle the projective distance is the distance along the ray,
+// 1 / |cos| times the distance to the surface: a voxel 4 cm below a road seen 10 m away (at 9°)
+// reads as 26 cm deep, beyond the truncation, and is never observed, so that rays rendering the
+// road at a grazing angle find no inside behind its crossing (holes all over the far road and
+// the walls along the street). Where the incidence |cos| between the surface normal and the
+// ray is below kFullIncidence, distances are scaled by |cos| / kFullIncidence (at least
+// kMinIncidence), towards the point-to-plane distance, and the band fused along the ray widens
+// to match. Both sides scale alike, so the zero crossing of a plane stays where it is.
+constexpr float kFullIncidence = 0.4f;
+constexpr float kMinIncidence = 0.25f;
 
 // Most voxels lie on smooth surfaces: neighbours are read only where the depth range of the
 // kTilePx-square tile of the voxel's pixel and the eight tiles around it crosses a jump.
@@ -50,6 +60,11 @@ struct DepthView {
   int tiles_x;
   // Per tile: the least and greatest valid depth over it and its eight neighbours.
   std::vector<float> near, far;
+
+  // Per pixel: the scale of its distances, |cos| between the surface normal (from the
+  // neighbouring depths) and the ray over kFullIncidence, in [kMinIncidence, 1]; 1 where the
+  // neighbours do not continue one smooth surface.
+  std::vector<float> incidence;
 
   bool Valid(float d) const { return d >= min_depth && d <= max_depth; }
 
@@ -90,6 +105,47 @@ struct DepthView {
         }
       }
     }
+  }
+
+  // The distance scale of every pixel. A neighbour pair continues the surface when the three
+  // inverse depths are affine (within `jump` of depth), as a surface seen at a grazing angle is.
+  void ComputeIncidence(tbb::task_arena& arena, float jump) {
+    const int width = depth.cols, height = depth.rows;
+    incidence.assign(static_cast<size_t>(width) * height, 1.0f);
+    std::vector<float> x_per_z(width);
+    for (int u = 0; u < width; ++u) x_per_z[u] = (u - cx) / fx;
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<int>(1, height - 1),
+                        [&](const tbb::blocked_range<int>& r) {
+        for (int v = r.begin(); v != r.end(); ++v) {
+          const float* row = depth.ptr<float>(v);
+          const float* up = depth.ptr<float>(v - 1);
+          const float* down = depth.ptr<float>(v + 1);
+          const float y = (v - cy) / fy, y_up = (v - 1 - cy) / fy, y_down = (v + 1 - cy) / fy;
+          float* out = incidence.data() + static_cast<size_t>(v) * width;
+          for (int u = 1; u + 1 < width; ++u) {
+            const float d = row[u], dl = row[u - 1], dr = row[u + 1], du = up[u], dd = down[u];
+            if (!Valid(d) || !Valid(dl) || !Valid(dr) || !Valid(du) || !Valid(dd)) continue;
+            // Inverse depth is affine across a plane: its second difference measures a jump.
+            const float limit = jump / (d * d);
+            const float w = 2.0f / d;
+            if (!(std::abs(1.0f / dl + 1.0f / dr - w) < limit) ||
+                !(std::abs(1.0f / du + 1.0f / dd - w) < limit)) {
+              continue;
+            }
+            const Eigen::Vector3f tu(x_per_z[u + 1] * dr - x_per_z[u - 1] * dl, y * (dr - dl),
+                                     dr - dl);
+            const Eigen::Vector3f tv(x_per_z[u] * (dd - du), y_down * dd - y_up * du, dd - du);
+            const Eigen::Vector3f n = tu.cross(tv);
+            const Eigen::Vector3f p(x_per_z[u] * d, y * d, d);
+            const float norms = n.squaredNorm() * p.squaredNorm();
+            if (!(norms > 0.0f)) continue;
+            out[u] = std::clamp(std::abs(n.dot(p)) / std::sqrt(norms) / kFullIncidence,
+                                kMinIncidence, 1.0f);
+          }
+        }
+      });
+    });
   }
 };
 
@@ -203,12 +259,16 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const cv::Mat& depth = frame.depth_m;
   const bool has_colour = !frame.colour_bgr.empty();
 
-  // 1. The leaves that the truncation band crosses. Sample the band of every `stride`-th pixel at
-  // steps of half a leaf; a pixel's footprint at 20 m with stride 4 is still under half a leaf.
+  DepthView depth_view{depth, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, {}};
+  depth_view.ComputeTiles(*grids_->arena);
+  depth_view.ComputeIncidence(*grids_->arena, kJumpVoxels * voxel);
+
+  // 1. The leaves that the truncation band crosses: a truncation either side of each reading,
+  // divided by the pixel's distance scale (wider along rays that meet a surface at a grazing
+  // angle). Sample the band of every `stride`-th pixel at steps of at most half a leaf; a pixel's
+  // footprint at 20 m with stride 4 is still under half a leaf.
   constexpr int kStride = 4;
   const float leaf_m = voxel * kLeafDim;
-  const int band_samples = static_cast<int>(std::ceil(2.0f * trunc / (0.5f * leaf_m))) + 1;
-  const float band_step = 2.0f * trunc / static_cast<float>(band_samples - 1);
   std::vector<std::vector<uint64_t>> row_keys((cam.height + kStride - 1) / kStride);
   grids_->arena->execute([&] {
     tbb::parallel_for(tbb::blocked_range<int>(0, static_cast<int>(row_keys.size())),
@@ -222,8 +282,13 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
           const float d = depth_row[u];
           if (!(d >= min_depth && d <= max_depth)) continue;
           const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
+          const float half_band =
+              trunc / depth_view.incidence[static_cast<size_t>(v) * cam.width + u];
+          const int band_samples =
+              static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
+          const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
           for (int s = 0; s < band_samples; ++s) {
-            const float z = std::max(min_depth, d - trunc + s * band_step);
+            const float z = std::max(min_depth, d - half_band + s * band_step);
             const Eigen::Vector3f p = (T_W_C * (ray_C * z)) * inv_voxel;
             const openvdb::Coord origin(static_cast<int>(std::floor(p.x() + 0.5f)) & ~7,
                                         static_cast<int>(std::floor(p.y() + 0.5f)) & ~7,
@@ -277,8 +342,6 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const Eigen::Vector3f step_z = R_C_W.col(2) * voxel;
   const int width = cam.width, height = cam.height;
   const float half_voxel = 0.5f * voxel;
-  DepthView depth_view{depth, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}};
-  depth_view.ComputeTiles(*grids_->arena);
   grids_->arena->execute([&] {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 8),
                       [&](const tbb::blocked_range<size_t>& range) {
@@ -304,7 +367,8 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
               if (u < 0 || v < 0 || u >= width || v >= height) continue;
               const float d = depth.ptr<float>(v)[u];
               if (!depth_view.Valid(d)) continue;
-              const float sdf = d - p_C.z();
+              const float sdf =
+                  (d - p_C.z()) * depth_view.incidence[static_cast<size_t>(v) * width + u];
               if (sdf < -trunc) continue;
               // Observations behind the surface count less the deeper they are (as voxblox's
               // weight drop-off): a voxel behind an edge from one view is often free space seen
