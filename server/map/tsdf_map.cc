@@ -61,12 +61,17 @@ struct DepthView {
   // Per tile: the least and greatest valid depth over it and its eight neighbours.
   std::vector<float> near, far;
 
-  // Per pixel: the scale of its distances, |cos| between the surface normal (from the
+  // Per 2x2 pixel block: the scale of its distances, |cos| between the surface normal (from the
   // neighbouring depths) and the ray over kFullIncidence, in [kMinIncidence, 1]; 1 where the
-  // neighbours do not continue one smooth surface.
-  std::vector<float> incidence;
+  // neighbours do not continue one smooth surface. The caller's buffer, reused across frames.
+  std::vector<float>& incidence;
 
   bool Valid(float d) const { return d >= min_depth && d <= max_depth; }
+
+  // The distance scale at pixel (u, v): computed once per 2x2 block (at its top-left pixel).
+  float Scale(int u, int v) const {
+    return incidence[static_cast<size_t>(v >> 1) * ((depth.cols + 1) >> 1) + (u >> 1)];
+  }
 
   // The valid depth range of every tile and its neighbours.
   void ComputeTiles(tbb::task_arena& arena) {
@@ -107,41 +112,46 @@ struct DepthView {
     }
   }
 
-  // The distance scale of every pixel. A neighbour pair continues the surface when the three
-  // inverse depths are affine (within `jump` of depth), as a surface seen at a grazing angle is.
+  // The distance scale of every 2x2 pixel block, from its top-left pixel and that pixel's four
+  // neighbours. A neighbour pair continues the surface when the three inverse depths are affine
+  // (within `jump` of depth), as a surface seen at a grazing angle is.
   void ComputeIncidence(tbb::task_arena& arena, float jump) {
     const int width = depth.cols, height = depth.rows;
-    incidence.assign(static_cast<size_t>(width) * height, 1.0f);
-    std::vector<float> x_per_z(width);
-    for (int u = 0; u < width; ++u) x_per_z[u] = (u - cx) / fx;
+    const int blocks_x = (width + 1) >> 1, blocks_y = (height + 1) >> 1;
+    incidence.assign(static_cast<size_t>(blocks_x) * blocks_y, 1.0f);
     arena.execute([&] {
-      tbb::parallel_for(tbb::blocked_range<int>(1, height - 1),
+      tbb::parallel_for(tbb::blocked_range<int>(1, blocks_y),
                         [&](const tbb::blocked_range<int>& r) {
-        for (int v = r.begin(); v != r.end(); ++v) {
+        for (int by = r.begin(); by != r.end(); ++by) {
+          const int v = 2 * by;
+          if (v + 1 >= height) continue;
           const float* row = depth.ptr<float>(v);
           const float* up = depth.ptr<float>(v - 1);
           const float* down = depth.ptr<float>(v + 1);
           const float y = (v - cy) / fy, y_up = (v - 1 - cy) / fy, y_down = (v + 1 - cy) / fy;
-          float* out = incidence.data() + static_cast<size_t>(v) * width;
-          for (int u = 1; u + 1 < width; ++u) {
+          float* out = incidence.data() + static_cast<size_t>(by) * blocks_x;
+          for (int bx = 1; 2 * bx + 1 < width; ++bx) {
+            const int u = 2 * bx;
             const float d = row[u], dl = row[u - 1], dr = row[u + 1], du = up[u], dd = down[u];
             if (!Valid(d) || !Valid(dl) || !Valid(dr) || !Valid(du) || !Valid(dd)) continue;
-            // Inverse depth is affine across a plane: its second difference measures a jump.
+            // Inverse depth is affine across a plane: its second difference, scaled to depth,
+            // measures a jump.
             const float limit = jump / (d * d);
             const float w = 2.0f / d;
             if (!(std::abs(1.0f / dl + 1.0f / dr - w) < limit) ||
                 !(std::abs(1.0f / du + 1.0f / dd - w) < limit)) {
               continue;
             }
-            const Eigen::Vector3f tu(x_per_z[u + 1] * dr - x_per_z[u - 1] * dl, y * (dr - dl),
-                                     dr - dl);
-            const Eigen::Vector3f tv(x_per_z[u] * (dd - du), y_down * dd - y_up * du, dd - du);
+            const float x = (u - cx) / fx, x_l = (u - 1 - cx) / fx, x_r = (u + 1 - cx) / fx;
+            const Eigen::Vector3f tu(x_r * dr - x_l * dl, y * (dr - dl), dr - dl);
+            const Eigen::Vector3f tv(x * (dd - du), y_down * dd - y_up * du, dd - du);
             const Eigen::Vector3f n = tu.cross(tv);
-            const Eigen::Vector3f p(x_per_z[u] * d, y * d, d);
+            const Eigen::Vector3f p(x * d, y * d, d);
+            // |cos| = |n.p| / sqrt(norms); the square root only where it is under kFullIncidence.
             const float norms = n.squaredNorm() * p.squaredNorm();
-            if (!(norms > 0.0f)) continue;
-            out[u] = std::clamp(std::abs(n.dot(p)) / std::sqrt(norms) / kFullIncidence,
-                                kMinIncidence, 1.0f);
+            const float dot = n.dot(p);
+            if (!(norms > 0.0f) || dot * dot >= kFullIncidence * kFullIncidence * norms) continue;
+            out[bx] = std::max(kMinIncidence, std::abs(dot) / (kFullIncidence * std::sqrt(norms)));
           }
         }
       });
@@ -259,7 +269,9 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const cv::Mat& depth = frame.depth_m;
   const bool has_colour = !frame.colour_bgr.empty();
 
-  DepthView depth_view{depth, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, {}};
+  // Kept across calls (as the thread's): fresh megabyte buffers cost a page fault per 4 KiB.
+  thread_local std::vector<float> incidence;
+  DepthView depth_view{depth, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence};
   depth_view.ComputeTiles(*grids_->arena);
   depth_view.ComputeIncidence(*grids_->arena, kJumpVoxels * voxel);
 
@@ -283,7 +295,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
           if (!(d >= min_depth && d <= max_depth)) continue;
           const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
           const float half_band =
-              trunc / depth_view.incidence[static_cast<size_t>(v) * cam.width + u];
+              trunc / depth_view.Scale(u, v);
           const int band_samples =
               static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
           const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
@@ -368,7 +380,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
               const float d = depth.ptr<float>(v)[u];
               if (!depth_view.Valid(d)) continue;
               const float sdf =
-                  (d - p_C.z()) * depth_view.incidence[static_cast<size_t>(v) * width + u];
+                  (d - p_C.z()) * depth_view.Scale(u, v);
               if (sdf < -trunc) continue;
               // Observations behind the surface count less the deeper they are (as voxblox's
               // weight drop-off): a voxel behind an edge from one view is often free space seen
