@@ -269,7 +269,8 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const cv::Mat& depth = frame.depth_m;
   const bool has_colour = !frame.colour_bgr.empty();
 
-  // Kept across calls (as the thread's): fresh megabyte buffers cost a page fault per 4 KiB.
+  // The depth image's tiles and distance scales (timed with the allocation). The scales' buffer
+  // is kept across calls, as the thread's: a fresh one costs a page fault per 4 KiB.
   thread_local std::vector<float> incidence;
   DepthView depth_view{depth, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence};
   depth_view.ComputeTiles(*grids_->arena);
@@ -294,8 +295,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
           const float d = depth_row[u];
           if (!(d >= min_depth && d <= max_depth)) continue;
           const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
-          const float half_band =
-              trunc / depth_view.Scale(u, v);
+          const float half_band = trunc / depth_view.Scale(u, v);
           const int band_samples =
               static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
           const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
@@ -379,8 +379,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
               if (u < 0 || v < 0 || u >= width || v >= height) continue;
               const float d = depth.ptr<float>(v)[u];
               if (!depth_view.Valid(d)) continue;
-              const float sdf =
-                  (d - p_C.z()) * depth_view.Scale(u, v);
+              const float sdf = (d - p_C.z()) * depth_view.Scale(u, v);
               if (sdf < -trunc) continue;
               // Observations behind the surface count less the deeper they are (as voxblox's
               // weight drop-off): a voxel behind an edge from one view is often free space seen
