@@ -657,7 +657,7 @@ class RayCaster {
 // refined ray by ray while they are at most kRefineSpacingVoxels apart (each refinement samples
 // the field at its own ray); a ray that meets a surface brick well before the corners' is marched.
 // What remains are thin layers of a second crossing just in front of the surface, smaller than
-// the tile: noise in real data, where 0.08 % of the 7-Scenes pixels land over 1 cm behind the
+// the tile: noise in real data, where 0.09 % of the 7-Scenes pixels land over 1 cm behind the
 // marched crossing, against 0.003 % on the exact room
 // (tests/server/map/raycast_prediction_test.cc).
 //
