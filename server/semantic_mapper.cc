@@ -50,6 +50,7 @@ Result<std::unique_ptr<SemanticMapper>> SemanticMapper::Create(
 SemanticMapper::SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& options)
     : options_(options),
       feature_dim_(semantics::VopFeatureSize(options.vop)),
+      vop_layout_(semantics::VopLayoutOf(options.vop)),
       map_(map),
       store_(std::make_unique<semantics::ExampleStore>(feature_dim_, options.examples_per_class)),
       trainer_(std::make_unique<semantics::BackgroundTrainer>(options.forest, store_.get(),
@@ -69,16 +70,18 @@ void SemanticMapper::FitGeometry(int num_classes) {
   const uint64_t version = store_->version();
   if (version == geometry_version_ && num_classes == geometry_.num_classes()) return;
   geometry_version_ = version;
-  const int n = NormalDim();
-  const std::array<int, 5> dims = {n, n + 1, n + 2, n + 3, n + 4};  // normal, height, top
+  const semantics::VopLayout& l = vop_layout_;
+  // Columns 0-2 the normal, 3 the height, 4 the column top.
+  const std::array<int, 5> dims = {l.normal, l.normal + 1, l.normal + 2, l.height, l.top};
   std::vector<float> values;
   std::vector<ClassId> labels;
   store_->Columns(dims, &values, &labels);
   std::vector<float> heights(labels.size()), facings(labels.size()), tops(labels.size());
   for (size_t i = 0; i < labels.size(); ++i) {
-    facings[i] = Facing(&values[dims.size() * i]);
-    heights[i] = values[dims.size() * i + 3];
-    tops[i] = values[dims.size() * i + 4];
+    const float* row = &values[dims.size() * i];
+    facings[i] = Facing(row);
+    heights[i] = row[3];
+    tops[i] = row[4];
   }
   geometry_ = semantics::GeometryPrior(options_.geometry);
   geometry_.Fit(heights, facings, tops, labels, num_classes);
@@ -225,7 +228,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
       const size_t dim = static_cast<size_t>(feature_dim_);
       for (size_t n = 0; n < predict.size(); ++n) {
         const float* f = &features[n * dim];
-        geometry_.Apply(f[NormalDim() + 3], Facing(f + NormalDim()), f[NormalDim() + 4],
+        geometry_.Apply(f[vop_layout_.height], Facing(f + vop_layout_.normal), f[vop_layout_.top],
                         std::span(posteriors).subspan(n * model_classes, model_classes));
       }
     }

@@ -125,9 +125,6 @@ class SemanticMapper {
   SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& options);
   std::vector<float> Features(const std::vector<map::SurfaceVoxel>& voxels,
                               const std::vector<size_t>& which) const;
-  // Where a VOP's normal is: its last 5 floats are the normal, the height and the column top
-  // (VopFeatureSize).
-  int NormalDim() const { return feature_dim_ - 5; }
   // up·normal of a VOP's normal (its 3 floats).
   float Facing(const float* normal) const;
   // geometry_ from the store's examples, unless it was fitted to these already.
@@ -141,6 +138,7 @@ class SemanticMapper {
 
   const SemanticMapperOptions options_;
   const int feature_dim_;
+  const semantics::VopLayout vop_layout_;  // where a VOP's normal, height and column top are
   map::TsdfMap* const map_;
   semantics::SemanticMode mode_ = semantics::SemanticMode::kAnnotate;
   semantics::ClassTable classes_;

@@ -275,9 +275,12 @@ Status Validate(const VopOptions& o) {
   return Status::Ok();
 }
 
-int VopFeatureSize(const VopOptions& options) {
-  return options.patch_size * options.patch_size * 3 + 5;
+VopLayout VopLayoutOf(const VopOptions& options) {
+  const int normal = options.patch_size * options.patch_size * 3;
+  return {normal, normal + 3, normal + 4};
 }
+
+int VopFeatureSize(const VopOptions& options) { return VopLayoutOf(options).top + 1; }
 
 float ColumnTop(const SurfaceColourSource& source, const Eigen::Vector3f& p_W, float height,
                 const VopOptions& options) {
@@ -332,12 +335,13 @@ void ComputeVop(const SurfaceColourSource& source, const SurfacePoint& point,
     out[3 * i + 1] = lab[i].y();
     out[3 * i + 2] = lab[i].z();
   }
-  out[3 * samples + 0] = n.x();
-  out[3 * samples + 1] = n.y();
-  out[3 * samples + 2] = n.z();
+  const VopLayout layout = VopLayoutOf(options);
+  out[layout.normal + 0] = n.x();
+  out[layout.normal + 1] = n.y();
+  out[layout.normal + 2] = n.z();
   const float height = point.position_W.dot(options.up_W.normalized()) - options.ground_height_m;
-  out[3 * samples + 3] = height;
-  out[3 * samples + 4] = ColumnTop(source, point.position_W, height, options);
+  out[layout.height] = height;
+  out[layout.top] = ColumnTop(source, point.position_W, height, options);
 }
 
 void ComputeVops(const SurfaceColourSource& source, std::span<const SurfacePoint> points,

@@ -86,8 +86,15 @@ struct VopOptions {
 // INVALID_ARGUMENT naming the first field out of range.
 Status Validate(const VopOptions& options);
 
-// Floats per descriptor: patch_size² × 3 (L, a, b per sample, row by row) + 3 (normal) + 1
-// (height) + 1 (column top). 512 for the defaults.
+// Where a descriptor's geometric numbers are: after patch_size² × 3 colours (L, a, b per sample,
+// row by row), the normal (3 floats, from `normal`), the height and the column top.
+struct VopLayout {
+  int normal, height, top;
+};
+VopLayout VopLayoutOf(const VopOptions& options);
+
+// Floats per descriptor: the colours, the normal, the height and the column top. 512 for the
+// defaults.
 int VopFeatureSize(const VopOptions& options);
 
 struct SurfacePoint {
