@@ -49,7 +49,10 @@ class BoxProjector {
  public:
   BoxProjector(const PinholeCamera& cam, const Eigen::Isometry3f& T_C_W, float voxel,
                float near_clip, float far_clip)
-      : cam_(cam), T_C_W_(T_C_W), voxel_(voxel), near_clip_(near_clip), far_clip_(far_clip) {}
+      : cam_(cam), T_C_W_(T_C_W), voxel_(voxel), near_clip_(near_clip), far_clip_(far_clip),
+        half_pixel_spread_(0.5f * static_cast<float>(std::sqrt(
+                                      1.0 / (cam.fx * cam.fx) + 1.0 / (cam.fy * cam.fy))) /
+                           voxel) {}
 
   // Pixel rectangle of the index box [lo, hi]; false when the box is certainly out of view.
   // `z_far`, when given, receives the box's greatest depth.
@@ -91,10 +94,7 @@ class BoxProjector {
 
   // How far apart (index units) at depth z the rays of two points of one 2x2 pixel block can be
   // at most from its centre's: half a pixel along each image axis.
-  float BlockPad(float z) const {
-    const double spread = std::sqrt(1.0 / (cam_.fx * cam_.fx) + 1.0 / (cam_.fy * cam_.fy));
-    return 0.5f * z * static_cast<float>(spread) / voxel_;
-  }
+  float BlockPad(float z) const { return z * half_pixel_spread_; }
 
   bool Visible(const openvdb::CoordBBox& box) const {
     int u0, v0, u1, v1;
@@ -107,6 +107,8 @@ class BoxProjector {
   const PinholeCamera& cam_;
   const Eigen::Isometry3f T_C_W_;
   const float voxel_, near_clip_, far_clip_;
+  // Index units per unit of depth that rays half a pixel apart along both image axes diverge by.
+  const float half_pixel_spread_;
 };
 
 // Mixes three coordinates into 32 bits whose top bits index a small direct-mapped cache.
