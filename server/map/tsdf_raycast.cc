@@ -245,8 +245,49 @@ class TrilinearCells {
     const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
     const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
     if (!cell->ok || cell->on != 0xff) return false;
+    return Full(cell->v, p.x() - bx, p.y() - by, p.z() - bz, out, gradient);
+  }
+
+  // Trilinear TSDF and its gradient at p as Sample() interpolates it: over the observed corners,
+  // renormalised, where some are not; false when less than half of it is observed.
+  bool SampleObservedWithGradient(const Eigen::Vector3f& p, float* out,
+                                  Eigen::Vector3f* gradient) {
+    const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
+    const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
+    if (!cell->ok) return false;
     const float* v = cell->v;
     const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
+    if (cell->on == 0xff) return Full(v, fx, fy, fz, out, gradient);
+    // f = S / W with S = sum w_c v_c and W = sum w_c over the observed corners c:
+    // grad f = (grad S - f grad W) / W.
+    float sum = 0.0f, weight = 0.0f;
+    Eigen::Vector3f d_sum = Eigen::Vector3f::Zero(), d_weight = Eigen::Vector3f::Zero();
+    for (int c = 0; c < 8; ++c) {
+      if (!(cell->on & (1 << c))) continue;
+      const float wx = (c & 1) ? fx : 1 - fx, wy = (c & 2) ? fy : 1 - fy;
+      const float wz = (c & 4) ? fz : 1 - fz;
+      const float sx = (c & 1) ? 1.0f : -1.0f, sy = (c & 2) ? 1.0f : -1.0f;
+      const float sz = (c & 4) ? 1.0f : -1.0f;
+      const Eigen::Vector3f dw(sx * wy * wz, sy * wx * wz, sz * wx * wy);
+      const float w = wx * wy * wz;
+      sum += w * v[c];
+      weight += w;
+      d_sum += v[c] * dw;
+      d_weight += dw;
+    }
+    if (weight < 0.5f) return false;
+    *out = sum / weight;
+    *gradient = (d_sum - *out * d_weight) / weight;
+    return true;
+  }
+
+  uint64_t samples() const { return samples_; }
+  uint64_t fetches() const { return fetches_; }
+
+ private:
+  // Trilinear value and gradient of a fully observed cell at fractions (fx, fy, fz).
+  static bool Full(const float* v, float fx, float fy, float fz, float* out,
+                   Eigen::Vector3f* gradient) {
     const float dx00 = v[1] - v[0], dx10 = v[3] - v[2], dx01 = v[5] - v[4], dx11 = v[7] - v[6];
     const float x00 = v[0] + fx * dx00, x10 = v[2] + fx * dx10;
     const float x01 = v[4] + fx * dx01, x11 = v[6] + fx * dx11;
@@ -259,10 +300,6 @@ class TrilinearCells {
     return true;
   }
 
-  uint64_t samples() const { return samples_; }
-  uint64_t fetches() const { return fetches_; }
-
- private:
   struct Cell {
     int x = std::numeric_limits<int>::max(), y = 0, z = 0;
     bool ok = false;
@@ -590,8 +627,8 @@ class RayCaster {
 
   // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed on the
   // trilinear field; f0, f1 are its values at t0, t1 (SampleOr() with the nearest-voxel values as
-  // fallback). Newton steps where the field is fully observed and a step stays in the bracket,
-  // else false position. *straddled is false (and the result the bracket's widened far end) when
+  // fallback). Newton steps where a step stays in the bracket (on the renormalised field where
+  // a cell is partly observed, as at most crossings a march ends on), else false position. *straddled is false (and the result the bracket's widened far end) when
   // the interpolated ends never straddle zero. Out of line so that the march loop keeps its
   // registers.
   [[gnu::noinline]] float Refine(const Eigen::Vector3f& dir_i, float t_per_voxel, float t0,
@@ -611,11 +648,10 @@ class RayCaster {
     float t_newton = 0.0f;
     for (int iter = 0; iter < 5 && f0 > 0.0f && f1 < 0.0f; ++iter) {
       tm = newton ? t_newton : t0 + (t1 - t0) * f0 / (f0 - f1);
-      float fm;
+      float fm = 0.0f;  // unobserved: taken for the crossing
       Eigen::Vector3f gradient = Eigen::Vector3f::Zero();
       const bool has_gradient =
-          cells_.SampleWithGradient(f_.origin_i + tm * dir_i, &fm, &gradient);
-      if (!has_gradient) fm = sample(tm, 0.0f);
+          cells_.SampleObservedWithGradient(f_.origin_i + tm * dir_i, &fm, &gradient);
       if (std::abs(fm) < 1e-4f) break;  // within 0.1 mm
       if (fm > 0.0f) {
         t0 = tm, f0 = fm;

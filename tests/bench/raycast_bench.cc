@@ -1,4 +1,5 @@
 // Bench suite "raycast": TsdfMap::Raycast() from every frame's pose of a fused 7-Scenes sequence.
+#include <algorithm>
 #include <cstdio>
 
 #include "common/stage_timer.h"
@@ -30,6 +31,9 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
   double hit_fraction_sum = 0;
   // Rays by how their crossing was found, over the timed raycasts.
   double rays_marched = 0, rays_refined = 0, rays_interpolated = 0;
+  // What the marched and refined rays cost: nearest-voxel steps, trilinear samples and the
+  // samples that had to read their cell's voxels.
+  double march_steps = 0, trilinear_samples = 0, cell_fetches = 0;
   for (int pass = 0; pass < passes; ++pass) {
     for (const RgbdFrame& frame : *frames) {
       // The frame's own camera: 640×480 for 7-Scenes.
@@ -41,6 +45,9 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
       rays_marched += static_cast<double>(work.rays_marched - work.rays_predicted);
       rays_refined += static_cast<double>(work.rays_predicted - work.rays_interpolated);
       rays_interpolated += static_cast<double>(work.rays_interpolated);
+      march_steps += static_cast<double>(work.march_steps);
+      trilinear_samples += static_cast<double>(work.trilinear_samples);
+      cell_fetches += static_cast<double>(work.cell_fetches);
     }
     Progress("raycast: pass %d/%d, %zu poses, median so far %.2f ms\n", pass + 1, passes,
              frames->size(), Summarise(raycast_ms).median_ms);
@@ -59,6 +66,9 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
       {"marched_ray_fraction", rays_marched / pixels},
       {"refined_ray_fraction", rays_refined / pixels},
       {"interpolated_ray_fraction", rays_interpolated / pixels},
+      {"steps_per_marched_ray", march_steps / std::max(1.0, rays_marched)},
+      {"trilinear_samples_per_ray", trilinear_samples / pixels},
+      {"cell_fetch_fraction", cell_fetches / std::max(1.0, trilinear_samples)},
       {"frames", static_cast<double>(frames->size())},
       {"raycasts", static_cast<double>(raycast.count)},
       {"width", static_cast<double>(camera.width)},
