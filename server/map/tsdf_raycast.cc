@@ -463,8 +463,11 @@ class RayCaster {
     float t = std::max(f_.near_clip, near - t_per_voxel);
     // A sample in the last brick may step beyond it before it sees the far side of a crossing.
     const float t_end = std::min(f_.far_clip, far + t_per_voxel + f_.max_step_m * t_per_metre);
-    const float half_voxel = 0.5f * f_.voxel;
-    const float trunc = f_.trunc;
+    // A step in front of the surface: 0.9 of the distance, at least half a voxel, at most 0.9 of
+    // the truncation (in units of t).
+    const float step_per_sdf = 0.9f * t_per_metre;
+    const float min_step = 0.5f * f_.voxel * t_per_metre;
+    const float max_step = 0.9f * f_.trunc * t_per_metre;
     float prev_t = -1.0f;  // last sample in front of the surface (observed, sdf > 0)
     float prev_sdf = 0.0f;
     // The trilinear value Refine() would compute at prev_t, when the march already sampled it.
@@ -480,9 +483,10 @@ class RayCaster {
     while (t < t_end) {
       ++steps;
       const Eigen::Vector3f p = f_.origin_i + t * dir_i;
-      const int ix = static_cast<int>(std::floor(p.x() + 0.5f));
-      const int iy = static_cast<int>(std::floor(p.y() + 0.5f));
-      const int iz = static_cast<int>(std::floor(p.z() + 0.5f));
+      // The nearest voxel, rounding to nearest in one instruction per axis (ties to even).
+      const int ix = static_cast<int>(std::lrint(p.x()));
+      const int iy = static_cast<int>(std::lrint(p.y()));
+      const int iz = static_cast<int>(std::lrint(p.z()));
       if ((ix & ~7) != leaf_x || (iy & ~7) != leaf_y || (iz & ~7) != leaf_z) {
         leaf_x = ix & ~7, leaf_y = iy & ~7, leaf_z = iz & ~7;
         leaf = leaves_.Get(ix, iy, iz);
@@ -524,7 +528,7 @@ class RayCaster {
         prev_t = t;
         prev_sdf = sdf;
         prev_f = f, prev_f_known = f_known;
-        t += std::max(0.9f * std::min(sdf, trunc), half_voxel) * t_per_metre;
+        t += std::min(std::max(sdf * step_per_sdf, min_step), max_step);
         continue;
       }
       if (prev_t < 0.0f) {  // entered the inside without seeing the front: a back face
