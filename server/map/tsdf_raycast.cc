@@ -28,6 +28,8 @@ namespace {
 
 constexpr int kBandRows = 8;  // rows per unit of parallel work
 constexpr float kFar = std::numeric_limits<float>::max();
+// The grey of surface voxels without a colour.
+const int32_t kUncoloured = PackBgr(170, 170, 170);
 
 // Per-pixel buffers of one Raycast() call (all of them written before they are read).
 struct RaycastScratch {
@@ -1089,7 +1091,12 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // Camera-frame x / z of each column (one more either side) and y / z of each row: points
   // without divisions.
   std::vector<float> x_per_z(cam.width + 2), y_per_z(cam.height);
-  const Eigen::Vector3f t_W_C = T_W_C.translation();
+  // World point per voxel of camera point (x, y, z): rows of R_W_C, then t_W_C, over the voxel.
+  float r[12];
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) r[3 * a + b] = R_W_C(a, b) * inv_voxel;
+    r[9 + a] = T_W_C.translation()[a] * inv_voxel;
+  }
   for (int u = -1; u <= cam.width; ++u) x_per_z[u + 1] = (u - cx) / fx;
   for (int v = 0; v < cam.height; ++v) y_per_z[v] = (v - cy) / fy;
   grids_->arena->execute([&] {
@@ -1100,6 +1107,9 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
       // in place of the rows beyond the image border; the row's shades.
       std::vector<float> padded(3 * (cam.width + 2), 0.0f), shades(cam.width);
       std::vector<int> voxels(3 * cam.width);
+      int* voxel_x = voxels.data();
+      int* voxel_y = voxel_x + cam.width;
+      int* voxel_z = voxel_y + cam.width;
       for (int v = rows.begin(); v != rows.end(); ++v) {
         float* d = padded.data() + 1;
         float* d_up = d + cam.width + 2;
@@ -1122,26 +1132,30 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
         const float y = y_per_z[v];
         for (int u = 0; u < cam.width; ++u) {
           const float z = d[u], px = x_per_z[u + 1] * z, py = y * z;
-          for (int a = 0; a < 3; ++a) {
-            const float p = (R_W_C(a, 0) * px + R_W_C(a, 1) * py + R_W_C(a, 2) * z + t_W_C[a]) *
-                            inv_voxel;
-            voxels[3 * u + a] = static_cast<int>(std::floor(p + 0.5f));
-          }
+          voxel_x[u] = static_cast<int>(std::lrint(r[0] * px + r[1] * py + r[2] * z + r[9]));
+          voxel_y[u] = static_cast<int>(std::lrint(r[3] * px + r[4] * py + r[5] * z + r[10]));
+          voxel_z[u] = static_cast<int>(std::lrint(r[6] * px + r[7] * py + r[8] * z + r[11]));
         }
+        // A voxel spans several pixels: its colour is looked up once for a run of them.
         cv::Vec3b* out = view.shaded_bgr.ptr<cv::Vec3b>(v);
+        openvdb::Coord last(std::numeric_limits<int>::max());
+        Eigen::Vector3f bgr = Eigen::Vector3f::Zero();
+        size_t row_hit_count = 0;
         for (int u = 0; u < cam.width; ++u) {
           if (d[u] <= 0.0f) continue;
-          ++row_hits[v];
-          int32_t packed;
-          Eigen::Vector3f bgr(170, 170, 170);
-          if (colour_acc.probeValue(
-                  openvdb::Coord(voxels[3 * u], voxels[3 * u + 1], voxels[3 * u + 2]), packed)) {
+          ++row_hit_count;
+          const openvdb::Coord ijk(voxel_x[u], voxel_y[u], voxel_z[u]);
+          if (ijk != last) {
+            last = ijk;
+            int32_t packed;
+            if (!colour_acc.probeValue(ijk, packed)) packed = kUncoloured;
             bgr = Eigen::Vector3f(UnpackB(packed), UnpackG(packed), UnpackR(packed));
           }
           for (int c = 0; c < 3; ++c) {
             out[u][c] = static_cast<uint8_t>(std::min(255.0f, bgr[c] * shades[u] + 0.5f));
           }
         }
+        row_hits[v] = row_hit_count;
       }
     });
   });
