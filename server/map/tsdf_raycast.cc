@@ -222,22 +222,14 @@ class TrilinearCells {
     const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
     if (cell->on != 0xff) {
       // Some corners unobserved: interpolate over the observed ones, renormalised, when they
-      // carry at least half of the trilinear weight.
-      float sum = 0.0f, weight = 0.0f;
-      for (int c = 0; c < 8; ++c) {
-        if (!(cell->on & (1 << c))) continue;
-        const float w = ((c & 1) ? fx : 1 - fx) * ((c & 2) ? fy : 1 - fy) * ((c & 4) ? fz : 1 - fz);
-        sum += w * v[c];
-        weight += w;
-      }
+      // carry at least half of the trilinear weight (the unobserved corners' values are 0, and
+      // `observed` is the trilinear weight of the observed ones).
+      const float weight = Trilinear(cell->observed, fx, fy, fz);
       if (weight < 0.5f) return false;
-      *out = sum / weight;
+      *out = Trilinear(v, fx, fy, fz) / weight;
       return true;
     }
-    const float x00 = v[0] + fx * (v[1] - v[0]), x10 = v[2] + fx * (v[3] - v[2]);
-    const float x01 = v[4] + fx * (v[5] - v[4]), x11 = v[6] + fx * (v[7] - v[6]);
-    const float y0 = x00 + fy * (x10 - x00), y1 = x01 + fy * (x11 - x01);
-    *out = y0 + fz * (y1 - y0);
+    *out = Trilinear(v, fx, fy, fz);
     return true;
   }
 
@@ -260,26 +252,16 @@ class TrilinearCells {
     const float* v = cell->v;
     const float fx = p.x() - bx, fy = p.y() - by, fz = p.z() - bz;
     if (cell->on == 0xff) return Full(v, fx, fy, fz, out, gradient);
-    // f = S / W with S = sum w_c v_c and W = sum w_c over the observed corners c:
-    // grad f = (grad S - f grad W) / W.
-    float sum = 0.0f, weight = 0.0f;
-    Eigen::Vector3f d_sum = Eigen::Vector3f::Zero(), d_weight = Eigen::Vector3f::Zero();
-    for (int c = 0; c < 8; ++c) {
-      if (!(cell->on & (1 << c))) continue;
-      const float wx = (c & 1) ? fx : 1 - fx, wy = (c & 2) ? fy : 1 - fy;
-      const float wz = (c & 4) ? fz : 1 - fz;
-      const float sx = (c & 1) ? 1.0f : -1.0f, sy = (c & 2) ? 1.0f : -1.0f;
-      const float sz = (c & 4) ? 1.0f : -1.0f;
-      const Eigen::Vector3f dw(sx * wy * wz, sy * wx * wz, sz * wx * wy);
-      const float w = wx * wy * wz;
-      sum += w * v[c];
-      weight += w;
-      d_sum += v[c] * dw;
-      d_weight += dw;
-    }
+    // f = S / W with S the trilinear interpolation of the values (0 where unobserved) and W that
+    // of the observed corners' weights: grad f = (grad S - f grad W) / W.
+    float sum, weight;
+    Eigen::Vector3f d_sum, d_weight;
+    Full(cell->observed, fx, fy, fz, &weight, &d_weight);
     if (weight < 0.5f) return false;
-    *out = sum / weight;
-    *gradient = (d_sum - *out * d_weight) / weight;
+    Full(v, fx, fy, fz, &sum, &d_sum);
+    const float inv_weight = 1.0f / weight;
+    *out = sum * inv_weight;
+    *gradient = (d_sum - *out * d_weight) * inv_weight;
     return true;
   }
 
@@ -287,7 +269,15 @@ class TrilinearCells {
   uint64_t fetches() const { return fetches_; }
 
  private:
-  // Trilinear value and gradient of a fully observed cell at fractions (fx, fy, fz).
+  // Trilinear interpolation of corner values v at fractions (fx, fy, fz).
+  static float Trilinear(const float* v, float fx, float fy, float fz) {
+    const float x00 = v[0] + fx * (v[1] - v[0]), x10 = v[2] + fx * (v[3] - v[2]);
+    const float x01 = v[4] + fx * (v[5] - v[4]), x11 = v[6] + fx * (v[7] - v[6]);
+    const float y0 = x00 + fy * (x10 - x00), y1 = x01 + fy * (x11 - x01);
+    return y0 + fz * (y1 - y0);
+  }
+
+  // Trilinear interpolation of corner values v and its gradient at fractions (fx, fy, fz).
   static bool Full(const float* v, float fx, float fy, float fz, float* out,
                    Eigen::Vector3f* gradient) {
     const float dx00 = v[1] - v[0], dx10 = v[3] - v[2], dx01 = v[5] - v[4], dx11 = v[7] - v[6];
@@ -306,7 +296,10 @@ class TrilinearCells {
     int x = std::numeric_limits<int>::max(), y = 0, z = 0;
     bool ok = false;
     uint8_t on = 0;  // bit c: corner c observed
-    float v[8];  // corner (x + (c & 1), y + (c >> 1 & 1), z + (c >> 2 & 1)) at c
+    // Corner (x + (c & 1), y + (c >> 1 & 1), z + (c >> 2 & 1)) at c: its TSDF (0 where not
+    // observed) and, where some corner is not, whether it is observed (1 or 0).
+    float v[8];
+    float observed[8];
     bool Is(int cx, int cy, int cz) const { return cx == x && cy == y && cz == z; }
   };
 
@@ -318,6 +311,13 @@ class TrilinearCells {
     if (!cell->Is(x, y, z)) {
       cell->x = x, cell->y = y, cell->z = z;
       cell->ok = Fetch(x, y, z, cell->v, &cell->on);
+      if (cell->on != 0xff) {
+        for (int c = 0; c < 8; ++c) {
+          const bool on = (cell->on >> c) & 1;
+          cell->observed[c] = on ? 1.0f : 0.0f;
+          cell->v[c] = on ? cell->v[c] : 0.0f;
+        }
+      }
     }
     return cell;
   }
