@@ -31,10 +31,26 @@ constexpr float kFar = std::numeric_limits<float>::max();
 // The grey of surface voxels without a colour.
 const int32_t kUncoloured = PackBgr(170, 170, 170);
 
-// Per-pixel buffers of one Raycast() call (all of them written before they are read).
+// The depth interval [near, far] that holds the surface bricks a ray meets (near > far: none).
+struct DepthInterval {
+  float near, far;
+  bool Empty() const { return near > far; }
+};
+
+// The depth intervals of an image's rays, one per block of 2x2 pixels (it holds those of all
+// four rays).
+struct BlockBounds {
+  DepthInterval* blocks;
+  int blocks_per_row;
+  const DepthInterval& At(int u, int v) const {
+    return blocks[static_cast<size_t>(v >> 1) * blocks_per_row + (u >> 1)];
+  }
+};
+
+// Buffers of one Raycast() call (all of them written before they are read).
 struct RaycastScratch {
-  std::vector<float> near, far;  // depth interval of the surface bricks each ray meets
-  std::vector<uint8_t> known;    // whether the depth image holds the pixel's result
+  std::vector<DepthInterval> bounds;  // per 2x2 block of pixels
+  std::vector<uint8_t> known;         // whether the depth image holds the pixel's result
 };
 
 // A surface brick in view: its voxel box in index space and the pixels it can cover.
@@ -368,15 +384,15 @@ class TrilinearCells {
   uint64_t samples_ = 0, fetches_ = 0;
 };
 
-// Per-pixel depth interval [near, far] from the surface bricks whose boxes the pixel's ray meets
-// (near > far: none), for rows [v0, v1) (v0 even). The slab tests run once per block of 2x2
-// pixels, on the block's centre ray against each box widened by how far the block's other rays
-// stray from it at the box's far depth (`pad`): the interval then holds those of all four rays,
-// at a quarter of the work. `inv_dir` holds scratch for one row of blocks.
+// The depth interval of the surface bricks whose boxes the rays of each 2x2 block of pixels meet,
+// for the blocks of rows [v0, v1) (v0 even). The slab tests run on the block's centre ray against
+// each box widened by how far the block's other rays stray from it at the box's far depth
+// (`pad`): the interval then holds those of all four rays, at a quarter of the work. `inv_dir`
+// holds scratch for one row of blocks.
 void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int width,
                 const Eigen::Vector3f& origin_i, const Eigen::Vector3f& ray_a,
-                const Eigen::Vector3f& ray_du, const Eigen::Vector3f& ray_dv, float* near,
-                float* far, std::vector<float>* inv_dir) {
+                const Eigen::Vector3f& ray_du, const Eigen::Vector3f& ray_dv,
+                const BlockBounds& bounds, std::vector<float>* inv_dir) {
   const int blocks = (width + 1) / 2;
   inv_dir->resize(5 * blocks);
   float* ix = inv_dir->data();
@@ -422,14 +438,8 @@ void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int widt
         block_far[k] = std::max(block_far[k], hit ? exit : 0.0f);
       }
     }
-    for (int row = v; row < std::min(v + 2, v1); ++row) {
-      float* row_near = near + static_cast<size_t>(row - v0) * width;
-      float* row_far = far + static_cast<size_t>(row - v0) * width;
-      for (int u = 0; u < width; ++u) {
-        row_near[u] = block_near[u / 2];
-        row_far[u] = block_far[u / 2];
-      }
-    }
+    DepthInterval* row = &bounds.blocks[static_cast<size_t>(v >> 1) * bounds.blocks_per_row];
+    for (int k = 0; k < blocks; ++k) row[k] = {block_near[k], block_far[k]};
   }
 }
 
@@ -709,9 +719,9 @@ class RayCaster {
 // must not be filled at the same time. NOT thread safe.
 class TileFiller {
  public:
-  TileFiller(RayCaster& caster, const RayFrame& frame, int width, const float* near,
-             const float* far, float* depth, uint8_t* known, RaycastWork* work)
-      : caster_(caster), f_(frame), width_(width), near_(near), far_(far), depth_(depth),
+  TileFiller(RayCaster& caster, const RayFrame& frame, int width, const BlockBounds& bounds,
+             float* depth, uint8_t* known, RaycastWork* work)
+      : caster_(caster), f_(frame), width_(width), bounds_(bounds), depth_(depth),
         known_(known), work_(work) {}
 
   // The ray of pixel (u, v), marched unless known.
@@ -719,9 +729,10 @@ class TileFiller {
     const size_t i = Index(u, v);
     if (known_[i]) return;
     known_[i] = 1;
-    if (near_[i] > far_[i]) return;
+    const DepthInterval& b = bounds_.At(u, v);
+    if (b.Empty()) return;
     ++work_->rays_marched;
-    depth_[i] = caster_.Cast(u, v, near_[i], far_[i], work_);
+    depth_[i] = caster_.Cast(u, v, b.near, b.far, work_);
   }
 
   // Fills the tile with corners (u0, v0), (u1, v1), all four already known.
@@ -775,7 +786,8 @@ class TileFiller {
     for (int v = v0; v <= v1; ++v) {
       for (int u = u0; u <= u1; ++u) {
         const size_t i = Index(u, v);
-        if (!known_[i] && near_[i] <= far_[i] && far_[i] > deepest) return false;
+        const DepthInterval& b = bounds_.At(u, v);
+        if (!known_[i] && !b.Empty() && b.far > deepest) return false;
       }
     }
     for (int v = v0; v <= v1; ++v) {
@@ -789,7 +801,8 @@ class TileFiller {
   // March() settles those) or the prediction fails.
   void Settle(int u, int v, float t_pred, float half_width, float earliest_near) {
     const size_t i = Index(u, v);
-    const float d = near_[i] > far_[i] || near_[i] < earliest_near
+    const DepthInterval& b = bounds_.At(u, v);
+    const float d = b.Empty() || b.near < earliest_near
                         ? -1.0f
                         : caster_.Predicted(u, v, t_pred, half_width);
     if (d < 0.0f) {
@@ -848,8 +861,8 @@ class TileFiller {
     // A ray that meets a surface brick well before the corner rays meet theirs may see a sliver
     // of a nearer surface between them (a convex edge seen at a grazing angle): it is marched.
     const float earliest_near =
-        std::min(std::min(near_[Index(u0, v0)], near_[Index(u1, v0)]),
-                 std::min(near_[Index(u0, v1)], near_[Index(u1, v1)])) -
+        std::min(std::min(bounds_.At(u0, v0).near, bounds_.At(u1, v0).near),
+                 std::min(bounds_.At(u0, v1).near, bounds_.At(u1, v1).near)) -
         half_width - f_.voxel;
     const float inv_du = 1.0f / static_cast<float>(std::max(1, u1 - u0));
     const float inv_dv = 1.0f / static_cast<float>(std::max(1, v1 - v0));
@@ -891,7 +904,8 @@ class TileFiller {
       for (int u = u0; u <= u1; ++u) {
         const size_t i = Index(u, v);
         if (known_[i]) continue;
-        if (!interpolate || near_[i] > far_[i] || near_[i] < earliest_near) {
+        const DepthInterval& bounds = bounds_.At(u, v);
+        if (!interpolate || bounds.Empty() || bounds.near < earliest_near) {
           settle(u, v);
           continue;
         }
@@ -915,8 +929,7 @@ class TileFiller {
   RayCaster& caster_;
   const RayFrame& f_;
   const int width_;
-  const float* near_;
-  const float* far_;
+  const BlockBounds& bounds_;
   float* depth_;
   uint8_t* known_;  // depth_ holds the pixel's result
   RaycastWork* work_;
@@ -994,10 +1007,9 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // Per-thread scratch kept across calls: fresh megabyte buffers cost a page fault per 4 KiB.
   thread_local RaycastScratch buffers;
   const size_t pixels = static_cast<size_t>(width) * height;
-  buffers.near.resize(pixels);
-  buffers.far.resize(pixels);
-  float* near = buffers.near.data();
-  float* far = buffers.far.data();
+  const int blocks_per_row = (width + 1) / 2;
+  buffers.bounds.resize(static_cast<size_t>(blocks_per_row) * ((height + 1) / 2));
+  const BlockBounds bounds{buffers.bounds.data(), blocks_per_row};
   const bool predict = options.predict_from_neighbours;
   // Tile corners: every kBandRows-th column and row, and the last ones.
   const auto corner = [](int i, int n) { return i % kBandRows == 0 || i == n - 1; };
@@ -1026,22 +1038,19 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     const int v0 = band * kBandRows, v1 = std::min(height, v0 + kBandRows);
     std::vector<float> scratch;
     const auto start = std::chrono::steady_clock::now();
-    const size_t row0 = static_cast<size_t>(v0) * width;
-    BandBounds(bricks, v0, v1, width, origin_i, ray_a, ray_du, ray_dv, near + row0,
-               far + row0, &scratch);
+    BandBounds(bricks, v0, v1, width, origin_i, ray_a, ray_du, ray_dv, bounds, &scratch);
     work.bounds_ms +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
             .count();
     for (int v = v0; v < v1; ++v) {
       if (predict && !corner(v, height)) continue;
       float* depth_row = view.depth_m.ptr<float>(v);
-      const float* near_row = near + static_cast<size_t>(v) * width;
-      const float* far_row = far + static_cast<size_t>(v) * width;
       for (int u = 0; u < width; ++u) {
         if (predict && !corner(u, width)) continue;
-        if (near_row[u] > far_row[u]) continue;
+        const DepthInterval& b = bounds.At(u, v);
+        if (b.Empty()) continue;
         ++work.rays_marched;
-        depth_row[u] = caster.Cast(u, v, near_row[u], far_row[u], &work);
+        depth_row[u] = caster.Cast(u, v, b.near, b.far, &work);
       }
     }
   });
@@ -1065,8 +1074,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
       parallel((tile_rows + 1 - parity) / 2, [&](RayCaster& caster, int i, RaycastWork& work) {
         const int v0 = (2 * i + parity) * kBandRows;
         const int v1 = std::min(height - 1, v0 + kBandRows);
-        TileFiller filler(caster, ray_frame, width, near, far, depth, known,
-                          &work);
+        TileFiller filler(caster, ray_frame, width, bounds, depth, known, &work);
         for (size_t c = 0; c + 1 < std::max<size_t>(2, corner_columns.size()); ++c) {
           const int u0 = corner_columns[c];
           const int u1 = corner_columns[std::min(c + 1, corner_columns.size() - 1)];
