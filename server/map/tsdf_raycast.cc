@@ -607,9 +607,12 @@ class RayCaster {
     return WeightOk(dir_i, crossing) ? crossing : -1.0f;
   }
 
+  // Whether crossings need more weight than any observed voxel has.
+  bool ChecksWeight() const { return f_.min_weight > 1.0f; }
+
   // Whether the voxel at depth t on the ray of pixel (u, v) has enough weight to count.
   bool WeightOk(int u, int v, float t) const {
-    if (f_.min_weight <= 1.0f) return true;
+    if (!ChecksWeight()) return true;
     return WeightOk(f_.Direction(u, v), t);
   }
 
@@ -897,27 +900,37 @@ class TileFiller {
         return;
       }
     }
+    // The loop keeps what it reads in locals: its byte stores to known_ may alias anything, so
+    // members would be reloaded after every one.
+    uint8_t* const known = known_;
+    float* const depth = depth_;
+    const size_t width = static_cast<size_t>(width_);
+    const DepthInterval* const blocks = bounds_.blocks;
+    const size_t blocks_per_row = static_cast<size_t>(bounds_.blocks_per_row);
+    const bool check_weight = caster_.ChecksWeight();
     uint64_t interpolated = 0;
     for (int v = v0; v <= v1; ++v) {
       const float b = (v - v0) * inv_dv;
       const float bubble_v = 16.0f * bubble * b * (1.0f - b);
+      const float w_left = w00 + b * (w01 - w00), w_right = w10 + b * (w11 - w10);
+      const DepthInterval* const block_row = blocks + static_cast<size_t>(v >> 1) * blocks_per_row;
       for (int u = u0; u <= u1; ++u) {
-        const size_t i = Index(u, v);
-        if (known_[i]) continue;
-        const DepthInterval& bounds = bounds_.At(u, v);
+        const size_t i = static_cast<size_t>(v) * width + u;
+        if (known[i]) continue;
+        const DepthInterval& bounds = block_row[u >> 1];
         if (!interpolate || bounds.Empty() || bounds.near < earliest_near) {
           settle(u, v);
           continue;
         }
         const float a = (u - u0) * inv_du;
-        const float d = 1.0f / (corners_w(u, v) + bubble_v * a * (1.0f - a));
-        if (caster_.WeightOk(u, v, d)) {
-          known_[i] = 1;
-          depth_[i] = d;
-          ++interpolated;
-        } else {
+        const float d = 1.0f / (w_left + a * (w_right - w_left) + bubble_v * a * (1.0f - a));
+        if (check_weight && !caster_.WeightOk(u, v, d)) {
           March(u, v);
+          continue;
         }
+        known[i] = 1;
+        depth[i] = d;
+        ++interpolated;
       }
     }
     // Booked once: the counters would otherwise be reloaded around every pixel's stores.
