@@ -16,6 +16,7 @@
 #include <chrono>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -50,7 +51,10 @@ struct BlockBounds {
 // Buffers of one Raycast() call (all of them written before they are read).
 struct RaycastScratch {
   std::vector<DepthInterval> bounds;  // per 2x2 block of pixels
-  std::vector<uint8_t> known;         // whether the depth image holds the pixel's result
+  // Whether the depth image holds the pixel's result: bools, not bytes, whose stores the compiler
+  // must assume alias every member and local the filler reads.
+  std::unique_ptr<bool[]> known;
+  size_t known_size = 0;
 };
 
 // A surface brick in view: its voxel box in index space and the pixels it can cover.
@@ -723,7 +727,7 @@ class RayCaster {
 class TileFiller {
  public:
   TileFiller(RayCaster& caster, const RayFrame& frame, int width, const BlockBounds& bounds,
-             float* depth, uint8_t* known, RaycastWork* work)
+             float* depth, bool* known, RaycastWork* work)
       : caster_(caster), f_(frame), width_(width), bounds_(bounds), depth_(depth),
         known_(known), work_(work) {}
 
@@ -731,7 +735,7 @@ class TileFiller {
   void March(int u, int v) {
     const size_t i = Index(u, v);
     if (known_[i]) return;
-    known_[i] = 1;
+    known_[i] = true;
     const DepthInterval& b = bounds_.At(u, v);
     if (b.Empty()) return;
     ++work_->rays_marched;
@@ -794,7 +798,7 @@ class TileFiller {
       }
     }
     for (int v = v0; v <= v1; ++v) {
-      for (int u = u0; u <= u1; ++u) known_[Index(u, v)] = 1;  // depth_ stays 0: no hit
+      for (int u = u0; u <= u1; ++u) known_[Index(u, v)] = true;  // depth_ stays 0: no hit
     }
     return true;
   }
@@ -817,7 +821,7 @@ class TileFiller {
 
   // Records crossing d of pixel i, predicted from neighbours and refined on the field.
   void SetRefined(size_t i, float d) {
-    known_[i] = 1;
+    known_[i] = true;
     depth_[i] = d;
     ++work_->rays_predicted;
     ++work_->rays_marched;
@@ -900,9 +904,7 @@ class TileFiller {
         return;
       }
     }
-    // The loop keeps what it reads in locals: its byte stores to known_ may alias anything, so
-    // members would be reloaded after every one.
-    uint8_t* const known = known_;
+    bool* const known = known_;
     float* const depth = depth_;
     const size_t width = static_cast<size_t>(width_);
     const DepthInterval* const blocks = bounds_.blocks;
@@ -928,7 +930,7 @@ class TileFiller {
           March(u, v);
           continue;
         }
-        known[i] = 1;
+        known[i] = true;
         depth[i] = d;
         ++interpolated;
       }
@@ -944,7 +946,7 @@ class TileFiller {
   const int width_;
   const BlockBounds& bounds_;
   float* depth_;
-  uint8_t* known_;  // depth_ holds the pixel's result
+  bool* known_;  // depth_ holds the pixel's result
   RaycastWork* work_;
 };
 
@@ -1072,15 +1074,19 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     // tile rows share a row of pixels, so the even ones run first, then the odd ones, which reuse
     // the rays the even ones cast on their shared rows.
     float* depth = view.depth_m.ptr<float>(0);  // a fresh cv::Mat: rows are contiguous
-    buffers.known.assign(pixels, 0);
-    uint8_t* known = buffers.known.data();
+    if (buffers.known_size < pixels) {
+      buffers.known = std::make_unique<bool[]>(pixels);
+      buffers.known_size = pixels;
+    }
+    bool* known = buffers.known.get();
+    std::fill_n(known, pixels, false);
     std::vector<int> corner_columns;
     for (int u = 0; u < width; ++u) {
       if (corner(u, width)) corner_columns.push_back(u);
     }
     for (int v = 0; v < height; ++v) {
       if (!corner(v, height)) continue;
-      for (int u : corner_columns) known[static_cast<size_t>(v) * width + u] = 1;
+      for (int u : corner_columns) known[static_cast<size_t>(v) * width + u] = true;
     }
     const int tile_rows = std::max(1, (height - 1 + kBandRows - 1) / kBandRows);
     for (int parity : {0, 1}) {
