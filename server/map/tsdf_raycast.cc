@@ -710,7 +710,9 @@ class RayCaster {
 // prediction is a start: the crossing is bracketed on the field and refined as a marched ray's
 // would be, except in tiles whose refined centre shows them flat, whose rays keep the
 // interpolation. Tiles whose corners disagree (a silhouette, a miss, a grazing surface) are split
-// in four, down to single pixels, which are marched.
+// in four, down to single pixels, which are marched, except the midpoint of an edge whose two
+// corners agree and lie in front of the tile's other two (the nearest surface spans that edge):
+// it is predicted from them.
 //
 // What a prediction can miss is a surface in front that no corner ray meets. A tile is
 // interpolated only while its corner rays are at most kPredictSpacingVoxels apart where they meet
@@ -718,8 +720,8 @@ class RayCaster {
 // refined ray by ray while they are at most kRefineSpacingVoxels apart (each refinement samples
 // the field at its own ray); a ray that meets a surface brick well before the corners' is marched.
 // What remains are thin layers of a second crossing just in front of the surface, smaller than
-// the tile: noise in real data, where 0.09 % of the 7-Scenes pixels land over 1 cm behind the
-// marched crossing, against 0.003 % on the exact room
+// the tile: noise in real data, where 0.1 % of the 7-Scenes pixels land over 1 cm behind the
+// marched crossing, against 0.004 % on the exact room
 // (tests/server/map/raycast_prediction_test.cc).
 //
 // Works on the whole image's depth, bounds and which pixels are known; tiles that share an edge
@@ -754,8 +756,19 @@ class TileFiller {
     }
     const int um = u1 - u0 > 1 ? (u0 + u1) / 2 : u0;
     const int vm = v1 - v0 > 1 ? (v0 + v1) / 2 : v0;
-    if (um != u0) March(um, v0), March(um, v1);
-    if (vm != v0) March(u0, vm), March(u1, vm);
+    // The nearer of two corners' crossings (kFar for misses).
+    const auto nearer = [&](int ua, int va, int ub, int vb) {
+      const float da = depth_[Index(ua, va)], db = depth_[Index(ub, vb)];
+      return std::min(da > 0.0f ? da : kFar, db > 0.0f ? db : kFar);
+    };
+    if (um != u0) {
+      Between(um, v0, u0, v0, u1, v0, nearer(u0, v1, u1, v1));
+      Between(um, v1, u0, v1, u1, v1, nearer(u0, v0, u1, v0));
+    }
+    if (vm != v0) {
+      Between(u0, vm, u0, v0, u0, v1, nearer(u1, v0, u1, v1));
+      Between(u1, vm, u1, v0, u1, v1, nearer(u0, v0, u0, v1));
+    }
     if (um != u0 && vm != v0) March(um, vm);
     Fill(u0, v0, um, vm);
     if (um != u0) Fill(um, v0, u1, vm);
@@ -825,6 +838,28 @@ class TileFiller {
     depth_[i] = d;
     ++work_->rays_predicted;
     ++work_->rays_marched;
+  }
+
+  // The ray of pixel (u, v) midway along the edge between corners a and b of a tile whose
+  // corners do not agree, the other two corners' nearer crossing `other_near`: predicted from a
+  // and b where they agree and lie in front of the other two (the tile's nearest surface spans
+  // the edge), else marched.
+  void Between(int u, int v, int ua, int va, int ub, int vb, float other_near) {
+    if (known_[Index(u, v)]) return;
+    const float da = depth_[Index(ua, va)], db = depth_[Index(ub, vb)];
+    const float far_ab = std::max(da, db);
+    const float across = std::max(std::abs(ub - ua) / f_.fx, std::abs(vb - va) / f_.fy) * far_ab;
+    const float slack = 0.5f * f_.voxel;
+    const bool agree = da > 0.0f && db > 0.0f && across <= kRefineSpacingVoxels * f_.voxel &&
+                       std::abs(da - db) <= kMaxDepthSlope * across + slack;
+    if (!agree || far_ab > other_near) {
+      March(u, v);
+      return;
+    }
+    const float half_width = slack + 0.5f * std::abs(da - db);
+    const float earliest_near =
+        std::min(bounds_.At(ua, va).near, bounds_.At(ub, vb).near) - half_width - f_.voxel;
+    Settle(u, v, 2.0f / (1.0f / da + 1.0f / db), half_width, earliest_near);
   }
 
   // Whether the four corners lie on one smooth surface, the bracket half-width (depth) that
