@@ -592,7 +592,8 @@ class RayCaster {
       const float dt = -f / slope;
       t += dt;
       if (!(std::abs(t - t_pred) <= half_width)) break;
-      // Newton converges quadratically: after a step this short the rest is far below 0.1 mm.
+      // Newton converges quadratically: after a step this short (2 mm at 4 cm voxels) the rest is
+      // about its square over the voxel, some 0.05 mm, on a trilinear field.
       if (dt * dt <= done_sq) return WeightOk(dir_i, t) ? t : -1.0f;
     }
     float f_pred;
@@ -625,7 +626,7 @@ class RayCaster {
 
  private:
   static constexpr int kNewtonSteps = 3;
-  static constexpr float kNewtonDoneVoxels = 0.02f;
+  static constexpr float kNewtonDoneVoxels = 0.05f;  // a Newton step this short ends it
 
   // Whether voxel ijk has enough weight for a crossing there to count.
   bool Weighty(const openvdb::Coord& ijk) const {
