@@ -1150,61 +1150,68 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
 
   // Shading: normals from the depth image, colour from the nearest voxel.
   size_t hits = 0;
-  std::vector<size_t> row_hits(cam.height, 0);
+  std::vector<size_t> row_hits(height, 0);
   // Camera-frame x / z of each column (one more either side) and y / z of each row: points
   // without divisions.
-  std::vector<float> x_per_z(cam.width + 2), y_per_z(cam.height);
+  std::vector<float> x_per_z(width + 2), y_per_z(height);
   // World point per voxel of camera point (x, y, z): rows of R_W_C, then t_W_C, over the voxel.
   float r[12];
   for (int a = 0; a < 3; ++a) {
     for (int b = 0; b < 3; ++b) r[3 * a + b] = R_W_C(a, b) * inv_voxel;
     r[9 + a] = T_W_C.translation()[a] * inv_voxel;
   }
-  for (int u = -1; u <= cam.width; ++u) x_per_z[u + 1] = (u - cx) / fx;
-  for (int v = 0; v < cam.height; ++v) y_per_z[v] = (v - cy) / fy;
+  for (int u = -1; u <= width; ++u) x_per_z[u + 1] = (u - cx) / fx;
+  for (int v = 0; v < height; ++v) y_per_z[v] = (v - cy) / fy;
   grids_->arena->execute([&] {
-    tbb::parallel_for(tbb::blocked_range<int>(0, cam.height, 8),
+    tbb::parallel_for(tbb::blocked_range<int>(0, height, 8),
                       [&](const tbb::blocked_range<int>& rows) {
       ColourGrid::ConstAccessor colour_acc = grids_->colour->getConstAccessor();
+      // A copy: the loops' stores could alias the captured one, which would be reread each pixel.
+      const int width = cam.width;
       // Depths of the row and the rows above and below, with a miss either side of each row and
       // in place of the rows beyond the image border; the row's shades.
-      std::vector<float> padded(3 * (cam.width + 2), 0.0f), shades(cam.width);
-      std::vector<int> voxels(3 * cam.width);
+      std::vector<float> padded(3 * (width + 2), 0.0f), shades(width);
+      std::vector<int> voxels(3 * width);
       int* voxel_x = voxels.data();
-      int* voxel_y = voxel_x + cam.width;
-      int* voxel_z = voxel_y + cam.width;
+      int* voxel_y = voxel_x + width;
+      int* voxel_z = voxel_y + width;
       for (int v = rows.begin(); v != rows.end(); ++v) {
         float* d = padded.data() + 1;
-        float* d_up = d + cam.width + 2;
-        float* d_down = d_up + cam.width + 2;
-        std::copy_n(view.depth_m.ptr<float>(v), cam.width, d);
+        float* d_up = d + width + 2;
+        float* d_down = d_up + width + 2;
+        std::copy_n(view.depth_m.ptr<float>(v), width, d);
         if (v > 0) {
-          std::copy_n(view.depth_m.ptr<float>(v - 1), cam.width, d_up);
+          std::copy_n(view.depth_m.ptr<float>(v - 1), width, d_up);
         } else {
-          std::fill_n(d_up, cam.width, 0.0f);
+          std::fill_n(d_up, width, 0.0f);
         }
-        if (v + 1 < cam.height) {
-          std::copy_n(view.depth_m.ptr<float>(v + 1), cam.width, d_down);
+        if (v + 1 < height) {
+          std::copy_n(view.depth_m.ptr<float>(v + 1), width, d_down);
         } else {
-          std::fill_n(d_down, cam.width, 0.0f);
+          std::fill_n(d_down, width, 0.0f);
         }
-        ShadeRow(d, d_up, d_down, cam.width, x_per_z.data() + 1, y_per_z[v],
-                 v > 0 ? y_per_z[v - 1] : 0.0f, v + 1 < cam.height ? y_per_z[v + 1] : 0.0f, voxel,
+        ShadeRow(d, d_up, d_down, width, x_per_z.data() + 1, y_per_z[v],
+                 v > 0 ? y_per_z[v - 1] : 0.0f, v + 1 < height ? y_per_z[v + 1] : 0.0f, voxel,
                  shades.data());
         // The voxel nearest each pixel's point, on vector lanes (a miss gets the camera's, unread).
         const float y = y_per_z[v];
-        for (int u = 0; u < cam.width; ++u) {
+        for (int u = 0; u < width; ++u) {
           const float z = d[u], px = x_per_z[u + 1] * z, py = y * z;
-          voxel_x[u] = static_cast<int>(std::lrint(r[0] * px + r[1] * py + r[2] * z + r[9]));
-          voxel_y[u] = static_cast<int>(std::lrint(r[3] * px + r[4] * py + r[5] * z + r[10]));
-          voxel_z[u] = static_cast<int>(std::lrint(r[6] * px + r[7] * py + r[8] * z + r[11]));
+          // nearbyint and an exact conversion, which vectorise (lrint's long does not).
+          const auto nearest = [&](int a) {
+            return static_cast<int>(
+                std::nearbyint(r[3 * a] * px + r[3 * a + 1] * py + r[3 * a + 2] * z + r[9 + a]));
+          };
+          voxel_x[u] = nearest(0);
+          voxel_y[u] = nearest(1);
+          voxel_z[u] = nearest(2);
         }
         // A voxel spans several pixels: its colour is looked up once for a run of them.
         cv::Vec3b* out = view.shaded_bgr.ptr<cv::Vec3b>(v);
         openvdb::Coord last(std::numeric_limits<int>::max());
         Eigen::Vector3f bgr = Eigen::Vector3f::Zero();
         size_t row_hit_count = 0;
-        for (int u = 0; u < cam.width; ++u) {
+        for (int u = 0; u < width; ++u) {
           if (d[u] <= 0.0f) continue;
           ++row_hit_count;
           const openvdb::Coord ijk(voxel_x[u], voxel_y[u], voxel_z[u]);
