@@ -745,14 +745,15 @@ class TileFiller {
     depth_[i] = caster_.Cast(u, v, b.near, b.far, work_);
   }
 
-  // Fills the tile with corners (u0, v0), (u1, v1), all four already known.
-  void Fill(int u0, int v0, int u1, int v1) {
+  // Fills the tile with corners (u0, v0), (u1, v1), all four already known; `flat` when it is a
+  // quarter of a tile shown flat at its corners, centre and edge midpoints (Predict()).
+  void Fill(int u0, int v0, int u1, int v1, bool flat = false) {
     if (u1 - u0 <= 1 && v1 - v0 <= 1) return;
     if (AllMiss(u0, v0, u1, v1)) return;
     float half_width;
     bool may_interpolate;
     if (Agree(u0, v0, u1, v1, &half_width, &may_interpolate)) {
-      Predict(u0, v0, u1, v1, half_width, may_interpolate);
+      Predict(u0, v0, u1, v1, half_width, may_interpolate, flat);
       return;
     }
     const int um = u1 - u0 > 1 ? (u0 + u1) / 2 : u0;
@@ -898,7 +899,11 @@ class TileFiller {
   // that scale, and its other rays take the corners' interpolation (corrected to pass through the
   // centre's crossing) without sampling the field. Elsewhere the tile's edge midpoints are
   // refined too and its quarters are filled in turn; a tile of 2 px refines its rays one by one.
-  void Predict(int u0, int v0, int u1, int v1, float half_width, bool may_interpolate) {
+  // Where the centre and the midpoints all land within kInterpolateVoxels of the corners'
+  // prediction, the quarters are known `flat` and interpolated from their corners without a
+  // centre of their own, when close enough together.
+  void Predict(int u0, int v0, int u1, int v1, float half_width, bool may_interpolate,
+               bool flat) {
     const float w00 = 1.0f / depth_[Index(u0, v0)], w10 = 1.0f / depth_[Index(u1, v0)];
     const float w01 = 1.0f / depth_[Index(u0, v1)], w11 = 1.0f / depth_[Index(u1, v1)];
     // A ray that meets a surface brick well before the corner rays meet theirs may see a sliver
@@ -921,22 +926,29 @@ class TileFiller {
     const int uc = (u0 + u1) / 2, vc = (v0 + v1) / 2;
     // Inverse-depth correction at the centre, spread over the tile as 16 a (1 - a) b (1 - b):
     // the interpolation then meets the centre's crossing and stays continuous with neighbours.
+    // Whether pixel (u, v)'s crossing lies where the corners predict it.
+    const auto as_predicted = [&](int u, int v) {
+      const float d = depth_[Index(u, v)];
+      return d > 0.0f && std::abs(d - 1.0f / corners_w(u, v)) <= kInterpolateVoxels * f_.voxel;
+    };
     float bubble = 0.0f;
-    bool interpolate = false;
-    if (uc != u0 && vc != v0 && !known_[Index(uc, vc)]) {
+    bool interpolate = flat && may_interpolate;
+    if (!interpolate && uc != u0 && vc != v0 && !known_[Index(uc, vc)]) {
       settle(uc, vc);
       const float w_pred = corners_w(uc, vc), d = depth_[Index(uc, vc)];
-      if (may_interpolate && d > 0.0f &&
-          std::abs(d - 1.0f / w_pred) <= kInterpolateVoxels * f_.voxel) {
+      if (may_interpolate && as_predicted(uc, vc)) {
         interpolate = true;
         const float a = (uc - u0) * inv_du, b = (vc - v0) * inv_dv;
         bubble = (1.0f / d - w_pred) / (16.0f * a * (1.0f - a) * b * (1.0f - b));
       } else if (u1 - u0 > 2 || v1 - v0 > 2) {
         settle(uc, v0), settle(uc, v1), settle(u0, vc), settle(u1, vc);
-        Fill(u0, v0, uc, vc);
-        Fill(uc, v0, u1, vc);
-        Fill(u0, vc, uc, v1);
-        Fill(uc, vc, u1, v1);
+        const bool quarters_flat = as_predicted(uc, vc) && as_predicted(uc, v0) &&
+                                   as_predicted(uc, v1) && as_predicted(u0, vc) &&
+                                   as_predicted(u1, vc);
+        Fill(u0, v0, uc, vc, quarters_flat);
+        Fill(uc, v0, u1, vc, quarters_flat);
+        Fill(u0, vc, uc, v1, quarters_flat);
+        Fill(uc, vc, u1, v1, quarters_flat);
         return;
       }
     }
