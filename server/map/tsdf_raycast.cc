@@ -10,8 +10,9 @@
 // inside a bracket, else the Illinois method; corner values of a cell are read once and reused).
 // (2) The other rays: a tile whose corners lie on one smooth surface predicts its rays' crossings,
 // each then found on the field from there or, in flat tiles, interpolated (TileFiller); other
-// tiles are split down to marched rays. (3) Shading, a row at a time on vector lanes: normals
-// from the depth image, colour from the nearest voxel.
+// tiles are split down to marched rays (but for edge midpoints between two agreeing corners in
+// front of the other two). (3) Shading, a row at a time on vector lanes: normals from the depth
+// image, colour from the nearest voxel, looked up once per run of pixels in one voxel.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -652,9 +653,9 @@ class RayCaster {
   // The crossing bracketed by nearest-voxel samples sdf(t0) > 0 >= sdf(t1), placed on the
   // trilinear field; f0, f1 are its values at t0, t1 (SampleOr() with the nearest-voxel values as
   // fallback). Newton steps where a step stays in the bracket (on the renormalised field where
-  // a cell is partly observed, as at most crossings a march ends on), else false position. *straddled is false (and the result the bracket's widened far end) when
-  // the interpolated ends never straddle zero. Out of line so that the march loop keeps its
-  // registers.
+  // a cell is partly observed, as at most crossings a march ends on), else false position.
+  // *straddled is false (and the result the bracket's widened far end) when the interpolated ends
+  // never straddle zero. Out of line so that the march loop keeps its registers.
   [[gnu::noinline]] float Refine(const Eigen::Vector3f& dir_i, float t_per_voxel, float t0,
                                  float f0, float t1, float f1, bool* straddled) {
     const auto sample = [&](float at, float fallback) { return SampleOr(dir_i, at, fallback); };
@@ -924,13 +925,13 @@ class TileFiller {
       if (!known_[Index(u, v)]) Settle(u, v, 1.0f / corners_w(u, v), half_width, earliest_near);
     };
     const int uc = (u0 + u1) / 2, vc = (v0 + v1) / 2;
-    // Inverse-depth correction at the centre, spread over the tile as 16 a (1 - a) b (1 - b):
-    // the interpolation then meets the centre's crossing and stays continuous with neighbours.
     // Whether pixel (u, v)'s crossing lies where the corners predict it.
     const auto as_predicted = [&](int u, int v) {
       const float d = depth_[Index(u, v)];
       return d > 0.0f && std::abs(d - 1.0f / corners_w(u, v)) <= kInterpolateVoxels * f_.voxel;
     };
+    // Inverse-depth correction at the centre, spread over the tile as 16 a (1 - a) b (1 - b):
+    // the interpolation then meets the centre's crossing and stays continuous with neighbours.
     float bubble = 0.0f;
     bool interpolate = flat && may_interpolate;
     if (!interpolate && uc != u0 && vc != v0 && !known_[Index(uc, vc)]) {
