@@ -843,6 +843,13 @@ class TileFiller {
     ++work_->rays_marched;
   }
 
+  // Whether crossings at depths da and db of two rays `across` metres apart (at the farther depth)
+  // may lie on one surface: their depths differ by at most kMaxDepthSlope across, plus half a
+  // voxel.
+  bool OneSurface(float da, float db, float across) const {
+    return std::abs(da - db) <= kMaxDepthSlope * across + 0.5f * f_.voxel;
+  }
+
   // The ray of pixel (u, v) midway along the edge between corners a and b of a tile whose
   // corners do not agree, the other two corners' nearer crossing `other_near`: predicted from a
   // and b where they agree and lie in front of the other two (the tile's nearest surface spans
@@ -852,14 +859,13 @@ class TileFiller {
     const float da = depth_[Index(ua, va)], db = depth_[Index(ub, vb)];
     const float far_ab = std::max(da, db);
     const float across = std::max(std::abs(ub - ua) / f_.fx, std::abs(vb - va) / f_.fy) * far_ab;
-    const float slack = 0.5f * f_.voxel;
     const bool agree = da > 0.0f && db > 0.0f && across <= kRefineSpacingVoxels * f_.voxel &&
-                       std::abs(da - db) <= kMaxDepthSlope * across + slack;
+                       OneSurface(da, db, across);
     if (!agree || far_ab > other_near) {
       March(u, v);
       return;
     }
-    const float half_width = slack + 0.5f * std::abs(da - db);
+    const float half_width = 0.5f * f_.voxel + 0.5f * std::abs(da - db);
     const float earliest_near =
         std::min(bounds_.At(ua, va).near, bounds_.At(ub, vb).near) - half_width - f_.voxel;
     Settle(u, v, 2.0f / (1.0f / da + 1.0f / db), half_width, earliest_near);
@@ -878,13 +884,11 @@ class TileFiller {
     const float across = std::max(across_u, across_v);
     if (across > kRefineSpacingVoxels * f_.voxel) return false;
     *may_interpolate = across <= kPredictSpacingVoxels * f_.voxel;
-    const float slack = 0.5f * f_.voxel;
-    if (std::abs(d00 - d10) > kMaxDepthSlope * across_u + slack ||
-        std::abs(d01 - d11) > kMaxDepthSlope * across_u + slack ||
-        std::abs(d00 - d01) > kMaxDepthSlope * across_v + slack ||
-        std::abs(d10 - d11) > kMaxDepthSlope * across_v + slack) {
+    if (!OneSurface(d00, d10, across_u) || !OneSurface(d01, d11, across_u) ||
+        !OneSurface(d00, d01, across_v) || !OneSurface(d10, d11, across_v)) {
       return false;
     }
+    const float slack = 0.5f * f_.voxel;
     // A plane's inverse depth is affine: both diagonals then meet at the centre. How far apart
     // they land measures the surface's bend over the tile.
     const float bend =
@@ -953,22 +957,16 @@ class TileFiller {
         return;
       }
     }
-    bool* const known = known_;
-    float* const depth = depth_;
-    const size_t width = static_cast<size_t>(width_);
-    const DepthInterval* const blocks = bounds_.blocks;
-    const size_t blocks_per_row = static_cast<size_t>(bounds_.blocks_per_row);
     const bool check_weight = caster_.ChecksWeight();
     uint64_t interpolated = 0;
     for (int v = v0; v <= v1; ++v) {
       const float b = (v - v0) * inv_dv;
       const float bubble_v = 16.0f * bubble * b * (1.0f - b);
       const float w_left = w00 + b * (w01 - w00), w_right = w10 + b * (w11 - w10);
-      const DepthInterval* const block_row = blocks + static_cast<size_t>(v >> 1) * blocks_per_row;
       for (int u = u0; u <= u1; ++u) {
-        const size_t i = static_cast<size_t>(v) * width + u;
-        if (known[i]) continue;
-        const DepthInterval& bounds = block_row[u >> 1];
+        const size_t i = Index(u, v);
+        if (known_[i]) continue;
+        const DepthInterval& bounds = bounds_.At(u, v);
         if (!interpolate || bounds.Empty() || bounds.near < earliest_near) {
           settle(u, v);
           continue;
@@ -979,8 +977,8 @@ class TileFiller {
           March(u, v);
           continue;
         }
-        known[i] = true;
-        depth[i] = d;
+        known_[i] = true;
+        depth_[i] = d;
         ++interpolated;
       }
     }
@@ -1067,7 +1065,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   const int width = cam.width, height = cam.height;
   const int bands = (height + kBandRows - 1) / kBandRows;
   std::vector<RaycastWork> band_work(bands);
-  // Per-pixel depth interval of the surface bricks the ray meets (near > far: none).
+  // Depth interval of the surface bricks each 2x2 block's rays meet (BlockBounds).
   // Per-thread scratch kept across calls: fresh megabyte buffers cost a page fault per 4 KiB.
   thread_local RaycastScratch buffers;
   const size_t pixels = static_cast<size_t>(width) * height;
