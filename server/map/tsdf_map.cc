@@ -293,7 +293,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
         uint64_t last_key = ~0ull;
         for (int u = 0; u < cam.width; u += kStride) {
           const float d = depth_row[u];
-          if (!(d >= min_depth && d <= max_depth)) continue;
+          if (!depth_view.Valid(d)) continue;
           const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
           const float half_band = trunc / depth_view.Scale(u, v);
           const int band_samples =
