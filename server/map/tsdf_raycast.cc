@@ -533,13 +533,19 @@ class RayCaster {
       // the check below computed it: the bracket ends are not sampled twice.
       float f = 0.0f;
       bool f_known = false;
-      if (sdf > 0.0f && sdf < f_.voxel && prev_t >= 0.0f) {
-        // Within a voxel of the surface the nearest voxel's sign can be wrong where the surface
-        // ends (edges, silhouettes): ask the interpolated field.
+      if (sdf < f_.voxel && prev_t >= 0.0f) {
+        // Within a voxel of the surface the nearest voxel's sign leads the interpolated field's
+        // by up to half a voxel, and can flip alone where the surface ends (edges, silhouettes):
+        // the interpolated field decides. Where it keeps the ray in front, the march goes on at
+        // short steps (which find its crossing if it has one); the first such place is kept as a
+        // doubtful hit in case nothing better follows (a surface seen at a grazing angle).
         float interpolated;
         f = cells_.Sample(p, &interpolated) ? interpolated : sdf;
         f_known = true;
-        if (f <= 0.0f) sdf = f;
+        if (sdf <= 0.0f && f > 0.0f && doubtful_t == 0.0f && Weighty(openvdb::Coord(ix, iy, iz))) {
+          doubtful_t = t;
+        }
+        if ((f > 0.0f) != (sdf > 0.0f)) sdf = f;
       }
       if (sdf > 0.0f) {
         prev_t = t;
@@ -552,8 +558,8 @@ class RayCaster {
         t += t_per_voxel;
         continue;
       }
+      const float f1 = f;  // sampled above: sdf <= 0 < voxel and prev_t >= 0
       const float f0 = prev_f_known ? prev_f : SampleOr(dir_i, prev_t, prev_sdf);
-      const float f1 = f_known ? f : SampleOr(dir_i, t, sdf);
       bool straddled;
       const float crossing = Refine(dir_i, t_per_voxel, prev_t, f0, t, f1, &straddled);
       const bool weighty = Weighty(openvdb::Coord(ix, iy, iz));
