@@ -963,28 +963,57 @@ class TileFiller {
         return;
       }
     }
+    if (!interpolate) {
+      for (int v = v0; v <= v1; ++v) {
+        for (int u = u0; u <= u1; ++u) settle(u, v);
+      }
+      return;
+    }
+    // The corners' interpolation, corrected by the bubble, of row v at column u0 + k.
+    struct Row {
+      float w_left, w_right, bubble_v;
+      float Depth(int k, float inv_du) const {
+        const float a = static_cast<float>(k) * inv_du;
+        return 1.0f / (w_left + a * (w_right - w_left) + bubble_v * a * (1.0f - a));
+      }
+    };
+    const auto row = [&](int v) {
+      const float b = (v - v0) * inv_dv;
+      return Row{w00 + b * (w01 - w00), w10 + b * (w11 - w10), 16.0f * bubble * b * (1.0f - b)};
+    };
+    // The rays that must not take the interpolation go first (usually none): those that meet no
+    // surface brick or one well before the corners' (a sliver in front) are settled, and where
+    // crossings need weight, those whose voxel lacks it are marched.
     const bool check_weight = caster_.ChecksWeight();
+    if (check_weight || !BoundsAllow(u0, v0, u1, v1, earliest_near)) {
+      for (int v = v0; v <= v1; ++v) {
+        for (int u = u0; u <= u1; ++u) {
+          if (known_[Index(u, v)]) continue;
+          const DepthInterval& bounds = bounds_.At(u, v);
+          if (bounds.Empty() || bounds.near < earliest_near) {
+            settle(u, v);
+          } else if (check_weight && !caster_.WeightOk(u, v, row(v).Depth(u - u0, inv_du))) {
+            March(u, v);
+          }
+        }
+      }
+    }
+    // The others, a row at a time on vector lanes. (A copy of inv_du, whose address the lambdas
+    // took: the depth stores could otherwise alias it.)
+    const float column_step = inv_du;
     uint64_t interpolated = 0;
     for (int v = v0; v <= v1; ++v) {
-      const float b = (v - v0) * inv_dv;
-      const float bubble_v = 16.0f * bubble * b * (1.0f - b);
-      const float w_left = w00 + b * (w01 - w00), w_right = w10 + b * (w11 - w10);
-      for (int u = u0; u <= u1; ++u) {
-        const size_t i = Index(u, v);
-        if (known_[i]) continue;
-        const DepthInterval& bounds = bounds_.At(u, v);
-        if (!interpolate || bounds.Empty() || bounds.near < earliest_near) {
-          settle(u, v);
-          continue;
-        }
-        const float a = (u - u0) * inv_du;
-        const float d = 1.0f / (w_left + a * (w_right - w_left) + bubble_v * a * (1.0f - a));
-        if (check_weight && !caster_.WeightOk(u, v, d)) {
-          March(u, v);
-          continue;
-        }
-        known_[i] = true;
-        depth_[i] = d;
+      const Row r = row(v);
+      float* depth = depth_ + Index(u0, v);
+      bool* known = known_ + Index(u0, v);
+      const int n = u1 - u0 + 1;
+      // The divisions on vector lanes, then the row's unknown pixels take them.
+      float row_depth[kBandRows + 1];
+      for (int k = 0; k < n; ++k) row_depth[k] = r.Depth(k, column_step);
+      for (int k = 0; k < n; ++k) {
+        if (known[k]) continue;
+        known[k] = true;
+        depth[k] = row_depth[k];
         ++interpolated;
       }
     }
@@ -992,6 +1021,18 @@ class TileFiller {
     work_->rays_interpolated += interpolated;
     work_->rays_predicted += interpolated;
     work_->rays_marched += interpolated;
+  }
+
+  // Whether every ray of the tile meets a surface brick, none much before earliest_near.
+  bool BoundsAllow(int u0, int v0, int u1, int v1, float earliest_near) const {
+    bool allow = true;
+    for (int v = v0 & ~1; v <= v1; v += 2) {
+      for (int u = u0 & ~1; u <= u1; u += 2) {
+        const DepthInterval& b = bounds_.At(u, v);
+        allow &= b.near <= b.far && b.near >= earliest_near;
+      }
+    }
+    return allow;
   }
 
   RayCaster& caster_;
