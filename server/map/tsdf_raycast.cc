@@ -998,18 +998,17 @@ class TileFiller {
         }
       }
     }
-    // The others, a row at a time on vector lanes. (A copy of inv_du, whose address the lambdas
-    // took: the depth stores could otherwise alias it.)
-    const float column_step = inv_du;
+    // The others, a row at a time.
     uint64_t interpolated = 0;
     for (int v = v0; v <= v1; ++v) {
       const Row r = row(v);
       float* depth = depth_ + Index(u0, v);
       bool* known = known_ + Index(u0, v);
       const int n = u1 - u0 + 1;
-      // The divisions on vector lanes, then the row's unknown pixels take them.
+      // The divisions on vector lanes (a tile spans at most kBandRows columns), then the row's
+      // unknown pixels take them.
       float row_depth[kBandRows + 1];
-      for (int k = 0; k < n; ++k) row_depth[k] = r.Depth(k, column_step);
+      for (int k = 0; k < n; ++k) row_depth[k] = r.Depth(k, inv_du);
       for (int k = 0; k < n; ++k) {
         if (known[k]) continue;
         known[k] = true;
