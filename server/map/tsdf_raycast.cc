@@ -453,7 +453,6 @@ struct RayFrame {
   float fx, fy, cx, cy;
   float voxel, trunc, near_clip, far_clip, min_weight;
   float max_step_m;          // largest step a sample in the band takes
-  Eigen::Matrix3f R_W_C;
   Eigen::Vector3f origin_i;  // camera centre in voxel index units
   // Index-space direction per unit depth of pixel (u, v): ray_a + u ray_du + v ray_dv.
   Eigen::Vector3f ray_a, ray_du, ray_dv;
@@ -473,10 +472,10 @@ class RayCaster {
   // Depth of the first front-facing zero crossing on the ray of pixel (u, v) within the depth
   // interval [near, far] of its surface bricks; 0 when there is none.
   float Cast(int u, int v, float near, float far, RaycastWork* work) {
-    const Eigen::Vector3f dir_C((u - f_.cx) / f_.fx, (v - f_.cy) / f_.fy, 1.0f);
-    const float t_per_metre = 1.0f / dir_C.norm();
-    const Eigen::Vector3f dir_i = f_.R_W_C * dir_C * (1.0f / f_.voxel);  // index units per t
-    const float t_per_voxel = f_.voxel * t_per_metre;
+    const Eigen::Vector3f dir_i = f_.Direction(u, v);  // index units per t
+    // |dir_i| is the ray's length in voxels per unit of t.
+    const float t_per_voxel = 1.0f / dir_i.norm();
+    const float t_per_metre = t_per_voxel / f_.voxel;
     float t = std::max(f_.near_clip, near - t_per_voxel);
     // A sample in the last brick may step beyond it before it sees the far side of a crossing.
     const float t_end = std::min(f_.far_clip, far + t_per_voxel + f_.max_step_m * t_per_metre);
@@ -1107,7 +1106,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // much before it sees the far side of a crossing.
   const float max_step_m = std::max(0.9f * trunc, 0.5f * voxel);
   const RayFrame ray_frame{fx, fy, cx, cy, voxel, trunc, near_clip, far_clip, min_weight,
-                           max_step_m, R_W_C, origin_i, ray_a, ray_du, ray_dv};
+                           max_step_m, origin_i, ray_a, ray_du, ray_dv};
   const int width = cam.width, height = cam.height;
   const int bands = (height + kBandRows - 1) / kBandRows;
   std::vector<RaycastWork> band_work(bands);
