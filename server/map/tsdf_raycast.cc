@@ -718,8 +718,9 @@ class RayCaster {
 // would be, except in tiles whose refined centre shows them flat, whose rays keep the
 // interpolation. Tiles whose corners disagree (a silhouette, a miss, a grazing surface) are split
 // in four, down to single pixels, which are marched, except the midpoint of an edge whose two
-// corners agree and lie in front of the tile's other two (the nearest surface spans that edge):
-// it is predicted from them.
+// corners agree and either lie in front of the tile's other two (the nearest surface spans that
+// edge) or are two pixels apart (what lies in front of the midpoint and meets neither end is a
+// sliver under two pixels wide): it is predicted from them.
 //
 // What a prediction can miss is a surface in front that no corner ray meets. A tile is
 // interpolated only while its corner rays are at most kPredictSpacingVoxels apart where they meet
@@ -858,7 +859,7 @@ class TileFiller {
   // The ray of pixel (u, v) midway along the edge between corners a and b of a tile whose
   // corners do not agree, the other two corners' nearer crossing `other_near`: predicted from a
   // and b where they agree and lie in front of the other two (the tile's nearest surface spans
-  // the edge), else marched.
+  // the edge) or are two pixels apart, else marched.
   void Between(int u, int v, int ua, int va, int ub, int vb, float other_near) {
     if (known_[Index(u, v)]) return;
     const float da = depth_[Index(ua, va)], db = depth_[Index(ub, vb)];
@@ -866,7 +867,8 @@ class TileFiller {
     const float across = std::max(std::abs(ub - ua) / f_.fx, std::abs(vb - va) / f_.fy) * far_ab;
     const bool agree = da > 0.0f && db > 0.0f && across <= kRefineSpacingVoxels * f_.voxel &&
                        OneSurface(da, db, across);
-    if (!agree || far_ab > other_near) {
+    const bool two_pixels = std::abs(ub - ua) + std::abs(vb - va) <= 2;
+    if (!agree || (far_ab > other_near && !two_pixels)) {
       March(u, v);
       return;
     }
