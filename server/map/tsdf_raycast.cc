@@ -254,19 +254,10 @@ class TrilinearCells {
     return true;
   }
 
-  // Trilinear TSDF and its gradient (per index unit) at p, where all eight corners are observed;
-  // false elsewhere.
-  bool SampleWithGradient(const Eigen::Vector3f& p, float* out, Eigen::Vector3f* gradient) {
-    const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
-    const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
-    if (!cell->ok || cell->on != 0xff) return false;
-    return Full(cell->v, p.x() - bx, p.y() - by, p.z() - bz, out, gradient);
-  }
-
   // Trilinear TSDF and its gradient at p as Sample() interpolates it: over the observed corners,
-  // renormalised, where some are not; false when less than half of it is observed.
+  // renormalised, where some are not; false when less than min_observed of it is observed.
   bool SampleObservedWithGradient(const Eigen::Vector3f& p, float* out,
-                                  Eigen::Vector3f* gradient) {
+                                  Eigen::Vector3f* gradient, float min_observed = 0.5f) {
     const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
     const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
     if (!cell->ok) return false;
@@ -278,7 +269,7 @@ class TrilinearCells {
     float sum, weight;
     Eigen::Vector3f d_sum, d_weight;
     Full(cell->observed, fx, fy, fz, &weight, &d_weight);
-    if (weight < 0.5f) return false;
+    if (weight < min_observed) return false;
     Full(v, fx, fy, fz, &sum, &d_sum);
     const float inv_weight = 1.0f / weight;
     *out = sum * inv_weight;
@@ -580,8 +571,9 @@ class RayCaster {
 
   // Depth of the crossing of the ray of pixel (u, v) predicted at depth t_pred (within
   // ±half_width of it), or a negative value when there is none there: the caller marches the ray.
-  // Newton steps on the trilinear field find it while the field is fully observed and the ray
-  // enters the surface from the front (the field falls along it); elsewhere the field must change
+  // Newton steps on the trilinear field find it while at least kNewtonMinObserved of it is observed
+  // (renormalised over the observed corners where some are not, as everywhere) and the ray enters
+  // the surface from the front (the field falls along it); elsewhere the field must change
   // sign from + to − across [t_pred − half_width, t_pred + half_width], which is then refined as
   // by Cast().
   float Predicted(int u, int v, float t_pred, float half_width) {
@@ -592,7 +584,10 @@ class RayCaster {
     for (int step = 0; step < kNewtonSteps; ++step) {
       float f;
       Eigen::Vector3f gradient;
-      if (!cells_.SampleWithGradient(f_.origin_i + t * dir_i, &f, &gradient)) break;
+      if (!cells_.SampleObservedWithGradient(f_.origin_i + t * dir_i, &f, &gradient,
+                                              kNewtonMinObserved)) {
+        break;
+      }
       const float slope = gradient.dot(dir_i);  // metres of TSDF per unit of t
       if (!(slope < 0.0f)) break;
       const float dt = -f / slope;
@@ -633,6 +628,10 @@ class RayCaster {
  private:
   static constexpr int kNewtonSteps = 3;
   static constexpr float kNewtonDoneVoxels = 0.05f;  // a Newton step this short ends it
+  // Observed share of the trilinear weight a predicted ray's Newton steps need (elsewhere its
+  // crossing is bracketed, as a marched ray's is). At a half, as Sample() asks, 350 more of the
+  // 7-Scenes test's rays (0.03 %) land over 2 mm from the marched crossing, past its limit.
+  static constexpr float kNewtonMinObserved = 0.75f;
 
   // Whether voxel ijk has enough weight for a crossing there to count.
   bool Weighty(const openvdb::Coord& ijk) const {
