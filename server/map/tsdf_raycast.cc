@@ -1082,8 +1082,9 @@ void ShadeRow(const float* d, const float* d_up, const float* d_down, int width,
 RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C_d,
                               const RaycastOptions& options) const {
   RenderedView view;
-  view.depth_m = cv::Mat(cam.height, cam.width, CV_32FC1, cv::Scalar(0));
-  view.shaded_bgr = cv::Mat(cam.height, cam.width, CV_8UC3, cv::Scalar(0, 0, 0));
+  // Both images are cleared by the passes that write them, band by band in parallel.
+  view.depth_m = cv::Mat(cam.height, cam.width, CV_32FC1);
+  view.shaded_bgr = cv::Mat(cam.height, cam.width, CV_8UC3);
   const float voxel = static_cast<float>(options_.voxel_size_m);
   const float inv_voxel = 1.0f / voxel;
   const float trunc = static_cast<float>(options_.truncation_m());
@@ -1150,6 +1151,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     work.bounds_ms +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
             .count();
+    for (int v = v0; v < v1; ++v) std::fill_n(view.depth_m.ptr<float>(v), width, 0.0f);
     for (int v = v0; v < v1; ++v) {
       if (predict && !corner(v, height)) continue;
       float* depth_row = view.depth_m.ptr<float>(v);
@@ -1269,7 +1271,10 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
         Eigen::Vector3f bgr = Eigen::Vector3f::Zero();
         size_t row_hit_count = 0;
         for (int u = 0; u < width; ++u) {
-          if (d[u] <= 0.0f) continue;
+          if (d[u] <= 0.0f) {
+            out[u] = cv::Vec3b(0, 0, 0);
+            continue;
+          }
           ++row_hit_count;
           const openvdb::Coord ijk(voxel_x[u], voxel_y[u], voxel_z[u]);
           if (ijk != last) {
