@@ -11,7 +11,7 @@
 // (2) The other rays: a tile whose corners lie on one smooth surface predicts its rays' crossings,
 // each then found on the field from there or, in flat tiles, interpolated (TileFiller); other
 // tiles are split down to marched rays (but for edge midpoints between two agreeing corners in
-// front of the other two). (3) Shading, a row at a time on vector lanes: normals from the depth
+// front of the other two or two pixels apart). (3) Shading, a row at a time on vector lanes: normals from the depth
 // image, colour from the nearest voxel, looked up once per run of pixels in one voxel.
 #include <algorithm>
 #include <chrono>
@@ -234,7 +234,10 @@ class TrilinearCells {
  public:
   explicit TrilinearCells(LeafCache& leaves) : leaves_(leaves) {}
 
-  // Trilinear TSDF at index-space point p; false when less than half of it is observed.
+  // Share of a sample's trilinear weight that must be observed for it to count.
+  static constexpr float kMinObserved = 0.5f;
+
+  // Trilinear TSDF at index-space point p; false when less than kMinObserved of it is observed.
   bool Sample(const Eigen::Vector3f& p, float* out) {
     const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
     const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
@@ -246,7 +249,7 @@ class TrilinearCells {
       // carry at least half of the trilinear weight (the unobserved corners' values are 0, and
       // `observed` is the trilinear weight of the observed ones).
       const float weight = Trilinear(cell->observed, fx, fy, fz);
-      if (weight < 0.5f) return false;
+      if (weight < kMinObserved) return false;
       *out = Trilinear(v, fx, fy, fz) / weight;
       return true;
     }
@@ -257,7 +260,8 @@ class TrilinearCells {
   // Trilinear TSDF and its gradient at p as Sample() interpolates it: over the observed corners,
   // renormalised, where some are not; false when less than min_observed of it is observed.
   bool SampleObservedWithGradient(const Eigen::Vector3f& p, float* out,
-                                  Eigen::Vector3f* gradient, float min_observed = 0.5f) {
+                                  Eigen::Vector3f* gradient,
+                                  float min_observed = kMinObserved) {
     const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
     const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
     if (!cell->ok) return false;
@@ -629,7 +633,7 @@ class RayCaster {
   static constexpr int kNewtonSteps = 3;
   static constexpr float kNewtonDoneVoxels = 0.05f;  // a Newton step this short ends it
   // Observed share of the trilinear weight a predicted ray's Newton steps need (elsewhere its
-  // crossing is bracketed, as a marched ray's is). At a half, as Sample() asks, 350 more of the
+  // crossing is bracketed, as a marched ray's is). At Sample()'s kMinObserved, 350 more of the
   // 7-Scenes test's rays (0.03 %) land over 2 mm from the marched crossing, past its limit.
   static constexpr float kNewtonMinObserved = 0.75f;
 
@@ -1028,7 +1032,7 @@ class TileFiller {
     for (int v = v0 & ~1; v <= v1; v += 2) {
       for (int u = u0 & ~1; u <= u1; u += 2) {
         const DepthInterval& b = bounds_.At(u, v);
-        allow &= b.near <= b.far && b.near >= earliest_near;
+        allow &= !b.Empty() && b.near >= earliest_near;
       }
     }
     return allow;
