@@ -1144,6 +1144,89 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
       });
     });
   };
+  // Shading: normals from the depth image, colour from the nearest voxel. Row v is shaded once
+  // rows v - 1, v, v + 1 are final: with prediction, by the tile rows of pass 2 as they finish
+  // (their depth still in cache), else after pass 1.
+  std::vector<size_t> row_hits(height, 0);
+  // Camera-frame x / z of each column (one more either side) and y / z of each row: points
+  // without divisions.
+  std::vector<float> x_per_z(width + 2), y_per_z(height);
+  // World point per voxel of camera point (x, y, z): rows of R_W_C, then t_W_C, over the voxel.
+  float r[12];
+  for (int a = 0; a < 3; ++a) {
+    for (int b = 0; b < 3; ++b) r[3 * a + b] = R_W_C(a, b) * inv_voxel;
+    r[9 + a] = T_W_C.translation()[a] * inv_voxel;
+  }
+  for (int u = -1; u <= width; ++u) x_per_z[u + 1] = (u - cx) / fx;
+  for (int v = 0; v < height; ++v) y_per_z[v] = (v - cy) / fy;
+  // Shades rows [v_begin, v_end).
+  const auto shade_rows = [&](int v_begin, int v_end) {
+    ColourGrid::ConstAccessor colour_acc = grids_->colour->getConstAccessor();
+    // A copy: the loops' stores could alias the captured one, which would be reread each pixel.
+    const int width = cam.width;
+    // Depths of the row and the rows above and below, with a miss either side of each row and
+    // in place of the rows beyond the image border; the row's shades.
+    std::vector<float> padded(3 * (width + 2), 0.0f), shades(width);
+    std::vector<int> voxels(3 * width);
+    int* voxel_x = voxels.data();
+    int* voxel_y = voxel_x + width;
+    int* voxel_z = voxel_y + width;
+    for (int v = v_begin; v < v_end; ++v) {
+      float* d = padded.data() + 1;
+      float* d_up = d + width + 2;
+      float* d_down = d_up + width + 2;
+      std::copy_n(view.depth_m.ptr<float>(v), width, d);
+      if (v > 0) {
+        std::copy_n(view.depth_m.ptr<float>(v - 1), width, d_up);
+      } else {
+        std::fill_n(d_up, width, 0.0f);
+      }
+      if (v + 1 < height) {
+        std::copy_n(view.depth_m.ptr<float>(v + 1), width, d_down);
+      } else {
+        std::fill_n(d_down, width, 0.0f);
+      }
+      ShadeRow(d, d_up, d_down, width, x_per_z.data() + 1, y_per_z[v],
+               v > 0 ? y_per_z[v - 1] : 0.0f, v + 1 < height ? y_per_z[v + 1] : 0.0f, voxel,
+               shades.data());
+      // The voxel nearest each pixel's point, on vector lanes (a miss gets the camera's, unread).
+      const float y = y_per_z[v];
+      for (int u = 0; u < width; ++u) {
+        const float z = d[u], px = x_per_z[u + 1] * z, py = y * z;
+        // nearbyint and an exact conversion, which vectorise (lrint's long does not).
+        const auto nearest = [&](int a) {
+          return static_cast<int>(
+              std::nearbyint(r[3 * a] * px + r[3 * a + 1] * py + r[3 * a + 2] * z + r[9 + a]));
+        };
+        voxel_x[u] = nearest(0);
+        voxel_y[u] = nearest(1);
+        voxel_z[u] = nearest(2);
+      }
+      // A voxel spans several pixels: its colour is looked up once for a run of them.
+      cv::Vec3b* out = view.shaded_bgr.ptr<cv::Vec3b>(v);
+      openvdb::Coord last(std::numeric_limits<int>::max());
+      Eigen::Vector3f bgr = Eigen::Vector3f::Zero();
+      size_t row_hit_count = 0;
+      for (int u = 0; u < width; ++u) {
+        if (d[u] <= 0.0f) {
+          out[u] = cv::Vec3b(0, 0, 0);
+          continue;
+        }
+        ++row_hit_count;
+        const openvdb::Coord ijk(voxel_x[u], voxel_y[u], voxel_z[u]);
+        if (ijk != last) {
+          last = ijk;
+          int32_t packed;
+          if (!colour_acc.probeValue(ijk, packed)) packed = kUncoloured;
+          bgr = Eigen::Vector3f(UnpackB(packed), UnpackG(packed), UnpackR(packed));
+        }
+        for (int c = 0; c < 3; ++c) {
+          out[u][c] = static_cast<uint8_t>(std::min(255.0f, bgr[c] * shades[u] + 0.5f));
+        }
+      }
+      row_hits[v] = row_hit_count;
+    }
+  };
   // Rays are parametrised by depth t along the optical axis: point = origin + t * dir.
   // Pass 1, by bands of rows: the bounds, then the tile corners' rays (every ray without
   // prediction).
@@ -1198,8 +1281,19 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
           const int u1 = corner_columns[std::min(c + 1, corner_columns.size() - 1)];
           filler.Fill(u0, v0, u1, v1);
         }
+        // The even tile rows' own rows are final, and the odd ones' with their shared rows.
+        const bool own_edges = parity == 1;
+        shade_rows(own_edges || v0 == 0 ? v0 : v0 + 1,
+                   own_edges || v1 == height - 1 ? v1 + 1 : v1);
       });
     }
+  } else {
+    grids_->arena->execute([&] {
+      tbb::parallel_for(tbb::blocked_range<int>(0, height, 8),
+                        [&](const tbb::blocked_range<int>& rows) {
+                          shade_rows(rows.begin(), rows.end());
+                        });
+    });
   }
   for (const RaycastWork& w : band_work) {
     view.work.rays_marched += w.rays_marched;
@@ -1211,90 +1305,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     view.work.bounds_ms += w.bounds_ms;
   }
 
-  // Shading: normals from the depth image, colour from the nearest voxel.
   size_t hits = 0;
-  std::vector<size_t> row_hits(height, 0);
-  // Camera-frame x / z of each column (one more either side) and y / z of each row: points
-  // without divisions.
-  std::vector<float> x_per_z(width + 2), y_per_z(height);
-  // World point per voxel of camera point (x, y, z): rows of R_W_C, then t_W_C, over the voxel.
-  float r[12];
-  for (int a = 0; a < 3; ++a) {
-    for (int b = 0; b < 3; ++b) r[3 * a + b] = R_W_C(a, b) * inv_voxel;
-    r[9 + a] = T_W_C.translation()[a] * inv_voxel;
-  }
-  for (int u = -1; u <= width; ++u) x_per_z[u + 1] = (u - cx) / fx;
-  for (int v = 0; v < height; ++v) y_per_z[v] = (v - cy) / fy;
-  grids_->arena->execute([&] {
-    tbb::parallel_for(tbb::blocked_range<int>(0, height, 8),
-                      [&](const tbb::blocked_range<int>& rows) {
-      ColourGrid::ConstAccessor colour_acc = grids_->colour->getConstAccessor();
-      // A copy: the loops' stores could alias the captured one, which would be reread each pixel.
-      const int width = cam.width;
-      // Depths of the row and the rows above and below, with a miss either side of each row and
-      // in place of the rows beyond the image border; the row's shades.
-      std::vector<float> padded(3 * (width + 2), 0.0f), shades(width);
-      std::vector<int> voxels(3 * width);
-      int* voxel_x = voxels.data();
-      int* voxel_y = voxel_x + width;
-      int* voxel_z = voxel_y + width;
-      for (int v = rows.begin(); v != rows.end(); ++v) {
-        float* d = padded.data() + 1;
-        float* d_up = d + width + 2;
-        float* d_down = d_up + width + 2;
-        std::copy_n(view.depth_m.ptr<float>(v), width, d);
-        if (v > 0) {
-          std::copy_n(view.depth_m.ptr<float>(v - 1), width, d_up);
-        } else {
-          std::fill_n(d_up, width, 0.0f);
-        }
-        if (v + 1 < height) {
-          std::copy_n(view.depth_m.ptr<float>(v + 1), width, d_down);
-        } else {
-          std::fill_n(d_down, width, 0.0f);
-        }
-        ShadeRow(d, d_up, d_down, width, x_per_z.data() + 1, y_per_z[v],
-                 v > 0 ? y_per_z[v - 1] : 0.0f, v + 1 < height ? y_per_z[v + 1] : 0.0f, voxel,
-                 shades.data());
-        // The voxel nearest each pixel's point, on vector lanes (a miss gets the camera's, unread).
-        const float y = y_per_z[v];
-        for (int u = 0; u < width; ++u) {
-          const float z = d[u], px = x_per_z[u + 1] * z, py = y * z;
-          // nearbyint and an exact conversion, which vectorise (lrint's long does not).
-          const auto nearest = [&](int a) {
-            return static_cast<int>(
-                std::nearbyint(r[3 * a] * px + r[3 * a + 1] * py + r[3 * a + 2] * z + r[9 + a]));
-          };
-          voxel_x[u] = nearest(0);
-          voxel_y[u] = nearest(1);
-          voxel_z[u] = nearest(2);
-        }
-        // A voxel spans several pixels: its colour is looked up once for a run of them.
-        cv::Vec3b* out = view.shaded_bgr.ptr<cv::Vec3b>(v);
-        openvdb::Coord last(std::numeric_limits<int>::max());
-        Eigen::Vector3f bgr = Eigen::Vector3f::Zero();
-        size_t row_hit_count = 0;
-        for (int u = 0; u < width; ++u) {
-          if (d[u] <= 0.0f) {
-            out[u] = cv::Vec3b(0, 0, 0);
-            continue;
-          }
-          ++row_hit_count;
-          const openvdb::Coord ijk(voxel_x[u], voxel_y[u], voxel_z[u]);
-          if (ijk != last) {
-            last = ijk;
-            int32_t packed;
-            if (!colour_acc.probeValue(ijk, packed)) packed = kUncoloured;
-            bgr = Eigen::Vector3f(UnpackB(packed), UnpackG(packed), UnpackR(packed));
-          }
-          for (int c = 0; c < 3; ++c) {
-            out[u][c] = static_cast<uint8_t>(std::min(255.0f, bgr[c] * shades[u] + 0.5f));
-          }
-        }
-        row_hits[v] = row_hit_count;
-      }
-    });
-  });
   for (size_t h : row_hits) hits += h;
   view.hit_fraction = static_cast<double>(hits) / (static_cast<double>(cam.width) * cam.height);
   return view;

@@ -1,7 +1,9 @@
 // Raycast with crossings predicted from neighbouring rays (RaycastOptions::predict_from_neighbours)
 // against the same raycast with every ray marched: the prediction is a shortcut to the same
 // crossings, so the two images must agree (on the exact analytic room and on real 7-Scenes data).
-// Flat tiles are interpolated rather than refined, to within a millimetre or two.
+// Flat tiles are interpolated rather than refined, to within a millimetre or two. Shading depends on
+// the depths around a pixel alone, so where those agree the shaded images agree too.
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <vector>
@@ -24,6 +26,12 @@ struct Agreement {
   int64_t predicted = 0;     // rays predicted, over all views
   int64_t interpolated = 0;  // of those, rays interpolated without sampling the field
   int64_t pixels = 0;
+  // Pixels whose 3x3 neighbourhood has the same depths in both images to within 0.2 mm (misses
+  // in the same places), and of those, pixels shaded more than 8 levels apart in a channel:
+  // shading depends on nothing else.
+  int64_t same_neighbourhood = 0;
+  int64_t shade_differs = 0;
+  double worst_row = 0.0;  // largest fraction of those shaded apart in one row (of 20 or more)
 };
 
 void Compare(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
@@ -49,6 +57,32 @@ void Compare(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry
       a->behind_cm += p > m + 0.01f;
     }
   }
+  for (int v = 0; v < cam.height; ++v) {
+    int row_checked = 0, row_differs = 0;
+    for (int u = 0; u < cam.width; ++u) {
+      bool same = true;
+      for (int dv = -1; dv <= 1; ++dv) {
+        for (int du = -1; du <= 1; ++du) {
+          const int uu = u + du, vv = v + dv;
+          if (uu < 0 || vv < 0 || uu >= cam.width || vv >= cam.height) continue;
+          const float p = predicted.depth_m.at<float>(vv, uu), m = marched.depth_m.at<float>(vv, uu);
+          same &= (p > 0) == (m > 0) && std::abs(p - m) <= 0.0002f;
+        }
+      }
+      if (!same) continue;
+      ++row_checked;
+      const cv::Vec3b p = predicted.shaded_bgr.at<cv::Vec3b>(v, u),
+                      m = marched.shaded_bgr.at<cv::Vec3b>(v, u);
+      int worst = 0;
+      for (int c = 0; c < 3; ++c) worst = std::max(worst, std::abs(int{p[c]} - int{m[c]}));
+      row_differs += worst > 8;
+    }
+    a->same_neighbourhood += row_checked;
+    a->shade_differs += row_differs;
+    if (row_checked >= 20) {
+      a->worst_row = std::max(a->worst_row, static_cast<double>(row_differs) / row_checked);
+    }
+  }
 }
 
 std::string Describe(const Agreement& a) {
@@ -56,7 +90,9 @@ std::string Describe(const Agreement& a) {
          std::to_string(a.behind_cm) + " behind by > 1 cm, " + std::to_string(a.hit_or_miss) +
          " hit in one only, " + std::to_string(a.predicted) + " predicted (" +
          std::to_string(a.interpolated) + " interpolated) of " +
-         std::to_string(a.pixels) + " pixels";
+         std::to_string(a.pixels) + " pixels, " + std::to_string(a.shade_differs) + " of " +
+         std::to_string(a.same_neighbourhood) + " with the same depths around shaded apart (in one row at most " +
+         std::to_string(a.worst_row) + ")";
 }
 
 TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
@@ -74,6 +110,29 @@ TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
   EXPECT_GE(a.within_2mm, 0.999 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.0002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.0002 * a.pixels) << Describe(a);
+  EXPECT_GE(a.same_neighbourhood, 0.1 * a.pixels) << Describe(a);
+  EXPECT_LE(a.shade_differs, 0.001 * a.same_neighbourhood) << Describe(a);
+  EXPECT_LE(a.worst_row, 0.1) << Describe(a);
+}
+
+// An image whose rows and columns are not whole tiles (an odd number of tile rows, the last one
+// short) is filled and shaded to its borders.
+TEST(RaycastPredictionTest, ImagesOfPartialTilesAgreeToTheBorder) {
+  client::RoomSource room(client::RoomCamera(203, 101, 170), 1, 0);
+  TsdfMap map(TsdfMapOptions{});
+  for (int i = 0; i < 100; ++i) map.Fuse(*room.Next());
+  Agreement a;
+  for (int k = 0; k < 4; ++k) {
+    Compare(map, room.camera(), room.trajectory().HeldOutPose(7 + 25 * k), &a);
+  }
+  RecordProperty("agreement", Describe(a));
+  ASSERT_GT(a.both, 0.9 * a.pixels);
+  EXPECT_GE(a.predicted, 0.3 * a.pixels) << Describe(a);
+  EXPECT_GE(a.within_2mm, 0.99 * a.both) << Describe(a);
+  EXPECT_LE(a.hit_or_miss, 0.002 * a.pixels) << Describe(a);
+  EXPECT_GE(a.same_neighbourhood, 0.1 * a.pixels) << Describe(a);
+  EXPECT_LE(a.shade_differs, 0.001 * a.same_neighbourhood) << Describe(a);
+  EXPECT_LE(a.worst_row, 0.1) << Describe(a);
 }
 
 TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
@@ -96,6 +155,9 @@ TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
   EXPECT_GE(a.within_2mm, 0.995 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.002 * a.pixels) << Describe(a);
+  EXPECT_GE(a.same_neighbourhood, 0.1 * a.pixels) << Describe(a);
+  EXPECT_LE(a.shade_differs, 0.001 * a.same_neighbourhood) << Describe(a);
+  EXPECT_LE(a.worst_row, 0.1) << Describe(a);
 }
 
 }  // namespace
