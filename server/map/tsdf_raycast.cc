@@ -14,13 +14,18 @@
 // front of the other two or two pixels apart). (3) Shading, a row at a time on vector lanes: normals from the depth
 // image, colour from the nearest voxel, looked up once per run of pixels in one voxel.
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <numeric>
+#include <utility>
 
 #include <tbb/blocked_range.h>
+#include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_for_each.h>
 
 #include "server/map/tsdf_map.h"
 #include "server/map/vdb_grids.h"
@@ -1115,7 +1120,6 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
                            max_step_m, origin_i, ray_a, ray_du, ray_dv};
   const int width = cam.width, height = cam.height;
   const int bands = (height + kBandRows - 1) / kBandRows;
-  std::vector<RaycastWork> band_work(bands);
   // Depth interval of the surface bricks each 2x2 block's rays meet (BlockBounds).
   // Per-thread scratch kept across calls: fresh megabyte buffers cost a page fault per 4 KiB.
   thread_local RaycastScratch buffers;
@@ -1126,24 +1130,6 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   const bool predict = options.predict_from_neighbours;
   // Tile corners: every kBandRows-th column and row, and the last ones.
   const auto corner = [](int i, int n) { return i % kBandRows == 0 || i == n - 1; };
-  // Runs body(caster, index, work) for indices [0, n) in parallel, one caster per chunk, and
-  // books the casters' trilinear samples and fetches to each index's work.
-  const auto parallel = [&](int n, const auto& body) {
-    grids_->arena->execute([&] {
-      tbb::parallel_for(tbb::blocked_range<int>(0, n, 1), [&](const tbb::blocked_range<int>& r) {
-        TsdfGrid::ConstAccessor acc = grids_->tsdf->getConstAccessor();
-        WeightGrid::ConstAccessor weight_acc = grids_->weight->getConstAccessor();
-        RayCaster caster(ray_frame, acc, weight_acc);
-        for (int i = r.begin(); i != r.end(); ++i) {
-          RaycastWork& work = band_work[i];
-          const uint64_t samples_before = caster.samples(), fetches_before = caster.fetches();
-          body(caster, i, work);
-          work.trilinear_samples += caster.samples() - samples_before;
-          work.cell_fetches += caster.fetches() - fetches_before;
-        }
-      });
-    });
-  };
   // Shading: normals from the depth image, colour from the nearest voxel. Row v is shaded once
   // rows v - 1, v, v + 1 are final: with prediction, by the tile rows of pass 2 as they finish
   // (their depth still in cache), else after pass 1.
@@ -1227,10 +1213,56 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
       row_hits[v] = row_hit_count;
     }
   };
+  const int tile_rows = std::max(1, (height - 1 + kBandRows - 1) / kBandRows);
+  // Pixel rows [v0, v1] of tile row k: neighbouring tile rows share their edge row.
+  const auto tile_span = [&](int k) {
+    const int v0 = k * kBandRows;
+    return std::pair<int, int>(v0, std::min(height - 1, v0 + kBandRows));
+  };
+  // Work of each task: pass 1's bands, then (with prediction) pass 2's tile rows.
+  std::vector<RaycastWork> task_work(bands + (predict ? tile_rows : 0));
+  // A caster per thread for the whole call, so that its caches stay warm from task to task.
+  struct ThreadCaster {
+    ThreadCaster(const TsdfGrid& tsdf, const WeightGrid& weight, const RayFrame& frame)
+        : acc(tsdf.getConstAccessor()), weight_acc(weight.getConstAccessor()),
+          caster(frame, acc, weight_acc) {}
+    TsdfGrid::ConstAccessor acc;
+    WeightGrid::ConstAccessor weight_acc;
+    RayCaster caster;  // refers to the accessors: never moved
+  };
+  tbb::enumerable_thread_specific<std::unique_ptr<ThreadCaster>> casters;
+  // Runs body(caster, work) for task `task` on this thread's caster and books the caster's
+  // trilinear samples and fetches to the task's work.
+  const auto run = [&](int task, const auto& body) {
+    std::unique_ptr<ThreadCaster>& mine = casters.local();
+    if (mine == nullptr) {
+      mine = std::make_unique<ThreadCaster>(*grids_->tsdf, *grids_->weight, ray_frame);
+    }
+    RayCaster& caster = mine->caster;
+    RaycastWork& work = task_work[task];
+    const uint64_t samples_before = caster.samples(), fetches_before = caster.fetches();
+    body(caster, work);
+    work.trilinear_samples += caster.samples() - samples_before;
+    work.cell_fetches += caster.fetches() - fetches_before;
+  };
+  float* depth = view.depth_m.ptr<float>(0);  // a fresh cv::Mat: rows are contiguous
+  // Which pixels hold their result, and the corner columns (prediction only).
+  bool* known = nullptr;
+  std::vector<int> corner_columns;
+  if (predict) {
+    if (buffers.known_size < pixels) {
+      buffers.known = std::make_unique<bool[]>(pixels);
+      buffers.known_size = pixels;
+    }
+    known = buffers.known.get();
+    for (int u = 0; u < width; ++u) {
+      if (corner(u, width)) corner_columns.push_back(u);
+    }
+  }
   // Rays are parametrised by depth t along the optical axis: point = origin + t * dir.
   // Pass 1, by bands of rows: the bounds, then the tile corners' rays (every ray without
   // prediction).
-  parallel(bands, [&](RayCaster& caster, int band, RaycastWork& work) {
+  const auto cast_band = [&](int band, RayCaster& caster, RaycastWork& work) {
     const int v0 = band * kBandRows, v1 = std::min(height, v0 + kBandRows);
     std::vector<float> scratch;
     const auto start = std::chrono::steady_clock::now();
@@ -1238,64 +1270,94 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     work.bounds_ms +=
         std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
             .count();
-    for (int v = v0; v < v1; ++v) std::fill_n(view.depth_m.ptr<float>(v), width, 0.0f);
+    std::fill_n(depth + static_cast<size_t>(v0) * width, static_cast<size_t>(v1 - v0) * width,
+                0.0f);
+    if (predict) {
+      std::fill_n(known + static_cast<size_t>(v0) * width, static_cast<size_t>(v1 - v0) * width,
+                  false);
+    }
     for (int v = v0; v < v1; ++v) {
       if (predict && !corner(v, height)) continue;
-      float* depth_row = view.depth_m.ptr<float>(v);
+      float* depth_row = depth + static_cast<size_t>(v) * width;
       for (int u = 0; u < width; ++u) {
         if (predict && !corner(u, width)) continue;
+        if (predict) known[static_cast<size_t>(v) * width + u] = true;
         const DepthInterval& b = bounds.At(u, v);
         if (b.Empty()) continue;
         ++work.rays_marched;
         depth_row[u] = caster.Cast(u, v, b.near, b.far, &work);
       }
     }
-  });
-  if (predict) {
-    // Pass 2, by rows of tiles [v0, v0 + kBandRows]: the rays between the corners. Neighbouring
-    // tile rows share a row of pixels, so the even ones run first, then the odd ones, which reuse
-    // the rays the even ones cast on their shared rows.
-    float* depth = view.depth_m.ptr<float>(0);  // a fresh cv::Mat: rows are contiguous
-    if (buffers.known_size < pixels) {
-      buffers.known = std::make_unique<bool[]>(pixels);
-      buffers.known_size = pixels;
-    }
-    bool* known = buffers.known.get();
-    std::fill_n(known, pixels, false);
-    std::vector<int> corner_columns;
-    for (int u = 0; u < width; ++u) {
-      if (corner(u, width)) corner_columns.push_back(u);
-    }
-    for (int v = 0; v < height; ++v) {
-      if (!corner(v, height)) continue;
-      for (int u : corner_columns) known[static_cast<size_t>(v) * width + u] = true;
-    }
-    const int tile_rows = std::max(1, (height - 1 + kBandRows - 1) / kBandRows);
-    for (int parity : {0, 1}) {
-      parallel((tile_rows + 1 - parity) / 2, [&](RayCaster& caster, int i, RaycastWork& work) {
-        const int v0 = (2 * i + parity) * kBandRows;
-        const int v1 = std::min(height - 1, v0 + kBandRows);
-        TileFiller filler(caster, ray_frame, width, bounds, depth, known, &work);
-        for (size_t c = 0; c + 1 < std::max<size_t>(2, corner_columns.size()); ++c) {
-          const int u0 = corner_columns[c];
-          const int u1 = corner_columns[std::min(c + 1, corner_columns.size() - 1)];
-          filler.Fill(u0, v0, u1, v1);
-        }
-        // The even tile rows' own rows are final, and the odd ones' with their shared rows.
-        const bool own_edges = parity == 1;
-        shade_rows(own_edges || v0 == 0 ? v0 : v0 + 1,
-                   own_edges || v1 == height - 1 ? v1 + 1 : v1);
-      });
-    }
-  } else {
+  };
+  if (!predict) {
     grids_->arena->execute([&] {
+      tbb::parallel_for(tbb::blocked_range<int>(0, bands, 1),
+                        [&](const tbb::blocked_range<int>& r) {
+                          for (int band = r.begin(); band != r.end(); ++band) {
+                            run(band, [&](RayCaster& caster, RaycastWork& work) {
+                              cast_band(band, caster, work);
+                            });
+                          }
+                        });
       tbb::parallel_for(tbb::blocked_range<int>(0, height, 8),
                         [&](const tbb::blocked_range<int>& rows) {
                           shade_rows(rows.begin(), rows.end());
                         });
     });
+  } else {
+    // Pass 2, by rows of tiles: the rays between the corners (TileFiller), then the shading of
+    // the rows that are final. Neighbouring tile rows share a row of pixels, so an odd tile row
+    // waits for the even ones either side, and reuses the rays they cast on the shared rows; the
+    // even ones shade their inner rows, the odd ones theirs with the shared rows. Each task runs
+    // as soon as what it reads is final: a tile row needs the bands it spans (their bounds and
+    // corners), an odd one also its even neighbours, and nothing waits for a whole pass.
+    const auto fill_tile_row = [&](int k, RayCaster& caster, RaycastWork& work) {
+      const auto [v0, v1] = tile_span(k);
+      TileFiller filler(caster, ray_frame, width, bounds, depth, known, &work);
+      for (size_t c = 0; c + 1 < std::max<size_t>(2, corner_columns.size()); ++c) {
+        const int u0 = corner_columns[c];
+        const int u1 = corner_columns[std::min(c + 1, corner_columns.size() - 1)];
+        filler.Fill(u0, v0, u1, v1);
+      }
+      const bool own_edges = k % 2 == 1;
+      shade_rows(own_edges || v0 == 0 ? v0 : v0 + 1, own_edges || v1 == height - 1 ? v1 + 1 : v1);
+    };
+    // Tasks [0, bands) are the bands, bands + k tile row k.
+    const int tasks = bands + tile_rows;
+    std::vector<std::vector<int>> dependents(tasks);
+    const auto pending = std::make_unique<std::atomic<int>[]>(tasks);
+    for (int k = 0; k < tile_rows; ++k) {
+      const auto [v0, v1] = tile_span(k);
+      int waits = 0;
+      for (int band = v0 / kBandRows; band <= v1 / kBandRows; ++band, ++waits) {
+        dependents[band].push_back(bands + k);
+      }
+      for (int j : {k - 1, k + 1}) {
+        if (k % 2 == 1 && j < tile_rows) {
+          dependents[bands + j].push_back(bands + k);
+          ++waits;
+        }
+      }
+      pending[bands + k].store(waits, std::memory_order_relaxed);
+    }
+    std::vector<int> first(bands);
+    std::iota(first.begin(), first.end(), 0);
+    grids_->arena->execute([&] {
+      tbb::parallel_for_each(first.begin(), first.end(), [&](int task, tbb::feeder<int>& feeder) {
+        run(task, [&](RayCaster& caster, RaycastWork& work) {
+          if (task < bands) {
+            cast_band(task, caster, work);
+          } else {
+            fill_tile_row(task - bands, caster, work);
+          }
+        });
+        for (int next : dependents[task]) {
+          if (pending[next].fetch_sub(1, std::memory_order_acq_rel) == 1) feeder.add(next);
+        }
+      });
+    });
   }
-  for (const RaycastWork& w : band_work) {
+  for (const RaycastWork& w : task_work) {
     view.work.rays_marched += w.rays_marched;
     view.work.rays_predicted += w.rays_predicted;
     view.work.rays_interpolated += w.rays_interpolated;
