@@ -91,18 +91,33 @@ std::string Describe(const Agreement& a) {
          " hit in one only, " + std::to_string(a.predicted) + " predicted (" +
          std::to_string(a.interpolated) + " interpolated) of " +
          std::to_string(a.pixels) + " pixels, " + std::to_string(a.shade_differs) + " of " +
-         std::to_string(a.same_neighbourhood) + " with the same depths around shaded apart (in one row at most " +
+         std::to_string(a.same_neighbourhood) +
+         " with the same depths around shaded apart (in one row at most " +
          std::to_string(a.worst_row) + ")";
 }
 
-TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
-  client::RoomSource room(client::RoomCamera(640, 480, 525), 1, 0);
+// Fuses `frames` frames of the analytic room seen by `cam`, then compares the views from `views`
+// held-out poses, 25 apart from `first_pose`.
+Agreement RoomAgreement(const PinholeCamera& cam, int frames, int views, int first_pose) {
+  client::RoomSource room(cam, 1, 0);
   TsdfMap map(TsdfMapOptions{});
-  for (int i = 0; i < 150; ++i) map.Fuse(*room.Next());
+  for (int i = 0; i < frames; ++i) map.Fuse(*room.Next());
   Agreement a;
-  for (int k = 0; k < 6; ++k) {
-    Compare(map, room.camera(), room.trajectory().HeldOutPose(12 + 25 * k), &a);
+  for (int k = 0; k < views; ++k) {
+    Compare(map, room.camera(), room.trajectory().HeldOutPose(first_pose + 25 * k), &a);
   }
+  return a;
+}
+
+// Where the depths around a pixel agree, so does its shade (and every row is shaded).
+void ExpectShadesAgree(const Agreement& a) {
+  EXPECT_GE(a.same_neighbourhood, 0.1 * a.pixels) << Describe(a);
+  EXPECT_LE(a.shade_differs, 0.001 * a.same_neighbourhood) << Describe(a);
+  EXPECT_LE(a.worst_row, 0.1) << Describe(a);
+}
+
+TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
+  const Agreement a = RoomAgreement(client::RoomCamera(640, 480, 525), 150, 6, 12);
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.9 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);  // the shortcuts are taken
@@ -110,29 +125,19 @@ TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
   EXPECT_GE(a.within_2mm, 0.999 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.0002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.0002 * a.pixels) << Describe(a);
-  EXPECT_GE(a.same_neighbourhood, 0.1 * a.pixels) << Describe(a);
-  EXPECT_LE(a.shade_differs, 0.001 * a.same_neighbourhood) << Describe(a);
-  EXPECT_LE(a.worst_row, 0.1) << Describe(a);
+  ExpectShadesAgree(a);
 }
 
 // An image whose rows and columns are not whole tiles (an odd number of tile rows, the last one
 // short) is filled and shaded to its borders.
 TEST(RaycastPredictionTest, ImagesOfPartialTilesAgreeToTheBorder) {
-  client::RoomSource room(client::RoomCamera(203, 101, 170), 1, 0);
-  TsdfMap map(TsdfMapOptions{});
-  for (int i = 0; i < 100; ++i) map.Fuse(*room.Next());
-  Agreement a;
-  for (int k = 0; k < 4; ++k) {
-    Compare(map, room.camera(), room.trajectory().HeldOutPose(7 + 25 * k), &a);
-  }
+  const Agreement a = RoomAgreement(client::RoomCamera(203, 101, 170), 100, 4, 7);
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.9 * a.pixels);
   EXPECT_GE(a.predicted, 0.3 * a.pixels) << Describe(a);
   EXPECT_GE(a.within_2mm, 0.99 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.002 * a.pixels) << Describe(a);
-  EXPECT_GE(a.same_neighbourhood, 0.1 * a.pixels) << Describe(a);
-  EXPECT_LE(a.shade_differs, 0.001 * a.same_neighbourhood) << Describe(a);
-  EXPECT_LE(a.worst_row, 0.1) << Describe(a);
+  ExpectShadesAgree(a);
 }
 
 TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
@@ -155,9 +160,7 @@ TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
   EXPECT_GE(a.within_2mm, 0.995 * a.both) << Describe(a);
   EXPECT_LE(a.behind_cm, 0.002 * a.both) << Describe(a);
   EXPECT_LE(a.hit_or_miss, 0.002 * a.pixels) << Describe(a);
-  EXPECT_GE(a.same_neighbourhood, 0.1 * a.pixels) << Describe(a);
-  EXPECT_LE(a.shade_differs, 0.001 * a.same_neighbourhood) << Describe(a);
-  EXPECT_LE(a.worst_row, 0.1) << Describe(a);
+  ExpectShadesAgree(a);
 }
 
 }  // namespace
