@@ -1,18 +1,20 @@
 // TsdfMap::Raycast: renders the zero crossing of the TSDF from a camera pose.
 //
-// Passes parallel over bands of rows. (1) Per band: the surface bricks in view (4^3 voxels that
-// hold the surface, kept per leaf by Fuse) are intersected with the band's rays (a slab test per
-// 2x2 pixel block over the brick's projected rectangle, the box widened to hold the block's four
-// rays), giving every ray a depth interval that holds its first to its last surface brick. The
-// rays of a grid of tile corners (every 8th pixel) then march that interval in index space:
-// through space without a leaf they jump to the leaf's exit, in the band they step by the stored
-// distance, and the positive-to-negative crossing is placed on the trilinear field (Newton steps
-// inside a bracket, else the Illinois method; corner values of a cell are read once and reused).
-// (2) The other rays: a tile whose corners lie on one smooth surface predicts its rays' crossings,
-// each then found on the field from there or, in flat tiles, interpolated (TileFiller); other
-// tiles are split down to marched rays (but for edge midpoints between two agreeing corners in
-// front of the other two or two pixels apart). (3) Shading, a row at a time on vector lanes: normals from the depth
-// image, colour from the nearest voxel, looked up once per run of pixels in one voxel.
+// Tasks over bands of rows, run on both cores as soon as the rows they read are final. (1) Per
+// band: the surface bricks in view (4^3 voxels that hold the surface, kept per leaf by Fuse) are
+// intersected with the band's rays (a slab test per 2x2 pixel block over the brick's projected
+// rectangle, the box widened to hold the block's four rays), giving every ray a depth interval
+// that holds its first to its last surface brick. The rays of a grid of tile corners (every 8th
+// pixel) then march that interval in index space: through space without a leaf they jump to the
+// leaf's exit, in the band they step by the stored distance, and the positive-to-negative
+// crossing is placed on the trilinear field (Newton steps inside a bracket, else the Illinois
+// method; corner values of a cell are read once and reused). (2) Per row of tiles, once the bands
+// it spans are done: the other rays. A tile whose corners lie on one smooth surface predicts its
+// rays' crossings, each then found on the field from there or, in flat tiles, interpolated
+// (TileFiller); other tiles are split down to marched rays (but for edge midpoints between two
+// agreeing corners in front of the other two or two pixels apart). Then (3) the shading of its
+// final rows, a row at a time on vector lanes: normals from the depth image, colour from the
+// nearest voxel, looked up once per run of pixels in one voxel.
 #include <algorithm>
 #include <atomic>
 #include <chrono>

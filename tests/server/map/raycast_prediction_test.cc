@@ -1,8 +1,8 @@
 // Raycast with crossings predicted from neighbouring rays (RaycastOptions::predict_from_neighbours)
 // against the same raycast with every ray marched: the prediction is a shortcut to the same
 // crossings, so the two images must agree (on the exact analytic room and on real 7-Scenes data).
-// Flat tiles are interpolated rather than refined, to within a millimetre or two. Shading depends on
-// the depths around a pixel alone, so where those agree the shaded images agree too.
+// Flat tiles are interpolated rather than refined, to within a millimetre or two. Shading depends
+// on the depths around a pixel alone, so where those agree the shaded images agree too.
 #include <algorithm>
 #include <cmath>
 #include <string>
@@ -65,7 +65,8 @@ void Compare(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry
         for (int du = -1; du <= 1; ++du) {
           const int uu = u + du, vv = v + dv;
           if (uu < 0 || vv < 0 || uu >= cam.width || vv >= cam.height) continue;
-          const float p = predicted.depth_m.at<float>(vv, uu), m = marched.depth_m.at<float>(vv, uu);
+          const float p = predicted.depth_m.at<float>(vv, uu);
+          const float m = marched.depth_m.at<float>(vv, uu);
           same &= (p > 0) == (m > 0) && std::abs(p - m) <= 0.0002f;
         }
       }
