@@ -401,48 +401,60 @@ void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int widt
                 const Eigen::Vector3f& ray_du, const Eigen::Vector3f& ray_dv,
                 const BlockBounds& bounds, std::vector<float>* inv_dir) {
   const int blocks = (width + 1) / 2;
-  inv_dir->resize(5 * blocks);
+  // The slab tests run on whole groups of kLanes blocks (a brick covers a few, too few for the
+  // vector loop of an exact range), so the arrays are padded to whole groups. Blocks beside a
+  // brick's rectangle take the same test; the rectangle only spares work.
+  constexpr int kLanes = 8;
+  const int padded = (blocks + kLanes - 1) / kLanes * kLanes;
+  inv_dir->resize(5 * padded);
   float* ix = inv_dir->data();
-  float* iy = ix + blocks;
-  float* iz = iy + blocks;
-  float* block_near = iz + blocks;
-  float* block_far = block_near + blocks;
+  float* iy = ix + padded;
+  float* iz = iy + padded;
+  float* block_near = iz + padded;
+  float* block_far = block_near + padded;
   // A component that is exactly zero would give 0 * inf; a huge finite inverse gives the same
-  // slab result without NaNs.
+  // slab result without NaNs. Branch free, so that it runs on vector lanes.
   const auto inverse = [](float d) {
-    return std::abs(d) > 1e-20f ? 1.0f / d : std::copysign(1e20f, d);
+    return 1.0f / (std::abs(d) > 1e-20f ? d : std::copysign(1e-20f, d));
   };
   std::vector<const BrickInView*> in_band;
   for (const BrickInView& b : bricks) {
     if (b.v0 < v1 && b.v1 >= v0) in_band.push_back(&b);
   }
   for (int v = v0; v < v1; v += 2) {
-    std::fill(block_near, block_near + blocks, kFar);
-    std::fill(block_far, block_far + blocks, 0.0f);
+    std::fill(block_near, block_near + padded, kFar);
+    std::fill(block_far, block_far + padded, 0.0f);
     bool row_inverted = false;
     for (const BrickInView* brick : in_band) {
       const BrickInView& b = *brick;
       if (v + 1 < b.v0 || v > b.v1) continue;
       if (!row_inverted) {
         // Index-space ray direction per unit depth through the centre of block (k, v / 2).
-        for (int k = 0; k < blocks; ++k) {
-          const Eigen::Vector3f d = ray_a + (2.0f * k + 0.5f) * ray_du + (v + 0.5f) * ray_dv;
-          ix[k] = inverse(d.x()), iy[k] = inverse(d.y()), iz[k] = inverse(d.z());
+        const float sv = v + 0.5f;
+        for (int k = 0; k < padded; ++k) {
+          const float su = 2.0f * k + 0.5f;
+          ix[k] = inverse(ray_a.x() + su * ray_du.x() + sv * ray_dv.x());
+          iy[k] = inverse(ray_a.y() + su * ray_du.y() + sv * ray_dv.y());
+          iz[k] = inverse(ray_a.z() + su * ray_du.z() + sv * ray_dv.z());
         }
         row_inverted = true;
       }
       const float lx = b.lo.x() - b.pad - origin_i.x(), hx = b.hi.x() + b.pad - origin_i.x();
       const float ly = b.lo.y() - b.pad - origin_i.y(), hy = b.hi.y() + b.pad - origin_i.y();
       const float lz = b.lo.z() - b.pad - origin_i.z(), hz = b.hi.z() + b.pad - origin_i.z();
-      for (int k = b.u0 / 2; k <= b.u1 / 2; ++k) {
-        const float ax = lx * ix[k], bx = hx * ix[k];
-        const float ay = ly * iy[k], by = hy * iy[k];
-        const float az = lz * iz[k], bz = hz * iz[k];
-        const float entry = std::max(std::max(std::min(ax, bx), std::min(ay, by)), std::min(az, bz));
-        const float exit = std::min(std::min(std::max(ax, bx), std::max(ay, by)), std::max(az, bz));
-        const bool hit = entry <= exit && exit > 0.0f;
-        block_near[k] = std::min(block_near[k], hit ? entry : kFar);
-        block_far[k] = std::max(block_far[k], hit ? exit : 0.0f);
+      for (int k0 = b.u0 / 2 / kLanes * kLanes; k0 <= b.u1 / 2; k0 += kLanes) {
+        for (int k = k0; k < k0 + kLanes; ++k) {
+          const float ax = lx * ix[k], bx = hx * ix[k];
+          const float ay = ly * iy[k], by = hy * iy[k];
+          const float az = lz * iz[k], bz = hz * iz[k];
+          const float entry =
+              std::max(std::max(std::min(ax, bx), std::min(ay, by)), std::min(az, bz));
+          const float exit =
+              std::min(std::min(std::max(ax, bx), std::max(ay, by)), std::max(az, bz));
+          const bool hit = entry <= exit && exit > 0.0f;
+          block_near[k] = std::min(block_near[k], hit ? entry : kFar);
+          block_far[k] = std::max(block_far[k], hit ? exit : 0.0f);
+        }
       }
     }
     DepthInterval* row = &bounds.blocks[static_cast<size_t>(v >> 1) * bounds.blocks_per_row];
