@@ -39,6 +39,17 @@ RgbdFrame WallFrame(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
   return frame;
 }
 
+// Trains the mapper's forest until it stops growing: rounds on this thread (the mapper made with
+// trainer.run_thread = false) until one finds nothing to learn (no split on unchanged examples),
+// so that what the forest learns does not depend on how busy the machine is.
+void TrainUntilIdle(SemanticMapper& mapper) {
+  constexpr int kMaxRounds = 500;
+  int rounds = 0;
+  while (rounds < kMaxRounds && mapper.trainer().TrainRound()) ++rounds;
+  EXPECT_GT(rounds, 0);
+  EXPECT_LT(rounds, kMaxRounds);
+}
+
 TEST(SemanticMapperTest, StrokesTrainTheForestThatLabelsTheWall) {
   map::TsdfMap map(map::TsdfMapOptions{});
   const PinholeCamera cam = PinholeCamera::Centred(320, 240, 260.0);
@@ -50,6 +61,7 @@ TEST(SemanticMapperTest, StrokesTrainTheForestThatLabelsTheWall) {
   SemanticMapperOptions options;
   options.forest.num_trees = 4;
   options.forest.max_depth = 8;
+  options.trainer.run_thread = false;
   Result<std::unique_ptr<SemanticMapper>> created = SemanticMapper::Create(&map, options);
   ASSERT_TRUE(created.ok()) << created.status().ToString();
   SemanticMapper& mapper = **created;
@@ -74,11 +86,7 @@ TEST(SemanticMapperTest, StrokesTrainTheForestThatLabelsTheWall) {
   EXPECT_FALSE(mapper.ApplyStroke(semantics::Stroke{4, {Eigen::Vector3f(0, 0, NAN)}, 0.1f}, "red").ok());
   EXPECT_FALSE(mapper.ApplyStroke(blue_stroke, "").ok());
 
-  // Train until the forest stops growing (the trainer idles when an update finds no split).
-  ASSERT_TRUE(mapper.trainer().WaitForUpdates(1, 30000));
-  for (int i = 0; i < 200; ++i) {
-    if (!mapper.trainer().WaitForUpdates(mapper.trainer().stats().updates + 1, 500)) break;
-  }
+  TrainUntilIdle(mapper);
   EXPECT_GT(mapper.trainer().Model()->num_nodes(), 8u);
   map::ViewFrustum view;
   view.camera = cam;
@@ -145,14 +153,12 @@ struct TrainedWall {
     }
     options.forest.num_trees = 4;
     options.forest.max_depth = 8;
+    options.trainer.run_thread = false;
     mapper = std::move(SemanticMapper::Create(&map, options)).value();
     mapper->SetMode(semantics::SemanticMode::kTrain);
     red = mapper->ApplyStroke({1, {Eigen::Vector3f(-0.6f, 0.0f, 2.0f)}, 0.15f}, "red")->class_id;
     blue = mapper->ApplyStroke({2, {Eigen::Vector3f(0.6f, -0.1f, 2.0f)}, 0.15f}, "blue")->class_id;
-    EXPECT_TRUE(mapper->trainer().WaitForUpdates(1, 30000));
-    for (int i = 0; i < 200; ++i) {
-      if (!mapper->trainer().WaitForUpdates(mapper->trainer().stats().updates + 1, 500)) break;
-    }
+    TrainUntilIdle(*mapper);
     mapper->SetMode(semantics::SemanticMode::kTest);
     view.camera = cam;
     view.depth_m = map.Raycast(cam, view.T_W_C, map::RaycastOptions{}).depth_m;
