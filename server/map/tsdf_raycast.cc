@@ -1340,19 +1340,17 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     const int tasks = bands + tile_rows;
     std::vector<std::vector<int>> dependents(tasks);
     const auto pending = std::make_unique<std::atomic<int>[]>(tasks);
+    std::vector<int> before;  // the tasks tile row k waits for
     for (int k = 0; k < tile_rows; ++k) {
       const auto [v0, v1] = tile_span(k);
-      int waits = 0;
-      for (int band = v0 / kBandRows; band <= v1 / kBandRows; ++band, ++waits) {
-        dependents[band].push_back(bands + k);
+      before.clear();
+      for (int band = v0 / kBandRows; band <= v1 / kBandRows; ++band) before.push_back(band);
+      if (k % 2 == 1) {
+        before.push_back(bands + k - 1);
+        if (k + 1 < tile_rows) before.push_back(bands + k + 1);
       }
-      for (int j : {k - 1, k + 1}) {
-        if (k % 2 == 1 && j < tile_rows) {
-          dependents[bands + j].push_back(bands + k);
-          ++waits;
-        }
-      }
-      pending[bands + k].store(waits, std::memory_order_relaxed);
+      for (int task : before) dependents[task].push_back(bands + k);
+      pending[bands + k].store(static_cast<int>(before.size()), std::memory_order_relaxed);
     }
     std::vector<int> first(bands);
     std::iota(first.begin(), first.end(), 0);
