@@ -13,13 +13,13 @@
 
 #include "client/client_options.h"
 #include "client/commands.h"
-#include "client/frame_source.h"
+#include "client/sources/frame_source.h"
 #include "client/glasses_pipeline.h"
-#include "client/rig_source.h"
+#include "client/sources/rig_source.h"
 #include "common/cli.h"
 #include "common/frame_codec.h"
 #include "common/options.h"
-#include "common/remote_map_service.h"
+#include "common/transport/remote_map_service.h"
 #include "common/stage_timer.h"
 
 namespace {

@@ -15,7 +15,7 @@
 
 #include "client/laser/stereo_laser_tracker.h"
 #include "client/laser/stroke_segmenter.h"
-#include "client/rig_source.h"
+#include "client/sources/rig_source.h"
 #include "client/stereo/support_stereo.h"
 #include "client/vo/visual_odometry.h"
 #include "common/rgbd_frame.h"

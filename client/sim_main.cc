@@ -15,10 +15,10 @@
 #include <opencv2/imgproc.hpp>
 #include <string>
 
-#include "client/sim/lidar_dataset.h"
+#include "client/datasets/lidar_dataset.h"
 #include "client/sim/lidar_sim.h"
 #include "client/sim/office_world.h"
-#include "client/sim/sim_dataset.h"
+#include "client/datasets/sim_dataset.h"
 #include "client/sim/street_simulator.h"
 #include "common/cli.h"
 #include "common/options.h"
@@ -28,8 +28,8 @@ namespace {
 
 using namespace paintbrush;
 using namespace paintbrush::client::sim;
-using paintbrush::client::LidarPoint;
-using paintbrush::client::Vlp16;
+using paintbrush::LidarPoint;
+using paintbrush::Vlp16;
 
 int Fail(const std::string& message, int code = 2) {
   std::fprintf(stderr, "paintbrush-sim: %s\n", message.c_str());

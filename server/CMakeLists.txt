@@ -1,6 +1,23 @@
-# server/: the map (OpenVDB, confined to server/map/), fusion, raycasting, the service, paintbrush-server.
-file(GLOB MAP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/map/*.cc)
-add_library(paintbrush_map STATIC ${MAP_SOURCES})
+# server/: the map (OpenVDB, confined to map/), semantic learning (semantics/), the service with
+# its DDS side, and paintbrush-server.
+
+# Semantic learning in plain C++ (features, forest, CRF, labels): no OpenVDB, so cheap to compile.
+add_library(paintbrush_semantics STATIC
+  semantics/geometry_prior.cc
+  semantics/label_store.cc
+  semantics/mean_field.cc
+  semantics/streaming_forest.cc
+  semantics/vop_features.cc)
+target_link_libraries(paintbrush_semantics
+  PUBLIC paintbrush::common
+  PRIVATE TBB::tbb paintbrush_warnings paintbrush_optimise)
+add_library(paintbrush::semantics ALIAS paintbrush_semantics)
+
+add_library(paintbrush_map STATIC
+  map/label_grid.cc
+  map/label_view.cc
+  map/tsdf_map.cc
+  map/tsdf_raycast.cc)
 target_link_libraries(paintbrush_map
   PUBLIC paintbrush::common paintbrush::semantics
   PRIVATE OpenVDB::openvdb TBB::tbb paintbrush_warnings paintbrush_optimise)
@@ -10,24 +27,16 @@ add_library(paintbrush::map ALIAS paintbrush_map)
 set_source_files_properties(map/tsdf_raycast.cc PROPERTIES
   COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
-# Semantic learning in plain C++ (features, forest, CRF, labels): no OpenVDB, so cheap to compile.
-file(GLOB SEMANTICS_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/semantics/*.cc)
-add_library(paintbrush_semantics STATIC ${SEMANTICS_SOURCES})
-target_link_libraries(paintbrush_semantics
-  PUBLIC paintbrush::common
+add_library(paintbrush_server STATIC
+  dds_frontend.cc
+  map_server.cc
+  map_server_semantics.cc
+  semantic_mapper.cc
+  view_render.cc)
+target_link_libraries(paintbrush_server
+  PUBLIC paintbrush::map paintbrush::semantics paintbrush::transport
   PRIVATE TBB::tbb paintbrush_warnings paintbrush_optimise)
-add_library(paintbrush::semantics ALIAS paintbrush_semantics)
+add_library(paintbrush::server ALIAS paintbrush_server)
 
-file(GLOB SERVER_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/*.cc)
-list(FILTER SERVER_SOURCES EXCLUDE REGEX ".*_main\\.cc$")
-if(SERVER_SOURCES)
-  add_library(paintbrush_server STATIC ${SERVER_SOURCES})
-  target_link_libraries(paintbrush_server PUBLIC paintbrush::map paintbrush::semantics
-    PRIVATE paintbrush_warnings paintbrush_optimise)
-  add_library(paintbrush::server ALIAS paintbrush_server)
-endif()
-
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/server_main.cc)
-  add_executable(paintbrush-server server_main.cc)
-  target_link_libraries(paintbrush-server PRIVATE paintbrush::server paintbrush_warnings)
-endif()
+add_executable(paintbrush-server server_main.cc)
+target_link_libraries(paintbrush-server PRIVATE paintbrush::server paintbrush_warnings)

@@ -2,7 +2,7 @@
 // tests, and later a backpack that is also a pair of glasses).
 #pragma once
 
-#include "common/map_service.h"
+#include "common/transport/map_service.h"
 #include "server/map_server.h"
 
 namespace paintbrush::server {

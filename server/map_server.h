@@ -14,7 +14,7 @@
 #include <string>
 #include <thread>
 
-#include "common/map_service.h"
+#include "common/transport/map_service.h"
 #include "common/stage_timer.h"
 #include "common/status.h"
 #include "proto/command.pb.h"

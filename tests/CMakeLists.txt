@@ -1,39 +1,129 @@
-# Tests (one gtest binary per module folder), benchmarks and evaluation programs.
+# Tests: one gtest binary per source folder (tests/<folder> mirrors <folder>), the loopback
+# integration tests, and the benchmark and evaluation programs.
 if(PAINTBRUSH_BUILD_TESTS)
-  enable_testing()
   find_package(GTest REQUIRED)
   include(GoogleTest)
 
-  # paintbrush_test_folder(NAME folder LIBS ...): every *_test.cc in tests/<folder> is one binary.
-  function(paintbrush_test_folder name folder)
-    file(GLOB sources CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*_test.cc)
-    if(NOT sources)
-      return()
-    endif()
-    add_executable(${name} ${sources})
-    target_link_libraries(${name} PRIVATE ${ARGN} GTest::gtest_main paintbrush_warnings)
+  # paintbrush_test(NAME FOLDER SOURCES ... LIBS ...): the listed tests/<FOLDER>/*_test.cc as one
+  # binary, each test registered with ctest.
+  function(paintbrush_test name folder)
+    cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
+    list(TRANSFORM ARG_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/)
+    add_executable(${name} ${ARG_SOURCES})
+    target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main paintbrush_warnings)
     target_compile_definitions(${name} PRIVATE
       PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}" PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
   endfunction()
 
-  paintbrush_test_folder(common_tests common paintbrush::common)
-  paintbrush_test_folder(client_tests client paintbrush::client)
-  paintbrush_test_folder(map_tests server/map paintbrush::map paintbrush::client)
-  paintbrush_test_folder(semantics_tests server/semantics paintbrush::semantics)
-  if(TARGET paintbrush::server)
-    paintbrush_test_folder(server_tests server paintbrush::server paintbrush::client)
-    paintbrush_test_folder(integration_tests integration paintbrush::server paintbrush::client)
-  endif()
+  paintbrush_test(common_tests common
+    SOURCES
+      cli_test.cc
+      frame_codec_test.cc
+      options_test.cc
+    LIBS paintbrush::common)
+
+  paintbrush_test(transport_tests common/transport
+    SOURCES
+      dds_transport_test.cc
+    LIBS paintbrush::transport)
+
+  paintbrush_test(sim_tests client/sim
+    SOURCES
+      lidar_sim_test.cc
+      office_world_test.cc
+      room_scene_test.cc
+      room_trajectory_test.cc
+      street_simulator_test.cc
+    LIBS paintbrush::sources)
+
+  paintbrush_test(datasets_tests client/datasets
+    SOURCES
+      lidar_dataset_test.cc
+      middlebury_test.cc
+      sim_dataset_test.cc
+      stereo_calibration_test.cc
+      velodyne_pcap_test.cc
+    LIBS paintbrush::sources)
+
+  paintbrush_test(sources_tests client/sources
+    SOURCES
+      room_source_test.cc
+      seven_scenes_source_test.cc
+      street_source_test.cc
+    LIBS paintbrush::sources)
+
+  paintbrush_test(stereo_tests client/stereo
+    SOURCES
+      delaunay_test.cc
+      disparity_depth_test.cc
+      rectifier_test.cc
+      support_stereo_test.cc
+    LIBS paintbrush::stereo)
+
+  paintbrush_test(vo_tests client/vo
+    SOURCES
+      visual_odometry_test.cc
+    LIBS paintbrush::vo paintbrush::sim)
+
+  paintbrush_test(laser_tests client/laser
+    SOURCES
+      laser_tracker_test.cc
+    LIBS paintbrush::laser paintbrush::sim)
+
+  paintbrush_test(client_tests client
+    SOURCES
+      commands_test.cc
+      glasses_pipeline_test.cc
+    LIBS paintbrush::client)
+
+  paintbrush_test(map_tests server/map
+    SOURCES
+      fusion_accuracy_test.cc
+      label_grid_test.cc
+      raycast_prediction_test.cc
+      tsdf_map_test.cc
+    LIBS paintbrush::map paintbrush::sources)
+
+  paintbrush_test(semantics_tests server/semantics
+    SOURCES
+      geometry_prior_test.cc
+      label_store_test.cc
+      mean_field_test.cc
+      streaming_forest_test.cc
+      vop_features_test.cc
+    LIBS paintbrush::semantics)
+
+  paintbrush_test(server_tests server
+    SOURCES
+      map_server_test.cc
+      semantic_mapper_test.cc
+    LIBS paintbrush::server paintbrush::sources)
+
+  paintbrush_test(integration_tests integration
+    SOURCES
+      loopback_test.cc
+    LIBS paintbrush::server paintbrush::client paintbrush::transport)
 endif()
 
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/bench/bench_main.cc AND TARGET paintbrush::server)
-  file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/bench/*.cc)
-  add_executable(paintbrush-bench ${BENCH_SOURCES})
-  target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
-endif()
-if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/eval/eval_main.cc AND TARGET paintbrush::server)
-  file(GLOB EVAL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/eval/*.cc)
-  add_executable(paintbrush-eval ${EVAL_SOURCES})
-  target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
-endif()
+# Benchmarks and evaluations are programs that print one JSON line per suite.
+add_executable(paintbrush-bench
+  bench/bench_main.cc
+  bench/client_bench.cc
+  bench/fusion_bench.cc
+  bench/raycast_bench.cc
+  bench/semantics_bench.cc
+  bench/sim_bench.cc
+  bench/street_raycast_bench.cc
+)
+target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
+add_executable(paintbrush-eval
+  eval/eval_main.cc
+  eval/fusion_eval.cc
+  eval/laser_eval.cc
+  eval/room_eval.cc
+  eval/semantics_eval.cc
+  eval/stereo_eval.cc
+  eval/vo_eval.cc
+)
+target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)

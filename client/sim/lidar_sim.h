@@ -1,7 +1,7 @@
 // A simulated Velodyne VLP-16 on a ground robot: the robot drives a closed loop of 2D waypoints
 // (RobotTrajectory) and the LiDAR, mounted above the robot's base, casts its 16 beams into a
 // World (LidarSimulator). Scans come out as the same LidarPoint / LidarScan values the pcap
-// decoder (client/velodyne_pcap.h) produces, with the same sensor frame, ring, laser_id, azimuth
+// decoder (client/datasets/velodyne_pcap.h) produces, with the same sensor frame, ring, laser_id, azimuth
 // and timing conventions, so that later code treats real and simulated clouds alike; each scan
 // also carries the sensor pose and per-point ground truth (class and object of the hit).
 //
@@ -21,7 +21,7 @@
 #include <vector>
 
 #include "client/sim/world.h"
-#include "client/velodyne_pcap.h"
+#include "common/lidar_scan.h"
 #include "common/status.h"
 
 namespace paintbrush::client::sim {

@@ -6,7 +6,7 @@
 #include <numbers>
 #include <utility>
 
-#include "client/seeded_random.h"
+#include "client/sim/seeded_random.h"
 #include "client/sim/sim_proto.h"
 #include "client/sim/world_building.h"
 

@@ -4,7 +4,7 @@
 #include <cmath>
 #include <numbers>
 
-#include "client/seeded_random.h"
+#include "client/sim/seeded_random.h"
 #include "client/sim/street_world.h"
 
 namespace paintbrush::client::sim {

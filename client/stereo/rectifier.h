@@ -1,5 +1,5 @@
 // Rectification of raw stereo pairs (and of laser dots found in the raw images) with a
-// calibrated rig (client/stereo_calibration.h), so that the matcher sees row-aligned images.
+// calibrated rig (client/datasets/stereo_calibration.h), so that the matcher sees row-aligned images.
 // The maps are converted once to OpenCV's fixed-point form, which remaps about twice as fast.
 #pragma once
 
@@ -7,7 +7,7 @@
 
 #include <opencv2/core.hpp>
 
-#include "client/stereo_calibration.h"
+#include "client/datasets/stereo_calibration.h"
 #include "common/status.h"
 
 namespace paintbrush::client::stereo {

@@ -12,7 +12,7 @@
 //     support disparities near the pixel; β is lowered by β_decr in all-laser triangles and by a
 //     fraction of it in triangles with one or two laser vertices.
 //  5. Left–right check, small-segment removal, gap interpolation, sub-pixel refinement.
-// Disparity convention as client/middlebury.h: left (u, v) matches right (u − d, v).
+// Disparity convention as client/datasets/middlebury.h: left (u, v) matches right (u − d, v).
 #pragma once
 
 #include <array>

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "client/glasses_pipeline.h"
-#include "client/rig_source.h"
+#include "client/sources/rig_source.h"
 #include "common/stage_timer.h"
 #include "tests/bench/bench_suites.h"
 

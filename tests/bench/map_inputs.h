@@ -10,7 +10,7 @@
 #include <thread>
 #include <vector>
 
-#include "client/seven_scenes_source.h"
+#include "client/sources/seven_scenes_source.h"
 #include "common/rgbd_frame.h"
 #include "server/map/tsdf_map.h"
 #include "tests/bench/suite.h"

@@ -133,7 +133,7 @@ Result<Metrics> RunSimBench(const SuiteOptions& options) {
         lidar->Scan(setting->world, setting->robot, n * stride, kSeed);
     lidar_ms.push_back(watch.ElapsedMs());
     total_ms += lidar_ms.back();
-    for (const client::LidarPoint& p : scan.scan.points) returns += p.range_m > 0;
+    for (const LidarPoint& p : scan.scan.points) returns += p.range_m > 0;
   }
   const DurationSummary scans = Summarise(lidar_ms);
   Progress("sim: lidar (%s world, %d threads): %zu scans, median %.2f ms, mean %.2f ms\n",

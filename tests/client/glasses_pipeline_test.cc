@@ -6,9 +6,9 @@
 #include <cmath>
 #include <vector>
 
-#include "client/frame_source.h"
+#include "client/sources/frame_source.h"
 #include "client/glasses_pipeline.h"
-#include "client/rig_source.h"
+#include "client/sources/rig_source.h"
 #include "client/sim/street_simulator.h"
 
 namespace paintbrush::client {

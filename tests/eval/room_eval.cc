@@ -1,10 +1,10 @@
-// Eval suite "room": the built-in analytic room (client/room_scene.h), whose depth is exact.
+// Eval suite "room": the built-in analytic room (client/sim/room_scene.h), whose depth is exact.
 // Frames along the trajectory of seed 1 are fused; the map is then raycast at poses the source
 // never produced (RoomTrajectory::HeldOutPose) and compared with the scene's exact depth there.
 #include <cmath>
 #include <cstdio>
 
-#include "client/room_source.h"
+#include "client/sources/room_source.h"
 #include "tests/bench/map_inputs.h"
 #include "tests/bench/percentile.h"
 #include "tests/eval/eval_suites.h"

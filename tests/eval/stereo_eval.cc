@@ -18,7 +18,7 @@
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgproc.hpp>
 
-#include "client/middlebury.h"
+#include "client/datasets/middlebury.h"
 #include "client/sim/street_simulator.h"
 #include "client/sim/world.h"
 #include "client/stereo/support_stereo.h"

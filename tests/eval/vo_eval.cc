@@ -14,7 +14,7 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "client/seven_scenes_source.h"
+#include "client/sources/seven_scenes_source.h"
 #include "client/sim/street_simulator.h"
 #include "client/vo/visual_odometry.h"
 #include "common/options.h"

@@ -9,11 +9,11 @@
 #include <google/protobuf/text_format.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "client/room_source.h"
+#include "client/sources/room_source.h"
 #include "client/sim/street_simulator.h"
 #include "common/frame_codec.h"
 #include "common/transport/dds_transport.h"
-#include "common/remote_map_service.h"
+#include "common/transport/remote_map_service.h"
 #include "proto/status.pb.h"
 #include "tests/integration/child_process.h"
 

@@ -9,7 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "client/room_source.h"
+#include "client/sources/room_source.h"
 #include "common/frame_codec.h"
 #include "server/local_map_service.h"
 

@@ -10,8 +10,8 @@
 
 #include <gtest/gtest.h>
 
-#include "client/room_source.h"
-#include "client/seven_scenes_source.h"
+#include "client/sources/room_source.h"
+#include "client/sources/seven_scenes_source.h"
 #include "common/options.h"
 #include "server/map/tsdf_map.h"
 

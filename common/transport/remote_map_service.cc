@@ -1,0 +1,223 @@
+#include "common/transport/remote_map_service.h"
+
+#include <chrono>
+#include <thread>
+
+#include "common/stage_timer.h"
+
+namespace paintbrush {
+
+using transport::Envelope;
+using transport::EnvelopeReader;
+using transport::EnvelopeWriter;
+using transport::MessageKind;
+using transport::Stream;
+
+namespace {
+using Clock = std::chrono::steady_clock;
+constexpr size_t kMaxPendingViews = 8;
+
+
+Clock::time_point After(double seconds) {
+  return Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+}
+
+double SecondsLeft(Clock::time_point deadline) {
+  return std::chrono::duration<double>(deadline - Clock::now()).count();
+}
+
+Status FromProtoStatus(const proto::Status& s) {
+  return {static_cast<StatusCode>(s.code()), s.message()};
+}
+}  // namespace
+
+Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
+    const proto::TransportOptions& transport, const std::string& session_id,
+    const std::string& client_id, double connect_timeout_s) {
+  std::unique_ptr<RemoteMapService> service(new RemoteMapService(session_id, client_id));
+  auto participant =
+      transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
+  if (!participant.ok()) return participant.status();
+  service->participant_ = std::move(participant).value();
+  const std::string partition =
+      transport.partition().empty() ? transport::kDefaultPartition : transport.partition();
+  const auto writer = [&](Stream s, std::unique_ptr<EnvelopeWriter>* out) {
+    auto w = EnvelopeWriter::Create(*service->participant_, s, partition);
+    if (w.ok()) *out = std::move(w).value();
+    return w.status();
+  };
+  const auto reader = [&](Stream s, std::unique_ptr<EnvelopeReader>* out, const std::string& only) {
+    auto r = EnvelopeReader::Create(*service->participant_, s, partition, only);
+    if (r.ok()) *out = std::move(r).value();
+    return r.status();
+  };
+  for (const Status& s : {writer(Stream::kFrames, &service->frames_),
+                          writer(Stream::kViewRequests, &service->view_requests_),
+                          writer(Stream::kCommands, &service->commands_),
+                          reader(Stream::kViews, &service->views_, client_id),
+                          reader(Stream::kStatus, &service->status_, client_id),
+                          reader(Stream::kServerStats, &service->stats_, "")}) {
+    if (!s.ok()) return s;
+  }
+  // Volatile readers miss what is written before they match: wait for both directions.
+  const auto deadline = After(connect_timeout_s);
+  const bool matched = service->frames_->WaitForReaders(1, SecondsLeft(deadline)) &&
+                       service->view_requests_->WaitForReaders(1, SecondsLeft(deadline)) &&
+                       service->commands_->WaitForReaders(1, SecondsLeft(deadline)) &&
+                       service->status_->WaitForWriters(1, SecondsLeft(deadline)) &&
+                       service->views_->WaitForWriters(1, SecondsLeft(deadline));
+  if (matched) {
+    // Discovery is asymmetric: this side sees the server's writers before the server's writers
+    // see this reader, and an answer written in between would miss it (volatile). A command's
+    // answer can come within a millisecond, so give the server's side a moment to match.
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  }
+  if (!matched) {
+    return Status(StatusCode::kUnavailable,
+                  "no paintbrush-server answered on DDS domain " +
+                      std::to_string(transport.domain_id()) + " within " +
+                      std::to_string(connect_timeout_s) + " s");
+  }
+  return service;
+}
+
+Envelope RemoteMapService::MakeEnvelope(MessageKind kind, std::string payload) {
+  Envelope e;
+  e.session_id = session_id_;
+  e.client_id = client_id_;
+  e.seq = next_seq_++;
+  e.stamp_ns = WallClockNs();
+  e.kind = static_cast<int32_t>(kind);
+  e.payload = std::move(payload);
+  return e;
+}
+
+void RemoteMapService::Drain() {
+  for (const Envelope& e : status_->Take(256)) {
+    proto::Status s;
+    if (e.kind == static_cast<int32_t>(MessageKind::kStatus) && s.ParseFromString(e.payload)) {
+      statuses_[s.seq()] = s;
+      while (statuses_.size() > 1024) statuses_.erase(statuses_.begin());
+    }
+  }
+  for (const Envelope& e : views_->Take(16)) {
+    proto::RaycastView v;
+    if (e.session_id == session_id_ && v.ParseFromString(e.payload)) {
+      views_pending_[{v.after_frame(), v.request_id()}] = std::move(v);
+      // Views nobody waits for any more (answers after a timeout) must not pile up.
+      while (views_pending_.size() > kMaxPendingViews) views_pending_.erase(views_pending_.begin());
+    }
+  }
+  for (const Envelope& e : stats_->Take(16)) {
+    proto::ServerStats s;
+    if (s.ParseFromString(e.payload) && e.stamp_ns >= latest_stats_stamp_ns_) {
+      latest_stats_ = std::move(s);
+      latest_stats_stamp_ns_ = e.stamp_ns;
+    }
+  }
+}
+
+Result<proto::Status> RemoteMapService::WaitStatus(uint64_t seq) {
+  const auto deadline = After(reply_timeout_s_);
+  while (true) {
+    Drain();
+    if (auto it = statuses_.find(seq); it != statuses_.end()) {
+      proto::Status s = it->second;
+      statuses_.erase(it);
+      return s;
+    }
+    const double left = SecondsLeft(deadline);
+    if (left <= 0) break;
+    status_->WaitForData(std::min(left, 0.05));
+  }
+  return Status(StatusCode::kTimeout, "no answer from the server to message " +
+                                          std::to_string(seq) + " within " +
+                                          std::to_string(reply_timeout_s_) + " s");
+}
+
+Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool after_frame,
+                                                      uint64_t error_seq) {
+  const auto deadline = After(reply_timeout_s_);
+  while (true) {
+    Drain();
+    if (auto it = views_pending_.find({after_frame, view_id}); it != views_pending_.end()) {
+      proto::RaycastView v = std::move(it->second);
+      views_pending_.erase(it);
+      return v;
+    }
+    if (auto it = statuses_.find(error_seq); it != statuses_.end() && it->second.code() != 0) {
+      const Status s = FromProtoStatus(it->second);
+      statuses_.erase(it);
+      return s;
+    }
+    const double left = SecondsLeft(deadline);
+    if (left <= 0) break;
+    views_->WaitForData(std::min(left, 0.05));
+  }
+  return Status(StatusCode::kTimeout, "no view " + std::to_string(view_id) + " from the server within " +
+                                          std::to_string(reply_timeout_s_) + " s");
+}
+
+FrameReply RemoteMapService::SubmitFrame(const proto::DepthFrame& frame) {
+  FrameReply reply;
+  const Envelope envelope = MakeEnvelope(MessageKind::kDepthFrame, frame.SerializeAsString());
+  if (Status s = frames_->Write(envelope); !s.ok()) {
+    reply.status = s;
+    return reply;
+  }
+  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  if (!answer.ok()) {
+    reply.status = answer.status();
+    return reply;
+  }
+  reply.status = FromProtoStatus(*answer);
+  if (reply.status.ok() && frame.want_view()) {
+    // The server sends the view before the acknowledgement, but topics are not ordered.
+    Result<proto::RaycastView> view = WaitView(frame.frame_index(), true, 0);
+    if (!view.ok()) {
+      reply.status = view.status();
+    } else {
+      reply.view = std::move(view).value();
+    }
+  }
+  return reply;
+}
+
+Result<proto::RaycastView> RemoteMapService::RequestView(const proto::ViewRequest& request) {
+  const Envelope envelope = MakeEnvelope(MessageKind::kViewRequest, request.SerializeAsString());
+  if (Status s = view_requests_->Write(envelope); !s.ok()) return s;
+  return WaitView(request.request_id(), false, envelope.seq);
+}
+
+Result<proto::ServerStats> RemoteMapService::GetStats() {
+  // Stats are published periodically and kept (transient-local) for late joiners: wait for one
+  // published after this call, so the figures include everything this client was answered for.
+  // Should the clocks disagree, the newest one seen is returned after the wait.
+  const int64_t asked_ns = WallClockNs();
+  const auto deadline = Clock::now() + std::chrono::seconds(3);
+  while (SecondsLeft(deadline) > 0) {
+    Drain();
+    if (latest_stats_ && latest_stats_stamp_ns_ >= asked_ns) return *latest_stats_;
+    stats_->WaitForData(std::min(SecondsLeft(deadline), 0.1));
+  }
+  if (!latest_stats_) return Status(StatusCode::kTimeout, "no ServerStats published within 3 s");
+  return *latest_stats_;
+}
+
+Status RemoteMapService::SendCommand(const proto::Command& command) {
+  const Envelope envelope = MakeEnvelope(MessageKind::kCommand, command.SerializeAsString());
+  if (Status s = commands_->Write(envelope); !s.ok()) return s;
+  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  if (!answer.ok()) return answer.status();
+  return FromProtoStatus(*answer);
+}
+
+Result<proto::Status> RemoteMapService::SendRawAndWait(Stream stream, const Envelope& envelope) {
+  EnvelopeWriter* writer = stream == Stream::kViewRequests ? view_requests_.get()
+                           : stream == Stream::kCommands   ? commands_.get()
+                                                           : frames_.get();
+  if (Status s = writer->Write(envelope); !s.ok()) return s;
+  return WaitStatus(envelope.seq);
+}
+
+}  // namespace paintbrush

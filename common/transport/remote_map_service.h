@@ -1,0 +1,64 @@
+// MapServiceInterface over DDS: what paintbrush-client and integration tests use to talk to a
+// paintbrush-server in another process.
+#pragma once
+
+#include <deque>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+
+#include "common/transport/map_service.h"
+#include "common/transport/dds_transport.h"
+#include "proto/transport_options.pb.h"
+
+namespace paintbrush {
+
+// NOT thread safe: one caller at a time (one client's request/answer sequence).
+class RemoteMapService : public MapServiceInterface {
+ public:
+  // Joins the domain and waits up to connect_timeout_s for the server's readers and writers.
+  // UNAVAILABLE when no server shows up in time.
+  static Result<std::unique_ptr<RemoteMapService>> Connect(const proto::TransportOptions& transport,
+                                                           const std::string& session_id,
+                                                           const std::string& client_id,
+                                                           double connect_timeout_s);
+
+  FrameReply SubmitFrame(const proto::DepthFrame& frame) override;
+  Result<proto::RaycastView> RequestView(const proto::ViewRequest& request) override;
+  // ServerStats published after this call (waits up to 3 s; then the newest one seen).
+  Result<proto::ServerStats> GetStats() override;
+  // On the commands stream (reliable, keep-all); waits for the answer.
+  Status SendCommand(const proto::Command& command) override;
+  // Waits until the server has acknowledged every command written (before exiting).
+  Status FlushCommands(double timeout_s) { return commands_->Flush(timeout_s); }
+
+  // How long to wait for an answer to one message.
+  void set_reply_timeout_s(double seconds) { reply_timeout_s_ = seconds; }
+  // Sends an envelope as given (ids, kind and payload unchecked) on `stream` and waits for the
+  // server's Status about it. For tests and tools that probe the server's edge.
+  Result<proto::Status> SendRawAndWait(transport::Stream stream, const transport::Envelope& envelope);
+
+ private:
+  RemoteMapService(std::string session_id, std::string client_id)
+      : session_id_(std::move(session_id)), client_id_(std::move(client_id)) {}
+  transport::Envelope MakeEnvelope(transport::MessageKind kind, std::string payload);
+  // Drains the readers into the pending maps.
+  void Drain();
+  // Waits for the Status about `seq` (and, if want_view, the view with `view_id`).
+  Result<proto::Status> WaitStatus(uint64_t seq);
+  Result<proto::RaycastView> WaitView(uint64_t view_id, bool after_frame, uint64_t error_seq);
+
+  const std::string session_id_, client_id_;
+  double reply_timeout_s_ = 10.0;
+  uint64_t next_seq_ = 1;
+  std::unique_ptr<transport::Participant> participant_;
+  std::unique_ptr<transport::EnvelopeWriter> frames_, view_requests_, commands_;
+  std::unique_ptr<transport::EnvelopeReader> views_, status_, stats_;
+  std::map<uint64_t, proto::Status> statuses_;  // by the seq they answer
+  std::map<std::pair<bool, uint64_t>, proto::RaycastView> views_pending_;  // (after_frame, id)
+  std::optional<proto::ServerStats> latest_stats_;
+  int64_t latest_stats_stamp_ns_ = 0;  // when the server published latest_stats_
+};
+
+}  // namespace paintbrush
