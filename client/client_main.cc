@@ -13,14 +13,14 @@
 
 #include "client/client_options.h"
 #include "client/commands.h"
-#include "client/sources/frame_source.h"
 #include "client/glasses_pipeline.h"
+#include "client/sources/frame_source.h"
 #include "client/sources/rig_source.h"
 #include "common/cli.h"
 #include "common/frame_codec.h"
 #include "common/options.h"
-#include "common/transport/remote_map_service.h"
 #include "common/stage_timer.h"
+#include "common/transport/remote_map_service.h"
 
 namespace {
 
@@ -58,19 +58,23 @@ int main(int argc, char** argv) {
   cli.AddOption("config", "options file (proto text, paintbrush.proto.ClientOptions)",
                 ProjectRoot() + "/deploy/client.pbtxt");
   cli.AddOption("domain", "DDS domain id, overrides transport.domain_id");
-  cli.AddOption("source", "source kind (street, room, 7scenes, sim_dataset), overrides source.kind");
+  cli.AddOption("source",
+                "source kind (street, room, 7scenes, sim_dataset), overrides source.kind");
   cli.AddOption("dataset", "dataset folder, overrides source.dataset_dir");
   cli.AddOption("frames", "frames to send, overrides source.max_frames");
-  cli.AddOption("first-frame", "first frame of a street or sim_dataset rig, overrides source.first_frame");
+  cli.AddOption("first-frame",
+                "first frame of a street or sim_dataset rig, overrides source.first_frame");
   cli.AddOption("run-for", "seconds to run, overrides run_for_s");
   cli.AddOption("rate", "frames per second, overrides rate_hz");
-  cli.AddOption("view-every", "ask for a view after every Nth frame (0: never), overrides view_every");
+  cli.AddOption("view-every",
+                "ask for a view after every Nth frame (0: never), overrides view_every");
   cli.AddOption("views-out", "folder for the last view PNGs, overrides view_out_dir");
   cli.AddOption("client-id", "client id, overrides client_id");
   cli.AddOption("session-id", "session id, overrides session_id");
   cli.AddOption("pipeline", "glasses or direct, overrides pipeline");
-  cli.AddOption("command", "text commands sent before streaming, separated by ';' (\"label tree\", "
-                           "\"train\", \"test\", \"highlight door\", \"show labels\"); adds to commands");
+  cli.AddOption("command",
+                "text commands sent before streaming, separated by ';' (\"label tree\", "
+                "\"train\", \"test\", \"highlight door\", \"show labels\"); adds to commands");
   cli.AddFlag("no-stream", "send the commands only, then exit (sets commands_only)");
   cli.AddFlag("label-strokes-from-truth",
               "simulations: name each finished stroke's class as the helper would");
@@ -83,13 +87,20 @@ int main(int argc, char** argv) {
   }
   proto::ClientOptions options = client::DefaultClientOptions();
   if (Status s = MergeOptionsFile(cli.Get("config"), &options); !s.ok()) return Fail(s.message());
-  for (const Status& s : {
-           cli.OverrideNumber("domain", [&](double v) { options.mutable_transport()->set_domain_id(static_cast<int>(v)); }),
-           cli.OverrideNumber("frames", [&](double v) { options.mutable_source()->set_max_frames(static_cast<int>(v)); }),
-           cli.OverrideNumber("first-frame", [&](double v) { options.mutable_source()->set_first_frame(static_cast<int>(v)); }),
-           cli.OverrideNumber("run-for", [&](double v) { options.set_run_for_s(v); }),
-           cli.OverrideNumber("rate", [&](double v) { options.set_rate_hz(v); }),
-           cli.OverrideNumber("view-every", [&](double v) { options.set_view_every(static_cast<int>(v)); })}) {
+  for (const Status& s :
+       {cli.OverrideNumber(
+            "domain",
+            [&](double v) { options.mutable_transport()->set_domain_id(static_cast<int>(v)); }),
+        cli.OverrideNumber(
+            "frames",
+            [&](double v) { options.mutable_source()->set_max_frames(static_cast<int>(v)); }),
+        cli.OverrideNumber(
+            "first-frame",
+            [&](double v) { options.mutable_source()->set_first_frame(static_cast<int>(v)); }),
+        cli.OverrideNumber("run-for", [&](double v) { options.set_run_for_s(v); }),
+        cli.OverrideNumber("rate", [&](double v) { options.set_rate_hz(v); }),
+        cli.OverrideNumber("view-every",
+                           [&](double v) { options.set_view_every(static_cast<int>(v)); })}) {
     if (!s.ok()) return Fail(s.message());
   }
   if (cli.Has("source")) options.mutable_source()->set_kind(cli.Get("source"));
@@ -146,9 +157,8 @@ int main(int argc, char** argv) {
   encoding.depth_png = options.depth_png();
   encoding.colour_jpeg = options.colour_jpeg();
   const auto start = std::chrono::steady_clock::now();
-  const auto period = options.rate_hz() > 0
-                          ? std::chrono::duration<double>(1.0 / options.rate_hz())
-                          : std::chrono::duration<double>(0);
+  const auto period = options.rate_hz() > 0 ? std::chrono::duration<double>(1.0 / options.rate_hz())
+                                            : std::chrono::duration<double>(0);
   auto next_send = start;
   uint64_t sent = 0, acked = 0, views = 0;
   std::map<std::string, uint64_t> errors;
@@ -156,9 +166,11 @@ int main(int argc, char** argv) {
   std::optional<ViewImages> last_view;
   double last_hit_fraction = 0;
   const auto keep_going = [&] {
-    const double elapsed = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    const double elapsed =
+        std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (options.run_for_s() > 0 && elapsed >= options.run_for_s()) return false;
-    return !(options.source().max_frames() > 0 && sent >= static_cast<uint64_t>(options.source().max_frames()));
+    return !(options.source().max_frames() > 0 &&
+             sent >= static_cast<uint64_t>(options.source().max_frames()));
   };
   // Sends one frame at the configured rate; false when the view could not be decoded.
   const auto send_frame = [&](proto::DepthFrame message) -> Status {
@@ -198,7 +210,8 @@ int main(int argc, char** argv) {
     while ((*source)->HasNext() && keep_going()) {
       Result<RgbdFrame> frame = (*source)->Next();
       if (!frame.ok()) return Fail("source: " + frame.status().ToString(), 1);
-      if (Status s = send_frame(FrameToProto(*frame, encoding)); !s.ok()) return Fail(s.message(), 1);
+      if (Status s = send_frame(FrameToProto(*frame, encoding)); !s.ok())
+        return Fail(s.message(), 1);
     }
   } else {
     auto source = client::CreateRigSource(options.source());
@@ -217,8 +230,9 @@ int main(int argc, char** argv) {
         send_command(client::StrokeCommand(stroke, id, options.brush_radius_m()));
         ++stats.strokes;
         if (options.label_strokes_from_truth() && !class_votes.empty()) {
-          auto best = std::max_element(class_votes.begin(), class_votes.end(),
-                                       [](const auto& a, const auto& b) { return a.second < b.second; });
+          auto best =
+              std::max_element(class_votes.begin(), class_votes.end(),
+                               [](const auto& a, const auto& b) { return a.second < b.second; });
           proto::Command label;
           label.mutable_label()->set_stroke_id(id);
           label.mutable_label()->set_class_name(best->first);
@@ -233,11 +247,13 @@ int main(int argc, char** argv) {
       Result<client::GlassesOutput> out = (*pipeline)->Process(*rig);
       if (!out.ok()) return Fail("pipeline: " + out.status().ToString(), 1);
       stats.Add(*rig, *out);
-      if (out->laser.has_point && !rig->truth_laser_class.empty()) ++class_votes[rig->truth_laser_class];
+      if (out->laser.has_point && !rig->truth_laser_class.empty())
+        ++class_votes[rig->truth_laser_class];
       if (!out->vo.lost) {
         proto::DepthFrame message = FrameToProto(out->frame, encoding);
         if (out->laser.has_point) {
-          for (int k = 0; k < 3; ++k) message.add_laser_points_w(static_cast<float>(out->laser.point_W[k]));
+          for (int k = 0; k < 3; ++k)
+            message.add_laser_points_w(static_cast<float>(out->laser.point_W[k]));
         }
         if (Status s = send_frame(std::move(message)); !s.ok()) return Fail(s.message(), 1);
       }
@@ -247,29 +263,34 @@ int main(int argc, char** argv) {
     pipeline_json = ", " + stats.Json();
   }
   if (last_view && !options.view_out_dir().empty()) {
-    if (Status s = SaveView(*last_view, options.view_out_dir()); !s.ok()) return Fail(s.message(), 1);
-    std::printf("paintbrush-client: last view written to %s/view_colour.png, view_depth.png, "
-                "view_depth_vis.png\n", options.view_out_dir().c_str());
+    if (Status s = SaveView(*last_view, options.view_out_dir()); !s.ok())
+      return Fail(s.message(), 1);
+    std::printf(
+        "paintbrush-client: last view written to %s/view_colour.png, view_depth.png, "
+        "view_depth_vis.png\n",
+        options.view_out_dir().c_str());
   }
   const DurationSummary rt = Summarise(round_trip_ms);
   std::string error_text;
   for (const auto& [code, count] : errors) {
-    error_text += (error_text.empty() ? "" : ",") + std::string("\"") + code + "\":" + std::to_string(count);
+    error_text +=
+        (error_text.empty() ? "" : ",") + std::string("\"") + code + "\":" + std::to_string(count);
   }
   std::string command_error_text;
   for (const auto& [code, count] : command_errors) {
     command_error_text += (command_error_text.empty() ? "" : ",") + std::string("\"") + code +
                           "\":" + std::to_string(count);
   }
-  std::printf("{\"client\": \"%s\", \"frames_sent\": %llu, \"frames_acked\": %llu, \"views\": %llu, "
-              "\"last_view_hit_fraction\": %.4f, \"round_trip_ms_median\": %.2f, "
-              "\"round_trip_ms_p95\": %.2f, \"errors\": {%s}, \"commands_sent\": %llu, "
-              "\"command_errors\": {%s}%s}\n",
-              options.client_id().c_str(), static_cast<unsigned long long>(sent),
-              static_cast<unsigned long long>(acked), static_cast<unsigned long long>(views),
-              last_hit_fraction, rt.median_ms, rt.p95_ms, error_text.c_str(),
-              static_cast<unsigned long long>(commands_sent), command_error_text.c_str(),
-              pipeline_json.c_str());
+  std::printf(
+      "{\"client\": \"%s\", \"frames_sent\": %llu, \"frames_acked\": %llu, \"views\": %llu, "
+      "\"last_view_hit_fraction\": %.4f, \"round_trip_ms_median\": %.2f, "
+      "\"round_trip_ms_p95\": %.2f, \"errors\": {%s}, \"commands_sent\": %llu, "
+      "\"command_errors\": {%s}%s}\n",
+      options.client_id().c_str(), static_cast<unsigned long long>(sent),
+      static_cast<unsigned long long>(acked), static_cast<unsigned long long>(views),
+      last_hit_fraction, rt.median_ms, rt.p95_ms, error_text.c_str(),
+      static_cast<unsigned long long>(commands_sent), command_error_text.c_str(),
+      pipeline_json.c_str());
   if (acked != sent) return 3;
   return command_errors.empty() ? 0 : 4;
 }

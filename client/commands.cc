@@ -120,17 +120,24 @@ std::string DescribeCommand(const proto::Command& c) {
           << " points, " << c.stroke().gesture() << ")";
       break;
     case proto::Command::kLabel:
-      out << "label " << (c.label().stroke_id() == 0 ? std::string("latest stroke")
-                                                      : "stroke " + std::to_string(c.label().stroke_id()))
+      out << "label "
+          << (c.label().stroke_id() == 0 ? std::string("latest stroke")
+                                         : "stroke " + std::to_string(c.label().stroke_id()))
           << " as " << c.label().class_name();
       break;
-    case proto::Command::kMode: out << "mode " << c.mode().mode(); break;
+    case proto::Command::kMode:
+      out << "mode " << c.mode().mode();
+      break;
     case proto::Command::kView:
       out << "view " << proto::ViewContent_Name(c.view().content());
       for (const std::string& name : c.view().highlight_classes()) out << " " << name;
       break;
-    case proto::Command::kRename: out << "rename " << c.rename().from() << " to " << c.rename().to(); break;
-    case proto::Command::COMMAND_NOT_SET: out << "empty command"; break;
+    case proto::Command::kRename:
+      out << "rename " << c.rename().from() << " to " << c.rename().to();
+      break;
+    case proto::Command::COMMAND_NOT_SET:
+      out << "empty command";
+      break;
   }
   return out.str();
 }

@@ -46,7 +46,8 @@ Result<std::unique_ptr<GlassesPipeline>> GlassesPipeline::Create(
     if (!tracker.ok()) return tracker.status();
     p->laser_.emplace(std::move(tracker).value());
   }
-  Result<std::unique_ptr<vo::VisualOdometry>> odometry = vo::VisualOdometry::Create(camera, options.vo);
+  Result<std::unique_ptr<vo::VisualOdometry>> odometry =
+      vo::VisualOdometry::Create(camera, options.vo);
   if (!odometry.ok()) return odometry.status();
   p->vo_ = std::move(odometry).value();
   return p;
@@ -59,13 +60,15 @@ stereo::LaserPrior GlassesPipeline::Prior(const laser::LaserMeasurement& m,
   const auto add = [&](const Eigen::Vector3d& p_C) {
     if (!(p_C.z() > 0.3)) return;
     const Eigen::Vector2d px = camera_.Project(p_C);
-    if (px.x() < 0 || px.y() < 0 || px.x() > camera_.width - 1 || px.y() > camera_.height - 1) return;
-    prior.points.push_back({static_cast<float>(px.x()), static_cast<float>(px.y()),
-                            static_cast<float>(fb / p_C.z())});
+    if (px.x() < 0 || px.y() < 0 || px.x() > camera_.width - 1 || px.y() > camera_.height - 1)
+      return;
+    prior.points.push_back(
+        {static_cast<float>(px.x()), static_cast<float>(px.y()), static_cast<float>(fb / p_C.z())});
   };
   if (m.has_point) {
     // This frame's dot where each camera saw it: the most exact disparity there is.
-    prior.points.push_back({static_cast<float>(m.left.pixel.x()), static_cast<float>(m.left.pixel.y()),
+    prior.points.push_back({static_cast<float>(m.left.pixel.x()),
+                            static_cast<float>(m.left.pixel.y()),
                             static_cast<float>(m.left.pixel.x() - m.right.pixel.x())});
   }
   const Eigen::Isometry3d T_C_W = T_W_C_predicted.inverse();
@@ -86,7 +89,8 @@ Result<GlassesOutput> GlassesPipeline::Process(const RigFrame& rig) {
     return Status(StatusCode::kInvalidFrameSize, "right image is not BGR8 of the rig's size");
   }
   if (!stereo_rig && (rig.depth_m.size() != size || rig.depth_m.type() != CV_32FC1)) {
-    return Status(StatusCode::kInvalidFrameSize, "an RGB-D rig frame needs float depth of its size");
+    return Status(StatusCode::kInvalidFrameSize,
+                  "an RGB-D rig frame needs float depth of its size");
   }
   const bool has_ir = stereo_rig && !rig.ir_left.empty() && !rig.ir_right.empty();
   if (has_ir && (rig.ir_left.size() != size || rig.ir_right.size() != size ||

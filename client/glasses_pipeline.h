@@ -68,9 +68,8 @@ class GlassesPipeline {
  public:
   // `camera`/`baseline_m` of the rig (baseline 0: an RGB-D source). INVALID_ARGUMENT for invalid
   // options or camera.
-  static Result<std::unique_ptr<GlassesPipeline>> Create(const PinholeCamera& camera,
-                                                         double baseline_m,
-                                                         const GlassesPipelineOptions& options = {});
+  static Result<std::unique_ptr<GlassesPipeline>> Create(
+      const PinholeCamera& camera, double baseline_m, const GlassesPipelineOptions& options = {});
 
   // One rig frame. The first frame defines the world frame: its true pose when the source knows
   // it (so maps line up with simulated truth), else the identity. INVALID_ARGUMENT or
@@ -88,7 +87,7 @@ class GlassesPipeline {
   const PinholeCamera camera_;
   const double baseline_m_;
   const GlassesPipelineOptions options_;
-  std::optional<stereo::SupportStereo> stereo_;  // stereo rigs
+  std::optional<stereo::SupportStereo> stereo_;     // stereo rigs
   std::optional<laser::StereoLaserTracker> laser_;  // stereo rigs (IR pair)
   std::unique_ptr<vo::VisualOdometry> vo_;
   laser::StrokeSegmenter segmenter_;

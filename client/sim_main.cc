@@ -8,17 +8,17 @@
 //   and the range image.
 // Options load from deploy/sim.pbtxt (paintbrush.proto.SimOptions); flags override them.
 #include <chrono>
-#include <functional>
 #include <cstdio>
+#include <functional>
 #include <opencv2/core/utility.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <string>
 
 #include "client/datasets/lidar_dataset.h"
+#include "client/datasets/sim_dataset.h"
 #include "client/sim/lidar_sim.h"
 #include "client/sim/office_world.h"
-#include "client/datasets/sim_dataset.h"
 #include "client/sim/street_simulator.h"
 #include "common/cli.h"
 #include "common/options.h"
@@ -100,7 +100,8 @@ cv::Mat ContactSheet(const SimFrame& frame, const World& world) {
     cv::rectangle(labels, {10, y - 14}, {28, y + 2}, cv::Scalar(c.colour_bgr), cv::FILLED);
     cv::rectangle(labels, {10, y - 14}, {28, y + 2}, cv::Scalar(255, 255, 255), 1);
     cv::putText(labels, c.name, {34, y}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(0, 0, 0), 3);
-    cv::putText(labels, c.name, {34, y}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255), 1);
+    cv::putText(labels, c.name, {34, y}, cv::FONT_HERSHEY_SIMPLEX, 0.5, cv::Scalar(255, 255, 255),
+                1);
     y += 20;
   }
   Caption(&labels, "classes");
@@ -128,9 +129,9 @@ int RunStreet(const proto::SimOptions& o, const std::string& out, const std::str
   Result<std::unique_ptr<StreetSimulator>> sim = StreetSimulator::Create(options);
   if (!sim.ok()) return Fail(sim.status().ToString());
   const StreetSimulator& simulator = **sim;
-  auto writer = SimDatasetWriter::Open(out, "street", options.seed, simulator.world(),
-                                       simulator.rig().camera(), options.rig.baseline_m,
-                                       options.rate_hz);
+  auto writer =
+      SimDatasetWriter::Open(out, "street", options.seed, simulator.world(),
+                             simulator.rig().camera(), options.rig.baseline_m, options.rate_hz);
   if (!writer.ok()) return Fail(writer.status().ToString());
 
   std::printf("street world seed=%u: %zu primitives, %zu objects\n", options.seed,
@@ -274,9 +275,10 @@ int RunOffice(const proto::SimOptions& o, const std::string& out, const std::str
   OfficeScene scene = BuildOfficeScene(o.seed(), 0);
   auto writer = LidarDatasetWriter::Open(out, "office", o.seed(), scene.world, lidar_options);
   if (!writer.ok()) return Fail(writer.status().ToString());
-  std::printf("office world seed=%u: %.0f m² floor, %zu primitives, %zu objects; robot loop %.1f m\n",
-              o.seed(), scene.floor_area_m2, scene.world.primitives().size(),
-              scene.world.objects().size(), robot->LoopLengthM());
+  std::printf(
+      "office world seed=%u: %.0f m² floor, %zu primitives, %zu objects; robot loop %.1f m\n",
+      o.seed(), scene.floor_area_m2, scene.world.primitives().size(), scene.world.objects().size(),
+      robot->LoopLengthM());
   SimLidarScan sheet_scan;
   OfficeScene sheet_scene = scene;
   for (int k = 0; k < o.count(); ++k) {
@@ -310,7 +312,8 @@ int RunOffice(const proto::SimOptions& o, const std::string& out, const std::str
   Eigen::Isometry3d T_W_C = sheet_scan.T_W_S;
   T_W_C.linear() = sheet_scan.T_W_S.linear() * R_S_C;
   const ViewRender view = sheet_scene.world.Render(camera, T_W_C, {.colour = true, .ir = false});
-  cv::Mat colour = view.colour_bgr.clone(), labels = sheet_scene.world.ColouriseClasses(view.class_id);
+  cv::Mat colour = view.colour_bgr.clone(),
+          labels = sheet_scene.world.ColouriseClasses(view.class_id);
   Caption(&colour, "robot camera at the LiDAR (0.4 m)");
   Caption(&labels, "classes");
   const cv::Mat birds = BirdsEye(sheet_scene, sheet_scan, path);

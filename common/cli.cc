@@ -34,7 +34,8 @@ Status CommandLine::Parse(int argc, char** argv) {
       return {StatusCode::kInvalidArgument, "unknown option --" + arg + " (see --help)"};
     }
     if (spec->second.takes_value && !has_value) {
-      if (i + 1 >= argc) return {StatusCode::kInvalidArgument, "option --" + arg + " needs a value"};
+      if (i + 1 >= argc)
+        return {StatusCode::kInvalidArgument, "option --" + arg + " needs a value"};
       value = argv[++i];
     } else if (!spec->second.takes_value && has_value) {
       return {StatusCode::kInvalidArgument, "option --" + arg + " takes no value"};
@@ -55,13 +56,13 @@ Result<double> CommandLine::GetDouble(const std::string& name) const {
   char* end = nullptr;
   const double value = std::strtod(text.c_str(), &end);
   if (text.empty() || end == nullptr || *end != '\0') {
-    return Status(StatusCode::kInvalidArgument, "--" + name + " needs a number, got '" + text + "'");
+    return Status(StatusCode::kInvalidArgument,
+                  "--" + name + " needs a number, got '" + text + "'");
   }
   return value;
 }
 
-Status CommandLine::OverrideNumber(const std::string& name,
-                                   const std::function<void(double)>& set,
+Status CommandLine::OverrideNumber(const std::string& name, const std::function<void(double)>& set,
                                    bool non_negative) const {
   if (!Has(name)) return Status::Ok();
   Result<double> value = GetDouble(name);

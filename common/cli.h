@@ -17,7 +17,8 @@ class CommandLine {
       : program_(std::move(program)), summary_(std::move(summary)) {}
 
   // Declares an option taking a value (with its default shown in --help) or a flag.
-  void AddOption(const std::string& name, const std::string& help, const std::string& default_value = "");
+  void AddOption(const std::string& name, const std::string& help,
+                 const std::string& default_value = "");
   void AddFlag(const std::string& name, const std::string& help);
 
   // Parses argv. INVALID_ARGUMENT naming the option for unknown options or missing values.

@@ -3,8 +3,8 @@
 #include <cmath>
 #include <cstring>
 #include <optional>
-#include <utility>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <opencv2/imgcodecs.hpp>
@@ -22,7 +22,8 @@ std::optional<std::pair<int, int>> ImageHeaderSize(const std::string& b) {
     const auto be32 = [&](size_t i) {
       return (byte(i) << 24) | (byte(i + 1) << 16) | (byte(i + 2) << 8) | byte(i + 3);
     };
-    return std::make_pair(static_cast<int>(be32(16) & 0x7fffffff), static_cast<int>(be32(20) & 0x7fffffff));
+    return std::make_pair(static_cast<int>(be32(16) & 0x7fffffff),
+                          static_cast<int>(be32(20) & 0x7fffffff));
   }
   if (b.size() >= 4 && byte(0) == 0xff && byte(1) == 0xd8) {
     size_t i = 2;
@@ -47,9 +48,9 @@ Result<cv::Mat> DecodeImage(const std::string& bytes, int flags, int expected_ty
                             const PinholeCamera& cam, const char* what) {
   const auto stated = ImageHeaderSize(bytes);
   if (!stated) {
-    return Status(StatusCode::kUnparsablePayload,
-                  std::string(what) + " bytes (" + std::to_string(bytes.size()) +
-                      ") have no PNG or JPEG header");
+    return Status(StatusCode::kUnparsablePayload, std::string(what) + " bytes (" +
+                                                      std::to_string(bytes.size()) +
+                                                      ") have no PNG or JPEG header");
   }
   if (stated->first != cam.width || stated->second != cam.height) {
     return Status(StatusCode::kInvalidFrameSize,
@@ -58,16 +59,17 @@ Result<cv::Mat> DecodeImage(const std::string& bytes, int flags, int expected_ty
   }
   cv::Mat decoded;
   try {
-    decoded = cv::imdecode(cv::Mat(1, static_cast<int>(bytes.size()), CV_8UC1,
-                                   const_cast<char*>(bytes.data())),
-                           flags);
+    decoded = cv::imdecode(
+        cv::Mat(1, static_cast<int>(bytes.size()), CV_8UC1, const_cast<char*>(bytes.data())),
+        flags);
   } catch (const cv::Exception& e) {
-    return Status(StatusCode::kUnparsablePayload, std::string(what) + " does not decode: " + e.what());
+    return Status(StatusCode::kUnparsablePayload,
+                  std::string(what) + " does not decode: " + e.what());
   }
   if (decoded.empty()) {
-    return Status(StatusCode::kUnparsablePayload,
-                  std::string(what) + " bytes (" + std::to_string(bytes.size()) +
-                      ") do not decode as the stated encoding");
+    return Status(StatusCode::kUnparsablePayload, std::string(what) + " bytes (" +
+                                                      std::to_string(bytes.size()) +
+                                                      ") do not decode as the stated encoding");
   }
   if (decoded.type() != expected_type) {
     return Status(StatusCode::kUnknownEncoding,
@@ -87,10 +89,9 @@ Status RawSizeCheck(const std::string& bytes, size_t bytes_per_pixel, const Pinh
                     const char* what) {
   const size_t expected = static_cast<size_t>(cam.width) * cam.height * bytes_per_pixel;
   if (bytes.size() != expected) {
-    return {StatusCode::kInvalidFrameSize, std::string(what) + " has " +
-                                               std::to_string(bytes.size()) + " bytes but " +
-                                               SizeText(cam.width, cam.height) + " needs " +
-                                               std::to_string(expected)};
+    return {StatusCode::kInvalidFrameSize,
+            std::string(what) + " has " + std::to_string(bytes.size()) + " bytes but " +
+                SizeText(cam.width, cam.height) + " needs " + std::to_string(expected)};
   }
   return Status::Ok();
 }

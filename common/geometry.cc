@@ -12,8 +12,8 @@ Status ValidateCamera(const PinholeCamera& c) {
                                                std::to_string(c.height) + " is outside 1.." +
                                                std::to_string(kMaxSide)};
   }
-  if (!(std::isfinite(c.fx) && std::isfinite(c.fy) && c.fx > 0 && c.fy > 0 &&
-        std::isfinite(c.cx) && std::isfinite(c.cy))) {
+  if (!(std::isfinite(c.fx) && std::isfinite(c.fy) && c.fx > 0 && c.fy > 0 && std::isfinite(c.cx) &&
+        std::isfinite(c.cy))) {
     return {StatusCode::kInvalidFrameSize,
             "intrinsics must be finite with positive focal lengths (fx=" + std::to_string(c.fx) +
                 ", fy=" + std::to_string(c.fy) + ")"};

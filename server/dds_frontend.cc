@@ -42,12 +42,12 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
     if (w.ok()) *out = std::move(w).value();
     return w.status();
   };
-  for (const Status& s : {reader(Stream::kFrames, &frontend->frames_),
-                          reader(Stream::kCommands, &frontend->commands_),
-                          reader(Stream::kViewRequests, &frontend->view_requests_),
-                          writer(Stream::kViews, &frontend->views_),
-                          writer(Stream::kStatus, &frontend->status_),
-                          writer(Stream::kServerStats, &frontend->stats_)}) {
+  for (const Status& s :
+       {reader(Stream::kFrames, &frontend->frames_),
+        reader(Stream::kCommands, &frontend->commands_),
+        reader(Stream::kViewRequests, &frontend->view_requests_),
+        writer(Stream::kViews, &frontend->views_), writer(Stream::kStatus, &frontend->status_),
+        writer(Stream::kServerStats, &frontend->stats_)}) {
     if (!s.ok()) return s;
   }
   DdsFrontend* f = frontend.get();
@@ -71,14 +71,16 @@ Status DdsFrontend::CheckEnvelope(const Envelope& envelope, MessageKind expected
         {StatusCode::kMalformedEnvelope,
          "kind " + std::to_string(envelope.kind) +
              (transport::IsKnownKind(envelope.kind)
-                  ? std::string(" (") + transport::KindName(static_cast<MessageKind>(envelope.kind)) + ")"
+                  ? std::string(" (") +
+                        transport::KindName(static_cast<MessageKind>(envelope.kind)) + ")"
                   : std::string(" (unknown)")) +
              " does not belong on this stream; expected " + transport::KindName(expected)});
   }
   if (envelope.payload.size() > max_payload_bytes_) {
-    return server_->Refuse({StatusCode::kMalformedEnvelope,
-                            "payload of " + std::to_string(envelope.payload.size()) +
-                                " bytes exceeds the limit of " + std::to_string(max_payload_bytes_)});
+    return server_->Refuse(
+        {StatusCode::kMalformedEnvelope, "payload of " + std::to_string(envelope.payload.size()) +
+                                             " bytes exceeds the limit of " +
+                                             std::to_string(max_payload_bytes_)});
   }
   if (envelope.payload.empty()) {
     return server_->Refuse({StatusCode::kMalformedEnvelope, "payload is empty"});
@@ -113,8 +115,8 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status) {
 void DdsFrontend::SendView(const Envelope& about, const proto::RaycastView& view) {
   if (Status s = views_->Write(ReplyTo(about, MessageKind::kRaycastView, view.SerializeAsString()));
       !s.ok()) {
-    std::fprintf(stderr, "paintbrush-server: cannot send view to %s: %s\n",
-                 about.client_id.c_str(), s.ToString().c_str());
+    std::fprintf(stderr, "paintbrush-server: cannot send view to %s: %s\n", about.client_id.c_str(),
+                 s.ToString().c_str());
   }
 }
 
@@ -129,9 +131,10 @@ void DdsFrontend::Serve(EnvelopeReader& reader, MessageKind kind, Handler handle
       }
       Message message;
       if (!message.ParseFromString(envelope.payload)) {
-        Answer(envelope, server_->Refuse({StatusCode::kUnparsablePayload,
-                                          "payload is not a " + message.GetTypeName() + " (" +
-                                              std::to_string(envelope.payload.size()) + " bytes)"}));
+        Answer(envelope,
+               server_->Refuse({StatusCode::kUnparsablePayload,
+                                "payload is not a " + message.GetTypeName() + " (" +
+                                    std::to_string(envelope.payload.size()) + " bytes)"}));
         continue;
       }
       handle(envelope, ClientKey{envelope.session_id, envelope.client_id}, message);
@@ -140,34 +143,34 @@ void DdsFrontend::Serve(EnvelopeReader& reader, MessageKind kind, Handler handle
 }
 
 void DdsFrontend::FrameLoop() {
-  Serve<proto::DepthFrame>(*frames_, MessageKind::kDepthFrame,
-                           [this](const Envelope& envelope, const ClientKey& who,
-                                  const proto::DepthFrame& frame) {
-                             FrameReply reply = server_->SubmitFrame(who, frame);
-                             if (reply.view) SendView(envelope, *reply.view);
-                             Answer(envelope, reply.status);  // OK acknowledges the frame as fused
-                           });
+  Serve<proto::DepthFrame>(
+      *frames_, MessageKind::kDepthFrame,
+      [this](const Envelope& envelope, const ClientKey& who, const proto::DepthFrame& frame) {
+        FrameReply reply = server_->SubmitFrame(who, frame);
+        if (reply.view) SendView(envelope, *reply.view);
+        Answer(envelope, reply.status);  // OK acknowledges the frame as fused
+      });
 }
 
 void DdsFrontend::ViewRequestLoop() {
-  Serve<proto::ViewRequest>(*view_requests_, MessageKind::kViewRequest,
-                            [this](const Envelope& envelope, const ClientKey& who,
-                                   const proto::ViewRequest& request) {
-                              Result<proto::RaycastView> view = server_->RenderView(who, request);
-                              if (view.ok()) {
-                                SendView(envelope, *view);
-                              } else {
-                                Answer(envelope, view.status());
-                              }
-                            });
+  Serve<proto::ViewRequest>(
+      *view_requests_, MessageKind::kViewRequest,
+      [this](const Envelope& envelope, const ClientKey& who, const proto::ViewRequest& request) {
+        Result<proto::RaycastView> view = server_->RenderView(who, request);
+        if (view.ok()) {
+          SendView(envelope, *view);
+        } else {
+          Answer(envelope, view.status());
+        }
+      });
 }
 
 void DdsFrontend::CommandLoop() {
-  Serve<proto::Command>(*commands_, MessageKind::kCommand,
-                        [this](const Envelope& envelope, const ClientKey& who,
-                               const proto::Command& command) {
-                          Answer(envelope, server_->ApplyCommand(who, command));
-                        });
+  Serve<proto::Command>(
+      *commands_, MessageKind::kCommand,
+      [this](const Envelope& envelope, const ClientKey& who, const proto::Command& command) {
+        Answer(envelope, server_->ApplyCommand(who, command));
+      });
 }
 
 void DdsFrontend::StatsLoop() {
@@ -175,8 +178,8 @@ void DdsFrontend::StatsLoop() {
   auto next = std::chrono::steady_clock::now();
   while (!stop_) {
     next += std::chrono::milliseconds(stats_period_ms_);
-    stats_->Write(ReplyTo(server_key, MessageKind::kServerStats,
-                          server_->Stats().SerializeAsString()));
+    stats_->Write(
+        ReplyTo(server_key, MessageKind::kServerStats, server_->Stats().SerializeAsString()));
     while (!stop_ && std::chrono::steady_clock::now() < next) {
       std::this_thread::sleep_for(std::chrono::milliseconds(std::min(50, stats_period_ms_)));
     }

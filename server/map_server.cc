@@ -20,8 +20,7 @@ Status CheckId(const std::string& id, const char* what) {
   }
   for (unsigned char c : id) {
     if (!std::isprint(c)) {
-      return {StatusCode::kMalformedEnvelope,
-              std::string(what) + " has a non-printable character"};
+      return {StatusCode::kMalformedEnvelope, std::string(what) + " has a non-printable character"};
     }
   }
   return Status::Ok();
@@ -64,7 +63,8 @@ SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in)
 
 proto::ServerOptions DefaultServerOptions() {
   proto::ServerOptions options;
-  const Status s = MergeOptionsText(kDefaultServerOptionsText, "built-in server defaults", &options);
+  const Status s =
+      MergeOptionsText(kDefaultServerOptionsText, "built-in server defaults", &options);
   if (!s.ok()) std::abort();  // a bug in the constant above, caught by every test
   return options;
 }
@@ -101,12 +101,14 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   if (!(options.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
   const proto::SemanticOptions& sem = options.semantics();
   if (!semantics::ParseSemanticMode(sem.mode()).ok())
-    return bad("semantics.mode", "must be annotate, train, test or always-on, not '" + sem.mode() + "'");
+    return bad("semantics.mode",
+               "must be annotate, train, test or always-on, not '" + sem.mode() + "'");
   if (sem.update_period_ms() < 0) return bad("semantics.update_period_ms", "must be >= 0");
   if (sem.predict_budget() < 1) return bad("semantics.predict_budget", "must be at least 1");
   if (sem.crf_voxels() < 1) return bad("semantics.crf_voxels", "must be at least 1");
   if (sem.crf_iterations() < 0) return bad("semantics.crf_iterations", "must be >= 0");
-  if (sem.max_strokes_per_client() < 1) return bad("semantics.max_strokes_per_client", "must be at least 1");
+  if (sem.max_strokes_per_client() < 1)
+    return bad("semantics.max_strokes_per_client", "must be at least 1");
   if (Status s = SemanticOptionsFromProto(sem).Validate(); !s.ok()) {
     return bad("semantics", s.message());
   }
@@ -120,7 +122,8 @@ MapServer::MapServer(const proto::ServerOptions& options)
       started_(std::chrono::steady_clock::now()),
       map_(std::make_unique<map::TsdfMap>(MapOptionsFromProto(options.map()).value())) {
   // Options passed ValidateServerOptions(), so neither can fail.
-  semantics_ = SemanticMapper::Create(map_.get(), SemanticOptionsFromProto(options.semantics())).value();
+  semantics_ =
+      SemanticMapper::Create(map_.get(), SemanticOptionsFromProto(options.semantics())).value();
   semantics_->SetMode(semantics::ParseSemanticMode(options.semantics().mode()).value());
   semantic_thread_ = std::thread([this] { SemanticLoop(); });
 }
@@ -191,8 +194,9 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   if (!proto::ImageEncoding_IsValid(message.view_encoding())) {
-    reply.status = Refuse({StatusCode::kUnknownEncoding,
-                           "view encoding " + std::to_string(message.view_encoding()) + " is unknown"});
+    reply.status =
+        Refuse({StatusCode::kUnknownEncoding,
+                "view encoding " + std::to_string(message.view_encoding()) + " is unknown"});
     return reply;
   }
   Stopwatch decode_watch;
@@ -309,7 +313,8 @@ proto::ServerStats MapServer::Stats() const {
     std::lock_guard lock(clients_mutex_);
     stats.set_views_rendered(views_rendered_);
     stats.set_clients_seen(session_owner_.size());
-    for (const auto& [code, count] : errors_) (*stats.mutable_errors())[StatusCodeName(code)] = count;
+    for (const auto& [code, count] : errors_)
+      (*stats.mutable_errors())[StatusCodeName(code)] = count;
   }
   for (const auto& [stage, s] : timings_.Summaries()) {
     proto::StageTiming* t = stats.add_timings();

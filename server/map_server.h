@@ -14,9 +14,9 @@
 #include <string>
 #include <thread>
 
-#include "common/transport/map_service.h"
 #include "common/stage_timer.h"
 #include "common/status.h"
+#include "common/transport/map_service.h"
 #include "proto/command.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/status.pb.h"

@@ -32,12 +32,24 @@ Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& comma
   }
   Status result;
   switch (command.command_case()) {
-    case proto::Command::kStroke: result = ApplyStrokeCommand(who, command.stroke()); break;
-    case proto::Command::kLabel: result = ApplyLabelCommand(who, command.label()); break;
-    case proto::Command::kMode: result = ApplyModeCommand(command.mode()); break;
-    case proto::Command::kView: result = ApplyViewCommand(who, command.view()); break;
-    case proto::Command::kRename: result = ApplyRenameCommand(command.rename()); break;
-    case proto::Command::COMMAND_NOT_SET: result = Invalid("the command is empty"); break;
+    case proto::Command::kStroke:
+      result = ApplyStrokeCommand(who, command.stroke());
+      break;
+    case proto::Command::kLabel:
+      result = ApplyLabelCommand(who, command.label());
+      break;
+    case proto::Command::kMode:
+      result = ApplyModeCommand(command.mode());
+      break;
+    case proto::Command::kView:
+      result = ApplyViewCommand(who, command.view());
+      break;
+    case proto::Command::kRename:
+      result = ApplyRenameCommand(command.rename());
+      break;
+    case proto::Command::COMMAND_NOT_SET:
+      result = Invalid("the command is empty");
+      break;
   }
   if (!result.ok()) return Refuse(result);
   std::lock_guard lock(clients_mutex_);
@@ -87,7 +99,8 @@ Status MapServer::ApplyStrokeCommand(const ClientKey& who, const proto::LaserStr
   }
   client.strokes.emplace(stroke.id, std::move(stroke));
   client.latest_stroke = std::max(client.latest_stroke, in.stroke_id());
-  while (client.strokes.size() > static_cast<size_t>(options_.semantics().max_strokes_per_client())) {
+  while (client.strokes.size() >
+         static_cast<size_t>(options_.semantics().max_strokes_per_client())) {
     client.strokes.erase(client.strokes.begin());  // the oldest id
   }
   ++strokes_received_;
@@ -101,10 +114,11 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
   {
     std::lock_guard lock(clients_mutex_);
     auto client = client_semantics_.find(who.client_id);
-    const uint64_t id = label.stroke_id() != 0 ? label.stroke_id()
+    const uint64_t id = label.stroke_id() != 0              ? label.stroke_id()
                         : client != client_semantics_.end() ? client->second.latest_stroke
                                                             : 0;
-    if (id == 0) return {StatusCode::kNotFound, "no stroke from client '" + who.client_id + "' yet"};
+    if (id == 0)
+      return {StatusCode::kNotFound, "no stroke from client '" + who.client_id + "' yet"};
     if (client == client_semantics_.end() || client->second.strokes.count(id) == 0) {
       return {StatusCode::kNotFound, "no stroke " + std::to_string(id) + " from client '" +
                                          who.client_id + "' (unknown, or dropped as too old)"};
@@ -112,7 +126,8 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
     stroke = client->second.strokes.at(id);
   }
   std::unique_lock lock(map_mutex_);
-  Result<semantics::LabelCommandResult> result = semantics_->ApplyStroke(stroke, label.class_name());
+  Result<semantics::LabelCommandResult> result =
+      semantics_->ApplyStroke(stroke, label.class_name());
   if (!result.ok()) return result.status();
   return {StatusCode::kOk, "stroke " + std::to_string(stroke.id) + ": " +
                                std::to_string(result->voxels.size()) + " voxels labelled '" +
@@ -181,8 +196,8 @@ Status MapServer::TakeLaserPoints(const ClientKey& who, const proto::DepthFrame&
 void MapServer::OfferSemanticView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C) {
   map::ViewFrustum view;
   // Half resolution is plenty to decide which voxels the view sees, at a quarter of the raycast.
-  view.camera = {camera.width / 2, camera.height / 2, camera.fx / 2, camera.fy / 2,
-                 (camera.cx + 0.5) / 2 - 0.5, (camera.cy + 0.5) / 2 - 0.5};
+  view.camera = {camera.width / 2, camera.height / 2,           camera.fx / 2,
+                 camera.fy / 2,    (camera.cx + 0.5) / 2 - 0.5, (camera.cy + 0.5) / 2 - 0.5};
   view.T_W_C = T_W_C;
   view.max_depth_m = options_.map().max_depth_m();
   {
@@ -244,10 +259,14 @@ void MapServer::FillSemanticStats(proto::ServerStats* stats) const {
     std::shared_lock lock(map_mutex_);
     stats->set_semantic_mode(semantics::SemanticModeName(semantics_->mode()));
     const map::LabelCounts counts = map_->CountLabels();
-    stats->set_voxels_user_labelled(counts.by_provenance[static_cast<int>(semantics::Provenance::kUser)]);
-    stats->set_voxels_propagated(counts.by_provenance[static_cast<int>(semantics::Provenance::kPropagated)]);
-    stats->set_voxels_predicted(counts.by_provenance[static_cast<int>(semantics::Provenance::kPredicted)]);
-    for (proto::ClassInfo& c : ClassInfos(semantics_->classes())) *stats->add_classes() = std::move(c);
+    stats->set_voxels_user_labelled(
+        counts.by_provenance[static_cast<int>(semantics::Provenance::kUser)]);
+    stats->set_voxels_propagated(
+        counts.by_provenance[static_cast<int>(semantics::Provenance::kPropagated)]);
+    stats->set_voxels_predicted(
+        counts.by_provenance[static_cast<int>(semantics::Provenance::kPredicted)]);
+    for (proto::ClassInfo& c : ClassInfos(semantics_->classes()))
+      *stats->add_classes() = std::move(c);
     stats->set_forest_updates(semantics_->trainer().stats().updates);
   }
   {

@@ -104,11 +104,11 @@ std::vector<float> SemanticMapper::Features(const std::vector<map::SurfaceVoxel>
   return features;
 }
 
-Result<semantics::LabelCommandResult> SemanticMapper::ApplyStroke(
-    const semantics::Stroke& stroke, std::string_view class_name) {
+Result<semantics::LabelCommandResult> SemanticMapper::ApplyStroke(const semantics::Stroke& stroke,
+                                                                  std::string_view class_name) {
   if (stroke.points_W.empty() || stroke.points_W.size() > 100000) {
-    return Status(StatusCode::kInvalidArgument, "stroke " + std::to_string(stroke.id) +
-                                                    " must have 1 to 100000 points");
+    return Status(StatusCode::kInvalidArgument,
+                  "stroke " + std::to_string(stroke.id) + " must have 1 to 100000 points");
   }
   for (const Eigen::Vector3f& p : stroke.points_W) {
     if (!p.allFinite()) {
@@ -210,9 +210,10 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
       predict.push_back(i);
     }
   }
-  summary.changed = std::min(changed.size(), predict.size() - std::min(predict.size(), unseen.size()));
-  const size_t refresh = std::min({options_.refresh_budget, fresh.size(),
-                                   options_.predict_budget - predict.size()});
+  summary.changed =
+      std::min(changed.size(), predict.size() - std::min(predict.size(), unseen.size()));
+  const size_t refresh =
+      std::min({options_.refresh_budget, fresh.size(), options_.predict_budget - predict.size()});
   for (size_t n = 0; n < refresh; ++n) {
     predict.push_back(fresh[(rotation_ + n) % fresh.size()]);
   }

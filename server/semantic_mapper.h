@@ -71,11 +71,11 @@ struct SemanticMapperOptions {
 
 // What one Update() did.
 struct SemanticUpdateSummary {
-  size_t visible = 0;     // surface voxels in the CRF problem
-  size_t predicted = 0;   // of those, classified by the forest in this update
-  size_t fixed = 0;       // user-labelled (hard labels in the CRF)
-  size_t written = 0;     // predicted/propagated labels written to the map
-  size_t changed = 0;     // of `predicted`, voxels whose colour or normal had changed
+  size_t visible = 0;    // surface voxels in the CRF problem
+  size_t predicted = 0;  // of those, classified by the forest in this update
+  size_t fixed = 0;      // user-labelled (hard labels in the CRF)
+  size_t written = 0;    // predicted/propagated labels written to the map
+  size_t changed = 0;    // of `predicted`, voxels whose colour or normal had changed
   // Stage times: visible voxels and their labels, VOP features, forest, CRF (graph + updates),
   // writing labels; total_ms is the whole call.
   double select_ms = 0, features_ms = 0, predict_ms = 0, crf_ms = 0, write_ms = 0, total_ms = 0;
@@ -149,10 +149,10 @@ class SemanticMapper {
   // that re-predict it.
   std::unordered_map<semantics::VoxelKey, CachedPosterior, semantics::VoxelKeyHash> posteriors_;
   std::shared_ptr<const semantics::ForestModel> last_model_;
-  semantics::GeometryPrior geometry_;  // fitted to the examples when the model changes
+  semantics::GeometryPrior geometry_;         // fitted to the examples when the model changes
   uint64_t geometry_version_ = ~uint64_t{0};  // the store's version geometry_ was fitted to
   uint64_t model_generation_ = 0;
-  size_t rotation_ = 0;  // where the round of re-predicting fresh voxels continues
+  size_t rotation_ = 0;   // where the round of re-predicting fresh voxels continues
   uint64_t updates_ = 0;  // Update() calls that predicted (the phase of the CRF subset)
 };
 

@@ -69,8 +69,8 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   server::MapServer map_server(options);
-  auto frontend = server::DdsFrontend::Create(&map_server, options.transport(),
-                                              options.stats_period_ms());
+  auto frontend =
+      server::DdsFrontend::Create(&map_server, options.transport(), options.stats_period_ms());
   if (!frontend.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot start DDS: %s\n",
                  frontend.status().ToString().c_str());
@@ -91,16 +91,20 @@ int main(int argc, char** argv) {
     std::ofstream out(options.stats_out());
     out << OptionsToText(stats);
   }
-  std::printf("paintbrush-server: stopped after %lld ms: %llu frames fused, %llu views, %llu active voxels\n",
-              static_cast<long long>(stats.uptime_ms()),
-              static_cast<unsigned long long>(stats.frames_fused()),
-              static_cast<unsigned long long>(stats.views_rendered()),
-              static_cast<unsigned long long>(stats.active_voxels()));
-  std::printf("paintbrush-server: map %llu leaf nodes, %.1f MiB (%.1f bytes per active voxel), "
-              "%llu clients\n",
-              static_cast<unsigned long long>(stats.leaf_nodes()), stats.memory_bytes() / 1048576.0,
-              stats.active_voxels() ? static_cast<double>(stats.memory_bytes()) / stats.active_voxels() : 0.0,
-              static_cast<unsigned long long>(stats.clients_seen()));
+  std::printf(
+      "paintbrush-server: stopped after %lld ms: %llu frames fused, %llu views, %llu active "
+      "voxels\n",
+      static_cast<long long>(stats.uptime_ms()),
+      static_cast<unsigned long long>(stats.frames_fused()),
+      static_cast<unsigned long long>(stats.views_rendered()),
+      static_cast<unsigned long long>(stats.active_voxels()));
+  std::printf(
+      "paintbrush-server: map %llu leaf nodes, %.1f MiB (%.1f bytes per active voxel), "
+      "%llu clients\n",
+      static_cast<unsigned long long>(stats.leaf_nodes()), stats.memory_bytes() / 1048576.0,
+      stats.active_voxels() ? static_cast<double>(stats.memory_bytes()) / stats.active_voxels()
+                            : 0.0,
+      static_cast<unsigned long long>(stats.clients_seen()));
   std::printf("  %-16s %8s %10s %10s %10s\n", "stage", "count", "median ms", "p95 ms", "max ms");
   for (const proto::StageTiming& t : stats.timings()) {
     std::printf("  %-16s %8llu %10.2f %10.2f %10.2f\n", t.stage().c_str(),

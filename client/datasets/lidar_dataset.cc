@@ -14,8 +14,9 @@ namespace {
 
 static_assert(std::endian::native == std::endian::little, "PLY files are written little-endian");
 
-constexpr char kPlyHeaderHead[] = "ply\nformat binary_little_endian 1.0\n"
-                                  "comment paintbrush simulated VLP-16 scan, sensor frame S\n";
+constexpr char kPlyHeaderHead[] =
+    "ply\nformat binary_little_endian 1.0\n"
+    "comment paintbrush simulated VLP-16 scan, sensor frame S\n";
 constexpr char kPlyHeaderTail[] =
     "property float x\nproperty float y\nproperty float z\nproperty float range\n"
     "property float azimuth\nproperty float elevation\nproperty float intensity\n"
@@ -67,8 +68,8 @@ Result<std::unique_ptr<LidarDatasetWriter>> LidarDatasetWriter::Open(
   return writer;
 }
 
-Status LidarDatasetWriter::Add(const SimLidarScan& scan,
-                               const google::protobuf::RepeatedPtrField<proto::SimObject>& objects) {
+Status LidarDatasetWriter::Add(
+    const SimLidarScan& scan, const google::protobuf::RepeatedPtrField<proto::SimObject>& objects) {
   const std::vector<LidarPoint>& points = scan.scan.points;
   if (scan.class_id.size() != points.size() || scan.object_id.size() != points.size()) {
     return Status(StatusCode::kInvalidArgument, "lidar scan: ground truth and points disagree");
@@ -127,8 +128,8 @@ Result<std::unique_ptr<LidarDatasetReader>> LidarDatasetReader::Open(const std::
 
 Result<SimLidarScan> LidarDatasetReader::Scan(size_t i) const {
   if (i >= size()) {
-    return Status(StatusCode::kNotFound, dir_ + ": no scan " + std::to_string(i) + " (of " +
-                                             std::to_string(size()) + ")");
+    return Status(StatusCode::kNotFound,
+                  dir_ + ": no scan " + std::to_string(i) + " (of " + std::to_string(size()) + ")");
   }
   const proto::SimLidarScanRecord& r = manifest_.scans(static_cast<int>(i));
   const std::string path = dir_ + "/" + r.points();
@@ -140,9 +141,8 @@ Result<SimLidarScan> LidarDatasetReader::Scan(size_t i) const {
   const std::string header = PlyHeader(r.point_count());
   if (bytes.size() != header.size() + r.point_count() * kRecordBytes ||
       bytes.compare(0, header.size(), header) != 0) {
-    return Status(StatusCode::kInvalidArgument,
-                  path + ": not a Paintbrush LiDAR PLY with " + std::to_string(r.point_count()) +
-                      " points");
+    return Status(StatusCode::kInvalidArgument, path + ": not a Paintbrush LiDAR PLY with " +
+                                                    std::to_string(r.point_count()) + " points");
   }
   SimLidarScan scan;
   scan.scan_index = r.index();

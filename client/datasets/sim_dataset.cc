@@ -28,9 +28,9 @@ Result<cv::Mat> ReadImage(const std::string& dir, const std::string& file, int f
   cv::Mat image = cv::imread(path, flags);
   if (image.empty()) return Status(StatusCode::kInvalidArgument, "cannot decode " + path);
   if (image.type() != type || image.cols != camera.width || image.rows != camera.height) {
-    return Status(StatusCode::kInvalidArgument,
-                  path + ": unexpected size or type for a " + std::to_string(camera.width) + "x" +
-                      std::to_string(camera.height) + " dataset");
+    return Status(StatusCode::kInvalidArgument, path + ": unexpected size or type for a " +
+                                                    std::to_string(camera.width) + "x" +
+                                                    std::to_string(camera.height) + " dataset");
   }
   return image;
 }
@@ -117,7 +117,8 @@ Result<std::unique_ptr<SimDatasetReader>> SimDatasetReader::Open(const std::stri
   const std::string path = dir + "/manifest.pbtxt";
   if (Status s = ReadManifest(dir, &reader->manifest_); !s.ok()) return s;
   Result<PinholeCamera> camera = CameraFromProto(reader->manifest_.camera());
-  if (!camera.ok()) return Status(StatusCode::kInvalidArgument, path + ": " + camera.status().message());
+  if (!camera.ok())
+    return Status(StatusCode::kInvalidArgument, path + ": " + camera.status().message());
   reader->camera_ = *camera;
   if (!(reader->manifest_.baseline_m() > 0)) {
     return Status(StatusCode::kInvalidArgument, path + ": baseline_m must be positive");

@@ -1,8 +1,8 @@
 // Simulated rig datasets on disk: a folder of PNG images (left, right, IR left/right, depth in
 // 16-bit millimetres, class ids, hard-case mask) and manifest.pbtxt (proto/sim_dataset.proto)
 // with poses, laser ground truth, classes and objects. Written by paintbrush-sim, replayed by
-// SimDatasetReader (and client/sources/sim_dataset_source.h) bit-exactly: every 8-bit image and every number comes back
-// identical, and depth comes back as QuantiseDepthMm of what was written.
+// SimDatasetReader (and client/sources/sim_dataset_source.h) bit-exactly: every 8-bit image and
+// every number comes back identical, and depth comes back as QuantiseDepthMm of what was written.
 #pragma once
 
 #include <memory>
@@ -60,6 +60,5 @@ class SimDatasetReader {
   proto::SimDatasetManifest manifest_;
   PinholeCamera camera_;
 };
-
 
 }  // namespace paintbrush::client::sim

@@ -73,8 +73,8 @@ double RingMean(const cv::Mat& ir, const cv::Rect& box, double fallback) {
 // An 8-connected component of the pixels of a region above a threshold.
 struct Component {
   int area = 0;
-  cv::Rect box;     // in region coordinates
-  cv::Point peak;   // its brightest pixel, the first in raster order among equals
+  cv::Rect box;    // in region coordinates
+  cv::Point peak;  // its brightest pixel, the first in raster order among equals
   int peak_value = -1;
   // The unlit pixels around it (8-neighbours of its pixels, once per lit neighbour).
   int64_t border_sum = 0;
@@ -105,7 +105,8 @@ std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
       const cv::Point p = stack.back();
       stack.pop_back();
       ++c.area;
-      x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y), y1 = std::max(y1, p.y);
+      x0 = std::min(x0, p.x), x1 = std::max(x1, p.x), y0 = std::min(y0, p.y),
+      y1 = std::max(y1, p.y);
       const int value = region.ptr<uchar>(p.y)[p.x];
       if (value > c.peak_value ||
           (value == c.peak_value && (p.y < c.peak.y || (p.y == c.peak.y && p.x < c.peak.x)))) {
@@ -261,9 +262,7 @@ int DotTracker::MaxDotArea(double depth_m) const {
 bool DotTracker::DotProfile(const cv::Mat& ir, const cv::Point& peak, double background) const {
   // At the border the profile is incomplete: no evidence against a dot.
   if (peak.x < 1 || peak.y < 1 || peak.x >= ir.cols - 1 || peak.y >= ir.rows - 1) return true;
-  const auto excess = [&](int u, int v) {
-    return std::max(0.0, ir.at<uchar>(v, u) - background);
-  };
+  const auto excess = [&](int u, int v) { return std::max(0.0, ir.at<uchar>(v, u) - background); };
   const double centre = excess(peak.x, peak.y);
   if (centre <= 0) return false;
   const double across = excess(peak.x - 1, peak.y) + excess(peak.x + 1, peak.y);
@@ -304,16 +303,16 @@ void DotTracker::Predict(double dt) {
 void DotTracker::Correct(const Eigen::Vector2d& z) {
   Eigen::Matrix<double, 2, 4> H = Eigen::Matrix<double, 2, 4>::Zero();
   H(0, 0) = H(1, 1) = 1;
-  const Eigen::Matrix2d S = H * P_ * H.transpose() +
-                            options_.measurement_noise_px * options_.measurement_noise_px *
-                                Eigen::Matrix2d::Identity();
+  const Eigen::Matrix2d S = H * P_ * H.transpose() + options_.measurement_noise_px *
+                                                         options_.measurement_noise_px *
+                                                         Eigen::Matrix2d::Identity();
   const Eigen::Matrix<double, 4, 2> K = P_ * H.transpose() * S.inverse();
   x_ += K * (z - H * x_);
   P_ = (Eigen::Matrix4d::Identity() - K * H) * P_;
 }
 
-std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect roi,
-                                                   bool precise, int max_area) const {
+std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect roi, bool precise,
+                                                   int max_area) const {
   std::vector<Blob> dots;
   roi = Clip(roi, ir);
   if (roi.width < 3 || roi.height < 3) return dots;
@@ -499,17 +498,17 @@ cv::Rect DotTracker::CentralRect(const cv::Mat& ir) const {
 
 cv::Rect DotTracker::WatchRegion(const cv::Mat& ir, int margin_px) const {
   const cv::Rect r = SearchRegion(ir);
-  return Clip(cv::Rect(r.x - margin_px, r.y - margin_px, r.width + 2 * margin_px,
-                       r.height + 2 * margin_px),
-              ir);
+  return Clip(
+      cv::Rect(r.x - margin_px, r.y - margin_px, r.width + 2 * margin_px, r.height + 2 * margin_px),
+      ir);
 }
 
 std::vector<DotTracker::Candidate> DotTracker::Candidates(const cv::Mat& ir) const {
   return FindDots(ir, SearchRegion(ir), /*precise=*/true, MaxBlobArea());
 }
 
-std::vector<DotTracker::Candidate> DotTracker::CandidatesIn(const cv::Mat& ir,
-                                                            const cv::Rect& roi, bool precise,
+std::vector<DotTracker::Candidate> DotTracker::CandidatesIn(const cv::Mat& ir, const cv::Rect& roi,
+                                                            bool precise,
                                                             double nearest_depth_m) const {
   return FindDots(ir, roi, precise,
                   nearest_depth_m > 0 ? MaxDotArea(nearest_depth_m) : MaxBlobArea());
@@ -573,8 +572,8 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
       // The strongest given blob in the rectangle that passes this tracker's size test.
       for (const Blob& blob : *idle_candidates) {
         if (blob.area <= MaxBlobArea() &&
-            centre.contains(cv::Point(static_cast<int>(blob.pixel.x()),
-                                      static_cast<int>(blob.pixel.y())))) {
+            centre.contains(
+                cv::Point(static_cast<int>(blob.pixel.x()), static_cast<int>(blob.pixel.y())))) {
           dots.push_back(blob);
           dots.front().pixel = RefinedCentre(ir, blob);
           break;
@@ -617,9 +616,8 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
       // The switches to re-detection: no dot, a bright area, several blobs, too big a blob.
       ok = max_value - mean >= options_.min_contrast_grey && mean <= options_.alpha * max_value;
       if (ok) {
-        const double threshold =
-            std::min(mean + options_.threshold_fraction * (max_value - mean),
-                     mean + options_.min_contrast_grey);
+        const double threshold = std::min(mean + options_.threshold_fraction * (max_value - mean),
+                                          mean + options_.min_contrast_grey);
         const std::vector<Component> blobs = LitComponents(patch, threshold);
         ok = blobs.size() == 1;
         // The whole blob where the window cuts it (a streak along a pole, a lit window pane).
@@ -631,15 +629,14 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
         if (ok) {
           const double ring_mean = RingMean(ir, whole->box, mean);
           ok = RoundIsh(blobs[0].box) && RoundIsh(whole->box) &&
-               DotProfile(ir, cv::Point(peak_at.x + window.x, peak_at.y + window.y),
-                          ring_mean) &&
+               DotProfile(ir, cv::Point(peak_at.x + window.x, peak_at.y + window.y), ring_mean) &&
                !SharpEdged(*whole, threshold, std::min(mean, ring_mean), options_);
         }
       }
     }
     if (ok) {
-      const Eigen::Vector2d pixel = RefineCentre(
-          ir, Eigen::Vector2d(peak_at.x + window.x, peak_at.y + window.y), mean);
+      const Eigen::Vector2d pixel =
+          RefineCentre(ir, Eigen::Vector2d(peak_at.x + window.x, peak_at.y + window.y), mean);
       Correct(pixel);
       missed_ = 0;
       last_pixel_ = pixel;

@@ -85,8 +85,8 @@ enum class DotState {
 };
 
 struct DotObservation {
-  bool found = false;      // a dot is reported in this frame
-  bool redetected = false;  // found by (re-)detection rather than in the tracking window
+  bool found = false;                // a dot is reported in this frame
+  bool redetected = false;           // found by (re-)detection rather than in the tracking window
   DotState state = DotState::kIdle;  // state after this frame
   Eigen::Vector2d pixel = Eigen::Vector2d::Zero();  // sub-pixel centre, pixel-centre convention
   double peak_grey = 0;
@@ -144,9 +144,7 @@ class DotTracker {
   // max_redetect_frames missed frames.
   void Reject();
   // Standard deviation (px) of this frame's prediction, before its measurement (after Track()).
-  double PredictionSigmaPx() const {
-    return std::sqrt(std::max(saved_P_(0, 0), saved_P_(1, 1)));
-  }
+  double PredictionSigmaPx() const { return std::sqrt(std::max(saved_P_(0, 0), saved_P_(1, 1))); }
   // The largest area (px above the detection threshold) of a dot at the expected depth, and the
   // smallest a dot of `contrast` grey levels at depth_m can have (a far blob cannot be a near
   // dot: pairs of two different blobs triangulate near).

@@ -4,8 +4,8 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <vector>
 #include <string>
+#include <vector>
 
 namespace paintbrush::client::laser {
 namespace {
@@ -118,9 +118,8 @@ void StereoLaserTracker::Reset() {
   previous_has_dot_ = false;
 }
 
-bool StereoLaserTracker::Consistent(const Eigen::Vector2d& left_px,
-                                    const Eigen::Vector2d& right_px, Eigen::Vector3d* point_C,
-                                    double* epipolar_px) const {
+bool StereoLaserTracker::Consistent(const Eigen::Vector2d& left_px, const Eigen::Vector2d& right_px,
+                                    Eigen::Vector3d* point_C, double* epipolar_px) const {
   *epipolar_px = EpipolarDistancePx(geometry_, left_px, right_px);
   if (*epipolar_px > options_.max_epipolar_px) return false;
   *point_C = TriangulateLinear(geometry_, left_px, right_px);
@@ -133,8 +132,10 @@ cv::Rect StereoLaserTracker::EpipolarBand(bool into_right, const Eigen::Vector2d
   const PinholeCamera& from = into_right ? geometry_.left : geometry_.right;
   const PinholeCamera& to = into_right ? geometry_.right : geometry_.left;
   const Eigen::Isometry3d T_to_from = into_right ? geometry_.T_L_R.inverse() : geometry_.T_L_R;
-  const Eigen::Vector2d a = to.Project(T_to_from * from.Unproject(px.x(), px.y(), options_.min_depth_m));
-  const Eigen::Vector2d b = to.Project(T_to_from * from.Unproject(px.x(), px.y(), options_.max_depth_m));
+  const Eigen::Vector2d a =
+      to.Project(T_to_from * from.Unproject(px.x(), px.y(), options_.min_depth_m));
+  const Eigen::Vector2d b =
+      to.Project(T_to_from * from.Unproject(px.x(), px.y(), options_.max_depth_m));
   if (!a.allFinite() || !b.allFinite()) return {};
   const double pad = options_.max_epipolar_px + 2;
   const double u0 = std::max(-1.0, std::min(a.x(), b.x()) - pad);
@@ -186,8 +187,7 @@ bool StereoLaserTracker::SeenBefore(const Eigen::Vector3d& point_W, const cv::Ma
                                     const cv::Mat& ir_right, const Eigen::Vector2d& left_px,
                                     const Eigen::Vector2d& right_px) const {
   if (previous_[0].empty()) return false;
-  const Eigen::Isometry3d T_X_W[2] = {previous_T_C_W_,
-                                      geometry_.T_L_R.inverse() * previous_T_C_W_};
+  const Eigen::Isometry3d T_X_W[2] = {previous_T_C_W_, geometry_.T_L_R.inverse() * previous_T_C_W_};
   const PinholeCamera* cameras[2] = {&geometry_.left, &geometry_.right};
   const cv::Mat* images[2] = {&ir_left, &ir_right};
   const Eigen::Vector2d* now[2] = {&left_px, &right_px};
@@ -255,8 +255,7 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
   const Eigen::Isometry3d T_C_W = T_W_C.inverse();
   if (memory) {
     const int64_t keep_ns = static_cast<int64_t>(options_.fixed_memory_s * 1e9);
-    std::erase_if(fixed_,
-                  [&](const FixedBlob& b) { return stamp_ns - b.last_seen_ns > keep_ns; });
+    std::erase_if(fixed_, [&](const FixedBlob& b) { return stamp_ns - b.last_seen_ns > keep_ns; });
   }
 
   Eigen::Vector3d point_C;
@@ -287,7 +286,7 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
       if (memory && OnFixedBlob(false, left[i].pixel, T_C_W)) continue;
       ++searched;
       for (const Candidate& c : right_.CandidatesIn(ir_right, EpipolarBand(true, left[i].pixel),
-                                                          /*precise=*/true, options_.min_depth_m)) {
+                                                    /*precise=*/true, options_.min_depth_m)) {
         right.push_back(c);
       }
     }
@@ -295,7 +294,7 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
       if (memory && OnFixedBlob(true, right[i].pixel, T_C_W)) continue;
       ++searched;
       for (const Candidate& c : left_.CandidatesIn(ir_left, EpipolarBand(false, right[i].pixel),
-                                                         /*precise=*/true, options_.min_depth_m)) {
+                                                   /*precise=*/true, options_.min_depth_m)) {
         left.push_back(c);
       }
     }
@@ -311,27 +310,34 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
   std::vector<Pair> pairs;
   for (const Candidate& l : left) {
     for (const Candidate& r : right) {
-      Pair pair{l.pixel,      r.pixel,    Eigen::Vector3d::Zero(), 0, l.contrast + r.contrast,
-                false,        l.peak,     l.contrast,              r.peak, r.contrast};
+      Pair pair{l.pixel,
+                r.pixel,
+                Eigen::Vector3d::Zero(),
+                0,
+                l.contrast + r.contrast,
+                false,
+                l.peak,
+                l.contrast,
+                r.peak,
+                r.contrast};
       if (!Consistent(l.pixel, r.pixel, &pair.point_C, &pair.epipolar_px)) continue;
       // Blobs far smaller than a dot at the pair's depth: two different blobs paired; far
       // larger: a lamp or a sunlit patch, not the dot.
       const double right_depth = (geometry_.T_L_R.inverse() * pair.point_C).z();
       if ((l.area > 0 && l.area < left_.MinDotArea(pair.point_C.z(), l.contrast)) ||
           (r.area > 0 && r.area < right_.MinDotArea(right_depth, r.contrast)) ||
-          l.area > left_.MaxDotArea(pair.point_C.z()) ||
-          r.area > right_.MaxDotArea(right_depth)) {
+          l.area > left_.MaxDotArea(pair.point_C.z()) || r.area > right_.MaxDotArea(right_depth)) {
         continue;
       }
       bool duplicate = false;  // the same blobs found by two searches
       for (const Pair& q : pairs) {
-        duplicate = duplicate || ((q.left_px - l.pixel).norm() < 0.5 &&
-                                  (q.right_px - r.pixel).norm() < 0.5);
+        duplicate = duplicate ||
+                    ((q.left_px - l.pixel).norm() < 0.5 && (q.right_px - r.pixel).norm() < 0.5);
       }
       if (duplicate) continue;
-      pair.fixed = memory &&
-                   (IsFixedDistractor(l.pixel, r.pixel, T_C_W) ||
-                    SeenBefore(T_W_C * pair.point_C, ir_left, ir_right, l.pixel, r.pixel));
+      pair.fixed =
+          memory && (IsFixedDistractor(l.pixel, r.pixel, T_C_W) ||
+                     SeenBefore(T_W_C * pair.point_C, ir_left, ir_right, l.pixel, r.pixel));
       pairs.push_back(pair);
     }
   }
@@ -342,8 +348,7 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
     // trackers' predictions; with both trackers idle, one in the central rectangle, nearest its
     // centre (where the helper starts a stroke).
     const cv::Rect central = left_.CentralRect(ir_left);
-    const Eigen::Vector2d centre(central.x + 0.5 * central.width,
-                                 central.y + 0.5 * central.height);
+    const Eigen::Vector2d centre(central.x + 0.5 * central.width, central.y + 0.5 * central.height);
     // Gates: 3 σ of each tracker's prediction (its motion model), within the re-detection limits.
     const auto gate_of = [&](const DotTracker& t) {
       return std::clamp(3.0 * t.PredictionSigmaPx(), 1.0 * options_.tracker.max_window_radius_px,
@@ -386,8 +391,8 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
     const Eigen::Isometry3d T_R_W = geometry_.T_L_R.inverse() * T_C_W;
     const double tol2 = options_.fixed_match_px * options_.fixed_match_px;
     for (const Pair& pair : pairs) {
-      if (has_dot && ((pair.left_px - dot_left).norm() < 3.0 ||
-                      (pair.right_px - dot_right).norm() < 3.0)) {
+      if (has_dot &&
+          ((pair.left_px - dot_left).norm() < 3.0 || (pair.right_px - dot_right).norm() < 3.0)) {
         continue;  // the dot, or a pairing with it
       }
       const Eigen::Vector3d point_W = T_W_C * pair.point_C;
@@ -457,8 +462,7 @@ LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat
         refined.right_px = right_.RefinedCentre(
             ir_right, {chosen->right_px, chosen->right_peak, chosen->right_contrast, 0});
       }
-      if (!Consistent(refined.left_px, refined.right_px, &refined.point_C,
-                      &refined.epipolar_px)) {
+      if (!Consistent(refined.left_px, refined.right_px, &refined.point_C, &refined.epipolar_px)) {
         refined = *chosen;
       }
     }

@@ -69,8 +69,8 @@ Eigen::Vector3d TriangulateLinear(const StereoGeometry& geometry, const Eigen::V
 struct LaserMeasurement {
   int64_t stamp_ns = 0;
   DotObservation left, right;
-  bool has_point = false;           // a consistent pair was triangulated
-  bool epipolar_rejected = false;   // both cameras saw a dot but the pair was rejected
+  bool has_point = false;          // a consistent pair was triangulated
+  bool epipolar_rejected = false;  // both cameras saw a dot but the pair was rejected
   double epipolar_px = 0;
   Eigen::Vector3d point_C = Eigen::Vector3d::Zero();  // left camera frame
   Eigen::Vector3d point_W = Eigen::Vector3d::Zero();  // T_W_C · point_C

@@ -20,9 +20,12 @@ Status StrokeOptions::Validate() const {
 
 const char* GestureName(Gesture gesture) {
   switch (gesture) {
-    case Gesture::kStroke: return "stroke";
-    case Gesture::kTap: return "tap";
-    case Gesture::kCircle: return "circle";
+    case Gesture::kStroke:
+      return "stroke";
+    case Gesture::kTap:
+      return "tap";
+    case Gesture::kCircle:
+      return "circle";
   }
   return "unknown";
 }
@@ -74,7 +77,8 @@ Gesture StrokeSegmenter::Classify(const std::vector<TrackPoint>& points) const {
   for (const TrackPoint& p : points) centroid += p.point_W;
   centroid /= static_cast<double>(points.size());
   double max_radius = 0;
-  for (const TrackPoint& p : points) max_radius = std::max(max_radius, (p.point_W - centroid).norm());
+  for (const TrackPoint& p : points)
+    max_radius = std::max(max_radius, (p.point_W - centroid).norm());
   const double duration_s = (points.back().stamp_ns - points.front().stamp_ns) * 1e-9;
   if (duration_s <= options_.tap_max_s && max_radius <= options_.tap_max_radius_m) {
     return Gesture::kTap;

@@ -11,13 +11,11 @@ namespace {
 
 constexpr double kPi = std::numbers::pi;
 constexpr double kDegToRad = kPi / 180.0;
-constexpr int64_t kLaserPeriodNs = 2304;     // Vlp16::kLaserPeriodUs
+constexpr int64_t kLaserPeriodNs = 2304;      // Vlp16::kLaserPeriodUs
 constexpr int64_t kSequencePeriodNs = 55296;  // Vlp16::kSequencePeriodUs
 constexpr double kMaxTurnRad = 175.0 * kDegToRad;
 
-Status Invalid(const std::string& message) {
-  return Status(StatusCode::kInvalidArgument, message);
-}
+Status Invalid(const std::string& message) { return Status(StatusCode::kInvalidArgument, message); }
 
 // Angle in (−π, π].
 double WrapAngle(double a) {
@@ -330,15 +328,13 @@ SimLidarScan LidarSimulator::Simulate(const World& world, const RobotTrajectory*
         if (resolution > 0) r = std::round(r / resolution) * resolution;
         r = std::max(r, resolution > 0 ? resolution : 1e-6);  // stays a return
         point.range_m = static_cast<float>(r);
-        const Eigen::Vector3d p_S = deskew
-                                        ? Eigen::Vector3d(T_S0_W * (o_W + r * d_W))
-                                        : Eigen::Vector3d(r * d_S);
+        const Eigen::Vector3d p_S =
+            deskew ? Eigen::Vector3d(T_S0_W * (o_W + r * d_W)) : Eigen::Vector3d(r * d_S);
         point.p_S = p_S.cast<float>();
         // Calibrated-reflectivity style: diffuse surfaces 0..100, Lambertian in the incidence.
         const double cos_incidence = std::abs((prim.R_W_P * hit.normal_P).dot(d_W));
-        point.intensity = static_cast<float>(
-            std::round(std::clamp(100.0 * Reflectivity(materials[prim.material]) * cos_incidence,
-                                  1.0, 100.0)));
+        point.intensity = static_cast<float>(std::round(std::clamp(
+            100.0 * Reflectivity(materials[prim.material]) * cos_incidence, 1.0, 100.0)));
         out.class_id[i] = prim.class_id;
         out.object_id[i] = prim.object_id;
       }

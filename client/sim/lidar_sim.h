@@ -1,9 +1,9 @@
 // A simulated Velodyne VLP-16 on a ground robot: the robot drives a closed loop of 2D waypoints
 // (RobotTrajectory) and the LiDAR, mounted above the robot's base, casts its 16 beams into a
 // World (LidarSimulator). Scans come out as the same LidarPoint / LidarScan values the pcap
-// decoder (client/datasets/velodyne_pcap.h) produces, with the same sensor frame, ring, laser_id, azimuth
-// and timing conventions, so that later code treats real and simulated clouds alike; each scan
-// also carries the sensor pose and per-point ground truth (class and object of the hit).
+// decoder (client/datasets/velodyne_pcap.h) produces, with the same sensor frame, ring, laser_id,
+// azimuth and timing conventions, so that later code treats real and simulated clouds alike; each
+// scan also carries the sensor pose and per-point ground truth (class and object of the hit).
 //
 // Frames: world W (z up), robot base B (x forward, y left, z up; on the floor), sensor S (the
 // decoder's: x forward at azimuth 0, y left, z up; T_B_S is a pure lift by mount_height_m).

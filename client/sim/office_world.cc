@@ -25,8 +25,6 @@ constexpr double kStrideM = 1.5;    // distance of one full leg swing cycle
 constexpr double kSwingRad = 0.35;  // amplitude of the legs' swing while walking
 constexpr int kMinChairs = 44;
 
-
-
 // Axis-aligned rectangle of the floor plan.
 struct Box2 {
   Eigen::Vector2d lo, hi;

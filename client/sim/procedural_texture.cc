@@ -91,10 +91,10 @@ void LeavesNoise(const Eigen::Vector3f& q, uint32_t salt, float* n0, float* n1) 
   const float fz0 = std::floor(q.z()), fz1 = std::floor(q3.z());
   const auto iz0 = static_cast<uint32_t>(static_cast<int32_t>(fz0));
   const auto iz1 = static_cast<uint32_t>(static_cast<int32_t>(fz1));
-  const Float4 n = ValueNoise2x4(
-      Float4{q.x(), q.x(), q3.x(), q3.x()}, Float4{q.y(), q.y(), q3.y(), q3.y()},
-      Uint4{salt ^ Mix(iz0 + 0x51u), salt ^ Mix(iz0 + 0x52u), (salt + 1) ^ Mix(iz1 + 0x51u),
-            (salt + 1) ^ Mix(iz1 + 0x52u)});
+  const Float4 n =
+      ValueNoise2x4(Float4{q.x(), q.x(), q3.x(), q3.x()}, Float4{q.y(), q.y(), q3.y(), q3.y()},
+                    Uint4{salt ^ Mix(iz0 + 0x51u), salt ^ Mix(iz0 + 0x52u),
+                          (salt + 1) ^ Mix(iz1 + 0x51u), (salt + 1) ^ Mix(iz1 + 0x52u)});
   *n0 = Lerp(n[0], n[1], Smooth(q.z() - fz0));
   *n1 = Lerp(n[2], n[3], Smooth(q3.z() - fz1));
 #else
@@ -138,7 +138,8 @@ bool Window(const Material& m, const TexturePoint& x, Eigen::Vector3f* out) {
   if (std::abs(lx) > half_w || ly < y0 || ly > y1) return false;
   constexpr float kFrame = 0.07f;
   const bool frame = std::abs(lx) > half_w - kFrame || ly < y0 + kFrame || ly > y1 - kFrame ||
-                     std::abs(lx) < 0.5f * kFrame || std::abs(ly - 0.62f * m.storey_m) < 0.5f * kFrame;
+                     std::abs(lx) < 0.5f * kFrame ||
+                     std::abs(ly - 0.62f * m.storey_m) < 0.5f * kFrame;
   if (frame) {
     *out = Eigen::Vector3f(222, 226, 228);
     return true;
@@ -194,7 +195,9 @@ Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
   if (Window(m, x, &albedo)) return albedo * Grain(x);
   const float inv = 1.0f / std::max(m.scale_m, 1e-3f);
   switch (m.pattern) {
-    case Pattern::kPlain: albedo = ToVector(m.base_bgr); break;
+    case Pattern::kPlain:
+      albedo = ToVector(m.base_bgr);
+      break;
     case Pattern::kNoise: {
       float n0, n1;
       ValueNoise2Pair(x.s * inv, x.t * inv, x.salt, 2 * x.s * inv, 2 * x.t * inv, x.salt + 1, &n0,
@@ -208,18 +211,19 @@ Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
                       &speckle, &patches);
       albedo = Mixed(m, Clamp01(1.6f * speckle - 0.3f));
       albedo *= 0.85f + 0.3f * patches;
-      const float across = x.t - 0.5f * x.face_height;                         // 0 at centre
+      const float across = x.t - 0.5f * x.face_height;  // 0 at centre
       const bool centre_dash = std::abs(across) < 0.06f && Frac(x.s / 6.0f) < 0.5f;
       const bool edge = std::abs(std::abs(across) - (0.5f * x.face_height - 0.35f)) < 0.07f;
       if (centre_dash || edge) albedo = Eigen::Vector3f(218, 222, 224);
       break;
     }
     case Pattern::kZebra: {
-      const bool margin = x.s < 0.3f || x.s > x.face_width - 0.3f || x.t < 0.3f ||
-                          x.t > x.face_height - 0.3f;
+      const bool margin =
+          x.s < 0.3f || x.s > x.face_width - 0.3f || x.t < 0.3f || x.t > x.face_height - 0.3f;
       const bool stripe = !margin && Frac(x.t * inv * 0.5f) < 0.5f;
-      albedo = stripe ? Eigen::Vector3f(225, 228, 230)
-                      : Mixed(m, Clamp01(1.6f * ValueNoise2(x.s * 30.0f, x.t * 30.0f, x.salt) - 0.3f));
+      albedo = stripe
+                   ? Eigen::Vector3f(225, 228, 230)
+                   : Mixed(m, Clamp01(1.6f * ValueNoise2(x.s * 30.0f, x.t * 30.0f, x.salt) - 0.3f));
       break;
     }
     case Pattern::kPavingSlabs: {
@@ -266,8 +270,7 @@ Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
     }
     case Pattern::kGrass: {
       float n0, n1;
-      ValueNoise2Pair(x.s * inv, x.t * inv, x.salt, x.s * 50.0f, x.t * 50.0f, x.salt + 1, &n0,
-                      &n1);
+      ValueNoise2Pair(x.s * inv, x.t * inv, x.salt, x.s * 50.0f, x.t * 50.0f, x.salt + 1, &n0, &n1);
       albedo = Mixed(m, 0.6f * n0 + 0.4f * n1);
       break;
     }

@@ -110,8 +110,10 @@ bool Odd(double x) { return (static_cast<int64_t>(std::floor(x)) & 1) != 0; }
 double FlatPattern(const SurfaceAppearance& a, double s, double t, uint32_t salt) {
   const double u = s / a.scale_m, v = t / a.scale_m;
   switch (a.pattern) {
-    case Pattern::kChecker: return Odd(std::floor(u) + std::floor(v)) ? 1.0 : 0.0;
-    case Pattern::kStripes: return Odd(u) ? 1.0 : 0.0;
+    case Pattern::kChecker:
+      return Odd(std::floor(u) + std::floor(v)) ? 1.0 : 0.0;
+    case Pattern::kStripes:
+      return Odd(u) ? 1.0 : 0.0;
     case Pattern::kNoise:
       return Blotches(ValueNoise2(u, v, salt), ValueNoise2(2 * u, 2 * v, salt + 1));
   }
@@ -126,7 +128,8 @@ double SpherePattern(const SurfaceAppearance& a, const Eigen::Vector3d& q_S, dou
       if (std::abs(q_S.z()) > 0.93) return 0.5;
       return Odd((std::atan2(q_S.y(), q_S.x()) + kPi) / (kPi / 4)) ? 1.0 : 0.0;
     }
-    case Pattern::kStripes: return Odd(q_S.z() * radius / a.scale_m) ? 1.0 : 0.0;
+    case Pattern::kStripes:
+      return Odd(q_S.z() * radius / a.scale_m) ? 1.0 : 0.0;
     case Pattern::kNoise: {
       const Eigen::Vector3d p = q_S * (radius / a.scale_m);
       return Blotches(ValueNoise3(p, salt), ValueNoise3(2 * p, salt + 1));
@@ -308,8 +311,12 @@ class LayoutBuilder {
           dark_accent ? 0.45 * a.base_bgr[c] : a.base_bgr[c] + 0.6 * (255 - a.base_bgr[c]));
     }
     switch (a.pattern) {
-      case Pattern::kChecker: a.scale_m = random_.Uniform(0.08, 0.15); break;
-      case Pattern::kStripes: a.scale_m = random_.Uniform(0.05, 0.1); break;
+      case Pattern::kChecker:
+        a.scale_m = random_.Uniform(0.08, 0.15);
+        break;
+      case Pattern::kStripes:
+        a.scale_m = random_.Uniform(0.05, 0.1);
+        break;
       case Pattern::kNoise:
         a.scale_m = random_.Uniform(sphere ? 0.06 : 0.08, sphere ? 0.12 : 0.15);
         break;
@@ -571,14 +578,22 @@ double RoomScene::SignedDistance(const Eigen::Vector3d& p_W) const {
 
 std::string RoomScene::SurfaceName(int surface_id) const {
   switch (surface_id) {
-    case kNoSurface: return "none";
-    case kFloor: return "floor";
-    case kCeiling: return "ceiling";
-    case kWallMinusX: return "wall -x";
-    case kWallPlusX: return "wall +x";
-    case kWallMinusY: return "wall -y";
-    case kWallPlusY: return "wall +y";
-    default: break;
+    case kNoSurface:
+      return "none";
+    case kFloor:
+      return "floor";
+    case kCeiling:
+      return "ceiling";
+    case kWallMinusX:
+      return "wall -x";
+    case kWallPlusX:
+      return "wall +x";
+    case kWallMinusY:
+      return "wall -y";
+    case kWallPlusY:
+      return "wall +y";
+    default:
+      break;
   }
   const int object = surface_id - kFirstObjectSurface;
   const int boxes = static_cast<int>(layout_.boxes.size());

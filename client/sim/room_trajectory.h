@@ -1,5 +1,6 @@
-// The walk through the built-in room (client/sim/room_scene.h): a smooth closed loop at head height,
-// walking speed, with the head turning towards the middle of the room where the objects are.
+// The walk through the built-in room (client/sim/room_scene.h): a smooth closed loop at head
+// height, walking speed, with the head turning towards the middle of the room where the objects
+// are.
 //
 // Conventions (shared with RoomScene): world frame W has z up, the room spans
 // x ∈ [−4, 4] m, y ∈ [−3, 3] m, z ∈ [0, 3] m (floor at z = 0). Camera frame C is x right, y down,

@@ -3,9 +3,9 @@
 // dataset folder, and writing a manifest atomically. Thread safe (pure functions).
 #pragma once
 
-#include <Eigen/Core>
 #include <google/protobuf/message.h>
 #include <google/protobuf/repeated_field.h>
+#include <Eigen/Core>
 #include <initializer_list>
 #include <string>
 

@@ -14,7 +14,8 @@ namespace {
 // coordinates and the salt.
 float PixelNoise(int u, int v, uint32_t salt) {
   const uint32_t h = LatticeBits(u, v, salt);
-  const float sum = static_cast<float>((h & 0xFF) + ((h >> 8) & 0xFF) + ((h >> 16) & 0xFF) + (h >> 24));
+  const float sum =
+      static_cast<float>((h & 0xFF) + ((h >> 8) & 0xFF) + ((h >> 16) & 0xFF) + (h >> 24));
   // Four uniform bytes: mean 4 · 127.5, variance 4 · (256² − 1) / 12.
   constexpr float kMean = 510.0f, kInvStd = 0.0067658f;  // 1 / sqrt(4 · 65535 / 12)
   return (sum - kMean) * kInvStd;
@@ -47,9 +48,7 @@ Status RigOptions::Validate() const {
 
 PinholeCamera RigOptions::Camera() const { return PinholeCamera::Centred(width, height, focal_px); }
 
-Eigen::Isometry3d SimFrame::T_W_R() const {
-  return T_W_C * Eigen::Translation3d(baseline_m, 0, 0);
-}
+Eigen::Isometry3d SimFrame::T_W_R() const { return T_W_C * Eigen::Translation3d(baseline_m, 0, 0); }
 
 StereoRig::StereoRig(const World* world, RigOptions options, uint32_t seed)
     : world_(world), options_(std::move(options)), camera_(options_.Camera()), seed_(seed) {}
@@ -102,7 +101,8 @@ cv::Mat StereoRig::IrImage(const cv::Mat& radiance, const LaserTruth& laser, int
   int u0 = 0, v0 = 0;
   if (laser.hit && laser.visible[cam]) {
     const double sigma = std::max(options_.dot_sigma_min_px, options_.dot_sigma_1m_px / dot_depth);
-    const double falloff = std::clamp(options_.dot_range_m / dot_depth, options_.dot_min_falloff, 1.0);
+    const double falloff =
+        std::clamp(options_.dot_range_m / dot_depth, options_.dot_min_falloff, 1.0);
     const double peak = options_.dot_peak * falloff *
                         (1.0 + options_.dot_peak_noise * PixelNoise(0, 0, salt ^ 0xD07u));
     const Eigen::Vector2d& c = laser.pixel[cam];

@@ -42,9 +42,9 @@ struct RigOptions {
 
 // Ground truth of the laser pointer in one frame.
 struct LaserTruth {
-  bool on = false;   // the helper presses the pointer (inside a stroke)
-  bool hit = false;  // the beam hits a surface (not the sky); point_W etc. are valid
-  int stroke = -1;   // index of the stroke, −1 between strokes
+  bool on = false;             // the helper presses the pointer (inside a stroke)
+  bool hit = false;            // the beam hits a surface (not the sky); point_W etc. are valid
+  int stroke = -1;             // index of the stroke, −1 between strokes
   uint16_t target_object = 0;  // WorldObject id the stroke paints (0: the ground ahead)
   Eigen::Vector3d origin_W = Eigen::Vector3d::Zero();
   Eigen::Vector3d point_W = Eigen::Vector3d::Zero();
@@ -63,13 +63,13 @@ struct SimFrame {
   PinholeCamera camera;  // of both cameras
   double baseline_m = 0;
   Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();  // left camera
-  cv::Mat left_bgr, right_bgr;  // CV_8UC3
-  cv::Mat ir_left, ir_right;    // CV_8UC1
-  cv::Mat depth_m;              // CV_32FC1, left camera, metres along the axis, 0 = sky
-  cv::Mat right_depth_m;        // the same for the right camera (empty after replay)
-  cv::Mat class_id;             // CV_8UC1, left camera
-  cv::Mat hard_mask;            // CV_8UC1, HardMaskBit, left camera
-  cv::Mat surface_id;           // CV_16UC1, left camera (empty after replay)
+  cv::Mat left_bgr, right_bgr;                              // CV_8UC3
+  cv::Mat ir_left, ir_right;                                // CV_8UC1
+  cv::Mat depth_m;        // CV_32FC1, left camera, metres along the axis, 0 = sky
+  cv::Mat right_depth_m;  // the same for the right camera (empty after replay)
+  cv::Mat class_id;       // CV_8UC1, left camera
+  cv::Mat hard_mask;      // CV_8UC1, HardMaskBit, left camera
+  cv::Mat surface_id;     // CV_16UC1, left camera (empty after replay)
   LaserTruth laser;
 
   // The right camera's pose: T_W_C · (baseline, 0, 0).

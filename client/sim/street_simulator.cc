@@ -7,8 +7,9 @@ namespace paintbrush::client::sim {
 Status StreetSimOptions::Validate() const {
   if (Status s = rig.Validate(); !s.ok()) return s;
   if (!(rate_hz > 0 && rate_hz <= 1000)) {
-    return Status(StatusCode::kInvalidArgument,
-                  "street simulation: rate_hz must be in (0, 1000], got " + std::to_string(rate_hz));
+    return Status(
+        StatusCode::kInvalidArgument,
+        "street simulation: rate_hz must be in (0, 1000], got " + std::to_string(rate_hz));
   }
   return Status::Ok();
 }

@@ -33,7 +33,8 @@ double StreetWalk::LoopLengthM() const { return 2 * kStraightX + 2 * kStraightY 
 
 double StreetWalk::DistanceAt(double t_s) const {
   return s0_ + kMeanSpeedMps * t_s -
-         kSpeedWobble / kSpeedOmega * (std::cos(kSpeedOmega * t_s + phase_[0]) - std::cos(phase_[0]));
+         kSpeedWobble / kSpeedOmega *
+             (std::cos(kSpeedOmega * t_s + phase_[0]) - std::cos(phase_[0]));
 }
 
 Eigen::Vector2d StreetWalk::PathPoint(double s, double* heading) const {
@@ -41,7 +42,10 @@ Eigen::Vector2d StreetWalk::PathPoint(double s, double* heading) const {
   s = std::fmod(s, length);
   if (s < 0) s += length;
   // Straight, arc, straight, arc, ... clockwise seen from above, from (−X + R, Y) heading +x.
-  struct Straight { Eigen::Vector2d start; double heading, length; };
+  struct Straight {
+    Eigen::Vector2d start;
+    double heading, length;
+  };
   const Straight straights[4] = {
       {{-kHalfX + kCornerR, kHalfY}, 0.0, kStraightX},
       {{kHalfX, kHalfY - kCornerR}, -0.5 * kPi, kStraightY},
@@ -70,7 +74,8 @@ Eigen::Vector2d StreetWalk::PathPoint(double s, double* heading) const {
 }
 
 double StreetWalk::GroundHeight(double y) {
-  const double f = std::clamp((std::abs(y) - (StreetLayout::kRoadHalfWidthM - 0.1)) / 0.4, 0.0, 1.0);
+  const double f =
+      std::clamp((std::abs(y) - (StreetLayout::kRoadHalfWidthM - 0.1)) / 0.4, 0.0, 1.0);
   return StreetLayout::kPavementHeightM * f * f * (3 - 2 * f);
 }
 
@@ -93,8 +98,8 @@ Eigen::Isometry3d StreetWalk::PoseAt(double t_s) const {
   head.head<2>() += sway * left;
 
   // Looking around: yaw sweeps ±40° over the facades and the road, pitch mostly a little down.
-  const double yaw = heading + 0.5 * std::sin(0.31 * t_s + phase_[3]) +
-                     0.2 * std::sin(0.83 * t_s + phase_[4]);
+  const double yaw =
+      heading + 0.5 * std::sin(0.31 * t_s + phase_[3]) + 0.2 * std::sin(0.83 * t_s + phase_[4]);
   const double pitch = -0.14 + 0.09 * std::sin(0.47 * t_s + phase_[5]) +
                        0.025 * std::sin(1.7 * t_s + phase_[6]);  // positive looks up
   const double roll = 0.03 * std::sin(1.1 * t_s + phase_[7]);

@@ -17,8 +17,6 @@ constexpr double kBuildingsHalfLengthM = 70.0;
 constexpr double kBuildingDepthM = 10.0;
 constexpr double kFurnitureY = 4.35;  // trees, lamps and bins line the kerb side of the pavement
 
-
-
 class StreetBuilder {
  public:
   explicit StreetBuilder(uint32_t seed) : random_(seed, /*stream=*/11) {}
@@ -91,8 +89,7 @@ class StreetBuilder {
     const uint16_t zebra_material = AddMaterial(zebra);
     for (int sign : {-1, 1}) {
       Add(Shape::kQuad, {sign * L::kCrossingX, 0, 0.003},
-          {L::kCrossingHalfLengthM, L::kRoadHalfWidthM - 0.05, 0}, I, kCrossing, 0,
-          zebra_material);
+          {L::kCrossingHalfLengthM, L::kRoadHalfWidthM - 0.05, 0}, I, kCrossing, 0, zebra_material);
     }
 
     Material kerb = MakeMaterial(Pattern::kNoise, {150, 152, 150}, {190, 192, 195}, 0.05f);
@@ -106,21 +103,23 @@ class StreetBuilder {
       Add(Shape::kBox, {0, side * kerb_y, zc}, {kStreetHalfLengthM, 0.5 * L::kKerbWidthM, hz}, I,
           kPavement, 0, kerb_material);
       Add(Shape::kBox, {0, side * 0.5 * (pave_in + L::kFacadeY), zc},
-          {kStreetHalfLengthM, 0.5 * (L::kFacadeY - pave_in), hz}, I, kPavement, 0,
-          slab_material);
+          {kStreetHalfLengthM, 0.5 * (L::kFacadeY - pave_in), hz}, I, kPavement, 0, slab_material);
     }
   }
 
   // A row of buildings along one side; one plain white wall (north) and one sunlit facade
   // (south) near the middle of the walk.
   void BuildFacades(int side) {
-    static const cv::Vec3b kBricks[] = {{50, 70, 150}, {60, 90, 165}, {70, 80, 120}, {80, 110, 175}};
+    static const cv::Vec3b kBricks[] = {
+        {50, 70, 150}, {60, 90, 165}, {70, 80, 120}, {80, 110, 175}};
     static const cv::Vec3b kPlaster[] = {
         {170, 200, 225}, {150, 185, 200}, {200, 190, 170}, {140, 170, 190}, {175, 175, 200}};
     const double special_x = side > 0 ? -12.0 : 8.0;
     double best = 1e9;
     size_t special = 0;
-    struct Slot { double x0, x1; };
+    struct Slot {
+      double x0, x1;
+    };
     std::vector<Slot> slots;
     for (double x = -kBuildingsHalfLengthM; x < kBuildingsHalfLengthM - 4;) {
       const double width = std::min(random_.Uniform(9, 16), kBuildingsHalfLengthM - x);
@@ -241,8 +240,10 @@ class StreetBuilder {
       const uint16_t id = NewObject(kLampPost, {x, side * 3.3, base + 0.5 * h}, {0.1, 0.7, 0.5 * h},
                                     0.0, {x, y, base + 2.0}, 0.02);
       Add(Shape::kCylinder, {x, y, base + 0.5 * h}, {0.07, 0.07, 0.5 * h}, I, kLampPost, id, pm);
-      Add(Shape::kBox, {x, y - side * 0.6, base + h - 0.1}, {0.04, 0.6, 0.04}, I, kLampPost, id, pm);
-      Add(Shape::kBox, {x, y - side * 1.1, base + h - 0.2}, {0.15, 0.28, 0.07}, I, kLampPost, id, hm);
+      Add(Shape::kBox, {x, y - side * 0.6, base + h - 0.1}, {0.04, 0.6, 0.04}, I, kLampPost, id,
+          pm);
+      Add(Shape::kBox, {x, y - side * 1.1, base + h - 0.2}, {0.15, 0.28, 0.07}, I, kLampPost, id,
+          hm);
     }
   }
 
@@ -262,17 +263,18 @@ class StreetBuilder {
       const double trunk_r = random_.Uniform(0.12, 0.18), trunk_h = random_.Uniform(2.5, 3.2);
       const double crown_r = random_.Uniform(1.3, 1.8);
       const Eigen::Vector3d crown(x, y, base + trunk_h + 0.55 * crown_r);
-      const Eigen::Vector3d second = crown + Eigen::Vector3d(random_.Uniform(-0.7, 0.7),
-                                                             -side * random_.Uniform(0, 0.5),
-                                                             0.5 * crown_r);
+      const Eigen::Vector3d second =
+          crown + Eigen::Vector3d(random_.Uniform(-0.7, 0.7), -side * random_.Uniform(0, 0.5),
+                                  0.5 * crown_r);
       leaves.base_bgr = {static_cast<uchar>(random_.UniformInt(25, 45)),
                          static_cast<uchar>(random_.UniformInt(80, 110)),
                          static_cast<uchar>(random_.UniformInt(40, 70))};
       leaves.accent_bgr = {70, 165, 130};
       leaves.scale_m = static_cast<float>(random_.Uniform(0.12, 0.2));
       const double top = second.z() + 0.7 * crown_r;
-      const uint16_t id = NewObject(kTree, {x, y, 0.5 * (base + top)},
-                                    {crown_r, crown_r, 0.5 * (top - base)}, 0.0, crown, 0.6 * crown_r);
+      const uint16_t id =
+          NewObject(kTree, {x, y, 0.5 * (base + top)}, {crown_r, crown_r, 0.5 * (top - base)}, 0.0,
+                    crown, 0.6 * crown_r);
       Add(Shape::kCylinder, {x, y, base + 0.5 * (trunk_h + 0.3 * crown_r)},
           {trunk_r, trunk_r, 0.5 * (trunk_h + 0.3 * crown_r)}, I, kTree, id, AddMaterial(bark));
       const uint16_t lm = AddMaterial(leaves);
@@ -299,16 +301,16 @@ class StreetBuilder {
       const double base = L::kPavementHeightM, y = side * random_.Uniform(4.5, 4.8);
       if (random_.Uniform01() < 0.5) {  // round litter bin with a lid
         const double r = 0.28, h = 0.9;
-        const uint16_t id = NewObject(kBin, {x, y, base + 0.5 * (h + 0.06)}, {r, r, 0.5 * (h + 0.06)},
-                                      0, {x, y, base + 0.5 * h}, 0.12);
+        const uint16_t id = NewObject(kBin, {x, y, base + 0.5 * (h + 0.06)},
+                                      {r, r, 0.5 * (h + 0.06)}, 0, {x, y, base + 0.5 * h}, 0.12);
         const Eigen::Matrix3d I = Eigen::Matrix3d::Identity();
         Add(Shape::kCylinder, {x, y, base + 0.5 * h}, {r, r, 0.5 * h}, I, kBin, id, bm);
         Add(Shape::kCylinder, {x, y, base + h + 0.03}, {r + 0.03, r + 0.03, 0.03}, I, kBin, id, bm);
       } else {  // wheelie bin, turned a little
         const double yaw = random_.Uniform(-0.4, 0.4);
         const Eigen::Vector3d half(0.3, 0.36, 0.5);
-        const uint16_t id = NewObject(kBin, {x, y, base + half.z()}, half, yaw,
-                                      {x, y, base + half.z()}, 0.15);
+        const uint16_t id =
+            NewObject(kBin, {x, y, base + half.z()}, half, yaw, {x, y, base + half.z()}, 0.15);
         Add(Shape::kBox, {x, y, base + half.z()}, half, RotationZ(yaw), kBin, id, bm);
         Add(Shape::kBox, {x, y, base + 2 * half.z() + 0.025}, {0.33, 0.4, 0.025}, RotationZ(yaw),
             kBin, id, bm);
@@ -317,8 +319,9 @@ class StreetBuilder {
   }
 
   void BuildCars(int side) {
-    static const cv::Vec3b kPaint[] = {{40, 40, 180}, {170, 90, 30}, {200, 200, 200}, {30, 30, 30},
-                                       {40, 160, 200}, {120, 120, 125}, {60, 110, 40}};
+    static const cv::Vec3b kPaint[] = {{40, 40, 180}, {170, 90, 30},  {200, 200, 200},
+                                       {30, 30, 30},  {40, 160, 200}, {120, 120, 125},
+                                       {60, 110, 40}};
     Material glass;
     glass.pattern = Pattern::kGlass;
     glass.base_bgr = {45, 40, 35};
@@ -371,11 +374,16 @@ class StreetBuilder {
 
 std::vector<ClassInfo> StreetClasses() {
   return {
-      {kBackground, "background", {0, 0, 0}},  {kBuilding, "building", {0, 0, 200}},
-      {kRoad, "road", {128, 64, 128}},         {kPavement, "pavement", {232, 35, 244}},
-      {kTree, "tree", {35, 142, 107}},         {kBin, "bin", {0, 220, 220}},
-      {kCrossing, "crossing", {255, 255, 255}}, {kBusStop, "bus_stop", {230, 130, 0}},
-      {kCar, "car", {142, 0, 0}},              {kLampPost, "lamp_post", {153, 153, 153}},
+      {kBackground, "background", {0, 0, 0}},
+      {kBuilding, "building", {0, 0, 200}},
+      {kRoad, "road", {128, 64, 128}},
+      {kPavement, "pavement", {232, 35, 244}},
+      {kTree, "tree", {35, 142, 107}},
+      {kBin, "bin", {0, 220, 220}},
+      {kCrossing, "crossing", {255, 255, 255}},
+      {kBusStop, "bus_stop", {230, 130, 0}},
+      {kCar, "car", {142, 0, 0}},
+      {kLampPost, "lamp_post", {153, 153, 153}},
   };
 }
 

@@ -14,7 +14,7 @@ namespace paintbrush::client::sim {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr int kMaxPrimitives = 65534;  // surface ids are 16-bit, 0 is the sky
+constexpr int kMaxPrimitives = 65534;     // surface ids are 16-bit, 0 is the sky
 constexpr double kWideFootprintM2 = 240;  // primitives covering more are tested once per ray
 
 bool IsRotation(const Eigen::Matrix3d& R) {
@@ -25,7 +25,8 @@ bool IsRotation(const Eigen::Matrix3d& R) {
 // Half extents of the world-axis-aligned box around a primitive (bounded shapes only).
 Eigen::Vector3d WorldHalfExtents(const Primitive& p) {
   switch (p.shape) {
-    case Shape::kSphere: return Eigen::Vector3d::Constant(p.half_extents.x());
+    case Shape::kSphere:
+      return Eigen::Vector3d::Constant(p.half_extents.x());
     case Shape::kCylinder: {
       const Eigen::Vector3d h(p.half_extents.x(), p.half_extents.x(), p.half_extents.z());
       return p.R_W_P.cwiseAbs() * h;
@@ -34,7 +35,8 @@ Eigen::Vector3d WorldHalfExtents(const Primitive& p) {
       const Eigen::Vector3d h(p.half_extents.x(), p.half_extents.y(), 0.0);
       return p.R_W_P.cwiseAbs() * h;
     }
-    default: return p.R_W_P.cwiseAbs() * p.half_extents;
+    default:
+      return p.R_W_P.cwiseAbs() * p.half_extents;
   }
 }
 
@@ -133,9 +135,9 @@ Result<World> World::Create(std::vector<ClassInfo> classes, uint8_t background_c
     return Status(StatusCode::kInvalidArgument, "world: background class not in the table");
   }
   if (primitives.size() > static_cast<size_t>(kMaxPrimitives)) {
-    return Status(StatusCode::kInvalidArgument,
-                  "world: " + std::to_string(primitives.size()) + " primitives, at most " +
-                      std::to_string(kMaxPrimitives));
+    return Status(StatusCode::kInvalidArgument, "world: " + std::to_string(primitives.size()) +
+                                                    " primitives, at most " +
+                                                    std::to_string(kMaxPrimitives));
   }
   for (size_t i = 0; i < primitives.size(); ++i) {
     const Primitive& p = primitives[i];
@@ -213,10 +215,14 @@ void World::BuildGrid() {
       unbounded_.push_back(i);
       continue;
     }
-    const int x0 = std::clamp(static_cast<int>((a.x() - grid_min_.x()) / grid_cell_m_), 0, grid_nx_ - 1);
-    const int x1 = std::clamp(static_cast<int>((b.x() - grid_min_.x()) / grid_cell_m_), 0, grid_nx_ - 1);
-    const int y0 = std::clamp(static_cast<int>((a.y() - grid_min_.y()) / grid_cell_m_), 0, grid_ny_ - 1);
-    const int y1 = std::clamp(static_cast<int>((b.y() - grid_min_.y()) / grid_cell_m_), 0, grid_ny_ - 1);
+    const int x0 =
+        std::clamp(static_cast<int>((a.x() - grid_min_.x()) / grid_cell_m_), 0, grid_nx_ - 1);
+    const int x1 =
+        std::clamp(static_cast<int>((b.x() - grid_min_.x()) / grid_cell_m_), 0, grid_nx_ - 1);
+    const int y0 =
+        std::clamp(static_cast<int>((a.y() - grid_min_.y()) / grid_cell_m_), 0, grid_ny_ - 1);
+    const int y1 =
+        std::clamp(static_cast<int>((b.y() - grid_min_.y()) / grid_cell_m_), 0, grid_ny_ - 1);
     for (int y = y0; y <= y1; ++y) {
       for (int x = x0; x <= x1; ++x) {
         items[y * grid_nx_ + x].push_back(static_cast<uint32_t>(i));
@@ -628,7 +634,8 @@ SurfaceSample World::Sky(const Eigen::Vector3d& d_W) const {
   // Clouds on a virtual plane above: soft white blotches, thinning towards the horizon.
   if (d.z() > 0.02) {
     const float x = static_cast<float>(d.x() / d.z()), y = static_cast<float>(d.y() / d.z());
-    const float n = 0.6f * ValueNoise2(x * 1.2f, y * 1.2f, 77) + 0.4f * ValueNoise2(x * 4.f, y * 4.f, 78);
+    const float n =
+        0.6f * ValueNoise2(x * 1.2f, y * 1.2f, 77) + 0.4f * ValueNoise2(x * 4.f, y * 4.f, 78);
     const float cloud = std::clamp((n - 0.45f) * 3.0f, 0.0f, 1.0f) * std::min(1.0f, elevation * 6);
     c += (Eigen::Vector3f(245, 245, 245) - c) * (0.8f * cloud);
   }
@@ -639,7 +646,8 @@ SurfaceSample World::Sky(const Eigen::Vector3d& d_W) const {
     c = Eigen::Vector3f(255, 255, 255);
     out.ir = 4.0f;  // saturates the IR sensor: a distractor for the laser tracker
   } else {
-    const float halo = static_cast<float>(std::exp(-std::pow(angle / (4 * lighting_.sun_radius_rad), 2)));
+    const float halo =
+        static_cast<float>(std::exp(-std::pow(angle / (4 * lighting_.sun_radius_rad), 2)));
     c += (Eigen::Vector3f(255, 255, 255) - c) * halo;
     out.ir += 1.2f * halo;
   }

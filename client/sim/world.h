@@ -89,9 +89,9 @@ struct Primitive {
 struct WorldObject {
   uint16_t id = 0;
   uint8_t class_id = 0;
-  Eigen::Vector3d centre_W = Eigen::Vector3d::Zero();  // centre of its bounding box
+  Eigen::Vector3d centre_W = Eigen::Vector3d::Zero();      // centre of its bounding box
   Eigen::Vector3d half_extents = Eigen::Vector3d::Zero();  // of the box, in the object's yaw frame
-  double yaw = 0;  // about z
+  double yaw = 0;                                          // about z
   // Where a helper would point the laser at it and how far strokes may wander from there (m).
   Eigen::Vector3d aim_W = Eigen::Vector3d::Zero();
   double aim_radius_m = 0.3;
@@ -109,8 +109,8 @@ struct Lighting {
 // Result of one ray cast. t is in units of the ray direction's length.
 struct RayHit {
   double t = 0;
-  int primitive = -1;  // -1: nothing (sky)
-  int face = 0;        // shape-specific face number
+  int primitive = -1;                                  // -1: nothing (sky)
+  int face = 0;                                        // shape-specific face number
   Eigen::Vector3d p_P = Eigen::Vector3d::Zero();       // hit point in the primitive's frame
   Eigen::Vector3d normal_P = Eigen::Vector3d::Zero();  // outward unit normal in that frame
   bool hit() const { return primitive >= 0; }
@@ -213,10 +213,10 @@ class World {
   double grid_cell_m_ = 4.0;
   Eigen::Vector2d grid_min_ = Eigen::Vector2d::Zero();
   int grid_nx_ = 0, grid_ny_ = 0;
-  double z_min_ = 0, z_max_ = 0;          // of all bounded primitives
-  std::vector<uint32_t> cell_begin_;      // grid_nx_ * grid_ny_ + 1 offsets into cell_items_
-  std::vector<uint32_t> cell_items_;      // primitive indices
-  std::vector<float> cell_z_max_;         // top of the highest primitive in the cell
+  double z_min_ = 0, z_max_ = 0;      // of all bounded primitives
+  std::vector<uint32_t> cell_begin_;  // grid_nx_ * grid_ny_ + 1 offsets into cell_items_
+  std::vector<uint32_t> cell_items_;  // primitive indices
+  std::vector<float> cell_z_max_;     // top of the highest primitive in the cell
   // World-axis-aligned bounds of every primitive (empty for planes): a cheap slab test before
   // the exact intersection, which most primitives of a cell fail.
   std::vector<Eigen::Vector3d> bounds_lo_, bounds_hi_;

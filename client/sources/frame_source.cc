@@ -1,8 +1,8 @@
 #include "client/sources/frame_source.h"
 
+#include "client/datasets/sim_dataset.h"
 #include "client/sources/room_source.h"
 #include "client/sources/seven_scenes_source.h"
-#include "client/datasets/sim_dataset.h"
 #include "client/sources/sim_dataset_source.h"
 #include "client/sources/street_source.h"
 #include "common/options.h"

@@ -2,9 +2,9 @@
 
 #include <map>
 
-#include "client/sources/frame_source.h"
 #include "client/datasets/sim_dataset.h"
 #include "client/sim/street_simulator.h"
+#include "client/sources/frame_source.h"
 
 namespace paintbrush::client {
 namespace {
@@ -32,8 +32,8 @@ class StreetRigSource : public RigSource {
       : sim_(std::move(sim)), first_(first_frame), max_frames_(max_frames), next_(first_frame) {}
   std::string Describe() const override {
     return "street rig seed=" + std::to_string(sim_->options().seed) + " " +
-           std::to_string(camera().width) + "x" + std::to_string(camera().height) +
-           " from frame " + std::to_string(first_) +
+           std::to_string(camera().width) + "x" + std::to_string(camera().height) + " from frame " +
+           std::to_string(first_) +
            (max_frames_ == 0 ? " endless" : " frames=" + std::to_string(max_frames_));
   }
   PinholeCamera camera() const override { return sim_->rig().camera(); }
@@ -58,8 +58,8 @@ class DatasetRigSource : public RigSource {
                    uint64_t first_frame, uint64_t max_frames)
       : reader_(std::move(reader)), dir_(std::move(dir)) {
     next_ = std::min<uint64_t>(first_frame, reader_->size());
-    limit_ = max_frames == 0 ? reader_->size()
-                             : std::min<uint64_t>(next_ + max_frames, reader_->size());
+    limit_ =
+        max_frames == 0 ? reader_->size() : std::min<uint64_t>(next_ + max_frames, reader_->size());
     for (const proto::SimClass& c : reader_->manifest().classes()) names_[c.id()] = c.name();
   }
   std::string Describe() const override {
@@ -117,8 +117,8 @@ Result<std::unique_ptr<RigSource>> CreateRigSource(const proto::SourceOptions& o
   }
   const auto max_frames = static_cast<uint64_t>(options.max_frames());
   if (options.first_frame() < 0) {
-    return Status(StatusCode::kInvalidArgument, "source first_frame must be ≥ 0, got " +
-                                                    std::to_string(options.first_frame()));
+    return Status(StatusCode::kInvalidArgument,
+                  "source first_frame must be ≥ 0, got " + std::to_string(options.first_frame()));
   }
   const auto first_frame = static_cast<uint64_t>(options.first_frame());
   if (options.kind() == "street") {

@@ -23,12 +23,12 @@ namespace paintbrush::client {
 struct RigFrame {
   uint64_t index = 0;
   int64_t stamp_ns = 0;
-  PinholeCamera camera;     // of the (rectified) left camera, and of the right one
-  double baseline_m = 0;    // stereo rigs; 0 for RGB-D sources
-  cv::Mat left_bgr;         // CV_8UC3
-  cv::Mat right_bgr;        // CV_8UC3, rectified with left_bgr; empty for RGB-D sources
+  PinholeCamera camera;       // of the (rectified) left camera, and of the right one
+  double baseline_m = 0;      // stereo rigs; 0 for RGB-D sources
+  cv::Mat left_bgr;           // CV_8UC3
+  cv::Mat right_bgr;          // CV_8UC3, rectified with left_bgr; empty for RGB-D sources
   cv::Mat ir_left, ir_right;  // CV_8UC1 IR pair for the laser; empty when the rig has none
-  cv::Mat depth_m;          // CV_32FC1 measured depth (RGB-D sources); empty for stereo rigs
+  cv::Mat depth_m;            // CV_32FC1 measured depth (RGB-D sources); empty for stereo rigs
   std::optional<Eigen::Isometry3d> T_W_C_truth;  // when the source knows it
   // Simulations only: the class name of the surface the helper's laser beam hits while the
   // pointer is pressed (empty otherwise). Stands in for the helper naming what they paint.

@@ -5,9 +5,9 @@
 #include <cstdint>
 #include <string>
 
-#include "client/sources/frame_source.h"
 #include "client/sim/room_scene.h"
 #include "client/sim/room_trajectory.h"
+#include "client/sources/frame_source.h"
 
 namespace paintbrush::client {
 

@@ -17,8 +17,9 @@ Result<std::unique_ptr<SimDatasetSource>> SimDatasetSource::Open(const std::stri
 }
 
 std::string SimDatasetSource::Describe() const {
-  return "sim_dataset " + dir_ + " (" + reader_->manifest().world() + " seed=" +
-         std::to_string(reader_->manifest().seed()) + ", " + std::to_string(limit_) + " frames)";
+  return "sim_dataset " + dir_ + " (" + reader_->manifest().world() +
+         " seed=" + std::to_string(reader_->manifest().seed()) + ", " + std::to_string(limit_) +
+         " frames)";
 }
 
 Result<RgbdFrame> SimDatasetSource::Next() {

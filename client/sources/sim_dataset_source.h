@@ -16,7 +16,8 @@ namespace paintbrush::client::sim {
 class SimDatasetSource : public FrameSource {
  public:
   // `max_frames` 0: all.
-  static Result<std::unique_ptr<SimDatasetSource>> Open(const std::string& dir, uint64_t max_frames);
+  static Result<std::unique_ptr<SimDatasetSource>> Open(const std::string& dir,
+                                                        uint64_t max_frames);
 
   std::string Describe() const override;
   PinholeCamera camera() const override { return reader_->camera(); }

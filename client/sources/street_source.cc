@@ -49,9 +49,8 @@ Result<RgbdFrame> StreetSource::Next() {
   if (!disparity.ok()) return disparity.status();
   stereo::DisparityDepthOptions depth_options;
   depth_options.min_confidence = kMinStereoConfidence;
-  Result<stereo::DepthImage> depth =
-      stereo::DepthFromDisparity(disparity->disparity, disparity->confidence, pair.camera.fx,
-                                 pair.baseline_m, depth_options);
+  Result<stereo::DepthImage> depth = stereo::DepthFromDisparity(
+      disparity->disparity, disparity->confidence, pair.camera.fx, pair.baseline_m, depth_options);
   if (!depth.ok()) return depth.status();
   return stereo::StereoDepthFrame(*depth, pair.left_bgr, pair.camera, pair.T_W_C, pair.index,
                                   pair.stamp_ns);

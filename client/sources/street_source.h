@@ -9,8 +9,8 @@
 #include <memory>
 #include <string>
 
-#include "client/sources/frame_source.h"
 #include "client/sim/street_simulator.h"
+#include "client/sources/frame_source.h"
 #include "client/stereo/support_stereo.h"
 
 namespace paintbrush::client::sim {

@@ -14,7 +14,7 @@ namespace paintbrush::client::stereo {
 
 // One tracked laser dot on the rectified left image.
 struct LaserPoint {
-  float u = 0, v = 0;  // left pixel (pixel-centre convention, as the rectified images)
+  float u = 0, v = 0;   // left pixel (pixel-centre convention, as the rectified images)
   float disparity = 0;  // u_left − u_right, pixels
 };
 

@@ -35,8 +35,7 @@ Result<RectifiedImages> Rectifier::Apply(const cv::Mat& raw_left, const cv::Mat&
   }
   RectifiedImages out;
   cv::remap(raw_left, out.left, left_map1_, left_map2_, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
-  cv::remap(raw_right, out.right, right_map1_, right_map2_, cv::INTER_LINEAR,
-            cv::BORDER_CONSTANT);
+  cv::remap(raw_right, out.right, right_map1_, right_map2_, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
   return out;
 }
 

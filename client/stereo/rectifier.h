@@ -1,6 +1,7 @@
 // Rectification of raw stereo pairs (and of laser dots found in the raw images) with a
-// calibrated rig (client/datasets/stereo_calibration.h), so that the matcher sees row-aligned images.
-// The maps are converted once to OpenCV's fixed-point form, which remaps about twice as fast.
+// calibrated rig (client/datasets/stereo_calibration.h), so that the matcher sees row-aligned
+// images. The maps are converted once to OpenCV's fixed-point form, which remaps about twice as
+// fast.
 #pragma once
 
 #include <vector>

@@ -244,13 +244,13 @@ struct ImagePrior {
   std::vector<uint8_t> laser_level;  // 0 none, 1 one or two laser vertices, 2 all three
   int laser_components = 0;
   explicit ImagePrior(cv::Mat& storage) : triangle_of_pixel(storage) {}
-  cv::Mat& triangle_of_pixel;        // CV_32S, −1 outside every triangle (a workspace buffer)
+  cv::Mat& triangle_of_pixel;  // CV_32S, −1 outside every triangle (a workspace buffer)
   int cells_x = 0, cells_y = 0;
   std::vector<std::vector<int16_t>> cell_disparities;
 };
 
 struct Vertex {
-  cv::Point3f p;        // (u, v, d) in this image
+  cv::Point3f p;         // (u, v, d) in this image
   int laser_index = -1;  // into the laser points, −1 for ordinary and corner points
 };
 
@@ -312,8 +312,8 @@ ImagePrior BuildPrior(const std::vector<Vertex>& vertices, cv::Size size,
   std::iota(parent.begin(), parent.end(), 0);
   for (size_t t = 0; t < nt; ++t) {
     const auto& tri = prior.triangles[t];
-    prior.plane_valid[t] = TrianglePlane(vertices[tri[0]].p, vertices[tri[1]].p,
-                                         vertices[tri[2]].p, &prior.planes[t]);
+    prior.plane_valid[t] =
+        TrianglePlane(vertices[tri[0]].p, vertices[tri[1]].p, vertices[tri[2]].p, &prior.planes[t]);
     int lasers = 0;
     for (const int k : tri) lasers += vertices[k].laser_index >= 0;
     prior.laser_level[t] = lasers == 3 ? 2 : (lasers > 0 ? 1 : 0);
@@ -324,7 +324,7 @@ ImagePrior BuildPrior(const std::vector<Vertex>& vertices, cv::Size size,
   }
   // One RANSAC plane per connected group of all-laser triangles.
   if (!laser.empty()) {
-    std::vector<std::vector<int>> members(vertices.size());   // root → laser indices
+    std::vector<std::vector<int>> members(vertices.size());    // root → laser indices
     std::vector<std::vector<int>> triangles(vertices.size());  // root → triangles
     std::vector<uint8_t> added(vertices.size(), 0);
     for (size_t t = prior.mixed_count; t < nt; ++t) {
@@ -385,7 +385,8 @@ ImagePrior BuildPrior(const std::vector<Vertex>& vertices, cv::Size size,
   prior.cell_disparities.resize(static_cast<size_t>(prior.cells_x) * prior.cells_y);
   for (size_t c = 0; c < prior.cell_disparities.size(); ++c) {
     for (int k = 0; k < nd; ++k) {
-      if (marks[c * nd + k]) prior.cell_disparities[c].push_back(static_cast<int16_t>(k + o.disp_min));
+      if (marks[c * nd + k])
+        prior.cell_disparities[c].push_back(static_cast<int16_t>(k + o.disp_min));
     }
   }
   return prior;
@@ -404,9 +405,9 @@ std::vector<int> PriorTable(float beta, const SupportStereoOptions& o) {
 }
 
 struct DenseMaps {
-  cv::Mat disparity;  // CV_32F, −1 invalid
-  cv::Mat integer;    // CV_16S, −1 invalid
-  cv::Mat confidence; // CV_32F
+  cv::Mat disparity;   // CV_32F, −1 invalid
+  cv::Mat integer;     // CV_16S, −1 invalid
+  cv::Mat confidence;  // CV_32F
 };
 
 // Dense matching of every pixel of `self` (ELAS computeDisparity with the laser weights), into
@@ -502,8 +503,8 @@ void DenseMatch(const Descriptors& self, const Descriptors& other, const ImagePr
         out_int[u] = static_cast<int16_t>(d1);
         conf[u] = e2 == INT_MAX
                       ? 0.5f
-                      : static_cast<float>(1.0 - std::exp(-(static_cast<double>(e2) - e1) /
-                                                          o.confidence_scale));
+                      : static_cast<float>(
+                            1.0 - std::exp(-(static_cast<double>(e2) - e1) / o.confidence_scale));
       }
     }
   });
@@ -620,9 +621,9 @@ Result<StereoResult> SupportStereo::Compute(const cv::Mat& left_in, const cv::Ma
                                             const LaserPrior* laser_in) const {
   const SupportStereoOptions& o = options_;
   if (left_in.empty() || right_in.empty()) {
-    return Status(StatusCode::kInvalidArgument,
-                  std::string("stereo: the ") + (left_in.empty() ? "left" : "right") +
-                      " image is empty");
+    return Status(
+        StatusCode::kInvalidArgument,
+        std::string("stereo: the ") + (left_in.empty() ? "left" : "right") + " image is empty");
   }
   for (const cv::Mat* image : {&left_in, &right_in}) {
     if (image->type() != CV_8UC1 && image->type() != CV_8UC3) {
@@ -747,9 +748,8 @@ Result<StereoResult> SupportStereo::Compute(const cv::Mat& left_in, const cv::Ma
       }
     }
   }
-  const ImagePrior prior_left =
-      BuildPrior(left_vertices, left.size(), nullptr, laser_triangles, laser.points, false, o,
-                 &ws.triangles_left);
+  const ImagePrior prior_left = BuildPrior(left_vertices, left.size(), nullptr, laser_triangles,
+                                           laser.points, false, o, &ws.triangles_left);
   DenseMaps dense_left;  // disparity and confidence become the result
   dense_left.integer = ws.integer_left;
   DenseMatch(desc_left, desc_right, prior_left, false, o, dense_left);
@@ -764,9 +764,8 @@ Result<StereoResult> SupportStereo::Compute(const cv::Mat& left_in, const cv::Ma
     for (Vertex& vertex : right_vertices) vertex.p.x -= vertex.p.z;
     const std::vector<std::array<int, 3>> mixed(
         prior_left.triangles.begin(), prior_left.triangles.begin() + prior_left.mixed_count);
-    const ImagePrior prior_right = BuildPrior(right_vertices, left.size(), &mixed,
-                                              laser_triangles, laser.points, true, o,
-                                              &ws.triangles_right);
+    const ImagePrior prior_right = BuildPrior(right_vertices, left.size(), &mixed, laser_triangles,
+                                              laser.points, true, o, &ws.triangles_right);
     DenseMaps dense_right{ws.disparity_right, ws.integer_right, ws.confidence_right};
     DenseMatch(desc_right, desc_left, prior_right, true, o, dense_right);
     ws.disparity_right = dense_right.disparity;
@@ -796,7 +795,8 @@ Result<StereoResult> SupportStereo::Compute(const cv::Mat& left_in, const cv::Ma
     for (int v = 0; v < h; ++v) {
       const float* d = disparity.ptr<float>(v);
       int16_t* f = fixed.ptr<int16_t>(v);
-      for (int u = 0; u < w; ++u) f[u] = d[u] < 0 ? -16 : static_cast<int16_t>(std::lround(d[u] * 16));
+      for (int u = 0; u < w; ++u)
+        f[u] = d[u] < 0 ? -16 : static_cast<int16_t>(std::lround(d[u] * 16));
     }
     cv::filterSpeckles(fixed, -16, o.speckle_size, std::max(1.0, 16.0 * o.speckle_similarity));
     for (int v = 0; v < h; ++v) {

@@ -48,17 +48,17 @@ struct SupportStereoOptions {
   bool add_corners = true;  // support points at the image corners (nearest support's disparity)
 
   // --- Dense matching (ELAS eq. 8) ---
-  float beta = 0.02f;        // weight of the descriptor SAD
-  float gamma = 3.0f;        // uniform outlier mass of the prior
-  float sigma = 1.0f;        // prior standard deviation around the triangle plane, pixels
-  int prior_radius = 2;      // band μ ± prior_radius searched around the plane
-  int grid_size = 20;        // cells whose support disparities (±1) are also tried
+  float beta = 0.02f;    // weight of the descriptor SAD
+  float gamma = 3.0f;    // uniform outlier mass of the prior
+  float sigma = 1.0f;    // prior standard deviation around the triangle plane, pixels
+  int prior_radius = 2;  // band μ ± prior_radius searched around the plane
+  int grid_size = 20;    // cells whose support disparities (±1) are also tried
   // A support point's disparities join its own cell and the cells within this many cells
   // (ELAS: 1, which tries about 1.5 times as many candidates here for slightly better
   // Middlebury figures: tsukuba bad-2.0 4.68 against 4.78 %, venus 4.08 against 4.65 %).
   int grid_neighbourhood = 0;
-  int match_texture = 1;     // minimum Σ|descriptor − 128| to match a pixel (outside laser areas)
-  int lr_threshold = 2;      // dense left–right check, pixels; < 0 disables it
+  int match_texture = 1;  // minimum Σ|descriptor − 128| to match a pixel (outside laser areas)
+  int lr_threshold = 2;   // dense left–right check, pixels; < 0 disables it
   // The right image (matched only for the left–right check) also tries the support
   // disparities of its grid cell; false: only the prior band (about twice as fast there).
   bool right_grid_candidates = true;
@@ -72,12 +72,12 @@ struct SupportStereoOptions {
   float laser_max_edge_px = 120;
 
   // --- Post-processing ---
-  int speckle_size = 200;        // segments of fewer pixels are removed (0: keep all)
-  float speckle_similarity = 1;  // neighbours within this disparity belong to one segment
-  int ipol_gap_width = 3;        // fill row/column gaps up to this width (0: none)
-  bool fill_all_gaps = true;     // then fill every remaining gap along rows with the background
-  bool subpixel = true;          // parabola through the energies at d − 1, d, d + 1
-  bool median = true;            // 3×3 median of the final disparities
+  int speckle_size = 200;          // segments of fewer pixels are removed (0: keep all)
+  float speckle_similarity = 1;    // neighbours within this disparity belong to one segment
+  int ipol_gap_width = 3;          // fill row/column gaps up to this width (0: none)
+  bool fill_all_gaps = true;       // then fill every remaining gap along rows with the background
+  bool subpixel = true;            // parabola through the energies at d − 1, d, d + 1
+  bool median = true;              // 3×3 median of the final disparities
   float filled_confidence = 0.1f;  // confidence of gap-filled pixels
   float confidence_scale = 16;     // confidence = 1 − exp(−(E₂ − E₁) / scale)
 
@@ -93,15 +93,15 @@ struct SupportPoint {
 };
 
 struct StereoResult {
-  cv::Mat disparity;   // CV_32FC1, left image; negative = invalid
-  cv::Mat confidence;  // CV_32FC1 in [0, 1]; 0 where invalid
-  std::vector<SupportPoint> support;                // as triangulated (left image)
+  cv::Mat disparity;                  // CV_32FC1, left image; negative = invalid
+  cv::Mat confidence;                 // CV_32FC1 in [0, 1]; 0 where invalid
+  std::vector<SupportPoint> support;  // as triangulated (left image)
   // Indices into support (left image): the Delaunay triangles of all support points, then
   // those of the laser points alone (which give the prior inside the laser hull).
   std::vector<std::array<int, 3>> triangles;
-  std::vector<int> triangle_laser_vertices;         // 0..3 per triangle
-  int laser_components = 0;                         // all-laser triangle groups with a plane
-  int removed_by_laser_hull = 0;                    // ordinary support points dropped
+  std::vector<int> triangle_laser_vertices;  // 0..3 per triangle
+  int laser_components = 0;                  // all-laser triangle groups with a plane
+  int removed_by_laser_hull = 0;             // ordinary support points dropped
 };
 
 // Immutable after construction: Compute is thread safe and parallelises rows over OpenCV's

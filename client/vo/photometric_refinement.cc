@@ -30,8 +30,8 @@ struct PatchPixel {
 struct Accumulator {
   Matrix6d H = Matrix6d::Zero();
   Vector6d g = Vector6d::Zero();
-  double cost = 0;        // Huber cost
-  double squared = 0;     // sum of squared centred residuals
+  double cost = 0;     // Huber cost
+  double squared = 0;  // sum of squared centred residuals
   int pixels = 0;
   double geometric = 0;
   int geometric_pixels = 0;
@@ -141,15 +141,14 @@ cv::Mat DepthEdgeMask(const cv::Mat& depth_m, double max_inverse_depth_curvature
 
 PhotometricRefinementSummary RefinePosePhotometric(const PinholeCamera& camera,
                                                    const cv::Mat& grey_R, const cv::Mat& depth_R,
-                                                   const cv::Mat& edges_R,
-                                                   const cv::Mat& grey_C, const cv::Mat& depth_C,
-                                                   const cv::Mat& edges_C,
+                                                   const cv::Mat& edges_R, const cv::Mat& grey_C,
+                                                   const cv::Mat& depth_C, const cv::Mat& edges_C,
                                                    const std::vector<cv::Point>& anchors_R,
                                                    const PhotometricRefinementOptions& options,
                                                    Eigen::Isometry3d* T_C_R) {
   PhotometricRefinementSummary summary;
-  CV_Assert(grey_R.type() == CV_32FC1 && grey_C.type() == CV_32FC1 &&
-            depth_R.type() == CV_32FC1 && depth_C.type() == CV_32FC1);
+  CV_Assert(grey_R.type() == CV_32FC1 && grey_C.type() == CV_32FC1 && depth_R.type() == CV_32FC1 &&
+            depth_C.type() == CV_32FC1);
   const int width = grey_R.cols, height = grey_R.rows;
   const int radius = options.patch_radius;
 
@@ -181,9 +180,9 @@ PhotometricRefinementSummary RefinePosePhotometric(const PinholeCamera& camera,
         const double gx = 0.5 * (row[u + 1] - row[u - 1]);
         const double gy = 0.5 * (down[u] - up[u]);
         const double iz = 1.0 / z;
-        const Eigen::RowVector3d J_t(gx * camera.fx * iz, gy * camera.fy * iz,
-                                     -(gx * camera.fx * p.point_R.x() + gy * camera.fy *
-                                       p.point_R.y()) * iz * iz);
+        const Eigen::RowVector3d J_t(
+            gx * camera.fx * iz, gy * camera.fy * iz,
+            -(gx * camera.fx * p.point_R.x() + gy * camera.fy * p.point_R.y()) * iz * iz);
         p.J.head<3>() = J_t.transpose();
         p.J.tail<3>() = (J_t * -Skew(p.point_R)).transpose();
         pixels.push_back(p);

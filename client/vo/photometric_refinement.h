@@ -58,9 +58,9 @@ struct PhotometricRefinementOptions {
 struct PhotometricRefinementSummary {
   bool applied = false;  // T_C_R was changed
   int iterations = 0;
-  int pixels = 0;             // pixels of the photometric term in the last iteration
-  int geometric_pixels = 0;   // pixels of the depth term
-  double initial_rms = 0;     // grey levels, patch means removed
+  int pixels = 0;            // pixels of the photometric term in the last iteration
+  int geometric_pixels = 0;  // pixels of the depth term
+  double initial_rms = 0;    // grey levels, patch means removed
   double final_rms = 0;
   // Standard deviations of the translation (m, reference frame of the step) and the rotation
   // (rad) if the final residuals were independent noise: σ² H⁻¹.
@@ -83,9 +83,8 @@ cv::Mat DepthEdgeMask(const cv::Mat& depth_m, double max_inverse_depth_curvature
 // Deterministic (the result does not depend on the number of threads). Thread safe (no state).
 PhotometricRefinementSummary RefinePosePhotometric(const PinholeCamera& camera,
                                                    const cv::Mat& grey_R, const cv::Mat& depth_R,
-                                                   const cv::Mat& edges_R,
-                                                   const cv::Mat& grey_C, const cv::Mat& depth_C,
-                                                   const cv::Mat& edges_C,
+                                                   const cv::Mat& edges_R, const cv::Mat& grey_C,
+                                                   const cv::Mat& depth_C, const cv::Mat& edges_C,
                                                    const std::vector<cv::Point>& anchors_R,
                                                    const PhotometricRefinementOptions& options,
                                                    Eigen::Isometry3d* T_C_R);

@@ -83,7 +83,7 @@ Eigen::Matrix3d ExpSo3(const Eigen::Vector3d& w) {
 
 struct VisualOdometry::Feature {
   int level = 0;
-  int u = 0, v = 0;    // at its level
+  int u = 0, v = 0;      // at its level
   float u0 = 0, v0 = 0;  // level-0 pixel
   float score = 0;
   bool has_depth = false;
@@ -149,8 +149,9 @@ Status VoOptions::Validate() const {
   if (photometric.max_iterations < 0 || photometric.min_pixels < 1 ||
       !(photometric.huber_grey > 0) || !(photometric.max_relative_depth_step > 0) ||
       !(photometric.converged_px >= 0)) {
-    return bad("photometric: need max_iterations ≥ 0, min_pixels ≥ 1, huber_grey > 0, "
-               "max_relative_depth_step > 0, converged_px ≥ 0");
+    return bad(
+        "photometric: need max_iterations ≥ 0, min_pixels ≥ 1, huber_grey > 0, "
+        "max_relative_depth_step > 0, converged_px ≥ 0");
   }
   return Status::Ok();
 }
@@ -311,8 +312,8 @@ std::shared_ptr<VisualOdometry::Frame> VisualOdometry::BuildFrame(const cv::Mat&
   }
   for (int i = 0; i < static_cast<int>(frame->features.size()); ++i) {
     const Feature& f = frame->features[i];
-    frame->grid[f.level][(f.v / kGridCell) * frame->grid_cols[f.level] + f.u / kGridCell]
-        .push_back(i);
+    frame->grid[f.level][(f.v / kGridCell) * frame->grid_cols[f.level] + f.u / kGridCell].push_back(
+        i);
   }
   return frame;
 }
@@ -371,7 +372,8 @@ Eigen::Matrix3d VisualOdometry::InitialRotation(const Frame& previous, const Fra
   const double best = std::min(evaluate(Eigen::Matrix3d::Identity(), nullptr, nullptr),
                                evaluate(start, nullptr, nullptr));
   if (evaluate(R, nullptr, nullptr) < best) return R;
-  return evaluate(start, nullptr, nullptr) <= evaluate(Eigen::Matrix3d::Identity(), nullptr, nullptr)
+  return evaluate(start, nullptr, nullptr) <=
+                 evaluate(Eigen::Matrix3d::Identity(), nullptr, nullptr)
              ? start
              : Eigen::Matrix3d::Identity();
 }
@@ -395,8 +397,7 @@ bool VisualOdometry::Register(const Frame& reference, const Frame& current,
     const Eigen::Vector2d x0 = camera_.Project(p);
     const double scale = 1.0 / (1 << f.level);
     const double x = x0.x() * scale, y = x0.y() * scale;
-    const double radius =
-        std::max(options_.search_radius_px * radius_scale * scale, 6.0);
+    const double radius = std::max(options_.search_radius_px * radius_scale * scale, 6.0);
     const int l = f.level;
     const int c0 = std::max(0, static_cast<int>((x - radius) / kGridCell));
     const int c1 = std::min(current.grid_cols[l] - 1, static_cast<int>((x + radius) / kGridCell));
@@ -480,8 +481,7 @@ bool VisualOdometry::Register(const Frame& reference, const Frame& current,
         double smean = 0;
         for (int j = 0; j < kPatchSize; ++j) {
           for (int i = 0; i < kPatchSize; ++i) {
-            const float value =
-                Bilinear(image, bx - kPatchRadius + i, by - kPatchRadius + j);
+            const float value = Bilinear(image, bx - kPatchRadius + i, by - kPatchRadius + j);
             sample[j * kPatchSize + i] = value;
             smean += value;
           }
@@ -558,8 +558,10 @@ bool VisualOdometry::Register(const Frame& reference, const Frame& current,
     for (int it = 0; it < iterations; ++it) {
       int idx[3];
       idx[0] = both[pick(random)];
-      do idx[1] = both[pick(random)]; while (idx[1] == idx[0]);
-      do idx[2] = both[pick(random)]; while (idx[2] == idx[0] || idx[2] == idx[1]);
+      do idx[1] = both[pick(random)];
+      while (idx[1] == idx[0]);
+      do idx[2] = both[pick(random)];
+      while (idx[2] == idx[0] || idx[2] == idx[1]);
       Eigen::Matrix3d src, dst;
       bool consistent = true;
       for (int a = 0; a < 3; ++a) {
@@ -633,10 +635,9 @@ bool VisualOdometry::Register(const Frame& reference, const Frame& current,
       const Feature& f = reference.features[matches[inliers[m]].ref];
       anchors.emplace_back(static_cast<int>(f.u0), static_cast<int>(f.v0));
     }
-    const PhotometricRefinementSummary summary =
-        RefinePosePhotometric(camera_, reference.fine, reference.depth, reference.edges,
-                              current.fine, current.depth, current.edges, anchors,
-                              options_.photometric, &T_C_R);
+    const PhotometricRefinementSummary summary = RefinePosePhotometric(
+        camera_, reference.fine, reference.depth, reference.edges, current.fine, current.depth,
+        current.edges, anchors, options_.photometric, &T_C_R);
     if (summary.applied) {
       // A pose that loses many of the matched features is not trusted (occlusions, a wrong
       // depth): the reprojection estimate stands.
@@ -675,8 +676,8 @@ Result<VoEstimate> VisualOdometry::Track(const cv::Mat& grey, const cv::Mat& dep
   if (grey.cols != camera_.width || grey.rows != camera_.height || depth_m.size() != grey.size()) {
     return Status(StatusCode::kInvalidFrameSize,
                   "VisualOdometry::Track: images are " + std::to_string(grey.cols) + "×" +
-                      std::to_string(grey.rows) + " (depth " + std::to_string(depth_m.cols) +
-                      "×" + std::to_string(depth_m.rows) + "), the camera is " +
+                      std::to_string(grey.rows) + " (depth " + std::to_string(depth_m.cols) + "×" +
+                      std::to_string(depth_m.rows) + "), the camera is " +
                       std::to_string(camera_.width) + "×" + std::to_string(camera_.height));
   }
   if (has_stamp_ && stamp_ns <= last_stamp_ns_) {

@@ -93,12 +93,12 @@ struct VoEstimate {
   Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
   // Motion since the previous Track() call (identity when lost).
   Eigen::Isometry3d T_prev_C = Eigen::Isometry3d::Identity();
-  bool lost = false;           // this frame could not be registered
-  bool reinitialised = false;  // a new keyframe was started at the last pose after a loss
-  bool keyframe = false;       // this frame is now the keyframe
-  int features = 0;            // corners kept after bucketing (all levels)
-  int matches = 0;             // mutually consistent matches with the keyframe
-  int inliers = 0;             // RANSAC inliers after refinement
+  bool lost = false;               // this frame could not be registered
+  bool reinitialised = false;      // a new keyframe was started at the last pose after a loss
+  bool keyframe = false;           // this frame is now the keyframe
+  int features = 0;                // corners kept after bucketing (all levels)
+  int matches = 0;                 // mutually consistent matches with the keyframe
+  int inliers = 0;                 // RANSAC inliers after refinement
   double reprojection_rms_px = 0;  // over the inliers, level-0 px
   // In [0, 1]: inlier fraction × min(1, inliers / keyframe_min_inliers); 0 when lost.
   double quality = 0;

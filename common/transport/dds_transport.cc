@@ -204,12 +204,18 @@ bool IsKnownKind(int32_t kind) {
 
 const char* KindName(MessageKind kind) {
   switch (kind) {
-    case MessageKind::kDepthFrame: return "DEPTH_FRAME";
-    case MessageKind::kViewRequest: return "VIEW_REQUEST";
-    case MessageKind::kRaycastView: return "RAYCAST_VIEW";
-    case MessageKind::kStatus: return "STATUS";
-    case MessageKind::kServerStats: return "SERVER_STATS";
-    case MessageKind::kCommand: return "COMMAND";
+    case MessageKind::kDepthFrame:
+      return "DEPTH_FRAME";
+    case MessageKind::kViewRequest:
+      return "VIEW_REQUEST";
+    case MessageKind::kRaycastView:
+      return "RAYCAST_VIEW";
+    case MessageKind::kStatus:
+      return "STATUS";
+    case MessageKind::kServerStats:
+      return "SERVER_STATS";
+    case MessageKind::kCommand:
+      return "COMMAND";
   }
   return "UNKNOWN";
 }
@@ -218,12 +224,18 @@ const char* StreamTopicName(Stream stream) { return QosOf(stream).topic; }
 
 Stream StreamOfKind(MessageKind kind) {
   switch (kind) {
-    case MessageKind::kDepthFrame: return Stream::kFrames;
-    case MessageKind::kViewRequest: return Stream::kViewRequests;
-    case MessageKind::kRaycastView: return Stream::kViews;
-    case MessageKind::kStatus: return Stream::kStatus;
-    case MessageKind::kServerStats: return Stream::kServerStats;
-    case MessageKind::kCommand: return Stream::kCommands;
+    case MessageKind::kDepthFrame:
+      return Stream::kFrames;
+    case MessageKind::kViewRequest:
+      return Stream::kViewRequests;
+    case MessageKind::kRaycastView:
+      return Stream::kViews;
+    case MessageKind::kStatus:
+      return Stream::kStatus;
+    case MessageKind::kServerStats:
+      return Stream::kServerStats;
+    case MessageKind::kCommand:
+      return Stream::kCommands;
   }
   return Stream::kCommands;
 }

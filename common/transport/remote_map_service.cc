@@ -17,9 +17,9 @@ namespace {
 using Clock = std::chrono::steady_clock;
 constexpr size_t kMaxPendingViews = 8;
 
-
 Clock::time_point After(double seconds) {
-  return Clock::now() + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  return Clock::now() +
+         std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
 }
 
 double SecondsLeft(Clock::time_point deadline) {
@@ -73,10 +73,9 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
     std::this_thread::sleep_for(std::chrono::milliseconds(300));
   }
   if (!matched) {
-    return Status(StatusCode::kUnavailable,
-                  "no paintbrush-server answered on DDS domain " +
-                      std::to_string(transport.domain_id()) + " within " +
-                      std::to_string(connect_timeout_s) + " s");
+    return Status(StatusCode::kUnavailable, "no paintbrush-server answered on DDS domain " +
+                                                std::to_string(transport.domain_id()) + " within " +
+                                                std::to_string(connect_timeout_s) + " s");
   }
   return service;
 }
@@ -154,7 +153,8 @@ Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool aft
     if (left <= 0) break;
     views_->WaitForData(std::min(left, 0.05));
   }
-  return Status(StatusCode::kTimeout, "no view " + std::to_string(view_id) + " from the server within " +
+  return Status(StatusCode::kTimeout, "no view " + std::to_string(view_id) +
+                                          " from the server within " +
                                           std::to_string(reply_timeout_s_) + " s");
 }
 

@@ -8,8 +8,8 @@
 #include <mutex>
 #include <string>
 
-#include "common/transport/map_service.h"
 #include "common/transport/dds_transport.h"
+#include "common/transport/map_service.h"
 #include "proto/transport_options.pb.h"
 
 namespace paintbrush {
@@ -37,7 +37,8 @@ class RemoteMapService : public MapServiceInterface {
   void set_reply_timeout_s(double seconds) { reply_timeout_s_ = seconds; }
   // Sends an envelope as given (ids, kind and payload unchecked) on `stream` and waits for the
   // server's Status about it. For tests and tools that probe the server's edge.
-  Result<proto::Status> SendRawAndWait(transport::Stream stream, const transport::Envelope& envelope);
+  Result<proto::Status> SendRawAndWait(transport::Stream stream,
+                                       const transport::Envelope& envelope);
 
  private:
   RemoteMapService(std::string session_id, std::string client_id)
@@ -55,7 +56,7 @@ class RemoteMapService : public MapServiceInterface {
   std::unique_ptr<transport::Participant> participant_;
   std::unique_ptr<transport::EnvelopeWriter> frames_, view_requests_, commands_;
   std::unique_ptr<transport::EnvelopeReader> views_, status_, stats_;
-  std::map<uint64_t, proto::Status> statuses_;  // by the seq they answer
+  std::map<uint64_t, proto::Status> statuses_;                             // by the seq they answer
   std::map<std::pair<bool, uint64_t>, proto::RaycastView> views_pending_;  // (after_frame, id)
   std::optional<proto::ServerStats> latest_stats_;
   int64_t latest_stats_stamp_ns_ = 0;  // when the server published latest_stats_

@@ -104,8 +104,7 @@ class SurfaceProbe {
 // The frustum test of ViewFrustum, with the pose inverted once.
 class FrustumTest {
  public:
-  explicit FrustumTest(const ViewFrustum& f)
-      : f_(f), T_C_W_(f.T_W_C.inverse().cast<float>()) {}
+  explicit FrustumTest(const ViewFrustum& f) : f_(f), T_C_W_(f.T_W_C.inverse().cast<float>()) {}
   bool Sees(const Eigen::Vector3f& p_W) const {
     const Eigen::Vector3f p_C = T_C_W_ * p_W;
     const float z = p_C.z();
@@ -218,7 +217,8 @@ class MapColourSource : public semantics::SurfaceColourSource {
     for (int corner = 0; corner < 8; ++corner) {
       const int dx = corner & 1, dy = (corner >> 1) & 1, dz = (corner >> 2) & 1;
       if (!acc.probeValue(b.offsetBy(dx, dy, dz), packed)) continue;
-      const float w = (dx ? f.x() : 1 - f.x()) * (dy ? f.y() : 1 - f.y()) * (dz ? f.z() : 1 - f.z());
+      const float w =
+          (dx ? f.x() : 1 - f.x()) * (dy ? f.y() : 1 - f.y()) * (dz ? f.z() : 1 - f.z());
       sum += w * Eigen::Vector3f(UnpackR(packed), UnpackG(packed), UnpackB(packed));
       weight_sum += w;
     }
@@ -244,30 +244,32 @@ std::vector<SurfaceVoxel> TsdfMap::SurfaceVoxels(size_t max_count,
   const float band = 0.5f * voxel;
   std::optional<FrustumTest> test;
   if (frustum) test.emplace(*frustum);
-  // Leaves whose box of voxel centres is outside the frustum's depth range or image are skipped whole.
+  // Leaves whose box of voxel centres is outside the frustum's depth range or image are skipped
+  // whole.
   std::vector<std::vector<SurfaceVoxel>> per_leaf(leaf_keys.size());
   grids_->arena->execute([&] {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, leaf_keys.size(), 16),
                       [&](const tbb::blocked_range<size_t>& range) {
-      SurfaceProbe probe(*grids_->tsdf, *grids_->weight, *grids_->colour, voxel);
-      TsdfGrid::ConstUnsafeAccessor tsdf_acc(grids_->tsdf->tree());
-      WeightGrid::ConstUnsafeAccessor weight_acc(grids_->weight->tree());
-      for (size_t i = range.begin(); i != range.end(); ++i) {
-        const openvdb::Coord origin = LeafOriginFromKey(leaf_keys[i]);
-        if (test && !test->MaySeeLeaf(origin, voxel)) continue;
-        const TsdfLeaf* tsdf_leaf = tsdf_acc.probeConstLeaf(origin);
-        const WeightLeaf* weight_leaf = weight_acc.probeConstLeaf(origin);
-        if (tsdf_leaf == nullptr || weight_leaf == nullptr) continue;
-        const float* weights = weight_leaf->buffer().data();
-        for (auto it = tsdf_leaf->cbeginValueOn(); it; ++it) {
-          if (!(std::abs(*it) < band) || weights[it.pos()] < 1.0f) continue;
-          const openvdb::Coord c = it.getCoord();
-          if (test && !test->Sees(Eigen::Vector3f(c.x(), c.y(), c.z()) * voxel)) continue;
-          SurfaceVoxel sv;
-          if (probe.MakeKnownSurface(c, &sv)) per_leaf[i].push_back(sv);
-        }
-      }
-    });
+                        SurfaceProbe probe(*grids_->tsdf, *grids_->weight, *grids_->colour, voxel);
+                        TsdfGrid::ConstUnsafeAccessor tsdf_acc(grids_->tsdf->tree());
+                        WeightGrid::ConstUnsafeAccessor weight_acc(grids_->weight->tree());
+                        for (size_t i = range.begin(); i != range.end(); ++i) {
+                          const openvdb::Coord origin = LeafOriginFromKey(leaf_keys[i]);
+                          if (test && !test->MaySeeLeaf(origin, voxel)) continue;
+                          const TsdfLeaf* tsdf_leaf = tsdf_acc.probeConstLeaf(origin);
+                          const WeightLeaf* weight_leaf = weight_acc.probeConstLeaf(origin);
+                          if (tsdf_leaf == nullptr || weight_leaf == nullptr) continue;
+                          const float* weights = weight_leaf->buffer().data();
+                          for (auto it = tsdf_leaf->cbeginValueOn(); it; ++it) {
+                            if (!(std::abs(*it) < band) || weights[it.pos()] < 1.0f) continue;
+                            const openvdb::Coord c = it.getCoord();
+                            if (test && !test->Sees(Eigen::Vector3f(c.x(), c.y(), c.z()) * voxel))
+                              continue;
+                            SurfaceVoxel sv;
+                            if (probe.MakeKnownSurface(c, &sv)) per_leaf[i].push_back(sv);
+                          }
+                        }
+                      });
   });
   size_t total = 0;
   for (const auto& v : per_leaf) total += v.size();
@@ -387,9 +389,7 @@ size_t TsdfMap::ClearLabels(Provenance provenance) {
   return cleared;
 }
 
-LabelCounts TsdfMap::CountLabels() const {
-  return labels_ ? labels_->counts : LabelCounts{};
-}
+LabelCounts TsdfMap::CountLabels() const { return labels_ ? labels_->counts : LabelCounts{}; }
 
 std::unique_ptr<semantics::SurfaceColourSource> TsdfMap::ColourSource(bool trilinear) const {
   return std::make_unique<MapColourSource>(*grids_->colour,

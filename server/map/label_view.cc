@@ -7,9 +7,9 @@
 
 namespace paintbrush::map {
 
-LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view,
-                          const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
-                          const semantics::ClassTable& classes, const LabelViewOptions& options) {
+LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view, const PinholeCamera& camera,
+                          const Eigen::Isometry3d& T_W_C, const semantics::ClassTable& classes,
+                          const LabelViewOptions& options) {
   LabelView out;
   const int width = camera.width, height = camera.height;
   out.bgr = cv::Mat(height, width, CV_8UC3, cv::Scalar(0, 0, 0));
@@ -47,7 +47,8 @@ LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view,
   size_t labelled = 0;
   for (size_t i = 0; i < pixels.size(); ++i) {
     const int v = pixels[i] / width, u = pixels[i] % width;
-    const cv::Vec3b shade = has_shading ? view.shaded_bgr.at<cv::Vec3b>(v, u) : cv::Vec3b(200, 200, 200);
+    const cv::Vec3b shade =
+        has_shading ? view.shaded_bgr.at<cv::Vec3b>(v, u) : cv::Vec3b(200, 200, 200);
     cv::Vec3b& px = out.bgr.at<cv::Vec3b>(v, u);
     const semantics::VoxelLabel& label = labels[i];
     const auto grey = [&](float scale) {

@@ -25,17 +25,16 @@ struct LabelViewOptions {
 };
 
 struct LabelView {
-  cv::Mat bgr;       // CV_8UC3: the blended image; black where the raycast saw no surface
-  cv::Mat class_id;  // CV_16UC1: class id per pixel, 0 where unlabelled or no surface
+  cv::Mat bgr;         // CV_8UC3: the blended image; black where the raycast saw no surface
+  cv::Mat class_id;    // CV_16UC1: class id per pixel, 0 where unlabelled or no surface
   cv::Mat provenance;  // CV_8UC1: semantics::Provenance per pixel
   double labelled_fraction = 0;  // of the surface pixels
 };
 
 // `view` is TsdfMap::Raycast(camera, T_W_C, ...) of `map`; class colours come from `classes`
 // (DefaultClassColour for an id it does not hold). Thread safety: as TsdfMap's const methods.
-LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view,
-                          const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
-                          const semantics::ClassTable& classes,
+LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view, const PinholeCamera& camera,
+                          const Eigen::Isometry3d& T_W_C, const semantics::ClassTable& classes,
                           const LabelViewOptions& options = {});
 
 }  // namespace paintbrush::map

@@ -120,41 +120,44 @@ struct DepthView {
     const int blocks_x = (width + 1) >> 1, blocks_y = (height + 1) >> 1;
     incidence.assign(static_cast<size_t>(blocks_x) * blocks_y, 1.0f);
     arena.execute([&] {
-      tbb::parallel_for(tbb::blocked_range<int>(1, blocks_y),
-                        [&](const tbb::blocked_range<int>& r) {
-        for (int by = r.begin(); by != r.end(); ++by) {
-          const int v = 2 * by;
-          if (v + 1 >= height) continue;
-          const float* row = depth.ptr<float>(v);
-          const float* up = depth.ptr<float>(v - 1);
-          const float* down = depth.ptr<float>(v + 1);
-          const float y = (v - cy) / fy, y_up = (v - 1 - cy) / fy, y_down = (v + 1 - cy) / fy;
-          float* out = incidence.data() + static_cast<size_t>(by) * blocks_x;
-          for (int bx = 1; 2 * bx + 1 < width; ++bx) {
-            const int u = 2 * bx;
-            const float d = row[u], dl = row[u - 1], dr = row[u + 1], du = up[u], dd = down[u];
-            if (!Valid(d) || !Valid(dl) || !Valid(dr) || !Valid(du) || !Valid(dd)) continue;
-            // Inverse depth is affine across a plane: its second difference, scaled to depth,
-            // measures a jump.
-            const float limit = jump / (d * d);
-            const float w = 2.0f / d;
-            if (!(std::abs(1.0f / dl + 1.0f / dr - w) < limit) ||
-                !(std::abs(1.0f / du + 1.0f / dd - w) < limit)) {
-              continue;
+      tbb::parallel_for(
+          tbb::blocked_range<int>(1, blocks_y), [&](const tbb::blocked_range<int>& r) {
+            for (int by = r.begin(); by != r.end(); ++by) {
+              const int v = 2 * by;
+              if (v + 1 >= height) continue;
+              const float* row = depth.ptr<float>(v);
+              const float* up = depth.ptr<float>(v - 1);
+              const float* down = depth.ptr<float>(v + 1);
+              const float y = (v - cy) / fy, y_up = (v - 1 - cy) / fy, y_down = (v + 1 - cy) / fy;
+              float* out = incidence.data() + static_cast<size_t>(by) * blocks_x;
+              for (int bx = 1; 2 * bx + 1 < width; ++bx) {
+                const int u = 2 * bx;
+                const float d = row[u], dl = row[u - 1], dr = row[u + 1], du = up[u], dd = down[u];
+                if (!Valid(d) || !Valid(dl) || !Valid(dr) || !Valid(du) || !Valid(dd)) continue;
+                // Inverse depth is affine across a plane: its second difference, scaled to depth,
+                // measures a jump.
+                const float limit = jump / (d * d);
+                const float w = 2.0f / d;
+                if (!(std::abs(1.0f / dl + 1.0f / dr - w) < limit) ||
+                    !(std::abs(1.0f / du + 1.0f / dd - w) < limit)) {
+                  continue;
+                }
+                const float x = (u - cx) / fx, x_l = (u - 1 - cx) / fx, x_r = (u + 1 - cx) / fx;
+                const Eigen::Vector3f tu(x_r * dr - x_l * dl, y * (dr - dl), dr - dl);
+                const Eigen::Vector3f tv(x * (dd - du), y_down * dd - y_up * du, dd - du);
+                const Eigen::Vector3f n = tu.cross(tv);
+                const Eigen::Vector3f p(x * d, y * d, d);
+                // |cos| = |n.p| / sqrt(norms); the square root only where it is under
+                // kFullIncidence.
+                const float norms = n.squaredNorm() * p.squaredNorm();
+                const float dot = n.dot(p);
+                if (!(norms > 0.0f) || dot * dot >= kFullIncidence * kFullIncidence * norms)
+                  continue;
+                out[bx] =
+                    std::max(kMinIncidence, std::abs(dot) / (kFullIncidence * std::sqrt(norms)));
+              }
             }
-            const float x = (u - cx) / fx, x_l = (u - 1 - cx) / fx, x_r = (u + 1 - cx) / fx;
-            const Eigen::Vector3f tu(x_r * dr - x_l * dl, y * (dr - dl), dr - dl);
-            const Eigen::Vector3f tv(x * (dd - du), y_down * dd - y_up * du, dd - du);
-            const Eigen::Vector3f n = tu.cross(tv);
-            const Eigen::Vector3f p(x * d, y * d, d);
-            // |cos| = |n.p| / sqrt(norms); the square root only where it is under kFullIncidence.
-            const float norms = n.squaredNorm() * p.squaredNorm();
-            const float dot = n.dot(p);
-            if (!(norms > 0.0f) || dot * dot >= kFullIncidence * kFullIncidence * norms) continue;
-            out[bx] = std::max(kMinIncidence, std::abs(dot) / (kFullIncidence * std::sqrt(norms)));
-          }
-        }
-      });
+          });
     });
   }
 };
@@ -193,8 +196,7 @@ inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
       // affine across the pixel, so the neighbour on the other side continues the ramp. That is
       // no jump (the projective distance there is what fusion always stores).
       const float d_opposite = depth_at(u - kDu[dir] * r, v - kDv[dir] * r);
-      if (d_opposite > 0.0f &&
-          std::abs(1.0f / dn - 2.0f / d + 1.0f / d_opposite) * d * d < jump) {
+      if (d_opposite > 0.0f && std::abs(1.0f / dn - 2.0f / d + 1.0f / d_opposite) * d * d < jump) {
         continue;
       }
       const Eigen::Vector3f p_n((un - view.cx) / view.fx * dn, (vn - view.cy) / view.fy * dn, dn);
@@ -284,36 +286,37 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const float leaf_m = voxel * kLeafDim;
   std::vector<std::vector<uint64_t>> row_keys((cam.height + kStride - 1) / kStride);
   grids_->arena->execute([&] {
-    tbb::parallel_for(tbb::blocked_range<int>(0, static_cast<int>(row_keys.size())),
-                      [&](const tbb::blocked_range<int>& rows) {
-      for (int r = rows.begin(); r != rows.end(); ++r) {
-        const int v = r * kStride;
-        const float* depth_row = depth.ptr<float>(v);
-        std::vector<uint64_t>& keys = row_keys[r];
-        uint64_t last_key = ~0ull;
-        for (int u = 0; u < cam.width; u += kStride) {
-          const float d = depth_row[u];
-          if (!depth_view.Valid(d)) continue;
-          const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
-          const float half_band = trunc / depth_view.Scale(u, v);
-          const int band_samples =
-              static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
-          const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
-          for (int s = 0; s < band_samples; ++s) {
-            const float z = std::max(min_depth, d - half_band + s * band_step);
-            const Eigen::Vector3f p = (T_W_C * (ray_C * z)) * inv_voxel;
-            const openvdb::Coord origin(static_cast<int>(std::floor(p.x() + 0.5f)) & ~7,
-                                        static_cast<int>(std::floor(p.y() + 0.5f)) & ~7,
-                                        static_cast<int>(std::floor(p.z() + 0.5f)) & ~7);
-            const uint64_t key = LeafKey(origin);
-            if (key != last_key) keys.push_back(key);
-            last_key = key;
+    tbb::parallel_for(
+        tbb::blocked_range<int>(0, static_cast<int>(row_keys.size())),
+        [&](const tbb::blocked_range<int>& rows) {
+          for (int r = rows.begin(); r != rows.end(); ++r) {
+            const int v = r * kStride;
+            const float* depth_row = depth.ptr<float>(v);
+            std::vector<uint64_t>& keys = row_keys[r];
+            uint64_t last_key = ~0ull;
+            for (int u = 0; u < cam.width; u += kStride) {
+              const float d = depth_row[u];
+              if (!depth_view.Valid(d)) continue;
+              const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
+              const float half_band = trunc / depth_view.Scale(u, v);
+              const int band_samples =
+                  static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
+              const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
+              for (int s = 0; s < band_samples; ++s) {
+                const float z = std::max(min_depth, d - half_band + s * band_step);
+                const Eigen::Vector3f p = (T_W_C * (ray_C * z)) * inv_voxel;
+                const openvdb::Coord origin(static_cast<int>(std::floor(p.x() + 0.5f)) & ~7,
+                                            static_cast<int>(std::floor(p.y() + 0.5f)) & ~7,
+                                            static_cast<int>(std::floor(p.z() + 0.5f)) & ~7);
+                const uint64_t key = LeafKey(origin);
+                if (key != last_key) keys.push_back(key);
+                last_key = key;
+              }
+            }
+            std::sort(keys.begin(), keys.end());
+            keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
           }
-        }
-        std::sort(keys.begin(), keys.end());
-        keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-      }
-    });
+        });
   });
   std::vector<uint64_t> keys;
   for (const auto& row : row_keys) keys.insert(keys.end(), row.begin(), row.end());
@@ -355,87 +358,89 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   const int width = cam.width, height = cam.height;
   const float half_voxel = 0.5f * voxel;
   grids_->arena->execute([&] {
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 8),
-                      [&](const tbb::blocked_range<size_t>& range) {
-      for (size_t i = range.begin(); i != range.end(); ++i) {
-        TsdfLeaf& tsdf_leaf = *leaves[i].tsdf;
-        WeightLeaf& weight_leaf = *leaves[i].weight;
-        ColourLeaf& colour_leaf = *leaves[i].colour;
-        float* tsdf_data = tsdf_leaf.buffer().data();
-        float* weight_data = weight_leaf.buffer().data();
-        int32_t* colour_data = colour_leaf.buffer().data();
-        const openvdb::Coord origin = tsdf_leaf.origin();
-        uint32_t count = 0;
-        for (int x = 0; x < kLeafDim; ++x) {
-          for (int y = 0; y < kLeafDim; ++y) {
-            const Eigen::Vector3f p_W((origin.x() + x) * voxel, (origin.y() + y) * voxel,
-                                      origin.z() * voxel);
-            Eigen::Vector3f p_C = T_C_W * p_W;
-            for (int z = 0; z < kLeafDim; ++z, p_C += step_z) {
-              if (p_C.z() < min_depth) continue;
-              const float inv_z = 1.0f / p_C.z();
-              const int u = static_cast<int>(fx * p_C.x() * inv_z + cx + 0.5f);
-              const int v = static_cast<int>(fy * p_C.y() * inv_z + cy + 0.5f);
-              if (u < 0 || v < 0 || u >= width || v >= height) continue;
-              const float d = depth.ptr<float>(v)[u];
-              if (!depth_view.Valid(d)) continue;
-              const float sdf = (d - p_C.z()) * depth_view.Scale(u, v);
-              if (sdf < -trunc) continue;
-              // Observations behind the surface count less the deeper they are (as voxblox's
-              // weight drop-off): a voxel behind an edge from one view is often free space seen
-              // from another, and full weight there grows ghost surfaces beside silhouettes.
-              float w_obs = sdf >= -voxel ? 1.0f : (trunc + sdf) * inv_dropoff;
-              if (w_obs <= 0.0f) continue;
-              float distance = sdf;
-              if (std::abs(sdf) > half_voxel) {
-                bool shadow = false;
-                distance = BoundByNeighbours(depth_view, u, v, d, p_C, sdf, voxel, &shadow);
-                if (shadow) w_obs *= kShadowWeight;
+    tbb::parallel_for(
+        tbb::blocked_range<size_t>(0, leaves.size(), 8),
+        [&](const tbb::blocked_range<size_t>& range) {
+          for (size_t i = range.begin(); i != range.end(); ++i) {
+            TsdfLeaf& tsdf_leaf = *leaves[i].tsdf;
+            WeightLeaf& weight_leaf = *leaves[i].weight;
+            ColourLeaf& colour_leaf = *leaves[i].colour;
+            float* tsdf_data = tsdf_leaf.buffer().data();
+            float* weight_data = weight_leaf.buffer().data();
+            int32_t* colour_data = colour_leaf.buffer().data();
+            const openvdb::Coord origin = tsdf_leaf.origin();
+            uint32_t count = 0;
+            for (int x = 0; x < kLeafDim; ++x) {
+              for (int y = 0; y < kLeafDim; ++y) {
+                const Eigen::Vector3f p_W((origin.x() + x) * voxel, (origin.y() + y) * voxel,
+                                          origin.z() * voxel);
+                Eigen::Vector3f p_C = T_C_W * p_W;
+                for (int z = 0; z < kLeafDim; ++z, p_C += step_z) {
+                  if (p_C.z() < min_depth) continue;
+                  const float inv_z = 1.0f / p_C.z();
+                  const int u = static_cast<int>(fx * p_C.x() * inv_z + cx + 0.5f);
+                  const int v = static_cast<int>(fy * p_C.y() * inv_z + cy + 0.5f);
+                  if (u < 0 || v < 0 || u >= width || v >= height) continue;
+                  const float d = depth.ptr<float>(v)[u];
+                  if (!depth_view.Valid(d)) continue;
+                  const float sdf = (d - p_C.z()) * depth_view.Scale(u, v);
+                  if (sdf < -trunc) continue;
+                  // Observations behind the surface count less the deeper they are (as voxblox's
+                  // weight drop-off): a voxel behind an edge from one view is often free space seen
+                  // from another, and full weight there grows ghost surfaces beside silhouettes.
+                  float w_obs = sdf >= -voxel ? 1.0f : (trunc + sdf) * inv_dropoff;
+                  if (w_obs <= 0.0f) continue;
+                  float distance = sdf;
+                  if (std::abs(sdf) > half_voxel) {
+                    bool shadow = false;
+                    distance = BoundByNeighbours(depth_view, u, v, d, p_C, sdf, voxel, &shadow);
+                    if (shadow) w_obs *= kShadowWeight;
+                  }
+                  const float tsdf = std::min(distance, trunc);
+                  const int offset = (x << 6) | (y << 3) | z;
+                  const float w = weight_data[offset];
+                  const float w_new = w + w_obs;
+                  tsdf_leaf.setValueOn(offset, (tsdf_data[offset] * w + tsdf * w_obs) / w_new);
+                  weight_leaf.setValueOn(offset, std::min(w_new, max_weight));
+                  if (has_colour && sdf < trunc) {
+                    const cv::Vec3b bgr = frame.colour_bgr.ptr<cv::Vec3b>(v)[u];
+                    const int32_t old = colour_data[offset];
+                    const auto blend = [&](int before, int seen) {
+                      return static_cast<int>((before * w + seen * w_obs) / w_new + 0.5f);
+                    };
+                    colour_leaf.setValueOn(
+                        offset, PackBgr(blend(UnpackB(old), bgr[0]), blend(UnpackG(old), bgr[1]),
+                                        blend(UnpackR(old), bgr[2])));
+                  }
+                  ++count;
+                }
               }
-              const float tsdf = std::min(distance, trunc);
-              const int offset = (x << 6) | (y << 3) | z;
-              const float w = weight_data[offset];
-              const float w_new = w + w_obs;
-              tsdf_leaf.setValueOn(offset, (tsdf_data[offset] * w + tsdf * w_obs) / w_new);
-              weight_leaf.setValueOn(offset, std::min(w_new, max_weight));
-              if (has_colour && sdf < trunc) {
-                const cv::Vec3b bgr = frame.colour_bgr.ptr<cv::Vec3b>(v)[u];
-                const int32_t old = colour_data[offset];
-                const auto blend = [&](int before, int seen) {
-                  return static_cast<int>((before * w + seen * w_obs) / w_new + 0.5f);
-                };
-                colour_leaf.setValueOn(offset, PackBgr(blend(UnpackB(old), bgr[0]),
-                                                       blend(UnpackG(old), bgr[1]),
-                                                       blend(UnpackR(old), bgr[2])));
+            }
+            updated[i] = count;
+            if (count == 0) continue;
+            int lo[8][3], hi[8][3];
+            for (int b = 0; b < 8; ++b)
+              lo[b][0] = lo[b][1] = lo[b][2] = 3, hi[b][0] = hi[b][1] = hi[b][2] = 0;
+            SurfaceBricks& surface = bricks[i];
+            for (auto it = tsdf_leaf.cbeginValueOn(); it; ++it) {
+              if (!(std::abs(*it) < surface_band)) continue;
+              const int pos = static_cast<int>(it.pos());
+              const int b = BrickBit(pos);
+              const int local[3] = {(pos >> 6) & 3, (pos >> 3) & 3, pos & 3};
+              surface.mask |= 1 << b;
+              for (int a = 0; a < 3; ++a) {
+                lo[b][a] = std::min(lo[b][a], local[a]);
+                hi[b][a] = std::max(hi[b][a], local[a]);
               }
-              ++count;
+            }
+            for (int b = 0; b < 8; ++b) {
+              for (int a = 0; a < 3; ++a) {
+                surface.box[b] = static_cast<uint16_t>(surface.box[b] | (lo[b][a] << (2 * a)) |
+                                                       (hi[b][a] << (2 * a + 6)));
+              }
             }
           }
-        }
-        updated[i] = count;
-        if (count == 0) continue;
-        int lo[8][3], hi[8][3];
-        for (int b = 0; b < 8; ++b) lo[b][0] = lo[b][1] = lo[b][2] = 3, hi[b][0] = hi[b][1] = hi[b][2] = 0;
-        SurfaceBricks& surface = bricks[i];
-        for (auto it = tsdf_leaf.cbeginValueOn(); it; ++it) {
-          if (!(std::abs(*it) < surface_band)) continue;
-          const int pos = static_cast<int>(it.pos());
-          const int b = BrickBit(pos);
-          const int local[3] = {(pos >> 6) & 3, (pos >> 3) & 3, pos & 3};
-          surface.mask |= 1 << b;
-          for (int a = 0; a < 3; ++a) {
-            lo[b][a] = std::min(lo[b][a], local[a]);
-            hi[b][a] = std::max(hi[b][a], local[a]);
-          }
-        }
-        for (int b = 0; b < 8; ++b) {
-          for (int a = 0; a < 3; ++a) {
-            surface.box[b] = static_cast<uint16_t>(surface.box[b] | (lo[b][a] << (2 * a)) |
-                                                   (hi[b][a] << (2 * a + 6)));
-          }
-        }
-      }
-    });
+        });
   });
   for (size_t i = 0; i < leaves.size(); ++i) {
     if (updated[i] == 0) continue;

@@ -45,8 +45,8 @@ struct FusionSummary {
   size_t leaves_touched = 0;    // leaf nodes (8^3 voxels) in the frame's truncation band
   size_t leaves_allocated = 0;  // of those, newly created
   size_t voxels_updated = 0;
-  double allocate_ms = 0;       // finding and creating the band's leaves
-  double integrate_ms = 0;      // updating their voxels
+  double allocate_ms = 0;   // finding and creating the band's leaves
+  double integrate_ms = 0;  // updating their voxels
 };
 
 // How much work one Raycast() did (for benchmarks and tests of the bounds).
@@ -72,7 +72,7 @@ struct MapStats {
   uint64_t frames_fused = 0;
   uint64_t active_voxels = 0;  // observed voxels (weight > 0)
   uint64_t leaf_nodes = 0;
-  uint64_t memory_bytes = 0;   // of the three grids
+  uint64_t memory_bytes = 0;  // of the three grids
 };
 
 // A voxel on the fused surface: observed (weight ≥ 1), |TSDF| below half a voxel, and with a
@@ -154,8 +154,7 @@ class TsdfMap {
                                               float radius_m) const;
   // Applies each label unless semantics::IncomingLabelWins says no against the voxel's current
   // label; returns how many were applied. Keys are map voxel indices (SurfaceVoxel::key).
-  size_t WriteLabels(
-      std::span<const std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
+  size_t WriteLabels(std::span<const std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
   // The label of each key (kNone/kNoClass where unlabelled).
   std::vector<semantics::VoxelLabel> ReadLabels(std::span<const semantics::VoxelKey> keys) const;
   // The label at each world point: the nearest labelled voxel among the 3×3×3 around the point's

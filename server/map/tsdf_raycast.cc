@@ -79,15 +79,20 @@ class BoxProjector {
  public:
   BoxProjector(const PinholeCamera& cam, const Eigen::Isometry3f& T_C_W, float voxel,
                float near_clip, float far_clip)
-      : cam_(cam), T_C_W_(T_C_W), voxel_(voxel), near_clip_(near_clip), far_clip_(far_clip),
-        half_pixel_spread_(0.5f * static_cast<float>(std::sqrt(
-                                      1.0 / (cam.fx * cam.fx) + 1.0 / (cam.fy * cam.fy))) /
-                           voxel) {}
+      : cam_(cam),
+        T_C_W_(T_C_W),
+        voxel_(voxel),
+        near_clip_(near_clip),
+        far_clip_(far_clip),
+        half_pixel_spread_(
+            0.5f *
+            static_cast<float>(std::sqrt(1.0 / (cam.fx * cam.fx) + 1.0 / (cam.fy * cam.fy))) /
+            voxel) {}
 
   // Pixel rectangle of the index box [lo, hi]; false when the box is certainly out of view.
   // `z_far`, when given, receives the box's greatest depth.
-  bool Project(const Eigen::Vector3f& lo_i, const Eigen::Vector3f& hi_i, int* u0, int* v0,
-               int* u1, int* v1, float* z_far = nullptr) const {
+  bool Project(const Eigen::Vector3f& lo_i, const Eigen::Vector3f& hi_i, int* u0, int* v0, int* u1,
+               int* v1, float* z_far = nullptr) const {
     const Eigen::Vector3f lo = lo_i * voxel_, hi = hi_i * voxel_;
     float zmin = kFar, zmax = -kFar;
     float umin = kFar, umax = -kFar, vmin = kFar, vmax = -kFar;
@@ -129,8 +134,8 @@ class BoxProjector {
   bool Visible(const openvdb::CoordBBox& box) const {
     int u0, v0, u1, v1;
     return Project(Eigen::Vector3f(box.min().x(), box.min().y(), box.min().z()).array() - 0.5f,
-                   Eigen::Vector3f(box.max().x(), box.max().y(), box.max().z()).array() + 0.5f,
-                   &u0, &v0, &u1, &v1);
+                   Eigen::Vector3f(box.max().x(), box.max().y(), box.max().z()).array() + 0.5f, &u0,
+                   &v0, &u1, &v1);
   }
 
  private:
@@ -266,8 +271,7 @@ class TrilinearCells {
 
   // Trilinear TSDF and its gradient at p as Sample() interpolates it: over the observed corners,
   // renormalised, where some are not; false when less than min_observed of it is observed.
-  bool SampleObservedWithGradient(const Eigen::Vector3f& p, float* out,
-                                  Eigen::Vector3f* gradient,
+  bool SampleObservedWithGradient(const Eigen::Vector3f& p, float* out, Eigen::Vector3f* gradient,
                                   float min_observed = kMinObserved) {
     const float bx = std::floor(p.x()), by = std::floor(p.y()), bz = std::floor(p.z());
     const Cell* cell = CellAt(static_cast<int>(bx), static_cast<int>(by), static_cast<int>(bz));
@@ -359,9 +363,9 @@ class TrilinearCells {
       const uint64_t lo = mask.getWord<uint64_t>(x & 7) >> shift;
       const uint64_t hi = mask.getWord<uint64_t>((x & 7) + 1) >> shift;
       // Corner bits: c = dx | dy << 1 | dz << 2; slab bits 0: (y, z), 1: (y, z+1), 8: (y+1, z), 9.
-      *on = static_cast<uint8_t>((lo & 1) | (hi & 1) << 1 | (lo >> 8 & 1) << 2 | (hi >> 8 & 1) << 3 |
-                                 (lo >> 1 & 1) << 4 | (hi >> 1 & 1) << 5 | (lo >> 9 & 1) << 6 |
-                                 (hi >> 9 & 1) << 7);
+      *on = static_cast<uint8_t>((lo & 1) | (hi & 1) << 1 | (lo >> 8 & 1) << 2 |
+                                 (hi >> 8 & 1) << 3 | (lo >> 1 & 1) << 4 | (hi >> 1 & 1) << 5 |
+                                 (lo >> 9 & 1) << 6 | (hi >> 9 & 1) << 7);
       const float* data = e.data;
       const int o = Offset(x, y, z);
       v[0] = data[o], v[1] = data[o + 64], v[2] = data[o + 8], v[3] = data[o + 72];
@@ -608,7 +612,7 @@ class RayCaster {
       float f;
       Eigen::Vector3f gradient;
       if (!cells_.SampleObservedWithGradient(f_.origin_i + t * dir_i, &f, &gradient,
-                                              kNewtonMinObserved)) {
+                                             kNewtonMinObserved)) {
         break;
       }
       const float slope = gradient.dot(dir_i);  // metres of TSDF per unit of t
@@ -760,8 +764,13 @@ class TileFiller {
  public:
   TileFiller(RayCaster& caster, const RayFrame& frame, int width, const BlockBounds& bounds,
              float* depth, bool* known, RaycastWork* work)
-      : caster_(caster), f_(frame), width_(width), bounds_(bounds), depth_(depth),
-        known_(known), work_(work) {}
+      : caster_(caster),
+        f_(frame),
+        width_(width),
+        bounds_(bounds),
+        depth_(depth),
+        known_(known),
+        work_(work) {}
 
   // The ray of pixel (u, v), marched unless known.
   void March(int u, int v) {
@@ -853,9 +862,8 @@ class TileFiller {
   void Settle(int u, int v, float t_pred, float half_width, float earliest_near) {
     const size_t i = Index(u, v);
     const DepthInterval& b = bounds_.At(u, v);
-    const float d = b.Empty() || b.near < earliest_near
-                        ? -1.0f
-                        : caster_.Predicted(u, v, t_pred, half_width);
+    const float d =
+        b.Empty() || b.near < earliest_near ? -1.0f : caster_.Predicted(u, v, t_pred, half_width);
     if (d < 0.0f) {
       March(u, v);
       return;
@@ -936,8 +944,7 @@ class TileFiller {
   // Where the centre and the midpoints all land within kInterpolateVoxels of the corners'
   // prediction, the quarters are known `flat` and interpolated from their corners without a
   // centre of their own, when close enough together.
-  void Predict(int u0, int v0, int u1, int v1, float half_width, bool may_interpolate,
-               bool flat) {
+  void Predict(int u0, int v0, int u1, int v1, float half_width, bool may_interpolate, bool flat) {
     const float w00 = 1.0f / depth_[Index(u0, v0)], w10 = 1.0f / depth_[Index(u1, v0)];
     const float w01 = 1.0f / depth_[Index(u0, v1)], w11 = 1.0f / depth_[Index(u1, v1)];
     // A ray that meets a surface brick well before the corner rays meet theirs may see a sliver
@@ -1073,8 +1080,7 @@ class TileFiller {
 // are the row and its neighbours, readable at [-1, width] (0: no surface); `x_per_z` likewise;
 // y, y_up and y_down are the rows' y / z. Branch free, so that it runs on vector lanes.
 void ShadeRow(const float* d, const float* d_up, const float* d_down, int width,
-              const float* x_per_z, float y, float y_up, float y_down, float voxel,
-              float* shade) {
+              const float* x_per_z, float y, float y_up, float y_down, float voxel, float* shade) {
   for (int u = 0; u < width; ++u) {
     const float z = d[u], zr = d[u + 1], zl = d[u - 1], zd = d_down[u], zu = d_up[u];
     const float near_depth = 2.0f * voxel + 0.02f * z;
@@ -1090,8 +1096,7 @@ void ShadeRow(const float* d, const float* d_up, const float* d_down, int width,
     const float tvx = same_d ? x * zd - px : px - x * zu;
     const float tvy = same_d ? y_down * zd - py : py - y_up * zu;
     const float tvz = same_d ? zd - z : z - zu;
-    const float nx = tuy * tvz - tuz * tvy, ny = tuz * tvx - tux * tvz,
-                nz = tux * tvy - tuy * tvx;
+    const float nx = tuy * tvz - tuz * tvy, ny = tuz * tvx - tux * tvz, nz = tux * tvy - tuy * tvx;
     // |cos| with one square root.
     const float norms = (nx * nx + ny * ny + nz * nz) * (px * px + py * py + z * z);
     const float cosine = std::abs(nx * px + ny * py + nz * z) / std::sqrt(norms);
@@ -1130,8 +1135,8 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // Largest step a sample in the band can take, in metres: a ray may leave its last brick by that
   // much before it sees the far side of a crossing.
   const float max_step_m = std::max(0.9f * trunc, 0.5f * voxel);
-  const RayFrame ray_frame{fx, fy, cx, cy, voxel, trunc, near_clip, far_clip, min_weight,
-                           max_step_m, origin_i, ray_a, ray_du, ray_dv};
+  const RayFrame ray_frame{fx,       fy,         cx,         cy,       voxel, trunc,  near_clip,
+                           far_clip, min_weight, max_step_m, origin_i, ray_a, ray_du, ray_dv};
   const int width = cam.width, height = cam.height;
   const int bands = (height + kBandRows - 1) / kBandRows;
   // Depth interval of the surface bricks each 2x2 block's rays meet (BlockBounds).
@@ -1238,7 +1243,8 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   // A caster per thread for the whole call, so that its caches stay warm from task to task.
   struct ThreadCaster {
     ThreadCaster(const TsdfGrid& tsdf, const WeightGrid& weight, const RayFrame& frame)
-        : acc(tsdf.getConstAccessor()), weight_acc(weight.getConstAccessor()),
+        : acc(tsdf.getConstAccessor()),
+          weight_acc(weight.getConstAccessor()),
           caster(frame, acc, weight_acc) {}
     TsdfGrid::ConstAccessor acc;
     WeightGrid::ConstAccessor weight_acc;
@@ -1282,8 +1288,7 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
     const auto start = std::chrono::steady_clock::now();
     BandBounds(bricks, v0, v1, width, origin_i, ray_a, ray_du, ray_dv, bounds, &scratch);
     work.bounds_ms +=
-        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-            .count();
+        std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
     std::fill_n(depth + static_cast<size_t>(v0) * width, static_cast<size_t>(v1 - v0) * width,
                 0.0f);
     if (predict) {
@@ -1305,18 +1310,16 @@ RenderedView TsdfMap::Raycast(const PinholeCamera& cam, const Eigen::Isometry3d&
   };
   if (!predict) {
     grids_->arena->execute([&] {
-      tbb::parallel_for(tbb::blocked_range<int>(0, bands, 1),
-                        [&](const tbb::blocked_range<int>& r) {
-                          for (int band = r.begin(); band != r.end(); ++band) {
-                            run(band, [&](RayCaster& caster, RaycastWork& work) {
-                              cast_band(band, caster, work);
-                            });
-                          }
-                        });
-      tbb::parallel_for(tbb::blocked_range<int>(0, height, 8),
-                        [&](const tbb::blocked_range<int>& rows) {
-                          shade_rows(rows.begin(), rows.end());
-                        });
+      tbb::parallel_for(
+          tbb::blocked_range<int>(0, bands, 1), [&](const tbb::blocked_range<int>& r) {
+            for (int band = r.begin(); band != r.end(); ++band) {
+              run(band,
+                  [&](RayCaster& caster, RaycastWork& work) { cast_band(band, caster, work); });
+            }
+          });
+      tbb::parallel_for(
+          tbb::blocked_range<int>(0, height, 8),
+          [&](const tbb::blocked_range<int>& rows) { shade_rows(rows.begin(), rows.end()); });
     });
   } else {
     // Pass 2, by rows of tiles: the rays between the corners (TileFiller), then the shading of

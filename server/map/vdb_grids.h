@@ -13,14 +13,14 @@
 
 namespace paintbrush::map {
 
-using TsdfGrid = openvdb::FloatGrid;      // signed distance in metres, clamped to ±truncation
-using WeightGrid = openvdb::FloatGrid;    // accumulated observation weight
-using ColourGrid = openvdb::Int32Grid;    // packed 0x00RRGGBB running average
+using TsdfGrid = openvdb::FloatGrid;    // signed distance in metres, clamped to ±truncation
+using WeightGrid = openvdb::FloatGrid;  // accumulated observation weight
+using ColourGrid = openvdb::Int32Grid;  // packed 0x00RRGGBB running average
 using TsdfLeaf = TsdfGrid::TreeType::LeafNodeType;
 using WeightLeaf = WeightGrid::TreeType::LeafNodeType;
 using ColourLeaf = ColourGrid::TreeType::LeafNodeType;
 constexpr int kLeafDim = TsdfLeaf::DIM;  // 8
-constexpr int kBrickDim = 4;              // surface bricks: 2x2x2 per leaf
+constexpr int kBrickDim = 4;             // surface bricks: 2x2x2 per leaf
 
 // Brick bit of a voxel offset within a leaf (offset = x << 6 | y << 3 | z).
 inline int BrickBit(int offset) {
@@ -69,7 +69,7 @@ struct TsdfMap::Grids {
   // only from the first such box it meets to the last. Leaves without surface have no entry.
   std::unordered_map<uint64_t, SurfaceBricks> surface_bricks;
   uint64_t frames_fused = 0;
-  std::unique_ptr<tbb::task_arena> arena;     // bounds the worker threads to num_threads
+  std::unique_ptr<tbb::task_arena> arena;  // bounds the worker threads to num_threads
 };
 
 }  // namespace paintbrush::map

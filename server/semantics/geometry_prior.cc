@@ -60,7 +60,8 @@ int BinOf(float value, float lo, float width, int bins) {
 // evenly has likelihood 1 everywhere), floored and tempered.
 void ToLikelihood(std::vector<float>* grid, float floor_share, float exponent) {
   const float cells = static_cast<float>(grid->size());
-  for (float& v : *grid) v = std::pow(((1 - floor_share) * v + floor_share / cells) * cells, exponent);
+  for (float& v : *grid)
+    v = std::pow(((1 - floor_share) * v + floor_share / cells) * cells, exponent);
 }
 
 Status OutOfRange(const char* field, const char* range) {

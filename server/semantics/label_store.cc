@@ -27,12 +27,24 @@ Rgb8 DefaultClassColour(ClassId id) {
   const float p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
   float r = v, g = t, b = p;
   switch (sector) {
-    case 0: r = v, g = t, b = p; break;
-    case 1: r = q, g = v, b = p; break;
-    case 2: r = p, g = v, b = t; break;
-    case 3: r = p, g = q, b = v; break;
-    case 4: r = t, g = p, b = v; break;
-    default: r = v, g = p, b = q; break;
+    case 0:
+      r = v, g = t, b = p;
+      break;
+    case 1:
+      r = q, g = v, b = p;
+      break;
+    case 2:
+      r = p, g = v, b = t;
+      break;
+    case 3:
+      r = p, g = q, b = v;
+      break;
+    case 4:
+      r = t, g = p, b = v;
+      break;
+    default:
+      r = v, g = p, b = q;
+      break;
   }
   const auto byte = [](float x) { return static_cast<uint8_t>(std::lround(x * 255.0f)); };
   return {byte(r), byte(g), byte(b)};
@@ -105,10 +117,14 @@ std::vector<SemanticClass> ClassTable::Classes() const {
 
 const char* ProvenanceName(Provenance provenance) {
   switch (provenance) {
-    case Provenance::kNone: return "none";
-    case Provenance::kUser: return "user";
-    case Provenance::kPropagated: return "propagated";
-    case Provenance::kPredicted: return "predicted";
+    case Provenance::kNone:
+      return "none";
+    case Provenance::kUser:
+      return "user";
+    case Provenance::kPropagated:
+      return "propagated";
+    case Provenance::kPredicted:
+      return "predicted";
   }
   return "unknown";
 }
@@ -148,9 +164,8 @@ size_t VoxelLabels::ReplaceClass(ClassId from, ClassId into) {
 }
 
 size_t VoxelLabels::ClearProvenance(Provenance provenance) {
-  return std::erase_if(labels_, [&](const auto& entry) {
-    return entry.second.provenance == provenance;
-  });
+  return std::erase_if(labels_,
+                       [&](const auto& entry) { return entry.second.provenance == provenance; });
 }
 
 Status StrokeBook::Add(Stroke stroke) {
@@ -182,8 +197,8 @@ Status StrokeBook::Add(Stroke stroke) {
 Result<const Stroke*> StrokeBook::Find(uint64_t id) const {
   const auto it = strokes_.find(id);
   if (it == strokes_.end()) {
-    return {StatusCode::kNotFound, "unknown stroke " + std::to_string(id) +
-                                       " (never received, or already removed)"};
+    return {StatusCode::kNotFound,
+            "unknown stroke " + std::to_string(id) + " (never received, or already removed)"};
   }
   return &it->second;
 }
@@ -217,8 +232,7 @@ std::vector<VoxelKey> StrokeToVoxels(const Stroke& stroke, const SurfaceVoxelSet
   return selected;
 }
 
-Result<LabelCommandResult> ApplyLabelCommand(const LabelCommand& command,
-                                             const StrokeBook& strokes,
+Result<LabelCommandResult> ApplyLabelCommand(const LabelCommand& command, const StrokeBook& strokes,
                                              const SurfaceVoxelSet& surface, float voxel_size_m,
                                              ClassTable* classes, VoxelLabels* labels) {
   Result<const Stroke*> stroke = strokes.Find(command.stroke_id);
@@ -240,16 +254,20 @@ Result<SemanticMode> ParseSemanticMode(std::string_view name) {
                             SemanticMode::kAlwaysOn}) {
     if (name == SemanticModeName(mode)) return mode;
   }
-  return {StatusCode::kInvalidArgument, "unknown mode '" + std::string(name) +
-                                            "' (annotate, train, test or always-on)"};
+  return {StatusCode::kInvalidArgument,
+          "unknown mode '" + std::string(name) + "' (annotate, train, test or always-on)"};
 }
 
 const char* SemanticModeName(SemanticMode mode) {
   switch (mode) {
-    case SemanticMode::kAnnotate: return "annotate";
-    case SemanticMode::kTrain: return "train";
-    case SemanticMode::kTest: return "test";
-    case SemanticMode::kAlwaysOn: return "always-on";
+    case SemanticMode::kAnnotate:
+      return "annotate";
+    case SemanticMode::kTrain:
+      return "train";
+    case SemanticMode::kTest:
+      return "test";
+    case SemanticMode::kAlwaysOn:
+      return "always-on";
   }
   return "unknown";
 }

@@ -170,8 +170,7 @@ struct LabelCommandResult {
 // Applies a label command: the stroke's surface voxels get a user label of the named class (created
 // if new). An unknown stroke id is NOT_FOUND and changes nothing (no class is created); a bad class
 // name is INVALID_ARGUMENT. The stroke stays in the book (a second command may correct it).
-Result<LabelCommandResult> ApplyLabelCommand(const LabelCommand& command,
-                                             const StrokeBook& strokes,
+Result<LabelCommandResult> ApplyLabelCommand(const LabelCommand& command, const StrokeBook& strokes,
                                              const SurfaceVoxelSet& surface, float voxel_size_m,
                                              ClassTable* classes, VoxelLabels* labels);
 

@@ -226,8 +226,8 @@ void MeanFieldCrf::BuildNeighbours() {
   const float sn = std::sqrt(1.0f / (2 * options_.normal_sigma * options_.normal_sigma));
   const float inv_s = 1.0f / (2 * options_.smoothness_sigma_m * options_.smoothness_sigma_m);
   struct alignas(16) Point {
-    float x[3];   // position (m), for the radius and the smoothness kernel
-    float f[9];   // scaled position, colour, normal
+    float x[3];  // position (m), for the radius and the smoothness kernel
+    float f[9];  // scaled position, colour, normal
   };
   std::vector<Point> points(n);  // in `sorted` order, so that a cell's voxels are contiguous
   for (size_t s = 0; s < n; ++s) {
@@ -245,8 +245,8 @@ void MeanFieldCrf::BuildNeighbours() {
 
   // Parallel over cells: each looks up its 27 neighbour cells once and pairs its voxels with
   // theirs. Edges go to per-chunk lists in `sorted` order, then into CSR in voxel order.
-  std::vector<uint32_t> counts(n, 0);       // per voxel (original index)
-  std::vector<uint64_t> first_edge(n, 0);   // per voxel: where its edges start in its chunk
+  std::vector<uint32_t> counts(n, 0);      // per voxel (original index)
+  std::vector<uint64_t> first_edge(n, 0);  // per voxel: where its edges start in its chunk
   std::vector<uint32_t> chunk_of(n, 0);
   const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, cell_list.size() / 64));
   struct Part {
@@ -313,7 +313,8 @@ void MeanFieldCrf::BuildNeighbours() {
   tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096), [&](const auto& range) {
     for (size_t i = range.begin(); i != range.end(); ++i) {
       const Part& part = parts[chunk_of[i]];
-      std::copy_n(part.neighbours.data() + first_edge[i], counts[i], neighbours_.data() + offsets_[i]);
+      std::copy_n(part.neighbours.data() + first_edge[i], counts[i],
+                  neighbours_.data() + offsets_[i]);
       std::copy_n(part.weights.data() + first_edge[i], counts[i], weights_.data() + offsets_[i]);
     }
   });
@@ -325,10 +326,9 @@ void MeanFieldCrf::Iterate(int iterations) {
   for (int iteration = 0; iteration < iterations; ++iteration) {
     tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 1024), [&](const auto& range) {
       const auto run = [&](auto width) {
-        UpdateRows<decltype(width)::value>(range.begin(), range.end(), stride_, k,
-                                           problem_.fixed_labels.data(), offsets_.data(),
-                                           neighbours_.data(), weights_.data(),
-                                           log_unaries_.data(), q_.data(), next_q_.data());
+        UpdateRows<decltype(width)::value>(
+            range.begin(), range.end(), stride_, k, problem_.fixed_labels.data(), offsets_.data(),
+            neighbours_.data(), weights_.data(), log_unaries_.data(), q_.data(), next_q_.data());
       };
       if (stride_ == 8) {
         run(std::integral_constant<int, 8>{});

@@ -43,8 +43,8 @@ Status Validate(const MeanFieldOptions& options);
 
 // The voxels of one problem, in parallel arrays of equal length.
 struct MeanFieldProblem {
-  int num_classes = 0;                   // posterior length (class id = index)
-  std::vector<VoxelKey> keys;            // identity of each voxel across problems (warm start)
+  int num_classes = 0;         // posterior length (class id = index)
+  std::vector<VoxelKey> keys;  // identity of each voxel across problems (warm start)
   std::vector<Eigen::Vector3f> positions_W;
   std::vector<Eigen::Vector3f> colours;  // CIELab (see RgbToLab)
   std::vector<Eigen::Vector3f> normals_W;
@@ -94,11 +94,11 @@ class MeanFieldCrf {
   // Rows of the per-voxel arrays below are padded to `stride_` floats (a multiple of 8) so that
   // one update is a run of 8-wide multiply-adds per edge.
   size_t stride_ = 8;
-  std::vector<float> log_unaries_;   // size × stride_ (padding: a large negative number)
-  std::vector<uint32_t> offsets_;    // CSR: neighbours of i are [offsets_[i], offsets_[i + 1])
+  std::vector<float> log_unaries_;  // size × stride_ (padding: a large negative number)
+  std::vector<uint32_t> offsets_;   // CSR: neighbours of i are [offsets_[i], offsets_[i + 1])
   std::vector<uint32_t> neighbours_;
   std::vector<float> weights_;
-  std::vector<float> q_, next_q_;    // size × stride_ (padding: 0)
+  std::vector<float> q_, next_q_;  // size × stride_ (padding: 0)
   size_t warm_started_ = 0;
 };
 

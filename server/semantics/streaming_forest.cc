@@ -164,7 +164,8 @@ Result<ForestModel> ForestModel::FromProto(const proto::ForestModel& in) {
         node.right = base + tree.right(i);
       } else {
         if (node.feature != -1) return bad(which + "feature index out of range");
-        if (tree.left(i) < 0 || tree.left(i) >= leaves) return bad(which + "leaf index out of range");
+        if (tree.left(i) < 0 || tree.left(i) >= leaves)
+          return bad(which + "leaf index out of range");
         node.left = leaf_base + tree.left(i);
       }
       model.nodes_.push_back(node);
@@ -277,8 +278,7 @@ int StreamingForest::LeafOf(const Tree& tree, const float* features) const {
   return n;
 }
 
-void StreamingForest::AddToLeaf(Tree* tree, Leaf* leaf, ClassId label, ExampleRef ref,
-                                int copies) {
+void StreamingForest::AddToLeaf(Tree* tree, Leaf* leaf, ClassId label, ExampleRef ref, int copies) {
   leaf->counts[label] += copies;
   leaf->arrivals += static_cast<uint64_t>(copies);
   std::vector<ExampleRef>& reservoir = leaf->reservoir[label];
@@ -357,7 +357,8 @@ StreamingForest::UpdateSummary StreamingForest::Update() {
   }
   for (const Tree& tree : trees_) {
     summary.nodes += tree.nodes.size();
-    for (const Leaf& leaf : tree.leaves) summary.max_depth = std::max(summary.max_depth, leaf.depth);
+    for (const Leaf& leaf : tree.leaves)
+      summary.max_depth = std::max(summary.max_depth, leaf.depth);
   }
   return summary;
 }
@@ -373,9 +374,8 @@ bool StreamingForest::TrySplit(int tree_index, int node_index, const std::vector
   {
     Leaf& leaf = tree.leaves[leaf_index];
     for (int c = 0; c < k; ++c) {
-      std::erase_if(leaf.reservoir[c], [&](const ExampleRef& r) {
-        return !IsValid(static_cast<ClassId>(c), r);
-      });
+      std::erase_if(leaf.reservoir[c],
+                    [&](const ExampleRef& r) { return !IsValid(static_cast<ClassId>(c), r); });
       for (const ExampleRef& r : leaf.reservoir[c]) {
         rows.push_back(BankFeatures(static_cast<ClassId>(c), r.slot));
         labels.push_back(static_cast<ClassId>(c));
@@ -517,7 +517,8 @@ ForestModel StreamingForest::Snapshot() const {
 // ExampleStore
 
 ExampleStore::ExampleStore(int feature_dim, size_t capacity_per_class, uint64_t seed)
-    : feature_dim_(feature_dim), capacity_per_class_(std::max<size_t>(capacity_per_class, 1)),
+    : feature_dim_(feature_dim),
+      capacity_per_class_(std::max<size_t>(capacity_per_class, 1)),
       rng_(seed) {}
 
 void ExampleStore::RemoveLocked(const Location& location) {
@@ -625,8 +626,11 @@ size_t ExampleStore::size_of_class(ClassId label) const {
 BackgroundTrainer::BackgroundTrainer(const StreamingForestOptions& forest_options,
                                      const ExampleStore* store,
                                      const BackgroundTrainerOptions& options)
-    : options_(options), store_(store), forest_(forest_options, store->feature_dim()),
-      rng_(options.seed), model_(std::make_shared<const ForestModel>()) {
+    : options_(options),
+      store_(store),
+      forest_(forest_options, store->feature_dim()),
+      rng_(options.seed),
+      model_(std::make_shared<const ForestModel>()) {
   if (options_.run_thread) thread_ = std::thread([this] { Run(); });
 }
 

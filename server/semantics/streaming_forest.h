@@ -108,8 +108,8 @@ class ForestModel {
   };
   int num_classes_ = 0;
   int feature_dim_ = 0;
-  std::vector<int32_t> tree_roots_;  // index in nodes_ of each tree's root
-  std::vector<Node> nodes_;          // every tree's nodes, each tree contiguous
+  std::vector<int32_t> tree_roots_;     // index in nodes_ of each tree's root
+  std::vector<Node> nodes_;             // every tree's nodes, each tree contiguous
   std::vector<float> leaf_posteriors_;  // every leaf's posterior, num_classes_ each
 };
 
@@ -125,7 +125,7 @@ class StreamingForest {
   void AddExamples(const float* features, const ClassId* labels, size_t count);
 
   struct UpdateSummary {
-    int splits = 0;           // leaves split in this update (≤ split_budget)
+    int splits = 0;            // leaves split in this update (≤ split_budget)
     int candidate_leaves = 0;  // leaves that were ready to split
     size_t nodes = 0;          // nodes in all trees afterwards
     int max_depth = 0;
@@ -149,14 +149,14 @@ class StreamingForest {
     uint32_t generation = 0;
   };
   struct ClassBank {
-    std::vector<float> features;         // slots × feature_dim
-    std::vector<uint32_t> generation;    // per slot
+    std::vector<float> features;       // slots × feature_dim
+    std::vector<uint32_t> generation;  // per slot
     size_t filled = 0;
-    uint64_t seen = 0;                   // examples of this class ever added
+    uint64_t seen = 0;  // examples of this class ever added
   };
   struct Leaf {
     int depth = 0;
-    std::vector<double> counts;                     // per class: examples routed here (weighted)
+    std::vector<double> counts;                      // per class: examples routed here (weighted)
     std::vector<std::vector<ExampleRef>> reservoir;  // per class
     std::vector<uint64_t> reservoir_seen;            // per class, for reservoir sampling
     uint64_t arrivals = 0;                           // examples routed here since the last try
@@ -166,7 +166,7 @@ class StreamingForest {
     int32_t feature = -1;  // -1: leaf
     float threshold = 0;
     int32_t left = -1, right = -1;
-    int32_t leaf = -1;     // index into Tree::leaves for a leaf
+    int32_t leaf = -1;  // index into Tree::leaves for a leaf
   };
   struct Tree {
     std::vector<TreeNode> nodes;

@@ -10,9 +10,9 @@
 #include <numbers>
 #include <vector>
 
-#include <Eigen/Geometry>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <Eigen/Geometry>
 
 namespace paintbrush::semantics {
 namespace {
@@ -92,8 +92,8 @@ void SamplePatch(const SurfaceColourSource& source, const Eigen::Vector3f& centr
   for (int v = 0; v < size; ++v) {
     for (int u = 0; u < size; ++u) {
       points[1 + static_cast<size_t>(v) * size + u] =
-          centre + options.sample_spacing_m * (static_cast<float>(u - half) * t1 +
-                                               static_cast<float>(v - half) * t2);
+          centre + options.sample_spacing_m *
+                       (static_cast<float>(u - half) * t1 + static_cast<float>(v - half) * t2);
     }
   }
   source.LabsAt(points, rgb.data(), found.get());
@@ -145,13 +145,14 @@ float DominantDirection(const Eigen::Vector3f* lab, const VopOptions& options) {
       const float weight = weights[static_cast<size_t>(v) * size + u];
       float angle = std::atan2(gy, gx);
       if (angle < 0) angle += kTwoPi;
-      const int bin = std::min(bins - 1, static_cast<int>(angle / kTwoPi * static_cast<float>(bins)));
+      const int bin =
+          std::min(bins - 1, static_cast<int>(angle / kTwoPi * static_cast<float>(bins)));
       histogram[bin] += weight * magnitude;
       gradients.push_back({gx, gy, weight, bin});
     }
   }
-  const int peak = static_cast<int>(std::max_element(histogram.begin(), histogram.end()) -
-                                    histogram.begin());
+  const int peak =
+      static_cast<int>(std::max_element(histogram.begin(), histogram.end()) - histogram.begin());
   if (histogram[peak] <= 0) return 0;
   double sx = 0, sy = 0;
   for (const Gradient& g : gradients) {
@@ -183,15 +184,15 @@ void SurfaceColourSource::LabsAt(std::span<const Eigen::Vector3f> points_W, Eige
   }
 }
 
-void SurfaceColourSource::ColoursAt(std::span<const Eigen::Vector3f> points_W,
-                                    Eigen::Vector3f* rgb, bool* found) const {
+void SurfaceColourSource::ColoursAt(std::span<const Eigen::Vector3f> points_W, Eigen::Vector3f* rgb,
+                                    bool* found) const {
   for (size_t i = 0; i < points_W.size(); ++i) found[i] = ColourAt(points_W[i], &rgb[i]);
 }
 
 const VoxelColourSource::Slot* VoxelColourSource::Find(const VoxelKey& key) const {
   if (slots_.empty()) return nullptr;
   const size_t mask = slots_.size() - 1;
-  for (size_t i = VoxelKeyHash{}(key) & mask;; i = (i + 1) & mask) {
+  for (size_t i = VoxelKeyHash{}(key)&mask;; i = (i + 1) & mask) {
     const Slot& slot = slots_[i];
     if (!slot.used) return nullptr;
     if (slot.key == key) return &slot;
@@ -210,7 +211,7 @@ void VoxelColourSource::Grow() {
 void VoxelColourSource::Set(const VoxelKey& key, const Eigen::Vector3f& rgb) {
   if (2 * (size_ + 1) > slots_.size()) Grow();
   const size_t mask = slots_.size() - 1;
-  for (size_t i = VoxelKeyHash{}(key) & mask;; i = (i + 1) & mask) {
+  for (size_t i = VoxelKeyHash{}(key)&mask;; i = (i + 1) & mask) {
     Slot& slot = slots_[i];
     if (!slot.used) {
       slot = {key, rgb, true};

@@ -8,5 +8,6 @@ int main(int argc, char** argv) {
   return RunSuiteProgram(argc, argv, "paintbrush-bench",
                          "Times the map's hot paths on real data and prints the figures; the last "
                          "line of stdout is one JSON object {\"suite\", \"metrics\"}.",
-                         {FusionBenchSuite(), RaycastBenchSuite(), StreetRaycastBenchSuite(), SimBenchSuite(), ClientBenchSuite(), SemanticsBenchSuite()});
+                         {FusionBenchSuite(), RaycastBenchSuite(), StreetRaycastBenchSuite(),
+                          SimBenchSuite(), ClientBenchSuite(), SemanticsBenchSuite()});
 }

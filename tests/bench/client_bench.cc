@@ -55,10 +55,14 @@ Result<Metrics> RunClientBench(const SuiteOptions& options) {
   Progress("client: %d passes × %d frames; %d lost VO frames, %d triangulated dots\n", passes,
            kFrames, lost, dots);
   return Metrics{
-      {"vo_ms", vo.median_ms},          {"vo_ms_p95", vo.p95_ms},
-      {"laser_ms", las.median_ms},      {"laser_ms_p95", las.p95_ms},
-      {"stereo_ms", stereo.median_ms},  {"client_total_ms", total.median_ms},
-      {"client_total_ms_p95", total.p95_ms}, {"frames", static_cast<double>(vo_ms.size())},
+      {"vo_ms", vo.median_ms},
+      {"vo_ms_p95", vo.p95_ms},
+      {"laser_ms", las.median_ms},
+      {"laser_ms_p95", las.p95_ms},
+      {"stereo_ms", stereo.median_ms},
+      {"client_total_ms", total.median_ms},
+      {"client_total_ms_p95", total.p95_ms},
+      {"frames", static_cast<double>(vo_ms.size())},
       {"vo_lost_frames", static_cast<double>(lost)},
   };
 }

@@ -58,7 +58,8 @@ Result<Metrics> RunFusionBench(const SuiteOptions& options) {
 Suite FusionBenchSuite() {
   return {"fusion",
           "time every Fuse() of a 7-Scenes folder (4 cm voxels), ≥150 over fresh maps",
-          {"dataset", "threads", "repeat"}, RunFusionBench};
+          {"dataset", "threads", "repeat"},
+          RunFusionBench};
 }
 
 }  // namespace paintbrush::bench

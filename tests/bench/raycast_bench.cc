@@ -82,7 +82,8 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
 Suite RaycastBenchSuite() {
   return {"raycast",
           "fuse a 7-Scenes folder, then time Raycast() at every frame's pose (≥150, 640×480)",
-          {"dataset", "threads", "repeat"}, RunRaycastBench};
+          {"dataset", "threads", "repeat"},
+          RunRaycastBench};
 }
 
 }  // namespace paintbrush::bench

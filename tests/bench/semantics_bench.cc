@@ -47,19 +47,20 @@ std::vector<StreetVoxel> SyntheticStreet() {
   for (int x = 0; x < 250; ++x) {
     for (int y = 0; y < 150; ++y) {  // road, with a dashed centre line
       const bool line = y >= 74 && y < 77 && (x / 25) % 2 == 0;
-      add(x, y, 0, line ? Eigen::Vector3f(0.85f, 0.85f, 0.8f) : Eigen::Vector3f(0.25f, 0.25f, 0.27f),
-          up, 3);
+      add(x, y, 0,
+          line ? Eigen::Vector3f(0.85f, 0.85f, 0.8f) : Eigen::Vector3f(0.25f, 0.25f, 0.27f), up, 3);
     }
     for (int z = 0; z < 3; ++z) add(x, 150, z, {0.6f, 0.6f, 0.58f}, toward_road, 4);  // kerb
     for (int y = 151; y < 200; ++y) {  // pavement slabs
       const bool joint = y % 15 == 0 || x % 15 == 0;
-      add(x, y, 3, joint ? Eigen::Vector3f(0.4f, 0.38f, 0.35f) : Eigen::Vector3f(0.62f, 0.58f, 0.52f),
-          up, 4);
+      add(x, y, 3,
+          joint ? Eigen::Vector3f(0.4f, 0.38f, 0.35f) : Eigen::Vector3f(0.62f, 0.58f, 0.52f), up,
+          4);
     }
     for (int z = 3; z < 120; ++z) {  // brick facade with windows
       const bool window = (x % 50) >= 15 && (x % 50) < 35 && (z % 40) >= 12 && (z % 40) < 32;
       const bool mortar = z % 3 == 0 || (x + 3 * (z / 3)) % 6 == 0;
-      const Eigen::Vector3f rgb = window ? Eigen::Vector3f(0.15f, 0.2f, 0.3f)
+      const Eigen::Vector3f rgb = window   ? Eigen::Vector3f(0.15f, 0.2f, 0.3f)
                                   : mortar ? Eigen::Vector3f(0.75f, 0.72f, 0.68f)
                                            : Eigen::Vector3f(0.62f, 0.3f, 0.22f);
       add(x, 200, z, rgb, toward_road, 2);
@@ -238,7 +239,8 @@ Result<Metrics> RunSemanticsBench(const SuiteOptions& options) {
     unary_correct += top == v.label;
     problem.unaries.push_back(0);  // class 0: never
     for (int c = 1; c < kClasses; ++c) {
-      problem.unaries.push_back(c == top ? 0.35f + 0.1f * uniform(rng) : 0.1f * uniform(rng) + 0.05f);
+      problem.unaries.push_back(c == top ? 0.35f + 0.1f * uniform(rng)
+                                         : 0.1f * uniform(rng) + 0.05f);
     }
   }
   semantics::MeanFieldCrf crf;
@@ -261,11 +263,12 @@ Result<Metrics> RunSemanticsBench(const SuiteOptions& options) {
   const std::vector<ClassId> crf_labels = crf.Labels();
   size_t crf_correct = 0;
   for (size_t i = 0; i < street.size(); ++i) crf_correct += crf_labels[i] == street[i].label;
-  Progress("semantics: mean-field over %zu voxels (%zu edges): update median %.2f ms, "
-           "accuracy %.3f (unaries %.3f)\n",
-           street.size(), crf.num_edges(), Median(meanfield_ms),
-           static_cast<double>(crf_correct) / street.size(),
-           static_cast<double>(unary_correct) / street.size());
+  Progress(
+      "semantics: mean-field over %zu voxels (%zu edges): update median %.2f ms, "
+      "accuracy %.3f (unaries %.3f)\n",
+      street.size(), crf.num_edges(), Median(meanfield_ms),
+      static_cast<double>(crf_correct) / street.size(),
+      static_cast<double>(unary_correct) / street.size());
 
   return Metrics{
       {"forest_predict_ms", Median(predict_ms)},
@@ -307,7 +310,8 @@ Suite SemanticsBenchSuite() {
   return {"semantics",
           "synthetic street (~100 k voxels): VOP features, forest predict (8192) and update, "
           "one mean-field update",
-          {"repeat"}, RunSemanticsBench};
+          {"repeat"},
+          RunSemanticsBench};
 }
 
 }  // namespace paintbrush::bench

@@ -96,8 +96,8 @@ Result<Metrics> RunSimBench(const SuiteOptions& options) {
       client::sim::StreetSimulator::Create(client::sim::StreetSimOptions{});
   if (!stereo.ok()) return stereo.status();
   const client::sim::StreetSimulator& sim = **stereo;
-  const double loop_frames = sim.walk().LoopLengthM() /
-                             client::sim::StreetWalk::kMeanSpeedMps * sim.options().rate_hz;
+  const double loop_frames =
+      sim.walk().LoopLengthM() / client::sim::StreetWalk::kMeanSpeedMps * sim.options().rate_hz;
   std::vector<uint64_t> frames;
   for (int k = 0; k < kStereoFrames; ++k) {
     frames.push_back(static_cast<uint64_t>(k * loop_frames / kStereoFrames));
@@ -164,7 +164,8 @@ Result<Metrics> RunSimBench(const SuiteOptions& options) {
 Suite SimBenchSuite() {
   return {"sim",
           "simulator speed: street stereo sets (640×480), 1 and --threads cores; VLP-16 scans",
-          {"threads"}, RunSimBench};
+          {"threads"},
+          RunSimBench};
 }
 
 }  // namespace paintbrush::bench

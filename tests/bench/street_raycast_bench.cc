@@ -13,9 +13,9 @@
 namespace paintbrush::bench {
 namespace {
 
-constexpr int kFusedFrames = 100;    // frames 0, 2, 4, ...
+constexpr int kFusedFrames = 100;  // frames 0, 2, 4, ...
 constexpr int kFrameStride = 2;
-constexpr int kRaycastPoses = 30;    // every kFusedFrames / kRaycastPoses-th fused frame's pose
+constexpr int kRaycastPoses = 30;  // every kFusedFrames / kRaycastPoses-th fused frame's pose
 constexpr size_t kMinTimedRaycasts = 90;
 
 Result<Metrics> RunStreetRaycastBench(const SuiteOptions& options) {
@@ -78,7 +78,8 @@ Result<Metrics> RunStreetRaycastBench(const SuiteOptions& options) {
 Suite StreetRaycastBenchSuite() {
   return {"raycast_street",
           "fuse 100 simulated street frames (every 2nd, 640×480), then time Raycast() at 30 poses",
-          {"threads", "repeat"}, RunStreetRaycastBench};
+          {"threads", "repeat"},
+          RunStreetRaycastBench};
 }
 
 }  // namespace paintbrush::bench

@@ -47,9 +47,9 @@ TEST(TextCommandTest, ModesViewsAndRenames) {
 }
 
 TEST(TextCommandTest, WhatIsNotUnderstoodIsAnErrorSayingWhy) {
-  for (const char* text : {"", "   ", "fly away", "label", "label stroke x as tree",
-                           "label stroke 0 as tree", "highlight", "highlight ,", "show maps",
-                           "rename tree", "mode"}) {
+  for (const char* text :
+       {"", "   ", "fly away", "label", "label stroke x as tree", "label stroke 0 as tree",
+        "highlight", "highlight ,", "show maps", "rename tree", "mode"}) {
     Result<proto::Command> c = ParseTextCommand(text);
     ASSERT_FALSE(c.ok()) << text;
     EXPECT_EQ(c.status().code(), StatusCode::kInvalidArgument) << text;

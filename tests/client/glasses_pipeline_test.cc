@@ -6,10 +6,10 @@
 #include <cmath>
 #include <vector>
 
-#include "client/sources/frame_source.h"
 #include "client/glasses_pipeline.h"
-#include "client/sources/rig_source.h"
 #include "client/sim/street_simulator.h"
+#include "client/sources/frame_source.h"
+#include "client/sources/rig_source.h"
 
 namespace paintbrush::client {
 namespace {
@@ -43,7 +43,8 @@ TEST(GlassesPipelineTest, TracksPoseAndLaserAndCutsTheScriptedStroke) {
     }
     if (!enters) continue;
     first = start;
-    for (last = start; (*sim)->Laser(last + 1).stroke == t.stroke && (*sim)->Laser(last + 1).on; ++last) {
+    for (last = start; (*sim)->Laser(last + 1).stroke == t.stroke && (*sim)->Laser(last + 1).on;
+         ++last) {
     }
   }
   ASSERT_GT(last, first + 20);
@@ -61,7 +62,8 @@ TEST(GlassesPipelineTest, TracksPoseAndLaserAndCutsTheScriptedStroke) {
     Result<GlassesOutput> out = (*pipeline)->Process(*rig);
     ASSERT_TRUE(out.ok()) << out.status().ToString();
     ASSERT_FALSE(out->vo.lost) << "frame " << i;
-    pose_error_m.push_back((out->frame.T_W_C.translation() - rig->T_W_C_truth->translation()).norm());
+    pose_error_m.push_back(
+        (out->frame.T_W_C.translation() - rig->T_W_C_truth->translation()).norm());
     EXPECT_EQ(out->frame.depth_m.size(), cv::Size(640, 480));
     const sim::LaserTruth truth = (*sim)->Laser(i);
     if (truth.on && truth.hit && truth.visible[0] && truth.visible[1]) {

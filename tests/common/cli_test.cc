@@ -20,7 +20,8 @@ TEST(CommandLineTest, OverrideNumberSetsOnlyGivenNumbersAndNamesBadOnes) {
   EXPECT_TRUE(cli.OverrideNumber("count", [&](double v) { count = v; }).ok());
   EXPECT_EQ(count, -3);
   count = 7;
-  const Status negative = cli.OverrideNumber("count", [&](double v) { count = v; }, true);
+  const Status negative = cli.OverrideNumber(
+      "count", [&](double v) { count = v; }, true);
   EXPECT_EQ(negative.code(), StatusCode::kInvalidArgument);
   EXPECT_EQ(negative.message(), "--count must not be negative");
   EXPECT_EQ(count, 7);

@@ -16,7 +16,8 @@ RgbdFrame TestFrame(int width = 64, int height = 48) {
   frame.frame_index = 7;
   frame.stamp_ns = 123456789;
   frame.camera = {width, height, 50.0, 51.0, width / 2.0, height / 2.0};
-  frame.T_W_C.linear() = Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
+  frame.T_W_C.linear() =
+      Eigen::AngleAxisd(0.3, Eigen::Vector3d(1, 2, 3).normalized()).toRotationMatrix();
   frame.T_W_C.translation() = Eigen::Vector3d(1.5, -2.0, 0.25);
   frame.depth_m = cv::Mat(height, width, CV_32FC1);
   frame.colour_bgr = cv::Mat(height, width, CV_8UC3);
@@ -87,7 +88,9 @@ TEST(FrameCodecTest, ViewImagesRoundTrip) {
 
 proto::DepthFrame GoodMessage() { return FrameToProto(TestFrame(), FrameEncoding{}); }
 
-StatusCode CodeOf(const proto::DepthFrame& message) { return FrameFromProto(message).status().code(); }
+StatusCode CodeOf(const proto::DepthFrame& message) {
+  return FrameFromProto(message).status().code();
+}
 
 TEST(FrameCodecTest, UnknownEncodingsAreRefused) {
   proto::DepthFrame m = GoodMessage();
@@ -173,7 +176,8 @@ TEST(FrameCodecTest, NanAndNonRigidPosesAreRefused) {
   EXPECT_EQ(s.code(), StatusCode::kInvalidPose);
   EXPECT_NE(s.message().find("orthonormal"), std::string::npos);
   m = GoodMessage();
-  for (int i : {0, 1, 2}) m.mutable_t_w_c()->set_matrix_row_major(i, -m.t_w_c().matrix_row_major(i));
+  for (int i : {0, 1, 2})
+    m.mutable_t_w_c()->set_matrix_row_major(i, -m.t_w_c().matrix_row_major(i));
   EXPECT_EQ(CodeOf(m), StatusCode::kInvalidPose);  // reflection
   m = GoodMessage();
   m.mutable_t_w_c()->mutable_matrix_row_major()->RemoveLast();
@@ -186,8 +190,8 @@ TEST(FrameCodecTest, NanAndNonRigidPosesAreRefused) {
 TEST(FrameCodecTest, NonFiniteFloatDepthBecomesInvalid) {
   FrameEncoding raw;
   proto::DepthFrame m = FrameToProto(TestFrame(4, 2), raw);
-  std::vector<float> depth = {1.0f, std::nanf(""), std::numeric_limits<float>::infinity(), -2.0f,
-                              0.5f, 0.0f, 1e9f, 3.0f};
+  std::vector<float> depth = {
+      1.0f, std::nanf(""), std::numeric_limits<float>::infinity(), -2.0f, 0.5f, 0.0f, 1e9f, 3.0f};
   m.set_depth_encoding(proto::DEPTH_FLOAT32_RAW);
   m.set_depth(std::string(reinterpret_cast<const char*>(depth.data()), depth.size() * 4));
   m.set_colour_encoding(proto::COLOUR_NONE);

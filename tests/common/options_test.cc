@@ -52,14 +52,17 @@ TEST(OptionsTest, SyntaxErrorsAndMissingFilesAreReported) {
 
 TEST(OptionsTest, DeployFilesParse) {
   proto::ServerOptions server;
-  EXPECT_TRUE(MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/server.pbtxt", &server).ok());
+  EXPECT_TRUE(
+      MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/server.pbtxt", &server).ok());
   EXPECT_DOUBLE_EQ(server.map().voxel_size_m(), 0.04);
   proto::ClientOptions client;
-  EXPECT_TRUE(MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/client.pbtxt", &client).ok());
+  EXPECT_TRUE(
+      MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/client.pbtxt", &client).ok());
   EXPECT_EQ(client.source().kind(), "street");
   EXPECT_EQ(client.source().depth(), "truth");
   proto::SimOptions sim;
-  EXPECT_TRUE(MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/sim.pbtxt", &sim).ok());
+  EXPECT_TRUE(
+      MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/sim.pbtxt", &sim).ok());
   EXPECT_EQ(sim.world(), "street");
   EXPECT_DOUBLE_EQ(sim.lidar().azimuth_step_deg(), 0.2);
 }

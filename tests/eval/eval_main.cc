@@ -9,5 +9,6 @@ int main(int argc, char** argv) {
                          "Measures the map's accuracy against measured or exact depth and prints "
                          "the figures; the last line of stdout is one JSON object "
                          "{\"suite\", \"metrics\"}.",
-                         {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(), StereoEvalSuite(), SemanticsEvalSuite()});
+                         {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(),
+                          StereoEvalSuite(), SemanticsEvalSuite()});
 }

@@ -16,6 +16,7 @@ Suite VoEvalSuite();
 Suite LaserEvalSuite();
 // Support-point stereo (with and without the laser prior) against ground truth and StereoSGBM.
 Suite StereoEvalSuite();
-Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes, train, test).
+Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes,
+                             // train, test).
 
 }  // namespace paintbrush::bench

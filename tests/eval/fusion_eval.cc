@@ -52,9 +52,11 @@ Result<Metrics> RunFusionEval(const SuiteOptions& options) {
 }  // namespace
 
 Suite FusionEvalSuite() {
-  return {"fusion",
-          "fuse a 7-Scenes folder, compare raycast depth at each frame's pose with its measured depth",
-          {"dataset", "threads"}, RunFusionEval};
+  return {
+      "fusion",
+      "fuse a 7-Scenes folder, compare raycast depth at each frame's pose with its measured depth",
+      {"dataset", "threads"},
+      RunFusionEval};
 }
 
 }  // namespace paintbrush::bench

@@ -113,8 +113,8 @@ Result<Metrics> RunLaserEval(const SuiteOptions&) {
         if (truth_C.z() >= 4.5 && truth_C.z() <= 5.5) error_cm_5m.push_back(error_cm);
       }
     }
-    Progress("laser: seed %u: %lu frames so far, %lu visible, %lu tracked, %lu false\n",
-             spec.seed, frames, visible, tracked, false_reports);
+    Progress("laser: seed %u: %lu frames so far, %lu visible, %lu tracked, %lu false\n", spec.seed,
+             frames, visible, tracked, false_reports);
   }
   const double median_ms = Percentile(&laser_ms, 0.5);
   const double n_5m = static_cast<double>(error_cm_5m.size());

@@ -68,7 +68,8 @@ Suite RoomEvalSuite() {
   return {"room",
           "fuse 150 frames of the built-in room (seed 1), compare raycasts at 20 held-out poses "
           "with exact depth",
-          {"threads"}, RunRoomEval};
+          {"threads"},
+          RunRoomEval};
 }
 
 }  // namespace paintbrush::bench

@@ -39,18 +39,18 @@ namespace {
 
 namespace sim = client::sim;
 
-constexpr int kFrameStep = 2;             // every 2nd frame of the 15 Hz walk
-constexpr uint64_t kMinTrainFrames = 600;  // at least 40 s of walk (~54 m) fused and painted
-constexpr uint64_t kMaxTrainFrames = 1350; // at most 90 s, even if a class is still missing
-constexpr int kPaintEvery = 10;        // frames between two paint sessions of one class
-constexpr int kInstancesPerClass = 8;  // paint sessions per class (distinct objects where known)
+constexpr int kFrameStep = 2;               // every 2nd frame of the 15 Hz walk
+constexpr uint64_t kMinTrainFrames = 600;   // at least 40 s of walk (~54 m) fused and painted
+constexpr uint64_t kMaxTrainFrames = 1350;  // at most 90 s, even if a class is still missing
+constexpr int kPaintEvery = 10;             // frames between two paint sessions of one class
+constexpr int kInstancesPerClass = 8;     // paint sessions per class (distinct objects where known)
 constexpr int kMinInstancesPerClass = 3;  // training goes on until every class has this many
 constexpr int kPointsPerInstance = 5;
 constexpr float kBrushRadiusM = 0.1f;  // a brush of 0.2 m
 // Where no 0.2 m disc fits on a fresh instance (a strip of grass seen down an alley, a bin from
 // afar), the helper paints with a finer brush.
 constexpr float kFineBrushRadiusM = 0.05f;
-constexpr int kGtEvery = 2;            // test frames kept for the 3D ground truth: every 2nd
+constexpr int kGtEvery = 2;  // test frames kept for the 3D ground truth: every 2nd
 // The forest learns in rounds driven by the walk's frames rather than on the trainer's background
 // thread: how many rounds that thread gets through depends on the machine's load (the same code
 // gave acc3d 3-6 points apart), so the eval would not repeat itself. A measurement fix, not a
@@ -104,8 +104,8 @@ RenderedFrame Render(const sim::StreetSimulator& simulator, uint64_t i) {
   out.rgbd.stamp_ns = simulator.FrameStampNs(i);
   out.rgbd.camera = simulator.rig().camera();
   out.rgbd.T_W_C = simulator.rig().LeftPose(simulator.RigPose(i));
-  out.truth = simulator.world().Render(out.rgbd.camera, out.rgbd.T_W_C,
-                                       {.colour = true, .ir = false});
+  out.truth =
+      simulator.world().Render(out.rgbd.camera, out.rgbd.T_W_C, {.colour = true, .ir = false});
   out.rgbd.depth_m = out.truth.depth_m;
   out.rgbd.colour_bgr = out.truth.colour_bgr;
   return out;
@@ -239,7 +239,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
 
   map::TsdfMap map(*map_options);
   SemanticMapperOptions mapper_options;
-  mapper_options.predict_budget = 16000;  // a walk's view brings ~5–10 k new voxels per frame
+  mapper_options.predict_budget = 16000;      // a walk's view brings ~5–10 k new voxels per frame
   mapper_options.trainer.run_thread = false;  // rounds per frame (kTrainRoundsPerFrame)
   Result<std::unique_ptr<SemanticMapper>> mapper = SemanticMapper::Create(&map, mapper_options);
   if (!mapper.ok()) return mapper.status();
@@ -319,8 +319,7 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   }
   const double train_walk_s = watch.ElapsedMs() / 1000.0;
   for (size_t c = 0; c < kClasses.size(); ++c) {
-    Progress("semantics: %s painted on %d instances, %zu examples\n", kClasses[c].name,
-             sessions[c],
+    Progress("semantics: %s painted on %d instances, %zu examples\n", kClasses[c].name, sessions[c],
              semantic.classes().Find(kClasses[c].name).ok()
                  ? semantic.examples().size_of_class(*semantic.classes().Find(kClasses[c].name))
                  : size_t{0});
@@ -332,10 +331,11 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   }
   semantic.SetMode(semantics::SemanticMode::kTest);
   const semantics::BackgroundTrainer::Stats trainer_stats = semantic.trainer().stats();
-  Progress("semantics: training walk of %lu frames (%.1f s of walk) in %.1f s, trainer %lu "
-           "updates, %zu nodes\n",
-           train_frames, (**simulator).FrameTimeS(train_frames), train_walk_s,
-           trainer_stats.updates, trainer_stats.nodes);
+  Progress(
+      "semantics: training walk of %lu frames (%.1f s of walk) in %.1f s, trainer %lu "
+      "updates, %zu nodes\n",
+      train_frames, (**simulator).FrameTimeS(train_frames), train_walk_s, trainer_stats.updates,
+      trainer_stats.nodes);
   // The test walk: the rest of one loop.
   const uint64_t loop_frames = static_cast<uint64_t>(
       (**simulator).walk().LoopLengthM() / sim::StreetWalk::kMeanSpeedMps * sim_options.rate_hz);
@@ -351,7 +351,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   watch.Restart();
   std::array<uint64_t, kClasses.size()> px_total{}, px_correct{};
   std::vector<GtFrame> gt_frames;
-  std::vector<double> update_ms, update_cpu_ms, select_ms, features_ms, predict_ms, crf_ms, predicted;
+  std::vector<double> update_ms, update_cpu_ms, select_ms, features_ms, predict_ms, crf_ms,
+      predicted;
   int test_frames = 0;
   for (uint64_t i = train_frames; i < std::max(loop_frames, train_frames + 300); i += kFrameStep) {
     const RenderedFrame frame = Render(**simulator, i);
@@ -376,11 +377,12 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     crf_ms.push_back(summary.crf_ms);
     predicted.push_back(static_cast<double>(summary.predicted));
     if (test_frames % 25 == 0) {
-      Progress("semantics: test frame %lu: %zu visible, %zu predicted (%zu changed), %zu written; "
-               "select %.0f ms, features %.0f ms, forest %.0f ms, crf %.0f ms, update %.0f ms\n",
-               i, summary.visible, summary.predicted, summary.changed, summary.written,
-               summary.select_ms, summary.features_ms, summary.predict_ms, summary.crf_ms,
-               update_ms.back());
+      Progress(
+          "semantics: test frame %lu: %zu visible, %zu predicted (%zu changed), %zu written; "
+          "select %.0f ms, features %.0f ms, forest %.0f ms, crf %.0f ms, update %.0f ms\n",
+          i, summary.visible, summary.predicted, summary.changed, summary.written,
+          summary.select_ms, summary.features_ms, summary.predict_ms, summary.crf_ms,
+          update_ms.back());
     }
     const map::LabelView labels =
         map::RenderLabelView(map, view, cam, frame.rgbd.T_W_C, semantic.classes());
@@ -419,7 +421,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
       // Within the map's range (what it fuses and what its views render).
       if (p_C.z() < 0.1 || p_C.z() > map.options().max_depth_m) continue;
       const Eigen::Vector2d px = f.camera.Project(p_C);
-      const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+      const int u = static_cast<int>(std::lround(px.x())),
+                v = static_cast<int>(std::lround(px.y()));
       if (u < 0 || v < 0 || u >= f.camera.width || v >= f.camera.height) continue;
       if (std::abs(f.depth_m.at<float>(v, u) - p_C.z()) > 0.06) continue;
       const uint8_t id = f.class_id.at<uint8_t>(v, u);
@@ -433,9 +436,9 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     const int best = static_cast<int>(std::max_element(votes.begin(), votes.end()) - votes.begin());
     if (votes[best] == 0) continue;
     keys.push_back(voxel.key);
-    const auto most = std::max_element(
-        bin_object_votes.begin(), bin_object_votes.end(),
-        [](const auto& a, const auto& b) { return a.second < b.second; });
+    const auto most =
+        std::max_element(bin_object_votes.begin(), bin_object_votes.end(),
+                         [](const auto& a, const auto& b) { return a.second < b.second; });
     gt_bin_object.push_back(best == sim::kBin && most != bin_object_votes.end() ? most->first : -1);
     gt_class.push_back(best);
     gt_min_z.push_back(min_z);
@@ -449,7 +452,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     if (c < 0 || labels[k].provenance == semantics::Provenance::kUser) continue;
     ++vx_total[c];
     ++confusion[c][std::min<int>(labels[k].class_id, 15)];
-    if (labels[k].class_id == semantics::kNoClass) ++unlabelled_by_z[std::min(5, static_cast<int>(gt_min_z[k] / 4))];
+    if (labels[k].class_id == semantics::kNoClass)
+      ++unlabelled_by_z[std::min(5, static_cast<int>(gt_min_z[k] / 4))];
     vx_labelled[c] += labels[k].class_id != semantics::kNoClass;
     vx_correct[c] += labels[k].class_id == class_ids[c] && class_ids[c] != semantics::kNoClass;
   }
@@ -459,7 +463,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
     std::string row;
     for (size_t l = 0; l < n; ++l) {
       if (skip_zero && counts[l] == 0) continue;
-      const auto* info = l == 0 ? nullptr : semantic.classes().Get(static_cast<semantics::ClassId>(l));
+      const auto* info =
+          l == 0 ? nullptr : semantic.classes().Get(static_cast<semantics::ClassId>(l));
       row.append(" ").append(l == 0 ? "none" : info ? info->name : "?");
       row.append("=").append(std::to_string(counts[l]));
     }
@@ -527,9 +532,10 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
                kClasses[c].name, none[c], none_near[c]);
     }
   }
-  Progress("semantics: unlabelled voxels by nearest GT view depth (4 m bins): %lu %lu %lu %lu %lu %lu\n",
-           unlabelled_by_z[0], unlabelled_by_z[1], unlabelled_by_z[2], unlabelled_by_z[3],
-           unlabelled_by_z[4], unlabelled_by_z[5]);
+  Progress(
+      "semantics: unlabelled voxels by nearest GT view depth (4 m bins): %lu %lu %lu %lu %lu %lu\n",
+      unlabelled_by_z[0], unlabelled_by_z[1], unlabelled_by_z[2], unlabelled_by_z[3],
+      unlabelled_by_z[4], unlabelled_by_z[5]);
   const map::LabelCounts counts = map.CountLabels();
   Metrics metrics;
   double acc3d_sum = 0;
@@ -553,13 +559,13 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   for (size_t c = 0; c < kClasses.size(); ++c) {
     all_total += vx_total[c];
     all_labelled += vx_labelled[c];
-    metrics.push_back({std::string("voxels3d_") + kClasses[c].name,
-                       static_cast<double>(vx_total[c])});
+    metrics.push_back(
+        {std::string("voxels3d_") + kClasses[c].name, static_cast<double>(vx_total[c])});
   }
-  metrics.push_back({"labelled_percent_3d",
-                     all_total ? 100.0 * all_labelled / all_total : NAN});
-  metrics.push_back({"stroke_voxel_percent",
-                     counts.labelled() ? 100.0 * counts.by_provenance[1] / counts.labelled() : NAN});
+  metrics.push_back({"labelled_percent_3d", all_total ? 100.0 * all_labelled / all_total : NAN});
+  metrics.push_back(
+      {"stroke_voxel_percent",
+       counts.labelled() ? 100.0 * counts.by_provenance[1] / counts.labelled() : NAN});
   // The same share among labelled surface voxels only (labels also sit on voxels next to the
   // surface, see SemanticMapperOptions::label_normal_neighbours).
   {
@@ -599,8 +605,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
   metrics.push_back({"train_walk_frames", static_cast<double>(train_frames)});
   metrics.push_back({"helper_detours", static_cast<double>(detours)});
   for (size_t c = 0; c < kClasses.size(); ++c) {
-    metrics.push_back({std::string("painted_instances_") + kClasses[c].name,
-                       static_cast<double>(sessions[c])});
+    metrics.push_back(
+        {std::string("painted_instances_") + kClasses[c].name, static_cast<double>(sessions[c])});
   }
   metrics.push_back({"street_seed", static_cast<double>(sim_options.seed)});
   metrics.push_back({"train_walk_s", train_walk_s});
@@ -614,7 +620,8 @@ Suite SemanticsEvalSuite() {
   return {"semantics",
           "street sim (320x240, every 2nd frame): paint strokes, train, test; per-class 3D/2D "
           "accuracy vs ground truth",
-          {"threads", "seed"}, RunSemanticsEval};
+          {"threads", "seed"},
+          RunSemanticsEval};
 }
 
 }  // namespace paintbrush::bench

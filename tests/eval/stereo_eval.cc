@@ -159,16 +159,20 @@ Result<PairEval> EvaluatePair(const client::StereoPair& pair, bool time_it) {
   PairEval eval;
   eval.ours = ScoreDisparity(ours->disparity, pair.disparity_gt);
   eval.sgbm = ScoreDisparity(SgbmDisparity(*sgbm, pair.left, pair.right), pair.disparity_gt);
-  Progress("stereo: %s %dx%d, %d disparities: bad2 %.2f %% (SGBM %.2f %%), bad1 %.2f %% (SGBM %.2f %%), density %.1f %%\n",
-           pair.name.c_str(), pair.left.cols, pair.left.rows, num_disparities, eval.ours.bad2,
-           eval.sgbm.bad2, eval.ours.bad1, eval.sgbm.bad1, eval.ours.density);
+  Progress(
+      "stereo: %s %dx%d, %d disparities: bad2 %.2f %% (SGBM %.2f %%), bad1 %.2f %% (SGBM %.2f %%), "
+      "density %.1f %%\n",
+      pair.name.c_str(), pair.left.cols, pair.left.rows, num_disparities, eval.ours.bad2,
+      eval.sgbm.bad2, eval.ours.bad1, eval.sgbm.bad1, eval.ours.density);
   if (time_it) {
     Result<Timing> timing = TimePair(*stereo, *sgbm, left_grey, right_grey, pair.left, pair.right);
     if (!timing.ok()) return timing.status();
     eval.timing = *timing;
-    Progress("stereo: %s time ours %.1f ms, SGBM %.1f ms (1 thread), ratio %.2f; ours 2 threads %.1f ms\n",
-             pair.name.c_str(), eval.timing.ours_ms, eval.timing.sgbm_ms, eval.timing.ratio,
-             eval.timing.ours_2t_ms);
+    Progress(
+        "stereo: %s time ours %.1f ms, SGBM %.1f ms (1 thread), ratio %.2f; ours 2 threads %.1f "
+        "ms\n",
+        pair.name.c_str(), eval.timing.ours_ms, eval.timing.sgbm_ms, eval.timing.ratio,
+        eval.timing.ours_2t_ms);
   }
   return eval;
 }
@@ -263,18 +267,20 @@ Result<SimEval> EvaluateSim() {
   eval.textureless_laser = ScoreDisparity(with_laser->disparity, truth, textureless).bad2;
   const cv::Mat sgbm_d =
       SgbmDisparity(*MakeSgbm(kSimDisparities, 3), frame.left_bgr, frame.right_bgr);
-  Progress("stereo: sim bad2 %.2f %% (SGBM %.2f %%); textureless bad2 %.2f %% without laser, "
-           "%.2f %% with %d laser dots (%d components, %d support points removed)\n",
-           eval.bad2, ScoreDisparity(sgbm_d, truth).bad2, eval.textureless_no_laser,
-           eval.textureless_laser, eval.laser_points, with_laser->laser_components,
-           with_laser->removed_by_laser_hull);
-  Result<Timing> timing =
-      TimePair(*stereo, *MakeSgbm(kSimDisparities, 3), left, right, frame.left_bgr, frame.right_bgr);
+  Progress(
+      "stereo: sim bad2 %.2f %% (SGBM %.2f %%); textureless bad2 %.2f %% without laser, "
+      "%.2f %% with %d laser dots (%d components, %d support points removed)\n",
+      eval.bad2, ScoreDisparity(sgbm_d, truth).bad2, eval.textureless_no_laser,
+      eval.textureless_laser, eval.laser_points, with_laser->laser_components,
+      with_laser->removed_by_laser_hull);
+  Result<Timing> timing = TimePair(*stereo, *MakeSgbm(kSimDisparities, 3), left, right,
+                                   frame.left_bgr, frame.right_bgr);
   if (!timing.ok()) return timing.status();
   eval.timing = *timing;
-  Progress("stereo: 640x480 time ours %.1f ms, SGBM %.1f ms (1 thread), ratio %.2f; ours 2 "
-           "threads %.1f ms\n",
-           eval.timing.ours_ms, eval.timing.sgbm_ms, eval.timing.ratio, eval.timing.ours_2t_ms);
+  Progress(
+      "stereo: 640x480 time ours %.1f ms, SGBM %.1f ms (1 thread), ratio %.2f; ours 2 "
+      "threads %.1f ms\n",
+      eval.timing.ours_ms, eval.timing.sgbm_ms, eval.timing.ratio, eval.timing.ours_2t_ms);
   return eval;
 }
 

@@ -14,8 +14,8 @@
 
 #include <opencv2/imgproc.hpp>
 
-#include "client/sources/seven_scenes_source.h"
 #include "client/sim/street_simulator.h"
+#include "client/sources/seven_scenes_source.h"
 #include "client/vo/visual_odometry.h"
 #include "common/options.h"
 #include "tests/eval/eval_suites.h"
@@ -112,7 +112,8 @@ Result<Metrics> RunVoEval(const SuiteOptions& options) {
     Result<client::vo::VoEstimate> estimate =
         (*vo)->Track(Grey(frame.colour_bgr), frame.depth_m, frame.stamp_ns);
     if (!estimate.ok()) return estimate.status();
-    if (!walk.truth.empty()) walked += (frame.T_W_C.translation() - walk.truth.back().translation()).norm();
+    if (!walk.truth.empty())
+      walked += (frame.T_W_C.translation() - walk.truth.back().translation()).norm();
     walk.truth.push_back(frame.T_W_C);
     walk.estimate.push_back(estimate->T_W_C);
     distance.push_back(walked);
@@ -138,9 +139,8 @@ Result<Metrics> RunVoEval(const SuiteOptions& options) {
   Progress("vo: walk: %zu frames, %.1f m, %d lost, end error %.2f m\n", walk.truth.size(), walked,
            walk.lost, end_error);
 
-  Result<Trajectory> scenes = RunSevenScenes(options.dataset_dir.empty()
-                                                 ? DataPath(kDefaultDataset)
-                                                 : options.dataset_dir);
+  Result<Trajectory> scenes =
+      RunSevenScenes(options.dataset_dir.empty() ? DataPath(kDefaultDataset) : options.dataset_dir);
   if (!scenes.ok()) return scenes.status();
   const auto [cm, deg] = RelativePoseError(*scenes);
   return Metrics{

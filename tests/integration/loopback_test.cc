@@ -5,12 +5,12 @@
 #include <cmath>
 #include <limits>
 
-#include <gtest/gtest.h>
 #include <google/protobuf/text_format.h>
+#include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
-#include "client/sources/room_source.h"
 #include "client/sim/street_simulator.h"
+#include "client/sources/room_source.h"
 #include "common/frame_codec.h"
 #include "common/transport/dds_transport.h"
 #include "common/transport/remote_map_service.h"
@@ -115,13 +115,14 @@ TEST(LoopbackTest, StreetSimulationStreamsIntoTheSharedMap) {
   constexpr int kFrames = 20;
   auto server = StartServer(kDomain, "street");
   const std::string config = TempPath("street_client.pbtxt");
-  std::ofstream(config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 250 "
-                           "seed: 3 }\nrate_hz: 0\nview_encoding: IMAGE_PNG\npipeline: \"direct\"\n";
+  std::ofstream(config)
+      << "source { kind: \"street\" width: 320 height: 240 focal_px: 250 "
+         "seed: 3 }\nrate_hz: 0\nview_encoding: IMAGE_PNG\npipeline: \"direct\"\n";
   const std::string views = TempPath("street_views");
-  ChildProcess client({BinaryPath("paintbrush-client"), "--config", config, "--domain",
-                       std::to_string(kDomain), "--frames", std::to_string(kFrames),
-                       "--views-out", views},
-                      TempPath("street.client.log"));
+  ChildProcess client(
+      {BinaryPath("paintbrush-client"), "--config", config, "--domain", std::to_string(kDomain),
+       "--frames", std::to_string(kFrames), "--views-out", views},
+      TempPath("street.client.log"));
   const std::optional<int> client_exit = client.Wait(120);
   ASSERT_TRUE(client_exit.has_value()) << client.Log();
   ASSERT_EQ(*client_exit, 0) << client.Log() << server->Log();
@@ -191,8 +192,9 @@ TEST(LoopbackTest, BadInputIsRefusedCountedAndHarmless) {
   };
   const int32_t frame_kind = static_cast<int32_t>(transport::MessageKind::kDepthFrame);
   EXPECT_EQ(raw(99, good.SerializeAsString()), proto::MALFORMED_ENVELOPE);
-  EXPECT_EQ(raw(static_cast<int32_t>(transport::MessageKind::kViewRequest), good.SerializeAsString()),
-            proto::MALFORMED_ENVELOPE);
+  EXPECT_EQ(
+      raw(static_cast<int32_t>(transport::MessageKind::kViewRequest), good.SerializeAsString()),
+      proto::MALFORMED_ENVELOPE);
   EXPECT_EQ(raw(frame_kind, ""), proto::MALFORMED_ENVELOPE);
   EXPECT_EQ(raw(frame_kind, "\xff\xff\xff\xff not a protobuf"), proto::UNPARSABLE_PAYLOAD);
 
@@ -252,8 +254,8 @@ TEST(LoopbackTest, TwoClientProcessesShareOneMap) {
     return std::make_unique<ChildProcess>(
         std::vector<std::string>{BinaryPath("paintbrush-client"), "--config", config, "--domain",
                                  std::to_string(kDomain), "--frames", "12", "--rate", "0",
-                                 "--client-id", id, "--session-id", "session-" + id,
-                                 "--views-out", TempPath(seed_dir)},
+                                 "--client-id", id, "--session-id", "session-" + id, "--views-out",
+                                 TempPath(seed_dir)},
         TempPath("two_clients." + id + ".log"));
   };
   auto a = start_client("glasses-a", "views_a");
@@ -342,7 +344,8 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   EXPECT_TRUE(tester->SendCommand(stroke).ok());
   const Status labelled = send("label { class_name: \"road\" }");  // the latest stroke
   ASSERT_TRUE(labelled.ok()) << labelled.ToString();
-  EXPECT_NE(labelled.message().find("voxels labelled 'road'"), std::string::npos) << labelled.message();
+  EXPECT_NE(labelled.message().find("voxels labelled 'road'"), std::string::npos)
+      << labelled.message();
 
   // Bad commands: answered with the reason, counted, nothing applied.
   EXPECT_EQ(send("label { stroke_id: 99 class_name: \"tree\" }").code(), StatusCode::kNotFound);
@@ -362,8 +365,9 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
             StatusCode::kNotFound);
   EXPECT_EQ(send("rename { from: \"unicorn\" to: \"horse\" }").code(), StatusCode::kNotFound);
   // A payload that is no Command at all.
-  transport::Envelope junk{"session-tester", "tester", 9999, 0,
-                           static_cast<int32_t>(transport::MessageKind::kCommand), "\xff\xff\xff"};
+  transport::Envelope junk{
+      "session-tester", "tester", 9999, 0, static_cast<int32_t>(transport::MessageKind::kCommand),
+      "\xff\xff\xff"};
   Result<proto::Status> junk_answer = tester->SendRawAndWait(transport::Stream::kCommands, junk);
   ASSERT_TRUE(junk_answer.ok());
   EXPECT_EQ(junk_answer->code(), proto::UNPARSABLE_PAYLOAD);
@@ -378,8 +382,9 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   Result<proto::RaycastView> view = tester->RequestView(request);
   ASSERT_TRUE(view.ok()) << view.status().ToString();
   EXPECT_EQ(view->content(), proto::VIEW_CONTENT_HIGHLIGHT);
-  const cv::Mat ids = cv::imdecode(
-      std::vector<uint8_t>(view->class_ids().begin(), view->class_ids().end()), cv::IMREAD_UNCHANGED);
+  const cv::Mat ids =
+      cv::imdecode(std::vector<uint8_t>(view->class_ids().begin(), view->class_ids().end()),
+                   cv::IMREAD_UNCHANGED);
   const cv::Mat colour = cv::imdecode(
       std::vector<uint8_t>(view->colour().begin(), view->colour().end()), cv::IMREAD_COLOR);
   ASSERT_EQ(ids.type(), CV_16UC1);

@@ -190,7 +190,9 @@ TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
   const Eigen::Isometry3d T_W_C = source_.trajectory().PoseAt(client::RoomSource::FrameTimeS(9));
   const client::RoomRender truth = source_.scene().Render(source_.camera(), T_W_C);
   const auto is_floor = [](uint8_t id) { return id == client::kFloor; };
-  const auto is_wall = [](uint8_t id) { return id >= client::kWallMinusX && id <= client::kWallPlusY; };
+  const auto is_wall = [](uint8_t id) {
+    return id >= client::kWallMinusX && id <= client::kWallPlusY;
+  };
   // A short stroke: 12 points on pixels of one surface kind, spread over the image.
   const auto stroke_on = [&](uint64_t id, const std::function<bool(uint8_t)>& kind) {
     std::vector<cv::Point> pixels;
@@ -259,9 +261,9 @@ TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
   Result<proto::RaycastView> rendered = server_.RenderView(alice_, request);
   ASSERT_TRUE(rendered.ok()) << rendered.status().ToString();
   EXPECT_EQ(rendered->content(), proto::VIEW_CONTENT_LABELS);
-  const cv::Mat ids = cv::imdecode(std::vector<uint8_t>(rendered->class_ids().begin(),
-                                                        rendered->class_ids().end()),
-                                   cv::IMREAD_UNCHANGED);
+  const cv::Mat ids =
+      cv::imdecode(std::vector<uint8_t>(rendered->class_ids().begin(), rendered->class_ids().end()),
+                   cv::IMREAD_UNCHANGED);
   ASSERT_EQ(ids.type(), CV_16UC1);
   // Per truth surface kind, the share of its pixels labelled with each class.
   const auto share = [&](const std::function<bool(uint8_t)>& kind, uint16_t id) {

@@ -29,11 +29,13 @@ RgbdFrame WallFrame(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
       const double t = (2.0 - T_W_C.translation().z()) / dir_W.z();
       const Eigen::Vector3d p = T_W_C.translation() + t * dir_W;
       frame.depth_m.at<float>(v, u) = static_cast<float>(t);
-      const bool speckle = (static_cast<int>(std::floor(p.x() * 25)) +
-                            static_cast<int>(std::floor(p.y() * 25))) % 3 == 0;
+      const bool speckle =
+          (static_cast<int>(std::floor(p.x() * 25)) + static_cast<int>(std::floor(p.y() * 25))) %
+              3 ==
+          0;
       frame.colour_bgr.at<cv::Vec3b>(v, u) =
           (p.x() < 0) != swapped ? (speckle ? cv::Vec3b(20, 30, 120) : cv::Vec3b(40, 60, 200))
-                    : (speckle ? cv::Vec3b(150, 110, 90) : cv::Vec3b(210, 160, 120));
+                                 : (speckle ? cv::Vec3b(150, 110, 90) : cv::Vec3b(210, 160, 120));
     }
   }
   return frame;
@@ -67,7 +69,8 @@ TEST(SemanticMapperTest, StrokesTrainTheForestThatLabelsTheWall) {
   SemanticMapper& mapper = **created;
   EXPECT_EQ(mapper.mode(), semantics::SemanticMode::kAnnotate);
 
-  semantics::Stroke red_stroke{1, {Eigen::Vector3f(-0.6f, 0.0f, 2.0f), Eigen::Vector3f(-0.5f, 0.2f, 2.0f)}, 0.15f};
+  semantics::Stroke red_stroke{
+      1, {Eigen::Vector3f(-0.6f, 0.0f, 2.0f), Eigen::Vector3f(-0.5f, 0.2f, 2.0f)}, 0.15f};
   semantics::Stroke blue_stroke{2, {Eigen::Vector3f(0.6f, -0.1f, 2.0f)}, 0.15f};
   mapper.SetMode(semantics::SemanticMode::kTrain);
   Result<semantics::LabelCommandResult> red = mapper.ApplyStroke(red_stroke, "red");
@@ -83,7 +86,8 @@ TEST(SemanticMapperTest, StrokesTrainTheForestThatLabelsTheWall) {
   EXPECT_EQ(mapper.examples().size(), examples);
   // Bad strokes are refused and change nothing.
   EXPECT_FALSE(mapper.ApplyStroke(semantics::Stroke{3, {}, 0.1f}, "red").ok());
-  EXPECT_FALSE(mapper.ApplyStroke(semantics::Stroke{4, {Eigen::Vector3f(0, 0, NAN)}, 0.1f}, "red").ok());
+  EXPECT_FALSE(
+      mapper.ApplyStroke(semantics::Stroke{4, {Eigen::Vector3f(0, 0, NAN)}, 0.1f}, "red").ok());
   EXPECT_FALSE(mapper.ApplyStroke(blue_stroke, "").ok());
 
   TrainUntilIdle(mapper);
@@ -173,7 +177,8 @@ struct TrainedWall {
     size_t n = 0, hits = 0;
     for (size_t i = 0; i < voxels.size(); ++i) {
       const float x = voxels[i].centre_W.x();
-      if (labels[i].provenance != Provenance::kPredicted || (right ? x < 0.3f : x > -0.3f)) continue;
+      if (labels[i].provenance != Provenance::kPredicted || (right ? x < 0.3f : x > -0.3f))
+        continue;
       ++n;
       hits += labels[i].class_id == id;
     }
@@ -198,7 +203,8 @@ TEST(SemanticMapperTest, UnchangedVoxelsAreNotPredictedAgainButRecolouredOnesAre
   EXPECT_EQ(second.predicted, 0u);
   // The wall is repainted (the halves swap colours) and fused until the averages follow: every
   // voxel is predicted again, and the labels follow the colours.
-  for (int i = 0; i < 40; ++i) wall.map.Fuse(WallFrame(wall.cam, wall.view.T_W_C, /*swapped=*/true));
+  for (int i = 0; i < 40; ++i)
+    wall.map.Fuse(WallFrame(wall.cam, wall.view.T_W_C, /*swapped=*/true));
   const SemanticUpdateSummary third = mapper.Update(wall.view);
   EXPECT_GE(third.changed, 0.9 * static_cast<double>(first.predicted));
   EXPECT_GE(third.predicted, third.changed);

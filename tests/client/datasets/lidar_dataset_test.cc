@@ -93,10 +93,9 @@ TEST(LidarDatasetTest, RejectsMissingAndCorruptFiles) {
   }
   ASSERT_TRUE((*writer)->Finish().ok());
   // A second dataset is never mixed into the same folder.
-  EXPECT_EQ(LidarDatasetWriter::Open(path, "office", 1, scene.world, lidar->options())
-                .status()
-                .code(),
-            StatusCode::kInvalidArgument);
+  EXPECT_EQ(
+      LidarDatasetWriter::Open(path, "office", 1, scene.world, lidar->options()).status().code(),
+      StatusCode::kInvalidArgument);
   // A truncated PLY is INVALID_ARGUMENT for its scan only; a missing one NOT_FOUND.
   std::filesystem::resize_file(path + "/scans/000000.ply", 1000);
   std::filesystem::remove(path + "/scans/000001.ply");

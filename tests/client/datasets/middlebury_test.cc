@@ -5,15 +5,15 @@
 
 #include <gtest/gtest.h>
 
-#include "tests/temp_dir.h"
 #include <unistd.h>
+#include "tests/temp_dir.h"
 
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
-#include <tuple>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <tuple>
 
 #include "common/options.h"
 

@@ -8,11 +8,11 @@
 #include <opencv2/core.hpp>
 
 #include "client/datasets/sim_dataset.h"
-#include "client/sources/sim_dataset_source.h"
 #include "client/sim/street_simulator.h"
-#include "tests/mat_bytes.h"
+#include "client/sources/sim_dataset_source.h"
 #include "client/sources/street_source.h"
 #include "common/frame_codec.h"
+#include "tests/mat_bytes.h"
 #include "tests/temp_dir.h"
 
 namespace paintbrush::client::sim {
@@ -35,9 +35,9 @@ Written WriteDataset(const std::string& dir, const std::vector<uint64_t>& indice
   options.rig.height = 240;
   options.rig.focal_px = 250;
   out.sim = std::move(StreetSimulator::Create(options)).value();
-  auto writer = SimDatasetWriter::Open(dir, "street", options.seed, out.sim->world(),
-                                       out.sim->rig().camera(), options.rig.baseline_m,
-                                       options.rate_hz);
+  auto writer =
+      SimDatasetWriter::Open(dir, "street", options.seed, out.sim->world(), out.sim->rig().camera(),
+                             options.rig.baseline_m, options.rate_hz);
   EXPECT_TRUE(writer.ok()) << writer.status().ToString();
   for (uint64_t i : indices) {
     out.frames.push_back(out.sim->Frame(i));
@@ -69,15 +69,19 @@ TEST(SimDatasetTest, ReplayGivesBackEveryImageAndNumber) {
     EXPECT_EQ(b->stamp_ns, a.stamp_ns);
     EXPECT_EQ(b->baseline_m, a.baseline_m);
     EXPECT_EQ(b->T_W_C.matrix(), a.T_W_C.matrix());  // exact: text format keeps every bit
-    for (const auto& [x, y] : {std::pair{&a.left_bgr, &b->left_bgr}, {&a.right_bgr, &b->right_bgr},
-                               {&a.ir_left, &b->ir_left}, {&a.ir_right, &b->ir_right},
-                               {&a.class_id, &b->class_id}, {&a.hard_mask, &b->hard_mask}}) {
+    for (const auto& [x, y] : {std::pair{&a.left_bgr, &b->left_bgr},
+                               {&a.right_bgr, &b->right_bgr},
+                               {&a.ir_left, &b->ir_left},
+                               {&a.ir_right, &b->ir_right},
+                               {&a.class_id, &b->class_id},
+                               {&a.hard_mask, &b->hard_mask}}) {
       EXPECT_TRUE(SameBytes(*x, *y)) << "frame " << a.index;
     }
     EXPECT_TRUE(SameBytes(QuantiseDepthMm(a.depth_m), b->depth_m)) << "frame " << a.index;
     // Within half a millimetre wherever the 16-bit range holds the depth.
     const cv::Mat in_range = (a.depth_m > 0) & (a.depth_m < 65.535);
-    EXPECT_LE(cv::norm(a.depth_m, b->depth_m, cv::NORM_INF, in_range), 0.0005 + 1e-5);  // + float ulps
+    EXPECT_LE(cv::norm(a.depth_m, b->depth_m, cv::NORM_INF, in_range),
+              0.0005 + 1e-5);  // + float ulps
     EXPECT_EQ(cv::countNonZero(b->depth_m > 0), cv::countNonZero(in_range));
     EXPECT_EQ(b->laser.on, a.laser.on);
     EXPECT_EQ(b->laser.hit, a.laser.hit);
@@ -154,9 +158,7 @@ TEST(SimDatasetTest, RejectsMissingAndCorruptDatasets) {
   EXPECT_FALSE((*reader)->Frame(1).ok());
 
   // A manifest with an unknown field is rejected with a message naming it.
-  {
-    std::ofstream(path + "/manifest.pbtxt", std::ios::app) << "\nbogus_field: 3\n";
-  }
+  { std::ofstream(path + "/manifest.pbtxt", std::ios::app) << "\nbogus_field: 3\n"; }
   Result<std::unique_ptr<SimDatasetReader>> bad = SimDatasetReader::Open(path);
   ASSERT_FALSE(bad.ok());
   EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);

@@ -5,8 +5,8 @@
 
 #include <gtest/gtest.h>
 
-#include "tests/temp_dir.h"
 #include <unistd.h>
+#include "tests/temp_dir.h"
 
 #include <chrono>
 #include <cstdio>

@@ -154,9 +154,8 @@ TEST(LaserDotTracker, LitPatchesWithSharpEdgesAreNotDots) {
     // dot's tracking window: the tracker keeps the dot, not the pane.
     for (int k = 1; k <= 4; ++k) {
       const Eigen::Vector2d moved = dot + Eigen::Vector2d(-3.0 * k, -5.0 * k);
-      const DotObservation next =
-          tracker.Track(panes(IrImage(&moved, sigma > 3 ? 400 : 180, sigma, 30 + k), -6 * k),
-                        k * kFrameNs);
+      const DotObservation next = tracker.Track(
+          panes(IrImage(&moved, sigma > 3 ? 400 : 180, sigma, 30 + k), -6 * k), k * kFrameNs);
       ASSERT_TRUE(next.found) << "sigma " << sigma << " frame " << k;
       EXPECT_LT((next.pixel - moved).norm(), 0.5) << "sigma " << sigma << " frame " << k;
     }
@@ -179,16 +178,16 @@ TEST(LaserStereo, TriangulatesLinearlyAndRejectsEpipolarViolations) {
   T_W_C.translation() = Eigen::Vector3d(1, 2, 3);
   // A pair 12 px off the epipolar line (the right tracker is on something else): rejected.
   const Eigen::Vector2d wrong_right = right + Eigen::Vector2d(0, 12);
-  LaserMeasurement bad = tracker->Track(IrImage(&left, 150, 1.0, 1),
-                                        IrImage(&wrong_right, 150, 1.0, 2), T_W_C, 0);
+  LaserMeasurement bad =
+      tracker->Track(IrImage(&left, 150, 1.0, 1), IrImage(&wrong_right, 150, 1.0, 2), T_W_C, 0);
   EXPECT_TRUE(bad.left.found);
   EXPECT_TRUE(bad.right.found);
   EXPECT_TRUE(bad.epipolar_rejected);
   EXPECT_FALSE(bad.has_point);
   EXPECT_GT(bad.epipolar_px, 10);
   // The consistent pair next: triangulated and mapped to the world with the VO pose.
-  LaserMeasurement good = tracker->Track(IrImage(&left, 150, 1.0, 3),
-                                         IrImage(&right, 150, 1.0, 4), T_W_C, kFrameNs);
+  LaserMeasurement good =
+      tracker->Track(IrImage(&left, 150, 1.0, 3), IrImage(&right, 150, 1.0, 4), T_W_C, kFrameNs);
   ASSERT_TRUE(good.has_point);
   EXPECT_FALSE(good.epipolar_rejected);
   EXPECT_LT((good.point_C - point_L).norm(), 0.02);  // 2 cm at 5 m from 8-bit noisy images
@@ -237,8 +236,8 @@ int FramesOnTheDistractor(const StereoLaserOptions& options, int* dot_frames_tra
         IrImage(on ? &dot_right : nullptr, 120, 1.0, 301 + 2 * i, &lamp_right, 0, 1.0);
     const LaserMeasurement m = tracker->Track(left, right, T_W_C, i * kFrameNs);
     if (!m.has_point) continue;
-    const bool on_dot = on && (m.left.pixel - dot_left).norm() < 1.0 &&
-                        (m.right.pixel - dot_right).norm() < 1.0;
+    const bool on_dot =
+        on && (m.left.pixel - dot_left).norm() < 1.0 && (m.right.pixel - dot_right).norm() < 1.0;
     *dot_frames_tracked += on_dot;
     wrong += !on_dot;
   }
@@ -278,8 +277,9 @@ TEST(LaserStrokes, ScriptedPointerPathGivesTheScriptsStrokes) {
       ASSERT_LT(truth.stroke, 6);
       if (first_hit[truth.stroke] < 0) first_hit[truth.stroke] = sim->FrameStampNs(i);
       last_hit[truth.stroke] = sim->FrameStampNs(i);
-      segmenter.AddPoint(sim->FrameStampNs(i),
-                         truth.point_W + Eigen::Vector3d(noise(random), noise(random), noise(random)));
+      segmenter.AddPoint(
+          sim->FrameStampNs(i),
+          truth.point_W + Eigen::Vector3d(noise(random), noise(random), noise(random)));
     } else {
       segmenter.AddMiss(sim->FrameStampNs(i));
     }
@@ -328,4 +328,3 @@ TEST(LaserStrokes, TapAndCircleGestures) {
 
 }  // namespace
 }  // namespace paintbrush::client::laser
-

@@ -143,8 +143,8 @@ LidarSimOptions ExactOptions() {
 RobotTrajectory RoomLoop(double speed = 0.8) {
   RobotTrajectoryOptions options;
   options.speed_mps = speed;
-  Result<RobotTrajectory> robot = RobotTrajectory::Create(
-      {{-3, -2.5}, {3.5, -2.5}, {3.5, 2.5}, {-3, 2.5}}, options);
+  Result<RobotTrajectory> robot =
+      RobotTrajectory::Create({{-3, -2.5}, {3.5, -2.5}, {3.5, 2.5}, {-3, 2.5}}, options);
   EXPECT_TRUE(robot.ok()) << robot.status().ToString();
   return std::move(robot).value();
 }
@@ -195,9 +195,12 @@ TEST(LidarSimOptionsTest, StepRateAndRangesValidated) {
 TEST(LidarSimTest, RingsElevationsAndPointCountsAreTheVlp16s) {
   const World room = BuildRoom();
   const RobotTrajectory robot = RoomLoop();
-  struct Case { double step, rate; size_t points; };
-  for (const Case c : {Case{0.2, 10, 28800}, Case{0.1, 5, 57600}, Case{0.4, 10, 14400},
-                       Case{0.3, 10, 19200}}) {
+  struct Case {
+    double step, rate;
+    size_t points;
+  };
+  for (const Case c :
+       {Case{0.2, 10, 28800}, Case{0.1, 5, 57600}, Case{0.4, 10, 14400}, Case{0.3, 10, 19200}}) {
     LidarSimOptions options;
     options.azimuth_step_deg = c.step;
     options.rate_hz = c.rate;
@@ -271,11 +274,10 @@ TEST(LidarSimTest, ZeroNoiseRangesEqualTheAnalyticDistances) {
       const LidarPoint& p = scan.scan.points[i];
       // The decoder's convention gives the ray direction in S.
       const double w = p.elevation_deg * kPi / 180, a = p.azimuth_deg * kPi / 180;
-      const Eigen::Vector3d d_S(std::cos(w) * std::cos(a), -std::cos(w) * std::sin(a),
-                                std::sin(w));
+      const Eigen::Vector3d d_S(std::cos(w) * std::cos(a), -std::cos(w) * std::sin(a), std::sin(w));
       uint8_t expected_class = kAir;
-      const double range = AnalyticRange(T_W_S.translation(), T_W_S.linear() * d_S,
-                                         &expected_class);
+      const double range =
+          AnalyticRange(T_W_S.translation(), T_W_S.linear() * d_S, &expected_class);
       ASSERT_GT(p.range_m, 0) << i;  // the room is closed: every beam returns
       worst_range = std::max(worst_range, std::abs(p.range_m - range));
       ASSERT_EQ(scan.class_id[i], expected_class) << i << " range " << range;
@@ -337,8 +339,7 @@ TEST(LidarSimTest, RangeNoiseHasTheConfiguredSigma) {
       // Quantised to the packet's 2 mm unit.
       EXPECT_NEAR(p.range_m / 0.002, std::round(p.range_m / 0.002), 1e-3);
       const double w = p.elevation_deg * kPi / 180, a = p.azimuth_deg * kPi / 180;
-      const Eigen::Vector3d d_S(std::cos(w) * std::cos(a), -std::cos(w) * std::sin(a),
-                                std::sin(w));
+      const Eigen::Vector3d d_S(std::cos(w) * std::cos(a), -std::cos(w) * std::sin(a), std::sin(w));
       uint8_t cls = kAir;
       const double error =
           p.range_m - AnalyticRange(T_W_S.translation(), T_W_S.linear() * d_S, &cls);
@@ -426,10 +427,10 @@ TEST(LidarSimTest, MotionDuringTheSweepIsThatOfTheRobot) {
       const Eigen::Isometry3d T_W_S = raw.SensorPose(robot, p.stamp_ns * 1e-9);
       raw_deskewed =
           std::max(raw_deskewed, SurfaceDistance(T_W_S * p.p_S.cast<double>(), a.class_id[i]));
-      raw_in_scan_pose = std::max(
-          raw_in_scan_pose, SurfaceDistance(a.T_W_S * p.p_S.cast<double>(), a.class_id[i]));
-      deskewed_error = std::max(
-          deskewed_error, SurfaceDistance(b.T_W_S * q.p_S.cast<double>(), b.class_id[i]));
+      raw_in_scan_pose = std::max(raw_in_scan_pose,
+                                  SurfaceDistance(a.T_W_S * p.p_S.cast<double>(), a.class_id[i]));
+      deskewed_error =
+          std::max(deskewed_error, SurfaceDistance(b.T_W_S * q.p_S.cast<double>(), b.class_id[i]));
     }
     EXPECT_LE(raw_deskewed, 1e-3);
     EXPECT_LE(deskewed_error, 1e-3);
@@ -461,8 +462,8 @@ TEST(RobotTrajectoryTest, ContinuousAtTheSetSpeedAndClosed) {
       ASSERT_GT(forward.dot(travel), std::cos(speed / 0.5 * dt)) << k;
       EXPECT_EQ(pose.translation().z(), 0);
       EXPECT_NEAR(pose.linear().col(2).z(), 1, 1e-12);
-      nearest_corner = std::min(nearest_corner, (pose.translation().head<2>() -
-                                                 Eigen::Vector2d(3.5, 2.5)).norm());
+      nearest_corner = std::min(nearest_corner,
+                                (pose.translation().head<2>() - Eigen::Vector2d(3.5, 2.5)).norm());
       previous = pose;
     }
     EXPECT_NEAR(max_step / dt, speed, 1e-6 * speed);

@@ -55,7 +55,8 @@ TEST(StreetSimTest, DifferentSeedsGiveDifferentStreets) {
   const auto& pa = a->world().primitives();
   const auto& pb = b->world().primitives();
   bool same_layout = pa.size() == pb.size();
-  for (size_t k = 0; same_layout && k < pa.size(); ++k) same_layout = pa[k].centre_W == pb[k].centre_W;
+  for (size_t k = 0; same_layout && k < pa.size(); ++k)
+    same_layout = pa[k].centre_W == pb[k].centre_W;
   EXPECT_FALSE(same_layout);
   // Frames of one simulation differ from each other too (it walks).
   EXPECT_FALSE(SameBytes(a->Frame(30).left_bgr, a->Frame(31).left_bgr));
@@ -113,11 +114,13 @@ std::vector<double> CrossFrameErrors(const World& world, const SimFrame& a, cons
       const int prim = face / 8;
       const Shape shape = world.primitives()[prim].shape;
       if (shape == Shape::kCylinder || shape == Shape::kSphere) continue;  // curved
-      const int u0 = static_cast<int>(std::floor(px.x())), v0 = static_cast<int>(std::floor(px.y()));
+      const int u0 = static_cast<int>(std::floor(px.x())),
+                v0 = static_cast<int>(std::floor(px.y()));
       bool same = true;
       for (int dv = 0; dv <= 1 && same; ++dv) {
         for (int du = 0; du <= 1 && same; ++du) {
-          same = face_of(T_W_B, u0 + du, v0 + dv) == face && depth_b.at<float>(v0 + dv, u0 + du) > 0;
+          same =
+              face_of(T_W_B, u0 + du, v0 + dv) == face && depth_b.at<float>(v0 + dv, u0 + du) > 0;
         }
       }
       if (!same) continue;  // occluded in b, or at an edge
@@ -146,11 +149,14 @@ TEST(StreetSimTest, GroundTruthDepthAndPosesAgreeBetweenFramesAndCameras) {
 
 // Sub-pixel centre of the laser dot in an IR image: the intensity-weighted centroid of what the
 // dot adds over the same image rendered with the pointer off (same sensor noise).
-Eigen::Vector2d DotCentroid(const cv::Mat& with_dot, const cv::Mat& without, const Eigen::Vector2d& near) {
+Eigen::Vector2d DotCentroid(const cv::Mat& with_dot, const cv::Mat& without,
+                            const Eigen::Vector2d& near) {
   double sum = 0, su = 0, sv = 0;
   const int r = 12;
-  for (int v = std::max(0, int(near.y()) - r); v <= std::min(with_dot.rows - 1, int(near.y()) + r); ++v) {
-    for (int u = std::max(0, int(near.x()) - r); u <= std::min(with_dot.cols - 1, int(near.x()) + r); ++u) {
+  for (int v = std::max(0, int(near.y()) - r); v <= std::min(with_dot.rows - 1, int(near.y()) + r);
+       ++v) {
+    for (int u = std::max(0, int(near.x()) - r);
+         u <= std::min(with_dot.cols - 1, int(near.x()) + r); ++u) {
       const double w = double(with_dot.at<uchar>(v, u)) - double(without.at<uchar>(v, u));
       if (w <= 0) continue;
       sum += w;
@@ -204,7 +210,8 @@ TEST(StreetSimTest, FramesShowTheStreetsClassesAndHardCases) {
   for (double t = 0; t < loop_s; t += 10) {
     const uint64_t i = static_cast<uint64_t>(t * sim->options().rate_hz);
     const RgbdFrame frame = sim->LeftRgbd(i);
-    ViewRender view = sim->world().Render(frame.camera, frame.T_W_C, {.colour = false, .ir = false});
+    ViewRender view =
+        sim->world().Render(frame.camera, frame.T_W_C, {.colour = false, .ir = false});
     for (int v = 0; v < view.class_id.rows; v += 4) {
       for (int u = 0; u < view.class_id.cols; u += 4) {
         seen.insert(view.class_id.at<uchar>(v, u));
@@ -215,8 +222,8 @@ TEST(StreetSimTest, FramesShowTheStreetsClassesAndHardCases) {
       }
     }
   }
-  for (uint8_t c : {kBackground, kBuilding, kRoad, kPavement, kTree, kBin, kCrossing, kBusStop,
-                    kCar}) {
+  for (uint8_t c :
+       {kBackground, kBuilding, kRoad, kPavement, kTree, kBin, kCrossing, kBusStop, kCar}) {
     EXPECT_TRUE(seen.count(c)) << "class " << sim->world().ClassName(c) << " never seen";
   }
   EXPECT_GT(textureless, 100);

@@ -10,12 +10,12 @@ namespace {
 
 TEST(StereoDisparityDepth, DepthIsBaselineTimesFocalOverDisparity) {
   cv::Mat disparity(2, 3, CV_32F);
-  disparity.at<float>(0, 0) = 10;   // 500 · 0.2 / 10 = 10 m
-  disparity.at<float>(0, 1) = 25;   // 4 m
-  disparity.at<float>(0, 2) = -1;   // invalid
-  disparity.at<float>(1, 0) = NAN;  // invalid
-  disparity.at<float>(1, 1) = 0.2f; // below min_disparity_px
-  disparity.at<float>(1, 2) = 2;    // 50 m: beyond max_depth_m
+  disparity.at<float>(0, 0) = 10;    // 500 · 0.2 / 10 = 10 m
+  disparity.at<float>(0, 1) = 25;    // 4 m
+  disparity.at<float>(0, 2) = -1;    // invalid
+  disparity.at<float>(1, 0) = NAN;   // invalid
+  disparity.at<float>(1, 1) = 0.2f;  // below min_disparity_px
+  disparity.at<float>(1, 2) = 2;     // 50 m: beyond max_depth_m
   cv::Mat confidence(2, 3, CV_32F, cv::Scalar(0.8));
   Result<DepthImage> depth = DepthFromDisparity(disparity, confidence, 500, 0.2);
   ASSERT_TRUE(depth.ok()) << depth.status().ToString();

@@ -3,8 +3,8 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <string>
 #include <opencv2/imgproc.hpp>
+#include <string>
 
 #include "client/sim/street_simulator.h"
 #include "client/vo/visual_odometry.h"
@@ -56,9 +56,8 @@ TEST_F(VoTest, RecoversKnownSyntheticMotion) {
   vo->Reset(T_W_A);
   // A step of a walk: 6 cm forward and sideways, a turn of 1.5° about a tilted axis.
   Eigen::Isometry3d T_A_B = Eigen::Isometry3d::Identity();
-  T_A_B.linear() =
-      Eigen::AngleAxisd(1.5 * M_PI / 180, Eigen::Vector3d(0.2, 1.0, 0.1).normalized())
-          .toRotationMatrix();
+  T_A_B.linear() = Eigen::AngleAxisd(1.5 * M_PI / 180, Eigen::Vector3d(0.2, 1.0, 0.1).normalized())
+                       .toRotationMatrix();
   T_A_B.translation() = Eigen::Vector3d(0.02, -0.01, 0.06);
   const View a = Render(T_W_A), b = Render(T_W_A * T_A_B);
 
@@ -83,9 +82,8 @@ TEST_F(VoTest, RecoversKnownSyntheticMotion) {
 // The same step from views spread along the walk (other streets, trees, parked cars, façades).
 TEST_F(VoTest, RecoversKnownSyntheticMotionAlongTheWalk) {
   Eigen::Isometry3d T_A_B = Eigen::Isometry3d::Identity();
-  T_A_B.linear() =
-      Eigen::AngleAxisd(1.0 * M_PI / 180, Eigen::Vector3d(-0.1, 1.0, 0.2).normalized())
-          .toRotationMatrix();
+  T_A_B.linear() = Eigen::AngleAxisd(1.0 * M_PI / 180, Eigen::Vector3d(-0.1, 1.0, 0.2).normalized())
+                       .toRotationMatrix();
   T_A_B.translation() = Eigen::Vector3d(-0.015, 0.005, 0.08);
   for (const uint64_t index : {150u, 400u, 700u, 1000u, 1300u, 1600u}) {
     SCOPED_TRACE("view at walk frame " + std::to_string(index));
@@ -182,4 +180,3 @@ TEST_F(VoTest, FollowsTheWalkWithSmallDrift) {
 
 }  // namespace
 }  // namespace paintbrush::client::vo
-

@@ -69,7 +69,9 @@ TEST(LabelGridTest, RoundTripAndIncomingLabelWins) {
   const VoxelKey a{1, 2, 3}, b{-4, 5, -6}, c{100, -200, 300};
   EXPECT_EQ(map.ReadLabels(std::vector<VoxelKey>{a})[0], VoxelLabel{});  // before any write
   const std::vector<std::pair<VoxelKey, VoxelLabel>> first = {
-      {a, {7, Provenance::kUser}}, {b, {3, Provenance::kPredicted}}, {c, {65535, Provenance::kPropagated}}};
+      {a, {7, Provenance::kUser}},
+      {b, {3, Provenance::kPredicted}},
+      {c, {65535, Provenance::kPropagated}}};
   EXPECT_EQ(map.WriteLabels(first), 3u);
   const std::vector<VoxelKey> keys = {a, b, c, VoxelKey{0, 0, 0}};
   std::vector<VoxelLabel> read = map.ReadLabels(keys);
@@ -80,9 +82,10 @@ TEST(LabelGridTest, RoundTripAndIncomingLabelWins) {
 
   // A prediction never replaces a user label; a user correction does; predictions replace
   // predictions and propagated labels; kNone replaces nothing.
-  const std::vector<std::pair<VoxelKey, VoxelLabel>> second = {
-      {a, {9, Provenance::kPredicted}}, {b, {4, Provenance::kPropagated}},
-      {c, {5, Provenance::kPredicted}}, {b, {0, Provenance::kNone}}};
+  const std::vector<std::pair<VoxelKey, VoxelLabel>> second = {{a, {9, Provenance::kPredicted}},
+                                                               {b, {4, Provenance::kPropagated}},
+                                                               {c, {5, Provenance::kPredicted}},
+                                                               {b, {0, Provenance::kNone}}};
   EXPECT_EQ(map.WriteLabels(second), 2u);
   read = map.ReadLabels(keys);
   EXPECT_EQ(read[0], (VoxelLabel{7, Provenance::kUser}));
@@ -102,9 +105,9 @@ TEST(LabelGridTest, RoundTripAndIncomingLabelWins) {
   EXPECT_EQ(map.CountLabels().labelled(), 2u);
   // The counts are kept by the writes (not recounted): a cleared voxel labelled again, and
   // labels rewritten in place, count once each.
-  const std::vector<std::pair<VoxelKey, VoxelLabel>> again = {
-      {c, {6, Provenance::kPredicted}}, {c, {6, Provenance::kPredicted}},
-      {b, {8, Provenance::kPredicted}}};
+  const std::vector<std::pair<VoxelKey, VoxelLabel>> again = {{c, {6, Provenance::kPredicted}},
+                                                              {c, {6, Provenance::kPredicted}},
+                                                              {b, {8, Provenance::kPredicted}}};
   EXPECT_EQ(map.WriteLabels(again), 3u);
   counts = map.CountLabels();
   EXPECT_EQ(counts.by_provenance[0], 0u);
@@ -113,8 +116,7 @@ TEST(LabelGridTest, RoundTripAndIncomingLabelWins) {
   EXPECT_EQ(counts.by_provenance[3], 2u);
   EXPECT_EQ(map.ClearLabels(Provenance::kPredicted), 2u);
   EXPECT_EQ(map.CountLabels().labelled(), 1u);
-  const std::vector<std::pair<VoxelKey, VoxelLabel>> restore = {
-      {b, {4, Provenance::kPropagated}}};
+  const std::vector<std::pair<VoxelKey, VoxelLabel>> restore = {{b, {4, Provenance::kPropagated}}};
   EXPECT_EQ(map.WriteLabels(restore), 1u);
 
   // A world point finds the label of its voxel (centre at key × voxel size) or of a neighbour.
@@ -180,16 +182,17 @@ TEST(LabelGridTest, FrustumAndRadiusQueries) {
   EXPECT_GT(near.size(), 12u);
   EXPECT_LT(near.size(), 40u);
   for (const SurfaceVoxel& sv : near) EXPECT_LE((sv.centre_W - p).norm(), 0.1f + 1e-5f);
-  EXPECT_TRUE(std::is_sorted(near.begin(), near.end(), [](const SurfaceVoxel& a, const SurfaceVoxel& b) {
-    return a.key < b.key;
-  }));
+  EXPECT_TRUE(
+      std::is_sorted(near.begin(), near.end(),
+                     [](const SurfaceVoxel& a, const SurfaceVoxel& b) { return a.key < b.key; }));
 }
 
 TEST(LabelGridTest, ColourSourceGivesTheFusedColour) {
   FusedPlane plane;
   const Eigen::Vector3f p = (plane.offset * plane.n).cast<float>();
   for (const bool trilinear : {true, false}) {
-    const std::unique_ptr<semantics::SurfaceColourSource> source = plane.map.ColourSource(trilinear);
+    const std::unique_ptr<semantics::SurfaceColourSource> source =
+        plane.map.ColourSource(trilinear);
     Eigen::Vector3f rgb;
     ASSERT_TRUE(source->ColourAt(p, &rgb));
     EXPECT_NEAR(rgb.x(), 200 / 255.0f, 2 / 255.0f);
@@ -202,7 +205,8 @@ TEST(LabelGridTest, ColourSourceGivesTheFusedColour) {
     std::vector<Eigen::Vector3f> points;
     for (int i = -20; i <= 20; ++i) {
       for (int j = -20; j <= 20; ++j) {
-        points.push_back(p + Eigen::Vector3f(0.013f * i, 0.017f * j, 0.011f * static_cast<float>((i - j) % 3)));
+        points.push_back(
+            p + Eigen::Vector3f(0.013f * i, 0.017f * j, 0.011f * static_cast<float>((i - j) % 3)));
       }
     }
     points.push_back(Eigen::Vector3f(0, 0, -5));

@@ -90,8 +90,8 @@ std::string Describe(const Agreement& a) {
   return std::to_string(a.within_2mm) + " of " + std::to_string(a.both) + " within 2 mm, " +
          std::to_string(a.behind_cm) + " behind by > 1 cm, " + std::to_string(a.hit_or_miss) +
          " hit in one only, " + std::to_string(a.predicted) + " predicted (" +
-         std::to_string(a.interpolated) + " interpolated) of " +
-         std::to_string(a.pixels) + " pixels, " + std::to_string(a.shade_differs) + " of " +
+         std::to_string(a.interpolated) + " interpolated) of " + std::to_string(a.pixels) +
+         " pixels, " + std::to_string(a.shade_differs) + " of " +
          std::to_string(a.same_neighbourhood) +
          " with the same depths around shaded apart (in one row at most " +
          std::to_string(a.worst_row) + ")";

@@ -66,13 +66,15 @@ TEST(TsdfMapTest, PlaneZeroCrossingWithinTwoMillimetres) {
   const double offset = n.dot(Eigen::Vector3d(0.013, 0.007, 2.5));
   for (int i = 0; i < 3; ++i) {
     const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.05 * i, 0.0, 0.0), 0.03 * i);
-    const FusionSummary summary = map.Fuse(MakeFrame(cam, T_W_C, PlaneDepth(cam, T_W_C, n, offset)));
+    const FusionSummary summary =
+        map.Fuse(MakeFrame(cam, T_W_C, PlaneDepth(cam, T_W_C, n, offset)));
     EXPECT_GT(summary.voxels_updated, 10000u);
   }
   int checked = 0;
   for (double x = -0.6; x <= 0.6; x += 0.1) {
     for (double y = -0.4; y <= 0.4; y += 0.1) {
-      // A point on the plane near (x, y), then search along the normal (which points at the camera).
+      // A point on the plane near (x, y), then search along the normal (which points at the
+      // camera).
       Eigen::Vector3d p(x, y, 0.0);
       p.z() = (offset - n.x() * x - n.y() * y) / n.z();
       const double crossing = ZeroCrossingAlong(map, p, -n);
@@ -191,8 +193,8 @@ cv::Mat PlateAndWallDepth(const PinholeCamera& cam, const Eigen::Isometry3d& T_W
 
 // First positive-to-negative crossing of the trilinear TSDF along the ray of pixel (u, v), by
 // steps of a tenth of a voxel from the camera and bisection; 0 when there is none.
-double ReferenceMarch(const TsdfMap& map, const PinholeCamera& cam,
-                      const Eigen::Isometry3d& T_W_C, int u, int v, double max_depth) {
+double ReferenceMarch(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
+                      int u, int v, double max_depth) {
   const Eigen::Vector3d dir_W = T_W_C.linear() * cam.Unproject(u, v, 1.0);
   const double step = 0.1 * map.options().voxel_size_m / dir_W.norm();
   std::optional<float> prev;

@@ -143,7 +143,7 @@ TEST(GeometryPriorTest, HeightCountsFinelyOnLevelSurfacesOnly) {
   std::mt19937 rng(9);
   std::uniform_real_distribution<float> u(0, 1);
   for (int i = 0; i < 300; ++i) {
-    e.Add(0.02f * u(rng), 1.0f, 1, 0.1f);                 // road
+    e.Add(0.02f * u(rng), 1.0f, 1, 0.1f);                  // road
     e.Add(1.0f + 0.8f * u(rng), 0.05f * u(rng), 2, 3.0f);  // facade, painted 1.0–1.8 m up
   }
   prior.Fit(e.heights, e.facings, e.tops, e.labels, 3);

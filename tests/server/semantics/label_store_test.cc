@@ -43,8 +43,10 @@ TEST(StrokeToVoxelsTest, SelectsExactlyTheSurfaceVoxelsWithinTheBrushRadius) {
   ASSERT_GT(expected.size(), 100u);
   EXPECT_EQ(selected, expected);
   // Both surfaces were reached.
-  EXPECT_TRUE(std::any_of(selected.begin(), selected.end(), [](const VoxelKey& k) { return k.z > 2; }));
-  EXPECT_TRUE(std::any_of(selected.begin(), selected.end(), [](const VoxelKey& k) { return k.z == 0; }));
+  EXPECT_TRUE(
+      std::any_of(selected.begin(), selected.end(), [](const VoxelKey& k) { return k.z > 2; }));
+  EXPECT_TRUE(
+      std::any_of(selected.begin(), selected.end(), [](const VoxelKey& k) { return k.z == 0; }));
 }
 
 TEST(StrokeToVoxelsTest, RadiusBoundaryIsInclusiveAndNonSurfaceVoxelsAreSkipped) {
@@ -89,7 +91,8 @@ TEST(LabelCommandTest, LabelsTheStrokeVoxelsAsUserAndACorrectionReplacesThem) {
     EXPECT_EQ(labels.Get(key), (VoxelLabel{road->class_id, Provenance::kUser}));
   }
   // A prediction cannot overwrite a user label; the user's correction can.
-  EXPECT_FALSE(labels.Set(road->voxels[0], {static_cast<ClassId>(road->class_id + 1), Provenance::kPredicted}));
+  EXPECT_FALSE(labels.Set(road->voxels[0],
+                          {static_cast<ClassId>(road->class_id + 1), Provenance::kPredicted}));
   Result<LabelCommandResult> pavement =
       ApplyLabelCommand({7, "pavement"}, strokes, surface, kVoxel, &classes, &labels);
   ASSERT_TRUE(pavement.ok());

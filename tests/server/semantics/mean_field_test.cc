@@ -40,8 +40,8 @@ std::vector<Voxel> Strip(bool edge) {
   std::vector<Voxel> voxels;
   for (int y = 0; y < 12; ++y) {
     for (int x = 0; x < 60; ++x) {
-      const Eigen::Vector3f rgb = edge && x >= 30 ? Eigen::Vector3f(0.1f, 0.2f, 0.9f)
-                                                  : Eigen::Vector3f(0.8f, 0.15f, 0.1f);
+      const Eigen::Vector3f rgb =
+          edge && x >= 30 ? Eigen::Vector3f(0.1f, 0.2f, 0.9f) : Eigen::Vector3f(0.8f, 0.15f, 0.1f);
       voxels.push_back({{x, y, 0}, rgb, Eigen::Vector3f::UnitZ()});
     }
   }
@@ -51,7 +51,8 @@ std::vector<Voxel> Strip(bool edge) {
 TEST(MeanFieldTest, StrongUnariesAreKept) {
   std::vector<Voxel> voxels;
   for (int y = 0; y < 30; ++y) {
-    for (int x = 0; x < 30; ++x) voxels.push_back({{x, y, 0}, {0.5f, 0.5f, 0.5f}, Eigen::Vector3f::UnitZ()});
+    for (int x = 0; x < 30; ++x)
+      voxels.push_back({{x, y, 0}, {0.5f, 0.5f, 0.5f}, Eigen::Vector3f::UnitZ()});
   }
   const int k = 4;
   MeanFieldProblem problem = Flat(voxels, k);
@@ -104,14 +105,15 @@ TEST(MeanFieldTest, FlatUnariesDoNotCrossANormalEdge) {
   const auto solve = [](bool crease) {
     std::vector<Voxel> voxels;
     const Eigen::Vector3f grey(0.5f, 0.5f, 0.5f);
-    const Eigen::Vector3f wall_normal = crease ? Eigen::Vector3f(-1, 0, 0) : Eigen::Vector3f::UnitZ();
+    const Eigen::Vector3f wall_normal =
+        crease ? Eigen::Vector3f(-1, 0, 0) : Eigen::Vector3f::UnitZ();
     for (int y = 0; y < 10; ++y) {
       for (int x = 0; x < 30; ++x) voxels.push_back({{x, y, 0}, grey, Eigen::Vector3f::UnitZ()});
       for (int z = 1; z < 30; ++z) voxels.push_back({{30, y, z}, grey, wall_normal});
     }
     MeanFieldProblem problem = Flat(voxels, 3);
     for (size_t i = 0; i < problem.keys.size(); ++i) {
-      if (problem.keys[i].x < 3) problem.fixed_labels[i] = 1;          // far end of the floor
+      if (problem.keys[i].x < 3) problem.fixed_labels[i] = 1;  // far end of the floor
       if (problem.keys[i].z >= 12 && problem.keys[i].z < 15) problem.fixed_labels[i] = 2;  // wall
     }
     MeanFieldCrf crf;
@@ -149,7 +151,8 @@ TEST(MeanFieldTest, WarmStartCarriesMarginalsOfSharedVoxels) {
     if (v.key.x >= 20) next.push_back(v);
   }
   for (int y = 0; y < 12; ++y) {
-    for (int x = 60; x < 70; ++x) next.push_back({{x, y, 0}, {0.1f, 0.2f, 0.9f}, Eigen::Vector3f::UnitZ()});
+    for (int x = 60; x < 70; ++x)
+      next.push_back({{x, y, 0}, {0.1f, 0.2f, 0.9f}, Eigen::Vector3f::UnitZ()});
   }
   ASSERT_TRUE(crf.SetProblem(Flat(next, 3)).ok());
   EXPECT_EQ(crf.warm_started(), 40u * 12);
@@ -189,7 +192,8 @@ TEST(MeanFieldTest, NeighbourGraphHoldsExactlyThePairsWithinTheRadius) {
   size_t pairs = 0;
   for (size_t i = 0; i < problem.positions_W.size(); ++i) {
     for (size_t j = 0; j < problem.positions_W.size(); ++j) {
-      pairs += i != j && (problem.positions_W[i] - problem.positions_W[j]).norm() <= options.radius_m;
+      pairs +=
+          i != j && (problem.positions_W[i] - problem.positions_W[j]).norm() <= options.radius_m;
     }
   }
   MeanFieldCrf crf(options);

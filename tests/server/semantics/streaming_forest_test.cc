@@ -39,7 +39,8 @@ Examples TwoClasses(size_t count, double fraction_of_class_2, uint64_t seed) {
   for (size_t i = 0; i < count; ++i) {
     const ClassId label = uniform(rng) < fraction_of_class_2 ? 2 : 1;
     for (int f = 0; f < kDim; ++f) out.features.push_back(noise(rng));
-    out.features[i * kDim + 5] = label == 1 ? -1.5f + 1.95f * uniform(rng) : 0.55f + 2 * uniform(rng);
+    out.features[i * kDim + 5] =
+        label == 1 ? -1.5f + 1.95f * uniform(rng) : 0.55f + 2 * uniform(rng);
     out.labels.push_back(label);
   }
   return out;
@@ -201,9 +202,7 @@ TEST(ForestModelTest, DamagedModelsAreRejected) {
   lengths.mutable_trees(0)->mutable_threshold()->RemoveLast();
   EXPECT_FALSE(ForestModel::FromProto(lengths).ok());
   testing::TempDir dir("forest_damaged");
-  {
-    std::ofstream(dir.File("junk.pb")) << "not a forest at all";
-  }
+  { std::ofstream(dir.File("junk.pb")) << "not a forest at all"; }
   EXPECT_FALSE(ForestModel::Load(dir.File("junk.pb")).ok());
 }
 

@@ -76,7 +76,8 @@ TEST(RgbToLabTest, MatchesTheDefinitionOverRandomColours) {
   for (int i = 0; i < 20000; ++i) {
     const Eigen::Vector3d rgb(channel(rng), channel(rng), channel(rng));
     const Eigen::Vector3d exact = ExactLab(rgb);
-    worst = std::max(worst, (RgbToLab(rgb.cast<float>()).cast<double>() - exact).cwiseAbs().maxCoeff());
+    worst =
+        std::max(worst, (RgbToLab(rgb.cast<float>()).cast<double>() - exact).cwiseAbs().maxCoeff());
   }
   EXPECT_LT(worst, 0.01);  // Lab units; a just-noticeable difference is ~2
 }
@@ -168,7 +169,7 @@ TEST(VopTest, ColumnTopFollowsTheSurfaceAboveAcrossSmallGapsOnly) {
   EXPECT_FLOAT_EQ(top(10, 2), 3.0f);
   EXPECT_NEAR(top(20, 2), 1.2f, 0.05f);   // across the hole, not across the clear 0.6 m
   EXPECT_NEAR(top(20, 50), 2.4f, 0.05f);  // the crown's own top
-  EXPECT_NEAR(top(5, 2), VoxelCentre({5, 0, 2}, kVoxel).z(), 1e-6f);  // nothing above
+  EXPECT_NEAR(top(5, 2), VoxelCentre({5, 0, 2}, kVoxel).z(), 1e-6f);       // nothing above
   EXPECT_FLOAT_EQ(ColumnTop(colours, {0, 0, 3.5f}, 3.5f, options), 3.5f);  // above the cap
 }
 
