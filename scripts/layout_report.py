@@ -35,6 +35,7 @@ def tracked_sources(root):
 
 def blank_comments_and_literals(text):
     """Replaces comments, string and character literals by spaces, keeping newlines."""
+    text = re.sub(r"(?<=[0-9A-Fa-f])'(?=[0-9A-Fa-f])", "", text)  # digit separators: 1'000
     out = []
     i, n = 0, len(text)
     while i < n:
