@@ -85,8 +85,8 @@ struct Component {
 // cv::threshold's THRESH_BINARY on 8-bit images: value > floor(threshold)), in raster order of
 // their first pixel; with `seed`, only the one containing it (none if it is not lit), grown no
 // further once it has more than `max_area` pixels.
-// Sequential flood fill: the lit pixels are few (the laser dot, a few glints), where OpenCV's
-// labelling of the whole region, parallel through the thread pool, cost most of the tracker's time.
+// Sequential flood fill: the lit pixels are few (the laser dot, a few glints), so visiting only
+// them is cheaper than OpenCV's labelling of the whole region through its thread pool.
 std::vector<Component> LitComponents(const cv::Mat& region, double threshold,
                                      const cv::Point* seed = nullptr, int max_area = INT_MAX) {
   std::vector<Component> components;
@@ -193,6 +193,126 @@ std::optional<Component> Whole(const cv::Mat& ir, const cv::Rect& roi, const Com
   whole.box += around.tl();
   whole.peak += around.tl();
   return whole;
+}
+
+// The brightest pixel within 2 px of `start` (the first in raster order among equals).
+cv::Point BrightestNear(const cv::Mat& ir, const Eigen::Vector2d& start) {
+  int pu = static_cast<int>(std::lround(start.x())), pv = static_cast<int>(std::lround(start.y()));
+  const cv::Rect near = Clip(Around(start, 2), ir);
+  double best = -1;
+  for (int v = near.y; v < near.y + near.height; ++v) {
+    for (int u = near.x; u < near.x + near.width; ++u) {
+      if (ir.at<uchar>(v, u) > best) {
+        best = ir.at<uchar>(v, u);
+        pu = u;
+        pv = v;
+      }
+    }
+  }
+  return {pu, pv};
+}
+
+// A saturated core's middle, not its first pixel in raster order (a near dot's core is several
+// pixels across); `p` itself when it is not saturated.
+cv::Point MiddleOfSaturatedCore(const cv::Mat& ir, const cv::Point& p) {
+  if (ir.at<uchar>(p.y, p.x) != 255) return p;
+  const cv::Rect core = Clip(Around(Eigen::Vector2d(p.x, p.y), 8), ir);
+  double n = 0, su = 0, sv = 0;
+  for (int v = core.y; v < core.y + core.height; ++v) {
+    for (int u = core.x; u < core.x + core.width; ++u) {
+      if (ir.at<uchar>(v, u) < 255) continue;
+      ++n;
+      su += u;
+      sv += v;
+    }
+  }
+  return {static_cast<int>(std::lround(su / n)), static_cast<int>(std::lround(sv / n))};
+}
+
+// The excess of a window's pixels over the background `bg`: its sum, first moments and maximum.
+struct ExcessMoments {
+  double sw = 0, su = 0, sv = 0, peak = 0;
+};
+ExcessMoments Excess(const cv::Mat& ir, const cv::Rect& window, double bg) {
+  ExcessMoments m;
+  for (int v = window.y; v < window.y + window.height; ++v) {
+    for (int u = window.x; u < window.x + window.width; ++u) {
+      const double w = std::max(0.0, ir.at<uchar>(v, u) - bg);
+      m.sw += w;
+      m.su += w * u;
+      m.sv += w * v;
+      m.peak = std::max(m.peak, w);
+    }
+  }
+  return m;
+}
+
+// A Gaussian spot: u, v, amplitude, σ, background.
+using Gaussian = Eigen::Matrix<double, 5, 1>;
+
+// Sum of squared residuals of the Gaussian `q` over the unsaturated pixels of `window` (their
+// number in `used`); with H and g, also the Gauss-Newton system (JᵀJ and Jᵀr).
+double GaussianCost(const cv::Mat& ir, const cv::Rect& window, const Gaussian& q,
+                    Eigen::Matrix<double, 5, 5>* H, Gaussian* g, int* used) {
+  double sum = 0;
+  if (H != nullptr) {
+    H->setZero();
+    g->setZero();
+  }
+  *used = 0;
+  const double s2 = q(3) * q(3);
+  for (int v = window.y; v < window.y + window.height; ++v) {
+    for (int u = window.x; u < window.x + window.width; ++u) {
+      const double value = ir.at<uchar>(v, u);
+      if (value >= 255) continue;
+      const double du = u - q(0), dv = v - q(1);
+      const double d2 = du * du + dv * dv;
+      const double e = std::exp(-0.5 * d2 / s2);
+      const double residual = q(4) + q(2) * e - value;
+      sum += residual * residual;
+      ++*used;
+      if (H == nullptr) continue;
+      Gaussian J;
+      J << q(2) * e * du / s2, q(2) * e * dv / s2, e, q(2) * e * d2 / (s2 * q(3)), 1.0;
+      *H += J * J.transpose();
+      *g += J * residual;
+    }
+  }
+  return sum;
+}
+
+// Least-squares (Levenberg-Marquardt) fit of the Gaussian `p` to the unsaturated pixels of
+// `window`, from `p` as given; false, `p` untouched, when too few pixels are unsaturated.
+bool FitGaussian(const cv::Mat& ir, const cv::Rect& window, Gaussian* p) {
+  int used = 0;
+  Eigen::Matrix<double, 5, 5> H;
+  Gaussian g;
+  double current = GaussianCost(ir, window, *p, &H, &g, &used);
+  if (used < 8) return false;
+  double lambda = 1e-3;
+  for (int it = 0; it < 15; ++it) {
+    Eigen::Matrix<double, 5, 5> A = H;
+    A.diagonal() *= 1 + lambda;
+    const Gaussian step = -A.ldlt().solve(g);
+    if (!step.allFinite()) break;
+    const Gaussian trial = *p + step;
+    int trial_used = 0;
+    if (trial(3) <= 0.2) {
+      lambda *= 10;
+      continue;
+    }
+    const double trial_cost = GaussianCost(ir, window, trial, nullptr, nullptr, &trial_used);
+    if (trial_cost < current) {
+      *p = trial;
+      lambda = std::max(1e-6, lambda * 0.3);
+      current = GaussianCost(ir, window, *p, &H, &g, &used);
+      if (step.head<2>().norm() < 1e-4) break;
+    } else {
+      lambda *= 10;
+      if (lambda > 1e6) break;
+    }
+  }
+  return true;
 }
 
 }  // namespace
@@ -368,113 +488,17 @@ std::vector<DotTracker::Blob> DotTracker::FindDots(const cv::Mat& ir, cv::Rect r
 
 Eigen::Vector2d DotTracker::RefineCentre(const cv::Mat& ir, const Eigen::Vector2d& start,
                                          double bg) const {
-  // Brightest pixel near the start.
-  int pu = static_cast<int>(std::lround(start.x())), pv = static_cast<int>(std::lround(start.y()));
-  {
-    const cv::Rect near = Clip(Around(start, 2), ir);
-    double best = -1;
-    for (int v = near.y; v < near.y + near.height; ++v) {
-      for (int u = near.x; u < near.x + near.width; ++u) {
-        if (ir.at<uchar>(v, u) > best) {
-          best = ir.at<uchar>(v, u);
-          pu = u;
-          pv = v;
-        }
-      }
-    }
-  }
-  if (ir.at<uchar>(pv, pu) == 255) {
-    // A saturated core: its middle, not its first pixel in raster order (a near dot's core is
-    // several pixels across).
-    const cv::Rect core = Clip(Around(Eigen::Vector2d(pu, pv), 8), ir);
-    double n = 0, su = 0, sv = 0;
-    for (int v = core.y; v < core.y + core.height; ++v) {
-      for (int u = core.x; u < core.x + core.width; ++u) {
-        if (ir.at<uchar>(v, u) < 255) continue;
-        ++n;
-        su += u;
-        sv += v;
-      }
-    }
-    pu = static_cast<int>(std::lround(su / n));
-    pv = static_cast<int>(std::lround(sv / n));
-  }
+  const cv::Point brightest = MiddleOfSaturatedCore(ir, BrightestNear(ir, start));
   const double sigma0 = ExpectedSigma();
   const int r = std::clamp(static_cast<int>(std::ceil(2.5 * sigma0)), 2, 12);
-  const cv::Rect window = Clip(Around(Eigen::Vector2d(pu, pv), r), ir);
+  const cv::Rect window = Clip(Around(Eigen::Vector2d(brightest.x, brightest.y), r), ir);
   // Centroid of the excess over the background: the fallback and the fit's start.
-  double sw = 0, su = 0, sv = 0, peak = 0;
-  for (int v = window.y; v < window.y + window.height; ++v) {
-    for (int u = window.x; u < window.x + window.width; ++u) {
-      const double w = std::max(0.0, ir.at<uchar>(v, u) - bg);
-      sw += w;
-      su += w * u;
-      sv += w * v;
-      peak = std::max(peak, w);
-    }
-  }
-  if (sw <= 0) return Eigen::Vector2d(pu, pv);
-  const Eigen::Vector2d centroid(su / sw, sv / sw);
-
-  // Least-squares Gaussian (u, v, amplitude, σ, background) on the unsaturated pixels.
-  Eigen::Matrix<double, 5, 1> p;
-  p << centroid.x(), centroid.y(), peak, sigma0, bg;
-  const auto cost = [&](const Eigen::Matrix<double, 5, 1>& q, Eigen::Matrix<double, 5, 5>* H,
-                        Eigen::Matrix<double, 5, 1>* g, int* used) {
-    double sum = 0;
-    if (H != nullptr) {
-      H->setZero();
-      g->setZero();
-    }
-    *used = 0;
-    const double s2 = q(3) * q(3);
-    for (int v = window.y; v < window.y + window.height; ++v) {
-      for (int u = window.x; u < window.x + window.width; ++u) {
-        const double value = ir.at<uchar>(v, u);
-        if (value >= 255) continue;
-        const double du = u - q(0), dv = v - q(1);
-        const double d2 = du * du + dv * dv;
-        const double e = std::exp(-0.5 * d2 / s2);
-        const double residual = q(4) + q(2) * e - value;
-        sum += residual * residual;
-        ++*used;
-        if (H == nullptr) continue;
-        Eigen::Matrix<double, 5, 1> J;
-        J << q(2) * e * du / s2, q(2) * e * dv / s2, e, q(2) * e * d2 / (s2 * q(3)), 1.0;
-        *H += J * J.transpose();
-        *g += J * residual;
-      }
-    }
-    return sum;
-  };
-  int used = 0;
-  Eigen::Matrix<double, 5, 5> H;
-  Eigen::Matrix<double, 5, 1> g;
-  double current = cost(p, &H, &g, &used);
-  if (used < 8) return centroid;
-  double lambda = 1e-3;
-  for (int it = 0; it < 15; ++it) {
-    Eigen::Matrix<double, 5, 5> A = H;
-    A.diagonal() *= 1 + lambda;
-    const Eigen::Matrix<double, 5, 1> step = -A.ldlt().solve(g);
-    if (!step.allFinite()) break;
-    const Eigen::Matrix<double, 5, 1> trial = p + step;
-    int trial_used = 0;
-    if (trial(3) <= 0.2) {
-      lambda *= 10;
-      continue;
-    }
-    const double trial_cost = cost(trial, nullptr, nullptr, &trial_used);
-    if (trial_cost < current) {
-      p = trial;
-      lambda = std::max(1e-6, lambda * 0.3);
-      current = cost(p, &H, &g, &used);
-      if (step.head<2>().norm() < 1e-4) break;
-    } else {
-      lambda *= 10;
-      if (lambda > 1e6) break;
-    }
-  }
+  const ExcessMoments excess = Excess(ir, window, bg);
+  if (excess.sw <= 0) return Eigen::Vector2d(brightest.x, brightest.y);
+  const Eigen::Vector2d centroid(excess.su / excess.sw, excess.sv / excess.sw);
+  Gaussian p;
+  p << centroid.x(), centroid.y(), excess.peak, sigma0, bg;
+  if (!FitGaussian(ir, window, &p)) return centroid;
   const Eigen::Vector2d fitted(p(0), p(1));
   if (!fitted.allFinite() || (fitted - centroid).norm() > 1.5 || p(2) <= 0 ||
       p(3) > 3 * sigma0 + 2) {
@@ -554,103 +578,113 @@ DotObservation DotTracker::Track(const cv::Mat& ir, int64_t stamp_ns,
 
 DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
                                      const std::vector<Candidate>* idle_candidates) {
-  DotObservation obs;
   const double dt = has_stamp_ ? std::max(1e-4, (stamp_ns - last_stamp_ns_) * 1e-9) : 1.0 / 15;
   has_stamp_ = true;
   last_stamp_ns_ = stamp_ns;
   saved_state_ = state_;
   saved_missed_ = missed_;
   saved_last_pixel_ = last_pixel_;
-
-  if (state_ == DotState::kIdle) {
-    const cv::Rect centre = CentralRect(ir);
-    obs.state = state_;
-    std::vector<Blob> dots;
-    if (idle_candidates == nullptr) {
-      dots = FindDots(ir, centre, /*precise=*/true, MaxBlobArea());
-    } else {
-      // The strongest given blob in the rectangle that passes this tracker's size test.
-      for (const Blob& blob : *idle_candidates) {
-        if (blob.area <= MaxBlobArea() &&
-            centre.contains(
-                cv::Point(static_cast<int>(blob.pixel.x()), static_cast<int>(blob.pixel.y())))) {
-          dots.push_back(blob);
-          dots.front().pixel = RefinedCentre(ir, blob);
-          break;
-        }
-      }
-    }
-    if (dots.empty()) return obs;
-    Initialise(dots.front().pixel);
-    state_ = DotState::kTracking;
-    missed_ = 0;
-    last_pixel_ = dots.front().pixel;
-    obs.found = obs.redetected = true;
-    obs.state = state_;
-    obs.pixel = dots.front().pixel;
-    obs.peak_grey = dots.front().peak;
-    obs.area_px = dots.front().area;
-    obs.predicted = obs.pixel;
-    return obs;
-  }
+  if (state_ == DotState::kIdle) return DetectInCentre(ir, idle_candidates);
 
   Predict(dt);
   saved_x_ = x_;
   saved_P_ = P_;
   const Eigen::Vector2d predicted = x_.head<2>();
-  obs.predicted = predicted;
-
   if (state_ == DotState::kTracking) {
-    const double spread = std::sqrt(std::max(P_(0, 0), P_(1, 1)));
-    const int radius = std::clamp(static_cast<int>(options_.window_radius_px + 2.5 * spread),
-                                  options_.window_radius_px, options_.max_window_radius_px);
-    const cv::Rect window = Clip(Around(predicted, radius), ir);
-    bool ok = window.width >= 3 && window.height >= 3;
-    cv::Point peak_at;
-    double max_value = 0, mean = 0;
-    int area = 0;
-    if (ok) {
-      const cv::Mat patch = ir(window);
-      cv::minMaxLoc(patch, nullptr, &max_value, nullptr, &peak_at);
-      mean = cv::mean(patch)[0];
-      // The switches to re-detection: no dot, a bright area, several blobs, too big a blob.
-      ok = max_value - mean >= options_.min_contrast_grey && mean <= options_.alpha * max_value;
-      if (ok) {
-        const double threshold = std::min(mean + options_.threshold_fraction * (max_value - mean),
-                                          mean + options_.min_contrast_grey);
-        const std::vector<Component> blobs = LitComponents(patch, threshold);
-        ok = blobs.size() == 1;
-        // The whole blob where the window cuts it (a streak along a pole, a lit window pane).
-        const std::optional<Component> whole =
-            ok ? Whole(ir, window, blobs[0], threshold, MaxBlobArea()) : std::nullopt;
-        ok = whole.has_value();
-        if (ok) area = blobs[0].area;
-        ok = ok && area <= MaxBlobArea() && whole->area <= MaxBlobArea();
-        if (ok) {
-          const double ring_mean = RingMean(ir, whole->box, mean);
-          ok = RoundIsh(blobs[0].box) && RoundIsh(whole->box) &&
-               DotProfile(ir, cv::Point(peak_at.x + window.x, peak_at.y + window.y), ring_mean) &&
-               !SharpEdged(*whole, threshold, std::min(mean, ring_mean), options_);
-        }
-      }
-    }
-    if (ok) {
-      const Eigen::Vector2d pixel =
-          RefineCentre(ir, Eigen::Vector2d(peak_at.x + window.x, peak_at.y + window.y), mean);
-      Correct(pixel);
-      missed_ = 0;
-      last_pixel_ = pixel;
-      obs.found = true;
-      obs.state = state_;
-      obs.pixel = pixel;
-      obs.peak_grey = max_value;
-      obs.area_px = area;
-      return obs;
-    }
+    if (std::optional<DotObservation> obs = TrackInWindow(ir, predicted)) return *obs;
     state_ = DotState::kRedetecting;
   }
-
   // Re-detection near the last position (and the prediction), in the same frame.
+  return Redetect(ir, predicted);
+}
+
+DotObservation DotTracker::DetectInCentre(const cv::Mat& ir,
+                                          const std::vector<Candidate>* idle_candidates) {
+  const std::optional<Blob> dot = DotInCentre(ir, idle_candidates);
+  if (!dot) {
+    DotObservation obs;
+    obs.state = state_;
+    return obs;
+  }
+  Initialise(dot->pixel);
+  DotObservation obs = FoundByDetection(*dot);
+  obs.predicted = obs.pixel;
+  return obs;
+}
+
+std::optional<DotTracker::Blob> DotTracker::DotInCentre(
+    const cv::Mat& ir, const std::vector<Candidate>* idle_candidates) const {
+  const cv::Rect centre = CentralRect(ir);
+  if (idle_candidates == nullptr) {
+    const std::vector<Blob> dots = FindDots(ir, centre, /*precise=*/true, MaxBlobArea());
+    if (dots.empty()) return std::nullopt;
+    return dots.front();
+  }
+  // The strongest given blob in the rectangle that passes this tracker's size test.
+  for (const Blob& blob : *idle_candidates) {
+    if (blob.area <= MaxBlobArea() &&
+        centre.contains(
+            cv::Point(static_cast<int>(blob.pixel.x()), static_cast<int>(blob.pixel.y())))) {
+      Blob dot = blob;
+      dot.pixel = RefinedCentre(ir, blob);
+      return dot;
+    }
+  }
+  return std::nullopt;
+}
+
+std::optional<DotObservation> DotTracker::TrackInWindow(const cv::Mat& ir,
+                                                        const Eigen::Vector2d& predicted) {
+  const double spread = std::sqrt(std::max(P_(0, 0), P_(1, 1)));
+  const int radius = std::clamp(static_cast<int>(options_.window_radius_px + 2.5 * spread),
+                                options_.window_radius_px, options_.max_window_radius_px);
+  const std::optional<WindowDot> dot = DotInWindow(ir, Clip(Around(predicted, radius), ir));
+  if (!dot) return std::nullopt;
+  const Eigen::Vector2d pixel =
+      RefineCentre(ir, Eigen::Vector2d(dot->peak.x, dot->peak.y), dot->mean);
+  Correct(pixel);
+  missed_ = 0;
+  last_pixel_ = pixel;
+  DotObservation obs;
+  obs.found = true;
+  obs.state = state_;
+  obs.pixel = pixel;
+  obs.peak_grey = dot->max_value;
+  obs.area_px = dot->area;
+  obs.predicted = predicted;
+  return obs;
+}
+
+std::optional<DotTracker::WindowDot> DotTracker::DotInWindow(const cv::Mat& ir,
+                                                             const cv::Rect& window) const {
+  if (window.width < 3 || window.height < 3) return std::nullopt;
+  const cv::Mat patch = ir(window);
+  cv::Point peak_at;
+  double max_value = 0;
+  cv::minMaxLoc(patch, nullptr, &max_value, nullptr, &peak_at);
+  const double mean = cv::mean(patch)[0];
+  if (!(max_value - mean >= options_.min_contrast_grey && mean <= options_.alpha * max_value)) {
+    return std::nullopt;  // no dot, or a bright area
+  }
+  const double threshold = std::min(mean + options_.threshold_fraction * (max_value - mean),
+                                    mean + options_.min_contrast_grey);
+  const std::vector<Component> blobs = LitComponents(patch, threshold);
+  if (blobs.size() != 1) return std::nullopt;
+  // The whole blob where the window cuts it (a streak along a pole, a lit window pane).
+  const std::optional<Component> whole = Whole(ir, window, blobs[0], threshold, MaxBlobArea());
+  if (!whole.has_value()) return std::nullopt;
+  const int area = blobs[0].area;
+  if (!(area <= MaxBlobArea() && whole->area <= MaxBlobArea())) return std::nullopt;
+  const double ring_mean = RingMean(ir, whole->box, mean);
+  const cv::Point peak(peak_at.x + window.x, peak_at.y + window.y);
+  if (!(RoundIsh(blobs[0].box) && RoundIsh(whole->box) && DotProfile(ir, peak, ring_mean) &&
+        !SharpEdged(*whole, threshold, std::min(mean, ring_mean), options_))) {
+    return std::nullopt;
+  }
+  return WindowDot{peak, max_value, mean, area};
+}
+
+DotObservation DotTracker::Redetect(const cv::Mat& ir, const Eigen::Vector2d& predicted) {
   const int radius = std::min(options_.max_redetect_radius_px,
                               options_.redetect_radius_px + options_.redetect_growth_px * missed_);
   const cv::Rect around_last = Around(last_pixel_, radius);
@@ -672,20 +706,29 @@ DotObservation DotTracker::TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
     } else {
       Initialise(best->pixel);
     }
-    state_ = DotState::kTracking;
-    missed_ = 0;
-    last_pixel_ = best->pixel;
-    obs.found = obs.redetected = true;
-    obs.state = state_;
-    obs.pixel = best->pixel;
-    obs.peak_grey = best->peak;
-    obs.area_px = best->area;
+    DotObservation obs = FoundByDetection(*best);
+    obs.predicted = predicted;
     return obs;
   }
   ++missed_;
   x_.tail<2>() *= 0.5;  // a lost dot is not assumed to keep flying off
   if (missed_ > options_.max_redetect_frames) state_ = DotState::kIdle;
+  DotObservation obs;
   obs.state = state_;
+  obs.predicted = predicted;
+  return obs;
+}
+
+DotObservation DotTracker::FoundByDetection(const Blob& dot) {
+  state_ = DotState::kTracking;
+  missed_ = 0;
+  last_pixel_ = dot.pixel;
+  DotObservation obs;
+  obs.found = obs.redetected = true;
+  obs.state = state_;
+  obs.pixel = dot.pixel;
+  obs.peak_grey = dot.peak;
+  obs.area_px = dot.area;
   return obs;
 }
 

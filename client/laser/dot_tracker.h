@@ -7,13 +7,14 @@
 // Re-detection looks for a dot-like blob in a region around the last position that grows while
 // the dot stays missing; after `max_redetect_frames` it gives up and waits for the central
 // rectangle again. Dot centres are refined by a least-squares Gaussian fit (saturated pixels
-// left out), which is what makes triangulation at 5 m good to ~1 cm.
+// left out): sub-pixel centres are what triangulation at street distances needs.
 #pragma once
 
 #include <Eigen/Core>
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <optional>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -39,9 +40,9 @@ struct DotTrackerOptions {
   // 0.4 s at 15 Hz, long enough for a sweep across the sky or a gap between facades; longer
   // searches mostly find distractors once the pointer is off.
   int max_redetect_frames = 6;
-  // A dot's peak must be this many grey levels above the window's mean. A dot is ≥ ~90 grey
-  // levels above its surroundings at any range of the rig's optics; 50 keeps facade texture and
-  // noise (35–50) out of the candidates.
+  // A dot's peak must be this many grey levels above the window's mean. A dot stands well above
+  // its surroundings at any range of the rig's optics; the default sits just above facade texture
+  // and noise, keeping them out of the candidates.
   double min_contrast_grey = 50.0;
   // Re-detection when the window's mean exceeds alpha × its maximum.
   double alpha = 0.75;
@@ -65,13 +66,13 @@ struct DotTrackerOptions {
   // least min_edge_excess_grey, clear of noise) ends abruptly: a lit patch (a car's window, a
   // sunlit wall), not the dot.
   // A saturated blob's contrast is unknown: the test assumes the brightest the dot can be,
-  // max_dot_grey on the sensor's 8-bit scale (the pointer's power at its nearest range; the
-  // rig's dot peaks near 450), which expects the least edge.
+  // max_dot_grey on the sensor's 8-bit scale (the pointer's power at its nearest range, above
+  // what the sensor can show), which expects the least edge.
   double min_edge_ratio = 0.4;
   double min_edge_excess_grey = 15.0;
   double max_dot_grey = 1000.0;
   // Kalman filter: acceleration noise (px/s²) and measurement noise (px). A held pointer that
-  // starts a sweep goes from 0 to ~400 px/s within one frame.
+  // starts a sweep reaches its full speed within one frame.
   double accel_noise_px_s2 = 8000.0;
   double measurement_noise_px = 0.5;
 
@@ -121,7 +122,7 @@ class DotTracker {
   // after Track() on the same image.
   std::vector<Candidate> Candidates(const cv::Mat& ir) const;
   // Dot-like blobs in `roi` (clipped to the image), strongest first. Centres from the Gaussian
-  // fit when `precise`, else from a 3×3 centroid (~0.3 px; for many blobs at once, cheaply).
+  // fit when `precise`, else from a 3×3 centroid (coarser; cheap for many blobs at once).
   // Blobs up to the size of a dot at `nearest_depth_m` (> 0), else at the expected depth: the
   // stereo layer, which checks each pair's blobs against its triangulated depth, passes its
   // nearest depth, so that a dot that jumps nearer (onto a tree in front of a facade) is found.
@@ -163,8 +164,28 @@ class DotTracker {
 
  private:
   using Blob = Candidate;
+  // A dot found in the tracking window: its brightest pixel (image coordinates), that pixel's
+  // value, the window's mean and the blob's area.
+  struct WindowDot {
+    cv::Point peak;
+    double max_value = 0, mean = 0;
+    int area = 0;
+  };
   DotObservation TrackImpl(const cv::Mat& ir, int64_t stamp_ns,
                            const std::vector<Candidate>* idle_candidates);
+  // The stages of TrackImpl(), one per state: an idle tracker looks in the central rectangle, a
+  // tracking one in the predicted window, and either re-detects near the last position when that
+  // fails.
+  DotObservation DetectInCentre(const cv::Mat& ir, const std::vector<Candidate>* idle_candidates);
+  std::optional<Blob> DotInCentre(const cv::Mat& ir,
+                                  const std::vector<Candidate>* idle_candidates) const;
+  std::optional<DotObservation> TrackInWindow(const cv::Mat& ir, const Eigen::Vector2d& predicted);
+  // The window holds one round, dot-sized blob with a dot's profile and edges; the switches to
+  // re-detection are no dot, a bright area, several blobs and too big a blob.
+  std::optional<WindowDot> DotInWindow(const cv::Mat& ir, const cv::Rect& window) const;
+  DotObservation Redetect(const cv::Mat& ir, const Eigen::Vector2d& predicted);
+  // The tracker follows `dot`, found by (re-)detection; the observation reports it.
+  DotObservation FoundByDetection(const Blob& dot);
   cv::Rect SearchRegion(const cv::Mat& ir) const;
   // The optics' blur of a dot at depth_m: σ = max(dot_sigma_min_px, dot_sigma_1m_px / z).
   double SigmaAt(double depth_m) const;

@@ -220,271 +220,325 @@ bool StereoLaserTracker::OnFixedBlob(bool right, const Eigen::Vector2d& px,
 
 LaserMeasurement StereoLaserTracker::Track(const cv::Mat& ir_left, const cv::Mat& ir_right,
                                            const Eigen::Isometry3d& T_W_C, int64_t stamp_ns) {
-  using Candidate = DotTracker::Candidate;
+  const TrackFrame f = BeginFrame(ir_left, ir_right, T_W_C, stamp_ns);
   LaserMeasurement m;
   m.stamp_ns = stamp_ns;
-  const bool memory = options_.fixed_memory_s > 0;
-  const bool left_idle = left_.state() == DotState::kIdle;
-  const bool right_idle = right_.state() == DotState::kIdle;
-  // Where distractors are watched: around where the trackers look now and, unless both track
-  // the dot, the central rectangle (so that they are known when the trackers fall back to it).
-  const bool both_tracking =
-      left_.state() == DotState::kTracking && right_.state() == DotState::kTracking;
-  const auto watch = [&](const DotTracker& tracker, const cv::Mat& image) {
-    const int g = options_.watch_margin_px;
-    cv::Rect region = tracker.WatchRegion(image, g);
-    if (!both_tracking) {
-      const cv::Rect c = tracker.CentralRect(image);
-      region |= cv::Rect(c.x - g, c.y - g, c.width + 2 * g, c.height + 2 * g) &
-                cv::Rect(0, 0, image.cols, image.rows);
-    }
-    return region;
-  };
-  const cv::Rect watch_left = watch(left_, ir_left), watch_right = watch(right_, ir_right);
-
-  // Dot-like blobs of both cameras in the watched regions: the distractors to remember, the
-  // dot's candidates when the trackers' own pair is not the dot, and, for an idle tracker, its
-  // search of the central rectangle (inside the watched region).
   std::vector<Candidate> left, right;
-  if (memory) {
-    left = left_.CandidatesIn(ir_left, watch_left, /*precise=*/false, options_.min_depth_m);
-    right = right_.CandidatesIn(ir_right, watch_right, /*precise=*/false, options_.min_depth_m);
-  }
-  m.left = left_.Track(ir_left, stamp_ns, memory && left_idle ? &left : nullptr);
-  m.right = right_.Track(ir_right, stamp_ns, memory && right_idle ? &right : nullptr);
-  const Eigen::Isometry3d T_C_W = T_W_C.inverse();
-  if (memory) {
-    const int64_t keep_ns = static_cast<int64_t>(options_.fixed_memory_s * 1e9);
-    std::erase_if(fixed_, [&](const FixedBlob& b) { return stamp_ns - b.last_seen_ns > keep_ns; });
-  }
+  TrackEachCamera(f, &m, &left, &right);
+  if (f.memory) ForgetStaleDistractors(stamp_ns);
 
-  Eigen::Vector3d point_C;
-  double epipolar = 0;
-  const bool both_found = m.left.found && m.right.found;
-  bool have_pair = both_found && Consistent(m.left.pixel, m.right.pixel, &point_C, &epipolar);
-  if (both_found) m.epipolar_px = epipolar;
-  if (have_pair && memory &&
-      (IsFixedDistractor(m.left.pixel, m.right.pixel, T_C_W) ||
-       SeenBefore(T_W_C * point_C, ir_left, ir_right, m.left.pixel, m.right.pixel))) {
-    have_pair = false;  // the windows landed on a known distractor
-  }
+  const OwnPair own = CheckOwnPair(f, m);
+  if (own.both_found) m.epipolar_px = own.epipolar_px;
+  if (!own.is_dot) AddRedetectionCandidates(f, m, &left, &right);
+  const std::vector<DotPair> pairs = ConsistentPairs(f, left, right);
+  const DotPair* chosen = own.is_dot ? nullptr : ChooseRedetected(f, m, pairs);
+  if (f.memory) RememberDistractors(f, pairs, chosen, own.is_dot, m);
 
-  // Without the memory, the candidates are looked for only when the trackers' pair is no dot.
-  if (!memory && !have_pair) {
-    left = left_.Candidates(ir_left);
-    right = right_.Candidates(ir_right);
-  }
-  if (!have_pair) {
-    if (m.left.found) left.push_back({m.left.pixel, m.left.peak_grey, 0, m.left.area_px});
-    if (m.right.found) right.push_back({m.right.pixel, m.right.peak_grey, 0, m.right.area_px});
-    // Along the epipolar bands of the other camera's strongest blobs (the dot may have jumped
-    // in depth, far from one tracker's prediction).
-    // Blobs on a remembered distractor are no dot whatever they pair with: their bands are not
-    // searched (static lamps and glints would otherwise cost a band search each, every frame).
-    const size_t left_own = left.size(), right_own = right.size();
-    for (size_t i = 0, searched = 0; i < left_own && searched < 4; ++i) {
-      if (memory && OnFixedBlob(false, left[i].pixel, T_C_W)) continue;
-      ++searched;
-      for (const Candidate& c : right_.CandidatesIn(ir_right, EpipolarBand(true, left[i].pixel),
-                                                    /*precise=*/true, options_.min_depth_m)) {
-        right.push_back(c);
-      }
-    }
-    for (size_t i = 0, searched = 0; i < right_own && searched < 4; ++i) {
-      if (memory && OnFixedBlob(true, right[i].pixel, T_C_W)) continue;
-      ++searched;
-      for (const Candidate& c : left_.CandidatesIn(ir_left, EpipolarBand(false, right[i].pixel),
-                                                   /*precise=*/true, options_.min_depth_m)) {
-        left.push_back(c);
-      }
-    }
-  }
-  struct Pair {
-    Eigen::Vector2d left_px, right_px;
-    Eigen::Vector3d point_C;
-    double epipolar_px;
-    double contrast;
-    bool fixed;
-    double left_peak, left_contrast, right_peak, right_contrast;
-  };
-  std::vector<Pair> pairs;
-  for (const Candidate& l : left) {
-    for (const Candidate& r : right) {
-      Pair pair{l.pixel,
-                r.pixel,
-                Eigen::Vector3d::Zero(),
-                0,
-                l.contrast + r.contrast,
-                false,
-                l.peak,
-                l.contrast,
-                r.peak,
-                r.contrast};
-      if (!Consistent(l.pixel, r.pixel, &pair.point_C, &pair.epipolar_px)) continue;
-      // Blobs far smaller than a dot at the pair's depth: two different blobs paired; far
-      // larger: a lamp or a sunlit patch, not the dot.
-      const double right_depth = (geometry_.T_L_R.inverse() * pair.point_C).z();
-      if ((l.area > 0 && l.area < left_.MinDotArea(pair.point_C.z(), l.contrast)) ||
-          (r.area > 0 && r.area < right_.MinDotArea(right_depth, r.contrast)) ||
-          l.area > left_.MaxDotArea(pair.point_C.z()) || r.area > right_.MaxDotArea(right_depth)) {
-        continue;
-      }
-      bool duplicate = false;  // the same blobs found by two searches
-      for (const Pair& q : pairs) {
-        duplicate = duplicate ||
-                    ((q.left_px - l.pixel).norm() < 0.5 && (q.right_px - r.pixel).norm() < 0.5);
-      }
-      if (duplicate) continue;
-      pair.fixed =
-          memory && (IsFixedDistractor(l.pixel, r.pixel, T_C_W) ||
-                     SeenBefore(T_W_C * pair.point_C, ir_left, ir_right, l.pixel, r.pixel));
-      pairs.push_back(pair);
-    }
-  }
-
-  const Pair* chosen = nullptr;
-  if (!have_pair) {
-    // Joint re-detection: the consistent pair that is no known distractor, nearest the
-    // trackers' predictions; with both trackers idle, one in the central rectangle, nearest its
-    // centre (where the helper starts a stroke).
-    const cv::Rect central = left_.CentralRect(ir_left);
-    const Eigen::Vector2d centre(central.x + 0.5 * central.width, central.y + 0.5 * central.height);
-    // Gates: 3 σ of each tracker's prediction (its motion model), within the re-detection limits.
-    const auto gate_of = [&](const DotTracker& t) {
-      return std::clamp(3.0 * t.PredictionSigmaPx(), 1.0 * options_.tracker.max_window_radius_px,
-                        static_cast<double>(options_.tracker.max_redetect_radius_px));
-    };
-    const double left_gate = gate_of(left_), right_gate = gate_of(right_);
-    double best_cost = std::numeric_limits<double>::infinity();
-    for (const Pair& pair : pairs) {
-      if (pair.fixed) continue;
-      double cost = -1e-3 * pair.contrast;  // ties: the brighter pair
-      if (left_idle && right_idle) {
-        if (!central.contains(cv::Point(static_cast<int>(pair.left_px.x()),
-                                        static_cast<int>(pair.left_px.y())))) {
-          continue;
-        }
-        cost += (pair.left_px - centre).norm();
-      }
-      if (!left_idle) {
-        const double d = (pair.left_px - m.left.predicted).norm();
-        if (d > left_gate) continue;
-        cost += d;
-      }
-      if (!right_idle) {
-        const double d = (pair.right_px - m.right.predicted).norm();
-        if (d > right_gate) continue;
-        cost += d;
-      }
-      if (cost < best_cost) {
-        best_cost = cost;
-        chosen = &pair;
-      }
-    }
-  }
-
-  // Remember the pairs that are not the dot as world-fixed distractors.
-  if (memory) {
-    const Eigen::Vector2d dot_left = chosen ? chosen->left_px : m.left.pixel;
-    const Eigen::Vector2d dot_right = chosen ? chosen->right_px : m.right.pixel;
-    const bool has_dot = chosen != nullptr || have_pair;
-    const Eigen::Isometry3d T_R_W = geometry_.T_L_R.inverse() * T_C_W;
-    const double tol2 = options_.fixed_match_px * options_.fixed_match_px;
-    for (const Pair& pair : pairs) {
-      if (has_dot &&
-          ((pair.left_px - dot_left).norm() < 3.0 || (pair.right_px - dot_right).norm() < 3.0)) {
-        continue;  // the dot, or a pairing with it
-      }
-      const Eigen::Vector3d point_W = T_W_C * pair.point_C;
-      FixedBlob* same = nullptr;
-      for (FixedBlob& blob : fixed_) {
-        const Eigen::Vector3d p_L = T_C_W * blob.point_W, p_R = T_R_W * blob.point_W;
-        if (p_L.z() > 0 && p_R.z() > 0 &&
-            (geometry_.left.Project(p_L) - pair.left_px).squaredNorm() <= tol2 &&
-            (geometry_.right.Project(p_R) - pair.right_px).squaredNorm() <= tol2) {
-          same = &blob;
-          break;
-        }
-      }
-      if (same == nullptr) {
-        fixed_.push_back({});
-        same = &fixed_.back();
-      }
-      same->point_W = point_W;  // glints slide as the view changes: follow the latest sighting
-      same->last_seen_ns = stamp_ns;
-    }
-  }
-
-  // The frame, for SeenBefore() in the next one.
-  const auto remember_frame = [&](bool has_dot, const Eigen::Vector2d& l,
-                                  const Eigen::Vector2d& r) {
-    if (!memory) return;
-    // Only around where the next frame's candidates can come from (this frame's watched region
-    // and the central rectangle's, grown by the rig's motion in a frame): a spot projected
-    // outside that has no previous-frame evidence, as at the image border.
-    const cv::Rect* watched[2] = {&watch_left, &watch_right};
-    const cv::Mat* images[2] = {&ir_left, &ir_right};
-    const DotTracker* trackers[2] = {&left_, &right_};
-    for (int cam = 0; cam < 2; ++cam) {
-      const cv::Mat& image = *images[cam];
-      const int g = options_.watch_margin_px + kPreviousMarginPx;
-      const cv::Rect c = trackers[cam]->CentralRect(image);
-      const cv::Rect w = *watched[cam] | c;
-      previous_region_[cam] = cv::Rect(w.x - g, w.y - g, w.width + 2 * g, w.height + 2 * g) &
-                              cv::Rect(0, 0, image.cols, image.rows);
-      image(previous_region_[cam]).copyTo(previous_[cam]);
-    }
-    previous_T_C_W_ = T_C_W;
-    previous_has_dot_ = has_dot;
-    previous_dot_[0] = l;
-    previous_dot_[1] = r;
-  };
-  if (!have_pair) {
+  Eigen::Vector3d point_C = own.point_C;
+  if (!own.is_dot) {
     if (chosen == nullptr) {
-      remember_frame(false, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero());
-      m.epipolar_rejected =
-          both_found && !Consistent(m.left.pixel, m.right.pixel, &point_C, &epipolar);
-      left_.Reject();
-      right_.Reject();
-      m.left.state = left_.state();
-      m.right.state = right_.state();
+      RejectFrame(f, own, &m);
       return m;
     }
-    // The chosen pair's centres from the Gaussian fit (the search used quick centroids).
-    Pair refined = *chosen;
-    if (memory) {
-      // (contrast 0: a tracker's own dot, already fitted)
-      if (chosen->left_contrast > 0) {
-        refined.left_px = left_.RefinedCentre(
-            ir_left, {chosen->left_px, chosen->left_peak, chosen->left_contrast, 0});
-      }
-      if (chosen->right_contrast > 0) {
-        refined.right_px = right_.RefinedCentre(
-            ir_right, {chosen->right_px, chosen->right_peak, chosen->right_contrast, 0});
-      }
-      if (!Consistent(refined.left_px, refined.right_px, &refined.point_C, &refined.epipolar_px)) {
-        refined = *chosen;
-      }
-    }
-    chosen = &refined;
-    left_.Accept(chosen->left_px);
-    right_.Accept(chosen->right_px);
-    m.left.found = m.right.found = true;
-    m.left.redetected = m.right.redetected = true;
-    m.left.pixel = chosen->left_px;
-    m.right.pixel = chosen->right_px;
-    m.left.state = m.right.state = DotState::kTracking;
-    point_C = chosen->point_C;
-    epipolar = chosen->epipolar_px;
-    m.epipolar_px = epipolar;
+    const DotPair refined = RefinePair(f, *chosen);
+    AcceptPair(refined, &m);
+    point_C = refined.point_C;
   }
-  remember_frame(true, m.left.pixel, m.right.pixel);
+  RememberFrame(f, true, m.left.pixel, m.right.pixel);
   m.has_point = true;
   m.point_C = point_C;
   m.point_W = T_W_C * m.point_C;
   left_.SetExpectedDepth(m.point_C.z());
   right_.SetExpectedDepth((geometry_.T_L_R.inverse() * m.point_C).z());
   return m;
+}
+
+StereoLaserTracker::TrackFrame StereoLaserTracker::BeginFrame(const cv::Mat& ir_left,
+                                                              const cv::Mat& ir_right,
+                                                              const Eigen::Isometry3d& T_W_C,
+                                                              int64_t stamp_ns) const {
+  const bool both_tracking =
+      left_.state() == DotState::kTracking && right_.state() == DotState::kTracking;
+  return {ir_left,
+          ir_right,
+          T_W_C,
+          T_W_C.inverse(),
+          stamp_ns,
+          options_.fixed_memory_s > 0,
+          left_.state() == DotState::kIdle,
+          right_.state() == DotState::kIdle,
+          WatchedRegion(left_, ir_left, both_tracking),
+          WatchedRegion(right_, ir_right, both_tracking)};
+}
+
+cv::Rect StereoLaserTracker::WatchedRegion(const DotTracker& tracker, const cv::Mat& image,
+                                           bool both_tracking) const {
+  // Around where the tracker looks now and, unless both track the dot, the central rectangle
+  // (so that distractors are known when the trackers fall back to it).
+  const int g = options_.watch_margin_px;
+  cv::Rect region = tracker.WatchRegion(image, g);
+  if (!both_tracking) {
+    const cv::Rect c = tracker.CentralRect(image);
+    region |= cv::Rect(c.x - g, c.y - g, c.width + 2 * g, c.height + 2 * g) &
+              cv::Rect(0, 0, image.cols, image.rows);
+  }
+  return region;
+}
+
+void StereoLaserTracker::TrackEachCamera(const TrackFrame& f, LaserMeasurement* m,
+                                         std::vector<Candidate>* left,
+                                         std::vector<Candidate>* right) {
+  // Dot-like blobs of both cameras in the watched regions: the distractors to remember, the
+  // dot's candidates when the trackers' own pair is not the dot, and, for an idle tracker, its
+  // search of the central rectangle (inside the watched region).
+  if (f.memory) {
+    *left = left_.CandidatesIn(f.ir_left, f.watch_left, /*precise=*/false, options_.min_depth_m);
+    *right =
+        right_.CandidatesIn(f.ir_right, f.watch_right, /*precise=*/false, options_.min_depth_m);
+  }
+  m->left = left_.Track(f.ir_left, f.stamp_ns, f.memory && f.left_idle ? left : nullptr);
+  m->right = right_.Track(f.ir_right, f.stamp_ns, f.memory && f.right_idle ? right : nullptr);
+}
+
+void StereoLaserTracker::ForgetStaleDistractors(int64_t stamp_ns) {
+  const int64_t keep_ns = static_cast<int64_t>(options_.fixed_memory_s * 1e9);
+  std::erase_if(fixed_, [&](const FixedBlob& b) { return stamp_ns - b.last_seen_ns > keep_ns; });
+}
+
+StereoLaserTracker::OwnPair StereoLaserTracker::CheckOwnPair(const TrackFrame& f,
+                                                             const LaserMeasurement& m) const {
+  OwnPair own;
+  own.both_found = m.left.found && m.right.found;
+  own.consistent =
+      own.both_found && Consistent(m.left.pixel, m.right.pixel, &own.point_C, &own.epipolar_px);
+  own.is_dot = own.consistent;
+  if (own.is_dot && f.memory &&
+      (IsFixedDistractor(m.left.pixel, m.right.pixel, f.T_C_W) ||
+       SeenBefore(f.T_W_C * own.point_C, f.ir_left, f.ir_right, m.left.pixel, m.right.pixel))) {
+    own.is_dot = false;  // the windows landed on a known distractor
+  }
+  return own;
+}
+
+void StereoLaserTracker::AddRedetectionCandidates(const TrackFrame& f, const LaserMeasurement& m,
+                                                  std::vector<Candidate>* left,
+                                                  std::vector<Candidate>* right) const {
+  // Without the memory, the candidates are looked for only when the trackers' pair is no dot.
+  if (!f.memory) {
+    *left = left_.Candidates(f.ir_left);
+    *right = right_.Candidates(f.ir_right);
+  }
+  if (m.left.found) left->push_back({m.left.pixel, m.left.peak_grey, 0, m.left.area_px});
+  if (m.right.found) right->push_back({m.right.pixel, m.right.peak_grey, 0, m.right.area_px});
+  // Along the epipolar bands of the other camera's strongest blobs (the dot may have jumped
+  // in depth, far from one tracker's prediction).
+  const size_t left_own = left->size(), right_own = right->size();
+  SearchEpipolarBands(f, /*into_right=*/true, *left, left_own, right);
+  SearchEpipolarBands(f, /*into_right=*/false, *right, right_own, left);
+}
+
+void StereoLaserTracker::SearchEpipolarBands(const TrackFrame& f, bool into_right,
+                                             const std::vector<Candidate>& from, size_t count,
+                                             std::vector<Candidate>* to) const {
+  // Blobs on a remembered distractor are no dot whatever they pair with: their bands are not
+  // searched (static lamps and glints would otherwise cost a band search each, every frame).
+  const DotTracker& tracker = into_right ? right_ : left_;
+  const cv::Mat& image = into_right ? f.ir_right : f.ir_left;
+  for (size_t i = 0, searched = 0; i < count && searched < 4; ++i) {
+    if (f.memory && OnFixedBlob(!into_right, from[i].pixel, f.T_C_W)) continue;
+    ++searched;
+    for (const Candidate& c : tracker.CandidatesIn(image, EpipolarBand(into_right, from[i].pixel),
+                                                   /*precise=*/true, options_.min_depth_m)) {
+      to->push_back(c);
+    }
+  }
+}
+
+std::vector<StereoLaserTracker::DotPair> StereoLaserTracker::ConsistentPairs(
+    const TrackFrame& f, const std::vector<Candidate>& left,
+    const std::vector<Candidate>& right) const {
+  std::vector<DotPair> pairs;
+  for (const Candidate& l : left) {
+    for (const Candidate& r : right) {
+      DotPair pair{l.pixel,
+                   r.pixel,
+                   Eigen::Vector3d::Zero(),
+                   0,
+                   l.contrast + r.contrast,
+                   false,
+                   l.peak,
+                   l.contrast,
+                   r.peak,
+                   r.contrast};
+      if (!Consistent(l.pixel, r.pixel, &pair.point_C, &pair.epipolar_px)) continue;
+      if (!DotSized(l, r, pair.point_C)) continue;
+      bool duplicate = false;  // the same blobs found by two searches
+      for (const DotPair& q : pairs) {
+        duplicate = duplicate ||
+                    ((q.left_px - l.pixel).norm() < 0.5 && (q.right_px - r.pixel).norm() < 0.5);
+      }
+      if (duplicate) continue;
+      pair.fixed =
+          f.memory && (IsFixedDistractor(l.pixel, r.pixel, f.T_C_W) ||
+                       SeenBefore(f.T_W_C * pair.point_C, f.ir_left, f.ir_right, l.pixel, r.pixel));
+      pairs.push_back(pair);
+    }
+  }
+  return pairs;
+}
+
+bool StereoLaserTracker::DotSized(const Candidate& l, const Candidate& r,
+                                  const Eigen::Vector3d& point_C) const {
+  // Blobs far smaller than a dot at the pair's depth: two different blobs paired; far larger: a
+  // lamp or a sunlit patch, not the dot.
+  const double right_depth = (geometry_.T_L_R.inverse() * point_C).z();
+  return !((l.area > 0 && l.area < left_.MinDotArea(point_C.z(), l.contrast)) ||
+           (r.area > 0 && r.area < right_.MinDotArea(right_depth, r.contrast)) ||
+           l.area > left_.MaxDotArea(point_C.z()) || r.area > right_.MaxDotArea(right_depth));
+}
+
+const StereoLaserTracker::DotPair* StereoLaserTracker::ChooseRedetected(
+    const TrackFrame& f, const LaserMeasurement& m, const std::vector<DotPair>& pairs) const {
+  // Joint re-detection: the consistent pair that is no known distractor, nearest the trackers'
+  // predictions; with both trackers idle, one in the central rectangle, nearest its centre
+  // (where the helper starts a stroke).
+  const cv::Rect central = left_.CentralRect(f.ir_left);
+  const Eigen::Vector2d centre(central.x + 0.5 * central.width, central.y + 0.5 * central.height);
+  // Gates: 3 σ of each tracker's prediction (its motion model), within the re-detection limits.
+  const auto gate_of = [&](const DotTracker& t) {
+    return std::clamp(3.0 * t.PredictionSigmaPx(), 1.0 * options_.tracker.max_window_radius_px,
+                      static_cast<double>(options_.tracker.max_redetect_radius_px));
+  };
+  const double left_gate = gate_of(left_), right_gate = gate_of(right_);
+  const DotPair* chosen = nullptr;
+  double best_cost = std::numeric_limits<double>::infinity();
+  for (const DotPair& pair : pairs) {
+    if (pair.fixed) continue;
+    double cost = -1e-3 * pair.contrast;  // ties: the brighter pair
+    if (f.left_idle && f.right_idle) {
+      if (!central.contains(
+              cv::Point(static_cast<int>(pair.left_px.x()), static_cast<int>(pair.left_px.y())))) {
+        continue;
+      }
+      cost += (pair.left_px - centre).norm();
+    }
+    if (!f.left_idle) {
+      const double d = (pair.left_px - m.left.predicted).norm();
+      if (d > left_gate) continue;
+      cost += d;
+    }
+    if (!f.right_idle) {
+      const double d = (pair.right_px - m.right.predicted).norm();
+      if (d > right_gate) continue;
+      cost += d;
+    }
+    if (cost < best_cost) {
+      best_cost = cost;
+      chosen = &pair;
+    }
+  }
+  return chosen;
+}
+
+void StereoLaserTracker::RememberDistractors(const TrackFrame& f, const std::vector<DotPair>& pairs,
+                                             const DotPair* chosen, bool own_is_dot,
+                                             const LaserMeasurement& m) {
+  // The pairs that are not the dot, as world-fixed distractors.
+  const Eigen::Vector2d dot_left = chosen ? chosen->left_px : m.left.pixel;
+  const Eigen::Vector2d dot_right = chosen ? chosen->right_px : m.right.pixel;
+  const bool has_dot = chosen != nullptr || own_is_dot;
+  const Eigen::Isometry3d T_R_W = geometry_.T_L_R.inverse() * f.T_C_W;
+  const double tol2 = options_.fixed_match_px * options_.fixed_match_px;
+  for (const DotPair& pair : pairs) {
+    if (has_dot &&
+        ((pair.left_px - dot_left).norm() < 3.0 || (pair.right_px - dot_right).norm() < 3.0)) {
+      continue;  // the dot, or a pairing with it
+    }
+    const Eigen::Vector3d point_W = f.T_W_C * pair.point_C;
+    FixedBlob* same = nullptr;
+    for (FixedBlob& blob : fixed_) {
+      const Eigen::Vector3d p_L = f.T_C_W * blob.point_W, p_R = T_R_W * blob.point_W;
+      if (p_L.z() > 0 && p_R.z() > 0 &&
+          (geometry_.left.Project(p_L) - pair.left_px).squaredNorm() <= tol2 &&
+          (geometry_.right.Project(p_R) - pair.right_px).squaredNorm() <= tol2) {
+        same = &blob;
+        break;
+      }
+    }
+    if (same == nullptr) {
+      fixed_.push_back({});
+      same = &fixed_.back();
+    }
+    same->point_W = point_W;  // glints slide as the view changes: follow the latest sighting
+    same->last_seen_ns = f.stamp_ns;
+  }
+}
+
+void StereoLaserTracker::RememberFrame(const TrackFrame& f, bool has_dot,
+                                       const Eigen::Vector2d& left_px,
+                                       const Eigen::Vector2d& right_px) {
+  // The frame, for SeenBefore() in the next one.
+  if (!f.memory) return;
+  // Only around where the next frame's candidates can come from (this frame's watched region
+  // and the central rectangle's, grown by the rig's motion in a frame): a spot projected
+  // outside that has no previous-frame evidence, as at the image border.
+  const cv::Rect* watched[2] = {&f.watch_left, &f.watch_right};
+  const cv::Mat* images[2] = {&f.ir_left, &f.ir_right};
+  const DotTracker* trackers[2] = {&left_, &right_};
+  for (int cam = 0; cam < 2; ++cam) {
+    const cv::Mat& image = *images[cam];
+    const int g = options_.watch_margin_px + kPreviousMarginPx;
+    const cv::Rect c = trackers[cam]->CentralRect(image);
+    const cv::Rect w = *watched[cam] | c;
+    previous_region_[cam] = cv::Rect(w.x - g, w.y - g, w.width + 2 * g, w.height + 2 * g) &
+                            cv::Rect(0, 0, image.cols, image.rows);
+    image(previous_region_[cam]).copyTo(previous_[cam]);
+  }
+  previous_T_C_W_ = f.T_C_W;
+  previous_has_dot_ = has_dot;
+  previous_dot_[0] = left_px;
+  previous_dot_[1] = right_px;
+}
+
+StereoLaserTracker::DotPair StereoLaserTracker::RefinePair(const TrackFrame& f,
+                                                           const DotPair& chosen) const {
+  // The chosen pair's centres from the Gaussian fit (the search used quick centroids).
+  DotPair refined = chosen;
+  if (!f.memory) return refined;
+  // (contrast 0: a tracker's own dot, already fitted)
+  if (chosen.left_contrast > 0) {
+    refined.left_px =
+        left_.RefinedCentre(f.ir_left, {chosen.left_px, chosen.left_peak, chosen.left_contrast, 0});
+  }
+  if (chosen.right_contrast > 0) {
+    refined.right_px = right_.RefinedCentre(
+        f.ir_right, {chosen.right_px, chosen.right_peak, chosen.right_contrast, 0});
+  }
+  if (!Consistent(refined.left_px, refined.right_px, &refined.point_C, &refined.epipolar_px)) {
+    refined = chosen;
+  }
+  return refined;
+}
+
+void StereoLaserTracker::AcceptPair(const DotPair& pair, LaserMeasurement* m) {
+  left_.Accept(pair.left_px);
+  right_.Accept(pair.right_px);
+  m->left.found = m->right.found = true;
+  m->left.redetected = m->right.redetected = true;
+  m->left.pixel = pair.left_px;
+  m->right.pixel = pair.right_px;
+  m->left.state = m->right.state = DotState::kTracking;
+  m->epipolar_px = pair.epipolar_px;
+}
+
+void StereoLaserTracker::RejectFrame(const TrackFrame& f, const OwnPair& own, LaserMeasurement* m) {
+  // No dot in this frame: both trackers re-detect (or stay idle).
+  RememberFrame(f, false, Eigen::Vector2d::Zero(), Eigen::Vector2d::Zero());
+  m->epipolar_rejected = own.both_found && !own.consistent;
+  left_.Reject();
+  right_.Reject();
+  m->left.state = left_.state();
+  m->right.state = right_.state();
 }
 
 }  // namespace paintbrush::client::laser

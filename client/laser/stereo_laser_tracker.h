@@ -91,7 +91,61 @@ class StereoLaserTracker {
   const StereoGeometry& geometry() const { return geometry_; }
 
  private:
+  using Candidate = DotTracker::Candidate;
+
+  // One IR pair being tracked and what the stages of Track() share about it.
+  struct TrackFrame {
+    const cv::Mat& ir_left;
+    const cv::Mat& ir_right;
+    Eigen::Isometry3d T_W_C, T_C_W;
+    int64_t stamp_ns;
+    bool memory;                       // the distractor memory is on (fixed_memory_s > 0)
+    bool left_idle, right_idle;        // each tracker's state before this frame
+    cv::Rect watch_left, watch_right;  // where distractors are watched in each camera
+  };
+  // The trackers' own dots as a pair.
+  struct OwnPair {
+    bool both_found = false;  // both trackers report a dot
+    bool consistent = false;  // and the pair passes the epipolar and depth checks
+    bool is_dot = false;      // and it is no known distractor
+    Eigen::Vector3d point_C = Eigen::Vector3d::Zero();
+    double epipolar_px = 0;
+  };
+  // A consistent pair of dot-like blobs, a candidate for the dot.
+  struct DotPair {
+    Eigen::Vector2d left_px, right_px;
+    Eigen::Vector3d point_C;
+    double epipolar_px;
+    double contrast;
+    bool fixed;  // a known world-fixed distractor
+    double left_peak, left_contrast, right_peak, right_contrast;
+  };
+
   StereoLaserTracker(const StereoGeometry& geometry, const StereoLaserOptions& options);
+  // The stages of Track(), in order.
+  TrackFrame BeginFrame(const cv::Mat& ir_left, const cv::Mat& ir_right,
+                        const Eigen::Isometry3d& T_W_C, int64_t stamp_ns) const;
+  cv::Rect WatchedRegion(const DotTracker& tracker, const cv::Mat& image, bool both_tracking) const;
+  void TrackEachCamera(const TrackFrame& f, LaserMeasurement* m, std::vector<Candidate>* left,
+                       std::vector<Candidate>* right);
+  void ForgetStaleDistractors(int64_t stamp_ns);
+  OwnPair CheckOwnPair(const TrackFrame& f, const LaserMeasurement& m) const;
+  void AddRedetectionCandidates(const TrackFrame& f, const LaserMeasurement& m,
+                                std::vector<Candidate>* left, std::vector<Candidate>* right) const;
+  void SearchEpipolarBands(const TrackFrame& f, bool into_right, const std::vector<Candidate>& from,
+                           size_t count, std::vector<Candidate>* to) const;
+  std::vector<DotPair> ConsistentPairs(const TrackFrame& f, const std::vector<Candidate>& left,
+                                       const std::vector<Candidate>& right) const;
+  bool DotSized(const Candidate& l, const Candidate& r, const Eigen::Vector3d& point_C) const;
+  const DotPair* ChooseRedetected(const TrackFrame& f, const LaserMeasurement& m,
+                                  const std::vector<DotPair>& pairs) const;
+  void RememberDistractors(const TrackFrame& f, const std::vector<DotPair>& pairs,
+                           const DotPair* chosen, bool own_is_dot, const LaserMeasurement& m);
+  void RememberFrame(const TrackFrame& f, bool has_dot, const Eigen::Vector2d& left_px,
+                     const Eigen::Vector2d& right_px);
+  DotPair RefinePair(const TrackFrame& f, const DotPair& chosen) const;
+  void AcceptPair(const DotPair& pair, LaserMeasurement* m);
+  void RejectFrame(const TrackFrame& f, const OwnPair& own, LaserMeasurement* m);
   // The pair satisfies the epipolar constraint and triangulates within the depth range.
   bool Consistent(const Eigen::Vector2d& left_px, const Eigen::Vector2d& right_px,
                   Eigen::Vector3d* point_C, double* epipolar_px) const;
