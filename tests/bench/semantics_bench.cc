@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cmath>
 #include <random>
+#include <string>
 #include <vector>
 
 #include "common/stage_timer.h"
@@ -117,191 +118,240 @@ double Fastest(const std::vector<double>& values) {
   return values.empty() ? 0.0 : *std::min_element(values.begin(), values.end());
 }
 
-Result<Metrics> RunSemanticsBench(const SuiteOptions& options) {
-  const int repeat = options.repeat > 0 ? options.repeat : 30;
-  const std::vector<StreetVoxel> street = SyntheticStreet();
-  Progress("semantics: synthetic street of %zu surface voxels\n", street.size());
+constexpr size_t kPredict = 8192, kTrain = 8192;
 
-  // --- VOP features of a random 8192 (the per-frame prediction budget) and a training sample.
+// Times of repeated runs of one step: wall and process CPU, ms.
+struct StepTimes {
+  std::vector<double> ms, cpu_ms;
+};
+
+// Runs `step` once, adding its wall and CPU time to `times`.
+template <typename Step>
+void TimeStep(StepTimes* times, Step&& step) {
+  const double cpu = ProcessCpuMs();
+  Stopwatch watch;
+  step();
+  times->ms.push_back(watch.ElapsedMs());
+  times->cpu_ms.push_back(ProcessCpuMs() - cpu);
+}
+
+// VOP features of a random kPredict voxels (the per-frame prediction budget, timed) followed by a
+// training sample of kTrain.
+struct StreetFeatures {
+  size_t dim = 0;
+  std::vector<float> features;  // (kPredict + kTrain) × dim
+  std::vector<ClassId> labels;
+  StepTimes vop;
+
+  const float* train() const { return features.data() + kPredict * dim; }
+  const ClassId* train_labels() const { return labels.data() + kPredict; }
+};
+
+StreetFeatures ComputeFeatures(const std::vector<StreetVoxel>& street, std::mt19937_64* rng) {
   semantics::VoxelColourSource colours(kVoxel);
   for (const StreetVoxel& v : street) colours.Set(v.key, v.rgb);
   const semantics::VopOptions vop;
-  const size_t dim = static_cast<size_t>(semantics::VopFeatureSize(vop));
-  std::mt19937_64 rng(5);
+  StreetFeatures out;
+  out.dim = static_cast<size_t>(semantics::VopFeatureSize(vop));
   std::vector<size_t> order(street.size());
   for (size_t i = 0; i < order.size(); ++i) order[i] = i;
-  std::shuffle(order.begin(), order.end(), rng);
-  constexpr size_t kPredict = 8192, kTrain = 8192;
+  std::shuffle(order.begin(), order.end(), *rng);
   std::vector<semantics::SurfacePoint> points;
-  std::vector<ClassId> labels;
   for (size_t i = 0; i < kPredict + kTrain; ++i) {
     const StreetVoxel& v = street[order[i]];
     points.push_back({semantics::VoxelCentre(v.key, kVoxel), v.normal});
-    labels.push_back(v.label);
+    out.labels.push_back(v.label);
   }
-  std::vector<float> features(points.size() * dim);
-  std::vector<double> vop_ms, vop_cpu_ms;
+  out.features.resize(points.size() * out.dim);
   for (int r = 0; r < 3; ++r) {
-    const double cpu = ProcessCpuMs();
-    Stopwatch watch;
-    semantics::ComputeVops(colours, std::span(points).first(kPredict), vop, features.data());
-    vop_ms.push_back(watch.ElapsedMs());
-    vop_cpu_ms.push_back(ProcessCpuMs() - cpu);
+    TimeStep(&out.vop, [&] {
+      semantics::ComputeVops(colours, std::span(points).first(kPredict), vop, out.features.data());
+    });
   }
   semantics::ComputeVops(colours, std::span(points).subspan(kPredict), vop,
-                         features.data() + kPredict * dim);
-  const float* train = features.data() + kPredict * dim;
-  const ClassId* train_labels = labels.data() + kPredict;
+                         out.features.data() + kPredict * out.dim);
+  return out;
+}
 
-  // --- Forest updates as the background trainer runs them: a batch, an update, a snapshot.
-  const semantics::StreamingForestOptions forest_options;
-  semantics::StreamingForest forest(forest_options, static_cast<int>(dim));
-  const semantics::BackgroundTrainerOptions trainer_options;
-  const size_t batch = trainer_options.examples_per_update;
-  std::vector<double> update_ms, update_cpu_ms;  // single-threaded: cpu ≈ idle wall time
-  size_t nodes = 0;
+// Forest updates as the background trainer runs them: a batch, an update, a snapshot.
+struct ForestRun {
+  StepTimes times;
+  size_t nodes = 0;             // after the last update
+  int full_budget_updates = 0;  // updates that used the whole split budget
+};
+
+// `repeat` updates of `forest` on batches drawn from the training sample; with `noisy`, 20 % of
+// the batches' labels are random.
+ForestRun TimeForestUpdates(semantics::StreamingForest* forest, const StreetFeatures& street,
+                            size_t batch, int split_budget, bool noisy, int repeat,
+                            std::mt19937_64* rng) {
+  const size_t dim = street.dim;
+  const float* train = street.train();
+  const ClassId* train_labels = street.train_labels();
+  ForestRun run;
   for (int u = 0; u < repeat; ++u) {
     std::vector<float> f;
     std::vector<ClassId> l;
     for (size_t i = 0; i < batch; ++i) {
-      const size_t j = rng() % kTrain;
+      const size_t j = (*rng)() % kTrain;
       f.insert(f.end(), train + j * dim, train + (j + 1) * dim);
-      l.push_back(train_labels[j]);
+      if (noisy) {
+        l.push_back((*rng)() % 5 == 0 ? static_cast<ClassId>(1 + (*rng)() % 6) : train_labels[j]);
+      } else {
+        l.push_back(train_labels[j]);
+      }
     }
-    const double cpu = ProcessCpuMs();
-    Stopwatch watch;
-    forest.AddExamples(f.data(), l.data(), batch);
-    nodes = forest.Update().nodes;
-    const semantics::ForestModel snapshot = forest.Snapshot();
-    update_ms.push_back(watch.ElapsedMs());
-    update_cpu_ms.push_back(ProcessCpuMs() - cpu);
+    semantics::StreamingForest::UpdateSummary summary;
+    TimeStep(&run.times, [&] {
+      forest->AddExamples(f.data(), l.data(), batch);
+      summary = forest->Update();
+      const semantics::ForestModel snapshot = forest->Snapshot();
+    });
+    run.nodes = summary.nodes;
+    run.full_budget_updates += summary.splits == split_budget;
   }
-  const semantics::ForestModel model = forest.Snapshot();
-  Progress("semantics: %d forest updates, %zu nodes, median %.1f ms\n", repeat, nodes,
-           Median(update_ms));
-  // The worst case: 20 % of the labels wrong, so leaves stay impure and every update spends its
-  // whole split budget (this street is easy enough that the forest above soon stops splitting).
-  semantics::StreamingForest noisy(forest_options, static_cast<int>(dim));
-  std::vector<double> full_budget_ms, full_budget_cpu_ms;
-  int full_budget_updates = 0;
-  for (int u = 0; u < repeat; ++u) {
-    std::vector<float> f;
-    std::vector<ClassId> l;
-    for (size_t i = 0; i < batch; ++i) {
-      const size_t j = rng() % kTrain;
-      f.insert(f.end(), train + j * dim, train + (j + 1) * dim);
-      l.push_back(rng() % 5 == 0 ? static_cast<ClassId>(1 + rng() % 6) : train_labels[j]);
-    }
-    const double cpu = ProcessCpuMs();
-    Stopwatch watch;
-    noisy.AddExamples(f.data(), l.data(), batch);
-    const semantics::StreamingForest::UpdateSummary summary = noisy.Update();
-    const semantics::ForestModel snapshot = noisy.Snapshot();
-    full_budget_ms.push_back(watch.ElapsedMs());
-    full_budget_cpu_ms.push_back(ProcessCpuMs() - cpu);
-    full_budget_updates += summary.splits == forest_options.split_budget;
-  }
-  Progress("semantics: noisy labels: %d of %d updates used the whole budget, median %.1f ms\n",
-           full_budget_updates, repeat, Median(full_budget_ms));
+  return run;
+}
 
-  // --- Prediction for the per-frame budget.
+// Prediction for the per-frame budget, timed, and its accuracy on those (held-out) voxels.
+struct PredictRun {
+  StepTimes times;
+  double accuracy = 0;
+};
+
+PredictRun TimePrediction(const semantics::ForestModel& model, const StreetFeatures& street,
+                          int repeat) {
+  PredictRun run;
   std::vector<float> posteriors(kPredict * model.num_classes());
-  std::vector<double> predict_ms, predict_cpu_ms;
   for (int r = 0; r < std::max(repeat, 50); ++r) {
-    const double cpu = ProcessCpuMs();
-    Stopwatch watch;
-    model.Predict(features.data(), kPredict, posteriors.data());
-    predict_ms.push_back(watch.ElapsedMs());
-    predict_cpu_ms.push_back(ProcessCpuMs() - cpu);
+    TimeStep(&run.times,
+             [&] { model.Predict(street.features.data(), kPredict, posteriors.data()); });
   }
   size_t correct = 0;
   for (size_t i = 0; i < kPredict; ++i) {
     const float* p = &posteriors[i * model.num_classes()];
-    correct += static_cast<ClassId>(std::max_element(p, p + model.num_classes()) - p) == labels[i];
+    correct +=
+        static_cast<ClassId>(std::max_element(p, p + model.num_classes()) - p) == street.labels[i];
   }
-  const double forest_accuracy = static_cast<double>(correct) / kPredict;
-  Progress("semantics: predict %zu voxels median %.2f ms, held-out accuracy %.3f\n", kPredict,
-           Median(predict_ms), forest_accuracy);
+  run.accuracy = static_cast<double>(correct) / kPredict;
+  return run;
+}
 
-  // --- Mean-field over every voxel: unaries as a forest gives them (right class on top for 75 %
-  // of voxels, with a modest margin), 1 % user-painted.
+// Mean-field over every voxel: unaries as a forest gives them (right class on top for 75 % of
+// voxels, with a modest margin), 1 % user-painted. `unary_correct`: voxels whose top unary is
+// their class.
+semantics::MeanFieldProblem StreetProblem(const std::vector<StreetVoxel>& street,
+                                          std::mt19937_64* rng, size_t* unary_correct) {
   semantics::MeanFieldProblem problem;
   problem.num_classes = kClasses;
   std::uniform_real_distribution<float> uniform(0.0f, 1.0f);
-  size_t unary_correct = 0;
+  *unary_correct = 0;
   for (const StreetVoxel& v : street) {
     problem.keys.push_back(v.key);
     problem.positions_W.push_back(semantics::VoxelCentre(v.key, kVoxel));
     problem.colours.push_back(semantics::RgbToLab(v.rgb));
     problem.normals_W.push_back(v.normal);
-    problem.fixed_labels.push_back(uniform(rng) < 0.01f ? v.label : semantics::kNoClass);
-    const ClassId top = uniform(rng) < 0.75f ? v.label : static_cast<ClassId>(1 + rng() % 6);
-    unary_correct += top == v.label;
+    problem.fixed_labels.push_back(uniform(*rng) < 0.01f ? v.label : semantics::kNoClass);
+    const ClassId top = uniform(*rng) < 0.75f ? v.label : static_cast<ClassId>(1 + (*rng)() % 6);
+    *unary_correct += top == v.label;
     problem.unaries.push_back(0);  // class 0: never
     for (int c = 1; c < kClasses; ++c) {
-      problem.unaries.push_back(c == top ? 0.35f + 0.1f * uniform(rng)
-                                         : 0.1f * uniform(rng) + 0.05f);
+      problem.unaries.push_back(c == top ? 0.35f + 0.1f * uniform(*rng)
+                                         : 0.1f * uniform(*rng) + 0.05f);
     }
   }
+  return problem;
+}
+
+struct MeanFieldRun {
+  StepTimes build, iterate;
+  size_t edges = 0;
+  size_t correct = 0;  // voxels labelled with their class after the updates
+};
+
+Result<MeanFieldRun> TimeMeanField(const semantics::MeanFieldProblem& problem,
+                                   const std::vector<StreetVoxel>& street, int repeat) {
+  MeanFieldRun run;
   semantics::MeanFieldCrf crf;
-  std::vector<double> build_ms, build_cpu_ms, meanfield_ms;
   for (int r = 0; r < 3; ++r) {
-    const double cpu = ProcessCpuMs();
-    Stopwatch watch;
-    if (Status s = crf.SetProblem(problem); !s.ok()) return s;
-    build_ms.push_back(watch.ElapsedMs());
-    build_cpu_ms.push_back(ProcessCpuMs() - cpu);
+    Status status;
+    TimeStep(&run.build, [&] { status = crf.SetProblem(problem); });
+    if (!status.ok()) return status;
   }
-  std::vector<double> meanfield_cpu_ms;
-  for (int r = 0; r < repeat; ++r) {
-    const double cpu = ProcessCpuMs();
-    Stopwatch watch;
-    crf.Iterate(1);
-    meanfield_ms.push_back(watch.ElapsedMs());
-    meanfield_cpu_ms.push_back(ProcessCpuMs() - cpu);
-  }
+  for (int r = 0; r < repeat; ++r) TimeStep(&run.iterate, [&] { crf.Iterate(1); });
   const std::vector<ClassId> crf_labels = crf.Labels();
-  size_t crf_correct = 0;
-  for (size_t i = 0; i < street.size(); ++i) crf_correct += crf_labels[i] == street[i].label;
+  for (size_t i = 0; i < street.size(); ++i) run.correct += crf_labels[i] == street[i].label;
+  run.edges = crf.num_edges();
+  return run;
+}
+
+// Median, fastest, CPU median and p95 of a step, under `prefix` + _ms, _ms_min, _cpu_ms, _ms_p95.
+void AddStepMetrics(const std::string& prefix, const StepTimes& t, Metrics* metrics) {
+  metrics->push_back({prefix + "_ms", Median(t.ms)});
+  metrics->push_back({prefix + "_ms_min", Fastest(t.ms)});
+  metrics->push_back({prefix + "_cpu_ms", Median(t.cpu_ms)});
+  metrics->push_back({prefix + "_ms_p95", Summarise(t.ms).p95_ms});
+}
+
+Result<Metrics> RunSemanticsBench(const SuiteOptions& options) {
+  const int repeat = options.repeat > 0 ? options.repeat : 30;
+  const std::vector<StreetVoxel> street = SyntheticStreet();
+  Progress("semantics: synthetic street of %zu surface voxels\n", street.size());
+  std::mt19937_64 rng(5);
+  const StreetFeatures features = ComputeFeatures(street, &rng);
+
+  const semantics::StreamingForestOptions forest_options;
+  semantics::StreamingForest forest(forest_options, static_cast<int>(features.dim));
+  const size_t batch = semantics::BackgroundTrainerOptions().examples_per_update;
+  // Single-threaded: cpu ≈ idle wall time.
+  const ForestRun updates = TimeForestUpdates(&forest, features, batch, forest_options.split_budget,
+                                              /*noisy=*/false, repeat, &rng);
+  const semantics::ForestModel model = forest.Snapshot();
+  Progress("semantics: %d forest updates, %zu nodes, median %.1f ms\n", repeat, updates.nodes,
+           Median(updates.times.ms));
+  // The worst case: 20 % of the labels wrong, so leaves stay impure and every update spends its
+  // whole split budget (this street is easy enough that the forest above soon stops splitting).
+  semantics::StreamingForest noisy(forest_options, static_cast<int>(features.dim));
+  const ForestRun full_budget = TimeForestUpdates(
+      &noisy, features, batch, forest_options.split_budget, /*noisy=*/true, repeat, &rng);
+  Progress("semantics: noisy labels: %d of %d updates used the whole budget, median %.1f ms\n",
+           full_budget.full_budget_updates, repeat, Median(full_budget.times.ms));
+
+  const PredictRun predict = TimePrediction(model, features, repeat);
+  Progress("semantics: predict %zu voxels median %.2f ms, held-out accuracy %.3f\n", kPredict,
+           Median(predict.times.ms), predict.accuracy);
+
+  size_t unary_correct = 0;
+  const semantics::MeanFieldProblem problem = StreetProblem(street, &rng, &unary_correct);
+  const Result<MeanFieldRun> meanfield = TimeMeanField(problem, street, repeat);
+  if (!meanfield.ok()) return meanfield.status();
+  const double n = static_cast<double>(street.size());
   Progress(
       "semantics: mean-field over %zu voxels (%zu edges): update median %.2f ms, "
       "accuracy %.3f (unaries %.3f)\n",
-      street.size(), crf.num_edges(), Median(meanfield_ms),
-      static_cast<double>(crf_correct) / street.size(),
-      static_cast<double>(unary_correct) / street.size());
+      street.size(), meanfield->edges, Median(meanfield->iterate.ms), meanfield->correct / n,
+      unary_correct / n);
 
-  return Metrics{
-      {"forest_predict_ms", Median(predict_ms)},
-      {"forest_predict_ms_min", Fastest(predict_ms)},
-      {"forest_predict_cpu_ms", Median(predict_cpu_ms)},
-      {"forest_predict_ms_p95", Summarise(predict_ms).p95_ms},
-      {"forest_predict_voxels", static_cast<double>(kPredict)},
-      {"forest_update_ms", Median(update_ms)},
-      {"forest_update_ms_min", Fastest(update_ms)},
-      {"forest_update_cpu_ms", Median(update_cpu_ms)},
-      {"forest_update_ms_p95", Summarise(update_ms).p95_ms},
-      {"forest_update_examples", static_cast<double>(batch)},
-      {"forest_update_full_budget_ms", Median(full_budget_ms)},
-      {"forest_update_full_budget_ms_min", Fastest(full_budget_ms)},
-      {"forest_update_full_budget_cpu_ms", Median(full_budget_cpu_ms)},
-      {"forest_update_full_budget_ms_p95", Summarise(full_budget_ms).p95_ms},
-      {"forest_split_budget", static_cast<double>(forest_options.split_budget)},
-      {"forest_nodes", static_cast<double>(nodes)},
-      {"forest_heldout_accuracy", forest_accuracy},
-      {"vop_ms_8192", Median(vop_ms)},
-      {"vop_cpu_ms_8192", Median(vop_cpu_ms)},
-      {"feature_dim", static_cast<double>(dim)},
-      {"meanfield_ms", Median(meanfield_ms)},
-      {"meanfield_ms_min", Fastest(meanfield_ms)},
-      {"meanfield_cpu_ms", Median(meanfield_cpu_ms)},
-      {"meanfield_ms_p95", Summarise(meanfield_ms).p95_ms},
-      {"meanfield_build_ms", Median(build_ms)},
-      {"meanfield_build_cpu_ms", Median(build_cpu_ms)},
-      {"meanfield_voxels", static_cast<double>(street.size())},
-      {"meanfield_edges", static_cast<double>(crf.num_edges())},
-      {"meanfield_accuracy", static_cast<double>(crf_correct) / street.size()},
-      {"unary_accuracy", static_cast<double>(unary_correct) / street.size()},
-  };
+  Metrics metrics;
+  AddStepMetrics("forest_predict", predict.times, &metrics);
+  metrics.push_back({"forest_predict_voxels", static_cast<double>(kPredict)});
+  AddStepMetrics("forest_update", updates.times, &metrics);
+  metrics.push_back({"forest_update_examples", static_cast<double>(batch)});
+  AddStepMetrics("forest_update_full_budget", full_budget.times, &metrics);
+  metrics.push_back({"forest_split_budget", static_cast<double>(forest_options.split_budget)});
+  metrics.push_back({"forest_nodes", static_cast<double>(updates.nodes)});
+  metrics.push_back({"forest_heldout_accuracy", predict.accuracy});
+  metrics.push_back({"vop_ms_8192", Median(features.vop.ms)});
+  metrics.push_back({"vop_cpu_ms_8192", Median(features.vop.cpu_ms)});
+  metrics.push_back({"feature_dim", static_cast<double>(features.dim)});
+  AddStepMetrics("meanfield", meanfield->iterate, &metrics);
+  metrics.push_back({"meanfield_build_ms", Median(meanfield->build.ms)});
+  metrics.push_back({"meanfield_build_cpu_ms", Median(meanfield->build.cpu_ms)});
+  metrics.push_back({"meanfield_voxels", n});
+  metrics.push_back({"meanfield_edges", static_cast<double>(meanfield->edges)});
+  metrics.push_back({"meanfield_accuracy", meanfield->correct / n});
+  metrics.push_back({"unary_accuracy", unary_correct / n});
+  return metrics;
 }
 
 }  // namespace
