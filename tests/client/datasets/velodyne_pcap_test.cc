@@ -118,10 +118,9 @@ std::vector<uint8_t> Frame(const std::vector<uint8_t>& payload, uint16_t port, b
   return f;
 }
 
-// A classic pcap file of `frames` (Ethernet), one every 1.3 ms from t = 1000 s.
-std::vector<uint8_t> Pcap(const std::vector<std::vector<uint8_t>>& frames, bool big_endian = false,
-                          bool nanoseconds = false) {
-  std::vector<uint8_t> file;
+// The global header of a classic pcap file: magic (microsecond or nanosecond stamps), version
+// 2.4, zone 0, sigfigs 0, snap length 65535, link type 1 (Ethernet).
+void AppendPcapHeader(std::vector<uint8_t>& file, bool big_endian, bool nanoseconds) {
   AppendU32(file, nanoseconds ? 0xA1B23C4D : 0xA1B2C3D4, big_endian);
   file.push_back(big_endian ? 0 : 2);
   file.push_back(big_endian ? 2 : 0);
@@ -131,14 +130,27 @@ std::vector<uint8_t> Pcap(const std::vector<std::vector<uint8_t>>& frames, bool 
   AppendU32(file, 0, big_endian);
   AppendU32(file, 65535, big_endian);
   AppendU32(file, 1, big_endian);
+}
+
+// Record i of a pcap file: captured 1.3 ms after record i − 1, from t = 1000 s; whole frame.
+void AppendPcapRecord(std::vector<uint8_t>& file, size_t i, const std::vector<uint8_t>& frame,
+                      bool big_endian, bool nanoseconds) {
+  const uint64_t us = 1'000'000'000ull + 1300 * i;
+  AppendU32(file, static_cast<uint32_t>(us / 1'000'000), big_endian);
+  AppendU32(file, static_cast<uint32_t>(nanoseconds ? (us % 1'000'000) * 1000 : us % 1'000'000),
+            big_endian);
+  AppendU32(file, static_cast<uint32_t>(frame.size()), big_endian);
+  AppendU32(file, static_cast<uint32_t>(frame.size()), big_endian);
+  file.insert(file.end(), frame.begin(), frame.end());
+}
+
+// A classic pcap file of `frames` (Ethernet), one every 1.3 ms from t = 1000 s.
+std::vector<uint8_t> Pcap(const std::vector<std::vector<uint8_t>>& frames, bool big_endian = false,
+                          bool nanoseconds = false) {
+  std::vector<uint8_t> file;
+  AppendPcapHeader(file, big_endian, nanoseconds);
   for (size_t i = 0; i < frames.size(); ++i) {
-    const uint64_t us = 1'000'000'000ull + 1300 * i;
-    AppendU32(file, static_cast<uint32_t>(us / 1'000'000), big_endian);
-    AppendU32(file, static_cast<uint32_t>(nanoseconds ? (us % 1'000'000) * 1000 : us % 1'000'000),
-              big_endian);
-    AppendU32(file, static_cast<uint32_t>(frames[i].size()), big_endian);
-    AppendU32(file, static_cast<uint32_t>(frames[i].size()), big_endian);
-    file.insert(file.end(), frames[i].begin(), frames[i].end());
+    AppendPcapRecord(file, i, frames[i], big_endian, nanoseconds);
   }
   return file;
 }
