@@ -280,35 +280,39 @@ TEST(LoopbackTest, TwoClientProcessesShareOneMap) {
   EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 
-// The glasses pipeline in a real client process paints the street: its strokes and the labels
-// it names reach the server. Then this test, as a further client, sends strokes on the street's
-// exact road surface, labels, mode, view and rename commands, good and bad, over DDS: every one is
-// answered, errors change nothing and are counted, and the highlight view shows the road.
-TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
-  constexpr int kDomain = 107;
-  auto server = StartServer(kDomain, "semantics");
+// Helpers of GlassesStrokesAndCommandsLabelTheSharedMap, in the order it runs them.
+
+// The glasses pipeline in a real client process on the street, labelling strokes from the truth
+// and training: its strokes and the labels it names reach the server.
+void RunGlassesOnTheStreet(int domain, ChildProcess& server) {
   const std::string config = TempPath("semantics_client.pbtxt");
   std::ofstream(config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 262.5 }\n"
                            "rate_hz: 0\nview_every: 0\npipeline: \"glasses\"\n"
                            "label_strokes_from_truth: true\ncommands: \"train\"\n";
   ChildProcess glasses({BinaryPath("paintbrush-client"), "--config", config, "--domain",
-                        std::to_string(kDomain), "--frames", "125"},
+                        std::to_string(domain), "--frames", "125"},
                        TempPath("semantics.glasses.log"));
-  ASSERT_EQ(glasses.Wait(300), 0) << glasses.Log() << server->Log();
+  ASSERT_EQ(glasses.Wait(300), 0) << glasses.Log() << server.Log();
   EXPECT_NE(glasses.Log().find("mode train -> mode train"), std::string::npos) << glasses.Log();
   EXPECT_NE(glasses.Log().find("stroke 1 kept"), std::string::npos) << glasses.Log();
   EXPECT_NE(glasses.Log().find("voxels labelled"), std::string::npos) << glasses.Log();
+}
 
-  auto tester = Connect(kDomain, "session-tester", "tester");
-  ASSERT_TRUE(tester);
-  Result<proto::ServerStats> before = tester->GetStats();
+// The server's stats after the glasses: strokes received and voxels labelled, in train mode.
+void ExpectTheGlassesLabelled(RemoteMapService& tester, proto::ServerStats* before_out) {
+  Result<proto::ServerStats> before = tester.GetStats();
   ASSERT_TRUE(before.ok());
   EXPECT_GE(before->strokes_received(), 1u);
   EXPECT_GT(before->voxels_user_labelled(), 0u);
   EXPECT_EQ(before->semantic_mode(), "train");
   ASSERT_GE(before->classes_size(), 1);
+  *before_out = *before;
+}
 
-  // Exact frames of the street, then a stroke along the road seen in the last one.
+// Exact frames of the street sent by the tester, then a stroke along the road seen in the last
+// one (`frame`).
+void StrokeAlongTheRoad(RemoteMapService& tester, client::sim::SimFrame* frame_out,
+                        proto::Command* stroke) {
   client::sim::StreetSimOptions options;
   options.rig.width = 320;
   options.rig.height = 240;
@@ -316,41 +320,50 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   auto sim = client::sim::StreetSimulator::Create(options);
   ASSERT_TRUE(sim.ok());
   for (uint64_t i = 140; i <= 150; i += 2) {
-    FrameReply reply = tester->SubmitFrame(FrameToProto((*sim)->LeftRgbd(i), FrameEncoding{}));
+    FrameReply reply = tester.SubmitFrame(FrameToProto((*sim)->LeftRgbd(i), FrameEncoding{}));
     ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
   }
-  const client::sim::SimFrame frame = (*sim)->Frame(150);
+  *frame_out = (*sim)->Frame(150);
+  const client::sim::SimFrame& frame = *frame_out;
   uint8_t road = 0;
   for (const auto& c : (*sim)->world().classes()) road = c.name == "road" ? c.id : road;
   ASSERT_NE(road, 0);
-  proto::Command stroke;
-  stroke.mutable_stroke()->set_stroke_id(1);
-  stroke.mutable_stroke()->set_brush_radius_m(0.1f);
+  stroke->mutable_stroke()->set_stroke_id(1);
+  stroke->mutable_stroke()->set_brush_radius_m(0.1f);
   // Over the road's near pixels, every 4th pixel each way.
   for (int v = frame.depth_m.rows / 2; v < frame.depth_m.rows; v += 4) {
     for (int u = 0; u < frame.depth_m.cols; u += 4) {
       const float z = frame.depth_m.at<float>(v, u);
       if (frame.class_id.at<uint8_t>(v, u) != road || !(z > 0 && z < 12)) continue;
       const Eigen::Vector3d p = frame.T_W_C * frame.camera.Unproject(u, v, z);
-      for (int k = 0; k < 3; ++k) stroke.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
+      for (int k = 0; k < 3; ++k) stroke->mutable_stroke()->add_points_w(static_cast<float>(p[k]));
     }
   }
-  ASSERT_GE(stroke.stroke().points_w_size(), 30);
-  const auto send = [&](const std::string& text) {
-    proto::Command c;
-    EXPECT_TRUE(google::protobuf::TextFormat::ParseFromString(text, &c)) << text;
-    return tester->SendCommand(c);
-  };
-  EXPECT_TRUE(tester->SendCommand(stroke).ok());
-  const Status labelled = send("label { class_name: \"road\" }");  // the latest stroke
-  ASSERT_TRUE(labelled.ok()) << labelled.ToString();
-  EXPECT_NE(labelled.message().find("voxels labelled 'road'"), std::string::npos)
-      << labelled.message();
+  ASSERT_GE(stroke->stroke().points_w_size(), 30);
+}
 
-  // Bad commands: answered with the reason, counted, nothing applied.
+// A command in text format, sent by the tester: its answer.
+Status SendText(RemoteMapService& tester, const std::string& text) {
+  proto::Command c;
+  EXPECT_TRUE(google::protobuf::TextFormat::ParseFromString(text, &c)) << text;
+  return tester.SendCommand(c);
+}
+
+// The stroke, sent and labelled "road": `labelled` is the label command's answer.
+void LabelTheRoad(RemoteMapService& tester, const proto::Command& stroke, Status* labelled) {
+  EXPECT_TRUE(tester.SendCommand(stroke).ok());
+  *labelled = SendText(tester, "label { class_name: \"road\" }");  // the latest stroke
+  ASSERT_TRUE(labelled->ok()) << labelled->ToString();
+  EXPECT_NE(labelled->message().find("voxels labelled 'road'"), std::string::npos)
+      << labelled->message();
+}
+
+// Bad commands: answered with the reason, counted, nothing applied.
+void ExpectBadCommandsRefused(RemoteMapService& tester, const proto::Command& stroke) {
+  const auto send = [&](const std::string& text) { return SendText(tester, text); };
   EXPECT_EQ(send("label { stroke_id: 99 class_name: \"tree\" }").code(), StatusCode::kNotFound);
   // A resent stroke is acknowledged again and changes nothing.
-  const Status resent = tester->SendCommand(stroke);
+  const Status resent = tester.SendCommand(stroke);
   EXPECT_TRUE(resent.ok()) << resent.ToString();
   EXPECT_NE(resent.message().find("already kept"), std::string::npos) << resent.message();
   EXPECT_EQ(send("stroke { stroke_id: 2 brush_radius_m: 0.1 points_w: [1, 2] }").code(),
@@ -368,18 +381,23 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   transport::Envelope junk{
       "session-tester", "tester", 9999, 0, static_cast<int32_t>(transport::MessageKind::kCommand),
       "\xff\xff\xff"};
-  Result<proto::Status> junk_answer = tester->SendRawAndWait(transport::Stream::kCommands, junk);
+  Result<proto::Status> junk_answer = tester.SendRawAndWait(transport::Stream::kCommands, junk);
   ASSERT_TRUE(junk_answer.ok());
   EXPECT_EQ(junk_answer->code(), proto::UNPARSABLE_PAYLOAD);
+}
 
-  // The highlight view: road pixels in colour, everything else grey.
-  ASSERT_TRUE(send("view { content: VIEW_CONTENT_HIGHLIGHT highlight_classes: \"road\" }").ok());
+// The highlight view from the stroke's frame: road pixels in colour, everything else grey.
+void ExpectHighlightShowsTheRoad(RemoteMapService& tester, const client::sim::SimFrame& frame,
+                                 const Status& labelled) {
+  ASSERT_TRUE(
+      SendText(tester, "view { content: VIEW_CONTENT_HIGHLIGHT highlight_classes: \"road\" }")
+          .ok());
   proto::ViewRequest request;
   request.set_request_id(7);
   request.set_encoding(proto::IMAGE_PNG);
   *request.mutable_intrinsics() = CameraToProto(frame.camera);
   *request.mutable_t_w_c() = PoseToProto(frame.T_W_C);
-  Result<proto::RaycastView> view = tester->RequestView(request);
+  Result<proto::RaycastView> view = tester.RequestView(request);
   ASSERT_TRUE(view.ok()) << view.status().ToString();
   EXPECT_EQ(view->content(), proto::VIEW_CONTENT_HIGHLIGHT);
   const cv::Mat ids =
@@ -408,28 +426,58 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   }
   EXPECT_GT(road_pixels, 300) << labelled.message();
   EXPECT_EQ(grey_elsewhere, elsewhere);
+}
 
-  ASSERT_TRUE(send("rename { from: \"road\" to: \"carriageway\" }").ok());
-  ASSERT_TRUE(send("mode { mode: \"test\" }").ok());
-  Result<proto::ServerStats> after = tester->GetStats();
+// A rename and the switch to test mode: the stats show both, more user-labelled voxels than
+// `before`, and every refused command counted.
+void ExpectRenameModeAndErrorCounts(RemoteMapService& tester, const proto::ServerStats& before) {
+  ASSERT_TRUE(SendText(tester, "rename { from: \"road\" to: \"carriageway\" }").ok());
+  ASSERT_TRUE(SendText(tester, "mode { mode: \"test\" }").ok());
+  Result<proto::ServerStats> after = tester.GetStats();
   ASSERT_TRUE(after.ok());
   EXPECT_EQ(after->semantic_mode(), "test");
-  EXPECT_GT(after->voxels_user_labelled(), before->voxels_user_labelled());
+  EXPECT_GT(after->voxels_user_labelled(), before.voxels_user_labelled());
   bool renamed = false;
   for (const proto::ClassInfo& c : after->classes()) renamed |= c.name() == "carriageway";
   EXPECT_TRUE(renamed);
   EXPECT_GE(after->errors().at("NOT_FOUND"), 3u);
   EXPECT_GE(after->errors().at("INVALID_ARGUMENT"), 4u);
   EXPECT_EQ(after->errors().at("UNPARSABLE_PAYLOAD"), 1u);
+}
 
-  // The text command line: an unknown stroke is an error the client reports (exit 4).
-  ChildProcess voice({BinaryPath("paintbrush-client"), "--domain", std::to_string(kDomain),
+// The text command line: an unknown stroke is an error the client reports (exit 4).
+void ExpectTheCommandLineReportsAnUnknownStroke(int domain) {
+  ChildProcess voice({BinaryPath("paintbrush-client"), "--domain", std::to_string(domain),
                       "--client-id", "voice", "--session-id", "session-voice", "--no-stream",
                       "--command", "label stroke 42 as tree; show labels"},
                      TempPath("semantics.voice.log"));
   EXPECT_EQ(voice.Wait(60), 4) << voice.Log();
   EXPECT_NE(voice.Log().find("NOT_FOUND: no stroke 42"), std::string::npos) << voice.Log();
   EXPECT_NE(voice.Log().find("views show VIEW_CONTENT_LABELS"), std::string::npos) << voice.Log();
+}
+
+// The glasses pipeline in a real client process paints the street: its strokes and the labels
+// it names reach the server. Then this test, as a further client, sends strokes on the street's
+// exact road surface, labels, mode, view and rename commands, good and bad, over DDS: every one is
+// answered, errors change nothing and are counted, and the highlight view shows the road.
+TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
+  constexpr int kDomain = 107;
+  auto server = StartServer(kDomain, "semantics");
+  ASSERT_NO_FATAL_FAILURE(RunGlassesOnTheStreet(kDomain, *server));
+
+  auto tester = Connect(kDomain, "session-tester", "tester");
+  ASSERT_TRUE(tester);
+  proto::ServerStats before;
+  ASSERT_NO_FATAL_FAILURE(ExpectTheGlassesLabelled(*tester, &before));
+  client::sim::SimFrame frame;
+  proto::Command stroke;
+  ASSERT_NO_FATAL_FAILURE(StrokeAlongTheRoad(*tester, &frame, &stroke));
+  Status labelled;
+  ASSERT_NO_FATAL_FAILURE(LabelTheRoad(*tester, stroke, &labelled));
+  ASSERT_NO_FATAL_FAILURE(ExpectBadCommandsRefused(*tester, stroke));
+  ASSERT_NO_FATAL_FAILURE(ExpectHighlightShowsTheRoad(*tester, frame, labelled));
+  ASSERT_NO_FATAL_FAILURE(ExpectRenameModeAndErrorCounts(*tester, before));
+  ExpectTheCommandLineReportsAnUnknownStroke(kDomain);
   EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 

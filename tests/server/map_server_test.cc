@@ -22,6 +22,59 @@ proto::ServerOptions TestOptions() {
   return options;
 }
 
+bool IsFloor(uint8_t id) { return id == client::kFloor; }
+bool IsWall(uint8_t id) { return id >= client::kWallMinusX && id <= client::kWallPlusY; }
+
+// The room seen from one pose, with its exact depth and surface ids.
+struct RoomView {
+  PinholeCamera camera;
+  Eigen::Isometry3d T_W_C;
+  client::RoomRender truth;
+};
+
+// A short stroke: 12 points on pixels of one surface kind, spread over the image.
+proto::Command StrokeOn(const RoomView& room, uint64_t id,
+                        const std::function<bool(uint8_t)>& kind) {
+  const client::RoomRender& truth = room.truth;
+  std::vector<cv::Point> pixels;
+  for (int v = 0; v < truth.surface_id.rows; v += 3) {
+    for (int u = 0; u < truth.surface_id.cols; u += 3) {
+      if (kind(truth.surface_id.at<uint8_t>(v, u))) pixels.emplace_back(u, v);
+    }
+  }
+  proto::Command c;
+  c.mutable_stroke()->set_stroke_id(id);
+  c.mutable_stroke()->set_brush_radius_m(0.1f);
+  for (size_t i = 0; i < 12 && !pixels.empty(); ++i) {
+    const cv::Point px = pixels[i * pixels.size() / 12];
+    const Eigen::Vector3d p =
+        room.T_W_C * room.camera.Unproject(px.x, px.y, truth.depth_m.at<float>(px.y, px.x));
+    for (int k = 0; k < 3; ++k) c.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
+  }
+  return c;
+}
+
+proto::Command LabelCommand(uint64_t id, const std::string& name) {
+  proto::Command c;
+  c.mutable_label()->set_stroke_id(id);
+  c.mutable_label()->set_class_name(name);
+  return c;
+}
+
+// Of the room's pixels of one surface kind, the share labelled with class `id` in `ids`.
+double Share(const RoomView& room, const cv::Mat& ids, const std::function<bool(uint8_t)>& kind,
+             uint16_t id) {
+  int total = 0, hits = 0;
+  for (int v = 0; v < ids.rows; ++v) {
+    for (int u = 0; u < ids.cols; ++u) {
+      if (!kind(room.truth.surface_id.at<uint8_t>(v, u))) continue;
+      ++total;
+      hits += ids.at<uint16_t>(v, u) == id;
+    }
+  }
+  return total > 0 ? static_cast<double>(hits) / total : 0.0;
+}
+
 class MapServerTest : public ::testing::Test {
  protected:
   MapServerTest() : server_(TestOptions()), source_(client::RoomCamera(160, 120, 130), 3, 0) {}
@@ -52,6 +105,61 @@ class MapServerTest : public ::testing::Test {
     EXPECT_EQ(after.frames_fused(), before.frames_fused());
     EXPECT_EQ(after.active_voxels(), before.active_voxels());
     EXPECT_EQ(ErrorCount(StatusCodeName(code)), errors_before + 1);
+  }
+
+  // Helpers of AlwaysOnModeLabelsTheViewFromTwoStrokes, in the order it runs them.
+
+  // Alice paints the floor (stroke 1) and the wall (stroke 2) and names them; labels of strokes
+  // that are not there or not hers are refused. Then always-on mode, and label views.
+  void PaintFloorAndWallInAlwaysOnMode(const RoomView& room) {
+    ASSERT_TRUE(server_.ApplyCommand(alice_, StrokeOn(room, 1, IsFloor)).ok());
+    ASSERT_TRUE(server_.ApplyCommand(alice_, StrokeOn(room, 2, IsWall)).ok());
+    const Status floor = server_.ApplyCommand(alice_, LabelCommand(1, "floor"));
+    ASSERT_TRUE(floor.ok()) << floor.ToString();
+    ASSERT_TRUE(server_.ApplyCommand(alice_, LabelCommand(2, "wall")).ok());
+    EXPECT_EQ(server_.ApplyCommand(alice_, LabelCommand(3, "wall")).code(), StatusCode::kNotFound);
+    EXPECT_EQ(server_.ApplyCommand(bob_, LabelCommand(1, "wall")).code(),
+              StatusCode::kNotFound);  // alice's
+    proto::Command mode;
+    mode.mutable_mode()->set_mode("always-on");
+    ASSERT_TRUE(server_.ApplyCommand(alice_, mode).ok());
+    proto::Command view;
+    view.mutable_view()->set_content(proto::VIEW_CONTENT_LABELS);
+    ASSERT_TRUE(server_.ApplyCommand(alice_, view).ok());
+  }
+
+  // Frames keep coming while the forest trains; the worker updates on the newest view.
+  void LearnUntilLabelsArePredicted() {
+    uint64_t predicted = 0;
+    for (int i = 0; i < 60 && predicted == 0; ++i) {
+      const uint64_t updates = server_.Stats().semantic_updates();
+      ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+      server_.WaitForSemanticUpdates(updates + 1, 10.0);
+      const proto::ServerStats stats = server_.Stats();
+      predicted = stats.voxels_predicted() + stats.voxels_propagated();
+    }
+    ASSERT_GT(predicted, 0u);
+    // A few more updates: the forest keeps learning and the CRF converges.
+    for (int i = 0; i < 15; ++i) {
+      const uint64_t updates = server_.Stats().semantic_updates();
+      ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+      EXPECT_TRUE(server_.WaitForSemanticUpdates(updates + 1, 20.0));
+    }
+  }
+
+  // Alice's view from the room's pose, a label view: its class ids.
+  void RenderLabelIds(const RoomView& room, cv::Mat* ids) {
+    proto::ViewRequest request;
+    request.set_request_id(1);
+    *request.mutable_intrinsics() = CameraToProto(source_.camera());
+    *request.mutable_t_w_c() = PoseToProto(room.T_W_C);
+    Result<proto::RaycastView> rendered = server_.RenderView(alice_, request);
+    ASSERT_TRUE(rendered.ok()) << rendered.status().ToString();
+    EXPECT_EQ(rendered->content(), proto::VIEW_CONTENT_LABELS);
+    *ids = cv::imdecode(
+        std::vector<uint8_t>(rendered->class_ids().begin(), rendered->class_ids().end()),
+        cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(ids->type(), CV_16UC1);
   }
 
   MapServer server_;
@@ -188,105 +296,27 @@ TEST_F(MapServerTest, FloodsAreRateLimitedPerClient) {
 TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
   for (int i = 0; i < 10; ++i) ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
   const Eigen::Isometry3d T_W_C = source_.trajectory().PoseAt(client::RoomSource::FrameTimeS(9));
-  const client::RoomRender truth = source_.scene().Render(source_.camera(), T_W_C);
-  const auto is_floor = [](uint8_t id) { return id == client::kFloor; };
-  const auto is_wall = [](uint8_t id) {
-    return id >= client::kWallMinusX && id <= client::kWallPlusY;
-  };
-  // A short stroke: 12 points on pixels of one surface kind, spread over the image.
-  const auto stroke_on = [&](uint64_t id, const std::function<bool(uint8_t)>& kind) {
-    std::vector<cv::Point> pixels;
-    for (int v = 0; v < truth.surface_id.rows; v += 3) {
-      for (int u = 0; u < truth.surface_id.cols; u += 3) {
-        if (kind(truth.surface_id.at<uint8_t>(v, u))) pixels.emplace_back(u, v);
-      }
-    }
-    proto::Command c;
-    c.mutable_stroke()->set_stroke_id(id);
-    c.mutable_stroke()->set_brush_radius_m(0.1f);
-    for (size_t i = 0; i < 12 && !pixels.empty(); ++i) {
-      const cv::Point px = pixels[i * pixels.size() / 12];
-      const Eigen::Vector3d p =
-          T_W_C * source_.camera().Unproject(px.x, px.y, truth.depth_m.at<float>(px.y, px.x));
-      for (int k = 0; k < 3; ++k) c.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
-    }
-    return c;
-  };
-  const auto label = [](uint64_t id, const std::string& name) {
-    proto::Command c;
-    c.mutable_label()->set_stroke_id(id);
-    c.mutable_label()->set_class_name(name);
-    return c;
-  };
-  ASSERT_TRUE(server_.ApplyCommand(alice_, stroke_on(1, is_floor)).ok());
-  ASSERT_TRUE(server_.ApplyCommand(alice_, stroke_on(2, is_wall)).ok());
-  const Status floor = server_.ApplyCommand(alice_, label(1, "floor"));
-  ASSERT_TRUE(floor.ok()) << floor.ToString();
-  ASSERT_TRUE(server_.ApplyCommand(alice_, label(2, "wall")).ok());
-  EXPECT_EQ(server_.ApplyCommand(alice_, label(3, "wall")).code(), StatusCode::kNotFound);
-  EXPECT_EQ(server_.ApplyCommand(bob_, label(1, "wall")).code(), StatusCode::kNotFound);  // alice's
-  proto::Command mode;
-  mode.mutable_mode()->set_mode("always-on");
-  ASSERT_TRUE(server_.ApplyCommand(alice_, mode).ok());
-  proto::Command view;
-  view.mutable_view()->set_content(proto::VIEW_CONTENT_LABELS);
-  ASSERT_TRUE(server_.ApplyCommand(alice_, view).ok());
-
-  // Frames keep coming while the forest trains; the worker updates on the newest view.
-  uint64_t predicted = 0;
-  for (int i = 0; i < 60 && predicted == 0; ++i) {
-    const uint64_t updates = server_.Stats().semantic_updates();
-    ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
-    server_.WaitForSemanticUpdates(updates + 1, 10.0);
-    const proto::ServerStats stats = server_.Stats();
-    predicted = stats.voxels_predicted() + stats.voxels_propagated();
-  }
-  ASSERT_GT(predicted, 0u);
-  // A few more updates: the forest keeps learning and the CRF converges.
-  for (int i = 0; i < 15; ++i) {
-    const uint64_t updates = server_.Stats().semantic_updates();
-    ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
-    EXPECT_TRUE(server_.WaitForSemanticUpdates(updates + 1, 20.0));
-  }
+  const RoomView room{source_.camera(), T_W_C, source_.scene().Render(source_.camera(), T_W_C)};
+  ASSERT_NO_FATAL_FAILURE(PaintFloorAndWallInAlwaysOnMode(room));
+  ASSERT_NO_FATAL_FAILURE(LearnUntilLabelsArePredicted());
   const proto::ServerStats stats = server_.Stats();
   EXPECT_EQ(stats.semantic_mode(), "always-on");
   EXPECT_GT(stats.voxels_user_labelled(), 20u);
   EXPECT_GE(stats.semantic_updates(), 1u);
   ASSERT_EQ(stats.classes_size(), 2);
 
-  proto::ViewRequest request;
-  request.set_request_id(1);
-  *request.mutable_intrinsics() = CameraToProto(source_.camera());
-  *request.mutable_t_w_c() = PoseToProto(T_W_C);
-  Result<proto::RaycastView> rendered = server_.RenderView(alice_, request);
-  ASSERT_TRUE(rendered.ok()) << rendered.status().ToString();
-  EXPECT_EQ(rendered->content(), proto::VIEW_CONTENT_LABELS);
-  const cv::Mat ids =
-      cv::imdecode(std::vector<uint8_t>(rendered->class_ids().begin(), rendered->class_ids().end()),
-                   cv::IMREAD_UNCHANGED);
-  ASSERT_EQ(ids.type(), CV_16UC1);
-  // Per truth surface kind, the share of its pixels labelled with each class.
-  const auto share = [&](const std::function<bool(uint8_t)>& kind, uint16_t id) {
-    int total = 0, hits = 0;
-    for (int v = 0; v < ids.rows; ++v) {
-      for (int u = 0; u < ids.cols; ++u) {
-        if (!kind(truth.surface_id.at<uint8_t>(v, u))) continue;
-        ++total;
-        hits += ids.at<uint16_t>(v, u) == id;
-      }
-    }
-    return total > 0 ? static_cast<double>(hits) / total : 0.0;
-  };
-  EXPECT_GT(share(is_floor, 1), 0.6);
-  EXPECT_GT(share(is_wall, 2), 0.6);
-  EXPECT_LT(share(is_floor, 2), 0.1);
-  EXPECT_LT(share(is_wall, 1), 0.1);
+  cv::Mat ids;
+  ASSERT_NO_FATAL_FAILURE(RenderLabelIds(room, &ids));
+  EXPECT_GT(Share(room, ids, IsFloor, 1), 0.6);
+  EXPECT_GT(Share(room, ids, IsWall, 2), 0.6);
+  EXPECT_LT(Share(room, ids, IsFloor, 2), 0.1);
+  EXPECT_LT(Share(room, ids, IsWall, 1), 0.1);
 
   // A resent stroke changes nothing; a new stroke under a used id (a restarted client) replaces it.
-  const Status resent = server_.ApplyCommand(alice_, stroke_on(1, is_floor));
+  const Status resent = server_.ApplyCommand(alice_, StrokeOn(room, 1, IsFloor));
   EXPECT_TRUE(resent.ok());
   EXPECT_NE(resent.message().find("already kept"), std::string::npos) << resent.message();
-  const Status replaced = server_.ApplyCommand(alice_, stroke_on(1, is_wall));
+  const Status replaced = server_.ApplyCommand(alice_, StrokeOn(room, 1, IsWall));
   EXPECT_TRUE(replaced.ok());
   EXPECT_NE(replaced.message().find("replacing"), std::string::npos) << replaced.message();
 }
