@@ -113,39 +113,111 @@ inline std::string SuiteList(const std::vector<Suite>& suites, bool trim = false
 
 }  // namespace internal
 
+namespace internal {
+
+// Which of the optional settings any suite of a program reads.
+struct OptionalSettings {
+  bool dataset = false, repeat = false, seed = false, pair = false;
+};
+
+inline OptionalSettings SettingsOf(const std::vector<Suite>& suites) {
+  OptionalSettings any;
+  for (const Suite& suite : suites) {
+    any.dataset |= Contains(suite.options, "dataset");
+    any.repeat |= Contains(suite.options, "repeat");
+    any.seed |= Contains(suite.options, "seed");
+    any.pair |= Contains(suite.options, "left");
+  }
+  return any;
+}
+
+// The program's options. Options only some programs have (--repeat in paintbrush-bench) are
+// declared only there, so that elsewhere they are unknown options.
+inline void DeclareOptions(const OptionalSettings& any, CommandLine* cli) {
+  cli->AddOption("suite", "which suite to run (see Suites below)");
+  if (any.dataset) {
+    cli->AddOption("dataset",
+                   "folder in the 7-Scenes layout; a relative path is under the data root " +
+                       DataRoot() + " ($PAINTBRUSH_DATA)",
+                   "rgbd/7scenes-chess-50");
+  }
+  cli->AddOption("threads", "map worker threads, 0 = all cores", "0");
+  if (any.repeat) cli->AddOption("repeat", "passes over the data, 0 = the suite's default", "0");
+  if (any.seed) cli->AddOption("seed", "the simulated scene's seed, 0 = the suite's default", "0");
+  if (any.pair) {
+    cli->AddOption("left", "left image of a stereo pair (Middlebury layout)");
+    cli->AddOption("right", "right image of the pair");
+    cli->AddOption("gt", "ground-truth disparity of the left image (0 = unknown)");
+    cli->AddOption("gt-scale", "disparity = ground-truth value / gt-scale", "1");
+  }
+  cli->AddFlag("json", "print only the JSON line on stdout (progress stays on stderr)");
+  cli->AddFlag("help", "show this help");
+}
+
+// The suite --suite names, or INVALID_ARGUMENT (none named, an unknown one, or an option given
+// that it does not read).
+inline Result<const Suite*> ChosenSuite(const CommandLine& cli, const std::vector<Suite>& suites) {
+  if (!cli.Has("suite")) {
+    return Status(StatusCode::kInvalidArgument,
+                  "--suite is required; one of:\n" + SuiteList(suites, true));
+  }
+  const Suite* suite = nullptr;
+  for (const Suite& s : suites) {
+    if (s.name == cli.Get("suite")) suite = &s;
+  }
+  if (suite == nullptr) {
+    return Status(StatusCode::kInvalidArgument,
+                  "unknown suite '" + cli.Get("suite") + "'; one of:\n" + SuiteList(suites, true));
+  }
+  for (const char* name :
+       {"dataset", "threads", "repeat", "seed", "left", "right", "gt", "gt-scale"}) {
+    if (cli.Has(name) && !Contains(suite->options, name)) {
+      return Status(StatusCode::kInvalidArgument,
+                    "suite " + suite->name + " does not use --" + name);
+    }
+  }
+  return suite;
+}
+
+// The settings on the command line, or INVALID_ARGUMENT for a bad value.
+inline Result<SuiteOptions> ReadSuiteOptions(const CommandLine& cli, const OptionalSettings& any) {
+  SuiteOptions options;
+  if (any.dataset) options.dataset_dir = DataPath(cli.Get("dataset"));
+  const auto count = [&](const std::string& name, int* out) -> Status {
+    Result<int> value = cli.GetInt(name);
+    if (!value.ok()) return value.status();
+    if (*value < 0) return {StatusCode::kInvalidArgument, "--" + name + " must be ≥ 0"};
+    *out = *value;
+    return Status::Ok();
+  };
+  if (Status s = count("threads", &options.threads); !s.ok()) return s;
+  if (any.repeat) {
+    if (Status s = count("repeat", &options.repeat); !s.ok()) return s;
+  }
+  if (any.seed) {
+    if (Status s = count("seed", &options.seed); !s.ok()) return s;
+  }
+  if (any.pair) {
+    options.left = cli.Get("left");
+    options.right = cli.Get("right");
+    options.gt = cli.Get("gt");
+    Result<double> scale = cli.GetDouble("gt-scale");
+    if (!scale.ok()) return scale.status();
+    options.gt_scale = *scale;
+  }
+  return options;
+}
+
+}  // namespace internal
+
 // main() of a suite program: parses the options, runs the suite named by --suite and prints its
 // metrics (a table unless --json) and then the JSON line. Exit codes: 0 measured, 1 the suite
 // failed (missing or unusable data), 2 usage error (unknown suite or option, bad value).
 inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
                            const std::string& summary, const std::vector<Suite>& suites) {
-  // Options only some programs have (--repeat in paintbrush-bench) are declared only there, so
-  // that elsewhere they are unknown options.
-  bool any_dataset = false, any_repeat = false, any_seed = false, any_pair = false;
-  for (const Suite& suite : suites) {
-    any_dataset |= internal::Contains(suite.options, "dataset");
-    any_repeat |= internal::Contains(suite.options, "repeat");
-    any_seed |= internal::Contains(suite.options, "seed");
-    any_pair |= internal::Contains(suite.options, "left");
-  }
+  const internal::OptionalSettings any = internal::SettingsOf(suites);
   CommandLine cli(program, summary);
-  cli.AddOption("suite", "which suite to run (see Suites below)");
-  if (any_dataset) {
-    cli.AddOption("dataset",
-                  "folder in the 7-Scenes layout; a relative path is under the data root " +
-                      DataRoot() + " ($PAINTBRUSH_DATA)",
-                  "rgbd/7scenes-chess-50");
-  }
-  cli.AddOption("threads", "map worker threads, 0 = all cores", "0");
-  if (any_repeat) cli.AddOption("repeat", "passes over the data, 0 = the suite's default", "0");
-  if (any_seed) cli.AddOption("seed", "the simulated scene's seed, 0 = the suite's default", "0");
-  if (any_pair) {
-    cli.AddOption("left", "left image of a stereo pair (Middlebury layout)");
-    cli.AddOption("right", "right image of the pair");
-    cli.AddOption("gt", "ground-truth disparity of the left image (0 = unknown)");
-    cli.AddOption("gt-scale", "disparity = ground-truth value / gt-scale", "1");
-  }
-  cli.AddFlag("json", "print only the JSON line on stdout (progress stays on stderr)");
-  cli.AddFlag("help", "show this help");
+  internal::DeclareOptions(any, &cli);
   const auto usage_error = [&](const std::string& message) {
     std::fprintf(stderr, "%s: %s\n", program.c_str(), message.c_str());
     return 2;
@@ -155,63 +227,24 @@ inline int RunSuiteProgram(int argc, char** argv, const std::string& program,
     std::printf("%s\nSuites:\n%s", cli.Usage().c_str(), internal::SuiteList(suites).c_str());
     return 0;
   }
-  if (!cli.Has("suite")) {
-    return usage_error("--suite is required; one of:\n" + internal::SuiteList(suites, true));
-  }
-  const Suite* suite = nullptr;
-  for (const Suite& s : suites) {
-    if (s.name == cli.Get("suite")) suite = &s;
-  }
-  if (suite == nullptr) {
-    return usage_error("unknown suite '" + cli.Get("suite") + "'; one of:\n" +
-                       internal::SuiteList(suites, true));
-  }
-  for (const char* name :
-       {"dataset", "threads", "repeat", "seed", "left", "right", "gt", "gt-scale"}) {
-    if (cli.Has(name) && !internal::Contains(suite->options, name)) {
-      return usage_error("suite " + suite->name + " does not use --" + name);
-    }
-  }
+  const Result<const Suite*> suite = internal::ChosenSuite(cli, suites);
+  if (!suite.ok()) return usage_error(suite.status().message());
+  const Result<SuiteOptions> options = internal::ReadSuiteOptions(cli, any);
+  if (!options.ok()) return usage_error(options.status().message());
 
-  SuiteOptions options;
-  if (any_dataset) options.dataset_dir = DataPath(cli.Get("dataset"));
-  const auto count = [&](const std::string& name, int* out) -> Status {
-    Result<int> value = cli.GetInt(name);
-    if (!value.ok()) return value.status();
-    if (*value < 0) return {StatusCode::kInvalidArgument, "--" + name + " must be ≥ 0"};
-    *out = *value;
-    return Status::Ok();
-  };
-  if (Status s = count("threads", &options.threads); !s.ok()) return usage_error(s.message());
-  if (any_repeat) {
-    if (Status s = count("repeat", &options.repeat); !s.ok()) return usage_error(s.message());
-  }
-  if (any_seed) {
-    if (Status s = count("seed", &options.seed); !s.ok()) return usage_error(s.message());
-  }
-
-  if (any_pair) {
-    options.left = cli.Get("left");
-    options.right = cli.Get("right");
-    options.gt = cli.Get("gt");
-    Result<double> scale = cli.GetDouble("gt-scale");
-    if (!scale.ok()) return usage_error(scale.status().message());
-    options.gt_scale = *scale;
-  }
-
-  Result<Metrics> metrics = suite->run(options);
+  Result<Metrics> metrics = (*suite)->run(*options);
   if (!metrics.ok()) {
-    std::fprintf(stderr, "%s: suite %s: %s\n", program.c_str(), suite->name.c_str(),
+    std::fprintf(stderr, "%s: suite %s: %s\n", program.c_str(), (*suite)->name.c_str(),
                  metrics.status().ToString().c_str());
     return metrics.status().code() == StatusCode::kInvalidArgument ? 2 : 1;
   }
   if (!cli.Has("json")) {
-    std::printf("%s --suite %s\n", program.c_str(), suite->name.c_str());
+    std::printf("%s --suite %s\n", program.c_str(), (*suite)->name.c_str());
     for (const auto& [name, value] : *metrics) {
       std::printf("  %-32s %s\n", name.c_str(), JsonNumber(value).c_str());
     }
   }
-  std::printf("%s\n", SuiteResultJson(suite->name, *metrics).c_str());
+  std::printf("%s\n", SuiteResultJson((*suite)->name, *metrics).c_str());
   return 0;
 }
 
