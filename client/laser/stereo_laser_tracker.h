@@ -122,7 +122,8 @@ class StereoLaserTracker {
   };
 
   StereoLaserTracker(const StereoGeometry& geometry, const StereoLaserOptions& options);
-  // The stages of Track(), in order.
+
+  // The stages of Track(), in order, each followed by its helpers.
   TrackFrame BeginFrame(const cv::Mat& ir_left, const cv::Mat& ir_right,
                         const Eigen::Isometry3d& T_W_C, int64_t stamp_ns) const;
   cv::Rect WatchedRegion(const DotTracker& tracker, const cv::Mat& image, bool both_tracking) const;
@@ -141,11 +142,12 @@ class StereoLaserTracker {
                                   const std::vector<DotPair>& pairs) const;
   void RememberDistractors(const TrackFrame& f, const std::vector<DotPair>& pairs,
                            const DotPair* chosen, bool own_is_dot, const LaserMeasurement& m);
-  void RememberFrame(const TrackFrame& f, bool has_dot, const Eigen::Vector2d& left_px,
-                     const Eigen::Vector2d& right_px);
   DotPair RefinePair(const TrackFrame& f, const DotPair& chosen) const;
   void AcceptPair(const DotPair& pair, LaserMeasurement* m);
   void RejectFrame(const TrackFrame& f, const OwnPair& own, LaserMeasurement* m);
+  void RememberFrame(const TrackFrame& f, bool has_dot, const Eigen::Vector2d& left_px,
+                     const Eigen::Vector2d& right_px);
+
   // The pair satisfies the epipolar constraint and triangulates within the depth range.
   bool Consistent(const Eigen::Vector2d& left_px, const Eigen::Vector2d& right_px,
                   Eigen::Vector3d* point_C, double* epipolar_px) const;
