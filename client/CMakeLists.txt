@@ -20,6 +20,7 @@ paintbrush_client_module(sim
     sim/office_world.cc
     sim/procedural_texture.cc
     sim/room_scene.cc
+    sim/room_sequence.cc
     sim/room_trajectory.cc
     sim/sim_proto.cc
     sim/stereo_rig.cc
@@ -33,6 +34,7 @@ paintbrush_client_module(datasets
   SOURCES
     datasets/lidar_dataset.cc
     datasets/middlebury.cc
+    datasets/seven_scenes.cc
     datasets/sim_dataset.cc
     datasets/stereo_calibration.cc
     datasets/velodyne_pcap.cc

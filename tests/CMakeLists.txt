@@ -35,12 +35,13 @@ if(PAINTBRUSH_BUILD_TESTS)
       room_scene_test.cc
       room_trajectory_test.cc
       street_simulator_test.cc
-    LIBS paintbrush::sources)
+    LIBS paintbrush::sim)
 
   paintbrush_test(datasets_tests client/datasets
     SOURCES
       lidar_dataset_test.cc
       middlebury_test.cc
+      seven_scenes_test.cc
       sim_dataset_test.cc
       stereo_calibration_test.cc
       velodyne_pcap_test.cc
@@ -83,7 +84,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       label_grid_test.cc
       raycast_prediction_test.cc
       tsdf_map_test.cc
-    LIBS paintbrush::map paintbrush::sources)
+    LIBS paintbrush::map paintbrush::sim paintbrush::datasets)
 
   paintbrush_test(semantics_tests server/semantics
     SOURCES
@@ -98,7 +99,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       map_server_test.cc
       semantic_mapper_test.cc
-    LIBS paintbrush::server paintbrush::sources)
+    LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
 
   paintbrush_test(integration_tests integration
     SOURCES

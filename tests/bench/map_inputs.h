@@ -10,7 +10,7 @@
 #include <thread>
 #include <vector>
 
-#include "client/sources/seven_scenes_source.h"
+#include "client/datasets/seven_scenes.h"
 #include "common/rgbd_frame.h"
 #include "server/map/tsdf_map.h"
 #include "tests/bench/suite.h"
@@ -36,7 +36,8 @@ inline int EffectiveThreads(int num_threads) {
 // the folder or file looked for; UNPARSABLE_PAYLOAD for a file that is there but unusable (so that
 // INVALID_ARGUMENT stays a usage error, see Suite::run).
 inline Result<std::vector<RgbdFrame>> LoadSevenScenesFrames(const std::string& dir) {
-  Result<std::unique_ptr<client::SevenScenesSource>> source = client::SevenScenesSource::Open(dir);
+  Result<std::unique_ptr<client::datasets::SevenScenesReader>> source =
+      client::datasets::SevenScenesReader::Open(dir);
   if (!source.ok()) {
     const Status& s = source.status();
     return Status(s.code() == StatusCode::kNotFound ? s.code() : StatusCode::kUnparsablePayload,

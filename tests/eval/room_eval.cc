@@ -4,7 +4,7 @@
 #include <cmath>
 #include <cstdio>
 
-#include "client/sources/room_source.h"
+#include "client/sim/room_sequence.h"
 #include "tests/bench/map_inputs.h"
 #include "tests/bench/percentile.h"
 #include "tests/eval/eval_suites.h"
@@ -19,11 +19,12 @@ constexpr int kHeldOutViews = 20;
 Result<Metrics> RunRoomEval(const SuiteOptions& options) {
   Result<map::TsdfMapOptions> map_options = MapOptionsFor(options);
   if (!map_options.ok()) return map_options.status();
-  const PinholeCamera camera = client::RoomCamera();
-  client::RoomSource source(camera, kSeed, kFusedFrames);
+  const PinholeCamera camera = client::sim::RoomCamera();
+  client::sim::RoomSequence source(camera, kSeed);
   map::TsdfMap map(*map_options);
-  Progress("room: fusing %s\n", source.Describe().c_str());
-  while (source.HasNext()) {
+  Progress("room: fusing %llu frames of the room, seed %u\n",
+           static_cast<unsigned long long>(kFusedFrames), kSeed);
+  for (uint64_t n = 0; n < kFusedFrames; ++n) {
     Result<RgbdFrame> frame = source.Next();
     if (!frame.ok()) return Status(StatusCode::kInternal, frame.status().ToString());
     map.Fuse(*frame);
@@ -35,7 +36,8 @@ Result<Metrics> RunRoomEval(const SuiteOptions& options) {
   for (int k = 0; k < kHeldOutViews; ++k) {
     // Spread over the fused stretch of the walk: between frames i and i + 1.
     const int64_t i = static_cast<int64_t>((k + 0.5) * kFusedFrames / kHeldOutViews);
-    const Eigen::Isometry3d T_W_C = source.trajectory().HeldOutPose(i, client::RoomSource::kRateHz);
+    const Eigen::Isometry3d T_W_C =
+        source.trajectory().HeldOutPose(i, client::sim::RoomSequence::kRateHz);
     const cv::Mat truth = source.scene().RenderDepth(camera, T_W_C);
     const map::RenderedView view = map.Raycast(camera, T_W_C, map::RaycastOptions{});
     pixels += static_cast<uint64_t>(camera.width) * camera.height;

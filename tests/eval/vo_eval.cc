@@ -14,8 +14,8 @@
 
 #include <opencv2/imgproc.hpp>
 
+#include "client/datasets/seven_scenes.h"
 #include "client/sim/street_simulator.h"
-#include "client/sources/seven_scenes_source.h"
 #include "client/vo/visual_odometry.h"
 #include "common/options.h"
 #include "tests/eval/eval_suites.h"
@@ -57,7 +57,8 @@ std::pair<double, double> RelativePoseError(const Trajectory& t) {
 }
 
 Result<Trajectory> RunSevenScenes(const std::string& dir) {
-  Result<std::unique_ptr<client::SevenScenesSource>> source = client::SevenScenesSource::Open(dir);
+  Result<std::unique_ptr<client::datasets::SevenScenesReader>> source =
+      client::datasets::SevenScenesReader::Open(dir);
   if (!source.ok()) return source.status();
   Result<std::unique_ptr<client::vo::VisualOdometry>> vo =
       client::vo::VisualOdometry::Create((*source)->camera());

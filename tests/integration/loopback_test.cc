@@ -9,8 +9,8 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
 
+#include "client/sim/room_sequence.h"
 #include "client/sim/street_simulator.h"
-#include "client/sources/room_source.h"
 #include "common/frame_codec.h"
 #include "common/transport/dds_transport.h"
 #include "common/transport/remote_map_service.h"
@@ -65,9 +65,9 @@ TEST(LoopbackTest, ServerAndClientProcessesExchangeFramesAndViews) {
   const cv::Mat colour = cv::imread(views + "/view_colour.png", cv::IMREAD_COLOR);
   ASSERT_EQ(depth_mm.type(), CV_16UC1);
   ASSERT_EQ(colour.size(), depth_mm.size());
-  client::RoomSource room(client::RoomCamera(640, 480, 525), 1, 0);
+  client::sim::RoomSequence room(client::sim::RoomCamera(640, 480, 525), 1);
   const Eigen::Isometry3d T_W_C =
-      room.trajectory().PoseAt(client::RoomSource::FrameTimeS(kFrames - 1));
+      room.trajectory().PoseAt(client::sim::RoomSequence::FrameTimeS(kFrames - 1));
   const client::RoomRender truth = room.scene().Render(room.camera(), T_W_C);
   int hits = 0, within_voxel = 0;
   cv::Scalar view_sum(0, 0, 0), truth_sum(0, 0, 0);
@@ -161,7 +161,7 @@ TEST(LoopbackTest, BadInputIsRefusedCountedAndHarmless) {
   auto probe = Connect(kDomain, "session-probe", "probe");
   ASSERT_TRUE(alice && probe);
 
-  client::RoomSource room(client::RoomCamera(320, 240, 262.5), 2, 0);
+  client::sim::RoomSequence room(client::sim::RoomCamera(320, 240, 262.5), 2);
   const auto next_frame = [&](bool want_view) {
     proto::DepthFrame m = FrameToProto(*room.Next(), FrameEncoding{});
     m.set_want_view(want_view);
@@ -265,7 +265,7 @@ TEST(LoopbackTest, TwoClientProcessesShareOneMap) {
   // A third client that only asks for a view sees the shared map.
   auto viewer = Connect(kDomain, "session-viewer", "viewer");
   ASSERT_TRUE(viewer);
-  client::RoomSource room(client::RoomCamera(320, 240, 262.5), 1, 0);
+  client::sim::RoomSequence room(client::sim::RoomCamera(320, 240, 262.5), 1);
   proto::ViewRequest request;
   request.set_request_id(1);
   *request.mutable_intrinsics() = CameraToProto(room.camera());

@@ -9,7 +9,7 @@
 
 #include <gtest/gtest.h>
 
-#include "client/sources/room_source.h"
+#include "client/sim/room_sequence.h"
 #include "common/frame_codec.h"
 #include "server/local_map_service.h"
 
@@ -24,7 +24,7 @@ proto::ServerOptions TestOptions() {
 
 class MapServerTest : public ::testing::Test {
  protected:
-  MapServerTest() : server_(TestOptions()), source_(client::RoomCamera(160, 120, 130), 3, 0) {}
+  MapServerTest() : server_(TestOptions()), source_(client::sim::RoomCamera(160, 120, 130), 3) {}
 
   proto::DepthFrame NextFrame(bool want_view = false) {
     Result<RgbdFrame> frame = source_.Next();
@@ -55,7 +55,7 @@ class MapServerTest : public ::testing::Test {
   }
 
   MapServer server_;
-  client::RoomSource source_;
+  client::sim::RoomSequence source_;
   const ClientKey alice_{"session-a", "alice"};
   const ClientKey bob_{"session-b", "bob"};
 };
@@ -187,7 +187,8 @@ TEST_F(MapServerTest, FloodsAreRateLimitedPerClient) {
 // floor rows show the floor class, its wall rows the wall class.
 TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
   for (int i = 0; i < 10; ++i) ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
-  const Eigen::Isometry3d T_W_C = source_.trajectory().PoseAt(client::RoomSource::FrameTimeS(9));
+  const Eigen::Isometry3d T_W_C =
+      source_.trajectory().PoseAt(client::sim::RoomSequence::FrameTimeS(9));
   const client::RoomRender truth = source_.scene().Render(source_.camera(), T_W_C);
   const auto is_floor = [](uint8_t id) { return id == client::kFloor; };
   const auto is_wall = [](uint8_t id) {

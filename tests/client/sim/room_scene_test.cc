@@ -7,10 +7,12 @@
 #include <cstring>
 #include <numbers>
 
-#include "client/sources/room_source.h"
+#include "client/sim/room_sequence.h"
 
 namespace paintbrush::client {
 namespace {
+
+using sim::RoomCamera;
 
 // A camera with the principal point on a pixel centre, so the centre pixel looks along the axis.
 PinholeCamera CentredCamera(int width = 640, int height = 480, double f = 525.0) {

@@ -8,11 +8,14 @@
 #include <set>
 
 #include "client/sim/room_scene.h"
-#include "client/sources/room_source.h"
+#include "client/sim/room_sequence.h"
 #include "common/geometry.h"
 
 namespace paintbrush::client {
 namespace {
+
+using sim::RoomCamera;
+using sim::RoomSequence;
 
 double AngleBetween(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
   return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle();
@@ -74,13 +77,13 @@ TEST(RoomTrajectory, HeldOutPosesAreNearTheTrajectoryButOffItsFrames) {
   for (int i = 0; i < 300; ++i) {
     const Eigen::Isometry3d held_out = trajectory.HeldOutPose(i);
     EXPECT_TRUE(ValidateRigid(held_out, 1e-9).ok());
-    const Eigen::Isometry3d mid = trajectory.PoseAt((i + 0.5) / RoomSource::kRateHz);
+    const Eigen::Isometry3d mid = trajectory.PoseAt((i + 0.5) / RoomSequence::kRateHz);
     EXPECT_LE((held_out.translation() - mid.translation()).norm(),
               RoomTrajectory::kHeldOutMaxOffsetM + 1e-12);
     EXPECT_LE(AngleBetween(held_out, mid), RoomTrajectory::kHeldOutMaxAngleRad + 1e-12);
     // Not any frame's pose: both neighbours are at least a few millimetres or a few mrad away.
     for (int frame : {i, i + 1}) {
-      const Eigen::Isometry3d T = trajectory.PoseAt(RoomSource::FrameTimeS(frame));
+      const Eigen::Isometry3d T = trajectory.PoseAt(RoomSequence::FrameTimeS(frame));
       EXPECT_GT((held_out.translation() - T.translation()).norm() + AngleBetween(held_out, T),
                 5e-3);
     }
@@ -98,7 +101,7 @@ TEST(RoomTrajectory, LooksAtTheObjects) {
     double object_fraction = 0;
     int frames = 0;
     std::set<int> seen;
-    for (double t = 0; t < trajectory.LoopPeriodS(); t += 1.0 / RoomSource::kRateHz, ++frames) {
+    for (double t = 0; t < trajectory.LoopPeriodS(); t += 1.0 / RoomSequence::kRateHz, ++frames) {
       const cv::Mat ids = room.Render(camera, trajectory.PoseAt(t)).surface_id;
       std::map<int, int> pixels;
       for (auto it = ids.begin<uchar>(); it != ids.end<uchar>(); ++it) ++pixels[*it];

@@ -4,8 +4,8 @@
 
 #include <gtest/gtest.h>
 
-#include "client/sources/room_source.h"
-#include "client/sources/seven_scenes_source.h"
+#include "client/datasets/seven_scenes.h"
+#include "client/sim/room_sequence.h"
 #include "common/options.h"
 #include "server/map/tsdf_map.h"
 
@@ -13,7 +13,7 @@ namespace paintbrush::map {
 namespace {
 
 TEST(FusionAccuracyTest, AnalyticRoomFromHeldOutPosesWithinOneVoxel) {
-  client::RoomSource room(client::RoomCamera(640, 480, 525), 1, 0);
+  client::sim::RoomSequence room(client::sim::RoomCamera(640, 480, 525), 1);
   TsdfMap map(TsdfMapOptions{});
   // One loop of the walk (18 s at 15 Hz).
   for (int i = 0; i < 270; ++i) map.Fuse(*room.Next());
@@ -45,7 +45,7 @@ TEST(FusionAccuracyTest, AnalyticRoomFromHeldOutPosesWithinOneVoxel) {
 
 TEST(FusionAccuracyTest, SevenScenesRaycastMatchesMeasuredDepth) {
   const std::string dir = DataPath("rgbd/7scenes-chess-50");
-  auto source = client::SevenScenesSource::Open(dir);
+  auto source = client::datasets::SevenScenesReader::Open(dir);
   if (!source.ok()) GTEST_SKIP() << "real data not found: " << source.status().ToString();
   std::vector<RgbdFrame> frames;
   while ((*source)->HasNext()) {

@@ -10,8 +10,8 @@
 
 #include <gtest/gtest.h>
 
-#include "client/sources/room_source.h"
-#include "client/sources/seven_scenes_source.h"
+#include "client/datasets/seven_scenes.h"
+#include "client/sim/room_sequence.h"
 #include "common/options.h"
 #include "server/map/tsdf_map.h"
 
@@ -100,7 +100,7 @@ std::string Describe(const Agreement& a) {
 // Fuses `frames` frames of the analytic room seen by `cam`, then compares the views from `views`
 // held-out poses, 25 apart from `first_pose`.
 Agreement RoomAgreement(const PinholeCamera& cam, int frames, int views, int first_pose) {
-  client::RoomSource room(cam, 1, 0);
+  client::sim::RoomSequence room(cam, 1);
   TsdfMap map(TsdfMapOptions{});
   for (int i = 0; i < frames; ++i) map.Fuse(*room.Next());
   Agreement a;
@@ -118,7 +118,7 @@ void ExpectShadesAgree(const Agreement& a) {
 }
 
 TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
-  const Agreement a = RoomAgreement(client::RoomCamera(640, 480, 525), 150, 6, 12);
+  const Agreement a = RoomAgreement(client::sim::RoomCamera(640, 480, 525), 150, 6, 12);
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.9 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);  // the shortcuts are taken
@@ -132,7 +132,7 @@ TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
 // An image whose rows and columns are not whole tiles (an odd number of tile rows, the last one
 // short) is filled and shaded to its borders.
 TEST(RaycastPredictionTest, ImagesOfPartialTilesAgreeToTheBorder) {
-  const Agreement a = RoomAgreement(client::RoomCamera(203, 101, 170), 100, 4, 7);
+  const Agreement a = RoomAgreement(client::sim::RoomCamera(203, 101, 170), 100, 4, 7);
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.9 * a.pixels);
   EXPECT_GE(a.predicted, 0.3 * a.pixels) << Describe(a);
@@ -142,7 +142,7 @@ TEST(RaycastPredictionTest, ImagesOfPartialTilesAgreeToTheBorder) {
 }
 
 TEST(RaycastPredictionTest, SevenScenesAgreesWithMarchingEveryRay) {
-  auto source = client::SevenScenesSource::Open(DataPath("rgbd/7scenes-chess-50"));
+  auto source = client::datasets::SevenScenesReader::Open(DataPath("rgbd/7scenes-chess-50"));
   if (!source.ok()) GTEST_SKIP() << "real data not found: " << source.status().ToString();
   TsdfMap map(TsdfMapOptions{});
   std::vector<RgbdFrame> frames;
