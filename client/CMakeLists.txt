@@ -65,10 +65,10 @@ paintbrush_client_module(laser
 paintbrush_client_module(sources
   SOURCES
     sources/frame_source.cc
-    sources/rig_source.cc
     sources/room_source.cc
     sources/seven_scenes_source.cc
     sources/sim_dataset_source.cc
+    sources/source_registry.cc
     sources/street_source.cc
   DEPS paintbrush::sim paintbrush::datasets paintbrush::stereo paintbrush::common)
 

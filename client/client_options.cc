@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 
+#include "client/sources/source_registry.h"
 #include "common/options.h"
 
 namespace paintbrush::client {
@@ -9,7 +10,6 @@ namespace {
 constexpr char kDefaultClientOptionsText[] = R"pb(
   transport { domain_id: 0 partition: "tile-0" max_payload_bytes: 33554432 }
   source {
-    kind: "street"
     dataset_dir: "rgbd/7scenes-chess-50"
     max_frames: 0
     width: 640
@@ -41,6 +41,8 @@ proto::ClientOptions DefaultClientOptions() {
   if (!MergeOptionsText(kDefaultClientOptionsText, "built-in client defaults", &options).ok()) {
     std::abort();  // a bug in the constant above, caught by every test
   }
+  // The registry owns the default kind.
+  options.mutable_source()->set_kind(std::string(sources::DefaultSourceKind()));
   return options;
 }
 
@@ -57,6 +59,9 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
   if (o.view_every() < 0) return bad("view_every", "must be >= 0");
   if (!(o.connect_timeout_s() > 0)) return bad("connect_timeout_s", "must be > 0");
   if (o.source().max_frames() < 0) return bad("source.max_frames", "must be >= 0");
+  if (Status s = sources::CheckSourceKind(o.source()); !s.ok()) {
+    return bad("source.kind", "is not known: " + s.message());
+  }
   if (o.pipeline() != "glasses" && o.pipeline() != "direct")
     return bad("pipeline", "must be \"glasses\" or \"direct\", not \"" + o.pipeline() + "\"");
   if (!(o.brush_radius_m() > 0 && o.brush_radius_m() <= 2))

@@ -1,4 +1,5 @@
-// paintbrush-client options: built-in defaults (the values in deploy/client.pbtxt) and checks.
+// paintbrush-client options: built-in defaults (the values in deploy/client.pbtxt; the source kind
+// from client/sources/source_registry.h) and checks.
 #pragma once
 
 #include "common/status.h"

@@ -79,9 +79,9 @@ stereo::LaserPrior GlassesPipeline::Prior(const laser::LaserMeasurement& m,
   return prior;
 }
 
-Result<GlassesOutput> GlassesPipeline::Process(const RigFrame& rig) {
+Result<GlassesOutput> GlassesPipeline::Process(const sources::Frame& rig) {
   const cv::Size size(camera_.width, camera_.height);
-  if (rig.left_bgr.size() != size || rig.left_bgr.type() != CV_8UC3) {
+  if (rig.colour_bgr.size() != size || rig.colour_bgr.type() != CV_8UC3) {
     return Status(StatusCode::kInvalidFrameSize, "left image is not BGR8 of the rig's size");
   }
   const bool stereo_rig = stereo_.has_value();
@@ -117,7 +117,7 @@ Result<GlassesOutput> GlassesPipeline::Process(const RigFrame& rig) {
   if (stereo_rig) {
     const stereo::LaserPrior prior = Prior(out.laser, T_W_C_predicted);
     Result<stereo::StereoResult> disparity =
-        stereo_->Compute(rig.left_bgr, rig.right_bgr, prior.points.empty() ? nullptr : &prior);
+        stereo_->Compute(rig.colour_bgr, rig.right_bgr, prior.points.empty() ? nullptr : &prior);
     if (!disparity.ok()) return disparity.status();
     stereo::DisparityDepthOptions depth_options;
     depth_options.min_confidence = options_.min_stereo_confidence;
@@ -131,7 +131,7 @@ Result<GlassesOutput> GlassesPipeline::Process(const RigFrame& rig) {
   // 3. Pose from visual odometry on the grey image and that depth.
   watch.Restart();
   cv::Mat grey;
-  cv::cvtColor(rig.left_bgr, grey, cv::COLOR_BGR2GRAY);
+  cv::cvtColor(rig.colour_bgr, grey, cv::COLOR_BGR2GRAY);
   Result<vo::VoEstimate> estimate = vo_->Track(grey, depth_m, rig.stamp_ns);
   if (!estimate.ok()) return estimate.status();
   out.vo = *estimate;
@@ -167,12 +167,12 @@ Result<GlassesOutput> GlassesPipeline::Process(const RigFrame& rig) {
   out.frame.camera = camera_;
   out.frame.T_W_C = out.vo.T_W_C;
   out.frame.depth_m = depth_m;
-  out.frame.colour_bgr = rig.left_bgr;
+  out.frame.colour_bgr = rig.colour_bgr;
   out.timing.total_ms = total.ElapsedMs();
   return out;
 }
 
-void GlassesStats::Add(const RigFrame& rig, const GlassesOutput& out) {
+void GlassesStats::Add(const sources::Frame& rig, const GlassesOutput& out) {
   ++frames;
   laser_ms.push_back(out.timing.laser_ms);
   stereo_ms.push_back(out.timing.stereo_ms);

@@ -1,11 +1,12 @@
-// The glasses pipeline (issue 5, part 3): per rig frame, the laser dot is tracked in the IR pair
-// and triangulated; stereo (support points with the laser prior: this dot and the open stroke's
-// recent points) gives depth on the rectified colour pair; visual odometry on the grey image and
-// that depth gives the pose; the dot goes to the world with that pose and into the stroke
-// segmenter. What comes out is what paintbrush-client sends: the frame (depth, colour, pose), the
-// laser point and the strokes that finished. RGB-D sources skip stereo and use their depth; rigs
-// without IR skip the laser. Sources deliver rectified pairs (the simulated rig is rectified by
-// construction); a calibrated raw rig goes through client/stereo/rectifier.h first.
+// The glasses pipeline: per frame of a source (client/sources/frame_source.h), the laser dot is
+// tracked in the IR pair and triangulated; stereo (support points with the laser prior: this dot
+// and the open stroke's recent points) gives depth on the rectified colour pair; visual odometry
+// on the grey image and that depth gives the pose; the dot goes to the world with that pose and
+// into the stroke segmenter. What comes out is what paintbrush-client sends: the frame (depth,
+// colour, pose), the laser point and the strokes that finished. RGB-D sources skip stereo and use
+// their depth; rigs without IR skip the laser. Sources deliver rectified pairs (the simulated rig
+// is rectified by construction); a calibrated raw rig goes through client/stereo/rectifier.h
+// first.
 #pragma once
 
 #include <memory>
@@ -15,7 +16,7 @@
 
 #include "client/laser/stereo_laser_tracker.h"
 #include "client/laser/stroke_segmenter.h"
-#include "client/sources/rig_source.h"
+#include "client/sources/frame_source.h"
 #include "client/stereo/support_stereo.h"
 #include "client/vo/visual_odometry.h"
 #include "common/rgbd_frame.h"
@@ -54,7 +55,7 @@ struct GlassesOutput {
 // pose error against the source's truth where it has one. NOT thread safe.
 class GlassesStats {
  public:
-  void Add(const RigFrame& rig, const GlassesOutput& out);
+  void Add(const sources::Frame& rig, const GlassesOutput& out);
   // "pipeline": {...} as a JSON member (no braces around it).
   std::string Json() const;
 
@@ -71,10 +72,10 @@ class GlassesPipeline {
   static Result<std::unique_ptr<GlassesPipeline>> Create(
       const PinholeCamera& camera, double baseline_m, const GlassesPipelineOptions& options = {});
 
-  // One rig frame. The first frame defines the world frame: its true pose when the source knows
-  // it (so maps line up with simulated truth), else the identity. INVALID_ARGUMENT or
+  // One frame of the source. The first frame defines the world frame: its true pose when the source
+  // knows it (so maps line up with simulated truth), else the identity. INVALID_ARGUMENT or
   // INVALID_FRAME_SIZE for frames that do not fit the rig (sizes, missing images).
-  Result<GlassesOutput> Process(const RigFrame& rig);
+  Result<GlassesOutput> Process(const sources::Frame& rig);
   // Ends the open stroke (end of the recording); returns the strokes that finished.
   std::vector<laser::PointerStroke> Flush();
 

@@ -45,12 +45,14 @@ if(PAINTBRUSH_BUILD_TESTS)
       sim_dataset_test.cc
       stereo_calibration_test.cc
       velodyne_pcap_test.cc
-    LIBS paintbrush::sources)
+    LIBS paintbrush::datasets paintbrush::sim)
 
   paintbrush_test(sources_tests client/sources
     SOURCES
       room_source_test.cc
       seven_scenes_source_test.cc
+      sim_dataset_source_test.cc
+      source_registry_test.cc
       street_source_test.cc
     LIBS paintbrush::sources)
 
@@ -74,6 +76,7 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(client_tests client
     SOURCES
+      client_options_test.cc
       commands_test.cc
       glasses_pipeline_test.cc
     LIBS paintbrush::client)

@@ -2,47 +2,48 @@
 
 #include <string>
 
-namespace paintbrush::client {
+namespace paintbrush::client::sources {
 
-PinholeCamera RoomCamera(int width, int height, double focal_px) {
-  return PinholeCamera::Centred(width, height, focal_px);
-}
-
-RoomSource::RoomSource(const PinholeCamera& camera, uint32_t seed, uint64_t max_frames)
-    : camera_(camera),
-      seed_(seed),
-      max_frames_(max_frames),
-      trajectory_(seed),
-      scene_(RoomScene::RandomLayout(seed, trajectory_)) {}
+RoomSource::RoomSource(const PinholeCamera& camera, uint32_t seed, uint64_t first_frame,
+                       uint64_t max_frames)
+    : sequence_(camera, seed), first_(first_frame), max_frames_(max_frames), next_(first_frame) {}
 
 std::string RoomSource::Describe() const {
-  std::string text = "room seed=" + std::to_string(seed_) + " " + std::to_string(camera_.width) +
-                     "x" + std::to_string(camera_.height) + " f=" + std::to_string(camera_.fx);
+  const PinholeCamera camera = sequence_.camera();
+  std::string text = "room seed=" + std::to_string(sequence_.seed()) + " " +
+                     std::to_string(camera.width) + "x" + std::to_string(camera.height) +
+                     " f=" + std::to_string(camera.fx);
+  if (first_ != 0) text += " from frame " + std::to_string(first_);
   text += max_frames_ == 0 ? " endless" : " frames=" + std::to_string(max_frames_);
   return text;
 }
 
-int64_t RoomSource::FrameStampNs(uint64_t i) {
-  // Integer arithmetic so that stamps are exact and strictly increasing (66 666 666.67 ns apart).
-  return static_cast<int64_t>(i * 1'000'000'000ull / static_cast<uint64_t>(kRateHz));
-}
-
-Result<RgbdFrame> RoomSource::Next() {
+Result<Frame> RoomSource::Next() {
   if (!HasNext()) {
     return Status(StatusCode::kNotFound,
-                  Describe() + ": no frames left after " + std::to_string(next_index_));
+                  Describe() + ": no frames left after " + std::to_string(next_));
   }
-  if (Status s = ValidateCamera(camera_); !s.ok()) return s;
-  RgbdFrame frame;
-  frame.frame_index = next_index_;
-  frame.stamp_ns = FrameStampNs(next_index_);
-  frame.camera = camera_;
-  frame.T_W_C = trajectory_.PoseAt(FrameTimeS(next_index_));
-  RoomRender render = scene_.Render(camera_, frame.T_W_C);
-  frame.depth_m = render.depth_m;
-  frame.colour_bgr = render.colour_bgr;
-  ++next_index_;
-  return frame;
+  Result<RgbdFrame> frame = sequence_.Frame(next_);
+  if (!frame.ok()) return frame.status();
+  ++next_;
+  return FromRgbdFrame(*frame);
 }
 
-}  // namespace paintbrush::client
+Result<std::unique_ptr<FrameSource>> CreateRoomSource(const SourceRequest& request) {
+  const proto::SourceOptions& options = request.options;
+  if (options.width() < 0 || options.height() < 0 || options.focal_px() < 0) {
+    return Status(StatusCode::kInvalidArgument,
+                  "room source: width, height and focal_px must be positive (0: default)");
+  }
+  const PinholeCamera camera = sim::RoomCamera(
+      options.width() == 0 ? 640 : options.width(), options.height() == 0 ? 480 : options.height(),
+      options.focal_px() == 0 ? 525.0 : options.focal_px());
+  if (Status s = ValidateCamera(camera); !s.ok()) {
+    return Status(StatusCode::kInvalidArgument, "room source: " + s.message());
+  }
+  const uint32_t seed = options.seed() == 0 ? 1 : options.seed();
+  return std::unique_ptr<FrameSource>(
+      std::make_unique<RoomSource>(camera, seed, request.first_frame, request.max_frames));
+}
+
+}  // namespace paintbrush::client::sources

@@ -1,65 +1,40 @@
-// Frames from a folder in the Microsoft 7-Scenes layout (real Kinect v1 recordings):
-//   frame-NNNNNN.color.jpg (or .color.png)  colour, BGR after decoding
-//   frame-NNNNNN.depth.png                  16-bit depth in millimetres; 0 and 65535 are invalid
-//   frame-NNNNNN.pose.txt                   4×4 row-major camera-to-world (T_W_C), metres
-//   camera-intrinsics.txt                   3×3 intrinsic matrix (colour and depth registered)
+// A 7-Scenes folder (client/datasets/seven_scenes.h) as a frame source: real Kinect v1 colour and
+// measured depth with the recorded camera-to-world poses as the truth.
 #pragma once
 
 #include <cstdint>
 #include <memory>
 #include <string>
-#include <vector>
 
-#include "client/sources/frame_source.h"
+#include "client/datasets/seven_scenes.h"
+#include "client/sources/source_registry.h"
 
-namespace paintbrush::client {
+namespace paintbrush::client::sources {
 
-// The frames of one 7-Scenes folder in file-number order. Next() gives frame_index 0, 1, ... (the
-// position in the sequence) and stamp_ns = frame_index · 10⁹ / 30 (Kinect v1 runs at 30 Hz).
-// Invalid depth pixels are 0 in depth_m. Rotations are re-orthonormalised after validation.
-// NOT thread safe; the static functions are thread safe.
+// Frames first_frame, first_frame + 1, ... of the folder. NOT thread safe (FrameSource).
 class SevenScenesSource : public FrameSource {
  public:
-  static constexpr double kRateHz = 30.0;
-
-  // Lists the frames in `dir` (a path as given; resolve with DataPath first) and reads the
-  // intrinsics and the size of the first depth image. NOT_FOUND naming the folder when it is
-  // missing or holds no frames, and naming the file when one of a frame's three files is missing;
-  // INVALID_ARGUMENT naming the file when the intrinsics cannot be parsed. `max_frames` 0: all.
+  // `max_frames` 0: to the end. Errors as SevenScenesReader::Open.
   static Result<std::unique_ptr<SevenScenesSource>> Open(const std::string& dir,
-                                                         uint64_t max_frames = 0);
-
-  // One frame by its file number (frame-000007.* for 7) with frame_index = file_number, without
-  // listing the folder. Errors as for Next().
-  static Result<RgbdFrame> ReadFrame(const std::string& dir, uint64_t file_number);
-  // camera-intrinsics.txt of `dir`, for images of width × height.
-  static Result<PinholeCamera> ReadIntrinsics(const std::string& dir, int width, int height);
+                                                         uint64_t first_frame, uint64_t max_frames);
 
   std::string Describe() const override;
-  PinholeCamera camera() const override { return camera_; }
-  bool HasNext() const override { return next_ < frames_.size(); }
-  // NOT_FOUND naming a file that disappeared, INVALID_ARGUMENT for a file that cannot be decoded,
-  // INVALID_FRAME_SIZE for an image whose size differs from the first one, INVALID_POSE naming a
-  // pose file that is not a rigid transform. The source moves on to the next frame either way.
-  Result<RgbdFrame> Next() override;
-
-  const std::string& dir() const { return dir_; }
-  // Frames this source gives in all (after max_frames).
-  size_t size() const { return frames_.size(); }
+  PinholeCamera camera() const override { return reader_->camera(); }
+  double baseline_m() const override { return 0; }
+  bool HasNext() const override { return next_ < reader_->size(); }
+  // Errors as SevenScenesReader::Frame; the source moves on to the next frame either way.
+  Result<Frame> Next() override;
 
  private:
-  struct FrameFiles {
-    uint64_t number = 0;
-    std::string colour, depth, pose;  // full paths
-  };
-  SevenScenesSource(std::string dir, PinholeCamera camera, std::vector<FrameFiles> frames);
-  static Result<RgbdFrame> ReadFrameFiles(const FrameFiles& files, const std::string& dir,
-                                          const PinholeCamera* expected_camera);
+  SevenScenesSource(std::unique_ptr<datasets::SevenScenesReader> reader, uint64_t first_frame)
+      : reader_(std::move(reader)), first_(first_frame), next_(first_frame) {}
 
-  const std::string dir_;
-  const PinholeCamera camera_;
-  const std::vector<FrameFiles> frames_;
-  size_t next_ = 0;
+  const std::unique_ptr<datasets::SevenScenesReader> reader_;
+  const uint64_t first_;
+  uint64_t next_;
 };
 
-}  // namespace paintbrush::client
+// The "7scenes" kind: dataset_dir (default rgbd/7scenes-chess-50) resolved with DataPath.
+Result<std::unique_ptr<FrameSource>> CreateSevenScenesSource(const SourceRequest& request);
+
+}  // namespace paintbrush::client::sources

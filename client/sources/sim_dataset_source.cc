@@ -2,18 +2,24 @@
 
 #include <algorithm>
 
-namespace paintbrush::client::sim {
+namespace paintbrush::client::sources {
 
 Result<std::unique_ptr<SimDatasetSource>> SimDatasetSource::Open(const std::string& dir,
+                                                                 uint64_t first_frame,
                                                                  uint64_t max_frames) {
-  Result<std::unique_ptr<SimDatasetReader>> reader = SimDatasetReader::Open(dir);
+  Result<std::unique_ptr<sim::SimDatasetReader>> reader = sim::SimDatasetReader::Open(dir);
   if (!reader.ok()) return reader.status();
-  auto source = std::unique_ptr<SimDatasetSource>(new SimDatasetSource());
-  source->dir_ = dir;
-  source->reader_ = std::move(reader).value();
-  source->limit_ = source->reader_->size();
-  if (max_frames > 0) source->limit_ = std::min<uint64_t>(source->limit_, max_frames);
-  return source;
+  return std::unique_ptr<SimDatasetSource>(
+      new SimDatasetSource(std::move(reader).value(), dir, first_frame, max_frames));
+}
+
+SimDatasetSource::SimDatasetSource(std::unique_ptr<sim::SimDatasetReader> reader, std::string dir,
+                                   uint64_t first_frame, uint64_t max_frames)
+    : reader_(std::move(reader)), dir_(std::move(dir)) {
+  next_ = std::min<uint64_t>(first_frame, reader_->size());
+  limit_ =
+      max_frames == 0 ? reader_->size() : std::min<uint64_t>(next_ + max_frames, reader_->size());
+  for (const proto::SimClass& c : reader_->manifest().classes()) class_names_[c.id()] = c.name();
 }
 
 std::string SimDatasetSource::Describe() const {
@@ -22,19 +28,38 @@ std::string SimDatasetSource::Describe() const {
          " frames)";
 }
 
-Result<RgbdFrame> SimDatasetSource::Next() {
+Result<Frame> SimDatasetSource::Next() {
   if (!HasNext()) return Status(StatusCode::kNotFound, Describe() + ": no frames left");
-  Result<SimFrame> sim = reader_->Frame(next_);
+  Result<sim::SimFrame> sim = reader_->Frame(next_);
   if (!sim.ok()) return sim.status();
   ++next_;
-  RgbdFrame frame;
-  frame.frame_index = sim->index;
+  Frame frame;
+  frame.index = sim->index;
   frame.stamp_ns = sim->stamp_ns;
   frame.camera = sim->camera;
-  frame.T_W_C = sim->T_W_C;
-  frame.depth_m = sim->depth_m;
+  frame.baseline_m = sim->baseline_m;
   frame.colour_bgr = sim->left_bgr;
+  frame.right_bgr = sim->right_bgr;
+  frame.ir_left = sim->ir_left;
+  frame.ir_right = sim->ir_right;
+  frame.depth_m = sim->depth_m;
+  frame.T_W_C_truth = sim->T_W_C;
+  if (sim->laser.on && sim->laser.hit) {
+    const auto name = class_names_.find(sim->laser.class_id);
+    if (name != class_names_.end()) frame.truth_laser_class = name->second;
+  }
   return frame;
 }
 
-}  // namespace paintbrush::client::sim
+Result<std::unique_ptr<FrameSource>> CreateSimDatasetSource(const SourceRequest& request) {
+  if (request.options.dataset_dir().empty()) {
+    return Status(StatusCode::kInvalidArgument,
+                  "sim_dataset source: dataset_dir must name a paintbrush-sim folder");
+  }
+  Result<std::unique_ptr<SimDatasetSource>> source = SimDatasetSource::Open(
+      request.options.dataset_dir(), request.first_frame, request.max_frames);
+  if (!source.ok()) return source.status();
+  return std::unique_ptr<FrameSource>(std::move(source).value());
+}
+
+}  // namespace paintbrush::client::sources

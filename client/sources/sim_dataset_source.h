@@ -1,33 +1,42 @@
-// A paintbrush-sim rig dataset (client/datasets/sim_dataset.h) as an RGB-D frame source: the left
-// colour image and ground-truth depth with the left camera's pose.
+// A paintbrush-sim rig dataset (client/datasets/sim_dataset.h) as a frame source, replayed
+// bit-exactly: the stereo and IR pairs, the ground-truth depth (whole millimetres) and pose of the
+// left camera, and the class the laser beam hits.
 #pragma once
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <string>
 
 #include "client/datasets/sim_dataset.h"
-#include "client/sources/frame_source.h"
+#include "client/sources/source_registry.h"
 
-namespace paintbrush::client::sim {
+namespace paintbrush::client::sources {
 
-// A dataset folder as a frame source: left colour and GT depth with the left camera's pose.
-// NOT thread safe (FrameSource).
+// Frames first_frame, first_frame + 1, ... of the dataset. NOT thread safe (FrameSource).
 class SimDatasetSource : public FrameSource {
  public:
-  // `max_frames` 0: all.
+  // `max_frames` 0: to the end. Errors as SimDatasetReader::Open.
   static Result<std::unique_ptr<SimDatasetSource>> Open(const std::string& dir,
-                                                        uint64_t max_frames);
+                                                        uint64_t first_frame, uint64_t max_frames);
 
   std::string Describe() const override;
   PinholeCamera camera() const override { return reader_->camera(); }
+  double baseline_m() const override { return reader_->manifest().baseline_m(); }
   bool HasNext() const override { return next_ < limit_; }
-  Result<RgbdFrame> Next() override;
+  Result<Frame> Next() override;
 
  private:
-  std::string dir_;
-  std::unique_ptr<SimDatasetReader> reader_;
-  uint64_t limit_ = 0, next_ = 0;
+  SimDatasetSource(std::unique_ptr<sim::SimDatasetReader> reader, std::string dir,
+                   uint64_t first_frame, uint64_t max_frames);
+
+  const std::unique_ptr<sim::SimDatasetReader> reader_;
+  const std::string dir_;
+  std::map<uint32_t, std::string> class_names_;  // by class id, from the manifest
+  uint64_t next_ = 0, limit_ = 0;
 };
 
-}  // namespace paintbrush::client::sim
+// The "sim_dataset" kind: dataset_dir names a paintbrush-sim folder.
+Result<std::unique_ptr<FrameSource>> CreateSimDatasetSource(const SourceRequest& request);
+
+}  // namespace paintbrush::client::sources

@@ -1,47 +1,68 @@
-// The street simulation as a frame source for paintbrush-client: the left camera's colour with
-// its exact pose, rate_hz frames per second of walk time, and depth either exact (ground truth,
-// 0 = sky) or computed as the glasses do: support-point stereo (client/stereo/) on the rig's
-// rectified pair, z = b·f / d, low-confidence pixels left out.
+// The street simulation (client/sim/street_simulator.h) as a frame source: the rig's frames with
+// their exact poses, rate_hz frames per second of walk time. A frame carries the rectified stereo
+// pair, the IR pair with the laser dot and the class the beam hits (unless the consumer reads no
+// pairs), and depth either exact (ground truth, 0 = sky) or computed as the glasses do:
+// support-point stereo (client/stereo/) on the pair, z = b·f / d, low-confidence pixels left out.
 #pragma once
 
-#include <optional>
-
+#include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include "client/sim/street_simulator.h"
-#include "client/sources/frame_source.h"
+#include "client/sources/source_registry.h"
 #include "client/stereo/support_stereo.h"
 
-namespace paintbrush::client::sim {
+namespace paintbrush::client::sources {
 
 // NOT thread safe (FrameSource); simulator() is immutable and thread safe.
 class StreetSource : public FrameSource {
  public:
   enum class Depth { kTruth, kStereo };
-  // `max_frames` 0 means endless. INVALID_ARGUMENT for invalid options.
-  static Result<std::unique_ptr<StreetSource>> Create(const StreetSimOptions& options,
-                                                      uint64_t max_frames,
-                                                      Depth depth = Depth::kTruth);
+  struct Options {
+    sim::StreetSimOptions sim;
+    Depth depth = Depth::kTruth;
+    // Render the right camera and the IR pair too; false: only the left colour and depth.
+    bool stereo_pairs = true;
+    uint64_t first_frame = 0;
+    uint64_t max_frames = 0;  // 0: endless
+  };
+  // INVALID_ARGUMENT for invalid options.
+  static Result<std::unique_ptr<StreetSource>> Create(const Options& options);
 
   std::string Describe() const override;
   PinholeCamera camera() const override { return simulator_->rig().camera(); }
-  bool HasNext() const override { return max_frames_ == 0 || next_index_ < max_frames_; }
-  Result<RgbdFrame> Next() override;
-  // The next Next() gives frame `index` (frames are independent of each other).
-  void Seek(uint64_t index) { next_index_ = index; }
+  double baseline_m() const override { return simulator_->options().rig.baseline_m; }
+  bool HasNext() const override {
+    return options_.max_frames == 0 || next_ < options_.first_frame + options_.max_frames;
+  }
+  Result<Frame> Next() override;
 
-  const StreetSimulator& simulator() const { return *simulator_; }
+  const sim::StreetSimulator& simulator() const { return *simulator_; }
 
  private:
-  StreetSource(std::unique_ptr<StreetSimulator> simulator, uint64_t max_frames,
+  StreetSource(const Options& options, std::unique_ptr<sim::StreetSimulator> simulator,
                std::optional<stereo::SupportStereo> stereo)
-      : simulator_(std::move(simulator)), max_frames_(max_frames), stereo_(std::move(stereo)) {}
+      : options_(options),
+        simulator_(std::move(simulator)),
+        stereo_(std::move(stereo)),
+        next_(options.first_frame) {}
+  // Everything the rig sees in frame i, with the exact depth.
+  Frame RigFrame(uint64_t i) const;
+  // Replaces the frame's depth with the glasses' stereo depth on its pair.
+  Status ComputeStereoDepth(Frame* frame) const;
 
-  const std::unique_ptr<StreetSimulator> simulator_;
-  const uint64_t max_frames_;
+  const Options options_;
+  const std::unique_ptr<sim::StreetSimulator> simulator_;
   const std::optional<stereo::SupportStereo> stereo_;  // set for Depth::kStereo
-  uint64_t next_index_ = 0;
+  uint64_t next_;
 };
 
-}  // namespace paintbrush::client::sim
+// The street simulation's options from a source's (size, focal length, seed; 0 keeps defaults).
+Result<sim::StreetSimOptions> StreetSimOptionsFrom(const proto::SourceOptions& options);
+
+// The "street" kind: StreetSimOptionsFrom the options, depth "truth" (or empty) or "stereo".
+Result<std::unique_ptr<FrameSource>> CreateStreetSource(const SourceRequest& request);
+
+}  // namespace paintbrush::client::sources

@@ -8,7 +8,7 @@
 #include <vector>
 
 #include "client/glasses_pipeline.h"
-#include "client/sources/rig_source.h"
+#include "client/sources/source_registry.h"
 #include "common/stage_timer.h"
 #include "tests/bench/bench_suites.h"
 
@@ -23,12 +23,13 @@ Result<Metrics> RunClientBench(const SuiteOptions& options) {
   source_options.set_kind("street");
   source_options.set_seed(1);
   source_options.set_max_frames(kFirstFrame + kFrames);
-  Result<std::unique_ptr<client::RigSource>> source = client::CreateRigSource(source_options);
+  Result<std::unique_ptr<client::sources::FrameSource>> source =
+      client::sources::CreateFrameSource(source_options);
   if (!source.ok()) return source.status();
-  std::vector<client::RigFrame> frames;
+  std::vector<client::sources::Frame> frames;
   Progress("client: rendering %d frames\n", kFrames);
   for (int n = 0; (*source)->HasNext(); ++n) {
-    Result<client::RigFrame> frame = (*source)->Next();
+    Result<client::sources::Frame> frame = (*source)->Next();
     if (!frame.ok()) return frame.status();
     if (n >= kFirstFrame) frames.push_back(std::move(frame).value());
   }
@@ -39,7 +40,7 @@ Result<Metrics> RunClientBench(const SuiteOptions& options) {
     Result<std::unique_ptr<client::GlassesPipeline>> pipeline =
         client::GlassesPipeline::Create((*source)->camera(), (*source)->baseline_m());
     if (!pipeline.ok()) return pipeline.status();
-    for (const client::RigFrame& frame : frames) {
+    for (const client::sources::Frame& frame : frames) {
       Result<client::GlassesOutput> out = (*pipeline)->Process(frame);
       if (!out.ok()) return out.status();
       laser_ms.push_back(out->timing.laser_ms);

@@ -8,8 +8,8 @@
 
 #include "client/glasses_pipeline.h"
 #include "client/sim/street_simulator.h"
-#include "client/sources/frame_source.h"
-#include "client/sources/rig_source.h"
+#include "client/sources/source_registry.h"
+#include "client/sources/street_source.h"
 
 namespace paintbrush::client {
 namespace {
@@ -20,9 +20,9 @@ TEST(GlassesPipelineTest, TracksPoseAndLaserAndCutsTheScriptedStroke) {
   options.set_width(640);
   options.set_height(480);
   options.set_focal_px(525);
-  Result<std::unique_ptr<RigSource>> source = CreateRigSource(options);
+  Result<std::unique_ptr<sources::FrameSource>> source = sources::CreateFrameSource(options);
   ASSERT_TRUE(source.ok()) << source.status().ToString();
-  Result<sim::StreetSimOptions> sim_options = StreetSimOptionsFrom(options);
+  Result<sim::StreetSimOptions> sim_options = sources::StreetSimOptionsFrom(options);
   ASSERT_TRUE(sim_options.ok());
   auto sim = sim::StreetSimulator::Create(*sim_options);
   ASSERT_TRUE(sim.ok());
@@ -54,10 +54,10 @@ TEST(GlassesPipelineTest, TracksPoseAndLaserAndCutsTheScriptedStroke) {
   std::vector<laser::PointerStroke> strokes;
   int dots_visible = 0, dots_placed = 0;
   options.set_first_frame(static_cast<int>(first - 15));  // VO starts at the first frame it sees
-  source = CreateRigSource(options);
+  source = sources::CreateFrameSource(options);
   ASSERT_TRUE(source.ok()) << source.status().ToString();
   for (uint64_t i = first - 15; i <= last + 20; ++i) {
-    Result<RigFrame> rig = (*source)->Next();
+    Result<sources::Frame> rig = (*source)->Next();
     ASSERT_TRUE(rig.ok());
     Result<GlassesOutput> out = (*pipeline)->Process(*rig);
     ASSERT_TRUE(out.ok()) << out.status().ToString();
@@ -98,9 +98,9 @@ TEST(GlassesPipelineTest, RefusesFramesThatDoNotFitTheRig) {
   const PinholeCamera camera = PinholeCamera::Centred(160, 120, 130);
   auto stereo = GlassesPipeline::Create(camera, 0.2);
   ASSERT_TRUE(stereo.ok());
-  RigFrame frame;
+  sources::Frame frame;
   frame.camera = camera;
-  frame.left_bgr = cv::Mat(120, 160, CV_8UC3, cv::Scalar(90, 90, 90));
+  frame.colour_bgr = cv::Mat(120, 160, CV_8UC3, cv::Scalar(90, 90, 90));
   Result<GlassesOutput> no_right = (*stereo)->Process(frame);
   EXPECT_EQ(no_right.status().code(), StatusCode::kInvalidFrameSize);
   frame.right_bgr = cv::Mat(100, 160, CV_8UC3, cv::Scalar(90, 90, 90));
@@ -108,8 +108,8 @@ TEST(GlassesPipelineTest, RefusesFramesThatDoNotFitTheRig) {
 
   auto rgbd = GlassesPipeline::Create(camera, 0.0);
   ASSERT_TRUE(rgbd.ok());
-  RigFrame no_depth;
-  no_depth.left_bgr = frame.left_bgr;
+  sources::Frame no_depth;
+  no_depth.colour_bgr = frame.colour_bgr;
   EXPECT_EQ((*rgbd)->Process(no_depth).status().code(), StatusCode::kInvalidFrameSize);
   EXPECT_EQ(GlassesPipeline::Create(camera, -1.0).status().code(), StatusCode::kInvalidArgument);
 }
@@ -118,9 +118,9 @@ TEST(GlassesPipelineTest, BlankFramesAreReportedLostNotGuessed) {
   const PinholeCamera camera = PinholeCamera::Centred(160, 120, 130);
   auto rgbd = GlassesPipeline::Create(camera, 0.0);
   ASSERT_TRUE(rgbd.ok());
-  RigFrame frame;
+  sources::Frame frame;
   frame.camera = camera;
-  frame.left_bgr = cv::Mat(120, 160, CV_8UC3, cv::Scalar(128, 128, 128));
+  frame.colour_bgr = cv::Mat(120, 160, CV_8UC3, cv::Scalar(128, 128, 128));
   frame.depth_m = cv::Mat(120, 160, CV_32FC1, cv::Scalar(2.0f));
   for (int i = 0; i < 3; ++i) {
     frame.index = i;

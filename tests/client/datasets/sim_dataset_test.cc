@@ -1,6 +1,6 @@
-// Simulated datasets on disk: written by SimDatasetWriter, replayed by SimDatasetReader and
-// SimDatasetSource. Replay gives back every 8-bit image and number exactly, depth as whole
-// millimetres, and on the wire the same bytes as streaming the simulation directly.
+// Simulated datasets on disk: written by SimDatasetWriter, replayed by SimDatasetReader. Replay
+// gives back every 8-bit image and number exactly, depth as whole millimetres (the replayed
+// source's bytes on the wire: tests/client/sources/sim_dataset_source_test.cc).
 #include <gtest/gtest.h>
 
 #include <filesystem>
@@ -9,8 +9,6 @@
 
 #include "client/datasets/sim_dataset.h"
 #include "client/sim/street_simulator.h"
-#include "client/sources/sim_dataset_source.h"
-#include "client/sources/street_source.h"
 #include "common/frame_codec.h"
 #include "tests/mat_bytes.h"
 #include "tests/temp_dir.h"
@@ -96,39 +94,6 @@ TEST(SimDatasetTest, ReplayGivesBackEveryImageAndNumber) {
   // Reading twice gives the same frames.
   EXPECT_TRUE(SameBytes((*reader)->Frame(2)->left_bgr, (*reader)->Frame(2)->left_bgr));
   EXPECT_EQ((*reader)->Frame(4).status().code(), StatusCode::kNotFound);
-}
-
-TEST(SimDatasetTest, ReplayedSourceSendsTheSameBytesAsTheLiveSimulation) {
-  TempDir dir("sim_dataset_source");
-  const std::string path = dir.File("street");
-  WriteDataset(path, {0, 1, 2, 3, 4});
-  auto replay = SimDatasetSource::Open(path, 0);
-  ASSERT_TRUE(replay.ok()) << replay.status().ToString();
-  StreetSimOptions options;
-  options.seed = 4;
-  options.rig.width = 320;
-  options.rig.height = 240;
-  options.rig.focal_px = 250;
-  auto live = StreetSource::Create(options, 5);
-  ASSERT_TRUE(live.ok());
-  int frames = 0;
-  while ((*live)->HasNext()) {
-    ASSERT_TRUE((*replay)->HasNext());
-    Result<RgbdFrame> a = (*live)->Next(), b = (*replay)->Next();
-    ASSERT_TRUE(a.ok() && b.ok());
-    EXPECT_EQ(a->T_W_C.matrix(), b->T_W_C.matrix());
-    EXPECT_EQ(a->stamp_ns, b->stamp_ns);
-    for (const bool png : {false, true}) {
-      FrameEncoding encoding;
-      encoding.colour_jpeg = false;  // lossless colour: the comparison is of the pixels sent
-      encoding.depth_png = png;
-      const proto::DepthFrame ma = FrameToProto(*a, encoding), mb = FrameToProto(*b, encoding);
-      EXPECT_EQ(ma.SerializeAsString(), mb.SerializeAsString()) << "frame " << frames;
-    }
-    ++frames;
-  }
-  EXPECT_EQ(frames, 5);
-  EXPECT_FALSE((*replay)->HasNext());
 }
 
 TEST(SimDatasetTest, RejectsMissingAndCorruptDatasets) {

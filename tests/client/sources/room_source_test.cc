@@ -6,10 +6,19 @@
 
 #include <cstring>
 
-#include "client/sources/frame_source.h"
+#include "client/sources/source_registry.h"
 
-namespace paintbrush::client {
+namespace paintbrush::client::sources {
 namespace {
+
+using sim::RoomCamera;
+
+// The next frame as the direct pipeline streams it.
+Result<RgbdFrame> NextRgbd(FrameSource& source) {
+  Result<Frame> frame = source.Next();
+  if (!frame.ok()) return frame.status();
+  return ToRgbdFrame(*frame);
+}
 
 bool BytesEqual(const cv::Mat& a, const cv::Mat& b) {
   return a.size() == b.size() && a.type() == b.type() &&
@@ -33,48 +42,48 @@ double WorstBackProjection(const RoomScene& room, const RgbdFrame& frame, int* v
 }
 
 TEST(RoomSource, FramesFollowTheTrajectoryAt15Hz) {
-  RoomSource source(RoomCamera(320, 240, 262.5), 2, 5);
+  RoomSource source(RoomCamera(320, 240, 262.5), 2, 0, 5);
   EXPECT_EQ(source.camera(), RoomCamera(320, 240, 262.5));
   EXPECT_NE(source.Describe().find("seed=2"), std::string::npos) << source.Describe();
   for (uint64_t i = 0; i < 5; ++i) {
     ASSERT_TRUE(source.HasNext());
-    Result<RgbdFrame> frame = source.Next();
+    Result<RgbdFrame> frame = NextRgbd(source);
     ASSERT_TRUE(frame.ok()) << frame.status().ToString();
     EXPECT_TRUE(ValidateFrame(*frame).ok()) << ValidateFrame(*frame).ToString();
     EXPECT_EQ(frame->frame_index, i);
     EXPECT_EQ(frame->stamp_ns, static_cast<int64_t>(i * 1'000'000'000 / 15));
     EXPECT_EQ(frame->camera, source.camera());
-    EXPECT_TRUE(frame->T_W_C.matrix() == source.trajectory().PoseAt(i / 15.0).matrix());
-    EXPECT_TRUE(
-        BytesEqual(frame->depth_m, source.scene().RenderDepth(frame->camera, frame->T_W_C)));
+    EXPECT_TRUE(frame->T_W_C.matrix() == source.sequence().trajectory().PoseAt(i / 15.0).matrix());
+    EXPECT_TRUE(BytesEqual(frame->depth_m,
+                           source.sequence().scene().RenderDepth(frame->camera, frame->T_W_C)));
     EXPECT_EQ(frame->colour_bgr.type(), CV_8UC3);
   }
   EXPECT_FALSE(source.HasNext());
   EXPECT_EQ(source.Next().status().code(), StatusCode::kNotFound);
 
-  RoomSource endless(RoomCamera(8, 6, 6.5), 1, 0);
+  RoomSource endless(RoomCamera(8, 6, 6.5), 1, 0, 0);
   for (int i = 0; i < 1000; ++i) ASSERT_TRUE(endless.Next().ok());
   EXPECT_TRUE(endless.HasNext());
-  EXPECT_EQ(RoomSource::FrameStampNs(15), 1'000'000'000);
+  EXPECT_EQ(sim::RoomSequence::FrameStampNs(15), 1'000'000'000);
 }
 
 TEST(RoomSource, BackProjectedDepthLiesOnTheSurfaces) {
-  RoomSource source(RoomCamera(), 1, 0);
+  RoomSource source(RoomCamera(), 1, 0, 0);
   std::vector<RgbdFrame> frames;
   for (int i = 0; i <= 45; ++i) {
-    Result<RgbdFrame> frame = source.Next();
+    Result<RgbdFrame> frame = NextRgbd(source);
     ASSERT_TRUE(frame.ok());
     if (i == 0 || i == 45) frames.push_back(*frame);
   }
   // And a held-out viewpoint the source never produced.
   RgbdFrame held_out = frames[0];
-  held_out.T_W_C = source.trajectory().HeldOutPose(20);
-  held_out.depth_m = source.scene().RenderDepth(held_out.camera, held_out.T_W_C);
+  held_out.T_W_C = source.sequence().trajectory().HeldOutPose(20);
+  held_out.depth_m = source.sequence().scene().RenderDepth(held_out.camera, held_out.T_W_C);
   frames.push_back(held_out);
 
   for (const RgbdFrame& frame : frames) {
     int valid = 0;
-    const double worst = WorstBackProjection(source.scene(), frame, &valid);
+    const double worst = WorstBackProjection(source.sequence().scene(), frame, &valid);
     EXPECT_EQ(valid, 640 * 480) << "the closed room gives depth everywhere";
     EXPECT_LE(worst, 1e-3) << "metres, frame " << frame.frame_index;
     EXPECT_LE(worst, 1e-5) << "metres: float depth should be this exact";
@@ -82,14 +91,16 @@ TEST(RoomSource, BackProjectedDepthLiesOnTheSurfaces) {
 }
 
 TEST(RoomSource, CreatedFromOptionsWithDefaults) {
-  Result<std::unique_ptr<FrameSource>> source = CreateFrameSource(proto::SourceOptions());
+  proto::SourceOptions defaults;
+  defaults.set_kind("room");  // every other field left at 0: the room's defaults
+  Result<std::unique_ptr<FrameSource>> source = CreateFrameSource(defaults);
   ASSERT_TRUE(source.ok()) << source.status().ToString();
   EXPECT_EQ((*source)->camera(), RoomCamera(640, 480, 525.0));
   EXPECT_NE((*source)->Describe().find("room seed=1"), std::string::npos) << (*source)->Describe();
-  Result<RgbdFrame> first = (*source)->Next();
+  Result<RgbdFrame> first = NextRgbd(**source);
   ASSERT_TRUE(first.ok());
-  RoomSource reference(RoomCamera(), 1, 0);
-  EXPECT_TRUE(BytesEqual(first->colour_bgr, reference.Next()->colour_bgr));
+  RoomSource reference(RoomCamera(), 1, 0, 0);
+  EXPECT_TRUE(BytesEqual(first->colour_bgr, NextRgbd(reference)->colour_bgr));
 
   proto::SourceOptions options;
   options.set_kind("room");
@@ -103,7 +114,7 @@ TEST(RoomSource, CreatedFromOptionsWithDefaults) {
   EXPECT_EQ((*source)->camera(), RoomCamera(200, 100, 150.0));
   int frames = 0;
   while ((*source)->HasNext()) {
-    Result<RgbdFrame> frame = (*source)->Next();
+    Result<RgbdFrame> frame = NextRgbd(**source);
     ASSERT_TRUE(frame.ok());
     EXPECT_EQ(frame->depth_m.cols, 200);
     ++frames;
@@ -130,4 +141,4 @@ TEST(RoomSource, BadOptionsAreInvalidArgument) {
 }
 
 }  // namespace
-}  // namespace paintbrush::client
+}  // namespace paintbrush::client::sources
