@@ -47,7 +47,7 @@ Frame FromRgbdFrame(const RgbdFrame& frame);
 class FrameSource {
  public:
   virtual ~FrameSource() = default;
-  // Short description for logs ("room seed=1 640x480 f=525 endless").
+  // Short description for logs ("room seed=1 640x480 f=525.000000 endless").
   virtual std::string Describe() const = 0;
   // Intrinsics of every frame this source gives.
   virtual PinholeCamera camera() const = 0;
