@@ -35,21 +35,24 @@ if(PAINTBRUSH_BUILD_TESTS)
       room_scene_test.cc
       room_trajectory_test.cc
       street_simulator_test.cc
-    LIBS paintbrush::sources)
+    LIBS paintbrush::sim)
 
   paintbrush_test(datasets_tests client/datasets
     SOURCES
       lidar_dataset_test.cc
       middlebury_test.cc
+      seven_scenes_test.cc
       sim_dataset_test.cc
       stereo_calibration_test.cc
       velodyne_pcap_test.cc
-    LIBS paintbrush::sources)
+    LIBS paintbrush::datasets paintbrush::sim)
 
   paintbrush_test(sources_tests client/sources
     SOURCES
       room_source_test.cc
       seven_scenes_source_test.cc
+      sim_dataset_source_test.cc
+      source_registry_test.cc
       street_source_test.cc
     LIBS paintbrush::sources)
 
@@ -73,6 +76,7 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(client_tests client
     SOURCES
+      client_options_test.cc
       commands_test.cc
       glasses_pipeline_test.cc
     LIBS paintbrush::client)
@@ -83,7 +87,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       label_grid_test.cc
       raycast_prediction_test.cc
       tsdf_map_test.cc
-    LIBS paintbrush::map paintbrush::sources)
+    LIBS paintbrush::map paintbrush::sim paintbrush::datasets)
 
   paintbrush_test(semantics_tests server/semantics
     SOURCES
@@ -98,7 +102,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       map_server_test.cc
       semantic_mapper_test.cc
-    LIBS paintbrush::server paintbrush::sources)
+    LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
 
   paintbrush_test(integration_tests integration
     SOURCES
