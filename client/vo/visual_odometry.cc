@@ -79,9 +79,7 @@ Eigen::Matrix3d ExpSo3(const Eigen::Vector3d& w) {
   return Eigen::AngleAxisd(angle, w / angle).toRotationMatrix();
 }
 
-}  // namespace
-
-struct VisualOdometry::Feature {
+struct Feature {
   int level = 0;
   int u = 0, v = 0;      // at its level
   float u0 = 0, v0 = 0;  // level-0 pixel
@@ -91,7 +89,15 @@ struct VisualOdometry::Feature {
   Descriptor descriptor{};
 };
 
-struct VisualOdometry::Frame {
+// A mutually consistent match of a reference feature with a current one.
+struct Match {
+  int ref = 0, cur = 0, level = 0;
+  Eigen::Vector2d x_C;  // level-0 px in the current image
+};
+
+}  // namespace
+
+struct VoFrame {
   std::vector<cv::Mat> levels;  // smoothed CV_8UC1 pyramid
   cv::Mat depth;                // CV_32FC1, a copy of the input
   cv::Mat fine;                 // levels[0] as CV_32FC1, for the photometric refinement
@@ -104,6 +110,507 @@ struct VisualOdometry::Frame {
   std::vector<int> grid_cols, grid_rows;
   int with_depth = 0;
 };
+
+namespace {
+
+// ---- Frame building ----
+
+// The smoothed pyramid, and what the photometric refinement needs of the frame.
+void BuildPyramid(const cv::Mat& grey, const cv::Mat& depth_m, const VoOptions& options,
+                  VoFrame* frame) {
+  const int levels = options.pyramid_levels;
+  frame->levels.resize(levels);
+  if (options.blur_sigma > 0) {
+    cv::GaussianBlur(grey, frame->levels[0], cv::Size(0, 0), options.blur_sigma);
+  } else {
+    frame->levels[0] = grey.clone();
+  }
+  for (int l = 1; l < levels; ++l) cv::pyrDown(frame->levels[l - 1], frame->levels[l]);
+  if (options.photometric_refinement) {
+    frame->depth = depth_m.clone();
+    frame->levels[0].convertTo(frame->fine, CV_32F);
+    frame->edges = DepthEdgeMask(depth_m, options.photometric.edge_inverse_depth_curvature,
+                                 options.photometric.edge_margin_px);
+  }
+}
+
+// The zero-mean tiny image of the initial rotation and its gradients.
+void BuildRotationImage(const VoOptions& options, VoFrame* frame) {
+  cv::Mat tiny = frame->levels[options.pyramid_levels - 1];
+  for (int l = options.pyramid_levels - 1; l < options.rotation_image_shift; ++l) {
+    cv::Mat down;
+    cv::pyrDown(tiny, down);
+    tiny = down;
+  }
+  tiny.convertTo(frame->tiny, CV_32F);
+  frame->tiny -= cv::mean(frame->tiny)[0];
+  cv::Sobel(frame->tiny, frame->tiny_dx, CV_32F, 1, 0, 3, 1.0 / 8);
+  cv::Sobel(frame->tiny, frame->tiny_dy, CV_32F, 0, 1, 3, 1.0 / 8);
+}
+
+// FAST corners of one level with its adaptive threshold: the threshold moves towards the wanted
+// number of raw corners at this level; far too few (the first frame, a sudden change of view)
+// and the level is detected again lower.
+void DetectCorners(const cv::Mat& image, int level, const VoOptions& options, int* threshold,
+                   std::vector<cv::KeyPoint>* keypoints) {
+  const double target = std::max(1, options.target_raw_features >> (2 * level));
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    keypoints->clear();
+    cv::FAST(image, *keypoints, *threshold, true);
+    if (keypoints->size() >= target / 3 || *threshold == options.fast_threshold_min) break;
+    *threshold = std::max(options.fast_threshold_min, *threshold / 2);
+  }
+  const double ratio = static_cast<double>(keypoints->size()) / target;
+  const int step = std::max(1, *threshold / 10);
+  if (ratio > 1.25) *threshold = std::min(options.fast_threshold_max, *threshold + step);
+  if (ratio < 0.8) *threshold = std::max(options.fast_threshold_min, *threshold - step);
+}
+
+// Brightness-normalised patch around (u, v): zero mean, one standard deviation = 32 levels.
+Descriptor PatchDescriptor(const cv::Mat& image, int u, int v) {
+  float patch[kDescriptorSize];
+  double sum = 0, sum2 = 0;
+  for (int j = 0; j < kPatchSize; ++j) {
+    const uchar* row = image.ptr<uchar>(v - kPatchRadius + j) + u - kPatchRadius;
+    for (int i = 0; i < kPatchSize; ++i) {
+      patch[j * kPatchSize + i] = row[i];
+      sum += row[i];
+      sum2 += static_cast<double>(row[i]) * row[i];
+    }
+  }
+  const double mean = sum / kDescriptorSize;
+  const double sd = std::sqrt(std::max(0.0, sum2 / kDescriptorSize - mean * mean));
+  const double gain = 32.0 / std::max(sd, 1.0);
+  Descriptor descriptor;
+  for (int i = 0; i < kDescriptorSize; ++i) {
+    descriptor[i] = cv::saturate_cast<uint8_t>(128.0 + (patch[i] - mean) * gain);
+  }
+  return descriptor;
+}
+
+// Depth z at the level-0 pixel (u0, v0) of a corner; false when it is out of range or on a
+// depth edge (the 3×3 neighbourhood at the level's stride spreads too much).
+bool CornerDepth(const cv::Mat& depth_m, int u0, int v0, int scale, const VoOptions& options,
+                 float* depth) {
+  const float z = depth_m.at<float>(v0, u0);
+  if (!(std::isfinite(z) && z >= options.min_depth_m && z <= options.max_depth_m)) return false;
+  int valid = 0;
+  bool edge = false;
+  for (int dv = -1; dv <= 1 && !edge; ++dv) {
+    for (int du = -1; du <= 1; ++du) {
+      const int uu = std::clamp(u0 + du * scale, 0, depth_m.cols - 1);
+      const int vv = std::clamp(v0 + dv * scale, 0, depth_m.rows - 1);
+      const float zz = depth_m.at<float>(vv, uu);
+      if (!(std::isfinite(zz) && zz > 0)) continue;
+      ++valid;
+      if (std::abs(zz - z) > options.max_depth_spread * z) {
+        edge = true;
+        break;
+      }
+    }
+  }
+  *depth = z;
+  return !edge && valid >= 6;
+}
+
+// Bucketing: the strongest corners first, at most `per_bucket` per cell; each kept corner
+// becomes a feature with its descriptor and, where usable, its depth.
+void AddBucketedFeatures(std::vector<cv::KeyPoint>* keypoints, int level, const cv::Mat& depth_m,
+                         const PinholeCamera& camera, const VoOptions& options, VoFrame* frame) {
+  const cv::Mat& image = frame->levels[level];
+  std::sort(keypoints->begin(), keypoints->end(),
+            [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response > b.response; });
+  const int per_bucket = std::max(2, options.max_features_per_bucket >> level);
+  std::vector<int> bucket_count(options.bucket_cols * options.bucket_rows, 0);
+  const int scale = 1 << level;
+  for (const cv::KeyPoint& kp : *keypoints) {
+    const int u = static_cast<int>(std::lround(kp.pt.x));
+    const int v = static_cast<int>(std::lround(kp.pt.y));
+    if (u < kBorder || v < kBorder || u >= image.cols - kBorder || v >= image.rows - kBorder) {
+      continue;
+    }
+    const int bucket = std::min(options.bucket_rows - 1, v * options.bucket_rows / image.rows) *
+                           options.bucket_cols +
+                       std::min(options.bucket_cols - 1, u * options.bucket_cols / image.cols);
+    if (bucket_count[bucket] >= per_bucket) continue;
+    ++bucket_count[bucket];
+    Feature f;
+    f.level = level;
+    f.u = u;
+    f.v = v;
+    f.u0 = static_cast<float>(u * scale);
+    f.v0 = static_cast<float>(v * scale);
+    f.score = kp.response;
+    f.descriptor = PatchDescriptor(image, u, v);
+    const int u0 = u * scale, v0 = v * scale;
+    float z = 0;
+    if (CornerDepth(depth_m, u0, v0, scale, options, &z)) {
+      f.has_depth = true;
+      f.point_C = camera.Unproject(u0, v0, z);
+      ++frame->with_depth;
+    }
+    frame->features.push_back(f);
+  }
+}
+
+// Per level, the grid of feature indices that the matching searches.
+void BuildLookupGrids(VoFrame* frame) {
+  const int levels = static_cast<int>(frame->levels.size());
+  frame->grid.resize(levels);
+  frame->grid_cols.resize(levels);
+  frame->grid_rows.resize(levels);
+  for (int l = 0; l < levels; ++l) {
+    const int cols = (frame->levels[l].cols + kGridCell - 1) / kGridCell;
+    const int rows = (frame->levels[l].rows + kGridCell - 1) / kGridCell;
+    frame->grid_cols[l] = cols;
+    frame->grid_rows[l] = rows;
+    frame->grid[l].assign(static_cast<size_t>(cols) * rows, {});
+  }
+  for (int i = 0; i < static_cast<int>(frame->features.size()); ++i) {
+    const Feature& f = frame->features[i];
+    frame->grid[f.level][(f.v / kGridCell) * frame->grid_cols[f.level] + f.u / kGridCell].push_back(
+        i);
+  }
+}
+
+// ---- Registration ----
+
+// Mutually consistent matches (best SAD both ways, within max_descriptor_mad) between the
+// reference features with depth, projected by the prior, and the current features within the
+// search window around each prediction.
+std::vector<Match> MatchFeatures(const VoFrame& reference, const VoFrame& current,
+                                 const Eigen::Isometry3d& prior_C_R, double radius_scale,
+                                 const PinholeCamera& camera, const VoOptions& options) {
+  const int n_ref = static_cast<int>(reference.features.size());
+  const int n_cur = static_cast<int>(current.features.size());
+  std::vector<int> best_cur(n_ref, -1), best_ref_of_cur(n_cur, -1);
+  std::vector<int> best_ref_sad(n_ref, std::numeric_limits<int>::max());
+  std::vector<int> best_cur_sad(n_cur, std::numeric_limits<int>::max());
+  for (int r = 0; r < n_ref; ++r) {
+    const Feature& f = reference.features[r];
+    if (!f.has_depth) continue;
+    const Eigen::Vector3d p = prior_C_R * f.point_C;
+    if (p.z() < options.min_depth_m) continue;
+    const Eigen::Vector2d x0 = camera.Project(p);
+    const double scale = 1.0 / (1 << f.level);
+    const double x = x0.x() * scale, y = x0.y() * scale;
+    const double radius = std::max(options.search_radius_px * radius_scale * scale, 6.0);
+    const int l = f.level;
+    const int c0 = std::max(0, static_cast<int>((x - radius) / kGridCell));
+    const int c1 = std::min(current.grid_cols[l] - 1, static_cast<int>((x + radius) / kGridCell));
+    const int r0 = std::max(0, static_cast<int>((y - radius) / kGridCell));
+    const int r1 = std::min(current.grid_rows[l] - 1, static_cast<int>((y + radius) / kGridCell));
+    for (int gr = r0; gr <= r1; ++gr) {
+      for (int gc = c0; gc <= c1; ++gc) {
+        for (const int c : current.grid[l][gr * current.grid_cols[l] + gc]) {
+          const Feature& k = current.features[c];
+          const double du = k.u - x, dv = k.v - y;
+          if (du * du + dv * dv > radius * radius) continue;
+          const int sad = Sad(f.descriptor, k.descriptor);
+          if (sad < best_ref_sad[r]) {
+            best_ref_sad[r] = sad;
+            best_cur[r] = c;
+          }
+          if (sad < best_cur_sad[c]) {
+            best_cur_sad[c] = sad;
+            best_ref_of_cur[c] = r;
+          }
+        }
+      }
+    }
+  }
+  std::vector<Match> matches;
+  const int max_sad = static_cast<int>(options.max_descriptor_mad * kDescriptorSize);
+  for (int r = 0; r < n_ref; ++r) {
+    const int c = best_cur[r];
+    if (c < 0 || best_ref_of_cur[c] != r || best_ref_sad[r] > max_sad) continue;
+    matches.push_back({r, c, reference.features[r].level, Eigen::Vector2d::Zero()});
+  }
+  return matches;
+}
+
+// The zero-mean 9×9 template of a reference feature, its gradients and their 2×2 normal matrix.
+struct PatchTemplate {
+  float tmpl[kDescriptorSize], gx[kDescriptorSize], gy[kDescriptorSize];
+  double tmean = 0;
+  Eigen::Matrix2d H = Eigen::Matrix2d::Zero();
+};
+
+PatchTemplate MakeTemplate(const cv::Mat& image, int u_centre, int v_centre) {
+  PatchTemplate t;
+  for (int j = 0; j < kPatchSize; ++j) {
+    const int v = v_centre - kPatchRadius + j;
+    const uchar* row = image.ptr<uchar>(v);
+    const uchar* up = image.ptr<uchar>(v - 1);
+    const uchar* down = image.ptr<uchar>(v + 1);
+    for (int i = 0; i < kPatchSize; ++i) {
+      const int u = u_centre - kPatchRadius + i;
+      const int idx = j * kPatchSize + i;
+      t.tmpl[idx] = row[u];
+      t.tmean += row[u];
+      t.gx[idx] = 0.5f * (row[u + 1] - row[u - 1]);
+      t.gy[idx] = 0.5f * (down[u] - up[u]);
+      t.H(0, 0) += t.gx[idx] * t.gx[idx];
+      t.H(0, 1) += t.gx[idx] * t.gy[idx];
+      t.H(1, 1) += t.gy[idx] * t.gy[idx];
+    }
+  }
+  t.H(1, 0) = t.H(0, 1);
+  t.tmean /= kDescriptorSize;
+  return t;
+}
+
+// Inverse-compositional translation alignment of the template in `image`, starting at (u, v):
+// the offset (dx, dy), or false when the patch leaves the image, moves by more than 2 px or
+// correlates (NCC) below `min_ncc` (aliased or occluded patches align badly).
+bool AlignTemplate(const PatchTemplate& t, const cv::Mat& image, int u, int v, double min_ncc,
+                   double* dx_out, double* dy_out) {
+  if (t.H.determinant() < 1e-6) return false;
+  const Eigen::Matrix2d H_inv = t.H.inverse();
+  double dx = 0, dy = 0, ncc = 0;
+  for (int it = 0; it < 8; ++it) {
+    const float bx = static_cast<float>(u + dx), by = static_cast<float>(v + dy);
+    if (bx < kBorder || by < kBorder || bx >= image.cols - kBorder || by >= image.rows - kBorder) {
+      return false;
+    }
+    float sample[kDescriptorSize];
+    double smean = 0;
+    for (int j = 0; j < kPatchSize; ++j) {
+      for (int i = 0; i < kPatchSize; ++i) {
+        const float value = Bilinear(image, bx - kPatchRadius + i, by - kPatchRadius + j);
+        sample[j * kPatchSize + i] = value;
+        smean += value;
+      }
+    }
+    smean /= kDescriptorSize;
+    Eigen::Vector2d b = Eigen::Vector2d::Zero();
+    double sst = 0, sss = 0, stt = 0;
+    for (int i = 0; i < kDescriptorSize; ++i) {
+      const double ds = sample[i] - smean, dt = t.tmpl[i] - t.tmean;
+      const double e = ds - dt;
+      b.x() += t.gx[i] * e;
+      b.y() += t.gy[i] * e;
+      sst += ds * dt;
+      sss += ds * ds;
+      stt += dt * dt;
+    }
+    ncc = sst / std::sqrt(std::max(1e-9, sss * stt));
+    const Eigen::Vector2d step = H_inv * b;
+    dx -= step.x();
+    dy -= step.y();
+    if (std::abs(dx) > 2 || std::abs(dy) > 2) return false;
+    if (step.squaredNorm() < 1e-4) break;
+  }
+  if (ncc < min_ncc) return false;
+  *dx_out = dx;
+  *dy_out = dy;
+  return true;
+}
+
+// Every match moved to the sub-pixel position of its reference patch in the current image;
+// matches that do not align are dropped.
+void RefineMatchesSubpixel(const VoFrame& reference, const VoFrame& current,
+                           const VoOptions& options, std::vector<Match>* matches) {
+  std::vector<char> keep(matches->size(), 0);
+  cv::parallel_for_(cv::Range(0, static_cast<int>(matches->size())), [&](const cv::Range& range) {
+    for (int m = range.start; m < range.end; ++m) {
+      Match& match = (*matches)[m];
+      const Feature& f = reference.features[match.ref];
+      const Feature& k = current.features[match.cur];
+      const PatchTemplate t = MakeTemplate(reference.levels[f.level], f.u, f.v);
+      double dx = 0, dy = 0;
+      if (!AlignTemplate(t, current.levels[f.level], k.u, k.v, options.min_patch_ncc, &dx, &dy)) {
+        continue;
+      }
+      const double scale = 1 << f.level;
+      match.x_C = Eigen::Vector2d((k.u + dx) * scale, (k.v + dy) * scale);
+      keep[m] = 1;
+    }
+  });
+  size_t n = 0;
+  for (size_t m = 0; m < matches->size(); ++m) {
+    if (keep[m]) (*matches)[n++] = (*matches)[m];
+  }
+  matches->resize(n);
+}
+
+// The 3D–2D inlier test of the matches: reprojection error under a pose T_C_R against the
+// threshold of each match's pyramid level.
+class InlierTest {
+ public:
+  InlierTest(const PinholeCamera& camera, const VoOptions& options, const VoFrame& reference,
+             const std::vector<Match>& matches)
+      : camera_(camera), options_(options), reference_(reference), matches_(matches) {}
+
+  // Squared reprojection error of a match, in units of its level's threshold.
+  double NormalisedError(const Eigen::Isometry3d& T_C_R, const Match& m) const {
+    const Eigen::Vector3d p = T_C_R * reference_.features[m.ref].point_C;
+    if (p.z() <= 1e-3) return std::numeric_limits<double>::infinity();
+    const double threshold = options_.inlier_reprojection_px * (1 << m.level);
+    return (camera_.Project(p) - m.x_C).squaredNorm() / (threshold * threshold);
+  }
+
+  // Number of inliers under T_C_R, and their indices when `inliers` is not null.
+  int Count(const Eigen::Isometry3d& T_C_R, std::vector<int>* inliers) const {
+    int count = 0;
+    if (inliers != nullptr) inliers->clear();
+    for (int m = 0; m < static_cast<int>(matches_.size()); ++m) {
+      if (NormalisedError(T_C_R, matches_[m]) <= 1.0) {
+        ++count;
+        if (inliers != nullptr) inliers->push_back(m);
+      }
+    }
+    return count;
+  }
+
+ private:
+  const PinholeCamera& camera_;
+  const VoOptions& options_;
+  const VoFrame& reference_;
+  const std::vector<Match>& matches_;
+};
+
+// RANSAC over 3-point rigid fits of the matches that have depth in both frames, starting from
+// the prior: the pose T_C_R with the most inliers, or false when it has fewer than min_inliers.
+bool RansacPose(const VoFrame& reference, const VoFrame& current, const std::vector<Match>& matches,
+                const InlierTest& test, const Eigen::Isometry3d& prior_C_R,
+                const VoOptions& options, Eigen::Isometry3d* T_C_R_out) {
+  std::vector<int> both;
+  for (int m = 0; m < static_cast<int>(matches.size()); ++m) {
+    if (current.features[matches[m].cur].has_depth) both.push_back(m);
+  }
+  Eigen::Isometry3d best_C_R = prior_C_R;
+  int best_count = test.Count(prior_C_R, nullptr);
+  if (both.size() >= 3) {
+    std::mt19937 random(12345);
+    std::uniform_int_distribution<int> pick(0, static_cast<int>(both.size()) - 1);
+    int iterations = options.ransac_iterations;
+    for (int it = 0; it < iterations; ++it) {
+      int idx[3];
+      idx[0] = both[pick(random)];
+      do idx[1] = both[pick(random)];
+      while (idx[1] == idx[0]);
+      do idx[2] = both[pick(random)];
+      while (idx[2] == idx[0] || idx[2] == idx[1]);
+      Eigen::Matrix3d src, dst;
+      bool consistent = true;
+      for (int a = 0; a < 3; ++a) {
+        src.col(a) = reference.features[matches[idx[a]].ref].point_C;
+        dst.col(a) = current.features[matches[idx[a]].cur].point_C;
+      }
+      // The three points must keep their distances (a rigid motion), within the depth noise.
+      for (int a = 0; a < 3 && consistent; ++a) {
+        const int b = (a + 1) % 3;
+        const double ds = (src.col(a) - src.col(b)).norm(), dd = (dst.col(a) - dst.col(b)).norm();
+        const double z = std::max({src(2, a), src(2, b), dst(2, a), dst(2, b)});
+        if (std::abs(ds - dd) > 0.01 + 0.02 * z || ds < 0.02) consistent = false;
+      }
+      if (!consistent) continue;
+      Eigen::Isometry3d T_C_R;
+      if (!FitRigid(src, dst, &T_C_R)) continue;
+      const int count = test.Count(T_C_R, nullptr);
+      if (count > best_count) {
+        best_count = count;
+        best_C_R = T_C_R;
+        const double w = static_cast<double>(count) / matches.size();
+        const double needed = std::log(0.01) / std::log(std::max(1e-9, 1.0 - w * w * w));
+        iterations = std::min(iterations, std::max(20, static_cast<int>(std::ceil(needed))));
+      }
+    }
+  }
+  if (best_count < options.min_inliers) return false;
+  *T_C_R_out = best_C_R;
+  return true;
+}
+
+// Gauss–Newton on the reprojection error of the inliers (Huber), inliers re-chosen as it goes.
+// Returns the inliers of the refined pose.
+std::vector<int> RefineReprojection(const VoFrame& reference, const std::vector<Match>& matches,
+                                    const InlierTest& test, const PinholeCamera& camera,
+                                    const VoOptions& options, Eigen::Isometry3d* T_C_R) {
+  std::vector<int> inliers;
+  test.Count(*T_C_R, &inliers);
+  for (int it = 0; it < options.refine_iterations; ++it) {
+    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+    for (const int m : inliers) {
+      const Match& match = matches[m];
+      const Eigen::Vector3d p = *T_C_R * reference.features[match.ref].point_C;
+      const double iz = 1.0 / p.z();
+      const Eigen::Vector2d e = camera.Project(p) - match.x_C;
+      const double sigma = options.inlier_reprojection_px * (1 << match.level) * 0.5;
+      const double norm = e.norm() / sigma;
+      const double weight = (norm <= 1.0 ? 1.0 : 1.0 / norm) / (sigma * sigma);
+      Eigen::Matrix<double, 2, 3> dpi;
+      dpi << camera.fx * iz, 0, -camera.fx * p.x() * iz * iz, 0, camera.fy * iz,
+          -camera.fy * p.y() * iz * iz;
+      Eigen::Matrix<double, 2, 6> J;
+      J.leftCols<3>() = dpi;
+      J.rightCols<3>() = dpi * (-Skew(p));
+      H += weight * J.transpose() * J;
+      g += weight * J.transpose() * e;
+    }
+    const Eigen::Matrix<double, 6, 1> delta = -H.ldlt().solve(g);
+    if (!delta.allFinite()) break;
+    const Eigen::Matrix3d dR = ExpSo3(delta.tail<3>());
+    Eigen::Isometry3d updated = Eigen::Isometry3d::Identity();
+    updated.linear() = dR * T_C_R->linear();
+    updated.translation() = dR * T_C_R->translation() + delta.head<3>();
+    *T_C_R = updated;
+    if (it == 1 || it == options.refine_iterations - 2) test.Count(*T_C_R, &inliers);
+    if (delta.squaredNorm() < 1e-16) break;
+  }
+  test.Count(*T_C_R, &inliers);
+  return inliers;
+}
+
+// Direct alignment of full-resolution patches around (evenly chosen) inliers. A pose that loses
+// many of the matched features is not trusted (occlusions, a wrong depth): the reprojection
+// estimate stands. Otherwise the inliers become those of the refined pose.
+void RefinePhotometrically(const VoFrame& reference, const VoFrame& current,
+                           const std::vector<Match>& matches, const InlierTest& test,
+                           const PinholeCamera& camera, const VoOptions& options,
+                           std::vector<int>* inliers, Eigen::Isometry3d* T_C_R) {
+  const Eigen::Isometry3d T_C_R_features = *T_C_R;
+  std::vector<cv::Point> anchors;
+  anchors.reserve(inliers->size());
+  const size_t wanted = static_cast<size_t>(options.photometric.max_anchors);
+  for (size_t k = 0; k < std::min(wanted, inliers->size()); ++k) {
+    const size_t m = wanted >= inliers->size() ? k : k * inliers->size() / wanted;
+    const Feature& f = reference.features[matches[(*inliers)[m]].ref];
+    anchors.emplace_back(static_cast<int>(f.u0), static_cast<int>(f.v0));
+  }
+  const PhotometricRefinementSummary summary =
+      RefinePosePhotometric(camera, reference.fine, reference.depth, reference.edges, current.fine,
+                            current.depth, current.edges, anchors, options.photometric, T_C_R);
+  if (!summary.applied) return;
+  std::vector<int> refined;
+  test.Count(*T_C_R, &refined);
+  if (4 * refined.size() >= 3 * inliers->size()) {
+    inliers->swap(refined);
+  } else {
+    *T_C_R = T_C_R_features;
+  }
+}
+
+// The estimate's figures for the registered pose.
+void DescribeRegistration(const VoFrame& reference, const std::vector<Match>& matches,
+                          const std::vector<int>& inliers, const Eigen::Isometry3d& T_C_R,
+                          const PinholeCamera& camera, const VoOptions& options,
+                          VoEstimate* estimate) {
+  double sum2 = 0;
+  for (const int m : inliers) {
+    const Eigen::Vector3d p = T_C_R * reference.features[matches[m].ref].point_C;
+    sum2 += (camera.Project(p) - matches[m].x_C).squaredNorm();
+  }
+  estimate->inliers = static_cast<int>(inliers.size());
+  estimate->reprojection_rms_px = std::sqrt(sum2 / inliers.size());
+  const double fraction = static_cast<double>(inliers.size()) / matches.size();
+  estimate->quality =
+      fraction * std::min(1.0, static_cast<double>(inliers.size()) / options.keyframe_min_inliers);
+}
+
+}  // namespace
 
 Status VoOptions::Validate() const {
   const auto bad = [](const std::string& what) {
@@ -186,139 +693,21 @@ void VisualOdometry::Reset(const Eigen::Isometry3d& T_W_C) {
   lost_in_row_ = 0;
 }
 
-std::shared_ptr<VisualOdometry::Frame> VisualOdometry::BuildFrame(const cv::Mat& grey,
-                                                                  const cv::Mat& depth_m) {
-  auto frame = std::make_shared<Frame>();
-  const int levels = options_.pyramid_levels;
-  frame->levels.resize(levels);
-  if (options_.blur_sigma > 0) {
-    cv::GaussianBlur(grey, frame->levels[0], cv::Size(0, 0), options_.blur_sigma);
-  } else {
-    frame->levels[0] = grey.clone();
-  }
-  for (int l = 1; l < levels; ++l) cv::pyrDown(frame->levels[l - 1], frame->levels[l]);
-  if (options_.photometric_refinement) {
-    frame->depth = depth_m.clone();
-    frame->levels[0].convertTo(frame->fine, CV_32F);
-    frame->edges = DepthEdgeMask(depth_m, options_.photometric.edge_inverse_depth_curvature,
-                                 options_.photometric.edge_margin_px);
-  }
-  cv::Mat tiny = frame->levels[levels - 1];
-  for (int l = levels - 1; l < options_.rotation_image_shift; ++l) {
-    cv::Mat down;
-    cv::pyrDown(tiny, down);
-    tiny = down;
-  }
-  tiny.convertTo(frame->tiny, CV_32F);
-  frame->tiny -= cv::mean(frame->tiny)[0];
-  cv::Sobel(frame->tiny, frame->tiny_dx, CV_32F, 1, 0, 3, 1.0 / 8);
-  cv::Sobel(frame->tiny, frame->tiny_dy, CV_32F, 0, 1, 3, 1.0 / 8);
-
-  frame->grid.resize(levels);
-  frame->grid_cols.resize(levels);
-  frame->grid_rows.resize(levels);
+std::shared_ptr<VoFrame> VisualOdometry::BuildFrame(const cv::Mat& grey, const cv::Mat& depth_m) {
+  auto frame = std::make_shared<VoFrame>();
+  BuildPyramid(grey, depth_m, options_, frame.get());
+  BuildRotationImage(options_, frame.get());
   std::vector<cv::KeyPoint> keypoints;
-  for (int l = 0; l < levels; ++l) {
-    const cv::Mat& image = frame->levels[l];
-    // Adaptive threshold: move towards the wanted number of raw corners at this level; far too
-    // few (the first frame, a sudden change of view) and the frame is detected again lower.
-    const double target = std::max(1, options_.target_raw_features >> (2 * l));
-    int& threshold = fast_threshold_[l];
-    for (int attempt = 0; attempt < 3; ++attempt) {
-      keypoints.clear();
-      cv::FAST(image, keypoints, threshold, true);
-      if (keypoints.size() >= target / 3 || threshold == options_.fast_threshold_min) break;
-      threshold = std::max(options_.fast_threshold_min, threshold / 2);
-    }
-    const double ratio = static_cast<double>(keypoints.size()) / target;
-    const int step = std::max(1, threshold / 10);
-    if (ratio > 1.25) threshold = std::min(options_.fast_threshold_max, threshold + step);
-    if (ratio < 0.8) threshold = std::max(options_.fast_threshold_min, threshold - step);
-
-    // Bucketing: strongest first, at most `per_bucket` per cell.
-    std::sort(keypoints.begin(), keypoints.end(),
-              [](const cv::KeyPoint& a, const cv::KeyPoint& b) { return a.response > b.response; });
-    const int per_bucket = std::max(2, options_.max_features_per_bucket >> l);
-    std::vector<int> bucket_count(options_.bucket_cols * options_.bucket_rows, 0);
-    const int scale = 1 << l;
-    for (const cv::KeyPoint& kp : keypoints) {
-      const int u = static_cast<int>(std::lround(kp.pt.x));
-      const int v = static_cast<int>(std::lround(kp.pt.y));
-      if (u < kBorder || v < kBorder || u >= image.cols - kBorder || v >= image.rows - kBorder) {
-        continue;
-      }
-      const int bucket = std::min(options_.bucket_rows - 1, v * options_.bucket_rows / image.rows) *
-                             options_.bucket_cols +
-                         std::min(options_.bucket_cols - 1, u * options_.bucket_cols / image.cols);
-      if (bucket_count[bucket] >= per_bucket) continue;
-      ++bucket_count[bucket];
-      Feature f;
-      f.level = l;
-      f.u = u;
-      f.v = v;
-      f.u0 = static_cast<float>(u * scale);
-      f.v0 = static_cast<float>(v * scale);
-      f.score = kp.response;
-      // Brightness-normalised patch: zero mean, one standard deviation = 32 levels.
-      float patch[kDescriptorSize];
-      double sum = 0, sum2 = 0;
-      for (int j = 0; j < kPatchSize; ++j) {
-        const uchar* row = image.ptr<uchar>(v - kPatchRadius + j) + u - kPatchRadius;
-        for (int i = 0; i < kPatchSize; ++i) {
-          patch[j * kPatchSize + i] = row[i];
-          sum += row[i];
-          sum2 += static_cast<double>(row[i]) * row[i];
-        }
-      }
-      const double mean = sum / kDescriptorSize;
-      const double sd = std::sqrt(std::max(0.0, sum2 / kDescriptorSize - mean * mean));
-      const double gain = 32.0 / std::max(sd, 1.0);
-      for (int i = 0; i < kDescriptorSize; ++i) {
-        f.descriptor[i] = cv::saturate_cast<uint8_t>(128.0 + (patch[i] - mean) * gain);
-      }
-      // Depth at the level-0 pixel; none on depth edges (3×3 at the level's stride).
-      const int u0 = u * scale, v0 = v * scale;
-      const float z = depth_m.at<float>(v0, u0);
-      if (std::isfinite(z) && z >= options_.min_depth_m && z <= options_.max_depth_m) {
-        int valid = 0;
-        bool edge = false;
-        for (int dv = -1; dv <= 1 && !edge; ++dv) {
-          for (int du = -1; du <= 1; ++du) {
-            const int uu = std::clamp(u0 + du * scale, 0, depth_m.cols - 1);
-            const int vv = std::clamp(v0 + dv * scale, 0, depth_m.rows - 1);
-            const float zz = depth_m.at<float>(vv, uu);
-            if (!(std::isfinite(zz) && zz > 0)) continue;
-            ++valid;
-            if (std::abs(zz - z) > options_.max_depth_spread * z) {
-              edge = true;
-              break;
-            }
-          }
-        }
-        if (!edge && valid >= 6) {
-          f.has_depth = true;
-          f.point_C = camera_.Unproject(u0, v0, z);
-          ++frame->with_depth;
-        }
-      }
-      frame->features.push_back(f);
-    }
-    // Lookup grid of this level.
-    const int cols = (image.cols + kGridCell - 1) / kGridCell;
-    const int rows = (image.rows + kGridCell - 1) / kGridCell;
-    frame->grid_cols[l] = cols;
-    frame->grid_rows[l] = rows;
-    frame->grid[l].assign(static_cast<size_t>(cols) * rows, {});
+  for (int l = 0; l < options_.pyramid_levels; ++l) {
+    DetectCorners(frame->levels[l], l, options_, &fast_threshold_[l], &keypoints);
+    AddBucketedFeatures(&keypoints, l, depth_m, camera_, options_, frame.get());
   }
-  for (int i = 0; i < static_cast<int>(frame->features.size()); ++i) {
-    const Feature& f = frame->features[i];
-    frame->grid[f.level][(f.v / kGridCell) * frame->grid_cols[f.level] + f.u / kGridCell].push_back(
-        i);
-  }
+  BuildLookupGrids(frame.get());
   return frame;
 }
 
-Eigen::Matrix3d VisualOdometry::InitialRotation(const Frame& previous, const Frame& current) const {
+Eigen::Matrix3d VisualOdometry::InitialRotation(const VoFrame& previous,
+                                                const VoFrame& current) const {
   const double s = 1.0 / (1 << options_.rotation_image_shift);
   const double fx = camera_.fx * s, fy = camera_.fy * s, cx = camera_.cx * s, cy = camera_.cy * s;
   const cv::Mat& prev = previous.tiny;
@@ -378,297 +767,37 @@ Eigen::Matrix3d VisualOdometry::InitialRotation(const Frame& previous, const Fra
              : Eigen::Matrix3d::Identity();
 }
 
-bool VisualOdometry::Register(const Frame& reference, const Frame& current,
+bool VisualOdometry::Register(const VoFrame& reference, const VoFrame& current,
                               const Eigen::Isometry3d& prior_R_C, double radius_scale,
                               Eigen::Isometry3d* T_R_C, VoEstimate* estimate) const {
   estimate->matches = 0;
   estimate->inliers = 0;
   const Eigen::Isometry3d prior_C_R = prior_R_C.inverse();
-  const int n_ref = static_cast<int>(reference.features.size());
-  const int n_cur = static_cast<int>(current.features.size());
-  std::vector<int> best_cur(n_ref, -1), best_ref_of_cur(n_cur, -1);
-  std::vector<int> best_ref_sad(n_ref, std::numeric_limits<int>::max());
-  std::vector<int> best_cur_sad(n_cur, std::numeric_limits<int>::max());
-  for (int r = 0; r < n_ref; ++r) {
-    const Feature& f = reference.features[r];
-    if (!f.has_depth) continue;
-    const Eigen::Vector3d p = prior_C_R * f.point_C;
-    if (p.z() < options_.min_depth_m) continue;
-    const Eigen::Vector2d x0 = camera_.Project(p);
-    const double scale = 1.0 / (1 << f.level);
-    const double x = x0.x() * scale, y = x0.y() * scale;
-    const double radius = std::max(options_.search_radius_px * radius_scale * scale, 6.0);
-    const int l = f.level;
-    const int c0 = std::max(0, static_cast<int>((x - radius) / kGridCell));
-    const int c1 = std::min(current.grid_cols[l] - 1, static_cast<int>((x + radius) / kGridCell));
-    const int r0 = std::max(0, static_cast<int>((y - radius) / kGridCell));
-    const int r1 = std::min(current.grid_rows[l] - 1, static_cast<int>((y + radius) / kGridCell));
-    for (int gr = r0; gr <= r1; ++gr) {
-      for (int gc = c0; gc <= c1; ++gc) {
-        for (const int c : current.grid[l][gr * current.grid_cols[l] + gc]) {
-          const Feature& k = current.features[c];
-          const double du = k.u - x, dv = k.v - y;
-          if (du * du + dv * dv > radius * radius) continue;
-          const int sad = Sad(f.descriptor, k.descriptor);
-          if (sad < best_ref_sad[r]) {
-            best_ref_sad[r] = sad;
-            best_cur[r] = c;
-          }
-          if (sad < best_cur_sad[c]) {
-            best_cur_sad[c] = sad;
-            best_ref_of_cur[c] = r;
-          }
-        }
-      }
-    }
-  }
-
-  // Mutually consistent matches, refined to sub-pixel positions in the current image.
-  struct Match {
-    int ref = 0, cur = 0, level = 0;
-    Eigen::Vector2d x_C;  // level-0 px in the current image
-  };
-  std::vector<Match> matches;
-  const int max_sad = static_cast<int>(options_.max_descriptor_mad * kDescriptorSize);
-  for (int r = 0; r < n_ref; ++r) {
-    const int c = best_cur[r];
-    if (c < 0 || best_ref_of_cur[c] != r || best_ref_sad[r] > max_sad) continue;
-    matches.push_back({r, c, reference.features[r].level, Eigen::Vector2d::Zero()});
-  }
-  std::vector<char> keep(matches.size(), 0);
-  cv::parallel_for_(cv::Range(0, static_cast<int>(matches.size())), [&](const cv::Range& range) {
-    for (int m = range.start; m < range.end; ++m) {
-      Match& match = matches[m];
-      const Feature& f = reference.features[match.ref];
-      const Feature& k = current.features[match.cur];
-      const cv::Mat& tmpl_image = reference.levels[f.level];
-      const cv::Mat& image = current.levels[f.level];
-      // Inverse-compositional translation alignment of the zero-mean 9×9 template.
-      float tmpl[kDescriptorSize], gx[kDescriptorSize], gy[kDescriptorSize];
-      double tmean = 0;
-      Eigen::Matrix2d H = Eigen::Matrix2d::Zero();
-      for (int j = 0; j < kPatchSize; ++j) {
-        const int v = f.v - kPatchRadius + j;
-        const uchar* row = tmpl_image.ptr<uchar>(v);
-        const uchar* up = tmpl_image.ptr<uchar>(v - 1);
-        const uchar* down = tmpl_image.ptr<uchar>(v + 1);
-        for (int i = 0; i < kPatchSize; ++i) {
-          const int u = f.u - kPatchRadius + i;
-          const int idx = j * kPatchSize + i;
-          tmpl[idx] = row[u];
-          tmean += row[u];
-          gx[idx] = 0.5f * (row[u + 1] - row[u - 1]);
-          gy[idx] = 0.5f * (down[u] - up[u]);
-          H(0, 0) += gx[idx] * gx[idx];
-          H(0, 1) += gx[idx] * gy[idx];
-          H(1, 1) += gy[idx] * gy[idx];
-        }
-      }
-      H(1, 0) = H(0, 1);
-      tmean /= kDescriptorSize;
-      if (H.determinant() < 1e-6) continue;
-      const Eigen::Matrix2d H_inv = H.inverse();
-      double dx = 0, dy = 0, ncc = 0;
-      bool ok = true;
-      for (int it = 0; it < 8; ++it) {
-        const float bx = static_cast<float>(k.u + dx), by = static_cast<float>(k.v + dy);
-        if (bx < kBorder || by < kBorder || bx >= image.cols - kBorder ||
-            by >= image.rows - kBorder) {
-          ok = false;
-          break;
-        }
-        float sample[kDescriptorSize];
-        double smean = 0;
-        for (int j = 0; j < kPatchSize; ++j) {
-          for (int i = 0; i < kPatchSize; ++i) {
-            const float value = Bilinear(image, bx - kPatchRadius + i, by - kPatchRadius + j);
-            sample[j * kPatchSize + i] = value;
-            smean += value;
-          }
-        }
-        smean /= kDescriptorSize;
-        Eigen::Vector2d b = Eigen::Vector2d::Zero();
-        double sst = 0, sss = 0, stt = 0;
-        for (int i = 0; i < kDescriptorSize; ++i) {
-          const double ds = sample[i] - smean, dt = tmpl[i] - tmean;
-          const double e = ds - dt;
-          b.x() += gx[i] * e;
-          b.y() += gy[i] * e;
-          sst += ds * dt;
-          sss += ds * ds;
-          stt += dt * dt;
-        }
-        ncc = sst / std::sqrt(std::max(1e-9, sss * stt));
-        const Eigen::Vector2d step = H_inv * b;
-        dx -= step.x();
-        dy -= step.y();
-        if (std::abs(dx) > 2 || std::abs(dy) > 2) {
-          ok = false;
-          break;
-        }
-        if (step.squaredNorm() < 1e-4) break;
-      }
-      // Aliased or occluded patches align badly: their sub-pixel positions are not trusted.
-      if (!ok || ncc < options_.min_patch_ncc) continue;
-      const double scale = 1 << f.level;
-      match.x_C = Eigen::Vector2d((k.u + dx) * scale, (k.v + dy) * scale);
-      keep[m] = 1;
-    }
-  });
-  {
-    size_t n = 0;
-    for (size_t m = 0; m < matches.size(); ++m) {
-      if (keep[m]) matches[n++] = matches[m];
-    }
-    matches.resize(n);
-  }
+  std::vector<Match> matches =
+      MatchFeatures(reference, current, prior_C_R, radius_scale, camera_, options_);
+  RefineMatchesSubpixel(reference, current, options_, &matches);
   estimate->matches = static_cast<int>(matches.size());
   if (static_cast<int>(matches.size()) < options_.min_inliers) return false;
 
-  // Squared reprojection error of a match under T_C_R, in units of its level's threshold.
-  const auto normalised_error = [&](const Eigen::Isometry3d& T_C_R, const Match& m) {
-    const Eigen::Vector3d p = T_C_R * reference.features[m.ref].point_C;
-    if (p.z() <= 1e-3) return std::numeric_limits<double>::infinity();
-    const double threshold = options_.inlier_reprojection_px * (1 << m.level);
-    return (camera_.Project(p) - m.x_C).squaredNorm() / (threshold * threshold);
-  };
-  const auto count_inliers = [&](const Eigen::Isometry3d& T_C_R, std::vector<int>* inliers) {
-    int count = 0;
-    if (inliers != nullptr) inliers->clear();
-    for (int m = 0; m < static_cast<int>(matches.size()); ++m) {
-      if (normalised_error(T_C_R, matches[m]) <= 1.0) {
-        ++count;
-        if (inliers != nullptr) inliers->push_back(m);
-      }
-    }
-    return count;
-  };
-
-  // RANSAC over 3-point rigid fits of matches that have depth in both frames.
-  std::vector<int> both;
-  for (int m = 0; m < static_cast<int>(matches.size()); ++m) {
-    if (current.features[matches[m].cur].has_depth) both.push_back(m);
-  }
-  Eigen::Isometry3d best_C_R = prior_C_R;
-  int best_count = count_inliers(prior_C_R, nullptr);
-  if (both.size() >= 3) {
-    std::mt19937 random(12345);
-    std::uniform_int_distribution<int> pick(0, static_cast<int>(both.size()) - 1);
-    int iterations = options_.ransac_iterations;
-    for (int it = 0; it < iterations; ++it) {
-      int idx[3];
-      idx[0] = both[pick(random)];
-      do idx[1] = both[pick(random)];
-      while (idx[1] == idx[0]);
-      do idx[2] = both[pick(random)];
-      while (idx[2] == idx[0] || idx[2] == idx[1]);
-      Eigen::Matrix3d src, dst;
-      bool consistent = true;
-      for (int a = 0; a < 3; ++a) {
-        src.col(a) = reference.features[matches[idx[a]].ref].point_C;
-        dst.col(a) = current.features[matches[idx[a]].cur].point_C;
-      }
-      for (int a = 0; a < 3 && consistent; ++a) {
-        const int b = (a + 1) % 3;
-        const double ds = (src.col(a) - src.col(b)).norm(), dd = (dst.col(a) - dst.col(b)).norm();
-        const double z = std::max({src(2, a), src(2, b), dst(2, a), dst(2, b)});
-        if (std::abs(ds - dd) > 0.01 + 0.02 * z || ds < 0.02) consistent = false;
-      }
-      if (!consistent) continue;
-      Eigen::Isometry3d T_C_R;
-      if (!FitRigid(src, dst, &T_C_R)) continue;
-      const int count = count_inliers(T_C_R, nullptr);
-      if (count > best_count) {
-        best_count = count;
-        best_C_R = T_C_R;
-        const double w = static_cast<double>(count) / matches.size();
-        const double needed = std::log(0.01) / std::log(std::max(1e-9, 1.0 - w * w * w));
-        iterations = std::min(iterations, std::max(20, static_cast<int>(std::ceil(needed))));
-      }
-    }
-  }
-  if (best_count < options_.min_inliers) return false;
-
-  // Gauss–Newton on the reprojection error of the inliers (Huber), inliers re-chosen as it goes.
-  Eigen::Isometry3d T_C_R = best_C_R;
-  std::vector<int> inliers;
-  count_inliers(T_C_R, &inliers);
-  for (int it = 0; it < options_.refine_iterations; ++it) {
-    Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
-    Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
-    for (const int m : inliers) {
-      const Match& match = matches[m];
-      const Eigen::Vector3d p = T_C_R * reference.features[match.ref].point_C;
-      const double iz = 1.0 / p.z();
-      const Eigen::Vector2d e = camera_.Project(p) - match.x_C;
-      const double sigma = options_.inlier_reprojection_px * (1 << match.level) * 0.5;
-      const double norm = e.norm() / sigma;
-      const double weight = (norm <= 1.0 ? 1.0 : 1.0 / norm) / (sigma * sigma);
-      Eigen::Matrix<double, 2, 3> dpi;
-      dpi << camera_.fx * iz, 0, -camera_.fx * p.x() * iz * iz, 0, camera_.fy * iz,
-          -camera_.fy * p.y() * iz * iz;
-      Eigen::Matrix<double, 2, 6> J;
-      J.leftCols<3>() = dpi;
-      J.rightCols<3>() = dpi * (-Skew(p));
-      H += weight * J.transpose() * J;
-      g += weight * J.transpose() * e;
-    }
-    const Eigen::Matrix<double, 6, 1> delta = -H.ldlt().solve(g);
-    if (!delta.allFinite()) break;
-    const Eigen::Matrix3d dR = ExpSo3(delta.tail<3>());
-    Eigen::Isometry3d updated = Eigen::Isometry3d::Identity();
-    updated.linear() = dR * T_C_R.linear();
-    updated.translation() = dR * T_C_R.translation() + delta.head<3>();
-    T_C_R = updated;
-    if (it == 1 || it == options_.refine_iterations - 2) count_inliers(T_C_R, &inliers);
-    if (delta.squaredNorm() < 1e-16) break;
-  }
-  count_inliers(T_C_R, &inliers);
+  const InlierTest test(camera_, options_, reference, matches);
+  Eigen::Isometry3d T_C_R;
+  if (!RansacPose(reference, current, matches, test, prior_C_R, options_, &T_C_R)) return false;
+  std::vector<int> inliers =
+      RefineReprojection(reference, matches, test, camera_, options_, &T_C_R);
   if (static_cast<int>(inliers.size()) < options_.min_inliers) return false;
   if (options_.photometric_refinement) {
-    const Eigen::Isometry3d T_C_R_features = T_C_R;
-    std::vector<cv::Point> anchors;
-    anchors.reserve(inliers.size());
-    const size_t wanted = static_cast<size_t>(options_.photometric.max_anchors);
-    for (size_t k = 0; k < std::min(wanted, inliers.size()); ++k) {
-      const size_t m = wanted >= inliers.size() ? k : k * inliers.size() / wanted;
-      const Feature& f = reference.features[matches[inliers[m]].ref];
-      anchors.emplace_back(static_cast<int>(f.u0), static_cast<int>(f.v0));
-    }
-    const PhotometricRefinementSummary summary = RefinePosePhotometric(
-        camera_, reference.fine, reference.depth, reference.edges, current.fine, current.depth,
-        current.edges, anchors, options_.photometric, &T_C_R);
-    if (summary.applied) {
-      // A pose that loses many of the matched features is not trusted (occlusions, a wrong
-      // depth): the reprojection estimate stands.
-      std::vector<int> refined;
-      count_inliers(T_C_R, &refined);
-      if (4 * refined.size() >= 3 * inliers.size()) {
-        inliers.swap(refined);
-      } else {
-        T_C_R = T_C_R_features;
-      }
-    }
+    RefinePhotometrically(reference, current, matches, test, camera_, options_, &inliers, &T_C_R);
   }
-  double sum2 = 0;
-  for (const int m : inliers) {
-    const Eigen::Vector3d p = T_C_R * reference.features[matches[m].ref].point_C;
-    sum2 += (camera_.Project(p) - matches[m].x_C).squaredNorm();
-  }
+  DescribeRegistration(reference, matches, inliers, T_C_R, camera_, options_, estimate);
   // Orthonormalise against accumulated rounding.
   Eigen::Quaterniond q(T_C_R.linear());
   T_C_R.linear() = q.normalized().toRotationMatrix();
-  estimate->inliers = static_cast<int>(inliers.size());
-  estimate->reprojection_rms_px = std::sqrt(sum2 / inliers.size());
-  const double fraction = static_cast<double>(inliers.size()) / matches.size();
-  estimate->quality =
-      fraction * std::min(1.0, static_cast<double>(inliers.size()) / options_.keyframe_min_inliers);
   *T_R_C = T_C_R.inverse();
   return true;
 }
 
-Result<VoEstimate> VisualOdometry::Track(const cv::Mat& grey, const cv::Mat& depth_m,
-                                         int64_t stamp_ns) {
+Status VisualOdometry::CheckInput(const cv::Mat& grey, const cv::Mat& depth_m,
+                                  int64_t stamp_ns) const {
   if (grey.type() != CV_8UC1 || depth_m.type() != CV_32FC1) {
     return Status(StatusCode::kInvalidArgument,
                   "VisualOdometry::Track: need a CV_8UC1 grey image and CV_32FC1 depth");
@@ -685,69 +814,88 @@ Result<VoEstimate> VisualOdometry::Track(const cv::Mat& grey, const cv::Mat& dep
                   "VisualOdometry::Track: stamp " + std::to_string(stamp_ns) +
                       " is not after the previous one " + std::to_string(last_stamp_ns_));
   }
+  return Status::Ok();
+}
+
+Result<VoEstimate> VisualOdometry::Track(const cv::Mat& grey, const cv::Mat& depth_m,
+                                         int64_t stamp_ns) {
+  if (Status s = CheckInput(grey, depth_m, stamp_ns); !s.ok()) return s;
   has_stamp_ = true;
   last_stamp_ns_ = stamp_ns;
 
-  std::shared_ptr<Frame> frame = BuildFrame(grey, depth_m);
+  std::shared_ptr<VoFrame> frame = BuildFrame(grey, depth_m);
   VoEstimate estimate;
   estimate.stamp_ns = stamp_ns;
   estimate.features = static_cast<int>(frame->features.size());
-
   if (keyframe_ == nullptr) {
-    estimate.T_W_C = T_W_prev_;
-    if (frame->with_depth < options_.min_inliers) {
-      estimate.lost = true;
-      return estimate;
-    }
-    keyframe_ = previous_ = frame;
-    T_W_K_ = T_W_prev_;
-    T_K_prev_ = velocity_ = Eigen::Isometry3d::Identity();
-    previous_registered_ = true;
-    estimate.keyframe = true;
-    estimate.quality = 1.0;
+    StartTracking(frame, &estimate);
     return estimate;
   }
+  Eigen::Isometry3d T_K_C;
+  if (RegisterFrame(frame, &T_K_C, &estimate)) {
+    AcceptPose(frame, T_K_C, &estimate);
+  } else {
+    HoldLostPose(frame, &estimate);
+  }
+  return estimate;
+}
 
+void VisualOdometry::StartTracking(const std::shared_ptr<VoFrame>& frame, VoEstimate* estimate) {
+  estimate->T_W_C = T_W_prev_;
+  if (frame->with_depth < options_.min_inliers) {
+    estimate->lost = true;
+    return;
+  }
+  keyframe_ = previous_ = frame;
+  T_W_K_ = T_W_prev_;
+  T_K_prev_ = velocity_ = Eigen::Isometry3d::Identity();
+  previous_registered_ = true;
+  estimate->keyframe = true;
+  estimate->quality = 1.0;
+}
+
+bool VisualOdometry::RegisterFrame(const std::shared_ptr<VoFrame>& frame, Eigen::Isometry3d* T_K_C,
+                                   VoEstimate* estimate) {
   // Prior: rotation from the tiny images, translation from the last step.
   Eigen::Isometry3d step = velocity_;
   if (options_.estimate_initial_rotation) step.linear() = InitialRotation(*previous_, *frame);
   const double radius_scale = lost_in_row_ > 0 ? 2.0 : 1.0;
-  Eigen::Isometry3d T_K_C;
-  bool registered = Register(*keyframe_, *frame, T_K_prev_ * step, radius_scale, &T_K_C, &estimate);
-  if (!registered && previous_ != keyframe_ && previous_registered_) {
-    // The keyframe is too far away: try the previous frame, which then becomes the keyframe.
-    Eigen::Isometry3d T_P_C;
-    if (Register(*previous_, *frame, step, radius_scale, &T_P_C, &estimate)) {
-      keyframe_ = previous_;
-      T_W_K_ = T_W_prev_;
-      T_K_C = T_P_C;
-      registered = true;
-    }
-  }
-  if (registered) {
-    estimate.T_W_C = T_W_K_ * T_K_C;
-    estimate.T_prev_C = T_W_prev_.inverse() * estimate.T_W_C;
-    velocity_ = lost_in_row_ == 0 ? estimate.T_prev_C : Eigen::Isometry3d::Identity();
-    T_W_prev_ = estimate.T_W_C;
-    T_K_prev_ = T_K_C;
-    lost_in_row_ = 0;
-    if (estimate.inliers < options_.keyframe_min_inliers) {
-      keyframe_ = frame;
-      T_W_K_ = estimate.T_W_C;
-      T_K_prev_ = Eigen::Isometry3d::Identity();
-      estimate.keyframe = true;
-    }
-    previous_ = frame;
-    previous_registered_ = true;
-    return estimate;
-  }
+  if (Register(*keyframe_, *frame, T_K_prev_ * step, radius_scale, T_K_C, estimate)) return true;
+  if (previous_ == keyframe_ || !previous_registered_) return false;
+  // The keyframe is too far away: try the previous frame, which then becomes the keyframe.
+  Eigen::Isometry3d T_P_C;
+  if (!Register(*previous_, *frame, step, radius_scale, &T_P_C, estimate)) return false;
+  keyframe_ = previous_;
+  T_W_K_ = T_W_prev_;
+  *T_K_C = T_P_C;
+  return true;
+}
 
-  // Lost: hold the last registered pose; keep the last registered frame as `previous_` so that
-  // the next rotation prior spans the whole gap.
-  estimate.lost = true;
-  estimate.quality = 0;
-  estimate.inliers = 0;
-  estimate.T_W_C = T_W_prev_;
+void VisualOdometry::AcceptPose(const std::shared_ptr<VoFrame>& frame,
+                                const Eigen::Isometry3d& T_K_C, VoEstimate* estimate) {
+  estimate->T_W_C = T_W_K_ * T_K_C;
+  estimate->T_prev_C = T_W_prev_.inverse() * estimate->T_W_C;
+  velocity_ = lost_in_row_ == 0 ? estimate->T_prev_C : Eigen::Isometry3d::Identity();
+  T_W_prev_ = estimate->T_W_C;
+  T_K_prev_ = T_K_C;
+  lost_in_row_ = 0;
+  if (estimate->inliers < options_.keyframe_min_inliers) {
+    keyframe_ = frame;
+    T_W_K_ = estimate->T_W_C;
+    T_K_prev_ = Eigen::Isometry3d::Identity();
+    estimate->keyframe = true;
+  }
+  previous_ = frame;
+  previous_registered_ = true;
+}
+
+void VisualOdometry::HoldLostPose(const std::shared_ptr<VoFrame>& frame, VoEstimate* estimate) {
+  // Keep the last registered frame as `previous_` so that the next rotation prior spans the
+  // whole gap.
+  estimate->lost = true;
+  estimate->quality = 0;
+  estimate->inliers = 0;
+  estimate->T_W_C = T_W_prev_;
   velocity_ = Eigen::Isometry3d::Identity();
   ++lost_in_row_;
   if (lost_in_row_ >= options_.reinit_after_lost_frames &&
@@ -755,11 +903,10 @@ Result<VoEstimate> VisualOdometry::Track(const cv::Mat& grey, const cv::Mat& dep
     keyframe_ = previous_ = frame;
     T_W_K_ = T_W_prev_;
     T_K_prev_ = Eigen::Isometry3d::Identity();
-    estimate.reinitialised = true;
-    estimate.keyframe = true;
+    estimate->reinitialised = true;
+    estimate->keyframe = true;
     lost_in_row_ = 0;
   }
-  return estimate;
 }
 
 }  // namespace paintbrush::client::vo

@@ -86,6 +86,9 @@ struct VoOptions {
   Status Validate() const;
 };
 
+// One tracked frame (pyramid, features, lookup grids); defined in visual_odometry.cc.
+struct VoFrame;
+
 // What Track() says about one frame.
 struct VoEstimate {
   int64_t stamp_ns = 0;
@@ -127,22 +130,39 @@ class VisualOdometry {
   const PinholeCamera& camera() const { return camera_; }
 
  private:
-  struct Feature;
-  struct Frame;
   VisualOdometry(const PinholeCamera& camera, const VoOptions& options);
 
-  std::shared_ptr<Frame> BuildFrame(const cv::Mat& grey, const cv::Mat& depth_m);
+  // INVALID_ARGUMENT / INVALID_FRAME_SIZE for images or a stamp that Track() does not take.
+  Status CheckInput(const cv::Mat& grey, const cv::Mat& depth_m, int64_t stamp_ns) const;
+  // Smoothed pyramid, bucketed features with descriptors and depth, and their lookup grids;
+  // adapts the FAST thresholds.
+  std::shared_ptr<VoFrame> BuildFrame(const cv::Mat& grey, const cv::Mat& depth_m);
+  // The first frame becomes the keyframe when it has enough features with depth.
+  void StartTracking(const std::shared_ptr<VoFrame>& frame, VoEstimate* estimate);
+  // Pose of `frame` in the keyframe (T_K_C) from the motion prior: against the keyframe, else
+  // against the previous frame, which then becomes the keyframe. False when not registered.
+  bool RegisterFrame(const std::shared_ptr<VoFrame>& frame, Eigen::Isometry3d* T_K_C,
+                     VoEstimate* estimate);
   // Pose of `current` relative to `reference` (T_R_C) from a prior, with the search windows
-  // scaled by `radius_scale`; false when not registered. Fills matches, inliers, quality.
-  bool Register(const Frame& reference, const Frame& current, const Eigen::Isometry3d& prior_R_C,
-                double radius_scale, Eigen::Isometry3d* T_R_C, VoEstimate* estimate) const;
+  // scaled by `radius_scale`: matching, sub-pixel refinement, RANSAC, Gauss–Newton on the
+  // reprojection error, photometric refinement. False when not registered. Fills matches,
+  // inliers, quality.
+  bool Register(const VoFrame& reference, const VoFrame& current,
+                const Eigen::Isometry3d& prior_R_C, double radius_scale, Eigen::Isometry3d* T_R_C,
+                VoEstimate* estimate) const;
   // Rotation R_prev_cur from the tiny images (identity when it does not improve the residual).
-  Eigen::Matrix3d InitialRotation(const Frame& previous, const Frame& current) const;
+  Eigen::Matrix3d InitialRotation(const VoFrame& previous, const VoFrame& current) const;
+  // A registered frame: the new pose and velocity; a new keyframe when too few inliers remain.
+  void AcceptPose(const std::shared_ptr<VoFrame>& frame, const Eigen::Isometry3d& T_K_C,
+                  VoEstimate* estimate);
+  // An unregistered frame: the last pose holds; after reinit_after_lost_frames such frames a
+  // frame with enough depth features becomes the keyframe at that pose.
+  void HoldLostPose(const std::shared_ptr<VoFrame>& frame, VoEstimate* estimate);
 
   const PinholeCamera camera_;
   const VoOptions options_;
   int fast_threshold_[8] = {};
-  std::shared_ptr<Frame> keyframe_, previous_;
+  std::shared_ptr<VoFrame> keyframe_, previous_;
   Eigen::Isometry3d T_W_K_ = Eigen::Isometry3d::Identity();     // keyframe pose
   Eigen::Isometry3d T_K_prev_ = Eigen::Isometry3d::Identity();  // previous frame in keyframe
   Eigen::Isometry3d T_W_prev_ = Eigen::Isometry3d::Identity();  // last registered pose
