@@ -571,6 +571,245 @@ void FillAllGaps(cv::Mat* disparity, cv::Mat* filled) {
   }
 }
 
+// INVALID_ARGUMENT / INVALID_FRAME_SIZE for a pair that Compute() does not take.
+Status CheckPair(const cv::Mat& left, const cv::Mat& right, const SupportStereoOptions& o) {
+  if (left.empty() || right.empty()) {
+    return Status(
+        StatusCode::kInvalidArgument,
+        std::string("stereo: the ") + (left.empty() ? "left" : "right") + " image is empty");
+  }
+  for (const cv::Mat* image : {&left, &right}) {
+    if (image->type() != CV_8UC1 && image->type() != CV_8UC3) {
+      return Status(StatusCode::kInvalidArgument,
+                    "stereo: images must be 8-bit grey (CV_8UC1) or BGR (CV_8UC3), got type " +
+                        std::to_string(image->type()));
+    }
+  }
+  if (left.size() != right.size()) {
+    return Status(StatusCode::kInvalidFrameSize,
+                  "stereo: left image is " + std::to_string(left.cols) + "x" +
+                      std::to_string(left.rows) + " but right image is " +
+                      std::to_string(right.cols) + "x" + std::to_string(right.rows));
+  }
+  const int w = left.cols, h = left.rows;
+  if (w < 16 || h < 16) {
+    return Status(StatusCode::kInvalidArgument, "stereo: images must be at least 16x16, got " +
+                                                    std::to_string(w) + "x" + std::to_string(h));
+  }
+  if (o.disp_max >= w) {
+    return Status(StatusCode::kInvalidArgument,
+                  "stereo: disparity range " + std::to_string(o.disp_min) + ".." +
+                      std::to_string(o.disp_max) + " does not fit images " + std::to_string(w) +
+                      " px wide (disp_max must be below the width)");
+  }
+  return Status::Ok();
+}
+
+// The laser points inside the image with a disparity in the range (and a match in the right
+// image).
+LaserPrior UsableLaserPoints(const LaserPrior* laser, cv::Size size,
+                             const SupportStereoOptions& o) {
+  LaserPrior usable;
+  if (laser == nullptr) return usable;
+  const int w = size.width, h = size.height;
+  for (const LaserPoint& p : laser->points) {
+    if (p.u >= 0 && p.v >= 0 && p.u <= w - 1 && p.v <= h - 1 && p.disparity >= o.disp_min &&
+        p.disparity <= o.disp_max && p.u - p.disparity >= 0) {
+      usable.points.push_back(p);
+    }
+  }
+  return usable;
+}
+
+// The laser points join the support, and the ordinary points inside their hull leave it.
+// `laser_index`: per support point, its index into the laser points (−1 for ordinary ones).
+// Returns the number of ordinary points removed.
+int AddLaserSupport(const LaserPrior& laser, std::vector<SupportPoint>* support,
+                    std::vector<int>* laser_index) {
+  laser_index->assign(support->size(), -1);
+  if (laser.points.empty()) return 0;
+  std::vector<cv::Point2f> pixels(support->size());
+  for (size_t i = 0; i < support->size(); ++i) pixels[i] = {(*support)[i].u, (*support)[i].v};
+  const std::vector<int> inside = PointsInsideLaserHull(laser, pixels);
+  std::vector<uint8_t> drop(support->size(), 0);
+  for (const int i : inside) drop[i] = 1;
+  std::vector<SupportPoint> kept;
+  for (size_t i = 0; i < support->size(); ++i) {
+    if (!drop[i]) kept.push_back((*support)[i]);
+  }
+  *support = std::move(kept);
+  laser_index->assign(support->size(), -1);
+  for (size_t k = 0; k < laser.points.size(); ++k) {
+    const LaserPoint& p = laser.points[k];
+    support->push_back({p.u, p.v, p.disparity, true, false});
+    laser_index->push_back(static_cast<int>(k));
+  }
+  return static_cast<int>(inside.size());
+}
+
+// The triangulation vertices of the left image: every support point, then (with add_corners)
+// the four image corners, which carry the disparity of the nearest support point and are also
+// appended to `support`.
+std::vector<Vertex> LeftVertices(const std::vector<int>& laser_index, cv::Size size,
+                                 const SupportStereoOptions& o,
+                                 std::vector<SupportPoint>* support) {
+  const auto nearest_disparity = [&](float u, float v) {
+    float best = INFINITY, d = 0;
+    for (const SupportPoint& p : *support) {
+      if (p.corner) continue;
+      const float dist = (p.u - u) * (p.u - u) + (p.v - v) * (p.v - v);
+      if (dist < best) {
+        best = dist;
+        d = p.d;
+      }
+    }
+    return d;
+  };
+  std::vector<Vertex> vertices;
+  for (size_t i = 0; i < support->size(); ++i) {
+    const SupportPoint& p = (*support)[i];
+    vertices.push_back({{p.u, p.v, p.d}, laser_index[i]});
+  }
+  if (o.add_corners) {
+    const int w = size.width, h = size.height;
+    const float cu[4] = {0, static_cast<float>(w - 1), 0, static_cast<float>(w - 1)};
+    const float cv_[4] = {0, 0, static_cast<float>(h - 1), static_cast<float>(h - 1)};
+    std::vector<SupportPoint> corners;
+    for (int k = 0; k < 4; ++k) {
+      const float dl = nearest_disparity(cu[k], cv_[k]);
+      vertices.push_back({{cu[k], cv_[k], dl}, -1});
+      corners.push_back({cu[k], cv_[k], dl, false, true});
+    }
+    support->insert(support->end(), corners.begin(), corners.end());
+  }
+  return vertices;
+}
+
+// The laser points' own triangulation (indices into `vertices`), without triangles of
+// over-long edges (which would join separate strokes into one plane).
+std::vector<std::array<int, 3>> LaserTriangles(const std::vector<Vertex>& vertices, cv::Size size,
+                                               const SupportStereoOptions& o) {
+  std::vector<std::array<int, 3>> laser_triangles;
+  std::vector<int> vertex_of;
+  std::vector<cv::Point2f> dots;
+  for (size_t k = 0; k < vertices.size(); ++k) {
+    if (vertices[k].laser_index < 0) continue;
+    vertex_of.push_back(static_cast<int>(k));
+    dots.emplace_back(vertices[k].p.x, vertices[k].p.y);
+  }
+  const float max_edge2 = o.laser_max_edge_px * o.laser_max_edge_px;
+  for (const auto& tri : DelaunayTriangles(dots, size)) {
+    bool short_edges = true;
+    for (int e = 0; e < 3; ++e) {
+      const cv::Point2f d = dots[tri[e]] - dots[tri[(e + 1) % 3]];
+      short_edges &= d.dot(d) <= max_edge2;
+    }
+    if (short_edges) {
+      laser_triangles.push_back({vertex_of[tri[0]], vertex_of[tri[1]], vertex_of[tri[2]]});
+    }
+  }
+  return laser_triangles;
+}
+
+// Left–right check: the right image is matched with its own prior (the left image's triangles
+// with every vertex moved to u − d; ELAS triangulates the right points anew, sharing the
+// topology saves a triangulation and differs only where triangles fold over at occlusions, which
+// this check removes), and left pixels whose match disagrees by more than lr_threshold are
+// invalidated.
+void LeftRightCheck(const Descriptors& desc_left, const Descriptors& desc_right,
+                    const std::vector<Vertex>& left_vertices, const ImagePrior& prior_left,
+                    const std::vector<std::array<int, 3>>& laser_triangles, const LaserPrior& laser,
+                    const SupportStereoOptions& o, Workspace& ws, DenseMaps& dense_left) {
+  const int w = desc_left.width(), h = desc_left.height();
+  std::vector<Vertex> right_vertices = left_vertices;
+  for (Vertex& vertex : right_vertices) vertex.p.x -= vertex.p.z;
+  const std::vector<std::array<int, 3>> mixed(
+      prior_left.triangles.begin(), prior_left.triangles.begin() + prior_left.mixed_count);
+  const ImagePrior prior_right = BuildPrior(right_vertices, cv::Size(w, h), &mixed, laser_triangles,
+                                            laser.points, true, o, &ws.triangles_right);
+  DenseMaps dense_right{ws.disparity_right, ws.integer_right, ws.confidence_right};
+  DenseMatch(desc_right, desc_left, prior_right, true, o, dense_right);
+  ws.disparity_right = dense_right.disparity;
+  ws.integer_right = dense_right.integer;
+  ws.confidence_right = dense_right.confidence;
+  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
+    for (int v = rows.start; v < rows.end; ++v) {
+      const int16_t* dl = dense_left.integer.ptr<int16_t>(v);
+      const int16_t* dr = dense_right.integer.ptr<int16_t>(v);
+      float* out = dense_left.disparity.ptr<float>(v);
+      float* conf = dense_left.confidence.ptr<float>(v);
+      for (int u = 0; u < w; ++u) {
+        if (dl[u] < 0) continue;
+        const int ur = u - dl[u];
+        if (ur < 0 || dr[ur] < 0 || std::abs(dr[ur] - dl[u]) > o.lr_threshold) {
+          out[u] = -1;
+          conf[u] = 0;
+        }
+      }
+    }
+  });
+}
+
+// Small segments: OpenCV's speckle filter on 1/16-pixel fixed point; removed pixels become
+// invalid.
+void RemoveSpeckles(const SupportStereoOptions& o, cv::Mat* disparity, cv::Mat* confidence) {
+  const int w = disparity->cols, h = disparity->rows;
+  cv::Mat fixed(h, w, CV_16S);
+  for (int v = 0; v < h; ++v) {
+    const float* d = disparity->ptr<float>(v);
+    int16_t* f = fixed.ptr<int16_t>(v);
+    for (int u = 0; u < w; ++u)
+      f[u] = d[u] < 0 ? -16 : static_cast<int16_t>(std::lround(d[u] * 16));
+  }
+  cv::filterSpeckles(fixed, -16, o.speckle_size, std::max(1.0, 16.0 * o.speckle_similarity));
+  for (int v = 0; v < h; ++v) {
+    const int16_t* f = fixed.ptr<int16_t>(v);
+    float* d = disparity->ptr<float>(v);
+    float* c = confidence->ptr<float>(v);
+    for (int u = 0; u < w; ++u) {
+      if (f[u] == -16 && d[u] >= 0) {
+        d[u] = -1;
+        c[u] = 0;
+      }
+    }
+  }
+}
+
+// Gap interpolation, the 3×3 median (of valid pixels with a valid median) and the filling of
+// all remaining gaps; filled pixels get filled_confidence, invalid ones 0.
+void FillAndSmooth(const SupportStereoOptions& o, cv::Mat* disparity, cv::Mat* confidence) {
+  const int w = disparity->cols, h = disparity->rows;
+  cv::Mat filled(h, w, CV_8U, cv::Scalar(0));
+  if (o.ipol_gap_width > 0) {
+    InterpolateGaps(disparity, &filled, o.ipol_gap_width, false);
+    InterpolateGaps(disparity, &filled, o.ipol_gap_width, true);
+  }
+  if (o.median) {
+    cv::Mat smoothed;
+    cv::medianBlur(*disparity, smoothed, 3);
+    for (int v = 0; v < h; ++v) {
+      const float* s = smoothed.ptr<float>(v);
+      float* d = disparity->ptr<float>(v);
+      for (int u = 0; u < w; ++u) {
+        if (d[u] >= 0 && s[u] >= 0) d[u] = s[u];
+      }
+    }
+  }
+  if (o.fill_all_gaps) FillAllGaps(disparity, &filled);
+  for (int v = 0; v < h; ++v) {
+    const uint8_t* f = filled.ptr<uint8_t>(v);
+    const float* d = disparity->ptr<float>(v);
+    float* c = confidence->ptr<float>(v);
+    for (int u = 0; u < w; ++u) {
+      if (d[u] < 0) {
+        c[u] = 0;
+      } else if (f[u]) {
+        c[u] = o.filled_confidence;
+      }
+    }
+  }
+}
+
 }  // namespace
 
 std::string SupportStereoOptions::Check() const {
@@ -620,227 +859,46 @@ Result<SupportStereo> SupportStereo::Create(const SupportStereoOptions& options)
 Result<StereoResult> SupportStereo::Compute(const cv::Mat& left_in, const cv::Mat& right_in,
                                             const LaserPrior* laser_in) const {
   const SupportStereoOptions& o = options_;
-  if (left_in.empty() || right_in.empty()) {
-    return Status(
-        StatusCode::kInvalidArgument,
-        std::string("stereo: the ") + (left_in.empty() ? "left" : "right") + " image is empty");
-  }
-  for (const cv::Mat* image : {&left_in, &right_in}) {
-    if (image->type() != CV_8UC1 && image->type() != CV_8UC3) {
-      return Status(StatusCode::kInvalidArgument,
-                    "stereo: images must be 8-bit grey (CV_8UC1) or BGR (CV_8UC3), got type " +
-                        std::to_string(image->type()));
-    }
-  }
-  if (left_in.size() != right_in.size()) {
-    return Status(StatusCode::kInvalidFrameSize,
-                  "stereo: left image is " + std::to_string(left_in.cols) + "x" +
-                      std::to_string(left_in.rows) + " but right image is " +
-                      std::to_string(right_in.cols) + "x" + std::to_string(right_in.rows));
-  }
-  const int w = left_in.cols, h = left_in.rows;
-  if (w < 16 || h < 16) {
-    return Status(StatusCode::kInvalidArgument, "stereo: images must be at least 16x16, got " +
-                                                    std::to_string(w) + "x" + std::to_string(h));
-  }
-  if (o.disp_max >= w) {
-    return Status(StatusCode::kInvalidArgument,
-                  "stereo: disparity range " + std::to_string(o.disp_min) + ".." +
-                      std::to_string(o.disp_max) + " does not fit images " + std::to_string(w) +
-                      " px wide (disp_max must be below the width)");
-  }
+  if (Status s = CheckPair(left_in, right_in, o); !s.ok()) return s;
   cv::Mat left = left_in, right = right_in;
   if (left.channels() == 3) cv::cvtColor(left_in, left, cv::COLOR_BGR2GRAY);
   if (right.channels() == 3) cv::cvtColor(right_in, right, cv::COLOR_BGR2GRAY);
 
+  // Descriptors and support points, with the laser points.
   Workspace& ws = ThreadWorkspace();
   const Descriptors desc_left(left, &ws.desc_left, ws.du16, ws.dv16, ws.du, ws.dv);
   const Descriptors desc_right(right, &ws.desc_right, ws.du16, ws.dv16, ws.du, ws.dv);
   StereoResult result;
   std::vector<SupportPoint> support = SupportMatches(desc_left, desc_right, o);
-
-  // Laser points: usable ones join the support; ordinary points inside their hull leave it.
-  LaserPrior laser;
-  if (laser_in != nullptr) {
-    for (const LaserPoint& p : laser_in->points) {
-      if (p.u >= 0 && p.v >= 0 && p.u <= w - 1 && p.v <= h - 1 && p.disparity >= o.disp_min &&
-          p.disparity <= o.disp_max && p.u - p.disparity >= 0) {
-        laser.points.push_back(p);
-      }
-    }
-  }
-  std::vector<int> laser_index(support.size(), -1);
-  if (!laser.points.empty()) {
-    std::vector<cv::Point2f> pixels(support.size());
-    for (size_t i = 0; i < support.size(); ++i) pixels[i] = {support[i].u, support[i].v};
-    const std::vector<int> inside = PointsInsideLaserHull(laser, pixels);
-    result.removed_by_laser_hull = static_cast<int>(inside.size());
-    std::vector<uint8_t> drop(support.size(), 0);
-    for (const int i : inside) drop[i] = 1;
-    std::vector<SupportPoint> kept;
-    for (size_t i = 0; i < support.size(); ++i) {
-      if (!drop[i]) kept.push_back(support[i]);
-    }
-    support = std::move(kept);
-    laser_index.assign(support.size(), -1);
-    for (size_t k = 0; k < laser.points.size(); ++k) {
-      const LaserPoint& p = laser.points[k];
-      support.push_back({p.u, p.v, p.disparity, true, false});
-      laser_index.push_back(static_cast<int>(k));
-    }
-  }
+  const LaserPrior laser = UsableLaserPoints(laser_in, left.size(), o);
+  std::vector<int> laser_index;
+  result.removed_by_laser_hull = AddLaserSupport(laser, &support, &laser_index);
   if (support.empty()) {
     return Status(StatusCode::kInvalidArgument,
                   "stereo: no support point could be matched (images without texture, or a "
                   "disparity range that misses the scene)");
   }
 
-  // Corner points carry the disparity of the nearest support point in their image.
-  const auto nearest_disparity = [&](float u, float v) {
-    float best = INFINITY, d = 0;
-    for (const SupportPoint& p : support) {
-      if (p.corner) continue;
-      const float dist = (p.u - u) * (p.u - u) + (p.v - v) * (p.v - v);
-      if (dist < best) {
-        best = dist;
-        d = p.d;
-      }
-    }
-    return d;
-  };
-  std::vector<Vertex> left_vertices;
-  for (size_t i = 0; i < support.size(); ++i) {
-    const SupportPoint& p = support[i];
-    left_vertices.push_back({{p.u, p.v, p.d}, laser_index[i]});
-  }
-  if (o.add_corners) {
-    const float cu[4] = {0, static_cast<float>(w - 1), 0, static_cast<float>(w - 1)};
-    const float cv_[4] = {0, 0, static_cast<float>(h - 1), static_cast<float>(h - 1)};
-    std::vector<SupportPoint> corners;
-    for (int k = 0; k < 4; ++k) {
-      const float dl = nearest_disparity(cu[k], cv_[k]);
-      left_vertices.push_back({{cu[k], cv_[k], dl}, -1});
-      corners.push_back({cu[k], cv_[k], dl, false, true});
-    }
-    support.insert(support.end(), corners.begin(), corners.end());
-  }
-
-  // The laser points' own triangulation, without triangles of over-long edges (which would
-  // join separate strokes into one plane).
-  std::vector<std::array<int, 3>> laser_triangles;
-  {
-    std::vector<int> vertex_of;
-    std::vector<cv::Point2f> dots;
-    for (size_t k = 0; k < left_vertices.size(); ++k) {
-      if (left_vertices[k].laser_index < 0) continue;
-      vertex_of.push_back(static_cast<int>(k));
-      dots.emplace_back(left_vertices[k].p.x, left_vertices[k].p.y);
-    }
-    const float max_edge2 = o.laser_max_edge_px * o.laser_max_edge_px;
-    for (const auto& tri : DelaunayTriangles(dots, left.size())) {
-      bool short_edges = true;
-      for (int e = 0; e < 3; ++e) {
-        const cv::Point2f d = dots[tri[e]] - dots[tri[(e + 1) % 3]];
-        short_edges &= d.dot(d) <= max_edge2;
-      }
-      if (short_edges) {
-        laser_triangles.push_back({vertex_of[tri[0]], vertex_of[tri[1]], vertex_of[tri[2]]});
-      }
-    }
-  }
+  // The prior of the left image, and dense matching under it.
+  const std::vector<Vertex> left_vertices = LeftVertices(laser_index, left.size(), o, &support);
+  const std::vector<std::array<int, 3>> laser_triangles =
+      LaserTriangles(left_vertices, left.size(), o);
   const ImagePrior prior_left = BuildPrior(left_vertices, left.size(), nullptr, laser_triangles,
                                            laser.points, false, o, &ws.triangles_left);
   DenseMaps dense_left;  // disparity and confidence become the result
   dense_left.integer = ws.integer_left;
   DenseMatch(desc_left, desc_right, prior_left, false, o, dense_left);
   ws.integer_left = dense_left.integer;
+  if (o.lr_threshold >= 0) {
+    LeftRightCheck(desc_left, desc_right, left_vertices, prior_left, laser_triangles, laser, o, ws,
+                   dense_left);
+  }
+
+  // Post-processing.
   cv::Mat disparity = dense_left.disparity;
   cv::Mat confidence = dense_left.confidence;
-  if (o.lr_threshold >= 0) {
-    // The right image's prior: the same triangles with every vertex moved to u − d (ELAS
-    // triangulates the right points anew; sharing the topology saves a triangulation and
-    // differs only where triangles fold over at occlusions, which the left–right check removes).
-    std::vector<Vertex> right_vertices = left_vertices;
-    for (Vertex& vertex : right_vertices) vertex.p.x -= vertex.p.z;
-    const std::vector<std::array<int, 3>> mixed(
-        prior_left.triangles.begin(), prior_left.triangles.begin() + prior_left.mixed_count);
-    const ImagePrior prior_right = BuildPrior(right_vertices, left.size(), &mixed, laser_triangles,
-                                              laser.points, true, o, &ws.triangles_right);
-    DenseMaps dense_right{ws.disparity_right, ws.integer_right, ws.confidence_right};
-    DenseMatch(desc_right, desc_left, prior_right, true, o, dense_right);
-    ws.disparity_right = dense_right.disparity;
-    ws.integer_right = dense_right.integer;
-    ws.confidence_right = dense_right.confidence;
-    cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
-      for (int v = rows.start; v < rows.end; ++v) {
-        const int16_t* dl = dense_left.integer.ptr<int16_t>(v);
-        const int16_t* dr = dense_right.integer.ptr<int16_t>(v);
-        float* out = disparity.ptr<float>(v);
-        float* conf = confidence.ptr<float>(v);
-        for (int u = 0; u < w; ++u) {
-          if (dl[u] < 0) continue;
-          const int ur = u - dl[u];
-          if (ur < 0 || dr[ur] < 0 || std::abs(dr[ur] - dl[u]) > o.lr_threshold) {
-            out[u] = -1;
-            conf[u] = 0;
-          }
-        }
-      }
-    });
-  }
-
-  // Small segments: OpenCV's speckle filter on 1/16-pixel fixed point.
-  if (o.speckle_size > 0) {
-    cv::Mat fixed(h, w, CV_16S);
-    for (int v = 0; v < h; ++v) {
-      const float* d = disparity.ptr<float>(v);
-      int16_t* f = fixed.ptr<int16_t>(v);
-      for (int u = 0; u < w; ++u)
-        f[u] = d[u] < 0 ? -16 : static_cast<int16_t>(std::lround(d[u] * 16));
-    }
-    cv::filterSpeckles(fixed, -16, o.speckle_size, std::max(1.0, 16.0 * o.speckle_similarity));
-    for (int v = 0; v < h; ++v) {
-      const int16_t* f = fixed.ptr<int16_t>(v);
-      float* d = disparity.ptr<float>(v);
-      float* c = confidence.ptr<float>(v);
-      for (int u = 0; u < w; ++u) {
-        if (f[u] == -16 && d[u] >= 0) {
-          d[u] = -1;
-          c[u] = 0;
-        }
-      }
-    }
-  }
-
-  cv::Mat filled(h, w, CV_8U, cv::Scalar(0));
-  if (o.ipol_gap_width > 0) {
-    InterpolateGaps(&disparity, &filled, o.ipol_gap_width, false);
-    InterpolateGaps(&disparity, &filled, o.ipol_gap_width, true);
-  }
-  if (o.median) {
-    cv::Mat smoothed;
-    cv::medianBlur(disparity, smoothed, 3);
-    for (int v = 0; v < h; ++v) {
-      const float* s = smoothed.ptr<float>(v);
-      float* d = disparity.ptr<float>(v);
-      for (int u = 0; u < w; ++u) {
-        if (d[u] >= 0 && s[u] >= 0) d[u] = s[u];
-      }
-    }
-  }
-  if (o.fill_all_gaps) FillAllGaps(&disparity, &filled);
-  for (int v = 0; v < h; ++v) {
-    const uint8_t* f = filled.ptr<uint8_t>(v);
-    const float* d = disparity.ptr<float>(v);
-    float* c = confidence.ptr<float>(v);
-    for (int u = 0; u < w; ++u) {
-      if (d[u] < 0) {
-        c[u] = 0;
-      } else if (f[u]) {
-        c[u] = o.filled_confidence;
-      }
-    }
-  }
+  if (o.speckle_size > 0) RemoveSpeckles(o, &disparity, &confidence);
+  FillAndSmooth(o, &disparity, &confidence);
 
   result.disparity = disparity;
   result.confidence = confidence;
