@@ -151,9 +151,10 @@ Workspace& ThreadWorkspace() {
   return workspace;
 }
 
-// Robust support points on the candidate grid (ELAS computeSupportMatches).
-std::vector<SupportPoint> SupportMatches(const Descriptors& left, const Descriptors& right,
-                                         const SupportStereoOptions& o) {
+// Left–right consistent disparities of the support candidates, on the grid of candidate_step
+// pixels (−1 where there is none).
+cv::Mat CandidateGrid(const Descriptors& left, const Descriptors& right,
+                      const SupportStereoOptions& o) {
   const int step = o.candidate_step;
   const int gw = left.width() / step, gh = left.height() / step;
   cv::Mat grid(gh, gw, CV_32S, cv::Scalar(-1));
@@ -171,7 +172,13 @@ std::vector<SupportPoint> SupportMatches(const Descriptors& left, const Descript
       }
     }
   });
-  // Inconsistent points: too few neighbours of a similar disparity.
+  return grid;
+}
+
+// The grid without its inconsistent points: those with too few neighbours of a similar
+// disparity.
+cv::Mat WithoutInconsistent(const cv::Mat& grid, const SupportStereoOptions& o) {
+  const int gw = grid.cols, gh = grid.rows;
   cv::Mat consistent = grid.clone();
   const int W = o.incon_window;
   for (int y = 0; y < gh; ++y) {
@@ -188,7 +195,15 @@ std::vector<SupportPoint> SupportMatches(const Descriptors& left, const Descript
       if (support - 1 < o.incon_min_support) consistent.at<int>(y, x) = -1;
     }
   }
-  // Redundant points: similar disparities on all four sides.
+  return consistent;
+}
+
+// The grid's points as support points, without the redundant ones: those whose nearest point
+// in each of the four directions has a similar disparity.
+std::vector<SupportPoint> NonRedundantPoints(const cv::Mat& consistent,
+                                             const SupportStereoOptions& o) {
+  const int gw = consistent.cols, gh = consistent.rows;
+  const int step = o.candidate_step;
   std::vector<SupportPoint> points;
   const int dx[4] = {-1, 1, 0, 0}, dy[4] = {0, 0, -1, 1};
   for (int y = 0; y < gh; ++y) {
@@ -216,6 +231,13 @@ std::vector<SupportPoint> SupportMatches(const Descriptors& left, const Descript
     }
   }
   return points;
+}
+
+// Robust support points on the candidate grid (ELAS computeSupportMatches).
+std::vector<SupportPoint> SupportMatches(const Descriptors& left, const Descriptors& right,
+                                         const SupportStereoOptions& o) {
+  const cv::Mat grid = CandidateGrid(left, right, o);
+  return NonRedundantPoints(WithoutInconsistent(grid, o), o);
 }
 
 double Det3(double a, double b, double c, double d, double e, double f, double g, double h,
@@ -288,6 +310,98 @@ int Find(std::vector<int>* parent, int i) {
   return i;
 }
 
+// The plane and laser level of every triangle; the all-laser triangles (from mixed_count on)
+// are joined into connected groups in `parent` (union–find over the vertices).
+void TrianglePlanes(const std::vector<Vertex>& vertices, ImagePrior* prior,
+                    std::vector<int>* parent) {
+  const size_t nt = prior->triangles.size();
+  prior->planes.resize(nt);
+  prior->plane_valid.assign(nt, 0);
+  prior->laser_level.assign(nt, 0);
+  parent->resize(vertices.size());
+  std::iota(parent->begin(), parent->end(), 0);
+  for (size_t t = 0; t < nt; ++t) {
+    const auto& tri = prior->triangles[t];
+    prior->plane_valid[t] = TrianglePlane(vertices[tri[0]].p, vertices[tri[1]].p,
+                                          vertices[tri[2]].p, &prior->planes[t]);
+    int lasers = 0;
+    for (const int k : tri) lasers += vertices[k].laser_index >= 0;
+    prior->laser_level[t] = lasers == 3 ? 2 : (lasers > 0 ? 1 : 0);
+    if (static_cast<int>(t) >= prior->mixed_count) {
+      (*parent)[Find(parent, tri[1])] = Find(parent, tri[0]);
+      (*parent)[Find(parent, tri[2])] = Find(parent, tri[0]);
+    }
+  }
+}
+
+// One RANSAC plane of the laser points per connected group of all-laser triangles, which all
+// the group's triangles then share (in the right image: the plane in right-image coordinates).
+void LaserGroupPlanes(const std::vector<Vertex>& vertices, const std::vector<LaserPoint>& laser,
+                      bool right_image, const SupportStereoOptions& o, std::vector<int>* parent,
+                      ImagePrior* prior) {
+  const size_t nt = prior->triangles.size();
+  std::vector<std::vector<int>> members(vertices.size());    // root → laser indices
+  std::vector<std::vector<int>> triangles(vertices.size());  // root → triangles
+  std::vector<uint8_t> added(vertices.size(), 0);
+  for (size_t t = prior->mixed_count; t < nt; ++t) {
+    const int root = Find(parent, prior->triangles[t][0]);
+    triangles[root].push_back(static_cast<int>(t));
+    for (const int k : prior->triangles[t]) {
+      if (!added[k]) {
+        added[k] = 1;
+        members[root].push_back(vertices[k].laser_index);
+      }
+    }
+  }
+  for (size_t root = 0; root < vertices.size(); ++root) {
+    if (triangles[root].empty()) continue;
+    DisparityPlane plane;
+    if (!FitLaserPlane(laser, members[root], o.laser_plane, &plane)) continue;
+    if (right_image) {
+      // d = a·(u_r + d) + b·v + c  ⇒  d = (a·u_r + b·v + c) / (1 − a).
+      const double k = 1.0 - plane.a;
+      if (std::abs(k) < 1e-6) continue;
+      plane = {plane.a / k, plane.b / k, plane.c / k};
+    }
+    ++prior->laser_components;
+    for (const int t : triangles[root]) {
+      prior->planes[t] = plane;
+      prior->plane_valid[t] = 1;
+    }
+  }
+}
+
+// Support disparities (±1) per grid cell, from the points of the cell and its neighbours.
+void CellDisparities(const std::vector<Vertex>& vertices, cv::Size size,
+                     const SupportStereoOptions& o, ImagePrior* prior) {
+  const int gs = o.grid_size;
+  prior->cells_x = (size.width + gs - 1) / gs;
+  prior->cells_y = (size.height + gs - 1) / gs;
+  const int nd = o.disp_max - o.disp_min + 1;
+  std::vector<uint8_t> marks(static_cast<size_t>(prior->cells_x) * prior->cells_y * nd, 0);
+  for (const Vertex& vertex : vertices) {
+    const int cx = std::clamp(static_cast<int>(vertex.p.x) / gs, 0, prior->cells_x - 1);
+    const int cy = std::clamp(static_cast<int>(vertex.p.y) / gs, 0, prior->cells_y - 1);
+    const int d = static_cast<int>(std::lround(vertex.p.z));
+    const int r = o.grid_neighbourhood;
+    for (int y = std::max(0, cy - r); y <= std::min(prior->cells_y - 1, cy + r); ++y) {
+      for (int x = std::max(0, cx - r); x <= std::min(prior->cells_x - 1, cx + r); ++x) {
+        uint8_t* cell = &marks[(static_cast<size_t>(y) * prior->cells_x + x) * nd];
+        for (int dd = d - 1; dd <= d + 1; ++dd) {
+          if (dd >= o.disp_min && dd <= o.disp_max) cell[dd - o.disp_min] = 1;
+        }
+      }
+    }
+  }
+  prior->cell_disparities.resize(static_cast<size_t>(prior->cells_x) * prior->cells_y);
+  for (size_t c = 0; c < prior->cell_disparities.size(); ++c) {
+    for (int k = 0; k < nd; ++k) {
+      if (marks[c * nd + k])
+        prior->cell_disparities[c].push_back(static_cast<int16_t>(k + o.disp_min));
+    }
+  }
+}
+
 // Builds the prior of one image from its vertices. `mixed`: the Delaunay triangles of all
 // vertices, or null to triangulate here (the right image passes the left image's, whose
 // topology it shares). `laser_triangles`: the triangulation of the laser vertices alone; they
@@ -304,91 +418,19 @@ ImagePrior BuildPrior(const std::vector<Vertex>& vertices, cv::Size size,
   prior.triangles = mixed != nullptr ? *mixed : DelaunayTriangles(xy, size);
   prior.mixed_count = static_cast<int>(prior.triangles.size());
   prior.triangles.insert(prior.triangles.end(), laser_triangles.begin(), laser_triangles.end());
-  const size_t nt = prior.triangles.size();
-  prior.planes.resize(nt);
-  prior.plane_valid.assign(nt, 0);
-  prior.laser_level.assign(nt, 0);
-  std::vector<int> parent(vertices.size());
-  std::iota(parent.begin(), parent.end(), 0);
-  for (size_t t = 0; t < nt; ++t) {
-    const auto& tri = prior.triangles[t];
-    prior.plane_valid[t] =
-        TrianglePlane(vertices[tri[0]].p, vertices[tri[1]].p, vertices[tri[2]].p, &prior.planes[t]);
-    int lasers = 0;
-    for (const int k : tri) lasers += vertices[k].laser_index >= 0;
-    prior.laser_level[t] = lasers == 3 ? 2 : (lasers > 0 ? 1 : 0);
-    if (static_cast<int>(t) >= prior.mixed_count) {
-      parent[Find(&parent, tri[1])] = Find(&parent, tri[0]);
-      parent[Find(&parent, tri[2])] = Find(&parent, tri[0]);
-    }
-  }
-  // One RANSAC plane per connected group of all-laser triangles.
-  if (!laser.empty()) {
-    std::vector<std::vector<int>> members(vertices.size());    // root → laser indices
-    std::vector<std::vector<int>> triangles(vertices.size());  // root → triangles
-    std::vector<uint8_t> added(vertices.size(), 0);
-    for (size_t t = prior.mixed_count; t < nt; ++t) {
-      const int root = Find(&parent, prior.triangles[t][0]);
-      triangles[root].push_back(static_cast<int>(t));
-      for (const int k : prior.triangles[t]) {
-        if (!added[k]) {
-          added[k] = 1;
-          members[root].push_back(vertices[k].laser_index);
-        }
-      }
-    }
-    for (size_t root = 0; root < vertices.size(); ++root) {
-      if (triangles[root].empty()) continue;
-      DisparityPlane plane;
-      if (!FitLaserPlane(laser, members[root], o.laser_plane, &plane)) continue;
-      if (right_image) {
-        // d = a·(u_r + d) + b·v + c  ⇒  d = (a·u_r + b·v + c) / (1 − a).
-        const double k = 1.0 - plane.a;
-        if (std::abs(k) < 1e-6) continue;
-        plane = {plane.a / k, plane.b / k, plane.c / k};
-      }
-      ++prior.laser_components;
-      for (const int t : triangles[root]) {
-        prior.planes[t] = plane;
-        prior.plane_valid[t] = 1;
-      }
-    }
-  }
+  std::vector<int> parent;
+  TrianglePlanes(vertices, &prior, &parent);
+  if (!laser.empty()) LaserGroupPlanes(vertices, laser, right_image, o, &parent, &prior);
+  // The triangle of every pixel: the laser triangles, drawn last, win inside the laser hull.
   prior.triangle_of_pixel.create(size, CV_32S);
   prior.triangle_of_pixel.setTo(-1);
-  for (size_t t = 0; t < nt; ++t) {
+  for (size_t t = 0; t < prior.triangles.size(); ++t) {
     if (!prior.plane_valid[t]) continue;
     const auto& tri = prior.triangles[t];
     RasteriseTriangle(xy[tri[0]], xy[tri[1]], xy[tri[2]], static_cast<int>(t),
                       &prior.triangle_of_pixel);
   }
-  // Support disparities (±1) per grid cell, from the points of the cell and its neighbours.
-  const int gs = o.grid_size;
-  prior.cells_x = (size.width + gs - 1) / gs;
-  prior.cells_y = (size.height + gs - 1) / gs;
-  const int nd = o.disp_max - o.disp_min + 1;
-  std::vector<uint8_t> marks(static_cast<size_t>(prior.cells_x) * prior.cells_y * nd, 0);
-  for (const Vertex& vertex : vertices) {
-    const int cx = std::clamp(static_cast<int>(vertex.p.x) / gs, 0, prior.cells_x - 1);
-    const int cy = std::clamp(static_cast<int>(vertex.p.y) / gs, 0, prior.cells_y - 1);
-    const int d = static_cast<int>(std::lround(vertex.p.z));
-    const int r = o.grid_neighbourhood;
-    for (int y = std::max(0, cy - r); y <= std::min(prior.cells_y - 1, cy + r); ++y) {
-      for (int x = std::max(0, cx - r); x <= std::min(prior.cells_x - 1, cx + r); ++x) {
-        uint8_t* cell = &marks[(static_cast<size_t>(y) * prior.cells_x + x) * nd];
-        for (int dd = d - 1; dd <= d + 1; ++dd) {
-          if (dd >= o.disp_min && dd <= o.disp_max) cell[dd - o.disp_min] = 1;
-        }
-      }
-    }
-  }
-  prior.cell_disparities.resize(static_cast<size_t>(prior.cells_x) * prior.cells_y);
-  for (size_t c = 0; c < prior.cell_disparities.size(); ++c) {
-    for (int k = 0; k < nd; ++k) {
-      if (marks[c * nd + k])
-        prior.cell_disparities[c].push_back(static_cast<int16_t>(k + o.disp_min));
-    }
-  }
+  CellDisparities(vertices, size, o, &prior);
   return prior;
 }
 
@@ -409,6 +451,91 @@ struct DenseMaps {
   cv::Mat integer;     // CV_16S, −1 invalid
   cv::Mat confidence;  // CV_32F
 };
+
+// The matching energy of one pixel of `self` (ELAS eq. 8): β·SAD (in units of β), plus the
+// prior's term inside the band [band_lo, band_hi] around the triangle plane's μ.
+struct PixelEnergy {
+  const Descriptors& other;
+  const uint8_t* desc;  // the pixel's descriptor
+  int u, v, width;
+  bool self_is_right;
+  double mu = 0;
+  int band_lo = 1, band_hi = 0;  // empty
+  const std::vector<int>& table;
+  const SupportStereoOptions& o;
+
+  // Energy at disparity d; INT_MAX when the match falls outside the other image.
+  int operator()(int d) const {
+    const int uo = self_is_right ? u + d : u - d;
+    if (d < o.disp_min || d > o.disp_max || uo < 2 || uo >= width - 2) return INT_MAX;
+    int e = Sad16(desc, other.At(uo, v));
+    if (d >= band_lo && d <= band_hi) {
+      const int k = static_cast<int>(std::abs(d - mu) * kPriorSteps + 0.5);
+      e += table[std::min<size_t>(k, table.size() - 1)];
+    }
+    return e;
+  }
+};
+
+// The candidate disparities of a pixel and their energies: the prior band, then (outside
+// all-laser triangles, and in the right image only with right_grid_candidates) the support
+// disparities of its grid cell. Returns their number.
+int Candidates(const PixelEnergy& energy, const ImagePrior& prior, int cell_row, bool full_laser,
+               const SupportStereoOptions& o, int* cand_d, int* cand_e) {
+  int n = 0;
+  for (int d = energy.band_lo; d <= energy.band_hi; ++d) {
+    const int e = energy(d);
+    if (e == INT_MAX) continue;
+    cand_d[n] = d;
+    cand_e[n++] = e;
+  }
+  if (!full_laser && (!energy.self_is_right || o.right_grid_candidates)) {
+    const int cell_col = std::min(energy.u / o.grid_size, prior.cells_x - 1);
+    for (const int16_t d : prior.cell_disparities[cell_row * prior.cells_x + cell_col]) {
+      if (d >= energy.band_lo && d <= energy.band_hi) continue;
+      const int e = energy(d);
+      if (e == INT_MAX) continue;
+      cand_d[n] = d;
+      cand_e[n++] = e;
+    }
+  }
+  return n;
+}
+
+// The candidate of least energy (the smaller disparity on ties), refined by a parabola through
+// its neighbours' energies; the confidence grows with the gap to the best candidate at least
+// 2 px away.
+void WinnerTakesAll(const PixelEnergy& energy, const int* cand_d, const int* cand_e, int n,
+                    const SupportStereoOptions& o, float* disparity, int16_t* integer,
+                    float* confidence) {
+  int best = 0;
+  for (int i = 1; i < n; ++i) {
+    if (cand_e[i] < cand_e[best] || (cand_e[i] == cand_e[best] && cand_d[i] < cand_d[best])) {
+      best = i;
+    }
+  }
+  const int d1 = cand_d[best], e1 = cand_e[best];
+  int e2 = INT_MAX;
+  for (int i = 0; i < n; ++i) {
+    if (std::abs(cand_d[i] - d1) >= 2) e2 = std::min(e2, cand_e[i]);
+  }
+  float d_out = static_cast<float>(d1);
+  if (o.subpixel) {
+    const int em = energy(d1 - 1), ep = energy(d1 + 1);
+    if (em != INT_MAX && ep != INT_MAX) {
+      const double denom = static_cast<double>(em) - 2.0 * e1 + ep;
+      if (denom > 0) {
+        const double offset = std::clamp((em - ep) / (2.0 * denom), -0.5, 0.5);
+        d_out = static_cast<float>(d1 + offset);
+      }
+    }
+  }
+  *disparity = d_out;
+  *integer = static_cast<int16_t>(d1);
+  *confidence = e2 == INT_MAX ? 0.5f
+                              : static_cast<float>(1.0 - std::exp(-(static_cast<double>(e2) - e1) /
+                                                                  o.confidence_scale));
+}
 
 // Dense matching of every pixel of `self` (ELAS computeDisparity with the laser weights), into
 // `maps` (allocated when empty or of another size).
@@ -438,73 +565,17 @@ void DenseMatch(const Descriptors& self, const Descriptors& other, const ImagePr
         const int level = t >= 0 ? prior.laser_level[t] : 0;
         const bool full_laser = level == 2;
         if (!full_laser && self.Texture(u, v) < o.match_texture) continue;
-        const uint8_t* desc = self.At(u, v);
-        const std::vector<int>& table = tables[level];
-        double mu = 0;
-        int band_lo = 1, band_hi = 0;  // empty
+        PixelEnergy energy{other, self.At(u, v), u, v, w, self_is_right, 0, 1, 0, tables[level], o};
         if (t >= 0) {
-          mu = prior.planes[t].At(u, v);
-          const int centre = static_cast<int>(std::floor(mu + 0.5));
-          band_lo = std::max(o.disp_min, centre - o.prior_radius);
-          band_hi = std::min(o.disp_max, centre + o.prior_radius);
+          energy.mu = prior.planes[t].At(u, v);
+          const int centre = static_cast<int>(std::floor(energy.mu + 0.5));
+          energy.band_lo = std::max(o.disp_min, centre - o.prior_radius);
+          energy.band_hi = std::min(o.disp_max, centre + o.prior_radius);
         }
-        // Energy at disparity d; INT_MAX when the match falls outside the other image.
-        const auto energy = [&](int d) {
-          const int uo = self_is_right ? u + d : u - d;
-          if (d < o.disp_min || d > o.disp_max || uo < 2 || uo >= w - 2) return INT_MAX;
-          int e = Sad16(desc, other.At(uo, v));
-          if (d >= band_lo && d <= band_hi) {
-            const int k = static_cast<int>(std::abs(d - mu) * kPriorSteps + 0.5);
-            e += table[std::min<size_t>(k, table.size() - 1)];
-          }
-          return e;
-        };
-        int n = 0;
-        for (int d = band_lo; d <= band_hi; ++d) {
-          const int e = energy(d);
-          if (e == INT_MAX) continue;
-          cand_d[n] = d;
-          cand_e[n++] = e;
-        }
-        if (!full_laser && (!self_is_right || o.right_grid_candidates)) {
-          const int cell_col = std::min(u / o.grid_size, prior.cells_x - 1);
-          for (const int16_t d : prior.cell_disparities[cell_row * prior.cells_x + cell_col]) {
-            if (d >= band_lo && d <= band_hi) continue;
-            const int e = energy(d);
-            if (e == INT_MAX) continue;
-            cand_d[n] = d;
-            cand_e[n++] = e;
-          }
-        }
+        const int n =
+            Candidates(energy, prior, cell_row, full_laser, o, cand_d.data(), cand_e.data());
         if (n == 0) continue;
-        int best = 0;
-        for (int i = 1; i < n; ++i) {
-          if (cand_e[i] < cand_e[best] || (cand_e[i] == cand_e[best] && cand_d[i] < cand_d[best])) {
-            best = i;
-          }
-        }
-        const int d1 = cand_d[best], e1 = cand_e[best];
-        int e2 = INT_MAX;
-        for (int i = 0; i < n; ++i) {
-          if (std::abs(cand_d[i] - d1) >= 2) e2 = std::min(e2, cand_e[i]);
-        }
-        float d_out = static_cast<float>(d1);
-        if (o.subpixel) {
-          const int em = energy(d1 - 1), ep = energy(d1 + 1);
-          if (em != INT_MAX && ep != INT_MAX) {
-            const double denom = static_cast<double>(em) - 2.0 * e1 + ep;
-            if (denom > 0) {
-              const double offset = std::clamp((em - ep) / (2.0 * denom), -0.5, 0.5);
-              d_out = static_cast<float>(d1 + offset);
-            }
-          }
-        }
-        out[u] = d_out;
-        out_int[u] = static_cast<int16_t>(d1);
-        conf[u] = e2 == INT_MAX
-                      ? 0.5f
-                      : static_cast<float>(
-                            1.0 - std::exp(-(static_cast<double>(e2) - e1) / o.confidence_scale));
+        WinnerTakesAll(energy, cand_d.data(), cand_e.data(), n, o, &out[u], &out_int[u], &conf[u]);
       }
     }
   });

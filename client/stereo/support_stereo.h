@@ -54,13 +54,12 @@ struct SupportStereoOptions {
   int prior_radius = 2;  // band μ ± prior_radius searched around the plane
   int grid_size = 20;    // cells whose support disparities (±1) are also tried
   // A support point's disparities join its own cell and the cells within this many cells
-  // (ELAS: 1, which tries about 1.5 times as many candidates here for slightly better
-  // Middlebury figures: tsukuba bad-2.0 4.68 against 4.78 %, venus 4.08 against 4.65 %).
+  // (ELAS: 1, which tries more candidates for slightly better Middlebury figures).
   int grid_neighbourhood = 0;
   int match_texture = 1;  // minimum Σ|descriptor − 128| to match a pixel (outside laser areas)
   int lr_threshold = 2;   // dense left–right check, pixels; < 0 disables it
   // The right image (matched only for the left–right check) also tries the support
-  // disparities of its grid cell; false: only the prior band (about twice as fast there).
+  // disparities of its grid cell; false: only the prior band (faster there).
   bool right_grid_candidates = true;
 
   // --- Laser prior ---
