@@ -6,9 +6,9 @@
 //  * depth: point-to-plane distance of the warped point to the current depth surface.
 // Pixels near depth discontinuities are left out in both images (blur mixes two surfaces there,
 // which move apart with the parallax). Why both terms: on point-sampled renders (aliased texture)
-// and with any blur, the photometric optimum alone is biased by 1–4 mm along the optical axis for
-// a 6 cm step (the blur is in pixels, so it is not the same on the surface when the scale
-// changes); the depth term has no such bias and, weighted by the measured spread of its
+// and with any blur, the photometric optimum alone is biased along the optical axis when the
+// camera moves along it (the blur is in pixels, so it is not the same on the surface when the
+// scale changes); the depth term has no such bias and, weighted by the measured spread of its
 // residuals, pins the motion where the surfaces constrain it while the photometric term holds the
 // rest. With a Kinect's depth its spread is larger and it counts for less.
 #pragma once

@@ -7,8 +7,8 @@
 // check; sub-pixel refinement of the matches; RANSAC on 3D–3D correspondences (both depths) with
 // a 3D–2D reprojection inlier test; Gauss–Newton refinement of the reprojection error on the
 // inliers, then a full-resolution photometric + point-to-plane alignment of patches around the
-// inliers with per-pixel depth (photometric_refinement.h), which takes the estimate from the
-// ~0.5–1 px accuracy of matched corners to sub-millimetre motion on exact depth. Motion is
+// inliers with per-pixel depth (photometric_refinement.h), which is far more accurate than the
+// matched corners (a fraction of a pixel at best) wherever the depth is good. Motion is
 // estimated against a keyframe, which is replaced only when too few of its features are still
 // matched, so that drift does not grow while the view changes little.
 //
