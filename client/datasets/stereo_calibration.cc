@@ -80,6 +80,140 @@ Status CompleteRig(StereoRig* rig) {
   return Status::Ok();
 }
 
+// The board's inner corners in both images of every pair (pairs without the board in both are
+// listed in the summary); fills rig->image_size from the first image.
+Status DetectBoards(const std::vector<std::pair<std::string, std::string>>& pairs, cv::Size board,
+                    const StereoCalibrationOptions& options, StereoRig* rig,
+                    std::vector<std::vector<cv::Point2f>>* corners1,
+                    std::vector<std::vector<cv::Point2f>>* corners2) {
+  StereoCalibrationSummary& summary = rig->summary;
+  for (const auto& [left_path, right_path] : pairs) {
+    Result<cv::Mat> left = ReadGrey(left_path);
+    if (!left.ok()) return left.status();
+    Result<cv::Mat> right = ReadGrey(right_path);
+    if (!right.ok()) return right.status();
+    if (rig->image_size.empty()) rig->image_size = left->size();
+    for (const auto& [image, path] : {std::pair{&*left, &left_path}, {&*right, &right_path}}) {
+      if (image->size() != rig->image_size) {
+        return Status(StatusCode::kInvalidFrameSize,
+                      "calibration image " + *path + " is " + SizeText(image->size()) +
+                          ", the first is " + SizeText(rig->image_size));
+      }
+    }
+    std::vector<cv::Point2f> found1 =
+        FindChessboardCorners(*left, board, options.subpixel_half_window);
+    std::vector<cv::Point2f> found2 =
+        FindChessboardCorners(*right, board, options.subpixel_half_window);
+    if (found1.empty() || found2.empty()) {
+      const char* where = found1.empty() && found2.empty() ? "either image"
+                          : found1.empty()                 ? "the left image"
+                                                           : "the right image";
+      summary.skipped.push_back(FileName(left_path) + " + " + FileName(right_path) + ": no " +
+                                SizeText(board) + " board in " + where);
+      continue;
+    }
+    // The corner grid looks the same turned by 180°, so findChessboardCorners may start from
+    // opposite corners in the two images of a pair: make both start alike.
+    const cv::Point2f direction1 = found1.back() - found1.front();
+    const cv::Point2f direction2 = found2.back() - found2.front();
+    if (direction1.dot(direction2) < 0) std::reverse(found2.begin(), found2.end());
+    corners1->push_back(std::move(found1));
+    corners2->push_back(std::move(found2));
+  }
+  return Status::Ok();
+}
+
+// INVALID_ARGUMENT saying how many pairs show the board, with the first reasons for skipping.
+Status TooFewPairs(const StereoCalibrationSummary& summary, cv::Size board,
+                   const StereoCalibrationOptions& options) {
+  std::string message =
+      "only " + std::to_string(summary.pairs_used) + " of " + std::to_string(summary.pairs_given) +
+      " pairs show the " + SizeText(board) + " board (inner corners) in both images, " +
+      std::to_string(options.min_pairs) + " are needed; check the board size and add pairs";
+  for (size_t i = 0; i < summary.skipped.size() && i < 5; ++i) {
+    message += (i == 0 ? ". Skipped: " : "; ") + summary.skipped[i];
+  }
+  if (summary.skipped.size() > 5) message += "; …";
+  return Status(StatusCode::kInvalidArgument, message);
+}
+
+// Each camera alone, then both cameras and their relative pose together from the single-camera
+// estimates, then the rectification; INTERNAL when OpenCV fails or diverges.
+Status CalibrateAndRectify(const std::vector<std::vector<cv::Point2f>>& corners1,
+                           const std::vector<std::vector<cv::Point2f>>& corners2, cv::Size board,
+                           double square, const StereoCalibrationOptions& options, StereoRig* rig) {
+  StereoRig& r = *rig;
+  StereoCalibrationSummary& summary = r.summary;
+  std::vector<cv::Point3f> board_points;
+  for (int row = 0; row < board.height; ++row) {
+    for (int col = 0; col < board.width; ++col) {
+      board_points.emplace_back(static_cast<float>(col * square), static_cast<float>(row * square),
+                                0.0f);
+    }
+  }
+  const std::vector<std::vector<cv::Point3f>> object(corners1.size(), board_points);
+  try {
+    std::vector<cv::Mat> rvecs, tvecs;
+    summary.rms_left_px =
+        cv::calibrateCamera(object, corners1, r.image_size, r.K1, r.D1, rvecs, tvecs);
+    summary.rms_right_px =
+        cv::calibrateCamera(object, corners2, r.image_size, r.K2, r.D2, rvecs, tvecs);
+    summary.rms_stereo_px = cv::stereoCalibrate(
+        object, corners1, corners2, r.K1, r.D1, r.K2, r.D2, r.image_size, r.R, r.T, r.E, r.F,
+        cv::CALIB_USE_INTRINSIC_GUESS,
+        cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-6));
+    cv::stereoRectify(r.K1, r.D1, r.K2, r.D2, r.image_size, r.R, r.T, r.R1, r.R2, r.P1, r.P2, r.Q,
+                      cv::CALIB_ZERO_DISPARITY, options.rectify_alpha, r.image_size, &r.valid_roi1,
+                      &r.valid_roi2);
+  } catch (const cv::Exception& e) {
+    return Status(StatusCode::kInternal, std::string("OpenCV calibration failed: ") + e.what());
+  }
+  for (const cv::Mat* m : {&r.K1, &r.D1, &r.K2, &r.D2, &r.R, &r.T, &r.P1, &r.P2}) {
+    if (!AllFinite(*m) || !std::isfinite(summary.rms_stereo_px)) {
+      return Status(StatusCode::kInternal,
+                    "calibration diverged (non-finite result); use pairs with the board at more "
+                    "varied angles");
+    }
+  }
+  return Status::Ok();
+}
+
+// Reads the rig's matrices from a calibration file, checking each one's shape and values: what
+// is wrong with the first bad one, or empty. May throw cv::Exception.
+std::string ReadMatrices(const cv::FileStorage& in, StereoRig* rig) {
+  struct Field {
+    const char* name;
+    cv::Mat* mat;
+    int rows, cols;  // cols 0: a distortion vector of 4, 5, 8, 12 or 14
+  };
+  for (const Field& f :
+       {Field{"K1", &rig->K1, 3, 3}, Field{"D1", &rig->D1, 1, 0}, Field{"K2", &rig->K2, 3, 3},
+        Field{"D2", &rig->D2, 1, 0}, Field{"R", &rig->R, 3, 3}, Field{"T", &rig->T, 3, 1},
+        Field{"E", &rig->E, 3, 3}, Field{"F", &rig->F, 3, 3}, Field{"R1", &rig->R1, 3, 3},
+        Field{"R2", &rig->R2, 3, 3}, Field{"P1", &rig->P1, 3, 4}, Field{"P2", &rig->P2, 3, 4},
+        Field{"Q", &rig->Q, 4, 4}}) {
+    const cv::FileNode node = in[f.name];
+    if (node.empty()) return std::string("missing ") + f.name;
+    node >> *f.mat;
+    if (f.mat->empty() || f.mat->type() != CV_64FC1) {
+      return std::string(f.name) + " is not a double matrix";
+    }
+    if (f.cols == 0) {
+      const int n = static_cast<int>(f.mat->total());
+      if ((f.mat->rows != 1 && f.mat->cols != 1) ||
+          (n != 4 && n != 5 && n != 8 && n != 12 && n != 14)) {
+        return std::string(f.name) + " must be a vector of 4, 5, 8, 12 or 14 coefficients";
+      }
+    } else if (f.mat->rows != f.rows || f.mat->cols != f.cols) {
+      return std::string(f.name) + " must be " + std::to_string(f.rows) + "x" +
+             std::to_string(f.cols) + ", is " + std::to_string(f.mat->rows) + "x" +
+             std::to_string(f.mat->cols);
+    }
+    if (!AllFinite(*f.mat)) return std::string(f.name) + " has non-finite values";
+  }
+  return "";
+}
+
 }  // namespace
 
 std::string StereoCalibrationOptions::Check() const {
@@ -194,85 +328,14 @@ Result<StereoRig> CalibrateStereo(const std::vector<std::pair<std::string, std::
   StereoCalibrationSummary& summary = rig.summary;
   summary.pairs_given = static_cast<int>(pairs.size());
   std::vector<std::vector<cv::Point2f>> corners1, corners2;
-  for (const auto& [left_path, right_path] : pairs) {
-    Result<cv::Mat> left = ReadGrey(left_path);
-    if (!left.ok()) return left.status();
-    Result<cv::Mat> right = ReadGrey(right_path);
-    if (!right.ok()) return right.status();
-    if (rig.image_size.empty()) rig.image_size = left->size();
-    for (const auto& [image, path] : {std::pair{&*left, &left_path}, {&*right, &right_path}}) {
-      if (image->size() != rig.image_size) {
-        return Status(StatusCode::kInvalidFrameSize,
-                      "calibration image " + *path + " is " + SizeText(image->size()) +
-                          ", the first is " + SizeText(rig.image_size));
-      }
-    }
-    std::vector<cv::Point2f> found1 =
-        FindChessboardCorners(*left, board, options.subpixel_half_window);
-    std::vector<cv::Point2f> found2 =
-        FindChessboardCorners(*right, board, options.subpixel_half_window);
-    if (found1.empty() || found2.empty()) {
-      const char* where = found1.empty() && found2.empty() ? "either image"
-                          : found1.empty()                 ? "the left image"
-                                                           : "the right image";
-      summary.skipped.push_back(FileName(left_path) + " + " + FileName(right_path) + ": no " +
-                                SizeText(board) + " board in " + where);
-      continue;
-    }
-    // The corner grid looks the same turned by 180°, so findChessboardCorners may start from
-    // opposite corners in the two images of a pair: make both start alike.
-    const cv::Point2f direction1 = found1.back() - found1.front();
-    const cv::Point2f direction2 = found2.back() - found2.front();
-    if (direction1.dot(direction2) < 0) std::reverse(found2.begin(), found2.end());
-    corners1.push_back(std::move(found1));
-    corners2.push_back(std::move(found2));
+  if (Status s = DetectBoards(pairs, board, options, &rig, &corners1, &corners2); !s.ok()) {
+    return s;
   }
   summary.pairs_used = static_cast<int>(corners1.size());
   summary.pairs_skipped = static_cast<int>(summary.skipped.size());
-  if (summary.pairs_used < options.min_pairs) {
-    std::string message = "only " + std::to_string(summary.pairs_used) + " of " +
-                          std::to_string(summary.pairs_given) + " pairs show the " +
-                          SizeText(board) + " board (inner corners) in both images, " +
-                          std::to_string(options.min_pairs) +
-                          " are needed; check the board size and add pairs";
-    for (size_t i = 0; i < summary.skipped.size() && i < 5; ++i) {
-      message += (i == 0 ? ". Skipped: " : "; ") + summary.skipped[i];
-    }
-    if (summary.skipped.size() > 5) message += "; …";
-    return Status(StatusCode::kInvalidArgument, message);
-  }
-
-  std::vector<cv::Point3f> board_points;
-  for (int row = 0; row < board.height; ++row) {
-    for (int col = 0; col < board.width; ++col) {
-      board_points.emplace_back(static_cast<float>(col * square), static_cast<float>(row * square),
-                                0.0f);
-    }
-  }
-  const std::vector<std::vector<cv::Point3f>> object(corners1.size(), board_points);
-  try {
-    std::vector<cv::Mat> rvecs, tvecs;
-    summary.rms_left_px =
-        cv::calibrateCamera(object, corners1, rig.image_size, rig.K1, rig.D1, rvecs, tvecs);
-    summary.rms_right_px =
-        cv::calibrateCamera(object, corners2, rig.image_size, rig.K2, rig.D2, rvecs, tvecs);
-    // Refine both cameras and their relative pose together, from the single-camera estimates.
-    summary.rms_stereo_px = cv::stereoCalibrate(
-        object, corners1, corners2, rig.K1, rig.D1, rig.K2, rig.D2, rig.image_size, rig.R, rig.T,
-        rig.E, rig.F, cv::CALIB_USE_INTRINSIC_GUESS,
-        cv::TermCriteria(cv::TermCriteria::COUNT + cv::TermCriteria::EPS, 100, 1e-6));
-    cv::stereoRectify(rig.K1, rig.D1, rig.K2, rig.D2, rig.image_size, rig.R, rig.T, rig.R1, rig.R2,
-                      rig.P1, rig.P2, rig.Q, cv::CALIB_ZERO_DISPARITY, options.rectify_alpha,
-                      rig.image_size, &rig.valid_roi1, &rig.valid_roi2);
-  } catch (const cv::Exception& e) {
-    return Status(StatusCode::kInternal, std::string("OpenCV calibration failed: ") + e.what());
-  }
-  for (const cv::Mat* m : {&rig.K1, &rig.D1, &rig.K2, &rig.D2, &rig.R, &rig.T, &rig.P1, &rig.P2}) {
-    if (!AllFinite(*m) || !std::isfinite(summary.rms_stereo_px)) {
-      return Status(StatusCode::kInternal,
-                    "calibration diverged (non-finite result); use pairs with the board at more "
-                    "varied angles");
-    }
+  if (summary.pairs_used < options.min_pairs) return TooFewPairs(summary, board, options);
+  if (Status s = CalibrateAndRectify(corners1, corners2, board, square, options, &rig); !s.ok()) {
+    return s;
   }
   if (Status s = CompleteRig(&rig); !s.ok()) return s;
   return rig;
@@ -368,36 +431,7 @@ Result<StereoRig> LoadStereoRig(const std::string& path) {
         rig.image_size.height > 8192) {
       return bad("image size " + SizeText(rig.image_size) + " is not in 1..8192");
     }
-    struct Field {
-      const char* name;
-      cv::Mat* mat;
-      int rows, cols;  // cols 0: a distortion vector of 4, 5, 8, 12 or 14
-    };
-    for (const Field& f :
-         {Field{"K1", &rig.K1, 3, 3}, Field{"D1", &rig.D1, 1, 0}, Field{"K2", &rig.K2, 3, 3},
-          Field{"D2", &rig.D2, 1, 0}, Field{"R", &rig.R, 3, 3}, Field{"T", &rig.T, 3, 1},
-          Field{"E", &rig.E, 3, 3}, Field{"F", &rig.F, 3, 3}, Field{"R1", &rig.R1, 3, 3},
-          Field{"R2", &rig.R2, 3, 3}, Field{"P1", &rig.P1, 3, 4}, Field{"P2", &rig.P2, 3, 4},
-          Field{"Q", &rig.Q, 4, 4}}) {
-      const cv::FileNode node = in[f.name];
-      if (node.empty()) return bad(std::string("missing ") + f.name);
-      node >> *f.mat;
-      if (f.mat->empty() || f.mat->type() != CV_64FC1) {
-        return bad(std::string(f.name) + " is not a double matrix");
-      }
-      if (f.cols == 0) {
-        const int n = static_cast<int>(f.mat->total());
-        if ((f.mat->rows != 1 && f.mat->cols != 1) ||
-            (n != 4 && n != 5 && n != 8 && n != 12 && n != 14)) {
-          return bad(std::string(f.name) + " must be a vector of 4, 5, 8, 12 or 14 coefficients");
-        }
-      } else if (f.mat->rows != f.rows || f.mat->cols != f.cols) {
-        return bad(std::string(f.name) + " must be " + std::to_string(f.rows) + "x" +
-                   std::to_string(f.cols) + ", is " + std::to_string(f.mat->rows) + "x" +
-                   std::to_string(f.mat->cols));
-      }
-      if (!AllFinite(*f.mat)) return bad(std::string(f.name) + " has non-finite values");
-    }
+    if (const std::string problem = ReadMatrices(in, &rig); !problem.empty()) return bad(problem);
     in["valid_roi1"] >> rig.valid_roi1;
     in["valid_roi2"] >> rig.valid_roi2;
     StereoCalibrationSummary& s = rig.summary;

@@ -32,8 +32,8 @@ struct StereoCalibrationOptions {
   double rectify_alpha = 0;
   // cornerSubPix half window in pixels (the search window is 2·w + 1 wide); 0: a third of the
   // smallest corner spacing found, within 2..11, so that the window never reaches a
-  // neighbouring corner (OpenCV's sample uses 11: on its own small squares that left rectified
-  // rows up to 3.7 px apart, against 0.6 px with the automatic window).
+  // neighbouring corner (OpenCV's sample uses 11, which on its own small squares reaches the
+  // neighbours and leaves rectified rows pixels apart).
   int subpixel_half_window = 0;
 
   // Empty when the options are usable, else what is wrong.
