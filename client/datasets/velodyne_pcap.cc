@@ -25,6 +25,7 @@ constexpr size_t kTimestampOffset = 1200;
 constexpr size_t kModeOffset = 1204;
 constexpr size_t kProductOffset = 1205;
 constexpr uint32_t kMicrosecondsPerHour = 3600u * 1000000u;
+constexpr int64_t kNanosecondsPerSecond = 1000000000;
 // Firing offsets in ns (VLP-16 manual): 2.304 µs per laser, 55.296 µs per sequence.
 constexpr int64_t kLaserPeriodNs = 2304;
 constexpr int64_t kSequencePeriodNs = 55296;
@@ -71,18 +72,9 @@ const ElevationTable& Elevations() {
   return table;
 }
 
-}  // namespace
-
-Result<VelodyneDataPacket> DecodeVlp16DataPayload(std::span<const uint8_t> payload,
-                                                  int64_t first_firing_stamp_ns) {
-  if (payload.size() != Vlp16::kDataPayloadBytes) {
-    return Unparsable("VLP-16 data payload is " + std::to_string(payload.size()) +
-                      " bytes, expected " + std::to_string(Vlp16::kDataPayloadBytes) +
-                      " (error at payload byte " +
-                      std::to_string(std::min(payload.size(), Vlp16::kDataPayloadBytes)) + ")");
-  }
-  const uint8_t* bytes = payload.data();
-  VelodyneDataPacket packet;
+// The payload's product id, return mode and timestamp into `packet`; UNPARSABLE_PAYLOAD naming
+// the byte for a value a VLP-16 does not send.
+Status DecodeFactoryBytes(const uint8_t* bytes, VelodyneDataPacket* packet) {
   const uint8_t product = bytes[kProductOffset];
   if (product != Vlp16::kProductId && product != Vlp16::kEarlyProductId) {
     return Unparsable("payload byte " + std::to_string(kProductOffset) + ": product id " +
@@ -97,16 +89,20 @@ Result<VelodyneDataPacket> DecodeVlp16DataPayload(std::span<const uint8_t> paylo
     return Unparsable("payload byte " + std::to_string(kModeOffset) + ": return mode " +
                       Hex(mode, 2) + " is none of strongest 0x37, last 0x38, dual 0x39");
   }
-  packet.mode = static_cast<VelodyneReturnMode>(mode);
-  packet.product_id = product;
-  packet.sensor_time_us = Le32(bytes + kTimestampOffset);
-  if (packet.sensor_time_us >= kMicrosecondsPerHour) {
+  packet->mode = static_cast<VelodyneReturnMode>(mode);
+  packet->product_id = product;
+  packet->sensor_time_us = Le32(bytes + kTimestampOffset);
+  if (packet->sensor_time_us >= kMicrosecondsPerHour) {
     return Unparsable("payload byte " + std::to_string(kTimestampOffset) + ": timestamp " +
-                      std::to_string(packet.sensor_time_us) +
+                      std::to_string(packet->sensor_time_us) +
                       " µs is not within the hour (< 3600 s)");
   }
+  return Status::Ok();
+}
 
-  uint32_t azimuth[Vlp16::kBlocks];  // centidegrees
+// Every block's azimuth (centidegrees); UNPARSABLE_PAYLOAD naming the byte for a block that
+// does not start with the flag or an azimuth not below 36000.
+Status DecodeBlockAzimuths(const uint8_t* bytes, uint32_t azimuth[Vlp16::kBlocks]) {
   for (int b = 0; b < Vlp16::kBlocks; ++b) {
     const uint8_t* block = bytes + b * kBlockBytes;
     const uint16_t flag = Be16(block);  // the bytes FF EE
@@ -122,36 +118,49 @@ Result<VelodyneDataPacket> DecodeVlp16DataPayload(std::span<const uint8_t> paylo
                         " is not below 36000 (0.01° units)");
     }
   }
+  return Status::Ok();
+}
 
-  // Firing groups: one block per group in single-return modes; in dual mode the blocks come in
-  // pairs (last return, then strongest) of the same firing, with the pair's azimuth.
-  const bool dual = packet.mode == VelodyneReturnMode::kDual;
-  const int blocks_per_group = dual ? 2 : 1;
-  const int groups = Vlp16::kBlocks / blocks_per_group;
-  double group_azimuth[Vlp16::kBlocks];
-  double group_step[Vlp16::kBlocks];  // centidegrees to the next group
-  for (int g = 0; g < groups; ++g) group_azimuth[g] = azimuth[g * blocks_per_group];
-  for (int g = 0; g + 1 < groups; ++g) {
-    group_step[g] = static_cast<double>(
-        (azimuth[(g + 1) * blocks_per_group] + 36000 - azimuth[g * blocks_per_group]) % 36000);
+// Firing groups: one block per group in single-return modes; in dual mode the blocks come in
+// pairs (last return, then strongest) of the same firing, with the pair's azimuth.
+struct FiringGroups {
+  int blocks_per_group = 1;
+  double azimuth[Vlp16::kBlocks];  // centidegrees
+  double step[Vlp16::kBlocks];     // centidegrees to the next group (the last: the previous step)
+};
+
+FiringGroups GroupAzimuths(const uint32_t azimuth[Vlp16::kBlocks], bool dual) {
+  FiringGroups groups;
+  groups.blocks_per_group = dual ? 2 : 1;
+  const int count = Vlp16::kBlocks / groups.blocks_per_group;
+  for (int g = 0; g < count; ++g) groups.azimuth[g] = azimuth[g * groups.blocks_per_group];
+  for (int g = 0; g + 1 < count; ++g) {
+    groups.step[g] = static_cast<double>((azimuth[(g + 1) * groups.blocks_per_group] + 36000 -
+                                          azimuth[g * groups.blocks_per_group]) %
+                                         36000);
   }
-  group_step[groups - 1] = group_step[groups - 2];
+  groups.step[count - 1] = groups.step[count - 2];
+  return groups;
+}
 
+// The 384 returns, each at the azimuth and time of its own firing.
+void DecodeReturns(const uint8_t* bytes, const FiringGroups& groups, bool dual,
+                   int64_t first_firing_stamp_ns, std::vector<LidarPoint>* points) {
   const ElevationTable& table = Elevations();
-  packet.points.resize(Vlp16::kPointsPerPacket);
+  points->resize(Vlp16::kPointsPerPacket);
   size_t index = 0;
   for (int b = 0; b < Vlp16::kBlocks; ++b) {
-    const int g = b / blocks_per_group;
+    const int g = b / groups.blocks_per_group;
     const uint8_t* returns = bytes + b * kBlockBytes + 4;
     for (int sequence = 0; sequence < 2; ++sequence) {
       for (int laser = 0; laser < Vlp16::kLasers; ++laser, returns += 3) {
         const int64_t offset_ns = sequence * kSequencePeriodNs + laser * kLaserPeriodNs;
-        double azimuth_cdeg = group_azimuth[g] + group_step[g] * static_cast<double>(offset_ns) /
-                                                     static_cast<double>(kPairPeriodNs);
+        double azimuth_cdeg = groups.azimuth[g] + groups.step[g] * static_cast<double>(offset_ns) /
+                                                      static_cast<double>(kPairPeriodNs);
         azimuth_cdeg = std::fmod(azimuth_cdeg, 36000.0);
         const double alpha = azimuth_cdeg * (M_PI / 18000.0);
         const double range = Le16(returns) * Vlp16::kDistanceUnitM;
-        LidarPoint& point = packet.points[index++];
+        LidarPoint& point = (*points)[index++];
         point.range_m = static_cast<float>(range);
         point.azimuth_deg = static_cast<float>(azimuth_cdeg / 100.0);
         point.elevation_deg = Vlp16::kElevationDeg[laser];
@@ -167,6 +176,25 @@ Result<VelodyneDataPacket> DecodeVlp16DataPayload(std::span<const uint8_t> paylo
       }
     }
   }
+}
+
+}  // namespace
+
+Result<VelodyneDataPacket> DecodeVlp16DataPayload(std::span<const uint8_t> payload,
+                                                  int64_t first_firing_stamp_ns) {
+  if (payload.size() != Vlp16::kDataPayloadBytes) {
+    return Unparsable("VLP-16 data payload is " + std::to_string(payload.size()) +
+                      " bytes, expected " + std::to_string(Vlp16::kDataPayloadBytes) +
+                      " (error at payload byte " +
+                      std::to_string(std::min(payload.size(), Vlp16::kDataPayloadBytes)) + ")");
+  }
+  const uint8_t* bytes = payload.data();
+  VelodyneDataPacket packet;
+  if (Status s = DecodeFactoryBytes(bytes, &packet); !s.ok()) return s;
+  uint32_t azimuth[Vlp16::kBlocks];
+  if (Status s = DecodeBlockAzimuths(bytes, azimuth); !s.ok()) return s;
+  const bool dual = packet.mode == VelodyneReturnMode::kDual;
+  DecodeReturns(bytes, GroupAzimuths(azimuth, dual), dual, first_firing_stamp_ns, &packet.points);
   return packet;
 }
 
@@ -267,135 +295,157 @@ int64_t VelodynePcapReader::FiringStamp(uint32_t sensor_time_us, int64_t capture
   return (hours * kMicrosecondsPerHour + sensor_time_us) * 1000 + anchor_offset_ns_;
 }
 
+struct VelodynePcapReader::Record {
+  uint64_t offset = 0;  // of the record header in the file
+  uint32_t captured = 0, original = 0;
+  int64_t capture_stamp_ns = 0;
+};
+
+struct VelodynePcapReader::Datagram {
+  size_t ip = 0;          // IPv4 header, in record_
+  size_t ip_header = 0;   // its length
+  uint16_t ip_total = 0;  // IP total length
+  const uint8_t* udp = nullptr;
+  uint16_t port = 0;  // UDP destination port
+};
+
+Status VelodynePcapReader::ReadRecord(Record* record) {
+  record->offset = offset_;
+  auto fail_framing = [&](std::string message) -> Status {
+    framing_error_ = Unparsable(path_ + ": " + message);
+    return *framing_error_;
+  };
+  uint8_t header[kRecordHeaderBytes];
+  if (file_size_ - offset_ < kRecordHeaderBytes ||
+      !in_.read(reinterpret_cast<char*>(header), kRecordHeaderBytes)) {
+    return fail_framing("truncated record header at byte offset " + std::to_string(record->offset) +
+                        " (" + std::to_string(file_size_ - offset_) +
+                        " bytes left, a header is 16)");
+  }
+  auto u32 = [&](const uint8_t* p) { return swapped_ ? Be32(p) : Le32(p); };
+  const uint32_t seconds = u32(header), fraction = u32(header + 4);
+  const uint32_t captured = u32(header + 8);
+  record->captured = captured;
+  record->original = u32(header + 12);
+  if (captured > kMaxRecordBytes) {
+    return fail_framing("record at byte offset " + std::to_string(record->offset) + " claims " +
+                        std::to_string(captured) + " captured bytes (more than " +
+                        std::to_string(kMaxRecordBytes) + "): the file is corrupt");
+  }
+  if (file_size_ - offset_ - kRecordHeaderBytes < captured) {
+    return fail_framing("truncated record at byte offset " + std::to_string(record->offset) +
+                        ": it claims " + std::to_string(captured) + " bytes, " +
+                        std::to_string(file_size_ - offset_ - kRecordHeaderBytes) + " are left");
+  }
+  record_.resize(captured);
+  if (captured > 0 && !in_.read(reinterpret_cast<char*>(record_.data()), captured)) {
+    return fail_framing("cannot read the record at byte offset " + std::to_string(record->offset));
+  }
+  offset_ += kRecordHeaderBytes + captured;
+  record->capture_stamp_ns = static_cast<int64_t>(seconds) * kNanosecondsPerSecond +
+                             static_cast<int64_t>(fraction) * (nanoseconds_ ? 1 : 1000);
+  return Status::Ok();
+}
+
+bool VelodynePcapReader::FindDatagram(const Record& record, Datagram* datagram) const {
+  // Link layer → IPv4 header position.
+  const uint32_t captured = record.captured;
+  const uint8_t* bytes = record_.data();
+  size_t ip = 0;
+  if (link_type_ == kLinkEthernet) {
+    size_t type_at = 12;
+    if (captured < type_at + 2) return false;
+    uint16_t ether_type = Be16(bytes + type_at);
+    while ((ether_type == 0x8100 || ether_type == 0x88A8) && captured >= type_at + 6) {
+      type_at += 4;  // 802.1Q / 802.1ad tag
+      ether_type = Be16(bytes + type_at);
+    }
+    if (ether_type != 0x0800) return false;
+    ip = type_at + 2;
+  } else if (link_type_ == kLinkLinuxSll) {
+    if (captured < 16 || Be16(bytes + 14) != 0x0800) return false;
+    ip = 16;
+  }
+  // IPv4 + UDP, not fragmented.
+  if (captured < ip + 20 || (bytes[ip] >> 4) != 4 || bytes[ip + 9] != 17) return false;
+  const size_t ip_header = (bytes[ip] & 0x0F) * 4u;
+  const uint16_t fragment = Be16(bytes + ip + 6) & 0x3FFF;  // MF flag and fragment offset
+  if (ip_header < 20 || captured < ip + ip_header + 8 || fragment != 0) return false;
+  datagram->ip = ip;
+  datagram->ip_header = ip_header;
+  datagram->ip_total = Be16(bytes + ip + 2);
+  datagram->udp = bytes + ip + ip_header;
+  datagram->port = Be16(datagram->udp + 2);
+  return true;
+}
+
+Result<VelodynePacket> VelodynePcapReader::DecodeDatagram(const Record& record,
+                                                          const Datagram& datagram) {
+  // The record is VLP-16 traffic: inconsistencies are errors, not skips.
+  const uint16_t port = datagram.port;
+  const size_t payload_at = datagram.ip + datagram.ip_header + 8;
+  const std::string where = path_ + ": record at byte offset " + std::to_string(record.offset) +
+                            " (UDP port " + std::to_string(port) + ", payload at byte offset " +
+                            std::to_string(record.offset + kRecordHeaderBytes + payload_at) + "): ";
+  const uint16_t udp_length = Be16(datagram.udp + 4);
+  if (udp_length < 8 || datagram.ip_total < datagram.ip_header + udp_length) {
+    ++bad_packets_;
+    return Unparsable(where + "UDP length " + std::to_string(udp_length) +
+                      " does not fit IP total length " + std::to_string(datagram.ip_total));
+  }
+  const size_t payload_bytes = udp_length - 8u;
+  if (record.captured - payload_at < payload_bytes) {
+    ++bad_packets_;
+    return Unparsable(where + "packet truncated: UDP payload of " + std::to_string(payload_bytes) +
+                      " bytes, " + std::to_string(record.captured - payload_at) +
+                      " captured (original length " + std::to_string(record.original) + ")");
+  }
+  const std::span<const uint8_t> payload(record_.data() + payload_at, payload_bytes);
+
+  VelodynePacket packet;
+  packet.file_offset = record.offset;
+  packet.capture_stamp_ns = record.capture_stamp_ns;
+  if (port == options_.data_port) {
+    // Decode with stamp 0 first: the clock anchoring must only see valid packets.
+    Result<VelodyneDataPacket> data = DecodeVlp16DataPayload(payload, 0);
+    if (!data.ok()) {
+      ++bad_packets_;
+      return Unparsable(where + data.status().message());
+    }
+    packet.kind = VelodynePacket::Kind::kData;
+    packet.data = std::move(*data);
+    const int64_t stamp = FiringStamp(packet.data.sensor_time_us, record.capture_stamp_ns);
+    for (LidarPoint& point : packet.data.points) point.stamp_ns += stamp;
+    ++data_packets_;
+  } else {
+    Result<VelodynePositionPacket> position = DecodeVlp16PositionPayload(payload);
+    if (!position.ok()) {
+      ++bad_packets_;
+      return Unparsable(where + position.status().message());
+    }
+    packet.kind = VelodynePacket::Kind::kPosition;
+    packet.position = std::move(*position);
+    ++position_packets_;
+  }
+  return packet;
+}
+
 Result<std::optional<VelodynePacket>> VelodynePcapReader::NextPacket() {
   using Packet = std::optional<VelodynePacket>;
   while (true) {
     if (framing_error_) return *framing_error_;
     if (offset_ == file_size_) return Packet();
-    const uint64_t record_offset = offset_;
-    auto fail_framing = [&](std::string message) -> Status {
-      framing_error_ = Unparsable(path_ + ": " + message);
-      return *framing_error_;
-    };
-    uint8_t header[kRecordHeaderBytes];
-    if (file_size_ - offset_ < kRecordHeaderBytes ||
-        !in_.read(reinterpret_cast<char*>(header), kRecordHeaderBytes)) {
-      return fail_framing("truncated record header at byte offset " +
-                          std::to_string(record_offset) + " (" +
-                          std::to_string(file_size_ - offset_) + " bytes left, a header is 16)");
-    }
-    auto u32 = [&](const uint8_t* p) { return swapped_ ? Be32(p) : Le32(p); };
-    const uint32_t seconds = u32(header), fraction = u32(header + 4);
-    const uint32_t captured = u32(header + 8), original = u32(header + 12);
-    if (captured > kMaxRecordBytes) {
-      return fail_framing("record at byte offset " + std::to_string(record_offset) + " claims " +
-                          std::to_string(captured) + " captured bytes (more than " +
-                          std::to_string(kMaxRecordBytes) + "): the file is corrupt");
-    }
-    if (file_size_ - offset_ - kRecordHeaderBytes < captured) {
-      return fail_framing("truncated record at byte offset " + std::to_string(record_offset) +
-                          ": it claims " + std::to_string(captured) + " bytes, " +
-                          std::to_string(file_size_ - offset_ - kRecordHeaderBytes) + " are left");
-    }
-    record_.resize(captured);
-    if (captured > 0 && !in_.read(reinterpret_cast<char*>(record_.data()), captured)) {
-      return fail_framing("cannot read the record at byte offset " + std::to_string(record_offset));
-    }
-    offset_ += kRecordHeaderBytes + captured;
-    const uint64_t data_offset = record_offset + kRecordHeaderBytes;
-    const int64_t capture_stamp_ns = static_cast<int64_t>(seconds) * 1'000'000'000 +
-                                     static_cast<int64_t>(fraction) * (nanoseconds_ ? 1 : 1000);
-
-    // Link layer → IPv4 header position.
-    const uint8_t* bytes = record_.data();
-    size_t ip = 0;
-    if (link_type_ == kLinkEthernet) {
-      size_t type_at = 12;
-      if (captured < type_at + 2) {
-        ++skipped_records_;
-        continue;
-      }
-      uint16_t ether_type = Be16(bytes + type_at);
-      while ((ether_type == 0x8100 || ether_type == 0x88A8) && captured >= type_at + 6) {
-        type_at += 4;  // 802.1Q / 802.1ad tag
-        ether_type = Be16(bytes + type_at);
-      }
-      if (ether_type != 0x0800) {
-        ++skipped_records_;
-        continue;
-      }
-      ip = type_at + 2;
-    } else if (link_type_ == kLinkLinuxSll) {
-      if (captured < 16 || Be16(bytes + 14) != 0x0800) {
-        ++skipped_records_;
-        continue;
-      }
-      ip = 16;
-    }
-    if (captured < ip + 20 || (bytes[ip] >> 4) != 4 || bytes[ip + 9] != 17) {
-      ++skipped_records_;  // not IPv4 + UDP
+    Record record;
+    if (Status s = ReadRecord(&record); !s.ok()) return s;
+    Datagram datagram;
+    if (!FindDatagram(record, &datagram) ||
+        (datagram.port != options_.data_port && datagram.port != options_.position_port)) {
+      ++skipped_records_;  // not VLP-16 traffic
       continue;
     }
-    const size_t ip_header = (bytes[ip] & 0x0F) * 4u;
-    const uint16_t ip_total = Be16(bytes + ip + 2);
-    const uint16_t fragment = Be16(bytes + ip + 6) & 0x3FFF;  // MF flag and fragment offset
-    if (ip_header < 20 || captured < ip + ip_header + 8 || fragment != 0) {
-      ++skipped_records_;
-      continue;
-    }
-    const uint8_t* udp = bytes + ip + ip_header;
-    const uint16_t port = Be16(udp + 2);
-    if (port != options_.data_port && port != options_.position_port) {
-      ++skipped_records_;
-      continue;
-    }
-    // From here on the record is VLP-16 traffic: inconsistencies are errors, not skips.
-    const size_t payload_at = ip + ip_header + 8;
-    const std::string where = path_ + ": record at byte offset " + std::to_string(record_offset) +
-                              " (UDP port " + std::to_string(port) + ", payload at byte offset " +
-                              std::to_string(data_offset + payload_at) + "): ";
-    const uint16_t udp_length = Be16(udp + 4);
-    if (udp_length < 8 || ip_total < ip_header + udp_length) {
-      ++bad_packets_;
-      return Unparsable(where + "UDP length " + std::to_string(udp_length) +
-                        " does not fit IP total length " + std::to_string(ip_total));
-    }
-    const size_t payload_bytes = udp_length - 8u;
-    if (captured - payload_at < payload_bytes) {
-      ++bad_packets_;
-      return Unparsable(where + "packet truncated: UDP payload of " +
-                        std::to_string(payload_bytes) + " bytes, " +
-                        std::to_string(captured - payload_at) + " captured (original length " +
-                        std::to_string(original) + ")");
-    }
-    const std::span<const uint8_t> payload(bytes + payload_at, payload_bytes);
-
-    VelodynePacket packet;
-    packet.file_offset = record_offset;
-    packet.capture_stamp_ns = capture_stamp_ns;
-    if (port == options_.data_port) {
-      // Decode with stamp 0 first: the clock anchoring must only see valid packets.
-      Result<VelodyneDataPacket> data = DecodeVlp16DataPayload(payload, 0);
-      if (!data.ok()) {
-        ++bad_packets_;
-        return Unparsable(where + data.status().message());
-      }
-      packet.kind = VelodynePacket::Kind::kData;
-      packet.data = std::move(*data);
-      const int64_t stamp = FiringStamp(packet.data.sensor_time_us, capture_stamp_ns);
-      for (LidarPoint& point : packet.data.points) point.stamp_ns += stamp;
-      ++data_packets_;
-    } else {
-      Result<VelodynePositionPacket> position = DecodeVlp16PositionPayload(payload);
-      if (!position.ok()) {
-        ++bad_packets_;
-        return Unparsable(where + position.status().message());
-      }
-      packet.kind = VelodynePacket::Kind::kPosition;
-      packet.position = std::move(*position);
-      ++position_packets_;
-    }
-    return Packet(std::move(packet));
+    Result<VelodynePacket> packet = DecodeDatagram(record, datagram);
+    if (!packet.ok()) return packet.status();
+    return Packet(std::move(*packet));
   }
 }
 

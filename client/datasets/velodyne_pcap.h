@@ -113,6 +113,17 @@ class VelodynePcapReader {
  private:
   VelodynePcapReader(std::string path, VelodynePcapOptions options, std::ifstream in,
                      uint64_t file_size, bool swapped, bool nanoseconds, uint32_t link_type);
+  struct Record;    // a pcap record's file offset, lengths and capture time
+  struct Datagram;  // where the UDP datagram of a record is
+  // Reads the next record into record_. UNPARSABLE_PAYLOAD for broken framing, which is then
+  // sticky (framing_error_).
+  Status ReadRecord(Record* record);
+  // The UDP datagram of record_ behind the link layer and an unfragmented IPv4 header; false
+  // for other traffic.
+  bool FindDatagram(const Record& record, Datagram* datagram) const;
+  // The VLP-16 packet of a datagram to the data or position port, counted; UNPARSABLE_PAYLOAD
+  // naming the record for inconsistent lengths or a bad payload.
+  Result<VelodynePacket> DecodeDatagram(const Record& record, const Datagram& datagram);
   // Stamp of the first firing of a data packet, from its sensor time and the anchor.
   int64_t FiringStamp(uint32_t sensor_time_us, int64_t capture_stamp_ns);
 
