@@ -2,6 +2,9 @@
 
 #include <chrono>
 #include <cstdio>
+#include <iterator>
+
+#include <google/protobuf/message_lite.h>
 
 #include "common/stage_timer.h"
 #include "proto/command.pb.h"
@@ -11,57 +14,74 @@
 
 namespace paintbrush::server {
 
+using transport::Audience;
 using transport::Envelope;
 using transport::EnvelopeReader;
 using transport::EnvelopeWriter;
 using transport::MessageKind;
-using transport::Stream;
+using transport::StreamIndex;
+using transport::StreamSpec;
 
 namespace {
 constexpr double kPollS = 0.1;  // how often loops look at stop_
 
+ClientKey KeyOf(const Envelope& envelope) { return {envelope.session_id, envelope.client_id}; }
+
 }  // namespace
+
+// The handler of every stream the server reads.
+constexpr DdsFrontend::HandlerRow DdsFrontend::kHandlers[] = {
+    {MessageKind::kDepthFrame, &DdsFrontend::OnDepthFrame},
+    {MessageKind::kViewRequest, &DdsFrontend::OnViewRequest},
+    {MessageKind::kCommand, &DdsFrontend::OnCommand},
+};
 
 Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
                                                          const proto::TransportOptions& transport,
                                                          int stats_period_ms) {
+  static_assert(
+      [] {
+        for (const StreamSpec& stream : transport::kStreams) {
+          int handlers = 0;
+          for (const HandlerRow& row : kHandlers) handlers += row.kind == stream.kind;
+          if (handlers != (stream.audience == Audience::kServer ? 1 : 0)) return false;
+        }
+        return std::size(kHandlers) <= transport::kStreamCount;
+      }(),
+      "kHandlers needs exactly one row per Audience::kServer stream and none for the others");
   std::unique_ptr<DdsFrontend> frontend(
       new DdsFrontend(server, transport.max_payload_bytes(), stats_period_ms));
   auto participant =
       transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
   if (!participant.ok()) return participant.status();
   frontend->participant_ = std::move(participant).value();
-  const std::string& partition = transport.partition();
-  const auto reader = [&](Stream s, std::unique_ptr<EnvelopeReader>* out) {
-    auto r = EnvelopeReader::Create(*frontend->participant_, s, partition);
-    if (r.ok()) *out = std::move(r).value();
-    return r.status();
-  };
-  const auto writer = [&](Stream s, std::unique_ptr<EnvelopeWriter>* out) {
-    auto w = EnvelopeWriter::Create(*frontend->participant_, s, partition);
-    if (w.ok()) *out = std::move(w).value();
-    return w.status();
-  };
-  for (const Status& s :
-       {reader(Stream::kFrames, &frontend->frames_),
-        reader(Stream::kCommands, &frontend->commands_),
-        reader(Stream::kViewRequests, &frontend->view_requests_),
-        writer(Stream::kViews, &frontend->views_), writer(Stream::kStatus, &frontend->status_),
-        writer(Stream::kServerStats, &frontend->stats_)}) {
-    if (!s.ok()) return s;
-  }
+  if (Status s = frontend->OpenStreams(transport.partition()); !s.ok()) return s;
   DdsFrontend* f = frontend.get();
-  f->frame_thread_ = std::thread([f] { f->FrameLoop(); });
-  f->view_thread_ = std::thread([f] { f->ViewRequestLoop(); });
-  f->command_thread_ = std::thread([f] { f->CommandLoop(); });
-  f->stats_thread_ = std::thread([f] { f->StatsLoop(); });
+  for (const HandlerRow& row : kHandlers) f->threads_.emplace_back([f, &row] { f->Serve(row); });
+  f->threads_.emplace_back([f] { f->StatsLoop(); });
   return frontend;
+}
+
+Status DdsFrontend::OpenStreams(const std::string& partition) {
+  for (const StreamSpec& stream : transport::kStreams) {
+    const size_t i = StreamIndex(stream.kind);
+    if (stream.audience == Audience::kServer) {
+      auto reader = EnvelopeReader::Create(*participant_, stream.kind, partition);
+      if (!reader.ok()) return reader.status();
+      readers_[i] = std::move(reader).value();
+    } else {
+      auto writer = EnvelopeWriter::Create(*participant_, stream.kind, partition);
+      if (!writer.ok()) return writer.status();
+      writers_[i] = std::move(writer).value();
+    }
+  }
+  return Status::Ok();
 }
 
 DdsFrontend::~DdsFrontend() {
   stop_ = true;
-  for (std::thread* t : {&frame_thread_, &view_thread_, &command_thread_, &stats_thread_}) {
-    if (t->joinable()) t->join();
+  for (std::thread& t : threads_) {
+    if (t.joinable()) t.join();
   }
 }
 
@@ -105,7 +125,8 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status) {
   message.set_message(status.message());
   message.set_seq(about.seq);
   message.set_kind(about.kind);
-  if (Status s = status_->Write(ReplyTo(about, MessageKind::kStatus, message.SerializeAsString()));
+  if (Status s = WriterOf(MessageKind::kStatus)
+                     .Write(ReplyTo(about, MessageKind::kStatus, message.SerializeAsString()));
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot answer %s/%s: %s\n", about.session_id.c_str(),
                  about.client_id.c_str(), s.ToString().c_str());
@@ -113,64 +134,59 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status) {
 }
 
 void DdsFrontend::SendView(const Envelope& about, const proto::RaycastView& view) {
-  if (Status s = views_->Write(ReplyTo(about, MessageKind::kRaycastView, view.SerializeAsString()));
+  if (Status s = WriterOf(MessageKind::kRaycastView)
+                     .Write(ReplyTo(about, MessageKind::kRaycastView, view.SerializeAsString()));
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot send view to %s: %s\n", about.client_id.c_str(),
                  s.ToString().c_str());
   }
 }
 
-template <typename Message, typename Handler>
-void DdsFrontend::Serve(EnvelopeReader& reader, MessageKind kind, Handler handle) {
+void DdsFrontend::Serve(const HandlerRow& row) {
+  EnvelopeReader& reader = *readers_[StreamIndex(row.kind)];
   while (!stop_) {
     if (!reader.WaitForData(kPollS)) continue;
     for (const Envelope& envelope : reader.Take(16)) {
-      if (Status s = CheckEnvelope(envelope, kind); !s.ok()) {
+      if (Status s = CheckEnvelope(envelope, row.kind); !s.ok()) {
         Answer(envelope, s);
         continue;
       }
-      Message message;
-      if (!message.ParseFromString(envelope.payload)) {
-        Answer(envelope,
-               server_->Refuse({StatusCode::kUnparsablePayload,
-                                "payload is not a " + message.GetTypeName() + " (" +
-                                    std::to_string(envelope.payload.size()) + " bytes)"}));
-        continue;
-      }
-      handle(envelope, ClientKey{envelope.session_id, envelope.client_id}, message);
+      (this->*row.handle)(envelope);
     }
   }
 }
 
-void DdsFrontend::FrameLoop() {
-  Serve<proto::DepthFrame>(
-      *frames_, MessageKind::kDepthFrame,
-      [this](const Envelope& envelope, const ClientKey& who, const proto::DepthFrame& frame) {
-        FrameReply reply = server_->SubmitFrame(who, frame);
-        if (reply.view) SendView(envelope, *reply.view);
-        Answer(envelope, reply.status);  // OK acknowledges the frame as fused
-      });
+bool DdsFrontend::Parse(const Envelope& envelope, google::protobuf::MessageLite* message) {
+  if (message->ParseFromString(envelope.payload)) return true;
+  Answer(envelope, server_->Refuse({StatusCode::kUnparsablePayload,
+                                    "payload is not a " + message->GetTypeName() + " (" +
+                                        std::to_string(envelope.payload.size()) + " bytes)"}));
+  return false;
 }
 
-void DdsFrontend::ViewRequestLoop() {
-  Serve<proto::ViewRequest>(
-      *view_requests_, MessageKind::kViewRequest,
-      [this](const Envelope& envelope, const ClientKey& who, const proto::ViewRequest& request) {
-        Result<proto::RaycastView> view = server_->RenderView(who, request);
-        if (view.ok()) {
-          SendView(envelope, *view);
-        } else {
-          Answer(envelope, view.status());
-        }
-      });
+void DdsFrontend::OnDepthFrame(const Envelope& envelope) {
+  proto::DepthFrame frame;
+  if (!Parse(envelope, &frame)) return;
+  FrameReply reply = server_->SubmitFrame(KeyOf(envelope), frame);
+  if (reply.view) SendView(envelope, *reply.view);
+  Answer(envelope, reply.status);  // OK acknowledges the frame as fused
 }
 
-void DdsFrontend::CommandLoop() {
-  Serve<proto::Command>(
-      *commands_, MessageKind::kCommand,
-      [this](const Envelope& envelope, const ClientKey& who, const proto::Command& command) {
-        Answer(envelope, server_->ApplyCommand(who, command));
-      });
+void DdsFrontend::OnViewRequest(const Envelope& envelope) {
+  proto::ViewRequest request;
+  if (!Parse(envelope, &request)) return;
+  Result<proto::RaycastView> view = server_->RenderView(KeyOf(envelope), request);
+  if (view.ok()) {
+    SendView(envelope, *view);
+  } else {
+    Answer(envelope, view.status());
+  }
+}
+
+void DdsFrontend::OnCommand(const Envelope& envelope) {
+  proto::Command command;
+  if (!Parse(envelope, &command)) return;
+  Answer(envelope, server_->ApplyCommand(KeyOf(envelope), command));
 }
 
 void DdsFrontend::StatsLoop() {
@@ -178,8 +194,9 @@ void DdsFrontend::StatsLoop() {
   auto next = std::chrono::steady_clock::now();
   while (!stop_) {
     next += std::chrono::milliseconds(stats_period_ms_);
-    stats_->Write(
-        ReplyTo(server_key, MessageKind::kServerStats, server_->Stats().SerializeAsString()));
+    WriterOf(MessageKind::kServerStats)
+        .Write(
+            ReplyTo(server_key, MessageKind::kServerStats, server_->Stats().SerializeAsString()));
     while (!stop_ && std::chrono::steady_clock::now() < next) {
       std::this_thread::sleep_for(std::chrono::milliseconds(std::min(50, stats_period_ms_)));
     }

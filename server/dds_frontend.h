@@ -1,19 +1,26 @@
-// The server's DDS side: takes client envelopes from the frames and view-request streams,
-// validates them at the edge, hands them to the MapServer, and answers each client on its own
-// key (views, statuses). Publishes ServerStats periodically.
+// The server's DDS side: reads every client-to-server stream of the stream table
+// (common/transport/streams.h), validates envelopes at the edge, hands each message to its handler
+// (which calls the MapServer), and answers each client on its own key (views, statuses). Publishes
+// ServerStats periodically.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <memory>
 #include <thread>
+#include <vector>
 
 #include "common/transport/dds_transport.h"
 #include "proto/transport_options.pb.h"
 #include "server/map_server.h"
 
+namespace google::protobuf {
+class MessageLite;
+}
+
 namespace paintbrush::server {
 
-// Owns four threads (frames, view requests, commands, stats); the destructor stops and joins them.
+// Owns one thread per stream it reads and the stats thread; the destructor stops and joins them.
 // Thread safe: nothing is called on it after construction but the destructor.
 class DdsFrontend {
  public:
@@ -25,33 +32,51 @@ class DdsFrontend {
   DdsFrontend& operator=(const DdsFrontend&) = delete;
 
  private:
+  // What the server does with one envelope that passed CheckEnvelope.
+  using Handler = void (DdsFrontend::*)(const transport::Envelope& envelope);
+  struct HandlerRow {
+    transport::MessageKind kind;
+    Handler handle;
+  };
+  // One row per Audience::kServer stream, checked against the stream table at compile time.
+  static const HandlerRow kHandlers[];
+
   DdsFrontend(MapServer* server, uint64_t max_payload_bytes, int stats_period_ms)
       : server_(server), max_payload_bytes_(max_payload_bytes), stats_period_ms_(stats_period_ms) {}
 
-  // Takes envelopes of `kind` from `reader` until stopped; refuses bad envelopes and payloads
-  // and hands each parsed message to handle(envelope, who, message).
-  template <typename Message, typename Handler>
-  void Serve(transport::EnvelopeReader& reader, transport::MessageKind kind, Handler handle);
-  void FrameLoop();
-  void ViewRequestLoop();
-  void CommandLoop();
+  // A reader for every stream the server reads, a writer for every other one.
+  Status OpenStreams(const std::string& partition);
+  // Takes envelopes of `row.kind` until stopped; refuses bad envelopes, hands the rest on.
+  void Serve(const HandlerRow& row);
   void StatsLoop();
+
+  // The handlers.
+  void OnDepthFrame(const transport::Envelope& envelope);
+  void OnViewRequest(const transport::Envelope& envelope);
+  void OnCommand(const transport::Envelope& envelope);
+
   // Envelope-level checks (kind for the stream, payload size, ids and session binding).
   Status CheckEnvelope(const transport::Envelope& envelope, transport::MessageKind expected);
+  // Parses the payload into `message`; false after refusing and answering an unparsable one.
+  bool Parse(const transport::Envelope& envelope, google::protobuf::MessageLite* message);
   void Answer(const transport::Envelope& about, const Status& status);
   void SendView(const transport::Envelope& about, const proto::RaycastView& view);
   transport::Envelope ReplyTo(const transport::Envelope& about, transport::MessageKind kind,
                               std::string payload);
+  transport::EnvelopeWriter& WriterOf(transport::MessageKind kind) {
+    return *writers_[transport::StreamIndex(kind)];
+  }
 
   MapServer* const server_;  // not owned; outlives this
   const uint64_t max_payload_bytes_;
   const int stats_period_ms_;
   std::unique_ptr<transport::Participant> participant_;
-  std::unique_ptr<transport::EnvelopeReader> frames_, view_requests_, commands_;
-  std::unique_ptr<transport::EnvelopeWriter> views_, status_, stats_;
+  // By stream index: readers of the Audience::kServer streams, writers of the others.
+  std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;
+  std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers_;
   std::atomic<uint64_t> next_seq_{1};
   std::atomic<bool> stop_{false};
-  std::thread frame_thread_, view_thread_, command_thread_, stats_thread_;
+  std::vector<std::thread> threads_;  // one per handler, then the stats thread
 };
 
 }  // namespace paintbrush::server

@@ -22,49 +22,38 @@ static_assert(std::is_same_v<dds_entity_t, int32_t>, "the header stores handles 
 
 constexpr int kMaxDomainId = 232;  // port numbers of higher domain ids overflow 16 bits
 
-// QoS of one stream, applied alike to its topic, writers and readers so that they always match.
-struct StreamQos {
-  const char* topic;
-  bool keep_all;
-  int32_t depth;                // keep-last depth per instance
-  bool transient_local;         // late readers get the writer's history
-  dds_duration_t lease;         // automatic liveliness lease, DDS_INFINITY for none
-  dds_duration_t max_blocking;  // how long Write may wait for readers to acknowledge
-};
-
-const StreamQos& QosOf(Stream stream) {
-  static const StreamQos kQos[] = {
-      {"pb_frames", false, 2, false, DDS_INFINITY, DDS_SECS(1)},
-      {"pb_commands", true, 0, false, DDS_INFINITY, DDS_SECS(2)},
-      {"pb_view_requests", false, 4, false, DDS_INFINITY, DDS_SECS(1)},
-      {"pb_views", false, 1, false, DDS_INFINITY, DDS_SECS(1)},
-      {"pb_status", false, 64, false, DDS_INFINITY, DDS_SECS(1)},
-      {"pb_server_stats", false, 1, true, static_cast<dds_duration_t>(kServerStatsLeaseS * 1e9),
-       DDS_SECS(1)},
-  };
-  return kQos[static_cast<int>(stream)];
-}
-
 // Owns a dds_qos_t.
 struct QosDeleter {
   void operator()(dds_qos_t* qos) const { dds_delete_qos(qos); }
 };
 using QosPtr = std::unique_ptr<dds_qos_t, QosDeleter>;
 
-QosPtr MakeQos(Stream stream) {
-  const StreamQos& spec = QosOf(stream);
+dds_duration_t ToDuration(double seconds) {
+  if (!(seconds > 0)) return 0;            // also NaN
+  if (seconds > 1e9) return DDS_INFINITY;  // "forever", kNoLease among them
+  return static_cast<dds_duration_t>(seconds * 1e9);
+}
+
+// The QoS of a kind's stream (its row of kStreams), applied alike to its topic, writers and
+// readers so that they always match.
+QosPtr MakeQos(MessageKind kind) {
+  const StreamSpec& spec = StreamOf(kind);
   QosPtr qos(dds_create_qos());
-  dds_qset_reliability(qos.get(), DDS_RELIABILITY_RELIABLE, spec.max_blocking);
-  dds_qset_durability(
-      qos.get(), spec.transient_local ? DDS_DURABILITY_TRANSIENT_LOCAL : DDS_DURABILITY_VOLATILE);
-  if (spec.keep_all) {
+  dds_qset_reliability(qos.get(),
+                       spec.reliability == Reliability::kReliable ? DDS_RELIABILITY_RELIABLE
+                                                                  : DDS_RELIABILITY_BEST_EFFORT,
+                       ToDuration(spec.max_blocking_s));
+  dds_qset_durability(qos.get(), spec.durability == Durability::kTransientLocal
+                                     ? DDS_DURABILITY_TRANSIENT_LOCAL
+                                     : DDS_DURABILITY_VOLATILE);
+  if (spec.keep_last == kKeepAll) {
     // Resource limits stay unlimited: a reader that rejected a command would lose it. Memory is
     // bounded by the writer instead, which blocks once too much is unacknowledged.
     dds_qset_history(qos.get(), DDS_HISTORY_KEEP_ALL, 0);
   } else {
-    dds_qset_history(qos.get(), DDS_HISTORY_KEEP_LAST, spec.depth);
+    dds_qset_history(qos.get(), DDS_HISTORY_KEEP_LAST, spec.keep_last);
   }
-  dds_qset_liveliness(qos.get(), DDS_LIVELINESS_AUTOMATIC, spec.lease);
+  dds_qset_liveliness(qos.get(), DDS_LIVELINESS_AUTOMATIC, ToDuration(spec.lease_s));
   return qos;
 }
 
@@ -72,12 +61,6 @@ QosPtr MakePartitionQos(const std::string& partition) {
   QosPtr qos(dds_create_qos());
   dds_qset_partition1(qos.get(), partition.c_str());
   return qos;
-}
-
-dds_duration_t ToDuration(double seconds) {
-  if (!(seconds > 0)) return 0;            // also NaN
-  if (seconds > 1e9) return DDS_INFINITY;  // "forever"
-  return static_cast<dds_duration_t>(seconds * 1e9);
 }
 
 std::string DdsError(const char* call, dds_return_t rc) {
@@ -197,49 +180,6 @@ Status ResolveConfig(const std::string& config_path, std::string* config, std::s
 
 }  // namespace
 
-bool IsKnownKind(int32_t kind) {
-  return kind >= static_cast<int32_t>(MessageKind::kDepthFrame) &&
-         kind <= static_cast<int32_t>(MessageKind::kCommand);
-}
-
-const char* KindName(MessageKind kind) {
-  switch (kind) {
-    case MessageKind::kDepthFrame:
-      return "DEPTH_FRAME";
-    case MessageKind::kViewRequest:
-      return "VIEW_REQUEST";
-    case MessageKind::kRaycastView:
-      return "RAYCAST_VIEW";
-    case MessageKind::kStatus:
-      return "STATUS";
-    case MessageKind::kServerStats:
-      return "SERVER_STATS";
-    case MessageKind::kCommand:
-      return "COMMAND";
-  }
-  return "UNKNOWN";
-}
-
-const char* StreamTopicName(Stream stream) { return QosOf(stream).topic; }
-
-Stream StreamOfKind(MessageKind kind) {
-  switch (kind) {
-    case MessageKind::kDepthFrame:
-      return Stream::kFrames;
-    case MessageKind::kViewRequest:
-      return Stream::kViewRequests;
-    case MessageKind::kRaycastView:
-      return Stream::kViews;
-    case MessageKind::kStatus:
-      return Stream::kStatus;
-    case MessageKind::kServerStats:
-      return Stream::kServerStats;
-    case MessageKind::kCommand:
-      return Stream::kCommands;
-  }
-  return Stream::kCommands;
-}
-
 // ---------------------------------------------------------------------------------------------
 // Participant
 
@@ -264,17 +204,16 @@ Result<std::unique_ptr<Participant>> Participant::Create(int domain_id,
     participant->participant_ = 0;
     return Status(StatusCode::kUnavailable, DdsError("dds_create_participant", rc));
   }
-  for (int i = 0; i < kStreamCount; ++i) {
-    const Stream stream = static_cast<Stream>(i);
-    QosPtr qos = MakeQos(stream);
+  for (const StreamSpec& stream : kStreams) {
+    QosPtr qos = MakeQos(stream.kind);
     const dds_entity_t topic =
-        dds_create_topic(participant->participant_, &paintbrush_wire_Envelope_desc,
-                         StreamTopicName(stream), qos.get(), nullptr);
+        dds_create_topic(participant->participant_, &paintbrush_wire_Envelope_desc, stream.topic,
+                         qos.get(), nullptr);
     if (topic < 0) {
-      return Status(StatusCode::kInternal, std::string("topic ") + StreamTopicName(stream) + ": " +
+      return Status(StatusCode::kInternal, std::string("topic ") + stream.topic + ": " +
                                                DdsError("dds_create_topic", topic));
     }
-    participant->topics_[i] = topic;
+    participant->topics_[StreamIndex(stream.kind)] = topic;
   }
   return participant;
 }
@@ -284,13 +223,13 @@ Participant::~Participant() {
   if (shares_domain_) ReleaseDomain(domain_id_);
 }
 
-int32_t Participant::TopicOf(Stream stream) const { return topics_[static_cast<int>(stream)]; }
+int32_t Participant::TopicOf(MessageKind kind) const { return topics_[StreamIndex(kind)]; }
 
 // ---------------------------------------------------------------------------------------------
 // EnvelopeWriter
 
 Result<std::unique_ptr<EnvelopeWriter>> EnvelopeWriter::Create(const Participant& participant,
-                                                               Stream stream,
+                                                               MessageKind kind,
                                                                const std::string& partition) {
   if (HasNul(partition)) {
     return Result<std::unique_ptr<EnvelopeWriter>>(StatusCode::kInvalidArgument,
@@ -302,16 +241,16 @@ Result<std::unique_ptr<EnvelopeWriter>> EnvelopeWriter::Create(const Participant
   if (publisher < 0) {
     return Status(StatusCode::kUnavailable, DdsError("dds_create_publisher", publisher));
   }
-  QosPtr qos = MakeQos(stream);
+  QosPtr qos = MakeQos(kind);
   const dds_entity_t writer =
-      dds_create_writer(publisher, participant.TopicOf(stream), qos.get(), nullptr);
+      dds_create_writer(publisher, participant.TopicOf(kind), qos.get(), nullptr);
   if (writer < 0) {
     dds_delete(publisher);
     return Status(StatusCode::kInternal, DdsError("dds_create_writer", writer));
   }
   // Waitsets that the writer is attached to wake on matching changes only.
   dds_set_status_mask(writer, DDS_PUBLICATION_MATCHED_STATUS);
-  return std::unique_ptr<EnvelopeWriter>(new EnvelopeWriter(stream, publisher, writer));
+  return std::unique_ptr<EnvelopeWriter>(new EnvelopeWriter(kind, publisher, writer));
 }
 
 EnvelopeWriter::~EnvelopeWriter() { dds_delete(publisher_); }
@@ -339,7 +278,7 @@ Status EnvelopeWriter::Write(const Envelope& envelope) {
   const dds_return_t rc = dds_write(writer_, &sample);
   if (rc == DDS_RETCODE_OK) return Status::Ok();
   if (rc == DDS_RETCODE_TIMEOUT) {
-    return Status(StatusCode::kTimeout, std::string("write to ") + StreamTopicName(stream_) +
+    return Status(StatusCode::kTimeout, std::string("write to ") + TopicName(kind_) +
                                             " blocked too long: readers are not acknowledging");
   }
   // A bad handle, or no DDS at all (precondition): the participant was deleted before the writer.
@@ -364,7 +303,7 @@ Status EnvelopeWriter::Flush(double timeout_s) {
   const dds_return_t rc = dds_wait_for_acks(writer_, ToDuration(timeout_s));
   if (rc == DDS_RETCODE_OK) return Status::Ok();
   if (rc == DDS_RETCODE_TIMEOUT) {
-    return Status(StatusCode::kTimeout, std::string("readers of ") + StreamTopicName(stream_) +
+    return Status(StatusCode::kTimeout, std::string("readers of ") + TopicName(kind_) +
                                             " did not acknowledge everything in time");
   }
   return Status(StatusCode::kUnavailable, DdsError("dds_wait_for_acks", rc));
@@ -374,7 +313,7 @@ Status EnvelopeWriter::Flush(double timeout_s) {
 // EnvelopeReader
 
 Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant& participant,
-                                                               Stream stream,
+                                                               MessageKind kind,
                                                                const std::string& partition,
                                                                const std::string& only_client_id) {
   if (HasNul(partition) || HasNul(only_client_id)) {
@@ -387,9 +326,9 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
   if (subscriber < 0) {
     return Status(StatusCode::kUnavailable, DdsError("dds_create_subscriber", subscriber));
   }
-  QosPtr qos = MakeQos(stream);
+  QosPtr qos = MakeQos(kind);
   const dds_entity_t reader =
-      dds_create_reader(subscriber, participant.TopicOf(stream), qos.get(), nullptr);
+      dds_create_reader(subscriber, participant.TopicOf(kind), qos.get(), nullptr);
   if (reader < 0) {
     dds_delete(subscriber);
     return Status(StatusCode::kInternal, DdsError("dds_create_reader", reader));
@@ -403,7 +342,7 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
     return Status(StatusCode::kInternal, DdsError("dds_create_readcondition", condition));
   }
   return std::unique_ptr<EnvelopeReader>(
-      new EnvelopeReader(stream, subscriber, reader, condition, only_client_id));
+      new EnvelopeReader(kind, subscriber, reader, condition, only_client_id));
 }
 
 EnvelopeReader::~EnvelopeReader() { dds_delete(subscriber_); }

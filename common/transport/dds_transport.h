@@ -1,6 +1,7 @@
 // The DDS transport: envelopes (ids, sequence number, stamp, kind, protobuf payload) carried over
 // Cyclone DDS, one topic per stream, with QoS chosen for what each stream carries. Plain C++ over
-// the Cyclone C API; no DDS type appears here, so only dds_transport.cc includes dds/dds.h.
+// the Cyclone C API; no DDS type appears here, so only dds_transport.cc includes dds/dds.h. The
+// streams and their QoS are the table in common/transport/streams.h.
 //
 // Thread safety, once and precisely: Cyclone's C API may be called from any thread on any entity
 // concurrently, and the classes below keep no mutable state of their own besides an atomic
@@ -10,6 +11,7 @@
 // false, empty) instead of crashing.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
@@ -19,23 +21,9 @@
 #include <vector>
 
 #include "common/status.h"
+#include "common/transport/streams.h"
 
 namespace paintbrush::transport {
-
-// What an envelope's payload is. The wire value is the int32 `kind` of the envelope.
-enum class MessageKind : int32_t {
-  kDepthFrame = 1,   // proto DepthFrame, client -> server
-  kViewRequest = 2,  // proto ViewRequest, client -> server
-  kRaycastView = 3,  // proto RaycastView, server -> client
-  kStatus = 4,       // proto Status (errors, acknowledgements), server -> client
-  kServerStats = 5,  // proto ServerStats, server -> everyone
-  kCommand = 6,      // labels, strokes, train, ... (proto to come), client -> server
-};
-
-// True for the values of MessageKind; the network can send any int32.
-bool IsKnownKind(int32_t kind);
-// "DEPTH_FRAME", "VIEW_REQUEST", ...; "UNKNOWN" for a value outside the enum.
-const char* KindName(MessageKind kind);
 
 // One message on the wire. Value type. The instance key is (session_id, client_id): keep-last
 // histories are per client of a session. Ids may not contain NUL bytes (DDS strings are C strings).
@@ -47,28 +35,8 @@ struct Envelope {
   std::string payload;   // serialized protobuf message, bytes
 };
 
-// The DDS topics. QoS per stream (writer and reader agree, all reliable):
-//   kFrames        keep-last 2 per instance, volatile: a slow server fuses the latest frames.
-//   kCommands      keep-all, volatile: commands and strokes are never dropped; a reader keeps
-//                  every one until taken, and a writer whose readers do not acknowledge blocks in
-//                  Write, then times out.
-//   kViewRequests  keep-last 4 per instance, volatile.
-//   kViews         keep-last 1 per instance, volatile: a client only wants its newest view.
-//   kStatus        keep-last 64 per instance, volatile: error replies survive short bursts.
-//   kServerStats   keep-last 1, transient-local (a late reader gets the last one), automatic
-//                  liveliness with a 3 s lease: AliveWriters() drops when the server is gone.
-// Volatile readers miss what was written before they matched: wait for matching first.
-enum class Stream { kFrames, kCommands, kViewRequests, kViews, kStatus, kServerStats };
-
-// The DDS topic name of a stream, e.g. "pb_frames".
-const char* StreamTopicName(Stream stream);
-// The stream that carries a kind (kDepthFrame -> kFrames, ...).
-Stream StreamOfKind(MessageKind kind);
-
 // DDS partition of the one map tile served today; tiles of a larger map will be "tile-<id>".
 inline constexpr char kDefaultPartition[] = "tile-0";
-// Lease of the server stats writer: a reader sees AliveWriters() fall this long after a crash.
-inline constexpr double kServerStatsLeaseS = 3.0;
 
 // A DDS domain participant with the Paintbrush topics created on it. Thread safe (immutable after
 // creation). Several participants on one domain id in one process share one Cyclone domain (and
@@ -95,31 +63,31 @@ class Participant {
   friend class EnvelopeReader;
   Participant(int domain_id, std::string config_origin)
       : domain_id_(domain_id), config_origin_(std::move(config_origin)) {}
-  int32_t TopicOf(Stream stream) const;
+  int32_t TopicOf(MessageKind kind) const;
 
   const int domain_id_;
   const std::string config_origin_;
   bool shares_domain_ = false;  // holds a reference on the process-wide domain of domain_id_
   int32_t participant_ = 0;     // dds_entity_t
-  static constexpr int kStreamCount = 6;
-  int32_t topics_[kStreamCount] = {};  // dds_entity_t per Stream, children of participant_
+  std::array<int32_t, kStreamCount> topics_ =
+      {};  // dds_entity_t per stream, children of participant_
 };
 
-// Writes envelopes to one stream in one partition. Thread safe (concurrent Writes are serialized
-// by Cyclone; each is delivered whole).
+// Writes envelopes of one kind (its stream) in one partition. Thread safe (concurrent Writes are
+// serialized by Cyclone; each is delivered whole).
 class EnvelopeWriter {
  public:
   // Destroy the writer before `participant`.
   static Result<std::unique_ptr<EnvelopeWriter>> Create(
-      const Participant& participant, Stream stream,
+      const Participant& participant, MessageKind kind,
       const std::string& partition = kDefaultPartition);
   ~EnvelopeWriter();
   EnvelopeWriter(const EnvelopeWriter&) = delete;
   EnvelopeWriter& operator=(const EnvelopeWriter&) = delete;
 
   // Serializes and sends `envelope` (the payload is not copied before serialization). Blocks while
-  // reliable readers have not acknowledged enough earlier data, up to the stream's blocking time
-  // (1 s, 2 s for commands), then gives TIMEOUT. INVALID_ARGUMENT for ids with NUL bytes or a
+  // reliable readers have not acknowledged enough earlier data, up to the stream's
+  // max_blocking_s, then gives TIMEOUT. INVALID_ARGUMENT for ids with NUL bytes or a
   // payload of 4 GiB or more. Writing with no reader matched succeeds and reaches nobody.
   Status Write(const Envelope& envelope);
   // Waits until at least `count` readers match (publication matched); false on timeout.
@@ -129,25 +97,25 @@ class EnvelopeWriter {
   // the readers' processes and enters their caches moments later at most. TIMEOUT otherwise. Use
   // before exiting so that commands are not lost with the process.
   Status Flush(double timeout_s);
-  Stream stream() const { return stream_; }
+  MessageKind kind() const { return kind_; }
 
  private:
-  EnvelopeWriter(Stream stream, int32_t publisher, int32_t writer)
-      : stream_(stream), publisher_(publisher), writer_(writer) {}
+  EnvelopeWriter(MessageKind kind, int32_t publisher, int32_t writer)
+      : kind_(kind), publisher_(publisher), writer_(writer) {}
 
-  const Stream stream_;
+  const MessageKind kind_;
   const int32_t publisher_;  // dds_entity_t, owns writer_
   const int32_t writer_;     // dds_entity_t
 };
 
-// Takes envelopes from one stream in one partition (DDS partition names; wildcards such as
+// Takes envelopes from one kind's stream in one partition (DDS partition names; wildcards such as
 // "tile-*" match several). Thread safe; concurrent Takes split the samples between them.
 class EnvelopeReader {
  public:
   // Destroy the reader before `participant`. A non-empty `only_client_id` keeps only envelopes of
   // that client: the others are taken from DDS and discarded (counted in DiscardedByFilter()).
   static Result<std::unique_ptr<EnvelopeReader>> Create(
-      const Participant& participant, Stream stream,
+      const Participant& participant, MessageKind kind,
       const std::string& partition = kDefaultPartition, const std::string& only_client_id = "");
   ~EnvelopeReader();
   EnvelopeReader(const EnvelopeReader&) = delete;
@@ -164,23 +132,23 @@ class EnvelopeReader {
   // Waits until at least `count` writers match (subscription matched); false on timeout.
   bool WaitForWriters(int count, double timeout_s);
   int MatchedWriters() const;
-  // Matched writers whose liveliness lease has not run out. Only kServerStats has a finite lease;
-  // for other streams this equals the writers that are discovered and not deleted.
+  // Matched writers whose liveliness lease has not run out. For streams without a lease (all but
+  // kServerStats today) this equals the writers that are discovered and not deleted.
   int AliveWriters() const;
   // Envelopes of other clients dropped by the `only_client_id` filter so far.
   uint64_t DiscardedByFilter() const { return discarded_.load(std::memory_order_relaxed); }
-  Stream stream() const { return stream_; }
+  MessageKind kind() const { return kind_; }
 
  private:
-  EnvelopeReader(Stream stream, int32_t subscriber, int32_t reader, int32_t read_condition,
+  EnvelopeReader(MessageKind kind, int32_t subscriber, int32_t reader, int32_t read_condition,
                  std::string only_client_id)
-      : stream_(stream),
+      : kind_(kind),
         subscriber_(subscriber),
         reader_(reader),
         read_condition_(read_condition),
         only_client_id_(std::move(only_client_id)) {}
 
-  const Stream stream_;
+  const MessageKind kind_;
   const int32_t subscriber_;      // dds_entity_t, owns reader_
   const int32_t reader_;          // dds_entity_t, owns read_condition_
   const int32_t read_condition_;  // dds_entity_t: any sample in the reader's cache

@@ -7,11 +7,12 @@
 
 namespace paintbrush {
 
+using transport::Audience;
 using transport::Envelope;
 using transport::EnvelopeReader;
 using transport::EnvelopeWriter;
 using transport::MessageKind;
-using transport::Stream;
+using transport::StreamSpec;
 
 namespace {
 using Clock = std::chrono::steady_clock;
@@ -41,43 +42,48 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
   service->participant_ = std::move(participant).value();
   const std::string partition =
       transport.partition().empty() ? transport::kDefaultPartition : transport.partition();
-  const auto writer = [&](Stream s, std::unique_ptr<EnvelopeWriter>* out) {
-    auto w = EnvelopeWriter::Create(*service->participant_, s, partition);
-    if (w.ok()) *out = std::move(w).value();
-    return w.status();
-  };
-  const auto reader = [&](Stream s, std::unique_ptr<EnvelopeReader>* out, const std::string& only) {
-    auto r = EnvelopeReader::Create(*service->participant_, s, partition, only);
-    if (r.ok()) *out = std::move(r).value();
-    return r.status();
-  };
-  for (const Status& s : {writer(Stream::kFrames, &service->frames_),
-                          writer(Stream::kViewRequests, &service->view_requests_),
-                          writer(Stream::kCommands, &service->commands_),
-                          reader(Stream::kViews, &service->views_, client_id),
-                          reader(Stream::kStatus, &service->status_, client_id),
-                          reader(Stream::kServerStats, &service->stats_, "")}) {
-    if (!s.ok()) return s;
-  }
-  // Volatile readers miss what is written before they match: wait for both directions.
-  const auto deadline = After(connect_timeout_s);
-  const bool matched = service->frames_->WaitForReaders(1, SecondsLeft(deadline)) &&
-                       service->view_requests_->WaitForReaders(1, SecondsLeft(deadline)) &&
-                       service->commands_->WaitForReaders(1, SecondsLeft(deadline)) &&
-                       service->status_->WaitForWriters(1, SecondsLeft(deadline)) &&
-                       service->views_->WaitForWriters(1, SecondsLeft(deadline));
-  if (matched) {
-    // Discovery is asymmetric: this side sees the server's writers before the server's writers
-    // see this reader, and an answer written in between would miss it (volatile). A command's
-    // answer can come within a millisecond, so give the server's side a moment to match.
-    std::this_thread::sleep_for(std::chrono::milliseconds(300));
-  }
-  if (!matched) {
+  if (Status s = service->OpenStreams(partition); !s.ok()) return s;
+  if (!service->WaitForServer(connect_timeout_s)) {
     return Status(StatusCode::kUnavailable, "no paintbrush-server answered on DDS domain " +
                                                 std::to_string(transport.domain_id()) + " within " +
                                                 std::to_string(connect_timeout_s) + " s");
   }
+  // Discovery is asymmetric: this side sees the server's writers before the server's writers see
+  // this reader, and an answer written in between would miss it (volatile). A command's answer
+  // can come within a millisecond, so give the server's side a moment to match.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
   return service;
+}
+
+Status RemoteMapService::OpenStreams(const std::string& partition) {
+  for (const StreamSpec& stream : transport::kStreams) {
+    const size_t i = transport::StreamIndex(stream.kind);
+    if (stream.audience == Audience::kServer) {
+      auto writer = EnvelopeWriter::Create(*participant_, stream.kind, partition);
+      if (!writer.ok()) return writer.status();
+      writers_[i] = std::move(writer).value();
+    } else {
+      const std::string only = stream.audience == Audience::kOneClient ? client_id_ : "";
+      auto reader = EnvelopeReader::Create(*participant_, stream.kind, partition, only);
+      if (!reader.ok()) return reader.status();
+      readers_[i] = std::move(reader).value();
+    }
+  }
+  return Status::Ok();
+}
+
+bool RemoteMapService::WaitForServer(double timeout_s) {
+  // Volatile readers miss what is written before they match: wait for both directions. A
+  // transient-local stream (the stats) delivers what was written before, so it needs no wait.
+  const auto deadline = After(timeout_s);
+  for (const StreamSpec& stream : transport::kStreams) {
+    if (stream.durability != transport::Durability::kVolatile) continue;
+    const bool matched = stream.audience == Audience::kServer
+                             ? WriterOf(stream.kind).WaitForReaders(1, SecondsLeft(deadline))
+                             : ReaderOf(stream.kind).WaitForWriters(1, SecondsLeft(deadline));
+    if (!matched) return false;
+  }
+  return true;
 }
 
 Envelope RemoteMapService::MakeEnvelope(MessageKind kind, std::string payload) {
@@ -92,14 +98,14 @@ Envelope RemoteMapService::MakeEnvelope(MessageKind kind, std::string payload) {
 }
 
 void RemoteMapService::Drain() {
-  for (const Envelope& e : status_->Take(256)) {
+  for (const Envelope& e : ReaderOf(MessageKind::kStatus).Take(256)) {
     proto::Status s;
     if (e.kind == static_cast<int32_t>(MessageKind::kStatus) && s.ParseFromString(e.payload)) {
       statuses_[s.seq()] = s;
       while (statuses_.size() > 1024) statuses_.erase(statuses_.begin());
     }
   }
-  for (const Envelope& e : views_->Take(16)) {
+  for (const Envelope& e : ReaderOf(MessageKind::kRaycastView).Take(16)) {
     proto::RaycastView v;
     if (e.session_id == session_id_ && v.ParseFromString(e.payload)) {
       views_pending_[{v.after_frame(), v.request_id()}] = std::move(v);
@@ -107,7 +113,7 @@ void RemoteMapService::Drain() {
       while (views_pending_.size() > kMaxPendingViews) views_pending_.erase(views_pending_.begin());
     }
   }
-  for (const Envelope& e : stats_->Take(16)) {
+  for (const Envelope& e : ReaderOf(MessageKind::kServerStats).Take(16)) {
     proto::ServerStats s;
     if (s.ParseFromString(e.payload) && e.stamp_ns >= latest_stats_stamp_ns_) {
       latest_stats_ = std::move(s);
@@ -127,7 +133,7 @@ Result<proto::Status> RemoteMapService::WaitStatus(uint64_t seq) {
     }
     const double left = SecondsLeft(deadline);
     if (left <= 0) break;
-    status_->WaitForData(std::min(left, 0.05));
+    ReaderOf(MessageKind::kStatus).WaitForData(std::min(left, 0.05));
   }
   return Status(StatusCode::kTimeout, "no answer from the server to message " +
                                           std::to_string(seq) + " within " +
@@ -151,7 +157,7 @@ Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool aft
     }
     const double left = SecondsLeft(deadline);
     if (left <= 0) break;
-    views_->WaitForData(std::min(left, 0.05));
+    ReaderOf(MessageKind::kRaycastView).WaitForData(std::min(left, 0.05));
   }
   return Status(StatusCode::kTimeout, "no view " + std::to_string(view_id) +
                                           " from the server within " +
@@ -161,7 +167,7 @@ Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool aft
 FrameReply RemoteMapService::SubmitFrame(const proto::DepthFrame& frame) {
   FrameReply reply;
   const Envelope envelope = MakeEnvelope(MessageKind::kDepthFrame, frame.SerializeAsString());
-  if (Status s = frames_->Write(envelope); !s.ok()) {
+  if (Status s = WriterOf(MessageKind::kDepthFrame).Write(envelope); !s.ok()) {
     reply.status = s;
     return reply;
   }
@@ -185,7 +191,7 @@ FrameReply RemoteMapService::SubmitFrame(const proto::DepthFrame& frame) {
 
 Result<proto::RaycastView> RemoteMapService::RequestView(const proto::ViewRequest& request) {
   const Envelope envelope = MakeEnvelope(MessageKind::kViewRequest, request.SerializeAsString());
-  if (Status s = view_requests_->Write(envelope); !s.ok()) return s;
+  if (Status s = WriterOf(MessageKind::kViewRequest).Write(envelope); !s.ok()) return s;
   return WaitView(request.request_id(), false, envelope.seq);
 }
 
@@ -198,7 +204,7 @@ Result<proto::ServerStats> RemoteMapService::GetStats() {
   while (SecondsLeft(deadline) > 0) {
     Drain();
     if (latest_stats_ && latest_stats_stamp_ns_ >= asked_ns) return *latest_stats_;
-    stats_->WaitForData(std::min(SecondsLeft(deadline), 0.1));
+    ReaderOf(MessageKind::kServerStats).WaitForData(std::min(SecondsLeft(deadline), 0.1));
   }
   if (!latest_stats_) return Status(StatusCode::kTimeout, "no ServerStats published within 3 s");
   return *latest_stats_;
@@ -206,17 +212,21 @@ Result<proto::ServerStats> RemoteMapService::GetStats() {
 
 Status RemoteMapService::SendCommand(const proto::Command& command) {
   const Envelope envelope = MakeEnvelope(MessageKind::kCommand, command.SerializeAsString());
-  if (Status s = commands_->Write(envelope); !s.ok()) return s;
+  if (Status s = WriterOf(MessageKind::kCommand).Write(envelope); !s.ok()) return s;
   Result<proto::Status> answer = WaitStatus(envelope.seq);
   if (!answer.ok()) return answer.status();
   return FromProtoStatus(*answer);
 }
 
-Result<proto::Status> RemoteMapService::SendRawAndWait(Stream stream, const Envelope& envelope) {
-  EnvelopeWriter* writer = stream == Stream::kViewRequests ? view_requests_.get()
-                           : stream == Stream::kCommands   ? commands_.get()
-                                                           : frames_.get();
-  if (Status s = writer->Write(envelope); !s.ok()) return s;
+Result<proto::Status> RemoteMapService::SendRawAndWait(MessageKind stream_kind,
+                                                       const Envelope& envelope) {
+  if (!transport::IsKnownKind(static_cast<int32_t>(stream_kind)) ||
+      transport::StreamOf(stream_kind).audience != Audience::kServer) {
+    return Status(
+        StatusCode::kInvalidArgument,
+        std::string("the server does not read the stream of ") + transport::KindName(stream_kind));
+  }
+  if (Status s = WriterOf(stream_kind).Write(envelope); !s.ok()) return s;
   return WaitStatus(envelope.seq);
 }
 

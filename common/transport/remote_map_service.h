@@ -2,7 +2,7 @@
 // paintbrush-server in another process.
 #pragma once
 
-#include <deque>
+#include <array>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -31,19 +31,32 @@ class RemoteMapService : public MapServiceInterface {
   // On the commands stream (reliable, keep-all); waits for the answer.
   Status SendCommand(const proto::Command& command) override;
   // Waits until the server has acknowledged every command written (before exiting).
-  Status FlushCommands(double timeout_s) { return commands_->Flush(timeout_s); }
+  Status FlushCommands(double timeout_s) {
+    return WriterOf(transport::MessageKind::kCommand).Flush(timeout_s);
+  }
 
   // How long to wait for an answer to one message.
   void set_reply_timeout_s(double seconds) { reply_timeout_s_ = seconds; }
-  // Sends an envelope as given (ids, kind and payload unchecked) on `stream` and waits for the
-  // server's Status about it. For tests and tools that probe the server's edge.
-  Result<proto::Status> SendRawAndWait(transport::Stream stream,
+  // Sends an envelope as given (ids, kind and payload unchecked) on the stream of `stream_kind`
+  // (one the server reads, else INVALID_ARGUMENT) and waits for the server's Status about it.
+  // For tests and tools that probe the server's edge.
+  Result<proto::Status> SendRawAndWait(transport::MessageKind stream_kind,
                                        const transport::Envelope& envelope);
 
  private:
   RemoteMapService(std::string session_id, std::string client_id)
       : session_id_(std::move(session_id)), client_id_(std::move(client_id)) {}
+  // A writer for every stream the server reads, a reader for every other one.
+  Status OpenStreams(const std::string& partition);
+  // Waits until the server's side of every volatile stream has matched.
+  bool WaitForServer(double timeout_s);
   transport::Envelope MakeEnvelope(transport::MessageKind kind, std::string payload);
+  transport::EnvelopeWriter& WriterOf(transport::MessageKind kind) {
+    return *writers_[transport::StreamIndex(kind)];
+  }
+  transport::EnvelopeReader& ReaderOf(transport::MessageKind kind) {
+    return *readers_[transport::StreamIndex(kind)];
+  }
   // Drains the readers into the pending maps.
   void Drain();
   // Waits for the Status about `seq` (and, if want_view, the view with `view_id`).
@@ -54,8 +67,10 @@ class RemoteMapService : public MapServiceInterface {
   double reply_timeout_s_ = 10.0;
   uint64_t next_seq_ = 1;
   std::unique_ptr<transport::Participant> participant_;
-  std::unique_ptr<transport::EnvelopeWriter> frames_, view_requests_, commands_;
-  std::unique_ptr<transport::EnvelopeReader> views_, status_, stats_;
+  // By stream index: writers of the Audience::kServer streams, readers of the others (those of
+  // Audience::kOneClient keep only this client's envelopes).
+  std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers_;
+  std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;
   std::map<uint64_t, proto::Status> statuses_;                             // by the seq they answer
   std::map<std::pair<bool, uint64_t>, proto::RaycastView> views_pending_;  // (after_frame, id)
   std::optional<proto::ServerStats> latest_stats_;

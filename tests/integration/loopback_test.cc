@@ -186,7 +186,7 @@ TEST(LoopbackTest, BadInputIsRefusedCountedAndHarmless) {
     e.seq = ++seq;
     e.kind = kind;
     e.payload = payload;
-    Result<proto::Status> status = probe->SendRawAndWait(transport::Stream::kFrames, e);
+    Result<proto::Status> status = probe->SendRawAndWait(transport::MessageKind::kDepthFrame, e);
     EXPECT_TRUE(status.ok()) << status.status().ToString();
     return status.ok() ? status->code() : proto::INTERNAL;
   };
@@ -368,7 +368,8 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   transport::Envelope junk{
       "session-tester", "tester", 9999, 0, static_cast<int32_t>(transport::MessageKind::kCommand),
       "\xff\xff\xff"};
-  Result<proto::Status> junk_answer = tester->SendRawAndWait(transport::Stream::kCommands, junk);
+  Result<proto::Status> junk_answer =
+      tester->SendRawAndWait(transport::MessageKind::kCommand, junk);
   ASSERT_TRUE(junk_answer.ok());
   EXPECT_EQ(junk_answer->code(), proto::UNPARSABLE_PAYLOAD);
 

@@ -126,18 +126,18 @@ TEST(TransportKinds, NamesAndStreams) {
   EXPECT_STREQ(KindName(MessageKind::kDepthFrame), "DEPTH_FRAME");
   EXPECT_STREQ(KindName(MessageKind::kCommand), "COMMAND");
   EXPECT_STREQ(KindName(static_cast<MessageKind>(99)), "UNKNOWN");
-  EXPECT_STREQ(StreamTopicName(Stream::kFrames), "pb_frames");
-  EXPECT_STREQ(StreamTopicName(Stream::kServerStats), "pb_server_stats");
-  EXPECT_EQ(StreamOfKind(MessageKind::kRaycastView), Stream::kViews);
-  EXPECT_EQ(StreamOfKind(MessageKind::kCommand), Stream::kCommands);
+  EXPECT_STREQ(TopicName(MessageKind::kDepthFrame), "pb_frames");
+  EXPECT_STREQ(TopicName(MessageKind::kServerStats), "pb_server_stats");
+  EXPECT_STREQ(TopicName(MessageKind::kRaycastView), "pb_views");
+  EXPECT_STREQ(TopicName(MessageKind::kCommand), "pb_commands");
 }
 
 TEST(TransportEnvelope, RoundTripsEveryFieldAndFiveMegabytes) {
   auto server = MakeParticipant(10);
   auto client = MakeParticipant(10);
   ASSERT_TRUE(server && client);
-  auto writer = Unwrap(EnvelopeWriter::Create(*client, Stream::kFrames));
-  auto reader = Unwrap(EnvelopeReader::Create(*server, Stream::kFrames));
+  auto writer = Unwrap(EnvelopeWriter::Create(*client, MessageKind::kDepthFrame));
+  auto reader = Unwrap(EnvelopeReader::Create(*server, MessageKind::kDepthFrame));
   ASSERT_TRUE(writer && reader);
   ASSERT_TRUE(writer->WaitForReaders(1, 5.0));
   ASSERT_TRUE(reader->WaitForWriters(1, 5.0));
@@ -179,8 +179,8 @@ TEST(TransportEnvelope, CommandsKeepAllPreservesOrder) {
   auto server = MakeParticipant(11);
   auto client = MakeParticipant(11);
   ASSERT_TRUE(server && client);
-  auto writer = Unwrap(EnvelopeWriter::Create(*client, Stream::kCommands));
-  auto reader = Unwrap(EnvelopeReader::Create(*server, Stream::kCommands));
+  auto writer = Unwrap(EnvelopeWriter::Create(*client, MessageKind::kCommand));
+  auto reader = Unwrap(EnvelopeReader::Create(*server, MessageKind::kCommand));
   ASSERT_TRUE(writer && reader);
   ASSERT_TRUE(writer->WaitForReaders(1, 5.0));
 
@@ -212,8 +212,8 @@ TEST(TransportEnvelope, ViewsKeepOnlyTheLatestPerClient) {
   auto server = MakeParticipant(12);
   auto client = MakeParticipant(12);
   ASSERT_TRUE(server && client);
-  auto writer = Unwrap(EnvelopeWriter::Create(*server, Stream::kViews));
-  auto reader = Unwrap(EnvelopeReader::Create(*client, Stream::kViews));
+  auto writer = Unwrap(EnvelopeWriter::Create(*server, MessageKind::kRaycastView));
+  auto reader = Unwrap(EnvelopeReader::Create(*client, MessageKind::kRaycastView));
   ASSERT_TRUE(writer && reader);
   ASSERT_TRUE(writer->WaitForReaders(1, 5.0));
 
@@ -247,10 +247,10 @@ TEST(TransportEnvelope, ClientFilterDropsOtherClients) {
   auto server = MakeParticipant(13);
   auto client = MakeParticipant(13);
   ASSERT_TRUE(server && client);
-  auto writer = Unwrap(EnvelopeWriter::Create(*server, Stream::kStatus));
+  auto writer = Unwrap(EnvelopeWriter::Create(*server, MessageKind::kStatus));
   auto mine =
-      Unwrap(EnvelopeReader::Create(*client, Stream::kStatus, kDefaultPartition, "glasses-b"));
-  auto all = Unwrap(EnvelopeReader::Create(*client, Stream::kStatus));
+      Unwrap(EnvelopeReader::Create(*client, MessageKind::kStatus, kDefaultPartition, "glasses-b"));
+  auto all = Unwrap(EnvelopeReader::Create(*client, MessageKind::kStatus));
   ASSERT_TRUE(writer && mine && all);
   ASSERT_TRUE(writer->WaitForReaders(2, 5.0));
 
@@ -280,7 +280,7 @@ TEST(TransportWait, WaitForDataTimesOutAndWakesOnData) {
   auto server = MakeParticipant(14);
   auto client = MakeParticipant(14);
   ASSERT_TRUE(server && client);
-  auto reader = Unwrap(EnvelopeReader::Create(*server, Stream::kViewRequests));
+  auto reader = Unwrap(EnvelopeReader::Create(*server, MessageKind::kViewRequest));
   ASSERT_TRUE(reader);
 
   auto start = std::chrono::steady_clock::now();
@@ -290,7 +290,7 @@ TEST(TransportWait, WaitForDataTimesOutAndWakesOnData) {
   EXPECT_EQ(reader->MatchedWriters(), 0);
   EXPECT_TRUE(reader->Take().empty());
 
-  auto writer = Unwrap(EnvelopeWriter::Create(*client, Stream::kViewRequests));
+  auto writer = Unwrap(EnvelopeWriter::Create(*client, MessageKind::kViewRequest));
   ASSERT_TRUE(writer);
   ASSERT_TRUE(writer->WaitForReaders(1, 5.0));
   std::thread sender([&writer] {
@@ -313,9 +313,10 @@ TEST(TransportPartition, TilesAreSeparatedByPartition) {
   auto server = MakeParticipant(17);
   auto client = MakeParticipant(17);
   ASSERT_TRUE(server && client);
-  auto tile1_writer = Unwrap(EnvelopeWriter::Create(*client, Stream::kFrames, "tile-1"));
-  auto tile0_reader = Unwrap(EnvelopeReader::Create(*server, Stream::kFrames, "tile-0"));
-  auto any_tile_reader = Unwrap(EnvelopeReader::Create(*server, Stream::kFrames, "tile-*"));
+  auto tile1_writer = Unwrap(EnvelopeWriter::Create(*client, MessageKind::kDepthFrame, "tile-1"));
+  auto tile0_reader = Unwrap(EnvelopeReader::Create(*server, MessageKind::kDepthFrame, "tile-0"));
+  auto any_tile_reader =
+      Unwrap(EnvelopeReader::Create(*server, MessageKind::kDepthFrame, "tile-*"));
   ASSERT_TRUE(tile1_writer && tile0_reader && any_tile_reader);
   ASSERT_TRUE(any_tile_reader->WaitForWriters(1, 5.0));
   ASSERT_TRUE(
@@ -367,8 +368,8 @@ TEST(TransportParticipant, SharesOneDomainPerProcess) {
 
   // Deleting one participant leaves the other (and the shared domain) working.
   first.reset();
-  auto writer = Unwrap(EnvelopeWriter::Create(*second, Stream::kStatus));
-  auto reader = Unwrap(EnvelopeReader::Create(*second, Stream::kStatus));
+  auto writer = Unwrap(EnvelopeWriter::Create(*second, MessageKind::kStatus));
+  auto reader = Unwrap(EnvelopeReader::Create(*second, MessageKind::kStatus));
   ASSERT_TRUE(writer && reader);
   ASSERT_TRUE(writer->WaitForReaders(1, 5.0));
   ASSERT_TRUE(writer->Write(MakeEnvelope("glasses-a", 1, MessageKind::kStatus, "ok")).ok());
@@ -379,8 +380,8 @@ TEST(TransportParticipant, SharesOneDomainPerProcess) {
 TEST(TransportParticipant, EndpointsOutlivingTheirParticipantFailCleanly) {
   auto participant = MakeParticipant(21);
   ASSERT_TRUE(participant);
-  auto writer = Unwrap(EnvelopeWriter::Create(*participant, Stream::kCommands));
-  auto reader = Unwrap(EnvelopeReader::Create(*participant, Stream::kCommands));
+  auto writer = Unwrap(EnvelopeWriter::Create(*participant, MessageKind::kCommand));
+  auto reader = Unwrap(EnvelopeReader::Create(*participant, MessageKind::kCommand));
   ASSERT_TRUE(writer && reader);
   participant.reset();  // deletes the DDS writer and reader with it
   const Status written = writer->Write(MakeEnvelope("glasses-a", 1, MessageKind::kCommand, "c"));
@@ -424,8 +425,8 @@ int RunClientProcess(int domain_id, const std::string& frame_a, const std::strin
                      int commands) {
   auto participant = Participant::Create(domain_id, kLoopbackConfig);
   if (!participant.ok()) return 10;
-  auto frames = EnvelopeWriter::Create(**participant, Stream::kFrames);
-  auto command_writer = EnvelopeWriter::Create(**participant, Stream::kCommands);
+  auto frames = EnvelopeWriter::Create(**participant, MessageKind::kDepthFrame);
+  auto command_writer = EnvelopeWriter::Create(**participant, MessageKind::kCommand);
   if (!frames.ok() || !command_writer.ok()) return 11;
   if (!(*frames)->WaitForReaders(1, 10.0) || !(*command_writer)->WaitForReaders(1, 10.0)) {
     return 12;
@@ -459,8 +460,8 @@ TEST(TransportProcesses, FramesAndCommandsCrossProcess) {
 
   auto server = MakeParticipant(kDomain);
   ASSERT_TRUE(server);
-  auto frames = Unwrap(EnvelopeReader::Create(*server, Stream::kFrames));
-  auto commands = Unwrap(EnvelopeReader::Create(*server, Stream::kCommands));
+  auto frames = Unwrap(EnvelopeReader::Create(*server, MessageKind::kDepthFrame));
+  auto commands = Unwrap(EnvelopeReader::Create(*server, MessageKind::kCommand));
   ASSERT_TRUE(frames && commands);
   ASSERT_TRUE(frames->WaitForWriters(1, 10.0));
 
@@ -485,7 +486,7 @@ TEST(TransportProcesses, FramesAndCommandsCrossProcess) {
 [[noreturn]] void RunStatsServerProcess(int domain_id, int ready_fd) {
   auto participant = Participant::Create(domain_id, kLoopbackConfig);
   if (!participant.ok()) _exit(10);
-  auto writer = EnvelopeWriter::Create(**participant, Stream::kServerStats);
+  auto writer = EnvelopeWriter::Create(**participant, MessageKind::kServerStats);
   if (!writer.ok()) _exit(11);
   proto::ServerStats stats;
   stats.set_frames_fused(1234);
@@ -520,7 +521,7 @@ TEST(TransportProcesses, ServerStatsReachLateReadersAndLivelinessEndsWithTheServ
   // The stats were written before this reader existed: transient-local delivers them anyway.
   auto client = MakeParticipant(kDomain);
   ASSERT_TRUE(client);
-  auto reader = Unwrap(EnvelopeReader::Create(*client, Stream::kServerStats));
+  auto reader = Unwrap(EnvelopeReader::Create(*client, MessageKind::kServerStats));
   ASSERT_TRUE(reader);
   ASSERT_TRUE(reader->WaitForWriters(1, 10.0));
   std::vector<Envelope> got = TakeAtLeast(*reader, 1, 10.0);
