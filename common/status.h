@@ -1,5 +1,6 @@
 // Status and Result<T>: how functions inside Paintbrush report errors a user can act on.
-// Codes mirror proto::StatusCode so the network edge converts them one to one.
+// Codes mirror proto::StatusCode (proto/status.proto) value for value, so the network edge converts
+// them with a cast; common/status.cc checks that at compile time.
 #pragma once
 
 #include <optional>
@@ -25,7 +26,7 @@ enum class StatusCode {
   kUnavailable = 12,
 };
 
-// Name of a code, e.g. "INVALID_POSE" (the proto enum name where one exists).
+// Name of a code, e.g. "INVALID_POSE" (the proto enum name); "UNKNOWN" for a value outside it.
 const char* StatusCodeName(StatusCode code);
 
 class Status {
