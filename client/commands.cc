@@ -33,7 +33,21 @@ Status NotUnderstood(std::string_view text, const std::string& why) {
   return {StatusCode::kInvalidArgument, "command \"" + std::string(text) + "\": " + why};
 }
 
-proto::Command Mode(const std::string& mode) {
+// A mode as text commands and logs spell it: its proto name in lower case, '-' for '_'.
+std::string ModeWord(proto::SemanticMode mode) {
+  std::string word = proto::SemanticMode_Name(mode);
+  for (char& c : word) c = c == '_' ? '-' : static_cast<char>(std::tolower(c));
+  return word;
+}
+
+// The command switching to the mode a word names ("train", "always-on").
+Result<proto::Command> Mode(std::string_view text, const std::string& word) {
+  std::string name = word;
+  for (char& c : name) c = c == '-' ? '_' : static_cast<char>(std::toupper(c));
+  proto::SemanticMode mode = proto::SEMANTIC_MODE_UNSPECIFIED;
+  if (!proto::SemanticMode_Parse(name, &mode) || mode == proto::SEMANTIC_MODE_UNSPECIFIED) {
+    return NotUnderstood(text, "unknown mode \"" + word + "\" (annotate, train, test, always-on)");
+  }
   proto::Command c;
   c.mutable_mode()->set_mode(mode);
   return c;
@@ -66,12 +80,14 @@ Result<proto::Command> ParseTextCommand(std::string_view text) {
     command.mutable_label()->set_class_name(Join(w, i, w.size()));
     return command;
   }
-  if (w.size() == 1 && (verb == "annotate" || verb == "train" || verb == "test")) return Mode(verb);
-  if (w.size() == 2 && verb == "always" && w[1] == "on") return Mode("always-on");
-  if (w.size() == 1 && verb == "always-on") return Mode("always-on");
+  if (w.size() == 1 &&
+      (verb == "annotate" || verb == "train" || verb == "test" || verb == "always-on")) {
+    return Mode(text, verb);
+  }
+  if (w.size() == 2 && verb == "always" && w[1] == "on") return Mode(text, "always-on");
   if (verb == "mode") {
     if (w.size() != 2) return NotUnderstood(text, "mode takes one word");
-    return Mode(w[1]);
+    return Mode(text, w[1]);
   }
   if (verb == "highlight") {
     proto::SetView* view = command.mutable_view();
@@ -126,7 +142,7 @@ std::string DescribeCommand(const proto::Command& c) {
           << " as " << c.label().class_name();
       break;
     case proto::Command::kMode:
-      out << "mode " << c.mode().mode();
+      out << "mode " << ModeWord(c.mode().mode());
       break;
     case proto::Command::kView:
       out << "view " << proto::ViewContent_Name(c.view().content());

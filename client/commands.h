@@ -16,7 +16,7 @@ namespace paintbrush::client {
 // by single spaces, lower-cased. Understood:
 //   label [stroke N] [as] NAME      the latest stroke (or stroke N) is NAME
 //   this is [a|an] NAME             the same as "label NAME"
-//   annotate | train | test | always on | mode MODE
+//   annotate | train | test | always on | mode MODE     MODE: annotate, train, test, always-on
 //   highlight NAME[, NAME | and NAME ...]   views show these classes, the rest grey
 //   show labels | show colour       views show class colours / fused colour
 //   rename OLD to NEW

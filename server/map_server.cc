@@ -40,7 +40,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
   stats_period_ms: 1000
   max_frames_per_s_per_client: 60
   semantics {
-    mode: "annotate"
+    mode: ANNOTATE
     update_period_ms: 100
     predict_budget: 8000
     crf_voxels: 40000
@@ -100,9 +100,9 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
     return bad("max_frames_per_s_per_client", "must be >= 0");
   if (!(options.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
   const proto::SemanticOptions& sem = options.semantics();
-  if (!semantics::ParseSemanticMode(sem.mode()).ok())
+  if (!SemanticModeFromProto(sem.mode()).ok())
     return bad("semantics.mode",
-               "must be annotate, train, test or always-on, not '" + sem.mode() + "'");
+               "must be ANNOTATE, TRAIN, TEST or ALWAYS_ON, not " + std::to_string(sem.mode()));
   if (sem.update_period_ms() < 0) return bad("semantics.update_period_ms", "must be >= 0");
   if (sem.predict_budget() < 1) return bad("semantics.predict_budget", "must be at least 1");
   if (sem.crf_voxels() < 1) return bad("semantics.crf_voxels", "must be at least 1");
@@ -124,7 +124,7 @@ MapServer::MapServer(const proto::ServerOptions& options)
   // Options passed ValidateServerOptions(), so neither can fail.
   semantics_ =
       SemanticMapper::Create(map_.get(), SemanticOptionsFromProto(options.semantics())).value();
-  semantics_->SetMode(semantics::ParseSemanticMode(options.semantics().mode()).value());
+  semantics_->SetMode(SemanticModeFromProto(options.semantics().mode()).value());
   semantic_thread_ = std::thread([this] { SemanticLoop(); });
 }
 

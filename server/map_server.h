@@ -18,6 +18,7 @@
 #include "common/status.h"
 #include "common/transport/map_service.h"
 #include "proto/command.pb.h"
+#include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/status.pb.h"
 #include "server/map/tsdf_map.h"
@@ -130,5 +131,9 @@ Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& opt
 Status ValidateServerOptions(const proto::ServerOptions& options);
 // The defaults of deploy/server.pbtxt, for fields a file leaves out.
 proto::ServerOptions DefaultServerOptions();
+// The pipeline's mode for a wire mode; INVALID_ARGUMENT for SEMANTIC_MODE_UNSPECIFIED and values
+// outside the enum (proto3 keeps unknown numbers).
+Result<semantics::SemanticMode> SemanticModeFromProto(proto::SemanticMode mode);
+proto::SemanticMode SemanticModeToProto(semantics::SemanticMode mode);
 
 }  // namespace paintbrush::server

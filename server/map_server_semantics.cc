@@ -2,6 +2,8 @@
 // cursor, the semantic worker thread and the semantic part of the stats.
 #include <algorithm>
 #include <cmath>
+#include <iterator>
+#include <utility>
 
 #include "common/stage_timer.h"
 #include "server/map_server.h"
@@ -17,6 +19,16 @@ constexpr int kMaxLaserPointsPerFrame = 16;
 constexpr int kMaxStrokePoints = 100000;
 
 Status Invalid(std::string message) { return {StatusCode::kInvalidArgument, std::move(message)}; }
+
+// Every wire mode but SEMANTIC_MODE_UNSPECIFIED beside the pipeline's mode.
+constexpr std::pair<proto::SemanticMode, semantics::SemanticMode> kModes[] = {
+    {proto::ANNOTATE, semantics::SemanticMode::kAnnotate},
+    {proto::TRAIN, semantics::SemanticMode::kTrain},
+    {proto::TEST, semantics::SemanticMode::kTest},
+    {proto::ALWAYS_ON, semantics::SemanticMode::kAlwaysOn},
+};
+static_assert(std::size(kModes) == proto::SemanticMode_ARRAYSIZE - 1,
+              "every proto::SemanticMode needs a pipeline mode in kModes");
 
 bool AllFinite(const google::protobuf::RepeatedField<float>& values) {
   return std::all_of(values.begin(), values.end(), [](float v) { return std::isfinite(v); });
@@ -136,8 +148,23 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
                                std::to_string(result->class_id) + ")"};
 }
 
+Result<semantics::SemanticMode> SemanticModeFromProto(proto::SemanticMode mode) {
+  for (const auto& [wire, pipeline] : kModes) {
+    if (wire == mode) return pipeline;
+  }
+  return Invalid("unknown semantic mode " + std::to_string(mode) +
+                 " (ANNOTATE, TRAIN, TEST or ALWAYS_ON)");
+}
+
+proto::SemanticMode SemanticModeToProto(semantics::SemanticMode mode) {
+  for (const auto& [wire, pipeline] : kModes) {
+    if (pipeline == mode) return wire;
+  }
+  return proto::SEMANTIC_MODE_UNSPECIFIED;
+}
+
 Status MapServer::ApplyModeCommand(const proto::SetSemanticMode& command) {
-  Result<semantics::SemanticMode> mode = semantics::ParseSemanticMode(command.mode());
+  Result<semantics::SemanticMode> mode = SemanticModeFromProto(command.mode());
   if (!mode.ok()) return mode.status();
   std::unique_lock lock(map_mutex_);
   semantics_->SetMode(*mode);
@@ -257,7 +284,7 @@ bool MapServer::WaitForSemanticUpdates(uint64_t count, double timeout_s) const {
 void MapServer::FillSemanticStats(proto::ServerStats* stats) const {
   {
     std::shared_lock lock(map_mutex_);
-    stats->set_semantic_mode(semantics::SemanticModeName(semantics_->mode()));
+    stats->set_semantic_mode(SemanticModeToProto(semantics_->mode()));
     const map::LabelCounts counts = map_->CountLabels();
     stats->set_voxels_user_labelled(
         counts.by_provenance[static_cast<int>(semantics::Provenance::kUser)]);

@@ -28,10 +28,12 @@ TEST(TextCommandTest, LabelsTheLatestOrANamedStroke) {
 }
 
 TEST(TextCommandTest, ModesViewsAndRenames) {
-  EXPECT_EQ(Parsed("train").mode().mode(), "train");
-  EXPECT_EQ(Parsed("TEST").mode().mode(), "test");
-  EXPECT_EQ(Parsed("always on").mode().mode(), "always-on");
-  EXPECT_EQ(Parsed("mode annotate").mode().mode(), "annotate");
+  EXPECT_EQ(Parsed("train").mode().mode(), proto::TRAIN);
+  EXPECT_EQ(Parsed("TEST").mode().mode(), proto::TEST);
+  EXPECT_EQ(Parsed("always on").mode().mode(), proto::ALWAYS_ON);
+  EXPECT_EQ(Parsed("mode annotate").mode().mode(), proto::ANNOTATE);
+  EXPECT_EQ(Parsed("mode always-on").mode().mode(), proto::ALWAYS_ON);
+  EXPECT_EQ(DescribeCommand(Parsed("always on")), "mode always-on");
   proto::Command c = Parsed("highlight door, zebra crossing and footpath");
   ASSERT_TRUE(c.has_view());
   EXPECT_EQ(c.view().content(), proto::VIEW_CONTENT_HIGHLIGHT);
@@ -49,7 +51,8 @@ TEST(TextCommandTest, ModesViewsAndRenames) {
 TEST(TextCommandTest, WhatIsNotUnderstoodIsAnErrorSayingWhy) {
   for (const char* text :
        {"", "   ", "fly away", "label", "label stroke x as tree", "label stroke 0 as tree",
-        "highlight", "highlight ,", "show maps", "rename tree", "mode"}) {
+        "highlight", "highlight ,", "show maps", "rename tree", "mode", "mode flying",
+        "mode semantic_mode_unspecified"}) {
     Result<proto::Command> c = ParseTextCommand(text);
     ASSERT_FALSE(c.ok()) << text;
     EXPECT_EQ(c.status().code(), StatusCode::kInvalidArgument) << text;

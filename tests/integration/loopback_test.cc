@@ -305,7 +305,7 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   ASSERT_TRUE(before.ok());
   EXPECT_GE(before->strokes_received(), 1u);
   EXPECT_GT(before->voxels_user_labelled(), 0u);
-  EXPECT_EQ(before->semantic_mode(), "train");
+  EXPECT_EQ(before->semantic_mode(), proto::TRAIN);
   ASSERT_GE(before->classes_size(), 1);
 
   // Exact frames of the street, then a stroke along the road seen in the last one.
@@ -360,7 +360,7 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   EXPECT_EQ(send("stroke { stroke_id: 4 brush_radius_m: 9 points_w: [1, 1, 2] }").code(),
             StatusCode::kInvalidArgument);
   EXPECT_EQ(send("").code(), StatusCode::kMalformedEnvelope);  // an empty command has no bytes
-  EXPECT_EQ(send("mode { mode: \"flying\" }").code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(send("mode { mode: 99 }").code(), StatusCode::kInvalidArgument);  // no such mode
   EXPECT_EQ(send("view { content: VIEW_CONTENT_HIGHLIGHT highlight_classes: \"unicorn\" }").code(),
             StatusCode::kNotFound);
   EXPECT_EQ(send("rename { from: \"unicorn\" to: \"horse\" }").code(), StatusCode::kNotFound);
@@ -411,10 +411,10 @@ TEST(LoopbackTest, GlassesStrokesAndCommandsLabelTheSharedMap) {
   EXPECT_EQ(grey_elsewhere, elsewhere);
 
   ASSERT_TRUE(send("rename { from: \"road\" to: \"carriageway\" }").ok());
-  ASSERT_TRUE(send("mode { mode: \"test\" }").ok());
+  ASSERT_TRUE(send("mode { mode: TEST }").ok());
   Result<proto::ServerStats> after = tester->GetStats();
   ASSERT_TRUE(after.ok());
-  EXPECT_EQ(after->semantic_mode(), "test");
+  EXPECT_EQ(after->semantic_mode(), proto::TEST);
   EXPECT_GT(after->voxels_user_labelled(), before->voxels_user_labelled());
   bool renamed = false;
   for (const proto::ClassInfo& c : after->classes()) renamed |= c.name() == "carriageway";

@@ -226,7 +226,7 @@ TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
   EXPECT_EQ(server_.ApplyCommand(alice_, label(3, "wall")).code(), StatusCode::kNotFound);
   EXPECT_EQ(server_.ApplyCommand(bob_, label(1, "wall")).code(), StatusCode::kNotFound);  // alice's
   proto::Command mode;
-  mode.mutable_mode()->set_mode("always-on");
+  mode.mutable_mode()->set_mode(proto::ALWAYS_ON);
   ASSERT_TRUE(server_.ApplyCommand(alice_, mode).ok());
   proto::Command view;
   view.mutable_view()->set_content(proto::VIEW_CONTENT_LABELS);
@@ -249,7 +249,7 @@ TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
     EXPECT_TRUE(server_.WaitForSemanticUpdates(updates + 1, 20.0));
   }
   const proto::ServerStats stats = server_.Stats();
-  EXPECT_EQ(stats.semantic_mode(), "always-on");
+  EXPECT_EQ(stats.semantic_mode(), proto::ALWAYS_ON);
   EXPECT_GT(stats.voxels_user_labelled(), 20u);
   EXPECT_GE(stats.semantic_updates(), 1u);
   ASSERT_EQ(stats.classes_size(), 2);
@@ -300,6 +300,10 @@ TEST(ServerOptionsTest, DefaultsMatchDeployFileAndValidate) {
   bad = defaults;
   bad.mutable_transport()->set_domain_id(300);
   EXPECT_NE(ValidateServerOptions(bad).message().find("domain_id"), std::string::npos);
+  bad = defaults;
+  bad.mutable_semantics()->set_mode(proto::SEMANTIC_MODE_UNSPECIFIED);
+  EXPECT_NE(ValidateServerOptions(bad).message().find("semantics.mode"), std::string::npos);
+  EXPECT_EQ(defaults.semantics().mode(), proto::ANNOTATE);
 }
 
 }  // namespace
