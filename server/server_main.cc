@@ -12,13 +12,13 @@
 #include "server/dds_frontend.h"
 #include "server/map_server.h"
 
+namespace paintbrush {
 namespace {
+
 std::atomic<bool> g_stop{false};
 void OnSignal(int) { g_stop = true; }
-}  // namespace
 
-int main(int argc, char** argv) {
-  using namespace paintbrush;
+CommandLine MakeCommandLine() {
   CommandLine cli("paintbrush-server",
                   "Keeps the shared semantic map: fuses depth frames from clients over DDS and "
                   "answers each client with its own rendered view.");
@@ -29,48 +29,33 @@ int main(int argc, char** argv) {
   cli.AddOption("stats-out", "write the final ServerStats (proto text) here, overrides stats_out");
   cli.AddFlag("print-options", "print the effective options and exit");
   cli.AddFlag("help", "show this help");
-  if (Status s = cli.Parse(argc, argv); !s.ok()) {
-    std::fprintf(stderr, "paintbrush-server: %s\n", s.message().c_str());
-    return 2;
-  }
-  if (cli.Has("help")) {
-    std::printf("%s", cli.Usage().c_str());
-    return 0;
-  }
+  return cli;
+}
+
+// The built-in defaults, then the options file, then the command line's overrides, validated.
+Result<proto::ServerOptions> LoadOptions(const CommandLine& cli) {
   proto::ServerOptions options = server::DefaultServerOptions();
-  if (Status s = MergeOptionsFile(cli.Get("config"), &options); !s.ok()) {
-    std::fprintf(stderr, "paintbrush-server: %s\n", s.message().c_str());
-    return 2;
-  }
+  if (Status s = MergeOptionsFile(cli.Get("config"), &options); !s.ok()) return s;
   if (cli.Has("domain")) {
     Result<int> domain = cli.GetInt("domain");
-    if (!domain.ok()) {
-      std::fprintf(stderr, "paintbrush-server: %s\n", domain.status().message().c_str());
-      return 2;
-    }
+    if (!domain.ok()) return domain.status();
     options.mutable_transport()->set_domain_id(*domain);
   }
   if (Status s = cli.OverrideNumber("run-for", [&](double v) { options.set_run_for_s(v); });
       !s.ok()) {
-    std::fprintf(stderr, "paintbrush-server: %s\n", s.message().c_str());
-    return 2;
+    return s;
   }
   if (cli.Has("stats-out")) options.set_stats_out(cli.Get("stats-out"));
   if (Status s = server::ValidateServerOptions(options); !s.ok()) {
-    std::fprintf(stderr, "paintbrush-server: %s (in %s)\n", s.message().c_str(),
-                 cli.Get("config").c_str());
-    return 2;
+    return Status(s.code(), s.message() + " (in " + cli.Get("config") + ")");
   }
-  if (cli.Has("print-options")) {
-    std::printf("%s", OptionsToText(options).c_str());
-    return 0;
-  }
+  return options;
+}
 
-  std::signal(SIGINT, OnSignal);
-  std::signal(SIGTERM, OnSignal);
-  server::MapServer map_server(options);
+// Serves over DDS until SIGINT/SIGTERM or run_for_s; 1 when DDS cannot start.
+int Serve(const proto::ServerOptions& options, server::MapServer* map_server) {
   auto frontend =
-      server::DdsFrontend::Create(&map_server, options.transport(), options.stats_period_ms());
+      server::DdsFrontend::Create(map_server, options.transport(), options.stats_period_ms());
   if (!frontend.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot start DDS: %s\n",
                  frontend.status().ToString().c_str());
@@ -86,11 +71,11 @@ int main(int argc, char** argv) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
   }
   frontend->reset();  // stop taking messages before the final figures
-  const proto::ServerStats stats = map_server.Stats();
-  if (!options.stats_out().empty()) {
-    std::ofstream out(options.stats_out());
-    out << OptionsToText(stats);
-  }
+  return 0;
+}
+
+// The final figures: what was fused and rendered, the map's size, stage timings, refusals.
+void PrintSummary(const proto::ServerStats& stats) {
   std::printf(
       "paintbrush-server: stopped after %lld ms: %llu frames fused, %llu views, %llu active "
       "voxels\n",
@@ -113,5 +98,41 @@ int main(int argc, char** argv) {
   for (const auto& [code, count] : stats.errors()) {
     std::printf("  refused %-20s %llu\n", code.c_str(), static_cast<unsigned long long>(count));
   }
+}
+
+}  // namespace
+}  // namespace paintbrush
+
+int main(int argc, char** argv) {
+  using namespace paintbrush;
+  CommandLine cli = MakeCommandLine();
+  if (Status s = cli.Parse(argc, argv); !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: %s\n", s.message().c_str());
+    return 2;
+  }
+  if (cli.Has("help")) {
+    std::printf("%s", cli.Usage().c_str());
+    return 0;
+  }
+  Result<proto::ServerOptions> options = LoadOptions(cli);
+  if (!options.ok()) {
+    std::fprintf(stderr, "paintbrush-server: %s\n", options.status().message().c_str());
+    return 2;
+  }
+  if (cli.Has("print-options")) {
+    std::printf("%s", OptionsToText(*options).c_str());
+    return 0;
+  }
+
+  std::signal(SIGINT, OnSignal);
+  std::signal(SIGTERM, OnSignal);
+  server::MapServer map_server(*options);
+  if (int rc = Serve(*options, &map_server); rc != 0) return rc;
+  const proto::ServerStats stats = map_server.Stats();
+  if (!options->stats_out().empty()) {
+    std::ofstream out(options->stats_out());
+    out << OptionsToText(stats);
+  }
+  PrintSummary(stats);
   return 0;
 }
