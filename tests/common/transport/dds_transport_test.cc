@@ -132,6 +132,24 @@ TEST(TransportKinds, NamesAndStreams) {
   EXPECT_STREQ(TopicName(MessageKind::kCommand), "pb_commands");
 }
 
+// The QoS the rest of the system relies on, row by row of the stream table.
+TEST(TransportKinds, StreamTableQos) {
+  EXPECT_EQ(StreamOf(MessageKind::kCommand).keep_last, kKeepAll);  // never dropped
+  EXPECT_EQ(StreamOf(MessageKind::kDepthFrame).keep_last, 2);      // latest frames win
+  EXPECT_EQ(StreamOf(MessageKind::kRaycastView).keep_last, 1);     // newest view only
+  EXPECT_EQ(StreamOf(MessageKind::kServerStats).durability, Durability::kTransientLocal);
+  EXPECT_EQ(StreamOf(MessageKind::kServerStats).lease_s, kServerStatsLeaseS);
+  EXPECT_EQ(StreamOf(MessageKind::kStatus).audience, Audience::kOneClient);
+  EXPECT_EQ(StreamOf(MessageKind::kServerStats).audience, Audience::kEveryClient);
+  for (const StreamSpec& stream : kStreams) {
+    EXPECT_EQ(stream.reliability, Reliability::kReliable) << stream.topic;
+    EXPECT_EQ(stream.audience == Audience::kServer, stream.kind == MessageKind::kDepthFrame ||
+                                                        stream.kind == MessageKind::kViewRequest ||
+                                                        stream.kind == MessageKind::kCommand)
+        << stream.topic;
+  }
+}
+
 TEST(TransportEnvelope, RoundTripsEveryFieldAndFiveMegabytes) {
   auto server = MakeParticipant(10);
   auto client = MakeParticipant(10);
