@@ -186,7 +186,7 @@ TEST(LoopbackTest, BadInputIsRefusedCountedAndHarmless) {
     e.seq = ++seq;
     e.kind = kind;
     e.payload = payload;
-    Result<proto::Status> status = probe->SendRawAndWait(transport::Stream::kFrames, e);
+    Result<proto::Status> status = probe->SendRawAndWait(transport::MessageKind::kDepthFrame, e);
     EXPECT_TRUE(status.ok()) << status.status().ToString();
     return status.ok() ? status->code() : proto::INTERNAL;
   };
@@ -304,7 +304,7 @@ void ExpectTheGlassesLabelled(RemoteMapService& tester, proto::ServerStats* befo
   ASSERT_TRUE(before.ok());
   EXPECT_GE(before->strokes_received(), 1u);
   EXPECT_GT(before->voxels_user_labelled(), 0u);
-  EXPECT_EQ(before->semantic_mode(), "train");
+  EXPECT_EQ(before->semantic_mode(), proto::TRAIN);
   ASSERT_GE(before->classes_size(), 1);
   *before_out = *before;
 }
@@ -373,7 +373,7 @@ void ExpectBadCommandsRefused(RemoteMapService& tester, const proto::Command& st
   EXPECT_EQ(send("stroke { stroke_id: 4 brush_radius_m: 9 points_w: [1, 1, 2] }").code(),
             StatusCode::kInvalidArgument);
   EXPECT_EQ(send("").code(), StatusCode::kMalformedEnvelope);  // an empty command has no bytes
-  EXPECT_EQ(send("mode { mode: \"flying\" }").code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(send("mode { mode: 99 }").code(), StatusCode::kInvalidArgument);  // no such mode
   EXPECT_EQ(send("view { content: VIEW_CONTENT_HIGHLIGHT highlight_classes: \"unicorn\" }").code(),
             StatusCode::kNotFound);
   EXPECT_EQ(send("rename { from: \"unicorn\" to: \"horse\" }").code(), StatusCode::kNotFound);
@@ -381,7 +381,7 @@ void ExpectBadCommandsRefused(RemoteMapService& tester, const proto::Command& st
   transport::Envelope junk{
       "session-tester", "tester", 9999, 0, static_cast<int32_t>(transport::MessageKind::kCommand),
       "\xff\xff\xff"};
-  Result<proto::Status> junk_answer = tester.SendRawAndWait(transport::Stream::kCommands, junk);
+  Result<proto::Status> junk_answer = tester.SendRawAndWait(transport::MessageKind::kCommand, junk);
   ASSERT_TRUE(junk_answer.ok());
   EXPECT_EQ(junk_answer->code(), proto::UNPARSABLE_PAYLOAD);
 }
@@ -432,10 +432,10 @@ void ExpectHighlightShowsTheRoad(RemoteMapService& tester, const client::sim::Si
 // `before`, and every refused command counted.
 void ExpectRenameModeAndErrorCounts(RemoteMapService& tester, const proto::ServerStats& before) {
   ASSERT_TRUE(SendText(tester, "rename { from: \"road\" to: \"carriageway\" }").ok());
-  ASSERT_TRUE(SendText(tester, "mode { mode: \"test\" }").ok());
+  ASSERT_TRUE(SendText(tester, "mode { mode: TEST }").ok());
   Result<proto::ServerStats> after = tester.GetStats();
   ASSERT_TRUE(after.ok());
-  EXPECT_EQ(after->semantic_mode(), "test");
+  EXPECT_EQ(after->semantic_mode(), proto::TEST);
   EXPECT_GT(after->voxels_user_labelled(), before.voxels_user_labelled());
   bool renamed = false;
   for (const proto::ClassInfo& c : after->classes()) renamed |= c.name() == "carriageway";

@@ -121,7 +121,7 @@ class MapServerTest : public ::testing::Test {
     EXPECT_EQ(server_.ApplyCommand(bob_, LabelCommand(1, "wall")).code(),
               StatusCode::kNotFound);  // alice's
     proto::Command mode;
-    mode.mutable_mode()->set_mode("always-on");
+    mode.mutable_mode()->set_mode(proto::ALWAYS_ON);
     ASSERT_TRUE(server_.ApplyCommand(alice_, mode).ok());
     proto::Command view;
     view.mutable_view()->set_content(proto::VIEW_CONTENT_LABELS);
@@ -301,7 +301,7 @@ TEST_F(MapServerTest, AlwaysOnModeLabelsTheViewFromTwoStrokes) {
   ASSERT_NO_FATAL_FAILURE(PaintFloorAndWallInAlwaysOnMode(room));
   ASSERT_NO_FATAL_FAILURE(LearnUntilLabelsArePredicted());
   const proto::ServerStats stats = server_.Stats();
-  EXPECT_EQ(stats.semantic_mode(), "always-on");
+  EXPECT_EQ(stats.semantic_mode(), proto::ALWAYS_ON);
   EXPECT_GT(stats.voxels_user_labelled(), 20u);
   EXPECT_GE(stats.semantic_updates(), 1u);
   ASSERT_EQ(stats.classes_size(), 2);
@@ -331,6 +331,10 @@ TEST(ServerOptionsTest, DefaultsMatchDeployFileAndValidate) {
   bad = defaults;
   bad.mutable_transport()->set_domain_id(300);
   EXPECT_NE(ValidateServerOptions(bad).message().find("domain_id"), std::string::npos);
+  bad = defaults;
+  bad.mutable_semantics()->set_mode(proto::SEMANTIC_MODE_UNSPECIFIED);
+  EXPECT_NE(ValidateServerOptions(bad).message().find("semantics.mode"), std::string::npos);
+  EXPECT_EQ(defaults.semantics().mode(), proto::ANNOTATE);
 }
 
 }  // namespace
