@@ -2,6 +2,8 @@
 # its DDS side, and paintbrush-server.
 
 # Semantic learning in plain C++ (features, forest, CRF, labels): no OpenVDB, so cheap to compile.
+# Its voxel keys, class ids and provenance are the label layer's plain types, from the header-only
+# server/map/voxel_label.h (no link to the map).
 add_library(paintbrush_semantics STATIC
   semantics/geometry_prior.cc
   semantics/label_store.cc
@@ -13,13 +15,15 @@ target_link_libraries(paintbrush_semantics
   PRIVATE TBB::tbb paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::semantics ALIAS paintbrush_semantics)
 
+# The map: TSDF, colour and the label layer beside them (OpenVDB), raycasting, surface voxels.
 add_library(paintbrush_map STATIC
   map/label_grid.cc
   map/label_view.cc
+  map/surface_voxels.cc
   map/tsdf_map.cc
   map/tsdf_raycast.cc)
 target_link_libraries(paintbrush_map
-  PUBLIC paintbrush::common paintbrush::semantics
+  PUBLIC paintbrush::common
   PRIVATE OpenVDB::openvdb TBB::tbb paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::map ALIAS paintbrush_map)
 # The raycaster's per-pixel shading runs on vector lanes only where square roots need not set
@@ -29,6 +33,7 @@ set_source_files_properties(map/tsdf_raycast.cc PROPERTIES
 
 add_library(paintbrush_server STATIC
   dds_frontend.cc
+  map_colour_source.cc
   map_server.cc
   map_server_semantics.cc
   semantic_mapper.cc

@@ -8,6 +8,7 @@
 #include <utility>
 
 #include "common/stage_timer.h"
+#include "server/map_colour_source.h"
 
 namespace paintbrush {
 
@@ -98,9 +99,8 @@ std::vector<float> SemanticMapper::Features(const std::vector<map::SurfaceVoxel>
   points.reserve(which.size());
   for (size_t i : which) points.push_back({voxels[i].centre_W, voxels[i].normal_W});
   std::vector<float> features(points.size() * static_cast<size_t>(feature_dim_));
-  const std::unique_ptr<semantics::SurfaceColourSource> colours =
-      map_->ColourSource(options_.trilinear_colour);
-  semantics::ComputeVops(*colours, points, options_.vop, features.data());
+  const MapColourSource colours(*map_, options_.trilinear_colour);
+  semantics::ComputeVops(colours, points, options_.vop, features.data());
   return features;
 }
 

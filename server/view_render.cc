@@ -19,7 +19,15 @@ map::LabelView LabelViewFor(const map::TsdfMap& map, const map::RenderedView& re
     // Dimmed grey: the highlighted classes are the brightest, most saturated things in view.
     options.others_grey_scale = 0.6f;
   }
-  return map::RenderLabelView(map, rendered, camera, T_W_C, classes, options);
+  return map::RenderLabelView(map, rendered, camera, T_W_C, ClassColoursOf(classes), options);
+}
+
+map::ClassColours ClassColoursOf(const semantics::ClassTable& classes) {
+  return [&classes](semantics::ClassId id) {
+    const semantics::SemanticClass* c = classes.Get(id);
+    const semantics::Rgb8 rgb = c != nullptr ? c->colour : semantics::DefaultClassColour(id);
+    return cv::Vec3b(rgb.b, rgb.g, rgb.r);
+  };
 }
 
 std::vector<proto::ClassInfo> ClassInfos(const semantics::ClassTable& classes) {

@@ -33,6 +33,10 @@ map::LabelView LabelViewFor(const map::TsdfMap& map, const map::RenderedView& re
                             const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
                             const semantics::ClassTable& classes, const ViewSettings& settings);
 
+// The colour each class is drawn in: its own, or DefaultClassColour for an id the table does not
+// hold. Refers to `classes`, which must outlive it.
+map::ClassColours ClassColoursOf(const semantics::ClassTable& classes);
+
 // The live classes for a view's or the stats' legend.
 std::vector<proto::ClassInfo> ClassInfos(const semantics::ClassTable& classes);
 

@@ -8,7 +8,7 @@
 namespace paintbrush::map {
 
 LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view, const PinholeCamera& camera,
-                          const Eigen::Isometry3d& T_W_C, const semantics::ClassTable& classes,
+                          const Eigen::Isometry3d& T_W_C, const ClassColours& class_bgr,
                           const LabelViewOptions& options) {
   LabelView out;
   const int width = camera.width, height = camera.height;
@@ -31,16 +31,12 @@ LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view, const Pi
       pixels.push_back(v * width + u);
     }
   }
-  const std::vector<semantics::VoxelLabel> labels = map.LabelsAtPoints(points_W);
+  const std::vector<VoxelLabel> labels = map.LabelsAtPoints(points_W);
   // 2. Blend. Class colours are looked up once per class id.
   std::vector<std::optional<cv::Vec3b>> palette;
-  const auto colour_of = [&](semantics::ClassId id) {
+  const auto colour_of = [&](ClassId id) {
     if (id >= palette.size()) palette.resize(id + 1);
-    if (!palette[id]) {
-      const semantics::SemanticClass* c = classes.Get(id);
-      const semantics::Rgb8 rgb = c != nullptr ? c->colour : semantics::DefaultClassColour(id);
-      palette[id] = cv::Vec3b(rgb.b, rgb.g, rgb.r);
-    }
+    if (!palette[id]) palette[id] = class_bgr(id);
     return *palette[id];
   };
   const float alpha = std::clamp(options.alpha, 0.0f, 1.0f);
@@ -50,13 +46,13 @@ LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view, const Pi
     const cv::Vec3b shade =
         has_shading ? view.shaded_bgr.at<cv::Vec3b>(v, u) : cv::Vec3b(200, 200, 200);
     cv::Vec3b& px = out.bgr.at<cv::Vec3b>(v, u);
-    const semantics::VoxelLabel& label = labels[i];
+    const VoxelLabel& label = labels[i];
     const auto grey = [&](float scale) {
       const uint8_t g = cv::saturate_cast<uint8_t>(
           scale * (0.114f * shade[0] + 0.587f * shade[1] + 0.299f * shade[2]));
       return cv::Vec3b(g, g, g);
     };
-    if (label.class_id == semantics::kNoClass) {
+    if (label.class_id == kNoClass) {
       px = options.grey_unlabelled ? grey(1.0f) : shade;
       continue;
     }

@@ -1,12 +1,16 @@
-// The server's geometric map: a truncated signed distance field with weight and colour, stored in
-// OpenVDB grids that share one transform. Fusion of depth + colour frames and raycast rendering.
-// OpenVDB stays behind this facade (its headers are included only by server/map/*.cc).
+// The server's map: a truncated signed distance field with weight and colour, and beside it the
+// label layer (class id and provenance per surface voxel), stored in OpenVDB grids that share one
+// transform. Fusion of depth + colour frames, raycast rendering, the surface voxels and colours
+// that semantic features read, and the labels the semantic side writes (in the plain types of
+// voxel_label.h). OpenVDB stays behind this facade (its headers are included only by
+// server/map/*.cc).
 #pragma once
 
 #include <cstdint>
 #include <memory>
 #include <optional>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -14,8 +18,7 @@
 
 #include "common/rgbd_frame.h"
 #include "common/status.h"
-#include "server/semantics/label_store.h"
-#include "server/semantics/vop_features.h"
+#include "server/map/voxel_label.h"
 
 namespace paintbrush::map {
 
@@ -79,7 +82,7 @@ struct MapStats {
 // TSDF gradient. Its key is the map's voxel index, whose centre is key × voxel_size_m (note: not
 // semantics::VoxelCentre, which adds half a voxel; the map's voxels are cell-centred).
 struct SurfaceVoxel {
-  semantics::VoxelKey key;
+  VoxelKey key;
   Eigen::Vector3f centre_W;
   Eigen::Vector3f normal_W;  // unit; the TSDF gradient, pointing out of the surface (free space)
   Eigen::Vector3f rgb;       // fused colour in [0, 1]³ (0 where no colour was fused)
@@ -96,12 +99,6 @@ struct ViewFrustum {
   double max_depth_m = 20.0;
   cv::Mat depth_m;  // CV_32FC1 of the camera's size, or empty
   double depth_tolerance_m = 0.08;
-};
-
-// Counts of labelled voxels by provenance (index = Provenance value).
-struct LabelCounts {
-  uint64_t by_provenance[4] = {0, 0, 0, 0};
-  uint64_t labelled() const { return by_provenance[1] + by_provenance[2] + by_provenance[3]; }
 };
 
 // Thread safety: Fuse(), TakeDirtyLeaves() and destruction need exclusive access; Raycast(),
@@ -140,9 +137,7 @@ class TsdfMap {
   MapStats Stats() const;
   const TsdfMapOptions& options() const { return options_; }
 
-  // --- Semantic labels (label_grid.cc): an Int32 grid on the TSDF's transform holding class id
-  // (low 16 bits) and provenance (bits 16–17) per labelled voxel. WriteLabels() needs exclusive
-  // access (like Fuse()); the other label methods are const and may run concurrently.
+  // --- Surface voxels and their colours (surface_voxels.cc): what features and the CRF read.
 
   // Surface voxels (in leaf order), all of them or only those `frustum` sees. When there are more
   // than max_count, an evenly spaced subset of max_count of them (so the sample covers the view).
@@ -152,23 +147,33 @@ class TsdfMap {
   // and unique. Visits only the voxels in each point's radius.
   std::vector<SurfaceVoxel> SurfaceVoxelsNear(std::span<const Eigen::Vector3f> points_W,
                                               float radius_m) const;
-  // Applies each label unless semantics::IncomingLabelWins says no against the voxel's current
-  // label; returns how many were applied. Keys are map voxel indices (SurfaceVoxel::key).
-  size_t WriteLabels(std::span<const std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
+  // Fused colour in [0, 1]³ at each of points_W (rgb[i]; found[i] false where there is none):
+  // with `trilinear`, the blend of the coloured voxels among the eight around the point, else the
+  // nearest voxel's colour. One grid accessor serves the whole batch (the points of a feature
+  // patch mostly share a leaf, whose path it caches).
+  void ColoursAt(std::span<const Eigen::Vector3f> points_W, bool trilinear, Eigen::Vector3f* rgb,
+                 bool* found) const;
+  // The nearest voxel's fused colour at each point as 0x00RRGGBB (packed[i], left as it was where
+  // found[i] is false): the bytes behind ColoursAt without `trilinear`, for callers that memoise
+  // work per colour.
+  void PackedColoursAt(std::span<const Eigen::Vector3f> points_W, int32_t* packed,
+                       bool* found) const;
+
+  // --- The label layer (label_grid.cc): an Int32 grid on the TSDF's transform holding class id
+  // (low 16 bits) and provenance (bits 16–17) per labelled voxel. WriteLabels() needs exclusive
+  // access (like Fuse()); the other label methods are const and may run concurrently.
+
+  // Applies each label unless IncomingLabelWins says no against the voxel's current label;
+  // returns how many were applied. Keys are map voxel indices (SurfaceVoxel::key).
+  size_t WriteLabels(std::span<const std::pair<VoxelKey, VoxelLabel>> labels);
   // The label of each key (kNone/kNoClass where unlabelled).
-  std::vector<semantics::VoxelLabel> ReadLabels(std::span<const semantics::VoxelKey> keys) const;
+  std::vector<VoxelLabel> ReadLabels(std::span<const VoxelKey> keys) const;
   // The label at each world point: the nearest labelled voxel among the 3×3×3 around the point's
   // nearest voxel (a raycast hit lies between voxels, not always nearest to a surface voxel).
-  std::vector<semantics::VoxelLabel> LabelsAtPoints(
-      std::span<const Eigen::Vector3f> points_W) const;
+  std::vector<VoxelLabel> LabelsAtPoints(std::span<const Eigen::Vector3f> points_W) const;
   // Removes every label of one provenance (e.g. stale predictions); returns how many.
-  size_t ClearLabels(semantics::Provenance provenance);
+  size_t ClearLabels(Provenance provenance);
   LabelCounts CountLabels() const;
-  // Fused colours for VOP features: ColourAt gives the trilinear blend of the coloured voxels
-  // around p_W (or the nearest voxel's colour when `trilinear` is false), false where none of
-  // them has colour. Thread safe for concurrent ColourAt; valid while the map lives and is not
-  // being fused into.
-  std::unique_ptr<semantics::SurfaceColourSource> ColourSource(bool trilinear = true) const;
 
  private:
   struct Grids;       // OpenVDB grids, defined in vdb_grids.h

@@ -129,12 +129,6 @@ const char* ProvenanceName(Provenance provenance) {
   return "unknown";
 }
 
-bool IncomingLabelWins(const VoxelLabel& current, const VoxelLabel& incoming) {
-  if (incoming.provenance == Provenance::kNone || incoming.class_id == kNoClass) return false;
-  if (current.provenance == Provenance::kUser) return incoming.provenance == Provenance::kUser;
-  return true;
-}
-
 bool VoxelLabels::Set(const VoxelKey& key, VoxelLabel label) {
   auto [it, inserted] = labels_.try_emplace(key, label);
   if (inserted) {

@@ -1,11 +1,10 @@
-// Semantic labels of surface voxels in plain C++: voxel keys, the class table (user classes created
-// on the fly by name, renamed, merged when misnamed, coloured), a label's provenance and the rule
-// that decides which label wins, strokes and the stroke-to-voxels selection, the label command,
-// and the modes of the semantic pipeline. The map's OpenVDB label grid sits on top of this later;
-// nothing here knows OpenVDB.
+// Semantic labels of surface voxels in plain C++: the class table (user classes created on the fly
+// by name, renamed, merged when misnamed, coloured), strokes and the stroke-to-voxels selection,
+// the label command, and the modes of the semantic pipeline. Voxel keys, class ids, provenance and
+// the rule of which label wins are the map's label layer's plain types (server/map/voxel_label.h),
+// used here under the same names; nothing here knows OpenVDB.
 #pragma once
 
-#include <compare>
 #include <cstddef>
 #include <cstdint>
 #include <optional>
@@ -18,35 +17,24 @@
 #include <Eigen/Core>
 
 #include "common/status.h"
+#include "server/map/voxel_label.h"
 
 namespace paintbrush::semantics {
 
-// Integer coordinates of a voxel: floor(p_W / voxel_size) per axis.
-struct VoxelKey {
-  int32_t x = 0, y = 0, z = 0;
-  friend auto operator<=>(const VoxelKey&, const VoxelKey&) = default;
-};
-
-struct VoxelKeyHash {
-  size_t operator()(const VoxelKey& k) const {
-    // Large odd multipliers (as in Teschner et al.'s spatial hash), mixed into 64 bits.
-    const uint64_t h = static_cast<uint64_t>(static_cast<uint32_t>(k.x)) * 73856093ULL ^
-                       static_cast<uint64_t>(static_cast<uint32_t>(k.y)) * 19349669ULL ^
-                       static_cast<uint64_t>(static_cast<uint32_t>(k.z)) * 83492791ULL;
-    return static_cast<size_t>(h * 0x9E3779B97F4A7C15ULL >> 16);
-  }
-};
+using map::ClassId;
+using map::IncomingLabelWins;
+using map::kNoClass;
+using map::Provenance;
+using map::VoxelKey;
+using map::VoxelKeyHash;
+using map::VoxelLabel;
 
 using SurfaceVoxelSet = std::unordered_set<VoxelKey, VoxelKeyHash>;
 
-// The voxel holding p_W.
+// The voxel holding p_W: floor(p_W / voxel_size) per axis.
 VoxelKey VoxelKeyAt(const Eigen::Vector3f& p_W, float voxel_size_m);
 // The centre of a voxel, in the world frame.
 Eigen::Vector3f VoxelCentre(const VoxelKey& key, float voxel_size_m);
-
-// Class ids are dense from 1 in creation order and never reused; 0 means "no class".
-using ClassId = uint16_t;
-inline constexpr ClassId kNoClass = 0;
 
 struct Rgb8 {
   uint8_t r = 0, g = 0, b = 0;
@@ -90,25 +78,8 @@ class ClassTable {
   std::vector<std::optional<SemanticClass>> classes_;
 };
 
-// Where a voxel's label came from.
-enum class Provenance : uint8_t {
-  kNone = 0,        // unlabelled
-  kUser = 1,        // painted by a user (a stroke, or a correction)
-  kPropagated = 2,  // spread from user labels by the CRF
-  kPredicted = 3,   // the forest (and CRF) on a voxel no user touched
-};
+// "none", "user", "propagated" or "predicted".
 const char* ProvenanceName(Provenance provenance);
-
-struct VoxelLabel {
-  ClassId class_id = kNoClass;
-  Provenance provenance = Provenance::kNone;
-  friend bool operator==(const VoxelLabel&, const VoxelLabel&) = default;
-};
-
-// The rule that keeps always-on learning from drifting: a user label is replaced only by another
-// user label (a correction); propagated and predicted labels replace each other freely but never a
-// user label. A kNone label never replaces anything.
-bool IncomingLabelWins(const VoxelLabel& current, const VoxelLabel& incoming);
 
 // Labels of surface voxels by key. NOT thread safe.
 class VoxelLabels {
@@ -174,7 +145,7 @@ Result<LabelCommandResult> ApplyLabelCommand(const LabelCommand& command, const 
                                              const SurfaceVoxelSet& surface, float voxel_size_m,
                                              ClassTable* classes, VoxelLabels* labels);
 
-// The modes of the paper (annotate, train, test) and the always-on mode of issue 6.
+// The modes of the paper (annotate, train, test) and always-on (learning and prediction at once).
 enum class SemanticMode {
   kAnnotate,  // strokes label voxels (and the CRF propagates them); no learning, no prediction
   kTrain,     // as annotate, and the forest learns in the background

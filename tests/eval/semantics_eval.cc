@@ -29,8 +29,8 @@
 #include "client/sim/street_simulator.h"
 #include "client/sim/street_world.h"
 #include "common/stage_timer.h"
-#include "server/map/label_view.h"
 #include "server/semantic_mapper.h"
+#include "server/view_render.h"
 #include "tests/bench/map_inputs.h"
 #include "tests/eval/eval_suites.h"
 
@@ -384,8 +384,8 @@ Result<Metrics> RunSemanticsEval(const SuiteOptions& options) {
           summary.select_ms, summary.features_ms, summary.predict_ms, summary.crf_ms,
           update_ms.back());
     }
-    const map::LabelView labels =
-        map::RenderLabelView(map, view, cam, frame.rgbd.T_W_C, semantic.classes());
+    const map::LabelView labels = map::RenderLabelView(map, view, cam, frame.rgbd.T_W_C,
+                                                       server::ClassColoursOf(semantic.classes()));
     for (int v = 0; v < cam.height; ++v) {
       for (int u = 0; u < cam.width; ++u) {
         if (!(view.depth_m.at<float>(v, u) > 0)) continue;

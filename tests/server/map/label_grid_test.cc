@@ -1,5 +1,5 @@
-// The map's semantic layer: label grid round trip and the IncomingLabelWins rule, surface voxels
-// (normals from the TSDF gradient, frustum and radius queries), the colour source, label views.
+// The map's label layer: label grid round trip and the IncomingLabelWins rule, surface voxels
+// (normals from the TSDF gradient, frustum and radius queries), label views.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -9,60 +9,14 @@
 
 #include "server/map/label_view.h"
 #include "server/map/tsdf_map.h"
-#include "server/semantics/vop_features.h"
+#include "tests/server/map/fused_plane.h"
 
 namespace paintbrush::map {
 namespace {
 
-using semantics::Provenance;
-using semantics::VoxelKey;
-using semantics::VoxelLabel;
-
-PinholeCamera Camera320() { return PinholeCamera::Centred(320, 240, 260.0); }
-
-// Depth of the plane n·p_W = offset seen from T_W_C (0 where it is behind), with a colour image
-// whose left half (u < split_u) is `left_bgr` and the rest `right_bgr`.
-RgbdFrame PlaneFrame(const PinholeCamera& cam, const Eigen::Isometry3d& T_W_C,
-                     const Eigen::Vector3d& n_W, double offset, cv::Vec3b left_bgr,
-                     cv::Vec3b right_bgr, int split_u) {
-  RgbdFrame frame;
-  frame.camera = cam;
-  frame.T_W_C = T_W_C;
-  frame.depth_m = cv::Mat(cam.height, cam.width, CV_32FC1, cv::Scalar(0));
-  frame.colour_bgr = cv::Mat(cam.height, cam.width, CV_8UC3);
-  const Eigen::Vector3d o = T_W_C.translation();
-  for (int v = 0; v < cam.height; ++v) {
-    for (int u = 0; u < cam.width; ++u) {
-      frame.colour_bgr.at<cv::Vec3b>(v, u) = u < split_u ? left_bgr : right_bgr;
-      const Eigen::Vector3d dir_W = T_W_C.linear() * cam.Unproject(u, v, 1.0);
-      const double denom = n_W.dot(dir_W);
-      if (std::abs(denom) < 1e-9) continue;
-      const double t = (offset - n_W.dot(o)) / denom;
-      if (t > 0) frame.depth_m.at<float>(v, u) = static_cast<float>(t);
-    }
-  }
-  return frame;
-}
-
-Eigen::Isometry3d PoseAt(const Eigen::Vector3d& position, double yaw_rad) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::AngleAxisd(yaw_rad, Eigen::Vector3d::UnitY()).toRotationMatrix();
-  T.translation() = position;
-  return T;
-}
-
-// A slanted plane about 2.5 m in front of the origin, fused from three poses.
-struct FusedPlane {
-  Eigen::Vector3d n = Eigen::Vector3d(0.2, -0.1, -1.0).normalized();  // towards the camera
-  double offset = n.dot(Eigen::Vector3d(0.013, 0.007, 2.5));
-  TsdfMap map{TsdfMapOptions{}};
-  FusedPlane() {
-    for (int i = 0; i < 3; ++i) {
-      const Eigen::Isometry3d T_W_C = PoseAt(Eigen::Vector3d(0.05 * i, 0.0, 0.0), 0.03 * i);
-      map.Fuse(PlaneFrame(Camera320(), T_W_C, n, offset, {40, 120, 200}, {40, 120, 200}, 0));
-    }
-  }
-};
+using testing::Camera320;
+using testing::FusedPlane;
+using testing::PlaneFrame;
 
 TEST(LabelGridTest, RoundTripAndIncomingLabelWins) {
   TsdfMap map(TsdfMapOptions{});
@@ -187,59 +141,17 @@ TEST(LabelGridTest, FrustumAndRadiusQueries) {
                      [](const SurfaceVoxel& a, const SurfaceVoxel& b) { return a.key < b.key; }));
 }
 
-TEST(LabelGridTest, ColourSourceGivesTheFusedColour) {
-  FusedPlane plane;
-  const Eigen::Vector3f p = (plane.offset * plane.n).cast<float>();
-  for (const bool trilinear : {true, false}) {
-    const std::unique_ptr<semantics::SurfaceColourSource> source =
-        plane.map.ColourSource(trilinear);
-    Eigen::Vector3f rgb;
-    ASSERT_TRUE(source->ColourAt(p, &rgb));
-    EXPECT_NEAR(rgb.x(), 200 / 255.0f, 2 / 255.0f);
-    EXPECT_NEAR(rgb.y(), 120 / 255.0f, 2 / 255.0f);
-    EXPECT_NEAR(rgb.z(), 40 / 255.0f, 2 / 255.0f);
-    EXPECT_FALSE(source->ColourAt(Eigen::Vector3f(0, 0, -5), &rgb));
-    // The batch calls that VOP patches make agree with ColourAt point by point, and LabsAt is
-    // RgbToLab of those colours to the bit (the nearest-voxel source memoises it), twice over so
-    // that the second pass reads the memo.
-    std::vector<Eigen::Vector3f> points;
-    for (int i = -20; i <= 20; ++i) {
-      for (int j = -20; j <= 20; ++j) {
-        points.push_back(
-            p + Eigen::Vector3f(0.013f * i, 0.017f * j, 0.011f * static_cast<float>((i - j) % 3)));
-      }
-    }
-    points.push_back(Eigen::Vector3f(0, 0, -5));
-    std::vector<Eigen::Vector3f> colours(points.size()), labs(points.size());
-    std::unique_ptr<bool[]> found(new bool[points.size()]), lab_found(new bool[points.size()]);
-    source->ColoursAt(points, colours.data(), found.get());
-    for (int pass = 0; pass < 2; ++pass) {
-      source->LabsAt(points, labs.data(), lab_found.get());
-      size_t hits = 0;
-      for (size_t i = 0; i < points.size(); ++i) {
-        Eigen::Vector3f one;
-        ASSERT_EQ(found[i], source->ColourAt(points[i], &one));
-        ASSERT_EQ(lab_found[i], found[i]);
-        if (!found[i]) continue;
-        ++hits;
-        EXPECT_EQ(colours[i], one);
-        EXPECT_EQ(labs[i], semantics::RgbToLab(one));
-      }
-      EXPECT_GT(hits, points.size() / 2);
-      EXPECT_FALSE(lab_found[points.size() - 1]);
-    }
-  }
-}
-
 TEST(LabelViewTest, LabelledWallTakesTheClassColour) {
   // A wall facing the camera at z = 2 m; its left half (x < 0) labelled "wall" by a user.
   TsdfMap map(TsdfMapOptions{});
   const PinholeCamera cam = Camera320();
   const Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
   map.Fuse(PlaneFrame(cam, T_W_C, Eigen::Vector3d(0, 0, -1), -2.0, {90, 90, 90}, {90, 90, 90}, 0));
-  semantics::ClassTable classes;
-  const semantics::ClassId wall = *classes.FindOrCreate("wall");
-  ASSERT_TRUE(classes.SetColour(wall, {255, 0, 0}).ok());
+  // Class 1 ("wall") is drawn red; any other class would be green.
+  const ClassId wall = 1;
+  const ClassColours classes = [wall](ClassId id) {
+    return id == wall ? cv::Vec3b(0, 0, 255) : cv::Vec3b(0, 255, 0);
+  };
   std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
   for (const SurfaceVoxel& sv : map.SurfaceVoxels(1000000)) {
     if (sv.centre_W.x() < 0) labels.push_back({sv.key, {wall, Provenance::kUser}});
