@@ -213,6 +213,217 @@ inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
   return inside ? -bound : bound;
 }
 
+// What fusing one frame reads, in the units and types of the loops: the map's options, the
+// camera, the pose and the depth image (with its tiles and distance scales, once computed).
+struct FrameFusion {
+  FrameFusion(const TsdfMapOptions& options, const RgbdFrame& frame, std::vector<float>& incidence)
+      : frame(frame),
+        voxel(static_cast<float>(options.voxel_size_m)),
+        inv_voxel(1.0f / voxel),
+        trunc(static_cast<float>(options.truncation_m())),
+        min_depth(static_cast<float>(options.min_depth_m)),
+        max_depth(static_cast<float>(options.max_depth_m)),
+        max_weight(static_cast<float>(options.max_weight)),
+        inv_dropoff(1.0f / std::max(trunc - voxel, 1e-6f)),
+        fx(static_cast<float>(frame.camera.fx)),
+        fy(static_cast<float>(frame.camera.fy)),
+        cx(static_cast<float>(frame.camera.cx)),
+        cy(static_cast<float>(frame.camera.cy)),
+        T_W_C(frame.T_W_C.cast<float>()),
+        T_C_W(T_W_C.inverse()),
+        has_colour(!frame.colour_bgr.empty()),
+        depth_view{frame.depth_m, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence} {}
+
+  const RgbdFrame& frame;
+  const float voxel, inv_voxel, trunc, min_depth, max_depth, max_weight, inv_dropoff;
+  const float fx, fy, cx, cy;
+  const Eigen::Isometry3f T_W_C, T_C_W;
+  const bool has_colour;
+  DepthView depth_view;
+};
+
+// 1. The leaves that the truncation band crosses, sorted and unique: a truncation either side of
+// each reading, divided by the pixel's distance scale (wider along rays that meet a surface at a
+// grazing angle). Samples the band of every `stride`-th pixel at steps of at most half a leaf; a
+// pixel's footprint at 20 m with stride 4 is still under half a leaf.
+std::vector<uint64_t> BandLeafKeys(const FrameFusion& f, tbb::task_arena& arena) {
+  constexpr int kStride = 4;
+  const PinholeCamera& cam = f.frame.camera;
+  const float leaf_m = f.voxel * kLeafDim;
+  std::vector<std::vector<uint64_t>> row_keys((cam.height + kStride - 1) / kStride);
+  arena.execute([&] {
+    tbb::parallel_for(
+        tbb::blocked_range<int>(0, static_cast<int>(row_keys.size())),
+        [&](const tbb::blocked_range<int>& rows) {
+          for (int r = rows.begin(); r != rows.end(); ++r) {
+            const int v = r * kStride;
+            const float* depth_row = f.frame.depth_m.ptr<float>(v);
+            std::vector<uint64_t>& keys = row_keys[r];
+            uint64_t last_key = ~0ull;
+            for (int u = 0; u < cam.width; u += kStride) {
+              const float d = depth_row[u];
+              if (!f.depth_view.Valid(d)) continue;
+              const Eigen::Vector3f ray_C((u - f.cx) / f.fx, (v - f.cy) / f.fy, 1.0f);
+              const float half_band = f.trunc / f.depth_view.Scale(u, v);
+              const int band_samples =
+                  static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
+              const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
+              for (int s = 0; s < band_samples; ++s) {
+                const float z = std::max(f.min_depth, d - half_band + s * band_step);
+                const Eigen::Vector3f p = (f.T_W_C * (ray_C * z)) * f.inv_voxel;
+                const openvdb::Coord origin(static_cast<int>(std::floor(p.x() + 0.5f)) & ~7,
+                                            static_cast<int>(std::floor(p.y() + 0.5f)) & ~7,
+                                            static_cast<int>(std::floor(p.z() + 0.5f)) & ~7);
+                const uint64_t key = LeafKey(origin);
+                if (key != last_key) keys.push_back(key);
+                last_key = key;
+              }
+            }
+            std::sort(keys.begin(), keys.end());
+            keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+          }
+        });
+  });
+  std::vector<uint64_t> keys;
+  for (const auto& row : row_keys) keys.insert(keys.end(), row.begin(), row.end());
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  return keys;
+}
+
+// One leaf in each of the three grids.
+struct LeafSet {
+  TsdfLeaf* tsdf;
+  WeightLeaf* weight;
+  ColourLeaf* colour;
+};
+
+// 2. The leaves of `keys`, created where missing (counted in *allocated). Topology changes happen
+// here, on one thread, in all three grids alike.
+std::vector<LeafSet> TouchLeaves(const std::vector<uint64_t>& keys, TsdfGrid& tsdf,
+                                 WeightGrid& weight, ColourGrid& colour, size_t* allocated) {
+  std::vector<LeafSet> leaves;
+  leaves.reserve(keys.size());
+  TsdfGrid::Accessor tsdf_acc = tsdf.getAccessor();
+  WeightGrid::Accessor weight_acc = weight.getAccessor();
+  ColourGrid::Accessor colour_acc = colour.getAccessor();
+  for (uint64_t key : keys) {
+    const openvdb::Coord origin = LeafOriginFromKey(key);
+    TsdfLeaf* tsdf_leaf = tsdf_acc.probeLeaf(origin);
+    if (tsdf_leaf == nullptr) {
+      tsdf_leaf = tsdf_acc.touchLeaf(origin);
+      ++*allocated;
+    }
+    leaves.push_back({tsdf_leaf, weight_acc.touchLeaf(origin), colour_acc.touchLeaf(origin)});
+  }
+  return leaves;
+}
+
+// The voxel buffers of one leaf set, fetched once per leaf.
+struct LeafBuffers {
+  TsdfLeaf& tsdf_leaf;
+  WeightLeaf& weight_leaf;
+  ColourLeaf& colour_leaf;
+  const float* tsdf;
+  const float* weight;
+  const int32_t* colour;
+};
+
+// The projective update of the voxel at `offset` (p_C in the camera frame) from the pixel it
+// projects to; false where the frame says nothing about it.
+inline bool FuseVoxel(const FrameFusion& f, const Eigen::Vector3f& p_C, int offset,
+                      const LeafBuffers& leaf) {
+  if (p_C.z() < f.min_depth) return false;
+  const PinholeCamera& cam = f.frame.camera;
+  const float inv_z = 1.0f / p_C.z();
+  const int u = static_cast<int>(f.fx * p_C.x() * inv_z + f.cx + 0.5f);
+  const int v = static_cast<int>(f.fy * p_C.y() * inv_z + f.cy + 0.5f);
+  if (u < 0 || v < 0 || u >= cam.width || v >= cam.height) return false;
+  const float d = f.frame.depth_m.ptr<float>(v)[u];
+  if (!f.depth_view.Valid(d)) return false;
+  const float sdf = (d - p_C.z()) * f.depth_view.Scale(u, v);
+  if (sdf < -f.trunc) return false;
+  // Observations behind the surface count less the deeper they are (as voxblox's weight
+  // drop-off): a voxel behind an edge from one view is often free space seen from another, and
+  // full weight there grows ghost surfaces beside silhouettes.
+  float w_obs = sdf >= -f.voxel ? 1.0f : (f.trunc + sdf) * f.inv_dropoff;
+  if (w_obs <= 0.0f) return false;
+  float distance = sdf;
+  if (std::abs(sdf) > 0.5f * f.voxel) {
+    bool shadow = false;
+    distance = BoundByNeighbours(f.depth_view, u, v, d, p_C, sdf, f.voxel, &shadow);
+    if (shadow) w_obs *= kShadowWeight;
+  }
+  const float tsdf = std::min(distance, f.trunc);
+  const float w = leaf.weight[offset];
+  const float w_new = w + w_obs;
+  leaf.tsdf_leaf.setValueOn(offset, (leaf.tsdf[offset] * w + tsdf * w_obs) / w_new);
+  leaf.weight_leaf.setValueOn(offset, std::min(w_new, f.max_weight));
+  if (f.has_colour && sdf < f.trunc) {
+    const cv::Vec3b bgr = f.frame.colour_bgr.ptr<cv::Vec3b>(v)[u];
+    const int32_t old = leaf.colour[offset];
+    const auto blend = [&](int before, int seen) {
+      return static_cast<int>((before * w + seen * w_obs) / w_new + 0.5f);
+    };
+    leaf.colour_leaf.setValueOn(offset,
+                                PackBgr(blend(UnpackB(old), bgr[0]), blend(UnpackG(old), bgr[1]),
+                                        blend(UnpackR(old), bgr[2])));
+  }
+  return true;
+}
+
+// 3. The projective update of every voxel of one leaf, walked along z in the camera frame;
+// returns how many were updated.
+uint32_t IntegrateLeaf(const FrameFusion& f, const LeafSet& set) {
+  const LeafBuffers leaf{*set.tsdf,
+                         *set.weight,
+                         *set.colour,
+                         set.tsdf->buffer().data(),
+                         set.weight->buffer().data(),
+                         set.colour->buffer().data()};
+  const Eigen::Vector3f step_z = f.T_C_W.linear().col(2) * f.voxel;
+  const openvdb::Coord origin = set.tsdf->origin();
+  uint32_t count = 0;
+  for (int x = 0; x < kLeafDim; ++x) {
+    for (int y = 0; y < kLeafDim; ++y) {
+      const Eigen::Vector3f p_W((origin.x() + x) * f.voxel, (origin.y() + y) * f.voxel,
+                                origin.z() * f.voxel);
+      Eigen::Vector3f p_C = f.T_C_W * p_W;
+      for (int z = 0; z < kLeafDim; ++z, p_C += step_z) {
+        count += FuseVoxel(f, p_C, (x << 6) | (y << 3) | z, leaf);
+      }
+    }
+  }
+  return count;
+}
+
+// 4. The surface bricks of a leaf: observed voxels within `surface_band` of the zero crossing, and
+// the box of those voxels in each 4x4x4 brick.
+SurfaceBricks SurfaceBricksOf(const TsdfLeaf& leaf, float surface_band) {
+  int lo[8][3], hi[8][3];
+  for (int b = 0; b < 8; ++b)
+    lo[b][0] = lo[b][1] = lo[b][2] = 3, hi[b][0] = hi[b][1] = hi[b][2] = 0;
+  SurfaceBricks surface;
+  for (auto it = leaf.cbeginValueOn(); it; ++it) {
+    if (!(std::abs(*it) < surface_band)) continue;
+    const int pos = static_cast<int>(it.pos());
+    const int b = BrickBit(pos);
+    const int local[3] = {(pos >> 6) & 3, (pos >> 3) & 3, pos & 3};
+    surface.mask |= 1 << b;
+    for (int a = 0; a < 3; ++a) {
+      lo[b][a] = std::min(lo[b][a], local[a]);
+      hi[b][a] = std::max(hi[b][a], local[a]);
+    }
+  }
+  for (int b = 0; b < 8; ++b) {
+    for (int a = 0; a < 3; ++a) {
+      surface.box[b] =
+          static_cast<uint16_t>(surface.box[b] | (lo[b][a] << (2 * a)) | (hi[b][a] << (2 * a + 6)));
+    }
+  }
+  return surface;
+}
+
 }  // namespace
 
 Status TsdfMapOptions::Validate() const {
@@ -256,192 +467,36 @@ TsdfMap::~TsdfMap() = default;
 FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   FusionSummary summary;
   Stopwatch watch;
-  const float voxel = static_cast<float>(options_.voxel_size_m);
-  const float inv_voxel = 1.0f / voxel;
-  const float trunc = static_cast<float>(options_.truncation_m());
-  const float min_depth = static_cast<float>(options_.min_depth_m);
-  const float max_depth = static_cast<float>(options_.max_depth_m);
-  const float max_weight = static_cast<float>(options_.max_weight);
-  const float inv_dropoff = 1.0f / std::max(trunc - voxel, 1e-6f);
-  const PinholeCamera& cam = frame.camera;
-  const float fx = static_cast<float>(cam.fx), fy = static_cast<float>(cam.fy);
-  const float cx = static_cast<float>(cam.cx), cy = static_cast<float>(cam.cy);
-  const Eigen::Isometry3f T_W_C = frame.T_W_C.cast<float>();
-  const Eigen::Isometry3f T_C_W = T_W_C.inverse();
-  const cv::Mat& depth = frame.depth_m;
-  const bool has_colour = !frame.colour_bgr.empty();
-
   // The depth image's tiles and distance scales (timed with the allocation). The scales' buffer
   // is kept across calls, as the thread's: a fresh one costs a page fault per 4 KiB.
   thread_local std::vector<float> incidence;
-  DepthView depth_view{depth, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence};
-  depth_view.ComputeTiles(*grids_->arena);
-  depth_view.ComputeIncidence(*grids_->arena, kJumpVoxels * voxel);
+  FrameFusion fusion(options_, frame, incidence);
+  fusion.depth_view.ComputeTiles(*grids_->arena);
+  fusion.depth_view.ComputeIncidence(*grids_->arena, kJumpVoxels * fusion.voxel);
 
-  // 1. The leaves that the truncation band crosses: a truncation either side of each reading,
-  // divided by the pixel's distance scale (wider along rays that meet a surface at a grazing
-  // angle). Sample the band of every `stride`-th pixel at steps of at most half a leaf; a pixel's
-  // footprint at 20 m with stride 4 is still under half a leaf.
-  constexpr int kStride = 4;
-  const float leaf_m = voxel * kLeafDim;
-  std::vector<std::vector<uint64_t>> row_keys((cam.height + kStride - 1) / kStride);
-  grids_->arena->execute([&] {
-    tbb::parallel_for(
-        tbb::blocked_range<int>(0, static_cast<int>(row_keys.size())),
-        [&](const tbb::blocked_range<int>& rows) {
-          for (int r = rows.begin(); r != rows.end(); ++r) {
-            const int v = r * kStride;
-            const float* depth_row = depth.ptr<float>(v);
-            std::vector<uint64_t>& keys = row_keys[r];
-            uint64_t last_key = ~0ull;
-            for (int u = 0; u < cam.width; u += kStride) {
-              const float d = depth_row[u];
-              if (!depth_view.Valid(d)) continue;
-              const Eigen::Vector3f ray_C((u - cx) / fx, (v - cy) / fy, 1.0f);
-              const float half_band = trunc / depth_view.Scale(u, v);
-              const int band_samples =
-                  static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
-              const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
-              for (int s = 0; s < band_samples; ++s) {
-                const float z = std::max(min_depth, d - half_band + s * band_step);
-                const Eigen::Vector3f p = (T_W_C * (ray_C * z)) * inv_voxel;
-                const openvdb::Coord origin(static_cast<int>(std::floor(p.x() + 0.5f)) & ~7,
-                                            static_cast<int>(std::floor(p.y() + 0.5f)) & ~7,
-                                            static_cast<int>(std::floor(p.z() + 0.5f)) & ~7);
-                const uint64_t key = LeafKey(origin);
-                if (key != last_key) keys.push_back(key);
-                last_key = key;
-              }
-            }
-            std::sort(keys.begin(), keys.end());
-            keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-          }
-        });
-  });
-  std::vector<uint64_t> keys;
-  for (const auto& row : row_keys) keys.insert(keys.end(), row.begin(), row.end());
-  std::sort(keys.begin(), keys.end());
-  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
-
-  // 2. Topology changes happen here, on one thread, in all three grids alike.
-  struct LeafSet {
-    TsdfLeaf* tsdf;
-    WeightLeaf* weight;
-    ColourLeaf* colour;
-  };
-  std::vector<LeafSet> leaves;
-  leaves.reserve(keys.size());
-  {
-    TsdfGrid::Accessor tsdf_acc = grids_->tsdf->getAccessor();
-    WeightGrid::Accessor weight_acc = grids_->weight->getAccessor();
-    ColourGrid::Accessor colour_acc = grids_->colour->getAccessor();
-    for (uint64_t key : keys) {
-      const openvdb::Coord origin = LeafOriginFromKey(key);
-      TsdfLeaf* tsdf_leaf = tsdf_acc.probeLeaf(origin);
-      if (tsdf_leaf == nullptr) {
-        tsdf_leaf = tsdf_acc.touchLeaf(origin);
-        ++summary.leaves_allocated;
-      }
-      leaves.push_back({tsdf_leaf, weight_acc.touchLeaf(origin), colour_acc.touchLeaf(origin)});
-    }
-  }
+  const std::vector<uint64_t> keys = BandLeafKeys(fusion, *grids_->arena);
+  const std::vector<LeafSet> leaves =
+      TouchLeaves(keys, *grids_->tsdf, *grids_->weight, *grids_->colour, &summary.leaves_allocated);
   summary.leaves_touched = leaves.size();
   summary.allocate_ms = watch.ElapsedMs();
   watch.Restart();
 
-  // 3. Projective update of every voxel in those leaves; leaves are disjoint, so no races.
+  // Leaves are disjoint, so the updates run in parallel without races.
   std::vector<uint32_t> updated(leaves.size(), 0);
   std::vector<SurfaceBricks> bricks(leaves.size());
-  const float surface_band = 0.5f * trunc;
-  const Eigen::Matrix3f R_C_W = T_C_W.linear();
-  const Eigen::Vector3f step_z = R_C_W.col(2) * voxel;
-  const int width = cam.width, height = cam.height;
-  const float half_voxel = 0.5f * voxel;
   grids_->arena->execute([&] {
-    tbb::parallel_for(
-        tbb::blocked_range<size_t>(0, leaves.size(), 8),
-        [&](const tbb::blocked_range<size_t>& range) {
-          for (size_t i = range.begin(); i != range.end(); ++i) {
-            TsdfLeaf& tsdf_leaf = *leaves[i].tsdf;
-            WeightLeaf& weight_leaf = *leaves[i].weight;
-            ColourLeaf& colour_leaf = *leaves[i].colour;
-            float* tsdf_data = tsdf_leaf.buffer().data();
-            float* weight_data = weight_leaf.buffer().data();
-            int32_t* colour_data = colour_leaf.buffer().data();
-            const openvdb::Coord origin = tsdf_leaf.origin();
-            uint32_t count = 0;
-            for (int x = 0; x < kLeafDim; ++x) {
-              for (int y = 0; y < kLeafDim; ++y) {
-                const Eigen::Vector3f p_W((origin.x() + x) * voxel, (origin.y() + y) * voxel,
-                                          origin.z() * voxel);
-                Eigen::Vector3f p_C = T_C_W * p_W;
-                for (int z = 0; z < kLeafDim; ++z, p_C += step_z) {
-                  if (p_C.z() < min_depth) continue;
-                  const float inv_z = 1.0f / p_C.z();
-                  const int u = static_cast<int>(fx * p_C.x() * inv_z + cx + 0.5f);
-                  const int v = static_cast<int>(fy * p_C.y() * inv_z + cy + 0.5f);
-                  if (u < 0 || v < 0 || u >= width || v >= height) continue;
-                  const float d = depth.ptr<float>(v)[u];
-                  if (!depth_view.Valid(d)) continue;
-                  const float sdf = (d - p_C.z()) * depth_view.Scale(u, v);
-                  if (sdf < -trunc) continue;
-                  // Observations behind the surface count less the deeper they are (as voxblox's
-                  // weight drop-off): a voxel behind an edge from one view is often free space seen
-                  // from another, and full weight there grows ghost surfaces beside silhouettes.
-                  float w_obs = sdf >= -voxel ? 1.0f : (trunc + sdf) * inv_dropoff;
-                  if (w_obs <= 0.0f) continue;
-                  float distance = sdf;
-                  if (std::abs(sdf) > half_voxel) {
-                    bool shadow = false;
-                    distance = BoundByNeighbours(depth_view, u, v, d, p_C, sdf, voxel, &shadow);
-                    if (shadow) w_obs *= kShadowWeight;
-                  }
-                  const float tsdf = std::min(distance, trunc);
-                  const int offset = (x << 6) | (y << 3) | z;
-                  const float w = weight_data[offset];
-                  const float w_new = w + w_obs;
-                  tsdf_leaf.setValueOn(offset, (tsdf_data[offset] * w + tsdf * w_obs) / w_new);
-                  weight_leaf.setValueOn(offset, std::min(w_new, max_weight));
-                  if (has_colour && sdf < trunc) {
-                    const cv::Vec3b bgr = frame.colour_bgr.ptr<cv::Vec3b>(v)[u];
-                    const int32_t old = colour_data[offset];
-                    const auto blend = [&](int before, int seen) {
-                      return static_cast<int>((before * w + seen * w_obs) / w_new + 0.5f);
-                    };
-                    colour_leaf.setValueOn(
-                        offset, PackBgr(blend(UnpackB(old), bgr[0]), blend(UnpackG(old), bgr[1]),
-                                        blend(UnpackR(old), bgr[2])));
-                  }
-                  ++count;
-                }
-              }
-            }
-            updated[i] = count;
-            if (count == 0) continue;
-            int lo[8][3], hi[8][3];
-            for (int b = 0; b < 8; ++b)
-              lo[b][0] = lo[b][1] = lo[b][2] = 3, hi[b][0] = hi[b][1] = hi[b][2] = 0;
-            SurfaceBricks& surface = bricks[i];
-            for (auto it = tsdf_leaf.cbeginValueOn(); it; ++it) {
-              if (!(std::abs(*it) < surface_band)) continue;
-              const int pos = static_cast<int>(it.pos());
-              const int b = BrickBit(pos);
-              const int local[3] = {(pos >> 6) & 3, (pos >> 3) & 3, pos & 3};
-              surface.mask |= 1 << b;
-              for (int a = 0; a < 3; ++a) {
-                lo[b][a] = std::min(lo[b][a], local[a]);
-                hi[b][a] = std::max(hi[b][a], local[a]);
-              }
-            }
-            for (int b = 0; b < 8; ++b) {
-              for (int a = 0; a < 3; ++a) {
-                surface.box[b] = static_cast<uint16_t>(surface.box[b] | (lo[b][a] << (2 * a)) |
-                                                       (hi[b][a] << (2 * a + 6)));
-              }
-            }
-          }
-        });
+    tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 8),
+                      [&](const tbb::blocked_range<size_t>& range) {
+                        for (size_t i = range.begin(); i != range.end(); ++i) {
+                          updated[i] = IntegrateLeaf(fusion, leaves[i]);
+                          if (updated[i] != 0) {
+                            bricks[i] = SurfaceBricksOf(*leaves[i].tsdf, 0.5f * fusion.trunc);
+                          }
+                        }
+                      });
   });
+
+  // 5. The changed leaves: dirty for meshing and streaming, and their surface bricks.
   for (size_t i = 0; i < leaves.size(); ++i) {
     if (updated[i] == 0) continue;
     summary.voxels_updated += updated[i];
