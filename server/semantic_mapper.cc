@@ -157,8 +157,43 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
     if (options_.geometry_prior) FitGeometry(model->num_classes());
   }
   Stopwatch total, watch;
-  // The CRF problem: every visible voxel, or an evenly spaced subset whose phase moves with each
-  // update, so that over a few views every visible voxel is in a problem.
+  const std::vector<map::SurfaceVoxel> voxels = CrfVoxels(view);
+  summary.visible = voxels.size();
+  if (voxels.empty()) return summary;
+  std::vector<VoxelKey> keys(voxels.size());
+  for (size_t i = 0; i < voxels.size(); ++i) keys[i] = voxels[i].key;
+  const std::vector<VoxelLabel> current = map_->ReadLabels(keys);
+  summary.select_ms = watch.ElapsedMs();
+  watch.Restart();
+
+  // 1. The forest classifies some of the voxels; the others keep their cached posteriors.
+  std::vector<CachedPosterior*> cached(voxels.size(), nullptr);
+  const std::vector<size_t> predict =
+      ChoosePredictions(voxels, keys, current, &cached, &summary.changed);
+  summary.predicted = predict.size();
+  if (!predict.empty()) PredictPosteriors(*model, voxels, predict, &cached, &summary, &watch);
+
+  // 2. The CRF over every visible voxel: forest posteriors (or "no idea"), user labels fixed.
+  const int num_classes = std::max(model->num_classes(), classes_.id_bound());
+  std::vector<bool> has_posterior;
+  semantics::MeanFieldProblem problem =
+      CrfProblem(voxels, keys, current, cached, num_classes, &has_posterior, &summary.fixed);
+  if (!crf_.SetProblem(std::move(problem)).ok()) return summary;
+  crf_.Iterate(options_.crf_iterations);
+  summary.crf_ms = watch.ElapsedMs();
+  if (before_write) before_write();
+  watch.Restart();
+
+  // 3. Labels from the marginals, written to the map.
+  summary.written = WriteViewLabels(LabelsFromCrf(keys, current, has_posterior, num_classes));
+  summary.write_ms = watch.ElapsedMs();
+  summary.total_ms = total.ElapsedMs();
+  return summary;
+}
+
+std::vector<map::SurfaceVoxel> SemanticMapper::CrfVoxels(const map::ViewFrustum& view) {
+  // Every visible voxel, or an evenly spaced subset whose phase moves with each update, so that
+  // over a few views every visible voxel is in a problem.
   std::vector<map::SurfaceVoxel> voxels =
       map_->SurfaceVoxels(std::numeric_limits<size_t>::max(), view);
   if (voxels.size() > options_.crf_voxels) {
@@ -172,25 +207,24 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
     voxels = std::move(subset);
   }
   ++updates_;
-  summary.visible = voxels.size();
-  if (voxels.empty()) return summary;
-  std::vector<VoxelKey> keys(voxels.size());
-  for (size_t i = 0; i < voxels.size(); ++i) keys[i] = voxels[i].key;
-  const std::vector<VoxelLabel> current = map_->ReadLabels(keys);
-  summary.select_ms = watch.ElapsedMs();
-  watch.Restart();
+  return voxels;
+}
 
-  // 1. Which voxels the forest classifies now: never predicted, then changed (colour or normal),
-  // then predicted by an older forest, then a few of the rest in turn.
+std::vector<size_t> SemanticMapper::ChoosePredictions(const std::vector<map::SurfaceVoxel>& voxels,
+                                                      const std::vector<VoxelKey>& keys,
+                                                      const std::vector<VoxelLabel>& current,
+                                                      std::vector<CachedPosterior*>* cached,
+                                                      size_t* changed_predicted) {
+  // Never predicted, then changed (colour or normal), then predicted by an older forest, then
+  // a few of the rest in turn. User-labelled voxels are never predicted.
   const float min_normal_cos =
       std::cos(options_.normal_change_deg * static_cast<float>(M_PI) / 180.0f);
   std::vector<size_t> unseen, changed, stale, fresh;
-  // Each voxel's cache entry, looked up once (references into an unordered_map stay valid).
-  std::vector<CachedPosterior*> cached(voxels.size(), nullptr);
   for (size_t i = 0; i < voxels.size(); ++i) {
     if (current[i].provenance == Provenance::kUser) continue;
     const auto it = posteriors_.find(keys[i]);
-    if (it != posteriors_.end()) cached[i] = &it->second;
+    // References into an unordered_map stay valid as it grows.
+    if (it != posteriors_.end()) (*cached)[i] = &it->second;
     if (it == posteriors_.end()) {
       unseen.push_back(i);
     } else if ((it->second.rgb - voxels[i].rgb).cwiseAbs().maxCoeff() > options_.colour_change ||
@@ -210,7 +244,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
       predict.push_back(i);
     }
   }
-  summary.changed =
+  *changed_predicted =
       std::min(changed.size(), predict.size() - std::min(predict.size(), unseen.size()));
   const size_t refresh =
       std::min({options_.refresh_budget, fresh.size(), options_.predict_budget - predict.size()});
@@ -218,37 +252,45 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
     predict.push_back(fresh[(rotation_ + n) % fresh.size()]);
   }
   rotation_ += refresh;
-  summary.predicted = predict.size();
-  const int model_classes = model->num_classes();
-  if (!predict.empty()) {
-    const std::vector<float> features = Features(voxels, predict);
-    summary.features_ms = watch.ElapsedMs();
-    watch.Restart();
-    std::vector<float> posteriors = model->Predict(features.data(), predict.size());
-    if (options_.geometry_prior) {
-      const size_t dim = static_cast<size_t>(feature_dim_);
-      for (size_t n = 0; n < predict.size(); ++n) {
-        const float* f = &features[n * dim];
-        geometry_.Apply(f[vop_layout_.height], Facing(f + vop_layout_.normal), f[vop_layout_.top],
-                        std::span(posteriors).subspan(n * model_classes, model_classes));
-      }
-    }
-    for (size_t n = 0; n < predict.size(); ++n) {
-      const map::SurfaceVoxel& voxel = voxels[predict[n]];
-      CachedPosterior& entry = posteriors_[keys[predict[n]]];
-      entry.model_generation = model_generation_;
-      entry.rgb = voxel.rgb;
-      entry.normal_W = voxel.normal_W;
-      entry.posterior.assign(posteriors.begin() + n * model_classes,
-                             posteriors.begin() + (n + 1) * model_classes);
-      cached[predict[n]] = &entry;
-    }
-    summary.predict_ms = watch.ElapsedMs();
-    watch.Restart();
-  }
+  return predict;
+}
 
-  // 2. The CRF over every visible voxel: forest posteriors (or "no idea"), user labels fixed.
-  const int num_classes = std::max(model_classes, classes_.id_bound());
+void SemanticMapper::PredictPosteriors(const semantics::ForestModel& model,
+                                       const std::vector<map::SurfaceVoxel>& voxels,
+                                       const std::vector<size_t>& predict,
+                                       std::vector<CachedPosterior*>* cached,
+                                       SemanticUpdateSummary* summary, Stopwatch* watch) {
+  const int model_classes = model.num_classes();
+  const std::vector<float> features = Features(voxels, predict);
+  summary->features_ms = watch->ElapsedMs();
+  watch->Restart();
+  std::vector<float> posteriors = model.Predict(features.data(), predict.size());
+  if (options_.geometry_prior) {
+    const size_t dim = static_cast<size_t>(feature_dim_);
+    for (size_t n = 0; n < predict.size(); ++n) {
+      const float* f = &features[n * dim];
+      geometry_.Apply(f[vop_layout_.height], Facing(f + vop_layout_.normal), f[vop_layout_.top],
+                      std::span(posteriors).subspan(n * model_classes, model_classes));
+    }
+  }
+  for (size_t n = 0; n < predict.size(); ++n) {
+    const map::SurfaceVoxel& voxel = voxels[predict[n]];
+    CachedPosterior& entry = posteriors_[voxel.key];
+    entry.model_generation = model_generation_;
+    entry.rgb = voxel.rgb;
+    entry.normal_W = voxel.normal_W;
+    entry.posterior.assign(posteriors.begin() + n * model_classes,
+                           posteriors.begin() + (n + 1) * model_classes);
+    (*cached)[predict[n]] = &entry;
+  }
+  summary->predict_ms = watch->ElapsedMs();
+  watch->Restart();
+}
+
+semantics::MeanFieldProblem SemanticMapper::CrfProblem(
+    const std::vector<map::SurfaceVoxel>& voxels, const std::vector<VoxelKey>& keys,
+    const std::vector<VoxelLabel>& current, const std::vector<CachedPosterior*>& cached,
+    int num_classes, std::vector<bool>* has_posterior, size_t* fixed) const {
   semantics::MeanFieldProblem problem;
   problem.num_classes = num_classes;
   problem.keys = keys;
@@ -257,32 +299,32 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
   problem.normals_W.reserve(voxels.size());
   problem.unaries.assign(voxels.size() * num_classes, 1.0f / static_cast<float>(num_classes));
   problem.fixed_labels.assign(voxels.size(), semantics::kNoClass);
-  std::vector<bool> has_posterior(voxels.size(), false);
+  has_posterior->assign(voxels.size(), false);
   for (size_t i = 0; i < voxels.size(); ++i) {
     problem.positions_W.push_back(voxels[i].centre_W);
     problem.colours.push_back(semantics::RgbToLab(voxels[i].rgb));
     problem.normals_W.push_back(voxels[i].normal_W);
     if (current[i].provenance == Provenance::kUser && current[i].class_id < num_classes) {
       problem.fixed_labels[i] = current[i].class_id;
-      ++summary.fixed;
+      ++*fixed;
       continue;
     }
     if (cached[i] == nullptr) continue;
-    has_posterior[i] = true;
+    (*has_posterior)[i] = true;
     float* row = &problem.unaries[i * num_classes];
     std::fill(row, row + num_classes, 0.0f);
     std::copy(cached[i]->posterior.begin(), cached[i]->posterior.end(), row);
   }
-  if (!crf_.SetProblem(std::move(problem)).ok()) return summary;
-  crf_.Iterate(options_.crf_iterations);
-  summary.crf_ms = watch.ElapsedMs();
-  if (before_write) before_write();
-  watch.Restart();
+  return problem;
+}
 
-  // 3. Labels: predicted where the forest spoke, propagated where only the neighbours did.
+std::vector<std::pair<VoxelKey, VoxelLabel>> SemanticMapper::LabelsFromCrf(
+    const std::vector<VoxelKey>& keys, const std::vector<VoxelLabel>& current,
+    const std::vector<bool>& has_posterior, int num_classes) const {
+  // Predicted where the forest spoke, propagated where only the neighbours did.
   std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
-  labels.reserve(voxels.size());
-  for (size_t i = 0; i < voxels.size(); ++i) {
+  labels.reserve(keys.size());
+  for (size_t i = 0; i < keys.size(); ++i) {
     if (current[i].provenance == Provenance::kUser) continue;
     const float* q = crf_.marginal(i);
     const int best = static_cast<int>(std::max_element(q, q + num_classes) - q);
@@ -293,38 +335,36 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
       labels.push_back({keys[i], {static_cast<ClassId>(best), Provenance::kPropagated}});
     }
   }
-  if (options_.label_neighbours) {
-    // The 26 neighbours of each labelled voxel, where still unlabelled.
-    std::vector<VoxelKey> around;
-    std::vector<ClassId> around_class;
-    around.reserve(26 * labels.size());
-    around_class.reserve(26 * labels.size());
-    for (const auto& [key, label] : labels) {
-      for (int dz = -1; dz <= 1; ++dz) {
-        for (int dy = -1; dy <= 1; ++dy) {
-          for (int dx = -1; dx <= 1; ++dx) {
-            if (dx == 0 && dy == 0 && dz == 0) continue;
-            around.push_back({key.x + dx, key.y + dy, key.z + dz});
-            around_class.push_back(label.class_id);
-          }
+  return labels;
+}
+
+size_t SemanticMapper::WriteViewLabels(std::vector<std::pair<VoxelKey, VoxelLabel>> labels) {
+  if (!options_.label_neighbours) return map_->WriteLabels(labels);
+  // The 26 neighbours of each labelled voxel, where still unlabelled.
+  std::vector<VoxelKey> around;
+  std::vector<ClassId> around_class;
+  around.reserve(26 * labels.size());
+  around_class.reserve(26 * labels.size());
+  for (const auto& [key, label] : labels) {
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          if (dx == 0 && dy == 0 && dz == 0) continue;
+          around.push_back({key.x + dx, key.y + dy, key.z + dz});
+          around_class.push_back(label.class_id);
         }
       }
     }
-    const std::vector<VoxelLabel> around_labels = map_->ReadLabels(around);
-    const size_t own = labels.size();
-    for (size_t k = 0; k < around.size(); ++k) {
-      if (around_labels[k].provenance != Provenance::kNone) continue;
-      labels.push_back({around[k], {around_class[k], Provenance::kPropagated}});
-    }
-    // Neighbours first, so that a visible voxel predicted now keeps its own label.
-    map_->WriteLabels(std::span(labels).subspan(own));
-    summary.written = map_->WriteLabels(std::span(labels).first(own));
-  } else {
-    summary.written = map_->WriteLabels(labels);
   }
-  summary.write_ms = watch.ElapsedMs();
-  summary.total_ms = total.ElapsedMs();
-  return summary;
+  const std::vector<VoxelLabel> around_labels = map_->ReadLabels(around);
+  const size_t own = labels.size();
+  for (size_t k = 0; k < around.size(); ++k) {
+    if (around_labels[k].provenance != Provenance::kNone) continue;
+    labels.push_back({around[k], {around_class[k], Provenance::kPropagated}});
+  }
+  // Neighbours first, so that a visible voxel predicted now keeps its own label.
+  map_->WriteLabels(std::span(labels).subspan(own));
+  return map_->WriteLabels(std::span(labels).first(own));
 }
 
 }  // namespace paintbrush

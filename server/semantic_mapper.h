@@ -1,4 +1,4 @@
-// The semantic pipeline on the map (issue 6): strokes become user labels and training examples;
+// The semantic pipeline on the map: strokes become user labels and training examples;
 // each view's visible surface voxels are described (VOP), classified by the streaming forest that
 // trains in the background, weighed by where each class's examples were (GeometryPrior: height
 // and facing), smoothed by the mean-field CRF (warm-started from the last view) and
@@ -15,8 +15,10 @@
 #include <memory>
 #include <string_view>
 #include <unordered_map>
+#include <utility>
 #include <vector>
 
+#include "common/stage_timer.h"
 #include "common/status.h"
 #include "server/map/tsdf_map.h"
 #include "server/semantics/geometry_prior.h"
@@ -36,7 +38,8 @@ struct SemanticMapperOptions {
   // (up·normal), fitted to the class's examples whenever the forest changes (GeometryPrior).
   bool geometry_prior = true;
   semantics::GeometryPriorOptions geometry;
-  // Trilinear colour lookups for VOP patches (false: the nearest voxel's colour, ~4× cheaper).
+  // Trilinear colour lookups for VOP patches (false: the nearest voxel's colour, one lookup
+  // instead of eight).
   bool trilinear_colour = false;
   // Training examples kept per class (a new one replaces a random one when full).
   size_t examples_per_class = 4096;
@@ -135,6 +138,40 @@ class SemanticMapper {
     Eigen::Vector3f rgb, normal_W;  // the voxel's when its features were computed
     std::vector<float> posterior;   // the model's num_classes() floats
   };
+
+  // The stages of Update(), in order.
+  // The visible voxels of one CRF problem (at most options_.crf_voxels).
+  std::vector<map::SurfaceVoxel> CrfVoxels(const map::ViewFrustum& view);
+  // Which voxels (indices into `voxels`) the forest classifies now, within the budgets; sets
+  // (*cached)[i] to each voxel's cache entry where it has one, and *changed_predicted to how
+  // many chosen voxels had changed.
+  std::vector<size_t> ChoosePredictions(const std::vector<map::SurfaceVoxel>& voxels,
+                                        const std::vector<semantics::VoxelKey>& keys,
+                                        const std::vector<semantics::VoxelLabel>& current,
+                                        std::vector<CachedPosterior*>* cached,
+                                        size_t* changed_predicted);
+  // Features, forest and geometry prior for `predict`, into the cache (and `cached`); the
+  // features and forest times into `summary`.
+  void PredictPosteriors(const semantics::ForestModel& model,
+                         const std::vector<map::SurfaceVoxel>& voxels,
+                         const std::vector<size_t>& predict, std::vector<CachedPosterior*>* cached,
+                         SemanticUpdateSummary* summary, Stopwatch* watch);
+  // The CRF problem of the voxels: cached posteriors as unaries ("no idea" without one), user
+  // labels fixed (counted in *fixed).
+  semantics::MeanFieldProblem CrfProblem(const std::vector<map::SurfaceVoxel>& voxels,
+                                         const std::vector<semantics::VoxelKey>& keys,
+                                         const std::vector<semantics::VoxelLabel>& current,
+                                         const std::vector<CachedPosterior*>& cached,
+                                         int num_classes, std::vector<bool>* has_posterior,
+                                         size_t* fixed) const;
+  // The labels the CRF's marginals give the voxels no user labelled.
+  std::vector<std::pair<semantics::VoxelKey, semantics::VoxelLabel>> LabelsFromCrf(
+      const std::vector<semantics::VoxelKey>& keys,
+      const std::vector<semantics::VoxelLabel>& current, const std::vector<bool>& has_posterior,
+      int num_classes) const;
+  // Writes the labels (and, with label_neighbours, propagated labels for their unlabelled
+  // neighbours first); returns how many of `labels` were applied.
+  size_t WriteViewLabels(std::vector<std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
 
   const SemanticMapperOptions options_;
   const int feature_dim_;
