@@ -94,6 +94,193 @@ uint64_t CellCode(int64_t x, int64_t y, int64_t z) {
          (static_cast<uint64_t>(z + kOffset) & 0x1FFFFF) << 42;
 }
 
+// Voxels sorted by the cell (a cube of edge `size`) that holds them, and each cell's range in
+// that order: the spatial hash that finds each voxel's neighbours within one cell's edge.
+struct CellGrid {
+  struct Cell {
+    uint32_t begin, end;  // range in `sorted`
+  };
+  float size = 0;
+  std::vector<std::pair<uint64_t, uint32_t>> sorted;  // (cell code, voxel), by cell code
+  std::vector<Cell> cells;
+  std::unordered_map<uint64_t, uint32_t> index;  // cell code → index in `cells`
+
+  Eigen::Vector3i CellOf(const Eigen::Vector3f& x) const {
+    return Eigen::Vector3i(static_cast<int>(std::floor(x.x() / size)),
+                           static_cast<int>(std::floor(x.y() / size)),
+                           static_cast<int>(std::floor(x.z() / size)));
+  }
+  // The occupied cells among the 27 around and including `c`, into `near`; returns how many.
+  int CellsAround(const Eigen::Vector3i& c, std::array<Cell, 27>* near) const {
+    int count = 0;
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const auto it = index.find(CellCode(c.x() + dx, c.y() + dy, c.z() + dz));
+          if (it != index.end()) (*near)[count++] = cells[it->second];
+        }
+      }
+    }
+    return count;
+  }
+};
+
+CellGrid BuildCellGrid(const std::vector<Eigen::Vector3f>& p, float cell) {
+  const size_t n = p.size();
+  CellGrid grid;
+  grid.size = cell;
+  grid.sorted.resize(n);
+  for (size_t i = 0; i < n; ++i) {
+    const Eigen::Vector3i c = grid.CellOf(p[i]);
+    grid.sorted[i] = {CellCode(c.x(), c.y(), c.z()), static_cast<uint32_t>(i)};
+  }
+  std::sort(grid.sorted.begin(), grid.sorted.end());
+  grid.index.reserve(n / 4 + 1);
+  for (size_t b = 0; b < n;) {
+    size_t e = b + 1;
+    while (e < n && grid.sorted[e].first == grid.sorted[b].first) ++e;
+    grid.index.emplace(grid.sorted[b].first, static_cast<uint32_t>(grid.cells.size()));
+    grid.cells.push_back({static_cast<uint32_t>(b), static_cast<uint32_t>(e)});
+    b = e;
+  }
+  return grid;
+}
+
+// A voxel as the kernels see it. The appearance kernel's exponent is the squared distance between
+// scaled 9-vectors (position, colour, normal), so one pass over a pair computes it.
+struct alignas(16) KernelPoint {
+  float x[3];  // position (m), for the radius and the smoothness kernel
+  float f[9];  // scaled position, colour, normal
+};
+
+// The kernel points of the problem's voxels in `sorted` order, so that a cell's are contiguous.
+std::vector<KernelPoint> KernelPoints(const MeanFieldProblem& problem,
+                                      const std::vector<std::pair<uint64_t, uint32_t>>& sorted,
+                                      const MeanFieldOptions& options) {
+  const float sp = std::sqrt(1.0f / (2 * options.position_sigma_m * options.position_sigma_m));
+  const float sc = std::sqrt(1.0f / (2 * options.colour_sigma * options.colour_sigma));
+  const float sn = std::sqrt(1.0f / (2 * options.normal_sigma * options.normal_sigma));
+  const std::vector<Eigen::Vector3f>& p = problem.positions_W;
+  std::vector<KernelPoint> points(sorted.size());
+  for (size_t s = 0; s < sorted.size(); ++s) {
+    const uint32_t i = sorted[s].second;
+    KernelPoint& q = points[s];
+    for (int a = 0; a < 3; ++a) {
+      q.x[a] = p[i][a];
+      q.f[a] = sp * p[i][a];
+      q.f[3 + a] = sc * problem.colours[i][a];
+      q.f[6 + a] = sn * problem.normals_W[i][a];
+    }
+  }
+  return points;
+}
+
+// The pairwise weight of two voxels: the appearance kernel plus the smoothness kernel (when on),
+// within the radius.
+struct PairKernel {
+  explicit PairKernel(const MeanFieldOptions& o)
+      : r2(o.radius_m * o.radius_m),
+        inv_s(1.0f / (2 * o.smoothness_sigma_m * o.smoothness_sigma_m)),
+        appearance(o.appearance_weight),
+        smoothness(o.smoothness_weight),
+        smooth(smoothness > 0) {}
+
+  // False when the voxels are farther apart than the radius.
+  bool Weight(const KernelPoint& a, const KernelPoint& b, float* weight) const {
+    const float ex = a.x[0] - b.x[0], ey = a.x[1] - b.x[1], ez = a.x[2] - b.x[2];
+    const float d2 = ex * ex + ey * ey + ez * ez;
+    if (d2 > r2) return false;
+    float e = 0;
+    for (int m = 0; m < 9; ++m) {
+      const float d = a.f[m] - b.f[m];
+      e += d * d;
+    }
+    float w = appearance * FastExp(-e);
+    if (smooth) w += smoothness * FastExp(-d2 * inv_s);
+    *weight = w;
+    return true;
+  }
+
+  const float r2, inv_s, appearance, smoothness;
+  const bool smooth;
+};
+
+// Each voxel's edges (neighbour, weight), in per-chunk lists filled in `sorted` order.
+struct EdgeLists {
+  struct Chunk {
+    std::vector<uint32_t> neighbours;
+    std::vector<float> weights;
+  };
+  std::vector<Chunk> chunks;
+  std::vector<uint32_t> counts;      // per voxel (original index)
+  std::vector<uint64_t> first_edge;  // per voxel: where its edges start in its chunk
+  std::vector<uint32_t> chunk_of;    // per voxel
+};
+
+// Parallel over cells: each looks up its 27 neighbour cells once and pairs its voxels with
+// theirs, keeping the pairs whose kernel is not negligible.
+EdgeLists FindEdges(const CellGrid& grid, const std::vector<KernelPoint>& points,
+                    const PairKernel& kernel, const std::vector<Eigen::Vector3f>& p) {
+  const size_t n = points.size();
+  EdgeLists edges;
+  edges.counts.assign(n, 0);
+  edges.first_edge.assign(n, 0);
+  edges.chunk_of.assign(n, 0);
+  const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, grid.cells.size() / 64));
+  edges.chunks.resize(chunks);
+  tbb::parallel_for(size_t{0}, chunks, [&](size_t chunk) {
+    EdgeLists::Chunk& part = edges.chunks[chunk];
+    const size_t begin = grid.cells.size() * chunk / chunks;
+    const size_t end = grid.cells.size() * (chunk + 1) / chunks;
+    std::array<CellGrid::Cell, 27> near;
+    for (size_t ci = begin; ci < end; ++ci) {
+      const CellGrid::Cell& own = grid.cells[ci];
+      const int near_count = grid.CellsAround(grid.CellOf(p[grid.sorted[own.begin].second]), &near);
+      for (uint32_t s = own.begin; s < own.end; ++s) {
+        const uint32_t i = grid.sorted[s].second;
+        edges.first_edge[i] = part.neighbours.size();
+        edges.chunk_of[i] = static_cast<uint32_t>(chunk);
+        uint32_t count = 0;
+        for (int k = 0; k < near_count; ++k) {
+          for (uint32_t t = near[k].begin; t < near[k].end; ++t) {
+            float w;
+            if (t == s || !kernel.Weight(points[s], points[t], &w) || w < kMinKernel) continue;
+            part.neighbours.push_back(grid.sorted[t].second);
+            part.weights.push_back(w);
+            ++count;
+          }
+        }
+        edges.counts[i] = count;
+      }
+    }
+  });
+  return edges;
+}
+
+// The edges in CSR form, in voxel order.
+void PackEdges(const EdgeLists& edges, std::vector<uint32_t>* offsets,
+               std::vector<uint32_t>* neighbours, std::vector<float>* weights) {
+  const size_t n = edges.counts.size();
+  offsets->assign(n + 1, 0);
+  size_t total = 0;
+  for (size_t i = 0; i < n; ++i) {
+    (*offsets)[i] = static_cast<uint32_t>(total);
+    total += edges.counts[i];
+  }
+  (*offsets)[n] = static_cast<uint32_t>(total);
+  neighbours->resize(total);
+  weights->resize(total);
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096), [&](const auto& range) {
+    for (size_t i = range.begin(); i != range.end(); ++i) {
+      const EdgeLists::Chunk& part = edges.chunks[edges.chunk_of[i]];
+      std::copy_n(part.neighbours.data() + edges.first_edge[i], edges.counts[i],
+                  neighbours->data() + (*offsets)[i]);
+      std::copy_n(part.weights.data() + edges.first_edge[i], edges.counts[i],
+                  weights->data() + (*offsets)[i]);
+    }
+  });
+}
+
 }  // namespace
 
 Status Validate(const MeanFieldOptions& o) {
@@ -189,135 +376,10 @@ void MeanFieldCrf::SetFixedLabel(size_t voxel, ClassId label) {
 }
 
 void MeanFieldCrf::BuildNeighbours() {
-  const size_t n = size();
-  const std::vector<Eigen::Vector3f>& p = problem_.positions_W;
-  const float cell = options_.radius_m;
-  // Voxels sorted by cell, and each cell's range in that order.
-  std::vector<std::pair<uint64_t, uint32_t>> sorted(n);
-  const auto cell_of = [&](const Eigen::Vector3f& x) {
-    return Eigen::Vector3i(static_cast<int>(std::floor(x.x() / cell)),
-                           static_cast<int>(std::floor(x.y() / cell)),
-                           static_cast<int>(std::floor(x.z() / cell)));
-  };
-  for (size_t i = 0; i < n; ++i) {
-    const Eigen::Vector3i c = cell_of(p[i]);
-    sorted[i] = {CellCode(c.x(), c.y(), c.z()), static_cast<uint32_t>(i)};
-  }
-  std::sort(sorted.begin(), sorted.end());
-  struct Cell {
-    uint32_t begin, end;  // range in `sorted`
-  };
-  std::vector<Cell> cell_list;
-  std::unordered_map<uint64_t, uint32_t> cells;  // cell code → index in cell_list
-  cells.reserve(n / 4 + 1);
-  for (size_t b = 0; b < n;) {
-    size_t e = b + 1;
-    while (e < n && sorted[e].first == sorted[b].first) ++e;
-    cells.emplace(sorted[b].first, static_cast<uint32_t>(cell_list.size()));
-    cell_list.push_back({static_cast<uint32_t>(b), static_cast<uint32_t>(e)});
-    b = e;
-  }
-
-  // The appearance kernel's exponent is the squared distance between scaled 9-vectors
-  // (position, colour, normal), so one pass over the candidates computes it.
-  const float r2 = options_.radius_m * options_.radius_m;
-  const float sp = std::sqrt(1.0f / (2 * options_.position_sigma_m * options_.position_sigma_m));
-  const float sc = std::sqrt(1.0f / (2 * options_.colour_sigma * options_.colour_sigma));
-  const float sn = std::sqrt(1.0f / (2 * options_.normal_sigma * options_.normal_sigma));
-  const float inv_s = 1.0f / (2 * options_.smoothness_sigma_m * options_.smoothness_sigma_m);
-  struct alignas(16) Point {
-    float x[3];  // position (m), for the radius and the smoothness kernel
-    float f[9];  // scaled position, colour, normal
-  };
-  std::vector<Point> points(n);  // in `sorted` order, so that a cell's voxels are contiguous
-  for (size_t s = 0; s < n; ++s) {
-    const uint32_t i = sorted[s].second;
-    Point& q = points[s];
-    for (int a = 0; a < 3; ++a) {
-      q.x[a] = p[i][a];
-      q.f[a] = sp * p[i][a];
-      q.f[3 + a] = sc * problem_.colours[i][a];
-      q.f[6 + a] = sn * problem_.normals_W[i][a];
-    }
-  }
-  const float appearance = options_.appearance_weight, smoothness = options_.smoothness_weight;
-  const bool smooth = smoothness > 0;
-
-  // Parallel over cells: each looks up its 27 neighbour cells once and pairs its voxels with
-  // theirs. Edges go to per-chunk lists in `sorted` order, then into CSR in voxel order.
-  std::vector<uint32_t> counts(n, 0);      // per voxel (original index)
-  std::vector<uint64_t> first_edge(n, 0);  // per voxel: where its edges start in its chunk
-  std::vector<uint32_t> chunk_of(n, 0);
-  const size_t chunks = std::max<size_t>(1, std::min<size_t>(64, cell_list.size() / 64));
-  struct Part {
-    std::vector<uint32_t> neighbours;
-    std::vector<float> weights;
-  };
-  std::vector<Part> parts(chunks);
-  tbb::parallel_for(size_t{0}, chunks, [&](size_t chunk) {
-    Part& part = parts[chunk];
-    const size_t begin = cell_list.size() * chunk / chunks;
-    const size_t end = cell_list.size() * (chunk + 1) / chunks;
-    std::array<Cell, 27> near;
-    for (size_t ci = begin; ci < end; ++ci) {
-      const Cell& own = cell_list[ci];
-      const Eigen::Vector3i c = cell_of(p[sorted[own.begin].second]);
-      int near_count = 0;
-      for (int dz = -1; dz <= 1; ++dz) {
-        for (int dy = -1; dy <= 1; ++dy) {
-          for (int dx = -1; dx <= 1; ++dx) {
-            const auto it = cells.find(CellCode(c.x() + dx, c.y() + dy, c.z() + dz));
-            if (it != cells.end()) near[near_count++] = cell_list[it->second];
-          }
-        }
-      }
-      for (uint32_t s = own.begin; s < own.end; ++s) {
-        const uint32_t i = sorted[s].second;
-        const Point& a = points[s];
-        first_edge[i] = part.neighbours.size();
-        chunk_of[i] = static_cast<uint32_t>(chunk);
-        uint32_t count = 0;
-        for (int k = 0; k < near_count; ++k) {
-          for (uint32_t t = near[k].begin; t < near[k].end; ++t) {
-            if (t == s) continue;
-            const Point& b = points[t];
-            const float ex = a.x[0] - b.x[0], ey = a.x[1] - b.x[1], ez = a.x[2] - b.x[2];
-            const float d2 = ex * ex + ey * ey + ez * ez;
-            if (d2 > r2) continue;
-            float e = 0;
-            for (int m = 0; m < 9; ++m) {
-              const float d = a.f[m] - b.f[m];
-              e += d * d;
-            }
-            float w = appearance * FastExp(-e);
-            if (smooth) w += smoothness * FastExp(-d2 * inv_s);
-            if (w < kMinKernel) continue;
-            part.neighbours.push_back(sorted[t].second);
-            part.weights.push_back(w);
-            ++count;
-          }
-        }
-        counts[i] = count;
-      }
-    }
-  });
-  offsets_.assign(n + 1, 0);
-  size_t edges = 0;
-  for (size_t i = 0; i < n; ++i) {
-    offsets_[i] = static_cast<uint32_t>(edges);
-    edges += counts[i];
-  }
-  offsets_[n] = static_cast<uint32_t>(edges);
-  neighbours_.resize(edges);
-  weights_.resize(edges);
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, n, 4096), [&](const auto& range) {
-    for (size_t i = range.begin(); i != range.end(); ++i) {
-      const Part& part = parts[chunk_of[i]];
-      std::copy_n(part.neighbours.data() + first_edge[i], counts[i],
-                  neighbours_.data() + offsets_[i]);
-      std::copy_n(part.weights.data() + first_edge[i], counts[i], weights_.data() + offsets_[i]);
-    }
-  });
+  const CellGrid grid = BuildCellGrid(problem_.positions_W, options_.radius_m);
+  const std::vector<KernelPoint> points = KernelPoints(problem_, grid.sorted, options_);
+  const EdgeLists edges = FindEdges(grid, points, PairKernel(options_), problem_.positions_W);
+  PackEdges(edges, &offsets_, &neighbours_, &weights_);
 }
 
 void MeanFieldCrf::Iterate(int iterations) {
