@@ -6,6 +6,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iterator>
+#include <limits>
 #include <sstream>
 
 #include <tbb/blocked_range.h>
@@ -72,7 +73,7 @@ void ForestModel::PredictOne(const float* features, float* posterior) const {
 
 void ForestModel::Predict(const float* features, size_t rows, float* posteriors) const {
   // One row at a time through every tree. (Walking blocks of rows level by level, to overlap
-  // their cache misses, measured slower: rows wait at early leaves for the deepest one.)
+  // their cache misses, is slower: rows wait at early leaves for the deepest one.)
   const size_t dim = static_cast<size_t>(feature_dim_), k = static_cast<size_t>(num_classes_);
   tbb::parallel_for(tbb::blocked_range<size_t>(0, rows, 256), [&](const auto& range) {
     for (size_t i = range.begin(); i != range.end(); ++i) {
@@ -366,86 +367,108 @@ StreamingForest::UpdateSummary StreamingForest::Update() {
 bool StreamingForest::TrySplit(int tree_index, int node_index, const std::vector<double>& weights) {
   Tree& tree = trees_[tree_index];
   const int leaf_index = tree.nodes[node_index].leaf;
-  const int k = num_classes_;
-  // The leaf's examples that are still in the bank (stale references are dropped here).
-  std::vector<const float*> rows;
-  std::vector<ClassId> labels;
-  std::vector<ExampleRef> refs;
-  {
-    Leaf& leaf = tree.leaves[leaf_index];
-    for (int c = 0; c < k; ++c) {
-      std::erase_if(leaf.reservoir[c],
-                    [&](const ExampleRef& r) { return !IsValid(static_cast<ClassId>(c), r); });
-      for (const ExampleRef& r : leaf.reservoir[c]) {
-        rows.push_back(BankFeatures(static_cast<ClassId>(c), r.slot));
-        labels.push_back(static_cast<ClassId>(c));
-        refs.push_back(r);
-      }
-    }
-    leaf.tried = true;
-    leaf.arrivals = 0;
-  }
-  const size_t n = rows.size();
-  if (n < static_cast<size_t>(options_.min_examples_to_split)) return false;
+  const LeafExamples examples = TakeLeafExamples(&tree.leaves[leaf_index]);
+  if (examples.rows.size() < static_cast<size_t>(options_.min_examples_to_split)) return false;
+  const SplitChoice best = BestSplit(examples, weights, &tree.rng);
+  if (best.feature < 0 || best.gain < options_.min_gain_bits) return false;
+  SplitLeaf(&tree, node_index, examples, best);
+  return true;
+}
 
-  std::vector<double> parent(k, 0.0), left(k), right(k);
-  for (size_t i = 0; i < n; ++i) parent[labels[i]] += weights[labels[i]];
+StreamingForest::LeafExamples StreamingForest::TakeLeafExamples(Leaf* leaf) const {
+  // Stale references (to bank slots since reused) are dropped here.
+  LeafExamples examples;
+  for (int c = 0; c < num_classes_; ++c) {
+    std::erase_if(leaf->reservoir[c],
+                  [&](const ExampleRef& r) { return !IsValid(static_cast<ClassId>(c), r); });
+    for (const ExampleRef& r : leaf->reservoir[c]) {
+      examples.rows.push_back(BankFeatures(static_cast<ClassId>(c), r.slot));
+      examples.labels.push_back(static_cast<ClassId>(c));
+      examples.refs.push_back(r);
+    }
+  }
+  leaf->tried = true;
+  leaf->arrivals = 0;
+  return examples;
+}
+
+StreamingForest::SplitChoice StreamingForest::BestSplit(const LeafExamples& examples,
+                                                        const std::vector<double>& weights,
+                                                        std::mt19937_64* rng) const {
+  const int k = num_classes_;
+  const size_t n = examples.rows.size();
+  std::vector<double> parent(k, 0.0);
+  for (size_t i = 0; i < n; ++i) parent[examples.labels[i]] += weights[examples.labels[i]];
   double parent_sum = 0;
   for (int c = 0; c < k; ++c) parent_sum += parent[c];
   const double parent_entropy = Entropy(parent.data(), k, parent_sum);
-  if (parent_entropy <= 0) return false;
+  SplitChoice best;
+  if (parent_entropy <= 0) return best;
 
-  double best_gain = -1;
-  int best_feature = -1;
-  float best_threshold = 0;
-  const size_t min_child = static_cast<size_t>(options_.min_child_examples);
+  // Candidate features: a share of them from the last tail_features (e.g. a VOP's geometric
+  // numbers), the rest from all; each threshold halfway between two examples' values.
   const int tail = std::min(options_.tail_features, feature_dim_);
   const int tail_candidates =
       tail > 0 ? static_cast<int>(std::lround(options_.tail_share * options_.candidate_splits)) : 0;
+  std::vector<double> left(k), right(k);
   for (int s = 0; s < options_.candidate_splits; ++s) {
     const bool from_tail = s < tail_candidates;
     const int feature =
-        from_tail ? feature_dim_ - tail + static_cast<int>(tree.rng() % static_cast<uint64_t>(tail))
-                  : static_cast<int>(tree.rng() % static_cast<uint64_t>(feature_dim_));
-    const float a = rows[tree.rng() % n][feature], b = rows[tree.rng() % n][feature];
+        from_tail ? feature_dim_ - tail + static_cast<int>((*rng)() % static_cast<uint64_t>(tail))
+                  : static_cast<int>((*rng)() % static_cast<uint64_t>(feature_dim_));
+    const float a = examples.rows[(*rng)() % n][feature];
+    const float b = examples.rows[(*rng)() % n][feature];
     if (a == b) continue;
     const float threshold = 0.5f * (a + b);
-    std::fill(left.begin(), left.end(), 0.0);
-    size_t n_left = 0;
-    for (size_t i = 0; i < n; ++i) {
-      if (rows[i][feature] < threshold) {
-        left[labels[i]] += weights[labels[i]];
-        ++n_left;
-      }
-    }
-    if (n_left < min_child || n - n_left < min_child) continue;
-    double left_sum = 0, right_sum = 0;
-    for (int c = 0; c < k; ++c) {
-      right[c] = parent[c] - left[c];
-      left_sum += left[c];
-      right_sum += right[c];
-    }
-    const double gain = parent_entropy - (left_sum * Entropy(left.data(), k, left_sum) +
-                                          right_sum * Entropy(right.data(), k, right_sum)) /
-                                             parent_sum;
-    if (gain > best_gain) {
-      best_gain = gain;
-      best_feature = feature;
-      best_threshold = threshold;
+    const double gain = SplitGain(examples, weights, feature, threshold, parent, parent_sum,
+                                  parent_entropy, &left, &right);
+    if (gain > best.gain) best = {feature, threshold, gain};
+  }
+  return best;
+}
+
+double StreamingForest::SplitGain(const LeafExamples& examples, const std::vector<double>& weights,
+                                  int feature, float threshold, const std::vector<double>& parent,
+                                  double parent_sum, double parent_entropy,
+                                  std::vector<double>* left, std::vector<double>* right) const {
+  const int k = num_classes_;
+  const size_t n = examples.rows.size();
+  const size_t min_child = static_cast<size_t>(options_.min_child_examples);
+  std::fill(left->begin(), left->end(), 0.0);
+  size_t n_left = 0;
+  for (size_t i = 0; i < n; ++i) {
+    if (examples.rows[i][feature] < threshold) {
+      (*left)[examples.labels[i]] += weights[examples.labels[i]];
+      ++n_left;
     }
   }
-  if (best_feature < 0 || best_gain < options_.min_gain_bits) return false;
+  if (n_left < min_child || n - n_left < min_child) return -std::numeric_limits<double>::infinity();
+  double left_sum = 0, right_sum = 0;
+  for (int c = 0; c < k; ++c) {
+    (*right)[c] = parent[c] - (*left)[c];
+    left_sum += (*left)[c];
+    right_sum += (*right)[c];
+  }
+  return parent_entropy - (left_sum * Entropy(left->data(), k, left_sum) +
+                           right_sum * Entropy(right->data(), k, right_sum)) /
+                              parent_sum;
+}
 
+void StreamingForest::SplitLeaf(Tree* tree, int node_index, const LeafExamples& examples,
+                                const SplitChoice& split) {
+  const int k = num_classes_;
+  const int leaf_index = tree->nodes[node_index].leaf;
   // The leaf becomes a split; its slot in `leaves` goes to the left child, a new one to the right.
-  Leaf parent_leaf = std::move(tree.leaves[leaf_index]);
+  Leaf parent_leaf = std::move(tree->leaves[leaf_index]);
   Leaf left_leaf = NewLeaf(parent_leaf.depth + 1), right_leaf = NewLeaf(parent_leaf.depth + 1);
   std::vector<double> n_left(k, 0.0), n_right(k, 0.0);
-  for (size_t i = 0; i < n; ++i) {
-    const bool goes_left = rows[i][best_feature] < best_threshold;
+  for (size_t i = 0; i < examples.rows.size(); ++i) {
+    const bool goes_left = examples.rows[i][split.feature] < split.threshold;
+    const ClassId label = examples.labels[i];
     Leaf& child = goes_left ? left_leaf : right_leaf;
-    child.reservoir[labels[i]].push_back(refs[i]);
-    ++child.reservoir_seen[labels[i]];
-    (goes_left ? n_left : n_right)[labels[i]] += 1;
+    child.reservoir[label].push_back(examples.refs[i]);
+    ++child.reservoir_seen[label];
+    (goes_left ? n_left : n_right)[label] += 1;
   }
   // The streamed counts (which include examples no longer in the reservoir) split in the
   // proportion of the reservoir.
@@ -456,18 +479,17 @@ bool StreamingForest::TrySplit(int tree_index, int node_index, const std::vector
       right_leaf.counts[c] = parent_leaf.counts[c] * n_right[c] / total;
     }
   }
-  tree.leaves[leaf_index] = std::move(left_leaf);
-  tree.leaves.push_back(std::move(right_leaf));
-  const int32_t left_node = static_cast<int32_t>(tree.nodes.size());
-  tree.nodes.push_back(TreeNode{-1, 0, -1, -1, leaf_index});
-  tree.nodes.push_back(TreeNode{-1, 0, -1, -1, static_cast<int32_t>(tree.leaves.size() - 1)});
-  TreeNode& node = tree.nodes[node_index];
-  node.feature = best_feature;
-  node.threshold = best_threshold;
+  tree->leaves[leaf_index] = std::move(left_leaf);
+  tree->leaves.push_back(std::move(right_leaf));
+  const int32_t left_node = static_cast<int32_t>(tree->nodes.size());
+  tree->nodes.push_back(TreeNode{-1, 0, -1, -1, leaf_index});
+  tree->nodes.push_back(TreeNode{-1, 0, -1, -1, static_cast<int32_t>(tree->leaves.size() - 1)});
+  TreeNode& node = tree->nodes[node_index];
+  node.feature = split.feature;
+  node.threshold = split.threshold;
   node.left = left_node;
   node.right = left_node + 1;
   node.leaf = -1;
-  return true;
 }
 
 ForestModel StreamingForest::Snapshot() const {

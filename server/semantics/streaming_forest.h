@@ -59,8 +59,8 @@ struct StreamingForestOptions {
   // Of the candidate splits, this share tests one of the last `tail_features` features rather
   // than a feature drawn from all of them (e.g. the 5 geometric features that end a VOP, which a
   // uniform draw picks for one candidate in ~100, ~2.5 per split of 256). 0 tail features: every
-  // feature equally likely. (On the street eval, 4 tail features at 0.25 made trees split on
-  // height and normal early and cost 15 points of tree accuracy, so the mapper leaves this off.)
+  // feature equally likely. (The mapper leaves this off: on the street, trees that split on
+  // height and normal early classify trees worse.)
   int tail_features = 0;
   double tail_share = 0.25;
   uint64_t seed = 1;
@@ -185,7 +185,32 @@ class StreamingForest {
   std::vector<double> ClassWeights() const;
   int LeafOf(const Tree& tree, const float* features) const;
   void AddToLeaf(Tree* tree, Leaf* leaf, ClassId label, ExampleRef ref, int copies);
+  // The examples of a leaf that are still in the bank, row by row.
+  struct LeafExamples {
+    std::vector<const float*> rows;
+    std::vector<ClassId> labels;
+    std::vector<ExampleRef> refs;
+  };
+  struct SplitChoice {
+    int feature = -1;  // -1: none
+    float threshold = 0;
+    double gain = -1;  // information gain in bits
+  };
+  // Splits the leaf at `node_index` by the best sampled split, if it is good enough.
   bool TrySplit(int tree_index, int node_index, const std::vector<double>& class_weights);
+  // The stages of TrySplit: the leaf's examples (and the leaf marked as tried), the best of
+  // candidate_splits sampled splits, the gain of one, and the split itself.
+  LeafExamples TakeLeafExamples(Leaf* leaf) const;
+  SplitChoice BestSplit(const LeafExamples& examples, const std::vector<double>& class_weights,
+                        std::mt19937_64* rng) const;
+  // -infinity when a child would have fewer than min_child_examples; `left` and `right` are
+  // scratch.
+  double SplitGain(const LeafExamples& examples, const std::vector<double>& class_weights,
+                   int feature, float threshold, const std::vector<double>& parent,
+                   double parent_sum, double parent_entropy, std::vector<double>* left,
+                   std::vector<double>* right) const;
+  void SplitLeaf(Tree* tree, int node_index, const LeafExamples& examples,
+                 const SplitChoice& split);
   Leaf NewLeaf(int depth) const;
 
   const StreamingForestOptions options_;
