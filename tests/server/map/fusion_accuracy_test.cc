@@ -33,12 +33,10 @@ TEST(FusionAccuracyTest, AnalyticRoomFromHeldOutPosesWithinOneVoxel) {
       }
     }
   }
-  // Issue 2 asks for 99 %. Measured: 99.14 % (98.57 % before fusion bounded distances near depth
-  // jumps by the neighbouring rays and the raycast took a bracket whose interpolated ends do not
-  // straddle zero only when no real crossing follows). The rest are bands of a few pixels along
-  // silhouettes: mostly rays grazing the top and side edges of near boxes, which the trilinear
-  // field rounds off (behind the truth), and background beside far silhouettes the held-out pose
-  // sees around (in front).
+  // At least 99 % of the hits lie within a voxel of the truth. The rest are bands of a few pixels
+  // along silhouettes: mostly rays grazing the top and side edges of near boxes, which the
+  // trilinear field rounds off (behind the truth), and background beside far silhouettes the
+  // held-out pose sees around (in front).
   EXPECT_GE(static_cast<double>(within), 0.99 * hits) << within << " of " << hits;
   EXPECT_GE(static_cast<double>(hits), 0.97 * pixels) << hits << " of " << pixels;
 }
