@@ -29,8 +29,8 @@
 #include "client/sim/street_simulator.h"
 #include "client/sim/street_world.h"
 #include "common/stage_timer.h"
-#include "server/map/label_view.h"
 #include "server/semantic_mapper.h"
+#include "server/view_render.h"
 #include "tests/bench/map_inputs.h"
 #include "tests/eval/eval_suites.h"
 
@@ -408,8 +408,8 @@ void UpdateViewLabels(const EvalScene& e, uint64_t i, const RenderedFrame& frame
 void ScoreLabelView(const EvalScene& e, const RenderedFrame& frame, const map::RenderedView& view,
                     const ClassIds& class_ids, TestWalk* walk) {
   const PinholeCamera& cam = frame.rgbd.camera;
-  const map::LabelView labels =
-      map::RenderLabelView(e.map, view, cam, frame.rgbd.T_W_C, e.semantic.classes());
+  const map::LabelView labels = map::RenderLabelView(e.map, view, cam, frame.rgbd.T_W_C,
+                                                     server::ClassColoursOf(e.semantic.classes()));
   for (int v = 0; v < cam.height; ++v) {
     for (int u = 0; u < cam.width; ++u) {
       if (!(view.depth_m.at<float>(v, u) > 0)) continue;
