@@ -116,6 +116,290 @@ cv::Vec3b ToBgr(const Eigen::Vector3f& c) {
           cv::saturate_cast<uchar>(c.z())};
 }
 
+// --- Ray–primitive intersection ---------------------------------------------------------------
+// Each Intersect* function: when the ray o_W + t·d_W meets the primitive at t in (t_min, best->t),
+// it writes t, the face, the hit point and the outward normal (primitive frame) into *best and
+// returns true; otherwise it leaves *best alone. The caller records which primitive it was.
+
+bool IntersectSphere(const Primitive& prim, const Eigen::Matrix3d& R_P_W,
+                     const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min,
+                     RayHit* best) {
+  const double r = prim.half_extents.x();
+  const Eigen::Vector3d oc = o_W - prim.centre_W;
+  const double b = d_W.dot(oc);
+  if (b >= 0) return false;  // centre behind or beside the origin
+  const double c = oc.squaredNorm() - r * r;
+  const double disc = b * b - d_W.squaredNorm() * c;
+  if (disc < 0) return false;
+  const double t = c / (-b + std::sqrt(disc));  // nearer root, cancellation-free
+  if (!(t > t_min && t < best->t)) return false;
+  best->t = t;
+  best->face = 0;
+  best->p_P = R_P_W * (oc + t * d_W);
+  best->normal_P = best->p_P / r;
+  return true;
+}
+
+// Slab test in the box's frame; `aligned`: R_W_P is the identity, so the frame change is exact
+// and the world ray's `inv_d_W` serves (both paths give the same bits).
+bool IntersectBox(const Primitive& prim, const Eigen::Matrix3d& R_P_W, bool aligned,
+                  const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W,
+                  const Eigen::Vector3d& inv_d_W, double t_min, RayHit* best) {
+  const Eigen::Vector3d o = aligned ? Eigen::Vector3d(o_W - prim.centre_W)
+                                    : Eigen::Vector3d(R_P_W * (o_W - prim.centre_W));
+  const Eigen::Vector3d d = aligned ? d_W : Eigen::Vector3d(R_P_W * d_W);
+  const Eigen::Vector3d& h = prim.half_extents;
+  double t_near = -kInf, t_far = kInf;
+  int axis = -1;
+  for (int k = 0; k < 3; ++k) {
+    if (d[k] == 0.0) {
+      if (std::abs(o[k]) > h[k]) return false;
+      continue;
+    }
+    const double inv = aligned ? inv_d_W[k] : 1.0 / d[k];
+    double t0 = (-h[k] - o[k]) * inv, t1 = (h[k] - o[k]) * inv;
+    if (t0 > t1) std::swap(t0, t1);
+    if (t0 > t_near) {
+      t_near = t0;
+      axis = k;
+    }
+    t_far = std::min(t_far, t1);
+  }
+  if (axis < 0 || t_near > t_far || !(t_near > t_min && t_near < best->t)) return false;
+  best->t = t_near;
+  best->face = axis * 2 + (d[axis] > 0 ? 0 : 1);
+  best->p_P = o + t_near * d;
+  best->normal_P = Eigen::Vector3d::Zero();
+  best->normal_P[axis] = d[axis] > 0 ? -1.0 : 1.0;
+  return true;
+}
+
+// The interval [*s0, *s1] of ray parameters inside the infinite cylinder x² + y² ≤ r² (frame P);
+// false when the ray misses it.
+bool InfiniteCylinderSpan(const Eigen::Vector3d& o, const Eigen::Vector3d& d, double r, double* s0,
+                          double* s1) {
+  *s0 = -kInf;
+  *s1 = kInf;
+  const double a = d.x() * d.x() + d.y() * d.y();
+  const double c = o.x() * o.x() + o.y() * o.y() - r * r;
+  if (a < 1e-300) return !(c > 0);  // parallel to the axis: inside or outside throughout
+  const double b = o.x() * d.x() + o.y() * d.y();
+  const double disc = b * b - a * c;
+  if (disc < 0) return false;
+  const double q = -b - std::copysign(std::sqrt(disc), b);  // roots q / a and c / q, stable
+  double r0 = q / a, r1 = c / q;
+  if (q == 0) r0 = r1 = 0;
+  if (r0 > r1) std::swap(r0, r1);
+  *s0 = r0;
+  *s1 = r1;
+  return true;
+}
+
+bool IntersectCylinder(const Primitive& prim, const Eigen::Matrix3d& R_P_W,
+                       const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min,
+                       RayHit* best) {
+  const Eigen::Vector3d o = R_P_W * (o_W - prim.centre_W), d = R_P_W * d_W;
+  const double r = prim.half_extents.x(), hz = prim.half_extents.z();
+  double s0, s1;
+  if (!InfiniteCylinderSpan(o, d, r, &s0, &s1)) return false;
+  // Between the caps |z| ≤ hz.
+  double z0 = -kInf, z1 = kInf;
+  if (d.z() != 0) {
+    z0 = (-hz - o.z()) / d.z();
+    z1 = (hz - o.z()) / d.z();
+    if (z0 > z1) std::swap(z0, z1);
+  } else if (std::abs(o.z()) > hz) {
+    return false;
+  }
+  const double t = std::max(s0, z0);
+  if (t > std::min(s1, z1) || !(t > t_min && t < best->t)) return false;
+  best->t = t;
+  best->p_P = o + t * d;
+  if (s0 >= z0) {
+    best->face = 0;
+    best->normal_P = Eigen::Vector3d(best->p_P.x() / r, best->p_P.y() / r, 0.0);
+  } else {
+    best->face = d.z() < 0 ? 1 : 2;  // top or bottom cap
+    best->normal_P = Eigen::Vector3d(0, 0, d.z() < 0 ? 1.0 : -1.0);
+  }
+  return true;
+}
+
+// Quads and planes: the plane z = 0 of frame P, two-sided; a quad also bounds x and y.
+bool IntersectFlat(const Primitive& prim, const Eigen::Matrix3d& R_P_W, const Eigen::Vector3d& o_W,
+                   const Eigen::Vector3d& d_W, double t_min, RayHit* best) {
+  const Eigen::Vector3d o = R_P_W * (o_W - prim.centre_W), d = R_P_W * d_W;
+  if (d.z() == 0) return false;
+  const double t = -o.z() / d.z();
+  if (!(t > t_min && t < best->t)) return false;
+  const Eigen::Vector3d p = o + t * d;
+  if (prim.shape == Shape::kQuad &&
+      (std::abs(p.x()) > prim.half_extents.x() || std::abs(p.y()) > prim.half_extents.y())) {
+    return false;
+  }
+  best->t = t;
+  best->face = o.z() >= 0 ? 0 : 1;
+  best->p_P = Eigen::Vector3d(p.x(), p.y(), 0.0);
+  best->normal_P = Eigen::Vector3d(0, 0, o.z() >= 0 ? 1.0 : -1.0);
+  return true;
+}
+
+// --- Per-view culling of primary rays (World::CullForView) -------------------------------------
+
+// Primary rays have t_min = 1e-9: only the part of a box at least that deep can be hit.
+constexpr double kNearZ = 1e-9;
+constexpr int kCullTile = 16;  // pixels per side of a culling tile
+
+// A primitive that the rays of some pixels may hit.
+struct CullCandidate {
+  double z_near = 0;  // no hit on the primitive is nearer (padded box: margin ≥ 1 µm)
+  int index = 0;
+  int16_t u0 = 0, u1 = 0, v0 = 0, v1 = 0;  // pixels whose rays may hit it (inclusive)
+};
+
+// A world box seen from a camera: the padded box clipped to depth ≥ kNearZ is a convex polytope
+// whose vertices are the corners at that depth and the crossings of the box's edges with the
+// plane z = kNearZ. Every hit point lies in it and projects onto its pixel, so the vertices'
+// projections bound the pixels and their depths bound the hits' depths.
+struct BoxProjection {
+  std::array<Eigen::Vector2d, 20> points;  // pixel coordinates; 8 corners, 12 edge crossings
+  int count = 0;                           // 0: wholly behind the camera
+  double z_lo = kInf;                      // nearest depth of a vertex
+};
+
+BoxProjection ProjectBox(const Eigen::Vector3d& lo_W, const Eigen::Vector3d& hi_W,
+                         const Eigen::Matrix3d& R_C_W, const Eigen::Vector3d& o_W,
+                         const PinholeCamera& camera) {
+  Eigen::Vector3d c[8];
+  for (int k = 0; k < 8; ++k) {
+    const Eigen::Vector3d p_W((k & 1) ? hi_W.x() : lo_W.x(), (k & 2) ? hi_W.y() : lo_W.y(),
+                              (k & 4) ? hi_W.z() : lo_W.z());
+    c[k] = R_C_W * (p_W - o_W);
+  }
+  // Pixel u looks along x = (u − cx) / fx, i.e. u = cx + fx·x.
+  BoxProjection out;
+  const auto add = [&](const Eigen::Vector3d& p) {
+    out.points[out.count++] = Eigen::Vector2d(camera.cx + camera.fx * (p.x() / p.z()),
+                                              camera.cy + camera.fy * (p.y() / p.z()));
+    out.z_lo = std::min(out.z_lo, p.z());
+  };
+  for (int k = 0; k < 8; ++k) {
+    if (c[k].z() >= kNearZ) add(c[k]);
+    for (const int bit : {1, 2, 4}) {
+      if (k & bit) continue;
+      const Eigen::Vector3d& a = c[k];
+      const Eigen::Vector3d& b = c[k | bit];
+      if ((a.z() >= kNearZ) == (b.z() >= kNearZ)) continue;
+      Eigen::Vector3d p = a + (kNearZ - a.z()) / (b.z() - a.z()) * (b - a);
+      p.z() = kNearZ;
+      add(p);
+    }
+  }
+  return out;
+}
+
+// The pixel rectangle around a projection, with one pixel of margin for rounding, clamped to the
+// image into *candidate; false when it lies wholly off the image.
+bool CoveredPixels(const BoxProjection& projection, const PinholeCamera& camera,
+                   CullCandidate* candidate) {
+  double u_lo = kInf, u_hi = -kInf, v_lo = kInf, v_hi = -kInf;
+  for (int k = 0; k < projection.count; ++k) {
+    u_lo = std::min(u_lo, projection.points[k].x());
+    u_hi = std::max(u_hi, projection.points[k].x());
+    v_lo = std::min(v_lo, projection.points[k].y());
+    v_hi = std::max(v_hi, projection.points[k].y());
+  }
+  const double u0 = std::floor(u_lo) - 1, u1 = std::ceil(u_hi) + 1;
+  const double v0 = std::floor(v_lo) - 1, v1 = std::ceil(v_hi) + 1;
+  if (u1 < 0 || v1 < 0 || u0 > camera.width - 1 || v0 > camera.height - 1) return false;
+  candidate->u0 = static_cast<int16_t>(std::max(u0, 0.0));
+  candidate->u1 = static_cast<int16_t>(std::min(u1, camera.width - 1.0));
+  candidate->v0 = static_cast<int16_t>(std::max(v0, 0.0));
+  candidate->v1 = static_cast<int16_t>(std::min(v1, camera.height - 1.0));
+  return true;
+}
+
+// The projection itself: the convex hull of its points (monotone chain, counter-clockwise for
+// x right, y up). Long boxes (kerbs, pavements, facades) cover a thin slanted band of their
+// bounding rectangle, and tiles off the band need not list them.
+std::vector<Eigen::Vector2d> ConvexHull(BoxProjection projection) {
+  auto& points = projection.points;
+  const int count = projection.count;
+  std::sort(points.begin(), points.begin() + count, [](const auto& a, const auto& b) {
+    return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
+  });
+  const auto turn = [](const Eigen::Vector2d& a, const Eigen::Vector2d& b,
+                       const Eigen::Vector2d& p) {
+    return (b.x() - a.x()) * (p.y() - a.y()) - (b.y() - a.y()) * (p.x() - a.x());
+  };
+  std::array<Eigen::Vector2d, 41> hull;
+  int h = 0;
+  for (int k = 0; k < count; ++k) {
+    while (h >= 2 && turn(hull[h - 2], hull[h - 1], points[k]) <= 0) --h;
+    hull[h++] = points[k];
+  }
+  for (int k = count - 2, lower = h + 1; k >= 0; --k) {
+    while (h >= lower && turn(hull[h - 2], hull[h - 1], points[k]) <= 0) --h;
+    hull[h++] = points[k];
+  }
+  --h;  // the last point is the first
+  return {hull.begin(), hull.begin() + std::max(h, 0)};
+}
+
+// Whether a projection with this hull may reach tile (tx, ty): no hull edge separates the tile's
+// pixels, with a pixel of margin (degenerate hulls: the rectangle alone decides).
+bool HullReachesTile(const std::vector<Eigen::Vector2d>& hull, int tx, int ty,
+                     const PinholeCamera& camera) {
+  if (hull.size() < 3) return true;
+  const double x0 = tx * kCullTile, x1 = std::min(tx * kCullTile + kCullTile - 1, camera.width - 1);
+  const double y0 = ty * kCullTile,
+               y1 = std::min(ty * kCullTile + kCullTile - 1, camera.height - 1);
+  for (size_t e = 0; e < hull.size(); ++e) {
+    const Eigen::Vector2d& a = hull[e];
+    const Eigen::Vector2d& b = hull[(e + 1) % hull.size()];
+    const Eigen::Vector2d edge = b - a;
+    const double one_pixel = edge.norm();  // the cross product is distance × |edge|
+    const auto outside = [&](double x, double y) {
+      return edge.x() * (y - a.y()) - edge.y() * (x - a.x()) < -one_pixel;
+    };
+    if (outside(x0, y0) && outside(x1, y0) && outside(x0, y1) && outside(x1, y1)) return false;
+  }
+  return true;
+}
+
+// Lists every candidate in each tile it may reach (counting sort: *tile_begin holds tiles + 1
+// offsets into *items), then each tile's list by depth (index for equal depths: deterministic).
+void BinIntoTiles(const std::vector<CullCandidate>& visible,
+                  const std::vector<std::vector<Eigen::Vector2d>>& hulls,
+                  const PinholeCamera& camera, int tiles_x, int tiles_y,
+                  std::vector<uint32_t>* tile_begin, std::vector<CullCandidate>* items) {
+  tile_begin->assign(static_cast<size_t>(tiles_x) * tiles_y + 1, 0);
+  const auto for_tiles = [&](size_t k, const auto& f) {
+    const CullCandidate& c = visible[k];
+    for (int ty = c.v0 / kCullTile; ty <= c.v1 / kCullTile; ++ty) {
+      for (int tx = c.u0 / kCullTile; tx <= c.u1 / kCullTile; ++tx) {
+        if (HullReachesTile(hulls[k], tx, ty, camera)) f(ty * tiles_x + tx);
+      }
+    }
+  };
+  std::vector<uint32_t>& begin = *tile_begin;
+  for (size_t k = 0; k < visible.size(); ++k) {
+    for_tiles(k, [&](int t) { ++begin[t + 1]; });
+  }
+  for (size_t t = 1; t < begin.size(); ++t) begin[t] += begin[t - 1];
+  items->resize(begin.back());
+  std::vector<uint32_t> fill(begin.begin(), begin.end() - 1);
+  for (size_t k = 0; k < visible.size(); ++k) {
+    for_tiles(k, [&](int t) { (*items)[fill[t]++] = visible[k]; });
+  }
+  for (size_t t = 0; t + 1 < begin.size(); ++t) {
+    std::sort(items->begin() + begin[t], items->begin() + begin[t + 1],
+              [](const CullCandidate& a, const CullCandidate& b) {
+                return a.z_near < b.z_near || (a.z_near == b.z_near && a.index < b.index);
+              });
+  }
+}
+
 }  // namespace
 
 Result<World> World::Create(std::vector<ClassInfo> classes, uint8_t background_class,
@@ -243,117 +527,24 @@ bool World::IntersectPrimitive(int index, const Eigen::Vector3d& o_W, const Eige
                                const Eigen::Vector3d& inv_d_W, double t_min, RayHit* best) const {
   const Primitive& prim = primitives_[index];
   const Eigen::Matrix3d& R_P_W = R_P_W_[index];
+  bool hit = false;
   switch (prim.shape) {
-    case Shape::kSphere: {
-      const double r = prim.half_extents.x();
-      const Eigen::Vector3d oc = o_W - prim.centre_W;
-      const double b = d_W.dot(oc);
-      if (b >= 0) return false;  // centre behind or beside the origin
-      const double c = oc.squaredNorm() - r * r;
-      const double disc = b * b - d_W.squaredNorm() * c;
-      if (disc < 0) return false;
-      const double t = c / (-b + std::sqrt(disc));  // nearer root, cancellation-free
-      if (!(t > t_min && t < best->t)) return false;
-      best->t = t;
-      best->primitive = index;
-      best->face = 0;
-      best->p_P = R_P_W * (oc + t * d_W);
-      best->normal_P = best->p_P / r;
-      return true;
-    }
-    case Shape::kBox: {
-      // Without rotation the frame change is exact, so both paths give the same bits.
-      const bool aligned = axis_aligned_[index] != 0;
-      const Eigen::Vector3d o = aligned ? Eigen::Vector3d(o_W - prim.centre_W)
-                                        : Eigen::Vector3d(R_P_W * (o_W - prim.centre_W));
-      const Eigen::Vector3d d = aligned ? d_W : Eigen::Vector3d(R_P_W * d_W);
-      const Eigen::Vector3d& h = prim.half_extents;
-      double t_near = -kInf, t_far = kInf;
-      int axis = -1;
-      for (int k = 0; k < 3; ++k) {
-        if (d[k] == 0.0) {
-          if (std::abs(o[k]) > h[k]) return false;
-          continue;
-        }
-        const double inv = aligned ? inv_d_W[k] : 1.0 / d[k];
-        double t0 = (-h[k] - o[k]) * inv, t1 = (h[k] - o[k]) * inv;
-        if (t0 > t1) std::swap(t0, t1);
-        if (t0 > t_near) {
-          t_near = t0;
-          axis = k;
-        }
-        t_far = std::min(t_far, t1);
-      }
-      if (axis < 0 || t_near > t_far || !(t_near > t_min && t_near < best->t)) return false;
-      best->t = t_near;
-      best->primitive = index;
-      best->face = axis * 2 + (d[axis] > 0 ? 0 : 1);
-      best->p_P = o + t_near * d;
-      best->normal_P = Eigen::Vector3d::Zero();
-      best->normal_P[axis] = d[axis] > 0 ? -1.0 : 1.0;
-      return true;
-    }
-    case Shape::kCylinder: {
-      const Eigen::Vector3d o = R_P_W * (o_W - prim.centre_W), d = R_P_W * d_W;
-      const double r = prim.half_extents.x(), hz = prim.half_extents.z();
-      double s0 = -kInf, s1 = kInf;  // inside the infinite cylinder
-      const double a = d.x() * d.x() + d.y() * d.y();
-      const double c = o.x() * o.x() + o.y() * o.y() - r * r;
-      if (a < 1e-300) {
-        if (c > 0) return false;
-      } else {
-        const double b = o.x() * d.x() + o.y() * d.y();
-        const double disc = b * b - a * c;
-        if (disc < 0) return false;
-        const double q = -b - std::copysign(std::sqrt(disc), b);
-        double r0 = q / a, r1 = c / q;
-        if (q == 0) r0 = r1 = 0;
-        if (r0 > r1) std::swap(r0, r1);
-        s0 = r0;
-        s1 = r1;
-      }
-      double z0 = -kInf, z1 = kInf;
-      if (d.z() != 0) {
-        z0 = (-hz - o.z()) / d.z();
-        z1 = (hz - o.z()) / d.z();
-        if (z0 > z1) std::swap(z0, z1);
-      } else if (std::abs(o.z()) > hz) {
-        return false;
-      }
-      const double t = std::max(s0, z0);
-      if (t > std::min(s1, z1) || !(t > t_min && t < best->t)) return false;
-      best->t = t;
-      best->primitive = index;
-      best->p_P = o + t * d;
-      if (s0 >= z0) {
-        best->face = 0;
-        best->normal_P = Eigen::Vector3d(best->p_P.x() / r, best->p_P.y() / r, 0.0);
-      } else {
-        best->face = d.z() < 0 ? 1 : 2;  // top or bottom cap
-        best->normal_P = Eigen::Vector3d(0, 0, d.z() < 0 ? 1.0 : -1.0);
-      }
-      return true;
-    }
+    case Shape::kSphere:
+      hit = IntersectSphere(prim, R_P_W, o_W, d_W, t_min, best);
+      break;
+    case Shape::kBox:
+      hit = IntersectBox(prim, R_P_W, axis_aligned_[index] != 0, o_W, d_W, inv_d_W, t_min, best);
+      break;
+    case Shape::kCylinder:
+      hit = IntersectCylinder(prim, R_P_W, o_W, d_W, t_min, best);
+      break;
     case Shape::kQuad:
-    case Shape::kPlane: {
-      const Eigen::Vector3d o = R_P_W * (o_W - prim.centre_W), d = R_P_W * d_W;
-      if (d.z() == 0) return false;
-      const double t = -o.z() / d.z();
-      if (!(t > t_min && t < best->t)) return false;
-      const Eigen::Vector3d p = o + t * d;
-      if (prim.shape == Shape::kQuad &&
-          (std::abs(p.x()) > prim.half_extents.x() || std::abs(p.y()) > prim.half_extents.y())) {
-        return false;
-      }
-      best->t = t;
-      best->primitive = index;
-      best->face = o.z() >= 0 ? 0 : 1;
-      best->p_P = Eigen::Vector3d(p.x(), p.y(), 0.0);
-      best->normal_P = Eigen::Vector3d(0, 0, o.z() >= 0 ? 1.0 : -1.0);
-      return true;
-    }
+    case Shape::kPlane:
+      hit = IntersectFlat(prim, R_P_W, o_W, d_W, t_min, best);
+      break;
   }
-  return false;
+  if (hit) best->primitive = index;
+  return hit;
 }
 
 void World::BeginCast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, double t_min,
@@ -453,12 +644,8 @@ RayHit World::Cast(const Eigen::Vector3d& o_W, const Eigen::Vector3d& d_W, doubl
 // nearest hit so far. This replaces the grid walk of Cast for primary rays; it only skips
 // primitives that cannot give a nearer hit, so hits are the same as Cast's.
 struct World::ViewCulling {
-  struct Candidate {
-    double z_near = 0;  // no hit on the primitive is nearer (padded box: margin ≥ 1 µm)
-    int index = 0;
-    int16_t u0 = 0, u1 = 0, v0 = 0, v1 = 0;  // pixels whose rays may hit it (inclusive)
-  };
-  static constexpr int kTile = 16;
+  using Candidate = CullCandidate;
+  static constexpr int kTile = kCullTile;
   int tiles_x = 0;
   std::vector<int> always;           // planes: tested on every ray
   std::vector<uint32_t> tile_begin;  // tiles + 1 offsets into items
@@ -467,141 +654,28 @@ struct World::ViewCulling {
 
 World::ViewCulling World::CullForView(const PinholeCamera& camera,
                                       const Eigen::Isometry3d& T_W_C) const {
-  using Candidate = ViewCulling::Candidate;
-  constexpr int kTile = ViewCulling::kTile;
-  // Primary rays have t_min = 1e-9: only the part of a box at least that deep can be hit.
-  constexpr double kNearZ = 1e-9;
   ViewCulling out;
-  out.tiles_x = (camera.width + kTile - 1) / kTile;
-  const int tiles_y = (camera.height + kTile - 1) / kTile;
+  out.tiles_x = (camera.width + kCullTile - 1) / kCullTile;
+  const int tiles_y = (camera.height + kCullTile - 1) / kCullTile;
   const Eigen::Matrix3d R_C_W = T_W_C.linear().transpose();
   const Eigen::Vector3d o_W = T_W_C.translation();
-  std::vector<Candidate> visible;
+  std::vector<CullCandidate> visible;
   std::vector<std::vector<Eigen::Vector2d>> hulls;  // parallel to visible
   for (size_t i = 0; i < primitives_.size(); ++i) {
     if (primitives_[i].shape == Shape::kPlane) {
       out.always.push_back(static_cast<int>(i));
       continue;
     }
-    // The padded box clipped to depth ≥ kNearZ is a convex polytope whose vertices are the
-    // corners at that depth and the crossings of the box's edges with the plane z = kNearZ;
-    // every hit point lies in it and projects onto its pixel, so the vertices' projections bound
-    // the pixels and their depths bound the hits' depths.
-    Eigen::Vector3d c[8];
-    for (int k = 0; k < 8; ++k) {
-      const Eigen::Vector3d p_W((k & 1) ? bounds_hi_[i].x() : bounds_lo_[i].x(),
-                                (k & 2) ? bounds_hi_[i].y() : bounds_lo_[i].y(),
-                                (k & 4) ? bounds_hi_[i].z() : bounds_lo_[i].z());
-      c[k] = R_C_W * (p_W - o_W);
-    }
-    // Vertices in pixel coordinates: pixel u looks along x = (u − cx) / fx, i.e. u = cx + fx·x.
-    std::array<Eigen::Vector2d, 20> points;  // 8 corners and 12 edge crossings at most
-    int count = 0;
-    double z_lo = kInf;
-    const auto add = [&](const Eigen::Vector3d& p) {
-      points[count++] = Eigen::Vector2d(camera.cx + camera.fx * (p.x() / p.z()),
-                                        camera.cy + camera.fy * (p.y() / p.z()));
-      z_lo = std::min(z_lo, p.z());
-    };
-    for (int k = 0; k < 8; ++k) {
-      if (c[k].z() >= kNearZ) add(c[k]);
-      for (const int bit : {1, 2, 4}) {
-        if (k & bit) continue;
-        const Eigen::Vector3d& a = c[k];
-        const Eigen::Vector3d& b = c[k | bit];
-        if ((a.z() >= kNearZ) == (b.z() >= kNearZ)) continue;
-        Eigen::Vector3d p = a + (kNearZ - a.z()) / (b.z() - a.z()) * (b - a);
-        p.z() = kNearZ;
-        add(p);
-      }
-    }
-    if (count == 0) continue;  // wholly behind the camera
-    double u_lo = kInf, u_hi = -kInf, v_lo = kInf, v_hi = -kInf;
-    for (int k = 0; k < count; ++k) {
-      u_lo = std::min(u_lo, points[k].x());
-      u_hi = std::max(u_hi, points[k].x());
-      v_lo = std::min(v_lo, points[k].y());
-      v_hi = std::max(v_hi, points[k].y());
-    }
-    // One pixel of margin covers rounding.
-    const double u0 = std::floor(u_lo) - 1, u1 = std::ceil(u_hi) + 1;
-    const double v0 = std::floor(v_lo) - 1, v1 = std::ceil(v_hi) + 1;
-    if (u1 < 0 || v1 < 0 || u0 > camera.width - 1 || v0 > camera.height - 1) continue;
-    Candidate candidate;
-    candidate.z_near = z_lo;
+    const BoxProjection projection = ProjectBox(bounds_lo_[i], bounds_hi_[i], R_C_W, o_W, camera);
+    if (projection.count == 0) continue;  // wholly behind the camera
+    CullCandidate candidate;
+    if (!CoveredPixels(projection, camera, &candidate)) continue;
+    candidate.z_near = projection.z_lo;
     candidate.index = static_cast<int>(i);
-    candidate.u0 = static_cast<int16_t>(std::max(u0, 0.0));
-    candidate.u1 = static_cast<int16_t>(std::min(u1, camera.width - 1.0));
-    candidate.v0 = static_cast<int16_t>(std::max(v0, 0.0));
-    candidate.v1 = static_cast<int16_t>(std::min(v1, camera.height - 1.0));
     visible.push_back(candidate);
-    // The projection itself is the convex hull of the points (monotone chain, counter-clockwise
-    // for x right, y up): long boxes (kerbs, pavements, facades) cover a thin slanted band of
-    // their bounding rectangle, and tiles off the band need not list them.
-    std::sort(points.begin(), points.begin() + count, [](const auto& a, const auto& b) {
-      return a.x() < b.x() || (a.x() == b.x() && a.y() < b.y());
-    });
-    const auto turn = [](const Eigen::Vector2d& a, const Eigen::Vector2d& b,
-                         const Eigen::Vector2d& p) {
-      return (b.x() - a.x()) * (p.y() - a.y()) - (b.y() - a.y()) * (p.x() - a.x());
-    };
-    std::array<Eigen::Vector2d, 41> hull;
-    int h = 0;
-    for (int k = 0; k < count; ++k) {
-      while (h >= 2 && turn(hull[h - 2], hull[h - 1], points[k]) <= 0) --h;
-      hull[h++] = points[k];
-    }
-    for (int k = count - 2, lower = h + 1; k >= 0; --k) {
-      while (h >= lower && turn(hull[h - 2], hull[h - 1], points[k]) <= 0) --h;
-      hull[h++] = points[k];
-    }
-    --h;  // the last point is the first
-    hulls.emplace_back(hull.begin(), hull.begin() + std::max(h, 0));
+    hulls.push_back(ConvexHull(projection));
   }
-  // Whether candidate k's projection may reach tile (tx, ty): no hull edge separates the tile's
-  // pixels, with a pixel of margin (degenerate hulls: the rectangle alone decides).
-  const auto reaches = [&](size_t k, int tx, int ty) {
-    const std::vector<Eigen::Vector2d>& hull = hulls[k];
-    if (hull.size() < 3) return true;
-    const double x0 = tx * kTile, x1 = std::min(tx * kTile + kTile - 1, camera.width - 1);
-    const double y0 = ty * kTile, y1 = std::min(ty * kTile + kTile - 1, camera.height - 1);
-    for (size_t e = 0; e < hull.size(); ++e) {
-      const Eigen::Vector2d& a = hull[e];
-      const Eigen::Vector2d& b = hull[(e + 1) % hull.size()];
-      const Eigen::Vector2d edge = b - a;
-      const double one_pixel = edge.norm();  // the cross product is distance × |edge|
-      const auto outside = [&](double x, double y) {
-        return edge.x() * (y - a.y()) - edge.y() * (x - a.x()) < -one_pixel;
-      };
-      if (outside(x0, y0) && outside(x1, y0) && outside(x0, y1) && outside(x1, y1)) return false;
-    }
-    return true;
-  };
-  // Counting sort into tiles, then each tile by depth (index for equal depths: deterministic).
-  out.tile_begin.assign(static_cast<size_t>(out.tiles_x) * tiles_y + 1, 0);
-  const auto for_tiles = [&](size_t k, const auto& f) {
-    const Candidate& c = visible[k];
-    for (int ty = c.v0 / kTile; ty <= c.v1 / kTile; ++ty) {
-      for (int tx = c.u0 / kTile; tx <= c.u1 / kTile; ++tx) {
-        if (reaches(k, tx, ty)) f(ty * out.tiles_x + tx);
-      }
-    }
-  };
-  for (size_t k = 0; k < visible.size(); ++k) {
-    for_tiles(k, [&](int t) { ++out.tile_begin[t + 1]; });
-  }
-  for (size_t t = 1; t < out.tile_begin.size(); ++t) out.tile_begin[t] += out.tile_begin[t - 1];
-  out.items.resize(out.tile_begin.back());
-  std::vector<uint32_t> fill(out.tile_begin.begin(), out.tile_begin.end() - 1);
-  for (size_t k = 0; k < visible.size(); ++k) {
-    for_tiles(k, [&](int t) { out.items[fill[t]++] = visible[k]; });
-  }
-  for (size_t t = 0; t + 1 < out.tile_begin.size(); ++t) {
-    std::sort(out.items.begin() + out.tile_begin[t], out.items.begin() + out.tile_begin[t + 1],
-              [](const Candidate& a, const Candidate& b) {
-                return a.z_near < b.z_near || (a.z_near == b.z_near && a.index < b.index);
-              });
-  }
+  BinIntoTiles(visible, hulls, camera, out.tiles_x, tiles_y, &out.tile_begin, &out.items);
   return out;
 }
 
