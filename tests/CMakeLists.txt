@@ -35,6 +35,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       room_scene_test.cc
       room_trajectory_test.cc
       street_simulator_test.cc
+      world_test.cc
     LIBS paintbrush::sources)
 
   paintbrush_test(datasets_tests client/datasets

@@ -347,7 +347,9 @@ std::vector<Eigen::Vector2d> ConvexHull(BoxProjection projection) {
 }
 
 // Whether a projection with this hull may reach tile (tx, ty): no hull edge separates the tile's
-// pixels, with a pixel of margin (degenerate hulls: the rectangle alone decides).
+// pixels, with a pixel of margin (degenerate hulls: the rectangle alone decides). Edges shorter
+// than a pixel never separate: their direction is lost to rounding when the hull also has points
+// far off the image (boxes reaching behind the camera), and the hull is then not quite convex.
 bool HullReachesTile(const std::vector<Eigen::Vector2d>& hull, int tx, int ty,
                      const PinholeCamera& camera) {
   if (hull.size() < 3) return true;
@@ -359,6 +361,7 @@ bool HullReachesTile(const std::vector<Eigen::Vector2d>& hull, int tx, int ty,
     const Eigen::Vector2d& b = hull[(e + 1) % hull.size()];
     const Eigen::Vector2d edge = b - a;
     const double one_pixel = edge.norm();  // the cross product is distance × |edge|
+    if (one_pixel < 1.0) continue;
     const auto outside = [&](double x, double y) {
       return edge.x() * (y - a.y()) - edge.y() * (x - a.x()) < -one_pixel;
     };
