@@ -32,6 +32,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       lidar_sim_test.cc
       office_world_test.cc
+      procedural_texture_test.cc
       room_scene_test.cc
       room_trajectory_test.cc
       street_simulator_test.cc

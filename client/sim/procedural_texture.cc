@@ -274,6 +274,17 @@ Eigen::Vector3f MaterialAlbedo(const Material& m, const TexturePoint& x) {
       albedo = Mixed(m, 0.6f * n0 + 0.4f * n1);
       break;
     }
+    case Pattern::kChecker: {
+      const int32_t square =
+          static_cast<int32_t>(std::floor(x.s * inv)) + static_cast<int32_t>(std::floor(x.t * inv));
+      albedo = ToVector((square & 1) != 0 ? m.accent_bgr : m.base_bgr);
+      break;
+    }
+    case Pattern::kStripes: {
+      const int32_t stripe = static_cast<int32_t>(std::floor(x.s * inv));
+      albedo = ToVector((stripe & 1) != 0 ? m.accent_bgr : m.base_bgr);
+      break;
+    }
   }
   return m.grain ? Eigen::Vector3f(albedo * Grain(x)) : albedo;
 }

@@ -49,6 +49,8 @@ enum class Pattern : uint8_t {
   kLeaves,       // high-frequency 3D blotches (on spheres)
   kGlass,        // dark reflective glass with a vertical sky gradient
   kGrass,        // green-brown speckle
+  kChecker,      // squares of scale_m in face coordinates, alternately base and accent
+  kStripes,      // stripes scale_m wide across the face's s axis, alternately base and accent
 };
 
 struct Material {
