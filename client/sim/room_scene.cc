@@ -3,43 +3,121 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <limits>
 #include <numbers>
-#include <opencv2/core/utility.hpp>
 #include <utility>
 
 #include "client/sim/seeded_random.h"
+#include "client/sim/world_building.h"
 
 namespace paintbrush::client {
 namespace {
 
-constexpr double kInf = std::numeric_limits<double>::infinity();
+using sim::Material;
+using sim::Pattern;
+using sim::Primitive;
+using sim::Shape;
+
 constexpr double kPi = std::numbers::pi;
 constexpr int kMaxObjects = 255 - kFirstObjectSurface + 1;
 
 const Eigen::Vector3d kRoomMin(-RoomScene::kHalfX, -RoomScene::kHalfY, 0.0);
 const Eigen::Vector3d kRoomMax(RoomScene::kHalfX, RoomScene::kHalfY, RoomScene::kHeight);
-// One point light below the ceiling, off centre so that the walls are lit differently.
-const Eigen::Vector3d kLight_W(0.5, -0.4, 2.6);
-constexpr double kAmbient = 0.4;
-constexpr double kDiffuse = 0.6;
-// Fine grain on every surface (so that every surface has texture for stereo and odometry).
-constexpr double kGrainScaleM = 0.03;
-constexpr double kGrainAmplitude = 0.16;
 
-using Pattern = SurfaceAppearance::Pattern;
+// Classes of the room world's primitives.
+enum RoomClass : uint8_t {
+  kClassOutside = 0,  // the world's background: only seen from outside the room
+  kClassFloor = 1,
+  kClassCeiling = 2,
+  kClassWall = 3,
+  kClassBox = 4,
+  kClassSphere = 5,
+};
 
-// Room faces, indexed by surface id − 1 (floor, ceiling, −x, +x, −y, +y). Face coordinates (s, t):
-// floor and ceiling (x, y); walls ±x (y, z); walls ±y (z, x), so stripes on ±x are vertical and on
-// ±y horizontal.
-const std::array<SurfaceAppearance, 6> kRoomAppearance = {{
-    {{70, 100, 150}, {115, 155, 205}, Pattern::kChecker, 0.5},   // floor: brown tiles
-    {{225, 228, 230}, {195, 200, 205}, Pattern::kNoise, 0.4},    // ceiling: off-white
-    {{190, 150, 110}, {225, 200, 170}, Pattern::kStripes, 0.2},  // −x: blue, vertical stripes
-    {{120, 170, 120}, {170, 215, 170}, Pattern::kNoise, 0.3},    // +x: green, blotches
-    {{130, 150, 220}, {175, 195, 245}, Pattern::kStripes, 0.3},  // −y: salmon, horizontal stripes
-    {{120, 200, 215}, {185, 235, 245}, Pattern::kChecker, 0.4},  // +y: yellow tiles
+std::vector<sim::ClassInfo> RoomClasses() {
+  return {{kClassOutside, "outside", {0, 0, 0}},       {kClassFloor, "floor", {60, 90, 140}},
+          {kClassCeiling, "ceiling", {220, 220, 220}}, {kClassWall, "wall", {160, 130, 100}},
+          {kClassBox, "box", {40, 40, 200}},           {kClassSphere, "sphere", {200, 60, 200}}};
+}
+
+// One lamp as the world's directional light: from the room's centre towards a point below the
+// ceiling, off centre so that the walls are lit differently. Grey light, strong sky-like ambient
+// (the room has no shadows either way).
+sim::Lighting RoomLighting() {
+  sim::Lighting lighting;
+  const Eigen::Vector3d lamp_W(0.5, -0.4, 2.6);
+  lighting.to_sun_W = (lamp_W - 0.5 * (kRoomMin + kRoomMax)).normalized();
+  lighting.sun_bgr = Eigen::Vector3d::Constant(0.4);
+  lighting.ambient_bgr = Eigen::Vector3d::Constant(0.7);
+  return lighting;
+}
+
+// One face of the room: a plane whose frame P has z along the face's normal and x, y along its
+// face coordinates (s, t): floor and ceiling (x, y); walls ±x (y, z); walls ±y (z, x), so
+// stripes on ±x are vertical and on ±y horizontal. From inside the (convex) room, the nearest of
+// the six planes ahead of a ray is the face it meets, so infinite planes need no bounds.
+struct RoomFace {
+  int axis;   // 0, 1, 2: the face is x, y or z = const
+  bool high;  // at kRoomMax (else kRoomMin)
+  RoomClass class_id;
+  Material material;
+};
+
+// In surface-id order (floor, ceiling, −x, +x, −y, +y).
+const std::array<RoomFace, 6> kRoomFaces = {{
+    {2, false, kClassFloor,  // brown tiles
+     sim::MakeMaterial(Pattern::kChecker, {70, 100, 150}, {115, 155, 205}, 0.5f)},
+    {2, true, kClassCeiling,  // off-white
+     sim::MakeMaterial(Pattern::kNoise, {225, 228, 230}, {195, 200, 205}, 0.4f)},
+    {0, false, kClassWall,  // blue, vertical stripes
+     sim::MakeMaterial(Pattern::kStripes, {190, 150, 110}, {225, 200, 170}, 0.2f)},
+    {0, true, kClassWall,  // green, blotches
+     sim::MakeMaterial(Pattern::kNoise, {120, 170, 120}, {170, 215, 170}, 0.3f)},
+    {1, false, kClassWall,  // salmon, horizontal stripes
+     sim::MakeMaterial(Pattern::kStripes, {130, 150, 220}, {175, 195, 245}, 0.3f)},
+    {1, true, kClassWall,  // yellow tiles
+     sim::MakeMaterial(Pattern::kChecker, {120, 200, 215}, {185, 235, 245}, 0.4f)},
 }};
+
+// A face's plane. Its rotation permutes the axes, so the frame change of a ray is exact and the
+// hit's depth is the division of the closed-form ray–plane intersection.
+Primitive FacePrimitive(const RoomFace& face) {
+  const int k = face.axis, s = (k + 1) % 3, t = (k + 2) % 3;
+  Eigen::Matrix3d R_W_P = Eigen::Matrix3d::Zero();  // columns: s, t, normal (a proper rotation)
+  R_W_P(s, 0) = R_W_P(t, 1) = R_W_P(k, 2) = 1.0;
+  Eigen::Vector3d centre = 0.5 * (kRoomMin + kRoomMax);
+  centre[k] = face.high ? kRoomMax[k] : kRoomMin[k];
+  return sim::MakePrimitive(Shape::kPlane, centre, Eigen::Vector3d::Zero(), R_W_P, face.class_id,
+                            /*object=*/0, /*material=*/0);
+}
+
+// The room world: primitive i has surface id i + 1 (faces, boxes, spheres) and material i.
+sim::World BuildRoomWorld(const RoomLayout& layout) {
+  CV_Assert(static_cast<int>(layout.boxes.size() + layout.spheres.size()) <= kMaxObjects);
+  std::vector<Material> materials;
+  std::vector<Primitive> primitives;
+  const auto add = [&](Primitive p, const Material& m) {
+    p.material = static_cast<uint16_t>(materials.size());
+    materials.push_back(m);
+    primitives.push_back(p);
+  };
+  for (const RoomFace& face : kRoomFaces) add(FacePrimitive(face), face.material);
+  uint16_t object = 0;
+  for (const RoomBox& box : layout.boxes) {
+    add(sim::MakePrimitive(Shape::kBox, box.centre_W, box.half_extents, box.R_W_B, kClassBox,
+                           ++object, 0),
+        box.material);
+  }
+  for (const RoomSphere& sphere : layout.spheres) {
+    add(sim::MakePrimitive(Shape::kSphere, sphere.centre_W,
+                           Eigen::Vector3d::Constant(sphere.radius), sphere.R_W_S, kClassSphere,
+                           ++object, 0),
+        sphere.material);
+  }
+  Result<sim::World> world = sim::World::Create(RoomClasses(), kClassOutside, std::move(materials),
+                                                std::move(primitives), {}, RoomLighting());
+  if (!world.ok()) CV_Error(cv::Error::StsBadArg, "room: " + world.status().ToString());
+  return std::move(world).value();
+}
 
 // Distinct saturated object colours (BGR).
 const std::array<cv::Vec3b, 10> kPalette = {{
@@ -54,102 +132,6 @@ const std::array<cv::Vec3b, 10> kPalette = {{
     {190, 70, 220},  // magenta
     {30, 70, 120},   // brown
 }};
-
-// --- Procedural textures ---------------------------------------------------------------------
-
-// Hash of a lattice point to [0, 1).
-double LatticeValue(int64_t x, int64_t y, int64_t z, uint32_t salt) {
-  uint64_t h = static_cast<uint64_t>(x) * 0x9E3779B97F4A7C15ull ^
-               static_cast<uint64_t>(y) * 0xC2B2AE3D27D4EB4Full ^
-               static_cast<uint64_t>(z) * 0x165667B19E3779F9ull ^
-               static_cast<uint64_t>(salt) * 0xD6E8FEB86659FD93ull;
-  h = (h ^ (h >> 30)) * 0xBF58476D1CE4E5B9ull;
-  h = (h ^ (h >> 27)) * 0x94D049BB133111EBull;
-  h ^= h >> 31;
-  return static_cast<double>(h >> 11) * 0x1.0p-53;
-}
-
-double Smooth(double f) { return f * f * (3.0 - 2.0 * f); }
-double Lerp(double a, double b, double f) { return a + (b - a) * f; }
-
-// Value noise in [0, 1] with unit lattice spacing.
-double ValueNoise2(double x, double y, uint32_t salt) {
-  const double fx = std::floor(x), fy = std::floor(y);
-  const auto ix = static_cast<int64_t>(fx), iy = static_cast<int64_t>(fy);
-  const double sx = Smooth(x - fx), sy = Smooth(y - fy);
-  return Lerp(Lerp(LatticeValue(ix, iy, 0, salt), LatticeValue(ix + 1, iy, 0, salt), sx),
-              Lerp(LatticeValue(ix, iy + 1, 0, salt), LatticeValue(ix + 1, iy + 1, 0, salt), sx),
-              sy);
-}
-
-double ValueNoise3(const Eigen::Vector3d& p, uint32_t salt) {
-  const Eigen::Vector3d f = p.array().floor();
-  const auto ix = static_cast<int64_t>(f.x()), iy = static_cast<int64_t>(f.y()),
-             iz = static_cast<int64_t>(f.z());
-  const double sx = Smooth(p.x() - f.x()), sy = Smooth(p.y() - f.y()), sz = Smooth(p.z() - f.z());
-  double layer[2];
-  for (int dz = 0; dz < 2; ++dz) {
-    layer[dz] =
-        Lerp(Lerp(LatticeValue(ix, iy, iz + dz, salt), LatticeValue(ix + 1, iy, iz + dz, salt), sx),
-             Lerp(LatticeValue(ix, iy + 1, iz + dz, salt),
-                  LatticeValue(ix + 1, iy + 1, iz + dz, salt), sx),
-             sy);
-  }
-  return Lerp(layer[0], layer[1], sz);
-}
-
-// Soft threshold of two octaves of noise: blotches with smooth edges.
-double Blotches(double n1, double n2) {
-  const double n = 0.65 * n1 + 0.35 * n2;
-  return std::clamp((n - 0.35) / 0.3, 0.0, 1.0);
-}
-
-bool Odd(double x) { return (static_cast<int64_t>(std::floor(x)) & 1) != 0; }
-
-// Mix of base and accent (0 = base, 1 = accent) on a flat face with face coordinates (s, t).
-double FlatPattern(const SurfaceAppearance& a, double s, double t, uint32_t salt) {
-  const double u = s / a.scale_m, v = t / a.scale_m;
-  switch (a.pattern) {
-    case Pattern::kChecker:
-      return Odd(std::floor(u) + std::floor(v)) ? 1.0 : 0.0;
-    case Pattern::kStripes:
-      return Odd(u) ? 1.0 : 0.0;
-    case Pattern::kNoise:
-      return Blotches(ValueNoise2(u, v, salt), ValueNoise2(2 * u, 2 * v, salt + 1));
-  }
-  return 0.0;
-}
-
-// The same on a sphere; q_S is the unit normal in the sphere's texture frame.
-double SpherePattern(const SurfaceAppearance& a, const Eigen::Vector3d& q_S, double radius,
-                     uint32_t salt) {
-  switch (a.pattern) {
-    case Pattern::kChecker: {  // eight segments and two caps, like a beach ball
-      if (std::abs(q_S.z()) > 0.93) return 0.5;
-      return Odd((std::atan2(q_S.y(), q_S.x()) + kPi) / (kPi / 4)) ? 1.0 : 0.0;
-    }
-    case Pattern::kStripes:
-      return Odd(q_S.z() * radius / a.scale_m) ? 1.0 : 0.0;
-    case Pattern::kNoise: {
-      const Eigen::Vector3d p = q_S * (radius / a.scale_m);
-      return Blotches(ValueNoise3(p, salt), ValueNoise3(2 * p, salt + 1));
-    }
-  }
-  return 0.0;
-}
-
-// Final BGR of a surface point: albedo from the pattern and grain, times the lighting.
-cv::Vec3b Shade(const SurfaceAppearance& a, double pattern, double grain,
-                const Eigen::Vector3d& p_W, const Eigen::Vector3d& normal_W) {
-  const Eigen::Vector3d to_light = (kLight_W - p_W).normalized();
-  const double light = kAmbient + kDiffuse * std::max(0.0, normal_W.dot(to_light));
-  const double factor = light * (1.0 - 0.5 * kGrainAmplitude + kGrainAmplitude * grain);
-  cv::Vec3b out;
-  for (int c = 0; c < 3; ++c) {
-    out[c] = cv::saturate_cast<uchar>(Lerp(a.base_bgr[c], a.accent_bgr[c], pattern) * factor);
-  }
-  return out;
-}
 
 // --- Distances -------------------------------------------------------------------------------
 
@@ -175,10 +157,6 @@ double RoomInsideDistance(const Eigen::Vector3d& p_W) {
 }
 
 // --- Layout ----------------------------------------------------------------------------------
-
-Eigen::Matrix3d RotationZ(double yaw) {
-  return Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-}
 
 // Horizontal footprint of an object as a 2D shape: distance from a point of the floor plane.
 struct Footprint {
@@ -222,13 +200,14 @@ class LayoutBuilder {
                                    random_.Uniform(0.15, 0.5));
         const double yaw = axis_aligned ? 0.0 : random_.Uniform(0.2, kPi / 2 - 0.2);
         const Eigen::Vector2d centre = RandomCentre(/*inner=*/i == 0);
-        Footprint footprint{centre, RotationZ(yaw).topLeftCorner<2, 2>(), half.head<2>(), false};
+        Footprint footprint{centre, sim::RotationZ(yaw).topLeftCorner<2, 2>(), half.head<2>(),
+                            false};
         if (!Fits(footprint)) continue;
         RoomBox box;
         box.centre_W = Eigen::Vector3d(centre.x(), centre.y(), half.z());
         box.half_extents = half;
-        box.R_W_B = RotationZ(yaw);
-        box.appearance = NextAppearance(/*sphere=*/false);
+        box.R_W_B = sim::RotationZ(yaw);
+        box.material = NextMaterial(/*sphere=*/false);
         layout.boxes.push_back(box);
         footprints_.push_back(footprint);
         break;
@@ -244,7 +223,7 @@ class LayoutBuilder {
       sphere.radius = random_.Uniform(0.12, std::min(0.25, room));
       sphere.centre_W = box.centre_W + Eigen::Vector3d(0, 0, box.half_extents.z() + sphere.radius);
       sphere.R_W_S = RandomRotation();
-      sphere.appearance = NextAppearance(/*sphere=*/true);
+      sphere.material = NextMaterial(/*sphere=*/true);
       layout.spheres.push_back(sphere);
       ++placed;
       break;
@@ -261,7 +240,7 @@ class LayoutBuilder {
         sphere.radius = radius;
         sphere.centre_W = Eigen::Vector3d(centre.x(), centre.y(), radius);
         sphere.R_W_S = RandomRotation();
-        sphere.appearance = NextAppearance(/*sphere=*/true);
+        sphere.material = NextMaterial(/*sphere=*/true);
         layout.spheres.push_back(sphere);
         footprints_.push_back(footprint);
         break;
@@ -301,27 +280,31 @@ class LayoutBuilder {
     return true;
   }
 
-  SurfaceAppearance NextAppearance(bool sphere) {
-    SurfaceAppearance a;
-    a.base_bgr = palette_[next_colour_++ % palette_.size()];
-    a.pattern = static_cast<Pattern>(random_.UniformInt(0, 2));
-    const bool dark_accent = a.pattern == Pattern::kNoise;
+  // The next palette colour, with a pattern and scale from the seed.
+  Material NextMaterial(bool sphere) {
+    static constexpr Pattern kPatterns[] = {Pattern::kChecker, Pattern::kStripes, Pattern::kNoise};
+    Material m;
+    m.base_bgr = palette_[next_colour_++ % palette_.size()];
+    m.pattern = kPatterns[random_.UniformInt(0, 2)];
+    const bool dark_accent = m.pattern == Pattern::kNoise;
     for (int c = 0; c < 3; ++c) {
-      a.accent_bgr[c] = static_cast<uchar>(
-          dark_accent ? 0.45 * a.base_bgr[c] : a.base_bgr[c] + 0.6 * (255 - a.base_bgr[c]));
+      m.accent_bgr[c] = static_cast<uchar>(
+          dark_accent ? 0.45 * m.base_bgr[c] : m.base_bgr[c] + 0.6 * (255 - m.base_bgr[c]));
     }
-    switch (a.pattern) {
+    double scale_m = 0;
+    switch (m.pattern) {
       case Pattern::kChecker:
-        a.scale_m = random_.Uniform(0.08, 0.15);
+        scale_m = random_.Uniform(0.08, 0.15);
         break;
       case Pattern::kStripes:
-        a.scale_m = random_.Uniform(0.05, 0.1);
+        scale_m = random_.Uniform(0.05, 0.1);
         break;
-      case Pattern::kNoise:
-        a.scale_m = random_.Uniform(sphere ? 0.06 : 0.08, sphere ? 0.12 : 0.15);
+      default:
+        scale_m = random_.Uniform(sphere ? 0.06 : 0.08, sphere ? 0.12 : 0.15);
         break;
     }
-    return a;
+    m.scale_m = static_cast<float>(scale_m);
+    return m;
   }
 
   Eigen::Matrix3d RandomRotation() {
@@ -337,41 +320,12 @@ class LayoutBuilder {
   std::vector<Footprint> footprints_;
 };
 
-// Pixels (inclusive, clamped to the image) that can see a sphere of radius r centred at c_C in
-// the camera frame: the exact extent of its projection (tangent planes through the camera centre
-// containing the image axes), widened by a pixel. The whole image when the sphere reaches the
-// camera plane. Used to skip objects away from a pixel, so render time grows with object area.
-struct PixelRect {
-  int u0 = 0, u1 = -1, v0 = 0, v1 = -1;
-  bool Contains(int u, int v) const { return u >= u0 && u <= u1 && v >= v0 && v <= v1; }
-};
-
-PixelRect SphereScreenRect(const Eigen::Vector3d& c_C, double r, const PinholeCamera& camera) {
-  PixelRect rect;
-  if (c_C.z() < -r) return rect;  // entirely behind the camera
-  if (c_C.z() <= r * 1.0001) return {0, camera.width - 1, 0, camera.height - 1};
-  const double denominator = c_C.z() * c_C.z() - r * r;
-  // Extent along one image axis: roots x of (c_a − x c_z)² = r² (1 + x²).
-  auto extent = [&](double c_a, double f, double principal, int size, int* lo, int* hi) {
-    const double root = r * std::sqrt(std::max(0.0, c_a * c_a + denominator));
-    const double x0 = (c_a * c_C.z() - root) / denominator;
-    const double x1 = (c_a * c_C.z() + root) / denominator;
-    const double p0 = std::floor(f * x0 + principal) - 1, p1 = std::ceil(f * x1 + principal) + 1;
-    *lo = static_cast<int>(std::clamp(p0, 0.0, static_cast<double>(size)));
-    *hi = static_cast<int>(std::clamp(p1, -1.0, static_cast<double>(size - 1)));
-  };
-  extent(c_C.x(), camera.fx, camera.cx, camera.width, &rect.u0, &rect.u1);
-  extent(c_C.y(), camera.fy, camera.cy, camera.height, &rect.v0, &rect.v1);
-  return rect;
-}
-
 }  // namespace
 
 RoomScene::RoomScene(uint32_t seed) : RoomScene(RandomLayout(seed, RoomTrajectory(seed))) {}
 
-RoomScene::RoomScene(RoomLayout layout) : layout_(std::move(layout)) {
-  CV_Assert(static_cast<int>(layout_.boxes.size() + layout_.spheres.size()) <= kMaxObjects);
-}
+RoomScene::RoomScene(RoomLayout layout)
+    : layout_(std::move(layout)), world_(BuildRoomWorld(layout_)) {}
 
 RoomLayout RoomScene::RandomLayout(uint32_t seed, const RoomTrajectory& trajectory) {
   return LayoutBuilder(seed, trajectory).Build();
@@ -395,169 +349,10 @@ cv::Mat RoomScene::RenderColour(const PinholeCamera& camera, const Eigen::Isomet
 
 void RoomScene::Render(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
                        bool with_colour, RoomRender* out) const {
-  const int width = camera.width, height = camera.height;
-  out->depth_m.create(height, width, CV_32FC1);
-  out->surface_id.create(height, width, CV_8UC1);
-  if (with_colour) {
-    out->colour_bgr.create(height, width, CV_8UC3);
-  } else {
-    out->colour_bgr.release();
-  }
-
-  const Eigen::Matrix3d R_W_C = T_W_C.linear();
-  const Eigen::Vector3d o_W = T_W_C.translation();
-
-  // Per-view constants. The ray of pixel (u, v) is o + t·d with d_C = ((u−cx)/fx, (v−cy)/fy, 1),
-  // so the ray parameter t at a hit is the depth along the optical axis.
-  const Eigen::Matrix3d R_C_W = R_W_C.transpose();
-  struct BoxInView {
-    Eigen::Matrix3d R_B_C;  // camera directions into the box frame
-    Eigen::Vector3d o_B;    // camera centre in the box frame
-    Eigen::Vector3d half;
-    PixelRect rect;  // of its bounding sphere
-  };
-  std::vector<BoxInView> boxes;
-  boxes.reserve(layout_.boxes.size());
-  for (const RoomBox& box : layout_.boxes) {
-    boxes.push_back(
-        {box.R_W_B.transpose() * R_W_C, box.R_W_B.transpose() * (o_W - box.centre_W),
-         box.half_extents,
-         SphereScreenRect(R_C_W * (box.centre_W - o_W), box.half_extents.norm(), camera)});
-  }
-  struct SphereInView {
-    Eigen::Vector3d oc_W;  // camera centre relative to the sphere centre
-    double c;              // |oc|² − r²
-    PixelRect rect;
-  };
-  std::vector<SphereInView> spheres;
-  spheres.reserve(layout_.spheres.size());
-  for (const RoomSphere& s : layout_.spheres) {
-    const Eigen::Vector3d oc = o_W - s.centre_W;
-    spheres.push_back({oc, oc.squaredNorm() - s.radius * s.radius,
-                       SphereScreenRect(R_C_W * (s.centre_W - o_W), s.radius, camera)});
-  }
-  std::vector<double> x_of_column(width);
-  for (int u = 0; u < width; ++u) x_of_column[u] = (u - camera.cx) / camera.fx;
-  const int first_sphere_id = kFirstObjectSurface + static_cast<int>(boxes.size());
-
-  auto render_rows = [&](const cv::Range& rows) {
-    for (int v = rows.start; v < rows.end; ++v) {
-      const double y = (v - camera.cy) / camera.fy;
-      float* depth_row = out->depth_m.ptr<float>(v);
-      uchar* id_row = out->surface_id.ptr<uchar>(v);
-      cv::Vec3b* colour_row = with_colour ? out->colour_bgr.ptr<cv::Vec3b>(v) : nullptr;
-      for (int u = 0; u < width; ++u) {
-        const Eigen::Vector3d d_C(x_of_column[u], y, 1.0);
-        const Eigen::Vector3d d_W = R_W_C * d_C;
-
-        // The room from inside: the nearest of the three faces the ray heads for.
-        double best_t = kInf;
-        int best_id = kNoSurface;
-        int best_axis = -1;
-        for (int k = 0; k < 3; ++k) {
-          if (d_W[k] == 0.0) continue;
-          const double t = ((d_W[k] > 0 ? kRoomMax[k] : kRoomMin[k]) - o_W[k]) / d_W[k];
-          if (t < best_t) {
-            best_t = t;
-            best_axis = k;
-          }
-        }
-        if (best_axis >= 0 && best_t > 0) {
-          static constexpr int kFaceIds[3][2] = {
-              {kWallMinusX, kWallPlusX}, {kWallMinusY, kWallPlusY}, {kFloor, kCeiling}};
-          best_id = kFaceIds[best_axis][d_W[best_axis] > 0 ? 1 : 0];
-        } else {
-          best_t = kInf;
-        }
-
-        // Boxes: slab test in the box frame; t is the entry point.
-        int best_object = -1;
-        for (size_t i = 0; i < boxes.size(); ++i) {
-          const BoxInView& b = boxes[i];
-          if (!b.rect.Contains(u, v)) continue;
-          const Eigen::Vector3d d_B = b.R_B_C * d_C;
-          double t_near = -kInf, t_far = kInf;
-          int near_axis = -1;
-          for (int k = 0; k < 3; ++k) {
-            const double inv = 1.0 / d_B[k];
-            double t0 = (-b.half[k] - b.o_B[k]) * inv, t1 = (b.half[k] - b.o_B[k]) * inv;
-            if (t0 > t1) std::swap(t0, t1);
-            if (t0 > t_near) {
-              t_near = t0;
-              near_axis = k;
-            }
-            t_far = std::min(t_far, t1);
-          }
-          if (near_axis >= 0 && t_near <= t_far && t_near > 0 && t_near < best_t) {
-            best_t = t_near;
-            best_id = kFirstObjectSurface + static_cast<int>(i);
-            best_axis = near_axis;
-            best_object = static_cast<int>(i);
-          }
-        }
-        // Spheres: nearer root of |oc + t d|² = r², in the cancellation-free form t = c / q.
-        const double dd = d_W.squaredNorm();
-        for (size_t i = 0; i < spheres.size(); ++i) {
-          if (!spheres[i].rect.Contains(u, v)) continue;
-          const double b = d_W.dot(spheres[i].oc_W);
-          if (b >= 0) continue;  // centre behind or beside the camera
-          const double disc = b * b - dd * spheres[i].c;
-          if (disc < 0) continue;
-          const double t = spheres[i].c / (-b + std::sqrt(disc));
-          if (t > 0 && t < best_t) {
-            best_t = t;
-            best_id = first_sphere_id + static_cast<int>(i);
-            best_object = static_cast<int>(i);
-          }
-        }
-
-        id_row[u] = static_cast<uchar>(best_id);
-        depth_row[u] = best_id == kNoSurface ? 0.0f : static_cast<float>(best_t);
-        if (!with_colour) continue;
-        if (best_id == kNoSurface) {
-          colour_row[u] = cv::Vec3b(0, 0, 0);
-          continue;
-        }
-
-        const Eigen::Vector3d p_W = o_W + best_t * d_W;
-        if (best_id < kFirstObjectSurface) {
-          const int k = best_axis;
-          Eigen::Vector3d normal_W = Eigen::Vector3d::Zero();
-          normal_W[k] = d_W[k] > 0 ? -1.0 : 1.0;  // faces point into the room
-          const double s = k == 0 ? p_W.y() : k == 1 ? p_W.z() : p_W.x();
-          const double t = k == 0 ? p_W.z() : k == 1 ? p_W.x() : p_W.y();
-          const SurfaceAppearance& a = kRoomAppearance[best_id - 1];
-          const auto salt = static_cast<uint32_t>(best_id);
-          colour_row[u] =
-              Shade(a, FlatPattern(a, s, t, salt),
-                    ValueNoise2(s / kGrainScaleM, t / kGrainScaleM, salt + 100), p_W, normal_W);
-        } else if (best_id < first_sphere_id) {
-          const BoxInView& b = boxes[best_object];
-          const RoomBox& box = layout_.boxes[best_object];
-          const Eigen::Vector3d d_B = b.R_B_C * d_C;
-          const Eigen::Vector3d p_B = b.o_B + best_t * d_B;
-          const int k = best_axis;
-          Eigen::Vector3d normal_B = Eigen::Vector3d::Zero();
-          normal_B[k] = d_B[k] > 0 ? -1.0 : 1.0;
-          const double s = p_B[(k + 1) % 3], t = p_B[(k + 2) % 3];
-          const auto salt = static_cast<uint32_t>(best_id * 16 + k);
-          colour_row[u] = Shade(box.appearance, FlatPattern(box.appearance, s, t, salt),
-                                ValueNoise2(s / kGrainScaleM, t / kGrainScaleM, salt + 100), p_W,
-                                box.R_W_B * normal_B);
-        } else {
-          const RoomSphere& sphere = layout_.spheres[best_object];
-          const Eigen::Vector3d normal_W = (p_W - sphere.centre_W) / sphere.radius;
-          const Eigen::Vector3d q_S = sphere.R_W_S.transpose() * normal_W;
-          const auto salt = static_cast<uint32_t>(best_id * 16);
-          colour_row[u] =
-              Shade(sphere.appearance, SpherePattern(sphere.appearance, q_S, sphere.radius, salt),
-                    ValueNoise3(q_S * (sphere.radius / kGrainScaleM), salt + 100), p_W, normal_W);
-        }
-      }
-    }
-  };
-  // About 16 rows per stripe: enough stripes to balance two cores, few enough to be cheap.
-  cv::parallel_for_(cv::Range(0, height), render_rows, std::max(1.0, height / 16.0));
+  sim::ViewRender view = world_.Render(camera, T_W_C, {.colour = with_colour, .ir = false});
+  out->depth_m = std::move(view.depth_m);
+  view.surface_id.convertTo(out->surface_id, CV_8U);  // at most 255 surfaces: ids fit
+  out->colour_bgr = with_colour ? std::move(view.colour_bgr) : cv::Mat();
 }
 
 double RoomScene::DistanceToSurface(const Eigen::Vector3d& p_W) const {

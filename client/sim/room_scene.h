@@ -1,13 +1,15 @@
-// The built-in analytic room: a closed box-shaped room with boxes and spheres in it, rendered by
-// exact ray casting into depth (metres along the optical axis), colour (procedural textures with
-// simple lighting) and surface ids. Ground truth for the whole pipeline: every depth value and
-// every distance is exact up to floating point, and the same seed gives byte-identical images.
+// The built-in analytic room: a closed box-shaped room with boxes and spheres in it, as a small
+// simulator World (client/sim/world.h) whose exact ray casting renders depth (metres along the
+// optical axis), colour (the world's procedural materials under one lamp) and surface ids. Ground
+// truth for the whole pipeline: every depth value and every distance is exact up to floating
+// point, and the same seed gives byte-identical images. What is the room's own lives here: its
+// layout from the seed, its surface ids and its exact distances.
 //
 // Conventions: world frame W has z up; the room is the inside of x ∈ [−4, 4] m, y ∈ [−3, 3] m,
 // z ∈ [0, 3] m (floor at z = 0, ceiling at z = 3). Camera frame C is x right, y down, z forward;
 // poses are T_W_C. Pixel (u, v) is the centre of column u, row v (PinholeCamera::Unproject).
-// Colours do not depend on the viewpoint (Lambertian surfaces, one fixed point light, no shadows),
-// so a surface point has the same colour in every frame.
+// Colours do not depend on the viewpoint (Lambertian surfaces, one fixed light, no shadows), so a
+// surface point has the same colour in every frame.
 #pragma once
 
 #include <Eigen/Geometry>
@@ -17,25 +19,17 @@
 #include <vector>
 
 #include "client/sim/room_trajectory.h"
+#include "client/sim/world.h"
 #include "common/geometry.h"
 
 namespace paintbrush::client {
-
-// How a surface is painted: `pattern` mixes `base_bgr` and `accent_bgr` on the surface.
-struct SurfaceAppearance {
-  enum class Pattern { kChecker, kStripes, kNoise };
-  cv::Vec3b base_bgr{128, 128, 128};
-  cv::Vec3b accent_bgr{200, 200, 200};
-  Pattern pattern = Pattern::kChecker;
-  double scale_m = 0.25;  // checker square, stripe width or noise blob size
-};
 
 // A solid box with its own axes B (possibly rotated). Value type.
 struct RoomBox {
   Eigen::Vector3d centre_W = Eigen::Vector3d::Zero();
   Eigen::Vector3d half_extents = Eigen::Vector3d::Constant(0.25);  // along the axes of B
   Eigen::Matrix3d R_W_B = Eigen::Matrix3d::Identity();
-  SurfaceAppearance appearance;
+  sim::Material material;
 };
 
 // A solid sphere; R_W_S orients its texture only. Value type.
@@ -43,7 +37,7 @@ struct RoomSphere {
   Eigen::Vector3d centre_W = Eigen::Vector3d::Zero();
   double radius = 0.25;
   Eigen::Matrix3d R_W_S = Eigen::Matrix3d::Identity();
-  SurfaceAppearance appearance;  // kChecker: segments like a beach ball, kStripes: latitude bands
+  sim::Material material;  // on a sphere kStripes are segments, like a beach ball
 };
 
 // The objects in the room. The room itself (walls, floor, ceiling) is always there. Value type.
@@ -52,9 +46,10 @@ struct RoomLayout {
   std::vector<RoomSphere> spheres;
 };
 
-// Ids in RoomRender::surface_id: the six room faces, then boxes, then spheres.
+// Ids in RoomRender::surface_id: the six room faces, then boxes, then spheres. They are the room
+// world's primitive indices + 1 (sim::ViewRender::surface_id).
 enum RoomSurfaceId : uint8_t {
-  kNoSurface = 0,  // only when the camera is outside the room
+  kNoSurface = 0,  // a ray that meets no face: never from inside the room
   kFloor = 1,
   kCeiling = 2,
   kWallMinusX = 3,
@@ -72,7 +67,7 @@ struct RoomRender {
 };
 
 // The room and its objects. Immutable after construction: every method is const and thread safe.
-// Rendering uses the OpenCV thread pool (cv::parallel_for_, both cores here).
+// Rendering is sim::World::Render's (the OpenCV thread pool, both cores here).
 class RoomScene {
  public:
   static constexpr double kHalfX = 4.0;   // room spans x ∈ [−kHalfX, kHalfX]
@@ -113,6 +108,9 @@ class RoomScene {
   double SignedDistance(const Eigen::Vector3d& p_W) const;
 
   const RoomLayout& layout() const { return layout_; }
+  // The room as a simulator world: the six faces (planes), then the boxes, then the spheres;
+  // classes floor, ceiling, wall, box, sphere. Its Cast serves rays from inside the room.
+  const sim::World& world() const { return world_; }
   int BoxSurfaceId(int box_index) const { return kFirstObjectSurface + box_index; }
   int SphereSurfaceId(int sphere_index) const {
     return kFirstObjectSurface + static_cast<int>(layout_.boxes.size()) + sphere_index;
@@ -125,6 +123,7 @@ class RoomScene {
               RoomRender* out) const;
 
   const RoomLayout layout_;
+  const sim::World world_;
 };
 
 }  // namespace paintbrush::client

@@ -2,7 +2,8 @@
 // infinite planes), each with a semantic class, an object id and a procedural material, under one
 // sun and a procedural sky. Exact ray casting gives, per pixel, depth, colour, an IR radiance,
 // class id, surface id and a mask of the patches where stereo is expected to fail (textureless or
-// over-exposed materials). Worlds (street, office) are built from a seed by their own files.
+// over-exposed materials). Worlds (street, office, the analytic room) are built by their own
+// files.
 //
 // Conventions: world frame W has z up (ground at z ≈ 0). Camera frame C is x right, y down,
 // z forward; poses are T_W_C. Pixel (u, v) is the centre of column u, row v
