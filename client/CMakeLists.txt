@@ -26,6 +26,7 @@ paintbrush_client_module(sim
     sim/street_simulator.cc
     sim/street_walk.cc
     sim/street_world.cc
+    sim/view_culling.cc
     sim/world.cc
   DEPS paintbrush::common)
 
