@@ -32,9 +32,11 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       lidar_sim_test.cc
       office_world_test.cc
+      procedural_texture_test.cc
       room_scene_test.cc
       room_trajectory_test.cc
       street_simulator_test.cc
+      world_test.cc
     LIBS paintbrush::sim)
 
   paintbrush_test(datasets_tests client/datasets
