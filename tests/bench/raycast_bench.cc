@@ -1,10 +1,12 @@
 // Bench suite "raycast": TsdfMap::Raycast() from every frame's pose of a fused 7-Scenes sequence.
 #include <algorithm>
 #include <cstdio>
+#include <memory>
 
 #include "common/stage_timer.h"
 #include "tests/bench/bench_suites.h"
 #include "tests/bench/map_inputs.h"
+#include "tests/bench/view_hashes.h"
 
 namespace paintbrush::bench {
 namespace {
@@ -34,12 +36,17 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
   // What the marched and refined rays cost: nearest-voxel steps, trilinear samples and the
   // samples that had to read their cell's voxels.
   double march_steps = 0, trilinear_samples = 0, cell_fetches = 0;
+  const std::unique_ptr<ViewHashLog> hashes = ViewHashLog::FromEnvironment("raycast");
   for (int pass = 0; pass < passes; ++pass) {
-    for (const RgbdFrame& frame : *frames) {
+    for (size_t i = 0; i < frames->size(); ++i) {
+      const RgbdFrame& frame = (*frames)[i];
       // The frame's own camera: 640×480 for 7-Scenes.
       Stopwatch watch;
       const map::RenderedView view = map.Raycast(frame.camera, frame.T_W_C, raycast_options);
       raycast_ms.push_back(watch.ElapsedMs());
+      if (hashes != nullptr && pass == 0) {
+        hashes->Add(static_cast<int>(i), map, frame.camera, frame.T_W_C, view);
+      }
       hit_fraction_sum += view.hit_fraction;
       const map::RaycastWork& work = view.work;
       rays_marched += static_cast<double>(work.rays_marched - work.rays_predicted);

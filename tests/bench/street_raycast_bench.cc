@@ -9,6 +9,7 @@
 #include "common/stage_timer.h"
 #include "tests/bench/bench_suites.h"
 #include "tests/bench/map_inputs.h"
+#include "tests/bench/view_hashes.h"
 
 namespace paintbrush::bench {
 namespace {
@@ -46,11 +47,16 @@ Result<Metrics> RunStreetRaycastBench(const SuiteOptions& options) {
   const map::RaycastOptions raycast_options;
   std::vector<double> raycast_ms;
   double hit_fraction_sum = 0;
+  const std::unique_ptr<ViewHashLog> hashes = ViewHashLog::FromEnvironment("raycast_street");
   for (int pass = 0; pass < passes; ++pass) {
-    for (const RgbdFrame& frame : posed) {
+    for (size_t i = 0; i < posed.size(); ++i) {
+      const RgbdFrame& frame = posed[i];
       Stopwatch watch;
       const map::RenderedView view = map.Raycast(frame.camera, frame.T_W_C, raycast_options);
       raycast_ms.push_back(watch.ElapsedMs());
+      if (hashes != nullptr && pass == 0) {
+        hashes->Add(static_cast<int>(i), map, frame.camera, frame.T_W_C, view);
+      }
       hit_fraction_sum += view.hit_fraction;
     }
     Progress("raycast_street: pass %d/%d, %zu poses, median so far %.2f ms\n", pass + 1, passes,
