@@ -16,16 +16,19 @@ add_library(paintbrush::semantics ALIAS paintbrush_semantics)
 add_library(paintbrush_map STATIC
   map/label_grid.cc
   map/label_view.cc
-  map/tsdf_map.cc
-  map/tsdf_raycast.cc)
+  map/raycast/bounds.cc
+  map/raycast/shading.cc
+  map/raycast/task_graph.cc
+  map/tsdf_map.cc)
 target_link_libraries(paintbrush_map
   PUBLIC paintbrush::common paintbrush::semantics
   PRIVATE OpenVDB::openvdb TBB::tbb paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::map ALIAS paintbrush_map)
-# The raycaster's per-pixel shading runs on vector lanes only where square roots need not set
-# errno and arithmetic may be computed on both sides of a select (nothing here reads either).
-set_source_files_properties(map/tsdf_raycast.cc PROPERTIES
-  COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+# The raycaster's per-pixel loops (slab tests, march, interpolation, shading) run on vector lanes
+# only where square roots need not set errno and arithmetic may be computed on both sides of a
+# select (nothing here reads either).
+set_source_files_properties(map/raycast/bounds.cc map/raycast/shading.cc map/raycast/task_graph.cc
+  PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 add_library(paintbrush_server STATIC
   dds_frontend.cc

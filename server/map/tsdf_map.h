@@ -49,15 +49,21 @@ struct FusionSummary {
   double integrate_ms = 0;  // updating their voxels
 };
 
-// How much work one Raycast() did (for benchmarks and tests of the bounds).
+// How much work one Raycast() did (for benchmarks and tests of the bounds). Each ray whose
+// crossing is looked for counts once, by how it was found; the others meet no surface brick or lie
+// in a tile whose corner rays all miss.
 struct RaycastWork {
-  uint64_t rays_marched = 0;       // pixels whose ray meets the box of a surface brick
-  uint64_t march_steps = 0;        // nearest-voxel samples along those rays
-  uint64_t trilinear_samples = 0;  // trilinear evaluations placing the crossings
+  uint64_t rays_marched = 0;       // rays marched through the grid
+  uint64_t rays_refined = 0;       // rays predicted from their neighbours, refined on the field
+  uint64_t rays_interpolated = 0;  // rays predicted from their neighbours, not refined (flat tiles)
+  uint64_t march_steps = 0;        // nearest-voxel samples along the marched rays
+  uint64_t trilinear_samples = 0;  // trilinear evaluations placing marched and refined crossings
   uint64_t cell_fetches = 0;       // of those, the ones that had to read their 8 voxels
-  uint64_t rays_predicted = 0;     // rays placed from their neighbours' crossings, not marched
-  uint64_t rays_interpolated = 0;  // of those, rays not refined on the field (flat tiles)
-  double bounds_ms = 0;            // CPU time spent on per-pixel depth bounds, all threads
+  double bounds_ms = 0;            // CPU time spent on the rays' depth intervals, all threads
+
+  uint64_t rays_predicted() const { return rays_refined + rays_interpolated; }
+  // Rays whose crossing was looked for, however it was found.
+  uint64_t rays_searched() const { return rays_marched + rays_predicted(); }
 };
 
 // A rendered view of the surface from one pose.
@@ -120,8 +126,11 @@ class TsdfMap {
   // leaves that the frame's truncation band crosses; colour is averaged near the surface.
   FusionSummary Fuse(const RgbdFrame& frame);
 
-  // Renders the zero crossing seen from T_W_C: rays skip space without leaves by whole nodes,
-  // march the band, and place the surface by trilinear interpolation of the TSDF.
+  // Renders the zero crossing seen from T_W_C: rays march only the depth interval of the surface
+  // bricks they meet, skip space without leaves by whole leaves, and place the surface by
+  // trilinear interpolation of the TSDF; rays between agreeing neighbours start from their
+  // crossings (RaycastOptions::predict_from_neighbours). Implemented in map/raycast/, explained in
+  // docs/raycaster.md.
   RenderedView Raycast(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
                        const RaycastOptions& options) const;
 

@@ -49,8 +49,8 @@ Result<Metrics> RunRaycastBench(const SuiteOptions& options) {
       }
       hit_fraction_sum += view.hit_fraction;
       const map::RaycastWork& work = view.work;
-      rays_marched += static_cast<double>(work.rays_marched - work.rays_predicted);
-      rays_refined += static_cast<double>(work.rays_predicted - work.rays_interpolated);
+      rays_marched += static_cast<double>(work.rays_marched);
+      rays_refined += static_cast<double>(work.rays_refined);
       rays_interpolated += static_cast<double>(work.rays_interpolated);
       march_steps += static_cast<double>(work.march_steps);
       trilinear_samples += static_cast<double>(work.trilinear_samples);

@@ -40,8 +40,8 @@ void Compare(const TsdfMap& map, const PinholeCamera& cam, const Eigen::Isometry
   marched_options.predict_from_neighbours = false;
   const RenderedView predicted = map.Raycast(cam, T_W_C, RaycastOptions{});
   const RenderedView marched = map.Raycast(cam, T_W_C, marched_options);
-  EXPECT_EQ(marched.work.rays_predicted, 0u);
-  a->predicted += static_cast<int64_t>(predicted.work.rays_predicted);
+  EXPECT_EQ(marched.work.rays_predicted(), 0u);
+  a->predicted += static_cast<int64_t>(predicted.work.rays_predicted());
   a->interpolated += static_cast<int64_t>(predicted.work.rays_interpolated);
   for (int v = 0; v < cam.height; ++v) {
     for (int u = 0; u < cam.width; ++u) {

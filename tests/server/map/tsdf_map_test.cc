@@ -304,8 +304,8 @@ TEST(TsdfMapTest, RaysMarchOnlyWhereSurfaceBricksAre) {
   ASSERT_GT(plate_pixels, 20000);
   EXPECT_GE(view.hit_fraction * cam.width * cam.height, 0.97 * plate_pixels);
   // Rays that miss every brick box cost nothing; the boxes hug the plate to about a voxel.
-  EXPECT_LE(view.work.rays_marched, 1.3 * plate_pixels);
-  EXPECT_GE(static_cast<double>(view.work.rays_marched),
+  EXPECT_LE(view.work.rays_searched(), 1.3 * plate_pixels);
+  EXPECT_GE(static_cast<double>(view.work.rays_searched()),
             view.hit_fraction * cam.width * cam.height);
   EXPECT_GT(view.work.trilinear_samples, 0u);
 }
