@@ -85,6 +85,11 @@ if(PAINTBRUSH_BUILD_TESTS)
       tsdf_map_test.cc
     LIBS paintbrush::map paintbrush::sources)
 
+  paintbrush_test(raycast_tests server/map/raycast
+    SOURCES
+      tile_filler_test.cc
+    LIBS paintbrush::map)
+
   paintbrush_test(semantics_tests server/semantics
     SOURCES
       geometry_prior_test.cc
