@@ -1,4 +1,4 @@
-// TsdfMap construction, fusion and point queries. Raycasting is in tsdf_raycast.cc.
+// TsdfMap construction, fusion and point queries. Raycasting is in raycast/.
 #include "server/map/tsdf_map.h"
 
 #include <algorithm>
