@@ -62,8 +62,9 @@ class TileFiller {
         known_(known),
         work_(work) {}
 
-  // The ray of pixel (u, v), marched unless known.
-  void March(int u, int v) {
+  // The ray of pixel (u, v), marched unless known. Out of line: called from every stage of the
+  // filler, around a call to the march that is out of line anyway.
+  [[gnu::noinline]] void March(int u, int v) {
     const size_t i = Index(u, v);
     if (known_[i]) return;
     known_[i] = true;
@@ -272,8 +273,9 @@ class TileFiller {
   // refined too and its quarters are filled in turn; a tile of 2 px refines its rays one by one.
   // Where the centre and the midpoints all land within kInterpolateVoxels of the corners'
   // prediction, the quarters are known `flat` and interpolated from their corners without a
-  // centre of their own, when close enough together.
-  void Predict(Tile tile, bool may_interpolate, bool flat) {
+  // centre of their own, when close enough together. Out of line, so that Fill(), which recurses
+  // through it, keeps a small frame.
+  [[gnu::noinline]] void Predict(Tile tile, bool may_interpolate, bool flat) {
     SetCorners(&tile);
     const int uc = tile.uc, vc = tile.vc;
     float bubble = 0.0f;
