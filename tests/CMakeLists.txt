@@ -91,6 +91,11 @@ if(PAINTBRUSH_BUILD_TESTS)
       tsdf_map_test.cc
     LIBS paintbrush::map paintbrush::sim paintbrush::datasets)
 
+  paintbrush_test(raycast_tests server/map/raycast
+    SOURCES
+      tile_filler_test.cc
+    LIBS paintbrush::map)
+
   paintbrush_test(semantics_tests server/semantics
     SOURCES
       geometry_prior_test.cc
