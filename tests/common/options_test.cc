@@ -58,7 +58,8 @@ TEST(OptionsTest, DeployFilesParse) {
   proto::ClientOptions client;
   EXPECT_TRUE(
       MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/client.pbtxt", &client).ok());
-  EXPECT_EQ(client.source().kind(), "street");
+  // The kind is left to the source registry's default (client/sources/source_registry.h).
+  EXPECT_TRUE(client.source().kind().empty());
   EXPECT_EQ(client.source().depth(), "truth");
   proto::SimOptions sim;
   EXPECT_TRUE(
