@@ -23,15 +23,43 @@ set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 
 option(PAINTBRUSH_BUILD_TESTS "Build unit, integration and scenario tests" ON)
+option(PAINTBRUSH_NATIVE "Tune for this machine's CPU (-march=native): the binaries may not run \
+on another machine" OFF)
+option(PAINTBRUSH_WERROR "Treat warnings in our own code as errors (CI)" OFF)
+set(PAINTBRUSH_SANITIZE "" CACHE STRING
+  "Sanitizers for every target: empty, \"address,undefined\" or \"thread\"")
+set_property(CACHE PAINTBRUSH_SANITIZE PROPERTY STRINGS "" "address,undefined" "thread")
 
-# Warnings are applied per target (private), so third-party headers are not affected.
+# Warnings are applied per target (private, through paintbrush_warnings), so only our own code
+# is checked; third-party and generated headers are included as system headers (below).
 add_library(paintbrush_warnings INTERFACE)
-target_compile_options(paintbrush_warnings INTERFACE -Wall -Wextra)
-# The machine the service runs on is the machine it is built on (backpack, CI): use its ISA.
+target_compile_options(paintbrush_warnings INTERFACE
+  -Wall -Wextra -Wshadow -Wduplicated-cond -Wlogical-op
+  "$<$<COMPILE_LANGUAGE:CXX>:-Wnon-virtual-dtor;-Woverloaded-virtual;-Wold-style-cast>"
+  $<$<BOOL:${PAINTBRUSH_WERROR}>:-Werror>)
+
 # Applied to every target alike: Eigen's alignment (and so the layout of structs holding Eigen
 # types) depends on the ISA, so mixing flags across translation units breaks the ABI.
-add_compile_options($<$<CONFIG:Release>:-O3> $<$<CONFIG:Release>:-march=native>)
+if(PAINTBRUSH_NATIVE)
+  add_compile_options(-march=native)
+endif()
+add_compile_options($<$<CONFIG:Release>:-O3>)
 add_library(paintbrush_optimise INTERFACE)  # kept as a seam for per-target tuning
+
+# Sanitizers instrument every target (ours and the tests) and link their runtimes; third-party
+# libraries stay uninstrumented, so TSan needs tests/tsan.supp for their internals.
+if(PAINTBRUSH_SANITIZE)
+  if(NOT PAINTBRUSH_SANITIZE MATCHES "^(address,undefined|thread)$")
+    message(FATAL_ERROR "PAINTBRUSH_SANITIZE must be empty, \"address,undefined\" or \"thread\", "
+      "not \"${PAINTBRUSH_SANITIZE}\"")
+  endif()
+  add_compile_options(-fsanitize=${PAINTBRUSH_SANITIZE} -fno-omit-frame-pointer)
+  add_link_options(-fsanitize=${PAINTBRUSH_SANITIZE})
+  if(PAINTBRUSH_SANITIZE STREQUAL "address,undefined")
+    # Undefined behaviour aborts instead of printing and going on, so the test fails on it.
+    add_compile_options(-fno-sanitize-recover=undefined)
+  endif()
+endif()
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -44,6 +72,9 @@ list(APPEND CMAKE_MODULE_PATH /usr/lib/x86_64-linux-gnu/cmake/OpenVDB)
 find_package(OpenVDB REQUIRED)
 
 include_directories(${CMAKE_SOURCE_DIR})
+# OpenCV's headers come in through a plain include path, and protoc's and idlc's generated headers
+# live in the build tree: as system headers their warnings are not ours.
+include_directories(SYSTEM ${OpenCV_INCLUDE_DIRS} ${CMAKE_BINARY_DIR})
 if(PAINTBRUSH_BUILD_TESTS)
   enable_testing()
 endif()
