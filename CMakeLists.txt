@@ -84,3 +84,9 @@ add_subdirectory(common)
 add_subdirectory(client)
 add_subdirectory(server)
 add_subdirectory(tests)
+
+# `cmake --install build --prefix P`: the programs in P/bin and deploy/ in P/share/paintbrush/deploy,
+# where they look for it relative to themselves (common/options.h, ProjectRoot()).
+install(TARGETS paintbrush-server paintbrush-client paintbrush-sim paintbrush-bench paintbrush-eval
+  RUNTIME DESTINATION bin)
+install(DIRECTORY deploy/ DESTINATION share/paintbrush/deploy)

@@ -1,8 +1,10 @@
 #include "common/options.h"
 
 #include <cstdlib>
+#include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <system_error>
 
 #include <google/protobuf/io/tokenizer.h>
 #include <google/protobuf/text_format.h>
@@ -35,6 +37,25 @@ class CollectingErrors : public google::protobuf::io::ErrorCollector {
   std::string origin_;
   std::string text_;
 };
+
+// The installed tree's shared files, relative to the running binary (<prefix>/bin/x ->
+// <prefix>/share/paintbrush), when it holds deploy/; empty otherwise (a build-tree binary).
+std::string InstalledRoot() {
+  std::error_code error;
+  const std::filesystem::path exe = std::filesystem::read_symlink("/proc/self/exe", error);
+  if (error) return {};
+  const std::filesystem::path root = exe.parent_path().parent_path() / "share" / "paintbrush";
+  if (!std::filesystem::is_directory(root / "deploy", error)) return {};
+  return root.string();
+}
+
+// $PAINTBRUSH_ROOT when set, else the source tree this binary was built from.
+std::string SourceRoot() {
+  if (const char* root = std::getenv("PAINTBRUSH_ROOT"); root != nullptr && *root != '\0') {
+    return root;
+  }
+  return PAINTBRUSH_SOURCE_DIR;
+}
 
 }  // namespace
 
@@ -71,14 +92,16 @@ std::string ProjectRoot() {
   if (const char* root = std::getenv("PAINTBRUSH_ROOT"); root != nullptr && *root != '\0') {
     return root;
   }
-  return PAINTBRUSH_SOURCE_DIR;
+  // Computed once: the binary does not move while it runs.
+  static const std::string installed = InstalledRoot();
+  return installed.empty() ? SourceRoot() : installed;
 }
 
 std::string DataRoot() {
   if (const char* data = std::getenv("PAINTBRUSH_DATA"); data != nullptr && *data != '\0') {
     return data;
   }
-  return ProjectRoot() + "/../shared/data";
+  return SourceRoot() + "/../shared/data";
 }
 
 std::string DataPath(const std::string& relative) {

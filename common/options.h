@@ -23,11 +23,14 @@ Status MergeOptionsFile(const std::string& path, google::protobuf::Message* mess
 std::string OptionsToText(const google::protobuf::Message& message);
 
 // Root of the shared recordings: $PAINTBRUSH_DATA, else ../shared/data relative to the project
-// source tree this binary was built from. Every reader of real data goes through this one setting.
+// source tree ($PAINTBRUSH_ROOT, else the one this binary was built from). Every reader of real
+// data goes through this one setting.
 std::string DataRoot();
 // `relative` under DataRoot() unless it is absolute.
 std::string DataPath(const std::string& relative);
-// The project's source tree (for deploy/ defaults): $PAINTBRUSH_ROOT, else where it was built from.
+// The folder holding deploy/ (default options, DDS profiles): $PAINTBRUSH_ROOT; else, for an
+// installed binary (<prefix>/bin), <prefix>/share/paintbrush when it holds deploy/; else the source
+// tree the binary was built from (build-tree runs).
 std::string ProjectRoot();
 
 }  // namespace paintbrush

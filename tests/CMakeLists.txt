@@ -4,6 +4,18 @@ if(PAINTBRUSH_BUILD_TESTS)
   find_package(GTest REQUIRED)
   include(GoogleTest)
 
+  # Under a sanitizer every test (and the server and client processes it starts) stops at the
+  # first report and fails. One variable each: gtest_discover_tests flattens list properties.
+  # UBSan needs none: -fno-sanitize-recover=undefined makes its reports fatal.
+  set(paintbrush_test_environment "")
+  if(PAINTBRUSH_SANITIZE STREQUAL "address,undefined")
+    set(paintbrush_test_environment
+      ENVIRONMENT "ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:check_initialization_order=1")
+  elseif(PAINTBRUSH_SANITIZE STREQUAL "thread")
+    set(paintbrush_test_environment ENVIRONMENT
+      "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1:suppressions=${CMAKE_CURRENT_SOURCE_DIR}/tsan.supp")
+  endif()
+
   # paintbrush_test(NAME FOLDER SOURCES ... LIBS ...): the listed tests/<FOLDER>/*_test.cc as one
   # binary, each test registered with ctest.
   function(paintbrush_test name folder)
@@ -13,7 +25,8 @@ if(PAINTBRUSH_BUILD_TESTS)
     target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main paintbrush_warnings)
     target_compile_definitions(${name} PRIVATE
       PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}" PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
-    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
+      PROPERTIES TIMEOUT 600 ${paintbrush_test_environment})
   endfunction()
 
   paintbrush_test(common_tests common
@@ -104,6 +117,28 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       loopback_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
+
+  # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
+  # paintbrush-server reads the installed deploy/server.pbtxt (edited here to tell it apart from the
+  # source tree's), and its --config default names that file.
+  add_test(NAME install.server_reads_installed_options
+    COMMAND sh -c [[
+      set -eu
+      prefix=$(mktemp -d)
+      trap 'rm -rf "$prefix"' EXIT
+      "$1" --install "$2" --prefix "$prefix" > /dev/null
+      config="$prefix/share/paintbrush/deploy/server.pbtxt"
+      sed -i 's/partition: "tile-0"/partition: "tile-installed"/' "$config"
+      cd /tmp
+      unset PAINTBRUSH_ROOT
+      "$prefix/bin/paintbrush-server" --print-options > "$prefix/options.txt"
+      grep -q 'partition: "tile-installed"' "$prefix/options.txt"
+      "$prefix/bin/paintbrush-server" --help | grep -qF "(default: $config)"
+    ]] sh ${CMAKE_COMMAND} ${CMAKE_BINARY_DIR})
+  if(paintbrush_test_environment)
+    set_tests_properties(install.server_reads_installed_options PROPERTIES
+      ${paintbrush_test_environment})
+  endif()
 endif()
 
 # Benchmarks and evaluations are programs that print one JSON line per suite.
