@@ -12,6 +12,9 @@ PACKAGES=(
   libopenvdb-dev libboost-iostreams-dev libtbb-dev
   libprotobuf-dev protobuf-compiler
   libgtest-dev libgmock-dev libbenchmark-dev
+  # Code checks (scripts/format.sh, scripts/tidy.sh, .ci/run): the formatter and linter the tree
+  # is held to, and python3 for tidy.sh's database reading and layout_report.py.
+  clang-format clang-tidy python3
 )
 
 missing=()
