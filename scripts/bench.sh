@@ -27,7 +27,10 @@ SUITES=(
 
 # Build logs go to stderr, so that stdout is the table alone (scripts/bench.sh > figures.md).
 scripts/setup.sh >&2
-cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release >&2
+# Tuned for this machine's CPU (PAINTBRUSH_NATIVE): the raycast suite is faster with its vector
+# instructions (fusion is unchanged), and the figures are this machine's anyway. Binaries to ship
+# are built without it: the option is off by default, and scripts/test.sh turns it off again.
+cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=ON >&2
 cmake --build "$BUILD_DIR" >&2
 
 out_dir="$BUILD_DIR/bench"

@@ -11,7 +11,8 @@ scripts/setup.sh
 # (a CI checkout, a second worktree) hits the objects that an earlier build left in the cache.
 export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$root")}"
 jobs="${PAINTBRUSH_JOBS:-$(nproc)}"
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
+# Portable code, as shipped: scripts/bench.sh builds the same folder with PAINTBRUSH_NATIVE=ON.
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=OFF
 cmake --build build -j "$jobs"
 
 # Real recordings are read from $PAINTBRUSH_DATA (default ../shared/data); tests that need them
