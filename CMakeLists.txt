@@ -35,6 +35,9 @@ set_property(CACHE PAINTBRUSH_SANITIZE PROPERTY STRINGS "" "address,undefined" "
 add_library(paintbrush_warnings INTERFACE)
 target_compile_options(paintbrush_warnings INTERFACE
   -Wall -Wextra -Wshadow -Wduplicated-cond -Wlogical-op
+  # GCC 12 reports overlapping memcpy inside libstdc++'s inlined std::string operator+ at -O3
+  # (GCC bugs 105329, 105651): a false positive in the library's code, not ours.
+  -Wno-restrict
   "$<$<COMPILE_LANGUAGE:CXX>:-Wnon-virtual-dtor;-Woverloaded-virtual;-Wold-style-cast>"
   $<$<BOOL:${PAINTBRUSH_WERROR}>:-Werror>)
 

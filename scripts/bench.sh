@@ -2,7 +2,7 @@
 # Builds Paintbrush (Release) and runs the benchmark and evaluation suites, then writes their
 # figures, the machine and the commit to docs/performance.md (and prints the same Markdown).
 # Unit tests are built but not run (scripts/test.sh).
-#   scripts/bench.sh                 build in build/, results in build/bench/results.jsonl
+#   scripts/bench.sh                 build in build/native, results in build/native/bench/results.jsonl
 #   scripts/bench.sh --quick         without the semantics evaluation (a few minutes of street walk)
 #   BUILD_DIR=build-x scripts/bench.sh   another build folder
 #   PERFORMANCE_MD=- scripts/bench.sh    print only, leave docs/performance.md as it is
@@ -11,7 +11,8 @@
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
-BUILD_DIR=${BUILD_DIR:-build}
+# Its own build folder: the tests build build/ portable, and sharing it would rebuild all each time.
+BUILD_DIR=${BUILD_DIR:-build/native}
 PERFORMANCE_MD=${PERFORMANCE_MD:-docs/performance.md}
 QUICK=0
 [ "${1:-}" = "--quick" ] && QUICK=1

@@ -11,7 +11,7 @@ scripts/setup.sh
 # (a CI checkout, a second worktree) hits the objects that an earlier build left in the cache.
 export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$root")}"
 jobs="${PAINTBRUSH_JOBS:-$(nproc)}"
-# Portable code, as shipped: scripts/bench.sh builds the same folder with PAINTBRUSH_NATIVE=ON.
+# Portable code, as shipped: scripts/bench.sh builds build/native with PAINTBRUSH_NATIVE=ON.
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=OFF
 cmake --build build -j "$jobs"
 

@@ -216,8 +216,8 @@ inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
 // What fusing one frame reads, in the units and types of the loops: the map's options, the
 // camera, the pose and the depth image (with its tiles and distance scales, once computed).
 struct FrameFusion {
-  FrameFusion(const TsdfMapOptions& options, const RgbdFrame& frame, std::vector<float>& incidence)
-      : frame(frame),
+  FrameFusion(const TsdfMapOptions& options, const RgbdFrame& in, std::vector<float>& incidence)
+      : frame(in),
         voxel(static_cast<float>(options.voxel_size_m)),
         inv_voxel(1.0f / voxel),
         trunc(static_cast<float>(options.truncation_m())),
@@ -225,14 +225,14 @@ struct FrameFusion {
         max_depth(static_cast<float>(options.max_depth_m)),
         max_weight(static_cast<float>(options.max_weight)),
         inv_dropoff(1.0f / std::max(trunc - voxel, 1e-6f)),
-        fx(static_cast<float>(frame.camera.fx)),
-        fy(static_cast<float>(frame.camera.fy)),
-        cx(static_cast<float>(frame.camera.cx)),
-        cy(static_cast<float>(frame.camera.cy)),
-        T_W_C(frame.T_W_C.cast<float>()),
+        fx(static_cast<float>(in.camera.fx)),
+        fy(static_cast<float>(in.camera.fy)),
+        cx(static_cast<float>(in.camera.cx)),
+        cy(static_cast<float>(in.camera.cy)),
+        T_W_C(in.T_W_C.cast<float>()),
         T_C_W(T_W_C.inverse()),
-        has_colour(!frame.colour_bgr.empty()),
-        depth_view{frame.depth_m, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence} {}
+        has_colour(!in.colour_bgr.empty()),
+        depth_view{in.depth_m, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence} {}
 
   const RgbdFrame& frame;
   const float voxel, inv_voxel, trunc, min_depth, max_depth, max_weight, inv_dropoff;
