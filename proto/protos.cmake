@@ -2,8 +2,20 @@
 # Included from the top-level CMakeLists.txt (not add_subdirectory) so that protobuf_generate
 # places outputs at <build>/proto/x.pb.h, matching `import "proto/x.proto"` and
 # `#include "proto/x.pb.h"`.
-file(GLOB PAINTBRUSH_PROTOS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/proto/*.proto)
-add_library(paintbrush_proto STATIC ${PAINTBRUSH_PROTOS})
+add_library(paintbrush_proto STATIC
+  ${CMAKE_SOURCE_DIR}/proto/client_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/command.proto
+  ${CMAKE_SOURCE_DIR}/proto/frame.proto
+  ${CMAKE_SOURCE_DIR}/proto/geometry.proto
+  ${CMAKE_SOURCE_DIR}/proto/map_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/semantic_mode.proto
+  ${CMAKE_SOURCE_DIR}/proto/semantics.proto
+  ${CMAKE_SOURCE_DIR}/proto/server_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/sim_dataset.proto
+  ${CMAKE_SOURCE_DIR}/proto/sim_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/status.proto
+  ${CMAKE_SOURCE_DIR}/proto/transport_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/view.proto)
 protobuf_generate(TARGET paintbrush_proto LANGUAGE cpp
   IMPORT_DIRS ${CMAKE_SOURCE_DIR}
   PROTOC_OUT_DIR ${CMAKE_BINARY_DIR})

@@ -12,7 +12,9 @@ scripts/setup.sh
 export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$root")}"
 jobs="${PAINTBRUSH_JOBS:-$(nproc)}"
 # Portable code, as shipped: scripts/bench.sh builds build/native with PAINTBRUSH_NATIVE=ON.
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=OFF
+# PAINTBRUSH_WERROR=ON (as CI sets it) makes warnings in our code errors.
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=OFF \
+  -DPAINTBRUSH_WERROR="${PAINTBRUSH_WERROR:-OFF}"
 cmake --build build -j "$jobs"
 
 # Real recordings are read from $PAINTBRUSH_DATA (default ../shared/data); tests that need them

@@ -3,7 +3,7 @@
 // transform. Fusion of depth + colour frames, raycast rendering, the surface voxels and colours
 // that semantic features read, and the labels the semantic side writes (in the plain types of
 // voxel_label.h). OpenVDB stays behind this facade (its headers are included only by
-// server/map/*.cc).
+// server/map/*.cc and server/map/raycast/task_graph.cc).
 #pragma once
 
 #include <cstdint>

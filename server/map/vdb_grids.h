@@ -1,4 +1,5 @@
-// Internal to server/map: the OpenVDB grids behind TsdfMap. Included only by server/map/*.cc.
+// Internal to server/map: the OpenVDB grids behind TsdfMap. Included only by server/map/*.cc and
+// raycast/task_graph.cc.
 #pragma once
 
 #include <cstdint>

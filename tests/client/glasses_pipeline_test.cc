@@ -86,7 +86,7 @@ TEST(GlassesPipelineTest, TracksPoseAndLaserAndCutsTheScriptedStroke) {
   EXPECT_LT(*std::max_element(pose_error_m.begin(), pose_error_m.end()), 0.10);
   // The script's stroke starts a stroke on time, and that stroke is a real one. (Its end is not
   // checked: the tracker still loses the dot on this stroke's last second and reports a short
-  // false stroke after it, see issue 5; the segmenter's cuts have their own test with exact dots.)
+  // false stroke after it; the segmenter's cuts have their own test with exact dots.)
   ASSERT_FALSE(strokes.empty());
   const int64_t frame_ns = (*sim)->FrameStampNs(1) - (*sim)->FrameStampNs(0);
   EXPECT_NEAR(strokes[0].start_ns, (*sim)->FrameStampNs(first), 3 * frame_ns);
