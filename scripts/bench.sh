@@ -2,7 +2,7 @@
 # Builds Paintbrush (Release) and runs the benchmark and evaluation suites, then writes their
 # figures, the machine and the commit to docs/performance.md (and prints the same Markdown).
 # Unit tests are built but not run (scripts/test.sh).
-#   scripts/bench.sh                 build in build/native, results in build/native/bench/results.jsonl
+#   scripts/bench.sh                 build in build/, results in build/bench/results.jsonl
 #   scripts/bench.sh --quick         without the semantics evaluation (a few minutes of street walk)
 #   BUILD_DIR=build-x scripts/bench.sh   another build folder
 #   PERFORMANCE_MD=- scripts/bench.sh    print only, leave docs/performance.md as it is
@@ -11,8 +11,7 @@
 set -euo pipefail
 
 cd "$(dirname "$0")/.."
-# Its own build folder: the tests build build/ portable, and sharing it would rebuild all each time.
-BUILD_DIR=${BUILD_DIR:-build/native}
+BUILD_DIR=${BUILD_DIR:-build}
 PERFORMANCE_MD=${PERFORMANCE_MD:-docs/performance.md}
 QUICK=0
 [ "${1:-}" = "--quick" ] && QUICK=1
@@ -37,7 +36,7 @@ SUITES=(
 scripts/setup.sh >&2
 # Tuned for this machine's CPU (PAINTBRUSH_NATIVE): the raycast suite is faster with its vector
 # instructions (fusion is unchanged), and the figures are this machine's anyway. Binaries to ship
-# are built without it: the option is off by default, and scripts/test.sh turns it off again.
+# are built without it (the option is off by default).
 cmake -S . -B "$BUILD_DIR" -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=ON >&2
 cmake --build "$BUILD_DIR" >&2
 

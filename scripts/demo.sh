@@ -14,7 +14,7 @@ frames="${1:-600}"
 domain="${PAINTBRUSH_DEMO_DOMAIN:-42}"
 
 scripts/setup.sh
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release
+cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=ON  # as scripts/test.sh
 cmake --build build --target paintbrush-server paintbrush-client
 
 out="$root/build/demo"
