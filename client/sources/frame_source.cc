@@ -18,6 +18,23 @@ Result<RgbdFrame> ToRgbdFrame(const Frame& frame) {
   return out;
 }
 
+Frame FromSimFrame(const sim::SimFrame& sim,
+                   const std::function<std::string(uint32_t)>& laser_class_name) {
+  Frame frame;
+  frame.index = sim.index;
+  frame.stamp_ns = sim.stamp_ns;
+  frame.camera = sim.camera;
+  frame.baseline_m = sim.baseline_m;
+  frame.colour_bgr = sim.left_bgr;
+  frame.right_bgr = sim.right_bgr;
+  frame.ir_left = sim.ir_left;
+  frame.ir_right = sim.ir_right;
+  frame.depth_m = sim.depth_m;
+  frame.T_W_C_truth = sim.T_W_C;
+  if (sim.laser.on && sim.laser.hit) frame.truth_laser_class = laser_class_name(sim.laser.class_id);
+  return frame;
+}
+
 Frame FromRgbdFrame(const RgbdFrame& frame) {
   Frame out;
   out.index = frame.frame_index;

@@ -7,12 +7,14 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <optional>
 #include <string>
 
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
 
+#include "client/sim/stereo_rig.h"
 #include "common/geometry.h"
 #include "common/rgbd_frame.h"
 #include "common/status.h"
@@ -42,6 +44,10 @@ struct Frame {
 Result<RgbdFrame> ToRgbdFrame(const Frame& frame);
 // An RGB-D frame whose pose is the truth, as a source frame.
 Frame FromRgbdFrame(const RgbdFrame& frame);
+// A simulated rig frame (live or replayed) as a source frame. `laser_class_name` names a laser
+// class id; it is asked only while the pointer is pressed and its beam hits something.
+Frame FromSimFrame(const sim::SimFrame& sim,
+                   const std::function<std::string(uint32_t)>& laser_class_name);
 
 // A finite or endless stream of frames. NOT thread safe.
 class FrameSource {

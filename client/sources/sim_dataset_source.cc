@@ -33,22 +33,10 @@ Result<Frame> SimDatasetSource::Next() {
   Result<sim::SimFrame> sim = reader_->Frame(next_);
   if (!sim.ok()) return sim.status();
   ++next_;
-  Frame frame;
-  frame.index = sim->index;
-  frame.stamp_ns = sim->stamp_ns;
-  frame.camera = sim->camera;
-  frame.baseline_m = sim->baseline_m;
-  frame.colour_bgr = sim->left_bgr;
-  frame.right_bgr = sim->right_bgr;
-  frame.ir_left = sim->ir_left;
-  frame.ir_right = sim->ir_right;
-  frame.depth_m = sim->depth_m;
-  frame.T_W_C_truth = sim->T_W_C;
-  if (sim->laser.on && sim->laser.hit) {
-    const auto name = class_names_.find(sim->laser.class_id);
-    if (name != class_names_.end()) frame.truth_laser_class = name->second;
-  }
-  return frame;
+  return FromSimFrame(*sim, [this](uint32_t class_id) {
+    const auto name = class_names_.find(class_id);
+    return name != class_names_.end() ? name->second : std::string();
+  });
 }
 
 Result<std::unique_ptr<FrameSource>> CreateSimDatasetSource(const SourceRequest& request) {

@@ -40,22 +40,9 @@ std::string StreetSource::Describe() const {
 }
 
 Frame StreetSource::RigFrame(uint64_t i) const {
-  const sim::SimFrame sim = simulator_->Frame(i);
-  Frame frame;
-  frame.index = sim.index;
-  frame.stamp_ns = sim.stamp_ns;
-  frame.camera = sim.camera;
-  frame.baseline_m = sim.baseline_m;
-  frame.colour_bgr = sim.left_bgr;
-  frame.right_bgr = sim.right_bgr;
-  frame.ir_left = sim.ir_left;
-  frame.ir_right = sim.ir_right;
-  frame.depth_m = sim.depth_m;
-  frame.T_W_C_truth = sim.T_W_C;
-  if (sim.laser.on && sim.laser.hit) {
-    frame.truth_laser_class = simulator_->world().ClassName(sim.laser.class_id);
-  }
-  return frame;
+  return FromSimFrame(simulator_->Frame(i), [this](uint32_t class_id) {
+    return simulator_->world().ClassName(class_id);
+  });
 }
 
 Status StreetSource::ComputeStereoDepth(Frame* frame) const {
