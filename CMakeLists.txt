@@ -45,6 +45,9 @@ target_compile_options(paintbrush_warnings INTERFACE
 # types) depends on the ISA, so mixing flags across translation units breaks the ABI.
 if(PAINTBRUSH_NATIVE)
   add_compile_options(-march=native)
+  # With AVX-512, GCC 12 reports an uninitialised `__Y` inside its own avx512fintrin.h wherever
+  # Eigen's kernels inline _mm512_extractf64x4_pd (GCC bug 105593): kept a warning, not an error.
+  target_compile_options(paintbrush_warnings INTERFACE -Wno-error=maybe-uninitialized)
 endif()
 add_compile_options($<$<CONFIG:Release>:-O3>)
 add_library(paintbrush_optimise INTERFACE)  # kept as a seam for per-target tuning
