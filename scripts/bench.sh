@@ -106,9 +106,9 @@ report() {
   echo
   echo "## JSON lines"
   echo
-  echo '\`\`\`'
+  echo '```'
   cat "$results"
-  echo '\`\`\`'
+  echo '```'
 }
 
 if [ "$PERFORMANCE_MD" = "-" ]; then
