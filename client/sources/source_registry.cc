@@ -25,18 +25,18 @@ constexpr std::array kKinds = {
                &CreateSimDatasetSource},
 };
 
+// Factories are checked by the registry's test instead: GCC cannot constant-evaluate a
+// function's address against nullptr under -fsanitize=address.
 constexpr bool NamesAreUniqueAndSet() {
   for (size_t i = 0; i < kKinds.size(); ++i) {
-    if (kKinds[i].name.empty() || kKinds[i].description.empty() || kKinds[i].create == nullptr) {
-      return false;
-    }
+    if (kKinds[i].name.empty() || kKinds[i].description.empty()) return false;
     for (size_t j = 0; j < i; ++j) {
       if (kKinds[i].name == kKinds[j].name) return false;
     }
   }
   return true;
 }
-static_assert(NamesAreUniqueAndSet(), "every source kind has a unique name, text and factory");
+static_assert(NamesAreUniqueAndSet(), "every source kind has a unique name and a description");
 
 std::string KnownKinds() {
   std::string text;

@@ -16,6 +16,7 @@ TEST(SourceRegistryTest, KindsHaveUniqueNamesAndTheDefaultIsOneOfThem) {
   for (const SourceKind& kind : SourceKinds()) {
     EXPECT_TRUE(names.insert(std::string(kind.name)).second) << kind.name;
     EXPECT_FALSE(kind.description.empty()) << kind.name;
+    EXPECT_NE(kind.create, nullptr) << kind.name;
   }
   EXPECT_EQ(names, (std::set<std::string>{"street", "room", "7scenes", "sim_dataset"}));
   EXPECT_EQ(DefaultSourceKind(), SourceKinds().front().name);
