@@ -10,6 +10,7 @@
 #include "client/datasets/sim_dataset.h"
 #include "client/sim/street_simulator.h"
 #include "common/frame_codec.h"
+#include "tests/client/datasets/sim_dataset_writing.h"
 #include "tests/mat_bytes.h"
 #include "tests/temp_dir.h"
 
@@ -20,35 +21,13 @@ using paintbrush::testing::TempDir;
 
 using paintbrush::testing::SameBytes;
 
-struct Written {
-  std::unique_ptr<StreetSimulator> sim;
-  std::vector<SimFrame> frames;
-};
-
-Written WriteDataset(const std::string& dir, const std::vector<uint64_t>& indices) {
-  Written out;
-  StreetSimOptions options;
-  options.seed = 4;
-  options.rig.width = 320;
-  options.rig.height = 240;
-  options.rig.focal_px = 250;
-  out.sim = std::move(StreetSimulator::Create(options)).value();
-  auto writer =
-      SimDatasetWriter::Open(dir, "street", options.seed, out.sim->world(), out.sim->rig().camera(),
-                             options.rig.baseline_m, options.rate_hz);
-  EXPECT_TRUE(writer.ok()) << writer.status().ToString();
-  for (uint64_t i : indices) {
-    out.frames.push_back(out.sim->Frame(i));
-    EXPECT_TRUE((*writer)->Add(out.frames.back()).ok());
-  }
-  EXPECT_TRUE((*writer)->Finish().ok());
-  return out;
-}
+using Written = paintbrush::testing::WrittenSimDataset;
+using paintbrush::testing::WriteStreetDataset;
 
 TEST(SimDatasetTest, ReplayGivesBackEveryImageAndNumber) {
   TempDir dir("sim_dataset");
   const std::string path = dir.File("street");
-  const Written written = WriteDataset(path, {0, 45, 46, 300});
+  const Written written = WriteStreetDataset(path, {0, 45, 46, 300});
   auto reader = SimDatasetReader::Open(path);
   ASSERT_TRUE(reader.ok()) << reader.status().ToString();
   ASSERT_EQ((*reader)->size(), 4u);
@@ -102,7 +81,7 @@ TEST(SimDatasetTest, RejectsMissingAndCorruptDatasets) {
   EXPECT_EQ(SimDatasetReader::Open(dir.path()).status().code(), StatusCode::kNotFound);
 
   const std::string path = dir.File("street");
-  WriteDataset(path, {0, 1});
+  WriteStreetDataset(path, {0, 1});
   // A writer refuses a folder that already holds a dataset.
   Written other;
   other.sim = std::move(StreetSimulator::Create({})).value();

@@ -8,6 +8,7 @@
 #include "client/sim/street_simulator.h"
 #include "client/sources/street_source.h"
 #include "common/frame_codec.h"
+#include "tests/client/datasets/sim_dataset_writing.h"
 #include "tests/mat_bytes.h"
 #include "tests/temp_dir.h"
 
@@ -24,35 +25,13 @@ Result<RgbdFrame> NextRgbd(FrameSource& source) {
   return ToRgbdFrame(*frame);
 }
 
-struct Written {
-  std::unique_ptr<sim::StreetSimulator> sim;
-  std::vector<sim::SimFrame> frames;
-};
-
-Written WriteDataset(const std::string& dir, const std::vector<uint64_t>& indices) {
-  Written out;
-  sim::StreetSimOptions options;
-  options.seed = 4;
-  options.rig.width = 320;
-  options.rig.height = 240;
-  options.rig.focal_px = 250;
-  out.sim = std::move(sim::StreetSimulator::Create(options)).value();
-  auto writer =
-      sim::SimDatasetWriter::Open(dir, "street", options.seed, out.sim->world(),
-                                  out.sim->rig().camera(), options.rig.baseline_m, options.rate_hz);
-  EXPECT_TRUE(writer.ok()) << writer.status().ToString();
-  for (uint64_t i : indices) {
-    out.frames.push_back(out.sim->Frame(i));
-    EXPECT_TRUE((*writer)->Add(out.frames.back()).ok());
-  }
-  EXPECT_TRUE((*writer)->Finish().ok());
-  return out;
-}
+using Written = paintbrush::testing::WrittenSimDataset;
+using paintbrush::testing::WriteStreetDataset;
 
 TEST(SimDatasetSourceTest, ReplayedSourceSendsTheSameBytesAsTheLiveSimulation) {
   TempDir dir("sim_dataset_source");
   const std::string path = dir.File("street");
-  WriteDataset(path, {0, 1, 2, 3, 4});
+  WriteStreetDataset(path, {0, 1, 2, 3, 4});
   auto replay = SimDatasetSource::Open(path, 0, 0);
   ASSERT_TRUE(replay.ok()) << replay.status().ToString();
   StreetSource::Options options;
@@ -87,7 +66,7 @@ TEST(SimDatasetSourceTest, ReplayedSourceSendsTheSameBytesAsTheLiveSimulation) {
 TEST(SimDatasetSourceTest, GivesTheRigFromTheFirstFrameOn) {
   TempDir dir("sim_dataset_rig");
   const std::string path = dir.File("street");
-  const Written written = WriteDataset(path, {10, 11, 12, 13});
+  const Written written = WriteStreetDataset(path, {10, 11, 12, 13});
   auto replay = SimDatasetSource::Open(path, 1, 2);
   ASSERT_TRUE(replay.ok()) << replay.status().ToString();
   EXPECT_EQ((*replay)->baseline_m(), written.frames[0].baseline_m);
