@@ -281,6 +281,11 @@ void PackEdges(const EdgeLists& edges, std::vector<uint32_t>* offsets,
   });
 }
 
+// The class a posterior row prefers: the first of its maxima (0 for a flat row, "no idea").
+int PreferredClass(const float* posterior, int num_classes) {
+  return static_cast<int>(std::max_element(posterior, posterior + num_classes) - posterior);
+}
+
 }  // namespace
 
 Status Validate(const MeanFieldOptions& o) {
@@ -318,8 +323,11 @@ Status MeanFieldCrf::SetProblem(MeanFieldProblem problem) {
               "mean-field: fixed label " + std::to_string(label) + " ≥ num_classes"};
     }
   }
-  // Warm start: the last marginals of the voxels this problem shares with the previous one.
+  // Warm start: the last marginals of the voxels this problem shares with the previous one,
+  // unless the voxel's evidence changed its mind (its unary now prefers another class, e.g. the
+  // surface was repainted): a stale marginal would spend the iterations undoing itself.
   std::vector<float> previous_q = std::move(q_);
+  const std::vector<float> previous_unaries = std::move(problem_.unaries);
   std::unordered_map<VoxelKey, uint32_t, VoxelKeyHash> previous_index;
   if (problem_.num_classes == k) {
     previous_index.reserve(problem_.keys.size());
@@ -337,7 +345,10 @@ Status MeanFieldCrf::SetProblem(MeanFieldProblem problem) {
   for (size_t i = 0; i < n; ++i) {
     SetUnary(i, &problem_.unaries[i * k]);
     float* q = &q_[i * stride_];
-    if (const auto it = previous_index.find(problem_.keys[i]); it != previous_index.end()) {
+    const auto it = previous_index.find(problem_.keys[i]);
+    if (it != previous_index.end() &&
+        PreferredClass(&previous_unaries[static_cast<size_t>(it->second) * k], k) ==
+            PreferredClass(&problem_.unaries[i * k], k)) {
       std::copy_n(&previous_q[static_cast<size_t>(it->second) * previous_stride], k, q);
       ++warm_started_;
     } else {

@@ -172,6 +172,31 @@ TEST(MeanFieldTest, WarmStartCarriesMarginalsOfSharedVoxels) {
   }
 }
 
+// A voxel whose forest posterior now prefers another class (the surface was repainted) starts
+// from its new unary, not from the marginal the old evidence left; unchanged voxels stay warm.
+TEST(MeanFieldTest, WarmStartRestartsVoxelsWhoseEvidenceChangedClass) {
+  const std::vector<Voxel> voxels = Strip(false);
+  const auto confident = [&](int label_left, int label_right) {
+    MeanFieldProblem problem = Flat(voxels, 3);
+    for (size_t i = 0; i < problem.keys.size(); ++i) {
+      const int label = problem.keys[i].x < 30 ? label_left : label_right;
+      for (int c = 0; c < 3; ++c) problem.unaries[i * 3 + c] = c == label ? 0.8f : 0.1f;
+    }
+    return problem;
+  };
+  MeanFieldCrf crf;
+  ASSERT_TRUE(crf.SetProblem(confident(1, 1)).ok());
+  crf.Iterate(10);
+  for (ClassId label : crf.Labels()) ASSERT_EQ(label, 1);
+  // The right half's evidence moves to class 2; the left half's stays with class 1.
+  ASSERT_TRUE(crf.SetProblem(confident(1, 2)).ok());
+  EXPECT_EQ(crf.warm_started(), 30u * 12);
+  const std::vector<ClassId> before_any_update = crf.Labels();
+  for (size_t i = 0; i < voxels.size(); ++i) {
+    EXPECT_EQ(before_any_update[i], voxels[i].key.x < 30 ? 1 : 2) << voxels[i].key.x;
+  }
+}
+
 TEST(MeanFieldTest, NeighbourGraphHoldsExactlyThePairsWithinTheRadius) {
   // Scattered points (not on a grid) with one colour and normal, so that every kernel within the
   // radius is far above the cut-off: the graph's edges are the ordered pairs within radius_m.
