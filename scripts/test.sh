@@ -11,10 +11,9 @@ scripts/setup.sh
 # (a CI checkout, a second worktree) hits the objects that an earlier build left in the cache.
 export CCACHE_BASEDIR="${CCACHE_BASEDIR:-$(dirname "$root")}"
 jobs="${PAINTBRUSH_JOBS:-$(nproc)}"
-# Tuned for this machine (PAINTBRUSH_NATIVE=ON), as scripts/bench.sh and scripts/demo.sh run it:
-# one semantics test (SemanticMapperTest.UnchangedVoxelsAreNotPredictedAgainButRecolouredOnesAre)
-# still misses its bound in the portable build; the sanitizer builds in .ci/run are portable.
-# PAINTBRUSH_NATIVE=OFF tests the portable code.
+# Tuned for this machine (PAINTBRUSH_NATIVE=ON) by default, so that scripts/bench.sh and
+# scripts/demo.sh reuse the same build; PAINTBRUSH_NATIVE=OFF tests the portable code, the CMake
+# default, as CI does (both pass every test).
 # PAINTBRUSH_WERROR=ON (as CI sets it) makes warnings in our code errors.
 cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release \
   -DPAINTBRUSH_NATIVE="${PAINTBRUSH_NATIVE:-ON}" \
