@@ -30,3 +30,4 @@ target_link_libraries(paintbrush_transport
   PUBLIC paintbrush::common paintbrush_envelope
   PRIVATE paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::transport ALIAS paintbrush_transport)
+add_subdirectory(objects)

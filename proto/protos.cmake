@@ -8,6 +8,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/frame.proto
   ${CMAKE_SOURCE_DIR}/proto/geometry.proto
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/objects_options.proto
   ${CMAKE_SOURCE_DIR}/proto/semantic_mode.proto
   ${CMAKE_SOURCE_DIR}/proto/semantics.proto
   ${CMAKE_SOURCE_DIR}/proto/server_options.proto

@@ -36,6 +36,14 @@ if(PAINTBRUSH_BUILD_TESTS)
       options_test.cc
     LIBS paintbrush::common)
 
+  paintbrush_test(objects_tests common/objects
+    SOURCES
+      angle_segmentation_test.cc
+      depth_segmentation_test.cc
+      height_segmentation_test.cc
+      object_detectors_test.cc
+    LIBS paintbrush::objects paintbrush::sim paintbrush::datasets)
+
   paintbrush_test(transport_tests common/transport
     SOURCES
       dds_transport_test.cc

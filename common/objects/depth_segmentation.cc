@@ -1,0 +1,107 @@
+#include "common/objects/depth_segmentation.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "common/objects/detector_options.h"
+#include "common/objects/scan_layers.h"
+
+namespace paintbrush::objects {
+namespace {
+
+float Cross(const Eigen::Vector2f& a, const Eigen::Vector2f& b) {
+  return a.x() * b.y() - a.y() * b.x();
+}
+
+// Whether `p` lies beyond the line through a and b, seen from the sensor at the origin.
+bool Behind(const Eigen::Vector2f& p, const Eigen::Vector2f& a, const Eigen::Vector2f& b) {
+  const Eigen::Vector2f ab = b - a;
+  return Cross(ab, p - a) * Cross(ab, -a) < 0;
+}
+
+// The gap search of one cluster end: from layer point `from`, walking `direction` (+1: on in
+// azimuth, −1: back), the points whose distance from it is within [min_width, max_width] with
+// every layer point passed lying behind the line joining the two (seen through the gap); of
+// those, the nearest to the sensor (a jamb stands in front of what is seen through the opening,
+// such as the open leaf). −1 when none lies within the angle such a gap can span.
+int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, float min_width,
+               float max_width, float max_range) {
+  const int n = static_cast<int>(layer.size());
+  const Eigen::Vector2f a = layer[from].xy_S;
+  const float range = a.norm();
+  if (range > max_range || range <= 0) return -1;
+  // The farthest round a gap of max_width can end, as the cosine of the angle from a.
+  const float sine = std::min(1.0f, max_width / range);
+  const float min_cosine = std::sqrt(std::max(0.0f, 1 - sine * sine)) - 1e-3f;
+  int best = -1;
+  for (int k = 1; k < n; ++k) {
+    const int j = ((from + direction * k) % n + n) % n;
+    const Eigen::Vector2f b = layer[j].xy_S;
+    if (a.dot(b) < min_cosine * range * layer[j].range_xy_m) break;
+    if (best >= 0 && layer[j].range_xy_m >= layer[best].range_xy_m) continue;
+    const float width = (b - a).norm();
+    if (width < min_width || width > max_width || layer[j].range_xy_m > max_range) continue;
+    bool seen_through = true;
+    for (int m = 1; m < k && seen_through; ++m) {
+      seen_through = Behind(layer[((from + direction * m) % n + n) % n].xy_S, a, b);
+    }
+    if (seen_through) best = j;
+  }
+  return best;
+}
+
+}  // namespace
+
+Result<DepthSegmentation> DepthSegmentation::Create(
+    const proto::DepthSegmentationOptions& options) {
+  proto::DepthSegmentationOptions complete = DefaultDepthSegmentationOptions();
+  complete.MergeFrom(options);
+  proto::ObjectsOptions check;
+  *check.add_depth() = complete;
+  if (Status s = ValidateObjectsOptions(check); !s.ok()) return s;
+  DepthSegmentation detector;
+  detector.options_ = std::move(complete);
+  return detector;
+}
+
+std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const {
+  const proto::DepthSegmentationOptions& o = options_;
+  LayerScratch scratch;
+  const float bottom = static_cast<float>(o.bottom_height_m());
+  const float top = static_cast<float>(o.top_height_m());
+  const float max_gap = static_cast<float>(o.cluster_max_gap_m());
+  std::vector<LayerPoint> layer = ExtractLayer(
+      cloud, static_cast<float>(o.horizontal_resolution_deg()),
+      [&](const CloudPoint& p) { return p.height_m > bottom && p.height_m < top; }, &scratch);
+  const std::vector<Cluster> clusters = ClusterLayer(layer, max_gap);
+  if (clusters.size() < 2) return {};
+  const int n = static_cast<int>(layer.size());
+  const float min_width = static_cast<float>(o.min_width_m());
+  const float max_width = static_cast<float>(o.max_width_m());
+  const float max_range = static_cast<float>(o.max_range_m());
+
+  // Gaps from each cluster's last point on, and back from each cluster's first point (a door
+  // leaf swung against one jamb continues that side's cluster past the jamb).
+  std::vector<Detection> objects;
+  const auto add = [&](int i, int j) {
+    if (j < 0) return;
+    const Eigen::Vector2f a = layer[i].xy_S, b = layer[j].xy_S;
+    const Eigen::Vector2f middle = 0.5f * (a + b);
+    for (const Detection& d : objects) {
+      if ((d.position_S - middle).norm() < 0.5f * min_width) return;
+    }
+    Detection d;
+    d.label = o.label();
+    d.position_S = middle;
+    d.width_m = (b - a).norm();
+    objects.push_back(std::move(d));
+  };
+  for (const Cluster& c : clusters) {
+    const int last = (c.begin + c.count - 1) % n;
+    add(last, FindGapEnd(layer, last, +1, min_width, max_width, max_range));
+    add(c.begin, FindGapEnd(layer, c.begin, -1, min_width, max_width, max_range));
+  }
+  return objects;
+}
+
+}  // namespace paintbrush::objects

@@ -1,0 +1,56 @@
+#include "common/objects/object_detectors.h"
+
+#include <opencv2/core.hpp>
+
+#include "common/objects/detector_options.h"
+
+namespace paintbrush::objects {
+
+Result<ObjectDetectors> ObjectDetectors::Create(const proto::ObjectsOptions& options) {
+  ObjectDetectors detectors;
+  detectors.options_ = CompleteObjectsOptions(options);
+  if (Status s = ValidateObjectsOptions(detectors.options_); !s.ok()) return s;
+  for (const auto& o : detectors.options_.height()) {
+    Result<HeightSegmentation> d = HeightSegmentation::Create(o);
+    if (!d.ok()) return d.status();
+    detectors.height_.push_back(std::move(d).value());
+  }
+  for (const auto& o : detectors.options_.angle()) {
+    Result<AngleSegmentation> d = AngleSegmentation::Create(o);
+    if (!d.ok()) return d.status();
+    detectors.angle_.push_back(std::move(d).value());
+  }
+  for (const auto& o : detectors.options_.depth()) {
+    Result<DepthSegmentation> d = DepthSegmentation::Create(o);
+    if (!d.ok()) return d.status();
+    detectors.depth_.push_back(std::move(d).value());
+  }
+  return detectors;
+}
+
+std::vector<Detection> ObjectDetectors::RunOne(size_t index, const LevelCloud& cloud) const {
+  if (index < height_.size()) return height_[index].Detect(cloud);
+  index -= height_.size();
+  if (index < angle_.size()) return angle_[index].Detect(cloud);
+  index -= angle_.size();
+  return depth_[index].Detect(cloud);
+}
+
+std::vector<Detection> ObjectDetectors::Detect(const LevelCloud& cloud) const {
+  const size_t count = DetectorCount();
+  std::vector<std::vector<Detection>> found(count);
+  if (options_.parallel() && count > 1) {
+    cv::parallel_for_(cv::Range(0, static_cast<int>(count)), [&](const cv::Range& range) {
+      for (int i = range.start; i < range.end; ++i) found[i] = RunOne(i, cloud);
+    });
+  } else {
+    for (size_t i = 0; i < count; ++i) found[i] = RunOne(i, cloud);
+  }
+  std::vector<Detection> all;
+  for (std::vector<Detection>& f : found) {
+    all.insert(all.end(), std::make_move_iterator(f.begin()), std::make_move_iterator(f.end()));
+  }
+  return all;
+}
+
+}  // namespace paintbrush::objects

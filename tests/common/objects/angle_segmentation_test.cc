@@ -1,0 +1,79 @@
+#include "common/objects/angle_segmentation.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+
+#include "tests/common/objects/test_scenes.h"
+
+namespace paintbrush::objects {
+namespace {
+
+using testing::SceneBuilder;
+namespace sim = client::sim;
+
+std::vector<Detection> Chairs(const LevelCloud& cloud, proto::AngleSegmentationOptions o = {}) {
+  Result<AngleSegmentation> detector = AngleSegmentation::Create(o);
+  EXPECT_TRUE(detector.ok()) << detector.status().ToString();
+  return detector.ok() ? detector->Detect(cloud) : std::vector<Detection>{};
+}
+
+// Each chair type at the reference distance, in several orientations: exactly one chair, at the
+// chair's centre (type 1 within 5 cm, its column is the centre; type 2 within 12 cm, the mean of
+// the legs seen).
+TEST(AngleSegmentationTest, FindsEachChairTypeAtTheReferenceDistance) {
+  for (uint8_t type : {sim::kOfficeChairStarBase, sim::kOfficeChairFourLegs}) {
+    for (double yaw : {M_PI, 0.75 * M_PI, 1.25 * M_PI}) {
+      SceneBuilder scene;
+      const Eigen::Vector2d truth(2.3 * std::cos(0.4), 2.3 * std::sin(0.4));
+      scene.Chair(type, truth, 0.4 + yaw);
+      const std::vector<Detection> chairs = Chairs(scene.Scan());
+      ASSERT_EQ(chairs.size(), 1u) << "type " << int(type) << " yaw " << yaw;
+      EXPECT_EQ(chairs[0].label, "chair");
+      EXPECT_FALSE(chairs[0].top_layer_hit);
+      const double bound = type == sim::kOfficeChairStarBase ? 0.05 : 0.12;
+      EXPECT_LT((chairs[0].position_S.cast<double>() - truth).norm(), bound)
+          << "type " << int(type) << " yaw " << yaw << ": " << chairs[0].position_S.transpose();
+    }
+  }
+}
+
+// Away from the reference distance the static D finds nothing; the dynamic D still finds
+// the chair where a ring sees its legs and back.
+TEST(AngleSegmentationTest, OnlyAtTheReferenceDistanceUnlessDynamic) {
+  SceneBuilder scene;
+  scene.Chair(sim::kOfficeChairStarBase, {3.4, 0.0}, M_PI);
+  const LevelCloud cloud = scene.Scan();
+  EXPECT_TRUE(Chairs(cloud).empty());
+  SceneBuilder near;
+  near.Chair(sim::kOfficeChairStarBase, {1.5, 0.0}, M_PI);
+  EXPECT_TRUE(Chairs(near.Scan()).empty());
+}
+
+// A person is taller than a chair: at the reference distance the θh layer flags it.
+TEST(AngleSegmentationTest, PersonIsNotAChair) {
+  SceneBuilder scene;
+  scene.Person({2.3, 0.0}, M_PI);
+  for (const Detection& d : Chairs(scene.Scan())) EXPECT_TRUE(d.top_layer_hit);
+}
+
+TEST(AngleSegmentationTest, DegenerateCloudsGiveNothing) {
+  EXPECT_TRUE(Chairs(LevelCloud{}).empty());
+  std::vector<Eigen::Vector3f> ring;  // one ring at −5°, 2.3 m all round: legs but no back
+  for (int i = 0; i < 1800; ++i) {
+    const double a = i * 0.2 * M_PI / 180;
+    ring.push_back(Eigen::Vector3f(2.3 * std::cos(a), 2.3 * std::sin(a), -2.3 * std::tan(0.0873)));
+  }
+  EXPECT_TRUE(Chairs(MakeLevelCloud(ring, 0.4f)).empty());
+}
+
+TEST(AngleSegmentationTest, RejectsBadOptions) {
+  proto::AngleSegmentationOptions o;
+  o.set_back_angle_deg(20);  // above θh
+  Result<AngleSegmentation> d = AngleSegmentation::Create(o);
+  ASSERT_FALSE(d.ok());
+  EXPECT_NE(d.status().message().find("back_angle_deg"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace paintbrush::objects

@@ -1,0 +1,67 @@
+#include "common/objects/depth_segmentation.h"
+
+#include <gtest/gtest.h>
+
+#include "tests/common/objects/test_scenes.h"
+
+namespace paintbrush::objects {
+namespace {
+
+using testing::SceneBuilder;
+
+std::vector<Detection> Doors(const LevelCloud& cloud) {
+  Result<DepthSegmentation> detector = DepthSegmentation::Create({});
+  EXPECT_TRUE(detector.ok()) << detector.status().ToString();
+  return detector.ok() ? detector->Detect(cloud) : std::vector<Detection>{};
+}
+
+// An open door 2.5 m ahead: exactly one door, at the opening's centre.
+TEST(DepthSegmentationTest, FindsAnOpenDoorAtTheOpeningsCentre) {
+  for (double width : {0.93, 0.95, 0.97}) {
+    SceneBuilder scene;
+    scene.DoorWall(2.5, 0.4, width, /*open=*/true);
+    const std::vector<Detection> doors = Doors(scene.Scan());
+    ASSERT_EQ(doors.size(), 1u) << "width " << width;
+    EXPECT_EQ(doors[0].label, "door");
+    EXPECT_LT((doors[0].position_S - Eigen::Vector2f(2.5f, 0.4f)).norm(), 0.08)
+        << doors[0].position_S.transpose();
+    EXPECT_NEAR(doors[0].width_m, width, 0.03);
+  }
+}
+
+// A closed leaf 3 cm behind the wall's faces has no depth profile at Dmax = 50 cm: the wall,
+// the leaf and the wall are one cluster, so the paper's method finds no door there (and must
+// not invent one); the same wall with the leaf open has its door.
+TEST(DepthSegmentationTest, ClosedFlushDoorIsNoGap) {
+  SceneBuilder closed;
+  closed.DoorWall(2.5, 0.4, 0.95, /*open=*/false);
+  EXPECT_TRUE(Doors(closed.Scan()).empty());
+  SceneBuilder open;
+  open.DoorWall(2.5, 0.4, 0.95, /*open=*/true);
+  EXPECT_EQ(Doors(open.Scan()).size(), 1u);
+}
+
+// Doors seen at an angle, to the left and behind the sensor: found at the opening's centre.
+TEST(DepthSegmentationTest, FindsDoorsAtAnAngle) {
+  for (double centre_y : {-1.5, 1.5}) {
+    SceneBuilder scene;
+    scene.DoorWall(2.0, centre_y, 0.95, /*open=*/true);
+    const std::vector<Detection> doors = Doors(scene.Scan());
+    ASSERT_EQ(doors.size(), 1u) << centre_y;
+    EXPECT_LT((doors[0].position_S - Eigen::Vector2f(2.0f, centre_y)).norm(), 0.08)
+        << doors[0].position_S.transpose();
+  }
+}
+
+TEST(DepthSegmentationTest, DegenerateCloudsGiveNothing) {
+  EXPECT_TRUE(Doors(LevelCloud{}).empty());
+  std::vector<Eigen::Vector3f> ring;  // a single ring round a 3 m circle: one cluster
+  for (int i = 0; i < 1800; ++i) {
+    const double a = i * 0.2 * M_PI / 180;
+    ring.push_back(Eigen::Vector3f(3 * std::cos(a), 3 * std::sin(a), 0.5f));
+  }
+  EXPECT_TRUE(Doors(MakeLevelCloud(ring, 0.4f)).empty());
+}
+
+}  // namespace
+}  // namespace paintbrush::objects

@@ -1,0 +1,95 @@
+#include "common/objects/height_segmentation.h"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+
+#include "tests/common/objects/test_scenes.h"
+
+namespace paintbrush::objects {
+namespace {
+
+using testing::SceneBuilder;
+
+std::vector<Detection> People(const LevelCloud& cloud) {
+  Result<HeightSegmentation> detector = HeightSegmentation::Create({});
+  EXPECT_TRUE(detector.ok()) << detector.status().ToString();
+  return detector.ok() ? detector->Detect(cloud) : std::vector<Detection>{};
+}
+
+// A person at 2, 4, 8 and 12 m, facing the sensor and side on: exactly one detection, at the
+// body's centre.
+TEST(HeightSegmentationTest, FindsOnePersonAtEachDistance) {
+  for (double yaw : {M_PI, 0.5 * M_PI}) {
+    for (double distance : {2.0, 4.0, 8.0, 12.0}) {
+      SceneBuilder scene;
+      const Eigen::Vector2d truth(distance, 0.5);
+      scene.Person(truth, yaw);
+      const std::vector<Detection> people = People(scene.Scan());
+      ASSERT_EQ(people.size(), 1u) << "person at " << distance << " m, yaw " << yaw;
+      EXPECT_EQ(people[0].label, "person");
+      EXPECT_GE(people[0].parts, 1);
+      EXPECT_LT((people[0].position_S.cast<double>() - truth).norm(), 0.1)
+          << "at " << distance << " m, yaw " << yaw << ": " << people[0].position_S.transpose();
+    }
+  }
+}
+
+// Two people 3 m apart, seen at an angle: both found, each at its own place.
+TEST(HeightSegmentationTest, FindsTwoPeopleApart) {
+  SceneBuilder scene;
+  const Eigen::Vector2d a(3.0, -1.5), b(-2.0, 2.5);
+  scene.Person(a, 2.5);
+  scene.Person(b, -0.7);
+  const std::vector<Detection> people = People(scene.Scan());
+  ASSERT_EQ(people.size(), 2u);
+  for (const Eigen::Vector2d& truth : {a, b}) {
+    double best = 1e9;
+    for (const Detection& d : people) {
+      best = std::min(best, (d.position_S.cast<double>() - truth).norm());
+    }
+    EXPECT_LT(best, 0.08) << truth.transpose();
+  }
+}
+
+// Chairs are not people: no trunk over their legs.
+TEST(HeightSegmentationTest, IgnoresChairsAndWalls) {
+  SceneBuilder scene;
+  scene.Chair(client::sim::kOfficeChairStarBase, {2.3, 0.0}, M_PI);
+  scene.Chair(client::sim::kOfficeChairFourLegs, {0.0, 2.3}, -0.5 * M_PI);
+  EXPECT_TRUE(People(scene.Scan()).empty());
+}
+
+TEST(HeightSegmentationTest, DegenerateCloudsGiveNothing) {
+  EXPECT_TRUE(People(LevelCloud{}).empty());
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const std::vector<Eigen::Vector3f> nans(500, Eigen::Vector3f(nan, nan, nan));
+  EXPECT_TRUE(MakeLevelCloud(nans, 0.4f).points.empty());
+  EXPECT_TRUE(People(MakeLevelCloud(nans, 0.4f)).empty());
+  // A single ring at the legs' height, all round at 3 m: no trunk, so no person.
+  std::vector<Eigen::Vector3f> ring;
+  for (int i = 0; i < 1800; ++i) {
+    const double a = i * 0.2 * M_PI / 180;
+    ring.push_back(Eigen::Vector3f(3 * std::cos(a), 3 * std::sin(a), 0.1f));
+  }
+  EXPECT_TRUE(People(MakeLevelCloud(ring, 0.4f)).empty());
+  // One point.
+  const std::vector<Eigen::Vector3f> one = {{2, 0, 0.5f}};
+  EXPECT_TRUE(People(MakeLevelCloud(one, 0.4f)).empty());
+}
+
+TEST(HeightSegmentationTest, RejectsBadOptions) {
+  proto::HeightSegmentationOptions o;
+  o.set_ls_min_width_m(0.3);  // above ls_max_width_m
+  Result<HeightSegmentation> d = HeightSegmentation::Create(o);
+  ASSERT_FALSE(d.ok());
+  EXPECT_EQ(d.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(d.status().message().find("ls_min_width_m"), std::string::npos);
+  o.Clear();
+  o.set_horizontal_resolution_deg(0);
+  EXPECT_FALSE(HeightSegmentation::Create(o).ok());
+}
+
+}  // namespace
+}  // namespace paintbrush::objects

@@ -1,0 +1,174 @@
+#include "common/objects/object_detectors.h"
+
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <limits>
+#include <map>
+
+#include "client/datasets/velodyne_pcap.h"
+#include "common/objects/detector_options.h"
+#include "common/options.h"
+#include "tests/common/objects/test_scenes.h"
+#include "tests/temp_dir.h"
+
+namespace paintbrush::objects {
+namespace {
+
+using testing::SceneBuilder;
+namespace sim = client::sim;
+
+// deploy/objects.pbtxt holds the built-in defaults (the paper's Table 2), field for field.
+TEST(ObjectDetectorsTest, DeployFileIsTheDefaults) {
+  Result<proto::ObjectsOptions> loaded =
+      LoadObjectsOptions(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/objects.pbtxt");
+  ASSERT_TRUE(loaded.ok()) << loaded.status().ToString();
+  EXPECT_EQ(OptionsToText(*loaded), OptionsToText(DefaultObjectsOptions()));
+  const proto::ObjectsOptions& o = *loaded;
+  ASSERT_EQ(o.height_size(), 1);
+  EXPECT_DOUBLE_EQ(o.height(0).s1_m(), 0.25);
+  EXPECT_DOUBLE_EQ(o.height(0).hs_max_width_m(), 0.65);
+  EXPECT_DOUBLE_EQ(o.angle(0).reference_distance_m(), 2.3);
+  EXPECT_DOUBLE_EQ(o.angle(0).leg_angle_deg(), -5);
+  EXPECT_DOUBLE_EQ(o.depth(0).min_width_m(), 0.92);
+  EXPECT_DOUBLE_EQ(o.depth(0).max_width_m(), 0.98);
+}
+
+// A file entry that sets one field keeps the defaults for the rest; a misspelt field is an
+// error naming it; a bad value is an error naming the entry and field.
+TEST(ObjectDetectorsTest, FileEntriesCompleteAndUnknownFieldsAreErrors) {
+  paintbrush::testing::TempDir dir("objects_options");
+  const std::string path = dir.path() + "/objects.pbtxt";
+  std::ofstream(path) << "depth { label: \"cabinet\" min_width_m: 0.5 max_width_m: 0.7 }\n"
+                         "depth { }\n";
+  Result<proto::ObjectsOptions> o = LoadObjectsOptions(path);
+  ASSERT_TRUE(o.ok()) << o.status().ToString();
+  ASSERT_EQ(o->depth_size(), 2);
+  EXPECT_EQ(o->depth(0).label(), "cabinet");
+  EXPECT_DOUBLE_EQ(o->depth(0).cluster_max_gap_m(), 0.5);
+  EXPECT_EQ(o->depth(1).label(), "door");
+  EXPECT_EQ(o->height_size(), 1);  // lists not given keep their default entry
+  std::ofstream(path) << "depth { min_widht_m: 0.5 }\n";
+  Result<proto::ObjectsOptions> bad = LoadObjectsOptions(path);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_NE(bad.status().message().find("min_widht_m"), std::string::npos);
+  std::ofstream(path) << "angle { } angle { top_angle_deg: 5 }\n";
+  bad = LoadObjectsOptions(path);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(bad.status().message().find("angle[1]"), std::string::npos);
+}
+
+// A person, a chair of each type and an open door in one scene: all three detectors together
+// find each exactly once, sequentially and in parallel alike.
+TEST(ObjectDetectorsTest, AllDetectorsTogetherFindEachObject) {
+  SceneBuilder scene;
+  scene.Person({-4.0, 1.0}, -0.245);  // facing the sensor
+  scene.Chair(sim::kOfficeChairStarBase, {0.0, 2.3}, -0.5 * M_PI);
+  scene.Chair(sim::kOfficeChairFourLegs, {0.0, -2.3}, 0.5 * M_PI);
+  scene.DoorWall(3.0, 0.2, 0.95, /*open=*/true);
+  const LevelCloud cloud = scene.Scan();
+  for (bool parallel : {false, true}) {
+    proto::ObjectsOptions options;
+    options.set_parallel(parallel);
+    Result<ObjectDetectors> detectors = ObjectDetectors::Create(options);
+    ASSERT_TRUE(detectors.ok()) << detectors.status().ToString();
+    const std::vector<Detection> found = detectors->Detect(cloud);
+    std::map<std::string, std::vector<Eigen::Vector2f>> by_label;
+    for (const Detection& d : found) {
+      if (!d.top_layer_hit) by_label[d.label].push_back(d.position_S);
+    }
+    ASSERT_EQ(by_label["person"].size(), 1u);
+    EXPECT_LT((by_label["person"][0] - Eigen::Vector2f(-4.0f, 1.0f)).norm(), 0.1);
+    ASSERT_EQ(by_label["chair"].size(), 2u);
+    ASSERT_EQ(by_label["door"].size(), 1u);
+    EXPECT_LT((by_label["door"][0] - Eigen::Vector2f(3.0f, 0.2f)).norm(), 0.08);
+    EXPECT_EQ(found.size(), 4u);
+  }
+}
+
+// Two configurations of one detector run side by side, each with its own label and widths: a
+// 95 cm opening is a door and not a "narrow door" (0.6–0.8 m).
+TEST(ObjectDetectorsTest, SeveralConfigurationsOfOneDetector) {
+  SceneBuilder scene;
+  scene.DoorWall(2.5, 0.0, 0.95, /*open=*/true);
+  proto::ObjectsOptions options;
+  options.add_depth();
+  proto::DepthSegmentationOptions* narrow = options.add_depth();
+  narrow->set_label("narrow door");
+  narrow->set_min_width_m(0.6);
+  narrow->set_max_width_m(0.8);
+  Result<ObjectDetectors> detectors = ObjectDetectors::Create(options);
+  ASSERT_TRUE(detectors.ok());
+  int doors = 0, narrow_doors = 0;
+  for (const Detection& d : detectors->Detect(scene.Scan())) {
+    doors += d.label == "door";
+    narrow_doors += d.label == "narrow door";
+  }
+  EXPECT_EQ(doors, 1);
+  EXPECT_EQ(narrow_doors, 0);
+}
+
+// The real VLP-16 capture: every revolution goes through all detectors; detections are finite
+// and lie where the cloud has points.
+TEST(ObjectDetectorsTest, RealRecordingRunsThroughAllDetectors) {
+  const std::string path = DataPath("lidar/vlp16-outdoor.pcap");
+  if (!std::filesystem::exists(path)) {
+    GTEST_SKIP() << "no VLP-16 capture at " << path << " (set PAINTBRUSH_DATA)";
+  }
+  Result<client::VelodynePcapReader> reader = client::VelodynePcapReader::Open(path);
+  ASSERT_TRUE(reader.ok()) << reader.status().ToString();
+  proto::ObjectsOptions options;
+  options.add_height()->set_horizontal_resolution_deg(0.2);  // the capture's 10 Hz resolution
+  options.add_angle()->set_horizontal_resolution_deg(0.2);
+  options.add_depth()->set_horizontal_resolution_deg(0.2);
+  Result<ObjectDetectors> detectors = ObjectDetectors::Create(options);
+  ASSERT_TRUE(detectors.ok());
+  int scans = 0;
+  size_t points = 0;
+  for (;;) {
+    Result<std::optional<LidarScan>> scan = reader->NextScan();
+    ASSERT_TRUE(scan.ok()) << scan.status().ToString();
+    if (!scan->has_value()) break;
+    const LevelCloud cloud = MakeLevelCloud(**scan, 0.4f);
+    points += cloud.points.size();
+    float max_range = 0;
+    for (const CloudPoint& p : cloud.points) max_range = std::max(max_range, p.range_xy_m);
+    for (const Detection& d : detectors->Detect(cloud)) {
+      EXPECT_TRUE(d.position_S.allFinite());
+      EXPECT_LE(d.position_S.norm(), max_range + 1.0f);
+    }
+    ++scans;
+  }
+  EXPECT_GE(scans, 1);
+  EXPECT_GT(points, 10000u);
+}
+
+TEST(ObjectDetectorsTest, DegenerateCloudsGiveNothing) {
+  Result<ObjectDetectors> detectors = ObjectDetectors::Create({});
+  ASSERT_TRUE(detectors.ok());
+  EXPECT_TRUE(detectors->Detect(LevelCloud{}).empty());
+  LidarScan no_returns;
+  no_returns.points.resize(28800);  // range 0 everywhere
+  EXPECT_TRUE(MakeLevelCloud(no_returns, 0.4f).points.empty());
+  EXPECT_TRUE(detectors->Detect(MakeLevelCloud(no_returns, 0.4f)).empty());
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  LidarScan nans;
+  nans.points.resize(1000);
+  for (LidarPoint& p : nans.points) {
+    p.range_m = nan;
+    p.p_S = Eigen::Vector3f::Constant(nan);
+  }
+  EXPECT_TRUE(detectors->Detect(MakeLevelCloud(nans, 0.4f)).empty());
+  // A single ring (the −15° beam, all round on the floor): nothing stands there.
+  std::vector<Eigen::Vector3f> ring;
+  for (int i = 0; i < 3600; ++i) {
+    const double a = i * 0.1 * M_PI / 180;
+    ring.push_back(Eigen::Vector3f(1.49 * std::cos(a), 1.49 * std::sin(a), -0.4f));
+  }
+  EXPECT_TRUE(detectors->Detect(MakeLevelCloud(ring, 0.4f)).empty());
+}
+
+}  // namespace
+}  // namespace paintbrush::objects
