@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "common/objects/detector_options.h"
 #include "common/objects/scan_layers.h"
@@ -23,9 +24,10 @@ bool Behind(const Eigen::Vector2f& p, const Eigen::Vector2f& a, const Eigen::Vec
 // azimuth, −1: back), the points whose distance from it is within [min_width, max_width] with
 // every layer point passed lying behind the line joining the two (seen through the gap); of
 // those, the nearest to the sensor (a jamb stands in front of what is seen through the opening,
-// such as the open leaf). −1 when none lies within the angle such a gap can span.
+// such as the open leaf), among those with something seen at least `min_depth_behind` beyond the
+// line or nothing seen at all. −1 when none lies within the angle such a gap can span.
 int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, float min_width,
-               float max_width, float max_range) {
+               float max_width, float max_range, float min_depth_behind) {
   const int n = static_cast<int>(layer.size());
   const Eigen::Vector2f a = layer[from].xy_S;
   const float range = a.norm();
@@ -42,10 +44,14 @@ int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, fl
     const float width = (b - a).norm();
     if (width < min_width || width > max_width || layer[j].range_xy_m > max_range) continue;
     bool seen_through = true;
+    float deepest = k > 1 ? 0.0f : std::numeric_limits<float>::infinity();
+    const Eigen::Vector2f normal = Eigen::Vector2f(-(b - a).y(), (b - a).x()) / width;
     for (int m = 1; m < k && seen_through; ++m) {
-      seen_through = Behind(layer[((from + direction * m) % n + n) % n].xy_S, a, b);
+      const Eigen::Vector2f p = layer[((from + direction * m) % n + n) % n].xy_S;
+      seen_through = Behind(p, a, b);
+      deepest = std::max(deepest, std::abs((p - a).dot(normal)));
     }
-    if (seen_through) best = j;
+    if (seen_through && deepest >= min_depth_behind) best = j;
   }
   return best;
 }
@@ -79,6 +85,7 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   const float min_width = static_cast<float>(o.min_width_m());
   const float max_width = static_cast<float>(o.max_width_m());
   const float max_range = static_cast<float>(o.max_range_m());
+  const float min_depth = static_cast<float>(o.min_depth_behind_m());
 
   // Gaps from each cluster's last point on, and back from each cluster's first point (a door
   // leaf swung against one jamb continues that side's cluster past the jamb).
@@ -98,8 +105,8 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   };
   for (const Cluster& c : clusters) {
     const int last = (c.begin + c.count - 1) % n;
-    add(last, FindGapEnd(layer, last, +1, min_width, max_width, max_range));
-    add(c.begin, FindGapEnd(layer, c.begin, -1, min_width, max_width, max_range));
+    add(last, FindGapEnd(layer, last, +1, min_width, max_width, max_range, min_depth));
+    add(c.begin, FindGapEnd(layer, c.begin, -1, min_width, max_width, max_range, min_depth));
   }
   return objects;
 }

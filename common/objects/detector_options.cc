@@ -43,7 +43,7 @@ constexpr char kDefaultsText[] = R"pb(
     horizontal_resolution_deg: 0.1
     cluster_max_gap_m: 0.10
     match_radius_m: 0.5
-    top_check_radius_m: 0.35
+    top_check_radius_m: 0.2
     max_range_m: 6
     back_to_centre_m: 0.2
   }
@@ -56,8 +56,17 @@ constexpr char kDefaultsText[] = R"pb(
     bottom_height_m: 0.10
     top_height_m: 2.00
     max_range_m: 6
+    min_depth_behind_m: 1.0
   }
   parallel: true
+  layer {
+    moving_labels: "person"
+    merge_radius_m: 0.3
+    min_hits: 3
+    track_gate_m: 0.8
+    track_timeout_s: 1.0
+    seat_label: "chair"
+  }
 )pb";
 
 const proto::ObjectsOptions& Defaults() {
@@ -151,6 +160,8 @@ Status ValidateDepth(const proto::DepthSegmentationOptions& o, const std::string
   if (!Positive(o.cluster_max_gap_m())) return Bad(e, "cluster_max_gap_m", "must be > 0");
   if (!(Positive(o.min_width_m()) && o.min_width_m() <= o.max_width_m()))
     return Bad(e, "min_width_m", "must be in (0, max_width_m]");
+  if (!(std::isfinite(o.min_depth_behind_m()) && o.min_depth_behind_m() >= 0))
+    return Bad(e, "min_depth_behind_m", "must be >= 0");
   if (!(std::isfinite(o.bottom_height_m()) && o.bottom_height_m() < o.top_height_m()))
     return Bad(e, "bottom_height_m", "must be below top_height_m");
   if (!Positive(o.max_range_m())) return Bad(e, "max_range_m", "must be > 0");
@@ -170,6 +181,9 @@ proto::ObjectsOptions CompleteObjectsOptions(const proto::ObjectsOptions& option
   CompleteList(options.angle(), Defaults().angle(0), out.mutable_angle());
   CompleteList(options.depth(), Defaults().depth(0), out.mutable_depth());
   out.set_parallel(options.has_parallel() ? options.parallel() : Defaults().parallel());
+  *out.mutable_layer() = Defaults().layer();
+  if (!options.layer().moving_labels().empty()) out.mutable_layer()->clear_moving_labels();
+  out.mutable_layer()->MergeFrom(options.layer());
   return out;
 }
 
@@ -181,7 +195,22 @@ Result<proto::ObjectsOptions> LoadObjectsOptions(const std::string& path) {
   return complete;
 }
 
+namespace {
+
+Status ValidateLayer(const proto::ObjectLayerOptions& o) {
+  if (!Positive(o.merge_radius_m())) return Bad("layer", "merge_radius_m", "must be > 0");
+  if (o.min_hits() < 1) return Bad("layer", "min_hits", "must be >= 1");
+  if (!Positive(o.track_gate_m())) return Bad("layer", "track_gate_m", "must be > 0");
+  if (!Positive(o.track_timeout_s())) return Bad("layer", "track_timeout_s", "must be > 0");
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status ValidateObjectsOptions(const proto::ObjectsOptions& o) {
+  if (o.has_layer()) {
+    if (Status s = ValidateLayer(o.layer()); !s.ok()) return s;
+  }
   for (int i = 0; i < o.height_size(); ++i) {
     if (Status s = ValidateHeight(o.height(i), "height[" + std::to_string(i) + "]"); !s.ok())
       return s;

@@ -38,7 +38,8 @@ Result<HeightSegmentation> HeightSegmentation::Create(
   return detector;
 }
 
-std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud) const {
+std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
+                                                  const DetectionContext& context) const {
   const proto::HeightSegmentationOptions& o = options_;
   LayerScratch scratch;
   // Section bounds, heights above the floor (the paper's S1, LSh, S2, HSh).
@@ -69,6 +70,10 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud) const
     d.position_S = range > 0 ? Eigen::Vector2f(trunk.centroid * (pushed / range)) : trunk.centroid;
     d.width_m = trunk.width_m;
     d.parts = std::min(near_legs, 2);
+    if (context.traversable != nullptr) {
+      const Eigen::Vector3d p_S(d.position_S.x(), d.position_S.y(), 0.0);
+      if (!context.traversable->Traversable((context.T_W_S * p_S).head<2>())) continue;
+    }
     people.push_back(std::move(d));
   }
   return people;

@@ -28,23 +28,25 @@ Result<ObjectDetectors> ObjectDetectors::Create(const proto::ObjectsOptions& opt
   return detectors;
 }
 
-std::vector<Detection> ObjectDetectors::RunOne(size_t index, const LevelCloud& cloud) const {
-  if (index < height_.size()) return height_[index].Detect(cloud);
+std::vector<Detection> ObjectDetectors::RunOne(size_t index, const LevelCloud& cloud,
+                                               const DetectionContext& context) const {
+  if (index < height_.size()) return height_[index].Detect(cloud, context);
   index -= height_.size();
   if (index < angle_.size()) return angle_[index].Detect(cloud);
   index -= angle_.size();
   return depth_[index].Detect(cloud);
 }
 
-std::vector<Detection> ObjectDetectors::Detect(const LevelCloud& cloud) const {
+std::vector<Detection> ObjectDetectors::Detect(const LevelCloud& cloud,
+                                               const DetectionContext& context) const {
   const size_t count = DetectorCount();
   std::vector<std::vector<Detection>> found(count);
   if (options_.parallel() && count > 1) {
     cv::parallel_for_(cv::Range(0, static_cast<int>(count)), [&](const cv::Range& range) {
-      for (int i = range.start; i < range.end; ++i) found[i] = RunOne(i, cloud);
+      for (int i = range.start; i < range.end; ++i) found[i] = RunOne(i, cloud, context);
     });
   } else {
-    for (size_t i = 0; i < count; ++i) found[i] = RunOne(i, cloud);
+    for (size_t i = 0; i < count; ++i) found[i] = RunOne(i, cloud, context);
   }
   std::vector<Detection> all;
   for (std::vector<Detection>& f : found) {

@@ -10,6 +10,7 @@
 #include "common/objects/detection.h"
 #include "common/objects/height_segmentation.h"
 #include "common/objects/level_cloud.h"
+#include "common/objects/traversable_map.h"
 #include "common/status.h"
 #include "proto/objects_options.pb.h"
 
@@ -24,12 +25,15 @@ class ObjectDetectors {
 
   // Every detector's findings, in the order height, angle, depth and, within each, the
   // configurations' order.
-  std::vector<Detection> Detect(const LevelCloud& cloud) const;
+  // `context`: the sensor's pose and traversable map, for the detectors that use them.
+  std::vector<Detection> Detect(const LevelCloud& cloud,
+                                const DetectionContext& context = {}) const;
   const proto::ObjectsOptions& options() const { return options_; }
 
  private:
   ObjectDetectors() = default;
-  std::vector<Detection> RunOne(size_t index, const LevelCloud& cloud) const;
+  std::vector<Detection> RunOne(size_t index, const LevelCloud& cloud,
+                                const DetectionContext& context) const;
   size_t DetectorCount() const { return height_.size() + angle_.size() + depth_.size(); }
 
   proto::ObjectsOptions options_;

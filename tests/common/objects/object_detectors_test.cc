@@ -172,3 +172,28 @@ TEST(ObjectDetectorsTest, DegenerateCloudsGiveNothing) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+
+namespace paintbrush::objects {
+namespace {
+
+// The cloud's azimuths (counter-clockwise, [0, 360)), elevations and heights.
+TEST(LevelCloudTest, AnglesAndHeights) {
+  std::vector<Eigen::Vector3f> points;
+  for (int i = 0; i < 720; ++i) {
+    const double a = (i * 0.5 + 0.123) * M_PI / 180, e = (i % 31 - 15) * M_PI / 180;
+    points.push_back(Eigen::Vector3f(3 * std::cos(e) * std::cos(a), 3 * std::cos(e) * std::sin(a),
+                                     3 * std::sin(e)));
+  }
+  const LevelCloud cloud = MakeLevelCloud(points, 0.4f);
+  ASSERT_EQ(cloud.points.size(), points.size());
+  for (int i = 0; i < 720; ++i) {
+    const CloudPoint& p = cloud.points[i];
+    EXPECT_NEAR(p.azimuth_deg, i * 0.5 + 0.123, 0.015) << i;
+    EXPECT_NEAR(p.elevation_deg, i % 31 - 15, 0.015) << i;
+    EXPECT_NEAR(p.height_m, points[i].z() + 0.4f, 1e-5);
+    EXPECT_NEAR(p.range_xy_m, points[i].head<2>().norm(), 1e-5);
+  }
+}
+
+}  // namespace
+}  // namespace paintbrush::objects
