@@ -48,3 +48,4 @@ add_library(paintbrush::server ALIAS paintbrush_server)
 
 add_executable(paintbrush-server server_main.cc)
 target_link_libraries(paintbrush-server PRIVATE paintbrush::server paintbrush_warnings)
+add_subdirectory(objects)

@@ -126,6 +126,11 @@ if(PAINTBRUSH_BUILD_TESTS)
       vop_features_test.cc
     LIBS paintbrush::semantics)
 
+  paintbrush_test(object_layer_tests server/objects
+    SOURCES
+      object_layer_test.cc
+    LIBS paintbrush::object_layer)
+
   paintbrush_test(server_tests server
     SOURCES
       map_colour_source_test.cc
@@ -166,19 +171,23 @@ add_executable(paintbrush-bench
   bench/bench_main.cc
   bench/client_bench.cc
   bench/fusion_bench.cc
+  bench/objects_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
   bench/sim_bench.cc
   bench/street_raycast_bench.cc
 )
-target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
+target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client
+  paintbrush::objects paintbrush_warnings)
 add_executable(paintbrush-eval
   eval/eval_main.cc
   eval/fusion_eval.cc
   eval/laser_eval.cc
+  eval/objects_eval.cc
   eval/room_eval.cc
   eval/semantics_eval.cc
   eval/stereo_eval.cc
   eval/vo_eval.cc
 )
-target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
+target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client
+  paintbrush::object_layer paintbrush_warnings)

@@ -1,0 +1,64 @@
+// The map's object layer: detections of the structural detectors (common/objects/) from any
+// client, placed in the map frame with the client's pose, become layer objects. Static objects
+// (doors, chairs) are merged over repeated detections and enter the layer after min_hits; moving
+// ones (people) are tracked from scan to scan with a constant-velocity prediction. A rise over a
+// known seat (the angle segmentation's top layer) marks it occupied: someone sits there.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "common/objects/detection.h"
+#include "proto/objects_options.pb.h"
+
+namespace paintbrush::server {
+
+// One object of the layer. Plain value type.
+struct LayerObject {
+  uint32_t id = 0;  // stable for the object's life (a track id for moving objects)
+  std::string label;
+  Eigen::Vector2d position_W = Eigen::Vector2d::Zero();  // map frame, on the floor
+  Eigen::Vector2d velocity_W = Eigen::Vector2d::Zero();  // moving objects only
+  int hits = 0;
+  int64_t first_seen_ns = 0, last_seen_ns = 0;
+  bool moving = false;
+  bool occupied = false;  // a seat whose last sighting showed someone on it
+};
+
+// NOT thread safe: the owner serialises calls (the server holds it under its own lock).
+class ObjectLayer {
+ public:
+  // `options` completed as CompleteObjectsOptions does (their `layer` field).
+  explicit ObjectLayer(proto::ObjectLayerOptions options);
+
+  // One scan's detections (level sensor frame S) with the sensor's pose T_W_S at `stamp_ns`.
+  void AddDetections(const std::vector<objects::Detection>& detections,
+                     const Eigen::Isometry3d& T_W_S, int64_t stamp_ns);
+
+  // The layer: confirmed static objects and live tracks (tracks not seen for track_timeout_s
+  // before `now_ns` are left out; now_ns = 0: the latest stamp added).
+  std::vector<LayerObject> Objects(int64_t now_ns = 0) const;
+  // The layer's objects of `label` within `radius_m` of `point_W`, nearest first.
+  std::vector<LayerObject> Within(const std::string& label, const Eigen::Vector2d& point_W,
+                                  double radius_m, int64_t now_ns = 0) const;
+  // The layer's object of `label` nearest to `point_W`, if any.
+  std::optional<LayerObject> Nearest(const std::string& label, const Eigen::Vector2d& point_W,
+                                     int64_t now_ns = 0) const;
+
+ private:
+  bool IsMoving(const std::string& label) const;
+  void AddStatic(const std::string& label, const Eigen::Vector2d& p_W, bool top_layer_hit,
+                 int64_t stamp_ns);
+  void AddMoving(const std::string& label, const Eigen::Vector2d& p_W, int64_t stamp_ns);
+  bool Live(const LayerObject& o, int64_t now_ns) const;
+
+  proto::ObjectLayerOptions options_;
+  std::vector<LayerObject> static_, tracks_;
+  uint32_t next_id_ = 1;
+  int64_t latest_ns_ = 0;
+};
+
+}  // namespace paintbrush::server

@@ -1,0 +1,101 @@
+#include "server/objects/object_layer.h"
+
+#include <gtest/gtest.h>
+
+#include "common/objects/detector_options.h"
+
+namespace paintbrush::server {
+namespace {
+
+objects::Detection At(const std::string& label, float x, float y, bool top = false) {
+  objects::Detection d;
+  d.label = label;
+  d.position_S = {x, y};
+  d.top_layer_hit = top;
+  return d;
+}
+
+proto::ObjectLayerOptions Options() { return objects::DefaultObjectsOptions().layer(); }
+
+Eigen::Isometry3d Pose(double x, double y, double yaw) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(x, y, 0.4);
+  return T;
+}
+
+constexpr int64_t kScanNs = 200'000'000;  // 5 Hz
+
+// A door seen from three poses lands at one map position; it enters the layer at min_hits.
+TEST(ObjectLayerTest, MergesStaticDetectionsFromMovingPoses) {
+  ObjectLayer layer(Options());
+  const Eigen::Vector2d door_W(5.0, 2.0);
+  const Eigen::Isometry3d poses[] = {Pose(0, 0, 0), Pose(1, 0, 0.3), Pose(2, 1, -0.5)};
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_TRUE(layer.Objects().empty() || k >= 3);
+    const Eigen::Vector3d p_S = poses[k].inverse() * Eigen::Vector3d(door_W.x(), door_W.y(), 0.4);
+    // 2 cm of alternating error: merged, not new objects.
+    layer.AddDetections({At("door", p_S.x() + (k % 2 ? 0.02f : -0.02f), p_S.y())}, poses[k],
+                        (k + 1) * kScanNs);
+  }
+  const std::vector<LayerObject> objects = layer.Objects();
+  ASSERT_EQ(objects.size(), 1u);
+  EXPECT_EQ(objects[0].label, "door");
+  EXPECT_EQ(objects[0].hits, 3);
+  EXPECT_LT((objects[0].position_W - door_W).norm(), 0.02);
+}
+
+// A walking person keeps one track id; an unrelated person far away gets another; tracks
+// vanish after the timeout.
+TEST(ObjectLayerTest, TracksMovingPeople) {
+  ObjectLayer layer(Options());
+  uint32_t id = 0;
+  for (int k = 0; k < 10; ++k) {
+    const float x = 1.0f + 1.2f * 0.2f * k;  // 1.2 m/s
+    layer.AddDetections({At("person", x, 0.0f), At("person", -6.0f, 3.0f)}, Pose(0, 0, 0),
+                        (k + 1) * kScanNs);
+    const std::vector<LayerObject> people = layer.Within("person", {x, 0.0}, 0.1);
+    ASSERT_EQ(people.size(), 1u) << k;
+    if (k == 0) id = people[0].id;
+    EXPECT_EQ(people[0].id, id);
+  }
+  const std::optional<LayerObject> walker = layer.Nearest("person", {3.0, 0.0});
+  ASSERT_TRUE(walker.has_value());
+  EXPECT_NEAR(walker->velocity_W.x(), 1.2, 0.05);
+  EXPECT_EQ(layer.Objects().size(), 2u);
+  EXPECT_TRUE(layer.Objects(11 * kScanNs + 2'000'000'000).empty());
+}
+
+// A rise over a known chair marks it occupied; on an unknown spot it is no chair at all.
+TEST(ObjectLayerTest, RiseOverAKnownChairMeansSomeoneSits) {
+  ObjectLayer layer(Options());
+  for (int k = 1; k <= 3; ++k)
+    layer.AddDetections({At("chair", 2.3f, 0)}, Pose(0, 0, 0), k * kScanNs);
+  layer.AddDetections({At("chair", 2.3f, 0, true), At("chair", 0, 2.3f, true)}, Pose(0, 0, 0),
+                      4 * kScanNs);
+  const std::vector<LayerObject> chairs = layer.Within("chair", {0, 0}, 10);
+  ASSERT_EQ(chairs.size(), 1u);
+  EXPECT_TRUE(chairs[0].occupied);
+  layer.AddDetections({At("chair", 2.3f, 0)}, Pose(0, 0, 0), 5 * kScanNs);
+  EXPECT_FALSE(layer.Within("chair", {0, 0}, 10)[0].occupied);
+}
+
+// Queries: nearest of a class, and objects of a class within a radius, nearest first.
+TEST(ObjectLayerTest, AnswersNearestAndWithin) {
+  ObjectLayer layer(Options());
+  for (int k = 1; k <= 3; ++k) {
+    layer.AddDetections({At("door", 3, 0), At("door", -1, 1), At("chair", 1, 0)}, Pose(0, 0, 0),
+                        k * kScanNs);
+  }
+  const std::optional<LayerObject> door = layer.Nearest("door", {0, 0});
+  ASSERT_TRUE(door.has_value());
+  EXPECT_NEAR(door->position_W.x(), -1, 1e-6);
+  const std::vector<LayerObject> doors = layer.Within("door", {0, 0}, 5);
+  ASSERT_EQ(doors.size(), 2u);
+  EXPECT_LT((doors[0].position_W - Eigen::Vector2d(-1, 1)).norm(), 1e-6);
+  EXPECT_TRUE(layer.Within("door", {0, 0}, 1.0).empty());
+  EXPECT_FALSE(layer.Nearest("person", {0, 0}).has_value());
+}
+
+}  // namespace
+}  // namespace paintbrush::server
