@@ -16,5 +16,7 @@ Suite SimBenchSuite();
 Suite ClientBenchSuite();
 // Semantic learning on a synthetic street: forest predict/update, mean-field, VOP features.
 Suite SemanticsBenchSuite();
+// The structural object detectors together on 360° VLP-16 scans of the simulated office.
+Suite ObjectsBenchSuite();
 
 }  // namespace paintbrush::bench

@@ -16,6 +16,8 @@ Suite VoEvalSuite();
 Suite LaserEvalSuite();
 // Support-point stereo (with and without the laser prior) against ground truth and StereoSGBM.
 Suite StereoEvalSuite();
+// People, chairs and doors from the simulated office's VLP-16 scans (common/objects/).
+Suite ObjectsEvalSuite();
 Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes,
                              // train, test).
 

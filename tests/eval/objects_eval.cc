@@ -1,0 +1,329 @@
+// Eval suite "objects": the structural object detectors (common/objects/, deploy/objects.pbtxt)
+// on the simulated office, following the LiDAR paper's protocol. The robot drives the office's
+// loop (OfficeRobotPath) with the simulated VLP-16 0.4 m up at 0.1° steps and 5 Hz (the
+// resolution of Table 2's Hr), 3 cm range noise, deskewed; walking people move with the scan
+// times. Every scan goes through all three detectors (people filtered by the office's traversable
+// map, as the paper does) and into the object layer (server/objects/).
+//   tpr_people / tpr_chairs / tpr_doors: of the objects the scan can show (below), those with a
+//     detection of their class within 30 cm; over the first 1000 scans that show one of the class.
+//     People: standing or walking, within 12 m, ≥ 3 returns in each of the two height sections.
+//     Chairs: unoccupied, centre at D ± 0.3 m, ≥ 2 returns on each of the θl and θm rings.
+//     Doors: opening centre within 5 m, in line of sight, seen at ≤ 65° from the wall's normal;
+//     open and closed doors alike (tpr_open_doors: the open ones).
+//   err_cm_*: mean distance of those detections from the true centre (the bounding box's centre;
+//     a door's opening centre), chairs by type.
+//   precision_*: of all detections of the class in every scan, those within 30 cm of a true object
+//     of the class (any person, chair or door of the office).
+//   doors_found / chairs_found: true doors / chairs with an object of the final layer within
+//     30 cm (chairs_seen: chairs some scan could show); false_positives: final static objects
+//     with no true object of their class within 30 cm.
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+#include <set>
+#include <vector>
+
+#include "client/sim/lidar_sim.h"
+#include "client/sim/office_world.h"
+#include "common/objects/detector_options.h"
+#include "common/objects/object_detectors.h"
+#include "common/options.h"
+#include "server/objects/object_layer.h"
+#include "tests/eval/eval_suites.h"
+
+namespace paintbrush::bench {
+namespace {
+
+namespace sim = client::sim;
+constexpr uint32_t kDefaultSeed = 1;
+constexpr int kSamplesPerClass = 1000;
+constexpr uint64_t kMaxScans = 3000;
+constexpr double kMatchM = 0.3;
+enum Kind { kPeople = 0, kChairs = 1, kDoors = 2, kKinds = 3 };
+constexpr const char* kLabels[kKinds] = {"person", "chair", "door"};
+
+// A true object of one scan.
+struct Truth {
+  Eigen::Vector2d centre_W = Eigen::Vector2d::Zero();
+  uint16_t id = 0;
+  uint8_t class_id = 0;
+  bool eligible = false;  // the scan can show it (see the header)
+  bool open = false;      // doors
+};
+
+struct ClassTally {
+  int scans = 0, eligible = 0, found = 0, open_eligible = 0, open_found = 0;
+  int detections = 0, correct = 0;
+  std::vector<double> error_cm, error_cm_type1, error_cm_type2;
+};
+
+struct Tally {
+  ClassTally kind[kKinds];
+  std::set<uint16_t> chairs_seen;
+  uint64_t scans = 0;
+};
+
+// Returns of each object in the two height sections and on the θl / θm rings.
+struct ObjectReturns {
+  int lower = 0, higher = 0, leg_ring = 0, back_ring = 0;
+};
+
+std::vector<ObjectReturns> CountReturns(const sim::SimLidarScan& scan, size_t objects) {
+  std::vector<ObjectReturns> count(objects + 1);
+  for (size_t i = 0; i < scan.scan.points.size(); ++i) {
+    const LidarPoint& p = scan.scan.points[i];
+    const uint16_t id = scan.object_id[i];
+    if (p.range_m <= 0 || id == 0 || id > objects) continue;
+    const double h = (scan.T_W_S * p.p_S.cast<double>()).z();
+    count[id].lower += h > 0.25 && h < 0.75;
+    count[id].higher += h > 0.85 && h < 1.5;
+    count[id].leg_ring += p.ring == 5;    // −5°
+    count[id].back_ring += p.ring == 12;  // 9°
+  }
+  return count;
+}
+
+// Whether the door's opening centre is in line of sight from the sensor.
+bool DoorVisible(const sim::World& world, const Eigen::Vector3d& sensor_W,
+                 const Eigen::Vector2d& centre_W, uint16_t door_id) {
+  const Eigen::Vector3d target(centre_W.x(), centre_W.y(), sensor_W.z());
+  const Eigen::Vector3d d = target - sensor_W;
+  const double distance = d.norm();
+  if (distance > 5.0 || std::abs(d.y()) < std::cos(65.0 * M_PI / 180) * distance) return false;
+  const sim::RayHit hit = world.Cast(sensor_W, d / distance, 1e-6, 0.98 * distance);
+  return !hit.hit() || world.primitives()[hit.primitive].object_id == door_id;
+}
+
+// The true objects of each kind in one scan, with which of them the scan can show.
+void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, double reference_m,
+             std::vector<Truth>* by_kind) {
+  const std::vector<sim::WorldObject>& objects = scene.world.objects();
+  const std::vector<ObjectReturns> returns = CountReturns(scan, objects.size());
+  const Eigen::Vector3d sensor_W = scan.T_W_S.translation();
+  std::set<uint16_t> occupied;
+  for (const sim::OfficeObjectInfo& info : scene.info) {
+    if (info.person_state == sim::PersonState::kSitting) occupied.insert(info.seat_object_id);
+  }
+  for (size_t i = 0; i < objects.size(); ++i) {
+    const sim::WorldObject& o = objects[i];
+    const sim::OfficeObjectInfo& info = scene.info[i];
+    const ObjectReturns& r = returns[o.id];
+    Truth t{o.centre_W.head<2>(), o.id, o.class_id, false, info.door_open};
+    const double range = (t.centre_W - sensor_W.head<2>()).norm();
+    if (o.class_id == sim::kOfficePerson) {
+      t.eligible = info.person_state != sim::PersonState::kSitting && range <= 12 && r.lower >= 3 &&
+                   r.higher >= 3;
+      by_kind[kPeople].push_back(t);
+    } else if (o.class_id == sim::kOfficeChairStarBase || o.class_id == sim::kOfficeChairFourLegs) {
+      t.eligible = !occupied.count(o.id) && std::abs(range - reference_m) <= 0.3 &&
+                   r.leg_ring >= 2 && r.back_ring >= 2;
+      by_kind[kChairs].push_back(t);
+    } else if (o.class_id == sim::kOfficeDoor) {
+      t.centre_W = info.door_opening_centre_W;
+      t.eligible = DoorVisible(scene.world, sensor_W, t.centre_W, o.id);
+      by_kind[kDoors].push_back(t);
+    }
+  }
+}
+
+// The office's traversable map (5 cm cells): the floor less walls and fixed furniture (desks,
+// tables) below 1.5 m, grown by 10 cm. Lintels over the doors stay out, so doorways are free.
+objects::TraversableMap OfficeTraversable(const sim::OfficeScene& scene) {
+  objects::TraversableMap map;
+  map.resolution_m = 0.05;
+  map.width = static_cast<int>(sim::OfficeLayout::kLengthM / map.resolution_m);
+  map.height = static_cast<int>(sim::OfficeLayout::kWidthM / map.resolution_m);
+  map.traversable.assign(static_cast<size_t>(map.width) * map.height, 1);
+  constexpr double kGrowM = 0.1;
+  for (const sim::Primitive& p : scene.world.primitives()) {
+    if (p.class_id != sim::kOfficeWall && p.class_id != sim::kOfficeTable) continue;
+    Eigen::Vector3d half = p.half_extents;
+    if (p.shape == sim::Shape::kCylinder) half.y() = half.x();
+    if (p.centre_W.z() - std::abs((p.R_W_P * half).z()) > 1.5) continue;
+    const double reach = half.head<2>().norm() + kGrowM;
+    for (double y = p.centre_W.y() - reach; y <= p.centre_W.y() + reach; y += map.resolution_m) {
+      for (double x = p.centre_W.x() - reach; x <= p.centre_W.x() + reach; x += map.resolution_m) {
+        const Eigen::Vector3d local =
+            p.R_W_P.transpose() * (Eigen::Vector3d(x, y, p.centre_W.z()) - p.centre_W);
+        if (std::abs(local.x()) > half.x() + kGrowM || std::abs(local.y()) > half.y() + kGrowM)
+          continue;
+        const int cx = static_cast<int>(std::floor(x / map.resolution_m));
+        const int cy = static_cast<int>(std::floor(y / map.resolution_m));
+        if (cx >= 0 && cy >= 0 && cx < map.width && cy < map.height)
+          map.traversable[static_cast<size_t>(cy) * map.width + cx] = 0;
+      }
+    }
+  }
+  return map;
+}
+
+double NearestDistance(const std::vector<Eigen::Vector2d>& points, const Eigen::Vector2d& p) {
+  double best = std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector2d& q : points) best = std::min(best, (q - p).norm());
+  return best;
+}
+
+// One scan's detections of one kind against its truth.
+void ScoreKind(Kind kind, const std::vector<Truth>& truth,
+               const std::vector<Eigen::Vector2d>& found, Tally* tally) {
+  ClassTally& t = tally->kind[kind];
+  std::vector<Eigen::Vector2d> all;
+  for (const Truth& o : truth) all.push_back(o.centre_W);
+  t.detections += static_cast<int>(found.size());
+  for (const Eigen::Vector2d& p : found) t.correct += NearestDistance(all, p) <= kMatchM;
+  const bool shows =
+      std::any_of(truth.begin(), truth.end(), [](const Truth& o) { return o.eligible; });
+  if (!shows || t.scans >= kSamplesPerClass) return;
+  ++t.scans;
+  for (const Truth& o : truth) {
+    if (!o.eligible) continue;
+    if (kind == kChairs) tally->chairs_seen.insert(o.id);
+    const double error = NearestDistance(found, o.centre_W);
+    const bool hit = error <= kMatchM;
+    ++t.eligible;
+    t.found += hit;
+    t.open_eligible += o.open;
+    t.open_found += o.open && hit;
+    if (!hit) continue;
+    t.error_cm.push_back(100 * error);
+    if (kind == kChairs) {
+      (o.class_id == sim::kOfficeChairStarBase ? t.error_cm_type1 : t.error_cm_type2)
+          .push_back(100 * error);
+    }
+  }
+}
+
+// Detections of each kind in the map frame (chairs flagged taller than a chair are left out).
+void DetectionsByKind(const std::vector<objects::Detection>& detections,
+                      const Eigen::Isometry3d& T_W_S, std::vector<Eigen::Vector2d>* by_kind) {
+  for (const objects::Detection& d : detections) {
+    for (int k = 0; k < kKinds; ++k) {
+      if (d.label != kLabels[k]) continue;
+      if (d.top_layer_hit) continue;
+      by_kind[k].push_back(
+          (T_W_S * Eigen::Vector3d(d.position_S.x(), d.position_S.y(), 0)).head<2>());
+    }
+  }
+}
+
+double Mean(const std::vector<double>& v) {
+  return v.empty() ? std::nan("") : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
+}
+double Ratio(int a, int b) { return b > 0 ? static_cast<double>(a) / b : std::nan(""); }
+
+bool Done(const Tally& t) {
+  for (const ClassTally& k : t.kind) {
+    if (k.scans < kSamplesPerClass) return false;
+  }
+  return true;
+}
+
+// The final layer against the office's truth (at time 0: doors and chairs do not move).
+void ScoreLayer(const server::ObjectLayer& layer, const sim::OfficeScene& scene, const Tally& tally,
+                Metrics* metrics) {
+  std::vector<Eigen::Vector2d> layer_doors, layer_chairs;
+  int false_positives = 0;
+  std::vector<Eigen::Vector2d> true_doors, true_chairs;
+  for (size_t i = 0; i < scene.world.objects().size(); ++i) {
+    const sim::WorldObject& o = scene.world.objects()[i];
+    if (o.class_id == sim::kOfficeDoor) true_doors.push_back(scene.info[i].door_opening_centre_W);
+    if (o.class_id == sim::kOfficeChairStarBase || o.class_id == sim::kOfficeChairFourLegs)
+      true_chairs.push_back(o.centre_W.head<2>());
+  }
+  for (const server::LayerObject& o : layer.Objects()) {
+    if (o.moving) continue;
+    const bool door = o.label == "door";
+    (door ? layer_doors : layer_chairs).push_back(o.position_W);
+    false_positives += NearestDistance(door ? true_doors : true_chairs, o.position_W) > kMatchM;
+  }
+  int doors_found = 0, chairs_found = 0;
+  for (const Eigen::Vector2d& d : true_doors)
+    doors_found += NearestDistance(layer_doors, d) <= kMatchM;
+  for (size_t i = 0; i < scene.world.objects().size(); ++i) {
+    const sim::WorldObject& o = scene.world.objects()[i];
+    if (tally.chairs_seen.count(o.id)) {
+      chairs_found += NearestDistance(layer_chairs, o.centre_W.head<2>()) <= kMatchM;
+    }
+  }
+  metrics->push_back({"doors_found", doors_found});
+  metrics->push_back({"doors_total", static_cast<double>(true_doors.size())});
+  metrics->push_back({"chairs_found", chairs_found});
+  metrics->push_back({"chairs_seen", static_cast<double>(tally.chairs_seen.size())});
+  metrics->push_back({"chairs_total", static_cast<double>(true_chairs.size())});
+  metrics->push_back({"false_positives", false_positives});
+}
+
+Metrics TallyMetrics(const Tally& t) {
+  const ClassTally& p = t.kind[kPeople];
+  const ClassTally& c = t.kind[kChairs];
+  const ClassTally& d = t.kind[kDoors];
+  return {{"tpr_people", Ratio(p.found, p.eligible)},
+          {"tpr_chairs", Ratio(c.found, c.eligible)},
+          {"tpr_doors", Ratio(d.found, d.eligible)},
+          {"tpr_open_doors", Ratio(d.open_found, d.open_eligible)},
+          {"err_cm_people", Mean(p.error_cm)},
+          {"err_cm_chair_type1", Mean(c.error_cm_type1)},
+          {"err_cm_chair_type2", Mean(c.error_cm_type2)},
+          {"err_cm_doors", Mean(d.error_cm)},
+          {"precision_people", Ratio(p.correct, p.detections)},
+          {"precision_chairs", Ratio(c.correct, c.detections)},
+          {"precision_doors", Ratio(d.correct, d.detections)},
+          {"scans_people", p.scans},
+          {"scans_chairs", c.scans},
+          {"scans_doors", d.scans},
+          {"scans", static_cast<double>(t.scans)}};
+}
+
+Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
+  const uint32_t seed = options.seed > 0 ? static_cast<uint32_t>(options.seed) : kDefaultSeed;
+  Result<proto::ObjectsOptions> detector_options =
+      objects::LoadObjectsOptions(ProjectRoot() + "/deploy/objects.pbtxt");
+  if (!detector_options.ok()) return detector_options.status();
+  Result<objects::ObjectDetectors> detectors = objects::ObjectDetectors::Create(*detector_options);
+  if (!detectors.ok()) return detectors.status();
+  sim::LidarSimOptions lidar_options;
+  lidar_options.azimuth_step_deg = 0.1;
+  lidar_options.rate_hz = 5;
+  lidar_options.motion = sim::LidarMotion::kDeskewed;
+  Result<sim::LidarSimulator> lidar = sim::LidarSimulator::Create(lidar_options);
+  if (!lidar.ok()) return lidar.status();
+  Result<sim::RobotTrajectory> robot = sim::RobotTrajectory::Create(sim::OfficeRobotPath(seed));
+  if (!robot.ok()) return robot.status();
+  server::ObjectLayer layer(detector_options->layer());
+  const objects::TraversableMap traversable = OfficeTraversable(sim::BuildOfficeScene(seed, 0));
+  const double reference_m = detector_options->angle(0).reference_distance_m();
+  const float mount = static_cast<float>(lidar_options.mount_height_m);
+  Tally tally;
+  for (uint64_t i = 0; i < kMaxScans && !Done(tally); ++i, ++tally.scans) {
+    const sim::OfficeScene scene = sim::BuildOfficeScene(seed, lidar->ScanStartS(i));
+    const sim::SimLidarScan scan = lidar->Scan(scene.world, *robot, i, seed);
+    const std::vector<objects::Detection> found =
+        detectors->Detect(objects::MakeLevelCloud(scan.scan, mount), {scan.T_W_S, &traversable});
+    layer.AddDetections(found, scan.T_W_S, scan.scan.stamp_ns);
+    std::vector<Truth> truth[kKinds];
+    TruthOf(scene, scan, reference_m, truth);
+    std::vector<Eigen::Vector2d> by_kind[kKinds];
+    DetectionsByKind(found, scan.T_W_S, by_kind);
+    for (int k = 0; k < kKinds; ++k) ScoreKind(static_cast<Kind>(k), truth[k], by_kind[k], &tally);
+    if (i % 200 == 0) {
+      Progress("objects: scan %llu, samples people %d chairs %d doors %d\n",
+               static_cast<unsigned long long>(i), tally.kind[kPeople].scans,
+               tally.kind[kChairs].scans, tally.kind[kDoors].scans);
+    }
+  }
+  Metrics metrics = TallyMetrics(tally);
+  ScoreLayer(layer, sim::BuildOfficeScene(seed, 0), tally, &metrics);
+  return metrics;
+}
+
+}  // namespace
+
+Suite ObjectsEvalSuite() {
+  return {"objects",
+          "people, chair and door detection (height, angle, depth segmentation) on the "
+          "simulated office: TPR, errors, precision, final layer",
+          {"seed"},
+          RunObjectsEval};
+}
+
+}  // namespace paintbrush::bench
