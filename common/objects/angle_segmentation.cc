@@ -46,7 +46,8 @@ bool AngleSegmentation::OnLayer(const CloudPoint& p, double angle_deg) const {
   return std::abs(p.elevation_deg - angle) <= tolerance;
 }
 
-std::vector<Detection> AngleSegmentation::Detect(const LevelCloud& cloud) const {
+std::vector<Detection> AngleSegmentation::Detect(const LevelCloud& cloud,
+                                                 const DetectionContext& context) const {
   const proto::AngleSegmentationOptions& o = options_;
   LayerScratch scratch;
   const float resolution = static_cast<float>(o.horizontal_resolution_deg());
@@ -87,6 +88,11 @@ std::vector<Detection> AngleSegmentation::Detect(const LevelCloud& cloud) const 
     const Eigen::Vector2f position = ChairCentre(back.centroid, sum / static_cast<float>(count),
                                                  count, static_cast<float>(o.back_to_centre_m()));
     if (!at_reference(position)) continue;
+    if (context.traversable != nullptr &&
+        !context.traversable->Traversable(
+            (context.T_W_S * Eigen::Vector3d(position.x(), position.y(), 0.0)).head<2>())) {
+      continue;
+    }
     bool duplicate = false;
     for (const Detection& c : chairs) duplicate |= (c.position_S - position).norm() < match;
     if (duplicate) continue;

@@ -8,6 +8,7 @@
 
 #include "common/objects/detection.h"
 #include "common/objects/level_cloud.h"
+#include "common/objects/traversable_map.h"
 #include "common/status.h"
 #include "proto/objects_options.pb.h"
 
@@ -20,7 +21,9 @@ class AngleSegmentation {
   static Result<AngleSegmentation> Create(const proto::AngleSegmentationOptions& options);
 
   // Chairs, and (with top_layer_hit set) the candidates that fail only the height check.
-  std::vector<Detection> Detect(const LevelCloud& cloud) const;
+  // With a traversable map in `context`, chairs where nothing can stand are dropped.
+  std::vector<Detection> Detect(const LevelCloud& cloud,
+                                const DetectionContext& context = {}) const;
   const proto::AngleSegmentationOptions& options() const { return options_; }
 
  private:

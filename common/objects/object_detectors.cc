@@ -32,7 +32,7 @@ std::vector<Detection> ObjectDetectors::RunOne(size_t index, const LevelCloud& c
                                                const DetectionContext& context) const {
   if (index < height_.size()) return height_[index].Detect(cloud, context);
   index -= height_.size();
-  if (index < angle_.size()) return angle_[index].Detect(cloud);
+  if (index < angle_.size()) return angle_[index].Detect(cloud, context);
   index -= angle_.size();
   return depth_[index].Detect(cloud);
 }

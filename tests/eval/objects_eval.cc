@@ -2,8 +2,8 @@
 // on the simulated office, following the LiDAR paper's protocol. The robot drives the office's
 // loop (OfficeRobotPath) with the simulated VLP-16 0.4 m up at 0.1° steps and 5 Hz (the
 // resolution of Table 2's Hr), 3 cm range noise, deskewed; walking people move with the scan
-// times. Every scan goes through all three detectors (people filtered by the office's traversable
-// map, as the paper does) and into the object layer (server/objects/).
+// times. Every scan goes through all three detectors (people, as the paper does, and chairs
+// filtered by the office's traversable map) and into the object layer (server/objects/).
 //   tpr_people / tpr_chairs / tpr_doors: of the objects the scan can show (below), those with a
 //     detection of their class within 30 cm; over the first 1000 scans that show one of the class.
 //     People: standing or walking, within 12 m, ≥ 3 returns in each of the two height sections.

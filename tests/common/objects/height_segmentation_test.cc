@@ -93,3 +93,33 @@ TEST(HeightSegmentationTest, RejectsBadOptions) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+
+namespace paintbrush::objects {
+namespace {
+
+// With a traversable map, a person where nobody can stand (here: a blocked square around them)
+// is dropped and one on free floor is kept; the map is read in the map frame through T_W_S.
+TEST(HeightSegmentationTest, TraversableMapDropsPeopleWhereNobodyStands) {
+  testing::SceneBuilder scene;
+  scene.Person({4.0, 0.5}, M_PI);
+  const LevelCloud cloud = scene.Scan();
+  TraversableMap map;
+  map.origin_W = {0, 0};
+  map.resolution_m = 0.1;
+  map.width = 200;
+  map.height = 200;
+  map.traversable.assign(200 * 200, 1);
+  DetectionContext context;
+  context.T_W_S.translation() = Eigen::Vector3d(10, 10, 0.4);  // sensor at (10, 10) in W
+  context.traversable = &map;
+  Result<HeightSegmentation> detector = HeightSegmentation::Create({});
+  ASSERT_TRUE(detector.ok());
+  EXPECT_EQ(detector->Detect(cloud, context).size(), 1u);
+  for (int y = 100; y < 110; ++y) {
+    for (int x = 135; x < 145; ++x) map.traversable[y * 200 + x] = 0;  // around (14, 10.5)
+  }
+  EXPECT_TRUE(detector->Detect(cloud, context).empty());
+}
+
+}  // namespace
+}  // namespace paintbrush::objects
