@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numbers>
 
 #include "common/objects/detector_options.h"
 #include "common/objects/scan_layers.h"
@@ -56,6 +57,38 @@ int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, fl
   return best;
 }
 
+// Per horizontal step, the highest return within kJambDepthM of the layer's point there (the
+// layer's ranges are in scratch.best_range), and the cloud's highest elevation.
+constexpr float kJambDepthM = 0.15f;
+constexpr int kJambBins = 2;  // steps either side of a gap's end that are searched
+
+std::vector<float> TopHeights(const LevelCloud& cloud, float resolution_deg,
+                              const LayerScratch& scratch, float* max_elevation_deg) {
+  const int bins = static_cast<int>(scratch.best_range.size());
+  std::vector<float> top(bins, -std::numeric_limits<float>::infinity());
+  *max_elevation_deg = -90;
+  for (const CloudPoint& p : cloud.points) {
+    *max_elevation_deg = std::max(*max_elevation_deg, p.elevation_deg);
+    const int bin = std::min(bins - 1, static_cast<int>(p.azimuth_deg / resolution_deg));
+    if (std::abs(p.range_xy_m - scratch.best_range[bin]) <= kJambDepthM) {
+      top[bin] = std::max(top[bin], p.height_m);
+    }
+  }
+  return top;
+}
+
+// Whether the structure at a gap's end rises to `min_height`, or as high as the sensor sees there.
+bool IsJamb(const LayerPoint& end, const std::vector<float>& top, float min_height,
+            float sensor_height, float max_elevation_deg) {
+  const int bins = static_cast<int>(top.size());
+  float highest = -std::numeric_limits<float>::infinity();
+  for (int k = -kJambBins; k <= kJambBins; ++k)
+    highest = std::max(highest, top[(end.bin + k + bins) % bins]);
+  const float visible = sensor_height + end.range_xy_m * std::tan(max_elevation_deg *
+                                                                  std::numbers::pi_v<float> / 180);
+  return highest >= std::min(min_height, visible - 0.1f);
+}
+
 }  // namespace
 
 Result<DepthSegmentation> DepthSegmentation::Create(
@@ -79,6 +112,12 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   std::vector<LayerPoint> layer = ExtractLayer(
       cloud, static_cast<float>(o.horizontal_resolution_deg()),
       [&](const CloudPoint& p) { return p.height_m > bottom && p.height_m < top; }, &scratch);
+  float max_elevation_deg = 0;
+  const std::vector<float> tops =
+      o.jamb_min_height_m() > 0
+          ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()), scratch,
+                       &max_elevation_deg)
+          : std::vector<float>();
   const std::vector<Cluster> clusters = ClusterLayer(layer, max_gap);
   if (clusters.size() < 2) return {};
   const int n = static_cast<int>(layer.size());
@@ -92,6 +131,13 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   std::vector<Detection> objects;
   const auto add = [&](int i, int j) {
     if (j < 0) return;
+    if (!tops.empty()) {
+      const float h = static_cast<float>(o.jamb_min_height_m());
+      if (!IsJamb(layer[i], tops, h, cloud.sensor_height_m, max_elevation_deg) ||
+          !IsJamb(layer[j], tops, h, cloud.sensor_height_m, max_elevation_deg)) {
+        return;
+      }
+    }
     const Eigen::Vector2f a = layer[i].xy_S, b = layer[j].xy_S;
     const Eigen::Vector2f middle = 0.5f * (a + b);
     for (const Detection& d : objects) {

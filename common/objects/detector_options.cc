@@ -57,6 +57,7 @@ constexpr char kDefaultsText[] = R"pb(
     top_height_m: 2.00
     max_range_m: 6
     min_depth_behind_m: 1.0
+    jamb_min_height_m: 1.05
   }
   parallel: true
   layer {
@@ -160,6 +161,8 @@ Status ValidateDepth(const proto::DepthSegmentationOptions& o, const std::string
   if (!Positive(o.cluster_max_gap_m())) return Bad(e, "cluster_max_gap_m", "must be > 0");
   if (!(Positive(o.min_width_m()) && o.min_width_m() <= o.max_width_m()))
     return Bad(e, "min_width_m", "must be in (0, max_width_m]");
+  if (!(std::isfinite(o.jamb_min_height_m()) && o.jamb_min_height_m() >= 0))
+    return Bad(e, "jamb_min_height_m", "must be >= 0");
   if (!(std::isfinite(o.min_depth_behind_m()) && o.min_depth_behind_m() >= 0))
     return Bad(e, "min_depth_behind_m", "must be >= 0");
   if (!(std::isfinite(o.bottom_height_m()) && o.bottom_height_m() < o.top_height_m()))

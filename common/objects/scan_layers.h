@@ -17,6 +17,7 @@ namespace paintbrush::objects {
 struct LayerPoint {
   Eigen::Vector2f xy_S = Eigen::Vector2f::Zero();
   float range_xy_m = 0;
+  int bin = 0;  // the horizontal step it was kept for
 };
 
 // A run of consecutive layer points. Plain value type.
@@ -55,7 +56,7 @@ std::vector<LayerPoint> ExtractLayer(const LevelCloud& cloud, float resolution_d
   std::vector<LayerPoint> layer;
   for (int bin = 0; bin < bins; ++bin) {
     const int i = scratch->best_index[bin];
-    if (i >= 0) layer.push_back({cloud.points[i].xy_S, cloud.points[i].range_xy_m});
+    if (i >= 0) layer.push_back({cloud.points[i].xy_S, cloud.points[i].range_xy_m, bin});
   }
   return layer;
 }

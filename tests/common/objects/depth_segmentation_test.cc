@@ -53,6 +53,23 @@ TEST(DepthSegmentationTest, FindsDoorsAtAnAngle) {
   }
 }
 
+// Two desks 95 cm apart with a wall 1.5 m behind them: the gap has the depth profile of a
+// doorway, but its ends stop at desk height where the sensor sees higher, so it is no door.
+TEST(DepthSegmentationTest, GapBetweenDesksIsNoDoor) {
+  SceneBuilder scene;
+  scene.Desk({3.0, -0.475 - 0.7});
+  scene.Desk({3.0, 0.475 + 0.7});
+  scene.Wall(4.5);
+  const LevelCloud cloud = scene.Scan();
+  ASSERT_GT(cloud.points.size(), 10000u);
+  EXPECT_TRUE(Doors(cloud).empty());
+  proto::DepthSegmentationOptions no_check;
+  no_check.set_jamb_min_height_m(0);
+  Result<DepthSegmentation> detector = DepthSegmentation::Create(no_check);
+  ASSERT_TRUE(detector.ok());
+  EXPECT_EQ(detector->Detect(cloud).size(), 1u);  // without the check it would be one
+}
+
 TEST(DepthSegmentationTest, DegenerateCloudsGiveNothing) {
   EXPECT_TRUE(Doors(LevelCloud{}).empty());
   std::vector<Eigen::Vector3f> ring;  // a single ring round a 3 m circle: one cluster

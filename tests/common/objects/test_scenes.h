@@ -106,6 +106,17 @@ class SceneBuilder {
     }
   }
 
+  // A plain 10 cm wall across the x axis at x = wall_x from y = -6 to 6, 2.7 m high.
+  void Wall(double wall_x) {
+    Box({wall_x, 0, 1.35}, {0.05, 6, 1.35}, Eigen::Matrix3d::Identity(), sim::kOfficeWall);
+  }
+
+  // A desk (0.75 m high, 1.4 m × 0.7 m) centred at xy, along y.
+  void Desk(const Eigen::Vector2d& xy) {
+    Box({xy.x(), xy.y(), 0.375}, {0.35, 0.7, 0.375}, Eigen::Matrix3d::Identity(),
+        sim::kOfficeTable);
+  }
+
   // The scene scanned once from the origin (sensor 0.4 m up, looking along +x), as a cloud.
   LevelCloud Scan(double range_noise_m = 0.01, uint32_t seed = 1) const {
     sim::LidarSimOptions options;  // 0.1° steps at 5 Hz: the resolution Table 2's Hr assumes
