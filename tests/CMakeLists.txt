@@ -100,6 +100,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       fusion_accuracy_test.cc
       label_grid_test.cc
+      raycast_bound_test.cc
       raycast_prediction_test.cc
       tsdf_map_test.cc
     LIBS paintbrush::map paintbrush::sim paintbrush::datasets)
@@ -120,6 +121,7 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(server_tests server
     SOURCES
+      admission_test.cc
       map_colour_source_test.cc
       map_server_test.cc
       semantic_mapper_test.cc

@@ -239,7 +239,8 @@ class RayCaster {
     MarchState m;
     m.t = span.t_begin;
     uint64_t steps = 0;
-    while (m.t < span.t_end) {
+    // The count bounds the march, not t: where a step falls below float precision t stops.
+    while (m.t < span.t_end && steps < span.max_steps) {
       ++steps;
       const Eigen::Vector3f p = f_.origin_i + m.t * dir_i;
       // The nearest voxel, rounding to nearest in one instruction per axis (ties to even).
@@ -347,7 +348,17 @@ class RayCaster {
     float t_begin, t_end;
     // A step in front of the surface: step_per_sdf of the distance, within [min_step, max_step].
     float step_per_sdf, min_step, max_step;
+    // Samples the ray may take (see Span()).
+    uint64_t max_steps;
   };
+
+  // A sane camera's rays are at most this many times longer than their depth (a field of view
+  // of 160 degrees: 1 / cos 80 degrees is 5.76); the edge refuses wider ones
+  // (server/admission.h).
+  static constexpr float kMaxRayLengthPerDepth = 6.0f;
+  // Samples per voxel of a ray's length: every sample but a leaf skip advances at least half a
+  // voxel, and a skip leaves a leaf (at most three per eight voxels).
+  static constexpr float kMaxStepsPerVoxel = 4.0f;
 
   // Where the march of one ray stands.
   struct MarchState {
@@ -380,6 +391,12 @@ class RayCaster {
     s.step_per_sdf = 0.9f * t_per_metre;
     s.min_step = 0.5f * f_.voxel * t_per_metre;
     s.max_step = 0.9f * f_.trunc * t_per_metre;
+    // The voxels the span crosses, at most those of the longest ray a sane camera casts (also
+    // where the span is NaN or infinite).
+    const float longest_voxels = kMaxRayLengthPerDepth * f_.far_clip / f_.voxel;
+    const float voxels = (s.t_end - s.t_begin) / s.t_per_voxel;
+    const float bounded = voxels < longest_voxels ? std::max(voxels, 0.0f) : longest_voxels;
+    s.max_steps = static_cast<uint64_t>(kMaxStepsPerVoxel * bounded) + 16;
     return s;
   }
 
