@@ -35,6 +35,7 @@ set_source_files_properties(map/raycast/bounds.cc map/raycast/shading.cc map/ray
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 add_library(paintbrush_server STATIC
+  admission.cc
   dds_frontend.cc
   map_colour_source.cc
   map_server.cc

@@ -63,6 +63,7 @@ SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in)
 
 proto::ServerOptions DefaultServerOptions() {
   proto::ServerOptions options;
+  *options.mutable_admission() = DefaultAdmissionOptions();
   const Status s =
       MergeOptionsText(kDefaultServerOptionsText, "built-in server defaults", &options);
   if (!s.ok()) std::abort();  // a bug in the constant above, caught by every test
@@ -112,7 +113,7 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   if (Status s = SemanticOptionsFromProto(sem).Validate(); !s.ok()) {
     return bad("semantics", s.message());
   }
-  return Status::Ok();
+  return ValidateAdmissionOptions(options.admission());
 }
 
 MapServer::MapServer(const proto::ServerOptions& options)
@@ -120,6 +121,7 @@ MapServer::MapServer(const proto::ServerOptions& options)
       raycast_options_{options.raycast().max_range_m(), options.raycast().min_weight(),
                        options.raycast().predict_from_neighbours()},
       started_(std::chrono::steady_clock::now()),
+      admission_(options.admission()),
       map_(std::make_unique<map::TsdfMap>(MapOptionsFromProto(options.map()).value())) {
   // Options passed ValidateServerOptions(), so neither can fail.
   semantics_ =
@@ -199,6 +201,10 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
                 "view encoding " + std::to_string(message.view_encoding()) + " is unknown"});
     return reply;
   }
+  if (Status s = admission_.CheckFrame(message); !s.ok()) {
+    reply.status = Refuse(s);
+    return reply;
+  }
   Stopwatch decode_watch;
   Result<RgbdFrame> frame = FrameFromProto(message);
   if (!frame.ok()) {
@@ -235,6 +241,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
 Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                                                  const proto::ViewRequest& request) {
   if (Status s = CheckClient(who); !s.ok()) return s;
+  if (Status s = admission_.CheckView(request); !s.ok()) return Refuse(s);
   Result<PinholeCamera> camera = CameraFromProto(request.intrinsics());
   if (!camera.ok()) return Refuse(camera.status());
   Result<Eigen::Isometry3d> pose = PoseFromProto(request.t_w_c());
@@ -316,6 +323,7 @@ proto::ServerStats MapServer::Stats() const {
     for (const auto& [code, count] : errors_)
       (*stats.mutable_errors())[StatusCodeName(code)] = count;
   }
+  for (const auto& [limit, count] : admission_.Refusals()) (*stats.mutable_refusals())[limit] = count;
   for (const auto& [stage, s] : timings_.Summaries()) {
     proto::StageTiming* t = stats.add_timings();
     t->set_stage(stage);

@@ -21,6 +21,7 @@
 #include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/status.pb.h"
+#include "server/admission.h"
 #include "server/map/tsdf_map.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
@@ -99,6 +100,7 @@ class MapServer {
   const map::RaycastOptions raycast_options_;
   const std::chrono::steady_clock::time_point started_;
   StageTimings timings_;
+  Admission admission_;  // the cost model at the edge (thread safe)
 
   mutable std::shared_mutex map_mutex_;
   std::unique_ptr<map::TsdfMap> map_;  // guarded by map_mutex_ (exclusive to fuse)

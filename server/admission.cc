@@ -1,0 +1,164 @@
+#include "server/admission.h"
+
+#include <algorithm>
+#include <cmath>
+#include <string_view>
+
+#include "common/frame_codec.h"
+#include "common/options.h"
+
+namespace paintbrush::server {
+namespace {
+
+constexpr char kDefaultAdmissionText[] = R"pb(
+  min_fov_deg: 2
+  max_fov_deg: 160
+  max_principal_point_outside: 0.5
+  max_frame_pixels: 2097152
+  max_view_pixels: 2097152
+  max_abs_coordinate_m: 100000
+  max_stroke_points: 100000
+  max_stroke_spacing_m: 5
+  max_stroke_length_m: 500
+  max_brush_radius_m: 1
+  max_label_voxel_visits: 20000000
+)pb";
+
+constexpr double kDegPerRad = 180.0 / M_PI;
+
+std::string Num(double value) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%.6g", value);
+  return text;
+}
+
+// The largest angle between the optical axis and the ray of a pixel, over the image's corners
+// (a ray's length per unit depth is 1 / cos of it), degrees.
+double WidestRayDeg(const PinholeCamera& c) {
+  double widest = 0.0;
+  for (const double u : {-0.5, c.width - 0.5}) {
+    for (const double v : {-0.5, c.height - 0.5}) {
+      const double x = (u - c.cx) / c.fx, y = (v - c.cy) / c.fy;
+      widest = std::max(widest, std::atan(std::sqrt(x * x + y * y)) * kDegPerRad);
+    }
+  }
+  return widest;
+}
+
+}  // namespace
+
+proto::AdmissionOptions DefaultAdmissionOptions() {
+  proto::AdmissionOptions options;
+  if (!MergeOptionsText(kDefaultAdmissionText, "built-in admission defaults", &options).ok()) {
+    std::abort();  // a bug in the constant above, caught by every test
+  }
+  return options;
+}
+
+Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
+  const auto bad = [](const std::string& field, const std::string& why) {
+    return Status(StatusCode::kInvalidArgument, "server option admission." + field + " " + why);
+  };
+  if (!(o.min_fov_deg() > 0 && o.min_fov_deg() < o.max_fov_deg()))
+    return bad("min_fov_deg", "must be in (0, max_fov_deg)");
+  // The ray march's sample bound assumes rays at most 80 degrees off the axis (march.h).
+  if (!(o.max_fov_deg() <= 160)) return bad("max_fov_deg", "must be at most 160");
+  if (!(o.max_principal_point_outside() >= 0 && o.max_principal_point_outside() <= 10))
+    return bad("max_principal_point_outside", "must be in [0, 10]");
+  if (o.max_frame_pixels() < 1) return bad("max_frame_pixels", "must be at least 1");
+  if (o.max_view_pixels() < 1) return bad("max_view_pixels", "must be at least 1");
+  if (!(o.max_abs_coordinate_m() > 0 && o.max_abs_coordinate_m() <= 1e6))
+    return bad("max_abs_coordinate_m", "must be in (0, 1e6]");
+  if (o.max_stroke_points() < 1) return bad("max_stroke_points", "must be at least 1");
+  if (!(o.max_stroke_spacing_m() > 0)) return bad("max_stroke_spacing_m", "must be > 0");
+  if (!(o.max_stroke_length_m() > 0)) return bad("max_stroke_length_m", "must be > 0");
+  if (!(o.max_brush_radius_m() > 0 && o.max_brush_radius_m() <= 2))
+    return bad("max_brush_radius_m", "must be in (0, 2]");
+  if (o.max_label_voxel_visits() < 1) return bad("max_label_voxel_visits", "must be at least 1");
+  return Status::Ok();
+}
+
+Admission::Admission(const proto::AdmissionOptions& options) : options_(options) {}
+
+Status Admission::Refuse(const char* limit, StatusCode code, const std::string& why) {
+  const std::string name = std::string("admission.") + limit;
+  {
+    std::lock_guard lock(mutex_);
+    ++refusals_[name];
+  }
+  return {code, why + " (limit " + name + ")"};
+}
+
+std::map<std::string, uint64_t> Admission::Refusals() const {
+  std::lock_guard lock(mutex_);
+  return refusals_;
+}
+
+Status Admission::CheckCamera(const PinholeCamera& c, ImageRole role) {
+  const bool frame = role == ImageRole::kFrame;
+  const int64_t pixels = static_cast<int64_t>(c.width) * c.height;
+  const int64_t max_pixels = frame ? options_.max_frame_pixels() : options_.max_view_pixels();
+  if (pixels > max_pixels) {
+    return Refuse(frame ? "max_frame_pixels" : "max_view_pixels", StatusCode::kInvalidFrameSize,
+                  std::string(frame ? "frame" : "view") + " of " + std::to_string(c.width) + "x" +
+                      std::to_string(c.height) + " pixels is larger than " +
+                      std::to_string(max_pixels));
+  }
+  // The principal point first: one far off the image also widens the view.
+  const double m = options_.max_principal_point_outside();
+  if (!(c.cx >= -m * c.width && c.cx <= (1 + m) * c.width && c.cy >= -m * c.height &&
+        c.cy <= (1 + m) * c.height)) {
+    return Refuse("max_principal_point_outside", StatusCode::kInvalidFrameSize,
+                  "principal point (" + Num(c.cx) + ", " + Num(c.cy) + ") is more than " + Num(m) +
+                      " of the image size off the image");
+  }
+  const double widest = WidestRayDeg(c);
+  if (!(2.0 * widest <= options_.max_fov_deg())) {
+    return Refuse("max_fov_deg", StatusCode::kInvalidFrameSize,
+                  "field of view of " + Num(2.0 * widest) + " degrees (fx " + Num(c.fx) + ", fy " +
+                      Num(c.fy) + ") is wider than " + Num(options_.max_fov_deg()));
+  }
+  const double fov_x = 2.0 * std::atan(0.5 * c.width / c.fx) * kDegPerRad;
+  const double fov_y = 2.0 * std::atan(0.5 * c.height / c.fy) * kDegPerRad;
+  if (!(std::min(fov_x, fov_y) >= options_.min_fov_deg())) {
+    return Refuse("min_fov_deg", StatusCode::kInvalidFrameSize,
+                  "field of view of " + Num(std::min(fov_x, fov_y)) + " degrees is narrower than " +
+                      Num(options_.min_fov_deg()));
+  }
+  return Status::Ok();
+}
+
+Status Admission::CheckPose(const Eigen::Isometry3d& T_W_C) {
+  const double far = T_W_C.translation().cwiseAbs().maxCoeff();
+  if (!(far <= options_.max_abs_coordinate_m())) {
+    return Refuse("max_abs_coordinate_m", StatusCode::kInvalidPose,
+                  "camera position " + Num(far) + " m from the origin is farther than " +
+                      Num(options_.max_abs_coordinate_m()));
+  }
+  return Status::Ok();
+}
+
+Status Admission::CheckFrame(const proto::DepthFrame& frame) {
+  const Result<PinholeCamera> camera = CameraFromProto(frame.intrinsics());
+  if (camera.ok()) {
+    if (Status s = CheckCamera(*camera, ImageRole::kFrame); !s.ok()) return s;
+    if (frame.want_view()) {
+      if (Status s = CheckCamera(*camera, ImageRole::kView); !s.ok()) return s;
+    }
+  }
+  const Result<Eigen::Isometry3d> pose = PoseFromProto(frame.t_w_c());
+  if (pose.ok()) return CheckPose(*pose);
+  return Status::Ok();
+}
+
+Status Admission::CheckView(const proto::ViewRequest& request) {
+  const Result<PinholeCamera> camera = CameraFromProto(request.intrinsics());
+  if (camera.ok()) {
+    if (Status s = CheckCamera(*camera, ImageRole::kView); !s.ok()) return s;
+  }
+  const Result<Eigen::Isometry3d> pose = PoseFromProto(request.t_w_c());
+  if (pose.ok()) return CheckPose(*pose);
+  return Status::Ok();
+}
+
+}  // namespace paintbrush::server

@@ -1,0 +1,63 @@
+// The server's cost model at the edge: what a client message will cost is checked before any
+// work, against the limits of proto::AdmissionOptions (deploy/server.pbtxt). A camera whose rays
+// are absurd (a focal length near zero, a huge field of view, a principal point far off the
+// image), an image or view too large for its role, a pose far from the map, a stroke whose label
+// would visit too many voxels: each is refused with a status that names the limit
+// ("admission.max_fov_deg") and counted per limit. Transport-free: MapServer calls it.
+#pragma once
+
+#include <cstdint>
+#include <map>
+#include <mutex>
+#include <string>
+
+#include <Eigen/Geometry>
+
+#include "common/geometry.h"
+#include "common/status.h"
+#include "proto/command.pb.h"
+#include "proto/frame.pb.h"
+#include "proto/server_options.pb.h"
+#include "proto/view.pb.h"
+
+namespace paintbrush::server {
+
+// The defaults of deploy/server.pbtxt's admission block, and the check of a block's ranges
+// (INVALID_ARGUMENT naming the field).
+proto::AdmissionOptions DefaultAdmissionOptions();
+Status ValidateAdmissionOptions(const proto::AdmissionOptions& options);
+
+// What an image is for, which sets its size limit.
+enum class ImageRole { kFrame, kView };
+
+// Thread safe: the checks are pure but for the refusal counts, which a mutex guards.
+class Admission {
+ public:
+  // Options must have passed ValidateAdmissionOptions().
+  explicit Admission(const proto::AdmissionOptions& options);
+
+  // A camera: field of view, principal point, size for its role. INVALID_FRAME_SIZE.
+  Status CheckCamera(const PinholeCamera& camera, ImageRole role);
+  // A camera position within max_abs_coordinate_m of the origin. INVALID_POSE.
+  Status CheckPose(const Eigen::Isometry3d& T_W_C);
+  // A frame before it is decoded: its camera as a frame's (and as a view's when it wants one)
+  // and its pose. Intrinsics or poses that do not parse are left to the decoder, which refuses
+  // them as before.
+  Status CheckFrame(const proto::DepthFrame& frame);
+  // A view request before it is rendered: its camera as a view's, its pose.
+  Status CheckView(const proto::ViewRequest& request);
+
+  // Refusals so far per limit ("admission.max_fov_deg" -> count).
+  std::map<std::string, uint64_t> Refusals() const;
+  const proto::AdmissionOptions& options() const { return options_; }
+
+ private:
+  // Counts a refusal by `limit` (the field's name) and returns it with `code` and `why`.
+  Status Refuse(const char* limit, StatusCode code, const std::string& why);
+
+  const proto::AdmissionOptions options_;
+  mutable std::mutex mutex_;
+  std::map<std::string, uint64_t> refusals_;  // guarded by mutex_: per limit name
+};
+
+}  // namespace paintbrush::server

@@ -1,0 +1,169 @@
+// The cost model at the edge: messages that are well formed but would cost the server without
+// bound (a focal length near zero, a huge field of view, a principal point far off the image,
+// oversized images and views) are refused before any work, counted, and leave the map as it was.
+#include "server/admission.h"
+
+#include <gtest/gtest.h>
+
+#include "client/sim/room_sequence.h"
+#include "common/frame_codec.h"
+#include "common/options.h"
+#include "server/map_server.h"
+#include "tests/watchdog.h"
+
+namespace paintbrush::server {
+namespace {
+
+using paintbrush::testing::WithWatchdog;
+
+proto::ServerOptions TestOptions() {
+  proto::ServerOptions options = DefaultServerOptions();
+  options.set_max_frames_per_s_per_client(0);
+  return options;
+}
+
+class AdmissionTest : public ::testing::Test {
+ protected:
+  AdmissionTest() : server_(TestOptions()), source_(client::sim::RoomCamera(160, 120, 130), 3) {}
+
+  proto::DepthFrame NextFrame() {
+    Result<RgbdFrame> frame = source_.Next();
+    EXPECT_TRUE(frame.ok());
+    return FrameToProto(*frame, FrameEncoding{});
+  }
+
+  void FuseFrames(int count) {
+    for (int i = 0; i < count; ++i)
+      ASSERT_TRUE(server_.SubmitFrame(alice_, NextFrame()).status.ok());
+  }
+
+  proto::ViewRequest RequestFor(const PinholeCamera& camera) const {
+    proto::ViewRequest request;
+    request.set_request_id(7);
+    *request.mutable_intrinsics() = CameraToProto(camera);
+    *request.mutable_t_w_c() = PoseToProto(source_.trajectory().PoseAt(0.1));
+    return request;
+  }
+
+  uint64_t ErrorCount(const char* code) const {
+    const proto::ServerStats stats = server_.Stats();
+    const auto it = stats.errors().find(code);
+    return it == stats.errors().end() ? 0 : it->second;
+  }
+
+  uint64_t RefusalCount(const std::string& limit) const {
+    const proto::ServerStats stats = server_.Stats();
+    const auto it = stats.refusals().find(limit);
+    return it == stats.refusals().end() ? 0 : it->second;
+  }
+
+  // The view request is refused with INVALID_FRAME_SIZE naming `limit`, within the watchdog.
+  void ExpectViewRefused(const proto::ViewRequest& request, const std::string& limit) {
+    const uint64_t before = ErrorCount("INVALID_FRAME_SIZE");
+    const uint64_t limit_before = RefusalCount(limit);
+    const Result<proto::RaycastView> view =
+        WithWatchdog(20.0, "RenderView", [&] { return server_.RenderView(alice_, request); });
+    ASSERT_FALSE(view.ok());
+    EXPECT_EQ(view.status().code(), StatusCode::kInvalidFrameSize);
+    EXPECT_NE(view.status().message().find(limit), std::string::npos) << view.status().message();
+    EXPECT_EQ(ErrorCount("INVALID_FRAME_SIZE"), before + 1);
+    EXPECT_EQ(RefusalCount(limit), limit_before + 1);
+  }
+
+  // The frame is refused with INVALID_FRAME_SIZE naming `limit`; the map is unchanged.
+  void ExpectFrameRefused(const proto::DepthFrame& frame, const std::string& limit) {
+    const proto::ServerStats before = server_.Stats();
+    const FrameReply reply =
+        WithWatchdog(20.0, "SubmitFrame", [&] { return server_.SubmitFrame(alice_, frame); });
+    EXPECT_EQ(reply.status.code(), StatusCode::kInvalidFrameSize) << reply.status.ToString();
+    EXPECT_NE(reply.status.message().find(limit), std::string::npos) << reply.status.message();
+    const proto::ServerStats after = server_.Stats();
+    EXPECT_EQ(after.frames_fused(), before.frames_fused());
+    EXPECT_EQ(after.active_voxels(), before.active_voxels());
+    EXPECT_EQ(after.memory_bytes(), before.memory_bytes());
+  }
+
+  MapServer server_;
+  client::sim::RoomSequence source_;
+  const ClientKey alice_{"session-a", "alice"};
+};
+
+TEST_F(AdmissionTest, ZeroFocalLengthViewIsRefusedBeforeAnyRay) {
+  ASSERT_NO_FATAL_FAILURE(FuseFrames(3));
+  PinholeCamera camera = source_.camera();
+  camera.fx = camera.fy = 1e-6;
+  ExpectViewRefused(RequestFor(camera), "admission.max_fov_deg");
+  // The server still renders a sane view afterwards.
+  const Result<proto::RaycastView> view = server_.RenderView(alice_, RequestFor(source_.camera()));
+  ASSERT_TRUE(view.ok()) << view.status().ToString();
+  EXPECT_GT(view->hit_fraction(), 0.9f);
+}
+
+TEST_F(AdmissionTest, ZeroFocalLengthFrameIsRefusedAndTheMapUnchanged) {
+  ASSERT_NO_FATAL_FAILURE(FuseFrames(2));
+  proto::DepthFrame frame = NextFrame();
+  frame.mutable_intrinsics()->set_fx(1e-6);
+  frame.mutable_intrinsics()->set_fy(1e-6);
+  ExpectFrameRefused(frame, "admission.max_fov_deg");
+  frame.set_want_view(true);
+  ExpectFrameRefused(frame, "admission.max_fov_deg");
+}
+
+TEST_F(AdmissionTest, FieldOfViewAndPrincipalPointMustBeSane) {
+  ASSERT_NO_FATAL_FAILURE(FuseFrames(2));
+  const PinholeCamera good = source_.camera();  // 160x120, f = 130: 63 degrees across
+  PinholeCamera wide = good;
+  wide.fx = wide.fy = 0.5 * good.width / std::tan(0.5 * 175.0 * M_PI / 180.0);
+  ExpectViewRefused(RequestFor(wide), "admission.max_fov_deg");
+  PinholeCamera narrow = good;
+  narrow.fx = narrow.fy = 1e7;
+  ExpectViewRefused(RequestFor(narrow), "admission.min_fov_deg");
+  PinholeCamera off = good;
+  off.cx = 20.0 * good.width;
+  ExpectViewRefused(RequestFor(off), "admission.max_principal_point_outside");
+  off = good;
+  off.cy = -5.0 * good.height;
+  ExpectViewRefused(RequestFor(off), "admission.max_principal_point_outside");
+  // A wide but sane lens (150 degrees) is fine.
+  PinholeCamera fisheye_ish = good;
+  fisheye_ish.fx = fisheye_ish.fy = 0.5 * good.width / std::tan(0.5 * 150.0 * M_PI / 180.0);
+  EXPECT_TRUE(server_.RenderView(alice_, RequestFor(fisheye_ish)).ok());
+}
+
+TEST_F(AdmissionTest, OversizedViewsAndFramesAreRefusedBySize) {
+  ASSERT_NO_FATAL_FAILURE(FuseFrames(1));
+  const PinholeCamera big = PinholeCamera::Centred(8192, 8192, 6000.0);
+  ExpectViewRefused(RequestFor(big), "admission.max_view_pixels");
+  proto::DepthFrame frame = NextFrame();
+  *frame.mutable_intrinsics() = CameraToProto(big);
+  ExpectFrameRefused(frame, "admission.max_frame_pixels");
+}
+
+TEST_F(AdmissionTest, PosesFarFromTheMapAreRefused) {
+  ASSERT_NO_FATAL_FAILURE(FuseFrames(1));
+  proto::DepthFrame frame = NextFrame();
+  frame.mutable_t_w_c()->set_matrix_row_major(3, 1e12);  // x of the translation
+  const FrameReply reply = server_.SubmitFrame(alice_, frame);
+  EXPECT_EQ(reply.status.code(), StatusCode::kInvalidPose) << reply.status.ToString();
+  EXPECT_NE(reply.status.message().find("admission.max_abs_coordinate_m"), std::string::npos);
+}
+
+TEST(AdmissionOptionsTest, DeployFileHoldsTheDefaultsAndRangesAreChecked) {
+  proto::ServerOptions deployed;
+  ASSERT_TRUE(
+      MergeOptionsFile(std::string(PAINTBRUSH_SOURCE_DIR) + "/deploy/server.pbtxt", &deployed)
+          .ok());
+  EXPECT_EQ(deployed.admission().SerializeAsString(),
+            DefaultAdmissionOptions().SerializeAsString());
+  EXPECT_TRUE(ValidateServerOptions(DefaultServerOptions()).ok());
+  proto::ServerOptions bad = DefaultServerOptions();
+  bad.mutable_admission()->set_max_fov_deg(179);
+  EXPECT_NE(ValidateServerOptions(bad).message().find("admission.max_fov_deg"), std::string::npos);
+  bad = DefaultServerOptions();
+  bad.mutable_admission()->set_max_view_pixels(0);
+  EXPECT_NE(ValidateServerOptions(bad).message().find("admission.max_view_pixels"),
+            std::string::npos);
+}
+
+}  // namespace
+}  // namespace paintbrush::server
