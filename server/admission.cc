@@ -161,4 +161,55 @@ Status Admission::CheckView(const proto::ViewRequest& request) {
   return Status::Ok();
 }
 
+Status Admission::CheckStroke(const proto::LaserStroke& stroke, double voxel_size_m) {
+  const std::string name = "stroke " + std::to_string(stroke.stroke_id());
+  const int64_t points = stroke.points_w_size() / 3;
+  if (points > options_.max_stroke_points()) {
+    return Refuse("max_stroke_points", StatusCode::kInvalidArgument,
+                  name + " has " + std::to_string(points) + " points, more than " +
+                      std::to_string(options_.max_stroke_points()));
+  }
+  for (const float v : stroke.points_w()) {
+    if (!(std::abs(v) <= options_.max_abs_coordinate_m())) {
+      return Refuse("max_abs_coordinate_m", StatusCode::kInvalidArgument,
+                    name + " has a point " + Num(v) + " m from the origin, farther than " +
+                        Num(options_.max_abs_coordinate_m()));
+    }
+  }
+  const double radius = stroke.brush_radius_m();
+  if (!(radius <= options_.max_brush_radius_m())) {
+    return Refuse("max_brush_radius_m", StatusCode::kInvalidArgument,
+                  name + ": brush radius " + Num(radius) + " m is larger than " +
+                      Num(options_.max_brush_radius_m()));
+  }
+  const auto point = [&](int64_t i) {
+    return Eigen::Vector3d(stroke.points_w(3 * i), stroke.points_w(3 * i + 1),
+                           stroke.points_w(3 * i + 2));
+  };
+  double length = 0.0;
+  for (int64_t i = 1; i < points; ++i) {
+    const double step = (point(i) - point(i - 1)).norm();
+    if (!(step <= options_.max_stroke_spacing_m())) {
+      return Refuse("max_stroke_spacing_m", StatusCode::kInvalidArgument,
+                    name + " has points " + Num(step) + " m apart, more than " +
+                        Num(options_.max_stroke_spacing_m()));
+    }
+    length += step;
+  }
+  if (!(length <= options_.max_stroke_length_m())) {
+    return Refuse(
+        "max_stroke_length_m", StatusCode::kInvalidArgument,
+        name + " is " + Num(length) + " m long, more than " + Num(options_.max_stroke_length_m()));
+  }
+  const double side = std::floor(2.0 * radius / voxel_size_m) + 1.0;
+  const double visits = static_cast<double>(points) * side * side * side;
+  if (!(visits <= static_cast<double>(options_.max_label_voxel_visits()))) {
+    return Refuse("max_label_voxel_visits", StatusCode::kInvalidArgument,
+                  name + "'s label would visit " + Num(visits) + " voxels (" +
+                      std::to_string(points) + " points, brush radius " + Num(radius) +
+                      " m), more than " + std::to_string(options_.max_label_voxel_visits()));
+  }
+  return Status::Ok();
+}
+
 }  // namespace paintbrush::server

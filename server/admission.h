@@ -46,6 +46,10 @@ class Admission {
   Status CheckFrame(const proto::DepthFrame& frame);
   // A view request before it is rendered: its camera as a view's, its pose.
   Status CheckView(const proto::ViewRequest& request);
+  // A stroke (x y z triples of finite values) before it is kept: points, coordinates, brush
+  // radius, spacing, path length, and the voxels its label would visit at this voxel size (its
+  // points times the voxels of the brush's bounding cube). INVALID_ARGUMENT.
+  Status CheckStroke(const proto::LaserStroke& stroke, double voxel_size_m);
 
   // Refusals so far per limit ("admission.max_fov_deg" -> count).
   std::map<std::string, uint64_t> Refusals() const;

@@ -88,6 +88,7 @@ Status MapServer::ApplyStrokeCommand(const ClientKey& who, const proto::LaserStr
     return Invalid(name + ": brush radius " + std::to_string(in.brush_radius_m()) +
                    " m is outside (0, 2]");
   }
+  if (Status s = admission_.CheckStroke(in, options_.map().voxel_size_m()); !s.ok()) return s;
   semantics::Stroke stroke;
   stroke.id = in.stroke_id();
   stroke.brush_radius_m = in.brush_radius_m();

@@ -148,6 +148,48 @@ TEST_F(AdmissionTest, PosesFarFromTheMapAreRefused) {
   EXPECT_NE(reply.status.message().find("admission.max_abs_coordinate_m"), std::string::npos);
 }
 
+// A stroke of `points` points `spacing_m` apart along x from (0, 0, 2), with this brush radius.
+proto::Command LineStroke(uint64_t id, int points, double spacing_m, float radius_m) {
+  proto::Command c;
+  proto::LaserStroke* stroke = c.mutable_stroke();
+  stroke->set_stroke_id(id);
+  stroke->set_brush_radius_m(radius_m);
+  for (int i = 0; i < points; ++i) {
+    stroke->add_points_w(static_cast<float>(i * spacing_m));
+    stroke->add_points_w(0.0f);
+    stroke->add_points_w(2.0f);
+  }
+  return c;
+}
+
+// The brush bomb: strokes whose label would visit millions of voxels are refused when they
+// arrive, naming the limit; the label command then finds no stroke. A modest stroke is kept.
+TEST_F(AdmissionTest, BrushBombsAreRefusedWhenTheStrokeArrives) {
+  ASSERT_NO_FATAL_FAILURE(FuseFrames(1));
+  const auto expect_refused = [&](const proto::Command& stroke, const std::string& limit) {
+    const uint64_t before = ErrorCount("INVALID_ARGUMENT");
+    const Status s = server_.ApplyCommand(alice_, stroke);
+    EXPECT_EQ(s.code(), StatusCode::kInvalidArgument) << s.ToString();
+    EXPECT_NE(s.message().find(limit), std::string::npos) << s.message();
+    EXPECT_EQ(ErrorCount("INVALID_ARGUMENT"), before + 1);
+    EXPECT_EQ(RefusalCount(limit), 1u);
+  };
+  // The trial's bomb: points 10 m apart, a 2 m brush; each is refused on its own.
+  expect_refused(LineStroke(1, 40, 10.0, 0.5f), "admission.max_stroke_spacing_m");
+  expect_refused(LineStroke(2, 4, 0.5, 2.0f), "admission.max_brush_radius_m");
+  expect_refused(LineStroke(3, 2000, 0.3, 0.5f), "admission.max_stroke_length_m");
+  // 100 000 points 1 mm apart with a 1 m brush: each point's cube holds 51^3 voxels.
+  expect_refused(LineStroke(4, 100000, 0.001, 1.0f), "admission.max_label_voxel_visits");
+  proto::Command far = LineStroke(5, 3, 0.1, 0.1f);
+  far.mutable_stroke()->set_points_w(0, 3e8f);
+  expect_refused(far, "admission.max_abs_coordinate_m");
+  proto::Command label;
+  label.mutable_label()->set_stroke_id(1);
+  label.mutable_label()->set_class_name("bomb");
+  EXPECT_EQ(server_.ApplyCommand(alice_, label).code(), StatusCode::kNotFound);
+  EXPECT_TRUE(server_.ApplyCommand(alice_, LineStroke(6, 50, 0.02, 0.08f)).ok());
+}
+
 TEST(AdmissionOptionsTest, DeployFileHoldsTheDefaultsAndRangesAreChecked) {
   proto::ServerOptions deployed;
   ASSERT_TRUE(
