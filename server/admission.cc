@@ -21,7 +21,10 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   max_stroke_spacing_m: 5
   max_stroke_length_m: 500
   max_brush_radius_m: 1
-  max_label_voxel_visits: 20000000
+  max_label_voxel_visits: 5000000
+  label_slice_visits: 40000
+  label_slice_labels: 20000
+  label_slice_examples: 500
 )pb";
 
 constexpr double kDegPerRad = 180.0 / M_PI;
@@ -75,6 +78,9 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
   if (!(o.max_brush_radius_m() > 0 && o.max_brush_radius_m() <= 2))
     return bad("max_brush_radius_m", "must be in (0, 2]");
   if (o.max_label_voxel_visits() < 1) return bad("max_label_voxel_visits", "must be at least 1");
+  if (o.label_slice_visits() < 1) return bad("label_slice_visits", "must be at least 1");
+  if (o.label_slice_labels() < 1) return bad("label_slice_labels", "must be at least 1");
+  if (o.label_slice_examples() < 1) return bad("label_slice_examples", "must be at least 1");
   return Status::Ok();
 }
 

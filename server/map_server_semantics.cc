@@ -138,9 +138,21 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
     }
     stroke = client->second.strokes.at(id);
   }
-  std::unique_lock lock(map_mutex_);
+  // In slices: no slice holds the map long, so fusion and views go on meanwhile.
+  const proto::AdmissionOptions& limits = admission_.options();
+  const SlicedMapAccess access{[this](const std::function<void()>& read) {
+                                 std::shared_lock lock(map_mutex_);
+                                 read();
+                               },
+                               [this](const std::function<void()>& write) {
+                                 std::unique_lock lock(map_mutex_);
+                                 write();
+                               },
+                               static_cast<size_t>(limits.label_slice_visits()),
+                               static_cast<size_t>(limits.label_slice_labels()),
+                               static_cast<size_t>(limits.label_slice_examples())};
   Result<semantics::LabelCommandResult> result =
-      semantics_->ApplyStroke(stroke, label.class_name());
+      semantics_->ApplyStroke(stroke, label.class_name(), access);
   if (!result.ok()) return result.status();
   return {StatusCode::kOk, "stroke " + std::to_string(stroke.id) + ": " +
                                std::to_string(result->voxels.size()) + " voxels labelled '" +

@@ -18,6 +18,30 @@ using semantics::SemanticMode;
 using semantics::VoxelKey;
 using semantics::VoxelLabel;
 
+namespace {
+
+// INVALID_ARGUMENT for a stroke without points or with too many, a non-finite point or a radius
+// outside (0, 2 m].
+Status ValidStroke(const semantics::Stroke& stroke) {
+  if (stroke.points_W.empty() || stroke.points_W.size() > 100000) {
+    return Status(StatusCode::kInvalidArgument,
+                  "stroke " + std::to_string(stroke.id) + " must have 1 to 100000 points");
+  }
+  for (const Eigen::Vector3f& p : stroke.points_W) {
+    if (!p.allFinite()) {
+      return Status(StatusCode::kInvalidArgument,
+                    "stroke " + std::to_string(stroke.id) + " has a non-finite point");
+    }
+  }
+  if (!(stroke.brush_radius_m > 0 && stroke.brush_radius_m <= 2.0f)) {
+    return Status(StatusCode::kInvalidArgument,
+                  "stroke " + std::to_string(stroke.id) + ": brush radius must be in (0, 2] m");
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 Status SemanticMapperOptions::Validate() const {
   if (Status s = semantics::Validate(vop); !s.ok()) return s;
   if (Status s = semantics::Validate(forest); !s.ok()) return s;
@@ -106,43 +130,89 @@ std::vector<float> SemanticMapper::Features(const std::vector<map::SurfaceVoxel>
 
 Result<semantics::LabelCommandResult> SemanticMapper::ApplyStroke(const semantics::Stroke& stroke,
                                                                   std::string_view class_name) {
-  if (stroke.points_W.empty() || stroke.points_W.size() > 100000) {
-    return Status(StatusCode::kInvalidArgument,
-                  "stroke " + std::to_string(stroke.id) + " must have 1 to 100000 points");
-  }
-  for (const Eigen::Vector3f& p : stroke.points_W) {
-    if (!p.allFinite()) {
-      return Status(StatusCode::kInvalidArgument,
-                    "stroke " + std::to_string(stroke.id) + " has a non-finite point");
-    }
-  }
-  if (!(stroke.brush_radius_m > 0 && stroke.brush_radius_m <= 2.0f)) {
-    return Status(StatusCode::kInvalidArgument,
-                  "stroke " + std::to_string(stroke.id) + ": brush radius must be in (0, 2] m");
-  }
-  const bool existed = classes_.Find(class_name).ok();
-  Result<ClassId> class_id = classes_.FindOrCreate(class_name);
-  if (!class_id.ok()) return class_id.status();
+  // The caller holds exclusive access throughout: one slice of everything.
+  const auto now = [](const std::function<void()>& fn) { fn(); };
+  return ApplyStroke(stroke, class_name, SlicedMapAccess{now, now});
+}
 
-  const std::vector<map::SurfaceVoxel> voxels =
-      map_->SurfaceVoxelsNear(stroke.points_W, stroke.brush_radius_m);
+Result<semantics::LabelCommandResult> SemanticMapper::ApplyStroke(const semantics::Stroke& stroke,
+                                                                  std::string_view class_name,
+                                                                  const SlicedMapAccess& access) {
+  if (Status s = ValidStroke(stroke); !s.ok()) return s;
+  // 1. The class, found or created.
+  bool existed = false;
+  Result<ClassId> class_id = semantics::kNoClass;
+  access.write([&] {
+    existed = classes_.Find(class_name).ok();
+    class_id = classes_.FindOrCreate(class_name);
+  });
+  if (!class_id.ok()) return class_id.status();
   semantics::LabelCommandResult result;
   result.class_id = *class_id;
   result.class_created = !existed;
-  std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
-  std::vector<size_t> all(voxels.size());
-  for (size_t i = 0; i < voxels.size(); ++i) {
-    labels.push_back({voxels[i].key, {*class_id, Provenance::kUser}});
-    result.voxels.push_back(voxels[i].key);
-    all[i] = i;
-    posteriors_.erase(voxels[i].key);
+
+  // 2. The stroke's surface voxels, a slice of points at a time.
+  const std::vector<map::SurfaceVoxel> voxels = StrokeVoxels(stroke, access);
+  result.voxels.reserve(voxels.size());
+  for (const map::SurfaceVoxel& v : voxels) result.voxels.push_back(v.key);
+
+  // 3. Their user labels, a slice at a time.
+  const size_t per_write = std::max<size_t>(1, access.labels_per_write);
+  for (size_t begin = 0; begin < voxels.size(); begin += per_write) {
+    const size_t end = std::min(voxels.size(), begin + per_write);
+    std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
+    labels.reserve(end - begin);
+    for (size_t i = begin; i < end; ++i)
+      labels.push_back({voxels[i].key, {*class_id, Provenance::kUser}});
+    access.write([&] {
+      for (size_t i = begin; i < end; ++i) posteriors_.erase(voxels[i].key);
+      map_->WriteLabels(labels);
+    });
   }
-  map_->WriteLabels(labels);
-  const std::vector<float> features = Features(voxels, all);
-  for (size_t i = 0; i < voxels.size(); ++i) {
-    store_->Add(voxels[i].key, &features[i * static_cast<size_t>(feature_dim_)], *class_id);
+
+  // 4. Their examples (features read the map's colours), a slice at a time.
+  const size_t per_read = std::max<size_t>(1, access.examples_per_read);
+  for (size_t begin = 0; begin < voxels.size(); begin += per_read) {
+    std::vector<size_t> which(std::min(voxels.size(), begin + per_read) - begin);
+    for (size_t k = 0; k < which.size(); ++k) which[k] = begin + k;
+    access.read([&] {
+      const std::vector<float> features = Features(voxels, which);
+      for (size_t k = 0; k < which.size(); ++k) {
+        store_->Add(voxels[which[k]].key, &features[k * static_cast<size_t>(feature_dim_)],
+                    *class_id);
+      }
+    });
   }
   return result;
+}
+
+std::vector<map::SurfaceVoxel> SemanticMapper::StrokeVoxels(const semantics::Stroke& stroke,
+                                                            const SlicedMapAccess& access) const {
+  // Each point visits the voxels of its brush's bounding cube.
+  const double side = std::floor(2.0 * stroke.brush_radius_m / map_->options().voxel_size_m) + 1.0;
+  const double per_point = side * side * side;
+  const size_t points_per_read = static_cast<size_t>(
+      std::clamp(static_cast<double>(access.visits_per_read) / per_point, 1.0, 1e9));
+  std::vector<map::SurfaceVoxel> voxels;
+  const std::span<const Eigen::Vector3f> points(stroke.points_W);
+  for (size_t begin = 0; begin < points.size(); begin += points_per_read) {
+    const size_t count = std::min(points_per_read, points.size() - begin);
+    access.read([&] {
+      const std::vector<map::SurfaceVoxel> near =
+          map_->SurfaceVoxelsNear(points.subspan(begin, count), stroke.brush_radius_m);
+      voxels.insert(voxels.end(), near.begin(), near.end());
+    });
+  }
+  const auto by_key = [](const map::SurfaceVoxel& a, const map::SurfaceVoxel& b) {
+    return a.key < b.key;
+  };
+  std::stable_sort(voxels.begin(), voxels.end(), by_key);
+  voxels.erase(std::unique(voxels.begin(), voxels.end(),
+                           [](const map::SurfaceVoxel& a, const map::SurfaceVoxel& b) {
+                             return a.key == b.key;
+                           }),
+               voxels.end());
+  return voxels;
 }
 
 SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,

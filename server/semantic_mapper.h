@@ -84,6 +84,16 @@ struct SemanticUpdateSummary {
   double select_ms = 0, features_ms = 0, predict_ms = 0, crf_ms = 0, write_ms = 0, total_ms = 0;
 };
 
+// How a long call reaches the map in slices, so that fusion and views interleave with it: read(fn)
+// runs fn with shared access to the map, write(fn) with exclusive access, each slice within the
+// stated budget. Between slices others may change the map.
+struct SlicedMapAccess {
+  std::function<void(const std::function<void()>&)> read, write;
+  size_t visits_per_read = SIZE_MAX;    // voxels one read slice may visit
+  size_t labels_per_write = SIZE_MAX;   // labels one write slice may write
+  size_t examples_per_read = SIZE_MAX;  // voxels one read slice may describe (VOP features)
+};
+
 // NOT thread safe: one owner (the map service) serialises calls, and ApplyStroke()/Update() write
 // the map's label grid, so they need the same exclusive access as TsdfMap::Fuse(). Owns the
 // example store, the background trainer (its thread), the CRF and the class table.
@@ -105,6 +115,13 @@ class SemanticMapper {
   // stroke without points, with a non-finite point or a radius outside (0, 2 m], or a bad name.
   Result<semantics::LabelCommandResult> ApplyStroke(const semantics::Stroke& stroke,
                                                     std::string_view class_name);
+  // The same in slices through `access`, called without any access to the map: the class is
+  // found or created and the labels written under write(), the stroke's surface voxels found and
+  // their examples added under read(). Other calls that need exclusive access may run between
+  // slices; Update() may run between and during read slices (they touch nothing it writes).
+  Result<semantics::LabelCommandResult> ApplyStroke(const semantics::Stroke& stroke,
+                                                    std::string_view class_name,
+                                                    const SlicedMapAccess& access);
 
   // One view (camera, pose and, best, the raycast depth so that hidden voxels are skipped): in
   // test and always-on modes predicts, smooths and writes labels; in the other modes does nothing.
@@ -130,6 +147,10 @@ class SemanticMapper {
                               const std::vector<size_t>& which) const;
   // up·normal of a VOP's normal (its 3 floats).
   float Facing(const float* normal) const;
+  // The surface voxels within the brush of the stroke's points, sorted by key and unique, found
+  // a slice of points at a time under access.read.
+  std::vector<map::SurfaceVoxel> StrokeVoxels(const semantics::Stroke& stroke,
+                                              const SlicedMapAccess& access) const;
   // geometry_ from the store's examples, unless it was fitted to these already.
   void FitGeometry(int num_classes);
 

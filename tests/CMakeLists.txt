@@ -125,6 +125,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       map_colour_source_test.cc
       map_server_test.cc
       semantic_mapper_test.cc
+      sliced_label_test.cc
     LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
 
   paintbrush_test(integration_tests integration
@@ -160,6 +161,7 @@ add_executable(paintbrush-bench
   bench/bench_main.cc
   bench/client_bench.cc
   bench/fusion_bench.cc
+  bench/label_slices_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
   bench/sim_bench.cc

@@ -16,5 +16,7 @@ Suite SimBenchSuite();
 Suite ClientBenchSuite();
 // Semantic learning on a synthetic street: forest predict/update, mean-field, VOP features.
 Suite SemanticsBenchSuite();
+// How long one label at the edge's limits holds the map, whole and in slices.
+Suite LabelSlicesBenchSuite();
 
 }  // namespace paintbrush::bench
