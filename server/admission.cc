@@ -87,12 +87,11 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
 Admission::Admission(const proto::AdmissionOptions& options) : options_(options) {}
 
 Status Admission::Refuse(const char* limit, StatusCode code, const std::string& why) {
-  const std::string name = std::string("admission.") + limit;
   {
     std::lock_guard lock(mutex_);
-    ++refusals_[name];
+    ++refusals_[limit];
   }
-  return {code, why + " (limit " + name + ")"};
+  return {code, why + " (limit " + limit + ")"};
 }
 
 std::map<std::string, uint64_t> Admission::Refusals() const {
@@ -105,7 +104,8 @@ Status Admission::CheckCamera(const PinholeCamera& c, ImageRole role) {
   const int64_t pixels = static_cast<int64_t>(c.width) * c.height;
   const int64_t max_pixels = frame ? options_.max_frame_pixels() : options_.max_view_pixels();
   if (pixels > max_pixels) {
-    return Refuse(frame ? "max_frame_pixels" : "max_view_pixels", StatusCode::kInvalidFrameSize,
+    return Refuse(frame ? "admission.max_frame_pixels" : "admission.max_view_pixels",
+                  StatusCode::kInvalidFrameSize,
                   std::string(frame ? "frame" : "view") + " of " + std::to_string(c.width) + "x" +
                       std::to_string(c.height) + " pixels is larger than " +
                       std::to_string(max_pixels));
@@ -114,20 +114,20 @@ Status Admission::CheckCamera(const PinholeCamera& c, ImageRole role) {
   const double m = options_.max_principal_point_outside();
   if (!(c.cx >= -m * c.width && c.cx <= (1 + m) * c.width && c.cy >= -m * c.height &&
         c.cy <= (1 + m) * c.height)) {
-    return Refuse("max_principal_point_outside", StatusCode::kInvalidFrameSize,
+    return Refuse("admission.max_principal_point_outside", StatusCode::kInvalidFrameSize,
                   "principal point (" + Num(c.cx) + ", " + Num(c.cy) + ") is more than " + Num(m) +
                       " of the image size off the image");
   }
   const double widest = WidestRayDeg(c);
   if (!(2.0 * widest <= options_.max_fov_deg())) {
-    return Refuse("max_fov_deg", StatusCode::kInvalidFrameSize,
+    return Refuse("admission.max_fov_deg", StatusCode::kInvalidFrameSize,
                   "field of view of " + Num(2.0 * widest) + " degrees (fx " + Num(c.fx) + ", fy " +
                       Num(c.fy) + ") is wider than " + Num(options_.max_fov_deg()));
   }
   const double fov_x = 2.0 * std::atan(0.5 * c.width / c.fx) * kDegPerRad;
   const double fov_y = 2.0 * std::atan(0.5 * c.height / c.fy) * kDegPerRad;
   if (!(std::min(fov_x, fov_y) >= options_.min_fov_deg())) {
-    return Refuse("min_fov_deg", StatusCode::kInvalidFrameSize,
+    return Refuse("admission.min_fov_deg", StatusCode::kInvalidFrameSize,
                   "field of view of " + Num(std::min(fov_x, fov_y)) + " degrees is narrower than " +
                       Num(options_.min_fov_deg()));
   }
@@ -137,7 +137,7 @@ Status Admission::CheckCamera(const PinholeCamera& c, ImageRole role) {
 Status Admission::CheckPose(const Eigen::Isometry3d& T_W_C) {
   const double far = T_W_C.translation().cwiseAbs().maxCoeff();
   if (!(far <= options_.max_abs_coordinate_m())) {
-    return Refuse("max_abs_coordinate_m", StatusCode::kInvalidPose,
+    return Refuse("admission.max_abs_coordinate_m", StatusCode::kInvalidPose,
                   "camera position " + Num(far) + " m from the origin is farther than " +
                       Num(options_.max_abs_coordinate_m()));
   }
@@ -171,20 +171,20 @@ Status Admission::CheckStroke(const proto::LaserStroke& stroke, double voxel_siz
   const std::string name = "stroke " + std::to_string(stroke.stroke_id());
   const int64_t points = stroke.points_w_size() / 3;
   if (points > options_.max_stroke_points()) {
-    return Refuse("max_stroke_points", StatusCode::kInvalidArgument,
+    return Refuse("admission.max_stroke_points", StatusCode::kInvalidArgument,
                   name + " has " + std::to_string(points) + " points, more than " +
                       std::to_string(options_.max_stroke_points()));
   }
   for (const float v : stroke.points_w()) {
     if (!(std::abs(v) <= options_.max_abs_coordinate_m())) {
-      return Refuse("max_abs_coordinate_m", StatusCode::kInvalidArgument,
+      return Refuse("admission.max_abs_coordinate_m", StatusCode::kInvalidArgument,
                     name + " has a point " + Num(v) + " m from the origin, farther than " +
                         Num(options_.max_abs_coordinate_m()));
     }
   }
   const double radius = stroke.brush_radius_m();
   if (!(radius <= options_.max_brush_radius_m())) {
-    return Refuse("max_brush_radius_m", StatusCode::kInvalidArgument,
+    return Refuse("admission.max_brush_radius_m", StatusCode::kInvalidArgument,
                   name + ": brush radius " + Num(radius) + " m is larger than " +
                       Num(options_.max_brush_radius_m()));
   }
@@ -196,7 +196,7 @@ Status Admission::CheckStroke(const proto::LaserStroke& stroke, double voxel_siz
   for (int64_t i = 1; i < points; ++i) {
     const double step = (point(i) - point(i - 1)).norm();
     if (!(step <= options_.max_stroke_spacing_m())) {
-      return Refuse("max_stroke_spacing_m", StatusCode::kInvalidArgument,
+      return Refuse("admission.max_stroke_spacing_m", StatusCode::kInvalidArgument,
                     name + " has points " + Num(step) + " m apart, more than " +
                         Num(options_.max_stroke_spacing_m()));
     }
@@ -204,18 +204,26 @@ Status Admission::CheckStroke(const proto::LaserStroke& stroke, double voxel_siz
   }
   if (!(length <= options_.max_stroke_length_m())) {
     return Refuse(
-        "max_stroke_length_m", StatusCode::kInvalidArgument,
+        "admission.max_stroke_length_m", StatusCode::kInvalidArgument,
         name + " is " + Num(length) + " m long, more than " + Num(options_.max_stroke_length_m()));
   }
   const double side = std::floor(2.0 * radius / voxel_size_m) + 1.0;
   const double visits = static_cast<double>(points) * side * side * side;
   if (!(visits <= static_cast<double>(options_.max_label_voxel_visits()))) {
-    return Refuse("max_label_voxel_visits", StatusCode::kInvalidArgument,
+    return Refuse("admission.max_label_voxel_visits", StatusCode::kInvalidArgument,
                   name + "'s label would visit " + Num(visits) + " voxels (" +
                       std::to_string(points) + " points, brush radius " + Num(radius) +
                       " m), more than " + std::to_string(options_.max_label_voxel_visits()));
   }
   return Status::Ok();
+}
+
+Status Admission::CheckLabelClass(const semantics::ClassTable& classes, std::string_view name) {
+  if (classes.Find(name).ok() || classes.created() < classes.max_classes()) return Status::Ok();
+  return Refuse("semantics.max_classes", StatusCode::kInvalidArgument,
+                "cannot create class '" + std::string(name) + "': the class table is full (" +
+                    std::to_string(classes.created()) +
+                    " classes); label with an existing class or rename one");
 }
 
 }  // namespace paintbrush::server

@@ -10,6 +10,7 @@
 #include <map>
 #include <mutex>
 #include <string>
+#include <string_view>
 
 #include <Eigen/Geometry>
 
@@ -19,6 +20,7 @@
 #include "proto/frame.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/view.pb.h"
+#include "server/semantics/label_store.h"
 
 namespace paintbrush::server {
 
@@ -51,12 +53,16 @@ class Admission {
   // points times the voxels of the brush's bounding cube). INVALID_ARGUMENT.
   Status CheckStroke(const proto::LaserStroke& stroke, double voxel_size_m);
 
+  // A label's class: one the table holds, or a new one while it has room (semantics.max_classes).
+  // INVALID_ARGUMENT. The caller holds the table (shared access is enough).
+  Status CheckLabelClass(const semantics::ClassTable& classes, std::string_view name);
+
   // Refusals so far per limit ("admission.max_fov_deg" -> count).
   std::map<std::string, uint64_t> Refusals() const;
   const proto::AdmissionOptions& options() const { return options_; }
 
  private:
-  // Counts a refusal by `limit` (the field's name) and returns it with `code` and `why`.
+  // Counts a refusal by `limit` (the option's name) and returns it with `code` and `why`.
   Status Refuse(const char* limit, StatusCode code, const std::string& why);
 
   const proto::AdmissionOptions options_;

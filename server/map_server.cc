@@ -47,6 +47,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     crf_iterations: 3
     max_strokes_per_client: 64
     geometry_prior: true
+    max_classes: 255
   }
 )pb";
 
@@ -56,6 +57,7 @@ SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in)
   out.crf_voxels = static_cast<size_t>(std::max(0, in.crf_voxels()));
   out.crf_iterations = in.crf_iterations();
   out.geometry_prior = in.geometry_prior();
+  out.max_classes = in.max_classes();
   return out;
 }
 
@@ -323,7 +325,8 @@ proto::ServerStats MapServer::Stats() const {
     for (const auto& [code, count] : errors_)
       (*stats.mutable_errors())[StatusCodeName(code)] = count;
   }
-  for (const auto& [limit, count] : admission_.Refusals()) (*stats.mutable_refusals())[limit] = count;
+  for (const auto& [limit, count] : admission_.Refusals())
+    (*stats.mutable_refusals())[limit] = count;
   for (const auto& [stage, s] : timings_.Summaries()) {
     proto::StageTiming* t = stats.add_timings();
     t->set_stage(stage);

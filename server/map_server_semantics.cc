@@ -138,6 +138,11 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
     }
     stroke = client->second.strokes.at(id);
   }
+  {
+    std::shared_lock lock(map_mutex_);
+    if (Status s = admission_.CheckLabelClass(semantics_->classes(), label.class_name()); !s.ok())
+      return s;
+  }
   // In slices: no slice holds the map long, so fusion and views go on meanwhile.
   const proto::AdmissionOptions& limits = admission_.options();
   const SlicedMapAccess access{[this](const std::function<void()>& read) {
@@ -307,6 +312,8 @@ void MapServer::FillSemanticStats(proto::ServerStats* stats) const {
         counts.by_provenance[static_cast<int>(semantics::Provenance::kPredicted)]);
     for (proto::ClassInfo& c : ClassInfos(semantics_->classes()))
       *stats->add_classes() = std::move(c);
+    stats->set_classes_created(static_cast<uint32_t>(semantics_->classes().created()));
+    stats->set_max_classes(static_cast<uint32_t>(semantics_->classes().max_classes()));
     stats->set_forest_updates(semantics_->trainer().stats().updates);
   }
   {

@@ -51,6 +51,8 @@ Status SemanticMapperOptions::Validate() const {
     return Status(StatusCode::kInvalidArgument,
                   std::string("semantic mapper option ") + field + " must be " + range);
   };
+  if (max_classes < 1 || max_classes > semantics::ClassTable::kMaxClassesLimit)
+    return bad("max_classes", "in [1, 1023]");
   if (examples_per_class < 1 || examples_per_class > 1000000)
     return bad("examples_per_class", "in [1, 1e6]");
   if (crf_voxels < 1 || crf_voxels > 10000000) return bad("crf_voxels", "in [1, 1e7]");
@@ -77,6 +79,7 @@ SemanticMapper::SemanticMapper(map::TsdfMap* map, const SemanticMapperOptions& o
       feature_dim_(semantics::VopFeatureSize(options.vop)),
       vop_layout_(semantics::VopLayoutOf(options.vop)),
       map_(map),
+      classes_(options.max_classes),
       store_(std::make_unique<semantics::ExampleStore>(feature_dim_, options.examples_per_class)),
       trainer_(std::make_unique<semantics::BackgroundTrainer>(options.forest, store_.get(),
                                                               options.trainer)),

@@ -41,6 +41,9 @@ struct SemanticMapperOptions {
   // Trilinear colour lookups for VOP patches (false: the nearest voxel's colour, one lookup
   // instead of eight).
   bool trilinear_colour = false;
+  // Classes that may ever be created (ids are never reused); at most
+  // semantics::ClassTable::kMaxClassesLimit.
+  int max_classes = 255;
   // Training examples kept per class (a new one replaces a random one when full).
   size_t examples_per_class = 4096;
   // Visible surface voxels in one CRF problem (when the view sees more, an evenly spaced subset

@@ -122,6 +122,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(server_tests server
     SOURCES
       admission_test.cc
+      class_limit_test.cc
       map_colour_source_test.cc
       map_server_test.cc
       semantic_mapper_test.cc

@@ -62,8 +62,12 @@ Status ClassTable::ValidName(std::string_view name) {
 Result<ClassId> ClassTable::FindOrCreate(std::string_view name) {
   if (Result<ClassId> found = Find(name); found.ok()) return found;
   if (Status s = ValidName(name); !s.ok()) return s;
-  if (classes_.size() + 1 >= std::numeric_limits<ClassId>::max()) {
-    return {StatusCode::kInvalidArgument, "the class table is full"};
+  if (created() >= std::min(max_classes_, kMaxClassesLimit)) {
+    return {StatusCode::kInvalidArgument,
+            "cannot create class '" + std::string(name) + "': the class table is full (" +
+                std::to_string(created()) +
+                " classes, limit semantics.max_classes); label with an existing class or rename "
+                "one"};
   }
   const ClassId id = static_cast<ClassId>(classes_.size() + 1);
   classes_.push_back(SemanticClass{id, std::string(name), DefaultClassColour(id)});

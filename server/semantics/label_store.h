@@ -53,8 +53,16 @@ Rgb8 DefaultClassColour(ClassId id);
 // The classes users have named. NOT thread safe (the service owns one and serialises commands).
 class ClassTable {
  public:
+  // The most classes the mean-field CRF takes (it needs one more for "no class").
+  static constexpr int kMaxClassesLimit = 1023;
+
+  // At most `max_classes` classes are ever created (ids are never reused), at most
+  // kMaxClassesLimit.
+  explicit ClassTable(int max_classes = kMaxClassesLimit) : max_classes_(max_classes) {}
+
   // The class called `name`, created (with its default colour) if there is none. Names are
-  // compared exactly; an empty name, one over 64 bytes, or the table being full is an error.
+  // compared exactly; an empty name, one over 64 bytes, or the table being full (INVALID_ARGUMENT
+  // naming semantics.max_classes) is an error.
   Result<ClassId> FindOrCreate(std::string_view name);
   // The class called `name`, or NOT_FOUND.
   Result<ClassId> Find(std::string_view name) const;
@@ -71,9 +79,13 @@ class ClassTable {
   std::vector<SemanticClass> Classes() const;
   // One past the highest id ever created: the length of a posterior indexed by class id.
   int id_bound() const { return static_cast<int>(classes_.size()) + 1; }
+  // Classes ever created (merged ones included: their ids stay taken), and the limit.
+  int created() const { return static_cast<int>(classes_.size()); }
+  int max_classes() const { return max_classes_; }
 
  private:
   static Status ValidName(std::string_view name);
+  int max_classes_;
   // Index = id - 1; nullopt where a class was merged away.
   std::vector<std::optional<SemanticClass>> classes_;
 };
