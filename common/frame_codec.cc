@@ -14,16 +14,30 @@ namespace {
 
 std::string SizeText(int w, int h) { return std::to_string(w) + "x" + std::to_string(h); }
 
-// Width and height stated in a PNG or JPEG header, without decoding; nullopt when the bytes are
-// neither or the header is cut short.
-std::optional<std::pair<int, int>> ImageHeaderSize(const std::string& b) {
+// What a PNG or JPEG header states, read without decoding.
+struct ImageHeader {
+  int width = 0, height = 0;
+  bool png = false;
+  int png_bit_depth = 0;    // bits per channel
+  int png_colour_type = 0;  // 0 grey, 2 RGB, 3 palette, 4 grey + alpha, 6 RGBA
+};
+
+// The header of PNG or JPEG bytes; nullopt when the bytes are neither or the header is cut short
+// (a PNG's first chunk must be its IHDR).
+std::optional<ImageHeader> ReadImageHeader(const std::string& b) {
   const auto byte = [&](size_t i) { return static_cast<unsigned>(static_cast<uint8_t>(b[i])); };
-  if (b.size() >= 24 && b.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0) {
+  if (b.size() >= 26 && b.compare(0, 8, "\x89PNG\r\n\x1a\n") == 0) {
+    if (b.compare(12, 4, "IHDR") != 0) return std::nullopt;
     const auto be32 = [&](size_t i) {
       return (byte(i) << 24) | (byte(i + 1) << 16) | (byte(i + 2) << 8) | byte(i + 3);
     };
-    return std::make_pair(static_cast<int>(be32(16) & 0x7fffffff),
-                          static_cast<int>(be32(20) & 0x7fffffff));
+    ImageHeader h;
+    h.width = static_cast<int>(be32(16) & 0x7fffffff);
+    h.height = static_cast<int>(be32(20) & 0x7fffffff);
+    h.png = true;
+    h.png_bit_depth = static_cast<int>(byte(24));
+    h.png_colour_type = static_cast<int>(byte(25));
+    return h;
   }
   if (b.size() >= 4 && byte(0) == 0xff && byte(1) == 0xd8) {
     size_t i = 2;
@@ -33,8 +47,10 @@ std::optional<std::pair<int, int>> ImageHeaderSize(const std::string& b) {
       const size_t length = (byte(i + 2) << 8) | byte(i + 3);
       // Start of frame (baseline, extended, progressive, lossless ...), not DHT/JPG/DAC.
       if (marker >= 0xc0 && marker <= 0xcf && marker != 0xc4 && marker != 0xc8 && marker != 0xcc) {
-        return std::make_pair(static_cast<int>((byte(i + 7) << 8) | byte(i + 8)),
-                              static_cast<int>((byte(i + 5) << 8) | byte(i + 6)));
+        ImageHeader h;
+        h.width = static_cast<int>((byte(i + 7) << 8) | byte(i + 8));
+        h.height = static_cast<int>((byte(i + 5) << 8) | byte(i + 6));
+        return h;
       }
       i += 2 + length;
     }
@@ -42,21 +58,39 @@ std::optional<std::pair<int, int>> ImageHeaderSize(const std::string& b) {
   return std::nullopt;
 }
 
-// Decodes an image and checks its size and type; never throws. The header's size is checked
-// first, so that a small payload cannot make the server allocate a huge image.
+// UNKNOWN_ENCODING for a PNG whose pixels are not of the kind `expected_type` needs (16-bit grey
+// for CV_16UC1, at most 8 bits a channel for CV_8UC3): decoding it would cost more than the image.
+Status CheckPngKind(const ImageHeader& h, int expected_type, const char* what) {
+  if (!h.png) return Status::Ok();
+  const std::string stated = std::to_string(h.png_bit_depth) + "-bit PNG of colour type " +
+                             std::to_string(h.png_colour_type);
+  if (expected_type == CV_16UC1 && !(h.png_colour_type == 0 && h.png_bit_depth == 16)) {
+    return {StatusCode::kUnknownEncoding,
+            std::string(what) + " is a " + stated + "; expected a 16-bit grey PNG"};
+  }
+  if (expected_type == CV_8UC3 && h.png_bit_depth > 8) {
+    return {StatusCode::kUnknownEncoding,
+            std::string(what) + " is a " + stated + "; expected at most 8 bits a channel"};
+  }
+  return Status::Ok();
+}
+
+// Decodes an image and checks its size and type; never throws. The header's size and kind are
+// checked first, so that a small payload cannot make the server allocate a huge image.
 Result<cv::Mat> DecodeImage(const std::string& bytes, int flags, int expected_type,
                             const PinholeCamera& cam, const char* what) {
-  const auto stated = ImageHeaderSize(bytes);
+  const auto stated = ReadImageHeader(bytes);
   if (!stated) {
     return Status(StatusCode::kUnparsablePayload, std::string(what) + " bytes (" +
                                                       std::to_string(bytes.size()) +
                                                       ") have no PNG or JPEG header");
   }
-  if (stated->first != cam.width || stated->second != cam.height) {
+  if (stated->width != cam.width || stated->height != cam.height) {
     return Status(StatusCode::kInvalidFrameSize,
-                  std::string(what) + " is " + SizeText(stated->first, stated->second) +
+                  std::string(what) + " is " + SizeText(stated->width, stated->height) +
                       " but the intrinsics say " + SizeText(cam.width, cam.height));
   }
+  if (Status s = CheckPngKind(*stated, expected_type, what); !s.ok()) return s;
   cv::Mat decoded;
   try {
     decoded = cv::imdecode(
@@ -235,12 +269,17 @@ proto::DepthFrame FrameToProto(const RgbdFrame& frame, const FrameEncoding& enco
   return out;
 }
 
-Result<RgbdFrame> FrameFromProto(const proto::DepthFrame& message) {
+Result<RgbdFrame> FrameFromProto(const proto::DepthFrame& message, const DecodeLimits& limits) {
   RgbdFrame frame;
   frame.frame_index = message.frame_index();
   frame.stamp_ns = message.stamp_ns();
   Result<PinholeCamera> cam = CameraFromProto(message.intrinsics());
   if (!cam.ok()) return cam.status();
+  if (static_cast<int64_t>(cam->width) * cam->height > limits.max_pixels) {
+    return Status(StatusCode::kInvalidFrameSize, "frame of " + SizeText(cam->width, cam->height) +
+                                                     " is larger than the decoding limit of " +
+                                                     std::to_string(limits.max_pixels) + " pixels");
+  }
   frame.camera = *cam;
   Result<Eigen::Isometry3d> pose = PoseFromProto(message.t_w_c());
   if (!pose.ok()) return pose.status();

@@ -35,10 +35,17 @@ cv::Mat QuantiseDepth(const cv::Mat& depth_m, double scale_m);
 // Encodes a frame (depth quantised by QuantiseDepth).
 proto::DepthFrame FrameToProto(const RgbdFrame& frame, const FrameEncoding& encoding);
 
-// Decodes and validates a frame: UNKNOWN_ENCODING for an unspecified or unknown encoding,
+// What decoding a frame may cost: a frame of more pixels is refused before any image is decoded.
+struct DecodeLimits {
+  int64_t max_pixels = int64_t{8192} * 8192;
+};
+
+// Decodes and validates a frame: UNKNOWN_ENCODING for an unspecified or unknown encoding (or a
+// PNG of the wrong kind: depth must be 16-bit grey, colour at most 8 bits a channel),
 // UNPARSABLE_PAYLOAD for image bytes that do not decode, INVALID_FRAME_SIZE when sizes disagree
-// with the intrinsics, INVALID_POSE for a pose that is not a finite rigid transform.
-Result<RgbdFrame> FrameFromProto(const proto::DepthFrame& message);
+// with the intrinsics or the frame is larger than `limits`, INVALID_POSE for a pose that is not a
+// finite rigid transform. Image headers are read and checked before anything is decoded.
+Result<RgbdFrame> FrameFromProto(const proto::DepthFrame& message, const DecodeLimits& limits = {});
 
 // View images on the wire (colour BGR8, depth in metres with 0 = no surface).
 Status EncodeViewImages(const cv::Mat& shaded_bgr, const cv::Mat& depth_m,

@@ -25,6 +25,7 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   label_slice_visits: 40000
   label_slice_labels: 20000
   label_slice_examples: 500
+  max_view_requests_per_s_per_client: 30
 )pb";
 
 constexpr double kDegPerRad = 180.0 / M_PI;
@@ -81,6 +82,8 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
   if (o.label_slice_visits() < 1) return bad("label_slice_visits", "must be at least 1");
   if (o.label_slice_labels() < 1) return bad("label_slice_labels", "must be at least 1");
   if (o.label_slice_examples() < 1) return bad("label_slice_examples", "must be at least 1");
+  if (!(o.max_view_requests_per_s_per_client() > 0))
+    return bad("max_view_requests_per_s_per_client", "must be > 0");
   return Status::Ok();
 }
 
@@ -97,6 +100,32 @@ Status Admission::Refuse(const char* limit, StatusCode code, const std::string& 
 std::map<std::string, uint64_t> Admission::Refusals() const {
   std::lock_guard lock(mutex_);
   return refusals_;
+}
+
+bool Admission::TakeToken(std::map<std::string, Bucket>& buckets, const std::string& key,
+                          double rate, Clock::time_point now) {
+  std::lock_guard lock(mutex_);
+  auto [it, inserted] = buckets.try_emplace(key);
+  Bucket& bucket = it->second;
+  const double burst = std::max(1.0, rate);  // one second's worth
+  if (inserted) {
+    bucket.tokens = burst;
+  } else {
+    const double elapsed = std::chrono::duration<double>(now - bucket.refilled).count();
+    bucket.tokens = std::min(burst, bucket.tokens + elapsed * rate);
+  }
+  bucket.refilled = now;
+  if (bucket.tokens < 1.0) return false;
+  bucket.tokens -= 1.0;
+  return true;
+}
+
+Status Admission::AdmitViewRequest(const std::string& client_id) {
+  const double rate = options_.max_view_requests_per_s_per_client();
+  if (TakeToken(view_buckets_, client_id, rate, Clock::now())) return Status::Ok();
+  return Refuse("admission.max_view_requests_per_s_per_client", StatusCode::kRateLimited,
+                "more than " + Num(rate) + " view requests per second from client '" + client_id +
+                    "'; request dropped");
 }
 
 Status Admission::CheckCamera(const PinholeCamera& c, ImageRole role) {

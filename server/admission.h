@@ -6,6 +6,7 @@
 // ("admission.max_fov_deg") and counted per limit. Transport-free: MapServer calls it.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <map>
 #include <mutex>
@@ -46,6 +47,9 @@ class Admission {
   // and its pose. Intrinsics or poses that do not parse are left to the decoder, which refuses
   // them as before.
   Status CheckFrame(const proto::DepthFrame& frame);
+  // One more view request from this client within max_view_requests_per_s_per_client (a token
+  // bucket with a one-second burst); RATE_LIMITED when over.
+  Status AdmitViewRequest(const std::string& client_id);
   // A view request before it is rendered: its camera as a view's, its pose.
   Status CheckView(const proto::ViewRequest& request);
   // A stroke (x y z triples of finite values) before it is kept: points, coordinates, brush
@@ -62,12 +66,23 @@ class Admission {
   const proto::AdmissionOptions& options() const { return options_; }
 
  private:
+  using Clock = std::chrono::steady_clock;
+  struct Bucket {
+    double tokens = 0;
+    Clock::time_point refilled;
+  };
+
+  // Takes a token from key's bucket of `rate` per second (a one-second burst); false if empty.
+  bool TakeToken(std::map<std::string, Bucket>& buckets, const std::string& key, double rate,
+                 Clock::time_point now);
   // Counts a refusal by `limit` (the option's name) and returns it with `code` and `why`.
   Status Refuse(const char* limit, StatusCode code, const std::string& why);
 
   const proto::AdmissionOptions options_;
   mutable std::mutex mutex_;
-  std::map<std::string, uint64_t> refusals_;  // guarded by mutex_: per limit name
+  // Guarded by mutex_: refusals per limit name; view request buckets per client id.
+  std::map<std::string, uint64_t> refusals_;
+  std::map<std::string, Bucket> view_buckets_;
 };
 
 }  // namespace paintbrush::server

@@ -208,7 +208,8 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   Stopwatch decode_watch;
-  Result<RgbdFrame> frame = FrameFromProto(message);
+  Result<RgbdFrame> frame =
+      FrameFromProto(message, DecodeLimits{options_.admission().max_frame_pixels()});
   if (!frame.ok()) {
     reply.status = Refuse(frame.status());
     return reply;
@@ -243,6 +244,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
 Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                                                  const proto::ViewRequest& request) {
   if (Status s = CheckClient(who); !s.ok()) return s;
+  if (Status s = admission_.AdmitViewRequest(who.client_id); !s.ok()) return Refuse(s);
   if (Status s = admission_.CheckView(request); !s.ok()) return Refuse(s);
   Result<PinholeCamera> camera = CameraFromProto(request.intrinsics());
   if (!camera.ok()) return Refuse(camera.status());

@@ -34,6 +34,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       cli_test.cc
       frame_codec_test.cc
       options_test.cc
+      png_bomb_test.cc
     LIBS paintbrush::common)
 
   paintbrush_test(transport_tests common/transport

@@ -3,6 +3,8 @@
 // oversized images and views) are refused before any work, counted, and leave the map as it was.
 #include "server/admission.h"
 
+#include <chrono>
+
 #include <gtest/gtest.h>
 
 #include "client/sim/room_sequence.h"
@@ -188,6 +190,32 @@ TEST_F(AdmissionTest, BrushBombsAreRefusedWhenTheStrokeArrives) {
   label.mutable_label()->set_class_name("bomb");
   EXPECT_EQ(server_.ApplyCommand(alice_, label).code(), StatusCode::kNotFound);
   EXPECT_TRUE(server_.ApplyCommand(alice_, LineStroke(6, 50, 0.02, 0.08f)).ok());
+}
+
+// View requests are rate-limited per client (a one-second burst), counted per limit; another
+// client keeps its own budget.
+TEST_F(AdmissionTest, ViewRequestFloodsAreRateLimitedPerClient) {
+  ASSERT_NO_FATAL_FAILURE(FuseFrames(1));
+  // Small views, so that the flood is quick.
+  const proto::ViewRequest request = RequestFor(PinholeCamera::Centred(32, 24, 26.0));
+  int rendered = 0, limited = 0;
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < 100; ++i) {
+    const StatusCode code = server_.RenderView(alice_, request).status().code();
+    rendered += code == StatusCode::kOk;
+    limited += code == StatusCode::kRateLimited;
+  }
+  const double elapsed_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double rate = DefaultAdmissionOptions().max_view_requests_per_s_per_client();
+  EXPECT_GE(rendered, rate);
+  // The burst, plus what refills while the loop runs.
+  EXPECT_LE(rendered, rate + rate * elapsed_s + 1);
+  EXPECT_GT(limited, 0);
+  EXPECT_EQ(rendered + limited, 100);
+  EXPECT_EQ(RefusalCount("admission.max_view_requests_per_s_per_client"),
+            static_cast<uint64_t>(limited));
+  EXPECT_TRUE(server_.RenderView({"session-b", "bob"}, request).ok());
 }
 
 TEST(AdmissionOptionsTest, DeployFileHoldsTheDefaultsAndRangesAreChecked) {
