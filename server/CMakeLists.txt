@@ -5,6 +5,7 @@
 # Its voxel keys, class ids and provenance are the label layer's plain types, from the header-only
 # server/map/voxel_label.h (no link to the map).
 add_library(paintbrush_semantics STATIC
+  semantics/class_name.cc
   semantics/geometry_prior.cc
   semantics/label_store.cc
   semantics/mean_field.cc

@@ -6,6 +6,7 @@
 
 #include "common/frame_codec.h"
 #include "common/options.h"
+#include "server/semantics/class_name.h"
 
 namespace paintbrush::server {
 namespace {
@@ -247,7 +248,14 @@ Status Admission::CheckStroke(const proto::LaserStroke& stroke, double voxel_siz
   return Status::Ok();
 }
 
+Status Admission::CheckClassText(std::string_view name) {
+  Status s = semantics::CheckClassName(name);
+  if (s.ok()) return s;
+  return Refuse("semantics.class_name", s.code(), s.message());
+}
+
 Status Admission::CheckLabelClass(const semantics::ClassTable& classes, std::string_view name) {
+  if (Status s = CheckClassText(name); !s.ok()) return s;
   if (classes.Find(name).ok() || classes.created() < classes.max_classes()) return Status::Ok();
   return Refuse("semantics.max_classes", StatusCode::kInvalidArgument,
                 "cannot create class '" + std::string(name) + "': the class table is full (" +

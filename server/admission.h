@@ -57,8 +57,12 @@ class Admission {
   // points times the voxels of the brush's bounding cube). INVALID_ARGUMENT.
   Status CheckStroke(const proto::LaserStroke& stroke, double voxel_size_m);
 
-  // A label's class: one the table holds, or a new one while it has room (semantics.max_classes).
-  // INVALID_ARGUMENT. The caller holds the table (shared access is enough).
+  // A class name safe to print (server/semantics/class_name.h), counted as semantics.class_name
+  // when refused. INVALID_ARGUMENT saying why.
+  Status CheckClassText(std::string_view name);
+  // A label's class: a safe name the table holds, or a new one while it has room
+  // (semantics.max_classes). INVALID_ARGUMENT. The caller holds the table (shared access is
+  // enough).
   Status CheckLabelClass(const semantics::ClassTable& classes, std::string_view name);
 
   // Refusals so far per limit ("admission.max_fov_deg" -> count).

@@ -7,6 +7,7 @@
 
 #include "common/stage_timer.h"
 #include "server/map_server.h"
+#include "server/semantics/class_name.h"
 
 namespace paintbrush::server {
 namespace {
@@ -199,7 +200,10 @@ Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& v
     std::shared_lock lock(map_mutex_);
     for (const std::string& name : view.highlight_classes()) {
       Result<semantics::ClassId> id = semantics_->classes().Find(name);
-      if (!id.ok()) return {StatusCode::kNotFound, "no class '" + name + "' to highlight"};
+      if (!id.ok()) {
+        return {StatusCode::kNotFound,
+                "no class " + semantics::QuotedForMessage(name) + " to highlight"};
+      }
       highlight.insert(*id);
     }
   }
@@ -213,9 +217,13 @@ Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& v
 }
 
 Status MapServer::ApplyRenameCommand(const proto::RenameClass& rename) {
+  if (Status s = admission_.CheckClassText(rename.to()); !s.ok()) return s;
   std::unique_lock lock(map_mutex_);
   Result<semantics::ClassId> id = semantics_->classes().Find(rename.from());
-  if (!id.ok()) return {StatusCode::kNotFound, "no class '" + rename.from() + "' to rename"};
+  if (!id.ok()) {
+    return {StatusCode::kNotFound,
+            "no class " + semantics::QuotedForMessage(rename.from()) + " to rename"};
+  }
   if (Status s = semantics_->mutable_classes().Rename(*id, rename.to()); !s.ok()) return s;
   return {StatusCode::kOk, "class '" + rename.from() + "' is now '" + rename.to() + "'"};
 }

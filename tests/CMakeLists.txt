@@ -113,6 +113,7 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(semantics_tests server/semantics
     SOURCES
+      class_name_test.cc
       geometry_prior_test.cc
       label_store_test.cc
       mean_field_test.cc

@@ -4,6 +4,8 @@
 #include <cmath>
 #include <limits>
 
+#include "server/semantics/class_name.h"
+
 namespace paintbrush::semantics {
 
 VoxelKey VoxelKeyAt(const Eigen::Vector3f& p_W, float voxel_size_m) {
@@ -50,21 +52,14 @@ Rgb8 DefaultClassColour(ClassId id) {
   return {byte(r), byte(g), byte(b)};
 }
 
-Status ClassTable::ValidName(std::string_view name) {
-  if (name.empty()) return {StatusCode::kInvalidArgument, "a class needs a name"};
-  if (name.size() > 64) {
-    return {StatusCode::kInvalidArgument,
-            "class name of " + std::to_string(name.size()) + " bytes (at most 64)"};
-  }
-  return Status::Ok();
-}
+Status ClassTable::ValidName(std::string_view name) { return CheckClassName(name); }
 
 Result<ClassId> ClassTable::FindOrCreate(std::string_view name) {
   if (Result<ClassId> found = Find(name); found.ok()) return found;
   if (Status s = ValidName(name); !s.ok()) return s;
   if (created() >= std::min(max_classes_, kMaxClassesLimit)) {
     return {StatusCode::kInvalidArgument,
-            "cannot create class '" + std::string(name) + "': the class table is full (" +
+            "cannot create class " + QuotedForMessage(name) + ": the class table is full (" +
                 std::to_string(created()) +
                 " classes, limit semantics.max_classes); label with an existing class or rename "
                 "one"};
@@ -78,7 +73,7 @@ Result<ClassId> ClassTable::Find(std::string_view name) const {
   for (const auto& c : classes_) {
     if (c && c->name == name) return c->id;
   }
-  return {StatusCode::kNotFound, "no class named '" + std::string(name) + "'"};
+  return {StatusCode::kNotFound, "no class named " + QuotedForMessage(name)};
 }
 
 const SemanticClass* ClassTable::Get(ClassId id) const {
@@ -91,7 +86,7 @@ Status ClassTable::Rename(ClassId id, std::string_view new_name) {
   if (Status s = ValidName(new_name); !s.ok()) return s;
   if (Result<ClassId> other = Find(new_name); other.ok() && *other != id) {
     return {StatusCode::kInvalidArgument,
-            "class '" + std::string(new_name) + "' exists; merge the two instead"};
+            "class " + QuotedForMessage(new_name) + " exists; merge the two instead"};
   }
   classes_[id - 1]->name = std::string(new_name);
   return Status::Ok();

@@ -61,8 +61,9 @@ class ClassTable {
   explicit ClassTable(int max_classes = kMaxClassesLimit) : max_classes_(max_classes) {}
 
   // The class called `name`, created (with its default colour) if there is none. Names are
-  // compared exactly; an empty name, one over 64 bytes, or the table being full (INVALID_ARGUMENT
-  // naming semantics.max_classes) is an error.
+  // compared exactly; a name CheckClassName() refuses (server/semantics/class_name.h: printable,
+  // NFC, at most 64 bytes) or the table being full (INVALID_ARGUMENT naming
+  // semantics.max_classes) is an error.
   Result<ClassId> FindOrCreate(std::string_view name);
   // The class called `name`, or NOT_FOUND.
   Result<ClassId> Find(std::string_view name) const;

@@ -104,5 +104,48 @@ TEST(ClassLimitTest, TheServerRefusesANewClassPastTheLimitAndReportsTheCount) {
             std::string::npos);
 }
 
+// Unsafe class names are refused at the server saying why, counted per cause, and no status
+// message echoes them as they came.
+TEST(ClassLimitTest, TheServerRefusesUnsafeClassNamesAndNeverEchoesThem) {
+  server::MapServer server(server::DefaultServerOptions());
+  const server::ClientKey alice{"session-a", "alice"};
+  proto::Command stroke;
+  stroke.mutable_stroke()->set_stroke_id(1);
+  stroke.mutable_stroke()->set_brush_radius_m(0.05f);
+  for (float v : {1.0f, 2.0f, 3.0f}) stroke.mutable_stroke()->add_points_w(v);
+  ASSERT_TRUE(server.ApplyCommand(alice, stroke).ok());
+  const auto printable = [](const std::string& text) {
+    for (unsigned char c : text) {
+      if (c < 0x20 || c >= 0x7f) return false;
+    }
+    return true;
+  };
+  proto::Command label;
+  label.mutable_label()->set_stroke_id(1);
+  label.mutable_label()->set_class_name("tree\x1b[2J");  // clears a terminal
+  const Status refused = server.ApplyCommand(alice, label);
+  EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(refused.message().find("control"), std::string::npos) << refused.message();
+  EXPECT_TRUE(printable(refused.message())) << refused.message();
+  label.mutable_label()->set_class_name("tree");
+  ASSERT_TRUE(server.ApplyCommand(alice, label).ok());
+  proto::Command rename;
+  rename.mutable_rename()->set_from("tree");
+  rename.mutable_rename()->set_to(
+      "\xe2\x80\xae"
+      "eert");
+  EXPECT_EQ(server.ApplyCommand(alice, rename).code(), StatusCode::kInvalidArgument);
+  proto::Command view;
+  view.mutable_view()->set_content(proto::VIEW_CONTENT_HIGHLIGHT);
+  view.mutable_view()->add_highlight_classes("x\x1b]0;owned\x07");
+  const Status missing = server.ApplyCommand(alice, view);
+  EXPECT_EQ(missing.code(), StatusCode::kNotFound);
+  EXPECT_TRUE(printable(missing.message())) << missing.message();
+  const proto::ServerStats stats = server.Stats();
+  EXPECT_EQ(stats.refusals().at("semantics.class_name"), 2u);
+  ASSERT_EQ(stats.classes_size(), 1);
+  EXPECT_EQ(stats.classes(0).name(), "tree");
+}
+
 }  // namespace
 }  // namespace paintbrush
