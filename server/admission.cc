@@ -27,6 +27,8 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   label_slice_labels: 20000
   label_slice_examples: 500
   max_view_requests_per_s_per_client: 30
+  max_new_clients_per_s: 20
+  client_idle_timeout_s: 60
 )pb";
 
 constexpr double kDegPerRad = 180.0 / M_PI;
@@ -85,6 +87,8 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
   if (o.label_slice_examples() < 1) return bad("label_slice_examples", "must be at least 1");
   if (!(o.max_view_requests_per_s_per_client() > 0))
     return bad("max_view_requests_per_s_per_client", "must be > 0");
+  if (!(o.max_new_clients_per_s() > 0)) return bad("max_new_clients_per_s", "must be > 0");
+  if (!(o.client_idle_timeout_s() > 0)) return bad("client_idle_timeout_s", "must be > 0");
   return Status::Ok();
 }
 
@@ -106,6 +110,11 @@ std::map<std::string, uint64_t> Admission::Refusals() const {
 bool Admission::TakeToken(std::map<std::string, Bucket>& buckets, const std::string& key,
                           double rate, Clock::time_point now) {
   std::lock_guard lock(mutex_);
+  return TakeTokenLocked(buckets, key, rate, now);
+}
+
+bool Admission::TakeTokenLocked(std::map<std::string, Bucket>& buckets, const std::string& key,
+                                double rate, Clock::time_point now) {
   auto [it, inserted] = buckets.try_emplace(key);
   Bucket& bucket = it->second;
   const double burst = std::max(1.0, rate);  // one second's worth
@@ -119,6 +128,49 @@ bool Admission::TakeToken(std::map<std::string, Bucket>& buckets, const std::str
   if (bucket.tokens < 1.0) return false;
   bucket.tokens -= 1.0;
   return true;
+}
+
+Status Admission::AdmitClient(const std::string& client_id, std::vector<std::string>* forgotten) {
+  const auto now = Clock::now();
+  const double rate = options_.max_new_clients_per_s();
+  {
+    std::lock_guard lock(mutex_);
+    PruneIdleLocked(now, forgotten);
+    if (auto it = last_seen_.find(client_id); it != last_seen_.end()) {
+      it->second = now;
+      return Status::Ok();
+    }
+    if (TakeTokenLocked(new_clients_, "", rate, now)) {
+      last_seen_.emplace(client_id, now);
+      return Status::Ok();
+    }
+  }
+  return Refuse("admission.max_new_clients_per_s", StatusCode::kRateLimited,
+                "more than " + Num(rate) + " new clients per second; client '" + client_id +
+                    "' not admitted yet");
+}
+
+void Admission::PruneIdleLocked(Clock::time_point now, std::vector<std::string>* forgotten) {
+  // Scan at most four times per timeout (and at least once a second).
+  const double timeout_s = options_.client_idle_timeout_s();
+  const auto every = std::chrono::duration<double>(std::min(1.0, timeout_s / 4));
+  if (now - last_prune_ < every) return;
+  last_prune_ = now;
+  const auto timeout = std::chrono::duration<double>(timeout_s);
+  for (auto it = last_seen_.begin(); it != last_seen_.end();) {
+    if (now - it->second <= timeout) {
+      ++it;
+      continue;
+    }
+    forgotten->push_back(it->first);
+    view_buckets_.erase(it->first);
+    it = last_seen_.erase(it);
+  }
+}
+
+void Admission::CountRefusal(const std::string& limit) {
+  std::lock_guard lock(mutex_);
+  ++refusals_[limit];
 }
 
 Status Admission::AdmitViewRequest(const std::string& client_id) {

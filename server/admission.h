@@ -12,6 +12,8 @@
 #include <mutex>
 #include <string>
 #include <string_view>
+#include <unordered_map>
+#include <vector>
 
 #include <Eigen/Geometry>
 
@@ -47,6 +49,13 @@ class Admission {
   // and its pose. Intrinsics or poses that do not parse are left to the decoder, which refuses
   // them as before.
   Status CheckFrame(const proto::DepthFrame& frame);
+  // Admits a message from `client_id`: a client seen within client_idle_timeout_s is admitted;
+  // an unseen one takes a token of the global budget of max_new_clients_per_s (RATE_LIMITED when
+  // there is none). Now and then forgets the clients idle for longer than the timeout and appends
+  // their ids to *forgotten, so that the caller prunes its own state of them too.
+  Status AdmitClient(const std::string& client_id, std::vector<std::string>* forgotten);
+  // Counts a refusal decided elsewhere by the limit it names (e.g. max_frames_per_s_per_client).
+  void CountRefusal(const std::string& limit);
   // One more view request from this client within max_view_requests_per_s_per_client (a token
   // bucket with a one-second burst); RATE_LIMITED when over.
   Status AdmitViewRequest(const std::string& client_id);
@@ -79,14 +88,23 @@ class Admission {
   // Takes a token from key's bucket of `rate` per second (a one-second burst); false if empty.
   bool TakeToken(std::map<std::string, Bucket>& buckets, const std::string& key, double rate,
                  Clock::time_point now);
+  bool TakeTokenLocked(std::map<std::string, Bucket>& buckets, const std::string& key, double rate,
+                       Clock::time_point now);  // mutex_ held
   // Counts a refusal by `limit` (the option's name) and returns it with `code` and `why`.
   Status Refuse(const char* limit, StatusCode code, const std::string& why);
 
   const proto::AdmissionOptions options_;
   mutable std::mutex mutex_;
-  // Guarded by mutex_: refusals per limit name; view request buckets per client id.
+  // Forgets the clients idle for longer than the timeout (into *forgotten). mutex_ held.
+  void PruneIdleLocked(Clock::time_point now, std::vector<std::string>* forgotten);
+
+  // Guarded by mutex_: refusals per limit name; view request buckets per client id; when each
+  // known client was last seen; the global bucket of new client ids; the last pruning.
   std::map<std::string, uint64_t> refusals_;
   std::map<std::string, Bucket> view_buckets_;
+  std::unordered_map<std::string, Clock::time_point> last_seen_;
+  std::map<std::string, Bucket> new_clients_;  // one bucket, keyed ""
+  Clock::time_point last_prune_ = Clock::now();
 };
 
 }  // namespace paintbrush::server

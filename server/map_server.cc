@@ -144,6 +144,10 @@ MapServer::~MapServer() {
 Status MapServer::CheckClient(const ClientKey& who) {
   if (Status s = CheckId(who.session_id, "session id"); !s.ok()) return Refuse(s);
   if (Status s = CheckId(who.client_id, "client id"); !s.ok()) return Refuse(s);
+  std::vector<std::string> forgotten;
+  const Status admitted = admission_.AdmitClient(who.client_id, &forgotten);
+  if (!forgotten.empty()) ForgetClients(forgotten);
+  if (!admitted.ok()) return Refuse(admitted);
   std::lock_guard lock(clients_mutex_);
   auto [it, inserted] = session_owner_.emplace(who.session_id, who.client_id);
   if (!inserted && it->second != who.client_id) {
@@ -152,6 +156,17 @@ Status MapServer::CheckClient(const ClientKey& who) {
                                                it->second + "', not '" + who.client_id + "'"};
   }
   return Status::Ok();
+}
+
+void MapServer::ForgetClients(const std::vector<std::string>& client_ids) {
+  const std::set<std::string> gone(client_ids.begin(), client_ids.end());
+  std::lock_guard lock(clients_mutex_);
+  for (const std::string& id : gone) {
+    buckets_.erase(id);
+    command_buckets_.erase(id);
+    client_semantics_.erase(id);
+  }
+  std::erase_if(session_owner_, [&](const auto& entry) { return gone.count(entry.second) != 0; });
 }
 
 void MapServer::CountError(StatusCode code) {
@@ -191,6 +206,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   if (!Admit(buckets_, who.client_id, options_.max_frames_per_s_per_client())) {
+    admission_.CountRefusal("max_frames_per_s_per_client");
     reply.status = Refuse({StatusCode::kRateLimited,
                            "more than " + std::to_string(options_.max_frames_per_s_per_client()) +
                                " frames per second; frame " +

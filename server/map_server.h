@@ -82,6 +82,9 @@ class MapServer {
   Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& camera,
                                     const Eigen::Isometry3d& T_W_C, proto::ImageEncoding encoding,
                                     uint64_t request_id);
+  // Drops every trace of these clients (forgotten by admission_ as idle): their session
+  // bindings, buckets and semantic state.
+  void ForgetClients(const std::vector<std::string>& client_ids);
   // Token bucket of `rate` per second with a one-second burst; false when it is empty.
   bool Admit(std::map<std::string, Bucket>& buckets, const std::string& client_id, double rate);
   Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);

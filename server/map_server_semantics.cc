@@ -40,6 +40,7 @@ bool AllFinite(const google::protobuf::RepeatedField<float>& values) {
 Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& command) {
   if (Status s = CheckClient(who); !s.ok()) return s;
   if (!Admit(command_buckets_, who.client_id, kMaxCommandsPerS)) {
+    admission_.CountRefusal("commands_per_s_per_client");
     return Refuse({StatusCode::kRateLimited, "more than " + std::to_string(kMaxCommandsPerS) +
                                                  " commands per second; command dropped"});
   }

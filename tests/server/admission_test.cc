@@ -4,6 +4,7 @@
 #include "server/admission.h"
 
 #include <chrono>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -216,6 +217,61 @@ TEST_F(AdmissionTest, ViewRequestFloodsAreRateLimitedPerClient) {
   EXPECT_EQ(RefusalCount("admission.max_view_requests_per_s_per_client"),
             static_cast<uint64_t>(limited));
   EXPECT_TRUE(server_.RenderView({"session-b", "bob"}, request).ok());
+}
+
+proto::Command ColourViewCommand() {
+  proto::Command command;
+  command.mutable_view()->set_content(proto::VIEW_CONTENT_COLOUR);
+  return command;
+}
+
+// The rotating-id flood: new client ids are admitted at a bounded global rate, so that a flood
+// under ever new ids cannot pass every per-id limit; clients already known are served throughout.
+TEST(FairSharingTest, NewClientIdsAreAdmittedAtABoundedRate) {
+  proto::ServerOptions options = TestOptions();
+  MapServer server(options);
+  const ClientKey alice{"session-a", "alice"};
+  ASSERT_TRUE(server.ApplyCommand(alice, ColourViewCommand()).ok());
+  int admitted = 0, limited = 0, alice_ok = 0;
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < 300; ++i) {
+    const std::string id = "mallory-" + std::to_string(i);
+    const StatusCode code = server.ApplyCommand({"s-" + id, id}, ColourViewCommand()).code();
+    admitted += code == StatusCode::kOk;
+    limited += code == StatusCode::kRateLimited;
+    if (i % 2 == 0) alice_ok += server.ApplyCommand(alice, ColourViewCommand()).ok();
+  }
+  const double elapsed_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  const double rate = DefaultAdmissionOptions().max_new_clients_per_s();
+  EXPECT_LE(admitted, rate + rate * elapsed_s + 1);
+  EXPECT_EQ(admitted + limited, 300);
+  EXPECT_EQ(alice_ok, 150);  // within alice's own command budget (200 a second)
+  const proto::ServerStats stats = server.Stats();
+  EXPECT_EQ(stats.refusals().at("admission.max_new_clients_per_s"), static_cast<uint64_t>(limited));
+  EXPECT_LE(stats.clients_seen(), static_cast<uint64_t>(admitted) + 1);
+}
+
+// Idle clients' state is pruned after the timeout: their sessions, buckets and strokes go, so a
+// flood that stopped leaves nothing behind.
+TEST(FairSharingTest, IdleClientStateIsPruned) {
+  proto::ServerOptions options = TestOptions();
+  options.mutable_admission()->set_client_idle_timeout_s(0.3);
+  options.mutable_admission()->set_max_new_clients_per_s(1000);
+  ASSERT_TRUE(ValidateServerOptions(options).ok());
+  MapServer server(options);
+  for (int i = 0; i < 50; ++i) {
+    const std::string id = "visitor-" + std::to_string(i);
+    ASSERT_TRUE(server.ApplyCommand({"s-" + id, id}, ColourViewCommand()).ok());
+  }
+  EXPECT_EQ(server.Stats().clients_seen(), 50u);
+  std::this_thread::sleep_for(std::chrono::milliseconds(700));
+  const ClientKey late{"session-late", "late"};
+  ASSERT_TRUE(server.ApplyCommand(late, ColourViewCommand()).ok());
+  EXPECT_EQ(server.Stats().clients_seen(), 1u);
+  // A pruned client is a new client again, and its session is free.
+  EXPECT_TRUE(server.ApplyCommand({"s-visitor-3", "visitor-3"}, ColourViewCommand()).ok());
+  EXPECT_EQ(server.Stats().clients_seen(), 2u);
 }
 
 TEST(AdmissionOptionsTest, DeployFileHoldsTheDefaultsAndRangesAreChecked) {
