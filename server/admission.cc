@@ -19,7 +19,7 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   max_view_pixels: 2097152
   max_abs_coordinate_m: 100000
   max_stroke_points: 100000
-  max_stroke_spacing_m: 5
+  max_stroke_spacing_m: 20
   max_stroke_length_m: 500
   max_brush_radius_m: 1
   max_label_voxel_visits: 5000000

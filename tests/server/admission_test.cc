@@ -177,8 +177,9 @@ TEST_F(AdmissionTest, BrushBombsAreRefusedWhenTheStrokeArrives) {
     EXPECT_EQ(ErrorCount("INVALID_ARGUMENT"), before + 1);
     EXPECT_EQ(RefusalCount(limit), 1u);
   };
-  // The trial's bomb: points 10 m apart, a 2 m brush; each is refused on its own.
-  expect_refused(LineStroke(1, 40, 10.0, 0.5f), "admission.max_stroke_spacing_m");
+  // The trial's bomb: points 10 m apart with a 2 m brush (refused for the brush), and points
+  // farther apart than a laser dot jumps.
+  expect_refused(LineStroke(1, 40, 50.0, 0.5f), "admission.max_stroke_spacing_m");
   expect_refused(LineStroke(2, 4, 0.5, 2.0f), "admission.max_brush_radius_m");
   expect_refused(LineStroke(3, 2000, 0.3, 0.5f), "admission.max_stroke_length_m");
   // 100 000 points 1 mm apart with a 1 m brush: each point's cube holds 51^3 voxels.
