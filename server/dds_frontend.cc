@@ -194,9 +194,15 @@ void DdsFrontend::StatsLoop() {
   auto next = std::chrono::steady_clock::now();
   while (!stop_) {
     next += std::chrono::milliseconds(stats_period_ms_);
+    proto::ServerStats stats = server_->Stats();
+    for (const auto& reader : readers_) {
+      if (!reader) continue;
+      stats.set_transport_samples_lost(stats.transport_samples_lost() + reader->SamplesLost());
+      stats.set_transport_samples_rejected(stats.transport_samples_rejected() +
+                                           reader->SamplesRejected());
+    }
     WriterOf(MessageKind::kServerStats)
-        .Write(
-            ReplyTo(server_key, MessageKind::kServerStats, server_->Stats().SerializeAsString()));
+        .Write(ReplyTo(server_key, MessageKind::kServerStats, stats.SerializeAsString()));
     while (!stop_ && std::chrono::steady_clock::now() < next) {
       std::this_thread::sleep_for(std::chrono::milliseconds(std::min(50, stats_period_ms_)));
     }

@@ -401,6 +401,18 @@ bool EnvelopeReader::WaitForWriters(int count, double timeout_s) {
   return WaitForCount(reader_, count, timeout_s, [this] { return MatchedWriters(); });
 }
 
+uint64_t EnvelopeReader::SamplesLost() const {
+  dds_sample_lost_status_t status{};
+  if (dds_get_sample_lost_status(reader_, &status) < 0) return 0;
+  return status.total_count;
+}
+
+uint64_t EnvelopeReader::SamplesRejected() const {
+  dds_sample_rejected_status_t status{};
+  if (dds_get_sample_rejected_status(reader_, &status) < 0) return 0;
+  return status.total_count;
+}
+
 int EnvelopeReader::AliveWriters() const {
   dds_liveliness_changed_status_t status{};
   if (dds_get_liveliness_changed_status(reader_, &status) < 0) return 0;

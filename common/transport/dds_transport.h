@@ -135,6 +135,10 @@ class EnvelopeReader {
   // Matched writers whose liveliness lease has not run out. For streams without a lease (all but
   // kServerStats today) this equals the writers that are discovered and not deleted.
   int AliveWriters() const;
+  // Samples DDS lost (never delivered) and rejected (over the reader's resource limits) on this
+  // reader so far, from its sample-lost and sample-rejected statuses.
+  uint64_t SamplesLost() const;
+  uint64_t SamplesRejected() const;
   // Envelopes of other clients dropped by the `only_client_id` filter so far.
   uint64_t DiscardedByFilter() const { return discarded_.load(std::memory_order_relaxed); }
   MessageKind kind() const { return kind_; }
