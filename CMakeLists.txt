@@ -66,6 +66,15 @@ if(PAINTBRUSH_SANITIZE)
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
 endif()
+# libFuzzer targets (tests/fuzz/): clang only, in a build directory of their own, with
+# PAINTBRUSH_SANITIZE=address,undefined (scripts/fuzz.sh). Our libraries get coverage counters.
+option(PAINTBRUSH_FUZZ "Build the libFuzzer targets of tests/fuzz (clang)" OFF)
+if(PAINTBRUSH_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "PAINTBRUSH_FUZZ needs clang (CXX=clang++), not ${CMAKE_CXX_COMPILER_ID}")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link)
+endif()
 
 find_package(Threads REQUIRED)
 find_package(Eigen3 3.4 REQUIRED NO_MODULE)
@@ -90,6 +99,9 @@ add_subdirectory(common)
 add_subdirectory(client)
 add_subdirectory(server)
 add_subdirectory(tests)
+if(PAINTBRUSH_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
 
 # `cmake --install build --prefix P`: the programs in P/bin and deploy/ in P/share/paintbrush/deploy,
 # where they look for it relative to themselves (common/options.h, ProjectRoot()).

@@ -223,7 +223,9 @@ TEST(TransportEnvelope, CommandsKeepAllPreservesOrder) {
     ASSERT_TRUE(payload.ParseFromString(got[i].payload));
     EXPECT_EQ(payload.message(), "label tree #" + std::to_string(i));
   }
-  EXPECT_TRUE(reader->Take().empty());  // Nothing was lost or rejected on the way (the counts the server publishes).
+  EXPECT_TRUE(
+      reader->Take()
+          .empty());  // Nothing was lost or rejected on the way (the counts the server publishes).
   EXPECT_EQ(reader->SamplesLost(), 0u);
   EXPECT_EQ(reader->SamplesRejected(), 0u);
 }
