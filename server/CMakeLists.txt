@@ -5,6 +5,7 @@
 # Its voxel keys, class ids and provenance are the label layer's plain types, from the header-only
 # server/map/voxel_label.h (no link to the map).
 add_library(paintbrush_semantics STATIC
+  semantics/class_name.cc
   semantics/geometry_prior.cc
   semantics/label_store.cc
   semantics/mean_field.cc
@@ -35,6 +36,7 @@ set_source_files_properties(map/raycast/bounds.cc map/raycast/shading.cc map/ray
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 add_library(paintbrush_server STATIC
+  admission.cc
   dds_frontend.cc
   map_colour_source.cc
   map_server.cc

@@ -47,6 +47,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     crf_iterations: 3
     max_strokes_per_client: 64
     geometry_prior: true
+    max_classes: 255
   }
 )pb";
 
@@ -56,6 +57,7 @@ SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in)
   out.crf_voxels = static_cast<size_t>(std::max(0, in.crf_voxels()));
   out.crf_iterations = in.crf_iterations();
   out.geometry_prior = in.geometry_prior();
+  out.max_classes = in.max_classes();
   return out;
 }
 
@@ -63,6 +65,7 @@ SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in)
 
 proto::ServerOptions DefaultServerOptions() {
   proto::ServerOptions options;
+  *options.mutable_admission() = DefaultAdmissionOptions();
   const Status s =
       MergeOptionsText(kDefaultServerOptionsText, "built-in server defaults", &options);
   if (!s.ok()) std::abort();  // a bug in the constant above, caught by every test
@@ -112,7 +115,7 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   if (Status s = SemanticOptionsFromProto(sem).Validate(); !s.ok()) {
     return bad("semantics", s.message());
   }
-  return Status::Ok();
+  return ValidateAdmissionOptions(options.admission());
 }
 
 MapServer::MapServer(const proto::ServerOptions& options)
@@ -120,6 +123,7 @@ MapServer::MapServer(const proto::ServerOptions& options)
       raycast_options_{options.raycast().max_range_m(), options.raycast().min_weight(),
                        options.raycast().predict_from_neighbours()},
       started_(std::chrono::steady_clock::now()),
+      admission_(options.admission()),
       map_(std::make_unique<map::TsdfMap>(MapOptionsFromProto(options.map()).value())) {
   // Options passed ValidateServerOptions(), so neither can fail.
   semantics_ =
@@ -140,6 +144,10 @@ MapServer::~MapServer() {
 Status MapServer::CheckClient(const ClientKey& who) {
   if (Status s = CheckId(who.session_id, "session id"); !s.ok()) return Refuse(s);
   if (Status s = CheckId(who.client_id, "client id"); !s.ok()) return Refuse(s);
+  std::vector<std::string> forgotten;
+  const Status admitted = admission_.AdmitClient(who.client_id, &forgotten);
+  if (!forgotten.empty()) ForgetClients(forgotten);
+  if (!admitted.ok()) return Refuse(admitted);
   std::lock_guard lock(clients_mutex_);
   auto [it, inserted] = session_owner_.emplace(who.session_id, who.client_id);
   if (!inserted && it->second != who.client_id) {
@@ -148,6 +156,17 @@ Status MapServer::CheckClient(const ClientKey& who) {
                                                it->second + "', not '" + who.client_id + "'"};
   }
   return Status::Ok();
+}
+
+void MapServer::ForgetClients(const std::vector<std::string>& client_ids) {
+  const std::set<std::string> gone(client_ids.begin(), client_ids.end());
+  std::lock_guard lock(clients_mutex_);
+  for (const std::string& id : gone) {
+    buckets_.erase(id);
+    command_buckets_.erase(id);
+    client_semantics_.erase(id);
+  }
+  std::erase_if(session_owner_, [&](const auto& entry) { return gone.count(entry.second) != 0; });
 }
 
 void MapServer::CountError(StatusCode code) {
@@ -187,6 +206,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   if (!Admit(buckets_, who.client_id, options_.max_frames_per_s_per_client())) {
+    admission_.CountRefusal("max_frames_per_s_per_client");
     reply.status = Refuse({StatusCode::kRateLimited,
                            "more than " + std::to_string(options_.max_frames_per_s_per_client()) +
                                " frames per second; frame " +
@@ -199,8 +219,13 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
                 "view encoding " + std::to_string(message.view_encoding()) + " is unknown"});
     return reply;
   }
+  if (Status s = admission_.CheckFrame(message); !s.ok()) {
+    reply.status = Refuse(s);
+    return reply;
+  }
   Stopwatch decode_watch;
-  Result<RgbdFrame> frame = FrameFromProto(message);
+  Result<RgbdFrame> frame =
+      FrameFromProto(message, DecodeLimits{options_.admission().max_frame_pixels()});
   if (!frame.ok()) {
     reply.status = Refuse(frame.status());
     return reply;
@@ -235,6 +260,8 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
 Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                                                  const proto::ViewRequest& request) {
   if (Status s = CheckClient(who); !s.ok()) return s;
+  if (Status s = admission_.AdmitViewRequest(who.client_id); !s.ok()) return Refuse(s);
+  if (Status s = admission_.CheckView(request); !s.ok()) return Refuse(s);
   Result<PinholeCamera> camera = CameraFromProto(request.intrinsics());
   if (!camera.ok()) return Refuse(camera.status());
   Result<Eigen::Isometry3d> pose = PoseFromProto(request.t_w_c());
@@ -316,6 +343,8 @@ proto::ServerStats MapServer::Stats() const {
     for (const auto& [code, count] : errors_)
       (*stats.mutable_errors())[StatusCodeName(code)] = count;
   }
+  for (const auto& [limit, count] : admission_.Refusals())
+    (*stats.mutable_refusals())[limit] = count;
   for (const auto& [stage, s] : timings_.Summaries()) {
     proto::StageTiming* t = stats.add_timings();
     t->set_stage(stage);

@@ -21,6 +21,7 @@
 #include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/status.pb.h"
+#include "server/admission.h"
 #include "server/map/tsdf_map.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
@@ -81,6 +82,9 @@ class MapServer {
   Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& camera,
                                     const Eigen::Isometry3d& T_W_C, proto::ImageEncoding encoding,
                                     uint64_t request_id);
+  // Drops every trace of these clients (forgotten by admission_ as idle): their session
+  // bindings, buckets and semantic state.
+  void ForgetClients(const std::vector<std::string>& client_ids);
   // Token bucket of `rate` per second with a one-second burst; false when it is empty.
   bool Admit(std::map<std::string, Bucket>& buckets, const std::string& client_id, double rate);
   Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);
@@ -99,6 +103,7 @@ class MapServer {
   const map::RaycastOptions raycast_options_;
   const std::chrono::steady_clock::time_point started_;
   StageTimings timings_;
+  Admission admission_;  // the cost model at the edge (thread safe)
 
   mutable std::shared_mutex map_mutex_;
   std::unique_ptr<map::TsdfMap> map_;  // guarded by map_mutex_ (exclusive to fuse)

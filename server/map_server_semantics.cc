@@ -7,6 +7,7 @@
 
 #include "common/stage_timer.h"
 #include "server/map_server.h"
+#include "server/semantics/class_name.h"
 
 namespace paintbrush::server {
 namespace {
@@ -39,6 +40,7 @@ bool AllFinite(const google::protobuf::RepeatedField<float>& values) {
 Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& command) {
   if (Status s = CheckClient(who); !s.ok()) return s;
   if (!Admit(command_buckets_, who.client_id, kMaxCommandsPerS)) {
+    admission_.CountRefusal("commands_per_s_per_client");
     return Refuse({StatusCode::kRateLimited, "more than " + std::to_string(kMaxCommandsPerS) +
                                                  " commands per second; command dropped"});
   }
@@ -88,6 +90,7 @@ Status MapServer::ApplyStrokeCommand(const ClientKey& who, const proto::LaserStr
     return Invalid(name + ": brush radius " + std::to_string(in.brush_radius_m()) +
                    " m is outside (0, 2]");
   }
+  if (Status s = admission_.CheckStroke(in, options_.map().voxel_size_m()); !s.ok()) return s;
   semantics::Stroke stroke;
   stroke.id = in.stroke_id();
   stroke.brush_radius_m = in.brush_radius_m();
@@ -137,9 +140,26 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
     }
     stroke = client->second.strokes.at(id);
   }
-  std::unique_lock lock(map_mutex_);
+  {
+    std::shared_lock lock(map_mutex_);
+    if (Status s = admission_.CheckLabelClass(semantics_->classes(), label.class_name()); !s.ok())
+      return s;
+  }
+  // In slices: no slice holds the map long, so fusion and views go on meanwhile.
+  const proto::AdmissionOptions& limits = admission_.options();
+  const SlicedMapAccess access{[this](const std::function<void()>& read) {
+                                 std::shared_lock lock(map_mutex_);
+                                 read();
+                               },
+                               [this](const std::function<void()>& write) {
+                                 std::unique_lock lock(map_mutex_);
+                                 write();
+                               },
+                               static_cast<size_t>(limits.label_slice_visits()),
+                               static_cast<size_t>(limits.label_slice_labels()),
+                               static_cast<size_t>(limits.label_slice_examples())};
   Result<semantics::LabelCommandResult> result =
-      semantics_->ApplyStroke(stroke, label.class_name());
+      semantics_->ApplyStroke(stroke, label.class_name(), access);
   if (!result.ok()) return result.status();
   return {StatusCode::kOk, "stroke " + std::to_string(stroke.id) + ": " +
                                std::to_string(result->voxels.size()) + " voxels labelled '" +
@@ -181,7 +201,10 @@ Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& v
     std::shared_lock lock(map_mutex_);
     for (const std::string& name : view.highlight_classes()) {
       Result<semantics::ClassId> id = semantics_->classes().Find(name);
-      if (!id.ok()) return {StatusCode::kNotFound, "no class '" + name + "' to highlight"};
+      if (!id.ok()) {
+        return {StatusCode::kNotFound,
+                "no class " + semantics::QuotedForMessage(name) + " to highlight"};
+      }
       highlight.insert(*id);
     }
   }
@@ -195,9 +218,13 @@ Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& v
 }
 
 Status MapServer::ApplyRenameCommand(const proto::RenameClass& rename) {
+  if (Status s = admission_.CheckClassText(rename.to()); !s.ok()) return s;
   std::unique_lock lock(map_mutex_);
   Result<semantics::ClassId> id = semantics_->classes().Find(rename.from());
-  if (!id.ok()) return {StatusCode::kNotFound, "no class '" + rename.from() + "' to rename"};
+  if (!id.ok()) {
+    return {StatusCode::kNotFound,
+            "no class " + semantics::QuotedForMessage(rename.from()) + " to rename"};
+  }
   if (Status s = semantics_->mutable_classes().Rename(*id, rename.to()); !s.ok()) return s;
   return {StatusCode::kOk, "class '" + rename.from() + "' is now '" + rename.to() + "'"};
 }
@@ -294,6 +321,8 @@ void MapServer::FillSemanticStats(proto::ServerStats* stats) const {
         counts.by_provenance[static_cast<int>(semantics::Provenance::kPredicted)]);
     for (proto::ClassInfo& c : ClassInfos(semantics_->classes()))
       *stats->add_classes() = std::move(c);
+    stats->set_classes_created(static_cast<uint32_t>(semantics_->classes().created()));
+    stats->set_max_classes(static_cast<uint32_t>(semantics_->classes().max_classes()));
     stats->set_forest_updates(semantics_->trainer().stats().updates);
   }
   {

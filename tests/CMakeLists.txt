@@ -34,6 +34,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       cli_test.cc
       frame_codec_test.cc
       options_test.cc
+      png_bomb_test.cc
     LIBS paintbrush::common)
 
   paintbrush_test(objects_tests common/objects
@@ -108,6 +109,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       fusion_accuracy_test.cc
       label_grid_test.cc
+      raycast_bound_test.cc
       raycast_prediction_test.cc
       tsdf_map_test.cc
     LIBS paintbrush::map paintbrush::sim paintbrush::datasets)
@@ -119,6 +121,7 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(semantics_tests server/semantics
     SOURCES
+      class_name_test.cc
       geometry_prior_test.cc
       label_store_test.cc
       mean_field_test.cc
@@ -133,9 +136,12 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(server_tests server
     SOURCES
+      admission_test.cc
+      class_limit_test.cc
       map_colour_source_test.cc
       map_server_test.cc
       semantic_mapper_test.cc
+      sliced_label_test.cc
     LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
 
   paintbrush_test(integration_tests integration
@@ -172,6 +178,7 @@ add_executable(paintbrush-bench
   bench/client_bench.cc
   bench/fusion_bench.cc
   bench/objects_bench.cc
+  bench/label_slices_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
   bench/sim_bench.cc

@@ -18,5 +18,7 @@ Suite ClientBenchSuite();
 Suite SemanticsBenchSuite();
 // The structural object detectors together on 360° VLP-16 scans of the simulated office.
 Suite ObjectsBenchSuite();
+// How long one label at the edge's limits holds the map, whole and in slices.
+Suite LabelSlicesBenchSuite();
 
 }  // namespace paintbrush::bench
