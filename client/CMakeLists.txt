@@ -80,8 +80,10 @@ paintbrush_client_module(client
     glasses_pipeline.cc
   DEPS paintbrush::sources paintbrush::stereo paintbrush::vo paintbrush::laser)
 
+add_subdirectory(voice)
+
 add_executable(paintbrush-client client_main.cc)
-target_link_libraries(paintbrush-client PRIVATE paintbrush::client paintbrush::transport
+target_link_libraries(paintbrush-client PRIVATE paintbrush::client paintbrush::voice paintbrush::transport
   paintbrush_warnings)
 add_executable(paintbrush-sim sim_main.cc)
 target_link_libraries(paintbrush-sim PRIVATE paintbrush::datasets paintbrush::sim paintbrush_warnings)

@@ -96,6 +96,13 @@ if(PAINTBRUSH_BUILD_TESTS)
       glasses_pipeline_test.cc
     LIBS paintbrush::client)
 
+  paintbrush_test(voice_tests client/voice
+    SOURCES
+      command_grammar_test.cc
+      speech_recognizer_test.cc
+      spoken_feedback_test.cc
+    LIBS paintbrush::voice paintbrush::client)
+
   paintbrush_test(map_tests server/map
     SOURCES
       fusion_accuracy_test.cc
@@ -172,5 +179,7 @@ add_executable(paintbrush-eval
   eval/semantics_eval.cc
   eval/stereo_eval.cc
   eval/vo_eval.cc
+  eval/voice_eval.cc
 )
-target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
+target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client paintbrush::voice
+  paintbrush_warnings)
