@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <fstream>
+#include <random>
 
 namespace paintbrush::client::voice {
 namespace {
@@ -14,6 +15,19 @@ constexpr char kGrammarSearch[] = "commands";
 constexpr int kRate = 16000;
 
 bool Readable(const std::string& path) { return std::ifstream(path).good(); }
+
+// The audio with a microphone's noise floor (white, -60 dBFS, the same every time) under it:
+// digital silence, as synthesised pauses have, drives the features and the live cepstral mean
+// far from anything the acoustic model was trained on.
+Audio WithNoiseFloor(const Audio& audio) {
+  std::mt19937 random(1);
+  std::normal_distribution<double> normal(0.0, 32768.0 * 1e-3);
+  Audio out = audio;
+  for (int16_t& s : out.samples) {
+    s = static_cast<int16_t>(std::clamp(std::lround(s + normal(random)), -32768L, 32767L));
+  }
+  return out;
+}
 
 }  // namespace
 
@@ -91,7 +105,7 @@ SpeechRecognizer::Decoded SpeechRecognizer::Decode(const char* search, const Aud
 
 Recognition SpeechRecognizer::Recognize(const Audio& utterance) {
   const auto start = std::chrono::steady_clock::now();
-  const Audio audio = Resample(utterance, kRate);
+  const Audio audio = WithNoiseFloor(Resample(utterance, kRate));
   Recognition result;
   result.audio_s = audio.DurationS();
   const Decoded grammar = Decode(kGrammarSearch, audio);

@@ -24,7 +24,7 @@ struct RecognizerConfig {
   std::string acoustic_model = "/usr/share/pocketsphinx/model/en-us/en-us";
   std::string dictionary = "/usr/share/pocketsphinx/model/en-us/cmudict-en-us.dict";
   // Accept when the confidence (below) is at least this.
-  double min_confidence = -42;
+  double min_confidence = -36;
 };
 
 // What one utterance gave.

@@ -18,5 +18,7 @@ Suite LaserEvalSuite();
 Suite StereoEvalSuite();
 Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes,
                              // train, test).
+// Spoken commands on espeak-ng speech of the grammar, clean and with noise.
+Suite VoiceEvalSuite();
 
 }  // namespace paintbrush::bench
