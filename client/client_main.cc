@@ -17,6 +17,7 @@
 #include "client/commands.h"
 #include "client/glasses_pipeline.h"
 #include "client/sources/source_registry.h"
+#include "client/voice/voice_commands.h"
 #include "common/cli.h"
 #include "common/frame_codec.h"
 #include "common/options.h"
@@ -55,6 +56,10 @@ CommandLine DeclareOptions() {
   cli.AddOption("command",
                 "text commands sent before streaming, separated by ';' (\"label tree\", "
                 "\"train\", \"test\", \"highlight door\", \"show labels\"); adds to commands");
+  cli.AddOption("voice",
+                "spoken commands: WAV file, - (WAV on stdin) or alsa:DEVICE; sends what "
+                "is recognised as --command would, overrides voice.recording");
+  cli.AddOption("speak-out", "spoken feedback: WAV file or alsa:DEVICE, overrides voice.speak_out");
   cli.AddFlag("no-stream", "send the commands only, then exit (sets commands_only)");
   cli.AddFlag("label-strokes-from-truth",
               "simulations: name each finished stroke's class as the helper would");
@@ -88,6 +93,8 @@ Result<proto::ClientOptions> LoadOptions(const CommandLine& cli) {
   if (cli.Has("client-id")) options.set_client_id(cli.Get("client-id"));
   if (cli.Has("session-id")) options.set_session_id(cli.Get("session-id"));
   if (cli.Has("pipeline")) options.set_pipeline(cli.Get("pipeline"));
+  if (cli.Has("voice")) options.mutable_voice()->set_recording(cli.Get("voice"));
+  if (cli.Has("speak-out")) options.mutable_voice()->set_speak_out(cli.Get("speak-out"));
   if (cli.Has("no-stream")) options.set_commands_only(true);
   if (cli.Has("label-strokes-from-truth")) options.set_label_strokes_from_truth(true);
   if (cli.Has("command")) {
@@ -351,6 +358,7 @@ int main(int argc, char** argv) {
     std::printf("%s", OptionsToText(options).c_str());
     return 0;
   }
+  if (Status s = client::voice::AddSpokenCommands(&*loaded); !s.ok()) return Fail(s.ToString(), 1);
   Result<std::vector<proto::Command>> commands = ParseCommands(options);
   if (!commands.ok()) return Fail(commands.status().message());
 

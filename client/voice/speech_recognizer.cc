@@ -114,7 +114,7 @@ Recognition SpeechRecognizer::Recognize(const Audio& utterance) {
     result.confidence = grammar.score / static_cast<double>(grammar.frames);
   }
   if (result.words.empty()) {
-    result.rejected_because = "no speech";
+    result.rejected_because = "no command matched (or no speech)";
   } else if (result.confidence < config_.min_confidence) {
     result.rejected_because = "confidence " + std::to_string(result.confidence) + " below " +
                               std::to_string(config_.min_confidence);

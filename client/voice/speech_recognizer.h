@@ -34,7 +34,7 @@ struct Recognition {
   // The grammar path's score per 10 ms frame relative to each frame's best state, in
   // PocketSphinx's score units (0 = every frame fits its best state; more negative = worse).
   double confidence = 0;
-  std::string rejected_because;  // when not accepted: no speech, low confidence, not a command
+  std::string rejected_because;  // when not accepted: nothing matched, low confidence
   SpokenRequest request;         // when accepted
   double audio_s = 0, processing_s = 0;
 };
