@@ -23,6 +23,7 @@ constexpr std::pair<StatusCode, proto::StatusCode> kProtoCodes[] = {
     {StatusCode::kNotFound, proto::NOT_FOUND},
     {StatusCode::kTimeout, proto::TIMEOUT},
     {StatusCode::kUnavailable, proto::UNAVAILABLE},
+    {StatusCode::kPermissionDenied, proto::PERMISSION_DENIED},
 };
 
 constexpr bool SameValues() {

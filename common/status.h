@@ -24,6 +24,7 @@ enum class StatusCode {
   kNotFound = 10,
   kTimeout = 11,
   kUnavailable = 12,
+  kPermissionDenied = 13,  // the sender's role in its session does not allow the message
 };
 
 // Name of a code, e.g. "INVALID_POSE" (the proto enum name); "UNKNOWN" for a value outside it.

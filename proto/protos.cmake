@@ -10,6 +10,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
   ${CMAKE_SOURCE_DIR}/proto/semantic_mode.proto
   ${CMAKE_SOURCE_DIR}/proto/semantics.proto
+  ${CMAKE_SOURCE_DIR}/proto/session.proto
   ${CMAKE_SOURCE_DIR}/proto/server_options.proto
   ${CMAKE_SOURCE_DIR}/proto/sim_dataset.proto
   ${CMAKE_SOURCE_DIR}/proto/sim_options.proto

@@ -347,7 +347,7 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
 
 EnvelopeReader::~EnvelopeReader() { dds_delete(subscriber_); }
 
-std::vector<Envelope> EnvelopeReader::Take(size_t max) {
+std::vector<Envelope> EnvelopeReader::Take(size_t max, std::vector<Envelope>* ended) {
   constexpr size_t kBatch = 64;
   std::vector<Envelope> taken;
   while (taken.size() < max) {
@@ -357,11 +357,19 @@ std::vector<Envelope> EnvelopeReader::Take(size_t max) {
     const dds_return_t n = dds_take(reader_, samples, infos, want, static_cast<uint32_t>(want));
     if (n <= 0) break;
     for (dds_return_t i = 0; i < n; ++i) {
-      if (!infos[i].valid_data) continue;  // instance state change (writer gone), no envelope
       const auto* sample = static_cast<const paintbrush_wire_Envelope*>(samples[i]);
       const char* client_id = sample->client_id != nullptr ? sample->client_id : "";
       if (!only_client_id_.empty() && only_client_id_ != client_id) {
-        discarded_.fetch_add(1, std::memory_order_relaxed);
+        if (infos[i].valid_data) discarded_.fetch_add(1, std::memory_order_relaxed);
+        continue;
+      }
+      if (!infos[i].valid_data) {
+        // An instance state change carries the key only: the instance's writers are gone.
+        if (ended != nullptr && infos[i].instance_state != DDS_IST_ALIVE) {
+          Envelope& gone = ended->emplace_back();
+          gone.session_id = sample->session_id != nullptr ? sample->session_id : "";
+          gone.client_id = client_id;
+        }
         continue;
       }
       Envelope& envelope = taken.emplace_back();

@@ -124,7 +124,11 @@ class EnvelopeReader {
   // Removes up to `max` envelopes from the reader's cache and returns them. Within one
   // (session_id, client_id) they come in the order written; across instances in no set order.
   // Empty when nothing is there; never blocks.
-  std::vector<Envelope> Take(size_t max = 64);
+  std::vector<Envelope> Take(size_t max = 64) { return Take(max, nullptr); }
+  // As Take, and appends to `ended` one envelope (ids only, kind 0, no payload) for every
+  // (session_id, client_id) whose writers are all gone: deleted, or their liveliness lease ran
+  // out (a crashed process). `ended` may be null.
+  std::vector<Envelope> Take(size_t max, std::vector<Envelope>* ended);
   // Blocks until the reader's cache holds something or `timeout_s` passes (false then). Wakes for
   // anything Take removes, so with a client filter, or when a writer goes away (an instance state
   // change carries no envelope), the next Take can be empty: take, then wait again.

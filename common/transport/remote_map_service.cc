@@ -218,6 +218,26 @@ Status RemoteMapService::SendCommand(const proto::Command& command) {
   return FromProtoStatus(*answer);
 }
 
+Status RemoteMapService::Join(proto::MemberRole role) {
+  proto::Membership membership;
+  membership.set_role(role);
+  const Envelope envelope = MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
+  if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) return s;
+  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  if (!answer.ok()) return answer.status();
+  return FromProtoStatus(*answer);
+}
+
+Status RemoteMapService::Leave() {
+  proto::Membership membership;
+  membership.set_leave(true);
+  const Envelope envelope = MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
+  if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) return s;
+  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  if (!answer.ok()) return answer.status();
+  return FromProtoStatus(*answer);
+}
+
 Result<proto::Status> RemoteMapService::SendRawAndWait(MessageKind stream_kind,
                                                        const Envelope& envelope) {
   if (!transport::IsKnownKind(static_cast<int32_t>(stream_kind)) ||

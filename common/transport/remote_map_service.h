@@ -10,6 +10,7 @@
 
 #include "common/transport/dds_transport.h"
 #include "common/transport/map_service.h"
+#include "proto/session.pb.h"
 #include "proto/transport_options.pb.h"
 
 namespace paintbrush {
@@ -30,6 +31,12 @@ class RemoteMapService : public MapServiceInterface {
   Result<proto::ServerStats> GetStats() override;
   // On the commands stream (reliable, keep-all); waits for the answer.
   Status SendCommand(const proto::Command& command) override;
+  // Joins the session with `role` (a shared session has several members) and waits for the
+  // answer. While this object lives, the membership stream's liveliness tells the server that the
+  // client is there; a rejoin under the same ids gets the member's state back.
+  Status Join(proto::MemberRole role);
+  // Leaves the session: the server drops the member and its state.
+  Status Leave();
   // Waits until the server has acknowledged every command written (before exiting).
   Status FlushCommands(double timeout_s) {
     return WriterOf(transport::MessageKind::kCommand).Flush(timeout_s);

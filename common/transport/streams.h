@@ -22,6 +22,7 @@ enum class MessageKind : int32_t {
   kStatus = 4,       // proto Status: an error or an acknowledgement of one client message
   kServerStats = 5,  // proto ServerStats
   kCommand = 6,      // proto Command: strokes, labels, modes, views, renames
+  kMembership = 7,   // proto Membership: a join (with a role) or a leave of the session
   kEnd,              // not a kind: one past the last
 };
 
@@ -42,6 +43,9 @@ inline constexpr int32_t kKeepAll = 0;
 inline constexpr double kNoLease = std::numeric_limits<double>::infinity();
 // Lease of the server stats writer: a reader sees AliveWriters() fall this long after a crash.
 inline constexpr double kServerStatsLeaseS = 3.0;
+// Lease of a client's membership writer: the server notices a vanished client this long after it
+// stopped (well inside the 2 s a shared session allows).
+inline constexpr double kMembershipLeaseS = 1.0;
 
 // One stream. Volatile readers miss what was written before they matched: wait for matching.
 struct StreamSpec {
@@ -77,6 +81,9 @@ inline constexpr StreamSpec kStreams[] = {
   // Commands and strokes are never dropped.
   {MessageKind::kCommand, "COMMAND", "pb_commands", Audience::kServer,
    Reliability::kReliable, 2.0, kKeepAll, Durability::kVolatile, kNoLease},
+  // The newest join or leave per client; the lease tells the server when a client is gone.
+  {MessageKind::kMembership, "MEMBERSHIP", "pb_members", Audience::kServer,
+   Reliability::kReliable, 1.0, 1, Durability::kVolatile, kMembershipLeaseS},
 };
 // clang-format on
 

@@ -120,8 +120,9 @@ class ChildProcess {
 TEST(TransportKinds, NamesAndStreams) {
   EXPECT_TRUE(IsKnownKind(1));
   EXPECT_TRUE(IsKnownKind(6));
+  EXPECT_TRUE(IsKnownKind(7));
   EXPECT_FALSE(IsKnownKind(0));
-  EXPECT_FALSE(IsKnownKind(7));
+  EXPECT_FALSE(IsKnownKind(8));
   EXPECT_FALSE(IsKnownKind(-1));
   EXPECT_STREQ(KindName(MessageKind::kDepthFrame), "DEPTH_FRAME");
   EXPECT_STREQ(KindName(MessageKind::kCommand), "COMMAND");
@@ -143,9 +144,9 @@ TEST(TransportKinds, StreamTableQos) {
   EXPECT_EQ(StreamOf(MessageKind::kServerStats).audience, Audience::kEveryClient);
   for (const StreamSpec& stream : kStreams) {
     EXPECT_EQ(stream.reliability, Reliability::kReliable) << stream.topic;
-    EXPECT_EQ(stream.audience == Audience::kServer, stream.kind == MessageKind::kDepthFrame ||
-                                                        stream.kind == MessageKind::kViewRequest ||
-                                                        stream.kind == MessageKind::kCommand)
+    EXPECT_EQ(stream.audience == Audience::kServer,
+              stream.kind == MessageKind::kDepthFrame || stream.kind == MessageKind::kViewRequest ||
+                  stream.kind == MessageKind::kCommand || stream.kind == MessageKind::kMembership)
         << stream.topic;
   }
 }
@@ -564,6 +565,72 @@ TEST(TransportProcesses, ServerStatsReachLateReadersAndLivelinessEndsWithTheServ
   EXPECT_EQ(reader->AliveWriters(), 0);
   RecordProperty("liveliness_lost_after_ms", static_cast<int>(gone_after_s * 1000));
   std::printf("liveliness lost %.2f s after the kill\n", gone_after_s);
+}
+
+// A member process that joins (one membership envelope once the reader matched), says so on
+// `ready_fd`, and runs until killed.
+[[noreturn]] void RunMemberProcess(int domain_id, int ready_fd) {
+  auto participant = Participant::Create(domain_id, kLoopbackConfig);
+  if (!participant.ok()) _exit(10);
+  auto writer = EnvelopeWriter::Create(**participant, MessageKind::kMembership);
+  if (!writer.ok()) _exit(11);
+  if (!(*writer)->WaitForReaders(1, 10.0)) _exit(12);
+  if (!(*writer)->Write(MakeEnvelope("member-1", 1, MessageKind::kMembership, "join")).ok()) {
+    _exit(13);
+  }
+  const char ready = 'r';
+  if (write(ready_fd, &ready, 1) != 1) _exit(14);
+  while (true) pause();
+}
+
+// A killed writer process says nothing: the membership stream's lease ends its instance, and Take
+// names the instance (its ids) once, while the other instances' envelopes come as before.
+TEST(TransportProcesses, EndedInstancesNameAKilledWriter) {
+  ASSERT_EQ(ThreadCount(), 1) << "run this test in its own process (ctest does)";
+  constexpr int kDomain = 17;
+  int ready[2];
+  ASSERT_EQ(pipe(ready), 0);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    close(ready[0]);
+    RunMemberProcess(kDomain, ready[1]);
+  }
+  ChildProcess child(pid);
+  close(ready[1]);
+  auto server = MakeParticipant(kDomain);
+  ASSERT_TRUE(server);
+  auto reader = Unwrap(EnvelopeReader::Create(*server, MessageKind::kMembership));
+  ASSERT_TRUE(reader);
+  pollfd poll_ready{ready[0], POLLIN, 0};
+  ASSERT_EQ(poll(&poll_ready, 1, 15'000), 1) << "the member process did not join";
+  close(ready[0]);
+  std::vector<Envelope> ended;
+  std::vector<Envelope> got;
+  const auto start = std::chrono::steady_clock::now();
+  while (got.empty() && SecondsSince(start) < 5.0) {
+    reader->WaitForData(0.1);
+    got = reader->Take(16, &ended);
+  }
+  ASSERT_EQ(got.size(), 1u);
+  EXPECT_EQ(got[0].client_id, "member-1");
+  EXPECT_EQ(got[0].payload, "join");
+  EXPECT_TRUE(ended.empty());
+
+  child.Kill();
+  const auto killed = std::chrono::steady_clock::now();
+  while (ended.empty() && SecondsSince(killed) < kMembershipLeaseS + 5.0) {
+    reader->WaitForData(0.05);
+    for (Envelope& e : reader->Take(16, &ended)) got.push_back(std::move(e));
+  }
+  const double ended_after_s = SecondsSince(killed);
+  ASSERT_EQ(ended.size(), 1u);
+  EXPECT_EQ(ended[0].client_id, "member-1");
+  EXPECT_EQ(ended[0].session_id, "session-1");
+  EXPECT_TRUE(ended[0].payload.empty());
+  EXPECT_EQ(got.size(), 1u);  // no envelope for the ended instance
+  RecordProperty("instance_ended_after_ms", static_cast<int>(ended_after_s * 1000));
+  std::printf("instance ended %.2f s after the kill\n", ended_after_s);
 }
 
 }  // namespace
