@@ -9,6 +9,7 @@
 #include "common/stage_timer.h"
 #include "proto/command.pb.h"
 #include "proto/frame.pb.h"
+#include "proto/session.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
 
@@ -31,9 +32,11 @@ ClientKey KeyOf(const Envelope& envelope) { return {envelope.session_id, envelop
 
 // The handler of every stream the server reads.
 constexpr DdsFrontend::HandlerRow DdsFrontend::kHandlers[] = {
-    {MessageKind::kDepthFrame, &DdsFrontend::OnDepthFrame},
-    {MessageKind::kViewRequest, &DdsFrontend::OnViewRequest},
-    {MessageKind::kCommand, &DdsFrontend::OnCommand},
+    // kind, handler, needs_member, on_gone
+    {MessageKind::kDepthFrame, &DdsFrontend::OnDepthFrame, true, nullptr},
+    {MessageKind::kViewRequest, &DdsFrontend::OnViewRequest, true, nullptr},
+    {MessageKind::kCommand, &DdsFrontend::OnCommand, true, nullptr},
+    {MessageKind::kMembership, &DdsFrontend::OnMembership, false, &DdsFrontend::OnMemberGone},
 };
 
 Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
@@ -85,7 +88,8 @@ DdsFrontend::~DdsFrontend() {
   }
 }
 
-Status DdsFrontend::CheckEnvelope(const Envelope& envelope, MessageKind expected) {
+Status DdsFrontend::CheckEnvelope(const Envelope& envelope, const HandlerRow& row) {
+  const MessageKind expected = row.kind;
   if (envelope.kind != static_cast<int32_t>(expected)) {
     return server_->Refuse(
         {StatusCode::kMalformedEnvelope,
@@ -105,7 +109,8 @@ Status DdsFrontend::CheckEnvelope(const Envelope& envelope, MessageKind expected
   if (envelope.payload.empty()) {
     return server_->Refuse({StatusCode::kMalformedEnvelope, "payload is empty"});
   }
-  return server_->CheckClient({envelope.session_id, envelope.client_id});
+  if (!row.needs_member) return server_->CheckIds(KeyOf(envelope));
+  return server_->CheckClient(KeyOf(envelope));
 }
 
 Envelope DdsFrontend::ReplyTo(const Envelope& about, MessageKind kind, std::string payload) {
@@ -146,13 +151,15 @@ void DdsFrontend::Serve(const HandlerRow& row) {
   EnvelopeReader& reader = *readers_[StreamIndex(row.kind)];
   while (!stop_) {
     if (!reader.WaitForData(kPollS)) continue;
-    for (const Envelope& envelope : reader.Take(16)) {
-      if (Status s = CheckEnvelope(envelope, row.kind); !s.ok()) {
+    std::vector<Envelope> gone;
+    for (const Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr)) {
+      if (Status s = CheckEnvelope(envelope, row); !s.ok()) {
         Answer(envelope, s);
         continue;
       }
       (this->*row.handle)(envelope);
     }
+    for (const Envelope& ids : gone) (this->*row.on_gone)(ids);
   }
 }
 
@@ -188,6 +195,14 @@ void DdsFrontend::OnCommand(const Envelope& envelope) {
   if (!Parse(envelope, &command)) return;
   Answer(envelope, server_->ApplyCommand(KeyOf(envelope), command));
 }
+
+void DdsFrontend::OnMembership(const Envelope& envelope) {
+  proto::Membership membership;
+  if (!Parse(envelope, &membership)) return;
+  Answer(envelope, server_->ApplyMembership(KeyOf(envelope), membership));
+}
+
+void DdsFrontend::OnMemberGone(const Envelope& ids) { server_->MemberGone(KeyOf(ids)); }
 
 void DdsFrontend::StatsLoop() {
   const Envelope server_key{"server", "server", 0, 0, 0, {}};

@@ -37,6 +37,11 @@ class DdsFrontend {
   struct HandlerRow {
     transport::MessageKind kind;
     Handler handle;
+    // False for the stream a client joins on: its envelopes need valid ids, not membership.
+    bool needs_member;
+    // What the server does when a client's writers of this stream are all gone (nullptr: nothing);
+    // the envelope carries the ids only.
+    Handler on_gone;
   };
   // One row per Audience::kServer stream, checked against the stream table at compile time.
   static const HandlerRow kHandlers[];
@@ -54,9 +59,12 @@ class DdsFrontend {
   void OnDepthFrame(const transport::Envelope& envelope);
   void OnViewRequest(const transport::Envelope& envelope);
   void OnCommand(const transport::Envelope& envelope);
+  void OnMembership(const transport::Envelope& envelope);
+  void OnMemberGone(const transport::Envelope& ids);
 
-  // Envelope-level checks (kind for the stream, payload size, ids and session binding).
-  Status CheckEnvelope(const transport::Envelope& envelope, transport::MessageKind expected);
+  // Envelope-level checks (kind for the stream, payload size, ids, and the session binding for
+  // rows that need a member).
+  Status CheckEnvelope(const transport::Envelope& envelope, const HandlerRow& row);
   // Parses the payload into `message`; false after refusing and answering an unparsable one.
   bool Parse(const transport::Envelope& envelope, google::protobuf::MessageLite* message);
   void Answer(const transport::Envelope& about, const Status& status);

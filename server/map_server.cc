@@ -137,16 +137,9 @@ MapServer::~MapServer() {
   if (semantic_thread_.joinable()) semantic_thread_.join();
 }
 
-Status MapServer::CheckClient(const ClientKey& who) {
+Status MapServer::CheckIds(const ClientKey& who) {
   if (Status s = CheckId(who.session_id, "session id"); !s.ok()) return Refuse(s);
   if (Status s = CheckId(who.client_id, "client id"); !s.ok()) return Refuse(s);
-  std::lock_guard lock(clients_mutex_);
-  auto [it, inserted] = session_owner_.emplace(who.session_id, who.client_id);
-  if (!inserted && it->second != who.client_id) {
-    ++errors_[StatusCode::kClientIdMismatch];
-    return {StatusCode::kClientIdMismatch, "session '" + who.session_id + "' belongs to client '" +
-                                               it->second + "', not '" + who.client_id + "'"};
-  }
   return Status::Ok();
 }
 
@@ -186,6 +179,10 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     reply.status = s;
     return reply;
   }
+  if (Status s = Permit(who, Action::kFrame); !s.ok()) {
+    reply.status = s;
+    return reply;
+  }
   if (!Admit(buckets_, who.client_id, options_.max_frames_per_s_per_client())) {
     reply.status = Refuse({StatusCode::kRateLimited,
                            "more than " + std::to_string(options_.max_frames_per_s_per_client()) +
@@ -205,7 +202,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     reply.status = Refuse(frame.status());
     return reply;
   }
-  if (Status s = TakeLaserPoints(who, message); !s.ok()) {
+  if (Status s = TakeLaserPoints(who, message.laser_points_w()); !s.ok()) {
     reply.status = Refuse(s);
     return reply;
   }
@@ -235,6 +232,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
 Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                                                  const proto::ViewRequest& request) {
   if (Status s = CheckClient(who); !s.ok()) return s;
+  if (Status s = Permit(who, Action::kViewRequest); !s.ok()) return s;
   Result<PinholeCamera> camera = CameraFromProto(request.intrinsics());
   if (!camera.ok()) return Refuse(camera.status());
   Result<Eigen::Isometry3d> pose = PoseFromProto(request.t_w_c());
@@ -243,6 +241,7 @@ Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
     return Refuse({StatusCode::kUnknownEncoding,
                    "view encoding " + std::to_string(request.encoding()) + " is unknown"});
   }
+  if (Status s = TakeLaserPoints(who, request.laser_points_w()); !s.ok()) return Refuse(s);
   return Render(who, *camera, *pose, request.encoding(), request.request_id());
 }
 
@@ -312,7 +311,9 @@ proto::ServerStats MapServer::Stats() const {
   {
     std::lock_guard lock(clients_mutex_);
     stats.set_views_rendered(views_rendered_);
-    stats.set_clients_seen(session_owner_.size());
+    size_t members = 0;
+    for (const auto& [session, clients] : sessions_) members += clients.size();
+    stats.set_clients_seen(members);
     for (const auto& [code, count] : errors_)
       (*stats.mutable_errors())[StatusCodeName(code)] = count;
   }
@@ -326,6 +327,7 @@ proto::ServerStats MapServer::Stats() const {
     t->set_max_ms(s.max_ms);
   }
   FillSemanticStats(&stats);
+  FillMemberStats(&stats);
   stats.set_uptime_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
                           std::chrono::steady_clock::now() - started_)
                           .count());

@@ -20,6 +20,7 @@
 #include "proto/command.pb.h"
 #include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
+#include "proto/session.pb.h"
 #include "proto/status.pb.h"
 #include "server/map/tsdf_map.h"
 #include "server/semantic_mapper.h"
@@ -45,9 +46,21 @@ class MapServer {
   MapServer(const MapServer&) = delete;
   MapServer& operator=(const MapServer&) = delete;
 
-  // Checks the ids (non-empty, at most 128 printable characters) and the session binding: the
-  // first client id seen in a session owns it; another one gets CLIENT_ID_MISMATCH.
+  // Checks the ids: non-empty, at most 128 printable characters (MALFORMED_ENVELOPE, counted).
+  Status CheckIds(const ClientKey& who);
+  // Checks the ids and the session binding: a member of the session passes; a client that sends
+  // on a session nobody has joined becomes its implicit mapper (the session's only client);
+  // anyone else gets CLIENT_ID_MISMATCH.
   Status CheckClient(const ClientKey& who);
+
+  // Sessions (server/map_server_sessions.cc). Joins the session with a role, or leaves it (the
+  // member's state is dropped). A rejoin keeps the member's view settings and takes the role it
+  // asks for. INVALID_ARGUMENT for a missing role.
+  Status ApplyMembership(const ClientKey& who, const proto::Membership& membership);
+  // The client's writers are gone (its liveliness lease ran out, or it exited without leaving):
+  // frees what the server held for it (strokes, cursor, rate buckets) and keeps its membership
+  // and view settings for a rejoin.
+  void MemberGone(const ClientKey& who);
 
   // Validates, fuses and (if asked) renders. Errors leave the map untouched and are counted.
   FrameReply SubmitFrame(const ClientKey& who, const proto::DepthFrame& frame);
@@ -73,6 +86,15 @@ class MapServer {
     uint64_t latest_stroke = 0;
     ViewSettings view;
   };
+  // One member of a session. Guarded by clients_mutex_.
+  struct Member {
+    proto::MemberRole role = proto::MEMBER_ROLE_MAPPER;
+    bool present = true;
+    bool implicit = false;  // bound by sending without a join: no liveliness
+    uint64_t joins = 0, vanished = 0, refused_for_role = 0;
+  };
+  // What a message asks of the map, for the role check (one row each in kPermissions).
+  enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest };
   struct Bucket {
     double tokens = 0;
     std::chrono::steady_clock::time_point refilled;
@@ -83,13 +105,21 @@ class MapServer {
                                     uint64_t request_id);
   // Token bucket of `rate` per second with a one-second burst; false when it is empty.
   bool Admit(std::map<std::string, Bucket>& buckets, const std::string& client_id, double rate);
+  static Action ActionOf(const proto::Command& command);
+  // PERMISSION_DENIED (counted, and per member) when the sender's role does not allow `action`.
+  Status Permit(const ClientKey& who, Action action);
+  // Drops the client's strokes, cursor and rate buckets. Caller holds clients_mutex_.
+  void FreeClientResourcesLocked(const std::string& client_id);
+  void FillMemberStats(proto::ServerStats* stats) const;
   Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);
   Status ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label);
   Status ApplyViewCommand(const ClientKey& who, const proto::SetView& view);
   Status ApplyModeCommand(const proto::SetSemanticMode& mode);
   Status ApplyRenameCommand(const proto::RenameClass& rename);
-  // Keeps the frame's laser dots as the client's cursor; INVALID_ARGUMENT for a malformed list.
-  Status TakeLaserPoints(const ClientKey& who, const proto::DepthFrame& frame);
+  // Keeps a frame's or view request's laser dots as the client's cursor; INVALID_ARGUMENT for a
+  // malformed list.
+  Status TakeLaserPoints(const ClientKey& who,
+                         const google::protobuf::RepeatedField<float>& points_w);
   // Hands the newest view to the semantic worker (latest wins).
   void OfferSemanticView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C);
   void SemanticLoop();
@@ -104,9 +134,9 @@ class MapServer {
   std::unique_ptr<map::TsdfMap> map_;  // guarded by map_mutex_ (exclusive to fuse)
 
   mutable std::mutex clients_mutex_;
-  // Guarded by clients_mutex_: session -> owning client id; per client, the admission bucket
-  // (tokens, last refill) for the frame rate limit.
-  std::map<std::string, std::string> session_owner_;
+  // Guarded by clients_mutex_: session -> its members by client id; per client, the admission
+  // bucket (tokens, last refill) for the frame rate limit.
+  std::map<std::string, std::map<std::string, Member>> sessions_;
   std::map<std::string, Bucket> buckets_, command_buckets_;
   std::map<StatusCode, uint64_t> errors_;
   uint64_t views_rendered_ = 0;

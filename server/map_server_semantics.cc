@@ -42,6 +42,7 @@ Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& comma
     return Refuse({StatusCode::kRateLimited, "more than " + std::to_string(kMaxCommandsPerS) +
                                                  " commands per second; command dropped"});
   }
+  if (Status s = Permit(who, ActionOf(command)); !s.ok()) return s;
   Status result;
   switch (command.command_case()) {
     case proto::Command::kStroke:
@@ -202,19 +203,19 @@ Status MapServer::ApplyRenameCommand(const proto::RenameClass& rename) {
   return {StatusCode::kOk, "class '" + rename.from() + "' is now '" + rename.to() + "'"};
 }
 
-Status MapServer::TakeLaserPoints(const ClientKey& who, const proto::DepthFrame& frame) {
-  const int n = frame.laser_points_w_size();
+Status MapServer::TakeLaserPoints(const ClientKey& who,
+                                  const google::protobuf::RepeatedField<float>& points_w) {
+  const int n = points_w.size();
   if (n == 0) return Status::Ok();
   if (n % 3 != 0 || n / 3 > kMaxLaserPointsPerFrame) {
     return Invalid("laser_points_w has " + std::to_string(n) + " values; expected up to " +
                    std::to_string(kMaxLaserPointsPerFrame) + " x y z triples");
   }
-  if (!AllFinite(frame.laser_points_w())) return Invalid("laser_points_w has a non-finite value");
+  if (!AllFinite(points_w)) return Invalid("laser_points_w has a non-finite value");
   std::lock_guard lock(clients_mutex_);
   std::vector<Eigen::Vector3f>& cursor = client_semantics_[who.client_id].view.laser_points_W;
   for (int i = 0; i < n; i += 3) {
-    cursor.emplace_back(frame.laser_points_w(i), frame.laser_points_w(i + 1),
-                        frame.laser_points_w(i + 2));
+    cursor.emplace_back(points_w[i], points_w[i + 1], points_w[i + 2]);
   }
   if (cursor.size() > kCursorPoints) cursor.erase(cursor.begin(), cursor.end() - kCursorPoints);
   return Status::Ok();

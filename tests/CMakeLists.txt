@@ -121,6 +121,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(server_tests server
     SOURCES
       map_colour_source_test.cc
+      map_server_sessions_test.cc
       map_server_test.cc
       semantic_mapper_test.cc
     LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
