@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <optional>
 #include <thread>
 
@@ -52,6 +53,9 @@ CommandLine DeclareOptions() {
   cli.AddOption("client-id", "client id, overrides client_id");
   cli.AddOption("session-id", "session id, overrides session_id");
   cli.AddOption("pipeline", "glasses or direct, overrides pipeline");
+  cli.AddOption("role",
+                "mapper, pose-only (only poses, laser points and commands go out) or viewer, "
+                "overrides role");
   cli.AddOption("command",
                 "text commands sent before streaming, separated by ';' (\"label tree\", "
                 "\"train\", \"test\", \"highlight door\", \"show labels\"); adds to commands");
@@ -88,6 +92,7 @@ Result<proto::ClientOptions> LoadOptions(const CommandLine& cli) {
   if (cli.Has("client-id")) options.set_client_id(cli.Get("client-id"));
   if (cli.Has("session-id")) options.set_session_id(cli.Get("session-id"));
   if (cli.Has("pipeline")) options.set_pipeline(cli.Get("pipeline"));
+  if (cli.Has("role")) options.set_role(cli.Get("role"));
   if (cli.Has("no-stream")) options.set_commands_only(true);
   if (cli.Has("label-strokes-from-truth")) options.set_label_strokes_from_truth(true);
   if (cli.Has("command")) {
@@ -178,6 +183,11 @@ class Session {
   // only when the view that came back cannot be decoded.
   Status SendFrame(proto::DepthFrame message);
 
+  // Asks for the view from `T_W_C` at the configured rate, with the laser dot (if any) as the
+  // cursor: what a pose-only member or a viewer sends instead of frames. A refusal is counted.
+  Status SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
+                  const std::optional<Eigen::Vector3d>& laser_point_W);
+
   // Writes the last view to view_out_dir, when there is one and a folder is set.
   Status SaveLastView() const;
   // The summary JSON line; `pipeline_json` is empty or ", \"pipeline\": {...}".
@@ -194,6 +204,8 @@ class Session {
   FrameEncoding encoding_;
   const std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point next_send_;
+  // Waits for the next send time of rate_hz.
+  void Pace();
   uint64_t sent_ = 0, acked_ = 0, views_ = 0, commands_sent_ = 0;
   std::map<std::string, uint64_t> frame_errors_, command_errors_;  // by status code name
   std::vector<double> round_trip_ms_;
@@ -201,12 +213,47 @@ class Session {
   double last_hit_fraction_ = 0;
 };
 
-Status Session::SendFrame(proto::DepthFrame message) {
+void Session::Pace() {
   const auto period = options_.rate_hz() > 0
                           ? std::chrono::duration<double>(1.0 / options_.rate_hz())
                           : std::chrono::duration<double>(0);
   std::this_thread::sleep_until(next_send_);
   next_send_ += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
+}
+
+Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
+                         const std::optional<Eigen::Vector3d>& laser_point_W) {
+  Pace();
+  proto::ViewRequest request;
+  request.set_request_id(sent_ + 1);
+  *request.mutable_intrinsics() = CameraToProto(camera);
+  *request.mutable_t_w_c() = PoseToProto(T_W_C);
+  request.set_encoding(options_.view_encoding());
+  if (laser_point_W) {
+    for (int k = 0; k < 3; ++k) request.add_laser_points_w(static_cast<float>((*laser_point_W)[k]));
+  }
+  Stopwatch watch;
+  Result<proto::RaycastView> view = service_->RequestView(request);
+  round_trip_ms_.push_back(watch.ElapsedMs());
+  ++sent_;
+  if (!view.ok()) {
+    ++frame_errors_[StatusCodeName(view.status().code())];
+    std::fprintf(stderr, "paintbrush-client: view %llu refused: %s\n",
+                 static_cast<unsigned long long>(request.request_id()),
+                 view.status().ToString().c_str());
+    return Status::Ok();
+  }
+  ++acked_;
+  Result<ViewImages> images = DecodeViewImages(*view);
+  if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
+  last_view_ = std::move(images).value();
+  last_hit_fraction_ = view->hit_fraction();
+  ++views_;
+  return Status::Ok();
+}
+
+Status Session::SendFrame(proto::DepthFrame message) {
+  Pace();
   message.set_want_view(options_.view_every() > 0 && sent_ % options_.view_every() == 0);
   message.set_view_encoding(options_.view_encoding());
   Stopwatch watch;
@@ -244,11 +291,12 @@ Status Session::SaveLastView() const {
 void Session::PrintSummary(const std::string& pipeline_json) const {
   const DurationSummary rt = Summarise(round_trip_ms_);
   std::printf(
-      "{\"client\": \"%s\", \"frames_sent\": %llu, \"frames_acked\": %llu, \"views\": %llu, "
+      "{\"client\": \"%s\", \"role\": \"%s\", \"frames_sent\": %llu, \"frames_acked\": %llu, "
+      "\"views\": %llu, "
       "\"last_view_hit_fraction\": %.4f, \"round_trip_ms_median\": %.2f, "
       "\"round_trip_ms_p95\": %.2f, \"errors\": {%s}, \"commands_sent\": %llu, "
       "\"command_errors\": {%s}%s}\n",
-      options_.client_id().c_str(), static_cast<unsigned long long>(sent_),
+      options_.client_id().c_str(), options_.role().c_str(), static_cast<unsigned long long>(sent_),
       static_cast<unsigned long long>(acked_), static_cast<unsigned long long>(views_),
       last_hit_fraction_, rt.median_ms, rt.p95_ms, CountsJson(frame_errors_).c_str(),
       static_cast<unsigned long long>(commands_sent_), CountsJson(command_errors_).c_str(),
@@ -334,6 +382,60 @@ Result<std::string> StreamThroughGlasses(client::sources::FrameSource& source,
   return ", " + stats.Json();
 }
 
+// A pose-only member or a viewer: the pipeline (glasses: stereo for its own VO, the laser for
+// pointing; direct: the source's true pose) runs here, and only the pose, with the laser dot of a
+// pose-only member, goes out as a view request per frame. Returns the pipeline's JSON member.
+Result<std::string> StreamPoses(client::sources::FrameSource& source,
+                                client::GlassesPipeline* pipeline,
+                                const proto::ClientOptions& options, Session& session) {
+  const bool pointing = options.role() == "pose-only";
+  client::GlassesStats stats;
+  while (source.HasNext() && session.KeepGoing()) {
+    Result<client::sources::Frame> frame = source.Next();
+    if (!frame.ok()) return Status(frame.status().code(), "source: " + frame.status().ToString());
+    if (pipeline == nullptr && !frame->T_W_C_truth) {
+      return Status(StatusCode::kInvalidArgument,
+                    "source: the direct pipeline needs the source's true poses");
+    }
+    Eigen::Isometry3d T_W_C = frame->T_W_C_truth.value_or(Eigen::Isometry3d::Identity());
+    std::optional<Eigen::Vector3d> laser;
+    if (pipeline != nullptr) {
+      Result<client::GlassesOutput> out = pipeline->Process(*frame);
+      if (!out.ok()) return Status(out.status().code(), "pipeline: " + out.status().ToString());
+      stats.Add(*frame, *out);
+      if (out->vo.lost) continue;
+      T_W_C = out->frame.T_W_C;
+      if (pointing && out->laser.has_point) laser = out->laser.point_W;
+    }
+    if (Status s = session.SendPose(source.camera(), T_W_C, laser); !s.ok()) return s;
+  }
+  return pipeline != nullptr ? ", " + stats.Json() : std::string();
+}
+
+// Source and pipeline, then the streaming loop of the client's role. Returns the pipeline's JSON
+// member for the summary.
+Result<std::string> Stream(const proto::ClientOptions& options, Session& session) {
+  const bool glasses = options.pipeline() == "glasses";
+  auto source = client::sources::CreateFrameSource(options.source(), /*stereo_pairs=*/glasses);
+  if (!source.ok()) return Status(source.status().code(), "source: " + source.status().ToString());
+  std::unique_ptr<client::GlassesPipeline> pipeline;
+  if (glasses) {
+    auto created = client::GlassesPipeline::Create((*source)->camera(), (*source)->baseline_m());
+    if (!created.ok()) {
+      return Status(created.status().code(), "pipeline: " + created.status().ToString());
+    }
+    pipeline = std::move(created).value();
+  }
+  std::printf("paintbrush-client %s (%s): %s on %s\n", options.client_id().c_str(),
+              options.role().c_str(), glasses ? "glasses pipeline" : "streaming",
+              (*source)->Describe().c_str());
+  std::fflush(stdout);
+  if (options.role() != "mapper") return StreamPoses(**source, pipeline.get(), options, session);
+  if (glasses) return StreamThroughGlasses(**source, *pipeline, options, session);
+  if (Status s = StreamDirect(**source, session); !s.ok()) return s;
+  return std::string();
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -358,33 +460,22 @@ int main(int argc, char** argv) {
   auto service = RemoteMapService::Connect(options.transport(), options.session_id(),
                                            options.client_id(), options.connect_timeout_s());
   if (!service.ok()) return Fail(service.status().ToString(), 1);
+  // Membership (the role), then the commands.
+  const Status joined = (*service)->Join(client::RoleFromName(options.role()).value());
+  if (!joined.ok()) return Fail("join: " + joined.ToString(), 1);
+  std::printf("paintbrush-client %s: %s\n", options.client_id().c_str(), joined.message().c_str());
   Session session(options, service->get());
   for (const proto::Command& command : *commands) session.SendCommand(command);
-  if (options.commands_only()) return session.ExitCode();
-
-  // Source and pipeline, then the streaming loop.
-  const bool glasses = options.pipeline() == "glasses";
-  auto source = client::sources::CreateFrameSource(options.source(), /*stereo_pairs=*/glasses);
-  if (!source.ok()) return Fail("source: " + source.status().ToString());
-  std::string pipeline_json;
-  if (glasses) {
-    auto pipeline = client::GlassesPipeline::Create((*source)->camera(), (*source)->baseline_m());
-    if (!pipeline.ok()) return Fail("pipeline: " + pipeline.status().ToString());
-    std::printf("paintbrush-client %s: glasses pipeline on %s\n", options.client_id().c_str(),
-                (*source)->Describe().c_str());
-    std::fflush(stdout);
-    Result<std::string> streamed = StreamThroughGlasses(**source, **pipeline, options, session);
-    if (!streamed.ok()) return Fail(streamed.status().message(), 1);
-    pipeline_json = *streamed;
-  } else {
-    std::printf("paintbrush-client %s: streaming %s\n", options.client_id().c_str(),
-                (*source)->Describe().c_str());
-    std::fflush(stdout);
-    if (Status s = StreamDirect(**source, session); !s.ok()) return Fail(s.message(), 1);
+  if (options.commands_only()) {
+    if (Status s = (*service)->Leave(); !s.ok()) return Fail("leave: " + s.ToString(), 1);
+    return session.ExitCode();
   }
 
-  // The last view, then the summary.
+  // The streaming loop of the role, the last view, the summary; a clean end leaves the session.
+  Result<std::string> pipeline_json = Stream(options, session);
+  if (!pipeline_json.ok()) return Fail(pipeline_json.status().message(), 1);
   if (Status s = session.SaveLastView(); !s.ok()) return Fail(s.message(), 1);
-  session.PrintSummary(pipeline_json);
+  session.PrintSummary(*pipeline_json);
+  if (Status s = (*service)->Leave(); !s.ok()) return Fail("leave: " + s.ToString(), 1);
   return session.ExitCode();
 }

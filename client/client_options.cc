@@ -33,6 +33,7 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   commands_only: false
   label_strokes_from_truth: false
   brush_radius_m: 0.08
+  role: "mapper"
 )pb";
 }  // namespace
 
@@ -66,7 +67,16 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
     return bad("pipeline", "must be \"glasses\" or \"direct\", not \"" + o.pipeline() + "\"");
   if (!(o.brush_radius_m() > 0 && o.brush_radius_m() <= 2))
     return bad("brush_radius_m", "must be in (0, 2]");
+  if (!RoleFromName(o.role()).ok())
+    return bad("role", "must be \"mapper\", \"pose-only\" or \"viewer\", not \"" + o.role() + "\"");
   return Status::Ok();
+}
+
+Result<proto::MemberRole> RoleFromName(const std::string& name) {
+  if (name == "mapper") return proto::MEMBER_ROLE_MAPPER;
+  if (name == "pose-only") return proto::MEMBER_ROLE_POSE_ONLY;
+  if (name == "viewer") return proto::MEMBER_ROLE_VIEWER;
+  return Status(StatusCode::kInvalidArgument, "unknown role \"" + name + "\"");
 }
 
 }  // namespace paintbrush::client

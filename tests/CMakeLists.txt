@@ -129,6 +129,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(integration_tests integration
     SOURCES
       loopback_test.cc
+      sessions_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
