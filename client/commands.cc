@@ -53,6 +53,61 @@ Result<proto::Command> Mode(std::string_view text, const std::string& word) {
   return c;
 }
 
+// "from A to B" at w[i..i+3]: a depth-to-brightness range in metres.
+Status DepthRange(std::string_view text, const std::vector<std::string>& w, size_t i,
+                  proto::SetView* view) {
+  if (i == w.size()) return Status::Ok();
+  if (i + 4 != w.size() || w[i] != "from" || w[i + 2] != "to") {
+    return NotUnderstood(text, "a depth range is \"from NEAR to FAR\" (metres)");
+  }
+  try {
+    view->set_near_m(std::stof(w[i + 1]));
+    view->set_far_m(std::stof(w[i + 3]));
+  } catch (const std::exception&) {
+    return NotUnderstood(text, "\"" + w[i + 1] + "\" or \"" + w[i + 3] + "\" is not a number");
+  }
+  return Status::Ok();
+}
+
+// "show depth [from NEAR to FAR]": depth to brightness for low vision.
+Result<proto::Command> DepthView(std::string_view text, const std::vector<std::string>& w) {
+  proto::Command command;
+  command.mutable_view()->set_content(proto::VIEW_CONTENT_DEPTH_BRIGHTNESS);
+  if (Status s = DepthRange(text, w, 2, command.mutable_view()); !s.ok()) return s;
+  return command;
+}
+
+// "highlight NAME[, NAME | and NAME ...] [with depth [from NEAR to FAR]]", or "highlight what i
+// point at" / "highlight pointed" (interactive: the class under the laser dot).
+Result<proto::Command> Highlight(std::string_view text, const std::vector<std::string>& w) {
+  proto::Command command;
+  proto::SetView* view = command.mutable_view();
+  view->set_content(proto::VIEW_CONTENT_HIGHLIGHT);
+  size_t end = w.size();
+  for (size_t i = 1; i + 1 < w.size(); ++i) {
+    if (w[i] == "with" && w[i + 1] == "depth") {
+      view->set_content(proto::VIEW_CONTENT_HIGHLIGHT_DEPTH);
+      if (Status s = DepthRange(text, w, i + 2, view); !s.ok()) return s;
+      end = i;
+      break;
+    }
+  }
+  const std::string what = Join(w, 1, end);
+  if (what == "pointed" || what == "what i point at") {
+    view->set_highlight_at_laser(true);
+    return command;
+  }
+  size_t start = 1;
+  for (size_t i = 1; i <= end; ++i) {
+    if (i == end || w[i] == "," || w[i] == "and") {
+      if (i > start) view->add_highlight_classes(Join(w, start, i));
+      start = i + 1;
+    }
+  }
+  if (view->highlight_classes().empty()) return NotUnderstood(text, "highlight which class?");
+  return command;
+}
+
 }  // namespace
 
 Result<proto::Command> ParseTextCommand(std::string_view text) {
@@ -89,19 +144,8 @@ Result<proto::Command> ParseTextCommand(std::string_view text) {
     if (w.size() != 2) return NotUnderstood(text, "mode takes one word");
     return Mode(text, w[1]);
   }
-  if (verb == "highlight") {
-    proto::SetView* view = command.mutable_view();
-    view->set_content(proto::VIEW_CONTENT_HIGHLIGHT);
-    size_t start = 1;
-    for (size_t i = 1; i <= w.size(); ++i) {
-      if (i == w.size() || w[i] == "," || w[i] == "and") {
-        if (i > start) view->add_highlight_classes(Join(w, start, i));
-        start = i + 1;
-      }
-    }
-    if (view->highlight_classes().empty()) return NotUnderstood(text, "highlight which class?");
-    return command;
-  }
+  if (verb == "highlight") return Highlight(text, w);
+  if (verb == "show" && w.size() >= 2 && w[1] == "depth") return DepthView(text, w);
   if (verb == "show" && w.size() == 2) {
     if (w[1] == "labels" || w[1] == "classes") {
       command.mutable_view()->set_content(proto::VIEW_CONTENT_LABELS);
@@ -146,6 +190,7 @@ std::string DescribeCommand(const proto::Command& c) {
       break;
     case proto::Command::kView:
       out << "view " << proto::ViewContent_Name(c.view().content());
+      if (c.view().highlight_at_laser()) out << " at the laser dot";
       for (const std::string& name : c.view().highlight_classes()) out << " " << name;
       break;
     case proto::Command::kRename:

@@ -18,6 +18,9 @@ namespace paintbrush::client {
 //   this is [a|an] NAME             the same as "label NAME"
 //   annotate | train | test | always on | mode MODE     MODE: annotate, train, test, always-on
 //   highlight NAME[, NAME | and NAME ...]   views show these classes, the rest grey
+//   highlight what i point at | highlight pointed   the class under the laser dot, as it moves
+//   ... with depth [from NEAR to FAR]   (after a highlight) also dimmed with depth
+//   show depth [from NEAR to FAR]   depth to brightness, near bright (metres)
 //   show labels | show colour       views show class colours / fused colour
 //   rename OLD to NEW
 // INVALID_ARGUMENT saying what was not understood.

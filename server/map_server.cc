@@ -242,38 +242,50 @@ Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                    "view encoding " + std::to_string(request.encoding()) + " is unknown"});
   }
   if (Status s = TakeLaserPoints(who, request.laser_points_w()); !s.ok()) return Refuse(s);
+  const double max_rate_hz = ViewSettingsOf(who.client_id).max_rate_hz;
+  if (max_rate_hz > 0 && !Admit(view_buckets_, who.client_id, max_rate_hz)) {
+    return Refuse({StatusCode::kRateLimited, "more than " + std::to_string(max_rate_hz) +
+                                                 " views per second, the member's view rate; "
+                                                 "view " +
+                                                 std::to_string(request.request_id()) +
+                                                 " dropped"});
+  }
   return Render(who, *camera, *pose, request.encoding(), request.request_id());
 }
 
-Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const PinholeCamera& camera,
+ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {
+  std::lock_guard lock(clients_mutex_);
+  auto it = client_semantics_.find(client_id);
+  return it != client_semantics_.end() ? it->second.view : ViewSettings{};
+}
+
+Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
+                                             const PinholeCamera& requested_camera,
                                              const Eigen::Isometry3d& T_W_C,
                                              proto::ImageEncoding encoding, uint64_t request_id) {
-  ViewSettings settings;
-  {
-    std::lock_guard lock(clients_mutex_);
-    if (auto it = client_semantics_.find(who.client_id); it != client_semantics_.end()) {
-      settings = it->second.view;
-    }
-  }
+  ViewSettings settings = ViewSettingsOf(who.client_id);
+  const PinholeCamera camera = CameraForMember(requested_camera, settings);
   map::RenderedView rendered;
   std::optional<map::LabelView> labels;
   std::vector<proto::ClassInfo> classes;
-  uint64_t revision = 0;
+  proto::RaycastView view;
   Stopwatch watch;
   {
     std::shared_lock lock(map_mutex_);
     rendered = map_->Raycast(camera, T_W_C, raycast_options_);
-    revision = map_->Stats().frames_fused;
-    if (settings.content != proto::VIEW_CONTENT_COLOUR) {
+    view.set_map_revision(map_->Stats().frames_fused);
+    if (settings.highlight_at_laser && ShowsHighlight(settings.content)) {
+      PointHighlight(&settings, &view);
+    }
+    if (ShowsLabels(settings.content)) {
       labels = LabelViewFor(*map_, rendered, camera, T_W_C, semantics_->classes(), settings);
     }
     classes = ClassInfos(semantics_->classes());
   }
   const double raycast_ms = watch.ElapsedMs();
   timings_.Add("raycast", raycast_ms);
-  if (labels) rendered.shaded_bgr = labels->bgr;
+  ShadeForContent(settings, labels, &rendered);
   DrawLaserCursor(camera, T_W_C, settings.laser_points_W, rendered.depth_m, &rendered.shaded_bgr);
-  proto::RaycastView view;
   view.set_content(settings.content);
   for (proto::ClassInfo& c : classes) *view.add_classes() = std::move(c);
   if (labels) {
@@ -286,7 +298,6 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const Pinhole
   *view.mutable_t_w_c() = PoseToProto(T_W_C);
   view.set_hit_fraction(static_cast<float>(rendered.hit_fraction));
   view.set_raycast_ms(raycast_ms);
-  view.set_map_revision(revision);
   Stopwatch encode_watch;
   if (Status s = EncodeViewImages(rendered.shaded_bgr, rendered.depth_m, encoding, &view);
       !s.ok()) {
@@ -296,6 +307,28 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const Pinhole
   std::lock_guard lock(clients_mutex_);
   ++views_rendered_;
   return view;
+}
+
+void MapServer::PointHighlight(ViewSettings* settings, proto::RaycastView* view) const {
+  const semantics::ClassId pointed = ClassAtLaser(*map_, *settings);
+  settings->highlight.clear();
+  if (pointed == semantics::kNoClass) return;
+  settings->highlight.insert(pointed);
+  view->set_pointed_class_id(pointed);
+  if (const semantics::SemanticClass* c = semantics_->classes().Get(pointed)) {
+    view->set_pointed_class(c->name);
+  }
+}
+
+void MapServer::ShadeForContent(const ViewSettings& settings,
+                                const std::optional<map::LabelView>& labels,
+                                map::RenderedView* rendered) {
+  if (labels) rendered->shaded_bgr = labels->bgr;
+  if (settings.content == proto::VIEW_CONTENT_DEPTH_BRIGHTNESS) {
+    rendered->shaded_bgr = DepthBrightnessImage(rendered->depth_m, settings.near_m, settings.far_m);
+  } else if (settings.content == proto::VIEW_CONTENT_HIGHLIGHT_DEPTH) {
+    ApplyDepthBrightness(rendered->depth_m, settings.near_m, settings.far_m, &rendered->shaded_bgr);
+  }
 }
 
 proto::ServerStats MapServer::Stats() const {

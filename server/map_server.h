@@ -100,9 +100,18 @@ class MapServer {
     std::chrono::steady_clock::time_point refilled;
   };
 
-  Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& camera,
+  // Raycasts and shades the view for the member's settings (resolution, content, cursor).
+  Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& requested_camera,
                                     const Eigen::Isometry3d& T_W_C, proto::ImageEncoding encoding,
                                     uint64_t request_id);
+  ViewSettings ViewSettingsOf(const std::string& client_id) const;
+  // Interactive highlight: the class under the newest laser dot becomes the highlight, named in
+  // the view. Caller holds map_mutex_ (shared).
+  void PointHighlight(ViewSettings* settings, proto::RaycastView* view) const;
+  // The image the content shows: label views, depth to brightness, or the raycast's shading.
+  static void ShadeForContent(const ViewSettings& settings,
+                              const std::optional<map::LabelView>& labels,
+                              map::RenderedView* rendered);
   // Token bucket of `rate` per second with a one-second burst; false when it is empty.
   bool Admit(std::map<std::string, Bucket>& buckets, const std::string& client_id, double rate);
   static Action ActionOf(const proto::Command& command);
@@ -114,6 +123,8 @@ class MapServer {
   Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);
   Status ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label);
   Status ApplyViewCommand(const ClientKey& who, const proto::SetView& view);
+  // INVALID_ARGUMENT for a depth range, view size or view rate out of bounds.
+  Status CheckViewRanges(const proto::SetView& view);
   Status ApplyModeCommand(const proto::SetSemanticMode& mode);
   Status ApplyRenameCommand(const proto::RenameClass& rename);
   // Keeps a frame's or view request's laser dots as the client's cursor; INVALID_ARGUMENT for a
@@ -137,7 +148,7 @@ class MapServer {
   // Guarded by clients_mutex_: session -> its members by client id; per client, the admission
   // bucket (tokens, last refill) for the frame rate limit.
   std::map<std::string, std::map<std::string, Member>> sessions_;
-  std::map<std::string, Bucket> buckets_, command_buckets_;
+  std::map<std::string, Bucket> buckets_, command_buckets_, view_buckets_;
   std::map<StatusCode, uint64_t> errors_;
   uint64_t views_rendered_ = 0;
   std::map<std::string, ClientSemantics> client_semantics_;  // by client id

@@ -176,8 +176,9 @@ Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& v
   if (!proto::ViewContent_IsValid(view.content())) {
     return Invalid("view content " + std::to_string(view.content()) + " is unknown");
   }
+  if (Status s = CheckViewRanges(view); !s.ok()) return s;
   std::set<semantics::ClassId> highlight;
-  if (view.content() == proto::VIEW_CONTENT_HIGHLIGHT) {
+  if (ShowsHighlight(view.content()) && !view.highlight_at_laser()) {
     if (view.highlight_classes().empty()) return Invalid("highlight names no class");
     std::shared_lock lock(map_mutex_);
     for (const std::string& name : view.highlight_classes()) {
@@ -187,12 +188,41 @@ Status MapServer::ApplyViewCommand(const ClientKey& who, const proto::SetView& v
     }
   }
   std::lock_guard lock(clients_mutex_);
-  ClientSemantics& client = client_semantics_[who.client_id];
-  client.view.content = view.content();
-  client.view.highlight = std::move(highlight);
+  ViewSettings& settings = client_semantics_[who.client_id].view;
+  settings.content = view.content();
+  settings.highlight = std::move(highlight);
+  settings.highlight_at_laser = view.highlight_at_laser() && ShowsHighlight(view.content());
+  const bool default_range = view.near_m() == 0 && view.far_m() == 0;
+  settings.near_m = default_range ? ViewSettings{}.near_m : view.near_m();
+  settings.far_m = default_range ? ViewSettings{}.far_m : view.far_m();
+  settings.width = view.width();
+  settings.height = view.height();
+  settings.max_rate_hz = view.max_rate_hz();
   std::string what = "views show " + proto::ViewContent_Name(view.content());
+  if (settings.highlight_at_laser) what += " of the class under the laser dot";
   for (const std::string& name : view.highlight_classes()) what += " " + name;
   return {StatusCode::kOk, what};
+}
+
+Status MapServer::CheckViewRanges(const proto::SetView& view) {
+  const bool default_range = view.near_m() == 0 && view.far_m() == 0;
+  if (!default_range && !(view.near_m() >= 0 && view.far_m() > view.near_m() &&
+                          view.far_m() <= options_.raycast().max_range_m())) {
+    return Invalid(
+        "depth range " + std::to_string(view.near_m()) + ".." + std::to_string(view.far_m()) +
+        " m must have 0 <= near < far <= " + std::to_string(options_.raycast().max_range_m()));
+  }
+  constexpr int kMaxSide = 4096;
+  if (view.width() < 0 || view.height() < 0 || view.width() > kMaxSide ||
+      view.height() > kMaxSide || (view.width() == 0) != (view.height() == 0)) {
+    return Invalid("view size " + std::to_string(view.width()) + "x" +
+                   std::to_string(view.height()) + " must be both 0 or both in 1.." +
+                   std::to_string(kMaxSide));
+  }
+  if (!(view.max_rate_hz() >= 0 && view.max_rate_hz() <= 1000)) {
+    return Invalid("view rate " + std::to_string(view.max_rate_hz()) + " Hz is outside 0..1000");
+  }
+  return Status::Ok();
 }
 
 Status MapServer::ApplyRenameCommand(const proto::RenameClass& rename) {

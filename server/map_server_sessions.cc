@@ -165,6 +165,7 @@ void MapServer::FreeClientResourcesLocked(const std::string& client_id) {
   }
   buckets_.erase(client_id);
   command_buckets_.erase(client_id);
+  view_buckets_.erase(client_id);
 }
 
 void MapServer::FillMemberStats(proto::ServerStats* stats) const {

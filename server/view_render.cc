@@ -12,7 +12,7 @@ map::LabelView LabelViewFor(const map::TsdfMap& map, const map::RenderedView& re
                             const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
                             const semantics::ClassTable& classes, const ViewSettings& settings) {
   map::LabelViewOptions options;
-  if (settings.content == proto::VIEW_CONTENT_HIGHLIGHT) {
+  if (ShowsHighlight(settings.content)) {
     options.grey_unlabelled = true;
     options.alpha = 0.85f;  // strong colours stand out for low vision
     options.highlight = &settings.highlight;
@@ -20,6 +20,62 @@ map::LabelView LabelViewFor(const map::TsdfMap& map, const map::RenderedView& re
     options.others_grey_scale = 0.6f;
   }
   return map::RenderLabelView(map, rendered, camera, T_W_C, ClassColoursOf(classes), options);
+}
+
+bool ShowsHighlight(proto::ViewContent content) {
+  return content == proto::VIEW_CONTENT_HIGHLIGHT || content == proto::VIEW_CONTENT_HIGHLIGHT_DEPTH;
+}
+
+bool ShowsLabels(proto::ViewContent content) {
+  return content == proto::VIEW_CONTENT_LABELS || ShowsHighlight(content);
+}
+
+PinholeCamera CameraForMember(const PinholeCamera& camera, const ViewSettings& settings) {
+  if (settings.width <= 0 || settings.height <= 0 ||
+      (settings.width == camera.width && settings.height == camera.height)) {
+    return camera;
+  }
+  // Pixel centres stay on the same rays: scale about the image corner in half-pixel terms.
+  const double sx = static_cast<double>(settings.width) / camera.width;
+  const double sy = static_cast<double>(settings.height) / camera.height;
+  return {settings.width,
+          settings.height,
+          camera.fx * sx,
+          camera.fy * sy,
+          (camera.cx + 0.5) * sx - 0.5,
+          (camera.cy + 0.5) * sy - 0.5};
+}
+
+semantics::ClassId ClassAtLaser(const map::TsdfMap& map, const ViewSettings& settings) {
+  if (settings.laser_points_W.empty()) return semantics::kNoClass;
+  const Eigen::Vector3f newest = settings.laser_points_W.back();
+  const std::vector<map::VoxelLabel> labels = map.LabelsAtPoints({&newest, 1});
+  return labels.empty() ? semantics::kNoClass : labels.front().class_id;
+}
+
+float DepthBrightness(float depth_m, float near_m, float far_m) {
+  if (!(depth_m > 0)) return 0.0f;
+  if (!(far_m > near_m)) return depth_m <= near_m ? 1.0f : kFarBrightness;
+  const float t = std::clamp((depth_m - near_m) / (far_m - near_m), 0.0f, 1.0f);
+  return 1.0f - t * (1.0f - kFarBrightness);
+}
+
+void ApplyDepthBrightness(const cv::Mat& depth_m, float near_m, float far_m, cv::Mat* bgr) {
+  if (bgr == nullptr || bgr->size() != depth_m.size() || depth_m.type() != CV_32FC1) return;
+  for (int v = 0; v < bgr->rows; ++v) {
+    const float* z = depth_m.ptr<float>(v);
+    cv::Vec3b* px = bgr->ptr<cv::Vec3b>(v);
+    for (int u = 0; u < bgr->cols; ++u) {
+      const float b = DepthBrightness(z[u], near_m, far_m);
+      for (int c = 0; c < 3; ++c) px[u][c] = cv::saturate_cast<uint8_t>(px[u][c] * b);
+    }
+  }
+}
+
+cv::Mat DepthBrightnessImage(const cv::Mat& depth_m, float near_m, float far_m) {
+  cv::Mat bgr(depth_m.size(), CV_8UC3, cv::Scalar(255, 255, 255));
+  ApplyDepthBrightness(depth_m, near_m, far_m, &bgr);
+  return bgr;
 }
 
 map::ClassColours ClassColoursOf(const semantics::ClassTable& classes) {

@@ -22,12 +22,38 @@ namespace paintbrush::server {
 // One client's choice of view content, copied out of the server's client table per render.
 struct ViewSettings {
   proto::ViewContent content = proto::VIEW_CONTENT_COLOUR;
-  std::set<semantics::ClassId> highlight;       // for VIEW_CONTENT_HIGHLIGHT
+  std::set<semantics::ClassId> highlight;       // for the highlight contents
+  bool highlight_at_laser = false;              // highlight the class under the newest dot
+  float near_m = 0.5f, far_m = 10.0f;           // depth-to-brightness range
+  int width = 0, height = 0;                    // the member's resolution; 0: as requested
+  double max_rate_hz = 0;                       // views per second at most; 0: no limit
   std::vector<Eigen::Vector3f> laser_points_W;  // the cursor, newest last
 };
 
-// The label view of `rendered` for VIEW_CONTENT_LABELS (every class coloured) or
-// VIEW_CONTENT_HIGHLIGHT (classes in settings.highlight coloured, every other surface pixel grey).
+// True for the contents that need the label layer (class colours, the highlights).
+bool ShowsLabels(proto::ViewContent content);
+bool ShowsHighlight(proto::ViewContent content);
+
+// `camera` scaled to the member's resolution (settings.width x height), or as it is.
+PinholeCamera CameraForMember(const PinholeCamera& camera, const ViewSettings& settings);
+
+// The class of the labelled surface at the newest laser dot (kNoClass: none, or no dot).
+// Thread safety: as TsdfMap's const methods.
+semantics::ClassId ClassAtLaser(const map::TsdfMap& map, const ViewSettings& settings);
+
+// Depth to brightness for low vision: 1 at near_m and nearer, falling linearly to kFarBrightness
+// at far_m and beyond; 0 where there is no surface (depth 0).
+inline constexpr float kFarBrightness = 0.15f;
+float DepthBrightness(float depth_m, float near_m, float far_m);
+
+// Multiplies each pixel of `bgr` by DepthBrightness of its depth (CV_32FC1, same size).
+void ApplyDepthBrightness(const cv::Mat& depth_m, float near_m, float far_m, cv::Mat* bgr);
+
+// The grey depth-to-brightness image (CV_8UC3): 255 * DepthBrightness per pixel.
+cv::Mat DepthBrightnessImage(const cv::Mat& depth_m, float near_m, float far_m);
+
+// The label view of `rendered` for VIEW_CONTENT_LABELS (every class coloured) or the highlight
+// contents (classes in settings.highlight coloured, every other surface pixel grey).
 // Thread safety: as TsdfMap's const methods.
 map::LabelView LabelViewFor(const map::TsdfMap& map, const map::RenderedView& rendered,
                             const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,

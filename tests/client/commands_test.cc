@@ -48,6 +48,31 @@ TEST(TextCommandTest, ModesViewsAndRenames) {
   EXPECT_EQ(c.rename().to(), "tree");
 }
 
+TEST(TextCommandTest, LowVisionViews) {
+  proto::Command c = Parsed("show depth");
+  EXPECT_EQ(c.view().content(), proto::VIEW_CONTENT_DEPTH_BRIGHTNESS);
+  EXPECT_EQ(c.view().far_m(), 0.0f);
+  c = Parsed("show depth from 0.5 to 8");
+  EXPECT_EQ(c.view().content(), proto::VIEW_CONTENT_DEPTH_BRIGHTNESS);
+  EXPECT_FLOAT_EQ(c.view().near_m(), 0.5f);
+  EXPECT_FLOAT_EQ(c.view().far_m(), 8.0f);
+  c = Parsed("highlight what I point at");
+  EXPECT_EQ(c.view().content(), proto::VIEW_CONTENT_HIGHLIGHT);
+  EXPECT_TRUE(c.view().highlight_at_laser());
+  EXPECT_TRUE(c.view().highlight_classes().empty());
+  c = Parsed("highlight door and bin with depth from 1 to 6");
+  EXPECT_EQ(c.view().content(), proto::VIEW_CONTENT_HIGHLIGHT_DEPTH);
+  ASSERT_EQ(c.view().highlight_classes_size(), 2);
+  EXPECT_EQ(c.view().highlight_classes(1), "bin");
+  EXPECT_FLOAT_EQ(c.view().far_m(), 6.0f);
+  c = Parsed("highlight pointed with depth");
+  EXPECT_EQ(c.view().content(), proto::VIEW_CONTENT_HIGHLIGHT_DEPTH);
+  EXPECT_TRUE(c.view().highlight_at_laser());
+  for (const char* bad : {"show depth from 1", "show depth from a to b", "highlight with depth"}) {
+    EXPECT_EQ(ParseTextCommand(bad).status().code(), StatusCode::kInvalidArgument) << bad;
+  }
+}
+
 TEST(TextCommandTest, WhatIsNotUnderstoodIsAnErrorSayingWhy) {
   for (const char* text :
        {"", "   ", "fly away", "label", "label stroke x as tree", "label stroke 0 as tree",
