@@ -40,6 +40,7 @@ add_library(paintbrush_server STATIC
   map_server.cc
   map_server_semantics.cc
   map_server_sessions.cc
+  relative_pose.cc
   semantic_mapper.cc
   view_render.cc)
 target_link_libraries(paintbrush_server

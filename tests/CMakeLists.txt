@@ -123,6 +123,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       map_colour_source_test.cc
       map_server_sessions_test.cc
       member_views_test.cc
+      relative_pose_test.cc
       map_server_test.cc
       semantic_mapper_test.cc
     LIBS paintbrush::server paintbrush::sim paintbrush::datasets)

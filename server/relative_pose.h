@@ -1,0 +1,80 @@
+// Relative pose between a pose-only member's odometry and the shared map: a keyframe of the
+// member's glasses (sparse stereo points with their grey values) is registered against the map's
+// raycast at the predicted pose (projective point-to-plane ICP), verified (enough inliers, a small
+// residual, appearance that agrees with the map, a correction the drift since the previous
+// estimate can explain), and applied smoothly (bounded steps between consecutive views).
+// Plain types only; the raycast comes from TsdfMap.
+#pragma once
+
+#include <span>
+#include <string>
+
+#include <Eigen/Geometry>
+#include <opencv2/core.hpp>
+
+#include "common/geometry.h"
+
+namespace paintbrush::server {
+
+// One keyframe point: a stereo point in the camera frame and its grey value (0..255).
+struct KeyframePoint {
+  Eigen::Vector3f p_C;
+  float grey = 0;
+};
+
+struct RegistrationOptions {
+  int iterations = 20;
+  // Point-to-map distances beyond this (first iteration; halved to inlier_m over the iterations)
+  // are not matched.
+  double max_distance_m = 0.4;
+  double inlier_m = 0.05;  // a point within this of the map's plane is an inlier
+};
+
+// What registering one keyframe found.
+struct Registration {
+  Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();  // the keyframe's pose in the map
+  int points = 0;                                           // keyframe points with depth
+  int inliers = 0;       // within inlier_m of the map's surface at the estimate
+  double rms_m = 0;      // point-to-plane residual of the inliers
+  double grey_ncc = -1;  // normalised cross-correlation of the inliers' grey with the map's
+};
+
+// Registers `points` against the map's raycast (depth and shaded colour) rendered at
+// `T_W_C_predicted` with `camera`. Thread safe (pure).
+Registration RegisterKeyframe(const cv::Mat& map_depth_m, const cv::Mat& map_bgr,
+                              const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C_predicted,
+                              std::span<const KeyframePoint> points,
+                              const RegistrationOptions& options = {});
+
+struct VerifyOptions {
+  int min_inliers = 150;
+  double min_inlier_share = 0.5;  // of the points with depth
+  double max_rms_m = 0.03;
+  double min_grey_ncc = 0.5;
+  // The correction from the predicted pose (the previous estimate carried by the odometry) that
+  // drift can explain; more is not believed.
+  double max_correction_m = 0.3;
+  double max_correction_deg = 5.0;
+};
+
+struct Verdict {
+  bool accepted = false;
+  std::string reason;  // why not, or what was accepted
+  double correction_m = 0, correction_deg = 0;
+};
+
+// Accepts or rejects a registration against its predicted pose. Thread safe (pure).
+Verdict VerifyRegistration(const Registration& registration,
+                           const Eigen::Isometry3d& T_W_C_predicted,
+                           const VerifyOptions& options = {});
+
+// Translation (metres) and rotation angle (degrees) between two poses.
+double TranslationBetween(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
+double DegreesBetween(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b);
+
+// `from` moved towards `to` by at most max_m and max_deg (interpolated together), so that a
+// correction reaches the views in steps no one notices as a jump.
+Eigen::Isometry3d StepTowards(const Eigen::Isometry3d& from, const Eigen::Isometry3d& to,
+                              double max_m, double max_deg);
+
+}  // namespace paintbrush::server
