@@ -196,6 +196,10 @@ std::string DescribeCommand(const proto::Command& c) {
     case proto::Command::kRename:
       out << "rename " << c.rename().from() << " to " << c.rename().to();
       break;
+    case proto::Command::kKeyframe:
+      out << "keyframe " << c.keyframe().frame_index() << " (" << c.keyframe().points_c_size() / 3
+          << " points, " << c.keyframe().reason() << ")";
+      break;
     case proto::Command::COMMAND_NOT_SET:
       out << "empty command";
       break;

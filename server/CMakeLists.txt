@@ -38,6 +38,7 @@ add_library(paintbrush_server STATIC
   dds_frontend.cc
   map_colour_source.cc
   map_server.cc
+  map_server_alignment.cc
   map_server_semantics.cc
   map_server_sessions.cc
   relative_pose.cc

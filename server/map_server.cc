@@ -250,7 +250,8 @@ Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                                                  std::to_string(request.request_id()) +
                                                  " dropped"});
   }
-  return Render(who, *camera, *pose, request.encoding(), request.request_id());
+  // A pose-only member's pose is its odometry's; the view is rendered where the map has it.
+  return Render(who, *camera, MapPoseOfView(who, *pose), request.encoding(), request.request_id());
 }
 
 ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {

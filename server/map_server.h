@@ -5,6 +5,7 @@
 
 #include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -86,15 +87,24 @@ class MapServer {
     uint64_t latest_stroke = 0;
     ViewSettings view;
   };
+  // A pose-only member's odometry frame O in the map: the newest accepted estimate (target) and
+  // what its views use now (applied), which follows the target in bounded steps.
+  struct Alignment {
+    Eigen::Isometry3d T_W_O_target = Eigen::Isometry3d::Identity();
+    Eigen::Isometry3d T_W_O_applied = Eigen::Isometry3d::Identity();
+    std::deque<proto::AlignmentEstimate> history;  // the newest last
+    uint64_t accepted = 0, rejected = 0;
+  };
   // One member of a session. Guarded by clients_mutex_.
   struct Member {
     proto::MemberRole role = proto::MEMBER_ROLE_MAPPER;
     bool present = true;
     bool implicit = false;  // bound by sending without a join: no liveliness
     uint64_t joins = 0, vanished = 0, refused_for_role = 0;
+    Alignment alignment;  // kept while the member is away
   };
   // What a message asks of the map, for the role check (one row each in kPermissions).
-  enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest };
+  enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };
   struct Bucket {
     double tokens = 0;
     std::chrono::steady_clock::time_point refilled;
@@ -127,6 +137,14 @@ class MapServer {
   Status CheckViewRanges(const proto::SetView& view);
   Status ApplyModeCommand(const proto::SetSemanticMode& mode);
   Status ApplyRenameCommand(const proto::RenameClass& rename);
+  // Relative pose (server/map_server_alignment.cc): registers a pose-only member's keyframe on
+  // the map at the pose its alignment predicts; an accepted estimate becomes its target.
+  Status ApplyKeyframeCommand(const ClientKey& who, const proto::Keyframe& keyframe);
+  // The map pose of a pose-only member's view from odometry pose T_O_C, one bounded step of its
+  // alignment further towards the target; other members' poses are the map's already.
+  Eigen::Isometry3d MapPoseOfView(const ClientKey& who, const Eigen::Isometry3d& T_O_C);
+  // The pose-only member's alignment, or null. Caller holds clients_mutex_.
+  Alignment* AlignmentOfLocked(const ClientKey& who);
   // Keeps a frame's or view request's laser dots as the client's cursor; INVALID_ARGUMENT for a
   // malformed list.
   Status TakeLaserPoints(const ClientKey& who,

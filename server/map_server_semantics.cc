@@ -60,6 +60,9 @@ Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& comma
     case proto::Command::kRename:
       result = ApplyRenameCommand(command.rename());
       break;
+    case proto::Command::kKeyframe:
+      result = ApplyKeyframeCommand(who, command.keyframe());
+      break;
     case proto::Command::COMMAND_NOT_SET:
       result = Invalid("the command is empty");
       break;

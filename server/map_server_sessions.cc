@@ -3,6 +3,7 @@
 #include <iterator>
 #include <string>
 
+#include "common/frame_codec.h"
 #include "server/map_server.h"
 
 namespace paintbrush::server {
@@ -22,8 +23,9 @@ constexpr Permission kPermissions[] = {
     {"class renames", true, true, false},   // Action::kRename
     {"view settings", true, true, true},    // Action::kView
     {"view requests", true, true, true},    // Action::kViewRequest
+    {"keyframes", false, true, false},      // Action::kKeyframe
 };
-static_assert(std::size(kPermissions) == 7, "one permission row per MapServer::Action");
+static_assert(std::size(kPermissions) == 8, "one permission row per MapServer::Action");
 
 bool Allows(const Permission& p, proto::MemberRole role) {
   switch (role) {
@@ -64,6 +66,8 @@ MapServer::Action MapServer::ActionOf(const proto::Command& command) {
       return Action::kMode;
     case proto::Command::kRename:
       return Action::kRename;
+    case proto::Command::kKeyframe:
+      return Action::kKeyframe;
     default:
       return Action::kView;  // a view command, or an empty one (refused as such)
   }
@@ -185,6 +189,12 @@ void MapServer::FillMemberStats(proto::ServerStats* stats) const {
         info->set_strokes_held(it->second.strokes.size());
         info->set_cursor_points(it->second.view.laser_points_W.size());
       }
+      *info->mutable_t_w_o_applied() = PoseToProto(member.alignment.T_W_O_applied);
+      for (const proto::AlignmentEstimate& e : member.alignment.history) {
+        *info->add_alignment_history() = e;
+      }
+      info->set_alignments_accepted(member.alignment.accepted);
+      info->set_alignments_rejected(member.alignment.rejected);
     }
   }
 }

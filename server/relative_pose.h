@@ -50,7 +50,7 @@ struct VerifyOptions {
   int min_inliers = 150;
   double min_inlier_share = 0.5;  // of the points with depth
   double max_rms_m = 0.03;
-  double min_grey_ncc = 0.5;
+  double min_grey_ncc = 0.25;  // the map's colours are shaded, the glasses' grey is not
   // The correction from the predicted pose (the previous estimate carried by the odometry) that
   // drift can explain; more is not believed.
   double max_correction_m = 0.3;

@@ -123,7 +123,8 @@ TEST_F(MapServerSessionsTest, ViewerOnlyAsksForViews) {
   EXPECT_EQ(server_.Stats().semantic_mode(), proto::ANNOTATE);
   EXPECT_EQ(server_.SubmitFrame(viewer_, NextFrame()).status.code(), StatusCode::kPermissionDenied);
   EXPECT_EQ(server_.Stats().frames_fused(), 1u);
-  const proto::MemberInfo* helper = FindMember(server_.Stats(), "helper");
+  const proto::ServerStats stats = server_.Stats();
+  const proto::MemberInfo* helper = FindMember(stats, "helper");
   ASSERT_NE(helper, nullptr);
   EXPECT_TRUE(helper->implicit());
   EXPECT_EQ(helper->role(), proto::MEMBER_ROLE_MAPPER);
@@ -163,7 +164,8 @@ TEST_F(MapServerSessionsTest, AVanishedMemberIsFreedAndItsRejoinGetsItsSettingsB
   proto::ViewRequest pointing = Request();
   for (float v : {0.0f, 0.0f, 2.0f}) pointing.add_laser_points_w(v);
   ASSERT_TRUE(server_.RenderView(helper_, pointing).ok());
-  const proto::MemberInfo* held = FindMember(server_.Stats(), "helper");
+  const proto::ServerStats holding = server_.Stats();
+  const proto::MemberInfo* held = FindMember(holding, "helper");
   ASSERT_NE(held, nullptr);
   EXPECT_EQ(held->strokes_held(), 1u);
   EXPECT_EQ(held->cursor_points(), 1u);
@@ -182,7 +184,8 @@ TEST_F(MapServerSessionsTest, AVanishedMemberIsFreedAndItsRejoinGetsItsSettingsB
   const Status rejoined = server_.ApplyMembership(helper_, Join(proto::MEMBER_ROLE_MAPPER));
   ASSERT_TRUE(rejoined.ok());
   EXPECT_NE(rejoined.message().find("rejoined"), std::string::npos) << rejoined.message();
-  member = FindMember(server_.Stats(), "helper");
+  const proto::ServerStats back = server_.Stats();
+  member = FindMember(back, "helper");
   ASSERT_NE(member, nullptr);
   EXPECT_TRUE(member->present());
   EXPECT_EQ(member->joins(), 2u);
@@ -193,6 +196,101 @@ TEST_F(MapServerSessionsTest, AVanishedMemberIsFreedAndItsRejoinGetsItsSettingsB
   label.mutable_label()->set_stroke_id(1);
   label.mutable_label()->set_class_name("floor");
   EXPECT_EQ(server_.ApplyCommand(helper_, label).code(), StatusCode::kNotFound);  // freed
+}
+
+// A keyframe of the room at pose `T_W_C` (every 4th pixel, grey from colour) as the user's
+// odometry `T_O_C` saw it.
+proto::Command KeyframeAt(const client::sim::RoomSequence& room, const Eigen::Isometry3d& T_W_C,
+                          const Eigen::Isometry3d& T_O_C, uint64_t index) {
+  const client::RoomRender render = room.scene().Render(room.camera(), T_W_C);
+  proto::Command c;
+  proto::Keyframe* k = c.mutable_keyframe();
+  k->set_frame_index(index);
+  k->set_reason("join");
+  *k->mutable_intrinsics() = CameraToProto(room.camera());
+  *k->mutable_t_o_c() = PoseToProto(T_O_C);
+  std::string grey;
+  for (int v = 0; v < render.depth_m.rows; v += 4) {
+    for (int u = 0; u < render.depth_m.cols; u += 4) {
+      const float z = render.depth_m.at<float>(v, u);
+      if (!(z > 0)) continue;
+      const Eigen::Vector3d p = room.camera().Unproject(u, v, z);
+      for (int i = 0; i < 3; ++i) k->add_points_c(static_cast<float>(p[i]));
+      const cv::Vec3b px = render.colour_bgr.at<cv::Vec3b>(v, u);
+      grey.push_back(static_cast<char>(0.114 * px[0] + 0.587 * px[1] + 0.299 * px[2]));
+    }
+  }
+  k->set_grey(grey);
+  return c;
+}
+
+double Metres(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  return (a.translation() - b.translation()).norm();
+}
+double Degrees(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
+  return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle() * 57.29577951308232;
+}
+
+// The user's odometry is off the map by a known offset; her keyframe is registered and accepted,
+// her views then come from her true pose, reached in steps of at most 2 cm and 0.5 degrees; a
+// keyframe with the wrong appearance is rejected; her alignment survives her vanishing.
+TEST_F(MapServerSessionsTest, KeyframesAlignAPoseOnlyMembersViewsInBoundedSteps) {
+  ASSERT_TRUE(server_.ApplyMembership(helper_, Join(proto::MEMBER_ROLE_MAPPER)).ok());
+  ASSERT_TRUE(server_.ApplyMembership(user_, Join(proto::MEMBER_ROLE_POSE_ONLY)).ok());
+  for (int i = 0; i < 10; ++i) ASSERT_TRUE(server_.SubmitFrame(helper_, NextFrame()).status.ok());
+  const Eigen::Isometry3d T_W_C =
+      room_.trajectory().PoseAt(client::sim::RoomSequence::FrameTimeS(9));
+  Eigen::Isometry3d T_W_O = Eigen::Isometry3d::Identity();
+  T_W_O.linear() =
+      Eigen::AngleAxisd(0.026, Eigen::Vector3d(0.2, 1, 0.1).normalized()).toRotationMatrix();
+  T_W_O.translation() = Eigen::Vector3d(0.06, -0.04, 0.03);
+  const Eigen::Isometry3d T_O_C = T_W_O.inverse() * T_W_C;
+  EXPECT_EQ(server_.ApplyCommand(helper_, KeyframeAt(room_, T_W_C, T_O_C, 9)).code(),
+            StatusCode::kPermissionDenied);
+
+  const Status accepted = server_.ApplyCommand(user_, KeyframeAt(room_, T_W_C, T_O_C, 9));
+  ASSERT_TRUE(accepted.ok()) << accepted.ToString();
+  EXPECT_NE(accepted.message().find("corrected"), std::string::npos) << accepted.message();
+  proto::ViewRequest request = Request();
+  *request.mutable_t_w_c() = PoseToProto(T_O_C);
+  Eigen::Isometry3d previous = T_O_C;  // where her views were before: the alignment was identity
+  int views = 0;
+  for (; views < 20 && Metres(previous, T_W_C) + Degrees(previous, T_W_C) > 1e-6; ++views) {
+    Result<proto::RaycastView> view = server_.RenderView(user_, request);
+    ASSERT_TRUE(view.ok()) << view.status().ToString();
+    const Eigen::Isometry3d at = PoseFromProto(view->t_w_c()).value();
+    EXPECT_LE(Metres(previous, at), 0.02);
+    EXPECT_LE(Degrees(previous, at), 0.5);
+    previous = at;
+  }
+  EXPECT_GT(views, 2);  // the 8 cm correction takes several views
+  EXPECT_LT(Metres(previous, T_W_C), 0.01);
+  EXPECT_LT(Degrees(previous, T_W_C), 0.3);
+
+  // The right geometry with the wrong appearance: rejected, the alignment stays.
+  proto::Command wrong = KeyframeAt(room_, T_W_C, T_O_C, 10);
+  std::string grey = wrong.keyframe().grey();
+  for (size_t i = 0; i < grey.size(); ++i) grey[i] = static_cast<char>((i * 7919) % 251);
+  wrong.mutable_keyframe()->set_grey(grey);
+  const Status rejected = server_.ApplyCommand(user_, wrong);
+  ASSERT_TRUE(rejected.ok());
+  EXPECT_NE(rejected.message().find("rejected"), std::string::npos) << rejected.message();
+  const proto::ServerStats stats = server_.Stats();
+  const proto::MemberInfo* user = FindMember(stats, "user");
+  ASSERT_NE(user, nullptr);
+  EXPECT_EQ(user->alignments_accepted(), 1u);
+  EXPECT_EQ(user->alignments_rejected(), 1u);
+  ASSERT_EQ(user->alignment_history_size(), 2);
+  EXPECT_TRUE(user->alignment_history(0).accepted());
+  EXPECT_FALSE(user->alignment_history(1).accepted());
+  EXPECT_LT(Metres(PoseFromProto(user->t_w_o_applied()).value(), T_W_O), 0.01);
+
+  // Vanished and back: the first view is already at her true pose.
+  server_.MemberGone(user_);
+  ASSERT_TRUE(server_.ApplyMembership(user_, Join(proto::MEMBER_ROLE_POSE_ONLY)).ok());
+  Result<proto::RaycastView> again = server_.RenderView(user_, request);
+  ASSERT_TRUE(again.ok());
+  EXPECT_LT(Metres(PoseFromProto(again->t_w_c()).value(), T_W_C), 0.01);
 }
 
 }  // namespace
