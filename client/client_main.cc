@@ -382,6 +382,41 @@ Result<std::string> StreamThroughGlasses(client::sources::FrameSource& source,
   return ", " + stats.Json();
 }
 
+// When a pose-only glasses client sends a keyframe for its relative pose: at its first tracked
+// frame, every keyframe_every frames, and when tracking quality drops (at most once per 30); each
+// followed 5 frames later by a second one that the server checks the first against.
+class KeyframeSchedule {
+ public:
+  explicit KeyframeSchedule(const proto::ClientOptions& options) : options_(options) {}
+  // The reason to send one now ("join", "periodic", "tracking", "confirm"), or empty.
+  std::string Due(uint64_t frame, double quality) {
+    std::string reason;
+    if (!sent_any_) {
+      reason = "join";
+    } else if (!confirmed_ && frame - last_ >= kConfirmAfter) {
+      confirmed_ = true;
+      sent_any_ = true;
+      return "confirm";  // the schedule counts from the first of the pair
+    } else if (frame - last_ >= static_cast<uint64_t>(options_.keyframe_every())) {
+      reason = "periodic";
+    } else if (quality < options_.keyframe_min_quality() && frame - last_ >= 30) {
+      reason = "tracking";
+    }
+    if (!reason.empty()) {
+      sent_any_ = true;
+      confirmed_ = false;
+      last_ = frame;
+    }
+    return reason;
+  }
+
+ private:
+  static constexpr uint64_t kConfirmAfter = 5;
+  const proto::ClientOptions& options_;
+  bool sent_any_ = false, confirmed_ = true;
+  uint64_t last_ = 0;  // frame of the last keyframe sent
+};
+
 // A pose-only member or a viewer: the pipeline (glasses: stereo for its own VO, the laser for
 // pointing; direct: the source's true pose) runs here, and only the pose, with the laser dot of a
 // pose-only member, goes out as a view request per frame. Returns the pipeline's JSON member.
@@ -390,7 +425,8 @@ Result<std::string> StreamPoses(client::sources::FrameSource& source,
                                 const proto::ClientOptions& options, Session& session) {
   const bool pointing = options.role() == "pose-only";
   client::GlassesStats stats;
-  while (source.HasNext() && session.KeepGoing()) {
+  KeyframeSchedule keyframes(options);
+  for (uint64_t index = 0; source.HasNext() && session.KeepGoing(); ++index) {
     Result<client::sources::Frame> frame = source.Next();
     if (!frame.ok()) return Status(frame.status().code(), "source: " + frame.status().ToString());
     if (pipeline == nullptr && !frame->T_W_C_truth) {
@@ -405,6 +441,10 @@ Result<std::string> StreamPoses(client::sources::FrameSource& source,
       stats.Add(*frame, *out);
       if (out->vo.lost) continue;
       T_W_C = out->frame.T_W_C;
+      if (const std::string why = pointing ? keyframes.Due(index, out->vo.quality) : "";
+          !why.empty()) {
+        session.SendCommand(client::KeyframeCommand(out->frame, index, why));
+      }
       if (pointing && out->laser.has_point) laser = out->laser.point_W;
     }
     if (Status s = session.SendPose(source.camera(), T_W_C, laser); !s.ok()) return s;

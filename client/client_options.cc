@@ -34,6 +34,8 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   label_strokes_from_truth: false
   brush_radius_m: 0.08
   role: "mapper"
+  keyframe_every: 500
+  keyframe_min_quality: 0.3
 )pb";
 }  // namespace
 
@@ -67,6 +69,9 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
     return bad("pipeline", "must be \"glasses\" or \"direct\", not \"" + o.pipeline() + "\"");
   if (!(o.brush_radius_m() > 0 && o.brush_radius_m() <= 2))
     return bad("brush_radius_m", "must be in (0, 2]");
+  if (o.keyframe_every() < 1) return bad("keyframe_every", "must be at least 1");
+  if (!(o.keyframe_min_quality() >= 0 && o.keyframe_min_quality() <= 1))
+    return bad("keyframe_min_quality", "must be in [0, 1]");
   if (!RoleFromName(o.role()).ok())
     return bad("role", "must be \"mapper\", \"pose-only\" or \"viewer\", not \"" + o.role() + "\"");
   return Status::Ok();

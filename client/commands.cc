@@ -4,6 +4,10 @@
 #include <sstream>
 #include <vector>
 
+#include <opencv2/imgproc.hpp>
+
+#include "common/frame_codec.h"
+
 namespace paintbrush::client {
 namespace {
 
@@ -205,6 +209,30 @@ std::string DescribeCommand(const proto::Command& c) {
       break;
   }
   return out.str();
+}
+
+proto::Command KeyframeCommand(const RgbdFrame& frame, uint64_t frame_index,
+                               const std::string& reason, int step) {
+  proto::Command command;
+  proto::Keyframe* out = command.mutable_keyframe();
+  out->set_frame_index(frame_index);
+  out->set_reason(reason);
+  *out->mutable_intrinsics() = CameraToProto(frame.camera);
+  *out->mutable_t_o_c() = PoseToProto(frame.T_W_C);
+  cv::Mat grey;
+  if (!frame.colour_bgr.empty()) cv::cvtColor(frame.colour_bgr, grey, cv::COLOR_BGR2GRAY);
+  std::string values;
+  for (int v = step / 2; v < frame.depth_m.rows; v += step) {
+    for (int u = step / 2; u < frame.depth_m.cols; u += step) {
+      const float z = frame.depth_m.at<float>(v, u);
+      if (!(z > 0.3f && z < 8.0f)) continue;
+      const Eigen::Vector3d p = frame.camera.Unproject(u, v, z);
+      for (int k = 0; k < 3; ++k) out->add_points_c(static_cast<float>(p[k]));
+      values.push_back(static_cast<char>(grey.empty() ? 128 : grey.at<uint8_t>(v, u)));
+    }
+  }
+  out->set_grey(std::move(values));
+  return command;
 }
 
 proto::Command StrokeCommand(const laser::PointerStroke& stroke, uint64_t stroke_id,

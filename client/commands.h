@@ -7,6 +7,7 @@
 #include <string_view>
 
 #include "client/laser/stroke_segmenter.h"
+#include "common/rgbd_frame.h"
 #include "common/status.h"
 #include "proto/command.pb.h"
 
@@ -28,6 +29,12 @@ Result<proto::Command> ParseTextCommand(std::string_view text);
 
 // A command back as text, for logs ("label stroke 3 as tree").
 std::string DescribeCommand(const proto::Command& command);
+
+// A keyframe of the glasses for the relative pose: every `step`th pixel of the frame's depth
+// within (0.3, 8) m (where stereo is good to a few centimetres) as a camera-frame point with its
+// grey value, and the frame's odometry pose.
+proto::Command KeyframeCommand(const RgbdFrame& frame, uint64_t frame_index,
+                               const std::string& reason, int step = 6);
 
 // A finished stroke as the command that sends it (points and stamps, gesture, brush radius).
 proto::Command StrokeCommand(const laser::PointerStroke& stroke, uint64_t stroke_id,

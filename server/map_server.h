@@ -92,6 +92,8 @@ class MapServer {
   struct Alignment {
     Eigen::Isometry3d T_W_O_target = Eigen::Isometry3d::Identity();
     Eigen::Isometry3d T_W_O_applied = Eigen::Isometry3d::Identity();
+    // A verified estimate waiting for a second keyframe that agrees with it.
+    std::optional<Eigen::Isometry3d> candidate;
     std::deque<proto::AlignmentEstimate> history;  // the newest last
     uint64_t accepted = 0, rejected = 0;
   };

@@ -37,6 +37,13 @@ Result<std::vector<KeyframePoint>> KeyframePoints(const proto::Keyframe& keyfram
   return points;
 }
 
+// Two alignment estimates agree when they put the camera of `T_O_C` within 3 cm and 0.5 degrees.
+bool AgreeAtCamera(const Eigen::Isometry3d& T_W_O_a, const Eigen::Isometry3d& T_W_O_b,
+                   const Eigen::Isometry3d& T_O_C) {
+  const Eigen::Isometry3d a = T_W_O_a * T_O_C, b = T_W_O_b * T_O_C;
+  return TranslationBetween(a, b) <= 0.03 && DegreesBetween(a, b) <= 0.5;
+}
+
 }  // namespace
 
 MapServer::Alignment* MapServer::AlignmentOfLocked(const ClientKey& who) {
@@ -102,6 +109,18 @@ Status MapServer::ApplyKeyframeCommand(const ClientKey& who, const proto::Keyfra
     return {StatusCode::kOk, "keyframe " + std::to_string(keyframe.frame_index()) +
                                  ": estimate rejected (" + verdict.reason + ")"};
   }
+  // One keyframe can fit the map wrongly (a street is nearly the same along its length): an
+  // estimate counts once a second keyframe's agrees with it.
+  const bool confirmed =
+      alignment->candidate && AgreeAtCamera(*alignment->candidate, T_W_O_estimate, *T_O_C);
+  if (!confirmed) {
+    alignment->candidate = T_W_O_estimate;
+    alignment->history.back().set_accepted(false);
+    alignment->history.back().set_verdict(verdict.reason + "; awaiting a second keyframe");
+    return {StatusCode::kOk, "keyframe " + std::to_string(keyframe.frame_index()) +
+                                 ": estimate verified, awaiting a second keyframe that agrees"};
+  }
+  alignment->candidate.reset();
   ++alignment->accepted;
   alignment->T_W_O_target = T_W_O_estimate;
   return {StatusCode::kOk,

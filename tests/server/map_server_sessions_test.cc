@@ -231,9 +231,10 @@ double Degrees(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
   return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle() * 57.29577951308232;
 }
 
-// The user's odometry is off the map by a known offset; her keyframe is registered and accepted,
-// her views then come from her true pose, reached in steps of at most 2 cm and 0.5 degrees; a
-// keyframe with the wrong appearance is rejected; her alignment survives her vanishing.
+// The user's odometry is off the map by a known offset; her keyframes are registered and, two
+// agreeing, accepted; her views then come from her true pose, reached in steps of at most 2 cm
+// and 0.5 degrees; a keyframe with the wrong appearance is rejected; her alignment survives her
+// vanishing.
 TEST_F(MapServerSessionsTest, KeyframesAlignAPoseOnlyMembersViewsInBoundedSteps) {
   ASSERT_TRUE(server_.ApplyMembership(helper_, Join(proto::MEMBER_ROLE_MAPPER)).ok());
   ASSERT_TRUE(server_.ApplyMembership(user_, Join(proto::MEMBER_ROLE_POSE_ONLY)).ok());
@@ -248,7 +249,14 @@ TEST_F(MapServerSessionsTest, KeyframesAlignAPoseOnlyMembersViewsInBoundedSteps)
   EXPECT_EQ(server_.ApplyCommand(helper_, KeyframeAt(room_, T_W_C, T_O_C, 9)).code(),
             StatusCode::kPermissionDenied);
 
-  const Status accepted = server_.ApplyCommand(user_, KeyframeAt(room_, T_W_C, T_O_C, 9));
+  // The first keyframe waits for a second one that agrees (from another pose of her walk).
+  const Status first = server_.ApplyCommand(user_, KeyframeAt(room_, T_W_C, T_O_C, 9));
+  ASSERT_TRUE(first.ok()) << first.ToString();
+  EXPECT_NE(first.message().find("awaiting"), std::string::npos) << first.message();
+  const Eigen::Isometry3d T_W_C8 =
+      room_.trajectory().PoseAt(client::sim::RoomSequence::FrameTimeS(8));
+  const Status accepted =
+      server_.ApplyCommand(user_, KeyframeAt(room_, T_W_C8, T_W_O.inverse() * T_W_C8, 8));
   ASSERT_TRUE(accepted.ok()) << accepted.ToString();
   EXPECT_NE(accepted.message().find("corrected"), std::string::npos) << accepted.message();
   proto::ViewRequest request = Request();
@@ -280,9 +288,11 @@ TEST_F(MapServerSessionsTest, KeyframesAlignAPoseOnlyMembersViewsInBoundedSteps)
   ASSERT_NE(user, nullptr);
   EXPECT_EQ(user->alignments_accepted(), 1u);
   EXPECT_EQ(user->alignments_rejected(), 1u);
-  ASSERT_EQ(user->alignment_history_size(), 2);
-  EXPECT_TRUE(user->alignment_history(0).accepted());
-  EXPECT_FALSE(user->alignment_history(1).accepted());
+  ASSERT_EQ(user->alignment_history_size(), 3);
+  EXPECT_FALSE(user->alignment_history(0).accepted());
+  EXPECT_NE(user->alignment_history(0).verdict().find("awaiting"), std::string::npos);
+  EXPECT_TRUE(user->alignment_history(1).accepted());
+  EXPECT_FALSE(user->alignment_history(2).accepted());
   EXPECT_LT(Metres(PoseFromProto(user->t_w_o_applied()).value(), T_W_O), 0.01);
 
   // Vanished and back: the first view is already at her true pose.
