@@ -174,6 +174,7 @@ add_executable(paintbrush-eval
   eval/laser_eval.cc
   eval/room_eval.cc
   eval/semantics_eval.cc
+  eval/sharing_eval.cc
   eval/stereo_eval.cc
   eval/vo_eval.cc
 )

@@ -16,6 +16,8 @@ Suite VoEvalSuite();
 Suite LaserEvalSuite();
 // Support-point stereo (with and without the laser prior) against ground truth and StereoSGBM.
 Suite StereoEvalSuite();
+// Relative pose of a pose-only user in a shared session on the simulated street.
+Suite SharingEvalSuite();
 Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes,
                              // train, test).
 
