@@ -345,9 +345,7 @@ proto::ServerStats MapServer::Stats() const {
   {
     std::lock_guard lock(clients_mutex_);
     stats.set_views_rendered(views_rendered_);
-    size_t members = 0;
-    for (const auto& [session, clients] : sessions_) members += clients.size();
-    stats.set_clients_seen(members);
+    stats.set_clients_seen(clients_seen_.size());
     for (const auto& [code, count] : errors_)
       (*stats.mutable_errors())[StatusCodeName(code)] = count;
   }

@@ -168,6 +168,7 @@ class MapServer {
   // Guarded by clients_mutex_: session -> its members by client id; per client, the admission
   // bucket (tokens, last refill) for the frame rate limit.
   std::map<std::string, std::map<std::string, Member>> sessions_;
+  std::set<std::pair<std::string, std::string>> clients_seen_;  // (session, client) ever bound
   std::map<std::string, Bucket> buckets_, command_buckets_, view_buckets_;
   std::map<StatusCode, uint64_t> errors_;
   uint64_t views_rendered_ = 0;

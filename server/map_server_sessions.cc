@@ -82,6 +82,7 @@ Status MapServer::CheckClient(const ClientKey& who) {
     return Status::Ok();
   }
   if (members.empty()) {
+    clients_seen_.emplace(who.session_id, who.client_id);
     Member& owner = members[who.client_id];
     owner.implicit = true;
     owner.joins = 1;
@@ -135,6 +136,7 @@ Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership&
     return {StatusCode::kInvalidArgument,
             "a join needs a role (mapper, pose-only or viewer), not " + std::to_string(role)};
   }
+  clients_seen_.emplace(who.session_id, who.client_id);
   auto [it, first] = members.try_emplace(who.client_id);
   Member& member = it->second;
   const bool rejoin = !first && !member.implicit;

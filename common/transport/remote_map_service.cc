@@ -221,9 +221,24 @@ Status RemoteMapService::SendCommand(const proto::Command& command) {
 Status RemoteMapService::Join(proto::MemberRole role) {
   proto::Membership membership;
   membership.set_role(role);
-  const Envelope envelope = MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
-  if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) return s;
-  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  // The first message of a client: while discovery is still settling (many processes starting
+  // at once) its answer can miss this client's status reader, so a join unanswered for a while
+  // is sent again; a repeated join is harmless (the server counts it as a rejoin).
+  constexpr int kAttempts = 4;
+  const double timeout_s = reply_timeout_s_;
+  reply_timeout_s_ = timeout_s / kAttempts;
+  Result<proto::Status> answer = Status(StatusCode::kTimeout, "join not sent");
+  for (int attempt = 0; attempt < kAttempts; ++attempt) {
+    const Envelope envelope =
+        MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
+    if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) {
+      reply_timeout_s_ = timeout_s;
+      return s;
+    }
+    answer = WaitStatus(envelope.seq);
+    if (answer.ok() || answer.status().code() != StatusCode::kTimeout) break;
+  }
+  reply_timeout_s_ = timeout_s;
   if (!answer.ok()) return answer.status();
   return FromProtoStatus(*answer);
 }
