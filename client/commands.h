@@ -7,6 +7,7 @@
 #include <string_view>
 
 #include "client/laser/stroke_segmenter.h"
+#include "common/rgbd_frame.h"
 #include "common/status.h"
 #include "proto/command.pb.h"
 
@@ -18,6 +19,9 @@ namespace paintbrush::client {
 //   this is [a|an] NAME             the same as "label NAME"
 //   annotate | train | test | always on | mode MODE     MODE: annotate, train, test, always-on
 //   highlight NAME[, NAME | and NAME ...]   views show these classes, the rest grey
+//   highlight what i point at | highlight pointed   the class under the laser dot, as it moves
+//   ... with depth [from NEAR to FAR]   (after a highlight) also dimmed with depth
+//   show depth [from NEAR to FAR]   depth to brightness, near bright (metres)
 //   show labels | show colour       views show class colours / fused colour
 //   rename OLD to NEW
 // INVALID_ARGUMENT saying what was not understood.
@@ -25,6 +29,12 @@ Result<proto::Command> ParseTextCommand(std::string_view text);
 
 // A command back as text, for logs ("label stroke 3 as tree").
 std::string DescribeCommand(const proto::Command& command);
+
+// A keyframe of the glasses for the relative pose: every `step`th pixel of the frame's depth
+// within (0.3, 8) m (where stereo is good to a few centimetres) as a camera-frame point with its
+// grey value, and the frame's odometry pose.
+proto::Command KeyframeCommand(const RgbdFrame& frame, uint64_t frame_index,
+                               const std::string& reason, int step = 6);
 
 // A finished stroke as the command that sends it (points and stamps, gesture, brush radius).
 proto::Command StrokeCommand(const laser::PointerStroke& stroke, uint64_t stroke_id,

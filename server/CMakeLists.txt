@@ -40,7 +40,10 @@ add_library(paintbrush_server STATIC
   dds_frontend.cc
   map_colour_source.cc
   map_server.cc
+  map_server_alignment.cc
   map_server_semantics.cc
+  map_server_sessions.cc
+  relative_pose.cc
   semantic_mapper.cc
   view_render.cc)
 target_link_libraries(paintbrush_server

@@ -141,32 +141,31 @@ MapServer::~MapServer() {
   if (semantic_thread_.joinable()) semantic_thread_.join();
 }
 
-Status MapServer::CheckClient(const ClientKey& who) {
+Status MapServer::CheckIds(const ClientKey& who) {
   if (Status s = CheckId(who.session_id, "session id"); !s.ok()) return Refuse(s);
   if (Status s = CheckId(who.client_id, "client id"); !s.ok()) return Refuse(s);
   std::vector<std::string> forgotten;
   const Status admitted = admission_.AdmitClient(who.client_id, &forgotten);
   if (!forgotten.empty()) ForgetClients(forgotten);
   if (!admitted.ok()) return Refuse(admitted);
-  std::lock_guard lock(clients_mutex_);
-  auto [it, inserted] = session_owner_.emplace(who.session_id, who.client_id);
-  if (!inserted && it->second != who.client_id) {
-    ++errors_[StatusCode::kClientIdMismatch];
-    return {StatusCode::kClientIdMismatch, "session '" + who.session_id + "' belongs to client '" +
-                                               it->second + "', not '" + who.client_id + "'"};
-  }
   return Status::Ok();
 }
 
 void MapServer::ForgetClients(const std::vector<std::string>& client_ids) {
   const std::set<std::string> gone(client_ids.begin(), client_ids.end());
   std::lock_guard lock(clients_mutex_);
-  for (const std::string& id : gone) {
-    buckets_.erase(id);
-    command_buckets_.erase(id);
-    client_semantics_.erase(id);
+  for (const std::string& id : gone) FreeClientResourcesLocked(id);
+  std::set<std::string> joined;
+  for (auto session = sessions_.begin(); session != sessions_.end();) {
+    std::erase_if(session->second, [&](const auto& entry) {
+      return entry.second.implicit && gone.count(entry.first) != 0;
+    });
+    for (const auto& [id, member] : session->second) joined.insert(id);
+    session = session->second.empty() ? sessions_.erase(session) : std::next(session);
   }
-  std::erase_if(session_owner_, [&](const auto& entry) { return gone.count(entry.second) != 0; });
+  for (const std::string& id : gone) {
+    if (joined.count(id) == 0) client_semantics_.erase(id);
+  }
 }
 
 void MapServer::CountError(StatusCode code) {
@@ -205,6 +204,10 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     reply.status = s;
     return reply;
   }
+  if (Status s = Permit(who, Action::kFrame); !s.ok()) {
+    reply.status = s;
+    return reply;
+  }
   if (!Admit(buckets_, who.client_id, options_.max_frames_per_s_per_client())) {
     admission_.CountRefusal("max_frames_per_s_per_client");
     reply.status = Refuse({StatusCode::kRateLimited,
@@ -230,7 +233,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     reply.status = Refuse(frame.status());
     return reply;
   }
-  if (Status s = TakeLaserPoints(who, message); !s.ok()) {
+  if (Status s = TakeLaserPoints(who, message.laser_points_w()); !s.ok()) {
     reply.status = Refuse(s);
     return reply;
   }
@@ -260,6 +263,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
 Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                                                  const proto::ViewRequest& request) {
   if (Status s = CheckClient(who); !s.ok()) return s;
+  if (Status s = Permit(who, Action::kViewRequest); !s.ok()) return s;
   if (Status s = admission_.AdmitViewRequest(who.client_id); !s.ok()) return Refuse(s);
   if (Status s = admission_.CheckView(request); !s.ok()) return Refuse(s);
   Result<PinholeCamera> camera = CameraFromProto(request.intrinsics());
@@ -270,38 +274,52 @@ Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
     return Refuse({StatusCode::kUnknownEncoding,
                    "view encoding " + std::to_string(request.encoding()) + " is unknown"});
   }
-  return Render(who, *camera, *pose, request.encoding(), request.request_id());
+  if (Status s = TakeLaserPoints(who, request.laser_points_w()); !s.ok()) return Refuse(s);
+  const double max_rate_hz = ViewSettingsOf(who.client_id).max_rate_hz;
+  if (max_rate_hz > 0 && !Admit(view_buckets_, who.client_id, max_rate_hz)) {
+    return Refuse({StatusCode::kRateLimited, "more than " + std::to_string(max_rate_hz) +
+                                                 " views per second, the member's view rate; "
+                                                 "view " +
+                                                 std::to_string(request.request_id()) +
+                                                 " dropped"});
+  }
+  // A pose-only member's pose is its odometry's; the view is rendered where the map has it.
+  return Render(who, *camera, MapPoseOfView(who, *pose), request.encoding(), request.request_id());
 }
 
-Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const PinholeCamera& camera,
+ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {
+  std::lock_guard lock(clients_mutex_);
+  auto it = client_semantics_.find(client_id);
+  return it != client_semantics_.end() ? it->second.view : ViewSettings{};
+}
+
+Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
+                                             const PinholeCamera& requested_camera,
                                              const Eigen::Isometry3d& T_W_C,
                                              proto::ImageEncoding encoding, uint64_t request_id) {
-  ViewSettings settings;
-  {
-    std::lock_guard lock(clients_mutex_);
-    if (auto it = client_semantics_.find(who.client_id); it != client_semantics_.end()) {
-      settings = it->second.view;
-    }
-  }
+  ViewSettings settings = ViewSettingsOf(who.client_id);
+  const PinholeCamera camera = CameraForMember(requested_camera, settings);
   map::RenderedView rendered;
   std::optional<map::LabelView> labels;
   std::vector<proto::ClassInfo> classes;
-  uint64_t revision = 0;
+  proto::RaycastView view;
   Stopwatch watch;
   {
     std::shared_lock lock(map_mutex_);
     rendered = map_->Raycast(camera, T_W_C, raycast_options_);
-    revision = map_->Stats().frames_fused;
-    if (settings.content != proto::VIEW_CONTENT_COLOUR) {
+    view.set_map_revision(map_->Stats().frames_fused);
+    if (settings.highlight_at_laser && ShowsHighlight(settings.content)) {
+      PointHighlight(&settings, &view);
+    }
+    if (ShowsLabels(settings.content)) {
       labels = LabelViewFor(*map_, rendered, camera, T_W_C, semantics_->classes(), settings);
     }
     classes = ClassInfos(semantics_->classes());
   }
   const double raycast_ms = watch.ElapsedMs();
   timings_.Add("raycast", raycast_ms);
-  if (labels) rendered.shaded_bgr = labels->bgr;
+  ShadeForContent(settings, labels, &rendered);
   DrawLaserCursor(camera, T_W_C, settings.laser_points_W, rendered.depth_m, &rendered.shaded_bgr);
-  proto::RaycastView view;
   view.set_content(settings.content);
   for (proto::ClassInfo& c : classes) *view.add_classes() = std::move(c);
   if (labels) {
@@ -314,7 +332,6 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const Pinhole
   *view.mutable_t_w_c() = PoseToProto(T_W_C);
   view.set_hit_fraction(static_cast<float>(rendered.hit_fraction));
   view.set_raycast_ms(raycast_ms);
-  view.set_map_revision(revision);
   Stopwatch encode_watch;
   if (Status s = EncodeViewImages(rendered.shaded_bgr, rendered.depth_m, encoding, &view);
       !s.ok()) {
@@ -324,6 +341,28 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who, const Pinhole
   std::lock_guard lock(clients_mutex_);
   ++views_rendered_;
   return view;
+}
+
+void MapServer::PointHighlight(ViewSettings* settings, proto::RaycastView* view) const {
+  const semantics::ClassId pointed = ClassAtLaser(*map_, *settings);
+  settings->highlight.clear();
+  if (pointed == semantics::kNoClass) return;
+  settings->highlight.insert(pointed);
+  view->set_pointed_class_id(pointed);
+  if (const semantics::SemanticClass* c = semantics_->classes().Get(pointed)) {
+    view->set_pointed_class(c->name);
+  }
+}
+
+void MapServer::ShadeForContent(const ViewSettings& settings,
+                                const std::optional<map::LabelView>& labels,
+                                map::RenderedView* rendered) {
+  if (labels) rendered->shaded_bgr = labels->bgr;
+  if (settings.content == proto::VIEW_CONTENT_DEPTH_BRIGHTNESS) {
+    rendered->shaded_bgr = DepthBrightnessImage(rendered->depth_m, settings.near_m, settings.far_m);
+  } else if (settings.content == proto::VIEW_CONTENT_HIGHLIGHT_DEPTH) {
+    ApplyDepthBrightness(rendered->depth_m, settings.near_m, settings.far_m, &rendered->shaded_bgr);
+  }
 }
 
 proto::ServerStats MapServer::Stats() const {
@@ -339,7 +378,7 @@ proto::ServerStats MapServer::Stats() const {
   {
     std::lock_guard lock(clients_mutex_);
     stats.set_views_rendered(views_rendered_);
-    stats.set_clients_seen(session_owner_.size());
+    stats.set_clients_seen(clients_seen_.size());
     for (const auto& [code, count] : errors_)
       (*stats.mutable_errors())[StatusCodeName(code)] = count;
   }
@@ -355,6 +394,7 @@ proto::ServerStats MapServer::Stats() const {
     t->set_max_ms(s.max_ms);
   }
   FillSemanticStats(&stats);
+  FillMemberStats(&stats);
   stats.set_uptime_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
                           std::chrono::steady_clock::now() - started_)
                           .count());

@@ -5,6 +5,7 @@
 
 #include <condition_variable>
 #include <cstdint>
+#include <deque>
 #include <map>
 #include <memory>
 #include <mutex>
@@ -20,6 +21,7 @@
 #include "proto/command.pb.h"
 #include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
+#include "proto/session.pb.h"
 #include "proto/status.pb.h"
 #include "server/admission.h"
 #include "server/map/tsdf_map.h"
@@ -46,9 +48,21 @@ class MapServer {
   MapServer(const MapServer&) = delete;
   MapServer& operator=(const MapServer&) = delete;
 
-  // Checks the ids (non-empty, at most 128 printable characters) and the session binding: the
-  // first client id seen in a session owns it; another one gets CLIENT_ID_MISMATCH.
+  // Checks the ids: non-empty, at most 128 printable characters (MALFORMED_ENVELOPE, counted).
+  Status CheckIds(const ClientKey& who);
+  // Checks the ids and the session binding: a member of the session passes; a client that sends
+  // on a session nobody has joined becomes its implicit mapper (the session's only client);
+  // anyone else gets CLIENT_ID_MISMATCH.
   Status CheckClient(const ClientKey& who);
+
+  // Sessions (server/map_server_sessions.cc). Joins the session with a role, or leaves it (the
+  // member's state is dropped). A rejoin keeps the member's view settings and takes the role it
+  // asks for. INVALID_ARGUMENT for a missing role.
+  Status ApplyMembership(const ClientKey& who, const proto::Membership& membership);
+  // The client's writers are gone (its liveliness lease ran out, or it exited without leaving):
+  // frees what the server held for it (strokes, cursor, rate buckets) and keeps its membership
+  // and view settings for a rejoin.
+  void MemberGone(const ClientKey& who);
 
   // Validates, fuses and (if asked) renders. Errors leave the map untouched and are counted.
   FrameReply SubmitFrame(const ClientKey& who, const proto::DepthFrame& frame);
@@ -74,26 +88,73 @@ class MapServer {
     uint64_t latest_stroke = 0;
     ViewSettings view;
   };
+  // A pose-only member's odometry frame O in the map: the newest accepted estimate (target) and
+  // what its views use now (applied), which follows the target in bounded steps.
+  struct Alignment {
+    Eigen::Isometry3d T_W_O_target = Eigen::Isometry3d::Identity();
+    Eigen::Isometry3d T_W_O_applied = Eigen::Isometry3d::Identity();
+    // A verified estimate waiting for a second keyframe that agrees with it.
+    std::optional<Eigen::Isometry3d> candidate;
+    std::deque<proto::AlignmentEstimate> history;  // the newest last
+    uint64_t accepted = 0, rejected = 0;
+  };
+  // One member of a session. Guarded by clients_mutex_.
+  struct Member {
+    proto::MemberRole role = proto::MEMBER_ROLE_MAPPER;
+    bool present = true;
+    bool implicit = false;  // bound by sending without a join: no liveliness
+    uint64_t joins = 0, vanished = 0, refused_for_role = 0;
+    Alignment alignment;  // kept while the member is away
+  };
+  // What a message asks of the map, for the role check (one row each in kPermissions).
+  enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };
   struct Bucket {
     double tokens = 0;
     std::chrono::steady_clock::time_point refilled;
   };
 
-  Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& camera,
+  // Raycasts and shades the view for the member's settings (resolution, content, cursor).
+  Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& requested_camera,
                                     const Eigen::Isometry3d& T_W_C, proto::ImageEncoding encoding,
                                     uint64_t request_id);
-  // Drops every trace of these clients (forgotten by admission_ as idle): their session
-  // bindings, buckets and semantic state.
+  // Frees what these clients (forgotten by admission_ as idle) hold: buckets, strokes, cursor;
+  // members bound only by sending go with their view settings, joined members keep theirs.
   void ForgetClients(const std::vector<std::string>& client_ids);
+  ViewSettings ViewSettingsOf(const std::string& client_id) const;
+  // Interactive highlight: the class under the newest laser dot becomes the highlight, named in
+  // the view. Caller holds map_mutex_ (shared).
+  void PointHighlight(ViewSettings* settings, proto::RaycastView* view) const;
+  // The image the content shows: label views, depth to brightness, or the raycast's shading.
+  static void ShadeForContent(const ViewSettings& settings,
+                              const std::optional<map::LabelView>& labels,
+                              map::RenderedView* rendered);
   // Token bucket of `rate` per second with a one-second burst; false when it is empty.
   bool Admit(std::map<std::string, Bucket>& buckets, const std::string& client_id, double rate);
+  static Action ActionOf(const proto::Command& command);
+  // PERMISSION_DENIED (counted, and per member) when the sender's role does not allow `action`.
+  Status Permit(const ClientKey& who, Action action);
+  // Drops the client's strokes, cursor and rate buckets. Caller holds clients_mutex_.
+  void FreeClientResourcesLocked(const std::string& client_id);
+  void FillMemberStats(proto::ServerStats* stats) const;
   Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);
   Status ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label);
   Status ApplyViewCommand(const ClientKey& who, const proto::SetView& view);
+  // INVALID_ARGUMENT for a depth range, view size or view rate out of bounds.
+  Status CheckViewRanges(const proto::SetView& view);
   Status ApplyModeCommand(const proto::SetSemanticMode& mode);
   Status ApplyRenameCommand(const proto::RenameClass& rename);
-  // Keeps the frame's laser dots as the client's cursor; INVALID_ARGUMENT for a malformed list.
-  Status TakeLaserPoints(const ClientKey& who, const proto::DepthFrame& frame);
+  // Relative pose (server/map_server_alignment.cc): registers a pose-only member's keyframe on
+  // the map at the pose its alignment predicts; an accepted estimate becomes its target.
+  Status ApplyKeyframeCommand(const ClientKey& who, const proto::Keyframe& keyframe);
+  // The map pose of a pose-only member's view from odometry pose T_O_C, one bounded step of its
+  // alignment further towards the target; other members' poses are the map's already.
+  Eigen::Isometry3d MapPoseOfView(const ClientKey& who, const Eigen::Isometry3d& T_O_C);
+  // The pose-only member's alignment, or null. Caller holds clients_mutex_.
+  Alignment* AlignmentOfLocked(const ClientKey& who);
+  // Keeps a frame's or view request's laser dots as the client's cursor; INVALID_ARGUMENT for a
+  // malformed list.
+  Status TakeLaserPoints(const ClientKey& who,
+                         const google::protobuf::RepeatedField<float>& points_w);
   // Hands the newest view to the semantic worker (latest wins).
   void OfferSemanticView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C);
   void SemanticLoop();
@@ -109,10 +170,11 @@ class MapServer {
   std::unique_ptr<map::TsdfMap> map_;  // guarded by map_mutex_ (exclusive to fuse)
 
   mutable std::mutex clients_mutex_;
-  // Guarded by clients_mutex_: session -> owning client id; per client, the admission bucket
-  // (tokens, last refill) for the frame rate limit.
-  std::map<std::string, std::string> session_owner_;
-  std::map<std::string, Bucket> buckets_, command_buckets_;
+  // Guarded by clients_mutex_: session -> its members by client id; per client, the admission
+  // bucket (tokens, last refill) for the frame rate limit.
+  std::map<std::string, std::map<std::string, Member>> sessions_;
+  std::set<std::pair<std::string, std::string>> clients_seen_;  // (session, client) ever bound
+  std::map<std::string, Bucket> buckets_, command_buckets_, view_buckets_;
   std::map<StatusCode, uint64_t> errors_;
   uint64_t views_rendered_ = 0;
   std::map<std::string, ClientSemantics> client_semantics_;  // by client id

@@ -146,6 +146,9 @@ if(PAINTBRUSH_BUILD_TESTS)
       admission_test.cc
       class_limit_test.cc
       map_colour_source_test.cc
+      map_server_sessions_test.cc
+      member_views_test.cc
+      relative_pose_test.cc
       map_server_test.cc
       semantic_mapper_test.cc
       sliced_label_test.cc
@@ -154,6 +157,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(integration_tests integration
     SOURCES
       loopback_test.cc
+      sessions_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
@@ -200,6 +204,7 @@ add_executable(paintbrush-eval
   eval/objects_eval.cc
   eval/room_eval.cc
   eval/semantics_eval.cc
+  eval/sharing_eval.cc
   eval/stereo_eval.cc
   eval/vo_eval.cc
   eval/voice_eval.cc

@@ -18,6 +18,8 @@ Suite LaserEvalSuite();
 Suite StereoEvalSuite();
 // People, chairs and doors from the simulated office's VLP-16 scans (common/objects/).
 Suite ObjectsEvalSuite();
+// Relative pose of a pose-only user in a shared session on the simulated street.
+Suite SharingEvalSuite();
 Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes,
                              // train, test).
 // Spoken commands on espeak-ng speech of the grammar, clean and with noise.
