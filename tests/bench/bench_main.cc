@@ -10,6 +10,5 @@ int main(int argc, char** argv) {
       "Times the map's hot paths on real data and prints the figures; the last "
       "line of stdout is one JSON object {\"suite\", \"metrics\"}.",
       {FusionBenchSuite(), RaycastBenchSuite(), StreetRaycastBenchSuite(), SimBenchSuite(),
-       ClientBenchSuite(), SemanticsBenchSuite(), ObjectsBenchSuite(),
-       LabelSlicesBenchSuite()});
+       ClientBenchSuite(), SemanticsBenchSuite(), ObjectsBenchSuite(), LabelSlicesBenchSuite()});
 }
