@@ -223,12 +223,16 @@ Status RemoteMapService::Join(proto::MemberRole role) {
   membership.set_role(role);
   // The first message of a client: while discovery is still settling (many processes starting
   // at once) its answer can miss this client's status reader, so a join unanswered for a while
-  // is sent again; a repeated join is harmless (the server counts it as a rejoin).
+  // is sent again; a repeated join is harmless (the server counts it as a rejoin). The server
+  // admits new clients at a bounded rate: a join refused as RATE_LIMITED waits for a slot, for
+  // at most the whole reply timeout.
   constexpr int kAttempts = 4;
+  constexpr auto kRateLimitedPause = std::chrono::milliseconds(100);
   const double timeout_s = reply_timeout_s_;
+  const auto give_up = After(timeout_s);
   reply_timeout_s_ = timeout_s / kAttempts;
   Result<proto::Status> answer = Status(StatusCode::kTimeout, "join not sent");
-  for (int attempt = 0; attempt < kAttempts; ++attempt) {
+  for (int attempt = 0; attempt < kAttempts;) {
     const Envelope envelope =
         MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
     if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) {
@@ -236,7 +240,13 @@ Status RemoteMapService::Join(proto::MemberRole role) {
       return s;
     }
     answer = WaitStatus(envelope.seq);
+    if (answer.ok() && FromProtoStatus(*answer).code() == StatusCode::kRateLimited &&
+        Clock::now() + kRateLimitedPause < give_up) {
+      std::this_thread::sleep_for(kRateLimitedPause);
+      continue;
+    }
     if (answer.ok() || answer.status().code() != StatusCode::kTimeout) break;
+    ++attempt;
   }
   reply_timeout_s_ = timeout_s;
   if (!answer.ok()) return answer.status();

@@ -253,8 +253,8 @@ TEST(FairSharingTest, NewClientIdsAreAdmittedAtABoundedRate) {
   EXPECT_LE(stats.clients_seen(), static_cast<uint64_t>(admitted) + 1);
 }
 
-// Idle clients' state is pruned after the timeout: their sessions, buckets and strokes go, so a
-// flood that stopped leaves nothing behind.
+// Idle clients' state is pruned after the timeout: their implicit memberships, buckets and strokes
+// go, so a flood that stopped leaves nothing behind.
 TEST(FairSharingTest, IdleClientStateIsPruned) {
   proto::ServerOptions options = TestOptions();
   options.mutable_admission()->set_client_idle_timeout_s(0.3);
@@ -265,14 +265,16 @@ TEST(FairSharingTest, IdleClientStateIsPruned) {
     const std::string id = "visitor-" + std::to_string(i);
     ASSERT_TRUE(server.ApplyCommand({"s-" + id, id}, ColourViewCommand()).ok());
   }
-  EXPECT_EQ(server.Stats().clients_seen(), 50u);
+  EXPECT_EQ(server.Stats().members_size(), 50);
   std::this_thread::sleep_for(std::chrono::milliseconds(700));
   const ClientKey late{"session-late", "late"};
   ASSERT_TRUE(server.ApplyCommand(late, ColourViewCommand()).ok());
-  EXPECT_EQ(server.Stats().clients_seen(), 1u);
+  EXPECT_EQ(server.Stats().members_size(), 1);
   // A pruned client is a new client again, and its session is free.
   EXPECT_TRUE(server.ApplyCommand({"s-visitor-3", "visitor-3"}, ColourViewCommand()).ok());
-  EXPECT_EQ(server.Stats().clients_seen(), 2u);
+  EXPECT_EQ(server.Stats().members_size(), 2);
+  // clients_seen counts the (session, client) pairs ever bound, pruned or not.
+  EXPECT_EQ(server.Stats().clients_seen(), 51u);
 }
 
 TEST(AdmissionOptionsTest, DeployFileHoldsTheDefaultsAndRangesAreChecked) {
