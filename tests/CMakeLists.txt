@@ -158,19 +158,23 @@ add_executable(paintbrush-bench
   bench/bench_main.cc
   bench/client_bench.cc
   bench/fusion_bench.cc
+  bench/glasses_walk.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
   bench/sim_bench.cc
+  bench/street_bench.cc
   bench/street_raycast_bench.cc
 )
 target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)
 add_executable(paintbrush-eval
   eval/eval_main.cc
+  bench/glasses_walk.cc
   eval/fusion_eval.cc
   eval/laser_eval.cc
   eval/room_eval.cc
   eval/semantics_eval.cc
   eval/stereo_eval.cc
+  eval/street_eval.cc
   eval/vo_eval.cc
 )
 target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client paintbrush_warnings)

@@ -10,6 +10,8 @@ Suite FusionBenchSuite();
 // Raycasts at 640×480 from every frame's pose of a 7-Scenes folder fused once.
 Suite RaycastBenchSuite();
 Suite StreetRaycastBenchSuite();  // raycasts on a fused simulated street (big map)
+// The helper's street walk through the glasses' depth and pose: fusion, raycast, growth, memory.
+Suite StreetBenchSuite();
 // Simulator speed: street stereo frame sets on one and all cores, VLP-16 scans per second.
 Suite SimBenchSuite();
 // Client pipeline stages per 640×480 frame: visual odometry and the laser tracker.

@@ -10,5 +10,5 @@ int main(int argc, char** argv) {
                          "the figures; the last line of stdout is one JSON object "
                          "{\"suite\", \"metrics\"}.",
                          {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(),
-                          StereoEvalSuite(), SemanticsEvalSuite()});
+                          StereoEvalSuite(), SemanticsEvalSuite(), StreetEvalSuite()});
 }

@@ -16,6 +16,8 @@ Suite VoEvalSuite();
 Suite LaserEvalSuite();
 // Support-point stereo (with and without the laser prior) against ground truth and StereoSGBM.
 Suite StereoEvalSuite();
+// The map of the glasses' street walk against the exact depth, at the true and the VO pose.
+Suite StreetEvalSuite();
 Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes,
                              // train, test).
 

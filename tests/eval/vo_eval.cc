@@ -6,7 +6,11 @@
 //    rotation. vo_end_drift_percent is the end-point error over the whole distance walked.
 //  * The 7-Scenes frames in rgbd/7scenes-chess-50 (grey from the colour, measured Kinect depth):
 //    sevenscenes_rpe_cm / _deg are the RMS per-frame relative pose errors (consecutive frames).
+//  * The glasses' own case (vo_stereo_*): the helper's 1 500-frame walk of seed 1 at 640×480 with
+//    the glasses pipeline's stereo depth (tests/bench/glasses_walk.h, cached on disk); drift as
+//    vo_drift_percent (100 m segments) and the end-point error over the distance walked.
 // With --dataset DIR other than the default, only that folder is evaluated: rpe_cm and rpe_deg.
+#include <algorithm>
 #include <cmath>
 #include <memory>
 #include <string>
@@ -18,7 +22,9 @@
 #include "client/sim/street_simulator.h"
 #include "client/vo/visual_odometry.h"
 #include "common/options.h"
+#include "tests/bench/glasses_walk.h"
 #include "tests/eval/eval_suites.h"
+#include "tests/eval/walk_drift.h"
 
 namespace paintbrush::bench {
 namespace {
@@ -121,20 +127,7 @@ Result<Metrics> RunVoEval(const SuiteOptions& options) {
     walk.lost += estimate->lost;
     if (i % 500 == 0) Progress("vo: walk frame %lu, %.0f m\n", i, walked);
   }
-  double sum_t = 0, sum_r = 0;
-  int segments = 0;
-  for (size_t i = 0; i < walk.truth.size(); i += 10) {
-    size_t j = i;
-    while (j < walk.truth.size() && distance[j] - distance[i] < kSegmentM) ++j;
-    if (j >= walk.truth.size()) break;
-    const double length = distance[j] - distance[i];
-    const Eigen::Isometry3d gt = walk.truth[i].inverse() * walk.truth[j];
-    const Eigen::Isometry3d est = walk.estimate[i].inverse() * walk.estimate[j];
-    const Eigen::Isometry3d error = gt.inverse() * est;
-    sum_t += error.translation().norm() / length;
-    sum_r += AngleDeg(error.linear()) / length;
-    ++segments;
-  }
+  const WalkDrift drift = DriftOf(walk.truth, walk.estimate, distance, kSegmentM);
   const double end_error =
       (walk.estimate.back().translation() - walk.truth.back().translation()).norm();
   Progress("vo: walk: %zu frames, %.1f m, %d lost, end error %.2f m\n", walk.truth.size(), walked,
@@ -144,10 +137,19 @@ Result<Metrics> RunVoEval(const SuiteOptions& options) {
       RunSevenScenes(options.dataset_dir.empty() ? DataPath(kDefaultDataset) : options.dataset_dir);
   if (!scenes.ok()) return scenes.status();
   const auto [cm, deg] = RelativePoseError(*scenes);
+
+  // The glasses' own case: stereo depth at 640×480 on the helper's walk.
+  Result<std::unique_ptr<GlassesWalk>> glasses = GlassesWalk::Open();
+  if (!glasses.ok()) return glasses.status();
+  const WalkDrift stereo = DriftOf((*glasses)->true_poses(), (*glasses)->estimated_poses(),
+                                   (*glasses)->walked_m(), kSegmentM);
+  const auto stereo_lost = std::count((*glasses)->lost().begin(), (*glasses)->lost().end(), true);
+  Progress("vo: glasses walk: %d frames, %.1f m, %ld lost, end drift %.3f %%\n", (*glasses)->size(),
+           (*glasses)->walked_m().back(), static_cast<long>(stereo_lost), stereo.end_drift_percent);
   return Metrics{
-      {"vo_drift_percent", segments > 0 ? 100.0 * sum_t / segments : NAN},
-      {"vo_rot_deg_per_m", segments > 0 ? sum_r / segments : NAN},
-      {"vo_end_drift_percent", 100.0 * end_error / walked},
+      {"vo_drift_percent", drift.drift_percent},
+      {"vo_rot_deg_per_m", drift.rot_deg_per_m},
+      {"vo_end_drift_percent", drift.end_drift_percent},
       {"vo_walk_m", walked},
       {"vo_walk_frames", static_cast<double>(walk.truth.size())},
       {"vo_walk_lost_frames", static_cast<double>(walk.lost)},
@@ -155,6 +157,12 @@ Result<Metrics> RunVoEval(const SuiteOptions& options) {
       {"sevenscenes_rpe_deg", deg},
       {"sevenscenes_frames", static_cast<double>(scenes->truth.size())},
       {"sevenscenes_lost_frames", static_cast<double>(scenes->lost)},
+      {"vo_stereo_drift_percent", stereo.drift_percent},
+      {"vo_stereo_rot_deg_per_m", stereo.rot_deg_per_m},
+      {"vo_stereo_end_drift_percent", stereo.end_drift_percent},
+      {"vo_stereo_walk_m", (*glasses)->walked_m().back()},
+      {"vo_stereo_walk_frames", static_cast<double>((*glasses)->size())},
+      {"vo_stereo_lost_frames", static_cast<double>(stereo_lost)},
   };
 }
 
@@ -162,8 +170,9 @@ Result<Metrics> RunVoEval(const SuiteOptions& options) {
 
 Suite VoEvalSuite() {
   return {"vo",
-          "visual odometry: drift on a 300 m simulated walk (320×240, every frame, exact depth) "
-          "and per-frame RPE on 7-Scenes; --dataset other than the default: RPE of that folder "
+          "visual odometry: drift on a 300 m simulated walk (320×240, every frame, exact depth), "
+          "on the glasses' 1500-frame walk (640×480, stereo depth) and per-frame RPE on 7-Scenes; "
+          "--dataset other than the default: RPE of that folder "
           "only",
           {"dataset"},
           RunVoEval};
