@@ -35,6 +35,11 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     min_depth_m: 0.1
     max_weight: 64
     num_threads: 0
+    depth_sigma_per_m2: 0
+    full_weight_sigma_m: 0.04
+    band_sigmas: 2
+    max_depth_sigma_m: 0.3
+    carve_free_space: false
   }
   raycast { max_range_m: 20 min_weight: 1 predict_from_neighbours: true }
   stats_period_ms: 1000
@@ -77,6 +82,11 @@ Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& in)
   out.min_depth_m = in.min_depth_m();
   out.max_weight = in.max_weight();
   out.num_threads = in.num_threads();
+  out.depth_sigma_per_m2 = in.depth_sigma_per_m2();
+  out.full_weight_sigma_m = in.full_weight_sigma_m();
+  out.band_sigmas = in.band_sigmas();
+  out.max_depth_sigma_m = in.max_depth_sigma_m();
+  out.carve_free_space = in.carve_free_space();
   if (Status s = out.Validate(); !s.ok()) return s;
   return out;
 }

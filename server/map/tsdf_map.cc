@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <mutex>
 #include <string>
@@ -222,9 +223,12 @@ struct FrameFusion {
         inv_voxel(1.0f / voxel),
         trunc(static_cast<float>(options.truncation_m())),
         min_depth(static_cast<float>(options.min_depth_m)),
-        max_depth(static_cast<float>(options.max_depth_m)),
+        max_depth(static_cast<float>(options.useful_depth_m())),
         max_weight(static_cast<float>(options.max_weight)),
         inv_dropoff(1.0f / std::max(trunc - voxel, 1e-6f)),
+        sigma_per_m2(static_cast<float>(options.depth_sigma_per_m2)),
+        full_weight_sigma(static_cast<float>(options.full_weight_sigma_m)),
+        band_sigmas(static_cast<float>(options.band_sigmas)),
         fx(static_cast<float>(in.camera.fx)),
         fy(static_cast<float>(in.camera.fy)),
         cx(static_cast<float>(in.camera.cx)),
@@ -236,10 +240,25 @@ struct FrameFusion {
 
   const RgbdFrame& frame;
   const float voxel, inv_voxel, trunc, min_depth, max_depth, max_weight, inv_dropoff;
+  const float sigma_per_m2, full_weight_sigma, band_sigmas;
   const float fx, fy, cx, cy;
   const Eigen::Isometry3f T_W_C, T_C_W;
   const bool has_colour;
   DepthView depth_view;
+
+  // How much a reading at depth d counts and how far behind it the band reaches, from its
+  // uncertainty σz = sigma_per_m2 · d²: inverse variance beyond full_weight_sigma, and
+  // band_sigmas · σz (between one and two truncations).
+  struct Reading {
+    float weight, band;
+  };
+  Reading ReadingAt(float d) const {
+    if (sigma_per_m2 == 0.0f) return {1.0f, trunc};
+    const float sigma = sigma_per_m2 * d * d;
+    const float ratio = full_weight_sigma / sigma;
+    return {ratio >= 1.0f ? 1.0f : ratio * ratio,
+            std::clamp(band_sigmas * sigma, trunc, 2 * trunc)};
+  }
 };
 
 // 1. The leaves that the truncation band crosses, sorted and unique: a truncation either side of
@@ -264,7 +283,7 @@ std::vector<uint64_t> BandLeafKeys(const FrameFusion& f, tbb::task_arena& arena)
               const float d = depth_row[u];
               if (!f.depth_view.Valid(d)) continue;
               const Eigen::Vector3f ray_C((u - f.cx) / f.fx, (v - f.cy) / f.fy, 1.0f);
-              const float half_band = f.trunc / f.depth_view.Scale(u, v);
+              const float half_band = f.ReadingAt(d).band / f.depth_view.Scale(u, v);
               const int band_samples =
                   static_cast<int>(std::ceil(2.0f * half_band / (0.5f * leaf_m))) + 1;
               const float band_step = 2.0f * half_band / static_cast<float>(band_samples - 1);
@@ -283,6 +302,54 @@ std::vector<uint64_t> BandLeafKeys(const FrameFusion& f, tbb::task_arena& arena)
             keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
           }
         });
+  });
+  std::vector<uint64_t> keys;
+  for (const auto& row : row_keys) keys.insert(keys.end(), row.begin(), row.end());
+  std::sort(keys.begin(), keys.end());
+  keys.erase(std::unique(keys.begin(), keys.end()), keys.end());
+  return keys;
+}
+
+// 1b. Free-space carving: the leaves holding surface (entries of `surface_bricks`) that lie in
+// front of the readings, where this frame sees through to something farther. Their voxels are
+// then fused like the band's: a voxel in front of a reading by more than a truncation is set
+// towards free space, so that surface left by a moving object (or a stray fragment) fades as
+// soon as the space it occupies is seen through. Samples every kCarveStride-th pixel's ray at
+// half-leaf steps, from the nearest fused depth to the start of the reading's band.
+std::vector<uint64_t> CarvedLeafKeys(const FrameFusion& f,
+                                     const std::unordered_map<uint64_t, SurfaceBricks>& surface,
+                                     tbb::task_arena& arena) {
+  constexpr int kCarveStride = 8;
+  const PinholeCamera& cam = f.frame.camera;
+  const float step = 0.5f * f.voxel * kLeafDim;
+  std::vector<std::vector<uint64_t>> row_keys((cam.height + kCarveStride - 1) / kCarveStride);
+  if (surface.empty()) return {};
+  arena.execute([&] {
+    tbb::parallel_for(tbb::blocked_range<int>(0, static_cast<int>(row_keys.size())),
+                      [&](const tbb::blocked_range<int>& rows) {
+                        for (int r = rows.begin(); r != rows.end(); ++r) {
+                          const int v = r * kCarveStride;
+                          const float* depth_row = f.frame.depth_m.ptr<float>(v);
+                          uint64_t last_key = ~0ull;
+                          for (int u = 0; u < cam.width; u += kCarveStride) {
+                            const float d = depth_row[u];
+                            if (!f.depth_view.Valid(d)) continue;
+                            const Eigen::Vector3f ray_C((u - f.cx) / f.fx, (v - f.cy) / f.fy, 1.0f);
+                            const float end = d - f.ReadingAt(d).band / f.depth_view.Scale(u, v);
+                            for (float z = f.min_depth; z < end; z += step) {
+                              const Eigen::Vector3f p = (f.T_W_C * (ray_C * z)) * f.inv_voxel;
+                              const uint64_t key = LeafKey(
+                                  openvdb::Coord(static_cast<int>(std::floor(p.x() + 0.5f)) & ~7,
+                                                 static_cast<int>(std::floor(p.y() + 0.5f)) & ~7,
+                                                 static_cast<int>(std::floor(p.z() + 0.5f)) & ~7));
+                              if (key != last_key && surface.count(key) != 0) {
+                                row_keys[r].push_back(key);
+                              }
+                              last_key = key;
+                            }
+                          }
+                        }
+                      });
   });
   std::vector<uint64_t> keys;
   for (const auto& row : row_keys) keys.insert(keys.end(), row.begin(), row.end());
@@ -342,19 +409,25 @@ inline bool FuseVoxel(const FrameFusion& f, const Eigen::Vector3f& p_C, int offs
   const float d = f.frame.depth_m.ptr<float>(v)[u];
   if (!f.depth_view.Valid(d)) return false;
   const float sdf = (d - p_C.z()) * f.depth_view.Scale(u, v);
-  if (sdf < -f.trunc) return false;
+  const FrameFusion::Reading reading = f.ReadingAt(d);
+  if (sdf < -reading.band) return false;
   // Observations behind the surface count less the deeper they are (as voxblox's weight
   // drop-off): a voxel behind an edge from one view is often free space seen from another, and
-  // full weight there grows ghost surfaces beside silhouettes.
-  float w_obs = sdf >= -f.voxel ? 1.0f : (f.trunc + sdf) * f.inv_dropoff;
+  // full weight there grows ghost surfaces beside silhouettes. The drop-off spans the reading's
+  // band, and the whole observation counts as much as the reading's uncertainty allows.
+  float w_obs = sdf >= -f.voxel ? 1.0f
+                : reading.band == f.trunc
+                    ? (f.trunc + sdf) * f.inv_dropoff
+                    : (reading.band + sdf) / std::max(reading.band - f.voxel, 1e-6f);
   if (w_obs <= 0.0f) return false;
+  w_obs *= reading.weight;
   float distance = sdf;
   if (std::abs(sdf) > 0.5f * f.voxel) {
     bool shadow = false;
     distance = BoundByNeighbours(f.depth_view, u, v, d, p_C, sdf, f.voxel, &shadow);
     if (shadow) w_obs *= kShadowWeight;
   }
-  const float tsdf = std::min(distance, f.trunc);
+  const float tsdf = std::clamp(distance, -f.trunc, f.trunc);
   const float w = leaf.weight[offset];
   const float w_new = w + w_obs;
   leaf.tsdf_leaf.setValueOn(offset, (leaf.tsdf[offset] * w + tsdf * w_obs) / w_new);
@@ -439,7 +512,20 @@ Status TsdfMapOptions::Validate() const {
     return RangeError("max_weight", max_weight, "in [1, 1e6]");
   if (num_threads < 0 || num_threads > 256)
     return RangeError("num_threads", num_threads, "in [0, 256]");
+  if (!(depth_sigma_per_m2 >= 0.0 && depth_sigma_per_m2 <= 1.0))
+    return RangeError("depth_sigma_per_m2", depth_sigma_per_m2, "in [0, 1]");
+  if (!(full_weight_sigma_m > 0.0 && full_weight_sigma_m <= 10.0))
+    return RangeError("full_weight_sigma_m", full_weight_sigma_m, "in (0, 10]");
+  if (!(band_sigmas >= 0.0 && band_sigmas <= 10.0))
+    return RangeError("band_sigmas", band_sigmas, "in [0, 10]");
+  if (!(max_depth_sigma_m > 0.0 && max_depth_sigma_m <= 100.0))
+    return RangeError("max_depth_sigma_m", max_depth_sigma_m, "in (0, 100]");
   return Status::Ok();
+}
+
+double TsdfMapOptions::useful_depth_m() const {
+  if (depth_sigma_per_m2 <= 0.0) return max_depth_m;
+  return std::min(max_depth_m, std::sqrt(max_depth_sigma_m / depth_sigma_per_m2));
 }
 
 TsdfMap::TsdfMap(const TsdfMapOptions& options) : options_(options), grids_(new Grids) {
@@ -474,7 +560,16 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
   fusion.depth_view.ComputeTiles(*grids_->arena);
   fusion.depth_view.ComputeIncidence(*grids_->arena, kJumpVoxels * fusion.voxel);
 
-  const std::vector<uint64_t> keys = BandLeafKeys(fusion, *grids_->arena);
+  std::vector<uint64_t> keys = BandLeafKeys(fusion, *grids_->arena);
+  if (options_.carve_free_space) {
+    const std::vector<uint64_t> carved =
+        CarvedLeafKeys(fusion, grids_->surface_bricks, *grids_->arena);
+    std::vector<uint64_t> merged;
+    merged.reserve(keys.size() + carved.size());
+    std::set_union(keys.begin(), keys.end(), carved.begin(), carved.end(),
+                   std::back_inserter(merged));
+    keys.swap(merged);
+  }
   const std::vector<LeafSet> leaves =
       TouchLeaves(keys, *grids_->tsdf, *grids_->weight, *grids_->colour, &summary.leaves_allocated);
   summary.leaves_touched = leaves.size();

@@ -29,8 +29,25 @@ struct TsdfMapOptions {
   double min_depth_m = 0.1;        // readings nearer are not fused
   double max_weight = 64.0;        // running-average weight clamp
   int num_threads = 0;             // worker threads for fusion and raycasting; 0 = all cores
+  // Depth uncertainty of a reading, as a stereo rig's grows: σz = depth_sigma_per_m2 · z² (for
+  // disparity noise σd at focal length f and baseline B, σd / (f·B)). 0: every reading is fused
+  // alike (measured depth with a flat error, e.g. the Kinect at room range).
+  double depth_sigma_per_m2 = 0;
+  // Readings at most this uncertain count fully; beyond, each counts (full_weight_sigma_m / σz)²
+  // (inverse variance), and the band around it widens to band_sigmas · σz (at most twice the
+  // truncation).
+  double full_weight_sigma_m = 0.04;
+  double band_sigmas = 2.0;
+  // Readings more uncertain than this are not fused: the useful range is
+  // min(max_depth_m, sqrt(max_depth_sigma_m / depth_sigma_per_m2)).
+  double max_depth_sigma_m = 0.3;
+  // Also fuse the leaves holding surface in front of each frame's readings (free-space carving):
+  // surface that the frame sees through (a moving object gone, a stray fragment) fades.
+  bool carve_free_space = false;
 
   double truncation_m() const { return voxel_size_m * truncation_voxels; }
+  // The farthest reading fused: max_depth_m, or nearer where the uncertainty says so.
+  double useful_depth_m() const;
   // INVALID_ARGUMENT naming the field when a value is out of its range.
   Status Validate() const;
 };

@@ -268,6 +268,13 @@ Result<GlassesWalkFrame> GlassesWalk::Frame(int i) const {
   return out;
 }
 
+double GlassesWalk::baseline_m() const { return impl_->sim_options.rig.baseline_m; }
+
+double GlassesWalk::depth_sigma_per_m2() const {
+  return kGlassesDisparitySigmaPx /
+         (impl_->sim_options.rig.focal_px * impl_->sim_options.rig.baseline_m);
+}
+
 std::string GlassesWalk::ClassName(uint32_t class_id) const {
   return impl_->simulator->world().ClassName(class_id);
 }

@@ -30,6 +30,8 @@ namespace paintbrush::bench {
 constexpr int kGlassesWalkFrames = 1500;  // 100 s of walk at 15 Hz
 constexpr int kTruthEvery = 10;           // frames with the simulator's exact depth and classes
 constexpr int kSpotCheckFrames = 4;       // recomputed to check that the cache is current
+// The glasses' disparity noise (px) as the map's noise model assumes it: σz = σd · z² / (f·B).
+constexpr double kGlassesDisparitySigmaPx = 0.25;
 
 // One frame of the walk.
 struct GlassesWalkFrame {
@@ -67,6 +69,9 @@ class GlassesWalk {
   const std::vector<double>& walked_m() const { return walked_; }
   const std::vector<bool>& lost() const { return lost_; }
   const std::string& describe() const { return describe_; }
+  double baseline_m() const;  // of the stereo rig
+  // The map's noise model for this rig: kGlassesDisparitySigmaPx / (f·B), 1/m.
+  double depth_sigma_per_m2() const;
 
  private:
   struct Impl;

@@ -19,6 +19,7 @@
 
 #include "tests/bench/glasses_walk.h"
 #include "tests/bench/map_inputs.h"
+#include "tests/bench/percentile.h"
 #include "tests/eval/eval_suites.h"
 #include "tests/eval/walk_drift.h"
 
@@ -73,16 +74,60 @@ struct ViewScore {
   }
 };
 
+// The glasses' stereo depth against the exact depth, as disparity (the stereo's own unit):
+// median |d − d_true| by range, the share of pixels with depth, and how strongly disparities
+// lock to whole pixels (the share whose fraction lies within 0.1 px of an integer; 0.2 when
+// sub-pixel disparities are spread evenly, 1 when every one is whole: terraces in depth).
+struct StereoScore {
+  static constexpr double kRangesM[3] = {5.0, 10.0, 20.0};
+  std::vector<float> errors[3];
+  uint64_t truth_pixels = 0, with_depth = 0, locked = 0, subpixel = 0;
+
+  void Add(const cv::Mat& stereo_depth, const cv::Mat& truth_depth, double fb) {
+    for (int v = 0; v < truth_depth.rows; v += 2) {
+      const float* truth = truth_depth.ptr<float>(v);
+      const float* stereo = stereo_depth.ptr<float>(v);
+      for (int u = 0; u < truth_depth.cols; u += 2) {
+        if (!(truth[u] > 0.0f && truth[u] <= kRangesM[2])) continue;
+        ++truth_pixels;
+        if (!(stereo[u] > 0.0f)) continue;
+        ++with_depth;
+        const double d = fb / stereo[u];
+        const double fraction = d - std::floor(d);
+        locked += fraction < 0.1 || fraction > 0.9;
+        ++subpixel;
+        const int range = truth[u] <= kRangesM[0] ? 0 : truth[u] <= kRangesM[1] ? 1 : 2;
+        errors[range].push_back(static_cast<float>(std::abs(d - fb / truth[u])));
+      }
+    }
+  }
+  void AppendTo(Metrics* metrics) {
+    const char* names[3] = {"street_stereo_disp_err_px_median_0_5m",
+                            "street_stereo_disp_err_px_median_5_10m",
+                            "street_stereo_disp_err_px_median_10_20m"};
+    for (int r = 0; r < 3; ++r) metrics->push_back({names[r], Percentile(&errors[r], 0.5)});
+    metrics->push_back({"street_stereo_depth_percent",
+                        truth_pixels > 0 ? 100.0 * with_depth / truth_pixels : NAN});
+    metrics->push_back(
+        {"street_stereo_integer_locking", subpixel > 0 ? 1.0 * locked / subpixel : NAN});
+  }
+};
+
 Result<Metrics> RunStreetEval(const SuiteOptions& options) {
   Result<map::TsdfMapOptions> map_options = MapOptionsFor(options);
   if (!map_options.ok()) return map_options.status();
   Result<std::unique_ptr<GlassesWalk>> walk = GlassesWalk::Open();
   if (!walk.ok()) return walk.status();
   Progress("street: %s\n", (*walk)->describe().c_str());
+  // The map as the glasses' server is configured: it knows the stereo's uncertainty and carves
+  // free space.
+  map_options->depth_sigma_per_m2 = (*walk)->depth_sigma_per_m2();
+  map_options->carve_free_space = true;
 
   map::TsdfMap map(*map_options);
   const map::RaycastOptions raycast_options;
   ViewScore at_truth, at_estimate;
+  StereoScore stereo;
   int views = 0;
   for (int i = 0; i < (*walk)->size(); ++i) {
     Result<GlassesWalkFrame> frame = (*walk)->Frame(i);
@@ -90,6 +135,7 @@ Result<Metrics> RunStreetEval(const SuiteOptions& options) {
     if (!frame->lost) map.Fuse(frame->frame);
     if (frame->truth_depth_m.empty()) continue;
     const PinholeCamera& camera = frame->frame.camera;
+    stereo.Add(frame->frame.depth_m, frame->truth_depth_m, camera.fx * (*walk)->baseline_m());
     at_truth.Add(map.Raycast(camera, frame->T_W_C_truth, raycast_options).depth_m,
                  frame->truth_depth_m);
     at_estimate.Add(map.Raycast(camera, frame->frame.T_W_C, raycast_options).depth_m,
@@ -108,6 +154,7 @@ Result<Metrics> RunStreetEval(const SuiteOptions& options) {
   at_estimate.AppendTo("street_user_view_", &metrics);
   metrics.push_back({"vo_stereo_end_drift_percent", drift.end_drift_percent});
   metrics.push_back({"vo_stereo_drift_percent", drift.drift_percent});
+  stereo.AppendTo(&metrics);
   metrics.push_back({"street_walk_m", (*walk)->walked_m().back()});
   metrics.push_back({"street_views", static_cast<double>(views)});
   metrics.push_back({"street_view_pixels", static_cast<double>(at_truth.pixels)});
