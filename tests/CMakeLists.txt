@@ -188,17 +188,20 @@ add_executable(paintbrush-bench
   bench/bench_main.cc
   bench/client_bench.cc
   bench/fusion_bench.cc
+  bench/glasses_walk.cc
   bench/objects_bench.cc
   bench/label_slices_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
   bench/sim_bench.cc
+  bench/street_bench.cc
   bench/street_raycast_bench.cc
 )
 target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client
   paintbrush::objects paintbrush_warnings)
 add_executable(paintbrush-eval
   eval/eval_main.cc
+  bench/glasses_walk.cc
   eval/fusion_eval.cc
   eval/laser_eval.cc
   eval/objects_eval.cc
@@ -206,6 +209,7 @@ add_executable(paintbrush-eval
   eval/semantics_eval.cc
   eval/sharing_eval.cc
   eval/stereo_eval.cc
+  eval/street_eval.cc
   eval/vo_eval.cc
   eval/voice_eval.cc
 )

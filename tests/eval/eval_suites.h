@@ -20,6 +20,8 @@ Suite StereoEvalSuite();
 Suite ObjectsEvalSuite();
 // Relative pose of a pose-only user in a shared session on the simulated street.
 Suite SharingEvalSuite();
+// The map of the glasses' street walk against the exact depth, at the true and the VO pose.
+Suite StreetEvalSuite();
 Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated street (strokes,
                              // train, test).
 // Spoken commands on espeak-ng speech of the grammar, clean and with noise.
