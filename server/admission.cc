@@ -107,16 +107,10 @@ std::map<std::string, uint64_t> Admission::Refusals() const {
   return refusals_;
 }
 
-bool Admission::TakeToken(std::map<std::string, Bucket>& buckets, const std::string& key,
-                          double rate, Clock::time_point now) {
-  std::lock_guard lock(mutex_);
-  return TakeTokenLocked(buckets, key, rate, now);
-}
-
-bool Admission::TakeTokenLocked(std::map<std::string, Bucket>& buckets, const std::string& key,
-                                double rate, Clock::time_point now) {
+bool TakeToken(std::map<std::string, TokenBucket>& buckets, const std::string& key, double rate,
+               std::chrono::steady_clock::time_point now) {
   auto [it, inserted] = buckets.try_emplace(key);
-  Bucket& bucket = it->second;
+  TokenBucket& bucket = it->second;
   const double burst = std::max(1.0, rate);  // one second's worth
   if (inserted) {
     bucket.tokens = burst;
@@ -128,6 +122,17 @@ bool Admission::TakeTokenLocked(std::map<std::string, Bucket>& buckets, const st
   if (bucket.tokens < 1.0) return false;
   bucket.tokens -= 1.0;
   return true;
+}
+
+bool Admission::TakeToken(std::map<std::string, Bucket>& buckets, const std::string& key,
+                          double rate, Clock::time_point now) {
+  std::lock_guard lock(mutex_);
+  return TakeTokenLocked(buckets, key, rate, now);
+}
+
+bool Admission::TakeTokenLocked(std::map<std::string, Bucket>& buckets, const std::string& key,
+                                double rate, Clock::time_point now) {
+  return server::TakeToken(buckets, key, rate, now);
 }
 
 Status Admission::AdmitClient(const std::string& client_id, std::vector<std::string>* forgotten) {

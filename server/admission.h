@@ -27,6 +27,15 @@
 
 namespace paintbrush::server {
 
+// A token bucket of `rate` tokens a second with a one-second burst; a new bucket starts full.
+struct TokenBucket {
+  double tokens = 0;
+  std::chrono::steady_clock::time_point refilled;
+};
+// Takes a token from key's bucket at `now`; false when it is empty. The caller serialises.
+bool TakeToken(std::map<std::string, TokenBucket>& buckets, const std::string& key, double rate,
+               std::chrono::steady_clock::time_point now);
+
 // The defaults of deploy/server.pbtxt's admission block, and the check of a block's ranges
 // (INVALID_ARGUMENT naming the field).
 proto::AdmissionOptions DefaultAdmissionOptions();
@@ -80,10 +89,7 @@ class Admission {
 
  private:
   using Clock = std::chrono::steady_clock;
-  struct Bucket {
-    double tokens = 0;
-    Clock::time_point refilled;
-  };
+  using Bucket = TokenBucket;
 
   // Takes a token from key's bucket of `rate` per second (a one-second burst); false if empty.
   bool TakeToken(std::map<std::string, Bucket>& buckets, const std::string& key, double rate,

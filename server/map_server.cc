@@ -193,19 +193,7 @@ bool MapServer::Admit(std::map<std::string, Bucket>& buckets, const std::string&
   if (rate <= 0) return true;
   const auto now = std::chrono::steady_clock::now();
   std::lock_guard lock(clients_mutex_);
-  auto [it, inserted] = buckets.try_emplace(client_id);
-  Bucket& bucket = it->second;
-  const double burst = std::max(1.0, rate);  // one second's worth of frames
-  if (inserted) {
-    bucket.tokens = burst;
-  } else {
-    const double elapsed = std::chrono::duration<double>(now - bucket.refilled).count();
-    bucket.tokens = std::min(burst, bucket.tokens + elapsed * rate);
-  }
-  bucket.refilled = now;
-  if (bucket.tokens < 1.0) return false;
-  bucket.tokens -= 1.0;
-  return true;
+  return TakeToken(buckets, client_id, rate, now);
 }
 
 FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame& message) {

@@ -108,10 +108,7 @@ class MapServer {
   };
   // What a message asks of the map, for the role check (one row each in kPermissions).
   enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };
-  struct Bucket {
-    double tokens = 0;
-    std::chrono::steady_clock::time_point refilled;
-  };
+  using Bucket = TokenBucket;
 
   // Raycasts and shades the view for the member's settings (resolution, content, cursor).
   Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& requested_camera,
