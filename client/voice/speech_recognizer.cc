@@ -1,5 +1,7 @@
 #include "client/voice/speech_recognizer.h"
 
+#include <fsg_model.h>
+#include <jsgf.h>
 #include <pocketsphinx.h>
 
 #include <algorithm>
@@ -78,7 +80,18 @@ Status SpeechRecognizer::UseGrammar(const CommandGrammar& grammar) {
     return {StatusCode::kInvalidArgument,
             "the pronunciation dictionary has no " + unknown + " (" + config_.dictionary + ")"};
   }
-  if (ps_set_jsgf_string(decoder_, kGrammarSearch, grammar.Jsgf().c_str()) != 0) {
+  // Parsed and built here rather than by ps_set_jsgf_string, which never frees its parse tree:
+  // the grammar is rebuilt with every new class.
+  jsgf_t* jsgf = jsgf_parse_string(grammar.Jsgf().c_str(), nullptr);
+  jsgf_rule_t* rule = jsgf != nullptr ? jsgf_get_public_rule(jsgf) : nullptr;
+  fsg_model_t* fsg = rule != nullptr
+                         ? jsgf_build_fsg(jsgf, rule, ps_get_logmath(decoder_),
+                                          cmd_ln_float32_r(ps_get_config(decoder_), "-lw"))
+                         : nullptr;
+  const bool set = fsg != nullptr && ps_set_fsg(decoder_, kGrammarSearch, fsg) == 0;
+  if (fsg != nullptr) fsg_model_free(fsg);  // the search keeps its own reference
+  if (jsgf != nullptr) jsgf_grammar_free(jsgf);
+  if (!set) {
     return {StatusCode::kInternal, "PocketSphinx refused the grammar:\n" + grammar.Jsgf()};
   }
   grammar_ = grammar;
