@@ -24,6 +24,7 @@
 
 #include "common/rgbd_frame.h"
 #include "common/status.h"
+#include "server/map/tsdf_map.h"
 
 namespace paintbrush::bench {
 
@@ -85,5 +86,12 @@ class GlassesWalk {
   std::vector<bool> lost_;
   std::string describe_;
 };
+
+// The map as the glasses' server is configured for this walk: it knows the stereo's uncertainty
+// and carves free space.
+inline void ConfigureForWalk(const GlassesWalk& walk, map::TsdfMapOptions* map_options) {
+  map_options->depth_sigma_per_m2 = walk.depth_sigma_per_m2();
+  map_options->carve_free_space = true;
+}
 
 }  // namespace paintbrush::bench

@@ -119,10 +119,7 @@ Result<Metrics> RunStreetEval(const SuiteOptions& options) {
   Result<std::unique_ptr<GlassesWalk>> walk = GlassesWalk::Open();
   if (!walk.ok()) return walk.status();
   Progress("street: %s\n", (*walk)->describe().c_str());
-  // The map as the glasses' server is configured: it knows the stereo's uncertainty and carves
-  // free space.
-  map_options->depth_sigma_per_m2 = (*walk)->depth_sigma_per_m2();
-  map_options->carve_free_space = true;
+  ConfigureForWalk(**walk, &*map_options);
 
   map::TsdfMap map(*map_options);
   const map::RaycastOptions raycast_options;
