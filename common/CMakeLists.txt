@@ -5,13 +5,14 @@ add_library(paintbrush_common STATIC
   frame_codec.cc
   geometry.cc
   options.cc
+  parallel.cc
   rgbd_frame.cc
   stage_timer.cc
   status.cc)
 target_compile_definitions(paintbrush_common PRIVATE PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
 target_link_libraries(paintbrush_common
   PUBLIC paintbrush::proto Eigen3::Eigen ${OpenCV_LIBS} Threads::Threads
-  PRIVATE paintbrush_warnings paintbrush_optimise)
+  PRIVATE TBB::tbb paintbrush_warnings paintbrush_optimise)
 target_include_directories(paintbrush_common PUBLIC ${OpenCV_INCLUDE_DIRS})
 add_library(paintbrush::common ALIAS paintbrush_common)
 

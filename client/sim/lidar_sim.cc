@@ -6,6 +6,8 @@
 #include <opencv2/core.hpp>
 #include <string>
 
+#include "common/parallel.h"
+
 namespace paintbrush::client::sim {
 namespace {
 
@@ -341,7 +343,7 @@ SimLidarScan LidarSimulator::Simulate(const World& world, const RobotTrajectory*
     }
   };
   // ~64 stripes: enough to balance two to a few dozen threads; each sequence is independent.
-  cv::parallel_for_(cv::Range(0, sequences_), simulate_sequences, 64);
+  ParallelFor(cv::Range(0, sequences_), simulate_sequences, 64);
   return out;
 }
 

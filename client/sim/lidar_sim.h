@@ -119,9 +119,9 @@ struct SimLidarScan {
   std::vector<uint16_t> object_id;
 };
 
-// The VLP-16 model. Immutable after Create: every method is const and thread safe. Scan() uses
-// the OpenCV thread pool (cv::parallel_for_); every point is computed on its own from
-// (seed, scan index, point index), so results do not depend on the number of threads.
+// The VLP-16 model. Immutable after Create: every method is const and thread safe. Scan() runs
+// on the client's thread pool (ParallelFor, sized by cv::setNumThreads); every point is computed on
+// its own from (seed, scan index, point index), so results do not depend on the number of threads.
 class LidarSimulator {
  public:
   // INVALID_ARGUMENT for invalid options.

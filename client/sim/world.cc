@@ -11,6 +11,7 @@
 #include "client/sim/primitive_intersection.h"
 #include "client/sim/procedural_texture.h"
 #include "client/sim/view_culling.h"
+#include "common/parallel.h"
 
 namespace paintbrush::client::sim {
 namespace {
@@ -568,7 +569,7 @@ ViewRender World::Render(const PinholeCamera& camera, const Eigen::Isometry3d& T
       }
     }
   };
-  cv::parallel_for_(cv::Range(0, height), render_rows, std::max(1.0, height / 16.0));
+  ParallelFor(cv::Range(0, height), render_rows, std::max(1.0, height / 16.0));
   return out;
 }
 

@@ -142,9 +142,9 @@ struct ViewRender {
   cv::Mat hard_mask;   // CV_8UC1, HardMaskBit
 };
 
-// Immutable after construction: every method is const and thread safe. Rendering uses the OpenCV
-// thread pool (cv::parallel_for_); each pixel is computed on its own, so the result does not
-// depend on the number of threads.
+// Immutable after construction: every method is const and thread safe. Rendering runs on the
+// client's thread pool (ParallelFor, sized by cv::setNumThreads); each pixel is computed on its
+// own, so the result does not depend on the number of threads.
 class World {
  public:
   // INVALID_ARGUMENT for material indices or class ids out of range, non-positive extents, non-

@@ -11,6 +11,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "client/stereo/delaunay.h"
+#include "common/parallel.h"
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
@@ -57,7 +58,7 @@ class Descriptors {
       std::fill(row + (width_ - 2) * kDescBytes, row + width_ * kDescBytes, 128);
     }
     const int w = width_;
-    cv::parallel_for_(cv::Range(2, height_ - 2), [&](const cv::Range& rows) {
+    ParallelFor(cv::Range(2, height_ - 2), [&](const cv::Range& rows) {
       for (int v = rows.start; v < rows.end; ++v) {
         const uint8_t* u0 = du.ptr<uint8_t>(v - 2);
         const uint8_t* u1 = du.ptr<uint8_t>(v - 1);
@@ -158,7 +159,7 @@ cv::Mat CandidateGrid(const Descriptors& left, const Descriptors& right,
   const int step = o.candidate_step;
   const int gw = left.width() / step, gh = left.height() / step;
   cv::Mat grid(gh, gw, CV_32S, cv::Scalar(-1));
-  cv::parallel_for_(cv::Range(1, gh), [&](const cv::Range& rows) {
+  ParallelFor(cv::Range(1, gh), [&](const cv::Range& rows) {
     for (int cv_ = rows.start; cv_ < rows.end; ++cv_) {
       int* row = grid.ptr<int>(cv_);
       const int v = cv_ * step;
@@ -549,7 +550,7 @@ void DenseMatch(const Descriptors& self, const Descriptors& other, const ImagePr
   const std::vector<int> tables[3] = {PriorTable(o.beta, o), PriorTable(beta_partial, o),
                                       PriorTable(o.beta - o.beta_decr, o)};
   const int nd = o.disp_max - o.disp_min + 1;
-  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
+  ParallelFor(cv::Range(0, h), [&](const cv::Range& rows) {
     std::vector<int> cand_d(nd + 2 * o.prior_radius + 3), cand_e(cand_d.size());
     for (int v = rows.start; v < rows.end; ++v) {
       const int* tri_row = prior.triangle_of_pixel.ptr<int>(v);
@@ -803,7 +804,7 @@ void LeftRightCheck(const Descriptors& desc_left, const Descriptors& desc_right,
   ws.disparity_right = dense_right.disparity;
   ws.integer_right = dense_right.integer;
   ws.confidence_right = dense_right.confidence;
-  cv::parallel_for_(cv::Range(0, h), [&](const cv::Range& rows) {
+  ParallelFor(cv::Range(0, h), [&](const cv::Range& rows) {
     for (int v = rows.start; v < rows.end; ++v) {
       const int16_t* dl = dense_left.integer.ptr<int16_t>(v);
       const int16_t* dr = dense_right.integer.ptr<int16_t>(v);

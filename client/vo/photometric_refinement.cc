@@ -7,6 +7,8 @@
 #include <Eigen/Cholesky>
 #include <opencv2/imgproc.hpp>
 
+#include "common/parallel.h"
+
 namespace paintbrush::client::vo {
 namespace {
 
@@ -182,7 +184,7 @@ class PoseCost {
     const Eigen::Matrix3d R = T.linear();
     const Eigen::Vector3d t = T.translation();
     const int patches = reference_.patches();
-    cv::parallel_for_(cv::Range(0, kChunks), [&](const cv::Range& range) {
+    ParallelFor(cv::Range(0, kChunks), [&](const cv::Range& range) {
       for (int c = range.start; c < range.end; ++c) {
         for (int k = patches * c / kChunks; k < patches * (c + 1) / kChunks; ++k) {
           AddPatch(k, R, t, geometric_scale, &chunks[c]);

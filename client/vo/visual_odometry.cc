@@ -14,6 +14,8 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include "common/parallel.h"
+
 namespace paintbrush::client::vo {
 namespace {
 
@@ -412,7 +414,7 @@ bool AlignTemplate(const PatchTemplate& t, const cv::Mat& image, int u, int v, d
 void RefineMatchesSubpixel(const VoFrame& reference, const VoFrame& current,
                            const VoOptions& options, std::vector<Match>* matches) {
   std::vector<char> keep(matches->size(), 0);
-  cv::parallel_for_(cv::Range(0, static_cast<int>(matches->size())), [&](const cv::Range& range) {
+  ParallelFor(cv::Range(0, static_cast<int>(matches->size())), [&](const cv::Range& range) {
     for (int m = range.start; m < range.end; ++m) {
       Match& match = (*matches)[m];
       const Feature& f = reference.features[match.ref];

@@ -107,7 +107,7 @@ struct VoEstimate {
   double quality = 0;
 };
 
-// NOT thread safe (one instance per camera stream); uses cv::parallel_for_ internally.
+// NOT thread safe (one instance per camera stream); runs ParallelFor internally.
 class VisualOdometry {
  public:
   // INVALID_ARGUMENT for invalid options or camera.

@@ -3,6 +3,7 @@
 #include <opencv2/core.hpp>
 
 #include "common/objects/detector_options.h"
+#include "common/parallel.h"
 
 namespace paintbrush::objects {
 
@@ -42,7 +43,7 @@ std::vector<Detection> ObjectDetectors::Detect(const LevelCloud& cloud,
   const size_t count = DetectorCount();
   std::vector<std::vector<Detection>> found(count);
   if (options_.parallel() && count > 1) {
-    cv::parallel_for_(cv::Range(0, static_cast<int>(count)), [&](const cv::Range& range) {
+    ParallelFor(cv::Range(0, static_cast<int>(count)), [&](const cv::Range& range) {
       for (int i = range.start; i < range.end; ++i) found[i] = RunOne(i, cloud, context);
     });
   } else {
