@@ -53,7 +53,8 @@ add_compile_options($<$<CONFIG:Release>:-O3>)
 add_library(paintbrush_optimise INTERFACE)  # kept as a seam for per-target tuning
 
 # Sanitizers instrument every target (ours and the tests) and link their runtimes; third-party
-# libraries stay uninstrumented, so TSan needs tests/tsan.supp for their internals.
+# libraries stay uninstrumented (but for libtbb under TSan, below), so TSan needs tests/tsan.supp
+# for their internals.
 if(PAINTBRUSH_SANITIZE)
   if(NOT PAINTBRUSH_SANITIZE MATCHES "^(address,undefined|thread)$")
     message(FATAL_ERROR "PAINTBRUSH_SANITIZE must be empty, \"address,undefined\" or \"thread\", "
@@ -65,6 +66,22 @@ if(PAINTBRUSH_SANITIZE)
     # Undefined behaviour aborts instead of printing and going on, so the test fails on it.
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
+endif()
+# TSan sees only the synchronisation of instrumented code, and TBB (ours, OpenCV's and OpenVDB's
+# thread pool) hands tasks between threads inside libtbb. scripts/tsan_tbb.sh builds libtbb with
+# TSan; an RPATH (not RUNPATH: it also applies to the libraries' own dependencies) makes every
+# binary, and OpenCV and OpenVDB inside it, load that copy.
+set(PAINTBRUSH_TSAN_TBB_DIR "" CACHE PATH
+  "With PAINTBRUSH_SANITIZE=thread: the prefix of a TSan-built libtbb (scripts/tsan_tbb.sh)")
+if(PAINTBRUSH_TSAN_TBB_DIR)
+  if(NOT PAINTBRUSH_SANITIZE STREQUAL "thread")
+    message(FATAL_ERROR "PAINTBRUSH_TSAN_TBB_DIR is only for PAINTBRUSH_SANITIZE=thread")
+  endif()
+  if(NOT EXISTS "${PAINTBRUSH_TSAN_TBB_DIR}/lib/libtbb.so.12")
+    message(FATAL_ERROR "${PAINTBRUSH_TSAN_TBB_DIR}/lib/libtbb.so.12 is missing: run "
+      "scripts/tsan_tbb.sh ${PAINTBRUSH_TSAN_TBB_DIR}")
+  endif()
+  add_link_options(-Wl,--disable-new-dtags "-Wl,-rpath,${PAINTBRUSH_TSAN_TBB_DIR}/lib")
 endif()
 # libFuzzer targets (tests/fuzz/): clang only, in a build directory of their own, with
 # PAINTBRUSH_SANITIZE=address,undefined (scripts/fuzz.sh). Our libraries get coverage counters.

@@ -15,6 +15,9 @@ PACKAGES=(
   # Code checks (scripts/format.sh, scripts/tidy.sh, .ci/run): the formatter and linter the tree
   # is held to, and python3 for tidy.sh's database reading and layout_report.py.
   clang-format clang-tidy python3
+  # Sanitizer and fuzz builds: clang for libFuzzer (scripts/fuzz.sh); curl and xz to fetch
+  # oneTBB's Debian source for the ThreadSanitizer build of libtbb (scripts/tsan_tbb.sh).
+  clang curl xz-utils
   # Voice (client/voice): PocketSphinx and its US English models for spoken commands, espeak-ng
   # for spoken feedback, ALSA for live audio, sox to listen to and convert the WAV cues.
   libpocketsphinx-dev pocketsphinx-en-us libespeak-ng-dev espeak-ng libasound2-dev sox
