@@ -8,6 +8,15 @@ if(PAINTBRUSH_BUILD_TESTS)
   # first report and fails. One variable each: gtest_discover_tests flattens list properties.
   # UBSan needs none: -fno-sanitize-recover=undefined makes its reports fatal.
   set(paintbrush_test_environment "")
+  # How many times slower than a plain build the tests run: child-process waits scale by it
+  # (tests/integration/child_process.h), and so does ctest's timeout.
+  set(paintbrush_time_scale 1)
+  if(PAINTBRUSH_SANITIZE STREQUAL "address,undefined")
+    set(paintbrush_time_scale 2)
+  elseif(PAINTBRUSH_SANITIZE STREQUAL "thread")
+    set(paintbrush_time_scale 4)
+  endif()
+  math(EXPR paintbrush_test_timeout "600 * ${paintbrush_time_scale}")
   if(PAINTBRUSH_SANITIZE STREQUAL "address,undefined")
     set(paintbrush_test_environment
       ENVIRONMENT "ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:check_initialization_order=1")
@@ -24,9 +33,10 @@ if(PAINTBRUSH_BUILD_TESTS)
     add_executable(${name} ${ARG_SOURCES})
     target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main paintbrush_warnings)
     target_compile_definitions(${name} PRIVATE
-      PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}" PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+      PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}" PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
+      PAINTBRUSH_TIME_SCALE=${paintbrush_time_scale})
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
-      PROPERTIES TIMEOUT 600 ${paintbrush_test_environment})
+      PROPERTIES TIMEOUT ${paintbrush_test_timeout} ${paintbrush_test_environment})
   endfunction()
 
   paintbrush_test(common_tests common

@@ -19,6 +19,14 @@ extern char** environ;
 
 namespace paintbrush::testing {
 
+// How much slower than a plain build this one runs (tests/CMakeLists.txt: 1, or more under a
+// sanitizer). Every wait for a child process scales by it: a timeout says how long is too long.
+#ifdef PAINTBRUSH_TIME_SCALE
+inline constexpr double kTimeScale = PAINTBRUSH_TIME_SCALE;
+#else
+inline constexpr double kTimeScale = 1.0;
+#endif
+
 inline std::string BinaryPath(const std::string& name) {
   return std::string(PAINTBRUSH_BINARY_DIR) + "/bin/" + name;
 }
@@ -46,12 +54,14 @@ class ChildProcess {
 
   bool started() const { return pid_ > 0; }
 
-  // Waits for the exit; nullopt on timeout. The exit code, or 128 + signal.
+  // Waits for the exit, up to `timeout_s` times kTimeScale; nullopt on timeout. The exit code, or
+  // 128 + signal.
   std::optional<int> Wait(double timeout_s) {
     if (exit_code_) return exit_code_;
     if (pid_ <= 0) return std::nullopt;
-    const auto deadline = std::chrono::steady_clock::now() +
-                          std::chrono::milliseconds(static_cast<int>(timeout_s * 1000));
+    const auto deadline =
+        std::chrono::steady_clock::now() +
+        std::chrono::milliseconds(static_cast<int>(timeout_s * kTimeScale * 1000));
     while (true) {
       int status = 0;
       const pid_t done = waitpid(pid_, &status, WNOHANG);

@@ -16,36 +16,17 @@
 #include "common/transport/remote_map_service.h"
 #include "proto/status.pb.h"
 #include "tests/integration/child_process.h"
+#include "tests/integration/loopback_fixture.h"
 
 namespace paintbrush {
 namespace {
 
 using testing::BinaryPath;
 using testing::ChildProcess;
-
-std::string TempPath(const std::string& name) { return ::testing::TempDir() + "/" + name; }
-
-std::unique_ptr<ChildProcess> StartServer(int domain, const std::string& name) {
-  auto server = std::make_unique<ChildProcess>(
-      std::vector<std::string>{BinaryPath("paintbrush-server"), "--domain", std::to_string(domain),
-                               "--run-for", "120", "--stats-out", TempPath(name + ".stats.txt")},
-      TempPath(name + ".server.log"));
-  EXPECT_TRUE(server->started());
-  return server;
-}
-
-proto::TransportOptions Transport(int domain) {
-  proto::TransportOptions t;
-  t.set_domain_id(domain);
-  return t;
-}
-
-std::unique_ptr<RemoteMapService> Connect(int domain, const std::string& session,
-                                          const std::string& client) {
-  auto service = RemoteMapService::Connect(Transport(domain), session, client, 20.0);
-  EXPECT_TRUE(service.ok()) << service.status().ToString();
-  return service.ok() ? std::move(service).value() : nullptr;
-}
+using testing::Connect;
+using testing::StartServer;
+using testing::TempPath;
+using testing::Transport;
 
 TEST(LoopbackTest, ServerAndClientProcessesExchangeFramesAndViews) {
   constexpr int kDomain = 101;

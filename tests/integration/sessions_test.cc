@@ -15,25 +15,19 @@
 #include "common/frame_codec.h"
 #include "common/transport/remote_map_service.h"
 #include "tests/integration/child_process.h"
+#include "tests/integration/loopback_fixture.h"
 
 namespace paintbrush {
 namespace {
 
 using testing::BinaryPath;
 using testing::ChildProcess;
-
-std::string TempPath(const std::string& name) { return ::testing::TempDir() + "/" + name; }
+using testing::StartServer;
+using testing::TempPath;
 
 // A server publishing its statistics every 100 ms, so that a test sees changes quickly.
-std::unique_ptr<ChildProcess> StartServer(int domain, const std::string& name) {
-  const std::string config = TempPath(name + ".server.pbtxt");
-  std::ofstream(config) << "stats_period_ms: 100\nmax_frames_per_s_per_client: 0\n";
-  auto server = std::make_unique<ChildProcess>(
-      std::vector<std::string>{BinaryPath("paintbrush-server"), "--config", config, "--domain",
-                               std::to_string(domain), "--run-for", "150"},
-      TempPath(name + ".server.log"));
-  EXPECT_TRUE(server->started());
-  return server;
+std::unique_ptr<ChildProcess> StartSessionServer(int domain, const std::string& name) {
+  return StartServer(domain, name, "stats_period_ms: 100\nmax_frames_per_s_per_client: 0\n", 150);
 }
 
 // Street frames at quarter size, seed 3: the helper's map and the user's walk.
@@ -52,12 +46,9 @@ std::unique_ptr<ChildProcess> StartClient(int domain, const std::string& name,
   return std::make_unique<ChildProcess>(args, TempPath(name + ".log"));
 }
 
+// This test as member `client` of the session "walk".
 std::unique_ptr<RemoteMapService> Connect(int domain, const std::string& client) {
-  proto::TransportOptions transport;
-  transport.set_domain_id(domain);
-  auto service = RemoteMapService::Connect(transport, "walk", client, 20.0);
-  EXPECT_TRUE(service.ok()) << service.status().ToString();
-  return service.ok() ? std::move(service).value() : nullptr;
+  return testing::Connect(domain, "walk", client);
 }
 
 const proto::MemberInfo* FindMember(const proto::ServerStats& stats, const std::string& client) {
@@ -97,7 +88,7 @@ client::sim::StreetSimOptions StreetOptions() {
 TEST(SessionsTest, PoseOnlyUserSeesTheMappersMapFromHerPoses) {
   constexpr int kDomain = 111;
   constexpr int kFrames = 20;
-  auto server = StartServer(kDomain, "sessions_views");
+  auto server = StartSessionServer(kDomain, "sessions_views");
   auto helper = StartClient(kDomain, "sessions_views.helper",
                             {"--client-id", "helper", "--pipeline", "direct", "--frames",
                              std::to_string(kFrames), "--rate", "0", "--view-every", "0"});
@@ -145,7 +136,7 @@ TEST(SessionsTest, PoseOnlyUserSeesTheMappersMapFromHerPoses) {
 // map stays as it was; its view requests are served.
 TEST(SessionsTest, PoseOnlyMemberCannotSendFramesOrStrokes) {
   constexpr int kDomain = 112;
-  auto server = StartServer(kDomain, "sessions_roles");
+  auto server = StartSessionServer(kDomain, "sessions_roles");
   auto helper = Connect(kDomain, "helper");
   auto user = Connect(kDomain, "user");
   ASSERT_TRUE(helper && user);
@@ -196,13 +187,15 @@ TEST(SessionsTest, PoseOnlyMemberCannotSendFramesOrStrokes) {
 // its membership and its view settings back.
 TEST(SessionsTest, KilledClientIsNoticedAndItsRejoinGetsItsSettingsBack) {
   constexpr int kDomain = 113;
-  auto server = StartServer(kDomain, "sessions_vanish");
+  auto server = StartSessionServer(kDomain, "sessions_vanish");
   auto probe = Connect(kDomain, "probe");
   ASSERT_TRUE(probe);
   ASSERT_TRUE(probe->Join(proto::MEMBER_ROLE_MAPPER).ok());
-  auto user = StartClient(kDomain, "sessions_vanish.user",
-                          {"--client-id", "user", "--role", "pose-only", "--pipeline", "direct",
-                           "--rate", "10", "--run-for", "100", "--command", "show labels"});
+  auto user =
+      StartClient(kDomain, "sessions_vanish.user",
+                  {"--client-id", "user", "--role", "pose-only", "--pipeline", "direct", "--rate",
+                   "10", "--run-for", std::to_string(static_cast<int>(100 * testing::kTimeScale)),
+                   "--command", "show labels"});
   proto::ServerStats stats = StatsWhen(*probe, 60.0, [](const proto::ServerStats& s) {
     const proto::MemberInfo* m = FindMember(s, "user");
     return m != nullptr && m->present() && s.views_rendered() >= 5;
@@ -386,7 +379,7 @@ std::optional<Eigen::Vector3d> PointOfClass(const UserView& view, uint32_t id,
 // one class to the other and names it, and depth to brightness is monotone in depth.
 TEST(SessionsTest, PoseOnlyMembersViewModesOverLoopback) {
   constexpr int kDomain = 114;
-  auto server = StartServer(kDomain, "sessions_modes");
+  auto server = StartSessionServer(kDomain, "sessions_modes");
   auto helper = Connect(kDomain, "helper");
   auto user = Connect(kDomain, "user");
   ASSERT_TRUE(helper && user);

@@ -2,6 +2,8 @@
 // with its code, counted, and leaves the map untouched while other clients are still served.
 #include "server/map_server.h"
 
+#include <chrono>
+#include <cmath>
 #include <functional>
 #include <limits>
 
@@ -276,15 +278,25 @@ TEST_F(MapServerTest, FloodsAreRateLimitedPerClient) {
   proto::ServerOptions options = TestOptions();
   options.set_max_frames_per_s_per_client(5);
   MapServer server(options);
-  const proto::DepthFrame frame = NextFrame();
+  // A frame without valid depth is admitted and counted like any other but costs no fusion, so
+  // the flood's pace does not depend on how fast this build fuses (sanitizers are slow).
+  Result<RgbdFrame> empty = source_.Next();
+  ASSERT_TRUE(empty.ok());
+  empty->depth_m.setTo(0.0f);
+  const proto::DepthFrame frame = FrameToProto(*empty, FrameEncoding{});
   int accepted = 0, limited = 0;
+  const auto start = std::chrono::steady_clock::now();
   for (int i = 0; i < 20; ++i) {
     const StatusCode code = server.SubmitFrame(alice_, frame).status.code();
     accepted += code == StatusCode::kOk;
     limited += code == StatusCode::kRateLimited;
   }
+  const double elapsed_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   EXPECT_GE(accepted, 5);
-  EXPECT_LE(accepted, 7);  // a burst of one second's worth, plus what refills meanwhile
+  // A burst of one second's worth, plus what refilled meanwhile.
+  EXPECT_LE(accepted, 5 + static_cast<int>(std::ceil(5 * elapsed_s)) + 1) << elapsed_s << " s";
+  EXPECT_LT(accepted, 20);
   EXPECT_EQ(accepted + limited, 20);
   EXPECT_TRUE(server.SubmitFrame(bob_, frame).status.ok());  // bob has his own budget
   EXPECT_EQ(server.Stats().errors().at("RATE_LIMITED"), static_cast<uint64_t>(limited));
