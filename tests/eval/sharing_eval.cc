@@ -60,7 +60,7 @@ double Max(const std::vector<double>& v) {
   return v.empty() ? NAN : *std::max_element(v.begin(), v.end());
 }
 
-// What the walk measured.
+// The figures of one walk: alignment errors, view jumps, view fidelity, estimates counted.
 struct SharingRun {
   std::vector<double> err_cm, err_deg;  // right after each accepted estimate
   double jump_cm = 0, jump_deg = 0;
@@ -68,11 +68,13 @@ struct SharingRun {
   uint64_t accepted = 0, rejected = 0;
 };
 
+const server::ClientKey kHelper{"street", "helper"}, kUser{"street", "user"};
+
 // The newest alignment estimate of the user, from the server's statistics.
 Result<Eigen::Isometry3d> NewestEstimate(const server::MapServer& server) {
   const proto::ServerStats stats = server.Stats();
   for (const proto::MemberInfo& m : stats.members()) {
-    if (m.client_id() == "user" && m.alignment_history_size() > 0) {
+    if (m.client_id() == kUser.client_id && m.alignment_history_size() > 0) {
       return PoseFromProto(m.alignment_history(m.alignment_history_size() - 1).t_w_o());
     }
   }
@@ -86,8 +88,7 @@ Status SendKeyframeIfDue(server::MapServer& server, int frame, const RgbdFrame& 
   const int phase = frame % kKeyframeEvery;
   if (phase != 0 && phase != kConfirmAfter) return Status::Ok();
   const Status s = server.ApplyCommand(
-      {"street", "user"},
-      client::KeyframeCommand(odometry_frame, frame, phase == 0 ? "periodic" : "confirm"));
+      kUser, client::KeyframeCommand(odometry_frame, frame, phase == 0 ? "periodic" : "confirm"));
   if (!s.ok()) return s;
   if (s.message().find("corrected") == std::string::npos) {
     run->rejected += phase == kConfirmAfter;  // a pair that did not count
@@ -117,13 +118,31 @@ void CompareView(const proto::RaycastView& view, const cv::Mat& truth_depth, Sha
   }
 }
 
+// The street at quarter size (320x240, f = 250 px), as the user's glasses stream it here.
+client::sim::StreetSimOptions QuarterStreet(uint32_t seed) {
+  client::sim::StreetSimOptions o;
+  o.seed = seed;
+  o.rig.width = 320;
+  o.rig.height = 240;
+  o.rig.focal_px = 250;
+  return o;
+}
+
+// A server without frame rate limits, with the helper as mapper and the user as pose-only member.
+Result<std::unique_ptr<server::MapServer>> SharedSession() {
+  proto::ServerOptions options = server::DefaultServerOptions();
+  options.set_max_frames_per_s_per_client(0);
+  auto server = std::make_unique<server::MapServer>(options);
+  proto::Membership join;
+  join.set_role(proto::MEMBER_ROLE_MAPPER);
+  if (Status s = server->ApplyMembership(kHelper, join); !s.ok()) return s;
+  join.set_role(proto::MEMBER_ROLE_POSE_ONLY);
+  if (Status s = server->ApplyMembership(kUser, join); !s.ok()) return s;
+  return server;
+}
+
 Result<SharingRun> Walk(int seed) {
-  client::sim::StreetSimOptions sim_options;
-  sim_options.seed = seed;
-  sim_options.rig.width = 320;
-  sim_options.rig.height = 240;
-  sim_options.rig.focal_px = 250;
-  auto sim = client::sim::StreetSimulator::Create(sim_options);
+  auto sim = client::sim::StreetSimulator::Create(QuarterStreet(seed));
   if (!sim.ok()) return sim.status();
   proto::SourceOptions source_options;
   source_options.set_kind("street");
@@ -137,15 +156,9 @@ Result<SharingRun> Walk(int seed) {
   auto pipeline = client::GlassesPipeline::Create((*source)->camera(), (*source)->baseline_m());
   if (!pipeline.ok()) return pipeline.status();
 
-  proto::ServerOptions options = server::DefaultServerOptions();
-  options.set_max_frames_per_s_per_client(0);
-  server::MapServer server(options);
-  const server::ClientKey helper{"street", "helper"}, user{"street", "user"};
-  proto::Membership join;
-  join.set_role(proto::MEMBER_ROLE_MAPPER);
-  if (Status s = server.ApplyMembership(helper, join); !s.ok()) return s;
-  join.set_role(proto::MEMBER_ROLE_POSE_ONLY);
-  if (Status s = server.ApplyMembership(user, join); !s.ok()) return s;
+  auto session = SharedSession();
+  if (!session.ok()) return session.status();
+  server::MapServer& server = **session;
 
   SharingRun run;
   int fused = 0;
@@ -153,7 +166,7 @@ Result<SharingRun> Walk(int seed) {
   for (int i = 0; i < kFrames && (*source)->HasNext(); ++i) {
     for (; fused <= i + kAheadFrames; fused += 2) {  // the helper, ahead
       const FrameReply r =
-          server.SubmitFrame(helper, FrameToProto((*sim)->LeftRgbd(fused), FrameEncoding{}));
+          server.SubmitFrame(kHelper, FrameToProto((*sim)->LeftRgbd(fused), FrameEncoding{}));
       if (!r.status.ok()) return r.status;
     }
     Result<client::sources::Frame> frame = (*source)->Next();
@@ -170,7 +183,7 @@ Result<SharingRun> Walk(int seed) {
     request.set_encoding(proto::IMAGE_RAW);
     *request.mutable_intrinsics() = CameraToProto(odometry.camera);
     *request.mutable_t_w_c() = PoseToProto(odometry.T_W_C);
-    Result<proto::RaycastView> view = server.RenderView(user, request);
+    Result<proto::RaycastView> view = server.RenderView(kUser, request);
     if (!view.ok()) return view.status();
     const Eigen::Isometry3d at = PoseFromProto(view->t_w_c()).value();
     if (previous_view) {
@@ -190,30 +203,16 @@ Result<SharingRun> Walk(int seed) {
 // Keyframe pairs from another street, sent as if the user were there: how many were counted.
 Result<double> FalseAcceptances(int seed) {
   // A fresh server with this street's map, the keyframes from the other street at its poses.
-  client::sim::StreetSimOptions mine, other;
-  mine.seed = seed;
-  other.seed = seed + 100;
-  for (auto* o : {&mine, &other}) {
-    o->rig.width = 320;
-    o->rig.height = 240;
-    o->rig.focal_px = 250;
-  }
-  auto a = client::sim::StreetSimulator::Create(mine);
-  auto b = client::sim::StreetSimulator::Create(other);
+  auto a = client::sim::StreetSimulator::Create(QuarterStreet(seed));
+  auto b = client::sim::StreetSimulator::Create(QuarterStreet(seed + 100));
   if (!a.ok()) return a.status();
   if (!b.ok()) return b.status();
-  proto::ServerOptions options = server::DefaultServerOptions();
-  options.set_max_frames_per_s_per_client(0);
-  server::MapServer server(options);
-  const server::ClientKey helper{"street", "helper"}, user{"street", "user"};
-  proto::Membership join;
-  join.set_role(proto::MEMBER_ROLE_MAPPER);
-  if (Status s = server.ApplyMembership(helper, join); !s.ok()) return s;
-  join.set_role(proto::MEMBER_ROLE_POSE_ONLY);
-  if (Status s = server.ApplyMembership(user, join); !s.ok()) return s;
+  auto session = SharedSession();
+  if (!session.ok()) return session.status();
+  server::MapServer& server = **session;
   for (int i = 0; i < 120; i += 2) {
     const FrameReply r =
-        server.SubmitFrame(helper, FrameToProto((*a)->LeftRgbd(i), FrameEncoding{}));
+        server.SubmitFrame(kHelper, FrameToProto((*a)->LeftRgbd(i), FrameEncoding{}));
     if (!r.status.ok()) return r.status;
   }
   double counted = 0;
@@ -221,7 +220,8 @@ Result<double> FalseAcceptances(int seed) {
     for (int k : {0, kConfirmAfter}) {
       RgbdFrame wrong = (*b)->LeftRgbd(i + k);
       wrong.T_W_C = (*a)->LeftRgbd(i + k).T_W_C;  // where she would be on this street
-      const Status s = server.ApplyCommand(user, client::KeyframeCommand(wrong, i + k, "periodic"));
+      const Status s =
+          server.ApplyCommand(kUser, client::KeyframeCommand(wrong, i + k, "periodic"));
       if (!s.ok()) return s;
       counted += s.message().find("corrected") != std::string::npos;
     }
