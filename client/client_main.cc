@@ -158,8 +158,12 @@ std::string CountsJson(const std::map<std::string, uint64_t>& counts) {
 // keeps what came back. NOT thread safe.
 class Session {
  public:
-  Session(const proto::ClientOptions& options, RemoteMapService* service)
-      : options_(options), service_(service), start_(std::chrono::steady_clock::now()) {
+  Session(const proto::ClientOptions& options, RemoteMapService* service,
+          client::voice::GlassesVoice* voice)
+      : options_(options),
+        service_(service),
+        voice_(voice),
+        start_(std::chrono::steady_clock::now()) {
     encoding_.depth_png = options.depth_png();
     encoding_.colour_jpeg = options.colour_jpeg();
     next_send_ = start_;
@@ -208,6 +212,7 @@ class Session {
  private:
   const proto::ClientOptions& options_;
   RemoteMapService* const service_;
+  client::voice::GlassesVoice* const voice_;  // the cues each view brings; not owned
   FrameEncoding encoding_;
   const std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point next_send_;
@@ -251,6 +256,7 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
     return Status::Ok();
   }
   ++acked_;
+  if (Status s = voice_->OnView(*view); !s.ok()) return s;
   Result<ViewImages> images = DecodeViewImages(*view);
   if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
   last_view_ = std::move(images).value();
@@ -276,6 +282,7 @@ Status Session::SendFrame(proto::DepthFrame message) {
   }
   ++acked_;
   if (reply.view) {
+    if (Status s = voice_->OnView(*reply.view); !s.ok()) return s;
     Result<ViewImages> images = DecodeViewImages(*reply.view);
     if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
     last_view_ = std::move(images).value();
@@ -500,7 +507,9 @@ int main(int argc, char** argv) {
     std::printf("%s", OptionsToText(options).c_str());
     return 0;
   }
-  if (Status s = client::voice::AddSpokenCommands(&*loaded); !s.ok()) return Fail(s.ToString(), 1);
+  auto voice = client::voice::GlassesVoice::Create(options.voice());
+  if (!voice.ok()) return Fail(voice.status().ToString(), 1);
+  if (Status s = (*voice)->AddSpokenCommands(&*loaded); !s.ok()) return Fail(s.ToString(), 1);
   Result<std::vector<proto::Command>> commands = ParseCommands(options);
   if (!commands.ok()) return Fail(commands.status().message());
 
@@ -512,9 +521,10 @@ int main(int argc, char** argv) {
   const Status joined = (*service)->Join(client::RoleFromName(options.role()).value());
   if (!joined.ok()) return Fail("join: " + joined.ToString(), 1);
   std::printf("paintbrush-client %s: %s\n", options.client_id().c_str(), joined.message().c_str());
-  Session session(options, service->get());
+  Session session(options, service->get(), voice->get());
   for (const proto::Command& command : *commands) session.SendCommand(command);
   if (options.commands_only()) {
+    if (Status s = (*voice)->Finish(); !s.ok()) return Fail(s.ToString(), 1);
     if (Status s = (*service)->Leave(); !s.ok()) return Fail("leave: " + s.ToString(), 1);
     return session.ExitCode();
   }
@@ -524,6 +534,7 @@ int main(int argc, char** argv) {
   if (!pipeline_json.ok()) return Fail(pipeline_json.status().message(), 1);
   if (Status s = session.SaveLastView(); !s.ok()) return Fail(s.message(), 1);
   session.PrintSummary(*pipeline_json);
+  if (Status s = (*voice)->Finish(); !s.ok()) return Fail(s.ToString(), 1);
   if (Status s = (*service)->Leave(); !s.ok()) return Fail("leave: " + s.ToString(), 1);
   return session.ExitCode();
 }

@@ -108,6 +108,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(voice_tests client/voice
     SOURCES
       command_grammar_test.cc
+      glasses_cues_test.cc
       speech_recognizer_test.cc
       spoken_feedback_test.cc
     LIBS paintbrush::voice paintbrush::client)

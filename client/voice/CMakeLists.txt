@@ -23,6 +23,7 @@ paintbrush_client_module(voice
     alsa_device.cc
     audio.cc
     command_grammar.cc
+    glasses_cues.cc
     speech_recognizer.cc
     speech_synthesizer.cc
     spoken_feedback.cc

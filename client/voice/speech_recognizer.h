@@ -23,6 +23,8 @@ struct RecognizerConfig {
   // pocketsphinx-en-us package.
   std::string acoustic_model = "/usr/share/pocketsphinx/model/en-us/en-us";
   std::string dictionary = "/usr/share/pocketsphinx/model/en-us/cmudict-en-us.dict";
+  // The phonetic language model of the free phone loop each utterance is compared with.
+  std::string phone_model = "/usr/share/pocketsphinx/model/en-us/en-us-phone.lm.bin";
   // Accept when the confidence (below) is at least this.
   double min_confidence = -36;
 };

@@ -18,12 +18,21 @@ Status WriteOrPlay(const std::string& target, const Audio& audio) {
   return WriteWavFile(target, audio);
 }
 
+Audio Piece(const Audio& recording, const SampleRange& range) {
+  Audio piece;
+  piece.sample_rate = recording.sample_rate;
+  piece.samples.assign(recording.samples.begin() + static_cast<long>(range.begin),
+                       recording.samples.begin() + static_cast<long>(range.end));
+  return piece;
+}
+
 }  // namespace
 
 RecognizerConfig RecognizerConfigOf(const proto::VoiceOptions& options) {
   RecognizerConfig config;
   if (!options.acoustic_model().empty()) config.acoustic_model = options.acoustic_model();
   if (!options.dictionary().empty()) config.dictionary = options.dictionary();
+  if (!options.phone_model().empty()) config.phone_model = options.phone_model();
   if (options.min_confidence() != 0) config.min_confidence = options.min_confidence();
   return config;
 }
@@ -40,6 +49,13 @@ FeedbackConfig FeedbackConfigOf(const proto::VoiceOptions& options) {
   return config;
 }
 
+GlassesCuesConfig GlassesCuesConfigOf(const proto::VoiceOptions& options) {
+  GlassesCuesConfig config;
+  config.feedback = FeedbackConfigOf(options);
+  if (options.object_cue_range_m() != 0) config.object_range_m = options.object_cue_range_m();
+  return config;
+}
+
 Result<Audio> ReadRecording(const proto::VoiceOptions& options) {
   if (IsAlsa(options.recording())) {
     const double seconds = options.capture_s() > 0 ? options.capture_s() : 5.0;
@@ -48,39 +64,38 @@ Result<Audio> ReadRecording(const proto::VoiceOptions& options) {
   return ReadWavFile(options.recording());
 }
 
-Cue ConfirmationCue(const Recognition& recognition) {
-  Cue cue;
-  cue.priority = CuePriority::kConfirmation;
-  if (!recognition.accepted) {
-    cue.text = "not understood";
-    return cue;
+Result<std::unique_ptr<GlassesVoice>> GlassesVoice::Create(const proto::VoiceOptions& options) {
+  std::unique_ptr<SpeechSynthesizer> synthesizer;
+  if (!options.recording().empty() || !options.speak_out().empty()) {
+    auto created = SpeechSynthesizer::Create();
+    if (!created.ok()) return created.status();
+    synthesizer = std::move(created).value();
   }
-  cue.text = recognition.request.confirmation;
-  return cue;
+  return std::unique_ptr<GlassesVoice>(new GlassesVoice(options, std::move(synthesizer)));
 }
 
-Status AddSpokenCommands(proto::ClientOptions* options) {
-  const proto::VoiceOptions& voice = options->voice();
-  if (voice.recording().empty()) return Status::Ok();
-  Result<Audio> recording = ReadRecording(voice);
+GlassesVoice::GlassesVoice(const proto::VoiceOptions& options,
+                           std::unique_ptr<SpeechSynthesizer> synthesizer)
+    : options_(options), synthesizer_(std::move(synthesizer)) {
+  if (synthesizer_) {
+    cues_ = std::make_unique<GlassesCues>(GlassesCuesConfigOf(options), synthesizer_.get());
+  }
+}
+
+Status GlassesVoice::AddSpokenCommands(proto::ClientOptions* options) {
+  if (options_.recording().empty()) return Status::Ok();
+  Result<Audio> recording = ReadRecording(options_);
   if (!recording.ok()) return recording.status();
-  auto recognizer = SpeechRecognizer::Create(RecognizerConfigOf(voice),
-                                             {voice.classes().begin(), voice.classes().end()});
+  recording_s_ = recording->DurationS();
+  auto recognizer = SpeechRecognizer::Create(
+      RecognizerConfigOf(options_), {options_.classes().begin(), options_.classes().end()});
   if (!recognizer.ok()) return recognizer.status();
-  auto synthesizer = SpeechSynthesizer::Create();
-  if (!synthesizer.ok()) return synthesizer.status();
-  SpokenFeedback feedback(FeedbackConfigOf(voice), synthesizer->get());
   for (const SampleRange& range : SplitUtterances(*recording)) {
-    Audio piece;
-    piece.sample_rate = recording->sample_rate;
-    piece.samples.assign(recording->samples.begin() + static_cast<long>(range.begin),
-                         recording->samples.begin() + static_cast<long>(range.end));
-    const Recognition heard = (*recognizer)->Recognize(piece);
+    const Recognition heard = (*recognizer)->Recognize(Piece(*recording, range));
     const double end_s = static_cast<double>(range.end) / recording->sample_rate;
     std::fprintf(stderr, "paintbrush-client: heard \"%s\" (confidence %.1f) at %.2f s: %s\n",
                  heard.words.c_str(), heard.confidence, end_s,
-                 heard.accepted ? heard.request.command_text.c_str()
-                                : ("rejected, " + heard.rejected_because).c_str());
+                 heard.accepted ? heard.request.command_text.c_str() : "rejected");
     if (heard.accepted && heard.request.kind == SpokenRequest::Kind::kCommand) {
       options->add_commands(heard.request.command_text);
       // A class the helper just created is recognisable in the next utterance.
@@ -88,13 +103,29 @@ Status AddSpokenCommands(proto::ClientOptions* options) {
         if (Status s = (*recognizer)->AddClass(heard.request.label_class); !s.ok()) return s;
       }
     }
-    if (Result<CueOutcome> offered = feedback.Offer(ConfirmationCue(heard), end_s); !offered.ok()) {
-      return offered.status();
-    }
+    if (Status s = cues_->OnRecognition(heard, end_s); !s.ok()) return s;
   }
-  feedback.Flush();
-  if (voice.speak_out().empty()) return Status::Ok();
-  return WriteOrPlay(voice.speak_out(), feedback.Timeline());
+  return Status::Ok();
+}
+
+Status GlassesVoice::OnView(const proto::RaycastView& view) {
+  if (!cues_) return Status::Ok();
+  const auto now = std::chrono::steady_clock::now();
+  if (!first_view_) first_view_ = now;
+  const double t_s = recording_s_ + std::chrono::duration<double>(now - *first_view_).count();
+  return cues_->OnView(view, t_s);
+}
+
+Status GlassesVoice::Finish() {
+  if (!cues_) return Status::Ok();
+  cues_->feedback().Flush();
+  const CueCounts& n = cues_->counts();
+  std::fprintf(stderr,
+               "paintbrush-client: voice: %d confirmed, %d rejected, %d class-under-dot cues, "
+               "%d object cues, %d warnings\n",
+               n.confirmations, n.rejected, n.class_under_dot, n.objects, n.warnings);
+  if (options_.speak_out().empty()) return Status::Ok();
+  return WriteOrPlay(options_.speak_out(), cues_->feedback().Timeline());
 }
 
 }  // namespace paintbrush::client::voice
