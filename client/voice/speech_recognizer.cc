@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cmath>
 #include <cstdlib>
 #include <fstream>
 #include <random>
@@ -18,12 +19,19 @@ constexpr int kRate = 16000;
 
 bool Readable(const std::string& path) { return std::ifstream(path).good(); }
 
-// The audio with a microphone's noise floor (white, -60 dBFS, the same every time) under it:
-// digital silence, as synthesised pauses have, drives the features and the live cepstral mean
-// far from anything the acoustic model was trained on.
+// The audio with a noise floor (white, kNoiseFloorDb below the speech's active power, the same
+// every time) under it. Near-digital silence, as synthesised or close-talking speech has between
+// words, drives PocketSphinx's voice activity detection and live cepstral mean far from anything
+// the acoustic model was trained on: weak onsets and nasals ("bin") are cut or misheard. With the
+// floor, clean speech is decoded as speech with a little room noise is.
+constexpr double kNoiseFloorDb = 20;
+constexpr double kMinFloorRms = 32768.0 * 1e-3;  // -60 dBFS, for silence itself
+
 Audio WithNoiseFloor(const Audio& audio) {
+  const double rms = std::max(kMinFloorRms, std::sqrt(ActivePower(audio)) * 32768.0 *
+                                                std::pow(10.0, -kNoiseFloorDb / 20.0));
   std::mt19937 random(1);
-  std::normal_distribution<double> normal(0.0, 32768.0 * 1e-3);
+  std::normal_distribution<double> normal(0.0, rms);
   Audio out = audio;
   for (int16_t& s : out.samples) {
     s = static_cast<int16_t>(std::clamp(std::lround(s + normal(random)), -32768L, 32767L));

@@ -23,9 +23,10 @@ struct RecognizerConfig {
   // pocketsphinx-en-us package.
   std::string acoustic_model = "/usr/share/pocketsphinx/model/en-us/en-us";
   std::string dictionary = "/usr/share/pocketsphinx/model/en-us/cmudict-en-us.dict";
-  // The phonetic language model of the free phone loop each utterance is compared with.
-  std::string phone_model = "/usr/share/pocketsphinx/model/en-us/en-us-phone.lm.bin";
-  // Accept when the confidence (below) is at least this.
+  // Accept when the confidence (below) is at least this. On speech that is not the voice
+  // evaluation's (other classes, voices, speeds, out-of-grammar sentences and noise seed) it
+  // rejects almost no correctly decoded command; a stricter one also refuses commands cut from
+  // a recording with short pauses.
   double min_confidence = -36;
 };
 

@@ -32,7 +32,6 @@ RecognizerConfig RecognizerConfigOf(const proto::VoiceOptions& options) {
   RecognizerConfig config;
   if (!options.acoustic_model().empty()) config.acoustic_model = options.acoustic_model();
   if (!options.dictionary().empty()) config.dictionary = options.dictionary();
-  if (!options.phone_model().empty()) config.phone_model = options.phone_model();
   if (options.min_confidence() != 0) config.min_confidence = options.min_confidence();
   return config;
 }

@@ -31,7 +31,8 @@ const std::vector<SpeechVoice>& Voices() {
   return voices;
 }
 
-// Sentences a user may say that are not commands, some with command words in them.
+// Sentences a user may say that are not commands, some with command words in them, some near
+// misses of a command (a command with words around it, a question about a class).
 const std::vector<std::string>& OutOfGrammar() {
   static const std::vector<std::string> sentences = {"the weather is nice today",
                                                      "please open the window",
@@ -48,7 +49,11 @@ const std::vector<std::string>& OutOfGrammar() {
                                                      "the train is late again",
                                                      "I need a new label printer",
                                                      "what a lovely garden",
-                                                     "can you hear the music"};
+                                                     "can you hear the music",
+                                                     "label the tree over there",
+                                                     "is that a bus stop",
+                                                     "the door is open",
+                                                     "test the microphone"};
   return sentences;
 }
 
@@ -96,6 +101,14 @@ bool SameRequest(const Recognition& heard, const client::voice::SpokenRequest& e
          heard.request.class_name == expected.class_name;
 }
 
+// Which command, voice and speed went wrong, for finding why.
+void Report(const char* what, const Condition& condition, const SpeechVoice& voice,
+            const std::string& sentence, const Recognition& heard) {
+  Progress("voice %s: %s \"%s\" (%s, %d wpm) as \"%s\", confidence %.1f%s\n", condition.name, what,
+           sentence.c_str(), voice.name.c_str(), voice.rate_wpm, heard.words.c_str(),
+           heard.confidence, heard.accepted ? "" : ", rejected");
+}
+
 // One condition: every grammar sentence and every out-of-grammar one, in every voice.
 Status RunCondition(const Condition& condition, client::voice::SpeechRecognizer* recognizer,
                     const client::voice::SpeechSynthesizer& synthesizer, Tally* tally) {
@@ -110,6 +123,7 @@ Status RunCondition(const Condition& condition, client::voice::SpeechRecognizer*
       const Recognition heard = recognizer->Recognize(*audio);
       ++tally->spoken;
       tally->correct += SameRequest(heard, *expected);
+      if (!SameRequest(heard, *expected)) Report("missed", condition, voice, sentence, heard);
       tally->rejected += !heard.accepted;
       tally->audio_s += heard.audio_s;
       tally->processing_s += heard.processing_s;
@@ -120,6 +134,7 @@ Status RunCondition(const Condition& condition, client::voice::SpeechRecognizer*
       const Recognition heard = recognizer->Recognize(*audio);
       ++tally->out_of_grammar;
       tally->false_accepts += heard.accepted;
+      if (heard.accepted) Report("falsely accepted", condition, voice, sentence, heard);
       tally->audio_s += heard.audio_s;
       tally->processing_s += heard.processing_s;
     }

@@ -80,6 +80,23 @@ TEST_F(SpeechRecognizerTest, SilenceAndNoiseGiveNoCommand) {
   }
 }
 
+TEST_F(SpeechRecognizerTest, OutOfGrammarSpeechGivesNoCommand) {
+  auto recognizer = Recognizer({"tree", "door", "car", "bus_stop"});
+  ASSERT_NE(recognizer, nullptr);
+  // What a person near the glasses may say that is no command; the grammar's best path for some
+  // of them is a command, which the confidence must refuse.
+  int refused_by_confidence = 0;
+  for (const char* sentence : {"the weather is nice today", "I would like a cup of tea",
+                               "what a lovely garden", "take a picture"}) {
+    const Recognition heard = recognizer->Recognize(Say(sentence));
+    EXPECT_FALSE(heard.accepted) << sentence << " accepted as " << heard.words << " ("
+                                 << heard.confidence << ")";
+    EXPECT_FALSE(heard.rejected_because.empty()) << sentence;
+    refused_by_confidence += !heard.words.empty();
+  }
+  EXPECT_GE(refused_by_confidence, 1);
+}
+
 TEST_F(SpeechRecognizerTest, ARecordingIsCutIntoItsCommands) {
   auto recognizer = Recognizer({"tree", "door", "car"});
   ASSERT_NE(recognizer, nullptr);
