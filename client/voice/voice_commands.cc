@@ -92,9 +92,12 @@ Status GlassesVoice::AddSpokenCommands(proto::ClientOptions* options) {
   for (const SampleRange& range : SplitUtterances(*recording)) {
     const Recognition heard = (*recognizer)->Recognize(Piece(*recording, range));
     const double end_s = static_cast<double>(range.end) / recording->sample_rate;
+    const std::string outcome = !heard.accepted ? "rejected"
+                                : heard.request.kind == SpokenRequest::Kind::kCommand
+                                    ? heard.request.command_text
+                                    : "answered on the glasses";
     std::fprintf(stderr, "paintbrush-client: heard \"%s\" (confidence %.1f) at %.2f s: %s\n",
-                 heard.words.c_str(), heard.confidence, end_s,
-                 heard.accepted ? heard.request.command_text.c_str() : "rejected");
+                 heard.words.c_str(), heard.confidence, end_s, outcome.c_str());
     if (heard.accepted && heard.request.kind == SpokenRequest::Kind::kCommand) {
       options->add_commands(heard.request.command_text);
       // A class the helper just created is recognisable in the next utterance.
@@ -123,6 +126,9 @@ Status GlassesVoice::Finish() {
                "paintbrush-client: voice: %d confirmed, %d rejected, %d class-under-dot cues, "
                "%d object cues, %d warnings\n",
                n.confirmations, n.rejected, n.class_under_dot, n.objects, n.warnings);
+  for (const std::string& line : cues_->feedback().Log()) {
+    std::fprintf(stderr, "paintbrush-client: said at %s\n", line.c_str());
+  }
   if (options_.speak_out().empty()) return Status::Ok();
   return WriteOrPlay(options_.speak_out(), cues_->feedback().Timeline());
 }
