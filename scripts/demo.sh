@@ -6,7 +6,8 @@
 # to test mode and ask for label views. The last views of both are written as PNG files and the
 # server's figures (frames fused, labels, per-stage times) are printed. Both users speak their
 # mode commands: espeak-ng says them into a WAV file, the client recognises them (PocketSphinx,
-# client/voice/) and sends the commands; the spoken confirmations are written beside the views.
+# client/voice/) and sends the commands; each user's spoken cues (confirmations, the class under
+# the laser dot, object cues) are written as a WAV file beside that user's views.
 # Usage: scripts/demo.sh [helper_frames]   (default 600 = 40 s of walk, ~2.5 min here; PAINTBRUSH_DEMO_DOMAIN
 # picks the DDS domain, default 42)
 set -euo pipefail
@@ -30,17 +31,18 @@ trap 'kill "$server_pid" 2>/dev/null || true' EXIT
 # What the helper and the user say (pauses between commands, as a person leaves them).
 espeak-ng -m -v en-us -w "$out/helper_says.wav" '<break time="500ms"/> train <break time="500ms"/>'
 espeak-ng -m -v en-us -w "$out/user_says.wav" 'test <break time="1s"/> show labels'
+mkdir -p "$out/views_helper" "$out/views_user"  # the spoken cues go beside the views
 
 echo "demo: server started (pid $server_pid, DDS domain $domain); the helper's glasses walk the street for $frames frames, painting"
 build/bin/paintbrush-client --domain "$domain" --client-id helper --session-id helper \
   --frames "$frames" --rate 0 --view-every 5 --voice "$out/helper_says.wav" \
-  --speak-out "$out/helper_cues.wav" --label-strokes-from-truth --views-out "$out/views_helper" \
+  --speak-out "$out/views_helper/spoken_cues.wav" --label-strokes-from-truth --views-out "$out/views_helper" \
   | tee "$out/helper.log"
 echo
 echo "demo: the second user's glasses walk on in test mode, seeing the learnt labels"
 build/bin/paintbrush-client --domain "$domain" --client-id user --session-id user \
   --first-frame "$frames" --frames 60 --rate 0 --voice "$out/user_says.wav" \
-  --speak-out "$out/user_cues.wav" --views-out "$out/views_user" | tee "$out/user.log"
+  --speak-out "$out/views_user/spoken_cues.wav" --views-out "$out/views_user" | tee "$out/user.log"
 kill -TERM "$server_pid"
 wait "$server_pid" || true
 trap - EXIT
@@ -52,4 +54,4 @@ echo
 echo "demo: last views (helper: shaded colour with the brush cursor; user: class colours), depth in mm, depth false-colour:"
 ls -1 "$out"/views_*/*.png
 echo "demo: full server statistics in $out/server_stats.txt"
-echo "demo: spoken confirmations: $out/helper_cues.wav, $out/user_cues.wav (listen with aplay, play or paplay; docs/voice.md)"
+echo "demo: spoken cues beside the views: $out/views_helper/spoken_cues.wav, $out/views_user/spoken_cues.wav (listen: aplay FILE, play FILE or paplay FILE; docs/voice.md)"
