@@ -6,6 +6,7 @@
 
 #include <algorithm>
 
+#include "client/voice/wav_io.h"
 #include "common/frame_codec.h"
 
 namespace paintbrush::client::voice {
@@ -69,8 +70,12 @@ TEST_F(GlassesCuesTest, ADoorAtAKnownPositionIsCuedWithItsDistanceAndSide) {
   ASSERT_EQ(cues_->feedback().Log().size(), 1u);
   EXPECT_EQ(cues_->feedback().Log()[0], "t=2.00s: door, two metres, ahead left");
   EXPECT_EQ(cues_->counts().objects, 1);
-  // Silence before the cue, speech after it.
-  const Audio& timeline = cues_->feedback().Timeline();
+  // The WAV written from the timeline: silence before the cue, speech after it.
+  const std::string path = ::testing::TempDir() + "/door_cue.wav";
+  ASSERT_TRUE(WriteWavFile(path, cues_->feedback().Timeline()).ok());
+  Result<Audio> written = ReadWavFile(path);
+  ASSERT_TRUE(written.ok()) << written.status().ToString();
+  const Audio& timeline = *written;
   EXPECT_GT(timeline.DurationS(), 3.0);
   EXPECT_EQ(PowerBetween(timeline, 0.0, 1.9), 0.0);
   EXPECT_GT(PowerBetween(timeline, 2.0, timeline.DurationS()), 1e-4);
