@@ -7,7 +7,9 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/command.proto
   ${CMAKE_SOURCE_DIR}/proto/frame.proto
   ${CMAKE_SOURCE_DIR}/proto/geometry.proto
+  ${CMAKE_SOURCE_DIR}/proto/map_block.proto
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/mesh_options.proto
   ${CMAKE_SOURCE_DIR}/proto/objects_options.proto
   ${CMAKE_SOURCE_DIR}/proto/semantic_mode.proto
   ${CMAKE_SOURCE_DIR}/proto/semantics.proto

@@ -18,6 +18,7 @@ add_library(paintbrush::semantics ALIAS paintbrush_semantics)
 
 # The map: TSDF, colour and the label layer beside them (OpenVDB), raycasting, surface voxels.
 add_library(paintbrush_map STATIC
+  map/block_extract.cc
   map/label_grid.cc
   map/label_view.cc
   map/raycast/bounds.cc
@@ -35,19 +36,22 @@ add_library(paintbrush::map ALIAS paintbrush_map)
 set_source_files_properties(map/raycast/bounds.cc map/raycast/shading.cc map/raycast/task_graph.cc
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
+add_subdirectory(mesh)
+
 add_library(paintbrush_server STATIC
   admission.cc
   dds_frontend.cc
   map_colour_source.cc
   map_server.cc
   map_server_alignment.cc
+  map_server_mesh.cc
   map_server_semantics.cc
   map_server_sessions.cc
   relative_pose.cc
   semantic_mapper.cc
   view_render.cc)
 target_link_libraries(paintbrush_server
-  PUBLIC paintbrush::map paintbrush::semantics paintbrush::transport
+  PUBLIC paintbrush::map paintbrush::mesh paintbrush::semantics paintbrush::transport
   PRIVATE TBB::tbb paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::server ALIAS paintbrush_server)
 

@@ -9,9 +9,11 @@
 #include "common/stage_timer.h"
 #include "proto/command.pb.h"
 #include "proto/frame.pb.h"
+#include "proto/map_block.pb.h"
 #include "proto/session.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
+#include "server/mesh/map_block_proto.h"
 
 namespace paintbrush::server {
 
@@ -62,6 +64,13 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
   DdsFrontend* f = frontend.get();
   for (const HandlerRow& row : kHandlers) f->threads_.emplace_back([f, &row] { f->Serve(row); });
   f->threads_.emplace_back([f] { f->StatsLoop(); });
+  if (server->mesh_options().enabled()) {
+    f->mesh_streamer_ = std::make_unique<mesh::MeshStreamer>(
+        MeshStreamerOptionsFromProto(server->mesh_options()),
+        [server] { return server->TakeDirtyBlocks(); },
+        [server](const Eigen::Vector3i& block) { return server->SampleBlock(block); },
+        [f](const mesh::EncodedBlock& block) { f->PublishBlock(block); });
+  }
   return frontend;
 }
 
@@ -203,6 +212,17 @@ void DdsFrontend::OnMembership(const Envelope& envelope) {
 }
 
 void DdsFrontend::OnMemberGone(const Envelope& ids) { server_->MemberGone(KeyOf(ids)); }
+
+void DdsFrontend::PublishBlock(const mesh::EncodedBlock& block) {
+  const Envelope key{"map", mesh::BlockInstanceId(block.block), 0, 0, 0, {}};
+  if (Status s = WriterOf(MessageKind::kMapBlock)
+                     .Write(ReplyTo(key, MessageKind::kMapBlock,
+                                    mesh::BlockToProto(block).SerializeAsString()));
+      !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: cannot send map block %s: %s\n", key.client_id.c_str(),
+                 s.ToString().c_str());
+  }
+}
 
 void DdsFrontend::StatsLoop() {
   const Envelope server_key{"server", "server", 0, 0, 0, {}};

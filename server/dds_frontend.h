@@ -1,7 +1,7 @@
 // The server's DDS side: reads every client-to-server stream of the stream table
 // (common/transport/streams.h), validates envelopes at the edge, hands each message to its handler
 // (which calls the MapServer), and answers each client on its own key (views, statuses). Publishes
-// ServerStats periodically.
+// ServerStats periodically, and the map's mesh blocks as the background mesher makes them.
 #pragma once
 
 #include <array>
@@ -13,6 +13,7 @@
 #include "common/transport/dds_transport.h"
 #include "proto/transport_options.pb.h"
 #include "server/map_server.h"
+#include "server/mesh/mesh_streamer.h"
 
 namespace google::protobuf {
 class MessageLite;
@@ -54,6 +55,8 @@ class DdsFrontend {
   // Takes envelopes of `row.kind` until stopped; refuses bad envelopes, hands the rest on.
   void Serve(const HandlerRow& row);
   void StatsLoop();
+  // Writes one mesh block on the map-blocks stream (its own DDS instance).
+  void PublishBlock(const mesh::EncodedBlock& block);
 
   // The handlers.
   void OnDepthFrame(const transport::Envelope& envelope);
@@ -85,6 +88,8 @@ class DdsFrontend {
   std::atomic<uint64_t> next_seq_{1};
   std::atomic<bool> stop_{false};
   std::vector<std::thread> threads_;  // one per handler, then the stats thread
+  // The background mesher (when mesh blocks are enabled); destroyed first, before the writers.
+  std::unique_ptr<mesh::MeshStreamer> mesh_streamer_;
 };
 
 }  // namespace paintbrush::server

@@ -54,6 +54,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     geometry_prior: true
     max_classes: 255
   }
+  mesh { enabled: true block_voxels: 32 max_blocks_per_s: 200 period_ms: 100 min_weight: 1 }
 )pb";
 
 SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in) {
@@ -125,6 +126,7 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   if (Status s = SemanticOptionsFromProto(sem).Validate(); !s.ok()) {
     return bad("semantics", s.message());
   }
+  if (Status s = MeshStreamerOptionsFromProto(options.mesh()).Validate(); !s.ok()) return s;
   return ValidateAdmissionOptions(options.admission());
 }
 
@@ -241,6 +243,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     Stopwatch fuse_watch;
     const map::FusionSummary summary = map_->Fuse(*frame);
     timings_.Add("fuse", fuse_watch.ElapsedMs());
+    MarkBlocksDirty(map_->TakeDirtyLeaves());
     timings_.Add("fuse_allocate", summary.allocate_ms);
     timings_.Add("fuse_integrate", summary.integrate_ms);
   }

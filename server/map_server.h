@@ -25,6 +25,7 @@
 #include "proto/status.pb.h"
 #include "server/admission.h"
 #include "server/map/tsdf_map.h"
+#include "server/mesh/mesh_streamer.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
 
@@ -80,7 +81,17 @@ class MapServer {
 
   proto::ServerStats Stats() const;
 
+  // Mesh blocks (server/map_server_mesh.cc). Blocks fusion changed since the last call. Thread
+  // safe.
+  std::vector<mesh::DirtyBlock> TakeDirtyBlocks();
+  // One block's values, copied under the shared map lock (never delays fusion for long).
+  map::BlockSamples SampleBlock(const Eigen::Vector3i& block);
+  const proto::MeshOptions& mesh_options() const { return options_.mesh(); }
+
  private:
+  // Marks the blocks of fused leaves dirty. Caller holds map_mutex_ exclusively.
+  void MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins);
+
   // Per-client state of the semantic side: strokes kept until labelled, and what views show
   // (content, highlighted classes, the latest laser dots as the brush cursor).
   struct ClientSemantics {
@@ -187,12 +198,18 @@ class MapServer {
   std::optional<map::ViewFrustum> pending_view_;
   bool stop_ = false;
   uint64_t semantic_updates_ = 0;
+  // Blocks changed since TakeDirtyBlocks, with their first change's wall clock (ns).
+  std::mutex dirty_blocks_mutex_;  // guards dirty_blocks_
+  std::map<Eigen::Vector3i, int64_t, mesh::BlockLess> dirty_blocks_;
+
   std::thread semantic_thread_;  // last member: started after everything it uses exists
 };
 
 // Converts options to the map's and checks every range; INVALID_ARGUMENT naming the field.
 Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& options);
 Status ValidateServerOptions(const proto::ServerOptions& options);
+// The mesh blocks' options (server/map_server_mesh.cc); Validate() them.
+mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions& options);
 // The defaults of deploy/server.pbtxt, for fields a file leaves out.
 proto::ServerOptions DefaultServerOptions();
 // The pipeline's mode for a wire mode; INVALID_ARGUMENT for SEMANTIC_MODE_UNSPECIFIED and values

@@ -154,6 +154,11 @@ if(PAINTBRUSH_BUILD_TESTS)
       sliced_label_test.cc
     LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
 
+  paintbrush_test(mesh_tests server/mesh
+    SOURCES
+      block_mesh_test.cc
+    LIBS paintbrush::mesh paintbrush::map)
+
   paintbrush_test(integration_tests integration
     SOURCES
       loopback_test.cc

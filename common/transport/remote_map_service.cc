@@ -58,6 +58,7 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
 Status RemoteMapService::OpenStreams(const std::string& partition) {
   for (const StreamSpec& stream : transport::kStreams) {
     const size_t i = transport::StreamIndex(stream.kind);
+    if (stream.audience == Audience::kViewers) continue;  // a viewer reads those itself
     if (stream.audience == Audience::kServer) {
       auto writer = EnvelopeWriter::Create(*participant_, stream.kind, partition);
       if (!writer.ok()) return writer.status();

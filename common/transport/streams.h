@@ -23,6 +23,7 @@ enum class MessageKind : int32_t {
   kServerStats = 5,  // proto ServerStats
   kCommand = 6,      // proto Command: strokes, labels, modes, views, renames
   kMembership = 7,   // proto Membership: a join (with a role) or a leave of the session
+  kMapBlock = 8,     // proto MapBlock: one mesh block of the map (instance key: the block)
   kEnd,              // not a kind: one past the last
 };
 
@@ -31,6 +32,7 @@ enum class Audience {
   kServer,       // written by clients, read by the server
   kOneClient,    // written by the server, read by the client its key names (others discard it)
   kEveryClient,  // written by the server, read by every client
+  kViewers,      // written by the server, read only by viewers (paintbrush-viewer), not clients
 };
 enum class Reliability { kReliable, kBestEffort };
 // kTransientLocal: a reader that matches late still gets the writer's history.
@@ -84,6 +86,10 @@ inline constexpr StreamSpec kStreams[] = {
   // The newest join or leave per client; the lease tells the server when a client is gone.
   {MessageKind::kMembership, "MEMBERSHIP", "pb_members", Audience::kServer,
    Reliability::kReliable, 1.0, 1, Durability::kVolatile, kMembershipLeaseS},
+  // The newest mesh of each block (the envelope's client_id names the block); a late viewer
+  // gets the whole map once, then only changes.
+  {MessageKind::kMapBlock, "MAP_BLOCK", "pb_map_blocks", Audience::kViewers,
+   Reliability::kReliable, 1.0, 1, Durability::kTransientLocal, kNoLease},
 };
 // clang-format on
 

@@ -94,6 +94,8 @@ struct RenderedView {
   RaycastWork work;
 };
 
+struct BlockSamples;  // block_extract.h
+
 struct MapStats {
   uint64_t frames_fused = 0;
   uint64_t active_voxels = 0;  // observed voxels (weight > 0)
@@ -162,6 +164,9 @@ class TsdfMap {
 
   MapStats Stats() const;
   const TsdfMapOptions& options() const { return options_; }
+  // Copies one mesh block's values (block_extract.h; block_voxels a multiple of 8); empty
+  // vectors when no leaf of the block or its high border exists. Const, like Raycast().
+  BlockSamples SampleBlock(const Eigen::Vector3i& block, int block_voxels) const;
 
   // --- Surface voxels and their colours (surface_voxels.cc): what features and the CRF read.
 

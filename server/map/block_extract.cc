@@ -1,0 +1,102 @@
+// TsdfMap::SampleBlock: copies a mesh block's TSDF, weight, colour and labels out of the grids,
+// leaf by leaf (a leaf's values are contiguous, so each overlap is a few short row copies).
+#include <algorithm>
+
+#include "server/map/block_extract.h"
+#include "server/map/tsdf_map.h"
+#include "server/map/vdb_grids.h"
+
+namespace paintbrush::map {
+namespace {
+
+// Copies the part of one leaf of each grid that overlaps the block's samples.
+void CopyLeafOverlap(const TsdfLeaf& tsdf, const WeightLeaf* weight, const ColourLeaf* colour,
+                     const openvdb::Coord& first, BlockSamples* out) {
+  const openvdb::Coord& o = tsdf.origin();
+  const int dim = out->dim();
+  const int x0 = std::max(o.x(), first.x()), x1 = std::min(o.x() + kLeafDim, first.x() + dim);
+  const int y0 = std::max(o.y(), first.y()), y1 = std::min(o.y() + kLeafDim, first.y() + dim);
+  const int z0 = std::max(o.z(), first.z()), z1 = std::min(o.z() + kLeafDim, first.z() + dim);
+  for (int x = x0; x < x1; ++x) {
+    for (int y = y0; y < y1; ++y) {
+      for (int z = z0; z < z1; ++z) {
+        const openvdb::Index offset = TsdfLeaf::coordToOffset(openvdb::Coord(x, y, z));
+        const float w = weight != nullptr ? weight->getValue(offset) : 0.0f;
+        if (!(w > 0)) continue;
+        const size_t i = out->Index(x - first.x(), y - first.y(), z - first.z());
+        out->sdf_m[i] = tsdf.getValue(offset);
+        out->weight[i] = w;
+        out->colour[i] = colour != nullptr ? colour->getValue(offset) : 0;
+        ++out->observed;
+      }
+    }
+  }
+}
+
+// The class of every observed sample within a voxel of the surface (where mesh vertices lie).
+void ReadBlockLabels(const TsdfMap& map, BlockSamples* out) {
+  const int dim = out->dim();
+  const float near_m = static_cast<float>(out->voxel_size_m);
+  const Eigen::Vector3i first = out->first_sample();
+  std::vector<VoxelKey> keys;
+  std::vector<size_t> indices;
+  for (int x = 0; x < dim; ++x) {
+    for (int y = 0; y < dim; ++y) {
+      for (int z = 0; z < dim; ++z) {
+        const size_t i = out->Index(x, y, z);
+        if (out->weight[i] > 0 && std::abs(out->sdf_m[i]) < near_m) {
+          keys.push_back({first.x() + x, first.y() + y, first.z() + z});
+          indices.push_back(i);
+        }
+      }
+    }
+  }
+  const std::vector<VoxelLabel> labels = map.ReadLabels(keys);
+  for (size_t k = 0; k < keys.size(); ++k) out->class_id[indices[k]] = labels[k].class_id;
+}
+
+}  // namespace
+
+BlockSamples TsdfMap::SampleBlock(const Eigen::Vector3i& block, int block_voxels) const {
+  BlockSamples out;
+  out.block = block;
+  out.block_voxels = block_voxels;
+  out.voxel_size_m = options_.voxel_size_m;
+  out.map_version = grids_->frames_fused;
+  const Eigen::Vector3i first_sample = out.first_sample();
+  const openvdb::Coord first(first_sample.x(), first_sample.y(), first_sample.z());
+  const Eigen::Vector3i first_voxel = out.first_voxel();
+  const openvdb::Coord first_leaf(first_voxel.x() - kLeafDim, first_voxel.y() - kLeafDim,
+                                  first_voxel.z() - kLeafDim);
+  const int dim = out.dim();
+  const size_t count = static_cast<size_t>(dim) * dim * dim;
+  bool allocated = false;
+  const auto& tsdf_tree = grids_->tsdf->tree();
+  const auto& weight_tree = grids_->weight->tree();
+  const auto& colour_tree = grids_->colour->tree();
+  // Leaves overlapping the samples: the block's own and those holding its border.
+  const int leaves = block_voxels / kLeafDim + 2;
+  for (int lx = 0; lx < leaves; ++lx) {
+    for (int ly = 0; ly < leaves; ++ly) {
+      for (int lz = 0; lz < leaves; ++lz) {
+        const openvdb::Coord origin =
+            first_leaf.offsetBy(lx * kLeafDim, ly * kLeafDim, lz * kLeafDim);
+        const TsdfLeaf* tsdf = tsdf_tree.probeConstLeaf(origin);
+        if (tsdf == nullptr) continue;
+        if (!allocated) {
+          out.sdf_m.assign(count, 0.0f);
+          out.weight.assign(count, 0.0f);
+          out.colour.assign(count, 0);
+          out.class_id.assign(count, kNoClass);
+          allocated = true;
+        }
+        CopyLeafOverlap(*tsdf, weight_tree.probeConstLeaf(origin),
+                        colour_tree.probeConstLeaf(origin), first, &out);
+      }
+    }
+  }
+  if (allocated) ReadBlockLabels(*this, &out);
+  return out;
+}
+
+}  // namespace paintbrush::map

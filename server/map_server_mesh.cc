@@ -1,0 +1,63 @@
+// MapServer's side of the mesh blocks: the blocks fusion changed, and a block's values copied
+// under the shared map lock for the mesher (server/mesh/mesh_streamer.h), which meshes them
+// outside any lock.
+#include "common/stage_timer.h"
+#include "server/map_server.h"
+
+namespace paintbrush::server {
+
+mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions& in) {
+  mesh::MeshStreamerOptions out;
+  out.block_voxels = in.block_voxels();
+  out.max_blocks_per_s = in.max_blocks_per_s();
+  out.period_ms = in.period_ms();
+  out.meshing.min_weight = in.min_weight();
+  return out;
+}
+
+void MapServer::MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins) {
+  if (!options_.mesh().enabled() || leaf_origins.empty()) return;
+  const int block_voxels = options_.mesh().block_voxels();
+  const int64_t now = WallClockNs();
+  std::lock_guard lock(dirty_blocks_mutex_);
+  for (const Eigen::Vector3i& origin : leaf_origins) {
+    // A leaf's voxels are samples of its block and, where it lies on a face of the block, of
+    // the neighbour across that face (whose one-voxel border reaches into it).
+    const Eigen::Vector3i block = map::BlockOfVoxel(origin, block_voxels);
+    const Eigen::Vector3i first = block * block_voxels;
+    Eigen::Vector3i lo, hi;
+    for (int axis = 0; axis < 3; ++axis) {
+      lo[axis] = origin[axis] == first[axis] ? -1 : 0;
+      hi[axis] = origin[axis] + 8 == first[axis] + block_voxels ? 1 : 0;
+    }
+    for (int dx = lo.x(); dx <= hi.x(); ++dx) {
+      for (int dy = lo.y(); dy <= hi.y(); ++dy) {
+        for (int dz = lo.z(); dz <= hi.z(); ++dz) {
+          dirty_blocks_.try_emplace(block + Eigen::Vector3i(dx, dy, dz), now);
+        }
+      }
+    }
+  }
+}
+
+std::vector<mesh::DirtyBlock> MapServer::TakeDirtyBlocks() {
+  std::vector<mesh::DirtyBlock> out;
+  std::lock_guard lock(dirty_blocks_mutex_);
+  out.reserve(dirty_blocks_.size());
+  for (const auto& [block, changed_ns] : dirty_blocks_) out.push_back({block, changed_ns});
+  dirty_blocks_.clear();
+  return out;
+}
+
+map::BlockSamples MapServer::SampleBlock(const Eigen::Vector3i& block) {
+  Stopwatch watch;
+  map::BlockSamples samples;
+  {
+    std::shared_lock lock(map_mutex_);
+    samples = map_->SampleBlock(block, options_.mesh().block_voxels());
+  }
+  timings_.Add("mesh_sample", watch.ElapsedMs());
+  return samples;
+}
+
+}  // namespace paintbrush::server
