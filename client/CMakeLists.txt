@@ -81,6 +81,7 @@ paintbrush_client_module(client
   DEPS paintbrush::sources paintbrush::stereo paintbrush::vo paintbrush::laser)
 
 add_subdirectory(voice)
+add_subdirectory(viewer)
 
 add_executable(paintbrush-client client_main.cc)
 target_link_libraries(paintbrush-client PRIVATE paintbrush::client paintbrush::voice paintbrush::transport

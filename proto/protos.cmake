@@ -20,6 +20,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/status.proto
   ${CMAKE_SOURCE_DIR}/proto/transport_options.proto
   ${CMAKE_SOURCE_DIR}/proto/view.proto
+  ${CMAKE_SOURCE_DIR}/proto/viewer_options.proto
   ${CMAKE_SOURCE_DIR}/proto/voice_options.proto)
 protobuf_generate(TARGET paintbrush_proto LANGUAGE cpp
   IMPORT_DIRS ${CMAKE_SOURCE_DIR}

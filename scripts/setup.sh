@@ -18,7 +18,29 @@ PACKAGES=(
   # Voice (client/voice): PocketSphinx and its US English models for spoken commands, espeak-ng
   # for spoken feedback, ALSA for live audio, sox to listen to and convert the WAV cues.
   libpocketsphinx-dev pocketsphinx-en-us libespeak-ng-dev espeak-ng libasound2-dev sox
+  # The viewer's web page (client/viewer): HTTP + WebSocket from websocketpp on standalone Asio,
+  # Chromium for the headless page test (npm, from Node.js, fetches the page's JavaScript below).
+  libwebsocketpp-dev libasio-dev chromium
 )
+
+# The web page's JavaScript (three.js with its DRACOLoader, draco3d), pinned by the committed
+# package-lock.json, into client/viewer/web/node_modules (gitignored), which paintbrush-viewer
+# serves: no CDN at run time. `npm ci` only when the lock's versions are not there yet.
+web_dir="$(cd "$(dirname "$0")/.." && pwd)/client/viewer/web"
+install_web() {
+  if [ -f "$web_dir/node_modules/.package-lock.json" ] &&
+      cmp -s <(sed -n '/"node_modules\//,$p' "$web_dir/package-lock.json") \
+             <(sed -n '/"node_modules\//,$p' "$web_dir/node_modules/.package-lock.json"); then
+    echo "setup.sh: web packages already installed."
+    return
+  fi
+  if ! command -v npm >/dev/null 2>&1; then
+    echo "setup.sh: npm (Node.js) is needed for the viewer's web page; install it and run again." >&2
+    exit 1
+  fi
+  echo "setup.sh: installing the web page's packages (npm ci) in $web_dir"
+  (cd "$web_dir" && npm ci --no-audit --no-fund)
+}
 
 missing=()
 for p in "${PACKAGES[@]}"; do
@@ -29,6 +51,7 @@ done
 
 if [ ${#missing[@]} -eq 0 ]; then
   echo "setup.sh: all ${#PACKAGES[@]} packages already installed; nothing to do."
+  install_web
   exit 0
 fi
 
@@ -46,4 +69,5 @@ fi
 export DEBIAN_FRONTEND=noninteractive
 "${SUDO[@]}" apt-get update -q
 "${SUDO[@]}" apt-get install -y -q --no-install-recommends "${missing[@]}"
+install_web
 echo "setup.sh: done."
