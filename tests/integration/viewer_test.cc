@@ -4,14 +4,21 @@
 #include <fcntl.h>
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "tests/integration/child_process.h"
 
@@ -59,39 +66,68 @@ std::string ReadText(const std::string& path) {
   return s.str();
 }
 
+// A viewer that exits once its blocks have settled (no block for 4 s), or, with a page port,
+// one that serves the page until stopped.
 std::unique_ptr<ChildProcess> StartViewer(int domain, const std::string& name,
-                                          const std::string& out) {
+                                          const std::string& out, int http_port = 0) {
   const std::string config = TempPath(name + ".pbtxt");
   std::ofstream(config) << "session_id: \"walk\"\nclient_id: \"" << name
-                        << "\"\nexit_after_blocks: 1\nsettle_s: 4\nconnect_timeout_s: 30\n";
+                        << "\"\nexit_after_blocks: " << (http_port == 0 ? 1 : 0)
+                        << "\nsettle_s: 4\nconnect_timeout_s: 30\nhttp_port: " << http_port
+                        << "\npng: true\n";
   return std::make_unique<ChildProcess>(
       std::vector<std::string>{BinaryPath("paintbrush-viewer"), "--config", config, "--domain",
                                std::to_string(domain), "--out", out, "--run-for", "200"},
       TempPath(name + ".log"));
 }
 
+std::unique_ptr<ChildProcess> StartServer(int domain, const std::string& name) {
+  const std::string config = TempPath(name + ".server.pbtxt");
+  std::ofstream(config) << "stats_period_ms: 100\nmax_frames_per_s_per_client: 0\n";
+  return std::make_unique<ChildProcess>(
+      std::vector<std::string>{BinaryPath("paintbrush-server"), "--config", config, "--domain",
+                               std::to_string(domain), "--run-for", "300"},
+      TempPath(name + ".server.log"));
+}
+
+// The helper maps 20 frames of the street (seed 3, quarter size) and exits.
+int MapStreet(int domain, const std::string& name) {
+  const std::string config = TempPath(name + ".client.pbtxt");
+  std::ofstream(config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 250 "
+                           "seed: 3 }\nsession_id: \"walk\"\n";
+  ChildProcess helper({BinaryPath("paintbrush-client"), "--config", config, "--domain",
+                       std::to_string(domain), "--client-id", "helper", "--pipeline", "direct",
+                       "--frames", "20", "--rate", "0", "--view-every", "0"},
+                      TempPath(name + ".helper.log"));
+  const std::optional<int> code = helper.Wait(180);
+  EXPECT_EQ(code, 0) << helper.Log();
+  return code.value_or(-1);
+}
+
+bool WaitForLog(const ChildProcess& process, const std::string& text, double timeout_s) {
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::milliseconds(static_cast<int>(timeout_s * 1000));
+  while (std::chrono::steady_clock::now() < deadline) {
+    if (process.Log().find(text) != std::string::npos) return true;
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  return false;
+}
+
+bool HaveProgram(const std::string& name) {
+  return std::system(("command -v " + name + " > /dev/null 2>&1").c_str()) == 0;
+}
+
 // The helper maps 20 street frames while one viewer watches; a second viewer joins after the
 // first has everything and must receive the same blocks (transient-local, keep last per block).
 TEST(ViewerTest, LateViewerReconstructsTheSameMesh) {
   constexpr int kDomain = 121;
-  const std::string server_config = TempPath("viewer_late.server.pbtxt");
-  std::ofstream(server_config) << "stats_period_ms: 100\nmax_frames_per_s_per_client: 0\n";
-  ChildProcess server({BinaryPath("paintbrush-server"), "--config", server_config, "--domain",
-                       std::to_string(kDomain), "--run-for", "300"},
-                      TempPath("viewer_late.server.log"));
-  ASSERT_TRUE(server.started());
+  auto server = StartServer(kDomain, "viewer_late");
+  ASSERT_TRUE(server->started());
   const std::string early_out = TempPath("viewer_late_early");
   auto early = StartViewer(kDomain, "viewer-early", early_out);
-
-  const std::string client_config = TempPath("viewer_late.client.pbtxt");
-  std::ofstream(client_config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 250 "
-                                  "seed: 3 }\nsession_id: \"walk\"\n";
-  ChildProcess helper({BinaryPath("paintbrush-client"), "--config", client_config, "--domain",
-                       std::to_string(kDomain), "--client-id", "helper", "--pipeline", "direct",
-                       "--frames", "20", "--rate", "0", "--view-every", "0"},
-                      TempPath("viewer_late.helper.log"));
-  ASSERT_EQ(helper.Wait(180), 0) << helper.Log();
-  ASSERT_EQ(early->Wait(120), 0) << early->Log() << server.Log();
+  ASSERT_EQ(MapStreet(kDomain, "viewer_late"), 0);
+  ASSERT_EQ(early->Wait(120), 0) << early->Log() << server->Log();
 
   const std::string late_out = TempPath("viewer_late_late");
   auto late = StartViewer(kDomain, "viewer-late", late_out);
@@ -111,6 +147,83 @@ TEST(ViewerTest, LateViewerReconstructsTheSameMesh) {
   for (size_t i = 0; i < a.xyz.size(); ++i) worst = std::max(worst, std::abs(a.xyz[i] - b.xyz[i]));
   EXPECT_LE(worst, 0.01f);
   EXPECT_NE(late->Log().find("0 refused"), std::string::npos) << late->Log();
+}
+
+// Pixels a render covers (not black) and their mean chromaticity (each channel's share).
+struct Coverage {
+  cv::Mat mask;
+  cv::Vec3d chroma;
+};
+Coverage CoverageOf(const cv::Mat& bgr) {
+  Coverage c;
+  c.mask = cv::Mat(bgr.size(), CV_8UC1, cv::Scalar(0));
+  cv::Vec3d sum(0, 0, 0);
+  double n = 0;
+  for (int v = 0; v < bgr.rows; ++v) {
+    for (int u = 0; u < bgr.cols; ++u) {
+      const cv::Vec3b p = bgr.at<cv::Vec3b>(v, u);
+      const double total = p[0] + p[1] + p[2];
+      if (total < 24) continue;
+      c.mask.at<uint8_t>(v, u) = 255;
+      for (int k = 0; k < 3; ++k) sum[k] += p[k] / total;
+      ++n;
+    }
+  }
+  c.chroma = n > 0 ? sum / n : sum;
+  return c;
+}
+
+// The web page in headless Chromium (DevTools protocol, tests/integration/viewer_page_capture.mjs)
+// against a real server and viewer: it holds every block, its screenshot covers what the
+// viewer's own perspective PNG from the same camera covers, in the same colours, and malformed
+// page messages are refused and counted.
+TEST(ViewerTest, WebPageShowsTheMapTheViewerRenders) {
+  if (!HaveProgram("chromium") || !HaveProgram("node")) {
+    GTEST_SKIP() << "needs chromium and node (scripts/setup.sh)";
+  }
+  constexpr int kDomain = 122;
+  constexpr int kPort = 18622;
+  auto server = StartServer(kDomain, "viewer_page");
+  ASSERT_TRUE(server->started());
+  ASSERT_EQ(MapStreet(kDomain, "viewer_page"), 0);
+  // How many blocks the map has: a viewer that exits once they have settled.
+  const std::string count_out = TempPath("viewer_page_count");
+  ASSERT_EQ(StartViewer(kDomain, "viewer-count", count_out)->Wait(120), 0);
+  const std::string listed = ReadText(count_out + "/blocks.txt");
+  const long blocks = std::count(listed.begin(), listed.end(), '\n');
+  ASSERT_GT(blocks, 10);
+
+  const std::string page_out = TempPath("viewer_page_served");
+  auto viewer = StartViewer(kDomain, "viewer-page", page_out, kPort);
+  ASSERT_TRUE(WaitForLog(*viewer, "map page on", 60)) << viewer->Log();
+  ASSERT_TRUE(WaitForLog(*viewer, "joined", 1));
+  const std::string shot = TempPath("viewer_page.png"), result = TempPath("viewer_page.json");
+  const std::string command =
+      "node --experimental-websocket " + std::string(PAINTBRUSH_SOURCE_DIR) +
+      "/tests/integration/viewer_page_capture.mjs 'http://127.0.0.1:" + std::to_string(kPort) +
+      "/?bare' 960 720 " + std::to_string(blocks) + " " + shot + " > " + result + " 2>&1";
+  ASSERT_EQ(std::system(command.c_str()), 0) << ReadText(result);
+  EXPECT_NE(ReadText(result).find("\"blocks\":" + std::to_string(blocks) + ","), std::string::npos)
+      << ReadText(result);
+  ASSERT_EQ(viewer->Stop(), 0) << viewer->Log();
+  EXPECT_NE(viewer->Log().find("page reported " + std::to_string(blocks) +
+                               " blocks, 2 malformed messages refused"),
+            std::string::npos)
+      << viewer->Log();
+
+  const cv::Mat page = cv::imread(shot), own = cv::imread(page_out + "/perspective.png");
+  ASSERT_FALSE(page.empty());
+  ASSERT_EQ(page.size(), own.size());
+  const Coverage a = CoverageOf(page), b = CoverageOf(own);
+  cv::Mat both, either;
+  cv::bitwise_and(a.mask, b.mask, both);
+  cv::bitwise_or(a.mask, b.mask, either);
+  const double iou = static_cast<double>(cv::countNonZero(both)) / cv::countNonZero(either);
+  EXPECT_GT(cv::countNonZero(b.mask), page.total() / 50);  // the map fills part of the view
+  std::printf("page coverage IoU %.3f, chroma page %.3f %.3f %.3f, own %.3f %.3f %.3f\n", iou,
+              a.chroma[0], a.chroma[1], a.chroma[2], b.chroma[0], b.chroma[1], b.chroma[2]);
+  EXPECT_GT(iou, 0.7);
+  for (int k = 0; k < 3; ++k) EXPECT_NEAR(a.chroma[k], b.chroma[k], 0.04) << "channel " << k;
 }
 
 }  // namespace

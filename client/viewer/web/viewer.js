@@ -11,6 +11,8 @@ if (params.has('bare')) document.body.classList.add('bare');
 
 const renderer = new THREE.WebGLRenderer({ antialias: false, preserveDrawingBuffer: true });
 renderer.setPixelRatio(1);
+// Vertex colours are shown as the map fused them (no colour-space conversion on output).
+renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
 renderer.setSize(innerWidth, innerHeight);
 document.body.appendChild(renderer.domElement);
 const scene = new THREE.Scene();
@@ -110,6 +112,12 @@ function onText(message) {
   }
 }
 
+function showError(error) {
+  document.getElementById('error').textContent = `error: ${error}`;
+  console.error(error);
+}
+addEventListener('error', (event) => showError(event.message));
+
 function connect() {
   const socket = new WebSocket(`ws://${location.host}/ws`);
   socket.binaryType = 'arraybuffer';
@@ -118,7 +126,7 @@ function connect() {
     if (typeof event.data === 'string') {
       onText(JSON.parse(event.data));
     } else {
-      queue = queue.then(() => onBlock(event.data, socket)).catch((e) => console.error(e));
+      queue = queue.then(() => onBlock(event.data, socket)).catch(showError);
     }
   };
   socket.onclose = () => setTimeout(connect, 1000);
