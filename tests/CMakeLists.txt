@@ -197,6 +197,7 @@ add_executable(paintbrush-bench
   bench/glasses_walk.cc
   bench/objects_bench.cc
   bench/label_slices_bench.cc
+  bench/mesh_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
   bench/sim_bench.cc
@@ -204,7 +205,7 @@ add_executable(paintbrush-bench
   bench/street_raycast_bench.cc
 )
 target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client
-  paintbrush::objects paintbrush_warnings)
+  paintbrush::objects paintbrush::viewer paintbrush_warnings)
 add_executable(paintbrush-eval
   eval/eval_main.cc
   bench/glasses_walk.cc

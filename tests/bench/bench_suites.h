@@ -22,5 +22,7 @@ Suite SemanticsBenchSuite();
 Suite ObjectsBenchSuite();
 // How long one label at the edge's limits holds the map, whole and in slices.
 Suite LabelSlicesBenchSuite();
+// Mesh blocks on the street walk: meshing + Draco per block, ratio, viewer sync and latency.
+Suite MeshBenchSuite();
 
 }  // namespace paintbrush::bench

@@ -1,0 +1,259 @@
+// Bench suite "mesh": the map's mesh blocks on the simulated street walk (client::sim::
+// StreetSimulator, seed 1, left camera with exact depth at the true pose, 640×480), shortened to
+// its first kWalkFrames frames fed at 15 Hz into a real MapServer with its DDS side on loopback.
+// Once without meshing (the mapper's fuse p95 alone), then with it and a viewer subscribed from the
+// start (live latency and bandwidth); then a late viewer's sync time, and every block of the final
+// map meshed and encoded again to time it, weigh Draco against binary PLY, check the decoded
+// vertices and measure the mesh against the TSDF's zero crossing in the block's samples.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <thread>
+#include <unordered_map>
+
+#include "client/sim/street_simulator.h"
+#include "client/viewer/map_subscriber.h"
+#include "common/frame_codec.h"
+#include "common/stage_timer.h"
+#include "server/dds_frontend.h"
+#include "server/map_server.h"
+#include "server/mesh/draco_block.h"
+#include "tests/bench/bench_suites.h"
+#include "tests/bench/percentile.h"
+
+namespace paintbrush::bench {
+namespace {
+
+constexpr int kWalkFrames = 300;  // 20 s of the walk
+constexpr double kRateHz = 15;
+constexpr int kDomain = 203;
+
+proto::ServerOptions WalkServerOptions(bool mesh) {
+  proto::ServerOptions options = server::DefaultServerOptions();
+  options.mutable_transport()->set_domain_id(kDomain);
+  options.set_max_frames_per_s_per_client(0);
+  options.mutable_mesh()->set_enabled(mesh);
+  return options;
+}
+
+// Feeds the walk at 15 Hz; the server's fuse p95 in ms.
+Result<double> FeedWalk(const client::sim::StreetSimulator& walk, server::MapServer* server) {
+  const server::ClientKey helper{"walk", "helper"};
+  auto next = std::chrono::steady_clock::now();
+  for (int i = 0; i < kWalkFrames; ++i) {
+    const FrameReply reply =
+        server->SubmitFrame(helper, FrameToProto(walk.LeftRgbd(static_cast<uint64_t>(i)), {}));
+    if (!reply.status.ok()) return reply.status;
+    next += std::chrono::microseconds(static_cast<int64_t>(1e6 / kRateHz));
+    std::this_thread::sleep_until(next);
+  }
+  const proto::ServerStats stats = server->Stats();
+  for (const proto::StageTiming& t : stats.timings()) {
+    if (t.stage() == "fuse") return t.p95_ms();
+  }
+  return Status(StatusCode::kInternal, "no fuse timings");
+}
+
+// Trilinear SDF of a block's samples at a world point; nullopt outside the samples.
+std::optional<float> SampleSdf(const map::BlockSamples& s, const Eigen::Vector3f& p_W) {
+  const Eigen::Vector3f g =
+      p_W / static_cast<float>(s.voxel_size_m) - s.first_sample().cast<float>();
+  const Eigen::Vector3f base = g.array().floor();
+  const Eigen::Vector3i b = base.cast<int>();
+  if ((b.array() < 0).any() || (b.array() >= s.dim() - 1).any()) return std::nullopt;
+  const Eigen::Vector3f f = g - base;
+  float value = 0;
+  for (int c = 0; c < 8; ++c) {
+    const int dx = c & 1, dy = (c >> 1) & 1, dz = (c >> 2) & 1;
+    const size_t i = s.Index(b.x() + dx, b.y() + dy, b.z() + dz);
+    if (!(s.weight[i] > 0)) return std::nullopt;
+    value +=
+        s.sdf_m[i] * (dx ? f.x() : 1 - f.x()) * (dy ? f.y() : 1 - f.y()) * (dz ? f.z() : 1 - f.z());
+  }
+  return value;
+}
+
+// Nearest-vertex lookups in a hash of voxel cells.
+class VertexHash {
+ public:
+  VertexHash(const mesh::BlockMesh& mesh, float cell) : mesh_(mesh), cell_(cell) {
+    for (size_t i = 0; i < mesh.vertex_count(); ++i) cells_[Key(mesh.positions_W[i])].push_back(i);
+  }
+  // Distance to the nearest vertex within one cell around p (infinity when none).
+  float Nearest(const Eigen::Vector3f& p) const {
+    float best = std::numeric_limits<float>::infinity();
+    const Eigen::Vector3i c = (p / cell_).array().floor().cast<int>();
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) {
+          auto it = cells_.find(Pack(c + Eigen::Vector3i(dx, dy, dz)));
+          if (it == cells_.end()) continue;
+          for (size_t i : it->second) best = std::min(best, (mesh_.positions_W[i] - p).norm());
+        }
+    return best;
+  }
+
+ private:
+  static uint64_t Pack(const Eigen::Vector3i& c) {
+    return (static_cast<uint64_t>(c.x() + (1 << 20)) << 42) |
+           (static_cast<uint64_t>(c.y() + (1 << 20)) << 21) |
+           static_cast<uint64_t>(c.z() + (1 << 20));
+  }
+  uint64_t Key(const Eigen::Vector3f& p) const {
+    return Pack((p / cell_).array().floor().cast<int>());
+  }
+  const mesh::BlockMesh& mesh_;
+  const float cell_;
+  std::unordered_map<uint64_t, std::vector<size_t>> cells_;
+};
+
+struct BlockFigures {
+  std::vector<double> block_ms;
+  double raw_bytes = 0, draco_bytes = 0, max_error_voxels = 0;
+  double mesh_to_sdf_m = 0, crossings_to_mesh_m = 0;
+  size_t vertices = 0, crossings = 0, blocks = 0;
+};
+
+// Zero crossings of the samples' x, y and z edges inside the block, as points.
+std::vector<Eigen::Vector3f> Crossings(const map::BlockSamples& s) {
+  std::vector<Eigen::Vector3f> out;
+  const float voxel = static_cast<float>(s.voxel_size_m);
+  for (int x = 1; x <= s.block_voxels; ++x)
+    for (int y = 1; y <= s.block_voxels; ++y)
+      for (int z = 1; z <= s.block_voxels; ++z) {
+        const size_t i = s.Index(x, y, z);
+        if (!(s.weight[i] >= 1)) continue;
+        for (int axis = 0; axis < 3; ++axis) {
+          Eigen::Vector3i q(x, y, z);
+          ++q[axis];
+          const size_t j = s.Index(q.x(), q.y(), q.z());
+          const float a = s.sdf_m[i], b = s.sdf_m[j];
+          if (!(s.weight[j] >= 1) || (a < 0) == (b < 0) || std::abs(a - b) > 2 * voxel) continue;
+          Eigen::Vector3f p = (s.first_sample() + Eigen::Vector3i(x, y, z)).cast<float>();
+          p[axis] += a / (a - b);
+          out.push_back(p * voxel);
+        }
+      }
+  return out;
+}
+
+// Each block meshed and encoded again (timed), decoded and compared with its own mesh, and the
+// mesh set against the samples' zero crossing in both directions.
+Result<BlockFigures> MeasureBlocks(server::MapServer* server,
+                                   const std::vector<viewer::BlockSummary>& blocks) {
+  BlockFigures f;
+  const mesh::MeshingOptions meshing;
+  const mesh::DracoOptions draco;
+  for (const viewer::BlockSummary& b : blocks) {
+    const map::BlockSamples samples = server->SampleBlock(b.block);
+    Stopwatch watch;
+    Result<mesh::EncodedBlock> encoded = mesh::EncodeBlock(samples, 0, meshing, draco);
+    f.block_ms.push_back(watch.ElapsedMs());
+    if (!encoded.ok()) return encoded.status();
+    if (encoded->draco.empty()) continue;
+    ++f.blocks;
+    f.raw_bytes += static_cast<double>(encoded->raw_ply_bytes);
+    f.draco_bytes += static_cast<double>(encoded->draco.size());
+    const mesh::BlockMesh mesh = mesh::MeshBlock(samples, meshing);
+    const mesh::BlockBounds bounds =
+        mesh::BoundsOfBlock(b.block, samples.block_voxels, samples.voxel_size_m);
+    Result<mesh::BlockMesh> decoded = mesh::DecodeBlockMesh(
+        encoded->draco, bounds, 0.5f * static_cast<float>(samples.voxel_size_m));
+    if (!decoded.ok()) return decoded.status();
+    const float voxel = static_cast<float>(samples.voxel_size_m);
+    const VertexHash original(mesh, voxel);
+    for (const Eigen::Vector3f& p : decoded->positions_W) {
+      f.max_error_voxels =
+          std::max(f.max_error_voxels, static_cast<double>(original.Nearest(p) / voxel));
+    }
+    for (const Eigen::Vector3f& p : mesh.positions_W) {
+      if (std::optional<float> d = SampleSdf(samples, p)) {
+        f.mesh_to_sdf_m += std::abs(*d);
+        ++f.vertices;
+      }
+    }
+    for (const Eigen::Vector3f& c : Crossings(samples)) {
+      const float d = original.Nearest(c);
+      if (std::isfinite(d)) {
+        f.crossings_to_mesh_m += d;
+        ++f.crossings;
+      }
+    }
+  }
+  return f;
+}
+
+Result<Metrics> RunMeshBench(const SuiteOptions&) {
+  Result<std::unique_ptr<client::sim::StreetSimulator>> walk =
+      client::sim::StreetSimulator::Create(client::sim::StreetSimOptions{});
+  if (!walk.ok()) return walk.status();
+  double fuse_p95_alone = 0;
+  {
+    server::MapServer alone(WalkServerOptions(false));
+    Result<double> p95 = FeedWalk(**walk, &alone);
+    if (!p95.ok()) return p95.status();
+    fuse_p95_alone = *p95;
+  }
+  Progress("mesh: walk without meshing, fuse p95 %.2f ms\n", fuse_p95_alone);
+
+  const proto::ServerOptions options = WalkServerOptions(true);
+  server::MapServer server(options);
+  auto frontend = server::DdsFrontend::Create(&server, options.transport(), 1000);
+  if (!frontend.ok()) return frontend.status();
+  auto participant = transport::Participant::Create(kDomain);
+  if (!participant.ok()) return participant.status();
+  auto live = viewer::MapSubscriber::Create(**participant, "tile-0");
+  if (!live.ok()) return live.status();
+  const auto walk_start = std::chrono::steady_clock::now();
+  Result<double> fuse_p95_meshing = FeedWalk(**walk, &server);
+  if (!fuse_p95_meshing.ok()) return fuse_p95_meshing.status();
+  const double walk_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - walk_start).count();
+  const viewer::SubscriberStats during = (*live)->Stats();
+  (*live)->WaitForBlocks(1, 3.0, 120.0);  // the mesher catches up
+  const viewer::SubscriberStats after = (*live)->Stats();
+  Progress("mesh: walk with meshing in %.1f s, %zu blocks live\n", walk_s, after.blocks);
+
+  const auto sync_start = std::chrono::steady_clock::now();
+  auto late = viewer::MapSubscriber::Create(**participant, "tile-0");
+  if (!late.ok()) return late.status();
+  while ((*late)->Stats().blocks < after.blocks &&
+         std::chrono::steady_clock::now() - sync_start < std::chrono::seconds(60)) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(5));
+  }
+  const double sync_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - sync_start).count();
+
+  Result<BlockFigures> f = MeasureBlocks(&server, (*live)->Blocks());
+  if (!f.ok()) return f.status();
+  std::vector<double> latencies = after.latencies_ms;
+  return Metrics{
+      {"mesh_block_ms_median", Percentile(&f->block_ms, 0.5)},
+      {"mesh_block_ms_p95", Percentile(&f->block_ms, 0.95)},
+      {"mesh_blocks", static_cast<double>(f->blocks)},
+      {"draco_ratio", f->raw_bytes / std::max(1.0, f->draco_bytes)},
+      {"draco_vertex_err_voxels_max", f->max_error_voxels},
+      {"viewer_sync_s", sync_s},
+      {"live_update_latency_ms_p95", Percentile(&latencies, 0.95)},
+      {"bytes_per_s_live", static_cast<double>(during.bytes) / walk_s},
+      {"mesh_vs_vdb_chamfer_cm",
+       50.0 * (f->mesh_to_sdf_m / std::max<size_t>(1, f->vertices) +
+               f->crossings_to_mesh_m / std::max<size_t>(1, f->crossings))},
+      {"fuse_ms_p95_without_mesh", fuse_p95_alone},
+      {"fuse_ms_p95_with_mesh", *fuse_p95_meshing},
+      {"late_viewer_blocks", static_cast<double>((*late)->Stats().blocks)},
+      {"walk_frames", static_cast<double>(kWalkFrames)},
+  };
+}
+
+}  // namespace
+
+Suite MeshBenchSuite() {
+  return {"mesh",
+          "mesh blocks on the first 20 s of the street walk (exact depth) at 15 Hz: per-block "
+          "mesh + Draco time, ratio, vertex error, late viewer sync, live latency, bandwidth",
+          {},
+          RunMeshBench};
+}
+
+}  // namespace paintbrush::bench
