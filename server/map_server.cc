@@ -238,16 +238,19 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   timings_.Add("decode", decode_watch.ElapsedMs());
+  std::vector<Eigen::Vector3i> changed_leaves;  // for the mesh blocks, marked outside the lock
   {
     std::unique_lock lock(map_mutex_);
     Stopwatch fuse_watch;
     const map::FusionSummary summary = map_->Fuse(*frame);
     timings_.Add("fuse", fuse_watch.ElapsedMs());
-    MarkBlocksDirty(map_->TakeDirtyLeaves());
     timings_.Add("fuse_allocate", summary.allocate_ms);
     timings_.Add("fuse_integrate", summary.integrate_ms);
+    changed_leaves = map_->TakeDirtyLeaves();
   }
+  MarkBlocksDirty(changed_leaves);
   OfferSemanticView(frame->camera, frame->T_W_C);
+  NoteMemberCamera(who, frame->camera, frame->T_W_C);
   if (message.want_view()) {
     Result<proto::RaycastView> view =
         Render(who, frame->camera, frame->T_W_C, message.view_encoding(), message.frame_index());
@@ -285,7 +288,9 @@ Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
                                                  " dropped"});
   }
   // A pose-only member's pose is its odometry's; the view is rendered where the map has it.
-  return Render(who, *camera, MapPoseOfView(who, *pose), request.encoding(), request.request_id());
+  const Eigen::Isometry3d T_W_C = MapPoseOfView(who, *pose);
+  NoteMemberCamera(who, *camera, T_W_C);
+  return Render(who, *camera, T_W_C, request.encoding(), request.request_id());
 }
 
 ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {

@@ -89,7 +89,10 @@ class MapServer {
   const proto::MeshOptions& mesh_options() const { return options_.mesh(); }
 
  private:
-  // Marks the blocks of fused leaves dirty. Caller holds map_mutex_ exclusively.
+  // Keeps a member's newest camera for viewers (server/map_server_mesh.cc).
+  void NoteMemberCamera(const ClientKey& who, const PinholeCamera& camera,
+                        const Eigen::Isometry3d& T_W_C);
+  // Marks the blocks of fused leaves dirty (each block once, however many of its leaves changed).
   void MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins);
 
   // Per-client state of the semantic side: strokes kept until labelled, and what views show
@@ -116,6 +119,9 @@ class MapServer {
     bool implicit = false;  // bound by sending without a join: no liveliness
     uint64_t joins = 0, vanished = 0, refused_for_role = 0;
     Alignment alignment;  // kept while the member is away
+    // Its newest frame's or view's camera in the map, for viewers (unset before the first).
+    std::optional<Eigen::Isometry3d> T_W_C_latest;
+    PinholeCamera camera_latest;
   };
   // What a message asks of the map, for the role check (one row each in kPermissions).
   enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };

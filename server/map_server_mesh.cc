@@ -1,6 +1,8 @@
-// MapServer's side of the mesh blocks: the blocks fusion changed, and a block's values copied
-// under the shared map lock for the mesher (server/mesh/mesh_streamer.h), which meshes them
-// outside any lock.
+// MapServer's side of remote viewing: the blocks fusion changed, a block's values copied under
+// the shared map lock for the mesher (server/mesh/mesh_streamer.h), which meshes them outside any
+// lock, and each member's newest camera for the viewers' stats.
+#include <set>
+
 #include "common/stage_timer.h"
 #include "server/map_server.h"
 
@@ -15,14 +17,25 @@ mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions&
   return out;
 }
 
+void MapServer::NoteMemberCamera(const ClientKey& who, const PinholeCamera& camera,
+                                 const Eigen::Isometry3d& T_W_C) {
+  std::lock_guard lock(clients_mutex_);
+  auto session = sessions_.find(who.session_id);
+  if (session == sessions_.end()) return;
+  auto member = session->second.find(who.client_id);
+  if (member == session->second.end()) return;
+  member->second.T_W_C_latest = T_W_C;
+  member->second.camera_latest = camera;
+}
+
 void MapServer::MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins) {
   if (!options_.mesh().enabled() || leaf_origins.empty()) return;
   const int block_voxels = options_.mesh().block_voxels();
-  const int64_t now = WallClockNs();
-  std::lock_guard lock(dirty_blocks_mutex_);
+  // A leaf's voxels are samples of its block and, where it lies on a face of the block, of the
+  // neighbour across that face (whose one-voxel border reaches into it). Most leaves share
+  // their blocks: gathered into a set first, so the shared map sees each block once.
+  std::set<Eigen::Vector3i, mesh::BlockLess> blocks;
   for (const Eigen::Vector3i& origin : leaf_origins) {
-    // A leaf's voxels are samples of its block and, where it lies on a face of the block, of
-    // the neighbour across that face (whose one-voxel border reaches into it).
     const Eigen::Vector3i block = map::BlockOfVoxel(origin, block_voxels);
     const Eigen::Vector3i first = block * block_voxels;
     Eigen::Vector3i lo, hi;
@@ -32,12 +45,14 @@ void MapServer::MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins
     }
     for (int dx = lo.x(); dx <= hi.x(); ++dx) {
       for (int dy = lo.y(); dy <= hi.y(); ++dy) {
-        for (int dz = lo.z(); dz <= hi.z(); ++dz) {
-          dirty_blocks_.try_emplace(block + Eigen::Vector3i(dx, dy, dz), now);
-        }
+        for (int dz = lo.z(); dz <= hi.z(); ++dz)
+          blocks.insert(block + Eigen::Vector3i(dx, dy, dz));
       }
     }
   }
+  const int64_t now = WallClockNs();
+  std::lock_guard lock(dirty_blocks_mutex_);
+  for (const Eigen::Vector3i& block : blocks) dirty_blocks_.try_emplace(block, now);
 }
 
 std::vector<mesh::DirtyBlock> MapServer::TakeDirtyBlocks() {

@@ -197,6 +197,10 @@ void MapServer::FillMemberStats(proto::ServerStats* stats) const {
       }
       info->set_alignments_accepted(member.alignment.accepted);
       info->set_alignments_rejected(member.alignment.rejected);
+      if (member.T_W_C_latest) {
+        *info->mutable_t_w_c_latest() = PoseToProto(*member.T_W_C_latest);
+        *info->mutable_camera_latest() = CameraToProto(member.camera_latest);
+      }
     }
   }
 }

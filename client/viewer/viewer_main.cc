@@ -2,10 +2,12 @@
 // blocks (Draco over DDS), and writes it as PLY and Draco files and PNG renders.
 #include <atomic>
 #include <chrono>
+#include <cmath>
 #include <csignal>
 #include <cstdio>
 #include <filesystem>
 #include <fstream>
+#include <optional>
 #include <thread>
 
 #include <opencv2/imgcodecs.hpp>
@@ -14,6 +16,7 @@
 #include "client/viewer/mesh_output.h"
 #include "client/viewer/web_server.h"
 #include "common/cli.h"
+#include "common/frame_codec.h"
 #include "common/options.h"
 #include "common/transport/remote_map_service.h"
 #include "proto/viewer_options.pb.h"
@@ -33,6 +36,7 @@ constexpr char kDefaultViewerOptionsText[] = R"pb(
   png: false
   png_width: 960
   png_height: 720
+  follow: ""
   exit_after_blocks: 0
   settle_s: 1
   http_port: 0
@@ -54,6 +58,7 @@ CommandLine MakeCommandLine() {
                 "exit once this many blocks are merged and quiet for "
                 "settle_s, overrides exit_after_blocks");
   cli.AddOption("http", "serve the live map page on this port, overrides http_port");
+  cli.AddOption("follow", "render perspective.png from this member's camera, overrides follow");
   cli.AddFlag("png", "render top_down.png and perspective.png into --out on exit");
   cli.AddFlag("print-options", "print the effective options and exit");
   cli.AddFlag("help", "show this help");
@@ -76,6 +81,7 @@ Result<proto::ViewerOptions> LoadOptions(const CommandLine& cli) {
   if (cli.Has("id")) options.set_client_id(cli.Get("id"));
   if (cli.Has("out")) options.set_out_dir(cli.Get("out"));
   if (cli.Has("png")) options.set_png(true);
+  if (cli.Has("follow")) options.set_follow(cli.Get("follow"));
   if (cli.Has("http")) {
     Result<int> port = cli.GetInt("http");
     if (!port.ok()) return port.status();
@@ -103,6 +109,7 @@ Result<proto::ViewerOptions> LoadOptions(const CommandLine& cli) {
       options.png_height() > 8192)
     return bad("png_width / png_height", "must be in 16..8192");
   if (options.png() && options.out_dir().empty()) return bad("png", "needs out_dir (--out)");
+  if (!options.follow().empty() && !options.png()) return bad("follow", "needs png (--png)");
   if (options.exit_after_blocks() < 0) return bad("exit_after_blocks", "must be >= 0");
   if (options.http_port() < 0 || options.http_port() > 65535)
     return bad("http_port", "must be in 0..65535");
@@ -112,7 +119,8 @@ Result<proto::ViewerOptions> LoadOptions(const CommandLine& cli) {
 // The merged map's files: map.ply, map.drc, blocks.txt ("x y z map_version lod faces" per block)
 // and, with png, the two renders.
 Status WriteOutputs(const proto::ViewerOptions& options, const mesh::BlockMesh& merged,
-                    const std::vector<viewer::BlockSummary>& blocks, double voxel_size_m) {
+                    const std::vector<viewer::BlockSummary>& blocks,
+                    const std::optional<viewer::MemberView>& followed, double voxel_size_m) {
   const std::filesystem::path dir(options.out_dir());
   std::error_code error;
   std::filesystem::create_directories(dir, error);
@@ -132,10 +140,14 @@ Status WriteOutputs(const proto::ViewerOptions& options, const mesh::BlockMesh& 
   }
   if (!options.png()) return Status::Ok();
   const int w = options.png_width(), h = options.png_height();
-  const PinholeCamera camera = PinholeCamera::Centred(w, h, viewer::PngFocalPx(w));
   const cv::Mat top = viewer::RenderTopDown(merged, w, h);
-  const cv::Mat perspective =
-      viewer::RenderPerspective(merged, camera, viewer::PoseOf(viewer::OverviewLookAt(merged)));
+  // The followed member's view (its field of view across the width), else the overview.
+  const double focal =
+      followed ? w / (2 * std::tan(followed->fov_x_deg * M_PI / 360)) : viewer::PngFocalPx(w);
+  const PinholeCamera camera = PinholeCamera::Centred(w, h, focal);
+  const Eigen::Isometry3d T_W_C =
+      followed ? followed->T_W_C : viewer::PoseOf(viewer::OverviewLookAt(merged));
+  const cv::Mat perspective = viewer::RenderPerspective(merged, camera, T_W_C);
   if (!cv::imwrite((dir / "top_down.png").string(), top) ||
       !cv::imwrite((dir / "perspective.png").string(), perspective)) {
     return {StatusCode::kInternal, "cannot write the PNGs in " + dir.string()};
@@ -164,23 +176,70 @@ Result<std::unique_ptr<viewer::WebServer>> StartPage(const proto::ViewerOptions&
   return viewer::WebServer::Start(web, &subscriber);
 }
 
-// Follows the map until done; the page's camera frames the map as it grows.
-void Follow(const proto::ViewerOptions& options, const viewer::MapSubscriber& subscriber,
-            viewer::WebServer* page) {
+const char* RoleName(proto::MemberRole role) {
+  switch (role) {
+    case proto::MEMBER_ROLE_MAPPER:
+      return "mapper";
+    case proto::MEMBER_ROLE_POSE_ONLY:
+      return "pose-only";
+    case proto::MEMBER_ROLE_VIEWER:
+      return "viewer";
+    default:
+      return "unknown";
+  }
+}
+
+// The session's members with a camera, from the server's stats.
+std::vector<viewer::MemberView> MembersOf(const proto::ServerStats& stats,
+                                          const std::string& session_id) {
+  std::vector<viewer::MemberView> out;
+  for (const proto::MemberInfo& m : stats.members()) {
+    if (m.session_id() != session_id || !m.present() || !m.has_t_w_c_latest()) continue;
+    Result<Eigen::Isometry3d> pose = PoseFromProto(m.t_w_c_latest());
+    Result<PinholeCamera> camera = CameraFromProto(m.camera_latest());
+    if (!pose.ok() || !camera.ok()) continue;
+    viewer::MemberView view;
+    view.client_id = m.client_id();
+    view.role = RoleName(m.role());
+    view.T_W_C = *pose;
+    view.fov_x_deg = 2 * std::atan(camera->width / (2 * camera->fx)) * 180 / M_PI;
+    view.fov_y_deg = 2 * std::atan(camera->height / (2 * camera->fy)) * 180 / M_PI;
+    out.push_back(view);
+  }
+  return out;
+}
+
+// Follows the map until done: the page's camera frames the map as it grows, and every second
+// the members' cameras go to the page. The newest camera of the followed member, if any.
+std::optional<viewer::MemberView> Follow(const proto::ViewerOptions& options,
+                                         const viewer::MapSubscriber& subscriber,
+                                         RemoteMapService* service, viewer::WebServer* page) {
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::milliseconds(static_cast<int64_t>(options.run_for_s() * 1000));
   size_t framed_blocks = 0;
-  auto next_frame = std::chrono::steady_clock::now();
+  std::optional<viewer::MemberView> followed;
+  auto next_poll = std::chrono::steady_clock::now();
   while (!Done(options, subscriber, deadline)) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
-    if (page == nullptr || std::chrono::steady_clock::now() < next_frame) continue;
-    next_frame += std::chrono::seconds(1);
-    if (const size_t blocks = subscriber.Stats().blocks; blocks != framed_blocks) {
-      framed_blocks = blocks;
-      const viewer::LookAt look = viewer::OverviewLookAt(subscriber.Combined());
-      page->SetCamera(look.eye_W, look.target_W);
+    if (std::chrono::steady_clock::now() < next_poll) continue;
+    next_poll = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+    if (page != nullptr) {
+      if (const size_t blocks = subscriber.Stats().blocks; blocks != framed_blocks) {
+        framed_blocks = blocks;
+        const viewer::LookAt look = viewer::OverviewLookAt(subscriber.Combined());
+        page->SetCamera(look.eye_W, look.target_W);
+      }
     }
+    if (page == nullptr && options.follow().empty()) continue;
+    Result<proto::ServerStats> stats = service->GetStats();
+    if (!stats.ok()) continue;
+    const std::vector<viewer::MemberView> members = MembersOf(*stats, options.session_id());
+    for (const viewer::MemberView& m : members) {
+      if (m.client_id == options.follow()) followed = m;
+    }
+    if (page != nullptr) page->SetMembers(members);
   }
+  return followed;
 }
 
 int Run(const proto::ViewerOptions& options) {
@@ -211,7 +270,8 @@ int Run(const proto::ViewerOptions& options) {
                 options.http_port());
   }
   std::fflush(stdout);
-  Follow(options, **subscriber, page->get());
+  const std::optional<viewer::MemberView> followed =
+      Follow(options, **subscriber, service->get(), page->get());
 
   const viewer::SubscriberStats stats = (*subscriber)->Stats();
   const mesh::BlockMesh merged = (*subscriber)->Combined();
@@ -234,7 +294,7 @@ int Run(const proto::ViewerOptions& options) {
   (void)(*service)->Leave();
   if (!options.out_dir().empty()) {
     // The voxel size only sets the whole map's Draco quantisation (a quarter voxel at 4 cm).
-    if (Status s = WriteOutputs(options, merged, blocks, 0.04); !s.ok()) {
+    if (Status s = WriteOutputs(options, merged, blocks, followed, 0.04); !s.ok()) {
       std::fprintf(stderr, "paintbrush-viewer: %s\n", s.ToString().c_str());
       return 1;
     }

@@ -53,6 +53,16 @@ std::string BlockMessage(const WireBlock& b) {
   return out + header + b.draco;
 }
 
+// A JSON string literal (ids are printable, but may hold quotes and backslashes).
+std::string JsonString(const std::string& text) {
+  std::string out = "\"";
+  for (char c : text) {
+    if (c == '"' || c == '\\') out += '\\';
+    out += c;
+  }
+  return out + "\"";
+}
+
 std::string Vector(const Eigen::Vector3d& v) {
   char text[96];
   std::snprintf(text, sizeof(text), "[%.4f,%.4f,%.4f]", v.x(), v.y(), v.z());
@@ -196,6 +206,24 @@ void WebServer::SetCamera(const Eigen::Vector3d& eye_W, const Eigen::Vector3d& t
   for (const auto& [page, sent] : impl_->pages) {
     impl_->endpoint->Send(page, impl_->CameraMessage(), false);
   }
+}
+
+void WebServer::SetMembers(const std::vector<MemberView>& members) {
+  std::string message = "{\"type\":\"members\",\"members\":[";
+  for (size_t i = 0; i < members.size(); ++i) {
+    const MemberView& m = members[i];
+    const Eigen::Vector3d eye = m.T_W_C.translation(), forward = m.T_W_C.linear().col(2),
+                          down = m.T_W_C.linear().col(1);
+    char fov[64];
+    std::snprintf(fov, sizeof(fov), "%.2f,\"fov_y_deg\":%.2f", m.fov_x_deg, m.fov_y_deg);
+    message += std::string(i ? "," : "") + "{\"id\":" + JsonString(m.client_id) +
+               ",\"role\":" + JsonString(m.role) + ",\"eye\":" + Vector(eye) +
+               ",\"forward\":" + Vector(forward) + ",\"down\":" + Vector(down) +
+               ",\"fov_x_deg\":" + fov + "}";
+  }
+  message += "]}";
+  std::lock_guard lock(impl_->mutex);
+  for (const auto& [page, sent] : impl_->pages) impl_->endpoint->Send(page, message, false);
 }
 
 WebServerStats WebServer::Stats() const {

@@ -10,6 +10,9 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <vector>
+
+#include <Eigen/Geometry>
 
 #include <Eigen/Core>
 
@@ -27,6 +30,14 @@ struct WebServerOptions {
   Eigen::Vector3d eye_W = Eigen::Vector3d(-5, -5, 5);
   Eigen::Vector3d target_W = Eigen::Vector3d::Zero();
   double fov_y_deg = 60;
+};
+
+// A member of the session as the page draws it: where its camera is and what it sees.
+struct MemberView {
+  std::string client_id;
+  std::string role;  // "mapper", "pose-only", "viewer"
+  Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+  double fov_x_deg = 60, fov_y_deg = 45;
 };
 
 struct WebServerStats {
@@ -49,6 +60,9 @@ class WebServer {
 
   // Points the pages' camera at a new view (e.g. the overview of a grown map).
   void SetCamera(const Eigen::Vector3d& eye_W, const Eigen::Vector3d& target_W);
+  // Sends the members' cameras to every page (drawn as positions and view frusta; a page may
+  // follow one).
+  void SetMembers(const std::vector<MemberView>& members);
   WebServerStats Stats() const;
   int port() const;
 

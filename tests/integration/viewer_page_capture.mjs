@@ -1,6 +1,6 @@
 // Loads paintbrush-viewer's page in headless Chromium over the DevTools protocol, waits until the
 // page holds the expected number of blocks (or a timeout), then writes a screenshot and prints
-// one JSON line: {"blocks": N, "error": "..."}. Then sends the viewer two malformed WebSocket
+// one JSON line: {"blocks": N, "members": M (cameras drawn), "error": "..."}. Then sends the viewer two malformed WebSocket
 // messages from the page (text that is not a report, and bytes), which it must refuse and count.
 // Used by viewer_test.cc.
 //   node --experimental-websocket viewer_page_capture.mjs URL WIDTH HEIGHT BLOCKS OUT.png
@@ -30,7 +30,7 @@ async function pageSocketUrl() {
   throw new Error('chromium did not start');
 }
 
-let result = { blocks: -1, error: '' };
+let result = { blocks: -1, members: -1, error: '' };
 try {
   const socket = new WebSocket(await pageSocketUrl());
   await new Promise((resolve) => socket.addEventListener('open', resolve));
@@ -61,6 +61,7 @@ try {
   await sleep(1500);  // a few frames after the last block
   result.blocks = Number(await evaluate("document.getElementById('blocks').textContent"));
   result.error = String(await evaluate("document.getElementById('error').textContent"));
+  result.members = Number(await evaluate("document.getElementById('follow').options.length - 1"));
   const shot = await call('Page.captureScreenshot', { format: 'png' });
   writeFileSync(out, Buffer.from(shot.data, 'base64'));
   await evaluate("window.paintbrushSocket.send('{\"type\":\"report\",\"blocks\":-3}');" +

@@ -19,6 +19,7 @@
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
 #include "tests/integration/child_process.h"
 
@@ -69,12 +70,13 @@ std::string ReadText(const std::string& path) {
 // A viewer that exits once its blocks have settled (no block for 4 s), or, with a page port,
 // one that serves the page until stopped.
 std::unique_ptr<ChildProcess> StartViewer(int domain, const std::string& name,
-                                          const std::string& out, int http_port = 0) {
+                                          const std::string& out, int http_port = 0,
+                                          const std::string& follow = "") {
   const std::string config = TempPath(name + ".pbtxt");
   std::ofstream(config) << "session_id: \"walk\"\nclient_id: \"" << name
                         << "\"\nexit_after_blocks: " << (http_port == 0 ? 1 : 0)
                         << "\nsettle_s: 4\nconnect_timeout_s: 30\nhttp_port: " << http_port
-                        << "\npng: true\n";
+                        << "\npng: true\nfollow: \"" << follow << "\"\n";
   return std::make_unique<ChildProcess>(
       std::vector<std::string>{BinaryPath("paintbrush-viewer"), "--config", config, "--domain",
                                std::to_string(domain), "--out", out, "--run-for", "200"},
@@ -125,7 +127,7 @@ TEST(ViewerTest, LateViewerReconstructsTheSameMesh) {
   auto server = StartServer(kDomain, "viewer_late");
   ASSERT_TRUE(server->started());
   const std::string early_out = TempPath("viewer_late_early");
-  auto early = StartViewer(kDomain, "viewer-early", early_out);
+  auto early = StartViewer(kDomain, "viewer-early", early_out, 0, "helper");
   ASSERT_EQ(MapStreet(kDomain, "viewer_late"), 0);
   ASSERT_EQ(early->Wait(120), 0) << early->Log() << server->Log();
 
@@ -147,6 +149,18 @@ TEST(ViewerTest, LateViewerReconstructsTheSameMesh) {
   for (size_t i = 0; i < a.xyz.size(); ++i) worst = std::max(worst, std::abs(a.xyz[i] - b.xyz[i]));
   EXPECT_LE(worst, 0.01f);
   EXPECT_NE(late->Log().find("0 refused"), std::string::npos) << late->Log();
+  // The early viewer rendered from the helper's last camera: the street it had just mapped fills
+  // most of that view, more than of the late viewer's overview of the whole map.
+  const cv::Mat followed = cv::imread(early_out + "/perspective.png");
+  const cv::Mat overview = cv::imread(late_out + "/perspective.png");
+  ASSERT_FALSE(followed.empty() || overview.empty());
+  const auto covered = [](const cv::Mat& bgr) {
+    cv::Mat grey;
+    cv::cvtColor(bgr, grey, cv::COLOR_BGR2GRAY);
+    return static_cast<double>(cv::countNonZero(grey > 8)) / static_cast<double>(grey.total());
+  };
+  EXPECT_GT(covered(followed), 0.3);
+  EXPECT_GT(covered(followed), covered(overview));
 }
 
 // Pixels a render covers (not black) and their mean chromaticity (each channel's share).

@@ -99,13 +99,83 @@ async function onBlock(buffer, socket) {
   report(socket);
 }
 
+// Members: a sphere where each camera is and its view frustum (to 2 m), in a colour per role.
+const members = new Map();  // id -> { group, message }
+const kRoleColour = { mapper: 0xff8c00, 'pose-only': 0x00c8ff, viewer: 0xc0c0c0 };
+
+function frustumLines(m) {
+  const eye = new THREE.Vector3(...m.eye);
+  const forward = new THREE.Vector3(...m.forward);
+  const down = new THREE.Vector3(...m.down);
+  const right = new THREE.Vector3().crossVectors(down, forward);
+  const depth = 2;
+  const half = (deg) => Math.tan((deg * Math.PI) / 360) * depth;
+  const corners = [[-1, -1], [1, -1], [1, 1], [-1, 1]].map(([x, y]) =>
+    eye.clone().addScaledVector(forward, depth).addScaledVector(right, x * half(m.fov_x_deg))
+      .addScaledVector(down, y * half(m.fov_y_deg)));
+  const points = [];
+  for (let i = 0; i < 4; ++i) points.push(eye, corners[i], corners[i], corners[(i + 1) % 4]);
+  return new THREE.BufferGeometry().setFromPoints(points);
+}
+
+function onMembers(list) {
+  const select = document.getElementById('follow');
+  const seen = new Set();
+  for (const m of list) {
+    seen.add(m.id);
+    let entry = members.get(m.id);
+    if (!entry) {
+      const colour = kRoleColour[m.role] ?? 0xffffff;
+      const group = new THREE.Group();
+      group.add(new THREE.Mesh(new THREE.SphereGeometry(0.15, 12, 8),
+                               new THREE.MeshBasicMaterial({ color: colour })));
+      group.add(new THREE.LineSegments(new THREE.BufferGeometry(),
+                                       new THREE.LineBasicMaterial({ color: colour })));
+      scene.add(group);
+      entry = { group };
+      members.set(m.id, entry);
+      const option = document.createElement('option');
+      option.value = m.id;
+      option.textContent = `${m.id} (${m.role})`;
+      select.appendChild(option);
+    }
+    entry.message = m;
+    entry.group.children[0].position.set(...m.eye);
+    entry.group.children[1].geometry.dispose();
+    entry.group.children[1].geometry = frustumLines(m);
+  }
+  for (const [id, entry] of members) {
+    if (seen.has(id)) continue;
+    scene.remove(entry.group);
+    members.delete(id);
+    select.querySelector(`option[value="${CSS.escape(id)}"]`)?.remove();
+  }
+  followMember();
+}
+
+// Follow: the camera sits a little behind and above the followed member, looking where it looks.
+function followMember() {
+  const id = document.getElementById('follow').value;
+  const entry = members.get(id);
+  if (!entry) return;
+  const m = entry.message;
+  const eye = new THREE.Vector3(...m.eye);
+  const forward = new THREE.Vector3(...m.forward);
+  camera.position.copy(eye).addScaledVector(forward, -1.5).add(new THREE.Vector3(0, 0, 0.8));
+  controls.target.copy(eye).addScaledVector(forward, 3);
+  controls.update();
+}
+
 function onText(message) {
-  if (message.type === 'camera' && !params.has('free')) {
+  const following = document.getElementById('follow').value !== '';
+  if (message.type === 'camera' && !params.has('free') && !following) {
     camera.fov = message.fov_y_deg;
     camera.position.set(...message.eye);
     controls.target.set(...message.target);
     camera.updateProjectionMatrix();
     controls.update();
+  } else if (message.type === 'members') {
+    onMembers(message.members);
   } else if (message.type === 'refused') {
     refused = message.count;
     document.getElementById('refused').textContent = String(refused);
@@ -142,6 +212,7 @@ for (const input of document.querySelectorAll('input[name=shade]')) {
 document.getElementById('highlight').addEventListener('change', () => {
   for (const { mesh } of blocks.values()) applyShading(mesh.geometry);
 });
+document.getElementById('follow').addEventListener('change', followMember);
 document.getElementById('orbit').addEventListener('change', (e) => {
   controls.enabled = e.target.checked;
 });
