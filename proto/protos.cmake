@@ -7,7 +7,9 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/command.proto
   ${CMAKE_SOURCE_DIR}/proto/frame.proto
   ${CMAKE_SOURCE_DIR}/proto/geometry.proto
+  ${CMAKE_SOURCE_DIR}/proto/map_block.proto
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/mesh_options.proto
   ${CMAKE_SOURCE_DIR}/proto/objects_options.proto
   ${CMAKE_SOURCE_DIR}/proto/semantic_mode.proto
   ${CMAKE_SOURCE_DIR}/proto/semantics.proto
@@ -18,6 +20,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/status.proto
   ${CMAKE_SOURCE_DIR}/proto/transport_options.proto
   ${CMAKE_SOURCE_DIR}/proto/view.proto
+  ${CMAKE_SOURCE_DIR}/proto/viewer_options.proto
   ${CMAKE_SOURCE_DIR}/proto/voice_options.proto)
 protobuf_generate(TARGET paintbrush_proto LANGUAGE cpp
   IMPORT_DIRS ${CMAKE_SOURCE_DIR}

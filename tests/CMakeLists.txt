@@ -165,10 +165,16 @@ if(PAINTBRUSH_BUILD_TESTS)
       sliced_label_test.cc
     LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
 
+  paintbrush_test(mesh_tests server/mesh
+    SOURCES
+      block_mesh_test.cc
+    LIBS paintbrush::mesh paintbrush::map)
+
   paintbrush_test(integration_tests integration
     SOURCES
       loopback_test.cc
       sessions_test.cc
+      viewer_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
@@ -202,6 +208,7 @@ add_executable(paintbrush-bench
   bench/glasses_walk.cc
   bench/objects_bench.cc
   bench/label_slices_bench.cc
+  bench/mesh_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
   bench/sim_bench.cc
@@ -209,7 +216,7 @@ add_executable(paintbrush-bench
   bench/street_raycast_bench.cc
 )
 target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client
-  paintbrush::objects paintbrush_warnings)
+  paintbrush::objects paintbrush::viewer paintbrush_warnings)
 add_executable(paintbrush-eval
   eval/eval_main.cc
   bench/glasses_walk.cc
