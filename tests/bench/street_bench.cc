@@ -3,6 +3,9 @@
 // glasses_walk.h, cached on disk) into one map: every Fuse() timed, and a Raycast() at the VO
 // pose every kTruthEvery-th frame (the helper's view). Growth compares the late walk with the
 // early one; memory is the map's at the end, per 100 m of true distance walked.
+#include <sys/resource.h>
+
+#include <algorithm>
 #include <memory>
 #include <vector>
 
@@ -18,6 +21,50 @@ namespace {
 constexpr int kEarlyFirst = 150, kEarlyLast = 450;
 constexpr int kLateFirst = 1200, kLateLast = 1500;
 constexpr double kMiB = 1024.0 * 1024.0;
+
+// CPU time of the whole process (all threads), ms: under a load from other processes wall time
+// says little, CPU time still compares runs.
+double ProcessCpuMs() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  const auto ms = [](const timeval& t) { return t.tv_sec * 1e3 + t.tv_usec * 1e-3; };
+  return ms(usage.ru_utime) + ms(usage.ru_stime);
+}
+
+// The work behind the timings, summed over the walk (printed to stderr with the progress).
+struct WalkWork {
+  map::FusionSummary fused;
+  map::RaycastWork cast;
+  double fuse_cpu_ms = 0, raycast_cpu_ms = 0;
+
+  void Add(const map::FusionSummary& s) {
+    fused.leaves_touched += s.leaves_touched;
+    fused.leaves_allocated += s.leaves_allocated;
+    fused.voxels_updated += s.voxels_updated;
+    fused.allocate_ms += s.allocate_ms;
+    fused.integrate_ms += s.integrate_ms;
+  }
+  void Add(const map::RaycastWork& w) {
+    cast.rays_marched += w.rays_marched;
+    cast.rays_refined += w.rays_refined;
+    cast.rays_interpolated += w.rays_interpolated;
+    cast.march_steps += w.march_steps;
+    cast.bounds_ms += w.bounds_ms;
+  }
+  void Print(int fuses, int raycasts) const {
+    const double f = std::max(fuses, 1), r = std::max(raycasts, 1);
+    Progress(
+        "street:   per fuse: %.0f leaves (%.0f new), %.0f voxels updated, %.1f ms allocate, "
+        "%.1f ms integrate, %.1f ms CPU\n",
+        fused.leaves_touched / f, fused.leaves_allocated / f, fused.voxels_updated / f,
+        fused.allocate_ms / f, fused.integrate_ms / f, fuse_cpu_ms / f);
+    Progress(
+        "street:   per raycast: %.0f marched, %.0f refined, %.0f interpolated, %.0f steps, "
+        "%.1f ms bounds (CPU), %.1f ms CPU\n",
+        cast.rays_marched / r, cast.rays_refined / r, cast.rays_interpolated / r,
+        cast.march_steps / r, cast.bounds_ms / r, raycast_cpu_ms / r);
+  }
+};
 
 struct Timed {
   std::vector<double> all, early, late;
@@ -44,30 +91,38 @@ Result<Metrics> RunStreetBench(const SuiteOptions& options) {
   map::TsdfMap map(*map_options);
   const map::RaycastOptions raycast_options;
   Timed fuse, raycast;
+  WalkWork work;
   int fused = 0, lost = 0;
-  for (int i = 0; i < (*walk)->size(); ++i) {
+  const int frames =
+      options.frames > 0 ? std::min(options.frames, (*walk)->size()) : (*walk)->size();
+  for (int i = 0; i < frames; ++i) {
     Result<GlassesWalkFrame> frame = (*walk)->Frame(i);
     if (!frame.ok()) return frame.status();
     if (frame->lost) {
       ++lost;
       continue;
     }
+    double cpu = ProcessCpuMs();
     Stopwatch watch;
-    map.Fuse(frame->frame);
+    work.Add(map.Fuse(frame->frame));
     fuse.Add(i, watch.ElapsedMs());
+    work.fuse_cpu_ms += ProcessCpuMs() - cpu;
     ++fused;
     if (i % kTruthEvery == 0) {
+      cpu = ProcessCpuMs();
       watch.Restart();
-      map.Raycast(frame->frame.camera, frame->frame.T_W_C, raycast_options);
+      work.Add(map.Raycast(frame->frame.camera, frame->frame.T_W_C, raycast_options).work);
       raycast.Add(i, watch.ElapsedMs());
+      work.raycast_cpu_ms += ProcessCpuMs() - cpu;
     }
     if (i % 100 == 0) {
       Progress("street: frame %d, %.0f m, fuse median %.1f ms, raycast median %.1f ms\n", i,
                frame->walked_m, Summarise(fuse.all).median_ms, Summarise(raycast.all).median_ms);
+      work.Print(fused, static_cast<int>(raycast.all.size()));
     }
   }
   const map::MapStats stats = map.Stats();
-  const double walked = (*walk)->walked_m().back();
+  const double walked = frames > 0 ? (*walk)->walked_m()[frames - 1] : 0.0;
   const double resident_mib = static_cast<double>(stats.memory_bytes) / kMiB;
   const DurationSummary fuse_summary = Summarise(fuse.all);
   const DurationSummary raycast_summary = Summarise(raycast.all);
@@ -97,7 +152,7 @@ Suite StreetBenchSuite() {
   return {"street",
           "the helper's 1500-frame street walk (glasses stereo depth and VO pose, 640×480, cached "
           "on disk) into one map: Fuse() per frame, Raycast() every 10th, growth and memory",
-          {"threads"},
+          {"threads", "frames"},
           RunStreetBench};
 }
 

@@ -27,6 +27,7 @@ struct SuiteOptions {
   int threads = 0;          // --threads: map worker threads, 0 = all cores
   int repeat = 0;           // --repeat: passes over the data, 0 = the suite's default
   int seed = 0;             // --seed: the simulated scene's seed, 0 = the suite's default
+  int frames = 0;           // --frames: the first frames of a walk only, 0 = all of them
   // --left, --right, --gt, --gt-scale: one stereo pair in the Middlebury layout (empty: none).
   std::string left, right, gt;
   double gt_scale = 1;
@@ -36,8 +37,8 @@ struct SuiteOptions {
 struct Suite {
   std::string name;
   std::string help;                  // one line for --help
-  std::vector<std::string> options;  // of "dataset", "threads", "repeat", "seed", "left", "right",
-                                     // "gt", "gt-scale": what `run` reads
+  std::vector<std::string> options;  // of "dataset", "threads", "repeat", "seed", "frames", "left",
+                                     // "right", "gt", "gt-scale": what `run` reads
   // The figures, or why there are none: NOT_FOUND for missing data (exit code 1), INVALID_ARGUMENT
   // for bad settings (exit code 2), anything else for data that cannot be used (exit code 1).
   std::function<Result<Metrics>(const SuiteOptions&)> run;
@@ -117,7 +118,7 @@ namespace internal {
 
 // Which of the optional settings any suite of a program reads.
 struct OptionalSettings {
-  bool dataset = false, repeat = false, seed = false, pair = false;
+  bool dataset = false, repeat = false, seed = false, pair = false, frames = false;
 };
 
 inline OptionalSettings SettingsOf(const std::vector<Suite>& suites) {
@@ -127,6 +128,7 @@ inline OptionalSettings SettingsOf(const std::vector<Suite>& suites) {
     any.repeat |= Contains(suite.options, "repeat");
     any.seed |= Contains(suite.options, "seed");
     any.pair |= Contains(suite.options, "left");
+    any.frames |= Contains(suite.options, "frames");
   }
   return any;
 }
@@ -144,6 +146,7 @@ inline void DeclareOptions(const OptionalSettings& any, CommandLine* cli) {
   cli->AddOption("threads", "map worker threads, 0 = all cores", "0");
   if (any.repeat) cli->AddOption("repeat", "passes over the data, 0 = the suite's default", "0");
   if (any.seed) cli->AddOption("seed", "the simulated scene's seed, 0 = the suite's default", "0");
+  if (any.frames) cli->AddOption("frames", "the first frames of the walk only, 0 = all", "0");
   if (any.pair) {
     cli->AddOption("left", "left image of a stereo pair (Middlebury layout)");
     cli->AddOption("right", "right image of the pair");
@@ -170,7 +173,7 @@ inline Result<const Suite*> ChosenSuite(const CommandLine& cli, const std::vecto
                   "unknown suite '" + cli.Get("suite") + "'; one of:\n" + SuiteList(suites, true));
   }
   for (const char* name :
-       {"dataset", "threads", "repeat", "seed", "left", "right", "gt", "gt-scale"}) {
+       {"dataset", "threads", "repeat", "seed", "frames", "left", "right", "gt", "gt-scale"}) {
     if (cli.Has(name) && !Contains(suite->options, name)) {
       return Status(StatusCode::kInvalidArgument,
                     "suite " + suite->name + " does not use --" + name);
@@ -196,6 +199,9 @@ inline Result<SuiteOptions> ReadSuiteOptions(const CommandLine& cli, const Optio
   }
   if (any.seed) {
     if (Status s = count("seed", &options.seed); !s.ok()) return s;
+  }
+  if (any.frames) {
+    if (Status s = count("frames", &options.frames); !s.ok()) return s;
   }
   if (any.pair) {
     options.left = cli.Get("left");
