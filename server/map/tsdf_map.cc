@@ -52,15 +52,22 @@ constexpr float kFullIncidence = 0.4f;
 constexpr float kMinIncidence = 0.25f;
 
 // Most voxels lie on smooth surfaces: neighbours are read only where the depth range of the
-// kTilePx-square tile of the voxel's pixel and the eight tiles around it crosses a jump.
-constexpr int kTilePx = 16;
+// square tile of the voxel's pixel and the eight tiles around it crosses a jump. The tiles come in
+// a few sizes, and each voxel asks the smallest that still holds every neighbour it would read
+// (whose rings shrink with depth): on noisy far readings a coarse tile nearly always spans a jump.
+constexpr int kTileLevelPx[] = {2, 4, 16};
+constexpr int kTileLevels = static_cast<int>(std::size(kTileLevelPx));
+
+// The least and greatest valid depth over each tile of one size and its eight neighbours.
+struct DepthTiles {
+  int px = 0, tiles_x = 0;
+  std::vector<float> near, far;
+};
 
 struct DepthView {
   const cv::Mat& depth;
   float fx, fy, cx, cy, min_depth, max_depth;
-  int tiles_x;
-  // Per tile: the least and greatest valid depth over it and its eight neighbours.
-  std::vector<float> near, far;
+  DepthTiles tiles[kTileLevels];
 
   // Per 2x2 pixel block: the scale of its distances, |cos| between the surface normal (from the
   // neighbouring depths) and the ray over kFullIncidence, in [kMinIncidence, 1]; 1 where the
@@ -74,19 +81,37 @@ struct DepthView {
     return incidence[static_cast<size_t>(v >> 1) * ((depth.cols + 1) >> 1) + (u >> 1)];
   }
 
-  // The valid depth range of every tile and its neighbours.
+  // The smallest tiles whose 3x3 neighbourhood around pixel (u, v) holds every pixel within
+  // `reach` of it (nullptr: none does).
+  const DepthTiles* TilesFor(int reach) const {
+    for (const DepthTiles& level : tiles) {
+      if (reach <= level.px) return &level;
+    }
+    return nullptr;
+  }
+
+  // The valid depth range of every tile and its neighbours, at every tile size.
   void ComputeTiles(tbb::task_arena& arena) {
-    tiles_x = (depth.cols + kTilePx - 1) / kTilePx;
-    const int tiles_y = (depth.rows + kTilePx - 1) / kTilePx;
+    for (int level = 0; level < kTileLevels; ++level) {
+      ComputeTileLevel(arena, kTileLevelPx[level], &tiles[level]);
+    }
+  }
+
+  void ComputeTileLevel(tbb::task_arena& arena, int px, DepthTiles* level) const {
+    level->px = px;
+    const int tiles_x = level->tiles_x = (depth.cols + px - 1) / px;
+    const int tiles_y = (depth.rows + px - 1) / px;
     std::vector<float> own_near(tiles_x * tiles_y), own_far(tiles_x * tiles_y);
+    level->near.assign(own_near.size(), std::numeric_limits<float>::max());
+    level->far.assign(own_far.size(), 0.0f);
     arena.execute([&] {
       tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
         for (int ty = r.begin(); ty != r.end(); ++ty) {
           for (int tx = 0; tx < tiles_x; ++tx) {
             float lo = std::numeric_limits<float>::max(), hi = 0.0f;
-            for (int v = ty * kTilePx; v < std::min(depth.rows, (ty + 1) * kTilePx); ++v) {
+            for (int v = ty * px; v < std::min(depth.rows, (ty + 1) * px); ++v) {
               const float* row = depth.ptr<float>(v);
-              for (int u = tx * kTilePx; u < std::min(depth.cols, (tx + 1) * kTilePx); ++u) {
+              for (int u = tx * px; u < std::min(depth.cols, (tx + 1) * px); ++u) {
                 if (!Valid(row[u])) continue;
                 lo = std::min(lo, row[u]);
                 hi = std::max(hi, row[u]);
@@ -97,20 +122,20 @@ struct DepthView {
           }
         }
       });
-    });
-    near.assign(own_near.size(), std::numeric_limits<float>::max());
-    far.assign(own_far.size(), 0.0f);
-    for (int ty = 0; ty < tiles_y; ++ty) {
-      for (int tx = 0; tx < tiles_x; ++tx) {
-        const int i = ty * tiles_x + tx;
-        for (int ny = std::max(0, ty - 1); ny <= std::min(tiles_y - 1, ty + 1); ++ny) {
-          for (int nx = std::max(0, tx - 1); nx <= std::min(tiles_x - 1, tx + 1); ++nx) {
-            near[i] = std::min(near[i], own_near[ny * tiles_x + nx]);
-            far[i] = std::max(far[i], own_far[ny * tiles_x + nx]);
+      tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
+        for (int ty = r.begin(); ty != r.end(); ++ty) {
+          for (int tx = 0; tx < tiles_x; ++tx) {
+            const int i = ty * tiles_x + tx;
+            for (int ny = std::max(0, ty - 1); ny <= std::min(tiles_y - 1, ty + 1); ++ny) {
+              for (int nx = std::max(0, tx - 1); nx <= std::min(tiles_x - 1, tx + 1); ++nx) {
+                level->near[i] = std::min(level->near[i], own_near[ny * tiles_x + nx]);
+                level->far[i] = std::max(level->far[i], own_far[ny * tiles_x + nx]);
+              }
+            }
           }
         }
-      }
-    }
+      });
+    });
   }
 
   // The distance scale of every 2x2 pixel block, from its top-left pixel and that pixel's four
@@ -165,20 +190,32 @@ struct DepthView {
 
 // The projective sdf of a voxel at p_C (camera frame) whose pixel (u, v) sees depth d, bounded by
 // the neighbouring rays as above; *shadow is set when a neighbour sees past a voxel behind the
-// surface.
+// surface. The caller clamps the result to ±cap, so a voxel in free space at least cap in front
+// of its reading (most of a band leaf's voxels) only reads neighbours that could bring it nearer:
+// those seen within cap of its depth (a neighbour's point is no nearer to it than their depths
+// differ).
 inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
-                               const Eigen::Vector3f& p_C, float sdf, float voxel, bool* shadow) {
+                               const Eigen::Vector3f& p_C, float sdf, float voxel, float cap,
+                               bool* shadow) {
   static constexpr int kDu[8] = {1, -1, 0, 0, 1, 1, -1, -1};
   static constexpr int kDv[8] = {0, 0, 1, -1, 1, -1, 1, -1};
   const float jump = kJumpVoxels * voxel;
   const bool inside = sdf < 0.0f;
-  // A neighbour counts when it sees nearer than this pixel (free voxel) or past the voxel (inside).
-  const float nearer_than = d - jump, farther_than = p_C.z() + jump;
+  // A neighbour counts when it sees nearer than this pixel (free voxel) or past the voxel (inside),
+  // and for a free voxel at least cap in front, nearer than cap from it.
+  const bool capped = sdf >= cap;
+  const float nearer_than = capped ? std::min(d - jump, p_C.z() + cap) : d - jump;
+  const float farther_than = p_C.z() + jump;
+  const float not_before = capped ? p_C.z() - cap : -1.0f;
   float bound = std::abs(sdf);
   const float quarter_px = 0.25f * view.fx * voxel / p_C.z();
-  if (2.0f * quarter_px + 0.5f < kTilePx) {
-    const int tile = (v / kTilePx) * view.tiles_x + u / kTilePx;
-    if (inside ? !(view.far[tile] > farther_than) : !(view.near[tile] < nearer_than)) return sdf;
+  // The outer ring's radius in pixels, as the loop below rounds it.
+  const int reach = std::max(1, static_cast<int>(quarter_px * 2 + 0.5f));
+  if (const DepthTiles* tiles = view.TilesFor(reach); tiles != nullptr) {
+    const int tile = (v / tiles->px) * tiles->tiles_x + u / tiles->px;
+    if (inside ? !(tiles->far[tile] > farther_than) : !(tiles->near[tile] < nearer_than)) {
+      return sdf;
+    }
   }
   const int width = view.depth.cols, height = view.depth.rows;
   const auto depth_at = [&](int uu, int vv) {
@@ -186,13 +223,16 @@ inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
     const float dd = view.depth.ptr<float>(vv)[uu];
     return view.Valid(dd) ? dd : 0.0f;
   };
+  int last_r = 0;
   for (int ring = 1; ring <= 2; ++ring) {
     const int r = std::max(1, static_cast<int>(quarter_px * ring + 0.5f));
+    if (r == last_r) break;  // far away both rings round to the same pixels
+    last_r = r;
     for (int dir = 0; dir < 8; ++dir) {
       const int un = u + kDu[dir] * r, vn = v + kDv[dir] * r;
       const float dn = depth_at(un, vn);
       if (dn == 0.0f) continue;
-      if (inside ? !(dn > farther_than) : !(dn < nearer_than)) continue;
+      if (inside ? !(dn > farther_than) : !(dn < nearer_than && dn > not_before)) continue;
       // A surface seen at a grazing angle changes depth fast but smoothly: its inverse depth is
       // affine across the pixel, so the neighbour on the other side continues the ramp. That is
       // no jump (the projective distance there is what fusion always stores).
@@ -236,7 +276,7 @@ struct FrameFusion {
         T_W_C(in.T_W_C.cast<float>()),
         T_C_W(T_W_C.inverse()),
         has_colour(!in.colour_bgr.empty()),
-        depth_view{in.depth_m, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence} {}
+        depth_view{in.depth_m, fx, fy, cx, cy, min_depth, max_depth, {}, incidence} {}
 
   const RgbdFrame& frame;
   const float voxel, inv_voxel, trunc, min_depth, max_depth, max_weight, inv_dropoff;
@@ -424,7 +464,7 @@ inline bool FuseVoxel(const FrameFusion& f, const Eigen::Vector3f& p_C, int offs
   float distance = sdf;
   if (std::abs(sdf) > 0.5f * f.voxel) {
     bool shadow = false;
-    distance = BoundByNeighbours(f.depth_view, u, v, d, p_C, sdf, f.voxel, &shadow);
+    distance = BoundByNeighbours(f.depth_view, u, v, d, p_C, sdf, f.voxel, f.trunc, &shadow);
     if (shadow) w_obs *= kShadowWeight;
   }
   const float tsdf = std::clamp(distance, -f.trunc, f.trunc);
