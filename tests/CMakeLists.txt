@@ -123,6 +123,7 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(raycast_tests server/map/raycast
     SOURCES
+      bounds_test.cc
       tile_filler_test.cc
     LIBS paintbrush::map)
 

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 
 #include "server/map/raycast/ray_frame.h"
 
@@ -41,23 +42,37 @@ void InvertRowDirections(int v, int padded, const Eigen::Vector3f& ray_a,
   }
 }
 
+// Four blocks as a GCC vector (SSE's width, the baseline of x86-64): the slab test's selects stay
+// branch free on vector lanes (written as a scalar loop, GCC keeps its compares as branches).
+using Quad = float __attribute__((vector_size(4 * sizeof(float))));
+static_assert(kLanes % 4 == 0);
+
+void Load(const float* p, Quad* x) { std::memcpy(x, p, sizeof *x); }
+
 // Widens the row's intervals by the box of brick b (padded by b.pad) where the blocks' rays meet
 // it, for the groups of blocks its pixel rectangle spans.
 void SlabTest(const BrickInView& b, const Eigen::Vector3f& origin_i, const BlockRow& row) {
   const float lx = b.lo.x() - b.pad - origin_i.x(), hx = b.hi.x() + b.pad - origin_i.x();
   const float ly = b.lo.y() - b.pad - origin_i.y(), hy = b.hi.y() + b.pad - origin_i.y();
   const float lz = b.lo.z() - b.pad - origin_i.z(), hz = b.hi.z() + b.pad - origin_i.z();
-  for (int k0 = b.u0 / 2 / kLanes * kLanes; k0 <= b.u1 / 2; k0 += kLanes) {
-    for (int k = k0; k < k0 + kLanes; ++k) {
-      const float ax = lx * row.ix[k], bx = hx * row.ix[k];
-      const float ay = ly * row.iy[k], by = hy * row.iy[k];
-      const float az = lz * row.iz[k], bz = hz * row.iz[k];
-      const float entry = std::max(std::max(std::min(ax, bx), std::min(ay, by)), std::min(az, bz));
-      const float exit = std::min(std::min(std::max(ax, bx), std::max(ay, by)), std::max(az, bz));
-      const bool hit = entry <= exit && exit > 0.0f;
-      row.near[k] = std::min(row.near[k], hit ? entry : kFar);
-      row.far[k] = std::max(row.far[k], hit ? exit : 0.0f);
-    }
+  const Quad far_away = Quad{} + kFar, zero = Quad{};
+  const int k_end = (b.u1 / 2 / kLanes + 1) * kLanes;
+  for (int k = b.u0 / 2 / kLanes * kLanes; k < k_end; k += 4) {
+    Quad ix, iy, iz, near, far;
+    Load(row.ix + k, &ix), Load(row.iy + k, &iy), Load(row.iz + k, &iz);
+    Load(row.near + k, &near), Load(row.far + k, &far);
+    const Quad ax = lx * ix, bx = hx * ix, ay = ly * iy, by = hy * iy, az = lz * iz, bz = hz * iz;
+    const Quad x0 = ax < bx ? ax : bx, x1 = ax < bx ? bx : ax;
+    const Quad y0 = ay < by ? ay : by, y1 = ay < by ? by : ay;
+    const Quad z0 = az < bz ? az : bz, z1 = az < bz ? bz : az;
+    const Quad xy0 = x0 < y0 ? y0 : x0, xy1 = x1 < y1 ? x1 : y1;
+    const Quad entry = xy0 < z0 ? z0 : xy0, exit = xy1 < z1 ? xy1 : z1;
+    const auto hit = (entry <= exit) & (exit > zero);
+    const Quad seen_near = hit ? entry : far_away, seen_far = hit ? exit : zero;
+    const Quad new_near = seen_near < near ? seen_near : near;
+    const Quad new_far = far < seen_far ? seen_far : far;
+    std::memcpy(row.near + k, &new_near, sizeof new_near);
+    std::memcpy(row.far + k, &new_far, sizeof new_far);
   }
 }
 
@@ -110,7 +125,7 @@ bool BoxProjector::Project(const Eigen::Vector3f& lo_i, const Eigen::Vector3f& h
   return true;
 }
 
-void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int width,
+void BandBounds(const std::vector<const BrickInView*>& in_band, int v0, int v1, int width,
                 const Eigen::Vector3f& origin_i, const Eigen::Vector3f& ray_a,
                 const Eigen::Vector3f& ray_du, const Eigen::Vector3f& ray_dv,
                 const BlockBounds& bounds, std::vector<float>* scratch) {
@@ -123,10 +138,6 @@ void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int widt
   row.iz = row.iy + padded;
   row.near = row.iz + padded;
   row.far = row.near + padded;
-  std::vector<const BrickInView*> in_band;
-  for (const BrickInView& b : bricks) {
-    if (b.v0 < v1 && b.v1 >= v0) in_band.push_back(&b);
-  }
   for (int v = v0; v < v1; v += 2) {
     std::fill(row.near, row.near + padded, kFar);
     std::fill(row.far, row.far + padded, 0.0f);
@@ -142,6 +153,16 @@ void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int widt
     DepthInterval* out = &bounds.blocks[static_cast<size_t>(v >> 1) * bounds.blocks_per_row];
     for (int k = 0; k < blocks; ++k) out[k] = {row.near[k], row.far[k]};
   }
+}
+
+std::vector<std::vector<const BrickInView*>> BricksPerBand(const std::vector<BrickInView>& bricks,
+                                                           int height, int band_rows) {
+  std::vector<std::vector<const BrickInView*>> bands((height + band_rows - 1) / band_rows);
+  for (const BrickInView& b : bricks) {
+    const int last = std::min(static_cast<int>(bands.size()) - 1, b.v1 / band_rows);
+    for (int band = std::max(0, b.v0 / band_rows); band <= last; ++band) bands[band].push_back(&b);
+  }
+  return bands;
 }
 
 }  // namespace paintbrush::map::raycast

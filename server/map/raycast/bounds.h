@@ -68,13 +68,18 @@ class BoxProjector {
   const float half_pixel_spread_;
 };
 
+// The bricks whose pixel rectangles reach into each band of band_rows rows of an image `height`
+// rows high, in the order of `bricks` (which must outlive the result).
+std::vector<std::vector<const BrickInView*>> BricksPerBand(const std::vector<BrickInView>& bricks,
+                                                           int height, int band_rows);
+
 // The depth interval of the surface bricks whose boxes the rays of each 2x2 block of pixels meet,
-// for the blocks of rows [v0, v1) (v0 even), written to `bounds`. The slab tests run on the
-// block's centre ray against each box widened by how far the block's other rays stray from it at
-// the box's far depth (`pad`): the interval then holds those of all four rays, at a quarter of the
-// work. `origin_i`, `ray_a`, `ray_du` and `ray_dv` are RayFrame's; `scratch` holds one row of
-// blocks.
-void BandBounds(const std::vector<BrickInView>& bricks, int v0, int v1, int width,
+// for the blocks of rows [v0, v1) (v0 even), written to `bounds`; `in_band` holds the bricks whose
+// rectangles reach into those rows (BricksPerBand()). The slab tests run on the block's centre ray
+// against each box widened by how far the block's other rays stray from it at the box's far depth
+// (`pad`): the interval then holds those of all four rays, at a quarter of the work. `origin_i`,
+// `ray_a`, `ray_du` and `ray_dv` are RayFrame's; `scratch` holds one row of blocks.
+void BandBounds(const std::vector<const BrickInView*>& in_band, int v0, int v1, int width,
                 const Eigen::Vector3f& origin_i, const Eigen::Vector3f& ray_a,
                 const Eigen::Vector3f& ray_du, const Eigen::Vector3f& ray_dv,
                 const BlockBounds& bounds, std::vector<float>* scratch);

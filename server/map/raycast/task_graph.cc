@@ -112,7 +112,7 @@ class ViewTasks {
             RenderedView* view)
       : grids_(grids),
         frame_(frame),
-        bricks_(bricks),
+        band_bricks_(BricksPerBand(bricks, cam.height, kBandRows)),
         predict_(predict),
         width_(cam.width),
         height_(cam.height),
@@ -154,7 +154,8 @@ class ViewTasks {
 
   const GridRefs& grids_;
   const RayFrame& frame_;
-  const std::vector<BrickInView>& bricks_;
+  // The bricks in view (the caller's, outliving this) per band of rows (BricksPerBand()).
+  const std::vector<std::vector<const BrickInView*>> band_bricks_;
   const bool predict_;  // RaycastOptions::predict_from_neighbours
   const int width_, height_;
   const int bands_, tile_rows_;
@@ -201,8 +202,8 @@ void ViewTasks::CastBand(int band, RayCaster& caster, RaycastWork& work) {
   const int v0 = band * kBandRows, v1 = std::min(height_, v0 + kBandRows);
   std::vector<float> scratch;
   const auto start = std::chrono::steady_clock::now();
-  BandBounds(bricks_, v0, v1, width_, frame_.origin_i, frame_.ray_a, frame_.ray_du, frame_.ray_dv,
-             bounds_, &scratch);
+  BandBounds(band_bricks_[band], v0, v1, width_, frame_.origin_i, frame_.ray_a, frame_.ray_du,
+             frame_.ray_dv, bounds_, &scratch);
   work.bounds_ms +=
       std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   // Both images are cleared by the passes that write them, band by band in parallel.
