@@ -57,6 +57,7 @@ constexpr float kMinIncidence = 0.25f;
 // (whose rings shrink with depth): on noisy far readings a coarse tile nearly always spans a jump.
 constexpr int kTileLevelPx[] = {2, 4, 16};
 constexpr int kTileLevels = static_cast<int>(std::size(kTileLevelPx));
+static_assert(kTileLevelPx[1] % kTileLevelPx[0] == 0 && kTileLevelPx[2] % kTileLevelPx[1] == 0);
 
 // The least and greatest valid depth over each tile of one size and its eight neighbours.
 struct DepthTiles {
@@ -90,48 +91,99 @@ struct DepthView {
     return nullptr;
   }
 
-  // The valid depth range of every tile and its neighbours, at every tile size.
+  // The valid depth range of every tile and its neighbours, at every tile size: the finest from
+  // the pixels, each coarser one from the one before.
   void ComputeTiles(tbb::task_arena& arena) {
+    std::vector<float> own_near, own_far;  // of the tiles themselves, at the last size
+    int own_x = 0, own_px = 1;
     for (int level = 0; level < kTileLevels; ++level) {
-      ComputeTileLevel(arena, kTileLevelPx[level], &tiles[level]);
+      const int px = kTileLevelPx[level];
+      if (level == 0) {
+        OwnRangesFromPixels(arena, px, &own_near, &own_far);
+      } else {
+        Coarsen(px / own_px, own_x, &own_near, &own_far);
+      }
+      own_x = (depth.cols + px - 1) / px, own_px = px;
+      SpreadToNeighbours(arena, px, own_near, own_far, &tiles[level]);
     }
   }
 
-  void ComputeTileLevel(tbb::task_arena& arena, int px, DepthTiles* level) const {
-    level->px = px;
-    const int tiles_x = level->tiles_x = (depth.cols + px - 1) / px;
-    const int tiles_y = (depth.rows + px - 1) / px;
-    std::vector<float> own_near(tiles_x * tiles_y), own_far(tiles_x * tiles_y);
-    level->near.assign(own_near.size(), std::numeric_limits<float>::max());
-    level->far.assign(own_far.size(), 0.0f);
+  // The valid depth range of each px-square tile.
+  void OwnRangesFromPixels(tbb::task_arena& arena, int px, std::vector<float>* own_near,
+                           std::vector<float>* own_far) const {
+    const int tiles_x = (depth.cols + px - 1) / px, tiles_y = (depth.rows + px - 1) / px;
+    own_near->assign(static_cast<size_t>(tiles_x) * tiles_y, std::numeric_limits<float>::max());
+    own_far->assign(own_near->size(), 0.0f);
     arena.execute([&] {
       tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
         for (int ty = r.begin(); ty != r.end(); ++ty) {
-          for (int tx = 0; tx < tiles_x; ++tx) {
-            float lo = std::numeric_limits<float>::max(), hi = 0.0f;
-            for (int v = ty * px; v < std::min(depth.rows, (ty + 1) * px); ++v) {
-              const float* row = depth.ptr<float>(v);
-              for (int u = tx * px; u < std::min(depth.cols, (tx + 1) * px); ++u) {
-                if (!Valid(row[u])) continue;
-                lo = std::min(lo, row[u]);
-                hi = std::max(hi, row[u]);
-              }
+          float* lo = own_near->data() + static_cast<size_t>(ty) * tiles_x;
+          float* hi = own_far->data() + static_cast<size_t>(ty) * tiles_x;
+          for (int v = ty * px; v < std::min(depth.rows, (ty + 1) * px); ++v) {
+            const float* row = depth.ptr<float>(v);
+            for (int u = 0; u < depth.cols; ++u) {
+              if (!Valid(row[u])) continue;
+              lo[u / px] = std::min(lo[u / px], row[u]);
+              hi[u / px] = std::max(hi[u / px], row[u]);
             }
-            own_near[ty * tiles_x + tx] = lo;
-            own_far[ty * tiles_x + tx] = hi;
+          }
+        }
+      });
+    });
+  }
+
+  // Tile ranges (own_x tiles a row) merged `factor` x `factor` into the next size's.
+  void Coarsen(int factor, int own_x, std::vector<float>* own_near,
+               std::vector<float>* own_far) const {
+    const int own_y = static_cast<int>(own_near->size()) / own_x;
+    const int tiles_x = (own_x + factor - 1) / factor, tiles_y = (own_y + factor - 1) / factor;
+    std::vector<float> near_out(static_cast<size_t>(tiles_x) * tiles_y,
+                                std::numeric_limits<float>::max());
+    std::vector<float> far_out(near_out.size(), 0.0f);
+    for (int y = 0; y < own_y; ++y) {
+      for (int x = 0; x < own_x; ++x) {
+        const size_t from = static_cast<size_t>(y) * own_x + x;
+        const size_t to = static_cast<size_t>(y / factor) * tiles_x + x / factor;
+        near_out[to] = std::min(near_out[to], (*own_near)[from]);
+        far_out[to] = std::max(far_out[to], (*own_far)[from]);
+      }
+    }
+    own_near->swap(near_out);
+    own_far->swap(far_out);
+  }
+
+  // Each tile's range widened by its eight neighbours' (a row pass, then a column pass).
+  void SpreadToNeighbours(tbb::task_arena& arena, int px, const std::vector<float>& own_near,
+                          const std::vector<float>& own_far, DepthTiles* level) const {
+    level->px = px;
+    const int tiles_x = level->tiles_x = (depth.cols + px - 1) / px;
+    const int tiles_y = (depth.rows + px - 1) / px;
+    std::vector<float> row_near(own_near.size()), row_far(own_far.size());
+    level->near.resize(own_near.size());
+    level->far.resize(own_far.size());
+    const auto index = [tiles_x](int x, int y) { return static_cast<size_t>(y) * tiles_x + x; };
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
+        for (int y = r.begin(); y != r.end(); ++y) {
+          for (int x = 0; x < tiles_x; ++x) {
+            float lo = own_near[index(x, y)], hi = own_far[index(x, y)];
+            if (x > 0) lo = std::min(lo, own_near[index(x - 1, y)]);
+            if (x > 0) hi = std::max(hi, own_far[index(x - 1, y)]);
+            if (x + 1 < tiles_x) lo = std::min(lo, own_near[index(x + 1, y)]);
+            if (x + 1 < tiles_x) hi = std::max(hi, own_far[index(x + 1, y)]);
+            row_near[index(x, y)] = lo, row_far[index(x, y)] = hi;
           }
         }
       });
       tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
-        for (int ty = r.begin(); ty != r.end(); ++ty) {
-          for (int tx = 0; tx < tiles_x; ++tx) {
-            const int i = ty * tiles_x + tx;
-            for (int ny = std::max(0, ty - 1); ny <= std::min(tiles_y - 1, ty + 1); ++ny) {
-              for (int nx = std::max(0, tx - 1); nx <= std::min(tiles_x - 1, tx + 1); ++nx) {
-                level->near[i] = std::min(level->near[i], own_near[ny * tiles_x + nx]);
-                level->far[i] = std::max(level->far[i], own_far[ny * tiles_x + nx]);
-              }
-            }
+        for (int y = r.begin(); y != r.end(); ++y) {
+          for (int x = 0; x < tiles_x; ++x) {
+            float lo = row_near[index(x, y)], hi = row_far[index(x, y)];
+            if (y > 0) lo = std::min(lo, row_near[index(x, y - 1)]);
+            if (y > 0) hi = std::max(hi, row_far[index(x, y - 1)]);
+            if (y + 1 < tiles_y) lo = std::min(lo, row_near[index(x, y + 1)]);
+            if (y + 1 < tiles_y) hi = std::max(hi, row_far[index(x, y + 1)]);
+            level->near[index(x, y)] = lo, level->far[index(x, y)] = hi;
           }
         }
       });
