@@ -83,7 +83,9 @@ struct Timed {
 Result<Metrics> RunStreetBench(const SuiteOptions& options) {
   Result<map::TsdfMapOptions> map_options = MapOptionsFor(options);
   if (!map_options.ok()) return map_options.status();
-  Result<std::unique_ptr<GlassesWalk>> walk = GlassesWalk::Open();
+  // A shorter walk has its own cache (keyed by its length): its frames are the long walk's first.
+  Result<std::unique_ptr<GlassesWalk>> walk = GlassesWalk::Open(
+      1, options.frames > 0 ? std::min(options.frames, kGlassesWalkFrames) : kGlassesWalkFrames);
   if (!walk.ok()) return walk.status();
   Progress("street: %s\n", (*walk)->describe().c_str());
   ConfigureForWalk(**walk, &*map_options);
@@ -91,10 +93,10 @@ Result<Metrics> RunStreetBench(const SuiteOptions& options) {
   map::TsdfMap map(*map_options);
   const map::RaycastOptions raycast_options;
   Timed fuse, raycast;
+  Timed fuse_cpu, raycast_cpu;  // the same calls' process CPU time (for growth under load)
   WalkWork work;
   int fused = 0, lost = 0;
-  const int frames =
-      options.frames > 0 ? std::min(options.frames, (*walk)->size()) : (*walk)->size();
+  const int frames = (*walk)->size();
   for (int i = 0; i < frames; ++i) {
     Result<GlassesWalkFrame> frame = (*walk)->Frame(i);
     if (!frame.ok()) return frame.status();
@@ -106,14 +108,16 @@ Result<Metrics> RunStreetBench(const SuiteOptions& options) {
     Stopwatch watch;
     work.Add(map.Fuse(frame->frame));
     fuse.Add(i, watch.ElapsedMs());
-    work.fuse_cpu_ms += ProcessCpuMs() - cpu;
+    fuse_cpu.Add(i, ProcessCpuMs() - cpu);
+    work.fuse_cpu_ms += fuse_cpu.all.back();
     ++fused;
     if (i % kTruthEvery == 0) {
       cpu = ProcessCpuMs();
       watch.Restart();
       work.Add(map.Raycast(frame->frame.camera, frame->frame.T_W_C, raycast_options).work);
       raycast.Add(i, watch.ElapsedMs());
-      work.raycast_cpu_ms += ProcessCpuMs() - cpu;
+      raycast_cpu.Add(i, ProcessCpuMs() - cpu);
+      work.raycast_cpu_ms += raycast_cpu.all.back();
     }
     if (i % 100 == 0) {
       Progress("street: frame %d, %.0f m, fuse median %.1f ms, raycast median %.1f ms\n", i,
@@ -121,6 +125,12 @@ Result<Metrics> RunStreetBench(const SuiteOptions& options) {
       work.Print(fused, static_cast<int>(raycast.all.size()));
     }
   }
+  work.Print(fused, static_cast<int>(raycast.all.size()));
+  Progress(
+      "street: CPU time per call, median: fuse %.1f ms, raycast %.1f ms; growth: fuse %.3f, "
+      "raycast %.3f\n",
+      Summarise(fuse_cpu.all).median_ms, Summarise(raycast_cpu.all).median_ms, fuse_cpu.Growth(),
+      raycast_cpu.Growth());
   const map::MapStats stats = map.Stats();
   const double walked = frames > 0 ? (*walk)->walked_m()[frames - 1] : 0.0;
   const double resident_mib = static_cast<double>(stats.memory_bytes) / kMiB;
