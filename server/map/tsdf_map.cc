@@ -52,15 +52,23 @@ constexpr float kFullIncidence = 0.4f;
 constexpr float kMinIncidence = 0.25f;
 
 // Most voxels lie on smooth surfaces: neighbours are read only where the depth range of the
-// kTilePx-square tile of the voxel's pixel and the eight tiles around it crosses a jump.
-constexpr int kTilePx = 16;
+// square tile of the voxel's pixel and the eight tiles around it crosses a jump. The tiles come in
+// a few sizes, and each voxel asks the smallest that still holds every neighbour it would read
+// (whose rings shrink with depth): on noisy far readings a coarse tile nearly always spans a jump.
+constexpr int kTileLevelPx[] = {2, 4, 16};
+constexpr int kTileLevels = static_cast<int>(std::size(kTileLevelPx));
+static_assert(kTileLevelPx[1] % kTileLevelPx[0] == 0 && kTileLevelPx[2] % kTileLevelPx[1] == 0);
+
+// The least and greatest valid depth over each tile of one size and its eight neighbours.
+struct DepthTiles {
+  int px = 0, tiles_x = 0;
+  std::vector<float> near, far;
+};
 
 struct DepthView {
   const cv::Mat& depth;
   float fx, fy, cx, cy, min_depth, max_depth;
-  int tiles_x;
-  // Per tile: the least and greatest valid depth over it and its eight neighbours.
-  std::vector<float> near, far;
+  DepthTiles tiles[kTileLevels];
 
   // Per 2x2 pixel block: the scale of its distances, |cos| between the surface normal (from the
   // neighbouring depths) and the ray over kFullIncidence, in [kMinIncidence, 1]; 1 where the
@@ -74,43 +82,112 @@ struct DepthView {
     return incidence[static_cast<size_t>(v >> 1) * ((depth.cols + 1) >> 1) + (u >> 1)];
   }
 
-  // The valid depth range of every tile and its neighbours.
+  // The smallest tiles whose 3x3 neighbourhood around pixel (u, v) holds every pixel within
+  // `reach` of it (nullptr: none does).
+  const DepthTiles* TilesFor(int reach) const {
+    for (const DepthTiles& level : tiles) {
+      if (reach <= level.px) return &level;
+    }
+    return nullptr;
+  }
+
+  // The valid depth range of every tile and its neighbours, at every tile size: the finest from
+  // the pixels, each coarser one from the one before.
   void ComputeTiles(tbb::task_arena& arena) {
-    tiles_x = (depth.cols + kTilePx - 1) / kTilePx;
-    const int tiles_y = (depth.rows + kTilePx - 1) / kTilePx;
-    std::vector<float> own_near(tiles_x * tiles_y), own_far(tiles_x * tiles_y);
+    std::vector<float> own_near, own_far;  // of the tiles themselves, at the last size
+    int own_x = 0, own_px = 1;
+    for (int level = 0; level < kTileLevels; ++level) {
+      const int px = kTileLevelPx[level];
+      if (level == 0) {
+        OwnRangesFromPixels(arena, px, &own_near, &own_far);
+      } else {
+        Coarsen(px / own_px, own_x, &own_near, &own_far);
+      }
+      own_x = (depth.cols + px - 1) / px, own_px = px;
+      SpreadToNeighbours(arena, px, own_near, own_far, &tiles[level]);
+    }
+  }
+
+  // The valid depth range of each px-square tile.
+  void OwnRangesFromPixels(tbb::task_arena& arena, int px, std::vector<float>* own_near,
+                           std::vector<float>* own_far) const {
+    const int tiles_x = (depth.cols + px - 1) / px, tiles_y = (depth.rows + px - 1) / px;
+    own_near->assign(static_cast<size_t>(tiles_x) * tiles_y, std::numeric_limits<float>::max());
+    own_far->assign(own_near->size(), 0.0f);
     arena.execute([&] {
       tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
         for (int ty = r.begin(); ty != r.end(); ++ty) {
-          for (int tx = 0; tx < tiles_x; ++tx) {
-            float lo = std::numeric_limits<float>::max(), hi = 0.0f;
-            for (int v = ty * kTilePx; v < std::min(depth.rows, (ty + 1) * kTilePx); ++v) {
-              const float* row = depth.ptr<float>(v);
-              for (int u = tx * kTilePx; u < std::min(depth.cols, (tx + 1) * kTilePx); ++u) {
-                if (!Valid(row[u])) continue;
-                lo = std::min(lo, row[u]);
-                hi = std::max(hi, row[u]);
-              }
+          float* lo = own_near->data() + static_cast<size_t>(ty) * tiles_x;
+          float* hi = own_far->data() + static_cast<size_t>(ty) * tiles_x;
+          for (int v = ty * px; v < std::min(depth.rows, (ty + 1) * px); ++v) {
+            const float* row = depth.ptr<float>(v);
+            for (int u = 0; u < depth.cols; ++u) {
+              if (!Valid(row[u])) continue;
+              lo[u / px] = std::min(lo[u / px], row[u]);
+              hi[u / px] = std::max(hi[u / px], row[u]);
             }
-            own_near[ty * tiles_x + tx] = lo;
-            own_far[ty * tiles_x + tx] = hi;
           }
         }
       });
     });
-    near.assign(own_near.size(), std::numeric_limits<float>::max());
-    far.assign(own_far.size(), 0.0f);
-    for (int ty = 0; ty < tiles_y; ++ty) {
-      for (int tx = 0; tx < tiles_x; ++tx) {
-        const int i = ty * tiles_x + tx;
-        for (int ny = std::max(0, ty - 1); ny <= std::min(tiles_y - 1, ty + 1); ++ny) {
-          for (int nx = std::max(0, tx - 1); nx <= std::min(tiles_x - 1, tx + 1); ++nx) {
-            near[i] = std::min(near[i], own_near[ny * tiles_x + nx]);
-            far[i] = std::max(far[i], own_far[ny * tiles_x + nx]);
-          }
-        }
+  }
+
+  // Tile ranges (own_x tiles a row) merged `factor` x `factor` into the next size's.
+  void Coarsen(int factor, int own_x, std::vector<float>* own_near,
+               std::vector<float>* own_far) const {
+    const int own_y = static_cast<int>(own_near->size()) / own_x;
+    const int tiles_x = (own_x + factor - 1) / factor, tiles_y = (own_y + factor - 1) / factor;
+    std::vector<float> near_out(static_cast<size_t>(tiles_x) * tiles_y,
+                                std::numeric_limits<float>::max());
+    std::vector<float> far_out(near_out.size(), 0.0f);
+    for (int y = 0; y < own_y; ++y) {
+      for (int x = 0; x < own_x; ++x) {
+        const size_t from = static_cast<size_t>(y) * own_x + x;
+        const size_t to = static_cast<size_t>(y / factor) * tiles_x + x / factor;
+        near_out[to] = std::min(near_out[to], (*own_near)[from]);
+        far_out[to] = std::max(far_out[to], (*own_far)[from]);
       }
     }
+    own_near->swap(near_out);
+    own_far->swap(far_out);
+  }
+
+  // Each tile's range widened by its eight neighbours' (a row pass, then a column pass).
+  void SpreadToNeighbours(tbb::task_arena& arena, int px, const std::vector<float>& own_near,
+                          const std::vector<float>& own_far, DepthTiles* level) const {
+    level->px = px;
+    const int tiles_x = level->tiles_x = (depth.cols + px - 1) / px;
+    const int tiles_y = (depth.rows + px - 1) / px;
+    std::vector<float> row_near(own_near.size()), row_far(own_far.size());
+    level->near.resize(own_near.size());
+    level->far.resize(own_far.size());
+    const auto index = [tiles_x](int x, int y) { return static_cast<size_t>(y) * tiles_x + x; };
+    arena.execute([&] {
+      tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
+        for (int y = r.begin(); y != r.end(); ++y) {
+          for (int x = 0; x < tiles_x; ++x) {
+            float lo = own_near[index(x, y)], hi = own_far[index(x, y)];
+            if (x > 0) lo = std::min(lo, own_near[index(x - 1, y)]);
+            if (x > 0) hi = std::max(hi, own_far[index(x - 1, y)]);
+            if (x + 1 < tiles_x) lo = std::min(lo, own_near[index(x + 1, y)]);
+            if (x + 1 < tiles_x) hi = std::max(hi, own_far[index(x + 1, y)]);
+            row_near[index(x, y)] = lo, row_far[index(x, y)] = hi;
+          }
+        }
+      });
+      tbb::parallel_for(tbb::blocked_range<int>(0, tiles_y), [&](const tbb::blocked_range<int>& r) {
+        for (int y = r.begin(); y != r.end(); ++y) {
+          for (int x = 0; x < tiles_x; ++x) {
+            float lo = row_near[index(x, y)], hi = row_far[index(x, y)];
+            if (y > 0) lo = std::min(lo, row_near[index(x, y - 1)]);
+            if (y > 0) hi = std::max(hi, row_far[index(x, y - 1)]);
+            if (y + 1 < tiles_y) lo = std::min(lo, row_near[index(x, y + 1)]);
+            if (y + 1 < tiles_y) hi = std::max(hi, row_far[index(x, y + 1)]);
+            level->near[index(x, y)] = lo, level->far[index(x, y)] = hi;
+          }
+        }
+      });
+    });
   }
 
   // The distance scale of every 2x2 pixel block, from its top-left pixel and that pixel's four
@@ -165,20 +242,32 @@ struct DepthView {
 
 // The projective sdf of a voxel at p_C (camera frame) whose pixel (u, v) sees depth d, bounded by
 // the neighbouring rays as above; *shadow is set when a neighbour sees past a voxel behind the
-// surface.
+// surface. The caller clamps the result to ±cap, so a voxel in free space at least cap in front
+// of its reading (most of a band leaf's voxels) only reads neighbours that could bring it nearer:
+// those seen within cap of its depth (a neighbour's point is no nearer to it than their depths
+// differ).
 inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
-                               const Eigen::Vector3f& p_C, float sdf, float voxel, bool* shadow) {
+                               const Eigen::Vector3f& p_C, float sdf, float voxel, float cap,
+                               bool* shadow) {
   static constexpr int kDu[8] = {1, -1, 0, 0, 1, 1, -1, -1};
   static constexpr int kDv[8] = {0, 0, 1, -1, 1, -1, 1, -1};
   const float jump = kJumpVoxels * voxel;
   const bool inside = sdf < 0.0f;
-  // A neighbour counts when it sees nearer than this pixel (free voxel) or past the voxel (inside).
-  const float nearer_than = d - jump, farther_than = p_C.z() + jump;
+  // A neighbour counts when it sees nearer than this pixel (free voxel) or past the voxel (inside),
+  // and for a free voxel at least cap in front, nearer than cap from it.
+  const bool capped = sdf >= cap;
+  const float nearer_than = capped ? std::min(d - jump, p_C.z() + cap) : d - jump;
+  const float farther_than = p_C.z() + jump;
+  const float not_before = capped ? p_C.z() - cap : -1.0f;
   float bound = std::abs(sdf);
   const float quarter_px = 0.25f * view.fx * voxel / p_C.z();
-  if (2.0f * quarter_px + 0.5f < kTilePx) {
-    const int tile = (v / kTilePx) * view.tiles_x + u / kTilePx;
-    if (inside ? !(view.far[tile] > farther_than) : !(view.near[tile] < nearer_than)) return sdf;
+  // The outer ring's radius in pixels, as the loop below rounds it.
+  const int reach = std::max(1, static_cast<int>(quarter_px * 2 + 0.5f));
+  if (const DepthTiles* tiles = view.TilesFor(reach); tiles != nullptr) {
+    const int tile = (v / tiles->px) * tiles->tiles_x + u / tiles->px;
+    if (inside ? !(tiles->far[tile] > farther_than) : !(tiles->near[tile] < nearer_than)) {
+      return sdf;
+    }
   }
   const int width = view.depth.cols, height = view.depth.rows;
   const auto depth_at = [&](int uu, int vv) {
@@ -186,13 +275,16 @@ inline float BoundByNeighbours(const DepthView& view, int u, int v, float d,
     const float dd = view.depth.ptr<float>(vv)[uu];
     return view.Valid(dd) ? dd : 0.0f;
   };
+  int last_r = 0;
   for (int ring = 1; ring <= 2; ++ring) {
     const int r = std::max(1, static_cast<int>(quarter_px * ring + 0.5f));
+    if (r == last_r) break;  // far away both rings round to the same pixels
+    last_r = r;
     for (int dir = 0; dir < 8; ++dir) {
       const int un = u + kDu[dir] * r, vn = v + kDv[dir] * r;
       const float dn = depth_at(un, vn);
       if (dn == 0.0f) continue;
-      if (inside ? !(dn > farther_than) : !(dn < nearer_than)) continue;
+      if (inside ? !(dn > farther_than) : !(dn < nearer_than && dn > not_before)) continue;
       // A surface seen at a grazing angle changes depth fast but smoothly: its inverse depth is
       // affine across the pixel, so the neighbour on the other side continues the ramp. That is
       // no jump (the projective distance there is what fusion always stores).
@@ -236,7 +328,7 @@ struct FrameFusion {
         T_W_C(in.T_W_C.cast<float>()),
         T_C_W(T_W_C.inverse()),
         has_colour(!in.colour_bgr.empty()),
-        depth_view{in.depth_m, fx, fy, cx, cy, min_depth, max_depth, 0, {}, {}, incidence} {}
+        depth_view{in.depth_m, fx, fy, cx, cy, min_depth, max_depth, {}, incidence} {}
 
   const RgbdFrame& frame;
   const float voxel, inv_voxel, trunc, min_depth, max_depth, max_weight, inv_dropoff;
@@ -424,7 +516,7 @@ inline bool FuseVoxel(const FrameFusion& f, const Eigen::Vector3f& p_C, int offs
   float distance = sdf;
   if (std::abs(sdf) > 0.5f * f.voxel) {
     bool shadow = false;
-    distance = BoundByNeighbours(f.depth_view, u, v, d, p_C, sdf, f.voxel, &shadow);
+    distance = BoundByNeighbours(f.depth_view, u, v, d, p_C, sdf, f.voxel, f.trunc, &shadow);
     if (shadow) w_obs *= kShadowWeight;
   }
   const float tsdf = std::clamp(distance, -f.trunc, f.trunc);
