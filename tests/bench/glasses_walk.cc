@@ -24,6 +24,21 @@ namespace sim = client::sim;
 // Bumped when what the cache holds or how it is written changes.
 constexpr int kFormatVersion = 1;
 
+// The pipeline's floating-point results differ between instruction sets (fused multiply-adds,
+// vector widths), so a native and a portable build keep separate caches; sharing one, each would
+// find the other's stale and rebuild it while the other reads it.
+constexpr const char* kIsaSuffix =
+#if defined(__AVX512F__)
+    "_avx512"
+#elif defined(__AVX2__) && defined(__FMA__)
+    "_avx2fma"
+#elif defined(__AVX2__)
+    "_avx2"
+#else
+    ""
+#endif
+    ;
+
 std::string CacheRoot() {
   if (const char* dir = std::getenv("PAINTBRUSH_STREET_CACHE"); dir != nullptr && *dir != 0) {
     return dir;
@@ -206,7 +221,7 @@ Result<std::unique_ptr<GlassesWalk>> GlassesWalk::Open(uint32_t seed, int frames
   const sim::RigOptions& rig = impl->sim_options.rig;
   impl->dir = CacheRoot() + "/street_walk_seed" + std::to_string(seed) + "_" +
               std::to_string(rig.width) + "x" + std::to_string(rig.height) + "_" +
-              std::to_string(frames);
+              std::to_string(frames) + kIsaSuffix;
   std::unique_ptr<GlassesWalk> walk(new GlassesWalk(frames, std::move(impl)));
   walk->describe_ = "street seed " + std::to_string(seed) + ", " + std::to_string(frames) +
                     " frames through the glasses pipeline, cached in " + walk->impl_->dir;

@@ -7,7 +7,8 @@
 // that the suites time and score the map, not the client.
 //
 // The cache: the folder $PAINTBRUSH_STREET_CACHE (default $HOME/.cache/paintbrush), in it
-// street_walk_seed<S>_<W>x<H>_<N>/ with one folder per frame's images and poses.txt. It is
+// street_walk_seed<S>_<W>x<H>_<N>[_<ISA>]/ (the ISA of a native build: its floating-point results
+// differ) with one folder per frame's images and poses.txt. It is
 // recomputed when its key (format version, simulator and pipeline settings, frame count) differs
 // or when the first kSpotCheckFrames frames, run afresh through the pipeline, do not give the
 // cached depth and poses bit for bit (a change in the simulator, stereo or odometry code).
