@@ -212,6 +212,7 @@ add_executable(paintbrush-eval
   eval/stereo_eval.cc
   eval/street_eval.cc
   eval/vo_eval.cc
+  eval/voice_calibration_eval.cc
   eval/voice_eval.cc
 )
 target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client

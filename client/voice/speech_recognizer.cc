@@ -10,6 +10,7 @@
 #include <cstdlib>
 #include <fstream>
 #include <random>
+#include <sstream>
 
 namespace paintbrush::client::voice {
 namespace {
@@ -39,6 +40,34 @@ Audio WithNoiseFloor(const Audio& audio) {
   return out;
 }
 
+// Levenshtein distance between two phone sequences.
+int EditDistance(const std::vector<std::string>& a, const std::vector<std::string>& b) {
+  std::vector<int> row(b.size() + 1);
+  for (size_t j = 0; j <= b.size(); ++j) row[j] = static_cast<int>(j);
+  for (size_t i = 1; i <= a.size(); ++i) {
+    int diagonal = row[0];
+    row[0] = static_cast<int>(i);
+    for (size_t j = 1; j <= b.size(); ++j) {
+      const int substitute = diagonal + (a[i - 1] == b[j - 1] ? 0 : 1);
+      diagonal = row[j];
+      row[j] = std::min({substitute, row[j] + 1, row[j - 1] + 1});
+    }
+  }
+  return row[b.size()];
+}
+
+// The open decoder: the same acoustic model and dictionary with the general English language
+// model, PocketSphinx's default beams. Null when the model cannot be loaded.
+ps_decoder_t* OpenDecoder(const RecognizerConfig& config) {
+  cmd_ln_t* args = cmd_ln_init(nullptr, ps_args(), TRUE, "-hmm", config.acoustic_model.c_str(),
+                               "-dict", config.dictionary.c_str(), "-lm",
+                               config.language_model.c_str(), "-logfn", "/dev/null", "-samprate",
+                               "16000", "-dither", "yes", "-remove_noise", "no", nullptr);
+  ps_decoder_t* decoder = args != nullptr ? ps_init(args) : nullptr;
+  if (args != nullptr) cmd_ln_free_r(args);
+  return decoder;
+}
+
 }  // namespace
 
 Result<std::unique_ptr<SpeechRecognizer>> SpeechRecognizer::Create(
@@ -61,15 +90,28 @@ Result<std::unique_ptr<SpeechRecognizer>> SpeechRecognizer::Create(
   if (decoder == nullptr) {
     return Status(StatusCode::kUnavailable, "PocketSphinx did not load " + config.acoustic_model);
   }
-  std::unique_ptr<SpeechRecognizer> recognizer(new SpeechRecognizer(config, decoder));
+  ps_decoder_t* open = nullptr;
+  if (!config.language_model.empty()) {
+    open = Readable(config.language_model) ? OpenDecoder(config) : nullptr;
+    if (open == nullptr) {
+      ps_free(decoder);
+      return Status(StatusCode::kUnavailable,
+                    "PocketSphinx did not load the language model " + config.language_model);
+    }
+  }
+  std::unique_ptr<SpeechRecognizer> recognizer(new SpeechRecognizer(config, decoder, open));
   if (Status s = recognizer->UseGrammar(CommandGrammar(classes)); !s.ok()) return s;
   return recognizer;
 }
 
-SpeechRecognizer::SpeechRecognizer(const RecognizerConfig& config, ps_decoder_s* decoder)
-    : config_(config), decoder_(decoder) {}
+SpeechRecognizer::SpeechRecognizer(const RecognizerConfig& config, ps_decoder_s* decoder,
+                                   ps_decoder_s* open)
+    : config_(config), decoder_(decoder), open_(open) {}
 
-SpeechRecognizer::~SpeechRecognizer() { ps_free(decoder_); }
+SpeechRecognizer::~SpeechRecognizer() {
+  ps_free(decoder_);
+  if (open_ != nullptr) ps_free(open_);
+}
 
 Status SpeechRecognizer::AddClass(const std::string& class_name) {
   CommandGrammar grammar = grammar_;
@@ -106,22 +148,49 @@ Status SpeechRecognizer::UseGrammar(const CommandGrammar& grammar) {
   return Status::Ok();
 }
 
-SpeechRecognizer::Decoded SpeechRecognizer::Decode(const char* search, const Audio& audio_16k) {
+SpeechRecognizer::Decoded SpeechRecognizer::Decode(ps_decoder_s* decoder, const char* search,
+                                                   const Audio& audio_16k) {
   Decoded out;
-  if (ps_set_search(decoder_, search) != 0 || ps_start_utt(decoder_) != 0) return out;
+  if (search != nullptr && ps_set_search(decoder, search) != 0) return out;
+  if (ps_start_utt(decoder) != 0) return out;
   // In blocks, as live audio arrives: the live cepstral mean carries over between utterances.
   constexpr size_t kBlock = 1024;
   for (size_t at = 0; at < audio_16k.samples.size(); at += kBlock) {
-    ps_process_raw(decoder_, audio_16k.samples.data() + at,
+    ps_process_raw(decoder, audio_16k.samples.data() + at,
                    std::min(kBlock, audio_16k.samples.size() - at), FALSE, FALSE);
   }
-  ps_end_utt(decoder_);
+  ps_end_utt(decoder);
   int32 score = 0;
-  const char* hypothesis = ps_get_hyp(decoder_, &score);
+  const char* hypothesis = ps_get_hyp(decoder, &score);
   out.hypothesis = hypothesis != nullptr ? hypothesis : "";
   out.score = score;
-  out.frames = ps_get_n_frames(decoder_);
+  out.frames = ps_get_n_frames(decoder);
   return out;
+}
+
+std::vector<std::string> SpeechRecognizer::Phones(const std::string& words) const {
+  std::vector<std::string> phones;
+  std::istringstream word_stream(words);
+  for (std::string word; word_stream >> word;) {
+    char* pronunciation = ps_lookup_word(open_, word.c_str());
+    if (pronunciation == nullptr) continue;  // a filler or a word only the model knows
+    std::istringstream phone_stream(pronunciation);
+    for (std::string phone; phone_stream >> phone;) phones.push_back(phone);
+    std::free(pronunciation);  // allocated by PocketSphinx with malloc
+  }
+  return phones;
+}
+
+void SpeechRecognizer::CheckWithOpenDecoder(const Audio& audio_16k, Recognition* result) {
+  result->open_words = Decode(open_, nullptr, audio_16k).hypothesis;
+  const std::vector<std::string> sentence = Phones(result->words);
+  if (sentence.empty()) return;
+  result->open_disagreement =
+      EditDistance(sentence, Phones(result->open_words)) / static_cast<double>(sentence.size());
+  if (result->open_disagreement > config_.max_open_disagreement) {
+    result->accepted = false;
+    result->rejected_because = "the open decoder heard \"" + result->open_words + "\"";
+  }
 }
 
 Recognition SpeechRecognizer::Recognize(const Audio& utterance) {
@@ -129,7 +198,7 @@ Recognition SpeechRecognizer::Recognize(const Audio& utterance) {
   const Audio audio = WithNoiseFloor(Resample(utterance, kRate));
   Recognition result;
   result.audio_s = audio.DurationS();
-  const Decoded grammar = Decode(kGrammarSearch, audio);
+  const Decoded grammar = Decode(decoder_, kGrammarSearch, audio);
   result.words = grammar.hypothesis;
   if (grammar.frames > 0) {
     result.confidence = grammar.score / static_cast<double>(grammar.frames);
@@ -144,6 +213,7 @@ Recognition SpeechRecognizer::Recognize(const Audio& utterance) {
   } else {
     result.accepted = true;
     result.request = std::move(request).value();
+    if (open_ != nullptr) CheckWithOpenDecoder(audio, &result);
   }
   result.processing_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -3,7 +3,10 @@
 // is created. The grammar path always names some sentence; how far its acoustic score per frame
 // falls below the best-scoring state of each frame (PocketSphinx normalises path scores that
 // way) says whether the sentence was said at all. Below the threshold the utterance is rejected
-// and reported, never guessed.
+// and reported, never guessed. A sentence the grammar accepts is then decoded a second time with
+// PocketSphinx's general English language model: the command stands only when those open words
+// sound like the grammar's (their phones differ little), so speech that merely contains or
+// resembles a command ("label the tree over there") is rejected too.
 #pragma once
 
 #include <memory>
@@ -28,6 +31,13 @@ struct RecognizerConfig {
   // rejects almost no correctly decoded command; a stricter one also refuses commands cut from
   // a recording with short pauses.
   double min_confidence = -36;
+  // The open decoder's general English trigram model (pocketsphinx-en-us); empty: no second
+  // opinion.
+  std::string language_model = "/usr/share/pocketsphinx/model/en-us/en-us.lm.bin";
+  // Accept when the open words' phones differ from the grammar sentence's by at most this share
+  // of the sentence's phones (edit distance / sentence phones). Chosen by the eval suite
+  // voice_calibration on speech that is not the voice evaluation's.
+  double max_open_disagreement = 0.4;
 };
 
 // What one utterance gave.
@@ -37,7 +47,12 @@ struct Recognition {
   // The grammar path's score per 10 ms frame relative to each frame's best state, in
   // PocketSphinx's score units (0 = every frame fits its best state; more negative = worse).
   double confidence = 0;
-  std::string rejected_because;  // when not accepted: nothing matched, low confidence
+  // The open decoder's words and how far their phones are from the grammar sentence's (edit
+  // distance / sentence phones); negative when the open decoder did not run (the grammar had
+  // rejected already).
+  std::string open_words;
+  double open_disagreement = -1;
+  std::string rejected_because;  // when not accepted: nothing matched, low confidence, disagreed
   SpokenRequest request;         // when accepted
   double audio_s = 0, processing_s = 0;
 };
@@ -65,7 +80,7 @@ class SpeechRecognizer {
   std::vector<Recognition> RecognizeRecording(const Audio& recording);
 
  private:
-  SpeechRecognizer(const RecognizerConfig& config, ps_decoder_s* decoder);
+  SpeechRecognizer(const RecognizerConfig& config, ps_decoder_s* decoder, ps_decoder_s* open);
   Status UseGrammar(const CommandGrammar& grammar);
   // Decodes with the named search: the hypothesis, its score and the frame count.
   struct Decoded {
@@ -73,10 +88,15 @@ class SpeechRecognizer {
     int score = 0;
     int frames = 0;
   };
-  Decoded Decode(const char* search, const Audio& audio_16k);
+  static Decoded Decode(ps_decoder_s* decoder, const char* search, const Audio& audio_16k);
+  // The open decoder's second opinion on an accepted sentence: fills open_words and
+  // open_disagreement, and rejects when they disagree.
+  void CheckWithOpenDecoder(const Audio& audio_16k, Recognition* result);
+  std::vector<std::string> Phones(const std::string& words) const;
 
   const RecognizerConfig config_;
-  ps_decoder_s* decoder_;  // owned
+  ps_decoder_s* decoder_;  // owned; the grammar search
+  ps_decoder_s* open_;     // owned; the language model search, null without one
   CommandGrammar grammar_;
 };
 

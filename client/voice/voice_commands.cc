@@ -33,6 +33,10 @@ RecognizerConfig RecognizerConfigOf(const proto::VoiceOptions& options) {
   if (!options.acoustic_model().empty()) config.acoustic_model = options.acoustic_model();
   if (!options.dictionary().empty()) config.dictionary = options.dictionary();
   if (options.min_confidence() != 0) config.min_confidence = options.min_confidence();
+  if (!options.language_model().empty()) config.language_model = options.language_model();
+  if (options.max_open_disagreement() != 0) {
+    config.max_open_disagreement = options.max_open_disagreement();
+  }
   return config;
 }
 

@@ -26,5 +26,7 @@ Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated st
                              // train, test).
 // Spoken commands on espeak-ng speech of the grammar, clean and with noise.
 Suite VoiceEvalSuite();
+// The open decoder's threshold chosen on speech that is not the voice suite's.
+Suite VoiceCalibrationEvalSuite();
 
 }  // namespace paintbrush::bench

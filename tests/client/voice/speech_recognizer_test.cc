@@ -97,6 +97,34 @@ TEST_F(SpeechRecognizerTest, OutOfGrammarSpeechGivesNoCommand) {
   EXPECT_GE(refused_by_confidence, 1);
 }
 
+TEST_F(SpeechRecognizerTest, NearMissesAreRefusedByTheOpenDecoder) {
+  auto recognizer = Recognizer({"tree", "door", "car", "bus_stop"});
+  ASSERT_NE(recognizer, nullptr);
+  // Commands with words around them: the grammar's path fits them well, the open decoder hears
+  // the extra words.
+  for (const char* sentence : {"label the tree over there", "test the microphone"}) {
+    const Recognition heard = recognizer->Recognize(Say(sentence));
+    EXPECT_FALSE(heard.accepted) << sentence << " accepted as " << heard.words << " (open \""
+                                 << heard.open_words << "\", " << heard.open_disagreement << ")";
+    EXPECT_FALSE(heard.rejected_because.empty()) << sentence;
+  }
+  // The command itself passes the second opinion.
+  const Recognition command = recognizer->Recognize(Say("highlight car"));
+  ASSERT_TRUE(command.accepted) << command.words << ": " << command.rejected_because;
+  EXPECT_GE(command.open_disagreement, 0);
+  EXPECT_LE(command.open_disagreement, RecognizerConfig{}.max_open_disagreement);
+  EXPECT_FALSE(command.open_words.empty());
+}
+
+TEST_F(SpeechRecognizerTest, AMissingLanguageModelIsUnavailable) {
+  RecognizerConfig config;
+  config.language_model = "/nonexistent/en-us.lm.bin";
+  auto recognizer = SpeechRecognizer::Create(config, {"tree"});
+  ASSERT_FALSE(recognizer.ok());
+  EXPECT_EQ(recognizer.status().code(), StatusCode::kUnavailable);
+  EXPECT_NE(recognizer.status().message().find("en-us.lm.bin"), std::string::npos);
+}
+
 TEST_F(SpeechRecognizerTest, ARecordingIsCutIntoItsCommands) {
   auto recognizer = Recognizer({"tree", "door", "car"});
   ASSERT_NE(recognizer, nullptr);
