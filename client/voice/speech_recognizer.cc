@@ -57,13 +57,12 @@ int EditDistance(const std::vector<std::string>& a, const std::vector<std::strin
 }
 
 // The open decoder: the same acoustic model and dictionary with the general English language
-// model, PocketSphinx's default beams, the grammar's Gaussians per frame (so that the two
-// paths' acoustic scores compare). Null when the model cannot be loaded.
+// model, PocketSphinx's default beams. Null when the model cannot be loaded.
 ps_decoder_t* OpenDecoder(const RecognizerConfig& config) {
-  cmd_ln_t* args = cmd_ln_init(
-      nullptr, ps_args(), TRUE, "-hmm", config.acoustic_model.c_str(), "-dict",
-      config.dictionary.c_str(), "-lm", config.language_model.c_str(), "-logfn", "/dev/null",
-      "-samprate", "16000", "-dither", "yes", "-remove_noise", "no", "-topn", "16", nullptr);
+  cmd_ln_t* args = cmd_ln_init(nullptr, ps_args(), TRUE, "-hmm", config.acoustic_model.c_str(),
+                               "-dict", config.dictionary.c_str(), "-lm",
+                               config.language_model.c_str(), "-logfn", "/dev/null", "-samprate",
+                               "16000", "-dither", "yes", "-remove_noise", "no", nullptr);
   ps_decoder_t* decoder = args != nullptr ? ps_init(args) : nullptr;
   if (args != nullptr) cmd_ln_free_r(args);
   return decoder;
@@ -166,11 +165,6 @@ SpeechRecognizer::Decoded SpeechRecognizer::Decode(ps_decoder_s* decoder, const 
   out.hypothesis = hypothesis != nullptr ? hypothesis : "";
   out.score = score;
   out.frames = ps_get_n_frames(decoder);
-  for (ps_seg_t* seg = ps_seg_iter(decoder); seg != nullptr; seg = ps_seg_next(seg)) {
-    int32 acoustic = 0, language = 0, backoff = 0;
-    ps_seg_prob(seg, &acoustic, &language, &backoff);
-    out.acoustic += acoustic;
-  }
   return out;
 }
 
@@ -187,17 +181,13 @@ std::vector<std::string> SpeechRecognizer::Phones(const std::string& words) cons
   return phones;
 }
 
-void SpeechRecognizer::CheckWithOpenDecoder(const Audio& audio_16k, double grammar_acoustic,
-                                            Recognition* result) {
-  const Decoded open = Decode(open_, nullptr, audio_16k);
-  result->open_words = open.hypothesis;
-  if (open.frames > 0) result->open_score_gap = (open.acoustic - grammar_acoustic) / open.frames;
+void SpeechRecognizer::CheckWithOpenDecoder(const Audio& audio_16k, Recognition* result) {
+  result->open_words = Decode(open_, nullptr, audio_16k).hypothesis;
   const std::vector<std::string> sentence = Phones(result->words);
   if (sentence.empty()) return;
   result->open_disagreement =
       EditDistance(sentence, Phones(result->open_words)) / static_cast<double>(sentence.size());
-  if (result->open_disagreement > config_.max_open_disagreement ||
-      result->open_score_gap > config_.max_open_score_gap) {
+  if (result->open_disagreement > config_.max_open_disagreement) {
     result->accepted = false;
     result->rejected_because = "the open decoder heard \"" + result->open_words + "\"";
   }
@@ -223,7 +213,7 @@ Recognition SpeechRecognizer::Recognize(const Audio& utterance) {
   } else {
     result.accepted = true;
     result.request = std::move(request).value();
-    if (open_ != nullptr) CheckWithOpenDecoder(audio, grammar.acoustic, &result);
+    if (open_ != nullptr) CheckWithOpenDecoder(audio, &result);
   }
   result.processing_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

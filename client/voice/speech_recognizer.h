@@ -38,10 +38,6 @@ struct RecognizerConfig {
   // of the sentence's phones (edit distance / sentence phones). Chosen by the eval suite
   // voice_calibration on speech that is not the voice evaluation's.
   double max_open_disagreement = 0.4;
-  // Accept when the open decoder's best path fits the audio by at most this much better per
-  // frame than the grammar's path (acoustic scores, PocketSphinx units): a likelihood ratio of
-  // the grammar's sentence against the best English words over the same frames.
-  double max_open_score_gap = 1e9;
 };
 
 // What one utterance gave.
@@ -56,9 +52,6 @@ struct Recognition {
   // rejected already).
   std::string open_words;
   double open_disagreement = -1;
-  // The open path's acoustic score per frame minus the grammar path's (positive: the open words
-  // fit better); 0 when the open decoder did not run.
-  double open_score_gap = 0;
   std::string rejected_because;  // when not accepted: nothing matched, low confidence, disagreed
   SpokenRequest request;         // when accepted
   double audio_s = 0, processing_s = 0;
@@ -94,12 +87,11 @@ class SpeechRecognizer {
     std::string hypothesis;
     int score = 0;
     int frames = 0;
-    double acoustic = 0;  // the path's acoustic score, summed over its words
   };
   static Decoded Decode(ps_decoder_s* decoder, const char* search, const Audio& audio_16k);
   // The open decoder's second opinion on an accepted sentence: fills open_words and
   // open_disagreement, and rejects when they disagree.
-  void CheckWithOpenDecoder(const Audio& audio_16k, double grammar_acoustic, Recognition* result);
+  void CheckWithOpenDecoder(const Audio& audio_16k, Recognition* result);
   std::vector<std::string> Phones(const std::string& words) const;
 
   const RecognizerConfig config_;

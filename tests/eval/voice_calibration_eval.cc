@@ -68,12 +68,6 @@ struct Outcome {
   bool grammar_right = false;  // in grammar: accepted by the grammar as the command spoken
   bool grammar_accepted = false;
   double disagreement = -1;  // the open decoder's, when the grammar accepted
-  double score_gap = 0;      // the open path's acoustic score per frame over the grammar's
-};
-
-// The open check's two thresholds.
-struct Thresholds {
-  double disagreement, score_gap;
 };
 
 Result<Audio> Utterance(const client::voice::SpeechSynthesizer& synthesizer,
@@ -102,7 +96,6 @@ Outcome OutcomeOf(const Recognition& heard, int condition,
                       heard.request.command_text == expected->command_text &&
                       heard.request.class_name == expected->class_name;
   out.disagreement = heard.open_disagreement;
-  out.score_gap = heard.open_score_gap;
   return out;
 }
 
@@ -126,10 +119,9 @@ Result<std::vector<Outcome>> RecogniseAll(client::voice::SpeechRecognizer* recog
         if (!audio.ok()) return audio.status();
         const Recognition heard = recognizer->Recognize(*audio);
         if (heard.open_disagreement >= 0) {
-          Progress(
-              "voice_calibration %s: \"%s\" (%s) grammar \"%s\", open \"%s\", %.2f, gap %.1f\n",
-              kConditions[c].name, sentence.c_str(), voice.name.c_str(), heard.words.c_str(),
-              heard.open_words.c_str(), heard.open_disagreement, heard.open_score_gap);
+          Progress("voice_calibration %s: \"%s\" (%s) grammar \"%s\", open \"%s\", %.2f\n",
+                   kConditions[c].name, sentence.c_str(), voice.name.c_str(), heard.words.c_str(),
+                   heard.open_words.c_str(), heard.open_disagreement);
         }
         outcomes.push_back(OutcomeOf(heard, c, nullptr));
       }
@@ -144,12 +136,11 @@ struct Figures {
   double false_accept_percent = 0;
 };
 
-Figures FiguresAt(const std::vector<Outcome>& outcomes, const Thresholds& threshold) {
+Figures FiguresAt(const std::vector<Outcome>& outcomes, double threshold) {
   int spoken[std::size(kConditions)] = {}, right[std::size(kConditions)] = {};
   int out_of_grammar = 0, false_accepts = 0;
   for (const Outcome& o : outcomes) {
-    const bool passes = o.grammar_accepted && o.disagreement <= threshold.disagreement &&
-                        o.score_gap <= threshold.score_gap;
+    const bool passes = o.grammar_accepted && o.disagreement <= threshold;
     if (o.in_grammar) {
       ++spoken[o.condition];
       right[o.condition] += o.grammar_right && passes;
@@ -166,27 +157,23 @@ Figures FiguresAt(const std::vector<Outcome>& outcomes, const Thresholds& thresh
   return figures;
 }
 
-constexpr double kOff = std::numeric_limits<double>::infinity();
-
-// A sweep over one threshold (the other off): the largest with false accepts at most 1 %.
-double ChooseThreshold(const std::vector<Outcome>& outcomes, const char* name, double step,
-                       bool gap) {
+// The sweep over candidate thresholds: the largest with false accepts at most 1 %.
+double ChooseThreshold(const std::vector<Outcome>& outcomes) {
   double chosen = 0;
-  for (int i = 0; i <= 40; ++i) {
-    const double t = step * i;
-    const Figures f = FiguresAt(outcomes, gap ? Thresholds{kOff, t} : Thresholds{t, kOff});
-    Progress("voice_calibration: %s %.2f: clean %.1f %%, snr20 %.1f %%, false %.1f %%\n", name, t,
-             f.accuracy[0], f.accuracy[1], f.false_accept_percent);
-    if (f.false_accept_percent <= 1.0) chosen = t;
+  for (int step = 1; step <= 20; ++step) {
+    const double threshold = 0.05 * step;
+    const Figures f = FiguresAt(outcomes, threshold);
+    Progress("voice_calibration: threshold %.2f: clean %.1f %%, snr20 %.1f %%, false %.1f %%\n",
+             threshold, f.accuracy[0], f.accuracy[1], f.false_accept_percent);
+    if (f.false_accept_percent <= 1.0) chosen = threshold;
   }
   return chosen;
 }
 
 Result<Metrics> RunVoiceCalibration(const SuiteOptions& /*options*/) {
   client::voice::RecognizerConfig config;
-  const Thresholds configured{config.max_open_disagreement, config.max_open_score_gap};
-  config.max_open_disagreement = kOff;  // report, not reject
-  config.max_open_score_gap = kOff;
+  const double configured = config.max_open_disagreement;
+  config.max_open_disagreement = std::numeric_limits<double>::infinity();  // report, not reject
   auto recognizer = client::voice::SpeechRecognizer::Create(config, CalibrationClasses());
   if (!recognizer.ok()) return recognizer.status();
   auto synthesizer = client::voice::SpeechSynthesizer::Create();
@@ -194,7 +181,7 @@ Result<Metrics> RunVoiceCalibration(const SuiteOptions& /*options*/) {
   Result<std::vector<Outcome>> outcomes = RecogniseAll(recognizer->get(), **synthesizer);
   if (!outcomes.ok()) return outcomes.status();
   const Figures at_configured = FiguresAt(*outcomes, configured);
-  const Figures grammar_only = FiguresAt(*outcomes, {kOff, kOff});
+  const Figures grammar_only = FiguresAt(*outcomes, std::numeric_limits<double>::infinity());
   Metrics metrics;
   for (size_t c = 0; c < std::size(kConditions); ++c) {
     metrics.emplace_back(std::string("cmd_accuracy_") + kConditions[c].name,
@@ -206,12 +193,8 @@ Result<Metrics> RunVoiceCalibration(const SuiteOptions& /*options*/) {
                          grammar_only.accuracy[c]);
   }
   metrics.emplace_back("grammar_only_false_accept_percent", grammar_only.false_accept_percent);
-  metrics.emplace_back("configured_max_open_disagreement", configured.disagreement);
-  metrics.emplace_back("configured_max_open_score_gap", configured.score_gap);
-  metrics.emplace_back("chosen_max_open_disagreement",
-                       ChooseThreshold(*outcomes, "disagreement", 0.05, false));
-  metrics.emplace_back("chosen_max_open_score_gap",
-                       ChooseThreshold(*outcomes, "score gap", 1.0, true));
+  metrics.emplace_back("configured_max_open_disagreement", configured);
+  metrics.emplace_back("chosen_max_open_disagreement", ChooseThreshold(*outcomes));
   return metrics;
 }
 

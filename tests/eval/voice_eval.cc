@@ -104,11 +104,9 @@ bool SameRequest(const Recognition& heard, const client::voice::SpokenRequest& e
 // Which command, voice and speed went wrong, for finding why.
 void Report(const char* what, const Condition& condition, const SpeechVoice& voice,
             const std::string& sentence, const Recognition& heard) {
-  Progress(
-      "voice %s: %s \"%s\" (%s, %d wpm) as \"%s\", confidence %.1f, open \"%s\" %.2f gap %.1f%s\n",
-      condition.name, what, sentence.c_str(), voice.name.c_str(), voice.rate_wpm,
-      heard.words.c_str(), heard.confidence, heard.open_words.c_str(), heard.open_disagreement,
-      heard.open_score_gap, heard.accepted ? "" : ", rejected");
+  Progress("voice %s: %s \"%s\" (%s, %d wpm) as \"%s\", confidence %.1f%s\n", condition.name, what,
+           sentence.c_str(), voice.name.c_str(), voice.rate_wpm, heard.words.c_str(),
+           heard.confidence, heard.accepted ? "" : ", rejected");
 }
 
 // One condition: every grammar sentence and every out-of-grammar one, in every voice.
