@@ -57,12 +57,13 @@ int EditDistance(const std::vector<std::string>& a, const std::vector<std::strin
 }
 
 // The open decoder: the same acoustic model and dictionary with the general English language
-// model, PocketSphinx's default beams. Null when the model cannot be loaded.
+// model, PocketSphinx's default beams; its dither seeded, so that a decision repeats. Null when the
+// model cannot be loaded.
 ps_decoder_t* OpenDecoder(const RecognizerConfig& config) {
-  cmd_ln_t* args = cmd_ln_init(nullptr, ps_args(), TRUE, "-hmm", config.acoustic_model.c_str(),
-                               "-dict", config.dictionary.c_str(), "-lm",
-                               config.language_model.c_str(), "-logfn", "/dev/null", "-samprate",
-                               "16000", "-dither", "yes", "-remove_noise", "no", nullptr);
+  cmd_ln_t* args = cmd_ln_init(
+      nullptr, ps_args(), TRUE, "-hmm", config.acoustic_model.c_str(), "-dict",
+      config.dictionary.c_str(), "-lm", config.language_model.c_str(), "-logfn", "/dev/null",
+      "-samprate", "16000", "-dither", "yes", "-seed", "1", "-remove_noise", "no", nullptr);
   ps_decoder_t* decoder = args != nullptr ? ps_init(args) : nullptr;
   if (args != nullptr) cmd_ln_free_r(args);
   return decoder;

@@ -37,7 +37,7 @@ struct RecognizerConfig {
   // Accept when the open words' phones differ from the grammar sentence's by at most this share
   // of the sentence's phones (edit distance / sentence phones). Chosen by the eval suite
   // voice_calibration on speech that is not the voice evaluation's.
-  double max_open_disagreement = 0.4;
+  double max_open_disagreement = 0.8;
 };
 
 // What one utterance gave.
