@@ -21,6 +21,9 @@ struct ps_decoder_s;
 
 namespace paintbrush::client::voice {
 
+// PocketSphinx's general English language model, for RecognizerConfig::language_model.
+inline constexpr char kEnglishLanguageModel[] = "/usr/share/pocketsphinx/model/en-us/en-us.lm.bin";
+
 struct RecognizerConfig {
   // The acoustic model folder and pronunciation dictionary of the
   // pocketsphinx-en-us package.
@@ -31,9 +34,10 @@ struct RecognizerConfig {
   // rejects almost no correctly decoded command; a stricter one also refuses commands cut from
   // a recording with short pauses.
   double min_confidence = -36;
-  // The open decoder's general English trigram model (pocketsphinx-en-us); empty: no second
-  // opinion.
-  std::string language_model = "/usr/share/pocketsphinx/model/en-us/en-us.lm.bin";
+  // The open decoder's general English trigram model; empty (the default): no second opinion.
+  // On the voice_calibration speech it did not separate commands from near misses well enough
+  // to be on by default.
+  std::string language_model;
   // Accept when the open words' phones differ from the grammar sentence's by at most this share
   // of the sentence's phones (edit distance / sentence phones). Chosen by the eval suite
   // voice_calibration on speech that is not the voice evaluation's.

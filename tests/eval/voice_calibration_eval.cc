@@ -172,6 +172,7 @@ double ChooseThreshold(const std::vector<Outcome>& outcomes) {
 
 Result<Metrics> RunVoiceCalibration(const SuiteOptions& /*options*/) {
   client::voice::RecognizerConfig config;
+  config.language_model = client::voice::kEnglishLanguageModel;
   const double configured = config.max_open_disagreement;
   config.max_open_disagreement = std::numeric_limits<double>::infinity();  // report, not reject
   auto recognizer = client::voice::SpeechRecognizer::Create(config, CalibrationClasses());

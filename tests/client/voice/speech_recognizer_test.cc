@@ -98,8 +98,11 @@ TEST_F(SpeechRecognizerTest, OutOfGrammarSpeechGivesNoCommand) {
 }
 
 TEST_F(SpeechRecognizerTest, NearMissesAreRefusedByTheOpenDecoder) {
-  auto recognizer = Recognizer({"tree", "door", "car", "bus_stop"});
-  ASSERT_NE(recognizer, nullptr);
+  RecognizerConfig config;
+  config.language_model = kEnglishLanguageModel;
+  auto created = SpeechRecognizer::Create(config, {"tree", "door", "car", "bus_stop"});
+  ASSERT_TRUE(created.ok()) << created.status().ToString();
+  auto recognizer = std::move(created).value();
   // Commands with words around them: the grammar's path fits them well, the open decoder hears
   // the extra words.
   for (const char* sentence : {"label the tree over there", "test the microphone"}) {
