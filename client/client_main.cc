@@ -65,6 +65,9 @@ CommandLine DeclareOptions() {
                 "is recognised as --command would, overrides voice.recording");
   cli.AddOption("speak-out", "spoken feedback: WAV file or alsa:DEVICE, overrides voice.speak_out");
   cli.AddFlag("no-stream", "send the commands only, then exit (sets commands_only)");
+  cli.AddFlag("reconnect",
+              "when the server vanishes, wait for one (reconnect_timeout_s) and resume; sets "
+              "reconnect");
   cli.AddFlag("label-strokes-from-truth",
               "simulations: name each finished stroke's class as the helper would");
   cli.AddFlag("print-options", "print the effective options and exit");
@@ -101,6 +104,7 @@ Result<proto::ClientOptions> LoadOptions(const CommandLine& cli) {
   if (cli.Has("speak-out")) options.mutable_voice()->set_speak_out(cli.Get("speak-out"));
   if (cli.Has("role")) options.set_role(cli.Get("role"));
   if (cli.Has("no-stream")) options.set_commands_only(true);
+  if (cli.Has("reconnect")) options.set_reconnect(true);
   if (cli.Has("label-strokes-from-truth")) options.set_label_strokes_from_truth(true);
   if (cli.Has("command")) {
     const std::string text = cli.Get("command");
@@ -243,6 +247,7 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
   Result<proto::RaycastView> view = service_->RequestView(request);
   round_trip_ms_.push_back(watch.ElapsedMs());
   ++sent_;
+  if (view.status().code() == StatusCode::kUnavailable) return view.status();  // server gone
   if (!view.ok()) {
     ++frame_errors_[StatusCodeName(view.status().code())];
     std::fprintf(stderr, "paintbrush-client: view %llu refused: %s\n",
@@ -267,6 +272,7 @@ Status Session::SendFrame(proto::DepthFrame message) {
   FrameReply reply = service_->SubmitFrame(message);
   round_trip_ms_.push_back(watch.ElapsedMs());
   ++sent_;
+  if (reply.status.code() == StatusCode::kUnavailable) return reply.status;  // server gone
   if (!reply.status.ok()) {
     ++frame_errors_[StatusCodeName(reply.status.code())];
     std::fprintf(stderr, "paintbrush-client: frame %llu refused: %s\n",
@@ -508,6 +514,12 @@ int main(int argc, char** argv) {
   auto service = RemoteMapService::Connect(options.transport(), options.session_id(),
                                            options.client_id(), options.connect_timeout_s());
   if (!service.ok()) return Fail(service.status().ToString(), 1);
+  if (options.reconnect()) {
+    (*service)->set_resume(options.reconnect_timeout_s(), [](const std::string& notice) {
+      std::printf("paintbrush-client: %s\n", notice.c_str());
+      std::fflush(stdout);
+    });
+  }
   // Membership (the role), then the commands.
   const Status joined = (*service)->Join(client::RoleFromName(options.role()).value());
   if (!joined.ok()) return Fail("join: " + joined.ToString(), 1);

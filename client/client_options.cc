@@ -36,6 +36,8 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   role: "mapper"
   keyframe_every: 500
   keyframe_min_quality: 0.3
+  reconnect: false
+  reconnect_timeout_s: 60
 )pb";
 }  // namespace
 
@@ -61,6 +63,7 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
   if (!(o.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
   if (o.view_every() < 0) return bad("view_every", "must be >= 0");
   if (!(o.connect_timeout_s() > 0)) return bad("connect_timeout_s", "must be > 0");
+  if (!(o.reconnect_timeout_s() > 0)) return bad("reconnect_timeout_s", "must be > 0");
   if (o.source().max_frames() < 0) return bad("source.max_frames", "must be >= 0");
   if (Status s = sources::CheckSourceKind(o.source()); !s.ok()) {
     return bad("source.kind", "is not known: " + s.message());

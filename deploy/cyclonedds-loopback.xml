@@ -32,6 +32,9 @@
            a smaller buffer is a warning, not an error. -->
       <SocketReceiveBufferSize max="8MB" />
       <SocketSendBufferSize max="4MB" />
+      <!-- A writer deleted with data its readers have not acknowledged waits this long (default
+           1 s): a client whose server vanished would linger a second on the way out. -->
+      <WriterLingerDuration>100ms</WriterLingerDuration>
     </Internal>
   </Domain>
 </CycloneDDS>

@@ -3,6 +3,7 @@
 #include <chrono>
 #include <cstdio>
 #include <iterator>
+#include <random>
 
 #include <google/protobuf/message_lite.h>
 
@@ -63,6 +64,13 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
   for (const HandlerRow& row : kHandlers) f->threads_.emplace_back([f, &row] { f->Serve(row); });
   f->threads_.emplace_back([f] { f->StatsLoop(); });
   return frontend;
+}
+
+uint64_t DdsFrontend::NewMapEpoch() {
+  std::random_device device;
+  uint64_t epoch = 0;
+  while (epoch == 0) epoch = (static_cast<uint64_t>(device()) << 32) ^ device();
+  return epoch;
 }
 
 Status DdsFrontend::OpenStreams(const std::string& partition) {
@@ -130,6 +138,7 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status) {
   message.set_message(status.message());
   message.set_seq(about.seq);
   message.set_kind(about.kind);
+  message.set_map_epoch(map_epoch_);
   if (Status s = WriterOf(MessageKind::kStatus)
                      .Write(ReplyTo(about, MessageKind::kStatus, message.SerializeAsString()));
       !s.ok()) {
@@ -138,9 +147,10 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status) {
   }
 }
 
-void DdsFrontend::SendView(const Envelope& about, const proto::RaycastView& view) {
+void DdsFrontend::SendView(const Envelope& about, proto::RaycastView* view) {
+  view->set_map_epoch(map_epoch_);
   if (Status s = WriterOf(MessageKind::kRaycastView)
-                     .Write(ReplyTo(about, MessageKind::kRaycastView, view.SerializeAsString()));
+                     .Write(ReplyTo(about, MessageKind::kRaycastView, view->SerializeAsString()));
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot send view to %s: %s\n", about.client_id.c_str(),
                  s.ToString().c_str());
@@ -175,7 +185,7 @@ void DdsFrontend::OnDepthFrame(const Envelope& envelope) {
   proto::DepthFrame frame;
   if (!Parse(envelope, &frame)) return;
   FrameReply reply = server_->SubmitFrame(KeyOf(envelope), frame);
-  if (reply.view) SendView(envelope, *reply.view);
+  if (reply.view) SendView(envelope, &*reply.view);
   Answer(envelope, reply.status);  // OK acknowledges the frame as fused
 }
 
@@ -184,7 +194,7 @@ void DdsFrontend::OnViewRequest(const Envelope& envelope) {
   if (!Parse(envelope, &request)) return;
   Result<proto::RaycastView> view = server_->RenderView(KeyOf(envelope), request);
   if (view.ok()) {
-    SendView(envelope, *view);
+    SendView(envelope, &*view);
   } else {
     Answer(envelope, view.status());
   }
@@ -210,6 +220,7 @@ void DdsFrontend::StatsLoop() {
   while (!stop_) {
     next += std::chrono::milliseconds(stats_period_ms_);
     proto::ServerStats stats = server_->Stats();
+    stats.set_map_epoch(map_epoch_);
     for (const auto& reader : readers_) {
       if (!reader) continue;
       stats.set_transport_samples_lost(stats.transport_samples_lost() + reader->SamplesLost());

@@ -1,7 +1,8 @@
 // The server's DDS side: reads every client-to-server stream of the stream table
 // (common/transport/streams.h), validates envelopes at the edge, hands each message to its handler
 // (which calls the MapServer), and answers each client on its own key (views, statuses). Publishes
-// ServerStats periodically.
+// ServerStats periodically. Every status, view and stats message carries the map epoch, a random
+// id chosen when the frontend starts, so that a client that resumes sees that the map was reset.
 #pragma once
 
 #include <array>
@@ -47,7 +48,12 @@ class DdsFrontend {
   static const HandlerRow kHandlers[];
 
   DdsFrontend(MapServer* server, uint64_t max_payload_bytes, int stats_period_ms)
-      : server_(server), max_payload_bytes_(max_payload_bytes), stats_period_ms_(stats_period_ms) {}
+      : server_(server),
+        max_payload_bytes_(max_payload_bytes),
+        stats_period_ms_(stats_period_ms),
+        map_epoch_(NewMapEpoch()) {}
+  // A random non-zero 64-bit id.
+  static uint64_t NewMapEpoch();
 
   // A reader for every stream the server reads, a writer for every other one.
   Status OpenStreams(const std::string& partition);
@@ -68,7 +74,8 @@ class DdsFrontend {
   // Parses the payload into `message`; false after refusing and answering an unparsable one.
   bool Parse(const transport::Envelope& envelope, google::protobuf::MessageLite* message);
   void Answer(const transport::Envelope& about, const Status& status);
-  void SendView(const transport::Envelope& about, const proto::RaycastView& view);
+  // Stamps the map epoch into `view`, then sends it.
+  void SendView(const transport::Envelope& about, proto::RaycastView* view);
   transport::Envelope ReplyTo(const transport::Envelope& about, transport::MessageKind kind,
                               std::string payload);
   transport::EnvelopeWriter& WriterOf(transport::MessageKind kind) {
@@ -78,6 +85,7 @@ class DdsFrontend {
   MapServer* const server_;  // not owned; outlives this
   const uint64_t max_payload_bytes_;
   const int stats_period_ms_;
+  const uint64_t map_epoch_;
   std::unique_ptr<transport::Participant> participant_;
   // By stream index: readers of the Audience::kServer streams, writers of the others.
   std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;

@@ -158,6 +158,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       loopback_test.cc
       sessions_test.cc
+      vanished_server_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,

@@ -1,6 +1,8 @@
 #include "common/transport/remote_map_service.h"
 
 #include <chrono>
+#include <cinttypes>
+#include <cstdio>
 #include <thread>
 
 #include "common/stage_timer.h"
@@ -29,6 +31,18 @@ double SecondsLeft(Clock::time_point deadline) {
 
 Status FromProtoStatus(const proto::Status& s) {
   return {static_cast<StatusCode>(s.code()), s.message()};
+}
+
+std::string EpochText(uint64_t epoch) {
+  char text[17];
+  std::snprintf(text, sizeof(text), "%016" PRIx64, epoch);
+  return text;
+}
+
+std::string SecondsText(double seconds) {
+  char text[32];
+  std::snprintf(text, sizeof(text), "%g s", seconds);
+  return text;
 }
 }  // namespace
 
@@ -83,7 +97,78 @@ bool RemoteMapService::WaitForServer(double timeout_s) {
                              : ReaderOf(stream.kind).WaitForWriters(1, SecondsLeft(deadline));
     if (!matched) return false;
   }
+  // The stats writer's liveliness is how a vanished server is noticed: it must have been seen.
+  EnvelopeReader& stats = ReaderOf(MessageKind::kServerStats);
+  while (stats.AliveWriters() < 1) {
+    if (SecondsLeft(deadline) <= 0) return false;
+    stats.WaitForWriters(1, std::min(SecondsLeft(deadline), 0.05));
+  }
+  server_seen_alive_ = true;
+  server_vanished_ = false;
   return true;
+}
+
+bool RemoteMapService::ServerVanished() {
+  if (server_vanished_) return true;
+  if (ReaderOf(MessageKind::kServerStats).AliveWriters() > 0) {
+    server_seen_alive_ = true;
+    return false;
+  }
+  server_vanished_ = server_seen_alive_;
+  return server_vanished_;
+}
+
+Status RemoteMapService::VanishedStatus() const {
+  return Status(StatusCode::kUnavailable, "the server vanished: its liveliness lease of " +
+                                              SecondsText(transport::kServerStatsLeaseS) +
+                                              " ran out");
+}
+
+bool RemoteMapService::Resumed(Status* failure) {
+  if (failure->ok() || !ServerVanished()) return false;
+  if (!(resume_timeout_s_ > 0)) {
+    *failure = VanishedStatus();
+    return false;
+  }
+  Tell(VanishedStatus().message() + "; waiting up to " + SecondsText(resume_timeout_s_) +
+       " for a server");
+  if (Status s = AwaitServer(resume_timeout_s_); !s.ok()) {
+    *failure = s;
+    return false;
+  }
+  return true;
+}
+
+Status RemoteMapService::AwaitServer(double timeout_s) {
+  if (!WaitForServer(timeout_s)) {
+    return Status(StatusCode::kUnavailable,
+                  "the server vanished and none came back within " + SecondsText(timeout_s));
+  }
+  // Answers and views of the vanished server are of no use any more.
+  statuses_.clear();
+  views_pending_.clear();
+  latest_stats_.reset();
+  latest_stats_stamp_ns_ = 0;
+  // As in Connect: give the new server's writers a moment to match this side's readers.
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  if (joined_role_) {
+    if (Status s = Join(*joined_role_); !s.ok()) {
+      return Status(s.code(), "rejoining the server that came back: " + s.message());
+    }
+  }
+  Tell("a server is back (map epoch " + EpochText(map_epoch_) + "); resuming");
+  return Status::Ok();
+}
+
+void RemoteMapService::NoteEpoch(uint64_t epoch) {
+  if (epoch == 0 || epoch == map_epoch_) return;
+  if (!epochs_seen_.insert(epoch).second) return;  // a late answer of a vanished server
+  if (map_epoch_ != 0) {
+    ++map_resets_;
+    Tell("the map was reset: map epoch " + EpochText(epoch) + ", was " + EpochText(map_epoch_) +
+         "; what was sent before is not in it");
+  }
+  map_epoch_ = epoch;
 }
 
 Envelope RemoteMapService::MakeEnvelope(MessageKind kind, std::string payload) {
@@ -101,6 +186,7 @@ void RemoteMapService::Drain() {
   for (const Envelope& e : ReaderOf(MessageKind::kStatus).Take(256)) {
     proto::Status s;
     if (e.kind == static_cast<int32_t>(MessageKind::kStatus) && s.ParseFromString(e.payload)) {
+      NoteEpoch(s.map_epoch());
       statuses_[s.seq()] = s;
       while (statuses_.size() > 1024) statuses_.erase(statuses_.begin());
     }
@@ -108,6 +194,7 @@ void RemoteMapService::Drain() {
   for (const Envelope& e : ReaderOf(MessageKind::kRaycastView).Take(16)) {
     proto::RaycastView v;
     if (e.session_id == session_id_ && v.ParseFromString(e.payload)) {
+      NoteEpoch(v.map_epoch());
       views_pending_[{v.after_frame(), v.request_id()}] = std::move(v);
       // Views nobody waits for any more (answers after a timeout) must not pile up.
       while (views_pending_.size() > kMaxPendingViews) views_pending_.erase(views_pending_.begin());
@@ -116,6 +203,7 @@ void RemoteMapService::Drain() {
   for (const Envelope& e : ReaderOf(MessageKind::kServerStats).Take(16)) {
     proto::ServerStats s;
     if (s.ParseFromString(e.payload) && e.stamp_ns >= latest_stats_stamp_ns_) {
+      NoteEpoch(s.map_epoch());
       latest_stats_ = std::move(s);
       latest_stats_stamp_ns_ = e.stamp_ns;
     }
@@ -131,6 +219,7 @@ Result<proto::Status> RemoteMapService::WaitStatus(uint64_t seq) {
       statuses_.erase(it);
       return s;
     }
+    if (ServerVanished()) return VanishedStatus();
     const double left = SecondsLeft(deadline);
     if (left <= 0) break;
     ReaderOf(MessageKind::kStatus).WaitForData(std::min(left, 0.05));
@@ -155,6 +244,7 @@ Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool aft
       statuses_.erase(it);
       return s;
     }
+    if (ServerVanished()) return VanishedStatus();
     const double left = SecondsLeft(deadline);
     if (left <= 0) break;
     ReaderOf(MessageKind::kRaycastView).WaitForData(std::min(left, 0.05));
@@ -165,6 +255,12 @@ Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool aft
 }
 
 FrameReply RemoteMapService::SubmitFrame(const proto::DepthFrame& frame) {
+  FrameReply reply = SubmitFrameOnce(frame);
+  if (Resumed(&reply.status)) reply = SubmitFrameOnce(frame);
+  return reply;
+}
+
+FrameReply RemoteMapService::SubmitFrameOnce(const proto::DepthFrame& frame) {
   FrameReply reply;
   const Envelope envelope = MakeEnvelope(MessageKind::kDepthFrame, frame.SerializeAsString());
   if (Status s = WriterOf(MessageKind::kDepthFrame).Write(envelope); !s.ok()) {
@@ -190,6 +286,14 @@ FrameReply RemoteMapService::SubmitFrame(const proto::DepthFrame& frame) {
 }
 
 Result<proto::RaycastView> RemoteMapService::RequestView(const proto::ViewRequest& request) {
+  Result<proto::RaycastView> view = RequestViewOnce(request);
+  if (view.ok()) return view;
+  Status failure = view.status();
+  if (Resumed(&failure)) return RequestViewOnce(request);
+  return failure;
+}
+
+Result<proto::RaycastView> RemoteMapService::RequestViewOnce(const proto::ViewRequest& request) {
   const Envelope envelope = MakeEnvelope(MessageKind::kViewRequest, request.SerializeAsString());
   if (Status s = WriterOf(MessageKind::kViewRequest).Write(envelope); !s.ok()) return s;
   return WaitView(request.request_id(), false, envelope.seq);
@@ -204,6 +308,7 @@ Result<proto::ServerStats> RemoteMapService::GetStats() {
   while (SecondsLeft(deadline) > 0) {
     Drain();
     if (latest_stats_ && latest_stats_stamp_ns_ >= asked_ns) return *latest_stats_;
+    if (ServerVanished()) return VanishedStatus();
     ReaderOf(MessageKind::kServerStats).WaitForData(std::min(SecondsLeft(deadline), 0.1));
   }
   if (!latest_stats_) return Status(StatusCode::kTimeout, "no ServerStats published within 3 s");
@@ -211,6 +316,12 @@ Result<proto::ServerStats> RemoteMapService::GetStats() {
 }
 
 Status RemoteMapService::SendCommand(const proto::Command& command) {
+  Status answer = SendCommandOnce(command);
+  if (Resumed(&answer)) answer = SendCommandOnce(command);
+  return answer;
+}
+
+Status RemoteMapService::SendCommandOnce(const proto::Command& command) {
   const Envelope envelope = MakeEnvelope(MessageKind::kCommand, command.SerializeAsString());
   if (Status s = WriterOf(MessageKind::kCommand).Write(envelope); !s.ok()) return s;
   Result<proto::Status> answer = WaitStatus(envelope.seq);
@@ -250,12 +361,15 @@ Status RemoteMapService::Join(proto::MemberRole role) {
   }
   reply_timeout_s_ = timeout_s;
   if (!answer.ok()) return answer.status();
-  return FromProtoStatus(*answer);
+  const Status joined = FromProtoStatus(*answer);
+  if (joined.ok()) joined_role_ = role;
+  return joined;
 }
 
 Status RemoteMapService::Leave() {
   proto::Membership membership;
   membership.set_leave(true);
+  joined_role_.reset();
   const Envelope envelope = MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
   if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) return s;
   Result<proto::Status> answer = WaitStatus(envelope.seq);

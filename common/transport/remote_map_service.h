@@ -3,9 +3,11 @@
 #pragma once
 
 #include <array>
+#include <functional>
 #include <map>
 #include <memory>
 #include <mutex>
+#include <set>
 #include <string>
 
 #include "common/transport/dds_transport.h"
@@ -16,8 +18,17 @@
 namespace paintbrush {
 
 // NOT thread safe: one caller at a time (one client's request/answer sequence).
+//
+// A vanished server (killed, crashed, unplugged) is noticed through the liveliness of its stats
+// writer (transport::kServerStatsLeaseS): a call waiting for an answer returns UNAVAILABLE once the
+// lease has run out, instead of waiting out the reply timeout. With resume enabled, that call
+// instead waits for a server to come back, rejoins with the same role and sends its message
+// again. Every answer carries the server's map epoch; a new one means the map was reset.
 class RemoteMapService : public MapServiceInterface {
  public:
+  // What the connection tells its user: the server vanished, came back, the map was reset.
+  using Notify = std::function<void(const std::string& notice)>;
+
   // Joins the domain and waits up to connect_timeout_s for the server's readers and writers.
   // UNAVAILABLE when no server shows up in time.
   static Result<std::unique_ptr<RemoteMapService>> Connect(const proto::TransportOptions& transport,
@@ -44,6 +55,17 @@ class RemoteMapService : public MapServiceInterface {
 
   // How long to wait for an answer to one message.
   void set_reply_timeout_s(double seconds) { reply_timeout_s_ = seconds; }
+  // After the server vanished, wait up to `timeout_s` for a server (0: do not, the default),
+  // rejoin and resend the message that was in flight. `notify` (may be empty) hears about it.
+  void set_resume(double timeout_s, Notify notify) {
+    resume_timeout_s_ = timeout_s;
+    notify_ = std::move(notify);
+  }
+  // True once a server was seen alive and its liveliness lease has since run out (until resumed).
+  bool ServerVanished();
+  // The map epoch of the newest answer (0 before the first); how often it changed to a new one.
+  uint64_t map_epoch() const { return map_epoch_; }
+  int map_resets() const { return map_resets_; }
   // Sends an envelope as given (ids, kind and payload unchecked) on the stream of `stream_kind`
   // (one the server reads, else INVALID_ARGUMENT) and waits for the server's Status about it.
   // For tests and tools that probe the server's edge.
@@ -69,10 +91,36 @@ class RemoteMapService : public MapServiceInterface {
   // Waits for the Status about `seq` (and, if want_view, the view with `view_id`).
   Result<proto::Status> WaitStatus(uint64_t seq);
   Result<proto::RaycastView> WaitView(uint64_t view_id, bool after_frame, uint64_t error_seq);
+  // One attempt of each call, without resuming.
+  FrameReply SubmitFrameOnce(const proto::DepthFrame& frame);
+  Result<proto::RaycastView> RequestViewOnce(const proto::ViewRequest& request);
+  Status SendCommandOnce(const proto::Command& command);
+  // UNAVAILABLE naming the lease, for calls that found the server gone.
+  Status VanishedStatus() const;
+  // After a call failed with `failure`: true when the server had vanished and a server is back
+  // (rejoined), so the call may be sent again; false leaves `failure` as the answer (or, when
+  // no server came back in time, replaces it with why).
+  bool Resumed(Status* failure);
+  // Waits for a server (its streams matched, its stats writer alive) and rejoins.
+  Status AwaitServer(double timeout_s);
+  // Records the epoch an answer carries; a new one after the first is a map reset.
+  void NoteEpoch(uint64_t epoch);
+  void Tell(const std::string& notice) const {
+    if (notify_) notify_(notice);
+  }
 
   const std::string session_id_, client_id_;
   double reply_timeout_s_ = 10.0;
+  double resume_timeout_s_ = 0;
+  Notify notify_;
   uint64_t next_seq_ = 1;
+  // Liveliness of the server's stats writer: seen alive at least once; lost since.
+  bool server_seen_alive_ = false, server_vanished_ = false;
+  // The role of the last successful join, sent again on resuming.
+  std::optional<proto::MemberRole> joined_role_;
+  uint64_t map_epoch_ = 0;
+  int map_resets_ = 0;
+  std::set<uint64_t> epochs_seen_;  // answers of a vanished server may still trickle in
   std::unique_ptr<transport::Participant> participant_;
   // By stream index: writers of the Audience::kServer streams, readers of the others (those of
   // Audience::kOneClient keep only this client's envelopes).

@@ -41,8 +41,9 @@ enum class Durability { kVolatile, kTransientLocal };
 inline constexpr int32_t kKeepAll = 0;
 // lease_s value for no liveliness lease.
 inline constexpr double kNoLease = std::numeric_limits<double>::infinity();
-// Lease of the server stats writer: a reader sees AliveWriters() fall this long after a crash.
-inline constexpr double kServerStatsLeaseS = 3.0;
+// Lease of the server stats writer: a reader sees AliveWriters() fall this long after a crash
+// (so a client notices a vanished server well inside 2 s).
+inline constexpr double kServerStatsLeaseS = 1.0;
 // Lease of a client's membership writer: the server notices a vanished client this long after it
 // stopped (well inside the 2 s a shared session allows).
 inline constexpr double kMembershipLeaseS = 1.0;

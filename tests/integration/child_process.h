@@ -64,6 +64,11 @@ class ChildProcess {
     }
   }
 
+  // Sends `signal_number` (SIGKILL: a crash without goodbye) to a running child.
+  void Signal(int signal_number) {
+    if (pid_ > 0 && !exit_code_) kill(pid_, signal_number);
+  }
+
   // SIGTERM, up to 10 s for a clean exit, then SIGKILL. Returns the exit code.
   std::optional<int> Stop() {
     if (pid_ <= 0 || exit_code_) return exit_code_;
