@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Builds the libFuzzer targets (tests/fuzz/) with clang, AddressSanitizer and
 # UndefinedBehaviorSanitizer in build-fuzz/, and runs each for N inputs (default 100000) from its
-# seed corpus (tests/fuzz/corpus/TARGET, copied so that the repository's stays small).
+# seed corpus (tests/fuzz/corpus/TARGET, copied so that the repository's stays small; the seeds of
+# fuzz_server, fuzz_envelope and fuzz_manifest come from build-fuzz/bin/fuzz_seed_corpus).
 #   scripts/fuzz.sh [N] [TARGET...]
 # Prints one line per target and, last, {"fuzz_inputs": ..., "fuzz_crashes": ...}; exits 1 when
 # a target crashed (its reproducer is in build-fuzz/crashes/TARGET/).
@@ -12,7 +13,8 @@ runs=${1:-100000}
 shift || true
 targets=("$@")
 if [[ ${#targets[@]} -eq 0 ]]; then
-  targets=(fuzz_frame fuzz_command fuzz_class_name fuzz_options)
+  targets=(fuzz_frame fuzz_command fuzz_class_name fuzz_options fuzz_server fuzz_envelope fuzz_pcap
+    fuzz_manifest)
 fi
 
 CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=Release \
@@ -39,5 +41,6 @@ for target in "${targets[@]}"; do
   inputs=$((inputs + done_runs))
   echo "$target: $status, $done_runs inputs (log $log)"
 done
-echo "{\"fuzz_inputs\": $inputs, \"fuzz_crashes\": $crashes}"
+# The last line, also kept for paintbrush-eval --suite hostile.
+echo "{\"fuzz_inputs\": $inputs, \"fuzz_crashes\": $crashes}" | tee build-fuzz/fuzz_summary.json
 [[ $crashes -eq 0 ]]
