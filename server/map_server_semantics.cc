@@ -157,7 +157,9 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
                                },
                                [this](const std::function<void()>& write) {
                                  std::unique_lock lock(map_mutex_);
+                                 Stopwatch hold;
                                  write();
+                                 timings_.Add("hold_label_write", hold.ElapsedMs());
                                },
                                static_cast<size_t>(limits.label_slice_visits()),
                                static_cast<size_t>(limits.label_slice_labels()),
@@ -318,11 +320,16 @@ void MapServer::SemanticLoop() {
     view.depth_m = map_->Raycast(view.camera, view.T_W_C, raycast_options_).depth_m;
     Stopwatch watch;
     std::unique_lock write(map_mutex_, std::defer_lock);
+    Stopwatch hold;
     const SemanticUpdateSummary summary = semantics_->Update(view, [&] {
       read.unlock();
       write.lock();
+      hold.Restart();
     });
-    if (write.owns_lock()) write.unlock();
+    if (write.owns_lock()) {
+      write.unlock();
+      timings_.Add("hold_semantic_write", hold.ElapsedMs());
+    }
     if (read.owns_lock()) read.unlock();
     timings_.Add("semantic_update", watch.ElapsedMs());
     timings_.Add("semantic_features", summary.features_ms);

@@ -204,6 +204,7 @@ add_executable(paintbrush-eval
   eval/eval_main.cc
   bench/glasses_walk.cc
   eval/fusion_eval.cc
+  eval/hostile_eval.cc
   eval/laser_eval.cc
   eval/objects_eval.cc
   eval/room_eval.cc
@@ -216,3 +217,8 @@ add_executable(paintbrush-eval
 )
 target_link_libraries(paintbrush-eval PRIVATE paintbrush::server paintbrush::client
   paintbrush::object_layer paintbrush::voice paintbrush_warnings)
+# The hostile suite starts paintbrush-server, -client and -hostile from the build's bin/.
+target_compile_definitions(paintbrush-eval PRIVATE PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}")
+# A hostile client: one attack class against a server over DDS (the hostile eval runs it).
+add_executable(paintbrush-hostile hostile/hostile_client.cc)
+target_link_libraries(paintbrush-hostile PRIVATE paintbrush::transport paintbrush_warnings)

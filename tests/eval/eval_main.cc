@@ -5,11 +5,12 @@
 
 int main(int argc, char** argv) {
   using namespace paintbrush::bench;
-  return RunSuiteProgram(argc, argv, "paintbrush-eval",
-                         "Measures the map's accuracy against measured or exact depth and prints "
-                         "the figures; the last line of stdout is one JSON object "
-                         "{\"suite\", \"metrics\"}.",
-                         {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(),
-                          StereoEvalSuite(), SemanticsEvalSuite(), ObjectsEvalSuite(),
-                          VoiceEvalSuite(), SharingEvalSuite(), StreetEvalSuite()});
+  return RunSuiteProgram(
+      argc, argv, "paintbrush-eval",
+      "Measures the map's accuracy against measured or exact depth and prints "
+      "the figures; the last line of stdout is one JSON object "
+      "{\"suite\", \"metrics\"}.",
+      {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(), StereoEvalSuite(),
+       SemanticsEvalSuite(), ObjectsEvalSuite(), VoiceEvalSuite(), SharingEvalSuite(),
+       StreetEvalSuite(), HostileEvalSuite()});
 }

@@ -26,5 +26,7 @@ Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated st
                              // train, test).
 // Spoken commands on espeak-ng speech of the grammar, clean and with noise.
 Suite VoiceEvalSuite();
+// Every attack class against a real server process while a normal client streams.
+Suite HostileEvalSuite();
 
 }  // namespace paintbrush::bench

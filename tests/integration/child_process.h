@@ -2,6 +2,7 @@
 // stopped (SIGTERM, then SIGKILL) when the object goes away.
 #pragma once
 
+#include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -45,6 +46,7 @@ class ChildProcess {
   ChildProcess& operator=(const ChildProcess&) = delete;
 
   bool started() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
 
   // Waits for the exit; nullopt on timeout. The exit code, or 128 + signal.
   std::optional<int> Wait(double timeout_s) {
