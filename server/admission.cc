@@ -10,6 +10,7 @@
 
 namespace paintbrush::server {
 namespace {
+constexpr char kNewClientsLimit[] = "admission.max_new_clients_per_s";
 
 constexpr char kDefaultAdmissionText[] = R"pb(
   min_fov_deg: 2
@@ -150,9 +151,16 @@ Status Admission::AdmitClient(const std::string& client_id, std::vector<std::str
       return Status::Ok();
     }
   }
-  return Refuse("admission.max_new_clients_per_s", StatusCode::kRateLimited,
+  return Refuse(kNewClientsLimit, StatusCode::kRateLimited,
                 "more than " + Num(rate) + " new clients per second; client '" + client_id +
                     "' not admitted yet");
+}
+
+bool Admission::IsUnadmittedClient(const Status& status) {
+  static const std::string kSuffix = std::string("(limit ") + kNewClientsLimit + ")";
+  const std::string& message = status.message();
+  return status.code() == StatusCode::kRateLimited && message.size() >= kSuffix.size() &&
+         message.compare(message.size() - kSuffix.size(), kSuffix.size(), kSuffix) == 0;
 }
 
 void Admission::PruneIdleLocked(Clock::time_point now, std::vector<std::string>* forgotten) {

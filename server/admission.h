@@ -63,6 +63,11 @@ class Admission {
   // there is none). Now and then forgets the clients idle for longer than the timeout and appends
   // their ids to *forgotten, so that the caller prunes its own state of them too.
   Status AdmitClient(const std::string& client_id, std::vector<std::string>* forgotten);
+  // True for AdmitClient's refusal of an unseen client. Such refusals are counted but not
+  // answered: an answer to every fresh id of a flood would grow the transport's per-client state
+  // (one instance per id on the status stream) and cost the server a write each. A client
+  // refused so resends after its reply timeout (RemoteMapService::Join does).
+  static bool IsUnadmittedClient(const Status& status);
   // Counts a refusal decided elsewhere by the limit it names (e.g. max_frames_per_s_per_client).
   void CountRefusal(const std::string& limit);
   // One more view request from this client within max_view_requests_per_s_per_client (a token

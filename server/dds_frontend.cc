@@ -164,7 +164,7 @@ void DdsFrontend::Serve(const HandlerRow& row) {
     std::vector<Envelope> gone;
     for (const Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr)) {
       if (Status s = CheckEnvelope(envelope, row); !s.ok()) {
-        Answer(envelope, s);
+        if (!Admission::IsUnadmittedClient(s)) Answer(envelope, s);  // counted either way
         continue;
       }
       (this->*row.handle)(envelope);

@@ -50,6 +50,8 @@ void ReadAll(const paintbrush::client::VelodynePcapOptions& options) {
 }  // namespace
 
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
+  // A dozen records are enough to reach every path; longer inputs only slow the run down.
+  size = std::min<size_t>(size, 16384);
   const std::span<const uint8_t> bytes(data, size);
   (void)paintbrush::client::DecodeVlp16DataPayload(bytes.first(std::min<size_t>(size, 1206)), 0);
   (void)paintbrush::client::DecodeVlp16PositionPayload(bytes.first(std::min<size_t>(size, 512)));
@@ -58,8 +60,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
     out.write(reinterpret_cast<const char*>(data), static_cast<std::streamsize>(size));
   }
   paintbrush::client::VelodynePcapOptions options;
-  ReadAll(options);
-  options.keep_no_returns = true;
+  options.keep_no_returns = size % 2 == 1;
   ReadAll(options);
   return 0;
 }

@@ -253,6 +253,30 @@ TEST(FairSharingTest, NewClientIdsAreAdmittedAtABoundedRate) {
   EXPECT_LE(stats.clients_seen(), static_cast<uint64_t>(admitted) + 1);
 }
 
+// The refusal of an unseen client over the new-id budget is told apart (the DDS side counts it
+// without answering); other refusals, rate limits among them, are not.
+TEST(FairSharingTest, UnadmittedClientRefusalsAreToldApart) {
+  proto::AdmissionOptions options = DefaultAdmissionOptions();
+  options.set_max_new_clients_per_s(1);
+  Admission admission(options);
+  std::vector<std::string> forgotten;
+  ASSERT_TRUE(admission.AdmitClient("first", &forgotten).ok());
+  Status refused = Status::Ok();
+  for (int i = 0; i < 5 && refused.ok(); ++i) {
+    refused = admission.AdmitClient("new-" + std::to_string(i), &forgotten);
+  }
+  ASSERT_EQ(refused.code(), StatusCode::kRateLimited);
+  EXPECT_TRUE(Admission::IsUnadmittedClient(refused)) << refused.message();
+  EXPECT_TRUE(admission.AdmitClient("first", &forgotten).ok());  // seen clients still pass
+  Status views = Status::Ok();
+  for (int i = 0; i < 1000 && views.ok(); ++i) views = admission.AdmitViewRequest("first");
+  ASSERT_EQ(views.code(), StatusCode::kRateLimited);
+  EXPECT_FALSE(Admission::IsUnadmittedClient(views)) << views.message();
+  EXPECT_FALSE(Admission::IsUnadmittedClient(Status::Ok()));
+  EXPECT_FALSE(Admission::IsUnadmittedClient(
+      Status(StatusCode::kInvalidArgument, "x (limit admission.max_new_clients_per_s)")));
+}
+
 // Idle clients' state is pruned after the timeout: their implicit memberships, buckets and strokes
 // go, so a flood that stopped leaves nothing behind.
 TEST(FairSharingTest, IdleClientStateIsPruned) {
