@@ -101,7 +101,8 @@ bool RemoteMapService::WaitForServer(double timeout_s) {
   EnvelopeReader& stats = ReaderOf(MessageKind::kServerStats);
   while (stats.AliveWriters() < 1) {
     if (SecondsLeft(deadline) <= 0) return false;
-    stats.WaitForWriters(1, std::min(SecondsLeft(deadline), 0.05));
+    // Liveliness changes wake no wait of ours: look again shortly.
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   }
   server_seen_alive_ = true;
   server_vanished_ = false;
