@@ -3,6 +3,7 @@
 // as the server's edge takes an envelope: ids checked (MapServer::CheckIds, which also admits new
 // client ids at a bounded rate), the kind's stream found, the payload parsed as its message.
 // Nothing may crash or read out of bounds.
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <cstring>
@@ -45,10 +46,12 @@ bool ParsePayload(int32_t kind, const std::string& payload) {
 extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   if (size > (1u << 20)) return 0;
   // Cyclone normalises (checks bounds, terminators and lengths, swaps bytes) in place.
-  std::vector<char> bytes(data, data + size);
+  // (At least one byte, so that an empty input still hands Cyclone a valid buffer.)
+  std::vector<char> bytes(std::max<size_t>(size, 1));
+  std::copy(data, data + size, bytes.begin());
   uint32_t offset = 0;
   const uint32_t* ops = paintbrush_wire_Envelope_desc.m_ops;
-  if (dds_stream_normalize_data(bytes.data(), &offset, static_cast<uint32_t>(bytes.size()), false,
+  if (dds_stream_normalize_data(bytes.data(), &offset, static_cast<uint32_t>(size), false,
                                 CDR_ENC_VERSION_1, ops) == nullptr) {
     return 0;
   }
