@@ -28,5 +28,7 @@ Suite SemanticsEvalSuite();  // Semantic Paintbrush protocol on the simulated st
 Suite VoiceEvalSuite();
 // The open decoder's threshold chosen on speech that is not the voice suite's.
 Suite VoiceCalibrationEvalSuite();
+// Every attack class against a real server process while a normal client streams.
+Suite HostileEvalSuite();
 
 }  // namespace paintbrush::bench

@@ -2,6 +2,7 @@
 // stopped (SIGTERM, then SIGKILL) when the object goes away.
 #pragma once
 
+#include <fcntl.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/wait.h>
@@ -53,6 +54,7 @@ class ChildProcess {
   ChildProcess& operator=(const ChildProcess&) = delete;
 
   bool started() const { return pid_ > 0; }
+  pid_t pid() const { return pid_; }
 
   // Waits for the exit, up to `timeout_s` times kTimeScale; nullopt on timeout. The exit code, or
   // 128 + signal.
@@ -72,6 +74,11 @@ class ChildProcess {
       if (std::chrono::steady_clock::now() >= deadline) return std::nullopt;
       std::this_thread::sleep_for(std::chrono::milliseconds(20));
     }
+  }
+
+  // Sends `signal_number` (SIGKILL: a crash without goodbye) to a running child.
+  void Signal(int signal_number) {
+    if (pid_ > 0 && !exit_code_) kill(pid_, signal_number);
   }
 
   // SIGTERM, up to 10 s for a clean exit, then SIGKILL. Returns the exit code.
