@@ -2,6 +2,7 @@
 // test's own DDS domain, and a DDS member of a session (this test as a client).
 #pragma once
 
+#include <chrono>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -9,6 +10,7 @@
 #include <gtest/gtest.h>
 
 #include "common/transport/remote_map_service.h"
+#include "proto/status.pb.h"
 #include "proto/transport_options.pb.h"
 #include "tests/integration/child_process.h"
 
@@ -51,6 +53,22 @@ inline std::unique_ptr<RemoteMapService> Connect(int domain, const std::string& 
   auto service = RemoteMapService::Connect(Transport(domain), session, client, 20.0);
   EXPECT_TRUE(service.ok()) << service.status().ToString();
   return service.ok() ? std::move(service).value() : nullptr;
+}
+
+// Polls the server's statistics through `service` until `done` holds for them or `timeout_s`
+// passes; the last statistics seen.
+template <typename Done>
+proto::ServerStats StatsWhen(RemoteMapService& service, double timeout_s, Done done) {
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  proto::ServerStats stats;
+  while (std::chrono::steady_clock::now() < deadline) {
+    Result<proto::ServerStats> got = service.GetStats();
+    if (got.ok()) {
+      stats = *got;
+      if (done(stats)) break;
+    }
+  }
+  return stats;
 }
 
 }  // namespace paintbrush::testing

@@ -23,6 +23,7 @@ namespace {
 using testing::BinaryPath;
 using testing::ChildProcess;
 using testing::StartServer;
+using testing::StatsWhen;
 using testing::TempPath;
 
 // A server publishing its statistics every 100 ms, so that a test sees changes quickly.
@@ -56,22 +57,6 @@ const proto::MemberInfo* FindMember(const proto::ServerStats& stats, const std::
     if (m.session_id() == "walk" && m.client_id() == client) return &m;
   }
   return nullptr;
-}
-
-// Polls the stats until `done` holds for them or `timeout_s` passes; the last stats seen.
-template <typename Done>
-proto::ServerStats StatsWhen(RemoteMapService& service, double timeout_s, Done done) {
-  const auto start = std::chrono::steady_clock::now();
-  proto::ServerStats stats;
-  while (std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count() <
-         timeout_s) {
-    Result<proto::ServerStats> got = service.GetStats();
-    if (got.ok()) {
-      stats = *got;
-      if (done(stats)) break;
-    }
-  }
-  return stats;
 }
 
 client::sim::StreetSimOptions StreetOptions() {

@@ -15,26 +15,24 @@
 #include "common/transport/remote_map_service.h"
 #include "proto/status.pb.h"
 #include "tests/integration/child_process.h"
+#include "tests/integration/loopback_fixture.h"
 
 namespace paintbrush {
 namespace {
 
 using testing::BinaryPath;
 using testing::ChildProcess;
+using testing::StartServer;
+using testing::StatsWhen;
+using testing::TempPath;
 using Clock = std::chrono::steady_clock;
 
-std::string TempPath(const std::string& name) { return ::testing::TempDir() + "/" + name; }
-
-std::unique_ptr<ChildProcess> StartServer(int domain, const std::string& name) {
-  auto server = std::make_unique<ChildProcess>(
-      std::vector<std::string>{BinaryPath("paintbrush-server"), "--domain", std::to_string(domain),
-                               "--run-for", "120"},
-      TempPath(name + ".server.log"));
-  EXPECT_TRUE(server->started());
-  return server;
+// A small room streamed at 15 Hz with a view per frame, for `frames` frames.
+// This test as client `client` of the probe's session.
+std::unique_ptr<RemoteMapService> Connect(int domain, const std::string& client) {
+  return testing::Connect(domain, "probe-session", client);
 }
 
-// A small room streamed at 15 Hz with a view per frame, for `frames` frames.
 std::unique_ptr<ChildProcess> StartClient(int domain, const std::string& name, int frames,
                                           const std::vector<std::string>& extra) {
   const std::string config = TempPath(name + ".client.pbtxt");
@@ -49,29 +47,6 @@ std::unique_ptr<ChildProcess> StartClient(int domain, const std::string& name, i
   auto client = std::make_unique<ChildProcess>(args, TempPath(name + ".client.log"));
   EXPECT_TRUE(client->started());
   return client;
-}
-
-std::unique_ptr<RemoteMapService> Connect(int domain, const std::string& client) {
-  proto::TransportOptions transport;
-  transport.set_domain_id(domain);
-  auto service = RemoteMapService::Connect(transport, "probe-session", client, 30.0);
-  EXPECT_TRUE(service.ok()) << service.status().ToString();
-  return service.ok() ? std::move(service).value() : nullptr;
-}
-
-// The server's stats once `done` holds (or the last ones after `timeout_s`).
-template <typename Done>
-proto::ServerStats StatsWhen(RemoteMapService& probe, double timeout_s, Done done) {
-  const auto deadline = Clock::now() + std::chrono::duration<double>(timeout_s);
-  proto::ServerStats stats;
-  while (Clock::now() < deadline) {
-    Result<proto::ServerStats> got = probe.GetStats();
-    if (got.ok()) {
-      stats = *got;
-      if (done(stats)) break;
-    }
-  }
-  return stats;
 }
 
 std::string EpochText(uint64_t epoch) {

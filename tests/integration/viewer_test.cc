@@ -22,14 +22,15 @@
 #include <opencv2/imgproc.hpp>
 
 #include "tests/integration/child_process.h"
+#include "tests/integration/loopback_fixture.h"
 
 namespace paintbrush {
 namespace {
 
 using testing::BinaryPath;
 using testing::ChildProcess;
-
-std::string TempPath(const std::string& name) { return ::testing::TempDir() + "/" + name; }
+using testing::StartServer;
+using testing::TempPath;
 
 // A viewer's map.ply: positions only (x y z floats, then 3 colour bytes and a ushort class).
 struct Ply {
@@ -83,13 +84,9 @@ std::unique_ptr<ChildProcess> StartViewer(int domain, const std::string& name,
       TempPath(name + ".log"));
 }
 
-std::unique_ptr<ChildProcess> StartServer(int domain, const std::string& name) {
-  const std::string config = TempPath(name + ".server.pbtxt");
-  std::ofstream(config) << "stats_period_ms: 100\nmax_frames_per_s_per_client: 0\n";
-  return std::make_unique<ChildProcess>(
-      std::vector<std::string>{BinaryPath("paintbrush-server"), "--config", config, "--domain",
-                               std::to_string(domain), "--run-for", "300"},
-      TempPath(name + ".server.log"));
+// A server publishing its statistics every 100 ms, without frame rate limits.
+std::unique_ptr<ChildProcess> StartViewerServer(int domain, const std::string& name) {
+  return StartServer(domain, name, "stats_period_ms: 100\nmax_frames_per_s_per_client: 0\n", 300);
 }
 
 // The helper maps 20 frames of the street (seed 3, quarter size) and exits.
@@ -124,7 +121,7 @@ bool HaveProgram(const std::string& name) {
 // first has everything and must receive the same blocks (transient-local, keep last per block).
 TEST(ViewerTest, LateViewerReconstructsTheSameMesh) {
   constexpr int kDomain = 121;
-  auto server = StartServer(kDomain, "viewer_late");
+  auto server = StartViewerServer(kDomain, "viewer_late");
   ASSERT_TRUE(server->started());
   const std::string early_out = TempPath("viewer_late_early");
   auto early = StartViewer(kDomain, "viewer-early", early_out, 0, "helper");
@@ -197,7 +194,7 @@ TEST(ViewerTest, WebPageShowsTheMapTheViewerRenders) {
   }
   constexpr int kDomain = 122;
   constexpr int kPort = 18622;
-  auto server = StartServer(kDomain, "viewer_page");
+  auto server = StartViewerServer(kDomain, "viewer_page");
   ASSERT_TRUE(server->started());
   ASSERT_EQ(MapStreet(kDomain, "viewer_page"), 0);
   // How many blocks the map has: a viewer that exits once they have settled.
