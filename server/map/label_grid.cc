@@ -115,4 +115,8 @@ size_t TsdfMap::ClearLabels(Provenance provenance) {
 
 LabelCounts TsdfMap::CountLabels() const { return labels_ ? labels_->counts : LabelCounts{}; }
 
+GridMemory TsdfMap::LabelMemory() const {
+  return labels_ ? GridMemoryOf(*labels_->grid) : GridMemory{};
+}
+
 }  // namespace paintbrush::map

@@ -669,4 +669,30 @@ MapStats TsdfMap::Stats() const {
   return stats;
 }
 
+MapMemory TsdfMap::MemoryBreakdown() const {
+  MapMemory memory;
+  memory.tsdf = GridMemoryOf(*grids_->tsdf);
+  memory.weight = GridMemoryOf(*grids_->weight);
+  memory.colour = GridMemoryOf(*grids_->colour);
+  memory.labels = LabelMemory();
+  memory.surface_leaves = grids_->surface_bricks.size();
+  const float free_at = 0.999f * static_cast<float>(options_.truncation_m());
+  WeightGrid::ConstAccessor weight_acc = grids_->weight->getConstAccessor();
+  for (auto leaf = grids_->tsdf->tree().cbeginLeaf(); leaf; ++leaf) {
+    memory.allocated_voxels += TsdfLeaf::SIZE;
+    const WeightLeaf* weight = weight_acc.probeConstLeaf(leaf->origin());
+    uint64_t active = 0;
+    bool all_free = true;
+    for (auto it = leaf->cbeginValueOn(); it; ++it) {
+      ++active;
+      all_free = all_free && *it >= free_at;
+      if (weight != nullptr && weight->getValue(it.pos()) < 1.0f) ++memory.low_weight_voxels;
+    }
+    memory.active_voxels += active;
+    if (active == 0) ++memory.empty_leaves;
+    if (active != 0 && all_free) ++memory.free_leaves;
+  }
+  return memory;
+}
+
 }  // namespace paintbrush::map

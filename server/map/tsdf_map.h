@@ -101,6 +101,28 @@ struct MapStats {
   uint64_t memory_bytes = 0;  // of the three grids
 };
 
+// The bytes of one grid: its leaf nodes (voxel buffers, masks) and the rest of the tree (root
+// table and internal nodes, whose child tables are allocated whole).
+struct GridMemory {
+  uint64_t leaves = 0;
+  uint64_t leaf_bytes = 0;
+  uint64_t node_bytes = 0;
+  uint64_t bytes() const { return leaf_bytes + node_bytes; }
+};
+
+// Where the map's bytes go (MemoryBreakdown()): per grid, and how much of what is allocated holds
+// anything a view or a later frame can use. Walks every leaf: for benchmarks and diagnostics.
+struct MapMemory {
+  GridMemory tsdf, weight, colour, labels;
+  uint64_t allocated_voxels = 0;   // 512 per leaf of the TSDF
+  uint64_t active_voxels = 0;      // observed (weight > 0)
+  uint64_t low_weight_voxels = 0;  // observed with weight below 1: never rendered by default
+  uint64_t empty_leaves = 0;       // leaves without an observed voxel
+  uint64_t free_leaves = 0;        // leaves whose observed voxels all lie at +truncation
+  uint64_t surface_leaves = 0;     // leaves holding surface (a surface brick)
+  uint64_t bytes() const { return tsdf.bytes() + weight.bytes() + colour.bytes() + labels.bytes(); }
+};
+
 // A voxel on the fused surface: observed (weight ≥ 1), |TSDF| below half a voxel, and with a
 // TSDF gradient. Its key is the map's voxel index, whose centre is key × voxel_size_m (note: not
 // semantics::VoxelCentre, which adds half a voxel; the map's voxels are cell-centred).
@@ -161,6 +183,8 @@ class TsdfMap {
   size_t DirtyLeafCount() const;
 
   MapStats Stats() const;
+  // Where the bytes go; walks every leaf (milliseconds per million voxels). Const.
+  MapMemory MemoryBreakdown() const;
   const TsdfMapOptions& options() const { return options_; }
 
   // --- Surface voxels and their colours (surface_voxels.cc): what features and the CRF read.
@@ -202,7 +226,8 @@ class TsdfMap {
   LabelCounts CountLabels() const;
 
  private:
-  struct Grids;       // OpenVDB grids, defined in vdb_grids.h
+  GridMemory LabelMemory() const;  // of the label grid (label_grid.cc)
+  struct Grids;                    // OpenVDB grids, defined in vdb_grids.h
   struct LabelLayer;  // the label grid, defined in label_grid.cc; created by the first write
   const TsdfMapOptions options_;
   std::unique_ptr<Grids> grids_;

@@ -48,6 +48,19 @@ inline openvdb::Coord LeafOriginFromKey(uint64_t key) {
                         static_cast<int>(static_cast<int64_t>(key & kMask) - kBias) * 8);
 }
 
+// The bytes of a grid's leaves and of the rest of its tree.
+template <typename GridT>
+GridMemory GridMemoryOf(const GridT& grid) {
+  GridMemory memory;
+  for (auto it = grid.tree().cbeginLeaf(); it; ++it) {
+    ++memory.leaves;
+    memory.leaf_bytes += it->memUsage();
+  }
+  const uint64_t total = grid.memUsage();
+  memory.node_bytes = total > memory.leaf_bytes ? total - memory.leaf_bytes : 0;
+  return memory;
+}
+
 // The surface bricks of one leaf.
 struct SurfaceBricks {
   uint8_t mask = 0;  // bit BrickBit() per brick that holds a surface voxel

@@ -3,6 +3,7 @@
 // glasses_walk.h, cached on disk) into one map: every Fuse() timed, and a Raycast() at the VO
 // pose every kTruthEvery-th frame (the helper's view). Growth compares the late walk with the
 // early one; memory is the map's at the end, per 100 m of true distance walked.
+#include <cstdint>
 #include <memory>
 #include <vector>
 
@@ -18,6 +19,10 @@ namespace {
 constexpr int kEarlyFirst = 150, kEarlyLast = 450;
 constexpr int kLateFirst = 1200, kLateLast = 1500;
 constexpr double kMiB = 1024.0 * 1024.0;
+
+double Percent(uint64_t part, uint64_t whole) {
+  return whole == 0 ? 0.0 : 100.0 * static_cast<double>(part) / static_cast<double>(whole);
+}
 
 struct Timed {
   std::vector<double> all, early, late;
@@ -67,6 +72,9 @@ Result<Metrics> RunStreetBench(const SuiteOptions& options) {
     }
   }
   const map::MapStats stats = map.Stats();
+  const map::MapMemory memory = map.MemoryBreakdown();
+  const uint64_t leaf_bytes = memory.tsdf.leaf_bytes + memory.weight.leaf_bytes +
+                              memory.colour.leaf_bytes + memory.labels.leaf_bytes;
   const double walked = (*walk)->walked_m().back();
   const double resident_mib = static_cast<double>(stats.memory_bytes) / kMiB;
   const DurationSummary fuse_summary = Summarise(fuse.all);
@@ -84,6 +92,18 @@ Result<Metrics> RunStreetBench(const SuiteOptions& options) {
       {"street_bytes_per_voxel", BytesPerVoxel(stats)},
       {"street_walk_m", walked},
       {"street_leaf_nodes", static_cast<double>(stats.leaf_nodes)},
+      {"street_tsdf_mib", static_cast<double>(memory.tsdf.bytes()) / kMiB},
+      {"street_weight_mib", static_cast<double>(memory.weight.bytes()) / kMiB},
+      {"street_colour_mib", static_cast<double>(memory.colour.bytes()) / kMiB},
+      {"street_label_mib", static_cast<double>(memory.labels.bytes()) / kMiB},
+      {"street_leaf_mib", static_cast<double>(leaf_bytes) / kMiB},
+      {"street_node_mib", static_cast<double>(memory.bytes() - leaf_bytes) / kMiB},
+      {"street_inactive_voxel_percent",
+       Percent(memory.allocated_voxels - memory.active_voxels, memory.allocated_voxels)},
+      {"street_low_weight_voxel_percent", Percent(memory.low_weight_voxels, memory.active_voxels)},
+      {"street_empty_leaf_percent", Percent(memory.empty_leaves, memory.tsdf.leaves)},
+      {"street_free_leaf_percent", Percent(memory.free_leaves, memory.tsdf.leaves)},
+      {"street_surface_leaf_percent", Percent(memory.surface_leaves, memory.tsdf.leaves)},
       {"street_frames_fused", static_cast<double>(fused)},
       {"street_lost_frames", static_cast<double>(lost)},
       {"street_raycasts", static_cast<double>(raycast_summary.count)},
