@@ -20,6 +20,7 @@ add_library(paintbrush::semantics ALIAS paintbrush_semantics)
 add_library(paintbrush_map STATIC
   map/label_grid.cc
   map/label_view.cc
+  map/paging.cc
   map/raycast/bounds.cc
   map/raycast/shading.cc
   map/raycast/task_graph.cc

@@ -116,6 +116,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       fusion_accuracy_test.cc
       label_grid_test.cc
+      paging_test.cc
       raycast_bound_test.cc
       raycast_prediction_test.cc
       tsdf_map_test.cc

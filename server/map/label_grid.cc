@@ -8,15 +8,6 @@
 
 namespace paintbrush::map {
 
-using LabelGrid = openvdb::Int32Grid;  // class id (bits 0–15) | provenance (bits 16–17); 0 = none
-
-struct TsdfMap::LabelLayer {
-  LabelGrid::Ptr grid;
-  // Active voxels by provenance, kept by every write so that CountLabels() (the server's stats,
-  // each period) need not walk the whole grid.
-  LabelCounts counts;
-};
-
 namespace {
 
 int32_t PackLabel(const VoxelLabel& label) {
@@ -42,10 +33,13 @@ size_t TsdfMap::WriteLabels(std::span<const std::pair<VoxelKey, VoxelLabel>> lab
     labels_->grid->setName("label");
     labels_->grid->setTransform(grids_->tsdf->transformPtr());
   }
+  const bool paging = !grids_->pages.paged.empty() || !grids_->pages.refused.empty();
   LabelGrid::Accessor acc = labels_->grid->getAccessor();
   size_t applied = 0;
   for (const auto& [key, incoming] : labels) {
     const openvdb::Coord c = ToCoord(key);
+    // A label for a block on disk brings the block back first; a refused block takes none.
+    if (paging && !BlockUsable(BlockKey(c))) continue;
     int32_t packed = 0;
     const bool active = acc.probeValue(c, packed);
     const VoxelLabel current = UnpackLabel(packed);
@@ -110,6 +104,14 @@ size_t TsdfMap::ClearLabels(Provenance provenance) {
     ++cleared;
   }
   labels_->counts.by_provenance[static_cast<int>(provenance)] -= cleared;
+  // Blocks on disk lose theirs when they come back.
+  for (auto& [key, block] : grids_->pages.paged) {
+    const int p = static_cast<int>(provenance);
+    labels_->counts.by_provenance[p] -= block.labels_by_provenance[p];
+    cleared += block.labels_by_provenance[p];
+    block.labels_by_provenance[p] = 0;
+    block.cleared_provenances = static_cast<uint8_t>(block.cleared_provenances | (1 << p));
+  }
   return cleared;
 }
 

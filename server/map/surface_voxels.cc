@@ -183,7 +183,7 @@ std::vector<SurfaceVoxel> TsdfMap::SurfaceVoxels(size_t max_count,
                           const TsdfLeaf* tsdf_leaf = tsdf_acc.probeConstLeaf(origin);
                           const WeightLeaf* weight_leaf = weight_acc.probeConstLeaf(origin);
                           if (tsdf_leaf == nullptr || weight_leaf == nullptr) continue;
-                          const float* weights = weight_leaf->buffer().data();
+                          const WeightValue* weights = weight_leaf->buffer().data();
                           for (auto it = tsdf_leaf->cbeginValueOn(); it; ++it) {
                             if (!(std::abs(*it) < band) || weights[it.pos()] < 1.0f) continue;
                             const openvdb::Coord c = it.getCoord();

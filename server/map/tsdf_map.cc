@@ -392,7 +392,7 @@ struct LeafBuffers {
   WeightLeaf& weight_leaf;
   ColourLeaf& colour_leaf;
   const float* tsdf;
-  const float* weight;
+  const WeightValue* weight;
   const int32_t* colour;
 };
 
@@ -470,8 +470,9 @@ uint32_t IntegrateLeaf(const FrameFusion& f, const LeafSet& set) {
   return count;
 }
 
-// 4. The surface bricks of a leaf: observed voxels within `surface_band` of the zero crossing, and
-// the box of those voxels in each 4x4x4 brick.
+}  // namespace
+
+// 4. The surface bricks of a leaf (declared in vdb_grids.h: paging recomputes them too).
 SurfaceBricks SurfaceBricksOf(const TsdfLeaf& leaf, float surface_band) {
   int lo[8][3], hi[8][3];
   for (int b = 0; b < 8; ++b)
@@ -497,8 +498,6 @@ SurfaceBricks SurfaceBricksOf(const TsdfLeaf& leaf, float surface_band) {
   return surface;
 }
 
-}  // namespace
-
 Status TsdfMapOptions::Validate() const {
   if (!(voxel_size_m >= 0.001 && voxel_size_m <= 1.0))
     return RangeError("voxel_size_m", voxel_size_m, "in [0.001, 1]");
@@ -520,6 +519,8 @@ Status TsdfMapOptions::Validate() const {
     return RangeError("band_sigmas", band_sigmas, "in [0, 10]");
   if (!(max_depth_sigma_m > 0.0 && max_depth_sigma_m <= 100.0))
     return RangeError("max_depth_sigma_m", max_depth_sigma_m, "in (0, 100]");
+  if (!(max_resident_mib >= 0.0 && max_resident_mib <= 1e7))
+    return RangeError("max_resident_mib", max_resident_mib, "in [0, 1e7]");
   return Status::Ok();
 }
 
@@ -529,12 +530,15 @@ double TsdfMapOptions::useful_depth_m() const {
 }
 
 TsdfMap::TsdfMap(const TsdfMapOptions& options) : options_(options), grids_(new Grids) {
-  std::call_once(vdb_init_once, [] { openvdb::initialize(); });
+  std::call_once(vdb_init_once, [] {
+    openvdb::initialize();
+    if (!WeightGrid::isRegistered()) WeightGrid::registerGrid();  // for page files
+  });
   const auto transform = openvdb::math::Transform::createLinearTransform(options_.voxel_size_m);
   grids_->tsdf = TsdfGrid::create(static_cast<float>(options_.truncation_m()));
   grids_->tsdf->setName("tsdf");
   grids_->tsdf->setGridClass(openvdb::GRID_LEVEL_SET);
-  grids_->weight = WeightGrid::create(0.0f);
+  grids_->weight = WeightGrid::create(WeightValue(0.0f));
   grids_->weight->setName("weight");
   grids_->colour = ColourGrid::create(0);
   grids_->colour->setName("colour_rgb");
@@ -570,6 +574,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
                    std::back_inserter(merged));
     keys.swap(merged);
   }
+  PrepareFusionLeaves(&keys);
   const std::vector<LeafSet> leaves =
       TouchLeaves(keys, *grids_->tsdf, *grids_->weight, *grids_->colour, &summary.leaves_allocated);
   summary.leaves_touched = leaves.size();

@@ -10,6 +10,7 @@
 #include <memory>
 #include <optional>
 #include <span>
+#include <string>
 #include <utility>
 #include <vector>
 
@@ -44,6 +45,11 @@ struct TsdfMapOptions {
   // Also fuse the leaves holding surface in front of each frame's readings (free-space carving):
   // surface that the frame sees through (a moving object gone, a stray fragment) fades.
   bool carve_free_space = false;
+  // Resident-memory cap of the grids (MiB): EnforceResidentCap() writes the blocks farthest from
+  // the clients to page_dir until the map fits.
+  double max_resident_mib = 2048;
+  // Folder of the page files; empty: a fresh folder under the system's temporary directory.
+  std::string page_dir;
 
   double truncation_m() const { return voxel_size_m * truncation_voxels; }
   // The farthest reading fused: max_depth_m, or nearer where the uncertainty says so.
@@ -92,6 +98,16 @@ struct RenderedView {
   cv::Mat depth_m;     // CV_32FC1: depth along the optical axis; 0 = no surface
   double hit_fraction = 0;
   RaycastWork work;
+};
+
+// What paging holds where (Paging()).
+struct PagingStats {
+  uint64_t resident_leaves = 0;
+  uint64_t paged_leaves = 0;             // leaves in page files on disk
+  uint64_t paged_blocks = 0;             // page files on disk
+  uint64_t refused_blocks = 0;           // blocks whose page file could not be read back
+  uint64_t resident_bytes = 0;           // of every grid, labels included
+  uint64_t page_outs = 0, page_ins = 0;  // blocks written and read back so far
 };
 
 struct MapStats {
@@ -225,9 +241,35 @@ class TsdfMap {
   size_t ClearLabels(Provenance provenance);
   LabelCounts CountLabels() const;
 
+  // --- Paging (paging.cc): blocks of 16^3 leaves (128^3 voxels) leave memory as one OpenVDB file
+  // each (TSDF, weight, colour and labels; written to a temporary name, synced, then renamed)
+  // and come back whole, bit for bit. Fuse() and WriteLabels() bring back the blocks they reach
+  // by themselves; the const methods see only resident blocks, so a caller about to Raycast()
+  // calls PageInNear() first. A block whose file is missing or unreadable is refused from then
+  // on: neither fused, labelled nor rendered, and named by the status that reported it. All three
+  // need exclusive access (as Fuse()).
+
+  // While the grids exceed options.max_resident_mib, writes out the blocks farthest from every
+  // point of keep_W (clients' recent positions), down to nine tenths of the cap so that the next
+  // frames fit; never a block within keep_radius_m of a point. UNAVAILABLE naming the file when
+  // one cannot be written (that block stays resident).
+  Status EnforceResidentCap(std::span<const Eigen::Vector3d> keep_W, double keep_radius_m);
+  // Brings back every block on disk within radius_m of p_W. The first error: NOT_FOUND or
+  // UNPARSABLE_PAYLOAD naming a page file that is missing or corrupt (its block refused).
+  Status PageInNear(const Eigen::Vector3d& p_W, double radius_m);
+  // Resident and on-disk leaves and bytes. Walks the grids' nodes (not their voxels). Const.
+  PagingStats Paging() const;
+
  private:
   GridMemory LabelMemory() const;  // of the label grid (label_grid.cc)
-  struct Grids;                    // OpenVDB grids, defined in vdb_grids.h
+  uint64_t ResidentBytes() const;  // every grid's memUsage (paging.cc)
+  // Brings back the block from disk when it is there; false when it is refused (paging.cc).
+  bool BlockUsable(uint64_t block_key);
+  Status PageInBlock(uint64_t block_key);
+  Status PageOutBlock(uint64_t block_key, uint64_t* freed);  // *freed: bytes released
+  // Drops the leaves of refused blocks from leaf_keys and brings back those on disk (Fuse()).
+  void PrepareFusionLeaves(std::vector<uint64_t>* leaf_keys);
+  struct Grids;       // OpenVDB grids, defined in vdb_grids.h
   struct LabelLayer;  // the label grid, defined in label_grid.cc; created by the first write
   const TsdfMapOptions options_;
   std::unique_ptr<Grids> grids_;

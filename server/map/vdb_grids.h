@@ -2,8 +2,10 @@
 // raycast/task_graph.cc.
 #pragma once
 
+#include <array>
 #include <cstdint>
 #include <memory>
+#include <string>
 #include <unordered_map>
 #include <unordered_set>
 
@@ -14,9 +16,14 @@
 
 namespace paintbrush::map {
 
-using TsdfGrid = openvdb::FloatGrid;    // signed distance in metres, clamped to ±truncation
-using WeightGrid = openvdb::FloatGrid;  // accumulated observation weight
+using TsdfGrid = openvdb::FloatGrid;  // signed distance in metres, clamped to ±truncation
+// Accumulated observation weight, in half precision: 11 significant bits are ample for a weight
+// that only scales a running average (and is clamped at max_weight), at half the bytes. Reads
+// convert to float; writes round to nearest.
+using WeightValue = openvdb::math::half;
+using WeightGrid = openvdb::Grid<openvdb::tree::Tree4<WeightValue, 5, 4, 3>::Type>;
 using ColourGrid = openvdb::Int32Grid;  // packed 0x00RRGGBB running average
+using LabelGrid = openvdb::Int32Grid;  // class id (bits 0–15) | provenance (bits 16–17); 0 = none
 using TsdfLeaf = TsdfGrid::TreeType::LeafNodeType;
 using WeightLeaf = WeightGrid::TreeType::LeafNodeType;
 using ColourLeaf = ColourGrid::TreeType::LeafNodeType;
@@ -72,6 +79,43 @@ struct SurfaceBricks {
   int Hi(int brick, int axis) const { return (box[brick] >> (2 * axis + 6)) & 3; }
 };
 
+// The surface bricks of a leaf: observed voxels within `surface_band` of the zero crossing, and
+// the box of those voxels in each 4x4x4 brick (tsdf_map.cc).
+SurfaceBricks SurfaceBricksOf(const TsdfLeaf& leaf, float surface_band);
+
+// A page block: the leaves under one level-1 node of the grids (16^3 leaves, 128^3 voxels), paged
+// to disk and back as one file. Its key is LeafKey of the node's origin.
+using BlockNode = TsdfGrid::TreeType::RootNodeType::ChildNodeType::ChildNodeType;
+constexpr int kBlockDim = BlockNode::DIM;  // 128 voxels
+inline openvdb::Coord BlockOrigin(const openvdb::Coord& voxel) {
+  return openvdb::Coord(voxel.x() & ~(kBlockDim - 1), voxel.y() & ~(kBlockDim - 1),
+                        voxel.z() & ~(kBlockDim - 1));
+}
+inline uint64_t BlockKey(const openvdb::Coord& voxel) { return LeafKey(BlockOrigin(voxel)); }
+
+// A block on disk (paging.cc).
+struct PagedBlock {
+  uint32_t leaves = 0;
+  std::array<uint64_t, 4> labels_by_provenance = {};  // labels in the block when it left memory
+  uint8_t cleared_provenances = 0;  // bit per Provenance cleared since (applied on the way back)
+};
+
+// The paging state: which blocks are on disk, which could not be read back.
+struct PageTable {
+  std::string dir;                                 // the page folder, created on the first page-out
+  std::unordered_map<uint64_t, PagedBlock> paged;  // BlockKey -> block on disk
+  std::unordered_map<uint64_t, Status> refused;    // BlockKey -> why it could not be read back
+  uint64_t paged_leaves = 0;
+  uint64_t page_outs = 0, page_ins = 0;
+};
+
+struct TsdfMap::LabelLayer {
+  LabelGrid::Ptr grid;
+  // Labelled voxels by provenance (resident and on disk), kept by every write so that
+  // CountLabels() (the server's stats, each period) need not walk the whole grid.
+  LabelCounts counts;
+};
+
 struct TsdfMap::Grids {
   // The three grids always share one topology: a leaf exists in all or none.
   TsdfGrid::Ptr tsdf;
@@ -83,6 +127,7 @@ struct TsdfMap::Grids {
   // only from the first such box it meets to the last. Leaves without surface have no entry.
   std::unordered_map<uint64_t, SurfaceBricks> surface_bricks;
   uint64_t frames_fused = 0;
+  PageTable pages;
   std::unique_ptr<tbb::task_arena> arena;  // bounds the worker threads to num_threads
 };
 
