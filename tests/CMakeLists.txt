@@ -196,6 +196,7 @@ add_executable(paintbrush-bench
   bench/semantics_bench.cc
   bench/sim_bench.cc
   bench/street_bench.cc
+  bench/street_paged_bench.cc
   bench/street_raycast_bench.cc
 )
 target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client

@@ -5,10 +5,11 @@
 
 int main(int argc, char** argv) {
   using namespace paintbrush::bench;
-  return RunSuiteProgram(argc, argv, "paintbrush-bench",
-                         "Times the map's hot paths on real data and prints the figures; the last "
-                         "line of stdout is one JSON object {\"suite\", \"metrics\"}.",
-                         {FusionBenchSuite(), RaycastBenchSuite(), StreetRaycastBenchSuite(),
-                          StreetBenchSuite(), SimBenchSuite(), ClientBenchSuite(),
-                          SemanticsBenchSuite(), ObjectsBenchSuite(), LabelSlicesBenchSuite()});
+  return RunSuiteProgram(
+      argc, argv, "paintbrush-bench",
+      "Times the map's hot paths on real data and prints the figures; the last "
+      "line of stdout is one JSON object {\"suite\", \"metrics\"}.",
+      {FusionBenchSuite(), RaycastBenchSuite(), StreetRaycastBenchSuite(), StreetBenchSuite(),
+       StreetPagedBenchSuite(), SimBenchSuite(), ClientBenchSuite(), SemanticsBenchSuite(),
+       ObjectsBenchSuite(), LabelSlicesBenchSuite()});
 }

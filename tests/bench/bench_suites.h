@@ -12,6 +12,8 @@ Suite RaycastBenchSuite();
 Suite StreetRaycastBenchSuite();  // raycasts on a fused simulated street (big map)
 // The helper's street walk through the glasses' depth and pose: fusion, raycast, growth, memory.
 Suite StreetBenchSuite();
+// The same walk there, back and there again under a 128 MiB resident cap: paging to disk and back.
+Suite StreetPagedBenchSuite();
 // Simulator speed: street stereo frame sets on one and all cores, VLP-16 scans per second.
 Suite SimBenchSuite();
 // Client pipeline stages per 640×480 frame: visual odometry and the laser tracker.
