@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cctype>
 #include <cmath>
+#include <cstdio>
 
 #include "common/frame_codec.h"
 #include "common/options.h"
@@ -40,6 +41,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     band_sigmas: 2
     max_depth_sigma_m: 0.3
     carve_free_space: false
+    max_resident_mib: 2048
   }
   raycast { max_range_m: 20 min_weight: 1 predict_from_neighbours: true }
   stats_period_ms: 1000
@@ -90,6 +92,8 @@ Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& in)
   out.band_sigmas = in.band_sigmas();
   out.max_depth_sigma_m = in.max_depth_sigma_m();
   out.carve_free_space = in.carve_free_space();
+  out.max_resident_mib = in.max_resident_mib();
+  out.page_dir = in.page_dir();
   if (Status s = out.Validate(); !s.ok()) return s;
   return out;
 }
@@ -240,6 +244,9 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     std::unique_lock lock(map_mutex_);
     Stopwatch fuse_watch;
     const map::FusionSummary summary = map_->Fuse(*frame);
+    const Eigen::Vector3d keep_W[] = {frame->T_W_C.translation()};  // the map's cap (paging)
+    if (Status s = map_->EnforceResidentCap(keep_W, map_->options().useful_depth_m()); !s.ok())
+      std::fprintf(stderr, "map paging: %s\n", s.message().c_str());
     timings_.Add("fuse", fuse_watch.ElapsedMs());
     timings_.Add("fuse_allocate", summary.allocate_ms);
     timings_.Add("fuse_integrate", summary.integrate_ms);
@@ -372,6 +379,11 @@ proto::ServerStats MapServer::Stats() const {
     stats.set_active_voxels(m.active_voxels);
     stats.set_leaf_nodes(m.leaf_nodes);
     stats.set_memory_bytes(m.memory_bytes);
+    const map::PagingStats paging = map_->Paging();
+    stats.set_resident_leaves(paging.resident_leaves);
+    stats.set_paged_leaves(paging.paged_leaves);
+    stats.set_resident_bytes(paging.resident_bytes);
+    stats.set_refused_blocks(paging.refused_blocks);
   }
   {
     std::lock_guard lock(clients_mutex_);
