@@ -310,6 +310,12 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
   proto::RaycastView view;
   Stopwatch watch;
   {
+    // Blocks on disk that the view may reach come back first (paging; a no-op when none are).
+    std::unique_lock lock(map_mutex_);
+    if (Status s = map_->PageInNear(T_W_C.translation(), raycast_options_.max_range_m); !s.ok())
+      std::fprintf(stderr, "map paging: %s\n", s.message().c_str());
+  }
+  {
     std::shared_lock lock(map_mutex_);
     rendered = map_->Raycast(camera, T_W_C, raycast_options_);
     view.set_map_revision(map_->Stats().frames_fused);
