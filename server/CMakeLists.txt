@@ -21,6 +21,7 @@ add_library(paintbrush_map STATIC
   map/block_extract.cc
   map/label_grid.cc
   map/label_view.cc
+  map/paging.cc
   map/raycast/bounds.cc
   map/raycast/shading.cc
   map/raycast/task_graph.cc

@@ -127,6 +127,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       fusion_accuracy_test.cc
       label_grid_test.cc
+      paging_test.cc
       raycast_bound_test.cc
       raycast_prediction_test.cc
       tsdf_map_test.cc
@@ -215,6 +216,7 @@ add_executable(paintbrush-bench
   bench/semantics_bench.cc
   bench/sim_bench.cc
   bench/street_bench.cc
+  bench/street_paged_bench.cc
   bench/street_raycast_bench.cc
 )
 target_link_libraries(paintbrush-bench PRIVATE paintbrush::server paintbrush::client

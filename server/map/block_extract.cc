@@ -21,7 +21,7 @@ void CopyLeafOverlap(const TsdfLeaf& tsdf, const WeightLeaf* weight, const Colou
     for (int y = y0; y < y1; ++y) {
       for (int z = z0; z < z1; ++z) {
         const openvdb::Index offset = TsdfLeaf::coordToOffset(openvdb::Coord(x, y, z));
-        const float w = weight != nullptr ? weight->getValue(offset) : 0.0f;
+        const float w = weight != nullptr ? static_cast<float>(weight->getValue(offset)) : 0.0f;
         if (!(w > 0)) continue;
         const size_t i = out->Index(x - first.x(), y - first.y(), z - first.z());
         out->sdf_m[i] = tsdf.getValue(offset);

@@ -484,7 +484,7 @@ struct LeafBuffers {
   WeightLeaf& weight_leaf;
   ColourLeaf& colour_leaf;
   const float* tsdf;
-  const float* weight;
+  const WeightValue* weight;
   const int32_t* colour;
 };
 
@@ -562,8 +562,9 @@ uint32_t IntegrateLeaf(const FrameFusion& f, const LeafSet& set) {
   return count;
 }
 
-// 4. The surface bricks of a leaf: observed voxels within `surface_band` of the zero crossing, and
-// the box of those voxels in each 4x4x4 brick.
+}  // namespace
+
+// 4. The surface bricks of a leaf (declared in vdb_grids.h: paging recomputes them too).
 SurfaceBricks SurfaceBricksOf(const TsdfLeaf& leaf, float surface_band) {
   int lo[8][3], hi[8][3];
   for (int b = 0; b < 8; ++b)
@@ -589,8 +590,6 @@ SurfaceBricks SurfaceBricksOf(const TsdfLeaf& leaf, float surface_band) {
   return surface;
 }
 
-}  // namespace
-
 Status TsdfMapOptions::Validate() const {
   if (!(voxel_size_m >= 0.001 && voxel_size_m <= 1.0))
     return RangeError("voxel_size_m", voxel_size_m, "in [0.001, 1]");
@@ -612,6 +611,8 @@ Status TsdfMapOptions::Validate() const {
     return RangeError("band_sigmas", band_sigmas, "in [0, 10]");
   if (!(max_depth_sigma_m > 0.0 && max_depth_sigma_m <= 100.0))
     return RangeError("max_depth_sigma_m", max_depth_sigma_m, "in (0, 100]");
+  if (!(max_resident_mib >= 0.0 && max_resident_mib <= 1e7))
+    return RangeError("max_resident_mib", max_resident_mib, "in [0, 1e7]");
   return Status::Ok();
 }
 
@@ -621,12 +622,15 @@ double TsdfMapOptions::useful_depth_m() const {
 }
 
 TsdfMap::TsdfMap(const TsdfMapOptions& options) : options_(options), grids_(new Grids) {
-  std::call_once(vdb_init_once, [] { openvdb::initialize(); });
+  std::call_once(vdb_init_once, [] {
+    openvdb::initialize();
+    if (!WeightGrid::isRegistered()) WeightGrid::registerGrid();  // for page files
+  });
   const auto transform = openvdb::math::Transform::createLinearTransform(options_.voxel_size_m);
   grids_->tsdf = TsdfGrid::create(static_cast<float>(options_.truncation_m()));
   grids_->tsdf->setName("tsdf");
   grids_->tsdf->setGridClass(openvdb::GRID_LEVEL_SET);
-  grids_->weight = WeightGrid::create(0.0f);
+  grids_->weight = WeightGrid::create(WeightValue(0.0f));
   grids_->weight->setName("weight");
   grids_->colour = ColourGrid::create(0);
   grids_->colour->setName("colour_rgb");
@@ -662,6 +666,7 @@ FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
                    std::back_inserter(merged));
     keys.swap(merged);
   }
+  PrepareFusionLeaves(&keys);
   const std::vector<LeafSet> leaves =
       TouchLeaves(keys, *grids_->tsdf, *grids_->weight, *grids_->colour, &summary.leaves_allocated);
   summary.leaves_touched = leaves.size();
@@ -759,6 +764,32 @@ MapStats TsdfMap::Stats() const {
   stats.memory_bytes =
       grids_->tsdf->memUsage() + grids_->weight->memUsage() + grids_->colour->memUsage();
   return stats;
+}
+
+MapMemory TsdfMap::MemoryBreakdown() const {
+  MapMemory memory;
+  memory.tsdf = GridMemoryOf(*grids_->tsdf);
+  memory.weight = GridMemoryOf(*grids_->weight);
+  memory.colour = GridMemoryOf(*grids_->colour);
+  memory.labels = LabelMemory();
+  memory.surface_leaves = grids_->surface_bricks.size();
+  const float free_at = 0.999f * static_cast<float>(options_.truncation_m());
+  WeightGrid::ConstAccessor weight_acc = grids_->weight->getConstAccessor();
+  for (auto leaf = grids_->tsdf->tree().cbeginLeaf(); leaf; ++leaf) {
+    memory.allocated_voxels += TsdfLeaf::SIZE;
+    const WeightLeaf* weight = weight_acc.probeConstLeaf(leaf->origin());
+    uint64_t active = 0;
+    bool all_free = true;
+    for (auto it = leaf->cbeginValueOn(); it; ++it) {
+      ++active;
+      all_free = all_free && *it >= free_at;
+      if (weight != nullptr && weight->getValue(it.pos()) < 1.0f) ++memory.low_weight_voxels;
+    }
+    memory.active_voxels += active;
+    if (active == 0) ++memory.empty_leaves;
+    if (active != 0 && all_free) ++memory.free_leaves;
+  }
+  return memory;
 }
 
 }  // namespace paintbrush::map
