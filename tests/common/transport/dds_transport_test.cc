@@ -121,8 +121,9 @@ TEST(TransportKinds, NamesAndStreams) {
   EXPECT_TRUE(IsKnownKind(1));
   EXPECT_TRUE(IsKnownKind(6));
   EXPECT_TRUE(IsKnownKind(7));
+  EXPECT_TRUE(IsKnownKind(8));
   EXPECT_FALSE(IsKnownKind(0));
-  EXPECT_FALSE(IsKnownKind(8));
+  EXPECT_FALSE(IsKnownKind(9));
   EXPECT_FALSE(IsKnownKind(-1));
   EXPECT_STREQ(KindName(MessageKind::kDepthFrame), "DEPTH_FRAME");
   EXPECT_STREQ(KindName(MessageKind::kCommand), "COMMAND");

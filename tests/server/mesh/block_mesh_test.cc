@@ -80,13 +80,15 @@ TEST(BlockMesh, SphereVerticesLieOnTheSurfaceAndFacesPointOut) {
   for (const Eigen::Vector3f& p : mesh.positions_W) {
     EXPECT_NEAR((p.cast<double>() - centre).norm(), radius, 0.25 * kVoxel);
   }
-  // Every face with an area faces out (where the sphere passes exactly through a sample, cells
-  // share a vertex position and a face has none).
+  // Every face with an area faces out. Where the sphere passes (almost) through a sample, cells
+  // share (almost) one vertex position and a face has no area to speak of: its normal is rounding
+  // noise, which differs between instruction sets.
   size_t outward = 0, flat = 0;
+  const float kFlatArea = 1e-3f * static_cast<float>(kVoxel * kVoxel);
   for (const auto& f : mesh.faces) {
     const Eigen::Vector3f& a = mesh.positions_W[f[0]];
     const Eigen::Vector3f n = (mesh.positions_W[f[1]] - a).cross(mesh.positions_W[f[2]] - a);
-    if (n.squaredNorm() == 0) {
+    if (n.norm() < kFlatArea) {
       ++flat;
       continue;
     }
