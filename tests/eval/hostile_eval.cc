@@ -119,7 +119,8 @@ class RssSampler {
   std::thread thread_;
 };
 
-// What one case measured.
+// One attack case: the normal client's p95 and acknowledgements, what the attacker sent and had
+// refused, what the server counted, and whether it survived.
 struct CaseResult {
   double p95_ms = NAN, sent = 0, acked = 0, normal_errors = 0;
   double hostile_sent = 0, hostile_refused = 0;
