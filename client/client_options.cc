@@ -80,11 +80,4 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
   return Status::Ok();
 }
 
-Result<proto::MemberRole> RoleFromName(const std::string& name) {
-  if (name == "mapper") return proto::MEMBER_ROLE_MAPPER;
-  if (name == "pose-only") return proto::MEMBER_ROLE_POSE_ONLY;
-  if (name == "viewer") return proto::MEMBER_ROLE_VIEWER;
-  return Status(StatusCode::kInvalidArgument, "unknown role \"" + name + "\"");
-}
-
 }  // namespace paintbrush::client

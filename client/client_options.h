@@ -2,6 +2,7 @@
 // from client/sources/source_registry.h) and checks.
 #pragma once
 
+#include "common/member_role.h"
 #include "common/status.h"
 #include "proto/client_options.pb.h"
 #include "proto/session.pb.h"
@@ -11,7 +12,5 @@ namespace paintbrush::client {
 proto::ClientOptions DefaultClientOptions();
 // INVALID_ARGUMENT naming the field when a value is out of range.
 Status ValidateClientOptions(const proto::ClientOptions& options);
-// The member role a role option names ("mapper", "pose-only", "viewer"); INVALID_ARGUMENT else.
-Result<proto::MemberRole> RoleFromName(const std::string& name);
 
 }  // namespace paintbrush::client

@@ -4,6 +4,7 @@ add_library(paintbrush_common STATIC
   cli.cc
   frame_codec.cc
   geometry.cc
+  member_role.cc
   options.cc
   parallel.cc
   rgbd_frame.cc

@@ -4,6 +4,7 @@
 #include <string>
 
 #include "common/frame_codec.h"
+#include "common/member_role.h"
 #include "server/map_server.h"
 
 namespace paintbrush::server {
@@ -37,20 +38,6 @@ bool Allows(const Permission& p, proto::MemberRole role) {
       return p.viewer;
     default:
       return false;
-  }
-}
-
-// "pose-only", as the client's --role spells it.
-std::string RoleWord(proto::MemberRole role) {
-  switch (role) {
-    case proto::MEMBER_ROLE_MAPPER:
-      return "mapper";
-    case proto::MEMBER_ROLE_POSE_ONLY:
-      return "pose-only";
-    case proto::MEMBER_ROLE_VIEWER:
-      return "viewer";
-    default:
-      return "role " + std::to_string(role);
   }
 }
 
@@ -111,7 +98,7 @@ Status MapServer::Permit(const ClientKey& who, Action action) {
   ++member->second.refused_for_role;
   ++errors_[StatusCode::kPermissionDenied];
   return {StatusCode::kPermissionDenied, "client '" + who.client_id + "' is a " +
-                                             RoleWord(member->second.role) +
+                                             RoleName(member->second.role) +
                                              " member of session '" + who.session_id +
                                              "': " + permission.what + " are not accepted from it"};
 }
@@ -145,7 +132,7 @@ Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership&
   member.implicit = false;
   ++member.joins;
   return {StatusCode::kOk, std::string(rejoin ? "rejoined" : "joined") + " session '" +
-                               who.session_id + "' as " + RoleWord(role) +
+                               who.session_id + "' as " + RoleName(role) +
                                (rejoin ? " (view settings kept)" : "") + ", " +
                                std::to_string(members.size()) + " members"};
 }

@@ -17,6 +17,7 @@
 #include "client/viewer/web_server.h"
 #include "common/cli.h"
 #include "common/frame_codec.h"
+#include "common/member_role.h"
 #include "common/options.h"
 #include "common/transport/remote_map_service.h"
 #include "proto/viewer_options.pb.h"
@@ -174,19 +175,6 @@ Result<std::unique_ptr<viewer::WebServer>> StartPage(const proto::ViewerOptions&
   web.web_root = ProjectRoot() + "/client/viewer/web";
   web.fov_y_deg = viewer::PngFovYDeg(options.png_width(), options.png_height());
   return viewer::WebServer::Start(web, &subscriber);
-}
-
-const char* RoleName(proto::MemberRole role) {
-  switch (role) {
-    case proto::MEMBER_ROLE_MAPPER:
-      return "mapper";
-    case proto::MEMBER_ROLE_POSE_ONLY:
-      return "pose-only";
-    case proto::MEMBER_ROLE_VIEWER:
-      return "viewer";
-    default:
-      return "unknown";
-  }
 }
 
 // The session's members with a camera, from the server's stats.
