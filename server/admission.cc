@@ -27,6 +27,7 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   label_slice_visits: 40000
   label_slice_labels: 20000
   label_slice_examples: 500
+  fusion_slice_ms: 8
   max_view_requests_per_s_per_client: 30
   max_new_clients_per_s: 20
   client_idle_timeout_s: 60
@@ -86,6 +87,8 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
   if (o.label_slice_visits() < 1) return bad("label_slice_visits", "must be at least 1");
   if (o.label_slice_labels() < 1) return bad("label_slice_labels", "must be at least 1");
   if (o.label_slice_examples() < 1) return bad("label_slice_examples", "must be at least 1");
+  if (!(o.fusion_slice_ms() >= 1 && o.fusion_slice_ms() <= 1000))
+    return bad("fusion_slice_ms", "must be in [1, 1000]");
   if (!(o.max_view_requests_per_s_per_client() > 0))
     return bad("max_view_requests_per_s_per_client", "must be > 0");
   if (!(o.max_new_clients_per_s() > 0)) return bad("max_new_clients_per_s", "must be > 0");

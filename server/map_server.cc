@@ -4,6 +4,7 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <thread>
 
 #include "common/frame_codec.h"
 #include "common/options.h"
@@ -242,20 +243,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   timings_.Add("decode", decode_watch.ElapsedMs());
-  std::vector<Eigen::Vector3i> changed_leaves;  // for the mesh blocks, marked outside the lock
-  {
-    std::unique_lock lock(map_mutex_);
-    Stopwatch fuse_watch;
-    const map::FusionSummary summary = map_->Fuse(*frame);
-    const Eigen::Vector3d keep_W[] = {frame->T_W_C.translation()};  // the map's cap (paging)
-    if (Status s = map_->EnforceResidentCap(keep_W, map_->options().useful_depth_m()); !s.ok())
-      std::fprintf(stderr, "map paging: %s\n", s.message().c_str());
-    timings_.Add("fuse", fuse_watch.ElapsedMs());
-    timings_.Add("fuse_allocate", summary.allocate_ms);
-    timings_.Add("fuse_integrate", summary.integrate_ms);
-    changed_leaves = map_->TakeDirtyLeaves();
-  }
-  MarkBlocksDirty(changed_leaves);
+  MarkBlocksDirty(FuseInSlices(*frame));
   OfferSemanticView(frame->camera, frame->T_W_C);
   NoteMemberCamera(who, frame->camera, frame->T_W_C);
   if (message.want_view()) {
@@ -269,6 +257,82 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     reply.view = std::move(view).value();
   }
   return reply;
+}
+
+namespace {
+
+// Yields the processor until `waiting` falls below `seen` (a waiter took what was released) or a
+// bound of yields passes.
+void YieldUntilTaken(const std::atomic<int>& waiting, int seen) {
+  for (int spin = 0; spin < 1000 && waiting.load(std::memory_order_acquire) >= seen; ++spin) {
+    std::this_thread::yield();
+  }
+}
+
+}  // namespace
+
+std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
+  fusers_waiting_.fetch_add(1, std::memory_order_acq_rel);
+  std::unique_lock turn(fusion_mutex_);
+  fusers_waiting_.fetch_sub(1, std::memory_order_acq_rel);
+  return turn;
+}
+
+std::vector<Eigen::Vector3i> MapServer::FuseInSlices(const RgbdFrame& frame) {
+  Stopwatch fuse_watch;
+  std::unique_lock turn = TakeFusionTurn();
+  ++fusions_in_flight_;
+  map::FusionJobPtr job;
+  {
+    const std::shared_lock lock(map_mutex_);
+    job = map_->PlanFusion(frame);
+  }
+  const double slice_ms = options_.admission().fusion_slice_ms();
+  double hold_max_ms = 0;
+  // One step with the map held exclusively. Afterwards views that queued for the map take it
+  // first, and another frame waiting to fuse takes the turn for a slice of its own (frames fuse
+  // round robin, slice by slice, so a small frame never waits for a whole large one).
+  const auto exclusive = [&](const auto& step) {
+    bool done;
+    {
+      const std::unique_lock lock(map_mutex_);
+      Stopwatch hold;
+      done = step();
+      hold_max_ms = std::max(hold_max_ms, hold.ElapsedMs());
+    }
+    YieldUntilTaken(views_waiting_, 1);
+    if (const int waiting = fusers_waiting_.load(std::memory_order_acquire); waiting > 0) {
+      turn.unlock();
+      YieldUntilTaken(fusers_waiting_, waiting);
+      turn = TakeFusionTurn();
+    }
+    return done;
+  };
+  while (!exclusive([&] { return map_->AllocateSlice(job.get(), slice_ms); })) {
+  }
+  while (!exclusive([&] { return map_->IntegrateSlice(job.get(), slice_ms); })) {
+  }
+  std::vector<Eigen::Vector3i> changed_leaves;
+  map::FusionSummary summary;
+  {
+    const std::unique_lock lock(map_mutex_);
+    Stopwatch hold;
+    summary = map_->FinishFusion(job.get());
+    // Paging out drops leaves, which the other frames in flight hold: the last one does it.
+    if (fusions_in_flight_ == 1) {
+      const Eigen::Vector3d keep_W[] = {frame.T_W_C.translation()};  // the map's cap (paging)
+      if (Status s = map_->EnforceResidentCap(keep_W, map_->options().useful_depth_m()); !s.ok())
+        std::fprintf(stderr, "map paging: %s\n", s.message().c_str());
+    }
+    changed_leaves = map_->TakeDirtyLeaves();
+    hold_max_ms = std::max(hold_max_ms, hold.ElapsedMs());
+  }
+  --fusions_in_flight_;
+  timings_.Add("fuse", fuse_watch.ElapsedMs());
+  timings_.Add("fuse_allocate", summary.allocate_ms);
+  timings_.Add("fuse_integrate", summary.integrate_ms);
+  timings_.Add("hold_fuse", hold_max_ms);
+  return changed_leaves;
 }
 
 Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,
@@ -306,6 +370,23 @@ ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {
   return it != client_semantics_.end() ? it->second.view : ViewSettings{};
 }
 
+std::shared_lock<std::shared_mutex> MapServer::LockMapForView(const Eigen::Vector3d& p_W) {
+  views_waiting_.fetch_add(1, std::memory_order_acq_rel);
+  std::shared_lock lock(map_mutex_);
+  views_waiting_.fetch_sub(1, std::memory_order_acq_rel);
+  if (map_->HasPagedBlocks()) {
+    // Blocks on disk that the view may reach come back first, with the map held exclusively.
+    lock.unlock();
+    {
+      const std::unique_lock exclusive(map_mutex_);
+      if (Status s = map_->PageInNear(p_W, raycast_options_.max_range_m); !s.ok())
+        std::fprintf(stderr, "map paging: %s\n", s.message().c_str());
+    }
+    lock.lock();
+  }
+  return lock;
+}
+
 Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
                                              const PinholeCamera& requested_camera,
                                              const Eigen::Isometry3d& T_W_C,
@@ -318,15 +399,9 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
   proto::RaycastView view;
   Stopwatch watch;
   {
-    // Blocks on disk that the view may reach come back first (paging; a no-op when none are).
-    std::unique_lock lock(map_mutex_);
-    if (Status s = map_->PageInNear(T_W_C.translation(), raycast_options_.max_range_m); !s.ok())
-      std::fprintf(stderr, "map paging: %s\n", s.message().c_str());
-  }
-  {
-    std::shared_lock lock(map_mutex_);
+    const std::shared_lock lock = LockMapForView(T_W_C.translation());
     rendered = map_->Raycast(camera, T_W_C, raycast_options_);
-    view.set_map_revision(map_->Stats().frames_fused);
+    view.set_map_revision(map_->FramesFused());
     if (settings.highlight_at_laser && ShowsHighlight(settings.content)) {
       PointHighlight(&settings, &view);
     }

@@ -3,6 +3,7 @@
 // (server/dds_frontend.h) and the in-process service (server/local_map_service.h) call it.
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -127,6 +128,15 @@ class MapServer {
   enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };
   using Bucket = TokenBucket;
 
+  // Fuses a validated frame in slices (AdmissionOptions.fusion_slice_ms) that hold the map
+  // exclusively in turn with views and with the slices of other frames; returns the leaves it
+  // changed.
+  std::vector<Eigen::Vector3i> FuseInSlices(const RgbdFrame& frame);
+  // The fusion turn (fusion_mutex_), counted in fusers_waiting_ while it waits.
+  std::unique_lock<std::mutex> TakeFusionTurn();
+  // The map held shared for a view at p_W, after the blocks on disk it may reach came back.
+  // Counted in views_waiting_ while it waits, so that fusion lets it in between slices.
+  std::shared_lock<std::shared_mutex> LockMapForView(const Eigen::Vector3d& p_W);
   // Raycasts and shades the view for the member's settings (resolution, content, cursor).
   Result<proto::RaycastView> Render(const ClientKey& who, const PinholeCamera& requested_camera,
                                     const Eigen::Isometry3d& T_W_C, proto::ImageEncoding encoding,
@@ -182,6 +192,11 @@ class MapServer {
 
   mutable std::shared_mutex map_mutex_;
   std::unique_ptr<map::TsdfMap> map_;  // guarded by map_mutex_ (exclusive to fuse)
+  // The fusion turn (FuseInSlices): held by the frame doing a step of its fusion.
+  std::mutex fusion_mutex_;
+  int fusions_in_flight_ = 0;           // frames planned and not finished; guarded by fusion_mutex_
+  std::atomic<int> fusers_waiting_{0};  // frames queued for the turn
+  std::atomic<int> views_waiting_{0};   // views queued for map_mutex_ (LockMapForView)
 
   mutable std::mutex clients_mutex_;
   // Guarded by clients_mutex_: session -> its members by client id; per client, the admission

@@ -6,6 +6,7 @@
 #include <iterator>
 #include <limits>
 #include <mutex>
+#include <span>
 #include <string>
 #include <thread>
 #include <vector>
@@ -457,12 +458,10 @@ struct LeafSet {
   ColourLeaf* colour;
 };
 
-// 2. The leaves of `keys`, created where missing (counted in *allocated). Topology changes happen
-// here, on one thread, in all three grids alike.
-std::vector<LeafSet> TouchLeaves(const std::vector<uint64_t>& keys, TsdfGrid& tsdf,
-                                 WeightGrid& weight, ColourGrid& colour, size_t* allocated) {
-  std::vector<LeafSet> leaves;
-  leaves.reserve(keys.size());
+// 2. The leaves of `keys`, created where missing (counted in *allocated) and appended to
+// *leaves. Topology changes happen here, on one thread, in all three grids alike.
+void TouchLeaves(std::span<const uint64_t> keys, TsdfGrid& tsdf, WeightGrid& weight,
+                 ColourGrid& colour, std::vector<LeafSet>* leaves, size_t* allocated) {
   TsdfGrid::Accessor tsdf_acc = tsdf.getAccessor();
   WeightGrid::Accessor weight_acc = weight.getAccessor();
   ColourGrid::Accessor colour_acc = colour.getAccessor();
@@ -473,9 +472,8 @@ std::vector<LeafSet> TouchLeaves(const std::vector<uint64_t>& keys, TsdfGrid& ts
       tsdf_leaf = tsdf_acc.touchLeaf(origin);
       ++*allocated;
     }
-    leaves.push_back({tsdf_leaf, weight_acc.touchLeaf(origin), colour_acc.touchLeaf(origin)});
+    leaves->push_back({tsdf_leaf, weight_acc.touchLeaf(origin), colour_acc.touchLeaf(origin)});
   }
-  return leaves;
 }
 
 // The voxel buffers of one leaf set, fetched once per leaf.
@@ -646,63 +644,124 @@ TsdfMap::TsdfMap(const TsdfMapOptions& options) : options_(options), grids_(new 
 
 TsdfMap::~TsdfMap() = default;
 
-FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
+// One frame's fusion in progress: what PlanFusion found and how far the slices got.
+struct FusionJob {
+  FusionJob(const TsdfMapOptions& options, const RgbdFrame& frame, std::vector<float>& incidence)
+      : fusion(options, frame, incidence) {}
+  FrameFusion fusion;
+  std::vector<uint64_t> keys;  // the band's and the carved leaves, sorted
+  bool prepared = false;       // refused blocks dropped from keys, paged ones brought back
+  size_t allocated = 0;        // keys[0, allocated) have their leaves in `leaves`
+  std::vector<LeafSet> leaves;
+  size_t integrated = 0;  // leaves[0, integrated) are fused
   FusionSummary summary;
+};
+
+void FusionJobDeleter::operator()(FusionJob* job) const { delete job; }
+
+FusionSummary TsdfMap::Fuse(const RgbdFrame& frame) {
+  FusionJobPtr job = PlanFusion(frame);
+  while (!AllocateSlice(job.get(), 0)) {
+  }
+  while (!IntegrateSlice(job.get(), 0)) {
+  }
+  return FinishFusion(job.get());
+}
+
+FusionJobPtr TsdfMap::PlanFusion(const RgbdFrame& frame) const {
   Stopwatch watch;
   // The depth image's tiles and distance scales (timed with the allocation). The scales' buffer
-  // is kept across calls, as the thread's: a fresh one costs a page fault per 4 KiB.
+  // is kept across calls, as the thread's: a fresh one costs a page fault per 4 KiB. So the
+  // job's steps run on the thread that planned it.
   thread_local std::vector<float> incidence;
-  FrameFusion fusion(options_, frame, incidence);
+  FusionJobPtr job(new FusionJob(options_, frame, incidence));
+  FrameFusion& fusion = job->fusion;
   fusion.depth_view.ComputeTiles(*grids_->arena);
   fusion.depth_view.ComputeIncidence(*grids_->arena, kJumpVoxels * fusion.voxel);
 
-  std::vector<uint64_t> keys = BandLeafKeys(fusion, *grids_->arena);
+  job->keys = BandLeafKeys(fusion, *grids_->arena);
   if (options_.carve_free_space) {
     const std::vector<uint64_t> carved =
         CarvedLeafKeys(fusion, grids_->surface_bricks, *grids_->arena);
     std::vector<uint64_t> merged;
-    merged.reserve(keys.size() + carved.size());
-    std::set_union(keys.begin(), keys.end(), carved.begin(), carved.end(),
+    merged.reserve(job->keys.size() + carved.size());
+    std::set_union(job->keys.begin(), job->keys.end(), carved.begin(), carved.end(),
                    std::back_inserter(merged));
-    keys.swap(merged);
+    job->keys.swap(merged);
   }
-  PrepareFusionLeaves(&keys);
-  const std::vector<LeafSet> leaves =
-      TouchLeaves(keys, *grids_->tsdf, *grids_->weight, *grids_->colour, &summary.leaves_allocated);
-  summary.leaves_touched = leaves.size();
-  summary.allocate_ms = watch.ElapsedMs();
-  watch.Restart();
+  job->summary.allocate_ms = watch.ElapsedMs();
+  return job;
+}
 
-  // Leaves are disjoint, so the updates run in parallel without races.
-  std::vector<uint32_t> updated(leaves.size(), 0);
-  std::vector<SurfaceBricks> bricks(leaves.size());
-  grids_->arena->execute([&] {
-    tbb::parallel_for(tbb::blocked_range<size_t>(0, leaves.size(), 8),
-                      [&](const tbb::blocked_range<size_t>& range) {
-                        for (size_t i = range.begin(); i != range.end(); ++i) {
-                          updated[i] = IntegrateLeaf(fusion, leaves[i]);
-                          if (updated[i] != 0) {
-                            bricks[i] = SurfaceBricksOf(*leaves[i].tsdf, 0.5f * fusion.trunc);
-                          }
-                        }
-                      });
-  });
+bool TsdfMap::AllocateSlice(FusionJob* job, double budget_ms) {
+  Stopwatch watch;
+  if (!job->prepared) {
+    PrepareFusionLeaves(&job->keys);
+    job->leaves.reserve(job->keys.size());
+    job->prepared = true;
+  }
+  // Leaves are created in chunks between clock reads (a leaf takes about a microsecond).
+  constexpr size_t kChunk = 512;
+  while (job->allocated < job->keys.size()) {
+    const size_t end =
+        budget_ms > 0 ? std::min(job->keys.size(), job->allocated + kChunk) : job->keys.size();
+    const std::span<const uint64_t> chunk(job->keys.data() + job->allocated, end - job->allocated);
+    TouchLeaves(chunk, *grids_->tsdf, *grids_->weight, *grids_->colour, &job->leaves,
+                &job->summary.leaves_allocated);
+    job->allocated = end;
+    if (budget_ms > 0 && watch.ElapsedMs() >= budget_ms) break;
+  }
+  job->summary.allocate_ms += watch.ElapsedMs();
+  return job->allocated == job->keys.size();
+}
 
-  // 5. The changed leaves: dirty for meshing and streaming, and their surface bricks.
-  for (size_t i = 0; i < leaves.size(); ++i) {
-    if (updated[i] == 0) continue;
-    summary.voxels_updated += updated[i];
-    const uint64_t key = LeafKey(leaves[i].tsdf->origin());
-    grids_->dirty_leaves.insert(key);
-    if (bricks[i].mask != 0) {
-      grids_->surface_bricks[key] = bricks[i];
-    } else {
-      grids_->surface_bricks.erase(key);
+bool TsdfMap::IntegrateSlice(FusionJob* job, double budget_ms) {
+  Stopwatch watch;
+  // Leaves are fused in chunks between clock reads, both cores on each chunk; chunks grow within
+  // a slice (a small first one keeps a slice near its budget, larger ones cost less overhead).
+  size_t chunk = 64;
+  const std::vector<LeafSet>& leaves = job->leaves;
+  while (job->integrated < leaves.size()) {
+    const size_t begin = job->integrated;
+    const size_t end = budget_ms > 0 ? std::min(leaves.size(), begin + chunk) : leaves.size();
+    chunk = std::min<size_t>(2 * chunk, 256);
+    // Leaves are disjoint, so the updates run in parallel without races.
+    std::vector<uint32_t> updated(end - begin, 0);
+    std::vector<SurfaceBricks> bricks(end - begin);
+    grids_->arena->execute([&] {
+      tbb::parallel_for(
+          tbb::blocked_range<size_t>(begin, end, 8), [&](const tbb::blocked_range<size_t>& range) {
+            for (size_t i = range.begin(); i != range.end(); ++i) {
+              updated[i - begin] = IntegrateLeaf(job->fusion, leaves[i]);
+              if (updated[i - begin] != 0) {
+                bricks[i - begin] = SurfaceBricksOf(*leaves[i].tsdf, 0.5f * job->fusion.trunc);
+              }
+            }
+          });
+    });
+    // 5. The changed leaves: dirty for meshing and streaming, and their surface bricks.
+    for (size_t i = begin; i < end; ++i) {
+      if (updated[i - begin] == 0) continue;
+      job->summary.voxels_updated += updated[i - begin];
+      const uint64_t key = LeafKey(leaves[i].tsdf->origin());
+      grids_->dirty_leaves.insert(key);
+      if (bricks[i - begin].mask != 0) {
+        grids_->surface_bricks[key] = bricks[i - begin];
+      } else {
+        grids_->surface_bricks.erase(key);
+      }
     }
+    job->integrated = end;
+    if (budget_ms > 0 && watch.ElapsedMs() >= budget_ms) break;
   }
+  job->summary.integrate_ms += watch.ElapsedMs();
+  return job->integrated == leaves.size();
+}
+
+FusionSummary TsdfMap::FinishFusion(FusionJob* job) {
+  job->summary.leaves_touched = job->leaves.size();
   ++grids_->frames_fused;
-  summary.integrate_ms = watch.ElapsedMs();
-  return summary;
+  return job->summary;
 }
 
 std::optional<float> TsdfMap::InterpolateSdf(const Eigen::Vector3d& p_W) const {
@@ -755,6 +814,10 @@ std::vector<Eigen::Vector3i> TsdfMap::TakeDirtyLeaves() {
 }
 
 size_t TsdfMap::DirtyLeafCount() const { return grids_->dirty_leaves.size(); }
+
+uint64_t TsdfMap::FramesFused() const { return grids_->frames_fused; }
+
+bool TsdfMap::HasPagedBlocks() const { return !grids_->pages.paged.empty(); }
 
 MapStats TsdfMap::Stats() const {
   MapStats stats;

@@ -164,6 +164,13 @@ struct ViewFrustum {
   double depth_tolerance_m = 0.08;
 };
 
+// One frame's fusion between TsdfMap::PlanFusion() and FinishFusion() (tsdf_map.cc).
+struct FusionJob;
+struct FusionJobDeleter {
+  void operator()(FusionJob* job) const;
+};
+using FusionJobPtr = std::unique_ptr<FusionJob, FusionJobDeleter>;
+
 // Thread safety: Fuse(), TakeDirtyLeaves() and destruction need exclusive access; Raycast(),
 // Stats(), InterpolateSdf() and the other const methods may run concurrently with each other but
 // not with Fuse(). The owner (the map service) enforces this with a reader/writer lock. Fuse() and
@@ -177,8 +184,21 @@ class TsdfMap {
   TsdfMap& operator=(const TsdfMap&) = delete;
 
   // Fuses a frame that passed ValidateFrame(). Projective TSDF update of every voxel of the
-  // leaves that the frame's truncation band crosses; colour is averaged near the surface.
+  // leaves that the frame's truncation band crosses; colour is averaged near the surface. The
+  // steps below in one go.
   FusionSummary Fuse(const RgbdFrame& frame);
+
+  // The same fusion in steps, for an owner that must not hold the map exclusively for a whole
+  // frame: PlanFusion() with shared access (the band's leaves, from the frame alone, and the
+  // carved ones), then AllocateSlice() until it returns true, then IntegrateSlice() until it
+  // returns true, each with exclusive access that may be released in between (a view then sees
+  // the frame partly fused), then FinishFusion(), exclusive. A slice stops after about budget_ms
+  // (<= 0: no limit). `frame` must outlive the job. One job at a time, and no PageOut between
+  // its steps: the job holds the leaves it allocated.
+  FusionJobPtr PlanFusion(const RgbdFrame& frame) const;
+  bool AllocateSlice(FusionJob* job, double budget_ms);
+  bool IntegrateSlice(FusionJob* job, double budget_ms);
+  FusionSummary FinishFusion(FusionJob* job);
 
   // Renders the zero crossing seen from T_W_C: rays march only the depth interval of the surface
   // bricks they meet, skip space without leaves by whole leaves, and place the surface by
@@ -199,6 +219,10 @@ class TsdfMap {
   // Origins (voxel index coordinates) of leaves changed since the last call, then clears the set.
   std::vector<Eigen::Vector3i> TakeDirtyLeaves();
   size_t DirtyLeafCount() const;
+  // Frames fused so far (the map's revision), without walking the tree as Stats() does.
+  uint64_t FramesFused() const;
+  // True when some block is on disk (paging), so a caller about to Raycast() needs PageInNear().
+  bool HasPagedBlocks() const;
 
   MapStats Stats() const;
   // Where the bytes go; walks every leaf (milliseconds per million voxels). Const.

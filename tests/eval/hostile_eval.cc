@@ -14,7 +14,8 @@
 //    server's statistics counted over the case (0: every refusal counted).
 //  * hostile_messages_sent, hostile_refusals: over all attacks.
 //  * map_exclusive_hold_ms_max: the longest the map was held exclusively over the run, the largest
-//    of fuse_ms_max (one frame's fusion; big_frames sends frames at the 2 MPix limit),
+//    of fuse_hold_ms_max (one slice of a frame's fusion; big_frames sends frames at the 2 MPix
+//    limit; fuse_ms_max is the whole frame's, slices and the views between them),
 //    label_write_hold_ms_max (one slice of a label's writes) and semantic_write_hold_ms_max (the
 //    semantic worker's label write; the run is in ALWAYS_ON so that it predicts throughout).
 //  * fuzz_inputs, fuzz_crashes: from the last scripts/fuzz.sh run (build-fuzz/fuzz_summary.json),
@@ -263,10 +264,11 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   Result<proto::ServerStats> stats = (*probe)->GetStats();
   if (!stats.ok()) return stats.status();
   const double fuse_max = StageMaxMs(*stats, "fuse");
+  const double fuse_hold_max = StageMaxMs(*stats, "hold_fuse");
   const double label_max = StageMaxMs(*stats, "hold_label_write");
   const double semantic_max = StageMaxMs(*stats, "hold_semantic_write");
   double hold_max = 0;
-  for (const double ms : {fuse_max, label_max, semantic_max}) {
+  for (const double ms : {fuse_hold_max, label_max, semantic_max}) {
     if (std::isfinite(ms)) hold_max = std::max(hold_max, ms);
   }
   server.Signal(SIGTERM);
@@ -288,6 +290,7 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
                      {"hostile_refusals", refused},
                      {"map_exclusive_hold_ms_max", hold_max},
                      {"fuse_ms_max", fuse_max},
+                     {"fuse_hold_ms_max", fuse_hold_max},
                      {"label_write_hold_ms_max", label_max},
                      {"semantic_write_hold_ms_max", semantic_max},
                      {"fuzz_inputs", fuzz_inputs},

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <memory>
 #include <optional>
+#include <vector>
 
 #include <gtest/gtest.h>
 
@@ -165,6 +166,45 @@ TEST(TsdfMapTest, ParallelFusionEqualsSerialFusion) {
   EXPECT_EQ(serial.Stats().active_voxels, parallel.Stats().active_voxels);
   const Eigen::Isometry3d T = LookAlongZ({0.05, 0, 0}, 0.02);
   const RenderedView a = serial.Raycast(cam, T, {}), b = parallel.Raycast(cam, T, {});
+  EXPECT_EQ(cv::norm(a.depth_m, b.depth_m, cv::NORM_INF), 0.0);
+  EXPECT_EQ(cv::norm(a.shaded_bgr, b.shaded_bgr, cv::NORM_INF), 0.0);
+}
+
+// Fusion in slices (the smallest budget: one chunk of leaves per step) leaves the map exactly as
+// one Fuse() call does: the same voxels, the same views, the same changed leaves.
+TEST(TsdfMapTest, SlicedFusionEqualsWholeFusion) {
+  TsdfMap whole(TsdfMapOptions{}), sliced(TsdfMapOptions{});
+  const PinholeCamera cam = Camera640();
+  const Eigen::Vector3d n = Eigen::Vector3d(0.3, 0.1, -1.0).normalized();
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.1 * i, 0, 0), -0.05 * i);
+    const RgbdFrame frame = MakeFrame(cam, T_W_C, PlaneDepth(cam, T_W_C, n, -2.0));
+    const FusionSummary a = whole.Fuse(frame);
+    FusionJobPtr job = sliced.PlanFusion(frame);
+    int allocate_steps = 1, integrate_steps = 1;
+    while (!sliced.AllocateSlice(job.get(), 1e-9)) ++allocate_steps;
+    while (!sliced.IntegrateSlice(job.get(), 1e-9)) ++integrate_steps;
+    const FusionSummary b = sliced.FinishFusion(job.get());
+    EXPECT_GT(integrate_steps, 1) << "the frame was not fused in slices";
+    EXPECT_EQ(allocate_steps > 1, a.leaves_touched > 512);
+    EXPECT_EQ(a.leaves_touched, b.leaves_touched);
+    EXPECT_EQ(a.leaves_allocated, b.leaves_allocated);
+    EXPECT_EQ(a.voxels_updated, b.voxels_updated);
+    std::vector<Eigen::Vector3i> dirty_a = whole.TakeDirtyLeaves(),
+                                 dirty_b = sliced.TakeDirtyLeaves();
+    const auto less = [](const Eigen::Vector3i& p, const Eigen::Vector3i& q) {
+      return std::lexicographical_compare(p.data(), p.data() + 3, q.data(), q.data() + 3);
+    };
+    std::sort(dirty_a.begin(), dirty_a.end(), less);
+    std::sort(dirty_b.begin(), dirty_b.end(), less);
+    EXPECT_EQ(dirty_a, dirty_b);
+  }
+  EXPECT_EQ(whole.FramesFused(), 3u);
+  EXPECT_EQ(sliced.FramesFused(), 3u);
+  EXPECT_EQ(whole.Stats().active_voxels, sliced.Stats().active_voxels);
+  const Eigen::Isometry3d T = LookAlongZ({0.05, 0, 0}, 0.02);
+  const RenderedView a = whole.Raycast(cam, T, {}), b = sliced.Raycast(cam, T, {});
+  EXPECT_GT(a.hit_fraction, 0.5);
   EXPECT_EQ(cv::norm(a.depth_m, b.depth_m, cv::NORM_INF), 0.0);
   EXPECT_EQ(cv::norm(a.shaded_bgr, b.shaded_bgr, cv::NORM_INF), 0.0);
 }
