@@ -22,6 +22,10 @@
            Not higher: ports are 7400 + 250 * domain + 11 + 2 * index, and at domain 232 an index
            above 62 would exceed 65535. -->
       <MaxAutoParticipantIndex>60</MaxAutoParticipantIndex>
+      <!-- Participants discover only those with the same tag: empty unless PAINTBRUSH_DDS_TAG is
+           set. The tests set one per build folder, so that two checkouts testing at once on the
+           same domain ids stay apart. -->
+      <Tag>${PAINTBRUSH_DDS_TAG:-}</Tag>
       <Peers>
         <Peer address="127.0.0.1" />
       </Peers>

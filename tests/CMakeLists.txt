@@ -30,7 +30,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   function(paintbrush_test name folder)
     cmake_parse_arguments(ARG "" "" "SOURCES;LIBS" ${ARGN})
     list(TRANSFORM ARG_SOURCES PREPEND ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/)
-    add_executable(${name} ${ARG_SOURCES})
+    add_executable(${name} ${ARG_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/test_isolation.cc)
     target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main paintbrush_warnings)
     target_compile_definitions(${name} PRIVATE
       PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}" PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
