@@ -58,6 +58,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(transport_tests common/transport
     SOURCES
       dds_transport_test.cc
+      writer_identity_test.cc
     LIBS paintbrush::transport)
 
   paintbrush_test(sim_tests client/sim

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <cstdio>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
@@ -68,6 +69,15 @@ std::string DdsError(const char* call, dds_return_t rc) {
 }
 
 bool HasNul(const std::string& s) { return s.find('\0') != std::string::npos; }
+
+// A GUID as 32 hex digits (prefix then entity id, as Cyclone's tools print it).
+std::string GuidText(const dds_guid_t& guid) {
+  std::string text(2 * sizeof(guid.v), '0');
+  for (size_t i = 0; i < sizeof(guid.v); ++i) {
+    std::snprintf(&text[2 * i], 3, "%02x", guid.v[i]);
+  }
+  return text;
+}
 
 // Waits until `count_now()` >= `count`, waking on status changes of `entity` (whose status mask
 // selects the changes that matter). Waits in short slices so that another thread reading the same
@@ -225,6 +235,12 @@ Participant::~Participant() {
 
 int32_t Participant::TopicOf(MessageKind kind) const { return topics_[StreamIndex(kind)]; }
 
+std::string Participant::Guid() const {
+  dds_guid_t guid{};
+  if (dds_get_guid(participant_, &guid) != DDS_RETCODE_OK) return "";
+  return GuidText(guid);
+}
+
 // ---------------------------------------------------------------------------------------------
 // EnvelopeWriter
 
@@ -312,6 +328,67 @@ Status EnvelopeWriter::Flush(double timeout_s) {
 // ---------------------------------------------------------------------------------------------
 // EnvelopeReader
 
+// The writers a reader has matched: whose participant each is (looked up once per writer, on
+// first use) and whether its liveliness lease holds (kept by a listener on Cyclone's thread).
+struct EnvelopeReader::Writers {
+  std::mutex mutex;
+  std::map<dds_instance_handle_t, std::string> participant;  // by publication handle
+  std::map<dds_instance_handle_t, bool> alive;               // by publication handle
+
+  static void OnLiveliness(dds_entity_t, const dds_liveliness_changed_status_t status, void* arg) {
+    auto* writers = static_cast<Writers*>(arg);
+    std::lock_guard<std::mutex> lock(writers->mutex);
+    if (status.alive_count_change > 0) {
+      writers->alive[status.last_publication_handle] = true;
+    } else if (status.not_alive_count_change > 0) {
+      writers->alive[status.last_publication_handle] = false;
+    } else if (status.alive_count_change < 0) {
+      writers->alive.erase(status.last_publication_handle);  // deleted
+    }
+  }
+};
+
+EnvelopeReader::EnvelopeReader(MessageKind kind, int32_t subscriber, int32_t reader,
+                               int32_t read_condition, std::string only_client_id,
+                               std::unique_ptr<Writers> writers)
+    : kind_(kind),
+      subscriber_(subscriber),
+      reader_(reader),
+      read_condition_(read_condition),
+      only_client_id_(std::move(only_client_id)),
+      writers_(std::move(writers)) {}
+
+std::string EnvelopeReader::WriterOf(uint64_t publication_handle) const {
+  {
+    std::lock_guard<std::mutex> lock(writers_->mutex);
+    if (auto it = writers_->participant.find(publication_handle);
+        it != writers_->participant.end()) {
+      return it->second;
+    }
+  }
+  dds_builtintopic_endpoint_t* endpoint =
+      dds_get_matched_publication_data(reader_, publication_handle);
+  if (endpoint == nullptr) return "";
+  std::string participant = GuidText(endpoint->participant_key);
+  dds_builtintopic_free_endpoint(endpoint);
+  std::lock_guard<std::mutex> lock(writers_->mutex);
+  writers_->participant[publication_handle] = participant;
+  return participant;
+}
+
+int EnvelopeReader::AliveWritersOf(const std::string& writer) const {
+  std::vector<dds_instance_handle_t> alive;
+  {
+    std::lock_guard<std::mutex> lock(writers_->mutex);
+    for (const auto& [handle, is_alive] : writers_->alive) {
+      if (is_alive) alive.push_back(handle);
+    }
+  }
+  int count = 0;
+  for (dds_instance_handle_t handle : alive) count += WriterOf(handle) == writer;
+  return count;
+}
+
 Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant& participant,
                                                                MessageKind kind,
                                                                const std::string& partition,
@@ -327,8 +404,12 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
     return Status(StatusCode::kUnavailable, DdsError("dds_create_subscriber", subscriber));
   }
   QosPtr qos = MakeQos(kind);
+  auto writers = std::make_unique<Writers>();
+  dds_listener_t* listener = dds_create_listener(nullptr);
+  dds_lset_liveliness_changed_arg(listener, &Writers::OnLiveliness, writers.get(), true);
   const dds_entity_t reader =
-      dds_create_reader(subscriber, participant.TopicOf(kind), qos.get(), nullptr);
+      dds_create_reader(subscriber, participant.TopicOf(kind), qos.get(), listener);
+  dds_delete_listener(listener);
   if (reader < 0) {
     dds_delete(subscriber);
     return Status(StatusCode::kInternal, DdsError("dds_create_reader", reader));
@@ -342,7 +423,7 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
     return Status(StatusCode::kInternal, DdsError("dds_create_readcondition", condition));
   }
   return std::unique_ptr<EnvelopeReader>(
-      new EnvelopeReader(kind, subscriber, reader, condition, only_client_id));
+      new EnvelopeReader(kind, subscriber, reader, condition, only_client_id, std::move(writers)));
 }
 
 EnvelopeReader::~EnvelopeReader() { dds_delete(subscriber_); }
@@ -378,6 +459,7 @@ std::vector<Envelope> EnvelopeReader::Take(size_t max, std::vector<Envelope>* en
       envelope.seq = sample->seq;
       envelope.stamp_ns = sample->stamp_ns;
       envelope.kind = sample->kind;
+      envelope.writer = WriterOf(infos[i].publication_handle);
       if (sample->payload._buffer != nullptr) {
         envelope.payload.assign(reinterpret_cast<const char*>(sample->payload._buffer),
                                 sample->payload._length);

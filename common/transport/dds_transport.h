@@ -33,6 +33,11 @@ struct Envelope {
   int64_t stamp_ns = 0;  // sender's clock when the payload was made
   int32_t kind = 0;      // a MessageKind, unchecked (the receiver validates)
   std::string payload;   // serialized protobuf message, bytes
+  // Set by Take, ignored by Write: the DDS participant whose writer sent the envelope, as its GUID
+  // in 32 hex digits (WriterId). Unlike the ids above it cannot be chosen by the sender: Cyclone
+  // learns it in discovery (with DDS Security, from the authenticated identity). Empty when it
+  // could not be looked up (the writer was already gone) and for envelopes made in-process.
+  std::string writer = {};  // initialised here: brace inits that stop before it stay valid
 };
 
 // DDS partition of the one map tile served today; tiles of a larger map will be "tile-<id>".
@@ -55,6 +60,8 @@ class Participant {
   Participant& operator=(const Participant&) = delete;
 
   int domain_id() const { return domain_id_; }
+  // This participant's GUID in 32 hex digits: what Envelope::writer says of its writers' envelopes.
+  std::string Guid() const;
   // Where the config came from ("/.../deploy/cyclonedds-loopback.xml" or "$CYCLONEDDS_URI").
   const std::string& config_origin() const { return config_origin_; }
 
@@ -139,6 +146,9 @@ class EnvelopeReader {
   // Matched writers whose liveliness lease has not run out. For streams without a lease (all but
   // kServerStats today) this equals the writers that are discovered and not deleted.
   int AliveWriters() const;
+  // As AliveWriters, counting only the writers of participant `writer` (an Envelope::writer): a
+  // writer of another participant on the same topic cannot keep a vanished one looking alive.
+  int AliveWritersOf(const std::string& writer) const;
   // Samples DDS lost (never delivered) and rejected (over the reader's resource limits) on this
   // reader so far, from its sample-lost and sample-rejected statuses.
   uint64_t SamplesLost() const;
@@ -148,13 +158,11 @@ class EnvelopeReader {
   MessageKind kind() const { return kind_; }
 
  private:
+  struct Writers;  // the writers' participants and liveliness, by publication handle
   EnvelopeReader(MessageKind kind, int32_t subscriber, int32_t reader, int32_t read_condition,
-                 std::string only_client_id)
-      : kind_(kind),
-        subscriber_(subscriber),
-        reader_(reader),
-        read_condition_(read_condition),
-        only_client_id_(std::move(only_client_id)) {}
+                 std::string only_client_id, std::unique_ptr<Writers> writers);
+  // The participant of the writer with this publication handle ("" when unknown).
+  std::string WriterOf(uint64_t publication_handle) const;
 
   const MessageKind kind_;
   const int32_t subscriber_;      // dds_entity_t, owns reader_
@@ -162,6 +170,8 @@ class EnvelopeReader {
   const int32_t read_condition_;  // dds_entity_t: any sample in the reader's cache
   const std::string only_client_id_;
   std::atomic<uint64_t> discarded_{0};
+  // Filled by Take and by a liveliness listener on Cyclone's thread; outlives reader_.
+  const std::unique_ptr<Writers> writers_;
 };
 
 }  // namespace paintbrush::transport
