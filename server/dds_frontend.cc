@@ -31,6 +31,13 @@ constexpr double kPollS = 0.1;  // how often loops look at stop_
 
 ClientKey KeyOf(const Envelope& envelope) { return {envelope.session_id, envelope.client_id}; }
 
+// The participant an envelope came from. One whose writer was gone before Take could look it up
+// counts as "unknown", a participant that owns no client id it did not bind itself.
+const std::string& SenderOf(const Envelope& envelope) {
+  static const std::string kUnknown = "unknown";
+  return envelope.writer.empty() ? kUnknown : envelope.writer;
+}
+
 }  // namespace
 
 // The handler of every stream the server reads.
@@ -127,6 +134,7 @@ Status DdsFrontend::CheckEnvelope(const Envelope& envelope, const HandlerRow& ro
     return server_->Refuse({StatusCode::kMalformedEnvelope, "payload is empty"});
   }
   if (!row.needs_member) return server_->CheckIds(KeyOf(envelope));
+  if (Status s = server_->CheckWriter(KeyOf(envelope), SenderOf(envelope)); !s.ok()) return s;
   return server_->CheckClient(KeyOf(envelope));
 }
 
@@ -173,7 +181,10 @@ void DdsFrontend::Serve(const HandlerRow& row) {
     std::vector<Envelope> gone;
     for (const Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr)) {
       if (Status s = CheckEnvelope(envelope, row); !s.ok()) {
-        if (!Admission::IsUnadmittedClient(s)) Answer(envelope, s);  // counted either way
+        // Counted either way; an impersonator's answer would go to the client it claims to be.
+        if (!Admission::IsUnadmittedClient(s) && !MapServer::IsImpersonation(s)) {
+          Answer(envelope, s);
+        }
         continue;
       }
       (this->*row.handle)(envelope);
@@ -218,13 +229,16 @@ void DdsFrontend::OnCommand(const Envelope& envelope) {
 void DdsFrontend::OnMembership(const Envelope& envelope) {
   proto::Membership membership;
   if (!Parse(envelope, &membership)) return;
-  Answer(envelope, server_->ApplyMembership(KeyOf(envelope), membership));
+  const Status status = server_->ApplyMembership(KeyOf(envelope), membership, SenderOf(envelope));
+  if (!MapServer::IsImpersonation(status)) Answer(envelope, status);
 }
 
 void DdsFrontend::OnMemberGone(const Envelope& ids) { server_->MemberGone(KeyOf(ids)); }
 
 void DdsFrontend::PublishBlock(const mesh::EncodedBlock& block) {
-  const Envelope key{"map", mesh::BlockInstanceId(block.block), 0, 0, 0, {}};
+  Envelope key;
+  key.session_id = "map";
+  key.client_id = mesh::BlockInstanceId(block.block);
   if (Status s = WriterOf(MessageKind::kMapBlock)
                      .Write(ReplyTo(key, MessageKind::kMapBlock,
                                     mesh::BlockToProto(block).SerializeAsString()));
@@ -235,7 +249,8 @@ void DdsFrontend::PublishBlock(const mesh::EncodedBlock& block) {
 }
 
 void DdsFrontend::StatsLoop() {
-  const Envelope server_key{"server", "server", 0, 0, 0, {}};
+  Envelope server_key;
+  server_key.session_id = server_key.client_id = "server";
   auto next = std::chrono::steady_clock::now();
   while (!stop_) {
     next += std::chrono::milliseconds(stats_period_ms_);

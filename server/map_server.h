@@ -55,11 +55,27 @@ class MapServer {
   // on a session nobody has joined becomes its implicit mapper (the session's only client);
   // anyone else gets CLIENT_ID_MISMATCH.
   Status CheckClient(const ClientKey& who);
+  // Transport identity (server/map_server_sessions.cc): checks that DDS participant `writer`
+  // (Envelope::writer) owns the client id `who` claims. The first participant to use a client id
+  // owns it (bound by sending only where CheckClient binds an implicit member; see the join
+  // below); an envelope from any other participant is refused, counted in impersonations_refused
+  // and not to be answered (IsImpersonation). An empty writer (in-process) is not checked.
+  Status CheckWriter(const ClientKey& who, const std::string& writer);
+  static bool IsImpersonation(const Status& status);
 
   // Sessions (server/map_server_sessions.cc). Joins the session with a role, or leaves it (the
   // member's state is dropped). A rejoin keeps the member's view settings and takes the role it
   // asks for. INVALID_ARGUMENT for a missing role.
-  Status ApplyMembership(const ClientKey& who, const proto::Membership& membership);
+  Status ApplyMembership(const ClientKey& who, const proto::Membership& membership) {
+    return ApplyMembership(who, membership, "");
+  }
+  // As above, from DDS participant `writer`, with session ownership (docs/protocol.md): the join
+  // that creates a session (none of its members joined) sets its token and displaces members that
+  // other participants bound by sending; a closed session needs the token (PERMISSION_DENIED,
+  // counted); a client id bound to another participant moves only when its member is away or the
+  // join has the session token (else an impersonation, IsImpersonation).
+  Status ApplyMembership(const ClientKey& who, const proto::Membership& membership,
+                         const std::string& writer);
   // The client's writers are gone (its liveliness lease ran out, or it exited without leaving):
   // frees what the server held for it (strokes, cursor, rate buckets) and keeps its membership
   // and view settings for a rejoin.
@@ -123,6 +139,11 @@ class MapServer {
     std::optional<Eigen::Isometry3d> T_W_C_latest;
     PinholeCamera camera_latest;
   };
+  // Which DDS participant owns a client id. Guarded by clients_mutex_.
+  struct Binding {
+    std::string writer;     // Envelope::writer
+    bool implicit = false;  // bound by sending, not by a join: a join may take it over
+  };
   // What a message asks of the map, for the role check (one row each in kPermissions).
   enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };
   using Bucket = TokenBucket;
@@ -147,8 +168,18 @@ class MapServer {
   static Action ActionOf(const proto::Command& command);
   // PERMISSION_DENIED (counted, and per member) when the sender's role does not allow `action`.
   Status Permit(const ClientKey& who, Action action);
-  // Drops the client's strokes, cursor and rate buckets. Caller holds clients_mutex_.
+  // Drops the client's strokes, cursor and rate buckets (and a binding made by sending). Caller
+  // holds clients_mutex_.
   void FreeClientResourcesLocked(const std::string& client_id);
+  // Session ownership for a join from `writer` (see ApplyMembership). Caller holds clients_mutex_.
+  Status AdmitJoinLocked(const ClientKey& who, const proto::Membership& membership,
+                         const std::string& writer);
+  // The creating join takes the session: members other participants bound by sending go.
+  void DisplaceImplicitMembersLocked(const std::string& session_id, const std::string& writer);
+  // The client id leaves its former owner: its members bound by sending and its state go.
+  void DropClientLocked(const std::string& client_id);
+  bool PresentAnywhereLocked(const std::string& client_id) const;
+  Status RefuseImpersonationLocked(const ClientKey& who, const std::string& writer);
   void FillMemberStats(proto::ServerStats* stats) const;
   Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);
   Status ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label);
@@ -188,6 +219,9 @@ class MapServer {
   // bucket (tokens, last refill) for the frame rate limit.
   std::map<std::string, std::map<std::string, Member>> sessions_;
   std::set<std::pair<std::string, std::string>> clients_seen_;  // (session, client) ever bound
+  std::map<std::string, Binding> bindings_;                     // by client id
+  std::map<std::string, std::string> session_tokens_;  // by session id: closed sessions only
+  uint64_t impersonations_refused_ = 0, joins_refused_token_ = 0, implicit_displaced_ = 0;
   std::map<std::string, Bucket> buckets_, command_buckets_, view_buckets_;
   std::map<StatusCode, uint64_t> errors_;
   uint64_t views_rendered_ = 0;

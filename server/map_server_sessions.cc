@@ -1,5 +1,7 @@
-// MapServer's sessions: members and their roles, joins, leaves and vanished clients, and what each
-// role may send.
+// MapServer's sessions: members and their roles, joins, leaves and vanished clients, what each
+// role may send, and who owns a client id and a session (the DDS participant bound to it, the
+// session token).
+#include <algorithm>
 #include <iterator>
 #include <string>
 
@@ -20,11 +22,12 @@ constexpr Permission kPermissions[] = {
     {"frames", true, false, false},         // Action::kFrame
     {"strokes", true, false, false},        // Action::kStroke
     {"stroke labels", true, false, false},  // Action::kLabel
-    {"semantic modes", true, true, false},  // Action::kMode
-    {"class renames", true, true, false},   // Action::kRename
-    {"view settings", true, true, true},    // Action::kView
-    {"view requests", true, true, true},    // Action::kViewRequest
-    {"keyframes", false, true, false},      // Action::kKeyframe
+    // The mode and the class names are the whole map's: only a mapper changes them.
+    {"semantic modes", true, false, false},  // Action::kMode
+    {"class renames", true, false, false},   // Action::kRename
+    {"view settings", true, true, true},     // Action::kView
+    {"view requests", true, true, true},     // Action::kViewRequest
+    {"keyframes", false, true, false},       // Action::kKeyframe
 };
 static_assert(std::size(kPermissions) == 8, "one permission row per MapServer::Action");
 
@@ -41,7 +44,115 @@ bool Allows(const Permission& p, proto::MemberRole role) {
   }
 }
 
+// Ends the message of an impersonation refusal, which IsImpersonation recognises.
+constexpr char kImpersonation[] = " (impersonation)";
+
+std::string ShortId(const std::string& writer) { return writer.substr(0, 12); }
+
 }  // namespace
+
+bool MapServer::IsImpersonation(const Status& status) {
+  const std::string& m = status.message();
+  const size_t n = sizeof(kImpersonation) - 1;
+  return status.code() == StatusCode::kPermissionDenied && m.size() >= n &&
+         m.compare(m.size() - n, n, kImpersonation) == 0;
+}
+
+Status MapServer::RefuseImpersonationLocked(const ClientKey& who, const std::string& writer) {
+  ++impersonations_refused_;
+  return {StatusCode::kPermissionDenied, "client id '" + who.client_id +
+                                             "' belongs to another DDS participant, not " +
+                                             ShortId(writer) + kImpersonation};
+}
+
+Status MapServer::CheckWriter(const ClientKey& who, const std::string& writer) {
+  if (writer.empty()) return Status::Ok();
+  if (Status s = CheckIds(who); !s.ok()) return s;
+  std::lock_guard lock(clients_mutex_);
+  auto binding = bindings_.find(who.client_id);
+  if (binding == bindings_.end()) {
+    // Bound by sending only where CheckClient makes an implicit member (a session nobody holds),
+    // or for a member whose binding was lost; anyone else is refused by CheckClient.
+    auto session = sessions_.find(who.session_id);
+    if (session == sessions_.end() || session->second.empty()) {
+      bindings_[who.client_id] = Binding{writer, true};
+    } else if (auto member = session->second.find(who.client_id); member != session->second.end()) {
+      bindings_[who.client_id] = Binding{writer, member->second.implicit};
+    }
+    return Status::Ok();
+  }
+  if (binding->second.writer == writer) return Status::Ok();
+  return RefuseImpersonationLocked(who, writer);
+}
+
+bool MapServer::PresentAnywhereLocked(const std::string& client_id) const {
+  for (const auto& [session_id, members] : sessions_) {
+    auto it = members.find(client_id);
+    if (it != members.end() && it->second.present) return true;
+  }
+  return false;
+}
+
+void MapServer::DropClientLocked(const std::string& client_id) {
+  for (auto& [session_id, members] : sessions_) {
+    auto it = members.find(client_id);
+    if (it != members.end() && it->second.implicit) members.erase(it);
+  }
+  FreeClientResourcesLocked(client_id);
+  client_semantics_.erase(client_id);
+  bindings_.erase(client_id);
+}
+
+void MapServer::DisplaceImplicitMembersLocked(const std::string& session_id,
+                                              const std::string& writer) {
+  std::vector<std::string> squatters;
+  for (const auto& [client_id, member] : sessions_[session_id]) {
+    auto binding = bindings_.find(client_id);
+    if (member.implicit && binding != bindings_.end() && binding->second.writer != writer) {
+      squatters.push_back(client_id);
+    }
+  }
+  for (const std::string& client_id : squatters) {
+    DropClientLocked(client_id);
+    ++implicit_displaced_;
+  }
+}
+
+Status MapServer::AdmitJoinLocked(const ClientKey& who, const proto::Membership& membership,
+                                  const std::string& writer) {
+  // The session: the join that creates it sets the token; later ones must bring it.
+  const auto& members = sessions_[who.session_id];
+  const bool joined = std::any_of(members.begin(), members.end(),
+                                  [](const auto& entry) { return !entry.second.implicit; });
+  auto token = session_tokens_.find(who.session_id);
+  const bool has_token = token != session_tokens_.end() && !membership.session_token().empty() &&
+                         token->second == membership.session_token();
+  if (joined && token != session_tokens_.end() && !has_token) {
+    ++joins_refused_token_;
+    ++errors_[StatusCode::kPermissionDenied];
+    return {StatusCode::kPermissionDenied,
+            "session '" + who.session_id + "' is closed: a join needs its session token"};
+  }
+  // The client id: a binding made by sending gives way; one made by a join moves only to a
+  // restarted client (its member away, or the session token shown).
+  auto binding = bindings_.find(who.client_id);
+  if (binding != bindings_.end() && binding->second.writer != writer) {
+    if (!binding->second.implicit && PresentAnywhereLocked(who.client_id) && !has_token) {
+      return RefuseImpersonationLocked(who, writer);
+    }
+    if (binding->second.implicit) DropClientLocked(who.client_id);
+  }
+  if (!joined) {
+    DisplaceImplicitMembersLocked(who.session_id, writer);
+    if (membership.session_token().empty()) {
+      session_tokens_.erase(who.session_id);
+    } else {
+      session_tokens_[who.session_id] = membership.session_token();
+    }
+  }
+  bindings_[who.client_id] = Binding{writer, false};
+  return Status::Ok();
+}
 
 MapServer::Action MapServer::ActionOf(const proto::Command& command) {
   switch (command.command_case()) {
@@ -103,9 +214,15 @@ Status MapServer::Permit(const ClientKey& who, Action action) {
                                              "': " + permission.what + " are not accepted from it"};
 }
 
-Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership& membership) {
+Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership& membership,
+                                  const std::string& writer) {
   if (Status s = CheckIds(who); !s.ok()) return s;
   std::lock_guard lock(clients_mutex_);
+  if (auto binding = bindings_.find(who.client_id); !writer.empty() && membership.leave() &&
+                                                    binding != bindings_.end() &&
+                                                    binding->second.writer != writer) {
+    return RefuseImpersonationLocked(who, writer);
+  }
   std::map<std::string, Member>& members = sessions_[who.session_id];
   if (membership.leave()) {
     if (members.erase(who.client_id) == 0) {
@@ -115,6 +232,8 @@ Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership&
     }
     FreeClientResourcesLocked(who.client_id);
     client_semantics_.erase(who.client_id);  // a leave drops the view settings too
+    if (!PresentAnywhereLocked(who.client_id)) bindings_.erase(who.client_id);
+    if (members.empty()) session_tokens_.erase(who.session_id);
     return {StatusCode::kOk, "left session '" + who.session_id + "'"};
   }
   const proto::MemberRole role = membership.role();
@@ -122,6 +241,9 @@ Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership&
     ++errors_[StatusCode::kInvalidArgument];
     return {StatusCode::kInvalidArgument,
             "a join needs a role (mapper, pose-only or viewer), not " + std::to_string(role)};
+  }
+  if (!writer.empty()) {
+    if (Status s = AdmitJoinLocked(who, membership, writer); !s.ok()) return s;
   }
   clients_seen_.emplace(who.session_id, who.client_id);
   auto [it, first] = members.try_emplace(who.client_id);
@@ -159,10 +281,16 @@ void MapServer::FreeClientResourcesLocked(const std::string& client_id) {
   buckets_.erase(client_id);
   command_buckets_.erase(client_id);
   view_buckets_.erase(client_id);
+  if (auto it = bindings_.find(client_id); it != bindings_.end() && it->second.implicit) {
+    bindings_.erase(it);
+  }
 }
 
 void MapServer::FillMemberStats(proto::ServerStats* stats) const {
   std::lock_guard lock(clients_mutex_);
+  stats->set_impersonations_refused(impersonations_refused_);
+  stats->set_joins_refused_token(joins_refused_token_);
+  stats->set_implicit_members_displaced(implicit_displaced_);
   for (const auto& [session_id, members] : sessions_) {
     for (const auto& [client_id, member] : members) {
       proto::MemberInfo* info = stats->add_members();
@@ -174,6 +302,9 @@ void MapServer::FillMemberStats(proto::ServerStats* stats) const {
       info->set_vanished(member.vanished);
       info->set_refused_for_role(member.refused_for_role);
       info->set_implicit(member.implicit);
+      if (auto it = bindings_.find(client_id); it != bindings_.end()) {
+        info->set_writer(it->second.writer);
+      }
       if (auto it = client_semantics_.find(client_id); it != client_semantics_.end()) {
         info->set_strokes_held(it->second.strokes.size());
         info->set_cursor_points(it->second.view.laser_points_W.size());
