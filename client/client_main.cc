@@ -530,6 +530,7 @@ int main(int argc, char** argv) {
     });
   }
   // Membership (the role), then the commands.
+  (*service)->set_session_token(options.session_token());
   const Status joined = (*service)->Join(paintbrush::RoleFromName(options.role()).value());
   if (!joined.ok()) return Fail("join: " + joined.ToString(), 1);
   std::printf("paintbrush-client %s: %s\n", options.client_id().c_str(), joined.message().c_str());

@@ -112,7 +112,8 @@ bool RemoteMapService::WaitForServer(double timeout_s) {
 
 bool RemoteMapService::ServerVanished() {
   if (server_vanished_) return true;
-  if (ReaderOf(MessageKind::kServerStats).AliveWriters() > 0) {
+  EnvelopeReader& stats = ReaderOf(MessageKind::kServerStats);
+  if ((server_writer_.empty() ? stats.AliveWriters() : stats.AliveWritersOf(server_writer_)) > 0) {
     server_seen_alive_ = true;
     return false;
   }
@@ -146,8 +147,10 @@ Status RemoteMapService::AwaitServer(double timeout_s) {
     return Status(StatusCode::kUnavailable,
                   "the server vanished and none came back within " + SecondsText(timeout_s));
   }
-  // Answers and views of the vanished server are of no use any more.
+  // Answers and views of the vanished server are of no use any more; the rejoin pins the new one.
+  server_writer_.clear();
   statuses_.clear();
+  status_writers_.clear();
   views_pending_.clear();
   latest_stats_.reset();
   latest_stats_stamp_ns_ = 0;
@@ -184,18 +187,27 @@ Envelope RemoteMapService::MakeEnvelope(MessageKind kind, std::string payload) {
   return e;
 }
 
+bool RemoteMapService::FromServer(const Envelope& envelope) {
+  if (server_writer_.empty() || envelope.writer == server_writer_) return true;
+  ++forged_ignored_;
+  return false;
+}
+
 void RemoteMapService::Drain() {
   for (const Envelope& e : ReaderOf(MessageKind::kStatus).Take(256)) {
     proto::Status s;
-    if (e.kind == static_cast<int32_t>(MessageKind::kStatus) && s.ParseFromString(e.payload)) {
+    if (FromServer(e) && e.kind == static_cast<int32_t>(MessageKind::kStatus) &&
+        s.ParseFromString(e.payload)) {
       NoteEpoch(s.map_epoch());
       statuses_[s.seq()] = s;
+      status_writers_[s.seq()] = e.writer;
       while (statuses_.size() > 1024) statuses_.erase(statuses_.begin());
+      while (status_writers_.size() > 1024) status_writers_.erase(status_writers_.begin());
     }
   }
   for (const Envelope& e : ReaderOf(MessageKind::kRaycastView).Take(16)) {
     proto::RaycastView v;
-    if (e.session_id == session_id_ && v.ParseFromString(e.payload)) {
+    if (FromServer(e) && e.session_id == session_id_ && v.ParseFromString(e.payload)) {
       NoteEpoch(v.map_epoch());
       views_pending_[{v.after_frame(), v.request_id()}] = std::move(v);
       // Views nobody waits for any more (answers after a timeout) must not pile up.
@@ -204,7 +216,7 @@ void RemoteMapService::Drain() {
   }
   for (const Envelope& e : ReaderOf(MessageKind::kServerStats).Take(16)) {
     proto::ServerStats s;
-    if (s.ParseFromString(e.payload) && e.stamp_ns >= latest_stats_stamp_ns_) {
+    if (FromServer(e) && s.ParseFromString(e.payload) && e.stamp_ns >= latest_stats_stamp_ns_) {
       NoteEpoch(s.map_epoch());
       latest_stats_ = std::move(s);
       latest_stats_stamp_ns_ = e.stamp_ns;
@@ -334,6 +346,7 @@ Status RemoteMapService::SendCommandOnce(const proto::Command& command) {
 Status RemoteMapService::Join(proto::MemberRole role) {
   proto::Membership membership;
   membership.set_role(role);
+  membership.set_session_token(session_token_);
   // The first message of a client: while discovery is still settling (many processes starting
   // at once) its answer can miss this client's status reader, so a join unanswered for a while
   // is sent again; a repeated join is harmless (the server counts it as a rejoin). The server
@@ -345,6 +358,7 @@ Status RemoteMapService::Join(proto::MemberRole role) {
   const auto give_up = After(timeout_s);
   reply_timeout_s_ = timeout_s / kAttempts;
   Result<proto::Status> answer = Status(StatusCode::kTimeout, "join not sent");
+  uint64_t join_seq = 0;
   for (int attempt = 0; attempt < kAttempts;) {
     const Envelope envelope =
         MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
@@ -352,6 +366,7 @@ Status RemoteMapService::Join(proto::MemberRole role) {
       reply_timeout_s_ = timeout_s;
       return s;
     }
+    join_seq = envelope.seq;
     answer = WaitStatus(envelope.seq);
     if (answer.ok() && FromProtoStatus(*answer).code() == StatusCode::kRateLimited &&
         Clock::now() + kRateLimitedPause < give_up) {
@@ -364,7 +379,13 @@ Status RemoteMapService::Join(proto::MemberRole role) {
   reply_timeout_s_ = timeout_s;
   if (!answer.ok()) return answer.status();
   const Status joined = FromProtoStatus(*answer);
-  if (joined.ok()) joined_role_ = role;
+  if (joined.ok()) {
+    joined_role_ = role;
+    // The participant that answered the join is the server from now on.
+    if (auto it = status_writers_.find(join_seq); it != status_writers_.end()) {
+      server_writer_ = it->second;
+    }
+  }
   return joined;
 }
 

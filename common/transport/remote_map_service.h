@@ -44,8 +44,17 @@ class RemoteMapService : public MapServiceInterface {
   Status SendCommand(const proto::Command& command) override;
   // Joins the session with `role` (a shared session has several members) and waits for the
   // answer. While this object lives, the membership stream's liveliness tells the server that the
-  // client is there; a rejoin under the same ids gets the member's state back.
+  // client is there; a rejoin under the same ids gets the member's state back. The join's answer
+  // pins the server: from then on statuses, views and stats of any other DDS participant are
+  // ignored (counted in ForgedIgnored) and only the pinned server's stats writer keeps the server
+  // alive (docs/security.md says what this protects against).
   Status Join(proto::MemberRole role);
+  // The session token the join carries (docs/protocol.md, "Session ownership"); empty: none.
+  void set_session_token(std::string token) { session_token_ = std::move(token); }
+  // The server's participant (Envelope::writer) pinned by the join; empty before.
+  const std::string& server_writer() const { return server_writer_; }
+  // Envelopes on the server-to-client streams that another participant wrote, dropped.
+  uint64_t ForgedIgnored() const { return forged_ignored_; }
   // Leaves the session: the server drops the member and its state.
   Status Leave();
   // Waits until the server has acknowledged every command written (before exiting).
@@ -103,6 +112,8 @@ class RemoteMapService : public MapServiceInterface {
   bool Resumed(Status* failure);
   // Waits for a server (its streams matched, its stats writer alive) and rejoins.
   Status AwaitServer(double timeout_s);
+  // False (and counted) for an envelope that is not the pinned server's.
+  bool FromServer(const transport::Envelope& envelope);
   // Records the epoch an answer carries; a new one after the first is a map reset.
   void NoteEpoch(uint64_t epoch);
   void Tell(const std::string& notice) const {
@@ -118,6 +129,10 @@ class RemoteMapService : public MapServiceInterface {
   bool server_seen_alive_ = false, server_vanished_ = false;
   // The role of the last successful join, sent again on resuming.
   std::optional<proto::MemberRole> joined_role_;
+  std::string session_token_;
+  std::string server_writer_;  // pinned by the join's answer
+  uint64_t forged_ignored_ = 0;
+  std::map<uint64_t, std::string> status_writers_;  // who wrote statuses_, by seq
   uint64_t map_epoch_ = 0;
   int map_resets_ = 0;
   std::set<uint64_t> epochs_seen_;  // answers of a vanished server may still trickle in
