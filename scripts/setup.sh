@@ -24,6 +24,9 @@ PACKAGES=(
   # The viewer's web page (client/viewer): HTTP + WebSocket from websocketpp on standalone Asio,
   # Chromium for the headless page test (npm, from Node.js, fetches the page's JavaScript below).
   libwebsocketpp-dev libasio-dev chromium
+  # DDS Security (deploy/security/make_security.sh makes certificates with openssl) and the
+  # security test's capture of the loopback traffic.
+  openssl tcpdump
 )
 
 # The web page's JavaScript (three.js with its DRACOLoader, draco3d), pinned by the committed

@@ -70,6 +70,12 @@ std::string DdsError(const char* call, dds_return_t rc) {
 
 bool HasNul(const std::string& s) { return s.find('\0') != std::string::npos; }
 
+Status NotPermitted(MessageKind kind, const char* what) {
+  return Status(StatusCode::kPermissionDenied, std::string("DDS Security permissions do not let ") +
+                                                   "this participant " + what + " " +
+                                                   TopicName(kind));
+}
+
 // A GUID as 32 hex digits (prefix then entity id, as Cyclone's tools print it).
 std::string GuidText(const dds_guid_t& guid) {
   std::string text(2 * sizeof(guid.v), '0');
@@ -219,6 +225,9 @@ Result<std::unique_ptr<Participant>> Participant::Create(int domain_id,
     const dds_entity_t topic =
         dds_create_topic(participant->participant_, &paintbrush_wire_Envelope_desc, stream.topic,
                          qos.get(), nullptr);
+    // DDS Security's permissions may allow this participant only some topics: the others stay
+    // unset, and a writer or reader of them is refused.
+    if (topic == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) continue;
     if (topic < 0) {
       return Status(StatusCode::kInternal, std::string("topic ") + stream.topic + ": " +
                                                DdsError("dds_create_topic", topic));
@@ -251,6 +260,7 @@ Result<std::unique_ptr<EnvelopeWriter>> EnvelopeWriter::Create(const Participant
     return Result<std::unique_ptr<EnvelopeWriter>>(StatusCode::kInvalidArgument,
                                                    "DDS partition contains a NUL byte");
   }
+  if (participant.TopicOf(kind) == 0) return NotPermitted(kind, "publish");
   QosPtr publisher_qos = MakePartitionQos(partition);
   const dds_entity_t publisher =
       dds_create_publisher(participant.participant_, publisher_qos.get(), nullptr);
@@ -262,6 +272,7 @@ Result<std::unique_ptr<EnvelopeWriter>> EnvelopeWriter::Create(const Participant
       dds_create_writer(publisher, participant.TopicOf(kind), qos.get(), nullptr);
   if (writer < 0) {
     dds_delete(publisher);
+    if (writer == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) return NotPermitted(kind, "publish");
     return Status(StatusCode::kInternal, DdsError("dds_create_writer", writer));
   }
   // Waitsets that the writer is attached to wake on matching changes only.
@@ -397,6 +408,7 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
     return Result<std::unique_ptr<EnvelopeReader>>(
         StatusCode::kInvalidArgument, "DDS partition or client id filter contains a NUL byte");
   }
+  if (participant.TopicOf(kind) == 0) return NotPermitted(kind, "subscribe to");
   QosPtr subscriber_qos = MakePartitionQos(partition);
   const dds_entity_t subscriber =
       dds_create_subscriber(participant.participant_, subscriber_qos.get(), nullptr);
@@ -412,6 +424,7 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
   dds_delete_listener(listener);
   if (reader < 0) {
     dds_delete(subscriber);
+    if (reader == DDS_RETCODE_NOT_ALLOWED_BY_SECURITY) return NotPermitted(kind, "subscribe to");
     return Status(StatusCode::kInternal, DdsError("dds_create_reader", reader));
   }
   // Attached to a waitset, the reader itself wakes on matching changes only; data is waited for

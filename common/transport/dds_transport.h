@@ -84,7 +84,8 @@ class Participant {
 // serialized by Cyclone; each is delivered whole).
 class EnvelopeWriter {
  public:
-  // Destroy the writer before `participant`.
+  // Destroy the writer before `participant`. PERMISSION_DENIED when DDS Security's permissions
+  // do not let the participant publish the stream's topic.
   static Result<std::unique_ptr<EnvelopeWriter>> Create(
       const Participant& participant, MessageKind kind,
       const std::string& partition = kDefaultPartition);
@@ -121,6 +122,7 @@ class EnvelopeReader {
  public:
   // Destroy the reader before `participant`. A non-empty `only_client_id` keeps only envelopes of
   // that client: the others are taken from DDS and discarded (counted in DiscardedByFilter()).
+  // PERMISSION_DENIED when DDS Security's permissions do not let the participant subscribe.
   static Result<std::unique_ptr<EnvelopeReader>> Create(
       const Participant& participant, MessageKind kind,
       const std::string& partition = kDefaultPartition, const std::string& only_client_id = "");
