@@ -175,7 +175,9 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(integration_tests integration
     SOURCES
+      identity_test.cc
       loopback_test.cc
+      security_test.cc
       sessions_test.cc
       vanished_server_test.cc
       viewer_test.cc
@@ -227,6 +229,7 @@ add_executable(paintbrush-eval
   bench/glasses_walk.cc
   eval/fusion_eval.cc
   eval/hostile_eval.cc
+  eval/impersonation_eval.cc
   eval/laser_eval.cc
   eval/objects_eval.cc
   eval/room_eval.cc

@@ -2,6 +2,7 @@
 // suite per run; the last line of stdout is {"suite": NAME, "metrics": {...}} (see
 // tests/bench/suite.h).
 #include "tests/eval/eval_suites.h"
+#include "tests/eval/impersonation_eval.h"
 
 int main(int argc, char** argv) {
   using namespace paintbrush::bench;
@@ -12,5 +13,5 @@ int main(int argc, char** argv) {
       "{\"suite\", \"metrics\"}.",
       {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(), StereoEvalSuite(),
        SemanticsEvalSuite(), ObjectsEvalSuite(), VoiceEvalSuite(), VoiceCalibrationEvalSuite(),
-       SharingEvalSuite(), StreetEvalSuite(), HostileEvalSuite()});
+       SharingEvalSuite(), StreetEvalSuite(), HostileEvalSuite(), ImpersonationEvalSuite()});
 }
