@@ -98,6 +98,10 @@ for pair in "$@"; do
     -CAcreateserial -sha256 -days 730 -out "$out/$device.pem" 2> /dev/null
   rm -f "$out/$device.csr"
   # Permissions: the subject as the certificate spells it (RFC 4514, most significant last).
+  # shellcheck disable=SC2046 # one argument per topic
+  publish=$(rule publish $(topics "$role" publish))
+  # shellcheck disable=SC2046
+  subscribe=$(rule subscribe $(topics "$role" subscribe))
   cat > "$out/$device.permissions.xml" <<PERM
 <?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
@@ -108,8 +112,8 @@ for pair in "$@"; do
       <validity><not_before>2020-01-01T00:00:00</not_before><not_after>2099-01-01T00:00:00</not_after></validity>
       <allow_rule>
         <domains><id_range><min>0</min><max>230</max></id_range></domains>
-$(rule publish $(topics "$role" publish))
-$(rule subscribe $(topics "$role" subscribe))
+$publish
+$subscribe
       </allow_rule>
       <default>DENY</default>
     </grant>
