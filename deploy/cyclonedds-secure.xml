@@ -27,6 +27,8 @@
            Not higher: ports are 7400 + 250 * domain + 11 + 2 * index, and at domain 232 an index
            above 62 would exceed 65535. -->
       <MaxAutoParticipantIndex>60</MaxAutoParticipantIndex>
+      <!-- As in cyclonedds-loopback.xml: empty unless PAINTBRUSH_DDS_TAG is set (the tests). -->
+      <Tag>${PAINTBRUSH_DDS_TAG:-}</Tag>
       <Peers>
         <Peer address="127.0.0.1" />
       </Peers>
