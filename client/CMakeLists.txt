@@ -67,6 +67,7 @@ paintbrush_client_module(sources
   SOURCES
     sources/frame_source.cc
     sources/room_source.cc
+    sources/scan_source.cc
     sources/seven_scenes_source.cc
     sources/sim_dataset_source.cc
     sources/source_registry.cc
@@ -78,7 +79,11 @@ paintbrush_client_module(client
     client_options.cc
     commands.cc
     glasses_pipeline.cc
-  DEPS paintbrush::sources paintbrush::stereo paintbrush::vo paintbrush::laser)
+    layer_plot.cc
+    object_layer_subscriber.cc
+    robot_client.cc
+  DEPS paintbrush::sources paintbrush::stereo paintbrush::vo paintbrush::laser paintbrush::objects
+    paintbrush::transport)
 
 add_subdirectory(voice)
 add_subdirectory(viewer)

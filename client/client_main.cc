@@ -17,6 +17,9 @@
 #include "client/client_options.h"
 #include "client/commands.h"
 #include "client/glasses_pipeline.h"
+#include "client/object_layer_subscriber.h"
+#include "client/robot_client.h"
+#include "client/sources/scan_source.h"
 #include "client/sources/source_registry.h"
 #include "client/voice/voice_commands.h"
 #include "common/cli.h"
@@ -42,7 +45,9 @@ CommandLine DeclareOptions() {
                 ProjectRoot() + "/deploy/client.pbtxt");
   cli.AddOption("domain", "DDS domain id, overrides transport.domain_id");
   cli.AddOption("source", "source kind, overrides source.kind; one of:\n" +
-                              client::sources::SourceKindsHelp(std::string(31, ' ')));
+                              client::sources::SourceKindsHelp(std::string(31, ' ')) +
+                              "\n                               robots (--role robot):\n" +
+                              client::sources::ScanSourceKindsHelp(std::string(31, ' ')));
   cli.AddOption("dataset", "dataset folder, overrides source.dataset_dir");
   cli.AddOption("frames", "frames to send, overrides source.max_frames");
   cli.AddOption("first-frame", "first frame of the source, overrides source.first_frame");
@@ -51,12 +56,15 @@ CommandLine DeclareOptions() {
   cli.AddOption("view-every",
                 "ask for a view after every Nth frame (0: never), overrides view_every");
   cli.AddOption("views-out", "folder for the last view PNGs, overrides view_out_dir");
+  cli.AddOption("layer-out",
+                "robots: folder for the final object layer (table; office PNG), overrides "
+                "layer_out_dir");
   cli.AddOption("client-id", "client id, overrides client_id");
   cli.AddOption("session-id", "session id, overrides session_id");
   cli.AddOption("pipeline", "glasses or direct, overrides pipeline");
   cli.AddOption("role",
-                "mapper, pose-only (only poses, laser points and commands go out) or viewer, "
-                "overrides role");
+                "mapper, pose-only (only poses, laser points and commands go out), viewer or "
+                "robot (a scan source through the object detectors), overrides role");
   cli.AddOption("command",
                 "text commands sent before streaming, separated by ';' (\"label tree\", "
                 "\"train\", \"test\", \"highlight door\", \"show labels\"); adds to commands");
@@ -97,6 +105,7 @@ Result<proto::ClientOptions> LoadOptions(const CommandLine& cli) {
   if (cli.Has("source")) source->set_kind(cli.Get("source"));
   if (cli.Has("dataset")) source->set_dataset_dir(cli.Get("dataset"));
   if (cli.Has("views-out")) options.set_view_out_dir(cli.Get("views-out"));
+  if (cli.Has("layer-out")) options.set_layer_out_dir(cli.Get("layer-out"));
   if (cli.Has("client-id")) options.set_client_id(cli.Get("client-id"));
   if (cli.Has("session-id")) options.set_session_id(cli.Get("session-id"));
   if (cli.Has("pipeline")) options.set_pipeline(cli.Get("pipeline"));
@@ -171,6 +180,9 @@ class Session {
     encoding_.depth_png = options.depth_png();
     encoding_.colour_jpeg = options.colour_jpeg();
     next_send_ = start_;
+    // Without the objects stream the cues go without the layer's objects, as before.
+    auto objects = client::ObjectLayerSubscriber::Create(options.transport());
+    if (objects.ok()) objects_ = std::move(objects).value();
   }
 
   // Sends one command and prints the answer; a refusal is counted by its code.
@@ -216,7 +228,10 @@ class Session {
  private:
   const proto::ClientOptions& options_;
   RemoteMapService* const service_;
-  client::voice::GlassesVoice* const voice_;  // the cues each view brings; not owned
+  client::voice::GlassesVoice* const voice_;                // the cues each view brings; not owned
+  std::unique_ptr<client::ObjectLayerSubscriber> objects_;  // the server's layer, for the cues
+  // The newest object layer, when one arrived, onto the voice's object board.
+  void FillObjectBoard();
   FrameEncoding encoding_;
   const std::chrono::steady_clock::time_point start_;
   std::chrono::steady_clock::time_point next_send_;
@@ -228,6 +243,17 @@ class Session {
   std::optional<ViewImages> last_view_;
   double last_hit_fraction_ = 0;
 };
+
+void Session::FillObjectBoard() {
+  if (!objects_ || !objects_->Poll()) return;
+  std::vector<client::voice::CueObject> cues;
+  for (const proto::LayerObject& o : objects_->latest()->objects()) {
+    if (o.position_w_size() == 2) {
+      cues.push_back({o.id(), o.class_name(), {o.position_w(0), o.position_w(1), 0.0}});
+    }
+  }
+  voice_->objects()->Update(std::move(cues));
+}
 
 void Session::Pace() {
   const auto period = options_.rate_hz() > 0
@@ -261,6 +287,7 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
     return Status::Ok();
   }
   ++acked_;
+  FillObjectBoard();
   if (Status s = voice_->OnView(*view); !s.ok()) return s;
   Result<ViewImages> images = DecodeViewImages(*view);
   if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
@@ -288,6 +315,7 @@ Status Session::SendFrame(proto::DepthFrame message) {
   }
   ++acked_;
   if (reply.view) {
+    FillObjectBoard();
     if (Status s = voice_->OnView(*reply.view); !s.ok()) return s;
     Result<ViewImages> images = DecodeViewImages(*reply.view);
     if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
@@ -533,6 +561,13 @@ int main(int argc, char** argv) {
   const Status joined = (*service)->Join(paintbrush::RoleFromName(options.role()).value());
   if (!joined.ok()) return Fail("join: " + joined.ToString(), 1);
   std::printf("paintbrush-client %s: %s\n", options.client_id().c_str(), joined.message().c_str());
+  if (options.role() == "robot") {  // scans, detections, then the commands (client/robot_client.h)
+    Result<client::RobotSummary> robot = client::RunRobot(options, *commands, service->get());
+    if (!robot.ok()) return Fail(robot.status().ToString(), 1);
+    std::printf("%s\n", client::RobotSummaryJson(options, *robot).c_str());
+    if (Status s = (*service)->Leave(); !s.ok()) return Fail("leave: " + s.ToString(), 1);
+    return robot->acked != robot->scans ? 3 : (robot->errors.empty() ? 0 : 4);
+  }
   Session session(options, service->get(), voice->get());
   for (const proto::Command& command : *commands) session.SendCommand(command);
   if (options.commands_only()) {

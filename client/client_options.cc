@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 
+#include "client/sources/scan_source.h"
 #include "client/sources/source_registry.h"
 #include "common/options.h"
 
@@ -18,6 +19,7 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
     seed: 1
     depth: "truth"
     first_frame: 0
+    sensor_height_m: 0.4
   }
   client_id: "glasses-1"
   session_id: "session-1"
@@ -38,6 +40,8 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   keyframe_min_quality: 0.3
   reconnect: false
   reconnect_timeout_s: 60
+  detectors_config: "deploy/objects.pbtxt"
+  layer_out_dir: ""
 )pb";
 }  // namespace
 
@@ -65,7 +69,10 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
   if (!(o.connect_timeout_s() > 0)) return bad("connect_timeout_s", "must be > 0");
   if (!(o.reconnect_timeout_s() > 0)) return bad("reconnect_timeout_s", "must be > 0");
   if (o.source().max_frames() < 0) return bad("source.max_frames", "must be >= 0");
-  if (Status s = sources::CheckSourceKind(o.source()); !s.ok()) {
+  const bool robot = o.role() == "robot";  // a robot's source is a scan source
+  if (Status s =
+          robot ? sources::CheckScanSourceKind(o.source()) : sources::CheckSourceKind(o.source());
+      !s.ok()) {
     return bad("source.kind", "is not known: " + s.message());
   }
   if (o.pipeline() != "glasses" && o.pipeline() != "direct")
@@ -76,7 +83,10 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
   if (!(o.keyframe_min_quality() >= 0 && o.keyframe_min_quality() <= 1))
     return bad("keyframe_min_quality", "must be in [0, 1]");
   if (!RoleFromName(o.role()).ok())
-    return bad("role", "must be \"mapper\", \"pose-only\" or \"viewer\", not \"" + o.role() + "\"");
+    return bad("role", "must be \"mapper\", \"pose-only\", \"viewer\" or \"robot\", not \"" +
+                           o.role() + "\"");
+  if (!(o.source().sensor_height_m() >= 0 && o.source().sensor_height_m() <= 10))
+    return bad("source.sensor_height_m", "must be in [0, 10]");
   return Status::Ok();
 }
 

@@ -112,6 +112,59 @@ Result<proto::Command> Highlight(std::string_view text, const std::vector<std::s
   return command;
 }
 
+// "... [to|of] MEMBER" at w[i..]: the member a query is about (empty: the sender).
+Result<std::string> QueryMember(std::string_view text, const std::vector<std::string>& w, size_t i,
+                                const char* preposition) {
+  if (i == w.size()) return std::string();
+  if (i + 2 != w.size() || w[i] != preposition) {
+    return NotUnderstood(text, std::string("name the member as \"") + preposition + " MEMBER\"");
+  }
+  return w[i + 1];
+}
+
+// "nearest CLASS [to MEMBER]": the layer's object of CLASS nearest to the member.
+Result<proto::Command> NearestQuery(std::string_view text, const std::vector<std::string>& w) {
+  size_t end = 1;
+  while (end < w.size() && w[end] != "to") ++end;
+  if (end == 1) return NotUnderstood(text, "nearest which class? (nearest CLASS [to MEMBER])");
+  Result<std::string> member = QueryMember(text, w, end, "to");
+  if (!member.ok()) return member.status();
+  proto::Command command;
+  proto::NearestObject* nearest = command.mutable_query()->mutable_nearest();
+  nearest->set_class_name(Join(w, 1, end));
+  nearest->set_member(*member);
+  return command;
+}
+
+// "objects [of class] CLASS within R [m|metres|meters] [of MEMBER]".
+Result<proto::Command> WithinQuery(std::string_view text, const std::vector<std::string>& w) {
+  size_t i = 1;
+  if (i + 1 < w.size() && w[i] == "of" && w[i + 1] == "class") i += 2;
+  size_t within = i;
+  while (within < w.size() && w[within] != "within") ++within;
+  if (within == i || within + 1 >= w.size()) {
+    return NotUnderstood(text, "objects [of class] CLASS within R metres [of MEMBER]");
+  }
+  double radius = 0;
+  try {
+    size_t used = 0;
+    radius = std::stod(w[within + 1], &used);
+    if (used != w[within + 1].size()) throw std::invalid_argument("radius");
+  } catch (const std::exception&) {
+    return NotUnderstood(text, "\"" + w[within + 1] + "\" is not a distance in metres");
+  }
+  size_t next = within + 2;
+  if (next < w.size() && (w[next] == "m" || w[next] == "metres" || w[next] == "meters")) ++next;
+  Result<std::string> member = QueryMember(text, w, next, "of");
+  if (!member.ok()) return member.status();
+  proto::Command command;
+  proto::ObjectsWithin* query = command.mutable_query()->mutable_within();
+  query->set_class_name(Join(w, i, within));
+  query->set_radius_m(radius);
+  query->set_member(*member);
+  return command;
+}
+
 }  // namespace
 
 Result<proto::Command> ParseTextCommand(std::string_view text) {
@@ -171,9 +224,11 @@ Result<proto::Command> ParseTextCommand(std::string_view text) {
     command.mutable_rename()->set_to(Join(w, to + 1, w.size()));
     return command;
   }
+  if (verb == "nearest") return NearestQuery(text, w);
+  if (verb == "objects") return WithinQuery(text, w);
   return NotUnderstood(text, "unknown command \"" + verb +
                                  "\" (label, this is, annotate, train, test, always on, "
-                                 "highlight, show, rename)");
+                                 "highlight, show, rename, nearest, objects)");
 }
 
 std::string DescribeCommand(const proto::Command& c) {
@@ -203,6 +258,16 @@ std::string DescribeCommand(const proto::Command& c) {
     case proto::Command::kKeyframe:
       out << "keyframe " << c.keyframe().frame_index() << " (" << c.keyframe().points_c_size() / 3
           << " points, " << c.keyframe().reason() << ")";
+      break;
+    case proto::Command::kQuery:
+      if (c.query().has_nearest()) {
+        out << "nearest " << c.query().nearest().class_name();
+        if (!c.query().nearest().member().empty()) out << " to " << c.query().nearest().member();
+      } else {
+        out << "objects of class " << c.query().within().class_name() << " within "
+            << c.query().within().radius_m() << " m";
+        if (!c.query().within().member().empty()) out << " of " << c.query().within().member();
+      }
       break;
     case proto::Command::COMMAND_NOT_SET:
       out << "empty command";

@@ -24,6 +24,8 @@ namespace paintbrush::client {
 //   show depth [from NEAR to FAR]   depth to brightness, near bright (metres)
 //   show labels | show colour       views show class colours / fused colour
 //   rename OLD to NEW
+//   nearest CLASS [to MEMBER]       the object layer's CLASS nearest to MEMBER (or the sender)
+//   objects [of class] CLASS within R [m|metres] [of MEMBER]   the layer's CLASS within R metres
 // INVALID_ARGUMENT saying what was not understood.
 Result<proto::Command> ParseTextCommand(std::string_view text);
 

@@ -6,10 +6,11 @@
 namespace paintbrush {
 namespace {
 
-constexpr std::array<std::pair<proto::MemberRole, const char*>, 3> kRoleNames = {{
+constexpr std::array<std::pair<proto::MemberRole, const char*>, 4> kRoleNames = {{
     {proto::MEMBER_ROLE_MAPPER, "mapper"},
     {proto::MEMBER_ROLE_POSE_ONLY, "pose-only"},
     {proto::MEMBER_ROLE_VIEWER, "viewer"},
+    {proto::MEMBER_ROLE_ROBOT, "robot"},
 }};
 
 }  // namespace

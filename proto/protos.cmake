@@ -10,6 +10,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/map_block.proto
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
   ${CMAKE_SOURCE_DIR}/proto/mesh_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/objects.proto
   ${CMAKE_SOURCE_DIR}/proto/objects_options.proto
   ${CMAKE_SOURCE_DIR}/proto/semantic_mode.proto
   ${CMAKE_SOURCE_DIR}/proto/semantics.proto

@@ -46,13 +46,15 @@ add_library(paintbrush_server STATIC
   map_server.cc
   map_server_alignment.cc
   map_server_mesh.cc
+  map_server_objects.cc
   map_server_semantics.cc
   map_server_sessions.cc
   relative_pose.cc
   semantic_mapper.cc
   view_render.cc)
 target_link_libraries(paintbrush_server
-  PUBLIC paintbrush::map paintbrush::mesh paintbrush::semantics paintbrush::transport
+  PUBLIC paintbrush::map paintbrush::mesh paintbrush::object_layer paintbrush::semantics
+    paintbrush::transport
   PRIVATE TBB::tbb paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::server ALIAS paintbrush_server)
 

@@ -30,6 +30,9 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   max_view_requests_per_s_per_client: 30
   max_new_clients_per_s: 20
   client_idle_timeout_s: 60
+  max_detections_per_message: 256
+  max_detection_messages_per_s_per_client: 30
+  max_detection_range_m: 50
 )pb";
 
 constexpr double kDegPerRad = 180.0 / M_PI;
@@ -90,6 +93,11 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
     return bad("max_view_requests_per_s_per_client", "must be > 0");
   if (!(o.max_new_clients_per_s() > 0)) return bad("max_new_clients_per_s", "must be > 0");
   if (!(o.client_idle_timeout_s() > 0)) return bad("client_idle_timeout_s", "must be > 0");
+  if (o.max_detections_per_message() < 1)
+    return bad("max_detections_per_message", "must be at least 1");
+  if (!(o.max_detection_messages_per_s_per_client() > 0))
+    return bad("max_detection_messages_per_s_per_client", "must be > 0");
+  if (!(o.max_detection_range_m() > 0)) return bad("max_detection_range_m", "must be > 0");
   return Status::Ok();
 }
 
@@ -192,6 +200,71 @@ Status Admission::AdmitViewRequest(const std::string& client_id) {
   return Refuse("admission.max_view_requests_per_s_per_client", StatusCode::kRateLimited,
                 "more than " + Num(rate) + " view requests per second from client '" + client_id +
                     "'; request dropped");
+}
+
+Status Admission::AdmitDetections(const std::string& client_id) {
+  const double rate = options_.max_detection_messages_per_s_per_client();
+  if (TakeToken(detection_buckets_, client_id, rate, Clock::now())) return Status::Ok();
+  return Refuse("admission.max_detection_messages_per_s_per_client", StatusCode::kRateLimited,
+                "more than " + Num(rate) + " detection messages per second from client '" +
+                    client_id + "'; message dropped");
+}
+
+Status Admission::CheckDetections(const proto::Detections& in,
+                                  const std::set<std::string>& classes) {
+  const int count = in.detections_size();
+  if (count > options_.max_detections_per_message()) {
+    return Refuse("admission.max_detections_per_message", StatusCode::kInvalidArgument,
+                  "a detections message with " + std::to_string(count) + " objects, more than " +
+                      std::to_string(options_.max_detections_per_message()));
+  }
+  const Result<Eigen::Isometry3d> T_W_S = PoseFromProto(in.t_w_s());
+  if (!T_W_S.ok()) {
+    return Refuse("detections.t_w_s", StatusCode::kInvalidPose,
+                  "the detections' sensor pose: " + T_W_S.status().message());
+  }
+  if (Status s = CheckPose(*T_W_S); !s.ok()) return s;
+  if (!(in.sensor_height_m() >= 0 && in.sensor_height_m() <= 10)) {
+    return Refuse("detections.sensor_height_m", StatusCode::kInvalidArgument,
+                  "sensor height " + Num(in.sensor_height_m()) + " m is not in [0, 10]");
+  }
+  for (int i = 0; i < count; ++i) {
+    if (Status s = CheckDetection(in.detections(i), T_W_S->translation(), classes); !s.ok()) {
+      return Status(s.code(), "detection " + std::to_string(i) + ": " + s.message());
+    }
+  }
+  return Status::Ok();
+}
+
+Status Admission::CheckDetection(const proto::Detection& d, const Eigen::Vector3d& sensor_W,
+                                 const std::set<std::string>& classes) {
+  if (!classes.count(d.class_name())) {
+    std::string known;
+    for (const std::string& c : classes) known += (known.empty() ? "" : ", ") + c;
+    return Refuse("detections.class_name", StatusCode::kInvalidArgument,
+                  "class " + semantics::QuotedForMessage(d.class_name()) +
+                      " is not one the detectors know (" + known + ")");
+  }
+  if (d.position_w_size() != 3 || !std::isfinite(d.position_w(0)) ||
+      !std::isfinite(d.position_w(1)) || !std::isfinite(d.position_w(2))) {
+    return Refuse("detections.position_w", StatusCode::kInvalidArgument,
+                  "the position needs 3 finite values, has " + std::to_string(d.position_w_size()) +
+                      " (or non-finite ones)");
+  }
+  const Eigen::Vector3d p_W(d.position_w(0), d.position_w(1), d.position_w(2));
+  const double range = (p_W - sensor_W).head<2>().norm();
+  if (!(range <= options_.max_detection_range_m())) {
+    return Refuse("admission.max_detection_range_m", StatusCode::kInvalidArgument,
+                  "an object " + Num(range) + " m from the sensor, farther than " +
+                      Num(options_.max_detection_range_m()));
+  }
+  if (!(d.size_m() >= 0 && d.size_m() <= 10) || !(d.confidence() >= 0 && d.confidence() <= 1) ||
+      d.parts() < 0 || d.parts() > 64) {
+    return Refuse("detections.ranges", StatusCode::kInvalidArgument,
+                  "size " + Num(d.size_m()) + " m (0..10), confidence " + Num(d.confidence()) +
+                      " (0..1) or parts " + std::to_string(d.parts()) + " (0..64) out of range");
+  }
+  return Status::Ok();
 }
 
 Status Admission::CheckCamera(const PinholeCamera& c, ImageRole role) {

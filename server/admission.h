@@ -10,6 +10,7 @@
 #include <cstdint>
 #include <map>
 #include <mutex>
+#include <set>
 #include <string>
 #include <string_view>
 #include <unordered_map>
@@ -21,6 +22,7 @@
 #include "common/status.h"
 #include "proto/command.pb.h"
 #include "proto/frame.pb.h"
+#include "proto/objects.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/view.pb.h"
 #include "server/semantics/label_store.h"
@@ -80,6 +82,14 @@ class Admission {
   // points times the voxels of the brush's bounding cube). INVALID_ARGUMENT.
   Status CheckStroke(const proto::LaserStroke& stroke, double voxel_size_m);
 
+  // One more detections message from this client within
+  // max_detection_messages_per_s_per_client (a one-second burst); RATE_LIMITED when over.
+  Status AdmitDetections(const std::string& client_id);
+  // A robot's detections before they reach the object layer: the count, the sensor pose
+  // (INVALID_POSE), its height, and per detection a class of `classes`, a finite position within
+  // max_detection_range_m of the sensor, size, confidence and parts in range (INVALID_ARGUMENT).
+  Status CheckDetections(const proto::Detections& detections, const std::set<std::string>& classes);
+
   // A class name safe to print (server/semantics/class_name.h), counted as semantics.class_name
   // when refused. INVALID_ARGUMENT saying why.
   Status CheckClassText(std::string_view name);
@@ -101,6 +111,9 @@ class Admission {
                  Clock::time_point now);
   bool TakeTokenLocked(std::map<std::string, Bucket>& buckets, const std::string& key, double rate,
                        Clock::time_point now);  // mutex_ held
+  // One detection of CheckDetections, seen from the sensor at sensor_W.
+  Status CheckDetection(const proto::Detection& detection, const Eigen::Vector3d& sensor_W,
+                        const std::set<std::string>& classes);
   // Counts a refusal by `limit` (the option's name) and returns it with `code` and `why`.
   Status Refuse(const char* limit, StatusCode code, const std::string& why);
 
@@ -112,7 +125,7 @@ class Admission {
   // Guarded by mutex_: refusals per limit name; view request buckets per client id; when each
   // known client was last seen; the global bucket of new client ids; the last pruning.
   std::map<std::string, uint64_t> refusals_;
-  std::map<std::string, Bucket> view_buckets_;
+  std::map<std::string, Bucket> view_buckets_, detection_buckets_;
   std::unordered_map<std::string, Clock::time_point> last_seen_;
   std::map<std::string, Bucket> new_clients_;  // one bucket, keyed ""
   Clock::time_point last_prune_ = Clock::now();

@@ -11,6 +11,7 @@
 #include "proto/command.pb.h"
 #include "proto/frame.pb.h"
 #include "proto/map_block.pb.h"
+#include "proto/objects.pb.h"
 #include "proto/session.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
@@ -40,6 +41,7 @@ constexpr DdsFrontend::HandlerRow DdsFrontend::kHandlers[] = {
     {MessageKind::kViewRequest, &DdsFrontend::OnViewRequest, true, nullptr},
     {MessageKind::kCommand, &DdsFrontend::OnCommand, true, nullptr},
     {MessageKind::kMembership, &DdsFrontend::OnMembership, false, &DdsFrontend::OnMemberGone},
+    {MessageKind::kDetections, &DdsFrontend::OnDetections, true, nullptr},
 };
 
 Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
@@ -141,8 +143,10 @@ Envelope DdsFrontend::ReplyTo(const Envelope& about, MessageKind kind, std::stri
   return reply;
 }
 
-void DdsFrontend::Answer(const Envelope& about, const Status& status) {
+void DdsFrontend::Answer(const Envelope& about, const Status& status,
+                         const std::vector<proto::LayerObject>& objects) {
   proto::Status message;
+  for (const proto::LayerObject& o : objects) *message.add_objects() = o;
   message.set_code(static_cast<proto::StatusCode>(status.code()));
   message.set_message(status.message());
   message.set_seq(about.seq);
@@ -212,7 +216,9 @@ void DdsFrontend::OnViewRequest(const Envelope& envelope) {
 void DdsFrontend::OnCommand(const Envelope& envelope) {
   proto::Command command;
   if (!Parse(envelope, &command)) return;
-  Answer(envelope, server_->ApplyCommand(KeyOf(envelope), command));
+  std::vector<proto::LayerObject> found;  // an object query's answer
+  const Status status = server_->ApplyCommand(KeyOf(envelope), command, &found);
+  Answer(envelope, status, found);
 }
 
 void DdsFrontend::OnMembership(const Envelope& envelope) {
@@ -222,6 +228,26 @@ void DdsFrontend::OnMembership(const Envelope& envelope) {
 }
 
 void DdsFrontend::OnMemberGone(const Envelope& ids) { server_->MemberGone(KeyOf(ids)); }
+
+void DdsFrontend::OnDetections(const Envelope& envelope) {
+  proto::Detections detections;
+  if (!Parse(envelope, &detections)) return;
+  Answer(envelope, server_->ApplyDetections(KeyOf(envelope), detections));
+  PublishObjectLayer();
+}
+
+void DdsFrontend::PublishObjectLayer() {
+  std::optional<proto::ObjectLayer> layer = server_->TakeObjectLayerUpdate();
+  if (!layer) return;
+  layer->set_map_epoch(map_epoch_);
+  const Envelope key{"map", "objects", 0, 0, 0, {}};
+  if (Status s = WriterOf(MessageKind::kObjectLayer)
+                     .Write(ReplyTo(key, MessageKind::kObjectLayer, layer->SerializeAsString()));
+      !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: cannot send the object layer: %s\n",
+                 s.ToString().c_str());
+  }
+}
 
 void DdsFrontend::PublishBlock(const mesh::EncodedBlock& block) {
   const Envelope key{"map", mesh::BlockInstanceId(block.block), 0, 0, 0, {}};
@@ -249,6 +275,7 @@ void DdsFrontend::StatsLoop() {
     }
     WriterOf(MessageKind::kServerStats)
         .Write(ReplyTo(server_key, MessageKind::kServerStats, stats.SerializeAsString()));
+    PublishObjectLayer();  // what changed since the last detections (frames' detections too)
     while (!stop_ && std::chrono::steady_clock::now() < next) {
       std::this_thread::sleep_for(std::chrono::milliseconds(std::min(50, stats_period_ms_)));
     }

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common/transport/dds_transport.h"
+#include "proto/objects.pb.h"
 #include "proto/transport_options.pb.h"
 #include "server/map_server.h"
 #include "server/mesh/mesh_streamer.h"
@@ -71,13 +72,18 @@ class DdsFrontend {
   void OnCommand(const transport::Envelope& envelope);
   void OnMembership(const transport::Envelope& envelope);
   void OnMemberGone(const transport::Envelope& ids);
+  void OnDetections(const transport::Envelope& envelope);
+  // Publishes the object layer on the objects stream when the server has a new snapshot due.
+  void PublishObjectLayer();
 
   // Envelope-level checks (kind for the stream, payload size, ids, and the session binding for
   // rows that need a member).
   Status CheckEnvelope(const transport::Envelope& envelope, const HandlerRow& row);
   // Parses the payload into `message`; false after refusing and answering an unparsable one.
   bool Parse(const transport::Envelope& envelope, google::protobuf::MessageLite* message);
-  void Answer(const transport::Envelope& about, const Status& status);
+  // `objects`: an object query's answer.
+  void Answer(const transport::Envelope& about, const Status& status,
+              const std::vector<proto::LayerObject>& objects = {});
   // Stamps the map epoch into `view`, then sends it.
   void SendView(const transport::Envelope& about, proto::RaycastView* view);
   transport::Envelope ReplyTo(const transport::Envelope& about, transport::MessageKind kind,

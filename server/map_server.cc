@@ -57,6 +57,13 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     max_classes: 255
   }
   mesh { enabled: true block_voxels: 32 max_blocks_per_s: 200 period_ms: 100 min_weight: 1 }
+  objects {
+    detectors_config: "deploy/objects.pbtxt"
+    publish_period_ms: 200
+    detect_on_frames: false
+    frame_cloud_step_px: 4
+    floor_z_m: 0
+  }
 )pb";
 
 SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in) {
@@ -131,6 +138,7 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
     return bad("semantics", s.message());
   }
   if (Status s = MeshStreamerOptionsFromProto(options.mesh()).Validate(); !s.ok()) return s;
+  if (Status s = ValidateServerObjectsOptions(options.objects()); !s.ok()) return s;
   return ValidateAdmissionOptions(options.admission());
 }
 
@@ -145,6 +153,7 @@ MapServer::MapServer(const proto::ServerOptions& options)
   semantics_ =
       SemanticMapper::Create(map_.get(), SemanticOptionsFromProto(options.semantics())).value();
   semantics_->SetMode(SemanticModeFromProto(options.semantics().mode()).value());
+  InitObjects();
   semantic_thread_ = std::thread([this] { SemanticLoop(); });
 }
 
@@ -258,6 +267,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
   MarkBlocksDirty(changed_leaves);
   OfferSemanticView(frame->camera, frame->T_W_C);
   NoteMemberCamera(who, frame->camera, frame->T_W_C);
+  DetectOnFrame(*frame);
   if (message.want_view()) {
     Result<proto::RaycastView> view =
         Render(who, frame->camera, frame->T_W_C, message.view_encoding(), message.frame_index());
@@ -339,6 +349,8 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
   timings_.Add("raycast", raycast_ms);
   ShadeForContent(settings, labels, &rendered);
   DrawLaserCursor(camera, T_W_C, settings.laser_points_W, rendered.depth_m, &rendered.shaded_bgr);
+  DrawObjectMarkers(camera, T_W_C, ObjectMarkersFor(settings, classes), rendered.depth_m,
+                    &rendered.shaded_bgr);
   view.set_content(settings.content);
   for (proto::ClassInfo& c : classes) *view.add_classes() = std::move(c);
   if (labels) {
@@ -419,6 +431,7 @@ proto::ServerStats MapServer::Stats() const {
   }
   FillSemanticStats(&stats);
   FillMemberStats(&stats);
+  FillObjectStats(&stats);
   stats.set_uptime_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
                           std::chrono::steady_clock::now() - started_)
                           .count());

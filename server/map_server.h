@@ -15,10 +15,13 @@
 #include <string>
 #include <thread>
 
+#include "common/objects/object_detectors.h"
+#include "common/rgbd_frame.h"
 #include "common/stage_timer.h"
 #include "common/status.h"
 #include "common/transport/map_service.h"
 #include "proto/command.pb.h"
+#include "proto/objects.pb.h"
 #include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/session.pb.h"
@@ -26,6 +29,7 @@
 #include "server/admission.h"
 #include "server/map/tsdf_map.h"
 #include "server/mesh/mesh_streamer.h"
+#include "server/objects/object_layer.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
 
@@ -68,9 +72,18 @@ class MapServer {
   // Validates, fuses and (if asked) renders. Errors leave the map untouched and are counted.
   FrameReply SubmitFrame(const ClientKey& who, const proto::DepthFrame& frame);
   Result<proto::RaycastView> RenderView(const ClientKey& who, const proto::ViewRequest& request);
-  // Applies one command (stroke, label, mode, view, rename). OK's message says what was done;
-  // errors (INVALID_ARGUMENT, NOT_FOUND, RATE_LIMITED) change nothing and are counted.
-  Status ApplyCommand(const ClientKey& who, const proto::Command& command);
+  // Applies one command (stroke, label, mode, view, rename, object query). OK's message says what
+  // was done; errors (INVALID_ARGUMENT, NOT_FOUND, RATE_LIMITED) change nothing and are counted.
+  // An object query's objects go to *found (may be null), nearest first.
+  Status ApplyCommand(const ClientKey& who, const proto::Command& command,
+                      std::vector<proto::LayerObject>* found = nullptr);
+
+  // The object layer (server/map_server_objects.cc). A robot's (or mapper's) detections of one
+  // scan: rate, role and every field checked (refusals counted), then merged into the layer.
+  Status ApplyDetections(const ClientKey& who, const proto::Detections& detections);
+  // The layer when it changed since the last snapshot and objects.publish_period_ms has passed
+  // since then; nullopt otherwise.
+  std::optional<proto::ObjectLayer> TakeObjectLayerUpdate();
   // Blocks until `count` semantic updates have run in all (or timeout_s passed); true if so.
   bool WaitForSemanticUpdates(uint64_t count, double timeout_s) const;
 
@@ -124,7 +137,18 @@ class MapServer {
     PinholeCamera camera_latest;
   };
   // What a message asks of the map, for the role check (one row each in kPermissions).
-  enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };
+  enum class Action {
+    kFrame,
+    kStroke,
+    kLabel,
+    kMode,
+    kRename,
+    kView,
+    kViewRequest,
+    kKeyframe,
+    kDetections,
+    kObjectQuery
+  };
   using Bucket = TokenBucket;
 
   // Raycasts and shades the view for the member's settings (resolution, content, cursor).
@@ -173,6 +197,18 @@ class MapServer {
   void OfferSemanticView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C);
   void SemanticLoop();
   void FillSemanticStats(proto::ServerStats* stats) const;
+  // The object layer's side (server/map_server_objects.cc): its detectors and layer from
+  // objects.detectors_config; queries; the detectors on a fused frame's sparse cloud
+  // (objects.detect_on_frames); the markers a view draws; the layer's statistics.
+  void InitObjects();
+  Status ApplyObjectQuery(const ClientKey& who, const proto::ObjectQuery& query,
+                          std::vector<proto::LayerObject>* found);
+  // The newest camera (or sensor) position of `member` in the sender's session.
+  Result<Eigen::Vector3d> MemberPosition(const ClientKey& who, const std::string& member) const;
+  void DetectOnFrame(const RgbdFrame& frame);
+  std::vector<ObjectMarker> ObjectMarkersFor(const ViewSettings& settings,
+                                             const std::vector<proto::ClassInfo>& classes) const;
+  void FillObjectStats(proto::ServerStats* stats) const;
 
   const proto::ServerOptions options_;
   const map::RaycastOptions raycast_options_;
@@ -208,12 +244,29 @@ class MapServer {
   std::mutex dirty_blocks_mutex_;  // guards dirty_blocks_
   std::map<Eigen::Vector3i, int64_t, mesh::BlockLess> dirty_blocks_;
 
+  // The object layer. objects_mutex_ guards objects_.
+  struct ObjectsState {
+    std::optional<objects::ObjectDetectors> detectors;  // the classes known; detect_on_frames
+    std::set<std::string> classes;                      // the detectors' labels
+    std::optional<ObjectLayer> layer;
+    uint64_t detections_applied = 0, version = 0, published_version = 0, snapshots = 0;
+    int64_t latest_stamp_ns = 0;
+    std::chrono::steady_clock::time_point last_published;
+  };
+  mutable std::mutex objects_mutex_;
+  ObjectsState objects_;
+
   std::thread semantic_thread_;  // last member: started after everything it uses exists
 };
 
 // Converts options to the map's and checks every range; INVALID_ARGUMENT naming the field.
 Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& options);
 Status ValidateServerOptions(const proto::ServerOptions& options);
+// The object layer's options (server/map_server_objects.cc): the detectors' file, loaded and
+// completed (empty: the built-in defaults), and the check of the objects block (INVALID_ARGUMENT
+// naming the field).
+Result<proto::ObjectsOptions> LoadServerDetectorOptions(const proto::ServerObjectsOptions& options);
+Status ValidateServerObjectsOptions(const proto::ServerObjectsOptions& options);
 // The mesh blocks' options (server/map_server_mesh.cc); Validate() them.
 mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions& options);
 // The defaults of deploy/server.pbtxt, for fields a file leaves out.

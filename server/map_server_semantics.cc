@@ -37,7 +37,8 @@ bool AllFinite(const google::protobuf::RepeatedField<float>& values) {
 
 }  // namespace
 
-Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& command) {
+Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& command,
+                               std::vector<proto::LayerObject>* found) {
   if (Status s = CheckClient(who); !s.ok()) return s;
   if (!Admit(command_buckets_, who.client_id, kMaxCommandsPerS)) {
     admission_.CountRefusal("commands_per_s_per_client");
@@ -64,6 +65,9 @@ Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& comma
       break;
     case proto::Command::kKeyframe:
       result = ApplyKeyframeCommand(who, command.keyframe());
+      break;
+    case proto::Command::kQuery:
+      result = ApplyObjectQuery(who, command.query(), found);
       break;
     case proto::Command::COMMAND_NOT_SET:
       result = Invalid("the command is empty");

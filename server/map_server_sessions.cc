@@ -13,20 +13,22 @@ namespace {
 // What each role may ask of the map: one row per action.
 struct Permission {
   const char* what;  // for the refusal: "<what> are for ..."
-  bool mapper, pose_only, viewer;
+  bool mapper, pose_only, viewer, robot;
 };
 constexpr Permission kPermissions[] = {
-    // what, mapper, pose-only, viewer
-    {"frames", true, false, false},         // Action::kFrame
-    {"strokes", true, false, false},        // Action::kStroke
-    {"stroke labels", true, false, false},  // Action::kLabel
-    {"semantic modes", true, true, false},  // Action::kMode
-    {"class renames", true, true, false},   // Action::kRename
-    {"view settings", true, true, true},    // Action::kView
-    {"view requests", true, true, true},    // Action::kViewRequest
-    {"keyframes", false, true, false},      // Action::kKeyframe
+    // what, mapper, pose-only, viewer, robot
+    {"frames", true, false, false, false},         // Action::kFrame
+    {"strokes", true, false, false, false},        // Action::kStroke
+    {"stroke labels", true, false, false, false},  // Action::kLabel
+    {"semantic modes", true, true, false, false},  // Action::kMode
+    {"class renames", true, true, false, false},   // Action::kRename
+    {"view settings", true, true, true, true},     // Action::kView
+    {"view requests", true, true, true, true},     // Action::kViewRequest
+    {"keyframes", false, true, false, false},      // Action::kKeyframe
+    {"detections", true, false, false, true},      // Action::kDetections
+    {"object queries", true, true, true, true},    // Action::kObjectQuery
 };
-static_assert(std::size(kPermissions) == 8, "one permission row per MapServer::Action");
+static_assert(std::size(kPermissions) == 10, "one permission row per MapServer::Action");
 
 bool Allows(const Permission& p, proto::MemberRole role) {
   switch (role) {
@@ -36,6 +38,8 @@ bool Allows(const Permission& p, proto::MemberRole role) {
       return p.pose_only;
     case proto::MEMBER_ROLE_VIEWER:
       return p.viewer;
+    case proto::MEMBER_ROLE_ROBOT:
+      return p.robot;
     default:
       return false;
   }
@@ -55,6 +59,8 @@ MapServer::Action MapServer::ActionOf(const proto::Command& command) {
       return Action::kRename;
     case proto::Command::kKeyframe:
       return Action::kKeyframe;
+    case proto::Command::kQuery:
+      return Action::kObjectQuery;
     default:
       return Action::kView;  // a view command, or an empty one (refused as such)
   }

@@ -121,6 +121,68 @@ void DrawLaserCursor(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C
   }
 }
 
+cv::Scalar ObjectMarkerColour(const std::string& label) {
+  if (label == "person") return {255, 0, 255};
+  if (label == "chair") return {0, 140, 255};
+  if (label == "door") return {0, 200, 0};
+  return {0, 230, 230};
+}
+
+namespace {
+
+// The marker's disc on the floor as image points; empty when any of it is behind the camera.
+std::vector<cv::Point> MarkerOutline(const PinholeCamera& camera, const Eigen::Isometry3d& T_C_W,
+                                     const ObjectMarker& marker) {
+  constexpr int kSides = 24;
+  std::vector<cv::Point> outline;
+  for (int k = 0; k < kSides; ++k) {
+    const double a = 2.0 * M_PI * k / kSides;
+    const Eigen::Vector3d p_W =
+        marker.centre_W + marker.radius_m * Eigen::Vector3d(std::cos(a), std::sin(a), 0.0);
+    const Eigen::Vector3d p_C = T_C_W * p_W;
+    if (!(p_C.z() > 0.1)) return {};
+    const Eigen::Vector2d px = camera.Project(p_C);
+    outline.emplace_back(static_cast<int>(std::lround(px.x())),
+                         static_cast<int>(std::lround(px.y())));
+  }
+  return outline;
+}
+
+}  // namespace
+
+void DrawObjectMarkers(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
+                       const std::vector<ObjectMarker>& markers, const cv::Mat& depth_m,
+                       cv::Mat* bgr) {
+  if (bgr == nullptr || bgr->empty() || markers.empty()) return;
+  constexpr double kOcclusionM = 0.3;
+  const Eigen::Isometry3d T_C_W = T_W_C.inverse();
+  const bool depth_ok = depth_m.size() == bgr->size() && depth_m.type() == CV_32FC1;
+  std::vector<std::pair<std::vector<cv::Point>, cv::Scalar>> discs;
+  for (const ObjectMarker& marker : markers) {
+    const Eigen::Vector3d centre_C = T_C_W * marker.centre_W;
+    if (!(centre_C.z() > 0.1)) continue;
+    const Eigen::Vector2d px = camera.Project(centre_C);
+    const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+    if (u < 0 || v < 0 || u >= bgr->cols || v >= bgr->rows) continue;
+    if (depth_ok) {
+      const float surface = depth_m.at<float>(v, u);
+      if (surface > 0 && centre_C.z() > surface + kOcclusionM) continue;  // behind the surface
+    }
+    std::vector<cv::Point> outline = MarkerOutline(camera, T_C_W, marker);
+    if (outline.empty()) continue;
+    discs.emplace_back(std::move(outline),
+                       marker.grey ? cv::Scalar(150, 150, 150) : ObjectMarkerColour(marker.label));
+  }
+  if (discs.empty()) return;
+  cv::Mat filled = bgr->clone();
+  for (const auto& [outline, colour] : discs)
+    cv::fillConvexPoly(filled, outline, colour, cv::LINE_AA);
+  cv::addWeighted(filled, 0.5, *bgr, 0.5, 0.0, *bgr);  // the floor stays visible through them
+  for (const auto& [outline, colour] : discs) {
+    cv::polylines(*bgr, std::vector<std::vector<cv::Point>>{outline}, true, colour, 2, cv::LINE_AA);
+  }
+}
+
 Result<std::string> EncodeClassIds(const cv::Mat& class_id) {
   if (class_id.empty() || class_id.type() != CV_16UC1) {
     return Status(StatusCode::kInternal, "class id image is not 16-bit");

@@ -72,6 +72,23 @@ void DrawLaserCursor(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C
                      const std::vector<Eigen::Vector3f>& points_W, const cv::Mat& depth_m,
                      cv::Mat* bgr);
 
+// One object of the layer as a view draws it: a disc on the floor of the object's size.
+struct ObjectMarker {
+  std::string label;
+  Eigen::Vector3d centre_W = Eigen::Vector3d::Zero();  // on the floor
+  double radius_m = 0.3;
+  bool grey = false;  // a highlight view that does not highlight the object's class
+};
+
+// Draws each marker in front of the camera and not hidden behind the surface (its centre's depth
+// within 0.3 m of `depth_m`, or no surface there) as a filled disc on the floor in its class's
+// colour (ObjectMarkerColour), outlined; grey markers in grey.
+void DrawObjectMarkers(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
+                       const std::vector<ObjectMarker>& markers, const cv::Mat& depth_m,
+                       cv::Mat* bgr);
+// BGR colour of a class's markers: person magenta, chair orange, door green, others yellow.
+cv::Scalar ObjectMarkerColour(const std::string& label);
+
 // Class ids (CV_16UC1) as a 16-bit PNG.
 Result<std::string> EncodeClassIds(const cv::Mat& class_id);
 
