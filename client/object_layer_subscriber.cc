@@ -14,7 +14,7 @@ Result<std::unique_ptr<ObjectLayerSubscriber>> ObjectLayerSubscriber::Create(
   const std::string partition =
       transport.partition().empty() ? transport::kDefaultPartition : transport.partition();
   auto reader = transport::EnvelopeReader::Create(*subscriber->participant_,
-                                                  transport::MessageKind::kObjectLayer, partition);
+                                                  transport::MessageKind::kObjects, partition);
   if (!reader.ok()) return reader.status();
   subscriber->reader_ = std::move(reader).value();
   return subscriber;
@@ -24,7 +24,7 @@ bool ObjectLayerSubscriber::Poll() {
   bool changed = false;
   for (const transport::Envelope& e : reader_->Take(16)) {
     proto::ObjectLayer layer;
-    if (e.kind != static_cast<int32_t>(transport::MessageKind::kObjectLayer) ||
+    if (e.kind != static_cast<int32_t>(transport::MessageKind::kObjects) ||
         !layer.ParseFromString(e.payload)) {
       continue;  // not a layer: nothing a client can act on
     }

@@ -241,8 +241,8 @@ void DdsFrontend::PublishObjectLayer() {
   if (!layer) return;
   layer->set_map_epoch(map_epoch_);
   const Envelope key{"map", "objects", 0, 0, 0, {}};
-  if (Status s = WriterOf(MessageKind::kObjectLayer)
-                     .Write(ReplyTo(key, MessageKind::kObjectLayer, layer->SerializeAsString()));
+  if (Status s = WriterOf(MessageKind::kObjects)
+                     .Write(ReplyTo(key, MessageKind::kObjects, layer->SerializeAsString()));
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot send the object layer: %s\n",
                  s.ToString().c_str());

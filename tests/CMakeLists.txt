@@ -175,6 +175,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(integration_tests integration
     SOURCES
       loopback_test.cc
+      robot_test.cc
       sessions_test.cc
       vanished_server_test.cc
       viewer_test.cc

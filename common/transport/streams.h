@@ -16,17 +16,17 @@ namespace paintbrush::transport {
 // What an envelope's payload is; the wire value is the envelope's int32 `kind`. Each kind travels
 // on its own stream, the row of kStreams at index kind - 1.
 enum class MessageKind : int32_t {
-  kDepthFrame = 1,    // proto DepthFrame
-  kViewRequest = 2,   // proto ViewRequest
-  kRaycastView = 3,   // proto RaycastView
-  kStatus = 4,        // proto Status: an error or an acknowledgement of one client message
-  kServerStats = 5,   // proto ServerStats
-  kCommand = 6,       // proto Command: strokes, labels, modes, views, renames
-  kMembership = 7,    // proto Membership: a join (with a role) or a leave of the session
-  kMapBlock = 8,      // proto MapBlock: one mesh block of the map (instance key: the block)
-  kDetections = 9,    // proto Detections: what a robot's detectors found in one scan
-  kObjectLayer = 10,  // proto ObjectLayer: the server's object layer (one instance)
-  kEnd,               // not a kind: one past the last
+  kDepthFrame = 1,   // proto DepthFrame
+  kViewRequest = 2,  // proto ViewRequest
+  kRaycastView = 3,  // proto RaycastView
+  kStatus = 4,       // proto Status: an error or an acknowledgement of one client message
+  kServerStats = 5,  // proto ServerStats
+  kCommand = 6,      // proto Command: strokes, labels, modes, views, renames
+  kMembership = 7,   // proto Membership: a join (with a role) or a leave of the session
+  kMapBlock = 8,     // proto MapBlock: one mesh block of the map (instance key: the block)
+  kDetections = 9,   // proto Detections: what a robot's detectors found in one scan
+  kObjects = 10,     // proto ObjectLayer: the server's object layer (one instance)
+  kEnd,              // not a kind: one past the last
 };
 
 // Who takes a stream's envelopes.
@@ -97,7 +97,7 @@ inline constexpr StreamSpec kStreams[] = {
   {MessageKind::kDetections, "DETECTIONS", "pb_detections", Audience::kServer,
    Reliability::kReliable, 1.0, 8, Durability::kVolatile, kNoLease},
   // The newest object layer; a late member or viewer gets it at once.
-  {MessageKind::kObjectLayer, "OBJECT_LAYER", "pb_objects", Audience::kEveryClient,
+  {MessageKind::kObjects, "OBJECT_LAYER", "pb_objects", Audience::kEveryClient,
    Reliability::kReliable, 1.0, 1, Durability::kTransientLocal, kNoLease},
 };
 // clang-format on
