@@ -50,20 +50,26 @@ void DrawStructure(const sim::World& world, Canvas* canvas) {
   }
 }
 
-// The truth: black rings of each object's class size.
+// The class colour darkened, for the truth's rings.
+cv::Scalar TruthColour(const std::string& label) { return 0.55 * ClassColour(label); }
+
+// The truth: rings in the darkened class colour, a door's larger.
 void DrawTruth(const sim::OfficeScene& scene, Canvas* canvas) {
   for (size_t i = 0; i < scene.world.objects().size(); ++i) {
     const sim::WorldObject& o = scene.world.objects()[i];
     Eigen::Vector2d at = o.centre_W.head<2>();
     int radius = 8;
+    const char* label = "person";
     if (o.class_id == sim::kOfficeDoor) {
       at = scene.info[i].door_opening_centre_W;
       radius = 12;
-    } else if (o.class_id != sim::kOfficeChairStarBase && o.class_id != sim::kOfficeChairFourLegs &&
-               o.class_id != sim::kOfficePerson) {
+      label = "door";
+    } else if (o.class_id == sim::kOfficeChairStarBase || o.class_id == sim::kOfficeChairFourLegs) {
+      label = "chair";
+    } else if (o.class_id != sim::kOfficePerson) {
       continue;
     }
-    cv::circle(canvas->image, canvas->ToPx(at.x(), at.y()), radius, cv::Scalar(0, 0, 0), 2,
+    cv::circle(canvas->image, canvas->ToPx(at.x(), at.y()), radius, TruthColour(label), 2,
                cv::LINE_AA);
   }
 }
@@ -84,15 +90,12 @@ void DrawLayer(const proto::ObjectLayer& layer, Canvas* canvas) {
 void DrawLegend(Canvas* canvas) {
   int x = kMarginPx;
   const int y = canvas->height_px - kLegendPx / 2;
-  cv::circle(canvas->image, {x + 6, y}, 8, cv::Scalar(0, 0, 0), 2, cv::LINE_AA);
-  cv::putText(canvas->image, "truth", {x + 20, y + 5}, cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1,
-              cv::LINE_AA);
-  x += 90;
   for (const char* label : {"door", "chair", "person"}) {
-    cv::circle(canvas->image, {x + 6, y}, 6, ClassColour(label), cv::FILLED, cv::LINE_AA);
-    cv::putText(canvas->image, std::string("layer: ") + label, {x + 20, y + 5},
+    cv::circle(canvas->image, {x + 8, y}, 8, TruthColour(label), 2, cv::LINE_AA);
+    cv::circle(canvas->image, {x + 30, y}, 6, ClassColour(label), cv::FILLED, cv::LINE_AA);
+    cv::putText(canvas->image, std::string(label) + ": truth (ring), layer (disc)", {x + 44, y + 5},
                 cv::FONT_HERSHEY_SIMPLEX, 0.5, {0, 0, 0}, 1, cv::LINE_AA);
-    x += 150;
+    x += 330;
   }
 }
 

@@ -15,8 +15,9 @@ namespace paintbrush::client {
 std::string LayerTable(const proto::ObjectLayer& layer);
 
 // Writes a PNG (top down, 40 px per metre, x to the right, y up) of the office of `seed`: walls
-// and tables in grey, the truth's doors (opening centres), chairs and people (at time 0) as
-// black rings, and the layer's objects as filled discs in their marker colours. INTERNAL when
+// and tables in grey, the truth's doors (opening centres), chairs and people (at time 0) as rings
+// in their class colour darkened, and the layer's objects as filled discs in their marker colours
+// (people with their velocity as an arrow of one second). INTERNAL when
 // the file cannot be written.
 Status PlotOfficeLayer(uint32_t seed, const proto::ObjectLayer& layer, const std::string& path);
 

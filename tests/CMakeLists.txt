@@ -159,6 +159,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       admission_test.cc
       class_limit_test.cc
       map_colour_source_test.cc
+      map_server_objects_test.cc
       map_server_sessions_test.cc
       member_views_test.cc
       relative_pose_test.cc

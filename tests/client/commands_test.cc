@@ -73,6 +73,35 @@ TEST(TextCommandTest, LowVisionViews) {
   }
 }
 
+TEST(TextCommandTest, ObjectLayerQueries) {
+  proto::Command c = Parsed("nearest door");
+  ASSERT_TRUE(c.has_query());
+  ASSERT_TRUE(c.query().has_nearest());
+  EXPECT_EQ(c.query().nearest().class_name(), "door");
+  EXPECT_EQ(c.query().nearest().member(), "");  // the sender
+  c = Parsed("Nearest door to glasses-1");
+  EXPECT_EQ(c.query().nearest().class_name(), "door");
+  EXPECT_EQ(c.query().nearest().member(), "glasses-1");
+  EXPECT_EQ(DescribeCommand(c), "nearest door to glasses-1");
+  c = Parsed("objects of class chair within 2.5 metres of robot-1");
+  ASSERT_TRUE(c.query().has_within());
+  EXPECT_EQ(c.query().within().class_name(), "chair");
+  EXPECT_DOUBLE_EQ(c.query().within().radius_m(), 2.5);
+  EXPECT_EQ(c.query().within().member(), "robot-1");
+  c = Parsed("objects person within 4 m");
+  EXPECT_EQ(c.query().within().class_name(), "person");
+  EXPECT_DOUBLE_EQ(c.query().within().radius_m(), 4.0);
+  EXPECT_EQ(c.query().within().member(), "");
+  EXPECT_EQ(DescribeCommand(c), "objects of class person within 4 m");
+  for (const char* text :
+       {"nearest", "nearest to glasses-1", "nearest door to", "objects door", "objects door within",
+        "objects door within far", "objects within 3 m", "objects door within 3 m of"}) {
+    Result<proto::Command> bad = ParseTextCommand(text);
+    ASSERT_FALSE(bad.ok()) << text;
+    EXPECT_EQ(bad.status().code(), StatusCode::kInvalidArgument) << text;
+  }
+}
+
 TEST(TextCommandTest, WhatIsNotUnderstoodIsAnErrorSayingWhy) {
   for (const char* text :
        {"", "   ", "fly away", "label", "label stroke x as tree", "label stroke 0 as tree",

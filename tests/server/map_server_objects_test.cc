@@ -1,0 +1,127 @@
+// MapServer's object layer in one process: a robot's repeated detections become a layer object
+// at the detected position, which the layer's snapshot, the queries and the views' markers show.
+#include <cmath>
+
+#include <gtest/gtest.h>
+
+#include "common/frame_codec.h"
+#include "server/map_server.h"
+
+namespace paintbrush::server {
+namespace {
+
+proto::Membership Join(proto::MemberRole role) {
+  proto::Membership m;
+  m.set_role(role);
+  return m;
+}
+
+// A door 2 m ahead of a sensor at (5, 7), 0.4 m up, seen in scan `scan`.
+proto::Detections DoorAhead(uint64_t scan) {
+  proto::Detections d;
+  Eigen::Isometry3d T_W_S = Eigen::Isometry3d::Identity();
+  T_W_S.translation() = Eigen::Vector3d(5, 7, 0.4);
+  *d.mutable_t_w_s() = PoseToProto(T_W_S);
+  d.set_stamp_ns(static_cast<int64_t>(scan + 1) * 100000000);
+  d.set_sensor_height_m(0.4f);
+  d.set_scan_index(scan);
+  proto::Detection* door = d.add_detections();
+  door->set_class_name("door");
+  for (const float v : {7.0f, 7.0f, 0.4f}) door->add_position_w(v);
+  door->set_size_m(0.95f);
+  door->set_confidence(1.0f);
+  return d;
+}
+
+// A camera 1.6 m up at (4, 7), looking along +x and 30 degrees down.
+Eigen::Isometry3d CameraAt4m() {
+  const Eigen::Matrix3d R_forward = (Eigen::Matrix3d() << 0, 0, 1, -1, 0, 0, 0, -1, 0).finished();
+  const Eigen::Matrix3d tilt = Eigen::AngleAxisd(-M_PI / 6, Eigen::Vector3d::UnitX()).matrix();
+  Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+  T_W_C.linear() = R_forward * tilt;
+  T_W_C.translation() = Eigen::Vector3d(4, 7, 1.6);
+  return T_W_C;
+}
+
+TEST(MapServerObjectsTest, RepeatedDetectionsBecomeAnObjectThatQueriesAndViewsShow) {
+  MapServer server(DefaultServerOptions());
+  const ClientKey robot{"office", "robot-1"}, glasses{"office", "glasses-1"};
+  ASSERT_TRUE(server.ApplyMembership(robot, Join(proto::MEMBER_ROLE_ROBOT)).ok());
+  ASSERT_TRUE(server.ApplyMembership(glasses, Join(proto::MEMBER_ROLE_VIEWER)).ok());
+  for (uint64_t scan = 0; scan < 3; ++scan) {
+    const Status s = server.ApplyDetections(robot, DoorAhead(scan));
+    ASSERT_TRUE(s.ok()) << s.ToString();
+  }
+  // The snapshot: one door where it was detected; nothing new until the layer changes again.
+  std::optional<proto::ObjectLayer> layer = server.TakeObjectLayerUpdate();
+  ASSERT_TRUE(layer.has_value());
+  ASSERT_EQ(layer->objects_size(), 1);
+  EXPECT_EQ(layer->objects(0).class_name(), "door");
+  EXPECT_NEAR(layer->objects(0).position_w(0), 7.0, 1e-4);
+  EXPECT_NEAR(layer->objects(0).position_w(1), 7.0, 1e-4);
+  EXPECT_EQ(layer->objects(0).hits(), 3u);
+  EXPECT_EQ(layer->detections_applied(), 3u);
+  EXPECT_FALSE(server.TakeObjectLayerUpdate().has_value());
+
+  // The viewer's view from 3 m before the door: its marker (green, half over the empty map's
+  // black) where the door's floor point projects.
+  proto::ViewRequest request;
+  const PinholeCamera camera{160, 120, 100, 100, 80, 60};
+  *request.mutable_intrinsics() = CameraToProto(camera);
+  *request.mutable_t_w_c() = PoseToProto(CameraAt4m());
+  request.set_encoding(proto::IMAGE_RAW);
+  Result<proto::RaycastView> view = server.RenderView(glasses, request);
+  ASSERT_TRUE(view.ok()) << view.status().ToString();
+  Result<ViewImages> images = DecodeViewImages(*view);
+  ASSERT_TRUE(images.ok()) << images.status().ToString();
+  const Eigen::Vector2d px = camera.Project(CameraAt4m().inverse() * Eigen::Vector3d(7, 7, 0.02));
+  ASSERT_TRUE(px.x() >= 0 && px.x() < 160 && px.y() >= 0 && px.y() < 120) << px.transpose();
+  const cv::Vec3b marker =
+      images->shaded_bgr.at<cv::Vec3b>(static_cast<int>(px.y()), static_cast<int>(px.x()));
+  EXPECT_GT(marker[1], 80) << marker;
+  EXPECT_LT(marker[0], 40) << marker;
+  EXPECT_LT(marker[2], 40) << marker;
+
+  // Queries from the viewer's newest camera position (4, 7): the door 3 m away; no chairs.
+  proto::Command nearest;
+  nearest.mutable_query()->mutable_nearest()->set_class_name("door");
+  std::vector<proto::LayerObject> found;
+  const Status answer = server.ApplyCommand(glasses, nearest, &found);
+  ASSERT_TRUE(answer.ok()) << answer.ToString();
+  ASSERT_EQ(found.size(), 1u);
+  EXPECT_NEAR(found[0].distance_m(), 3.0, 1e-4);
+  EXPECT_NE(answer.message().find("nearest door to glasses-1: door"), std::string::npos)
+      << answer.message();
+  // About the robot: its sensor at (5, 7), 2 m from the door.
+  nearest.mutable_query()->mutable_nearest()->set_member("robot-1");
+  found.clear();
+  ASSERT_TRUE(server.ApplyCommand(glasses, nearest, &found).ok());
+  ASSERT_EQ(found.size(), 1u);
+  EXPECT_NEAR(found[0].distance_m(), 2.0, 1e-4);
+  proto::Command within;
+  within.mutable_query()->mutable_within()->set_class_name("chair");
+  within.mutable_query()->mutable_within()->set_radius_m(10);
+  found.clear();
+  ASSERT_TRUE(server.ApplyCommand(glasses, within, &found).ok());
+  EXPECT_TRUE(found.empty());
+  // A member that is not in the session, and an empty layer's nearest chair.
+  nearest.mutable_query()->mutable_nearest()->set_member("nobody");
+  EXPECT_EQ(server.ApplyCommand(glasses, nearest).code(), StatusCode::kNotFound);
+  within.mutable_query()->mutable_within()->set_radius_m(-1);
+  EXPECT_EQ(server.ApplyCommand(glasses, within).code(), StatusCode::kInvalidArgument);
+  const proto::ServerStats stats = server.Stats();
+  EXPECT_EQ(stats.detections_applied(), 3u);
+  EXPECT_EQ(stats.layer_objects(), 1u);
+  EXPECT_EQ(stats.layer_snapshots(), 1u);
+}
+
+TEST(MapServerObjectsTest, ViewersMayNotSendDetections) {
+  MapServer server(DefaultServerOptions());
+  const ClientKey viewer{"office", "viewer-1"};
+  ASSERT_TRUE(server.ApplyMembership(viewer, Join(proto::MEMBER_ROLE_VIEWER)).ok());
+  EXPECT_EQ(server.ApplyDetections(viewer, DoorAhead(0)).code(), StatusCode::kPermissionDenied);
+  EXPECT_EQ(server.Stats().detections_applied(), 0u);
+}
+
+}  // namespace
+}  // namespace paintbrush::server
