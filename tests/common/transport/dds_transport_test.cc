@@ -122,8 +122,9 @@ TEST(TransportKinds, NamesAndStreams) {
   EXPECT_TRUE(IsKnownKind(6));
   EXPECT_TRUE(IsKnownKind(7));
   EXPECT_TRUE(IsKnownKind(8));
+  EXPECT_TRUE(IsKnownKind(10));  // the objects stream, the last kind
   EXPECT_FALSE(IsKnownKind(0));
-  EXPECT_FALSE(IsKnownKind(9));
+  EXPECT_FALSE(IsKnownKind(11));
   EXPECT_FALSE(IsKnownKind(-1));
   EXPECT_STREQ(KindName(MessageKind::kDepthFrame), "DEPTH_FRAME");
   EXPECT_STREQ(KindName(MessageKind::kCommand), "COMMAND");
@@ -147,7 +148,8 @@ TEST(TransportKinds, StreamTableQos) {
     EXPECT_EQ(stream.reliability, Reliability::kReliable) << stream.topic;
     EXPECT_EQ(stream.audience == Audience::kServer,
               stream.kind == MessageKind::kDepthFrame || stream.kind == MessageKind::kViewRequest ||
-                  stream.kind == MessageKind::kCommand || stream.kind == MessageKind::kMembership)
+                  stream.kind == MessageKind::kCommand || stream.kind == MessageKind::kMembership ||
+                  stream.kind == MessageKind::kDetections)
         << stream.topic;
   }
 }
