@@ -1,9 +1,11 @@
 // MapServer's object layer in one process: a robot's repeated detections become a layer object
 // at the detected position, which the layer's snapshot, the queries and the views' markers show.
 #include <cmath>
+#include <limits>
 
 #include <gtest/gtest.h>
 
+#include "client/sim/office_world.h"
 #include "common/frame_codec.h"
 #include "server/map_server.h"
 
@@ -121,6 +123,53 @@ TEST(MapServerObjectsTest, ViewersMayNotSendDetections) {
   ASSERT_TRUE(server.ApplyMembership(viewer, Join(proto::MEMBER_ROLE_VIEWER)).ok());
   EXPECT_EQ(server.ApplyDetections(viewer, DoorAhead(0)).code(), StatusCode::kPermissionDenied);
   EXPECT_EQ(server.Stats().detections_applied(), 0u);
+}
+
+// objects.detect_on_frames: a glasses frame of the office's corridor, looking at an open door
+// across it, puts that door into the layer through the server's own detectors.
+TEST(MapServerObjectsTest, TheServerDetectsDoorsInTheGlassesDepthFrames) {
+  proto::ServerOptions options = DefaultServerOptions();
+  options.mutable_objects()->set_detect_on_frames(true);
+  options.mutable_objects()->set_frame_cloud_step_px(2);
+  options.set_max_frames_per_s_per_client(0);
+  MapServer server(options);
+  const client::sim::OfficeScene office = client::sim::BuildOfficeScene(1, 0);
+  // A south room's open door, seen from the corridor's far side.
+  Eigen::Vector2d door = Eigen::Vector2d::Zero();
+  for (const client::sim::OfficeObjectInfo& info : office.info) {
+    if (info.class_id == client::sim::kOfficeDoor && info.door_open &&
+        info.door_opening_centre_W.y() < client::sim::OfficeLayout::kCorridorSouthY + 0.5) {
+      door = info.door_opening_centre_W;
+      break;
+    }
+  }
+  ASSERT_GT(door.norm(), 0.0);
+  const PinholeCamera camera{320, 240, 160, 160, 160, 120};  // 90 degrees across
+  Eigen::Isometry3d T_W_C = Eigen::Isometry3d::Identity();
+  T_W_C.linear() << -1, 0, 0, 0, 0, -1, 0, -1, 0;  // optical axis along -y, image y down
+  T_W_C.translation() =
+      Eigen::Vector3d(door.x(), client::sim::OfficeLayout::kCorridorNorthY - 0.3, 1.2);
+  const client::sim::ViewRender render = office.world.Render(camera, T_W_C);
+  RgbdFrame frame;
+  frame.camera = camera;
+  frame.T_W_C = T_W_C;
+  frame.depth_m = render.depth_m;
+  frame.colour_bgr = cv::Mat(camera.height, camera.width, CV_8UC3, cv::Scalar(128, 128, 128));
+  const ClientKey glasses{"office", "glasses-1"};
+  for (int i = 0; i < 3; ++i) {  // three sightings make a static object
+    frame.frame_index = i;
+    frame.stamp_ns = (i + 1) * 100000000;
+    const FrameReply reply = server.SubmitFrame(glasses, FrameToProto(frame, FrameEncoding{}));
+    ASSERT_TRUE(reply.status.ok()) << reply.status.ToString();
+  }
+  std::optional<proto::ObjectLayer> layer = server.TakeObjectLayerUpdate();
+  ASSERT_TRUE(layer.has_value());
+  double nearest = std::numeric_limits<double>::infinity();
+  for (const proto::LayerObject& o : layer->objects()) {
+    if (o.class_name() != "door") continue;
+    nearest = std::min(nearest, (Eigen::Vector2d(o.position_w(0), o.position_w(1)) - door).norm());
+  }
+  EXPECT_LE(nearest, 0.3) << layer->DebugString();
 }
 
 }  // namespace
