@@ -84,6 +84,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(sources_tests client/sources
     SOURCES
       room_source_test.cc
+      scan_source_test.cc
       seven_scenes_source_test.cc
       sim_dataset_source_test.cc
       source_registry_test.cc
@@ -113,6 +114,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       client_options_test.cc
       commands_test.cc
       glasses_pipeline_test.cc
+      robot_client_test.cc
     LIBS paintbrush::client)
 
   paintbrush_test(voice_tests client/voice
