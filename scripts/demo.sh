@@ -55,4 +55,4 @@ echo "demo: last views (helper: shaded colour with the brush cursor; user: class
 ls -1 "$out"/views_*/*.png
 echo "demo: full server statistics in $out/server_stats.txt"
 echo "demo: spoken cues beside the views: $out/views_helper/spoken_cues.wav, $out/views_user/spoken_cues.wav (listen: aplay FILE, play FILE or paplay FILE; docs/voice.md)"
-scripts/demo_office.sh  # the office: a robot's detections become the map's object layer (build/demo/office/)
+PAINTBRUSH_DEMO_BUILT=1 scripts/demo_office.sh  # the office: a robot's detections become the map's object layer (build/demo/office/)

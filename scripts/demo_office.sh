@@ -6,17 +6,20 @@
 # ("nearest door", "objects of class chair within 3 m"), reads it back from the objects stream,
 # prints it as a table and draws it over the office's ground truth, top down:
 # build/demo/office/object_layer.png (filled discs: the layer; rings: the truth).
-# Usage: scripts/demo_office.sh [scans]   (default 1000 = one loop of the office, ~45 s here;
-# PAINTBRUSH_OFFICE_DOMAIN picks the DDS domain, default 43)
+# Usage: scripts/demo_office.sh [scans]   (default 1000 = one loop of the office, ~45 s of driving here;
+# PAINTBRUSH_OFFICE_DOMAIN picks the DDS domain, default 43; PAINTBRUSH_DEMO_BUILT=1 skips setup and
+# build, as scripts/demo.sh has done them)
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
 scans="${1:-1000}"
 domain="${PAINTBRUSH_OFFICE_DOMAIN:-43}"
 
-scripts/setup.sh
-cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=ON  # as scripts/test.sh
-cmake --build build --target paintbrush-server paintbrush-client
+if [[ -z "${PAINTBRUSH_DEMO_BUILT:-}" ]]; then
+  scripts/setup.sh
+  cmake -S . -B build -G Ninja -DCMAKE_BUILD_TYPE=Release -DPAINTBRUSH_NATIVE=ON  # as scripts/test.sh
+  cmake --build build --target paintbrush-server paintbrush-client
+fi
 
 out="$root/build/demo/office"
 rm -rf "$out"
