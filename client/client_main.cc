@@ -180,9 +180,13 @@ class Session {
     encoding_.depth_png = options.depth_png();
     encoding_.colour_jpeg = options.colour_jpeg();
     next_send_ = start_;
-    // Without the objects stream the cues go without the layer's objects, as before.
-    auto objects = client::ObjectLayerSubscriber::Create(options.transport());
-    if (objects.ok()) objects_ = std::move(objects).value();
+    // The layer's objects are for spoken cues: read only when someone hears them (a participant
+    // of its own costs discovery, which many silent clients need not pay). Without the objects
+    // stream the cues go without the layer's objects, as before.
+    if (!options.voice().speak_out().empty()) {
+      auto objects = client::ObjectLayerSubscriber::Create(options.transport());
+      if (objects.ok()) objects_ = std::move(objects).value();
+    }
   }
 
   // Sends one command and prints the answer; a refusal is counted by its code.
