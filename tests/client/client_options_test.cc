@@ -25,5 +25,26 @@ TEST(ClientOptionsTest, UnknownSourceKindIsRefusedBeforeConnecting) {
   }
 }
 
+TEST(ClientOptionsTest, RobotsTakeScanSourcesAndOthersFrameSources) {
+  proto::ClientOptions options = DefaultClientOptions();
+  options.set_role("robot");
+  options.mutable_source()->set_kind("office_lidar");
+  EXPECT_TRUE(ValidateClientOptions(options).ok()) << ValidateClientOptions(options).ToString();
+  options.mutable_source()->set_kind("pcap");
+  EXPECT_TRUE(ValidateClientOptions(options).ok());
+  options.mutable_source()->set_kind("street");  // a frame source: not for a robot
+  Status s = ValidateClientOptions(options);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("office_lidar"), std::string::npos) << s.message();
+  options.set_role("mapper");
+  EXPECT_TRUE(ValidateClientOptions(options).ok());
+  options.mutable_source()->set_kind("office_lidar");  // a scan source: only for a robot
+  EXPECT_EQ(ValidateClientOptions(options).code(), StatusCode::kInvalidArgument);
+  options.set_role("robot");
+  options.mutable_source()->set_sensor_height_m(-1);
+  s = ValidateClientOptions(options);
+  EXPECT_NE(s.message().find("source.sensor_height_m"), std::string::npos) << s.message();
+}
+
 }  // namespace
 }  // namespace paintbrush::client
