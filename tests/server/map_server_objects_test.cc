@@ -8,6 +8,7 @@
 #include "client/sim/office_world.h"
 #include "common/frame_codec.h"
 #include "server/map_server.h"
+#include "server/view_render.h"
 
 namespace paintbrush::server {
 namespace {
@@ -123,6 +124,31 @@ TEST(MapServerObjectsTest, ViewersMayNotSendDetections) {
   ASSERT_TRUE(server.ApplyMembership(viewer, Join(proto::MEMBER_ROLE_VIEWER)).ok());
   EXPECT_EQ(server.ApplyDetections(viewer, DoorAhead(0)).code(), StatusCode::kPermissionDenied);
   EXPECT_EQ(server.Stats().detections_applied(), 0u);
+}
+
+// Markers: a disc in the class's colour, grey when a highlight view does not highlight its class,
+// and none behind a nearer surface.
+TEST(MapServerObjectsTest, MarkersAreColouredGreyOrHiddenBehindSurfaces) {
+  const PinholeCamera camera{160, 120, 100, 100, 80, 60};
+  const Eigen::Isometry3d T_W_C = CameraAt4m();
+  const Eigen::Vector3d door_W(7, 7, 0.02);
+  const Eigen::Vector2d px = camera.Project(T_W_C.inverse() * door_W);
+  const cv::Point at(static_cast<int>(px.x()), static_cast<int>(px.y()));
+  const auto draw = [&](bool grey, float surface_m) {
+    cv::Mat bgr(120, 160, CV_8UC3, cv::Scalar(0, 0, 0));
+    const cv::Mat depth(120, 160, CV_32FC1, cv::Scalar(surface_m));
+    DrawObjectMarkers(camera, T_W_C, {ObjectMarker{"door", door_W, 0.45, grey}}, depth, &bgr);
+    return bgr.at<cv::Vec3b>(at);
+  };
+  const cv::Vec3b colour = draw(false, 0.0f);  // no surface: nothing hides it
+  EXPECT_GT(colour[1], 80);
+  EXPECT_LT(colour[2], 40);
+  const cv::Vec3b grey = draw(true, 0.0f);
+  EXPECT_GT(grey[0], 50);
+  EXPECT_EQ(grey[0], grey[1]);
+  EXPECT_EQ(grey[1], grey[2]);
+  const cv::Vec3b hidden = draw(false, 1.0f);  // a surface 1 m away, the door's floor beyond it
+  EXPECT_EQ(hidden, cv::Vec3b(0, 0, 0));
 }
 
 // objects.detect_on_frames: a glasses frame of the office's corridor, looking at an open door
