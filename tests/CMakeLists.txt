@@ -85,6 +85,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(sources_tests client/sources
     SOURCES
       room_source_test.cc
+      scan_source_test.cc
       seven_scenes_source_test.cc
       sim_dataset_source_test.cc
       source_registry_test.cc
@@ -114,6 +115,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       client_options_test.cc
       commands_test.cc
       glasses_pipeline_test.cc
+      robot_client_test.cc
     LIBS paintbrush::client)
 
   paintbrush_test(voice_tests client/voice
@@ -160,6 +162,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       admission_test.cc
       class_limit_test.cc
       map_colour_source_test.cc
+      map_server_objects_test.cc
       map_server_sessions_test.cc
       member_views_test.cc
       relative_pose_test.cc
@@ -177,6 +180,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       identity_test.cc
       loopback_test.cc
+      robot_test.cc
       security_test.cc
       sessions_test.cc
       vanished_server_test.cc

@@ -8,10 +8,11 @@
 #   deploy/security/make_security.sh OUT [DEVICE:ROLE ...]
 #
 # Default devices: server:server mapper-glasses:mapper pose-glasses:pose-only viewer:viewer
-# robot:mapper. Roles: server, mapper (frames, strokes, commands), pose-only (poses, commands, its
-# views), viewer (map blocks and objects, read only). Run again with new DEVICE:ROLE pairs to
-# enrol more devices under the same CA (an existing CA in OUT is kept). CA_NAME (environment)
-# names a new CA's subject, for tests that need a second, foreign CA.
+# robot:mapper. Roles: server, mapper (frames, strokes, commands, detections), pose-only (poses,
+# commands, its views), viewer (map blocks and objects, read only); a robot enrols as a mapper.
+# Run again with new DEVICE:ROLE pairs to enrol more devices under the same CA (an existing CA in
+# OUT is kept). CA_NAME (environment) names a new CA's subject, for tests that need a second,
+# foreign CA.
 set -eu
 
 out=${1:?usage: make_security.sh OUT [DEVICE:ROLE ...]}
@@ -67,13 +68,15 @@ openssl smime -sign -text -in "$out/governance.xml" -out "$out/governance.p7s" \
 # The topics a role publishes and subscribes to (common/transport/streams.h, docs/security.md).
 topics() {
   case "$1:$2" in
-    server:publish) echo "pb_views pb_status pb_server_stats pb_map_blocks" ;;
-    server:subscribe) echo "pb_frames pb_view_requests pb_commands pb_members" ;;
-    mapper:publish) echo "pb_frames pb_view_requests pb_commands pb_members" ;;
-    pose-only:publish) echo "pb_view_requests pb_commands pb_members" ;;
-    mapper:subscribe | pose-only:subscribe) echo "pb_views pb_status pb_server_stats" ;;
+    server:publish) echo "pb_views pb_status pb_server_stats pb_map_blocks pb_objects" ;;
+    server:subscribe) echo "pb_frames pb_view_requests pb_commands pb_members pb_detections" ;;
+    mapper:publish) echo "pb_frames pb_view_requests pb_commands pb_members pb_detections" ;;
+    # A pose-only client opens the detections writer too; the server refuses what it sends there
+    # (its role may not send detections).
+    pose-only:publish) echo "pb_view_requests pb_commands pb_members pb_detections" ;;
+    mapper:subscribe | pose-only:subscribe) echo "pb_views pb_status pb_server_stats pb_objects" ;;
     viewer:publish) echo "" ;;
-    viewer:subscribe) echo "pb_map_blocks pb_server_stats" ;;
+    viewer:subscribe) echo "pb_map_blocks pb_server_stats pb_objects" ;;
     *) echo "unknown role '$1'" >&2; exit 2 ;;
   esac
 }
