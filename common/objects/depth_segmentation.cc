@@ -57,36 +57,29 @@ int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, fl
   return best;
 }
 
-// Per horizontal step, the highest return within kJambDepthM of the layer's point there (the
-// layer's ranges are in scratch.best_range), and the cloud's highest elevation.
+// Depth (on XY) around a layer point whose returns count as the same structure, and the steps
+// either side of a gap's end that are searched for its jamb.
 constexpr float kJambDepthM = 0.15f;
-constexpr int kJambBins = 2;  // steps either side of a gap's end that are searched
-
-std::vector<float> TopHeights(const LevelCloud& cloud, float resolution_deg,
-                              const LayerScratch& scratch, float* max_elevation_deg) {
-  const int bins = static_cast<int>(scratch.best_range.size());
-  std::vector<float> top(bins, -std::numeric_limits<float>::infinity());
-  *max_elevation_deg = -90;
-  for (const CloudPoint& p : cloud.points) {
-    *max_elevation_deg = std::max(*max_elevation_deg, p.elevation_deg);
-    const int bin = std::min(bins - 1, static_cast<int>(p.azimuth_deg / resolution_deg));
-    if (std::abs(p.range_xy_m - scratch.best_range[bin]) <= kJambDepthM) {
-      top[bin] = std::max(top[bin], p.height_m);
-    }
-  }
-  return top;
-}
+constexpr int kJambBins = 2;
 
 // Whether the structure at a gap's end rises to `min_height`, or as high as the sensor sees there.
-bool IsJamb(const LayerPoint& end, const std::vector<float>& top, float min_height,
-            float sensor_height, float max_elevation_deg) {
+bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, const std::vector<float>& top,
+            float min_height, float max_elevation_deg) {
   const int bins = static_cast<int>(top.size());
   float highest = -std::numeric_limits<float>::infinity();
   for (int k = -kJambBins; k <= kJambBins; ++k)
     highest = std::max(highest, top[(end.bin + k + bins) % bins]);
-  const float visible = sensor_height + end.range_xy_m * std::tan(max_elevation_deg *
-                                                                  std::numbers::pi_v<float> / 180);
-  return highest >= std::min(min_height, visible - 0.1f);
+  return highest >=
+         std::min(min_height, VisibleHeight(cloud, end.range_xy_m, max_elevation_deg) - 0.1f);
+}
+
+// Per layer point, the length (first to last point) of the cluster holding it.
+std::vector<float> ClusterLengths(const std::vector<Cluster>& clusters, int n) {
+  std::vector<float> length(n, 0.0f);
+  for (const Cluster& c : clusters) {
+    for (int k = 0; k < c.count; ++k) length[(c.begin + k) % n] = (c.last - c.first).norm();
+  }
+  return length;
 }
 
 }  // namespace
@@ -115,8 +108,8 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   float max_elevation_deg = 0;
   const std::vector<float> tops =
       o.jamb_min_height_m() > 0
-          ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()), scratch,
-                       &max_elevation_deg)
+          ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()), scratch.best_range,
+                       kJambDepthM, &max_elevation_deg)
           : std::vector<float>();
   const std::vector<Cluster> clusters = ClusterLayer(layer, max_gap);
   if (clusters.size() < 2) return {};
@@ -125,16 +118,18 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   const float max_width = static_cast<float>(o.max_width_m());
   const float max_range = static_cast<float>(o.max_range_m());
   const float min_depth = static_cast<float>(o.min_depth_behind_m());
+  const float min_length = static_cast<float>(o.jamb_min_length_m());
+  const std::vector<float> lengths = ClusterLengths(clusters, n);
 
   // Gaps from each cluster's last point on, and back from each cluster's first point (a door
   // leaf swung against one jamb continues that side's cluster past the jamb).
   std::vector<Detection> objects;
   const auto add = [&](int i, int j) {
-    if (j < 0) return;
+    if (j < 0 || lengths[i] < min_length || lengths[j] < min_length) return;
     if (!tops.empty()) {
       const float h = static_cast<float>(o.jamb_min_height_m());
-      if (!IsJamb(layer[i], tops, h, cloud.sensor_height_m, max_elevation_deg) ||
-          !IsJamb(layer[j], tops, h, cloud.sensor_height_m, max_elevation_deg)) {
+      if (!IsJamb(cloud, layer[i], tops, h, max_elevation_deg) ||
+          !IsJamb(cloud, layer[j], tops, h, max_elevation_deg)) {
         return;
       }
     }

@@ -26,6 +26,8 @@ constexpr char kDefaultsText[] = R"pb(
     min_leg_clusters: 1
     centre_depth_offset_m: 0.15
     max_range_m: 15
+    leg_pair_max_width_m: 0.45
+    trunk_min_top_m: 1.2
   }
   angle {
     label: "chair"
@@ -43,7 +45,7 @@ constexpr char kDefaultsText[] = R"pb(
     horizontal_resolution_deg: 0.1
     cluster_max_gap_m: 0.10
     match_radius_m: 0.5
-    top_check_radius_m: 0.2
+    top_check_radius_m: 0.15
     max_range_m: 6
     back_to_centre_m: 0.2
   }
@@ -56,8 +58,9 @@ constexpr char kDefaultsText[] = R"pb(
     bottom_height_m: 0.10
     top_height_m: 2.00
     max_range_m: 6
-    min_depth_behind_m: 1.0
+    min_depth_behind_m: 0.5
     jamb_min_height_m: 1.05
+    jamb_min_length_m: 0.8
   }
   parallel: true
   layer {
@@ -67,6 +70,12 @@ constexpr char kDefaultsText[] = R"pb(
     track_gate_m: 0.8
     track_timeout_s: 1.0
     seat_label: "chair"
+    hit_gain: 0.3
+    miss_decay: 0.15
+    min_confidence: 0.25
+    opening_labels: "door"
+    view_min_range_m: 0.8
+    view_max_range_m: 5
   }
 )pb";
 
@@ -117,6 +126,10 @@ Status ValidateHeight(const proto::HeightSegmentationOptions& o, const std::stri
     return Bad(e, "hs_min_width_m", "must be in [0, hs_max_width_m]");
   if (!Positive(o.cluster_max_gap_m())) return Bad(e, "cluster_max_gap_m", "must be > 0");
   if (!Positive(o.leg_match_radius_m())) return Bad(e, "leg_match_radius_m", "must be > 0");
+  if (!(std::isfinite(o.leg_pair_max_width_m()) && o.leg_pair_max_width_m() >= 0))
+    return Bad(e, "leg_pair_max_width_m", "must be >= 0");
+  if (!(std::isfinite(o.trunk_min_top_m()) && o.trunk_min_top_m() >= 0))
+    return Bad(e, "trunk_min_top_m", "must be >= 0");
   if (o.min_leg_clusters() < 1 || o.min_leg_clusters() > 2)
     return Bad(e, "min_leg_clusters", "must be 1 or 2");
   if (!(std::isfinite(o.centre_depth_offset_m()) && o.centre_depth_offset_m() >= 0))
@@ -163,6 +176,8 @@ Status ValidateDepth(const proto::DepthSegmentationOptions& o, const std::string
     return Bad(e, "min_width_m", "must be in (0, max_width_m]");
   if (!(std::isfinite(o.jamb_min_height_m()) && o.jamb_min_height_m() >= 0))
     return Bad(e, "jamb_min_height_m", "must be >= 0");
+  if (!(std::isfinite(o.jamb_min_length_m()) && o.jamb_min_length_m() >= 0))
+    return Bad(e, "jamb_min_length_m", "must be >= 0");
   if (!(std::isfinite(o.min_depth_behind_m()) && o.min_depth_behind_m() >= 0))
     return Bad(e, "min_depth_behind_m", "must be >= 0");
   if (!(std::isfinite(o.bottom_height_m()) && o.bottom_height_m() < o.top_height_m()))
@@ -186,6 +201,7 @@ proto::ObjectsOptions CompleteObjectsOptions(const proto::ObjectsOptions& option
   out.set_parallel(options.has_parallel() ? options.parallel() : Defaults().parallel());
   *out.mutable_layer() = Defaults().layer();
   if (!options.layer().moving_labels().empty()) out.mutable_layer()->clear_moving_labels();
+  if (!options.layer().opening_labels().empty()) out.mutable_layer()->clear_opening_labels();
   out.mutable_layer()->MergeFrom(options.layer());
   return out;
 }
@@ -205,6 +221,14 @@ Status ValidateLayer(const proto::ObjectLayerOptions& o) {
   if (o.min_hits() < 1) return Bad("layer", "min_hits", "must be >= 1");
   if (!Positive(o.track_gate_m())) return Bad("layer", "track_gate_m", "must be > 0");
   if (!Positive(o.track_timeout_s())) return Bad("layer", "track_timeout_s", "must be > 0");
+  if (!(o.hit_gain() > 0 && o.hit_gain() <= 1))
+    return Bad("layer", "hit_gain", "must be in (0, 1]");
+  if (!(o.miss_decay() >= 0 && o.miss_decay() < 1))
+    return Bad("layer", "miss_decay", "must be in [0, 1)");
+  if (!(o.min_confidence() >= 0 && o.min_confidence() <= 1))
+    return Bad("layer", "min_confidence", "must be in [0, 1]");
+  if (!(o.view_min_range_m() >= 0 && o.view_min_range_m() < o.view_max_range_m()))
+    return Bad("layer", "view_min_range_m", "must be in [0, view_max_range_m)");
   return Status::Ok();
 }
 

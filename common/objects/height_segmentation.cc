@@ -8,20 +8,49 @@
 namespace paintbrush::objects {
 namespace {
 
-// The clusters of one height range (low, high) that pass the width filter, within max_range_m.
+// Depth (on XY) around the trunk's layer point whose returns belong to the same body.
+constexpr float kBodyDepthM = 0.15f;
+// Vertical spacing of the VLP-16's rings: a rise may fall between two of them, so the check
+// allows the height one spacing spans at the trunk's distance.
+constexpr float kRingSpacingTan = 0.0349f;  // tan 2°
+
+// The clusters of one height range (low, high) within max_range_m, before the width filter.
 // Farther points stay in the layer: the background seen between two legs is what separates them.
 std::vector<Cluster> SectionClusters(const LevelCloud& cloud,
                                      const proto::HeightSegmentationOptions& o, float low,
-                                     float high, float min_width, float max_width,
-                                     LayerScratch* scratch) {
-  std::vector<LayerPoint> layer = ExtractLayer(
+                                     float high, LayerScratch* scratch,
+                                     std::vector<LayerPoint>* layer) {
+  *layer = ExtractLayer(
       cloud, static_cast<float>(o.horizontal_resolution_deg()),
       [&](const CloudPoint& p) { return p.height_m > low && p.height_m < high; }, scratch);
-  std::vector<Cluster> clusters = FilterByWidth(
-      ClusterLayer(layer, static_cast<float>(o.cluster_max_gap_m())), min_width, max_width);
+  std::vector<Cluster> clusters = ClusterLayer(*layer, static_cast<float>(o.cluster_max_gap_m()));
   const float max_range = static_cast<float>(o.max_range_m());
   std::erase_if(clusters, [&](const Cluster& c) { return c.centroid.norm() > max_range; });
   return clusters;
+}
+
+// Leg clusters each lower-section cluster stands for: 1 within LSmin..LSmax, 2 for a cluster
+// up to leg_pair_max_width_m (two legs touching as seen, side on or mid-stride), else 0.
+int LegCount(const Cluster& c, const proto::HeightSegmentationOptions& o) {
+  if (c.width_m < o.ls_min_width_m()) return 0;
+  if (c.width_m <= o.ls_max_width_m()) return 1;
+  return c.width_m <= o.leg_pair_max_width_m() ? 2 : 0;
+}
+
+// Whether the body over a trunk cluster rises to trunk_min_top_m, or as high as the sensor sees
+// at its distance (less 10 cm), to within one ring spacing: a chair's back in the higher section
+// stops lower.
+bool TallEnough(const Cluster& trunk, const std::vector<LayerPoint>& layer,
+                const std::vector<float>& tops, const LevelCloud& cloud, float max_elevation_deg,
+                const proto::HeightSegmentationOptions& o) {
+  float highest = -std::numeric_limits<float>::infinity();
+  const int n = static_cast<int>(layer.size());
+  for (int k = 0; k < trunk.count; ++k)
+    highest = std::max(highest, tops[layer[(trunk.begin + k) % n].bin]);
+  const float range = trunk.centroid.norm();
+  const float visible = VisibleHeight(cloud, range, max_elevation_deg) - 0.1f;
+  return highest >=
+         std::min(static_cast<float>(o.trunk_min_top_m()), visible) - range * kRingSpacingTan;
 }
 
 }  // namespace
@@ -47,12 +76,17 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
   const float ls_high = ls_low + static_cast<float>(o.ls_height_m());
   const float hs_low = ls_high + static_cast<float>(o.s2_m());
   const float hs_high = hs_low + static_cast<float>(o.hs_height_m());
-  const std::vector<Cluster> legs =
-      SectionClusters(cloud, o, ls_low, ls_high, static_cast<float>(o.ls_min_width_m()),
-                      static_cast<float>(o.ls_max_width_m()), &scratch);
+  std::vector<LayerPoint> leg_layer, trunk_layer;
+  std::vector<Cluster> legs = SectionClusters(cloud, o, ls_low, ls_high, &scratch, &leg_layer);
+  std::erase_if(legs, [&](const Cluster& c) { return LegCount(c, o) == 0; });
   const std::vector<Cluster> trunks =
-      SectionClusters(cloud, o, hs_low, hs_high, static_cast<float>(o.hs_min_width_m()),
-                      static_cast<float>(o.hs_max_width_m()), &scratch);
+      FilterByWidth(SectionClusters(cloud, o, hs_low, hs_high, &scratch, &trunk_layer),
+                    static_cast<float>(o.hs_min_width_m()), static_cast<float>(o.hs_max_width_m()));
+  float max_elevation_deg = 0;
+  const std::vector<float> tops =
+      o.trunk_min_top_m() > 0 ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()),
+                                           scratch.best_range, kBodyDepthM, &max_elevation_deg)
+                              : std::vector<float>();
 
   // Matching: each trunk centroid with the leg centroids within leg_match_radius_m of it.
   std::vector<Detection> people;
@@ -60,9 +94,12 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
   for (const Cluster& trunk : trunks) {
     int near_legs = 0;
     for (const Cluster& leg : legs) {
-      near_legs += (leg.centroid - trunk.centroid).norm() <= radius ? 1 : 0;
+      near_legs += (leg.centroid - trunk.centroid).norm() <= radius ? LegCount(leg, o) : 0;
     }
     if (near_legs < o.min_leg_clusters()) continue;
+    if (!tops.empty() && !TallEnough(trunk, trunk_layer, tops, cloud, max_elevation_deg, o)) {
+      continue;
+    }
     Detection d;
     d.label = o.label();
     const float range = trunk.centroid.norm();

@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
+#include <numbers>
 
 namespace paintbrush::objects {
 
@@ -54,6 +56,26 @@ std::vector<Cluster> ClusterLayer(const std::vector<LayerPoint>& layer, float ma
     }
   }
   return clusters;
+}
+
+std::vector<float> TopHeights(const LevelCloud& cloud, float resolution_deg,
+                              const std::vector<float>& layer_range, float depth_m,
+                              float* max_elevation_deg) {
+  const int bins = static_cast<int>(layer_range.size());
+  std::vector<float> top(bins, -std::numeric_limits<float>::infinity());
+  *max_elevation_deg = -90;
+  for (const CloudPoint& p : cloud.points) {
+    *max_elevation_deg = std::max(*max_elevation_deg, p.elevation_deg);
+    const int bin = std::min(bins - 1, static_cast<int>(p.azimuth_deg / resolution_deg));
+    if (std::abs(p.range_xy_m - layer_range[bin]) <= depth_m)
+      top[bin] = std::max(top[bin], p.height_m);
+  }
+  return top;
+}
+
+float VisibleHeight(const LevelCloud& cloud, float range_m, float max_elevation_deg) {
+  return cloud.sensor_height_m +
+         range_m * std::tan(max_elevation_deg * std::numbers::pi_v<float> / 180);
 }
 
 std::vector<Cluster> FilterByWidth(std::vector<Cluster> clusters, float min_width_m,

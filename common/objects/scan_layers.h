@@ -65,6 +65,16 @@ std::vector<LayerPoint> ExtractLayer(const LevelCloud& cloud, float resolution_d
 // points in azimuth order; a layer without any gap over `max_gap_m` is one cluster.
 std::vector<Cluster> ClusterLayer(const std::vector<LayerPoint>& layer, float max_gap_m);
 
+// Per horizontal step of `resolution_deg`, the highest return of `cloud` within `depth_m` (on XY)
+// of `layer_range[step]` (a layer's ranges, as ExtractLayer leaves them in its scratch; -inf
+// where nothing is that near), and the cloud's highest elevation in `max_elevation_deg`.
+std::vector<float> TopHeights(const LevelCloud& cloud, float resolution_deg,
+                              const std::vector<float>& layer_range, float depth_m,
+                              float* max_elevation_deg);
+
+// The height the sensor sees up to at horizontal distance `range_m` (its highest elevation).
+float VisibleHeight(const LevelCloud& cloud, float range_m, float max_elevation_deg);
+
 // Clusters whose width is within [min_width_m, max_width_m].
 std::vector<Cluster> FilterByWidth(std::vector<Cluster> clusters, float min_width_m,
                                    float max_width_m);

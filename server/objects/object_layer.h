@@ -2,7 +2,10 @@
 // client, placed in the map frame with the client's pose, become layer objects. Static objects
 // (doors, chairs) are merged over repeated detections and enter the layer after min_hits; moving
 // ones (people) are tracked from scan to scan with a constant-velocity prediction. A rise over a
-// known seat (the angle segmentation's top layer) marks it occupied: someone sits there.
+// known seat (the angle segmentation's top layer) marks it occupied: someone sits there. Given
+// the scan's cloud, a static object's confidence grows with each sighting and decays with each
+// scan that shows its place without it (seen through a chair's place, a surface in a doorway);
+// objects whose confidence falls below min_confidence leave the layer.
 #pragma once
 
 #include <Eigen/Geometry>
@@ -12,6 +15,7 @@
 #include <vector>
 
 #include "common/objects/detection.h"
+#include "common/objects/level_cloud.h"
 #include "proto/objects_options.pb.h"
 
 namespace paintbrush::server {
@@ -26,6 +30,7 @@ struct LayerObject {
   int64_t first_seen_ns = 0, last_seen_ns = 0;
   bool moving = false;
   bool occupied = false;  // a seat whose last sighting showed someone on it
+  float confidence = 0;   // static objects: grows with sightings, decays with empty views
 };
 
 // NOT thread safe: the owner serialises calls (the server holds it under its own lock).
@@ -37,6 +42,10 @@ class ObjectLayer {
   // One scan's detections (level sensor frame S) with the sensor's pose T_W_S at `stamp_ns`.
   void AddDetections(const std::vector<objects::Detection>& detections,
                      const Eigen::Isometry3d& T_W_S, int64_t stamp_ns);
+  // The same, and the static objects whose place `cloud` (the scan the detections came from, in
+  // the level sensor frame) shows without them lose confidence.
+  void AddScan(const std::vector<objects::Detection>& detections, const Eigen::Isometry3d& T_W_S,
+               int64_t stamp_ns, const objects::LevelCloud& cloud);
 
   // The layer: confirmed static objects and live tracks (tracks not seen for track_timeout_s
   // before `now_ns` are left out; now_ns = 0: the latest stamp added).
@@ -50,8 +59,16 @@ class ObjectLayer {
 
  private:
   bool IsMoving(const std::string& label) const;
-  void AddStatic(const std::string& label, const Eigen::Vector2d& p_W, bool top_layer_hit,
-                 int64_t stamp_ns);
+  // The static object it continues, or null; adds or updates it. Returns it (null for a rise
+  // over a seat not yet known).
+  LayerObject* AddStatic(const std::string& label, const Eigen::Vector2d& p_W, bool top_layer_hit,
+                         int64_t stamp_ns);
+  bool IsOpening(const std::string& label) const;
+  // Decays the static objects `cloud` shows missing, except those in `seen`.
+  void DecayUnseen(const objects::LevelCloud& cloud, const Eigen::Isometry3d& T_W_S,
+                   const std::vector<const LayerObject*>& seen);
+  std::vector<const LayerObject*> Add(const std::vector<objects::Detection>& detections,
+                                      const Eigen::Isometry3d& T_W_S, int64_t stamp_ns);
   void AddMoving(const std::string& label, const Eigen::Vector2d& p_W, int64_t stamp_ns);
   bool Live(const LayerObject& o, int64_t now_ns) const;
 
