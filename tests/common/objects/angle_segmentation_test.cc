@@ -77,3 +77,40 @@ TEST(AngleSegmentationTest, RejectsBadOptions) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+
+namespace paintbrush::objects {
+namespace {
+
+// The dynamic D: away from the reference distance the angles follow the chair's distance, so a
+// chair at 1.6 and 4.0 m (where VLP-16 rings lie within Vt of both followed angles) is found at
+// its centre, where the static D finds nothing.
+TEST(AngleSegmentationTest, DynamicDistanceFindsChairsAwayFromD) {
+  proto::AngleSegmentationOptions dynamic;
+  dynamic.set_dynamic_distance(true);
+  Result<AngleSegmentation> detector = AngleSegmentation::Create(dynamic);
+  ASSERT_TRUE(detector.ok());
+  for (double distance : {1.6, 4.0}) {
+    testing::SceneBuilder scene;
+    const Eigen::Vector2d truth(distance, 0.2);
+    scene.Chair(client::sim::kOfficeChairStarBase, truth, M_PI);
+    const LevelCloud cloud = scene.Scan();
+    EXPECT_TRUE(Chairs(cloud).empty()) << distance;
+    const std::vector<Detection> chairs = detector->Detect(cloud);
+    ASSERT_EQ(chairs.size(), 1u) << distance;
+    EXPECT_LT((chairs[0].position_S.cast<double>() - truth).norm(), 0.08) << distance;
+  }
+}
+
+// A type 1 chair seen from behind, nearer than D + tolerance: the θh ring meets the top of its
+// back, which is farther from the centre than top_check_radius_m, so it is no rise.
+TEST(AngleSegmentationTest, OwnBackIsNoRise) {
+  testing::SceneBuilder scene;
+  const Eigen::Vector2d truth(2.45, 0.0);
+  scene.Chair(client::sim::kOfficeChairStarBase, truth, 0.0);  // back towards the sensor
+  const std::vector<Detection> chairs = Chairs(scene.Scan());
+  ASSERT_EQ(chairs.size(), 1u);
+  EXPECT_FALSE(chairs[0].top_layer_hit);
+}
+
+}  // namespace
+}  // namespace paintbrush::objects

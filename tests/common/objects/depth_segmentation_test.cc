@@ -82,3 +82,26 @@ TEST(DepthSegmentationTest, DegenerateCloudsGiveNothing) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+
+namespace paintbrush::objects {
+namespace {
+
+// A wall ending 95 cm from a chair, with a wall far behind: the gap has a door's width and depth
+// profile and, this near, the chair rises as high as the sensor sees; but a chair is no wall end
+// (its cluster is shorter than jamb_min_length_m), so it is no door. Without the check, one.
+TEST(DepthSegmentationTest, GapBetweenWallAndChairIsNoDoor) {
+  testing::SceneBuilder scene;
+  scene.HalfWall(1.8, 0.0);
+  scene.Chair(client::sim::kOfficeChairStarBase, {1.8, 0.95 + 0.24}, 0.5 * M_PI);
+  scene.Wall(4.5);
+  const LevelCloud cloud = scene.Scan();
+  EXPECT_TRUE(Doors(cloud).empty());
+  proto::DepthSegmentationOptions no_check;
+  no_check.set_jamb_min_length_m(0);
+  Result<DepthSegmentation> detector = DepthSegmentation::Create(no_check);
+  ASSERT_TRUE(detector.ok());
+  EXPECT_EQ(detector->Detect(cloud).size(), 1u);
+}
+
+}  // namespace
+}  // namespace paintbrush::objects

@@ -123,3 +123,36 @@ TEST(HeightSegmentationTest, TraversableMapDropsPeopleWhereNobodyStands) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+
+namespace paintbrush::objects {
+namespace {
+
+// Seen at an angle the two legs touch as one cluster wider than LSmax: it still counts as the
+// pair the paper's match asks for (min_leg_clusters 2), and the person is found where it stands.
+TEST(HeightSegmentationTest, LegsSeenTouchingCountAsAPair) {
+  for (double yaw : {0.25 * M_PI, 0.75 * M_PI, 1.3 * M_PI}) {
+    testing::SceneBuilder scene;
+    const Eigen::Vector2d truth(4.0, -0.6);
+    scene.Person(truth, yaw);
+    const std::vector<Detection> people = People(scene.Scan());
+    ASSERT_EQ(people.size(), 1u) << "yaw " << yaw;
+    EXPECT_EQ(people[0].parts, 2);
+    EXPECT_LT((people[0].position_S.cast<double>() - truth).norm(), 0.1) << yaw;
+  }
+}
+
+// A swivel chair's back fills the higher section the way a trunk does, over a column and seat in
+// the lower one; the body over it stops at the chair's height, below trunk_min_top_m, so it is
+// no person from any side at 3-5 m.
+TEST(HeightSegmentationTest, ChairBackIsNoTrunk) {
+  for (double distance : {3.0, 4.0, 5.0}) {
+    for (double yaw : {0.0, 0.5 * M_PI, M_PI, 1.5 * M_PI}) {
+      testing::SceneBuilder scene;
+      scene.Chair(client::sim::kOfficeChairStarBase, {distance, 0.3}, yaw);
+      EXPECT_TRUE(People(scene.Scan()).empty()) << distance << " m, yaw " << yaw;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace paintbrush::objects

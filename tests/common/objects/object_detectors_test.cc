@@ -2,8 +2,10 @@
 
 #include <gtest/gtest.h>
 
+#include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <limits>
 #include <map>
 
@@ -110,39 +112,73 @@ TEST(ObjectDetectorsTest, SeveralConfigurationsOfOneDetector) {
   EXPECT_EQ(narrow_doors, 0);
 }
 
-// The real VLP-16 capture: every revolution goes through all detectors; detections are finite
-// and lie where the cloud has points.
+// A copy of the pcap at `from` in `to` with every VLP-16 data payload's return-mode byte (the
+// payload's last but one: the frames carry no FCS) set to `mode`. The count of payloads changed.
+int RewriteReturnMode(const std::string& from, const std::string& to, uint8_t mode) {
+  std::ifstream in(from, std::ios::binary);
+  std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  int changed = 0;
+  for (size_t offset = 24; offset + 16 <= bytes.size();) {  // classic pcap, little endian
+    uint32_t length = 0;
+    std::memcpy(&length, bytes.data() + offset + 8, 4);
+    const size_t end = offset + 16 + length;
+    if (end > bytes.size()) break;
+    const auto product = static_cast<uint8_t>(bytes[end - 1]);
+    if (length >= 1206 && static_cast<uint8_t>(bytes[end - 2]) == 0x37 &&
+        (product == 0x21 || product == 0x22)) {
+      bytes[end - 2] = static_cast<char>(mode);
+      ++changed;
+    }
+    offset = end;
+  }
+  std::ofstream(to, std::ios::binary) << bytes;
+  return changed;
+}
+
+// The real VLP-16 capture as recorded (strongest return) and rewritten as last-return and
+// dual-return captures: every revolution goes through all detectors; detections are finite and
+// lie where the cloud has points; the dual capture holds both returns.
 TEST(ObjectDetectorsTest, RealRecordingRunsThroughAllDetectors) {
   const std::string path = DataPath("lidar/vlp16-outdoor.pcap");
   if (!std::filesystem::exists(path)) {
     GTEST_SKIP() << "no VLP-16 capture at " << path << " (set PAINTBRUSH_DATA)";
   }
-  Result<client::VelodynePcapReader> reader = client::VelodynePcapReader::Open(path);
-  ASSERT_TRUE(reader.ok()) << reader.status().ToString();
   proto::ObjectsOptions options;
   options.add_height()->set_horizontal_resolution_deg(0.2);  // the capture's 10 Hz resolution
   options.add_angle()->set_horizontal_resolution_deg(0.2);
   options.add_depth()->set_horizontal_resolution_deg(0.2);
   Result<ObjectDetectors> detectors = ObjectDetectors::Create(options);
   ASSERT_TRUE(detectors.ok());
-  int scans = 0;
-  size_t points = 0;
-  for (;;) {
-    Result<std::optional<LidarScan>> scan = reader->NextScan();
-    ASSERT_TRUE(scan.ok()) << scan.status().ToString();
-    if (!scan->has_value()) break;
-    const LevelCloud cloud = MakeLevelCloud(**scan, 0.4f);
-    points += cloud.points.size();
-    float max_range = 0;
-    for (const CloudPoint& p : cloud.points) max_range = std::max(max_range, p.range_xy_m);
-    for (const Detection& d : detectors->Detect(cloud)) {
-      EXPECT_TRUE(d.position_S.allFinite());
-      EXPECT_LE(d.position_S.norm(), max_range + 1.0f);
+  paintbrush::testing::TempDir dir("objects_pcap");
+  for (const client::VelodyneReturnMode mode :
+       {client::VelodyneReturnMode::kStrongest, client::VelodyneReturnMode::kLast,
+        client::VelodyneReturnMode::kDual}) {
+    const std::string copy = dir.File("capture.pcap");
+    ASSERT_GT(RewriteReturnMode(path, copy, static_cast<uint8_t>(mode)), 0);
+    Result<client::VelodynePcapReader> reader = client::VelodynePcapReader::Open(copy);
+    ASSERT_TRUE(reader.ok()) << reader.status().ToString();
+    int scans = 0;
+    size_t points = 0, last_returns = 0;
+    for (;;) {
+      Result<std::optional<LidarScan>> scan = reader->NextScan();
+      ASSERT_TRUE(scan.ok()) << scan.status().ToString();
+      if (!scan->has_value()) break;
+      for (const LidarPoint& p : (*scan)->points) last_returns += p.last_return;
+      const LevelCloud cloud = MakeLevelCloud(**scan, 0.4f);
+      points += cloud.points.size();
+      float max_range = 0;
+      for (const CloudPoint& p : cloud.points) max_range = std::max(max_range, p.range_xy_m);
+      for (const Detection& d : detectors->Detect(cloud)) {
+        EXPECT_TRUE(d.position_S.allFinite());
+        EXPECT_LE(d.position_S.norm(), max_range + 1.0f);
+      }
+      ++scans;
     }
-    ++scans;
+    const int m = static_cast<int>(mode);
+    EXPECT_GE(scans, 1) << m;
+    EXPECT_GT(points, 10000u) << m;
+    EXPECT_EQ(last_returns > 0, mode == client::VelodyneReturnMode::kDual) << m;
   }
-  EXPECT_GE(scans, 1);
-  EXPECT_GT(points, 10000u);
 }
 
 TEST(ObjectDetectorsTest, DegenerateCloudsGiveNothing) {

@@ -111,6 +111,12 @@ class SceneBuilder {
     Box({wall_x, 0, 1.35}, {0.05, 6, 1.35}, Eigen::Matrix3d::Identity(), sim::kOfficeWall);
   }
 
+  // A 10 cm wall across the x axis at x = wall_x from y = -6 to y = end_y, 2.7 m high.
+  void HalfWall(double wall_x, double end_y) {
+    Box({wall_x, 0.5 * (end_y - 6), 1.35}, {0.05, 0.5 * (end_y + 6), 1.35},
+        Eigen::Matrix3d::Identity(), sim::kOfficeWall);
+  }
+
   // A desk (0.75 m high, 1.4 m × 0.7 m) centred at xy, along y.
   void Desk(const Eigen::Vector2d& xy) {
     Box({xy.x(), xy.y(), 0.375}, {0.35, 0.7, 0.375}, Eigen::Matrix3d::Identity(),

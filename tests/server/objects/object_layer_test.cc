@@ -99,3 +99,76 @@ TEST(ObjectLayerTest, AnswersNearestAndWithin) {
 
 }  // namespace
 }  // namespace paintbrush::server
+
+namespace paintbrush::server {
+namespace {
+
+// A cloud in the level sensor frame (sensor 0.4 m up): a 40 cm wide patch across the line of
+// sight along +x at `x`, from `bottom` to `top` above the floor, 1 cm apart.
+objects::LevelCloud Patch(float x, float bottom, float top) {
+  std::vector<Eigen::Vector3f> points;
+  for (float y = -0.2f; y <= 0.2f; y += 0.01f) {
+    for (float h = bottom; h <= top; h += 0.1f) points.push_back({x, y, h - 0.4f});
+  }
+  return objects::MakeLevelCloud(points, 0.4f);
+}
+
+objects::LevelCloud Merge(const objects::LevelCloud& a, const objects::LevelCloud& b) {
+  objects::LevelCloud out = a;
+  out.points.insert(out.points.end(), b.points.begin(), b.points.end());
+  return out;
+}
+
+// Confidence grows with each sighting, towards 1.
+TEST(ObjectLayerTest, ConfidenceGrowsWithSightings) {
+  ObjectLayer layer(Options());
+  float previous = 0;
+  for (int k = 1; k <= 5; ++k) {
+    layer.AddScan({At("chair", 3, 0)}, Pose(0, 0, 0), k * kScanNs, Patch(3, 0.1f, 0.9f));
+    const std::vector<LayerObject> all = layer.Objects();
+    if (k < 3) {
+      EXPECT_TRUE(all.empty()) << k;  // min_hits
+      continue;
+    }
+    ASSERT_EQ(all.size(), 1u);
+    EXPECT_GT(all[0].confidence, previous);
+    EXPECT_LT(all[0].confidence, 1.0f);
+    previous = all[0].confidence;
+  }
+}
+
+// A chair once seen, then its place seen through (the wall behind it shows) scan after scan:
+// it leaves the layer. The same place hidden behind something nearer keeps it.
+TEST(ObjectLayerTest, ChairWhosePlaceShowsEmptyLeaves) {
+  for (bool hidden : {false, true}) {
+    ObjectLayer layer(Options());
+    for (int k = 1; k <= 5; ++k) {
+      layer.AddScan({At("chair", 3, 0)}, Pose(0, 0, 0), k * kScanNs,
+                    Merge(Patch(3, 0.1f, 0.9f), Patch(5, 0.1f, 2.0f)));
+    }
+    ASSERT_EQ(layer.Objects().size(), 1u);
+    const objects::LevelCloud empty =
+        hidden ? Merge(Patch(1.5f, 0.1f, 2.0f), Patch(5, 0.1f, 2.0f)) : Patch(5, 0.1f, 2.0f);
+    for (int k = 6; k <= 30; ++k) layer.AddScan({}, Pose(0, 0, 0), k * kScanNs, empty);
+    EXPECT_EQ(layer.Objects().size(), hidden ? 1u : 0u) << (hidden ? "hidden" : "seen through");
+  }
+}
+
+// A door (an opening: the room seen through it) whose doorway then shows a surface (the leaf
+// shut) leaves the layer; seen through again it stays.
+TEST(ObjectLayerTest, DoorWhoseOpeningShutsLeaves) {
+  for (bool shut : {true, false}) {
+    ObjectLayer layer(Options());
+    const objects::LevelCloud through = Patch(6, 0.1f, 2.0f);
+    for (int k = 1; k <= 5; ++k)
+      layer.AddScan({At("door", 3, 0)}, Pose(0, 0, 0), k * kScanNs, through);
+    ASSERT_EQ(layer.Objects().size(), 1u);
+    for (int k = 6; k <= 30; ++k) {
+      layer.AddScan({}, Pose(0, 0, 0), k * kScanNs, shut ? Patch(3, 0.1f, 2.0f) : through);
+    }
+    EXPECT_EQ(layer.Objects().size(), shut ? 0u : 1u) << (shut ? "shut" : "open");
+  }
+}
+
+}  // namespace
+}  // namespace paintbrush::server
