@@ -8,15 +8,17 @@
 //     detection of their class within 30 cm; over the first 1000 scans that show one of the class.
 //     People: standing or walking, within 12 m, ≥ 3 returns in each of the two height sections.
 //     Chairs: unoccupied, centre at D ± 0.3 m, ≥ 2 returns on each of the θl and θm rings.
-//     Doors: opening centre within 5 m, in line of sight, seen at ≤ 65° from the wall's normal;
-//     open and closed doors alike (tpr_open_doors: the open ones).
+//     Doors: open (a shut leaf continues the wall: the depth segmentation finds openings), the
+//     opening centre within 5 m, seen at ≤ 65° from the wall's normal, its centre and both jambs
+//     in line of sight (tpr_open_doors, kept from when shut doors counted, is now the same).
 //   err_cm_*: mean distance of those detections from the true centre (the bounding box's centre;
 //     a door's opening centre), chairs by type.
 //   precision_*: of all detections of the class in every scan, those within 30 cm of a true object
 //     of the class (any person, chair or door of the office).
-//   doors_found / chairs_found: true doors / chairs with an object of the final layer within
-//     30 cm (chairs_seen: chairs some scan could show); false_positives: final static objects
-//     with no true object of their class within 30 cm.
+//   doors_found / chairs_found: of the doors / chairs some scan could show (doors_seen,
+//     chairs_seen), those with an object of the final layer within 30 cm; false_positives: final
+//     static objects with no true object of their class within 30 cm. The layer gets every scan's
+//     cloud, so objects whose place later shows empty lose confidence.
 #include <algorithm>
 #include <cmath>
 #include <numeric>
@@ -59,7 +61,7 @@ struct ClassTally {
 
 struct Tally {
   ClassTally kind[kKinds];
-  std::set<uint16_t> chairs_seen;
+  std::set<uint16_t> chairs_seen, doors_seen;
   uint64_t scans = 0;
 };
 
@@ -83,15 +85,31 @@ std::vector<ObjectReturns> CountReturns(const sim::SimLidarScan& scan, size_t ob
   return count;
 }
 
-// Whether the door's opening centre is in line of sight from the sensor.
+// Whether a ray at sensor height reaches `target_W` (to within 2 %) unblocked, or blocked only
+// by object `id`.
+bool InSight(const sim::World& world, const Eigen::Vector3d& sensor_W,
+             const Eigen::Vector2d& target_W, uint16_t id) {
+  const Eigen::Vector3d d = Eigen::Vector3d(target_W.x(), target_W.y(), sensor_W.z()) - sensor_W;
+  const double distance = d.norm();
+  const sim::RayHit hit = world.Cast(sensor_W, d / distance, 1e-6, 0.98 * distance);
+  return !hit.hit() || world.primitives()[hit.primitive].object_id == id;
+}
+
+// Whether the scan shows the door as the depth segmentation sees one: an opening (the leaf swung
+// open; a closed leaf continues the wall) whose centre lies within 5 m, seen at ≤ 65° from the
+// wall's normal, with its centre and both jambs (just inside the opening) in line of sight.
 bool DoorVisible(const sim::World& world, const Eigen::Vector3d& sensor_W,
-                 const Eigen::Vector2d& centre_W, uint16_t door_id) {
-  const Eigen::Vector3d target(centre_W.x(), centre_W.y(), sensor_W.z());
-  const Eigen::Vector3d d = target - sensor_W;
+                 const sim::OfficeObjectInfo& door) {
+  if (!door.door_open) return false;
+  const Eigen::Vector2d& centre_W = door.door_opening_centre_W;
+  const Eigen::Vector2d d = centre_W - sensor_W.head<2>();
   const double distance = d.norm();
   if (distance > 5.0 || std::abs(d.y()) < std::cos(65.0 * M_PI / 180) * distance) return false;
-  const sim::RayHit hit = world.Cast(sensor_W, d / distance, 1e-6, 0.98 * distance);
-  return !hit.hit() || world.primitives()[hit.primitive].object_id == door_id;
+  const Eigen::Vector2d along(std::cos(door.door_wall_yaw), std::sin(door.door_wall_yaw));
+  const double inside = 0.5 * door.door_width_m - 0.05;
+  return InSight(world, sensor_W, centre_W, door.object_id) &&
+         InSight(world, sensor_W, centre_W - inside * along, door.object_id) &&
+         InSight(world, sensor_W, centre_W + inside * along, door.object_id);
 }
 
 // The true objects of each kind in one scan, with which of them the scan can show.
@@ -120,14 +138,16 @@ void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, doubl
       by_kind[kChairs].push_back(t);
     } else if (o.class_id == sim::kOfficeDoor) {
       t.centre_W = info.door_opening_centre_W;
-      t.eligible = DoorVisible(scene.world, sensor_W, t.centre_W, o.id);
+      t.eligible = DoorVisible(scene.world, sensor_W, info);
       by_kind[kDoors].push_back(t);
     }
   }
 }
 
-// The office's traversable map (5 cm cells): the floor less walls and fixed furniture (desks,
-// tables) below 1.5 m, grown by 10 cm. Lintels over the doors stay out, so doorways are free.
+// The office's traversable map (5 cm cells): the floor less walls, fixed furniture (desks,
+// tables) and door leaves below 1.5 m, grown by 10 cm, as a map built from the robot's scans
+// would hold them (doors do not move in the office). Lintels over the doors stay out, so open
+// doorways are free.
 objects::TraversableMap OfficeTraversable(const sim::OfficeScene& scene) {
   objects::TraversableMap map;
   map.resolution_m = 0.05;
@@ -136,7 +156,10 @@ objects::TraversableMap OfficeTraversable(const sim::OfficeScene& scene) {
   map.traversable.assign(static_cast<size_t>(map.width) * map.height, 1);
   constexpr double kGrowM = 0.1;
   for (const sim::Primitive& p : scene.world.primitives()) {
-    if (p.class_id != sim::kOfficeWall && p.class_id != sim::kOfficeTable) continue;
+    if (p.class_id != sim::kOfficeWall && p.class_id != sim::kOfficeTable &&
+        p.class_id != sim::kOfficeDoor) {
+      continue;
+    }
     Eigen::Vector3d half = p.half_extents;
     if (p.shape == sim::Shape::kCylinder) half.y() = half.x();
     if (p.centre_W.z() - std::abs((p.R_W_P * half).z()) > 1.5) continue;
@@ -178,6 +201,7 @@ void ScoreKind(Kind kind, const std::vector<Truth>& truth,
   for (const Truth& o : truth) {
     if (!o.eligible) continue;
     if (kind == kChairs) tally->chairs_seen.insert(o.id);
+    if (kind == kDoors) tally->doors_seen.insert(o.id);
     const double error = NearestDistance(found, o.centre_W);
     const bool hit = error <= kMatchM;
     ++t.eligible;
@@ -236,16 +260,19 @@ void ScoreLayer(const server::ObjectLayer& layer, const sim::OfficeScene& scene,
     (door ? layer_doors : layer_chairs).push_back(o.position_W);
     false_positives += NearestDistance(door ? true_doors : true_chairs, o.position_W) > kMatchM;
   }
+  // Found: of the doors and chairs some scan could show (a door shut all the walk is wall).
   int doors_found = 0, chairs_found = 0;
-  for (const Eigen::Vector2d& d : true_doors)
-    doors_found += NearestDistance(layer_doors, d) <= kMatchM;
   for (size_t i = 0; i < scene.world.objects().size(); ++i) {
     const sim::WorldObject& o = scene.world.objects()[i];
+    if (tally.doors_seen.count(o.id)) {
+      doors_found += NearestDistance(layer_doors, scene.info[i].door_opening_centre_W) <= kMatchM;
+    }
     if (tally.chairs_seen.count(o.id)) {
       chairs_found += NearestDistance(layer_chairs, o.centre_W.head<2>()) <= kMatchM;
     }
   }
   metrics->push_back({"doors_found", doors_found});
+  metrics->push_back({"doors_seen", static_cast<double>(tally.doors_seen.size())});
   metrics->push_back({"doors_total", static_cast<double>(true_doors.size())});
   metrics->push_back({"chairs_found", chairs_found});
   metrics->push_back({"chairs_seen", static_cast<double>(tally.chairs_seen.size())});
@@ -297,9 +324,10 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
   for (uint64_t i = 0; i < kMaxScans && !Done(tally); ++i, ++tally.scans) {
     const sim::OfficeScene scene = sim::BuildOfficeScene(seed, lidar->ScanStartS(i));
     const sim::SimLidarScan scan = lidar->Scan(scene.world, *robot, i, seed);
+    const objects::LevelCloud cloud = objects::MakeLevelCloud(scan.scan, mount);
     const std::vector<objects::Detection> found =
-        detectors->Detect(objects::MakeLevelCloud(scan.scan, mount), {scan.T_W_S, &traversable});
-    layer.AddDetections(found, scan.T_W_S, scan.scan.stamp_ns);
+        detectors->Detect(cloud, {scan.T_W_S, &traversable});
+    layer.AddScan(found, scan.T_W_S, scan.scan.stamp_ns, cloud);
     std::vector<Truth> truth[kKinds];
     TruthOf(scene, scan, reference_m, truth);
     std::vector<Eigen::Vector2d> by_kind[kKinds];
