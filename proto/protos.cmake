@@ -7,6 +7,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/command.proto
   ${CMAKE_SOURCE_DIR}/proto/frame.proto
   ${CMAKE_SOURCE_DIR}/proto/geometry.proto
+  ${CMAKE_SOURCE_DIR}/proto/load_options.proto
   ${CMAKE_SOURCE_DIR}/proto/map_block.proto
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
   ${CMAKE_SOURCE_DIR}/proto/mesh_options.proto

@@ -211,6 +211,7 @@ add_executable(paintbrush-bench
   bench/glasses_walk.cc
   bench/objects_bench.cc
   bench/label_slices_bench.cc
+  bench/load_bench.cc
   bench/mesh_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
@@ -244,3 +245,7 @@ target_compile_definitions(paintbrush-eval PRIVATE PAINTBRUSH_BINARY_DIR="${CMAK
 # A hostile client: one attack class against a server over DDS (the hostile eval runs it).
 add_executable(paintbrush-hostile hostile/hostile_client.cc)
 target_link_libraries(paintbrush-hostile PRIVATE paintbrush::transport paintbrush_warnings)
+# The load test program; bench --suite load starts it from the build's bin/.
+add_subdirectory(load)
+target_compile_definitions(paintbrush-bench PRIVATE PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}")
+add_dependencies(paintbrush-bench paintbrush-load)
