@@ -11,5 +11,5 @@ int main(int argc, char** argv) {
       "line of stdout is one JSON object {\"suite\", \"metrics\"}.",
       {FusionBenchSuite(), RaycastBenchSuite(), StreetRaycastBenchSuite(), StreetBenchSuite(),
        StreetPagedBenchSuite(), SimBenchSuite(), ClientBenchSuite(), SemanticsBenchSuite(),
-       ObjectsBenchSuite(), LabelSlicesBenchSuite(), MeshBenchSuite()});
+       ObjectsBenchSuite(), LabelSlicesBenchSuite(), MeshBenchSuite(), LoadBenchSuite()});
 }

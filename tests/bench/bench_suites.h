@@ -26,5 +26,7 @@ Suite ObjectsBenchSuite();
 Suite LabelSlicesBenchSuite();
 // Mesh blocks on the street walk: meshing + Draco per block, ratio, viewer sync and latency.
 Suite MeshBenchSuite();
+// paintbrush-load on loopback: a mapper, viewers and 8, 16, 32 pose-only users against one server.
+Suite LoadBenchSuite();
 
 }  // namespace paintbrush::bench
