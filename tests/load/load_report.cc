@@ -87,7 +87,8 @@ std::pair<double, double> UserRateRange(const LoadTally::Totals& t, int users, d
 }
 
 std::string ReportJson(const proto::LoadOptions& options, const LoadTally::Totals& t,
-                       double seconds, double cpu_percent, double rss_peak_mb,
+                       double seconds, double cpu_percent, double clients_cpu_percent,
+                       double rss_peak_mb,
                        const proto::ServerStats& before, const proto::ServerStats& after) {
   std::vector<double> latency = t.view_latency_ms;
   const auto [user_min, user_max] = UserRateRange(t, options.pose_only_users(), seconds);
@@ -117,6 +118,7 @@ std::string ReportJson(const proto::LoadOptions& options, const LoadTally::Total
       {"map_block_mb_per_s", t.map_block_bytes / seconds / 1048576.0},
       {"server_rss_mb", rss_peak_mb},
       {"server_cpu_percent", cpu_percent},
+      {"clients_cpu_percent", clients_cpu_percent},
       {"server_raycast_ms_median", StageMedianMs(after, "raycast")},
       {"server_encode_view_ms_median", StageMedianMs(after, "encode_view")},
       {"server_fuse_ms_median", StageMedianMs(after, "fuse")},
@@ -141,6 +143,7 @@ Result<std::string> RunMeasured(const proto::LoadOptions& options, LoadTally& ta
   Result<proto::ServerStats> before = probe.GetStats();
   if (!before.ok()) return before.status();
   const ProcessSample usage_start = SampleProcess(server_pid);
+  const ProcessSample clients_start = SampleProcess(getpid());  // this process: the clients
   const Clock::time_point start = Clock::now();
   tally.Open();
   double rss_peak_mb = usage_start.rss_mb;
@@ -160,12 +163,14 @@ Result<std::string> RunMeasured(const proto::LoadOptions& options, LoadTally& ta
   tally.Close();
   const double seconds = Seconds(start, Clock::now());
   const ProcessSample usage_end = SampleProcess(server_pid);
+  const ProcessSample clients_end = SampleProcess(getpid());
   rss_peak_mb = std::max(rss_peak_mb, usage_end.rss_mb);
   Result<proto::ServerStats> after = probe.GetStats();
   if (!after.ok()) return after.status();
   return ReportJson(options, tally.Snapshot(), seconds,
-                    100.0 * (usage_end.cpu_s - usage_start.cpu_s) / seconds, rss_peak_mb, *before,
-                    *after);
+                    100.0 * (usage_end.cpu_s - usage_start.cpu_s) / seconds,
+                    100.0 * (clients_end.cpu_s - clients_start.cpu_s) / seconds, rss_peak_mb,
+                    *before, *after);
 }
 
 }  // namespace paintbrush::load
