@@ -4,12 +4,25 @@
 #include <cctype>
 #include <cmath>
 #include <cstdio>
+#include <thread>
 
 #include "common/frame_codec.h"
 #include "common/options.h"
 
 namespace paintbrush::server {
 namespace {
+
+// Counts a frame in `fusing` while it waits for and holds the map (views yield to it).
+class FusingMark {
+ public:
+  explicit FusingMark(std::atomic<int>* fusing) : fusing_(fusing) { fusing_->fetch_add(1); }
+  ~FusingMark() { fusing_->fetch_sub(1); }
+  FusingMark(const FusingMark&) = delete;
+  FusingMark& operator=(const FusingMark&) = delete;
+
+ private:
+  std::atomic<int>* const fusing_;
+};
 
 constexpr size_t kMaxIdLength = 128;
 
@@ -244,6 +257,7 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
   timings_.Add("decode", decode_watch.ElapsedMs());
   std::vector<Eigen::Vector3i> changed_leaves;  // for the mesh blocks, marked outside the lock
   {
+    const FusingMark fusing(&frames_fusing_);
     std::unique_lock lock(map_mutex_);
     Stopwatch fuse_watch;
     const map::FusionSummary summary = map_->Fuse(*frame);
@@ -317,6 +331,7 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
   std::vector<proto::ClassInfo> classes;
   proto::RaycastView view;
   Stopwatch watch;
+  while (frames_fusing_.load() > 0) std::this_thread::sleep_for(std::chrono::microseconds(500));
   {
     // Blocks on disk that the view may reach come back first (paging; a no-op when none are).
     std::unique_lock lock(map_mutex_);

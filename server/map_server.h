@@ -3,6 +3,7 @@
 // (server/dds_frontend.h) and the in-process service (server/local_map_service.h) call it.
 #pragma once
 
+#include <atomic>
 #include <condition_variable>
 #include <cstdint>
 #include <deque>
@@ -182,6 +183,9 @@ class MapServer {
 
   mutable std::shared_mutex map_mutex_;
   std::unique_ptr<map::TsdfMap> map_;  // guarded by map_mutex_ (exclusive to fuse)
+  // Frames waiting for or holding map_mutex_ to fuse: views wait while there are any, so that the
+  // mappers' rate holds under load and the views share what time is left.
+  std::atomic<int> frames_fusing_{0};
 
   mutable std::mutex clients_mutex_;
   // Guarded by clients_mutex_: session -> its members by client id; per client, the admission
