@@ -78,6 +78,7 @@ paintbrush_client_module(client
     client_options.cc
     commands.cc
     glasses_pipeline.cc
+    view_strip.cc
   DEPS paintbrush::sources paintbrush::stereo paintbrush::vo paintbrush::laser)
 
 add_subdirectory(voice)

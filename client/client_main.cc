@@ -18,6 +18,7 @@
 #include "client/commands.h"
 #include "client/glasses_pipeline.h"
 #include "client/sources/source_registry.h"
+#include "client/view_strip.h"
 #include "client/voice/voice_commands.h"
 #include "common/cli.h"
 #include "common/frame_codec.h"
@@ -51,6 +52,8 @@ CommandLine DeclareOptions() {
   cli.AddOption("view-every",
                 "ask for a view after every Nth frame (0: never), overrides view_every");
   cli.AddOption("views-out", "folder for the last view PNGs, overrides view_out_dir");
+  cli.AddOption("strip-out",
+                "pose-only: PNG strip of the views around a re-estimation, overrides strip_out");
   cli.AddOption("client-id", "client id, overrides client_id");
   cli.AddOption("session-id", "session id, overrides session_id");
   cli.AddOption("pipeline", "glasses or direct, overrides pipeline");
@@ -97,6 +100,7 @@ Result<proto::ClientOptions> LoadOptions(const CommandLine& cli) {
   if (cli.Has("source")) source->set_kind(cli.Get("source"));
   if (cli.Has("dataset")) source->set_dataset_dir(cli.Get("dataset"));
   if (cli.Has("views-out")) options.set_view_out_dir(cli.Get("views-out"));
+  if (cli.Has("strip-out")) options.set_strip_out(cli.Get("strip-out"));
   if (cli.Has("client-id")) options.set_client_id(cli.Get("client-id"));
   if (cli.Has("session-id")) options.set_session_id(cli.Get("session-id"));
   if (cli.Has("pipeline")) options.set_pipeline(cli.Get("pipeline"));
@@ -173,15 +177,19 @@ class Session {
     next_send_ = start_;
   }
 
-  // Sends one command and prints the answer; a refusal is counted by its code.
-  void SendCommand(const proto::Command& command) {
+  // Sends one command, prints the answer and returns it; a refusal is counted by its code.
+  Status SendCommand(const proto::Command& command) {
     ++commands_sent_;
     const Status answer = service_->SendCommand(command);
     std::printf("paintbrush-client: %s -> %s\n", client::DescribeCommand(command).c_str(),
                 answer.ok() ? answer.message().c_str() : answer.ToString().c_str());
     std::fflush(stdout);
     if (!answer.ok()) ++command_errors_[StatusCodeName(answer.code())];
+    return answer;
   }
+  // The server corrected this pose-only member's alignment: the strip shows the views around the
+  // first correction after the join's.
+  void NoteCorrection() { strip_.MarkCorrection(1); }
 
   // False once run_for_s has passed or max_frames frames were sent.
   bool KeepGoing() const {
@@ -226,6 +234,7 @@ class Session {
   std::map<std::string, uint64_t> frame_errors_, command_errors_;  // by status code name
   std::vector<double> round_trip_ms_;
   std::optional<ViewImages> last_view_;
+  client::ViewStrip strip_;  // a pose-only member's views around a re-estimation
   double last_hit_fraction_ = 0;
 };
 
@@ -266,6 +275,7 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
   if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
   last_view_ = std::move(images).value();
   last_hit_fraction_ = view->hit_fraction();
+  strip_.AddView(last_view_->shaded_bgr);
   ++views_;
   return Status::Ok();
 }
@@ -299,6 +309,11 @@ Status Session::SendFrame(proto::DepthFrame message) {
 }
 
 Status Session::SaveLastView() const {
+  if (!options_.strip_out().empty()) {
+    const Status s = strip_.Write(options_.strip_out());
+    std::printf("paintbrush-client: view strip %s\n",
+                s.ok() ? ("written to " + options_.strip_out()).c_str() : s.ToString().c_str());
+  }
   if (!last_view_ || options_.view_out_dir().empty()) return Status::Ok();
   if (Status s = SaveView(*last_view_, options_.view_out_dir()); !s.ok()) return s;
   std::printf(
@@ -463,7 +478,10 @@ Result<std::string> StreamPoses(client::sources::FrameSource& source,
       T_W_C = out->frame.T_W_C;
       if (const std::string why = pointing ? keyframes.Due(index, out->vo.quality) : "";
           !why.empty()) {
-        session.SendCommand(client::KeyframeCommand(out->frame, index, why));
+        const Status answer = session.SendCommand(client::KeyframeCommand(out->frame, index, why));
+        if (answer.ok() && answer.message().find("alignment corrected") != std::string::npos) {
+          session.NoteCorrection();
+        }
       }
       if (pointing && out->laser.has_point) laser = out->laser.point_W;
     }

@@ -38,6 +38,7 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   keyframe_min_quality: 0.3
   reconnect: false
   reconnect_timeout_s: 60
+  strip_out: ""
 )pb";
 }  // namespace
 
