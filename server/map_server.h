@@ -110,6 +110,8 @@ class MapServer {
     Eigen::Isometry3d T_W_O_applied = Eigen::Isometry3d::Identity();
     // A verified estimate waiting for a second keyframe that agrees with it.
     std::optional<Eigen::Isometry3d> candidate;
+    // Odometry position of the keyframe of the newest accepted estimate (the drift since grows).
+    std::optional<Eigen::Vector3d> p_O_accepted;
     std::deque<proto::AlignmentEstimate> history;  // the newest last
     uint64_t accepted = 0, rejected = 0;
   };

@@ -37,11 +37,26 @@ Result<std::vector<KeyframePoint>> KeyframePoints(const proto::Keyframe& keyfram
   return points;
 }
 
-// Two alignment estimates agree when they put the camera of `T_O_C` within 3 cm and 0.5 degrees.
+// Two alignment estimates agree when they put the camera of `T_O_C` within 5 cm and 1 degree:
+// each registration is good to a few centimetres, so two right ones can differ by more than the
+// 3 cm an accepted alignment must hold; a wrong fit (another street, a slide along this one)
+// lands decimetres away.
 bool AgreeAtCamera(const Eigen::Isometry3d& T_W_O_a, const Eigen::Isometry3d& T_W_O_b,
                    const Eigen::Isometry3d& T_O_C) {
   const Eigen::Isometry3d a = T_W_O_a * T_O_C, b = T_W_O_b * T_O_C;
-  return TranslationBetween(a, b) <= 0.03 && DegreesBetween(a, b) <= 0.5;
+  return TranslationBetween(a, b) <= 0.05 && DegreesBetween(a, b) <= 1.0;
+}
+
+// The alignment halfway between two that agree, at the camera of `T_O_C`: their errors are
+// independent, so the mean is nearer the truth than either.
+Eigen::Isometry3d Midway(const Eigen::Isometry3d& T_W_O_a, const Eigen::Isometry3d& T_W_O_b,
+                         const Eigen::Isometry3d& T_O_C) {
+  const Eigen::Isometry3d a = T_W_O_a * T_O_C, b = T_W_O_b * T_O_C;
+  Eigen::Isometry3d mid = Eigen::Isometry3d::Identity();
+  mid.linear() =
+      Eigen::Quaterniond(a.linear()).slerp(0.5, Eigen::Quaterniond(b.linear())).toRotationMatrix();
+  mid.translation() = 0.5 * (a.translation() + b.translation());
+  return mid * T_O_C.inverse();
 }
 
 }  // namespace
@@ -64,11 +79,15 @@ Status MapServer::ApplyKeyframeCommand(const ClientKey& who, const proto::Keyfra
   Result<std::vector<KeyframePoint>> points = KeyframePoints(keyframe);
   if (!points.ok()) return points.status();
   Eigen::Isometry3d T_W_O_prior;
+  double walked_m = 0;  // since the newest accepted estimate
   {
     std::lock_guard lock(clients_mutex_);
     const Alignment* alignment = AlignmentOfLocked(who);
     if (alignment == nullptr) return Invalid("keyframes are for pose-only members");
     T_W_O_prior = alignment->T_W_O_target;
+    if (alignment->p_O_accepted) {
+      walked_m = (T_O_C->translation() - *alignment->p_O_accepted).norm();
+    }
   }
   // Register on the map's raycast at the pose the current alignment predicts, then verify.
   const Eigen::Isometry3d T_W_C_predicted = T_W_O_prior * *T_O_C;
@@ -80,7 +99,7 @@ Status MapServer::ApplyKeyframeCommand(const ClientKey& who, const proto::Keyfra
   Stopwatch watch;
   const Registration r =
       RegisterKeyframe(view.depth_m, view.shaded_bgr, *camera, T_W_C_predicted, *points);
-  const Verdict verdict = VerifyRegistration(r, T_W_C_predicted);
+  const Verdict verdict = VerifyRegistration(r, T_W_C_predicted, BoundsAfterWalking(walked_m));
   timings_.Add("register_keyframe", watch.ElapsedMs());
   const Eigen::Isometry3d T_W_O_estimate = r.T_W_C * T_O_C->inverse();
 
@@ -120,9 +139,12 @@ Status MapServer::ApplyKeyframeCommand(const ClientKey& who, const proto::Keyfra
     return {StatusCode::kOk, "keyframe " + std::to_string(keyframe.frame_index()) +
                                  ": estimate verified, awaiting a second keyframe that agrees"};
   }
+  alignment->T_W_O_target = Midway(*alignment->candidate, T_W_O_estimate, *T_O_C);
+  // The history shows what was accepted: the pair's mean.
+  *alignment->history.back().mutable_t_w_o() = PoseToProto(alignment->T_W_O_target);
   alignment->candidate.reset();
   ++alignment->accepted;
-  alignment->T_W_O_target = T_W_O_estimate;
+  alignment->p_O_accepted = T_O_C->translation();
   return {StatusCode::kOk,
           "keyframe " + std::to_string(keyframe.frame_index()) + ": alignment corrected by " +
               std::to_string(verdict.correction_m * 100) + " cm, " +

@@ -143,6 +143,15 @@ double DegreesBetween(const Eigen::Isometry3d& a, const Eigen::Isometry3d& b) {
   return Eigen::AngleAxisd(a.linear().transpose() * b.linear()).angle() * 180.0 / kPi;
 }
 
+VerifyOptions BoundsAfterWalking(double walked_m, const VerifyOptions& base,
+                                 const DriftModel& drift) {
+  VerifyOptions options = base;
+  const double walked = std::max(0.0, walked_m);
+  options.max_correction_m += drift.share_of_distance * walked;
+  options.max_correction_deg += drift.deg_per_m * walked;
+  return options;
+}
+
 Verdict VerifyRegistration(const Registration& r, const Eigen::Isometry3d& T_W_C_predicted,
                            const VerifyOptions& options) {
   Verdict verdict;

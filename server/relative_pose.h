@@ -57,6 +57,19 @@ struct VerifyOptions {
   double max_correction_deg = 5.0;
 };
 
+// How far odometry drifts: the correction it can explain grows with the distance walked since
+// the last accepted estimate (stereo odometry drifts by a share of the distance, not by a fixed
+// amount; a bound that does not grow rejects every right estimate once the member has walked far).
+struct DriftModel {
+  double share_of_distance = 0.15;  // metres of drift per metre walked
+  double deg_per_m = 1.0;           // degrees of drift per metre walked
+};
+
+// `base` with its correction bounds widened for `walked_m` metres since the last accepted
+// estimate (0 before the first). Thread safe (pure).
+VerifyOptions BoundsAfterWalking(double walked_m, const VerifyOptions& base = {},
+                                 const DriftModel& drift = {});
+
 struct Verdict {
   bool accepted = false;
   std::string reason;  // why not, or what was accepted

@@ -90,6 +90,16 @@ Status SendKeyframeIfDue(server::MapServer& server, int frame, const RgbdFrame& 
   const Status s = server.ApplyCommand(
       kUser, client::KeyframeCommand(odometry_frame, frame, phase == 0 ? "periodic" : "confirm"));
   if (!s.ok()) return s;
+  // How far this estimate (accepted or not) is from the truth: whether its verdict was right.
+  if (Result<Eigen::Isometry3d> T_W_O = NewestEstimate(server); T_W_O.ok()) {
+    const Eigen::Isometry3d estimate = *T_W_O * odometry_frame.T_W_C;
+    Progress(
+        "sharing: frame %d, estimate %.1f cm, %.2f deg from the truth (odometry %.1f cm, "
+        "%.2f deg): %s\n",
+        frame, Cm(estimate, T_W_C_true), Deg(estimate, T_W_C_true),
+        Cm(odometry_frame.T_W_C, T_W_C_true), Deg(odometry_frame.T_W_C, T_W_C_true),
+        s.message().c_str());
+  }
   if (s.message().find("corrected") == std::string::npos) {
     run->rejected += phase == kConfirmAfter;  // a pair that did not count
     return Status::Ok();

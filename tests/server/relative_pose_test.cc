@@ -114,6 +114,27 @@ TEST_F(RelativePoseTest, ACorrectionLargerThanDriftIsRejected) {
   EXPECT_NE(verdict.reason.find("drift"), std::string::npos) << verdict.reason;
 }
 
+// The same 11 cm correction against a 5 cm bound: rejected right after an accepted estimate,
+// accepted once the member has walked far enough for odometry drift to explain it.
+TEST_F(RelativePoseTest, TheDriftBoundGrowsWithTheDistanceWalked) {
+  const std::vector<KeyframePoint> keyframe =
+      Keyframe(room_.scene().Render(room_.camera(), T_true_), room_.camera());
+  const Registration r =
+      RegisterKeyframe(map_.depth_m, map_.colour_bgr, room_.camera(), T_predicted_, keyframe);
+  VerifyOptions strict;
+  strict.max_correction_m = 0.05;
+  const DriftModel drift{0.1, 1.0};  // 10 cm per metre walked
+  EXPECT_NEAR(BoundsAfterWalking(2.0, strict, drift).max_correction_m, 0.25, 1e-12);
+  EXPECT_NEAR(BoundsAfterWalking(2.0, strict, drift).max_correction_deg, 7.0, 1e-12);
+  EXPECT_FALSE(
+      VerifyRegistration(r, T_predicted_, BoundsAfterWalking(0.0, strict, drift)).accepted);
+  EXPECT_FALSE(
+      VerifyRegistration(r, T_predicted_, BoundsAfterWalking(0.3, strict, drift)).accepted);
+  const Verdict walked =
+      VerifyRegistration(r, T_predicted_, BoundsAfterWalking(1.0, strict, drift));
+  EXPECT_TRUE(walked.accepted) << walked.reason;
+}
+
 TEST(StepTowardsTest, CorrectionsArriveInBoundedSteps) {
   const Eigen::Isometry3d from = Eigen::Isometry3d::Identity();
   const Eigen::Isometry3d to = Perturbed(from, {0.1, 0.05, -0.02}, 2.0);
