@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <optional>
@@ -135,8 +136,10 @@ Result<std::vector<proto::Command>> ParseCommands(const proto::ClientOptions& op
   return commands;
 }
 
-// Writes the view as <dir>/view_colour.png, view_depth.png (16-bit mm) and view_depth_vis.png.
-Status SaveView(const ViewImages& images, const std::string& dir) {
+// Writes the view as <dir>/view_colour.png, view_depth.png (16-bit mm) and view_depth_vis.png,
+// and the pose it was rendered at (the map's T_W_C, a pose-only member's corrected one) as
+// view_pose.txt: the 3x4 matrix's 12 values, row by row.
+Status SaveView(const ViewImages& images, const Eigen::Isometry3d& T_W_C, const std::string& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return {StatusCode::kInvalidArgument, "cannot create " + dir + ": " + ec.message()};
@@ -147,7 +150,12 @@ Status SaveView(const ViewImages& images, const std::string& dir) {
   images.depth_m.convertTo(vis, CV_8UC1, max_depth > 0 ? 255.0 / max_depth : 0.0);
   cv::applyColorMap(vis, vis, cv::COLORMAP_TURBO);
   vis.setTo(cv::Scalar(0, 0, 0), images.depth_m <= 0);
-  const bool ok = cv::imwrite(dir + "/view_colour.png", images.shaded_bgr) &&
+  double pose[12];
+  RigidToRowMajor(T_W_C, pose);
+  std::ofstream pose_file(dir + "/view_pose.txt");
+  pose_file.precision(17);
+  for (const double value : pose) pose_file << value << (&value == &pose[11] ? "\n" : " ");
+  const bool ok = pose_file.good() && cv::imwrite(dir + "/view_colour.png", images.shaded_bgr) &&
                   cv::imwrite(dir + "/view_depth.png", depth_mm) &&
                   cv::imwrite(dir + "/view_depth_vis.png", vis);
   return ok ? Status::Ok() : Status(StatusCode::kInternal, "cannot write PNG files in " + dir);
@@ -234,6 +242,7 @@ class Session {
   std::map<std::string, uint64_t> frame_errors_, command_errors_;  // by status code name
   std::vector<double> round_trip_ms_;
   std::optional<ViewImages> last_view_;
+  Eigen::Isometry3d last_view_T_W_C_ = Eigen::Isometry3d::Identity();  // where it was rendered
   client::ViewStrip strip_;  // a pose-only member's views around a re-estimation
   double last_hit_fraction_ = 0;
 };
@@ -274,6 +283,7 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
   Result<ViewImages> images = DecodeViewImages(*view);
   if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
   last_view_ = std::move(images).value();
+  if (Result<Eigen::Isometry3d> at = PoseFromProto(view->t_w_c()); at.ok()) last_view_T_W_C_ = *at;
   last_hit_fraction_ = view->hit_fraction();
   strip_.AddView(last_view_->shaded_bgr);
   ++views_;
@@ -302,6 +312,9 @@ Status Session::SendFrame(proto::DepthFrame message) {
     Result<ViewImages> images = DecodeViewImages(*reply.view);
     if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
     last_view_ = std::move(images).value();
+    if (Result<Eigen::Isometry3d> at = PoseFromProto(reply.view->t_w_c()); at.ok()) {
+      last_view_T_W_C_ = *at;
+    }
     last_hit_fraction_ = reply.view->hit_fraction();
     ++views_;
   }
@@ -315,10 +328,12 @@ Status Session::SaveLastView() const {
                 s.ok() ? ("written to " + options_.strip_out()).c_str() : s.ToString().c_str());
   }
   if (!last_view_ || options_.view_out_dir().empty()) return Status::Ok();
-  if (Status s = SaveView(*last_view_, options_.view_out_dir()); !s.ok()) return s;
+  if (Status s = SaveView(*last_view_, last_view_T_W_C_, options_.view_out_dir()); !s.ok()) {
+    return s;
+  }
   std::printf(
       "paintbrush-client: last view written to %s/view_colour.png, view_depth.png, "
-      "view_depth_vis.png\n",
+      "view_depth_vis.png, view_pose.txt\n",
       options_.view_out_dir().c_str());
   return Status::Ok();
 }

@@ -176,6 +176,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       loopback_test.cc
       sessions_test.cc
+      sharing_test.cc
       vanished_server_test.cc
       viewer_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
