@@ -88,8 +88,8 @@ std::pair<double, double> UserRateRange(const LoadTally::Totals& t, int users, d
 
 std::string ReportJson(const proto::LoadOptions& options, const LoadTally::Totals& t,
                        double seconds, double cpu_percent, double clients_cpu_percent,
-                       double rss_peak_mb,
-                       const proto::ServerStats& before, const proto::ServerStats& after) {
+                       double rss_peak_mb, const proto::ServerStats& before,
+                       const proto::ServerStats& after) {
   std::vector<double> latency = t.view_latency_ms;
   const auto [user_min, user_max] = UserRateRange(t, options.pose_only_users(), seconds);
   const std::vector<std::pair<std::string, double>> figures = {
@@ -167,10 +167,9 @@ Result<std::string> RunMeasured(const proto::LoadOptions& options, LoadTally& ta
   rss_peak_mb = std::max(rss_peak_mb, usage_end.rss_mb);
   Result<proto::ServerStats> after = probe.GetStats();
   if (!after.ok()) return after.status();
-  return ReportJson(options, tally.Snapshot(), seconds,
-                    100.0 * (usage_end.cpu_s - usage_start.cpu_s) / seconds,
-                    100.0 * (clients_end.cpu_s - clients_start.cpu_s) / seconds, rss_peak_mb,
-                    *before, *after);
+  return ReportJson(
+      options, tally.Snapshot(), seconds, 100.0 * (usage_end.cpu_s - usage_start.cpu_s) / seconds,
+      100.0 * (clients_end.cpu_s - clients_start.cpu_s) / seconds, rss_peak_mb, *before, *after);
 }
 
 }  // namespace paintbrush::load
