@@ -196,8 +196,8 @@ class Session {
     return answer;
   }
   // The server corrected this pose-only member's alignment: the strip shows the views around the
-  // first correction after the join's.
-  void NoteCorrection() { strip_.MarkCorrection(1); }
+  // newest correction.
+  void NoteCorrection() { strip_.MarkCorrection(); }
 
   // False once run_for_s has passed or max_frames frames were sent.
   bool KeepGoing() const {

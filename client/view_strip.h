@@ -21,20 +21,19 @@ class ViewStrip {
 
   // Every view the member gets, in order.
   void AddView(const cv::Mat& bgr);
-  // The server answered a keyframe with a correction. Only the first `skip` corrections are passed
-  // over (the join's alignment is one); the next one is shown.
-  void MarkCorrection(int skip);
-  // True once the strip has every view it shows.
+  // The server answered a keyframe with a correction. The strip shows the newest correction whose
+  // views it could complete: a correction while one is still being collected is passed over.
+  void MarkCorrection();
+  // True once the strip has every view it shows for some correction.
   bool complete() const { return complete_; }
-  // Writes the strip (complete or not: the views it has) to `path`; NOT_FOUND when no correction
-  // was seen, INTERNAL when the file cannot be written.
+  // Writes the strip to `path`: the newest complete one, else the views it has of the one being
+  // collected; NOT_FOUND when no correction was seen, INTERNAL when the file cannot be written.
   Status Write(const std::string& path) const;
 
  private:
   static constexpr int kKeepBefore = 10;  // -kOffsets[0]
   std::deque<cv::Mat> recent_;            // the newest kKeepBefore views
-  std::vector<std::pair<int, cv::Mat>> shown_;
-  int corrections_ = 0;
+  std::vector<std::pair<int, cv::Mat>> shown_, collecting_;
   bool marked_ = false, complete_ = false;
   int since_ = 0;  // views since the correction shown
 };

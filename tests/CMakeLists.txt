@@ -113,6 +113,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       client_options_test.cc
       commands_test.cc
       glasses_pipeline_test.cc
+      view_strip_test.cc
     LIBS paintbrush::client)
 
   paintbrush_test(voice_tests client/voice
