@@ -82,6 +82,7 @@ paintbrush_client_module(client
     layer_plot.cc
     object_layer_subscriber.cc
     robot_client.cc
+    view_strip.cc
   DEPS paintbrush::sources paintbrush::stereo paintbrush::vo paintbrush::laser paintbrush::objects
     paintbrush::transport)
 

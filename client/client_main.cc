@@ -6,6 +6,7 @@
 #include <chrono>
 #include <cstdio>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <memory>
 #include <optional>
@@ -21,6 +22,7 @@
 #include "client/robot_client.h"
 #include "client/sources/scan_source.h"
 #include "client/sources/source_registry.h"
+#include "client/view_strip.h"
 #include "client/voice/voice_commands.h"
 #include "common/cli.h"
 #include "common/frame_codec.h"
@@ -59,6 +61,8 @@ CommandLine DeclareOptions() {
   cli.AddOption("layer-out",
                 "robots: folder for the final object layer (table; office PNG), overrides "
                 "layer_out_dir");
+  cli.AddOption("strip-out",
+                "pose-only: PNG strip of the views around a re-estimation, overrides strip_out");
   cli.AddOption("client-id", "client id, overrides client_id");
   cli.AddOption("session-id", "session id, overrides session_id");
   cli.AddOption("pipeline", "glasses or direct, overrides pipeline");
@@ -106,6 +110,7 @@ Result<proto::ClientOptions> LoadOptions(const CommandLine& cli) {
   if (cli.Has("dataset")) source->set_dataset_dir(cli.Get("dataset"));
   if (cli.Has("views-out")) options.set_view_out_dir(cli.Get("views-out"));
   if (cli.Has("layer-out")) options.set_layer_out_dir(cli.Get("layer-out"));
+  if (cli.Has("strip-out")) options.set_strip_out(cli.Get("strip-out"));
   if (cli.Has("client-id")) options.set_client_id(cli.Get("client-id"));
   if (cli.Has("session-id")) options.set_session_id(cli.Get("session-id"));
   if (cli.Has("pipeline")) options.set_pipeline(cli.Get("pipeline"));
@@ -140,8 +145,10 @@ Result<std::vector<proto::Command>> ParseCommands(const proto::ClientOptions& op
   return commands;
 }
 
-// Writes the view as <dir>/view_colour.png, view_depth.png (16-bit mm) and view_depth_vis.png.
-Status SaveView(const ViewImages& images, const std::string& dir) {
+// Writes the view as <dir>/view_colour.png, view_depth.png (16-bit mm) and view_depth_vis.png,
+// and the pose it was rendered at (the map's T_W_C, a pose-only member's corrected one) as
+// view_pose.txt: the 3x4 matrix's 12 values, row by row.
+Status SaveView(const ViewImages& images, const Eigen::Isometry3d& T_W_C, const std::string& dir) {
   std::error_code ec;
   std::filesystem::create_directories(dir, ec);
   if (ec) return {StatusCode::kInvalidArgument, "cannot create " + dir + ": " + ec.message()};
@@ -152,7 +159,12 @@ Status SaveView(const ViewImages& images, const std::string& dir) {
   images.depth_m.convertTo(vis, CV_8UC1, max_depth > 0 ? 255.0 / max_depth : 0.0);
   cv::applyColorMap(vis, vis, cv::COLORMAP_TURBO);
   vis.setTo(cv::Scalar(0, 0, 0), images.depth_m <= 0);
-  const bool ok = cv::imwrite(dir + "/view_colour.png", images.shaded_bgr) &&
+  double pose[12];
+  RigidToRowMajor(T_W_C, pose);
+  std::ofstream pose_file(dir + "/view_pose.txt");
+  pose_file.precision(17);
+  for (const double value : pose) pose_file << value << (&value == &pose[11] ? "\n" : " ");
+  const bool ok = pose_file.good() && cv::imwrite(dir + "/view_colour.png", images.shaded_bgr) &&
                   cv::imwrite(dir + "/view_depth.png", depth_mm) &&
                   cv::imwrite(dir + "/view_depth_vis.png", vis);
   return ok ? Status::Ok() : Status(StatusCode::kInternal, "cannot write PNG files in " + dir);
@@ -189,15 +201,19 @@ class Session {
     }
   }
 
-  // Sends one command and prints the answer; a refusal is counted by its code.
-  void SendCommand(const proto::Command& command) {
+  // Sends one command, prints the answer and returns it; a refusal is counted by its code.
+  Status SendCommand(const proto::Command& command) {
     ++commands_sent_;
     const Status answer = service_->SendCommand(command);
     std::printf("paintbrush-client: %s -> %s\n", client::DescribeCommand(command).c_str(),
                 answer.ok() ? answer.message().c_str() : answer.ToString().c_str());
     std::fflush(stdout);
     if (!answer.ok()) ++command_errors_[StatusCodeName(answer.code())];
+    return answer;
   }
+  // The server corrected this pose-only member's alignment: the strip shows the views around the
+  // newest correction.
+  void NoteCorrection() { strip_.MarkCorrection(); }
 
   // False once run_for_s has passed or max_frames frames were sent.
   bool KeepGoing() const {
@@ -245,6 +261,8 @@ class Session {
   std::map<std::string, uint64_t> frame_errors_, command_errors_;  // by status code name
   std::vector<double> round_trip_ms_;
   std::optional<ViewImages> last_view_;
+  Eigen::Isometry3d last_view_T_W_C_ = Eigen::Isometry3d::Identity();  // where it was rendered
+  client::ViewStrip strip_;  // a pose-only member's views around a re-estimation
   double last_hit_fraction_ = 0;
 };
 
@@ -296,7 +314,9 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
   Result<ViewImages> images = DecodeViewImages(*view);
   if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
   last_view_ = std::move(images).value();
+  if (Result<Eigen::Isometry3d> at = PoseFromProto(view->t_w_c()); at.ok()) last_view_T_W_C_ = *at;
   last_hit_fraction_ = view->hit_fraction();
+  strip_.AddView(last_view_->shaded_bgr);
   ++views_;
   return Status::Ok();
 }
@@ -324,6 +344,9 @@ Status Session::SendFrame(proto::DepthFrame message) {
     Result<ViewImages> images = DecodeViewImages(*reply.view);
     if (!images.ok()) return Status(images.status().code(), "view: " + images.status().message());
     last_view_ = std::move(images).value();
+    if (Result<Eigen::Isometry3d> at = PoseFromProto(reply.view->t_w_c()); at.ok()) {
+      last_view_T_W_C_ = *at;
+    }
     last_hit_fraction_ = reply.view->hit_fraction();
     ++views_;
   }
@@ -331,11 +354,18 @@ Status Session::SendFrame(proto::DepthFrame message) {
 }
 
 Status Session::SaveLastView() const {
+  if (!options_.strip_out().empty()) {
+    const Status s = strip_.Write(options_.strip_out());
+    std::printf("paintbrush-client: view strip %s\n",
+                s.ok() ? ("written to " + options_.strip_out()).c_str() : s.ToString().c_str());
+  }
   if (!last_view_ || options_.view_out_dir().empty()) return Status::Ok();
-  if (Status s = SaveView(*last_view_, options_.view_out_dir()); !s.ok()) return s;
+  if (Status s = SaveView(*last_view_, last_view_T_W_C_, options_.view_out_dir()); !s.ok()) {
+    return s;
+  }
   std::printf(
       "paintbrush-client: last view written to %s/view_colour.png, view_depth.png, "
-      "view_depth_vis.png\n",
+      "view_depth_vis.png, view_pose.txt\n",
       options_.view_out_dir().c_str());
   return Status::Ok();
 }
@@ -495,7 +525,10 @@ Result<std::string> StreamPoses(client::sources::FrameSource& source,
       T_W_C = out->frame.T_W_C;
       if (const std::string why = pointing ? keyframes.Due(index, out->vo.quality) : "";
           !why.empty()) {
-        session.SendCommand(client::KeyframeCommand(out->frame, index, why));
+        const Status answer = session.SendCommand(client::KeyframeCommand(out->frame, index, why));
+        if (answer.ok() && answer.message().find("alignment corrected") != std::string::npos) {
+          session.NoteCorrection();
+        }
       }
       if (pointing && out->laser.has_point) laser = out->laser.point_W;
     }

@@ -42,6 +42,7 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   reconnect_timeout_s: 60
   detectors_config: "deploy/objects.pbtxt"
   layer_out_dir: ""
+  strip_out: ""
 )pb";
 }  // namespace
 

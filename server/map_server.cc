@@ -12,6 +12,18 @@
 namespace paintbrush::server {
 namespace {
 
+// Counts a frame in `fusing` while it waits for and holds the map (views yield to it).
+class FusingMark {
+ public:
+  explicit FusingMark(std::atomic<int>* fusing) : fusing_(fusing) { fusing_->fetch_add(1); }
+  ~FusingMark() { fusing_->fetch_sub(1); }
+  FusingMark(const FusingMark&) = delete;
+  FusingMark& operator=(const FusingMark&) = delete;
+
+ private:
+  std::atomic<int>* const fusing_;
+};
+
 constexpr size_t kMaxIdLength = 128;
 
 Status CheckId(const std::string& id, const char* what) {
@@ -289,6 +301,7 @@ std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
 }
 
 std::vector<Eigen::Vector3i> MapServer::FuseInSlices(const RgbdFrame& frame) {
+  const FusingMark fusing(&frames_fusing_);
   Stopwatch fuse_watch;
   std::unique_lock turn = TakeFusionTurn();
   ++fusions_in_flight_;
@@ -381,6 +394,13 @@ ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {
 }
 
 std::shared_lock<std::shared_mutex> MapServer::LockMapForView(const Eigen::Vector3d& p_W) {
+  // Frames first (the mappers' rate holds under load, views share what is left), but a view waits
+  // for them at most a few slices; then it takes the map between two slices.
+  const double max_wait_ms = 4 * options_.admission().fusion_slice_ms();
+  for (Stopwatch wait;
+       frames_fusing_.load(std::memory_order_acquire) > 0 && wait.ElapsedMs() < max_wait_ms;) {
+    std::this_thread::sleep_for(std::chrono::microseconds(500));
+  }
   views_waiting_.fetch_add(1, std::memory_order_acq_rel);
   std::shared_lock lock(map_mutex_);
   views_waiting_.fetch_sub(1, std::memory_order_acq_rel);

@@ -139,6 +139,8 @@ class MapServer {
     Eigen::Isometry3d T_W_O_applied = Eigen::Isometry3d::Identity();
     // A verified estimate waiting for a second keyframe that agrees with it.
     std::optional<Eigen::Isometry3d> candidate;
+    // Odometry position of the keyframe of the newest accepted estimate (the drift since grows).
+    std::optional<Eigen::Vector3d> p_O_accepted;
     std::deque<proto::AlignmentEstimate> history;  // the newest last
     uint64_t accepted = 0, rejected = 0;
   };
@@ -264,6 +266,9 @@ class MapServer {
   int fusions_in_flight_ = 0;           // frames planned and not finished; guarded by fusion_mutex_
   std::atomic<int> fusers_waiting_{0};  // frames queued for the turn
   std::atomic<int> views_waiting_{0};   // views queued for map_mutex_ (LockMapForView)
+  // Frames waiting for or doing their fusion: views wait a few slices while there are any
+  // (LockMapForView), so that the mappers' rate holds under load.
+  std::atomic<int> frames_fusing_{0};
 
   mutable std::mutex clients_mutex_;
   // Guarded by clients_mutex_: session -> its members by client id; per client, the admission

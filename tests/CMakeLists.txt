@@ -116,6 +116,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       commands_test.cc
       glasses_pipeline_test.cc
       robot_client_test.cc
+      view_strip_test.cc
     LIBS paintbrush::client)
 
   paintbrush_test(voice_tests client/voice
@@ -183,6 +184,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       robot_test.cc
       security_test.cc
       sessions_test.cc
+      sharing_test.cc
       vanished_server_test.cc
       viewer_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
@@ -218,6 +220,7 @@ add_executable(paintbrush-bench
   bench/glasses_walk.cc
   bench/objects_bench.cc
   bench/label_slices_bench.cc
+  bench/load_bench.cc
   bench/mesh_bench.cc
   bench/raycast_bench.cc
   bench/semantics_bench.cc
@@ -252,3 +255,7 @@ target_compile_definitions(paintbrush-eval PRIVATE PAINTBRUSH_BINARY_DIR="${CMAK
 # A hostile client: one attack class against a server over DDS (the hostile eval runs it).
 add_executable(paintbrush-hostile hostile/hostile_client.cc)
 target_link_libraries(paintbrush-hostile PRIVATE paintbrush::transport paintbrush_warnings)
+# The load test program; bench --suite load starts it from the build's bin/.
+add_subdirectory(load)
+target_compile_definitions(paintbrush-bench PRIVATE PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}")
+add_dependencies(paintbrush-bench paintbrush-load)
