@@ -65,13 +65,8 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
   DdsFrontend* f = frontend.get();
   for (const HandlerRow& row : kHandlers) f->threads_.emplace_back([f, &row] { f->Serve(row); });
   f->threads_.emplace_back([f] { f->StatsLoop(); });
-  if (server->mesh_options().enabled()) {
-    f->mesh_streamer_ = std::make_unique<mesh::MeshStreamer>(
-        MeshStreamerOptionsFromProto(server->mesh_options()),
-        [server] { return server->TakeDirtyBlocks(); },
-        [server](const Eigen::Vector3i& block) { return server->SampleBlock(block); },
-        [f](const mesh::EncodedBlock& block) { f->PublishBlock(block); });
-  }
+  f->mesh_streamer_ =
+      server->StartMeshStreamer([f](const mesh::EncodedBlock& block) { f->PublishBlock(block); });
   return frontend;
 }
 

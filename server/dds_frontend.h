@@ -33,6 +33,10 @@ class DdsFrontend {
   ~DdsFrontend();
   DdsFrontend(const DdsFrontend&) = delete;
   DdsFrontend& operator=(const DdsFrontend&) = delete;
+  // The background mesher's figures (zeros when mesh blocks are off).
+  mesh::MeshStreamerStats MeshStats() const {
+    return mesh_streamer_ ? mesh_streamer_->Stats() : mesh::MeshStreamerStats{};
+  }
 
  private:
   // What the server does with one envelope that passed CheckEnvelope.

@@ -86,6 +86,13 @@ class MapServer {
   std::vector<mesh::DirtyBlock> TakeDirtyBlocks();
   // One block's values, copied under the shared map lock (never delays fusion for long).
   map::BlockSamples SampleBlock(const Eigen::Vector3i& block);
+  // Blocks' values in order, copied under one hold of the shared map lock.
+  std::vector<map::BlockSamples> SampleBlocks(const std::vector<Eigen::Vector3i>& blocks);
+  // Every member's newest camera position, for the mesher's near-first order.
+  std::vector<Eigen::Vector3d> MemberPositions() const;
+  // The background mesher on this map, publishing through `publish` (null when mesh is off).
+  std::unique_ptr<mesh::MeshStreamer> StartMeshStreamer(
+      std::function<void(const mesh::EncodedBlock&)> publish);
   const proto::MeshOptions& mesh_options() const { return options_.mesh(); }
 
  private:

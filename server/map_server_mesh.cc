@@ -14,7 +14,26 @@ mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions&
   out.max_blocks_per_s = in.max_blocks_per_s();
   out.period_ms = in.period_ms();
   out.meshing.min_weight = in.min_weight();
+  out.max_cpu_fraction = in.max_cpu_fraction();
+  out.nice = in.nice();
+  out.far_delay_ms_per_m = in.far_delay_ms_per_m();
+  out.sample_batch = in.sample_batch();
   return out;
+}
+
+std::unique_ptr<mesh::MeshStreamer> MapServer::StartMeshStreamer(
+    std::function<void(const mesh::EncodedBlock&)> publish) {
+  if (!options_.mesh().enabled()) return nullptr;
+  mesh::MeshStreamerOptions options = MeshStreamerOptionsFromProto(options_.mesh());
+  options.voxel_size_m = options_.map().voxel_size_m();
+  mesh::MeshStreamerHooks hooks;
+  hooks.take_dirty = [this] { return TakeDirtyBlocks(); };
+  hooks.sample = [this](const std::vector<Eigen::Vector3i>& blocks) {
+    return SampleBlocks(blocks);
+  };
+  hooks.member_positions = [this] { return MemberPositions(); };
+  hooks.publish = std::move(publish);
+  return std::make_unique<mesh::MeshStreamer>(options, std::move(hooks));
 }
 
 void MapServer::NoteMemberCamera(const ClientKey& who, const PinholeCamera& camera,
@@ -73,6 +92,30 @@ map::BlockSamples MapServer::SampleBlock(const Eigen::Vector3i& block) {
   }
   timings_.Add("mesh_sample", watch.ElapsedMs());
   return samples;
+}
+
+std::vector<map::BlockSamples> MapServer::SampleBlocks(const std::vector<Eigen::Vector3i>& blocks) {
+  Stopwatch watch;
+  std::vector<map::BlockSamples> samples;
+  samples.reserve(blocks.size());
+  {
+    std::shared_lock lock(map_mutex_);
+    for (const Eigen::Vector3i& block : blocks)
+      samples.push_back(map_->SampleBlock(block, options_.mesh().block_voxels()));
+  }
+  timings_.Add("mesh_sample", watch.ElapsedMs());
+  return samples;
+}
+
+std::vector<Eigen::Vector3d> MapServer::MemberPositions() const {
+  std::vector<Eigen::Vector3d> out;
+  std::lock_guard lock(clients_mutex_);
+  for (const auto& [session_id, members] : sessions_) {
+    for (const auto& [client_id, member] : members) {
+      if (member.T_W_C_latest) out.push_back(member.T_W_C_latest->translation());
+    }
+  }
+  return out;
 }
 
 }  // namespace paintbrush::server

@@ -145,11 +145,28 @@ Status MeshingOptions::Validate() const {
   return Status::Ok();
 }
 
+namespace {
+
+// Whether the samples observed enough hold both signs: a block in free space (most blocks fusion
+// carves) has no surface and is ruled out by this scan before any cell is visited.
+bool HasBothSigns(const map::BlockSamples& s, float min_weight) {
+  bool negative = false, positive = false;
+  for (size_t i = 0; i < s.sdf_m.size(); ++i) {
+    if (!(s.weight[i] >= min_weight)) continue;
+    (s.sdf_m[i] < 0 ? negative : positive) = true;
+    if (negative && positive) return true;
+  }
+  return false;
+}
+
+}  // namespace
+
 BlockMesh MeshBlock(const map::BlockSamples& s, const MeshingOptions& options) {
   BlockMesh mesh;
   if (s.empty()) return mesh;
   const Limits limits{static_cast<float>(options.min_weight),
                       static_cast<float>(options.max_jump_voxels * s.voxel_size_m)};
+  if (!HasBothSigns(s, limits.min_weight)) return mesh;
   const int cells = s.dim() - 1;
   CellVertices vertices(cells);
   for (int x = 0; x < cells; ++x) {

@@ -1,6 +1,12 @@
 #include "server/mesh/mesh_streamer.h"
 
+#include <sys/resource.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cmath>
+#include <ctime>
+#include <limits>
 #include <utility>
 
 #include "common/stage_timer.h"
@@ -40,16 +46,35 @@ Status MeshStreamerOptions::Validate() const {
     return bad("block_voxels", "must be a multiple of 8 in 8..256");
   if (!(max_blocks_per_s > 0)) return bad("max_blocks_per_s", "must be > 0");
   if (period_ms < 1 || period_ms > 10000) return bad("period_ms", "must be in 1..10000");
+  if (!(max_cpu_fraction > 0 && max_cpu_fraction <= 1))
+    return bad("max_cpu_fraction", "must be in (0, 1]");
+  if (nice < 0 || nice > 19) return bad("nice", "must be in 0..19");
+  if (!(far_delay_ms_per_m >= 0 && far_delay_ms_per_m <= 10000))
+    return bad("far_delay_ms_per_m", "must be in 0..10000");
+  if (sample_batch < 1 || sample_batch > 1024) return bad("sample_batch", "must be in 1..1024");
+  if (!(voxel_size_m > 0)) return bad("voxel_size_m", "must be > 0");
   if (Status s = meshing.Validate(); !s.ok()) return bad("min_weight", s.message());
   return Status::Ok();
 }
 
-MeshStreamer::MeshStreamer(const MeshStreamerOptions& options, TakeDirty take_dirty, Sample sample,
-                           Publish publish)
-    : options_(options),
-      take_dirty_(std::move(take_dirty)),
-      sample_(std::move(sample)),
-      publish_(std::move(publish)) {
+namespace {
+
+double ThreadCpuMs() {
+  timespec t{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) / 1e6;
+}
+
+// A Linux thread's nice value is its own: setpriority on its thread id. Raising it needs no
+// privilege; a failure leaves the thread at its priority (meshing still works, only sooner).
+void LowerThreadPriority(int nice) {
+  if (nice > 0) setpriority(PRIO_PROCESS, static_cast<id_t>(gettid()), nice);
+}
+
+}  // namespace
+
+MeshStreamer::MeshStreamer(const MeshStreamerOptions& options, MeshStreamerHooks hooks)
+    : options_(options), hooks_(std::move(hooks)) {
   thread_ = std::thread([this] { Loop(); });
 }
 
@@ -63,7 +88,8 @@ MeshStreamer::~MeshStreamer() {
 }
 
 void MeshStreamer::TakeChangesLocked() {
-  for (const DirtyBlock& dirty : take_dirty_()) {
+  for (const DirtyBlock& dirty : hooks_.take_dirty()) {
+    ++stats_.blocks_taken;
     auto [it, inserted] = pending_.try_emplace(dirty.block, dirty);
     if (!inserted) {
       ++stats_.changes_merged;  // sent once, with the latency of its first unsent change
@@ -72,35 +98,69 @@ void MeshStreamer::TakeChangesLocked() {
   }
 }
 
-std::vector<DirtyBlock> MeshStreamer::NextBatchLocked(size_t budget) {
+std::vector<DirtyBlock> MeshStreamer::NextBatchLocked(
+    size_t budget, const std::vector<Eigen::Vector3d>& members_W) {
+  const double block_m = options_.block_voxels * options_.voxel_size_m;
+  // When a block is due: its first change, later by its distance to the nearest member.
+  const auto due_ns = [&](const DirtyBlock& dirty) {
+    if (members_W.empty()) return static_cast<double>(dirty.changed_ns);
+    const Eigen::Vector3d centre_W = (dirty.block.cast<double>().array() + 0.5) * block_m;
+    double nearest_m = std::numeric_limits<double>::infinity();
+    for (const Eigen::Vector3d& p_W : members_W)
+      nearest_m = std::min(nearest_m, (centre_W - p_W).norm());
+    return static_cast<double>(dirty.changed_ns) + options_.far_delay_ms_per_m * 1e6 * nearest_m;
+  };
+  std::vector<std::pair<double, DirtyBlock>> order;
+  order.reserve(pending_.size());
+  for (const auto& [block, dirty] : pending_) order.push_back({due_ns(dirty), dirty});
+  const size_t n = std::min(budget, order.size());
+  std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n), order.end(),
+                    [](const auto& a, const auto& b) { return a.first < b.first; });
   std::vector<DirtyBlock> batch;
-  for (const auto& [block, dirty] : pending_) batch.push_back(dirty);
-  const size_t n = std::min(budget, batch.size());
-  std::partial_sort(
-      batch.begin(), batch.begin() + static_cast<std::ptrdiff_t>(n), batch.end(),
-      [](const DirtyBlock& a, const DirtyBlock& b) { return a.changed_ns < b.changed_ns; });
-  batch.resize(n);
-  for (const DirtyBlock& dirty : batch) pending_.erase(dirty.block);
+  for (size_t i = 0; i < n; ++i) {
+    batch.push_back(order[i].second);
+    pending_.erase(order[i].second.block);
+  }
   return batch;
 }
 
-void MeshStreamer::SendBlock(const DirtyBlock& dirty) {
-  const map::BlockSamples samples = sample_(dirty.block);
+size_t MeshStreamer::BatchBudget(double elapsed_s) {
+  const double period_s = options_.period_ms / 1000.0;
+  // Token buckets: one period's burst of blocks; two periods' of CPU time (a batch's cost is
+  // paid after it ran, so the bucket may go into debt and the next periods pay it back).
+  block_tokens_ = std::min(std::max(1.0, options_.max_blocks_per_s * period_s),
+                           block_tokens_ + options_.max_blocks_per_s * elapsed_s);
+  const double cpu_per_s_ms = 1000 * options_.max_cpu_fraction;
+  cpu_tokens_ms_ = std::min(2 * period_s * cpu_per_s_ms, cpu_tokens_ms_ + elapsed_s * cpu_per_s_ms);
+  if (cpu_tokens_ms_ <= 0 || block_tokens_ < 1) return 0;
+  const double by_cpu = std::ceil(cpu_tokens_ms_ / std::max(0.01, cpu_ms_per_block_));
+  return static_cast<size_t>(std::min(std::floor(block_tokens_), by_cpu));
+}
+
+void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& samples) {
   Result<EncodedBlock> encoded = EncodeBlock(samples, 0, options_.meshing, options_.draco);
-  if (!encoded.ok()) {
+  {
     std::lock_guard lock(mutex_);
-    ++stats_.encode_failures;
-    pending_.try_emplace(dirty.block, dirty);
-    return;
+    ++stats_.blocks_meshed;
+    if (encoded.ok()) {
+      stats_.mesh_ms += encoded->mesh_ms;
+      stats_.encode_ms += encoded->encode_ms;
+    } else {
+      ++stats_.encode_failures;
+      pending_.try_emplace(dirty.block, dirty);
+    }
   }
+  if (!encoded.ok()) return;
   encoded->block = dirty.block;
   encoded->block_voxels = options_.block_voxels;
   encoded->changed_ns = dirty.changed_ns;
   const bool has_surface = !encoded->draco.empty();
   // A block without surface is sent only to clear what viewers hold of it.
   if (has_surface || with_surface_.count(dirty.block) != 0) {
-    publish_(*encoded);
+    Stopwatch watch;
+    hooks_.publish(*encoded);
     std::lock_guard lock(mutex_);
+    stats_.publish_ms += watch.ElapsedMs();
     ++stats_.blocks_sent;
     stats_.bytes_sent += encoded->draco.size();
   }
@@ -111,28 +171,53 @@ void MeshStreamer::SendBlock(const DirtyBlock& dirty) {
   }
 }
 
+void MeshStreamer::SendBatch(const std::vector<DirtyBlock>& batch) {
+  const auto step = static_cast<size_t>(options_.sample_batch);
+  for (size_t first = 0; first < batch.size(); first += step) {
+    std::vector<Eigen::Vector3i> blocks;
+    for (size_t i = first; i < std::min(batch.size(), first + step); ++i)
+      blocks.push_back(batch[i].block);
+    Stopwatch watch;
+    const std::vector<map::BlockSamples> samples = hooks_.sample(blocks);
+    {
+      std::lock_guard lock(mutex_);
+      stats_.sample_ms += watch.ElapsedMs();
+    }
+    for (size_t k = 0; k < blocks.size() && k < samples.size(); ++k)
+      SendBlock(batch[first + k], samples[k]);
+  }
+}
+
 void MeshStreamer::Loop() {
+  LowerThreadPriority(options_.nice);
   const auto period = std::chrono::milliseconds(options_.period_ms);
-  double tokens = 0;
   auto last = std::chrono::steady_clock::now();
+  bool sent = false;
   std::unique_lock lock(mutex_);
   while (!stop_) {
-    cv_.wait_for(lock, period, [this] { return stop_; });
+    // After a batch, straight on while blocks wait and the budget lasts; else a period's rest.
+    cv_.wait_for(lock, sent ? std::chrono::milliseconds(1) : period, [this] { return stop_; });
     if (stop_) break;
     TakeChangesLocked();
     const auto now = std::chrono::steady_clock::now();
-    // A token bucket of max_blocks_per_s with one period's burst.
-    const double per_period = options_.max_blocks_per_s * options_.period_ms / 1000.0;
-    tokens = std::min(
-        std::max(1.0, per_period),
-        tokens + options_.max_blocks_per_s * std::chrono::duration<double>(now - last).count());
+    const size_t budget = BatchBudget(std::chrono::duration<double>(now - last).count());
     last = now;
-    std::vector<DirtyBlock> batch = NextBatchLocked(static_cast<size_t>(tokens));
-    tokens -= static_cast<double>(batch.size());
-    busy_ = !batch.empty();
+    sent = budget > 0 && !pending_.empty();
+    if (!sent) continue;
     lock.unlock();
-    for (const DirtyBlock& dirty : batch) SendBlock(dirty);
+    const std::vector<Eigen::Vector3d> members_W = hooks_.member_positions();
     lock.lock();
+    const std::vector<DirtyBlock> batch = NextBatchLocked(budget, members_W);
+    busy_ = true;
+    lock.unlock();
+    const double cpu_start_ms = ThreadCpuMs();
+    SendBatch(batch);
+    const double cpu_ms = ThreadCpuMs() - cpu_start_ms;
+    cpu_tokens_ms_ -= cpu_ms;
+    block_tokens_ -= static_cast<double>(batch.size());
+    cpu_ms_per_block_ = 0.7 * cpu_ms_per_block_ + 0.3 * cpu_ms / static_cast<double>(batch.size());
+    lock.lock();
+    stats_.cpu_ms += cpu_ms;
     busy_ = false;
     cv_.notify_all();
   }

@@ -1,8 +1,7 @@
-// The server's mesh blocks: a background thread takes the blocks fusion changed, copies each
-// block's values (through a callback that holds the map's shared lock only for the copy), meshes
-// and Draco-encodes it outside any lock, and hands the encoded block to a sink (the DDS side
-// writes it on the map-blocks stream). At most max_blocks_per_s blocks per second, oldest change
-// first; a block that changes again before it is sent is sent once.
+// The server's mesh blocks: a background thread takes the blocks fusion changed, copies their
+// values in batches (through a callback that holds the map's shared lock only for the copy),
+// meshes and Draco-encodes them outside any lock, and hands each encoded block to a sink (the DDS
+// side writes it on the map-blocks stream). The policy is MeshStreamer's comment.
 #pragma once
 
 #include <chrono>
@@ -59,9 +58,20 @@ Result<EncodedBlock> EncodeBlock(const map::BlockSamples& samples, int lod,
                                  const MeshingOptions& meshing, const DracoOptions& draco);
 
 struct MeshStreamerOptions {
-  int block_voxels = 32;          // a multiple of 8
-  double max_blocks_per_s = 200;  // blocks meshed and sent per second at most
-  int period_ms = 100;            // how often the thread looks for changed blocks
+  int block_voxels = 32;           // a multiple of 8
+  double max_blocks_per_s = 1000;  // blocks meshed per second at most (a hard cap)
+  int period_ms = 100;             // how often the thread looks for changed blocks
+  double voxel_size_m = 0.04;      // the map's, for the blocks' distances to members
+  // CPU time the mesher may spend, as a fraction of one core (its own thread's CPU clock); the
+  // blocks per period follow from the measured cost per block, so the rate adapts to the load.
+  double max_cpu_fraction = 0.25;
+  // Nice value of the meshing thread (0..19): under contention fusion's threads win the cores.
+  int nice = 0;
+  // A block this many metres from the nearest member waits as if it changed this many ms later
+  // per metre: near blocks first, far ones never starve.
+  double far_delay_ms_per_m = 10;
+  // Blocks copied under one hold of the map's shared lock (one wait behind fusion per batch).
+  int sample_batch = 32;
   MeshingOptions meshing;
   DracoOptions draco;
   // INVALID_ARGUMENT naming the field when a value is out of its range.
@@ -74,21 +84,37 @@ struct MeshStreamerStats {
   uint64_t changes_merged = 0;   // changes of a block that was already waiting
   uint64_t encode_failures = 0;  // Draco errors (the block stays pending)
   uint64_t bytes_sent = 0;       // Draco bytes
+  uint64_t blocks_taken = 0;     // changes taken from the map (before merging)
+  uint64_t blocks_meshed = 0;    // blocks sampled and meshed (sent or not)
+  // Time the thread spent per stage, milliseconds in all: the copy under the map's lock (waiting
+  // for it included), the surface nets, Draco, and the sink (DDS write); and its CPU time.
+  double sample_ms = 0, mesh_ms = 0, encode_ms = 0, publish_ms = 0, cpu_ms = 0;
+};
+
+// What the streamer reads from the map and where it sends blocks. Called on the meshing thread.
+struct MeshStreamerHooks {
+  // Changed blocks since the last call (the caller's dirty set, emptied).
+  std::function<std::vector<DirtyBlock>()> take_dirty;
+  // The blocks' samples, in order, copied under one hold of the map's shared lock.
+  std::function<std::vector<map::BlockSamples>(const std::vector<Eigen::Vector3i>&)> sample;
+  // Members' newest positions in the world (empty: none known; every block is as near).
+  std::function<std::vector<Eigen::Vector3d>()> member_positions;
+  // Hands an encoded block on.
+  std::function<void(const EncodedBlock&)> publish;
 };
 
 // Thread safe. Owns the meshing thread, started by the constructor and joined by the destructor.
+// Policy: it merges the new changes into its pending set (a block that changes again before it
+// is sent is sent once, with the latency of its first change), then meshes the pending blocks in
+// order of change time delayed by their distance to the nearest member, copying them in batches
+// (one wait behind fusion's exclusive lock per batch), straight on while blocks wait and its CPU
+// budget (max_cpu_fraction of one core, measured on its thread) and max_blocks_per_s last. Its
+// thread may run at a higher nice value. Every block with a surface is written on a
+// transient-local topic, so the DDS history is the meshed cache a late viewer catches up from.
 class MeshStreamer {
  public:
-  // Changed blocks since the last call (the caller's dirty set, emptied).
-  using TakeDirty = std::function<std::vector<DirtyBlock>()>;
-  // A block's samples, copied under the map's shared lock.
-  using Sample = std::function<map::BlockSamples(const Eigen::Vector3i& block)>;
-  // Hands an encoded block on; called on the meshing thread.
-  using Publish = std::function<void(const EncodedBlock&)>;
-
-  // Options must be valid (Validate()).
-  MeshStreamer(const MeshStreamerOptions& options, TakeDirty take_dirty, Sample sample,
-               Publish publish);
+  // Options must be valid (Validate()); every hook set.
+  MeshStreamer(const MeshStreamerOptions& options, MeshStreamerHooks hooks);
   ~MeshStreamer();
   MeshStreamer(const MeshStreamer&) = delete;
   MeshStreamer& operator=(const MeshStreamer&) = delete;
@@ -102,16 +128,22 @@ class MeshStreamer {
   void Loop();
   // Merges the newly changed blocks into pending_. Caller holds mutex_.
   void TakeChangesLocked();
-  // The up to `budget` pending blocks changed longest ago, removed from pending_.
-  std::vector<DirtyBlock> NextBatchLocked(size_t budget);
-  void SendBlock(const DirtyBlock& dirty);
+  // The up to `budget` pending blocks due first, removed from pending_.
+  std::vector<DirtyBlock> NextBatchLocked(size_t budget,
+                                          const std::vector<Eigen::Vector3d>& members_W);
+  // Blocks the budget allows this period, from the CPU and block tokens.
+  size_t BatchBudget(double elapsed_s);
+  // Samples (in batches under the map's lock), meshes, encodes and publishes `batch`.
+  void SendBatch(const std::vector<DirtyBlock>& batch);
+  void SendBlock(const DirtyBlock& dirty, const map::BlockSamples& samples);
 
   const MeshStreamerOptions options_;
-  const TakeDirty take_dirty_;
-  const Sample sample_;
-  const Publish publish_;
+  const MeshStreamerHooks hooks_;
 
-  std::set<Eigen::Vector3i, BlockLess> with_surface_;  // sent with a mesh; the thread's own
+  // The thread's own.
+  std::set<Eigen::Vector3i, BlockLess> with_surface_;  // sent with a mesh
+  double block_tokens_ = 0, cpu_tokens_ms_ = 0;
+  double cpu_ms_per_block_ = 1;  // measured, smoothed
 
   mutable std::mutex mutex_;  // guards everything below
   std::condition_variable cv_;

@@ -1,17 +1,17 @@
-// Bench suite "mesh": the map's mesh blocks on the simulated street walk (client::sim::
-// StreetSimulator, seed 1, left camera with exact depth at the true pose, 640×480), shortened to
-// its first kWalkFrames frames fed at 15 Hz into a real MapServer with its DDS side on loopback.
-// Once without meshing (the mapper's fuse p95 alone), then with it and a viewer subscribed from the
-// start (live latency and bandwidth); then a late viewer's sync time, and every block of the final
-// map meshed and encoded again to time it, weigh Draco against binary PLY, check the decoded
-// vertices and measure the mesh against the TSDF's zero crossing in the block's samples.
+// Bench suite "mesh": the map's mesh blocks on the street walk as the product sees it: the glasses'
+// own stereo depth and VO poses (tests/bench/glasses_walk.h, seed 1, 640×480), its first
+// kWalkFrames frames fed at 15 Hz into a real MapServer configured for the rig, with its DDS side
+// on loopback. Once without meshing (the mapper's fuse p95 alone), then with it and a viewer
+// subscribed from the start (live latency and bandwidth, and where the mesher's time goes); then a
+// late viewer's sync time, and every block of the final map meshed and encoded again to time it,
+// weigh Draco against binary PLY, check the decoded vertices and measure the mesh against the
+// TSDF's zero crossing in the block's samples.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <thread>
 #include <unordered_map>
 
-#include "client/sim/street_simulator.h"
 #include "client/viewer/map_subscriber.h"
 #include "common/frame_codec.h"
 #include "common/stage_timer.h"
@@ -19,6 +19,7 @@
 #include "server/map_server.h"
 #include "server/mesh/draco_block.h"
 #include "tests/bench/bench_suites.h"
+#include "tests/bench/glasses_walk.h"
 #include "tests/bench/percentile.h"
 
 namespace paintbrush::bench {
@@ -28,21 +29,36 @@ constexpr int kWalkFrames = 300;  // 20 s of the walk
 constexpr double kRateHz = 15;
 constexpr int kDomain = 203;
 
-proto::ServerOptions WalkServerOptions(bool mesh) {
+proto::ServerOptions WalkServerOptions(const GlassesWalk& walk, bool mesh) {
   proto::ServerOptions options = server::DefaultServerOptions();
   options.mutable_transport()->set_domain_id(kDomain);
   options.set_max_frames_per_s_per_client(0);
   options.mutable_mesh()->set_enabled(mesh);
+  map::TsdfMapOptions rig;
+  ConfigureForWalk(walk, &rig);
+  options.mutable_map()->set_depth_sigma_per_m2(rig.depth_sigma_per_m2);
+  options.mutable_map()->set_carve_free_space(rig.carve_free_space);
   return options;
 }
 
+// The walk's frames as the client sends them (lost frames left out), read once so that reading
+// the cache does not weigh on the fuse timings.
+Result<std::vector<proto::DepthFrame>> WalkFrames(const GlassesWalk& walk) {
+  std::vector<proto::DepthFrame> frames;
+  for (int i = 0; i < std::min(kWalkFrames, walk.size()); ++i) {
+    Result<GlassesWalkFrame> frame = walk.Frame(i);
+    if (!frame.ok()) return frame.status();
+    if (!frame->lost) frames.push_back(FrameToProto(frame->frame, {}));
+  }
+  return frames;
+}
+
 // Feeds the walk at 15 Hz; the server's fuse p95 in ms.
-Result<double> FeedWalk(const client::sim::StreetSimulator& walk, server::MapServer* server) {
+Result<double> FeedWalk(const std::vector<proto::DepthFrame>& walk, server::MapServer* server) {
   const server::ClientKey helper{"walk", "helper"};
   auto next = std::chrono::steady_clock::now();
-  for (int i = 0; i < kWalkFrames; ++i) {
-    const FrameReply reply =
-        server->SubmitFrame(helper, FrameToProto(walk.LeftRgbd(static_cast<uint64_t>(i)), {}));
+  for (const proto::DepthFrame& frame : walk) {
+    const FrameReply reply = server->SubmitFrame(helper, frame);
     if (!reply.status.ok()) return reply.status;
     next += std::chrono::microseconds(static_cast<int64_t>(1e6 / kRateHz));
     std::this_thread::sleep_until(next);
@@ -108,7 +124,7 @@ class VertexHash {
 };
 
 struct BlockFigures {
-  std::vector<double> block_ms;
+  std::vector<double> block_ms, sample_ms;
   double raw_bytes = 0, draco_bytes = 0, max_error_voxels = 0;
   double mesh_to_sdf_m = 0, crossings_to_mesh_m = 0;
   size_t vertices = 0, crossings = 0, blocks = 0;
@@ -145,7 +161,9 @@ Result<BlockFigures> MeasureBlocks(server::MapServer* server,
   const mesh::MeshingOptions meshing;
   const mesh::DracoOptions draco;
   for (const viewer::BlockSummary& b : blocks) {
+    Stopwatch sample_watch;
     const map::BlockSamples samples = server->SampleBlock(b.block);
+    f.sample_ms.push_back(sample_watch.ElapsedMs());
     Stopwatch watch;
     Result<mesh::EncodedBlock> encoded = mesh::EncodeBlock(samples, 0, meshing, draco);
     f.block_ms.push_back(watch.ElapsedMs());
@@ -183,20 +201,38 @@ Result<BlockFigures> MeasureBlocks(server::MapServer* server,
   return f;
 }
 
+// Where the mesher's time went during the walk, per block meshed.
+void ReportMesher(const mesh::MeshStreamerStats& m, double walk_s) {
+  const double n = std::max<double>(1, static_cast<double>(m.blocks_meshed));
+  Progress(
+      "mesh: mesher took %llu changes (%.0f/s), meshed %llu blocks (%.0f/s), sent %llu, "
+      "%llu pending; per block meshed %.2f ms sample, %.2f ms mesh, %.2f ms Draco, %.2f ms "
+      "write; busy %.0f %% of the walk, CPU %.0f %% of a core\n",
+      static_cast<unsigned long long>(m.blocks_taken), static_cast<double>(m.blocks_taken) / walk_s,
+      static_cast<unsigned long long>(m.blocks_meshed),
+      static_cast<double>(m.blocks_meshed) / walk_s, static_cast<unsigned long long>(m.blocks_sent),
+      static_cast<unsigned long long>(m.blocks_pending), m.sample_ms / n, m.mesh_ms / n,
+      m.encode_ms / n, m.publish_ms / n,
+      100 * (m.sample_ms + m.mesh_ms + m.encode_ms + m.publish_ms) / (1000 * walk_s),
+      100 * m.cpu_ms / (1000 * walk_s));
+}
+
 Result<Metrics> RunMeshBench(const SuiteOptions&) {
-  Result<std::unique_ptr<client::sim::StreetSimulator>> walk =
-      client::sim::StreetSimulator::Create(client::sim::StreetSimOptions{});
+  Result<std::unique_ptr<GlassesWalk>> glasses = GlassesWalk::Open(1, kWalkFrames);
+  if (!glasses.ok()) return glasses.status();
+  Progress("mesh: %s\n", (*glasses)->describe().c_str());
+  Result<std::vector<proto::DepthFrame>> walk = WalkFrames(**glasses);
   if (!walk.ok()) return walk.status();
   double fuse_p95_alone = 0;
   {
-    server::MapServer alone(WalkServerOptions(false));
-    Result<double> p95 = FeedWalk(**walk, &alone);
+    server::MapServer alone(WalkServerOptions(**glasses, false));
+    Result<double> p95 = FeedWalk(*walk, &alone);
     if (!p95.ok()) return p95.status();
     fuse_p95_alone = *p95;
   }
   Progress("mesh: walk without meshing, fuse p95 %.2f ms\n", fuse_p95_alone);
 
-  const proto::ServerOptions options = WalkServerOptions(true);
+  const proto::ServerOptions options = WalkServerOptions(**glasses, true);
   server::MapServer server(options);
   auto frontend = server::DdsFrontend::Create(&server, options.transport(), 1000);
   if (!frontend.ok()) return frontend.status();
@@ -205,11 +241,12 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
   auto live = viewer::MapSubscriber::Create(**participant, "tile-0");
   if (!live.ok()) return live.status();
   const auto walk_start = std::chrono::steady_clock::now();
-  Result<double> fuse_p95_meshing = FeedWalk(**walk, &server);
+  Result<double> fuse_p95_meshing = FeedWalk(*walk, &server);
   if (!fuse_p95_meshing.ok()) return fuse_p95_meshing.status();
   const double walk_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - walk_start).count();
   const viewer::SubscriberStats during = (*live)->Stats();
+  ReportMesher((*frontend)->MeshStats(), walk_s);
   (*live)->WaitForBlocks(1, 3.0, 120.0);  // the mesher catches up
   const viewer::SubscriberStats after = (*live)->Stats();
   Progress("mesh: walk with meshing in %.1f s, %zu blocks live\n", walk_s, after.blocks);
@@ -223,9 +260,13 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
   }
   const double sync_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - sync_start).count();
+  Progress("mesh: late viewer: %zu blocks, %llu bytes in %.2f s\n", (*late)->Stats().blocks,
+           static_cast<unsigned long long>((*late)->Stats().bytes), sync_s);
 
   Result<BlockFigures> f = MeasureBlocks(&server, (*live)->Blocks());
   if (!f.ok()) return f.status();
+  Progress("mesh: copying a block's samples (no fusion running): median %.2f ms, p95 %.2f ms\n",
+           Percentile(&f->sample_ms, 0.5), Percentile(&f->sample_ms, 0.95));
   std::vector<double> latencies = after.latencies_ms;
   return Metrics{
       {"mesh_block_ms_median", Percentile(&f->block_ms, 0.5)},
@@ -241,8 +282,9 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
                f->crossings_to_mesh_m / std::max<size_t>(1, f->crossings))},
       {"fuse_ms_p95_without_mesh", fuse_p95_alone},
       {"fuse_ms_p95_with_mesh", *fuse_p95_meshing},
+      {"fuse_p95_ratio_with_mesh", *fuse_p95_meshing / std::max(1e-9, fuse_p95_alone)},
       {"late_viewer_blocks", static_cast<double>((*late)->Stats().blocks)},
-      {"walk_frames", static_cast<double>(kWalkFrames)},
+      {"walk_frames", static_cast<double>(walk->size())},
   };
 }
 
@@ -250,7 +292,8 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
 
 Suite MeshBenchSuite() {
   return {"mesh",
-          "mesh blocks on the first 20 s of the street walk (exact depth) at 15 Hz: per-block "
+          "mesh blocks on the first 20 s of the street walk (the glasses' stereo depth and VO) at "
+          "15 Hz: per-block "
           "mesh + Draco time, ratio, vertex error, late viewer sync, live latency, bandwidth",
           {},
           RunMeshBench};
