@@ -65,8 +65,11 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
   DdsFrontend* f = frontend.get();
   for (const HandlerRow& row : kHandlers) f->threads_.emplace_back([f, &row] { f->Serve(row); });
   f->threads_.emplace_back([f] { f->StatsLoop(); });
-  f->mesh_streamer_ =
-      server->StartMeshStreamer([f](const mesh::EncodedBlock& block) { f->PublishBlock(block); });
+  f->viewer_streams_ = server->StartViewerStreams(*f->participant_, transport.partition());
+  f->mesh_streamer_ = server->StartMeshStreamer([f](const mesh::EncodedBlock& block) {
+    f->PublishBlock(block);
+    if (f->viewer_streams_) f->viewer_streams_->Offer(block);
+  });
   return frontend;
 }
 

@@ -37,6 +37,10 @@ class DdsFrontend {
   mesh::MeshStreamerStats MeshStats() const {
     return mesh_streamer_ ? mesh_streamer_->Stats() : mesh::MeshStreamerStats{};
   }
+  std::map<std::string, mesh::ViewerStreamStats> ViewerStreamStats() const {
+    return viewer_streams_ ? viewer_streams_->Stats()
+                           : std::map<std::string, mesh::ViewerStreamStats>{};
+  }
 
  private:
   // What the server does with one envelope that passed CheckEnvelope.
@@ -101,6 +105,8 @@ class DdsFrontend {
   std::atomic<uint64_t> next_seq_{1};
   std::atomic<bool> stop_{false};
   std::vector<std::thread> threads_;  // one per handler, then the stats thread
+  // Limited viewers' map-block streams, fed by the mesher (destroyed after it).
+  std::unique_ptr<mesh::ViewerStreams> viewer_streams_;
   // The background mesher (when mesh blocks are enabled); destroyed first, before the writers.
   std::unique_ptr<mesh::MeshStreamer> mesh_streamer_;
 };

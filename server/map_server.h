@@ -26,6 +26,7 @@
 #include "server/admission.h"
 #include "server/map/tsdf_map.h"
 #include "server/mesh/mesh_streamer.h"
+#include "server/mesh/viewer_streams.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
 
@@ -90,6 +91,11 @@ class MapServer {
   std::vector<map::BlockSamples> SampleBlocks(const std::vector<Eigen::Vector3i>& blocks);
   // Every member's newest camera position, for the mesher's near-first order.
   std::vector<Eigen::Vector3d> MemberPositions() const;
+  // Viewer members that asked for a bandwidth limit, with their followed member's position.
+  std::vector<mesh::LimitedViewer> LimitedViewers() const;
+  // Their limited streams on `participant` (null when mesh is off).
+  std::unique_ptr<mesh::ViewerStreams> StartViewerStreams(const transport::Participant& participant,
+                                                          const std::string& partition);
   // The background mesher on this map, publishing through `publish` (null when mesh is off).
   std::unique_ptr<mesh::MeshStreamer> StartMeshStreamer(
       std::function<void(const mesh::EncodedBlock&)> publish);
@@ -129,6 +135,8 @@ class MapServer {
     // Its newest frame's or view's camera in the map, for viewers (unset before the first).
     std::optional<Eigen::Isometry3d> T_W_C_latest;
     PinholeCamera camera_latest;
+    double max_kbps = 0;  // a viewer's limit for its own map-block stream (0: none)
+    std::string follow;   // the member its limited stream is ordered around
   };
   // What a message asks of the map, for the role check (one row each in kPermissions).
   enum class Action { kFrame, kStroke, kLabel, kMode, kRename, kView, kViewRequest, kKeyframe };

@@ -21,6 +21,36 @@ mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions&
   return out;
 }
 
+std::vector<mesh::LimitedViewer> MapServer::LimitedViewers() const {
+  std::vector<mesh::LimitedViewer> out;
+  std::lock_guard lock(clients_mutex_);
+  for (const auto& [session_id, members] : sessions_) {
+    for (const auto& [client_id, member] : members) {
+      if (!(member.max_kbps > 0) || !member.present) continue;
+      mesh::LimitedViewer viewer{client_id, member.max_kbps, std::nullopt};
+      auto followed = members.find(member.follow);
+      if (followed != members.end() && followed->second.T_W_C_latest)
+        viewer.focus_W = followed->second.T_W_C_latest->translation();
+      out.push_back(std::move(viewer));
+    }
+  }
+  return out;
+}
+
+std::unique_ptr<mesh::ViewerStreams> MapServer::StartViewerStreams(
+    const transport::Participant& participant, const std::string& partition) {
+  if (!options_.mesh().enabled()) return nullptr;
+  mesh::MeshStreamerOptions meshing = MeshStreamerOptionsFromProto(options_.mesh());
+  meshing.voxel_size_m = options_.map().voxel_size_m();
+  mesh::ViewerStreams::Hooks hooks;
+  hooks.viewers = [this] { return LimitedViewers(); };
+  hooks.sample = [this](const std::vector<Eigen::Vector3i>& blocks) {
+    return SampleBlocks(blocks);
+  };
+  return std::make_unique<mesh::ViewerStreams>(mesh::ViewerStreamsOptions{}, meshing,
+                                               std::move(hooks), participant, partition);
+}
+
 std::unique_ptr<mesh::MeshStreamer> MapServer::StartMeshStreamer(
     std::function<void(const mesh::EncodedBlock&)> publish) {
   if (!options_.mesh().enabled()) return nullptr;

@@ -128,6 +128,8 @@ Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership&
   Member& member = it->second;
   const bool rejoin = !first && !member.implicit;
   member.role = role;
+  member.max_kbps = std::max(0.0, membership.max_kbps());  // mesh blocks' limited stream
+  member.follow = membership.follow();
   member.present = true;
   member.implicit = false;
   ++member.joins;

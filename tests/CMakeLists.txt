@@ -178,8 +178,9 @@ if(PAINTBRUSH_BUILD_TESTS)
       loopback_test.cc
       sessions_test.cc
       vanished_server_test.cc
+      viewer_limit_test.cc
       viewer_test.cc
-    LIBS paintbrush::server paintbrush::client paintbrush::transport)
+    LIBS paintbrush::server paintbrush::client paintbrush::transport paintbrush::viewer)
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
   # paintbrush-server reads the installed deploy/server.pbtxt (edited here to tell it apart from the

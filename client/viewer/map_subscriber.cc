@@ -53,6 +53,8 @@ void MapSubscriber::Take(const transport::Envelope& envelope) {
     return;
   }
   ++stats_.applied;
+  stats_.arrivals.push_back(
+      {{message.bx(), message.by(), message.bz()}, message.lod(), now, envelope.payload.size()});
   if (message.changed_ns() > 0) stats_.latencies_ms.push_back((now - message.changed_ns()) / 1e6);
 }
 

@@ -19,6 +19,14 @@
 
 namespace paintbrush::viewer {
 
+// One block as it arrived: when (wall clock, ns), its level of detail and payload bytes.
+struct Arrival {
+  Eigen::Vector3i block;
+  int lod = 0;
+  int64_t at_ns = 0;
+  size_t bytes = 0;
+};
+
 struct SubscriberStats {
   uint64_t envelopes = 0;       // map-block envelopes taken
   uint64_t applied = 0;         // blocks merged (removals included)
@@ -28,6 +36,7 @@ struct SubscriberStats {
   int64_t last_arrival_ns = 0;  // wall clock of the newest envelope (0: none yet)
   // Per merged block: the server's change (fusion) to this merge, milliseconds.
   std::vector<double> latencies_ms;
+  std::vector<Arrival> arrivals;  // every merged block in arrival order
 };
 
 // One merged block, as listed in a viewer's blocks.txt.

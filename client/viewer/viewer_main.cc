@@ -21,6 +21,7 @@
 #include "common/options.h"
 #include "common/transport/remote_map_service.h"
 #include "proto/viewer_options.pb.h"
+#include "server/mesh/viewer_streams.h"
 
 namespace paintbrush {
 namespace {
@@ -42,6 +43,7 @@ constexpr char kDefaultViewerOptionsText[] = R"pb(
   settle_s: 1
   http_port: 0
   http_address: "127.0.0.1"
+  max_kbps: 0
 )pb";
 
 CommandLine MakeCommandLine() {
@@ -60,6 +62,9 @@ CommandLine MakeCommandLine() {
                 "settle_s, overrides exit_after_blocks");
   cli.AddOption("http", "serve the live map page on this port, overrides http_port");
   cli.AddOption("follow", "render perspective.png from this member's camera, overrides follow");
+  cli.AddOption("max-kbps",
+                "bandwidth limit of this viewer's map blocks, kbit/s (0 = none), overrides "
+                "max_kbps");
   cli.AddFlag("png", "render top_down.png and perspective.png into --out on exit");
   cli.AddFlag("print-options", "print the effective options and exit");
   cli.AddFlag("help", "show this help");
@@ -88,6 +93,10 @@ Result<proto::ViewerOptions> LoadOptions(const CommandLine& cli) {
     if (!port.ok()) return port.status();
     options.set_http_port(*port);
   }
+  if (Status s = cli.OverrideNumber("max-kbps", [&](double v) { options.set_max_kbps(v); });
+      !s.ok()) {
+    return s;
+  }
   if (Status s = cli.OverrideNumber("run-for", [&](double v) { options.set_run_for_s(v); });
       !s.ok()) {
     return s;
@@ -110,7 +119,10 @@ Result<proto::ViewerOptions> LoadOptions(const CommandLine& cli) {
       options.png_height() > 8192)
     return bad("png_width / png_height", "must be in 16..8192");
   if (options.png() && options.out_dir().empty()) return bad("png", "needs out_dir (--out)");
-  if (!options.follow().empty() && !options.png()) return bad("follow", "needs png (--png)");
+  if (!options.follow().empty() && !options.png() && !(options.max_kbps() > 0))
+    return bad("follow", "needs png (--png) or max_kbps (--max-kbps)");
+  if (!(options.max_kbps() >= 0 && options.max_kbps() <= 1e7))
+    return bad("max_kbps", "must be in 0..1e7");
   if (options.exit_after_blocks() < 0) return bad("exit_after_blocks", "must be >= 0");
   if (options.http_port() < 0 || options.http_port() > 65535)
     return bad("http_port", "must be in 0..65535");
@@ -237,14 +249,22 @@ int Run(const proto::ViewerOptions& options) {
     std::fprintf(stderr, "paintbrush-viewer: %s\n", service.status().ToString().c_str());
     return 1;
   }
-  if (Status s = (*service)->Join(proto::MEMBER_ROLE_VIEWER); !s.ok()) {
+  proto::Membership request;  // a limited viewer's stream, ordered around the followed member
+  request.set_max_kbps(options.max_kbps());
+  if (options.max_kbps() > 0) request.set_follow(options.follow());
+  if (Status s = (*service)->Join(proto::MEMBER_ROLE_VIEWER, request); !s.ok()) {
     std::fprintf(stderr, "paintbrush-viewer: join refused: %s\n", s.ToString().c_str());
     return 1;
   }
   auto participant = transport::Participant::Create(options.transport().domain_id(),
                                                     options.transport().cyclonedds_config());
   if (!participant.ok()) return 1;
-  auto subscriber = viewer::MapSubscriber::Create(**participant, options.transport().partition());
+  // A limited viewer reads only its own partition: the shared stream's bytes never reach it.
+  const std::string partition =
+      options.max_kbps() > 0
+          ? mesh::ViewerStreams::PartitionOf(options.transport().partition(), options.client_id())
+          : options.transport().partition();
+  auto subscriber = viewer::MapSubscriber::Create(**participant, partition);
   if (!subscriber.ok()) return 1;
   auto page = StartPage(options, **subscriber);
   if (!page.ok()) {

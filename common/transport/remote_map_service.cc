@@ -331,8 +331,8 @@ Status RemoteMapService::SendCommandOnce(const proto::Command& command) {
   return FromProtoStatus(*answer);
 }
 
-Status RemoteMapService::Join(proto::MemberRole role) {
-  proto::Membership membership;
+Status RemoteMapService::Join(proto::MemberRole role, const proto::Membership& request) {
+  proto::Membership membership = request;
   membership.set_role(role);
   // The first message of a client: while discovery is still settling (many processes starting
   // at once) its answer can miss this client's status reader, so a join unanswered for a while

@@ -45,7 +45,8 @@ class RemoteMapService : public MapServiceInterface {
   // Joins the session with `role` (a shared session has several members) and waits for the
   // answer. While this object lives, the membership stream's liveliness tells the server that the
   // client is there; a rejoin under the same ids gets the member's state back.
-  Status Join(proto::MemberRole role);
+  // `request` carries a viewer's extra wishes (max_kbps, follow); its role is `role`.
+  Status Join(proto::MemberRole role, const proto::Membership& request = {});
   // Leaves the session: the server drops the member and its state.
   Status Leave();
   // Waits until the server has acknowledged every command written (before exiting).

@@ -7,8 +7,9 @@ add_library(paintbrush_mesh STATIC
   draco_block.cc
   map_block_proto.cc
   merged_mesh.cc
-  mesh_streamer.cc)
+  mesh_streamer.cc
+  viewer_streams.cc)
 target_link_libraries(paintbrush_mesh
-  PUBLIC paintbrush::common
+  PUBLIC paintbrush::common paintbrush::transport
   PRIVATE draco::draco paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::mesh ALIAS paintbrush_mesh)
