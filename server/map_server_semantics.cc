@@ -160,6 +160,7 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
                                  Stopwatch hold;
                                  write();
                                  timings_.Add("hold_label_write", hold.ElapsedMs());
+                                 MarkBlocksDirty(map_->TakeDirtyLeaves());  // new classes
                                },
                                static_cast<size_t>(limits.label_slice_visits()),
                                static_cast<size_t>(limits.label_slice_labels()),
@@ -327,6 +328,7 @@ void MapServer::SemanticLoop() {
       hold.Restart();
     });
     if (write.owns_lock()) {
+      MarkBlocksDirty(map_->TakeDirtyLeaves());  // the labels' blocks, for viewers' classes
       write.unlock();
       timings_.Add("hold_semantic_write", hold.ElapsedMs());
     }

@@ -170,6 +170,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(mesh_tests server/mesh
     SOURCES
       block_mesh_test.cc
+      map_changes_test.cc
       mesh_streamer_test.cc
     LIBS paintbrush::mesh paintbrush::map)
 

@@ -96,6 +96,11 @@ BlockSamples TsdfMap::SampleBlock(const Eigen::Vector3i& block, int block_voxels
     }
   }
   if (allocated) ReadBlockLabels(*this, &out);
+  for (int corner = 0; corner < 8 && !grids_->pages.paged.empty(); ++corner) {  // 2 pages/axis
+    const openvdb::Coord c = first.offsetBy(corner & 1 ? dim - 1 : 0, corner & 2 ? dim - 1 : 0,
+                                            corner & 4 ? dim - 1 : 0);
+    out.paged_out = out.paged_out || grids_->pages.paged.count(BlockKey(c)) != 0;
+  }
   return out;
 }
 

@@ -26,6 +26,7 @@ struct BlockSamples {
   std::vector<int32_t> colour;    // packed 0x00RRGGBB (0 where none was fused)
   std::vector<ClassId> class_id;  // label's class near the surface (kNoClass elsewhere)
   size_t observed = 0;            // samples with weight > 0
+  bool paged_out = false;         // part of it is on disk (paging): these samples are not it
 
   int dim() const { return block_voxels + 2; }
   size_t Index(int x, int y, int z) const {

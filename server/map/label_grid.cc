@@ -45,6 +45,7 @@ size_t TsdfMap::WriteLabels(std::span<const std::pair<VoxelKey, VoxelLabel>> lab
     const VoxelLabel current = UnpackLabel(packed);
     if (!IncomingLabelWins(current, incoming)) continue;
     acc.setValue(c, PackLabel(incoming));
+    grids_->dirty_leaves.insert(LeafKey(c & ~(kLeafDim - 1)));  // viewers' mesh shows classes
     if (active) --labels_->counts.by_provenance[static_cast<int>(current.provenance)];
     ++labels_->counts.by_provenance[static_cast<int>(incoming.provenance)];
     ++applied;

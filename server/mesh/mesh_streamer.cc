@@ -183,8 +183,16 @@ void MeshStreamer::SendBatch(const std::vector<DirtyBlock>& batch) {
       std::lock_guard lock(mutex_);
       stats_.sample_ms += watch.ElapsedMs();
     }
-    for (size_t k = 0; k < blocks.size() && k < samples.size(); ++k)
+    for (size_t k = 0; k < blocks.size() && k < samples.size(); ++k) {
+      if (samples[k].paged_out) {
+        paged_.try_emplace(blocks[k], batch[first + k]);
+        std::lock_guard lock(mutex_);
+        ++stats_.paged_skips;
+        stats_.blocks_paged = paged_.size();
+        continue;
+      }
       SendBlock(batch[first + k], samples[k]);
+    }
   }
 }
 
@@ -200,6 +208,12 @@ void MeshStreamer::Loop() {
     if (stop_) break;
     TakeChangesLocked();
     const auto now = std::chrono::steady_clock::now();
+    if (!paged_.empty() && now >= paged_retry_) {  // blocks on disk: look again
+      paged_retry_ = now + std::chrono::seconds(1);
+      for (const auto& [block, dirty] : paged_) pending_.try_emplace(block, dirty);
+      paged_.clear();
+      stats_.blocks_paged = 0;
+    }
     const size_t budget = BatchBudget(std::chrono::duration<double>(now - last).count());
     last = now;
     sent = budget > 0 && !pending_.empty();

@@ -86,6 +86,8 @@ struct MeshStreamerStats {
   uint64_t bytes_sent = 0;       // Draco bytes
   uint64_t blocks_taken = 0;     // changes taken from the map (before merging)
   uint64_t blocks_meshed = 0;    // blocks sampled and meshed (sent or not)
+  uint64_t paged_skips = 0;      // blocks found (partly) on disk: not sent, retried later
+  uint64_t blocks_paged = 0;     // of them, waiting for their retry now
   // Time the thread spent per stage, milliseconds in all: the copy under the map's lock (waiting
   // for it included), the surface nets, Draco, and the sink (DDS write); and its CPU time.
   double sample_ms = 0, mesh_ms = 0, encode_ms = 0, publish_ms = 0, cpu_ms = 0;
@@ -142,6 +144,10 @@ class MeshStreamer {
 
   // The thread's own.
   std::set<Eigen::Vector3i, BlockLess> with_surface_;  // sent with a mesh
+  // Blocks whose samples were on disk (paging): sent neither empty nor stale; back to pending_
+  // every kPagedRetry, meshed once they are resident again.
+  std::map<Eigen::Vector3i, DirtyBlock, BlockLess> paged_;
+  std::chrono::steady_clock::time_point paged_retry_;
   double block_tokens_ = 0, cpu_tokens_ms_ = 0;
   double cpu_ms_per_block_ = 1;  // measured, smoothed
 
