@@ -57,8 +57,15 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     max_classes: 255
   }
   mesh {
-    enabled: true block_voxels: 32 max_blocks_per_s: 1000 period_ms: 100 min_weight: 1
-    max_cpu_fraction: 0.25 nice: 0 far_delay_ms_per_m: 10 sample_batch: 32
+    enabled: true
+    block_voxels: 32
+    max_blocks_per_s: 1000
+    period_ms: 100
+    min_weight: 1
+    max_cpu_fraction: 0.25
+    nice: 0
+    far_delay_ms_per_m: 10
+    sample_batch: 32
   }
 )pb";
 

@@ -6,11 +6,16 @@
 // late viewer's sync time, and every block of the final map meshed and encoded again to time it,
 // weigh Draco against binary PLY, check the decoded vertices and measure the mesh against the
 // TSDF's zero crossing in the block's samples.
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <thread>
 #include <unordered_map>
+
+#include <openvdb/openvdb.h>
+#include <openvdb/tools/VolumeToMesh.h>
 
 #include "client/viewer/map_subscriber.h"
 #include "common/frame_codec.h"
@@ -123,11 +128,22 @@ class VertexHash {
   std::unordered_map<uint64_t, std::vector<size_t>> cells_;
 };
 
+// A mesh against the samples' zero crossing, both ways, summed over blocks.
+struct Chamfer {
+  double mesh_to_sdf_m = 0, crossings_to_mesh_m = 0;
+  size_t vertices = 0, crossings = 0;
+  double Cm() const {
+    return 50.0 * (mesh_to_sdf_m / std::max<size_t>(1, vertices) +
+                   crossings_to_mesh_m / std::max<size_t>(1, crossings));
+  }
+};
+
 struct BlockFigures {
   std::vector<double> block_ms, sample_ms;
+  std::vector<double> nets_ms, vdb_ms;  // the meshing alone: our surface nets, OpenVDB's
+  Chamfer nets, vdb;
   double raw_bytes = 0, draco_bytes = 0, max_error_voxels = 0;
-  double mesh_to_sdf_m = 0, crossings_to_mesh_m = 0;
-  size_t vertices = 0, crossings = 0, blocks = 0;
+  size_t blocks = 0;
 };
 
 // Zero crossings of the samples' x, y and z edges inside the block, as points.
@@ -153,6 +169,66 @@ std::vector<Eigen::Vector3f> Crossings(const map::BlockSamples& s) {
   return out;
 }
 
+// Adds a mesh's distances to the samples' zero crossing (both ways) to `c`.
+void AddChamfer(const map::BlockSamples& samples, const mesh::BlockMesh& mesh, Chamfer* c) {
+  const VertexHash hash(mesh, static_cast<float>(samples.voxel_size_m));
+  for (const Eigen::Vector3f& p : mesh.positions_W) {
+    if (std::optional<float> d = SampleSdf(samples, p)) {
+      c->mesh_to_sdf_m += std::abs(*d);
+      ++c->vertices;
+    }
+  }
+  for (const Eigen::Vector3f& p : Crossings(samples)) {
+    const float d = hash.Nearest(p);
+    if (std::isfinite(d)) {
+      c->crossings_to_mesh_m += d;
+      ++c->crossings;
+    }
+  }
+}
+
+// OpenVDB's volumeToMesh on the same samples (observed voxels active, the rest background at
+// the clamped distance), as a triangle mesh in the world frame (its quads split).
+mesh::BlockMesh VdbMesh(const map::BlockSamples& s, float min_weight) {
+  const float background = 3.5f * static_cast<float>(s.voxel_size_m);
+  openvdb::FloatGrid::Ptr grid = openvdb::FloatGrid::create(background);
+  grid->setTransform(openvdb::math::Transform::createLinearTransform(s.voxel_size_m));
+  grid->setGridClass(openvdb::GRID_LEVEL_SET);
+  openvdb::FloatGrid::Accessor acc = grid->getAccessor();
+  const Eigen::Vector3i first = s.first_sample();
+  for (int x = 0; x < s.dim(); ++x)
+    for (int y = 0; y < s.dim(); ++y)
+      for (int z = 0; z < s.dim(); ++z) {
+        const size_t i = s.Index(x, y, z);
+        if (s.weight[i] >= min_weight)
+          acc.setValue(openvdb::Coord(first.x() + x, first.y() + y, first.z() + z), s.sdf_m[i]);
+      }
+  std::vector<openvdb::Vec3s> points;
+  std::vector<openvdb::Vec3I> triangles;
+  std::vector<openvdb::Vec4I> quads;
+  openvdb::tools::volumeToMesh(*grid, points, triangles, quads, 0.0);
+  mesh::BlockMesh out;
+  for (const openvdb::Vec3s& p : points) out.positions_W.emplace_back(p.x(), p.y(), p.z());
+  for (const openvdb::Vec3I& t : triangles) out.faces.push_back({t[0], t[1], t[2]});
+  for (const openvdb::Vec4I& q : quads) {
+    out.faces.push_back({q[0], q[1], q[2]});
+    out.faces.push_back({q[0], q[2], q[3]});
+  }
+  return out;
+}
+
+// Our surface nets and OpenVDB's volumeToMesh on one block: time and chamfer of the latter.
+void CompareWithVdb(const map::BlockSamples& samples, const mesh::MeshingOptions& meshing,
+                    BlockFigures* f) {
+  Stopwatch watch;
+  const mesh::BlockMesh nets = mesh::MeshBlock(samples, meshing);
+  f->nets_ms.push_back(watch.ElapsedMs());
+  watch.Restart();
+  const mesh::BlockMesh vdb = VdbMesh(samples, static_cast<float>(meshing.min_weight));
+  f->vdb_ms.push_back(watch.ElapsedMs());
+  if (!nets.empty()) AddChamfer(samples, vdb, &f->vdb);
+}
+
 // Each block meshed and encoded again (timed), decoded and compared with its own mesh, and the
 // mesh set against the samples' zero crossing in both directions.
 Result<BlockFigures> MeasureBlocks(server::MapServer* server,
@@ -164,6 +240,7 @@ Result<BlockFigures> MeasureBlocks(server::MapServer* server,
     Stopwatch sample_watch;
     const map::BlockSamples samples = server->SampleBlock(b.block);
     f.sample_ms.push_back(sample_watch.ElapsedMs());
+    CompareWithVdb(samples, meshing, &f);
     Stopwatch watch;
     Result<mesh::EncodedBlock> encoded = mesh::EncodeBlock(samples, 0, meshing, draco);
     f.block_ms.push_back(watch.ElapsedMs());
@@ -184,21 +261,20 @@ Result<BlockFigures> MeasureBlocks(server::MapServer* server,
       f.max_error_voxels =
           std::max(f.max_error_voxels, static_cast<double>(original.Nearest(p) / voxel));
     }
-    for (const Eigen::Vector3f& p : mesh.positions_W) {
-      if (std::optional<float> d = SampleSdf(samples, p)) {
-        f.mesh_to_sdf_m += std::abs(*d);
-        ++f.vertices;
-      }
-    }
-    for (const Eigen::Vector3f& c : Crossings(samples)) {
-      const float d = original.Nearest(c);
-      if (std::isfinite(d)) {
-        f.crossings_to_mesh_m += d;
-        ++f.crossings;
-      }
-    }
+    AddChamfer(samples, mesh, &f.nets);
   }
   return f;
+}
+
+// CPU seconds this process has used (every thread): the walks' cost in the same run, which the
+// other loads of a shared machine do not inflate as they inflate wall times.
+double ProcessCpuS() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  const auto s = [](const timeval& t) {
+    return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_usec) / 1e6;
+  };
+  return s(usage.ru_utime) + s(usage.ru_stime);
 }
 
 // Where the mesher's time went during the walk, per block meshed.
@@ -223,10 +299,12 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
   Progress("mesh: %s\n", (*glasses)->describe().c_str());
   Result<std::vector<proto::DepthFrame>> walk = WalkFrames(**glasses);
   if (!walk.ok()) return walk.status();
-  double fuse_p95_alone = 0;
+  double fuse_p95_alone = 0, cpu_s_alone = 0;
   {
     server::MapServer alone(WalkServerOptions(**glasses, false));
+    const double cpu_start_s = ProcessCpuS();
     Result<double> p95 = FeedWalk(*walk, &alone);
+    cpu_s_alone = ProcessCpuS() - cpu_start_s;
     if (!p95.ok()) return p95.status();
     fuse_p95_alone = *p95;
   }
@@ -241,7 +319,9 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
   auto live = viewer::MapSubscriber::Create(**participant, "tile-0");
   if (!live.ok()) return live.status();
   const auto walk_start = std::chrono::steady_clock::now();
+  const double cpu_start_s = ProcessCpuS();
   Result<double> fuse_p95_meshing = FeedWalk(*walk, &server);
+  const double cpu_s_meshing = ProcessCpuS() - cpu_start_s;
   if (!fuse_p95_meshing.ok()) return fuse_p95_meshing.status();
   const double walk_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - walk_start).count();
@@ -267,6 +347,11 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
   if (!f.ok()) return f.status();
   Progress("mesh: copying a block's samples (no fusion running): median %.2f ms, p95 %.2f ms\n",
            Percentile(&f->sample_ms, 0.5), Percentile(&f->sample_ms, 0.95));
+  Progress(
+      "mesh: surface nets %.2f ms/block, %zu vertices, chamfer %.3f cm; OpenVDB "
+      "volumeToMesh %.2f ms/block, %zu vertices, chamfer %.3f cm\n",
+      Percentile(&f->nets_ms, 0.5), f->nets.vertices, f->nets.Cm(), Percentile(&f->vdb_ms, 0.5),
+      f->vdb.vertices, f->vdb.Cm());
   std::vector<double> latencies = after.latencies_ms;
   return Metrics{
       {"mesh_block_ms_median", Percentile(&f->block_ms, 0.5)},
@@ -277,12 +362,15 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
       {"viewer_sync_s", sync_s},
       {"live_update_latency_ms_p95", Percentile(&latencies, 0.95)},
       {"bytes_per_s_live", static_cast<double>(during.bytes) / walk_s},
-      {"mesh_vs_vdb_chamfer_cm",
-       50.0 * (f->mesh_to_sdf_m / std::max<size_t>(1, f->vertices) +
-               f->crossings_to_mesh_m / std::max<size_t>(1, f->crossings))},
+      {"mesh_vs_vdb_chamfer_cm", f->nets.Cm()},
+      {"surface_nets_ms_median", Percentile(&f->nets_ms, 0.5)},
+      {"vdb_volume_to_mesh_ms_median", Percentile(&f->vdb_ms, 0.5)},
+      {"vdb_volume_to_mesh_chamfer_cm", f->vdb.Cm()},
       {"fuse_ms_p95_without_mesh", fuse_p95_alone},
       {"fuse_ms_p95_with_mesh", *fuse_p95_meshing},
       {"fuse_p95_ratio_with_mesh", *fuse_p95_meshing / std::max(1e-9, fuse_p95_alone)},
+      {"walk_cpu_s_without_mesh", cpu_s_alone},
+      {"walk_cpu_s_with_mesh", cpu_s_meshing},
       {"late_viewer_blocks", static_cast<double>((*late)->Stats().blocks)},
       {"walk_frames", static_cast<double>(walk->size())},
   };
