@@ -66,6 +66,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     nice: 0
     far_delay_ms_per_m: 10
     sample_batch: 32
+    min_resend_ms: 250
   }
 )pb";
 

@@ -18,6 +18,7 @@ mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions&
   out.nice = in.nice();
   out.far_delay_ms_per_m = in.far_delay_ms_per_m();
   out.sample_batch = in.sample_batch();
+  out.min_resend_ms = in.min_resend_ms();
   return out;
 }
 

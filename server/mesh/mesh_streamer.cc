@@ -52,6 +52,8 @@ Status MeshStreamerOptions::Validate() const {
   if (!(far_delay_ms_per_m >= 0 && far_delay_ms_per_m <= 10000))
     return bad("far_delay_ms_per_m", "must be in 0..10000");
   if (sample_batch < 1 || sample_batch > 1024) return bad("sample_batch", "must be in 1..1024");
+  if (min_resend_ms < 0 || min_resend_ms > 60000)
+    return bad("min_resend_ms", "must be in 0..60000");
   if (!(voxel_size_m > 0)) return bad("voxel_size_m", "must be > 0");
   if (Status s = meshing.Validate(); !s.ok()) return bad("min_weight", s.message());
   return Status::Ok();
@@ -112,7 +114,14 @@ std::vector<DirtyBlock> MeshStreamer::NextBatchLocked(
   };
   std::vector<std::pair<double, DirtyBlock>> order;
   order.reserve(pending_.size());
-  for (const auto& [block, dirty] : pending_) order.push_back({due_ns(dirty), dirty});
+  // A block sent less than min_resend_ms ago waits: its changes meanwhile go out as one.
+  const auto now = std::chrono::steady_clock::now();
+  const auto min_resend = std::chrono::milliseconds(options_.min_resend_ms);
+  for (const auto& [block, dirty] : pending_) {
+    auto sent = last_sent_.find(block);
+    if (sent != last_sent_.end() && now - sent->second < min_resend) continue;
+    order.push_back({due_ns(dirty), dirty});
+  }
   const size_t n = std::min(budget, order.size());
   std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n), order.end(),
                     [](const auto& a, const auto& b) { return a.first < b.first; });
@@ -164,6 +173,7 @@ void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& s
     ++stats_.blocks_sent;
     stats_.bytes_sent += encoded->draco.size();
   }
+  last_sent_[dirty.block] = std::chrono::steady_clock::now();
   if (has_surface) {
     with_surface_.insert(dirty.block);
   } else {
@@ -222,6 +232,8 @@ void MeshStreamer::Loop() {
     const std::vector<Eigen::Vector3d> members_W = hooks_.member_positions();
     lock.lock();
     const std::vector<DirtyBlock> batch = NextBatchLocked(budget, members_W);
+    sent = !batch.empty();
+    if (!sent) continue;
     busy_ = true;
     lock.unlock();
     const double cpu_start_ms = ThreadCpuMs();

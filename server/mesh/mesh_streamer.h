@@ -72,6 +72,9 @@ struct MeshStreamerOptions {
   double far_delay_ms_per_m = 10;
   // Blocks copied under one hold of the map's shared lock (one wait behind fusion per batch).
   int sample_batch = 32;
+  // A block is meshed again at most this often: a block in view changes with every frame, and
+  // its changes in between go out as one (less CPU and bandwidth, at most this much latency).
+  int min_resend_ms = 250;
   MeshingOptions meshing;
   DracoOptions draco;
   // INVALID_ARGUMENT naming the field when a value is out of its range.
@@ -148,6 +151,7 @@ class MeshStreamer {
   // every kPagedRetry, meshed once they are resident again.
   std::map<Eigen::Vector3i, DirtyBlock, BlockLess> paged_;
   std::chrono::steady_clock::time_point paged_retry_;
+  std::map<Eigen::Vector3i, std::chrono::steady_clock::time_point, BlockLess> last_sent_;
   double block_tokens_ = 0, cpu_tokens_ms_ = 0;
   double cpu_ms_per_block_ = 1;  // measured, smoothed
 

@@ -4,8 +4,10 @@
 #include "server/mesh/mesh_streamer.h"
 
 #include <algorithm>
+#include <chrono>
 #include <mutex>
 #include <set>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -49,6 +51,7 @@ struct PlaneMap {
   std::vector<Eigen::Vector3d> members_W;
   std::set<Eigen::Vector3i, BlockLess> without_surface;
   std::vector<EncodedBlock> published;
+  std::vector<std::chrono::steady_clock::time_point> published_at;
 
   MeshStreamerHooks Hooks() {
     MeshStreamerHooks hooks;
@@ -70,6 +73,7 @@ struct PlaneMap {
     hooks.publish = [this](const EncodedBlock& block) {
       std::lock_guard lock(mutex);
       published.push_back(block);
+      published_at.push_back(std::chrono::steady_clock::now());
     };
     return hooks;
   }
@@ -141,6 +145,31 @@ TEST(MeshStreamer, ABlockThatLostItsSurfaceIsClearedOnlyIfItWasSent) {
   EXPECT_TRUE(side.published[1].draco.empty());
 }
 
+TEST(MeshStreamer, ABlockIsMeshedAgainAtMostEveryMinResendMs) {
+  PlaneMap side;
+  side.changes = {{{0, 0, 0}, 1}};
+  MeshStreamerOptions options = SlowOptions();
+  options.max_blocks_per_s = 1000;
+  options.min_resend_ms = 400;
+  MeshStreamer streamer(options, side.Hooks());
+  ASSERT_TRUE(streamer.WaitIdle(20));
+  {
+    std::lock_guard lock(side.mutex);
+    ASSERT_EQ(side.published.size(), 1u);
+    side.changes = {{{0, 0, 0}, 2}};  // changed again at once
+  }
+  std::this_thread::sleep_for(std::chrono::milliseconds(150));
+  {
+    std::lock_guard lock(side.mutex);
+    side.changes = {{{0, 0, 0}, 3}};  // and again: both go out as one
+  }
+  ASSERT_TRUE(streamer.WaitIdle(20));
+  std::lock_guard lock(side.mutex);
+  ASSERT_EQ(side.published.size(), 2u);
+  EXPECT_EQ(side.published[1].changed_ns, 2);
+  EXPECT_GE(side.published_at[1] - side.published_at[0], std::chrono::milliseconds(400));
+}
+
 TEST(MeshStreamerOptions, OutOfRangeValuesNameTheirField) {
   MeshStreamerOptions options;
   EXPECT_TRUE(options.Validate().ok());
@@ -152,6 +181,9 @@ TEST(MeshStreamerOptions, OutOfRangeValuesNameTheirField) {
   options = MeshStreamerOptions{};
   options.sample_batch = 0;
   EXPECT_NE(options.Validate().message().find("sample_batch"), std::string::npos);
+  options = MeshStreamerOptions{};
+  options.min_resend_ms = -1;
+  EXPECT_NE(options.Validate().message().find("min_resend_ms"), std::string::npos);
 }
 
 }  // namespace
