@@ -34,6 +34,14 @@ class DdsFrontend {
   ~DdsFrontend();
   DdsFrontend(const DdsFrontend&) = delete;
   DdsFrontend& operator=(const DdsFrontend&) = delete;
+  // The background mesher's figures (zeros when mesh blocks are off).
+  mesh::MeshStreamerStats MeshStats() const {
+    return mesh_streamer_ ? mesh_streamer_->Stats() : mesh::MeshStreamerStats{};
+  }
+  std::map<std::string, mesh::ViewerStreamStats> ViewerStreamStats() const {
+    return viewer_streams_ ? viewer_streams_->Stats()
+                           : std::map<std::string, mesh::ViewerStreamStats>{};
+  }
 
  private:
   // What the server does with one envelope that passed CheckEnvelope.
@@ -103,6 +111,8 @@ class DdsFrontend {
   std::atomic<uint64_t> next_seq_{1};
   std::atomic<bool> stop_{false};
   std::vector<std::thread> threads_;  // one per handler, then the stats thread
+  // Limited viewers' map-block streams, fed by the mesher (destroyed after it).
+  std::unique_ptr<mesh::ViewerStreams> viewer_streams_;
   // The background mesher (when mesh blocks are enabled); destroyed first, before the writers.
   std::unique_ptr<mesh::MeshStreamer> mesh_streamer_;
 };

@@ -30,6 +30,7 @@
 #include "server/admission.h"
 #include "server/map/tsdf_map.h"
 #include "server/mesh/mesh_streamer.h"
+#include "server/mesh/viewer_streams.h"
 #include "server/objects/object_layer.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
@@ -116,6 +117,18 @@ class MapServer {
   std::vector<mesh::DirtyBlock> TakeDirtyBlocks();
   // One block's values, copied under the shared map lock (never delays fusion for long).
   map::BlockSamples SampleBlock(const Eigen::Vector3i& block);
+  // Blocks' values in order, copied under one hold of the shared map lock.
+  std::vector<map::BlockSamples> SampleBlocks(const std::vector<Eigen::Vector3i>& blocks);
+  // Every member's newest camera position, for the mesher's near-first order.
+  std::vector<Eigen::Vector3d> MemberPositions() const;
+  // Viewer members that asked for a bandwidth limit, with their followed member's position.
+  std::vector<mesh::LimitedViewer> LimitedViewers() const;
+  // Their limited streams on `participant` (null when mesh is off).
+  std::unique_ptr<mesh::ViewerStreams> StartViewerStreams(const transport::Participant& participant,
+                                                          const std::string& partition);
+  // The background mesher on this map, publishing through `publish` (null when mesh is off).
+  std::unique_ptr<mesh::MeshStreamer> StartMeshStreamer(
+      std::function<void(const mesh::EncodedBlock&)> publish);
   const proto::MeshOptions& mesh_options() const { return options_.mesh(); }
 
  private:
@@ -154,6 +167,8 @@ class MapServer {
     // Its newest frame's or view's camera in the map, for viewers (unset before the first).
     std::optional<Eigen::Isometry3d> T_W_C_latest;
     PinholeCamera camera_latest;
+    double max_kbps = 0;  // a viewer's limit for its own map-block stream (0: none)
+    std::string follow;   // the member its limited stream is ordered around
   };
   // Which DDS participant owns a client id. Guarded by clients_mutex_.
   struct Binding {

@@ -175,6 +175,8 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(mesh_tests server/mesh
     SOURCES
       block_mesh_test.cc
+      map_changes_test.cc
+      mesh_streamer_test.cc
     LIBS paintbrush::mesh paintbrush::map)
 
   paintbrush_test(integration_tests integration
@@ -186,8 +188,9 @@ if(PAINTBRUSH_BUILD_TESTS)
       sessions_test.cc
       sharing_test.cc
       vanished_server_test.cc
+      viewer_limit_test.cc
       viewer_test.cc
-    LIBS paintbrush::server paintbrush::client paintbrush::transport)
+    LIBS paintbrush::server paintbrush::client paintbrush::transport paintbrush::viewer)
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
   # paintbrush-server reads the installed deploy/server.pbtxt (edited here to tell it apart from the

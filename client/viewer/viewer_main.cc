@@ -21,6 +21,7 @@
 #include "common/options.h"
 #include "common/transport/remote_map_service.h"
 #include "proto/viewer_options.pb.h"
+#include "server/mesh/viewer_streams.h"
 
 namespace paintbrush {
 namespace {
@@ -42,6 +43,7 @@ constexpr char kDefaultViewerOptionsText[] = R"pb(
   settle_s: 1
   http_port: 0
   http_address: "127.0.0.1"
+  max_kbps: 0
 )pb";
 
 CommandLine MakeCommandLine() {
@@ -60,6 +62,9 @@ CommandLine MakeCommandLine() {
                 "settle_s, overrides exit_after_blocks");
   cli.AddOption("http", "serve the live map page on this port, overrides http_port");
   cli.AddOption("follow", "render perspective.png from this member's camera, overrides follow");
+  cli.AddOption("max-kbps",
+                "bandwidth limit of this viewer's map blocks, kbit/s (0 = none), overrides "
+                "max_kbps");
   cli.AddFlag("png", "render top_down.png and perspective.png into --out on exit");
   cli.AddFlag("print-options", "print the effective options and exit");
   cli.AddFlag("help", "show this help");
@@ -88,6 +93,10 @@ Result<proto::ViewerOptions> LoadOptions(const CommandLine& cli) {
     if (!port.ok()) return port.status();
     options.set_http_port(*port);
   }
+  if (Status s = cli.OverrideNumber("max-kbps", [&](double v) { options.set_max_kbps(v); });
+      !s.ok()) {
+    return s;
+  }
   if (Status s = cli.OverrideNumber("run-for", [&](double v) { options.set_run_for_s(v); });
       !s.ok()) {
     return s;
@@ -110,7 +119,10 @@ Result<proto::ViewerOptions> LoadOptions(const CommandLine& cli) {
       options.png_height() > 8192)
     return bad("png_width / png_height", "must be in 16..8192");
   if (options.png() && options.out_dir().empty()) return bad("png", "needs out_dir (--out)");
-  if (!options.follow().empty() && !options.png()) return bad("follow", "needs png (--png)");
+  if (!options.follow().empty() && !options.png() && !(options.max_kbps() > 0))
+    return bad("follow", "needs png (--png) or max_kbps (--max-kbps)");
+  if (!(options.max_kbps() >= 0 && options.max_kbps() <= 1e7))
+    return bad("max_kbps", "must be in 0..1e7");
   if (options.exit_after_blocks() < 0) return bad("exit_after_blocks", "must be >= 0");
   if (options.http_port() < 0 || options.http_port() > 65535)
     return bad("http_port", "must be in 0..65535");
@@ -179,10 +191,11 @@ Result<std::unique_ptr<viewer::WebServer>> StartPage(const proto::ViewerOptions&
 
 // The session's members with a camera, from the server's stats.
 std::vector<viewer::MemberView> MembersOf(const proto::ServerStats& stats,
-                                          const std::string& session_id) {
+                                          const std::string& session_id, bool present_only) {
   std::vector<viewer::MemberView> out;
   for (const proto::MemberInfo& m : stats.members()) {
-    if (m.session_id() != session_id || !m.present() || !m.has_t_w_c_latest()) continue;
+    if (m.session_id() != session_id || (present_only && !m.present()) || !m.has_t_w_c_latest())
+      continue;
     Result<Eigen::Isometry3d> pose = PoseFromProto(m.t_w_c_latest());
     Result<PinholeCamera> camera = CameraFromProto(m.camera_latest());
     if (!pose.ok() || !camera.ok()) continue;
@@ -210,7 +223,10 @@ std::optional<viewer::MemberView> Follow(const proto::ViewerOptions& options,
   while (!Done(options, subscriber, deadline)) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
     if (std::chrono::steady_clock::now() < next_poll) continue;
-    next_poll = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+    // A followed member's camera is looked for five times a second (a short walk is over in a
+    // few statistics periods); the page's members once a second.
+    next_poll = std::chrono::steady_clock::now() +
+                std::chrono::milliseconds(options.follow().empty() ? 1000 : 200);
     if (page != nullptr) {
       if (const size_t blocks = subscriber.Stats().blocks; blocks != framed_blocks) {
         framed_blocks = blocks;
@@ -221,11 +237,11 @@ std::optional<viewer::MemberView> Follow(const proto::ViewerOptions& options,
     if (page == nullptr && options.follow().empty()) continue;
     Result<proto::ServerStats> stats = service->GetStats();
     if (!stats.ok()) continue;
-    const std::vector<viewer::MemberView> members = MembersOf(*stats, options.session_id());
-    for (const viewer::MemberView& m : members) {
+    // The followed member's newest camera, also once it has left (its last view of the map).
+    for (const viewer::MemberView& m : MembersOf(*stats, options.session_id(), false)) {
       if (m.client_id == options.follow()) followed = m;
     }
-    if (page != nullptr) page->SetMembers(members);
+    if (page != nullptr) page->SetMembers(MembersOf(*stats, options.session_id(), true));
   }
   return followed;
 }
@@ -237,14 +253,22 @@ int Run(const proto::ViewerOptions& options) {
     std::fprintf(stderr, "paintbrush-viewer: %s\n", service.status().ToString().c_str());
     return 1;
   }
-  if (Status s = (*service)->Join(proto::MEMBER_ROLE_VIEWER); !s.ok()) {
+  proto::Membership request;  // a limited viewer's stream, ordered around the followed member
+  request.set_max_kbps(options.max_kbps());
+  if (options.max_kbps() > 0) request.set_follow(options.follow());
+  if (Status s = (*service)->Join(proto::MEMBER_ROLE_VIEWER, request); !s.ok()) {
     std::fprintf(stderr, "paintbrush-viewer: join refused: %s\n", s.ToString().c_str());
     return 1;
   }
   auto participant = transport::Participant::Create(options.transport().domain_id(),
                                                     options.transport().cyclonedds_config());
   if (!participant.ok()) return 1;
-  auto subscriber = viewer::MapSubscriber::Create(**participant, options.transport().partition());
+  // A limited viewer reads only its own partition: the shared stream's bytes never reach it.
+  const std::string partition =
+      options.max_kbps() > 0
+          ? mesh::ViewerStreams::PartitionOf(options.transport().partition(), options.client_id())
+          : options.transport().partition();
+  auto subscriber = viewer::MapSubscriber::Create(**participant, partition);
   if (!subscriber.ok()) return 1;
   auto page = StartPage(options, **subscriber);
   if (!page.ok()) {

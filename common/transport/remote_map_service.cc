@@ -343,8 +343,8 @@ Status RemoteMapService::SendCommandOnce(const proto::Command& command) {
   return FromProtoStatus(*answer);
 }
 
-Status RemoteMapService::Join(proto::MemberRole role) {
-  proto::Membership membership;
+Status RemoteMapService::Join(proto::MemberRole role, const proto::Membership& request) {
+  proto::Membership membership = request;
   membership.set_role(role);
   membership.set_session_token(session_token_);
   // The first message of a client: while discovery is still settling (many processes starting

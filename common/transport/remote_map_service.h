@@ -48,7 +48,8 @@ class RemoteMapService : public MapServiceInterface {
   // pins the server: from then on statuses, views and stats of any other DDS participant are
   // ignored (counted in ForgedIgnored) and only the pinned server's stats writer keeps the server
   // alive (docs/security.md says what this protects against).
-  Status Join(proto::MemberRole role);
+  // `request` carries a viewer's extra wishes (max_kbps, follow); its role is `role`.
+  Status Join(proto::MemberRole role, const proto::Membership& request = {});
   // The session token the join carries (docs/protocol.md, "Session ownership"); empty: none.
   void set_session_token(std::string token) { session_token_ = std::move(token); }
   // The server's participant (Envelope::writer) pinned by the join; empty before.
