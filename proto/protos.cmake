@@ -11,6 +11,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
   ${CMAKE_SOURCE_DIR}/proto/mesh_options.proto
   ${CMAKE_SOURCE_DIR}/proto/objects_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/persist.proto
   ${CMAKE_SOURCE_DIR}/proto/semantic_mode.proto
   ${CMAKE_SOURCE_DIR}/proto/semantics.proto
   ${CMAKE_SOURCE_DIR}/proto/session.proto
