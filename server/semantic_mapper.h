@@ -141,6 +141,7 @@ class SemanticMapper {
   const semantics::ClassTable& classes() const { return classes_; }
   semantics::ClassTable& mutable_classes() { return classes_; }
   const semantics::ExampleStore& examples() const { return *store_; }
+  semantics::ExampleStore& mutable_examples() { return *store_; }  // thread safe itself
   semantics::BackgroundTrainer& trainer() { return *trainer_; }
   const SemanticMapperOptions& options() const { return options_; }
 

@@ -150,15 +150,6 @@ void MergeLeaves(GridT& from, GridT& to) {
   for (Leaf* leaf : leaves) to.tree().addLeaf(leaf);
 }
 
-// The block's grids as read from its page file, checked: every grid there with its own type,
-// the three of the TSDF sharing one topology, every leaf inside the block.
-struct BlockGrids {
-  TsdfGrid::Ptr tsdf;
-  WeightGrid::Ptr weight;
-  ColourGrid::Ptr colour;
-  LabelGrid::Ptr labels;  // null when the block had no labels
-};
-
 template <typename GridT>
 typename GridT::Ptr FindGrid(const openvdb::GridPtrVec& grids, const char* name) {
   for (const openvdb::GridBase::Ptr& grid : grids) {
@@ -179,40 +170,7 @@ Result<BlockGrids> ReadBlock(const std::string& path, const openvdb::Coord& orig
   std::ifstream in(path, std::ios::binary);
   if (!in) return Status(StatusCode::kNotFound, "page file " + path + " is missing");
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
-  BlockGrids block;
-  try {
-    std::istringstream stream(bytes);
-    openvdb::io::Stream vdb(stream);
-    const openvdb::GridPtrVecPtr grids = vdb.getGrids();
-    const openvdb::MetaMap::Ptr meta = vdb.getMetadata();
-    const auto checksum = meta ? meta->getMetadata<openvdb::Int64Metadata>(kChecksumKey) : nullptr;
-    if (!grids || !checksum || static_cast<uint64_t>(checksum->value()) != Checksum(*grids)) {
-      return Status(StatusCode::kUnparsablePayload,
-                    "page file " + path + " is corrupt: its checksum does not match");
-    }
-    {
-      block.tsdf = FindGrid<TsdfGrid>(*grids, "tsdf");
-      block.weight = FindGrid<WeightGrid>(*grids, "weight");
-      block.colour = FindGrid<ColourGrid>(*grids, "colour_rgb");
-      block.labels = FindGrid<LabelGrid>(*grids, "label");
-    }
-  } catch (const std::exception& e) {
-    return Status(StatusCode::kUnparsablePayload,
-                  "page file " + path + " is corrupt: " + std::string(e.what()));
-  }
-  if (!block.tsdf || !block.weight || !block.colour) {
-    return Status(StatusCode::kUnparsablePayload,
-                  "page file " + path + " is corrupt: a grid is missing or of the wrong type");
-  }
-  const size_t leaves = block.tsdf->tree().leafCount();
-  if (block.weight->tree().leafCount() != leaves || block.colour->tree().leafCount() != leaves ||
-      !LeavesInside(*block.tsdf, origin) || !LeavesInside(*block.weight, origin) ||
-      !LeavesInside(*block.colour, origin) ||
-      (block.labels && !LeavesInside(*block.labels, origin))) {
-    return Status(StatusCode::kUnparsablePayload,
-                  "page file " + path + " is corrupt: its leaves do not fit its block");
-  }
-  return block;
+  return DecodeBlockFile(bytes, "page file " + path, origin);
 }
 
 // Distance from p to the box of the block at `origin` (index space scaled by voxel), metres.
@@ -234,6 +192,57 @@ std::array<uint64_t, 4> CountByProvenance(const LabelGrid& labels) {
 }
 
 }  // namespace
+
+Result<BlockGrids> DecodeBlockFile(const std::string& bytes, const std::string& name,
+                                   const openvdb::Coord& origin) {
+  BlockGrids block;
+  try {
+    std::istringstream stream(bytes);
+    openvdb::io::Stream vdb(stream);
+    const openvdb::GridPtrVecPtr grids = vdb.getGrids();
+    const openvdb::MetaMap::Ptr meta = vdb.getMetadata();
+    const auto checksum = meta ? meta->getMetadata<openvdb::Int64Metadata>(kChecksumKey) : nullptr;
+    if (!grids || !checksum || static_cast<uint64_t>(checksum->value()) != Checksum(*grids)) {
+      return Status(StatusCode::kUnparsablePayload,
+                    name + " is corrupt: its checksum does not match");
+    }
+    {
+      block.tsdf = FindGrid<TsdfGrid>(*grids, "tsdf");
+      block.weight = FindGrid<WeightGrid>(*grids, "weight");
+      block.colour = FindGrid<ColourGrid>(*grids, "colour_rgb");
+      block.labels = FindGrid<LabelGrid>(*grids, "label");
+    }
+  } catch (const std::exception& e) {
+    return Status(StatusCode::kUnparsablePayload, name + " is corrupt: " + std::string(e.what()));
+  }
+  if (!block.tsdf || !block.weight || !block.colour) {
+    return Status(StatusCode::kUnparsablePayload,
+                  name + " is corrupt: a grid is missing or of the wrong type");
+  }
+  const size_t leaves = block.tsdf->tree().leafCount();
+  if (block.weight->tree().leafCount() != leaves || block.colour->tree().leafCount() != leaves ||
+      !LeavesInside(*block.tsdf, origin) || !LeavesInside(*block.weight, origin) ||
+      !LeavesInside(*block.colour, origin) ||
+      (block.labels && !LeavesInside(*block.labels, origin))) {
+    return Status(StatusCode::kUnparsablePayload,
+                  name + " is corrupt: its leaves do not fit its block");
+  }
+  return block;
+}
+
+Result<std::string> EncodeBlockFile(const openvdb::GridPtrVec& grids, const std::string& name) {
+  std::ostringstream bytes;
+  try {
+    openvdb::io::Stream vdb(bytes);
+    vdb.setCompression(openvdb::io::COMPRESS_ZIP);  // zlib's checksum catches corrupt files
+    openvdb::MetaMap meta;
+    meta.insertMeta(kChecksumKey, openvdb::Int64Metadata(static_cast<int64_t>(Checksum(grids))));
+    vdb.write(grids, meta);
+  } catch (const std::exception& e) {
+    return Status(StatusCode::kUnavailable, "cannot encode " + name + ": " + e.what());
+  }
+  return bytes.str();
+}
 
 uint64_t TsdfMap::ResidentBytes() const {
   return grids_->tsdf->memUsage() + grids_->weight->memUsage() + grids_->colour->memUsage() +
@@ -263,17 +272,9 @@ Status TsdfMap::PageOutBlock(uint64_t block_key, uint64_t* freed) {
                             CopyBlock(*grids_->colour, origin)};
   LabelGrid::Ptr labels = labels_ ? CopyBlock(*labels_->grid, origin) : nullptr;
   if (labels && labels->tree().leafCount() != 0) grids.push_back(labels);
-  std::ostringstream bytes;
-  try {
-    openvdb::io::Stream vdb(bytes);
-    vdb.setCompression(openvdb::io::COMPRESS_ZIP);  // zlib's checksum catches corrupt files
-    openvdb::MetaMap meta;
-    meta.insertMeta(kChecksumKey, openvdb::Int64Metadata(static_cast<int64_t>(Checksum(grids))));
-    vdb.write(grids, meta);
-  } catch (const std::exception& e) {
-    return {StatusCode::kUnavailable, "cannot encode page file " + path + ": " + e.what()};
-  }
-  if (Status s = WriteFileAtomically(path, bytes.str()); !s.ok()) return s;
+  Result<std::string> bytes = EncodeBlockFile(grids, "page file " + path);
+  if (!bytes.ok()) return bytes.status();
+  if (Status s = WriteFileAtomically(path, *bytes); !s.ok()) return s;
 
   PagedBlock block;
   *freed = BlockBytes(*grids_->tsdf, origin) + BlockBytes(*grids_->weight, origin) +

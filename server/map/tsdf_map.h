@@ -265,6 +265,38 @@ class TsdfMap {
   // Resident and on-disk leaves and bytes. Walks the grids' nodes (not their voxels). Const.
   PagingStats Paging() const;
 
+  // --- Snapshots (snapshot.cc): the map saved block by block (blocks as paging's, one file
+  // each in its format) so that no step holds the map long. A copy of one block is taken with
+  // shared access (const, like Raycast()) and encoded without any; restoring and holding need
+  // exclusive access (as Fuse()).
+  struct BlockCopy;  // one block's grids, or its page file's bytes when it is on disk
+
+  // Keys of every block with leaves, resident or on disk (not refused ones), sorted.
+  std::vector<uint64_t> SnapshotBlockKeys() const;
+  // The first voxel (index coordinates) of a block of SnapshotBlockKeys(); its edge is
+  // kSnapshotBlockVoxels.
+  static Eigen::Vector3i SnapshotBlockOrigin(uint64_t block_key);
+  static constexpr int kSnapshotBlockVoxels = 128;
+  // A copy of the block (null when it has no leaves and no page file). Const.
+  std::shared_ptr<const BlockCopy> CopyBlockForSnapshot(uint64_t block_key) const;
+  // The copy as a block file's bytes; touches no map (call it without any lock).
+  static Result<std::string> EncodeBlockCopy(const BlockCopy& copy);
+  // Puts a block file's leaves into the map (replacing any there); UNPARSABLE_PAYLOAD naming
+  // `name` when it is corrupt (the map unchanged).
+  Status RestoreBlock(uint64_t block_key, const std::string& bytes, const std::string& name);
+  // Sets the frames-fused count (the map revision) of a restored map.
+  void RestoreFramesFused(uint64_t frames_fused);
+  // Keeps fusion and label writes out of these blocks (hold) or lets them in again: a journal
+  // replay must not fuse a frame twice into a block whose snapshot already holds it.
+  void HoldBlocks(std::span<const uint64_t> block_keys, bool hold);
+  // FNV-1a of every resident leaf (origin, value mask, values) of the TSDF, weight and colour
+  // grids (first) and of the label grid (second), in tree order: equal maps give equal values.
+  // Walks every voxel. Const.
+  std::pair<uint64_t, uint64_t> ContentChecksums() const;
+  // Writes the TSDF, weight, colour and label grids to one OpenVDB file (resident blocks only).
+  // UNAVAILABLE naming the path. Const.
+  Status ExportGrids(const std::string& path) const;
+
  private:
   GridMemory LabelMemory() const;  // of the label grid (label_grid.cc)
   uint64_t ResidentBytes() const;  // every grid's memUsage (paging.cc)

@@ -93,6 +93,20 @@ inline openvdb::Coord BlockOrigin(const openvdb::Coord& voxel) {
 }
 inline uint64_t BlockKey(const openvdb::Coord& voxel) { return LeafKey(BlockOrigin(voxel)); }
 
+// A block's grids as read from a page or snapshot file, checked: every grid there with its own
+// type, the three of the TSDF sharing one topology, every leaf inside the block.
+struct BlockGrids {
+  TsdfGrid::Ptr tsdf;
+  WeightGrid::Ptr weight;
+  ColourGrid::Ptr colour;
+  LabelGrid::Ptr labels;  // null when the block had no labels
+};
+// A block file's bytes (paging.cc): OpenVDB with zip, and a checksum of the leaves in its
+// metadata. Decoding checks it: UNPARSABLE_PAYLOAD "<name> is corrupt: ..." when it fails.
+Result<std::string> EncodeBlockFile(const openvdb::GridPtrVec& grids, const std::string& name);
+Result<BlockGrids> DecodeBlockFile(const std::string& bytes, const std::string& name,
+                                   const openvdb::Coord& origin);
+
 // A block on disk (paging.cc).
 struct PagedBlock {
   uint32_t leaves = 0;

@@ -632,6 +632,18 @@ void ExampleStore::Columns(std::span<const int> dims, std::vector<float>* values
   }
 }
 
+void ExampleStore::Export(std::vector<VoxelKey>* keys, std::vector<float>* features,
+                          std::vector<ClassId>* labels) const {
+  std::lock_guard lock(mutex_);
+  for (size_t c = 0; c < classes_.size(); ++c) {
+    for (const Entry& e : classes_[c]) {
+      keys->push_back(e.key);
+      features->insert(features->end(), e.features.begin(), e.features.end());
+      labels->push_back(static_cast<ClassId>(c));
+    }
+  }
+}
+
 size_t ExampleStore::size() const {
   std::lock_guard lock(mutex_);
   return where_.size();
@@ -664,6 +676,14 @@ BackgroundTrainer::~BackgroundTrainer() {
 std::shared_ptr<const ForestModel> BackgroundTrainer::Model() const {
   std::lock_guard lock(mutex_);
   return model_;
+}
+
+void BackgroundTrainer::Restore(std::shared_ptr<const ForestModel> model) {
+  {
+    std::lock_guard lock(mutex_);
+    model_ = std::move(model);
+  }
+  published_.notify_all();
 }
 
 void BackgroundTrainer::SetTraining(bool enabled) { training_ = enabled; }

@@ -244,6 +244,10 @@ class ExampleStore {
   // and its class to `labels`.
   void Columns(std::span<const int> dims, std::vector<float>* values,
                std::vector<ClassId>* labels) const;
+  // Every example (class by class): its key, features (appended row-major) and class; for a
+  // snapshot (server/semantics/forest_serial.h).
+  void Export(std::vector<VoxelKey>* keys, std::vector<float>* features,
+              std::vector<ClassId>* labels) const;
   size_t size() const;
   size_t size_of_class(ClassId label) const;
   int feature_dim() const { return feature_dim_; }
@@ -300,6 +304,9 @@ class BackgroundTrainer {
   std::shared_ptr<const ForestModel> Model() const;
   // Pauses (test mode: a frozen forest) or resumes training.
   void SetTraining(bool enabled);
+  // Publishes a forest saved earlier (a restored snapshot) as the latest model; training, when
+  // on, goes on from the store's examples and replaces it with its next update.
+  void Restore(std::shared_ptr<const ForestModel> model);
 
   struct Stats {
     uint64_t updates = 0;
