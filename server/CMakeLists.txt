@@ -6,6 +6,7 @@
 # server/map/voxel_label.h (no link to the map).
 add_library(paintbrush_semantics STATIC
   semantics/class_name.cc
+  semantics/forest_serial.cc
   semantics/geometry_prior.cc
   semantics/label_store.cc
   semantics/mean_field.cc
@@ -25,6 +26,7 @@ add_library(paintbrush_map STATIC
   map/raycast/bounds.cc
   map/raycast/shading.cc
   map/raycast/task_graph.cc
+  map/snapshot.cc
   map/surface_voxels.cc
   map/tsdf_map.cc)
 target_link_libraries(paintbrush_map
@@ -38,6 +40,7 @@ set_source_files_properties(map/raycast/bounds.cc map/raycast/shading.cc map/ray
   PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 add_subdirectory(mesh)
+add_subdirectory(persist)
 
 add_library(paintbrush_server STATIC
   admission.cc
@@ -45,14 +48,17 @@ add_library(paintbrush_server STATIC
   map_colour_source.cc
   map_server.cc
   map_server_alignment.cc
+  map_server_export.cc
   map_server_mesh.cc
+  map_server_persist.cc
   map_server_semantics.cc
   map_server_sessions.cc
   relative_pose.cc
   semantic_mapper.cc
   view_render.cc)
 target_link_libraries(paintbrush_server
-  PUBLIC paintbrush::map paintbrush::mesh paintbrush::semantics paintbrush::transport
+  PUBLIC paintbrush::map paintbrush::mesh paintbrush::persist paintbrush::semantics
+    paintbrush::transport
   PRIVATE TBB::tbb paintbrush_warnings paintbrush_optimise)
 add_library(paintbrush::server ALIAS paintbrush_server)
 

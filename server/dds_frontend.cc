@@ -29,7 +29,9 @@ using transport::StreamSpec;
 namespace {
 constexpr double kPollS = 0.1;  // how often loops look at stop_
 
-ClientKey KeyOf(const Envelope& envelope) { return {envelope.session_id, envelope.client_id}; }
+ClientKey KeyOf(const Envelope& envelope) {
+  return {envelope.session_id, envelope.client_id, envelope.seq};
+}
 
 }  // namespace
 

@@ -53,7 +53,7 @@ class DdsFrontend {
       : server_(server),
         max_payload_bytes_(max_payload_bytes),
         stats_period_ms_(stats_period_ms),
-        map_epoch_(NewMapEpoch()) {}
+        map_epoch_(server->map_epoch() != 0 ? server->map_epoch() : NewMapEpoch()) {}
   // A random non-zero 64-bit id.
   static uint64_t NewMapEpoch();
 

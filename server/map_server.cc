@@ -57,6 +57,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     max_classes: 255
   }
   mesh { enabled: true block_voxels: 32 max_blocks_per_s: 200 period_ms: 100 min_weight: 1 }
+  persist { map_dir: "" snapshot_period_s: 5 journal_sync_ms: 100 }
 )pb";
 
 SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in) {
@@ -131,6 +132,10 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
     return bad("semantics", s.message());
   }
   if (Status s = MeshStreamerOptionsFromProto(options.mesh()).Validate(); !s.ok()) return s;
+  if (!(options.persist().snapshot_period_s() >= 0))
+    return bad("persist.snapshot_period_s", "must be >= 0");
+  if (options.persist().journal_sync_ms() < 1)
+    return bad("persist.journal_sync_ms", "must be >= 1");
   return ValidateAdmissionOptions(options.admission());
 }
 
@@ -145,10 +150,13 @@ MapServer::MapServer(const proto::ServerOptions& options)
   semantics_ =
       SemanticMapper::Create(map_.get(), SemanticOptionsFromProto(options.semantics())).value();
   semantics_->SetMode(SemanticModeFromProto(options.semantics().mode()).value());
+  OpenMapFolder();  // restores the map folder's state, if there is one
   semantic_thread_ = std::thread([this] { SemanticLoop(); });
+  StartSnapshots();
 }
 
 MapServer::~MapServer() {
+  StopSnapshots();
   {
     std::lock_guard lock(semantic_mutex_);
     stop_ = true;
@@ -242,9 +250,14 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   timings_.Add("decode", decode_watch.ElapsedMs());
+  const std::string journaled = FrameJournalBody(who, message);  // empty without a map folder
   std::vector<Eigen::Vector3i> changed_leaves;  // for the mesh blocks, marked outside the lock
   {
     std::unique_lock lock(map_mutex_);
+    if (Status s = JournalFrameLocked(journaled); !s.ok()) {
+      reply.status = Refuse(s);
+      return reply;
+    }
     Stopwatch fuse_watch;
     const map::FusionSummary summary = map_->Fuse(*frame);
     const Eigen::Vector3d keep_W[] = {frame->T_W_C.translation()};  // the map's cap (paging)
@@ -419,6 +432,7 @@ proto::ServerStats MapServer::Stats() const {
   }
   FillSemanticStats(&stats);
   FillMemberStats(&stats);
+  FillPersistStats(&stats);
   stats.set_uptime_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
                           std::chrono::steady_clock::now() - started_)
                           .count());

@@ -19,6 +19,7 @@
 #include "common/status.h"
 #include "common/transport/map_service.h"
 #include "proto/command.pb.h"
+#include "proto/persist.pb.h"
 #include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/session.pb.h"
@@ -26,6 +27,8 @@
 #include "server/admission.h"
 #include "server/map/tsdf_map.h"
 #include "server/mesh/mesh_streamer.h"
+#include "server/persist/journal.h"
+#include "server/persist/snapshot_store.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
 
@@ -35,6 +38,7 @@ namespace paintbrush::server {
 struct ClientKey {
   std::string session_id;
   std::string client_id;
+  uint64_t seq = 0;  // the envelope's sequence number; 0: none (no de-duplication)
 };
 
 // Thread safe. Fusion, strokes and semantic updates take the map exclusively; views share it.
@@ -80,6 +84,23 @@ class MapServer {
   Status Refuse(Status status);
 
   proto::ServerStats Stats() const;
+
+  // Persistence (server/map_server_persist.cc, docs/persistence.md). With persist.map_dir set,
+  // the constructor resumes the folder (the newest whole snapshot, then its journal) or starts
+  // it; frames are journaled before they are fused, commands and memberships before their OK;
+  // a thread writes a snapshot every snapshot_period_s. The map's epoch: the folder's when it
+  // was resumed, else a new random one.
+  uint64_t map_epoch() const { return map_epoch_; }
+  // The map's content checksums (TsdfMap::ContentChecksums), to compare two runs' maps.
+  std::pair<uint64_t, uint64_t> MapChecksums() const;
+  // Writes a snapshot now (clean shutdown); OK without a map folder. Thread safe.
+  Status SaveSnapshot();
+  // Writes the map as files others open (server/map_server_export.cc): map.vdb (TSDF, weight,
+  // colour and label grids) and mesh.ply (the surface-nets mesh with per-vertex colour and
+  // class). UNAVAILABLE naming the file that cannot be written. Thread safe.
+  Status ExportMap(const std::string& dir);
+  // What opening the map folder found and did (restored, replayed, cut), one line each.
+  const std::vector<std::string>& persist_notes() const { return persist_notes_; }
 
   // Mesh blocks (server/map_server_mesh.cc). Blocks fusion changed since the last call. Thread
   // safe.
@@ -174,6 +195,39 @@ class MapServer {
   void SemanticLoop();
   void FillSemanticStats(proto::ServerStats* stats) const;
 
+  // Persistence (server/map_server_persist.cc).
+  Status ChangeMembership(const ClientKey& who, const proto::Membership& membership);
+  // The command's effect, without the checks at the edge (ApplyCommand and journal replay).
+  Status DispatchCommand(const ClientKey& who, const proto::Command& command);
+  // The journal record of a frame (empty without a map folder); appended, numbered, with
+  // map_mutex_ held exclusively so that the journal's order is fusion's.
+  std::string FrameJournalBody(const ClientKey& who, const proto::DepthFrame& frame) const;
+  Status JournalFrameLocked(const std::string& body);
+  // Appends and syncs the record of an applied command or membership (OK without a folder);
+  // `applied` is what applying it said.
+  Status JournalCommand(const ClientKey& who, const proto::Command& command, const Status& applied);
+  Status JournalMembership(const ClientKey& who, const proto::Membership& membership,
+                           const Status& applied);
+  void OpenMapFolder();
+  // Restores one snapshot (blocks, state) and replays the journals after it; false when the
+  // snapshot cannot be read.
+  bool RestoreSnapshot(uint64_t index);
+  void ReplayJournals(uint64_t from_index, std::map<uint64_t, uint64_t> block_frames);
+  void ReplayRecord(const proto::JournalRecord& record, std::map<uint64_t, uint64_t>* held);
+  proto::ServerState CaptureState();
+  Status ApplyState(const proto::ServerState& state);
+  void StartSnapshots();
+  void StopSnapshots();
+  void SnapshotLoop();
+  Status WriteSnapshotBlocks(persist::SnapshotWriter* writer);
+  void FillPersistStats(proto::ServerStats* stats) const;
+  // De-duplication by (session, client, seq): the answer of a command already applied (a
+  // resend), a refusal (counted) for a sequence number at or below the highest applied that is
+  // no known resend, or nullopt for a new one (and for seq 0).
+  std::optional<Status> KnownSequence(const ClientKey& who);
+  void RememberAnswer(const ClientKey& who, const Status& answer);
+  void Note(std::string line);
+
   const proto::ServerOptions options_;
   const map::RaycastOptions raycast_options_;
   const std::chrono::steady_clock::time_point started_;
@@ -207,6 +261,31 @@ class MapServer {
   // Blocks changed since TakeDirtyBlocks, with their first change's wall clock (ns).
   std::mutex dirty_blocks_mutex_;  // guards dirty_blocks_
   std::map<Eigen::Vector3i, int64_t, mesh::BlockLess> dirty_blocks_;
+
+  // Persistence. journal_ is null without a map folder; frames_journaled_ is guarded by
+  // map_mutex_ (exclusive to change); persist_mutex_ guards the snapshot thread's stop flag and
+  // the figures below; snapshot_mutex_ serialises snapshots.
+  uint64_t map_epoch_ = 0;
+  std::unique_ptr<persist::JournalWriter> journal_;
+  uint64_t frames_journaled_ = 0;
+  uint64_t next_index_ = 0;               // of the next journal or snapshot
+  std::vector<uint64_t> kept_snapshots_;  // newest last
+  std::vector<std::string> persist_notes_;
+  std::mutex snapshot_mutex_;
+  mutable std::mutex persist_mutex_;
+  std::condition_variable persist_cv_;
+  bool persist_stop_ = false;
+  uint64_t snapshots_written_ = 0, journal_replayed_ = 0, journal_bytes_cut_ = 0;
+  double snapshot_stall_ms_max_ = 0;
+  // Per (session, client): the highest seq applied and the answers of the newest commands.
+  // Guarded by clients_mutex_.
+  struct Sequence {
+    uint64_t highest = 0;
+    std::map<uint64_t, Status> answers;
+  };
+  std::map<std::pair<std::string, std::string>, Sequence> sequences_;
+  uint64_t duplicates_dropped_ = 0, sequence_refused_ = 0;  // guarded by clients_mutex_
+  std::thread snapshot_thread_;
 
   std::thread semantic_thread_;  // last member: started after everything it uses exists
 };

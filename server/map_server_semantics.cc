@@ -39,12 +39,26 @@ bool AllFinite(const google::protobuf::RepeatedField<float>& values) {
 
 Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& command) {
   if (Status s = CheckClient(who); !s.ok()) return s;
+  if (std::optional<Status> known = KnownSequence(who)) return *known;
   if (!Admit(command_buckets_, who.client_id, kMaxCommandsPerS)) {
     admission_.CountRefusal("commands_per_s_per_client");
     return Refuse({StatusCode::kRateLimited, "more than " + std::to_string(kMaxCommandsPerS) +
                                                  " commands per second; command dropped"});
   }
   if (Status s = Permit(who, ActionOf(command)); !s.ok()) return s;
+  Status result = DispatchCommand(who, command);
+  // Acknowledged only once journaled (and synced): a command that cannot be is an error.
+  if (result.ok()) {
+    if (Status s = JournalCommand(who, command, result); !s.ok()) return Refuse(s);
+  }
+  RememberAnswer(who, result);
+  if (!result.ok()) return Refuse(result);
+  std::lock_guard lock(clients_mutex_);
+  ++commands_applied_;
+  return result;
+}
+
+Status MapServer::DispatchCommand(const ClientKey& who, const proto::Command& command) {
   Status result;
   switch (command.command_case()) {
     case proto::Command::kStroke:
@@ -69,9 +83,6 @@ Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& comma
       result = Invalid("the command is empty");
       break;
   }
-  if (!result.ok()) return Refuse(result);
-  std::lock_guard lock(clients_mutex_);
-  ++commands_applied_;
   return result;
 }
 

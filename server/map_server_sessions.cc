@@ -105,6 +105,12 @@ Status MapServer::Permit(const ClientKey& who, Action action) {
 
 Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership& membership) {
   if (Status s = CheckIds(who); !s.ok()) return s;
+  Status result = ChangeMembership(who, membership);
+  if (result.ok()) result = Refuse(JournalMembership(who, membership, result));
+  return result;
+}
+
+Status MapServer::ChangeMembership(const ClientKey& who, const proto::Membership& membership) {
   std::lock_guard lock(clients_mutex_);
   std::map<std::string, Member>& members = sessions_[who.session_id];
   if (membership.leave()) {

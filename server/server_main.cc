@@ -26,6 +26,10 @@ CommandLine MakeCommandLine() {
                 ProjectRoot() + "/deploy/server.pbtxt");
   cli.AddOption("domain", "DDS domain id, overrides transport.domain_id");
   cli.AddOption("run-for", "seconds to run, overrides run_for_s (0 = until SIGINT/SIGTERM)");
+  cli.AddOption("map", "map folder: resume it, or start it (overrides persist.map_dir)");
+  cli.AddOption("export",
+                "write the map (map.vdb, mesh.ply) to this folder and exit (with --map: "
+                "the folder's map, offline)");
   cli.AddOption("stats-out", "write the final ServerStats (proto text) here, overrides stats_out");
   cli.AddFlag("print-options", "print the effective options and exit");
   cli.AddFlag("help", "show this help");
@@ -46,6 +50,7 @@ Result<proto::ServerOptions> LoadOptions(const CommandLine& cli) {
     return s;
   }
   if (cli.Has("stats-out")) options.set_stats_out(cli.Get("stats-out"));
+  if (cli.Has("map")) options.mutable_persist()->set_map_dir(cli.Get("map"));
   if (Status s = server::ValidateServerOptions(options); !s.ok()) {
     return Status(s.code(), s.message() + " (in " + cli.Get("config") + ")");
   }
@@ -127,8 +132,25 @@ int main(int argc, char** argv) {
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
   server::MapServer map_server(*options);
+  if (cli.Has("export")) {
+    const Status s = map_server.ExportMap(cli.Get("export"));
+    if (!s.ok()) {
+      std::fprintf(stderr, "paintbrush-server: export failed: %s\n", s.message().c_str());
+      return 1;
+    }
+    std::printf("paintbrush-server: map exported to %s (map.vdb, mesh.ply)\n",
+                cli.Get("export").c_str());
+    return 0;
+  }
   if (int rc = Serve(*options, &map_server); rc != 0) return rc;
-  const proto::ServerStats stats = map_server.Stats();
+  // Clean shutdown: a last snapshot, so that the next start replays nothing.
+  if (Status s = map_server.SaveSnapshot(); !s.ok()) {
+    std::fprintf(stderr, "paintbrush-server: final snapshot failed: %s\n", s.message().c_str());
+  }
+  proto::ServerStats stats = map_server.Stats();
+  const auto [geometry, labels] = map_server.MapChecksums();
+  stats.set_map_checksum(geometry);
+  stats.set_label_checksum(labels);
   if (!options->stats_out().empty()) {
     std::ofstream out(options->stats_out());
     out << OptionsToText(stats);
