@@ -154,6 +154,13 @@ if(PAINTBRUSH_BUILD_TESTS)
       object_layer_test.cc
     LIBS paintbrush::object_layer)
 
+  paintbrush_test(persist_tests server/persist
+    SOURCES
+      journal_test.cc
+      map_snapshot_test.cc
+      persist_server_test.cc
+    LIBS paintbrush::server paintbrush::sim)
+
   paintbrush_test(server_tests server
     SOURCES
       admission_test.cc
@@ -175,10 +182,16 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(integration_tests integration
     SOURCES
       loopback_test.cc
+      persist_kill_test.cc
       sessions_test.cc
       vanished_server_test.cc
       viewer_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport)
+  # The kill loop at full length (20 kills; the default run has 5): label long.
+  add_test(NAME persist_kill.twenty_kills
+    COMMAND integration_tests --gtest_filter=PersistKillTest.*)
+  set_tests_properties(persist_kill.twenty_kills PROPERTIES LABELS long
+    ENVIRONMENT PAINTBRUSH_KILL_RESTARTS=20 TIMEOUT ${paintbrush_test_timeout})
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
   # paintbrush-server reads the installed deploy/server.pbtxt (edited here to tell it apart from the
@@ -228,6 +241,7 @@ add_executable(paintbrush-eval
   eval/hostile_eval.cc
   eval/laser_eval.cc
   eval/objects_eval.cc
+  eval/reliability_eval.cc
   eval/room_eval.cc
   eval/semantics_eval.cc
   eval/sharing_eval.cc

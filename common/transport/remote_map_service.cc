@@ -50,6 +50,10 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
     const proto::TransportOptions& transport, const std::string& session_id,
     const std::string& client_id, double connect_timeout_s) {
   std::unique_ptr<RemoteMapService> service(new RemoteMapService(session_id, client_id));
+  // Sequence numbers go on rising across restarts of the client (microseconds of the wall
+  // clock), so that the server's de-duplication never mistakes a new process's commands for
+  // replays.
+  service->next_seq_ = static_cast<uint64_t>(WallClockNs() / 1000);
   auto participant =
       transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
   if (!participant.ok()) return participant.status();
@@ -318,13 +322,17 @@ Result<proto::ServerStats> RemoteMapService::GetStats() {
 }
 
 Status RemoteMapService::SendCommand(const proto::Command& command) {
-  Status answer = SendCommandOnce(command);
-  if (Resumed(&answer)) answer = SendCommandOnce(command);
+  // The command is kept until answered: after a timeout and after a resumed connection the same
+  // envelope (same seq) goes again, and the server answers a resend of a command it applied
+  // with its first answer instead of applying it twice.
+  const Envelope envelope = MakeEnvelope(MessageKind::kCommand, command.SerializeAsString());
+  Status answer = SendCommandOnce(envelope);
+  if (answer.code() == StatusCode::kTimeout) answer = SendCommandOnce(envelope);
+  if (Resumed(&answer)) answer = SendCommandOnce(envelope);
   return answer;
 }
 
-Status RemoteMapService::SendCommandOnce(const proto::Command& command) {
-  const Envelope envelope = MakeEnvelope(MessageKind::kCommand, command.SerializeAsString());
+Status RemoteMapService::SendCommandOnce(const Envelope& envelope) {
   if (Status s = WriterOf(MessageKind::kCommand).Write(envelope); !s.ok()) return s;
   Result<proto::Status> answer = WaitStatus(envelope.seq);
   if (!answer.ok()) return answer.status();

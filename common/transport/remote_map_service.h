@@ -94,7 +94,7 @@ class RemoteMapService : public MapServiceInterface {
   // One attempt of each call, without resuming.
   FrameReply SubmitFrameOnce(const proto::DepthFrame& frame);
   Result<proto::RaycastView> RequestViewOnce(const proto::ViewRequest& request);
-  Status SendCommandOnce(const proto::Command& command);
+  Status SendCommandOnce(const transport::Envelope& envelope);
   // UNAVAILABLE naming the lease, for calls that found the server gone.
   Status VanishedStatus() const;
   // After a call failed with `failure`: true when the server had vanished and a server is back

@@ -12,5 +12,5 @@ int main(int argc, char** argv) {
       "{\"suite\", \"metrics\"}.",
       {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(), StereoEvalSuite(),
        SemanticsEvalSuite(), ObjectsEvalSuite(), VoiceEvalSuite(), VoiceCalibrationEvalSuite(),
-       SharingEvalSuite(), StreetEvalSuite(), HostileEvalSuite()});
+       SharingEvalSuite(), StreetEvalSuite(), HostileEvalSuite(), ReliabilityEvalSuite()});
 }

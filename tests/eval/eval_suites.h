@@ -30,5 +30,7 @@ Suite VoiceEvalSuite();
 Suite VoiceCalibrationEvalSuite();
 // Every attack class against a real server process while a normal client streams.
 Suite HostileEvalSuite();
+// The map folder: kills of a real server, restart after the street walk, damaged files.
+Suite ReliabilityEvalSuite();
 
 }  // namespace paintbrush::bench

@@ -1,0 +1,329 @@
+// Eval suite "reliability": the map folder (--map, docs/persistence.md) under crashes and damage.
+// A list of cases, each returning its metrics, so that more (impersonation, soak) join as rows.
+//  * kill_restarts, acked_lost: a real paintbrush-server on loopback killed with SIGKILL at random
+//    points while this process streams room frames (160x120) and sends strokes, labels and mode
+//    commands, then restarted on the same folder; acked_lost counts acknowledged frames, strokes
+//    and classes missing after a restart (must be 0); kill_epoch_kept: restarts whose map epoch
+//    stayed the folder's.
+//  * restart_s: the 300-frame (20 s) street walk of the glasses (640x480, stereo depth, VO pose)
+//    fused at 15 Hz with a snapshot every 5 s, then the server dropped without a last snapshot
+//    (what a crash leaves: the snapshot and the journal after it); restart_s is the time to
+//    construct a server on the folder (snapshot load + journal replay), restart_replayed the
+//    records it replayed, restart_map_equal 1 when its grids equal the dropped server's bit for
+//    bit; snapshot_stall_ms_max: the longest the snapshots held the map lock for one slice
+//    during the walk (what fusion waited at most), snapshots_written.
+//  * corrupt_cases_survived of corrupt_cases: a torn journal tail, a flipped journal byte, a
+//    damaged snapshot file and a damaged page file; a case survives when the server starts,
+//    names what it dropped, and fuses a frame afterwards.
+#include <signal.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <random>
+#include <set>
+#include <string>
+#include <thread>
+
+#include "client/sim/room_sequence.h"
+#include "common/frame_codec.h"
+#include "common/options.h"
+#include "common/transport/remote_map_service.h"
+#include "server/map_server.h"
+#include "server/persist/journal.h"
+#include "server/persist/snapshot_store.h"
+#include "tests/bench/glasses_walk.h"
+#include "tests/eval/eval_suites.h"
+#include "tests/integration/child_process.h"
+
+namespace paintbrush::bench {
+namespace {
+
+namespace fs = std::filesystem;
+using testing::BinaryPath;
+using testing::ChildProcess;
+
+constexpr int kDomain = 181;
+constexpr int kKillRestarts = 20;
+constexpr int kWalkFrames = 300;
+constexpr double kWalkRateHz = 15;
+
+std::string TempPath(const std::string& name) { return "/tmp/paintbrush_reliability_eval_" + name; }
+
+const client::sim::RoomSequence& Room() {
+  static const client::sim::RoomSequence room(client::sim::RoomCamera(160, 120, 130), 3);
+  return room;
+}
+
+proto::DepthFrame RoomFrame(int i) {
+  return FrameToProto(Room().Frame(static_cast<uint64_t>(i)).value(), FrameEncoding{});
+}
+
+// A stroke of 10 points on the surface room frame `i` sees along image row `row`.
+proto::Command RoomStroke(uint64_t id, int i, int row) {
+  const RgbdFrame frame = Room().Frame(static_cast<uint64_t>(i)).value();
+  proto::Command c;
+  c.mutable_stroke()->set_stroke_id(id);
+  c.mutable_stroke()->set_brush_radius_m(0.15f);
+  for (int u = 30; u < 130; u += 10) {
+    const Eigen::Vector3d p =
+        frame.T_W_C * frame.camera.Unproject(u, row, frame.depth_m.at<float>(row, u));
+    for (int k = 0; k < 3; ++k) c.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
+  }
+  return c;
+}
+
+proto::Command RoomLabel(uint64_t id) {
+  proto::Command c;
+  c.mutable_label()->set_stroke_id(id);
+  c.mutable_label()->set_class_name("class" + std::to_string(id % 3));
+  return c;
+}
+
+std::string RoomServerConfig(const std::string& map_dir) {
+  return "map { voxel_size_m: 0.05 num_threads: 2 max_resident_mib: 2048 }\n"
+         "max_frames_per_s_per_client: 0\nmesh { enabled: false }\n"
+         "persist { map_dir: \"" +
+         map_dir + "\" snapshot_period_s: 0.5 journal_sync_ms: 20 }\n";
+}
+
+// What a client holds acknowledged, and whether a server's figures hold it all.
+struct Acknowledged {
+  int frames = 0;
+  uint64_t strokes = 0;
+  std::set<std::string> classes;
+
+  int MissingIn(const proto::ServerStats& stats) const {
+    int missing = 0;
+    if (stats.frames_fused() < static_cast<uint64_t>(frames)) ++missing;
+    if (stats.strokes_received() < strokes) ++missing;
+    std::set<std::string> held;
+    for (const proto::ClassInfo& c : stats.classes()) held.insert(c.name());
+    for (const std::string& name : classes) missing += held.count(name) == 0;
+    return missing;
+  }
+};
+
+// The kill loop against real processes.
+Result<Metrics> KillCase() {
+  const std::string dir = TempPath("kill_map");
+  fs::remove_all(dir);
+  const std::string config = TempPath("kill_server.pbtxt");
+  std::ofstream(config) << RoomServerConfig(dir);
+  const auto start = [&] {
+    return std::make_unique<ChildProcess>(
+        std::vector<std::string>{BinaryPath("paintbrush-server"), "--config", config, "--domain",
+                                 std::to_string(kDomain), "--run-for", "300"},
+        TempPath("kill_server.log"));
+  };
+  Acknowledged acked;
+  std::mt19937 rng(26);
+  int lost = 0, epoch_kept = 0, frame = 0;
+  uint64_t epoch = 0;
+  for (int kill = 0; kill <= kKillRestarts; ++kill) {
+    auto server = start();
+    proto::TransportOptions transport;
+    transport.set_domain_id(kDomain);
+    auto service = RemoteMapService::Connect(transport, "session-kill", "mapper", 20);
+    if (!service.ok()) return service.status();
+    (*service)->set_reply_timeout_s(3);
+    Result<proto::ServerStats> stats = (*service)->GetStats();
+    if (!stats.ok()) return stats.status();
+    if (kill > 0) {
+      lost += acked.MissingIn(*stats);
+      epoch_kept += stats->map_epoch() == epoch;
+      acked.frames = std::max<int>(acked.frames, static_cast<int>(stats->frames_fused()));
+      frame = acked.frames;
+    }
+    epoch = stats->map_epoch();
+    if (kill == kKillRestarts) break;
+    const int delay_ms = std::uniform_int_distribution<int>(50, 600)(rng);
+    std::thread killer([&] {
+      std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+      server->Signal(SIGKILL);
+    });
+    for (bool alive = true; alive; ++frame) {
+      alive = (*service)->SubmitFrame(RoomFrame(frame)).status.ok();
+      if (alive) acked.frames = frame + 1;
+      if (alive && frame % 8 == 4) {
+        const uint64_t id = static_cast<uint64_t>(frame / 8 + 1);
+        alive =
+            (*service)->SendCommand(RoomStroke(id, frame, 30 + 10 * static_cast<int>(id % 8))).ok();
+        if (alive) ++acked.strokes;
+        alive = alive && (*service)->SendCommand(RoomLabel(id)).ok();
+        if (alive) acked.classes.insert("class" + std::to_string(id % 3));
+      }
+    }
+    killer.join();
+    server->Wait(10);
+    Progress("reliability: kill %d after %d ms, %d frames acknowledged\n", kill + 1, delay_ms,
+             acked.frames);
+  }
+  return Metrics{
+      {"kill_restarts", kKillRestarts}, {"acked_lost", lost}, {"kill_epoch_kept", epoch_kept}};
+}
+
+// The street walk, then a restart without a last snapshot.
+Result<Metrics> StreetRestartCase() {
+  Result<std::unique_ptr<GlassesWalk>> walk = GlassesWalk::Open(1, kWalkFrames);
+  if (!walk.ok()) return walk.status();
+  const std::string dir = TempPath("street_map");
+  fs::remove_all(dir);
+  proto::ServerOptions options = server::DefaultServerOptions();
+  options.set_max_frames_per_s_per_client(0);
+  options.mutable_map()->set_depth_sigma_per_m2((*walk)->depth_sigma_per_m2());
+  options.mutable_map()->set_carve_free_space(true);
+  options.mutable_mesh()->set_enabled(false);
+  options.mutable_persist()->set_map_dir(dir);
+  options.mutable_persist()->set_snapshot_period_s(5);
+  std::pair<uint64_t, uint64_t> before;
+  proto::ServerStats stats_before;
+  {
+    server::MapServer server(options);
+    const server::ClientKey who{"street", "helper"};
+    auto next = std::chrono::steady_clock::now();
+    for (int i = 0; i < (*walk)->size(); ++i) {
+      Result<GlassesWalkFrame> frame = (*walk)->Frame(i);
+      if (!frame.ok()) return frame.status();
+      next += std::chrono::microseconds(static_cast<int64_t>(1e6 / kWalkRateHz));
+      std::this_thread::sleep_until(next);
+      if (frame->lost) continue;
+      const FrameReply reply = server.SubmitFrame(who, FrameToProto(frame->frame, FrameEncoding{}));
+      if (!reply.status.ok()) return reply.status;
+    }
+    before = server.MapChecksums();
+    stats_before = server.Stats();
+  }
+  const auto t0 = std::chrono::steady_clock::now();
+  server::MapServer restored(options);
+  const double restart_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const proto::ServerStats after = restored.Stats();
+  return Metrics{{"restart_s", restart_s},
+                 {"restart_replayed", static_cast<double>(after.journal_replayed())},
+                 {"restart_map_equal", restored.MapChecksums() == before ? 1.0 : 0.0},
+                 {"restart_frames_lost", static_cast<double>(stats_before.frames_fused()) -
+                                             static_cast<double>(after.frames_fused())},
+                 {"snapshot_stall_ms_max", stats_before.snapshot_stall_ms_max()},
+                 {"snapshots_written", static_cast<double>(stats_before.snapshots_written())}};
+}
+
+// One damage case: a short room session, the damage, a restart that must note and serve.
+bool SurvivesDamage(const std::string& name, const std::function<void(const std::string&)>& damage,
+                    const std::string& note, double max_resident_mib = 2048) {
+  const std::string dir = TempPath("corrupt_" + name);
+  fs::remove_all(dir);
+  proto::ServerOptions options = server::DefaultServerOptions();
+  options.set_max_frames_per_s_per_client(0);
+  options.mutable_map()->set_voxel_size_m(0.05);
+  options.mutable_map()->set_max_resident_mib(max_resident_mib);
+  options.mutable_map()->set_page_dir(dir + "/pages");
+  options.mutable_persist()->set_map_dir(dir);
+  options.mutable_persist()->set_snapshot_period_s(0);
+  const server::ClientKey who{"s", "c"};
+  {
+    server::MapServer server(options);
+    for (int i = 0; i < 12; ++i) {
+      if (!server.SubmitFrame(who, RoomFrame(i)).status.ok()) return false;
+      if (i == 5 && !server.SaveSnapshot().ok()) return false;
+    }
+    server.ApplyCommand(who, RoomStroke(1, 6, 60));
+    if (name == "page_file") {
+      damage(dir);
+      if (!server.SaveSnapshot().ok()) return false;
+    }
+  }
+  if (name != "page_file") damage(dir);
+  server::MapServer restored(options);
+  bool noted = false;
+  for (const std::string& line : restored.persist_notes())
+    noted |= line.find(note) != std::string::npos;
+  const bool serves = restored.SubmitFrame(who, RoomFrame(12)).status.ok();
+  Progress("reliability: %s: %s, %s\n", name.c_str(), noted ? "noted" : "NOT noted",
+           serves ? "serves" : "does NOT serve");
+  return noted && serves;
+}
+
+void FlipByte(const std::string& path, uint64_t offset) {
+  std::fstream f(path, std::ios::in | std::ios::out | std::ios::binary);
+  f.seekg(static_cast<std::streamoff>(offset));
+  char c = 0;
+  f.read(&c, 1);
+  c = static_cast<char>(c ^ 0x5a);
+  f.seekp(static_cast<std::streamoff>(offset));
+  f.write(&c, 1);
+}
+
+std::string LastJournal(const std::string& dir) {
+  return persist::JournalPath(dir, persist::ListJournals(dir).back());
+}
+
+Result<Metrics> CorruptCases() {
+  int survived = 0, cases = 0;
+  const auto count = [&](bool ok) {
+    ++cases;
+    survived += ok;
+  };
+  count(SurvivesDamage(
+      "journal_torn",
+      [](const std::string& dir) {
+        const std::string j = LastJournal(dir);
+        fs::resize_file(j, fs::file_size(j) - 7);
+      },
+      "torn record"));
+  count(SurvivesDamage(
+      "journal_flip",
+      [](const std::string& dir) {
+        const std::string j = LastJournal(dir);
+        FlipByte(j, fs::file_size(j) / 2);
+      },
+      "checksum does not match"));
+  count(SurvivesDamage(
+      "snapshot_file",
+      [](const std::string& dir) {
+        const std::string snapshot =
+            persist::SnapshotPath(dir, persist::ListSnapshots(dir).front());
+        for (const fs::directory_entry& e : fs::directory_iterator(snapshot)) {
+          if (e.path().extension() == ".vdb") return FlipByte(e.path().string(), 200);
+        }
+      },
+      "does not match its checksum"));
+  count(SurvivesDamage(
+      "page_file",
+      [](const std::string& dir) {
+        for (const fs::directory_entry& e : fs::directory_iterator(dir + "/pages")) {
+          if (e.path().extension() == ".vdb") return FlipByte(e.path().string(), 300);
+        }
+      },
+      "corrupt", 0.3));
+  return Metrics{{"corrupt_cases", cases}, {"corrupt_cases_survived", survived}};
+}
+
+// The cases, in the order they report; each returns its own metrics.
+const std::vector<std::function<Result<Metrics>()>>& Cases() {
+  static const std::vector<std::function<Result<Metrics>()>> cases = {KillCase, StreetRestartCase,
+                                                                      CorruptCases};
+  return cases;
+}
+
+Result<Metrics> RunReliability(const SuiteOptions&) {
+  Metrics all;
+  for (const auto& run : Cases()) {
+    Result<Metrics> metrics = run();
+    if (!metrics.ok()) return metrics.status();
+    all.insert(all.end(), metrics->begin(), metrics->end());
+  }
+  return all;
+}
+
+}  // namespace
+
+Suite ReliabilityEvalSuite() {
+  return {"reliability",
+          "the map folder under SIGKILL, restart after the street walk, damaged files",
+          {},
+          RunReliability};
+}
+
+}  // namespace paintbrush::bench
