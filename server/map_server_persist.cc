@@ -515,13 +515,14 @@ Status MapServer::SaveSnapshot() {
   {
     // The journal switches to the new file while fusion waits, so every frame after
     // frames_at_start is in it; commands applied before are in the state captured below.
-    Stopwatch hold;
     std::unique_lock lock(map_mutex_);
+    Stopwatch hold;  // from when the lock is held: what fusion waits for
     journal_->Switch();
     manifest.set_frames_at_start(frames_journaled_);
+    const double held_ms = hold.ElapsedMs();
     lock.unlock();
     std::lock_guard figures(persist_mutex_);
-    snapshot_stall_ms_max_ = std::max(snapshot_stall_ms_max_, hold.ElapsedMs());
+    snapshot_stall_ms_max_ = std::max(snapshot_stall_ms_max_, held_ms);
   }
   if (Status s = journal_->Retire(); !s.ok()) return s;
   persist::SnapshotWriter writer;
@@ -551,13 +552,14 @@ Status MapServer::WriteSnapshotBlocks(persist::SnapshotWriter* writer) {
     proto::SnapshotFile info;
     {
       // One block per slice: fusion waits at most for one block's copy.
-      Stopwatch hold;
       std::shared_lock lock(map_mutex_);
+      Stopwatch hold;
       copy = map_->CopyBlockForSnapshot(key);
       info.set_frames_in(frames_journaled_);
+      const double held_ms = hold.ElapsedMs();
       lock.unlock();
       std::lock_guard figures(persist_mutex_);
-      snapshot_stall_ms_max_ = std::max(snapshot_stall_ms_max_, hold.ElapsedMs());
+      snapshot_stall_ms_max_ = std::max(snapshot_stall_ms_max_, held_ms);
     }
     if (!copy) continue;
     Result<std::string> bytes = map::TsdfMap::EncodeBlockCopy(*copy);

@@ -210,14 +210,16 @@ Result<Metrics> StreetRestartCase() {
 }
 
 // One damage case: a short room session, the damage, a restart that must note and serve.
+// With `paging`, small voxels, a short range and a tiny memory cap put blocks in page files.
 bool SurvivesDamage(const std::string& name, const std::function<void(const std::string&)>& damage,
-                    const std::string& note, double max_resident_mib = 2048) {
+                    const std::string& note, bool paging = false) {
   const std::string dir = TempPath("corrupt_" + name);
   fs::remove_all(dir);
   proto::ServerOptions options = server::DefaultServerOptions();
   options.set_max_frames_per_s_per_client(0);
-  options.mutable_map()->set_voxel_size_m(0.05);
-  options.mutable_map()->set_max_resident_mib(max_resident_mib);
+  options.mutable_map()->set_voxel_size_m(paging ? 0.02 : 0.05);
+  options.mutable_map()->set_max_depth_m(paging ? 3.0 : 20);
+  options.mutable_map()->set_max_resident_mib(paging ? 0.05 : 2048);
   options.mutable_map()->set_page_dir(dir + "/pages");
   options.mutable_persist()->set_map_dir(dir);
   options.mutable_persist()->set_snapshot_period_s(0);
@@ -284,7 +286,8 @@ Result<Metrics> CorruptCases() {
       [](const std::string& dir) {
         const std::string snapshot =
             persist::SnapshotPath(dir, persist::ListSnapshots(dir).front());
-        for (const fs::directory_entry& e : fs::directory_iterator(snapshot)) {
+        std::error_code error;
+        for (const fs::directory_entry& e : fs::directory_iterator(snapshot, error)) {
           if (e.path().extension() == ".vdb") return FlipByte(e.path().string(), 200);
         }
       },
@@ -292,11 +295,13 @@ Result<Metrics> CorruptCases() {
   count(SurvivesDamage(
       "page_file",
       [](const std::string& dir) {
-        for (const fs::directory_entry& e : fs::directory_iterator(dir + "/pages")) {
+        std::error_code error;
+        for (const fs::directory_entry& e : fs::directory_iterator(dir + "/pages", error)) {
           if (e.path().extension() == ".vdb") return FlipByte(e.path().string(), 300);
         }
+        Progress("reliability: page_file: no page file was written\n");
       },
-      "corrupt", 0.3));
+      "corrupt", true));
   return Metrics{{"corrupt_cases", cases}, {"corrupt_cases_survived", survived}};
 }
 
