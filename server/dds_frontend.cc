@@ -30,7 +30,9 @@ using transport::StreamSpec;
 namespace {
 constexpr double kPollS = 0.1;  // how often loops look at stop_
 
-ClientKey KeyOf(const Envelope& envelope) { return {envelope.session_id, envelope.client_id}; }
+ClientKey KeyOf(const Envelope& envelope) {
+  return {envelope.session_id, envelope.client_id, envelope.seq};
+}
 
 // The participant an envelope came from. One whose writer was gone before Take could look it up
 // counts as "unknown", a participant that owns no client id it did not bind itself.

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdio>
 #include <thread>
@@ -88,6 +89,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     frame_cloud_step_px: 4
     floor_z_m: 0
   }
+  persist { map_dir: "" snapshot_period_s: 5 journal_sync_ms: 100 }
 )pb";
 
 SemanticMapperOptions SemanticOptionsFromProto(const proto::SemanticOptions& in) {
@@ -163,6 +165,10 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   }
   if (Status s = MeshStreamerOptionsFromProto(options.mesh()).Validate(); !s.ok()) return s;
   if (Status s = ValidateServerObjectsOptions(options.objects()); !s.ok()) return s;
+  if (!(options.persist().snapshot_period_s() >= 0))
+    return bad("persist.snapshot_period_s", "must be >= 0");
+  if (options.persist().journal_sync_ms() < 1)
+    return bad("persist.journal_sync_ms", "must be >= 1");
   return ValidateAdmissionOptions(options.admission());
 }
 
@@ -178,10 +184,13 @@ MapServer::MapServer(const proto::ServerOptions& options)
       SemanticMapper::Create(map_.get(), SemanticOptionsFromProto(options.semantics())).value();
   semantics_->SetMode(SemanticModeFromProto(options.semantics().mode()).value());
   InitObjects();
+  OpenMapFolder();  // restores the map folder's state, if there is one
   semantic_thread_ = std::thread([this] { SemanticLoop(); });
+  StartSnapshots();
 }
 
 MapServer::~MapServer() {
+  StopSnapshots();
   {
     std::lock_guard lock(semantic_mutex_);
     stop_ = true;
@@ -275,7 +284,13 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
     return reply;
   }
   timings_.Add("decode", decode_watch.ElapsedMs());
-  MarkBlocksDirty(FuseInSlices(*frame));
+  const std::string journaled = FrameJournalBody(who, message);  // empty without a map folder
+  Result<std::vector<Eigen::Vector3i>> changed_leaves = FuseInSlices(*frame, journaled);
+  if (!changed_leaves.ok()) {
+    reply.status = Refuse(changed_leaves.status());
+    return reply;
+  }
+  MarkBlocksDirty(*changed_leaves);
   OfferSemanticView(frame->camera, frame->T_W_C);
   NoteMemberCamera(who, frame->camera, frame->T_W_C);
   DetectOnFrame(*frame);
@@ -304,6 +319,20 @@ void YieldUntilTaken(const std::atomic<int>& waiting, int seen) {
 
 }  // namespace
 
+std::unique_lock<std::mutex> MapServer::TakeTurnBetweenFrames() {
+  between_frames_wanted_.fetch_add(1, std::memory_order_acq_rel);
+  for (;;) {
+    // Not counted as a waiting fuser: frames in flight keep the turn until they finish.
+    std::unique_lock turn(fusion_mutex_);
+    if (fusions_in_flight_ == 0) {
+      between_frames_wanted_.fetch_sub(1, std::memory_order_acq_rel);
+      return turn;
+    }
+    turn.unlock();
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
+}
+
 std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
   fusers_waiting_.fetch_add(1, std::memory_order_acq_rel);
   std::unique_lock turn(fusion_mutex_);
@@ -311,10 +340,20 @@ std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
   return turn;
 }
 
-std::vector<Eigen::Vector3i> MapServer::FuseInSlices(const RgbdFrame& frame) {
+Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& frame,
+                                                             const std::string& journaled) {
   const FusingMark fusing(&frames_fusing_);
   Stopwatch fuse_watch;
+  // A snapshot waiting for a moment between frames (TakeTurnBetweenFrames) goes first.
+  while (between_frames_wanted_.load(std::memory_order_acquire) > 0) {
+    std::this_thread::sleep_for(std::chrono::microseconds(200));
+  }
   std::unique_lock turn = TakeFusionTurn();
+  {
+    // Journaled before any of it is fused, in the order frames start: a crash replays it whole.
+    const std::unique_lock lock(map_mutex_);
+    if (Status s = JournalFrameLocked(journaled); !s.ok()) return s;
+  }
   ++fusions_in_flight_;
   map::FusionJobPtr job;
   {
@@ -538,6 +577,7 @@ proto::ServerStats MapServer::Stats() const {
   FillSemanticStats(&stats);
   FillMemberStats(&stats);
   FillObjectStats(&stats);
+  FillPersistStats(&stats);
   stats.set_uptime_ms(std::chrono::duration_cast<std::chrono::milliseconds>(
                           std::chrono::steady_clock::now() - started_)
                           .count());

@@ -23,6 +23,7 @@
 #include "common/transport/map_service.h"
 #include "proto/command.pb.h"
 #include "proto/objects.pb.h"
+#include "proto/persist.pb.h"
 #include "proto/semantic_mode.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/session.pb.h"
@@ -32,6 +33,8 @@
 #include "server/mesh/mesh_streamer.h"
 #include "server/mesh/viewer_streams.h"
 #include "server/objects/object_layer.h"
+#include "server/persist/journal.h"
+#include "server/persist/snapshot_store.h"
 #include "server/semantic_mapper.h"
 #include "server/view_render.h"
 
@@ -41,6 +44,7 @@ namespace paintbrush::server {
 struct ClientKey {
   std::string session_id;
   std::string client_id;
+  uint64_t seq = 0;  // the envelope's sequence number; 0: none (no de-duplication)
 };
 
 // Thread safe. Fusion, strokes and semantic updates take the map exclusively; views share it.
@@ -111,6 +115,23 @@ class MapServer {
   Status Refuse(Status status);
 
   proto::ServerStats Stats() const;
+
+  // Persistence (server/map_server_persist.cc, docs/persistence.md). With persist.map_dir set,
+  // the constructor resumes the folder (the newest whole snapshot, then its journal) or starts
+  // it; frames are journaled before they are fused, commands and memberships before their OK;
+  // a thread writes a snapshot every snapshot_period_s. The map's epoch: the folder's when it
+  // was resumed, else a new random one.
+  uint64_t map_epoch() const { return map_epoch_; }
+  // The map's content checksums (TsdfMap::ContentChecksums), to compare two runs' maps.
+  std::pair<uint64_t, uint64_t> MapChecksums() const;
+  // Writes a snapshot now (clean shutdown); OK without a map folder. Thread safe.
+  Status SaveSnapshot();
+  // Writes the map as files others open (server/map_server_export.cc): map.vdb (TSDF, weight,
+  // colour and label grids) and mesh.ply (the surface-nets mesh with per-vertex colour and
+  // class). UNAVAILABLE naming the file that cannot be written. Thread safe.
+  Status ExportMap(const std::string& dir);
+  // What opening the map folder found and did (restored, replayed, cut), one line each.
+  const std::vector<std::string>& persist_notes() const { return persist_notes_; }
 
   // Mesh blocks (server/map_server_mesh.cc). Blocks fusion changed since the last call. Thread
   // safe.
@@ -193,9 +214,15 @@ class MapServer {
   // Fuses a validated frame in slices (AdmissionOptions.fusion_slice_ms) that hold the map
   // exclusively in turn with views and with the slices of other frames; returns the leaves it
   // changed.
-  std::vector<Eigen::Vector3i> FuseInSlices(const RgbdFrame& frame);
+  // `journaled` (FrameJournalBody) is written to the journal first; its failure is returned and
+  // nothing is fused.
+  Result<std::vector<Eigen::Vector3i>> FuseInSlices(const RgbdFrame& frame,
+                                                    const std::string& journaled);
   // The fusion turn (fusion_mutex_), counted in fusers_waiting_ while it waits.
   std::unique_lock<std::mutex> TakeFusionTurn();
+  // The fusion turn at a moment when no frame is partly fused (new frames wait meanwhile): what
+  // a snapshot's block copy sees holds each journaled frame whole or not at all.
+  std::unique_lock<std::mutex> TakeTurnBetweenFrames();
   // The map held shared for a view at p_W, after the blocks on disk it may reach came back.
   // Counted in views_waiting_ while it waits, so that fusion lets it in between slices.
   std::shared_lock<std::shared_mutex> LockMapForView(const Eigen::Vector3d& p_W);
@@ -268,6 +295,43 @@ class MapServer {
                                              const std::vector<proto::ClassInfo>& classes) const;
   void FillObjectStats(proto::ServerStats* stats) const;
 
+  // Persistence (server/map_server_persist.cc).
+  // `writer` as in ApplyMembership (empty when replaying the journal: no participant to bind).
+  Status ChangeMembership(const ClientKey& who, const proto::Membership& membership,
+                          const std::string& writer);
+  // The command's effect, without the checks at the edge (ApplyCommand and journal replay).
+  // `found` as in ApplyCommand (null when replaying the journal).
+  Status DispatchCommand(const ClientKey& who, const proto::Command& command,
+                         std::vector<proto::LayerObject>* found = nullptr);
+  // The journal record of a frame (empty without a map folder); appended, numbered, with
+  // map_mutex_ held exclusively so that the journal's order is fusion's.
+  std::string FrameJournalBody(const ClientKey& who, const proto::DepthFrame& frame) const;
+  Status JournalFrameLocked(const std::string& body);
+  // Appends and syncs the record of an applied command or membership (OK without a folder);
+  // `applied` is what applying it said.
+  Status JournalCommand(const ClientKey& who, const proto::Command& command, const Status& applied);
+  Status JournalMembership(const ClientKey& who, const proto::Membership& membership,
+                           const Status& applied);
+  void OpenMapFolder();
+  // Restores one snapshot (blocks, state) and replays the journals after it; false when the
+  // snapshot cannot be read.
+  bool RestoreSnapshot(uint64_t index);
+  void ReplayJournals(uint64_t from_index, std::map<uint64_t, uint64_t> block_frames);
+  void ReplayRecord(const proto::JournalRecord& record, std::map<uint64_t, uint64_t>* held);
+  proto::ServerState CaptureState();
+  Status ApplyState(const proto::ServerState& state);
+  void StartSnapshots();
+  void StopSnapshots();
+  void SnapshotLoop();
+  Status WriteSnapshotBlocks(persist::SnapshotWriter* writer);
+  void FillPersistStats(proto::ServerStats* stats) const;
+  // De-duplication by (session, client, seq): the answer of a command already applied (a
+  // resend), a refusal (counted) for a sequence number at or below the highest applied that is
+  // no known resend, or nullopt for a new one (and for seq 0).
+  std::optional<Status> KnownSequence(const ClientKey& who);
+  void RememberAnswer(const ClientKey& who, const Status& answer);
+  void Note(std::string line);
+
   const proto::ServerOptions options_;
   const map::RaycastOptions raycast_options_;
   const std::chrono::steady_clock::time_point started_;
@@ -281,6 +345,7 @@ class MapServer {
   int fusions_in_flight_ = 0;           // frames planned and not finished; guarded by fusion_mutex_
   std::atomic<int> fusers_waiting_{0};  // frames queued for the turn
   std::atomic<int> views_waiting_{0};   // views queued for map_mutex_ (LockMapForView)
+  std::atomic<int> between_frames_wanted_{0};  // callers of TakeTurnBetweenFrames waiting
   // Frames waiting for or doing their fusion: views wait a few slices while there are any
   // (LockMapForView), so that the mappers' rate holds under load.
   std::atomic<int> frames_fusing_{0};
@@ -324,6 +389,30 @@ class MapServer {
   };
   mutable std::mutex objects_mutex_;
   ObjectsState objects_;
+  // Persistence. journal_ is null without a map folder; frames_journaled_ is guarded by
+  // map_mutex_ (exclusive to change); persist_mutex_ guards the snapshot thread's stop flag and
+  // the figures below; snapshot_mutex_ serialises snapshots.
+  uint64_t map_epoch_ = 0;
+  std::unique_ptr<persist::JournalWriter> journal_;
+  uint64_t frames_journaled_ = 0;
+  uint64_t next_index_ = 0;               // of the next journal or snapshot
+  std::vector<uint64_t> kept_snapshots_;  // newest last
+  std::vector<std::string> persist_notes_;
+  std::mutex snapshot_mutex_;
+  mutable std::mutex persist_mutex_;
+  std::condition_variable persist_cv_;
+  bool persist_stop_ = false;
+  uint64_t snapshots_written_ = 0, journal_replayed_ = 0, journal_bytes_cut_ = 0;
+  double snapshot_stall_ms_max_ = 0;
+  // Per (session, client): the highest seq applied and the answers of the newest commands.
+  // Guarded by clients_mutex_.
+  struct Sequence {
+    uint64_t highest = 0;
+    std::map<uint64_t, Status> answers;
+  };
+  std::map<std::pair<std::string, std::string>, Sequence> sequences_;
+  uint64_t duplicates_dropped_ = 0, sequence_refused_ = 0;  // guarded by clients_mutex_
+  std::thread snapshot_thread_;
 
   std::thread semantic_thread_;  // last member: started after everything it uses exists
 };

@@ -223,6 +223,13 @@ Status MapServer::Permit(const ClientKey& who, Action action) {
 Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership& membership,
                                   const std::string& writer) {
   if (Status s = CheckIds(who); !s.ok()) return s;
+  Status result = ChangeMembership(who, membership, writer);
+  if (result.ok()) result = Refuse(JournalMembership(who, membership, result));
+  return result;
+}
+
+Status MapServer::ChangeMembership(const ClientKey& who, const proto::Membership& membership,
+                                   const std::string& writer) {
   std::lock_guard lock(clients_mutex_);
   if (auto binding = bindings_.find(who.client_id); !writer.empty() && membership.leave() &&
                                                     binding != bindings_.end() &&

@@ -13,5 +13,6 @@ int main(int argc, char** argv) {
       "{\"suite\", \"metrics\"}.",
       {FusionEvalSuite(), RoomEvalSuite(), VoEvalSuite(), LaserEvalSuite(), StereoEvalSuite(),
        SemanticsEvalSuite(), ObjectsEvalSuite(), VoiceEvalSuite(), VoiceCalibrationEvalSuite(),
-       SharingEvalSuite(), StreetEvalSuite(), HostileEvalSuite(), ImpersonationEvalSuite()});
+       SharingEvalSuite(), StreetEvalSuite(), HostileEvalSuite(), ImpersonationEvalSuite(),
+       ReliabilityEvalSuite()});
 }
