@@ -15,6 +15,8 @@
 //  * corrupt_cases_survived of corrupt_cases: a torn journal tail, a flipped journal byte, a
 //    damaged snapshot file and a damaged page file; a case survives when the server starts,
 //    names what it dropped, and fuses a frame afterwards.
+//  * impersonation_accepted, unauthorised_accepted (and their attempts): the attacks of
+//    tests/eval/impersonation_eval.h against a real server (without and with DDS Security).
 #include <signal.h>
 
 #include <chrono>
@@ -35,6 +37,7 @@
 #include "server/persist/snapshot_store.h"
 #include "tests/bench/glasses_walk.h"
 #include "tests/eval/eval_suites.h"
+#include "tests/eval/impersonation_eval.h"
 #include "tests/integration/child_process.h"
 
 namespace paintbrush::bench {
@@ -45,6 +48,7 @@ using testing::BinaryPath;
 using testing::ChildProcess;
 
 constexpr int kDomain = 181;
+constexpr int kImpersonationDomain = 182;
 constexpr int kKillRestarts = 20;
 constexpr int kWalkFrames = 300;
 constexpr double kWalkRateHz = 15;
@@ -310,8 +314,9 @@ Result<Metrics> CorruptCases() {
 
 // The cases, in the order they report; each returns its own metrics.
 const std::vector<std::function<Result<Metrics>()>>& Cases() {
-  static const std::vector<std::function<Result<Metrics>()>> cases = {KillCase, StreetRestartCase,
-                                                                      CorruptCases};
+  static const std::vector<std::function<Result<Metrics>()>> cases = {
+      KillCase, StreetRestartCase, CorruptCases,
+      [] { return RunImpersonationAttacks(kImpersonationDomain); }};
   return cases;
 }
 
