@@ -399,6 +399,9 @@ class MapServer {
   std::vector<uint64_t> kept_snapshots_;  // newest last
   std::vector<std::string> persist_notes_;
   std::mutex snapshot_mutex_;
+  // Shared while a command or membership change is applied and journaled, exclusive while a
+  // snapshot switches journals and captures the state.
+  std::shared_mutex journaled_changes_mutex_;
   mutable std::mutex persist_mutex_;
   std::condition_variable persist_cv_;
   bool persist_stop_ = false;

@@ -400,7 +400,6 @@ proto::ServerState MapServer::CaptureState() {
     state.set_mode(SemanticModeToProto(semantics_->mode()));
     semantics::ClassesToProto(semantics_->classes(), state.mutable_classes());
     state.set_max_classes(semantics_->classes().max_classes());
-    state.set_frames_fused(map_->Stats().frames_fused);
   }
   // Both are thread safe on their own: no map lock while they are copied.
   semantics::ExamplesToProto(semantics_->examples(), state.mutable_examples());
@@ -512,22 +511,32 @@ Status MapServer::SaveSnapshot() {
   proto::SnapshotManifest manifest;
   manifest.set_map_epoch(map_epoch_);
   manifest.set_journal_from(index);
+  proto::ServerState state;
   {
-    // The journal switches to the new file while fusion waits, so every frame after
-    // frames_at_start is in it; commands applied before are in the state captured below.
-    std::unique_lock lock(map_mutex_);
-    Stopwatch hold;  // from when the lock is held: what fusion waits for
-    journal_->Switch();
-    manifest.set_frames_at_start(frames_journaled_);
-    const double held_ms = hold.ElapsedMs();
-    lock.unlock();
-    std::lock_guard figures(persist_mutex_);
-    snapshot_stall_ms_max_ = std::max(snapshot_stall_ms_max_, held_ms);
+    // Commands and membership changes wait while the journal switches and the state is captured,
+    // so each is in exactly one of the two.
+    const std::unique_lock changes(journaled_changes_mutex_);
+    {
+      // The journal switches to the new file while fusion waits, so every frame after
+      // frames_at_start is in it.
+      std::unique_lock lock(map_mutex_);
+      Stopwatch hold;  // from when the lock is held: what fusion waits for
+      journal_->Switch();
+      manifest.set_frames_at_start(frames_journaled_);
+      const double held_ms = hold.ElapsedMs();
+      lock.unlock();
+      std::lock_guard figures(persist_mutex_);
+      snapshot_stall_ms_max_ = std::max(snapshot_stall_ms_max_, held_ms);
+    }
+    state = CaptureState();
+    // Frames fused since the switch are in the new journal: the state counts only those before,
+    // or a restart would count them twice (and a client resending from that count skip frames).
+    state.set_frames_fused(manifest.frames_at_start());
   }
   if (Status s = journal_->Retire(); !s.ok()) return s;
   persist::SnapshotWriter writer;
   if (Status s = writer.Begin(dir, index); !s.ok()) return s;
-  if (Status s = writer.AddFile(kStateFile, CaptureState().SerializeAsString()); !s.ok()) return s;
+  if (Status s = writer.AddFile(kStateFile, state.SerializeAsString()); !s.ok()) return s;
   if (Status s = WriteSnapshotBlocks(&writer); !s.ok()) return s;
   if (Status s = writer.Commit(manifest); !s.ok()) return s;
   // The previous snapshot stays (and the journals from its start) in case this one is damaged.

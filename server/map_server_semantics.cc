@@ -47,12 +47,16 @@ Status MapServer::ApplyCommand(const ClientKey& who, const proto::Command& comma
                                                  " commands per second; command dropped"});
   }
   if (Status s = Permit(who, ActionOf(command)); !s.ok()) return s;
-  Status result = DispatchCommand(who, command, found);
-  // Acknowledged only once journaled (and synced): a command that cannot be is an error.
-  if (result.ok()) {
-    if (Status s = JournalCommand(who, command, result); !s.ok()) return Refuse(s);
+  Status result;
+  {
+    const std::shared_lock change(journaled_changes_mutex_);
+    result = DispatchCommand(who, command, found);
+    // Acknowledged only once journaled (and synced): a command that cannot be is an error.
+    if (result.ok()) {
+      if (Status s = JournalCommand(who, command, result); !s.ok()) return Refuse(s);
+    }
+    RememberAnswer(who, result);  // in the same snapshot state or journal as the command
   }
-  RememberAnswer(who, result);
   if (!result.ok()) return Refuse(result);
   std::lock_guard lock(clients_mutex_);
   ++commands_applied_;

@@ -223,6 +223,7 @@ Status MapServer::Permit(const ClientKey& who, Action action) {
 Status MapServer::ApplyMembership(const ClientKey& who, const proto::Membership& membership,
                                   const std::string& writer) {
   if (Status s = CheckIds(who); !s.ok()) return s;
+  const std::shared_lock change(journaled_changes_mutex_);
   Status result = ChangeMembership(who, membership, writer);
   if (result.ok()) result = Refuse(JournalMembership(who, membership, result));
   return result;

@@ -184,6 +184,8 @@ TEST_F(PersistKillTest, KilledServerComesBackWithEverythingAcknowledged) {
     const proto::ServerStats stats = Stats();
     EXPECT_EQ(stats.map_epoch(), epoch) << "the map is the same, so is its epoch";
     ExpectAcknowledgedPresent(stats);
+    // No more than the frames sent (the last may have been fused without its answer).
+    EXPECT_LE(stats.frames_fused(), static_cast<uint64_t>(frame + 1));
     // A frame journaled but not acknowledged is not sent again.
     frames_acked_ = std::max<int>(frames_acked_, static_cast<int>(stats.frames_fused()));
     // Frame `frame` may be done with some of its commands left: Step() goes on from there.
