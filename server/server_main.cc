@@ -1,5 +1,7 @@
 // paintbrush-server: keeps the shared map, fuses frames from any number of clients over DDS and
 // answers each client with its own raycast view.
+#include <malloc.h>
+
 #include <atomic>
 #include <chrono>
 #include <csignal>
@@ -72,8 +74,15 @@ int Serve(const proto::ServerOptions& options, server::MapServer* map_server) {
   std::fflush(stdout);
   const auto deadline = std::chrono::steady_clock::now() +
                         std::chrono::milliseconds(static_cast<int64_t>(options.run_for_s() * 1000));
+  auto next_trim = std::chrono::steady_clock::now();
   while (!g_stop && (options.run_for_s() <= 0 || std::chrono::steady_clock::now() < deadline)) {
     std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    // What a burst of large messages (a flood, an attack) left freed goes back to the system:
+    // glibc keeps freed heap pages of its arenas otherwise, and the process stays at its peak.
+    if (const auto now = std::chrono::steady_clock::now(); now >= next_trim) {
+      malloc_trim(0);
+      next_trim = now + std::chrono::seconds(5);
+    }
   }
   frontend->reset();  // stop taking messages before the final figures
   return 0;
