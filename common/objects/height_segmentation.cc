@@ -1,6 +1,7 @@
 #include "common/objects/height_segmentation.h"
 
 #include <algorithm>
+#include <cmath>
 
 #include "common/objects/detector_options.h"
 #include "common/objects/scan_layers.h"
@@ -53,6 +54,75 @@ bool TallEnough(const Cluster& trunk, const std::vector<LayerPoint>& layer,
          std::min(static_cast<float>(o.trunk_min_top_m()), visible) - range * kRingSpacingTan;
 }
 
+// The leg clusters whose returns (within kBodyDepthM of their layer range) fill the lower
+// section [low, high] from bottom to top with no vertical gap wider than leg_max_gap_rings ring
+// spacings at their range (plus 3 cm): legs stand on the floor, a chair's seat or back does not.
+std::vector<Cluster> StandingOnFloor(std::vector<Cluster> legs,
+                                     const std::vector<LayerPoint>& layer, const LevelCloud& cloud,
+                                     float low, float high,
+                                     const proto::HeightSegmentationOptions& o) {
+  if (o.leg_max_gap_rings() <= 0 || legs.empty()) return legs;
+  const float resolution = static_cast<float>(o.horizontal_resolution_deg());
+  const int bins = std::max(1, static_cast<int>(std::ceil(360.0f / resolution)));
+  std::vector<int> owner(bins, -1);
+  std::vector<float> layer_range(bins, 0);
+  const int n = static_cast<int>(layer.size());
+  for (size_t c = 0; c < legs.size(); ++c) {
+    for (int k = 0; k < legs[c].count; ++k) {
+      const LayerPoint& p = layer[(legs[c].begin + k) % n];
+      owner[p.bin] = static_cast<int>(c);
+      layer_range[p.bin] = p.range_xy_m;
+    }
+  }
+  std::vector<std::vector<float>> heights(legs.size());
+  for (const CloudPoint& p : cloud.points) {
+    const int bin = std::min(bins - 1, static_cast<int>(p.azimuth_deg / resolution));
+    if (owner[bin] < 0 || std::abs(p.range_xy_m - layer_range[bin]) > kBodyDepthM) continue;
+    heights[owner[bin]].push_back(p.height_m);
+  }
+  std::vector<Cluster> standing;
+  for (size_t c = 0; c < legs.size(); ++c) {
+    const float allowance =
+        static_cast<float>(o.leg_max_gap_rings()) * kRingSpacingTan * legs[c].centroid.norm() +
+        0.03f;
+    std::vector<float>& h = heights[c];
+    std::erase_if(h, [&](float v) { return v < low - allowance || v > high + allowance; });
+    std::sort(h.begin(), h.end());
+    bool filled = !h.empty() && h.front() <= low + allowance && h.back() >= high - allowance;
+    for (size_t k = 1; k < h.size() && filled; ++k) filled = h[k] - h[k - 1] <= allowance;
+    if (filled) standing.push_back(legs[c]);
+  }
+  return standing;
+}
+
+// The trunk candidates of the higher section's clusters (in layer order): each cluster within
+// HSmin..HSmax, and runs of consecutive clusters closer than trunk_merge_gap_m to each other
+// that together stay within HSmax where a piece alone is narrower than HSmin (an arm seen side
+// on, more than Dmax in front of the torso, splits it).
+std::vector<Cluster> TrunkCandidates(const std::vector<Cluster>& clusters,
+                                     const std::vector<LayerPoint>& layer,
+                                     const proto::HeightSegmentationOptions& o) {
+  const float min_width = static_cast<float>(o.hs_min_width_m());
+  const float max_width = static_cast<float>(o.hs_max_width_m());
+  const float merge_gap = static_cast<float>(o.trunk_merge_gap_m());
+  std::vector<Cluster> trunks;
+  for (size_t i = 0; i < clusters.size();) {
+    Cluster run = clusters[i];
+    size_t end = i + 1;
+    for (; merge_gap > 0 && end < clusters.size(); ++end) {
+      const Cluster& next = clusters[end];
+      if ((next.first - clusters[end - 1].last).norm() > merge_gap) break;
+      if (run.width_m >= min_width && next.width_m >= min_width) break;
+      const Cluster merged = MakeCluster(layer, run.begin, run.count + next.count);
+      if (merged.width_m > max_width) break;
+      run = merged;
+    }
+    if (run.width_m >= min_width && run.width_m <= max_width) trunks.push_back(run);
+    i = end;
+  }
+  return trunks;
+}
+
 }  // namespace
 
 Result<HeightSegmentation> HeightSegmentation::Create(
@@ -79,9 +149,9 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
   std::vector<LayerPoint> leg_layer, trunk_layer;
   std::vector<Cluster> legs = SectionClusters(cloud, o, ls_low, ls_high, &scratch, &leg_layer);
   std::erase_if(legs, [&](const Cluster& c) { return LegCount(c, o) == 0; });
-  const std::vector<Cluster> trunks =
-      FilterByWidth(SectionClusters(cloud, o, hs_low, hs_high, &scratch, &trunk_layer),
-                    static_cast<float>(o.hs_min_width_m()), static_cast<float>(o.hs_max_width_m()));
+  legs = StandingOnFloor(std::move(legs), leg_layer, cloud, ls_low, ls_high, o);
+  const std::vector<Cluster> trunks = TrunkCandidates(
+      SectionClusters(cloud, o, hs_low, hs_high, &scratch, &trunk_layer), trunk_layer, o);
   float max_elevation_deg = 0;
   const std::vector<float> tops =
       o.trunk_min_top_m() > 0 ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()),

@@ -7,8 +7,6 @@
 
 namespace paintbrush::objects {
 
-namespace {
-
 Cluster MakeCluster(const std::vector<LayerPoint>& layer, size_t start, size_t count) {
   Cluster c;
   c.count = static_cast<int>(count);
@@ -26,8 +24,6 @@ Cluster MakeCluster(const std::vector<LayerPoint>& layer, size_t start, size_t c
   c.width_m = std::abs((c.last - c.first).dot(across));
   return c;
 }
-
-}  // namespace
 
 std::vector<Cluster> ClusterLayer(const std::vector<LayerPoint>& layer, float max_gap_m) {
   std::vector<Cluster> clusters;

@@ -61,6 +61,9 @@ std::vector<LayerPoint> ExtractLayer(const LevelCloud& cloud, float resolution_d
   return layer;
 }
 
+// The cluster of the `count` consecutive layer points from index `start` (cyclically).
+Cluster MakeCluster(const std::vector<LayerPoint>& layer, size_t start, size_t count);
+
 // Clusters of a layer (a full turn: the last and first points are consecutive), each cluster's
 // points in azimuth order; a layer without any gap over `max_gap_m` is one cluster.
 std::vector<Cluster> ClusterLayer(const std::vector<LayerPoint>& layer, float max_gap_m);

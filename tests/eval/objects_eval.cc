@@ -21,8 +21,12 @@
 //     cloud, so objects whose place later shows empty lose confidence.
 #include <algorithm>
 #include <cmath>
+#include <cstdlib>
+#include <map>
 #include <numeric>
+#include <optional>
 #include <set>
+#include <string>
 #include <vector>
 
 #include "client/sim/lidar_sim.h"
@@ -186,6 +190,148 @@ double NearestDistance(const std::vector<Eigen::Vector2d>& points, const Eigen::
   return best;
 }
 
+// The diagnosis of the people detector (PAINTBRUSH_OBJECTS_DIAGNOSE set): each eligible person
+// missed and each false person named by one cause, first match wins, printed on stderr at the end.
+// Misses: a detection 30–60 cm off (position); fewer than 2 (legs) or 3 (trunk) of the person's
+// returns nearest in their 0.1° step of the section (hidden); else the first relaxed option of
+// the detector that finds them. False people: the nearest true object within 60 cm, chairs by
+// range band (the trunk-top check's reach), else "elsewhere".
+class PeopleDiagnosis {
+ public:
+  static std::optional<PeopleDiagnosis> Create(const proto::HeightSegmentationOptions& base) {
+    if (std::getenv("PAINTBRUSH_OBJECTS_DIAGNOSE") == nullptr) return std::nullopt;
+    PeopleDiagnosis d;
+    d.base_ = base;
+    const auto relax = [&](const char* name, auto change) {
+      proto::HeightSegmentationOptions o = base;
+      change(&o);
+      d.relaxed_.emplace_back(name, *objects::HeightSegmentation::Create(o));
+    };
+    using O = proto::HeightSegmentationOptions;
+    relax("traversable map", [](O*) {});  // the detector as configured, run without the map
+    relax("leg pair wider than leg_pair_max", [](O* o) { o->set_leg_pair_max_width_m(1.0); });
+    relax("leg narrower than LSmin", [](O* o) { o->set_ls_min_width_m(0.005); });
+    relax("trunk wider than HSmax", [](O* o) { o->set_hs_max_width_m(1.5); });
+    relax("trunk narrower than HSmin", [](O* o) { o->set_hs_min_width_m(0.02); });
+    relax("trunk top too low", [](O* o) { o->set_trunk_min_top_m(0); });
+    relax("match radius", [](O* o) { o->set_leg_match_radius_m(0.6); });
+    relax("Dmax 0.25", [](O* o) { o->set_cluster_max_gap_m(0.25); });
+    relax("Dmax 0.08", [](O* o) { o->set_cluster_max_gap_m(0.08); });
+    return d;
+  }
+
+  void Add(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
+           const objects::LevelCloud& cloud, const objects::DetectionContext& context,
+           const std::vector<Truth>& people, const std::vector<Eigen::Vector2d>& found,
+           bool sampled) {
+    if (sampled) {
+      for (const Truth& t : people) {
+        if (t.eligible && NearestDistance(found, t.centre_W) > kMatchM)
+          ++miss_[MissCause(scan, cloud, context, t, found)];
+      }
+    }
+    for (const Eigen::Vector2d& p : found) {
+      std::vector<Eigen::Vector2d> all;
+      for (const Truth& t : people) all.push_back(t.centre_W);
+      if (NearestDistance(all, p) > kMatchM) ++false_[FalseCause(scene, scan, p)];
+    }
+  }
+
+  void Print() const {
+    Progress("objects diagnosis, people missed (object-scans):\n");
+    for (const auto& [cause, n] : miss_) Progress("  %-40s %d\n", cause.c_str(), n);
+    Progress("objects diagnosis, false people (detections):\n");
+    for (const auto& [cause, n] : false_) Progress("  %-40s %d\n", cause.c_str(), n);
+  }
+
+ private:
+  // Steps of the section [low, high] whose nearest return is object `id`.
+  static int VisibleSteps(const sim::SimLidarScan& scan, uint16_t id, double low, double high,
+                          double mount) {
+    std::map<int, std::pair<float, uint16_t>> nearest;
+    for (size_t i = 0; i < scan.scan.points.size(); ++i) {
+      const LidarPoint& p = scan.scan.points[i];
+      const double h = p.p_S.z() + mount;
+      if (p.range_m <= 0 || h <= low || h >= high) continue;
+      const float r = p.p_S.head<2>().norm();
+      double az = std::atan2(p.p_S.y(), p.p_S.x()) * 180 / M_PI;
+      if (az < 0) az += 360;
+      auto [it, added] = nearest.try_emplace(static_cast<int>(az / 0.1), r, scan.object_id[i]);
+      if (!added && r < it->second.first) it->second = {r, scan.object_id[i]};
+    }
+    int n = 0;
+    for (const auto& [step, best] : nearest) n += best.second == id;
+    return n;
+  }
+
+  std::string MissCause(const sim::SimLidarScan& scan, const objects::LevelCloud& cloud,
+                        const objects::DetectionContext& context, const Truth& t,
+                        const std::vector<Eigen::Vector2d>& found) const {
+    if (NearestDistance(found, t.centre_W) <= 2 * kMatchM) return "position (30-60 cm)";
+    const double ls_low = base_.s1_m(), ls_high = ls_low + base_.ls_height_m();
+    const double hs_low = ls_high + base_.s2_m(), hs_high = hs_low + base_.hs_height_m();
+    if (VisibleSteps(scan, t.id, ls_low, ls_high, cloud.sensor_height_m) < 2) return "legs hidden";
+    if (VisibleSteps(scan, t.id, hs_low, hs_high, cloud.sensor_height_m) < 3) return "trunk hidden";
+    const auto finds = [&](const objects::HeightSegmentation& d,
+                           const objects::DetectionContext& c) {
+      for (const objects::Detection& x : d.Detect(cloud, c)) {
+        const Eigen::Vector2d p_W =
+            (c.T_W_S * Eigen::Vector3d(x.position_S.x(), x.position_S.y(), 0)).head<2>();
+        if ((p_W - t.centre_W).norm() <= kMatchM) return true;
+      }
+      return false;
+    };
+    if (finds(relaxed_.front().second, {context.T_W_S, nullptr})) return relaxed_.front().first;
+    for (size_t k = 1; k < relaxed_.size(); ++k) {
+      if (finds(relaxed_[k].second, context)) return relaxed_[k].first;
+    }
+    return "unknown (several)";
+  }
+
+  static std::string FalseCause(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
+                                const Eigen::Vector2d& p_W) {
+    double best = 2 * kMatchM;
+    std::string cause = "elsewhere";
+    const double range = (p_W - scan.T_W_S.translation().head<2>()).norm();
+    const char* band = range < 2.7 ? " (< 2.7 m)" : range < 5.4 ? " (2.7-5.4 m)" : " (> 5.4 m)";
+    for (size_t i = 0; i < scene.world.objects().size(); ++i) {
+      const sim::WorldObject& o = scene.world.objects()[i];
+      const sim::OfficeObjectInfo& info = scene.info[i];
+      const Eigen::Vector2d c = o.class_id == sim::kOfficeDoor
+                                    ? info.door_opening_centre_W
+                                    : Eigen::Vector2d(o.centre_W.head<2>());
+      const double d = (c - p_W).norm();
+      if (d >= best) continue;
+      best = d;
+      switch (o.class_id) {
+        case sim::kOfficeChairStarBase:
+          cause = std::string("chair type 1") + band;
+          break;
+        case sim::kOfficeChairFourLegs:
+          cause = std::string("chair type 2") + band;
+          break;
+        case sim::kOfficePerson:
+          cause = info.person_state == sim::PersonState::kSitting ? "sitting person"
+                                                                  : "person 30-60 cm off";
+          break;
+        case sim::kOfficeDoor:
+          cause = "door";
+          break;
+        case sim::kOfficeTable:
+          cause = "table";
+          break;
+        default:
+          cause = "other object";
+      }
+    }
+    return cause;
+  }
+
+  proto::HeightSegmentationOptions base_;
+  std::vector<std::pair<std::string, objects::HeightSegmentation>> relaxed_;
+  std::map<std::string, int> miss_, false_;
+};
+
 // One scan's detections of one kind against its truth.
 void ScoreKind(Kind kind, const std::vector<Truth>& truth,
                const std::vector<Eigen::Vector2d>& found, Tally* tally) {
@@ -321,6 +467,8 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
   const double reference_m = detector_options->angle(0).reference_distance_m();
   const float mount = static_cast<float>(lidar_options.mount_height_m);
   Tally tally;
+  std::optional<PeopleDiagnosis> diagnosis =
+      PeopleDiagnosis::Create(detectors->options().height(0));
   for (uint64_t i = 0; i < kMaxScans && !Done(tally); ++i, ++tally.scans) {
     const sim::OfficeScene scene = sim::BuildOfficeScene(seed, lidar->ScanStartS(i));
     const sim::SimLidarScan scan = lidar->Scan(scene.world, *robot, i, seed);
@@ -332,6 +480,10 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
     TruthOf(scene, scan, reference_m, truth);
     std::vector<Eigen::Vector2d> by_kind[kKinds];
     DetectionsByKind(found, scan.T_W_S, by_kind);
+    if (diagnosis) {
+      diagnosis->Add(scene, scan, cloud, {scan.T_W_S, &traversable}, truth[kPeople],
+                     by_kind[kPeople], tally.kind[kPeople].scans < kSamplesPerClass);
+    }
     for (int k = 0; k < kKinds; ++k) ScoreKind(static_cast<Kind>(k), truth[k], by_kind[k], &tally);
     if (i % 200 == 0) {
       Progress("objects: scan %llu, samples people %d chairs %d doors %d\n",
@@ -339,6 +491,7 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
                tally.kind[kChairs].scans, tally.kind[kDoors].scans);
     }
   }
+  if (diagnosis) diagnosis->Print();
   Metrics metrics = TallyMetrics(tally);
   ScoreLayer(layer, sim::BuildOfficeScene(seed, 0), tally, &metrics);
   return metrics;
