@@ -30,6 +30,8 @@ constexpr char kDefaultsText[] = R"pb(
     trunk_min_top_m: 1.2
     leg_max_gap_rings: 1.25
     trunk_merge_gap_m: 0.3
+    leg_core_top_m: 0.6
+    hidden_legs: true
   }
   angle {
     label: "chair"
@@ -136,6 +138,8 @@ Status ValidateHeight(const proto::HeightSegmentationOptions& o, const std::stri
     return Bad(e, "leg_max_gap_rings", "must be >= 0");
   if (!(std::isfinite(o.trunk_merge_gap_m()) && o.trunk_merge_gap_m() >= 0))
     return Bad(e, "trunk_merge_gap_m", "must be >= 0");
+  if (!(std::isfinite(o.leg_core_top_m()) && o.leg_core_top_m() >= 0))
+    return Bad(e, "leg_core_top_m", "must be >= 0");
   if (o.min_leg_clusters() < 1 || o.min_leg_clusters() > 2)
     return Bad(e, "min_leg_clusters", "must be 1 or 2");
   if (!(std::isfinite(o.centre_depth_offset_m()) && o.centre_depth_offset_m() >= 0))

@@ -123,6 +123,59 @@ std::vector<Cluster> TrunkCandidates(const std::vector<Cluster>& clusters,
   return trunks;
 }
 
+// The leg candidates: the lower section's clusters that stand for legs and fill the section, and
+// (leg_core_top_m > 0) those of the section below leg_core_top_m, where a hand hanging into the
+// section's top does not widen the legs' cluster. Leaves the full section's layer in `layer`.
+std::vector<Cluster> LegCandidates(const LevelCloud& cloud,
+                                   const proto::HeightSegmentationOptions& o, float low, float high,
+                                   LayerScratch* scratch, std::vector<LayerPoint>* layer) {
+  const auto legs_of = [&](float top, std::vector<LayerPoint>* section) {
+    std::vector<Cluster> legs = SectionClusters(cloud, o, low, top, scratch, section);
+    std::erase_if(legs, [&](const Cluster& c) { return LegCount(c, o) == 0; });
+    return StandingOnFloor(std::move(legs), *section, cloud, low, top, o);
+  };
+  const float core_top = static_cast<float>(o.leg_core_top_m());
+  std::vector<Cluster> legs;
+  if (core_top > low && core_top < high) {
+    std::vector<LayerPoint> core_layer;
+    legs = legs_of(core_top, &core_layer);
+  }
+  const std::vector<Cluster> full = legs_of(high, layer);
+  legs.insert(legs.end(), full.begin(), full.end());
+  return legs;
+}
+
+// Per horizontal step (`bins` of them), the range of the layer's point there (+inf: none).
+std::vector<float> LayerRanges(const std::vector<LayerPoint>& layer, size_t bins) {
+  std::vector<float> range(bins, std::numeric_limits<float>::infinity());
+  for (const LayerPoint& p : layer) range[p.bin] = p.range_xy_m;
+  return range;
+}
+
+// Whether something nearer than the trunk (by kHiddenByM) fills the lower section in at least
+// half of the trunk's steps: its legs stand hidden behind it.
+bool LegsHidden(const Cluster& trunk, const std::vector<LayerPoint>& layer,
+                const std::vector<float>& leg_range) {
+  constexpr float kHiddenByM = 0.2f;
+  const int n = static_cast<int>(layer.size());
+  int hidden = 0;
+  for (int k = 0; k < trunk.count; ++k) {
+    const LayerPoint& p = layer[(trunk.begin + k) % n];
+    hidden += leg_range[p.bin] < p.range_xy_m - kHiddenByM;
+  }
+  return 2 * hidden >= trunk.count;
+}
+
+// The highest return over a trunk cluster (within kBodyDepthM of its layer points).
+float BodyTop(const Cluster& trunk, const std::vector<LayerPoint>& layer,
+              const std::vector<float>& tops) {
+  float highest = -std::numeric_limits<float>::infinity();
+  const int n = static_cast<int>(layer.size());
+  for (int k = 0; k < trunk.count; ++k)
+    highest = std::max(highest, tops[layer[(trunk.begin + k) % n].bin]);
+  return highest;
+}
+
 }  // namespace
 
 Result<HeightSegmentation> HeightSegmentation::Create(
@@ -147,9 +200,8 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
   const float hs_low = ls_high + static_cast<float>(o.s2_m());
   const float hs_high = hs_low + static_cast<float>(o.hs_height_m());
   std::vector<LayerPoint> leg_layer, trunk_layer;
-  std::vector<Cluster> legs = SectionClusters(cloud, o, ls_low, ls_high, &scratch, &leg_layer);
-  std::erase_if(legs, [&](const Cluster& c) { return LegCount(c, o) == 0; });
-  legs = StandingOnFloor(std::move(legs), leg_layer, cloud, ls_low, ls_high, o);
+  const std::vector<Cluster> legs = LegCandidates(cloud, o, ls_low, ls_high, &scratch, &leg_layer);
+  const std::vector<float> leg_range = LayerRanges(leg_layer, scratch.best_range.size());
   const std::vector<Cluster> trunks = TrunkCandidates(
       SectionClusters(cloud, o, hs_low, hs_high, &scratch, &trunk_layer), trunk_layer, o);
   float max_elevation_deg = 0;
@@ -158,7 +210,8 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
                                            scratch.best_range, kBodyDepthM, &max_elevation_deg)
                               : std::vector<float>();
 
-  // Matching: each trunk centroid with the leg centroids within leg_match_radius_m of it.
+  // Matching: each trunk centroid with the leg centroids within leg_match_radius_m of it, or
+  // none where something nearer hides the legs.
   std::vector<Detection> people;
   const float radius = static_cast<float>(o.leg_match_radius_m());
   for (const Cluster& trunk : trunks) {
@@ -166,8 +219,13 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
     for (const Cluster& leg : legs) {
       near_legs += (leg.centroid - trunk.centroid).norm() <= radius ? LegCount(leg, o) : 0;
     }
-    if (near_legs < o.min_leg_clusters()) continue;
-    if (!tops.empty() && !TallEnough(trunk, trunk_layer, tops, cloud, max_elevation_deg, o)) {
+    if (near_legs < o.min_leg_clusters()) {
+      if (!o.hidden_legs() || tops.empty() || !LegsHidden(trunk, trunk_layer, leg_range) ||
+          BodyTop(trunk, trunk_layer, tops) < o.trunk_min_top_m()) {
+        continue;
+      }
+    } else if (!tops.empty() &&
+               !TallEnough(trunk, trunk_layer, tops, cloud, max_elevation_deg, o)) {
       continue;
     }
     Detection d;

@@ -33,6 +33,7 @@
 #include "client/sim/office_world.h"
 #include "common/objects/detector_options.h"
 #include "common/objects/object_detectors.h"
+#include "common/objects/scan_layers.h"
 #include "common/options.h"
 #include "server/objects/object_layer.h"
 #include "tests/eval/eval_suites.h"
@@ -45,6 +46,10 @@ constexpr uint32_t kDefaultSeed = 1;
 constexpr int kSamplesPerClass = 1000;
 constexpr uint64_t kMaxScans = 3000;
 constexpr double kMatchM = 0.3;
+// A person is in view when the higher section (Table 2's heights) shows at least HSmin of them
+// across, as the nearest returns of their steps: a sliver past a door jamb or a partition's
+// end is not a person in view.
+constexpr double kTrunkLowM = 0.85, kTrunkHighM = 1.5, kMinTrunkShownM = 0.15;
 enum Kind { kPeople = 0, kChairs = 1, kDoors = 2, kKinds = 3 };
 constexpr const char* kLabels[kKinds] = {"person", "chair", "door"};
 
@@ -89,6 +94,51 @@ std::vector<ObjectReturns> CountReturns(const sim::SimLidarScan& scan, size_t ob
   return count;
 }
 
+// The parts of the objects a scan shows in the height section [low, high], by object id (index
+// 0 and ids over `objects` unused): the 0.1° steps whose nearest return (on XY, among the
+// section's returns) is on the object, and their extent across the line of sight.
+struct VisiblePart {
+  int steps = 0;
+  double width_m = 0;
+};
+
+std::vector<VisiblePart> VisibleParts(const sim::SimLidarScan& scan, size_t objects, double low,
+                                      double high, double mount) {
+  constexpr int kSteps = 3600;
+  std::vector<float> best(kSteps, std::numeric_limits<float>::infinity());
+  std::vector<int> index(kSteps, -1);
+  for (size_t i = 0; i < scan.scan.points.size(); ++i) {
+    const LidarPoint& p = scan.scan.points[i];
+    const double h = p.p_S.z() + mount;
+    if (p.range_m <= 0 || h <= low || h >= high) continue;
+    const float r = p.p_S.head<2>().norm();
+    double az = std::atan2(p.p_S.y(), p.p_S.x()) * 180 / M_PI;
+    if (az < 0) az += 360;
+    const int step = std::min(kSteps - 1, static_cast<int>(az / 0.1));
+    if (r < best[step]) best[step] = r, index[step] = static_cast<int>(i);
+  }
+  std::vector<std::vector<Eigen::Vector2f>> points(objects + 1);
+  for (int i : index) {
+    if (i < 0) continue;
+    const uint16_t id = scan.object_id[i];
+    if (id > 0 && id <= objects) points[id].push_back(scan.scan.points[i].p_S.head<2>());
+  }
+  std::vector<VisiblePart> parts(objects + 1);
+  for (size_t id = 1; id <= objects; ++id) {
+    if (points[id].empty()) continue;
+    Eigen::Vector2f mean = Eigen::Vector2f::Zero();
+    for (const Eigen::Vector2f& p : points[id]) mean += p / static_cast<float>(points[id].size());
+    const Eigen::Vector2f across = Eigen::Vector2f(-mean.y(), mean.x()).normalized();
+    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
+    for (const Eigen::Vector2f& p : points[id]) {
+      lo = std::min(lo, p.dot(across));
+      hi = std::max(hi, p.dot(across));
+    }
+    parts[id] = {static_cast<int>(points[id].size()), hi - lo};
+  }
+  return parts;
+}
+
 // Whether a ray at sensor height reaches `target_W` (to within 2 %) unblocked, or blocked only
 // by object `id`.
 bool InSight(const sim::World& world, const Eigen::Vector3d& sensor_W,
@@ -121,6 +171,8 @@ void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, doubl
              std::vector<Truth>* by_kind) {
   const std::vector<sim::WorldObject>& objects = scene.world.objects();
   const std::vector<ObjectReturns> returns = CountReturns(scan, objects.size());
+  const std::vector<VisiblePart> trunks =
+      VisibleParts(scan, objects.size(), kTrunkLowM, kTrunkHighM, scan.T_W_S.translation().z());
   const Eigen::Vector3d sensor_W = scan.T_W_S.translation();
   std::set<uint16_t> occupied;
   for (const sim::OfficeObjectInfo& info : scene.info) {
@@ -134,7 +186,7 @@ void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, doubl
     const double range = (t.centre_W - sensor_W.head<2>()).norm();
     if (o.class_id == sim::kOfficePerson) {
       t.eligible = info.person_state != sim::PersonState::kSitting && range <= 12 && r.lower >= 3 &&
-                   r.higher >= 3;
+                   r.higher >= 3 && trunks[o.id].width_m >= kMinTrunkShownM;
       by_kind[kPeople].push_back(t);
     } else if (o.class_id == sim::kOfficeChairStarBase || o.class_id == sim::kOfficeChairFourLegs) {
       t.eligible = !occupied.count(o.id) && std::abs(range - reference_m) <= 0.3 &&
@@ -224,6 +276,7 @@ class PeopleDiagnosis {
            const objects::LevelCloud& cloud, const objects::DetectionContext& context,
            const std::vector<Truth>& people, const std::vector<Eigen::Vector2d>& found,
            bool sampled) {
+    scan_objects_ = scene.world.objects().size();
     if (sampled) {
       for (const Truth& t : people) {
         if (t.eligible && NearestDistance(found, t.centre_W) > kMatchM)
@@ -245,23 +298,27 @@ class PeopleDiagnosis {
   }
 
  private:
-  // Steps of the section [low, high] whose nearest return is object `id`.
-  static int VisibleSteps(const sim::SimLidarScan& scan, uint16_t id, double low, double high,
-                          double mount) {
-    std::map<int, std::pair<float, uint16_t>> nearest;
-    for (size_t i = 0; i < scan.scan.points.size(); ++i) {
-      const LidarPoint& p = scan.scan.points[i];
-      const double h = p.p_S.z() + mount;
-      if (p.range_m <= 0 || h <= low || h >= high) continue;
-      const float r = p.p_S.head<2>().norm();
-      double az = std::atan2(p.p_S.y(), p.p_S.x()) * 180 / M_PI;
-      if (az < 0) az += 360;
-      auto [it, added] = nearest.try_emplace(static_cast<int>(az / 0.1), r, scan.object_id[i]);
-      if (!added && r < it->second.first) it->second = {r, scan.object_id[i]};
+  void DebugPrint(const sim::SimLidarScan& scan, const objects::LevelCloud& cloud, const Truth& t,
+                  const std::string& cause) const {
+    const Eigen::Vector2d c_S =
+        (scan.T_W_S.inverse() * Eigen::Vector3d(t.centre_W.x(), t.centre_W.y(), 0)).head<2>();
+    objects::LayerScratch scratch;
+    std::string line;
+    for (auto [lo, hi] : {std::pair{0.25f, 0.75f}, std::pair{0.85f, 1.5f}}) {
+      auto layer = objects::ExtractLayer(
+          cloud, 0.1f,
+          [&](const objects::CloudPoint& p) { return p.height_m > lo && p.height_m < hi; },
+          &scratch);
+      for (const auto& c : objects::ClusterLayer(layer, 0.15f)) {
+        if ((c.centroid.cast<double>() - c_S).norm() < 0.6)
+          line += " " + std::to_string(lo).substr(0, 4) + ":w" +
+                  std::to_string(c.width_m).substr(0, 4) + "@" +
+                  std::to_string((c.centroid.cast<double>() - c_S).norm()).substr(0, 4) + "n" +
+                  std::to_string(c.count);
+      }
     }
-    int n = 0;
-    for (const auto& [step, best] : nearest) n += best.second == id;
-    return n;
+    std::fprintf(stderr, "DBG %s scan %llu range %.2f id %d:%s\n", cause.c_str(),
+                 static_cast<unsigned long long>(scan.scan_index), c_S.norm(), t.id, line.c_str());
   }
 
   std::string MissCause(const sim::SimLidarScan& scan, const objects::LevelCloud& cloud,
@@ -270,8 +327,16 @@ class PeopleDiagnosis {
     if (NearestDistance(found, t.centre_W) <= 2 * kMatchM) return "position (30-60 cm)";
     const double ls_low = base_.s1_m(), ls_high = ls_low + base_.ls_height_m();
     const double hs_low = ls_high + base_.s2_m(), hs_high = hs_low + base_.hs_height_m();
-    if (VisibleSteps(scan, t.id, ls_low, ls_high, cloud.sensor_height_m) < 2) return "legs hidden";
-    if (VisibleSteps(scan, t.id, hs_low, hs_high, cloud.sensor_height_m) < 3) return "trunk hidden";
+    const size_t objects = scan_objects_;
+    const VisiblePart legs =
+        VisibleParts(scan, objects, ls_low, ls_high, cloud.sensor_height_m)[t.id];
+    const VisiblePart trunk =
+        VisibleParts(scan, objects, hs_low, hs_high, cloud.sensor_height_m)[t.id];
+    if (std::getenv("DBG"))
+      std::fprintf(stderr, "DBGV legs %d %.2f trunk %d %.2f\n", legs.steps, legs.width_m,
+                   trunk.steps, trunk.width_m);
+    if (legs.steps < 2) return "legs hidden";
+    if (trunk.steps < 3) return "trunk hidden";
     const auto finds = [&](const objects::HeightSegmentation& d,
                            const objects::DetectionContext& c) {
       for (const objects::Detection& x : d.Detect(cloud, c)) {
@@ -283,8 +348,12 @@ class PeopleDiagnosis {
     };
     if (finds(relaxed_.front().second, {context.T_W_S, nullptr})) return relaxed_.front().first;
     for (size_t k = 1; k < relaxed_.size(); ++k) {
-      if (finds(relaxed_[k].second, context)) return relaxed_[k].first;
+      if (finds(relaxed_[k].second, context)) {
+        if (std::getenv("DBG")) DebugPrint(scan, cloud, t, relaxed_[k].first);
+        return relaxed_[k].first;
+      }
     }
+    if (std::getenv("DBG")) DebugPrint(scan, cloud, t, "unknown");
     return "unknown (several)";
   }
 
@@ -294,6 +363,14 @@ class PeopleDiagnosis {
     std::string cause = "elsewhere";
     const double range = (p_W - scan.T_W_S.translation().head<2>()).norm();
     const char* band = range < 2.7 ? " (< 2.7 m)" : range < 5.4 ? " (2.7-5.4 m)" : " (> 5.4 m)";
+    for (size_t i = 0; i < scene.world.objects().size(); ++i) {
+      const sim::WorldObject& o = scene.world.objects()[i];
+      const sim::OfficeObjectInfo& info = scene.info[i];
+      if (info.person_state == sim::PersonState::kSitting &&
+          (o.centre_W.head<2>() - p_W).norm() < 2 * kMatchM) {
+        return "sitting person 30-60 cm off";
+      }
+    }
     for (size_t i = 0; i < scene.world.objects().size(); ++i) {
       const sim::WorldObject& o = scene.world.objects()[i];
       const sim::OfficeObjectInfo& info = scene.info[i];
@@ -328,6 +405,7 @@ class PeopleDiagnosis {
   }
 
   proto::HeightSegmentationOptions base_;
+  size_t scan_objects_ = 0;
   std::vector<std::pair<std::string, objects::HeightSegmentation>> relaxed_;
   std::map<std::string, int> miss_, false_;
 };
