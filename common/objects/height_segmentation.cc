@@ -166,14 +166,15 @@ bool LegsHidden(const Cluster& trunk, const std::vector<LayerPoint>& layer,
   return 2 * hidden >= trunk.count;
 }
 
-// The highest return over a trunk cluster (within kBodyDepthM of its layer points).
-float BodyTop(const Cluster& trunk, const std::vector<LayerPoint>& layer,
-              const std::vector<float>& tops) {
-  float highest = -std::numeric_limits<float>::infinity();
+// Whether at least a quarter of a trunk cluster's steps have returns over it (within
+// kBodyDepthM of their layer points) as high as `height`: shoulders and a head span that much of
+// a trunk; the edge of a door leaf or a wall beside it does not.
+bool TallOver(const Cluster& trunk, const std::vector<LayerPoint>& layer,
+              const std::vector<float>& tops, float height) {
   const int n = static_cast<int>(layer.size());
-  for (int k = 0; k < trunk.count; ++k)
-    highest = std::max(highest, tops[layer[(trunk.begin + k) % n].bin]);
-  return highest;
+  int tall = 0;
+  for (int k = 0; k < trunk.count; ++k) tall += tops[layer[(trunk.begin + k) % n].bin] >= height;
+  return 4 * tall >= trunk.count;
 }
 
 }  // namespace
@@ -221,7 +222,7 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
     }
     if (near_legs < o.min_leg_clusters()) {
       if (!o.hidden_legs() || tops.empty() || !LegsHidden(trunk, trunk_layer, leg_range) ||
-          BodyTop(trunk, trunk_layer, tops) < o.trunk_min_top_m()) {
+          !TallOver(trunk, trunk_layer, tops, static_cast<float>(o.trunk_min_top_m()))) {
         continue;
       }
     } else if (!tops.empty() &&
