@@ -33,7 +33,6 @@
 #include "client/sim/office_world.h"
 #include "common/objects/detector_options.h"
 #include "common/objects/object_detectors.h"
-#include "common/objects/scan_layers.h"
 #include "common/options.h"
 #include "server/objects/object_layer.h"
 #include "tests/eval/eval_suites.h"
@@ -298,29 +297,6 @@ class PeopleDiagnosis {
   }
 
  private:
-  void DebugPrint(const sim::SimLidarScan& scan, const objects::LevelCloud& cloud, const Truth& t,
-                  const std::string& cause) const {
-    const Eigen::Vector2d c_S =
-        (scan.T_W_S.inverse() * Eigen::Vector3d(t.centre_W.x(), t.centre_W.y(), 0)).head<2>();
-    objects::LayerScratch scratch;
-    std::string line;
-    for (auto [lo, hi] : {std::pair{0.25f, 0.75f}, std::pair{0.85f, 1.5f}}) {
-      auto layer = objects::ExtractLayer(
-          cloud, 0.1f,
-          [&](const objects::CloudPoint& p) { return p.height_m > lo && p.height_m < hi; },
-          &scratch);
-      for (const auto& c : objects::ClusterLayer(layer, 0.15f)) {
-        if ((c.centroid.cast<double>() - c_S).norm() < 0.6)
-          line += " " + std::to_string(lo).substr(0, 4) + ":w" +
-                  std::to_string(c.width_m).substr(0, 4) + "@" +
-                  std::to_string((c.centroid.cast<double>() - c_S).norm()).substr(0, 4) + "n" +
-                  std::to_string(c.count);
-      }
-    }
-    std::fprintf(stderr, "DBG %s scan %llu range %.2f id %d:%s\n", cause.c_str(),
-                 static_cast<unsigned long long>(scan.scan_index), c_S.norm(), t.id, line.c_str());
-  }
-
   std::string MissCause(const sim::SimLidarScan& scan, const objects::LevelCloud& cloud,
                         const objects::DetectionContext& context, const Truth& t,
                         const std::vector<Eigen::Vector2d>& found) const {
@@ -332,9 +308,6 @@ class PeopleDiagnosis {
         VisibleParts(scan, objects, ls_low, ls_high, cloud.sensor_height_m)[t.id];
     const VisiblePart trunk =
         VisibleParts(scan, objects, hs_low, hs_high, cloud.sensor_height_m)[t.id];
-    if (std::getenv("DBG"))
-      std::fprintf(stderr, "DBGV legs %d %.2f trunk %d %.2f\n", legs.steps, legs.width_m,
-                   trunk.steps, trunk.width_m);
     if (legs.steps < 2) return "legs hidden";
     if (trunk.steps < 3) return "trunk hidden";
     const auto finds = [&](const objects::HeightSegmentation& d,
@@ -348,12 +321,8 @@ class PeopleDiagnosis {
     };
     if (finds(relaxed_.front().second, {context.T_W_S, nullptr})) return relaxed_.front().first;
     for (size_t k = 1; k < relaxed_.size(); ++k) {
-      if (finds(relaxed_[k].second, context)) {
-        if (std::getenv("DBG")) DebugPrint(scan, cloud, t, relaxed_[k].first);
-        return relaxed_[k].first;
-      }
+      if (finds(relaxed_[k].second, context)) return relaxed_[k].first;
     }
-    if (std::getenv("DBG")) DebugPrint(scan, cloud, t, "unknown");
     return "unknown (several)";
   }
 

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -12,8 +13,9 @@ namespace {
 
 using testing::SceneBuilder;
 
-std::vector<Detection> People(const LevelCloud& cloud) {
-  Result<HeightSegmentation> detector = HeightSegmentation::Create({});
+std::vector<Detection> People(const LevelCloud& cloud,
+                              const proto::HeightSegmentationOptions& options = {}) {
+  Result<HeightSegmentation> detector = HeightSegmentation::Create(options);
   EXPECT_TRUE(detector.ok()) << detector.status().ToString();
   return detector.ok() ? detector->Detect(cloud) : std::vector<Detection>{};
 }
@@ -152,6 +154,114 @@ TEST(HeightSegmentationTest, ChairBackIsNoTrunk) {
       EXPECT_TRUE(People(scene.Scan()).empty()) << distance << " m, yaw " << yaw;
     }
   }
+}
+
+// A person behind a desk: the desk fills the lower section in front of the legs, and the body
+// is seen to rise over trunk_min_top_m, so the trunk alone is a person (at its centre). Without
+// hidden_legs nobody is found.
+TEST(HeightSegmentationTest, FindsPersonWithLegsHiddenBehindDesk) {
+  proto::HeightSegmentationOptions legs_needed;
+  legs_needed.set_hidden_legs(false);
+  for (double distance : {4.0, 6.0}) {
+    testing::SceneBuilder scene;
+    const Eigen::Vector2d truth(distance, 0.2);
+    scene.Person(truth, M_PI);
+    scene.Desk({distance - 0.6, 0.2});
+    const LevelCloud cloud = scene.Scan();
+    const std::vector<Detection> people = People(cloud);
+    ASSERT_EQ(people.size(), 1u) << distance << " m";
+    EXPECT_EQ(people[0].parts, 0);
+    EXPECT_LT((people[0].position_S.cast<double>() - truth).norm(), 0.1) << distance << " m";
+    EXPECT_TRUE(People(cloud, legs_needed).empty()) << distance << " m";
+  }
+}
+
+// A desk alone, and a swivel chair behind one, are not people: nothing over them rises to
+// trunk_min_top_m.
+TEST(HeightSegmentationTest, ChairBehindDeskIsNoPerson) {
+  for (double distance : {3.0, 4.0, 6.0}) {
+    testing::SceneBuilder scene;
+    scene.Chair(client::sim::kOfficeChairStarBase, {distance, 0.2}, 0.0);
+    scene.Desk({distance - 0.7, 0.2});
+    EXPECT_TRUE(People(scene.Scan()).empty()) << distance << " m";
+  }
+}
+
+// People of the simulated office (seed 1) the detector finds within 30 cm of their truth, and
+// its detections within 30 cm of a swivel chair with nobody within 30 cm of them.
+struct OfficeScore {
+  int people_found = 0;
+  int chairs_taken = 0;
+};
+
+OfficeScore ScoreOffice(const std::vector<Detection>& people, const testing::OfficeView& view) {
+  OfficeScore score;
+  std::vector<Eigen::Vector2d> found;
+  for (const Detection& d : people) {
+    found.push_back(
+        (view.T_W_S * Eigen::Vector3d(d.position_S.x(), d.position_S.y(), 0)).head<2>());
+  }
+  const auto near = [](const std::vector<Eigen::Vector2d>& points, const Eigen::Vector2d& p) {
+    return std::any_of(points.begin(), points.end(),
+                       [&](const Eigen::Vector2d& q) { return (q - p).norm() <= 0.3; });
+  };
+  std::vector<Eigen::Vector2d> persons, chairs;
+  for (const client::sim::WorldObject& o : view.scene.world.objects()) {
+    if (o.class_id == client::sim::kOfficePerson) persons.push_back(o.centre_W.head<2>());
+    if (o.class_id == client::sim::kOfficeChairStarBase) chairs.push_back(o.centre_W.head<2>());
+  }
+  for (const Eigen::Vector2d& p : persons) score.people_found += near(found, p);
+  for (const Eigen::Vector2d& p : found) score.chairs_taken += near(chairs, p) && !near(persons, p);
+  return score;
+}
+
+// The office scores of scans [first, last] of the objects eval's walk, with defaults and with
+// `changed` options.
+std::pair<OfficeScore, OfficeScore> ScoreWalk(uint64_t first, uint64_t last,
+                                              const proto::HeightSegmentationOptions& changed) {
+  std::pair<OfficeScore, OfficeScore> sum;
+  for (uint64_t i = first; i <= last; ++i) {
+    const testing::OfficeView view = testing::ScanOfficeWalk(i);
+    const OfficeScore a = ScoreOffice(People(view.cloud), view);
+    const OfficeScore b = ScoreOffice(People(view.cloud, changed), view);
+    sum.first.people_found += a.people_found;
+    sum.first.chairs_taken += a.chairs_taken;
+    sum.second.people_found += b.people_found;
+    sum.second.chairs_taken += b.chairs_taken;
+  }
+  return sum;
+}
+
+// In the office swivel chairs at desks, seen from about 2.2 m, show their seat and back in the
+// lower section as a pair of touching legs under a trunk the sensor cannot see over. Legs fill
+// the section from the floor up; the chair's parts leave a gap. Without the check (0) they are
+// people.
+TEST(HeightSegmentationTest, OfficeChairAtDeskIsNoPerson) {
+  proto::HeightSegmentationOptions unchecked;
+  unchecked.set_leg_max_gap_rings(0);
+  const auto [checked, plain] = ScoreWalk(73, 78, unchecked);
+  EXPECT_EQ(checked.chairs_taken, 0);
+  EXPECT_GE(plain.chairs_taken, 3);
+}
+
+// In the office corridor a walker's hand hangs into the top of the lower section beside the
+// legs, widening their cluster past leg_pair_max_width_m; below leg_core_top_m the legs show
+// alone. Off (0), fewer people are found.
+TEST(HeightSegmentationTest, OfficeHandsBesideTheLegsDoNotHideThem) {
+  proto::HeightSegmentationOptions no_core;
+  no_core.set_leg_core_top_m(0);
+  const auto [core, plain] = ScoreWalk(1044, 1049, no_core);
+  EXPECT_GT(core.people_found, plain.people_found);
+}
+
+// In the office corridor, seen side on, a person's near arm stands more than Dmax in front of
+// the torso and splits the higher section into pieces narrower than HSmin; taken together they
+// are the trunk. Without trunk_merge_gap_m (0) fewer people are found.
+TEST(HeightSegmentationTest, OfficeArmInFrontOfTorsoDoesNotSplitTrunk) {
+  proto::HeightSegmentationOptions no_merge;
+  no_merge.set_trunk_merge_gap_m(0);
+  const auto [merged, plain] = ScoreWalk(22, 25, no_merge);
+  EXPECT_GT(merged.people_found, plain.people_found);
 }
 
 }  // namespace

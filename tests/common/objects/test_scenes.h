@@ -34,9 +34,9 @@ class SceneBuilder {
     }
   }
 
-  // A standing person 1.75 m tall centred at xy, facing `yaw` (the office's proportions).
-  void Person(const Eigen::Vector2d& xy, double yaw) {
-    const double height = 1.75, leg = 0.47 * height, torso = 0.3 * height;
+  // A standing person `height` tall centred at xy, facing `yaw` (the office's proportions).
+  void Person(const Eigen::Vector2d& xy, double yaw, double height = 1.75) {
+    const double leg = 0.47 * height, torso = 0.3 * height;
     const Eigen::Matrix3d R = sim::RotationZ(yaw), I = Eigen::Matrix3d::Identity();
     const auto at = [&](const Eigen::Vector3d& c_O) -> Eigen::Vector3d {
       return Eigen::Vector3d(xy.x(), xy.y(), 0) + R * c_O;
@@ -152,5 +152,29 @@ class SceneBuilder {
   std::vector<sim::Material> materials_;
   std::vector<sim::Primitive> primitives_;
 };
+
+// Scan `index` of the objects eval's walk: the robot on the simulated office's route (seed 1),
+// the VLP-16 0.4 m up at 0.1° steps and 5 Hz, deskewed, 3 cm range noise, walkers moving with
+// the scan's time; with the office's truth at that time.
+struct OfficeView {
+  sim::OfficeScene scene;
+  Eigen::Isometry3d T_W_S = Eigen::Isometry3d::Identity();
+  LevelCloud cloud;
+};
+
+inline OfficeView ScanOfficeWalk(uint64_t index) {
+  sim::LidarSimOptions options;
+  options.azimuth_step_deg = 0.1;
+  options.rate_hz = 5;
+  options.motion = sim::LidarMotion::kDeskewed;
+  Result<sim::LidarSimulator> lidar = sim::LidarSimulator::Create(options);
+  Result<sim::RobotTrajectory> robot = sim::RobotTrajectory::Create(sim::OfficeRobotPath(1));
+  OfficeView view{sim::BuildOfficeScene(1, lidar.ok() ? lidar->ScanStartS(index) : 0), {}, {}};
+  if (!lidar.ok() || !robot.ok()) return view;
+  const sim::SimLidarScan scan = lidar->Scan(view.scene.world, *robot, index, 1);
+  view.T_W_S = scan.T_W_S;
+  view.cloud = MakeLevelCloud(scan.scan, kSensorHeightM);
+  return view;
+}
 
 }  // namespace paintbrush::objects::testing
