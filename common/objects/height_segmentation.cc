@@ -74,17 +74,23 @@ std::vector<Cluster> StandingOnFloor(std::vector<Cluster> legs,
       layer_range[p.bin] = p.range_xy_m;
     }
   }
+  const auto allowance_at = [&](float range) {
+    return static_cast<float>(o.leg_max_gap_rings()) * kRingSpacingTan * range + 0.03f;
+  };
+  float farthest = 0;
+  for (const Cluster& c : legs) farthest = std::max(farthest, c.centroid.norm());
+  const float reach = allowance_at(farthest);
+  const float per_degree = 1 / resolution;
   std::vector<std::vector<float>> heights(legs.size());
   for (const CloudPoint& p : cloud.points) {
-    const int bin = std::min(bins - 1, static_cast<int>(p.azimuth_deg / resolution));
+    if (p.height_m < low - reach || p.height_m > high + reach) continue;
+    const int bin = std::min(bins - 1, static_cast<int>(p.azimuth_deg * per_degree));
     if (owner[bin] < 0 || std::abs(p.range_xy_m - layer_range[bin]) > kBodyDepthM) continue;
     heights[owner[bin]].push_back(p.height_m);
   }
   std::vector<Cluster> standing;
   for (size_t c = 0; c < legs.size(); ++c) {
-    const float allowance =
-        static_cast<float>(o.leg_max_gap_rings()) * kRingSpacingTan * legs[c].centroid.norm() +
-        0.03f;
+    const float allowance = allowance_at(legs[c].centroid.norm());
     std::vector<float>& h = heights[c];
     std::erase_if(h, [&](float v) { return v < low - allowance || v > high + allowance; });
     std::sort(h.begin(), h.end());
@@ -123,25 +129,37 @@ std::vector<Cluster> TrunkCandidates(const std::vector<Cluster>& clusters,
   return trunks;
 }
 
-// The leg candidates: the lower section's clusters that stand for legs and fill the section, and
-// (leg_core_top_m > 0) those of the section below leg_core_top_m, where a hand hanging into the
-// section's top does not widen the legs' cluster. Leaves the full section's layer in `layer`.
+// The leg candidates near a trunk (within leg_match_radius_m): the lower section's clusters
+// that stand for legs and fill the section, and, where one near a trunk is too wide for legs,
+// those of the section below leg_core_top_m (> 0), where a hand hanging into the section's top
+// does not widen the legs' cluster. Leaves the full section's layer in `layer`.
 std::vector<Cluster> LegCandidates(const LevelCloud& cloud,
                                    const proto::HeightSegmentationOptions& o, float low, float high,
-                                   LayerScratch* scratch, std::vector<LayerPoint>* layer) {
+                                   const std::vector<Cluster>& trunks, LayerScratch* scratch,
+                                   std::vector<LayerPoint>* layer) {
+  const float radius = static_cast<float>(o.leg_match_radius_m());
+  const auto near_trunk = [&](const Cluster& c) {
+    return std::any_of(trunks.begin(), trunks.end(), [&](const Cluster& t) {
+      return (c.centroid - t.centroid).norm() <= radius;
+    });
+  };
+  bool too_wide = false;  // a cluster near a trunk too wide for legs: hands beside them?
   const auto legs_of = [&](float top, std::vector<LayerPoint>* section) {
     std::vector<Cluster> legs = SectionClusters(cloud, o, low, top, scratch, section);
-    std::erase_if(legs, [&](const Cluster& c) { return LegCount(c, o) == 0; });
+    std::erase_if(legs, [&](const Cluster& c) {
+      if (!near_trunk(c)) return true;
+      too_wide = too_wide || c.width_m > std::max(o.ls_max_width_m(), o.leg_pair_max_width_m());
+      return LegCount(c, o) == 0;
+    });
     return StandingOnFloor(std::move(legs), *section, cloud, low, top, o);
   };
+  std::vector<Cluster> legs = legs_of(high, layer);
   const float core_top = static_cast<float>(o.leg_core_top_m());
-  std::vector<Cluster> legs;
-  if (core_top > low && core_top < high) {
+  if (too_wide && core_top > low && core_top < high) {
     std::vector<LayerPoint> core_layer;
-    legs = legs_of(core_top, &core_layer);
+    const std::vector<Cluster> core = legs_of(core_top, &core_layer);
+    legs.insert(legs.end(), core.begin(), core.end());
   }
-  const std::vector<Cluster> full = legs_of(high, layer);
-  legs.insert(legs.end(), full.begin(), full.end());
   return legs;
 }
 
@@ -201,15 +219,18 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
   const float hs_low = ls_high + static_cast<float>(o.s2_m());
   const float hs_high = hs_low + static_cast<float>(o.hs_height_m());
   std::vector<LayerPoint> leg_layer, trunk_layer;
-  const std::vector<Cluster> legs = LegCandidates(cloud, o, ls_low, ls_high, &scratch, &leg_layer);
-  const std::vector<float> leg_range = LayerRanges(leg_layer, scratch.best_range.size());
   const std::vector<Cluster> trunks = TrunkCandidates(
       SectionClusters(cloud, o, hs_low, hs_high, &scratch, &trunk_layer), trunk_layer, o);
+  if (trunks.empty()) return {};
+  // The trunk layer's ranges (in scratch) before the lower section's extraction replaces them.
   float max_elevation_deg = 0;
   const std::vector<float> tops =
       o.trunk_min_top_m() > 0 ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()),
                                            scratch.best_range, kBodyDepthM, &max_elevation_deg)
                               : std::vector<float>();
+  const std::vector<Cluster> legs =
+      LegCandidates(cloud, o, ls_low, ls_high, trunks, &scratch, &leg_layer);
+  const std::vector<float> leg_range = LayerRanges(leg_layer, scratch.best_range.size());
 
   // Matching: each trunk centroid with the leg centroids within leg_match_radius_m of it, or
   // none where something nearer hides the legs.
