@@ -6,7 +6,8 @@
 // filtered by the office's traversable map) and into the object layer (server/objects/).
 //   tpr_people / tpr_chairs / tpr_doors: of the objects the scan can show (below), those with a
 //     detection of their class within 30 cm; over the first 1000 scans that show one of the class.
-//     People: standing or walking, within 12 m, ≥ 3 returns in each of the two height sections.
+//     People: standing or walking, within 12 m, ≥ 3 returns in each of the two height sections,
+//     and ≥ 15 cm (HSmin) of them across shown by the higher section's nearest returns.
 //     Chairs: unoccupied, centre at D ± 0.3 m, ≥ 2 returns on each of the θl and θm rings.
 //     Doors: open (a shut leaf continues the wall: the depth segmentation finds openings), the
 //     opening centre within 5 m, seen at ≤ 65° from the wall's normal, its centre and both jambs
@@ -19,6 +20,8 @@
 //     chairs_seen), those with an object of the final layer within 30 cm; false_positives: final
 //     static objects with no true object of their class within 30 cm. The layer gets every scan's
 //     cloud, so objects whose place later shows empty lose confidence.
+// PAINTBRUSH_OBJECTS_DIAGNOSE set: the missed and false people by cause on stderr (see
+// PeopleDiagnosis).
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
