@@ -22,24 +22,41 @@ CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=Releas
   > /dev/null
 cmake --build build-fuzz -j 2 --target "${targets[@]}"
 
+# Runs one target; its outcome goes to build-fuzz/TARGET.result ("ok N" or "CRASH N").
+run_target() {
+  local target=$1 corpus=build-fuzz/corpus/$1 artifacts=build-fuzz/crashes/$1/
+  local log=build-fuzz/$1.log status=ok
+  mkdir -p "$corpus" "$artifacts"
+  cp -n tests/fuzz/corpus/"$target"/* "$corpus"/ 2> /dev/null || true
+  if ! "build-fuzz/bin/$target" -runs="$runs" -max_len=65536 -timeout=10 -rss_limit_mb=2048 \
+    -artifact_prefix="$artifacts" "$corpus" > "$log" 2>&1; then
+    status=CRASH
+  fi
+  echo "$status $(grep -oE 'Done [0-9]+ runs' "$log" | grep -oE '[0-9]+' || echo 0)" \
+    > "build-fuzz/$target.result"
+}
+
+# The targets run FUZZ_JOBS at a time (default: one per core), each on one core.
+jobs=${FUZZ_JOBS:-$(nproc)}
+running=0
+for target in "${targets[@]}"; do
+  rm -f "build-fuzz/$target.result"
+  run_target "$target" &
+  running=$((running + 1))
+  if ((running >= jobs)); then
+    wait -n || true
+    running=$((running - 1))
+  fi
+done
+wait
+
 inputs=0
 crashes=0
 for target in "${targets[@]}"; do
-  corpus=build-fuzz/corpus/$target
-  artifacts=build-fuzz/crashes/$target/
-  mkdir -p "$corpus" "$artifacts"
-  cp -n tests/fuzz/corpus/"$target"/* "$corpus"/ 2> /dev/null || true
-  log=build-fuzz/$target.log
-  if "build-fuzz/bin/$target" -runs="$runs" -max_len=65536 -timeout=10 -rss_limit_mb=2048 \
-      -artifact_prefix="$artifacts" "$corpus" > "$log" 2>&1; then
-    status=ok
-  else
-    status=CRASH
-    crashes=$((crashes + 1))
-  fi
-  done_runs=$(grep -oE 'Done [0-9]+ runs' "$log" | grep -oE '[0-9]+' || echo 0)
+  read -r status done_runs < "build-fuzz/$target.result" || { status=CRASH done_runs=0; }
+  [[ $status == ok ]] || crashes=$((crashes + 1))
   inputs=$((inputs + done_runs))
-  echo "$target: $status, $done_runs inputs (log $log)"
+  echo "$target: $status, $done_runs inputs (log build-fuzz/$target.log)"
 done
 # The last line, also kept for paintbrush-eval --suite hostile.
 echo "{\"fuzz_inputs\": $inputs, \"fuzz_crashes\": $crashes}" | tee build-fuzz/fuzz_summary.json
