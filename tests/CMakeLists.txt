@@ -236,6 +236,7 @@ add_executable(paintbrush-bench
   bench/glasses_walk.cc
   bench/objects_bench.cc
   bench/label_slices_bench.cc
+  bench/fusion_slices_bench.cc
   bench/load_bench.cc
   bench/mesh_bench.cc
   bench/raycast_bench.cc

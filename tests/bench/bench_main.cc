@@ -11,5 +11,6 @@ int main(int argc, char** argv) {
       "line of stdout is one JSON object {\"suite\", \"metrics\"}.",
       {FusionBenchSuite(), RaycastBenchSuite(), StreetRaycastBenchSuite(), StreetBenchSuite(),
        StreetPagedBenchSuite(), SimBenchSuite(), ClientBenchSuite(), SemanticsBenchSuite(),
-       ObjectsBenchSuite(), LabelSlicesBenchSuite(), MeshBenchSuite(), LoadBenchSuite()});
+       ObjectsBenchSuite(), LabelSlicesBenchSuite(), FusionSlicesBenchSuite(), MeshBenchSuite(),
+       LoadBenchSuite()});
 }

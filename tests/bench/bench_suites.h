@@ -24,6 +24,7 @@ Suite SemanticsBenchSuite();
 Suite ObjectsBenchSuite();
 // How long one label at the edge's limits holds the map, whole and in slices.
 Suite LabelSlicesBenchSuite();
+Suite FusionSlicesBenchSuite();
 // Mesh blocks on the street walk: meshing + Draco per block, ratio, viewer sync and latency.
 Suite MeshBenchSuite();
 // paintbrush-load on loopback: a mapper, viewers and 8, 16, 32 pose-only users against one server.
