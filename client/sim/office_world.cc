@@ -97,7 +97,7 @@ struct OfficePlan {
         rooms.push_back(r);
       }
     }
-    // North rooms the robot visits (their doors open), and one meeting room per side elsewhere.
+    // North rooms with desks that the robot visits (their doors open), and the meeting rooms.
     std::vector<int> north_rooms;
     for (int i = 0; i < L::kRoomsPerSide; ++i) north_rooms.push_back(L::kRoomsPerSide + i);
     for (int k = 0; k < L::kVisitedRooms; ++k) {
@@ -105,7 +105,12 @@ struct OfficePlan {
       std::swap(north_rooms[k], north_rooms[pick]);
       rooms[north_rooms[k]].visited = true;
     }
-    rooms[north_rooms[random.UniformInt(L::kVisitedRooms, L::kRoomsPerSide - 1)]].meeting = true;
+    // The north rooms left over are meeting rooms, and the robot visits them too. The draw that
+    // once picked one of them is kept so that the seed's later draws stay as they were.
+    random.UniformInt(L::kVisitedRooms, L::kRoomsPerSide - 1);
+    for (int k = L::kVisitedRooms; k < L::kRoomsPerSide; ++k) {
+      rooms[north_rooms[k]].meeting = rooms[north_rooms[k]].visited = true;
+    }
     rooms[random.UniformInt(0, L::kRoomsPerSide - 1)].meeting = true;
 
     int closed = 0;
@@ -131,13 +136,17 @@ struct OfficePlan {
     }
 
     // Robot loop: east along kRobotOutY with a triangle through each visited room, back west
-    // along kRobotBackY.
+    // along kRobotBackY. In a meeting room the triangle is a flat one (turns under 175°) between
+    // the open leaf (up to 1 m from the wall) and the near row of chairs (their footprints at
+    // least 2.05 m from the wall's centre line).
     path.push_back({1.2, L::kRobotOutY});
     for (const RoomPlan& r : rooms) {
       if (!r.visited) continue;
-      const double x = r.door.x, y_in = L::kCorridorNorthY + 1.6, y_far = L::kCorridorNorthY + 3.3;
+      const double x = r.door.x, y_in = L::kCorridorNorthY + (r.meeting ? 1.43 : 1.6);
+      const double y_far = L::kCorridorNorthY + (r.meeting ? 1.63 : 3.3);
+      const double half_span = r.meeting ? 1.3 : 1.2;
       const Eigen::Vector2d c(x, L::kRobotOutY), d(x, y_in);
-      path.insert(path.end(), {c, d, {x + 1.2, y_far}, {x - 1.2, y_far}, d, c});
+      path.insert(path.end(), {c, d, {x + half_span, y_far}, {x - half_span, y_far}, d, c});
     }
     path.push_back({L::kLengthM - 1.2, L::kRobotOutY});
     path.push_back({L::kLengthM - 1.2, L::kRobotBackY});

@@ -1,10 +1,11 @@
 // The office world (the LiDAR paper's indoor setting, 30 m × 15 m = 450 m²), built from a seed:
 // a corridor along x with five rooms on each side, 10 cm walls, a floor (carpet in the rooms,
 // tiles in the corridor) and a ceiling, one door per room (opening 0.92–0.98 m wide from the
-// seed, leaf closed in the opening or swung ~90° into the room), desks, a meeting table, ≥ 40
-// chairs of two types (type 1: central column on a five-leg star base; type 2: four legs) and
-// standing, walking and sitting people. Walking people move at kWalkerSpeedMps along fixed lanes
-// as a function of time_s; everything else is independent of time_s.
+// seed, leaf closed in the opening or swung ~90° into the room), desks, meeting tables (two
+// north rooms, one south), ≥ 40 chairs of two types (type 1: central column on a five-leg star
+// base; type 2: four legs) and standing, walking and sitting people. Walking people move at
+// kWalkerSpeedMps along fixed lanes as a function of time_s; everything else is independent of
+// time_s.
 //
 // Classes: the two chair types are separate classes (kOfficeChairStarBase, kOfficeChairFourLegs)
 // so that class images and detection ground truth both tell them apart; people are one class
@@ -16,9 +17,9 @@
 // kWidthM]; outer walls inside that rectangle; corridor walls centred at y = kCorridorSouthY and
 // y = kCorridorNorthY (the corridor is 2.3 m clear); partition walls between rooms at x ≈ 6, 12,
 // 18, 24 (± 0.7 from the seed). Corridor walkers use the lane y = kCorridorWalkerY; the robot
-// path (OfficeRobotPath) goes east along y = kRobotOutY, loops through kVisitedRooms north rooms
-// (whose doors are open) and returns west along y = kRobotBackY, ≥ kRobotClearanceM from every
-// obstacle, the walkers included, at all times.
+// path (OfficeRobotPath) goes east along y = kRobotOutY, loops through every north room (whose
+// doors are open: kVisitedRooms with desks, the others meeting rooms) and returns west along y =
+// kRobotBackY, ≥ kRobotClearanceM from every obstacle, the walkers included, at all times.
 #pragma once
 
 #include <Eigen/Core>
@@ -59,7 +60,8 @@ struct OfficeLayout {
   static constexpr double kRobotOutY = 8.0;   // eastbound lane of the robot path
   static constexpr double kRobotBackY = 7.6;  // westbound lane
   static constexpr double kRobotClearanceM = 0.4;
-  static constexpr int kVisitedRooms = 3;  // north rooms the robot path loops through
+  static constexpr int kVisitedRooms =
+      3;  // north rooms with desks; the other two are meeting rooms
 };
 
 enum class PersonState : uint8_t { kNone = 0, kStanding = 1, kWalking = 2, kSitting = 3 };
@@ -113,8 +115,8 @@ void ExportOfficeObjects(const OfficeScene& scene,
                          google::protobuf::RepeatedPtrField<proto::SimObject>* out);
 
 // A closed loop of waypoints (the last connects back to the first) for a robot carrying a LiDAR
-// 0.4 m above the floor: east along the corridor, into and around kVisitedRooms north rooms
-// through their open doors (crossing each doorway at its centre, perpendicular to the wall), and
+// 0.4 m above the floor: east along the corridor, into and around every north room through
+// their open doors (crossing each doorway at its centre, perpendicular to the wall), and
 // back west. Every segment is ≥ kRobotClearanceM from every obstacle of BuildOfficeScene(seed, t)
 // for any t. Deterministic in `seed`.
 std::vector<Eigen::Vector2d> OfficeRobotPath(uint32_t seed);

@@ -273,6 +273,46 @@ TEST(OfficeWorldTest, RobotPathIsClearAtLidarHeight) {
   }
 }
 
+// The route enters two meeting rooms, whose table and four-legged chairs still stand (the
+// furniture keeps clear of the route, so a route through them would leave them empty; a row's
+// middle chair may not fit beside its neighbours, route or not), and
+// passes within 1.5-3 m of most of those chairs, the angle segmentation's reference distance.
+TEST(OfficeWorldTest, RobotPathEntersTwoFurnishedMeetingRooms) {
+  for (uint32_t seed : {1u, 2u, 3u, 4u}) {
+    const OfficeScene scene = BuildOfficeScene(seed);
+    const std::vector<Eigen::Vector2d> path = OfficeRobotPath(seed);
+    auto inside = [](const OfficeRoom& room, const Eigen::Vector2d& p) {
+      return (p.array() > room.min_W.array()).all() && (p.array() < room.max_W.array()).all();
+    };
+    int entered = 0;
+    for (size_t r = 0; r < scene.rooms.size(); ++r) {
+      const OfficeRoom& room = scene.rooms[r];
+      if (!room.meeting_room) continue;
+      int waypoints = 0;
+      for (const Eigen::Vector2d& p : path) waypoints += inside(room, p);
+      if (waypoints == 0) continue;
+      ++entered;
+      EXPECT_TRUE(room.visited_by_robot) << "seed " << seed << " room " << r;
+      int tables = 0, chairs = 0, near = 0;
+      for (const WorldObject& o : scene.world.objects()) {
+        if (InfoOf(scene, o.id).room != static_cast<int>(r)) continue;
+        tables += o.class_id == kOfficeTable;
+        if (o.class_id != kOfficeChairFourLegs) continue;
+        ++chairs;
+        double closest = 1e9;
+        for (const Eigen::Vector2d& p : path) {
+          if (inside(room, p)) closest = std::min(closest, (p - o.centre_W.head<2>()).norm());
+        }
+        near += closest > 1.0 && closest < 3.0;
+      }
+      EXPECT_EQ(tables, 1) << "seed " << seed << " room " << r;
+      EXPECT_GE(chairs, 6) << "seed " << seed << " room " << r;  // two a side, one each end
+      EXPECT_GE(near, chairs / 2) << "seed " << seed << " room " << r;
+    }
+    EXPECT_GE(entered, 2) << "seed " << seed;
+  }
+}
+
 TEST(OfficeWorldTest, RenderedViewSeesWallFloorAndChairs) {
   const OfficeScene scene = BuildOfficeScene(1);
   const std::vector<Eigen::Vector2d> path = OfficeRobotPath(1);
