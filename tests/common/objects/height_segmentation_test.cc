@@ -232,35 +232,36 @@ std::pair<OfficeScore, OfficeScore> ScoreWalk(uint64_t first, uint64_t last,
   return sum;
 }
 
-// In the office swivel chairs at desks, seen from about 2.2 m, show their seat and back in the
-// lower section as a pair of touching legs under a trunk the sensor cannot see over. Legs fill
-// the section from the floor up; the chair's parts leave a gap. Without the check (0) they are
-// people.
+// In the office (scans 105-110: the robot inside the first room with desks) swivel chairs at
+// desks, seen from about 2.2 m, show their seat and back in the lower section as a pair of
+// touching legs under a trunk the sensor cannot see over. Legs fill the section from the floor up;
+// the chair's parts leave a gap. Without the check (0) they are people.
 TEST(HeightSegmentationTest, OfficeChairAtDeskIsNoPerson) {
   proto::HeightSegmentationOptions unchecked;
   unchecked.set_leg_max_gap_rings(0);
-  const auto [checked, plain] = ScoreWalk(73, 78, unchecked);
+  const auto [checked, plain] = ScoreWalk(105, 110, unchecked);
   EXPECT_EQ(checked.chairs_taken, 0);
   EXPECT_GE(plain.chairs_taken, 3);
 }
 
-// In the office corridor a walker's hand hangs into the top of the lower section beside the
-// legs, widening their cluster past leg_pair_max_width_m; below leg_core_top_m the legs show
-// alone. Off (0), fewer people are found.
+// In the office corridor (scans 56-61: the robot just out of the first meeting room) a walker's
+// hand hangs into the top of the lower section beside the legs, widening their cluster past
+// leg_pair_max_width_m; below leg_core_top_m the legs show alone. Off (0), fewer people are found.
 TEST(HeightSegmentationTest, OfficeHandsBesideTheLegsDoNotHideThem) {
   proto::HeightSegmentationOptions no_core;
   no_core.set_leg_core_top_m(0);
-  const auto [core, plain] = ScoreWalk(1044, 1049, no_core);
+  const auto [core, plain] = ScoreWalk(56, 61, no_core);
   EXPECT_GT(core.people_found, plain.people_found);
 }
 
-// In the office corridor, seen side on, a person's near arm stands more than Dmax in front of
-// the torso and splits the higher section into pieces narrower than HSmin; taken together they
-// are the trunk. Without trunk_merge_gap_m (0) fewer people are found.
+// In the office corridor (scans 1251-1254: the robot out of the first meeting room again, a lap
+// later), seen side on, a person's near arm stands more than Dmax in front of the torso and
+// splits the higher section into pieces narrower than HSmin; taken together they are the trunk.
+// Without trunk_merge_gap_m (0) fewer people are found.
 TEST(HeightSegmentationTest, OfficeArmInFrontOfTorsoDoesNotSplitTrunk) {
   proto::HeightSegmentationOptions no_merge;
   no_merge.set_trunk_merge_gap_m(0);
-  const auto [merged, plain] = ScoreWalk(22, 25, no_merge);
+  const auto [merged, plain] = ScoreWalk(1251, 1254, no_merge);
   EXPECT_GT(merged.people_found, plain.people_found);
 }
 
