@@ -73,6 +73,13 @@ bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, const std::vector<fl
          std::min(min_height, VisibleHeight(cloud, end.range_xy_m, max_elevation_deg) - 0.1f);
 }
 
+// Whether the gap a–b is seen across, not edge on: its line and the line of sight to its
+// midpoint make an angle whose sine is at least `min_sine`.
+bool SeenAcross(const Eigen::Vector2f& a, const Eigen::Vector2f& b, float min_sine) {
+  const Eigen::Vector2f middle = 0.5f * (a + b), gap = b - a;
+  return std::abs(Cross(gap, middle)) >= min_sine * gap.norm() * middle.norm();
+}
+
 // Per layer point, the length (first to last point) of the cluster holding it.
 std::vector<float> ClusterLengths(const std::vector<Cluster>& clusters, int n) {
   std::vector<float> length(n, 0.0f);
@@ -120,6 +127,8 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   const float min_depth = static_cast<float>(o.min_depth_behind_m());
   const float min_length = static_cast<float>(o.jamb_min_length_m());
   const std::vector<float> lengths = ClusterLengths(clusters, n);
+  const float min_view_sine =
+      std::sin(static_cast<float>(o.min_view_angle_deg() * std::numbers::pi / 180));
 
   // Gaps from each cluster's last point on, and back from each cluster's first point (a door
   // leaf swung against one jamb continues that side's cluster past the jamb).
@@ -135,6 +144,7 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
     }
     const Eigen::Vector2f a = layer[i].xy_S, b = layer[j].xy_S;
     const Eigen::Vector2f middle = 0.5f * (a + b);
+    if (!SeenAcross(a, b, min_view_sine)) return;
     for (const Detection& d : objects) {
       if ((d.position_S - middle).norm() < 0.5f * min_width) return;
     }

@@ -2,7 +2,8 @@
 // into one layer (nearest point per horizontal step Hr), clustered by XY gap Dmax; a gap of
 // OWmin..OWmax from the last point of one cluster to the first of the next is an object at the
 // gap's midpoint. Clusters seen through the gap (behind the line joining its two ends, as the
-// room beyond an open door) do not interrupt it.
+// room beyond an open door) do not interrupt it. A gap seen edge on (its line close to the line
+// of sight) is no doorway.
 #pragma once
 
 #include <vector>

@@ -65,6 +65,7 @@ constexpr char kDefaultsText[] = R"pb(
     min_depth_behind_m: 0.5
     jamb_min_height_m: 1.05
     jamb_min_length_m: 0.8
+    min_view_angle_deg: 15
   }
   parallel: true
   layer {
@@ -186,6 +187,9 @@ Status ValidateDepth(const proto::DepthSegmentationOptions& o, const std::string
     return Bad(e, "min_width_m", "must be in (0, max_width_m]");
   if (!(std::isfinite(o.jamb_min_height_m()) && o.jamb_min_height_m() >= 0))
     return Bad(e, "jamb_min_height_m", "must be >= 0");
+  if (!(std::isfinite(o.min_view_angle_deg()) && o.min_view_angle_deg() >= 0 &&
+        o.min_view_angle_deg() < 90))
+    return Bad(e, "min_view_angle_deg", "must be in [0, 90)");
   if (!(std::isfinite(o.jamb_min_length_m()) && o.jamb_min_length_m() >= 0))
     return Bad(e, "jamb_min_length_m", "must be >= 0");
   if (!(std::isfinite(o.min_depth_behind_m()) && o.min_depth_behind_m() >= 0))

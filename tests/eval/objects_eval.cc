@@ -24,6 +24,7 @@
 // PeopleDiagnosis).
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <cstdlib>
 #include <map>
 #include <numeric>
@@ -438,6 +439,29 @@ bool Done(const Tally& t) {
   return true;
 }
 
+// Diagnosis (PAINTBRUSH_OBJECTS_DIAGNOSE set): a false static object of the final layer on
+// stderr, with the nearest true objects of the office (class, distance).
+void DiagnoseFalseLayerObject(const server::LayerObject& o, const sim::OfficeScene& scene) {
+  std::vector<std::pair<double, int>> near;
+  for (size_t i = 0; i < scene.world.objects().size(); ++i) {
+    const sim::WorldObject& t = scene.world.objects()[i];
+    const Eigen::Vector2d c = t.class_id == sim::kOfficeDoor
+                                  ? scene.info[i].door_opening_centre_W
+                                  : Eigen::Vector2d(t.centre_W.head<2>());
+    near.push_back({(c - o.position_W).norm(), static_cast<int>(i)});
+  }
+  std::sort(near.begin(), near.end());
+  std::fprintf(stderr,
+               "layer false %s at (%.2f, %.2f) hits %d confidence %.2f near:", o.label.c_str(),
+               o.position_W.x(), o.position_W.y(), o.hits, o.confidence);
+  for (size_t k = 0; k < std::min<size_t>(3, near.size()); ++k) {
+    const sim::WorldObject& t = scene.world.objects()[near[k].second];
+    std::fprintf(stderr, " %s %.2f m (room %d)", scene.world.ClassName(t.class_id).c_str(),
+                 near[k].first, scene.info[near[k].second].room);
+  }
+  std::fprintf(stderr, "\n");
+}
+
 // The final layer against the office's truth (at time 0: doors and chairs do not move).
 void ScoreLayer(const server::ObjectLayer& layer, const sim::OfficeScene& scene, const Tally& tally,
                 Metrics* metrics) {
@@ -450,11 +474,14 @@ void ScoreLayer(const server::ObjectLayer& layer, const sim::OfficeScene& scene,
     if (o.class_id == sim::kOfficeChairStarBase || o.class_id == sim::kOfficeChairFourLegs)
       true_chairs.push_back(o.centre_W.head<2>());
   }
+  const bool diagnose = std::getenv("PAINTBRUSH_OBJECTS_DIAGNOSE") != nullptr;
   for (const server::LayerObject& o : layer.Objects()) {
     if (o.moving) continue;
     const bool door = o.label == "door";
     (door ? layer_doors : layer_chairs).push_back(o.position_W);
-    false_positives += NearestDistance(door ? true_doors : true_chairs, o.position_W) > kMatchM;
+    const bool is_false = NearestDistance(door ? true_doors : true_chairs, o.position_W) > kMatchM;
+    false_positives += is_false;
+    if (diagnose && is_false) DiagnoseFalseLayerObject(o, scene);
   }
   // Found: of the doors and chairs some scan could show (a door shut all the walk is wall).
   int doors_found = 0, chairs_found = 0;

@@ -103,5 +103,32 @@ TEST(DepthSegmentationTest, GapBetweenWallAndChairIsNoDoor) {
   EXPECT_EQ(detector->Detect(cloud).size(), 1u);
 }
 
+// Inside a room, an open leaf seen nearly edge on from its opening side: its free edge and the
+// wall beside the hinge, seen just past that edge, are a leaf's width apart with nothing between,
+// a gap that runs along the line of sight. A doorway is seen across, so it is no door (the
+// doorway itself still is). Without the check (0), a door halfway along the leaf.
+TEST(DepthSegmentationTest, OpenLeafSeenEdgeOnIsNoDoor) {
+  SceneBuilder scene;
+  const double width = 0.96, hinge_y = 0.1;
+  scene.DoorWall(-2.2, hinge_y - 0.5 * width, width, /*open=*/true);
+  const LevelCloud cloud = scene.Scan();
+  const Eigen::Vector2f pocket(-1.68f, 0.14f);  // between the leaf's edge and the wall
+  auto near_pocket = [&](const std::vector<Detection>& found) {
+    int count = 0;
+    for (const Detection& d : found) count += (d.position_S - pocket).norm() < 0.2f;
+    return count;
+  };
+  const std::vector<Detection> found = Doors(cloud);
+  EXPECT_EQ(near_pocket(found), 0);
+  ASSERT_EQ(found.size(), 1u) << "the doorway itself, seen across";
+  EXPECT_LT((found[0].position_S - Eigen::Vector2f(-2.2f, hinge_y - 0.5 * width)).norm(), 0.15);
+  proto::DepthSegmentationOptions no_check;
+  no_check.set_min_view_angle_deg(0);
+  Result<DepthSegmentation> detector = DepthSegmentation::Create(no_check);
+  ASSERT_TRUE(detector.ok());
+  const std::vector<Detection> found0 = detector->Detect(cloud);
+  EXPECT_EQ(near_pocket(found0), 1);
+}
+
 }  // namespace
 }  // namespace paintbrush::objects
