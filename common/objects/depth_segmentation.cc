@@ -63,12 +63,17 @@ constexpr float kJambDepthM = 0.15f;
 constexpr int kJambBins = 2;
 
 // Whether the structure at a gap's end rises to `min_height`, or as high as the sensor sees there.
+// Only steps whose nearest return (`layer_range`) lies within kJambDepthM of the end's range are
+// that structure: a step past a desk's corner shows the wall behind it, which is no jamb.
 bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, const std::vector<float>& top,
-            float min_height, float max_elevation_deg) {
+            const std::vector<float>& layer_range, float min_height, float max_elevation_deg) {
   const int bins = static_cast<int>(top.size());
   float highest = -std::numeric_limits<float>::infinity();
-  for (int k = -kJambBins; k <= kJambBins; ++k)
-    highest = std::max(highest, top[(end.bin + k + bins) % bins]);
+  for (int k = -kJambBins; k <= kJambBins; ++k) {
+    const int bin = (end.bin + k + bins) % bins;
+    if (std::abs(layer_range[bin] - end.range_xy_m) <= kJambDepthM)
+      highest = std::max(highest, top[bin]);
+  }
   return highest >=
          std::min(min_height, VisibleHeight(cloud, end.range_xy_m, max_elevation_deg) - 0.1f);
 }
@@ -137,8 +142,8 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
     if (j < 0 || lengths[i] < min_length || lengths[j] < min_length) return;
     if (!tops.empty()) {
       const float h = static_cast<float>(o.jamb_min_height_m());
-      if (!IsJamb(cloud, layer[i], tops, h, max_elevation_deg) ||
-          !IsJamb(cloud, layer[j], tops, h, max_elevation_deg)) {
+      if (!IsJamb(cloud, layer[i], tops, scratch.best_range, h, max_elevation_deg) ||
+          !IsJamb(cloud, layer[j], tops, scratch.best_range, h, max_elevation_deg)) {
         return;
       }
     }

@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "tests/common/objects/test_scenes.h"
 
 namespace paintbrush::objects {
@@ -128,6 +130,24 @@ TEST(DepthSegmentationTest, OpenLeafSeenEdgeOnIsNoDoor) {
   ASSERT_TRUE(detector.ok());
   const std::vector<Detection> found0 = detector->Detect(cloud);
   EXPECT_EQ(near_pocket(found0), 1);
+}
+
+// A desk's front corner 95 cm from a wall's end, seen so that the desk's end is hidden: past the
+// corner the sensor sees the wall behind the desk, which rises to the ceiling but is no part of
+// the desk; the desk stops at 0.75 m, so the gap is no doorway.
+TEST(DepthSegmentationTest, GapBetweenDeskCornerAndWallEndIsNoDoor) {
+  SceneBuilder scene;
+  scene.Desk({3.0, -0.3 + 0.7});  // its end at y = -0.3, turned away from the sensor
+  scene.HalfWall(3.3, -0.3 - std::sqrt(0.95 * 0.95 - 0.6 * 0.6));
+  scene.Wall(4.5);
+  const LevelCloud cloud = scene.Scan();
+  ASSERT_GT(cloud.points.size(), 10000u);
+  EXPECT_TRUE(Doors(cloud).empty());
+  proto::DepthSegmentationOptions no_check;
+  no_check.set_jamb_min_height_m(0);
+  Result<DepthSegmentation> detector = DepthSegmentation::Create(no_check);
+  ASSERT_TRUE(detector.ok());
+  EXPECT_EQ(detector->Detect(cloud).size(), 1u);  // the gap has a doorway's width and depth
 }
 
 }  // namespace
