@@ -63,14 +63,26 @@ constexpr float kJambDepthM = 0.15f;
 constexpr int kJambBins = 2;
 
 // Whether the structure at a gap's end rises to `min_height`, or as high as the sensor sees there.
+// Only steps whose nearest return (`layer_range`) lies within kJambDepthM of the end's range are
+// that structure: a step past a desk's corner shows the wall behind it, which is no jamb.
 bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, const std::vector<float>& top,
-            float min_height, float max_elevation_deg) {
+            const std::vector<float>& layer_range, float min_height, float max_elevation_deg) {
   const int bins = static_cast<int>(top.size());
   float highest = -std::numeric_limits<float>::infinity();
-  for (int k = -kJambBins; k <= kJambBins; ++k)
-    highest = std::max(highest, top[(end.bin + k + bins) % bins]);
+  for (int k = -kJambBins; k <= kJambBins; ++k) {
+    const int bin = (end.bin + k + bins) % bins;
+    if (std::abs(layer_range[bin] - end.range_xy_m) <= kJambDepthM)
+      highest = std::max(highest, top[bin]);
+  }
   return highest >=
          std::min(min_height, VisibleHeight(cloud, end.range_xy_m, max_elevation_deg) - 0.1f);
+}
+
+// Whether the gap a–b is seen across, not edge on: its line and the line of sight to its
+// midpoint make an angle whose sine is at least `min_sine`.
+bool SeenAcross(const Eigen::Vector2f& a, const Eigen::Vector2f& b, float min_sine) {
+  const Eigen::Vector2f middle = 0.5f * (a + b), gap = b - a;
+  return std::abs(Cross(gap, middle)) >= min_sine * gap.norm() * middle.norm();
 }
 
 // Per layer point, the length (first to last point) of the cluster holding it.
@@ -120,6 +132,8 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   const float min_depth = static_cast<float>(o.min_depth_behind_m());
   const float min_length = static_cast<float>(o.jamb_min_length_m());
   const std::vector<float> lengths = ClusterLengths(clusters, n);
+  const float min_view_sine =
+      std::sin(static_cast<float>(o.min_view_angle_deg() * std::numbers::pi / 180));
 
   // Gaps from each cluster's last point on, and back from each cluster's first point (a door
   // leaf swung against one jamb continues that side's cluster past the jamb).
@@ -128,13 +142,14 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
     if (j < 0 || lengths[i] < min_length || lengths[j] < min_length) return;
     if (!tops.empty()) {
       const float h = static_cast<float>(o.jamb_min_height_m());
-      if (!IsJamb(cloud, layer[i], tops, h, max_elevation_deg) ||
-          !IsJamb(cloud, layer[j], tops, h, max_elevation_deg)) {
+      if (!IsJamb(cloud, layer[i], tops, scratch.best_range, h, max_elevation_deg) ||
+          !IsJamb(cloud, layer[j], tops, scratch.best_range, h, max_elevation_deg)) {
         return;
       }
     }
     const Eigen::Vector2f a = layer[i].xy_S, b = layer[j].xy_S;
     const Eigen::Vector2f middle = 0.5f * (a + b);
+    if (!SeenAcross(a, b, min_view_sine)) return;
     for (const Detection& d : objects) {
       if ((d.position_S - middle).norm() < 0.5f * min_width) return;
     }

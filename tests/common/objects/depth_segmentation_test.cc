@@ -2,6 +2,8 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "tests/common/objects/test_scenes.h"
 
 namespace paintbrush::objects {
@@ -101,6 +103,51 @@ TEST(DepthSegmentationTest, GapBetweenWallAndChairIsNoDoor) {
   Result<DepthSegmentation> detector = DepthSegmentation::Create(no_check);
   ASSERT_TRUE(detector.ok());
   EXPECT_EQ(detector->Detect(cloud).size(), 1u);
+}
+
+// Inside a room, an open leaf seen nearly edge on from its opening side: its free edge and the
+// wall beside the hinge, seen just past that edge, are a leaf's width apart with nothing between,
+// a gap that runs along the line of sight. A doorway is seen across, so it is no door (the
+// doorway itself still is). Without the check (0), a door halfway along the leaf.
+TEST(DepthSegmentationTest, OpenLeafSeenEdgeOnIsNoDoor) {
+  SceneBuilder scene;
+  const double width = 0.96, hinge_y = 0.1;
+  scene.DoorWall(-2.2, hinge_y - 0.5 * width, width, /*open=*/true);
+  const LevelCloud cloud = scene.Scan();
+  const Eigen::Vector2f pocket(-1.68f, 0.14f);  // between the leaf's edge and the wall
+  auto near_pocket = [&](const std::vector<Detection>& found) {
+    int count = 0;
+    for (const Detection& d : found) count += (d.position_S - pocket).norm() < 0.2f;
+    return count;
+  };
+  const std::vector<Detection> found = Doors(cloud);
+  EXPECT_EQ(near_pocket(found), 0);
+  ASSERT_EQ(found.size(), 1u) << "the doorway itself, seen across";
+  EXPECT_LT((found[0].position_S - Eigen::Vector2f(-2.2f, hinge_y - 0.5 * width)).norm(), 0.15);
+  proto::DepthSegmentationOptions no_check;
+  no_check.set_min_view_angle_deg(0);
+  Result<DepthSegmentation> detector = DepthSegmentation::Create(no_check);
+  ASSERT_TRUE(detector.ok());
+  const std::vector<Detection> found0 = detector->Detect(cloud);
+  EXPECT_EQ(near_pocket(found0), 1);
+}
+
+// A desk's front corner 95 cm from a wall's end, seen so that the desk's end is hidden: past the
+// corner the sensor sees the wall behind the desk, which rises to the ceiling but is no part of
+// the desk; the desk stops at 0.75 m, so the gap is no doorway.
+TEST(DepthSegmentationTest, GapBetweenDeskCornerAndWallEndIsNoDoor) {
+  SceneBuilder scene;
+  scene.Desk({3.0, -0.3 + 0.7});  // its end at y = -0.3, turned away from the sensor
+  scene.HalfWall(3.3, -0.3 - std::sqrt(0.95 * 0.95 - 0.6 * 0.6));
+  scene.Wall(4.5);
+  const LevelCloud cloud = scene.Scan();
+  ASSERT_GT(cloud.points.size(), 10000u);
+  EXPECT_TRUE(Doors(cloud).empty());
+  proto::DepthSegmentationOptions no_check;
+  no_check.set_jamb_min_height_m(0);
+  Result<DepthSegmentation> detector = DepthSegmentation::Create(no_check);
+  ASSERT_TRUE(detector.ok());
+  EXPECT_EQ(detector->Detect(cloud).size(), 1u);  // the gap has a doorway's width and depth
 }
 
 }  // namespace
