@@ -669,7 +669,11 @@ BackgroundTrainer::BackgroundTrainer(const StreamingForestOptions& forest_option
 }
 
 BackgroundTrainer::~BackgroundTrainer() {
-  stop_ = true;
+  {
+    const std::lock_guard lock(stop_mutex_);
+    stop_ = true;
+  }
+  stop_cv_.notify_all();
   if (thread_.joinable()) thread_.join();
 }
 
@@ -706,7 +710,10 @@ bool BackgroundTrainer::TrainRound() {
 
 void BackgroundTrainer::Run() {
   while (!stop_) {
-    if (!Round()) std::this_thread::sleep_for(std::chrono::milliseconds(options_.idle_sleep_ms));
+    if (Round()) continue;
+    std::unique_lock lock(stop_mutex_);
+    stop_cv_.wait_for(lock, std::chrono::milliseconds(options_.idle_sleep_ms),
+                      [&] { return stop_.load(); });
   }
 }
 

@@ -340,6 +340,9 @@ class BackgroundTrainer {
   bool last_split_ = true;
   std::atomic<bool> stop_{false};
   std::atomic<bool> training_{true};
+  // Wakes the idle thread at once when the trainer stops (its owner's destructor waits for it).
+  std::mutex stop_mutex_;
+  std::condition_variable stop_cv_;
   mutable std::mutex mutex_;
   mutable std::condition_variable published_;
   // Guarded by mutex_: the latest model and the stats.

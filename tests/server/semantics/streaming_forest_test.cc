@@ -258,6 +258,19 @@ TEST(BackgroundTrainerTest, LearnsFromTheStoreOnItsThreadAndStopsInItsDestructor
   EXPECT_EQ(model->num_classes(), 3);
 }
 
+// An idle trainer (empty store) waits between rounds; stopping it wakes it instead of waiting out
+// the idle period, so destroying its owner (every MapServer) costs no idle sleep.
+TEST(BackgroundTrainerTest, StopsAtOnceWhileIdle) {
+  ExampleStore store(kDim, 16);
+  BackgroundTrainerOptions options;
+  options.idle_sleep_ms = 600000;  // ten minutes: the destructor must not wait for it
+  auto trainer = std::make_unique<BackgroundTrainer>(StreamingForestOptions{}, &store, options);
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // the thread is in its idle wait
+  const auto start = std::chrono::steady_clock::now();
+  trainer.reset();
+  EXPECT_LT(std::chrono::steady_clock::now() - start, std::chrono::seconds(5));
+}
+
 // Without a thread the owner trains round by round, and two trainers fed the same store publish
 // the same forest after the same rounds (what the eval relies on to repeat its numbers).
 TEST(BackgroundTrainerTest, WithoutAThreadTrainsOnlyInTrainRoundAndRepeatsItself) {
