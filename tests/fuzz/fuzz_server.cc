@@ -2,7 +2,8 @@
 // as the server's DDS edge takes them (server/dds_frontend.cc): the envelope checks (kind for the
 // stream, payload size, ids, the session binding), the payload parsed as its message, then the
 // MapServer's own validation and, for what passes, a small map (frames fused, strokes labelled,
-// views rendered). A fresh server per input keeps every crash reproducible from its input alone.
+// views rendered). A fresh server per input keeps every crash reproducible from its input alone:
+// `build-fuzz/bin/fuzz_server CRASH_FILE` replays it in a new process.
 //
 // Input: records of [selector byte][payload length, 2 bytes little-endian][payload]. Selector
 // bits 0-1 pick the stream (frames, view requests, commands, members), bits 2-4 the ids (five
