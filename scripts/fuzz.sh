@@ -3,6 +3,7 @@
 # UndefinedBehaviorSanitizer in build-fuzz/, and runs each for N inputs (default 100000) from its
 # seed corpus (tests/fuzz/corpus/TARGET, copied so that the repository's stays small; the seeds of
 # fuzz_server, fuzz_envelope and fuzz_manifest come from build-fuzz/bin/fuzz_seed_corpus).
+# fuzz_server, the slowest, runs its N inputs as FUZZ_SERVER_PARTS processes (default 2).
 #   scripts/fuzz.sh [N] [TARGET...]
 # Prints one line per target and, last, {"fuzz_inputs": ..., "fuzz_crashes": ...}; exits 1 when
 # a target crashed (its reproducer is in build-fuzz/crashes/TARGET/).
