@@ -28,7 +28,6 @@
 #include <string>
 #include <thread>
 
-#include "client/sim/room_sequence.h"
 #include "common/frame_codec.h"
 #include "common/options.h"
 #include "common/transport/remote_map_service.h"
@@ -39,6 +38,7 @@
 #include "tests/eval/eval_suites.h"
 #include "tests/eval/impersonation_eval.h"
 #include "tests/integration/child_process.h"
+#include "tests/integration/room_script.h"
 
 namespace paintbrush::bench {
 namespace {
@@ -55,35 +55,9 @@ constexpr double kWalkRateHz = 15;
 
 std::string TempPath(const std::string& name) { return "/tmp/paintbrush_reliability_eval_" + name; }
 
-const client::sim::RoomSequence& Room() {
-  static const client::sim::RoomSequence room(client::sim::RoomCamera(160, 120, 130), 3);
-  return room;
-}
-
-proto::DepthFrame RoomFrame(int i) {
-  return FrameToProto(Room().Frame(static_cast<uint64_t>(i)).value(), FrameEncoding{});
-}
-
-// A stroke of 10 points on the surface room frame `i` sees along image row `row`.
-proto::Command RoomStroke(uint64_t id, int i, int row) {
-  const RgbdFrame frame = Room().Frame(static_cast<uint64_t>(i)).value();
-  proto::Command c;
-  c.mutable_stroke()->set_stroke_id(id);
-  c.mutable_stroke()->set_brush_radius_m(0.15f);
-  for (int u = 30; u < 130; u += 10) {
-    const Eigen::Vector3d p =
-        frame.T_W_C * frame.camera.Unproject(u, row, frame.depth_m.at<float>(row, u));
-    for (int k = 0; k < 3; ++k) c.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
-  }
-  return c;
-}
-
-proto::Command RoomLabel(uint64_t id) {
-  proto::Command c;
-  c.mutable_label()->set_stroke_id(id);
-  c.mutable_label()->set_class_name("class" + std::to_string(id % 3));
-  return c;
-}
+using testing::ScriptRoomFrame;
+using testing::ScriptRoomLabel;
+using testing::ScriptRoomStroke;
 
 std::string RoomServerConfig(const std::string& map_dir) {
   return "map { voxel_size_m: 0.05 num_threads: 2 max_resident_mib: 2048 }\n"
@@ -148,14 +122,15 @@ Result<Metrics> KillCase() {
       server->Signal(SIGKILL);
     });
     for (bool alive = true; alive; ++frame) {
-      alive = (*service)->SubmitFrame(RoomFrame(frame)).status.ok();
+      alive = (*service)->SubmitFrame(ScriptRoomFrame(frame)).status.ok();
       if (alive) acked.frames = frame + 1;
       if (alive && frame % 8 == 4) {
         const uint64_t id = static_cast<uint64_t>(frame / 8 + 1);
-        alive =
-            (*service)->SendCommand(RoomStroke(id, frame, 30 + 10 * static_cast<int>(id % 8))).ok();
+        alive = (*service)
+                    ->SendCommand(ScriptRoomStroke(id, frame, 30 + 10 * static_cast<int>(id % 8)))
+                    .ok();
         if (alive) ++acked.strokes;
-        alive = alive && (*service)->SendCommand(RoomLabel(id)).ok();
+        alive = alive && (*service)->SendCommand(ScriptRoomLabel(id)).ok();
         if (alive) acked.classes.insert("class" + std::to_string(id % 3));
       }
     }
@@ -231,10 +206,10 @@ bool SurvivesDamage(const std::string& name, const std::function<void(const std:
   {
     server::MapServer server(options);
     for (int i = 0; i < 12; ++i) {
-      if (!server.SubmitFrame(who, RoomFrame(i)).status.ok()) return false;
+      if (!server.SubmitFrame(who, ScriptRoomFrame(i)).status.ok()) return false;
       if (i == 5 && !server.SaveSnapshot().ok()) return false;
     }
-    server.ApplyCommand(who, RoomStroke(1, 6, 60));
+    server.ApplyCommand(who, ScriptRoomStroke(1, 6, 60));
     if (name == "page_file") {
       damage(dir);
       if (!server.SaveSnapshot().ok()) return false;
@@ -245,7 +220,7 @@ bool SurvivesDamage(const std::string& name, const std::function<void(const std:
   bool noted = false;
   for (const std::string& line : restored.persist_notes())
     noted |= line.find(note) != std::string::npos;
-  const bool serves = restored.SubmitFrame(who, RoomFrame(12)).status.ok();
+  const bool serves = restored.SubmitFrame(who, ScriptRoomFrame(12)).status.ok();
   Progress("reliability: %s: %s, %s\n", name.c_str(), noted ? "noted" : "NOT noted",
            serves ? "serves" : "does NOT serve");
   return noted && serves;

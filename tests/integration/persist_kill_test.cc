@@ -21,11 +21,10 @@
 
 #include <gtest/gtest.h>
 
-#include "client/sim/room_sequence.h"
-#include "common/frame_codec.h"
 #include "common/options.h"
 #include "server/map_server.h"
 #include "tests/integration/loopback_fixture.h"
+#include "tests/integration/room_script.h"
 
 namespace paintbrush::testing {
 namespace {
@@ -46,36 +45,13 @@ std::string ServerConfig(const std::string& map_dir) {
          map_dir + "\" snapshot_period_s: 0.5 journal_sync_ms: 20 }\n";
 }
 
-proto::DepthFrame Frame(int i) {
-  static const client::sim::RoomSequence room(client::sim::RoomCamera(160, 120, 130), 3);
-  return FrameToProto(room.Frame(static_cast<uint64_t>(i)).value(), FrameEncoding{});
-}
-
-// A stroke along image row `row` of frame `i`'s surface.
-proto::Command Stroke(uint64_t id, int i, int row) {
-  static const client::sim::RoomSequence room(client::sim::RoomCamera(160, 120, 130), 3);
-  const RgbdFrame frame = room.Frame(static_cast<uint64_t>(i)).value();
-  proto::Command c;
-  c.mutable_stroke()->set_stroke_id(id);
-  c.mutable_stroke()->set_brush_radius_m(0.15f);
-  for (int u = 30; u < 130; u += 10) {
-    const Eigen::Vector3d p =
-        frame.T_W_C * frame.camera.Unproject(u, row, frame.depth_m.at<float>(row, u));
-    for (int k = 0; k < 3; ++k) c.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
-  }
-  return c;
-}
-
 // The commands of the script, after frame i (none for most frames).
 std::vector<proto::Command> CommandsAfter(int i) {
   std::vector<proto::Command> out;
   if (i % 8 == 4) {
     const uint64_t id = static_cast<uint64_t>(i / 8 + 1);
-    out.push_back(Stroke(id, i, 30 + 10 * static_cast<int>(id % 8)));
-    proto::Command label;
-    label.mutable_label()->set_stroke_id(id);
-    label.mutable_label()->set_class_name("class" + std::to_string(id % 3));
-    out.push_back(label);
+    out.push_back(ScriptRoomStroke(id, i, 30 + 10 * static_cast<int>(id % 8)));
+    out.push_back(ScriptRoomLabel(id));
   }
   if (i == 10) {
     proto::Command mode;
@@ -123,7 +99,7 @@ class PersistKillTest : public ::testing::Test {
   // Sends frame i and its commands; false when the server stopped answering.
   bool Step(int i) {
     if (frames_acked_ <= i) {
-      const FrameReply reply = service_->SubmitFrame(Frame(i));
+      const FrameReply reply = service_->SubmitFrame(ScriptRoomFrame(i));
       if (!reply.status.ok()) return false;
       frames_acked_ = i + 1;
     }
@@ -206,7 +182,7 @@ TEST_F(PersistKillTest, KilledServerComesBackWithEverythingAcknowledged) {
   ASSERT_TRUE(MergeOptionsText(ServerConfig(""), "reference", &options).ok());
   server::MapServer reference(options);
   for (int i = 0; i < frames; ++i) {
-    ASSERT_TRUE(reference.SubmitFrame({"session-kill", "mapper"}, Frame(i)).status.ok());
+    ASSERT_TRUE(reference.SubmitFrame({"session-kill", "mapper"}, ScriptRoomFrame(i)).status.ok());
   }
   EXPECT_EQ(final_stats.map_checksum(), reference.MapChecksums().first);
 }
