@@ -345,9 +345,14 @@ struct EnvelopeReader::Writers {
   std::mutex mutex;
   std::map<dds_instance_handle_t, std::string> participant;  // by publication handle
   std::map<dds_instance_handle_t, bool> alive;               // by publication handle
+  // Set (release) once this object is built, before Cyclone gets its address; the listener reads
+  // it (acquire) first. Cyclone hands the address to its own thread through its own, uninstrumented
+  // synchronisation, which ThreadSanitizer cannot see: this pair is the ordering it can.
+  std::atomic<bool> published{false};
 
   static void OnLiveliness(dds_entity_t, const dds_liveliness_changed_status_t status, void* arg) {
     auto* writers = static_cast<Writers*>(arg);
+    if (!writers->published.load(std::memory_order_acquire)) return;  // never: set before
     std::lock_guard<std::mutex> lock(writers->mutex);
     if (status.alive_count_change > 0) {
       writers->alive[status.last_publication_handle] = true;
@@ -417,6 +422,7 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
   }
   QosPtr qos = MakeQos(kind);
   auto writers = std::make_unique<Writers>();
+  writers->published.store(true, std::memory_order_release);
   dds_listener_t* listener = dds_create_listener(nullptr);
   dds_lset_liveliness_changed_arg(listener, &Writers::OnLiveliness, writers.get(), true);
   const dds_entity_t reader =
@@ -439,7 +445,13 @@ Result<std::unique_ptr<EnvelopeReader>> EnvelopeReader::Create(const Participant
       new EnvelopeReader(kind, subscriber, reader, condition, only_client_id, std::move(writers)));
 }
 
-EnvelopeReader::~EnvelopeReader() { dds_delete(subscriber_); }
+EnvelopeReader::~EnvelopeReader() {
+  // Returns once no listener call runs and none can start. Taking the writers' lock once orders
+  // the listener's last writes before the maps are destroyed where ThreadSanitizer can see it
+  // (Cyclone's own wait for its listeners is uninstrumented).
+  dds_delete(subscriber_);
+  const std::lock_guard<std::mutex> lock(writers_->mutex);
+}
 
 std::vector<Envelope> EnvelopeReader::Take(size_t max, std::vector<Envelope>* ended) {
   constexpr size_t kBatch = 64;
