@@ -1,11 +1,14 @@
 # Paintbrush: interactive semantic 3D mapping (server, wearable clients, tools).
 cmake_minimum_required(VERSION 3.25)
 
-# ccache before project() so that it is picked up as the compiler launcher.
+# ccache before project() so that it is picked up as the compiler launcher. With debug info (the
+# sanitizer presets' -g1) ccache would key each object on the build folder's absolute path, so
+# a fresh clone elsewhere (CI's) would miss every object an earlier build left; CCACHE_NOHASHDIR
+# shares them (CCACHE_BASEDIR, set by the scripts and presets, makes the paths relative).
 find_program(CCACHE_PROGRAM ccache)
 if(CCACHE_PROGRAM)
-  set(CMAKE_C_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
-  set(CMAKE_CXX_COMPILER_LAUNCHER "${CCACHE_PROGRAM}")
+  set(CMAKE_C_COMPILER_LAUNCHER env CCACHE_NOHASHDIR=1 "${CCACHE_PROGRAM}")
+  set(CMAKE_CXX_COMPILER_LAUNCHER env CCACHE_NOHASHDIR=1 "${CCACHE_PROGRAM}")
 endif()
 
 # C is needed because idlc emits C for the DDS envelope.
@@ -26,6 +29,8 @@ option(PAINTBRUSH_BUILD_TESTS "Build unit, integration and scenario tests" ON)
 option(PAINTBRUSH_NATIVE "Tune for this machine's CPU (-march=native): the binaries may not run \
 on another machine" OFF)
 option(PAINTBRUSH_WERROR "Treat warnings in our own code as errors (CI)" OFF)
+option(PAINTBRUSH_BUILD_BENCH "Build paintbrush-bench, paintbrush-eval and their helper programs"
+  ON)
 set(PAINTBRUSH_SANITIZE "" CACHE STRING
   "Sanitizers for every target: empty, \"address,undefined\" or \"thread\"")
 set_property(CACHE PAINTBRUSH_SANITIZE PROPERTY STRINGS "" "address,undefined" "thread")
@@ -66,6 +71,18 @@ if(PAINTBRUSH_SANITIZE)
     # Undefined behaviour aborts instead of printing and going on, so the test fails on it.
     add_compile_options(-fno-sanitize-recover=undefined)
   endif()
+endif()
+# How many times slower than a plain build a sanitized one runs. Liveliness leases stretch by it
+# (common/transport/streams.h), so that a process the sanitizer slows is not taken for vanished;
+# so do the tests' waits and ctest's timeout (tests/CMakeLists.txt).
+set(PAINTBRUSH_TIME_SCALE 1)
+if(PAINTBRUSH_SANITIZE STREQUAL "address,undefined")
+  set(PAINTBRUSH_TIME_SCALE 2)
+elseif(PAINTBRUSH_SANITIZE STREQUAL "thread")
+  set(PAINTBRUSH_TIME_SCALE 4)
+endif()
+if(NOT PAINTBRUSH_TIME_SCALE EQUAL 1)
+  add_compile_definitions(PAINTBRUSH_TIME_SCALE=${PAINTBRUSH_TIME_SCALE})
 endif()
 # TSan sees only the synchronisation of instrumented code, and TBB (ours, OpenCV's and OpenVDB's
 # thread pool) hands tasks between threads inside libtbb. scripts/tsan_tbb.sh builds libtbb with
@@ -122,6 +139,9 @@ endif()
 
 # `cmake --install build --prefix P`: the programs in P/bin and deploy/ in P/share/paintbrush/deploy,
 # where they look for it relative to themselves (common/options.h, ProjectRoot()).
-install(TARGETS paintbrush-server paintbrush-client paintbrush-sim paintbrush-bench paintbrush-eval
-  RUNTIME DESTINATION bin)
+set(paintbrush_programs paintbrush-server paintbrush-client paintbrush-sim)
+if(PAINTBRUSH_BUILD_BENCH)
+  list(APPEND paintbrush_programs paintbrush-bench paintbrush-eval)
+endif()
+install(TARGETS ${paintbrush_programs} RUNTIME DESTINATION bin)
 install(DIRECTORY deploy/ DESTINATION share/paintbrush/deploy)

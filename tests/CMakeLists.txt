@@ -8,15 +8,20 @@ if(PAINTBRUSH_BUILD_TESTS)
   # first report and fails. One variable each: gtest_discover_tests flattens list properties.
   # UBSan needs none: -fno-sanitize-recover=undefined makes its reports fatal.
   set(paintbrush_test_environment "")
-  # How many times slower than a plain build the tests run: child-process waits scale by it
-  # (tests/integration/child_process.h), and so does ctest's timeout.
-  set(paintbrush_time_scale 1)
-  if(PAINTBRUSH_SANITIZE STREQUAL "address,undefined")
-    set(paintbrush_time_scale 2)
-  elseif(PAINTBRUSH_SANITIZE STREQUAL "thread")
-    set(paintbrush_time_scale 4)
+  # Child-process waits (tests/integration/child_process.h) and ctest's timeout scale by how many
+  # times slower than a plain build the tests run (PAINTBRUSH_TIME_SCALE, set in the top-level
+  # CMakeLists.txt).
+  math(EXPR paintbrush_test_timeout "600 * ${PAINTBRUSH_TIME_SCALE}")
+  # The tests that are heavy arithmetic (fusing and raycasting hundreds of frames, stereo at
+  # 640x480) check the same outcomes on a smaller workload (tests/workload.h) where they run many
+  # times slower: under a sanitizer by default.
+  if(PAINTBRUSH_SANITIZE)
+    set(paintbrush_small_default ON)
+  else()
+    set(paintbrush_small_default OFF)
   endif()
-  math(EXPR paintbrush_test_timeout "600 * ${paintbrush_time_scale}")
+  option(PAINTBRUSH_SMALL_TEST_WORKLOADS "Heavy tests check their outcomes on smaller workloads"
+    ${paintbrush_small_default})
   if(PAINTBRUSH_SANITIZE STREQUAL "address,undefined")
     set(paintbrush_test_environment
       ENVIRONMENT "ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:check_initialization_order=1")
@@ -34,7 +39,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gtest_main paintbrush_warnings)
     target_compile_definitions(${name} PRIVATE
       PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}" PAINTBRUSH_SOURCE_DIR="${CMAKE_SOURCE_DIR}"
-      PAINTBRUSH_TIME_SCALE=${paintbrush_time_scale})
+      PAINTBRUSH_SMALL_TEST_WORKLOADS=$<BOOL:${PAINTBRUSH_SMALL_TEST_WORKLOADS}>)
     gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60
       PROPERTIES TIMEOUT ${paintbrush_test_timeout} ${paintbrush_test_environment})
   endfunction()
@@ -199,11 +204,19 @@ if(PAINTBRUSH_BUILD_TESTS)
       viewer_limit_test.cc
       viewer_test.cc
     LIBS paintbrush::server paintbrush::client paintbrush::transport paintbrush::viewer)
-  # The kill loop at full length (20 kills; the default run has 5): label long.
+  # The kill loop at full length (20 kills; the default run has 5): label long. It runs the same
+  # test on the same domain, so it gets a DDS discovery tag and a temp folder of its own
+  # (tests/test_isolation.cc keeps what the environment sets): ctest may run both at once.
+  string(MD5 paintbrush_build_hash "${CMAKE_BINARY_DIR}")
+  string(SUBSTRING "${paintbrush_build_hash}" 0 16 paintbrush_build_hash)
+  set(paintbrush_long_tmp "${CMAKE_BINARY_DIR}/Testing/persist_kill_long")
+  file(MAKE_DIRECTORY "${paintbrush_long_tmp}")
   add_test(NAME persist_kill.twenty_kills
     COMMAND integration_tests --gtest_filter=PersistKillTest.*)
   set_tests_properties(persist_kill.twenty_kills PROPERTIES LABELS long
-    ENVIRONMENT PAINTBRUSH_KILL_RESTARTS=20 TIMEOUT ${paintbrush_test_timeout})
+    ENVIRONMENT
+      "PAINTBRUSH_KILL_RESTARTS=20;PAINTBRUSH_DDS_TAG=pb-long-${paintbrush_build_hash};TEST_TMPDIR=${paintbrush_long_tmp}/"
+    TIMEOUT ${paintbrush_test_timeout})
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
   # paintbrush-server reads the installed deploy/server.pbtxt (edited here to tell it apart from the
@@ -228,7 +241,11 @@ if(PAINTBRUSH_BUILD_TESTS)
   endif()
 endif()
 
-# Benchmarks and evaluations are programs that print one JSON line per suite.
+# Benchmarks and evaluations are programs that print one JSON line per suite. A sanitizer build
+# (which runs the tests, not the timings) leaves them out: PAINTBRUSH_BUILD_BENCH=OFF.
+if(NOT PAINTBRUSH_BUILD_BENCH)
+  return()
+endif()
 add_executable(paintbrush-bench
   bench/bench_main.cc
   bench/client_bench.cc

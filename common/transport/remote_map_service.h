@@ -10,6 +10,7 @@
 #include <set>
 #include <string>
 
+#include "common/build_time_scale.h"
 #include "common/transport/dds_transport.h"
 #include "common/transport/map_service.h"
 #include "proto/session.pb.h"
@@ -122,7 +123,7 @@ class RemoteMapService : public MapServiceInterface {
   }
 
   const std::string session_id_, client_id_;
-  double reply_timeout_s_ = 10.0;
+  double reply_timeout_s_ = 10.0 * kBuildTimeScale;  // longer in a sanitized build
   double resume_timeout_s_ = 0;
   Notify notify_;
   uint64_t next_seq_ = 1;

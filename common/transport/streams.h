@@ -11,6 +11,8 @@
 #include <limits>
 #include <string_view>
 
+#include "common/build_time_scale.h"
+
 namespace paintbrush::transport {
 
 // What an envelope's payload is; the wire value is the envelope's int32 `kind`. Each kind travels
@@ -46,11 +48,11 @@ inline constexpr int32_t kKeepAll = 0;
 // lease_s value for no liveliness lease.
 inline constexpr double kNoLease = std::numeric_limits<double>::infinity();
 // Lease of the server stats writer: a reader sees AliveWriters() fall this long after a crash
-// (so a client notices a vanished server well inside 2 s).
-inline constexpr double kServerStatsLeaseS = 1.0;
+// (so a client notices a vanished server well inside 2 s). A sanitized build stretches it.
+inline constexpr double kServerStatsLeaseS = 1.0 * kBuildTimeScale;
 // Lease of a client's membership writer: the server notices a vanished client this long after it
-// stopped (well inside the 2 s a shared session allows).
-inline constexpr double kMembershipLeaseS = 1.0;
+// stopped (well inside the 2 s a shared session allows). A sanitized build stretches it.
+inline constexpr double kMembershipLeaseS = 1.0 * kBuildTimeScale;
 
 // One stream. Volatile readers miss what was written before they matched: wait for matching.
 struct StreamSpec {

@@ -16,17 +16,15 @@
 #include <thread>
 #include <vector>
 
+#include "common/build_time_scale.h"
+
 extern char** environ;
 
 namespace paintbrush::testing {
 
-// How much slower than a plain build this one runs (tests/CMakeLists.txt: 1, or more under a
-// sanitizer). Every wait for a child process scales by it: a timeout says how long is too long.
-#ifdef PAINTBRUSH_TIME_SCALE
-inline constexpr double kTimeScale = PAINTBRUSH_TIME_SCALE;
-#else
-inline constexpr double kTimeScale = 1.0;
-#endif
+// How much slower than a plain build this one runs (1, or more under a sanitizer). Every wait for
+// a child process scales by it: a timeout says how long is too long.
+inline constexpr double kTimeScale = kBuildTimeScale;
 
 inline std::string BinaryPath(const std::string& name) {
   return std::string(PAINTBRUSH_BINARY_DIR) + "/bin/" + name;

@@ -204,8 +204,8 @@ TEST(SessionsTest, KilledClientIsNoticedAndItsRejoinGetsItsSettingsBack) {
   EXPECT_FALSE(member->present());
   EXPECT_EQ(member->vanished(), 1u);
   EXPECT_EQ(member->cursor_points(), 0u);
-  // The lease is 1 s; the stats come every 100 ms.
-  EXPECT_LE(noticed_s, 2.0);
+  // The lease is 1 s (times kTimeScale); the stats come every 100 ms.
+  EXPECT_LE(noticed_s, 2.0 * testing::kTimeScale);
   RecordProperty("vanished_noticed_after_ms", static_cast<int>(noticed_s * 1000));
 
   // The same identity from another process: a rejoin, with the views it had chosen.

@@ -72,12 +72,12 @@ TEST(VanishedServerTest, ClientNoticesAKilledServerAndExitsNonZero) {
 
   server->Signal(SIGKILL);
   const auto killed = Clock::now();
-  // The lease is 1 s; the client looks every 50 ms while it waits for an answer.
+  // The lease is 1 s (times kTimeScale); the client looks every 50 ms while it waits for an answer.
   const std::optional<int> exit_code = client->Wait(10.0);
   const double noticed_s = SecondsSince(killed);
   ASSERT_TRUE(exit_code.has_value()) << "the client is still running\n" << client->Log();
   EXPECT_EQ(*exit_code, 1) << client->Log();
-  EXPECT_LE(noticed_s, 2.0) << client->Log();
+  EXPECT_LE(noticed_s, 2.0 * testing::kTimeScale) << client->Log();
   EXPECT_NE(client->Log().find("the server vanished"), std::string::npos) << client->Log();
   RecordProperty("client_exit_after_kill_ms", static_cast<int>(noticed_s * 1000));
   // The probe's own connection says so too, instead of waiting for stats.
@@ -103,8 +103,9 @@ TEST(VanishedServerTest, ReconnectingClientResumesOnANewServerAndSeesTheNewEpoch
   }
   first->Signal(SIGKILL);
   ASSERT_TRUE(first->Wait(5.0).has_value());
-  // The client waits for a server; it must not give up while there is none.
-  std::this_thread::sleep_for(std::chrono::seconds(3));
+  // The client waits for a server; it must not give up while there is none. Three leases (each
+  // 1 s times kTimeScale) give it time to notice.
+  std::this_thread::sleep_for(std::chrono::duration<double>(3.0 * testing::kTimeScale));
   ASSERT_FALSE(client->Wait(0.0).has_value()) << client->Log();
   EXPECT_NE(client->Log().find("the server vanished"), std::string::npos) << client->Log();
 

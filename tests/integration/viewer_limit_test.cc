@@ -77,7 +77,7 @@ TEST(ViewerLimitTest, LimitedViewerGetsNearBlocksFirstWithinItsBudgetThenTheWhol
   // The whole map, from the shared stream, once the mesher is done.
   auto full = viewer::MapSubscriber::Create(**participant, transport.partition());
   ASSERT_TRUE(full.ok());
-  ASSERT_TRUE((*full)->WaitForBlocks(1, 3.0, 60.0));
+  ASSERT_TRUE((*full)->WaitForBlocks(1, 3.0, 60.0 * testing::kTimeScale));
   const std::vector<viewer::BlockSummary> whole = (*full)->Blocks();
   const viewer::SubscriberStats whole_stats = (*full)->Stats();
   ASSERT_GT(whole.size(), 10u);
@@ -108,7 +108,8 @@ TEST(ViewerLimitTest, LimitedViewerGetsNearBlocksFirstWithinItsBudgetThenTheWhol
   const int64_t join_ns = WallClockNs();
   ASSERT_TRUE((*service)->Join(proto::MEMBER_ROLE_VIEWER, request).ok());
   // Whole once every block is held at full detail.
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(40);
+  const auto deadline = std::chrono::steady_clock::now() +
+                        std::chrono::duration<double>(40.0 * testing::kTimeScale);
   auto complete = [&] {
     const std::vector<viewer::BlockSummary> held = (*limited)->Blocks();
     if (held.size() != whole.size()) return false;

@@ -10,6 +10,7 @@
 #include "client/sim/room_scene.h"
 #include "client/sim/room_sequence.h"
 #include "common/geometry.h"
+#include "tests/workload.h"
 
 namespace paintbrush::client {
 namespace {
@@ -95,7 +96,9 @@ TEST(RoomTrajectory, LooksAtTheObjects) {
   // Over one loop at 15 Hz (low resolution, same field of view): objects fill a good part of the
   // view on average and every object is seen well in some frame.
   const PinholeCamera camera = RoomCamera(160, 120, 525.0 / 4);
-  for (uint32_t seed : {1u, 2u, 3u, 4u, 5u, 6u, 7u, 8u}) {
+  // Small workloads: the first two seeds.
+  const uint32_t seeds = testing::Workload(8u, 2u);
+  for (uint32_t seed = 1; seed <= seeds; ++seed) {
     const RoomTrajectory trajectory(seed);
     const RoomScene room(seed);
     double object_fraction = 0;

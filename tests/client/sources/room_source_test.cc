@@ -7,6 +7,7 @@
 #include <cstring>
 
 #include "client/sources/source_registry.h"
+#include "tests/workload.h"
 
 namespace paintbrush::client::sources {
 namespace {
@@ -70,10 +71,11 @@ TEST(RoomSource, FramesFollowTheTrajectoryAt15Hz) {
 TEST(RoomSource, BackProjectedDepthLiesOnTheSurfaces) {
   RoomSource source(RoomCamera(), 1, 0, 0);
   std::vector<RgbdFrame> frames;
-  for (int i = 0; i <= 45; ++i) {
+  const int last = testing::Workload(45, 9);  // small workloads: a shorter stretch of the walk
+  for (int i = 0; i <= last; ++i) {
     Result<RgbdFrame> frame = NextRgbd(source);
     ASSERT_TRUE(frame.ok());
-    if (i == 0 || i == 45) frames.push_back(*frame);
+    if (i == 0 || i == last) frames.push_back(*frame);
   }
   // And a held-out viewpoint the source never produced.
   RgbdFrame held_out = frames[0];

@@ -10,18 +10,22 @@
 #include "client/sim/room_sequence.h"
 #include "common/options.h"
 #include "server/map/tsdf_map.h"
+#include "tests/workload.h"
 
 namespace paintbrush::map {
 namespace {
 
 TEST(FusionAccuracyTest, AnalyticRoomFromHeldOutPosesWithinOneVoxel) {
-  client::sim::RoomSequence room(client::sim::RoomCamera(640, 480, 525), 1);
+  // Small workloads: a quarter of the pixels (the same field of view) and half the held-out poses.
+  client::sim::RoomSequence room(testing::Workload(client::sim::RoomCamera(640, 480, 525),
+                                                   client::sim::RoomCamera(320, 240, 262.5)),
+                                 1);
   TsdfMap map(TsdfMapOptions{});
   // One loop of the walk (18 s at 15 Hz).
   for (int i = 0; i < 270; ++i) map.Fuse(*room.Next());
   const double voxel = map.options().voxel_size_m;
   int64_t hits = 0, within = 0, pixels = 0;
-  for (int k = 0; k < 10; ++k) {
+  for (int k = 0; k < testing::Workload(10, 5); ++k) {
     const Eigen::Isometry3d T_W_C = room.trajectory().HeldOutPose(17 + 25 * k);
     const RenderedView view = map.Raycast(room.camera(), T_W_C, RaycastOptions{});
     const cv::Mat truth = room.scene().RenderDepth(room.camera(), T_W_C);

@@ -14,6 +14,7 @@
 #include "client/sim/room_sequence.h"
 #include "common/options.h"
 #include "server/map/tsdf_map.h"
+#include "tests/workload.h"
 
 namespace paintbrush::map {
 namespace {
@@ -97,17 +98,21 @@ std::string Describe(const Agreement& a) {
          std::to_string(a.worst_row) + ")";
 }
 
-// Fuses `frames` frames of the analytic room seen by `cam`, then compares the views from `views`
-// held-out poses, 25 apart from `first_pose`.
-Agreement RoomAgreement(const PinholeCamera& cam, int frames, int views, int first_pose) {
-  client::sim::RoomSequence room(cam, 1);
+// Fuses `frames` frames of the analytic room seen by `fuse_cam` (by default `cam`), then compares
+// the views of `cam` from `views` held-out poses, 25 apart from `first_pose`.
+Agreement RoomAgreement(const PinholeCamera& cam, int frames, int views, int first_pose,
+                        const PinholeCamera& fuse_cam) {
+  client::sim::RoomSequence room(fuse_cam, 1);
   TsdfMap map(TsdfMapOptions{});
   for (int i = 0; i < frames; ++i) map.Fuse(*room.Next());
   Agreement a;
   for (int k = 0; k < views; ++k) {
-    Compare(map, room.camera(), room.trajectory().HeldOutPose(first_pose + 25 * k), &a);
+    Compare(map, cam, room.trajectory().HeldOutPose(first_pose + 25 * k), &a);
   }
   return a;
+}
+Agreement RoomAgreement(const PinholeCamera& cam, int frames, int views, int first_pose) {
+  return RoomAgreement(cam, frames, views, first_pose, cam);
 }
 
 // Where the depths around a pixel agree, so does its shade (and every row is shaded).
@@ -118,7 +123,12 @@ void ExpectShadesAgree(const Agreement& a) {
 }
 
 TEST(RaycastPredictionTest, AnalyticRoomAgreesWithMarchingEveryRay) {
-  const Agreement a = RoomAgreement(client::sim::RoomCamera(640, 480, 525), 150, 6, 12);
+  // Small workloads: fused from a quarter of the pixels (the same field of view), and a third of
+  // the views.
+  const PinholeCamera cam = client::sim::RoomCamera(640, 480, 525);
+  const Agreement a =
+      RoomAgreement(cam, 150, testing::Workload(6, 2), 12,
+                    testing::Workload(cam, client::sim::RoomCamera(320, 240, 262.5)));
   RecordProperty("agreement", Describe(a));
   ASSERT_GT(a.both, 0.9 * a.pixels);
   EXPECT_GE(a.predicted, 0.6 * a.pixels) << Describe(a);  // the shortcuts are taken
