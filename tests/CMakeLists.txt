@@ -12,8 +12,8 @@ if(PAINTBRUSH_BUILD_TESTS)
   # times slower than a plain build the tests run (PAINTBRUSH_TIME_SCALE, set in the top-level
   # CMakeLists.txt).
   math(EXPR paintbrush_test_timeout "600 * ${PAINTBRUSH_TIME_SCALE}")
-  # The tests that are heavy arithmetic (fusing and raycasting hundreds of frames, stereo at
-  # 640x480) check the same outcomes on a smaller workload (tests/workload.h) where they run many
+  # The tests that are heavy arithmetic (fusing and raycasting hundreds of frames, rendering many
+  # seeds) check the same outcomes on a smaller workload (tests/workload.h) where they run many
   # times slower: under a sanitizer by default.
   if(PAINTBRUSH_SANITIZE)
     set(paintbrush_small_default ON)

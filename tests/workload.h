@@ -1,7 +1,7 @@
 #pragma once
 
 // The size of the heavy tests' workloads. Tests that are mostly arithmetic (fusing and raycasting
-// hundreds of frames, stereo matching at 640x480) run many times slower under a sanitizer, where
+// hundreds of frames, rendering many seeds) run many times slower under a sanitizer, where
 // the point is to run every code path, not the full-size scene. With
 // PAINTBRUSH_SMALL_TEST_WORKLOADS (on by default in the sanitizer presets) they check the same
 // outcomes on a smaller workload: fewer frames, poses or seeds, or a smaller camera with the same

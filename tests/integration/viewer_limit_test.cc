@@ -108,8 +108,8 @@ TEST(ViewerLimitTest, LimitedViewerGetsNearBlocksFirstWithinItsBudgetThenTheWhol
   const int64_t join_ns = WallClockNs();
   ASSERT_TRUE((*service)->Join(proto::MEMBER_ROLE_VIEWER, request).ok());
   // Whole once every block is held at full detail.
-  const auto deadline = std::chrono::steady_clock::now() +
-                        std::chrono::duration<double>(40.0 * testing::kTimeScale);
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::duration<double>(40.0 * testing::kTimeScale);
   auto complete = [&] {
     const std::vector<viewer::BlockSummary> held = (*limited)->Blocks();
     if (held.size() != whole.size()) return false;
