@@ -56,7 +56,8 @@ else
   # Each changed file, or for a header the unit of the same stem, when the build compiles it.
   files=()
   while IFS= read -r file; do
-    unit=${file%.h}.cc
+    unit=$file
+    [[ $file == *.h ]] && unit=${file%.h}.cc
     if printf '%s\n' "${units[@]}" | grep -qxF "$unit"; then files+=("$unit"); fi
   done < <(changed_files "$base" | sort -u)
   mapfile -t files < <(printf '%s\n' "${files[@]}" | sed '/^$/d' | sort -u)
