@@ -45,6 +45,7 @@ add_subdirectory(persist)
 add_library(paintbrush_server STATIC
   admission.cc
   dds_frontend.cc
+  frame_queue.cc
   map_colour_source.cc
   map_server.cc
   map_server_alignment.cc
@@ -56,6 +57,7 @@ add_library(paintbrush_server STATIC
   map_server_sessions.cc
   relative_pose.cc
   semantic_mapper.cc
+  sequence_gaps.cc
   view_render.cc)
 target_link_libraries(paintbrush_server
   PUBLIC paintbrush::map paintbrush::mesh paintbrush::object_layer paintbrush::persist

@@ -1,8 +1,10 @@
 #include "server/dds_frontend.h"
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <iterator>
+#include <optional>
 #include <random>
 
 #include <google/protobuf/message_lite.h>
@@ -29,6 +31,8 @@ using transport::StreamSpec;
 
 namespace {
 constexpr double kPollS = 0.1;  // how often loops look at stop_
+// A sender silent this long starts its numbering anew (SequenceGaps).
+constexpr double kForgetSenderS = 120;
 
 ClientKey KeyOf(const Envelope& envelope) {
   return {envelope.session_id, envelope.client_id, envelope.seq};
@@ -54,8 +58,7 @@ constexpr DdsFrontend::HandlerRow DdsFrontend::kHandlers[] = {
 };
 
 Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
-                                                         const proto::TransportOptions& transport,
-                                                         int stats_period_ms) {
+                                                         const proto::ServerOptions& options) {
   static_assert(
       [] {
         for (const StreamSpec& stream : transport::kStreams) {
@@ -66,8 +69,9 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
         return std::size(kHandlers) <= transport::kStreamCount;
       }(),
       "kHandlers needs exactly one row per Audience::kServer stream and none for the others");
+  const proto::TransportOptions& transport = options.transport();
   std::unique_ptr<DdsFrontend> frontend(
-      new DdsFrontend(server, transport.max_payload_bytes(), stats_period_ms));
+      new DdsFrontend(server, transport.max_payload_bytes(), options.stats_period_ms()));
   auto participant =
       transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
   if (!participant.ok()) return participant.status();
@@ -75,6 +79,9 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
   if (Status s = frontend->OpenStreams(transport.partition()); !s.ok()) return s;
   DdsFrontend* f = frontend.get();
   for (const HandlerRow& row : kHandlers) f->threads_.emplace_back([f, &row] { f->Serve(row); });
+  for (int i = 0; i < std::max(1, options.frame_workers()); ++i) {
+    f->threads_.emplace_back([f] { f->FrameWorker(); });
+  }
   f->threads_.emplace_back([f] { f->StatsLoop(); });
   f->viewer_streams_ = server->StartViewerStreams(*f->participant_, transport.partition());
   f->mesh_streamer_ = server->StartMeshStreamer([f](const mesh::EncodedBlock& block) {
@@ -98,6 +105,7 @@ Status DdsFrontend::OpenStreams(const std::string& partition) {
       auto reader = EnvelopeReader::Create(*participant_, stream.kind, partition);
       if (!reader.ok()) return reader.status();
       readers_[i] = std::move(reader).value();
+      gaps_[i] = std::make_unique<SequenceGaps>(kForgetSenderS);
     } else {
       auto writer = EnvelopeWriter::Create(*participant_, stream.kind, partition);
       if (!writer.ok()) return writer.status();
@@ -109,6 +117,7 @@ Status DdsFrontend::OpenStreams(const std::string& partition) {
 
 DdsFrontend::~DdsFrontend() {
   stop_ = true;
+  frames_.Stop();
   for (std::thread& t : threads_) {
     if (t.joinable()) t.join();
   }
@@ -183,17 +192,37 @@ void DdsFrontend::Serve(const HandlerRow& row) {
   while (!stop_) {
     if (!reader.WaitForData(kPollS)) continue;
     std::vector<Envelope> gone;
-    for (const Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr)) {
-      if (Status s = CheckEnvelope(envelope, row); !s.ok()) {
-        // Counted either way; an impersonator's answer would go to the client it claims to be.
-        if (!Admission::IsUnadmittedClient(s) && !MapServer::IsImpersonation(s)) {
-          Answer(envelope, s);
-        }
+    for (Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr)) {
+      const Status s = CheckEnvelope(envelope, row);
+      // Unadmitted ids and impersonators are counted, not answered (an impersonator's answer
+      // would go to the client it claims to be), nor are their numbers kept.
+      const bool answered =
+          s.ok() || (!Admission::IsUnadmittedClient(s) && !MapServer::IsImpersonation(s));
+      if (answered) NoteSequence(row.kind, envelope);
+      if (!s.ok()) {
+        if (answered) Answer(envelope, s);
         continue;
       }
-      (this->*row.handle)(envelope);
+      (this->*row.handle)(std::move(envelope));
     }
-    for (const Envelope& ids : gone) (this->*row.on_gone)(ids);
+    for (Envelope& ids : gone) (this->*row.on_gone)(std::move(ids));
+  }
+}
+
+void DdsFrontend::NoteSequence(MessageKind stream_kind, const Envelope& envelope) {
+  const size_t stream = StreamIndex(stream_kind);
+  const uint64_t missing =
+      gaps_[stream]->Note(envelope.writer, envelope.session_id, envelope.client_id, envelope.seq,
+                          SequenceGaps::Clock::now());
+  if (missing > 0) dropped_[stream].fetch_add(missing, std::memory_order_relaxed);
+}
+
+void DdsFrontend::FrameWorker() {
+  while (!stop_) {
+    std::optional<Envelope> frame = frames_.Take(kPollS);
+    if (!frame) continue;
+    FuseFrame(*frame);
+    frames_.Done(*frame);
   }
 }
 
@@ -205,7 +234,14 @@ bool DdsFrontend::Parse(const Envelope& envelope, google::protobuf::MessageLite*
   return false;
 }
 
-void DdsFrontend::OnDepthFrame(const Envelope& envelope) {
+void DdsFrontend::OnDepthFrame(Envelope envelope) {
+  const uint64_t seq = envelope.seq;
+  if (std::optional<Envelope> replaced = frames_.Put(std::move(envelope))) {
+    Answer(*replaced, server_->RefuseSupersededFrame(replaced->seq, seq));
+  }
+}
+
+void DdsFrontend::FuseFrame(const Envelope& envelope) {
   proto::DepthFrame frame;
   if (!Parse(envelope, &frame)) return;
   FrameReply reply = server_->SubmitFrame(KeyOf(envelope), frame);
@@ -213,7 +249,7 @@ void DdsFrontend::OnDepthFrame(const Envelope& envelope) {
   Answer(envelope, reply.status);  // OK acknowledges the frame as fused
 }
 
-void DdsFrontend::OnViewRequest(const Envelope& envelope) {
+void DdsFrontend::OnViewRequest(Envelope envelope) {
   proto::ViewRequest request;
   if (!Parse(envelope, &request)) return;
   Result<proto::RaycastView> view = server_->RenderView(KeyOf(envelope), request);
@@ -224,7 +260,7 @@ void DdsFrontend::OnViewRequest(const Envelope& envelope) {
   }
 }
 
-void DdsFrontend::OnCommand(const Envelope& envelope) {
+void DdsFrontend::OnCommand(Envelope envelope) {
   proto::Command command;
   if (!Parse(envelope, &command)) return;
   std::vector<proto::LayerObject> found;  // an object query's answer
@@ -232,16 +268,16 @@ void DdsFrontend::OnCommand(const Envelope& envelope) {
   Answer(envelope, status, found);
 }
 
-void DdsFrontend::OnMembership(const Envelope& envelope) {
+void DdsFrontend::OnMembership(Envelope envelope) {
   proto::Membership membership;
   if (!Parse(envelope, &membership)) return;
   const Status status = server_->ApplyMembership(KeyOf(envelope), membership, SenderOf(envelope));
   if (!MapServer::IsImpersonation(status)) Answer(envelope, status);
 }
 
-void DdsFrontend::OnMemberGone(const Envelope& ids) { server_->MemberGone(KeyOf(ids)); }
+void DdsFrontend::OnMemberGone(Envelope ids) { server_->MemberGone(KeyOf(ids)); }
 
-void DdsFrontend::OnDetections(const Envelope& envelope) {
+void DdsFrontend::OnDetections(Envelope envelope) {
   proto::Detections detections;
   if (!Parse(envelope, &detections)) return;
   Answer(envelope, server_->ApplyDetections(KeyOf(envelope), detections));
@@ -282,12 +318,16 @@ void DdsFrontend::StatsLoop() {
     next += std::chrono::milliseconds(stats_period_ms_);
     proto::ServerStats stats = server_->Stats();
     stats.set_map_epoch(map_epoch_);
-    for (const auto& reader : readers_) {
-      if (!reader) continue;
-      stats.set_transport_samples_lost(stats.transport_samples_lost() + reader->SamplesLost());
+    for (const StreamSpec& stream : transport::kStreams) {
+      const size_t i = StreamIndex(stream.kind);
+      if (!readers_[i]) continue;
+      stats.set_transport_samples_lost(stats.transport_samples_lost() + readers_[i]->SamplesLost());
       stats.set_transport_samples_rejected(stats.transport_samples_rejected() +
-                                           reader->SamplesRejected());
+                                           readers_[i]->SamplesRejected());
+      (*stats.mutable_transport_dropped())[stream.kind_name] =
+          dropped_[i].load(std::memory_order_relaxed);
     }
+    stats.set_frames_waiting(frames_.Waiting());
     WriterOf(MessageKind::kServerStats)
         .Write(ReplyTo(server_key, MessageKind::kServerStats, stats.SerializeAsString()));
     PublishObjectLayer();  // what changed since the last detections (frames' detections too)

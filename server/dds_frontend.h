@@ -14,9 +14,12 @@
 
 #include "common/transport/dds_transport.h"
 #include "proto/objects.pb.h"
+#include "proto/server_options.pb.h"
 #include "proto/transport_options.pb.h"
+#include "server/frame_queue.h"
 #include "server/map_server.h"
 #include "server/mesh/mesh_streamer.h"
+#include "server/sequence_gaps.h"
 
 namespace google::protobuf {
 class MessageLite;
@@ -24,13 +27,15 @@ class MessageLite;
 
 namespace paintbrush::server {
 
-// Owns one thread per stream it reads and the stats thread; the destructor stops and joins them.
+// Owns one thread per stream it reads, the frame workers (frames of different clients fuse at
+// once, slice by slice; a client's newest frame waits in a FrameQueue) and the stats thread; the
+// destructor stops and joins them.
 // Thread safe: nothing is called on it after construction but the destructor.
 class DdsFrontend {
  public:
+  // Reads options.transport, stats_period_ms and frame_workers.
   static Result<std::unique_ptr<DdsFrontend>> Create(MapServer* server,
-                                                     const proto::TransportOptions& transport,
-                                                     int stats_period_ms);
+                                                     const proto::ServerOptions& options);
   ~DdsFrontend();
   DdsFrontend(const DdsFrontend&) = delete;
   DdsFrontend& operator=(const DdsFrontend&) = delete;
@@ -44,8 +49,8 @@ class DdsFrontend {
   }
 
  private:
-  // What the server does with one envelope that passed CheckEnvelope.
-  using Handler = void (DdsFrontend::*)(const transport::Envelope& envelope);
+  // What the server does with one envelope that passed CheckEnvelope (handlers own it).
+  using Handler = void (DdsFrontend::*)(transport::Envelope envelope);
   struct HandlerRow {
     transport::MessageKind kind;
     Handler handle;
@@ -70,17 +75,24 @@ class DdsFrontend {
   Status OpenStreams(const std::string& partition);
   // Takes envelopes of `row.kind` until stopped; refuses bad envelopes, hands the rest on.
   void Serve(const HandlerRow& row);
+  // Counts what the sequence number of an envelope read on `stream_kind`'s stream shows the
+  // transport dropped from its sender.
+  void NoteSequence(transport::MessageKind stream_kind, const transport::Envelope& envelope);
+  // Fuses the frames of the FrameQueue until stopped.
+  void FrameWorker();
+  // One frame: parsed, fused (and its view rendered and sent), answered.
+  void FuseFrame(const transport::Envelope& envelope);
   void StatsLoop();
   // Writes one mesh block on the map-blocks stream (its own DDS instance).
   void PublishBlock(const mesh::EncodedBlock& block);
 
-  // The handlers.
-  void OnDepthFrame(const transport::Envelope& envelope);
-  void OnViewRequest(const transport::Envelope& envelope);
-  void OnCommand(const transport::Envelope& envelope);
-  void OnMembership(const transport::Envelope& envelope);
-  void OnMemberGone(const transport::Envelope& ids);
-  void OnDetections(const transport::Envelope& envelope);
+  // The handlers. A frame goes into the FrameQueue, and one it replaces is answered.
+  void OnDepthFrame(transport::Envelope envelope);
+  void OnViewRequest(transport::Envelope envelope);
+  void OnCommand(transport::Envelope envelope);
+  void OnMembership(transport::Envelope envelope);
+  void OnMemberGone(transport::Envelope ids);
+  void OnDetections(transport::Envelope envelope);
   // Publishes the object layer on the objects stream when the server has a new snapshot due.
   void PublishObjectLayer();
 
@@ -110,7 +122,12 @@ class DdsFrontend {
   std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers_;
   std::atomic<uint64_t> next_seq_{1};
   std::atomic<bool> stop_{false};
-  std::vector<std::thread> threads_;  // one per handler, then the stats thread
+  FrameQueue frames_;
+  // By stream index, for the streams the server reads: each sender's numbering (used by the
+  // stream's thread only), and the messages it showed missing (read by the stats thread).
+  std::array<std::unique_ptr<SequenceGaps>, transport::kStreamCount> gaps_;
+  std::array<std::atomic<uint64_t>, transport::kStreamCount> dropped_{};
+  std::vector<std::thread> threads_;  // one per handler, the frame workers, the stats thread
   // Limited viewers' map-block streams, fed by the mesher (destroyed after it).
   std::unique_ptr<mesh::ViewerStreams> viewer_streams_;
   // The background mesher (when mesh blocks are enabled); destroyed first, before the writers.

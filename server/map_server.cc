@@ -60,6 +60,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
   raycast { max_range_m: 20 min_weight: 1 predict_from_neighbours: true }
   stats_period_ms: 1000
   max_frames_per_s_per_client: 60
+  frame_workers: 2
   semantics {
     mode: ANNOTATE
     update_period_ms: 100
@@ -150,6 +151,8 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   if (!(options.max_frames_per_s_per_client() >= 0))
     return bad("max_frames_per_s_per_client", "must be >= 0");
   if (!(options.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
+  if (options.frame_workers() < 1 || options.frame_workers() > 16)
+    return bad("frame_workers", "must be in [1, 16]");
   const proto::SemanticOptions& sem = options.semantics();
   if (!SemanticModeFromProto(sem.mode()).ok())
     return bad("semantics.mode",
@@ -406,6 +409,14 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   timings_.Add("fuse_integrate", summary.integrate_ms);
   timings_.Add("hold_fuse", hold_max_ms);
   return changed_leaves;
+}
+
+Status MapServer::RefuseSupersededFrame(uint64_t replaced, uint64_t by) {
+  admission_.CountRefusal("frames.latest_wins");
+  return Refuse({StatusCode::kRateLimited,
+                 "frame (message " + std::to_string(replaced) + ") replaced by message " +
+                     std::to_string(by) +
+                     " before it was fused: the server fuses each client's newest frame"});
 }
 
 Result<proto::RaycastView> MapServer::RenderView(const ClientKey& who,

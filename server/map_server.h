@@ -113,6 +113,9 @@ class MapServer {
   void CountError(StatusCode code);
   // Counts an error and returns it (for one-line refusals).
   Status Refuse(Status status);
+  // The answer to a frame (envelope seq `replaced`) that a newer frame of its client (`by`)
+  // replaced before it was fused: RATE_LIMITED, counted as the limit "frames.latest_wins".
+  Status RefuseSupersededFrame(uint64_t replaced, uint64_t by);
 
   proto::ServerStats Stats() const;
 

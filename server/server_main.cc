@@ -61,8 +61,7 @@ Result<proto::ServerOptions> LoadOptions(const CommandLine& cli) {
 
 // Serves over DDS until SIGINT/SIGTERM or run_for_s; 1 when DDS cannot start.
 int Serve(const proto::ServerOptions& options, server::MapServer* map_server) {
-  auto frontend =
-      server::DdsFrontend::Create(map_server, options.transport(), options.stats_period_ms());
+  auto frontend = server::DdsFrontend::Create(map_server, options);
   if (!frontend.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot start DDS: %s\n",
                  frontend.status().ToString().c_str());

@@ -174,6 +174,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       admission_test.cc
       class_limit_test.cc
+      frame_queue_test.cc
       map_colour_source_test.cc
       map_server_objects_test.cc
       map_server_sessions_test.cc
@@ -181,6 +182,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       relative_pose_test.cc
       map_server_test.cc
       semantic_mapper_test.cc
+      sequence_gaps_test.cc
       sliced_label_test.cc
     LIBS paintbrush::server paintbrush::sim paintbrush::datasets)
 
@@ -193,6 +195,7 @@ if(PAINTBRUSH_BUILD_TESTS)
 
   paintbrush_test(integration_tests integration
     SOURCES
+      frame_flood_test.cc
       identity_test.cc
       loopback_test.cc
       persist_kill_test.cc

@@ -53,7 +53,7 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
   // Sequence numbers go on rising across restarts of the client (microseconds of the wall
   // clock), so that the server's de-duplication never mistakes a new process's commands for
   // replays.
-  service->next_seq_ = static_cast<uint64_t>(WallClockNs() / 1000);
+  service->next_seq_.fill(static_cast<uint64_t>(WallClockNs() / 1000));
   auto participant =
       transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
   if (!participant.ok()) return participant.status();
@@ -184,7 +184,7 @@ Envelope RemoteMapService::MakeEnvelope(MessageKind kind, std::string payload) {
   Envelope e;
   e.session_id = session_id_;
   e.client_id = client_id_;
-  e.seq = next_seq_++;
+  e.seq = next_seq_[transport::StreamIndex(kind)]++;
   e.stamp_ns = WallClockNs();
   e.kind = static_cast<int32_t>(kind);
   e.payload = std::move(payload);
@@ -203,8 +203,9 @@ void RemoteMapService::Drain() {
     if (FromServer(e) && e.kind == static_cast<int32_t>(MessageKind::kStatus) &&
         s.ParseFromString(e.payload)) {
       NoteEpoch(s.map_epoch());
-      statuses_[s.seq()] = s;
-      status_writers_[s.seq()] = e.writer;
+      const AnswerKey about{s.kind(), s.seq()};
+      statuses_[about] = s;
+      status_writers_[about] = e.writer;
       while (statuses_.size() > 1024) statuses_.erase(statuses_.begin());
       while (status_writers_.size() > 1024) status_writers_.erase(status_writers_.begin());
     }
@@ -228,11 +229,11 @@ void RemoteMapService::Drain() {
   }
 }
 
-Result<proto::Status> RemoteMapService::WaitStatus(uint64_t seq) {
+Result<proto::Status> RemoteMapService::WaitStatus(const Envelope& about) {
   const auto deadline = After(reply_timeout_s_);
   while (true) {
     Drain();
-    if (auto it = statuses_.find(seq); it != statuses_.end()) {
+    if (auto it = statuses_.find(AnswerKeyOf(about)); it != statuses_.end()) {
       proto::Status s = it->second;
       statuses_.erase(it);
       return s;
@@ -243,12 +244,12 @@ Result<proto::Status> RemoteMapService::WaitStatus(uint64_t seq) {
     ReaderOf(MessageKind::kStatus).WaitForData(std::min(left, 0.05));
   }
   return Status(StatusCode::kTimeout, "no answer from the server to message " +
-                                          std::to_string(seq) + " within " +
+                                          std::to_string(about.seq) + " within " +
                                           std::to_string(reply_timeout_s_) + " s");
 }
 
 Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool after_frame,
-                                                      uint64_t error_seq) {
+                                                      std::optional<AnswerKey> error_of) {
   const auto deadline = After(reply_timeout_s_);
   while (true) {
     Drain();
@@ -257,7 +258,8 @@ Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool aft
       views_pending_.erase(it);
       return v;
     }
-    if (auto it = statuses_.find(error_seq); it != statuses_.end() && it->second.code() != 0) {
+    if (auto it = error_of ? statuses_.find(*error_of) : statuses_.end();
+        it != statuses_.end() && it->second.code() != 0) {
       const Status s = FromProtoStatus(it->second);
       statuses_.erase(it);
       return s;
@@ -285,7 +287,7 @@ FrameReply RemoteMapService::SubmitFrameOnce(const proto::DepthFrame& frame) {
     reply.status = s;
     return reply;
   }
-  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  Result<proto::Status> answer = WaitStatus(envelope);
   if (!answer.ok()) {
     reply.status = answer.status();
     return reply;
@@ -293,7 +295,7 @@ FrameReply RemoteMapService::SubmitFrameOnce(const proto::DepthFrame& frame) {
   reply.status = FromProtoStatus(*answer);
   if (reply.status.ok() && frame.want_view()) {
     // The server sends the view before the acknowledgement, but topics are not ordered.
-    Result<proto::RaycastView> view = WaitView(frame.frame_index(), true, 0);
+    Result<proto::RaycastView> view = WaitView(frame.frame_index(), true, std::nullopt);
     if (!view.ok()) {
       reply.status = view.status();
     } else {
@@ -314,7 +316,7 @@ Result<proto::RaycastView> RemoteMapService::RequestView(const proto::ViewReques
 Result<proto::RaycastView> RemoteMapService::RequestViewOnce(const proto::ViewRequest& request) {
   const Envelope envelope = MakeEnvelope(MessageKind::kViewRequest, request.SerializeAsString());
   if (Status s = WriterOf(MessageKind::kViewRequest).Write(envelope); !s.ok()) return s;
-  return WaitView(request.request_id(), false, envelope.seq);
+  return WaitView(request.request_id(), false, AnswerKeyOf(envelope));
 }
 
 Result<proto::ServerStats> RemoteMapService::GetStats() {
@@ -346,7 +348,7 @@ Status RemoteMapService::SendCommand(const proto::Command& command) {
 
 Status RemoteMapService::SendCommandOnce(const Envelope& envelope) {
   if (Status s = WriterOf(MessageKind::kCommand).Write(envelope); !s.ok()) return s;
-  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  Result<proto::Status> answer = WaitStatus(envelope);
   if (!answer.ok()) return answer.status();
   return FromProtoStatus(*answer);
 }
@@ -366,7 +368,7 @@ Status RemoteMapService::Join(proto::MemberRole role, const proto::Membership& r
   const auto give_up = After(timeout_s);
   reply_timeout_s_ = timeout_s / kAttempts;
   Result<proto::Status> answer = Status(StatusCode::kTimeout, "join not sent");
-  uint64_t join_seq = 0;
+  std::optional<AnswerKey> join_key;
   for (int attempt = 0; attempt < kAttempts;) {
     const Envelope envelope =
         MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
@@ -374,8 +376,8 @@ Status RemoteMapService::Join(proto::MemberRole role, const proto::Membership& r
       reply_timeout_s_ = timeout_s;
       return s;
     }
-    join_seq = envelope.seq;
-    answer = WaitStatus(envelope.seq);
+    join_key = AnswerKeyOf(envelope);
+    answer = WaitStatus(envelope);
     if (answer.ok() && FromProtoStatus(*answer).code() == StatusCode::kRateLimited &&
         Clock::now() + kRateLimitedPause < give_up) {
       std::this_thread::sleep_for(kRateLimitedPause);
@@ -390,7 +392,8 @@ Status RemoteMapService::Join(proto::MemberRole role, const proto::Membership& r
   if (joined.ok()) {
     joined_role_ = role;
     // The participant that answered the join is the server from now on.
-    if (auto it = status_writers_.find(join_seq); it != status_writers_.end()) {
+    if (auto it = join_key ? status_writers_.find(*join_key) : status_writers_.end();
+        it != status_writers_.end()) {
       server_writer_ = it->second;
     }
   }
@@ -403,7 +406,7 @@ Status RemoteMapService::Leave() {
   joined_role_.reset();
   const Envelope envelope = MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
   if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) return s;
-  Result<proto::Status> answer = WaitStatus(envelope.seq);
+  Result<proto::Status> answer = WaitStatus(envelope);
   if (!answer.ok()) return answer.status();
   return FromProtoStatus(*answer);
 }
@@ -417,7 +420,7 @@ Result<proto::Status> RemoteMapService::SendRawAndWait(MessageKind stream_kind,
         std::string("the server does not read the stream of ") + transport::KindName(stream_kind));
   }
   if (Status s = WriterOf(stream_kind).Write(envelope); !s.ok()) return s;
-  return WaitStatus(envelope.seq);
+  return WaitStatus(envelope);
 }
 
 }  // namespace paintbrush

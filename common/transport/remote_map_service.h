@@ -7,8 +7,10 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <string>
+#include <utility>
 
 #include "common/build_time_scale.h"
 #include "common/transport/dds_transport.h"
@@ -99,9 +101,14 @@ class RemoteMapService : public MapServiceInterface {
   }
   // Drains the readers into the pending maps.
   void Drain();
-  // Waits for the Status about `seq` (and, if want_view, the view with `view_id`).
-  Result<proto::Status> WaitStatus(uint64_t seq);
-  Result<proto::RaycastView> WaitView(uint64_t view_id, bool after_frame, uint64_t error_seq);
+  // A Status answers the envelope of its (kind, seq): sequence numbers are per stream.
+  using AnswerKey = std::pair<int32_t, uint64_t>;
+  static AnswerKey AnswerKeyOf(const transport::Envelope& e) { return {e.kind, e.seq}; }
+  // Waits for the Status about `about`.
+  Result<proto::Status> WaitStatus(const transport::Envelope& about);
+  // Waits for the view with `view_id`, or a refusal of `error_of` (none when nullopt).
+  Result<proto::RaycastView> WaitView(uint64_t view_id, bool after_frame,
+                                      std::optional<AnswerKey> error_of);
   // One attempt of each call, without resuming.
   FrameReply SubmitFrameOnce(const proto::DepthFrame& frame);
   Result<proto::RaycastView> RequestViewOnce(const proto::ViewRequest& request);
@@ -126,7 +133,9 @@ class RemoteMapService : public MapServiceInterface {
   double reply_timeout_s_ = 10.0 * kBuildTimeScale;  // longer in a sanitized build
   double resume_timeout_s_ = 0;
   Notify notify_;
-  uint64_t next_seq_ = 1;
+  // The next sequence number per stream (by stream index): each stream's envelopes are numbered
+  // 1, 2, 3... from a base, so that the server counts what the transport dropped on each.
+  std::array<uint64_t, transport::kStreamCount> next_seq_{};
   // Liveliness of the server's stats writer: seen alive at least once; lost since.
   bool server_seen_alive_ = false, server_vanished_ = false;
   // The role of the last successful join, sent again on resuming.
@@ -134,7 +143,7 @@ class RemoteMapService : public MapServiceInterface {
   std::string session_token_;
   std::string server_writer_;  // pinned by the join's answer
   uint64_t forged_ignored_ = 0;
-  std::map<uint64_t, std::string> status_writers_;  // who wrote statuses_, by seq
+  std::map<AnswerKey, std::string> status_writers_;  // who wrote statuses_
   uint64_t map_epoch_ = 0;
   int map_resets_ = 0;
   std::set<uint64_t> epochs_seen_;  // answers of a vanished server may still trickle in
@@ -143,7 +152,7 @@ class RemoteMapService : public MapServiceInterface {
   // Audience::kOneClient keep only this client's envelopes).
   std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers_;
   std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;
-  std::map<uint64_t, proto::Status> statuses_;                             // by the seq they answer
+  std::map<AnswerKey, proto::Status> statuses_;  // by the envelope they answer
   std::map<std::pair<bool, uint64_t>, proto::RaycastView> views_pending_;  // (after_frame, id)
   std::optional<proto::ServerStats> latest_stats_;
   int64_t latest_stats_stamp_ns_ = 0;  // when the server published latest_stats_

@@ -312,7 +312,7 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
 
   const proto::ServerOptions options = WalkServerOptions(**glasses, true);
   server::MapServer server(options);
-  auto frontend = server::DdsFrontend::Create(&server, options.transport(), 1000);
+  auto frontend = server::DdsFrontend::Create(&server, options);
   if (!frontend.ok()) return frontend.status();
   auto participant = transport::Participant::Create(kDomain);
   if (!participant.ok()) return participant.status();

@@ -13,6 +13,9 @@
 //  * uncounted_refusals: refusals the attacker and the normal client received beyond those the
 //    server's statistics counted over the case (0: every refusal counted).
 //  * hostile_messages_sent, hostile_refusals: over all attacks.
+//  * transport_frames_dropped: frames the server counted as dropped inside the transport (gaps in
+//    a sender's numbering on the frames stream); frames_replaced: frames a newer one of the same
+//    client replaced while they waited for a frame worker (answered, "frames.latest_wins").
 //  * map_exclusive_hold_ms_max: the longest the map was held exclusively over the run, the largest
 //    of fuse_hold_ms_max (one slice of a frame's fusion; big_frames sends frames at the 2 MPix
 //    limit; fuse_ms_max is the whole frame's, slices and the views between them),
@@ -213,6 +216,13 @@ double StageMaxMs(const proto::ServerStats& stats, const std::string& stage) {
   return NAN;
 }
 
+// A count of a statistics map (0 when absent).
+double MapCount(const google::protobuf::Map<std::string, uint64_t>& counts,
+                const std::string& key) {
+  auto it = counts.find(key);
+  return it == counts.end() ? 0.0 : static_cast<double>(it->second);
+}
+
 // {"fuzz_inputs": N, "fuzz_crashes": N} of the last scripts/fuzz.sh run.
 std::pair<double, double> LastFuzzRun() {
   std::ifstream in(ProjectRoot() + "/build-fuzz/fuzz_summary.json");
@@ -273,28 +283,31 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   }
   server.Signal(SIGTERM);
   server.Wait(20);
-  Metrics metrics = {{"cases", static_cast<double>(std::size(kAttacks))},
-                     {"server_survived", survived},
-                     {"hangs", hangs},
-                     {"normal_client_p95_ms_baseline", baseline.p95_ms},
-                     {"normal_client_p95_ms_worst", worst},
-                     {"normal_client_p95_ratio_worst", worst / baseline.p95_ms},
-                     {"normal_client_frames_lost", lost},
-                     {"normal_client_acked_percent_min", acked_min},
-                     {"server_rss_baseline_mb", rss_baseline},
-                     {"server_rss_peak_mb", rss.peak_mb()},
-                     {"rss_after_attacks_mb", rss_after},
-                     {"rss_after_attacks_ratio", rss_after / rss_baseline},
-                     {"uncounted_refusals", uncounted},
-                     {"hostile_messages_sent", sent},
-                     {"hostile_refusals", refused},
-                     {"map_exclusive_hold_ms_max", hold_max},
-                     {"fuse_ms_max", fuse_max},
-                     {"fuse_hold_ms_max", fuse_hold_max},
-                     {"label_write_hold_ms_max", label_max},
-                     {"semantic_write_hold_ms_max", semantic_max},
-                     {"fuzz_inputs", fuzz_inputs},
-                     {"fuzz_crashes", fuzz_crashes}};
+  Metrics metrics = {
+      {"cases", static_cast<double>(std::size(kAttacks))},
+      {"server_survived", survived},
+      {"hangs", hangs},
+      {"normal_client_p95_ms_baseline", baseline.p95_ms},
+      {"normal_client_p95_ms_worst", worst},
+      {"normal_client_p95_ratio_worst", worst / baseline.p95_ms},
+      {"normal_client_frames_lost", lost},
+      {"normal_client_acked_percent_min", acked_min},
+      {"server_rss_baseline_mb", rss_baseline},
+      {"server_rss_peak_mb", rss.peak_mb()},
+      {"rss_after_attacks_mb", rss_after},
+      {"rss_after_attacks_ratio", rss_after / rss_baseline},
+      {"uncounted_refusals", uncounted},
+      {"hostile_messages_sent", sent},
+      {"hostile_refusals", refused},
+      {"transport_frames_dropped", MapCount(stats->transport_dropped(), "DEPTH_FRAME")},
+      {"frames_replaced", MapCount(stats->refusals(), "frames.latest_wins")},
+      {"map_exclusive_hold_ms_max", hold_max},
+      {"fuse_ms_max", fuse_max},
+      {"fuse_hold_ms_max", fuse_hold_max},
+      {"label_write_hold_ms_max", label_max},
+      {"semantic_write_hold_ms_max", semantic_max},
+      {"fuzz_inputs", fuzz_inputs},
+      {"fuzz_crashes", fuzz_crashes}};
   metrics.insert(metrics.end(), per_case.begin(), per_case.end());
   return metrics;
 }
