@@ -6,7 +6,7 @@
 # fuzz_server, the slowest, runs its N inputs as FUZZ_SERVER_PARTS processes (default 2).
 #   scripts/fuzz.sh [N] [TARGET...]
 # Prints one line per target and, last, {"fuzz_inputs": ..., "fuzz_crashes": ...}; exits 1 when
-# a target crashed (its reproducer is in build-fuzz/crashes/TARGET/).
+# a target crashed (its reproducer is in build-fuzz/crashes/TARGET/) or ran fewer than N inputs.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -79,6 +79,7 @@ wait
 
 inputs=0
 crashes=0
+short=0
 for target in "${targets[@]}"; do
   status=ok
   target_runs=0
@@ -89,9 +90,13 @@ for target in "${targets[@]}"; do
     target_runs=$((target_runs + part_runs))
   done
   [[ $status == ok ]] || crashes=$((crashes + 1))
+  if [[ $status == ok ]] && ((target_runs < runs)); then
+    status="SHORT (fewer than $runs)"
+    short=$((short + 1))
+  fi
   inputs=$((inputs + target_runs))
   echo "$target: $status, $target_runs inputs (logs build-fuzz/$target.*.log)"
 done
 # The last line, also kept for paintbrush-eval --suite hostile.
 echo "{\"fuzz_inputs\": $inputs, \"fuzz_crashes\": $crashes}" | tee build-fuzz/fuzz_summary.json
-[[ $crashes -eq 0 ]]
+[[ $crashes -eq 0 && $short -eq 0 ]]
