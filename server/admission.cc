@@ -27,7 +27,7 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   label_slice_visits: 40000
   label_slice_labels: 20000
   label_slice_examples: 500
-  fusion_slice_ms: 8
+  fusion_slice_ms: 4
   max_view_requests_per_s_per_client: 30
   max_new_clients_per_s: 20
   client_idle_timeout_s: 60

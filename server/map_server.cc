@@ -456,8 +456,10 @@ ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {
 
 std::shared_lock<std::shared_mutex> MapServer::LockMapForView(const Eigen::Vector3d& p_W) {
   // Frames first (the mappers' rate holds under load, views share what is left), but a view waits
-  // for them at most a few slices; then it takes the map between two slices.
-  const double max_wait_ms = 4 * options_.admission().fusion_slice_ms();
+  // for them at most a few slices, as long as a frame of the glasses' size takes to fuse; then it
+  // takes the map between two slices, so another client's large frames delay it little.
+  constexpr double kViewWaitSlices = 3;
+  const double max_wait_ms = kViewWaitSlices * options_.admission().fusion_slice_ms();
   for (Stopwatch wait;
        frames_fusing_.load(std::memory_order_acquire) > 0 && wait.ElapsedMs() < max_wait_ms;) {
     std::this_thread::sleep_for(std::chrono::microseconds(500));

@@ -29,6 +29,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdlib>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -208,6 +209,29 @@ CaseResult RunCase(const std::string& attack, ChildProcess& server, RemoteMapSer
   return result;
 }
 
+// The attacks to run: all of kAttacks, or those named in PAINTBRUSH_HOSTILE_ATTACKS
+// ("big_frames,rotating_ids"), to look at a few on demand.
+std::vector<std::string> AttacksToRun() {
+  const char* chosen = std::getenv("PAINTBRUSH_HOSTILE_ATTACKS");
+  std::vector<std::string> attacks;
+  for (const char* attack : kAttacks) {
+    if (chosen == nullptr || ("," + std::string(chosen) + ",").find(std::string(",") + attack +
+                                                                   ",") != std::string::npos) {
+      attacks.emplace_back(attack);
+    }
+  }
+  return attacks;
+}
+
+// Seconds from environment variable `name`, or `fallback` when it is unset or not a number.
+double EnvSeconds(const char* name, double fallback) {
+  const char* text = std::getenv(name);
+  if (text == nullptr) return fallback;
+  char* end = nullptr;
+  const double value = std::strtod(text, &end);
+  return end != text && value >= 0 ? value : fallback;
+}
+
 // The longest time of a stage of the server's statistics, or NaN when it never ran.
 double StageMaxMs(const proto::ServerStats& stats, const std::string& stage) {
   for (const proto::StageTiming& t : stats.timings()) {
@@ -249,13 +273,15 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   const double rss_baseline = RssMb(server.pid());
   std::vector<CaseResult> cases;
   std::vector<std::pair<std::string, double>> per_case;
-  for (const char* attack : kAttacks) {
+  const std::vector<std::string> attacks = AttacksToRun();
+  for (const std::string& attack : attacks) {
     cases.push_back(RunCase(attack, server, **probe));
-    per_case.emplace_back(std::string("p95_ms_") + attack, cases.back().p95_ms);
+    per_case.emplace_back("p95_ms_" + attack, cases.back().p95_ms);
     if (server.Wait(0).has_value()) break;  // crashed: the rest cannot run
   }
-  Progress("hostile: %g s for the server's memory to settle\n", kSettleS);
-  std::this_thread::sleep_for(std::chrono::duration<double>(kSettleS));
+  const double settle_s = EnvSeconds("PAINTBRUSH_HOSTILE_SETTLE_S", kSettleS);
+  Progress("hostile: %g s for the server's memory to settle\n", settle_s);
+  std::this_thread::sleep_for(std::chrono::duration<double>(settle_s));
   const double rss_after = RssMb(server.pid());
 
   double survived = 0, hangs = 0, worst = 0, lost = 0, acked_min = 100, sent = 0, refused = 0;
@@ -284,7 +310,7 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   server.Signal(SIGTERM);
   server.Wait(20);
   Metrics metrics = {
-      {"cases", static_cast<double>(std::size(kAttacks))},
+      {"cases", static_cast<double>(attacks.size())},
       {"server_survived", survived},
       {"hangs", hangs},
       {"normal_client_p95_ms_baseline", baseline.p95_ms},
