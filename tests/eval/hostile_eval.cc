@@ -9,7 +9,8 @@
 //  * normal_client_frames_lost: its frames not acknowledged, over all attack cases;
 //    normal_client_acked_percent_min: the smallest share acknowledged in any case.
 //  * server_rss_baseline_mb (after the baseline case), server_rss_peak_mb (sampled every 100 ms),
-//    rss_after_attacks_mb (kSettleS after the last attack) and rss_after_attacks_ratio.
+//    rss_after_attacks_mb (kSettleS after the last attack) and rss_after_attacks_ratio;
+//    map_grids_mb_baseline / _after: the map grids' share of it (ServerStats.memory_bytes) then.
 //  * uncounted_refusals: refusals the attacker and the normal client received beyond those the
 //    server's statistics counted over the case (0: every refusal counted).
 //  * hostile_messages_sent, hostile_refusals: over all attacks.
@@ -215,8 +216,9 @@ std::vector<std::string> AttacksToRun() {
   const char* chosen = std::getenv("PAINTBRUSH_HOSTILE_ATTACKS");
   std::vector<std::string> attacks;
   for (const char* attack : kAttacks) {
-    if (chosen == nullptr || ("," + std::string(chosen) + ",").find(std::string(",") + attack +
-                                                                   ",") != std::string::npos) {
+    if (chosen == nullptr ||
+        ("," + std::string(chosen) + ",").find(std::string(",") + attack + ",") !=
+            std::string::npos) {
       attacks.emplace_back(attack);
     }
   }
@@ -238,6 +240,12 @@ double StageMaxMs(const proto::ServerStats& stats, const std::string& stage) {
     if (t.stage() == stage) return t.max_ms();
   }
   return NAN;
+}
+
+// The map grids' memory (ServerStats.memory_bytes), MB; NaN without statistics.
+double GridsMb(RemoteMapService& probe) {
+  Result<proto::ServerStats> stats = probe.GetStats();
+  return stats.ok() ? static_cast<double>(stats->memory_bytes()) / (1024.0 * 1024.0) : NAN;
 }
 
 // A count of a statistics map (0 when absent).
@@ -271,6 +279,7 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   const CaseResult baseline = RunCase("", server, **probe);
   if (!(baseline.p95_ms > 0)) return Status(StatusCode::kInternal, "the baseline client failed");
   const double rss_baseline = RssMb(server.pid());
+  const double grids_baseline = GridsMb(**probe);
   std::vector<CaseResult> cases;
   std::vector<std::pair<std::string, double>> per_case;
   const std::vector<std::string> attacks = AttacksToRun();
@@ -283,6 +292,7 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   Progress("hostile: %g s for the server's memory to settle\n", settle_s);
   std::this_thread::sleep_for(std::chrono::duration<double>(settle_s));
   const double rss_after = RssMb(server.pid());
+  const double grids_after = GridsMb(**probe);
 
   double survived = 0, hangs = 0, worst = 0, lost = 0, acked_min = 100, sent = 0, refused = 0;
   double uncounted = 0;
@@ -322,6 +332,8 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
       {"server_rss_peak_mb", rss.peak_mb()},
       {"rss_after_attacks_mb", rss_after},
       {"rss_after_attacks_ratio", rss_after / rss_baseline},
+      {"map_grids_mb_baseline", grids_baseline},
+      {"map_grids_mb_after", grids_after},
       {"uncounted_refusals", uncounted},
       {"hostile_messages_sent", sent},
       {"hostile_refusals", refused},
