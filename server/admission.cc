@@ -11,6 +11,7 @@
 namespace paintbrush::server {
 namespace {
 constexpr char kNewClientsLimit[] = "admission.max_new_clients_per_s";
+constexpr char kNewClientsPerParticipantLimit[] = "admission.max_new_clients_per_s_per_participant";
 
 constexpr char kDefaultAdmissionText[] = R"pb(
   min_fov_deg: 2
@@ -30,6 +31,7 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   fusion_slice_ms: 4
   max_view_requests_per_s_per_client: 30
   max_new_clients_per_s: 20
+  max_new_clients_per_s_per_participant: 5
   client_idle_timeout_s: 60
   max_detections_per_message: 256
   max_detection_messages_per_s_per_client: 30
@@ -95,6 +97,8 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
   if (!(o.max_view_requests_per_s_per_client() > 0))
     return bad("max_view_requests_per_s_per_client", "must be > 0");
   if (!(o.max_new_clients_per_s() > 0)) return bad("max_new_clients_per_s", "must be > 0");
+  if (!(o.max_new_clients_per_s_per_participant() > 0))
+    return bad("max_new_clients_per_s_per_participant", "must be > 0");
   if (!(o.client_idle_timeout_s() > 0)) return bad("client_idle_timeout_s", "must be > 0");
   if (o.max_detections_per_message() < 1)
     return bad("max_detections_per_message", "must be at least 1");
@@ -147,9 +151,11 @@ bool Admission::TakeTokenLocked(std::map<std::string, Bucket>& buckets, const st
   return server::TakeToken(buckets, key, rate, now);
 }
 
-Status Admission::AdmitClient(const std::string& client_id, std::vector<std::string>* forgotten) {
+Status Admission::AdmitClient(const std::string& client_id, const std::string& writer,
+                              std::vector<std::string>* forgotten) {
   const auto now = Clock::now();
   const double rate = options_.max_new_clients_per_s();
+  const double participant_rate = options_.max_new_clients_per_s_per_participant();
   {
     std::lock_guard lock(mutex_);
     PruneIdleLocked(now, forgotten);
@@ -157,9 +163,18 @@ Status Admission::AdmitClient(const std::string& client_id, std::vector<std::str
       it->second = now;
       return Status::Ok();
     }
-    if (TakeTokenLocked(new_clients_, "", rate, now)) {
+    const bool participant_over =
+        !writer.empty() && !TakeTokenLocked(new_clients_by_writer_, writer, participant_rate, now);
+    if (!participant_over && TakeTokenLocked(new_clients_, "", rate, now)) {
       last_seen_.emplace(client_id, now);
       return Status::Ok();
+    }
+    if (participant_over) {
+      ++refusals_[kNewClientsPerParticipantLimit];
+      return {StatusCode::kRateLimited,
+              "more than " + Num(participant_rate) +
+                  " new clients per second from one DDS participant; client '" + client_id +
+                  "' not admitted yet (limit " + kNewClientsPerParticipantLimit + ")"};
     }
   }
   return Refuse(kNewClientsLimit, StatusCode::kRateLimited,
@@ -168,10 +183,14 @@ Status Admission::AdmitClient(const std::string& client_id, std::vector<std::str
 }
 
 bool Admission::IsUnadmittedClient(const Status& status) {
-  static const std::string kSuffix = std::string("(limit ") + kNewClientsLimit + ")";
   const std::string& message = status.message();
-  return status.code() == StatusCode::kRateLimited && message.size() >= kSuffix.size() &&
-         message.compare(message.size() - kSuffix.size(), kSuffix.size(), kSuffix) == 0;
+  const auto ends_with_limit = [&](const char* limit) {
+    const std::string suffix = std::string("(limit ") + limit + ")";
+    return message.size() >= suffix.size() &&
+           message.compare(message.size() - suffix.size(), suffix.size(), suffix) == 0;
+  };
+  return status.code() == StatusCode::kRateLimited &&
+         (ends_with_limit(kNewClientsLimit) || ends_with_limit(kNewClientsPerParticipantLimit));
 }
 
 void Admission::PruneIdleLocked(Clock::time_point now, std::vector<std::string>* forgotten) {
@@ -190,6 +209,9 @@ void Admission::PruneIdleLocked(Clock::time_point now, std::vector<std::string>*
     view_buckets_.erase(it->first);
     it = last_seen_.erase(it);
   }
+  // A participant's new-client bucket refills within a second: one idle for the timeout is full.
+  std::erase_if(new_clients_by_writer_,
+                [&](const auto& entry) { return now - entry.second.refilled > timeout; });
 }
 
 void Admission::CountRefusal(const std::string& limit) {

@@ -60,11 +60,16 @@ class Admission {
   // and its pose. Intrinsics or poses that do not parse are left to the decoder, which refuses
   // them as before.
   Status CheckFrame(const proto::DepthFrame& frame);
-  // Admits a message from `client_id`: a client seen within client_idle_timeout_s is admitted;
-  // an unseen one takes a token of the global budget of max_new_clients_per_s (RATE_LIMITED when
-  // there is none). Now and then forgets the clients idle for longer than the timeout and appends
-  // their ids to *forgotten, so that the caller prunes its own state of them too.
-  Status AdmitClient(const std::string& client_id, std::vector<std::string>* forgotten);
+  // Admits a message from `client_id`, sent by DDS participant `writer` (empty in-process): a
+  // client seen within client_idle_timeout_s is admitted; an unseen one takes a token of its
+  // participant's budget of max_new_clients_per_s_per_participant, then one of the global budget
+  // of max_new_clients_per_s (RATE_LIMITED when either has none). So one participant flooding
+  // under ever new ids spends its own budget and only that share of the global one, and other
+  // participants' new clients still get in. Now and then forgets the clients idle for longer than
+  // the timeout and appends their ids to *forgotten, so that the caller prunes its own state of
+  // them too.
+  Status AdmitClient(const std::string& client_id, const std::string& writer,
+                     std::vector<std::string>* forgotten);
   // True for AdmitClient's refusal of an unseen client. Such refusals are counted but not
   // answered: an answer to every fresh id of a flood would grow the transport's per-client state
   // (one instance per id on the status stream) and cost the server a write each. A client
@@ -127,7 +132,8 @@ class Admission {
   std::map<std::string, uint64_t> refusals_;
   std::map<std::string, Bucket> view_buckets_, detection_buckets_;
   std::unordered_map<std::string, Clock::time_point> last_seen_;
-  std::map<std::string, Bucket> new_clients_;  // one bucket, keyed ""
+  std::map<std::string, Bucket> new_clients_;            // one bucket, keyed ""
+  std::map<std::string, Bucket> new_clients_by_writer_;  // by DDS participant
   Clock::time_point last_prune_ = Clock::now();
 };
 

@@ -144,7 +144,7 @@ Status DdsFrontend::CheckEnvelope(const Envelope& envelope, const HandlerRow& ro
   if (envelope.payload.empty()) {
     return server_->Refuse({StatusCode::kMalformedEnvelope, "payload is empty"});
   }
-  if (!row.needs_member) return server_->CheckIds(KeyOf(envelope));
+  if (!row.needs_member) return server_->CheckIds(KeyOf(envelope), SenderOf(envelope));
   if (Status s = server_->CheckWriter(KeyOf(envelope), SenderOf(envelope)); !s.ok()) return s;
   return server_->CheckClient(KeyOf(envelope));
 }

@@ -202,11 +202,11 @@ MapServer::~MapServer() {
   if (semantic_thread_.joinable()) semantic_thread_.join();
 }
 
-Status MapServer::CheckIds(const ClientKey& who) {
+Status MapServer::CheckIds(const ClientKey& who, const std::string& writer) {
   if (Status s = CheckId(who.session_id, "session id"); !s.ok()) return Refuse(s);
   if (Status s = CheckId(who.client_id, "client id"); !s.ok()) return Refuse(s);
   std::vector<std::string> forgotten;
-  const Status admitted = admission_.AdmitClient(who.client_id, &forgotten);
+  const Status admitted = admission_.AdmitClient(who.client_id, writer, &forgotten);
   if (!forgotten.empty()) ForgetClients(forgotten);
   if (!admitted.ok()) return Refuse(admitted);
   return Status::Ok();

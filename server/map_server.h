@@ -59,8 +59,10 @@ class MapServer {
   MapServer(const MapServer&) = delete;
   MapServer& operator=(const MapServer&) = delete;
 
-  // Checks the ids: non-empty, at most 128 printable characters (MALFORMED_ENVELOPE, counted).
-  Status CheckIds(const ClientKey& who);
+  // Checks the ids: non-empty, at most 128 printable characters (MALFORMED_ENVELOPE, counted);
+  // an unseen client is admitted within the new-client budgets (Admission::AdmitClient), its
+  // DDS participant's (`writer`, empty in-process) and the global one.
+  Status CheckIds(const ClientKey& who, const std::string& writer = {});
   // Checks the ids and the session binding: a member of the session passes; a client that sends
   // on a session nobody has joined becomes its implicit mapper (the session's only client);
   // anyone else gets CLIENT_ID_MISMATCH.

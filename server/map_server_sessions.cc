@@ -71,7 +71,7 @@ Status MapServer::RefuseImpersonationLocked(const ClientKey& who, const std::str
 
 Status MapServer::CheckWriter(const ClientKey& who, const std::string& writer) {
   if (writer.empty()) return Status::Ok();
-  if (Status s = CheckIds(who); !s.ok()) return s;
+  if (Status s = CheckIds(who, writer); !s.ok()) return s;
   std::lock_guard lock(clients_mutex_);
   auto binding = bindings_.find(who.client_id);
   if (binding == bindings_.end()) {

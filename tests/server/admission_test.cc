@@ -260,14 +260,14 @@ TEST(FairSharingTest, UnadmittedClientRefusalsAreToldApart) {
   options.set_max_new_clients_per_s(1);
   Admission admission(options);
   std::vector<std::string> forgotten;
-  ASSERT_TRUE(admission.AdmitClient("first", &forgotten).ok());
+  ASSERT_TRUE(admission.AdmitClient("first", "", &forgotten).ok());
   Status refused = Status::Ok();
   for (int i = 0; i < 5 && refused.ok(); ++i) {
-    refused = admission.AdmitClient("new-" + std::to_string(i), &forgotten);
+    refused = admission.AdmitClient("new-" + std::to_string(i), "", &forgotten);
   }
   ASSERT_EQ(refused.code(), StatusCode::kRateLimited);
   EXPECT_TRUE(Admission::IsUnadmittedClient(refused)) << refused.message();
-  EXPECT_TRUE(admission.AdmitClient("first", &forgotten).ok());  // seen clients still pass
+  EXPECT_TRUE(admission.AdmitClient("first", "", &forgotten).ok());  // seen clients still pass
   Status views = Status::Ok();
   for (int i = 0; i < 1000 && views.ok(); ++i) views = admission.AdmitViewRequest("first");
   ASSERT_EQ(views.code(), StatusCode::kRateLimited);
@@ -275,6 +275,32 @@ TEST(FairSharingTest, UnadmittedClientRefusalsAreToldApart) {
   EXPECT_FALSE(Admission::IsUnadmittedClient(Status::Ok()));
   EXPECT_FALSE(Admission::IsUnadmittedClient(
       Status(StatusCode::kInvalidArgument, "x (limit admission.max_new_clients_per_s)")));
+}
+
+// A participant flooding under ever new ids spends its own new-client budget, not everyone's: a
+// client of another participant is still admitted (with one global budget only, it was not).
+TEST(FairSharingTest, OneParticipantsFloodOfNewIdsLeavesRoomForOthers) {
+  proto::AdmissionOptions options = DefaultAdmissionOptions();
+  options.set_max_new_clients_per_s(20);
+  options.set_max_new_clients_per_s_per_participant(5);
+  Admission admission(options);
+  std::vector<std::string> forgotten;
+  int admitted = 0;
+  Status last = Status::Ok();
+  for (int i = 0; i < 1000; ++i) {
+    last = admission.AdmitClient("flood-" + std::to_string(i), "participant-a", &forgotten);
+    admitted += last.ok();
+  }
+  EXPECT_LE(admitted, 6) << "at most the participant's one-second burst (and a refill)";
+  EXPECT_TRUE(Admission::IsUnadmittedClient(last)) << last.message();
+  EXPECT_NE(last.message().find("admission.max_new_clients_per_s_per_participant"),
+            std::string::npos)
+      << last.message();
+  EXPECT_TRUE(admission.AdmitClient("alice", "participant-b", &forgotten).ok())
+      << "another participant's new client gets in during the flood";
+  EXPECT_GE(admission.Refusals().at("admission.max_new_clients_per_s_per_participant"), 990u);
+  // In-process callers (no participant) still spend only the global budget.
+  EXPECT_TRUE(admission.AdmitClient("local", "", &forgotten).ok());
 }
 
 // Idle clients' state is pruned after the timeout: their implicit memberships, buckets and strokes
