@@ -33,14 +33,17 @@ int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, fl
   const Eigen::Vector2f a = layer[from].xy_S;
   const float range = a.norm();
   if (range > max_range || range <= 0) return -1;
-  // The farthest round a gap of max_width can end, as the cosine of the angle from a.
-  const float sine = std::min(1.0f, max_width / range);
-  const float min_cosine = std::sqrt(std::max(0.0f, 1 - sine * sine)) - 1e-3f;
+  // The farthest round a gap of max_width can end, as the cosine of the angle from a: within
+  // asin(max_width / range), or anywhere up to the opposite direction from an end nearer than
+  // max_width (a doorway the sensor is about to pass spans more than a right angle).
+  const float sine = max_width / range;
+  const float min_cosine = sine < 1 ? std::sqrt(1 - sine * sine) - 1e-3f : -1.0f;
   int best = -1;
   for (int k = 1; k < n; ++k) {
     const int j = ((from + direction * k) % n + n) % n;
     const Eigen::Vector2f b = layer[j].xy_S;
     if (a.dot(b) < min_cosine * range * layer[j].range_xy_m) break;
+    if (direction * Cross(a, b) < 0) break;  // past the opposite direction
     if (best >= 0 && layer[j].range_xy_m >= layer[best].range_xy_m) continue;
     const float width = (b - a).norm();
     if (width < min_width || width > max_width || layer[j].range_xy_m > max_range) continue;
@@ -85,11 +88,42 @@ bool SeenAcross(const Eigen::Vector2f& a, const Eigen::Vector2f& b, float min_si
   return std::abs(Cross(gap, middle)) >= min_sine * gap.norm() * middle.norm();
 }
 
-// Per layer point, the length (first to last point) of the cluster holding it.
-std::vector<float> ClusterLengths(const std::vector<Cluster>& clusters, int n) {
+// Whether cluster `middle` is a stray of at most kStrayPoints returns seen past an edge between
+// `before` and `after` (both nearer than it), which lie within kStrayBridgeM of each other: at a
+// jamb's corner a ray grazing the edge reaches the far side and splits the wall's cluster.
+constexpr int kStrayPoints = 2;
+constexpr float kStrayBridgeM = 0.1f;
+bool StrayBetween(const std::vector<LayerPoint>& layer, const Cluster& before, const Cluster& middle,
+                  const Cluster& after) {
+  if (middle.count > kStrayPoints || (after.first - before.last).norm() > kStrayBridgeM)
+    return false;
+  const float nearer = std::max(before.last.norm(), after.first.norm());
+  const int n = static_cast<int>(layer.size());
+  for (int k = 0; k < middle.count; ++k) {
+    if (layer[(middle.begin + k) % n].range_xy_m <= nearer) return false;
+  }
+  return true;
+}
+
+// Per layer point, the length (first to last point) of the structure holding it: its cluster,
+// or the cluster on the far side of one stray (StrayBetween) if that is longer. One stray only:
+// a sparse object in front of a wall (chair legs) interleaves with it again and again.
+std::vector<float> ClusterLengths(const std::vector<LayerPoint>& layer,
+                                  const std::vector<Cluster>& clusters) {
+  const int n = static_cast<int>(layer.size()), m = static_cast<int>(clusters.size());
+  const auto own = [&](int k) { return (clusters[k].last - clusters[k].first).norm(); };
+  // joined[k]: cluster k continues in cluster k + 2 (cyclically), past a stray.
+  std::vector<char> joined(m, 0);
+  for (int k = 0; m >= 3 && k < m; ++k) {
+    joined[k] = StrayBetween(layer, clusters[k], clusters[(k + 1) % m], clusters[(k + 2) % m]);
+  }
   std::vector<float> length(n, 0.0f);
-  for (const Cluster& c : clusters) {
-    for (int k = 0; k < c.count; ++k) length[(c.begin + k) % n] = (c.last - c.first).norm();
+  for (int k = 0; k < m; ++k) {
+    float run = own(k);
+    if (joined[k]) run = std::max(run, own((k + 2) % m));
+    if (joined[(k - 2 + 2 * m) % m]) run = std::max(run, own((k - 2 + 2 * m) % m));
+    const Cluster& c = clusters[k];
+    for (int p = 0; p < c.count; ++p) length[(c.begin + p) % n] = run;
   }
   return length;
 }
@@ -131,7 +165,7 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   const float max_range = static_cast<float>(o.max_range_m());
   const float min_depth = static_cast<float>(o.min_depth_behind_m());
   const float min_length = static_cast<float>(o.jamb_min_length_m());
-  const std::vector<float> lengths = ClusterLengths(clusters, n);
+  const std::vector<float> lengths = ClusterLengths(layer, clusters);
   const float min_view_sine =
       std::sin(static_cast<float>(o.min_view_angle_deg() * std::numbers::pi / 180));
 
