@@ -81,6 +81,13 @@ bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, const std::vector<fl
          std::min(min_height, VisibleHeight(cloud, end.range_xy_m, max_elevation_deg) - 0.1f);
 }
 
+// A gap's end at its step's mean range (`mean_range`, as TopHeights gives it): the nearest of a
+// step's returns lies short of the surface by the range noise, and so would the door.
+Eigen::Vector2f EndPoint(const LayerPoint& p, const std::vector<float>& mean_range) {
+  if (mean_range.empty() || mean_range[p.bin] <= 0 || p.range_xy_m <= 0) return p.xy_S;
+  return p.xy_S * (mean_range[p.bin] / p.range_xy_m);
+}
+
 // Whether the gap a–b is seen across, not edge on: its line and the line of sight to its
 // midpoint make an angle whose sine is at least `min_sine`.
 bool SeenAcross(const Eigen::Vector2f& a, const Eigen::Vector2f& b, float min_sine) {
@@ -152,10 +159,11 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
       cloud, static_cast<float>(o.horizontal_resolution_deg()),
       [&](const CloudPoint& p) { return p.height_m > bottom && p.height_m < top; }, &scratch);
   float max_elevation_deg = 0;
+  std::vector<float> mean_range;
   const std::vector<float> tops =
       o.jamb_min_height_m() > 0
           ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()), scratch.best_range,
-                       kJambDepthM, &max_elevation_deg)
+                       kJambDepthM, &max_elevation_deg, &mean_range)
           : std::vector<float>();
   const std::vector<Cluster> clusters = ClusterLayer(layer, max_gap);
   if (clusters.size() < 2) return {};
@@ -181,7 +189,7 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
         return;
       }
     }
-    const Eigen::Vector2f a = layer[i].xy_S, b = layer[j].xy_S;
+    const Eigen::Vector2f a = EndPoint(layer[i], mean_range), b = EndPoint(layer[j], mean_range);
     const Eigen::Vector2f middle = 0.5f * (a + b);
     if (!SeenAcross(a, b, min_view_sine)) return;
     for (const Detection& d : objects) {

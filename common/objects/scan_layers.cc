@@ -56,15 +56,21 @@ std::vector<Cluster> ClusterLayer(const std::vector<LayerPoint>& layer, float ma
 
 std::vector<float> TopHeights(const LevelCloud& cloud, float resolution_deg,
                               const std::vector<float>& layer_range, float depth_m,
-                              float* max_elevation_deg) {
+                              float* max_elevation_deg, std::vector<float>* mean_range) {
   const int bins = static_cast<int>(layer_range.size());
   std::vector<float> top(bins, -std::numeric_limits<float>::infinity());
+  std::vector<int> count;
+  if (mean_range != nullptr) mean_range->assign(bins, 0.0f), count.assign(bins, 0);
   *max_elevation_deg = -90;
   for (const CloudPoint& p : cloud.points) {
     *max_elevation_deg = std::max(*max_elevation_deg, p.elevation_deg);
     const int bin = std::min(bins - 1, static_cast<int>(p.azimuth_deg / resolution_deg));
-    if (std::abs(p.range_xy_m - layer_range[bin]) <= depth_m)
-      top[bin] = std::max(top[bin], p.height_m);
+    if (std::abs(p.range_xy_m - layer_range[bin]) > depth_m) continue;
+    top[bin] = std::max(top[bin], p.height_m);
+    if (mean_range != nullptr) (*mean_range)[bin] += p.range_xy_m, ++count[bin];
+  }
+  for (int bin = 0; mean_range != nullptr && bin < bins; ++bin) {
+    if (count[bin] > 0) (*mean_range)[bin] /= static_cast<float>(count[bin]);
   }
   return top;
 }

@@ -70,10 +70,12 @@ std::vector<Cluster> ClusterLayer(const std::vector<LayerPoint>& layer, float ma
 
 // Per horizontal step of `resolution_deg`, the highest return of `cloud` within `depth_m` (on XY)
 // of `layer_range[step]` (a layer's ranges, as ExtractLayer leaves them in its scratch; -inf
-// where nothing is that near), and the cloud's highest elevation in `max_elevation_deg`.
+// where nothing is that near), and the cloud's highest elevation in `max_elevation_deg`. With
+// `mean_range`, also the mean XY range of those returns per step (0 where none): unlike the
+// nearest, it carries no bias from the range noise.
 std::vector<float> TopHeights(const LevelCloud& cloud, float resolution_deg,
                               const std::vector<float>& layer_range, float depth_m,
-                              float* max_elevation_deg);
+                              float* max_elevation_deg, std::vector<float>* mean_range = nullptr);
 
 // The height the sensor sees up to at horizontal distance `range_m` (its highest elevation).
 float VisibleHeight(const LevelCloud& cloud, float range_m, float max_elevation_deg);
