@@ -60,20 +60,26 @@ int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, fl
   return best;
 }
 
-// Depth (on XY) around a layer point whose returns count as the same structure, and the steps
-// either side of a gap's end that are searched for its jamb.
+// Depth (on XY) around a layer point whose returns count as the same structure; the steps
+// either side of a gap's end that are searched for its jamb, and how far across (on the
+// structure's side) the search reaches at least: near the sensor a jamb's edge spans many steps,
+// and its corner step may hold only the low rings' returns.
 constexpr float kJambDepthM = 0.15f;
 constexpr int kJambBins = 2;
+constexpr float kJambWidthM = 0.05f;
 
 // Whether the structure at a gap's end rises to `min_height`, or as high as the sensor sees there.
+// `into`: the direction of the steps (+1, −1) from the end into its structure, away from the gap.
 // Only steps whose nearest return (`layer_range`) lies within kJambDepthM of the end's range are
 // that structure: a step past a desk's corner shows the wall behind it, which is no jamb.
-bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, const std::vector<float>& top,
+bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, int into, const std::vector<float>& top,
             const std::vector<float>& layer_range, float min_height, float max_elevation_deg) {
   const int bins = static_cast<int>(top.size());
+  const float step_m = end.range_xy_m * 2 * std::numbers::pi_v<float> / static_cast<float>(bins);
+  const int reach = std::max(kJambBins, static_cast<int>(std::ceil(kJambWidthM / step_m)));
   float highest = -std::numeric_limits<float>::infinity();
-  for (int k = -kJambBins; k <= kJambBins; ++k) {
-    const int bin = (end.bin + k + bins) % bins;
+  for (int k = -kJambBins; k <= reach; ++k) {
+    const int bin = ((end.bin + into * k) % bins + bins) % bins;
     if (std::abs(layer_range[bin] - end.range_xy_m) <= kJambDepthM)
       highest = std::max(highest, top[bin]);
   }
@@ -100,8 +106,8 @@ bool SeenAcross(const Eigen::Vector2f& a, const Eigen::Vector2f& b, float min_si
 // jamb's corner a ray grazing the edge reaches the far side and splits the wall's cluster.
 constexpr int kStrayPoints = 2;
 constexpr float kStrayBridgeM = 0.1f;
-bool StrayBetween(const std::vector<LayerPoint>& layer, const Cluster& before, const Cluster& middle,
-                  const Cluster& after) {
+bool StrayBetween(const std::vector<LayerPoint>& layer, const Cluster& before,
+                  const Cluster& middle, const Cluster& after) {
   if (middle.count > kStrayPoints || (after.first - before.last).norm() > kStrayBridgeM)
     return false;
   const float nearer = std::max(before.last.norm(), after.first.norm());
@@ -180,12 +186,12 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   // Gaps from each cluster's last point on, and back from each cluster's first point (a door
   // leaf swung against one jamb continues that side's cluster past the jamb).
   std::vector<Detection> objects;
-  const auto add = [&](int i, int j) {
+  const auto add = [&](int i, int j, int direction) {
     if (j < 0 || lengths[i] < min_length || lengths[j] < min_length) return;
     if (!tops.empty()) {
       const float h = static_cast<float>(o.jamb_min_height_m());
-      if (!IsJamb(cloud, layer[i], tops, scratch.best_range, h, max_elevation_deg) ||
-          !IsJamb(cloud, layer[j], tops, scratch.best_range, h, max_elevation_deg)) {
+      if (!IsJamb(cloud, layer[i], -direction, tops, scratch.best_range, h, max_elevation_deg) ||
+          !IsJamb(cloud, layer[j], direction, tops, scratch.best_range, h, max_elevation_deg)) {
         return;
       }
     }
@@ -203,8 +209,8 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   };
   for (const Cluster& c : clusters) {
     const int last = (c.begin + c.count - 1) % n;
-    add(last, FindGapEnd(layer, last, +1, min_width, max_width, max_range, min_depth));
-    add(c.begin, FindGapEnd(layer, c.begin, -1, min_width, max_width, max_range, min_depth));
+    add(last, FindGapEnd(layer, last, +1, min_width, max_width, max_range, min_depth), +1);
+    add(c.begin, FindGapEnd(layer, c.begin, -1, min_width, max_width, max_range, min_depth), -1);
   }
   return objects;
 }

@@ -152,3 +152,82 @@ TEST(DepthSegmentationTest, GapBetweenDeskCornerAndWallEndIsNoDoor) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+
+namespace paintbrush::objects {
+namespace {
+
+// A door the sensor is about to pass, 30 cm before the wall's face: its jambs lie 116° apart,
+// past the right angle a gap of OWmax can span from an end farther than OWmax. Found at the
+// opening's centre.
+TEST(DepthSegmentationTest, FindsADoorwayTheSensorIsAboutToPass) {
+  testing::SceneBuilder scene;
+  scene.DoorWall(0.35, 0.0, 0.95, /*open=*/true);
+  const std::vector<Detection> doors = Doors(scene.Scan());
+  ASSERT_EQ(doors.size(), 1u);
+  EXPECT_LT((doors[0].position_S - Eigen::Vector2f(0.35f, 0.0f)).norm(), 0.08)
+      << doors[0].position_S.transpose();
+}
+
+// With the eval's 3 cm range noise the nearest of a step's returns lies about 5 cm short of the
+// wall; the door is placed by its ends' mean range, in its opening (not in front of it).
+TEST(DepthSegmentationTest, NoisyRangesKeepTheDoorInItsOpening) {
+  for (uint32_t seed : {1u, 2u, 3u}) {
+    testing::SceneBuilder scene;
+    scene.DoorWall(2.5, 0.4, 0.95, /*open=*/true);
+    const std::vector<Detection> doors = Doors(scene.Scan(0.03, seed));
+    ASSERT_EQ(doors.size(), 1u) << "seed " << seed;
+    EXPECT_LT((doors[0].position_S - Eigen::Vector2f(2.5f, 0.4f)).norm(), 0.07)
+        << "seed " << seed << ": " << doors[0].position_S.transpose();
+  }
+}
+
+// Hand-built clouds: one column of returns (heights 0.2 to 1.8 m, sensor 0.4 m up) per 0.1°
+// step where a ray at that azimuth meets the vertical plane x = `x`, for azimuths [from, to).
+void AddWallSteps(double x, double from_deg, double to_deg, std::vector<Eigen::Vector3f>* points,
+                  float top_m = 1.8f) {
+  for (double az = from_deg + 0.05; az < to_deg; az += 0.1) {
+    const double a = az * M_PI / 180;
+    const Eigen::Vector2f xy(static_cast<float>(x), static_cast<float>(x * std::tan(a)));
+    for (float h = 0.2f; h <= top_m + 1e-3f; h += 0.2f)
+      points->emplace_back(xy.x(), xy.y(), h - 0.4f);
+  }
+}
+
+double AzimuthDeg(double x, double y) { return std::atan2(y, x) * 180 / M_PI; }
+
+// A doorway 3 m ahead (y from -0.475 to 0.475, a wall 3 m behind) where the ray grazing one
+// jamb's corner reaches the wall behind: the corner's step is cut off from its wall by that one
+// stray return. The corner still belongs to the wall (jamb_min_length_m), so the door is found.
+TEST(DepthSegmentationTest, StrayPastAJambCornerKeepsItsWall) {
+  std::vector<Eigen::Vector3f> points;
+  const double corner = AzimuthDeg(3, 0.476);
+  AddWallSteps(3, AzimuthDeg(3, -3), AzimuthDeg(3, -0.475), &points);   // wall A to its jamb
+  AddWallSteps(6, AzimuthDeg(3, -0.475) + 0.1, corner - 0.1, &points);  // seen through
+  AddWallSteps(3, corner - 0.1, corner, &points);                       // the corner's step
+  AddWallSteps(6, corner, corner + 0.1, &points);                       // the stray behind
+  AddWallSteps(3, corner + 0.1, AzimuthDeg(3, 3), &points);             // wall B on
+  const std::vector<Detection> doors = Doors(MakeLevelCloud(points, 0.4f));
+  ASSERT_EQ(doors.size(), 1u);
+  EXPECT_LT((doors[0].position_S - Eigen::Vector2f(3.0f, 0.0f)).norm(), 0.03)
+      << doors[0].position_S.transpose();
+}
+
+// A doorway 0.8 m ahead whose jambs' corner steps hold only the low rings' returns (the rest
+// passed the edge): a few centimetres into each wall the jamb rises to the ceiling, so it is
+// one, although the two steps either side of the corner are low.
+TEST(DepthSegmentationTest, JambSeenLowAtItsCornerStepsIsStillAJamb) {
+  std::vector<Eigen::Vector3f> points;
+  const double a = AzimuthDeg(0.8, -0.475), b = AzimuthDeg(0.8, 0.475);
+  AddWallSteps(0.8, -80, a - 0.5, &points);
+  AddWallSteps(0.8, a - 0.5, a, &points, 0.4f);
+  AddWallSteps(4, a + 0.1, b - 0.1, &points);
+  AddWallSteps(0.8, b, b + 0.5, &points, 0.4f);
+  AddWallSteps(0.8, b + 0.5, 80, &points);
+  const std::vector<Detection> doors = Doors(MakeLevelCloud(points, 0.4f));
+  ASSERT_EQ(doors.size(), 1u);
+  EXPECT_LT((doors[0].position_S - Eigen::Vector2f(0.8f, 0.0f)).norm(), 0.03)
+      << doors[0].position_S.transpose();
+}
+
+}  // namespace
+}  // namespace paintbrush::objects
