@@ -10,8 +10,10 @@
 //     and ≥ 15 cm (HSmin) of them across shown by the higher section's nearest returns.
 //     Chairs: unoccupied, centre at D ± 0.3 m, ≥ 2 returns on each of the θl and θm rings.
 //     Doors: open (a shut leaf continues the wall: the depth segmentation finds openings), the
-//     opening centre within 5 m, seen at ≤ 65° from the wall's normal, its centre and both jambs
-//     in line of sight (tpr_open_doors, kept from when shut doors counted, is now the same).
+//     opening centre within 5 m, seen at ≤ 65° from the wall's normal from outside the wall (not
+//     from within the doorway), its centre and both jambs in line of sight (the door's own leaf
+//     blocks it too) and in directions the scan sampled (tpr_open_doors, kept from when shut
+//     doors counted, is now the same).
 //   err_cm_*: mean distance of those detections from the true centre (the bounding box's centre;
 //     a door's opening centre), chairs by type.
 //   precision_*: of all detections of the class in every scan, those within 30 cm of a true object
@@ -20,8 +22,9 @@
 //     chairs_seen), those with an object of the final layer within 30 cm; false_positives: final
 //     static objects with no true object of their class within 30 cm. The layer gets every scan's
 //     cloud, so objects whose place later shows empty lose confidence.
-// PAINTBRUSH_OBJECTS_DIAGNOSE set: the missed and false people by cause on stderr (see
-// PeopleDiagnosis).
+// PAINTBRUSH_OBJECTS_DIAGNOSE set: the missed and false people and doors and the false chairs by
+// cause on stderr (PeopleDiagnosis, DoorDiagnosis, ChairDiagnosis), and each false static object
+// of the final layer.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -35,6 +38,7 @@
 
 #include "client/sim/lidar_sim.h"
 #include "client/sim/office_world.h"
+#include "common/objects/depth_segmentation.h"
 #include "common/objects/detector_options.h"
 #include "common/objects/object_detectors.h"
 #include "common/options.h"
@@ -53,6 +57,9 @@ constexpr double kMatchM = 0.3;
 // across, as the nearest returns of their steps: a sliver past a door jamb or a partition's
 // end is not a person in view.
 constexpr double kTrunkLowM = 0.85, kTrunkHighM = 1.5, kMinTrunkShownM = 0.15;
+// A doorway is in view from at least this far off its wall's faces (the sensor's own clearance
+// from the wall it is about to pass through).
+constexpr double kSensorClearM = 0.05;
 enum Kind { kPeople = 0, kChairs = 1, kDoors = 2, kKinds = 3 };
 constexpr const char* kLabels[kKinds] = {"person", "chair", "door"};
 
@@ -142,31 +149,65 @@ std::vector<VisiblePart> VisibleParts(const sim::SimLidarScan& scan, size_t obje
   return parts;
 }
 
-// Whether a ray at sensor height reaches `target_W` (to within 2 %) unblocked, or blocked only
-// by object `id`.
+// Whether a ray at sensor height reaches `target_W` (to within 2 %) unblocked.
 bool InSight(const sim::World& world, const Eigen::Vector3d& sensor_W,
-             const Eigen::Vector2d& target_W, uint16_t id) {
+             const Eigen::Vector2d& target_W) {
   const Eigen::Vector3d d = Eigen::Vector3d(target_W.x(), target_W.y(), sensor_W.z()) - sensor_W;
   const double distance = d.norm();
   const sim::RayHit hit = world.Cast(sensor_W, d / distance, 1e-6, 0.98 * distance);
-  return !hit.hit() || world.primitives()[hit.primitive].object_id == id;
+  return !hit.hit();
+}
+
+// Per 0.1° step of the scan's azimuth (in its sensor frame), whether the scan has a return
+// there: a scan taken while the robot turns on the spot, deskewed, leaves a wedge unscanned.
+std::vector<char> ScannedSteps(const sim::SimLidarScan& scan) {
+  std::vector<char> scanned(3600, 0);
+  for (const LidarPoint& p : scan.scan.points) {
+    if (p.range_m <= 0) continue;
+    double az = std::atan2(p.p_S.y(), p.p_S.x()) * 180 / M_PI;
+    if (az < 0) az += 360;
+    scanned[std::min(3599, static_cast<int>(az / 0.1))] = 1;
+  }
+  return scanned;
+}
+
+// Whether the scan sampled the direction of `target_W` (a return within 0.3° of it).
+bool Scanned(const std::vector<char>& scanned, const Eigen::Isometry3d& T_W_S,
+             const Eigen::Vector2d& target_W) {
+  const Eigen::Vector3d t_S = T_W_S.inverse() * Eigen::Vector3d(target_W.x(), target_W.y(), 0);
+  double az = std::atan2(t_S.y(), t_S.x()) * 180 / M_PI;
+  if (az < 0) az += 360;
+  const int step = std::min(3599, static_cast<int>(az / 0.1));
+  for (int k = -3; k <= 3; ++k) {
+    if (scanned[(step + k + 3600) % 3600]) return true;
+  }
+  return false;
 }
 
 // Whether the scan shows the door as the depth segmentation sees one: an opening (the leaf swung
 // open; a closed leaf continues the wall) whose centre lies within 5 m, seen at ≤ 65° from the
-// wall's normal, with its centre and both jambs (just inside the opening) in line of sight.
-bool DoorVisible(const sim::World& world, const Eigen::Vector3d& sensor_W,
-                 const sim::OfficeObjectInfo& door) {
+// wall's normal from outside the wall (from within its thickness, in the doorway, the jambs lie
+// either side of the sensor: no gap ahead), with its centre and both jambs (just inside the
+// opening) in line of sight, the door's own leaf included (seen from the room it swings into it
+// hides the hinge jamb), and all three directions sampled by the scan.
+bool DoorVisible(const sim::World& world, const sim::SimLidarScan& scan,
+                 const std::vector<char>& scanned, const sim::OfficeObjectInfo& door) {
   if (!door.door_open) return false;
+  const Eigen::Vector3d sensor_W = scan.T_W_S.translation();
   const Eigen::Vector2d& centre_W = door.door_opening_centre_W;
   const Eigen::Vector2d d = centre_W - sensor_W.head<2>();
   const double distance = d.norm();
-  if (distance > 5.0 || std::abs(d.y()) < std::cos(65.0 * M_PI / 180) * distance) return false;
   const Eigen::Vector2d along(std::cos(door.door_wall_yaw), std::sin(door.door_wall_yaw));
+  const double off_wall = std::abs(d.x() * along.y() - d.y() * along.x());
+  if (distance > 5.0 || off_wall < std::cos(65.0 * M_PI / 180) * distance) return false;
+  if (off_wall <= 0.5 * sim::OfficeLayout::kWallThicknessM + kSensorClearM) return false;
   const double inside = 0.5 * door.door_width_m - 0.05;
-  return InSight(world, sensor_W, centre_W, door.object_id) &&
-         InSight(world, sensor_W, centre_W - inside * along, door.object_id) &&
-         InSight(world, sensor_W, centre_W + inside * along, door.object_id);
+  for (const Eigen::Vector2d& p : {centre_W, Eigen::Vector2d(centre_W - inside * along),
+                                   Eigen::Vector2d(centre_W + inside * along)}) {
+    if (!InSight(world, sensor_W, p)) return false;
+    if (!Scanned(scanned, scan.T_W_S, p)) return false;
+  }
+  return true;
 }
 
 // The true objects of each kind in one scan, with which of them the scan can show.
@@ -177,6 +218,7 @@ void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, doubl
   const std::vector<VisiblePart> trunks =
       VisibleParts(scan, objects.size(), kTrunkLowM, kTrunkHighM, scan.T_W_S.translation().z());
   const Eigen::Vector3d sensor_W = scan.T_W_S.translation();
+  const std::vector<char> scanned = ScannedSteps(scan);
   std::set<uint16_t> occupied;
   for (const sim::OfficeObjectInfo& info : scene.info) {
     if (info.person_state == sim::PersonState::kSitting) occupied.insert(info.seat_object_id);
@@ -197,7 +239,7 @@ void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, doubl
       by_kind[kChairs].push_back(t);
     } else if (o.class_id == sim::kOfficeDoor) {
       t.centre_W = info.door_opening_centre_W;
-      t.eligible = DoorVisible(scene.world, sensor_W, info);
+      t.eligible = DoorVisible(scene.world, scan, scanned, info);
       by_kind[kDoors].push_back(t);
     }
   }
@@ -383,6 +425,154 @@ class PeopleDiagnosis {
   std::map<std::string, int> miss_, false_;
 };
 
+// What a wrong detection at `p_W` is, for the false chairs and doors of the diagnosis: the
+// nearest true object within 60 cm (people by state, chairs by type), else the class of the
+// scan's nearest return within 30 cm (a wall, a desk, the floor), else "elsewhere".
+std::string FalseObjectCause(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
+                             const Eigen::Vector2d& p_W) {
+  double best = 2 * kMatchM;
+  std::string cause;
+  for (size_t i = 0; i < scene.world.objects().size(); ++i) {
+    const sim::WorldObject& o = scene.world.objects()[i];
+    const sim::OfficeObjectInfo& info = scene.info[i];
+    const Eigen::Vector2d c = o.class_id == sim::kOfficeDoor
+                                  ? info.door_opening_centre_W
+                                  : Eigen::Vector2d(o.centre_W.head<2>());
+    const double d = (c - p_W).norm();
+    if (d >= best) continue;
+    best = d;
+    cause = scene.world.ClassName(o.class_id);
+    if (o.class_id == sim::kOfficePerson) {
+      cause += info.person_state == sim::PersonState::kSitting   ? " sitting"
+               : info.person_state == sim::PersonState::kWalking ? " walking"
+                                                                 : " standing";
+    }
+    if (o.class_id == sim::kOfficeDoor) cause += info.door_open ? " (open)" : " (shut)";
+  }
+  if (!cause.empty()) return "near " + cause;
+  best = kMatchM;
+  for (size_t i = 0; i < scan.scan.points.size(); ++i) {
+    if (scan.scan.points[i].range_m <= 0) continue;
+    const double d = ((scan.T_W_S * scan.scan.points[i].p_S.cast<double>()).head<2>() - p_W).norm();
+    if (d >= best) continue;
+    best = d;
+    cause = "on " + scene.world.ClassName(scan.class_id[i]);
+  }
+  return cause.empty() ? "elsewhere" : cause;
+}
+
+// Whether one of `found` (sensor frame) lies within 30 cm of `centre_W`.
+bool FindsAt(const std::vector<objects::Detection>& found, const Eigen::Isometry3d& T_W_S,
+             const Eigen::Vector2d& centre_W) {
+  for (const objects::Detection& x : found) {
+    const Eigen::Vector2d p_W =
+        (T_W_S * Eigen::Vector3d(x.position_S.x(), x.position_S.y(), 0)).head<2>();
+    if ((p_W - centre_W).norm() <= kMatchM) return true;
+  }
+  return false;
+}
+
+// The diagnosis of the depth segmentation (PAINTBRUSH_OBJECTS_DIAGNOSE set): each open doorway in
+// view that is missed, named by one cause, first match wins: a detection 30–60 cm off
+// (position); else the first check of the detector that, switched off or widened alone, finds it;
+// else "several" when all of them together do, and "no gap found" when even that does not. False
+// doors by FalseObjectCause.
+class DoorDiagnosis {
+ public:
+  static std::optional<DoorDiagnosis> Create(const proto::DepthSegmentationOptions& base) {
+    if (std::getenv("PAINTBRUSH_OBJECTS_DIAGNOSE") == nullptr) return std::nullopt;
+    DoorDiagnosis d;
+    using O = proto::DepthSegmentationOptions;
+    const auto relaxed = [&](auto change) {
+      O o = base;
+      change(&o);
+      return *objects::DepthSegmentation::Create(o);
+    };
+    const auto relax = [&](const char* name, auto change) {
+      d.relaxed_.emplace_back(name, relaxed(change));
+    };
+    relax("line of sight (seen edge on)", [](O* o) { o->set_min_view_angle_deg(0); });
+    relax("jamb height", [](O* o) { o->set_jamb_min_height_m(0); });
+    relax("wall cluster too short", [](O* o) { o->set_jamb_min_length_m(0); });
+    relax("leaf / depth behind", [](O* o) { o->set_min_depth_behind_m(0); });
+    relax("gap too narrow", [](O* o) { o->set_min_width_m(0.6); });
+    relax("gap too wide", [](O* o) { o->set_max_width_m(1.3); });
+    relax("range", [](O* o) { o->set_max_range_m(15); });
+    relax("Dmax 0.3", [](O* o) { o->set_cluster_max_gap_m(0.3); });
+    relax("Dmax 0.8", [](O* o) { o->set_cluster_max_gap_m(0.8); });
+    d.all_relaxed_.push_back(relaxed([](O* o) {
+      o->set_min_view_angle_deg(0), o->set_jamb_min_height_m(0), o->set_jamb_min_length_m(0);
+      o->set_min_depth_behind_m(0), o->set_min_width_m(0.6), o->set_max_width_m(1.3);
+      o->set_max_range_m(15);
+    }));
+    return d;
+  }
+
+  void Add(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
+           const objects::LevelCloud& cloud, const std::vector<Truth>& doors,
+           const std::vector<Eigen::Vector2d>& found, bool sampled) {
+    if (sampled) {
+      for (const Truth& t : doors) {
+        if (t.eligible && NearestDistance(found, t.centre_W) > kMatchM)
+          ++miss_[MissCause(scan, cloud, t, found)];
+      }
+    }
+    std::vector<Eigen::Vector2d> all;
+    for (const Truth& t : doors) all.push_back(t.centre_W);
+    for (const Eigen::Vector2d& p : found) {
+      if (NearestDistance(all, p) > kMatchM) ++false_[FalseObjectCause(scene, scan, p)];
+    }
+  }
+
+  void Print() const {
+    Progress("objects diagnosis, doors missed (object-scans):\n");
+    for (const auto& [cause, n] : miss_) Progress("  %-40s %d\n", cause.c_str(), n);
+    Progress("objects diagnosis, false doors (detections):\n");
+    for (const auto& [cause, n] : false_) Progress("  %-40s %d\n", cause.c_str(), n);
+  }
+
+ private:
+  std::string MissCause(const sim::SimLidarScan& scan, const objects::LevelCloud& cloud,
+                        const Truth& t, const std::vector<Eigen::Vector2d>& found) const {
+    if (NearestDistance(found, t.centre_W) <= 2 * kMatchM) return "position (30-60 cm)";
+    for (const auto& [name, detector] : relaxed_) {
+      if (FindsAt(detector.Detect(cloud), scan.T_W_S, t.centre_W)) return name;
+    }
+    if (FindsAt(all_relaxed_.front().Detect(cloud), scan.T_W_S, t.centre_W)) return "several";
+    return "no gap found";
+  }
+
+  std::vector<std::pair<std::string, objects::DepthSegmentation>> relaxed_;
+  std::vector<objects::DepthSegmentation> all_relaxed_;
+  std::map<std::string, int> miss_, false_;
+};
+
+// The false chairs of the diagnosis (PAINTBRUSH_OBJECTS_DIAGNOSE set), by FalseObjectCause.
+class ChairDiagnosis {
+ public:
+  static std::optional<ChairDiagnosis> Create() {
+    if (std::getenv("PAINTBRUSH_OBJECTS_DIAGNOSE") == nullptr) return std::nullopt;
+    return ChairDiagnosis();
+  }
+
+  void Add(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
+           const std::vector<Truth>& chairs, const std::vector<Eigen::Vector2d>& found) {
+    std::vector<Eigen::Vector2d> all;
+    for (const Truth& t : chairs) all.push_back(t.centre_W);
+    for (const Eigen::Vector2d& p : found) {
+      if (NearestDistance(all, p) > kMatchM) ++false_[FalseObjectCause(scene, scan, p)];
+    }
+  }
+
+  void Print() const {
+    Progress("objects diagnosis, false chairs (detections):\n");
+    for (const auto& [cause, n] : false_) Progress("  %-40s %d\n", cause.c_str(), n);
+  }
+
+ private:
+  std::map<std::string, int> false_;
+};
+
 // One scan's detections of one kind against its truth.
 void ScoreKind(Kind kind, const std::vector<Truth>& truth,
                const std::vector<Eigen::Vector2d>& found, Tally* tally) {
@@ -546,6 +736,9 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
   Tally tally;
   std::optional<PeopleDiagnosis> diagnosis =
       PeopleDiagnosis::Create(detectors->options().height(0));
+  std::optional<DoorDiagnosis> door_diagnosis =
+      DoorDiagnosis::Create(detectors->options().depth(0));
+  std::optional<ChairDiagnosis> chair_diagnosis = ChairDiagnosis::Create();
   for (uint64_t i = 0; i < kMaxScans && !Done(tally); ++i, ++tally.scans) {
     const sim::OfficeScene scene = sim::BuildOfficeScene(seed, lidar->ScanStartS(i));
     const sim::SimLidarScan scan = lidar->Scan(scene.world, *robot, i, seed);
@@ -560,6 +753,9 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
     if (diagnosis) {
       diagnosis->Add(scene, scan, cloud, {scan.T_W_S, &traversable}, truth[kPeople],
                      by_kind[kPeople], tally.kind[kPeople].scans < kSamplesPerClass);
+      door_diagnosis->Add(scene, scan, cloud, truth[kDoors], by_kind[kDoors],
+                          tally.kind[kDoors].scans < kSamplesPerClass);
+      chair_diagnosis->Add(scene, scan, truth[kChairs], by_kind[kChairs]);
     }
     for (int k = 0; k < kKinds; ++k) ScoreKind(static_cast<Kind>(k), truth[k], by_kind[k], &tally);
     if (i % 200 == 0) {
@@ -568,7 +764,11 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
                tally.kind[kChairs].scans, tally.kind[kDoors].scans);
     }
   }
-  if (diagnosis) diagnosis->Print();
+  if (diagnosis) {
+    diagnosis->Print();
+    door_diagnosis->Print();
+    chair_diagnosis->Print();
+  }
   Metrics metrics = TallyMetrics(tally);
   ScoreLayer(layer, sim::BuildOfficeScene(seed, 0), tally, &metrics);
   return metrics;
