@@ -52,6 +52,8 @@ constexpr char kDefaultsText[] = R"pb(
     top_check_radius_m: 0.15
     max_range_m: 6
     back_to_centre_m: 0.2
+    yield_to_label: "person"
+    yield_radius_m: 0.3
   }
   depth {
     label: "door"
@@ -175,6 +177,8 @@ Status ValidateAngle(const proto::AngleSegmentationOptions& o, const std::string
   if (!Positive(o.max_range_m())) return Bad(e, "max_range_m", "must be > 0");
   if (!(std::isfinite(o.back_to_centre_m()) && o.back_to_centre_m() >= 0))
     return Bad(e, "back_to_centre_m", "must be >= 0");
+  if (!(std::isfinite(o.yield_radius_m()) && o.yield_radius_m() >= 0))
+    return Bad(e, "yield_radius_m", "must be >= 0");
   return Status::Ok();
 }
 

@@ -6,6 +6,28 @@
 #include "common/parallel.h"
 
 namespace paintbrush::objects {
+namespace {
+
+// Drops the chairs of `chairs` (not flagged taller than a chair) that lie within the options'
+// yield radius of a detection labelled yield_to_label among `found` (every detector's).
+void YieldToOthers(const proto::AngleSegmentationOptions& o,
+                   const std::vector<std::vector<Detection>>& found,
+                   std::vector<Detection>* chairs) {
+  if (o.yield_to_label().empty() || o.yield_radius_m() <= 0) return;
+  const float radius = static_cast<float>(o.yield_radius_m());
+  std::erase_if(*chairs, [&](const Detection& chair) {
+    if (chair.top_layer_hit) return false;
+    for (const std::vector<Detection>& f : found) {
+      for (const Detection& d : f) {
+        if (d.label == o.yield_to_label() && (d.position_S - chair.position_S).norm() <= radius)
+          return true;
+      }
+    }
+    return false;
+  });
+}
+
+}  // namespace
 
 Result<ObjectDetectors> ObjectDetectors::Create(const proto::ObjectsOptions& options) {
   ObjectDetectors detectors;
@@ -48,6 +70,9 @@ std::vector<Detection> ObjectDetectors::Detect(const LevelCloud& cloud,
     });
   } else {
     for (size_t i = 0; i < count; ++i) found[i] = RunOne(i, cloud, context);
+  }
+  for (size_t i = 0; i < angle_.size(); ++i) {
+    YieldToOthers(angle_[i].options(), found, &found[height_.size() + i]);
   }
   std::vector<Detection> all;
   for (std::vector<Detection>& f : found) {

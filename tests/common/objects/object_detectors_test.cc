@@ -233,3 +233,43 @@ TEST(LevelCloudTest, AnglesAndHeights) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+namespace paintbrush::objects {
+namespace {
+// Unflagged chairs of `found` within 30 cm of a walking person of the office (world frame).
+int ChairsOnWalkers(const testing::OfficeView& view, const std::vector<Detection>& found) {
+  int count = 0;
+  for (const Detection& d : found) {
+    if (d.label != "chair" || d.top_layer_hit) continue;
+    const Eigen::Vector2d p_W =
+        (view.T_W_S * Eigen::Vector3d(d.position_S.x(), d.position_S.y(), 0)).head<2>();
+    for (size_t k = 0; k < view.scene.world.objects().size(); ++k) {
+      const sim::WorldObject& o = view.scene.world.objects()[k];
+      count += view.scene.info[k].person_state == sim::PersonState::kWalking &&
+               (o.centre_W.head<2>() - p_W).norm() <= 0.3;
+    }
+  }
+  return count;
+}
+
+// In the office (scans 477-481 of the eval's walk) a walker at D shows legs on the θl ring and
+// hips and hands on the θm ring below the θh ring's reach: a chair to the angle segmentation
+// alone. The height segmentation finds the person there, and the chair yields to it; without
+// yield_to_label ("") the walker is also a chair.
+TEST(ObjectDetectorsTest, OfficeWalkerAtDIsNoChair) {
+  proto::ObjectsOptions no_yield;
+  no_yield.add_angle()->set_yield_to_label("");
+  Result<ObjectDetectors> detectors = ObjectDetectors::Create({});
+  Result<ObjectDetectors> plain = ObjectDetectors::Create(no_yield);
+  ASSERT_TRUE(detectors.ok() && plain.ok());
+  int yielding = 0, not_yielding = 0;
+  for (uint64_t i = 477; i <= 481; ++i) {
+    const testing::OfficeView view = testing::ScanOfficeWalk(i);
+    yielding += ChairsOnWalkers(view, detectors->Detect(view.cloud));
+    not_yielding += ChairsOnWalkers(view, plain->Detect(view.cloud));
+  }
+  EXPECT_EQ(yielding, 0);
+  EXPECT_GE(not_yielding, 2);
+}
+
+}  // namespace
+}  // namespace paintbrush::objects
