@@ -83,6 +83,7 @@ constexpr char kDefaultsText[] = R"pb(
     opening_labels: "door"
     view_min_range_m: 0.8
     view_max_range_m: 5
+    min_spacing_m: 0.5
   }
 )pb";
 
@@ -247,6 +248,8 @@ Status ValidateLayer(const proto::ObjectLayerOptions& o) {
     return Bad("layer", "min_confidence", "must be in [0, 1]");
   if (!(o.view_min_range_m() >= 0 && o.view_min_range_m() < o.view_max_range_m()))
     return Bad("layer", "view_min_range_m", "must be in [0, view_max_range_m)");
+  if (!(std::isfinite(o.min_spacing_m()) && o.min_spacing_m() >= 0))
+    return Bad("layer", "min_spacing_m", "must be >= 0");
   return Status::Ok();
 }
 

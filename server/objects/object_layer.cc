@@ -196,11 +196,22 @@ bool ObjectLayer::Live(const LayerObject& o, int64_t now_ns) const {
   return 1e-9 * static_cast<double>(now_ns - o.last_seen_ns) <= options_.track_timeout_s();
 }
 
+bool ObjectLayer::Outranked(const LayerObject& o, int64_t now_ns) const {
+  const double spacing = options_.min_spacing_m();
+  if (spacing <= 0) return false;
+  for (const LayerObject& other : static_) {
+    if (&other == &o || other.label != o.label || !Live(other, now_ns)) continue;
+    if ((other.position_W - o.position_W).norm() >= spacing) continue;
+    if (other.hits > o.hits || (other.hits == o.hits && other.id < o.id)) return true;
+  }
+  return false;
+}
+
 std::vector<LayerObject> ObjectLayer::Objects(int64_t now_ns) const {
   const int64_t now = now_ns == 0 ? latest_ns_ : now_ns;
   std::vector<LayerObject> out;
   for (const LayerObject& o : static_) {
-    if (Live(o, now)) out.push_back(o);
+    if (Live(o, now) && !Outranked(o, now)) out.push_back(o);
   }
   for (const LayerObject& t : tracks_) {
     if (Live(t, now)) out.push_back(t);

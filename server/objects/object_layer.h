@@ -71,6 +71,9 @@ class ObjectLayer {
                                       const Eigen::Isometry3d& T_W_S, int64_t stamp_ns);
   void AddMoving(const std::string& label, const Eigen::Vector2d& p_W, int64_t stamp_ns);
   bool Live(const LayerObject& o, int64_t now_ns) const;
+  // Whether a live static object of the same label within min_spacing_m has more hits (or as
+  // many and an older id).
+  bool Outranked(const LayerObject& o, int64_t now_ns) const;
 
   proto::ObjectLayerOptions options_;
   std::vector<LayerObject> static_, tracks_;

@@ -170,5 +170,38 @@ TEST(ObjectLayerTest, DoorWhoseOpeningShutsLeaves) {
   }
 }
 
+// A door seen from the corridor often, and now and then a "door" 35 cm in front of it (its jamb
+// and someone standing beside it): two doorways cannot overlap, so only the one seen more is in
+// the layer; the same for a chair and a detection 40 cm off it. Without min_spacing_m (0), both.
+TEST(ObjectLayerTest, OfTwoObjectsTooCloseOnlyTheOneSeenMore) {
+  for (double spacing : {0.5, 0.0}) {
+    proto::ObjectLayerOptions options = Options();
+    options.set_min_spacing_m(spacing);
+    ObjectLayer layer(options);
+    int64_t t = 0;
+    for (int k = 0; k < 8; ++k) {
+      layer.AddDetections({At("door", 3.0f, 0.0f), At("chair", 0.0f, 2.0f)}, Pose(0, 0, 0),
+                          t += kScanNs);
+    }
+    for (int k = 0; k < 4; ++k) {
+      layer.AddDetections({At("door", 2.65f, 0.0f), At("chair", 0.0f, 2.4f)}, Pose(0, 0, 0),
+                          t += kScanNs);
+    }
+    std::vector<Eigen::Vector2d> doors, chairs;
+    for (const LayerObject& o : layer.Objects()) {
+      (o.label == "door" ? doors : chairs).push_back(o.position_W);
+    }
+    if (spacing > 0) {
+      ASSERT_EQ(doors.size(), 1u);
+      EXPECT_LT((doors[0] - Eigen::Vector2d(3.0, 0.0)).norm(), 0.01);
+      ASSERT_EQ(chairs.size(), 1u);
+      EXPECT_LT((chairs[0] - Eigen::Vector2d(0.0, 2.0)).norm(), 0.01);
+    } else {
+      EXPECT_EQ(doors.size(), 2u);
+      EXPECT_EQ(chairs.size(), 2u);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace paintbrush::server
