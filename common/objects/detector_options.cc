@@ -22,7 +22,7 @@ constexpr char kDefaultsText[] = R"pb(
     hs_min_width_m: 0.15
     hs_max_width_m: 0.65
     cluster_max_gap_m: 0.15
-    leg_match_radius_m: 0.2
+    leg_match_radius_m: 0.25
     min_leg_clusters: 1
     centre_depth_offset_m: 0.15
     max_range_m: 15
@@ -32,6 +32,7 @@ constexpr char kDefaultsText[] = R"pb(
     trunk_merge_gap_m: 0.3
     leg_core_top_m: 0.6
     hidden_legs: true
+    trunk_core_bottom_m: 1.0
   }
   angle {
     label: "chair"
@@ -144,6 +145,8 @@ Status ValidateHeight(const proto::HeightSegmentationOptions& o, const std::stri
     return Bad(e, "trunk_merge_gap_m", "must be >= 0");
   if (!(std::isfinite(o.leg_core_top_m()) && o.leg_core_top_m() >= 0))
     return Bad(e, "leg_core_top_m", "must be >= 0");
+  if (!(std::isfinite(o.trunk_core_bottom_m()) && o.trunk_core_bottom_m() >= 0))
+    return Bad(e, "trunk_core_bottom_m", "must be >= 0");
   if (o.min_leg_clusters() < 1 || o.min_leg_clusters() > 2)
     return Bad(e, "min_leg_clusters", "must be 1 or 2");
   if (!(std::isfinite(o.centre_depth_offset_m()) && o.centre_depth_offset_m() >= 0))

@@ -129,6 +129,52 @@ std::vector<Cluster> TrunkCandidates(const std::vector<Cluster>& clusters,
   return trunks;
 }
 
+// Whether `bin` lies in the cyclic run of steps from `first` to `last`.
+bool InSteps(int bin, int first, int last) {
+  return first <= last ? bin >= first && bin <= last : bin >= first || bin <= last;
+}
+
+// Where a higher-section cluster is wider than HSmax (a walker's arms swinging out, seen
+// obliquely; no wider than twice HSmax: walls are not looked into), the section's top above
+// trunk_core_bottom_m (> 0), where the arms hang close to the torso, shows the trunk: each of its
+// clusters within HSmin..HSmax over a too-wide cluster adds that cluster's run of points over the
+// same steps as a trunk candidate, if it is within HSmin..HSmax itself.
+void AddTrunkCores(const LevelCloud& cloud, const proto::HeightSegmentationOptions& o,
+                   const std::vector<Cluster>& clusters, const std::vector<LayerPoint>& layer,
+                   float high, std::vector<Cluster>* trunks) {
+  const float bottom = static_cast<float>(o.trunk_core_bottom_m());
+  const float min_width = static_cast<float>(o.hs_min_width_m());
+  const float max_width = static_cast<float>(o.hs_max_width_m());
+  if (bottom <= 0 || bottom >= high) return;
+  std::vector<const Cluster*> wide;
+  for (const Cluster& c : clusters) {
+    if (c.width_m > max_width && c.width_m <= 2 * max_width) wide.push_back(&c);
+  }
+  if (wide.empty()) return;
+  LayerScratch scratch;
+  std::vector<LayerPoint> core_layer;
+  const std::vector<Cluster> cores = SectionClusters(cloud, o, bottom, high, &scratch, &core_layer);
+  const int n = static_cast<int>(layer.size()), m = static_cast<int>(core_layer.size());
+  for (const Cluster& core : cores) {
+    if (core.width_m < min_width || core.width_m > max_width) continue;
+    const int first = core_layer[core.begin].bin;
+    const int last = core_layer[(core.begin + core.count - 1) % m].bin;
+    for (const Cluster* w : wide) {
+      int start = -1, count = 0;
+      for (int k = 0; k < w->count; ++k) {
+        const int i = (w->begin + k) % n;
+        if (!InSteps(layer[i].bin, first, last)) continue;
+        if (start < 0) start = i;
+        ++count;
+      }
+      if (count < 2) continue;
+      const Cluster trunk =
+          MakeCluster(layer, static_cast<size_t>(start), static_cast<size_t>(count));
+      if (trunk.width_m >= min_width && trunk.width_m <= max_width) trunks->push_back(trunk);
+    }
+  }
+}
+
 // The leg candidates near a trunk (within leg_match_radius_m): the lower section's clusters
 // that stand for legs and fill the section, and, where one near a trunk is too wide for legs,
 // those of the section below leg_core_top_m (> 0), where a hand hanging into the section's top
@@ -219,8 +265,10 @@ std::vector<Detection> HeightSegmentation::Detect(const LevelCloud& cloud,
   const float hs_low = ls_high + static_cast<float>(o.s2_m());
   const float hs_high = hs_low + static_cast<float>(o.hs_height_m());
   std::vector<LayerPoint> leg_layer, trunk_layer;
-  const std::vector<Cluster> trunks = TrunkCandidates(
-      SectionClusters(cloud, o, hs_low, hs_high, &scratch, &trunk_layer), trunk_layer, o);
+  const std::vector<Cluster> sections =
+      SectionClusters(cloud, o, hs_low, hs_high, &scratch, &trunk_layer);
+  std::vector<Cluster> trunks = TrunkCandidates(sections, trunk_layer, o);
+  AddTrunkCores(cloud, o, sections, trunk_layer, hs_high, &trunks);
   if (trunks.empty()) return {};
   // The trunk layer's ranges (in scratch) before the lower section's extraction replaces them.
   float max_elevation_deg = 0;

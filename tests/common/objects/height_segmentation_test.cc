@@ -215,15 +215,18 @@ OfficeScore ScoreOffice(const std::vector<Detection>& people, const testing::Off
   return score;
 }
 
-// The office scores of scans [first, last] of the objects eval's walk, with defaults and with
-// `changed` options.
+// The office scores of scans [first, last] of the objects eval's walk, with `base` options (the
+// defaults where unset) and with `changed` ones over them.
 std::pair<OfficeScore, OfficeScore> ScoreWalk(uint64_t first, uint64_t last,
-                                              const proto::HeightSegmentationOptions& changed) {
+                                              const proto::HeightSegmentationOptions& changed,
+                                              const proto::HeightSegmentationOptions& base = {}) {
+  proto::HeightSegmentationOptions both = base;
+  both.MergeFrom(changed);
   std::pair<OfficeScore, OfficeScore> sum;
   for (uint64_t i = first; i <= last; ++i) {
     const testing::OfficeView view = testing::ScanOfficeWalk(i);
-    const OfficeScore a = ScoreOffice(People(view.cloud), view);
-    const OfficeScore b = ScoreOffice(People(view.cloud, changed), view);
+    const OfficeScore a = ScoreOffice(People(view.cloud, base), view);
+    const OfficeScore b = ScoreOffice(People(view.cloud, both), view);
     sum.first.people_found += a.people_found;
     sum.first.chairs_taken += a.chairs_taken;
     sum.second.people_found += b.people_found;
@@ -257,12 +260,43 @@ TEST(HeightSegmentationTest, OfficeHandsBesideTheLegsDoNotHideThem) {
 // In the office corridor (scans 1251-1254: the robot out of the first meeting room again, a lap
 // later), seen side on, a person's near arm stands more than Dmax in front of the torso and
 // splits the higher section into pieces narrower than HSmin; taken together they are the trunk.
-// Without trunk_merge_gap_m (0) fewer people are found.
+// Without trunk_merge_gap_m (0) fewer people are found. (At the leg_match_radius_m of 0.2 these
+// scans were picked with: at 0.25 the legs' match finds some of them another way.)
 TEST(HeightSegmentationTest, OfficeArmInFrontOfTorsoDoesNotSplitTrunk) {
-  proto::HeightSegmentationOptions no_merge;
+  proto::HeightSegmentationOptions no_merge, radius;
   no_merge.set_trunk_merge_gap_m(0);
-  const auto [merged, plain] = ScoreWalk(1251, 1254, no_merge);
+  radius.set_leg_match_radius_m(0.2);
+  const auto [merged, plain] = ScoreWalk(1251, 1254, no_merge, radius);
   EXPECT_GT(merged.people_found, plain.people_found);
+}
+
+// In the office (scans 1519-1532: the robot in a meeting room, a walker passing the doorway seen
+// obliquely) the walker's arms swing out beside the torso and widen the higher section's cluster
+// past HSmax; above trunk_core_bottom_m the arms hang close and the trunk shows. Off (0), fewer
+// people are found.
+TEST(HeightSegmentationTest, OfficeSwingingArmsDoNotWidenTheTrunk) {
+  proto::HeightSegmentationOptions no_core;
+  no_core.set_trunk_core_bottom_m(0);
+  const auto [core, plain] = ScoreWalk(1519, 1532, no_core);
+  EXPECT_GE(core.people_found, plain.people_found + 3);
+  EXPECT_EQ(core.chairs_taken, 0);
+}
+
+// In the office (scans 67, 189, 862, 1214 and 1306 of the walk) a walker mid-stride has the
+// legs' centroid more than 0.2 m from the trunk's; within leg_match_radius_m (0.25) it still
+// belongs to it. At 0.2 fewer people are found.
+TEST(HeightSegmentationTest, OfficeLegsMidStrideStillMatchTheTrunk) {
+  proto::HeightSegmentationOptions narrow;
+  narrow.set_leg_match_radius_m(0.2);
+  int wide_found = 0, narrow_found = 0, chairs_taken = 0;
+  for (uint64_t scan : {67, 189, 862, 1214, 1306}) {
+    const auto [wide, plain] = ScoreWalk(scan, scan, narrow);
+    wide_found += wide.people_found;
+    narrow_found += plain.people_found;
+    chairs_taken += wide.chairs_taken;
+  }
+  EXPECT_GE(wide_found, narrow_found + 4);
+  EXPECT_EQ(chairs_taken, 0);
 }
 
 }  // namespace
