@@ -88,11 +88,14 @@ std::vector<Detection> AngleSegmentation::Detect(const LevelCloud& cloud,
     const Eigen::Vector2f position = ChairCentre(back.centroid, sum / static_cast<float>(count),
                                                  count, static_cast<float>(o.back_to_centre_m()));
     if (!at_reference(position)) continue;
-    if (context.traversable != nullptr &&
-        !context.traversable->Traversable(
-            (context.T_W_S * Eigen::Vector3d(position.x(), position.y(), 0.0)).head<2>())) {
-      continue;
-    }
+    // Where nothing can stand there is no chair, nor its back (a table's edge seen on the θm
+    // ring past a chair in front of it is no back).
+    const auto free = [&](const Eigen::Vector2f& p_S) {
+      return context.traversable == nullptr ||
+             context.traversable->Traversable(
+                 (context.T_W_S * Eigen::Vector3d(p_S.x(), p_S.y(), 0.0)).head<2>());
+    };
+    if (!free(position) || !free(back.centroid)) continue;
     bool duplicate = false;
     for (const Detection& c : chairs) duplicate |= (c.position_S - position).norm() < match;
     if (duplicate) continue;

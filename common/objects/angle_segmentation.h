@@ -21,7 +21,8 @@ class AngleSegmentation {
   static Result<AngleSegmentation> Create(const proto::AngleSegmentationOptions& options);
 
   // Chairs, and (with top_layer_hit set) the candidates that fail only the height check.
-  // With a traversable map in `context`, chairs where nothing can stand are dropped.
+  // With a traversable map in `context`, chairs whose centre or back lies where nothing can stand
+  // are dropped.
   std::vector<Detection> Detect(const LevelCloud& cloud,
                                 const DetectionContext& context = {}) const;
   const proto::AngleSegmentationOptions& options() const { return options_; }

@@ -114,3 +114,45 @@ TEST(AngleSegmentationTest, OwnBackIsNoRise) {
 
 }  // namespace
 }  // namespace paintbrush::objects
+
+namespace paintbrush::objects {
+namespace {
+
+// Hand-built: a leg at (2.1, 0.5) on the θl ring and, 35 cm beyond it, a 30 cm "back" on the θm
+// ring, with a traversable map blocked from x = `blocked_from` on (a table). Where the back lies
+// in the blocked part it is the table's edge seen past a chair's leg, no chair's back: no chair.
+// With the table beyond the back, one chair.
+TEST(AngleSegmentationTest, BackWhereNothingCanStandIsNoChair) {
+  const auto ring = [](double x, double half_width, double elevation_deg,
+                       std::vector<Eigen::Vector3f>* points) {
+    const double z = x * std::tan(elevation_deg * M_PI / 180);
+    for (double y = 0.5 - half_width; y <= 0.5 + half_width + 1e-9; y += 0.003) {
+      points->emplace_back(static_cast<float>(x), static_cast<float>(y), static_cast<float>(z));
+    }
+  };
+  std::vector<Eigen::Vector3f> points;
+  ring(2.1, 0.02, -5, &points);
+  ring(2.45, 0.15, 9, &points);
+  const LevelCloud cloud = MakeLevelCloud(points, 0.4f);
+  Result<AngleSegmentation> detector = AngleSegmentation::Create({});
+  ASSERT_TRUE(detector.ok());
+  ASSERT_EQ(detector->Detect(cloud).size(), 1u) << "no map";
+  for (double blocked_from : {2.35, 2.6}) {
+    TraversableMap map;
+    map.origin_W = {-5, -5};
+    map.width = map.height = 200;
+    map.traversable.assign(200 * 200, 1);
+    for (int y = 0; y < map.height; ++y) {
+      for (int x = 0; x < map.width; ++x) {
+        if (map.origin_W.x() + (x + 0.5) * map.resolution_m >= blocked_from)
+          map.traversable[static_cast<size_t>(y) * map.width + x] = 0;
+      }
+    }
+    const std::vector<Detection> chairs =
+        detector->Detect(cloud, {Eigen::Isometry3d::Identity(), &map});
+    EXPECT_EQ(chairs.size(), blocked_from < 2.45 ? 0u : 1u) << "blocked from " << blocked_from;
+  }
+}
+
+}  // namespace
+}  // namespace paintbrush::objects
