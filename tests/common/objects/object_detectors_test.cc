@@ -271,5 +271,24 @@ TEST(ObjectDetectorsTest, OfficeWalkerAtDIsNoChair) {
   EXPECT_GE(not_yielding, 2);
 }
 
+// The options added for people, chairs and the layer reject values out of range, naming them.
+TEST(ObjectDetectorsTest, RejectsBadNewOptions) {
+  const auto expect_bad = [](const proto::ObjectsOptions& o, const std::string& field) {
+    Result<ObjectDetectors> d = ObjectDetectors::Create(o);
+    ASSERT_FALSE(d.ok()) << field;
+    EXPECT_EQ(d.status().code(), StatusCode::kInvalidArgument) << field;
+    EXPECT_NE(d.status().message().find(field), std::string::npos) << d.status().ToString();
+  };
+  proto::ObjectsOptions o;
+  o.add_height()->set_trunk_core_bottom_m(-1);
+  expect_bad(o, "trunk_core_bottom_m");
+  o.Clear();
+  o.add_angle()->set_yield_radius_m(-0.1);
+  expect_bad(o, "yield_radius_m");
+  o.Clear();
+  o.mutable_layer()->set_min_spacing_m(std::numeric_limits<double>::quiet_NaN());
+  expect_bad(o, "min_spacing_m");
+}
+
 }  // namespace
 }  // namespace paintbrush::objects
