@@ -33,14 +33,17 @@ int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, fl
   const Eigen::Vector2f a = layer[from].xy_S;
   const float range = a.norm();
   if (range > max_range || range <= 0) return -1;
-  // The farthest round a gap of max_width can end, as the cosine of the angle from a.
-  const float sine = std::min(1.0f, max_width / range);
-  const float min_cosine = std::sqrt(std::max(0.0f, 1 - sine * sine)) - 1e-3f;
+  // The farthest round a gap of max_width can end, as the cosine of the angle from a: within
+  // asin(max_width / range), or anywhere up to the opposite direction from an end nearer than
+  // max_width (a doorway the sensor is about to pass spans more than a right angle).
+  const float sine = max_width / range;
+  const float min_cosine = sine < 1 ? std::sqrt(1 - sine * sine) - 1e-3f : -1.0f;
   int best = -1;
   for (int k = 1; k < n; ++k) {
     const int j = ((from + direction * k) % n + n) % n;
     const Eigen::Vector2f b = layer[j].xy_S;
     if (a.dot(b) < min_cosine * range * layer[j].range_xy_m) break;
+    if (direction * Cross(a, b) < 0) break;  // past the opposite direction
     if (best >= 0 && layer[j].range_xy_m >= layer[best].range_xy_m) continue;
     const float width = (b - a).norm();
     if (width < min_width || width > max_width || layer[j].range_xy_m > max_range) continue;
@@ -57,25 +60,38 @@ int FindGapEnd(const std::vector<LayerPoint>& layer, int from, int direction, fl
   return best;
 }
 
-// Depth (on XY) around a layer point whose returns count as the same structure, and the steps
-// either side of a gap's end that are searched for its jamb.
+// Depth (on XY) around a layer point whose returns count as the same structure; the steps
+// either side of a gap's end that are searched for its jamb, and how far across (on the
+// structure's side) the search reaches at least: near the sensor a jamb's edge spans many steps,
+// and its corner step may hold only the low rings' returns.
 constexpr float kJambDepthM = 0.15f;
 constexpr int kJambBins = 2;
+constexpr float kJambWidthM = 0.05f;
 
 // Whether the structure at a gap's end rises to `min_height`, or as high as the sensor sees there.
+// `into`: the direction of the steps (+1, −1) from the end into its structure, away from the gap.
 // Only steps whose nearest return (`layer_range`) lies within kJambDepthM of the end's range are
 // that structure: a step past a desk's corner shows the wall behind it, which is no jamb.
-bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, const std::vector<float>& top,
+bool IsJamb(const LevelCloud& cloud, const LayerPoint& end, int into, const std::vector<float>& top,
             const std::vector<float>& layer_range, float min_height, float max_elevation_deg) {
   const int bins = static_cast<int>(top.size());
+  const float step_m = end.range_xy_m * 2 * std::numbers::pi_v<float> / static_cast<float>(bins);
+  const int reach = std::max(kJambBins, static_cast<int>(std::ceil(kJambWidthM / step_m)));
   float highest = -std::numeric_limits<float>::infinity();
-  for (int k = -kJambBins; k <= kJambBins; ++k) {
-    const int bin = (end.bin + k + bins) % bins;
+  for (int k = -kJambBins; k <= reach; ++k) {
+    const int bin = ((end.bin + into * k) % bins + bins) % bins;
     if (std::abs(layer_range[bin] - end.range_xy_m) <= kJambDepthM)
       highest = std::max(highest, top[bin]);
   }
   return highest >=
          std::min(min_height, VisibleHeight(cloud, end.range_xy_m, max_elevation_deg) - 0.1f);
+}
+
+// A gap's end at its step's mean range (`mean_range`, as TopHeights gives it): the nearest of a
+// step's returns lies short of the surface by the range noise, and so would the door.
+Eigen::Vector2f EndPoint(const LayerPoint& p, const std::vector<float>& mean_range) {
+  if (mean_range.empty() || mean_range[p.bin] <= 0 || p.range_xy_m <= 0) return p.xy_S;
+  return p.xy_S * (mean_range[p.bin] / p.range_xy_m);
 }
 
 // Whether the gap a–b is seen across, not edge on: its line and the line of sight to its
@@ -85,11 +101,42 @@ bool SeenAcross(const Eigen::Vector2f& a, const Eigen::Vector2f& b, float min_si
   return std::abs(Cross(gap, middle)) >= min_sine * gap.norm() * middle.norm();
 }
 
-// Per layer point, the length (first to last point) of the cluster holding it.
-std::vector<float> ClusterLengths(const std::vector<Cluster>& clusters, int n) {
+// Whether cluster `middle` is a stray of at most kStrayPoints returns seen past an edge between
+// `before` and `after` (both nearer than it), which lie within kStrayBridgeM of each other: at a
+// jamb's corner a ray grazing the edge reaches the far side and splits the wall's cluster.
+constexpr int kStrayPoints = 2;
+constexpr float kStrayBridgeM = 0.1f;
+bool StrayBetween(const std::vector<LayerPoint>& layer, const Cluster& before,
+                  const Cluster& middle, const Cluster& after) {
+  if (middle.count > kStrayPoints || (after.first - before.last).norm() > kStrayBridgeM)
+    return false;
+  const float nearer = std::max(before.last.norm(), after.first.norm());
+  const int n = static_cast<int>(layer.size());
+  for (int k = 0; k < middle.count; ++k) {
+    if (layer[(middle.begin + k) % n].range_xy_m <= nearer) return false;
+  }
+  return true;
+}
+
+// Per layer point, the length (first to last point) of the structure holding it: its cluster,
+// or the cluster on the far side of one stray (StrayBetween) if that is longer. One stray only:
+// a sparse object in front of a wall (chair legs) interleaves with it again and again.
+std::vector<float> ClusterLengths(const std::vector<LayerPoint>& layer,
+                                  const std::vector<Cluster>& clusters) {
+  const int n = static_cast<int>(layer.size()), m = static_cast<int>(clusters.size());
+  const auto own = [&](int k) { return (clusters[k].last - clusters[k].first).norm(); };
+  // joined[k]: cluster k continues in cluster k + 2 (cyclically), past a stray.
+  std::vector<char> joined(m, 0);
+  for (int k = 0; m >= 3 && k < m; ++k) {
+    joined[k] = StrayBetween(layer, clusters[k], clusters[(k + 1) % m], clusters[(k + 2) % m]);
+  }
   std::vector<float> length(n, 0.0f);
-  for (const Cluster& c : clusters) {
-    for (int k = 0; k < c.count; ++k) length[(c.begin + k) % n] = (c.last - c.first).norm();
+  for (int k = 0; k < m; ++k) {
+    float run = own(k);
+    if (joined[k]) run = std::max(run, own((k + 2) % m));
+    if (joined[(k - 2 + 2 * m) % m]) run = std::max(run, own((k - 2 + 2 * m) % m));
+    const Cluster& c = clusters[k];
+    for (int p = 0; p < c.count; ++p) length[(c.begin + p) % n] = run;
   }
   return length;
 }
@@ -118,10 +165,11 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
       cloud, static_cast<float>(o.horizontal_resolution_deg()),
       [&](const CloudPoint& p) { return p.height_m > bottom && p.height_m < top; }, &scratch);
   float max_elevation_deg = 0;
+  std::vector<float> mean_range;
   const std::vector<float> tops =
       o.jamb_min_height_m() > 0
           ? TopHeights(cloud, static_cast<float>(o.horizontal_resolution_deg()), scratch.best_range,
-                       kJambDepthM, &max_elevation_deg)
+                       kJambDepthM, &max_elevation_deg, &mean_range)
           : std::vector<float>();
   const std::vector<Cluster> clusters = ClusterLayer(layer, max_gap);
   if (clusters.size() < 2) return {};
@@ -131,23 +179,23 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   const float max_range = static_cast<float>(o.max_range_m());
   const float min_depth = static_cast<float>(o.min_depth_behind_m());
   const float min_length = static_cast<float>(o.jamb_min_length_m());
-  const std::vector<float> lengths = ClusterLengths(clusters, n);
+  const std::vector<float> lengths = ClusterLengths(layer, clusters);
   const float min_view_sine =
       std::sin(static_cast<float>(o.min_view_angle_deg() * std::numbers::pi / 180));
 
   // Gaps from each cluster's last point on, and back from each cluster's first point (a door
   // leaf swung against one jamb continues that side's cluster past the jamb).
   std::vector<Detection> objects;
-  const auto add = [&](int i, int j) {
+  const auto add = [&](int i, int j, int direction) {
     if (j < 0 || lengths[i] < min_length || lengths[j] < min_length) return;
     if (!tops.empty()) {
       const float h = static_cast<float>(o.jamb_min_height_m());
-      if (!IsJamb(cloud, layer[i], tops, scratch.best_range, h, max_elevation_deg) ||
-          !IsJamb(cloud, layer[j], tops, scratch.best_range, h, max_elevation_deg)) {
+      if (!IsJamb(cloud, layer[i], -direction, tops, scratch.best_range, h, max_elevation_deg) ||
+          !IsJamb(cloud, layer[j], direction, tops, scratch.best_range, h, max_elevation_deg)) {
         return;
       }
     }
-    const Eigen::Vector2f a = layer[i].xy_S, b = layer[j].xy_S;
+    const Eigen::Vector2f a = EndPoint(layer[i], mean_range), b = EndPoint(layer[j], mean_range);
     const Eigen::Vector2f middle = 0.5f * (a + b);
     if (!SeenAcross(a, b, min_view_sine)) return;
     for (const Detection& d : objects) {
@@ -161,8 +209,8 @@ std::vector<Detection> DepthSegmentation::Detect(const LevelCloud& cloud) const 
   };
   for (const Cluster& c : clusters) {
     const int last = (c.begin + c.count - 1) % n;
-    add(last, FindGapEnd(layer, last, +1, min_width, max_width, max_range, min_depth));
-    add(c.begin, FindGapEnd(layer, c.begin, -1, min_width, max_width, max_range, min_depth));
+    add(last, FindGapEnd(layer, last, +1, min_width, max_width, max_range, min_depth), +1);
+    add(c.begin, FindGapEnd(layer, c.begin, -1, min_width, max_width, max_range, min_depth), -1);
   }
   return objects;
 }

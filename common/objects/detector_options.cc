@@ -22,7 +22,7 @@ constexpr char kDefaultsText[] = R"pb(
     hs_min_width_m: 0.15
     hs_max_width_m: 0.65
     cluster_max_gap_m: 0.15
-    leg_match_radius_m: 0.2
+    leg_match_radius_m: 0.25
     min_leg_clusters: 1
     centre_depth_offset_m: 0.15
     max_range_m: 15
@@ -32,6 +32,7 @@ constexpr char kDefaultsText[] = R"pb(
     trunk_merge_gap_m: 0.3
     leg_core_top_m: 0.6
     hidden_legs: true
+    trunk_core_bottom_m: 1.0
   }
   angle {
     label: "chair"
@@ -52,6 +53,8 @@ constexpr char kDefaultsText[] = R"pb(
     top_check_radius_m: 0.15
     max_range_m: 6
     back_to_centre_m: 0.2
+    yield_to_label: "person"
+    yield_radius_m: 0.3
   }
   depth {
     label: "door"
@@ -81,6 +84,7 @@ constexpr char kDefaultsText[] = R"pb(
     opening_labels: "door"
     view_min_range_m: 0.8
     view_max_range_m: 5
+    min_spacing_m: 0.5
   }
 )pb";
 
@@ -141,6 +145,8 @@ Status ValidateHeight(const proto::HeightSegmentationOptions& o, const std::stri
     return Bad(e, "trunk_merge_gap_m", "must be >= 0");
   if (!(std::isfinite(o.leg_core_top_m()) && o.leg_core_top_m() >= 0))
     return Bad(e, "leg_core_top_m", "must be >= 0");
+  if (!(std::isfinite(o.trunk_core_bottom_m()) && o.trunk_core_bottom_m() >= 0))
+    return Bad(e, "trunk_core_bottom_m", "must be >= 0");
   if (o.min_leg_clusters() < 1 || o.min_leg_clusters() > 2)
     return Bad(e, "min_leg_clusters", "must be 1 or 2");
   if (!(std::isfinite(o.centre_depth_offset_m()) && o.centre_depth_offset_m() >= 0))
@@ -175,6 +181,8 @@ Status ValidateAngle(const proto::AngleSegmentationOptions& o, const std::string
   if (!Positive(o.max_range_m())) return Bad(e, "max_range_m", "must be > 0");
   if (!(std::isfinite(o.back_to_centre_m()) && o.back_to_centre_m() >= 0))
     return Bad(e, "back_to_centre_m", "must be >= 0");
+  if (!(std::isfinite(o.yield_radius_m()) && o.yield_radius_m() >= 0))
+    return Bad(e, "yield_radius_m", "must be >= 0");
   return Status::Ok();
 }
 
@@ -243,6 +251,8 @@ Status ValidateLayer(const proto::ObjectLayerOptions& o) {
     return Bad("layer", "min_confidence", "must be in [0, 1]");
   if (!(o.view_min_range_m() >= 0 && o.view_min_range_m() < o.view_max_range_m()))
     return Bad("layer", "view_min_range_m", "must be in [0, view_max_range_m)");
+  if (!(std::isfinite(o.min_spacing_m()) && o.min_spacing_m() >= 0))
+    return Bad("layer", "min_spacing_m", "must be >= 0");
   return Status::Ok();
 }
 

@@ -10,8 +10,10 @@
 //     and ≥ 15 cm (HSmin) of them across shown by the higher section's nearest returns.
 //     Chairs: unoccupied, centre at D ± 0.3 m, ≥ 2 returns on each of the θl and θm rings.
 //     Doors: open (a shut leaf continues the wall: the depth segmentation finds openings), the
-//     opening centre within 5 m, seen at ≤ 65° from the wall's normal, its centre and both jambs
-//     in line of sight (tpr_open_doors, kept from when shut doors counted, is now the same).
+//     opening centre within 5 m, seen at ≤ 65° from the wall's normal from outside the wall (not
+//     from within the doorway), its centre and both jambs in line of sight (the door's own leaf
+//     blocks it too) and in directions the scan sampled (tpr_open_doors, kept from when shut
+//     doors counted, is now the same).
 //   err_cm_*: mean distance of those detections from the true centre (the bounding box's centre;
 //     a door's opening centre), chairs by type.
 //   precision_*: of all detections of the class in every scan, those within 30 cm of a true object
@@ -20,13 +22,12 @@
 //     chairs_seen), those with an object of the final layer within 30 cm; false_positives: final
 //     static objects with no true object of their class within 30 cm. The layer gets every scan's
 //     cloud, so objects whose place later shows empty lose confidence.
-// PAINTBRUSH_OBJECTS_DIAGNOSE set: the missed and false people by cause on stderr (see
-// PeopleDiagnosis).
+// PAINTBRUSH_OBJECTS_DIAGNOSE set: the missed and false people and doors and the false chairs by
+// cause on stderr, and each false static object of the final layer (objects_diagnosis.h).
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <map>
 #include <numeric>
 #include <optional>
 #include <set>
@@ -40,30 +41,34 @@
 #include "common/options.h"
 #include "server/objects/object_layer.h"
 #include "tests/eval/eval_suites.h"
+#include "tests/eval/objects_diagnosis.h"
+#include "tests/eval/objects_eval_truth.h"
 
 namespace paintbrush::bench {
 namespace {
 
 namespace sim = client::sim;
+using objects_eval::ChairDiagnosis;
+using objects_eval::DiagnoseFalseLayerObject;
+using objects_eval::DoorDiagnosis;
+using objects_eval::kMatchM;
+using objects_eval::NearestDistance;
+using objects_eval::PeopleDiagnosis;
+using objects_eval::Truth;
+using objects_eval::VisiblePart;
+using objects_eval::VisibleParts;
 constexpr uint32_t kDefaultSeed = 1;
 constexpr int kSamplesPerClass = 1000;
 constexpr uint64_t kMaxScans = 3000;
-constexpr double kMatchM = 0.3;
 // A person is in view when the higher section (Table 2's heights) shows at least HSmin of them
 // across, as the nearest returns of their steps: a sliver past a door jamb or a partition's
 // end is not a person in view.
 constexpr double kTrunkLowM = 0.85, kTrunkHighM = 1.5, kMinTrunkShownM = 0.15;
+// A doorway is in view from at least this far off its wall's faces (the sensor's own clearance
+// from the wall it is about to pass through).
+constexpr double kSensorClearM = 0.05;
 enum Kind { kPeople = 0, kChairs = 1, kDoors = 2, kKinds = 3 };
 constexpr const char* kLabels[kKinds] = {"person", "chair", "door"};
-
-// A true object of one scan.
-struct Truth {
-  Eigen::Vector2d centre_W = Eigen::Vector2d::Zero();
-  uint16_t id = 0;
-  uint8_t class_id = 0;
-  bool eligible = false;  // the scan can show it (see the header)
-  bool open = false;      // doors
-};
 
 struct ClassTally {
   int scans = 0, eligible = 0, found = 0, open_eligible = 0, open_found = 0;
@@ -97,76 +102,65 @@ std::vector<ObjectReturns> CountReturns(const sim::SimLidarScan& scan, size_t ob
   return count;
 }
 
-// The parts of the objects a scan shows in the height section [low, high], by object id (index
-// 0 and ids over `objects` unused): the 0.1° steps whose nearest return (on XY, among the
-// section's returns) is on the object, and their extent across the line of sight.
-struct VisiblePart {
-  int steps = 0;
-  double width_m = 0;
-};
-
-std::vector<VisiblePart> VisibleParts(const sim::SimLidarScan& scan, size_t objects, double low,
-                                      double high, double mount) {
-  constexpr int kSteps = 3600;
-  std::vector<float> best(kSteps, std::numeric_limits<float>::infinity());
-  std::vector<int> index(kSteps, -1);
-  for (size_t i = 0; i < scan.scan.points.size(); ++i) {
-    const LidarPoint& p = scan.scan.points[i];
-    const double h = p.p_S.z() + mount;
-    if (p.range_m <= 0 || h <= low || h >= high) continue;
-    const float r = p.p_S.head<2>().norm();
-    double az = std::atan2(p.p_S.y(), p.p_S.x()) * 180 / M_PI;
-    if (az < 0) az += 360;
-    const int step = std::min(kSteps - 1, static_cast<int>(az / 0.1));
-    if (r < best[step]) best[step] = r, index[step] = static_cast<int>(i);
-  }
-  std::vector<std::vector<Eigen::Vector2f>> points(objects + 1);
-  for (int i : index) {
-    if (i < 0) continue;
-    const uint16_t id = scan.object_id[i];
-    if (id > 0 && id <= objects) points[id].push_back(scan.scan.points[i].p_S.head<2>());
-  }
-  std::vector<VisiblePart> parts(objects + 1);
-  for (size_t id = 1; id <= objects; ++id) {
-    if (points[id].empty()) continue;
-    Eigen::Vector2f mean = Eigen::Vector2f::Zero();
-    for (const Eigen::Vector2f& p : points[id]) mean += p / static_cast<float>(points[id].size());
-    const Eigen::Vector2f across = Eigen::Vector2f(-mean.y(), mean.x()).normalized();
-    float lo = std::numeric_limits<float>::infinity(), hi = -lo;
-    for (const Eigen::Vector2f& p : points[id]) {
-      lo = std::min(lo, p.dot(across));
-      hi = std::max(hi, p.dot(across));
-    }
-    parts[id] = {static_cast<int>(points[id].size()), hi - lo};
-  }
-  return parts;
-}
-
-// Whether a ray at sensor height reaches `target_W` (to within 2 %) unblocked, or blocked only
-// by object `id`.
+// Whether a ray at sensor height reaches `target_W` (to within 2 %) unblocked.
 bool InSight(const sim::World& world, const Eigen::Vector3d& sensor_W,
-             const Eigen::Vector2d& target_W, uint16_t id) {
+             const Eigen::Vector2d& target_W) {
   const Eigen::Vector3d d = Eigen::Vector3d(target_W.x(), target_W.y(), sensor_W.z()) - sensor_W;
   const double distance = d.norm();
   const sim::RayHit hit = world.Cast(sensor_W, d / distance, 1e-6, 0.98 * distance);
-  return !hit.hit() || world.primitives()[hit.primitive].object_id == id;
+  return !hit.hit();
+}
+
+// Per 0.1° step of the scan's azimuth (in its sensor frame), whether the scan has a return
+// there: a scan taken while the robot turns on the spot, deskewed, leaves a wedge unscanned.
+std::vector<char> ScannedSteps(const sim::SimLidarScan& scan) {
+  std::vector<char> scanned(3600, 0);
+  for (const LidarPoint& p : scan.scan.points) {
+    if (p.range_m <= 0) continue;
+    double az = std::atan2(p.p_S.y(), p.p_S.x()) * 180 / M_PI;
+    if (az < 0) az += 360;
+    scanned[std::min(3599, static_cast<int>(az / 0.1))] = 1;
+  }
+  return scanned;
+}
+
+// Whether the scan sampled the direction of `target_W` (a return within 0.3° of it).
+bool Scanned(const std::vector<char>& scanned, const Eigen::Isometry3d& T_W_S,
+             const Eigen::Vector2d& target_W) {
+  const Eigen::Vector3d t_S = T_W_S.inverse() * Eigen::Vector3d(target_W.x(), target_W.y(), 0);
+  double az = std::atan2(t_S.y(), t_S.x()) * 180 / M_PI;
+  if (az < 0) az += 360;
+  const int step = std::min(3599, static_cast<int>(az / 0.1));
+  for (int k = -3; k <= 3; ++k) {
+    if (scanned[(step + k + 3600) % 3600]) return true;
+  }
+  return false;
 }
 
 // Whether the scan shows the door as the depth segmentation sees one: an opening (the leaf swung
 // open; a closed leaf continues the wall) whose centre lies within 5 m, seen at ≤ 65° from the
-// wall's normal, with its centre and both jambs (just inside the opening) in line of sight.
-bool DoorVisible(const sim::World& world, const Eigen::Vector3d& sensor_W,
-                 const sim::OfficeObjectInfo& door) {
+// wall's normal from outside the wall (from within its thickness, in the doorway, the jambs lie
+// either side of the sensor: no gap ahead), with its centre and both jambs (just inside the
+// opening) in line of sight, the door's own leaf included (seen from the room it swings into it
+// hides the hinge jamb), and all three directions sampled by the scan.
+bool DoorVisible(const sim::World& world, const sim::SimLidarScan& scan,
+                 const std::vector<char>& scanned, const sim::OfficeObjectInfo& door) {
   if (!door.door_open) return false;
+  const Eigen::Vector3d sensor_W = scan.T_W_S.translation();
   const Eigen::Vector2d& centre_W = door.door_opening_centre_W;
   const Eigen::Vector2d d = centre_W - sensor_W.head<2>();
   const double distance = d.norm();
-  if (distance > 5.0 || std::abs(d.y()) < std::cos(65.0 * M_PI / 180) * distance) return false;
   const Eigen::Vector2d along(std::cos(door.door_wall_yaw), std::sin(door.door_wall_yaw));
+  const double off_wall = std::abs(d.x() * along.y() - d.y() * along.x());
+  if (distance > 5.0 || off_wall < std::cos(65.0 * M_PI / 180) * distance) return false;
+  if (off_wall <= 0.5 * sim::OfficeLayout::kWallThicknessM + kSensorClearM) return false;
   const double inside = 0.5 * door.door_width_m - 0.05;
-  return InSight(world, sensor_W, centre_W, door.object_id) &&
-         InSight(world, sensor_W, centre_W - inside * along, door.object_id) &&
-         InSight(world, sensor_W, centre_W + inside * along, door.object_id);
+  for (const Eigen::Vector2d& p : {centre_W, Eigen::Vector2d(centre_W - inside * along),
+                                   Eigen::Vector2d(centre_W + inside * along)}) {
+    if (!InSight(world, sensor_W, p)) return false;
+    if (!Scanned(scanned, scan.T_W_S, p)) return false;
+  }
+  return true;
 }
 
 // The true objects of each kind in one scan, with which of them the scan can show.
@@ -177,6 +171,7 @@ void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, doubl
   const std::vector<VisiblePart> trunks =
       VisibleParts(scan, objects.size(), kTrunkLowM, kTrunkHighM, scan.T_W_S.translation().z());
   const Eigen::Vector3d sensor_W = scan.T_W_S.translation();
+  const std::vector<char> scanned = ScannedSteps(scan);
   std::set<uint16_t> occupied;
   for (const sim::OfficeObjectInfo& info : scene.info) {
     if (info.person_state == sim::PersonState::kSitting) occupied.insert(info.seat_object_id);
@@ -197,7 +192,7 @@ void TruthOf(const sim::OfficeScene& scene, const sim::SimLidarScan& scan, doubl
       by_kind[kChairs].push_back(t);
     } else if (o.class_id == sim::kOfficeDoor) {
       t.centre_W = info.door_opening_centre_W;
-      t.eligible = DoorVisible(scene.world, sensor_W, info);
+      t.eligible = DoorVisible(scene.world, scan, scanned, info);
       by_kind[kDoors].push_back(t);
     }
   }
@@ -238,150 +233,6 @@ objects::TraversableMap OfficeTraversable(const sim::OfficeScene& scene) {
   }
   return map;
 }
-
-double NearestDistance(const std::vector<Eigen::Vector2d>& points, const Eigen::Vector2d& p) {
-  double best = std::numeric_limits<double>::infinity();
-  for (const Eigen::Vector2d& q : points) best = std::min(best, (q - p).norm());
-  return best;
-}
-
-// The diagnosis of the people detector (PAINTBRUSH_OBJECTS_DIAGNOSE set): each eligible person
-// missed and each false person named by one cause, first match wins, printed on stderr at the end.
-// Misses: a detection 30–60 cm off (position); fewer than 2 (legs) or 3 (trunk) of the person's
-// returns nearest in their 0.1° step of the section (hidden); else the first relaxed option of
-// the detector that finds them. False people: the nearest true object within 60 cm, chairs by
-// range band (the trunk-top check's reach), else "elsewhere".
-class PeopleDiagnosis {
- public:
-  static std::optional<PeopleDiagnosis> Create(const proto::HeightSegmentationOptions& base) {
-    if (std::getenv("PAINTBRUSH_OBJECTS_DIAGNOSE") == nullptr) return std::nullopt;
-    PeopleDiagnosis d;
-    d.base_ = base;
-    const auto relax = [&](const char* name, auto change) {
-      proto::HeightSegmentationOptions o = base;
-      change(&o);
-      d.relaxed_.emplace_back(name, *objects::HeightSegmentation::Create(o));
-    };
-    using O = proto::HeightSegmentationOptions;
-    relax("traversable map", [](O*) {});  // the detector as configured, run without the map
-    relax("leg pair wider than leg_pair_max", [](O* o) { o->set_leg_pair_max_width_m(1.0); });
-    relax("leg narrower than LSmin", [](O* o) { o->set_ls_min_width_m(0.005); });
-    relax("trunk wider than HSmax", [](O* o) { o->set_hs_max_width_m(1.5); });
-    relax("trunk narrower than HSmin", [](O* o) { o->set_hs_min_width_m(0.02); });
-    relax("trunk top too low", [](O* o) { o->set_trunk_min_top_m(0); });
-    relax("match radius", [](O* o) { o->set_leg_match_radius_m(0.6); });
-    relax("Dmax 0.25", [](O* o) { o->set_cluster_max_gap_m(0.25); });
-    relax("Dmax 0.08", [](O* o) { o->set_cluster_max_gap_m(0.08); });
-    return d;
-  }
-
-  void Add(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
-           const objects::LevelCloud& cloud, const objects::DetectionContext& context,
-           const std::vector<Truth>& people, const std::vector<Eigen::Vector2d>& found,
-           bool sampled) {
-    scan_objects_ = scene.world.objects().size();
-    if (sampled) {
-      for (const Truth& t : people) {
-        if (t.eligible && NearestDistance(found, t.centre_W) > kMatchM)
-          ++miss_[MissCause(scan, cloud, context, t, found)];
-      }
-    }
-    for (const Eigen::Vector2d& p : found) {
-      std::vector<Eigen::Vector2d> all;
-      for (const Truth& t : people) all.push_back(t.centre_W);
-      if (NearestDistance(all, p) > kMatchM) ++false_[FalseCause(scene, scan, p)];
-    }
-  }
-
-  void Print() const {
-    Progress("objects diagnosis, people missed (object-scans):\n");
-    for (const auto& [cause, n] : miss_) Progress("  %-40s %d\n", cause.c_str(), n);
-    Progress("objects diagnosis, false people (detections):\n");
-    for (const auto& [cause, n] : false_) Progress("  %-40s %d\n", cause.c_str(), n);
-  }
-
- private:
-  std::string MissCause(const sim::SimLidarScan& scan, const objects::LevelCloud& cloud,
-                        const objects::DetectionContext& context, const Truth& t,
-                        const std::vector<Eigen::Vector2d>& found) const {
-    if (NearestDistance(found, t.centre_W) <= 2 * kMatchM) return "position (30-60 cm)";
-    const double ls_low = base_.s1_m(), ls_high = ls_low + base_.ls_height_m();
-    const double hs_low = ls_high + base_.s2_m(), hs_high = hs_low + base_.hs_height_m();
-    const size_t objects = scan_objects_;
-    const VisiblePart legs =
-        VisibleParts(scan, objects, ls_low, ls_high, cloud.sensor_height_m)[t.id];
-    const VisiblePart trunk =
-        VisibleParts(scan, objects, hs_low, hs_high, cloud.sensor_height_m)[t.id];
-    if (legs.steps < 2) return "legs hidden";
-    if (trunk.steps < 3) return "trunk hidden";
-    const auto finds = [&](const objects::HeightSegmentation& d,
-                           const objects::DetectionContext& c) {
-      for (const objects::Detection& x : d.Detect(cloud, c)) {
-        const Eigen::Vector2d p_W =
-            (c.T_W_S * Eigen::Vector3d(x.position_S.x(), x.position_S.y(), 0)).head<2>();
-        if ((p_W - t.centre_W).norm() <= kMatchM) return true;
-      }
-      return false;
-    };
-    if (finds(relaxed_.front().second, {context.T_W_S, nullptr})) return relaxed_.front().first;
-    for (size_t k = 1; k < relaxed_.size(); ++k) {
-      if (finds(relaxed_[k].second, context)) return relaxed_[k].first;
-    }
-    return "unknown (several)";
-  }
-
-  static std::string FalseCause(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
-                                const Eigen::Vector2d& p_W) {
-    double best = 2 * kMatchM;
-    std::string cause = "elsewhere";
-    const double range = (p_W - scan.T_W_S.translation().head<2>()).norm();
-    const char* band = range < 2.7 ? " (< 2.7 m)" : range < 5.4 ? " (2.7-5.4 m)" : " (> 5.4 m)";
-    for (size_t i = 0; i < scene.world.objects().size(); ++i) {
-      const sim::WorldObject& o = scene.world.objects()[i];
-      const sim::OfficeObjectInfo& info = scene.info[i];
-      if (info.person_state == sim::PersonState::kSitting &&
-          (o.centre_W.head<2>() - p_W).norm() < 2 * kMatchM) {
-        return "sitting person 30-60 cm off";
-      }
-    }
-    for (size_t i = 0; i < scene.world.objects().size(); ++i) {
-      const sim::WorldObject& o = scene.world.objects()[i];
-      const sim::OfficeObjectInfo& info = scene.info[i];
-      const Eigen::Vector2d c = o.class_id == sim::kOfficeDoor
-                                    ? info.door_opening_centre_W
-                                    : Eigen::Vector2d(o.centre_W.head<2>());
-      const double d = (c - p_W).norm();
-      if (d >= best) continue;
-      best = d;
-      switch (o.class_id) {
-        case sim::kOfficeChairStarBase:
-          cause = std::string("chair type 1") + band;
-          break;
-        case sim::kOfficeChairFourLegs:
-          cause = std::string("chair type 2") + band;
-          break;
-        case sim::kOfficePerson:
-          cause = info.person_state == sim::PersonState::kSitting ? "sitting person"
-                                                                  : "person 30-60 cm off";
-          break;
-        case sim::kOfficeDoor:
-          cause = "door";
-          break;
-        case sim::kOfficeTable:
-          cause = "table";
-          break;
-        default:
-          cause = "other object";
-      }
-    }
-    return cause;
-  }
-
-  proto::HeightSegmentationOptions base_;
-  size_t scan_objects_ = 0;
-  std::vector<std::pair<std::string, objects::HeightSegmentation>> relaxed_;
-  std::map<std::string, int> miss_, false_;
-};
 
 // One scan's detections of one kind against its truth.
 void ScoreKind(Kind kind, const std::vector<Truth>& truth,
@@ -437,29 +288,6 @@ bool Done(const Tally& t) {
     if (k.scans < kSamplesPerClass) return false;
   }
   return true;
-}
-
-// Diagnosis (PAINTBRUSH_OBJECTS_DIAGNOSE set): a false static object of the final layer on
-// stderr, with the nearest true objects of the office (class, distance).
-void DiagnoseFalseLayerObject(const server::LayerObject& o, const sim::OfficeScene& scene) {
-  std::vector<std::pair<double, int>> near;
-  for (size_t i = 0; i < scene.world.objects().size(); ++i) {
-    const sim::WorldObject& t = scene.world.objects()[i];
-    const Eigen::Vector2d c = t.class_id == sim::kOfficeDoor
-                                  ? scene.info[i].door_opening_centre_W
-                                  : Eigen::Vector2d(t.centre_W.head<2>());
-    near.push_back({(c - o.position_W).norm(), static_cast<int>(i)});
-  }
-  std::sort(near.begin(), near.end());
-  std::fprintf(stderr,
-               "layer false %s at (%.2f, %.2f) hits %d confidence %.2f near:", o.label.c_str(),
-               o.position_W.x(), o.position_W.y(), o.hits, o.confidence);
-  for (size_t k = 0; k < std::min<size_t>(3, near.size()); ++k) {
-    const sim::WorldObject& t = scene.world.objects()[near[k].second];
-    std::fprintf(stderr, " %s %.2f m (room %d)", scene.world.ClassName(t.class_id).c_str(),
-                 near[k].first, scene.info[near[k].second].room);
-  }
-  std::fprintf(stderr, "\n");
 }
 
 // The final layer against the office's truth (at time 0: doors and chairs do not move).
@@ -546,6 +374,9 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
   Tally tally;
   std::optional<PeopleDiagnosis> diagnosis =
       PeopleDiagnosis::Create(detectors->options().height(0));
+  std::optional<DoorDiagnosis> door_diagnosis =
+      DoorDiagnosis::Create(detectors->options().depth(0));
+  std::optional<ChairDiagnosis> chair_diagnosis = ChairDiagnosis::Create();
   for (uint64_t i = 0; i < kMaxScans && !Done(tally); ++i, ++tally.scans) {
     const sim::OfficeScene scene = sim::BuildOfficeScene(seed, lidar->ScanStartS(i));
     const sim::SimLidarScan scan = lidar->Scan(scene.world, *robot, i, seed);
@@ -560,6 +391,9 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
     if (diagnosis) {
       diagnosis->Add(scene, scan, cloud, {scan.T_W_S, &traversable}, truth[kPeople],
                      by_kind[kPeople], tally.kind[kPeople].scans < kSamplesPerClass);
+      door_diagnosis->Add(scene, scan, cloud, truth[kDoors], by_kind[kDoors],
+                          tally.kind[kDoors].scans < kSamplesPerClass);
+      chair_diagnosis->Add(scene, scan, truth[kChairs], by_kind[kChairs]);
     }
     for (int k = 0; k < kKinds; ++k) ScoreKind(static_cast<Kind>(k), truth[k], by_kind[k], &tally);
     if (i % 200 == 0) {
@@ -568,7 +402,11 @@ Result<Metrics> RunObjectsEval(const SuiteOptions& options) {
                tally.kind[kChairs].scans, tally.kind[kDoors].scans);
     }
   }
-  if (diagnosis) diagnosis->Print();
+  if (diagnosis) {
+    diagnosis->Print();
+    door_diagnosis->Print();
+    chair_diagnosis->Print();
+  }
   Metrics metrics = TallyMetrics(tally);
   ScoreLayer(layer, sim::BuildOfficeScene(seed, 0), tally, &metrics);
   return metrics;
