@@ -192,7 +192,12 @@ void DdsFrontend::Serve(const HandlerRow& row) {
   while (!stop_) {
     if (!reader.WaitForData(kPollS)) continue;
     std::vector<Envelope> gone;
-    for (Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr)) {
+    // Clients the new-client budgets do not admit are dropped before their payload is copied
+    // (counted, not answered): a flood under ever new ids costs the server little.
+    const auto admitted = [this](const Envelope& e) {
+      return server_->AdmitsSender(KeyOf(e), SenderOf(e));
+    };
+    for (Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr, admitted)) {
       const Status s = CheckEnvelope(envelope, row);
       // Unadmitted ids and impersonators are counted, not answered (an impersonator's answer
       // would go to the client it claims to be), nor are their numbers kept.

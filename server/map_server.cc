@@ -212,6 +212,13 @@ Status MapServer::CheckIds(const ClientKey& who, const std::string& writer) {
   return Status::Ok();
 }
 
+bool MapServer::AdmitsSender(const ClientKey& who, const std::string& writer) {
+  if (!CheckId(who.session_id, "session id").ok() || !CheckId(who.client_id, "client id").ok()) {
+    return true;
+  }
+  return !Admission::IsUnadmittedClient(CheckIds(who, writer));
+}
+
 void MapServer::ForgetClients(const std::vector<std::string>& client_ids) {
   const std::set<std::string> gone(client_ids.begin(), client_ids.end());
   std::lock_guard lock(clients_mutex_);

@@ -63,6 +63,10 @@ class MapServer {
   // an unseen client is admitted within the new-client budgets (Admission::AdmitClient), its
   // DDS participant's (`writer`, empty in-process) and the global one.
   Status CheckIds(const ClientKey& who, const std::string& writer = {});
+  // False for well-formed ids of a client the new-client budgets do not admit now (the refusal
+  // is counted, as by CheckIds): the DDS side drops such an envelope unread and unanswered.
+  // True for every other envelope, bad ids included, which the full checks then refuse.
+  bool AdmitsSender(const ClientKey& who, const std::string& writer);
   // Checks the ids and the session binding: a member of the session passes; a client that sends
   // on a session nobody has joined becomes its implicit mapper (the session's only client);
   // anyone else gets CLIENT_ID_MISMATCH.

@@ -453,7 +453,8 @@ EnvelopeReader::~EnvelopeReader() {
   const std::lock_guard<std::mutex> lock(writers_->mutex);
 }
 
-std::vector<Envelope> EnvelopeReader::Take(size_t max, std::vector<Envelope>* ended) {
+std::vector<Envelope> EnvelopeReader::Take(size_t max, std::vector<Envelope>* ended,
+                                           const KeepFn& keep) {
   constexpr size_t kBatch = 64;
   std::vector<Envelope> taken;
   while (taken.size() < max) {
@@ -485,6 +486,10 @@ std::vector<Envelope> EnvelopeReader::Take(size_t max, std::vector<Envelope>* en
       envelope.stamp_ns = sample->stamp_ns;
       envelope.kind = sample->kind;
       envelope.writer = WriterOf(infos[i].publication_handle);
+      if (keep && !keep(envelope)) {
+        taken.pop_back();
+        continue;
+      }
       if (sample->payload._buffer != nullptr) {
         envelope.payload.assign(reinterpret_cast<const char*>(sample->payload._buffer),
                                 sample->payload._length);

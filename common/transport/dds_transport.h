@@ -15,6 +15,7 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <utility>
@@ -136,8 +137,11 @@ class EnvelopeReader {
   std::vector<Envelope> Take(size_t max = 64) { return Take(max, nullptr); }
   // As Take, and appends to `ended` one envelope (ids only, kind 0, no payload) for every
   // (session_id, client_id) whose writers are all gone: deleted, or their liveliness lease ran
-  // out (a crashed process). `ended` may be null.
-  std::vector<Envelope> Take(size_t max, std::vector<Envelope>* ended);
+  // out (a crashed process). `ended` may be null. With `keep`, an envelope for which keep(its
+  // ids, seq, kind and writer; no payload yet) is false is dropped before its payload is
+  // copied: a flood the receiver refuses by its ids costs it no copy.
+  using KeepFn = std::function<bool(const Envelope& without_payload)>;
+  std::vector<Envelope> Take(size_t max, std::vector<Envelope>* ended, const KeepFn& keep = {});
   // Blocks until the reader's cache holds something or `timeout_s` passes (false then). Wakes for
   // anything Take removes, so with a client filter, or when a writer goes away (an instance state
   // change carries no envelope), the next Take can be empty: take, then wait again.

@@ -302,6 +302,51 @@ TEST(TransportEnvelope, ClientFilterDropsOtherClients) {
   EXPECT_EQ(all->DiscardedByFilter(), 0u);
 }
 
+// Take's keep function sees each envelope's ids, seq, kind and writer before its payload is
+// copied; what it refuses is dropped, the rest come whole.
+TEST(TransportEnvelope, KeepFunctionDropsEnvelopesBeforeTheirPayload) {
+  auto server = MakeParticipant(23);
+  auto client = MakeParticipant(23);
+  ASSERT_TRUE(server && client);
+  auto writer = Unwrap(EnvelopeWriter::Create(*client, MessageKind::kDepthFrame));
+  auto reader = Unwrap(EnvelopeReader::Create(*server, MessageKind::kDepthFrame));
+  ASSERT_TRUE(writer && reader);
+  ASSERT_TRUE(writer->WaitForReaders(1, 5.0));
+  const char* const kClients[] = {"glasses-a", "flood-1", "glasses-b", "flood-2"};
+  uint64_t seq = 0;
+  for (const char* client_id : kClients) {
+    ++seq;
+    ASSERT_TRUE(writer
+                    ->Write(MakeEnvelope(client_id, seq, MessageKind::kDepthFrame,
+                                         RandomBytes(70000, static_cast<uint32_t>(seq))))
+                    .ok());
+  }
+  ASSERT_TRUE(writer->Flush(5.0).ok());
+  ASSERT_TRUE(reader->WaitForData(5.0));
+
+  int asked = 0;
+  std::vector<Envelope> got;
+  const auto start = std::chrono::steady_clock::now();
+  while (got.size() < 2 && SecondsSince(start) < 5.0) {
+    for (Envelope& e : reader->Take(16, nullptr, [&](const Envelope& ids) {
+           ++asked;
+           EXPECT_TRUE(ids.payload.empty()) << "asked before the payload is copied";
+           EXPECT_FALSE(ids.writer.empty());
+           EXPECT_EQ(ids.kind, static_cast<int32_t>(MessageKind::kDepthFrame));
+           return ids.client_id.rfind("flood", 0) != 0;
+         })) {
+      got.push_back(std::move(e));
+    }
+  }
+  ASSERT_EQ(got.size(), 2u);
+  EXPECT_EQ(asked, 4);
+  for (const Envelope& e : got) {
+    EXPECT_EQ(e.client_id.rfind("glasses", 0), 0u);
+    EXPECT_EQ(e.payload, RandomBytes(70000, static_cast<uint32_t>(e.seq)));
+  }
+  EXPECT_TRUE(reader->Take().empty()) << "the dropped envelopes are gone from the cache";
+}
+
 TEST(TransportWait, WaitForDataTimesOutAndWakesOnData) {
   auto server = MakeParticipant(14);
   auto client = MakeParticipant(14);
