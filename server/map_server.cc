@@ -409,6 +409,7 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
     }
     changed_leaves = map_->TakeDirtyLeaves();
     hold_max_ms = std::max(hold_max_ms, hold.ElapsedMs());
+    timings_.Add("hold_fuse_finish", hold.ElapsedMs());
   }
   --fusions_in_flight_;
   timings_.Add("fuse", fuse_watch.ElapsedMs());

@@ -21,7 +21,9 @@
 //    of fuse_hold_ms_max (one slice of a frame's fusion; big_frames sends frames at the 2 MPix
 //    limit; fuse_ms_max is the whole frame's, slices and the views between them),
 //    label_write_hold_ms_max (one slice of a label's writes) and semantic_write_hold_ms_max (the
-//    semantic worker's label write; the run is in ALWAYS_ON so that it predicts throughout).
+//    semantic worker's label write; the run is in ALWAYS_ON so that it predicts throughout);
+//    fuse_hold_ms_p95: the 95th percentile of a frame's longest hold (the tail is the holder's
+//    threads preempted by the other processes on the same cores).
 //  * fuzz_inputs, fuzz_crashes: from the last scripts/fuzz.sh run (build-fuzz/fuzz_summary.json),
 //    null when there was none.
 #include <signal.h>
@@ -234,12 +236,22 @@ double EnvSeconds(const char* name, double fallback) {
   return end != text && value >= 0 ? value : fallback;
 }
 
-// The longest time of a stage of the server's statistics, or NaN when it never ran.
-double StageMaxMs(const proto::ServerStats& stats, const std::string& stage) {
+// A stage of the server's statistics, or nullptr when it never ran.
+const proto::StageTiming* StageOf(const proto::ServerStats& stats, const std::string& stage) {
   for (const proto::StageTiming& t : stats.timings()) {
-    if (t.stage() == stage) return t.max_ms();
+    if (t.stage() == stage) return &t;
   }
-  return NAN;
+  return nullptr;
+}
+
+// The longest and the 95th-percentile time of a stage, or NaN when it never ran.
+double StageMaxMs(const proto::ServerStats& stats, const std::string& stage) {
+  const proto::StageTiming* t = StageOf(stats, stage);
+  return t != nullptr ? t->max_ms() : NAN;
+}
+double StageP95Ms(const proto::ServerStats& stats, const std::string& stage) {
+  const proto::StageTiming* t = StageOf(stats, stage);
+  return t != nullptr ? t->p95_ms() : NAN;
 }
 
 // The map grids' memory (ServerStats.memory_bytes), MB; NaN without statistics.
@@ -342,6 +354,7 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
       {"map_exclusive_hold_ms_max", hold_max},
       {"fuse_ms_max", fuse_max},
       {"fuse_hold_ms_max", fuse_hold_max},
+      {"fuse_hold_ms_p95", StageP95Ms(*stats, "hold_fuse")},
       {"label_write_hold_ms_max", label_max},
       {"semantic_write_hold_ms_max", semantic_max},
       {"fuzz_inputs", fuzz_inputs},
