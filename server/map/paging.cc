@@ -375,8 +375,31 @@ Status TsdfMap::PageInNear(const Eigen::Vector3d& p_W, double radius_m) {
   return first;
 }
 
+namespace {
+
+// An upper bound of grid.memUsage() from its node counts: counting nodes visits only the internal
+// nodes, where memUsage() visits every leaf (milliseconds for a street's map, with the map held
+// exclusively after every frame).
+template <typename GridT>
+uint64_t MemoryBound(const GridT& grid) {
+  using RootT = typename GridT::TreeType::RootNodeType;
+  using UpperT = typename RootT::ChildNodeType;
+  using LowerT = typename UpperT::ChildNodeType;
+  using LeafT = typename LowerT::ChildNodeType;
+  const std::vector<openvdb::Index32> counts = grid.tree().nodeCount();  // by level, leaves first
+  constexpr uint64_t kRootEntryBytes = 128;  // the root's table entry of an upper node, generously
+  return sizeof(GridT) + sizeof(RootT) +
+         counts[0] * (sizeof(LeafT) + LeafT::SIZE * sizeof(typename LeafT::ValueType)) +
+         counts[1] * sizeof(LowerT) + counts[2] * (sizeof(UpperT) + kRootEntryBytes);
+}
+
+}  // namespace
+
 Status TsdfMap::EnforceResidentCap(std::span<const Eigen::Vector3d> keep_W, double keep_radius_m) {
   const double cap = options_.max_resident_mib * kMiB;
+  const uint64_t bound = MemoryBound(*grids_->tsdf) + MemoryBound(*grids_->weight) +
+                         MemoryBound(*grids_->colour) + (labels_ ? MemoryBound(*labels_->grid) : 0);
+  if (static_cast<double>(bound) <= cap) return Status::Ok();  // far from the cap: nothing to do
   uint64_t resident = ResidentBytes();
   if (static_cast<double>(resident) <= cap) return Status::Ok();
   // The resident blocks, farthest from every point first.
