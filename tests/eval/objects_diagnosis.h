@@ -23,6 +23,26 @@
 
 namespace paintbrush::bench::objects_eval {
 
+// Counts of detections or misses by cause.
+using CauseTally = std::map<std::string, int>;
+
+// Prints a tally under its title on stderr.
+inline void PrintTally(const char* title, const CauseTally& tally) {
+  Progress("objects diagnosis, %s:\n", title);
+  for (const auto& [cause, n] : tally) Progress("  %-40s %d\n", cause.c_str(), n);
+}
+
+// Adds to *tally, by cause_of(p), each of `found` farther than kMatchM from every true object.
+template <typename CauseOf>
+void TallyFalse(const std::vector<Truth>& truths, const std::vector<Eigen::Vector2d>& found,
+                CauseOf cause_of, CauseTally* tally) {
+  std::vector<Eigen::Vector2d> all;
+  for (const Truth& t : truths) all.push_back(t.centre_W);
+  for (const Eigen::Vector2d& p : found) {
+    if (NearestDistance(all, p) > kMatchM) ++(*tally)[cause_of(p)];
+  }
+}
+
 // The diagnosis of the people detector (PAINTBRUSH_OBJECTS_DIAGNOSE set): each eligible person
 // missed and each false person named by one cause, first match wins, printed on stderr at the end.
 // Misses: a detection 30–60 cm off (position); fewer than 2 (legs) or 3 (trunk) of the person's
@@ -64,18 +84,14 @@ class PeopleDiagnosis {
           ++miss_[MissCause(scan, cloud, context, t, found)];
       }
     }
-    for (const Eigen::Vector2d& p : found) {
-      std::vector<Eigen::Vector2d> all;
-      for (const Truth& t : people) all.push_back(t.centre_W);
-      if (NearestDistance(all, p) > kMatchM) ++false_[FalseCause(scene, scan, p)];
-    }
+    TallyFalse(
+        people, found, [&](const Eigen::Vector2d& p) { return FalseCause(scene, scan, p); },
+        &false_);
   }
 
   void Print() const {
-    Progress("objects diagnosis, people missed (object-scans):\n");
-    for (const auto& [cause, n] : miss_) Progress("  %-40s %d\n", cause.c_str(), n);
-    Progress("objects diagnosis, false people (detections):\n");
-    for (const auto& [cause, n] : false_) Progress("  %-40s %d\n", cause.c_str(), n);
+    PrintTally("people missed (object-scans)", miss_);
+    PrintTally("false people (detections)", false_);
   }
 
  private:
@@ -158,7 +174,7 @@ class PeopleDiagnosis {
   proto::HeightSegmentationOptions base_;
   size_t scan_objects_ = 0;
   std::vector<std::pair<std::string, objects::HeightSegmentation>> relaxed_;
-  std::map<std::string, int> miss_, false_;
+  CauseTally miss_, false_;
 };
 
 // What a wrong detection at `p_W` is, for the false chairs and doors of the diagnosis: the
@@ -253,18 +269,14 @@ class DoorDiagnosis {
           ++miss_[MissCause(scan, cloud, t, found)];
       }
     }
-    std::vector<Eigen::Vector2d> all;
-    for (const Truth& t : doors) all.push_back(t.centre_W);
-    for (const Eigen::Vector2d& p : found) {
-      if (NearestDistance(all, p) > kMatchM) ++false_[FalseObjectCause(scene, scan, p)];
-    }
+    TallyFalse(
+        doors, found, [&](const Eigen::Vector2d& p) { return FalseObjectCause(scene, scan, p); },
+        &false_);
   }
 
   void Print() const {
-    Progress("objects diagnosis, doors missed (object-scans):\n");
-    for (const auto& [cause, n] : miss_) Progress("  %-40s %d\n", cause.c_str(), n);
-    Progress("objects diagnosis, false doors (detections):\n");
-    for (const auto& [cause, n] : false_) Progress("  %-40s %d\n", cause.c_str(), n);
+    PrintTally("doors missed (object-scans)", miss_);
+    PrintTally("false doors (detections)", false_);
   }
 
  private:
@@ -280,7 +292,7 @@ class DoorDiagnosis {
 
   std::vector<std::pair<std::string, objects::DepthSegmentation>> relaxed_;
   std::vector<objects::DepthSegmentation> all_relaxed_;
-  std::map<std::string, int> miss_, false_;
+  CauseTally miss_, false_;
 };
 
 // The false chairs of the diagnosis (PAINTBRUSH_OBJECTS_DIAGNOSE set), by FalseObjectCause.
@@ -293,20 +305,15 @@ class ChairDiagnosis {
 
   void Add(const sim::OfficeScene& scene, const sim::SimLidarScan& scan,
            const std::vector<Truth>& chairs, const std::vector<Eigen::Vector2d>& found) {
-    std::vector<Eigen::Vector2d> all;
-    for (const Truth& t : chairs) all.push_back(t.centre_W);
-    for (const Eigen::Vector2d& p : found) {
-      if (NearestDistance(all, p) > kMatchM) ++false_[FalseObjectCause(scene, scan, p)];
-    }
+    TallyFalse(
+        chairs, found, [&](const Eigen::Vector2d& p) { return FalseObjectCause(scene, scan, p); },
+        &false_);
   }
 
-  void Print() const {
-    Progress("objects diagnosis, false chairs (detections):\n");
-    for (const auto& [cause, n] : false_) Progress("  %-40s %d\n", cause.c_str(), n);
-  }
+  void Print() const { PrintTally("false chairs (detections)", false_); }
 
  private:
-  std::map<std::string, int> false_;
+  CauseTally false_;
 };
 
 // Diagnosis (PAINTBRUSH_OBJECTS_DIAGNOSE set): a false static object of the final layer on
