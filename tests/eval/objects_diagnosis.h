@@ -23,6 +23,13 @@
 
 namespace paintbrush::bench::objects_eval {
 
+// Where object i of the office stands on the floor: a door's opening centre, else its centre.
+inline Eigen::Vector2d GroundCentre(const sim::OfficeScene& scene, size_t i) {
+  const sim::WorldObject& o = scene.world.objects()[i];
+  return o.class_id == sim::kOfficeDoor ? scene.info[i].door_opening_centre_W
+                                        : Eigen::Vector2d(o.centre_W.head<2>());
+}
+
 // Counts of detections or misses by cause.
 using CauseTally = std::map<std::string, int>;
 
@@ -141,9 +148,7 @@ class PeopleDiagnosis {
     for (size_t i = 0; i < scene.world.objects().size(); ++i) {
       const sim::WorldObject& o = scene.world.objects()[i];
       const sim::OfficeObjectInfo& info = scene.info[i];
-      const Eigen::Vector2d c = o.class_id == sim::kOfficeDoor
-                                    ? info.door_opening_centre_W
-                                    : Eigen::Vector2d(o.centre_W.head<2>());
+      const Eigen::Vector2d c = GroundCentre(scene, i);
       const double d = (c - p_W).norm();
       if (d >= best) continue;
       best = d;
@@ -187,9 +192,7 @@ inline std::string FalseObjectCause(const sim::OfficeScene& scene, const sim::Si
   for (size_t i = 0; i < scene.world.objects().size(); ++i) {
     const sim::WorldObject& o = scene.world.objects()[i];
     const sim::OfficeObjectInfo& info = scene.info[i];
-    const Eigen::Vector2d c = o.class_id == sim::kOfficeDoor
-                                  ? info.door_opening_centre_W
-                                  : Eigen::Vector2d(o.centre_W.head<2>());
+    const Eigen::Vector2d c = GroundCentre(scene, i);
     const double d = (c - p_W).norm();
     if (d >= best) continue;
     best = d;
@@ -321,11 +324,7 @@ class ChairDiagnosis {
 inline void DiagnoseFalseLayerObject(const server::LayerObject& o, const sim::OfficeScene& scene) {
   std::vector<std::pair<double, int>> near;
   for (size_t i = 0; i < scene.world.objects().size(); ++i) {
-    const sim::WorldObject& t = scene.world.objects()[i];
-    const Eigen::Vector2d c = t.class_id == sim::kOfficeDoor
-                                  ? scene.info[i].door_opening_centre_W
-                                  : Eigen::Vector2d(t.centre_W.head<2>());
-    near.push_back({(c - o.position_W).norm(), static_cast<int>(i)});
+    near.push_back({(GroundCentre(scene, i) - o.position_W).norm(), static_cast<int>(i)});
   }
   std::sort(near.begin(), near.end());
   std::fprintf(stderr,
