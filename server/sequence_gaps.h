@@ -17,9 +17,10 @@ namespace paintbrush::server {
 class SequenceGaps {
  public:
   using Clock = std::chrono::steady_clock;
-  // A jump over this many is a new numbering (a sender that restarted its count), not a loss;
-  // a sender cannot inflate the count by more than this per message.
-  static constexpr uint64_t kMaxGap = 1024;
+  // A jump over this many is a new numbering, not a loss. A client's numbering never restarts
+  // within one writer, so this only bounds what a lying sender adds to the count per message;
+  // a real burst that outruns a busy server loses thousands at once.
+  static constexpr uint64_t kMaxGap = uint64_t{1} << 20;
 
   // Senders silent for forget_after_s are forgotten (their next message starts anew).
   explicit SequenceGaps(double forget_after_s) : forget_after_(forget_after_s) {}
