@@ -74,13 +74,20 @@ class DetectionSender {
   uint64_t next_seq_ = kDetectionSeqBase;
 };
 
-// Keeps the loop at rate_hz (0: as fast as it goes).
+// Keeps the loop at rate_hz (0: as fast as it goes). A late scan is not made up for, as a
+// sensor's would not be: after a stall the loop goes on at its rate instead of bursting, which
+// would run over the server's detections rate limit.
 class Pacer {
  public:
   explicit Pacer(double rate_hz) : rate_hz_(rate_hz), next_(Clock::now()) {}
   void Wait() {
     if (!(rate_hz_ > 0)) return;
-    std::this_thread::sleep_until(next_);
+    const Clock::time_point now = Clock::now();
+    if (next_ > now) {
+      std::this_thread::sleep_until(next_);
+    } else {
+      next_ = now;
+    }
     next_ +=
         std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1 / rate_hz_));
   }
