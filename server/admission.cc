@@ -156,6 +156,7 @@ Status Admission::AdmitClient(const std::string& client_id, const std::string& w
   const auto now = Clock::now();
   const double rate = options_.max_new_clients_per_s();
   const double participant_rate = options_.max_new_clients_per_s_per_participant();
+  bool participant_over;
   {
     std::lock_guard lock(mutex_);
     PruneIdleLocked(now, forgotten);
@@ -163,19 +164,18 @@ Status Admission::AdmitClient(const std::string& client_id, const std::string& w
       it->second = now;
       return Status::Ok();
     }
-    const bool participant_over =
+    participant_over =
         !writer.empty() && !TakeTokenLocked(new_clients_by_writer_, writer, participant_rate, now);
     if (!participant_over && TakeTokenLocked(new_clients_, "", rate, now)) {
       last_seen_.emplace(client_id, now);
       return Status::Ok();
     }
-    if (participant_over) {
-      ++refusals_[kNewClientsPerParticipantLimit];
-      return {StatusCode::kRateLimited,
-              "more than " + Num(participant_rate) +
-                  " new clients per second from one DDS participant; client '" + client_id +
-                  "' not admitted yet (limit " + kNewClientsPerParticipantLimit + ")"};
-    }
+  }
+  if (participant_over) {
+    return Refuse(kNewClientsPerParticipantLimit, StatusCode::kRateLimited,
+                  "more than " + Num(participant_rate) +
+                      " new clients per second from one DDS participant; client '" + client_id +
+                      "' not admitted yet");
   }
   return Refuse(kNewClientsLimit, StatusCode::kRateLimited,
                 "more than " + Num(rate) + " new clients per second; client '" + client_id +
