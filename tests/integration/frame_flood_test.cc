@@ -19,6 +19,7 @@
 namespace paintbrush {
 namespace {
 
+using testing::CountOf;
 using testing::StartServer;
 using testing::StatsWhen;
 
@@ -31,12 +32,6 @@ std::string WallFramePayload(uint64_t index) {
   frame.depth_m = cv::Mat(48, 64, CV_32FC1, cv::Scalar(2.0f));
   frame.colour_bgr = cv::Mat(48, 64, CV_8UC3, cv::Scalar(90, 120, 150));
   return FrameToProto(frame, FrameEncoding{}).SerializeAsString();
-}
-
-uint64_t CountOf(const google::protobuf::Map<std::string, uint64_t>& counts,
-                 const std::string& key) {
-  auto it = counts.find(key);
-  return it == counts.end() ? 0 : it->second;
 }
 
 uint64_t Sum(const google::protobuf::Map<std::string, uint64_t>& counts) {

@@ -98,11 +98,6 @@ std::unique_ptr<RemoteMapService> Impostor(int domain, const std::string& sessio
   return impostor;
 }
 
-uint64_t ErrorCount(const proto::ServerStats& stats, const char* code) {
-  const auto it = stats.errors().find(code);
-  return it == stats.errors().end() ? 0 : it->second;
-}
-
 // The owner maps and labels; an impostor with the owner's session and client ids (another DDS
 // participant) sends a stroke, a label of a new class, a view setting, a leave and a join: every
 // one is refused unanswered and counted, and the owner's map, labels, views and membership are as
@@ -226,7 +221,7 @@ TEST(IdentityTest, SquattersCannotLockOutTheOwnerAndGlobalSettingsNeedTheRole) {
   EXPECT_NE(pose_only.Log().find("PERMISSION_DENIED"), std::string::npos) << pose_only.Log();
 
   const proto::ServerStats stats = StatsWhen(**owner, 10.0, [](const proto::ServerStats& s) {
-    return s.joins_refused_token() >= 1 && ErrorCount(s, "PERMISSION_DENIED") >= 2;
+    return s.joins_refused_token() >= 1 && testing::CountOf(s.errors(), "PERMISSION_DENIED") >= 2;
   });
   EXPECT_EQ(stats.semantic_mode(), proto::ANNOTATE);
   EXPECT_EQ(stats.frames_fused(), 3u);

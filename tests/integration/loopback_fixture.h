@@ -55,6 +55,14 @@ inline std::unique_ptr<RemoteMapService> Connect(int domain, const std::string& 
   return service.ok() ? std::move(service).value() : nullptr;
 }
 
+// The count under `key` of a statistics map (ServerStats.errors, refusals, transport_dropped);
+// 0 when the key is absent.
+inline uint64_t CountOf(const google::protobuf::Map<std::string, uint64_t>& counts,
+                        const std::string& key) {
+  const auto it = counts.find(key);
+  return it == counts.end() ? 0 : it->second;
+}
+
 // Polls the server's statistics through `service` until `done` holds for them or `timeout_s`
 // passes; the last statistics seen.
 template <typename Done>

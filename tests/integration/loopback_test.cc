@@ -211,10 +211,7 @@ TEST(LoopbackTest, BadInputIsRefusedCountedAndHarmless) {
   Result<proto::ServerStats> stats = alice->GetStats();
   ASSERT_TRUE(stats.ok()) << stats.status().ToString();
   EXPECT_EQ(stats->frames_fused(), 4u);
-  const auto count = [&](const char* code) {
-    const auto it = stats->errors().find(code);
-    return it == stats->errors().end() ? 0u : it->second;
-  };
+  const auto count = [&](const char* code) { return testing::CountOf(stats->errors(), code); };
   EXPECT_EQ(count("MALFORMED_ENVELOPE"), 3u);
   EXPECT_EQ(count("UNPARSABLE_PAYLOAD"), 1u);
   EXPECT_EQ(count("INVALID_FRAME_SIZE"), 1u);
