@@ -5,6 +5,7 @@
 // The static_asserts below fail the build when the enum and the table disagree.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <iterator>
@@ -145,12 +146,11 @@ constexpr bool NamesUniqueAndSet() {
 }
 
 constexpr bool QosPlausible() {
-  for (const StreamSpec& s : kStreams) {
-    if (s.keep_last < 0 || !(s.max_blocking_s > 0) || !(s.lease_s > 0)) return false;
+  return std::ranges::all_of(kStreams, [](const StreamSpec& s) {
     // A keep-all history kept for late readers would grow without bound.
-    if (s.keep_last == kKeepAll && s.durability == Durability::kTransientLocal) return false;
-  }
-  return true;
+    return s.keep_last >= 0 && s.max_blocking_s > 0 && s.lease_s > 0 &&
+           !(s.keep_last == kKeepAll && s.durability == Durability::kTransientLocal);
+  });
 }
 
 }  // namespace stream_checks

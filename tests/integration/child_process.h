@@ -18,8 +18,6 @@
 
 #include "common/build_time_scale.h"
 
-extern char** environ;
-
 namespace paintbrush::testing {
 
 // How much slower than a plain build this one runs (1, or more under a sanitizer). Every wait for
@@ -42,6 +40,7 @@ class ChildProcess {
                                      0644);
     posix_spawn_file_actions_adddup2(&actions, 1, 2);
     std::vector<char*> argv;
+    argv.reserve(args.size() + 1);
     for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
     argv.push_back(nullptr);
     if (posix_spawn(&pid_, argv[0], &actions, nullptr, argv.data(), environ) != 0) pid_ = -1;

@@ -391,7 +391,7 @@ void ExpectHighlightShowsTheRoad(RemoteMapService& tester, const client::sim::Si
   int road_pixels = 0, grey_elsewhere = 0, elsewhere = 0;
   for (int v = 0; v < ids.rows; ++v) {
     for (int u = 0; u < ids.cols; ++u) {
-      const cv::Vec3b px = colour.at<cv::Vec3b>(v, u);
+      const cv::Vec3b& px = colour.at<cv::Vec3b>(v, u);
       const bool grey = px[0] == px[1] && px[1] == px[2];
       if (ids.at<uint16_t>(v, u) == road_id) {
         ++road_pixels;

@@ -76,12 +76,14 @@ proto::ServerStats FinalStats(const std::string& name) {
   return stats;
 }
 
-// tcpdump of the domain's UDP ports on loopback (Cyclone: 7400 + 250 * domain and up).
+// tcpdump of the datagrams sent to the domain's UDP ports on loopback (Cyclone: 7400 + 250 *
+// domain and up). Only the destination: a process of another domain sends from an ephemeral port
+// that may fall in this range, and its unsecured traffic would land in the capture.
 std::unique_ptr<ChildProcess> StartCapture(const std::string& name) {
   const int base = 7400 + 250 * kDomain;
   auto capture = std::make_unique<ChildProcess>(
       std::vector<std::string>{"/usr/bin/tcpdump", "-i", "lo", "-U", "-s", "0", "-w",
-                               TempPath(name + ".pcap"), "udp", "portrange",
+                               TempPath(name + ".pcap"), "udp", "dst", "portrange",
                                std::to_string(base) + "-" + std::to_string(base + 249)},
       TempPath(name + ".tcpdump.log"));
   std::this_thread::sleep_for(std::chrono::seconds(1));  // tcpdump opens the interface
