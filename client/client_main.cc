@@ -19,6 +19,7 @@
 #include "client/commands.h"
 #include "client/glasses_pipeline.h"
 #include "client/object_layer_subscriber.h"
+#include "client/pacer.h"
 #include "client/robot_client.h"
 #include "client/sources/scan_source.h"
 #include "client/sources/source_registry.h"
@@ -188,10 +189,10 @@ class Session {
       : options_(options),
         service_(service),
         voice_(voice),
-        start_(std::chrono::steady_clock::now()) {
+        start_(std::chrono::steady_clock::now()),
+        pacer_(options.rate_hz()) {
     encoding_.depth_png = options.depth_png();
     encoding_.colour_jpeg = options.colour_jpeg();
-    next_send_ = start_;
     // The layer's objects are for spoken cues: read only when someone hears them (a participant
     // of its own costs discovery, which many silent clients need not pay). Without the objects
     // stream the cues go without the layer's objects, as before.
@@ -254,9 +255,7 @@ class Session {
   void FillObjectBoard();
   FrameEncoding encoding_;
   const std::chrono::steady_clock::time_point start_;
-  std::chrono::steady_clock::time_point next_send_;
-  // Waits for the next send time of rate_hz.
-  void Pace();
+  client::Pacer pacer_;  // frames and poses at rate_hz
   uint64_t sent_ = 0, acked_ = 0, views_ = 0, commands_sent_ = 0;
   std::map<std::string, uint64_t> frame_errors_, command_errors_;  // by status code name
   std::vector<double> round_trip_ms_;
@@ -277,17 +276,9 @@ void Session::FillObjectBoard() {
   voice_->objects()->Update(std::move(cues));
 }
 
-void Session::Pace() {
-  const auto period = options_.rate_hz() > 0
-                          ? std::chrono::duration<double>(1.0 / options_.rate_hz())
-                          : std::chrono::duration<double>(0);
-  std::this_thread::sleep_until(next_send_);
-  next_send_ += std::chrono::duration_cast<std::chrono::steady_clock::duration>(period);
-}
-
 Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C,
                          const std::optional<Eigen::Vector3d>& laser_point_W) {
-  Pace();
+  pacer_.Wait();
   proto::ViewRequest request;
   request.set_request_id(sent_ + 1);
   *request.mutable_intrinsics() = CameraToProto(camera);
@@ -322,7 +313,7 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
 }
 
 Status Session::SendFrame(proto::DepthFrame message) {
-  Pace();
+  pacer_.Wait();
   message.set_want_view(options_.view_every() > 0 && sent_ % options_.view_every() == 0);
   message.set_view_encoding(options_.view_encoding());
   Stopwatch watch;

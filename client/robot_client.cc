@@ -11,6 +11,7 @@
 #include "client/commands.h"
 #include "client/layer_plot.h"
 #include "client/object_layer_subscriber.h"
+#include "client/pacer.h"
 #include "client/sources/scan_source.h"
 #include "common/frame_codec.h"
 #include "common/objects/detector_options.h"
@@ -72,29 +73,6 @@ class DetectionSender {
   const proto::ClientOptions& options_;
   RemoteMapService* const service_;
   uint64_t next_seq_ = kDetectionSeqBase;
-};
-
-// Keeps the loop at rate_hz (0: as fast as it goes). A late scan is not made up for, as a
-// sensor's would not be: after a stall the loop goes on at its rate instead of bursting, which
-// would run over the server's detections rate limit.
-class Pacer {
- public:
-  explicit Pacer(double rate_hz) : rate_hz_(rate_hz), next_(Clock::now()) {}
-  void Wait() {
-    if (!(rate_hz_ > 0)) return;
-    const Clock::time_point now = Clock::now();
-    if (next_ > now) {
-      std::this_thread::sleep_until(next_);
-    } else {
-      next_ = now;
-    }
-    next_ +=
-        std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(1 / rate_hz_));
-  }
-
- private:
-  const double rate_hz_;
-  Clock::time_point next_;
 };
 
 bool KeepGoing(const proto::ClientOptions& options, Clock::time_point start) {
