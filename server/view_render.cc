@@ -57,7 +57,9 @@ float DepthBrightness(float depth_m, float near_m, float far_m) {
   if (!(depth_m > 0)) return 0.0f;
   if (!(far_m > near_m)) return depth_m <= near_m ? 1.0f : kFarBrightness;
   const float t = std::clamp((depth_m - near_m) / (far_m - near_m), 0.0f, 1.0f);
-  return 1.0f - t * (1.0f - kFarBrightness);
+  // Square-root falloff: the middle distances, where a street's pavement and kerbs are, stay
+  // well lit (0.75 half way instead of 0.58), and only the far end goes dark.
+  return kFarBrightness + (1.0f - kFarBrightness) * std::sqrt(1.0f - t);
 }
 
 void ApplyDepthBrightness(const cv::Mat& depth_m, float near_m, float far_m, cv::Mat* bgr) {

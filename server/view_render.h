@@ -41,8 +41,8 @@ PinholeCamera CameraForMember(const PinholeCamera& camera, const ViewSettings& s
 // Thread safety: as TsdfMap's const methods.
 semantics::ClassId ClassAtLaser(const map::TsdfMap& map, const ViewSettings& settings);
 
-// Depth to brightness for low vision: 1 at near_m and nearer, falling linearly to kFarBrightness
-// at far_m and beyond; 0 where there is no surface (depth 0).
+// Depth to brightness for low vision: 1 at near_m and nearer, falling as the square root of the
+// remaining range to kFarBrightness at far_m and beyond; 0 where there is no surface (depth 0).
 inline constexpr float kFarBrightness = 0.15f;
 float DepthBrightness(float depth_m, float near_m, float far_m);
 

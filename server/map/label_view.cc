@@ -6,6 +6,12 @@
 #include <vector>
 
 namespace paintbrush::map {
+namespace {
+
+// The grey of black shading: greys span kGreyFloor..255 over the shading's luminance 0..255.
+constexpr float kGreyFloor = 96.0f;
+
+}  // namespace
 
 LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view, const PinholeCamera& camera,
                           const Eigen::Isometry3d& T_W_C, const ClassColours& class_bgr,
@@ -47,9 +53,12 @@ LabelView RenderLabelView(const TsdfMap& map, const RenderedView& view, const Pi
         has_shading ? view.shaded_bgr.at<cv::Vec3b>(v, u) : cv::Vec3b(200, 200, 200);
     cv::Vec3b& px = out.bgr.at<cv::Vec3b>(v, u);
     const VoxelLabel& label = labels[i];
+    // Greys are lifted off black: a dark fused colour (asphalt, a shadowed facade) still reads
+    // as a surface, which a low-vision reader of the highlight view needs more than its texture.
     const auto grey = [&](float scale) {
+      const float luminance = 0.114f * shade[0] + 0.587f * shade[1] + 0.299f * shade[2];
       const uint8_t g = cv::saturate_cast<uint8_t>(
-          scale * (0.114f * shade[0] + 0.587f * shade[1] + 0.299f * shade[2]));
+          scale * (kGreyFloor + (1.0f - kGreyFloor / 255.0f) * luminance));
       return cv::Vec3b(g, g, g);
     };
     if (label.class_id == kNoClass) {

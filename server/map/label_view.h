@@ -18,10 +18,11 @@ namespace paintbrush::map {
 struct LabelViewOptions {
   // Share of the class colour in a labelled pixel (1: the class colour alone, 0: the shading).
   float alpha = 0.6f;
-  // Unlabelled surface pixels are drawn in grey (their shading's luminance) instead of colour.
+  // Unlabelled surface pixels are drawn in grey (their shading's luminance, lifted off black)
+  // instead of colour.
   bool grey_unlabelled = false;
   // When set, only these classes are drawn in colour; pixels of every other class are drawn in
-  // grey at others_grey_scale of their shading's luminance (the highlight view).
+  // grey at others_grey_scale of that grey (the highlight view).
   const std::set<ClassId>* highlight = nullptr;
   float others_grey_scale = 1.0f;
 };
