@@ -27,6 +27,7 @@ target_link_libraries(paintbrush_envelope PUBLIC CycloneDDS::ddsc)
 
 add_library(paintbrush_transport STATIC
   transport/dds_transport.cc
+  transport/instance_gate.cc
   transport/remote_map_service.cc)
 target_link_libraries(paintbrush_transport
   PUBLIC paintbrush::common paintbrush_envelope

@@ -76,6 +76,7 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
       transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
   if (!participant.ok()) return participant.status();
   frontend->participant_ = std::move(participant).value();
+  if (Status s = frontend->InstallGate(options.admission()); !s.ok()) return s;
   if (Status s = frontend->OpenStreams(transport.partition()); !s.ok()) return s;
   DdsFrontend* f = frontend.get();
   for (const HandlerRow& row : kHandlers) f->threads_.emplace_back([f, &row] { f->Serve(row); });
@@ -89,6 +90,22 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
     if (f->viewer_streams_) f->viewer_streams_->Offer(block);
   });
   return frontend;
+}
+
+Status DdsFrontend::InstallGate(const proto::AdmissionOptions& admission) {
+  // Twice the participant's budget of new client ids, per writer (a participant has one per
+  // stream): the gate refuses nothing that admission would admit and bounds the instances a
+  // flood under ever new ids makes DDS keep.
+  std::vector<MessageKind> kinds;
+  for (const StreamSpec& stream : transport::kStreams) {
+    if (stream.audience == Audience::kServer) kinds.push_back(stream.kind);
+  }
+  const double rate = 2 * admission.max_new_clients_per_s_per_participant();
+  auto gate = transport::InstanceGate::Install(
+      *participant_, kinds, {rate, std::max(1.0, rate), admission.client_idle_timeout_s()});
+  if (!gate.ok()) return gate.status();
+  gate_ = std::move(gate).value();
+  return Status::Ok();
 }
 
 uint64_t DdsFrontend::NewMapEpoch() {
@@ -333,6 +350,9 @@ void DdsFrontend::StatsLoop() {
           dropped_[i].load(std::memory_order_relaxed);
     }
     stats.set_frames_waiting(frames_.Waiting());
+    if (const uint64_t refused = gate_->refused(); refused > 0) {
+      (*stats.mutable_refusals())["admission.new_keys_per_writer"] = refused;
+    }
     WriterOf(MessageKind::kServerStats)
         .Write(ReplyTo(server_key, MessageKind::kServerStats, stats.SerializeAsString()));
     PublishObjectLayer();  // what changed since the last detections (frames' detections too)

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "common/transport/dds_transport.h"
+#include "common/transport/instance_gate.h"
 #include "proto/objects.pb.h"
 #include "proto/server_options.pb.h"
 #include "proto/transport_options.pb.h"
@@ -73,6 +74,8 @@ class DdsFrontend {
 
   // A reader for every stream the server reads, a writer for every other one.
   Status OpenStreams(const std::string& partition);
+  // The instance gate on the streams the server reads, from the new-client budgets.
+  Status InstallGate(const proto::AdmissionOptions& admission);
   // Takes envelopes of `row.kind` until stopped; refuses bad envelopes, hands the rest on.
   void Serve(const HandlerRow& row);
   // Counts what the sequence number of an envelope read on `stream_kind`'s stream shows the
@@ -116,6 +119,9 @@ class DdsFrontend {
   const uint64_t max_payload_bytes_;
   const int stats_period_ms_;
   const uint64_t map_epoch_;
+  // Drops samples of new client keys beyond each writer's budget inside DDS; destroyed after the
+  // participant, whose topics call it.
+  std::unique_ptr<transport::InstanceGate> gate_;
   std::unique_ptr<transport::Participant> participant_;
   // By stream index: readers of the Audience::kServer streams, writers of the others.
   std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;

@@ -63,6 +63,7 @@ if(PAINTBRUSH_BUILD_TESTS)
   paintbrush_test(transport_tests common/transport
     SOURCES
       dds_transport_test.cc
+      instance_gate_test.cc
       writer_identity_test.cc
     LIBS paintbrush::transport)
 

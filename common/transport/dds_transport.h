@@ -69,6 +69,7 @@ class Participant {
  private:
   friend class EnvelopeWriter;
   friend class EnvelopeReader;
+  friend class InstanceGate;
   Participant(int domain_id, std::string config_origin)
       : domain_id_(domain_id), config_origin_(std::move(config_origin)) {}
   int32_t TopicOf(MessageKind kind) const;
