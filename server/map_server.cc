@@ -61,6 +61,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
   stats_period_ms: 1000
   max_frames_per_s_per_client: 60
   frame_workers: 2
+  nice: 0
   semantics {
     mode: ANNOTATE
     update_period_ms: 100
@@ -153,6 +154,7 @@ Status ValidateServerOptions(const proto::ServerOptions& options) {
   if (!(options.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
   if (options.frame_workers() < 1 || options.frame_workers() > 16)
     return bad("frame_workers", "must be in [1, 16]");
+  if (options.nice() < -20 || options.nice() > 19) return bad("nice", "must be in [-20, 19]");
   const proto::SemanticOptions& sem = options.semantics();
   if (!SemanticModeFromProto(sem.mode()).ok())
     return bad("semantics.mode",

@@ -1,11 +1,15 @@
 // paintbrush-server: keeps the shared map, fuses frames from any number of clients over DDS and
 // answers each client with its own raycast view.
 #include <malloc.h>
+#include <sys/resource.h>
 
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <thread>
 
@@ -57,6 +61,22 @@ Result<proto::ServerOptions> LoadOptions(const CommandLine& cli) {
     return Status(s.code(), s.message() + " (in " + cli.Get("config") + ")");
   }
   return options;
+}
+
+// Sets the nice value of every thread of the process (some libraries start theirs while they
+// load); threads started later inherit it from the main thread. Not permitted: said, and the
+// server goes on at its inherited priority.
+void SetPriority(int nice) {
+  if (nice == 0) return;
+  std::error_code error;
+  for (const auto& task : std::filesystem::directory_iterator("/proc/self/task", error)) {
+    const id_t tid = static_cast<id_t>(std::stol(task.path().filename().string()));
+    if (setpriority(PRIO_PROCESS, tid, nice) != 0) {
+      std::fprintf(stderr, "paintbrush-server: cannot set nice %d (%s); running at nice %d\n", nice,
+                   std::strerror(errno), getpriority(PRIO_PROCESS, 0));
+      return;
+    }
+  }
 }
 
 // Serves over DDS until SIGINT/SIGTERM or run_for_s; 1 when DDS cannot start.
@@ -139,6 +159,7 @@ int main(int argc, char** argv) {
 
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
+  SetPriority(options->nice());
   server::MapServer map_server(*options);
   if (cli.Has("export")) {
     const Status s = map_server.ExportMap(cli.Get("export"));
