@@ -275,9 +275,21 @@ std::pair<double, double> LastFuzzRun() {
   return {JsonField(text.str(), "fuzz_inputs"), JsonField(text.str(), "fuzz_crashes")};
 }
 
+// The server's command line. PAINTBRUSH_HOSTILE_SERVER_NICE runs it at that nice value (its
+// `nice` option), as a server whose cores the clients do not share would be served.
+std::vector<std::string> ServerCommand() {
+  std::vector<std::string> command = {BinaryPath("paintbrush-server"), "--domain",
+                                      std::to_string(kDomain)};
+  if (const char* nice = std::getenv("PAINTBRUSH_HOSTILE_SERVER_NICE"); nice != nullptr) {
+    const std::string config = TempPath("server.pbtxt");
+    std::ofstream(config) << "nice: " << std::atoi(nice) << "\n";
+    command.insert(command.end(), {"--config", config});
+  }
+  return command;
+}
+
 Result<Metrics> RunHostile(const SuiteOptions&) {
-  ChildProcess server({BinaryPath("paintbrush-server"), "--domain", std::to_string(kDomain)},
-                      TempPath("server.log"));
+  ChildProcess server(ServerCommand(), TempPath("server.log"));
   if (!server.started()) return Status(StatusCode::kNotFound, "cannot start paintbrush-server");
   proto::TransportOptions transport;
   transport.set_domain_id(kDomain);
