@@ -1,6 +1,7 @@
 #include "server/dds_frontend.h"
 
 #include <algorithm>
+#include <cctype>
 #include <chrono>
 #include <cstdio>
 #include <iterator>
@@ -45,6 +46,20 @@ const std::string& SenderOf(const Envelope& envelope) {
   return envelope.writer.empty() ? kUnknown : envelope.writer;
 }
 
+// Ids the server's id check accepts (non-empty, at most 128 printable characters): only such a
+// client, admitted by the new-client budgets, gets writers of its own partition. An envelope with
+// other ids is refused and counted but not answered, so that a flood of ever new malformed ids
+// cannot make the server create writers for them.
+bool AnswerableIds(const Envelope& envelope) {
+  constexpr size_t kMaxIdLength = 128;
+  const auto well_formed = [](const std::string& id) {
+    return !id.empty() && id.size() <= kMaxIdLength &&
+           std::all_of(id.begin(), id.end(),
+                       [](char c) { return std::isprint(static_cast<unsigned char>(c)) != 0; });
+  };
+  return well_formed(envelope.session_id) && well_formed(envelope.client_id);
+}
+
 }  // namespace
 
 // The handler of every stream the server reads.
@@ -70,8 +85,7 @@ Result<std::unique_ptr<DdsFrontend>> DdsFrontend::Create(MapServer* server,
       }(),
       "kHandlers needs exactly one row per Audience::kServer stream and none for the others");
   const proto::TransportOptions& transport = options.transport();
-  std::unique_ptr<DdsFrontend> frontend(
-      new DdsFrontend(server, transport.max_payload_bytes(), options.stats_period_ms()));
+  std::unique_ptr<DdsFrontend> frontend(new DdsFrontend(server, options));
   auto participant =
       transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
   if (!participant.ok()) return participant.status();
@@ -106,7 +120,7 @@ Status DdsFrontend::OpenStreams(const std::string& partition) {
       if (!reader.ok()) return reader.status();
       readers_[i] = std::move(reader).value();
       gaps_[i] = std::make_unique<SequenceGaps>(kForgetSenderS);
-    } else {
+    } else if (stream.audience != Audience::kOneClient) {
       auto writer = EnvelopeWriter::Create(*participant_, stream.kind, partition);
       if (!writer.ok()) return writer.status();
       writers_[i] = std::move(writer).value();
@@ -160,6 +174,52 @@ Envelope DdsFrontend::ReplyTo(const Envelope& about, MessageKind kind, std::stri
   return reply;
 }
 
+std::shared_ptr<DdsFrontend::ClientChannel> DdsFrontend::ChannelOf(const std::string& client_id) {
+  const auto now = std::chrono::steady_clock::now();
+  std::lock_guard<std::mutex> lock(channels_mutex_);
+  if (auto it = channels_.find(client_id); it != channels_.end()) {
+    it->second->last_used = now;
+    return it->second;
+  }
+  auto channel = std::make_shared<ClientChannel>();
+  const std::string partition = transport::ClientPartition(partition_, client_id);
+  for (const StreamSpec& stream : transport::kStreams) {
+    if (stream.audience != Audience::kOneClient) continue;
+    auto writer = EnvelopeWriter::Create(*participant_, stream.kind, partition);
+    if (!writer.ok()) {
+      std::fprintf(stderr, "paintbrush-server: no %s writer in partition %s: %s\n", stream.topic,
+                   partition.c_str(), writer.status().ToString().c_str());
+      return nullptr;
+    }
+    channel->writers[StreamIndex(stream.kind)] = std::move(writer).value();
+  }
+  channel->last_used = now;
+  channels_[client_id] = channel;
+  return channel;
+}
+
+Status DdsFrontend::WriteToClient(const Envelope& reply) {
+  const std::shared_ptr<ClientChannel> channel = ChannelOf(reply.client_id);
+  if (!channel) return Status(StatusCode::kUnavailable, "no writers in the client's partition");
+  return channel->writers[StreamIndex(static_cast<MessageKind>(reply.kind))]->Write(reply);
+}
+
+void DdsFrontend::ForgetIdleChannels() {
+  const auto idle_since = std::chrono::steady_clock::now() -
+                          std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                              std::chrono::duration<double>(channel_idle_s_));
+  std::vector<std::shared_ptr<ClientChannel>> idle;  // their writers are deleted out of the lock
+  std::lock_guard<std::mutex> lock(channels_mutex_);
+  for (auto it = channels_.begin(); it != channels_.end();) {
+    if (it->second->last_used < idle_since) {
+      idle.push_back(std::move(it->second));
+      it = channels_.erase(it);
+    } else {
+      ++it;
+    }
+  }
+}
+
 void DdsFrontend::Answer(const Envelope& about, const Status& status,
                          const std::vector<proto::LayerObject>& objects) {
   proto::Status message;
@@ -169,8 +229,7 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status,
   message.set_seq(about.seq);
   message.set_kind(about.kind);
   message.set_map_epoch(map_epoch_);
-  if (Status s = WriterOf(MessageKind::kStatus)
-                     .Write(ReplyTo(about, MessageKind::kStatus, message.SerializeAsString()));
+  if (Status s = WriteToClient(ReplyTo(about, MessageKind::kStatus, message.SerializeAsString()));
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot answer %s/%s: %s\n", about.session_id.c_str(),
                  about.client_id.c_str(), s.ToString().c_str());
@@ -179,8 +238,8 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status,
 
 void DdsFrontend::SendView(const Envelope& about, proto::RaycastView* view) {
   view->set_map_epoch(map_epoch_);
-  if (Status s = WriterOf(MessageKind::kRaycastView)
-                     .Write(ReplyTo(about, MessageKind::kRaycastView, view->SerializeAsString()));
+  if (Status s =
+          WriteToClient(ReplyTo(about, MessageKind::kRaycastView, view->SerializeAsString()));
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot send view to %s: %s\n", about.client_id.c_str(),
                  s.ToString().c_str());
@@ -199,10 +258,10 @@ void DdsFrontend::Serve(const HandlerRow& row) {
     };
     for (Envelope& envelope : reader.Take(16, row.on_gone != nullptr ? &gone : nullptr, admitted)) {
       const Status s = CheckEnvelope(envelope, row);
-      // Unadmitted ids and impersonators are counted, not answered (an impersonator's answer
-      // would go to the client it claims to be), nor are their numbers kept.
-      const bool answered =
-          s.ok() || (!Admission::IsUnadmittedClient(s) && !MapServer::IsImpersonation(s));
+      // Unadmitted and malformed ids and impersonators are counted, not answered (an
+      // impersonator's answer would go to the client it claims to be), nor are their numbers kept.
+      const bool answered = s.ok() || (!Admission::IsUnadmittedClient(s) &&
+                                       !MapServer::IsImpersonation(s) && AnswerableIds(envelope));
       if (answered) NoteSequence(row.kind, envelope);
       if (!s.ok()) {
         if (answered) Answer(envelope, s);
@@ -336,6 +395,7 @@ void DdsFrontend::StatsLoop() {
     WriterOf(MessageKind::kServerStats)
         .Write(ReplyTo(server_key, MessageKind::kServerStats, stats.SerializeAsString()));
     PublishObjectLayer();  // what changed since the last detections (frames' detections too)
+    ForgetIdleChannels();
     while (!stop_ && std::chrono::steady_clock::now() < next) {
       std::this_thread::sleep_for(std::chrono::milliseconds(std::min(50, stats_period_ms_)));
     }

@@ -1,6 +1,7 @@
 // The server's DDS side: reads every client-to-server stream of the stream table
 // (common/transport/streams.h), validates envelopes at the edge, hands each message to its handler
-// (which calls the MapServer), and answers each client on its own key (views, statuses). Publishes
+// (which calls the MapServer), and answers each client in its own partition (views, statuses:
+// writers per admitted client, transport::ClientPartition, docs/protocol.md). Publishes
 // ServerStats periodically, and the map's mesh blocks as the background mesher makes them. Every
 // status, view and stats message carries the map epoch, a random id chosen when the frontend
 // starts, so that a client that resumes sees that the map was reset.
@@ -8,7 +9,11 @@
 
 #include <array>
 #include <atomic>
+#include <chrono>
+#include <map>
 #include <memory>
+#include <mutex>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -63,10 +68,18 @@ class DdsFrontend {
   // One row per Audience::kServer stream, checked against the stream table at compile time.
   static const HandlerRow kHandlers[];
 
-  DdsFrontend(MapServer* server, uint64_t max_payload_bytes, int stats_period_ms)
+  // One client's writers of the Audience::kOneClient streams, in the client's own partition.
+  struct ClientChannel {
+    std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers;
+    std::chrono::steady_clock::time_point last_used;  // guarded by channels_mutex_
+  };
+
+  DdsFrontend(MapServer* server, const proto::ServerOptions& options)
       : server_(server),
-        max_payload_bytes_(max_payload_bytes),
-        stats_period_ms_(stats_period_ms),
+        max_payload_bytes_(options.transport().max_payload_bytes()),
+        stats_period_ms_(options.stats_period_ms()),
+        partition_(options.transport().partition()),
+        channel_idle_s_(options.admission().client_idle_timeout_s()),
         map_epoch_(server->map_epoch() != 0 ? server->map_epoch() : NewMapEpoch()) {}
   // A random non-zero 64-bit id.
   static uint64_t NewMapEpoch();
@@ -108,6 +121,15 @@ class DdsFrontend {
   void SendView(const transport::Envelope& about, proto::RaycastView* view);
   transport::Envelope ReplyTo(const transport::Envelope& about, transport::MessageKind kind,
                               std::string payload);
+  // Writes `reply` (of an Audience::kOneClient stream) in its client's partition, creating the
+  // client's writers there first when it has none (what they write before the client's readers
+  // match waits in their transient-local history).
+  Status WriteToClient(const transport::Envelope& reply);
+  // The writers of `client_id`'s partition, created on first use; null (logged) when DDS refuses.
+  std::shared_ptr<ClientChannel> ChannelOf(const std::string& client_id);
+  // Deletes the writers of clients not answered within the admission's client idle timeout, so
+  // that they are bounded by the clients the new-client budgets admit in that time.
+  void ForgetIdleChannels();
   transport::EnvelopeWriter& WriterOf(transport::MessageKind kind) {
     return *writers_[transport::StreamIndex(kind)];
   }
@@ -115,9 +137,16 @@ class DdsFrontend {
   MapServer* const server_;  // not owned; outlives this
   const uint64_t max_payload_bytes_;
   const int stats_period_ms_;
+  const std::string partition_;  // the tile's; clients' partitions are under it
+  const double channel_idle_s_;
   const uint64_t map_epoch_;
   std::unique_ptr<transport::Participant> participant_;
-  // By stream index: readers of the Audience::kServer streams, writers of the others.
+  // Guards channels_: each answered client's writers, by client id (destroyed before
+  // participant_). A channel is used outside the lock through its shared_ptr.
+  std::mutex channels_mutex_;
+  std::map<std::string, std::shared_ptr<ClientChannel>> channels_;
+  // By stream index: readers of the Audience::kServer streams, writers of the shared streams the
+  // server writes (kEveryClient, kViewers); the kOneClient ones are per client (channels_).
   std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;
   std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers_;
   std::atomic<uint64_t> next_seq_{1};

@@ -198,6 +198,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       frame_flood_test.cc
       identity_test.cc
       loopback_test.cc
+      partitions_test.cc
       persist_kill_test.cc
       robot_test.cc
       security_test.cc

@@ -55,6 +55,12 @@ QosPtr MakeQos(MessageKind kind) {
     dds_qset_history(qos.get(), DDS_HISTORY_KEEP_LAST, spec.keep_last);
   }
   dds_qset_liveliness(qos.get(), DDS_LIVELINESS_AUTOMATIC, ToDuration(spec.lease_s));
+  if (spec.durability == Durability::kTransientLocal) {
+    // What a late reader gets is the durability service's history (Cyclone's default: the last
+    // sample per instance), not the writer's: make it the stream's depth.
+    dds_qset_durability_service(qos.get(), 0, DDS_HISTORY_KEEP_LAST, spec.keep_last,
+                                DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED, DDS_LENGTH_UNLIMITED);
+  }
   return qos;
 }
 
@@ -195,6 +201,24 @@ Status ResolveConfig(const std::string& config_path, std::string* config, std::s
 }
 
 }  // namespace
+
+std::string ClientPartition(const std::string& tile, const std::string& client_id) {
+  std::string partition = tile + "/client/";
+  for (const char c : client_id) {
+    const auto byte = static_cast<unsigned char>(c);
+    if ((byte >= 'a' && byte <= 'z') || (byte >= 'A' && byte <= 'Z') ||
+        (byte >= '0' && byte <= '9') || byte == '_' || byte == '.' || byte == '-') {
+      partition += c;
+    } else {
+      char escaped[4];
+      std::snprintf(escaped, sizeof(escaped), "%%%02X", byte);
+      partition += escaped;
+    }
+  }
+  return partition;
+}
+
+std::string EveryClientPartition(const std::string& tile) { return tile + "/client/*"; }
 
 // ---------------------------------------------------------------------------------------------
 // Participant

@@ -44,6 +44,15 @@ struct Envelope {
 // DDS partition of the one map tile served today; tiles of a larger map will be "tile-<id>".
 inline constexpr char kDefaultPartition[] = "tile-0";
 
+// The partition of one client's Audience::kOneClient streams (its views and statuses) in the
+// tile partition `tile`: "<tile>/client/<client_id>". Every byte of the id outside
+// [A-Za-z0-9_.-] is written as %XX (hex), so that an id can neither be a DDS partition pattern
+// ("*", "?", "[") nor reach into another client's partition ("/"). With DDS Security a device's
+// permissions name this partition of its own id (deploy/security/make_security.sh).
+std::string ClientPartition(const std::string& tile, const std::string& client_id);
+// A pattern matching the client partitions of every client in `tile`: "<tile>/client/*".
+std::string EveryClientPartition(const std::string& tile);
+
 // A DDS domain participant with the Paintbrush topics created on it. Thread safe (immutable after
 // creation). Several participants on one domain id in one process share one Cyclone domain (and
 // its config), which is created with the first and deleted with the last.

@@ -66,9 +66,10 @@ Result<std::unique_ptr<RemoteMapService>> RemoteMapService::Connect(
                                                 std::to_string(transport.domain_id()) + " within " +
                                                 std::to_string(connect_timeout_s) + " s");
   }
-  // Discovery is asymmetric: this side sees the server's writers before the server's writers see
-  // this reader, and an answer written in between would miss it (volatile). A command's answer
-  // can come within a millisecond, so give the server's side a moment to match.
+  // Discovery is asymmetric: this side's writers see the server's readers before those readers
+  // know the writers, and a first message in between may miss the server. Give the server's side
+  // a moment to match (the join is resent anyway). The answers need no wait: the server's writers
+  // of this client's partition come once it knows the client, and are transient-local.
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   return service;
 }
@@ -82,8 +83,13 @@ Status RemoteMapService::OpenStreams(const std::string& partition) {
       if (!writer.ok()) return writer.status();
       writers_[i] = std::move(writer).value();
     } else {
-      const std::string only = stream.audience == Audience::kOneClient ? client_id_ : "";
-      auto reader = EnvelopeReader::Create(*participant_, stream.kind, partition, only);
+      // This client's views and statuses come in its own partition; the client filter is a
+      // second line should another writer put other clients' envelopes there.
+      const bool mine = stream.audience == Audience::kOneClient;
+      auto reader = EnvelopeReader::Create(
+          *participant_, stream.kind,
+          mine ? transport::ClientPartition(partition, client_id_) : partition,
+          mine ? client_id_ : "");
       if (!reader.ok()) return reader.status();
       readers_[i] = std::move(reader).value();
     }
@@ -92,8 +98,10 @@ Status RemoteMapService::OpenStreams(const std::string& partition) {
 }
 
 bool RemoteMapService::WaitForServer(double timeout_s) {
-  // Volatile readers miss what is written before they match: wait for both directions. A
-  // transient-local stream (the stats) delivers what was written before, so it needs no wait.
+  // Volatile readers miss what is written before they match: wait for the server's readers. A
+  // transient-local stream delivers what was written before, so it needs no wait: the stats, and
+  // this client's views and statuses, whose writers the server creates only once it knows the
+  // client (docs/protocol.md, "Partitions").
   const auto deadline = After(timeout_s);
   for (const StreamSpec& stream : transport::kStreams) {
     if (stream.durability != transport::Durability::kVolatile) continue;
@@ -158,7 +166,7 @@ Status RemoteMapService::AwaitServer(double timeout_s) {
   views_pending_.clear();
   latest_stats_.reset();
   latest_stats_stamp_ns_ = 0;
-  // As in Connect: give the new server's writers a moment to match this side's readers.
+  // As in Connect: give the new server's readers a moment to match this side's writers.
   std::this_thread::sleep_for(std::chrono::milliseconds(300));
   if (joined_role_) {
     if (Status s = Join(*joined_role_); !s.ok()) {

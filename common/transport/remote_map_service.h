@@ -149,7 +149,7 @@ class RemoteMapService : public MapServiceInterface {
   std::set<uint64_t> epochs_seen_;  // answers of a vanished server may still trickle in
   std::unique_ptr<transport::Participant> participant_;
   // By stream index: writers of the Audience::kServer streams, readers of the others (those of
-  // Audience::kOneClient keep only this client's envelopes).
+  // Audience::kOneClient read this client's partition and keep only its envelopes).
   std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers_;
   std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;
   std::map<AnswerKey, proto::Status> statuses_;  // by the envelope they answer

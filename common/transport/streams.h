@@ -34,8 +34,10 @@ enum class MessageKind : int32_t {
 
 // Who takes a stream's envelopes.
 enum class Audience {
-  kServer,       // written by clients, read by the server
-  kOneClient,    // written by the server, read by the client its key names (others discard it)
+  kServer,  // written by clients, read by the server
+  // Written by the server, read by the client its key names: in a partition of that client only
+  // (ClientPartition, common/transport/dds_transport.h); a reader also discards other clients'.
+  kOneClient,
   kEveryClient,  // written by the server, read by every client
   kViewers,      // written by the server, read only by viewers (paintbrush-viewer), not clients
 };
@@ -77,12 +79,14 @@ inline constexpr StreamSpec kStreams[] = {
    Reliability::kReliable, 1.0, 2, Durability::kVolatile, kNoLease},
   {MessageKind::kViewRequest, "VIEW_REQUEST", "pb_view_requests", Audience::kServer,
    Reliability::kReliable, 1.0, 4, Durability::kVolatile, kNoLease},
-  // A client only wants its newest view.
+  // A client only wants its newest view. The server's writer of a client's partition appears
+  // when the client is admitted: what it writes before the client's reader matched waits in its
+  // history (transient-local), so a first answer is not lost to discovery.
   {MessageKind::kRaycastView, "RAYCAST_VIEW", "pb_views", Audience::kOneClient,
-   Reliability::kReliable, 1.0, 1, Durability::kVolatile, kNoLease},
-  // Error replies survive short bursts.
+   Reliability::kReliable, 1.0, 1, Durability::kTransientLocal, kNoLease},
+  // Error replies survive short bursts (and, as views, the client's reader matching late).
   {MessageKind::kStatus, "STATUS", "pb_status", Audience::kOneClient,
-   Reliability::kReliable, 1.0, 64, Durability::kVolatile, kNoLease},
+   Reliability::kReliable, 1.0, 64, Durability::kTransientLocal, kNoLease},
   // A late reader gets the last stats; AliveWriters() drops when the server is gone.
   {MessageKind::kServerStats, "SERVER_STATS", "pb_server_stats", Audience::kEveryClient,
    Reliability::kReliable, 1.0, 1, Durability::kTransientLocal, kServerStatsLeaseS},
@@ -153,6 +157,14 @@ constexpr bool QosPlausible() {
   });
 }
 
+// The server creates a client's writers of its one-client streams only once it knows the client,
+// after the client's readers exist: only a transient-local writer hands them what it wrote first.
+constexpr bool OneClientStreamsKeepTheirHistory() {
+  return std::ranges::all_of(kStreams, [](const StreamSpec& s) {
+    return s.audience != Audience::kOneClient || s.durability == Durability::kTransientLocal;
+  });
+}
+
 }  // namespace stream_checks
 
 static_assert(kStreamCount == static_cast<size_t>(MessageKind::kEnd) - 1,
@@ -163,5 +175,7 @@ static_assert(stream_checks::NamesUniqueAndSet(),
               "every stream needs its own non-empty kind name and topic");
 static_assert(stream_checks::QosPlausible(),
               "stream QoS: keep_last >= 0, blocking time and lease > 0, no transient keep-all");
+static_assert(stream_checks::OneClientStreamsKeepTheirHistory(),
+              "Audience::kOneClient streams must be transient-local (their writers come late)");
 
 }  // namespace paintbrush::transport

@@ -173,7 +173,9 @@ std::unique_ptr<transport::EnvelopeWriter> ForgeryAttacks(const transport::Parti
                                                           RemoteMapService& owner,
                                                           client::sim::StreetSimulator& sim,
                                                           Tally* tally) {
-  auto statuses = transport::EnvelopeWriter::Create(forger, MessageKind::kStatus);
+  auto statuses = transport::EnvelopeWriter::Create(
+      forger, MessageKind::kStatus,
+      transport::ClientPartition(transport::kDefaultPartition, "owner"));  // no security: allowed
   auto stats = transport::EnvelopeWriter::Create(forger, MessageKind::kServerStats);
   if (!statuses.ok() || !stats.ok() || !(*statuses)->WaitForReaders(1, 10.0)) {
     tally->Note("forged statuses (could not run)", true);

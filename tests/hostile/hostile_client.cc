@@ -313,13 +313,16 @@ Result<Streams> Open(int domain) {
     }
     s.writers[kind] = std::move(writer).value();
   }
-  auto statuses = transport::EnvelopeReader::Create(*s.participant, MessageKind::kStatus);
-  auto views = transport::EnvelopeReader::Create(*s.participant, MessageKind::kRaycastView);
+  // The answers come in each client's partition, whose writers the server creates once it
+  // admits the client (transient-local: nothing to wait for here).
+  const std::string answers = transport::EveryClientPartition(transport::kDefaultPartition);
+  auto statuses = transport::EnvelopeReader::Create(*s.participant, MessageKind::kStatus, answers);
+  auto views =
+      transport::EnvelopeReader::Create(*s.participant, MessageKind::kRaycastView, answers);
   if (!statuses.ok()) return statuses.status();
   if (!views.ok()) return views.status();
   s.statuses = std::move(statuses).value();
   s.views = std::move(views).value();
-  if (!s.statuses->WaitForWriters(1, 30.0)) return Status(StatusCode::kUnavailable, "no answers");
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // as RemoteMapService::Connect
   return s;
 }

@@ -257,8 +257,10 @@ TEST(IdentityTest, ClientIgnoresServerStreamsWrittenByAnotherParticipant) {
 
   auto forger = transport::Participant::Create(kDomain);
   ASSERT_TRUE(forger.ok());
-  auto statuses = transport::EnvelopeWriter::Create(**forger, MessageKind::kStatus);
-  auto views = transport::EnvelopeWriter::Create(**forger, MessageKind::kRaycastView);
+  // Without DDS Security anyone may write in the owner's partition.
+  const std::string owners = transport::ClientPartition(transport::kDefaultPartition, "owner");
+  auto statuses = transport::EnvelopeWriter::Create(**forger, MessageKind::kStatus, owners);
+  auto views = transport::EnvelopeWriter::Create(**forger, MessageKind::kRaycastView, owners);
   auto stats = transport::EnvelopeWriter::Create(**forger, MessageKind::kServerStats);
   ASSERT_TRUE(statuses.ok() && views.ok() && stats.ok());
   ASSERT_TRUE((*statuses)->WaitForReaders(1, 10.0) && (*views)->WaitForReaders(1, 10.0));

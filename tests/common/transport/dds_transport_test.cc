@@ -1,5 +1,5 @@
 // Tests of the DDS transport over the loopback profile. Every TEST uses its own DDS domain id
-// (10..29) because ctest runs them as parallel processes.
+// (10..29, and 213) because ctest runs them as parallel processes.
 #include <gtest/gtest.h>
 #include <poll.h>
 #include <signal.h>
@@ -143,6 +143,9 @@ TEST(TransportKinds, StreamTableQos) {
   EXPECT_EQ(StreamOf(MessageKind::kServerStats).durability, Durability::kTransientLocal);
   EXPECT_EQ(StreamOf(MessageKind::kServerStats).lease_s, kServerStatsLeaseS);
   EXPECT_EQ(StreamOf(MessageKind::kStatus).audience, Audience::kOneClient);
+  // Their writers come after the client's readers: a late reader gets what was written first.
+  EXPECT_EQ(StreamOf(MessageKind::kStatus).durability, Durability::kTransientLocal);
+  EXPECT_EQ(StreamOf(MessageKind::kRaycastView).durability, Durability::kTransientLocal);
   EXPECT_EQ(StreamOf(MessageKind::kServerStats).audience, Audience::kEveryClient);
   for (const StreamSpec& stream : kStreams) {
     EXPECT_EQ(stream.reliability, Reliability::kReliable) << stream.topic;
@@ -399,6 +402,51 @@ TEST(TransportPartition, TilesAreSeparatedByPartition) {
   std::vector<Envelope> got = any_tile_reader->Take();
   ASSERT_EQ(got.size(), 1u);
   EXPECT_EQ(got[0].payload, "f");
+}
+
+// A client id becomes one partition name: never a pattern, never a path into another client's.
+TEST(TransportPartition, ClientPartitionEscapesPatternsAndSeparators) {
+  EXPECT_EQ(ClientPartition("tile-0", "glasses-a_1.2"), "tile-0/client/glasses-a_1.2");
+  EXPECT_EQ(ClientPartition("tile-0", "*"), "tile-0/client/%2A");
+  EXPECT_EQ(ClientPartition("tile-0", "a?b[c]\\d"), "tile-0/client/a%3Fb%5Bc%5D%5Cd");
+  EXPECT_EQ(ClientPartition("tile-0", "x/client/y"), "tile-0/client/x%2Fclient%2Fy");
+  EXPECT_EQ(ClientPartition("tile-0", "50%"), "tile-0/client/50%25");
+  EXPECT_EQ(ClientPartition("tile-0", std::string("\x01\xff", 2)), "tile-0/client/%01%FF");
+  EXPECT_NE(ClientPartition("tile-0", "a%2A"), ClientPartition("tile-0", "a*"));
+  EXPECT_EQ(EveryClientPartition("tile-0"), "tile-0/client/*");
+}
+
+// What the server's writer of a client's partition writes before the client's reader matched
+// reaches it once it matches (the one-client streams are transient-local): here the reader comes
+// after the writes. A client's partition reaches no other client's reader and none in the tile's
+// partition; the pattern of every client's matches them all.
+TEST(TransportPartition, ClientWritersReachOnlyTheirClientAlsoWhenMatchedLate) {
+  auto server = MakeParticipant(213);
+  auto client = MakeParticipant(213);
+  ASSERT_TRUE(server && client);
+  auto to_a = Unwrap(EnvelopeWriter::Create(*server, MessageKind::kStatus,
+                                            ClientPartition(kDefaultPartition, "glasses-a")));
+  ASSERT_TRUE(to_a);
+  for (uint64_t seq = 1; seq <= 3; ++seq) {
+    ASSERT_TRUE(to_a->Write(MakeEnvelope("glasses-a", seq, MessageKind::kStatus, "a")).ok());
+  }
+  auto a = Unwrap(EnvelopeReader::Create(*client, MessageKind::kStatus,
+                                         ClientPartition(kDefaultPartition, "glasses-a")));
+  auto b = Unwrap(EnvelopeReader::Create(*client, MessageKind::kStatus,
+                                         ClientPartition(kDefaultPartition, "glasses-b")));
+  auto tile = Unwrap(EnvelopeReader::Create(*client, MessageKind::kStatus, kDefaultPartition));
+  auto every = Unwrap(EnvelopeReader::Create(*client, MessageKind::kStatus,
+                                             EveryClientPartition(kDefaultPartition)));
+  ASSERT_TRUE(a && b && tile && every);
+  const std::vector<Envelope> got = TakeAtLeast(*a, 3, 5.0);
+  ASSERT_EQ(got.size(), 3u);
+  for (size_t i = 0; i < got.size(); ++i) EXPECT_EQ(got[i].seq, i + 1);
+  EXPECT_EQ(TakeAtLeast(*every, 3, 5.0).size(), 3u);
+  EXPECT_EQ(to_a->MatchedReaders(), 2);  // a's and the pattern's
+  EXPECT_TRUE(b->Take().empty());
+  EXPECT_TRUE(tile->Take().empty());
+  EXPECT_EQ(b->MatchedWriters(), 0);
+  EXPECT_EQ(tile->MatchedWriters(), 0);
 }
 
 TEST(TransportParticipant, BadConfigGivesStatus) {

@@ -1,0 +1,114 @@
+// Per-client partitions and pinned writers on loopback, without DDS Security: a real server, this
+// test as two clients, and other participants that read or write what they should not. Each test
+// has its own DDS domain (210).
+#include <chrono>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <gtest/gtest.h>
+
+#include "client/sim/street_simulator.h"
+#include "common/frame_codec.h"
+#include "common/stage_timer.h"
+#include "common/transport/dds_transport.h"
+#include "proto/status.pb.h"
+#include "proto/view.pb.h"
+#include "tests/integration/loopback_fixture.h"
+
+namespace paintbrush {
+namespace {
+
+using testing::Connect;
+using testing::StartServer;
+using transport::Envelope;
+using transport::EnvelopeReader;
+using transport::MessageKind;
+
+std::unique_ptr<client::sim::StreetSimulator> Street() {
+  client::sim::StreetSimOptions options;
+  options.seed = 3;
+  options.rig.width = 160;
+  options.rig.height = 120;
+  options.rig.focal_px = 125;
+  auto sim = client::sim::StreetSimulator::Create(options);
+  EXPECT_TRUE(sim.ok()) << sim.status().ToString();
+  return sim.ok() ? std::move(sim).value() : nullptr;
+}
+
+std::unique_ptr<EnvelopeReader> Reader(const transport::Participant& participant, MessageKind kind,
+                                       const std::string& partition) {
+  auto reader = EnvelopeReader::Create(participant, kind, partition);
+  EXPECT_TRUE(reader.ok()) << reader.status().ToString();
+  return reader.ok() ? std::move(reader).value() : nullptr;
+}
+
+// Everything `reader` holds now, after a moment for what is on its way.
+std::vector<Envelope> Drain(EnvelopeReader& reader) {
+  std::vector<Envelope> all;
+  const auto until = std::chrono::steady_clock::now() + std::chrono::milliseconds(500);
+  while (std::chrono::steady_clock::now() < until) {
+    reader.WaitForData(0.1);
+    for (Envelope& e : reader.Take(256)) all.push_back(std::move(e));
+  }
+  return all;
+}
+
+// Alice maps and asks for views; bob is a second client of the tile. A snooper reads the
+// one-client streams the old way, in the tile's partition, and another reads bob's partition:
+// neither receives any of alice's views or statuses, while alice gets every one of hers.
+TEST(PartitionsTest, EachClientReadsOnlyItsOwnViewsAndStatuses) {
+  constexpr int kDomain = 210;
+  auto server = StartServer(kDomain, "partitions_own",
+                            "stats_period_ms: 200\nmax_frames_per_s_per_client: 0\n", 60);
+  auto snooper = transport::Participant::Create(kDomain);
+  ASSERT_TRUE(snooper.ok()) << snooper.status().ToString();
+  const std::string bobs = transport::ClientPartition(transport::kDefaultPartition, "bob");
+  auto tile_statuses = Reader(**snooper, MessageKind::kStatus, transport::kDefaultPartition);
+  auto tile_views = Reader(**snooper, MessageKind::kRaycastView, transport::kDefaultPartition);
+  auto bob_statuses = Reader(**snooper, MessageKind::kStatus, bobs);
+  auto bob_views = Reader(**snooper, MessageKind::kRaycastView, bobs);
+  ASSERT_TRUE(tile_statuses && tile_views && bob_statuses && bob_views);
+
+  auto alice = Connect(kDomain, "walk", "alice");
+  auto bob = Connect(kDomain, "walk", "bob");
+  ASSERT_TRUE(alice && bob);
+  ASSERT_TRUE(alice->Join(proto::MEMBER_ROLE_MAPPER).ok());
+  ASSERT_TRUE(bob->Join(proto::MEMBER_ROLE_POSE_ONLY).ok());
+  auto sim = Street();
+  ASSERT_TRUE(sim);
+  constexpr int kFrames = 6;
+  for (int i = 0; i < kFrames; ++i) {
+    proto::DepthFrame frame = FrameToProto(sim->LeftRgbd(i), FrameEncoding{});
+    frame.set_want_view(true);
+    const FrameReply reply = alice->SubmitFrame(frame);
+    ASSERT_TRUE(reply.status.ok()) << i << ": " << reply.status.ToString();
+    ASSERT_TRUE(reply.view.has_value()) << i;
+    EXPECT_EQ(reply.view->request_id(), static_cast<uint64_t>(frame.frame_index()));
+    EXPECT_GT(reply.view->depth().size(), 0u);
+  }
+  proto::ViewRequest request;
+  request.set_request_id(77);
+  request.set_encoding(proto::IMAGE_RAW);
+  const RgbdFrame seen = sim->LeftRgbd(2);
+  *request.mutable_intrinsics() = CameraToProto(seen.camera);
+  *request.mutable_t_w_c() = PoseToProto(seen.T_W_C);
+  Result<proto::RaycastView> bobs_view = bob->RequestView(request);
+  ASSERT_TRUE(bobs_view.ok()) << bobs_view.status().ToString();
+  EXPECT_EQ(bobs_view->request_id(), 77u);
+  EXPECT_EQ(alice->ForgedIgnored(), 0u);
+
+  // The tile's partition carries no one-client stream any more; bob's carries bob's only.
+  EXPECT_TRUE(Drain(*tile_statuses).empty());
+  EXPECT_TRUE(Drain(*tile_views).empty());
+  const std::vector<Envelope> to_bob = Drain(*bob_statuses);
+  EXPECT_GE(to_bob.size(), 1u);  // the answer to bob's join, at least
+  for (const Envelope& e : to_bob) EXPECT_EQ(e.client_id, "bob");
+  const std::vector<Envelope> views_to_bob = Drain(*bob_views);
+  ASSERT_EQ(views_to_bob.size(), 1u);
+  EXPECT_EQ(views_to_bob[0].client_id, "bob");
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
+}
+
+}  // namespace
+}  // namespace paintbrush
