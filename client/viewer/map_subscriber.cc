@@ -11,11 +11,13 @@
 namespace paintbrush::viewer {
 
 Result<std::unique_ptr<MapSubscriber>> MapSubscriber::Create(
-    const transport::Participant& participant, const std::string& partition) {
+    const transport::Participant& participant, const std::string& partition,
+    const std::string& server_writer) {
   auto reader =
       transport::EnvelopeReader::Create(participant, transport::MessageKind::kMapBlock, partition);
   if (!reader.ok()) return reader.status();
-  std::unique_ptr<MapSubscriber> subscriber(new MapSubscriber(std::move(reader).value()));
+  std::unique_ptr<MapSubscriber> subscriber(
+      new MapSubscriber(std::move(reader).value(), server_writer));
   MapSubscriber* s = subscriber.get();
   s->thread_ = std::thread([s] { s->Loop(); });
   return subscriber;
@@ -34,6 +36,11 @@ void MapSubscriber::Loop() {
 }
 
 void MapSubscriber::Take(const transport::Envelope& envelope) {
+  if (!server_writer_.empty() && envelope.writer != server_writer_) {
+    std::lock_guard lock(mutex_);
+    ++stats_.forged_ignored;
+    return;
+  }
   const int64_t now = WallClockNs();
   proto::MapBlock message;
   const bool parsed = envelope.kind == static_cast<int32_t>(transport::MessageKind::kMapBlock) &&

@@ -1,6 +1,7 @@
 // A viewer's side of the map-blocks stream: reads every block the server publishes (a late
 // reader gets the whole map, transient-local), checks and merges it into a MergedMesh, and keeps
-// the figures a viewer reports (blocks, bytes, refusals, change-to-merge latency).
+// the figures a viewer reports (blocks, bytes, refusals, change-to-merge latency). Blocks written
+// by any DDS participant but the server the viewer joined are ignored and counted.
 #pragma once
 
 #include <atomic>
@@ -31,6 +32,7 @@ struct SubscriberStats {
   uint64_t envelopes = 0;       // map-block envelopes taken
   uint64_t applied = 0;         // blocks merged (removals included)
   uint64_t refused = 0;         // unparsable envelopes and blocks the merged mesh refused
+  uint64_t forged_ignored = 0;  // envelopes of another participant than the server, dropped
   uint64_t bytes = 0;           // payload bytes received
   size_t blocks = 0;            // blocks held now
   int64_t last_arrival_ns = 0;  // wall clock of the newest envelope (0: none yet)
@@ -60,9 +62,13 @@ using SentVersions = std::map<Eigen::Vector3i, uint64_t, mesh::BlockLess>;
 // Thread safe. Owns the reading thread, stopped and joined by the destructor.
 class MapSubscriber {
  public:
-  // `participant` must outlive the subscriber.
+  // `participant` must outlive the subscriber. `server_writer`: the server's participant
+  // (Envelope::writer, as RemoteMapService::server_writer() pinned it at the join); the blocks of
+  // every other participant are dropped (forged_ignored). Empty: no check, for benchmarks and
+  // tests that read an in-process server without joining; paintbrush-viewer always pins.
   static Result<std::unique_ptr<MapSubscriber>> Create(const transport::Participant& participant,
-                                                       const std::string& partition);
+                                                       const std::string& partition,
+                                                       const std::string& server_writer = "");
   ~MapSubscriber();
   MapSubscriber(const MapSubscriber&) = delete;
   MapSubscriber& operator=(const MapSubscriber&) = delete;
@@ -79,12 +85,13 @@ class MapSubscriber {
   bool WaitForBlocks(size_t count, double settle_s, double timeout_s) const;
 
  private:
-  explicit MapSubscriber(std::unique_ptr<transport::EnvelopeReader> reader)
-      : reader_(std::move(reader)) {}
+  MapSubscriber(std::unique_ptr<transport::EnvelopeReader> reader, std::string server_writer)
+      : reader_(std::move(reader)), server_writer_(std::move(server_writer)) {}
   void Loop();
   void Take(const transport::Envelope& envelope);
 
   std::unique_ptr<transport::EnvelopeReader> reader_;
+  const std::string server_writer_;
   mutable std::mutex mutex_;  // guards merged_ and stats_
   mesh::MergedMesh merged_;
   SubscriberStats stats_;

@@ -268,8 +268,18 @@ int Run(const proto::ViewerOptions& options) {
       options.max_kbps() > 0
           ? mesh::ViewerStreams::PartitionOf(options.transport().partition(), options.client_id())
           : options.transport().partition();
-  auto subscriber = viewer::MapSubscriber::Create(**participant, partition);
-  if (!subscriber.ok()) return 1;
+  // Only the server that answered the join may write the map (its blocks come from the same
+  // participant as its answers).
+  if ((*service)->server_writer().empty()) {
+    std::fprintf(stderr, "paintbrush-viewer: the join's answer named no server participant\n");
+    return 1;
+  }
+  auto subscriber =
+      viewer::MapSubscriber::Create(**participant, partition, (*service)->server_writer());
+  if (!subscriber.ok()) {
+    std::fprintf(stderr, "paintbrush-viewer: %s\n", subscriber.status().ToString().c_str());
+    return 1;
+  }
   auto page = StartPage(options, **subscriber);
   if (!page.ok()) {
     std::fprintf(stderr, "paintbrush-viewer: %s\n", page.status().ToString().c_str());
@@ -288,10 +298,12 @@ int Run(const proto::ViewerOptions& options) {
   const viewer::SubscriberStats stats = (*subscriber)->Stats();
   const mesh::BlockMesh merged = (*subscriber)->Combined();
   const std::vector<viewer::BlockSummary> blocks = (*subscriber)->Blocks();
-  std::printf("paintbrush-viewer: %zu blocks, %zu vertices, %zu faces, %llu bytes, %llu refused\n",
-              stats.blocks, merged.vertex_count(), merged.face_count(),
-              static_cast<unsigned long long>(stats.bytes),
-              static_cast<unsigned long long>(stats.refused));
+  std::printf(
+      "paintbrush-viewer: %zu blocks, %zu vertices, %zu faces, %llu bytes, %llu refused, "
+      "%llu forged ignored\n",
+      stats.blocks, merged.vertex_count(), merged.face_count(),
+      static_cast<unsigned long long>(stats.bytes), static_cast<unsigned long long>(stats.refused),
+      static_cast<unsigned long long>(stats.forged_ignored));
   if (*page) {
     const viewer::WebServerStats web = (*page)->Stats();
     std::printf(

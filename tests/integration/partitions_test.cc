@@ -1,6 +1,6 @@
 // Per-client partitions and pinned writers on loopback, without DDS Security: a real server, this
 // test as two clients, and other participants that read or write what they should not. Each test
-// has its own DDS domain (210).
+// has its own DDS domain (210, 211).
 #include <chrono>
 #include <string>
 #include <thread>
@@ -9,9 +9,11 @@
 #include <gtest/gtest.h>
 
 #include "client/sim/street_simulator.h"
+#include "client/viewer/map_subscriber.h"
 #include "common/frame_codec.h"
 #include "common/stage_timer.h"
 #include "common/transport/dds_transport.h"
+#include "proto/map_block.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
 #include "tests/integration/loopback_fixture.h"
@@ -107,6 +109,64 @@ TEST(PartitionsTest, EachClientReadsOnlyItsOwnViewsAndStatuses) {
   const std::vector<Envelope> views_to_bob = Drain(*bob_views);
   ASSERT_EQ(views_to_bob.size(), 1u);
   EXPECT_EQ(views_to_bob[0].client_id, "bob");
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
+}
+
+// A viewer pins the server that answered its join: map blocks from another participant are
+// ignored and counted, the server's blocks are merged.
+TEST(PartitionsTest, ViewerIgnoresMapBlocksOfAnotherParticipant) {
+  constexpr int kDomain = 211;
+  auto server = StartServer(kDomain, "partitions_viewer",
+                            "stats_period_ms: 200\nmax_frames_per_s_per_client: 0\n", 60);
+  auto viewer = Connect(kDomain, "walk", "viewer");
+  ASSERT_TRUE(viewer);
+  ASSERT_TRUE(viewer->Join(proto::MEMBER_ROLE_VIEWER).ok());
+  ASSERT_EQ(viewer->server_writer().size(), 32u);
+  auto participant = transport::Participant::Create(kDomain);
+  ASSERT_TRUE(participant.ok());
+  auto subscriber = viewer::MapSubscriber::Create(**participant, transport::kDefaultPartition,
+                                                  viewer->server_writer());
+  ASSERT_TRUE(subscriber.ok()) << subscriber.status().ToString();
+
+  // The forger writes a block far from the street, where the server has none.
+  auto forger = transport::Participant::Create(kDomain);
+  ASSERT_TRUE(forger.ok());
+  auto blocks = transport::EnvelopeWriter::Create(**forger, MessageKind::kMapBlock);
+  ASSERT_TRUE(blocks.ok());
+  ASSERT_TRUE((*blocks)->WaitForReaders(1, 10.0));
+  constexpr int kForged = 3;
+  for (int i = 0; i < kForged; ++i) {
+    proto::MapBlock block;
+    block.set_bx(1000 + i);
+    block.set_by(1000);
+    block.set_bz(1000);
+    block.set_map_version(1);
+    Envelope e{"map",
+               "forged-" + std::to_string(i),
+               static_cast<uint64_t>(i + 1),
+               WallClockNs(),
+               static_cast<int32_t>(MessageKind::kMapBlock),
+               block.SerializeAsString(),
+               ""};
+    ASSERT_TRUE((*blocks)->Write(e).ok());
+  }
+  ASSERT_TRUE((*blocks)->Flush(5.0).ok());
+
+  auto mapper = Connect(kDomain, "walk", "mapper");
+  ASSERT_TRUE(mapper);
+  ASSERT_TRUE(mapper->Join(proto::MEMBER_ROLE_MAPPER).ok());
+  auto sim = Street();
+  ASSERT_TRUE(sim);
+  for (int i = 0; i < 8; ++i) {
+    const FrameReply reply = mapper->SubmitFrame(FrameToProto(sim->LeftRgbd(i), FrameEncoding{}));
+    ASSERT_TRUE(reply.status.ok()) << i << ": " << reply.status.ToString();
+  }
+  ASSERT_TRUE((*subscriber)->WaitForBlocks(1, 2.0, 60.0 * testing::kTimeScale));
+  const viewer::SubscriberStats stats = (*subscriber)->Stats();
+  EXPECT_EQ(stats.forged_ignored, static_cast<uint64_t>(kForged));
+  EXPECT_GT(stats.applied, 0u);
+  EXPECT_EQ(stats.refused, 0u);
+  for (const viewer::BlockSummary& b : (*subscriber)->Blocks()) EXPECT_LT(b.block.x(), 1000);
   EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 
