@@ -40,8 +40,8 @@ mkdir -p "$out"
 # as_device NAME: the DDS profile of NAME's identity (empty without --secure: the loopback profile).
 as_device() { ((secure)) && echo "file://$out/security/$1.xml" || echo "${CYCLONEDDS_URI:-}"; }
 if ((secure)); then
-  deploy/security/make_security.sh "$out/security" server:server helper-glasses:mapper \
-    user-glasses:pose-only >/dev/null
+  deploy/security/make_security.sh "$out/security" server:server helper:mapper \
+    user:pose-only >/dev/null  # device names are the client ids
   echo "demo: DDS Security on (identities, governance and permissions in $out/security)"
 fi
 server_log="$out/server.log"
@@ -64,7 +64,7 @@ view_encoding: IMAGE_JPEG
 PBTXT
 
 echo "demo: server started (pid $server_pid, DDS domain $domain); the helper's glasses walk the street for $frames frames, painting"
-CYCLONEDDS_URI="$(as_device helper-glasses)" build/bin/paintbrush-client --domain "$domain" --client-id helper --session-id street \
+CYCLONEDDS_URI="$(as_device helper)" build/bin/paintbrush-client --domain "$domain" --client-id helper --session-id street \
   --frames "$frames" --rate 0 --view-every 5 --voice "$out/helper_says.wav" \
   --speak-out "$out/views_helper/spoken_cues.wav" --label-strokes-from-truth --views-out "$out/views_helper" \
   >"$out/helper.log" 2>&1 &
@@ -73,7 +73,7 @@ pids+=("$helper_pid")
 # A few metres behind: she sets off once the helper has walked on for a while.
 sleep 12
 echo "demo: the visually impaired user follows, pose-only, for $user_frames frames: her own stereo and odometry, views in highlight + depth-to-brightness"
-CYCLONEDDS_URI="$(as_device user-glasses)" build/bin/paintbrush-client --config "$out/user.pbtxt" --domain "$domain" --client-id user \
+CYCLONEDDS_URI="$(as_device user)" build/bin/paintbrush-client --config "$out/user.pbtxt" --domain "$domain" --client-id user \
   --session-id street --frames "$user_frames" --rate 0 \
   --command "highlight what i point at with depth from 0.5 to 12" \
   --speak-out "$out/views_user/spoken_cues.wav" --views-out "$out/views_user" \
@@ -91,7 +91,7 @@ if [ "$status" -ne 0 ]; then
 fi
 echo
 echo "demo: the helper walks on in test mode, seeing the learnt labels"
-CYCLONEDDS_URI="$(as_device helper-glasses)" build/bin/paintbrush-client --domain "$domain" --client-id helper --session-id street \
+CYCLONEDDS_URI="$(as_device helper)" build/bin/paintbrush-client --domain "$domain" --client-id helper --session-id street \
   --first-frame "$frames" --frames 60 --rate 0 --voice "$out/helper_test_says.wav" \
   --speak-out "$out/views_test/spoken_cues.wav" --views-out "$out/views_test" | tee "$out/test.log"
 kill -TERM "$server_pid"

@@ -10,6 +10,9 @@
 # Default devices: server:server mapper-glasses:mapper pose-glasses:pose-only viewer:viewer
 # robot:mapper. Roles: server, mapper (frames, strokes, commands, detections), pose-only (poses,
 # commands, its views), viewer (map blocks and objects, read only); a robot enrols as a mapper.
+# A device's name is its client id: it may read the one-client streams (views, statuses) only in
+# its own partition, "<tile>/client/<device>" (common/transport/dds_transport.h, ClientPartition),
+# so names are letters, digits, '_', '.' and '-' only; the server publishes in every partition.
 # Run again with new DEVICE:ROLE pairs to enrol more devices under the same CA (an existing CA in
 # OUT is kept). CA_NAME (environment) names a new CA's subject, for tests that need a second,
 # foreign CA.
@@ -74,26 +77,36 @@ topics() {
     # A pose-only client opens the detections writer too; the server refuses what it sends there
     # (its role may not send detections).
     pose-only:publish) echo "pb_view_requests pb_commands pb_members pb_detections" ;;
-    mapper:subscribe | pose-only:subscribe) echo "pb_views pb_status pb_server_stats pb_objects" ;;
+    mapper:subscribe | pose-only:subscribe) echo "pb_server_stats pb_objects" ;;
+    # The streams whose audience is one client: a client reads them in its own partition only.
+    mapper:own | pose-only:own) echo "pb_views pb_status" ;;
+    server:own | viewer:own) echo "" ;;
     viewer:publish) echo "" ;;
     viewer:subscribe) echo "pb_map_blocks pb_server_stats pb_objects" ;;
     *) echo "unknown role '$1'" >&2; exit 2 ;;
   esac
 }
 
-rule() {  # rule publish|subscribe TOPICS...
+rule() {  # rule publish|subscribe PARTITION TOPICS...
   kind=$1
-  shift
+  partition=$2
+  shift 2
   [ $# -gt 0 ] || return 0
   echo "        <$kind><topics>"
   for topic in "$@"; do echo "          <topic>$topic</topic>"; done
-  echo "        </topics><partitions><partition>*</partition></partitions></$kind>"
+  echo "        </topics><partitions><partition>$partition</partition></partitions></$kind>"
 }
 
 for pair in "$@"; do
   device=${pair%%:*}
   role=${pair#*:}
   topics "$role" publish > /dev/null
+  case "$device" in
+    '' | *[!A-Za-z0-9_.-]*)
+      echo "device name '$device': use letters, digits, '_', '.' and '-' (it is a client id)" >&2
+      exit 2
+      ;;
+  esac
   subject="/O=Paintbrush/OU=$role/CN=$device"
   openssl ecparam -name prime256v1 -genkey -noout -out "$out/$device.key"
   openssl req -new -key "$out/$device.key" -subj "$subject" -out "$out/$device.csr"
@@ -102,9 +115,11 @@ for pair in "$@"; do
   rm -f "$out/$device.csr"
   # Permissions: the subject as the certificate spells it (RFC 4514, most significant last).
   # shellcheck disable=SC2046 # one argument per topic
-  publish=$(rule publish $(topics "$role" publish))
+  publish=$(rule publish '*' $(topics "$role" publish))
   # shellcheck disable=SC2046
-  subscribe=$(rule subscribe $(topics "$role" subscribe))
+  subscribe=$(rule subscribe '*' $(topics "$role" subscribe))
+  # shellcheck disable=SC2046
+  own=$(rule subscribe "*/client/$device" $(topics "$role" own))
   cat > "$out/$device.permissions.xml" <<PERM
 <?xml version="1.0" encoding="UTF-8"?>
 <dds xmlns:xsi="http://www.w3.org/2001/XMLSchema-instance"
@@ -117,6 +132,7 @@ for pair in "$@"; do
         <domains><id_range><min>0</min><max>230</max></id_range></domains>
 $publish
 $subscribe
+$own
       </allow_rule>
       <default>DENY</default>
     </grant>

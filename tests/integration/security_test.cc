@@ -1,7 +1,8 @@
 // DDS Security over loopback, with real processes only (one DDS profile per process): material
 // from deploy/security/make_security.sh, a secured server, a mapper of the same CA, a client with
 // an identity from another CA, a viewer identity trying to publish frames, and tcpdump captures
-// of the domain's ports with and without security. DDS domain 186.
+// of the domain's ports with and without security. DDS domain 186; a device reading another
+// device's partition, DDS domain 212.
 #include <signal.h>
 #include <unistd.h>
 
@@ -14,6 +15,7 @@
 #include <google/protobuf/text_format.h>
 #include <gtest/gtest.h>
 
+#include "common/transport/dds_transport.h"
 #include "proto/status.pb.h"
 #include "tests/integration/child_process.h"
 #include "tests/integration/loopback_fixture.h"
@@ -54,7 +56,8 @@ std::string ServerConfig(const std::string& profile) {
 // A paintbrush-client process streaming `frames` street frames as mapper `client` of kMarker's
 // session over `profile` (empty: the loopback profile).
 std::unique_ptr<ChildProcess> StartMapper(const std::string& name, const std::string& profile,
-                                          const std::string& client, int frames) {
+                                          const std::string& client, int frames,
+                                          int domain = kDomain) {
   const std::string config = TempPath(name + ".client.pbtxt");
   std::ofstream out(config);
   out << "source { kind: \"street\" width: 160 height: 120 focal_px: 125 seed: 3 }\n"
@@ -63,7 +66,7 @@ std::unique_ptr<ChildProcess> StartMapper(const std::string& name, const std::st
   out.close();
   return std::make_unique<ChildProcess>(
       std::vector<std::string>{BinaryPath("paintbrush-client"), "--config", config, "--domain",
-                               std::to_string(kDomain), "--client-id", client, "--role", "mapper",
+                               std::to_string(domain), "--client-id", client, "--role", "mapper",
                                "--frames", std::to_string(frames), "--rate", "0", "--command",
                                "train"},
       TempPath(name + ".log"));
@@ -121,9 +124,12 @@ TEST(SecurityTest, ForeignCaAndViewerAreShutOutAndTheWireIsEncrypted) {
   // The secured server: its CA's mapper is served; the rogue (same name and role, another CA)
   // never finds a server; the viewer identity may not create a frames writer at all.
   auto server = StartServer(kDomain, "security_roles", ServerConfig(dir + "/server.xml"), 60);
-  auto rogue = StartMapper("security_roles.rogue", rogue_dir + "/mapper-glasses.xml", "rogue", 3);
+  auto rogue =
+      StartMapper("security_roles.rogue", rogue_dir + "/mapper-glasses.xml", "mapper-glasses", 3);
   auto viewer = StartMapper("security_roles.viewer", dir + "/viewer.xml", "viewer-as-mapper", 3);
-  auto mapper = StartMapper("security_roles.mapper", dir + "/mapper-glasses.xml", "mapper", 3);
+  // A device's client id is its name: its permissions let it read its own partition only.
+  auto mapper =
+      StartMapper("security_roles.mapper", dir + "/mapper-glasses.xml", "mapper-glasses", 3);
   EXPECT_EQ(mapper->Wait(40.0), 0) << mapper->Log() << server->Log();
   EXPECT_NE(rogue->Wait(40.0).value_or(0), 0) << rogue->Log();
   EXPECT_NE(rogue->Log().find("no paintbrush-server answered"), std::string::npos) << rogue->Log();
@@ -134,7 +140,7 @@ TEST(SecurityTest, ForeignCaAndViewerAreShutOutAndTheWireIsEncrypted) {
   const proto::ServerStats stats = FinalStats("security_roles");
   EXPECT_EQ(stats.frames_fused(), 3u);  // the mapper's only
   EXPECT_EQ(stats.clients_seen(), 1u);
-  for (const proto::MemberInfo& m : stats.members()) EXPECT_EQ(m.client_id(), "mapper");
+  for (const proto::MemberInfo& m : stats.members()) EXPECT_EQ(m.client_id(), "mapper-glasses");
 
   if (!CanCapture()) GTEST_SKIP() << "the capture needs root and tcpdump (scripts/setup.sh)";
   const std::string plain = CapturedRun("security_plain", "", "");
@@ -148,6 +154,47 @@ TEST(SecurityTest, ForeignCaAndViewerAreShutOutAndTheWireIsEncrypted) {
   // topic names do appear in the secured one, in the permissions documents of the handshake).
   EXPECT_NE(plain.find("paintbrush::wire::Envelope"), std::string::npos);
   EXPECT_EQ(secured.find("paintbrush::wire::Envelope"), std::string::npos);
+}
+
+// With security on, a device reads the one-client streams only in its own partition: a second
+// mapper identity (this test's participant) may open readers of its own partition, none of
+// another device's, nor of the tile's, while that device is served.
+TEST(SecurityTest, DeviceReadsOnlyItsOwnPartition) {
+  constexpr int kPartitionDomain = 212;
+  const std::string dir = TempPath("security_partitions");
+  ASSERT_TRUE(MakeSecurity(dir, "server:server mapper-glasses:mapper snoop-glasses:mapper",
+                           "Paintbrush Test CA"))
+      << ReadFile(dir + ".log");
+  auto server =
+      StartServer(kPartitionDomain, "security_partitions", ServerConfig(dir + "/server.xml"), 60);
+  auto snoop = transport::Participant::Create(kPartitionDomain, dir + "/snoop-glasses.xml");
+  ASSERT_TRUE(snoop.ok()) << snoop.status().ToString();
+  const std::string tile = transport::kDefaultPartition;
+  // Its own partition is allowed.
+  for (transport::MessageKind kind :
+       {transport::MessageKind::kStatus, transport::MessageKind::kRaycastView}) {
+    auto own = transport::EnvelopeReader::Create(**snoop, kind,
+                                                 transport::ClientPartition(tile, "snoop-glasses"));
+    EXPECT_TRUE(own.ok()) << own.status().ToString();
+  }
+  // Another device's partition, the tile's (the old way) and the pattern of every client's are
+  // refused when the reader is created.
+  for (transport::MessageKind kind :
+       {transport::MessageKind::kStatus, transport::MessageKind::kRaycastView}) {
+    for (const std::string& partition : {transport::ClientPartition(tile, "mapper-glasses"), tile,
+                                         transport::EveryClientPartition(tile)}) {
+      auto reader = transport::EnvelopeReader::Create(**snoop, kind, partition);
+      ASSERT_FALSE(reader.ok()) << transport::TopicName(kind) << " in " << partition;
+      EXPECT_EQ(reader.status().code(), StatusCode::kPermissionDenied)
+          << reader.status().ToString();
+    }
+  }
+  // The device whose partition that was is served.
+  auto mapper = StartMapper("security_partitions.mapper", dir + "/mapper-glasses.xml",
+                            "mapper-glasses", 3, kPartitionDomain);
+  EXPECT_EQ(mapper->Wait(40.0), 0) << mapper->Log() << server->Log();
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
+  EXPECT_EQ(FinalStats("security_partitions").frames_fused(), 3u);
 }
 
 }  // namespace
