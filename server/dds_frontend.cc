@@ -174,14 +174,23 @@ Envelope DdsFrontend::ReplyTo(const Envelope& about, MessageKind kind, std::stri
   return reply;
 }
 
-std::shared_ptr<DdsFrontend::ClientChannel> DdsFrontend::ChannelOf(const std::string& client_id) {
+std::shared_ptr<DdsFrontend::ClientChannel> DdsFrontend::ChannelOf(const std::string& client_id,
+                                                                   const std::string& sender) {
   const auto now = std::chrono::steady_clock::now();
+  std::shared_ptr<ClientChannel> replaced;  // deleted out of the lock
   std::lock_guard<std::mutex> lock(channels_mutex_);
   if (auto it = channels_.find(client_id); it != channels_.end()) {
-    it->second->last_used = now;
-    return it->second;
+    if (it->second->sender == sender) {
+      it->second->last_used = now;
+      return it->second;
+    }
+    // The id moved to another participant (a restarted client): what the old writers keep for
+    // late readers was not written to this one.
+    replaced = std::move(it->second);
+    channels_.erase(it);
   }
   auto channel = std::make_shared<ClientChannel>();
+  channel->sender = sender;
   const std::string partition = transport::ClientPartition(partition_, client_id);
   for (const StreamSpec& stream : transport::kStreams) {
     if (stream.audience != Audience::kOneClient) continue;
@@ -198,8 +207,8 @@ std::shared_ptr<DdsFrontend::ClientChannel> DdsFrontend::ChannelOf(const std::st
   return channel;
 }
 
-Status DdsFrontend::WriteToClient(const Envelope& reply) {
-  const std::shared_ptr<ClientChannel> channel = ChannelOf(reply.client_id);
+Status DdsFrontend::WriteToClient(const Envelope& reply, const Envelope& about) {
+  const std::shared_ptr<ClientChannel> channel = ChannelOf(reply.client_id, SenderOf(about));
   if (!channel) return Status(StatusCode::kUnavailable, "no writers in the client's partition");
   return channel->writers[StreamIndex(static_cast<MessageKind>(reply.kind))]->Write(reply);
 }
@@ -229,7 +238,8 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status,
   message.set_seq(about.seq);
   message.set_kind(about.kind);
   message.set_map_epoch(map_epoch_);
-  if (Status s = WriteToClient(ReplyTo(about, MessageKind::kStatus, message.SerializeAsString()));
+  if (Status s =
+          WriteToClient(ReplyTo(about, MessageKind::kStatus, message.SerializeAsString()), about);
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot answer %s/%s: %s\n", about.session_id.c_str(),
                  about.client_id.c_str(), s.ToString().c_str());
@@ -238,8 +248,9 @@ void DdsFrontend::Answer(const Envelope& about, const Status& status,
 
 void DdsFrontend::SendView(const Envelope& about, proto::RaycastView* view) {
   view->set_map_epoch(map_epoch_);
-  if (Status s =
-          WriteToClient(ReplyTo(about, MessageKind::kRaycastView, view->SerializeAsString()));
+  view->set_answers_seq(about.seq);
+  if (Status s = WriteToClient(ReplyTo(about, MessageKind::kRaycastView, view->SerializeAsString()),
+                               about);
       !s.ok()) {
     std::fprintf(stderr, "paintbrush-server: cannot send view to %s: %s\n", about.client_id.c_str(),
                  s.ToString().c_str());

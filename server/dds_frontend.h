@@ -71,6 +71,7 @@ class DdsFrontend {
   // One client's writers of the Audience::kOneClient streams, in the client's own partition.
   struct ClientChannel {
     std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers;
+    std::string sender;                               // the participant whose messages they answer
     std::chrono::steady_clock::time_point last_used;  // guarded by channels_mutex_
   };
 
@@ -121,12 +122,13 @@ class DdsFrontend {
   void SendView(const transport::Envelope& about, proto::RaycastView* view);
   transport::Envelope ReplyTo(const transport::Envelope& about, transport::MessageKind kind,
                               std::string payload);
-  // Writes `reply` (of an Audience::kOneClient stream) in its client's partition, creating the
-  // client's writers there first when it has none (what they write before the client's readers
-  // match waits in their transient-local history).
-  Status WriteToClient(const transport::Envelope& reply);
-  // The writers of `client_id`'s partition, created on first use; null (logged) when DDS refuses.
-  std::shared_ptr<ClientChannel> ChannelOf(const std::string& client_id);
+  // Writes `reply` (of an Audience::kOneClient stream) to the sender of `about` in its client's
+  // partition, creating the client's writers there first when it has none (what they write before
+  // the client's readers match waits in their transient-local history).
+  Status WriteToClient(const transport::Envelope& reply, const transport::Envelope& about);
+  // The writers of `client_id`'s partition for participant `sender`, created on first use and
+  // anew when the client id has moved to another participant; null (logged) when DDS refuses.
+  std::shared_ptr<ClientChannel> ChannelOf(const std::string& client_id, const std::string& sender);
   // Deletes the writers of clients not answered within the admission's client idle timeout, so
   // that they are bounded by the clients the new-client budgets admit in that time.
   void ForgetIdleChannels();

@@ -222,7 +222,7 @@ void RemoteMapService::Drain() {
     proto::RaycastView v;
     if (FromServer(e) && e.session_id == session_id_ && v.ParseFromString(e.payload)) {
       NoteEpoch(v.map_epoch());
-      views_pending_[{v.after_frame(), v.request_id()}] = std::move(v);
+      views_pending_[{v.after_frame(), v.request_id(), v.answers_seq()}] = std::move(v);
       // Views nobody waits for any more (answers after a timeout) must not pile up.
       while (views_pending_.size() > kMaxPendingViews) views_pending_.erase(views_pending_.begin());
     }
@@ -257,11 +257,13 @@ Result<proto::Status> RemoteMapService::WaitStatus(const Envelope& about) {
 }
 
 Result<proto::RaycastView> RemoteMapService::WaitView(uint64_t view_id, bool after_frame,
+                                                      uint64_t answers_seq,
                                                       std::optional<AnswerKey> error_of) {
   const auto deadline = After(reply_timeout_s_);
   while (true) {
     Drain();
-    if (auto it = views_pending_.find({after_frame, view_id}); it != views_pending_.end()) {
+    if (auto it = views_pending_.find({after_frame, view_id, answers_seq});
+        it != views_pending_.end()) {
       proto::RaycastView v = std::move(it->second);
       views_pending_.erase(it);
       return v;
@@ -303,7 +305,8 @@ FrameReply RemoteMapService::SubmitFrameOnce(const proto::DepthFrame& frame) {
   reply.status = FromProtoStatus(*answer);
   if (reply.status.ok() && frame.want_view()) {
     // The server sends the view before the acknowledgement, but topics are not ordered.
-    Result<proto::RaycastView> view = WaitView(frame.frame_index(), true, std::nullopt);
+    Result<proto::RaycastView> view =
+        WaitView(frame.frame_index(), true, envelope.seq, std::nullopt);
     if (!view.ok()) {
       reply.status = view.status();
     } else {
@@ -324,7 +327,7 @@ Result<proto::RaycastView> RemoteMapService::RequestView(const proto::ViewReques
 Result<proto::RaycastView> RemoteMapService::RequestViewOnce(const proto::ViewRequest& request) {
   const Envelope envelope = MakeEnvelope(MessageKind::kViewRequest, request.SerializeAsString());
   if (Status s = WriterOf(MessageKind::kViewRequest).Write(envelope); !s.ok()) return s;
-  return WaitView(request.request_id(), false, AnswerKeyOf(envelope));
+  return WaitView(request.request_id(), false, envelope.seq, AnswerKeyOf(envelope));
 }
 
 Result<proto::ServerStats> RemoteMapService::GetStats() {

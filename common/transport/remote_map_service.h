@@ -10,6 +10,7 @@
 #include <optional>
 #include <set>
 #include <string>
+#include <tuple>
 #include <utility>
 
 #include "common/build_time_scale.h"
@@ -106,8 +107,10 @@ class RemoteMapService : public MapServiceInterface {
   static AnswerKey AnswerKeyOf(const transport::Envelope& e) { return {e.kind, e.seq}; }
   // Waits for the Status about `about`.
   Result<proto::Status> WaitStatus(const transport::Envelope& about);
-  // Waits for the view with `view_id`, or a refusal of `error_of` (none when nullopt).
-  Result<proto::RaycastView> WaitView(uint64_t view_id, bool after_frame,
+  // Waits for the view with `view_id` that answers the envelope numbered `answers_seq` (so never
+  // one an earlier process of this client id was sent), or a refusal of `error_of` (none when
+  // nullopt).
+  Result<proto::RaycastView> WaitView(uint64_t view_id, bool after_frame, uint64_t answers_seq,
                                       std::optional<AnswerKey> error_of);
   // One attempt of each call, without resuming.
   FrameReply SubmitFrameOnce(const proto::DepthFrame& frame);
@@ -153,7 +156,8 @@ class RemoteMapService : public MapServiceInterface {
   std::array<std::unique_ptr<transport::EnvelopeWriter>, transport::kStreamCount> writers_;
   std::array<std::unique_ptr<transport::EnvelopeReader>, transport::kStreamCount> readers_;
   std::map<AnswerKey, proto::Status> statuses_;  // by the envelope they answer
-  std::map<std::pair<bool, uint64_t>, proto::RaycastView> views_pending_;  // (after_frame, id)
+  // By (after_frame, request id, answers_seq).
+  std::map<std::tuple<bool, uint64_t, uint64_t>, proto::RaycastView> views_pending_;
   std::optional<proto::ServerStats> latest_stats_;
   int64_t latest_stats_stamp_ns_ = 0;  // when the server published latest_stats_
 };

@@ -1,6 +1,6 @@
 // Per-client partitions and pinned writers on loopback, without DDS Security: a real server, this
 // test as two clients, and other participants that read or write what they should not. Each test
-// has its own DDS domain (210, 211).
+// has its own DDS domain (210, 211, 214).
 #include <chrono>
 #include <string>
 #include <thread>
@@ -56,6 +56,16 @@ std::vector<Envelope> Drain(EnvelopeReader& reader) {
   return all;
 }
 
+// A view request of `frame`'s camera at its pose.
+proto::ViewRequest ViewAt(const RgbdFrame& frame, uint64_t request_id) {
+  proto::ViewRequest request;
+  request.set_request_id(request_id);
+  request.set_encoding(proto::IMAGE_RAW);
+  *request.mutable_intrinsics() = CameraToProto(frame.camera);
+  *request.mutable_t_w_c() = PoseToProto(frame.T_W_C);
+  return request;
+}
+
 // Alice maps and asks for views; bob is a second client of the tile. A snooper reads the
 // one-client streams the old way, in the tile's partition, and another reads bob's partition:
 // neither receives any of alice's views or statuses, while alice gets every one of hers.
@@ -89,13 +99,7 @@ TEST(PartitionsTest, EachClientReadsOnlyItsOwnViewsAndStatuses) {
     EXPECT_EQ(reply.view->request_id(), static_cast<uint64_t>(frame.frame_index()));
     EXPECT_GT(reply.view->depth().size(), 0u);
   }
-  proto::ViewRequest request;
-  request.set_request_id(77);
-  request.set_encoding(proto::IMAGE_RAW);
-  const RgbdFrame seen = sim->LeftRgbd(2);
-  *request.mutable_intrinsics() = CameraToProto(seen.camera);
-  *request.mutable_t_w_c() = PoseToProto(seen.T_W_C);
-  Result<proto::RaycastView> bobs_view = bob->RequestView(request);
+  Result<proto::RaycastView> bobs_view = bob->RequestView(ViewAt(sim->LeftRgbd(2), 77));
   ASSERT_TRUE(bobs_view.ok()) << bobs_view.status().ToString();
   EXPECT_EQ(bobs_view->request_id(), 77u);
   EXPECT_EQ(alice->ForgedIgnored(), 0u);
@@ -109,6 +113,40 @@ TEST(PartitionsTest, EachClientReadsOnlyItsOwnViewsAndStatuses) {
   const std::vector<Envelope> views_to_bob = Drain(*bob_views);
   ASSERT_EQ(views_to_bob.size(), 1u);
   EXPECT_EQ(views_to_bob[0].client_id, "bob");
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
+}
+
+// Carol restarts under the same ids (a new participant): at connect her readers get what the
+// server's writers of her partition kept for late readers, among it her old process's last view.
+// That view answers none of the new process's messages: her first view after the restart is the
+// one rendered at her new pose, although it has the old view's request id.
+TEST(PartitionsTest, RestartedClientGetsNoViewOfItsPreviousProcess) {
+  constexpr int kDomain = 214;
+  auto server = StartServer(kDomain, "partitions_restart",
+                            "stats_period_ms: 200\nmax_frames_per_s_per_client: 0\n", 60);
+  auto sim = Street();
+  ASSERT_TRUE(sim);
+  constexpr uint64_t kRequest = 5;
+  {
+    auto before = Connect(kDomain, "walk", "carol");
+    ASSERT_TRUE(before);
+    ASSERT_TRUE(before->Join(proto::MEMBER_ROLE_MAPPER).ok());
+    for (int i = 0; i < 4; ++i) {
+      ASSERT_TRUE(before->SubmitFrame(FrameToProto(sim->LeftRgbd(i), FrameEncoding{})).status.ok());
+    }
+    ASSERT_TRUE(before->RequestView(ViewAt(sim->LeftRgbd(1), kRequest)).ok());
+    ASSERT_TRUE(before->Leave().ok());
+  }
+  auto after = Connect(kDomain, "walk", "carol");
+  ASSERT_TRUE(after);
+  ASSERT_TRUE(after->Join(proto::MEMBER_ROLE_MAPPER).ok());
+  const RgbdFrame later = sim->LeftRgbd(12);
+  Result<proto::RaycastView> view = after->RequestView(ViewAt(later, kRequest));
+  ASSERT_TRUE(view.ok()) << view.status().ToString();
+  EXPECT_EQ(view->request_id(), kRequest);
+  Result<Eigen::Isometry3d> T_W_C = PoseFromProto(view->t_w_c());
+  ASSERT_TRUE(T_W_C.ok());
+  EXPECT_LT((T_W_C->translation() - later.T_W_C.translation()).norm(), 1e-4);
   EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 
