@@ -197,7 +197,8 @@ class Session {
     // of its own costs discovery, which many silent clients need not pay). Without the objects
     // stream the cues go without the layer's objects, as before.
     if (!options.voice().speak_out().empty()) {
-      auto objects = client::ObjectLayerSubscriber::Create(options.transport());
+      auto objects =
+          client::ObjectLayerSubscriber::Create(options.transport(), service->server_writer());
       if (objects.ok()) objects_ = std::move(objects).value();
     }
   }

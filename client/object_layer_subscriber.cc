@@ -5,8 +5,9 @@
 namespace paintbrush::client {
 
 Result<std::unique_ptr<ObjectLayerSubscriber>> ObjectLayerSubscriber::Create(
-    const proto::TransportOptions& transport) {
+    const proto::TransportOptions& transport, const std::string& server_writer) {
   std::unique_ptr<ObjectLayerSubscriber> subscriber(new ObjectLayerSubscriber());
+  subscriber->server_writer_ = server_writer;
   auto participant =
       transport::Participant::Create(transport.domain_id(), transport.cyclonedds_config());
   if (!participant.ok()) return participant.status();
@@ -23,6 +24,10 @@ Result<std::unique_ptr<ObjectLayerSubscriber>> ObjectLayerSubscriber::Create(
 bool ObjectLayerSubscriber::Poll() {
   bool changed = false;
   for (const transport::Envelope& e : reader_->Take(16)) {
+    if (!server_writer_.empty() && e.writer != server_writer_) {
+      ++forged_ignored_;  // not the server this client joined
+      continue;
+    }
     proto::ObjectLayer layer;
     if (e.kind != static_cast<int32_t>(transport::MessageKind::kObjects) ||
         !layer.ParseFromString(e.payload)) {

@@ -173,7 +173,7 @@ Result<RobotSummary> RunRobot(const proto::ClientOptions& options,
   Result<objects::ObjectDetectors> detectors = LoadDetectors(options);
   if (!detectors.ok()) return detectors.status();
   Result<std::unique_ptr<ObjectLayerSubscriber>> subscriber =
-      ObjectLayerSubscriber::Create(options.transport());
+      ObjectLayerSubscriber::Create(options.transport(), service->server_writer());
   if (!subscriber.ok()) return subscriber.status();
   std::printf("paintbrush-client %s (robot): detectors on %s\n", options.client_id().c_str(),
               (*source)->Describe().c_str());

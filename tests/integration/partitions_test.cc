@@ -8,12 +8,14 @@
 
 #include <gtest/gtest.h>
 
+#include "client/object_layer_subscriber.h"
 #include "client/sim/street_simulator.h"
 #include "client/viewer/map_subscriber.h"
 #include "common/frame_codec.h"
 #include "common/stage_timer.h"
 #include "common/transport/dds_transport.h"
 #include "proto/map_block.pb.h"
+#include "proto/objects.pb.h"
 #include "proto/status.pb.h"
 #include "proto/view.pb.h"
 #include "tests/integration/loopback_fixture.h"
@@ -205,6 +207,56 @@ TEST(PartitionsTest, ViewerIgnoresMapBlocksOfAnotherParticipant) {
   EXPECT_GT(stats.applied, 0u);
   EXPECT_EQ(stats.refused, 0u);
   for (const viewer::BlockSummary& b : (*subscriber)->Blocks()) EXPECT_LT(b.block.x(), 1000);
+  EXPECT_EQ(server->Stop(), 0) << server->Log();
+}
+
+// The glasses and the robot read the object layer only from the server they joined: a layer
+// another participant writes (a newer version, with an object) is ignored and counted, while a
+// reader that pins no server takes it.
+TEST(PartitionsTest, ObjectLayerOfAnotherParticipantIsIgnored) {
+  constexpr int kDomain = 209;
+  auto server = StartServer(kDomain, "partitions_objects",
+                            "stats_period_ms: 200\nmax_frames_per_s_per_client: 0\n", 60);
+  auto glasses = Connect(kDomain, "walk", "glasses");
+  ASSERT_TRUE(glasses);
+  ASSERT_TRUE(glasses->Join(proto::MEMBER_ROLE_POSE_ONLY).ok());
+  ASSERT_EQ(glasses->server_writer().size(), 32u);
+
+  auto forger = transport::Participant::Create(kDomain);
+  ASSERT_TRUE(forger.ok());
+  auto layers = transport::EnvelopeWriter::Create(**forger, MessageKind::kObjects);
+  ASSERT_TRUE(layers.ok());
+  proto::ObjectLayer forged;
+  forged.set_version(1000);
+  proto::LayerObject* door = forged.add_objects();
+  door->set_id(7);
+  door->set_class_name("door");
+  door->add_position_w(1.0);
+  door->add_position_w(2.0);
+  const Envelope e{"objects",
+                   "server",
+                   1,
+                   WallClockNs(),
+                   static_cast<int32_t>(MessageKind::kObjects),
+                   forged.SerializeAsString(),
+                   ""};
+  ASSERT_TRUE((*layers)->Write(e).ok());
+
+  proto::TransportOptions transport;
+  transport.set_domain_id(kDomain);
+  auto pinned = client::ObjectLayerSubscriber::Create(transport, glasses->server_writer());
+  auto unpinned = client::ObjectLayerSubscriber::Create(transport);
+  ASSERT_TRUE(pinned.ok() && unpinned.ok());
+  // Both readers are transient-local: the forged layer reaches them once they match.
+  ASSERT_TRUE((*unpinned)->WaitForLayer(1, 10.0 * testing::kTimeScale));
+  const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(10);
+  while ((*pinned)->forged_ignored() == 0 && std::chrono::steady_clock::now() < deadline) {
+    (*pinned)->WaitForLayer(1, 0.2);
+  }
+  EXPECT_GE((*pinned)->forged_ignored(), 1u);
+  // The server has published no layer (no detections yet), so the pinned reader holds none.
+  EXPECT_FALSE((*pinned)->latest().has_value());
+  EXPECT_EQ((*unpinned)->latest()->version(), 1000u);
   EXPECT_EQ(server->Stop(), 0) << server->Log();
 }
 
