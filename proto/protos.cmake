@@ -11,6 +11,7 @@ add_library(paintbrush_proto STATIC
   ${CMAKE_SOURCE_DIR}/proto/map_block.proto
   ${CMAKE_SOURCE_DIR}/proto/map_options.proto
   ${CMAKE_SOURCE_DIR}/proto/mesh_options.proto
+  ${CMAKE_SOURCE_DIR}/proto/object_layer_state.proto
   ${CMAKE_SOURCE_DIR}/proto/objects.proto
   ${CMAKE_SOURCE_DIR}/proto/objects_options.proto
   ${CMAKE_SOURCE_DIR}/proto/persist.proto

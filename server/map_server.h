@@ -295,6 +295,10 @@ class MapServer {
   // objects.detectors_config; queries; the detectors on a fused frame's sparse cloud
   // (objects.detect_on_frames); the markers a view draws; the layer's statistics.
   void InitObjects();
+  // A robot's checked detections into the layer (ApplyDetections and journal replay).
+  Status PlaceDetections(const ClientKey& who, const proto::Detections& detections);
+  void CaptureObjectLayer(proto::PersistedObjectLayer* out) const;
+  void RestoreObjectLayer(const proto::PersistedObjectLayer& in);
   Status ApplyObjectQuery(const ClientKey& who, const proto::ObjectQuery& query,
                           std::vector<proto::LayerObject>* found);
   // The newest camera (or sensor) position of `member` in the sender's session.
@@ -321,6 +325,7 @@ class MapServer {
   Status JournalCommand(const ClientKey& who, const proto::Command& command, const Status& applied);
   Status JournalMembership(const ClientKey& who, const proto::Membership& membership,
                            const Status& applied);
+  Status JournalDetections(const ClientKey& who, const proto::Detections& detections);
   void OpenMapFolder();
   // Restores one snapshot (blocks, state) and replays the journals after it; false when the
   // snapshot cannot be read.

@@ -1,7 +1,8 @@
 // MapServer's object layer: robots' detections (checked at the edge, then placed with the sensor's
 // pose) and, as an option, the detectors run on the glasses' depth frames go into one layer
-// (server/objects/); snapshots of it for the objects stream at a bounded rate; the queries
-// "nearest CLASS to member M" and "objects of CLASS within R metres"; the markers views draw.
+// (server/objects/); snapshots of it for the objects stream at a bounded rate; its state for the
+// map folder's snapshots; the queries "nearest CLASS to member M" and "objects of CLASS within R
+// metres"; the markers views draw.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -75,6 +76,38 @@ Eigen::Isometry3d LevelFrameOf(const Eigen::Isometry3d& T_W_C) {
   return T_W_S;
 }
 
+proto::PersistedLayerObject PersistedObject(const LayerObject& o) {
+  proto::PersistedLayerObject out;
+  out.set_id(o.id);
+  out.set_class_name(o.label);
+  out.set_x_w(o.position_W.x());
+  out.set_y_w(o.position_W.y());
+  out.set_vx_w(o.velocity_W.x());
+  out.set_vy_w(o.velocity_W.y());
+  out.set_hits(o.hits);
+  out.set_first_seen_ns(o.first_seen_ns);
+  out.set_last_seen_ns(o.last_seen_ns);
+  out.set_moving(o.moving);
+  out.set_occupied(o.occupied);
+  out.set_confidence(o.confidence);
+  return out;
+}
+
+LayerObject LayerObjectFrom(const proto::PersistedLayerObject& in) {
+  LayerObject o;
+  o.id = in.id();
+  o.label = in.class_name();
+  o.position_W = {in.x_w(), in.y_w()};
+  o.velocity_W = {in.vx_w(), in.vy_w()};
+  o.hits = in.hits();
+  o.first_seen_ns = in.first_seen_ns();
+  o.last_seen_ns = in.last_seen_ns();
+  o.moving = in.moving();
+  o.occupied = in.occupied();
+  o.confidence = in.confidence();
+  return o;
+}
+
 }  // namespace
 
 Result<proto::ObjectsOptions> LoadServerDetectorOptions(
@@ -122,7 +155,15 @@ Status MapServer::ApplyDetections(const ClientKey& who, const proto::Detections&
   if (Status s = admission_.AdmitDetections(who.client_id); !s.ok()) return Refuse(s);
   // The detectors' classes never change after InitObjects: read without the lock.
   if (Status s = admission_.CheckDetections(in, objects_.classes); !s.ok()) return Refuse(s);
-  const Eigen::Isometry3d T_W_S = PoseFromProto(in.t_w_s()).value();  // checked above
+  // Acknowledged only once journaled: each scan is in the snapshot's layer or the new journal.
+  const std::shared_lock change(journaled_changes_mutex_);
+  const Status placed = PlaceDetections(who, in);
+  if (Status s = JournalDetections(who, in); !s.ok()) return Refuse(s);
+  return placed;
+}
+
+Status MapServer::PlaceDetections(const ClientKey& who, const proto::Detections& in) {
+  const Eigen::Isometry3d T_W_S = PoseFromProto(in.t_w_s()).value();  // checked at the edge
   const std::vector<objects::Detection> found = SensorFrameDetections(in, T_W_S);
   {
     std::lock_guard lock(clients_mutex_);
@@ -141,6 +182,32 @@ Status MapServer::ApplyDetections(const ClientKey& who, const proto::Detections&
                                      std::to_string(in.scan_index()) +
                                      " applied; the layer holds " +
                                      std::to_string(objects_.layer->Objects().size()) + " objects");
+}
+
+void MapServer::CaptureObjectLayer(proto::PersistedObjectLayer* out) const {
+  std::lock_guard lock(objects_mutex_);
+  const ObjectLayer::State state = objects_.layer->Saved();
+  for (const LayerObject& o : state.static_objects) *out->add_static_objects() = PersistedObject(o);
+  for (const LayerObject& o : state.tracks) *out->add_tracks() = PersistedObject(o);
+  out->set_next_id(state.next_id);
+  out->set_latest_ns(state.latest_ns);
+  out->set_detections_applied(objects_.detections_applied);
+  out->set_latest_stamp_ns(objects_.latest_stamp_ns);
+}
+
+void MapServer::RestoreObjectLayer(const proto::PersistedObjectLayer& in) {
+  ObjectLayer::State state;
+  for (const proto::PersistedLayerObject& o : in.static_objects())
+    state.static_objects.push_back(LayerObjectFrom(o));
+  for (const proto::PersistedLayerObject& o : in.tracks())
+    state.tracks.push_back(LayerObjectFrom(o));
+  state.next_id = std::max<uint32_t>(1, in.next_id());
+  state.latest_ns = in.latest_ns();
+  std::lock_guard lock(objects_mutex_);
+  objects_.layer->Restore(std::move(state));
+  objects_.detections_applied = in.detections_applied();
+  objects_.latest_stamp_ns = in.latest_stamp_ns();
+  ++objects_.version;  // the restored layer goes out on the objects stream
 }
 
 std::optional<proto::ObjectLayer> MapServer::TakeObjectLayerUpdate() {

@@ -1,6 +1,7 @@
 // MapServer's persistence (docs/persistence.md): the map folder opened at start (the newest whole
-// snapshot restored, the journals after it replayed, torn tails cut), frames, commands and
-// memberships journaled, and the snapshot thread that saves the map block by block.
+// snapshot restored, the journals after it replayed, torn tails cut), frames, commands,
+// memberships and robots' detections journaled, and the snapshot thread that saves the map block
+// by block.
 #include <algorithm>
 #include <chrono>
 #include <cinttypes>
@@ -160,6 +161,20 @@ Status MapServer::JournalMembership(const ClientKey& who, const proto::Membershi
     return {StatusCode::kInternal, "membership changed but not journaled: " + s.message()};
   }
   return applied;
+}
+
+Status MapServer::JournalDetections(const ClientKey& who, const proto::Detections& detections) {
+  if (!journal_) return Status::Ok();
+  proto::JournalRecord record;
+  record.set_session_id(who.session_id);
+  record.set_client_id(who.client_id);
+  record.set_seq(who.seq);
+  *record.mutable_detections() = detections;
+  if (Status s = journal_->Append(record.SerializeAsString(), true); !s.ok()) {
+    return {StatusCode::kInternal,
+            "detections applied but not journaled, so not acknowledged: " + s.message()};
+  }
+  return Status::Ok();
 }
 
 // --- Opening the folder: restore, replay, start the journal.
@@ -338,6 +353,9 @@ void MapServer::ReplayRecord(const proto::JournalRecord& record,
     case proto::JournalRecord::kMembership:
       ChangeMembership(who, record.membership(), "");
       break;
+    case proto::JournalRecord::kDetections:
+      PlaceDetections(who, record.detections());
+      break;
     case proto::JournalRecord::RECORD_NOT_SET:
       break;
   }
@@ -404,6 +422,7 @@ proto::ServerState MapServer::CaptureState() {
   // Both are thread safe on their own: no map lock while they are copied.
   semantics::ExamplesToProto(semantics_->examples(), state.mutable_examples());
   semantics_->trainer().Model()->ToProto(state.mutable_forest());
+  CaptureObjectLayer(state.mutable_objects());
   return state;
 }
 
@@ -427,6 +446,7 @@ Status MapServer::ApplyState(const proto::ServerState& state) {
           std::make_shared<const semantics::ForestModel>(std::move(forest).value()));
     }
   }
+  if (state.has_objects()) RestoreObjectLayer(state.objects());
   std::lock_guard lock(clients_mutex_);
   for (const proto::PersistedMember& in : state.members()) {
     Member& member = sessions_[in.session_id()][in.client_id()];

@@ -241,4 +241,13 @@ std::optional<LayerObject> ObjectLayer::Nearest(const std::string& label,
   return near.front();
 }
 
+ObjectLayer::State ObjectLayer::Saved() const { return {static_, tracks_, next_id_, latest_ns_}; }
+
+void ObjectLayer::Restore(State state) {
+  static_ = std::move(state.static_objects);
+  tracks_ = std::move(state.tracks);
+  next_id_ = state.next_id;
+  latest_ns_ = state.latest_ns;
+}
+
 }  // namespace paintbrush::server

@@ -57,6 +57,17 @@ class ObjectLayer {
   std::optional<LayerObject> Nearest(const std::string& label, const Eigen::Vector2d& point_W,
                                      int64_t now_ns = 0) const;
 
+  // Everything the layer merges on (candidates below min_hits and tracks included): a layer
+  // restored from it goes on as this one would. Plain value type.
+  struct State {
+    std::vector<LayerObject> static_objects, tracks;
+    uint32_t next_id = 1;
+    int64_t latest_ns = 0;
+  };
+  State Saved() const;
+  // Replaces the layer with `state` (as Saved() gave it).
+  void Restore(State state);
+
  private:
   bool IsMoving(const std::string& label) const;
   // The static object it continues, or null; adds or updates it. Returns it (null for a rise

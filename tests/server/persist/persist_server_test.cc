@@ -1,11 +1,13 @@
 // MapServer with a map folder: a server dropped without a last snapshot (what a crash leaves:
 // its written journal) comes back with every frame, stroke, label, class and view setting it
-// acknowledged, its voxels equal to a reference run that never stopped; damaged files are
-// dropped with a note and the server serves.
+// acknowledged (the object layer a robot's detections built included), its voxels equal to a
+// reference run that never stopped; damaged files are dropped with a note and the server serves.
 #include <cstring>
 #include <filesystem>
 #include <fstream>
+#include <map>
 #include <memory>
+#include <optional>
 #include <string>
 
 #include <gtest/gtest.h>
@@ -340,6 +342,132 @@ TEST(ExportTest, WritesGridsAndAColouredClassifiedMesh) {
     ASSERT_EQ(n, 3);
     for (int32_t i : idx) ASSERT_LT(static_cast<size_t>(i), vertices);
   }
+}
+
+}  // namespace
+}  // namespace paintbrush::server
+
+namespace paintbrush::server {
+namespace {
+
+const ClientKey kRobot{"office", "robot-1"};
+
+// The folder's options, with the layer served on every change (no publish period).
+proto::ServerOptions ObjectOptions(const std::string& map_dir) {
+  proto::ServerOptions options = Options(map_dir);
+  options.mutable_objects()->set_publish_period_ms(0);
+  return options;
+}
+
+// One scan of a robot at (5, 7), 0.4 m up: a door at (7, 7) and a chair at (6, 9), and a
+// person walking along y = 5 at 0.5 m per scan from x = 3.
+proto::Detections OfficeScan(uint64_t scan) {
+  proto::Detections d;
+  Eigen::Isometry3d T_W_S = Eigen::Isometry3d::Identity();
+  T_W_S.translation() = Eigen::Vector3d(5, 7, 0.4);
+  *d.mutable_t_w_s() = PoseToProto(T_W_S);
+  d.set_stamp_ns(static_cast<int64_t>(scan + 1) * 100000000);
+  d.set_sensor_height_m(0.4f);
+  d.set_scan_index(scan);
+  const auto add = [&](const std::string& label, float x, float y, float size) {
+    proto::Detection* o = d.add_detections();
+    o->set_class_name(label);
+    for (const float v : {x, y, 0.4f}) o->add_position_w(v);
+    o->set_size_m(size);
+    o->set_confidence(1.0f);
+  };
+  add("door", 7.0f, 7.0f, 0.95f);
+  if (scan >= 2) add("chair", 6.0f, 9.0f, 0.5f);
+  add("person", 3.0f + 0.5f * static_cast<float>(scan), 5.0f, 0.4f);
+  return d;
+}
+
+// The layer as the objects stream serves it, by id.
+std::map<uint32_t, proto::LayerObject> ServedLayer(MapServer* server) {
+  std::map<uint32_t, proto::LayerObject> out;
+  const std::optional<proto::ObjectLayer> layer = server->TakeObjectLayerUpdate();
+  if (!layer) return out;
+  for (const proto::LayerObject& o : layer->objects()) out[o.id()] = o;
+  return out;
+}
+
+void ExpectSameLayer(const std::map<uint32_t, proto::LayerObject>& restored,
+                     const std::map<uint32_t, proto::LayerObject>& before) {
+  ASSERT_EQ(restored.size(), before.size());
+  for (const auto& [id, o] : before) {
+    ASSERT_TRUE(restored.count(id)) << "object " << id << " (" << o.class_name() << ") is gone";
+    const proto::LayerObject& r = restored.at(id);
+    EXPECT_EQ(r.class_name(), o.class_name());
+    EXPECT_EQ(r.hits(), o.hits());
+    EXPECT_EQ(r.moving(), o.moving());
+    ASSERT_EQ(r.position_w_size(), 2);
+    EXPECT_EQ(r.position_w(0), o.position_w(0));
+    EXPECT_EQ(r.position_w(1), o.position_w(1));
+  }
+}
+
+// A robot's scans confirm a door, a chair and a person's track; the server is dropped without
+// a last snapshot (after one midway when `snapshot_after` >= 0) and restarted: the same objects,
+// ids, classes and positions are served, and the layer goes on merging into them.
+void RunObjectsCrash(int snapshot_after) {
+  testing::TempDir dir("persist_objects");
+  std::map<uint32_t, proto::LayerObject> before;
+  {
+    MapServer server(ObjectOptions(dir.path()));
+    proto::Membership join;
+    join.set_role(proto::MEMBER_ROLE_ROBOT);
+    ASSERT_TRUE(server.ApplyMembership(kRobot, join).ok());
+    for (uint64_t scan = 0; scan < 6; ++scan) {
+      const Status s = server.ApplyDetections(kRobot, OfficeScan(scan));
+      ASSERT_TRUE(s.ok()) << s.ToString();
+      if (static_cast<int>(scan) == snapshot_after) {
+        ASSERT_TRUE(server.SaveSnapshot().ok());
+      }
+    }
+    before = ServedLayer(&server);
+  }
+  // Ground truth: the door and chair where they stand, the person at its last place.
+  std::map<std::string, std::pair<double, double>> truth = {
+      {"door", {7, 7}}, {"chair", {6, 9}}, {"person", {5.5, 5}}};
+  ASSERT_EQ(before.size(), 3u);
+  for (const auto& [id, o] : before) {
+    EXPECT_NEAR(o.position_w(0), truth.at(o.class_name()).first, 1e-4) << o.class_name();
+    EXPECT_NEAR(o.position_w(1), truth.at(o.class_name()).second, 1e-4) << o.class_name();
+  }
+  MapServer restored(ObjectOptions(dir.path()));
+  ExpectSameLayer(ServedLayer(&restored), before);
+  EXPECT_EQ(restored.Stats().detections_applied(), 6u);
+  // It goes on: the next scan merges into the same objects (no new ids), the track continues.
+  ASSERT_TRUE(restored.ApplyDetections(kRobot, OfficeScan(6)).ok());
+  const std::map<uint32_t, proto::LayerObject> after = ServedLayer(&restored);
+  ASSERT_EQ(after.size(), 3u);
+  for (const auto& [id, o] : after) {
+    ASSERT_TRUE(before.count(id)) << o.class_name() << " got a new id " << id;
+    EXPECT_EQ(o.hits(), before.at(id).hits() + 1) << o.class_name();
+  }
+}
+
+TEST(PersistObjectsTest, JournalAloneRestoresTheObjectLayer) { RunObjectsCrash(-1); }
+
+TEST(PersistObjectsTest, SnapshotMidwayThenJournalRestoresTheObjectLayer) { RunObjectsCrash(3); }
+
+TEST(PersistObjectsTest, CleanSnapshotRestoresTheLayerWithNothingReplayed) {
+  testing::TempDir dir("persist_objects_clean");
+  std::map<uint32_t, proto::LayerObject> before;
+  {
+    MapServer server(ObjectOptions(dir.path()));
+    proto::Membership join;
+    join.set_role(proto::MEMBER_ROLE_ROBOT);
+    ASSERT_TRUE(server.ApplyMembership(kRobot, join).ok());
+    for (uint64_t scan = 0; scan < 4; ++scan) {
+      ASSERT_TRUE(server.ApplyDetections(kRobot, OfficeScan(scan)).ok());
+    }
+    ASSERT_TRUE(server.SaveSnapshot().ok());
+    before = ServedLayer(&server);
+  }
+  MapServer restored(ObjectOptions(dir.path()));
+  EXPECT_EQ(restored.Stats().journal_replayed(), 0u);
+  ExpectSameLayer(ServedLayer(&restored), before);
 }
 
 }  // namespace
