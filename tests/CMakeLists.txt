@@ -203,6 +203,7 @@ if(PAINTBRUSH_BUILD_TESTS)
       security_test.cc
       sessions_test.cc
       sharing_test.cc
+      soak_test.cc
       vanished_server_test.cc
       viewer_limit_test.cc
       viewer_test.cc
@@ -220,6 +221,12 @@ if(PAINTBRUSH_BUILD_TESTS)
     ENVIRONMENT
       "PAINTBRUSH_KILL_RESTARTS=20;PAINTBRUSH_DDS_TAG=pb-long-${paintbrush_build_hash};TEST_TMPDIR=${paintbrush_long_tmp}/"
     TIMEOUT ${paintbrush_test_timeout})
+
+  # The soak (tests/integration/soak_test.cc): disabled in the discovery, run here for the issue's
+  # 10 minutes (PAINTBRUSH_SOAK_S shortens it); about 11 minutes.
+  add_test(NAME soak.ten_minutes
+    COMMAND integration_tests --gtest_filter=SoakTest.* --gtest_also_run_disabled_tests)
+  set_tests_properties(soak.ten_minutes PROPERTIES LABELS long TIMEOUT 1200)
 
   # The installed tree stands alone: installed to a temporary prefix and run from /tmp,
   # paintbrush-server reads the installed deploy/server.pbtxt (edited here to tell it apart from the

@@ -1,5 +1,8 @@
 #include "tests/load/load_clients.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cmath>
 #include <thread>
@@ -65,8 +68,17 @@ Result<std::unique_ptr<RemoteMapService>> ConnectAndJoin(const ClientContext& co
   if (!service.ok())
     return Status(service.status().code(), client_id + ": " + service.status().message());
   (*service)->set_reply_timeout_s(context.options.connect_timeout_s());
-  if (Status s = (*service)->Join(role); !s.ok()) {
-    return Status(s.code(), client_id + ": join: " + s.message());
+  // Attached, a restarted client's id stays bound to its killed predecessor until the server
+  // sees that participant gone: the join is retried until then.
+  const auto deadline =
+      Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                         std::chrono::duration<double>(context.options.connect_timeout_s()));
+  for (Status s = (*service)->Join(role); !s.ok(); s = (*service)->Join(role)) {
+    if (!context.options.attach() || s.code() != StatusCode::kPermissionDenied ||
+        Clock::now() > deadline || *context.stop) {
+      return Status(s.code(), client_id + ": join: " + s.message());
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
   }
   (*service)->set_reply_timeout_s(context.options.reply_timeout_s());
   context.joined->fetch_add(1);
@@ -96,8 +108,8 @@ proto::Command ViewCommand(bool pose_only, int64_t count, const proto::LoadOptio
 // Sends the client's view command when one is due.
 class CommandClock {
  public:
-  CommandClock(const ClientContext& context, bool pose_only)
-      : context_(context), pose_only_(pose_only), next_(Clock::now()) {}
+  CommandClock(const ClientContext& context, const std::string& client_id, bool pose_only)
+      : context_(context), client_id_(client_id), pose_only_(pose_only), next_(Clock::now()) {}
 
   void MaybeSend(RemoteMapService& service) {
     if (Clock::now() < next_) return;
@@ -105,13 +117,64 @@ class CommandClock {
         std::chrono::duration<double>(context_.options.command_every_s()));
     const Status answer = service.SendCommand(ViewCommand(pose_only_, sent_++, context_.options));
     if (context_.tally->open()) context_.tally->Command(answer);
+    if (answer.ok() && context_.acked != nullptr) context_.acked->Acknowledged(client_id_, "view");
   }
 
  private:
   const ClientContext& context_;
+  const std::string client_id_;
   const bool pose_only_;
   Clock::time_point next_;
   int64_t sent_ = 0;
+};
+
+// The mapper's labels (label_every_s): a stroke along the middle row of the surface a fused frame
+// shows, then a label of it with a class of its own, both acknowledged before the label is logged.
+class SurfaceLabeller {
+ public:
+  SurfaceLabeller(const ClientContext& context, const std::string& client_id)
+      : context_(context), client_id_(client_id), next_(Clock::now()) {}
+
+  void MaybeLabel(const proto::DepthFrame& message, RemoteMapService& service) {
+    const double every_s = context_.options.label_every_s();
+    if (!(every_s > 0) || Clock::now() < next_) return;
+    next_ = Clock::now() +
+            std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(every_s));
+    Result<RgbdFrame> frame = FrameFromProto(message);
+    if (!frame.ok()) return;
+    proto::Command stroke = StrokeOnSurface(*frame);
+    if (stroke.stroke().points_w_size() < 9) return;  // too little surface in view
+    if (!service.SendCommand(stroke).ok()) return;
+    proto::Command label;
+    label.mutable_label()->set_stroke_id(stroke.stroke().stroke_id());
+    label.mutable_label()->set_class_name("soak-" + std::to_string(stroke.stroke().stroke_id()));
+    const Status answer = service.SendCommand(label);
+    if (answer.ok() && context_.acked != nullptr) {
+      context_.acked->Acknowledged(client_id_, "label", label.label().class_name());
+    }
+  }
+
+ private:
+  // Points where the middle image row meets the surface; the id from the wall clock, so a
+  // restarted mapper never reuses one.
+  static proto::Command StrokeOnSurface(const RgbdFrame& frame) {
+    proto::Command c;
+    proto::LaserStroke* stroke = c.mutable_stroke();
+    stroke->set_stroke_id(static_cast<uint64_t>(WallClockNs() / 1000));
+    stroke->set_brush_radius_m(0.1f);
+    const int v = frame.depth_m.rows / 2;
+    for (int u = frame.depth_m.cols / 5; u < frame.depth_m.cols * 4 / 5; u += 16) {
+      const float z = frame.depth_m.at<float>(v, u);
+      if (!(z > 0.3f && z < 8.0f)) continue;
+      const Eigen::Vector3d p = frame.T_W_C * frame.camera.Unproject(u, v, z);
+      for (int k = 0; k < 3; ++k) stroke->add_points_w(static_cast<float>(p[k]));
+    }
+    return c;
+  }
+
+  const ClientContext& context_;
+  const std::string client_id_;
+  Clock::time_point next_;
 };
 
 // Where pose-only user `index` stands `t_s` into the replay: on the mapper's path, 1.5 s plus half
@@ -222,16 +285,41 @@ void LoadTally::MapBlocks(int64_t blocks, int64_t bytes) {
   totals_.map_block_bytes += bytes;
 }
 
+Result<std::unique_ptr<AckLog>> AckLog::Open(const std::string& path) {
+  int fd = -1;
+  if (!path.empty()) {
+    fd = ::open(path.c_str(), O_WRONLY | O_CREAT | O_APPEND | O_CLOEXEC, 0644);
+    if (fd < 0) return Status(StatusCode::kInternal, "cannot open " + path);
+  }
+  return std::unique_ptr<AckLog>(new AckLog(fd));
+}
+
+AckLog::~AckLog() {
+  if (fd_ >= 0) ::close(fd_);
+}
+
+void AckLog::Acknowledged(const std::string& client, const std::string& kind,
+                          const std::string& detail) {
+  ++count_;
+  if (fd_ < 0) return;
+  const std::string line = client + " " + kind + (detail.empty() ? "" : " " + detail) + "\n";
+  if (::write(fd_, line.data(), line.size()) != static_cast<ssize_t>(line.size())) {
+    std::fprintf(stderr, "paintbrush-load: acknowledgement log: short write\n");
+  }
+}
+
 LoadTally::Totals LoadTally::Snapshot() const {
   std::lock_guard lock(mutex_);
   return totals_;
 }
 
 Status RunMapper(const ClientContext& context, int index) {
-  auto service = ConnectAndJoin(context, NumberedId("mapper", index), proto::MEMBER_ROLE_MAPPER);
+  const std::string id = NumberedId("mapper", index);
+  auto service = ConnectAndJoin(context, id, proto::MEMBER_ROLE_MAPPER);
   if (!service.ok()) return service.status();
   const ReplayWalk& walk = *context.walk;
-  CommandClock commands(context, /*pose_only=*/false);
+  CommandClock commands(context, id, /*pose_only=*/false);
+  SurfaceLabeller labeller(context, id);
   Pacer pacer(context.replay_start, walk.rate_hz());
   while (!*context.stop) {
     const int64_t tick = pacer.Wait();
@@ -242,6 +330,7 @@ Status RunMapper(const ClientContext& context, int index) {
     const bool counted = context.tally->open();
     if (counted) context.tally->Frame(reply.status);
     commands.MaybeSend(**service);
+    if (reply.status.ok()) labeller.MaybeLabel(frame, **service);
     const int64_t skipped = pacer.Advance();
     if (counted) context.tally->FramesDropped(skipped);
   }
@@ -256,7 +345,7 @@ Status RunPoseUser(const ClientContext& context, int index) {
   const proto::LoadOptions& options = context.options;
   const PinholeCamera camera =
       ScaledCamera(context.walk->camera(), options.view_width(), options.view_height());
-  CommandClock commands(context, /*pose_only=*/true);
+  CommandClock commands(context, id, /*pose_only=*/true);
   commands.MaybeSend(**service);  // the view size and content before the first view
   Pacer pacer(Clock::now(), options.user_rate_hz());
   for (uint64_t request_id = 1; !*context.stop; ++request_id) {
@@ -282,7 +371,8 @@ Status RunPoseUser(const ClientContext& context, int index) {
 }
 
 Status RunViewer(const ClientContext& context, int index) {
-  auto service = ConnectAndJoin(context, NumberedId("viewer", index), proto::MEMBER_ROLE_VIEWER);
+  const std::string id = NumberedId("viewer", index);
+  auto service = ConnectAndJoin(context, id, proto::MEMBER_ROLE_VIEWER);
   if (!service.ok()) return service.status();
   // The map blocks come on the viewers' stream, read on a participant of its own (as
   // paintbrush-viewer does: the service's participant has no reader of it).
@@ -292,7 +382,7 @@ Status RunViewer(const ClientContext& context, int index) {
   auto blocks = transport::EnvelopeReader::Create(**participant, transport::MessageKind::kMapBlock,
                                                   context.transport.partition());
   if (!blocks.ok()) return blocks.status();
-  CommandClock commands(context, /*pose_only=*/false);
+  CommandClock commands(context, id, /*pose_only=*/false);
   while (!*context.stop) {
     (*blocks)->WaitForData(0.1);
     int64_t count = 0, bytes = 0;

@@ -84,6 +84,27 @@ class LoadTally {
   Totals totals_;  // guarded by mutex_
 };
 
+// The acknowledged commands, one line each ("CLIENT KIND [CLASS]") appended to a file with one
+// write() per line, so a process killed at any point leaves whole lines of what it was told.
+// Without a file it only counts. Thread safe.
+class AckLog {
+ public:
+  // `path` empty: count only.
+  static Result<std::unique_ptr<AckLog>> Open(const std::string& path);
+  ~AckLog();
+  AckLog(const AckLog&) = delete;
+  AckLog& operator=(const AckLog&) = delete;
+
+  void Acknowledged(const std::string& client, const std::string& kind,
+                    const std::string& detail = "");
+  int64_t count() const { return count_; }
+
+ private:
+  explicit AckLog(int fd) : fd_(fd) {}
+  const int fd_;  // -1: no file
+  std::atomic<int64_t> count_{0};
+};
+
 // What every simulated client shares.
 struct ClientContext {
   proto::TransportOptions transport;
@@ -94,6 +115,7 @@ struct ClientContext {
   LoadTally* tally = nullptr;          // not owned
   std::atomic<bool>* stop = nullptr;   // set when the run is over
   std::atomic<int>* joined = nullptr;  // clients connected and joined so far
+  AckLog* acked = nullptr;             // not owned; every acknowledged command
 };
 
 // The loops, each run on its own thread until *context.stop; `index` numbers clients of a kind

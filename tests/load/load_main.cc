@@ -3,10 +3,13 @@
 // pose-only users walking near it and asking for views, and viewers reading the map blocks (each
 // client its own DDS participant and ids), runs them for a fixed time, prints a progress line every
 // few seconds on stderr and a JSON report on the last line of stdout. The clients do no work of
-// their own (no stereo, frames encoded once), so what is measured is the server.
+// their own (no stereo, frames encoded once), so what is measured is the server. With --attach
+// (attach in the options) it runs only the clients, against a server already running, until
+// stopped or killed, logging what was acknowledged (the soak test's client groups).
 #include <signal.h>
 #include <unistd.h>
 
+#include <csignal>
 #include <cstdio>
 #include <fstream>
 #include <thread>
@@ -45,6 +48,9 @@ constexpr char kDefaultLoadOptionsText[] = R"pb(
   command_every_s: 1
   reply_timeout_s: 5
   connect_timeout_s: 30
+  attach: false
+  acked_log: ""
+  label_every_s: 0
 )pb";
 
 int Fail(const std::string& message, int code) {
@@ -65,6 +71,7 @@ CommandLine DeclareOptions() {
   cli.AddOption("viewers", "viewers, overrides viewers");
   cli.AddOption("duration", "measured seconds, overrides duration_s");
   cli.AddOption("walk-frames", "frames of the walk the mapper replays, overrides walk_frames");
+  cli.AddFlag("attach", "clients only, against a server already running (sets attach)");
   cli.AddFlag("print-options", "print the effective options and exit");
   cli.AddFlag("help", "show this help");
   return cli;
@@ -79,7 +86,7 @@ Status ValidateLoadOptions(const proto::LoadOptions& o) {
     return bad("mappers, pose_only_users and viewers", "must be >= 0");
   if (o.mappers() + o.pose_only_users() + o.viewers() > 56)
     return bad("mappers + pose_only_users + viewers", "must be at most 56 (DDS participants)");
-  if (o.pose_only_users() > 0 && o.mappers() == 0)
+  if (o.pose_only_users() > 0 && o.mappers() == 0 && !o.attach())
     return bad("mappers", "must be at least 1 when there are pose-only users (they walk near it)");
   if (!(o.duration_s() > 0)) return bad("duration_s", "must be > 0");
   if (!(o.progress_every_s() > 0)) return bad("progress_every_s", "must be > 0");
@@ -92,6 +99,7 @@ Status ValidateLoadOptions(const proto::LoadOptions& o) {
     return bad("view_width x view_height", "must be within 16x16..1920x1080");
   if (!(o.reply_timeout_s() > 0) || !(o.connect_timeout_s() > 0))
     return bad("reply_timeout_s and connect_timeout_s", "must be > 0");
+  if (!(o.label_every_s() >= 0)) return bad("label_every_s", "must be >= 0");
   return Status::Ok();
 }
 
@@ -119,6 +127,7 @@ Result<proto::LoadOptions> LoadOptions(const CommandLine& cli) {
        }) {
     if (!s.ok()) return s;
   }
+  if (cli.Has("attach")) options.set_attach(true);
   if (Status s = ValidateLoadOptions(options); !s.ok()) return s;
   return options;
 }
@@ -243,8 +252,8 @@ Result<std::string> Measure(const proto::LoadOptions& options, const ReplayWalk&
   LoadTally tally;
   std::atomic<bool> stop{false};
   std::atomic<int> joined{0};
-  const ClientContext context{transport,    "load-1", options, &walk,
-                              Clock::now(), &tally,   &stop,   &joined};
+  const ClientContext context{transport, "load-1", options, &walk,  Clock::now(),
+                              &tally,    &stop,    &joined, nullptr};
   ClientThreads threads;
   threads.Start(context, &RunMapper, options.mappers());
   threads.Start(context, &RunViewer, options.viewers());
@@ -262,6 +271,49 @@ Result<std::string> Measure(const proto::LoadOptions& options, const ReplayWalk&
   if (!report.ok()) return report;
   if (Status s = threads.first_error(); !s.ok()) return s;
   return report;
+}
+
+volatile std::sig_atomic_t g_stop_requested = 0;
+
+void RequestStop(int) { g_stop_requested = 1; }
+
+// Attached: the clients against a running server until duration_s passes or SIGINT/SIGTERM; the
+// report is what they sent and what was acknowledged.
+Result<std::string> RunAttached(const proto::LoadOptions& options, const ReplayWalk& walk) {
+  proto::TransportOptions transport;
+  transport.set_domain_id(options.domain_id());
+  transport.set_partition(transport::kDefaultPartition);
+  transport.set_max_payload_bytes(33554432);
+  Result<std::unique_ptr<AckLog>> acked = AckLog::Open(options.acked_log());
+  if (!acked.ok()) return acked.status();
+  LoadTally tally;
+  tally.Open();
+  std::atomic<bool> stop{false};
+  std::atomic<int> joined{0};
+  const ClientContext context{transport, "load-1", options, &walk,       Clock::now(),
+                              &tally,    &stop,    &joined, acked->get()};
+  ClientThreads threads;
+  threads.Start(context, &RunMapper, options.mappers());
+  threads.Start(context, &RunViewer, options.viewers());
+  threads.Start(context, &RunPoseUser, options.pose_only_users());
+  const int total = options.mappers() + options.viewers() + options.pose_only_users();
+  const Status ready = AwaitJoins(joined, total, threads, options.connect_timeout_s());
+  if (ready.ok()) {
+    Progress("paintbrush-load: %d clients joined; running for %g s\n", total, options.duration_s());
+    const auto end = Clock::now() + std::chrono::duration_cast<Clock::duration>(
+                                        std::chrono::duration<double>(options.duration_s()));
+    while (Clock::now() < end && !g_stop_requested && threads.first_error().ok()) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  }
+  stop = true;
+  threads.Join();
+  if (!ready.ok()) return ready;
+  if (Status s = threads.first_error(); !s.ok()) return s;
+  const LoadTally::Totals totals = tally.Snapshot();
+  return "{\"attached\": true, \"frames_fused\": " + std::to_string(totals.frames_fused) +
+         ", \"commands_ok\": " + std::to_string(totals.commands_ok) +
+         ", \"acknowledged\": " + std::to_string((*acked)->count()) + "}";
 }
 
 }  // namespace
@@ -285,6 +337,14 @@ int main(int argc, char** argv) {
   double depth_sigma_per_m2 = 0;
   Result<std::unique_ptr<ReplayWalk>> walk = PrepareWalk(*options, &depth_sigma_per_m2);
   if (!walk.ok()) return Fail("walk: " + walk.status().ToString(), 1);
+  if (options->attach()) {
+    std::signal(SIGINT, RequestStop);
+    std::signal(SIGTERM, RequestStop);
+    const Result<std::string> report = RunAttached(*options, **walk);
+    if (!report.ok()) return Fail(report.status().ToString(), 1);
+    std::printf("%s\n", report->c_str());
+    return 0;
+  }
   Result<std::string> config = WriteServerConfig(*options, depth_sigma_per_m2);
   if (!config.ok()) return Fail(config.status().ToString(), 1);
   Result<std::unique_ptr<testing::ChildProcess>> server = StartServer(*config);

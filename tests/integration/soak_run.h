@@ -1,0 +1,279 @@
+// The soak of issue "durability" (tests/integration/soak_test.cc, and the reliability eval's
+// soak_rss_growth_percent): one paintbrush-server with a map folder on loopback DDS and, as
+// separate processes, a mapper and four pose-only users (paintbrush-load --attach, one process
+// per group) and a paintbrush-viewer, all killed with SIGKILL and restarted every cycle. The
+// server's RSS, threads and open files are sampled from /proc every few seconds; at the end the
+// clients stop, the server stops cleanly (its last snapshot) and the saved state is read back, so
+// what the clients were told OK can be looked for in it.
+#pragma once
+
+#include <sys/types.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <csignal>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <map>
+#include <memory>
+#include <set>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "common/status.h"
+#include "proto/persist.pb.h"
+#include "server/persist/snapshot_store.h"
+#include "tests/integration/child_process.h"
+
+namespace paintbrush::testing {
+
+struct SoakOptions {
+  int domain = 215;
+  double duration_s = 600;    // the whole run, clients included
+  double cycle_s = 60;        // clients killed and restarted this often
+  double sample_every_s = 5;  // /proc of the server read this often
+  int walk_frames = 150;      // of the street walk the mapper replays
+  double label_every_s = 10;  // the mapper's labels, each with a new class
+  std::string dir;            // work folder: the map, logs, option files (must exist)
+};
+
+// One reading of the server's /proc entry.
+struct ProcSample {
+  double t_s = 0;
+  int64_t rss_kb = 0;
+  int threads = 0;
+  int fds = 0;
+};
+
+struct SoakOutcome {
+  std::vector<ProcSample> samples;  // every sample, in order
+  // Mid-cycle samples (half a cycle after the restart, clients running): the one of the cycle
+  // that starts at 2 cycles (minute 2 with the default) and of the last cycle.
+  ProcSample base, end;
+  int cycles = 0, client_restarts = 0;
+  int client_exits = 0;                // groups that exited by themselves (started again at once)
+  bool server_survived = false;        // alive through the run, then a clean exit (status 0)
+  std::set<std::string> labels_acked;  // classes of acknowledged labels
+  int64_t commands_acked = 0;          // lines of the acknowledgement logs
+  proto::ServerState final_state;      // state.pb of the snapshot the clean stop wrote
+
+  double rss_growth_percent() const {
+    return base.rss_kb > 0 ? 100.0 * static_cast<double>(end.rss_kb - base.rss_kb) /
+                                 static_cast<double>(base.rss_kb)
+                           : 0.0;
+  }
+};
+
+// The server's RSS (kB) and threads from /proc/PID/status, its open files from /proc/PID/fd.
+inline ProcSample ReadProc(pid_t pid, double t_s) {
+  ProcSample s;
+  s.t_s = t_s;
+  std::ifstream status("/proc/" + std::to_string(pid) + "/status");
+  for (std::string line; std::getline(status, line);) {
+    std::istringstream fields(line);
+    std::string key;
+    fields >> key;
+    if (key == "VmRSS:") fields >> s.rss_kb;
+    if (key == "Threads:") fields >> s.threads;
+  }
+  std::error_code error;
+  for (auto it = std::filesystem::directory_iterator("/proc/" + std::to_string(pid) + "/fd", error);
+       !error && it != std::filesystem::directory_iterator(); it.increment(error)) {
+    ++s.fds;
+  }
+  return s;
+}
+
+inline std::string WriteSoakFile(const std::string& path, const std::string& text) {
+  std::ofstream(path) << text;
+  return path;
+}
+
+// The client groups: option files for paintbrush-load, and how each group is started.
+class SoakClients {
+ public:
+  explicit SoakClients(const SoakOptions& o) : o_(o) {
+    const std::string common = "domain_id: " + std::to_string(o.domain) +
+                               "\nduration_s: " + std::to_string(o.duration_s + 600) +
+                               "\nwalk_frames: " + std::to_string(o.walk_frames) +
+                               "\nconnect_timeout_s: 60\nattach: true\n";
+    mapper_config_ = WriteSoakFile(o.dir + "/mapper.pbtxt",
+                                   common + "mappers: 1\npose_only_users: 0\nviewers: 0\n" +
+                                       "label_every_s: " + std::to_string(o.label_every_s) +
+                                       "\nacked_log: \"" + o.dir + "/mapper.acked\"\n");
+    users_config_ = WriteSoakFile(o.dir + "/users.pbtxt",
+                                  common + "mappers: 0\npose_only_users: 4\nviewers: 0\n" +
+                                      "acked_log: \"" + o.dir + "/users.acked\"\n");
+  }
+
+  void Start() {
+    const std::string n = std::to_string(starts_++);
+    mapper_ = StartMapper(n);
+    users_ = StartUsers(n);
+    viewer_ = StartViewer(n);
+  }
+
+  // A group that exited by itself (a join that timed out on a busy server, say) is started again
+  // and counted: the run keeps its load.
+  void RestartExited() {
+    const std::string n = std::to_string(starts_) + "." + std::to_string(exits_);
+    const auto exited = [&](const std::unique_ptr<ChildProcess>& c) {
+      const bool gone = c && c->Wait(0).has_value();
+      exits_ += gone ? 1 : 0;
+      return gone;
+    };
+    if (exited(mapper_)) mapper_ = StartMapper(n);
+    if (exited(users_)) users_ = StartUsers(n);
+    if (exited(viewer_)) viewer_ = StartViewer(n);
+  }
+
+  // SIGKILL to every group, and the exits reaped.
+  void Kill() {
+    for (ChildProcess* c : {mapper_.get(), users_.get(), viewer_.get()}) {
+      if (c == nullptr) continue;
+      c->Signal(SIGKILL);
+      c->Wait(10);
+    }
+  }
+
+  // SIGTERM: the clients flush their commands and leave.
+  void Stop() {
+    for (ChildProcess* c : {mapper_.get(), users_.get(), viewer_.get()}) {
+      if (c != nullptr) c->Signal(SIGTERM);
+    }
+    for (ChildProcess* c : {mapper_.get(), users_.get(), viewer_.get()}) {
+      if (c != nullptr && !c->Wait(30)) c->Signal(SIGKILL);
+    }
+  }
+
+  int starts() const { return starts_; }
+  int exits() const { return exits_; }
+
+ private:
+  std::unique_ptr<ChildProcess> StartMapper(const std::string& n) const {
+    return std::make_unique<ChildProcess>(
+        std::vector<std::string>{BinaryPath("paintbrush-load"), "--config", mapper_config_},
+        o_.dir + "/mapper." + n + ".log");
+  }
+  std::unique_ptr<ChildProcess> StartUsers(const std::string& n) const {
+    return std::make_unique<ChildProcess>(
+        std::vector<std::string>{BinaryPath("paintbrush-load"), "--config", users_config_},
+        o_.dir + "/users." + n + ".log");
+  }
+  std::unique_ptr<ChildProcess> StartViewer(const std::string& n) const {
+    return std::make_unique<ChildProcess>(
+        std::vector<std::string>{BinaryPath("paintbrush-viewer"), "--domain",
+                                 std::to_string(o_.domain), "--session", "load-1", "--id",
+                                 "viewer-soak", "--run-for", "0"},
+        o_.dir + "/viewer." + n + ".log");
+  }
+
+  const SoakOptions o_;
+  std::string mapper_config_, users_config_;
+  std::unique_ptr<ChildProcess> mapper_, users_, viewer_;
+  int starts_ = 0;
+  int exits_ = 0;  // groups that exited by themselves, started again
+};
+
+// What the acknowledgement logs hold: labels' classes, and the count of lines.
+inline void ReadAckLogs(const std::string& dir, SoakOutcome* out) {
+  for (const char* name : {"mapper.acked", "users.acked"}) {
+    std::ifstream log(dir + "/" + name);
+    for (std::string line; std::getline(log, line);) {
+      std::istringstream fields(line);
+      std::string client, kind, detail;
+      fields >> client >> kind >> detail;
+      if (kind.empty()) continue;
+      ++out->commands_acked;
+      if (kind == "label") out->labels_acked.insert(detail);
+    }
+  }
+}
+
+// The state file of the newest whole snapshot in `map_dir`.
+inline Result<proto::ServerState> ReadSavedState(const std::string& map_dir) {
+  const std::vector<uint64_t> snapshots = persist::ListSnapshots(map_dir);
+  if (snapshots.empty()) return Status(StatusCode::kNotFound, "no snapshot in " + map_dir);
+  Result<persist::LoadedSnapshot> loaded = persist::LoadSnapshot(map_dir, snapshots.front());
+  if (!loaded.ok()) return loaded.status();
+  for (int i = 0; i < loaded->manifest.files_size(); ++i) {
+    if (loaded->manifest.files(i).name() != "state.pb") continue;
+    proto::ServerState state;
+    if (state.ParseFromString(loaded->contents[static_cast<size_t>(i)])) return state;
+  }
+  return Status(StatusCode::kNotFound, "no readable state.pb in the newest snapshot");
+}
+
+// The run: the server, the cycles of client restarts with samples, the clean stop, the saved
+// state read back. An error when a process cannot be started or the state cannot be read; the
+// figures are for the caller to judge.
+inline Result<SoakOutcome> RunSoak(const SoakOptions& o) {
+  using Clock = std::chrono::steady_clock;
+  const std::string map_dir = o.dir + "/map";
+  const std::string config =
+      WriteSoakFile(o.dir + "/server.pbtxt", "map { carve_free_space: true }\n");
+  ChildProcess server({BinaryPath("paintbrush-server"), "--config", config, "--domain",
+                       std::to_string(o.domain), "--map", map_dir, "--run-for", "0"},
+                      o.dir + "/server.log");
+  if (!server.started()) return Status(StatusCode::kNotFound, "cannot start paintbrush-server");
+  std::this_thread::sleep_for(std::chrono::seconds(2));
+  SoakOutcome out;
+  SoakClients clients(o);
+  const int cycles = std::max(3, static_cast<int>(o.duration_s / o.cycle_s + 0.5));
+  const auto start = Clock::now();
+  const auto since = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
+  bool alive = true;
+  for (int c = 0; c < cycles && alive; ++c) {
+    if (c > 0) clients.Kill();
+    clients.Start();
+    const double cycle_start = c * o.cycle_s, mid = cycle_start + o.cycle_s / 2;
+    bool mid_taken = false;
+    while (alive && since() < cycle_start + o.cycle_s) {
+      const double next = std::min(cycle_start + o.cycle_s,
+                                   (std::floor(since() / o.sample_every_s) + 1) * o.sample_every_s);
+      const double wait = !mid_taken && mid < next ? mid : next;
+      std::this_thread::sleep_for(std::chrono::duration<double>(std::max(0.0, wait - since())));
+      alive = !server.Wait(0).has_value();
+      if (!alive) break;
+      out.samples.push_back(ReadProc(server.pid(), since()));
+      clients.RestartExited();
+      if (!mid_taken && since() >= mid) {
+        mid_taken = true;
+        if (c == std::min(2, cycles - 2)) out.base = out.samples.back();
+        if (c == cycles - 1) out.end = out.samples.back();
+      }
+    }
+    out.cycles = c + 1;
+  }
+  clients.Stop();
+  out.client_restarts = clients.starts() - 1;
+  out.client_exits = clients.exits();
+  server.Signal(SIGTERM);
+  const std::optional<int> exit = server.Wait(60);
+  out.server_survived = alive && exit == 0;
+  ReadAckLogs(o.dir, &out);
+  Result<proto::ServerState> state = ReadSavedState(map_dir);
+  if (!state.ok()) return state.status();
+  out.final_state = std::move(state).value();
+  return out;
+}
+
+// One line of figures for logs and reports.
+inline std::string SoakFigures(const SoakOutcome& r) {
+  char line[512];
+  std::snprintf(line, sizeof(line),
+                "soak: %d cycles, %d client restarts (%d groups exited by themselves); server rss "
+                "%lld -> %lld kB (%+.2f %%), "
+                "threads %d -> %d, fds %d -> %d; %lld commands and %zu labels acknowledged",
+                r.cycles, r.client_restarts, r.client_exits, static_cast<long long>(r.base.rss_kb),
+                static_cast<long long>(r.end.rss_kb), r.rss_growth_percent(), r.base.threads,
+                r.end.threads, r.base.fds, r.end.fds, static_cast<long long>(r.commands_acked),
+                r.labels_acked.size());
+  return line;
+}
+
+}  // namespace paintbrush::testing
