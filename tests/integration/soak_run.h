@@ -22,9 +22,11 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <type_traits>
 #include <vector>
 
 #include "common/status.h"
+#include "common/transport/remote_map_service.h"
 #include "proto/persist.pb.h"
 #include "server/persist/snapshot_store.h"
 #include "tests/integration/child_process.h"
@@ -36,9 +38,15 @@ struct SoakOptions {
   double duration_s = 600;    // the whole run, clients included
   double cycle_s = 60;        // clients killed and restarted this often
   double sample_every_s = 5;  // /proc of the server read this often
-  int walk_frames = 150;      // of the street walk the mapper replays
-  double label_every_s = 10;  // the mapper's labels, each with a new class
-  std::string dir;            // work folder: the map, logs, option files (must exist)
+  // The mapper replays this many frames of the street walk there and back: a short stretch, so
+  // that its map is whole well before minute 2 (a longer walk on a busy machine is still adding
+  // leaves at the end, growth that is the map's and no leak).
+  int walk_frames = 20;
+  double user_rate_hz = 10;  // each pose-only user's view requests
+  // The mapper's labels, each with a new class: its training examples are state the server keeps
+  // (a few MB over the run at this rate), so labels come seldom enough not to pass for a leak.
+  double label_every_s = 30;
+  std::string dir;  // work folder: the map, logs, option files (must exist)
 };
 
 // One reading of the server's /proc entry.
@@ -47,12 +55,15 @@ struct ProcSample {
   int64_t rss_kb = 0;
   int threads = 0;
   int fds = 0;
+  int64_t grid_kb = -1;  // the grids' memory as the server's statistics say; -1: no answer
+  uint64_t frames_fused = 0;
 };
 
 struct SoakOutcome {
   std::vector<ProcSample> samples;  // every sample, in order
-  // Mid-cycle samples (half a cycle after the restart, clients running): the one of the cycle
-  // that starts at 2 cycles (minute 2 with the default) and of the last cycle.
+  // The cycle that starts at 2 cycles (minute 2 with the default) and the last one, each as the
+  // median of its samples (RSS, threads, fds each their own median; one sample swings by several
+  // per cent with the frames, views and snapshot blocks in flight).
   ProcSample base, end;
   int cycles = 0, client_restarts = 0;
   int client_exits = 0;                // groups that exited by themselves (started again at once)
@@ -100,6 +111,7 @@ class SoakClients {
     const std::string common = "domain_id: " + std::to_string(o.domain) +
                                "\nduration_s: " + std::to_string(o.duration_s + 600) +
                                "\nwalk_frames: " + std::to_string(o.walk_frames) +
+                               "\nuser_rate_hz: " + std::to_string(o.user_rate_hz) +
                                "\nconnect_timeout_s: 60\nattach: true\n";
     mapper_config_ = WriteSoakFile(o.dir + "/mapper.pbtxt",
                                    common + "mappers: 1\npose_only_users: 0\nviewers: 0\n" +
@@ -208,6 +220,43 @@ inline Result<proto::ServerState> ReadSavedState(const std::string& map_dir) {
   return Status(StatusCode::kNotFound, "no readable state.pb in the newest snapshot");
 }
 
+// The grids' memory and frames fused from the server's statistics.
+inline void AddServerFigures(RemoteMapService& probe, ProcSample* sample) {
+  Result<proto::ServerStats> stats = probe.GetStats();
+  if (!stats.ok()) return;
+  sample->grid_kb = static_cast<int64_t>(stats->memory_bytes() / 1024);
+  sample->frames_fused = stats->frames_fused();
+}
+
+// Each figure's median over `samples` (t_s: the first's).
+inline ProcSample MedianSample(std::vector<ProcSample> samples) {
+  ProcSample m;
+  if (samples.empty()) return m;
+  m.t_s = samples.front().t_s;
+  const auto median = [&](auto member) {
+    std::vector<std::remove_cvref_t<decltype(samples[0].*member)>> values;
+    for (const ProcSample& s : samples) values.push_back(s.*member);
+    std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+    return values[values.size() / 2];
+  };
+  m.rss_kb = median(&ProcSample::rss_kb);
+  m.threads = median(&ProcSample::threads);
+  m.fds = median(&ProcSample::fds);
+  m.grid_kb = median(&ProcSample::grid_kb);
+  m.frames_fused = median(&ProcSample::frames_fused);
+  return m;
+}
+
+// Every sample as CSV (t_s, rss_kb, threads, fds, grid_kb, frames_fused).
+inline void WriteSamples(const std::string& path, const std::vector<ProcSample>& samples) {
+  std::ofstream out(path);
+  out << "t_s,rss_kb,threads,fds,grid_kb,frames_fused\n";
+  for (const ProcSample& s : samples) {
+    out << s.t_s << "," << s.rss_kb << "," << s.threads << "," << s.fds << "," << s.grid_kb << ","
+        << s.frames_fused << "\n";
+  }
+}
+
 // The run: the server, the cycles of client restarts with samples, the clean stop, the saved
 // state read back. An error when a process cannot be started or the state cannot be read; the
 // figures are for the caller to judge.
@@ -221,6 +270,12 @@ inline Result<SoakOutcome> RunSoak(const SoakOptions& o) {
                       o.dir + "/server.log");
   if (!server.started()) return Status(StatusCode::kNotFound, "cannot start paintbrush-server");
   std::this_thread::sleep_for(std::chrono::seconds(2));
+  proto::TransportOptions transport;
+  transport.set_domain_id(o.domain);
+  Result<std::unique_ptr<RemoteMapService>> probe =
+      RemoteMapService::Connect(transport, "soak-probe", "probe", 30);
+  if (!probe.ok()) return probe.status();
+  (*probe)->set_reply_timeout_s(5);
   SoakOutcome out;
   SoakClients clients(o);
   const int cycles = std::max(3, static_cast<int>(o.duration_s / o.cycle_s + 0.5));
@@ -230,26 +285,25 @@ inline Result<SoakOutcome> RunSoak(const SoakOptions& o) {
   for (int c = 0; c < cycles && alive; ++c) {
     if (c > 0) clients.Kill();
     clients.Start();
-    const double cycle_start = c * o.cycle_s, mid = cycle_start + o.cycle_s / 2;
-    bool mid_taken = false;
-    while (alive && since() < cycle_start + o.cycle_s) {
-      const double next = std::min(cycle_start + o.cycle_s,
-                                   (std::floor(since() / o.sample_every_s) + 1) * o.sample_every_s);
-      const double wait = !mid_taken && mid < next ? mid : next;
-      std::this_thread::sleep_for(std::chrono::duration<double>(std::max(0.0, wait - since())));
+    const double cycle_end = (c + 1) * o.cycle_s;
+    std::vector<ProcSample> cycle;
+    while (alive && since() < cycle_end) {
+      const double next = (std::floor(since() / o.sample_every_s) + 1) * o.sample_every_s;
+      std::this_thread::sleep_for(std::chrono::duration<double>(std::max(0.0, next - since())));
       alive = !server.Wait(0).has_value();
       if (!alive) break;
-      out.samples.push_back(ReadProc(server.pid(), since()));
+      cycle.push_back(ReadProc(server.pid(), since()));
+      AddServerFigures(**probe, &cycle.back());
       clients.RestartExited();
-      if (!mid_taken && since() >= mid) {
-        mid_taken = true;
-        if (c == std::min(2, cycles - 2)) out.base = out.samples.back();
-        if (c == cycles - 1) out.end = out.samples.back();
-      }
     }
+    if (c == std::min(2, cycles - 2)) out.base = MedianSample(cycle);
+    if (c == cycles - 1) out.end = MedianSample(cycle);
+    out.samples.insert(out.samples.end(), cycle.begin(), cycle.end());
     out.cycles = c + 1;
   }
   clients.Stop();
+  probe->reset();
+  WriteSamples(o.dir + "/samples.csv", out.samples);
   out.client_restarts = clients.starts() - 1;
   out.client_exits = clients.exits();
   server.Signal(SIGTERM);
@@ -268,11 +322,13 @@ inline std::string SoakFigures(const SoakOutcome& r) {
   std::snprintf(line, sizeof(line),
                 "soak: %d cycles, %d client restarts (%d groups exited by themselves); server rss "
                 "%lld -> %lld kB (%+.2f %%), "
-                "threads %d -> %d, fds %d -> %d; %lld commands and %zu labels acknowledged",
+                "grids %lld -> %lld kB, threads %d -> %d, fds %d -> %d; %lld commands and %zu "
+                "labels acknowledged",
                 r.cycles, r.client_restarts, r.client_exits, static_cast<long long>(r.base.rss_kb),
-                static_cast<long long>(r.end.rss_kb), r.rss_growth_percent(), r.base.threads,
-                r.end.threads, r.base.fds, r.end.fds, static_cast<long long>(r.commands_acked),
-                r.labels_acked.size());
+                static_cast<long long>(r.end.rss_kb), r.rss_growth_percent(),
+                static_cast<long long>(r.base.grid_kb), static_cast<long long>(r.end.grid_kb),
+                r.base.threads, r.end.threads, r.base.fds, r.end.fds,
+                static_cast<long long>(r.commands_acked), r.labels_acked.size());
   return line;
 }
 
