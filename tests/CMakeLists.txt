@@ -304,3 +304,4 @@ target_link_libraries(paintbrush-hostile PRIVATE paintbrush::transport paintbrus
 add_subdirectory(load)
 target_compile_definitions(paintbrush-bench PRIVATE PAINTBRUSH_BINARY_DIR="${CMAKE_BINARY_DIR}")
 add_dependencies(paintbrush-bench paintbrush-load)
+add_dependencies(paintbrush-eval paintbrush-load paintbrush-viewer)  # the reliability soak

@@ -1,11 +1,12 @@
 // Eval suite "reliability": the map folder (--map, docs/persistence.md) under crashes and damage.
-// A list of cases, each returning its metrics, so that more (impersonation, soak) join as rows.
+// A list of cases, each returning its metrics, so that more join as rows.
 //  * kill_restarts, acked_lost: a real paintbrush-server on loopback killed with SIGKILL at random
 //    points while this process streams room frames (160x120) and sends strokes, labels and mode
 //    commands, then restarted on the same folder; acked_lost counts acknowledged frames, strokes
 //    and classes missing after a restart (must be 0); kill_epoch_kept: restarts whose map epoch
 //    stayed the folder's.
-//  * restart_s: the 300-frame (20 s) street walk of the glasses (640x480, stereo depth, VO pose)
+//  * restart_s: the 600-frame (40 s) street walk of the glasses (the demo's street) (640x480,
+//  stereo depth, VO pose)
 //    fused at 15 Hz with a snapshot every 5 s, then the server dropped without a last snapshot
 //    (what a crash leaves: the snapshot and the journal after it); restart_s is the time to
 //    construct a server on the folder (snapshot load + journal replay), restart_replayed the
@@ -17,9 +18,19 @@
 //    names what it dropped, and fuses a frame afterwards.
 //  * impersonation_accepted, unauthorised_accepted (and their attempts): the attacks of
 //    tests/eval/impersonation_eval.h against a real server (without and with DDS Security).
+//  * soak_rss_growth_percent: the soak of tests/integration/soak_run.h (a mapper, four pose-only
+//    users and a viewer, killed and restarted every cycle) for soak_s seconds: 150 s in cycles of
+//    30 s by default, PAINTBRUSH_SOAK_S=600 for the 10 minutes in cycles of 60 s. The
+//    growth of the server's RSS from the cycle at 2 cycles in to the last (half a cycle after a
+//    restart each); soak_thread_growth and soak_fd_growth likewise; soak_labels_lost counts
+//    acknowledged labels' classes missing from the state the clean stop saved, soak_commands_lost
+//    how many more commands the clients were told OK than the server counts applied (0 when
+//    none is missing); soak_server_survived 1 when the server ran through and stopped cleanly.
 #include <signal.h>
 
+#include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <functional>
@@ -39,6 +50,7 @@
 #include "tests/eval/impersonation_eval.h"
 #include "tests/integration/child_process.h"
 #include "tests/integration/room_script.h"
+#include "tests/integration/soak_run.h"
 
 namespace paintbrush::bench {
 namespace {
@@ -49,8 +61,9 @@ using testing::ChildProcess;
 
 constexpr int kDomain = 181;
 constexpr int kImpersonationDomain = 182;
+constexpr int kSoakDomain = 216;
 constexpr int kKillRestarts = 20;
-constexpr int kWalkFrames = 300;
+constexpr int kWalkFrames = 600;  // the demo's street walk
 constexpr double kWalkRateHz = 15;
 
 std::string TempPath(const std::string& name) { return "/tmp/paintbrush_reliability_eval_" + name; }
@@ -287,11 +300,42 @@ Result<Metrics> CorruptCases() {
   return Metrics{{"corrupt_cases", cases}, {"corrupt_cases_survived", survived}};
 }
 
+// The soak, as long as PAINTBRUSH_SOAK_S says (150 s by default).
+Result<Metrics> SoakCase() {
+  testing::SoakOptions options;
+  options.domain = kSoakDomain;
+  const char* env = std::getenv("PAINTBRUSH_SOAK_S");
+  options.duration_s = env != nullptr ? std::max(60.0, std::atof(env)) : 150.0;
+  options.cycle_s = options.duration_s >= 300 ? 60 : options.duration_s / 5;
+  options.dir = TempPath("soak");
+  fs::remove_all(options.dir);
+  fs::create_directories(options.dir);
+  Result<testing::SoakOutcome> run = testing::RunSoak(options);
+  if (!run.ok()) return run.status();
+  std::fprintf(stderr, "%s\n", testing::SoakFigures(*run).c_str());
+  std::set<std::string> saved;
+  for (const proto::PersistedClass& c : run->final_state.classes()) saved.insert(c.name());
+  double labels_lost = 0;
+  for (const std::string& name : run->labels_acked) labels_lost += saved.count(name) ? 0 : 1;
+  const double applied = static_cast<double>(run->final_state.commands_applied());
+  return Metrics{
+      {"soak_s", options.duration_s},
+      {"soak_rss_growth_percent", run->rss_growth_percent()},
+      {"soak_thread_growth", static_cast<double>(run->end.threads - run->base.threads)},
+      {"soak_fd_growth", static_cast<double>(run->end.fds - run->base.fds)},
+      {"soak_client_restarts", static_cast<double>(run->client_restarts)},
+      {"soak_commands_acked", static_cast<double>(run->commands_acked)},
+      {"soak_labels_acked", static_cast<double>(run->labels_acked.size())},
+      {"soak_labels_lost", labels_lost},
+      {"soak_commands_lost", std::max(0.0, static_cast<double>(run->commands_acked) - applied)},
+      {"soak_server_survived", run->server_survived ? 1.0 : 0.0}};
+}
+
 // The cases, in the order they report; each returns its own metrics.
 const std::vector<std::function<Result<Metrics>()>>& Cases() {
   static const std::vector<std::function<Result<Metrics>()>> cases = {
       KillCase, StreetRestartCase, CorruptCases,
-      [] { return RunImpersonationAttacks(kImpersonationDomain); }};
+      [] { return RunImpersonationAttacks(kImpersonationDomain); }, SoakCase};
   return cases;
 }
 
@@ -309,7 +353,7 @@ Result<Metrics> RunReliability(const SuiteOptions&) {
 
 Suite ReliabilityEvalSuite() {
   return {"reliability",
-          "the map folder under SIGKILL, restart after the street walk, damaged files",
+          "the map folder under SIGKILL, restart after the street walk, damaged files, the soak",
           {},
           RunReliability};
 }
