@@ -700,11 +700,9 @@ bool TsdfMap::AllocateSlice(FusionJob* job, double budget_ms) {
     job->leaves.reserve(job->keys.size());
     job->prepared = true;
   }
-  // Leaves are created in chunks between clock reads (a leaf takes about a microsecond).
-  constexpr size_t kChunk = 512;
   while (job->allocated < job->keys.size()) {
-    const size_t end =
-        budget_ms > 0 ? std::min(job->keys.size(), job->allocated + kChunk) : job->keys.size();
+    const size_t end = budget_ms > 0 ? std::min(job->keys.size(), job->allocated + kAllocateChunk)
+                                     : job->keys.size();
     const std::span<const uint64_t> chunk(job->keys.data() + job->allocated, end - job->allocated);
     TouchLeaves(chunk, *grids_->tsdf, *grids_->weight, *grids_->colour, &job->leaves,
                 &job->summary.leaves_allocated);

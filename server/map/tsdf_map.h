@@ -196,6 +196,11 @@ class TsdfMap {
   // (<= 0: no limit). `frame` must outlive the job. One job at a time, and no PageOut between
   // its steps: the job holds the leaves it allocated.
   FusionJobPtr PlanFusion(const RgbdFrame& frame) const;
+  // AllocateSlice creates leaves this many between reads of its clock. A leaf takes about a
+  // microsecond, but the first leaf in a new 128-voxel block also creates the block's internal
+  // node in each grid, about 0.7 ms apiece (an empty map's first frame makes dozens), so small
+  // chunks keep a slice within a few nodes of its budget.
+  static constexpr size_t kAllocateChunk = 32;
   bool AllocateSlice(FusionJob* job, double budget_ms);
   bool IntegrateSlice(FusionJob* job, double budget_ms);
   FusionSummary FinishFusion(FusionJob* job);

@@ -186,7 +186,7 @@ TEST(TsdfMapTest, SlicedFusionEqualsWholeFusion) {
     while (!sliced.IntegrateSlice(job.get(), 1e-9)) ++integrate_steps;
     const FusionSummary b = sliced.FinishFusion(job.get());
     EXPECT_GT(integrate_steps, 1) << "the frame was not fused in slices";
-    EXPECT_EQ(allocate_steps > 1, a.leaves_touched > 512);
+    EXPECT_EQ(allocate_steps > 1, a.leaves_touched > TsdfMap::kAllocateChunk);
     EXPECT_EQ(a.leaves_touched, b.leaves_touched);
     EXPECT_EQ(a.leaves_allocated, b.leaves_allocated);
     EXPECT_EQ(a.voxels_updated, b.voxels_updated);
