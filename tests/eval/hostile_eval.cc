@@ -43,6 +43,7 @@
 #include "common/options.h"
 #include "common/transport/remote_map_service.h"
 #include "tests/eval/eval_suites.h"
+#include "tests/eval/fuzz_summary.h"
 #include "tests/integration/child_process.h"
 
 namespace paintbrush::bench {
@@ -265,14 +266,6 @@ double MapCount(const google::protobuf::Map<std::string, uint64_t>& counts,
                 const std::string& key) {
   auto it = counts.find(key);
   return it == counts.end() ? 0.0 : static_cast<double>(it->second);
-}
-
-// {"fuzz_inputs": N, "fuzz_crashes": N} of the last scripts/fuzz.sh run.
-std::pair<double, double> LastFuzzRun() {
-  std::ifstream in(ProjectRoot() + "/build-fuzz/fuzz_summary.json");
-  std::stringstream text;
-  text << in.rdbuf();
-  return {JsonField(text.str(), "fuzz_inputs"), JsonField(text.str(), "fuzz_crashes")};
 }
 
 // The server's command line. PAINTBRUSH_HOSTILE_SERVER_NICE runs it at that nice value (its

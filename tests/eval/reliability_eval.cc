@@ -5,14 +5,13 @@
 //    commands, then restarted on the same folder; acked_lost counts acknowledged frames, strokes
 //    and classes missing after a restart (must be 0); kill_epoch_kept: restarts whose map epoch
 //    stayed the folder's.
-//  * restart_s: the 600-frame (40 s) street walk of the glasses (the demo's street) (640x480,
-//  stereo depth, VO pose)
-//    fused at 15 Hz with a snapshot every 5 s, then the server dropped without a last snapshot
-//    (what a crash leaves: the snapshot and the journal after it); restart_s is the time to
-//    construct a server on the folder (snapshot load + journal replay), restart_replayed the
-//    records it replayed, restart_map_equal 1 when its grids equal the dropped server's bit for
-//    bit; snapshot_stall_ms_max: the longest the snapshots held the map lock for one slice
-//    during the walk (what fusion waited at most), snapshots_written.
+//  * restart_s: the 600-frame (40 s) street walk of the glasses (the demo's street; 640x480,
+//    stereo depth, VO pose) fused at 15 Hz with a snapshot every 5 s, then the server dropped
+//    without a last snapshot (what a crash leaves: the snapshot and the journal after it);
+//    restart_s is the time to construct a server on the folder (snapshot load + journal replay),
+//    restart_replayed the records it replayed, restart_map_equal 1 when its grids equal the dropped
+//    server's bit for bit; snapshot_stall_ms_max: the longest the snapshots held the map lock for
+//    one slice during the walk (what fusion waited at most), snapshots_written.
 //  * corrupt_cases_survived of corrupt_cases: a torn journal tail, a flipped journal byte, a
 //    damaged snapshot file and a damaged page file; a case survives when the server starts,
 //    names what it dropped, and fuses a frame afterwards.
@@ -26,6 +25,8 @@
 //    acknowledged labels' classes missing from the state the clean stop saved, soak_commands_lost
 //    how many more commands the clients were told OK than the server counts applied (0 when
 //    none is missing); soak_server_survived 1 when the server ran through and stopped cleanly.
+//  * fuzz_inputs, fuzz_crashes: from the last scripts/fuzz.sh run (build-fuzz/fuzz_summary.json),
+//    null without one.
 #include <signal.h>
 
 #include <algorithm>
@@ -47,6 +48,7 @@
 #include "server/persist/snapshot_store.h"
 #include "tests/bench/glasses_walk.h"
 #include "tests/eval/eval_suites.h"
+#include "tests/eval/fuzz_summary.h"
 #include "tests/eval/impersonation_eval.h"
 #include "tests/integration/child_process.h"
 #include "tests/integration/room_script.h"
@@ -346,6 +348,9 @@ Result<Metrics> RunReliability(const SuiteOptions&) {
     if (!metrics.ok()) return metrics.status();
     all.insert(all.end(), metrics->begin(), metrics->end());
   }
+  const auto [fuzz_inputs, fuzz_crashes] = LastFuzzRun();
+  all.emplace_back("fuzz_inputs", fuzz_inputs);
+  all.emplace_back("fuzz_crashes", fuzz_crashes);
   return all;
 }
 
