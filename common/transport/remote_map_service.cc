@@ -80,6 +80,12 @@ Status RemoteMapService::OpenStreams(const std::string& partition) {
     if (stream.audience == Audience::kViewers) continue;  // a viewer reads those itself
     if (stream.audience == Audience::kServer) {
       auto writer = EnvelopeWriter::Create(*participant_, stream.kind, partition);
+      // A role's permissions (DDS Security) leave some streams out, e.g. frames for a pose-only
+      // user: such a stream has no writer, and sending on it says why.
+      if (!writer.ok() && writer.status().code() == StatusCode::kPermissionDenied) {
+        unpermitted_[i] = writer.status().message();
+        continue;
+      }
       if (!writer.ok()) return writer.status();
       writers_[i] = std::move(writer).value();
     } else {
@@ -97,6 +103,12 @@ Status RemoteMapService::OpenStreams(const std::string& partition) {
   return Status::Ok();
 }
 
+Status RemoteMapService::Write(MessageKind kind, const Envelope& envelope) {
+  const size_t i = StreamIndex(kind);
+  if (!writers_[i]) return Status(StatusCode::kPermissionDenied, unpermitted_[i]);
+  return writers_[i]->Write(envelope);
+}
+
 bool RemoteMapService::WaitForServer(double timeout_s) {
   // Volatile readers miss what is written before they match: wait for the server's readers. A
   // transient-local stream delivers what was written before, so it needs no wait: the stats, and
@@ -105,6 +117,7 @@ bool RemoteMapService::WaitForServer(double timeout_s) {
   const auto deadline = After(timeout_s);
   for (const StreamSpec& stream : transport::kStreams) {
     if (stream.durability != transport::Durability::kVolatile) continue;
+    if (stream.audience == Audience::kServer && !writers_[StreamIndex(stream.kind)]) continue;
     const bool matched = stream.audience == Audience::kServer
                              ? WriterOf(stream.kind).WaitForReaders(1, SecondsLeft(deadline))
                              : ReaderOf(stream.kind).WaitForWriters(1, SecondsLeft(deadline));
@@ -293,7 +306,7 @@ FrameReply RemoteMapService::SubmitFrame(const proto::DepthFrame& frame) {
 FrameReply RemoteMapService::SubmitFrameOnce(const proto::DepthFrame& frame) {
   FrameReply reply;
   const Envelope envelope = MakeEnvelope(MessageKind::kDepthFrame, frame.SerializeAsString());
-  if (Status s = WriterOf(MessageKind::kDepthFrame).Write(envelope); !s.ok()) {
+  if (Status s = Write(MessageKind::kDepthFrame, envelope); !s.ok()) {
     reply.status = s;
     return reply;
   }
@@ -326,7 +339,7 @@ Result<proto::RaycastView> RemoteMapService::RequestView(const proto::ViewReques
 
 Result<proto::RaycastView> RemoteMapService::RequestViewOnce(const proto::ViewRequest& request) {
   const Envelope envelope = MakeEnvelope(MessageKind::kViewRequest, request.SerializeAsString());
-  if (Status s = WriterOf(MessageKind::kViewRequest).Write(envelope); !s.ok()) return s;
+  if (Status s = Write(MessageKind::kViewRequest, envelope); !s.ok()) return s;
   return WaitView(request.request_id(), false, envelope.seq, AnswerKeyOf(envelope));
 }
 
@@ -358,7 +371,7 @@ Status RemoteMapService::SendCommand(const proto::Command& command) {
 }
 
 Status RemoteMapService::SendCommandOnce(const Envelope& envelope) {
-  if (Status s = WriterOf(MessageKind::kCommand).Write(envelope); !s.ok()) return s;
+  if (Status s = Write(MessageKind::kCommand, envelope); !s.ok()) return s;
   Result<proto::Status> answer = WaitStatus(envelope);
   if (!answer.ok()) return answer.status();
   return FromProtoStatus(*answer);
@@ -383,7 +396,7 @@ Status RemoteMapService::Join(proto::MemberRole role, const proto::Membership& r
   for (int attempt = 0; attempt < kAttempts;) {
     const Envelope envelope =
         MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
-    if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) {
+    if (Status s = Write(MessageKind::kMembership, envelope); !s.ok()) {
       reply_timeout_s_ = timeout_s;
       return s;
     }
@@ -416,7 +429,7 @@ Status RemoteMapService::Leave() {
   membership.set_leave(true);
   joined_role_.reset();
   const Envelope envelope = MakeEnvelope(MessageKind::kMembership, membership.SerializeAsString());
-  if (Status s = WriterOf(MessageKind::kMembership).Write(envelope); !s.ok()) return s;
+  if (Status s = Write(MessageKind::kMembership, envelope); !s.ok()) return s;
   Result<proto::Status> answer = WaitStatus(envelope);
   if (!answer.ok()) return answer.status();
   return FromProtoStatus(*answer);
@@ -430,7 +443,7 @@ Result<proto::Status> RemoteMapService::SendRawAndWait(MessageKind stream_kind,
         StatusCode::kInvalidArgument,
         std::string("the server does not read the stream of ") + transport::KindName(stream_kind));
   }
-  if (Status s = WriterOf(stream_kind).Write(envelope); !s.ok()) return s;
+  if (Status s = Write(stream_kind, envelope); !s.ok()) return s;
   return WaitStatus(envelope);
 }
 

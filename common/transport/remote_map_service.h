@@ -64,6 +64,7 @@ class RemoteMapService : public MapServiceInterface {
   Status Leave();
   // Waits until the server has acknowledged every command written (before exiting).
   Status FlushCommands(double timeout_s) {
+    if (!writers_[transport::StreamIndex(transport::MessageKind::kCommand)]) return Status::Ok();
     return WriterOf(transport::MessageKind::kCommand).Flush(timeout_s);
   }
 
@@ -97,6 +98,8 @@ class RemoteMapService : public MapServiceInterface {
   transport::EnvelopeWriter& WriterOf(transport::MessageKind kind) {
     return *writers_[transport::StreamIndex(kind)];
   }
+  // Writes on a stream the server reads; PERMISSION_DENIED when this participant may not.
+  Status Write(transport::MessageKind kind, const transport::Envelope& envelope);
   transport::EnvelopeReader& ReaderOf(transport::MessageKind kind) {
     return *readers_[transport::StreamIndex(kind)];
   }
@@ -145,6 +148,8 @@ class RemoteMapService : public MapServiceInterface {
   std::optional<proto::MemberRole> joined_role_;
   std::string session_token_;
   std::string server_writer_;  // pinned by the join's answer
+  // Why a stream the server reads has no writer (DDS Security permissions), by stream index.
+  std::array<std::string, transport::kStreamCount> unpermitted_;
   uint64_t forged_ignored_ = 0;
   std::map<AnswerKey, std::string> status_writers_;  // who wrote statuses_
   uint64_t map_epoch_ = 0;
