@@ -9,8 +9,11 @@ namespace paintbrush::transport {
 namespace {
 
 bool AdmitSample(const dds_sample_info_t* info, void* arg) {
-  return static_cast<InstanceGate*>(arg)->Admit(info->instance_handle, info->publication_handle,
-                                                InstanceGate::Clock::now());
+  auto* gate = static_cast<InstanceGate*>(arg);
+  // Cyclone hands the filter to its receive threads without a synchronisation ThreadSanitizer
+  // can see (it is not instrumented); this acquire pairs with Install's release.
+  if (!gate->installed()) return true;
+  return gate->Admit(info->instance_handle, info->publication_handle, InstanceGate::Clock::now());
 }
 
 }  // namespace
@@ -24,6 +27,7 @@ Result<std::unique_ptr<InstanceGate>> InstanceGate::Install(const Participant& p
                   "instance gate: rate and forget time must be positive and the burst at least 1");
   }
   std::unique_ptr<InstanceGate> gate(new InstanceGate(options));
+  gate->installed_.store(true, std::memory_order_release);  // before any filter can call it
   for (const MessageKind kind : kinds) {
     dds_topic_filter filter{};
     filter.mode = DDS_TOPIC_FILTER_SAMPLEINFO_ARG;

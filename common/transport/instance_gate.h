@@ -7,6 +7,7 @@
 // counted here.
 #pragma once
 
+#include <atomic>
 #include <chrono>
 #include <cstdint>
 #include <memory>
@@ -42,6 +43,8 @@ class InstanceGate {
   // Whether a sample of key `instance` from writer `writer` (Cyclone's handles) passes at `now`.
   // Installed gates are asked by Cyclone; public for tests.
   bool Admit(uint64_t instance, uint64_t writer, Clock::time_point now);
+  // True once Install has made the gate; read by the filter before anything else of the gate.
+  bool installed() const { return installed_.load(std::memory_order_acquire); }
   // Samples dropped so far, and the keys known now.
   uint64_t refused() const;
   size_t known_keys() const;
@@ -56,6 +59,7 @@ class InstanceGate {
   void PruneLocked(Clock::time_point now);
 
   const InstanceGateOptions options_;
+  std::atomic<bool> installed_{false};
   mutable std::mutex mutex_;
   std::unordered_map<uint64_t, Clock::time_point> known_;  // key's instance handle -> last seen
   std::unordered_map<uint64_t, Bucket> writers_;           // by writer's instance handle
