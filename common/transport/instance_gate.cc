@@ -28,15 +28,20 @@ Result<std::unique_ptr<InstanceGate>> InstanceGate::Install(const Participant& p
   }
   std::unique_ptr<InstanceGate> gate(new InstanceGate(options));
   gate->installed_.store(true, std::memory_order_release);  // before any filter can call it
-  for (const MessageKind kind : kinds) {
+  for (size_t k = 0; k < kinds.size(); ++k) {
     dds_topic_filter filter{};
     filter.mode = DDS_TOPIC_FILTER_SAMPLEINFO_ARG;
     filter.f.sampleinfo_arg = &AdmitSample;
     filter.arg = gate.get();
-    const dds_return_t rc = dds_set_topic_filter_extended(participant.TopicOf(kind), &filter);
+    const dds_return_t rc = dds_set_topic_filter_extended(participant.TopicOf(kinds[k]), &filter);
     if (rc != DDS_RETCODE_OK) {
+      // The gate goes away with this error: no topic may keep calling it.
+      const dds_topic_filter none{};
+      for (size_t j = 0; j < k; ++j) {
+        dds_set_topic_filter_extended(participant.TopicOf(kinds[j]), &none);
+      }
       return Status(StatusCode::kInternal, std::string("dds_set_topic_filter_extended on ") +
-                                               TopicName(kind) + ": " + dds_strretcode(rc));
+                                               TopicName(kinds[k]) + ": " + dds_strretcode(rc));
     }
   }
   return gate;
