@@ -61,13 +61,6 @@ const char* const kAttacks[] = {
 
 std::string TempPath(const std::string& name) { return "/tmp/paintbrush_hostile_eval_" + name; }
 
-// The number after "key": in a JSON line (NaN when absent).
-double JsonField(const std::string& text, const std::string& key) {
-  const size_t at = text.find("\"" + key + "\": ");
-  if (at == std::string::npos) return NAN;
-  return std::strtod(text.c_str() + at + key.size() + 4, nullptr);
-}
-
 // The sum of the counts in the object after "key": {...}.
 double JsonCountsSum(const std::string& text, const std::string& key) {
   const size_t open = text.find("\"" + key + "\": {");
