@@ -382,11 +382,16 @@ Status RunViewer(const ClientContext& context, int index) {
   auto blocks = transport::EnvelopeReader::Create(**participant, transport::MessageKind::kMapBlock,
                                                   context.transport.partition());
   if (!blocks.ok()) return blocks.status();
+  if ((*service)->server_writer().empty()) {
+    return Status(StatusCode::kInternal, id + ": the join's answer named no server participant");
+  }
   CommandClock commands(context, id, /*pose_only=*/false);
   while (!*context.stop) {
     (*blocks)->WaitForData(0.1);
     int64_t count = 0, bytes = 0;
     for (const transport::Envelope& block : (*blocks)->Take(64)) {
+      // Only the server that answered the join writes the map (as paintbrush-viewer reads it).
+      if (block.writer != (*service)->server_writer()) continue;
       ++count;
       bytes += static_cast<int64_t>(block.payload.size());
     }
