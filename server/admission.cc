@@ -29,6 +29,7 @@ constexpr char kDefaultAdmissionText[] = R"pb(
   label_slice_labels: 20000
   label_slice_examples: 500
   fusion_slice_ms: 4
+  views_wait_for_frame_pixels: 307200
   max_view_requests_per_s_per_client: 30
   max_new_clients_per_s: 20
   max_new_clients_per_s_per_participant: 5
@@ -94,6 +95,8 @@ Status ValidateAdmissionOptions(const proto::AdmissionOptions& o) {
   if (o.label_slice_examples() < 1) return bad("label_slice_examples", "must be at least 1");
   if (!(o.fusion_slice_ms() >= 1 && o.fusion_slice_ms() <= 1000))
     return bad("fusion_slice_ms", "must be in [1, 1000]");
+  if (o.views_wait_for_frame_pixels() < 0)
+    return bad("views_wait_for_frame_pixels", "must be at least 0");
   if (!(o.max_view_requests_per_s_per_client() > 0))
     return bad("max_view_requests_per_s_per_client", "must be > 0");
   if (!(o.max_new_clients_per_s() > 0)) return bad("max_new_clients_per_s", "must be > 0");

@@ -13,11 +13,16 @@
 namespace paintbrush::server {
 namespace {
 
-// Counts a frame in `fusing` while it waits for and holds the map (views yield to it).
+// Counts a frame in `fusing` while it waits for and holds the map (views yield to it); null: the
+// frame is not counted.
 class FusingMark {
  public:
-  explicit FusingMark(std::atomic<int>* fusing) : fusing_(fusing) { fusing_->fetch_add(1); }
-  ~FusingMark() { fusing_->fetch_sub(1); }
+  explicit FusingMark(std::atomic<int>* fusing) : fusing_(fusing) {
+    if (fusing_ != nullptr) fusing_->fetch_add(1);
+  }
+  ~FusingMark() {
+    if (fusing_ != nullptr) fusing_->fetch_sub(1);
+  }
   FusingMark(const FusingMark&) = delete;
   FusingMark& operator=(const FusingMark&) = delete;
 
@@ -354,7 +359,10 @@ std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
 
 Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& frame,
                                                              const std::string& journaled) {
-  const FusingMark fusing(&frames_fusing_);
+  // Views wait for the frames that count here (LockMapForView), not for larger ones.
+  const bool views_wait = static_cast<int64_t>(frame.camera.width) * frame.camera.height <=
+                          options_.admission().views_wait_for_frame_pixels();
+  const FusingMark fusing(views_wait ? &frames_fusing_ : nullptr);
   Stopwatch fuse_watch;
   // A snapshot waiting for a moment between frames (TakeTurnBetweenFrames) goes first.
   while (between_frames_wanted_.load(std::memory_order_acquire) > 0) {
@@ -467,7 +475,8 @@ ViewSettings MapServer::ViewSettingsOf(const std::string& client_id) const {
 std::shared_lock<std::shared_mutex> MapServer::LockMapForView(const Eigen::Vector3d& p_W) {
   // Frames first (the mappers' rate holds under load, views share what is left), but a view waits
   // for them at most a few slices, as long as a frame of the glasses' size takes to fuse; then it
-  // takes the map between two slices, so another client's large frames delay it little.
+  // takes the map between two slices. Frames larger than the glasses' are not waited for at all
+  // (admission.views_wait_for_frame_pixels): their slices run between views.
   constexpr double kViewWaitSlices = 3;
   const double max_wait_ms = kViewWaitSlices * options_.admission().fusion_slice_ms();
   for (Stopwatch wait;

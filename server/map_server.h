@@ -361,7 +361,8 @@ class MapServer {
   std::atomic<int> views_waiting_{0};   // views queued for map_mutex_ (LockMapForView)
   std::atomic<int> between_frames_wanted_{0};  // callers of TakeTurnBetweenFrames waiting
   // Frames waiting for or doing their fusion: views wait a few slices while there are any
-  // (LockMapForView), so that the mappers' rate holds under load.
+  // (LockMapForView), so that the mappers' rate holds under load. Frames larger than
+  // admission.views_wait_for_frame_pixels are not counted.
   std::atomic<int> frames_fusing_{0};
 
   mutable std::mutex clients_mutex_;

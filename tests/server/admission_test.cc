@@ -342,6 +342,10 @@ TEST(AdmissionOptionsTest, DeployFileHoldsTheDefaultsAndRangesAreChecked) {
   bad.mutable_admission()->set_max_view_pixels(0);
   EXPECT_NE(ValidateServerOptions(bad).message().find("admission.max_view_pixels"),
             std::string::npos);
+  bad = DefaultServerOptions();
+  bad.mutable_admission()->set_views_wait_for_frame_pixels(-1);
+  EXPECT_NE(ValidateServerOptions(bad).message().find("admission.views_wait_for_frame_pixels"),
+            std::string::npos);
 }
 
 }  // namespace
