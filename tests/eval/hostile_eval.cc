@@ -262,13 +262,19 @@ double MapCount(const google::protobuf::Map<std::string, uint64_t>& counts,
 }
 
 // The server's command line. PAINTBRUSH_HOSTILE_SERVER_NICE runs it at that nice value (its
-// `nice` option), as a server whose cores the clients do not share would be served.
+// `nice` option), as a server whose cores the clients do not share would be served;
+// PAINTBRUSH_HOSTILE_SERVER_OPTIONS adds server options in proto text, to compare settings
+// ("admission { views_wait_for_frame_pixels: 2097152 }").
 std::vector<std::string> ServerCommand() {
   std::vector<std::string> command = {BinaryPath("paintbrush-server"), "--domain",
                                       std::to_string(kDomain)};
-  if (const char* nice = std::getenv("PAINTBRUSH_HOSTILE_SERVER_NICE"); nice != nullptr) {
+  const char* nice = std::getenv("PAINTBRUSH_HOSTILE_SERVER_NICE");
+  const char* options = std::getenv("PAINTBRUSH_HOSTILE_SERVER_OPTIONS");
+  if (nice != nullptr || options != nullptr) {
     const std::string config = TempPath("server.pbtxt");
-    std::ofstream(config) << "nice: " << std::atoi(nice) << "\n";
+    std::ofstream out(config);
+    if (nice != nullptr) out << "nice: " << std::atoi(nice) << "\n";
+    if (options != nullptr) out << options << "\n";
     command.insert(command.end(), {"--config", config});
   }
   return command;
