@@ -1,6 +1,7 @@
 // Eval suite "hostile": every attack class of paintbrush-hostile (tests/hostile/) against a real
 // paintbrush-server process on loopback, each for kCaseS while a normal paintbrush-client process
-// streams the room (320x240) at 15 Hz with a view per frame; first a baseline case without attack.
+// streams the room (320x240) at 15 Hz with a view per frame; first a baseline case without attack
+// (after a first pass that fills the map).
 //  * cases, server_survived, hangs: attack cases run; after how many the server process was alive
 //    and answered; how many left it alive but not answering a view request within 10 s.
 //  * normal_client_p95_ms_baseline / _worst / _ratio_worst: the normal client's round-trip p95
@@ -292,6 +293,10 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   always_on.mutable_mode()->set_mode(proto::ALWAYS_ON);
   if (Status s = (*probe)->SendCommand(always_on); !s.ok()) return s;
 
+  // The first pass of the room fills the empty map (and the server's first allocations): slower
+  // than any later one, and a baseline taken then would flatter every ratio. The baseline is the
+  // second pass, on the map as the attack cases find it.
+  (void)RunCase("", server, **probe);
   const CaseResult baseline = RunCase("", server, **probe);
   if (!(baseline.p95_ms > 0)) return Status(StatusCode::kInternal, "the baseline client failed");
   const double rss_baseline = RssMb(server.pid());
