@@ -352,6 +352,13 @@ std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
   return turn;
 }
 
+std::unique_lock<std::shared_mutex> MapServer::LockMapForFusion() {
+  fusion_lock_waiting_.fetch_add(1, std::memory_order_acq_rel);
+  std::unique_lock lock(map_mutex_);
+  fusion_lock_waiting_.fetch_sub(1, std::memory_order_acq_rel);
+  return lock;
+}
+
 Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& frame,
                                                              const std::string& journaled) {
   const FusingMark fusing(&frames_fusing_);
@@ -363,7 +370,7 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   std::unique_lock turn = TakeFusionTurn();
   {
     // Journaled before any of it is fused, in the order frames start: a crash replays it whole.
-    const std::unique_lock lock(map_mutex_);
+    const std::unique_lock lock = LockMapForFusion();
     if (Status s = JournalFrameLocked(journaled); !s.ok()) return s;
   }
   ++fusions_in_flight_;
@@ -380,7 +387,7 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   const auto exclusive = [&](const auto& step) {
     bool done;
     {
-      const std::unique_lock lock(map_mutex_);
+      const std::unique_lock lock = LockMapForFusion();
       Stopwatch hold;
       done = step();
       hold_max_ms = std::max(hold_max_ms, hold.ElapsedMs());
@@ -400,7 +407,7 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   std::vector<Eigen::Vector3i> changed_leaves;
   map::FusionSummary summary;
   {
-    const std::unique_lock lock(map_mutex_);
+    const std::unique_lock lock = LockMapForFusion();
     Stopwatch hold;
     summary = map_->FinishFusion(job.get());
     // Paging out drops leaves, which the other frames in flight hold: the last one does it.

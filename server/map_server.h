@@ -145,10 +145,15 @@ class MapServer {
   // Mesh blocks (server/map_server_mesh.cc). Blocks fusion changed since the last call. Thread
   // safe.
   std::vector<mesh::DirtyBlock> TakeDirtyBlocks();
+  // Waits until blocks are dirty or timeout_ms passed; whether any are. Thread safe.
+  bool WaitForDirtyBlocks(int timeout_ms);
   // One block's values, copied under the shared map lock (never delays fusion for long).
   map::BlockSamples SampleBlock(const Eigen::Vector3i& block);
-  // Blocks' values in order, copied under one hold of the shared map lock.
-  std::vector<map::BlockSamples> SampleBlocks(const std::vector<Eigen::Vector3i>& blocks);
+  // Blocks' values in order, copied under the shared map lock, which a fusion slice waiting for
+  // it gets between two blocks (it waits one block's copy at most). `test`: see
+  // TsdfMap::SampleBlock (none: every block copied whole).
+  std::vector<map::BlockSamples> SampleBlocks(const std::vector<Eigen::Vector3i>& blocks,
+                                              const map::SurfaceTest& test = {});
   // Every member's newest camera position, for the mesher's near-first order.
   std::vector<Eigen::Vector3d> MemberPositions() const;
   // Viewer members that asked for a bandwidth limit, with their followed member's position.
@@ -229,6 +234,9 @@ class MapServer {
                                                     const std::string& journaled);
   // The fusion turn (fusion_mutex_), counted in fusers_waiting_ while it waits.
   std::unique_lock<std::mutex> TakeFusionTurn();
+  // The map held exclusively for a step of fusion, counted in fusion_lock_waiting_ while it
+  // waits, so that the mesher's copy lets it in between two blocks.
+  std::unique_lock<std::shared_mutex> LockMapForFusion();
   // The fusion turn at a moment when no frame is partly fused (new frames wait meanwhile): what
   // a snapshot's block copy sees holds each journaled frame whole or not at all.
   std::unique_lock<std::mutex> TakeTurnBetweenFrames();
@@ -359,6 +367,7 @@ class MapServer {
   int fusions_in_flight_ = 0;           // frames planned and not finished; guarded by fusion_mutex_
   std::atomic<int> fusers_waiting_{0};  // frames queued for the turn
   std::atomic<int> views_waiting_{0};   // views queued for map_mutex_ (LockMapForView)
+  std::atomic<int> fusion_lock_waiting_{0};    // fusion steps queued for it (LockMapForFusion)
   std::atomic<int> between_frames_wanted_{0};  // callers of TakeTurnBetweenFrames waiting
   // Frames waiting for or doing their fusion: views wait a few slices while there are any
   // (LockMapForView), so that the mappers' rate holds under load.
@@ -389,7 +398,8 @@ class MapServer {
   bool stop_ = false;
   uint64_t semantic_updates_ = 0;
   // Blocks changed since TakeDirtyBlocks, with their first change's wall clock (ns).
-  std::mutex dirty_blocks_mutex_;  // guards dirty_blocks_
+  std::mutex dirty_blocks_mutex_;            // guards dirty_blocks_
+  std::condition_variable dirty_blocks_cv_;  // notified when blocks become dirty
   std::map<Eigen::Vector3i, int64_t, mesh::BlockLess> dirty_blocks_;
 
   // The object layer. objects_mutex_ guards objects_.

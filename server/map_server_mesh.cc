@@ -1,7 +1,9 @@
 // MapServer's side of remote viewing: the blocks fusion changed, a block's values copied under
 // the shared map lock for the mesher (server/mesh/mesh_streamer.h), which meshes them outside any
 // lock, and each member's newest camera for the viewers' stats.
+#include <chrono>
 #include <set>
+#include <thread>
 
 #include "common/stage_timer.h"
 #include "server/map_server.h"
@@ -59,8 +61,13 @@ std::unique_ptr<mesh::MeshStreamer> MapServer::StartMeshStreamer(
   options.voxel_size_m = options_.map().voxel_size_m();
   mesh::MeshStreamerHooks hooks;
   hooks.take_dirty = [this] { return TakeDirtyBlocks(); };
-  hooks.sample = [this](const std::vector<Eigen::Vector3i>& blocks) {
-    return SampleBlocks(blocks);
+  hooks.wait_dirty = [this](int timeout_ms) { return WaitForDirtyBlocks(timeout_ms); };
+  // The surface nets mesh sign changes at most max_jump_voxels apart between samples observed
+  // min_weight: the map rules out blocks that have none before copying them whole.
+  const map::SurfaceTest test{0.5 * options.meshing.max_jump_voxels * options.voxel_size_m,
+                              options.meshing.min_weight};
+  hooks.sample = [this, test](const std::vector<Eigen::Vector3i>& blocks) {
+    return SampleBlocks(blocks, test);
   };
   hooks.member_positions = [this] { return MemberPositions(); };
   hooks.publish = std::move(publish);
@@ -101,8 +108,17 @@ void MapServer::MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins
     }
   }
   const int64_t now = WallClockNs();
-  std::lock_guard lock(dirty_blocks_mutex_);
-  for (const Eigen::Vector3i& block : blocks) dirty_blocks_.try_emplace(block, now);
+  {
+    std::lock_guard lock(dirty_blocks_mutex_);
+    for (const Eigen::Vector3i& block : blocks) dirty_blocks_.try_emplace(block, now);
+  }
+  dirty_blocks_cv_.notify_all();
+}
+
+bool MapServer::WaitForDirtyBlocks(int timeout_ms) {
+  std::unique_lock lock(dirty_blocks_mutex_);
+  return dirty_blocks_cv_.wait_for(lock, std::chrono::milliseconds(timeout_ms),
+                                   [this] { return !dirty_blocks_.empty(); });
 }
 
 std::vector<mesh::DirtyBlock> MapServer::TakeDirtyBlocks() {
@@ -125,14 +141,26 @@ map::BlockSamples MapServer::SampleBlock(const Eigen::Vector3i& block) {
   return samples;
 }
 
-std::vector<map::BlockSamples> MapServer::SampleBlocks(const std::vector<Eigen::Vector3i>& blocks) {
+std::vector<map::BlockSamples> MapServer::SampleBlocks(const std::vector<Eigen::Vector3i>& blocks,
+                                                       const map::SurfaceTest& test) {
   Stopwatch watch;
   std::vector<map::BlockSamples> samples;
   samples.reserve(blocks.size());
   {
     std::shared_lock lock(map_mutex_);
-    for (const Eigen::Vector3i& block : blocks)
-      samples.push_back(map_->SampleBlock(block, options_.mesh().block_voxels()));
+    for (const Eigen::Vector3i& block : blocks) {
+      // A fusion step waiting for the map goes first: it waits for one block's copy, not for a
+      // batch's. The shared mutex lets readers in while a writer waits, so the copy steps aside.
+      if (fusion_lock_waiting_.load(std::memory_order_acquire) > 0) {
+        lock.unlock();
+        for (int spin = 0; spin < 1000 && fusion_lock_waiting_.load(std::memory_order_acquire) > 0;
+             ++spin) {
+          std::this_thread::yield();
+        }
+        lock.lock();
+      }
+      samples.push_back(map_->SampleBlock(block, options_.mesh().block_voxels(), test));
+    }
   }
   timings_.Add("mesh_sample", watch.ElapsedMs());
   return samples;

@@ -1,6 +1,9 @@
 // TsdfMap::SampleBlock: copies a mesh block's TSDF, weight, colour and labels out of the grids,
 // leaf by leaf (a leaf's values are contiguous, so each overlap is a few short row copies).
 #include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <unordered_map>
 
 #include "server/map/block_extract.h"
 #include "server/map/tsdf_map.h"
@@ -55,9 +58,63 @@ void ReadBlockLabels(const TsdfMap& map, BlockSamples* out) {
   for (size_t k = 0; k < keys.size(); ++k) out->class_id[indices[k]] = labels[k].class_id;
 }
 
+// Whether any of the `leaves`³ leaves from first_leaf holds a surface brick: the voxels within
+// the band of the zero crossing that fusion, paging and restores keep per leaf.
+bool AnySurfaceLeaf(const std::unordered_map<uint64_t, SurfaceBricks>& surface_bricks,
+                    const openvdb::Coord& first_leaf, int leaves) {
+  for (int lx = 0; lx < leaves; ++lx) {
+    for (int ly = 0; ly < leaves; ++ly) {
+      for (int lz = 0; lz < leaves; ++lz) {
+        const openvdb::Coord origin =
+            first_leaf.offsetBy(lx * kLeafDim, ly * kLeafDim, lz * kLeafDim);
+        if (surface_bricks.count(LeafKey(origin)) != 0) return true;
+      }
+    }
+  }
+  return false;
+}
+
+// Whether two neighbouring samples, both observed at least min_weight, change sign with their
+// distances at most 2 · within_m apart (so one lies within within_m of zero): the edges a mesher
+// of SurfaceTest finds surface on.
+bool AnyCrossing(const BlockSamples& s, const SurfaceTest& test) {
+  const int dim = s.dim();
+  const float min_weight = static_cast<float>(test.min_weight);
+  const float max_jump_m = static_cast<float>(2 * test.within_m);
+  const size_t stride[3] = {static_cast<size_t>(dim) * dim, static_cast<size_t>(dim), 1};
+  for (int x = 0; x < dim; ++x) {
+    for (int y = 0; y < dim; ++y) {
+      for (int z = 0; z < dim; ++z) {
+        const size_t i = s.Index(x, y, z);
+        if (!(s.weight[i] >= min_weight)) continue;
+        const int at[3] = {x, y, z};
+        for (int axis = 0; axis < 3; ++axis) {
+          if (at[axis] + 1 >= dim) continue;
+          const size_t j = i + stride[axis];
+          if (!(s.weight[j] >= min_weight)) continue;
+          const float a = s.sdf_m[i], b = s.sdf_m[j];
+          if ((a < 0) != (b < 0) && std::abs(a - b) <= max_jump_m) return true;
+        }
+      }
+    }
+  }
+  return false;
+}
+
+// Whether part of the block's samples lies in a block paged to disk (2 pages per axis at most).
+bool AnyPaged(const PageTable& pages, const openvdb::Coord& first, int dim) {
+  for (int corner = 0; corner < 8 && !pages.paged.empty(); ++corner) {
+    const openvdb::Coord c = first.offsetBy(corner & 1 ? dim - 1 : 0, corner & 2 ? dim - 1 : 0,
+                                            corner & 4 ? dim - 1 : 0);
+    if (pages.paged.count(BlockKey(c)) != 0) return true;
+  }
+  return false;
+}
+
 }  // namespace
 
-BlockSamples TsdfMap::SampleBlock(const Eigen::Vector3i& block, int block_voxels) const {
+BlockSamples TsdfMap::SampleBlock(const Eigen::Vector3i& block, int block_voxels,
+                                  const SurfaceTest& test) const {
   BlockSamples out;
   out.block = block;
   out.block_voxels = block_voxels;
@@ -70,12 +127,22 @@ BlockSamples TsdfMap::SampleBlock(const Eigen::Vector3i& block, int block_voxels
                                   first_voxel.z() - kLeafDim);
   const int dim = out.dim();
   const size_t count = static_cast<size_t>(dim) * dim * dim;
+  out.paged_out = AnyPaged(grids_->pages, first, dim);
+  // Leaves overlapping the samples: the block's own and those holding its border.
+  const int leaves = block_voxels / kLeafDim + 2;
+  // A sign change the caller meshes has an observed sample within test.within_m of zero,
+  // inside the band (|TSDF| < half the truncation) of the surface bricks that fusion keeps, so
+  // a block without surface bricks has none: most blocks fusion changes are carved free space.
+  const bool rule_out = test.within_m > 0 && test.min_weight > 0 &&
+                        test.within_m < 0.5 * options_.truncation_m() && !out.paged_out;
+  if (rule_out && !AnySurfaceLeaf(grids_->surface_bricks, first_leaf, leaves)) {
+    out.surface_ruled_out = true;
+    return out;
+  }
   bool allocated = false;
   const auto& tsdf_tree = grids_->tsdf->tree();
   const auto& weight_tree = grids_->weight->tree();
   const auto& colour_tree = grids_->colour->tree();
-  // Leaves overlapping the samples: the block's own and those holding its border.
-  const int leaves = block_voxels / kLeafDim + 2;
   for (int lx = 0; lx < leaves; ++lx) {
     for (int ly = 0; ly < leaves; ++ly) {
       for (int lz = 0; lz < leaves; ++lz) {
@@ -95,12 +162,11 @@ BlockSamples TsdfMap::SampleBlock(const Eigen::Vector3i& block, int block_voxels
       }
     }
   }
-  if (allocated) ReadBlockLabels(*this, &out);
-  for (int corner = 0; corner < 8 && !grids_->pages.paged.empty(); ++corner) {  // 2 pages/axis
-    const openvdb::Coord c = first.offsetBy(corner & 1 ? dim - 1 : 0, corner & 2 ? dim - 1 : 0,
-                                            corner & 4 ? dim - 1 : 0);
-    out.paged_out = out.paged_out || grids_->pages.paged.count(BlockKey(c)) != 0;
+  if (rule_out && allocated && !AnyCrossing(out, test)) {
+    out.surface_ruled_out = true;  // near the surface but without a crossing: no labels read
+    return out;
   }
+  if (allocated) ReadBlockLabels(*this, &out);
   return out;
 }
 

@@ -27,6 +27,9 @@ struct BlockSamples {
   std::vector<ClassId> class_id;  // label's class near the surface (kNoClass elsewhere)
   size_t observed = 0;            // samples with weight > 0
   bool paged_out = false;         // part of it is on disk (paging): these samples are not it
+  // It cannot hold surface the caller's mesher meshes (TsdfMap::SampleBlock): no surface leaf
+  // (nothing copied) or samples on one side of zero (labels not read).
+  bool surface_ruled_out = false;
 
   int dim() const { return block_voxels + 2; }
   size_t Index(int x, int y, int z) const {
@@ -37,6 +40,14 @@ struct BlockSamples {
   // Voxel index of sample (0, 0, 0): the border voxel below the first.
   Eigen::Vector3i first_sample() const { return first_voxel() - Eigen::Vector3i::Ones(); }
   bool empty() const { return observed == 0; }
+};
+
+// What a mesher of the samples takes for surface, so that TsdfMap::SampleBlock can rule out
+// blocks without any: a sign change between two neighbouring samples observed at least
+// min_weight whose distances lie at most 2 · within_m apart. within_m = 0: nothing ruled out.
+struct SurfaceTest {
+  double within_m = 0;
+  double min_weight = 0;
 };
 
 // The block holding a voxel index (floor division by block_voxels).

@@ -19,6 +19,7 @@
 
 #include "common/rgbd_frame.h"
 #include "common/status.h"
+#include "server/map/block_extract.h"
 #include "server/map/voxel_label.h"
 
 namespace paintbrush::map {
@@ -99,8 +100,6 @@ struct RenderedView {
   double hit_fraction = 0;
   RaycastWork work;
 };
-
-struct BlockSamples;  // block_extract.h
 
 // What paging holds where (Paging()).
 struct PagingStats {
@@ -235,7 +234,12 @@ class TsdfMap {
   const TsdfMapOptions& options() const { return options_; }
   // Copies one mesh block's values (block_extract.h; block_voxels a multiple of 8); empty
   // vectors when no leaf of the block or its high border exists. Const, like Raycast().
-  BlockSamples SampleBlock(const Eigen::Vector3i& block, int block_voxels) const;
+  // With a `test` (block_extract.h), a block that cannot hold its surface comes back with
+  // surface_ruled_out: not copied when none of its leaves holds a surface brick (exact when
+  // test.within_m lies below the bricks' band, half the truncation, and test.min_weight > 0),
+  // its labels not read when its samples hold no crossing.
+  BlockSamples SampleBlock(const Eigen::Vector3i& block, int block_voxels,
+                           const SurfaceTest& test = {}) const;
 
   // --- Surface voxels and their colours (surface_voxels.cc): what features and the CRF read.
 

@@ -117,18 +117,24 @@ std::vector<DirtyBlock> MeshStreamer::NextBatchLocked(
   // A block sent less than min_resend_ms ago waits: its changes meanwhile go out as one.
   const auto now = std::chrono::steady_clock::now();
   const auto min_resend = std::chrono::milliseconds(options_.min_resend_ms);
+  next_resend_ = std::chrono::steady_clock::time_point::max();
   for (const auto& [block, dirty] : pending_) {
     auto sent = last_sent_.find(block);
-    if (sent != last_sent_.end() && now - sent->second < min_resend) continue;
+    if (sent != last_sent_.end() && now - sent->second < min_resend) {
+      next_resend_ = std::min(next_resend_, sent->second + min_resend);
+      continue;
+    }
     order.push_back({due_ns(dirty), dirty});
   }
   const size_t n = std::min(budget, order.size());
   std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n), order.end(),
                     [](const auto& a, const auto& b) { return a.first < b.first; });
   std::vector<DirtyBlock> batch;
+  const int64_t now_ns = WallClockNs();
   for (size_t i = 0; i < n; ++i) {
     batch.push_back(order[i].second);
     pending_.erase(order[i].second.block);
+    latency_.Add("picked", static_cast<double>(now_ns - order[i].second.changed_ns) / 1e6);
   }
   return batch;
 }
@@ -168,6 +174,7 @@ void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& s
   if (has_surface || with_surface_.count(dirty.block) != 0) {
     Stopwatch watch;
     hooks_.publish(*encoded);
+    latency_.Add("published", static_cast<double>(WallClockNs() - dirty.changed_ns) / 1e6);
     std::lock_guard lock(mutex_);
     stats_.publish_ms += watch.ElapsedMs();
     ++stats_.blocks_sent;
@@ -194,6 +201,10 @@ void MeshStreamer::SendBatch(const std::vector<DirtyBlock>& batch) {
       stats_.sample_ms += watch.ElapsedMs();
     }
     for (size_t k = 0; k < blocks.size() && k < samples.size(); ++k) {
+      if (samples[k].surface_ruled_out) {
+        std::lock_guard lock(mutex_);
+        ++stats_.ruled_out;
+      }
       if (samples[k].paged_out) {
         paged_.try_emplace(blocks[k], batch[first + k]);
         std::lock_guard lock(mutex_);
@@ -206,15 +217,33 @@ void MeshStreamer::SendBatch(const std::vector<DirtyBlock>& batch) {
   }
 }
 
+void MeshStreamer::WaitForWork(std::unique_lock<std::mutex>& lock) {
+  const auto now = std::chrono::steady_clock::now();
+  auto until = now + std::chrono::milliseconds(options_.period_ms);
+  if (next_resend_ > now) until = std::min(until, next_resend_);
+  if (!hooks_.wait_dirty) {
+    cv_.wait_until(lock, until, [this] { return stop_; });
+    return;
+  }
+  const auto ms = std::chrono::ceil<std::chrono::milliseconds>(until - now).count();
+  lock.unlock();
+  hooks_.wait_dirty(static_cast<int>(std::max<int64_t>(1, ms)));
+  lock.lock();
+}
+
 void MeshStreamer::Loop() {
   LowerThreadPriority(options_.nice);
-  const auto period = std::chrono::milliseconds(options_.period_ms);
   auto last = std::chrono::steady_clock::now();
   bool sent = false;
   std::unique_lock lock(mutex_);
   while (!stop_) {
-    // After a batch, straight on while blocks wait and the budget lasts; else a period's rest.
-    cv_.wait_for(lock, sent ? std::chrono::milliseconds(1) : period, [this] { return stop_; });
+    // After a batch, straight on while blocks wait and the budget lasts; else until fusion
+    // changes blocks, a held-back block is due, or a period passed.
+    if (sent) {
+      cv_.wait_for(lock, std::chrono::milliseconds(1), [this] { return stop_; });
+    } else {
+      WaitForWork(lock);
+    }
     if (stop_) break;
     TakeChangesLocked();
     const auto now = std::chrono::steady_clock::now();
@@ -263,9 +292,13 @@ bool MeshStreamer::WaitIdle(double timeout_s) {
 }
 
 MeshStreamerStats MeshStreamer::Stats() const {
+  const std::map<std::string, DurationSummary> latency = latency_.Summaries();
   std::lock_guard lock(mutex_);
   MeshStreamerStats stats = stats_;
   stats.blocks_pending = pending_.size();
+  if (auto it = latency.find("picked"); it != latency.end()) stats.changed_to_picked = it->second;
+  if (auto it = latency.find("published"); it != latency.end())
+    stats.changed_to_published = it->second;
   return stats;
 }
 

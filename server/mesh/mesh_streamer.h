@@ -18,6 +18,7 @@
 
 #include <Eigen/Core>
 
+#include "common/stage_timer.h"
 #include "common/status.h"
 #include "server/map/block_extract.h"
 #include "server/mesh/block_mesh.h"
@@ -91,6 +92,10 @@ struct MeshStreamerStats {
   uint64_t blocks_meshed = 0;    // blocks sampled and meshed (sent or not)
   uint64_t paged_skips = 0;      // blocks found (partly) on disk: not sent, retried later
   uint64_t blocks_paged = 0;     // of them, waiting for their retry now
+  uint64_t ruled_out = 0;        // of blocks_meshed, without surface bricks: not copied
+  // From a block's first unsent change to its batch being picked, and to its publication (the
+  // most recent changes), milliseconds.
+  DurationSummary changed_to_picked, changed_to_published;
   // Time the thread spent per stage, milliseconds in all: the copy under the map's lock (waiting
   // for it included), the surface nets, Draco, and the sink (DDS write); and its CPU time.
   double sample_ms = 0, mesh_ms = 0, encode_ms = 0, publish_ms = 0, cpu_ms = 0;
@@ -100,6 +105,9 @@ struct MeshStreamerStats {
 struct MeshStreamerHooks {
   // Changed blocks since the last call (the caller's dirty set, emptied).
   std::function<std::vector<DirtyBlock>()> take_dirty;
+  // Optional: waits up to the given milliseconds for changed blocks (the mesher wakes when
+  // fusion marks them instead of at its next period).
+  std::function<bool(int)> wait_dirty;
   // The blocks' samples, in order, copied under one hold of the map's shared lock.
   std::function<std::vector<map::BlockSamples>(const std::vector<Eigen::Vector3i>&)> sample;
   // Members' newest positions in the world (empty: none known; every block is as near).
@@ -138,6 +146,8 @@ class MeshStreamer {
                                           const std::vector<Eigen::Vector3d>& members_W);
   // Blocks the budget allows this period, from the CPU and block tokens.
   size_t BatchBudget(double elapsed_s);
+  // Until new changes arrive, the next resend is due, or a period passed. Caller holds `lock`.
+  void WaitForWork(std::unique_lock<std::mutex>& lock);
   // Samples (in batches under the map's lock), meshes, encodes and publishes `batch`.
   void SendBatch(const std::vector<DirtyBlock>& batch);
   void SendBlock(const DirtyBlock& dirty, const map::BlockSamples& samples);
@@ -152,6 +162,9 @@ class MeshStreamer {
   std::map<Eigen::Vector3i, DirtyBlock, BlockLess> paged_;
   std::chrono::steady_clock::time_point paged_retry_;
   std::map<Eigen::Vector3i, std::chrono::steady_clock::time_point, BlockLess> last_sent_;
+  // The earliest time a pending block held back by min_resend_ms becomes due (NextBatchLocked).
+  std::chrono::steady_clock::time_point next_resend_ = std::chrono::steady_clock::time_point::max();
+  StageTimings latency_;  // "picked" and "published" (thread safe)
   double block_tokens_ = 0, cpu_tokens_ms_ = 0;
   double cpu_ms_per_block_ = 1;  // measured, smoothed
 

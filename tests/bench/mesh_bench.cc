@@ -283,14 +283,17 @@ void ReportMesher(const mesh::MeshStreamerStats& m, double walk_s) {
   Progress(
       "mesh: mesher took %llu changes (%.0f/s), meshed %llu blocks (%.0f/s), sent %llu, "
       "%llu pending; per block meshed %.2f ms sample, %.2f ms mesh, %.2f ms Draco, %.2f ms "
-      "write; busy %.0f %% of the walk, CPU %.0f %% of a core\n",
+      "write; busy %.0f %% of the walk, CPU %.0f %% of a core; %llu ruled out uncopied; "
+      "change to pick p50 %.0f p95 %.0f ms, to publish p50 %.0f p95 %.0f ms\n",
       static_cast<unsigned long long>(m.blocks_taken), static_cast<double>(m.blocks_taken) / walk_s,
       static_cast<unsigned long long>(m.blocks_meshed),
       static_cast<double>(m.blocks_meshed) / walk_s, static_cast<unsigned long long>(m.blocks_sent),
       static_cast<unsigned long long>(m.blocks_pending), m.sample_ms / n, m.mesh_ms / n,
       m.encode_ms / n, m.publish_ms / n,
       100 * (m.sample_ms + m.mesh_ms + m.encode_ms + m.publish_ms) / (1000 * walk_s),
-      100 * m.cpu_ms / (1000 * walk_s));
+      100 * m.cpu_ms / (1000 * walk_s), static_cast<unsigned long long>(m.ruled_out),
+      m.changed_to_picked.median_ms, m.changed_to_picked.p95_ms, m.changed_to_published.median_ms,
+      m.changed_to_published.p95_ms);
 }
 
 Result<Metrics> RunMeshBench(const SuiteOptions&) {

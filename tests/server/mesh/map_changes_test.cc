@@ -1,10 +1,13 @@
 // What reaches the viewers' mesh from the real map: a label written on the surface marks its
 // leaf dirty (so viewers see class changes), and a block paged out to disk before it is meshed
-// is sent neither empty nor stale, but meshed once it is back.
+// is sent neither empty nor stale, but meshed once it is back; blocks the map rules out before
+// copying them hold no surface.
 #include <chrono>
 #include <filesystem>
 #include <mutex>
+#include <set>
 #include <thread>
+#include <tuple>
 #include <utility>
 #include <vector>
 
@@ -40,6 +43,41 @@ TEST(MapChanges, ALabelWrittenOnTheSurfaceMarksItsLeafDirty) {
   const std::pair<map::VoxelKey, map::VoxelLabel> weaker{key, {4, map::Provenance::kPredicted}};
   EXPECT_EQ(plane.map.WriteLabels({&weaker, 1}), 0u);
   EXPECT_TRUE(plane.map.TakeDirtyLeaves().empty());
+}
+
+// The mesher's test rules out only blocks whose mesh is empty: every block around a fused plane
+// (the plane's, those in its truncation band, those beside it) sampled with and without it.
+TEST(MapChanges, BlocksRuledOutBeforeCopyingHoldNoSurface) {
+  map::testing::FusedPlane plane;
+  std::set<std::tuple<int, int, int>> near;
+  for (const Eigen::Vector3i& leaf : plane.map.TakeDirtyLeaves()) {
+    const Eigen::Vector3i b = map::BlockOfVoxel(leaf, kBlockVoxels);
+    for (int dx = -1; dx <= 1; ++dx)
+      for (int dy = -1; dy <= 1; ++dy)
+        for (int dz = -1; dz <= 1; ++dz) near.insert({b.x() + dx, b.y() + dy, b.z() + dz});
+  }
+  const MeshingOptions meshing;
+  const map::SurfaceTest test{0.5 * meshing.max_jump_voxels * plane.map.options().voxel_size_m,
+                              meshing.min_weight};
+  size_t ruled_out = 0, with_surface = 0;
+  for (const auto& [x, y, z] : near) {
+    const map::BlockSamples whole = plane.map.SampleBlock({x, y, z}, kBlockVoxels);
+    const map::BlockSamples tested = plane.map.SampleBlock({x, y, z}, kBlockVoxels, test);
+    const BlockMesh mesh = MeshBlock(whole, meshing);
+    if (tested.surface_ruled_out) {
+      ++ruled_out;
+      EXPECT_TRUE(mesh.empty()) << x << " " << y << " " << z;
+      EXPECT_TRUE(MeshBlock(tested, meshing).empty());
+      continue;
+    }
+    with_surface += !mesh.empty();
+    const BlockMesh same = MeshBlock(tested, meshing);
+    EXPECT_EQ(same.positions_W, mesh.positions_W);
+    EXPECT_EQ(same.class_id, mesh.class_id);
+    EXPECT_EQ(same.faces, mesh.faces);
+  }
+  EXPECT_GT(with_surface, 4u);
+  EXPECT_GT(ruled_out, 4u);
 }
 
 TEST(MapChanges, APagedOutBlockIsNotSentEmptyAndIsMeshedWhenBack) {
