@@ -83,6 +83,8 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     far_delay_ms_per_m: 10
     sample_batch: 32
     min_resend_ms: 250
+    colour_bits: 5
+    fusion_yield_ms: 0
   }
   objects {
     detectors_config: "deploy/objects.pbtxt"

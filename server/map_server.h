@@ -147,6 +147,8 @@ class MapServer {
   std::vector<mesh::DirtyBlock> TakeDirtyBlocks();
   // Waits until blocks are dirty or timeout_ms passed; whether any are. Thread safe.
   bool WaitForDirtyBlocks(int timeout_ms);
+  // Waits while a frame is being fused, at most max_ms; the milliseconds waited. Thread safe.
+  double WaitWhileFusing(int max_ms);
   // One block's values, copied under the shared map lock (never delays fusion for long).
   map::BlockSamples SampleBlock(const Eigen::Vector3i& block);
   // Blocks' values in order, copied under the shared map lock, which a fusion slice waiting for

@@ -21,6 +21,8 @@ mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions&
   out.far_delay_ms_per_m = in.far_delay_ms_per_m();
   out.sample_batch = in.sample_batch();
   out.min_resend_ms = in.min_resend_ms();
+  out.draco.colour_bits = in.colour_bits();
+  out.fusion_yield_ms = in.fusion_yield_ms();
   return out;
 }
 
@@ -62,6 +64,7 @@ std::unique_ptr<mesh::MeshStreamer> MapServer::StartMeshStreamer(
   mesh::MeshStreamerHooks hooks;
   hooks.take_dirty = [this] { return TakeDirtyBlocks(); };
   hooks.wait_dirty = [this](int timeout_ms) { return WaitForDirtyBlocks(timeout_ms); };
+  hooks.wait_fusion = [this](int max_ms) { return WaitWhileFusing(max_ms); };
   // The surface nets mesh sign changes at most max_jump_voxels apart between samples observed
   // min_weight: the map rules out blocks that have none before copying them whole.
   const map::SurfaceTest test{0.5 * options.meshing.max_jump_voxels * options.voxel_size_m,
@@ -113,6 +116,14 @@ void MapServer::MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins
     for (const Eigen::Vector3i& block : blocks) dirty_blocks_.try_emplace(block, now);
   }
   dirty_blocks_cv_.notify_all();
+}
+
+double MapServer::WaitWhileFusing(int max_ms) {
+  Stopwatch watch;
+  while (frames_fusing_.load(std::memory_order_acquire) > 0 && watch.ElapsedMs() < max_ms) {
+    std::this_thread::sleep_for(std::chrono::microseconds(500));
+  }
+  return watch.ElapsedMs();
 }
 
 bool MapServer::WaitForDirtyBlocks(int timeout_ms) {

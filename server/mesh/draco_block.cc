@@ -1,5 +1,7 @@
 #include "server/mesh/draco_block.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <memory>
 
@@ -27,7 +29,14 @@ int AddAttribute(draco::GeometryAttribute::Type type, int components, draco::Dat
   return mesh->AddAttribute(attribute, true, static_cast<uint32_t>(count));
 }
 
-std::unique_ptr<draco::Mesh> ToDraco(const BlockMesh& in) {
+// A colour channel rounded to the nearest multiple of 2^(8 - bits), 255 for the top level.
+uint8_t KeepColourBits(uint8_t value, int bits) {
+  if (bits >= 8) return value;
+  const int step = 1 << (8 - bits);
+  return static_cast<uint8_t>(std::min(255, (value + step / 2) / step * step));
+}
+
+std::unique_ptr<draco::Mesh> ToDraco(const BlockMesh& in, int colour_bits) {
   auto mesh = std::make_unique<draco::Mesh>();
   const size_t n = in.vertex_count();
   mesh->set_num_points(static_cast<uint32_t>(n));
@@ -40,7 +49,10 @@ std::unique_ptr<draco::Mesh> ToDraco(const BlockMesh& in) {
   for (size_t i = 0; i < n; ++i) {
     const draco::AttributeValueIndex v(static_cast<uint32_t>(i));
     mesh->attribute(position)->SetAttributeValue(v, in.positions_W[i].data());
-    mesh->attribute(colour)->SetAttributeValue(v, in.rgb[i].data());
+    const std::array<uint8_t, 3> rgb = {KeepColourBits(in.rgb[i][0], colour_bits),
+                                        KeepColourBits(in.rgb[i][1], colour_bits),
+                                        KeepColourBits(in.rgb[i][2], colour_bits)};
+    mesh->attribute(colour)->SetAttributeValue(v, rgb.data());
     mesh->attribute(class_id)->SetAttributeValue(v, &in.class_id[i]);
   }
   mesh->SetNumFaces(in.face_count());
@@ -77,7 +89,7 @@ double QuantisationStepM(double voxel_size_m, const DracoOptions& options) {
 Result<std::string> EncodeBlockMesh(const BlockMesh& mesh, const BlockBounds& bounds,
                                     double voxel_size_m, const DracoOptions& options) {
   if (mesh.empty()) return Status(StatusCode::kInvalidArgument, "an empty mesh has no Draco");
-  std::unique_ptr<draco::Mesh> draco_mesh = ToDraco(mesh);
+  std::unique_ptr<draco::Mesh> draco_mesh = ToDraco(mesh, options.colour_bits);
   const double extent = (bounds.max_W - bounds.min_W).maxCoeff();
   const double step = QuantisationStepM(voxel_size_m, options);
   int bits = 1;

@@ -16,6 +16,9 @@ namespace paintbrush::mesh {
 struct DracoOptions {
   // Largest distance of a decoded vertex from the original, in voxels of the block's level.
   double max_vertex_error_voxels = 0.25;
+  // Bits kept of each colour channel (1..8): each channel is rounded to the nearest of 2^bits
+  // levels, at most half a level off, so that Draco's colour residuals shrink.
+  int colour_bits = 8;
   int encode_speed = 5;  // Draco's 0 (smallest) .. 10 (fastest)
   int decode_speed = 5;
 };

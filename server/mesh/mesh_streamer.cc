@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <cmath>
 #include <ctime>
+#include <functional>
 #include <limits>
 #include <utility>
 
@@ -54,7 +55,10 @@ Status MeshStreamerOptions::Validate() const {
   if (sample_batch < 1 || sample_batch > 1024) return bad("sample_batch", "must be in 1..1024");
   if (min_resend_ms < 0 || min_resend_ms > 60000)
     return bad("min_resend_ms", "must be in 0..60000");
+  if (fusion_yield_ms < 0 || fusion_yield_ms > 10000)
+    return bad("fusion_yield_ms", "must be in 0..10000");
   if (!(voxel_size_m > 0)) return bad("voxel_size_m", "must be > 0");
+  if (draco.colour_bits < 1 || draco.colour_bits > 8) return bad("colour_bits", "must be in 1..8");
   if (Status s = meshing.Validate(); !s.ok()) return bad("min_weight", s.message());
   return Status::Ok();
 }
@@ -170,8 +174,15 @@ void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& s
   encoded->block_voxels = options_.block_voxels;
   encoded->changed_ns = dirty.changed_ns;
   const bool has_surface = !encoded->draco.empty();
+  const size_t hash = std::hash<std::string>{}(encoded->draco);
+  auto held = with_surface_.find(dirty.block);
+  if (has_surface && held != with_surface_.end() && held->second == hash) {
+    std::lock_guard lock(mutex_);  // viewers hold these very bytes: nothing changes for them
+    ++stats_.unchanged;
+    return;
+  }
   // A block without surface is sent only to clear what viewers hold of it.
-  if (has_surface || with_surface_.count(dirty.block) != 0) {
+  if (has_surface || held != with_surface_.end()) {
     Stopwatch watch;
     hooks_.publish(*encoded);
     latency_.Add("published", static_cast<double>(WallClockNs() - dirty.changed_ns) / 1e6);
@@ -182,15 +193,25 @@ void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& s
   }
   last_sent_[dirty.block] = std::chrono::steady_clock::now();
   if (has_surface) {
-    with_surface_.insert(dirty.block);
+    with_surface_[dirty.block] = hash;
   } else {
     with_surface_.erase(dirty.block);
   }
 }
 
+void MeshStreamer::YieldToFusion(double* left_ms) {
+  if (!hooks_.wait_fusion || *left_ms <= 0) return;
+  const double waited_ms = hooks_.wait_fusion(static_cast<int>(std::ceil(*left_ms)));
+  *left_ms -= waited_ms;
+  std::lock_guard lock(mutex_);
+  stats_.fusion_wait_ms += waited_ms;
+}
+
 void MeshStreamer::SendBatch(const std::vector<DirtyBlock>& batch) {
   const auto step = static_cast<size_t>(options_.sample_batch);
+  double yield_left_ms = options_.fusion_yield_ms;
   for (size_t first = 0; first < batch.size(); first += step) {
+    YieldToFusion(&yield_left_ms);
     std::vector<Eigen::Vector3i> blocks;
     for (size_t i = first; i < std::min(batch.size(), first + step); ++i)
       blocks.push_back(batch[i].block);
@@ -212,6 +233,7 @@ void MeshStreamer::SendBatch(const std::vector<DirtyBlock>& batch) {
         stats_.blocks_paged = paged_.size();
         continue;
       }
+      if (!samples[k].empty()) YieldToFusion(&yield_left_ms);
       SendBlock(batch[first + k], samples[k]);
     }
   }

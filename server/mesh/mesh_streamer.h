@@ -76,6 +76,9 @@ struct MeshStreamerOptions {
   // A block is meshed again at most this often: a block in view changes with every frame, and
   // its changes in between go out as one (less CPU and bandwidth, at most this much latency).
   int min_resend_ms = 250;
+  // While a frame fuses, the mesher waits for it (hooks.wait_fusion) at most this long per batch:
+  // on a machine of few cores its work falls between frames instead of slowing their fusion.
+  int fusion_yield_ms = 0;
   MeshingOptions meshing;
   DracoOptions draco;
   // INVALID_ARGUMENT naming the field when a value is out of its range.
@@ -93,12 +96,14 @@ struct MeshStreamerStats {
   uint64_t paged_skips = 0;      // blocks found (partly) on disk: not sent, retried later
   uint64_t blocks_paged = 0;     // of them, waiting for their retry now
   uint64_t ruled_out = 0;        // of blocks_meshed, without surface bricks: not copied
+  uint64_t unchanged = 0;        // of blocks_meshed, the same bytes as last sent: not resent
   // From a block's first unsent change to its batch being picked, and to its publication (the
   // most recent changes), milliseconds.
   DurationSummary changed_to_picked, changed_to_published;
   // Time the thread spent per stage, milliseconds in all: the copy under the map's lock (waiting
   // for it included), the surface nets, Draco, and the sink (DDS write); and its CPU time.
   double sample_ms = 0, mesh_ms = 0, encode_ms = 0, publish_ms = 0, cpu_ms = 0;
+  double fusion_wait_ms = 0;  // waiting for fusing frames to finish (fusion_yield_ms)
 };
 
 // What the streamer reads from the map and where it sends blocks. Called on the meshing thread.
@@ -108,6 +113,8 @@ struct MeshStreamerHooks {
   // Optional: waits up to the given milliseconds for changed blocks (the mesher wakes when
   // fusion marks them instead of at its next period).
   std::function<bool(int)> wait_dirty;
+  // Optional: waits while a frame fuses, at most the given milliseconds; the milliseconds waited.
+  std::function<double(int)> wait_fusion;
   // The blocks' samples, in order, copied under one hold of the map's shared lock.
   std::function<std::vector<map::BlockSamples>(const std::vector<Eigen::Vector3i>&)> sample;
   // Members' newest positions in the world (empty: none known; every block is as near).
@@ -151,12 +158,16 @@ class MeshStreamer {
   // Samples (in batches under the map's lock), meshes, encodes and publishes `batch`.
   void SendBatch(const std::vector<DirtyBlock>& batch);
   void SendBlock(const DirtyBlock& dirty, const map::BlockSamples& samples);
+  // Waits while a frame fuses, taking what it waited from *left_ms (the batch's allowance).
+  void YieldToFusion(double* left_ms);
 
   const MeshStreamerOptions options_;
   const MeshStreamerHooks hooks_;
 
   // The thread's own.
-  std::set<Eigen::Vector3i, BlockLess> with_surface_;  // sent with a mesh
+  // Blocks sent with a mesh, and a hash of the Draco bytes last sent: a block meshed again to
+  // the same bytes (a neighbour's change that missed its cells) is not sent again.
+  std::map<Eigen::Vector3i, size_t, BlockLess> with_surface_;
   // Blocks whose samples were on disk (paging): sent neither empty nor stale; back to pending_
   // every kPagedRetry, meshed once they are resident again.
   std::map<Eigen::Vector3i, DirtyBlock, BlockLess> paged_;

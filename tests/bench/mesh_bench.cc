@@ -1,8 +1,8 @@
 // Bench suite "mesh": the map's mesh blocks on the street walk as the product sees it: the glasses'
 // own stereo depth and VO poses (tests/bench/glasses_walk.h, seed 1, 640×480), its first
 // kWalkFrames frames fed at 15 Hz into a real MapServer configured for the rig, with its DDS side
-// on loopback. Once without meshing (the mapper's fuse p95 alone), then with it and a viewer
-// subscribed from the start (live latency and bandwidth, and where the mesher's time goes); then a
+// on loopback, a viewer subscribed from the start. Once without meshing (the mapper's fuse p95
+// alone), then with it (live latency and bandwidth, and where the mesher's time goes); then a
 // late viewer's sync time, and every block of the final map meshed and encoded again to time it,
 // weigh Draco against binary PLY, check the decoded vertices and measure the mesh against the
 // TSDF's zero crossing in the block's samples.
@@ -234,8 +234,11 @@ void CompareWithVdb(const map::BlockSamples& samples, const mesh::MeshingOptions
 Result<BlockFigures> MeasureBlocks(server::MapServer* server,
                                    const std::vector<viewer::BlockSummary>& blocks) {
   BlockFigures f;
-  const mesh::MeshingOptions meshing;
-  const mesh::DracoOptions draco;
+  // As the server meshes and encodes them (its colour bits among them).
+  const mesh::MeshStreamerOptions streamer =
+      server::MeshStreamerOptionsFromProto(server->mesh_options());
+  const mesh::MeshingOptions meshing = streamer.meshing;
+  const mesh::DracoOptions draco = streamer.draco;
   for (const viewer::BlockSummary& b : blocks) {
     Stopwatch sample_watch;
     const map::BlockSamples samples = server->SampleBlock(b.block);
@@ -283,7 +286,8 @@ void ReportMesher(const mesh::MeshStreamerStats& m, double walk_s) {
   Progress(
       "mesh: mesher took %llu changes (%.0f/s), meshed %llu blocks (%.0f/s), sent %llu, "
       "%llu pending; per block meshed %.2f ms sample, %.2f ms mesh, %.2f ms Draco, %.2f ms "
-      "write; busy %.0f %% of the walk, CPU %.0f %% of a core; %llu ruled out uncopied; "
+      "write; busy %.0f %% of the walk, CPU %.0f %% of a core; %llu ruled out uncopied, %llu "
+      "unchanged; %.1f s waiting for fusing frames; "
       "change to pick p50 %.0f p95 %.0f ms, to publish p50 %.0f p95 %.0f ms\n",
       static_cast<unsigned long long>(m.blocks_taken), static_cast<double>(m.blocks_taken) / walk_s,
       static_cast<unsigned long long>(m.blocks_meshed),
@@ -292,6 +296,7 @@ void ReportMesher(const mesh::MeshStreamerStats& m, double walk_s) {
       m.encode_ms / n, m.publish_ms / n,
       100 * (m.sample_ms + m.mesh_ms + m.encode_ms + m.publish_ms) / (1000 * walk_s),
       100 * m.cpu_ms / (1000 * walk_s), static_cast<unsigned long long>(m.ruled_out),
+      static_cast<unsigned long long>(m.unchanged), m.fusion_wait_ms / 1000,
       m.changed_to_picked.median_ms, m.changed_to_picked.p95_ms, m.changed_to_published.median_ms,
       m.changed_to_published.p95_ms);
 }
@@ -304,7 +309,16 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
   if (!walk.ok()) return walk.status();
   double fuse_p95_alone = 0, cpu_s_alone = 0;
   {
-    server::MapServer alone(WalkServerOptions(**glasses, false));
+    // The same server with its DDS side and a subscribed viewer, meshing off: the difference
+    // to the second walk is the meshing alone.
+    const proto::ServerOptions options = WalkServerOptions(**glasses, false);
+    server::MapServer alone(options);
+    auto frontend = server::DdsFrontend::Create(&alone, options);
+    if (!frontend.ok()) return frontend.status();
+    auto participant = transport::Participant::Create(kDomain);
+    if (!participant.ok()) return participant.status();
+    auto viewer = viewer::MapSubscriber::Create(**participant, "tile-0");
+    if (!viewer.ok()) return viewer.status();
     const double cpu_start_s = ProcessCpuS();
     Result<double> p95 = FeedWalk(*walk, &alone);
     cpu_s_alone = ProcessCpuS() - cpu_start_s;

@@ -141,6 +141,46 @@ TEST(DracoBlock, RoundTripKeepsVerticesWithinTheQuantisation) {
   EXPECT_LT(bytes->size() * 4, RawPlyBytes(mesh));
 }
 
+// Colour kept at fewer bits: every channel within half a level of the original, on one of the
+// 2^bits levels, and the block smaller than with every bit kept.
+TEST(DracoBlock, FewerColourBitsKeepColoursWithinHalfALevel) {
+  const Eigen::Vector3i block(1, 0, -1);
+  const Eigen::Vector3d centre =
+      (block * kBlockVoxels).cast<double>() * kVoxel + Eigen::Vector3d::Constant(0.6);
+  map::BlockSamples samples = SphereSamples(block, centre, 0.45);
+  for (size_t i = 0; i < samples.colour.size(); ++i) {  // a colour per sample, all levels
+    const auto c = static_cast<int32_t>((i * 2654435761u) & 0xffffff);
+    samples.colour[i] = c;
+  }
+  const BlockMesh mesh = MeshBlock(samples, {});
+  ASSERT_FALSE(mesh.empty());
+  const BlockBounds bounds = BoundsOfBlock(block, kBlockVoxels, kVoxel);
+  DracoOptions all_bits;
+  DracoOptions five_bits;
+  five_bits.colour_bits = 5;
+  Result<std::string> full = EncodeBlockMesh(mesh, bounds, kVoxel, all_bits);
+  Result<std::string> fewer = EncodeBlockMesh(mesh, bounds, kVoxel, five_bits);
+  ASSERT_TRUE(full.ok() && fewer.ok());
+  Result<BlockMesh> decoded = DecodeBlockMesh(*fewer, bounds, 0.5 * kVoxel);
+  ASSERT_TRUE(decoded.ok()) << decoded.status().ToString();
+  ASSERT_EQ(decoded->vertex_count(), mesh.vertex_count());
+  // Draco may reorder vertices: match each decoded vertex to the original at its position.
+  for (size_t i = 0; i < decoded->vertex_count(); ++i) {
+    size_t nearest = 0;
+    for (size_t j = 1; j < mesh.vertex_count(); ++j) {
+      if ((mesh.positions_W[j] - decoded->positions_W[i]).squaredNorm() <
+          (mesh.positions_W[nearest] - decoded->positions_W[i]).squaredNorm())
+        nearest = j;
+    }
+    for (int c = 0; c < 3; ++c) {
+      const int got = decoded->rgb[i][c], was = mesh.rgb[nearest][c];
+      EXPECT_LE(std::abs(got - was), 4) << i << " channel " << c;
+      EXPECT_TRUE(got % 8 == 0 || got == 255) << got;
+    }
+  }
+  EXPECT_LT(fewer->size(), full->size());
+}
+
 TEST(DracoBlock, CoarseLevelStaysInsideItsBlock) {
   const map::BlockSamples samples =
       SphereSamples({0, 0, 0}, Eigen::Vector3d(0.64, 0.64, 0.64), 0.4);

@@ -1,6 +1,7 @@
 // The background mesher's policy against exact truth: a block that changes again before it is
-// sent is sent once, blocks near a member go first and far ones still follow, and a block that
-// lost its surface is sent empty only if viewers hold a mesh of it.
+// sent is sent once, blocks near a member go first and far ones still follow, a block that lost
+// its surface is sent empty only if viewers hold a mesh of it, and one meshed again to the same
+// bytes is not sent again.
 #include "server/mesh/mesh_streamer.h"
 
 #include <algorithm>
@@ -19,8 +20,9 @@ namespace {
 constexpr double kVoxel = 0.04;
 constexpr int kBlockVoxels = 8;
 
-// A block's samples: a horizontal plane through the middle of the block (or no surface).
-map::BlockSamples PlaneSamples(const Eigen::Vector3i& block, bool surface) {
+// A block's samples: a horizontal plane through the middle of the block, `lift` voxels higher
+// (or no surface).
+map::BlockSamples PlaneSamples(const Eigen::Vector3i& block, bool surface, double lift = 0) {
   map::BlockSamples s;
   s.block = block;
   s.block_voxels = kBlockVoxels;
@@ -32,7 +34,7 @@ map::BlockSamples PlaneSamples(const Eigen::Vector3i& block, bool surface) {
   s.colour.assign(count, 0x808080);
   s.class_id.assign(count, 0);
   s.observed = count;
-  const double plane_z = (block.z() * kBlockVoxels + kBlockVoxels / 2 + 0.3) * kVoxel;
+  const double plane_z = (block.z() * kBlockVoxels + kBlockVoxels / 2 + 0.3 + lift) * kVoxel;
   for (int x = 0; x < dim; ++x)
     for (int y = 0; y < dim; ++y)
       for (int z = 0; z < dim; ++z) {
@@ -50,6 +52,7 @@ struct PlaneMap {
   std::vector<DirtyBlock> changes;  // handed out on the next take
   std::vector<Eigen::Vector3d> members_W;
   std::set<Eigen::Vector3i, BlockLess> without_surface;
+  double lift = 0;  // of every block's plane, voxels
   std::vector<EncodedBlock> published;
   std::vector<std::chrono::steady_clock::time_point> published_at;
 
@@ -63,7 +66,7 @@ struct PlaneMap {
       std::lock_guard lock(mutex);
       std::vector<map::BlockSamples> out;
       for (const Eigen::Vector3i& b : blocks)
-        out.push_back(PlaneSamples(b, !without_surface.count(b)));
+        out.push_back(PlaneSamples(b, !without_surface.count(b), lift));
       return out;
     };
     hooks.member_positions = [this] {
@@ -157,17 +160,47 @@ TEST(MeshStreamer, ABlockIsMeshedAgainAtMostEveryMinResendMs) {
     std::lock_guard lock(side.mutex);
     ASSERT_EQ(side.published.size(), 1u);
     side.changes = {{{0, 0, 0}, 2}};  // changed again at once
+    side.lift = 1;
   }
   std::this_thread::sleep_for(std::chrono::milliseconds(150));
   {
     std::lock_guard lock(side.mutex);
     side.changes = {{{0, 0, 0}, 3}};  // and again: both go out as one
+    side.lift = 2;
   }
   ASSERT_TRUE(streamer.WaitIdle(20));
   std::lock_guard lock(side.mutex);
   ASSERT_EQ(side.published.size(), 2u);
   EXPECT_EQ(side.published[1].changed_ns, 2);
   EXPECT_GE(side.published_at[1] - side.published_at[0], std::chrono::milliseconds(400));
+}
+
+TEST(MeshStreamer, ABlockMeshedAgainToTheSameBytesIsNotResent) {
+  PlaneMap side;
+  side.changes = {{{0, 0, 0}, 1}, {{1, 0, 0}, 1}};
+  MeshStreamerOptions options = SlowOptions();
+  options.max_blocks_per_s = 1000;
+  options.min_resend_ms = 0;
+  MeshStreamer streamer(options, side.Hooks());
+  ASSERT_TRUE(streamer.WaitIdle(20));
+  {
+    std::lock_guard lock(side.mutex);
+    ASSERT_EQ(side.published.size(), 2u);
+    side.changes = {{{0, 0, 0}, 2}, {{1, 0, 0}, 2}};  // marked, but the samples are the same
+  }
+  ASSERT_TRUE(streamer.WaitIdle(20));
+  {
+    std::lock_guard lock(side.mutex);
+    EXPECT_EQ(side.published.size(), 2u);
+    side.lift = 0.5;  // now the surface moved
+    side.changes = {{{0, 0, 0}, 3}};
+  }
+  ASSERT_TRUE(streamer.WaitIdle(20));
+  EXPECT_EQ(streamer.Stats().unchanged, 2u);
+  std::lock_guard lock(side.mutex);
+  ASSERT_EQ(side.published.size(), 3u);
+  EXPECT_EQ(side.published[2].block, Eigen::Vector3i(0, 0, 0));
+  EXPECT_EQ(side.published[2].changed_ns, 3);
 }
 
 TEST(MeshStreamerOptions, OutOfRangeValuesNameTheirField) {
