@@ -88,6 +88,8 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     far_delay_ms_per_m: 10
     sample_batch: 32
     min_resend_ms: 250
+    colour_bits: 5
+    fusion_yield_ms: 0
   }
   objects {
     detectors_config: "deploy/objects.pbtxt"
@@ -357,6 +359,13 @@ std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
   return turn;
 }
 
+std::unique_lock<std::shared_mutex> MapServer::LockMapForFusion() {
+  fusion_lock_waiting_.fetch_add(1, std::memory_order_acq_rel);
+  std::unique_lock lock(map_mutex_);
+  fusion_lock_waiting_.fetch_sub(1, std::memory_order_acq_rel);
+  return lock;
+}
+
 Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& frame,
                                                              const std::string& journaled) {
   // Views wait for the frames that count here (LockMapForView), not for larger ones.
@@ -371,7 +380,7 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   std::unique_lock turn = TakeFusionTurn();
   {
     // Journaled before any of it is fused, in the order frames start: a crash replays it whole.
-    const std::unique_lock lock(map_mutex_);
+    const std::unique_lock lock = LockMapForFusion();
     if (Status s = JournalFrameLocked(journaled); !s.ok()) return s;
   }
   ++fusions_in_flight_;
@@ -388,7 +397,7 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   const auto exclusive = [&](const auto& step) {
     bool done;
     {
-      const std::unique_lock lock(map_mutex_);
+      const std::unique_lock lock = LockMapForFusion();
       Stopwatch hold;
       done = step();
       hold_max_ms = std::max(hold_max_ms, hold.ElapsedMs());
@@ -408,7 +417,7 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   std::vector<Eigen::Vector3i> changed_leaves;
   map::FusionSummary summary;
   {
-    const std::unique_lock lock(map_mutex_);
+    const std::unique_lock lock = LockMapForFusion();
     Stopwatch hold;
     summary = map_->FinishFusion(job.get());
     // Paging out drops leaves, which the other frames in flight hold: the last one does it.
