@@ -293,9 +293,9 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   always_on.mutable_mode()->set_mode(proto::ALWAYS_ON);
   if (Status s = (*probe)->SendCommand(always_on); !s.ok()) return s;
 
-  // The first pass of the room fills the empty map (and the server's first allocations): slower
-  // than any later one, and a baseline taken then would flatter every ratio. The baseline is the
-  // second pass, on the map as the attack cases find it.
+  // The first pass of the room fills the empty map (and makes the server's first allocations): it
+  // may be slower than later ones, and a baseline taken then would flatter every ratio. The
+  // baseline is the second pass, on the map as the attack cases find it.
   (void)RunCase("", server, **probe);
   const CaseResult baseline = RunCase("", server, **probe);
   if (!(baseline.p95_ms > 0)) return Status(StatusCode::kInternal, "the baseline client failed");
