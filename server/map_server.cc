@@ -326,17 +326,11 @@ FrameReply MapServer::SubmitFrame(const ClientKey& who, const proto::DepthFrame&
   return reply;
 }
 
-namespace {
-
-// Yields the processor until `waiting` falls below `seen` (a waiter took what was released) or a
-// bound of yields passes.
-void YieldUntilTaken(const std::atomic<int>& waiting, int seen) {
+void MapServer::YieldUntilTaken(const std::atomic<int>& waiting, int seen) {
   for (int spin = 0; spin < 1000 && waiting.load(std::memory_order_acquire) >= seen; ++spin) {
     std::this_thread::yield();
   }
 }
-
-}  // namespace
 
 std::unique_lock<std::mutex> MapServer::TakeTurnBetweenFrames() {
   between_frames_wanted_.fetch_add(1, std::memory_order_acq_rel);
@@ -487,11 +481,7 @@ std::shared_lock<std::shared_mutex> MapServer::LockMapForView(const Eigen::Vecto
   // takes the map between two slices. Frames larger than the glasses' are not waited for at all
   // (admission.views_wait_for_frame_pixels): their slices run between views.
   constexpr double kViewWaitSlices = 3;
-  const double max_wait_ms = kViewWaitSlices * options_.admission().fusion_slice_ms();
-  for (Stopwatch wait;
-       frames_fusing_.load(std::memory_order_acquire) > 0 && wait.ElapsedMs() < max_wait_ms;) {
-    std::this_thread::sleep_for(std::chrono::microseconds(500));
-  }
+  WaitWhileFusing(kViewWaitSlices * options_.admission().fusion_slice_ms());
   views_waiting_.fetch_add(1, std::memory_order_acq_rel);
   std::shared_lock lock(map_mutex_);
   views_waiting_.fetch_sub(1, std::memory_order_acq_rel);

@@ -147,8 +147,9 @@ class MapServer {
   std::vector<mesh::DirtyBlock> TakeDirtyBlocks();
   // Waits until blocks are dirty or timeout_ms passed; whether any are. Thread safe.
   bool WaitForDirtyBlocks(int timeout_ms);
-  // Waits while a frame is being fused, at most max_ms; the milliseconds waited. Thread safe.
-  double WaitWhileFusing(int max_ms);
+  // Waits while a frame is being fused (one counted in frames_fusing_), at most max_ms; the
+  // milliseconds waited. Thread safe.
+  double WaitWhileFusing(double max_ms);
   // One block's values, copied under the shared map lock (never delays fusion for long).
   map::BlockSamples SampleBlock(const Eigen::Vector3i& block);
   // Blocks' values in order, copied under the shared map lock, which a fusion slice waiting for
@@ -236,6 +237,9 @@ class MapServer {
                                                     const std::string& journaled);
   // The fusion turn (fusion_mutex_), counted in fusers_waiting_ while it waits.
   std::unique_lock<std::mutex> TakeFusionTurn();
+  // Yields the processor until `waiting` falls below `seen` (a waiter took what was released) or
+  // a bound of yields passes.
+  static void YieldUntilTaken(const std::atomic<int>& waiting, int seen);
   // The map held exclusively for a step of fusion, counted in fusion_lock_waiting_ while it
   // waits, so that the mesher's copy lets it in between two blocks.
   std::unique_lock<std::shared_mutex> LockMapForFusion();

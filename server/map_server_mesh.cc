@@ -118,7 +118,7 @@ void MapServer::MarkBlocksDirty(const std::vector<Eigen::Vector3i>& leaf_origins
   dirty_blocks_cv_.notify_all();
 }
 
-double MapServer::WaitWhileFusing(int max_ms) {
+double MapServer::WaitWhileFusing(double max_ms) {
   Stopwatch watch;
   while (frames_fusing_.load(std::memory_order_acquire) > 0 && watch.ElapsedMs() < max_ms) {
     std::this_thread::sleep_for(std::chrono::microseconds(500));
@@ -164,10 +164,7 @@ std::vector<map::BlockSamples> MapServer::SampleBlocks(const std::vector<Eigen::
       // batch's. The shared mutex lets readers in while a writer waits, so the copy steps aside.
       if (fusion_lock_waiting_.load(std::memory_order_acquire) > 0) {
         lock.unlock();
-        for (int spin = 0; spin < 1000 && fusion_lock_waiting_.load(std::memory_order_acquire) > 0;
-             ++spin) {
-          std::this_thread::yield();
-        }
+        YieldUntilTaken(fusion_lock_waiting_, 1);
         lock.lock();
       }
       samples.push_back(map_->SampleBlock(block, options_.mesh().block_voxels(), test));
