@@ -346,12 +346,13 @@ bool TsdfMap::BlockUsable(uint64_t block_key) {
 }
 
 void TsdfMap::PrepareFusionLeaves(std::vector<uint64_t>* leaf_keys) {
-  if (grids_->pages.paged.empty() && grids_->pages.refused.empty()) return;
+  const PageTable& pages = grids_->pages;
+  if (pages.paged.empty() && pages.refused.empty() && pages.held.empty()) return;
   std::unordered_map<uint64_t, bool> usable;  // BlockKey -> usable
   const auto keep = [&](uint64_t leaf_key) {
     const uint64_t block = BlockKey(LeafOriginFromKey(leaf_key));
     auto [it, inserted] = usable.try_emplace(block, true);
-    if (inserted) it->second = BlockUsable(block);
+    if (inserted) it->second = pages.held.count(block) == 0 && BlockUsable(block);
     return it->second;
   };
   leaf_keys->erase(std::remove_if(leaf_keys->begin(), leaf_keys->end(),

@@ -149,10 +149,9 @@ void TsdfMap::RestoreFramesFused(uint64_t frames_fused) { grids_->frames_fused =
 void TsdfMap::HoldBlocks(std::span<const uint64_t> block_keys, bool hold) {
   for (uint64_t key : block_keys) {
     if (hold) {
-      grids_->pages.refused.try_emplace(
-          key, Status(StatusCode::kUnavailable, "held while the journal is replayed"));
+      grids_->pages.held.insert(key);
     } else {
-      grids_->pages.refused.erase(key);
+      grids_->pages.held.erase(key);
     }
   }
 }

@@ -319,8 +319,10 @@ class TsdfMap {
   Status RestoreBlock(uint64_t block_key, const std::string& bytes, const std::string& name);
   // Sets the frames-fused count (the map revision) of a restored map.
   void RestoreFramesFused(uint64_t frames_fused);
-  // Keeps fusion and label writes out of these blocks (hold) or lets them in again: a journal
-  // replay must not fuse a frame twice into a block whose snapshot already holds it.
+  // Keeps fusion out of these blocks (hold) or lets it in again: a journal replay must not fuse
+  // a frame twice into a block whose snapshot already holds it. Label writes still go in: a
+  // replayed label may be newer than the block's copy, and one the copy already holds is written
+  // again in the journal's order, so the last label written wins as it did live.
   void HoldBlocks(std::span<const uint64_t> block_keys, bool hold);
   // FNV-1a of every resident leaf (origin, value mask, values) of the TSDF, weight and colour
   // grids (first) and of the label grid (second), in tree order: equal maps give equal values.

@@ -119,6 +119,9 @@ struct PageTable {
   std::string dir;                                 // the page folder, created on the first page-out
   std::unordered_map<uint64_t, PagedBlock> paged;  // BlockKey -> block on disk
   std::unordered_map<uint64_t, Status> refused;    // BlockKey -> why it could not be read back
+  // Blocks a journal replay keeps out of fusion (their snapshot copy already holds the frames
+  // being replayed); labels still go in, see TsdfMap::HoldBlocks().
+  std::unordered_set<uint64_t> held;
   uint64_t paged_leaves = 0;
   uint64_t page_outs = 0, page_ins = 0;
 };

@@ -157,6 +157,33 @@ TEST_F(PersistServerTest, SnapshotMidwayThenJournalRestoresTheSession) {
   EXPECT_EQ(again.Stats().journal_replayed(), 0u);
 }
 
+// The snapshot's blocks hold frames 0..3 and the label comes right after it, before frame 4:
+// replay keeps those blocks out of fusion until it passes frame 3, but the label must go in.
+TEST_F(PersistServerTest, LabelBetweenASnapshotAndTheNextFrameIsRestored) {
+  const auto run = [](MapServer* server, bool snapshot) {
+    for (int i = 0; i < 6; ++i) {
+      ASSERT_TRUE(server->SubmitFrame(kAlice, Frame(i)).status.ok());
+      if (i != 3) continue;
+      if (snapshot) {
+        ASSERT_TRUE(server->SaveSnapshot().ok());
+      }
+      ASSERT_TRUE(server->ApplyCommand(kAlice, Stroke(1, 40)).ok());
+      ASSERT_TRUE(server->ApplyCommand(kAlice, Label(1, "floor")).ok());
+    }
+  };
+  MapServer reference(Options(""));
+  run(&reference, false);
+  ASSERT_GT(reference.Stats().voxels_user_labelled(), 50u);
+  {
+    MapServer crashed(Options(dir_.path()));
+    run(&crashed, true);
+  }
+  MapServer restored(Options(dir_.path()));
+  EXPECT_TRUE(NotesMention(restored, "restored snapshot"));
+  EXPECT_EQ(restored.Stats().voxels_user_labelled(), reference.Stats().voxels_user_labelled());
+  EXPECT_EQ(restored.MapChecksums(), reference.MapChecksums());
+}
+
 TEST_F(PersistServerTest, TornAndCorruptJournalTailsAreCutWithANote) {
   CrashedRun(4);
   const std::vector<uint64_t> journals = persist::ListJournals(dir_.path());
