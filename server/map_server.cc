@@ -241,7 +241,7 @@ void MapServer::ForgetClients(const std::vector<std::string>& client_ids) {
     session = session->second.empty() ? sessions_.erase(session) : std::next(session);
   }
   for (const std::string& id : gone) {
-    if (joined.count(id) == 0) client_semantics_.erase(id);
+    if (!joined.contains(id)) client_semantics_.erase(id);
   }
 }
 

@@ -98,7 +98,7 @@ class MapServer {
   void MemberGone(const ClientKey& who);
 
   // Validates, fuses and (if asked) renders. Errors leave the map untouched and are counted.
-  FrameReply SubmitFrame(const ClientKey& who, const proto::DepthFrame& frame);
+  FrameReply SubmitFrame(const ClientKey& who, const proto::DepthFrame& message);
   Result<proto::RaycastView> RenderView(const ClientKey& who, const proto::ViewRequest& request);
   // Applies one command (stroke, label, mode, view, rename, object query). OK's message says what
   // was done; errors (INVALID_ARGUMENT, NOT_FOUND, RATE_LIMITED) change nothing and are counted.
@@ -452,7 +452,7 @@ class MapServer {
 };
 
 // Converts options to the map's and checks every range; INVALID_ARGUMENT naming the field.
-Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& options);
+Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& in);
 Status ValidateServerOptions(const proto::ServerOptions& options);
 // The object layer's options (server/map_server_objects.cc): the detectors' file, loaded and
 // completed (empty: the built-in defaults), and the check of the objects block (INVALID_ARGUMENT
@@ -460,7 +460,7 @@ Status ValidateServerOptions(const proto::ServerOptions& options);
 Result<proto::ObjectsOptions> LoadServerDetectorOptions(const proto::ServerObjectsOptions& options);
 Status ValidateServerObjectsOptions(const proto::ServerObjectsOptions& options);
 // The mesh blocks' options (server/map_server_mesh.cc); Validate() them.
-mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions& options);
+mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions& in);
 // The defaults of deploy/server.pbtxt, for fields a file leaves out.
 proto::ServerOptions DefaultServerOptions();
 // The pipeline's mode for a wire mode; INVALID_ARGUMENT for SEMANTIC_MODE_UNSPECIFIED and values
