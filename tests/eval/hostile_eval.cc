@@ -1,7 +1,7 @@
 // Eval suite "hostile": every attack class of paintbrush-hostile (tests/hostile/) against a real
-// paintbrush-server process on loopback, each for kCaseS while a normal paintbrush-client process
-// streams the room (320x240) at 15 Hz with a view per frame; first a baseline case without attack
-// (after a first pass that fills the map).
+// paintbrush-server process on loopback, each for CaseS() while a normal paintbrush-client
+// process streams the room (320x240) at 15 Hz with a view per frame; first a baseline case
+// without attack (after a first pass that fills the map).
 //  * cases, server_survived, hangs: attack cases run; after how many the server process was alive
 //    and answered; how many left it alive but not answering a view request within 10 s.
 //  * normal_client_p95_ms_baseline / _worst / _ratio_worst: the normal client's round-trip p95
@@ -54,13 +54,28 @@ using testing::BinaryPath;
 using testing::ChildProcess;
 
 constexpr int kDomain = 229;
-constexpr double kCaseS = 10;
+constexpr double kCaseS = 20;  // PAINTBRUSH_HOSTILE_CASE_S
 constexpr double kSettleS = 60;
 const char* const kAttacks[] = {
     "zero_focal_view", "zero_focal_frame", "brush_bomb",      "class_flood", "png_bomb",
     "huge_view",       "rotating_ids",     "bad_class_names", "malformed",   "big_frames"};
 
 std::string TempPath(const std::string& name) { return "/tmp/paintbrush_hostile_eval_" + name; }
+
+double EnvSeconds(const char* name, double fallback) {
+  const char* text = std::getenv(name);
+  if (text == nullptr) return fallback;
+  char* end = nullptr;
+  const double value = std::strtod(text, &end);
+  return end != text && value >= 0 ? value : fallback;
+}
+
+// How long each case runs (the normal client's stream, the attack): at 15 Hz, 20 s gives a p95
+// over about 300 round trips.
+double CaseS() {
+  static const double seconds = std::max(1.0, EnvSeconds("PAINTBRUSH_HOSTILE_CASE_S", kCaseS));
+  return seconds;
+}
 
 // The sum of the counts in the object after "key": {...}.
 double JsonCountsSum(const std::string& text, const std::string& key) {
@@ -160,7 +175,7 @@ std::unique_ptr<ChildProcess> StartNormalClient(const std::string& name) {
                            "session_id: \"normal-session\"\n";
   return std::make_unique<ChildProcess>(
       std::vector<std::string>{BinaryPath("paintbrush-client"), "--config", config, "--domain",
-                               std::to_string(kDomain), "--run-for", std::to_string(kCaseS)},
+                               std::to_string(kDomain), "--run-for", std::to_string(CaseS())},
       TempPath(name + ".client.log"));
 }
 
@@ -177,10 +192,10 @@ CaseResult RunCase(const std::string& attack, ChildProcess& server, RemoteMapSer
     hostile = std::make_unique<ChildProcess>(
         std::vector<std::string>{BinaryPath("paintbrush-hostile"), "--domain",
                                  std::to_string(kDomain), "--attack", attack, "--duration",
-                                 std::to_string(kCaseS), "--client-id", "attacker-" + attack},
+                                 std::to_string(CaseS()), "--client-id", "attacker-" + attack},
         TempPath(name + ".hostile.log"));
   }
-  client->Wait(kCaseS + 60);
+  client->Wait(CaseS() + 60);
   client->Stop();
   const std::string summary = LineStarting(client->Log(), "{\"client\"");
   result.p95_ms = JsonField(summary, "round_trip_ms_p95");
@@ -189,7 +204,7 @@ CaseResult RunCase(const std::string& attack, ChildProcess& server, RemoteMapSer
   result.normal_errors =
       JsonCountsSum(summary, "errors") + JsonCountsSum(summary, "command_errors");
   if (hostile) {
-    hostile->Wait(kCaseS + 60);
+    hostile->Wait(CaseS() + 60);
     hostile->Stop();
     const std::string tally = LineStarting(hostile->Log(), "{\"attack\"");
     result.hostile_sent = JsonField(tally, "sent");
@@ -223,14 +238,6 @@ std::vector<std::string> AttacksToRun() {
 }
 
 // Seconds from environment variable `name`, or `fallback` when it is unset or not a number.
-double EnvSeconds(const char* name, double fallback) {
-  const char* text = std::getenv(name);
-  if (text == nullptr) return fallback;
-  char* end = nullptr;
-  const double value = std::strtod(text, &end);
-  return end != text && value >= 0 ? value : fallback;
-}
-
 // A stage of the server's statistics, or nullptr when it never ran.
 const proto::StageTiming* StageOf(const proto::ServerStats& stats, const std::string& stage) {
   for (const proto::StageTiming& t : stats.timings()) {
