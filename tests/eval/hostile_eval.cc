@@ -22,7 +22,8 @@
 //    of fuse_hold_ms_max (one slice of a frame's fusion; big_frames sends frames at the 2 MPix
 //    limit; fuse_ms_max is the whole frame's, slices and the views between them),
 //    label_write_hold_ms_max (one slice of a label's writes) and semantic_write_hold_ms_max (the
-//    semantic worker's label write; the run is in ALWAYS_ON so that it predicts throughout);
+//    semantic worker's label write; the run is in ALWAYS_ON, and two classes are painted on the
+//    room before the baseline, so that it predicts throughout);
 //    fuse_hold_ms_p95: the 95th percentile of a frame's longest hold (the tail is the holder's
 //    threads preempted by the other processes on the same cores).
 //  * fuzz_inputs, fuzz_crashes: from the last scripts/fuzz.sh run (build-fuzz/fuzz_summary.json),
@@ -40,6 +41,7 @@
 #include <thread>
 #include <vector>
 
+#include "client/sim/room_sequence.h"
 #include "common/frame_codec.h"
 #include "common/options.h"
 #include "common/transport/remote_map_service.h"
@@ -288,6 +290,34 @@ std::vector<std::string> ServerCommand() {
   return command;
 }
 
+// Two classes painted on the room the normal client streams (its source's room: seed 1, the
+// same camera), each a stroke along an image row of one of its frames: the forest trains on
+// them, so that in ALWAYS_ON the semantic worker predicts and writes labels through every case.
+Status PaintTheRoom(RemoteMapService& probe) {
+  const client::sim::RoomSequence room(client::sim::RoomCamera(320, 240, 262.5), 1);
+  Result<RgbdFrame> frame = room.Frame(30);
+  if (!frame.ok()) return frame.status();
+  constexpr int kRows[] = {200, 110};
+  for (uint64_t id = 1; id <= 2; ++id) {
+    proto::Command stroke;
+    stroke.mutable_stroke()->set_stroke_id(id);
+    stroke.mutable_stroke()->set_brush_radius_m(0.15f);
+    const int row = kRows[id - 1];
+    for (int u = 20; u < 300; u += 10) {
+      const float z = frame->depth_m.at<float>(row, u);
+      if (!(z > 0)) continue;
+      const Eigen::Vector3d p = frame->T_W_C * frame->camera.Unproject(u, row, z);
+      for (int k = 0; k < 3; ++k) stroke.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
+    }
+    if (Status s = probe.SendCommand(stroke); !s.ok()) return s;
+    proto::Command label;
+    label.mutable_label()->set_stroke_id(id);
+    label.mutable_label()->set_class_name("painted" + std::to_string(id));
+    if (Status s = probe.SendCommand(label); !s.ok()) return s;
+  }
+  return Status::Ok();
+}
+
 Result<Metrics> RunHostile(const SuiteOptions&) {
   ChildProcess server(ServerCommand(), TempPath("server.log"));
   if (!server.started()) return Status(StatusCode::kNotFound, "cannot start paintbrush-server");
@@ -304,6 +334,7 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   // may be slower than later ones, and a baseline taken then would flatter every ratio. The
   // baseline is the second pass, on the map as the attack cases find it.
   (void)RunCase("", server, **probe);
+  if (Status s = PaintTheRoom(**probe); !s.ok()) return s;
   const CaseResult baseline = RunCase("", server, **probe);
   if (!(baseline.p95_ms > 0)) return Status(StatusCode::kInternal, "the baseline client failed");
   const double rss_baseline = RssMb(server.pid());
