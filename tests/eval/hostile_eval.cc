@@ -48,6 +48,7 @@
 #include "tests/eval/eval_suites.h"
 #include "tests/eval/fuzz_summary.h"
 #include "tests/integration/child_process.h"
+#include "tests/integration/room_script.h"
 
 namespace paintbrush::bench {
 namespace {
@@ -64,6 +65,7 @@ const char* const kAttacks[] = {
 
 std::string TempPath(const std::string& name) { return "/tmp/paintbrush_hostile_eval_" + name; }
 
+// Seconds from environment variable `name`, or `fallback` when it is unset or not a number.
 double EnvSeconds(const char* name, double fallback) {
   const char* text = std::getenv(name);
   if (text == nullptr) return fallback;
@@ -239,7 +241,6 @@ std::vector<std::string> AttacksToRun() {
   return attacks;
 }
 
-// Seconds from environment variable `name`, or `fallback` when it is unset or not a number.
 // A stage of the server's statistics, or nullptr when it never ran.
 const proto::StageTiming* StageOf(const proto::ServerStats& stats, const std::string& stage) {
   for (const proto::StageTiming& t : stats.timings()) {
@@ -299,16 +300,7 @@ Status PaintTheRoom(RemoteMapService& probe) {
   if (!frame.ok()) return frame.status();
   constexpr int kRows[] = {200, 110};
   for (uint64_t id = 1; id <= 2; ++id) {
-    proto::Command stroke;
-    stroke.mutable_stroke()->set_stroke_id(id);
-    stroke.mutable_stroke()->set_brush_radius_m(0.15f);
-    const int row = kRows[id - 1];
-    for (int u = 20; u < 300; u += 10) {
-      const float z = frame->depth_m.at<float>(row, u);
-      if (!(z > 0)) continue;
-      const Eigen::Vector3d p = frame->T_W_C * frame->camera.Unproject(u, row, z);
-      for (int k = 0; k < 3; ++k) stroke.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
-    }
+    const proto::Command stroke = testing::StrokeAlongRow(*frame, id, kRows[id - 1], 20, 300);
     if (Status s = probe.SendCommand(stroke); !s.ok()) return s;
     proto::Command label;
     label.mutable_label()->set_stroke_id(id);

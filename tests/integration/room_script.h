@@ -24,18 +24,25 @@ inline proto::DepthFrame ScriptRoomFrame(int i) {
   return FrameToProto(ScriptRoom().Frame(static_cast<uint64_t>(i)).value(), FrameEncoding{});
 }
 
-// A stroke of 10 points on the surface room frame `i` sees along image row `row`.
-inline proto::Command ScriptRoomStroke(uint64_t id, int i, int row) {
-  const RgbdFrame frame = ScriptRoom().Frame(static_cast<uint64_t>(i)).value();
+// A stroke (brush 0.15 m) on the surface `frame` sees along image row `row`: a point every 10
+// pixels from column u_begin to before u_end, where the depth is valid.
+inline proto::Command StrokeAlongRow(const RgbdFrame& frame, uint64_t id, int row, int u_begin,
+                                     int u_end) {
   proto::Command c;
   c.mutable_stroke()->set_stroke_id(id);
   c.mutable_stroke()->set_brush_radius_m(0.15f);
-  for (int u = 30; u < 130; u += 10) {
-    const Eigen::Vector3d p =
-        frame.T_W_C * frame.camera.Unproject(u, row, frame.depth_m.at<float>(row, u));
+  for (int u = u_begin; u < u_end; u += 10) {
+    const float z = frame.depth_m.at<float>(row, u);
+    if (!(z > 0)) continue;
+    const Eigen::Vector3d p = frame.T_W_C * frame.camera.Unproject(u, row, z);
     for (int k = 0; k < 3; ++k) c.mutable_stroke()->add_points_w(static_cast<float>(p[k]));
   }
   return c;
+}
+
+// A stroke of 10 points on the surface room frame `i` sees along image row `row`.
+inline proto::Command ScriptRoomStroke(uint64_t id, int i, int row) {
+  return StrokeAlongRow(ScriptRoom().Frame(static_cast<uint64_t>(i)).value(), id, row, 30, 130);
 }
 
 // Stroke `id` labelled with one of three classes.
