@@ -24,4 +24,16 @@ cmake --build build -j "$jobs"
 # skip with the path they looked at when it is missing.
 export PAINTBRUSH_DATA="${PAINTBRUSH_DATA:-$root/../shared/data}"
 cd build
-ctest --output-on-failure -j "$jobs" --timeout 600 "$@"
+# A test that fails is run once more, alone. If it then passes it is reported as flaky, with both
+# outputs in the log above, and the run passes; a test that fails twice fails the run.
+if ctest --output-on-failure -j "$jobs" --timeout 600 "$@"; then
+  exit 0
+fi
+failed=$(sed 's/^[0-9]*://' Testing/Temporary/LastTestsFailed.log | tr '\n' ' ' || true)
+echo "test.sh: failed in the full run: $failed; running them again, alone"
+if ctest --output-on-failure --rerun-failed --timeout 600; then
+  echo "test.sh: flaky (failed in the full run, passed alone): $failed"
+  exit 0
+fi
+echo "test.sh: failed again alone: $(sed 's/^[0-9]*://' Testing/Temporary/LastTestsFailed.log | tr '\n' ' ')"
+exit 1

@@ -3,6 +3,7 @@
 // this test as a second client that reads the object layer and queries it; malformed detections
 // and detections from a member whose role does not allow them are refused and counted.
 #include <cmath>
+#include <filesystem>
 #include <limits>
 #include <vector>
 
@@ -12,6 +13,7 @@
 #include "client/object_layer_subscriber.h"
 #include "client/sim/office_world.h"
 #include "common/frame_codec.h"
+#include "common/options.h"
 #include "common/transport/remote_map_service.h"
 #include "proto/objects.pb.h"
 #include "proto/status.pb.h"
@@ -266,6 +268,10 @@ TEST(RobotTest, MalformedDetectionsAndDetectionsOfOtherRolesAreRefusedAndCounted
 }
 
 TEST(RobotTest, RobotRunsTheDetectorsOnTheVlp16Recording) {
+  const std::string pcap = DataPath("lidar/vlp16-outdoor.pcap");
+  if (!std::filesystem::is_regular_file(pcap)) {
+    GTEST_SKIP() << "no VLP-16 capture at " << pcap << " (set PAINTBRUSH_DATA)";
+  }
   constexpr int kDomain = 192;
   auto server = StartServer(kDomain, "robot_pcap");
   ChildProcess robot({BinaryPath("paintbrush-client"), "--domain", std::to_string(kDomain),
