@@ -333,25 +333,25 @@ void MapServer::SemanticLoop() {
       pending_view_.reset();
     }
     next = std::chrono::steady_clock::now() + period;
-    // Reading (visibility, features, forest, CRF) shares the map with views; only writing the
-    // labels takes it exclusively. Between the two, fusion may change the map: labels decided on
-    // the slightly older state still go through the label rule (user labels always win).
+    // Reading (visibility, features, forest) shares the map with views; the CRF runs on a copy
+    // without the map; only writing the labels takes it exclusively. Meanwhile fusion and
+    // commands may change the map: labels decided on the slightly older state still go through
+    // the label rule (user labels always win).
     std::shared_lock read(map_mutex_);
     if (!semantics::PredictsIn(semantics_->mode())) continue;
     view.depth_m = map_->Raycast(view.camera, view.T_W_C, raycast_options_).depth_m;
     Stopwatch watch;
-    std::unique_lock write(map_mutex_, std::defer_lock);
-    Stopwatch hold;
-    const SemanticUpdateSummary summary = semantics_->Update(view, [&] {
-      read.unlock();
-      write.lock();
-      hold.Restart();
-    });
-    if (write.owns_lock()) {
+    SemanticUpdateLocking locking;
+    locking.done_reading = [&] { read.unlock(); };
+    locking.write = [this](const std::function<void()>& write) {
+      std::unique_lock lock(map_mutex_);
+      Stopwatch hold;
+      write();
       MarkBlocksDirty(map_->TakeDirtyLeaves());  // the labels' blocks, for viewers' classes
-      write.unlock();
       timings_.Add("hold_semantic_write", hold.ElapsedMs());
-    }
+    };
+    locking.labels_per_write = static_cast<size_t>(admission_.options().label_slice_labels());
+    const SemanticUpdateSummary summary = semantics_->Update(view, locking);
     if (read.owns_lock()) read.unlock();
     timings_.Add("semantic_update", watch.ElapsedMs());
     timings_.Add("semantic_features", summary.features_ms);

@@ -219,7 +219,7 @@ std::vector<map::SurfaceVoxel> SemanticMapper::StrokeVoxels(const semantics::Str
 }
 
 SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
-                                             const std::function<void()>& before_write) {
+                                             const SemanticUpdateLocking& locking) {
   SemanticUpdateSummary summary;
   if (!semantics::PredictsIn(mode_)) return summary;
   const std::shared_ptr<const semantics::ForestModel> model = trainer_->Model();
@@ -227,6 +227,7 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
   if (model != last_model_) {
     last_model_ = model;
     ++model_generation_;
+    model_classes_ = model->PredictableClasses();
     if (options_.geometry_prior) FitGeometry(model->num_classes());
   }
   Stopwatch total, watch;
@@ -246,19 +247,24 @@ SemanticUpdateSummary SemanticMapper::Update(const map::ViewFrustum& view,
   summary.predicted = predict.size();
   if (!predict.empty()) PredictPosteriors(*model, voxels, predict, &cached, &summary, &watch);
 
-  // 2. The CRF over every visible voxel: forest posteriors (or "no idea"), user labels fixed.
-  const int num_classes = std::max(model->num_classes(), classes_.id_bound());
+  // 2. The CRF over every visible voxel: forest posteriors (or "no idea"), user labels fixed,
+  // on the classes in play only.
+  const std::vector<ClassId> columns = CrfColumns(current);
+  summary.crf_classes = static_cast<int>(columns.size());
   std::vector<bool> has_posterior;
   semantics::MeanFieldProblem problem =
-      CrfProblem(voxels, keys, current, cached, num_classes, &has_posterior, &summary.fixed);
+      CrfProblem(voxels, keys, current, cached, columns, &has_posterior, &summary.fixed);
+  cached.clear();  // pointers into posteriors_, which others may change from here
+  if (locking.done_reading) locking.done_reading();
   if (!crf_.SetProblem(std::move(problem)).ok()) return summary;
   crf_.Iterate(options_.crf_iterations);
+  std::vector<std::pair<VoxelKey, VoxelLabel>> labels =
+      LabelsFromCrf(keys, current, has_posterior, columns);
   summary.crf_ms = watch.ElapsedMs();
-  if (before_write) before_write();
   watch.Restart();
 
-  // 3. Labels from the marginals, written to the map.
-  summary.written = WriteViewLabels(LabelsFromCrf(keys, current, has_posterior, num_classes));
+  // 3. The labels, written to the map.
+  summary.written = WriteViewLabels(labels, locking);
   summary.write_ms = watch.ElapsedMs();
   summary.total_ms = total.ElapsedMs();
   return summary;
@@ -360,12 +366,37 @@ void SemanticMapper::PredictPosteriors(const semantics::ForestModel& model,
   watch->Restart();
 }
 
+std::vector<ClassId> SemanticMapper::CrfColumns(const std::vector<VoxelLabel>& current) const {
+  // kNoClass, the classes the forest can predict, and those painted on these voxels: a class
+  // without examples or user labels here cannot win a voxel, so it costs the CRF nothing (a
+  // client that creates the allowed 255 classes would otherwise make every update ~30x dearer).
+  std::vector<bool> in_play(static_cast<size_t>(classes_.id_bound()), false);
+  in_play[semantics::kNoClass] = true;
+  for (const ClassId c : model_classes_) {
+    if (c < in_play.size()) in_play[c] = true;
+  }
+  for (const VoxelLabel& label : current) {
+    if (label.provenance == Provenance::kUser && label.class_id < in_play.size()) {
+      in_play[label.class_id] = true;
+    }
+  }
+  std::vector<ClassId> columns;
+  for (size_t c = 0; c < in_play.size(); ++c) {
+    if (in_play[c]) columns.push_back(static_cast<ClassId>(c));
+  }
+  return columns;
+}
+
 semantics::MeanFieldProblem SemanticMapper::CrfProblem(
     const std::vector<map::SurfaceVoxel>& voxels, const std::vector<VoxelKey>& keys,
     const std::vector<VoxelLabel>& current, const std::vector<CachedPosterior*>& cached,
-    int num_classes, std::vector<bool>* has_posterior, size_t* fixed) const {
+    const std::vector<ClassId>& columns, std::vector<bool>* has_posterior, size_t* fixed) const {
+  const int num_classes = static_cast<int>(columns.size());
+  std::vector<int> column_of(static_cast<size_t>(columns.back()) + 1, -1);
+  for (size_t j = 0; j < columns.size(); ++j) column_of[columns[j]] = static_cast<int>(j);
   semantics::MeanFieldProblem problem;
   problem.num_classes = num_classes;
+  problem.classes = columns;
   problem.keys = keys;
   problem.positions_W.reserve(voxels.size());
   problem.colours.reserve(voxels.size());
@@ -377,41 +408,65 @@ semantics::MeanFieldProblem SemanticMapper::CrfProblem(
     problem.positions_W.push_back(voxels[i].centre_W);
     problem.colours.push_back(semantics::RgbToLab(voxels[i].rgb));
     problem.normals_W.push_back(voxels[i].normal_W);
-    if (current[i].provenance == Provenance::kUser && current[i].class_id < num_classes) {
-      problem.fixed_labels[i] = current[i].class_id;
+    if (current[i].provenance == Provenance::kUser && current[i].class_id < column_of.size() &&
+        column_of[current[i].class_id] > 0) {
+      problem.fixed_labels[i] = static_cast<ClassId>(column_of[current[i].class_id]);
       ++*fixed;
       continue;
     }
     if (cached[i] == nullptr) continue;
     (*has_posterior)[i] = true;
     float* row = &problem.unaries[i * num_classes];
-    std::fill(row, row + num_classes, 0.0f);
-    std::copy(cached[i]->posterior.begin(), cached[i]->posterior.end(), row);
+    const std::vector<float>& posterior = cached[i]->posterior;
+    for (int j = 0; j < num_classes; ++j) {
+      row[j] = columns[j] < posterior.size() ? posterior[columns[j]] : 0.0f;
+    }
   }
   return problem;
 }
 
 std::vector<std::pair<VoxelKey, VoxelLabel>> SemanticMapper::LabelsFromCrf(
     const std::vector<VoxelKey>& keys, const std::vector<VoxelLabel>& current,
-    const std::vector<bool>& has_posterior, int num_classes) const {
+    const std::vector<bool>& has_posterior, const std::vector<ClassId>& columns) const {
   // Predicted where the forest spoke, propagated where only the neighbours did.
   std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
   labels.reserve(keys.size());
   for (size_t i = 0; i < keys.size(); ++i) {
     if (current[i].provenance == Provenance::kUser) continue;
     const float* q = crf_.marginal(i);
-    const int best = static_cast<int>(std::max_element(q, q + num_classes) - q);
-    if (best == semantics::kNoClass) continue;
+    const size_t best = std::max_element(q, q + columns.size()) - q;
+    if (columns[best] == semantics::kNoClass) continue;
     if (has_posterior[i]) {
-      labels.push_back({keys[i], {static_cast<ClassId>(best), Provenance::kPredicted}});
+      labels.push_back({keys[i], {columns[best], Provenance::kPredicted}});
     } else if (q[best] >= options_.propagate_min_marginal) {
-      labels.push_back({keys[i], {static_cast<ClassId>(best), Provenance::kPropagated}});
+      labels.push_back({keys[i], {columns[best], Provenance::kPropagated}});
     }
   }
   return labels;
 }
 
-size_t SemanticMapper::WriteViewLabels(std::vector<std::pair<VoxelKey, VoxelLabel>> labels) {
+size_t SemanticMapper::WriteViewLabels(const std::vector<std::pair<VoxelKey, VoxelLabel>>& labels,
+                                       const SemanticUpdateLocking& locking) {
+  if (!locking.write) return WriteViewLabelSlice(labels);
+  // A slice writes its own labels and up to 26 neighbours' each.
+  const size_t per_slice =
+      std::max<size_t>(1, locking.labels_per_write / (options_.label_neighbours ? 27 : 1));
+  size_t written = 0;
+  for (size_t begin = 0; begin < labels.size(); begin += per_slice) {
+    const auto slice = std::span(labels).subspan(begin, std::min(per_slice, labels.size() - begin));
+    locking.write([&] { written += WriteViewLabelSlice(slice); });
+  }
+  return written;
+}
+
+size_t SemanticMapper::WriteViewLabelSlice(std::span<const std::pair<VoxelKey, VoxelLabel>> slice) {
+  // A class merged away since the labels were decided (its voxels now carry the class it was
+  // merged into) must not come back.
+  std::vector<std::pair<VoxelKey, VoxelLabel>> labels;
+  labels.reserve(slice.size());
+  for (const auto& entry : slice) {
+    if (classes_.Get(entry.second.class_id) != nullptr) labels.push_back(entry);
+  }
   if (!options_.label_neighbours) return map_->WriteLabels(labels);
   // The 26 neighbours of each labelled voxel, where still unlabelled.
   std::vector<VoxelKey> around;
@@ -435,7 +490,10 @@ size_t SemanticMapper::WriteViewLabels(std::vector<std::pair<VoxelKey, VoxelLabe
     if (around_labels[k].provenance != Provenance::kNone) continue;
     labels.push_back({around[k], {around_class[k], Provenance::kPropagated}});
   }
-  // Neighbours first, so that a visible voxel predicted now keeps its own label.
+  // Neighbours first, so that a visible voxel predicted now keeps its own label. A neighbour
+  // that two labelled voxels claim takes the first claim's class: within the slice, by writing
+  // the claims last to first; across slices, because a later slice sees it labelled.
+  std::reverse(labels.begin() + static_cast<std::ptrdiff_t>(own), labels.end());
   map_->WriteLabels(std::span(labels).subspan(own));
   return map_->WriteLabels(std::span(labels).first(own));
 }

@@ -13,6 +13,7 @@
 #include <cstdint>
 #include <functional>
 #include <memory>
+#include <span>
 #include <string_view>
 #include <unordered_map>
 #include <utility>
@@ -82,6 +83,7 @@ struct SemanticUpdateSummary {
   size_t fixed = 0;      // user-labelled (hard labels in the CRF)
   size_t written = 0;    // predicted/propagated labels written to the map
   size_t changed = 0;    // of `predicted`, voxels whose colour or normal had changed
+  int crf_classes = 0;   // the CRF's classes (kNoClass and those in play; see CrfColumns)
   // Stage times: visible voxels and their labels, VOP features, forest, CRF (graph + updates),
   // writing labels; total_ms is the whole call.
   double select_ms = 0, features_ms = 0, predict_ms = 0, crf_ms = 0, write_ms = 0, total_ms = 0;
@@ -95,6 +97,21 @@ struct SlicedMapAccess {
   size_t visits_per_read = SIZE_MAX;    // voxels one read slice may visit
   size_t labels_per_write = SIZE_MAX;   // labels one write slice may write
   size_t examples_per_read = SIZE_MAX;  // voxels one read slice may describe (VOP features)
+};
+
+// How Update() lets its caller share the map while it works. Selection, features and the
+// forest read the map (and the mapper's posterior cache, which ApplyStroke's write slices
+// change); the CRF's problem is then a copy, so the CRF and the labels it gives need no access
+// to the map at all; only writing the labels needs exclusive access, a slice at a time.
+struct SemanticUpdateLocking {
+  // Called once the map and the mapper's shared state have been read for the last time: the
+  // caller may give up its shared access here (others may then change the map, and call
+  // ApplyStroke and the class commands, between the write slices too).
+  std::function<void()> done_reading;
+  // Runs fn with exclusive access to the map: one slice of the labels (with their neighbours'
+  // propagated labels, at most labels_per_write labels in all).
+  std::function<void(const std::function<void()>&)> write;
+  size_t labels_per_write = SIZE_MAX;
 };
 
 // NOT thread safe: one owner (the map service) serialises calls, and ApplyStroke()/Update() write
@@ -128,15 +145,13 @@ class SemanticMapper {
 
   // One view (camera, pose and, best, the raycast depth so that hidden voxels are skipped): in
   // test and always-on modes predicts, smooths and writes labels; in the other modes does nothing.
-  // Selection, features, prediction and the CRF only read the map; then `before_write` (when
-  // given) is called and the labels are written. So a caller may hold shared access to the map
-  // until before_write and trade it there for exclusive access, letting fusion and views wait
-  // only for the write; without before_write it must hold exclusive access throughout. Either
-  // way no other mapper call may run during Update (the ones that change the mapper, like
-  // ApplyStroke and SetMode, need exclusive map access). before_write is not called when
-  // nothing is written.
+  // With `locking` the caller holds shared access to the map until done_reading, and the labels
+  // are written through locking.write (fusion and views wait only for the reads and each write
+  // slice); without it the caller holds exclusive access throughout. Labels of classes
+  // merged away meanwhile are not written, and user labels always win (IncomingLabelWins).
+  // Only one Update runs at a time.
   SemanticUpdateSummary Update(const map::ViewFrustum& view,
-                               const std::function<void()>& before_write = {});
+                               const SemanticUpdateLocking& locking = {});
 
   const semantics::ClassTable& classes() const { return classes_; }
   semantics::ClassTable& mutable_classes() { return classes_; }
@@ -181,22 +196,31 @@ class SemanticMapper {
                          const std::vector<map::SurfaceVoxel>& voxels,
                          const std::vector<size_t>& predict, std::vector<CachedPosterior*>* cached,
                          SemanticUpdateSummary* summary, Stopwatch* watch);
-  // The CRF problem of the voxels: cached posteriors as unaries ("no idea" without one), user
-  // labels fixed (counted in *fixed).
+  // The classes in play for the CRF (its columns, ascending, kNoClass first).
+  std::vector<semantics::ClassId> CrfColumns(
+      const std::vector<semantics::VoxelLabel>& current) const;
+  // The CRF problem of the voxels on those columns: cached posteriors as unaries ("no idea"
+  // without one), user labels fixed (counted in *fixed).
   semantics::MeanFieldProblem CrfProblem(const std::vector<map::SurfaceVoxel>& voxels,
                                          const std::vector<semantics::VoxelKey>& keys,
                                          const std::vector<semantics::VoxelLabel>& current,
                                          const std::vector<CachedPosterior*>& cached,
-                                         int num_classes, std::vector<bool>* has_posterior,
-                                         size_t* fixed) const;
+                                         const std::vector<semantics::ClassId>& columns,
+                                         std::vector<bool>* has_posterior, size_t* fixed) const;
   // The labels the CRF's marginals give the voxels no user labelled.
   std::vector<std::pair<semantics::VoxelKey, semantics::VoxelLabel>> LabelsFromCrf(
       const std::vector<semantics::VoxelKey>& keys,
       const std::vector<semantics::VoxelLabel>& current, const std::vector<bool>& has_posterior,
-      int num_classes) const;
-  // Writes the labels (and, with label_neighbours, propagated labels for their unlabelled
-  // neighbours first); returns how many of `labels` were applied.
-  size_t WriteViewLabels(std::vector<std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
+      const std::vector<semantics::ClassId>& columns) const;
+  // Writes the labels of live classes (and, with label_neighbours, propagated labels for their
+  // unlabelled neighbours first), in slices through `locking`; returns how many of `labels`
+  // were applied.
+  size_t WriteViewLabels(
+      const std::vector<std::pair<semantics::VoxelKey, semantics::VoxelLabel>>& labels,
+      const SemanticUpdateLocking& locking);
+  // One slice of that, with exclusive access.
+  size_t WriteViewLabelSlice(
+      std::span<const std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
 
   const SemanticMapperOptions options_;
   const int feature_dim_;
@@ -211,8 +235,9 @@ class SemanticMapper {
   // that re-predict it.
   std::unordered_map<semantics::VoxelKey, CachedPosterior, semantics::VoxelKeyHash> posteriors_;
   std::shared_ptr<const semantics::ForestModel> last_model_;
-  semantics::GeometryPrior geometry_;         // fitted to the examples when the model changes
-  uint64_t geometry_version_ = ~uint64_t{0};  // the store's version geometry_ was fitted to
+  std::vector<semantics::ClassId> model_classes_;  // last_model_'s PredictableClasses()
+  semantics::GeometryPrior geometry_;              // fitted to the examples when the model changes
+  uint64_t geometry_version_ = ~uint64_t{0};       // the store's version geometry_ was fitted to
   uint64_t model_generation_ = 0;
   size_t rotation_ = 0;   // where the round of re-predicting fresh voxels continues
   uint64_t updates_ = 0;  // Update() calls that predicted (the phase of the CRF subset)

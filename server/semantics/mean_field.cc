@@ -317,6 +317,11 @@ Status MeanFieldCrf::SetProblem(MeanFieldProblem problem) {
       problem.unaries.size() != n * static_cast<size_t>(k)) {
     return {StatusCode::kInvalidArgument, "mean-field: problem arrays differ in length"};
   }
+  if (!problem.classes.empty() &&
+      (problem.classes.size() != static_cast<size_t>(k) || problem.classes[0] != kNoClass)) {
+    return {StatusCode::kInvalidArgument,
+            "mean-field: classes must name every column, kNoClass first"};
+  }
   for (const ClassId label : problem.fixed_labels) {
     if (label >= k) {
       return {StatusCode::kInvalidArgument,
@@ -329,7 +334,7 @@ Status MeanFieldCrf::SetProblem(MeanFieldProblem problem) {
   std::vector<float> previous_q = std::move(q_);
   const std::vector<float> previous_unaries = std::move(problem_.unaries);
   std::unordered_map<VoxelKey, uint32_t, VoxelKeyHash> previous_index;
-  if (problem_.num_classes == k) {
+  if (problem_.num_classes == k && problem_.classes == problem.classes) {
     previous_index.reserve(problem_.keys.size());
     for (size_t i = 0; i < problem_.keys.size(); ++i) {
       previous_index.emplace(problem_.keys[i], static_cast<uint32_t>(i));

@@ -43,14 +43,19 @@ Status Validate(const MeanFieldOptions& options);
 
 // The voxels of one problem, in parallel arrays of equal length.
 struct MeanFieldProblem {
-  int num_classes = 0;         // posterior length (class id = index)
+  int num_classes = 0;  // posterior length
+  // The class each of the num_classes columns stands for, ascending (empty: column c is class
+  // c). A caller that carries only the classes in play keeps the problem's cost independent of
+  // how many classes exist. Marginals warm-start only from a problem with the same columns.
+  std::vector<ClassId> classes;
   std::vector<VoxelKey> keys;  // identity of each voxel across problems (warm start)
   std::vector<Eigen::Vector3f> positions_W;
   std::vector<Eigen::Vector3f> colours;  // CIELab (see RgbToLab)
   std::vector<Eigen::Vector3f> normals_W;
   // num_classes per voxel, row-major: the forest's posteriors. All-equal rows mean "no idea".
   std::vector<float> unaries;
-  // A hard label per voxel (user-painted), or kNoClass. Fixed voxels keep a one-hot marginal.
+  // A hard label per voxel (user-painted; its column), or kNoClass. Fixed voxels keep a one-hot
+  // marginal. With `classes` given, column 0 stands for kNoClass too.
   std::vector<ClassId> fixed_labels;
 };
 

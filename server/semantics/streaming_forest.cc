@@ -96,6 +96,19 @@ ClassId ForestModel::Classify(const float* features) const {
                               posterior.begin());
 }
 
+std::vector<ClassId> ForestModel::PredictableClasses() const {
+  std::vector<bool> has_mass(static_cast<size_t>(num_classes_), false);
+  const size_t k = static_cast<size_t>(num_classes_);
+  for (size_t i = 0; i < leaf_posteriors_.size(); ++i) {
+    if (leaf_posteriors_[i] > 0) has_mass[i % k] = true;
+  }
+  std::vector<ClassId> classes;
+  for (size_t c = 0; c < k; ++c) {
+    if (has_mass[c]) classes.push_back(static_cast<ClassId>(c));
+  }
+  return classes;
+}
+
 void ForestModel::ToProto(proto::ForestModel* out) const {
   out->Clear();
   out->set_num_classes(num_classes_);

@@ -88,6 +88,9 @@ class ForestModel {
   void PredictOne(const float* features, float* posterior) const;
   // argmax of the posterior (kNoClass for a model without classes).
   ClassId Classify(const float* features) const;
+  // The classes some leaf gives mass to, ascending: the only ones a posterior can be non-zero
+  // for (a class id below num_classes() without examples never is).
+  std::vector<ClassId> PredictableClasses() const;
 
   void ToProto(proto::ForestModel* out) const;
   // Checks every index and length; a damaged message is INVALID_ARGUMENT, never a crash.

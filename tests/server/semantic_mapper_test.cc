@@ -4,6 +4,7 @@
 #include "server/semantic_mapper.h"
 
 #include <cmath>
+#include <functional>
 #include <vector>
 
 #include <gtest/gtest.h>
@@ -212,6 +213,38 @@ TEST(SemanticMapperTest, UnchangedVoxelsAreNotPredictedAgainButRecolouredOnesAre
   EXPECT_GE(wall.Share(true, wall.red), 0.95);
 }
 
+// Classes nobody painted (a client may create the allowed 255) cannot win a voxel, so the CRF
+// leaves them out: its cost follows the classes in play, and the labels are the same.
+TEST(SemanticMapperTest, ClassesWithoutExamplesOrLabelsStayOutOfTheCrf) {
+  SemanticMapperOptions options;
+  options.predict_budget = options.crf_voxels = 200000;
+  TrainedWall wall(options);
+  SemanticMapper& mapper = *wall.mapper;
+  for (int i = 0; i < 250; ++i) {
+    ASSERT_TRUE(mapper.mutable_classes().FindOrCreate("empty" + std::to_string(i)).ok());
+  }
+  const SemanticUpdateSummary first = mapper.Update(wall.view);
+  EXPECT_GT(first.visible, 2000u);
+  EXPECT_EQ(first.crf_classes, 3);  // kNoClass, red, blue
+  EXPECT_GE(wall.Share(false, wall.red), 0.95);
+  EXPECT_GE(wall.Share(true, wall.blue), 0.95);
+  // A class painted after the forest was trained is in play where its user labels are (fixed in
+  // the CRF), although the forest cannot predict it yet; every user label survives the update.
+  mapper.SetMode(semantics::SemanticMode::kAnnotate);
+  Result<semantics::LabelCommandResult> late =
+      mapper.ApplyStroke({3, {Eigen::Vector3f(0.3f, 0.2f, 2.0f)}, 0.1f}, "late");
+  ASSERT_TRUE(late.ok()) << late.status().ToString();
+  EXPECT_GT(late->class_id, 250);
+  mapper.SetMode(semantics::SemanticMode::kTest);
+  const SemanticUpdateSummary second = mapper.Update(wall.view);
+  EXPECT_EQ(second.crf_classes, 4);
+  EXPECT_GE(second.fixed, late->voxels.size());
+  for (const VoxelLabel& label : wall.map.ReadLabels(late->voxels)) {
+    EXPECT_EQ(label, (VoxelLabel{late->class_id, Provenance::kUser}));
+  }
+  EXPECT_GE(wall.Share(false, wall.red), 0.95);
+}
+
 TEST(SemanticMapperTest, LabelsReachTheUnlabelledNeighbours) {
   SemanticMapperOptions options;
   options.predict_budget = options.crf_voxels = 200000;
@@ -248,6 +281,45 @@ TEST(SemanticMapperTest, LabelsReachTheUnlabelledNeighbours) {
   for (const VoxelLabel& label : plain.map.ReadLabels(front)) {
     EXPECT_EQ(label.provenance, Provenance::kNone);
   }
+}
+
+// Through SemanticUpdateLocking the reads end once, before the CRF, and the labels go in slices
+// of the stated size: the map ends with exactly the labels of one unsliced update.
+TEST(SemanticMapperTest, SlicedWriteGivesTheLabelsOfOneWrite) {
+  SemanticMapperOptions options;
+  options.predict_budget = options.crf_voxels = 200000;
+  TrainedWall whole(options), sliced(options);
+  const SemanticUpdateSummary one = whole.mapper->Update(whole.view);
+  int done_reading = 0, slices = 0;
+  SemanticUpdateLocking locking;
+  locking.done_reading = [&] { ++done_reading; };
+  locking.write = [&](const std::function<void()>& write) {
+    EXPECT_EQ(done_reading, 1);
+    ++slices;
+    write();
+  };
+  locking.labels_per_write = 27 * 100;  // 100 labels and their neighbours' a slice
+  const SemanticUpdateSummary many = sliced.mapper->Update(sliced.view, locking);
+  EXPECT_EQ(done_reading, 1);
+  ASSERT_GT(one.written, 2000u);
+  EXPECT_EQ(many.written, one.written);
+  EXPECT_GE(slices, static_cast<int>(one.written / 100));
+  std::vector<VoxelKey> keys;
+  for (const map::SurfaceVoxel& sv : whole.map.SurfaceVoxels(1000000, whole.view)) {
+    for (int dz = -1; dz <= 1; ++dz) keys.push_back({sv.key.x, sv.key.y, sv.key.z + dz});
+  }
+  const std::vector<VoxelLabel> expected = whole.map.ReadLabels(keys);
+  const std::vector<VoxelLabel> got = sliced.map.ReadLabels(keys);
+  size_t differ = 0;
+  for (size_t i = 0; i < keys.size(); ++i) {
+    if (got[i] == expected[i] || ++differ > 3) continue;
+    ADD_FAILURE() << "voxel " << keys[i].x << " " << keys[i].y << " " << keys[i].z << ": class "
+                  << got[i].class_id << " (" << semantics::ProvenanceName(got[i].provenance)
+                  << "), unsliced " << expected[i].class_id << " ("
+                  << semantics::ProvenanceName(expected[i].provenance) << ")";
+  }
+  EXPECT_EQ(differ, 0u) << "of " << keys.size() << " voxels";
+  EXPECT_EQ(whole.map.CountLabels().labelled(), sliced.map.CountLabels().labelled());
 }
 
 }  // namespace

@@ -197,6 +197,21 @@ TEST(MeanFieldTest, WarmStartRestartsVoxelsWhoseEvidenceChangedClass) {
   }
 }
 
+// Columns that stand for other classes (a class came into play, another left) make the same
+// count of columns mean something else: the marginals start again from the unaries.
+TEST(MeanFieldTest, WarmStartNeedsTheSameClassesInTheColumns) {
+  MeanFieldProblem problem = Flat(Strip(false), 3);
+  problem.classes = {kNoClass, 4, 9};
+  MeanFieldCrf crf;
+  ASSERT_TRUE(crf.SetProblem(problem).ok());
+  crf.Iterate(3);
+  ASSERT_TRUE(crf.SetProblem(problem).ok());
+  EXPECT_EQ(crf.warm_started(), problem.keys.size());
+  problem.classes = {kNoClass, 4, 12};
+  ASSERT_TRUE(crf.SetProblem(problem).ok());
+  EXPECT_EQ(crf.warm_started(), 0u);
+}
+
 TEST(MeanFieldTest, NeighbourGraphHoldsExactlyThePairsWithinTheRadius) {
   // Scattered points (not on a grid) with one colour and normal, so that every kernel within the
   // radius is far above the cut-off: the graph's edges are the ordered pairs within radius_m.
@@ -235,6 +250,11 @@ TEST(MeanFieldTest, RejectsInconsistentProblems) {
   problem = Flat(Strip(false), 3);
   problem.unaries.pop_back();
   EXPECT_FALSE(crf.SetProblem(problem).ok());
+  problem = Flat(Strip(false), 3);
+  problem.classes = {kNoClass, 4};  // a column without a class
+  EXPECT_EQ(crf.SetProblem(problem).code(), StatusCode::kInvalidArgument);
+  problem.classes = {4, 5, 6};  // column 0 is not kNoClass
+  EXPECT_EQ(crf.SetProblem(problem).code(), StatusCode::kInvalidArgument);
 }
 
 }  // namespace
