@@ -159,6 +159,11 @@ int main(int argc, char** argv) {
 
   std::signal(SIGINT, OnSignal);
   std::signal(SIGTERM, OnSignal);
+  // Buffers of 4 MiB and more (a large frame's images, a large view) come from mmap and go back
+  // to the system when freed. glibc otherwise raises its mmap threshold to the largest block
+  // freed so far, after which such buffers are carved from the heap between small long-lived
+  // allocations, and what they leave cannot be returned (malloc_trim frees only whole pages).
+  mallopt(M_MMAP_THRESHOLD, 4 << 20);
   SetPriority(options->nice());
   server::MapServer map_server(*options);
   if (cli.Has("export")) {

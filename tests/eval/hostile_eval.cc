@@ -22,8 +22,9 @@
 //    of fuse_hold_ms_max (one slice of a frame's fusion; big_frames sends frames at the 2 MPix
 //    limit; fuse_ms_max is the whole frame's, slices and the views between them),
 //    label_write_hold_ms_max (one slice of a label's writes) and semantic_write_hold_ms_max (the
-//    semantic worker's label write; the run is in ALWAYS_ON, and two classes are painted on the
-//    room before the baseline, so that it predicts throughout);
+//    semantic worker's label write, one slice; the run is in ALWAYS_ON, and two classes are
+//    painted on the room before the baseline, which waits for the forest to stop growing, so that
+//    the worker predicts throughout);
 //    fuse_hold_ms_p95: the 95th percentile of a frame's longest hold (the tail is the holder's
 //    threads preempted by the other processes on the same cores).
 //  * fuzz_inputs, fuzz_crashes: from the last scripts/fuzz.sh run (build-fuzz/fuzz_summary.json),
@@ -220,9 +221,9 @@ CaseResult RunCase(const std::string& attack, ChildProcess& server, RemoteMapSer
   result.server_counted = ErrorsCounted(probe) - counted_before;
   Progress(
       "hostile: %s: p95 %.1f ms, %g of %g frames acked, attacker sent %g, refused %g, "
-      "server counted %g\n",
+      "server counted %g, server RSS %.0f MB\n",
       name.c_str(), result.p95_ms, result.acked, result.sent, result.hostile_sent,
-      result.hostile_refused, result.server_counted);
+      result.hostile_refused, result.server_counted, RssMb(server.pid()));
   return result;
 }
 
@@ -310,6 +311,28 @@ Status PaintTheRoom(RemoteMapService& probe) {
   return Status::Ok();
 }
 
+// Waits (up to a minute) until the forest stops growing: training after the painting competes
+// for the cores, and a baseline taken while it still runs would flatter, or blur, every ratio.
+// Returns the seconds it took.
+double WaitForTrainingToSettle(RemoteMapService& probe) {
+  const auto start = std::chrono::steady_clock::now();
+  uint64_t last = ~uint64_t{0};
+  auto unchanged_since = start;
+  while (std::chrono::steady_clock::now() - start < std::chrono::seconds(60)) {
+    Result<proto::ServerStats> stats = probe.GetStats();
+    const auto now = std::chrono::steady_clock::now();
+    if (stats.ok() && stats->forest_updates() != last) {
+      last = stats->forest_updates();
+      unchanged_since = now;
+    } else if (stats.ok() && stats->forest_updates() > 0 &&
+               now - unchanged_since >= std::chrono::seconds(3)) {
+      break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(250));
+  }
+  return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
 Result<Metrics> RunHostile(const SuiteOptions&) {
   ChildProcess server(ServerCommand(), TempPath("server.log"));
   if (!server.started()) return Status(StatusCode::kNotFound, "cannot start paintbrush-server");
@@ -327,6 +350,8 @@ Result<Metrics> RunHostile(const SuiteOptions&) {
   // baseline is the second pass, on the map as the attack cases find it.
   (void)RunCase("", server, **probe);
   if (Status s = PaintTheRoom(**probe); !s.ok()) return s;
+  Progress("hostile: the forest trained on the painted room for %.1f s\n",
+           WaitForTrainingToSettle(**probe));
   const CaseResult baseline = RunCase("", server, **probe);
   if (!(baseline.p95_ms > 0)) return Status(StatusCode::kInternal, "the baseline client failed");
   const double rss_baseline = RssMb(server.pid());
