@@ -24,7 +24,7 @@ class CommandLine {
   // Parses argv. INVALID_ARGUMENT naming the option for unknown options or missing values.
   Status Parse(int argc, char** argv);
 
-  bool Has(const std::string& name) const { return values_.count(name) > 0; }
+  bool Has(const std::string& name) const { return values_.contains(name); }
   // The value given, or the declared default.
   std::string Get(const std::string& name) const;
   Result<double> GetDouble(const std::string& name) const;

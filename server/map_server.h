@@ -282,12 +282,12 @@ class MapServer {
   bool PresentAnywhereLocked(const std::string& client_id) const;
   Status RefuseImpersonationLocked(const ClientKey& who, const std::string& writer);
   void FillMemberStats(proto::ServerStats* stats) const;
-  Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& stroke);
+  Status ApplyStrokeCommand(const ClientKey& who, const proto::LaserStroke& in);
   Status ApplyLabelCommand(const ClientKey& who, const proto::LabelStroke& label);
   Status ApplyViewCommand(const ClientKey& who, const proto::SetView& view);
   // INVALID_ARGUMENT for a depth range, view size or view rate out of bounds.
   Status CheckViewRanges(const proto::SetView& view);
-  Status ApplyModeCommand(const proto::SetSemanticMode& mode);
+  Status ApplyModeCommand(const proto::SetSemanticMode& command);
   Status ApplyRenameCommand(const proto::RenameClass& rename);
   // Relative pose (server/map_server_alignment.cc): registers a pose-only member's keyframe on
   // the map at the pose its alignment predicts; an accepted estimate becomes its target.

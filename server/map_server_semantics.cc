@@ -158,7 +158,7 @@ Status MapServer::ApplyLabelCommand(const ClientKey& who, const proto::LabelStro
                                                             : 0;
     if (id == 0)
       return {StatusCode::kNotFound, "no stroke from client '" + who.client_id + "' yet"};
-    if (client == client_semantics_.end() || client->second.strokes.count(id) == 0) {
+    if (client == client_semantics_.end() || !client->second.strokes.contains(id)) {
       return {StatusCode::kNotFound, "no stroke " + std::to_string(id) + " from client '" +
                                          who.client_id + "' (unknown, or dropped as too old)"};
     }

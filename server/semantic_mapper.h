@@ -220,7 +220,7 @@ class SemanticMapper {
       const SemanticUpdateLocking& locking);
   // One slice of that, with exclusive access.
   size_t WriteViewLabelSlice(
-      std::span<const std::pair<semantics::VoxelKey, semantics::VoxelLabel>> labels);
+      std::span<const std::pair<semantics::VoxelKey, semantics::VoxelLabel>> slice);
 
   const SemanticMapperOptions options_;
   const int feature_dim_;

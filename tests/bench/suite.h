@@ -5,6 +5,7 @@
 // Header only, because the two programs are built from separate folders (tests/bench, tests/eval).
 #pragma once
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <functional>
@@ -94,10 +95,7 @@ inline std::string SuiteResultJson(const std::string& suite, const Metrics& metr
 namespace internal {
 
 inline bool Contains(const std::vector<std::string>& names, const std::string& name) {
-  for (const std::string& n : names) {
-    if (n == name) return true;
-  }
-  return false;
+  return std::ranges::find(names, name) != names.end();
 }
 
 // One line per suite: name and help; without the last newline when `trim`.

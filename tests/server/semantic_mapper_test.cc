@@ -112,6 +112,7 @@ TEST(SemanticMapperTest, StrokesTrainTheForestThatLabelsTheWall) {
   // Away from the colour edge, the wall carries the painted classes.
   const std::vector<map::SurfaceVoxel> voxels = map.SurfaceVoxels(1000000, view);
   std::vector<VoxelKey> keys;
+  keys.reserve(voxels.size());
   for (const map::SurfaceVoxel& sv : voxels) keys.push_back(sv.key);
   const std::vector<VoxelLabel> labels = map.ReadLabels(keys);
   int left = 0, left_red = 0, right = 0, right_blue = 0, user = 0;
@@ -173,6 +174,7 @@ struct TrainedWall {
   double Share(bool right, semantics::ClassId id) const {
     const std::vector<map::SurfaceVoxel> voxels = map.SurfaceVoxels(1000000, view);
     std::vector<VoxelKey> keys;
+    keys.reserve(voxels.size());
     for (const map::SurfaceVoxel& sv : voxels) keys.push_back(sv.key);
     const std::vector<VoxelLabel> labels = map.ReadLabels(keys);
     size_t n = 0, hits = 0;
@@ -298,7 +300,7 @@ TEST(SemanticMapperTest, SlicedWriteGivesTheLabelsOfOneWrite) {
     ++slices;
     write();
   };
-  locking.labels_per_write = 27 * 100;  // 100 labels and their neighbours' a slice
+  locking.labels_per_write = size_t{27} * 100;  // 100 labels and their neighbours' a slice
   const SemanticUpdateSummary many = sliced.mapper->Update(sliced.view, locking);
   EXPECT_EQ(done_reading, 1);
   ASSERT_GT(one.written, 2000u);
