@@ -37,7 +37,7 @@ struct SoakOptions {
   int domain = 215;
   double duration_s = 600;    // the whole run, clients included
   double cycle_s = 60;        // clients killed and restarted this often
-  double sample_every_s = 5;  // /proc of the server read this often
+  double sample_every_s = 1;  // /proc of the server read this often
   // The mapper replays this many frames of the street walk there and back: a short stretch, so
   // that its map is whole well before minute 2 (a longer walk on a busy machine is still adding
   // leaves at the end, growth that is the map's and no leak).
@@ -61,9 +61,11 @@ struct ProcSample {
 
 struct SoakOutcome {
   std::vector<ProcSample> samples;  // every sample, in order
-  // The cycle that starts at 2 cycles (minute 2 with the default) and the last one, each as the
-  // median of its samples (RSS, threads, fds each their own median; one sample swings by several
-  // per cent with the frames, views and snapshot blocks in flight).
+  // The cycles from 2 cycles on (minutes 2 and 3 with the default) and the last ones, each
+  // window as the median of its samples (RSS, threads, fds each their own median). One sample
+  // swings by up to ±10 % with the frames, views and snapshot blocks in flight, and one cycle's
+  // median of 12 samples five seconds apart moved by several per cent; so a run of 6 cycles or
+  // more compares two cycles with two, sampled every second (a shorter run, one with one).
   ProcSample base, end;
   int cycles = 0, client_restarts = 0;
   int client_exits = 0;                // groups that exited by themselves (started again at once)
@@ -277,6 +279,7 @@ inline Result<SoakOutcome> RunSoak(const SoakOptions& o) {
   if (!probe.ok()) return probe.status();
   (*probe)->set_reply_timeout_s(5);
   SoakOutcome out;
+  std::vector<ProcSample> base_samples, end_samples;
   SoakClients clients(o);
   const int cycles = std::max(3, static_cast<int>(o.duration_s / o.cycle_s + 0.5));
   const auto start = Clock::now();
@@ -296,11 +299,17 @@ inline Result<SoakOutcome> RunSoak(const SoakOptions& o) {
       AddServerFigures(**probe, &cycle.back());
       clients.RestartExited();
     }
-    if (c == std::min(2, cycles - 2)) out.base = MedianSample(cycle);
-    if (c == cycles - 1) out.end = MedianSample(cycle);
+    const int window = cycles >= 6 ? 2 : 1;
+    const int base_first = std::min(2, cycles - 2);
+    if (c >= base_first && c < base_first + window) {
+      base_samples.insert(base_samples.end(), cycle.begin(), cycle.end());
+    }
+    if (c >= cycles - window) end_samples.insert(end_samples.end(), cycle.begin(), cycle.end());
     out.samples.insert(out.samples.end(), cycle.begin(), cycle.end());
     out.cycles = c + 1;
   }
+  out.base = MedianSample(base_samples);
+  out.end = MedianSample(end_samples);
   clients.Stop();
   probe->reset();
   WriteSamples(o.dir + "/samples.csv", out.samples);

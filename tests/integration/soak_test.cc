@@ -1,7 +1,7 @@
 // The soak (tests/integration/soak_run.h): a server with a map folder, a mapper, four pose-only
 // users and a viewer, the clients killed with SIGKILL and restarted every minute. The server's
-// RSS over the last cycle (the median of its samples) is under 1.05 times that over the cycle
-// from minute 2, its threads and open files are back to that cycle's level (within the slack
+// RSS over the last two cycles (the median of their samples) is under 1.05 times that over the
+// two from minute 2, its threads and open files are back to that level (within the slack
 // below: a snapshot or a journal switch in progress holds a thread and a few files), it never
 // exits until told, and
 // every class an acknowledged label created and every acknowledged command is in the state its
