@@ -29,11 +29,13 @@ cd build
 if ctest --output-on-failure -j "$jobs" --timeout 600 "$@"; then
   exit 0
 fi
-failed=$(sed 's/^[0-9]*://' Testing/Temporary/LastTestsFailed.log | tr '\n' ' ' || true)
+# The names of the tests the last ctest run failed.
+failed_names() { sed 's/^[0-9]*://' Testing/Temporary/LastTestsFailed.log | tr '\n' ' ' || true; }
+failed=$(failed_names)
 echo "test.sh: failed in the full run: $failed; running them again, alone"
 if ctest --output-on-failure --rerun-failed --timeout 600; then
   echo "test.sh: flaky (failed in the full run, passed alone): $failed"
   exit 0
 fi
-echo "test.sh: failed again alone: $(sed 's/^[0-9]*://' Testing/Temporary/LastTestsFailed.log | tr '\n' ' ')"
+echo "test.sh: failed again alone: $(failed_names)"
 exit 1

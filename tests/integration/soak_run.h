@@ -282,6 +282,8 @@ inline Result<SoakOutcome> RunSoak(const SoakOptions& o) {
   std::vector<ProcSample> base_samples, end_samples;
   SoakClients clients(o);
   const int cycles = std::max(3, static_cast<int>(o.duration_s / o.cycle_s + 0.5));
+  const int window = cycles >= 6 ? 2 : 1;  // cycles in the base and the end window
+  const int base_first = std::min(2, cycles - 2);
   const auto start = Clock::now();
   const auto since = [&] { return std::chrono::duration<double>(Clock::now() - start).count(); };
   bool alive = true;
@@ -299,8 +301,6 @@ inline Result<SoakOutcome> RunSoak(const SoakOptions& o) {
       AddServerFigures(**probe, &cycle.back());
       clients.RestartExited();
     }
-    const int window = cycles >= 6 ? 2 : 1;
-    const int base_first = std::min(2, cycles - 2);
     if (c >= base_first && c < base_first + window) {
       base_samples.insert(base_samples.end(), cycle.begin(), cycle.end());
     }
