@@ -61,6 +61,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     max_depth_sigma_m: 0.3
     carve_free_space: false
     max_resident_mib: 2048
+    max_fusion_pixels: 307200
   }
   raycast { max_range_m: 20 min_weight: 1 predict_from_neighbours: true }
   stats_period_ms: 1000
@@ -137,6 +138,7 @@ Result<map::TsdfMapOptions> MapOptionsFromProto(const proto::TsdfMapOptions& in)
   out.carve_free_space = in.carve_free_space();
   out.max_resident_mib = in.max_resident_mib();
   out.page_dir = in.page_dir();
+  out.max_fusion_pixels = in.max_fusion_pixels();
   if (Status s = out.Validate(); !s.ok()) return s;
   return out;
 }
@@ -346,11 +348,22 @@ std::unique_lock<std::mutex> MapServer::TakeTurnBetweenFrames() {
   }
 }
 
-std::unique_lock<std::mutex> MapServer::TakeFusionTurn() {
+std::unique_lock<std::mutex> MapServer::TakeFusionTurn(double service_ms) {
+  {
+    std::lock_guard lock(waiting_service_mutex_);
+    waiting_service_ms_.insert(service_ms);
+  }
   fusers_waiting_.fetch_add(1, std::memory_order_acq_rel);
   std::unique_lock turn(fusion_mutex_);
   fusers_waiting_.fetch_sub(1, std::memory_order_acq_rel);
+  std::lock_guard lock(waiting_service_mutex_);
+  waiting_service_ms_.erase(waiting_service_ms_.find(service_ms));
   return turn;
+}
+
+bool MapServer::LesserFuserWaiting(double service_ms) const {
+  std::lock_guard lock(waiting_service_mutex_);
+  return !waiting_service_ms_.empty() && *waiting_service_ms_.begin() < service_ms;
 }
 
 std::unique_lock<std::shared_mutex> MapServer::LockMapForFusion() {
@@ -371,7 +384,8 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   while (between_frames_wanted_.load(std::memory_order_acquire) > 0) {
     std::this_thread::sleep_for(std::chrono::microseconds(200));
   }
-  std::unique_lock turn = TakeFusionTurn();
+  double service_ms = 0;  // the map held exclusively for this frame so far
+  std::unique_lock turn = TakeFusionTurn(service_ms);
   {
     // Journaled before any of it is fused, in the order frames start: a crash replays it whole.
     const std::unique_lock lock = LockMapForFusion();
@@ -386,21 +400,25 @@ Result<std::vector<Eigen::Vector3i>> MapServer::FuseInSlices(const RgbdFrame& fr
   const double slice_ms = options_.admission().fusion_slice_ms();
   double hold_max_ms = 0;
   // One step with the map held exclusively. Afterwards views that queued for the map take it
-  // first, and another frame waiting to fuse takes the turn for a slice of its own (frames fuse
-  // round robin, slice by slice, so a small frame never waits for a whole large one).
+  // first, and a frame waiting to fuse that has had less of the map so far takes the turn
+  // (least service first: a small frame never waits for a large one's slices, and two large ones
+  // alternate slice by slice).
   const auto exclusive = [&](const auto& step) {
     bool done;
     {
       const std::unique_lock lock = LockMapForFusion();
       Stopwatch hold;
       done = step();
-      hold_max_ms = std::max(hold_max_ms, hold.ElapsedMs());
+      const double held_ms = hold.ElapsedMs();
+      hold_max_ms = std::max(hold_max_ms, held_ms);
+      service_ms += held_ms;
     }
     YieldUntilTaken(views_waiting_, 1);
-    if (const int waiting = fusers_waiting_.load(std::memory_order_acquire); waiting > 0) {
+    if (LesserFuserWaiting(service_ms)) {
+      const int waiting = fusers_waiting_.load(std::memory_order_acquire);
       turn.unlock();
       YieldUntilTaken(fusers_waiting_, waiting);
-      turn = TakeFusionTurn();
+      turn = TakeFusionTurn(service_ms);
     }
     return done;
   };

@@ -235,8 +235,14 @@ class MapServer {
   // nothing is fused.
   Result<std::vector<Eigen::Vector3i>> FuseInSlices(const RgbdFrame& frame,
                                                     const std::string& journaled);
-  // The fusion turn (fusion_mutex_), counted in fusers_waiting_ while it waits.
-  std::unique_lock<std::mutex> TakeFusionTurn();
+  // The fusion turn (fusion_mutex_) for a frame that has held the map exclusively for
+  // `service_ms` so far; counted in fusers_waiting_, and its service in waiting_service_ms_,
+  // while it waits.
+  std::unique_lock<std::mutex> TakeFusionTurn(double service_ms);
+  // Whether a frame waiting for the turn has held the map for less than `service_ms`. The frame
+  // with the turn then gives it up after its slice: the least served frame goes first, so a
+  // small frame fuses at once beside a large one, and frames of equal service alternate.
+  bool LesserFuserWaiting(double service_ms) const;
   // Yields the processor until `waiting` falls below `seen` (a waiter took what was released) or
   // a bound of yields passes.
   static void YieldUntilTaken(const std::atomic<int>& waiting, int seen);
@@ -372,7 +378,11 @@ class MapServer {
   std::mutex fusion_mutex_;
   int fusions_in_flight_ = 0;           // frames planned and not finished; guarded by fusion_mutex_
   std::atomic<int> fusers_waiting_{0};  // frames queued for the turn
-  std::atomic<int> views_waiting_{0};   // views queued for map_mutex_ (LockMapForView)
+  mutable std::mutex waiting_service_mutex_;
+  // The exclusive map time (ms) each frame queued for the turn has had so far; guarded by
+  // waiting_service_mutex_.
+  std::multiset<double> waiting_service_ms_;
+  std::atomic<int> views_waiting_{0};          // views queued for map_mutex_ (LockMapForView)
   std::atomic<int> fusion_lock_waiting_{0};    // fusion steps queued for it (LockMapForFusion)
   std::atomic<int> between_frames_wanted_{0};  // callers of TakeTurnBetweenFrames waiting
   // Frames waiting for or doing their fusion: views wait a few slices while there are any
