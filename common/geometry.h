@@ -23,6 +23,13 @@ struct PinholeCamera {
     return {(u - cx) / fx * z, (v - cy) / fy * z, z};
   }
   bool operator==(const PinholeCamera&) const = default;
+  // The same camera at another image size (the same field of view): focal lengths and principal
+  // point scaled with the image, pixel centres kept.
+  PinholeCamera Resized(int new_width, int new_height) const {
+    const double sx = static_cast<double>(new_width) / width;
+    const double sy = static_cast<double>(new_height) / height;
+    return {new_width, new_height, fx * sx, fy * sy, (cx + 0.5) * sx - 0.5, (cy + 0.5) * sy - 0.5};
+  }
 
   // Square pixels (fx = fy = focal_px) with the principal point at the image centre.
   static PinholeCamera Centred(int width, int height, double focal_px) {

@@ -306,9 +306,14 @@ Status MapServer::TakeLaserPoints(const ClientKey& who,
 
 void MapServer::OfferSemanticView(const PinholeCamera& camera, const Eigen::Isometry3d& T_W_C) {
   map::ViewFrustum view;
-  // Half resolution is plenty to decide which voxels the view sees, at a quarter of the raycast.
-  view.camera = {camera.width / 2, camera.height / 2,           camera.fx / 2,
-                 camera.fy / 2,    (camera.cx + 0.5) / 2 - 0.5, (camera.cy + 0.5) / 2 - 0.5};
+  // Half resolution is plenty to decide which voxels the view sees, at a quarter of the raycast;
+  // and no more than the glasses' half resolution, so that a larger frame costs the semantic
+  // worker no more than theirs (a 2 MPix frame's half is 960x540, seven times as many rays).
+  constexpr double kMaxViewPixels = 320.0 * 240.0;
+  const double pixels = static_cast<double>(camera.width) * camera.height;
+  const double scale = std::min(0.5, std::sqrt(kMaxViewPixels / std::max(pixels, 1.0)));
+  view.camera = camera.Resized(std::max(1, static_cast<int>(camera.width * scale)),
+                               std::max(1, static_cast<int>(camera.height * scale)));
   view.T_W_C = T_W_C;
   view.max_depth_m = options_.map().max_depth_m();
   {

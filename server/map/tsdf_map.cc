@@ -6,6 +6,7 @@
 #include <iterator>
 #include <limits>
 #include <mutex>
+#include <optional>
 #include <span>
 #include <string>
 #include <thread>
@@ -13,6 +14,7 @@
 
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <opencv2/imgproc.hpp>
 
 #include "common/stage_timer.h"
 #include "server/map/vdb_grids.h"
@@ -611,6 +613,8 @@ Status TsdfMapOptions::Validate() const {
     return RangeError("max_depth_sigma_m", max_depth_sigma_m, "in (0, 100]");
   if (!(max_resident_mib >= 0.0 && max_resident_mib <= 1e7))
     return RangeError("max_resident_mib", max_resident_mib, "in [0, 1e7]");
+  if (max_fusion_pixels < 0 || max_fusion_pixels > (int64_t{1} << 40))
+    return RangeError("max_fusion_pixels", static_cast<double>(max_fusion_pixels), "in [0, 2^40]");
   return Status::Ok();
 }
 
@@ -644,10 +648,37 @@ TsdfMap::TsdfMap(const TsdfMapOptions& options) : options_(options), grids_(new 
 
 TsdfMap::~TsdfMap() = default;
 
+namespace {
+
+// `frame` at the fusion resolution when it has more than max_pixels pixels (max_pixels > 0):
+// the nearest depth reading of each new pixel (no depths mixed across an edge), colour averaged,
+// the intrinsics scaled with the image.
+std::optional<RgbdFrame> AtFusionResolution(const RgbdFrame& frame, int64_t max_pixels) {
+  const double pixels = static_cast<double>(frame.camera.width) * frame.camera.height;
+  if (max_pixels <= 0 || pixels <= static_cast<double>(max_pixels)) return std::nullopt;
+  const double scale = std::sqrt(static_cast<double>(max_pixels) / pixels);
+  const cv::Size size(std::max(1, static_cast<int>(frame.camera.width * scale)),
+                      std::max(1, static_cast<int>(frame.camera.height * scale)));
+  RgbdFrame out;
+  out.frame_index = frame.frame_index;
+  out.stamp_ns = frame.stamp_ns;
+  out.camera = frame.camera.Resized(size.width, size.height);
+  out.T_W_C = frame.T_W_C;
+  cv::resize(frame.depth_m, out.depth_m, size, 0, 0, cv::INTER_NEAREST_EXACT);
+  if (!frame.colour_bgr.empty()) {
+    cv::resize(frame.colour_bgr, out.colour_bgr, size, 0, 0, cv::INTER_AREA);
+  }
+  return out;
+}
+
+}  // namespace
+
 // One frame's fusion in progress: what PlanFusion found and how far the slices got.
 struct FusionJob {
   FusionJob(const TsdfMapOptions& options, const RgbdFrame& frame, std::vector<float>& incidence)
-      : fusion(options, frame, incidence) {}
+      : reduced(AtFusionResolution(frame, options.max_fusion_pixels)),
+        fusion(options, reduced ? *reduced : frame, incidence) {}
+  std::optional<RgbdFrame> reduced;  // the frame at the fusion resolution, when it is larger
   FrameFusion fusion;
   std::vector<uint64_t> keys;  // the band's and the carved leaves, sorted
   bool prepared = false;       // refused blocks dropped from keys, paged ones brought back

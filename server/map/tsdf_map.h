@@ -51,6 +51,11 @@ struct TsdfMapOptions {
   double max_resident_mib = 2048;
   // Folder of the page files; empty: a fresh folder under the system's temporary directory.
   std::string page_dir;
+  // A frame with more pixels is fused at a resolution this size (its nearest depth readings, its
+  // colour averaged, the intrinsics scaled): at 4 cm voxels a 640x480 frame samples a voxel with
+  // several pixels to 10 m, so more pixels add cost (a 2 MPix frame's plan is 7 times as long),
+  // not detail. 0: every frame at its own resolution.
+  int64_t max_fusion_pixels = 640 * 480;
 
   double truncation_m() const { return voxel_size_m * truncation_voxels; }
   // The farthest reading fused: max_depth_m, or nearer where the uncertainty says so.

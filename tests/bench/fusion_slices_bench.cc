@@ -1,6 +1,7 @@
 // Bench suite "fusion_slices": how long one frame's fusion holds the map. The analytic room at
-// the edge's frame-size limit (1600x1200, under admission.max_frame_pixels) is fused frame by
-// frame in the slices the server uses (TsdfMap::AllocateSlice / IntegrateSlice with the default
+// the edge's frame-size limit (1600x1200, under admission.max_frame_pixels; fused at the map's
+// default max_fusion_pixels, as the server does) is fused frame by frame in the slices the server
+// uses (TsdfMap::AllocateSlice / IntegrateSlice with the default
 // admission.fusion_slice_ms, then FinishFusion), each slice timed as the exclusive hold it is in
 // the server; a second map fuses the same frames whole, as one hold. The figures: the slices'
 // median, p95 and longest hold against the budget, slices per frame, and the whole frame's time.

@@ -119,6 +119,44 @@ TEST(TsdfMapTest, RaycastOfPlaneMatchesItsDepth) {
   EXPECT_GT(centre[1], centre[0]);
 }
 
+// A frame larger than max_fusion_pixels fuses at that resolution: the same surface as at its own
+// resolution (the zero crossing within a millimetre of it), from a plan over far fewer pixels.
+TEST(TsdfMapTest, LargeFrameFusesAtTheFusionResolution) {
+  const PinholeCamera cam{1920, 1080, 1500.0, 1500.0, 959.5, 539.5};
+  const Eigen::Vector3d n = Eigen::Vector3d(0.2, -0.1, -1.0).normalized();
+  const double offset = n.dot(Eigen::Vector3d(0.013, 0.007, 2.5));
+  TsdfMapOptions full_options;
+  full_options.max_fusion_pixels = 0;
+  TsdfMap reduced(TsdfMapOptions{}), full(full_options);
+  ASSERT_EQ(TsdfMapOptions{}.max_fusion_pixels, 640 * 480);
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Isometry3d T_W_C = LookAlongZ(Eigen::Vector3d(0.05 * i, 0.0, 0.0), 0.03 * i);
+    const RgbdFrame frame = MakeFrame(cam, T_W_C, PlaneDepth(cam, T_W_C, n, offset));
+    const FusionSummary a = reduced.Fuse(frame);
+    const FusionSummary b = full.Fuse(frame);
+    // The same leaves, within the band's pixel-sized edge.
+    EXPECT_NEAR(static_cast<double>(a.leaves_touched), static_cast<double>(b.leaves_touched),
+                0.05 * static_cast<double>(b.leaves_touched));
+  }
+  int checked = 0;
+  for (double x = -0.6; x <= 0.6; x += 0.1) {
+    for (double y = -0.3; y <= 0.3; y += 0.1) {
+      Eigen::Vector3d p(x, y, 0.0);
+      p.z() = (offset - n.x() * x - n.y() * y) / n.z();
+      const double a = ZeroCrossingAlong(reduced, p, -n), b = ZeroCrossingAlong(full, p, -n);
+      ASSERT_FALSE(std::isnan(a) || std::isnan(b)) << "unobserved at " << p.transpose();
+      EXPECT_LE(std::abs(a), 0.002) << "at " << p.transpose();
+      EXPECT_LE(std::abs(a - b), 0.001) << "at " << p.transpose();
+      ++checked;
+    }
+  }
+  EXPECT_GE(checked, 70);
+  // Colour was fused from the averaged image.
+  const RenderedView view = reduced.Raycast(Camera640(), Eigen::Isometry3d::Identity(), {});
+  const cv::Vec3b centre = view.shaded_bgr.at<cv::Vec3b>(240, 320);
+  EXPECT_GT(centre[2], centre[0]);
+}
+
 TEST(TsdfMapTest, EmptyMapRendersNothing) {
   TsdfMap map(TsdfMapOptions{});
   const RenderedView view = map.Raycast(Camera640(), Eigen::Isometry3d::Identity(), {});
@@ -357,6 +395,9 @@ TEST(TsdfMapTest, OptionsOutOfRangeAreNamed) {
   options = {};
   options.truncation_voxels = 0.5;
   EXPECT_NE(options.Validate().message().find("truncation_voxels"), std::string::npos);
+  options = {};
+  options.max_fusion_pixels = -1;
+  EXPECT_NE(options.Validate().message().find("max_fusion_pixels"), std::string::npos);
   options = {};
   EXPECT_TRUE(options.Validate().ok());
 }
