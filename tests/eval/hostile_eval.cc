@@ -1,7 +1,11 @@
 // Eval suite "hostile": every attack class of paintbrush-hostile (tests/hostile/) against a real
 // paintbrush-server process on loopback, each for CaseS() while a normal paintbrush-client
 // process streams the room (320x240) at 15 Hz with a view per frame; first a baseline case
-// without attack (after a first pass that fills the map).
+// without attack (after a first pass that fills the map). The attacker (paintbrush-hostile) runs
+// at nice 10 (PAINTBRUSH_HOSTILE_ATTACKER_NICE; 0 to share the cores equally): it stands for
+// another device, and on this one machine its own spinning (35 000 messages a second in
+// rotating_ids) would otherwise take the normal client's processor time, which no server can
+// defend. It still gets every cycle the others leave, and sends as fast as it can.
 //  * cases, server_survived, hangs: attack cases run; after how many the server process was alive
 //    and answered; how many left it alive but not answering a view request within 10 s.
 //  * normal_client_p95_ms_baseline / _worst / _ratio_worst: the normal client's round-trip p95
@@ -31,11 +35,15 @@
 //    null when there was none.
 #include <signal.h>
 
+#include <sys/resource.h>
+
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -60,6 +68,7 @@ using testing::ChildProcess;
 constexpr int kDomain = 229;
 constexpr double kCaseS = 20;  // PAINTBRUSH_HOSTILE_CASE_S
 constexpr double kSettleS = 60;
+constexpr int kAttackerNice = 10;  // PAINTBRUSH_HOSTILE_ATTACKER_NICE
 const char* const kAttacks[] = {
     "zero_focal_view", "zero_focal_frame", "brush_bomb",      "class_flood", "png_bomb",
     "huge_view",       "rotating_ids",     "bad_class_names", "malformed",   "big_frames"};
@@ -199,6 +208,11 @@ CaseResult RunCase(const std::string& attack, ChildProcess& server, RemoteMapSer
                                  std::to_string(kDomain), "--attack", attack, "--duration",
                                  std::to_string(CaseS()), "--client-id", "attacker-" + attack},
         TempPath(name + ".hostile.log"));
+    const char* nice = std::getenv("PAINTBRUSH_HOSTILE_ATTACKER_NICE");
+    if (setpriority(PRIO_PROCESS, static_cast<id_t>(hostile->pid()),
+                    nice != nullptr ? std::atoi(nice) : kAttackerNice) != 0) {
+      Progress("hostile: cannot set the attacker's nice value: %s\n", std::strerror(errno));
+    }
   }
   client->Wait(CaseS() + 60);
   client->Stop();
