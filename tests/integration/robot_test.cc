@@ -3,7 +3,6 @@
 // this test as a second client that reads the object layer and queries it; malformed detections
 // and detections from a member whose role does not allow them are refused and counted.
 #include <cmath>
-#include <filesystem>
 #include <limits>
 #include <vector>
 
@@ -19,6 +18,7 @@
 #include "proto/status.pb.h"
 #include "tests/integration/child_process.h"
 #include "tests/integration/loopback_fixture.h"
+#include "tests/recordings.h"
 
 namespace paintbrush {
 namespace {
@@ -268,10 +268,7 @@ TEST(RobotTest, MalformedDetectionsAndDetectionsOfOtherRolesAreRefusedAndCounted
 }
 
 TEST(RobotTest, RobotRunsTheDetectorsOnTheVlp16Recording) {
-  const std::string pcap = DataPath("lidar/vlp16-outdoor.pcap");
-  if (!std::filesystem::is_regular_file(pcap)) {
-    GTEST_SKIP() << "no VLP-16 capture at " << pcap << " (set PAINTBRUSH_DATA)";
-  }
+  SKIP_WITHOUT_VLP16(pcap);
   constexpr int kDomain = 192;
   auto server = StartServer(kDomain, "robot_pcap");
   ChildProcess robot({BinaryPath("paintbrush-client"), "--domain", std::to_string(kDomain),

@@ -10,23 +10,15 @@
 
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <tuple>
 
 #include "common/options.h"
+#include "tests/recordings.h"
 
 namespace paintbrush::client {
 namespace {
-
-namespace fs = std::filesystem;
-
-#define SKIP_WITHOUT_MIDDLEBURY(dir)                                              \
-  const std::string dir = DataPath("stereo/middlebury");                          \
-  if (!fs::is_directory(dir)) {                                                   \
-    GTEST_SKIP() << "no Middlebury pairs at " << dir << " (set PAINTBRUSH_DATA)"; \
-  }
 
 class TempDir : public paintbrush::testing::TempDir {
  public:

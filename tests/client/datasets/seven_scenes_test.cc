@@ -10,17 +10,12 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/options.h"
+#include "tests/recordings.h"
 
 namespace paintbrush::client::datasets {
 namespace {
 
 namespace fs = std::filesystem;
-
-#define SKIP_WITHOUT_CHESS(dir)                                                     \
-  const std::string dir = DataPath("rgbd/7scenes-chess-50");                        \
-  if (!fs::is_directory(dir)) {                                                     \
-    GTEST_SKIP() << "no 7-Scenes recording at " << dir << " (set PAINTBRUSH_DATA)"; \
-  }
 
 TEST(SevenScenesReader, ReadsTheSharedChessRecording) {
   SKIP_WITHOUT_CHESS(dir);

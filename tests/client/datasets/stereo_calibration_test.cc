@@ -16,6 +16,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/options.h"
+#include "tests/recordings.h"
 
 namespace paintbrush::client {
 namespace {
@@ -32,10 +33,7 @@ class TempDir : public paintbrush::testing::TempDir {
 std::string SampleDir() { return DataPath("calib/stereo_calib"); }
 std::string SampleList() { return SampleDir() + "/stereo_calib.xml"; }
 
-#define SKIP_WITHOUT_SAMPLE()                                                             \
-  if (!fs::is_regular_file(SampleList())) {                                               \
-    GTEST_SKIP() << "no chessboard pairs at " << SampleDir() << " (set PAINTBRUSH_DATA)"; \
-  }
+#define SKIP_WITHOUT_SAMPLE() SKIP_WITHOUT_CHESSBOARDS(sample_list)
 
 // Calibrates once for the whole suite: the 13 sample pairs plus two pairs where one image is
 // blank (640×480 grey), which must be skipped.

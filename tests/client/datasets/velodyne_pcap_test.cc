@@ -11,24 +11,16 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
-#include <filesystem>
 #include <fstream>
 #include <map>
 #include <random>
 #include <set>
 
 #include "common/options.h"
+#include "tests/recordings.h"
 
 namespace paintbrush::client {
 namespace {
-
-namespace fs = std::filesystem;
-
-#define SKIP_WITHOUT_PCAP(path)                                                  \
-  const std::string path = DataPath("lidar/vlp16-outdoor.pcap");                 \
-  if (!fs::is_regular_file(path)) {                                              \
-    GTEST_SKIP() << "no VLP-16 capture at " << path << " (set PAINTBRUSH_DATA)"; \
-  }
 
 constexpr float kElevations[16] = {-15, 1, -13, 3, -11, 5, -9, 7, -7, 9, -5, 11, -3, 13, -1, 15};
 
@@ -186,7 +178,7 @@ ReadOutcome ReadToEnd(const std::string& path) {
 // The shared real capture.
 
 TEST(VelodynePcap, DecodesEveryPacketOfTheSharedCapture) {
-  SKIP_WITHOUT_PCAP(path);
+  SKIP_WITHOUT_VLP16(path);
   Result<VelodynePcapReader> reader = VelodynePcapReader::Open(path);
   ASSERT_TRUE(reader.ok()) << reader.status().ToString();
   const std::set<float> elevations(std::begin(kElevations), std::end(kElevations));
@@ -260,7 +252,7 @@ TEST(VelodynePcap, DecodesEveryPacketOfTheSharedCapture) {
 }
 
 TEST(VelodynePcap, SplitsTheSharedCaptureIntoRevolutions) {
-  SKIP_WITHOUT_PCAP(path);
+  SKIP_WITHOUT_VLP16(path);
   Result<VelodynePcapReader> reader = VelodynePcapReader::Open(path);
   ASSERT_TRUE(reader.ok()) << reader.status().ToString();
   std::vector<LidarScan> scans;
@@ -312,7 +304,7 @@ TEST(VelodynePcap, SplitsTheSharedCaptureIntoRevolutions) {
 }
 
 TEST(VelodynePcap, KeepsNoReturnsWhenAsked) {
-  SKIP_WITHOUT_PCAP(path);
+  SKIP_WITHOUT_VLP16(path);
   VelodynePcapOptions options;
   options.keep_no_returns = true;
   Result<VelodynePcapReader> reader = VelodynePcapReader::Open(path, options);
@@ -586,7 +578,7 @@ TEST(VelodynePcap, MissingAndForeignFilesGiveClearErrors) {
 }
 
 TEST(VelodynePcap, TruncatedCopiesOfTheCaptureGiveErrorsNotCrashes) {
-  SKIP_WITHOUT_PCAP(path);
+  SKIP_WITHOUT_VLP16(path);
   const std::vector<uint8_t> bytes = ReadAll(path);
   ASSERT_EQ(bytes.size(), 115320u);
   // Record boundaries: 24, then 16 + 1248 (data) or 16 + 554 (position).
@@ -632,7 +624,7 @@ TEST(VelodynePcap, TruncatedCopiesOfTheCaptureGiveErrorsNotCrashes) {
 }
 
 TEST(VelodynePcap, CorruptedCopiesOfTheCaptureGiveErrorsNotCrashes) {
-  SKIP_WITHOUT_PCAP(path);
+  SKIP_WITHOUT_VLP16(path);
   const std::vector<uint8_t> bytes = ReadAll(path);
   TempDir dir;
   const std::string copy = dir.File("corrupt.pcap");

@@ -2,14 +2,13 @@
 // recording through the pcap decoder at the configured pose; kinds outside the table are refused.
 #include "client/sources/scan_source.h"
 
-#include <filesystem>
-
 #include <gtest/gtest.h>
 
 #include "client/sim/lidar_sim.h"
 #include "client/sim/office_world.h"
 #include "common/frame_codec.h"
 #include "common/options.h"
+#include "tests/recordings.h"
 
 namespace paintbrush::client::sources {
 namespace {
@@ -48,10 +47,7 @@ TEST(ScanSourceTest, OfficeLidarGivesTheSimulatorsScansWithTheirTruePoses) {
 }
 
 TEST(ScanSourceTest, PcapGivesTheRecordingsRevolutionsAtTheConfiguredPose) {
-  const std::string pcap = DataPath("lidar/vlp16-outdoor.pcap");
-  if (!std::filesystem::is_regular_file(pcap)) {
-    GTEST_SKIP() << "no VLP-16 capture at " << pcap << " (set PAINTBRUSH_DATA)";
-  }
+  SKIP_WITHOUT_VLP16(pcap);
   proto::SourceOptions options = Options("pcap");
   options.set_dataset_dir("lidar/vlp16-outdoor.pcap");
   Eigen::Isometry3d T_W_S = Eigen::Isometry3d::Identity();

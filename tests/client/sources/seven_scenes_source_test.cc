@@ -4,22 +4,14 @@
 
 #include <gtest/gtest.h>
 
-#include <filesystem>
-
 #include "client/sources/source_registry.h"
 #include "common/options.h"
+#include "tests/recordings.h"
 
 namespace paintbrush::client::sources {
 namespace {
 
-namespace fs = std::filesystem;
 using datasets::SevenScenesReader;
-
-#define SKIP_WITHOUT_CHESS(dir)                                                     \
-  const std::string dir = DataPath("rgbd/7scenes-chess-50");                        \
-  if (!fs::is_directory(dir)) {                                                     \
-    GTEST_SKIP() << "no 7-Scenes recording at " << dir << " (set PAINTBRUSH_DATA)"; \
-  }
 
 TEST(SevenScenesSource, CreatedFromOptions) {
   SKIP_WITHOUT_CHESS(dir);

@@ -6,11 +6,11 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <filesystem>
 
 #include <opencv2/imgcodecs.hpp>
 
 #include "common/options.h"
+#include "tests/recordings.h"
 
 namespace paintbrush::client::stereo {
 namespace {
@@ -18,10 +18,7 @@ namespace {
 const cv::Size kBoard(9, 6);
 
 TEST(StereoRectifier, RectifiedChessboardRowsAgree) {
-  const std::string list = DataPath("calib/stereo_calib/stereo_calib.xml");
-  if (!std::filesystem::is_regular_file(list)) {
-    GTEST_SKIP() << "no chessboard pairs at " << list << " (set PAINTBRUSH_DATA)";
-  }
+  SKIP_WITHOUT_CHESSBOARDS(list);
   Result<std::vector<std::pair<std::string, std::string>>> pairs = ReadStereoImageList(list);
   ASSERT_TRUE(pairs.ok()) << pairs.status().ToString();
   Result<StereoRig> rig = CalibrateStereo(*pairs, kBoard, 1.0);

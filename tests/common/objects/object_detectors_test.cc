@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <cstring>
-#include <filesystem>
 #include <fstream>
 #include <iterator>
 #include <limits>
@@ -13,6 +12,7 @@
 #include "common/objects/detector_options.h"
 #include "common/options.h"
 #include "tests/common/objects/test_scenes.h"
+#include "tests/recordings.h"
 #include "tests/temp_dir.h"
 
 namespace paintbrush::objects {
@@ -139,10 +139,7 @@ int RewriteReturnMode(const std::string& from, const std::string& to, uint8_t mo
 // dual-return captures: every revolution goes through all detectors; detections are finite and
 // lie where the cloud has points; the dual capture holds both returns.
 TEST(ObjectDetectorsTest, RealRecordingRunsThroughAllDetectors) {
-  const std::string path = DataPath("lidar/vlp16-outdoor.pcap");
-  if (!std::filesystem::exists(path)) {
-    GTEST_SKIP() << "no VLP-16 capture at " << path << " (set PAINTBRUSH_DATA)";
-  }
+  SKIP_WITHOUT_VLP16(path);
   proto::ObjectsOptions options;
   options.add_height()->set_horizontal_resolution_deg(0.2);  // the capture's 10 Hz resolution
   options.add_angle()->set_horizontal_resolution_deg(0.2);
