@@ -35,15 +35,7 @@ PinholeCamera CameraForMember(const PinholeCamera& camera, const ViewSettings& s
       (settings.width == camera.width && settings.height == camera.height)) {
     return camera;
   }
-  // Pixel centres stay on the same rays: scale about the image corner in half-pixel terms.
-  const double sx = static_cast<double>(settings.width) / camera.width;
-  const double sy = static_cast<double>(settings.height) / camera.height;
-  return {settings.width,
-          settings.height,
-          camera.fx * sx,
-          camera.fy * sy,
-          (camera.cx + 0.5) * sx - 0.5,
-          (camera.cy + 0.5) * sy - 0.5};
+  return camera.Resized(settings.width, settings.height);
 }
 
 semantics::ClassId ClassAtLaser(const map::TsdfMap& map, const ViewSettings& settings) {

@@ -48,6 +48,7 @@ if(PAINTBRUSH_BUILD_TESTS)
     SOURCES
       cli_test.cc
       frame_codec_test.cc
+      geometry_test.cc
       options_test.cc
       png_bomb_test.cc
     LIBS paintbrush::common)

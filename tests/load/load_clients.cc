@@ -189,17 +189,6 @@ Eigen::Isometry3d UserPose(const ReplayWalk& walk, int index, double t_s) {
   return T_W_C;
 }
 
-PinholeCamera ScaledCamera(const PinholeCamera& camera, int width, int height) {
-  const double sx = static_cast<double>(width) / camera.width;
-  const double sy = static_cast<double>(height) / camera.height;
-  return {width,
-          height,
-          camera.fx * sx,
-          camera.fy * sy,
-          (camera.cx + 0.5) * sx - 0.5,
-          (camera.cy + 0.5) * sy - 0.5};
-}
-
 }  // namespace
 
 int ReplayWalk::IndexOfTick(int64_t tick) const {
@@ -344,7 +333,7 @@ Status RunPoseUser(const ClientContext& context, int index) {
   if (!service.ok()) return service.status();
   const proto::LoadOptions& options = context.options;
   const PinholeCamera camera =
-      ScaledCamera(context.walk->camera(), options.view_width(), options.view_height());
+      context.walk->camera().Resized(options.view_width(), options.view_height());
   CommandClock commands(context, id, /*pose_only=*/true);
   commands.MaybeSend(**service);  // the view size and content before the first view
   Pacer pacer(Clock::now(), options.user_rate_hz());
