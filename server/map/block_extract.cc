@@ -58,16 +58,31 @@ void ReadBlockLabels(const TsdfMap& map, BlockSamples* out) {
   for (size_t k = 0; k < keys.size(); ++k) out->class_id[indices[k]] = labels[k].class_id;
 }
 
-// Whether any of the `leaves`³ leaves from first_leaf holds a surface brick: the voxels within
-// the band of the zero crossing that fusion, paging and restores keep per leaf.
-bool AnySurfaceLeaf(const std::unordered_map<uint64_t, SurfaceBricks>& surface_bricks,
-                    const openvdb::Coord& first_leaf, int leaves) {
+// Whether a surface voxel (within the band of the zero crossing that fusion, paging and restores
+// keep per leaf, as boxes per 4³ brick) lies in the voxels [lo, hi] of the `leaves`³ leaves from
+// first_leaf. The outer leaves hold the samples' one-voxel border only, so their bricks count
+// only where their boxes reach into it.
+bool AnySurfaceIn(const std::unordered_map<uint64_t, SurfaceBricks>& surface_bricks,
+                  const openvdb::Coord& first_leaf, int leaves, const openvdb::Coord& lo,
+                  const openvdb::Coord& hi) {
   for (int lx = 0; lx < leaves; ++lx) {
     for (int ly = 0; ly < leaves; ++ly) {
       for (int lz = 0; lz < leaves; ++lz) {
         const openvdb::Coord origin =
             first_leaf.offsetBy(lx * kLeafDim, ly * kLeafDim, lz * kLeafDim);
-        if (surface_bricks.count(LeafKey(origin)) != 0) return true;
+        auto it = surface_bricks.find(LeafKey(origin));
+        if (it == surface_bricks.end()) continue;
+        const SurfaceBricks& bricks = it->second;
+        for (int b = 0; b < 8; ++b) {
+          if ((bricks.mask & (1 << b)) == 0) continue;
+          const openvdb::Coord brick = origin.offsetBy(
+              (b >> 2 & 1) * kBrickDim, (b >> 1 & 1) * kBrickDim, (b & 1) * kBrickDim);
+          bool overlaps = true;
+          for (int a = 0; a < 3 && overlaps; ++a) {
+            overlaps = brick[a] + bricks.Lo(b, a) <= hi[a] && brick[a] + bricks.Hi(b, a) >= lo[a];
+          }
+          if (overlaps) return true;
+        }
       }
     }
   }
@@ -135,7 +150,9 @@ BlockSamples TsdfMap::SampleBlock(const Eigen::Vector3i& block, int block_voxels
   // a block without surface bricks has none: most blocks fusion changes are carved free space.
   const bool rule_out = test.within_m > 0 && test.min_weight > 0 &&
                         test.within_m < 0.5 * options_.truncation_m() && !out.paged_out;
-  if (rule_out && !AnySurfaceLeaf(grids_->surface_bricks, first_leaf, leaves)) {
+  // (Bricks of the outer leaves outside the one-voxel border do not count.)
+  if (rule_out &&
+      !AnySurfaceIn(grids_->surface_bricks, first_leaf, leaves, first, first.offsetBy(dim - 1))) {
     out.surface_ruled_out = true;
     return out;
   }
