@@ -87,10 +87,13 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     max_cpu_fraction: 0.25
     nice: 0
     far_delay_ms_per_m: 10
-    sample_batch: 32
+    sample_batch: 8
     min_resend_ms: 250
     colour_bits: 5
     fusion_yield_ms: 0
+    live_far_lod: 1
+    live_near_m: 3
+    settle_ms: 1000
   }
   objects {
     detectors_config: "deploy/objects.pbtxt"

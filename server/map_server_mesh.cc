@@ -23,6 +23,9 @@ mesh::MeshStreamerOptions MeshStreamerOptionsFromProto(const proto::MeshOptions&
   out.min_resend_ms = in.min_resend_ms();
   out.draco.colour_bits = in.colour_bits();
   out.fusion_yield_ms = in.fusion_yield_ms();
+  out.live_far_lod = in.live_far_lod();
+  out.live_near_m = in.live_near_m();
+  out.settle_ms = in.settle_ms();
   return out;
 }
 

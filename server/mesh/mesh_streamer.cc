@@ -1,5 +1,6 @@
 #include "server/mesh/mesh_streamer.h"
 
+#include <pthread.h>
 #include <sys/resource.h>
 #include <unistd.h>
 
@@ -16,14 +17,25 @@ namespace paintbrush::mesh {
 
 Result<EncodedBlock> EncodeBlock(const map::BlockSamples& samples, int lod,
                                  const MeshingOptions& meshing, const DracoOptions& draco) {
-  EncodedBlock out;
-  out.block = samples.block;
-  out.block_voxels = samples.block_voxels;
-  out.voxel_size_m = samples.voxel_size_m;
-  out.map_version = samples.map_version;
-  out.lod = lod;
   Stopwatch watch;
   const map::BlockSamples coarse = CoarsenSamples(samples, lod);
+  const double coarsen_ms = watch.ElapsedMs();
+  Result<EncodedBlock> out = EncodeLevel(coarse, lod, meshing, draco);
+  if (out.ok()) out->mesh_ms += coarsen_ms;
+  return out;
+}
+
+Result<EncodedBlock> EncodeLevel(const map::BlockSamples& coarse, int lod,
+                                 const MeshingOptions& meshing, const DracoOptions& draco) {
+  EncodedBlock out;
+  out.block = coarse.block;
+  out.block_voxels = coarse.block_voxels << lod;
+  out.voxel_size_m = coarse.voxel_size_m / (1 << lod);
+  out.map_version = coarse.map_version;
+  out.lod = lod;
+  // The map found no edge the mesher would mesh (SurfaceTest): nothing to scan.
+  if (coarse.surface_ruled_out) return out;
+  Stopwatch watch;
   const BlockMesh mesh = MeshBlock(coarse, meshing);
   out.mesh_ms = watch.ElapsedMs();
   if (mesh.empty()) return out;
@@ -57,6 +69,10 @@ Status MeshStreamerOptions::Validate() const {
     return bad("min_resend_ms", "must be in 0..60000");
   if (fusion_yield_ms < 0 || fusion_yield_ms > 10000)
     return bad("fusion_yield_ms", "must be in 0..10000");
+  if (live_far_lod < 0 || live_far_lod > 3 || (block_voxels >> live_far_lod) < 2)
+    return bad("live_far_lod", "must be in 0..3 and leave blocks of at least 2 cells");
+  if (!(live_near_m >= 0 && live_near_m <= 1e4)) return bad("live_near_m", "must be in 0..10000");
+  if (settle_ms < 0 || settle_ms > 60000) return bad("settle_ms", "must be in 0..60000");
   if (!(voxel_size_m > 0)) return bad("voxel_size_m", "must be > 0");
   if (draco.colour_bits < 1 || draco.colour_bits > 8) return bad("colour_bits", "must be in 1..8");
   if (Status s = meshing.Validate(); !s.ok()) return bad("min_weight", s.message());
@@ -97,25 +113,57 @@ void MeshStreamer::TakeChangesLocked() {
   for (const DirtyBlock& dirty : hooks_.take_dirty()) {
     ++stats_.blocks_taken;
     auto [it, inserted] = pending_.try_emplace(dirty.block, dirty);
-    if (!inserted) {
+    if (!inserted && it->second.refine) {
+      it->second = dirty;  // a change, no longer only a refinement
+    } else if (!inserted) {
       ++stats_.changes_merged;  // sent once, with the latency of its first unsent change
       it->second.changed_ns = std::min(it->second.changed_ns, dirty.changed_ns);
     }
   }
 }
 
+double MeshStreamer::NearestMemberM(const Eigen::Vector3i& block,
+                                    const std::vector<Eigen::Vector3d>& members_W) const {
+  const double block_m = options_.block_voxels * options_.voxel_size_m;
+  const Eigen::Vector3d centre_W = (block.cast<double>().array() + 0.5) * block_m;
+  double nearest_m = std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector3d& p_W : members_W)
+    nearest_m = std::min(nearest_m, (centre_W - p_W).norm());
+  return nearest_m;
+}
+
+int MeshStreamer::LodOf(const DirtyBlock& dirty, double nearest_m) const {
+  // Without members every block is as near: full detail.
+  if (dirty.refine || !std::isfinite(nearest_m)) return 0;
+  return nearest_m > options_.live_near_m ? options_.live_far_lod : 0;
+}
+
+void MeshStreamer::QueueRefinesLocked() {
+  next_refine_ = std::chrono::steady_clock::time_point::max();
+  const int64_t now_ns = WallClockNs();
+  const int64_t settle_ns = int64_t{options_.settle_ms} * 1000000;
+  for (auto it = coarse_.begin(); it != coarse_.end();) {
+    const auto& [block, sent_ns] = *it;
+    if (pending_.count(block) != 0) {  // changed again: its next send picks its level
+      ++it;
+      continue;
+    }
+    if (now_ns - sent_ns >= settle_ns) {
+      pending_.emplace(block, DirtyBlock{block, sent_ns, /*refine=*/true, 0});
+      it = coarse_.erase(it);
+      continue;
+    }
+    next_refine_ =
+        std::min(next_refine_, std::chrono::steady_clock::now() +
+                                   std::chrono::nanoseconds(sent_ns + settle_ns - now_ns));
+    ++it;
+  }
+}
+
 std::vector<DirtyBlock> MeshStreamer::NextBatchLocked(
     size_t budget, const std::vector<Eigen::Vector3d>& members_W) {
-  const double block_m = options_.block_voxels * options_.voxel_size_m;
-  // When a block is due: its first change, later by its distance to the nearest member.
-  const auto due_ns = [&](const DirtyBlock& dirty) {
-    if (members_W.empty()) return static_cast<double>(dirty.changed_ns);
-    const Eigen::Vector3d centre_W = (dirty.block.cast<double>().array() + 0.5) * block_m;
-    double nearest_m = std::numeric_limits<double>::infinity();
-    for (const Eigen::Vector3d& p_W : members_W)
-      nearest_m = std::min(nearest_m, (centre_W - p_W).norm());
-    return static_cast<double>(dirty.changed_ns) + options_.far_delay_ms_per_m * 1e6 * nearest_m;
-  };
+  // When a block is due: its first change (a refinement: its coarse send), later by its distance
+  // to the nearest member.
   std::vector<std::pair<double, DirtyBlock>> order;
   order.reserve(pending_.size());
   // A block sent less than min_resend_ms ago waits: its changes meanwhile go out as one.
@@ -128,17 +176,28 @@ std::vector<DirtyBlock> MeshStreamer::NextBatchLocked(
       next_resend_ = std::min(next_resend_, sent->second + min_resend);
       continue;
     }
-    order.push_back({due_ns(dirty), dirty});
+    const double nearest_m = NearestMemberM(block, members_W);
+    const double delay_ns =
+        std::isfinite(nearest_m) ? options_.far_delay_ms_per_m * 1e6 * nearest_m : 0.0;
+    // Refinements after every change (1e18 ns: 30 years later).
+    const double due_ns =
+        static_cast<double>(dirty.changed_ns) + delay_ns + (dirty.refine ? 1e18 : 0.0);
+    DirtyBlock picked = dirty;
+    picked.lod = LodOf(dirty, nearest_m);
+    order.push_back({due_ns, picked});
   }
+  const int64_t now_ns = WallClockNs();
   const size_t n = std::min(budget, order.size());
   std::partial_sort(order.begin(), order.begin() + static_cast<std::ptrdiff_t>(n), order.end(),
                     [](const auto& a, const auto& b) { return a.first < b.first; });
   std::vector<DirtyBlock> batch;
-  const int64_t now_ns = WallClockNs();
   for (size_t i = 0; i < n; ++i) {
-    batch.push_back(order[i].second);
-    pending_.erase(order[i].second.block);
-    latency_.Add("picked", static_cast<double>(now_ns - order[i].second.changed_ns) / 1e6);
+    const DirtyBlock& picked = order[i].second;
+    batch.push_back(picked);
+    pending_.erase(picked.block);
+    if (!picked.refine) {
+      latency_.Add("picked", static_cast<double>(now_ns - picked.changed_ns) / 1e6);
+    }
   }
   return batch;
 }
@@ -157,7 +216,12 @@ size_t MeshStreamer::BatchBudget(double elapsed_s) {
 }
 
 void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& samples) {
-  Result<EncodedBlock> encoded = EncodeBlock(samples, 0, options_.meshing, options_.draco);
+  Result<EncodedBlock> encoded = EncodeBlock(samples, dirty.lod, options_.meshing, options_.draco);
+  if (dirty.lod > 0 && encoded.ok() && encoded->draco.empty() && !samples.surface_ruled_out) {
+    // A crossing the coarse cells lost (a surface too thin, or too sparsely seen, for them):
+    // the block goes at full detail rather than not at all.
+    encoded = EncodeLevel(samples, 0, options_.meshing, options_.draco);
+  }
   {
     std::lock_guard lock(mutex_);
     ++stats_.blocks_meshed;
@@ -172,7 +236,7 @@ void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& s
   if (!encoded.ok()) return;
   encoded->block = dirty.block;
   encoded->block_voxels = options_.block_voxels;
-  encoded->changed_ns = dirty.changed_ns;
+  encoded->changed_ns = dirty.refine ? 0 : dirty.changed_ns;  // a refinement changes nothing
   const bool has_surface = !encoded->draco.empty();
   const size_t hash = std::hash<std::string>{}(encoded->draco);
   auto held = with_surface_.find(dirty.block);
@@ -185,11 +249,20 @@ void MeshStreamer::SendBlock(const DirtyBlock& dirty, const map::BlockSamples& s
   if (has_surface || held != with_surface_.end()) {
     Stopwatch watch;
     hooks_.publish(*encoded);
-    latency_.Add("published", static_cast<double>(WallClockNs() - dirty.changed_ns) / 1e6);
+    const int64_t now_ns = WallClockNs();
+    latency_.Add(dirty.refine ? "refined" : "published",
+                 static_cast<double>(now_ns - dirty.changed_ns) / 1e6);
     std::lock_guard lock(mutex_);
     stats_.publish_ms += watch.ElapsedMs();
     ++stats_.blocks_sent;
     stats_.bytes_sent += encoded->draco.size();
+    stats_.coarse_sent += encoded->lod > 0;
+    stats_.refined += dirty.refine;
+    if (encoded->lod > 0) {
+      coarse_[dirty.block] = now_ns;
+    } else {
+      coarse_.erase(dirty.block);
+    }
   }
   last_sent_[dirty.block] = std::chrono::steady_clock::now();
   if (has_surface) {
@@ -243,6 +316,7 @@ void MeshStreamer::WaitForWork(std::unique_lock<std::mutex>& lock) {
   const auto now = std::chrono::steady_clock::now();
   auto until = now + std::chrono::milliseconds(options_.period_ms);
   if (next_resend_ > now) until = std::min(until, next_resend_);
+  if (next_refine_ > now) until = std::min(until, next_refine_);
   if (!hooks_.wait_dirty) {
     cv_.wait_until(lock, until, [this] { return stop_; });
     return;
@@ -254,6 +328,7 @@ void MeshStreamer::WaitForWork(std::unique_lock<std::mutex>& lock) {
 }
 
 void MeshStreamer::Loop() {
+  pthread_setname_np(pthread_self(), "pb-mesher");  // in top, perf and gdb
   LowerThreadPriority(options_.nice);
   auto last = std::chrono::steady_clock::now();
   bool sent = false;
@@ -268,6 +343,7 @@ void MeshStreamer::Loop() {
     }
     if (stop_) break;
     TakeChangesLocked();
+    if (!coarse_.empty()) QueueRefinesLocked();
     const auto now = std::chrono::steady_clock::now();
     if (!paged_.empty() && now >= paged_retry_) {  // blocks on disk: look again
       paged_retry_ = now + std::chrono::seconds(1);
@@ -275,7 +351,11 @@ void MeshStreamer::Loop() {
       paged_.clear();
       stats_.blocks_paged = 0;
     }
-    const size_t budget = BatchBudget(std::chrono::duration<double>(now - last).count());
+    // At most one copy batch at a time: the cost per block is a mean over cheap blocks (ruled
+    // out uncopied) and costly ones, so a budget in blocks may hold far more work than its CPU
+    // time; in small batches the budget is checked again soon, and the order follows new changes.
+    const size_t budget = std::min(BatchBudget(std::chrono::duration<double>(now - last).count()),
+                                   static_cast<size_t>(options_.sample_batch));
     last = now;
     sent = budget > 0 && !pending_.empty();
     if (!sent) continue;
@@ -306,7 +386,7 @@ bool MeshStreamer::WaitIdle(double timeout_s) {
   std::unique_lock lock(mutex_);
   while (std::chrono::steady_clock::now() < deadline) {
     TakeChangesLocked();
-    if (pending_.empty() && !busy_) return true;
+    if (pending_.empty() && !busy_ && coarse_.empty()) return true;
     cv_.wait_until(
         lock, std::min(deadline, std::chrono::steady_clock::now() + std::chrono::milliseconds(20)));
   }
@@ -321,6 +401,7 @@ MeshStreamerStats MeshStreamer::Stats() const {
   if (auto it = latency.find("picked"); it != latency.end()) stats.changed_to_picked = it->second;
   if (auto it = latency.find("published"); it != latency.end())
     stats.changed_to_published = it->second;
+  if (auto it = latency.find("refined"); it != latency.end()) stats.coarse_to_refined = it->second;
   return stats;
 }
 

@@ -33,10 +33,13 @@ struct BlockLess {
   }
 };
 
-// A block fusion changed, and when (the server's wall clock, ns) it first changed unsent.
+// A block fusion changed, and when (the server's wall clock, ns) it first changed unsent; or a
+// block sent coarse that is due at full detail (`refine`; changed_ns: when it became due).
 struct DirtyBlock {
   Eigen::Vector3i block;
   int64_t changed_ns = 0;
+  bool refine = false;
+  int lod = 0;  // the level it is meshed at, chosen when it is picked
 };
 
 // One block ready for the wire: its Draco mesh (empty: no surface any more) and figures.
@@ -49,13 +52,16 @@ struct EncodedBlock {
   std::string draco;
   uint32_t vertex_count = 0, face_count = 0;
   size_t raw_ply_bytes = 0;  // the same mesh as a binary PLY
-  int64_t changed_ns = 0;
+  int64_t changed_ns = 0;    // 0: no change of the map (a coarse block refined)
   double mesh_ms = 0, encode_ms = 0;
 };
 
 // Meshes (at level of detail `lod`) and encodes one block's samples. An empty mesh gives an
 // empty `draco`.
 Result<EncodedBlock> EncodeBlock(const map::BlockSamples& samples, int lod,
+                                 const MeshingOptions& meshing, const DracoOptions& draco);
+// The same for samples already at level `lod` (TsdfMap::SampleBlock's `lod`, CoarsenSamples).
+Result<EncodedBlock> EncodeLevel(const map::BlockSamples& level_samples, int lod,
                                  const MeshingOptions& meshing, const DracoOptions& draco);
 
 struct MeshStreamerOptions {
@@ -71,14 +77,22 @@ struct MeshStreamerOptions {
   // A block this many metres from the nearest member waits as if it changed this many ms later
   // per metre: near blocks first, far ones never starve.
   double far_delay_ms_per_m = 10;
-  // Blocks copied under one hold of the map's shared lock (one wait behind fusion per batch).
-  int sample_batch = 32;
+  // Blocks copied under one hold of the map's shared lock (one wait behind fusion per batch),
+  // then meshed and sent before the next batch is picked (its last block waits for the others).
+  int sample_batch = 8;
   // A block is meshed again at most this often: a block in view changes with every frame, and
   // its changes in between go out as one (less CPU and bandwidth, at most this much latency).
   int min_resend_ms = 250;
   // While a frame fuses, the mesher waits for it (hooks.wait_fusion) at most this long per batch:
   // on a machine of few cores its work falls between frames instead of slowing their fusion.
   int fusion_yield_ms = 0;
+  // While a block farther than live_near_m from every member keeps changing, it is meshed at
+  // level of detail live_far_lod (0: never; 1: cells of 2 voxels, a quarter of the bytes and of
+  // the meshing), and at full detail once it has not changed for settle_ms or a member comes
+  // within live_near_m: far changes reach viewers sooner and cheaper, and what stays is full.
+  int live_far_lod = 1;
+  double live_near_m = 3;
+  int settle_ms = 1000;
   MeshingOptions meshing;
   DracoOptions draco;
   // INVALID_ARGUMENT naming the field when a value is out of its range.
@@ -97,9 +111,11 @@ struct MeshStreamerStats {
   uint64_t blocks_paged = 0;     // of them, waiting for their retry now
   uint64_t ruled_out = 0;        // of blocks_meshed, without surface bricks: not copied
   uint64_t unchanged = 0;        // of blocks_meshed, the same bytes as last sent: not resent
+  uint64_t coarse_sent = 0;      // of blocks_sent, at live_far_lod
+  uint64_t refined = 0;          // of blocks_sent, coarse ones sent again at full detail
   // From a block's first unsent change to its batch being picked, and to its publication (the
-  // most recent changes), milliseconds.
-  DurationSummary changed_to_picked, changed_to_published;
+  // most recent changes), milliseconds; and from a coarse block's last send to its refinement.
+  DurationSummary changed_to_picked, changed_to_published, coarse_to_refined;
   // Time the thread spent per stage, milliseconds in all: the copy under the map's lock (waiting
   // for it included), the surface nets, Draco, and the sink (DDS write); and its CPU time.
   double sample_ms = 0, mesh_ms = 0, encode_ms = 0, publish_ms = 0, cpu_ms = 0;
@@ -126,7 +142,8 @@ struct MeshStreamerHooks {
 // Thread safe. Owns the meshing thread, started by the constructor and joined by the destructor.
 // Policy: it merges the new changes into its pending set (a block that changes again before it
 // is sent is sent once, with the latency of its first change), then meshes the pending blocks in
-// order of change time delayed by their distance to the nearest member, copying them in batches
+// order of change time delayed by their distance to the nearest member (far ones coarse while
+// they change, refined once settled: live_far_lod), copying them in batches
 // (one wait behind fusion's exclusive lock per batch), straight on while blocks wait and its CPU
 // budget (max_cpu_fraction of one core, measured on its thread) and max_blocks_per_s last. Its
 // thread may run at a higher nice value. Every block with a surface is written on a
@@ -151,6 +168,14 @@ class MeshStreamer {
   // The up to `budget` pending blocks due first, removed from pending_.
   std::vector<DirtyBlock> NextBatchLocked(size_t budget,
                                           const std::vector<Eigen::Vector3d>& members_W);
+  // Coarse blocks that settled become pending refinements; sets next_refine_. Caller holds
+  // mutex_.
+  void QueueRefinesLocked();
+  // The distance from a block's centre to the nearest member (infinite: none known), and the
+  // level a picked block is meshed at.
+  double NearestMemberM(const Eigen::Vector3i& block,
+                        const std::vector<Eigen::Vector3d>& members_W) const;
+  int LodOf(const DirtyBlock& dirty, double nearest_m) const;
   // Blocks the budget allows this period, from the CPU and block tokens.
   size_t BatchBudget(double elapsed_s);
   // Until new changes arrive, the next resend is due, or a period passed. Caller holds `lock`.
@@ -175,6 +200,8 @@ class MeshStreamer {
   std::map<Eigen::Vector3i, std::chrono::steady_clock::time_point, BlockLess> last_sent_;
   // The earliest time a pending block held back by min_resend_ms becomes due (NextBatchLocked).
   std::chrono::steady_clock::time_point next_resend_ = std::chrono::steady_clock::time_point::max();
+  // The earliest time a coarse block settles (QueueRefinesLocked).
+  std::chrono::steady_clock::time_point next_refine_ = std::chrono::steady_clock::time_point::max();
   StageTimings latency_;  // "picked" and "published" (thread safe)
   double block_tokens_ = 0, cpu_tokens_ms_ = 0;
   double cpu_ms_per_block_ = 1;  // measured, smoothed
@@ -182,6 +209,8 @@ class MeshStreamer {
   mutable std::mutex mutex_;  // guards everything below
   std::condition_variable cv_;
   std::map<Eigen::Vector3i, DirtyBlock, BlockLess> pending_;
+  // Blocks whose last send was coarse, and when it went out (the server's wall clock, ns).
+  std::map<Eigen::Vector3i, int64_t, BlockLess> coarse_;
   MeshStreamerStats stats_;
   bool busy_ = false;  // a batch is being meshed
   bool stop_ = false;

@@ -99,11 +99,12 @@ std::optional<EncodedBlock> ViewerStreams::Encode(const Eigen::Vector3i& block, 
     if (it == newest_.end()) return std::nullopt;
     full = it->second;
   }
-  if (lod == 0 || full.draco.empty()) return full;
+  // The newest block may itself be coarse (the shared stream's far blocks while they change).
+  if (lod == full.lod || full.draco.empty()) return full;
   const std::vector<map::BlockSamples> samples = hooks_.sample({block});
   if (samples.empty()) return std::nullopt;
   Result<EncodedBlock> coarse = EncodeBlock(samples[0], lod, meshing_.meshing, meshing_.draco);
-  if (!coarse.ok() || coarse->draco.empty()) return full;  // no coarse surface: the full one
+  if (!coarse.ok() || coarse->draco.empty()) return full;  // no coarse surface: the newest
   coarse->block = block;
   coarse->block_voxels = meshing_.block_voxels;
   coarse->map_version = full.map_version;  // what the viewer holds is judged by the full one's

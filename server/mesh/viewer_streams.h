@@ -62,7 +62,7 @@ class ViewerStreams {
 
   // The limited stream's partition of a viewer.
   static std::string PartitionOf(const std::string& partition, const std::string& client_id);
-  // A block the mesher just published at full detail (empty: removed): kept as the newest.
+  // A block the mesher just published (empty: removed): kept as the newest.
   void Offer(const EncodedBlock& block);
   std::map<std::string, ViewerStreamStats> Stats() const;
 
@@ -91,7 +91,7 @@ class ViewerStreams {
   std::vector<Due> DueBlocks(const Viewer& viewer, const LimitedViewer& request) const;
   // Spends the viewer's budget on its due blocks.
   void Serve(Viewer* viewer, const LimitedViewer& request, double elapsed_s);
-  // The block at `lod` (the cached full-detail one, or meshed coarsely now).
+  // The block at `lod` (the cached newest one when at that level, or meshed at it now).
   std::optional<EncodedBlock> Encode(const Eigen::Vector3i& block, int lod);
 
   const ViewerStreamsOptions options_;

@@ -288,7 +288,8 @@ void ReportMesher(const mesh::MeshStreamerStats& m, double walk_s) {
       "%llu pending; per block meshed %.2f ms sample, %.2f ms mesh, %.2f ms Draco, %.2f ms "
       "write; busy %.0f %% of the walk, CPU %.0f %% of a core; %llu ruled out uncopied, %llu "
       "unchanged; %.1f s waiting for fusing frames; "
-      "change to pick p50 %.0f p95 %.0f ms, to publish p50 %.0f p95 %.0f ms\n",
+      "change to pick p50 %.0f p95 %.0f ms, to publish p50 %.0f p95 %.0f ms; %llu sent coarse, "
+      "%llu refined (p50 %.0f p95 %.0f ms after the coarse send)\n",
       static_cast<unsigned long long>(m.blocks_taken), static_cast<double>(m.blocks_taken) / walk_s,
       static_cast<unsigned long long>(m.blocks_meshed),
       static_cast<double>(m.blocks_meshed) / walk_s, static_cast<unsigned long long>(m.blocks_sent),
@@ -298,7 +299,9 @@ void ReportMesher(const mesh::MeshStreamerStats& m, double walk_s) {
       100 * m.cpu_ms / (1000 * walk_s), static_cast<unsigned long long>(m.ruled_out),
       static_cast<unsigned long long>(m.unchanged), m.fusion_wait_ms / 1000,
       m.changed_to_picked.median_ms, m.changed_to_picked.p95_ms, m.changed_to_published.median_ms,
-      m.changed_to_published.p95_ms);
+      m.changed_to_published.p95_ms, static_cast<unsigned long long>(m.coarse_sent),
+      static_cast<unsigned long long>(m.refined), m.coarse_to_refined.median_ms,
+      m.coarse_to_refined.p95_ms);
 }
 
 Result<Metrics> RunMeshBench(const SuiteOptions&) {
@@ -346,6 +349,7 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
   ReportMesher((*frontend)->MeshStats(), walk_s);
   (*live)->WaitForBlocks(1, 3.0, 120.0);  // the mesher catches up
   const viewer::SubscriberStats after = (*live)->Stats();
+  const mesh::MeshStreamerStats mesher = (*frontend)->MeshStats();
   Progress("mesh: walk with meshing in %.1f s, %zu blocks live\n", walk_s, after.blocks);
 
   const auto sync_start = std::chrono::steady_clock::now();
@@ -379,6 +383,9 @@ Result<Metrics> RunMeshBench(const SuiteOptions&) {
       {"viewer_sync_s", sync_s},
       {"live_update_latency_ms_p95", Percentile(&latencies, 0.95)},
       {"bytes_per_s_live", static_cast<double>(during.bytes) / walk_s},
+      {"live_coarse_percent", 100.0 * static_cast<double>(mesher.coarse_sent) /
+                                  std::max(1.0, static_cast<double>(mesher.blocks_sent))},
+      {"coarse_to_refined_ms_p95", mesher.coarse_to_refined.p95_ms},
       {"mesh_vs_vdb_chamfer_cm", f->nets.Cm()},
       {"surface_nets_ms_median", Percentile(&f->nets_ms, 0.5)},
       {"vdb_volume_to_mesh_ms_median", Percentile(&f->vdb_ms, 0.5)},

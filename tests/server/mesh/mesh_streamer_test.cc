@@ -1,7 +1,7 @@
 // The background mesher's policy against exact truth: a block that changes again before it is
 // sent is sent once, blocks near a member go first and far ones still follow, a block that lost
-// its surface is sent empty only if viewers hold a mesh of it, and one meshed again to the same
-// bytes is not sent again.
+// its surface is sent empty only if viewers hold a mesh of it, one meshed again to the same
+// bytes is not sent again, and far blocks go coarse while they change and full once settled.
 #include "server/mesh/mesh_streamer.h"
 
 #include <algorithm>
@@ -203,6 +203,56 @@ TEST(MeshStreamer, ABlockMeshedAgainToTheSameBytesIsNotResent) {
   EXPECT_EQ(side.published[2].changed_ns, 3);
 }
 
+TEST(MeshStreamer, FarBlocksGoCoarseWhileTheyChangeAndFullOnceSettled) {
+  PlaneMap side;
+  // The member stands in block 0; block 20 is 6.4 m away.
+  side.members_W = {Eigen::Vector3d(0.16, 0.16, 0.16)};
+  side.changes = {{{0, 0, 0}, 1}, {{20, 0, 0}, 1}};
+  MeshStreamerOptions options = SlowOptions();
+  options.max_blocks_per_s = 1000;
+  options.min_resend_ms = 0;
+  options.live_near_m = 3;
+  options.settle_ms = 300;
+  MeshStreamer streamer(options, side.Hooks());
+  for (int wait = 0; wait < 500; ++wait) {  // both sent once
+    {
+      std::lock_guard lock(side.mutex);
+      if (side.published.size() >= 2) break;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  {
+    std::lock_guard lock(side.mutex);
+    ASSERT_EQ(side.published.size(), 2u);
+    side.lift = 1;  // the far block changes again before it settles: coarse again
+    side.changes = {{{20, 0, 0}, 2}};
+  }
+  ASSERT_TRUE(streamer.WaitIdle(20));
+  const MeshStreamerStats stats = streamer.Stats();
+  EXPECT_EQ(stats.coarse_sent, 2u);
+  EXPECT_EQ(stats.refined, 1u);
+  std::lock_guard lock(side.mutex);
+  std::vector<EncodedBlock> far;
+  for (const EncodedBlock& b : side.published) {
+    if (b.block.x() == 0) EXPECT_EQ(b.lod, 0);
+    if (b.block.x() == 20) far.push_back(b);
+    EXPECT_FALSE(b.draco.empty());
+    EXPECT_EQ(b.block_voxels, kBlockVoxels);
+    EXPECT_DOUBLE_EQ(b.voxel_size_m, kVoxel);
+  }
+  ASSERT_EQ(far.size(), 3u);
+  EXPECT_EQ(far[0].lod, 1);
+  EXPECT_EQ(far[0].changed_ns, 1);
+  EXPECT_EQ(far[1].lod, 1);
+  EXPECT_EQ(far[1].changed_ns, 2);
+  // Settled: at full detail, and no change of the map (no latency to count).
+  EXPECT_EQ(far[2].lod, 0);
+  EXPECT_EQ(far[2].changed_ns, 0);
+  ASSERT_EQ(side.published_at.size(), side.published.size());
+  EXPECT_GE(side.published_at.back() - side.published_at[side.published.size() - 2],
+            std::chrono::milliseconds(300));
+}
+
 TEST(MeshStreamerOptions, OutOfRangeValuesNameTheirField) {
   MeshStreamerOptions options;
   EXPECT_TRUE(options.Validate().ok());
@@ -217,6 +267,15 @@ TEST(MeshStreamerOptions, OutOfRangeValuesNameTheirField) {
   options = MeshStreamerOptions{};
   options.min_resend_ms = -1;
   EXPECT_NE(options.Validate().message().find("min_resend_ms"), std::string::npos);
+  options = MeshStreamerOptions{};
+  options.live_far_lod = 5;
+  EXPECT_NE(options.Validate().message().find("live_far_lod"), std::string::npos);
+  options = MeshStreamerOptions{};
+  options.live_near_m = -1;
+  EXPECT_NE(options.Validate().message().find("live_near_m"), std::string::npos);
+  options = MeshStreamerOptions{};
+  options.settle_ms = -1;
+  EXPECT_NE(options.Validate().message().find("settle_ms"), std::string::npos);
 }
 
 }  // namespace
