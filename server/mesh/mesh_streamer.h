@@ -34,7 +34,7 @@ struct BlockLess {
 };
 
 // A block fusion changed, and when (the server's wall clock, ns) it first changed unsent; or a
-// block sent coarse that is due at full detail (`refine`; changed_ns: when it became due).
+// block sent coarse that is due at full detail (`refine`; changed_ns: when it went out coarse).
 struct DirtyBlock {
   Eigen::Vector3i block;
   int64_t changed_ns = 0;
@@ -60,7 +60,7 @@ struct EncodedBlock {
 // empty `draco`.
 Result<EncodedBlock> EncodeBlock(const map::BlockSamples& samples, int lod,
                                  const MeshingOptions& meshing, const DracoOptions& draco);
-// The same for samples already at level `lod` (TsdfMap::SampleBlock's `lod`, CoarsenSamples).
+// The same for samples already at level `lod` (CoarsenSamples).
 Result<EncodedBlock> EncodeLevel(const map::BlockSamples& level_samples, int lod,
                                  const MeshingOptions& meshing, const DracoOptions& draco);
 
@@ -88,8 +88,8 @@ struct MeshStreamerOptions {
   int fusion_yield_ms = 0;
   // While a block farther than live_near_m from every member keeps changing, it is meshed at
   // level of detail live_far_lod (0: never; 1: cells of 2 voxels, a quarter of the bytes and of
-  // the meshing), and at full detail once it has not changed for settle_ms or a member comes
-  // within live_near_m: far changes reach viewers sooner and cheaper, and what stays is full.
+  // the meshing), and at full detail once it has not changed for settle_ms: far changes reach
+  // viewers sooner and cheaper, and what stays is full.
   int live_far_lod = 1;
   double live_near_m = 3;
   int settle_ms = 1000;
