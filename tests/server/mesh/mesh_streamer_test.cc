@@ -234,8 +234,11 @@ TEST(MeshStreamer, FarBlocksGoCoarseWhileTheyChangeAndFullOnceSettled) {
   std::lock_guard lock(side.mutex);
   std::vector<EncodedBlock> far;
   for (const EncodedBlock& b : side.published) {
-    if (b.block.x() == 0) EXPECT_EQ(b.lod, 0);
-    if (b.block.x() == 20) far.push_back(b);
+    if (b.block.x() == 0) {
+      EXPECT_EQ(b.lod, 0);
+    } else {
+      far.push_back(b);
+    }
     EXPECT_FALSE(b.draco.empty());
     EXPECT_EQ(b.block_voxels, kBlockVoxels);
     EXPECT_DOUBLE_EQ(b.voxel_size_m, kVoxel);
