@@ -97,8 +97,10 @@ Status MapServer::ApplyKeyframeCommand(const ClientKey& who, const proto::Keyfra
     view = map_->Raycast(*camera, T_W_C_predicted, raycast_options_);
   }
   Stopwatch watch;
-  const Registration r =
-      RegisterKeyframe(view.depth_m, view.shaded_bgr, *camera, T_W_C_predicted, *points);
+  RegistrationOptions registration;
+  registration.map_colour_shaded = true;
+  const Registration r = RegisterKeyframe(view.depth_m, view.shaded_bgr, *camera, T_W_C_predicted,
+                                          *points, registration);
   const Verdict verdict = VerifyRegistration(r, T_W_C_predicted, BoundsAfterWalking(walked_m));
   timings_.Add("register_keyframe", watch.ElapsedMs());
   const Eigen::Isometry3d T_W_O_estimate = r.T_W_C * T_O_C->inverse();

@@ -1,13 +1,15 @@
 // Relative pose between a pose-only member's odometry and the shared map: a keyframe of the
 // member's glasses (sparse stereo points with their grey values) is registered against the map's
-// raycast at the predicted pose (projective point-to-plane ICP), verified (enough inliers, a small
-// residual, appearance that agrees with the map, a correction the drift since the previous
-// estimate can explain), and applied smoothly (bounded steps between consecutive views).
+// raycast at the predicted pose (projective point-to-plane ICP with a photometric term on the
+// points' grey, coarse to fine), verified (enough inliers, a small residual, appearance that
+// agrees with the map, a correction the drift since the previous estimate can explain), and
+// applied smoothly (bounded steps between consecutive views).
 // Plain types only; the raycast comes from TsdfMap.
 #pragma once
 
 #include <span>
 #include <string>
+#include <vector>
 
 #include <Eigen/Geometry>
 #include <opencv2/core.hpp>
@@ -23,11 +25,22 @@ struct KeyframePoint {
 };
 
 struct RegistrationOptions {
-  int iterations = 20;
-  // Point-to-map distances beyond this (first iteration; halved to inlier_m over the iterations)
-  // are not matched.
+  int iterations = 24;
+  // Point-to-map distances beyond this (first iteration; shrinking to inlier_m over the
+  // iterations) are not matched.
   double max_distance_m = 0.4;
   double inlier_m = 0.05;  // a point within this of the map's plane is an inlier
+  // The photometric term: each matched point's grey against the map's at its projection (an
+  // affine brightness change allowed), coarse to fine over the map's grey smoothed by each of
+  // these (pixels; the iterations are shared out among them). It holds what the geometry leaves
+  // free: along a street, ground and facades do not fix how far along it the keyframe is.
+  // Empty: geometry alone.
+  std::vector<double> grey_blur_px = {6, 3, 1.5, 0.7};
+  double geometry_sigma_m = 0.01;  // residual scales that weigh the two terms
+  double grey_sigma = 8;
+  // The raycast's colours carry its Lambertian shade (0.25 + 0.75 |cos| of the normal and the
+  // viewing ray, as the raycaster renders them); the grey compared is the colour without it.
+  bool map_colour_shaded = false;
 };
 
 // What registering one keyframe found.

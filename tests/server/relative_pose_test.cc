@@ -135,6 +135,67 @@ TEST_F(RelativePoseTest, TheDriftBoundGrowsWithTheDistanceWalked) {
   EXPECT_TRUE(walked.accepted) << walked.reason;
 }
 
+// A textured wall facing the camera 3 m away: geometry fixes the distance and the tilt but not a
+// slide along the wall (as ground and facades leave a walk along a street free); the grey does.
+class TexturedWallTest : public ::testing::Test {
+ protected:
+  static constexpr double kWallZ = 3.0;
+  static float Texture(double x, double y) {
+    return static_cast<float>(128 + 50 * std::sin(2 * kPi * x / 0.3) * std::cos(2 * kPi * y / 0.4) +
+                              30 * std::sin(2 * kPi * (x + y) / 0.7));
+  }
+  // The wall's depth and colour seen from a camera at `x` (looking along +z), as the raycast's.
+  void Render(double x, cv::Mat* depth, cv::Mat* bgr) const {
+    *depth = cv::Mat(camera_.height, camera_.width, CV_32FC1, cv::Scalar(kWallZ));
+    *bgr = cv::Mat(camera_.height, camera_.width, CV_8UC3);
+    for (int v = 0; v < camera_.height; ++v) {
+      for (int u = 0; u < camera_.width; ++u) {
+        const Eigen::Vector3d p = camera_.Unproject(u, v, kWallZ);
+        const uint8_t g = cv::saturate_cast<uint8_t>(Texture(p.x() + x, p.y()));
+        bgr->at<cv::Vec3b>(v, u) = cv::Vec3b(g, g, g);
+      }
+    }
+  }
+  // Every 4th pixel of the wall seen from the true pose (x = 0); the grey 0.8 times the map's
+  // plus 10, as another camera's exposure would give it.
+  std::vector<KeyframePoint> Keyframe() const {
+    std::vector<KeyframePoint> points;
+    for (int v = 2; v < camera_.height; v += 4) {
+      for (int u = 2; u < camera_.width; u += 4) {
+        const Eigen::Vector3d p = camera_.Unproject(u, v, kWallZ);
+        points.push_back({p.cast<float>(), 0.8f * Texture(p.x(), p.y()) + 10});
+      }
+    }
+    return points;
+  }
+  Eigen::Isometry3d At(double x) const {
+    Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+    T.translation().x() = x;
+    return T;
+  }
+
+  const PinholeCamera camera_ = PinholeCamera::Centred(320, 240, 262.5);
+};
+
+TEST_F(TexturedWallTest, TheGreyFixesWhatTheGeometryLeavesFree) {
+  const Eigen::Isometry3d predicted = At(0.07);  // 7 cm along the wall from the truth
+  cv::Mat depth, bgr;
+  Render(0.07, &depth, &bgr);
+  const std::vector<KeyframePoint> keyframe = Keyframe();
+
+  RegistrationOptions geometry_only;
+  geometry_only.grey_blur_px.clear();
+  const Registration slid =
+      RegisterKeyframe(depth, bgr, camera_, predicted, keyframe, geometry_only);
+  EXPECT_GT(TranslationBetween(slid.T_W_C, At(0)), 0.06);  // the wall is flat: no hold along it
+
+  const Registration r = RegisterKeyframe(depth, bgr, camera_, predicted, keyframe);
+  EXPECT_LT(TranslationBetween(r.T_W_C, At(0)), 0.005);
+  EXPECT_LT(DegreesBetween(r.T_W_C, At(0)), 0.1);
+  EXPECT_GT(r.grey_ncc, 0.95);
+  EXPECT_TRUE(VerifyRegistration(r, predicted).accepted);
+}
+
 TEST(StepTowardsTest, CorrectionsArriveInBoundedSteps) {
   const Eigen::Isometry3d from = Eigen::Isometry3d::Identity();
   const Eigen::Isometry3d to = Perturbed(from, {0.1, 0.05, -0.02}, 2.0);
