@@ -282,7 +282,9 @@ Status Session::SendPose(const PinholeCamera& camera, const Eigen::Isometry3d& T
   pacer_.Wait();
   proto::ViewRequest request;
   request.set_request_id(sent_ + 1);
-  *request.mutable_intrinsics() = CameraToProto(camera);
+  const bool resized = options_.view_width() > 0 && options_.view_height() > 0;
+  *request.mutable_intrinsics() = CameraToProto(
+      resized ? camera.Resized(options_.view_width(), options_.view_height()) : camera);
   *request.mutable_t_w_c() = PoseToProto(T_W_C);
   request.set_encoding(options_.view_encoding());
   if (laser_point_W) {

@@ -28,6 +28,8 @@ constexpr char kDefaultClientOptionsText[] = R"pb(
   view_every: 1
   view_encoding: IMAGE_JPEG
   view_out_dir: ""
+  view_width: 0
+  view_height: 0
   depth_png: true
   colour_jpeg: true
   connect_timeout_s: 10
@@ -67,6 +69,10 @@ Status ValidateClientOptions(const proto::ClientOptions& o) {
   if (!(o.rate_hz() >= 0 && o.rate_hz() <= 1000)) return bad("rate_hz", "must be in [0, 1000]");
   if (!(o.run_for_s() >= 0)) return bad("run_for_s", "must be >= 0");
   if (o.view_every() < 0) return bad("view_every", "must be >= 0");
+  if ((o.view_width() == 0) != (o.view_height() == 0) || o.view_width() < 0 ||
+      o.view_height() < 0 || o.view_width() > 8192 || o.view_height() > 8192) {
+    return bad("view_width", "view_width and view_height must both be 0 or both in 1..8192");
+  }
   if (!(o.connect_timeout_s() > 0)) return bad("connect_timeout_s", "must be > 0");
   if (!(o.reconnect_timeout_s() > 0)) return bad("reconnect_timeout_s", "must be > 0");
   if (o.source().max_frames() < 0) return bad("source.max_frames", "must be >= 0");

@@ -56,11 +56,14 @@ espeak-ng -m -v en-us -w "$out/helper_says.wav" '<break time="500ms"/> train <br
 espeak-ng -m -v en-us -w "$out/helper_test_says.wav" 'test <break time="1s"/> show labels'
 mkdir -p "$out/views_helper" "$out/views_user" "$out/views_test"  # the spoken cues go beside the views
 # The user's glasses: pose-only, re-estimating her relative pose every 120 frames (the paper's 500
-# is longer than this walk).
+# is longer than this walk), her low-vision views at 320x240 (her cameras are 640x480; the server
+# raycasts a quarter of the pixels, so her views come back sooner).
 cat >"$out/user.pbtxt" <<'PBTXT'
 role: "pose-only"
 keyframe_every: 120
 view_encoding: IMAGE_JPEG
+view_width: 320
+view_height: 240
 PBTXT
 
 echo "demo: server started (pid $server_pid, DDS domain $domain); the helper's glasses walk the street for $frames frames, painting"

@@ -532,6 +532,7 @@ Result<proto::RaycastView> MapServer::Render(const ClientKey& who,
   Stopwatch watch;
   {
     const std::shared_lock lock = LockMapForView(T_W_C.translation());
+    timings_.Add("view_wait", watch.ElapsedMs());
     rendered = map_->Raycast(camera, T_W_C, raycast_options_);
     view.set_map_revision(map_->FramesFused());
     if (settings.highlight_at_laser && ShowsHighlight(settings.content)) {

@@ -46,5 +46,21 @@ TEST(ClientOptionsTest, RobotsTakeScanSourcesAndOthersFrameSources) {
   EXPECT_NE(s.message().find("source.sensor_height_m"), std::string::npos) << s.message();
 }
 
+TEST(ClientOptionsTest, ViewSizeIsBothDimensionsOrNeither) {
+  proto::ClientOptions options = DefaultClientOptions();
+  options.set_view_width(320);
+  options.set_view_height(240);
+  EXPECT_TRUE(ValidateClientOptions(options).ok()) << ValidateClientOptions(options).ToString();
+  options.set_view_height(0);
+  const Status s = ValidateClientOptions(options);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_NE(s.message().find("view_width"), std::string::npos) << s.message();
+  options.set_view_height(-240);
+  EXPECT_EQ(ValidateClientOptions(options).code(), StatusCode::kInvalidArgument);
+  options.set_view_width(0);
+  options.set_view_height(0);
+  EXPECT_TRUE(ValidateClientOptions(options).ok());
+}
+
 }  // namespace
 }  // namespace paintbrush::client

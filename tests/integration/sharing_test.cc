@@ -39,12 +39,15 @@ proto::SourceOptions Street() {
   return source;
 }
 
+// A client on the quarter-size street; `config_extra` adds options to its file.
 std::unique_ptr<ChildProcess> StartClient(const std::string& name,
-                                          const std::vector<std::string>& extra) {
+                                          const std::vector<std::string>& extra,
+                                          const std::string& config_extra = "") {
   const std::string config = TempPath(name + ".client.pbtxt");
   std::ofstream(config) << "source { kind: \"street\" width: 320 height: 240 focal_px: 250 "
                            "seed: 3 depth: \"truth\" }\nview_encoding: IMAGE_PNG\n"
-                           "session_id: \"walk\"\n";
+                           "session_id: \"walk\"\n"
+                        << config_extra;
   std::vector<std::string> args = {BinaryPath("paintbrush-client"), "--config", config, "--domain",
                                    std::to_string(kDomain)};
   args.insert(args.end(), extra.begin(), extra.end());
@@ -79,9 +82,10 @@ Result<Eigen::Isometry3d> ReadPose(const std::string& path) {
   return RigidFromRowMajor(values, 12);
 }
 
-// The mapper maps the street first; then the user walks it pose-only with her own odometry. Her
-// last view, rendered at her corrected pose, is the local map's view from that pose, and that
-// pose is her true one.
+// The mapper maps the street first; then the user walks it pose-only with her own odometry,
+// asking for views at half her cameras' size (view_width, view_height). Her last view, rendered
+// at her corrected pose, is the local map's view from that pose at that size, and that pose is her
+// true one.
 TEST(SharingTest, PoseOnlyViewMatchesTheMapRenderedAtHerCorrectedPose) {
   auto server = StartServer(kDomain, "sharing_corrected",
                             "stats_period_ms: 100\nmax_frames_per_s_per_client: 0\n", 120);
@@ -93,7 +97,8 @@ TEST(SharingTest, PoseOnlyViewMatchesTheMapRenderedAtHerCorrectedPose) {
   auto user =
       StartClient("sharing_corrected.user",
                   {"--client-id", "user", "--role", "pose-only", "--pipeline", "glasses",
-                   "--frames", std::to_string(kUserFrames), "--rate", "0", "--views-out", views});
+                   "--frames", std::to_string(kUserFrames), "--rate", "0", "--views-out", views},
+                  "view_width: 160\nview_height: 120\n");
   ASSERT_EQ(user->Wait(90), 0) << user->Log();
   EXPECT_NE(user->Log().find("alignment corrected"), std::string::npos) << user->Log();
 
@@ -116,10 +121,11 @@ TEST(SharingTest, PoseOnlyViewMatchesTheMapRenderedAtHerCorrectedPose) {
   const proto::ServerOptions options = server::DefaultServerOptions();
   const std::unique_ptr<map::TsdfMap> map = FuseMappersFrames(options);
   const map::RenderedView local =
-      map->Raycast(truth.camera, *T_W_C,
+      map->Raycast(truth.camera.Resized(160, 120), *T_W_C,
                    {options.raycast().max_range_m(), options.raycast().min_weight(),
                     options.raycast().predict_from_neighbours()});
   const cv::Mat depth_mm = cv::imread(views + "/view_depth.png", cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(depth_mm.size(), cv::Size(160, 120));
   ASSERT_EQ(depth_mm.size(), local.depth_m.size());
   int surface = 0, same = 0;
   for (int v = 0; v < depth_mm.rows; ++v) {
