@@ -293,15 +293,27 @@ Registration RegisterKeyframe(const cv::Mat& map_depth_m, const cv::Mat& map_bgr
     return out;
   }
   MapImages map{map_depth_m, map_bgr, camera, {}};
+  Eigen::Isometry3d T_P_K = Refine(map, points, options, Eigen::Isometry3d::Identity());
+  Registration out = Score(map, points, options, T_P_K);
   if (!options.grey_blur_px.empty()) {
+    // The blurs are for a 320-pixel-wide image: the same angles at other sizes.
+    const double scale = camera.width / 320.0;
     cv::Mat grey, grey_valid;
     MapGrey(map_depth_m, map_bgr, camera, options.map_colour_shaded, &grey, &grey_valid);
     for (const double sigma : options.grey_blur_px) {
-      map.levels.push_back(SmoothedGrey(grey, grey_valid, sigma));
+      map.levels.push_back(SmoothedGrey(grey, grey_valid, sigma * scale));
+    }
+    // With the grey as well; kept when it ends with more inliers that look like the map (the grey
+    // can also pull towards a wrong place where the map's colours are poor).
+    const Eigen::Isometry3d T_P_K_grey =
+        Refine(map, points, options, Eigen::Isometry3d::Identity());
+    const Registration with_grey = Score(map, points, options, T_P_K_grey);
+    if (with_grey.inliers * std::max(0.0, with_grey.grey_ncc) >=
+        out.inliers * std::max(0.0, out.grey_ncc)) {
+      out = with_grey;
+      T_P_K = T_P_K_grey;
     }
   }
-  const Eigen::Isometry3d T_P_K = Refine(map, points, options, Eigen::Isometry3d::Identity());
-  Registration out = Score(map, points, options, T_P_K);
   out.points = with_depth;
   out.T_W_C = T_W_C_predicted * T_P_K;
   return out;

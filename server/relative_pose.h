@@ -32,9 +32,10 @@ struct RegistrationOptions {
   double inlier_m = 0.05;  // a point within this of the map's plane is an inlier
   // The photometric term: each matched point's grey against the map's at its projection (an
   // affine brightness change allowed), coarse to fine over the map's grey smoothed by each of
-  // these (pixels; the iterations are shared out among them). It holds what the geometry leaves
-  // free: along a street, ground and facades do not fix how far along it the keyframe is.
-  // Empty: geometry alone.
+  // these (pixels of a 320-pixel-wide image, scaled with the width; the iterations are shared
+  // out among them). It holds what the geometry leaves free: along a street, ground and facades
+  // do not fix how far along it the keyframe is. The registration runs with and without it and
+  // keeps the end with more inliers times grey NCC. Empty: geometry alone.
   std::vector<double> grey_blur_px = {6, 3, 1.5, 0.7};
   double geometry_sigma_m = 0.01;  // residual scales that weigh the two terms
   double grey_sigma = 8;
