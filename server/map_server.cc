@@ -90,7 +90,7 @@ constexpr char kDefaultServerOptionsText[] = R"pb(
     sample_batch: 8
     min_resend_ms: 250
     colour_bits: 5
-    fusion_yield_ms: 0
+    fusion_yield_ms: 40
     live_far_lod: 1
     live_near_m: 3
     settle_ms: 1000

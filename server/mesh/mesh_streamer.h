@@ -85,7 +85,7 @@ struct MeshStreamerOptions {
   int min_resend_ms = 250;
   // While a frame fuses, the mesher waits for it (hooks.wait_fusion) at most this long per batch:
   // on a machine of few cores its work falls between frames instead of slowing their fusion.
-  int fusion_yield_ms = 0;
+  int fusion_yield_ms = 40;
   // While a block farther than live_near_m from every member keeps changing, it is meshed at
   // level of detail live_far_lod (0: never; 1: cells of 2 voxels, a quarter of the bytes and of
   // the meshing), and at full detail once it has not changed for settle_ms: far changes reach
