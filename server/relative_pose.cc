@@ -36,11 +36,21 @@ struct Match {
   float grey = 0, map_grey = 0;
 };
 
+// The map's grey at pixel (u, v) of `bgr`, whose surface point is q with normal n; without the
+// raycaster's Lambertian shade (0.25 + 0.75 |cos| of the normal and the viewing ray) when
+// `shaded`.
+float MapGreyAt(const cv::Mat& bgr, int u, int v, const Eigen::Vector3d& q,
+                const Eigen::Vector3d& n, bool shaded) {
+  const cv::Vec3b c = bgr.at<cv::Vec3b>(v, u);
+  const float g = 0.114f * c[0] + 0.587f * c[1] + 0.299f * c[2];
+  return shaded ? g / static_cast<float>(0.25 + 0.75 * std::abs(n.dot(q.normalized()))) : g;
+}
+
 // The keyframe points at the estimate `T_P_K` (keyframe to predicted camera) matched with the map
 // by projection; only those within `max_m` of the map's plane.
 std::vector<Match> MatchPoints(const cv::Mat& depth_m, const cv::Mat& bgr,
                                const PinholeCamera& camera, const Eigen::Isometry3d& T_P_K,
-                               std::span<const KeyframePoint> points, double max_m) {
+                               std::span<const KeyframePoint> points, double max_m, bool shaded) {
   std::vector<Match> matches;
   for (const KeyframePoint& kp : points) {
     if (!(kp.p_C.z() > 0)) continue;
@@ -53,8 +63,7 @@ std::vector<Match> MatchPoints(const cv::Mat& depth_m, const cv::Mat& bgr,
     if (std::abs(m.n.dot(m.p - m.q)) > max_m || (m.p - m.q).norm() > 2 * max_m) continue;
     m.grey = kp.grey;
     if (bgr.size() == depth_m.size() && bgr.type() == CV_8UC3) {
-      const cv::Vec3b c = bgr.at<cv::Vec3b>(v, u);
-      m.map_grey = 0.114f * c[0] + 0.587f * c[1] + 0.299f * c[2];
+      m.map_grey = MapGreyAt(bgr, u, v, m.q, m.n, shaded);
     }
     matches.push_back(m);
   }
@@ -78,10 +87,7 @@ void MapGrey(const cv::Mat& depth_m, const cv::Mat& bgr, const PinholeCamera& ca
     for (int u = 0; u < depth_m.cols; ++u) {
       Eigen::Vector3d q, n;
       if (!MapPointAndNormal(depth_m, camera, u, v, &q, &n)) continue;
-      const cv::Vec3b c = bgr.at<cv::Vec3b>(v, u);
-      float g = 0.114f * c[0] + 0.587f * c[1] + 0.299f * c[2];
-      if (shaded) g /= static_cast<float>(0.25 + 0.75 * std::abs(n.dot(q.normalized())));
-      grey->at<float>(v, u) = g;
+      grey->at<float>(v, u) = MapGreyAt(bgr, u, v, q, n, shaded);
       valid->at<uint8_t>(v, u) = 1;
     }
   }
@@ -247,8 +253,8 @@ Eigen::Isometry3d Refine(const MapImages& map, std::span<const KeyframePoint> po
     // The matching distance shrinks from max_distance_m to inlier_m over the iterations.
     const double t = options.iterations > 1 ? static_cast<double>(i) / (options.iterations - 1) : 1;
     const double max_m = options.max_distance_m * (1 - t) + options.inlier_m * t;
-    const std::vector<Match> matches =
-        MatchPoints(map.depth_m, map.bgr, map.camera, T_P_K, points, max_m);
+    const std::vector<Match> matches = MatchPoints(map.depth_m, map.bgr, map.camera, T_P_K, points,
+                                                   max_m, options.map_colour_shaded);
     if (matches.size() < 6) break;
     Normal6 H = Normal6::Zero();
     Vector6 b = Vector6::Zero();
@@ -267,8 +273,8 @@ Eigen::Isometry3d Refine(const MapImages& map, std::span<const KeyframePoint> po
 Registration Score(const MapImages& map, std::span<const KeyframePoint> points,
                    const RegistrationOptions& options, const Eigen::Isometry3d& T_P_K) {
   Registration out;
-  const std::vector<Match> inliers =
-      MatchPoints(map.depth_m, map.bgr, map.camera, T_P_K, points, options.inlier_m);
+  const std::vector<Match> inliers = MatchPoints(map.depth_m, map.bgr, map.camera, T_P_K, points,
+                                                 options.inlier_m, options.map_colour_shaded);
   double sum = 0;
   for (const Match& m : inliers) sum += std::pow(m.n.dot(m.p - m.q), 2);
   out.inliers = static_cast<int>(inliers.size());

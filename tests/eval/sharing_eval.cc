@@ -233,6 +233,7 @@ Result<double> FalseAcceptances(int seed) {
       const Status s =
           server.ApplyCommand(kUser, client::KeyframeCommand(wrong, i + k, "periodic"));
       if (!s.ok()) return s;
+      Progress("sharing: another street's keyframe at frame %d: %s\n", i + k, s.message().c_str());
       counted += s.message().find("corrected") != std::string::npos;
     }
   }
