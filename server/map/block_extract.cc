@@ -74,14 +74,9 @@ bool AnySurfaceIn(const std::unordered_map<uint64_t, SurfaceBricks>& surface_bri
         if (it == surface_bricks.end()) continue;
         const SurfaceBricks& bricks = it->second;
         for (int b = 0; b < 8; ++b) {
-          if ((bricks.mask & (1 << b)) == 0) continue;
-          const openvdb::Coord brick = origin.offsetBy(
-              (b >> 2 & 1) * kBrickDim, (b >> 1 & 1) * kBrickDim, (b & 1) * kBrickDim);
-          bool overlaps = true;
-          for (int a = 0; a < 3 && overlaps; ++a) {
-            overlaps = brick[a] + bricks.Lo(b, a) <= hi[a] && brick[a] + bricks.Hi(b, a) >= lo[a];
+          if ((bricks.mask & (1 << b)) != 0 && bricks.BoxOf(origin, b).hasOverlap({lo, hi})) {
+            return true;
           }
-          if (overlaps) return true;
         }
       }
     }

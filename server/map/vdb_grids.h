@@ -77,6 +77,14 @@ struct SurfaceBricks {
 
   int Lo(int brick, int axis) const { return (box[brick] >> (2 * axis)) & 3; }
   int Hi(int brick, int axis) const { return (box[brick] >> (2 * axis + 6)) & 3; }
+
+  // The inclusive index box of brick `brick`'s surface voxels, in the leaf at `leaf_origin`.
+  openvdb::CoordBBox BoxOf(const openvdb::Coord& leaf_origin, int brick) const {
+    const openvdb::Coord first = leaf_origin.offsetBy(
+        (brick >> 2 & 1) * kBrickDim, (brick >> 1 & 1) * kBrickDim, (brick & 1) * kBrickDim);
+    return {first.offsetBy(Lo(brick, 0), Lo(brick, 1), Lo(brick, 2)),
+            first.offsetBy(Hi(brick, 0), Hi(brick, 1), Hi(brick, 2))};
+  }
 };
 
 // The surface bricks of a leaf: observed voxels within `surface_band` of the zero crossing, and

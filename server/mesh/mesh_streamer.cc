@@ -17,6 +17,8 @@ namespace paintbrush::mesh {
 
 Result<EncodedBlock> EncodeBlock(const map::BlockSamples& samples, int lod,
                                  const MeshingOptions& meshing, const DracoOptions& draco) {
+  // At full detail the samples are meshed as they are (CoarsenSamples would copy them whole).
+  if (lod <= 0) return EncodeLevel(samples, 0, meshing, draco);
   Stopwatch watch;
   const map::BlockSamples coarse = CoarsenSamples(samples, lod);
   const double coarsen_ms = watch.ElapsedMs();

@@ -28,12 +28,11 @@ void LeafBricksInView(const openvdb::Coord& origin, const SurfaceBricks& surface
                       const BoxProjector& projector, std::vector<BrickInView>* bricks) {
   for (int bit = 0; bit < 8; ++bit) {
     if (!(surface.mask & (1 << bit))) continue;
-    const openvdb::Coord lo = origin.offsetBy((bit >> 2 & 1) * kBrickDim,
-                                              (bit >> 1 & 1) * kBrickDim, (bit & 1) * kBrickDim);
+    const openvdb::CoordBBox box = surface.BoxOf(origin, bit);
     BrickInView brick;
     for (int a = 0; a < 3; ++a) {
-      brick.lo[a] = static_cast<float>(lo[a] + surface.Lo(bit, a)) - 0.5f;
-      brick.hi[a] = static_cast<float>(lo[a] + surface.Hi(bit, a)) + 0.5f;
+      brick.lo[a] = static_cast<float>(box.min()[a]) - 0.5f;
+      brick.hi[a] = static_cast<float>(box.max()[a]) + 0.5f;
     }
     float z_far;
     if (projector.Project(brick.lo, brick.hi, &brick.u0, &brick.v0, &brick.u1, &brick.v1, &z_far)) {
